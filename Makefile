@@ -1,0 +1,61 @@
+# Volley cell: set-up, build, test, demo, benchmarks.
+#   make demo   set everything up on first use, then run the cell and print what happened
+#   make test   set everything up on first use, then run every test (.ci/run calls this)
+#   make bench  benchmarks under bench/ (figures as ratios, JSON under bench/results/)
+# Set-up is idempotent: the venv is rebuilt only when requirements change, the workspace
+# only when a file under ros_ws/src changes.
+
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+STAMPS := .stamps
+WS := ros_ws
+SRC_FILES := $(shell find $(WS)/src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
+
+# DDS traffic stays on loopback for everything this Makefile starts (DESIGN.md §2).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export PYTHONUNBUFFERED := 1
+export RCUTILS_COLORIZED_OUTPUT := 0
+# Demo and benchmarks get a domain of their own unless the caller chose one.
+export ROS_DOMAIN_ID ?= $(shell echo $$(( 100 + $$$$ % 100 )))
+
+ENV := source $(VENV)/bin/activate && source $(WS)/install/setup.bash
+
+.PHONY: setup venv build test unit integration demo bench clean
+
+setup: build
+
+venv: $(STAMPS)/venv
+$(STAMPS)/venv: requirements.txt constraints.txt
+	@mkdir -p $(STAMPS)
+	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet -r requirements.txt -c constraints.txt
+	@touch $@
+
+build: $(STAMPS)/build
+$(STAMPS)/build: $(STAMPS)/venv $(SRC_FILES)
+	@echo "colcon build of $(WS) ..."
+	cd $(WS) && flock ../$(STAMPS)/build.lock bash -c 'set -o pipefail; source ../$(VENV)/bin/activate && \
+	  colcon --log-base log build --base-paths src --build-base build --install-base install \
+	    2>&1 | tail -n 4'
+	@printf '#!/usr/bin/env bash\n# The volley command (DESIGN.md §2), with the workspace sourced.\nhere=$$(cd "$$(dirname "$$(readlink -f "$$0")")/../.." && pwd)\nsource "$$here/$(WS)/install/setup.bash"\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=$${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}\nexec "$$here/$(VENV)/bin/python" -m volley_bringup.cli "$$@"\n' > $(VENV)/bin/volley
+	@chmod +x $(VENV)/bin/volley
+	@touch $@
+
+unit: build
+	$(ENV) && python -m pytest -q $(WS)/src/*/test
+
+integration: build
+	$(ENV) && python -m pytest -q tests
+
+test: build
+	$(ENV) && python -m pytest $(PYTEST_ARGS) $(WS)/src/*/test tests
+
+demo: build
+	$(ENV) && volley demo
+
+bench: build
+	$(ENV) && python bench/sim_rtf.py
+
+clean:
+	rm -rf $(WS)/build $(WS)/install $(WS)/log $(STAMPS)

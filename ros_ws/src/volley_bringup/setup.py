@@ -1,0 +1,28 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "volley_bringup"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="Volley cell maintainers",
+    maintainer_email="volley@example.org",
+    description="Cell orchestration: the volley command, parameter YAML and launch file of the volley cell.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "volley = volley_bringup.cli:main",
+        ],
+    },
+)
