@@ -52,9 +52,14 @@ restitution:
 friction:
   board: 0.1
   paddle: 0.3
+# solimp dmin = dmax: constant impedance, i.e. a linear spring-damper, so e does not depend
+# on the impact speed. timeconst sets the steps in contact (~pi*timeconst*dampratio/dt:
+# 9 board, 15 paddle) and hence the scatter of e with the arrival phase (-1.4/+3.8 % board,
+# +-2.5 % paddle) against the penetration (board 3.9 mm, paddle 5.9 mm at 1.5 m/s).
+# The dampratios are written by `calibrate_restitution --write`.
 contact:
-  timeconst: 0.004
-  solimp: [0.95, 0.99, 0.001, 0.5, 2.0]
-  board_dampratio: 0.12
-  paddle_dampratio: 0.18
+  timeconst: 0.04
+  solimp: [0.99, 0.99, 0.001, 0.5, 2.0]
+  board_dampratio: 0.0739
+  paddle_dampratio: 0.1207
 timestep: 0.001

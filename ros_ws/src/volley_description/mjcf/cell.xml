@@ -69,13 +69,13 @@
     </body>
   </worldbody>
   <contact>
-    <pair geom1="puck_collision" geom2="board_bottom" condim="3" friction="0.1 0.1" solref="0.004 0.12" solimp="0.95 0.99 0.001 0.5 2"/>
-    <pair geom1="puck_collision" geom2="board_top" condim="3" friction="0.1 0.1" solref="0.004 0.12" solimp="0.95 0.99 0.001 0.5 2"/>
-    <pair geom1="puck_collision" geom2="board_left" condim="3" friction="0.1 0.1" solref="0.004 0.12" solimp="0.95 0.99 0.001 0.5 2"/>
-    <pair geom1="puck_collision" geom2="board_right" condim="3" friction="0.1 0.1" solref="0.004 0.12" solimp="0.95 0.99 0.001 0.5 2"/>
-    <pair geom1="puck_collision" geom2="net" condim="3" friction="0.1 0.1" solref="0.004 0.12" solimp="0.95 0.99 0.001 0.5 2"/>
-    <pair geom1="puck_collision" geom2="left_paddle" condim="3" friction="0.3 0.3" solref="0.004 0.18" solimp="0.95 0.99 0.001 0.5 2"/>
-    <pair geom1="puck_collision" geom2="right_paddle" condim="3" friction="0.3 0.3" solref="0.004 0.18" solimp="0.95 0.99 0.001 0.5 2"/>
+    <pair geom1="puck_collision" geom2="board_bottom" condim="3" friction="0.1 0.1" solref="0.04 0.0739" solimp="0.99 0.99 0.001 0.5 2"/>
+    <pair geom1="puck_collision" geom2="board_top" condim="3" friction="0.1 0.1" solref="0.04 0.0739" solimp="0.99 0.99 0.001 0.5 2"/>
+    <pair geom1="puck_collision" geom2="board_left" condim="3" friction="0.1 0.1" solref="0.04 0.0739" solimp="0.99 0.99 0.001 0.5 2"/>
+    <pair geom1="puck_collision" geom2="board_right" condim="3" friction="0.1 0.1" solref="0.04 0.0739" solimp="0.99 0.99 0.001 0.5 2"/>
+    <pair geom1="puck_collision" geom2="net" condim="3" friction="0.1 0.1" solref="0.04 0.0739" solimp="0.99 0.99 0.001 0.5 2"/>
+    <pair geom1="puck_collision" geom2="left_paddle" condim="3" friction="0.3 0.3" solref="0.04 0.1207" solimp="0.99 0.99 0.001 0.5 2"/>
+    <pair geom1="puck_collision" geom2="right_paddle" condim="3" friction="0.3 0.3" solref="0.04 0.1207" solimp="0.99 0.99 0.001 0.5 2"/>
   </contact>
   <actuator>
     <motor name="left_motor_1" joint="left_joint_1" gear="1" ctrllimited="true" ctrlrange="-18.4 18.4"/>

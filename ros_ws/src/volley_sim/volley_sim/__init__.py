@@ -1,0 +1,1 @@
+"""MuJoCo air-table simulation of the volley cell."""

@@ -1,0 +1,421 @@
+"""air_table_sim: the MuJoCo air table as a ROS 2 node; it owns time (DESIGN.md §6).
+
+Publishes (every 1 ms step): /clock, /<robot>/joint_states, /sim/puck/ground_truth;
+/diagnostics every ``diagnostics_period`` of sim time. Subscribes /<robot>/effort_command
+and /sim/puck/set_state; serves /sim/reset (std_srvs/Trigger).
+
+sync_mode=lockstep: publish the state of step k, wait until every *active* controller
+(one with a publisher on its effort_command topic) has answered with a command stamped
+t_k, or until ``lockstep_timeout`` of wall time passes (then hold the last command and
+count a miss), then step. sync_mode=realtime: step on the wall clock (scaled by
+``real_time_factor``) with the latest fresh command; a step without a fresh command counts
+as a miss, falling behind the wall clock counts as an overrun.
+
+Ground-truth twist is expressed in the ``table`` frame (not the puck's spinning body
+frame): that is what predictors and the referee need.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from volley_description import joint_names
+
+from .sim_core import AirTableSim, CommandError, PuckState
+
+
+def _stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _set_stamp(stamp, ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+
+
+class Throttle:
+    """At most one message per key per ``period`` seconds of wall time, with the number
+    suppressed in between, so a flood of bad input never floods the log."""
+
+    def __init__(self, period: float = 1.0):
+        self.period = period
+        self._last: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+
+    def __call__(self, key: str) -> int | None:
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) >= self.period:
+            self._last[key] = now
+            return self._suppressed.pop(key, 0)
+        self._suppressed[key] = self._suppressed.get(key, 0) + 1
+        return None
+
+
+class AirTableSimNode(Node):
+    def __init__(self):
+        super().__init__("air_table_sim")
+        p = self._declare_parameters()
+        self.sync_mode = p["sync_mode"]
+        self.sim = AirTableSim(p["cell_file"] or None, robots=p["robots"])
+        self.robots = self.sim.robots
+        self.lockstep_timeout = p["lockstep_timeout"]
+        self.command_max_age_ns = int(p["command_max_age"] * 1e9)
+        self.real_time_factor = p["real_time_factor"]
+        self.max_sim_time_ns = int(p["max_sim_time"] * 1e9)
+        self.diag_period_steps = max(1, int(round(p["diagnostics_period"] / self.sim.dt)))
+        self.throttle = Throttle(p["warn_throttle"])
+        self.wait_for_controllers = p["wait_for_controllers"]
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_clock = self.create_publisher(Clock, "/clock", reliable)
+        self.pub_gt = self.create_publisher(Odometry, "/sim/puck/ground_truth", reliable)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        self.pub_js = {}
+        self.cmd_topic = {}
+        self.answered = {r: False for r in self.robots}   # lockstep: command for step k arrived
+        self.last_cmd_ns = {r: -1 for r in self.robots}   # stamp of the latest accepted command
+        self.active = set()
+        for r in self.robots:
+            self.pub_js[r] = self.create_publisher(JointState, f"/{r}/joint_states", reliable)
+            self.cmd_topic[r] = f"/{r}/effort_command"
+            self.create_subscription(JointState, self.cmd_topic[r],
+                                     lambda msg, r=r: self._on_effort(r, msg), reliable)
+        self.create_subscription(Odometry, "/sim/puck/set_state", self._on_set_state, reliable)
+        self.create_service(Trigger, "/sim/reset", self._on_reset)
+
+        self._js_msgs = {r: JointState(name=joint_names(r)) for r in self.robots}
+        self._clock_msg = Clock()
+        self._gt_msg = Odometry()
+        self._gt_msg.header.frame_id = "table"
+        self._gt_msg.child_frame_id = "puck"
+        self._gt_msg.pose.pose.position.z = float(self.sim.cell.params["table"]["surface_z"])
+        self._next_graph_check = 0.0
+        self.overruns = 0
+        # Where the wall time goes (perf_counter seconds), for the summary and bench/sim_rtf.py.
+        self.timing = {"physics": 0.0, "publish": 0.0, "wait": 0.0}
+        self.wall_start = None
+        self.get_logger().info(
+            f"air table ready: sync_mode={self.sync_mode}, robots={list(self.robots)}, "
+            f"dt={self.sim.dt * 1e3:.1f} ms, tau_nom={self.sim.tau_nom} Nm, "
+            f"in-plane gravity={self.sim.cell.gravity_in_plane:.3f} m/s^2"
+            + (f", stops at {p['max_sim_time']:.3f} s sim time" if self.max_sim_time_ns else ""))
+
+    # --- parameters ----------------------------------------------------------------------
+    def _declare_parameters(self) -> dict:
+        def fr(lo, hi):
+            return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+
+        specs = {
+            "sync_mode": ("lockstep", ParameterDescriptor(
+                description="lockstep: step when every active controller answered (or timeout); "
+                            "realtime: step on the wall clock", read_only=True,
+                additional_constraints="one of: lockstep, realtime")),
+            "robots": (["left", "right"], ParameterDescriptor(
+                description="arms whose effort commands the sim applies and publishes state for",
+                read_only=True)),
+            "lockstep_timeout": (0.05, ParameterDescriptor(
+                description="lockstep: wall seconds to wait for a controller's answer before holding "
+                            "its last command and counting a miss", floating_point_range=fr(0.0005, 10.0))),
+            "command_max_age": (0.02, ParameterDescriptor(
+                description="realtime: an effort command older than this (sim s) is stale and rejected",
+                floating_point_range=fr(0.001, 1.0))),
+            "real_time_factor": (1.0, ParameterDescriptor(
+                description="realtime: target sim seconds per wall second", floating_point_range=fr(0.01, 10.0))),
+            "max_sim_time": (0.0, ParameterDescriptor(
+                description="stop (exit 0, with a summary) at this sim time in s; 0 runs until shut down",
+                floating_point_range=fr(0.0, 1e6))),
+            "diagnostics_period": (0.1, ParameterDescriptor(
+                description="sim seconds between /diagnostics reports", floating_point_range=fr(0.001, 60.0))),
+            "warn_throttle": (1.0, ParameterDescriptor(
+                description="wall seconds between repeated warnings about the same problem",
+                floating_point_range=fr(0.0, 60.0))),
+            "wait_for_controllers": (0.0, ParameterDescriptor(
+                description="before the first step, wait up to this many wall seconds for a controller "
+                            "of every robot to appear (0: start at once)", floating_point_range=fr(0.0, 600.0))),
+            "executor": ("events", ParameterDescriptor(
+                description="rclpy executor: events (fast, rclpy.experimental) or single_threaded",
+                read_only=True, additional_constraints="one of: events, single_threaded")),
+            "cell_file": ("", ParameterDescriptor(
+                description="cell.yaml to load; empty: volley_description's default", read_only=True)),
+        }
+        values = {}
+        for name, (default, desc) in specs.items():
+            values[name] = self.declare_parameter(name, default, desc).value
+        if values["executor"] not in ("events", "single_threaded"):
+            raise ValueError(f"parameter executor must be 'events' or 'single_threaded', got {values['executor']!r}")
+        if values["sync_mode"] not in ("lockstep", "realtime"):
+            raise ValueError(f"parameter sync_mode must be 'lockstep' or 'realtime', got {values['sync_mode']!r}")
+        return values
+
+    # --- inputs --------------------------------------------------------------------------
+    def _warn(self, key: str, text: str) -> None:
+        suppressed = self.throttle(key)
+        if suppressed is not None:
+            more = f" ({suppressed} more since last report)" if suppressed else ""
+            self.get_logger().warning(text + more)
+
+    def _on_effort(self, robot: str, msg: JointState) -> None:
+        topic = self.cmd_topic[robot]
+        try:
+            tau = self.sim.parse_effort(robot, msg.name, msg.effort)
+            stamp = _stamp_ns(msg.header.stamp)
+            now = self.sim.time_ns
+            if self.sync_mode == "lockstep":
+                if stamp < now:
+                    raise CommandError("header.stamp", f"stale: answers t={stamp / 1e9:.3f} s, sim is at {now / 1e9:.3f} s")
+                if stamp > now:
+                    raise CommandError("header.stamp", f"in the future: t={stamp / 1e9:.3f} s, sim is at {now / 1e9:.3f} s")
+            else:
+                if stamp < self.last_cmd_ns[robot]:
+                    raise CommandError("header.stamp", "time reversal: older than the previous command")
+                if now - stamp > self.command_max_age_ns:
+                    raise CommandError("header.stamp", f"stale by {(now - stamp) / 1e6:.1f} ms")
+                if stamp > now:
+                    raise CommandError("header.stamp", f"in the future by {(stamp - now) / 1e6:.1f} ms")
+        except CommandError as err:
+            self.sim.reject(topic, err)
+            self._warn(f"{topic}:{err.field}", f"rejected {topic}: {err}")
+            return
+        clipped = self.sim.apply_effort(robot, tau)
+        if clipped:
+            names = ", ".join(f"{robot}_joint_{i + 1} {tau[i]:+.2f}" for i in clipped)
+            self._warn(f"{topic}:clip", f"clipped to +/-{self.sim.tau_nom} Nm: {names} "
+                                        f"(clips so far: {sum(self.sim.counters.clips.values())})")
+        self.last_cmd_ns[robot] = stamp
+        self.answered[robot] = True
+        self.active.add(robot)
+
+    def _on_set_state(self, msg: Odometry) -> None:
+        topic = "/sim/puck/set_state"
+        try:
+            if msg.header.frame_id not in ("", "table"):
+                raise CommandError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
+            o = msg.pose.pose.orientation
+            if not all(math.isfinite(v) for v in (o.x, o.y, o.z, o.w)):
+                raise CommandError("pose.orientation", "contains NaN or inf")
+            yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
+            p, v, w = msg.pose.pose.position, msg.twist.twist.linear, msg.twist.twist.angular
+            self.sim.set_puck_state(PuckState(p.x, p.y, yaw, v.x, v.y, w.z))
+        except CommandError as err:
+            self.sim.reject(topic, err)
+            self._warn(f"{topic}:{err.field}", f"rejected {topic}: {err}")
+            return
+        self.get_logger().info(f"puck set to ({p.x:.3f}, {p.y:.3f}) m, v=({v.x:.2f}, {v.y:.2f}) m/s, "
+                               f"w={w.z:.1f} rad/s at t={self.sim.time_ns / 1e9:.3f} s")
+
+    def _on_reset(self, request, response):
+        self.sim.reset()
+        self.answered = {r: False for r in self.robots}
+        response.success = True
+        response.message = f"cell reset at t={self.sim.time_ns / 1e9:.3f} s (reset #{self.sim.counters.resets})"
+        self.get_logger().info(response.message)
+        return response
+
+    # --- outputs -------------------------------------------------------------------------
+    def publish_state(self) -> None:
+        ns = self.sim.time_ns
+        _set_stamp(self._clock_msg.clock, ns)
+        self.pub_clock.publish(self._clock_msg)
+        for r in self.robots:
+            q, v = self.sim.arm_state(r)
+            m = self._js_msgs[r]
+            _set_stamp(m.header.stamp, ns)
+            m.position, m.velocity, m.effort = q.tolist(), v.tolist(), self.sim.torque[r].tolist()
+            self.pub_js[r].publish(m)
+        s = self.sim.puck_state()
+        g = self._gt_msg
+        _set_stamp(g.header.stamp, ns)
+        g.pose.pose.position.x, g.pose.pose.position.y = s.x, s.y
+        g.pose.pose.orientation.z, g.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)
+        g.twist.twist.linear.x, g.twist.twist.linear.y, g.twist.twist.angular.z = s.vx, s.vy, s.wz
+        self.pub_gt.publish(g)
+
+    def diagnostics(self) -> DiagnosticArray:
+        c = self.sim.counters
+        values = {"sim_time": f"{self.sim.time_ns / 1e9:.3f}", "steps": str(c.steps),
+                  "sync_mode": self.sync_mode, "resets": str(c.resets),
+                  "instabilities": str(c.instabilities), "overruns": str(self.overruns),
+                  "active_controllers": ",".join(sorted(self.active))}
+        values.update({f"missed/{r}": str(c.missed[r]) for r in self.robots})
+        values.update({f"clips/{j}": str(c.clips[j]) for r in self.robots for j in joint_names(r)})
+        values.update({f"rejected/{k}": str(n) for k, n in sorted(c.rejected.items())})
+        trouble = c.instabilities or any(c.missed.values()) or any(c.clips.values()) or c.rejected
+        st = DiagnosticStatus(level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
+                              name="air_table_sim", hardware_id="volley_cell",
+                              message="counters since start" + (" (misses/clips/rejections present)" if trouble else ""),
+                              values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        arr = DiagnosticArray(status=[st])
+        _set_stamp(arr.header.stamp, self.sim.time_ns)
+        return arr
+
+    def summary(self) -> str:
+        c = self.sim.counters
+        t = self.sim.time_ns / 1e9
+        wall = time.monotonic() - self.wall_start if self.wall_start else 0.0
+        clips = {k: v for k, v in c.clips.items() if v}
+        per_step = {k: f"{1e6 * v / max(c.steps, 1):.0f}" for k, v in self.timing.items()}
+        return (f"summary: {c.steps} steps, {t:.3f} s sim time in {wall:.2f} s wall "
+                f"(RTF {t / wall if wall > 0 else float('nan'):.2f}), sync_mode={self.sync_mode}, "
+                f"active controllers={sorted(self.active) or 'none'}, "
+                f"missed commands={dict((r, c.missed[r]) for r in self.robots)}, "
+                f"torque clips={clips or 0}, rejected={dict(c.rejected) or 0}, "
+                f"resets={c.resets}, instabilities={c.instabilities}, overruns={self.overruns}, "
+                f"us/step physics={per_step['physics']} publish={per_step['publish']} "
+                f"wait+callbacks={per_step['wait']}")
+
+    # --- the loop ------------------------------------------------------------------------
+    def _refresh_active(self) -> None:
+        """Controllers are active while they have a publisher on their effort topic."""
+        now = time.monotonic()
+        if now < self._next_graph_check:
+            return
+        self._next_graph_check = now + 0.1
+        for r in self.robots:
+            if self.count_publishers(self.cmd_topic[r]) > 0:
+                if r not in self.active:
+                    self.get_logger().info(f"controller for {r} present: lockstep waits for it")
+                self.active.add(r)
+            elif r in self.active:
+                self.get_logger().warning(f"controller for {r} gone: its last torque is held")
+                self.active.discard(r)
+
+    def _await_controllers(self, executor) -> None:
+        deadline = time.monotonic() + self.wait_for_controllers
+        while rclpy.ok(context=self.context) and time.monotonic() < deadline:
+            self._next_graph_check = 0.0
+            self._refresh_active()
+            if self.active == set(self.robots):
+                return
+            executor.spin_once(timeout_sec=0.05)
+        missing = sorted(set(self.robots) - self.active)
+        self.get_logger().warning(f"no controller for {missing} after {self.wait_for_controllers:.1f} s: "
+                                  "starting without them (their arms get zero torque)")
+
+    def run(self, executor) -> None:
+        if self.wait_for_controllers > 0:
+            self._await_controllers(executor)
+        dt_wall = self.sim.dt / self.real_time_factor
+        t0 = self.wall_start = time.monotonic()
+        clock, timing = time.perf_counter, self.timing
+        while rclpy.ok(context=self.context):
+            if self.max_sim_time_ns and self.sim.time_ns >= self.max_sim_time_ns:
+                break
+            step_k = self.sim.time_ns
+            ta = clock()
+            self.publish_state()
+            if self.sim.step_index % self.diag_period_steps == 0:
+                self.pub_diag.publish(self.diagnostics())
+            self._refresh_active()
+            tb = clock()
+            if self.sync_mode == "lockstep":
+                self._wait_lockstep(executor)
+            else:
+                t0 = self._wait_realtime(executor, t0, dt_wall, step_k)
+            tc = clock()
+            problem = self.sim.step()
+            timing["publish"] += tb - ta
+            timing["wait"] += tc - tb
+            timing["physics"] += clock() - tc
+            if problem:
+                self.get_logger().error(f"{problem} at t={self.sim.time_ns / 1e9:.3f} s: cell reset, "
+                                        f"simulation goes on (instabilities: {self.sim.counters.instabilities})")
+
+    def _wait_lockstep(self, executor) -> None:
+        for r in self.robots:
+            self.answered[r] = False
+        executor.spin_once(timeout_sec=0.0)  # take whatever already arrived
+        deadline = time.monotonic() + self.lockstep_timeout
+        while True:
+            waiting = [r for r in self.active if not self.answered[r]]
+            if not waiting:
+                return
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                for r in waiting:
+                    self.sim.count_miss(r)
+                    self._warn(f"miss:{r}", f"no effort command from {r} for t={self.sim.time_ns / 1e9:.3f} s "
+                                            f"within {self.lockstep_timeout * 1e3:.0f} ms: holding its last torque "
+                                            f"(misses so far: {self.sim.counters.missed[r]})")
+                return
+            executor.spin_once(timeout_sec=remaining)
+            if not rclpy.ok(context=self.context):
+                return
+
+    def _wait_realtime(self, executor, t0: float, dt_wall: float, step_ns: int) -> float:
+        target = t0 + (self.sim.step_index + 1) * dt_wall
+        while True:
+            remaining = target - time.monotonic()
+            if remaining <= 0:
+                break
+            executor.spin_once(timeout_sec=remaining)
+            if not rclpy.ok(context=self.context):
+                return t0
+        executor.spin_once(timeout_sec=0.0)
+        late = time.monotonic() - target
+        if late > dt_wall:
+            self.overruns += 1
+            if late > 0.05:  # far behind: re-anchor instead of bursting to catch up
+                self._warn("overrun", f"{late * 1e3:.0f} ms behind the wall clock: re-anchoring "
+                                      f"(overruns so far: {self.overruns})")
+                t0 += late
+        for r in self.active:
+            if self.last_cmd_ns[r] < step_ns:
+                self.sim.count_miss(r)
+        return t0
+
+
+def make_executor(node: Node):
+    """rclpy's EventsExecutor when available: its spin_once costs a fraction of the
+    SingleThreadedExecutor's (which rebuilds its wait set on every call), and the sim
+    spins once or more per 1 ms step. ``executor:=single_threaded`` picks the classic one."""
+    kind = node.get_parameter("executor").value
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor(context=node.context)
+        except ImportError:
+            node.get_logger().warning("rclpy has no EventsExecutor: using SingleThreadedExecutor")
+            executor = SingleThreadedExecutor(context=node.context)
+    else:
+        executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    return executor
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = AirTableSimNode()
+        executor = make_executor(node)
+        node.run(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:  # bad parameters: say so and exit non-zero, no traceback
+        (node.get_logger() if node else rclpy.logging.get_logger("air_table_sim")).fatal(str(err))
+        return 2
+    finally:
+        if node is not None:
+            node.get_logger().info(node.summary())
+            if rclpy.ok():
+                try:
+                    node.pub_diag.publish(node.diagnostics())
+                except Exception:  # noqa: BLE001 - best effort at shutdown
+                    pass
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
