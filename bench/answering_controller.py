@@ -7,6 +7,7 @@ middleware's cost rather than a control law's.
 """
 import sys
 
+import numpy as np
 import pinocchio as pin
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -29,7 +30,7 @@ class AnsweringController(Node):
         self.create_subscription(JointState, f"/{robot}/joint_states", self.on_state, qos)
 
     def on_state(self, state: JointState) -> None:
-        tau = pin.computeGeneralizedGravity(self.model, self.data, list(state.position))
+        tau = pin.computeGeneralizedGravity(self.model, self.data, np.asarray(state.position))
         self.msg.header.stamp = state.header.stamp
         self.msg.effort = tau.tolist()
         self.pub.publish(self.msg)
@@ -39,14 +40,16 @@ def main() -> int:
     robot = sys.argv[1]
     rclpy.init(args=sys.argv)
     node = AnsweringController(robot)
+    from rclpy.experimental import EventsExecutor
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
     try:
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor(context=node.context)
-        executor.add_node(node)
-        executor.spin()
+        while rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.shutdown()  # before destroy_node: the EventsExecutor deadlocks otherwise
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

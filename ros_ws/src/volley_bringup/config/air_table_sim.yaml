@@ -1,0 +1,35 @@
+# Parameters of volley_sim/air_table_sim (DESIGN.md §6). Standard ROS 2 params file:
+#   ros2 run volley_sim air_table_sim --ros-args --params-file air_table_sim.yaml
+# `/**/air_table_sim` matches the node in any namespace. Write floats with a decimal
+# point: parameters are typed and 0 is not a valid double.
+# The sim owns /clock, so it does not use sim time (no use_sim_time here).
+/**/air_table_sim:
+  ros__parameters:
+    # 'lockstep': step k+1 only once every active controller answered the joint state of
+    # step k (or lockstep_timeout passed): deterministic, as fast as the CPUs allow.
+    # 'realtime': paced to the wall clock; controllers answer asynchronously.
+    # (volley launch / cells.cell_nodes() set this from --sync.)
+    sync_mode: lockstep
+    # Robots simulated and published under /<robot>/...
+    robots: [left, right]
+    # Wall seconds lockstep waits for a controller command before it holds the last
+    # command and counts a miss.
+    lockstep_timeout: 0.05
+    # Sim seconds after which an effort command is too old to apply (realtime mode).
+    command_max_age: 0.02
+    # Realtime mode: sim seconds per wall second.
+    real_time_factor: 1.0
+    # Sim seconds after which the sim logs a summary and exits 0; 0.0 = run forever.
+    max_sim_time: 0.0
+    # Sim seconds between /diagnostics messages.
+    diagnostics_period: 0.1
+    # cell.yaml to load; '' = volley_description's default cell.
+    cell_file: ''
+    # Before the first step, wait up to this many wall seconds for a controller of every
+    # robot (a publisher on /<robot>/effort_command); 0.0 = start at once.
+    wait_for_controllers: 0.0
+    # Wall seconds between repeated warnings about the same problem (bad input, misses).
+    warn_throttle: 1.0
+    # rclpy executor: 'events' (rclpy.experimental.EventsExecutor, about half the
+    # per-step overhead) or 'single_threaded'.
+    executor: events

@@ -1,0 +1,1 @@
+"""Cell orchestration of the volley cell: node specs, process groups, the `volley` command."""

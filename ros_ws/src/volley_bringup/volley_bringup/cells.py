@@ -1,0 +1,95 @@
+"""The cell's node graph as data (DESIGN.md §5), shared by ``volley launch``, ``volley demo``,
+the integration tests and ``launch/cell.launch.py``, so all of them start the same nodes with
+the same parameters.
+
+    cell_nodes()                                          # default scenario, lockstep
+    cell_nodes(sync="realtime")
+    cell_nodes(overrides={"air_table_sim": {"max_sim_time": 3.0}})
+
+Parameter files live in ``share/volley_bringup/config`` (found through the ament index).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping
+
+from .orchestration import NodeSpec
+
+PACKAGE = "volley_bringup"
+SYNC_MODES = ("lockstep", "realtime")
+ROBOTS = ("left", "right")
+#: scenario name -> what it runs (shown by ``volley launch --help``).
+SCENARIOS = {
+    "default": "the whole cell (today: the simulator; later issues add the rest)",
+}
+
+
+def config_dir() -> Path:
+    """``share/volley_bringup/config`` of the installed package; the source tree's ``config``
+    when the package is not on the ament index (plain pytest on a fresh checkout)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError:  # pragma: no cover - ament_index_python ships with rclpy
+        return Path(__file__).resolve().parents[1] / "config"
+    try:
+        return Path(get_package_share_directory(PACKAGE)) / "config"
+    except (PackageNotFoundError, ValueError):
+        return Path(__file__).resolve().parents[1] / "config"
+
+
+def config_file(name: str) -> Path:
+    path = config_dir() / name
+    if not path.is_file():
+        raise FileNotFoundError(f"parameter file {path} missing (rebuild the workspace: make build)")
+    return path
+
+
+def sim_node(sync: str = "lockstep") -> NodeSpec:
+    """The simulator owns /clock, so it alone does not get use_sim_time (cell_common.yaml)."""
+    return NodeSpec(
+        package="volley_sim",
+        executable="air_table_sim",
+        name="air_table_sim",
+        params_files=[config_file("air_table_sim.yaml")],
+        parameters={"sync_mode": sync, "robots": list(ROBOTS)},
+        required=True,  # no sim, no cell: its exit (e.g. max_sim_time reached) ends the run
+    )
+
+
+def cell_node(package: str, executable: str, name: str, namespace: str = "", params_file: str | None = None,
+              parameters: Mapping[str, object] | None = None, required: bool = False) -> NodeSpec:
+    """Any node other than the sim: cell_common.yaml (use_sim_time: true) first, then the
+    node's own file from config/, then explicit parameters."""
+    files = [config_file("cell_common.yaml")] + ([config_file(params_file)] if params_file else [])
+    return NodeSpec(package, executable, name, namespace, files, dict(parameters or {}), required=required)
+
+
+def cell_nodes(scenario: str = "default", sync: str = "lockstep",
+               overrides: Mapping[str, Mapping[str, object]] | None = None) -> list[NodeSpec]:
+    """Every node of the cell for ``scenario``; ``overrides`` maps a node label (``air_table_sim``,
+    ``left/ct_pd_controller``) to parameters that win over the files."""
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; known: {', '.join(SCENARIOS)}")
+    if sync not in SYNC_MODES:
+        raise ValueError(f"unknown sync mode {sync!r}; expected one of {', '.join(SYNC_MODES)}")
+
+    nodes = [sim_node(sync)]
+    # Later issues add their nodes here, built with cell_node() so they use sim time:
+    #   controllers  nodes += [cell_node("volley_control", "ct_pd_controller", "ct_pd_controller", robot,
+    #                                    "ct_pd_controller.yaml") for robot in ROBOTS]
+    #   perception   nodes.append(cell_node("volley_perception", "mocap_tracker", "mocap_tracker", ...))
+    #   strategy     nodes.append(cell_node("volley_planner", "hit_strategy", "hit_strategy", ...))
+    #   planners     nodes += [cell_node("volley_planner", "deformation_planner", ..., robot) for robot in ROBOTS]
+    #   scenarios    puck_thrower, referee, bag_recorder: per entry of SCENARIOS
+
+    return _apply_overrides(nodes, overrides or {})
+
+
+def _apply_overrides(nodes: list[NodeSpec], overrides: Mapping[str, Mapping[str, object]]) -> list[NodeSpec]:
+    by_label = {node.label: node for node in nodes}
+    unknown = sorted(set(overrides) - set(by_label))
+    if unknown:
+        raise ValueError(f"overrides for nodes not in the cell: {', '.join(unknown)}; nodes: {', '.join(by_label)}")
+    for label, params in overrides.items():
+        by_label[label].parameters.update(params)
+    return nodes

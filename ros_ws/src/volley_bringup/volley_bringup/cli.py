@@ -1,0 +1,196 @@
+"""The ``volley`` command: what ``ros2 run`` / ``ros2 launch`` do on a real Jazzy install, for
+the pip environment where ros2cli and launch are not installable (DESIGN.md §2).
+
+    volley run volley_sim air_table_sim --ros-args -p sync_mode:=realtime
+    volley launch cell --duration 10 --sync lockstep --domain-id 42
+    volley demo
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import signal
+import sys
+import time
+
+from . import cells
+from .orchestration import (ExecutableNotFound, NodeSpec, ProcessGroup, WaitReason, allocate_domain_id,
+                            format_exit_table, resolve_executable)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "func"):
+        parser.print_help()
+        return 2
+    if args.command in ("launch", "demo"):
+        # Ctrl-C stops the cell even when started from a shell that ignores SIGINT for
+        # background jobs, and SIGTERM (CI, a parent ProcessGroup) stops it the same way.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C outside the places that handle it: quiet exit
+        print("volley: interrupted", file=sys.stderr)
+        return 130
+    except (ExecutableNotFound, ValueError, FileNotFoundError) as err:
+        print(f"volley {args.command}: {err}", file=sys.stderr)
+        return 1
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="volley",
+        description="Run, launch and demo the volley cell without ros2cli/launch (DESIGN.md §2). "
+                    "Every node is a separate OS process resolved through the ament index.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser(
+        "run", help="run one executable of a package, like `ros2 run`",
+        description="Resolve <prefix>/lib/PACKAGE/EXECUTABLE through the ament index, as `ros2 run` does, "
+                    "and exec it with the remaining arguments, e.g. "
+                    "`volley run volley_sim air_table_sim --ros-args -p sync_mode:=realtime`.",
+    )
+    run.add_argument("--prefix", default="",
+                     help="command to put in front of the executable, split like a shell does "
+                          "(e.g. 'gdb -ex run --args'), as `ros2 run --prefix`")
+    run.add_argument("package", help="package name, e.g. volley_sim")
+    run.add_argument("executable", help="executable of that package, e.g. air_table_sim")
+    run.add_argument("argv", nargs=argparse.REMAINDER, help="arguments passed through, e.g. --ros-args -p k:=v")
+    run.set_defaults(func=cmd_run)
+
+    launch = sub.add_parser(
+        "launch", help="start the whole cell, like `ros2 launch volley_bringup cell.launch.py`",
+        description="Start every node of the cell (volley_bringup.cells.cell_nodes) as its own process with "
+                    "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, echo their logs prefixed with [node], and stop "
+                    "them (SIGINT, then SIGTERM, then SIGKILL) on Ctrl-C, after --duration, or when a required "
+                    "node exits. Exit code 0 only if every node ended cleanly.",
+    )
+    launch.add_argument("what", choices=["cell"], help="what to launch (only the cell so far)")
+    launch.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="stop after S wall seconds (default: until Ctrl-C or the sim exits)")
+    _add_cell_arguments(launch)
+    launch.add_argument("--log-file", default=None, metavar="PATH", help="also append every prefixed log line here")
+    launch.set_defaults(func=cmd_launch)
+
+    demo = sub.add_parser(
+        "demo", help="short lockstep run of the cell, then print what happened (make demo)",
+        description="Run the cell in lockstep until the simulator reaches --sim-time seconds of sim time "
+                    "(its max_sim_time), then print what happened.",
+    )
+    demo.add_argument("--sim-time", type=float, default=3.0, metavar="S", help="sim seconds to run (default 3)")
+    demo.add_argument("--timeout", type=float, default=120.0, metavar="S",
+                      help="give up after S wall seconds (default 120)")
+    demo.add_argument("--domain-id", type=int, default=None, metavar="N",
+                      help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one)")
+    demo.set_defaults(func=cmd_demo)
+    return parser
+
+
+def _add_cell_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--sync", choices=cells.SYNC_MODES, default="lockstep",
+                        help="sim sync_mode: lockstep (deterministic, as fast as possible) or realtime")
+    parser.add_argument("--scenario", choices=list(cells.SCENARIOS), default="default",
+                        help="which cell graph: " + "; ".join(f"{k}: {v}" for k, v in cells.SCENARIOS.items()))
+    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
+                        help="ROS_DOMAIN_ID of every node (default: $ROS_DOMAIN_ID; one must be given)")
+
+
+# --------------------------------------------------------------------------- run
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    exe = str(resolve_executable(args.package, args.executable))
+    argv = shlex.split(args.prefix) + [exe] + list(args.argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execvp(argv[0], argv)  # replaces this process: signals and exit code are the node's own
+    return 0  # pragma: no cover
+
+
+# --------------------------------------------------------------------------- launch / demo
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    nodes = cells.cell_nodes(args.scenario, args.sync)
+    with ProcessGroup(args.domain_id, log_file=args.log_file) as group:
+        _say(f"cell '{args.scenario}' ({args.sync}) in ROS domain {group.domain_id}:")
+        _print_nodes(nodes)
+        group.start(nodes)
+        reason = group.wait(args.duration)
+        _say(_why_stopping(reason, group, args.duration))
+    return _finish(group)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    domain_id = args.domain_id if args.domain_id is not None else _env_domain_or_free()
+    sim = "air_table_sim"
+    nodes = cells.cell_nodes(sync="lockstep", overrides={sim: {"max_sim_time": float(args.sim_time)}})
+    started = time.monotonic()
+    with ProcessGroup(domain_id) as group:
+        _say(f"demo: {args.sim_time:g} s of sim time in lockstep, ROS domain {group.domain_id}:")
+        _print_nodes(nodes)
+        group.start(nodes)
+        reason = group.wait(args.timeout)
+        wall = time.monotonic() - started
+        _say(_why_stopping(reason, group, args.timeout))
+    code = _finish(group)
+    sim_ok = reason is WaitReason.REQUIRED_EXIT and group.required_exited == sim and group.poll()[sim] == 0
+    _say("what happened:")
+    print(f"  sim time {args.sim_time:g} s, wall time {wall:.2f} s (incl. start-up)"
+          + (f", {args.sim_time / wall:.2f}x real time" if sim_ok and wall > 0 else ""))
+    if not sim_ok:
+        print(f"  the sim did not finish its {args.sim_time:g} s cleanly ({reason.value})")
+    print("  sim summary:")
+    for line in _summary_lines(group.output(sim)):
+        print(f"    {line}")
+    return code if sim_ok else 1
+
+
+def _env_domain_or_free() -> int:
+    text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    return int(text) if text else allocate_domain_id()
+
+
+def _summary_lines(lines: list[str], tail: int = 12) -> list[str]:
+    """The sim's closing summary: from its last line mentioning 'summary', else its last lines."""
+    for i in range(len(lines) - 1, -1, -1):
+        if "summary" in lines[i].lower():
+            return lines[i:]
+    return lines[-tail:] or ["(no output)"]
+
+
+def _print_nodes(nodes: list[NodeSpec]) -> None:
+    for spec in nodes:
+        flags = ", required" if spec.required else ""
+        print(f"  {spec.fully_qualified_name:28s} {spec.package}/{spec.executable}{flags}", flush=True)
+
+
+def _why_stopping(reason: WaitReason, group: ProcessGroup, duration: float | None) -> str:
+    if reason is WaitReason.REQUIRED_EXIT:
+        return f"required node {group.required_exited} exited ({group.poll()[group.required_exited]}); stopping the rest"
+    if reason is WaitReason.DURATION:
+        return f"{duration:g} s passed; stopping"
+    if reason is WaitReason.INTERRUPTED:
+        return "interrupted; stopping (Ctrl-C again to hurry)"
+    return "every node exited"
+
+
+def _finish(group: ProcessGroup) -> int:
+    print(format_exit_table(group.reports), flush=True)
+    return 0 if group.reports and all(r.clean for r in group.reports) else 1
+
+
+def _say(text: str) -> None:
+    print(f"volley: {text}", flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

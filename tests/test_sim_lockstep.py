@@ -1,0 +1,240 @@
+"""air_table_sim in lockstep, driven by the test's probe node acting as both controllers
+(issue #2, part 6). Real processes, real DDS on loopback, a domain per test."""
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from volley_bringup import cells
+from volley_description import joint_names, load_cell
+
+pytestmark = pytest.mark.timeout(120)
+
+RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+ROBOTS = ("left", "right")
+
+
+def ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class TwoControllers:
+    """Answers every /<robot>/joint_states with a command carrying the state's stamp, as a
+    lockstep controller must; ``torque[robot]`` sets what it sends, ``mute`` stops one robot
+    answering while its publisher stays in the graph."""
+
+    def __init__(self, node):
+        self.node = node
+        self.torque = {r: [0.0, 0.0, 0.0] for r in ROBOTS}
+        self.muted: set[str] = set()
+        self.stamps = {r: [] for r in ROBOTS}
+        self.last_state = {r: None for r in ROBOTS}
+        self.positions = {r: {} for r in ROBOTS}  # stamp (ns) -> joint positions
+        self.lock = threading.Lock()
+        self.pub = {r: node.create_publisher(JointState, f"/{r}/effort_command", RELIABLE) for r in ROBOTS}
+        for r in ROBOTS:
+            node.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: self._on_state(r, m), RELIABLE)
+
+    def _on_state(self, robot: str, state: JointState) -> None:
+        with self.lock:
+            self.stamps[robot].append(ns(state.header.stamp))
+            self.last_state[robot] = state
+            self.positions[robot][ns(state.header.stamp)] = list(state.position)
+        if robot in self.muted:
+            return
+        cmd = JointState(name=joint_names(robot), effort=list(self.torque[robot]))
+        cmd.header.stamp = state.header.stamp
+        self.pub[robot].publish(cmd)
+
+    def count(self, robot: str) -> int:
+        with self.lock:
+            return len(self.stamps[robot])
+
+    def wait_steps(self, n: int, robot: str = "left", timeout: float = 60.0) -> None:
+        target = self.count(robot) + n
+        deadline = time.monotonic() + timeout
+        while self.count(robot) < target:
+            assert time.monotonic() < deadline, f"only {self.count(robot)} of {target} joint states in {timeout} s"
+            time.sleep(0.01)
+
+
+class SimDiagnostics:
+    """The latest air_table_sim counters from /diagnostics, as a dict."""
+
+    def __init__(self, node):
+        self.values: dict[str, str] = {}
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on, RELIABLE)
+
+    def _on(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == "air_table_sim":
+                self.values = {kv.key: kv.value for kv in st.values}
+
+    def wait_for(self, predicate, timeout: float = 20.0) -> dict:
+        deadline = time.monotonic() + timeout
+        while not (self.values and predicate(self.values)):
+            assert time.monotonic() < deadline, f"diagnostics never satisfied the condition: {self.values}"
+            time.sleep(0.02)
+        return dict(self.values)
+
+
+def start_sim(ros_graph, **params):
+    base = {"wait_for_controllers": 30.0, "lockstep_timeout": 2.0}
+    base.update(params)
+    ros_graph.start(cells.cell_nodes(overrides={"air_table_sim": base}))
+    ros_graph.wait_for_topics(["/clock", "/left/joint_states", "/right/joint_states", "/sim/puck/ground_truth"])
+
+
+@pytest.fixture
+def cell(ros_graph):
+    ctl = TwoControllers(ros_graph.node)
+    diag = SimDiagnostics(ros_graph.node)
+    clock: list[int] = []
+    ros_graph.node.create_subscription(Clock, "/clock", lambda m: clock.append(ns(m.clock)), RELIABLE)
+    return ctl, diag, clock
+
+
+def test_time_advances_exactly_one_ms_per_answered_step(ros_graph, cell):
+    ctl, diag, clock = cell
+    start_sim(ros_graph)
+    ctl.wait_steps(800)
+    for r in ROBOTS:
+        s = np.array(ctl.stamps[r][:800])
+        assert s[0] == 0, "the first state is the one at t = 0"
+        assert np.all(np.diff(s) == 1_000_000), f"{r}: joint_states skipped or repeated a step"
+    c = np.array(clock[:800])
+    assert np.all(np.diff(c) > 0), "/clock went backwards or repeated"
+    assert np.all(np.diff(c) == 1_000_000)
+    v = diag.wait_for(lambda d: int(d["steps"]) >= 700)
+    assert v["missed/left"] == "0" and v["missed/right"] == "0"
+    assert set(v["active_controllers"].split(",")) == {"left", "right"}
+
+
+def test_missing_controller_makes_the_sim_hold_and_count_misses(ros_graph, cell):
+    ctl, diag, _ = cell
+    start_sim(ros_graph, lockstep_timeout=0.02)
+    ctl.wait_steps(100)
+    ctl.muted.add("right")
+    n0 = ctl.count("left")
+    time.sleep(1.5)
+    held = ctl.count("left") - n0
+    # Each step now waits the 20 ms timeout for the right arm: at most ~75 steps in 1.5 s
+    # (answered steps run at several hundred per second).
+    assert held <= 1.5 / 0.02 + 5, f"{held} steps in 1.5 s: the sim did not wait for the missing controller"
+    v = diag.wait_for(lambda d: int(d["missed/right"]) >= 20)
+    assert v["missed/left"] == "0"
+    ctl.muted.clear()
+    n1 = ctl.count("left")
+    time.sleep(1.0)
+    assert ctl.count("left") - n1 > 3 * held, "stepping did not speed up once the controller answered again"
+    misses = int(diag.values["missed/right"])
+    time.sleep(0.5)
+    assert int(diag.values["missed/right"]) <= misses + 1
+
+
+def test_reset_restores_the_initial_state_and_time_goes_on(ros_graph, cell):
+    ctl, _, clock = cell
+    params = load_cell().params
+    rest = {r: load_cell().rest_q(r) for r in ROBOTS}
+    gt: list[Odometry] = []
+    ros_graph.node.create_subscription(Odometry, "/sim/puck/ground_truth", gt.append, RELIABLE)
+    set_state = ros_graph.node.create_publisher(Odometry, "/sim/puck/set_state", RELIABLE)
+    start_sim(ros_graph)
+    ctl.torque["left"] = [6.0, -2.0, 1.0]
+    ctl.wait_steps(300)
+    throw = Odometry()
+    throw.header.frame_id = "table"
+    throw.pose.pose.position.x, throw.pose.pose.position.y = 0.5, 1.2
+    throw.pose.pose.orientation.w = 1.0
+    throw.twist.twist.linear.x = -1.0
+    set_state.publish(throw)
+    ctl.wait_steps(100)
+    moved = np.array(ctl.last_state["left"].position)
+    assert np.abs(moved - rest["left"]).max() > 0.05, "the test torque should have moved the arm"
+    assert abs(gt[-1].pose.pose.position.x - params["puck"]["initial_position"][0]) > 0.1
+
+    ctl.torque["left"] = [0.0, 0.0, 0.0]
+    client = ros_graph.wait_for_service(Trigger, "/sim/reset")
+    t_before = clock[-1]
+    answer = ros_graph.call(client, Trigger.Request())
+    assert answer.success, answer.message
+    # "cell reset at t=X s": the state stamped X was published before the reset, the one
+    # stamped X + 1 ms is the first after it (one 1 ms step from the initial state).
+    t_reset = round(float(answer.message.split("t=")[1].split(" s")[0]) * 1e9)
+    ctl.wait_steps(5)
+    first_after = t_reset + 1_000_000
+    for r in ROBOTS:
+        np.testing.assert_allclose(ctl.positions[r][first_after], rest[r], atol=1e-4)
+    puck = next(m for m in gt if ns(m.header.stamp) == first_after).pose.pose.position
+    assert (puck.x, puck.y) == pytest.approx(tuple(params["puck"]["initial_position"]), abs=1e-4)
+    assert clock[-1] > t_before and np.all(np.diff(np.array(clock)) > 0), "reset moved /clock backwards"
+
+
+def test_malformed_input_is_rejected_naming_the_field_and_the_sim_keeps_stepping(ros_graph, cell):
+    ctl, diag, _ = cell
+    start_sim(ros_graph, warn_throttle=0.0)
+    ctl.wait_steps(50)
+    bad = ros_graph.node.create_publisher(JointState, "/left/effort_command", RELIABLE)
+    set_state = ros_graph.node.create_publisher(Odometry, "/sim/puck/set_state", RELIABLE)
+    stamp = ctl.last_state["left"].header.stamp
+    for names, effort in [(["left_joint_1", "left_joint_2", "elbow"], [0.0, 0.0, 0.0]),   # unknown joint
+                          (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, math.nan, 0.0]),
+                          (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, 0.0])]:  # wrong length
+        msg = JointState(name=names, effort=effort)
+        msg.header.stamp = stamp
+        bad.publish(msg)
+    stale = JointState(name=joint_names("left"), effort=[0.0, 0.0, 0.0])  # stamp 0: long past
+    bad.publish(stale)
+    off_table = Odometry()
+    off_table.pose.pose.position.x, off_table.pose.pose.orientation.w = 7.0, 1.0
+    set_state.publish(off_table)
+    nan_pose = Odometry()
+    nan_pose.pose.pose.position.y, nan_pose.pose.pose.orientation.w = math.nan, 1.0
+    set_state.publish(nan_pose)
+
+    v = diag.wait_for(lambda d: sum(int(val) for k, val in d.items() if k.startswith("rejected/")) >= 6)
+    assert int(v["rejected//left/effort_command: name"]) >= 1
+    assert int(v["rejected//left/effort_command: effort"]) >= 2
+    assert int(v["rejected//left/effort_command: header.stamp"]) >= 1
+    assert int(v["rejected//sim/puck/set_state: pose.position"]) >= 1
+    assert int(v["rejected//sim/puck/set_state: pose/twist"]) >= 1
+    n = ctl.count("left")
+    ctl.wait_steps(200)
+    assert ctl.count("left") >= n + 200
+    assert ros_graph.group.poll()["air_table_sim"] is None, "the sim died on bad input"
+    out = "\n".join(ros_graph.group.output("air_table_sim"))
+    assert "rejected /left/effort_command: name:" in out and "elbow" in out
+    assert "rejected /sim/puck/set_state: pose.position" in out
+
+
+def test_torques_beyond_tau_nom_are_clipped_counted_and_reported(ros_graph, cell):
+    ctl, diag, _ = cell
+    start_sim(ros_graph)
+    ctl.torque["right"] = [0.0, -30.0, 0.0]
+    ctl.wait_steps(100, robot="right")
+    v = diag.wait_for(lambda d: int(d["clips/right_joint_2"]) >= 50)
+    assert v["clips/right_joint_1"] == "0" and v["clips/left_joint_2"] == "0"
+    assert ctl.last_state["right"].effort[1] == pytest.approx(-18.4)
+    assert "clipped to +/-18.4 Nm: right_joint_2 -30.00" in "\n".join(ros_graph.group.output("air_table_sim"))
+
+
+def test_sigint_stops_the_sim_cleanly_with_a_summary(ros_graph, cell):
+    ctl, _, _ = cell
+    start_sim(ros_graph)
+    ctl.wait_steps(100)
+    reports = {r.name: r for r in ros_graph.group.stop()}
+    sim = reports["air_table_sim"]
+    assert sim.returncode == 0 and sim.clean, sim
+    out = "\n".join(ros_graph.group.output("air_table_sim"))
+    assert "Traceback" not in out
+    assert "summary:" in out and "missed commands={'left': 0, 'right': 0}" in out
