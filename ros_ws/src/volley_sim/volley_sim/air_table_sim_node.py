@@ -17,6 +17,7 @@ frame): that is what predictors and the referee need.
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 import rclpy
@@ -406,12 +407,14 @@ def main(args=None) -> int:
         return 2
     finally:
         if node is not None:
-            node.get_logger().info(node.summary())
+            summary = node.summary()
             if rclpy.ok():
-                try:
-                    node.pub_diag.publish(node.diagnostics())
-                except Exception:  # noqa: BLE001 - best effort at shutdown
-                    pass
+                node.pub_diag.publish(node.diagnostics())
+                node.get_logger().info(summary)
+            else:
+                # After Ctrl-C the context is already shut down: the logger's /rosout
+                # publisher would fail, so write the console line ourselves.
+                print(f"[INFO] [{time.time():.9f}] [air_table_sim]: {summary}", file=sys.stderr, flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
