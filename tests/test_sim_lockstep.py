@@ -91,7 +91,9 @@ class SimDiagnostics:
 def start_sim(ros_graph, **params):
     base = {"wait_for_controllers": 30.0, "lockstep_timeout": 2.0}
     base.update(params)
-    ros_graph.start(cells.cell_nodes(overrides={"air_table_sim": base}))
+    sim = cells.sim_node()  # the sim alone: the probe node plays both controllers
+    sim.parameters.update(base)
+    ros_graph.start([sim])
     ros_graph.wait_for_topics(["/clock", "/left/joint_states", "/right/joint_states", "/sim/puck/ground_truth"])
 
 

@@ -20,7 +20,7 @@ SYNC_MODES = ("lockstep", "realtime")
 ROBOTS = ("left", "right")
 #: scenario name -> what it runs (shown by ``volley launch --help``).
 SCENARIOS = {
-    "default": "the whole cell (today: the simulator; later issues add the rest)",
+    "default": "the whole cell (today: the simulator and a CT+PD controller per arm)",
 }
 
 
@@ -51,7 +51,8 @@ def sim_node(sync: str = "lockstep") -> NodeSpec:
         executable="air_table_sim",
         name="air_table_sim",
         params_files=[config_file("air_table_sim.yaml")],
-        parameters={"sync_mode": sync, "robots": list(ROBOTS)},
+        # The cell has a controller per robot: do not let the arms fall while they start.
+        parameters={"sync_mode": sync, "robots": list(ROBOTS), "wait_for_controllers": 30.0},
         required=True,  # no sim, no cell: its exit (e.g. max_sim_time reached) ends the run
     )
 
@@ -64,6 +65,12 @@ def cell_node(package: str, executable: str, name: str, namespace: str = "", par
     return NodeSpec(package, executable, name, namespace, files, dict(parameters or {}), required=required)
 
 
+def controller_nodes(robots=ROBOTS) -> list[NodeSpec]:
+    """One CT+PD controller per robot, in the robot's namespace (/left, /right)."""
+    return [cell_node("volley_control", "ct_pd_controller", "ct_pd_controller", robot, "ct_pd_controller.yaml")
+            for robot in robots]
+
+
 def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                overrides: Mapping[str, Mapping[str, object]] | None = None) -> list[NodeSpec]:
     """Every node of the cell for ``scenario``; ``overrides`` maps a node label (``air_table_sim``,
@@ -73,10 +80,8 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
     if sync not in SYNC_MODES:
         raise ValueError(f"unknown sync mode {sync!r}; expected one of {', '.join(SYNC_MODES)}")
 
-    nodes = [sim_node(sync)]
+    nodes = [sim_node(sync)] + controller_nodes()
     # Later issues add their nodes here, built with cell_node() so they use sim time:
-    #   controllers  nodes += [cell_node("volley_control", "ct_pd_controller", "ct_pd_controller", robot,
-    #                                    "ct_pd_controller.yaml") for robot in ROBOTS]
     #   perception   nodes.append(cell_node("volley_perception", "mocap_tracker", "mocap_tracker", ...))
     #   strategy     nodes.append(cell_node("volley_planner", "hit_strategy", "hit_strategy", ...))
     #   planners     nodes += [cell_node("volley_planner", "deformation_planner", ..., robot) for robot in ROBOTS]

@@ -148,9 +148,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
           + (f", {args.sim_time / wall:.2f}x real time" if sim_ok and wall > 0 else ""))
     if not sim_ok:
         print(f"  the sim did not finish its {args.sim_time:g} s cleanly ({reason.value})")
-    print("  sim summary:")
-    for line in _summary_lines(group.output(sim)):
-        print(f"    {line}")
+    for spec in nodes:
+        print(f"  {spec.label} summary:")
+        for line in _summary_lines(group.output(spec.label)):
+            print(f"    {line}")
     return code if sim_ok else 1
 
 

@@ -396,6 +396,7 @@ def make_executor(node: Node):
 def main(args=None) -> int:
     rclpy.init(args=args)
     node = None
+    executor = None
     try:
         node = AirTableSimNode()
         executor = make_executor(node)
@@ -406,6 +407,8 @@ def main(args=None) -> int:
         (node.get_logger() if node else rclpy.logging.get_logger("air_table_sim")).fatal(str(err))
         return 2
     finally:
+        if executor is not None:
+            executor.shutdown()  # before destroy_node: the EventsExecutor can deadlock otherwise
         if node is not None:
             summary = node.summary()
             if rclpy.ok():

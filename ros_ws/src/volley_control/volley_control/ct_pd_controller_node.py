@@ -1,0 +1,278 @@
+"""ct_pd_controller: the 1 kHz computed-torque + PD controller of one arm (issue #4).
+
+Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relative):
+  in   joint_states      sensor_msgs/JointState   the arm state, every sim step
+  in   joint_trajectory  trajectory_msgs/JointTrajectory  q, q̇, q̈ points; stamp = start (sim time)
+  out  effort_command    sensor_msgs/JointState   answers each joint state, same stamp
+  out  reference         sensor_msgs/JointState   q_d, q̇_d, feed-forward torque
+  out  tracking_error    sensor_msgs/JointState   e = q - q_d (position), ė (velocity)
+  out  /diagnostics      counters: clips, rejected trajectories, missed/late joint states
+
+Time is the joint states' stamps: the controller needs no clock on its hot path, and in
+lockstep its answers are exactly paired with the sim's steps.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
+
+from volley_description import ROBOTS, joint_names, load_cell
+from volley_description.arm_model import build_arm_model
+
+from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
+from .reference import Reference, TrajectoryError, build_trajectory, move_to
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _dur_ns(d) -> int:
+    return d.sec * 1_000_000_000 + d.nanosec
+
+
+class CtPdControllerNode(Node):
+    def __init__(self):
+        super().__init__("ct_pd_controller")
+        p = self._declare_parameters()
+        robot = p["robot"] or self.get_namespace().strip("/")
+        if robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {ROBOTS} (parameter 'robot' or the node namespace), got {robot!r}")
+        self.robot = robot
+        cell = load_cell(p["cell_file"] or None)
+        self.joint_names = joint_names(robot)
+        self.rest_q = cell.rest_q(robot)
+        arm = build_arm_model(cell, robot, mass_scale=p["mass_scale"])
+        self.joint_range = arm.joint_range
+        self.tau_nom = cell.tau_nom
+        self.law = ComputedTorquePD(arm, p["kp"], p["kv"])
+        self.tol_q, self.tol_qd = p["continuity_tolerance_position"], p["continuity_tolerance_velocity"]
+        self.max_start_lag_ns = int(p["max_start_lag"] * 1e9)
+        self.return_time = p["return_to_rest_time"]
+        self.watchdog_timeout = p["watchdog_timeout"]
+        self.dist_bound = np.full(3, p["disturbance_bound"])
+        self.rng = np.random.default_rng(p["disturbance_seed"])
+        self.dt_ns = int(round(cell.params["timestep"] * 1e9))
+
+        self.reference: Reference | None = None   # set on the first joint state (synchronisation)
+        self.last_state_ns: int | None = None
+        self.last_state_wall = None
+        self.lost = False
+        self.counters = {"steps": 0, "clips": [0, 0, 0], "trajectories_accepted": 0, "trajectories_rejected": 0,
+                         "missed_joint_states": 0, "resyncs": 0, "bad_joint_states": 0}
+        self._last_warn: dict[str, float] = {}
+
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_cmd = self.create_publisher(JointState, "effort_command", qos)
+        self.pub_ref = self.create_publisher(JointState, "reference", qos)
+        self.pub_err = self.create_publisher(JointState, "tracking_error", qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
+        self.create_subscription(JointState, "joint_states", self._on_state, qos)
+        self.create_subscription(JointTrajectoryMsg, "joint_trajectory", self._on_trajectory, qos)
+        self.create_timer(0.1, self._watchdog)  # wall clock: it watches for sim time stopping
+        self._cmd = JointState(name=self.joint_names)
+        self._ref = JointState(name=self.joint_names)
+        self._err = JointState(name=self.joint_names)
+        self.diag_every = max(1, int(round(p["diagnostics_period"] / cell.params["timestep"])))
+        self.get_logger().info(
+            f"CT+PD for {robot}: Kp={self.law.kp.tolist()}, Kv={self.law.kv.tolist()}, "
+            f"mass_scale={p['mass_scale']}, disturbance_bound={p['disturbance_bound']} Nm; "
+            f"waiting for {self.resolve_topic_name('joint_states')}")
+
+    def _declare_parameters(self) -> dict:
+        def fr(lo, hi):
+            return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+        specs = {
+            "robot": ("", ParameterDescriptor(description="left or right; empty: taken from the namespace",
+                                              read_only=True)),
+            "kp": (list(PAPER_KP), ParameterDescriptor(description="proportional gains K_p per joint (1/s^2)",
+                                                      read_only=True)),
+            "kv": (list(PAPER_KV), ParameterDescriptor(description="derivative gains K_v per joint (1/s)",
+                                                      read_only=True)),
+            "mass_scale": (1.0, ParameterDescriptor(
+                description="scale the controller model's link masses and inertias (model mismatch, eq. 28)",
+                read_only=True, floating_point_range=fr(0.1, 10.0))),
+            "disturbance_bound": (0.0, ParameterDescriptor(
+                description="inject a uniform random joint torque in [-b, b] Nm each step (eq. 29)",
+                read_only=True, floating_point_range=fr(0.0, 20.0))),
+            "disturbance_seed": (0, ParameterDescriptor(description="seed of the injected disturbance",
+                                                        read_only=True)),
+            "continuity_tolerance_position": (0.01, ParameterDescriptor(
+                description="a trajectory's first point may differ this much (rad) from the current reference",
+                floating_point_range=fr(0.0, 10.0))),
+            "continuity_tolerance_velocity": (0.1, ParameterDescriptor(
+                description="same for velocities (rad/s)", floating_point_range=fr(0.0, 100.0))),
+            "max_start_lag": (0.005, ParameterDescriptor(
+                description="a trajectory may start this long (s sim time) before it arrives",
+                floating_point_range=fr(0.0, 1.0))),
+            "return_to_rest_time": (1.0, ParameterDescriptor(
+                description="on (re)synchronisation, move from the measured state to rest in this time (s)",
+                floating_point_range=fr(0.05, 10.0))),
+            "watchdog_timeout": (0.5, ParameterDescriptor(
+                description="wall seconds without joint states before the controller reports them lost",
+                floating_point_range=fr(0.01, 60.0))),
+            "diagnostics_period": (0.1, ParameterDescriptor(
+                description="sim seconds between /diagnostics reports", floating_point_range=fr(0.001, 60.0))),
+            "cell_file": ("", ParameterDescriptor(description="cell.yaml; empty: volley_description's default",
+                                                  read_only=True)),
+        }
+        return {name: self.declare_parameter(name, default, desc).value for name, (default, desc) in specs.items()}
+
+    def _warn(self, key: str, text: str, period: float = 1.0) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= period:
+            self._last_warn[key] = now
+            self.get_logger().warning(text)
+
+    # --- inputs --------------------------------------------------------------------------
+    def _synchronise(self, t_ns: int, q, qd, why: str) -> None:
+        """Start from what the arm does now: a smooth move from the measured state to rest."""
+        self.reference = Reference(move_to(t_ns, q, qd, self.rest_q, self.return_time))
+        self.counters["resyncs"] += 1
+        self.get_logger().info(f"synchronised at t={t_ns / 1e9:.3f} s ({why}): returning to rest "
+                               f"in {self.return_time:.2f} s")
+
+    def _on_state(self, msg: JointState) -> None:
+        t = _ns(msg.header.stamp)
+        try:
+            if sorted(msg.name) != sorted(self.joint_names) or len(msg.position) != 3 or len(msg.velocity) != 3:
+                raise TrajectoryError("joint_states", f"names {list(msg.name)} / sizes do not match {self.joint_names}")
+            order = [list(msg.name).index(j) for j in self.joint_names]
+            q = np.asarray(msg.position, float)[order]
+            qd = np.asarray(msg.velocity, float)[order]
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+                raise TrajectoryError("joint_states", "NaN or inf")
+        except TrajectoryError as err:
+            self.counters["bad_joint_states"] += 1
+            self._warn("bad_state", f"ignoring joint state: {err}")
+            return
+        self.last_state_wall = time.monotonic()
+        if self.reference is None:
+            self._synchronise(t, q, qd, "first joint state")
+        elif t <= self.last_state_ns:
+            self._synchronise(t, q, qd, f"time went back from {self.last_state_ns / 1e9:.3f} s (sim restarted?)")
+        elif self.lost and t != self.last_state_ns + self.dt_ns:
+            self._synchronise(t, q, qd, "joint states resumed after a gap in sim time")
+        elif t > self.last_state_ns + self.dt_ns:
+            self.counters["missed_joint_states"] += (t - self.last_state_ns) // self.dt_ns - 1
+        if self.lost:
+            self.get_logger().info("joint states are back")
+            self.lost = False
+        self.last_state_ns = t
+
+        d = self.reference.desired(t)
+        tau = self.law.torque(q, qd, d.q, d.qd, d.qdd)
+        if self.dist_bound.any():
+            tau = tau + self.rng.uniform(-self.dist_bound, self.dist_bound)
+        clipped = np.clip(tau, -self.tau_nom, self.tau_nom)
+        if np.any(clipped != tau):
+            for i in np.flatnonzero(clipped != tau):
+                self.counters["clips"][i] += 1
+            self._warn("clip", f"torque clipped to +/-{self.tau_nom} Nm: {np.round(tau, 2).tolist()} "
+                               f"(clips so far {self.counters['clips']})")
+        self._cmd.header.stamp = msg.header.stamp
+        self._cmd.effort = clipped.tolist()
+        self.pub_cmd.publish(self._cmd)   # first: the sim is waiting for it
+        self.counters["steps"] += 1
+
+        self._ref.header.stamp = msg.header.stamp
+        self._ref.position, self._ref.velocity = d.q.tolist(), d.qd.tolist()
+        self._ref.effort = self.law.feed_forward(d.q, d.qd, d.qdd).tolist()
+        self.pub_ref.publish(self._ref)
+        self._err.header.stamp = msg.header.stamp
+        self._err.position, self._err.velocity = (q - d.q).tolist(), (qd - d.qd).tolist()
+        self.pub_err.publish(self._err)
+        if self.counters["steps"] % self.diag_every == 0:
+            self.pub_diag.publish(self._diagnostics(msg.header.stamp))
+
+    def _on_trajectory(self, msg: JointTrajectoryMsg) -> None:
+        try:
+            if self.reference is None:
+                raise TrajectoryError("joint_states", "no joint state received yet: nothing to splice onto")
+            pts = msg.points
+            traj = build_trajectory(self.joint_names, msg.joint_names, _ns(msg.header.stamp),
+                                    [_dur_ns(p.time_from_start) for p in pts], [p.positions for p in pts],
+                                    [p.velocities for p in pts], [p.accelerations for p in pts], self.joint_range)
+            self.reference.splice(traj, self.last_state_ns, self.tol_q, self.tol_qd, self.max_start_lag_ns)
+        except TrajectoryError as err:
+            self.counters["trajectories_rejected"] += 1
+            self.get_logger().warning(f"rejected joint_trajectory: {err}; keeping the current motion")
+            return
+        self.counters["trajectories_accepted"] += 1
+        self.get_logger().info(f"accepted trajectory: {len(msg.points)} points from t={traj.start_ns / 1e9:.3f} s "
+                               f"to {traj.end_ns / 1e9:.3f} s")
+
+    def _watchdog(self) -> None:
+        if self.last_state_wall is None or self.lost:
+            return
+        if time.monotonic() - self.last_state_wall > self.watchdog_timeout:
+            self.lost = True
+            self.get_logger().warning(f"no joint state for {self.watchdog_timeout:.1f} s (last at sim "
+                                      f"t={self.last_state_ns / 1e9:.3f} s): publishing nothing until they resume")
+
+    def _diagnostics(self, stamp) -> DiagnosticArray:
+        c = self.counters
+        values = {"steps": c["steps"], "trajectories_accepted": c["trajectories_accepted"],
+                  "trajectories_rejected": c["trajectories_rejected"], "missed_joint_states": c["missed_joint_states"],
+                  "bad_joint_states": c["bad_joint_states"], "resyncs": c["resyncs"]}
+        values.update({f"clips/{j}": n for j, n in zip(self.joint_names, c["clips"])})
+        trouble = any(c["clips"]) or c["missed_joint_states"] or c["trajectories_rejected"]
+        st = DiagnosticStatus(level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
+                              name=f"{self.robot}/ct_pd_controller", hardware_id="volley_cell",
+                              message="counters since start",
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = stamp
+        return arr
+
+    def summary(self) -> str:
+        c = self.counters
+        return (f"summary: {c['steps']} commands, clips {c['clips']}, trajectories accepted "
+                f"{c['trajectories_accepted']} / rejected {c['trajectories_rejected']}, missed joint states "
+                f"{c['missed_joint_states']}, resyncs {c['resyncs']}")
+
+
+def main(args=None) -> int:
+    import sys
+    rclpy.init(args=args)
+    node = None
+    executor = None
+    try:
+        node = CtPdControllerNode()
+        from rclpy.experimental import EventsExecutor  # lower per-callback cost at 1 kHz
+        executor = EventsExecutor(context=node.context)
+        executor.add_node(node)
+        while rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:
+        rclpy.logging.get_logger("ct_pd_controller").fatal(str(err))
+        return 2
+    finally:
+        if executor is not None:
+            executor.shutdown()  # before destroy_node: the EventsExecutor would deadlock
+        if node is not None:
+            summary = node.summary()
+            if rclpy.ok():
+                node.get_logger().info(summary)
+            else:
+                print(f"[INFO] [{time.time():.9f}] [{node.get_fully_qualified_name()}]: {summary}",
+                      file=sys.stderr, flush=True)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
