@@ -33,6 +33,21 @@ from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
 from .reference import Reference, TrajectoryError, build_trajectory, move_to
 
 
+def quiet_at_shutdown(callback):
+    """Ctrl-C can land inside a callback: rclpy raises KeyboardInterrupt there, or a publish
+    fails on the context going down. Both are the shutdown (the spin loop ends on the
+    context's state), not errors worth a stack trace in the log."""
+    def wrapper(self, *args):
+        try:
+            return callback(self, *args)
+        except KeyboardInterrupt:
+            self.context.try_shutdown()
+        except Exception:
+            if self.context.ok():
+                raise
+    return wrapper
+
+
 def _ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
@@ -142,6 +157,7 @@ class CtPdControllerNode(Node):
         self.get_logger().info(f"synchronised at t={t_ns / 1e9:.3f} s ({why}): returning to rest "
                                f"in {self.return_time:.2f} s")
 
+    @quiet_at_shutdown
     def _on_state(self, msg: JointState) -> None:
         t = _ns(msg.header.stamp)
         try:
@@ -195,6 +211,7 @@ class CtPdControllerNode(Node):
         if self.counters["steps"] % self.diag_every == 0:
             self.pub_diag.publish(self._diagnostics(msg.header.stamp))
 
+    @quiet_at_shutdown
     def _on_trajectory(self, msg: JointTrajectoryMsg) -> None:
         try:
             if self.reference is None:
@@ -256,6 +273,11 @@ def main(args=None) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # The EventsExecutor can raise a pybind11 RuntimeError for a message that arrives
+        # while Ctrl-C shuts the context down: that is a shutdown, not a failure.
+        if node is None or node.context.ok():
+            raise
     except ValueError as err:
         rclpy.logging.get_logger("ct_pd_controller").fatal(str(err))
         return 2

@@ -36,6 +36,21 @@ from volley_description import joint_names
 from .sim_core import AirTableSim, CommandError, PuckState
 
 
+def quiet_at_shutdown(callback):
+    """Ctrl-C can land inside a callback: rclpy raises KeyboardInterrupt there, or a publish
+    fails on the context going down. Both are the shutdown (the spin loop ends on the
+    context's state), not errors worth a stack trace in the log."""
+    def wrapper(self, *args):
+        try:
+            return callback(self, *args)
+        except KeyboardInterrupt:
+            self.context.try_shutdown()
+        except Exception:
+            if self.context.ok():
+                raise
+    return wrapper
+
+
 def _stamp_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
@@ -101,6 +116,7 @@ class AirTableSimNode(Node):
         self._gt_msg.child_frame_id = "puck"
         self._gt_msg.pose.pose.position.z = float(self.sim.cell.params["table"]["surface_z"])
         self._next_graph_check = 0.0
+        self._next_diag_wall = 0.0
         self.overruns = 0
         # Where the wall time goes (perf_counter seconds), for the summary and bench/sim_rtf.py.
         self.timing = {"physics": 0.0, "publish": 0.0, "wait": 0.0}
@@ -165,6 +181,7 @@ class AirTableSimNode(Node):
             more = f" ({suppressed} more since last report)" if suppressed else ""
             self.get_logger().warning(text + more)
 
+    @quiet_at_shutdown
     def _on_effort(self, robot: str, msg: JointState) -> None:
         topic = self.cmd_topic[robot]
         try:
@@ -196,6 +213,7 @@ class AirTableSimNode(Node):
         self.answered[robot] = True
         self.active.add(robot)
 
+    @quiet_at_shutdown
     def _on_set_state(self, msg: Odometry) -> None:
         topic = "/sim/puck/set_state"
         try:
@@ -214,6 +232,7 @@ class AirTableSimNode(Node):
         self.get_logger().info(f"puck set to ({p.x:.3f}, {p.y:.3f}) m, v=({v.x:.2f}, {v.y:.2f}) m/s, "
                                f"w={w.z:.1f} rad/s at t={self.sim.time_ns / 1e9:.3f} s")
 
+    @quiet_at_shutdown
     def _on_reset(self, request, response):
         self.sim.reset()
         self.answered = {r: False for r in self.robots}
@@ -297,7 +316,7 @@ class AirTableSimNode(Node):
             self._refresh_active()
             if self.active == set(self.robots):
                 return
-            executor.spin_once(timeout_sec=0.05)
+            spin_once(executor, self.context, 0.05)
         missing = sorted(set(self.robots) - self.active)
         self.get_logger().warning(f"no controller for {missing} after {self.wait_for_controllers:.1f} s: "
                                   "starting without them (their arms get zero torque)")
@@ -314,8 +333,11 @@ class AirTableSimNode(Node):
             step_k = self.sim.time_ns
             ta = clock()
             self.publish_state()
-            if self.sim.step_index % self.diag_period_steps == 0:
+            # Every diagnostics_period of sim time, and at least twice a wall second so
+            # that a held sim (missing controller) still reports its misses.
+            if self.sim.step_index % self.diag_period_steps == 0 or time.monotonic() > self._next_diag_wall:
                 self.pub_diag.publish(self.diagnostics())
+                self._next_diag_wall = time.monotonic() + 0.5
             self._refresh_active()
             tb = clock()
             if self.sync_mode == "lockstep":
@@ -334,7 +356,7 @@ class AirTableSimNode(Node):
     def _wait_lockstep(self, executor) -> None:
         for r in self.robots:
             self.answered[r] = False
-        executor.spin_once(timeout_sec=0.0)  # take whatever already arrived
+        spin_once(executor, self.context, 0.0)  # take whatever already arrived
         deadline = time.monotonic() + self.lockstep_timeout
         while True:
             waiting = [r for r in self.active if not self.answered[r]]
@@ -348,7 +370,7 @@ class AirTableSimNode(Node):
                                             f"within {self.lockstep_timeout * 1e3:.0f} ms: holding its last torque "
                                             f"(misses so far: {self.sim.counters.missed[r]})")
                 return
-            executor.spin_once(timeout_sec=remaining)
+            spin_once(executor, self.context, remaining)
             if not rclpy.ok(context=self.context):
                 return
 
@@ -358,10 +380,10 @@ class AirTableSimNode(Node):
             remaining = target - time.monotonic()
             if remaining <= 0:
                 break
-            executor.spin_once(timeout_sec=remaining)
+            spin_once(executor, self.context, remaining)
             if not rclpy.ok(context=self.context):
                 return t0
-        executor.spin_once(timeout_sec=0.0)
+        spin_once(executor, self.context, 0.0)
         late = time.monotonic() - target
         if late > dt_wall:
             self.overruns += 1
@@ -373,6 +395,18 @@ class AirTableSimNode(Node):
             if self.last_cmd_ns[r] < step_ns:
                 self.sim.count_miss(r)
         return t0
+
+
+def spin_once(executor, context, timeout_sec: float) -> None:
+    """executor.spin_once that turns the EventsExecutor's errors during shutdown (a message
+    arriving while the context goes down raises a pybind11 RuntimeError) into the
+    ExternalShutdownException every node handles: Ctrl-C must never print a traceback."""
+    try:
+        executor.spin_once(timeout_sec=timeout_sec)
+    except RuntimeError:
+        if context.ok():
+            raise
+        raise ExternalShutdownException() from None
 
 
 def make_executor(node: Node):

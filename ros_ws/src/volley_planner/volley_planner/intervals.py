@@ -1,0 +1,408 @@
+"""Vectorised interval arithmetic on numpy arrays (Sec. IV-A of the paper, Moore et al. [36]).
+
+An :class:`Interval` is a pair of equally shaped float64 arrays ``lo <= hi``: an array of
+scalar intervals ``[lo, hi]`` (``as_array()`` stacks them into ``[..., 2]``). Interval vectors
+and interval matrices are simply intervals whose arrays have one or two trailing axes, and
+every operation broadcasts like numpy, so the bounds of all grid intervals of a motion
+(about 68 in the paper's example) are computed in one call per operation.
+
+Why hand-written: the feasibility check of Algorithm 1 has to bound the torques of a whole
+motion in about a millisecond. The maintained Python interval packages work on one scalar
+interval (or one mpmath interval) per Python object, which costs microseconds per
+elementary operation and per grid interval; none offers vectorised min/max products over
+numpy arrays. Here one operation costs a handful of numpy calls whatever the number of
+grid intervals.
+
+Rounding. Every operation whose floating-point result may be inexact is rounded outwards:
+``+ - * /`` and ``sqr`` move the computed end points one ulp outwards with
+``np.nextafter`` (round-to-nearest is within half an ulp, so the enclosure stays sound);
+sums over an axis subtract/add the a-priori error bound of floating-point summation
+(gamma_{n-1} * sum|x_i|, Higham, *Accuracy and Stability of Numerical Algorithms*, Thm 4.1,
+valid for any summation order); the elementary functions ``cos``, ``sin``, ``arccos``,
+``atan2``, ``exp`` are widened by an absolute/relative margin of several ulps, which covers
+the error of numpy's (not correctly rounded) implementations. Exact operations (negation,
+end-point selection, hull, intersection) are not rounded. Underflow into subnormal numbers
+is not guarded (all quantities here are far from 1e-300).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+EPS = np.finfo(float).eps
+_INF = np.inf
+_TINY = np.finfo(float).tiny
+
+
+def _down(x):
+    return np.nextafter(x, -_INF)
+
+
+def _up(x):
+    return np.nextafter(x, _INF)
+
+
+class Interval:
+    """Array of scalar intervals ``[lo, hi]`` (component-wise ``lo <= hi``).
+
+    ``Interval(lo, hi)``; ``Interval(x)`` is the degenerate interval ``[x, x]``.
+    Arithmetic with plain numbers or arrays treats them as degenerate intervals.
+    """
+
+    __slots__ = ("lo", "hi")
+    __array_priority__ = 1000  # make ndarray + Interval dispatch to Interval.__radd__
+
+    def __init__(self, lo, hi=None):
+        self.lo = np.asarray(lo, dtype=float)
+        self.hi = self.lo if hi is None else np.asarray(hi, dtype=float)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_center_radius(cls, center, radius) -> "Interval":
+        """``[c - r, c + r]`` (the centre/radius form of Sec. IV-A), rounded outwards."""
+        c = np.asarray(center, float)
+        r = np.asarray(radius, float)
+        return cls(_down(c - r), _up(c + r))
+
+    @classmethod
+    def symmetric(cls, radius) -> "Interval":
+        """``[-r, r]`` (exact)."""
+        r = np.asarray(radius, float)
+        return cls(-r, r)
+
+    @classmethod
+    def hull_of(cls, samples, axis=0) -> "Interval":
+        """Smallest interval containing ``samples`` along ``axis`` (exact)."""
+        s = np.asarray(samples, float)
+        return cls(s.min(axis=axis), s.max(axis=axis))
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def shape(self):
+        return np.broadcast_shapes(self.lo.shape, self.hi.shape)
+
+    @property
+    def mid(self) -> np.ndarray:
+        """Centre ``(lo + hi) / 2`` (a point, not an enclosure)."""
+        return 0.5 * (self.lo + self.hi)
+
+    @property
+    def rad(self) -> np.ndarray:
+        """Radius such that ``[mid - rad, mid + rad]`` contains the interval (rounded up)."""
+        m = self.mid
+        return _up(np.maximum(self.hi - m, m - self.lo))
+
+    @property
+    def width(self) -> np.ndarray:
+        return self.hi - self.lo
+
+    @property
+    def mag(self) -> np.ndarray:
+        """Magnitude ``max |x|`` over the interval (exact)."""
+        return np.maximum(np.abs(self.lo), np.abs(self.hi))
+
+    @property
+    def mig(self) -> np.ndarray:
+        """Mignitude ``min |x|`` over the interval (exact)."""
+        return np.where((self.lo <= 0) & (self.hi >= 0), 0.0, np.minimum(np.abs(self.lo), np.abs(self.hi)))
+
+    def as_array(self) -> np.ndarray:
+        """``[..., 2]`` array of ``[lo, hi]``."""
+        lo, hi = np.broadcast_arrays(self.lo, self.hi)
+        return np.stack([lo, hi], axis=-1)
+
+    def contains(self, x, rtol: float = 0.0, atol: float = 0.0) -> np.ndarray:
+        """Element-wise ``lo - tol <= x <= hi + tol`` with ``tol = atol + rtol * mag``."""
+        tol = atol + rtol * self.mag
+        x = np.asarray(x, float)
+        return (x >= self.lo - tol) & (x <= self.hi + tol)
+
+    def is_subset(self, other: "Interval") -> np.ndarray:
+        return (self.lo >= other.lo) & (self.hi <= other.hi)
+
+    def __getitem__(self, idx) -> "Interval":
+        lo, hi = np.broadcast_arrays(self.lo, self.hi)
+        return Interval(lo[idx], hi[idx])
+
+    def __len__(self):
+        return self.shape[0]
+
+    def __repr__(self):
+        return f"Interval(lo={self.lo!r}, hi={self.hi!r})"
+
+    def copy(self) -> "Interval":
+        return Interval(np.array(self.lo), np.array(self.hi))
+
+    # ------------------------------------------------------------------ arithmetic
+    def __neg__(self):
+        return Interval(-self.hi, -self.lo)
+
+    def __pos__(self):
+        return self
+
+    def __add__(self, other):
+        if isinstance(other, Interval):
+            return Interval(_down(self.lo + other.lo), _up(self.hi + other.hi))
+        o = np.asarray(other, float)
+        return Interval(_down(self.lo + o), _up(self.hi + o))
+
+    __radd__ = __add__
+
+    def __sub__(self, other):
+        if isinstance(other, Interval):
+            return Interval(_down(self.lo - other.hi), _up(self.hi - other.lo))
+        o = np.asarray(other, float)
+        return Interval(_down(self.lo - o), _up(self.hi - o))
+
+    def __rsub__(self, other):
+        o = np.asarray(other, float)
+        return Interval(_down(o - self.hi), _up(o - self.lo))
+
+    def __mul__(self, other):
+        if isinstance(other, Interval):
+            p1 = self.lo * other.lo
+            p2 = self.lo * other.hi
+            p3 = self.hi * other.lo
+            p4 = self.hi * other.hi
+            lo = np.minimum(np.minimum(p1, p2), np.minimum(p3, p4))
+            hi = np.maximum(np.maximum(p1, p2), np.maximum(p3, p4))
+            return Interval(_down(lo), _up(hi))
+        o = np.asarray(other, float)
+        a, b = self.lo * o, self.hi * o
+        return Interval(_down(np.minimum(a, b)), _up(np.maximum(a, b)))
+
+    __rmul__ = __mul__
+
+    def reciprocal(self) -> "Interval":
+        """``1/[b] = [1/hi, 1/lo]`` for ``0 not in [b]``; ``[-inf, inf]`` where it is."""
+        zero_in = (self.lo <= 0) & (self.hi >= 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lo = np.where(zero_in, -_INF, _down(1.0 / self.hi))
+            hi = np.where(zero_in, _INF, _up(1.0 / self.lo))
+        return Interval(lo, hi)
+
+    def __truediv__(self, other):
+        if isinstance(other, Interval):
+            return self * other.reciprocal()
+        o = np.asarray(other, float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b = self.lo / o, self.hi / o
+        return Interval(_down(np.minimum(a, b)), _up(np.maximum(a, b)))
+
+    def __rtruediv__(self, other):
+        return Interval(np.asarray(other, float)) * self.reciprocal()
+
+    def sqr(self) -> "Interval":
+        """``{x^2 | x in [x]}`` (tighter than ``[x]*[x]``)."""
+        a, b = self.lo * self.lo, self.hi * self.hi
+        zero_in = (self.lo <= 0) & (self.hi >= 0)
+        lo = np.where(zero_in, 0.0, _down(np.minimum(a, b)))
+        return Interval(lo, _up(np.maximum(a, b)))
+
+    def abs(self) -> "Interval":
+        return Interval(self.mig, self.mag)
+
+    def sum(self, axis=-1) -> "Interval":
+        """Sum along ``axis`` with the a-priori floating-point summation error added."""
+        lo = self.lo.sum(axis=axis)
+        hi = self.hi.sum(axis=axis)
+        n = np.broadcast_shapes(self.lo.shape, self.hi.shape)[axis]
+        if n <= 1:
+            return Interval(lo, hi)
+        g = _gamma(n - 1)
+        return Interval(lo - g * np.abs(self.lo).sum(axis=axis) - n * _TINY,
+                        hi + g * np.abs(self.hi).sum(axis=axis) + n * _TINY)
+
+    def hull(self, other: "Interval") -> "Interval":
+        return Interval(np.minimum(self.lo, other.lo), np.maximum(self.hi, other.hi))
+
+    def intersect(self, other: "Interval") -> "Interval":
+        """Intersection; where empty (cannot happen for two enclosures of the same set) the
+        result has ``lo > hi``."""
+        return Interval(np.maximum(self.lo, other.lo), np.minimum(self.hi, other.hi))
+
+    def widen(self, absolute=0.0, relative=0.0) -> "Interval":
+        """Widen by ``absolute + relative * mag`` on both sides (rounded outwards)."""
+        m = absolute + relative * self.mag
+        return Interval(_down(self.lo - m), _up(self.hi + m))
+
+    def transpose(self, axes=None) -> "Interval":
+        lo, hi = np.broadcast_arrays(self.lo, self.hi)
+        return Interval(np.transpose(lo, axes), np.transpose(hi, axes))
+
+    def swapaxes(self, a, b) -> "Interval":
+        lo, hi = np.broadcast_arrays(self.lo, self.hi)
+        return Interval(np.swapaxes(lo, a, b), np.swapaxes(hi, a, b))
+
+
+def _gamma(n: int) -> float:
+    u = EPS / 2
+    return n * u / (1 - n * u)
+
+
+def point(x) -> Interval:
+    """Degenerate interval ``[x, x]``."""
+    return Interval(x)
+
+
+def stack(intervals, axis=-1) -> Interval:
+    """Stack intervals along a new axis (like ``np.stack``)."""
+    return Interval(np.stack([np.broadcast_to(i.lo, i.shape) for i in intervals], axis=axis),
+                    np.stack([np.broadcast_to(i.hi, i.shape) for i in intervals], axis=axis))
+
+
+def concatenate(intervals, axis=0) -> Interval:
+    return Interval(np.concatenate([np.broadcast_to(i.lo, i.shape) for i in intervals], axis=axis),
+                    np.concatenate([np.broadcast_to(i.hi, i.shape) for i in intervals], axis=axis))
+
+
+# ---------------------------------------------------------------------- elementary functions
+def cos(x: Interval) -> Interval:
+    """Exact range of ``cos`` over each interval, widened by the evaluation error.
+
+    cos is monotone between multiples of pi: the range is spanned by the end points, plus
+    +1 where the interval contains an even multiple of pi and -1 where it contains an odd one.
+    """
+    a, b = x.lo, x.hi
+    ca, cb = np.cos(a), np.cos(b)
+    lo = np.minimum(ca, cb)
+    hi = np.maximum(ca, cb)
+    two_pi = 2.0 * np.pi
+    has_max = np.ceil(a / two_pi) * two_pi <= b
+    has_min = np.ceil((a - np.pi) / two_pi) * two_pi + np.pi <= b
+    full = (b - a) >= two_pi
+    hi = np.where(has_max | full, 1.0, hi)
+    lo = np.where(has_min | full, -1.0, lo)
+    m = 8.0 * EPS * (1.0 + np.maximum(np.abs(a), np.abs(b)))
+    return Interval(np.maximum(lo - m, -1.0), np.minimum(hi + m, 1.0))
+
+
+def sin(x: Interval) -> Interval:
+    """Range of ``sin`` (``sin x = cos(x - pi/2)``; the shift error is in cos's margin)."""
+    return cos(Interval(x.lo - 0.5 * np.pi, x.hi - 0.5 * np.pi))
+
+
+def cos_sin(x: Interval) -> tuple[Interval, Interval]:
+    """``(cos([x]), sin([x]))`` in one call."""
+    both = cos(Interval(np.stack([x.lo, x.lo - 0.5 * np.pi]), np.stack([x.hi, x.hi - 0.5 * np.pi])))
+    return both[0], both[1]
+
+
+def sqr(x: Interval) -> Interval:
+    return x.sqr()
+
+
+def sqrt(x: Interval) -> Interval:
+    """``sqrt`` on the non-negative part (``lo`` clipped at 0)."""
+    lo = np.sqrt(np.maximum(x.lo, 0.0))
+    hi = np.sqrt(np.maximum(x.hi, 0.0))
+    return Interval(np.maximum(_down(lo), 0.0), _up(hi))
+
+
+def exp(x: Interval) -> Interval:
+    m = 8.0 * EPS
+    return Interval(np.exp(x.lo) * (1 - m), np.exp(x.hi) * (1 + m))
+
+
+def arccos(x: Interval) -> Interval:
+    """``arccos`` (decreasing) of the part of ``[x]`` inside ``[-1, 1]``; NaN where the
+    interval lies entirely outside."""
+    lo = np.clip(x.lo, -1.0, 1.0)
+    hi = np.clip(x.hi, -1.0, 1.0)
+    bad = (x.lo > 1.0) | (x.hi < -1.0)
+    m = 16.0 * EPS
+    r_lo = np.maximum(np.arccos(hi) - m, 0.0)
+    r_hi = np.minimum(np.arccos(lo) + m, np.pi)
+    return Interval(np.where(bad, np.nan, r_lo), np.where(bad, np.nan, r_hi))
+
+
+def atan2(y: Interval, x: Interval) -> Interval:
+    """Range of the angle ``atan2(y, x)`` over each box ``[x] x [y]``.
+
+    For a box that does not contain the origin and does not cross the branch cut (the
+    negative x axis) the angle is extreme at corners. Boxes that contain the origin or
+    straddle the cut get ``[-pi, pi]``.
+    """
+    corners = np.stack([np.arctan2(y.lo, x.lo), np.arctan2(y.lo, x.hi),
+                        np.arctan2(y.hi, x.lo), np.arctan2(y.hi, x.hi)])
+    lo = corners.min(axis=0)
+    hi = corners.max(axis=0)
+    cut = (x.lo <= 0) & (y.lo <= 0) & (y.hi >= 0)   # origin inside or the cut crossed
+    m = 16.0 * EPS
+    lo = np.where(cut, -np.pi, lo - m)
+    hi = np.where(cut, np.pi, hi + m)
+    return Interval(lo, hi)
+
+
+# ---------------------------------------------------------------------- matrices
+def matvec(a: Interval, x: Interval) -> Interval:
+    """Interval matrix-vector product ``[A][x]`` (Sec. IV-A): ``(..., m, n) x (..., n)``."""
+    xe = Interval(x.lo[..., None, :], x.hi[..., None, :])
+    return (a * xe).sum(axis=-1)
+
+
+def point_matvec(a, x: Interval) -> Interval:
+    """Product of a point matrix ``a`` (``(..., m, n)``) with an interval vector."""
+    a = np.asarray(a, float)
+    xe = Interval(x.lo[..., None, :], x.hi[..., None, :])
+    return (xe * a).sum(axis=-1)
+
+
+def matmul(a: Interval, b: Interval) -> Interval:
+    """Interval matrix product ``(..., m, k) x (..., k, n)``."""
+    ae = Interval(a.lo[..., :, :, None], a.hi[..., :, :, None])
+    be = Interval(b.lo[..., None, :, :], b.hi[..., None, :, :])
+    return (ae * be).sum(axis=-2)
+
+
+def symmetric_eigenvalues_3x3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) of real symmetric 3x3 matrices ``(..., 3, 3)`` in closed form
+    (trigonometric solution of the characteristic cubic), and an error bound ``err`` such
+    that each true eigenvalue lies within ``+-err`` of the returned one.
+
+    The closed form is vectorised and ~10x faster than ``np.linalg.eigvalsh`` on a stack of
+    68 matrices. Its error is dominated by ``arccos`` near +-1 (nearly repeated
+    eigenvalues), of order ``sqrt(eps) * p`` with ``p`` the spread of the spectrum; the
+    returned bound is ``1e-6 p + 64 eps ||A||_F``, a wide safety factor over that.
+    """
+    a = np.asarray(a, float)
+    a11, a22, a33 = a[..., 0, 0], a[..., 1, 1], a[..., 2, 2]
+    a12, a13, a23 = a[..., 0, 1], a[..., 0, 2], a[..., 1, 2]
+    p1 = a12 * a12 + a13 * a13 + a23 * a23
+    q = (a11 + a22 + a33) / 3.0
+    b11, b22, b33 = a11 - q, a22 - q, a33 - q
+    p2 = b11 * b11 + b22 * b22 + b33 * b33 + 2.0 * p1
+    p = np.sqrt(p2 / 6.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_p = np.where(p > 0, 1.0 / p, 0.0)
+    c11, c22, c33 = b11 * inv_p, b22 * inv_p, b33 * inv_p
+    c12, c13, c23 = a12 * inv_p, a13 * inv_p, a23 * inv_p
+    det_b = (c11 * (c22 * c33 - c23 * c23) - c12 * (c12 * c33 - c23 * c13)
+             + c13 * (c12 * c23 - c22 * c13))
+    r = np.clip(det_b / 2.0, -1.0, 1.0)
+    phi = np.arccos(r) / 3.0
+    l_max = q + 2.0 * p * np.cos(phi)
+    l_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    l_mid = 3.0 * q - l_max - l_min
+    fro = np.sqrt(a11 * a11 + a22 * a22 + a33 * a33 + 2.0 * p1)
+    err = 1e-6 * p + 64.0 * EPS * fro
+    return np.stack([l_min, l_mid, l_max], axis=-1), err, fro
+
+
+def rohn_eigenvalue_bounds(m: Interval) -> Interval:
+    """Enclosure of the eigenvalues of every symmetric matrix in ``[M]`` (eq. 39, Rohn [37]):
+    ``[lambda_min(M_c) - rho(M_eps), lambda_max(M_c) + rho(M_eps)]``.
+
+    Sound by Weyl's inequality: for ``M = M_c + E`` with ``|E| <= M_eps`` element-wise,
+    ``|lambda_i(M) - lambda_i(M_c)| <= ||E||_2 <= rho(|E|) <= rho(M_eps)`` (Perron-Frobenius).
+    ``rho(M_eps)`` of the non-negative symmetric radius matrix is its largest eigenvalue.
+    Input ``(..., 3, 3)``; output ``(...)`` interval ``[lambda_min, lambda_max]``.
+    """
+    c = m.mid
+    c = 0.5 * (c + np.swapaxes(c, -1, -2))
+    eps_m = _up(np.maximum(m.hi - c, c - m.lo))
+    eps_m = np.maximum(eps_m, np.swapaxes(eps_m, -1, -2))
+    both = np.stack([c, eps_m])
+    lam, err, _ = symmetric_eigenvalues_3x3(both)
+    lam_c, err_c = lam[0], err[0]
+    rho = _up(lam[1][..., 2] + err[1])
+    return Interval(_down(lam_c[..., 0] - err_c - rho), _up(lam_c[..., 2] + err_c + rho))

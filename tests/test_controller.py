@@ -1,0 +1,201 @@
+"""ct_pd_controller against the MuJoCo sim, real processes in lockstep (issue #4)."""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from volley_bringup import cells
+from volley_bringup.orchestration import node_command
+from volley_control.ct_pd import PAPER_KP, critically_damped_error_bound
+from volley_control.example_motion import rest_hit_rest
+from volley_description import joint_names, load_cell
+from volley_description.arm_model import build_arm_model
+
+pytestmark = pytest.mark.timeout(180)
+
+RELIABLE = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+CELL = load_cell()
+ROBOT = "left"
+MOTION = rest_hit_rest(CELL, ROBOT)
+
+
+def ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class ArmRecorder:
+    """Joint states of the arm by stamp, and the sim's counters from /diagnostics."""
+
+    def __init__(self, node):
+        self.q: dict[int, np.ndarray] = {}
+        self.qd: dict[int, np.ndarray] = {}
+        self.latest = 0
+        self.sim_diag: dict[str, str] = {}
+        self.lock = threading.Lock()
+        node.create_subscription(JointState, f"/{ROBOT}/joint_states", self._on_state, RELIABLE)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, RELIABLE)
+
+    def _on_state(self, m: JointState) -> None:
+        with self.lock:
+            t = ns(m.header.stamp)
+            self.q[t], self.qd[t] = np.array(m.position), np.array(m.velocity)
+            self.latest = max(self.latest, t)
+
+    def _on_diag(self, m: DiagnosticArray) -> None:
+        for st in m.status:
+            if st.name == "air_table_sim":
+                self.sim_diag = {kv.key: kv.value for kv in st.values}
+
+    def wait_until(self, t_ns: int, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        while self.latest < t_ns:
+            assert time.monotonic() < deadline, f"sim time stuck at {self.latest / 1e9:.3f} s"
+            time.sleep(0.01)
+
+
+def motion_message(start_ns: int, every: int = 5) -> JointTrajectory:
+    """The test motion as a JointTrajectory, a point every ``every`` ms (quintic Hermite
+    interpolation between points is exact for these quintic phases)."""
+    msg = JointTrajectory(joint_names=joint_names(ROBOT))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(start_ns, 1_000_000_000)
+    idx = list(range(0, len(MOTION.t), every))
+    if idx[-1] != len(MOTION.t) - 1:
+        idx.append(len(MOTION.t) - 1)
+    hit = int(round(0.375 / 0.001))
+    idx = sorted(set(idx) | {hit})  # the phase boundary must be a point
+    for i in idx:
+        tfs = int(round(MOTION.t[i] * 1e9))
+        msg.points.append(JointTrajectoryPoint(
+            positions=MOTION.q[i].tolist(), velocities=MOTION.qd[i].tolist(), accelerations=MOTION.qdd[i].tolist(),
+            time_from_start=Duration(sec=tfs // 1_000_000_000, nanosec=tfs % 1_000_000_000)))
+    return msg
+
+
+def start_cell(ros_graph, **controller_params):
+    sim = cells.sim_node()
+    sim.parameters.update({"robots": [ROBOT], "lockstep_timeout": 0.05})
+    ctl = cells.controller_nodes([ROBOT])[0]
+    ctl.parameters.update(controller_params)
+    ros_graph.start([sim, ctl])
+    ros_graph.wait_for_topics([f"/{ROBOT}/joint_states", f"/{ROBOT}/effort_command"])
+    return ctl
+
+
+def run_motion(ros_graph, rec, pub, extra=None):
+    """Send the motion to start at t = 0.2 s of sim time; return (t_ns, q_measured, q_desired)."""
+    rec.wait_until(50_000_000)
+    start = 200_000_000
+    pub.publish(motion_message(start))
+    if extra:
+        extra(start)
+    end = start + int(round(MOTION.t[-1] * 1e9))
+    rec.wait_until(end + 100_000_000)
+    ts = start + np.round(MOTION.t * 1e9).astype(np.int64)
+    with rec.lock:
+        q = np.array([rec.q[t] for t in ts])
+    return ts, q
+
+
+def paddle_error_mm(q, q_des) -> np.ndarray:
+    kin = CELL.kinematics()
+    return np.array([1e3 * np.linalg.norm(kin.forward(a)[:2] - kin.forward(b)[:2]) for a, b in zip(q, q_des)])
+
+
+def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_meanwhile(ros_graph):
+    rec = ArmRecorder(ros_graph.node)
+    pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
+    start_cell(ros_graph)
+
+    def malformed(start):
+        """Mid-motion: three bad trajectories; none may disturb the motion in progress."""
+        rec.wait_until(start + 300_000_000)
+        t = rec.latest
+        bad = motion_message(t + 10_000_000)
+        bad.joint_names = ["left_joint_1", "left_joint_2", "wrist"]
+        pub.publish(bad)
+        nan = motion_message(t + 10_000_000)
+        nan.points[3].positions[1] = math.nan
+        pub.publish(nan)
+        jump = motion_message(t + 10_000_000)  # starts at rest while the arm is mid-swing
+        pub.publish(jump)
+
+    ts, q = run_motion(ros_graph, rec, pub, extra=malformed)
+    err = paddle_error_mm(q, MOTION.q)
+    print(f"\npaddle position error, exact model: max {err.max():.4f} mm, rms {np.sqrt((err ** 2).mean()):.4f} mm")
+    assert err.max() < 1.0
+    out = "\n".join(ros_graph.group.output(f"{ROBOT}/ct_pd_controller"))
+    assert "rejected joint_trajectory: joint_names" in out
+    assert "rejected joint_trajectory: points[3].positions: contains NaN" in out
+    assert "rejected joint_trajectory: points[0].positions: jumps" in out
+    assert out.count("accepted trajectory") == 1
+    reports = ros_graph.group.stop()
+    assert all(r.clean and r.returncode == 0 for r in reports), reports
+    for name in ("air_table_sim", f"{ROBOT}/ct_pd_controller"):
+        text = "\n".join(ros_graph.group.output(name))
+        assert "Traceback" not in text and "Error occurred" not in text, f"{name} was not clean at Ctrl-C"
+
+
+def test_mass_mismatch_errors_stay_inside_the_closed_form_bound(ros_graph):
+    """+10 % link masses/inertias in the controller's model. The error dynamics get
+    w = M⁻¹ τ_dist with τ_dist = ΔM (q̈_d + u) + ΔN (eq. 28); the bound |e_i| <= w̄_i / k_p,i
+    (volley_control.ct_pd.critically_damped_error_bound) with w̄ taken over the desired
+    motion plus 20 % for the feedback term u and the error's effect on M, N."""
+    scale = 1.1
+    true, model = build_arm_model(CELL, ROBOT), build_arm_model(CELL, ROBOT, mass_scale=scale)
+    import pinocchio as pin
+    dt, dm = true.data(), model.data()
+    w = []
+    for q, qd, qdd in zip(MOTION.q, MOTION.qd, MOTION.qdd):
+        tau_dist = pin.rnea(model.model, dm, q, qd, qdd) - pin.rnea(true.model, dt, q, qd, qdd)
+        m = pin.crba(true.model, dt, q)
+        w.append(np.linalg.solve(np.triu(m) + np.triu(m, 1).T, tau_dist))
+    w_bar = 1.2 * np.abs(np.array(w)).max(0)
+    e_bound, _ = critically_damped_error_bound(w_bar, PAPER_KP)
+
+    rec = ArmRecorder(ros_graph.node)
+    pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
+    start_cell(ros_graph, mass_scale=scale)
+    ts, q = run_motion(ros_graph, rec, pub)
+    e = np.abs(q - MOTION.q).max(0)
+    print(f"\n+10 % mass: max |e| per joint {e} rad, bound {e_bound} rad, ratio {e / e_bound}")
+    assert np.all(e <= e_bound), f"errors {e} exceed the bound {e_bound}"
+    assert np.any(e >= 0.2 * e_bound), "the mismatch should be visible against the bound"
+
+
+def test_killed_controller_makes_the_sim_hold_and_a_restarted_one_brings_the_arm_to_rest(ros_graph):
+    rec = ArmRecorder(ros_graph.node)
+    pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
+    ctl = start_cell(ros_graph, return_to_rest_time=0.5)
+    rec.wait_until(50_000_000)
+    start = 200_000_000
+    pub.publish(motion_message(start))
+    rec.wait_until(start + 250_000_000)  # mid-swing
+    os.kill(ros_graph.group.pid(ctl.label), signal.SIGKILL)
+    t_kill = rec.latest
+    time.sleep(1.0)
+    held = rec.latest - t_kill
+    # Every step now waits the 50 ms lockstep timeout: about 20 steps per second.
+    assert held <= 40_000_000, f"sim time ran on {held / 1e6:.0f} ms without the controller"
+    missed = int(rec.sim_diag.get("missed/left", "0"))
+    assert missed >= 10
+
+    ros_graph.group.start_process("left/ct_pd_controller (restarted)", node_command(ctl))
+    t_restart = rec.latest
+    rec.wait_until(t_restart + 1_500_000_000, timeout=120)
+    with rec.lock:
+        q_end, qd_end = rec.q[rec.latest], rec.qd[rec.latest]
+    np.testing.assert_allclose(q_end, CELL.rest_q(ROBOT), atol=2e-3)
+    assert np.abs(qd_end).max() < 0.01
+    out = "\n".join(ros_graph.group.output("left/ct_pd_controller (restarted)"))
+    assert "synchronised at" in out and "returning to rest" in out
