@@ -82,9 +82,9 @@ def motion_message(start_ns: int, every: int = 5) -> JointTrajectory:
     return msg
 
 
-def start_cell(ros_graph, **controller_params):
+def start_cell(ros_graph, lockstep_timeout=1.0, **controller_params):
     sim = cells.sim_node()
-    sim.parameters.update({"robots": [ROBOT], "lockstep_timeout": 0.05})
+    sim.parameters.update({"robots": [ROBOT], "lockstep_timeout": lockstep_timeout})
     ctl = cells.controller_nodes([ROBOT])[0]
     ctl.parameters.update(controller_params)
     ros_graph.start([sim, ctl])
@@ -93,14 +93,17 @@ def start_cell(ros_graph, **controller_params):
 
 
 def run_motion(ros_graph, rec, pub, extra=None):
-    """Send the motion to start at t = 0.2 s of sim time; return (t_ns, q_measured, q_desired)."""
+    """Send the motion to start 0.5 s of sim time after the probe's latest joint state (its
+    subscription may match the sim a little after the sim started); return (t_ns, q)."""
     rec.wait_until(50_000_000)
-    start = 200_000_000
+    start = rec.latest + 500_000_000
     pub.publish(motion_message(start))
     if extra:
         extra(start)
     end = start + int(round(MOTION.t[-1] * 1e9))
     rec.wait_until(end + 100_000_000)
+    time.sleep(0.6)  # one more /diagnostics report
+    assert rec.sim_diag.get("missed/left") == "0", f"the controller missed steps: {rec.sim_diag}"
     ts = start + np.round(MOTION.t * 1e9).astype(np.int64)
     with rec.lock:
         q = np.array([rec.q[t] for t in ts])
@@ -120,14 +123,14 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
     def malformed(start):
         """Mid-motion: three bad trajectories; none may disturb the motion in progress."""
         rec.wait_until(start + 300_000_000)
-        t = rec.latest
-        bad = motion_message(t + 10_000_000)
+        t = rec.latest + 100_000_000  # well ahead of the sim, whatever the probe's lag
+        bad = motion_message(t)
         bad.joint_names = ["left_joint_1", "left_joint_2", "wrist"]
         pub.publish(bad)
-        nan = motion_message(t + 10_000_000)
+        nan = motion_message(t)
         nan.points[3].positions[1] = math.nan
         pub.publish(nan)
-        jump = motion_message(t + 10_000_000)  # starts at rest while the arm is mid-swing
+        jump = motion_message(t)  # starts at rest while the arm is mid-swing
         pub.publish(jump)
 
     ts, q = run_motion(ros_graph, rec, pub, extra=malformed)
@@ -176,9 +179,9 @@ def test_mass_mismatch_errors_stay_inside_the_closed_form_bound(ros_graph):
 def test_killed_controller_makes_the_sim_hold_and_a_restarted_one_brings_the_arm_to_rest(ros_graph):
     rec = ArmRecorder(ros_graph.node)
     pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
-    ctl = start_cell(ros_graph, return_to_rest_time=0.5)
+    ctl = start_cell(ros_graph, lockstep_timeout=0.05, return_to_rest_time=0.5)
     rec.wait_until(50_000_000)
-    start = 200_000_000
+    start = rec.latest + 200_000_000
     pub.publish(motion_message(start))
     rec.wait_until(start + 250_000_000)  # mid-swing
     os.kill(ros_graph.group.pid(ctl.label), signal.SIGKILL)

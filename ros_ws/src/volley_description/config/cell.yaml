@@ -41,7 +41,7 @@ puck:
   mass: 0.03
   linear_damping: 0.05      # 1/s: velocity decays as exp(-c t) on the air cushion
   angular_damping: 0.05     # 1/s for the yaw spin
-  initial_position: [-0.6, 1.0]   # where /sim/reset puts it (table frame)
+  initial_position: [-0.1, 0.036]   # /sim/reset: lying on the bottom board by the net, clear of both arms
 
 # Coefficients of restitution the planner's impact model uses. MuJoCo has no restitution
 # parameter; contact.* below are solref/solimp values calibrated so that MuJoCo reproduces

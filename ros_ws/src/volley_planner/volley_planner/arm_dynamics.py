@@ -164,43 +164,51 @@ class ArmDynamics:
         return np.linalg.solve(m, (np.asarray(tau, float) - self.nonlinear(q, qd, friction))[..., None])[..., 0]
 
     # ------------------------------------------------------------------ interval extensions
+    # M entries (m11, m12, m13, m22, m23, m33) = const + L @ (beta12 c2, beta23 c3, beta13 c23)
+    _M_LIN = np.array([[2.0, 2.0, 2.0], [1.0, 2.0, 1.0], [0.0, 1.0, 1.0],
+                       [0.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    _M_FULL = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
+
     def mass_matrix_interval(self, q: Interval) -> Interval:
         """[M]([q]) ``(..., 3, 3)``: M's entries with the exact ranges of c2, c3, c23."""
         q23 = self.q23_interval(q)
-        cs = ia.cos(ia.stack([q[..., 1], q[..., 2], q23], axis=0))
-        c2, c3, c23 = cs[0], cs[1], cs[2]
+        c = ia.cos(Interval(np.stack([q.lo[..., 1], q.lo[..., 2], q23.lo], -1),
+                            np.stack([q.hi[..., 1], q.hi[..., 2], q23.hi], -1)))
+        t = c * self.beta                                   # (..., 3): beta12 c2, beta23 c3, beta13 c23
         a1, a2, a3 = self.alpha
-        b12, b23, b13 = self.beta
         ar = self.armature
-        t2, t3, t23 = c2 * b12, c3 * b23, c23 * b13      # exact ranges times constants
-        m33 = Interval(np.full(c2.shape, a3 + ar[2]))
-        m23 = t3 + a3
-        m22 = t3 * 2.0 + (a2 + a3 + ar[1])
-        m13 = t3 + t23 + a3
-        m12 = t2 + t3 * 2.0 + t23 + (a2 + a3)
-        m11 = (t2 + t3 + t23) * 2.0 + (a1 + a2 + a3 + ar[0])
-        rows = [[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]]
-        return ia.stack([ia.stack(r, axis=-1) for r in rows], axis=-2)
+        const = np.array([a1 + a2 + a3 + ar[0], a2 + a3, a3, a2 + a3 + ar[1], a3, a3 + ar[2]])
+        ent = ia.point_matvec(self._M_LIN, t) + const       # (..., 6)
+        return ent[..., self._M_FULL]
 
     @staticmethod
     def q23_interval(q: Interval) -> Interval:
         return q[..., 1] + q[..., 2]
 
+    # (C qd) = T @ (S12 A, S23 B, S13 C, (S12 + S13) w1^2, S13 w1^2, S23 w2^2) with
+    # A = qd2 (w1 + w2), B = qd3 (w2 + w3), C = (qd2 + qd3)(w1 + w3), S12 = beta12 s2, ...
+    _C_LIN = np.array([[-1.0, -1.0, -1.0, 0.0, 0.0, 0.0],
+                       [0.0, -1.0, 0.0, 1.0, 0.0, 0.0],
+                       [0.0, 0.0, 0.0, 0.0, 1.0, 1.0]])
+
     def coriolis_interval(self, q: Interval, qd: Interval, omega: Interval | None = None) -> Interval:
         """[C qd]([q], [qd]). ``omega``: optional tighter enclosure of the absolute angular
         velocities (w1, w2, w3); intersected with the one implied by ``qd``."""
         w = self.absolute_velocities_interval(qd, omega)
-        w1, w2, w3 = w[..., 0], w[..., 1], w[..., 2]
-        s = ia.sin(ia.stack([q[..., 1], q[..., 2], self.q23_interval(q)], axis=0))
-        s2, s3, s23 = s[0], s[1], s[2]
-        b12, b23, b13 = self.beta
-        qd2, qd3 = qd[..., 1], qd[..., 2]
-        t3 = (s3 * b23) * (qd3 * (w2 + w3))
-        w1sq = w1.sqr()
-        h1 = -((s2 * b12) * (qd2 * (w1 + w2))) - t3 - (s23 * b13) * ((qd2 + qd3) * (w1 + w3))
-        h2 = (s2 * b12 + s23 * b13) * w1sq - t3
-        h3 = (s23 * b13) * w1sq + (s3 * b23) * w2.sqr()
-        return ia.stack([h1, h2, h3], axis=-1)
+        q23 = self.q23_interval(q)
+        sn = ia.sin(Interval(np.stack([q.lo[..., 1], q.lo[..., 2], q23.lo], -1),
+                             np.stack([q.hi[..., 1], q.hi[..., 2], q23.hi], -1))) * self.beta
+        qd23 = qd[..., 1] + qd[..., 2]
+        left = Interval(np.stack([qd.lo[..., 1], qd.lo[..., 2], qd23.lo], -1),
+                        np.stack([qd.hi[..., 1], qd.hi[..., 2], qd23.hi], -1))
+        wl, wr = w[..., [0, 1, 0]], w[..., [1, 2, 2]]
+        abc = left * (wl + wr)                                  # A, B, C
+        wsq = w[..., 0:2].sqr()
+        f1 = Interval(np.concatenate([sn.lo, (sn[..., 0] + sn[..., 2]).lo[..., None], sn.lo[..., 2:3], sn.lo[..., 1:2]], -1),
+                      np.concatenate([sn.hi, (sn[..., 0] + sn[..., 2]).hi[..., None], sn.hi[..., 2:3], sn.hi[..., 1:2]], -1))
+        f2 = Interval(np.concatenate([abc.lo, wsq.lo[..., [0, 0, 1]]], -1),
+                      np.concatenate([abc.hi, wsq.hi[..., [0, 0, 1]]], -1))
+        return ia.point_matvec(self._C_LIN, f1 * f2)
 
     @staticmethod
     def absolute_velocities_interval(qd: Interval, omega: Interval | None = None) -> Interval:

@@ -52,8 +52,15 @@ class Interval:
     __array_priority__ = 1000  # make ndarray + Interval dispatch to Interval.__radd__
 
     def __init__(self, lo, hi=None):
-        self.lo = np.asarray(lo, dtype=float)
-        self.hi = self.lo if hi is None else np.asarray(hi, dtype=float)
+        lo = np.asarray(lo, dtype=float)
+        if hi is None:
+            hi = lo
+        else:
+            hi = np.asarray(hi, dtype=float)
+            if hi.shape != lo.shape:              # keep the invariant lo.shape == hi.shape
+                lo, hi = np.broadcast_arrays(lo, hi)
+        self.lo = lo
+        self.hi = hi
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -78,7 +85,7 @@ class Interval:
     # ------------------------------------------------------------------ properties
     @property
     def shape(self):
-        return np.broadcast_shapes(self.lo.shape, self.hi.shape)
+        return self.lo.shape
 
     @property
     def mid(self) -> np.ndarray:
@@ -107,8 +114,7 @@ class Interval:
 
     def as_array(self) -> np.ndarray:
         """``[..., 2]`` array of ``[lo, hi]``."""
-        lo, hi = np.broadcast_arrays(self.lo, self.hi)
-        return np.stack([lo, hi], axis=-1)
+        return np.stack([self.lo, self.hi], axis=-1)
 
     def contains(self, x, rtol: float = 0.0, atol: float = 0.0) -> np.ndarray:
         """Element-wise ``lo - tol <= x <= hi + tol`` with ``tol = atol + rtol * mag``."""
@@ -120,8 +126,7 @@ class Interval:
         return (self.lo >= other.lo) & (self.hi <= other.hi)
 
     def __getitem__(self, idx) -> "Interval":
-        lo, hi = np.broadcast_arrays(self.lo, self.hi)
-        return Interval(lo[idx], hi[idx])
+        return Interval(self.lo[idx], self.hi[idx])
 
     def __len__(self):
         return self.shape[0]
@@ -134,28 +139,28 @@ class Interval:
 
     # ------------------------------------------------------------------ arithmetic
     def __neg__(self):
-        return Interval(-self.hi, -self.lo)
+        return _new(-self.hi, -self.lo)
 
     def __pos__(self):
         return self
 
     def __add__(self, other):
         if isinstance(other, Interval):
-            return Interval(_down(self.lo + other.lo), _up(self.hi + other.hi))
-        o = np.asarray(other, float)
-        return Interval(_down(self.lo + o), _up(self.hi + o))
+            return _new(_down(self.lo + other.lo), _up(self.hi + other.hi))
+        o = other if isinstance(other, float) else np.asarray(other, float)
+        return _new(_down(self.lo + o), _up(self.hi + o))
 
     __radd__ = __add__
 
     def __sub__(self, other):
         if isinstance(other, Interval):
-            return Interval(_down(self.lo - other.hi), _up(self.hi - other.lo))
-        o = np.asarray(other, float)
-        return Interval(_down(self.lo - o), _up(self.hi - o))
+            return _new(_down(self.lo - other.hi), _up(self.hi - other.lo))
+        o = other if isinstance(other, float) else np.asarray(other, float)
+        return _new(_down(self.lo - o), _up(self.hi - o))
 
     def __rsub__(self, other):
-        o = np.asarray(other, float)
-        return Interval(_down(o - self.hi), _up(o - self.lo))
+        o = other if isinstance(other, float) else np.asarray(other, float)
+        return _new(_down(o - self.hi), _up(o - self.lo))
 
     def __mul__(self, other):
         if isinstance(other, Interval):
@@ -165,10 +170,15 @@ class Interval:
             p4 = self.hi * other.hi
             lo = np.minimum(np.minimum(p1, p2), np.minimum(p3, p4))
             hi = np.maximum(np.maximum(p1, p2), np.maximum(p3, p4))
-            return Interval(_down(lo), _up(hi))
+            return _new(_down(lo), _up(hi))
+        if isinstance(other, (float, int)):
+            o = float(other)
+            if o >= 0.0:
+                return _new(_down(self.lo * o), _up(self.hi * o))
+            return _new(_down(self.hi * o), _up(self.lo * o))
         o = np.asarray(other, float)
         a, b = self.lo * o, self.hi * o
-        return Interval(_down(np.minimum(a, b)), _up(np.maximum(a, b)))
+        return _new(_down(np.minimum(a, b)), _up(np.maximum(a, b)))
 
     __rmul__ = __mul__
 
@@ -178,15 +188,19 @@ class Interval:
         with np.errstate(divide="ignore", invalid="ignore"):
             lo = np.where(zero_in, -_INF, _down(1.0 / self.hi))
             hi = np.where(zero_in, _INF, _up(1.0 / self.lo))
-        return Interval(lo, hi)
+        return _new(lo, hi)
 
     def __truediv__(self, other):
         if isinstance(other, Interval):
             return self * other.reciprocal()
+        if isinstance(other, (float, int)):
+            o = float(other)
+            if o > 0.0:
+                return _new(_down(self.lo / o), _up(self.hi / o))
         o = np.asarray(other, float)
         with np.errstate(divide="ignore", invalid="ignore"):
             a, b = self.lo / o, self.hi / o
-        return Interval(_down(np.minimum(a, b)), _up(np.maximum(a, b)))
+        return _new(_down(np.minimum(a, b)), _up(np.maximum(a, b)))
 
     def __rtruediv__(self, other):
         return Interval(np.asarray(other, float)) * self.reciprocal()
@@ -196,21 +210,29 @@ class Interval:
         a, b = self.lo * self.lo, self.hi * self.hi
         zero_in = (self.lo <= 0) & (self.hi >= 0)
         lo = np.where(zero_in, 0.0, _down(np.minimum(a, b)))
-        return Interval(lo, _up(np.maximum(a, b)))
+        return _new(lo, _up(np.maximum(a, b)))
 
     def abs(self) -> "Interval":
         return Interval(self.mig, self.mag)
 
     def sum(self, axis=-1) -> "Interval":
-        """Sum along ``axis`` with the a-priori floating-point summation error added."""
+        """Sum along ``axis``, rounded outwards: short axes (<= 4) add term by term with
+        outward rounding of every partial sum; longer ones add the a-priori error bound of
+        floating-point summation, gamma_{n-1} * sum |x_i|."""
+        n = self.lo.shape[axis]
+        if n <= 4:
+            lo = np.moveaxis(self.lo, axis, 0)
+            hi = np.moveaxis(self.hi, axis, 0)
+            slo, shi = lo[0], hi[0]
+            for i in range(1, n):
+                slo = _down(slo + lo[i])
+                shi = _up(shi + hi[i])
+            return _new(slo, shi)
         lo = self.lo.sum(axis=axis)
         hi = self.hi.sum(axis=axis)
-        n = np.broadcast_shapes(self.lo.shape, self.hi.shape)[axis]
-        if n <= 1:
-            return Interval(lo, hi)
         g = _gamma(n - 1)
-        return Interval(lo - g * np.abs(self.lo).sum(axis=axis) - n * _TINY,
-                        hi + g * np.abs(self.hi).sum(axis=axis) + n * _TINY)
+        return _new(lo - g * np.abs(self.lo).sum(axis=axis) - n * _TINY,
+                    hi + g * np.abs(self.hi).sum(axis=axis) + n * _TINY)
 
     def hull(self, other: "Interval") -> "Interval":
         return Interval(np.minimum(self.lo, other.lo), np.maximum(self.hi, other.hi))
@@ -226,12 +248,18 @@ class Interval:
         return Interval(_down(self.lo - m), _up(self.hi + m))
 
     def transpose(self, axes=None) -> "Interval":
-        lo, hi = np.broadcast_arrays(self.lo, self.hi)
-        return Interval(np.transpose(lo, axes), np.transpose(hi, axes))
+        return Interval(np.transpose(self.lo, axes), np.transpose(self.hi, axes))
 
     def swapaxes(self, a, b) -> "Interval":
-        lo, hi = np.broadcast_arrays(self.lo, self.hi)
-        return Interval(np.swapaxes(lo, a, b), np.swapaxes(hi, a, b))
+        return Interval(np.swapaxes(self.lo, a, b), np.swapaxes(self.hi, a, b))
+
+
+def _new(lo: np.ndarray, hi: np.ndarray) -> Interval:
+    """Interval from two float arrays of equal shape, without checks (internal fast path)."""
+    obj = object.__new__(Interval)
+    obj.lo = lo
+    obj.hi = hi
+    return obj
 
 
 def _gamma(n: int) -> float:
@@ -245,14 +273,14 @@ def point(x) -> Interval:
 
 
 def stack(intervals, axis=-1) -> Interval:
-    """Stack intervals along a new axis (like ``np.stack``)."""
-    return Interval(np.stack([np.broadcast_to(i.lo, i.shape) for i in intervals], axis=axis),
-                    np.stack([np.broadcast_to(i.hi, i.shape) for i in intervals], axis=axis))
+    """Stack equally shaped intervals along a new axis (like ``np.stack``)."""
+    return Interval(np.stack([i.lo for i in intervals], axis=axis),
+                    np.stack([i.hi for i in intervals], axis=axis))
 
 
 def concatenate(intervals, axis=0) -> Interval:
-    return Interval(np.concatenate([np.broadcast_to(i.lo, i.shape) for i in intervals], axis=axis),
-                    np.concatenate([np.broadcast_to(i.hi, i.shape) for i in intervals], axis=axis))
+    return Interval(np.concatenate([i.lo for i in intervals], axis=axis),
+                    np.concatenate([i.hi for i in intervals], axis=axis))
 
 
 # ---------------------------------------------------------------------- elementary functions
@@ -341,10 +369,15 @@ def matvec(a: Interval, x: Interval) -> Interval:
 
 
 def point_matvec(a, x: Interval) -> Interval:
-    """Product of a point matrix ``a`` (``(..., m, n)``) with an interval vector."""
+    """Product of a point matrix ``a`` ``(m, n)`` with interval vectors ``x`` ``(..., n)``:
+    ``lo = A+ lo + A- hi``, ``hi = A+ hi + A- lo`` (A+/A- the positive/negative parts), plus the
+    a-priori rounding error ``gamma_{n+1} |A| mag(x)``."""
     a = np.asarray(a, float)
-    xe = Interval(x.lo[..., None, :], x.hi[..., None, :])
-    return (xe * a).sum(axis=-1)
+    ap, an = np.maximum(a, 0.0).T, np.minimum(a, 0.0).T
+    lo = x.lo @ ap + x.hi @ an
+    hi = x.hi @ ap + x.lo @ an
+    err = _gamma(a.shape[-1] + 2) * (x.mag @ np.abs(a).T) + a.shape[-1] * _TINY
+    return _new(_down(lo - err), _up(hi + err))
 
 
 def matmul(a: Interval, b: Interval) -> Interval:
@@ -388,21 +421,46 @@ def symmetric_eigenvalues_3x3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return np.stack([l_min, l_mid, l_max], axis=-1), err, fro
 
 
-def rohn_eigenvalue_bounds(m: Interval) -> Interval:
-    """Enclosure of the eigenvalues of every symmetric matrix in ``[M]`` (eq. 39, Rohn [37]):
-    ``[lambda_min(M_c) - rho(M_eps), lambda_max(M_c) + rho(M_eps)]``.
+def rohn_eigenvalue_bounds(m: Interval, scaled: bool = True, floor: float = 1e-3) -> Interval:
+    """Enclosure ``[lambda_min, lambda_max]`` of the eigenvalues of every symmetric matrix in
+    ``[M]`` (eq. 39, Rohn [37]): ``[lambda_min(M_c) - rho(M_eps), lambda_max(M_c) + rho(M_eps)]``.
 
     Sound by Weyl's inequality: for ``M = M_c + E`` with ``|E| <= M_eps`` element-wise,
-    ``|lambda_i(M) - lambda_i(M_c)| <= ||E||_2 <= rho(|E|) <= rho(M_eps)`` (Perron-Frobenius).
-    ``rho(M_eps)`` of the non-negative symmetric radius matrix is its largest eigenvalue.
-    Input ``(..., 3, 3)``; output ``(...)`` interval ``[lambda_min, lambda_max]``.
+    ``|lambda_i(M) - lambda_i(M_c)| <= ||E||_2 <= rho(|E|) <= rho(M_eps)`` (Perron-Frobenius);
+    ``rho(M_eps)`` is bounded by the largest row sum of the non-negative ``M_eps``.
+
+    ``scaled``: also use the diagonally scaled form of the same argument and keep the larger
+    lower end. For any positive diagonal ``D``, ``x^T E x >= -|x|^T M_eps |x| >=
+    -rho(D^-1 M_eps D^-1) x^T D^2 x``, hence ``M >= M_c - rho_D D^2`` (Loewner order) and
+    ``lambda_min(M) >= lambda_min(M_c - rho_D D^2)``; ``D = I`` is Rohn's bound. With
+    ``D^2 = max(diag(M_eps), floor * diag(M_c))`` the subtracted matrix is concentrated on the
+    joints whose inertia actually varies over the box, so a light distal link (small
+    lambda_min, nearly constant) is not swamped by the variation of the proximal entries: for
+    the cell's arm plain Rohn is negative on most 15 ms boxes of a fast motion
+    (rho(M_eps) ~ 0.02-0.04 > lambda_min ~ 0.008 kg m^2), the scaled bound is within a few
+    percent of the true minimum.
+
+    Input ``(..., 3, 3)``; output ``(...)``.
     """
     c = m.mid
     c = 0.5 * (c + np.swapaxes(c, -1, -2))
     eps_m = _up(np.maximum(m.hi - c, c - m.lo))
     eps_m = np.maximum(eps_m, np.swapaxes(eps_m, -1, -2))
-    both = np.stack([c, eps_m])
-    lam, err, _ = symmetric_eigenvalues_3x3(both)
-    lam_c, err_c = lam[0], err[0]
-    rho = _up(lam[1][..., 2] + err[1])
-    return Interval(_down(lam_c[..., 0] - err_c - rho), _up(lam_c[..., 2] + err_c + rho))
+    rho = _up(eps_m.sum(axis=-1).max(axis=-1) * (1 + 4 * EPS))        # >= rho(M_eps)
+    if scaled:
+        d2 = np.maximum(np.diagonal(eps_m, axis1=-2, axis2=-1), floor * np.abs(np.diagonal(c, axis1=-2, axis2=-1)))
+        d2 = np.maximum(d2, _TINY * 1e10)
+        dinv = 1.0 / np.sqrt(d2)
+        f = eps_m * dinv[..., :, None] * dinv[..., None, :]
+        lam, err, _ = symmetric_eigenvalues_3x3(np.stack([c, f]))
+        lam_c, err_c = lam[0], err[0]
+        # f was computed with rounding: its spectral radius bound gets a relative margin
+        rho_d = _up((lam[1][..., 2] + err[1]) * (1 + 16 * EPS))
+        a = c - rho_d[..., None, None] * (np.eye(3) * d2[..., None, :] * (1 + 8 * EPS))
+        lam_a, err_a, fro_a = symmetric_eigenvalues_3x3(a)
+        lo_scaled = lam_a[..., 0] - err_a - 8 * EPS * fro_a
+    else:
+        lam_c, err_c, _ = symmetric_eigenvalues_3x3(c)
+        lo_scaled = -_INF
+    lo = np.maximum(lam_c[..., 0] - err_c - rho, lo_scaled)
+    return Interval(_down(lo), _up(lam_c[..., 2] + err_c + rho))

@@ -23,18 +23,21 @@ Three solutions are implemented and compared (test_weighted.py prints the gaps):
   oscillating) exponentials, fitted to the 2n end conditions per interval.
 
   Numerics, per interval in normalised time s ∈ [0, 1] (roots Λ = h λ, so stiffness is
-  measured in units of the interval): roots with |Λ| <= 1 (and the exact zeros) form one
-  block anchored at s = 0; the others are split by the sign of Re Λ and anchored at s = 1
-  (Re Λ >= 0) or s = 0, so no basis function exceeds ~e on [0, 1] however stiff. Within a
-  block the basis is the first row of expm((s - a) B), B bidiagonal with the block's roots on
-  the diagonal and ones above: the exponential divided differences, which stay well
-  conditioned for repeated or clustered roots (they tend to s^k e^{Λ s}) and contain the
-  polynomial part as the zero-root case. Columns are equilibrated before the 2n x 2n solve.
+  measured in units of the interval): roots closer than 1 form a cluster (the zero roots of
+  the polynomial part included); each cluster's basis is the first row of expm((s - a) B),
+  B bidiagonal with the cluster's roots on the diagonal and ones above (the exponential
+  divided differences, well conditioned for repeated or nearly repeated roots; they tend to
+  s^k e^{Λ s}), anchored at a = 1 for growing and a = 0 for decaying clusters so that no
+  basis function exceeds ~1 on [0, 1] however stiff. Columns are equilibrated before the
+  2n x 2n solve.
 
-Does the gap matter? It is governed by κ = h √(β_{n-1}/β_n) (h the interval length): for
-κ << 1 the lower derivative hardly shapes the optimum and eq. 18 is near-optimal; the excess
-cost grows like κ⁴ and is tens of percent or more at κ >~ 3 (see test_weighted.py for figures).
-So when the weights are meant to matter, use weighted_deformation(..., exact=True).
+Does the gap matter? It is governed by κ = h √(β_{n-1}/β_n), h the interval length: the lower
+derivative's weight relative to the highest one, in units of the interval. Measured excess
+cost J(eq. 18)/J(exact) - 1, n = 2, random boundary data (median / worst of 20): κ = 0.3:
+2e-6 / 1e-5; κ = 1: 2e-4 / 1e-3; κ = 3: 0.8 % / 5 %; κ = 10: 12 % / 53 %; κ = 100: 55 % /
+16x. It grows like κ⁴ for small κ. So eq. 18 is as good as exact for κ < ~1, and wrong by a
+lot for κ > ~3, where the weights are meant to matter: use weighted_deformation(...,
+exact=True) there. (test_weighted.py prints these figures.)
 """
 from __future__ import annotations
 
@@ -42,7 +45,6 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy.linalg import expm
 
 from .deformation import (MAX_ORDER, BoundaryConditions, Deformation, OriginalStates,
                           boundary_differences, deform_trajectory, hermite_coefficients,
@@ -103,25 +105,55 @@ def _roots_in_interval_units(betas: np.ndarray, h: float) -> np.ndarray:
 
 @dataclass
 class _Block:
-    roots: np.ndarray   # (m,) complex, sorted
-    anchor: float       # basis is first row of expm((s - anchor) B)
+    """Basis of the solutions e^{Λ s} for one cluster of nearby roots Λ (normalised time).
+
+    φ(s) = first row of expm((s - a) B), B = bidiagonal(roots; ones above): the exponential
+    divided differences, well conditioned for clustered/repeated roots. Evaluated as
+    e^{c (s-a)} Σ_k (s-a)^k e_0ᵀ (B - cI)^k / k! with c the cluster centre: the series has
+    small terms because the roots lie within 7 of c and |s - a| <= 1. d/ds φ = φ B.
+    """
+
+    roots: np.ndarray   # (m,) complex
+    anchor: float       # 1 if Re(centre) > 0 else 0, so that |e^{c (s-a)}| <= 1 on [0, 1]
+
+    def __post_init__(self):
+        m = self.roots.size
+        self.b = np.diag(self.roots) + np.diag(np.ones(m - 1), 1)
+        self.centre = self.roots.mean()
+        shifted = self.b - self.centre * np.eye(m)
+        # Terms: ||shifted||^k / k! with |s - a| <= 1; stop when below 1e-18 (1 term for a
+        # single root, ~30 for the widest cluster of 8 roots, spacing < 1).
+        norm = np.abs(self.roots - self.centre).max() + (1.0 if m > 1 else 0.0)
+        terms, bound = 1, 1.0
+        while terms < m or bound > 1e-18:
+            bound *= norm / terms
+            terms += 1
+        rows = [np.eye(m)[0].astype(complex)]
+        for k in range(1, terms):
+            rows.append(rows[-1] @ shifted / k)
+        series = np.array(rows)  # (K, m)
+        self.series_re, self.series_im = series.real.copy(), series.imag.copy()
 
     def values(self, s: np.ndarray, derivative: int) -> np.ndarray:
         """(len(s), m) complex: d^derivative/ds^derivative of the block's basis functions."""
-        m = self.roots.size
-        b = np.diag(self.roots) + np.diag(np.ones(m - 1), 1)
-        e = expm((s - self.anchor)[:, None, None] * b[None])    # batched (len(s), m, m)
-        return e[:, 0, :] @ np.linalg.matrix_power(b, derivative)
+        t = np.asarray(s, float) - self.anchor
+        v = np.vander(t, self.series_re.shape[0], increasing=True)
+        phi = np.exp(self.centre * t)[:, None] * (v @ self.series_re + 1j * (v @ self.series_im))
+        return phi @ np.linalg.matrix_power(self.b, derivative)
 
 
 def _blocks(roots: np.ndarray) -> list[_Block]:
-    small = np.abs(roots) <= 1.0
-    groups = [(roots[small], 0.0), (roots[~small & (roots.real >= 0)], 1.0),
-              (roots[~small & (roots.real < 0)], 0.0)]
+    """Clusters of roots closer than 1 (single linkage), each sorted so neighbours are adjacent."""
+    label = np.arange(roots.size)
+    for i in range(roots.size):
+        for j in range(i):
+            if abs(roots[i] - roots[j]) < 1.0:
+                label[label == label[i]] = label[j]
     out = []
-    for r, a in groups:
-        if r.size:  # adjacent near-equal roots -> divided differences stay accurate
-            out.append(_Block(r[np.lexsort((r.imag, r.real))], a))
+    for lab in np.unique(label):
+        r = roots[label == lab]
+        r = r[np.lexsort((r.imag, r.real))]
+        out.append(_Block(r, 1.0 if r.mean().real > 0 else 0.0))
     return out
 
 

@@ -44,7 +44,10 @@ def quiet_at_shutdown(callback):
         try:
             return callback(self, *args)
         except KeyboardInterrupt:
-            self.context.try_shutdown()
+            try:
+                self.context.try_shutdown()
+            except Exception:  # noqa: BLE001 - rclpy's own handler got there first
+                pass
         except Exception:
             if self.context.ok():
                 raise

@@ -1,0 +1,474 @@
+"""Tracking-error and torque bounds per interval of the superimposed grid (Sec. IV-C2,
+IV-C3, IV-D, IV-E and Appendix C of the paper).
+
+Controller and plant (CT + PD, Sec. IV-C)::
+
+    tau  = M(q) (qdd_d + u) + N(q, qd) + tau_ext_c,      u = -K_p e - K_v ed,  e = q - q_d
+    M_p(q) qdd + N(q, qd) + tau_ext = tau + tau_d        (plant; M_p = M + Delta M)
+    =>  edd + K_v ed + K_p e = w := M_p^-1 tau_dist,
+        tau_dist = (tau_ext_c - tau_ext) + tau_d - Delta M (qdd_d + u)      (eqs. 27-29)
+
+``tau_ext_c`` is the modelled (centre) contact torque that the controller feeds forward
+around the hit (eq. 27, Fig. 16c); its deviation ``tau_ext_eps``, a persistent disturbance
+``|tau_d,i| <= d_i`` and the parametric part ``tau_par = -Delta M (qdd_d + u)`` (eq. 28) make up
+``tau_dist`` (eq. 29). The motion is assumed to start with zero tracking error unless an
+``initial_error`` bound is given.
+
+Tracking-error bounds (eq. 30, made sound). Each joint's error is the output of the critically
+damped filter ``1/(s + w_i)^2``, ``w_i = sqrt(k_pi)`` (K_v = 2 sqrt(K_p)), driven by ``w_i(t)``.
+For ``|w_i(t)| <= W_i(t)`` the exact worst case is the convolution with ``|g|``:
+``|e_i(t)| <= int_0^t |g_i(t - s)| W_i(s) ds``. With ``W_i`` constant per grid interval,
+Abel summation gives ``sum_j (W_j - W_{j-1}) G_i(t - t_j)`` with the monotone
+``G_i(x) = int_0^x |g_i|``; taking ``G_i`` at the interval end for increases and at the
+interval start for decreases bounds its maximum over each interval. For a constant bound this
+is ``W / k_pi`` for ``e`` and ``2 W / (e sqrt(k_pi))`` for ``ed`` -- the induced L-inf gains
+(L1 norms of the impulse responses). The paper's eq. 30 constants ``1/(4 k_pi)`` and
+``1/(e sqrt(k_pi))`` (and the H2 norms of eq. 36, which bound the error only for
+finite-energy disturbances) are 4x and 2x smaller, and a constant disturbance already exceeds
+them (steady state ``e = w / k_p``); they are not used here. After a short contact the
+bound decays with the filter instead of staying at the contact level (Fig. 16c).
+
+The bounds of ``M_p^-1`` needed for ``W`` depend on ``[q] = [q_d] + [e]``, i.e. on the result.
+This is resolved by a certificate: guess ``e_g`` (from a point estimate), compute ``e`` under
+the hypothesis ``|e| <= e_g``; if ``e < e_g`` strictly everywhere, the hypothesis can never
+be violated first (continuity of e, e(0) = 0), so the bound holds; else enlarge and retry.
+
+Torque bounds, per joint and interval, three methods:
+
+* ``torque_bounds_analytic`` (eqs. 31-33): ``[M^-1]`` by ``adj([M]) / det([M])`` in interval
+  arithmetic, ``[e]``, ``[ed]`` from it, ``[tau] = [M]([qdd_d] + [u]) + [N]([q], [qd]) +
+  [tau_ext_c]`` with ``[q] = [q_d] + [e]``, ``[qd] = [qd_d] + [ed]``.
+* ``torque_bounds_mixed`` (eqs. 38-39): as analytic, but ``[M^-1] subset +-sqrt(3) /
+  lambda_min J_3`` with ``lambda_min`` from the Rohn enclosure of the eigenvalues of [M].
+* ``torque_bounds_inf_norm`` (eqs. 34-37, Appendix C): ``||e_i|| <= G_i ||tau_dist||_2 /
+  lambda_min`` and ``tau_i <= mbar_i (||qdd_d||_inf + ||u||_inf) + cbar_i (||qd_d||_inf +
+  ||ed||_inf)^2 + gbar_i + fbar_i + |tau_ext_c,i|``, with element-wise magnitudes of M, the
+  Coriolis coefficients, G and friction over the interval box (and the matrix version
+  ``tau_bound_inf = max_i`` of those, eq. 37, Fig. 14's magenta curve).
+
+All three bound the torque the controller commands (what saturates); the paper's eq. 37
+additionally adds ``||tau_ext_dist||`` which the command does not contain.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from . import intervals as ia
+from .arm_dynamics import ArmDynamics
+from .intervals import EPS, Interval, _gamma, _up
+from .kinematic_bounds import KinematicBounds
+
+PAPER_KP = (1369.0, 1089.0, 841.0)
+PAPER_KV = (74.0, 66.0, 58.0)
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """Outer-loop PD gains of the CT + PD controller (critically damped, K_v = 2 sqrt(K_p))."""
+    kp: np.ndarray = field(default_factory=lambda: np.array(PAPER_KP))
+    kv: np.ndarray = field(default_factory=lambda: np.array(PAPER_KV))
+
+    def __post_init__(self):
+        kp = np.asarray(self.kp, float).reshape(3)
+        kv = np.asarray(self.kv, float).reshape(3)
+        if np.any(kp <= 0) or not np.allclose(kv, 2.0 * np.sqrt(kp), rtol=1e-9, atol=0):
+            raise ValueError("the error bounds need critically damped gains K_v = 2 sqrt(K_p) > 0")
+        object.__setattr__(self, "kp", kp)
+        object.__setattr__(self, "kv", kv)
+
+    @property
+    def omega(self) -> np.ndarray:
+        return np.sqrt(self.kp)
+
+
+@dataclass(frozen=True)
+class ContactDisturbance:
+    """Short contact around the hit (eq. 27, Fig. 16c): on ``[t_start, t_end]`` the external
+    joint torque lies in ``tau_center +- tau_radius``; the controller feeds ``tau_center``
+    forward, the deviation acts as disturbance. ``tau_center, tau_radius``: ``(3,)`` or per
+    grid interval ``(K, 3)`` (see :func:`contact_torque_from_force`)."""
+    t_start: float
+    t_end: float
+    tau_center: np.ndarray
+    tau_radius: np.ndarray
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """Assumed disturbance: ``|tau_d,i(t)| <= tau_dist[i]`` at all times (eq. 29), an optional
+    contact, an optional element-wise bound ``|Delta M_ij| <= delta_m[i, j]`` of the plant's
+    mass-matrix error (eq. 28), and optional bounds ``(|e(0)|, |ed(0)|)`` of the initial
+    tracking error (default: zero)."""
+    tau_dist: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    contact: ContactDisturbance | None = None
+    delta_m: np.ndarray | None = None
+    initial_error: tuple | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "tau_dist", np.broadcast_to(np.abs(np.asarray(self.tau_dist, float)), (3,)))
+        if self.delta_m is not None:
+            object.__setattr__(self, "delta_m", np.broadcast_to(np.abs(np.asarray(self.delta_m, float)), (3, 3)))
+
+
+@dataclass
+class TorqueBounds:
+    """Result of one torque-bound method on the intervals of ``grid_times``.
+
+    ``tau``: Interval (K, 3) of commanded joint torques; ``e``, ``ed``: (K, 3) bounds of
+    ``|e|``, ``|ed|``; ``w``: (K, 3) bound of ``|M_p^-1 tau_dist|``; ``lambda_m``: Interval (K,)
+    eigenvalue enclosure of [M] (mixed, inf-norm); ``tau_norm``: (K,) matrix-norm bound
+    (inf-norm only); ``certified``: the error-bound certificate succeeded."""
+    method: str
+    grid_times: np.ndarray
+    tau: Interval
+    e: np.ndarray
+    ed: np.ndarray
+    w: np.ndarray
+    lambda_m: Interval | None = None
+    tau_norm: np.ndarray | None = None
+    certified: bool = True
+
+    @property
+    def tau_abs_max(self) -> np.ndarray:
+        """``(K, 3)`` bound of |tau|."""
+        return self.tau.mag
+
+    def feasible(self, tau_nom) -> np.ndarray:
+        """Per interval and joint: ``[tau] subset [-tau_nom, tau_nom]``."""
+        return (self.tau.lo >= -np.asarray(tau_nom)) & (self.tau.hi <= np.asarray(tau_nom))
+
+    def margin(self, tau_nom) -> np.ndarray:
+        """``tau_nom - |tau|`` bound per interval and joint (negative: possibly infeasible)."""
+        return np.asarray(tau_nom) - self.tau.mag
+
+
+# ---------------------------------------------------------------------- error envelopes
+def _g_abs_integral(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``int_0^x |s e^{-w s}| ds = (1 - (1 + w x) e^{-w x}) / w^2`` (x >= 0)."""
+    u = w * x
+    return (-np.expm1(-u) - u * np.exp(-u)) / (w * w)
+
+
+def _gd_abs_integral(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``int_0^x |(1 - w s) e^{-w s}| ds``: ``u e^{-u} / w`` for ``u = w x <= 1``, else
+    ``(2/e - u e^{-u}) / w``."""
+    u = w * x
+    ue = u * np.exp(-u)
+    return np.where(u <= 1.0, ue, 2.0 / np.e - ue) / w
+
+
+@lru_cache(maxsize=64)
+def _envelope_matrices(times_bytes: bytes, omega_bytes: bytes):
+    """``(Ghi_e, Glo_e, Ghi_ed, Glo_ed)``, each ``(3, K, K)``: for interval ``k`` and grid
+    start ``j <= k``, ``G(t_{k+1} - t_j)`` (upper, rounded up) and ``G(t_k - t_j)`` (lower,
+    rounded down); zero for ``j > k``."""
+    t = np.frombuffer(times_bytes, float)
+    w = np.frombuffer(omega_bytes, float)[:, None, None]
+    k = t.size - 1
+    start = t[:-1]
+    hi_arg = np.maximum(t[1:, None] - start[None, :], 0.0)[None]      # (1, K, K)
+    lo_arg = np.maximum(t[:-1, None] - start[None, :], 0.0)[None]
+    mask = np.tril(np.ones((k, k), bool))[None]
+    out = []
+    for fn, scale in ((_g_abs_integral, 1.0 / (w * w)), (_gd_abs_integral, 2.0 / (np.e * w))):
+        margin = 64.0 * EPS * scale
+        ghi = np.where(mask, fn(hi_arg, w) * (1 + 64 * EPS) + margin, 0.0)
+        glo = np.where(mask, np.maximum(fn(lo_arg, w) * (1 - 64 * EPS) - margin, 0.0), 0.0)
+        out += [ghi, glo]
+    return tuple(out)
+
+
+def _initial_error_envelope(times, omega, e0, ed0):
+    """Bounds of the free response from ``|e(0)| <= e0``, ``|ed(0)| <= ed0`` on each interval:
+    ``e = e^{-wt}(e0 (1 + wt) + ed0' t)``, ``ed = e^{-wt}(ed0 (1 - wt) - w^2 e0 t)``."""
+    a, b = times[:-1, None], times[1:, None]
+    w = omega[None, :]
+    e0 = np.asarray(e0, float)[None, :]
+    ed0 = np.asarray(ed0, float)[None, :]
+    decay = (1 + w * a) * np.exp(-w * a)                  # (1 + wt) e^{-wt}: decreasing
+    tpk = np.clip(1.0 / w, a, b)                          # t e^{-wt}: max at 1/w
+    te = tpk * np.exp(-w * tpk)
+    e_b = e0 * decay + ed0 * te
+
+    def c(t):                                             # |1 - wt| e^{-wt}
+        return np.abs(1 - w * t) * np.exp(-w * t)
+    t2 = np.clip(2.0 / w, a, b)
+    c_max = np.maximum(np.maximum(c(a), c(b)), c(t2))
+    ed_b = ed0 * c_max + w * w * e0 * te
+    return e_b * (1 + 64 * EPS), ed_b * (1 + 64 * EPS)
+
+
+def tracking_error_bounds(times, w_bound, gains: PDGains, initial_error=None):
+    """Sound per-interval bounds ``(ebar, edbar)`` (K, 3) of ``|e|`` and ``|ed|`` for
+    ``edd + K_v ed + K_p e = w``, ``|w_i| <= w_bound[k, i]`` on interval ``k``, zero initial
+    error unless ``initial_error = (|e(0)|, |ed(0)|)`` is given (see module docstring)."""
+    times = np.asarray(times, float)
+    wb = np.asarray(w_bound, float)
+    ghi_e, glo_e, ghi_d, glo_d = _envelope_matrices(times.tobytes(), gains.omega.tobytes())
+    dw = np.diff(wb, axis=0, prepend=0.0).T[:, :, None]     # (3, K, 1)
+    pos, neg = np.maximum(dw, 0.0), np.minimum(dw, 0.0)
+    k = wb.shape[0]
+    fl = 1.0 + 2.0 * _gamma(k + 1)
+    e = ((ghi_e @ pos + glo_e @ neg)[..., 0].T) * fl + k * ia._TINY
+    ed = ((ghi_d @ pos + glo_d @ neg)[..., 0].T) * fl + k * ia._TINY
+    # the Abel sum is bounded by the running maximum of W times G(inf) as well
+    run_max = np.maximum.accumulate(wb, axis=0) * fl * (1 + 64 * EPS)
+    e = np.minimum(e, run_max / gains.kp)
+    ed = np.minimum(ed, run_max * (2.0 / np.e) / gains.omega * (1 + 8 * EPS))
+    e = np.maximum(e, 0.0)
+    ed = np.maximum(ed, 0.0)
+    if initial_error is not None:
+        e0, ed0 = _initial_error_envelope(times, gains.omega, *initial_error)
+        e, ed = e + e0, ed + ed0
+    return _up(e), _up(ed)
+
+
+# ---------------------------------------------------------------------- interval M^-1
+def inverse_mass_matrix_adj_det(m: Interval) -> Interval:
+    """``[M^-1] = adj([M]) / det([M])`` element-wise in interval arithmetic (eq. 31), for
+    symmetric 3x3 ``[M]`` ``(..., 3, 3)``. Infinite where ``[det]`` contains 0."""
+    m11, m12, m13 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    m22, m23, m33 = m[..., 1, 1], m[..., 1, 2], m[..., 2, 2]
+    p = ia.stack([m22, m12, m12, m11, m11, m11], -1) * ia.stack([m33, m33, m23, m33, m23, m22], -1)
+    sq = ia.stack([m23, m13, m12], -1).sqr()
+    r = ia.stack([m13, m13, m12], -1) * ia.stack([m23, m22, m13], -1)
+    # cofactors: A11 = m22 m33 - m23^2, A12 = m13 m23 - m12 m33, A13 = m12 m23 - m13 m22,
+    #            A22 = m11 m33 - m13^2, A23 = m12 m13 - m11 m23, A33 = m11 m22 - m12^2
+    a11 = p[..., 0] - sq[..., 0]
+    a12 = r[..., 0] - p[..., 1]
+    a13 = p[..., 2] - r[..., 1]
+    a22 = p[..., 3] - sq[..., 1]
+    a23 = r[..., 2] - p[..., 4]
+    a33 = p[..., 5] - sq[..., 2]
+    det = (ia.stack([m11, m12, m13], -1) * ia.stack([a11, a12, a13], -1)).sum(-1)
+    inv_det = det.reciprocal()
+    adj = ia.stack([ia.stack([a11, a12, a13], -1), ia.stack([a12, a22, a23], -1),
+                    ia.stack([a13, a23, a33], -1)], -2)
+    return adj * Interval(inv_det.lo[..., None, None], inv_det.hi[..., None, None])
+
+
+def jacobian_transpose_interval(link_lengths, theta: Interval) -> Interval:
+    """``[J^T]`` ``(..., 3, 3)`` of the 3R arm over the absolute link angles ``theta``."""
+    l1, l2, l3 = (float(v) for v in link_lengths)
+    c, s = ia.cos_sin(theta)
+    sx = [s[..., 0] * l1, s[..., 1] * l2, s[..., 2] * l3]
+    cx = [c[..., 0] * l1, c[..., 1] * l2, c[..., 2] * l3]
+    one = Interval(np.ones(theta.shape[:-1]))
+    jx = [-(sx[0] + sx[1] + sx[2]), -(sx[1] + sx[2]), -sx[2]]
+    jy = [cx[0] + cx[1] + cx[2], cx[1] + cx[2], cx[2]]
+    # J^T row i = (J_x,i, J_y,i, 1)
+    return ia.stack([ia.stack([jx[i], jy[i], one], -1) for i in range(3)], -2)
+
+
+def contact_torque_from_force(kin: KinematicBounds, link_lengths, force_lo, force_hi):
+    """Eq. 27: ``[tau_ext] = [J^T]([q]) [F_ext]`` per interval for an external wrench
+    ``F = (F_x, F_y, M_z)`` in ``[force_lo, force_hi]`` (base frame), as ``(center, radius)``,
+    each ``(K, 3)``, for :class:`ContactDisturbance`."""
+    jt = jacobian_transpose_interval(link_lengths, kin.theta)
+    f = Interval(np.broadcast_to(np.asarray(force_lo, float), kin.q.shape),
+                 np.broadcast_to(np.asarray(force_hi, float), kin.q.shape))
+    tau = ia.matvec(jt, f)
+    return tau.mid, tau.rad
+
+
+# ---------------------------------------------------------------------- shared pieces
+def _contact_profile(times, contact: ContactDisturbance | None):
+    """Per interval: disturbance radius (K, 3) and the fed-forward torque interval (K, 3)
+    (hull with 0 on intervals only partly inside the contact window)."""
+    k = times.size - 1
+    if contact is None:
+        z = np.zeros((k, 3))
+        return z, Interval(z)
+    a, b = times[:-1], times[1:]
+    overlap = (a < contact.t_end) & (b > contact.t_start)
+    inside = (a >= contact.t_start) & (b <= contact.t_end)
+    c = np.broadcast_to(np.asarray(contact.tau_center, float), (k, 3))
+    r = np.broadcast_to(np.abs(np.asarray(contact.tau_radius, float)), (k, 3))
+    radius = np.where(overlap[:, None], r, 0.0)
+    cc = np.where(overlap[:, None], c, 0.0)
+    lo = np.where(inside[:, None], cc, np.minimum(cc, 0.0))
+    hi = np.where(inside[:, None], cc, np.maximum(cc, 0.0))
+    return radius, Interval(lo, hi)
+
+
+class _Setup:
+    """What all methods share for one motion and disturbance."""
+
+    def __init__(self, kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains, dist: Disturbance):
+        self.kin, self.dyn, self.gains, self.dist = kin, dyn, gains, dist
+        self.times = kin.grid.times
+        self.contact_radius, self.tau_ext_c = _contact_profile(self.times, dist.contact)
+        self.d_ext = self.contact_radius + dist.tau_dist                     # (K, 3)
+        self.qdd_mag = kin.qdd.mag
+        self.zero = (not np.any(self.d_ext)) and (dist.delta_m is None or not np.any(dist.delta_m)) \
+            and (dist.initial_error is None or not np.any(dist.initial_error))
+
+    def d_total(self, e_g, ed_g):
+        """(K, 3) bound of |tau_dist| under the hypothesis |e| <= e_g, |ed| <= ed_g."""
+        if self.dist.delta_m is None:
+            return self.d_ext
+        v = self.qdd_mag + self.gains.kp * e_g + self.gains.kv * ed_g      # |qdd_d + u|
+        return _up(self.d_ext + _up(v @ self.dist.delta_m.T) * (1 + 8 * EPS))
+
+    def q_box(self, e):
+        """[q] = [q_d] + [-e, e] and the absolute angles."""
+        ei = Interval.symmetric(e)
+        q = self.kin.q + ei
+        ce = np.cumsum(e, axis=-1) * (1 + 4 * EPS)
+        theta = self.kin.theta + Interval.symmetric(ce)
+        return q, theta
+
+    def qd_box(self, ed):
+        qd = self.kin.qd + Interval.symmetric(ed)
+        ce = np.cumsum(ed, axis=-1) * (1 + 4 * EPS)
+        omega = self.kin.omega + Interval.symmetric(ce)
+        return qd, omega
+
+    def plant_mass_matrix(self, m: Interval) -> Interval:
+        if self.dist.delta_m is None:
+            return m
+        return m + Interval.symmetric(self.dist.delta_m)
+
+
+def _certified_errors(setup: _Setup, w_from_mass, estimate_w):
+    """Certificate loop (module docstring). ``w_from_mass(m_interval, d)`` -> (K, 3) bound of
+    |M_p^-1 d|; ``estimate_w(d)`` -> point estimate. Returns
+    ``(e, ed, w, m_interval, certified)`` with [M] evaluated on the hypothesis box."""
+    times, gains, init = setup.times, setup.gains, setup.dist.initial_error
+    k = times.size - 1
+    if setup.zero:
+        z = np.zeros((k, 3))
+        m = setup.dyn.mass_matrix_interval(setup.kin.q)
+        return z, z, z, m, True
+    d0 = setup.d_total(np.zeros((k, 3)), np.zeros((k, 3)))
+    e, ed = tracking_error_bounds(times, estimate_w(d0), gains, init)
+    e_g, ed_g = 1.25 * e + 1e-12, 1.25 * ed + 1e-12
+    for _ in range(8):
+        q, _theta = setup.q_box(e_g)
+        m = setup.dyn.mass_matrix_interval(q)
+        d = setup.d_total(e_g, ed_g)
+        w = w_from_mass(setup.plant_mass_matrix(m), d)
+        e, ed = tracking_error_bounds(times, w, gains, init)
+        if np.all(e < e_g) and np.all(ed < ed_g):
+            return e, ed, w, m, True
+        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(ed))):
+            break
+        e_g = np.maximum(1.5 * e, e_g) + 1e-12
+        ed_g = np.maximum(1.5 * ed, ed_g) + 1e-12
+    inf = np.full((k, 3), np.inf)
+    return inf, inf, inf, setup.dyn.mass_matrix_interval(setup.kin.q), False
+
+
+def _point_mass_matrix(setup: _Setup):
+    """M at the interval centres (only for the initial guess; Delta M is left to the
+    certificate)."""
+    return setup.dyn.mass_matrix(setup.kin.q.mid)
+
+
+def _torque_analytic_form(setup: _Setup, m: Interval, e, ed) -> Interval:
+    """Eq. 32 with eq. 33: ``[M]([qdd_d] + [u]) + [N]([q], [qd]) + [tau_ext_c]``."""
+    gains = setup.gains
+    u_rad = _up(gains.kp * e + gains.kv * ed)
+    a = setup.kin.qdd + Interval.symmetric(u_rad)
+    q, theta = setup.q_box(e)
+    qd, omega = setup.qd_box(ed)
+    n = setup.dyn.nonlinear_interval(q, qd, omega, theta)
+    return ia.matvec(m, a) + n + setup.tau_ext_c
+
+
+# ---------------------------------------------------------------------- the three methods
+def torque_bounds_analytic(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
+                           disturbance: Disturbance = Disturbance()) -> TorqueBounds:
+    """Analytic bounds (eqs. 30-33): ``[M^-1]`` by adj/det (eq. 31), certified ``[e], [ed]``,
+    ``[tau] = [M]([qdd_d] + [u]) + [N] + tau_ext_c``."""
+    setup = _Setup(kin, dyn, gains, disturbance)
+
+    def w_from_mass(mp, d):
+        minv = inverse_mass_matrix_adj_det(mp)
+        return _up(np.einsum("kij,kj->ki", minv.mag, d) * (1 + 8 * EPS))
+
+    def estimate(d):
+        return np.abs(np.einsum("kij,kj->ki", np.abs(np.linalg.inv(_point_mass_matrix(setup))), d))
+
+    e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
+    tau = _torque_analytic_form(setup, m, e, ed)
+    return TorqueBounds("analytic", kin.grid.times, tau, e, ed, w, certified=ok)
+
+
+def _lambda_min_point(m):
+    lam, _err, _ = ia.symmetric_eigenvalues_3x3(m)
+    return lam[..., 0]
+
+
+def torque_bounds_mixed(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
+                        disturbance: Disturbance = Disturbance()) -> TorqueBounds:
+    """Mixed bounds (eqs. 38-39): the analytic form of eq. 32 with
+    ``[M^-1] subset [-1, 1] sqrt(3) / lambda_min J_3`` (eq. 38), ``lambda_min`` the lower end of
+    the Rohn enclosure (eq. 39) of the plant's [M] on the interval."""
+    setup = _Setup(kin, dyn, gains, disturbance)
+    sqrt_m = np.sqrt(3.0) * (1 + 2 * EPS)
+    store = {}
+
+    def w_from_mass(mp, d):
+        lam = ia.rohn_eigenvalue_bounds(mp)
+        store["lam"] = lam
+        with np.errstate(divide="ignore"):
+            inv = np.where(lam.lo > 0, _up(sqrt_m / lam.lo), np.inf)
+        return _up(inv[:, None] * _up(d.sum(axis=-1, keepdims=True) * (1 + 4 * EPS)))
+
+    def estimate(d):
+        lam = _lambda_min_point(_point_mass_matrix(setup))
+        return np.sqrt(3.0) / lam[:, None] * d.sum(axis=-1, keepdims=True) * np.ones((1, 3))
+
+    e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
+    lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
+    tau = _torque_analytic_form(setup, m, e, ed)
+    return TorqueBounds("mixed", kin.grid.times, tau, e, ed, w, lambda_m=lam, certified=ok)
+
+
+def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
+                           disturbance: Disturbance = Disturbance()) -> TorqueBounds:
+    """Infinity-norm bounds (eqs. 34-37, Appendix C), per joint and as the matrix norm."""
+    setup = _Setup(kin, dyn, gains, disturbance)
+    store = {}
+
+    def w_from_mass(mp, d):
+        lam = ia.rohn_eigenvalue_bounds(mp)
+        store["lam"] = lam
+        with np.errstate(divide="ignore"):
+            inv = np.where(lam.lo > 0, _up(1.0 / lam.lo), np.inf)
+        dn = _up(np.sqrt(np.einsum("ki,ki->k", d, d)) * (1 + 4 * EPS))     # ||tau_dist||_2
+        return _up(np.repeat((inv * dn)[:, None], 3, axis=1))
+
+    def estimate(d):
+        lam = _lambda_min_point(_point_mass_matrix(setup))
+        return np.repeat((np.linalg.norm(d, axis=1) / lam)[:, None], 3, axis=1)
+
+    e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
+    lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
+    q, theta = setup.q_box(e)
+    mbar = _up(m.mag.sum(axis=-1) * (1 + 4 * EPS))                     # (K, 3) row sums
+    cbar = dyn.coriolis_norm_coefficients(q)
+    gbar = dyn.gravity_interval(q, theta).mag
+    u_inf = _up((gains.kp * e + gains.kv * ed).max(axis=-1))
+    qdd_inf = kin.qdd.mag.max(axis=-1)
+    qd_mag = kin.qd.mag
+    v_inf = _up((qd_mag + ed).max(axis=-1))
+    fbar = _up(dyn.viscous_friction * (qd_mag + ed) + dyn.coulomb_friction)
+    ext = setup.tau_ext_c.mag
+    acc = _up((qdd_inf + u_inf) * (1 + 2 * EPS))
+    tau_i = _up((mbar * acc[:, None] + cbar * _up(v_inf * v_inf)[:, None] + gbar + fbar + ext) * (1 + 8 * EPS))
+    tau_norm = _up((mbar.max(-1) * acc + cbar.max(-1) * v_inf * v_inf + gbar.max(-1) + fbar.max(-1)
+                    + ext.max(-1)) * (1 + 8 * EPS))
+    return TorqueBounds("inf_norm", kin.grid.times, Interval(-tau_i, tau_i), e, ed, w,
+                        lambda_m=lam, tau_norm=tau_norm, certified=ok)
+
+
+TORQUE_BOUND_METHODS = {
+    "analytic": torque_bounds_analytic,
+    "inf_norm": torque_bounds_inf_norm,
+    "mixed": torque_bounds_mixed,
+}
