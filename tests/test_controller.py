@@ -122,8 +122,8 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
 
     def malformed(start):
         """Mid-motion: three bad trajectories; none may disturb the motion in progress."""
-        rec.wait_until(start + 300_000_000)
-        t = rec.latest + 100_000_000  # well ahead of the sim, whatever the probe's lag
+        rec.wait_until(start + 50_000_000)  # the motion is running
+        t = start + 450_000_000  # mid-swing, and ahead of the sim even if the probe lags
         bad = motion_message(t)
         bad.joint_names = ["left_joint_1", "left_joint_2", "wrist"]
         pub.publish(bad)

@@ -16,9 +16,12 @@ frame): that is what predictors and the referee need.
 """
 from __future__ import annotations
 
+import collections
 import math
 import sys
 import time
+
+import numpy as np
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -123,6 +126,10 @@ class AirTableSimNode(Node):
         self.overruns = 0
         # Where the wall time goes (perf_counter seconds), for the summary and bench/sim_rtf.py.
         self.timing = {"physics": 0.0, "publish": 0.0, "wait": 0.0}
+        # joint_states -> effort_command round trip per robot (wall µs from publishing the
+        # state of step k to accepting the command stamped k), the last 10^5 steps.
+        self._published_at = 0.0
+        self.latency_us = {r: collections.deque(maxlen=100_000) for r in self.robots}
         self.wall_start = None
         self.get_logger().info(
             f"air table ready: sync_mode={self.sync_mode}, robots={list(self.robots)}, "
@@ -212,6 +219,8 @@ class AirTableSimNode(Node):
             names = ", ".join(f"{robot}_joint_{i + 1} {tau[i]:+.2f}" for i in clipped)
             self._warn(f"{topic}:clip", f"clipped to +/-{self.sim.tau_nom} Nm: {names} "
                                         f"(clips so far: {sum(self.sim.counters.clips.values())})")
+        if stamp == now:
+            self.latency_us[robot].append((time.perf_counter() - self._published_at) * 1e6)
         self.last_cmd_ns[robot] = stamp
         self.answered[robot] = True
         self.active.add(robot)
@@ -262,6 +271,7 @@ class AirTableSimNode(Node):
         g.pose.pose.orientation.z, g.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)
         g.twist.twist.linear.x, g.twist.twist.linear.y, g.twist.twist.angular.z = s.vx, s.vy, s.wz
         self.pub_gt.publish(g)
+        self._published_at = time.perf_counter()
 
     def diagnostics(self) -> DiagnosticArray:
         c = self.sim.counters
@@ -287,6 +297,8 @@ class AirTableSimNode(Node):
         wall = time.monotonic() - self.wall_start if self.wall_start else 0.0
         clips = {k: v for k, v in c.clips.items() if v}
         per_step = {k: f"{1e6 * v / max(c.steps, 1):.0f}" for k, v in self.timing.items()}
+        latency = {r: (f"p50={np.percentile(v, 50):.0f}us p99={np.percentile(v, 99):.0f}us" if v else "n/a")
+                   for r, v in self.latency_us.items()}
         return (f"summary: {c.steps} steps, {t:.3f} s sim time in {wall:.2f} s wall "
                 f"(RTF {t / wall if wall > 0 else float('nan'):.2f}), sync_mode={self.sync_mode}, "
                 f"active controllers={sorted(self.active) or 'none'}, "
@@ -294,7 +306,7 @@ class AirTableSimNode(Node):
                 f"torque clips={clips or 0}, rejected={dict(c.rejected) or 0}, "
                 f"resets={c.resets}, instabilities={c.instabilities}, overruns={self.overruns}, "
                 f"us/step physics={per_step['physics']} publish={per_step['publish']} "
-                f"wait+callbacks={per_step['wait']}")
+                f"wait+callbacks={per_step['wait']}, command latency {latency}")
 
     # --- the loop ------------------------------------------------------------------------
     def _refresh_active(self) -> None:
