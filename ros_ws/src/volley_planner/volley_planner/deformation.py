@@ -67,6 +67,15 @@ def falling_factorial(i: np.ndarray, r: int) -> np.ndarray:
     return np.where(i >= r, out, 0.0)
 
 
+def _vandermonde(s: np.ndarray, columns: int) -> np.ndarray:
+    """[1, s, s², ...] rows (np.vander is several times slower for these small widths)."""
+    v = np.empty((s.size, columns))
+    v[:, 0] = 1.0
+    for i in range(1, columns):
+        np.multiply(v[:, i - 1], s, out=v[:, i])
+    return v
+
+
 @lru_cache(maxsize=None)
 def hermite_matrix(order: int) -> np.ndarray:
     """Matrix H (2n, 2n) of the two-point Hermite problem of degree 2n-1 on s ∈ [0, 1].
@@ -196,21 +205,25 @@ class Deformation:
         if derivative < 0:
             raise ValueError("derivative must be >= 0")
         out = np.zeros((t.size, self.dim))
-        if derivative <= self.degree:
-            j = np.clip(np.searchsorted(b, t, side="right") - 1, 0, b.size - 2)
-            powers = np.arange(derivative, self.degree + 1)
-            c = self.coeffs[:, derivative:, :] * falling_factorial(powers, derivative)[None, :, None]
-            h = np.diff(b)
-            for jj in range(b.size - 1):  # loop over intervals (few), never over samples
-                sel = j == jj
-                if not sel.any():
-                    continue
-                s = ((t[sel] - b[jj]) / h[jj])[:, None]
-                y = np.broadcast_to(c[jj, -1], (s.shape[0], self.dim)).copy()
-                for i in range(c.shape[1] - 2, -1, -1):  # Horner in s
-                    y *= s
-                    y += c[jj, i]
-                out[sel] = y / h[jj] ** derivative
+        if derivative > self.degree or t.size == 0:
+            return out[0] if scalar else out
+        order = None
+        if t.size > 1 and np.any(t[1:] < t[:-1]):  # evaluate sorted, scatter back
+            order = np.argsort(t, kind="stable")
+            t = t[order]
+        # Samples of interval j: t in [b_j, b_{j+1}) (the last interval also takes t = b_K).
+        cuts = np.concatenate(([0], np.searchsorted(t, b[1:-1], side="left"), [t.size]))
+        powers = np.arange(derivative, self.degree + 1)
+        ff = falling_factorial(powers, derivative)[:, None]
+        h = np.diff(b)
+        for jj in range(b.size - 1):  # loop over intervals (few), never over samples
+            lo, hi = cuts[jj], cuts[jj + 1]
+            if hi > lo:
+                s = (t[lo:hi] - b[jj]) / h[jj]
+                c = self.coeffs[jj, derivative:] * (ff / h[jj] ** derivative)
+                out[lo:hi] = _vandermonde(s, powers.size) @ c
+        if order is not None:
+            out[order] = out.copy()
         return out[0] if scalar else out
 
     def apply(self, x_o_samples: np.ndarray, t_samples, derivative: int = 0) -> np.ndarray:

@@ -36,8 +36,9 @@ is solved in the least-squares sense for the deformed samples P. Choices made he
   noise, amplified ~n_seg^(k) on the way in; harmless at 1 ms spacing). For one derivative
   the minimiser is, per interval, the degree-(2n-1) polynomial in the sample index through
   the 2n pinned samples (the normal equations read Δ^(2n) Q = 0 at every free sample): the
-  discrete twin of eq. 14, and why LTE converges to the spline. The banded Cholesky stays the default: it is the general
-  sparse LTE solve (any Laplacian, eq. 16) the paper's method stands for.
+  discrete twin of eq. 14, and why LTE converges to the spline. The banded Cholesky stays
+  the default: it is the general sparse LTE solve (any Laplacian, eq. 16) the paper's
+  method stands for.
 * Unknown. We solve for Q = P - P_o. Because L annihilates translations and Δ = L P_o, the
   least squares for P is the same as ||L Q||² -> min with Q pinned to C̄ - P_o at the pinned
   samples: Q is the discrete δx_i + x_s of eq. 13, and no cancellation P ≈ P_o enters.
