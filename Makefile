@@ -55,7 +55,7 @@ demo: build
 	$(ENV) && volley demo
 
 bench: build
-	$(ENV) && python bench/sim_rtf.py
+	$(ENV) && python bench/sim_rtf.py && python bench/controller.py && python bench/deformation.py
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log $(STAMPS)

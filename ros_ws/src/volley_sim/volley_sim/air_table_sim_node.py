@@ -371,7 +371,12 @@ class AirTableSimNode(Node):
     def _wait_lockstep(self, executor) -> None:
         for r in self.robots:
             self.answered[r] = False
-        spin_once(executor, self.context, 0.0)  # take whatever already arrived
+        if not self.active:
+            # Nobody to wait for: one non-blocking pass for set_state / reset / graph events.
+            # (With controllers the blocking spins below serve those too; a spin_once(0)
+            # costs ~90 µs, a tenth of a step, so it is not done unconditionally.)
+            spin_once(executor, self.context, 0.0)
+            return
         deadline = time.monotonic() + self.lockstep_timeout
         while True:
             waiting = [r for r in self.active if not self.answered[r]]
