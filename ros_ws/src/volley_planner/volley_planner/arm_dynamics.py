@@ -40,6 +40,7 @@ only overestimation is the dependency between the factors of one expression.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -104,6 +105,17 @@ class ArmDynamics:
                            self.link_izz * mass_scale, self.armature, self.viscous_friction,
                            self.coulomb_friction, self.gravity)
 
+    @cached_property
+    def typical_inverse_mass(self) -> tuple[float, np.ndarray]:
+        """``(min lambda(M), max_q |M^-1| element-wise)`` over a grid of configurations (M
+        depends on q2, q3 only). A starting guess for the error-bound certificate of
+        :mod:`volley_planner.torque_bounds`, not a bound."""
+        g = np.linspace(-np.pi, np.pi, 49)
+        q2, q3 = np.meshgrid(g, g)
+        q = np.stack([np.zeros(q2.size), q2.ravel(), q3.ravel()], -1)
+        m = self.mass_matrix(q)
+        return float(np.linalg.eigvalsh(m)[:, 0].min()), np.abs(np.linalg.inv(m)).max(axis=0)
+
     # ------------------------------------------------------------------ point evaluation
     def mass_matrix(self, q) -> np.ndarray:
         """M(q), ``(..., 3, 3)``."""
@@ -165,78 +177,76 @@ class ArmDynamics:
 
     # ------------------------------------------------------------------ interval extensions
     # M entries (m11, m12, m13, m22, m23, m33) = const + L @ (beta12 c2, beta23 c3, beta13 c23)
-    _M_LIN = np.array([[2.0, 2.0, 2.0], [1.0, 2.0, 1.0], [0.0, 1.0, 1.0],
-                       [0.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    _M_LIN = ia.LinearMap([[2.0, 2.0, 2.0], [1.0, 2.0, 1.0], [0.0, 1.0, 1.0],
+                           [0.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
     _M_FULL = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
+    # (C qd) = _C_LIN @ (S12 A, S23 B, S13 C, (S12 + S13) w1^2, S13 w1^2, S23 w2^2) with
+    # A = qd2 (w1 + w2), B = qd3 (w2 + w3), C = (qd2 + qd3)(w1 + w3), S12 = beta12 s2, ...
+    _C_LIN = ia.LinearMap([[-1.0, -1.0, -1.0, 0.0, 0.0, 0.0],
+                           [0.0, -1.0, 0.0, 1.0, 0.0, 0.0],
+                           [0.0, 0.0, 0.0, 0.0, 1.0, 1.0]])
+    _QD_LEFT = ia.LinearMap([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 1.0]])   # qd2, qd3, qd2+qd3
+    _W_RIGHT = ia.LinearMap([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [1.0, 0.0, 1.0]])   # w1+w2, w2+w3, w1+w3
+    _G_CUM = ia.LinearMap(np.triu(np.ones((3, 3))))                               # G_i = sum_{k>=i} p_k
+    _CUM = ia.LinearMap(np.tril(np.ones((3, 3))))                                 # absolute angles
 
-    def mass_matrix_interval(self, q: Interval) -> Interval:
-        """[M]([q]) ``(..., 3, 3)``: M's entries with the exact ranges of c2, c3, c23."""
-        q23 = self.q23_interval(q)
-        c = ia.cos(Interval(np.stack([q.lo[..., 1], q.lo[..., 2], q23.lo], -1),
-                            np.stack([q.hi[..., 1], q.hi[..., 2], q23.hi], -1)))
-        t = c * self.beta                                   # (..., 3): beta12 c2, beta23 c3, beta13 c23
+    def _m_entries(self, c: Interval) -> Interval:
         a1, a2, a3 = self.alpha
         ar = self.armature
         const = np.array([a1 + a2 + a3 + ar[0], a2 + a3, a3, a2 + a3 + ar[1], a3, a3 + ar[2]])
-        ent = ia.point_matvec(self._M_LIN, t) + const       # (..., 6)
+        return self._M_LIN(c * self.beta) + const       # (..., 6)
+
+    @staticmethod
+    def _relative_angles(q: Interval) -> Interval:
+        """(q2, q3, q2 + q3), ``(..., 3)``."""
+        q23 = q[..., 1] + q[..., 2]
+        return ia._new(np.stack([q.lo[..., 1], q.lo[..., 2], q23.lo], -1),
+                       np.stack([q.hi[..., 1], q.hi[..., 2], q23.hi], -1))
+
+    def mass_matrix_interval(self, q: Interval) -> Interval:
+        """[M]([q]) ``(..., 3, 3)``: M's entries with the exact ranges of c2, c3, c23."""
+        ent = self._m_entries(ia.cos(self._relative_angles(q)))
         return ent[..., self._M_FULL]
 
     @staticmethod
-    def q23_interval(q: Interval) -> Interval:
-        return q[..., 1] + q[..., 2]
+    def absolute_velocities_interval(qd: Interval, omega: Interval | None = None) -> Interval:
+        """[w] = [qd1, qd1 + qd2, qd1 + qd2 + qd3] (intersected with ``omega`` if given)."""
+        w = ArmDynamics._CUM(qd)
+        return w if omega is None else w.intersect(omega)
 
-    # (C qd) = T @ (S12 A, S23 B, S13 C, (S12 + S13) w1^2, S13 w1^2, S23 w2^2) with
-    # A = qd2 (w1 + w2), B = qd3 (w2 + w3), C = (qd2 + qd3)(w1 + w3), S12 = beta12 s2, ...
-    _C_LIN = np.array([[-1.0, -1.0, -1.0, 0.0, 0.0, 0.0],
-                       [0.0, -1.0, 0.0, 1.0, 0.0, 0.0],
-                       [0.0, 0.0, 0.0, 0.0, 1.0, 1.0]])
+    @staticmethod
+    def absolute_angles_interval(q: Interval, theta: Interval | None = None) -> Interval:
+        """[theta] = [q1, q1 + q2, q1 + q2 + q3] (intersected with ``theta`` if given)."""
+        th = ArmDynamics._CUM(q)
+        return th if theta is None else th.intersect(theta)
+
+    def _coriolis_from(self, s_rel: Interval, qd: Interval, w: Interval) -> Interval:
+        sn = s_rel * self.beta                                            # S12, S23, S13
+        f1 = self._S_SEL(sn)
+        abc = self._QD_LEFT(qd) * self._W_RIGHT(w)
+        wsq = w[..., [0, 0, 1]].sqr()
+        f2 = ia._new(np.concatenate([abc.lo, wsq.lo], -1), np.concatenate([abc.hi, wsq.hi], -1))
+        return self._C_LIN(f1 * f2)
+
+    _S_SEL = ia.LinearMap([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [1.0, 0, 1.0], [0, 0, 1.0], [0, 1.0, 0]])
+
+    def _gravity_from(self, c_abs: Interval, s_abs: Interval) -> Interval:
+        gx, gy = self.gravity
+        p = s_abs * (gx * self.gamma)
+        if gy != 0.0:
+            p = p - c_abs * (gy * self.gamma)
+        return self._G_CUM(p)
 
     def coriolis_interval(self, q: Interval, qd: Interval, omega: Interval | None = None) -> Interval:
         """[C qd]([q], [qd]). ``omega``: optional tighter enclosure of the absolute angular
         velocities (w1, w2, w3); intersected with the one implied by ``qd``."""
         w = self.absolute_velocities_interval(qd, omega)
-        q23 = self.q23_interval(q)
-        sn = ia.sin(Interval(np.stack([q.lo[..., 1], q.lo[..., 2], q23.lo], -1),
-                             np.stack([q.hi[..., 1], q.hi[..., 2], q23.hi], -1))) * self.beta
-        qd23 = qd[..., 1] + qd[..., 2]
-        left = Interval(np.stack([qd.lo[..., 1], qd.lo[..., 2], qd23.lo], -1),
-                        np.stack([qd.hi[..., 1], qd.hi[..., 2], qd23.hi], -1))
-        wl, wr = w[..., [0, 1, 0]], w[..., [1, 2, 2]]
-        abc = left * (wl + wr)                                  # A, B, C
-        wsq = w[..., 0:2].sqr()
-        f1 = Interval(np.concatenate([sn.lo, (sn[..., 0] + sn[..., 2]).lo[..., None], sn.lo[..., 2:3], sn.lo[..., 1:2]], -1),
-                      np.concatenate([sn.hi, (sn[..., 0] + sn[..., 2]).hi[..., None], sn.hi[..., 2:3], sn.hi[..., 1:2]], -1))
-        f2 = Interval(np.concatenate([abc.lo, wsq.lo[..., [0, 0, 1]]], -1),
-                      np.concatenate([abc.hi, wsq.hi[..., [0, 0, 1]]], -1))
-        return ia.point_matvec(self._C_LIN, f1 * f2)
-
-    @staticmethod
-    def absolute_velocities_interval(qd: Interval, omega: Interval | None = None) -> Interval:
-        """[w] = [qd1, qd1 + qd2, qd1 + qd2 + qd3] (intersected with ``omega`` if given)."""
-        w1 = qd[..., 0]
-        w2 = w1 + qd[..., 1]
-        w3 = w2 + qd[..., 2]
-        w = ia.stack([w1, w2, w3], axis=-1)
-        return w if omega is None else w.intersect(omega)
+        return self._coriolis_from(ia.sin(self._relative_angles(q)), qd, w)
 
     def gravity_interval(self, q: Interval, theta: Interval | None = None) -> Interval:
         """[G]([q]). ``theta``: optional tighter enclosure of the absolute angles."""
-        th = self.absolute_angles_interval(q, theta)
-        c, s = ia.cos_sin(th)
-        gx, gy = self.gravity
-        p = (s * gx - c * gy) * self.gamma
-        g3 = p[..., 2]
-        g2 = p[..., 1] + g3
-        g1 = p[..., 0] + g2
-        return ia.stack([g1, g2, g3], axis=-1)
-
-    @staticmethod
-    def absolute_angles_interval(q: Interval, theta: Interval | None = None) -> Interval:
-        t1 = q[..., 0]
-        t2 = t1 + q[..., 1]
-        t3 = t2 + q[..., 2]
-        th = ia.stack([t1, t2, t3], axis=-1)
-        return th if theta is None else th.intersect(theta)
+        c, s = ia.cos_sin(self.absolute_angles_interval(q, theta))
+        return self._gravity_from(c, s)
 
     def friction_interval(self, qd: Interval) -> Interval:
         f = qd * self.viscous_friction
@@ -247,16 +257,26 @@ class ArmDynamics:
 
     def nonlinear_interval(self, q: Interval, qd: Interval, omega: Interval | None = None,
                            theta: Interval | None = None, friction: bool = True) -> Interval:
-        """[N]([q], [qd]) = [C qd] + [G] + [F] (eq. 21)."""
-        n = self.coriolis_interval(q, qd, omega) + self.gravity_interval(q, theta)
+        """[N]([q], [qd]) = [C qd] + [G] + [F] (eq. 21). ``omega``, ``theta``: enclosures of
+        the absolute link velocities/angles used instead of the ones implied by ``qd``, ``q``
+        (pass them when they are tighter, e.g. from :class:`KinematicBounds`)."""
+        w = self.absolute_velocities_interval(qd) if omega is None else omega
+        th = self.absolute_angles_interval(q) if theta is None else theta
+        rel = self._relative_angles(q)
+        # one trigonometric call: sin of (q2, q3, q23), cos and sin of (th1, th2, th3)
+        half = 0.5 * np.pi
+        lo = np.concatenate([rel.lo - half, th.lo, th.lo - half], -1)
+        hi = np.concatenate([rel.hi - half, th.hi, th.hi - half], -1)
+        trig = ia.cos(ia._new(lo, hi))
+        n = self._coriolis_from(trig[..., 0:3], qd, w) + self._gravity_from(trig[..., 3:6], trig[..., 6:9])
         return n + self.friction_interval(qd) if friction else n
 
     def coriolis_norm_coefficients(self, q: Interval) -> np.ndarray:
         """``cbar (..., 3)`` with ``|(C(q, qd) qd)_i| <= cbar_i ||qd||_inf^2`` for all q in [q]
         (Appendix C): the sums of |coefficients| of the quadratic forms above, with the
         magnitudes of the sines over [q]."""
-        s = ia.sin(ia.stack([q[..., 1], q[..., 2], self.q23_interval(q)], axis=0))
-        s2, s3, s23 = s[0].mag, s[1].mag, s[2].mag
+        s = ia.sin(self._relative_angles(q)).mag
+        s2, s3, s23 = s[..., 0], s[..., 1], s[..., 2]
         b12, b23, b13 = self.beta
         # monomial |coefficient| sums: qd2 (w1+w2) = 2 qd1 qd2 + qd2^2 -> 3; qd3 (w2+w3) -> 5;
         # (qd2+qd3)(w1+w3) -> 8; w1^2 -> 1; w2^2 -> 4

@@ -37,7 +37,7 @@ from math import comb
 
 import numpy as np
 
-from .intervals import EPS, Interval, _down, _gamma, _up
+from .intervals import Interval, _down, _gamma, _up
 
 
 # ---------------------------------------------------------------------- basis conversion
@@ -137,10 +137,12 @@ def subdivide_control_points(ctrl: Interval, levels: int) -> Interval:
 
 
 # ---------------------------------------------------------------------- bounds
-def control_point_enclosure(coeffs, s0=None, s1=None) -> Interval:
+def control_point_enclosure(coeffs, s0=None, s1=None, input_rel_err: float = 0.0,
+                            restriction=None) -> Interval:
     """Interval control points ``(K, l+1, d)`` of the pieces ``coeffs (K, l+1, d)``,
     optionally restricted to ``[s0, s1]`` of each piece, including the floating-point error
-    of the conversion."""
+    of the conversion (and a relative error ``input_rel_err`` of the coefficients themselves).
+    ``restriction``: a precomputed restriction matrix of at least this degree."""
     a = np.asarray(coeffs, float)
     l = a.shape[-2] - 1
     p = power_to_bernstein_matrix(l)
@@ -149,45 +151,77 @@ def control_point_enclosure(coeffs, s0=None, s1=None) -> Interval:
         absum = np.einsum("km,...md->...kd", p, np.abs(a))
         g = _gamma(2 * (l + 2))
     else:
-        t = _restriction_matrix(l, s0, s1)
+        t = _restriction_matrix(l, s0, s1) if restriction is None else restriction[..., :l + 1, :l + 1]
         pt = p @ t
         ctrl = pt @ a
         absum = pt @ np.abs(a)
         g = _gamma(6 * (l + 2))
-    err = _up(2.0 * g * absum)
+    err = _up((2.0 * g + input_rel_err * (1 + 2.0 * g)) * absum)
     return Interval(_down(ctrl - err), _up(ctrl + err))
+
+
+def power_derivative(coeffs, order: int) -> np.ndarray:
+    """Power coefficients (same normalised variable) of the ``order``-th derivative with
+    respect to it: ``(..., l+1-order, d)`` (a single zero coefficient beyond the degree)."""
+    a = np.asarray(coeffs, float)
+    l = a.shape[-2] - 1
+    if order == 0:
+        return a
+    if order > l:
+        return np.zeros(a.shape[:-2] + (1, a.shape[-1]))
+    k = np.arange(order, l + 1)
+    f = np.ones(k.size)
+    for i in range(order):
+        f = f * (k - i)
+    return a[..., order:, :] * f[:, None]
 
 
 def bernstein_bounds(coeffs, duration, orders=(0, 1, 2), subdivisions: int = 0,
                      s0=None, s1=None) -> tuple[Interval, ...]:
-    """Per-piece bounds (eq. 25) of the derivatives ``orders`` of polynomial pieces.
+    """Per-piece bounds (eq. 25) of the time derivatives ``orders`` of polynomial pieces.
 
     ``coeffs (K, l+1, d)``: normalised power coefficients; ``duration (K,)``: the real time
     length of each piece (the whole piece, even when restricted). ``s0, s1 (K,)``: optional
     sub-interval of the normalised time of each piece to bound instead of [0, 1].
     ``subdivisions``: rounds of de Casteljau halving before taking the hull (tighter).
     Returns one :class:`Interval` of shape ``(K, d)`` per requested order, in real time units.
+
+    Whole pieces use eq. 25 literally: forward differences of the control points over the
+    piece duration. Restricted pieces differentiate the power form first (``/ h^r`` with the
+    whole piece's duration ``h``) and take the control points of the derivative on the
+    sub-interval -- the same Bernstein coefficients in exact arithmetic, but without dividing
+    by the sub-interval's length, which would amplify rounding errors without limit for the
+    very short intervals a superimposed grid can contain.
     """
-    ctrl = control_point_enclosure(coeffs, s0, s1)
-    dur = np.asarray(duration, float)
-    if s0 is not None:
-        dur = Interval(_down(dur * (np.asarray(s1, float) - np.asarray(s0, float)) * (1 - 4 * EPS)),
-                       _up(dur * (np.asarray(s1, float) - np.asarray(s0, float)) * (1 + 4 * EPS)))
-    else:
-        dur = Interval(dur)
-    if subdivisions:
-        ctrl = subdivide_control_points(ctrl, subdivisions)   # (K, P, l+1, d)
-        f = 0.5 ** subdivisions                              # exact
-        dur = Interval(dur.lo[..., None] * f, dur.hi[..., None] * f)
+    h = np.asarray(duration, float)
     out = []
+    if s0 is None:
+        ctrl = control_point_enclosure(coeffs)
+        dur = Interval(h)
+        for r in orders:
+            # eq. 25: the derivative's Bernstein coefficients on the whole piece; subdividing
+            # those (rather than the curve) keeps the rounding margins from being amplified
+            c = ctrl if r == 0 else derivative_control_points(ctrl, r, dur)
+            if subdivisions:
+                c = subdivide_control_points(c, subdivisions)     # (K, P, l+1-r, d)
+                lo, hi = c.lo.min(axis=(-3, -2)), c.hi.max(axis=(-3, -2))
+            else:
+                lo, hi = c.lo.min(axis=-2), c.hi.max(axis=-2)
+            out.append(Interval(lo, hi))
+        return tuple(out)
+    a = np.asarray(coeffs, float)
+    t = _restriction_matrix(a.shape[-2] - 1, s0, s1)
+    inv_h = 1.0 / h
     for r in orders:
-        if r == 0:
-            c = ctrl
-        else:
-            c = derivative_control_points(ctrl, r, dur)
-        lo, hi = c.lo.min(axis=-2), c.hi.max(axis=-2)
+        ar = power_derivative(a, r)
+        if r:
+            ar = ar * (inv_h ** r)[:, None, None]
+        ctrl = control_point_enclosure(ar, s0, s1, input_rel_err=_gamma(2 * r + 2), restriction=t)
         if subdivisions:
-            lo, hi = lo.min(axis=-2), hi.max(axis=-2)
+            ctrl = subdivide_control_points(ctrl, subdivisions)
+            lo, hi = ctrl.lo.min(axis=(-3, -2)), ctrl.hi.max(axis=(-3, -2))
+        else:
+            lo, hi = ctrl.lo.min(axis=-2), ctrl.hi.max(axis=-2)
         out.append(Interval(lo, hi))
     return tuple(out)
 

@@ -126,7 +126,7 @@ class Interval:
         return (self.lo >= other.lo) & (self.hi <= other.hi)
 
     def __getitem__(self, idx) -> "Interval":
-        return Interval(self.lo[idx], self.hi[idx])
+        return _new(self.lo[idx], self.hi[idx])
 
     def __len__(self):
         return self.shape[0]
@@ -221,6 +221,13 @@ class Interval:
         floating-point summation, gamma_{n-1} * sum |x_i|."""
         n = self.lo.shape[axis]
         if n <= 4:
+            if axis == -1 or axis == self.lo.ndim - 1:
+                lo, hi = self.lo, self.hi
+                slo, shi = lo[..., 0], hi[..., 0]
+                for i in range(1, n):
+                    slo = _down(slo + lo[..., i])
+                    shi = _up(shi + hi[..., i])
+                return _new(slo, shi)
             lo = np.moveaxis(self.lo, axis, 0)
             hi = np.moveaxis(self.hi, axis, 0)
             slo, shi = lo[0], hi[0]
@@ -235,12 +242,12 @@ class Interval:
                     hi + g * np.abs(self.hi).sum(axis=axis) + n * _TINY)
 
     def hull(self, other: "Interval") -> "Interval":
-        return Interval(np.minimum(self.lo, other.lo), np.maximum(self.hi, other.hi))
+        return _new(np.minimum(self.lo, other.lo), np.maximum(self.hi, other.hi))
 
     def intersect(self, other: "Interval") -> "Interval":
         """Intersection; where empty (cannot happen for two enclosures of the same set) the
         result has ``lo > hi``."""
-        return Interval(np.maximum(self.lo, other.lo), np.minimum(self.hi, other.hi))
+        return _new(np.maximum(self.lo, other.lo), np.minimum(self.hi, other.hi))
 
     def widen(self, absolute=0.0, relative=0.0) -> "Interval":
         """Widen by ``absolute + relative * mag`` on both sides (rounded outwards)."""
@@ -274,13 +281,13 @@ def point(x) -> Interval:
 
 def stack(intervals, axis=-1) -> Interval:
     """Stack equally shaped intervals along a new axis (like ``np.stack``)."""
-    return Interval(np.stack([i.lo for i in intervals], axis=axis),
-                    np.stack([i.hi for i in intervals], axis=axis))
+    return _new(np.stack([i.lo for i in intervals], axis=axis),
+                np.stack([i.hi for i in intervals], axis=axis))
 
 
 def concatenate(intervals, axis=0) -> Interval:
-    return Interval(np.concatenate([i.lo for i in intervals], axis=axis),
-                    np.concatenate([i.hi for i in intervals], axis=axis))
+    return _new(np.concatenate([i.lo for i in intervals], axis=axis),
+                np.concatenate([i.hi for i in intervals], axis=axis))
 
 
 # ---------------------------------------------------------------------- elementary functions
@@ -301,7 +308,7 @@ def cos(x: Interval) -> Interval:
     hi = np.where(has_max | full, 1.0, hi)
     lo = np.where(has_min | full, -1.0, lo)
     m = 8.0 * EPS * (1.0 + np.maximum(np.abs(a), np.abs(b)))
-    return Interval(np.maximum(lo - m, -1.0), np.minimum(hi + m, 1.0))
+    return _new(np.maximum(lo - m, -1.0), np.minimum(hi + m, 1.0))
 
 
 def sin(x: Interval) -> Interval:
@@ -364,20 +371,35 @@ def atan2(y: Interval, x: Interval) -> Interval:
 # ---------------------------------------------------------------------- matrices
 def matvec(a: Interval, x: Interval) -> Interval:
     """Interval matrix-vector product ``[A][x]`` (Sec. IV-A): ``(..., m, n) x (..., n)``."""
-    xe = Interval(x.lo[..., None, :], x.hi[..., None, :])
+    xe = _new(x.lo[..., None, :], x.hi[..., None, :])
     return (a * xe).sum(axis=-1)
+
+
+class LinearMap:
+    """A constant point matrix ``A`` ``(m, n)`` prepared for products with interval vectors
+    (``A(x)`` = :func:`point_matvec`), its positive/negative parts computed once."""
+
+    __slots__ = ("a", "ap", "an", "aabs", "g")
+
+    def __init__(self, a):
+        self.a = np.array(a, float)
+        self.ap = np.maximum(self.a, 0.0).T.copy()
+        self.an = np.minimum(self.a, 0.0).T.copy()
+        self.aabs = np.abs(self.a).T.copy()
+        self.g = _gamma(self.a.shape[-1] + 2)
+
+    def __call__(self, x: "Interval") -> "Interval":
+        lo = x.lo @ self.ap + x.hi @ self.an
+        hi = x.hi @ self.ap + x.lo @ self.an
+        err = self.g * (np.maximum(np.abs(x.lo), np.abs(x.hi)) @ self.aabs) + 4 * _TINY
+        return _new(_down(lo - err), _up(hi + err))
 
 
 def point_matvec(a, x: Interval) -> Interval:
     """Product of a point matrix ``a`` ``(m, n)`` with interval vectors ``x`` ``(..., n)``:
     ``lo = A+ lo + A- hi``, ``hi = A+ hi + A- lo`` (A+/A- the positive/negative parts), plus the
-    a-priori rounding error ``gamma_{n+1} |A| mag(x)``."""
-    a = np.asarray(a, float)
-    ap, an = np.maximum(a, 0.0).T, np.minimum(a, 0.0).T
-    lo = x.lo @ ap + x.hi @ an
-    hi = x.hi @ ap + x.lo @ an
-    err = _gamma(a.shape[-1] + 2) * (x.mag @ np.abs(a).T) + a.shape[-1] * _TINY
-    return _new(_down(lo - err), _up(hi + err))
+    a-priori rounding error ``gamma_{n+2} |A| mag(x)`` (Higham, Thm 3.5)."""
+    return (a if isinstance(a, LinearMap) else LinearMap(a))(x)
 
 
 def matmul(a: Interval, b: Interval) -> Interval:
@@ -421,20 +443,23 @@ def symmetric_eigenvalues_3x3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return np.stack([l_min, l_mid, l_max], axis=-1), err, fro
 
 
-def rohn_eigenvalue_bounds(m: Interval, scaled: bool = True, floor: float = 1e-3) -> Interval:
+def rohn_eigenvalue_bounds(m: Interval, scaled: bool = True, floors=(1e-3, 1e-2, 1e-1)) -> Interval:
     """Enclosure ``[lambda_min, lambda_max]`` of the eigenvalues of every symmetric matrix in
     ``[M]`` (eq. 39, Rohn [37]): ``[lambda_min(M_c) - rho(M_eps), lambda_max(M_c) + rho(M_eps)]``.
 
     Sound by Weyl's inequality: for ``M = M_c + E`` with ``|E| <= M_eps`` element-wise,
     ``|lambda_i(M) - lambda_i(M_c)| <= ||E||_2 <= rho(|E|) <= rho(M_eps)`` (Perron-Frobenius);
-    ``rho(M_eps)`` is bounded by the largest row sum of the non-negative ``M_eps``.
+    ``rho(M_eps)`` is bounded by the largest row sum of the non-negative ``M_eps``. The upper
+    end returned is the (cheaper, also sound) row-sum bound ``max_i sum_j mag(M_ij)``; the
+    methods of the paper only use the lower end.
 
     ``scaled``: also use the diagonally scaled form of the same argument and keep the larger
     lower end. For any positive diagonal ``D``, ``x^T E x >= -|x|^T M_eps |x| >=
     -rho(D^-1 M_eps D^-1) x^T D^2 x``, hence ``M >= M_c - rho_D D^2`` (Loewner order) and
     ``lambda_min(M) >= lambda_min(M_c - rho_D D^2)``; ``D = I`` is Rohn's bound. With
-    ``D^2 = max(diag(M_eps), floor * diag(M_c))`` the subtracted matrix is concentrated on the
-    joints whose inertia actually varies over the box, so a light distal link (small
+    ``D^2 = max(diag(M_eps), floor * diag(M_c))`` (for each of ``floors``, keeping the best
+    bound) the subtracted matrix is concentrated on the joints whose inertia actually varies
+    over the box, so a light distal link (small
     lambda_min, nearly constant) is not swamped by the variation of the proximal entries: for
     the cell's arm plain Rohn is negative on most 15 ms boxes of a fast motion
     (rho(M_eps) ~ 0.02-0.04 > lambda_min ~ 0.008 kg m^2), the scaled bound is within a few
@@ -446,21 +471,41 @@ def rohn_eigenvalue_bounds(m: Interval, scaled: bool = True, floor: float = 1e-3
     c = 0.5 * (c + np.swapaxes(c, -1, -2))
     eps_m = _up(np.maximum(m.hi - c, c - m.lo))
     eps_m = np.maximum(eps_m, np.swapaxes(eps_m, -1, -2))
-    rho = _up(eps_m.sum(axis=-1).max(axis=-1) * (1 + 4 * EPS))        # >= rho(M_eps)
+    rho = _up(eps_m.sum(axis=-1).max(axis=-1) * (1 + 4 * EPS))       # >= rho(M_eps)
+    eye = np.eye(3)
+    plain = c - rho[..., None, None] * eye                               # Rohn (D = I)
     if scaled:
-        d2 = np.maximum(np.diagonal(eps_m, axis1=-2, axis2=-1), floor * np.abs(np.diagonal(c, axis1=-2, axis2=-1)))
-        d2 = np.maximum(d2, _TINY * 1e10)
+        fl = np.asarray(floors, float).reshape((-1,) + (1,) * (c.ndim - 1))
+        de = np.diagonal(eps_m, axis1=-2, axis2=-1)
+        dc = np.abs(np.diagonal(c, axis1=-2, axis2=-1))
+        d2 = np.maximum(np.maximum(de, fl * dc), _TINY * 1e10)           # (F, ..., 3)
         dinv = 1.0 / np.sqrt(d2)
-        f = eps_m * dinv[..., :, None] * dinv[..., None, :]
-        lam, err, _ = symmetric_eigenvalues_3x3(np.stack([c, f]))
-        lam_c, err_c = lam[0], err[0]
-        # f was computed with rounding: its spectral radius bound gets a relative margin
-        rho_d = _up((lam[1][..., 2] + err[1]) * (1 + 16 * EPS))
-        a = c - rho_d[..., None, None] * (np.eye(3) * d2[..., None, :] * (1 + 8 * EPS))
-        lam_a, err_a, fro_a = symmetric_eigenvalues_3x3(a)
-        lo_scaled = lam_a[..., 0] - err_a - 8 * EPS * fro_a
+        f = eps_m * (dinv[..., :, None] * dinv[..., None, :])
+        # rho_D <= largest row sum of the non-negative f (computed with rounding: margin)
+        rho_d = _up(f.sum(axis=-1).max(axis=-1) * (1 + 16 * EPS))
+        cands = np.concatenate([plain[None], c - rho_d[..., None, None] * (eye * (d2 * (1 + 8 * EPS))[..., None, :])])
     else:
-        lam_c, err_c, _ = symmetric_eigenvalues_3x3(c)
-        lo_scaled = -_INF
-    lo = np.maximum(lam_c[..., 0] - err_c - rho, lo_scaled)
-    return Interval(_down(lo), _up(lam_c[..., 2] + err_c + rho))
+        cands = plain[None]
+    lo = _lambda_min_lower(cands).max(axis=0)
+    # upper end: lambda_max <= ||M||_inf <= largest row sum of mag([M]) (Gershgorin)
+    hi = _up(m.mag.sum(axis=-1).max(axis=-1) * (1 + 4 * EPS))
+    return Interval(_down(lo), hi)
+
+
+def _lambda_min_lower(a: np.ndarray) -> np.ndarray:
+    """Lower bound of the smallest eigenvalue of symmetric 3x3 matrices ``(..., 3, 3)``: the
+    closed form of :func:`symmetric_eigenvalues_3x3` minus its error bound."""
+    a11, a22, a33 = a[..., 0, 0], a[..., 1, 1], a[..., 2, 2]
+    a12, a13, a23 = a[..., 0, 1], a[..., 0, 2], a[..., 1, 2]
+    p1 = a12 * a12 + a13 * a13 + a23 * a23
+    q = (a11 + a22 + a33) / 3.0
+    b11, b22, b33 = a11 - q, a22 - q, a33 - q
+    p = np.sqrt((b11 * b11 + b22 * b22 + b33 * b33 + 2.0 * p1) / 6.0)
+    det_b = (b11 * (b22 * b33 - a23 * a23) - a12 * (a12 * b33 - a23 * a13)
+             + a13 * (a12 * a23 - b22 * a13))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(p > 0, det_b / (2.0 * p * p * p), 0.0)
+    phi = np.arccos(np.clip(r, -1.0, 1.0)) / 3.0
+    l_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    fro = np.sqrt(a11 * a11 + a22 * a22 + a33 * a33 + 2.0 * p1)
+    return l_min - (1e-6 * p + 72.0 * EPS * fro)

@@ -34,6 +34,7 @@ NaN/inf and ``KinematicBounds.valid`` is False for that interval.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -211,6 +212,15 @@ class JacobianInverse:
     row_w2: Interval    # (..., 3)
 
 
+@lru_cache(maxsize=16)
+def _jinv_numerator_map(l1: float, l2: float, l3: float) -> ia.LinearMap:
+    # v = (c1, s1, c12, s12, s3, s23) -> numerators of the rows of J^-1 (row-major 3x3)
+    return ia.LinearMap([
+        [0, 0, 1, 0, 0, 0], [0, 0, 0, 1, 0, 0], [0, 0, 0, 0, l3, 0],
+        [l1, 0, l2, 0, 0, 0], [0, l1, 0, l2, 0, 0], [0, 0, 0, 0, l3 * l2, l3 * l1],
+        [1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 0, 0, 0, l3]])
+
+
 def jacobian_inverse_interval(link_lengths, q: Interval, phi: Interval | None = None) -> JacobianInverse:
     """Closed-form ``J(q)^-1`` of the 3R arm (task (x, y, phi), phi = q1 + q2 + q3):
 
@@ -228,18 +238,25 @@ def jacobian_inverse_interval(link_lengths, q: Interval, phi: Interval | None = 
     if phi is not None:
         q23 = q23.intersect(phi - q1)
         a12 = a12.intersect(phi - q3)
-    c, s = ia.cos_sin(ia.stack([q1, a12, q2, q3, q23], axis=0))
-    c1, c12 = c[0], c[1]
-    s1, s12, s2, s3, s23 = s[0], s[1], s[2], s[3], s[4]
-    inv_l1s2 = (s2 * l1).reciprocal()
-    inv_l2s2 = (s2 * l2).reciprocal()
-    r1 = [c12 * inv_l1s2, s12 * inv_l1s2, (s3 * l3) * inv_l1s2]
-    k = inv_l1s2 / l2
-    r2 = [-((c1 * l1 + c12 * l2) * k), -((s1 * l1 + s12 * l2) * k), -((s23 * l1 + s3 * l2) * l3 * k)]
-    r3 = [c1 * inv_l2s2, s1 * inv_l2s2, (s23 * l3) * inv_l2s2 + 1.0]
-    r12 = [-(c1 * inv_l2s2), -(s1 * inv_l2s2), -((s23 * l3) * inv_l2s2)]
-    jinv = ia.stack([ia.stack(r1, -1), ia.stack(r2, -1), ia.stack(r3, -1)], axis=-2)
-    return JacobianInverse(jinv, ia.stack(r12, -1))
+    half = 0.5 * np.pi
+    # cos(q1), cos(a12), sin = cos(. - pi/2) of q1, a12, q2, q3, q23
+    lo = np.stack([q1.lo, a12.lo, q1.lo - half, a12.lo - half, q2.lo - half, q3.lo - half, q23.lo - half], -1)
+    hi = np.stack([q1.hi, a12.hi, q1.hi - half, a12.hi - half, q2.hi - half, q3.hi - half, q23.hi - half], -1)
+    t = ia.cos(ia._new(lo, hi))
+    v = t[..., [0, 2, 1, 3, 5, 6]]                       # c1, s1, c12, s12, s3, s23
+    num = _jinv_numerator_map(l1, l2, l3)(v)             # (..., 9)
+    s2 = t[..., 4:5]
+    # 1 / (s2 * (l1, l1 l2, l2)); the constant product l1 l2 is widened by its rounding
+    den = (s2 * np.array([l1, l1 * l2, l2])).widen(relative=4 * EPS)
+    rec = den.reciprocal() * np.array([1.0, -1.0, 1.0])
+    rec9 = ia._new(np.repeat(rec.lo, 3, axis=-1), np.repeat(rec.hi, 3, axis=-1))
+    ent = num * rec9
+    r12 = -ent[..., 6:9]
+    e33 = np.zeros(9)
+    e33[8] = 1.0
+    ent = ent + e33
+    shp = ent.shape[:-1] + (3, 3)
+    return JacobianInverse(ia._new(ent.lo.reshape(shp), ent.hi.reshape(shp)), r12)
 
 
 def jdot_qdot_interval(link_lengths, theta: Interval, omega: Interval) -> Interval:
@@ -285,12 +302,14 @@ class KinematicBounds:
 def joint_space_bounds(link_lengths, elbow_sign: int, task: TaskBounds):
     """Eq. 26 for the 3R arm: ``([q], [qd], [qdd], [theta], [omega])`` from task bounds."""
     x, xd, xdd = task.x, task.xd, task.xdd
-    q_naive = inverse_kinematics_interval(link_lengths, elbow_sign, x)
+    xc = x.mid
+    k = x.shape[0]
+    # the box and its centre (a degenerate box) in one call
+    both = inverse_kinematics_interval(link_lengths, elbow_sign, ia.concatenate([x, Interval(xc)]))
+    q_naive, qc = both[:k], both[k:]
     phi = x[..., 2]
     jn = jacobian_inverse_interval(link_lengths, q_naive, phi)
     # mean-value form: q(x) in q(x_c) + [J^-1]([q]) ([x] - x_c)
-    xc = x.mid
-    qc = inverse_kinematics_interval(link_lengths, elbow_sign, Interval(xc))
     q_mv = qc + ia.matvec(jn.jinv, x - xc)
     q = q_naive.intersect(q_mv)
     q = Interval(np.where(np.isnan(q_naive.lo), np.nan, q.lo), np.where(np.isnan(q_naive.hi), np.nan, q.hi))
@@ -304,34 +323,28 @@ def joint_space_bounds(link_lengths, elbow_sign: int, task: TaskBounds):
     return q, qd, qdd, theta, omega
 
 
-def kinematic_bounds(arm, original, x_s: PiecewisePolynomial, offset=None, extra_grids=(),
+def as_piecewise_polynomial(x) -> PiecewisePolynomial:
+    """Any object with ``breakpoints`` and ``coeffs`` in the shared normalised power form
+    (e.g. ``deformation.Deformation``) as a :class:`PiecewisePolynomial`."""
+    return x if isinstance(x, PiecewisePolynomial) else PiecewisePolynomial(x.breakpoints, x.coeffs)
+
+
+def kinematic_bounds(arm, original, x_s, offset=None, extra_grids=(),
                      original_mode: str = "precomputed", subdivisions: int = 0) -> KinematicBounds:
     """Everything of Sec. IV-C1 for one deformed motion ``x_d = x_o + delta_x_i + x_s``.
 
     ``arm``: a ``PlanarArm`` (``cell.kinematics()``: link lengths ``l``, ``elbow_sign``);
     ``original``: :class:`OriginalBounds` (precomputed, eq. 19) or the original
-    :class:`PiecewisePolynomial`; ``x_s``: the spline part (``breakpoints``, ``coeffs``);
+    :class:`PiecewisePolynomial`; ``x_s``: the spline part, anything with ``breakpoints`` and
+    ``coeffs`` (a :class:`PiecewisePolynomial` or a ``deformation.Deformation``);
+    ``offset``: delta_x_i; default: ``x_s.offset`` if it has one, else none;
     ``extra_grids``: further grids to superimpose (e.g. ``equitemporal_grid(...)``).
     """
+    if offset is None:
+        offset = getattr(x_s, "offset", None)
+    x_s = as_piecewise_polynomial(x_s)
     traj = original.trajectory if isinstance(original, OriginalBounds) else original
     grid = superimposed_grid(traj.breakpoints, x_s.breakpoints, *extra_grids)
     task = task_space_bounds(grid, original, x_s, offset, original_mode, subdivisions)
     q, qd, qdd, theta, omega = joint_space_bounds(arm.l, arm.elbow_sign, task)
     return KinematicBounds(grid, task.x, task.xd, task.xdd, q, qd, qdd, theta, omega)
-
-
-# ---------------------------------------------------------------------- point reference
-def joint_motion(arm, x, xd, xdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Point joint motion ``(q, qd, qdd)`` of task samples ``(n, 3)`` (IK, J^-1 xd,
-    J^-1 (xdd - Jdot qd)): the reference the bounds enclose."""
-    x, xd, xdd = (np.atleast_2d(np.asarray(v, float)) for v in (x, xd, xdd))
-    q = np.stack([arm.inverse(xi) for xi in x])
-    j = np.stack([arm.jacobian(qi) for qi in q])
-    qd = np.linalg.solve(j, xd[..., None])[..., 0]
-    th = np.cumsum(q, axis=-1)
-    w = np.cumsum(qd, axis=-1)
-    l = np.asarray(arm.l, float)
-    jdqd = np.stack([-(l * np.cos(th) * w ** 2).sum(-1), -(l * np.sin(th) * w ** 2).sum(-1),
-                     np.zeros(len(q))], -1)
-    qdd = np.linalg.solve(j, (xdd - jdqd)[..., None])[..., 0]
-    return q, qd, qdd

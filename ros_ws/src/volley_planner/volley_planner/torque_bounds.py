@@ -28,10 +28,13 @@ finite-energy disturbances) are 4x and 2x smaller, and a constant disturbance al
 them (steady state ``e = w / k_p``); they are not used here. After a short contact the
 bound decays with the filter instead of staying at the contact level (Fig. 16c).
 
-The bounds of ``M_p^-1`` needed for ``W`` depend on ``[q] = [q_d] + [e]``, i.e. on the result.
-This is resolved by a certificate: guess ``e_g`` (from a point estimate), compute ``e`` under
-the hypothesis ``|e| <= e_g``; if ``e < e_g`` strictly everywhere, the hypothesis can never
-be violated first (continuity of e, e(0) = 0), so the bound holds; else enlarge and retry.
+The bounds of ``M_p^-1`` needed for ``W`` depend on ``[q] = [q_d] + [e]``, i.e. on the result
+(and with Delta M, ``tau_par`` depends on ``u``). This is resolved by a certificate: guess
+``e_g, ed_g`` (from a configuration-independent estimate of ``M^-1``), compute ``e, ed`` under
+the hypothesis ``|e| <= e_g, |ed| <= ed_g``; if ``e < e_g`` and ``ed < ed_g`` strictly on every
+interval, the hypothesis cannot be violated first (e, ed continuous, zero at the start), so the
+bounds hold; else enlarge the guess and retry (8 times). Without a certificate the result has
+``certified = False`` and infinite torque bounds (infeasible).
 
 Torque bounds, per joint and interval, three methods:
 
@@ -39,7 +42,9 @@ Torque bounds, per joint and interval, three methods:
   arithmetic, ``[e]``, ``[ed]`` from it, ``[tau] = [M]([qdd_d] + [u]) + [N]([q], [qd]) +
   [tau_ext_c]`` with ``[q] = [q_d] + [e]``, ``[qd] = [qd_d] + [ed]``.
 * ``torque_bounds_mixed`` (eqs. 38-39): as analytic, but ``[M^-1] subset +-sqrt(3) /
-  lambda_min J_3`` with ``lambda_min`` from the Rohn enclosure of the eigenvalues of [M].
+  lambda_min J_3`` with ``lambda_min`` the lower end of the Rohn enclosure of the eigenvalues
+  of [M] (``intervals.rohn_eigenvalue_bounds``; plain eq. 39 is negative on most intervals
+  of a fast motion of this arm, its diagonally scaled form is used as well, see there).
 * ``torque_bounds_inf_norm`` (eqs. 34-37, Appendix C): ``||e_i|| <= G_i ||tau_dist||_2 /
   lambda_min`` and ``tau_i <= mbar_i (||qdd_d||_inf + ||u||_inf) + cbar_i (||qd_d||_inf +
   ||ed||_inf)^2 + gbar_i + fbar_i + |tau_ext_c,i|``, with element-wise magnitudes of M, the
@@ -263,11 +268,14 @@ def jacobian_transpose_interval(link_lengths, theta: Interval) -> Interval:
     return ia.stack([ia.stack([jx[i], jy[i], one], -1) for i in range(3)], -2)
 
 
-def contact_torque_from_force(kin: KinematicBounds, link_lengths, force_lo, force_hi):
+def contact_torque_from_force(kin: KinematicBounds, link_lengths, force_lo, force_hi,
+                              angle_margin: float = 0.02):
     """Eq. 27: ``[tau_ext] = [J^T]([q]) [F_ext]`` per interval for an external wrench
     ``F = (F_x, F_y, M_z)`` in ``[force_lo, force_hi]`` (base frame), as ``(center, radius)``,
-    each ``(K, 3)``, for :class:`ContactDisturbance`."""
-    jt = jacobian_transpose_interval(link_lengths, kin.theta)
+    each ``(K, 3)``, for :class:`ContactDisturbance`. ``[q]`` is ``[q_d]`` with the absolute
+    link angles widened by ``angle_margin`` (rad), which must cover the tracking error (the
+    error bounds are computed after the contact torque; check ``cumsum(e) <= angle_margin``)."""
+    jt = jacobian_transpose_interval(link_lengths, kin.theta.widen(absolute=angle_margin))
     f = Interval(np.broadcast_to(np.asarray(force_lo, float), kin.q.shape),
                  np.broadcast_to(np.asarray(force_hi, float), kin.q.shape))
     tau = ia.matvec(jt, f)
@@ -283,7 +291,7 @@ def _contact_profile(times, contact: ContactDisturbance | None):
         z = np.zeros((k, 3))
         return z, Interval(z)
     a, b = times[:-1], times[1:]
-    overlap = (a < contact.t_end) & (b > contact.t_start)
+    overlap = (a <= contact.t_end) & (b >= contact.t_start)      # closed window and intervals
     inside = (a >= contact.t_start) & (b <= contact.t_end)
     c = np.broadcast_to(np.asarray(contact.tau_center, float), (k, 3))
     r = np.broadcast_to(np.abs(np.asarray(contact.tau_radius, float)), (k, 3))
@@ -344,8 +352,14 @@ def _certified_errors(setup: _Setup, w_from_mass, estimate_w):
         m = setup.dyn.mass_matrix_interval(setup.kin.q)
         return z, z, z, m, True
     d0 = setup.d_total(np.zeros((k, 3)), np.zeros((k, 3)))
-    e, ed = tracking_error_bounds(times, estimate_w(d0), gains, init)
-    e_g, ed_g = 1.25 * e + 1e-12, 1.25 * ed + 1e-12
+    # guess: the steady-state gains applied to the running maximum of the estimated W (no
+    # convolution needed for a guess), plus the free response of the initial error
+    w_run = np.maximum.accumulate(estimate_w(d0), axis=0)
+    e_g = 1.25 * w_run / gains.kp + 1e-12
+    ed_g = 1.25 * w_run * (2.0 / np.e) / gains.omega + 1e-12
+    if init is not None:
+        e0, ed0 = _initial_error_envelope(times, gains.omega, *init)
+        e_g, ed_g = e_g + 1.25 * e0, ed_g + 1.25 * ed0
     for _ in range(8):
         q, _theta = setup.q_box(e_g)
         m = setup.dyn.mass_matrix_interval(q)
@@ -362,12 +376,6 @@ def _certified_errors(setup: _Setup, w_from_mass, estimate_w):
     return inf, inf, inf, setup.dyn.mass_matrix_interval(setup.kin.q), False
 
 
-def _point_mass_matrix(setup: _Setup):
-    """M at the interval centres (only for the initial guess; Delta M is left to the
-    certificate)."""
-    return setup.dyn.mass_matrix(setup.kin.q.mid)
-
-
 def _torque_analytic_form(setup: _Setup, m: Interval, e, ed) -> Interval:
     """Eq. 32 with eq. 33: ``[M]([qdd_d] + [u]) + [N]([q], [qd]) + [tau_ext_c]``."""
     gains = setup.gains
@@ -377,6 +385,10 @@ def _torque_analytic_form(setup: _Setup, m: Interval, e, ed) -> Interval:
     qd, omega = setup.qd_box(ed)
     n = setup.dyn.nonlinear_interval(q, qd, omega, theta)
     return ia.matvec(m, a) + n + setup.tau_ext_c
+
+
+def _unbounded(shape) -> Interval:
+    return Interval(np.full(shape, -np.inf), np.full(shape, np.inf))
 
 
 # ---------------------------------------------------------------------- the three methods
@@ -390,17 +402,14 @@ def torque_bounds_analytic(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
         minv = inverse_mass_matrix_adj_det(mp)
         return _up(np.einsum("kij,kj->ki", minv.mag, d) * (1 + 8 * EPS))
 
+    minv_typ = dyn.typical_inverse_mass[1]
+
     def estimate(d):
-        return np.abs(np.einsum("kij,kj->ki", np.abs(np.linalg.inv(_point_mass_matrix(setup))), d))
+        return d @ minv_typ.T
 
     e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
-    tau = _torque_analytic_form(setup, m, e, ed)
+    tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
     return TorqueBounds("analytic", kin.grid.times, tau, e, ed, w, certified=ok)
-
-
-def _lambda_min_point(m):
-    lam, _err, _ = ia.symmetric_eigenvalues_3x3(m)
-    return lam[..., 0]
 
 
 def torque_bounds_mixed(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
@@ -419,13 +428,14 @@ def torque_bounds_mixed(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains =
             inv = np.where(lam.lo > 0, _up(sqrt_m / lam.lo), np.inf)
         return _up(inv[:, None] * _up(d.sum(axis=-1, keepdims=True) * (1 + 4 * EPS)))
 
+    lam_typ = dyn.typical_inverse_mass[0]
+
     def estimate(d):
-        lam = _lambda_min_point(_point_mass_matrix(setup))
-        return np.sqrt(3.0) / lam[:, None] * d.sum(axis=-1, keepdims=True) * np.ones((1, 3))
+        return np.repeat(np.sqrt(3.0) / lam_typ * d.sum(axis=-1, keepdims=True), 3, axis=1)
 
     e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
     lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
-    tau = _torque_analytic_form(setup, m, e, ed)
+    tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
     return TorqueBounds("mixed", kin.grid.times, tau, e, ed, w, lambda_m=lam, certified=ok)
 
 
@@ -443,9 +453,10 @@ def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
         dn = _up(np.sqrt(np.einsum("ki,ki->k", d, d)) * (1 + 4 * EPS))     # ||tau_dist||_2
         return _up(np.repeat((inv * dn)[:, None], 3, axis=1))
 
+    lam_typ = dyn.typical_inverse_mass[0]
+
     def estimate(d):
-        lam = _lambda_min_point(_point_mass_matrix(setup))
-        return np.repeat((np.linalg.norm(d, axis=1) / lam)[:, None], 3, axis=1)
+        return np.repeat((np.linalg.norm(d, axis=1) / lam_typ)[:, None], 3, axis=1)
 
     e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
     lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
@@ -463,9 +474,28 @@ def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
     tau_i = _up((mbar * acc[:, None] + cbar * _up(v_inf * v_inf)[:, None] + gbar + fbar + ext) * (1 + 8 * EPS))
     tau_norm = _up((mbar.max(-1) * acc + cbar.max(-1) * v_inf * v_inf + gbar.max(-1) + fbar.max(-1)
                     + ext.max(-1)) * (1 + 8 * EPS))
+    if not ok:
+        tau_i = np.full(e.shape, np.inf)
+        tau_norm = np.full(e.shape[0], np.inf)
     return TorqueBounds("inf_norm", kin.grid.times, Interval(-tau_i, tau_i), e, ed, w,
                         lambda_m=lam, tau_norm=tau_norm, certified=ok)
 
+
+def _quiet(fn):
+    """Run a bound method with floating-point warnings silenced: uncertifiable cases produce
+    inf/NaN on purpose (reported through ``certified`` and infinite bounds)."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with np.errstate(all="ignore"):
+            return fn(*args, **kwargs)
+    return wrapper
+
+
+torque_bounds_analytic = _quiet(torque_bounds_analytic)
+torque_bounds_mixed = _quiet(torque_bounds_mixed)
+torque_bounds_inf_norm = _quiet(torque_bounds_inf_norm)
 
 TORQUE_BOUND_METHODS = {
     "analytic": torque_bounds_analytic,
