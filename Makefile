@@ -55,7 +55,8 @@ demo: build
 	$(ENV) && volley demo
 
 bench: build
-	$(ENV) && python bench/sim_rtf.py && python bench/controller.py && python bench/deformation.py
+	$(ENV) && python bench/sim_rtf.py && python bench/controller.py && python bench/deformation.py \
+	  && python bench/bounds.py && python bench/torque_bound_figures.py
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log $(STAMPS)
