@@ -9,14 +9,13 @@ import sys
 
 import numpy as np
 import pinocchio as pin
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from volley_description import joint_names, load_cell
 from volley_description.arm_model import build_arm_model
+from volley_description.node_runtime import run_node
 
 
 class AnsweringController(Node):
@@ -38,21 +37,7 @@ class AnsweringController(Node):
 
 def main() -> int:
     robot = sys.argv[1]
-    rclpy.init(args=sys.argv)
-    node = AnsweringController(robot)
-    from rclpy.experimental import EventsExecutor
-    executor = EventsExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        while rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()  # before destroy_node: the EventsExecutor deadlocks otherwise
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(lambda: AnsweringController(robot), f"answering_controller_{robot}", sys.argv)
 
 
 if __name__ == "__main__":

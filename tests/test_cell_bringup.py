@@ -59,7 +59,9 @@ def test_nodes_declare_every_configured_parameter(ros_graph, sync):
 def test_volley_launch_cell_publishes_and_stops_cleanly_on_sigint(ros_graph):
     ros_graph.group.start_process(
         "volley", [sys.executable, "-m", "volley_bringup.cli", "launch", "cell", "--domain-id", str(ros_graph.domain_id)])
-    ros_graph.wait_for_topics(SIM_TOPICS, timeout=60)
+    # Every node up (the controllers' own publishers exist once they are constructed), so
+    # the SIGINT tests shutdown, not an interrupted start-up.
+    ros_graph.wait_for_topics(SIM_TOPICS + ["/left/reference", "/right/reference"], timeout=60)
     (report,) = ros_graph.group.stop(sigint_timeout=30)
     output = ros_graph.group.output("volley")
     assert (report.ended, report.returncode, report.clean) == ("SIGINT", 0, True), output[-20:]

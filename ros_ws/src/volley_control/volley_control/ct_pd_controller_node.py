@@ -20,7 +20,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -28,27 +27,10 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
+from volley_description.node_runtime import quiet_at_shutdown, run_node
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
 from .reference import Reference, TrajectoryError, build_trajectory, move_to
-
-
-def quiet_at_shutdown(callback):
-    """Ctrl-C can land inside a callback: rclpy raises KeyboardInterrupt there, or a publish
-    fails on the context going down. Both are the shutdown (the spin loop ends on the
-    context's state), not errors worth a stack trace in the log."""
-    def wrapper(self, *args):
-        try:
-            return callback(self, *args)
-        except KeyboardInterrupt:
-            try:
-                self.context.try_shutdown()
-            except Exception:  # noqa: BLE001 - rclpy's own handler got there first
-                pass
-        except Exception:
-            if self.context.ok():
-                raise
-    return wrapper
 
 
 def _ns(stamp) -> int:
@@ -263,40 +245,7 @@ class CtPdControllerNode(Node):
 
 
 def main(args=None) -> int:
-    import sys
-    rclpy.init(args=args)
-    node = None
-    executor = None
-    try:
-        node = CtPdControllerNode()
-        from rclpy.experimental import EventsExecutor  # lower per-callback cost at 1 kHz
-        executor = EventsExecutor(context=node.context)
-        executor.add_node(node)
-        while rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # The EventsExecutor can raise a pybind11 RuntimeError for a message that arrives
-        # while Ctrl-C shuts the context down: that is a shutdown, not a failure.
-        if node is None or node.context.ok():
-            raise
-    except ValueError as err:
-        rclpy.logging.get_logger("ct_pd_controller").fatal(str(err))
-        return 2
-    finally:
-        if executor is not None:
-            executor.shutdown()  # before destroy_node: the EventsExecutor would deadlock
-        if node is not None:
-            summary = node.summary()
-            if rclpy.ok():
-                node.get_logger().info(summary)
-            else:
-                print(f"[INFO] [{time.time():.9f}] [{node.get_fully_qualified_name()}]: {summary}",
-                      file=sys.stderr, flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(CtPdControllerNode, "ct_pd_controller", args)
 
 
 if __name__ == "__main__":

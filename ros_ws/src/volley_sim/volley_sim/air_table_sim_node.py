@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import collections
 import math
-import sys
 import time
 
 import numpy as np
@@ -27,7 +26,6 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -35,26 +33,9 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from volley_description import joint_names
+from volley_description.node_runtime import quiet_at_shutdown, run_node, spin_once
 
 from .sim_core import AirTableSim, CommandError, PuckState
-
-
-def quiet_at_shutdown(callback):
-    """Ctrl-C can land inside a callback: rclpy raises KeyboardInterrupt there, or a publish
-    fails on the context going down. Both are the shutdown (the spin loop ends on the
-    context's state), not errors worth a stack trace in the log."""
-    def wrapper(self, *args):
-        try:
-            return callback(self, *args)
-        except KeyboardInterrupt:
-            try:
-                self.context.try_shutdown()
-            except Exception:  # noqa: BLE001 - rclpy's own handler got there first
-                pass
-        except Exception:
-            if self.context.ok():
-                raise
-    return wrapper
 
 
 def _stamp_ns(stamp) -> int:
@@ -291,6 +272,9 @@ class AirTableSimNode(Node):
         _set_stamp(arr.header.stamp, self.sim.time_ns)
         return arr
 
+    def final_diagnostics(self) -> None:
+        self.pub_diag.publish(self.diagnostics())
+
     def summary(self) -> str:
         c = self.sim.counters
         t = self.sim.time_ns / 1e9
@@ -417,64 +401,8 @@ class AirTableSimNode(Node):
         return t0
 
 
-def spin_once(executor, context, timeout_sec: float) -> None:
-    """executor.spin_once that turns the EventsExecutor's errors during shutdown (a message
-    arriving while the context goes down raises a pybind11 RuntimeError) into the
-    ExternalShutdownException every node handles: Ctrl-C must never print a traceback."""
-    try:
-        executor.spin_once(timeout_sec=timeout_sec)
-    except RuntimeError:
-        if context.ok():
-            raise
-        raise ExternalShutdownException() from None
-
-
-def make_executor(node: Node):
-    """rclpy's EventsExecutor when available: its spin_once costs a fraction of the
-    SingleThreadedExecutor's (which rebuilds its wait set on every call), and the sim
-    spins once or more per 1 ms step. ``executor:=single_threaded`` picks the classic one."""
-    kind = node.get_parameter("executor").value
-    if kind == "events":
-        try:
-            from rclpy.experimental import EventsExecutor
-            executor = EventsExecutor(context=node.context)
-        except ImportError:
-            node.get_logger().warning("rclpy has no EventsExecutor: using SingleThreadedExecutor")
-            executor = SingleThreadedExecutor(context=node.context)
-    else:
-        executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    return executor
-
-
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    executor = None
-    try:
-        node = AirTableSimNode()
-        executor = make_executor(node)
-        node.run(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as err:  # bad parameters: say so and exit non-zero, no traceback
-        (node.get_logger() if node else rclpy.logging.get_logger("air_table_sim")).fatal(str(err))
-        return 2
-    finally:
-        if executor is not None:
-            executor.shutdown()  # before destroy_node: the EventsExecutor can deadlock otherwise
-        if node is not None:
-            summary = node.summary()
-            if rclpy.ok():
-                node.pub_diag.publish(node.diagnostics())
-                node.get_logger().info(summary)
-            else:
-                # After Ctrl-C the context is already shut down: the logger's /rosout
-                # publisher would fail, so write the console line ourselves.
-                print(f"[INFO] [{time.time():.9f}] [air_table_sim]: {summary}", file=sys.stderr, flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(AirTableSimNode, "air_table_sim", args)
 
 
 if __name__ == "__main__":

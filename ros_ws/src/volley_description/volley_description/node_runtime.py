@@ -1,0 +1,116 @@
+"""How every node of the cell starts, spins and stops (rclpy; no algorithm code here).
+
+Shared by air_table_sim, ct_pd_controller and the nodes later issues add, so that they all
+use the same executor choice and shut down the same way on Ctrl-C / SIGTERM: a summary
+line, exit code 0, no traceback (DESIGN.md §7). Bad parameters (ValueError raised while
+constructing the node) give a FATAL line and exit code 2.
+
+    def main(args=None):
+        return run_node(MyNode, "my_node", args)   # MyNode may define summary() -> str
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+
+def quiet_at_shutdown(callback):
+    """Decorator for node callbacks. Ctrl-C can land inside a callback: rclpy raises
+    KeyboardInterrupt there, or a publish fails on the context going down. Both are the
+    shutdown (the spin loop ends on the context's state), not errors worth a stack trace."""
+    def wrapper(self, *args):
+        try:
+            return callback(self, *args)
+        except KeyboardInterrupt:
+            try:
+                self.context.try_shutdown()
+            except Exception:  # noqa: BLE001 - rclpy's own handler got there first
+                pass
+        except Exception:
+            if self.context.ok():
+                raise
+    wrapper.__doc__ = callback.__doc__
+    return wrapper
+
+
+def make_executor(node, kind: str = "events"):
+    """rclpy's EventsExecutor unless ``kind`` is 'single_threaded': its spin_once costs
+    about half of the SingleThreadedExecutor's (which rebuilds its wait set on every call),
+    and the cell's nodes spin at 1 kHz."""
+    from rclpy.executors import SingleThreadedExecutor
+    executor = None
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor(context=node.context)
+        except ImportError:
+            node.get_logger().warning("rclpy has no EventsExecutor: using SingleThreadedExecutor")
+    if executor is None:
+        executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    return executor
+
+
+def spin_once(executor, context, timeout_sec: float) -> None:
+    """executor.spin_once that turns the EventsExecutor's errors during shutdown (a message
+    arriving while the context goes down raises a pybind11 RuntimeError) into the
+    ExternalShutdownException every node handles."""
+    from rclpy.executors import ExternalShutdownException
+    try:
+        executor.spin_once(timeout_sec=timeout_sec)
+    except RuntimeError:
+        if context.ok():
+            raise
+        raise ExternalShutdownException() from None
+
+
+def run_node(node_class, name: str, args=None, executor_kind: str | None = None) -> int:
+    """Create ``node_class()``, spin it until shutdown and stop it cleanly.
+
+    If the node has ``run(executor)`` that is its loop (the sim owns time and steps
+    itself); otherwise the executor spins. ``executor_kind`` defaults to the node's
+    ``executor`` parameter when it declares one, else 'events'."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = executor = None
+    try:
+        node = node_class()
+        kind = executor_kind or (node.get_parameter("executor").value if node.has_parameter("executor")
+                                 else "events")
+        executor = make_executor(node, kind)
+        if hasattr(node, "run"):
+            node.run(executor)
+        else:
+            while rclpy.ok(context=node.context):
+                spin_once(executor, node.context, 0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:  # bad parameters: say so, exit non-zero, no traceback
+        (node.get_logger() if node else rclpy.logging.get_logger(name)).fatal(str(err))
+        return 2
+    finally:
+        if executor is not None:
+            executor.shutdown()  # before destroy_node: the EventsExecutor can deadlock otherwise
+        if node is not None:
+            _log_summary(node)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _log_summary(node) -> None:
+    import rclpy
+    if not hasattr(node, "summary"):
+        return
+    summary = node.summary()
+    if rclpy.ok(context=node.context):
+        if hasattr(node, "final_diagnostics"):
+            node.final_diagnostics()
+        node.get_logger().info(summary)
+    else:
+        # After Ctrl-C the context is already shut down and the logger's /rosout
+        # publisher would fail: write the console line ourselves.
+        print(f"[INFO] [{time.time():.9f}] [{node.get_fully_qualified_name()}]: {summary}",
+              file=sys.stderr, flush=True)
