@@ -10,6 +10,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>volley_description</exec_depend>
+  <!-- build_motion_database only: CasADi (with IPOPT) from PyPI, pinned in requirements.txt -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

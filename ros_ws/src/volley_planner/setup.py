@@ -12,7 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
-
+        ("share/" + package_name + "/motion_database", glob("motion_database/*")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -22,7 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-
+            "build_motion_database = volley_planner.build_motion_database:main",
         ],
     },
 )
