@@ -17,8 +17,10 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from volley_bringup import cells
 from volley_bringup.orchestration import node_command
-from volley_control.ct_pd import PAPER_KP, critically_damped_error_bound
-from volley_control.example_motion import rest_hit_rest
+import pinocchio as pin
+
+from volley_planner.torque_bounds import PDGains, tracking_error_bounds
+from volley_planner.motion_database import MotionDatabase
 from volley_description import joint_names, load_cell
 from volley_description.arm_model import build_arm_model
 
@@ -27,7 +29,9 @@ pytestmark = pytest.mark.timeout(180)
 RELIABLE = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
 CELL = load_cell()
 ROBOT = "left"
-MOTION = rest_hit_rest(CELL, ROBOT)
+# The paper's example (Sec. V-D), optimal by direct collocation, from the motion database;
+# its 1 ms samples (t, q, q̇, q̈) are sent as trajectory points.
+MOTION = MotionDatabase.load()["paper_example"].dense
 
 
 def ns(stamp) -> int:
@@ -64,9 +68,8 @@ class ArmRecorder:
             time.sleep(0.01)
 
 
-def motion_message(start_ns: int, every: int = 5) -> JointTrajectory:
-    """The test motion as a JointTrajectory, a point every ``every`` ms (quintic Hermite
-    interpolation between points is exact for these quintic phases)."""
+def motion_message(start_ns: int, every: int = 1) -> JointTrajectory:
+    """The test motion as a JointTrajectory, a point every ``every`` ms."""
     msg = JointTrajectory(joint_names=joint_names(ROBOT))
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(start_ns, 1_000_000_000)
     idx = list(range(0, len(MOTION.t), every))
@@ -149,31 +152,44 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
         assert "Traceback" not in text and "Error occurred" not in text, f"{name} was not clean at Ctrl-C"
 
 
-def test_mass_mismatch_errors_stay_inside_the_closed_form_bound(ros_graph):
+def test_mass_mismatch_errors_stay_inside_the_planner_error_bounds(ros_graph):
     """+10 % link masses/inertias in the controller's model. The error dynamics get
-    w = M⁻¹ τ_dist with τ_dist = ΔM (q̈_d + u) + ΔN (eq. 28); the bound |e_i| <= w̄_i / k_p,i
-    (volley_control.ct_pd.critically_damped_error_bound) with w̄ taken over the desired
-    motion plus 20 % for the feedback term u and the error's effect on M, N."""
+    w = M⁻¹ τ_dist with τ_dist = ΔM (q̈_d + u) + ΔN (eqs. 28-29); the planner library's
+    per-interval tracking-error bounds (volley_planner.torque_bounds.tracking_error_bounds,
+    the sound form of eq. 30) are evaluated on 10 ms intervals with |w| bounded by the
+    maximum over the motion's 1 ms samples in the interval plus 20 % (for the feedback term
+    u and the error's effect on M, N; a sampled, not an interval, bound of w), w including
+    the zero-order hold of the 1 kHz torque."""
     scale = 1.1
     true, model = build_arm_model(CELL, ROBOT), build_arm_model(CELL, ROBOT, mass_scale=scale)
-    import pinocchio as pin
     dt, dm = true.data(), model.data()
-    w = []
+    w, tau_d, m_inv = [], [], []
     for q, qd, qdd in zip(MOTION.q, MOTION.qd, MOTION.qdd):
-        tau_dist = pin.rnea(model.model, dm, q, qd, qdd) - pin.rnea(true.model, dt, q, qd, qdd)
+        tau = pin.rnea(true.model, dt, q, qd, qdd)
         m = pin.crba(true.model, dt, q)
-        w.append(np.linalg.solve(np.triu(m) + np.triu(m, 1).T, tau_dist))
-    w_bar = 1.2 * np.abs(np.array(w)).max(0)
-    e_bound, _ = critically_damped_error_bound(w_bar, PAPER_KP)
+        m_inv.append(np.abs(np.linalg.inv(np.triu(m) + np.triu(m, 1).T)))
+        w.append(m_inv[-1] @ np.abs(pin.rnea(model.model, dm, q, qd, qdd) - tau))
+        tau_d.append(tau)
+    # The controller holds each torque for the 1 ms step (zero-order hold), so the plant
+    # also sees the change of the commanded torque over a step as a disturbance.
+    d_tau = np.abs(np.diff(np.array(tau_d), axis=0, append=np.array(tau_d)[-1:]))
+    w = np.array(w) + np.einsum("kij,kj->ki", np.array(m_inv), d_tau)
+    step = 10
+    edges = np.arange(0, len(MOTION.t), step)
+    w_bound = 1.2 * np.array([w[a:a + step + 1].max(0) for a in edges[:-1]])
+    e_bound, _ = tracking_error_bounds(MOTION.t[edges], w_bound, PDGains())
 
     rec = ArmRecorder(ros_graph.node)
     pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
     start_cell(ros_graph, mass_scale=scale)
     ts, q = run_motion(ros_graph, rec, pub)
-    e = np.abs(q - MOTION.q).max(0)
-    print(f"\n+10 % mass: max |e| per joint {e} rad, bound {e_bound} rad, ratio {e / e_bound}")
-    assert np.all(e <= e_bound), f"errors {e} exceed the bound {e_bound}"
-    assert np.any(e >= 0.2 * e_bound), "the mismatch should be visible against the bound"
+    e = np.abs(q - MOTION.q)
+    e_per_interval = np.array([e[a:a + step + 1].max(0) for a in edges[:-1]])
+    ratio = e_per_interval / e_bound
+    print(f"\n+10 % mass: max |e| per joint {e.max(0)} rad; max measured/bound per joint {ratio.max(0)}")
+    worst = np.unravel_index(np.argmax(ratio), ratio.shape)
+    assert np.all(ratio <= 1.0), f"interval {worst[0]}, joint {worst[1] + 1}: |e| {e_per_interval[worst]} > {e_bound[worst]}"
+    assert ratio.max() >= 0.2, "the mismatch should be visible against the bound"
 
 
 def test_killed_controller_makes_the_sim_hold_and_a_restarted_one_brings_the_arm_to_rest(ros_graph):
