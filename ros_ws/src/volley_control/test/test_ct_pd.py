@@ -4,7 +4,7 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from volley_control.ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD, critically_damped_error_bound
+from volley_control.ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
 from volley_control.reference import (JointTrajectory, Reference, TrajectoryError, build_trajectory, hold,
                                       move_to)
 from volley_description import joint_names, load_cell
@@ -77,29 +77,6 @@ def test_step_response_is_critically_damped():
     omega = np.sqrt(KP)[:, None]
     np.testing.assert_allclose(e, e0[:, None] * (1 + omega * ts) * np.exp(-omega * ts), atol=1e-8)
     assert np.all(np.sign(e) == np.sign(e0)[:, None]) or np.all(np.abs(e[:, -1]) < 1e-6)
-
-
-def test_error_bound_holds_for_bounded_disturbances():
-    rng = np.random.default_rng(1)
-    w_bar = np.array([2.0, 3.0, 5.0])
-    e_bound, ed_bound = critically_damped_error_bound(w_bar, KP)
-    dt = 1e-4
-    worst_e, worst_ed = np.zeros(3), np.zeros(3)
-    for trial in range(20):
-        e, ed = np.zeros(3), np.zeros(3)
-        # Piecewise-constant disturbances, some at the worst case (bang-bang at resonance).
-        switch = rng.uniform(0.005, 0.2)
-        w = w_bar * rng.choice([-1, 1], 3)
-        for k in range(int(1.0 / dt)):
-            if (k * dt) % switch < dt:
-                w = w_bar * rng.choice([-1, 1], 3) * (1 if trial % 2 else rng.uniform(0, 1, 3))
-            edd = -KV * ed - KP * e + w
-            ed = ed + dt * edd
-            e = e + dt * ed
-            worst_e, worst_ed = np.maximum(worst_e, np.abs(e)), np.maximum(worst_ed, np.abs(ed))
-    assert np.all(worst_e <= e_bound * 1.001)
-    assert np.all(worst_ed <= ed_bound * 1.001)
-    assert np.all(worst_e >= 0.5 * e_bound)  # and the bound is not loose by orders of magnitude
 
 
 def test_quintic_hermite_reproduces_points_and_derivatives_exactly():

@@ -49,17 +49,3 @@ class ComputedTorquePD:
     def feed_forward(self, q_des, qd_des, qdd_des) -> np.ndarray:
         """The torque the reference needs with zero error: M(q_d) q̈_d + N(q_d, q̇_d)."""
         return self.mass_matrix(q_des) @ np.asarray(qdd_des, float) + self.nonlinear(q_des, qd_des)
-
-
-def critically_damped_error_bound(w_bound, kp) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form bound on |e_i| and |ė_i| for ë + K_v ė + K_p e = w with |w_i| <= w̄_i,
-    K_v = 2 sqrt(K_p), zero initial error.
-
-    The impulse response of 1/(s + ω)² is g(t) = t e^{-ωt} (ω = sqrt(k_p)); the L∞→L∞ gain
-    is ∫|g| = 1/ω² and for ė it is ∫|ġ| = 2/(e ω). So |e_i| <= w̄_i / k_p,i and
-    |ė_i| <= 2 w̄_i / (e sqrt(k_p,i)). (The paper's eq. 30 writes 1/(4 k_p) for e; a constant
-    disturbance w̄ settles at w̄ / k_p, so we use the latter.) Used by the controller's
-    mismatch test until the planner library's eq. 30 bounds land."""
-    w = np.abs(np.asarray(w_bound, float))
-    kp = np.asarray(kp, float)
-    return w / kp, 2.0 * w / (np.e * np.sqrt(kp))
