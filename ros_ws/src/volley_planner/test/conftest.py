@@ -7,3 +7,10 @@ for pkg in ("volley_description", "volley_planner"):
     p = str(SRC / pkg)
     if p not in sys.path:
         sys.path.insert(0, p)
+
+# Property tests explore the same examples on every run: CI on a fresh clone (no
+# .hypothesis database) must not pass or fail by chance.
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("volley", derandomize=True, deadline=None)
+settings.load_profile("volley")
