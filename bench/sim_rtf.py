@@ -65,9 +65,10 @@ def node_run(sim_time: float, controllers: bool, executor: str) -> dict:
                 for robot in ("left", "right"):
                     group.start_process(f"controller_{robot}",
                                         [sys.executable, str(HERE / "answering_controller.py"), robot])
-            group.start(cells.cell_nodes(overrides={"air_table_sim": {
-                "max_sim_time": sim_time, "executor": executor,
-                "wait_for_controllers": 30.0 if controllers else 0.0}}))
+            sim = cells.sim_node()  # the sim alone: the bench's controllers answer
+            sim.parameters.update({"max_sim_time": sim_time, "executor": executor,
+                                   "wait_for_controllers": 30.0 if controllers else 0.0})
+            group.start([sim])
             group.wait(duration=sim_time * 20 + 60)
             out = "\n".join(group.output("air_table_sim"))
         m = SUMMARY.search(out)
