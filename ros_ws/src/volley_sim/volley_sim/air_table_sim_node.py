@@ -237,14 +237,17 @@ class AirTableSimNode(Node):
     # --- outputs -------------------------------------------------------------------------
     def publish_state(self) -> None:
         ns = self.sim.time_ns
-        _set_stamp(self._clock_msg.clock, ns)
-        self.pub_clock.publish(self._clock_msg)
+        # Joint states first: the controllers' answers are on the lockstep critical path,
+        # and a controller with use_sim_time would otherwise handle /clock before them.
         for r in self.robots:
             q, v = self.sim.arm_state(r)
             m = self._js_msgs[r]
             _set_stamp(m.header.stamp, ns)
             m.position, m.velocity, m.effort = q.tolist(), v.tolist(), self.sim.torque[r].tolist()
             self.pub_js[r].publish(m)
+        self._published_at = time.perf_counter()
+        _set_stamp(self._clock_msg.clock, ns)
+        self.pub_clock.publish(self._clock_msg)
         s = self.sim.puck_state()
         g = self._gt_msg
         _set_stamp(g.header.stamp, ns)
@@ -252,7 +255,6 @@ class AirTableSimNode(Node):
         g.pose.pose.orientation.z, g.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)
         g.twist.twist.linear.x, g.twist.twist.linear.y, g.twist.twist.angular.z = s.vx, s.vy, s.wz
         self.pub_gt.publish(g)
-        self._published_at = time.perf_counter()
 
     def diagnostics(self) -> DiagnosticArray:
         c = self.sim.counters
