@@ -13,9 +13,10 @@ import threading
 import time
 
 import pytest
+import yaml
 
 from volley_bringup.orchestration import (ExecutableNotFound, NodeSpec, ProcessGroup, WaitReason,
-                                          allocate_domain_id, format_exit_table, parameter_argument,
+                                          allocate_domain_id, format_exit_table,
                                           release_domain_id, resolve_executable)
 
 pytestmark = pytest.mark.timeout(60)
@@ -208,15 +209,17 @@ def test_node_spec_command_line_is_the_ros2_run_one():
                                 "tag": "1.0"},
                     ros_args=["--log-level", "debug"])
     assert spec.fully_qualified_name == "/left/planner" and spec.label == "left/planner"
-    assert spec.ros_arguments() == [
+    args = spec.ros_arguments()
+    overrides = spec.overrides_file()
+    assert args == [
         "--ros-args", "-r", "__node:=planner", "-r", "__ns:=/left",
-        "--params-file", "/a.yaml", "--params-file", "/b.yaml",
-        "-p", "mode:=fast", "-p", "rate:=1.0", "-p", "on:=true", "-p", "n:=3",
-        "-p", 'robots:=["left", "right"]', "-p", 'tag:="1.0"',
+        "--params-file", "/a.yaml", "--params-file", "/b.yaml", "--params-file", str(overrides),
         "--log-level", "debug",
     ]
+    # parameters go last, under the node's full name, typed as given (a string stays a string)
+    assert yaml.safe_load(overrides.read_text()) == {"/left/planner": {"ros__parameters": {
+        "mode": "fast", "rate": 1.0, "on": True, "n": 3, "robots": ["left", "right"], "tag": "1.0"}}}
     assert NodeSpec("pkg", "exe", "sim").ros_arguments() == ["--ros-args", "-r", "__node:=sim"]
-    assert parameter_argument("empty", "") == 'empty:=""'
 
 
 def test_resolve_executable_like_ros2_run():

@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "air_table_sim = volley_sim.air_table_sim_node:main",
+            "puck_thrower = volley_sim.puck_thrower_node:main",
         ],
     },
 )

@@ -19,12 +19,14 @@ import collections
 import contextlib
 import enum
 import fcntl
+import hashlib
 import json
 import os
 import random
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -50,8 +52,8 @@ class ExecutableNotFound(LookupError):
 class NodeSpec:
     """One node of a graph as data, so the CLI, the tests and the launch file share it.
 
-    ``params_files`` are passed in order, then ``parameters`` as ``-p`` overrides (later
-    ones win in rcl, so ``parameters`` beat the files), then ``ros_args`` verbatim inside
+    ``params_files`` are passed in order, then ``parameters`` as a last params file keyed
+    by the node's full name (so they beat the files), then ``ros_args`` verbatim inside
     the ``--ros-args`` block (e.g. ``["--log-level", "debug"]``). A ``required`` node ends
     the whole group when it exits, like ``on_exit=Shutdown()`` in launch.
     """
@@ -82,33 +84,31 @@ class NodeSpec:
             args += ["-r", f"__ns:={_absolute_namespace(self.namespace)}"]
         for path in self.params_files:
             args += ["--params-file", str(path)]
-        for key, value in self.parameters.items():
-            args += ["-p", parameter_argument(key, value)]
+        if self.parameters:
+            args += ["--params-file", str(self.overrides_file())]
         args += [str(a) for a in self.ros_args]
         return args
+
+    def overrides_file(self) -> Path:
+        """``parameters`` as one more params file, keyed by the node's full name and passed
+        last. Not ``-p``: rcl files ``-p`` values under ``/**``, and once an earlier file
+        (cell_common.yaml) has opened ``/**`` they rank before the node's own
+        ``/**/name`` section, so the file would win. This is also what launch_ros does with
+        a dict in ``parameters=``. The path is a hash of the content: same spec, same file."""
+        text = yaml.safe_dump({self.fully_qualified_name: {"ros__parameters": dict(self.parameters)}},
+                              default_flow_style=False, sort_keys=True)
+        folder = Path(tempfile.gettempdir()) / "volley_params"
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"{hashlib.sha1(text.encode()).hexdigest()[:16]}.yaml"
+        if not path.exists():
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(text, encoding="utf-8")
+            tmp.replace(path)
+        return path
 
 
 def _absolute_namespace(namespace: str) -> str:
     return "/" + namespace.strip("/") if namespace.strip("/") else "/"
-
-
-def parameter_argument(key: str, value: object) -> str:
-    """``key:=value`` with the value written as YAML, which is how rcl parses ``-p``.
-
-    Strings that YAML would read back as something else ("1.0", "true", "") are quoted so
-    a string parameter stays a string.
-    """
-    if isinstance(value, str):
-        try:
-            plain = yaml.safe_load(value) == value
-        except yaml.YAMLError:
-            plain = False
-        text = value if plain and "\n" not in value else json.dumps(value)
-    elif isinstance(value, (tuple, list)):
-        text = json.dumps(list(value))
-    else:
-        text = json.dumps(value)  # bool -> true/false, int, float
-    return f"{key}:={text}"
 
 
 def resolve_executable(package: str, executable: str) -> Path:

@@ -3,7 +3,7 @@ import sys
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[2]
-for pkg in ("volley_description", "volley_planner"):
+for pkg in ("volley_description", "volley_planner", "volley_sim"):
     p = str(SRC / pkg)
     if p not in sys.path:
         sys.path.insert(0, p)

@@ -1,0 +1,16 @@
+# Parameters of volley_sim/puck_thrower (issue #5): the emulated human opponent.
+/**/puck_thrower:
+  ros__parameters:
+    # Robot to throw at: left, right or alternate.
+    target: left
+    # per_rally: throw when the last rally is over; schedule: every `period` s of sim time.
+    mode: per_rally
+    period: 2.0
+    first_throw_at: 0.5
+    # per_rally: the puck must rest this long (s), or rally_timeout pass, before the next throw.
+    settle_time: 0.3
+    rally_timeout: 6.0
+    # 0: no limit.
+    max_throws: 0
+    seed: 0
+    cell_file: ''

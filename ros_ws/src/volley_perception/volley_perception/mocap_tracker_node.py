@@ -1,0 +1,287 @@
+"""mocap_tracker: a 250 Hz marker-based motion-capture system for the puck (issue #5).
+
+  in   /sim/puck/ground_truth  nav_msgs/Odometry     1 kHz, frame 'table', sim-time stamps
+  in   /<robot>/joint_states   sensor_msgs/JointState  paddle poses (occlusion)
+  out  /mocap/puck/pose        geometry_msgs/PoseStamped  frame 'table', stamp = capture time,
+                                                          sensor-data QoS
+  out  /diagnostics            counters: captured, published, dropped by cause, rejected input
+
+Time is the ground truth's stamps (like the controller uses its joint states'): a frame is
+captured from the ground-truth message whose stamp reaches the next multiple of the capture
+period (4 ms at 250 Hz) and published when the ground-truth stamps reach capture time +
+``latency``. So in lockstep the output is deterministic for a given seed. The noise model is
+volley_perception.mocap (pure numpy); this node only adapts messages.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter, deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+
+from volley_description import ROBOTS, joint_names, load_cell
+from volley_description.node_runtime import quiet_at_shutdown, run_node
+
+from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _set_stamp(stamp, ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+class InputError(ValueError):
+    def __init__(self, field: str, problem: str):
+        super().__init__(f"{field}: {problem}")
+        self.field = field
+
+
+class MocapTrackerNode(Node):
+    def __init__(self):
+        super().__init__("mocap_tracker")
+        p = self._declare_parameters()
+        cell = load_cell(p["cell_file"] or None)
+        markers = p["marker_positions"]
+        if len(markers) % 2 or len(markers) < 6:
+            raise ValueError(f"marker_positions must be x, y pairs of at least 3 markers, got {len(markers)} values")
+        self.config = MocapConfig(
+            markers=tuple(zip(markers[0::2], markers[1::2])), noise_sigma=p["noise_sigma"],
+            dropout_probability=p["dropout_probability"], burst_probability=p["burst_probability"],
+            burst_mean_frames=p["burst_mean_frames"], outlier_probability=p["outlier_probability"],
+            outlier_distance=(p["outlier_distance_min"], p["outlier_distance_max"]),
+            ghost_rate=p["ghost_rate"], ghost_radius=p["ghost_radius"], min_markers=p["min_markers"],
+            match_radius=p["match_radius"], max_residual=p["max_residual"], seed=p["seed"]).validate()
+        self.emu = MocapEmulator(self.config)
+        self.period_ns = int(round(1e9 / p["rate"]))
+        self.latency_ns = int(round(p["latency"] * 1e9))
+        self.occlusion = p["occlusion"]
+        self.occlusion_margin = p["occlusion_margin"]
+        self.warn_period = p["warn_throttle"]
+        self.diag_period_ns = int(round(p["diagnostics_period"] * 1e9))
+        self.resync_after = p["time_reversal_resync"]
+        self.surface_z = float(cell.params["table"]["surface_z"])
+        half = cell.params["table"]["width"] / 2
+        self.table_box = (half + 0.1, -0.1, cell.params["table"]["length"] + 0.1)
+        self.kin = cell.kinematics()
+        hx, hy, _ = cell.params["arm"]["paddle_half_size"]
+        self.paddle_half = (float(hx), float(hy))
+        self.bases = {r: cell.base_pose(r) for r in ROBOTS}
+        self.robot_joints = {r: joint_names(r) for r in ROBOTS}
+        self.paddles: dict[str, Occluder] = {}
+
+        self.last_gt_ns: int | None = None
+        self.next_capture_ns: int | None = None
+        self.next_diag_ns = 0
+        self.reversals = 0
+        self.pending: deque[MocapFrame] = deque()
+        self.rejected: Counter = Counter()
+        self.published = 0
+        self._last_warn: dict[str, float] = {}
+        self._suppressed: Counter = Counter()
+
+        self.pub_pose = self.create_publisher(PoseStamped, "/mocap/puck/pose", qos_profile_sensor_data)
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        self.create_subscription(Odometry, "/sim/puck/ground_truth", self._on_ground_truth,
+                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        if self.occlusion:
+            for r in p["robots"]:
+                if r not in ROBOTS:
+                    raise ValueError(f"robots: unknown robot {r!r}; expected some of {ROBOTS}")
+                self.create_subscription(JointState, f"/{r}/joint_states",
+                                         lambda msg, r=r: self._on_joint_state(r, msg), reliable)
+        self._msg = PoseStamped()
+        self._msg.header.frame_id = "table"
+        self.get_logger().info(
+            f"mocap tracker: {p['rate']:.0f} Hz, latency {self.latency_ns / 1e6:.1f} ms, "
+            f"{len(self.config.markers)} markers sigma={self.config.noise_sigma * 1e3:.2f} mm, "
+            f"min_markers={self.config.min_markers}, seed={self.config.seed}, occlusion={'on' if self.occlusion else 'off'}")
+
+    def _declare_parameters(self) -> dict:
+        def fr(lo, hi):
+            return dict(floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+
+        def ir(lo, hi):
+            return dict(integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
+        d = MocapConfig()
+        specs = {
+            "rate": (250.0, "capture rate in Hz of sim time (frames at multiples of 1/rate)", fr(1.0, 1000.0)),
+            "latency": (0.004, "capture-to-publish latency, s of sim time", fr(0.0, 1.0)),
+            "marker_positions": ([float(v) for m in DEFAULT_MARKERS for v in m],
+                                 "marker (x, y) pairs in the puck frame, m, flattened; asymmetric", {}),
+            "noise_sigma": (d.noise_sigma, "per-marker Gaussian noise per axis, m", fr(0.0, 0.01)),
+            "dropout_probability": (d.dropout_probability, "chance a marker is missed in a frame", fr(0.0, 1.0)),
+            "burst_probability": (d.burst_probability, "chance per frame that a burst of lost frames starts",
+                                  fr(0.0, 1.0)),
+            "burst_mean_frames": (d.burst_mean_frames, "mean length of a burst, frames (geometric)", fr(1.0, 1000.0)),
+            "outlier_probability": (d.outlier_probability, "chance a marker is reflected to a wrong place",
+                                    fr(0.0, 1.0)),
+            "outlier_distance_min": (d.outlier_distance[0], "smallest outlier displacement, m", fr(0.0, 1.0)),
+            "outlier_distance_max": (d.outlier_distance[1], "largest outlier displacement, m", fr(0.0, 1.0)),
+            "ghost_rate": (d.ghost_rate, "mean ghost points per frame (Poisson)", fr(0.0, 100.0)),
+            "ghost_radius": (d.ghost_radius, "ghosts appear within this distance of the puck, m", fr(0.0, 1.0)),
+            "min_markers": (d.min_markers, "publish a pose only with at least this many matched markers", ir(3, 16)),
+            "match_radius": (d.match_radius, "a model marker matches an observed point this close, m",
+                             fr(1e-5, 0.05)),
+            "max_residual": (d.max_residual, "drop a frame whose RMS rigid-fit residual exceeds this, m",
+                             fr(1e-5, 0.05)),
+            "occlusion": (True, "hide markers in a paddle's shadow (needs /<robot>/joint_states)", {}),
+            "occlusion_margin": (0.02, "markers within this of a paddle's footprint are hidden, m", fr(0.0, 0.5)),
+            "robots": (list(ROBOTS), "arms whose paddles can occlude the puck", {}),
+            "seed": (0, "seed of all the noise", {}),
+            "time_reversal_resync": (1000, "after this many consecutive time-reversed ground-truth messages "
+                                           "accept the new time line (the sim was restarted)", ir(1, 10**9)),
+            "warn_throttle": (1.0, "wall seconds between repeated warnings about the same field", fr(0.0, 60.0)),
+            "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
+            "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
+        }
+        return {name: self.declare_parameter(name, default, ParameterDescriptor(
+                    description=desc, read_only=True, **extra)).value
+                for name, (default, desc, extra) in specs.items()}
+
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= self.warn_period:
+            self._last_warn[key] = now
+            more = self._suppressed.pop(key, 0)
+            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
+        else:
+            self._suppressed[key] += 1
+
+    def _reject(self, topic: str, err: InputError) -> None:
+        self.rejected[f"{topic}: {err.field}"] += 1
+        self._warn(f"{topic}:{err.field}", f"rejected {topic}: {err}")
+
+    # --- inputs --------------------------------------------------------------------------
+    @quiet_at_shutdown
+    def _on_joint_state(self, robot: str, msg: JointState) -> None:
+        topic = f"/{robot}/joint_states"
+        try:
+            names = list(msg.name)
+            if sorted(names) != sorted(self.robot_joints[robot]) or len(msg.position) != len(names):
+                raise InputError("name/position", f"expected {self.robot_joints[robot]} with one position each")
+            q = np.array([msg.position[names.index(n)] for n in self.robot_joints[robot]])
+            if not np.all(np.isfinite(q)):
+                raise InputError("position", "contains NaN or inf")
+        except InputError as err:
+            self._reject(topic, err)
+            return
+        x, y, phi = self.kin.forward(q)
+        pos, rotm = self.bases[robot]
+        c = pos[:2] + rotm[:2, :2] @ (x, y)
+        axis = rotm[:2, :2] @ (math.cos(phi), math.sin(phi))
+        self.paddles[robot] = Occluder(float(c[0]), float(c[1]), math.atan2(axis[1], axis[0]),
+                                       *self.paddle_half, margin=self.occlusion_margin)
+
+    def _parse_ground_truth(self, msg: Odometry) -> tuple[int, float, float, float]:
+        if msg.header.frame_id != "table":
+            raise InputError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        if not (math.isfinite(p.x) and math.isfinite(p.y)):
+            raise InputError("pose.pose.position", "contains NaN or inf")
+        q = (o.x, o.y, o.z, o.w)
+        if not all(math.isfinite(v) for v in q):
+            raise InputError("pose.pose.orientation", "contains NaN or inf")
+        if abs(math.sqrt(sum(v * v for v in q)) - 1.0) > 1e-3:
+            raise InputError("pose.pose.orientation", "not a unit quaternion")
+        xl, yl, yh = self.table_box
+        if abs(p.x) > xl or not yl <= p.y <= yh:
+            raise InputError("pose.pose.position", f"({p.x:.3f}, {p.y:.3f}) is off the table")
+        t = _ns(msg.header.stamp)
+        if self.last_gt_ns is not None and t <= self.last_gt_ns:
+            self.reversals += 1
+            if self.reversals < self.resync_after:
+                raise InputError("header.stamp", f"time reversal: {t / 1e9:.3f} s after {self.last_gt_ns / 1e9:.3f} s")
+            self.get_logger().warning(f"{self.reversals} time-reversed ground-truth messages: the sim restarted? "
+                                      f"following the new time line from {t / 1e9:.3f} s")
+            self.pending.clear()
+            self.next_capture_ns = None
+        self.reversals = 0
+        yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
+        return t, p.x, p.y, yaw
+
+    @quiet_at_shutdown
+    def _on_ground_truth(self, msg: Odometry) -> None:
+        try:
+            t, x, y, yaw = self._parse_ground_truth(msg)
+        except InputError as err:
+            self._reject("/sim/puck/ground_truth", err)
+            return
+        self.last_gt_ns = t
+        # publish what the latency releases, oldest first
+        while self.pending and self.pending[0].capture_time_ns + self.latency_ns <= t:
+            self._publish(self.pending.popleft())
+        if self.next_capture_ns is None:
+            self.next_capture_ns = -(-t // self.period_ns) * self.period_ns   # first multiple >= t
+        if t >= self.next_capture_ns:
+            if t > self.next_capture_ns + self.period_ns // 2:
+                self.emu.counters["late_captures"] += 1   # ground truth missing at the capture instant
+            occ = list(self.paddles.values()) if self.occlusion else []
+            out = self.emu.capture(t, x, y, yaw, occ)
+            self.next_capture_ns = (t // self.period_ns + 1) * self.period_ns
+            if isinstance(out, MocapFrame):
+                if self.latency_ns == 0:
+                    self._publish(out)
+                else:
+                    self.pending.append(out)
+        if t >= self.next_diag_ns:
+            self.pub_diag.publish(self.diagnostics())
+            self.next_diag_ns = t + self.diag_period_ns
+
+    def _publish(self, f: MocapFrame) -> None:
+        m = self._msg
+        _set_stamp(m.header.stamp, f.capture_time_ns)
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = f.x, f.y, self.surface_z
+        m.pose.orientation.z, m.pose.orientation.w = math.sin(f.yaw / 2), math.cos(f.yaw / 2)
+        self.pub_pose.publish(m)
+        self.published += 1
+
+    # --- reporting -----------------------------------------------------------------------
+    def counter_values(self) -> dict:
+        c = self.emu.counters
+        v = {"frames_captured": c["captured"], "frames_published": self.published,
+             "frames_pending": len(self.pending), "late_captures": c["late_captures"],
+             "ghost_markers": c["ghost_markers"], "outlier_markers": c["outlier_markers"]}
+        v.update({f"dropped/{k}": c[f"dropped/{k}"] for k in DROP_CAUSES})
+        v.update({f"rejected/{k}": n for k, n in sorted(self.rejected.items())})
+        return v
+
+    def diagnostics(self) -> DiagnosticArray:
+        v = self.counter_values()
+        st = DiagnosticStatus(level=DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
+                              name="mocap_tracker", hardware_id="volley_cell",
+                              message="counters since start" + (" (rejected input present)" if self.rejected else ""),
+                              values=[KeyValue(key=k, value=str(n)) for k, n in v.items()])
+        arr = DiagnosticArray(status=[st])
+        if self.last_gt_ns is not None:
+            _set_stamp(arr.header.stamp, self.last_gt_ns)
+        return arr
+
+    def final_diagnostics(self) -> None:
+        self.pub_diag.publish(self.diagnostics())
+
+    def summary(self) -> str:
+        v = self.counter_values()
+        dropped = {k: n for k, n in v.items() if k.startswith("dropped/") and n}
+        t = (self.last_gt_ns or 0) / 1e9
+        return (f"summary: {v['frames_captured']} frames captured, {v['frames_published']} published up to "
+                f"t={t:.3f} s sim time, dropped={dropped or 0}, rejected={dict(self.rejected) or 0}")
+
+
+def main(args=None) -> int:
+    return run_node(MocapTrackerNode, "mocap_tracker", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,51 @@
+"""Throws of the emulated human opponent, flown in MuJoCo."""
+import numpy as np
+import pytest
+
+from volley_sim.sim_core import AirTableSim
+from volley_sim.throws import Thrower, release_velocity
+
+
+def test_release_velocity_reaches_the_target_in_the_damped_flight():
+    g, c = 2.539, 0.05
+    p0, p1, t = np.array([0.6, 0.3]), np.array([-0.6, 0.5]), 0.8
+    v = release_velocity(p0, p1, t, g, c)
+    dt, p, vel = 1e-5, p0.copy(), v.copy()
+    for _ in range(int(round(t / dt))):
+        vel += dt * (np.array([0.0, -g]) - c * vel)
+        p += dt * vel
+    np.testing.assert_allclose(p, p1, atol=2e-4)
+
+
+@pytest.mark.parametrize("robot", ["left", "right"])
+def test_throws_clear_the_net_and_reach_the_robots_field(robot):
+    sim = AirTableSim()
+    thrower = Thrower(sim.cell.gravity_in_plane, sim.cell.params["puck"]["linear_damping"], seed=3)
+    net = sim.cell.params["table"]["net_height"] + sim.cell.params["puck"]["radius"]
+    sign = -1.0 if robot == "left" else 1.0
+    rest = {r: sim.cell.rest_q(r) for r in ("left", "right")}
+    ok, speeds = 0, []
+    for _ in range(60):
+        s = thrower.throw(robot)
+        speeds.append(np.hypot(s.vx, s.vy))
+        sim.reset()
+        sim.set_puck_state(s)
+        crossed_above_net = reached = False
+        prev_x = s.x
+        for _ in range(1500):
+            for r in ("left", "right"):  # a stiff joint PD keeps the arms at rest, out of the way
+                q, qd = sim.arm_state(r)
+                sim.apply_effort(r, 300.0 * (rest[r] - q) - 20.0 * qd)
+            sim.step()
+            p = sim.puck_state()
+            if np.sign(prev_x) != np.sign(p.x) and p.y > net:
+                crossed_above_net = True
+            if sign * p.x > 0.35:
+                reached = True
+                break
+            prev_x = p.x
+        ok += crossed_above_net and reached
+    print(f"\n{robot}: {ok}/60 throws over the net into the field; release speed "
+          f"{np.min(speeds):.2f}-{np.max(speeds):.2f} m/s (median {np.median(speeds):.2f})")
+    assert ok >= 57
+    assert 1.0 < np.median(speeds) < 4.0  # a speed a person slides a puck with

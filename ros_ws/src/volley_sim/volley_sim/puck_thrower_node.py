@@ -1,0 +1,123 @@
+"""puck_thrower: the human opponent (issue #5). Throws the puck from the far side into a
+robot's field through /sim/puck/set_state, with seeded human-like throws (volley_sim.throws).
+
+Time is the sim's: the node follows /sim/puck/ground_truth stamps, so in lockstep the throws
+land on the same sim steps on every run. mode=schedule throws every ``period`` s of sim time;
+mode=per_rally throws once the last rally is over (the puck has rested for ``settle_time``,
+or ``rally_timeout`` passed).
+"""
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from volley_description import load_cell
+from volley_description.node_runtime import quiet_at_shutdown, run_node
+
+from .throws import Thrower
+
+
+class PuckThrowerNode(Node):
+    def __init__(self):
+        super().__init__("puck_thrower")
+
+        def fr(lo, hi):
+            return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+        specs = {
+            "target": ("left", ParameterDescriptor(description="robot to throw at: left, right or alternate",
+                                                   read_only=True, additional_constraints="left, right, alternate")),
+            "mode": ("per_rally", ParameterDescriptor(description="schedule (every period) or per_rally",
+                                                      read_only=True, additional_constraints="schedule, per_rally")),
+            "period": (2.0, ParameterDescriptor(description="schedule: sim seconds between throws",
+                                                floating_point_range=fr(0.2, 600.0))),
+            "first_throw_at": (0.5, ParameterDescriptor(description="sim time of the first throw (s)",
+                                                        floating_point_range=fr(0.0, 600.0))),
+            "settle_time": (0.3, ParameterDescriptor(description="per_rally: the puck rests this long (s) "
+                                                                 "before the next throw", floating_point_range=fr(0.0, 60.0))),
+            "rally_timeout": (6.0, ParameterDescriptor(description="per_rally: throw again after this long (s) "
+                                                                   "whatever the puck does", floating_point_range=fr(0.5, 600.0))),
+            "max_throws": (0, ParameterDescriptor(description="stop after this many throws; 0: no limit",
+                                                  integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)])),
+            "seed": (0, ParameterDescriptor(description="seed of the throw distribution", read_only=True)),
+            "cell_file": ("", ParameterDescriptor(description="cell.yaml; empty: volley_description's default",
+                                                  read_only=True)),
+        }
+        p = {name: self.declare_parameter(name, default, d).value for name, (default, d) in specs.items()}
+        if p["target"] not in ("left", "right", "alternate"):
+            raise ValueError(f"parameter target must be left, right or alternate, got {p['target']!r}")
+        if p["mode"] not in ("schedule", "per_rally"):
+            raise ValueError(f"parameter mode must be schedule or per_rally, got {p['mode']!r}")
+        self.p = p
+        cell = load_cell(p["cell_file"] or None)
+        self.thrower = Thrower(cell.gravity_in_plane, cell.params["puck"]["linear_damping"], seed=p["seed"])
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub = self.create_publisher(Odometry, "/sim/puck/set_state", qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
+        self.create_subscription(Odometry, "/sim/puck/ground_truth", self._on_truth, qos)
+        self.throws = 0
+        self.next_throw_ns = int(p["first_throw_at"] * 1e9)
+        self.last_throw_ns = None
+        self.resting_since_ns = None
+        self.last_stamp_ns = -1
+        self.get_logger().info(f"throwing at {p['target']} ({p['mode']}), first at t={p['first_throw_at']:.2f} s, "
+                               f"seed {p['seed']}")
+
+    @quiet_at_shutdown
+    def _on_truth(self, msg: Odometry) -> None:
+        t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if t <= self.last_stamp_ns:
+            return  # a repeated or reordered ground-truth stamp: nothing new to decide on
+        self.last_stamp_ns = t
+        if self.p["max_throws"] and self.throws >= self.p["max_throws"]:
+            return
+        if self.p["mode"] == "per_rally" and self.last_throw_ns is not None:
+            v = msg.twist.twist.linear
+            if math.hypot(v.x, v.y) < 0.05:
+                self.resting_since_ns = self.resting_since_ns or t
+            else:
+                self.resting_since_ns = None
+            settled = self.resting_since_ns is not None and t - self.resting_since_ns >= self.p["settle_time"] * 1e9
+            timed_out = t - self.last_throw_ns >= self.p["rally_timeout"] * 1e9
+            if settled or timed_out:
+                self.next_throw_ns = min(self.next_throw_ns, t)
+        if t >= self.next_throw_ns:
+            self._throw(t)
+
+    def _throw(self, t_ns: int) -> None:
+        target = self.p["target"]
+        if target == "alternate":
+            target = "left" if self.throws % 2 == 0 else "right"
+        s = self.thrower.throw(target)
+        msg = Odometry()
+        msg.header.frame_id, msg.child_frame_id = "table", "puck"
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        msg.pose.pose.position.x, msg.pose.pose.position.y = s.x, s.y
+        msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)
+        msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z = s.vx, s.vy, s.wz
+        self.pub.publish(msg)
+        self.throws += 1
+        self.last_throw_ns, self.resting_since_ns = t_ns, None
+        self.next_throw_ns = t_ns + int(self.p["period"] * 1e9) if self.p["mode"] == "schedule" else 2 ** 62
+        self.get_logger().info(f"throw {self.throws} at {target} t={t_ns / 1e9:.3f} s: from ({s.x:.2f}, {s.y:.2f}) "
+                               f"v=({s.vx:.2f}, {s.vy:.2f}) m/s, spin {s.wz:.1f} rad/s")
+        diag = DiagnosticArray(status=[DiagnosticStatus(
+            level=DiagnosticStatus.OK, name="puck_thrower", hardware_id="volley_cell", message="throws so far",
+            values=[KeyValue(key="throws", value=str(self.throws)), KeyValue(key="last_target", value=target)])])
+        diag.header.stamp = msg.header.stamp
+        self.pub_diag.publish(diag)
+
+    def summary(self) -> str:
+        return f"summary: {self.throws} throws"
+
+
+def main(args=None) -> int:
+    return run_node(PuckThrowerNode, "puck_thrower", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

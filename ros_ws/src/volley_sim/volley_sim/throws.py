@@ -1,0 +1,63 @@
+"""Human-like throws for the puck_thrower (issue #5), without ROS.
+
+A person on the far side throws the puck over the net into a robot's field. Rather than
+drawing speed and angle blindly (most such throws would hit the net or the boards), a throw
+is drawn the way a player aims: a release point on the thrower's side, a point in the
+robot's field the puck should pass through, and a flight time to get there, all from
+uniform ranges; the release velocity then follows from the ballistic flight under the
+in-plane gravity and the air-cushion damping (closed form, per axis:
+x(t) = x0 + (v0 + g/c)(1 - e^{-ct})/c - g t / c). Spin is drawn independently. The ranges
+give release speeds of roughly 1.5-3 m/s, what a person slides a puck with.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .sim_core import PuckState
+
+
+@dataclass(frozen=True)
+class ThrowRanges:
+    """Uniform ranges, in the frame of a throw towards the LEFT robot (mirrored in x for
+    the right one). Release on the thrower's side of the net, target in the robot's field."""
+    release_x: tuple = (0.25, 0.5)      # clear of the thrower-side paddle at rest (x = 0.7)
+    release_y: tuple = (0.15, 0.6)
+    target_x: tuple = (-0.75, -0.45)   # where the puck should pass ...
+    target_y: tuple = (0.35, 0.75)
+    flight_time: tuple = (0.6, 0.9)    # ... this long after release
+    spin: tuple = (-6.0, 6.0)          # rad/s
+
+
+def release_velocity(p0, p1, t: float, g: float, c: float) -> np.ndarray:
+    """Velocity at p0 that reaches p1 after t s with gravity (0, -g) and damping c (1/s)."""
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    if c <= 0:
+        return np.array([(p1[0] - p0[0]) / t, (p1[1] - p0[1] + 0.5 * g * t * t) / t])
+    f = (1.0 - math.exp(-c * t)) / c            # displacement per unit initial velocity
+    vx = (p1[0] - p0[0]) / f
+    vy = (p1[1] - p0[1] + g * t / c) / f - g / c
+    return np.array([vx, vy])
+
+
+class Thrower:
+    """Draws throws from ``ranges`` with a seeded generator."""
+
+    def __init__(self, gravity_in_plane: float, damping: float, seed: int = 0, ranges: ThrowRanges = ThrowRanges()):
+        self.g = float(gravity_in_plane)
+        self.c = float(damping)
+        self.ranges = ranges
+        self.rng = np.random.default_rng(seed)
+
+    def throw(self, target_robot: str) -> PuckState:
+        if target_robot not in ("left", "right"):
+            raise ValueError(f"target_robot must be 'left' or 'right', got {target_robot!r}")
+        r, u = self.ranges, self.rng.uniform
+        sign = 1.0 if target_robot == "left" else -1.0
+        p0 = np.array([sign * u(*r.release_x), u(*r.release_y)])
+        p1 = np.array([sign * u(*r.target_x), u(*r.target_y)])
+        v = release_velocity(p0, p1, u(*r.flight_time), self.g, self.c)
+        return PuckState(float(p0[0]), float(p0[1]), float(u(-math.pi, math.pi)), float(v[0]), float(v[1]),
+                         float(u(*r.spin)))

@@ -1,0 +1,56 @@
+"""puck_thrower in the cell: seeded throws on a sim-time schedule, applied by the sim
+(issue #5). The throws are read from the thrower's log and checked in the ground truth."""
+from __future__ import annotations
+
+import re
+import threading
+import time
+
+import pytest
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from volley_bringup import cells
+
+pytestmark = pytest.mark.timeout(120)
+RELIABLE = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+THROW = re.compile(r"throw (\d+) at (\w+) t=([\d.]+) s: from \(([-\d.]+), ([-\d.]+)\) v=\(([-\d.]+), ([-\d.]+)\)")
+
+
+def ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
+    truth, lock = {}, threading.Lock()
+
+    def on_truth(m):
+        with lock:
+            truth[ns(m.header.stamp)] = m
+    ros_graph.node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth, RELIABLE)
+    thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
+                              parameters={"mode": "schedule", "period": 0.5, "first_throw_at": 1.0,
+                                          "max_throws": 3, "target": "alternate", "seed": 7})
+    # With the controllers the sim runs in lockstep near real time, as in the cell; alone it
+    # free-runs several times faster than a Python node can follow 1 kHz ground truth.
+    ros_graph.start([cells.sim_node(), *cells.controller_nodes(), thrower])
+    deadline = time.monotonic() + 90
+
+    def throws():
+        return [THROW.search(line).groups() for line in ros_graph.group.output("puck_thrower") if THROW.search(line)]
+    while len(throws()) < 3 or max(truth, default=0) < float(throws()[-1][2]) * 1e9 + 500_000_000:
+        assert time.monotonic() < deadline, f"throws so far: {throws()}"
+        time.sleep(0.05)
+    got = throws()
+    times = [float(t[2]) for t in got]
+    assert [round(b - a, 3) for a, b in zip(times, times[1:])] == [0.5, 0.5], f"not on the schedule: {times}"
+    assert [t[1] for t in got] == ["left", "right", "left"]  # alternate
+    for _, target, t, x, y, vx, vy in got:
+        assert (float(x) > 0) == (target == "left"), "thrown from the far side"
+        t0 = int(round(float(t) * 1e9))
+        with lock:
+            soon = [m for s, m in truth.items() if t0 <= s <= t0 + 200_000_000]
+        assert any(abs(m.twist.twist.linear.x - float(vx)) < 0.03 and abs(m.twist.twist.linear.y - float(vy)) < 0.03
+                   for m in soon), f"the throw at t={t} s never shows in the ground truth"
+    time.sleep(1.0)
+    assert len(throws()) == 3, "max_throws not respected"
