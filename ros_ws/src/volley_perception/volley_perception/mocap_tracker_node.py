@@ -93,14 +93,17 @@ class MocapTrackerNode(Node):
         self.pub_pose = self.create_publisher(PoseStamped, "/mocap/puck/pose", qos_profile_sensor_data)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        # Every ground-truth sample of a capture instant matters: a deep reliable queue rides
+        # out a stall of the node (up to 1 s of sim time) without losing frames.
         self.create_subscription(Odometry, "/sim/puck/ground_truth", self._on_ground_truth,
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         if self.occlusion:
             for r in p["robots"]:
                 if r not in ROBOTS:
                     raise ValueError(f"robots: unknown robot {r!r}; expected some of {ROBOTS}")
+                # Only the latest paddle pose matters for occlusion.
                 self.create_subscription(JointState, f"/{r}/joint_states",
-                                         lambda msg, r=r: self._on_joint_state(r, msg), reliable)
+                                         lambda msg, r=r: self._on_joint_state(r, msg), qos_profile_sensor_data)
         self._msg = PoseStamped()
         self._msg.header.frame_id = "table"
         self.get_logger().info(
@@ -224,9 +227,12 @@ class MocapTrackerNode(Node):
             self._publish(self.pending.popleft())
         if self.next_capture_ns is None:
             self.next_capture_ns = -(-t // self.period_ns) * self.period_ns   # first multiple >= t
-        if t >= self.next_capture_ns:
-            if t > self.next_capture_ns + self.period_ns // 2:
-                self.emu.counters["late_captures"] += 1   # ground truth missing at the capture instant
+        if t > self.next_capture_ns:
+            # The ground truth of the capture instant never arrived (the node fell behind):
+            # a camera does not capture late, so that frame is lost, and counted.
+            self.emu.counters["late_captures"] += 1
+            self.next_capture_ns = -(-t // self.period_ns) * self.period_ns
+        if t == self.next_capture_ns:
             occ = list(self.paddles.values()) if self.occlusion else []
             out = self.emu.capture(t, x, y, yaw, occ)
             self.next_capture_ns = (t // self.period_ns + 1) * self.period_ns
