@@ -177,12 +177,18 @@ def test_mass_mismatch_errors_stay_inside_the_planner_error_bounds(ros_graph):
     step = 10
     edges = np.arange(0, len(MOTION.t), step)
     w_bound = 1.2 * np.array([w[a:a + step + 1].max(0) for a in edges[:-1]])
-    e_bound, _ = tracking_error_bounds(MOTION.t[edges], w_bound, PDGains())
-
     rec = ArmRecorder(ros_graph.node)
     pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
     start_cell(ros_graph, mass_scale=scale)
     ts, q = run_motion(ros_graph, rec, pub)
+    out = "\n".join(ros_graph.group.output(f"{ROBOT}/ct_pd_controller"))
+    assert f"mass_scale={scale}" in out, "the controller did not get the mismatch"
+    # Holding rest with the scaled gravity model leaves a steady error (M⁻¹ ΔG / K_p): the
+    # motion starts from it, so the bound starts from the measured initial error.
+    with rec.lock:
+        qd0 = rec.qd[int(ts[0])]
+    initial = (np.abs(q[0] - MOTION.q[0]), np.abs(qd0 - MOTION.qd[0]))
+    e_bound, _ = tracking_error_bounds(MOTION.t[edges], w_bound, PDGains(), initial_error=initial)
     e = np.abs(q - MOTION.q)
     e_per_interval = np.array([e[a:a + step + 1].max(0) for a in edges[:-1]])
     ratio = e_per_interval / e_bound

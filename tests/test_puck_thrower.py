@@ -29,7 +29,7 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
             truth[ns(m.header.stamp)] = m
     ros_graph.node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth, RELIABLE)
     thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                              parameters={"mode": "schedule", "period": 0.5, "first_throw_at": 1.0,
+                              parameters={"mode": "schedule", "period": 0.5, "first_throw_at": 2.5,  # probe matched by then
                                           "max_throws": 3, "target": "alternate", "seed": 7})
     # With the controllers the sim runs in lockstep near real time, as in the cell; alone it
     # free-runs several times faster than a Python node can follow 1 kHz ground truth.

@@ -70,10 +70,25 @@ def run_node(node_class, name: str, args=None, executor_kind: str | None = None)
     If the node has ``run(executor)`` that is its loop (the sim owns time and steps
     itself); otherwise the executor spins. ``executor_kind`` defaults to the node's
     ``executor`` parameter when it declares one, else 'events'."""
+    import signal
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args)
+    # Our own SIGINT/SIGTERM handler only shuts the context down: the loops below end on
+    # rclpy.ok(). rclpy's default handler also raises KeyboardInterrupt wherever the main
+    # thread happens to be — inside an executor callback that is a stack trace in the log.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    context = rclpy.get_default_context()
+
+    def stop(signum, frame):
+        try:
+            context.try_shutdown()
+        except Exception:  # noqa: BLE001 - already shut down
+            pass
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
     node = executor = None
     try:
         node = node_class()
