@@ -323,6 +323,15 @@ class AirTableSimNode(Node):
                                   "starting without them (their arms get zero torque)")
 
     def run(self, executor) -> None:
+        """The sim's loop; Ctrl-C shuts the context down (node_runtime), after which a
+        publish in flight fails: that ends the loop quietly, not with a traceback."""
+        try:
+            self._run(executor)
+        except Exception:
+            if rclpy.ok(context=self.context):
+                raise
+
+    def _run(self, executor) -> None:
         if self.wait_for_controllers > 0:
             self._await_controllers(executor)
         dt_wall = self.sim.dt / self.real_time_factor
