@@ -296,13 +296,16 @@ class AirTableSimNode(Node):
 
     # --- the loop ------------------------------------------------------------------------
     def _refresh_active(self) -> None:
-        """Controllers are active while they have a publisher on their effort topic."""
+        """Controllers are active while they have a publisher on their effort topic (and a
+        subscription to their joint states)."""
         now = time.monotonic()
         if now < self._next_graph_check:
             return
         self._next_graph_check = now + 0.1
         for r in self.robots:
-            if self.count_publishers(self.cmd_topic[r]) > 0:
+            # Present = publishes effort commands AND already hears our joint states;
+            # waiting on a controller whose subscription is not matched yet costs a miss.
+            if self.count_publishers(self.cmd_topic[r]) > 0 and self.pub_js[r].get_subscription_count() > 0:
                 if r not in self.active:
                     self.get_logger().info(f"controller for {r} present: lockstep waits for it")
                 self.active.add(r)
