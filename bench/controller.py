@@ -67,7 +67,7 @@ def graph_run(sync: str, sim_time: float, real_controllers: bool) -> dict:
     try:
         with ProcessGroup(domain, echo=False) as group:
             sim = cells.sim_node(sync)
-            sim.parameters.update({"max_sim_time": sim_time, "lockstep_timeout": 1.0})
+            sim.parameters.update({"max_sim_time": float(sim_time), "lockstep_timeout": 1.0})
             if real_controllers:
                 group.start(cells.controller_nodes())
             else:
@@ -75,7 +75,7 @@ def graph_run(sync: str, sim_time: float, real_controllers: bool) -> dict:
                     group.start_process(f"answering_{robot}", [sys.executable, str(HERE / "answering_controller.py"), robot])
             group.start([sim])
             group.wait(duration=sim_time * 20 + 120)
-            out = "\n".join(group.output("air_table_sim"))
+        out = "\n".join(group.output("air_table_sim"))  # after stop(): every line read
     finally:
         release_domain_id(domain)
     steps, simt, wall, rtf = STEPS.search(out).groups()

@@ -66,11 +66,11 @@ def node_run(sim_time: float, controllers: bool, executor: str) -> dict:
                     group.start_process(f"controller_{robot}",
                                         [sys.executable, str(HERE / "answering_controller.py"), robot])
             sim = cells.sim_node()  # the sim alone: the bench's controllers answer
-            sim.parameters.update({"max_sim_time": sim_time, "executor": executor,
+            sim.parameters.update({"max_sim_time": float(sim_time), "executor": executor,
                                    "wait_for_controllers": 30.0 if controllers else 0.0})
             group.start([sim])
             group.wait(duration=sim_time * 20 + 60)
-            out = "\n".join(group.output("air_table_sim"))
+        out = "\n".join(group.output("air_table_sim"))  # after stop(): every line read
         m = SUMMARY.search(out)
         if not m:
             raise RuntimeError(f"no summary from the sim:\n{out[-2000:]}")

@@ -240,3 +240,16 @@ def test_sigint_stops_the_sim_cleanly_with_a_summary(ros_graph, cell):
     out = "\n".join(ros_graph.group.output("air_table_sim"))
     assert "Traceback" not in out
     assert "summary:" in out and "missed commands=" in out
+
+
+def test_a_parameter_of_the_wrong_type_is_a_clear_error_not_a_traceback(ros_graph):
+    sim = cells.sim_node()
+    sim.parameters.update({"max_sim_time": 3})  # an integer where a double is declared
+    ros_graph.start([sim])
+    deadline = time.monotonic() + 30
+    while ros_graph.group.poll()["air_table_sim"] is None:
+        assert time.monotonic() < deadline, "the sim kept running with a mistyped parameter"
+        time.sleep(0.05)
+    out = "\n".join(ros_graph.group.output("air_table_sim"))
+    assert ros_graph.group.poll()["air_table_sim"] == 2
+    assert "FATAL" in out and "max_sim_time" in out and "Traceback" not in out

@@ -2,8 +2,9 @@
 
 Shared by air_table_sim, ct_pd_controller and the nodes later issues add, so that they all
 use the same executor choice and shut down the same way on Ctrl-C / SIGTERM: a summary
-line, exit code 0, no traceback (DESIGN.md §7). Bad parameters (ValueError raised while
-constructing the node) give a FATAL line and exit code 2.
+line, exit code 0, no traceback (DESIGN.md §7). Bad parameters (a ValueError raised while
+constructing the node, or rclpy's ParameterException, e.g. a wrong type) give a FATAL line
+and exit code 2.
 
     def main(args=None):
         return run_node(MyNode, "my_node", args)   # MyNode may define summary() -> str
@@ -73,6 +74,7 @@ def run_node(node_class, name: str, args=None, executor_kind: str | None = None)
     import signal
 
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
@@ -102,7 +104,7 @@ def run_node(node_class, name: str, args=None, executor_kind: str | None = None)
                 spin_once(executor, node.context, 0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as err:  # bad parameters: say so, exit non-zero, no traceback
+    except (ValueError, ParameterException) as err:  # bad parameters: say so, exit 2, no traceback
         (node.get_logger() if node else rclpy.logging.get_logger(name)).fatal(str(err))
         return 2
     finally:
