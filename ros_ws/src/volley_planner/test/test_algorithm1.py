@@ -14,6 +14,7 @@ from volley_planner import algorithm1 as a1
 from volley_planner.deformation import BoundaryConditions, deform_trajectory
 from volley_planner.motion_database import MotionDatabase, source_directory
 from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT
+from planner_reference import pin_task, pin_tau, wrap
 
 NEAR_HIT = np.add(PAPER_HIT, (-0.03, 0.04, 0.0))               # 5 cm away
 NEAR_VELOCITY = np.add(PAPER_HIT_VELOCITY, (-0.12, 0.16, 0.0))  # 0.2 m/s away
@@ -47,27 +48,6 @@ def request(hit=PAPER_HIT, velocity=PAPER_HIT_VELOCITY, t_hit=PAPER_T_HIT, t_fin
     return a1.PlanningInput(current_time=0.0, start_state=a1.TaskState(PAPER_REST),
                             hit_state=a1.TaskState(hit, velocity), t_hit=t_hit,
                             return_to_rest=a1.ReturnToRest(t_final=t_final), compute_budget=budget, **kw)
-
-
-def pin_task(arm, q, qd):
-    import pinocchio as pin
-    data = arm.data()
-    pin.forwardKinematics(arm.model, data, q, qd)
-    pin.updateFramePlacements(arm.model, data)
-    m = data.oMf[arm.paddle_frame]
-    x = np.r_[m.translation[:2], np.arctan2(m.rotation[1, 0], m.rotation[0, 0])]
-    v = pin.getFrameVelocity(arm.model, data, arm.paddle_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-    return x, np.r_[v.linear[:2], v.angular[2]]
-
-
-def pin_tau(arm, q, qd, qdd):
-    import pinocchio as pin
-    data = arm.data()
-    return np.array([pin.rnea(arm.model, data, a, b, c) for a, b, c in zip(q, qd, qdd)]) + arm.viscous_friction * qd
-
-
-def wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def check_boundaries(arm, res, inp, tol=1e-9):
