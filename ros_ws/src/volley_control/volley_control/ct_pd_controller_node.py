@@ -19,7 +19,7 @@ import time
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -27,7 +27,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_description.node_runtime import quiet_at_shutdown, run_node
+from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
 from .reference import Reference, TrajectoryError, build_trajectory, move_to
@@ -90,8 +90,6 @@ class CtPdControllerNode(Node):
             f"waiting for {self.resolve_topic_name('joint_states')}")
 
     def _declare_parameters(self) -> dict:
-        def fr(lo, hi):
-            return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
         specs = {
             "robot": ("", ParameterDescriptor(description="left or right; empty: taken from the namespace",
                                               read_only=True)),
@@ -101,28 +99,28 @@ class CtPdControllerNode(Node):
                                                       read_only=True)),
             "mass_scale": (1.0, ParameterDescriptor(
                 description="scale the controller model's link masses and inertias (model mismatch, eq. 28)",
-                read_only=True, floating_point_range=fr(0.1, 10.0))),
+                read_only=True, floating_point_range=float_range(0.1, 10.0))),
             "disturbance_bound": (0.0, ParameterDescriptor(
                 description="inject a uniform random joint torque in [-b, b] Nm each step (eq. 29)",
-                read_only=True, floating_point_range=fr(0.0, 20.0))),
+                read_only=True, floating_point_range=float_range(0.0, 20.0))),
             "disturbance_seed": (0, ParameterDescriptor(description="seed of the injected disturbance",
                                                         read_only=True)),
             "continuity_tolerance_position": (0.01, ParameterDescriptor(
                 description="a trajectory's first point may differ this much (rad) from the current reference",
-                floating_point_range=fr(0.0, 10.0))),
+                floating_point_range=float_range(0.0, 10.0))),
             "continuity_tolerance_velocity": (0.1, ParameterDescriptor(
-                description="same for velocities (rad/s)", floating_point_range=fr(0.0, 100.0))),
+                description="same for velocities (rad/s)", floating_point_range=float_range(0.0, 100.0))),
             "max_start_lag": (0.005, ParameterDescriptor(
                 description="a trajectory may start this long (s sim time) before it arrives",
-                floating_point_range=fr(0.0, 1.0))),
+                floating_point_range=float_range(0.0, 1.0))),
             "return_to_rest_time": (1.0, ParameterDescriptor(
                 description="on (re)synchronisation, move from the measured state to rest in this time (s)",
-                floating_point_range=fr(0.05, 10.0))),
+                floating_point_range=float_range(0.05, 10.0))),
             "watchdog_timeout": (0.5, ParameterDescriptor(
                 description="wall seconds without joint states before the controller reports them lost",
-                floating_point_range=fr(0.01, 60.0))),
+                floating_point_range=float_range(0.01, 60.0))),
             "diagnostics_period": (0.1, ParameterDescriptor(
-                description="sim seconds between /diagnostics reports", floating_point_range=fr(0.001, 60.0))),
+                description="sim seconds between /diagnostics reports", floating_point_range=float_range(0.001, 60.0))),
             "cell_file": ("", ParameterDescriptor(description="cell.yaml; empty: volley_description's default",
                                                   read_only=True)),
         }

@@ -15,6 +15,12 @@ import sys
 import time
 
 
+def float_range(lo: float, hi: float) -> list:
+    """``floating_point_range`` of a ParameterDescriptor: [lo, hi], any step."""
+    from rcl_interfaces.msg import FloatingPointRange
+    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+
+
 def quiet_at_shutdown(callback):
     """Decorator for node callbacks. Ctrl-C can land inside a callback: rclpy raises
     KeyboardInterrupt there, or a publish fails on the context going down. Both are the

@@ -22,13 +22,13 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from volley_description import ROBOTS, joint_names, load_cell
-from volley_description.node_runtime import quiet_at_shutdown, run_node
+from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
 
 from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
 
@@ -113,7 +113,7 @@ class MocapTrackerNode(Node):
 
     def _declare_parameters(self) -> dict:
         def fr(lo, hi):
-            return dict(floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+            return dict(floating_point_range=float_range(lo, hi))
 
         def ir(lo, hi):
             return dict(integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])

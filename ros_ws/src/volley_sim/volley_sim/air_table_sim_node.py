@@ -25,7 +25,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from volley_description import joint_names
-from volley_description.node_runtime import quiet_at_shutdown, run_node, spin_once
+from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node, spin_once
 
 from .sim_core import AirTableSim, CommandError, PuckState
 
@@ -120,8 +120,6 @@ class AirTableSimNode(Node):
 
     # --- parameters ----------------------------------------------------------------------
     def _declare_parameters(self) -> dict:
-        def fr(lo, hi):
-            return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
 
         specs = {
             "sync_mode": ("lockstep", ParameterDescriptor(
@@ -133,23 +131,23 @@ class AirTableSimNode(Node):
                 read_only=True)),
             "lockstep_timeout": (0.05, ParameterDescriptor(
                 description="lockstep: wall seconds to wait for a controller's answer before holding "
-                            "its last command and counting a miss", floating_point_range=fr(0.0005, 10.0))),
+                            "its last command and counting a miss", floating_point_range=float_range(0.0005, 10.0))),
             "command_max_age": (0.02, ParameterDescriptor(
                 description="realtime: an effort command older than this (sim s) is stale and rejected",
-                floating_point_range=fr(0.001, 1.0))),
+                floating_point_range=float_range(0.001, 1.0))),
             "real_time_factor": (1.0, ParameterDescriptor(
-                description="realtime: target sim seconds per wall second", floating_point_range=fr(0.01, 10.0))),
+                description="realtime: target sim seconds per wall second", floating_point_range=float_range(0.01, 10.0))),
             "max_sim_time": (0.0, ParameterDescriptor(
                 description="stop (exit 0, with a summary) at this sim time in s; 0 runs until shut down",
-                floating_point_range=fr(0.0, 1e6))),
+                floating_point_range=float_range(0.0, 1e6))),
             "diagnostics_period": (0.1, ParameterDescriptor(
-                description="sim seconds between /diagnostics reports", floating_point_range=fr(0.001, 60.0))),
+                description="sim seconds between /diagnostics reports", floating_point_range=float_range(0.001, 60.0))),
             "warn_throttle": (1.0, ParameterDescriptor(
                 description="wall seconds between repeated warnings about the same problem",
-                floating_point_range=fr(0.0, 60.0))),
+                floating_point_range=float_range(0.0, 60.0))),
             "wait_for_controllers": (0.0, ParameterDescriptor(
                 description="before the first step, wait up to this many wall seconds for a controller "
-                            "of every robot to appear (0: start at once)", floating_point_range=fr(0.0, 600.0))),
+                            "of every robot to appear (0: start at once)", floating_point_range=float_range(0.0, 600.0))),
             "executor": ("events", ParameterDescriptor(
                 description="rclpy executor: events (fast, rclpy.experimental) or single_threaded",
                 read_only=True, additional_constraints="one of: events, single_threaded")),

@@ -12,12 +12,12 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from volley_description import load_cell
-from volley_description.node_runtime import quiet_at_shutdown, run_node
+from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
 
 from .throws import Thrower
 
@@ -26,21 +26,19 @@ class PuckThrowerNode(Node):
     def __init__(self):
         super().__init__("puck_thrower")
 
-        def fr(lo, hi):
-            return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
         specs = {
             "target": ("left", ParameterDescriptor(description="robot to throw at: left, right or alternate",
                                                    read_only=True, additional_constraints="left, right, alternate")),
             "mode": ("per_rally", ParameterDescriptor(description="schedule (every period) or per_rally",
                                                       read_only=True, additional_constraints="schedule, per_rally")),
             "period": (2.0, ParameterDescriptor(description="schedule: sim seconds between throws",
-                                                floating_point_range=fr(0.2, 600.0))),
+                                                floating_point_range=float_range(0.2, 600.0))),
             "first_throw_at": (0.5, ParameterDescriptor(description="sim time of the first throw (s)",
-                                                        floating_point_range=fr(0.0, 600.0))),
+                                                        floating_point_range=float_range(0.0, 600.0))),
             "settle_time": (0.3, ParameterDescriptor(description="per_rally: the puck rests this long (s) "
-                                                                 "before the next throw", floating_point_range=fr(0.0, 60.0))),
+                                                                 "before the next throw", floating_point_range=float_range(0.0, 60.0))),
             "rally_timeout": (6.0, ParameterDescriptor(description="per_rally: throw again after this long (s) "
-                                                                   "whatever the puck does", floating_point_range=fr(0.5, 600.0))),
+                                                                   "whatever the puck does", floating_point_range=float_range(0.5, 600.0))),
             "max_throws": (0, ParameterDescriptor(description="stop after this many throws; 0: no limit",
                                                   integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)])),
             "seed": (0, ParameterDescriptor(description="seed of the throw distribution", read_only=True)),
