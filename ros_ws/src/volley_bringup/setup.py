@@ -13,6 +13,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        ("share/" + package_name + "/foxglove", glob("foxglove/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -23,6 +24,9 @@ setup(
     entry_points={
         "console_scripts": [
             "volley = volley_bringup.cli:main",
+            "bag_recorder = volley_bringup.bag_recorder_node:main",
+            "bag_player = volley_bringup.bag_player_node:main",
+            "cell_markers = volley_bringup.cell_markers_node:main",
         ],
     },
 )

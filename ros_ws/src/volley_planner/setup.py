@@ -23,6 +23,8 @@ setup(
     entry_points={
         "console_scripts": [
             "build_motion_database = volley_planner.build_motion_database:main",
+            "hit_strategy = volley_planner.hit_strategy_node:main",
+            "deformation_planner = volley_planner.deformation_planner_node:main",
         ],
     },
 )
