@@ -10,11 +10,20 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>volley_description</exec_depend>
+  <exec_depend>volley_perception</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <!-- build_motion_database only: CasADi (with IPOPT) from PyPI, pinned in requirements.txt -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>pinocchio</test_depend>
+  <test_depend>volley_control</test_depend>
   <test_depend>python3-matplotlib</test_depend>
 
   <export>

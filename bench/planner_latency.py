@@ -1,0 +1,239 @@
+"""deformation_planner latency benchmark (issue #6).
+
+    python bench/planner_latency.py [--requests 60] [--node-requests 20]
+
+Goal: Algorithm 1 from request to published trajectory p99 <= 3 ms. Measured side by side in
+one run (the machine is shared: read the ratios):
+
+1. in process, the same seeded requests near the paper example (Sec. V-D; +-3 cm, +-0.2 m/s,
+   t_h 0.45-0.6 s ahead, each from rest):
+   a. the bare ``Algorithm1.plan`` call (the baseline),
+   b. ``OnlinePlanner.decide + commit`` (start time, start state, trajectory arrays),
+   c. b + the ROS messages the node publishes (JointTrajectory, feasibility DiagnosticArray);
+2. across processes: the real ``deformation_planner`` node (its own process, /clock published
+   by this script), wall time from publishing a hit_request to receiving the trajectory and
+   the feasibility verdict;
+3. the controller's interpolation error through the published points against the certified
+   1 ms samples, per point period (volley_control.reference, the controller's own code).
+Writes bench/results/planner_latency.json.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from volley_description import load_cell
+from volley_planner import algorithm1 as a1
+from volley_planner.arm_dynamics import ArmDynamics
+from volley_planner.hit_request import HitRequest, to_msg
+from volley_planner.motion_database import MotionDatabase
+from volley_planner.online_planner import OnlineConfig, OnlinePlanner, interpolation_error
+from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
+
+HERE = Path(__file__).resolve().parent
+BUDGET = 0.05     # generous, so that the figures are not cut by the budget
+
+
+def requests(n: int, seed: int = 0) -> list[HitRequest]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        t = 10.0 + 3.0 * i
+        out.append(HitRequest("left", t, t + rng.uniform(0.45, 0.6),
+                              np.add(PAPER_HIT, np.r_[rng.uniform(-0.03, 0.03, 2), 0.0]),
+                              np.add(PAPER_HIT_VELOCITY, np.r_[rng.uniform(-0.2, 0.2, 2), 0.0])))
+    return out
+
+
+def stats(ms: list[float]) -> dict:
+    a = np.asarray(ms)
+    return {"n": int(a.size), "median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)),
+            "max_ms": float(a.max())}
+
+
+def in_process(n: int) -> dict:
+    from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
+    cell = load_cell()
+    planner = a1.Algorithm1(MotionDatabase.load(), cell)
+    names = ["left_joint_1", "left_joint_2", "left_joint_3"]
+    bare, online, full, verdicts = [], [], [], []
+    op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=BUDGET))
+    clock = time.perf_counter
+    for req in requests(n):
+        now = req.t_request
+        # a: the bare call on the very input the online layer builds
+        d = op.decide(req, now)
+        inp = a1.PlanningInput(current_time=now, start_time=d.t_start, motion_start_time=d.motion_start_time,
+                               start_state=op.desired_state(d.t_start), hit_state=a1.TaskState(req.x, req.xd),
+                               t_hit=req.t_hit, compute_budget=BUDGET)
+        t0 = clock()
+        planner.plan(inp)
+        bare.append((clock() - t0) * 1e3)
+        # b: decide + commit; c: and the messages
+        op.active = op.last_stopped = None
+        t0 = clock()
+        d = op.commit(op.decide(req, now), now)
+        online.append((clock() - t0) * 1e3)
+        op.active = op.last_stopped = None
+        t0 = clock()
+        d = op.decide(req, now)
+        msg = trajectory_message(d.trajectory, names) if d.verdict == "execute" else None
+        d = op.commit(d, now)
+        feasibility_message(d, "left", int(now * 1e9))
+        full.append((clock() - t0) * 1e3)
+        verdicts.append(d.verdict)
+        op.active = op.last_stopped = None
+        del msg
+    return {"bare_plan": stats(bare), "online_decide_commit": stats(online), "online_with_messages": stats(full),
+            "executed": verdicts.count("execute"), "requests": n}
+
+
+def interpolation(periods=(0.001, 0.002, 0.005, 0.01, 0.02)) -> list[dict]:
+    from volley_control.reference import JointTrajectory
+    cell = load_cell()
+    planner = a1.Algorithm1(MotionDatabase.load(), cell)
+    dyn, kin = ArmDynamics.from_cell(cell), cell.kinematics()
+
+    def interp(t, q, qd, qdd):
+        j = JointTrajectory(t, q, qd, qdd)
+        return lambda tn: (lambda s: (s.q, s.qd, s.qdd))(j.sample(tn))
+    out = []
+    for period in periods:
+        op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=0.2, point_period=period))
+        d = op.handle(HitRequest("left", 10.0, 10.7, np.asarray(PAPER_HIT), np.asarray(PAPER_HIT_VELOCITY)), 10.0)
+        if d.verdict != "execute":
+            raise RuntimeError(f"the reference request did not execute: {d.message}")
+        tr = d.result.trajectory
+        body = a1.JointTrajectorySamples(tr.t[:-1], tr.q[:-1], tr.qd[:-1], tr.qdd[:-1], tr.tau[:-1])
+        e = interpolation_error(body, d.trajectory, interp)
+        v = e["values"]
+        dtau = np.abs(dyn.inverse_dynamics(v[:, 0], v[:, 1], v[:, 2]) - body.tau).max(axis=0)
+        paddle = max(np.linalg.norm(kin.forward(a)[:2] - kin.forward(b)[:2]) for a, b in zip(v[:, 0], body.q))
+        out.append({"period_ms": period * 1e3, "points": int(len(d.trajectory.indices)),
+                    "q_rad": e["q"].max(), "qd_rad_s": e["qd"].max(), "qdd_rad_s2": e["qdd"].max(),
+                    "paddle_mm": paddle * 1e3, "tau_Nm": dtau.max(),
+                    "final_sample_qdd_jump_rad_s2": float(np.abs(tr.qdd[-1]).max())})
+    return [{k: float(v) if not isinstance(v, int) else v for k, v in r.items()} for r in out]
+
+
+def across_processes(n: int) -> dict:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+    from volley_bringup import cells
+    from volley_bringup.orchestration import ProcessGroup, allocate_domain_id, release_domain_id
+
+    domain = allocate_domain_id()
+    lat_traj, lat_feas, compute = [], [], []
+    try:
+        with ProcessGroup(domain, echo=False) as group:
+            spec = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
+                                   "deformation_planner.yaml", parameters={"compute_budget": BUDGET})
+            group.start([spec])
+            ctx = rclpy.Context()
+            rclpy.init(context=ctx, domain_id=domain)
+            node = rclpy.create_node("planner_latency_probe", context=ctx)
+            qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+            got: dict[str, float] = {}
+            lock = threading.Lock()
+
+            def mark(key, m=None):
+                with lock:
+                    got.setdefault(key, time.perf_counter())
+                    if m is not None:
+                        got["compute_ms"] = float({kv.key: kv.value for kv in m.status[0].values}["compute_time_ms"])
+            node.create_subscription(JointTrajectory, "/left/joint_trajectory", lambda m: mark("traj"), qos)
+            node.create_subscription(DiagnosticArray, "/left/feasibility", lambda m: mark("feas", m), qos)
+            pub_clock = node.create_publisher(Clock, "/clock", qos)
+            pub = node.create_publisher(MultiDOFJointTrajectory, "/left/hit_request", qos)
+            ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            threading.Thread(target=ex.spin, daemon=True).start()
+
+            def clock(t):
+                c = Clock()
+                c.clock.sec, c.clock.nanosec = int(t), int(round((t % 1) * 1e9))
+                pub_clock.publish(c)
+            deadline = time.monotonic() + 60
+            while (pub.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0) \
+                    and time.monotonic() < deadline:
+                clock(5.0)
+                time.sleep(0.05)
+            time.sleep(1.0)
+            for req in requests(n):
+                clock(req.t_request)
+                time.sleep(0.05)                    # the planner has the new time
+                with lock:
+                    got.clear()
+                t0 = time.perf_counter()
+                pub.publish(to_msg(req))
+                end = time.monotonic() + 2.0
+                while time.monotonic() < end:
+                    with lock:
+                        if "traj" in got and "feas" in got:
+                            break
+                    time.sleep(0.0005)
+                with lock:
+                    if "traj" in got:
+                        lat_traj.append((got["traj"] - t0) * 1e3)
+                    if "feas" in got:
+                        lat_feas.append((got["feas"] - t0) * 1e3)
+                        compute.append(got["compute_ms"])
+                time.sleep(0.1)
+            ex.shutdown()
+            node.destroy_node()
+            rclpy.shutdown(context=ctx)
+    finally:
+        release_domain_id(domain)
+    return {"request_to_trajectory": stats(lat_traj) if lat_traj else None,
+            "request_to_feasibility": stats(lat_feas) if lat_feas else None,
+            "node_reported_compute_time": stats(compute) if compute else None,
+            "trajectories": len(lat_traj), "requests": n}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--requests", type=int, default=60)
+    ap.add_argument("--node-requests", type=int, default=20)
+    args = ap.parse_args()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    res = {"in_process": in_process(args.requests), "interpolation": interpolation(),
+           "across_processes": across_processes(args.node_requests)}
+    base = res["in_process"]["bare_plan"]
+    print(f"bare Algorithm1.plan (baseline): median {base['median_ms']:.2f} ms, p99 {base['p99_ms']:.2f} ms "
+          f"({res['in_process']['executed']}/{args.requests} executed)")
+    rows = [("online decide+commit", res["in_process"]["online_decide_commit"]),
+            ("+ ROS messages", res["in_process"]["online_with_messages"]),
+            ("node: request -> trajectory", res["across_processes"]["request_to_trajectory"]),
+            ("node: request -> feasibility", res["across_processes"]["request_to_feasibility"]),
+            ("node: reported compute_time_ms", res["across_processes"]["node_reported_compute_time"])]
+    for name, s in rows:
+        if s is None:
+            print(f"{name}: no data")
+            continue
+        print(f"{name}: median {s['median_ms']:.2f} ms ({s['median_ms'] / base['median_ms']:.2f}x baseline), "
+              f"p99 {s['p99_ms']:.2f} ms ({s['p99_ms'] / base['p99_ms']:.2f}x baseline); goal p99 <= 3 ms")
+    for r in res["interpolation"]:
+        print(f"points every {r['period_ms']:.0f} ms ({r['points']}): |Δq| {r['q_rad']:.1e} rad, "
+              f"|Δq̇| {r['qd_rad_s']:.1e} rad/s, |Δq̈| {r['qdd_rad_s2']:.2f} rad/s^2, paddle {r['paddle_mm']:.1e} mm, "
+              f"|Δτ| {r['tau_Nm']:.3f} Nm")
+    out = HERE / "results" / "planner_latency.json"
+    out.parent.mkdir(exist_ok=True)
+    res["machine"] = {"cpus": os.cpu_count(), "load_average": list(os.getloadavg())}
+    out.write_text(json.dumps(res, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

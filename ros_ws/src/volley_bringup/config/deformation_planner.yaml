@@ -1,0 +1,27 @@
+# Parameters of volley_planner/deformation_planner (issue #6): Algorithm 1 online, one node
+# per robot in its namespace (/left, /right): `/**/deformation_planner` matches both.
+# Defaults here equal the node's declared defaults.
+/**/deformation_planner:
+  ros__parameters:
+    robot: ''                       # empty: from the namespace
+    # Δt_comp (Fig. 4): the new motion starts this long (sim s) after the request is received;
+    # Algorithm 1 gets compute_budget / max_real_time_factor - publish_reserve of wall time.
+    compute_budget: 0.02
+    max_real_time_factor: 1.0       # sim s per wall s at most (lockstep ~0.8, realtime 1.0)
+    publish_reserve: 0.002          # wall s kept for building and sending the trajectory
+    min_start_lead: 0.0005          # sim s the start must still be ahead when publishing, else 'late'
+    bound_method: mixed             # mixed | analytic | inf_norm (Sec. IV)
+    disturbance_torque: [0.0, 0.0, 0.0]   # assumed |tau_dist| per joint, Nm (eq. 29)
+    trajectory_point_period: 0.005  # s between joint_trajectory points (+ the samples at the hit and the end)
+    warm_start: true                # certify the database once at start-up, reuse its refinement grids
+    max_candidates: 0               # i_max of Algorithm 1; 0: the whole database
+    # While a plan is active, a request closer than all of these to its request is ignored.
+    replan_position_threshold: 0.002          # m
+    replan_angle_threshold: 0.01              # rad
+    replan_velocity_threshold: 0.02           # m/s
+    replan_angular_velocity_threshold: 0.1    # rad/s
+    replan_time_threshold: 0.002              # s
+    warn_throttle: 1.0              # wall s between repeated warnings per cause
+    diagnostics_period: 1.0         # wall s between /diagnostics reports
+    cell_file: ''
+    motion_database: ''             # empty: the database volley_planner ships

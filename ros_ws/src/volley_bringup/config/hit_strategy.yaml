@@ -1,0 +1,32 @@
+# Parameters of volley_planner/hit_strategy (issue #5): puck estimation, flight prediction
+# and the eq. 40 strategy for one robot. Run one per robot in /left, /right.
+# Defaults here equal the node's declared defaults.
+/**/hit_strategy:
+  ros__parameters:
+    robot: ''                   # '' = from the namespace
+    # eq. 40 weights: cooperative (R, K > 0: gentle balls at a well-conditioned partner hit
+    # point), competitive (R, K < 0), human (K = 0).
+    mode: cooperative
+    min_lead: 0.25              # s: a new hit is at least this far ahead (swing + compute budget)
+    max_lead: 1.5               # s
+    flight_time: [0.6, 1.2]     # s: the return from the hit to the bottom board
+    landing_fraction: [0.25, 0.75]   # where it lands in the opponent half: 0 = net, 1 = side board
+    apex_min: 0.0               # m: juggling orbits; apex_max = 0.0 means no band
+    apex_max: 0.0
+    net_clearance: 0.03         # m between the puck edge and the top of the net
+    max_paddle_speed: 2.5       # m/s
+    database_weight: 0.02       # eq. 41 distance of the hit state to the stored motions
+    use_motion_database: true
+    # hysteresis (no replanning storm)
+    position_tolerance: 0.005   # m
+    velocity_tolerance: 0.05    # m/s
+    t_window: 0.01              # s
+    freeze_lead: 0.08           # s
+    min_interval: 0.04          # s sim time between requests
+    # when the estimate is trusted
+    min_frames: 10
+    max_velocity_sigma: 0.03    # m/s
+    path_dt: 0.01               # s between poses of puck_prediction
+    warn_throttle: 1.0
+    diagnostics_period: 1.0
+    cell_file: ''

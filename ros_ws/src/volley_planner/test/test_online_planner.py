@@ -1,0 +1,293 @@
+"""The online layer of the deformation planner (issue #6): volley_planner.online_planner.
+
+Real Algorithm 1 and motion database throughout; the controller's side is the real
+volley_control.reference (quintic Hermite interpolation, splice rule with its default
+continuity tolerances). ``pytest -s`` prints the measured interpolation errors.
+"""
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "volley_control"))
+
+from volley_control.reference import JointTrajectory, Reference, hold  # noqa: E402
+from volley_planner import algorithm1 as a1  # noqa: E402
+from volley_planner.arm_dynamics import ArmDynamics  # noqa: E402
+from volley_planner.hit_request import HitRequest  # noqa: E402
+from volley_planner.motion_database import MotionDatabase, source_directory  # noqa: E402
+from volley_planner.online_planner import (FEASIBILITY_KEYS, IGNORED, OnlineConfig, OnlinePlanner,  # noqa: E402
+                                           ReplanThresholds, interpolation_error, point_indices)
+from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY  # noqa: E402
+
+NOW = 10.0
+LEAD = 0.7
+BUDGET = 0.2      # generous: the machine is shared (Algorithm 1 takes ~5 ms on an idle core)
+# the controller's defaults (ct_pd_controller.yaml)
+TOL_Q, TOL_QD, MAX_LAG_NS = 0.01, 0.1, 5_000_000
+
+
+@pytest.fixture(scope="module")
+def cell():
+    from volley_description import load_cell
+    return load_cell()
+
+
+@pytest.fixture(scope="module")
+def planner(cell):
+    return a1.Algorithm1(MotionDatabase.load(source_directory()), cell)
+
+
+def online(planner, robot="left", **kw):
+    kw.setdefault("compute_budget", BUDGET)
+    return OnlinePlanner(planner, robot, OnlineConfig(**kw))
+
+
+def request(robot="left", t=NOW, lead=LEAD, hit=PAPER_HIT, velocity=PAPER_HIT_VELOCITY):
+    return HitRequest(robot, t, t + lead, np.asarray(hit, float), np.asarray(velocity, float))
+
+
+def controller_interpolation(times_ns, q, qd, qdd):
+    traj = JointTrajectory(times_ns, q, qd, qdd)
+
+    def f(t_ns):
+        s = traj.sample(t_ns)
+        return s.q, s.qd, s.qdd
+    return f
+
+
+def controller_trajectory(arrays):
+    return JointTrajectory(arrays.start_ns + arrays.times_from_start_ns, arrays.positions, arrays.velocities,
+                           arrays.accelerations)
+
+
+# ---------------------------------------------------------------------- from rest
+def test_request_from_rest_executes_with_points_at_hit_and_end(planner, cell):
+    op = online(planner)
+    d = op.handle(request(), NOW)
+    assert d.verdict == "execute" and d.kind == "execute" and not d.reasons, d.reasons
+    res, tr, arr = d.result, d.result.trajectory, d.trajectory
+    # start: on the 1 ms grid ending at t_hit, at least the compute budget after now
+    assert NOW + BUDGET <= d.t_start < NOW + BUDGET + 1e-3
+    assert (NOW + LEAD - d.t_start) / 1e-3 == pytest.approx(round((NOW + LEAD - d.t_start) / 1e-3), abs=1e-6)
+    assert tr.t[0] == d.t_start and d.t_final == tr.t[-1] == res.motion.times[-1]
+    # from rest, and the controller's idea of rest
+    np.testing.assert_allclose(arr.positions[0], cell.rest_q("left"), atol=1e-12)
+    np.testing.assert_allclose(arr.velocities[0], 0.0, atol=1e-12)
+    # the hit, the sample before it and the end are points, exactly
+    t_pts = arr.start_ns + arr.times_from_start_ns
+    for t in (NOW + LEAD, NOW + LEAD - 1e-3, d.t_final):
+        assert int(round(t * 1e9)) in t_pts.tolist()
+    h = tr.index_of(NOW + LEAD)
+    j = int(np.flatnonzero(arr.indices == h)[0])
+    kin = cell.kinematics()
+    np.testing.assert_allclose(kin.forward(arr.positions[j])[:2], PAPER_HIT[:2], atol=1e-9)
+    np.testing.assert_allclose(kin.jacobian(arr.positions[j]) @ arr.velocities[j], PAPER_HIT_VELOCITY, atol=1e-9)
+    assert np.all(np.diff(arr.times_from_start_ns) > 0) and arr.times_from_start_ns[0] == 0
+    assert len(arr.indices) < len(tr.t) / 4                  # 5 ms spacing
+    assert op.plan_at(NOW + LEAD).plan_id == d.plan_id == 1
+    assert op.counts["execute"] == 1 and op.counts["requests"] == 1
+
+
+def test_feasibility_record_exact_format(planner):
+    op = online(planner)
+    d = op.handle(request(), NOW)
+    v = dict(d.feasibility_values())
+    assert [k for k, _ in d.feasibility_values()] == list(FEASIBILITY_KEYS)
+    assert v["plan_id"] == "1" and v["verdict"] == "execute" and v["motion_id"] == "paper_example"
+    assert v["bound_method"] == "mixed" and float(v["compute_time_ms"]) > 0
+    assert float(v["t_request"]) == NOW and float(v["t_hit"]) == NOW + LEAD
+    assert float(v["t_start"]) == pytest.approx(d.t_start, abs=1e-9)
+    assert float(v["t_final"]) == pytest.approx(d.t_final, abs=1e-9)
+    np.testing.assert_allclose(json.loads(v["min_margin"]), d.result.min_margin)
+    assert json.loads(v["reasons"]) == []
+    b = json.loads(v["bounds"])
+    tb = d.result.bounds
+    k = tb.tau.lo.shape[0]
+    assert len(b["t"]) == k + 1 and np.shape(b["lo"]) == np.shape(b["hi"]) == (k, 3)
+    np.testing.assert_array_equal(b["t"], tb.grid_times)           # JSON floats round-trip exactly
+    np.testing.assert_array_equal(b["lo"], tb.tau.lo)
+    np.testing.assert_array_equal(b["hi"], tb.tau.hi)
+    assert b["t"][0] == pytest.approx(d.t_start) and b["t"][-1] == pytest.approx(d.t_final)
+    # the nominal torques of the samples are inside the published bounds
+    tr = d.result.trajectory
+    i = np.clip(np.searchsorted(b["t"], tr.t, side="right") - 1, 0, k - 1)
+    assert np.all(tr.tau >= np.array(b["lo"])[i] - 1e-9) and np.all(tr.tau <= np.array(b["hi"])[i] + 1e-9)
+    assert "execute paper_example" in d.message
+
+
+@pytest.mark.parametrize("period", [0.001, 0.005, 0.01])
+def test_controller_interpolation_error_is_small(planner, cell, period):
+    """The controller's quintic Hermite through the points against the certified 1 ms samples
+    (the last sample excluded: after t_final the controller holds with q̈ = 0, see below)."""
+    op = online(planner, point_period=period)
+    d = op.handle(request(), NOW)
+    tr, arr = d.result.trajectory, d.trajectory
+    body = a1.JointTrajectorySamples(tr.t[:-1], tr.q[:-1], tr.qd[:-1], tr.qdd[:-1], tr.tau[:-1])
+    e = interpolation_error(body, arr, controller_interpolation)
+    dyn = ArmDynamics.from_cell(cell)
+    v = e["values"]
+    dtau = np.abs(dyn.inverse_dynamics(v[:, 0], v[:, 1], v[:, 2]) - body.tau).max(axis=0)
+    kin = cell.kinematics()
+    paddle = max(np.linalg.norm(kin.forward(a)[:2] - kin.forward(b)[:2]) for a, b in zip(v[:, 0], body.q))
+    print(f"\npoints every {period * 1e3:.0f} ms ({len(arr.indices)} points): max |Δq| {e['q'].max():.2e} rad, "
+          f"|Δq̇| {e['qd'].max():.2e} rad/s, |Δq̈| {e['qdd'].max():.2e} rad/s^2, paddle {paddle * 1e3:.2e} mm, "
+          f"|Δτ| {dtau.max():.3f} Nm")
+    if period <= 0.0011:
+        assert e["q"].max() == 0.0 and e["qdd"].max() < 1e-9      # every sample a point: exact
+    # small against the controller's tracking (< 1 mm, test_controller) and its continuity tolerances
+    assert paddle < 1e-5 and e["q"].max() < 1e-4 and e["qd"].max() < TOL_QD / 10
+    assert dtau.max() < 0.5
+
+
+def test_point_indices():
+    t = 1.0 + np.arange(0, 101) * 1e-3                # 1.000 .. 1.100
+    idx = point_indices(t, 1.0371, 0.01)                # hit not on the grid: no extra point
+    assert idx.tolist() == list(range(0, 101, 10))
+    idx = point_indices(t, t[37], 0.01)
+    assert {0, 36, 37, 100} <= set(idx.tolist()) and len(idx) == 13
+    idx = point_indices(t[:96], t[37], 0.01)            # the end is a point even off the spacing
+    assert idx[-1] == 95
+
+
+# ---------------------------------------------------------------------- re-deformation
+def test_updated_request_mid_motion_redeforms_continuously(planner, cell):
+    op = online(planner)
+    first = op.handle(request(), NOW)
+    ref = Reference(hold(cell.rest_q("left")))
+    ref.splice(controller_trajectory(first.trajectory), int(NOW * 1e9), TOL_Q, TOL_QD, MAX_LAG_NS)
+    t1 = NOW + 0.3                                      # mid-swing (the first plan starts at NOW + 0.2)
+    moved = np.add(PAPER_HIT, (0.02, -0.01, 0.0))
+    second = op.handle(request(t=t1, lead=NOW + LEAD - t1, hit=moved), t1)
+    assert second.verdict == "execute", second.reasons
+    assert second.plan_id == 2 and second.motion_start_time == first.t_start   # same swing
+    assert second.result.motion_id == first.result.motion_id
+    # starts from the first plan's desired state at its start time
+    s = first.result.motion.state(second.t_start)
+    np.testing.assert_allclose(second.result.task.x[0], s.x, atol=1e-12)
+    np.testing.assert_allclose(second.result.task.xd[0], s.xd, atol=1e-12)
+    # the controller accepts it: continuous with the reference it is following
+    ref.splice(controller_trajectory(second.trajectory), int(round(t1 * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
+    here = controller_trajectory(first.trajectory).sample(second.trajectory.start_ns)
+    assert np.abs(second.trajectory.positions[0] - here.q).max() < 1e-5
+    assert np.abs(second.trajectory.velocities[0] - here.qd).max() < 1e-3
+    # and hits the moved point
+    h = second.result.trajectory.index_of(NOW + LEAD)
+    np.testing.assert_allclose(cell.kinematics().forward(second.result.trajectory.q[h])[:2], moved[:2], atol=1e-9)
+    assert op.plan_at(NOW + LEAD).plan_id == 2
+
+
+def test_request_within_thresholds_is_ignored_while_active(planner):
+    op = online(planner)
+    assert op.handle(request(), NOW).verdict == "execute"
+    near = request(t=NOW + 0.05, lead=LEAD - 0.05 + 0.001, hit=np.add(PAPER_HIT, (0.001, 0.0, 0.0)))
+    d = op.handle(near, NOW + 0.05)
+    assert d.verdict == IGNORED and d.plan_id is None and op.counts[IGNORED] == 1
+    far = request(t=NOW + 0.05, lead=LEAD - 0.05, hit=np.add(PAPER_HIT, (0.01, 0.0, 0.0)))
+    assert op.handle(far, NOW + 0.05).verdict == "execute"
+    # after the plan ended the same request is planned again (from rest)
+    later = NOW + 2.0
+    d = op.handle(request(t=later), later)
+    assert d.verdict == "execute" and d.motion_start_time == d.t_start
+    np.testing.assert_allclose(d.result.task.x[0], planner.rest, atol=1e-12)
+    th = ReplanThresholds()
+    assert th.same(request(), request()) and not th.same(request(), request(lead=LEAD + 0.01))
+    assert not th.same(request(), request(velocity=np.add(PAPER_HIT_VELOCITY, (0, 0, 0.5))))
+
+
+def test_desired_state_falls_back_to_rest(planner):
+    op = online(planner)
+    np.testing.assert_array_equal(op.desired_state(NOW).x, planner.rest)
+    d = op.handle(request(), NOW)
+    mid = NOW + 0.3
+    np.testing.assert_allclose(op.desired_state(mid).x, d.result.motion.state(mid).x)
+    np.testing.assert_array_equal(op.desired_state(d.t_final + 0.01).x, planner.rest)
+    assert op.plan_at(d.t_final + 0.01) is None
+
+
+# ---------------------------------------------------------------------- stops
+def test_stale_request_stops_without_planning(planner):
+    op = online(planner)
+    d = op.handle(request(t=NOW, lead=0.03), NOW + 0.01)     # hit 20 ms ahead, budget 200 ms
+    assert d.verdict == "stop" and d.kind == "stale" and d.result is None and d.trajectory is None
+    assert "stale" in d.reasons[0] and "compute budget" in d.reasons[0]
+    v = dict(d.feasibility_values())
+    assert v["verdict"] == "stop" and "bounds" not in v and json.loads(v["min_margin"]) == [None] * 3
+    assert json.loads(v["reasons"]) == d.reasons and v["t_final"] == "nan"
+    assert d.message.startswith("stop (stale)")
+    assert op.counts["stale"] == 1 and op.active is None
+    d = op.handle(request(t=NOW, lead=0.5), NOW + 0.6)       # hit in the past
+    assert d.kind == "stale"
+
+
+def test_infeasible_request_stops_with_reasons_and_keeps_the_current_plan(planner):
+    op = online(planner)
+    first = op.handle(request(), NOW)
+    t1 = NOW + 0.1
+    d = op.handle(request(t=t1, lead=NOW + LEAD - t1, velocity=(-8.0, 0.0, 0.0)), t1)
+    assert d.verdict == "stop" and d.kind == "infeasible" and d.trajectory is None
+    assert d.reasons and all(isinstance(r, str) and r for r in d.reasons)
+    v = dict(d.feasibility_values())
+    assert json.loads(v["reasons"]) == d.reasons and "bounds" not in v and v["motion_id"] == ""
+    assert d.message == d.result.summary() and d.message.startswith("stop")
+    assert op.active.plan_id == first.plan_id                  # the certified plan goes on
+    # the same request again is not re-planned (no storm of stops)
+    again = op.handle(request(t=t1 + 0.004, lead=NOW + LEAD - t1 - 0.004, velocity=(-8.0, 0.0, 0.0)), t1 + 0.004)
+    assert again.verdict == IGNORED
+
+
+def test_late_commit_becomes_a_stop(planner):
+    op = online(planner)
+    d = op.decide(request(), NOW)
+    assert d.verdict == "execute" and op.active is None      # not active before commit
+    d = op.commit(d, latest_sim_time=d.t_start - 0.0001)     # the sim is already at the start
+    assert d.verdict == "stop" and d.kind == "late" and d.trajectory is None and "late" in d.reasons[0]
+    assert op.active is None and op.counts["late"] == 1
+    assert d.message.startswith("stop (late)")
+    # no sim time seen: a slow wall clock, 300 ms of computing at real-time factor 1, passes
+    # the start (200 ms after now)
+    wall = [0.0]
+    op2 = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=BUDGET), wall_clock=lambda: wall[0])
+    d = op2.decide(request(), NOW)
+    wall[0] = 0.3
+    d = op2.commit(d)
+    assert d.kind == "late" and d.compute_time == pytest.approx(0.3)
+    # but the latest sim time seen wins over the estimate
+    d = op2.decide(request(t=NOW + 5), NOW + 5)
+    wall[0] = 0.6
+    assert op2.commit(d, latest_sim_time=NOW + 5.01).verdict == "execute"
+
+
+def test_spent_budget_stops(db_cell=None):
+    from volley_description import load_cell
+    ticks = iter(range(10 ** 6))
+    slow = a1.Algorithm1(MotionDatabase.load(source_directory()), load_cell(), warm_start=False,
+                         clock=lambda: next(ticks) * 1e-3)          # 1 ms per reading
+    op = OnlinePlanner(slow, "left", OnlineConfig(compute_budget=0.006, publish_reserve=0.002))
+    d = op.handle(request(), NOW)
+    assert d.verdict == "stop" and d.kind == "compute_budget"
+    assert any("compute budget" in r for r in d.reasons)
+    assert op.last_stopped is None                             # may be retried
+
+
+def test_right_arm_plans_in_its_own_base_frame(planner, cell):
+    left = online(planner, "left").handle(request("left"), NOW)
+    right = online(planner, "right").handle(request("right"), NOW)
+    assert right.verdict == "execute"
+    np.testing.assert_allclose(right.trajectory.positions, left.trajectory.positions)
+    np.testing.assert_allclose(right.trajectory.positions[0], cell.rest_q("right"), atol=1e-12)
+
+
+def test_config_is_validated():
+    with pytest.raises(ValueError, match="bound_method"):
+        OnlineConfig(bound_method="fast")
+    with pytest.raises(ValueError, match="publish_reserve"):
+        OnlineConfig(compute_budget=0.01, publish_reserve=0.02)
+    with pytest.raises(ValueError, match="point_period"):
+        OnlineConfig(point_period=0.0001)
+    assert OnlineConfig(compute_budget=0.02, max_real_time_factor=0.8, publish_reserve=0.002).wall_budget == \
+        pytest.approx(0.023)
+    assert math.isfinite(OnlineConfig().wall_budget)

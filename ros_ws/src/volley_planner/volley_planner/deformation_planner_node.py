@@ -1,0 +1,270 @@
+"""deformation_planner: Algorithm 1 of the paper online, one node per robot (issue #6).
+
+Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relative):
+  in   hit_request       trajectory_msgs/MultiDOFJointTrajectory  (volley_planner.hit_request)
+  out  joint_trajectory  trajectory_msgs/JointTrajectory  q, q̇, q̈ points; stamp = start (sim time)
+  out  feasibility       diagnostic_msgs/DiagnosticArray  one status per plan: verdict, motion,
+                         bound margins, compute time, certified torque bounds (see below)
+  out  /diagnostics      counters: requests, plans by verdict, rejected input by field
+
+Sim time comes from /clock (use_sim_time, cell_common.yaml). The planning itself
+(start time, start state, re-deformation, stops, thresholds) is volley_planner.online_planner;
+this node only translates messages and parameters.
+
+/<robot>/feasibility: header.stamp = sim time of the verdict; one DiagnosticStatus, name
+"<robot>/deformation_planner", hardware_id "<robot>", level OK (execute) or WARN (stop),
+message = PlanningResult.summary(); values "plan_id", "verdict" (execute|stop), "motion_id",
+"bound_method", "compute_time_ms" (wall ms from receipt of the request to the verdict),
+"t_request", "t_start", "t_hit", "t_final" (sim s), "min_margin" (JSON list of 3, Nm; nulls
+on stop), "reasons" (JSON list of strings, empty on execute), "bounds" (execute only: JSON
+{"t": K+1 interval edges in sim s, "lo": K×3, "hi": K×3}, the certified commanded-torque
+enclosure per interval).
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
+
+from volley_description import ROBOTS, joint_names, load_cell
+from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+
+from .algorithm1 import EXECUTE, Algorithm1, Disturbance
+from .hit_request import HitRequestError, from_msg
+from .motion_database import MotionDatabase
+from .online_planner import IGNORED, Decision, OnlineConfig, OnlinePlanner, ReplanThresholds, TrajectoryArrays
+from .torque_bounds import TORQUE_BOUND_METHODS
+
+
+def _set_stamp(stamp, ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def trajectory_message(arrays: TrajectoryArrays, names: list[str]) -> JointTrajectory:
+    """The JointTrajectory of ``arrays`` (a few hundred points: plain attribute assignment)."""
+    msg = JointTrajectory()
+    _set_stamp(msg.header.stamp, arrays.start_ns)
+    msg.joint_names = list(names)
+    pts = []
+    for tfs, q, qd, qdd in zip(arrays.times_from_start_ns.tolist(), arrays.positions.tolist(),
+                               arrays.velocities.tolist(), arrays.accelerations.tolist()):
+        p = JointTrajectoryPoint()
+        p.positions, p.velocities, p.accelerations = q, qd, qdd
+        p.time_from_start.sec, p.time_from_start.nanosec = divmod(tfs, 1_000_000_000)
+        pts.append(p)
+    msg.points = pts
+    return msg
+
+
+def feasibility_message(d: Decision, robot: str, stamp_ns: int) -> DiagnosticArray:
+    st = DiagnosticStatus(level=DiagnosticStatus.OK if d.verdict == EXECUTE else DiagnosticStatus.WARN,
+                          name=f"{robot}/deformation_planner", hardware_id=robot, message=d.message,
+                          values=[KeyValue(key=k, value=v) for k, v in d.feasibility_values()])
+    arr = DiagnosticArray(status=[st])
+    _set_stamp(arr.header.stamp, stamp_ns)
+    return arr
+
+
+class DeformationPlannerNode(Node):
+    def __init__(self):
+        super().__init__("deformation_planner")
+        p = self._declare_parameters()
+        robot = p["robot"] or self.get_namespace().strip("/")
+        if robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {ROBOTS} (parameter 'robot' or the node namespace), got {robot!r}")
+        if p["bound_method"] not in TORQUE_BOUND_METHODS:
+            raise ValueError(f"bound_method must be one of {sorted(TORQUE_BOUND_METHODS)}, got {p['bound_method']!r}")
+        dist = p["disturbance_torque"]
+        if len(dist) not in (1, 3) or not all(math.isfinite(v) and v >= 0 for v in dist):
+            raise ValueError(f"disturbance_torque must be 1 or 3 finite values >= 0 (Nm), got {list(dist)}")
+        self.robot = robot
+        self.joint_names = joint_names(robot)
+        cell = load_cell(p["cell_file"] or None)
+        db = MotionDatabase.load(p["motion_database"] or None)
+        t0 = time.perf_counter()
+        planner = Algorithm1(db, cell, warm_start=p["warm_start"])
+        t_init = time.perf_counter() - t0
+        self.config = OnlineConfig(
+            compute_budget=p["compute_budget"], bound_method=p["bound_method"],
+            disturbance=Disturbance(tau_dist=list(dist) if len(dist) == 3 else dist[0]),
+            max_candidates=p["max_candidates"] or None, point_period=p["trajectory_point_period"],
+            max_real_time_factor=p["max_real_time_factor"], publish_reserve=p["publish_reserve"],
+            min_start_lead=p["min_start_lead"],
+            thresholds=ReplanThresholds(p["replan_position_threshold"], p["replan_angle_threshold"],
+                                        p["replan_velocity_threshold"], p["replan_angular_velocity_threshold"],
+                                        p["replan_time_threshold"]))
+        self.online = OnlinePlanner(planner, robot, self.config)
+        self.warn_period = p["warn_throttle"]
+        self.rejected: Counter = Counter()
+        self._last_warn: dict[str, float] = {}
+        self._suppressed: Counter = Counter()
+
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", qos)
+        self.pub_feas = self.create_publisher(DiagnosticArray, "feasibility",
+                                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
+        self.create_subscription(MultiDOFJointTrajectory, "hit_request", self._on_request, qos)
+        # The latest /clock, also while a plan is being computed (the executor is busy then):
+        # commit() peeks at this keep-last-1 queue (see _latest_sim_ns).
+        self._clock_ns = 0
+        self._clock_peek = self.create_subscription(ClockMsg, "/clock", self._on_clock,
+                                                    QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        # wall clock: the counters are reported also when sim time stands still
+        self.create_timer(p["diagnostics_period"], self._on_diagnostics_timer,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if not self.get_parameter("use_sim_time").value:
+            self.get_logger().warning("use_sim_time is false: hit requests are stamped in sim time")
+        self.get_logger().info(
+            f"deformation planner for {robot}: {len(db)} motions ({', '.join(db.names)}), "
+            f"{p['bound_method']} bounds, compute budget {p['compute_budget'] * 1e3:.1f} ms, points every "
+            f"{p['trajectory_point_period'] * 1e3:.0f} ms, warm start {'on' if p['warm_start'] else 'off'} "
+            f"({t_init:.2f} s); waiting for {self.resolve_topic_name('hit_request')}")
+
+    def _declare_parameters(self) -> dict:
+        def fr(lo, hi):
+            return dict(floating_point_range=float_range(lo, hi))
+        specs = {
+            "robot": ("", "left or right; empty: taken from the namespace", {}),
+            "compute_budget": (0.02, "Δt_comp: sim s between receiving a request and the start of the new "
+                                     "motion (Fig. 4); Algorithm 1 gets it in wall time", fr(0.001, 1.0)),
+            "bound_method": ("mixed", "torque bounds of the certificate: mixed, analytic or inf_norm (Sec. IV)",
+                             dict(additional_constraints="mixed, analytic, inf_norm")),
+            "disturbance_torque": ([0.0, 0.0, 0.0], "assumed |tau_dist| per joint, Nm (eq. 29); one value "
+                                                    "or three", {}),
+            "trajectory_point_period": (0.005, "spacing of the joint_trajectory points, s (the 1 ms samples "
+                                               "before the hit, the hit and the end are always points)",
+                                        fr(0.001, 0.05)),
+            "warm_start": (True, "certify every database motion once at start-up and reuse its refinement "
+                                 "grid (algorithm1)", {}),
+            "max_candidates": (0, "i_max of Algorithm 1: motions tried per request; 0: all",
+                               dict(integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)])),
+            "max_real_time_factor": (1.0, "sim s per wall s at most (lockstep ~0.8, realtime 1.0): "
+                                          "Algorithm 1's wall budget is compute_budget / this", fr(0.01, 100.0)),
+            "publish_reserve": (0.002, "wall s of the budget kept for building and sending the trajectory",
+                                fr(0.0, 0.5)),
+            "min_start_lead": (0.0005, "publish only if the start is still this far (sim s) ahead of the sim, "
+                                       "else report 'late'", fr(0.0, 0.5)),
+            "replan_position_threshold": (0.002, "while a plan is active, ignore requests whose hit position "
+                                                 "moved less than this (m) ...", fr(0.0, 1.0)),
+            "replan_angle_threshold": (0.01, "... and whose hit angle moved less than this (rad) ...", fr(0.0, 3.2)),
+            "replan_velocity_threshold": (0.02, "... and whose hit velocity changed less than this (m/s) ...",
+                                          fr(0.0, 10.0)),
+            "replan_angular_velocity_threshold": (0.1, "... and angular velocity less than this (rad/s) ...",
+                                                  fr(0.0, 100.0)),
+            "replan_time_threshold": (0.002, "... and whose hit time moved less than this (s)", fr(0.0, 1.0)),
+            "warn_throttle": (1.0, "wall s between repeated warnings about the same cause", fr(0.0, 60.0)),
+            "diagnostics_period": (1.0, "wall s between /diagnostics reports", fr(0.01, 60.0)),
+            "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
+            "motion_database": ("", "motion database directory; empty: the one volley_planner ships", {}),
+        }
+        return {name: self.declare_parameter(name, default, ParameterDescriptor(
+                    description=desc, read_only=True, **extra)).value
+                for name, (default, desc, extra) in specs.items()}
+
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= self.warn_period:
+            self._last_warn[key] = now
+            more = self._suppressed.pop(key, 0)
+            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
+        else:
+            self._suppressed[key] += 1
+
+    def _sim_now_ns(self) -> int:
+        return max(self.get_clock().now().nanoseconds, self._clock_ns)
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        self._clock_ns = max(self._clock_ns, msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+    def _latest_sim_ns(self) -> int:
+        """The latest sim time seen, including a /clock that arrived while this callback ran:
+        taken from the subscription's queue directly (the executor finds it empty later)."""
+        try:
+            with self._clock_peek.handle:
+                taken = self._clock_peek.handle.take_message(ClockMsg, False)
+        except Exception:  # noqa: BLE001 - destroyed at shutdown: nothing newer
+            taken = None
+        if taken is not None:
+            self._on_clock(taken[0])
+        return self._sim_now_ns()
+
+    # --- input -----------------------------------------------------------------------------
+    @quiet_at_shutdown
+    def _on_request(self, msg: MultiDOFJointTrajectory) -> None:
+        wall = time.perf_counter()
+        now_ns = self._sim_now_ns()
+        try:
+            req = from_msg(msg, self.robot)
+        except HitRequestError as err:
+            self.rejected[err.field] += 1
+            self._warn(f"bad:{err.field}", f"rejected hit_request: {err}")
+            self._publish_diagnostics()
+            return
+        if now_ns == 0:
+            self.rejected["clock"] += 1
+            self._warn("clock", "rejected hit_request: no sim time yet (/clock)")
+            return
+        d = self.online.decide(req, now_ns * 1e-9, wall)
+        if d.verdict == IGNORED:
+            return
+        traj = None
+        if d.verdict == EXECUTE:
+            traj = trajectory_message(d.trajectory, self.joint_names)
+            d = self.online.commit(d, self._latest_sim_ns() * 1e-9)
+        if d.verdict == EXECUTE:
+            self.pub_traj.publish(traj)
+        self.pub_feas.publish(feasibility_message(d, self.robot, self._latest_sim_ns()))
+        if d.verdict == EXECUTE:
+            self.get_logger().info(f"plan {d.plan_id}: {d.message}; {len(traj.points)} points from "
+                                   f"t={d.t_start:.3f} s, hit t={req.t_hit:.3f} s, end t={d.t_final:.3f} s")
+        else:
+            if d.kind == "stale":
+                self.rejected["points[0].time_from_start (stale)"] += 1
+            self._warn(f"stop:{d.kind}", f"plan {d.plan_id} stopped ({d.kind}): {d.reasons[0]}")
+
+    # --- reporting -------------------------------------------------------------------------
+    def counter_values(self) -> dict:
+        v = {f"plans/{k}": n for k, n in self.online.counts.items()}
+        v.update({f"rejected/{k}": n for k, n in sorted(self.rejected.items())})
+        return v
+
+    @quiet_at_shutdown
+    def _on_diagnostics_timer(self) -> None:
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        v = self.counter_values()
+        trouble = bool(self.rejected) or any(self.online.counts[k] for k in ("late", "compute_budget"))
+        st = DiagnosticStatus(level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
+                              name=f"{self.robot}/deformation_planner", hardware_id="volley_cell",
+                              message="counters since start",
+                              values=[KeyValue(key=k, value=str(n)) for k, n in v.items()])
+        arr = DiagnosticArray(status=[st])
+        _set_stamp(arr.header.stamp, self._sim_now_ns())
+        self.pub_diag.publish(arr)
+
+    def final_diagnostics(self) -> None:
+        self._publish_diagnostics()
+
+    def summary(self) -> str:
+        c = self.online.counts
+        return (f"summary: {c['requests']} requests, {c[EXECUTE]} executed, stopped: {c['infeasible']} infeasible, "
+                f"{c['stale']} stale, {c['late']} late, {c['compute_budget']} over budget; {c[IGNORED]} ignored "
+                f"(within thresholds), rejected {dict(self.rejected) or 0}")
+
+
+def main(args=None) -> int:
+    return run_node(DeformationPlannerNode, "deformation_planner", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

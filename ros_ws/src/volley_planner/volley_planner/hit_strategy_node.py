@@ -1,0 +1,281 @@
+"""hit_strategy: puck estimation + flight prediction + eq. 40 strategy for one robot (issue #5).
+
+  in   /mocap/puck/pose          geometry_msgs/PoseStamped, frame 'table', stamp = capture time
+  out  /<robot>/hit_request      trajectory_msgs/MultiDOFJointTrajectory (volley_planner.hit_request)
+  out  /<robot>/puck_prediction  nav_msgs/Path, frame 'table': the predicted incoming flight up to
+                                 t_h, then the planned return up to its landing (one pose per
+                                 ``path_dt``, each stamped with its predicted time)
+  out  /diagnostics              counters: frames by estimator outcome, rejected input by field,
+                                 requests issued/updated/suppressed/frozen, plans that failed
+                                 (by reason), compute time per frame
+
+Run one per robot in its namespace: ``volley run volley_planner hit_strategy --ros-args -r
+__ns:=/left``. The estimator (volley_perception.puck_estimator, a Kalman filter with board
+bounces) fuses every frame; once it has ``min_frames`` frames and its velocity σ is below
+``max_velocity_sigma``, each frame's estimate goes through ``strategy.RequestFilter`` (flight
+prediction + eq. 40 + hysteresis), which decides whether a request is (re)issued. This node
+only translates messages and parameters; the algorithms are the pure modules.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from volley_description import ROBOTS, load_cell
+from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstimator
+
+from . import hit_request
+from .flight_predictor import FlightPredictor, PuckState
+from .strategy import MODES, FilterConfig, HitStrategy, RequestFilter, StrategyConfig
+
+
+class HitStrategyNode(Node):
+    def __init__(self):
+        super().__init__("hit_strategy")
+        p = self._declare_parameters()
+        robot = p["robot"] or self.get_namespace().strip("/")
+        if robot not in ROBOTS:
+            raise ValueError(f"robot: {robot!r} is not one of {ROBOTS} (set the parameter or run in /left or /right)")
+        if p["mode"] not in MODES:
+            raise ValueError(f"mode: {p['mode']!r} is not one of {MODES}")
+        band = [p["apex_min"], p["apex_max"]] if p["apex_max"] > 0.0 else []
+        if band and band[0] >= band[1]:
+            raise ValueError(f"apex_min/apex_max: need apex_min < apex_max, got {band}")
+        for name in ("flight_time", "landing_fraction"):
+            v = list(p[name])
+            if len(v) != 2 or not v[0] < v[1]:
+                raise ValueError(f"{name}: expected [lo, hi] with lo < hi, got {v}")
+        self.robot = robot
+        cell = load_cell(p["cell_file"] or None)
+        database_hits = None
+        if p["use_motion_database"]:
+            from .motion_database import MotionDatabase
+            database_hits = [(m.spec.hit, m.spec.hit_velocity) for m in MotionDatabase.load()]
+        scfg = StrategyConfig(mode=p["mode"], min_lead=p["min_lead"], max_lead=p["max_lead"],
+                              flight_time=tuple(p["flight_time"]), landing_fraction=tuple(p["landing_fraction"]),
+                              apex_band=tuple(band) if band else None, net_clearance=p["net_clearance"],
+                              max_paddle_speed=p["max_paddle_speed"], database_weight=p["database_weight"])
+        fcfg = FilterConfig(position_tolerance=p["position_tolerance"], velocity_tolerance=p["velocity_tolerance"],
+                            t_window=p["t_window"], freeze_lead=p["freeze_lead"], min_interval=p["min_interval"])
+        self.predictor = FlightPredictor(cell)
+        self.strategy = HitStrategy(cell, robot, scfg, self.predictor, database_hits=database_hits)
+        self.filter = RequestFilter(self.strategy, fcfg)
+        self.estimator = PuckEstimator.from_cell_params(cell.params)
+        self.min_frames = p["min_frames"]
+        self.max_velocity_sigma = p["max_velocity_sigma"]
+        self.path_dt = p["path_dt"]
+        self.warn_period = p["warn_throttle"]
+        self.diag_period_ns = int(round(p["diagnostics_period"] * 1e9))
+        self.own_dir = -1.0 if robot == "left" else 1.0
+
+        self.rejected: Counter = Counter()
+        self.plan_failures: Counter = Counter()
+        self.compute_ms: list[float] = []
+        self.published = 0
+        self.frames = 0
+        self.last_frame_ns: int | None = None
+        self.next_diag_ns = 0
+        self._last_warn: dict[str, float] = {}
+        self._suppressed: Counter = Counter()
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_request = self.create_publisher(MultiDOFJointTrajectory, "hit_request", reliable)
+        self.pub_path = self.create_publisher(Path, "puck_prediction", reliable)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        self.create_subscription(PoseStamped, "/mocap/puck/pose", self._on_pose, qos_profile_sensor_data)
+        self.get_logger().info(
+            f"hit strategy for {robot}: mode {scfg.mode}, lead {scfg.min_lead:.2f}-{scfg.max_lead:.2f} s, "
+            f"return flight {scfg.flight_time[0]:.2f}-{scfg.flight_time[1]:.2f} s"
+            + (f", apex band {band}" if band else "")
+            + f", motion database term {'on' if database_hits else 'off'}")
+
+    def _declare_parameters(self) -> dict:
+        def fr(lo, hi):
+            return dict(floating_point_range=float_range(lo, hi))
+
+        def ir(lo, hi):
+            return dict(integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
+        s, f = StrategyConfig(), FilterConfig()
+        specs = {
+            "robot": ("", "left or right; empty: from the namespace", {}),
+            "mode": (s.mode, "eq. 40 weights: cooperative (R, K > 0), competitive (R, K < 0), human (K = 0)", {}),
+            "min_lead": (s.min_lead, "a new hit is at least this far ahead, s (swing + compute budget)", fr(0.0, 2.0)),
+            "max_lead": (s.max_lead, "hits further ahead than this are not planned, s", fr(0.05, 5.0)),
+            "flight_time": (list(s.flight_time), "[lo, hi] s of the return from the hit to the bottom board", {}),
+            "landing_fraction": (list(s.landing_fraction),
+                                 "[lo, hi] where the return lands in the opponent half, 0 = net, 1 = board", {}),
+            "apex_min": (0.0, "lowest apex y of the return, m (juggling orbits; used when apex_max > 0)", fr(0.0, 2.0)),
+            "apex_max": (0.0, "highest apex y of the return, m; 0: only the net and the top board limit it",
+                         fr(0.0, 2.0)),
+            "net_clearance": (s.net_clearance, "m between the puck edge and the net top", fr(0.0, 0.5)),
+            "max_paddle_speed": (s.max_paddle_speed, "largest paddle speed a hit may need, m/s", fr(0.1, 10.0)),
+            "database_weight": (s.database_weight, "weight of the distance to the stored motions' hit states "
+                                                   "(eq. 41 metric) in eq. 40", fr(0.0, 100.0)),
+            "use_motion_database": (True, "load the motion database for that term", {}),
+            "position_tolerance": (f.position_tolerance, "re-issue when the hit pose moves more than this, m",
+                                   fr(0.0, 0.1)),
+            "velocity_tolerance": (f.velocity_tolerance, "or the hit velocity by more than this, m/s", fr(0.0, 2.0)),
+            "t_window": (f.t_window, "an update may move t_h by this much, s", fr(0.0, 0.2)),
+            "freeze_lead": (f.freeze_lead, "no updates closer than this to t_h, s", fr(0.0, 1.0)),
+            "min_interval": (f.min_interval, "s of sim time between two requests", fr(0.0, 1.0)),
+            "min_frames": (10, "frames the estimate must have fused before it is used", ir(2, 1000)),
+            "max_velocity_sigma": (0.03, "the estimate is used once its velocity sigma is below this, m/s",
+                                   fr(1e-4, 10.0)),
+            "path_dt": (0.01, "s between poses of puck_prediction", fr(0.001, 0.5)),
+            "warn_throttle": (1.0, "wall seconds between repeated warnings about the same field", fr(0.0, 60.0)),
+            "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
+            "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
+        }
+        return {name: self.declare_parameter(name, default, ParameterDescriptor(
+                    description=desc, read_only=True, **extra)).value
+                for name, (default, desc, extra) in specs.items()}
+
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= self.warn_period:
+            self._last_warn[key] = now
+            more = self._suppressed.pop(key, 0)
+            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
+        else:
+            self._suppressed[key] += 1
+
+    def _reject(self, field: str, text: str) -> None:
+        self.rejected[field] += 1
+        self._warn(field, f"rejected /mocap/puck/pose: {field}: {text}")
+
+    # --- input ---------------------------------------------------------------------------
+    @quiet_at_shutdown
+    def _on_pose(self, msg: PoseStamped) -> None:
+        t0 = time.perf_counter()
+        if msg.header.frame_id != "table":
+            self._reject("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
+            return
+        o = msg.pose.orientation
+        q = (o.x, o.y, o.z, o.w)
+        if not all(math.isfinite(v) for v in q) or abs(math.sqrt(sum(v * v for v in q)) - 1.0) > 1e-3:
+            self._reject("pose.orientation", f"not a finite unit quaternion: {q}")
+            return
+        t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
+        try:
+            outcome = self.estimator.update(t_ns, msg.pose.position.x, msg.pose.position.y, yaw)
+        except EstimatorError as err:       # NaN, time reversal, off the table: state untouched
+            self._reject(err.field, str(err).split(": ", 1)[-1])
+            return
+        self.frames += 1
+        self.last_frame_ns = t_ns
+        if outcome is Outcome.REJECTED:
+            self._warn("jump", f"gated out a pose that jumps from the track at ({msg.pose.position.x:.3f}, "
+                               f"{msg.pose.position.y:.3f}) m (outlier; the track goes on)")
+        elif outcome is Outcome.REINITIALISED:
+            self.filter.reset()      # the puck went elsewhere (hit, throw, reset): plan anew
+        self._plan(t_ns)
+        self.compute_ms.append((time.perf_counter() - t0) * 1e3)
+        if len(self.compute_ms) > 5000:
+            del self.compute_ms[:2500]
+        if t_ns >= self.next_diag_ns:
+            self.pub_diag.publish(self.diagnostics())
+            self.next_diag_ns = t_ns + self.diag_period_ns
+
+    def _plan(self, t_ns: int) -> None:
+        est = self.estimator.state
+        if est is None or est.frames < self.min_frames:
+            return
+        if math.sqrt(max(est.covariance[3, 3], est.covariance[4, 4])) > self.max_velocity_sigma:
+            return
+        # Moving away in the opponent's half: nothing to plan (saves the prediction).
+        if self.filter.committed is None and est.x * self.own_dir < 0 and est.vx * self.own_dir <= 0:
+            return
+        now = t_ns * 1e-9
+        decision = self.filter.step(now, PuckState(est.x, est.y, est.vx, est.vy, est.omega))
+        if not decision.publish:
+            if decision.plan is None and self.filter.last_reason:
+                self.plan_failures[self.filter.last_reason.split(" (")[0]] += 1
+            return
+        plan = decision.plan
+        stamp = self.get_clock().now().nanoseconds * 1e-9
+        stamp = max(stamp, now)
+        if plan.t_hit <= stamp:
+            self.plan_failures["hit time passed while planning"] += 1
+            return
+        req = hit_request.HitRequest(self.robot, stamp, plan.t_hit, plan.x_base, plan.xd_base)
+        self.pub_request.publish(hit_request.to_msg(req))
+        self.pub_path.publish(self._path(now, plan))
+        self.published += 1
+        self.get_logger().info(
+            f"{decision.why}: hit at t={plan.t_hit:.3f} s ({plan.t_hit - now:.3f} s ahead), paddle "
+            f"({plan.x_base[0]:.3f}, {plan.x_base[1]:.3f}, {plan.x_base[2]:.3f}) moving "
+            f"({plan.xd_base[0]:.2f}, {plan.xd_base[1]:.2f}) m/s; return to x={plan.landing[0]:.2f} m in "
+            f"{plan.flight_time:.2f} s, apex {plan.apex:.2f} m")
+
+    def _path(self, now: float, plan) -> Path:
+        path = Path()
+        path.header.frame_id = "table"
+        path.header.stamp.sec, path.header.stamp.nanosec = divmod(int(round(now * 1e9)), 1_000_000_000)
+        pred = self.filter.prediction
+        t_in = np.arange(now, plan.t_hit, self.path_dt)
+        xs = [pred.states_at(t_in)[:, :2]] if t_in.size else []
+        ret = self.predictor.predict(plan.return_state(), plan.flight_time, plan.t_hit)
+        t_out = np.arange(plan.t_hit, plan.t_hit + plan.flight_time + 1e-9, self.path_dt)
+        xs.append(ret.states_at(t_out)[:, :2])
+        ts = np.concatenate([t_in, t_out])
+        for t, (x, y) in zip(ts, np.concatenate(xs)):
+            ps = PoseStamped()
+            ps.header.frame_id = "table"
+            ps.header.stamp.sec, ps.header.stamp.nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
+            ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+            ps.pose.orientation.w = 1.0
+            path.poses.append(ps)
+        return path
+
+    # --- reporting -----------------------------------------------------------------------
+    def counter_values(self) -> dict:
+        v = {"frames": self.frames, "requests_published": self.published}
+        v.update({f"estimator/{k}": n for k, n in sorted(self.estimator.counters.items())})
+        v.update({f"filter/{k}": n for k, n in self.filter.counters.items()})
+        v.update({f"rejected/{k}": n for k, n in sorted(self.rejected.items())})
+        v.update({f"no_plan/{k}": n for k, n in sorted(self.plan_failures.items())})
+        if self.compute_ms:
+            a = np.array(self.compute_ms)
+            v["compute_ms_median"] = round(float(np.median(a)), 3)
+            v["compute_ms_p99"] = round(float(np.percentile(a, 99)), 3)
+        return v
+
+    def diagnostics(self) -> DiagnosticArray:
+        v = self.counter_values()
+        st = DiagnosticStatus(level=DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
+                              name=f"{self.robot}/hit_strategy", hardware_id=self.robot,
+                              message="counters since start" + (" (rejected input present)" if self.rejected else ""),
+                              values=[KeyValue(key=k, value=str(n)) for k, n in v.items()])
+        arr = DiagnosticArray(status=[st])
+        if self.last_frame_ns is not None:
+            arr.header.stamp.sec, arr.header.stamp.nanosec = divmod(self.last_frame_ns, 1_000_000_000)
+        return arr
+
+    def final_diagnostics(self) -> None:
+        self.pub_diag.publish(self.diagnostics())
+
+    def summary(self) -> str:
+        v = self.counter_values()
+        return (f"summary: {v['frames']} frames, {v['requests_published']} hit requests "
+                f"(filter {self.filter.counters}), rejected={dict(self.rejected) or 0}, "
+                f"compute median {v.get('compute_ms_median', 0)} ms p99 {v.get('compute_ms_p99', 0)} ms")
+
+
+def main(args=None) -> int:
+    return run_node(HitStrategyNode, "hit_strategy", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,347 @@
+"""The online layer of the deformation planner (issue #6): Algorithm 1 driven by hit requests.
+
+Pure python/numpy (no rclpy); ``deformation_planner_node`` only turns messages and
+parameters into calls of :class:`OnlinePlanner`:
+
+    online = OnlinePlanner(Algorithm1(MotionDatabase.load(), load_cell()), "left", OnlineConfig())
+    decision = online.decide(request, now=sim_time)          # Algorithm 1 (or stop / ignored)
+    if decision.verdict == EXECUTE:
+        msg = build_message(decision.trajectory)              # the node's part
+        decision = online.commit(decision, latest_sim_time)   # late check, then the plan is active
+    publish(decision.feasibility_values())                    # /<robot>/feasibility
+
+What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B / V-B):
+
+- *Time*: the request is planned at sim time ``now``; the new motion takes over at
+  ``t_start >= now + compute_budget`` (Δt_comp, Fig. 4: the robot keeps following its current
+  plan while Algorithm 1 runs). ``t_start`` is put on the 1 ms sample grid that ends exactly at
+  ``t_hit`` (t_start = t_hit - k dt), so the certified samples contain the hit instant. Algorithm
+  1 gets the wall-clock budget ``compute_budget / max_real_time_factor - publish_reserve``:
+  sim time runs at most ``max_real_time_factor`` times as fast as the wall clock (lockstep
+  ~0.8, realtime 1.0), and the message still has to be built and sent.
+- *Start state*: the desired state of the current plan at ``t_start``
+  (:meth:`DeformedMotion.state`), or rest when idle; re-deformation mid-motion keeps the
+  current swing's ``motion_start_time`` while the hit is still ahead, so the same part of
+  the same original motion is deformed again (algorithm1's module docstring).
+- *Selection, deformation, certificate*: :meth:`Algorithm1.plan` (eq. 41, Sec. III, Sec. IV).
+- *Stop*: stale requests (hit time not beyond now + Δt_comp), infeasible plans and plans
+  whose start time passed while computing ("late") are never published; the current plan
+  (certified earlier) goes on; the verdict says why.
+- *No replanning storm*: a request that differs from the active plan's request (or from the
+  last request stopped for a reason that time cannot cure) by less than the
+  :class:`ReplanThresholds` is ignored.
+
+The trajectory message carries a point every ``point_period`` of the certified 1 ms samples
+plus the sample before the hit, the hit and the final sample; the controller interpolates
+quintic Hermite segments through q, q̇, q̈ (exact at the points). The interpolation error
+against the certified 1 ms samples is measured by the unit tests and
+``bench/planner_latency.py``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .algorithm1 import (DT, EXECUTE, STOP, Algorithm1, Disturbance, PlanningInput, PlanningResult, ReturnToRest,
+                         TaskState)
+from .hit_request import HitRequest
+from .torque_bounds import TORQUE_BOUND_METHODS
+
+IGNORED = "ignored"
+FEASIBILITY_KEYS = ("plan_id", "verdict", "motion_id", "bound_method", "compute_time_ms", "t_request", "t_start",
+                    "t_hit", "t_final", "min_margin", "reasons", "bounds")
+
+
+@dataclass(frozen=True)
+class ReplanThresholds:
+    """A request closer than all of these to the active plan's request is ignored:
+    ``position`` (m, |Δ(x, y)|), ``angle`` (rad, |Δφ|), ``velocity`` (m/s, |Δ(ẋ, ẏ)|),
+    ``angular_velocity`` (rad/s, |Δω|), ``time`` (s, |Δt_h|)."""
+    position: float = 0.002
+    angle: float = 0.01
+    velocity: float = 0.02
+    angular_velocity: float = 0.1
+    time: float = 0.002
+
+    def same(self, a: HitRequest, b: HitRequest) -> bool:
+        dphi = (a.x[2] - b.x[2] + math.pi) % (2 * math.pi) - math.pi
+        return (math.hypot(*(a.x[:2] - b.x[:2])) < self.position and abs(dphi) < self.angle
+                and math.hypot(*(a.xd[:2] - b.xd[:2])) < self.velocity
+                and abs(a.xd[2] - b.xd[2]) < self.angular_velocity and abs(a.t_hit - b.t_hit) < self.time)
+
+
+@dataclass(frozen=True)
+class OnlineConfig:
+    """``compute_budget``: Δt_comp in sim seconds (t_start >= now + Δt_comp);
+    ``max_real_time_factor``: sim seconds per wall second at most; ``publish_reserve``: wall
+    seconds of the budget kept for building and sending the message; ``min_start_lead``: the
+    start must still be this far (sim s) ahead of the latest sim time when publishing;
+    ``point_period``: spacing of the trajectory points (s, a multiple of 1 ms);
+    ``bound_method``, ``disturbance``, ``max_candidates``: passed to Algorithm 1."""
+    compute_budget: float = 0.02
+    bound_method: str = "mixed"
+    disturbance: Disturbance = Disturbance()
+    max_candidates: int | None = None
+    point_period: float = 0.005
+    max_real_time_factor: float = 1.0
+    publish_reserve: float = 0.002
+    min_start_lead: float = 0.0005
+    thresholds: ReplanThresholds = ReplanThresholds()
+
+    def __post_init__(self):
+        if self.bound_method not in TORQUE_BOUND_METHODS:
+            raise ValueError(f"bound_method must be one of {sorted(TORQUE_BOUND_METHODS)}, got {self.bound_method!r}")
+        if not self.compute_budget > 0:
+            raise ValueError(f"compute_budget must be > 0, got {self.compute_budget}")
+        if not self.max_real_time_factor > 0:
+            raise ValueError(f"max_real_time_factor must be > 0, got {self.max_real_time_factor}")
+        if not 0 <= self.publish_reserve < self.compute_budget / self.max_real_time_factor:
+            raise ValueError(f"publish_reserve must be in [0, compute_budget / max_real_time_factor), "
+                             f"got {self.publish_reserve}")
+        if not self.point_period >= DT - 1e-12:
+            raise ValueError(f"point_period must be >= {DT} s, got {self.point_period}")
+
+    @property
+    def wall_budget(self) -> float:
+        """Wall seconds Algorithm 1 may use."""
+        return self.compute_budget / self.max_real_time_factor - self.publish_reserve
+
+
+@dataclass
+class TrajectoryArrays:
+    """The points of a ``trajectory_msgs/JointTrajectory``: ``start_ns`` (header.stamp, sim
+    time), ``times_from_start_ns (N,)``, ``positions, velocities, accelerations (N, 3)``;
+    ``indices``: which certified 1 ms samples they are."""
+    start_ns: int
+    times_from_start_ns: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    indices: np.ndarray
+
+    @property
+    def times(self) -> np.ndarray:
+        """Absolute sim times of the points (s)."""
+        return (self.start_ns + self.times_from_start_ns) * 1e-9
+
+
+def point_indices(t: np.ndarray, t_hit: float, period: float, dt: float = DT) -> np.ndarray:
+    """Indices of the 1 ms samples ``t`` sent as points: every ``period`` from the start, the
+    sample before the hit and the hit (the acceleration jumps at t_hit, Sec. III: the jump
+    only spoils one 1 ms segment) and the final sample."""
+    step = max(1, int(round(period / dt)))
+    idx = set(range(0, len(t), step))
+    idx.add(len(t) - 1)
+    h = int(np.argmin(np.abs(t - t_hit)))
+    if abs(t[h] - t_hit) < 1e-9:
+        idx.update({h, max(h - 1, 0)})
+    return np.array(sorted(idx), dtype=np.int64)
+
+
+def trajectory_arrays(result: PlanningResult, t_hit: float, period: float) -> TrajectoryArrays:
+    """The message points of a feasible result (see :func:`point_indices`)."""
+    tr = result.trajectory
+    idx = point_indices(tr.t, t_hit, period, tr.dt)
+    ns = np.round(tr.t[idx] * 1e9).astype(np.int64)
+    return TrajectoryArrays(int(ns[0]), ns - ns[0], tr.q[idx], tr.qd[idx], tr.qdd[idx], idx)
+
+
+@dataclass
+class ActivePlan:
+    """A published plan: what the controller executes until ``t_final``."""
+    plan_id: int
+    request: HitRequest
+    result: PlanningResult
+    t_start: float
+    t_hit: float
+    t_final: float
+    motion_start_time: float
+
+
+@dataclass
+class Decision:
+    """The outcome of one hit request. ``verdict``: 'execute' (after :meth:`OnlinePlanner.commit`;
+    before it: to be published), 'stop' or 'ignored'. ``reasons``: strings (empty on execute);
+    ``result``: Algorithm 1's result (None if it did not run); ``trajectory``: the points to
+    publish (execute only); ``compute_time``: wall seconds from receipt to the verdict;
+    ``kind``: for counters ('execute', 'infeasible', 'stale', 'late', 'compute_budget', 'ignored')."""
+    verdict: str
+    kind: str
+    request: HitRequest
+    plan_id: int | None = None
+    bound_method: str = ""
+    result: PlanningResult | None = None
+    reasons: list = field(default_factory=list)
+    t_now: float = math.nan
+    t_start: float = math.nan
+    t_final: float = math.nan
+    motion_start_time: float = math.nan
+    trajectory: TrajectoryArrays | None = None
+    compute_time: float = 0.0
+    wall_received: float = 0.0
+    committed: bool = False
+
+    @property
+    def message(self) -> str:
+        """PlanningResult.summary(), prefixed for stops that Algorithm 1 did not decide."""
+        if self.result is None:
+            return f"stop ({self.kind}): " + "; ".join(self.reasons)
+        s = self.result.summary()
+        return s if self.kind in (EXECUTE, "infeasible", "compute_budget") else f"stop ({self.kind}): {self.reasons[0]}; {s}"
+
+    def feasibility_values(self) -> list[tuple[str, str]]:
+        """The KeyValues of /<robot>/feasibility (strings; JSON for lists; ``bounds`` only on
+        execute: the certified commanded-torque enclosure per interval)."""
+        r = self.result
+        ok = self.verdict == EXECUTE
+        margin = [float(v) for v in r.min_margin] if ok else [None, None, None]
+        values = [("plan_id", str(self.plan_id)), ("verdict", self.verdict),
+                  ("motion_id", (r.motion_id or "") if ok else ""), ("bound_method", self.bound_method),
+                  ("compute_time_ms", f"{self.compute_time * 1e3:.3f}"),
+                  ("t_request", _sec(self.request.t_request)), ("t_start", _sec(self.t_start)),
+                  ("t_hit", _sec(self.request.t_hit)), ("t_final", _sec(self.t_final)),
+                  ("min_margin", json.dumps(margin)), ("reasons", json.dumps([] if ok else list(self.reasons)))]
+        if ok:
+            b = r.bounds
+            values.append(("bounds", json.dumps({"t": b.grid_times.tolist(), "lo": b.tau.lo.tolist(),
+                                                 "hi": b.tau.hi.tolist()})))
+        return values
+
+
+def _sec(t: float) -> str:
+    return "nan" if not math.isfinite(t) else f"{t:.9f}"
+
+
+class OnlinePlanner:
+    """Holds the current plan of one robot and answers hit requests (module docstring).
+
+    ``planner``: an :class:`Algorithm1`; ``robot``: 'left' | 'right' (task space = its base
+    frame); ``wall_clock``: seconds (compute time, default ``time.perf_counter``; Algorithm 1
+    measures its budget with its own clock)."""
+
+    def __init__(self, planner: Algorithm1, robot: str, config: OnlineConfig = OnlineConfig(),
+                 wall_clock: Callable[[], float] = time.perf_counter):
+        self.planner = planner
+        self.robot = robot
+        self.config = config
+        self.wall = wall_clock
+        self.rest = TaskState(planner.rest)
+        self.active: ActivePlan | None = None
+        self.last_stopped: HitRequest | None = None
+        self.plan_counter = 0
+        self.counts = {k: 0 for k in ("requests", EXECUTE, "infeasible", "compute_budget", "stale", "late", IGNORED)}
+
+    # ------------------------------------------------------------------ state
+    def plan_at(self, t: float) -> ActivePlan | None:
+        """The published plan that governs sim time ``t`` (None: at rest)."""
+        a = self.active
+        return a if a is not None and a.t_start <= t <= a.t_final else None
+
+    def desired_state(self, t: float) -> TaskState:
+        """The desired task state at ``t``: the active plan's x_d (and derivatives), or rest."""
+        a = self.active
+        if a is None or t > a.t_final:
+            return self.rest
+        return a.result.motion.state(max(t, a.t_start))
+
+    # ------------------------------------------------------------------ one request
+    def decide(self, req: HitRequest, now: float, wall_received: float | None = None) -> Decision:
+        """Algorithm 1 for ``req`` at sim time ``now``. An 'execute' decision is not active
+        until :meth:`commit`."""
+        w0 = self.wall() if wall_received is None else wall_received
+        cfg = self.config
+        self.counts["requests"] += 1
+        a = self.active if self.active is not None and now <= self.active.t_final else None
+        if a is not None and cfg.thresholds.same(req, a.request):
+            return self._count(Decision(IGNORED, IGNORED, req, reasons=[
+                f"request within the replan thresholds of active plan {a.plan_id}"], t_now=now, wall_received=w0))
+        if self.last_stopped is not None and cfg.thresholds.same(req, self.last_stopped):
+            return self._count(Decision(IGNORED, IGNORED, req, reasons=[
+                "request within the replan thresholds of the last stopped request"], t_now=now, wall_received=w0))
+        self.plan_counter += 1
+        d = Decision(STOP, "stale", req, plan_id=self.plan_counter, bound_method=cfg.bound_method, t_now=now,
+                     wall_received=w0)
+        earliest = now + cfg.compute_budget
+        if not req.t_hit > earliest:
+            d.reasons.append(f"stale: hit time {req.t_hit:.4f} s is not after now {now:.4f} s + compute budget "
+                             f"{cfg.compute_budget * 1e3:.1f} ms")
+            return self._finish(d)
+        k = math.floor((req.t_hit - earliest) / self.planner.dt + 1e-9)
+        t_start = req.t_hit - k * self.planner.dt          # on the 1 ms grid that ends at t_hit
+        motion_start = a.motion_start_time if a is not None and t_start < a.t_hit else t_start
+        d.t_start, d.motion_start_time = t_start, motion_start
+        inp = PlanningInput(current_time=now, start_time=t_start, motion_start_time=motion_start,
+                            start_state=self.desired_state(t_start), hit_state=TaskState(req.x, req.xd),
+                            t_hit=req.t_hit, return_to_rest=ReturnToRest(), compute_budget=cfg.wall_budget,
+                            bound_method=cfg.bound_method, disturbance=cfg.disturbance,
+                            max_candidates=cfg.max_candidates)
+        res = self.planner.plan(inp)
+        d.result = res
+        if not res.feasible:
+            d.kind = "compute_budget" if any(r.bound == "compute_budget" for r in res.reasons) else "infeasible"
+            d.reasons = [str(r) for r in res.reasons] or ["Algorithm 1 found no feasible motion"]
+            return self._finish(d)
+        d.verdict, d.kind = EXECUTE, EXECUTE
+        d.t_final = float(res.motion.times[-1])
+        d.trajectory = trajectory_arrays(res, req.t_hit, cfg.point_period)
+        return d
+
+    def commit(self, d: Decision, latest_sim_time: float | None = None) -> Decision:
+        """Just before publishing an 'execute' decision: if its start time is no longer
+        ``min_start_lead`` ahead of the latest sim time seen (``latest_sim_time``; without one,
+        the bound ``now + wall time since receipt * max_real_time_factor``), it turns into a
+        'late' stop; otherwise the plan becomes the active one."""
+        if d.verdict != EXECUTE or d.committed:
+            return d
+        cfg = self.config
+        elapsed = self.wall() - d.wall_received
+        sim = d.t_now + elapsed * cfg.max_real_time_factor if latest_sim_time is None else latest_sim_time
+        if d.t_start - sim < cfg.min_start_lead:
+            d.verdict, d.kind, d.trajectory = STOP, "late", None
+            d.reasons = [f"late: start time {d.t_start:.4f} s is not {cfg.min_start_lead * 1e3:.1f} ms ahead of the "
+                         f"sim time {sim:.4f} s after {elapsed * 1e3:.2f} ms of computing (compute budget "
+                         f"{cfg.compute_budget * 1e3:.1f} ms)"]
+            return self._finish(d)
+        self.active = ActivePlan(d.plan_id, d.request, d.result, d.t_start, d.request.t_hit, d.t_final,
+                                 d.motion_start_time)
+        self.last_stopped = None
+        return self._finish(d)
+
+    def handle(self, req: HitRequest, now: float, latest_sim_time: Callable[[], float] | None = None) -> Decision:
+        """:meth:`decide` then :meth:`commit` (for callers without a message to build)."""
+        d = self.decide(req, now)
+        return self.commit(d, latest_sim_time() if latest_sim_time else None)
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _count(self, d: Decision) -> Decision:
+        d.compute_time = self.wall() - d.wall_received
+        d.committed = True
+        self.counts[d.kind] += 1
+        return d
+
+    def _finish(self, d: Decision) -> Decision:
+        if d.verdict == STOP and d.kind in ("infeasible", "stale"):
+            self.last_stopped = d.request       # time cannot cure these: do not plan them again
+        return self._count(d)
+
+
+def interpolation_error(samples, arrays: TrajectoryArrays, interpolate) -> dict:
+    """Max |error| of the controller's interpolation through ``arrays`` against the certified
+    1 ms ``samples`` (JointTrajectorySamples), per joint: q (rad), qd (rad/s), qdd (rad/s^2).
+    ``interpolate(times_ns, q, qd, qdd) -> f(t_ns) -> (q, qd, qdd)`` is the controller's."""
+    f = interpolate(arrays.start_ns + arrays.times_from_start_ns, arrays.positions, arrays.velocities,
+                    arrays.accelerations)
+    ts = np.round(samples.t * 1e9).astype(np.int64)
+    got = np.array([np.concatenate(f(int(t))) for t in ts]).reshape(len(ts), 3, 3)
+    ref = np.stack([samples.q, samples.qd, samples.qdd], axis=1)
+    err = np.abs(got - ref).max(axis=0)
+    return {"q": err[0], "qd": err[1], "qdd": err[2], "values": got}
+
+
+__all__ = ["Decision", "FEASIBILITY_KEYS", "IGNORED", "OnlineConfig", "OnlinePlanner", "ReplanThresholds",
+           "TrajectoryArrays", "interpolation_error", "point_indices", "trajectory_arrays"]

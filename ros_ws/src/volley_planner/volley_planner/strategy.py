@@ -1,0 +1,498 @@
+"""Hit-state strategy (paper Sec. V-A/V-B, eq. 40; pure numpy).
+
+Given the predicted flight of the incoming puck, choose the hit time t_h (t_{n_d} of eq. 40)
+and the return parabola (v'_x, v'_y, ω'), and from them, with the inverse impact model, the
+paddle's hit state x_h = (x_h, y_h, φ_h), ẋ_h = (v_xh, v_yh, ω_h) in the robot's base frame:
+
+    minimise   ẋ_{h,opp}^T R ẋ_{h,opp}  -  K ω_max,opp                           (eq. 40)
+    over       t_h ∈ candidate hit times, return parabola ∈ family
+    subject to the return clears the net and the top board and lands in the opponent's
+               field; the paddle pose is reachable (joint range, away from the elbow
+               singularity); |v_paddle| ≤ max_paddle_speed; t_h - now ≥ min_lead (the time
+               left, Δt_comp ≥ 0 and the swing from rest).
+
+Modes (``weights_for_mode``): cooperative R > 0, K > 0 (gentle balls at a well-conditioned
+hit point of the partner); competitive R < 0, K < 0 (the opposite); human K = 0 (R > 0: a
+returnable ball).
+
+What the terms are here (the paper leaves the details open):
+
+* Return family: the return is fixed by the point where it reaches the bottom board
+  (centre at y = r) in the opponent's field and the flight time T to it (the paper: "a
+  single waypoint with the corresponding velocity"); v' follows in closed form from the
+  damped flight p(T) = p_h + (v' - a/c)(1 - e^{-cT})/c + (a/c) T. A grid of landing points
+  × flight times × candidate t_h is evaluated at once (vectorised).
+* ω_max,opp: manipulability √det(J Jᵀ) = l1 l2 |sin q2| of the opponent arm (3×3 task
+  Jacobian of (x, y, φ)), maximised over its paddle angles and faces, at the best point of the
+  return inside the opponent's hitting region. A lookup map over its half field (2 cm cells,
+  built once) makes this O(1) per sample; normalised by l1 l2 to [0, 1].
+* ẋ_{h,opp}: the contact-point velocity the opponent's paddle needs to send the ball back on
+  the mirror image of this return (inverse impact with the spin-free choice β = 0), and the
+  spin it receives: (u_x, u_y, ω_in).
+* φ_h minimises (ω' - ω_d)² (Sec. V-A), closed form in ``impact_model.solve_hit``; ω_d = 0
+  cooperative/human, ω_d = omega_max competitive.
+* Additions, documented as such: ``database_weight`` × the smallest eq. 41 distance of the
+  hit state to a stored motion's hit state (a request the planner can certify), and
+  ``own_speed_weight`` × |v_paddle|² as a tie-break. Both default to small values.
+
+The hysteresis that keeps the request stable while frames arrive (``RequestFilter``) lives
+here too: once a hit is requested, t_h is kept and only the state at that t_h is re-planned;
+a new request is issued when it moves by more than the tolerances, never in the last
+``freeze_lead`` before the hit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .flight_predictor import FlightPrediction, FlightPredictor, HittingRegion, PuckState
+from .impact_model import ImpactParams
+
+ROBOTS = ("left", "right")
+MODES = ("cooperative", "competitive", "human")
+
+
+def other(robot: str) -> str:
+    return "right" if robot == "left" else "left"
+
+
+@dataclass(frozen=True)
+class StrategyWeights:
+    """R (diagonal, on (u_x, u_y, ω) of the opponent's hit) and K of eq. 40."""
+    R: tuple = (1.0, 1.0, 0.001)
+    K: float = 1.0
+
+
+def weights_for_mode(mode: str) -> StrategyWeights:
+    if mode == "cooperative":
+        return StrategyWeights((1.0, 1.0, 0.001), 1.0)
+    if mode == "competitive":
+        return StrategyWeights((-1.0, -1.0, -0.001), -1.0)
+    if mode == "human":
+        return StrategyWeights((1.0, 1.0, 0.001), 0.0)
+    raise ValueError(f"unknown strategy mode {mode!r}; expected one of {', '.join(MODES)}")
+
+
+@dataclass(frozen=True)
+class StrategyConfig:
+    mode: str = "cooperative"
+    weights: StrategyWeights | None = None        # None: weights_for_mode(mode)
+    omega_max: float = 15.0                       # rad/s: ω_d of the competitive mode
+    hit_time_step: float = 0.02                   # s between evaluated hit times (fresh plans)
+    min_lead: float = 0.25                        # s: t_h - now at least (swing + Δt_comp)
+    max_lead: float = 1.5                         # s: do not plan hits further ahead
+    landing_fraction: tuple = (0.25, 0.75)        # landing x in the opponent half, net → board
+    n_landing: int = 4
+    flight_time: tuple = (0.6, 1.2)               # s from the hit to the bottom board
+    n_flight: int = 5
+    apex_band: tuple | None = None                # (y_min, y_max) of the apex; None: net/top board only
+    net_clearance: float = 0.03                   # m above the net (puck edge)
+    top_clearance: float = 0.05                   # m below the top board (puck edge)
+    max_paddle_speed: float = 2.5                 # m/s of the contact point
+    require_opponent_reach: bool | None = None    # None: when K > 0 (cooperative)
+    database_weight: float = 0.02
+    own_speed_weight: float = 0.01
+    opponent_samples: int = 16
+
+    def resolved_weights(self) -> StrategyWeights:
+        return self.weights if self.weights is not None else weights_for_mode(self.mode)
+
+
+@dataclass(frozen=True)
+class HitPlan:
+    """The chosen hit. Table frame unless named ``*_base``."""
+    robot: str
+    t_hit: float
+    puck_in: PuckState            # predicted puck state at t_h (before the hit)
+    v_out: np.ndarray             # outgoing puck velocity (2,)
+    omega_out: float
+    x_base: np.ndarray            # paddle (x, y, φ) in <robot>_base
+    xd_base: np.ndarray           # paddle (ẋ, ẏ, ω)
+    q: np.ndarray                 # joint angles at the hit (elbow-branch IK)
+    landing: np.ndarray           # where the return reaches the bottom board (table)
+    flight_time: float            # hit → landing (s)
+    apex: float                   # apex height y of the return
+    opponent_manipulability: float
+    opponent_velocity: np.ndarray  # (u_x, u_y, ω_in) of eq. 40
+    cost: float
+    cost_terms: dict = field(default_factory=dict)
+
+    def return_state(self) -> PuckState:
+        return PuckState(self.puck_in.x, self.puck_in.y, float(self.v_out[0]), float(self.v_out[1]),
+                         float(self.omega_out))
+
+
+@dataclass(frozen=True)
+class StrategyResult:
+    plan: HitPlan | None
+    reason: str = ""                # why there is no plan
+    evaluated: int = 0              # (t_h, return) combinations evaluated
+    admissible: int = 0             # of which met every constraint
+
+
+# --------------------------------------------------------------------------- helpers
+def release_velocities(p0, p1, T, g: float, c: float) -> np.ndarray:
+    """(N, 2) velocities at p0 (N, 2) that reach p1 (N, 2) after T (N,) s under gravity (0, -g)
+    and linear damping c: the closed-form damped flight solved for v0."""
+    p0, p1, T = np.asarray(p0, float), np.asarray(p1, float), np.asarray(T, float)
+    a = np.array([0.0, -g])
+    if c <= 1e-9:
+        return (p1 - p0 - 0.5 * a * T[:, None] ** 2) / T[:, None]
+    f = (1.0 - np.exp(-c * T))[:, None] / c
+    return a / c + (p1 - p0 - (a / c) * T[:, None]) / f
+
+
+def damped_flight(p0, v0, t, g: float, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities (..., 2) at times t (broadcast against p0/v0 rows)."""
+    a = np.array([0.0, -g])
+    t = np.asarray(t, float)[..., None]
+    if c <= 1e-9:
+        return p0 + v0 * t + 0.5 * a * t * t, v0 + a * t
+    e = np.exp(-c * t)
+    return p0 + (v0 - a / c) * (1.0 - e) / c + (a / c) * t, (v0 - a / c) * e + a / c
+
+
+def solve_hit_batch(v_in, w_in, v_out, p: ImpactParams, omega_d: float = 0.0):
+    """Vectorised ``impact_model.solve_hit`` with ω_h = 0 and the contact at the paddle
+    centre: returns the face normal n (N, 2), the contact-point (= paddle) velocity u (N, 2),
+    the outgoing spin ω' (N,) and whether friction slides (N,). Rows with Δv = 0 get NaN."""
+    v_in, v_out = np.atleast_2d(v_in), np.atleast_2d(v_out)
+    w_in = np.broadcast_to(np.asarray(w_in, float), v_in.shape[:1])
+    dv = v_out - v_in
+    mag = np.linalg.norm(dv, axis=1)
+    mag = np.where(mag < 1e-9, np.nan, mag)
+    beta_max = math.atan(p.mu)
+    s = np.clip((w_in - omega_d) * p.radius / (2.0 * mag), -1.0, 1.0)
+    beta = np.arcsin(s)
+    sliding = np.abs(beta) >= beta_max
+    beta = np.clip(beta, -beta_max, beta_max)
+    theta = np.arctan2(dv[:, 1], dv[:, 0]) - beta
+    n = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+    j_n, j_t = np.sum(dv * n, axis=1), np.sum(dv * t, axis=1)
+    u_n = np.sum(v_in * n, axis=1) + j_n / (1.0 + p.e)
+    u_t = np.sum(v_in * t, axis=1) - w_in * p.radius + 3.0 * j_t / p.stick
+    u = u_n[:, None] * n + u_t[:, None] * t
+    return n, u, w_in - 2.0 * j_t / p.radius, sliding
+
+
+class ManipulabilityMap:
+    """Best normalised manipulability |sin q2| = √det(J Jᵀ)/(l1 l2) over paddle angles and
+    faces for puck-centre positions in ``robot``'s hitting region, on a ``cell_size`` grid of
+    the table (0 where the region does not reach)."""
+
+    def __init__(self, region: HittingRegion, width: float, length: float, cell_size: float = 0.02):
+        self.cell = float(cell_size)
+        self.x0, self.y0 = -width / 2, 0.0
+        nx, ny = int(math.ceil(width / cell_size)), int(math.ceil(length / cell_size))
+        xs = self.x0 + (np.arange(nx) + 0.5) * cell_size
+        ys = self.y0 + (np.arange(ny) + 0.5) * cell_size
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        pts = np.column_stack([X.ravel(), Y.ravel()])
+        inside = region.contains(pts)
+        best = np.zeros(pts.shape[0])
+        idx = np.nonzero(inside)[0]
+        if idx.size:
+            b = region.to_base(pts[idx])
+            face_n = np.stack([-np.sin(region.phis), np.cos(region.phis)], axis=-1)
+            for side in (1.0, -1.0):
+                p = b[:, None, :] - region.standoff * side * face_n[None, :, :]
+                task = np.concatenate([p, np.broadcast_to(region.phis[None, :, None], p.shape[:2] + (1,))], axis=-1)
+                q, ok = region.ik(task)
+                m = np.where(ok, np.abs(np.sin(q[..., 1])), 0.0).max(axis=1)
+                best[idx] = np.maximum(best[idx], m)
+        self.values = best.reshape(nx, ny)
+
+    def __call__(self, xy) -> np.ndarray:
+        xy = np.asarray(xy, float)
+        i = np.floor((xy[..., 0] - self.x0) / self.cell).astype(int)
+        j = np.floor((xy[..., 1] - self.y0) / self.cell).astype(int)
+        ok = (i >= 0) & (i < self.values.shape[0]) & (j >= 0) & (j < self.values.shape[1])
+        out = np.zeros(xy.shape[:-1])
+        out[ok] = self.values[i[ok], j[ok]]
+        return out
+
+
+# --------------------------------------------------------------------------- the strategy
+class HitStrategy:
+    """Eq. 40 for one robot of the cell. ``database_hits``: optional (x_h, ẋ_h) pairs (base
+    frame) of the stored motions for the eq. 41 proximity term; ``predictor``: share one
+    FlightPredictor (its hitting regions are reused)."""
+
+    def __init__(self, cell, robot: str, config: StrategyConfig = StrategyConfig(),
+                 predictor: FlightPredictor | None = None, database_hits=None,
+                 selection_weights=(1.0, 10.0)):
+        if robot not in ROBOTS:
+            raise ValueError(f"unknown robot {robot!r}")
+        weights_for_mode(config.mode)   # validates the mode
+        self.cell, self.robot, self.config = cell, robot, config
+        self.predictor = predictor or FlightPredictor(cell)
+        prm = cell.params
+        t = prm["table"]
+        self.g = float(t["gravity"] * math.sin(math.radians(t["tilt_deg"])))
+        self.c = float(prm["puck"]["linear_damping"])
+        self.c_w = float(prm["puck"]["angular_damping"])
+        self.r = float(prm["puck"]["radius"])
+        self.half_w, self.length = float(t["width"]) / 2, float(t["length"])
+        self.net_h, self.net_t = float(t["net_height"]), float(t["net_thickness"])
+        self.impact = ImpactParams.from_cell(prm, "paddle")
+        self.region = self.predictor.regions[robot]
+        self.opp_region = self.predictor.regions[other(robot)]
+        self.opp_map = ManipulabilityMap(self.opp_region, 2 * self.half_w, self.length)
+        self.own_map = ManipulabilityMap(self.region, 2 * self.half_w, self.length)
+        pos, rot = cell.base_pose(robot)
+        self.base = np.asarray(pos, float)[:2]
+        self.R = np.asarray(rot)[:2, :2]
+        self.zz = math.copysign(1.0, float(np.asarray(rot)[2, 2]))
+        self.side = self.zz          # the link's +y face, in the table frame
+        self.db = None
+        if database_hits is not None and len(database_hits):
+            xs = np.array([np.asarray(h[0], float) for h in database_hits])
+            xds = np.array([np.asarray(h[1], float) for h in database_hits])
+            self.db = (xs, xds)
+        self.k_c1, self.k_c2 = selection_weights
+        self._sign = -1.0 if robot == "left" else 1.0      # own half: x < 0 for left
+
+    # ---- the optimisation ---------------------------------------------------------------
+    def plan(self, prediction: FlightPrediction, now: float, keep: HitPlan | None = None,
+             t_window: float = 0.0, min_lead: float | None = None) -> StrategyResult:
+        """Best hit for ``prediction`` (table frame, same clock as ``now``). ``keep``: a
+        committed plan -- only hit times within ``t_window`` of its t_h and its return (landing
+        point, flight time) are considered, so an update refines the state, it does not jump
+        (hysteresis); ``min_lead`` then replaces the config's (the swing is under way)."""
+        cfg = self.config
+        fixed_t_hit = None if keep is None else keep.t_hit
+        lead = cfg.min_lead if min_lead is None else min_lead
+        # candidate hit times: the first stretch of the flight inside the region (own map,
+        # then exact IK on the chosen paddle pose below), within the lead window
+        lo, hi_t = max(prediction.t0, now + lead), min(prediction.t_end, now + cfg.max_lead)
+        if fixed_t_hit is not None:
+            lo, hi_t = max(lo, fixed_t_hit - t_window), min(hi_t, fixed_t_hit + t_window)
+        ts = np.arange(lo, hi_t + 1e-9, 0.005) if hi_t >= lo else np.empty(0)
+        if ts.size == 0:
+            if fixed_t_hit is not None:
+                return StrategyResult(None, f"t_h = {fixed_t_hit:.3f} s is out of the lead window")
+            return StrategyResult(None, f"no hit time with {lead:.2f} s <= t_h - now <= {cfg.max_lead:.2f} s")
+        states = prediction.states_at(ts)
+        inside = (self.own_map(states[:, :2]) > 0) & ~prediction.in_contact(ts)   # cheap pre-filter
+        if inside.any():                                                         # exact at the edges
+            inside[inside] = self.region.contains(states[inside, :2])
+        idx = np.nonzero(inside)[0]
+        if idx.size == 0:
+            if fixed_t_hit is not None:
+                return StrategyResult(None, f"the puck no longer passes the hitting region at t_h = {fixed_t_hit:.3f} s")
+            return StrategyResult(None, "the predicted flight does not enter the hitting region in the lead window")
+        stop = np.nonzero(~inside[idx[0]:])[0]
+        idx = np.arange(idx[0], idx[0] + (stop[0] if stop.size else inside.size - idx[0]))
+        if fixed_t_hit is None:
+            idx = idx[::max(1, int(round(cfg.hit_time_step / 0.005)))]
+        S = states[idx]
+        th = ts[idx]
+
+        # return family: landing x × flight time
+        inner = self.net_t / 2 + self.r
+        outer = self.half_w - self.r
+        if keep is None:
+            fr = np.linspace(*cfg.landing_fraction, cfg.n_landing)
+            land_x = -self._sign * (inner + fr * (outer - inner))
+            T = np.linspace(*cfg.flight_time, cfg.n_flight)
+        else:
+            land_x, T = np.array([keep.landing[0]]), np.array([keep.flight_time])
+        H, Lx, Nt = len(th), len(land_x), len(T)
+        hi, li, ti = (a.ravel() for a in np.meshgrid(np.arange(H), np.arange(Lx), np.arange(Nt), indexing="ij"))
+        p0 = S[hi, :2]
+        p1 = np.column_stack([land_x[li], np.full(hi.size, self.r)])
+        Tf = T[ti]
+        v_out = release_velocities(p0, p1, Tf, self.g, self.c)
+        n_eval = hi.size
+        ok = np.ones(n_eval, bool)
+
+        # net: crossing x = 0 (x(t) = x0 + vx (1 - e^{-ct})/c) above net + clearance
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = -p0[:, 0] / v_out[:, 0]                          # (1 - e^{-ct})/c at the crossing
+            tc = np.where(self.c > 1e-9, -np.log1p(-self.c * frac) / self.c, frac)
+        ok &= np.isfinite(tc) & (tc > 0) & (tc < Tf)
+        yc, _ = damped_flight(p0, v_out, np.where(ok, tc, 0.0), self.g, self.c)
+        ok &= yc[:, 1] - self.r >= self.net_h + cfg.net_clearance
+        # apex: vy = 0 at e^{-ct} = (g/c) / (g/c + vy0)
+        vy0 = v_out[:, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if self.c > 1e-9:
+                ta = np.log1p(self.c * np.maximum(vy0, 0.0) / self.g) / self.c
+            else:
+                ta = np.maximum(vy0, 0.0) / self.g
+        ya, _ = damped_flight(p0, v_out, ta, self.g, self.c)
+        apex = np.where(vy0 > 0, ya[:, 1], p0[:, 1])
+        ok &= apex + self.r <= self.length - cfg.top_clearance
+        if cfg.apex_band is not None:
+            ok &= (apex >= cfg.apex_band[0]) & (apex <= cfg.apex_band[1])
+
+        # own hit: inverse impact, φ_h minimising (ω' - ω_d)², reach and paddle speed
+        omega_d = cfg.omega_max if cfg.mode == "competitive" else 0.0
+        n, u, w_out, _ = solve_hit_batch(S[hi, 2:4], S[hi, 4], v_out, self.impact, omega_d)
+        ok &= np.all(np.isfinite(u), axis=1)
+        speed = np.linalg.norm(u, axis=1)
+        ok &= speed <= cfg.max_paddle_speed
+        if not ok.any():
+            return StrategyResult(None, "no return over the net within the paddle speed limit", n_eval, 0)
+        phi = np.arctan2(n[:, 1], n[:, 0]) - self.side * math.pi / 2
+        axis = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+        centre = p0 - (self.r + self.impact.half_thickness) * n
+        # to the base frame (impact_model.task_from_paddle, vectorised)
+        xb = (centre - self.base) @ self.R
+        ab = axis @ self.R
+        vb = u @ self.R
+        x_base = np.column_stack([xb, np.arctan2(ab[:, 1], ab[:, 0])])
+        xd_base = np.column_stack([vb, np.zeros(n_eval)])
+        q, reach = self.region.ik(x_base)
+        ok &= reach
+        if not ok.any():
+            return StrategyResult(None, "no reachable paddle pose for any return", n_eval, 0)
+
+        # opponent: best manipulability along the return inside its region, and its hit speed
+        sel = np.nonzero(ok)[0]
+        K = cfg.opponent_samples
+        frac_t = np.linspace(0.0, 1.0, K + 2)[1:-1]
+        tt = tc[sel, None] + frac_t[None, :] * (Tf[sel] - tc[sel])[:, None]       # (M, K)
+        pos, vel = damped_flight(p0[sel, None, :], v_out[sel, None, :], tt, self.g, self.c)
+        mani = self.opp_map(pos)                                                  # (M, K)
+        k_best = np.argmax(mani, axis=1)
+        m_best = mani[np.arange(sel.size), k_best]
+        v_opp_in = vel[np.arange(sel.size), k_best]
+        w_opp_in = w_out[sel] * np.exp(-self.c_w * tt[np.arange(sel.size), k_best])
+        mirror = v_out[sel] * np.array([-1.0, 1.0])
+        _, u_opp, _, _ = solve_hit_batch(v_opp_in, w_opp_in, mirror, self.impact, 0.0)
+        xdot_opp = np.column_stack([u_opp, w_opp_in])
+        W = cfg.resolved_weights()
+        Rw = np.asarray(W.R, float)
+        term_R = np.sum(Rw * xdot_opp ** 2, axis=1)
+        term_K = -W.K * m_best
+        require = cfg.require_opponent_reach if cfg.require_opponent_reach is not None else W.K > 0
+        adm = np.isfinite(term_R)
+        if require:
+            adm &= m_best > 0
+        term_db = np.zeros(sel.size)
+        if self.db is not None and cfg.database_weight:
+            dx = x_base[sel, None, :] - self.db[0][None]
+            dx[..., 2] = (dx[..., 2] + np.pi) % (2 * np.pi) - np.pi
+            dxd = xd_base[sel, None, :] - self.db[1][None]
+            term_db = cfg.database_weight * np.min(self.k_c1 * np.sum(dxd ** 2, -1) + self.k_c2 * np.sum(dx ** 2, -1), 1)
+        term_own = cfg.own_speed_weight * speed[sel] ** 2
+        cost = np.where(adm, term_R + term_K + term_db + term_own, np.inf)
+        if not np.isfinite(cost).any():
+            return StrategyResult(None, "no return reaches the partner's hitting region", n_eval, 0)
+        b = int(np.argmin(cost))
+        j = sel[b]
+        plan = HitPlan(
+            robot=self.robot, t_hit=float(th[hi[j]]), puck_in=PuckState.from_array(S[hi[j]]),
+            v_out=v_out[j].copy(), omega_out=float(w_out[j]),
+            x_base=x_base[j].copy(), xd_base=xd_base[j].copy(), q=q[j].copy(),
+            landing=p1[j].copy(), flight_time=float(Tf[j]), apex=float(apex[j]),
+            opponent_manipulability=float(m_best[b]), opponent_velocity=xdot_opp[b].copy(),
+            cost=float(cost[b]),
+            cost_terms={"R": float(term_R[b]), "K": float(term_K[b]), "database": float(term_db[b]),
+                        "own_speed": float(term_own[b])})
+        return StrategyResult(plan, "", n_eval, int(np.isfinite(cost).sum()))
+
+    def puck_position_at_hit(self, x_base) -> np.ndarray:
+        """Table-frame puck centre touching the paddle face at base-frame pose ``x_base``."""
+        x_base = np.asarray(x_base, float)
+        c = self.base + self.R @ x_base[:2]
+        a = self.R @ np.array([math.cos(x_base[2]), math.sin(x_base[2])])
+        phi = math.atan2(a[1], a[0])
+        n = self.side * np.array([-math.sin(phi), math.cos(phi)])
+        return c + (self.r + self.impact.half_thickness) * n
+
+
+# --------------------------------------------------------------------------- hysteresis
+@dataclass(frozen=True)
+class FilterConfig:
+    position_tolerance: float = 0.005     # m: re-issue when the hit pose moves more
+    angle_tolerance: float = 0.03         # rad
+    velocity_tolerance: float = 0.05      # m/s (and rad/s)
+    t_window: float = 0.01                # s: t_h may move by this much on an update
+    freeze_lead: float = 0.08             # s: no updates closer than this to t_h
+    min_interval: float = 0.04            # s between two requests
+    release_after: float = 0.15           # s after t_h: the hit is over, plan anew
+
+
+@dataclass
+class FilterDecision:
+    publish: bool
+    plan: HitPlan | None
+    why: str
+
+
+class RequestFilter:
+    """Hysteresis between strategy and planner: no replanning storm (issue #5).
+
+    ``step(now, prediction)`` returns whether to (re)issue the request. The first plan is
+    issued at once; afterwards t_h stays within ``t_window`` of the committed one and a new
+    request goes out only when the hit state moved by more than the tolerances, at most every
+    ``min_interval``, and never after ``t_h - freeze_lead``. If the puck no longer passes the
+    committed hit time, the filter drops the commitment and plans afresh."""
+
+    def __init__(self, strategy: HitStrategy, config: FilterConfig = FilterConfig()):
+        self.strategy, self.config = strategy, config
+        self.committed: HitPlan | None = None
+        self.last_publish = -math.inf
+        self.counters = {"issued": 0, "updated": 0, "suppressed": 0, "frozen": 0, "dropped": 0, "no_plan": 0}
+        self.last_reason = ""
+        self.prediction: FlightPrediction | None = None
+
+    def reset(self) -> None:
+        self.committed = None
+
+    def step(self, now: float, puck: PuckState) -> FilterDecision:
+        """One estimate of the puck (table frame, at time ``now``): predict its flight (up to
+        the committed t_h only, when there is one) and decide. ``self.prediction`` keeps the
+        flight predicted last."""
+        cfg, c = self.config, self.committed
+        if c is not None and now > c.t_hit + cfg.release_after:
+            self.committed = c = None
+        if c is not None and now >= c.t_hit - cfg.freeze_lead:
+            self.counters["frozen"] += 1
+            return FilterDecision(False, c, "frozen before the hit")
+        predictor, scfg = self.strategy.predictor, self.strategy.config
+        if c is not None:
+            self.prediction = predictor.predict(puck, c.t_hit + cfg.t_window + 0.01 - now, now)
+            res = self.strategy.plan(self.prediction, now, keep=c, t_window=cfg.t_window,
+                                     min_lead=cfg.freeze_lead)
+            if res.plan is None:
+                # the committed hit time no longer works: plan afresh
+                self.prediction = predictor.predict(puck, scfg.max_lead + 0.01, now)
+                res = self.strategy.plan(self.prediction, now)
+                if res.plan is None:
+                    self.counters["no_plan"] += 1
+                    self.last_reason = res.reason
+                    return FilterDecision(False, c, res.reason)
+                self.counters["dropped"] += 1
+                return self._publish(now, res.plan, "the committed hit time no longer works", "issued")
+            p = res.plan
+            moved = (np.linalg.norm(p.x_base[:2] - c.x_base[:2]) > cfg.position_tolerance
+                     or abs(_wrap(p.x_base[2] - c.x_base[2])) > cfg.angle_tolerance
+                     or np.max(np.abs(p.xd_base - c.xd_base)) > cfg.velocity_tolerance
+                     or abs(p.t_hit - c.t_hit) > cfg.t_window / 2)
+            if not moved or now - self.last_publish < cfg.min_interval:
+                self.counters["suppressed"] += 1
+                return FilterDecision(False, c, "within tolerance" if not moved else "too soon")
+            return self._publish(now, p, "prediction moved the hit state", "updated")
+        self.prediction = predictor.predict(puck, scfg.max_lead + 0.01, now)
+        res = self.strategy.plan(self.prediction, now)
+        if res.plan is None:
+            self.counters["no_plan"] += 1
+            self.last_reason = res.reason
+            return FilterDecision(False, None, res.reason)
+        return self._publish(now, res.plan, "new hit", "issued")
+
+    def _publish(self, now: float, plan: HitPlan, why: str, counter: str) -> FilterDecision:
+        self.committed = plan
+        self.last_publish = now
+        self.counters[counter] += 1
+        return FilterDecision(True, plan, why)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi

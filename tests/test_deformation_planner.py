@@ -1,0 +1,224 @@
+"""deformation_planner in the cell (issue #6): real processes in lockstep — the MuJoCo sim,
+the CT+PD controllers and the planner of the left arm; the probe plays the hit strategy.
+
+The paper's example hit (Sec. V-D) is requested 0.5 s ahead: a trajectory is published, the
+feasibility verdict says execute with margins and certified torque bounds, the paddle (forward
+kinematics of the measured joint states) is at the hit pose at t_h, and the commanded efforts
+stay inside the published bounds. A request updated mid-motion re-deforms the running plan
+(a second trajectory the controller accepts); an infeasible request stops with reasons and no
+trajectory; a malformed one is rejected with a warning naming the field and counted.
+"""
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from volley_bringup import cells
+from volley_description import load_cell
+from volley_planner.hit_request import HitRequest, to_msg
+from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
+
+pytestmark = pytest.mark.timeout(120)
+
+RELIABLE = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+ROBOT = "left"
+CELL = load_cell()
+LEAD = 0.9
+
+
+def ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class Probe:
+    """Joint states and effort commands of the arm by stamp, the planner's outputs."""
+
+    def __init__(self, node):
+        self.lock = threading.Lock()
+        self.q, self.effort = {}, {}
+        self.latest = 0
+        self.trajectories, self.feasibility, self.diagnostics = [], [], {}
+        self.planner_sim_time = 0
+        node.create_subscription(JointState, f"/{ROBOT}/joint_states", self._on_state, RELIABLE)
+        node.create_subscription(JointState, f"/{ROBOT}/effort_command", self._on_effort, RELIABLE)
+        node.create_subscription(JointTrajectory, f"/{ROBOT}/joint_trajectory",
+                                 lambda m: self._append(self.trajectories, m), RELIABLE)
+        node.create_subscription(DiagnosticArray, f"/{ROBOT}/feasibility",
+                                 lambda m: self._append(self.feasibility, m), RELIABLE)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, RELIABLE)
+        self.pub = node.create_publisher(MultiDOFJointTrajectory, f"/{ROBOT}/hit_request", RELIABLE)
+        self.node = node
+
+    def _append(self, lst, m):
+        with self.lock:
+            lst.append(m)
+
+    def _on_state(self, m):
+        with self.lock:
+            t = ns(m.header.stamp)
+            self.q[t] = np.array(m.position)
+            self.latest = max(self.latest, t)
+
+    def _on_effort(self, m):
+        with self.lock:
+            self.effort[ns(m.header.stamp)] = np.array(m.effort)
+
+    def _on_diag(self, m):
+        for st in m.status:
+            with self.lock:
+                self.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
+                if st.name == f"{ROBOT}/deformation_planner":
+                    self.planner_sim_time = ns(m.header.stamp)
+
+    def wait(self, what, timeout=30.0, why=""):
+        deadline = time.monotonic() + timeout
+        while not what():
+            assert time.monotonic() < deadline, f"timed out waiting for {why} (sim at {self.latest / 1e9:.3f} s)"
+            time.sleep(0.01)
+
+    def wait_sim(self, t_ns, timeout=30.0):
+        self.wait(lambda: self.latest >= t_ns, timeout, f"sim time {t_ns / 1e9:.3f} s")
+
+    def request(self, t_request_ns, t_hit_ns, hit=PAPER_HIT, velocity=PAPER_HIT_VELOCITY):
+        req = HitRequest(ROBOT, t_request_ns * 1e-9, t_hit_ns * 1e-9, np.asarray(hit, float),
+                         np.asarray(velocity, float))
+        msg = to_msg(req)
+        self.pub.publish(msg)
+        return msg
+
+    def verdict(self, i):
+        st = self.feasibility[i].status[0]
+        return st, {kv.key: kv.value for kv in st.values}
+
+
+def start(ros_graph, both_controllers=True):
+    sim = cells.sim_node()
+    sim.parameters.update({"max_sim_time": 12.0, "lockstep_timeout": 1.0})
+    if not both_controllers:
+        sim.parameters["robots"] = [ROBOT]
+    # Two shared cores run the sim, the controllers and the planner here: a budget well above
+    # Algorithm 1's ~5 ms on an idle core, so that the test checks the behaviour, not the load.
+    planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
+                              "deformation_planner.yaml", parameters={"compute_budget": 0.25})
+    probe = Probe(ros_graph.node)
+    ros_graph.start([sim, *cells.controller_nodes(cells.ROBOTS if both_controllers else [ROBOT]), planner])
+    ros_graph.wait_for_topics([f"/{ROBOT}/joint_states", f"/{ROBOT}/feasibility", f"/{ROBOT}/joint_trajectory"],
+                              timeout=60)
+    probe.wait(lambda: ros_graph.node.count_subscribers(f"/{ROBOT}/hit_request") > 0, 30, "the planner")
+    probe.wait(lambda: probe.latest > 0, 30, "joint states")
+    # the planner reports its counters every second, stamped with its sim time: it has /clock
+    probe.wait(lambda: probe.planner_sim_time > 0, 30, "the planner's sim time")
+    time.sleep(0.3)   # the planner's publishers matched the probe's subscriptions
+    return probe
+
+
+def check_efforts_inside_bounds(probe, plans):
+    """Every effort command stamped in a plan's [t_start, t_final) is inside that plan's
+    certified interval of the commanded torque; ``plans``: (start_ns, end_ns, bounds dict)."""
+    worst = -math.inf
+    n = 0
+    with probe.lock:
+        efforts = dict(probe.effort)
+    for start_ns, end_ns, b in plans:
+        t_edges = np.array(b["t"])
+        lo, hi = np.array(b["lo"]), np.array(b["hi"])
+        for t, tau in efforts.items():
+            if not start_ns <= t < end_ns:
+                continue
+            k = min(max(int(np.searchsorted(t_edges, t * 1e-9, side="right")) - 1, 0), len(lo) - 1)
+            excess = np.maximum(lo[k] - tau, tau - hi[k]).max()
+            worst = max(worst, excess)
+            assert excess <= 0, f"effort {tau} at t={t / 1e9:.3f} s outside [{lo[k]}, {hi[k]}] (interval {k})"
+            n += 1
+    return n, worst
+
+
+def test_hit_request_executes_hits_the_pose_and_redeforms_mid_motion(ros_graph):
+    probe = start(ros_graph)
+    t_req = probe.latest
+    t_hit = t_req + int(LEAD * 1e9)
+    probe.request(t_req, t_hit)
+    probe.wait(lambda: len(probe.feasibility) >= 1, 10, "a feasibility verdict")
+    st, v = probe.verdict(0)
+    assert v["verdict"] == "execute", st.message
+    assert st.level == DiagnosticStatus.OK and st.name == f"{ROBOT}/deformation_planner" and st.hardware_id == ROBOT
+    assert v["motion_id"] == "paper_example" and v["bound_method"] == "mixed" and v["plan_id"] == "1"
+    assert all(m > 0 for m in json.loads(v["min_margin"])) and json.loads(v["reasons"]) == []
+    assert float(v["t_hit"]) == pytest.approx(t_hit * 1e-9, abs=1e-9)
+    probe.wait(lambda: len(probe.trajectories) >= 1, 5, "the trajectory")
+    first = probe.trajectories[0]
+    start1 = ns(first.header.stamp)
+    assert start1 == pytest.approx(float(v["t_start"]) * 1e9, abs=2)
+    assert start1 > t_req and t_hit - start1 in [ns(p.time_from_start) for p in first.points]
+    bounds1 = json.loads(v["bounds"])
+
+    # mid-motion: the hit moves 1.4 cm (the strategy's prediction improved)
+    t_upd = start1 + 100_000_000
+    probe.wait_sim(t_upd)
+    moved = np.add(PAPER_HIT, (0.01, -0.01, 0.0))
+    probe.request(probe.latest, t_hit, hit=moved)
+    probe.wait(lambda: len(probe.feasibility) >= 2 and len(probe.trajectories) >= 2, 10, "the re-deformed plan")
+    st2, v2 = probe.verdict(1)
+    assert v2["verdict"] == "execute", st2.message
+    second = probe.trajectories[1]
+    start2, t_final2 = ns(second.header.stamp), int(round(float(v2["t_final"]) * 1e9))
+    assert t_upd < start2 < t_hit
+    bounds2 = json.loads(v2["bounds"])
+
+    probe.wait_sim(t_final2 + 50_000_000)
+    with probe.lock:
+        q_hit = probe.q[t_hit]
+    x = CELL.kinematics().forward(q_hit)
+    err_mm = 1e3 * np.linalg.norm(x[:2] - moved[:2])
+    print(f"\npaddle at t_h: {err_mm:.3f} mm from the re-planned hit point, angle error {x[2] - moved[2]:.2e} rad")
+    assert err_mm < 3.0 and abs(x[2] - moved[2]) < 0.01
+    n, worst = check_efforts_inside_bounds(probe, [(start1, start2, bounds1), (start2, t_final2, bounds2)])
+    print(f"{n} effort commands inside the published bounds (closest {-worst:.3f} Nm from a bound)")
+    assert n >= (t_final2 - start1) // 1_000_000 - 2
+    out = "\n".join(ros_graph.group.output(f"{ROBOT}/ct_pd_controller"))
+    assert out.count("accepted trajectory") == 2 and "rejected joint_trajectory" not in out, out
+    with probe.lock:
+        q_end = probe.q[probe.latest]
+    np.testing.assert_allclose(q_end, CELL.rest_q(ROBOT), atol=2e-3)   # back at rest
+
+
+def test_infeasible_request_stops_and_malformed_one_is_rejected(ros_graph):
+    probe = start(ros_graph, both_controllers=False)
+    t_req = probe.latest
+    probe.request(t_req, t_req + int(LEAD * 1e9), velocity=(-8.0, 0.0, 0.0))    # far too fast
+    probe.wait(lambda: len(probe.feasibility) >= 1, 10, "a feasibility verdict")
+    st, v = probe.verdict(0)
+    assert v["verdict"] == "stop" and st.level == DiagnosticStatus.WARN and "bounds" not in v
+    reasons = json.loads(v["reasons"])
+    assert reasons and all(isinstance(r, str) and r for r in reasons) and st.message.startswith("stop")
+
+    t = probe.latest * 1e-9
+    bad = to_msg(HitRequest(ROBOT, t, t + LEAD, np.asarray(PAPER_HIT), np.asarray(PAPER_HIT_VELOCITY)))
+    bad.joint_names = ["wrist"]
+    probe.pub.publish(bad)
+    stale = to_msg(HitRequest(ROBOT, t - 1.0, t - 0.5,
+                              np.asarray(PAPER_HIT), np.asarray(PAPER_HIT_VELOCITY)))
+    probe.pub.publish(stale)
+    name = f"{ROBOT}/deformation_planner"
+    probe.wait(lambda: probe.diagnostics.get(name, {}).get("rejected/joint_names") == "1"
+               and len(probe.feasibility) >= 2, 10, "the rejection counted on /diagnostics")
+    st2, v2 = probe.verdict(1)
+    assert v2["verdict"] == "stop" and "stale" in json.loads(v2["reasons"])[0]
+    time.sleep(0.5)
+    assert len(probe.trajectories) == 0, "an infeasible or stale request published a trajectory"
+    out = "\n".join(ros_graph.group.output(f"{ROBOT}/deformation_planner"))
+    assert "rejected hit_request: joint_names" in out and "stopped (infeasible)" in out
+    assert "stopped (stale)" in out
+    reports = ros_graph.group.stop()
+    assert all(r.clean and r.returncode == 0 for r in reports), reports
+    text = "\n".join(ros_graph.group.output(f"{ROBOT}/deformation_planner"))
+    assert "Traceback" not in text and "summary: 2 requests" in text

@@ -1,0 +1,144 @@
+"""hit_strategy in the cell (issue #5): sim + controllers + mocap tracker (default noise) +
+puck_thrower + hit_strategy for the left robot, real processes in lockstep.
+
+For 20 seeded throws: every hit request lies in the robot's reachable region and predicts
+the actual puck position at t_h within 5 mm (median); requests are few per throw
+(hysteresis); implausible poses are rejected with a warning while the node goes on.
+
+So that the comparison with the ground truth at t_h is not spoilt by the puck meeting the
+waiting paddle first (no planner moves it here), this test's cell parks the arms' rest pose
+in the top corners (rest_task (0.3, -0.1, π) in the base frame), everything else default."""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+import yaml
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from volley_bringup import cells
+from volley_description import load_cell
+from volley_description.cell import default_cell_path
+from volley_planner import hit_request
+from volley_planner.flight_predictor import FlightPredictor
+from volley_planner.strategy import HitStrategy
+
+pytestmark = pytest.mark.timeout(240)
+THROWS = 20
+PERIOD = 1.0
+
+
+def ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+@pytest.fixture
+def parked_cell(tmp_path):
+    params = yaml.safe_load(default_cell_path().read_text())
+    params["arm"]["rest_task"] = [0.3, -0.1, 3.14159]
+    path = tmp_path / "cell_parked.yaml"
+    path.write_text(yaml.safe_dump(params))
+    return str(path)
+
+
+def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
+    requests, truth, throw_times, lock = [], {}, [], threading.Lock()
+
+    def on_request(m):
+        with lock:
+            requests.append(hit_request.from_msg(m, "left"))
+
+    def on_throw(m):
+        with lock:
+            throw_times.append(ns(m.header.stamp) * 1e-9)
+
+    def on_truth(m):
+        with lock:
+            truth[ns(m.header.stamp)] = (m.pose.pose.position.x, m.pose.pose.position.y)
+    node = ros_graph.node
+    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request,
+                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(Odometry, "/sim/puck/set_state", on_throw,
+                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth,
+                             QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+    cf = {"cell_file": parked_cell}
+    sim = cells.sim_node()
+    sim.parameters.update(cf)
+    ctrls = cells.controller_nodes()
+    for c in ctrls:
+        c.parameters.update(cf)
+    nodes = [sim, *ctrls,
+             cells.cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml",
+                             parameters=cf),
+             cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
+                             parameters={**cf, "mode": "schedule", "period": PERIOD, "first_throw_at": 2.0,
+                                         "max_throws": THROWS, "target": "left", "seed": 3}),
+             cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml",
+                             parameters=cf)]
+    ros_graph.start(nodes)
+    ros_graph.wait_for_topics(["/mocap/puck/pose", "/left/hit_request"], timeout=60)
+
+    # A few implausible poses straight into the strategy: off the table, NaN, time reversal.
+    bad = node.create_publisher(PoseStamped, "/mocap/puck/pose", qos_profile_sensor_data)
+    time.sleep(1.0)      # discovery, and real frames before the time-reversed one
+    for x, y, stamp_ns in ((5.0, 0.5, 10**15), (float("nan"), 0.5, 10**15), (0.0, 0.5, 1)):
+        m = PoseStamped()
+        m.header.frame_id = "table"
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        m.pose.position.x, m.pose.position.y, m.pose.orientation.w = x, y, 1.0
+        bad.publish(m)
+
+    end_ns = int((2.0 + PERIOD * THROWS + 0.8) * 1e9)   # past the last throw's hit
+    deadline = time.monotonic() + 180
+    while True:
+        with lock:
+            latest = max(truth) if truth else 0
+        if latest >= end_ns:
+            break
+        assert time.monotonic() < deadline, f"sim reached only {latest / 1e9:.2f} s"
+        time.sleep(0.2)
+    with lock:
+        reqs, gt, throws = list(requests), dict(truth), sorted(throw_times)
+
+    cell = load_cell(parked_cell)
+    strategy = HitStrategy(cell, "left", predictor=FlightPredictor(cell))
+    # Group the requests by throw (the latest /sim/puck/set_state before the request) and keep
+    # the first hit window of each: without a planner the puck flies on past t_h, bounces off
+    # the side board and comes back for a second window that a playing robot never sees.
+    assert len(throws) == THROWS, throws
+    by_throw: dict[int, list] = {}
+    for r in reqs:
+        k = int(np.searchsorted(throws, r.t_request, side="right")) - 1
+        if k >= 0:
+            by_throw.setdefault(k, []).append(r)
+    for k, rs in by_throw.items():
+        first_t_h = rs[0].t_hit
+        by_throw[k] = [r for r in rs if r.t_hit <= first_t_h + 0.05 and r.t_request < first_t_h]
+    first_err, last_err, counts = [], [], []
+    for k, rs in sorted(by_throw.items()):
+        counts.append(len(rs))
+        for r in rs:
+            assert strategy.region.ik(r.x[None, :])[1][0], f"throw {k}: unreachable hit pose {r.x}"
+            assert strategy.region.contains(strategy.puck_position_at_hit(r.x)[None, :])[0]
+        for r, errs in ((rs[0], first_err), (rs[-1], last_err)):
+            t_ns = int(round(r.t_hit * 1e3)) * 1_000_000
+            errs.append(np.hypot(*(strategy.puck_position_at_hit(r.x) - np.array(gt[t_ns]))))
+    for (k, rs), e in zip(sorted(by_throw.items()), last_err):
+        print(f"throw {k}: {len(rs)} requests at t = {[round(r.t_request, 3) for r in rs]} for t_h = "
+              f"{sorted({round(r.t_hit, 3) for r in rs})}, last error {1e3 * e:.2f} mm")
+    first_err, last_err = 1e3 * np.array(first_err), 1e3 * np.array(last_err)
+    print(f"\n{len(by_throw)} of {THROWS} throws got hit requests ({sum(counts)} requests, {np.mean(counts):.1f} "
+          f"per throw); puck at t_h vs ground truth [mm]: last request median {np.median(last_err):.2f} "
+          f"max {last_err.max():.2f}; first request median {np.median(first_err):.2f} max {first_err.max():.2f}")
+    assert 18 <= len(by_throw) <= THROWS
+    assert np.median(last_err) <= 5.0
+    assert max(counts) <= 10          # hysteresis: no replanning storm
+    out = "\n".join(ros_graph.group.output("left/hit_strategy"))
+    for field in ("pose.position", "capture_time"):
+        assert f"rejected /mocap/puck/pose: {field}" in out, out[-2000:]
