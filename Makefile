@@ -21,7 +21,7 @@ export ROS_DOMAIN_ID ?= $(shell echo $$(( 100 + $$$$ % 100 )))
 
 ENV := source $(VENV)/bin/activate && source $(WS)/install/setup.bash
 
-.PHONY: setup venv build test unit integration demo bench clean
+.PHONY: setup venv debs build test unit integration demo bench clean
 
 setup: build
 
@@ -32,8 +32,22 @@ $(STAMPS)/venv: requirements.txt constraints.txt
 	$(VENV)/bin/python -m pip install --quiet -r requirements.txt -c constraints.txt
 	@touch $@
 
+# Debian packages for offscreen OpenGL (volley render: MUJOCO_GL=egl with Mesa's llvmpipe),
+# installed only when `dpkg -s` says they are missing (sudo only when not root).
+DEB_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0
+debs: $(STAMPS)/debs
+$(STAMPS)/debs:
+	@mkdir -p $(STAMPS)
+	@missing=$$(for p in $(DEB_PACKAGES); do dpkg -s $$p 2>/dev/null | grep -q '^Status: install ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:" $$missing; \
+	  sudo=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+	  $$sudo apt-get update -qq && $$sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+	@touch $@
+
 build: $(STAMPS)/build
-$(STAMPS)/build: $(STAMPS)/venv $(SRC_FILES)
+$(STAMPS)/build: $(STAMPS)/venv $(SRC_FILES) | $(STAMPS)/debs
 	@echo "colcon build of $(WS) ..."
 	cd $(WS) && flock ../$(STAMPS)/build.lock bash -c 'set -o pipefail; source ../$(VENV)/bin/activate && \
 	  colcon --log-base log build --base-paths src --build-base build --install-base install \

@@ -10,6 +10,24 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>volley_description</exec_depend>
   <exec_depend>volley_sim</exec_depend>
+  <!-- bag_recorder / bag_player (issue #6) -->
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>volley_planner</exec_depend>
+  <exec_depend>volley_control</exec_depend>
+  <exec_depend>volley_perception</exec_depend>
+  <!-- pip: rosbags, mcap, zstandard, matplotlib, imageio-ffmpeg, pillow (requirements.txt) -->
+  <!-- rosbags==0.11.9 and mcap==1.6.0 come from pip (requirements.txt); rosdep has no key for them -->
 
   <test_depend>python3-pytest</test_depend>
 

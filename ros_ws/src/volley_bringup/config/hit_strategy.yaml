@@ -23,6 +23,7 @@
     t_window: 0.01              # s
     freeze_lead: 0.08           # s
     min_interval: 0.04          # s sim time between requests
+    evaluate_period: 0.02       # s: re-plan a committed hit at most this often
     # when the estimate is trusted
     min_frames: 10
     max_velocity_sigma: 0.03    # m/s

@@ -14,7 +14,7 @@ import signal
 import sys
 import time
 
-from . import cells
+from . import bag_cli, cells, render
 from .orchestration import (ExecutableNotFound, NodeSpec, ProcessGroup, WaitReason, allocate_domain_id,
                             format_exit_table, resolve_executable)
 
@@ -91,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--domain-id", type=int, default=None, metavar="N",
                       help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one)")
     demo.set_defaults(func=cmd_demo)
+
+    bag_cli.register(sub)
+    render.register(sub)
     return parser
 
 

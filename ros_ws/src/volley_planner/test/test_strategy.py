@@ -119,7 +119,7 @@ def test_request_filter_has_hysteresis(cell, fp):
     print(f"filter over {k + 1} frames: {flt.counters}")
     assert issued >= 1 and issued <= 5
     assert max(t_hits) - min(t_hits) <= flt.config.t_window + 1e-9
-    assert flt.counters["suppressed"] > 10 * issued
+    assert flt.counters["suppressed"] + flt.counters["skipped"] > 10 * issued
 
 
 # ----------------------------------------------------------------------- open-loop check

@@ -67,7 +67,8 @@ class HitStrategyNode(Node):
                               apex_band=tuple(band) if band else None, net_clearance=p["net_clearance"],
                               max_paddle_speed=p["max_paddle_speed"], database_weight=p["database_weight"])
         fcfg = FilterConfig(position_tolerance=p["position_tolerance"], velocity_tolerance=p["velocity_tolerance"],
-                            t_window=p["t_window"], freeze_lead=p["freeze_lead"], min_interval=p["min_interval"])
+                            t_window=p["t_window"], freeze_lead=p["freeze_lead"], min_interval=p["min_interval"],
+                            evaluate_period=p["evaluate_period"])
         self.predictor = FlightPredictor(cell)
         self.strategy = HitStrategy(cell, robot, scfg, self.predictor, database_hits=database_hits)
         self.filter = RequestFilter(self.strategy, fcfg)
@@ -129,6 +130,8 @@ class HitStrategyNode(Node):
             "t_window": (f.t_window, "an update may move t_h by this much, s", fr(0.0, 0.2)),
             "freeze_lead": (f.freeze_lead, "no updates closer than this to t_h, s", fr(0.0, 1.0)),
             "min_interval": (f.min_interval, "s of sim time between two requests", fr(0.0, 1.0)),
+            "evaluate_period": (f.evaluate_period, "re-plan a committed hit at most this often, s of sim time",
+                                fr(0.0, 1.0)),
             "min_frames": (10, "frames the estimate must have fused before it is used", ir(2, 1000)),
             "max_velocity_sigma": (0.03, "the estimate is used once its velocity sigma is below this, m/s",
                                    fr(1e-4, 10.0)),

@@ -208,8 +208,10 @@ class Decision:
                   ("min_margin", json.dumps(margin)), ("reasons", json.dumps([] if ok else list(self.reasons)))]
         if ok:
             b = r.bounds
+            # "e"/"ed": the certified |e|, |ė| tracking-error bounds per interval (eq. 30)
             values.append(("bounds", json.dumps({"t": b.grid_times.tolist(), "lo": b.tau.lo.tolist(),
-                                                 "hi": b.tau.hi.tolist()})))
+                                                 "hi": b.tau.hi.tolist(), "e": np.asarray(b.e).tolist(),
+                                                 "ed": np.asarray(b.ed).tolist()})))
         return values
 
 

@@ -416,6 +416,8 @@ class FilterConfig:
     freeze_lead: float = 0.08             # s: no updates closer than this to t_h
     min_interval: float = 0.04            # s between two requests
     release_after: float = 0.15           # s after t_h: the hit is over, plan anew
+    evaluate_period: float = 0.02         # s: re-plan a committed hit at most this often (an
+                                          # update cannot go out faster than min_interval anyway)
 
 
 @dataclass
@@ -431,19 +433,23 @@ class RequestFilter:
     ``step(now, prediction)`` returns whether to (re)issue the request. The first plan is
     issued at once; afterwards t_h stays within ``t_window`` of the committed one and a new
     request goes out only when the hit state moved by more than the tolerances, at most every
-    ``min_interval``, and never after ``t_h - freeze_lead``. If the puck no longer passes the
+    ``min_interval``, and never after ``t_h - freeze_lead``; a committed hit is re-planned at most
+    every ``evaluate_period``. If the puck no longer passes the
     committed hit time, the filter drops the commitment and plans afresh."""
 
     def __init__(self, strategy: HitStrategy, config: FilterConfig = FilterConfig()):
         self.strategy, self.config = strategy, config
         self.committed: HitPlan | None = None
         self.last_publish = -math.inf
-        self.counters = {"issued": 0, "updated": 0, "suppressed": 0, "frozen": 0, "dropped": 0, "no_plan": 0}
+        self.counters = {"issued": 0, "updated": 0, "suppressed": 0, "frozen": 0, "dropped": 0, "no_plan": 0,
+                         "skipped": 0}
+        self.last_evaluation = -math.inf
         self.last_reason = ""
         self.prediction: FlightPrediction | None = None
 
     def reset(self) -> None:
         self.committed = None
+        self.last_evaluation = -math.inf
 
     def step(self, now: float, puck: PuckState) -> FilterDecision:
         """One estimate of the puck (table frame, at time ``now``): predict its flight (up to
@@ -456,6 +462,10 @@ class RequestFilter:
             self.counters["frozen"] += 1
             return FilterDecision(False, c, "frozen before the hit")
         predictor, scfg = self.strategy.predictor, self.strategy.config
+        if c is not None and now - self.last_evaluation < cfg.evaluate_period:
+            self.counters["skipped"] += 1
+            return FilterDecision(False, c, "evaluated recently")
+        self.last_evaluation = now
         if c is not None:
             self.prediction = predictor.predict(puck, c.t_hit + cfg.t_window + 0.01 - now, now)
             res = self.strategy.plan(self.prediction, now, keep=c, t_window=cfg.t_window,

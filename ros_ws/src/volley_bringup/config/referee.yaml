@@ -1,0 +1,34 @@
+# Parameters of volley_sim/referee (issue #6): hits, returns, faults, rally lengths, hit
+# accuracy against the hit requests and the torque check against the certified bounds.
+# The rules are documented in volley_sim/referee.py. Defaults here equal the node's declared
+# defaults.
+/**/referee:
+  ros__parameters:
+    summary_file: ''            # JSON summary at the end of the run (also on SIGINT/SIGTERM); '' = none
+    score_period: 0.1           # s sim time between /referee/score messages (and one per event)
+    robots: [left, right]
+    check_torques: true         # effort commands vs the bounds of /<robot>/feasibility
+    max_events: 20000           # events kept in the summary file (all are counted and logged)
+    log_hits: true              # a log line per hit report
+    # Contact detection from the ground truth (free flight: gravity + damping of cell.yaml).
+    contact_tolerance: 0.003    # m beyond the puck radius that still touches an object
+    step_dv_threshold: 0.0005   # m/s normal velocity residual per sample = a contact impulse
+    min_contact_dv: 0.05        # m/s accumulated normal velocity change that registers a contact
+    merge_gap: 0.01             # s: impulses closer than this are one contact (soft contact ~15 ms)
+    jump_tolerance: 0.005       # m: position off its velocity by more = teleport (throw/reset)
+    max_sample_gap: 0.1         # s: a longer gap in the ground truth restarts the tracking
+    # Throws (set_state) and rallies.
+    min_throw_speed: 0.1        # m/s: slower set_state = placement, not a throw
+    set_state_window: 0.5       # s for a set_state to show in the ground truth
+    set_state_tolerance: 0.01   # m, m/s
+    rally_timeout: 10.0         # s without a hit end a rally
+    processing_delay: 0.02      # s of ground truth held back (late joint states / set_states)
+    # Hits vs requests.
+    hit_match_window: 0.05      # s: |t_hit - t_contact| for a request to match a contact
+    history: 1.0                # s of paddle history kept
+    # Torque check.
+    torque_tolerance: 1.0e-6    # Nm
+    torque_check_delay: 0.2     # s an effort command waits for its plan's feasibility record
+    time_reversal_resync: 1000
+    warn_throttle: 1.0
+    cell_file: ''
