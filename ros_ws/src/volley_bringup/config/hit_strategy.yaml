@@ -7,7 +7,7 @@
     # eq. 40 weights: cooperative (R, K > 0: gentle balls at a well-conditioned partner hit
     # point), competitive (R, K < 0), human (K = 0).
     mode: cooperative
-    min_lead: 0.25              # s: a new hit is at least this far ahead (swing + compute budget)
+    min_lead: 0.3               # s: a new hit is at least this far ahead (swing + compute budget)
     max_lead: 1.5               # s
     flight_time: [0.6, 1.2]     # s: the return from the hit to the bottom board
     landing_fraction: [0.25, 0.75]   # where it lands in the opponent half: 0 = net, 1 = side board
@@ -15,7 +15,8 @@
     apex_max: 0.0
     net_clearance: 0.03         # m between the puck edge and the top of the net
     max_paddle_speed: 2.5       # m/s
-    database_weight: 0.02       # eq. 41 distance of the hit state to the stored motions
+    database_weight: 1.0        # eq. 41 distance of the hit state to the stored motions
+    max_database_distance: 0.2  # m: hit position at most this far from a stored motion's
     use_motion_database: true
     # hysteresis (no replanning storm)
     position_tolerance: 0.005   # m

@@ -20,8 +20,12 @@ SYNC_MODES = ("lockstep", "realtime")
 ROBOTS = ("left", "right")
 #: scenario name -> what it runs (shown by ``volley launch --help``).
 SCENARIOS = {
-    "default": "the whole cell (today: the simulator and a CT+PD controller per arm)",
+    "default": "the simulator and a CT+PD controller per arm holding rest",
+    "human": "the puck_thrower throws at the left robot; it returns each throw over the net (eq. 40, K = 0)",
+    "rally": "both robots, one puck, cooperative returns (eq. 40, R, K > 0)",
 }
+#: robots that play in each scenario (hit_strategy + deformation_planner each)
+PLAYERS = {"default": (), "human": ("left",), "rally": ROBOTS}
 
 
 def config_dir() -> Path:
@@ -33,7 +37,7 @@ def config_dir() -> Path:
         return Path(__file__).resolve().parents[1] / "config"
     try:
         return Path(get_package_share_directory(PACKAGE)) / "config"
-    except (PackageNotFoundError, ValueError):
+    except (PackageNotFoundError, ValueError, OSError):   # OSError: no AMENT_PREFIX_PATH
         return Path(__file__).resolve().parents[1] / "config"
 
 
@@ -81,12 +85,19 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
         raise ValueError(f"unknown sync mode {sync!r}; expected one of {', '.join(SYNC_MODES)}")
 
     nodes = [sim_node(sync)] + controller_nodes()
-    # Later issues add their nodes here, built with cell_node() so they use sim time:
-    #   perception   nodes.append(cell_node("volley_perception", "mocap_tracker", "mocap_tracker", ...))
-    #   strategy     nodes.append(cell_node("volley_planner", "hit_strategy", "hit_strategy", ...))
-    #   planners     nodes += [cell_node("volley_planner", "deformation_planner", ..., robot) for robot in ROBOTS]
-    #   scenarios    puck_thrower, referee, bag_recorder: per entry of SCENARIOS
-
+    players = PLAYERS[scenario]
+    if players:
+        nodes.append(cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml"))
+        mode = "human" if scenario == "human" else "cooperative"
+        for robot in players:
+            nodes.append(cell_node("volley_planner", "hit_strategy", "hit_strategy", robot, "hit_strategy.yaml",
+                                   {"mode": mode}))
+            nodes.append(cell_node("volley_planner", "deformation_planner", "deformation_planner", robot,
+                                   "deformation_planner.yaml"))
+        target = "left" if scenario == "human" else "alternate"
+        nodes.append(cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
+                               parameters={"target": target, "mode": "per_rally"}))
+        nodes.append(cell_node("volley_sim", "referee", "referee", params_file="referee.yaml"))
     return _apply_overrides(nodes, overrides or {})
 
 

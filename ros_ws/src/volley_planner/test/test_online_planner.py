@@ -70,8 +70,10 @@ def test_request_from_rest_executes_with_points_at_hit_and_end(planner, cell):
     d = op.handle(request(), NOW)
     assert d.verdict == "execute" and d.kind == "execute" and not d.reasons, d.reasons
     res, tr, arr = d.result, d.result.trajectory, d.trajectory
-    # start: on the 1 ms grid ending at t_hit, at least the compute budget after now
-    assert NOW + BUDGET <= d.t_start < NOW + BUDGET + 1e-3
+    # start: on the 1 ms grid ending at t_hit, at least the compute budget after now, and from
+    # rest at most max_swing_duration before the hit (the arm waits at rest before)
+    earliest = max(NOW + BUDGET, NOW + LEAD - op.config.max_swing_duration)
+    assert earliest - 1e-9 <= d.t_start < earliest + 1e-3
     assert (NOW + LEAD - d.t_start) / 1e-3 == pytest.approx(round((NOW + LEAD - d.t_start) / 1e-3), abs=1e-6)
     assert tr.t[0] == d.t_start and d.t_final == tr.t[-1] == res.motion.times[-1]
     # from rest, and the controller's idea of rest

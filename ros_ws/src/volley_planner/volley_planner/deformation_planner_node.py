@@ -97,7 +97,8 @@ class DeformationPlannerNode(Node):
             disturbance=Disturbance(tau_dist=list(dist) if len(dist) == 3 else dist[0]),
             max_candidates=p["max_candidates"] or None, point_period=p["trajectory_point_period"],
             max_real_time_factor=p["max_real_time_factor"], publish_reserve=p["publish_reserve"],
-            min_start_lead=p["min_start_lead"],
+            min_start_lead=p["min_start_lead"], max_swing_duration=p["max_swing_duration"],
+            contact_force=p["contact_force"], contact_offset=p["contact_offset"],
             thresholds=ReplanThresholds(p["replan_position_threshold"], p["replan_angle_threshold"],
                                         p["replan_velocity_threshold"], p["replan_angular_velocity_threshold"],
                                         p["replan_time_threshold"]))
@@ -134,7 +135,13 @@ class DeformationPlannerNode(Node):
             return dict(floating_point_range=float_range(lo, hi))
         specs = {
             "robot": ("", "left or right; empty: taken from the namespace", {}),
-            "compute_budget": (0.02, "Δt_comp: sim s between receiving a request and the start of the new "
+            "max_swing_duration": (0.45, "from rest, start the swing at most this long before the hit, s "
+                                         "(wait at rest before; the stored swings last 0.375-0.44 s)",
+                                   fr(0.05, 2.0)),
+            "contact_force": (0.0, "peak force of the puck on the paddle at the hit, N (eq. 27 contact in the "
+                                    "torque bounds); 0: no contact term", fr(0.0, 1000.0)),
+            "contact_offset": (0.03, "contact point at most this far from the paddle centre, m", fr(0.0, 0.2)),
+            "compute_budget": (0.04, "Δt_comp: sim s between receiving a request and the start of the new "
                                      "motion (Fig. 4); Algorithm 1 gets it in wall time", fr(0.001, 1.0)),
             "bound_method": ("mixed", "torque bounds of the certificate: mixed, analytic or inf_norm (Sec. IV)",
                              dict(additional_constraints="mixed, analytic, inf_norm")),

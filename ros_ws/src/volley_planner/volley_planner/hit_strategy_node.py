@@ -65,7 +65,8 @@ class HitStrategyNode(Node):
         scfg = StrategyConfig(mode=p["mode"], min_lead=p["min_lead"], max_lead=p["max_lead"],
                               flight_time=tuple(p["flight_time"]), landing_fraction=tuple(p["landing_fraction"]),
                               apex_band=tuple(band) if band else None, net_clearance=p["net_clearance"],
-                              max_paddle_speed=p["max_paddle_speed"], database_weight=p["database_weight"])
+                              max_paddle_speed=p["max_paddle_speed"], database_weight=p["database_weight"],
+                              max_database_distance=p["max_database_distance"])
         fcfg = FilterConfig(position_tolerance=p["position_tolerance"], velocity_tolerance=p["velocity_tolerance"],
                             t_window=p["t_window"], freeze_lead=p["freeze_lead"], min_interval=p["min_interval"],
                             evaluate_period=p["evaluate_period"])
@@ -79,6 +80,8 @@ class HitStrategyNode(Node):
         self.warn_period = p["warn_throttle"]
         self.diag_period_ns = int(round(p["diagnostics_period"] * 1e9))
         self.own_dir = -1.0 if robot == "left" else 1.0
+        self.pending_t_hit: float | None = None     # t_h of the last committed hit
+        self.after_hit, self.after_hit_since = False, -math.inf
 
         self.rejected: Counter = Counter()
         self.plan_failures: Counter = Counter()
@@ -123,6 +126,8 @@ class HitStrategyNode(Node):
             "max_paddle_speed": (s.max_paddle_speed, "largest paddle speed a hit may need, m/s", fr(0.1, 10.0)),
             "database_weight": (s.database_weight, "weight of the distance to the stored motions' hit states "
                                                    "(eq. 41 metric) in eq. 40", fr(0.0, 100.0)),
+            "max_database_distance": (s.max_database_distance, "hit positions at most this far from a stored "
+                                                               "motion's, m; 0: no limit", fr(0.0, 5.0)),
             "use_motion_database": (True, "load the motion database for that term", {}),
             "position_tolerance": (f.position_tolerance, "re-issue when the hit pose moves more than this, m",
                                    fr(0.0, 0.1)),
@@ -197,10 +202,27 @@ class HitStrategyNode(Node):
             return
         if math.sqrt(max(est.covariance[3, 3], est.covariance[4, 4])) > self.max_velocity_sigma:
             return
-        # Moving away in the opponent's half: nothing to plan (saves the prediction).
-        if self.filter.committed is None and est.x * self.own_dir < 0 and est.vx * self.own_dir <= 0:
-            return
         now = t_ns * 1e-9
+        c = self.filter.committed
+        if c is not None:
+            self.pending_t_hit = c.t_hit
+        if self.pending_t_hit is not None and now >= self.pending_t_hit + 0.01:
+            # The hit is over (made or missed): no second hit on the same pass -- plan again only
+            # once the puck comes back towards this robot or reaches the other half.
+            self.after_hit, self.after_hit_since = True, self.pending_t_hit
+            self.pending_t_hit = None
+            self.filter.reset()
+        towards_us = est.vx * self.own_dir > 0
+        in_own_half = est.x * self.own_dir > 0
+        if self.after_hit:
+            # (judged only once the contact is over and the track has re-converged)
+            if now > self.after_hit_since + 0.1 and (towards_us or not in_own_half):
+                self.after_hit = False
+            else:
+                return
+        # Moving away in the opponent's half: nothing to plan (saves the prediction).
+        if self.filter.committed is None and not in_own_half and not towards_us:
+            return
         decision = self.filter.step(now, PuckState(est.x, est.y, est.vx, est.vy, est.omega))
         if not decision.publish:
             if decision.plan is None and self.filter.last_reason:

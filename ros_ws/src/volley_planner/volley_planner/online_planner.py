@@ -47,8 +47,8 @@ from typing import Callable
 
 import numpy as np
 
-from .algorithm1 import (DT, EXECUTE, STOP, Algorithm1, Disturbance, PlanningInput, PlanningResult, ReturnToRest,
-                         TaskState)
+from .algorithm1 import (DT, EXECUTE, STOP, Algorithm1, Disturbance, HitContact, PlanningInput, PlanningResult,
+                         ReturnToRest, TaskState)
 from .hit_request import HitRequest
 from .torque_bounds import TORQUE_BOUND_METHODS
 
@@ -92,6 +92,12 @@ class OnlineConfig:
     publish_reserve: float = 0.002
     min_start_lead: float = 0.0005
     thresholds: ReplanThresholds = ReplanThresholds()
+    max_swing_duration: float = 0.45
+    contact_force: float = 0.0          # N: peak puck force on the paddle (0: no contact term)
+    contact_friction: float = 0.3       # friction coefficient of the paddle face
+    contact_offset: float = 0.03        # m: contact point off the paddle centre along its axis
+    contact_before: float = 0.005       # s of the contact window before t_hit
+    contact_after: float = 0.02         # s after t_hit (the soft contact lasts ~15 ms)
 
     def __post_init__(self):
         if self.bound_method not in TORQUE_BOUND_METHODS:
@@ -103,6 +109,8 @@ class OnlineConfig:
         if not 0 <= self.publish_reserve < self.compute_budget / self.max_real_time_factor:
             raise ValueError(f"publish_reserve must be in [0, compute_budget / max_real_time_factor), "
                              f"got {self.publish_reserve}")
+        if not self.max_swing_duration > 0:
+            raise ValueError(f"max_swing_duration must be > 0, got {self.max_swing_duration}")
         if not self.point_period >= DT - 1e-12:
             raise ValueError(f"point_period must be >= {DT} s, got {self.point_period}")
 
@@ -215,6 +223,22 @@ class Decision:
         return values
 
 
+def hit_contact(phi: float, cfg: OnlineConfig) -> HitContact | None:
+    """The puck's push on the paddle around t_hit as an eq. 27 contact (base frame): force
+    -f n + g t with 0 <= f <= contact_force along the face normal n = (-sin φ, cos φ) of the
+    hitting (+y) face, |g| <= μ f, applied ``contact_offset`` off the centre at most, so
+    |M_z| <= offset · f. The box is the bounding box of that friction cone."""
+    if cfg.contact_force <= 0:
+        return None
+    f = cfg.contact_force
+    n = np.array([-math.sin(phi), math.cos(phi)])
+    t = np.array([-n[1], n[0]])
+    corners = np.array([[0.0, 0.0], -f * n + cfg.contact_friction * f * t, -f * n - cfg.contact_friction * f * t])
+    m = cfg.contact_offset * f * math.hypot(1.0, cfg.contact_friction)
+    return HitContact(force_lo=np.array([*corners.min(axis=0), -m]), force_hi=np.array([*corners.max(axis=0), m]),
+                      before=cfg.contact_before, after=cfg.contact_after)
+
+
 def _sec(t: float) -> str:
     return "nan" if not math.isfinite(t) else f"{t:.9f}"
 
@@ -274,6 +298,14 @@ class OnlinePlanner:
                              f"{cfg.compute_budget * 1e3:.1f} ms")
             return self._finish(d)
         k = math.floor((req.t_hit - earliest) / self.planner.dt + 1e-9)
+        if a is not None and a.motion_start_time > earliest:
+            a = None     # the current swing has not started: the arm is at rest until then
+        if a is None:
+            # From rest the swing need not start at once: a hit far ahead is served by waiting
+            # at rest and swinging for at most max_swing_duration (the stored motions' phase 1
+            # lasts 0.375-0.44 s; re-timing it onto a much longer phase is outside Algorithm 1's
+            # time_scale_range).
+            k = min(k, int(round(cfg.max_swing_duration / self.planner.dt)))
         t_start = req.t_hit - k * self.planner.dt          # on the 1 ms grid that ends at t_hit
         motion_start = a.motion_start_time if a is not None and t_start < a.t_hit else t_start
         d.t_start, d.motion_start_time = t_start, motion_start
@@ -281,7 +313,7 @@ class OnlinePlanner:
                             start_state=self.desired_state(t_start), hit_state=TaskState(req.x, req.xd),
                             t_hit=req.t_hit, return_to_rest=ReturnToRest(), compute_budget=cfg.wall_budget,
                             bound_method=cfg.bound_method, disturbance=cfg.disturbance,
-                            max_candidates=cfg.max_candidates)
+                            hit_contact=hit_contact(req.x[2], cfg), max_candidates=cfg.max_candidates)
         res = self.planner.plan(inp)
         d.result = res
         if not res.feasible:

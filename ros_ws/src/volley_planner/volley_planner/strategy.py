@@ -32,8 +32,10 @@ What the terms are here (the paper leaves the details open):
 * φ_h minimises (ω' - ω_d)² (Sec. V-A), closed form in ``impact_model.solve_hit``; ω_d = 0
   cooperative/human, ω_d = omega_max competitive.
 * Additions, documented as such: ``database_weight`` × the smallest eq. 41 distance of the
-  hit state to a stored motion's hit state (a request the planner can certify), and
-  ``own_speed_weight`` × |v_paddle|² as a tie-break. Both default to small values.
+  hit state to a stored motion's hit state, with hit positions at most
+  ``max_database_distance`` from a stored one (a request Algorithm 1 can certify: large
+  deformations of these fast motions break the torque limits), and ``own_speed_weight`` ×
+  |v_paddle|² as a tie-break.
 
 The hysteresis that keeps the request stable while frames arrive (``RequestFilter``) lives
 here too: once a hit is requested, t_h is kept and only the state at that t_h is re-planned;
@@ -81,7 +83,7 @@ class StrategyConfig:
     weights: StrategyWeights | None = None        # None: weights_for_mode(mode)
     omega_max: float = 15.0                       # rad/s: ω_d of the competitive mode
     hit_time_step: float = 0.02                   # s between evaluated hit times (fresh plans)
-    min_lead: float = 0.25                        # s: t_h - now at least (swing + Δt_comp)
+    min_lead: float = 0.3                         # s: t_h - now at least (swing + Δt_comp)
     max_lead: float = 1.5                         # s: do not plan hits further ahead
     landing_fraction: tuple = (0.25, 0.75)        # landing x in the opponent half, net → board
     n_landing: int = 4
@@ -92,7 +94,8 @@ class StrategyConfig:
     top_clearance: float = 0.05                   # m below the top board (puck edge)
     max_paddle_speed: float = 2.5                 # m/s of the contact point
     require_opponent_reach: bool | None = None    # None: when K > 0 (cooperative)
-    database_weight: float = 0.02
+    database_weight: float = 1.0
+    max_database_distance: float = 0.2            # m: hit position at most this far from a stored one
     own_speed_weight: float = 0.01
     opponent_samples: int = 16
 
@@ -379,10 +382,12 @@ class HitStrategy:
             dx[..., 2] = (dx[..., 2] + np.pi) % (2 * np.pi) - np.pi
             dxd = xd_base[sel, None, :] - self.db[1][None]
             term_db = cfg.database_weight * np.min(self.k_c1 * np.sum(dxd ** 2, -1) + self.k_c2 * np.sum(dx ** 2, -1), 1)
+            if cfg.max_database_distance > 0:
+                adm &= np.min(np.linalg.norm(dx[..., :2], axis=-1), axis=1) <= cfg.max_database_distance
         term_own = cfg.own_speed_weight * speed[sel] ** 2
         cost = np.where(adm, term_R + term_K + term_db + term_own, np.inf)
         if not np.isfinite(cost).any():
-            return StrategyResult(None, "no return reaches the partner's hitting region", n_eval, 0)
+            return StrategyResult(None, "no admissible return (partner reach, distance to the stored motions)", n_eval, 0)
         b = int(np.argmin(cost))
         j = sel[b]
         plan = HitPlan(
