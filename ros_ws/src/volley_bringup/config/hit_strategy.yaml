@@ -13,7 +13,7 @@
     landing_fraction: [0.25, 0.75]   # where it lands in the opponent half: 0 = net, 1 = side board
     apex_min: 0.0               # m: juggling orbits; apex_max = 0.0 means no band
     apex_max: 0.0
-    net_clearance: 0.03         # m between the puck edge and the top of the net
+    net_clearance: 0.06         # m between the puck edge and the top of the net
     max_paddle_speed: 2.5       # m/s
     database_weight: 1.0        # eq. 41 distance of the hit state to the stored motions
     max_database_distance: 0.2  # m: hit position at most this far from a stored motion's
@@ -27,7 +27,7 @@
     evaluate_period: 0.02       # s: re-plan a committed hit at most this often
     # when the estimate is trusted
     min_frames: 10
-    max_velocity_sigma: 0.03    # m/s
+    max_velocity_sigma: 0.015   # m/s
     path_dt: 0.01               # s between poses of puck_prediction
     warn_throttle: 1.0
     diagnostics_period: 1.0

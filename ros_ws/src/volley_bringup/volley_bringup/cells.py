@@ -94,9 +94,12 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                                    {"mode": mode}))
             nodes.append(cell_node("volley_planner", "deformation_planner", "deformation_planner", robot,
                                    "deformation_planner.yaml"))
-        target = "left" if scenario == "human" else "alternate"
+        # human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight
+        # to land beyond the net); rally: one throw per rally, at alternating robots.
+        thrower = ({"target": "left", "mode": "schedule", "period": 2.2} if scenario == "human"
+                   else {"target": "alternate", "mode": "per_rally"})
         nodes.append(cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                               parameters={"target": target, "mode": "per_rally"}))
+                               parameters=thrower))
         nodes.append(cell_node("volley_sim", "referee", "referee", params_file="referee.yaml"))
     return _apply_overrides(nodes, overrides or {})
 

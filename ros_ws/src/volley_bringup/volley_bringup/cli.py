@@ -14,7 +14,7 @@ import signal
 import sys
 import time
 
-from . import bag_cli, cells, render
+from . import bag_cli, cells, render, report
 from .orchestration import (ExecutableNotFound, NodeSpec, ProcessGroup, WaitReason, allocate_domain_id,
                             format_exit_table, resolve_executable)
 
@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C outside the places that handle it: quiet exit
         print("volley: interrupted", file=sys.stderr)
         return 130
-    except (ExecutableNotFound, ValueError, FileNotFoundError) as err:
+    except (ExecutableNotFound, ValueError, OSError) as err:   # OSError: files (missing, permissions)
         print(f"volley {args.command}: {err}", file=sys.stderr)
         return 1
 
@@ -94,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bag_cli.register(sub)
     render.register(sub)
+    report.register(sub)
     return parser
 
 

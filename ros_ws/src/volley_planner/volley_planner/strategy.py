@@ -421,7 +421,7 @@ class FilterConfig:
     freeze_lead: float = 0.08             # s: no updates closer than this to t_h
     min_interval: float = 0.04            # s between two requests
     release_after: float = 0.15           # s after t_h: the hit is over, plan anew
-    evaluate_period: float = 0.02         # s: re-plan a committed hit at most this often (an
+    evaluate_period: float = 0.02         # s: evaluate (plan or re-plan) at most this often (an
                                           # update cannot go out faster than min_interval anyway)
 
 
@@ -438,8 +438,8 @@ class RequestFilter:
     ``step(now, prediction)`` returns whether to (re)issue the request. The first plan is
     issued at once; afterwards t_h stays within ``t_window`` of the committed one and a new
     request goes out only when the hit state moved by more than the tolerances, at most every
-    ``min_interval``, and never after ``t_h - freeze_lead``; a committed hit is re-planned at most
-    every ``evaluate_period``. If the puck no longer passes the
+    ``min_interval``, and never after ``t_h - freeze_lead``; the strategy runs at most every
+    ``evaluate_period``. If the puck no longer passes the
     committed hit time, the filter drops the commitment and plans afresh."""
 
     def __init__(self, strategy: HitStrategy, config: FilterConfig = FilterConfig()):
@@ -467,7 +467,7 @@ class RequestFilter:
             self.counters["frozen"] += 1
             return FilterDecision(False, c, "frozen before the hit")
         predictor, scfg = self.strategy.predictor, self.strategy.config
-        if c is not None and now - self.last_evaluation < cfg.evaluate_period:
+        if now - self.last_evaluation < cfg.evaluate_period:
             self.counters["skipped"] += 1
             return FilterDecision(False, c, "evaluated recently")
         self.last_evaluation = now
