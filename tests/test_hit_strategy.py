@@ -2,7 +2,7 @@
 puck_thrower + hit_strategy for the left robot, real processes in lockstep.
 
 For 20 seeded throws: every hit request lies in the robot's reachable region and predicts
-the actual puck position at t_h within 5 mm (median); requests are few per throw
+the actual puck position at the touch within 5 mm (median); requests are few per throw
 (hysteresis); implausible poses are rejected with a warning while the node goes on.
 
 So that the comparison with the ground truth at t_h is not spoilt by the puck meeting the
@@ -123,12 +123,13 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     first_err, last_err, counts = [], [], []
     for k, rs in sorted(by_throw.items()):
         counts.append(len(rs))
+        # the request is for the middle of the soft contact (strategy.shift after the touch)
         for r in rs:
             assert strategy.region.ik(r.x[None, :])[1][0], f"throw {k}: unreachable hit pose {r.x}"
-            assert strategy.region.contains(strategy.puck_position_at_hit(r.x)[None, :])[0]
+            assert strategy.region.contains(strategy.puck_position_at_hit(r.x - r.xd * strategy.shift)[None, :])[0]
         for r, errs in ((rs[0], first_err), (rs[-1], last_err)):
-            t_ns = int(round(r.t_hit * 1e3)) * 1_000_000
-            errs.append(np.hypot(*(strategy.puck_position_at_hit(r.x) - np.array(gt[t_ns]))))
+            t_ns = int(round((r.t_hit - strategy.shift) * 1e3)) * 1_000_000
+            errs.append(np.hypot(*(strategy.puck_position_at_hit(r.x - r.xd * strategy.shift) - np.array(gt[t_ns]))))
     for (k, rs), e in zip(sorted(by_throw.items()), last_err):
         print(f"throw {k}: {len(rs)} requests at t = {[round(r.t_request, 3) for r in rs]} for t_h = "
               f"{sorted({round(r.t_hit, 3) for r in rs})}, last error {1e3 * e:.2f} mm")

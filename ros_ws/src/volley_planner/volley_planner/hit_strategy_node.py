@@ -231,10 +231,10 @@ class HitStrategyNode(Node):
         plan = decision.plan
         stamp = self.get_clock().now().nanoseconds * 1e-9
         stamp = max(stamp, now)
-        if plan.t_hit <= stamp:
+        if plan.request_t_hit <= stamp:
             self.plan_failures["hit time passed while planning"] += 1
             return
-        req = hit_request.HitRequest(self.robot, stamp, plan.t_hit, plan.x_base, plan.xd_base)
+        req = hit_request.HitRequest(self.robot, stamp, plan.request_t_hit, plan.request_x, plan.xd_base)
         self.pub_request.publish(hit_request.to_msg(req))
         self.pub_path.publish(self._path(now, plan))
         self.published += 1

@@ -37,6 +37,13 @@ What the terms are here (the paper leaves the details open):
   deformations of these fast motions break the torque limits), and ``own_speed_weight`` ×
   |v_paddle|² as a tie-break.
 
+Contact centring (``contact_shift``, an addition): the soft paddle contact lasts ~15 ms from
+the touch at t_c, and the planned motion brakes right after its hit time (phase 2 of the
+stored motions), so a request for ẋ_h at t_c leaves the paddle slower for most of the contact
+(measured in closed loop: the return 15-35 % short). The request is therefore for the
+middle of the contact, t_h = t_c + τ/2, at the contact pose advanced by ẋ_h τ/2
+(``HitPlan.request_t_hit`` / ``request_x``); ``t_hit``/``x_base`` stay the contact's.
+
 The hysteresis that keeps the request stable while frames arrive (``RequestFilter``) lives
 here too: once a hit is requested, t_h is kept and only the state at that t_h is re-planned;
 a new request is issued when it moves by more than the tolerances, never in the last
@@ -49,7 +56,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .flight_predictor import FlightPrediction, FlightPredictor, HittingRegion, PuckState
+from .flight_predictor import FlightPrediction, FlightPredictor, HittingRegion, PuckState, contact_dwell
+from .arm_dynamics import ArmDynamics
 from .impact_model import ImpactParams
 
 ROBOTS = ("left", "right")
@@ -98,6 +106,8 @@ class StrategyConfig:
     max_database_distance: float = 0.2            # m: hit position at most this far from a stored one
     own_speed_weight: float = 0.01
     opponent_samples: int = 16
+    arm_inertia: bool = True                      # the paddle yields: task-space inertia (see plan)
+    contact_shift: float | None = None            # s; None: half the soft paddle contact (centring)
 
     def resolved_weights(self) -> StrategyWeights:
         return self.weights if self.weights is not None else weights_for_mode(self.mode)
@@ -121,6 +131,17 @@ class HitPlan:
     opponent_velocity: np.ndarray  # (u_x, u_y, ω_in) of eq. 40
     cost: float
     cost_terms: dict = field(default_factory=dict)
+    shift: float = 0.0            # s: the request is for t_hit + shift (contact centring)
+
+    @property
+    def request_t_hit(self) -> float:
+        """Hit time to request from the planner: the middle of the soft contact."""
+        return self.t_hit + self.shift
+
+    @property
+    def request_x(self) -> np.ndarray:
+        """Paddle pose to request: the contact pose advanced along ẋ_h by ``shift``."""
+        return self.x_base + self.xd_base * self.shift
 
     def return_state(self) -> PuckState:
         return PuckState(self.puck_in.x, self.puck_in.y, float(self.v_out[0]), float(self.v_out[1]),
@@ -157,10 +178,14 @@ def damped_flight(p0, v0, t, g: float, c: float) -> tuple[np.ndarray, np.ndarray
     return p0 + (v0 - a / c) * (1.0 - e) / c + (a / c) * t, (v0 - a / c) * e + a / c
 
 
-def solve_hit_batch(v_in, w_in, v_out, p: ImpactParams, omega_d: float = 0.0):
+def solve_hit_batch(v_in, w_in, v_out, p: ImpactParams, omega_d: float = 0.0, mass_ratio=1.0):
     """Vectorised ``impact_model.solve_hit`` with ω_h = 0 and the contact at the paddle
     centre: returns the face normal n (N, 2), the contact-point (= paddle) velocity u (N, 2),
-    the outgoing spin ω' (N,) and whether friction slides (N,). Rows with Δv = 0 get NaN."""
+    the outgoing spin ω' (N,) and whether friction slides (N,). Rows with Δv = 0 get NaN.
+    ``mass_ratio`` (scalar or (N,)): μ = m_eff / (m_eff + m_puck) of a paddle that yields
+    (1: immovable, the impact model of ``impact_model``); it scales the impulse the same
+    relative paddle velocity produces, in the normal and the tangential direction alike (the
+    tangential effective mass is taken equal to the normal one)."""
     v_in, v_out = np.atleast_2d(v_in), np.atleast_2d(v_out)
     w_in = np.broadcast_to(np.asarray(w_in, float), v_in.shape[:1])
     dv = v_out - v_in
@@ -175,8 +200,9 @@ def solve_hit_batch(v_in, w_in, v_out, p: ImpactParams, omega_d: float = 0.0):
     n = np.stack([np.cos(theta), np.sin(theta)], axis=1)
     t = np.stack([-n[:, 1], n[:, 0]], axis=1)
     j_n, j_t = np.sum(dv * n, axis=1), np.sum(dv * t, axis=1)
-    u_n = np.sum(v_in * n, axis=1) + j_n / (1.0 + p.e)
-    u_t = np.sum(v_in * t, axis=1) - w_in * p.radius + 3.0 * j_t / p.stick
+    mu = np.broadcast_to(np.asarray(mass_ratio, float), j_n.shape)
+    u_n = np.sum(v_in * n, axis=1) + j_n / ((1.0 + p.e) * mu)
+    u_t = np.sum(v_in * t, axis=1) - w_in * p.radius + 3.0 * j_t / (p.stick * mu)
     u = u_n[:, None] * n + u_t[:, None] * t
     return n, u, w_in - 2.0 * j_t / p.radius, sliding
 
@@ -241,6 +267,10 @@ class HitStrategy:
         self.half_w, self.length = float(t["width"]) / 2, float(t["length"])
         self.net_h, self.net_t = float(t["net_height"]), float(t["net_thickness"])
         self.impact = ImpactParams.from_cell(prm, "paddle")
+        self.dynamics = ArmDynamics.from_cell(cell)
+        self.shift = (contact_dwell(prm, "paddle") / 2 if config.contact_shift is None
+                      else float(config.contact_shift))
+        self.puck_mass = float(prm["puck"]["mass"])
         self.region = self.predictor.regions[robot]
         self.opp_region = self.predictor.regions[other(robot)]
         self.opp_map = ManipulabilityMap(self.opp_region, 2 * self.half_w, self.length)
@@ -336,23 +366,32 @@ class HitStrategy:
         omega_d = cfg.omega_max if cfg.mode == "competitive" else 0.0
         n, u, w_out, _ = solve_hit_batch(S[hi, 2:4], S[hi, 4], v_out, self.impact, omega_d)
         ok &= np.all(np.isfinite(u), axis=1)
-        speed = np.linalg.norm(u, axis=1)
-        ok &= speed <= cfg.max_paddle_speed
-        if not ok.any():
-            return StrategyResult(None, "no return over the net within the paddle speed limit", n_eval, 0)
         phi = np.arctan2(n[:, 1], n[:, 0]) - self.side * math.pi / 2
         axis = np.stack([np.cos(phi), np.sin(phi)], axis=1)
         centre = p0 - (self.r + self.impact.half_thickness) * n
         # to the base frame (impact_model.task_from_paddle, vectorised)
         xb = (centre - self.base) @ self.R
         ab = axis @ self.R
-        vb = u @ self.R
         x_base = np.column_stack([xb, np.arctan2(ab[:, 1], ab[:, 0])])
-        xd_base = np.column_stack([vb, np.zeros(n_eval)])
         q, reach = self.region.ik(x_base)
         ok &= reach
         if not ok.any():
             return StrategyResult(None, "no reachable paddle pose for any return", n_eval, 0)
+        if cfg.arm_inertia:
+            # The paddle is not immovable: during the ~15 ms contact the CT+PD loop (bandwidth
+            # ~sqrt(k_p) = 37 rad/s) hardly reacts, so the puck meets the arm's task-space
+            # inertia along the normal, m_eff = 1 / (n^T J_v M^-1 J_v^T n). The impulse per unit
+            # puck mass shrinks by mu = m_eff / (m_eff + m_puck); the paddle velocity that still
+            # gives the desired v' follows from the same solve with (1 + e) mu in place of 1 + e.
+            mu = np.ones(n_eval)
+            sel = np.nonzero(ok)[0]
+            mu[sel] = self._mass_ratio(q[sel], n[sel] @ self.R)
+            n, u, w_out, _ = solve_hit_batch(S[hi, 2:4], S[hi, 4], v_out, self.impact, omega_d, mass_ratio=mu)
+        speed = np.linalg.norm(u, axis=1)
+        ok &= speed <= cfg.max_paddle_speed
+        if not ok.any():
+            return StrategyResult(None, "no return over the net within the paddle speed limit", n_eval, 0)
+        xd_base = np.column_stack([u @ self.R, np.zeros(n_eval)])
 
         # opponent: best manipulability along the return inside its region, and its hit speed
         sel = np.nonzero(ok)[0]
@@ -398,8 +437,22 @@ class HitStrategy:
             opponent_manipulability=float(m_best[b]), opponent_velocity=xdot_opp[b].copy(),
             cost=float(cost[b]),
             cost_terms={"R": float(term_R[b]), "K": float(term_K[b]), "database": float(term_db[b]),
-                        "own_speed": float(term_own[b])})
+                        "own_speed": float(term_own[b])},
+            shift=self.shift)
         return StrategyResult(plan, "", n_eval, int(np.isfinite(cost).sum()))
+
+    def _mass_ratio(self, q, n_base) -> np.ndarray:
+        """μ = m_eff / (m_eff + m_puck) per row of joint angles ``q`` (M, 3) and base-frame face
+        normals ``n_base`` (M, 2), with the closed-form M(q) of ``arm_dynamics``."""
+        M = self.dynamics.mass_matrix(q)
+        l = np.asarray(self.cell.params["arm"]["link_lengths"], float)
+        th = np.cumsum(q, axis=1)
+        d = np.stack([-np.sin(th), np.cos(th)], axis=1) * l          # (M, 2, 3): l_i (-sin, cos)θ_i
+        Jv = np.flip(np.cumsum(np.flip(d, axis=2), axis=2), axis=2)    # column j: sum over i >= j
+        a = np.einsum("mi,mij->mj", n_base, Jv)                          # n^T J_v   (M, 3)
+        inv_m = np.einsum("mj,mj->m", a, np.linalg.solve(M, a[..., None])[..., 0])
+        m_eff = 1.0 / inv_m
+        return m_eff / (m_eff + self.puck_mass)
 
     def puck_position_at_hit(self, x_base) -> np.ndarray:
         """Table-frame puck centre touching the paddle face at base-frame pose ``x_base``."""

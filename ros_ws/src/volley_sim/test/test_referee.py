@@ -1,0 +1,358 @@
+"""The referee (volley_sim.referee) on scripted runs of the real MuJoCo cell (AirTableSim):
+contacts come from the simulated physics, the paddles are driven kinematically (joint
+positions and velocities set every step), throws are set_state calls.
+
+The strokes are designed with the planner's impact model: the puck is thrown from the far
+side so it reaches a chosen hit point at t_h, ``solve_hit`` gives the paddle state that
+sends it off with the chosen outgoing velocity, and the left paddle moves through that
+state on a straight task-space line. Where the puck then goes (over the net, into it, out)
+is up to MuJoCo.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_PLANNER = str(Path(__file__).resolve().parents[2] / "volley_planner")
+if _PLANNER not in sys.path:
+    sys.path.insert(0, _PLANNER)
+
+from volley_planner.flight_predictor import PuckState as FlightState  # noqa: E402
+from volley_planner.hit_request import HitRequest  # noqa: E402
+from volley_planner.impact_model import ImpactParams, solve_hit, task_from_paddle  # noqa: E402
+from volley_sim.referee import Referee, RefereeInputError, parse_feasibility  # noqa: E402
+from volley_sim.sim_core import AirTableSim, PuckState  # noqa: E402
+from volley_sim.throws import release_velocity  # noqa: E402
+
+ROBOTS = ("left", "right")
+
+
+class Run:
+    """AirTableSim + Referee, fed exactly as the node feeds it (joint states, then ground
+    truth, of every step). Arms are held or driven kinematically by ``drive(t) -> (q, qd)``."""
+
+    def __init__(self, sim: AirTableSim):
+        self.sim = sim
+        sim.reset()
+        self.cell = sim.cell
+        self.kin = self.cell.kinematics()
+        self.ref = Referee(self.cell)
+        self.drive = {r: (lambda t, q=self.cell.rest_q(r): (q, np.zeros(3))) for r in ROBOTS}
+        self.g = self.cell.gravity_in_plane
+        self.c = self.cell.params["puck"]["linear_damping"]
+
+    @property
+    def t(self) -> float:
+        return self.sim.time_ns / 1e9
+
+    def throw(self, x, y, vx, vy, wz=0.0, tell_referee=True):
+        self.sim.set_puck_state(PuckState(x, y, 0.0, vx, vy, wz))
+        if tell_referee:
+            self.ref.add_set_state(self.t, x, y, vx, vy, wz)
+
+    def step(self, n=1):
+        for _ in range(n):
+            for r in ROBOTS:
+                q, qd = self.drive[r](self.t)
+                idx = self.cell.arms[r]
+                self.sim.data.qpos[idx.qpos] = q
+                self.sim.data.qvel[idx.dof] = qd
+            self.sim.step()
+            for r in ROBOTS:
+                q, qd = self.sim.arm_state(r)
+                self.ref.add_paddle(r, self.t, q, qd)
+            s = self.sim.puck_state()
+            self.ref.add_puck(self.t, s.x, s.y, s.vx, s.vy)
+
+    def kinds(self, summary=None):
+        summary = summary or self.ref.finish()
+        return [e["kind"] for e in summary["events"]]
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return AirTableSim()
+
+
+def _closed_form_velocity(v0, t, g, c):
+    e = math.exp(-c * t)
+    return np.array([v0[0] * e, (v0[1] + g / c) * e - g / c])
+
+
+class Stroke:
+    """A throw from (0.4, 0.45) reaching the hit point P_h at t_h, returned by the left
+    paddle towards ``target`` (reached after ``t2`` s in free flight)."""
+    P_H = np.array([-0.47, 0.53])
+
+    def __init__(self, run: Run, target, t2, flight=0.6):
+        self.run = run
+        p0 = np.array([0.4, 0.45])
+        self.v0 = release_velocity(p0, self.P_H, flight, run.g, run.c)
+        v_in = _closed_form_velocity(self.v0, flight, run.g, run.c)
+        v_out = release_velocity(self.P_H, np.asarray(target, float), t2, run.g, run.c)
+        sol = solve_hit(FlightState(*self.P_H, *v_in), v_out, ImpactParams.from_cell(run.cell.params))
+        self.x_h, self.xd_h, side = task_from_paddle(run.cell, "left", sol.paddle)
+        assert side == 1.0
+        self.t_throw = run.t + 0.05          # the module's sim keeps its time across tests
+        self.p0, self.t_h = p0, self.t_throw + flight
+        run.drive["left"] = self.paddle
+
+    def task(self, t):
+        """Straight task-space line through (x_h, xd_h) at t_h, from t_h - 80 ms to t_h + 40 ms."""
+        a, b = self.t_h - 0.08, self.t_h + 0.04
+        tt = min(max(t, a), b)
+        return self.x_h + self.xd_h * (tt - self.t_h), (self.xd_h if a <= t <= b else np.zeros(3))
+
+    def paddle(self, t):
+        x, xd = self.task(t)
+        q = self.run.kin.inverse(x)
+        return q, np.linalg.solve(self.run.kin.jacobian(q), xd)
+
+    def play(self, duration=2.5, request=None):
+        run = self.run
+        run.step(int(round((self.t_throw - run.t) * 1000)))
+        run.throw(*self.p0, *self.v0)
+        if request is not None:
+            run.ref.add_hit_request(request)
+        run.step(int(round(duration * 1000)))
+        return run.ref.finish()
+
+
+# --- hits ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("speed", [0.6, 1.5, 3.0])
+def test_puck_driven_into_a_paddle_is_exactly_one_hit(sim, speed):
+    """The left paddle at rest (face normal (1, 1)/√2 in the table frame); the puck is driven
+    into its face. The soft contact lasts ~15 ms and the force is not one clean pulse: it
+    must still count once, with the puck coming off along the normal."""
+    run = Run(sim)
+    run.step(5)
+    centre = np.array([-0.7, 0.3])                  # rest pose (1.3, 0.3, π/4) in the table frame
+    n = np.array([1.0, 1.0]) / math.sqrt(2)
+    start = centre + 0.2 * n
+    run.throw(*start, *(-speed * n), tell_referee=False)
+    run.step(int(0.2 / speed * 1000) + 150)
+    summ = run.ref.finish()
+    hits = [e for e in summ["events"] if e["kind"] == "hit"]
+    assert len(hits) == 1, summ["events"]
+    assert hits[0]["robot"] == "left"
+    (report,) = summ["hits"]
+    assert 0.005 <= report["contact_duration"] <= 0.03
+    v_out = np.array(report["v_after"])
+    assert v_out @ n > 0.5 * speed, "the puck comes off the face"
+    assert report["request"] is None
+    assert summ["score"]["hits/left"] == 1 and summ["score"]["hits/right"] == 0
+    json.dumps(summ, allow_nan=False)               # the summary is plain JSON
+
+
+def test_a_puck_passing_beside_the_paddle_is_no_hit(sim):
+    """Flying past the paddle's end 15 mm clear of it: nothing touches, nothing counts."""
+    run = Run(sim)
+    run.step(5)
+    centre, axis = np.array([-0.7, 0.3]), np.array([1.0, -1.0]) / math.sqrt(2)
+    n = np.array([1.0, 1.0]) / math.sqrt(2)
+    half = run.cell.params["arm"]["paddle_half_size"][0]
+    r = run.cell.params["puck"]["radius"]
+    pass_point = centre + axis * (half + r + 0.015)
+    run.throw(*(pass_point + 0.3 * n), *(-1.5 * n), tell_referee=False)
+    run.step(300)
+    summ = run.ref.finish()
+    assert summ["score"]["hits/left"] == 0, summ["events"]
+    assert summ["counts"]["unexplained_impulses"] == 0
+
+
+# --- rules -----------------------------------------------------------------------------------
+def test_a_return_over_the_net_counts(sim):
+    run = Run(sim)
+    stroke = Stroke(run, target=(0.5, 0.3), t2=0.8)
+    summ = stroke.play()
+    ev = summ["events"]
+    assert [e["kind"] for e in ev if e["kind"] != "hit_report"] == \
+        ["throw", "hit", "landed", "return_ok", "rally_end"], ev
+    throw, hit, landed, ok, end = [e for e in ev if e["kind"] != "hit_report"]
+    assert throw["target"] == "left" and throw["t"] == pytest.approx(stroke.t_throw + 0.001)
+    assert hit["robot"] == "left" and hit["t"] == pytest.approx(stroke.t_h, abs=0.005)
+    assert landed["half"] == "right"
+    assert ok["robot"] == "left" and ok["rally_length"] == 1
+    assert end["reason"] == "landed" and end["winner"] == "left" and end["length"] == 1
+    s = summ["score"]
+    assert (s["throws"], s["returns/left"], s["net_faults/left"], s["outs/left"],
+            s["max_rally_length"]) == (1, 1, 0, 0, 1)
+
+
+@pytest.mark.parametrize("target, t2, fault, cause", [
+    ((0.0, 0.2), 0.35, "net_fault", "net"),          # straight into the net
+    ((0.3, 1.6), 0.6, "out", "top board"),            # over the net, onto the top board
+    ((1.2, 1.0), 0.5, "out", "board_right"),          # over the net, onto the board behind the right robot
+])
+def test_faults_after_a_hit(sim, target, t2, fault, cause):
+    run = Run(sim)
+    summ = Stroke(run, target=target, t2=t2).play(duration=1.5)
+    kinds = [e["kind"] for e in summ["events"] if e["kind"] not in ("hit_report", "hit")]
+    assert kinds[:3] == ["throw", fault, "rally_end"], summ["events"]
+    f = next(e for e in summ["events"] if e["kind"] == fault)
+    assert f["robot"] == "left" and f["cause"].startswith(cause)
+    end = next(e for e in summ["events"] if e["kind"] == "rally_end")
+    assert end["loser"] == "left" and end["winner"] == "right" and end["length"] == 0
+    assert "return_ok" not in kinds
+    assert summ["score"]["hits/left"] >= 1
+
+
+def test_a_throw_landing_unhit_ends_the_rally_against_the_target(sim):
+    run = Run(sim)
+    run.drive["left"] = lambda t: (np.array([-1.5, 0.0, 0.0]), np.zeros(3))   # paddle off the table
+    run.step(5)
+    p0 = np.array([0.4, 0.45])
+    v0 = release_velocity(p0, np.array([-0.5, 0.036]), 0.7, run.g, run.c)
+    run.throw(*p0, *v0)
+    run.step(1200)
+    summ = run.ref.finish()
+    assert run.kinds(summ) == ["throw", "landed", "rally_end"], summ["events"]
+    end = summ["events"][-1]
+    assert end["reason"] == "not_returned" and end["loser"] == "left" and end["winner"] == "right"
+
+
+def test_set_state_not_in_the_ground_truth_and_unexplained_teleports(sim):
+    run = Run(sim)
+    run.step(5)
+    run.ref.add_set_state(run.t, 0.3, 0.8, -1.0, 0.5)     # announced, never applied (the sim rejected it)
+    run.step(700)
+    assert run.ref.counts["set_state_not_applied"] == 1 and run.ref.counts["throws"] == 0
+    run.throw(0.4, 0.6, -1.5, 1.0)
+    run.step(50)
+    run.sim.set_puck_state(PuckState(0.5, 0.9, 0.0, 0.0, 0.0, 0.0))   # a reset nobody announced
+    run.step(50)
+    summ = run.ref.finish()
+    assert run.kinds(summ) == ["throw", "rally_end", "reset"]
+    assert summ["rallies"][0]["reason"] == "reset"
+
+
+# --- hit accuracy ----------------------------------------------------------------------------
+@pytest.mark.parametrize("shift", [0.0, 0.010])
+def test_hit_errors_against_the_request(sim, shift):
+    """The request asks for the paddle state the stroke has at t_h + shift, labelled
+    t_h + 2·shift: the closest approach is at t_h + shift, so the timing error is -shift
+    and the position error there is zero; at the contact (t_h) the paddle is |ẋ_h|·shift
+    short of the requested position."""
+    run = Run(sim)
+    stroke = Stroke(run, target=(0.5, 0.3), t2=0.8)
+    x_req, xd_req = stroke.task(stroke.t_h + shift)
+    req = HitRequest("left", stroke.t_throw, stroke.t_h + 2 * shift, x_req, xd_req)
+    summ = stroke.play(duration=0.8, request=req)
+    (h,) = summ["hits"]
+    assert h["request"]["t_hit"] == pytest.approx(stroke.t_h + 2 * shift)
+    assert h["timing_error_ms"] == pytest.approx(-1e3 * shift, abs=1.0)
+    assert h["at_closest"]["position_error_mm"] < 0.3
+    # The joint velocities are set before each step; the puck's push during the step shows
+    # in the measured ones (the arm is driven kinematically, nothing holds it to its line).
+    assert h["at_closest"]["velocity_error"] < 0.05
+    assert abs(h["at_closest"]["orientation_error"]) < 1e-3
+    expected = 1e3 * np.linalg.norm(stroke.xd_h[:2]) * shift
+    assert h["at_contact"]["position_error_mm"] == pytest.approx(expected, abs=0.3)
+    assert h["contact_minus_t_hit_ms"] == pytest.approx(-2e3 * shift, abs=2.0)
+    assert summ["hit_stats"]["left"]["matched"] == 1
+
+
+def test_a_request_far_from_the_contact_does_not_match(sim):
+    run = Run(sim)
+    stroke = Stroke(run, target=(0.5, 0.3), t2=0.8)
+    req = HitRequest("left", stroke.t_throw, stroke.t_h + 0.2, stroke.x_h, stroke.xd_h)
+    summ = stroke.play(duration=0.8, request=req)
+    assert summ["hits"][0]["request"] is None
+
+
+# --- torque check ----------------------------------------------------------------------------
+def _record(plan_id, t0, t1, edges, lo, hi, verdict="execute", **over):
+    """KeyValues of a feasibility status (all strings, JSON where the contract says so)."""
+    v = {"plan_id": plan_id, "verdict": verdict, "motion_id": "paper_example", "compute_time_ms": "3.2",
+         "t_request": str(t0 - 0.01), "t_start": str(t0), "t_hit": str((t0 + t1) / 2),
+         "t_final": str(t1), "min_margin": "[1.0, 2.0, 3.0]", "reasons": "[]",
+         "bounds": json.dumps({"t": edges, "lo": lo, "hi": hi})}
+    v.update(over)
+    return v
+
+
+def test_torque_check_counts_samples_outside_the_certified_bounds(sim):
+    ref = Referee(sim.cell)
+    # plan A on [1.0, 1.2] in two intervals; plan B replaces it from 1.1 on; a stop verdict
+    # changes nothing.
+    ref.add_feasibility(parse_feasibility("left", _record(
+        "A", 1.0, 1.2, [1.0, 1.1, 1.2], [[-1, -1, -1], [-2, -2, -2]], [[1, 1, 1], [2, 2, 2]])))
+    ref.add_feasibility(parse_feasibility("left", _record(
+        "B", 1.1, 1.3, [1.1, 1.3], [[-5, -5, -5]], [[0.5, 5, 5]])))
+    ref.add_feasibility(parse_feasibility("left", _record("C", 1.15, 1.3, [], [], [], verdict="stop")))
+    samples = {
+        0.95: (9.0, 0, 0),            # before any plan: unplanned
+        1.00: (1.0, -1.0, 0.0),       # on plan A's bounds exactly: inside
+        1.05: (1.0 + 5e-7, 0, 0),     # within the 1e-6 tolerance
+        1.06: (1.3, 0, 0),            # A interval 0: 0.3 above
+        1.09: (0, 0, -1.5),           # A interval 0: 0.5 below
+        1.10: (1.5, 0, 0),            # B from 1.1 on (not A's interval 1, [-2, 2]): 1.0 above 0.5
+        1.20: (0.4, 4.9, -4.9),       # B: inside
+        1.30: (0, 5.25, 0),           # B's last edge: 0.25 above
+        1.31: (99, 99, 99),           # after B's t_final: unplanned
+    }
+    for t, tau in samples.items():
+        ref.add_effort("left", t, tau)
+    ref.add_puck(1.4, 0.0, 0.8, 0.0, 0.0)
+    summ = ref.finish()
+    st = summ["torque"]["left"]
+    assert (st["checked"], st["violations"], st["unplanned"]) == (7, 4, 2)
+    assert st["max_excess"] == pytest.approx(1.0)
+    assert st["worst"]["plan_id"] == "B" and st["worst"]["joint"] == 1 and st["worst"]["t"] == pytest.approx(1.10)
+    assert (st["plans_execute"], st["plans_stop"]) == (2, 1)
+    plans = {p["plan_id"]: p for p in summ["plans"]}
+    assert (plans["A"]["checked"], plans["A"]["violations"]) == (4, 2)
+    assert (plans["B"]["checked"], plans["B"]["violations"]) == (3, 2)
+    assert plans["A"]["max_excess"] == pytest.approx(0.5)
+    violations = [e for e in summ["events"] if e["kind"] == "torque_violation"]
+    assert [e["plan_id"] for e in violations] == ["A", "B"]      # the first of each plan is an event
+    assert summ["score"]["torque_violations/left"] == 4
+
+
+def test_torque_check_waits_for_the_record_of_a_plan(sim):
+    """Effort commands that arrive before their plan's feasibility record are still checked
+    (the check runs torque_check_delay behind)."""
+    ref = Referee(sim.cell)
+    for k in range(100):
+        ref.add_effort("left", 2.0 + k * 1e-3, (3.0, 0.0, 0.0))
+    ref.add_feasibility(parse_feasibility("left", _record("late", 2.0, 2.2, [2.0, 2.2], [[-1] * 3], [[1] * 3])))
+    summ = ref.finish()
+    assert summ["torque"]["left"]["checked"] == 100 and summ["torque"]["left"]["violations"] == 100
+    assert summ["torque"]["left"]["max_excess"] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"verdict": "maybe"}, "verdict"),
+    ({"t_start": "soon"}, "t_start"),
+    ({"min_margin": "[1, 2"}, "min_margin"),
+    ({"bounds": json.dumps({"t": [0, 1], "lo": [[0, 0]], "hi": [[1, 1, 1]]})}, "bounds.lo"),
+    ({"bounds": json.dumps({"t": [1, 0], "lo": [[0, 0, 0]], "hi": [[1, 1, 1]]})}, "bounds.t"),
+    ({"bounds": json.dumps({"t": [0, 1], "lo": [[2, 0, 0]], "hi": [[1, 1, 1]]})}, "bounds.lo"),
+    ({"bounds": json.dumps({"t": [0, 1]})}, "bounds"),
+])
+def test_bad_feasibility_records_name_the_field(change, field):
+    values = _record("X", 0.0, 1.0, [0.0, 1.0], [[0, 0, 0]], [[1, 1, 1]], **change)
+    with pytest.raises(RefereeInputError) as err:
+        parse_feasibility("left", values)
+    assert err.value.field == field
+    values = _record("X", 0.0, 1.0, [0.0, 1.0], [[0, 0, 0]], [[1, 1, 1]])
+    del values["t_hit"]
+    with pytest.raises(RefereeInputError) as err:
+        parse_feasibility("left", values)
+    assert err.value.field == "t_hit"
+
+
+def test_time_reversed_ground_truth_is_rejected(sim):
+    ref = Referee(sim.cell)
+    ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0)
+    with pytest.raises(RefereeInputError) as err:
+        ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0)
+    assert err.value.field == "header.stamp"
+    ref.add_effort("left", 1.0, (0, 0, 0))
+    with pytest.raises(RefereeInputError):
+        ref.add_effort("left", 0.5, (0, 0, 0))

@@ -1,0 +1,970 @@
+"""The referee of the volley cell (issue #6), without ROS: it watches the ground truth and
+says what happened -- throws, hits, good returns, faults, rally lengths, how well each hit
+matched its request, and whether any commanded torque left its certified bound.
+
+    ref = Referee(load_cell())
+    ref.add_paddle("left", t, q, qd)          # /<robot>/joint_states
+    ref.add_puck(t, x, y, vx, vy)             # /sim/puck/ground_truth (table frame)
+    ref.add_set_state(t, x, y, vx, vy)        # /sim/puck/set_state (a throw or a placement)
+    ref.add_hit_request(req)                  # volley_planner.hit_request.HitRequest
+    ref.add_effort(robot, t, tau)             # /<robot>/effort_command
+    ref.add_feasibility(parse_feasibility(robot, key_values))   # /<robot>/feasibility
+    for ev in ref.poll_events(): ...          # Event(kind, t, robot, data)
+    ref.score(); ref.finish() -> summary dict (JSON-ready)
+
+All times are sim seconds. The node (referee_node) only turns messages into these calls.
+
+Contacts (from the ground truth alone)
+--------------------------------------
+Between two ground-truth samples the free puck obeys v' = v + Δt (g - c v) with the in-plane
+gravity g = (0, -g sin α) and the air-cushion damping c (cell.yaml); the *residual*
+r = v' - v - Δt (g - c v) is the impulse per unit mass that some contact gave it. The cell's
+objects are the two paddles (rectangles of ``paddle_half_size`` around the paddle centre,
+along link 3, from forward kinematics of the joint states), the net (x = 0, y in
+[0, net_height], ``net_thickness``) and the four boards. An object is *touching* a sample
+when the distance from the puck centre to it is below puck radius + ``contact_tolerance``.
+MuJoCo computes the contact force of a step from the state at its start, so the residual
+of sample k is credited to the objects touching at k-1 or k, as its component along each
+object's outward normal (friction is tangential; the bottom board's support of a resting
+puck has no component along the net's normal, so a puck lying by the net is not a net
+touch). A *contact* with an object is a run of samples whose normal residual exceeds
+``step_dv_threshold``; runs closer than ``merge_gap`` are one contact (the soft contact of
+the paddle lasts ~15 ms and its force is not monotonic). A contact *registers* -- once --
+when its accumulated normal Δv reaches ``min_contact_dv``; a graze below that is ignored.
+Its time is the sample at which its first impulse acted. One registered paddle contact is
+one hit, however long the paddle carries the puck. A position inconsistent with the
+velocity (more than ``jump_tolerance`` off) is a teleport: a throw if it matches a pending
+``set_state``, else a reset (``/sim/reset``, a placement).
+
+Rules
+-----
+- *Throw*: a ``set_state`` with speed >= ``min_throw_speed`` that shows up in the ground
+  truth starts a rally. The thrower is the first "hitter"; its half is the one it throws
+  from (sign of x; ``left`` half x < 0), the target is the robot of the other half.
+  A ``set_state`` slower than that is a placement: it ends a running rally (``reset``).
+- *Hit* by robot Q (a registered contact with Q's paddle): always an event with the
+  puck's velocity before/after. In a rally: if the hitter so far is the other robot R and
+  the puck has crossed the net (it is in Q's half), R's return was good (``return_ok``,
+  rally length + 1) and Q becomes the hitter. A hit by the hitter itself is allowed
+  (double touch). A hit by Q while the puck is still in the other robot's half before it
+  crossed is ``reach_over``, Q's fault. Receiving the throw: Q becomes the hitter, no return
+  is counted for the thrower.
+- *Crossing*: the puck centre crossing x = 0 from the hitter's half above the net
+  (y > net_height) arms the return; crossing back disarms it.
+- *Net fault* of the hitter: a registered net contact, or the puck coming down on the
+  bottom board in the hitter's own half.
+- *Out* of the hitter: a registered contact with the top board, or with the side board
+  behind the opponent (the far side board of the other half: board_right after a left
+  robot's hit) before the opponent touched the puck. The side board of the hitter's own half
+  is a legal bank shot.
+- *Landed*: the puck coming down on the bottom board in the opponent's half (it can only
+  get there over the net: below the net top it would have touched the net). If the hitter is
+  a robot that is a good return (``return_ok``) and the rally ends (``landed``) with the
+  opponent as loser; a throw that lands unhit ends it (``not_returned``) with the target robot
+  as loser.
+- A rally ends (``rally_end`` with reason, loser, winner, length) at a fault, a landing, a
+  new throw (``rethrown``), a reset or teleport (``reset``), or after ``rally_timeout``
+  without a hit. Rally length = number of good robot returns since the throw. After the end
+  contacts are still reported (hits with their errors) but no rule applies until the next
+  throw.
+
+Per hit (``hit_report``, once the contact is over and the paddle history around it is in)
+------------------------------------------------------------------------------------------
+The request is the latest (by arrival) ``hit_request`` of that robot with
+|t_hit - t_contact| <= ``hit_match_window``. Compared in the robot's base frame (the
+request's frame): at the contact (the paddle state at the contact's first sample -- the soft
+contact starts before the paddle centre reaches the hit state) and at the *closest
+approach*, the paddle sample within t_hit ± ``hit_match_window`` whose centre is nearest
+to the requested position. Timing error = t_closest - t_hit (positive: late); position
+error in mm, orientation error (wrapped) in rad, velocity errors |ẋ - ẋ_h| (m/s) and
+|ω - ω_h| (rad/s).
+
+Torque check (Sec. IV: the planner certifies [τ] per interval, eqs. 32-39)
+----------------------------------------------------------------------------
+A ``feasibility`` record with verdict ``execute`` carries the certified commanded-torque
+enclosure [lo, hi] per interval of its ``bounds.t`` edges. A later execute plan replaces
+the earlier one from its t_start on (a ``stop`` verdict publishes no motion, so the earlier
+plan goes on). Each effort command stamped t in [t_start, t_final] of the plan in force is
+checked joint by joint against its interval (t on an edge: the later interval; the last edge
+belongs to the last interval); a sample with some joint outside [lo - tol, hi + tol] is a
+violation. Commands are checked ``torque_check_delay`` after their stamp (so the record of a
+plan that starts at once is in), all remaining ones at ``finish()``. Reported per robot and
+per plan: checked samples, violations, max excess (Nm), the worst sample; samples in force of
+no plan or outside the plan's bound grid are counted apart. With the model the planner
+assumes this must stay at zero violations.
+
+Events and bookkeeping
+----------------------
+Event kinds: throw, hit, return_ok, net_fault, out, reach_over, landed, rally_end, reset
+(a teleport or placement that is no throw), hit_report (the per-hit comparison above) and
+torque_violation (the first violating sample of each plan; all are counted). ``score()``
+is a flat dict of counters (the /referee/score KeyValues), ``finish()`` the summary: score,
+rallies, hits, torque statistics per robot and per plan, events. What the referee could not
+see is counted, not guessed: ``missed_samples`` (ground-truth steps lost on the way, from
+the stamps and the cell's timestep), per robot missed effort commands, ``t_first`` (the
+first ground truth heard; a throw applied shortly before it still counts at that sample),
+``set_state_not_applied`` (a set_state never seen in the ground truth, e.g. rejected by the
+sim), ``unexplained_impulses`` (a velocity change with nothing in touch).
+"""
+from __future__ import annotations
+
+import bisect
+import json
+import math
+from dataclasses import dataclass, field, asdict
+
+import numpy as np
+
+ROBOTS = ("left", "right")
+BOARDS = ("board_bottom", "board_top", "board_left", "board_right")
+#: s: stamps are integer nanoseconds, so seconds as floats (a stamp's sec + nanosec 1e-9,
+#: a JSON time) agree only to rounding; a stamp within this of a plan's edge is on the edge.
+TIME_EPS = 1e-9
+EVENT_KINDS = ("throw", "hit", "return_ok", "net_fault", "out", "reach_over", "landed", "rally_end",
+               "reset", "hit_report", "torque_violation")
+
+
+class RefereeInputError(ValueError):
+    """Input the referee cannot use; ``field`` names the offending field."""
+
+    def __init__(self, field: str, problem: str):
+        super().__init__(f"{field}: {problem}")
+        self.field = field
+        self.problem = problem
+
+
+@dataclass(frozen=True)
+class RefereeConfig:
+    contact_tolerance: float = 0.003    # m beyond the puck radius that still counts as touching
+    step_dv_threshold: float = 5e-4     # m/s normal residual per sample that is a contact impulse
+    min_contact_dv: float = 0.05        # m/s accumulated normal Δv that registers a contact
+    merge_gap: float = 0.010            # s: impulses on one object closer than this are one contact
+    jump_tolerance: float = 0.005       # m: position off the velocity by more = teleport
+    max_sample_gap: float = 0.1         # s: a longer gap in the ground truth restarts the tracking
+    min_throw_speed: float = 0.1        # m/s: slower set_state = placement, not a throw
+    set_state_window: float = 0.5       # s: a set_state not seen in the ground truth by then is dropped
+    set_state_tolerance: float = 0.01   # m / m/s
+    hit_match_window: float = 0.05      # s
+    processing_delay: float = 0.02      # s of ground truth held back (late set_state / joint states)
+    rally_timeout: float = 10.0         # s without a hit ends the rally
+    torque_tolerance: float = 1e-6      # Nm
+    torque_check_delay: float = 0.2     # s
+    history: float = 1.0                # s of paddle history kept
+    max_events: int = 20000             # events kept for the summary (all are counted)
+
+    def validate(self) -> "RefereeConfig":
+        for k, v in asdict(self).items():
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"referee parameter {k} must be a finite non-negative number, got {v!r}")
+        if self.min_contact_dv <= 0 or self.merge_gap <= 0:
+            raise ValueError("min_contact_dv and merge_gap must be positive")
+        return self
+
+
+@dataclass
+class Event:
+    kind: str
+    t: float
+    robot: str | None = None      # the robot (or "thrower") the event is about
+    data: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "t": round(self.t, 6), "robot": self.robot, **self.data}
+
+    def __str__(self) -> str:
+        extra = " ".join(f"{k}={_fmt(v)}" for k, v in self.data.items() if not isinstance(v, (dict, list)))
+        who = f" {self.robot}" if self.robot else ""
+        return f"{self.kind}{who} t={self.t:.3f} s" + (f": {extra}" if extra else "")
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+# --- feasibility records -------------------------------------------------------------------
+@dataclass
+class FeasibilityRecord:
+    robot: str
+    plan_id: str
+    verdict: str
+    motion_id: str
+    t_request: float
+    t_start: float
+    t_hit: float
+    t_final: float
+    compute_time_ms: float
+    min_margin: list
+    reasons: list
+    edges: np.ndarray | None = None   # K + 1 interval edges (sim s)
+    lo: np.ndarray | None = None      # K x 3 certified lower bounds of the commanded torque
+    hi: np.ndarray | None = None      # K x 3
+
+
+def _json_field(values: dict, key: str):
+    try:
+        return json.loads(values[key])
+    except (TypeError, ValueError) as err:
+        raise RefereeInputError(key, f"not JSON: {err}") from None
+
+
+def parse_feasibility(robot: str, values: dict) -> FeasibilityRecord:
+    """A ``/<robot>/feasibility`` status's KeyValues (key -> string) as a record; raises
+    RefereeInputError naming the key for anything missing or malformed."""
+    required = ("plan_id", "verdict", "motion_id", "compute_time_ms", "t_request", "t_start", "t_hit",
+                "t_final", "min_margin", "reasons")
+    missing = [k for k in required if k not in values]
+    if missing:
+        raise RefereeInputError(missing[0], f"missing (keys present: {sorted(values)})")
+    verdict = values["verdict"]
+    if verdict not in ("execute", "stop"):
+        raise RefereeInputError("verdict", f"{verdict!r}, expected 'execute' or 'stop'")
+    times = {}
+    for k in ("compute_time_ms", "t_request", "t_start", "t_hit", "t_final"):
+        try:
+            times[k] = float(values[k])
+        except (TypeError, ValueError):
+            if verdict == "execute":
+                raise RefereeInputError(k, f"not a number: {values[k]!r}") from None
+            times[k] = math.nan
+        if not math.isfinite(times[k]) and verdict == "execute":   # a stop may have no motion times
+            raise RefereeInputError(k, f"not finite: {values[k]!r}")
+    margin = _json_field(values, "min_margin")
+    reasons = _json_field(values, "reasons")
+    if not isinstance(reasons, list):
+        raise RefereeInputError("reasons", "not a JSON list")
+    rec = FeasibilityRecord(robot, str(values["plan_id"]), verdict, str(values["motion_id"]), times["t_request"],
+                            times["t_start"], times["t_hit"], times["t_final"], times["compute_time_ms"],
+                            margin if isinstance(margin, list) else [margin], reasons)
+    if verdict != "execute":
+        return rec
+    if not rec.t_start <= rec.t_final:
+        raise RefereeInputError("t_final", f"{rec.t_final} before t_start {rec.t_start}")
+    if "bounds" not in values:
+        raise RefereeInputError("bounds", "missing on an execute verdict")
+    b = _json_field(values, "bounds")
+    if not isinstance(b, dict) or not {"t", "lo", "hi"} <= set(b):
+        raise RefereeInputError("bounds", "needs a JSON object with 't', 'lo' and 'hi'")
+    try:
+        edges = np.asarray(b["t"], float).reshape(-1)
+        lo, hi = np.asarray(b["lo"], float), np.asarray(b["hi"], float)
+    except (TypeError, ValueError) as err:
+        raise RefereeInputError("bounds", f"not numeric: {err}") from None
+    k = edges.size - 1
+    if k < 1 or not np.all(np.isfinite(edges)) or np.any(np.diff(edges) <= 0):
+        raise RefereeInputError("bounds.t", "needs >= 2 finite, strictly increasing edges")
+    for name, a in (("bounds.lo", lo), ("bounds.hi", hi)):
+        if a.shape != (k, 3):
+            raise RefereeInputError(name, f"shape {a.shape}, expected ({k}, 3) for {k + 1} edges")
+        if np.any(np.isnan(a)):
+            raise RefereeInputError(name, "contains NaN")
+    if np.any(lo > hi):
+        raise RefereeInputError("bounds.lo", "above bounds.hi")
+    rec.edges, rec.lo, rec.hi = edges, lo, hi
+    return rec
+
+
+# --- geometry --------------------------------------------------------------------------------
+def _rect_distance(px, py, cx, cy, ca, sa, ax, ay):
+    """Signed distance from (px, py) to the rectangle centred (cx, cy) with axis (ca, sa) and
+    half sizes (ax, ay), and the unit outward normal at the closest point (table frame)."""
+    dx, dy = px - cx, py - cy
+    lx, ly = ca * dx + sa * dy, -sa * dx + ca * dy
+    ex, ey = abs(lx) - ax, abs(ly) - ay
+    if ex > 0.0 or ey > 0.0:
+        ex, ey = max(ex, 0.0), max(ey, 0.0)
+        d = math.hypot(ex, ey)
+        nx, ny = math.copysign(ex, lx) / d, math.copysign(ey, ly) / d
+    elif ex > ey:
+        d, nx, ny = ex, math.copysign(1.0, lx), 0.0
+    else:
+        d, nx, ny = ey, 0.0, math.copysign(1.0, ly)
+    return d, ca * nx - sa * ny, sa * nx + ca * ny
+
+
+@dataclass
+class PaddleSample:
+    t: float
+    x: tuple            # (x, y, φ) base frame
+    xd: tuple           # (ẋ, ẏ, ω) base frame
+    centre: tuple       # (x, y) table frame
+    axis: tuple         # (cos, sin) of the paddle axis, table frame
+
+
+class _Paddles:
+    """Forward kinematics of the paddles and their recent history."""
+
+    def __init__(self, cell, robots, history: float):
+        a = cell.params["arm"]
+        self.l1, self.l2, self.l3 = (float(v) for v in a["link_lengths"])
+        self.half = (float(a["paddle_half_size"][0]), float(a["paddle_half_size"][1]))
+        self.base = {}
+        for r in robots:
+            pos, rot = cell.base_pose(r)
+            rot = np.asarray(rot)
+            self.base[r] = (float(pos[0]), float(pos[1]), float(rot[0, 0]), float(rot[0, 1]),
+                            float(rot[1, 0]), float(rot[1, 1]))
+        self.history = history
+        self.times = {r: [] for r in robots}
+        self.samples = {r: [] for r in robots}
+
+    def state(self, robot, t, q, qd) -> PaddleSample:
+        q1, q2, q3 = q
+        a1, a12, a123 = q1, q1 + q2, q1 + q2 + q3
+        c1, c12, c123 = self.l1 * math.cos(a1), self.l2 * math.cos(a12), self.l3 * math.cos(a123)
+        s1, s12, s123 = self.l1 * math.sin(a1), self.l2 * math.sin(a12), self.l3 * math.sin(a123)
+        x, y = c1 + c12 + c123, s1 + s12 + s123
+        w1, w2, w3 = qd
+        w12, w123 = w1 + w2, w1 + w2 + w3
+        xd = -s1 * w1 - s12 * w12 - s123 * w123
+        yd = c1 * w1 + c12 * w12 + c123 * w123
+        bx, by, r00, r01, r10, r11 = self.base[robot]
+        ca, sa = math.cos(a123), math.sin(a123)
+        return PaddleSample(t, (x, y, a123), (xd, yd, w123), (bx + r00 * x + r01 * y, by + r10 * x + r11 * y),
+                            (r00 * ca + r01 * sa, r10 * ca + r11 * sa))
+
+    def add(self, robot, t, q, qd) -> None:
+        times, samples = self.times[robot], self.samples[robot]
+        s = self.state(robot, t, q, qd)
+        if times and t <= times[-1]:
+            if t == times[-1]:
+                samples[-1] = s
+                return
+            i = bisect.bisect_left(times, t)   # out of order: keep the history sorted
+            if i < len(times) and times[i] == t:
+                samples[i] = s
+            else:
+                times.insert(i, t)
+                samples.insert(i, s)
+            return
+        times.append(t)
+        samples.append(s)
+        if len(times) > 64 and times[0] < t - 2 * self.history:
+            cut = bisect.bisect_left(times, t - self.history)
+            del times[:cut], samples[:cut]
+
+    def at(self, robot, t) -> PaddleSample | None:
+        """The latest sample at or before t (+ half a step), if it is at most 20 ms old (a
+        joint state lost on the way: the paddle moves a few cm at most in that time)."""
+        times = self.times[robot]
+        i = bisect.bisect_right(times, t + 5e-4) - 1
+        if i < 0 or t - times[i] > 0.02:
+            return None
+        return self.samples[robot][i]
+
+    def window(self, robot, t0, t1) -> list:
+        times = self.times[robot]
+        i, j = bisect.bisect_left(times, t0), bisect.bisect_right(times, t1)
+        return self.samples[robot][i:j]
+
+
+@dataclass
+class _Contact:
+    obj: str
+    t_start: float
+    t_last: float
+    v_before: tuple
+    v_after: tuple
+    pos: tuple
+    dn: float = 0.0
+    samples: int = 0
+    registered: bool = False
+    paddle: PaddleSample | None = None
+    hit_index: int | None = None
+
+
+@dataclass
+class _Rally:
+    index: int
+    t_throw: float
+    target: str
+    hitter: str               # "thrower" or a robot
+    hitter_half: str          # "left" / "right"
+    crossed: bool = False
+    length: int = 0
+    t_last_hit: float = 0.0
+    events: int = 0
+
+
+def _half(x: float) -> str:
+    return "left" if x < 0.0 else "right"
+
+
+def _other(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class Referee:
+    """Feed it timestamped samples in any interleaving (each topic in stamp order); it
+    processes the ground truth ``processing_delay`` behind the newest sample."""
+
+    def __init__(self, cell, config: RefereeConfig = RefereeConfig(), robots=ROBOTS):
+        self.cfg = config.validate()
+        self.robots = tuple(robots)
+        for r in self.robots:
+            if r not in ROBOTS:
+                raise ValueError(f"unknown robot {r!r}; expected some of {ROBOTS}")
+        p = cell.params
+        t = p["table"]
+        self.r = float(p["puck"]["radius"])
+        self.c = float(p["puck"]["linear_damping"])
+        self.dt = float(p["timestep"])          # the sim's step: ground truth comes every dt
+        self.g = float(cell.gravity_in_plane)
+        self.w2, self.length = float(t["width"]) / 2, float(t["length"])
+        self.net_h, self.net_ht = float(t["net_height"]), float(t["net_thickness"]) / 2
+        self.paddles = _Paddles(cell, self.robots, max(config.history, 4 * config.hit_match_window))
+        self.objects = [f"{r}_paddle" for r in self.robots] + ["net", *BOARDS]
+
+        self.pending_puck: list = []        # samples not yet processed, stamp order
+        self.latest_t = -math.inf
+        self.t_first = None                 # first ground-truth stamp heard
+        self.prev = None                    # last processed sample (t, x, y, vx, vy)
+        self.prev_touch: dict = {}          # obj -> normal (nx, ny) at the previous sample
+        self.contacts: dict[str, _Contact] = {}
+        self.pending_set: list = []         # (t, x, y, vx, vy, wz)
+        self.requests = {r: [] for r in self.robots}
+        self.rally: _Rally | None = None
+        self.rallies: list = []
+        self.events: list[Event] = []
+        self._new: list[Event] = []
+        self.hits: list[dict] = []          # finalised hit reports
+        self._open_hits: list = []          # (contact, record) awaiting their report
+        self.counts = {"throws": 0, "placements": 0, "resets": 0, "teleports": 0, "set_state_not_applied": 0,
+                       "unexplained_impulses": 0, "samples": 0, "missed_samples": 0,
+                       "gaps": 0, "landed": 0}
+        self.per = {who: {"hits": 0, "returns": 0, "net_faults": 0, "outs": 0, "reach_overs": 0}
+                    for who in (*self.robots, "thrower")}
+        self.n_events = 0
+        # torque check
+        self.plans = {r: [] for r in self.robots}
+        self.plan_stats: dict = {}
+        self.efforts = {r: [] for r in self.robots}
+        self.torque = {r: {"received": 0, "missed": 0, "t_first": None, "t_last": None, "checked": 0,
+                           "violations": 0, "max_excess": 0.0, "worst": None, "unplanned": 0,
+                           "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0} for r in self.robots}
+        self.finished = None
+
+    # --- input -------------------------------------------------------------------------------
+    def add_paddle(self, robot: str, t: float, q, qd) -> None:
+        self.paddles.add(robot, float(t), tuple(float(v) for v in q), tuple(float(v) for v in qd))
+
+    def add_puck(self, t: float, x: float, y: float, vx: float, vy: float) -> None:
+        t = float(t)
+        last = self.pending_puck[-1][0] if self.pending_puck else (self.prev[0] if self.prev else -math.inf)
+        if not t > last:
+            raise RefereeInputError("header.stamp", f"{t:.6f} s is not after the last ground truth")
+        if self.t_first is None:
+            self.t_first = t
+        self.pending_puck.append((t, float(x), float(y), float(vx), float(vy)))
+        self.latest_t = t
+        self._process(t - self.cfg.processing_delay)
+
+    def add_set_state(self, t: float, x: float, y: float, vx: float, vy: float, wz: float = 0.0) -> None:
+        """A /sim/puck/set_state. An unstamped (or older than the ground truth by more than
+        the window) one counts from the newest ground truth."""
+        t = float(t)
+        if not math.isfinite(t) or t < self.latest_t - self.cfg.set_state_window:
+            t = self.latest_t if math.isfinite(self.latest_t) else 0.0
+        self.pending_set.append((t, float(x), float(y), float(vx), float(vy), float(wz)))
+
+    def add_hit_request(self, req) -> None:
+        """``req``: volley_planner.hit_request.HitRequest (robot, t_request, t_hit, x, xd)."""
+        if req.robot not in self.requests:
+            raise RefereeInputError("robot", f"{req.robot!r} is not refereed ({self.robots})")
+        self.requests[req.robot].append(req)
+        if len(self.requests[req.robot]) > 200:
+            del self.requests[req.robot][:100]
+
+    def add_effort(self, robot: str, t: float, tau) -> None:
+        buf = self.efforts[robot]
+        t = float(t)
+        tau = tuple(float(v) for v in tau)
+        self.torque[robot]["received"] += 1
+        if buf and t <= buf[-1][0]:
+            if t == buf[-1][0]:
+                buf[-1] = (t, tau)    # a repeated answer to the same joint state: the last counts
+                return
+            raise RefereeInputError("header.stamp", f"{t:.6f} s is before the last effort command "
+                                                    f"({buf[-1][0]:.6f} s)")
+        st = self.torque[robot]
+        if st["t_last"] is not None:
+            missed = int(round((t - st["t_last"]) / self.dt)) - 1
+            if missed > 0:
+                st["missed"] += missed
+        else:
+            st["t_first"] = t
+        st["t_last"] = t
+        buf.append((t, tau))
+        if len(buf) > 64 and buf[0][0] < t - self.cfg.torque_check_delay:
+            self._check_torques(robot, t - self.cfg.torque_check_delay)
+
+    def add_feasibility(self, rec: FeasibilityRecord) -> None:
+        if rec.robot not in self.plans:
+            raise RefereeInputError("status.name", f"robot {rec.robot!r} is not refereed ({self.robots})")
+        st = self.torque[rec.robot]
+        if rec.verdict != "execute":
+            st["plans_stop"] += 1
+            return
+        st["plans_execute"] += 1
+        self.plans[rec.robot].append(rec)
+        self.plan_stats[(rec.robot, rec.plan_id)] = {
+            "robot": rec.robot, "plan_id": rec.plan_id, "motion_id": rec.motion_id, "t_start": rec.t_start,
+            "t_final": rec.t_final, "t_hit": rec.t_hit, "intervals": int(rec.edges.size - 1), "checked": 0,
+            "violations": 0, "max_excess": 0.0}
+
+    # --- output ------------------------------------------------------------------------------
+    def poll_events(self) -> list[Event]:
+        out, self._new = self._new, []
+        return out
+
+    def _emit(self, kind: str, t: float, robot=None, /, **data) -> Event:
+        ev = Event(kind, t, robot, data)
+        self.n_events += 1
+        if len(self.events) < self.cfg.max_events:
+            self.events.append(ev)
+        self._new.append(ev)
+        return ev
+
+    # --- ground-truth processing -------------------------------------------------------------
+    def _process(self, until: float) -> None:
+        n = 0
+        for s in self.pending_puck:
+            if s[0] > until:
+                break
+            self._sample(*s)
+            n += 1
+        if n:
+            del self.pending_puck[:n]
+            self._finalise_hits(self.prev[0])
+
+    def _match_set_state(self, t, x, y, vx, vy, jump: bool):
+        cfg, keep, hit = self.cfg, [], None
+        for s in self.pending_set:
+            ts, xs, ys, vxs, vys, _ = s
+            tau = t - ts
+            if tau > cfg.set_state_window:
+                self.counts["set_state_not_applied"] += 1
+                continue
+            if hit is None and tau >= -1e-9:
+                # The sim applies a set_state at its next step after it arrives: the puck is
+                # then where it says, moved on by its velocity and gravity since. "tight": it
+                # was applied about when stamped; "loose" (only at a teleport): applied later.
+                tol = cfg.set_state_tolerance
+                tight = math.hypot(x - xs - vxs * tau, y - ys - vys * tau) <= tol + self.g * tau * tau
+                dv = math.hypot(vx - vxs, vy - vys) <= tol + (self.g + self.c * 20.0) * tau
+                loose = math.hypot(x - xs, y - ys) <= tol + (math.hypot(vxs, vys) + self.g * tau) * tau
+                if dv and (tight or (jump and loose)):
+                    hit = s
+                    continue
+            keep.append(s)
+        self.pending_set = keep
+        return hit
+
+    def _sample(self, t, x, y, vx, vy) -> None:
+        self.counts["samples"] += 1
+        prev = self.prev
+        if prev is not None:
+            missed = int(round((t - prev[0]) / self.dt)) - 1
+            if missed > 0:
+                self.counts["missed_samples"] += missed      # lost on the way (or a held sim)
+        if prev is not None and t - prev[0] > self.cfg.max_sample_gap:
+            self.counts["gaps"] += 1
+            self._close_all()
+            prev = None
+        jump = False
+        if prev is not None:
+            dt = t - prev[0]
+            jump = math.hypot(x - prev[1] - 0.5 * dt * (vx + prev[3]),
+                              y - prev[2] - 0.5 * dt * (vy + prev[4])) > self.cfg.jump_tolerance
+        applied = self._match_set_state(t, x, y, vx, vy, jump) if self.pending_set else None
+        if applied is not None:
+            self._close_all()
+            self.prev, self.prev_touch = (t, x, y, vx, vy), {}
+            self._on_set_state(t, applied)
+            return
+        if jump:
+            self.counts["teleports"] += 1
+            self._close_all()
+            self.prev, self.prev_touch = (t, x, y, vx, vy), {}
+            if self.rally is not None:
+                self._end_rally(t, "reset", None)
+            self._emit("reset", t, None, x=x, y=y)
+            return
+        touch = self._touching(t, x, y)
+        self.prev = (t, x, y, vx, vy)
+        if prev is None:
+            self.prev_touch = touch
+            return
+        tp, xp, yp, vxp, vyp = prev
+        dt = t - tp
+        rx = vx - vxp - dt * (-self.c * vxp)
+        ry = vy - vyp - dt * (-self.g - self.c * vyp)
+        # crossing of x = 0 (before the contacts of this step: the net check is its own contact)
+        if (xp < 0.0) != (x < 0.0) and self.rally is not None:
+            yc = yp + (y - yp) * (-xp) / (x - xp) if x != xp else y
+            self._on_cross(t, _half(xp), _half(x), yc)
+        active = dict(touch)
+        for obj, n in self.prev_touch.items():
+            active[obj] = n        # the force of this step acted at the previous state
+        thr = self.cfg.step_dv_threshold
+        explained = False
+        for obj in self.objects:
+            n = active.get(obj)
+            c = self.contacts.get(obj)
+            dn = rx * n[0] + ry * n[1] if n is not None else 0.0
+            if dn > thr:
+                explained = True
+                if c is None:
+                    c = self.contacts[obj] = _Contact(obj, tp, t, (vxp, vyp), (vx, vy), (xp, yp))
+                    if obj.endswith("_paddle"):
+                        c.paddle = self.paddles.at(obj[:-7], tp)
+                c.dn += dn
+                c.samples += 1
+                c.t_last, c.v_after = t, (vx, vy)
+                if not c.registered and c.dn >= self.cfg.min_contact_dv:
+                    c.registered = True
+                    self._on_contact(c)
+            elif c is not None and t - c.t_last > self.cfg.merge_gap:
+                self._close(c)
+        if not explained and math.hypot(rx, ry) > 10 * thr:
+            self.counts["unexplained_impulses"] += 1
+        self.prev_touch = touch
+        if self.rally is not None and t - self.rally.t_last_hit > self.cfg.rally_timeout:
+            self._end_rally(t, "timeout", None)
+
+    def _touching(self, t, x, y) -> dict:
+        lim = self.r + self.cfg.contact_tolerance
+        out = {}
+        if y < lim:
+            out["board_bottom"] = (0.0, 1.0)
+        if self.length - y < lim:
+            out["board_top"] = (0.0, -1.0)
+        if x + self.w2 < lim:
+            out["board_left"] = (1.0, 0.0)
+        if self.w2 - x < lim:
+            out["board_right"] = (-1.0, 0.0)
+        if abs(x) < self.net_ht + lim and y < self.net_h + lim:
+            d, nx, ny = _rect_distance(x, y, 0.0, 0.5 * self.net_h, 1.0, 0.0, self.net_ht, 0.5 * self.net_h)
+            if d < lim:
+                out["net"] = (nx, ny)
+        ax, ay = self.paddles.half
+        for r in self.robots:
+            s = self.paddles.at(r, t)
+            if s is None:
+                continue
+            cx, cy = s.centre
+            if abs(x - cx) > ax + ay + lim or abs(y - cy) > ax + ay + lim:
+                continue
+            d, nx, ny = _rect_distance(x, y, cx, cy, s.axis[0], s.axis[1], ax, ay)
+            if d < lim:
+                out[f"{r}_paddle"] = (nx, ny)
+        return out
+
+    def _close(self, c: _Contact) -> None:
+        del self.contacts[c.obj]
+        if c.hit_index is not None:
+            self._open_hits[c.hit_index][1]["closed"] = True
+
+    def _close_all(self) -> None:
+        for c in list(self.contacts.values()):
+            self._close(c)
+
+    # --- rules -------------------------------------------------------------------------------
+    def _on_set_state(self, t, s) -> None:
+        _, x, y, vx, vy, wz = s
+        speed = math.hypot(vx, vy)
+        if self.rally is not None:
+            self._end_rally(t, "rethrown" if speed >= self.cfg.min_throw_speed else "reset", None)
+        if speed < self.cfg.min_throw_speed:
+            self.counts["placements"] += 1
+            self._emit("reset", t, None, x=x, y=y, placement=True)
+            return
+        self.counts["throws"] += 1
+        half = _half(x)
+        target = _other(half)
+        self.rally = _Rally(len(self.rallies) + 1, t, target, "thrower", half, t_last_hit=t)
+        self._emit("throw", t, "thrower", rally=self.rally.index, target=target, x=x, y=y, vx=vx, vy=vy, spin=wz)
+
+    def _on_cross(self, t, from_half, to_half, yc) -> None:
+        r = self.rally
+        if from_half == r.hitter_half:
+            r.crossed = yc > self.net_h
+        elif to_half == r.hitter_half:
+            r.crossed = False
+
+    def _fault(self, kind: str, t: float, who: str, **data) -> None:
+        key = {"net_fault": "net_faults", "out": "outs", "reach_over": "reach_overs"}[kind]
+        self.per[who][key] += 1
+        self._emit(kind, t, who, rally=self.rally.index, **data)
+        self._end_rally(t, kind, who)
+
+    def _on_contact(self, c: _Contact) -> None:
+        t, (x, y) = c.t_start, c.pos
+        if c.obj.endswith("_paddle"):
+            self._on_hit(c)
+            return
+        r = self.rally
+        if r is None:
+            return
+        if c.obj == "net":
+            self._fault("net_fault", t, r.hitter, cause="net", x=x, y=y)
+        elif c.obj == "board_bottom":
+            half = _half(x)
+            self.counts["landed"] += 1
+            self._emit("landed", t, half, rally=r.index, x=x, half=half)
+            if half == r.hitter_half:
+                self._fault("net_fault", t, r.hitter, cause="landed on own side", x=x)
+            else:
+                if r.hitter != "thrower":
+                    self._return_ok(t, r, "landed")
+                self._end_rally(t, "landed" if r.hitter != "thrower" else "not_returned", half)
+        elif c.obj == "board_top":
+            self._fault("out", t, r.hitter, cause="top board", x=x)
+        elif c.obj == f"board_{_other(r.hitter_half)}":
+            self._fault("out", t, r.hitter, cause=f"{c.obj} (behind the opponent)", y=y)
+
+    def _return_ok(self, t, r: _Rally, how: str) -> None:
+        r.length += 1
+        self.per[r.hitter]["returns"] += 1
+        self._emit("return_ok", t, r.hitter, rally=r.index, rally_length=r.length, by=how)
+
+    def _on_hit(self, c: _Contact) -> None:
+        robot = c.obj[:-7]
+        t = c.t_start
+        self.per[robot]["hits"] += 1
+        vb, va = c.v_before, c.v_after
+        rec = {"robot": robot, "t_contact": t, "puck_position": list(c.pos), "v_before": list(vb),
+               "rally": self.rally.index if self.rally else None, "closed": False}
+        c.hit_index = len(self._open_hits)
+        self._open_hits.append((c, rec))
+        self._emit("hit", t, robot, rally=rec["rally"], x=c.pos[0], y=c.pos[1], speed_in=math.hypot(*vb))
+        r = self.rally
+        if r is None:
+            return
+        half = _half(c.pos[0])
+        if robot == r.hitter:
+            r.crossed = False
+        elif half == robot:
+            if r.hitter != "thrower" and r.crossed:
+                self._return_ok(t, r, f"{robot} hit")
+            r.hitter, r.hitter_half, r.crossed = robot, robot, False
+        else:
+            self._fault("reach_over", t, robot, x=c.pos[0])
+            return
+        r.t_last_hit = t
+
+    def _end_rally(self, t, reason: str, loser) -> None:
+        r = self.rally
+        if r is None:
+            return
+        winner = None
+        if loser in ROBOTS:
+            winner = _other(loser)
+        elif loser == "thrower":
+            winner = r.target
+        info = {"index": r.index, "t_throw": r.t_throw, "t_end": t, "duration": t - r.t_throw, "target": r.target,
+                "length": r.length, "reason": reason, "loser": loser, "winner": winner}
+        self.rallies.append(info)
+        self._emit("rally_end", t, loser, rally=r.index, reason=reason, length=r.length, loser=loser, winner=winner,
+                   duration=t - r.t_throw)
+        self.rally = None
+
+    # --- hit reports -------------------------------------------------------------------------
+    def _finalise_hits(self, now: float, force: bool = False) -> None:
+        if not self._open_hits:
+            return
+        w = self.cfg.hit_match_window
+        keep = []
+        for c, rec in self._open_hits:
+            req = self._match_request(rec["robot"], rec["t_contact"])
+            t_ref = max(rec["t_contact"], req.t_hit if req is not None else -math.inf)
+            if not force and not (rec["closed"] and now >= t_ref + w):
+                keep.append((c, rec))
+                continue
+            rec.pop("closed")
+            rec["v_after"] = list(c.v_after)
+            rec["contact_duration"] = c.t_last - c.t_start
+            rec["dv"] = math.hypot(c.v_after[0] - c.v_before[0], c.v_after[1] - c.v_before[1])
+            rec["speed_out"] = math.hypot(*c.v_after)
+            self._compare(rec, c.paddle, req)
+            self.hits.append(rec)
+            self._emit("hit_report", rec["t_contact"], rec["robot"],
+                       **{k: v for k, v in rec.items() if k != "robot"})
+        self._open_hits = keep
+        for i, (c, _) in enumerate(self._open_hits):
+            c.hit_index = i
+
+    def _match_request(self, robot, t_contact):
+        w = self.cfg.hit_match_window
+        for req in reversed(self.requests.get(robot, [])):
+            if abs(req.t_hit - t_contact) <= w:
+                return req
+        return None
+
+    @staticmethod
+    def _errors(s: PaddleSample, req) -> dict:
+        x, xd = np.asarray(req.x, float), np.asarray(req.xd, float)
+        return {"position_error_mm": 1e3 * math.hypot(s.x[0] - x[0], s.x[1] - x[1]),
+                "orientation_error": float(_wrap(s.x[2] - x[2])),
+                "velocity_error": math.hypot(s.xd[0] - xd[0], s.xd[1] - xd[1]),
+                "angular_velocity_error": float(s.xd[2] - xd[2])}
+
+    def _compare(self, rec: dict, at_contact: PaddleSample | None, req) -> None:
+        if at_contact is not None:
+            rec["paddle_at_contact"] = {"x": list(at_contact.x), "xd": list(at_contact.xd), "t": at_contact.t}
+        if req is None:
+            rec["request"] = None
+            return
+        rec["request"] = {"t_request": req.t_request, "t_hit": req.t_hit, "x": list(map(float, req.x)),
+                          "xd": list(map(float, req.xd))}
+        rec["contact_minus_t_hit_ms"] = 1e3 * (rec["t_contact"] - req.t_hit)
+        if at_contact is not None:
+            rec["at_contact"] = self._errors(at_contact, req)
+        w = self.cfg.hit_match_window
+        best = None
+        for s in self.paddles.window(rec["robot"], req.t_hit - w, req.t_hit + w):
+            d = math.hypot(s.x[0] - req.x[0], s.x[1] - req.x[1])
+            if best is None or d < best[0]:
+                best = (d, s)
+        if best is not None:
+            rec["at_closest"] = self._errors(best[1], req)
+            rec["timing_error_ms"] = 1e3 * (best[1].t - req.t_hit)
+
+    # --- torque check ------------------------------------------------------------------------
+    def _plan_at(self, robot, t):
+        best = None
+        for rec in self.plans[robot]:     # arrival order: a later plan replaces from its t_start
+            if rec.t_start <= t + TIME_EPS:
+                best = rec
+        return best
+
+    def _check_torques(self, robot: str, until: float) -> None:
+        buf = self.efforts[robot]
+        st = self.torque[robot]
+        tol = self.cfg.torque_tolerance
+        n = 0
+        for t, tau in buf:
+            if t > until:
+                break
+            n += 1
+            plan = self._plan_at(robot, t)
+            if plan is None or t > plan.t_final + TIME_EPS:
+                st["unplanned"] += 1
+                continue
+            e = plan.edges
+            if t < e[0] - TIME_EPS or t > e[-1] + TIME_EPS:
+                st["outside_bounds_grid"] += 1
+                continue
+            k = min(max(int(np.searchsorted(e, t + TIME_EPS, side="right")) - 1, 0), e.size - 2)
+            lo, hi = plan.lo[k], plan.hi[k]
+            excess = max(max(lo[j] - tau[j], tau[j] - hi[j]) for j in range(3))
+            ps = self.plan_stats[(robot, plan.plan_id)]
+            st["checked"] += 1
+            ps["checked"] += 1
+            if excess > tol:
+                j = max(range(3), key=lambda j: max(lo[j] - tau[j], tau[j] - hi[j]))
+                worst = {"t": t, "joint": j + 1, "tau": tau[j], "lo": float(lo[j]), "hi": float(hi[j]),
+                         "excess": excess, "plan_id": plan.plan_id, "interval": k}
+                st["violations"] += 1
+                ps["violations"] += 1
+                if ps["violations"] == 1:
+                    self._emit("torque_violation", t, robot, **worst)
+                if excess > st["max_excess"]:
+                    st["max_excess"], st["worst"] = excess, worst
+                ps["max_excess"] = max(ps["max_excess"], excess)
+        if n:
+            del buf[:n]
+        # Plans that ended before every sample still to come: the last of them (arrival
+        # order) supersedes all earlier ones for those samples and leaves them uncovered.
+        plans = self.plans[robot]
+        ended = [i for i, p in enumerate(plans) if p.t_final < until]
+        if ended and ended[-1] > 0:
+            del plans[:ended[-1]]
+
+    # --- reports -----------------------------------------------------------------------------
+    def _hit_stats(self, robot) -> dict:
+        hs = [h for h in self.hits if h["robot"] == robot and h.get("at_closest")]
+        if not hs:
+            return {"matched": 0}
+        pos = [h["at_closest"]["position_error_mm"] for h in hs]
+        tim = [abs(h["timing_error_ms"]) for h in hs]
+        vel = [h["at_closest"]["velocity_error"] for h in hs]
+        return {"matched": len(hs), "position_error_mm_mean": float(np.mean(pos)),
+                "position_error_mm_max": float(np.max(pos)), "timing_error_ms_mean_abs": float(np.mean(tim)),
+                "timing_error_ms_max_abs": float(np.max(tim)), "velocity_error_mean": float(np.mean(vel))}
+
+    def score(self) -> dict:
+        """Flat counters (the /referee/score KeyValues)."""
+        lengths = [r["length"] for r in self.rallies]
+        out = {"t": self.latest_t if math.isfinite(self.latest_t) else 0.0,       # newest ground truth heard
+               "t_processed": self.prev[0] if self.prev else 0.0,               # processing_delay behind
+               "throws": self.counts["throws"],
+               "rallies_ended": len(self.rallies), "rally_active": self.rally is not None,
+               "rally_length": self.rally.length if self.rally else 0,
+               "last_rally_length": lengths[-1] if lengths else 0, "max_rally_length": max(lengths, default=0),
+               "mean_rally_length": float(np.mean(lengths)) if lengths else 0.0, "landed": self.counts["landed"],
+               "resets": self.counts["placements"] + self.counts["teleports"]}
+        for who, c in self.per.items():
+            for k, v in c.items():
+                out[f"{k}/{who}"] = v
+        for r in self.robots:
+            hs = self._hit_stats(r)
+            out[f"hits_matched/{r}"] = hs["matched"]
+            if hs["matched"]:
+                out[f"hit_position_error_mm_mean/{r}"] = hs["position_error_mm_mean"]
+                out[f"hit_timing_error_ms_mean_abs/{r}"] = hs["timing_error_ms_mean_abs"]
+            st = self.torque[r]
+            out[f"efforts/{r}"] = st["received"]
+            out[f"torque_checked/{r}"] = st["checked"]
+            out[f"torque_violations/{r}"] = st["violations"]
+            out[f"torque_max_excess/{r}"] = st["max_excess"]
+        return out
+
+    def restart_time(self) -> None:
+        """The sim's time line restarted (a new sim process): settle what the old one left,
+        end the rally and forget the old time line's samples and plans."""
+        self._process(math.inf)
+        for r in self.robots:
+            self._check_torques(r, math.inf)
+            self.paddles.times[r].clear()
+            self.paddles.samples[r].clear()
+            self.plans[r].clear()
+        if self.prev is not None:
+            self._finalise_hits(self.prev[0], force=True)
+            if self.rally is not None:
+                self._end_rally(self.prev[0], "time_reset", None)
+        self._close_all()
+        self.prev, self.prev_touch, self.pending_set = None, {}, []
+        self.latest_t = -math.inf
+
+    def finish(self) -> dict:
+        """Process everything still held back and return the summary (JSON-ready). Idempotent."""
+        if self.finished is not None:
+            return self.finished
+        self._process(math.inf)
+        for r in self.robots:
+            self._check_torques(r, math.inf)
+        if self.prev is not None:
+            self._finalise_hits(self.prev[0], force=True)
+        t_end = self.prev[0] if self.prev else 0.0
+        for s in self.pending_set:
+            self.counts["set_state_not_applied"] += 1
+        self.pending_set = []
+        rally_open = None
+        if self.rally is not None:
+            r = self.rally
+            rally_open = {"index": r.index, "t_throw": r.t_throw, "length": r.length, "hitter": r.hitter}
+        self.finished = {
+            "t_first": self.t_first, "t_end": t_end, "robots": list(self.robots), "config": asdict(self.cfg),
+            "score": self.score(),
+            "counts": dict(self.counts), "per": self.per, "rallies": self.rallies, "rally_open": rally_open,
+            "hits": self.hits, "hit_stats": {r: self._hit_stats(r) for r in self.robots},
+            "torque": {r: dict(self.torque[r]) for r in self.robots},
+            "plans": list(self.plan_stats.values()),
+            "events": [e.to_dict() for e in self.events], "events_total": self.n_events}
+        return self.finished

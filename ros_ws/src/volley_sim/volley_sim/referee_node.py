@@ -1,0 +1,428 @@
+"""referee: watches the cell and keeps the score (issue #6). The rules, the hit detection and
+the torque check are volley_sim.referee (pure Python, documented there); this node only
+turns messages into Referee calls and its results into messages, log lines and a file.
+
+  in   /sim/puck/ground_truth     nav_msgs/Odometry               1 kHz, frame 'table', twist in 'table'
+  in   /<robot>/joint_states      sensor_msgs/JointState          paddle poses (forward kinematics)
+  in   /sim/puck/set_state        nav_msgs/Odometry               throws (start a rally) / placements
+  in   /<robot>/hit_request       trajectory_msgs/MultiDOFJointTrajectory  requested paddle hit state
+  in   /<robot>/effort_command    sensor_msgs/JointState          commanded torques (stamp = joint state's)
+  in   /<robot>/feasibility       diagnostic_msgs/DiagnosticArray "<robot>/deformation_planner" records
+  out  /referee/score             diagnostic_msgs/DiagnosticArray every ``score_period`` of sim time and
+                                                                  on every event
+  out  ``summary_file``           JSON summary, written once at the end of the run (also on
+                                  SIGINT/SIGTERM: node_runtime calls summary() on every exit path)
+
+Time is the ground truth's stamps. Malformed input is rejected with a throttled warning
+naming the field and counted (``rejected/<topic>: <field>`` on the score topic).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from collections import Counter
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from volley_description import ROBOTS, joint_names, load_cell
+from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_planner.hit_request import HitRequestError, from_msg
+
+from .referee import Referee, RefereeConfig, RefereeInputError, parse_feasibility
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _set_stamp(stamp, ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def _jsonable(v):
+    """Plain JSON (no NaN/inf: they become null; numpy scalars become Python numbers)."""
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if hasattr(v, "tolist"):
+        return _jsonable(v.tolist())
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+# name -> (default, description, range (lo, hi))
+_CONFIG_DOC = {
+    "contact_tolerance": ("m beyond the puck radius at which the puck still touches an object", (0.0, 0.05)),
+    "step_dv_threshold": ("m/s: normal velocity residual per sample that counts as a contact impulse", (1e-6, 1.0)),
+    "min_contact_dv": ("m/s: accumulated normal velocity change that registers a contact (a hit)", (1e-4, 10.0)),
+    "merge_gap": ("s: impulses on one object closer in time than this are one contact", (1e-3, 1.0)),
+    "jump_tolerance": ("m: a position off its velocity by more is a teleport (throw/reset)", (1e-4, 1.0)),
+    "max_sample_gap": ("s: a longer gap in the ground truth restarts the contact tracking", (1e-3, 10.0)),
+    "min_throw_speed": ("m/s: a slower set_state is a placement, not a throw", (0.0, 20.0)),
+    "set_state_window": ("s of sim time a set_state may take to show in the ground truth", (1e-3, 10.0)),
+    "set_state_tolerance": ("m and m/s: match of a set_state with the ground truth", (1e-4, 1.0)),
+    "hit_match_window": ("s: a hit request matches a contact when |t_hit - t_contact| is within this", (1e-3, 1.0)),
+    "processing_delay": ("s of sim time the ground truth is held back for late joint states/set_states",
+                         (0.0, 1.0)),
+    "rally_timeout": ("s of sim time without a hit that end a rally", (0.1, 1e4)),
+    "torque_tolerance": ("Nm beyond a certified bound that is still inside it (rounding)", (0.0, 1.0)),
+    "torque_check_delay": ("s of sim time an effort command waits for its plan's feasibility record",
+                           (0.0, 10.0)),
+    "history": ("s of paddle history kept for the hit comparison", (0.1, 60.0)),
+}
+
+
+class RefereeNode(Node):
+    def __init__(self):
+        super().__init__("referee")
+        p = self._declare_parameters()
+        self.p = p
+        robots = list(p["robots"])
+        for r in robots:
+            if r not in ROBOTS:
+                raise ValueError(f"parameter robots: unknown robot {r!r}; expected some of {ROBOTS}")
+        if len(set(robots)) != len(robots) or not robots:
+            raise ValueError(f"parameter robots must name each robot once, got {robots}")
+        cfg = RefereeConfig(**{k: p[k] for k in _CONFIG_DOC}, max_events=p["max_events"])
+        try:
+            cfg.validate()
+        except ValueError as err:
+            raise ValueError(f"parameters: {err}") from None
+        self.cell = load_cell(p["cell_file"] or None)
+        self.ref = Referee(self.cell, cfg, robots)
+        self.robots = robots
+        self.joints = {r: joint_names(r) for r in robots}
+        self.score_period_ns = int(round(p["score_period"] * 1e9))
+        self.next_score_ns = 0
+        self.last_gt_ns: int | None = None
+        self.reversals = 0
+        self.rejected: Counter = Counter()
+        self.accepted: Counter = Counter()
+        self._last_warn: dict[str, float] = {}
+        self._suppressed: Counter = Counter()
+        self._summary = None
+        self.summary_path = None
+        self.wall_start = time.monotonic()
+        self.last_event = ""
+
+        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_score = self.create_publisher(DiagnosticArray, "/referee/score",
+                                               QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.create_subscription(Odometry, "/sim/puck/ground_truth", self._on_ground_truth, deep)
+        self.create_subscription(Odometry, "/sim/puck/set_state", self._on_set_state, reliable)
+        for r in robots:
+            self.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: self._on_joint_state(r, m), deep)
+            self.create_subscription(MultiDOFJointTrajectory, f"/{r}/hit_request",
+                                     lambda m, r=r: self._on_hit_request(r, m), reliable)
+            if p["check_torques"]:
+                self.create_subscription(JointState, f"/{r}/effort_command", lambda m, r=r: self._on_effort(r, m),
+                                         deep)
+                self.create_subscription(DiagnosticArray, f"/{r}/feasibility",
+                                         lambda m, r=r: self._on_feasibility(r, m), reliable)
+        self._score_msg = DiagnosticArray()
+        self.get_logger().info(
+            f"referee for {robots}: score every {p['score_period']:.3f} s sim time on /referee/score, "
+            f"torque check {'on' if p['check_torques'] else 'off'}, summary -> {p['summary_file'] or '(none)'}")
+
+    def _declare_parameters(self) -> dict:
+        d = RefereeConfig()
+        specs = {k: (getattr(d, k), desc, dict(floating_point_range=float_range(*rng)))
+                 for k, (desc, rng) in _CONFIG_DOC.items()}
+        specs.update({
+            "summary_file": ("", "JSON summary written at the end of the run (also on SIGINT/SIGTERM); "
+                                 "empty: none", {}),
+            "score_period": (0.1, "s of sim time between /referee/score messages (also sent on every event)",
+                             dict(floating_point_range=float_range(0.001, 60.0))),
+            "robots": (list(ROBOTS), "robots to referee (their joint states, requests, efforts, plans)", {}),
+            "check_torques": (True, "check effort commands against the certified bounds of /<robot>/feasibility", {}),
+            "max_events": (d.max_events, "events kept in the summary file (all are counted and logged)",
+                           dict(integer_range=[IntegerRange(from_value=0, to_value=10**7, step=1)])),
+            "log_hits": (True, "log a line per hit report (request vs actual paddle state)", {}),
+            "time_reversal_resync": (1000, "after this many consecutive time-reversed ground-truth messages follow "
+                                           "the new time line (the sim was restarted)",
+                                     dict(integer_range=[IntegerRange(from_value=1, to_value=10**9, step=1)])),
+            "warn_throttle": (1.0, "wall seconds between repeated warnings about the same field",
+                              dict(floating_point_range=float_range(0.0, 60.0))),
+            "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
+        })
+        return {name: self.declare_parameter(name, default, ParameterDescriptor(
+                    description=desc, read_only=True, **extra)).value
+                for name, (default, desc, extra) in specs.items()}
+
+    # --- warnings ----------------------------------------------------------------------------
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= self.p["warn_throttle"]:
+            self._last_warn[key] = now
+            more = self._suppressed.pop(key, 0)
+            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
+        else:
+            self._suppressed[key] += 1
+
+    def _reject(self, topic: str, err) -> None:
+        field = getattr(err, "field", "message")
+        self.rejected[f"{topic}: {field}"] += 1
+        self._warn(f"{topic}:{field}", f"rejected {topic}: {err}")
+
+    # --- inputs ------------------------------------------------------------------------------
+    @quiet_at_shutdown
+    def _on_ground_truth(self, msg: Odometry) -> None:
+        topic = "/sim/puck/ground_truth"
+        try:
+            if msg.header.frame_id != "table":
+                raise RefereeInputError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
+            p, v = msg.pose.pose.position, msg.twist.twist.linear
+            if not all(math.isfinite(a) for a in (p.x, p.y)):
+                raise RefereeInputError("pose.pose.position", "contains NaN or inf")
+            if not all(math.isfinite(a) for a in (v.x, v.y)):
+                raise RefereeInputError("twist.twist.linear", "contains NaN or inf")
+            t = _ns(msg.header.stamp)
+            if self.last_gt_ns is not None and t <= self.last_gt_ns:
+                self.reversals += 1
+                if self.reversals < self.p["time_reversal_resync"]:
+                    raise RefereeInputError("header.stamp", f"time reversal: {t / 1e9:.3f} s after "
+                                                            f"{self.last_gt_ns / 1e9:.3f} s")
+                self.get_logger().warning(f"{self.reversals} time-reversed ground-truth messages: the sim restarted? "
+                                          f"following the new time line from {t / 1e9:.3f} s")
+                self.ref.restart_time()
+                self.next_score_ns = 0
+            self.reversals = 0
+            self.ref.add_puck(t * 1e-9, p.x, p.y, v.x, v.y)
+        except RefereeInputError as err:
+            self._reject(topic, err)
+            return
+        self.last_gt_ns = t
+        self._after_input(t)
+
+    @quiet_at_shutdown
+    def _on_joint_state(self, robot: str, msg: JointState) -> None:
+        topic = f"/{robot}/joint_states"
+        try:
+            names, want = list(msg.name), self.joints[robot]
+            if sorted(names) != sorted(want):
+                raise RefereeInputError("name", f"expected {want}, got {names}")
+            if len(msg.position) != len(names):
+                raise RefereeInputError("position", f"{len(msg.position)} values for {len(names)} names")
+            if len(msg.velocity) != len(names):
+                raise RefereeInputError("velocity", f"{len(msg.velocity)} values for {len(names)} names")
+            order = [names.index(n) for n in want]
+            q = [msg.position[i] for i in order]
+            qd = [msg.velocity[i] for i in order]
+            if not all(math.isfinite(a) for a in q):
+                raise RefereeInputError("position", "contains NaN or inf")
+            if not all(math.isfinite(a) for a in qd):
+                raise RefereeInputError("velocity", "contains NaN or inf")
+        except RefereeInputError as err:
+            self._reject(topic, err)
+            return
+        self.ref.add_paddle(robot, _ns(msg.header.stamp) * 1e-9, q, qd)
+
+    @quiet_at_shutdown
+    def _on_set_state(self, msg: Odometry) -> None:
+        topic = "/sim/puck/set_state"
+        try:
+            if msg.header.frame_id not in ("", "table"):
+                raise RefereeInputError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
+            p, v, w = msg.pose.pose.position, msg.twist.twist.linear, msg.twist.twist.angular
+            if not all(math.isfinite(a) for a in (p.x, p.y)):
+                raise RefereeInputError("pose.pose.position", "contains NaN or inf")
+            if not all(math.isfinite(a) for a in (v.x, v.y, w.z)):
+                raise RefereeInputError("twist.twist", "contains NaN or inf")
+        except RefereeInputError as err:
+            self._reject(topic, err)
+            return
+        t = _ns(msg.header.stamp)
+        self.ref.add_set_state(t * 1e-9 if t else math.nan, p.x, p.y, v.x, v.y, w.z)
+        self.accepted["set_state"] += 1
+
+    @quiet_at_shutdown
+    def _on_hit_request(self, robot: str, msg: MultiDOFJointTrajectory) -> None:
+        topic = f"/{robot}/hit_request"
+        try:
+            req = from_msg(msg, robot)
+        except HitRequestError as err:
+            self._reject(topic, err)
+            return
+        self.ref.add_hit_request(req)
+        self.accepted["hit_request"] += 1
+
+    @quiet_at_shutdown
+    def _on_effort(self, robot: str, msg: JointState) -> None:
+        topic = f"/{robot}/effort_command"
+        try:
+            names, want = list(msg.name), self.joints[robot]
+            if sorted(names) != sorted(want):
+                raise RefereeInputError("name", f"expected {want}, got {names}")
+            if len(msg.effort) != len(names):
+                raise RefereeInputError("effort", f"{len(msg.effort)} values for {len(names)} names")
+            tau = [msg.effort[names.index(n)] for n in want]
+            if not all(math.isfinite(a) for a in tau):
+                raise RefereeInputError("effort", "contains NaN or inf")
+            self.ref.add_effort(robot, _ns(msg.header.stamp) * 1e-9, tau)
+        except RefereeInputError as err:
+            self._reject(topic, err)
+            return
+        self._drain()
+
+    @quiet_at_shutdown
+    def _on_feasibility(self, robot: str, msg: DiagnosticArray) -> None:
+        topic = f"/{robot}/feasibility"
+        name = f"{robot}/deformation_planner"
+        statuses = [s for s in msg.status if s.name == name]
+        if not statuses:
+            self._reject(topic, RefereeInputError("status.name", f"no status named {name!r} "
+                                                                 f"(got {[s.name for s in msg.status]})"))
+            return
+        for st in statuses:
+            values = {}
+            for kv in st.values:
+                values[kv.key] = kv.value
+            try:
+                rec = parse_feasibility(robot, values)
+                self.ref.add_feasibility(rec)
+            except RefereeInputError as err:
+                self._reject(topic, RefereeInputError(f"values[{err.field}]", err.problem))
+                continue
+            self.accepted["feasibility"] += 1
+
+    # --- outputs -----------------------------------------------------------------------------
+    def _after_input(self, t_ns: int) -> None:
+        published = self._drain()
+        if not published and t_ns >= self.next_score_ns:
+            self.publish_score()
+        if t_ns >= self.next_score_ns:
+            self.next_score_ns = t_ns + self.score_period_ns
+
+    def _drain(self) -> bool:
+        events = self.ref.poll_events()
+        for ev in events:
+            self._log_event(ev)
+        if events:
+            self.publish_score()
+        return bool(events)
+
+    def _log_event(self, ev) -> None:
+        log = self.get_logger()
+        self.last_event = f"{ev.kind} {ev.robot or ''} t={ev.t:.3f}".replace("  ", " ")
+        if ev.kind == "hit_report":
+            if not self.p["log_hits"]:
+                return
+            d = ev.data
+            text = (f"hit_report {ev.robot} t={ev.t:.3f} s: contact {1e3 * d['contact_duration']:.0f} ms, "
+                    f"puck {math.hypot(*d['v_before']):.2f} -> {d['speed_out']:.2f} m/s")
+            if d.get("request") is None:
+                text += ", no matching hit request"
+            else:
+                text += f", request t_hit={d['request']['t_hit']:.3f} s"
+                if "at_closest" in d:
+                    c = d["at_closest"]
+                    text += (f", closest approach {c['position_error_mm']:.1f} mm at t-t_hit="
+                             f"{d['timing_error_ms']:+.1f} ms (phi {c['orientation_error']:+.3f} rad, "
+                             f"v {c['velocity_error']:.3f} m/s)")
+                if "at_contact" in d:
+                    text += f", at contact {d['at_contact']['position_error_mm']:.1f} mm"
+            log.info(text)
+        elif ev.kind == "torque_violation":
+            d = ev.data
+            log.error(f"torque outside its certified bound: {ev.robot} joint {d['joint']} t={ev.t:.3f} s "
+                      f"tau={d['tau']:.4f} Nm not in [{d['lo']:.4f}, {d['hi']:.4f}] (plan {d['plan_id']}, "
+                      f"interval {d['interval']}); further violations of this plan are counted only")
+        else:
+            log.info(str(ev))
+
+    def score_array(self) -> DiagnosticArray:
+        s = self.ref.score()
+        violations = sum(s[f"torque_violations/{r}"] for r in self.robots)
+        level = DiagnosticStatus.ERROR if violations else (DiagnosticStatus.WARN if self.rejected
+                                                           else DiagnosticStatus.OK)
+        msg = (f"throws {s['throws']}, rallies {s['rallies_ended']}, "
+               f"rally length {s['rally_length'] if s['rally_active'] else s['last_rally_length']}"
+               f" (max {s['max_rally_length']})" + (f", {violations} torque violations" if violations else "")
+               + (" (rejected input present)" if self.rejected else ""))
+        values = [KeyValue(key=k, value=(f"{v:.6g}" if isinstance(v, float) else str(v).lower()
+                                         if isinstance(v, bool) else str(v))) for k, v in s.items()]
+        values.append(KeyValue(key="last_event", value=self.last_event))
+        values += [KeyValue(key=f"rejected/{k}", value=str(n)) for k, n in sorted(self.rejected.items())]
+        arr = DiagnosticArray(status=[DiagnosticStatus(level=level, name="referee", hardware_id="volley_cell",
+                                                       message=msg, values=values)])
+        if self.last_gt_ns is not None:
+            _set_stamp(arr.header.stamp, self.last_gt_ns)
+        return arr
+
+    def publish_score(self) -> None:
+        self.pub_score.publish(self.score_array())
+
+    def final_diagnostics(self) -> None:
+        self.publish_score()
+
+    def write_summary(self) -> dict:
+        """Finish the referee and write the JSON file: once (later calls return the same
+        summary), atomically (a temporary file in the same directory renamed over the target,
+        so a reader never sees half a file)."""
+        if self._summary is not None:
+            return self._summary
+        summ = self.ref.finish()
+        for ev in self.ref.poll_events():      # what finishing settled (last hits, torque samples)
+            try:
+                self._log_event(ev)
+            except Exception:  # noqa: BLE001 - logging after the context went down
+                pass
+        summ = dict(summ, node={"rejected": dict(self.rejected), "accepted": dict(self.accepted),
+                                "wall_time": time.monotonic() - self.wall_start,
+                                "parameters": {k: v for k, v in self.p.items()}})
+        self._summary = summ
+        path = self.p["summary_file"]
+        if path:
+            path = os.path.abspath(os.path.expanduser(path))
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=".referee-", suffix=".json", dir=os.path.dirname(path))
+            try:
+                with os.fdopen(fd, "w", encoding="utf-8") as f:
+                    json.dump(_jsonable(summ), f, indent=1, allow_nan=False)
+                    f.write("\n")
+                    f.flush()
+                    os.fsync(f.fileno())
+                mask = os.umask(0)
+                os.umask(mask)
+                os.chmod(tmp, 0o666 & ~mask)       # mkstemp makes it 0600; a summary is for everybody
+                os.replace(tmp, path)
+            except BaseException:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+                raise
+            self.summary_path = path
+        return summ
+
+    def summary(self) -> str:
+        try:
+            summ = self.write_summary()
+            where = f", written to {self.summary_path}" if self.summary_path else ""
+        except OSError as err:
+            summ = self._summary or self.ref.finish()
+            where = f", summary file NOT written: {err}"
+        s = summ["score"]
+        per = ", ".join(f"{r}: {s[f'hits/{r}']} hits {s[f'returns/{r}']} returns {s[f'net_faults/{r}']} net faults "
+                        f"{s[f'outs/{r}']} outs, torque {s[f'torque_violations/{r}']}/{s[f'torque_checked/{r}']} "
+                        f"outside bounds" for r in self.robots)
+        return (f"summary: {s['throws']} throws, {s['rallies_ended']} rallies (max length {s['max_rally_length']}) "
+                f"up to t={summ['t_end']:.3f} s sim time; {per}; rejected={dict(self.rejected) or 0}{where}")
+
+
+def main(args=None) -> int:
+    return run_node(RefereeNode, "referee", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
