@@ -28,6 +28,10 @@
     history: 1.0                # s of paddle history kept
     # Torque check.
     torque_tolerance: 1.0e-6    # Nm
+    # Torques from this long before a paddle contact until this long after it are counted
+    # apart (the planner certifies no contact by default; the CT+PD loop answers for ~27 ms).
+    contact_guard_before: 0.002
+    contact_guard_after: 0.05
     torque_check_delay: 0.2     # s an effort command waits for its plan's feasibility record
     time_reversal_resync: 1000
     warn_throttle: 1.0

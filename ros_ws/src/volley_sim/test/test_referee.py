@@ -287,13 +287,14 @@ def test_torque_check_counts_samples_outside_the_certified_bounds(sim):
     ref.add_feasibility(parse_feasibility("left", _record("C", 1.15, 1.3, [], [], [], verdict="stop")))
     samples = {
         0.95: (9.0, 0, 0),            # before any plan: unplanned
-        1.00: (1.0, -1.0, 0.0),       # on plan A's bounds exactly: inside
+        1.00: (99, 99, 99),           # plan A's own t_start: a boundary sample, counted apart
+        1.001: (1.0, -1.0, 0.0),      # on plan A's bounds exactly: inside
         1.05: (1.0 + 5e-7, 0, 0),     # within the 1e-6 tolerance
         1.06: (1.3, 0, 0),            # A interval 0: 0.3 above
         1.09: (0, 0, -1.5),           # A interval 0: 0.5 below
-        1.10: (1.5, 0, 0),            # B from 1.1 on (not A's interval 1, [-2, 2]): 1.0 above 0.5
+        1.101: (1.5, 0, 0),           # B from 1.1 on (not A's interval 1, [-2, 2]): 1.0 above 0.5
         1.20: (0.4, 4.9, -4.9),       # B: inside
-        1.30: (0, 5.25, 0),           # B's last edge: 0.25 above
+        1.299: (0, 5.25, 0),          # B's last interval, 1 ms before its t_final: 0.25 above
         1.31: (99, 99, 99),           # after B's t_final: unplanned
     }
     for t, tau in samples.items():
@@ -301,9 +302,9 @@ def test_torque_check_counts_samples_outside_the_certified_bounds(sim):
     ref.add_puck(1.4, 0.0, 0.8, 0.0, 0.0)
     summ = ref.finish()
     st = summ["torque"]["left"]
-    assert (st["checked"], st["violations"], st["unplanned"]) == (7, 4, 2)
+    assert (st["checked"], st["violations"], st["unplanned"], st["boundary"]) == (7, 4, 2, 1)
     assert st["max_excess"] == pytest.approx(1.0)
-    assert st["worst"]["plan_id"] == "B" and st["worst"]["joint"] == 1 and st["worst"]["t"] == pytest.approx(1.10)
+    assert st["worst"]["plan_id"] == "B" and st["worst"]["joint"] == 1 and st["worst"]["t"] == pytest.approx(1.101)
     assert (st["plans_execute"], st["plans_stop"]) == (2, 1)
     plans = {p["plan_id"]: p for p in summ["plans"]}
     assert (plans["A"]["checked"], plans["A"]["violations"]) == (4, 2)
@@ -322,7 +323,8 @@ def test_torque_check_waits_for_the_record_of_a_plan(sim):
         ref.add_effort("left", 2.0 + k * 1e-3, (3.0, 0.0, 0.0))
     ref.add_feasibility(parse_feasibility("left", _record("late", 2.0, 2.2, [2.0, 2.2], [[-1] * 3], [[1] * 3])))
     summ = ref.finish()
-    assert summ["torque"]["left"]["checked"] == 100 and summ["torque"]["left"]["violations"] == 100
+    st = summ["torque"]["left"]       # the sample at the plan's own t_start counts apart (boundary)
+    assert (st["checked"], st["violations"], st["boundary"]) == (99, 99, 1)
     assert summ["torque"]["left"]["max_excess"] == pytest.approx(2.0)
 
 

@@ -93,6 +93,15 @@ per plan: checked samples, violations, max excess (Nm), the worst sample; sample
 no plan or outside the plan's bound grid are counted apart. With the model the planner
 assumes this must stay at zero violations.
 
+Counted apart as well, each with its own max excess, because the certificate the planner
+publishes does not cover them by construction: the samples at a plan's own t_start and
+t_final (``boundary``: the commanded acceleration jumps there between the hold and the
+motion, the bounds hold on the open intervals), and the samples from
+``contact_guard_before`` before a paddle contact of that robot until
+``contact_guard_after`` after it (``during_contact``: the puck's push and the CT+PD loop's
+answer to it, ~1/sqrt(k_p) = 27 ms; the planner's eq. 27 contact term is off by default,
+deformation_planner ``contact_force``).
+
 Events and bookkeeping
 ----------------------
 Event kinds: throw, hit, return_ok, net_fault, out, reach_over, landed, rally_end, reset
@@ -148,6 +157,8 @@ class RefereeConfig:
     processing_delay: float = 0.02      # s of ground truth held back (late set_state / joint states)
     rally_timeout: float = 10.0         # s without a hit ends the rally
     torque_tolerance: float = 1e-6      # Nm
+    contact_guard_before: float = 0.002 # s before a paddle contact ...
+    contact_guard_after: float = 0.05   # s ... and after it: torques here are the contact's (see docstring)
     torque_check_delay: float = 0.2     # s
     history: float = 1.0                # s of paddle history kept
     max_events: int = 20000             # events kept for the summary (all are counted)
@@ -446,7 +457,9 @@ class Referee:
         self.efforts = {r: [] for r in self.robots}
         self.torque = {r: {"received": 0, "missed": 0, "t_first": None, "t_last": None, "checked": 0,
                            "violations": 0, "max_excess": 0.0, "worst": None, "unplanned": 0,
-                           "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0} for r in self.robots}
+                           "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0,
+                           "boundary": 0, "boundary_max_excess": 0.0, "during_contact": 0,
+                           "during_contact_max_excess": 0.0} for r in self.robots}
         self.finished = None
 
     # --- input -------------------------------------------------------------------------------
@@ -863,6 +876,12 @@ class Referee:
             k = min(max(int(np.searchsorted(e, t + TIME_EPS, side="right")) - 1, 0), e.size - 2)
             lo, hi = plan.lo[k], plan.hi[k]
             excess = max(max(lo[j] - tau[j], tau[j] - hi[j]) for j in range(3))
+            apart = ("boundary" if min(abs(t - plan.t_start), abs(t - plan.t_final)) < 0.5e-3
+                     else "during_contact" if self._near_contact(robot, t) else None)
+            if apart is not None:
+                st[apart] += 1
+                st[f"{apart}_max_excess"] = max(st[f"{apart}_max_excess"], excess)
+                continue
             ps = self.plan_stats[(robot, plan.plan_id)]
             st["checked"] += 1
             ps["checked"] += 1
@@ -885,6 +904,22 @@ class Referee:
         ended = [i for i, p in enumerate(plans) if p.t_final < until]
         if ended and ended[-1] > 0:
             del plans[:ended[-1]]
+
+    def _near_contact(self, robot: str, t: float) -> bool:
+        """Whether ``t`` lies in the guard window around a paddle contact of ``robot``
+        (finished hits, or a contact still under way)."""
+        lo, hi = self.cfg.contact_guard_before, self.cfg.contact_guard_after
+        for h in reversed(self.hits):
+            if h["robot"] != robot:
+                continue
+            t0 = h["t_contact"]
+            t1 = t0 + h.get("contact_duration", 0.0)
+            if t0 - lo <= t <= t1 + hi:
+                return True
+            if t1 + hi < t - 1.0:
+                break
+        c = self.contacts.get(f"{robot}_paddle")
+        return c is not None and t >= c.t_start - lo
 
     # --- reports -----------------------------------------------------------------------------
     def _hit_stats(self, robot) -> dict:
@@ -923,6 +958,9 @@ class Referee:
             out[f"torque_checked/{r}"] = st["checked"]
             out[f"torque_violations/{r}"] = st["violations"]
             out[f"torque_max_excess/{r}"] = st["max_excess"]
+            out[f"torque_during_contact/{r}"] = st["during_contact"]
+            out[f"torque_during_contact_max_excess/{r}"] = st["during_contact_max_excess"]
+            out[f"torque_boundary/{r}"] = st["boundary"]
         return out
 
     def restart_time(self) -> None:
