@@ -18,7 +18,8 @@
     contact_offset: 0.03
     max_real_time_factor: 1.0       # sim s per wall s at most (lockstep ~0.8, realtime 1.0)
     publish_reserve: 0.002          # wall s kept for building and sending the trajectory
-    min_start_lead: 0.0005          # sim s the start must still be ahead when publishing, else 'late'
+    min_start_lead: 0.005           # sim s the start must still be ahead when publishing, else 'late'
+                                    # (the controller must have it before t_start: transit + its queue)
     bound_method: mixed             # mixed | analytic | inf_norm (Sec. IV)
     disturbance_torque: [0.0, 0.0, 0.0]   # assumed |tau_dist| per joint, Nm (eq. 29)
     trajectory_point_period: 0.005  # s between joint_trajectory points (+ the samples at the hit and the end)

@@ -92,8 +92,11 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
         for robot in players:
             nodes.append(cell_node("volley_planner", "hit_strategy", "hit_strategy", robot, "hit_strategy.yaml",
                                    {"mode": mode}))
+            # Lockstep runs the whole cell at ~0.4x real time on two cores: Algorithm 1 may then
+            # spend compute_budget / 0.5 of wall time (the 'late' check still uses the sim's clock).
             nodes.append(cell_node("volley_planner", "deformation_planner", "deformation_planner", robot,
-                                   "deformation_planner.yaml"))
+                                   "deformation_planner.yaml",
+                                   {"max_real_time_factor": 0.5 if sync == "lockstep" else 1.0}))
         # human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight
         # to land beyond the net); rally: one throw per rally, at alternating robots.
         thrower = ({"target": "left", "mode": "schedule", "period": 2.2} if scenario == "human"

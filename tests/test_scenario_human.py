@@ -1,0 +1,61 @@
+"""The `human` scenario end to end (issue #6): sim, two CT+PD controllers, mocap tracker,
+hit_strategy + deformation_planner for the left robot, the puck_thrower and the referee,
+all real processes in lockstep, through the same cells.cell_nodes() as `volley launch`.
+
+From the referee's JSON summary: every throw is counted; the robot returns the throws it
+can reach over the net into the opponent's field; every executed motion stays inside its
+certified torque bounds away from the paddle contacts and the plan's own end points (those
+are counted apart by the referee, see volley_sim.referee) up to the unmodelled 1 ms
+zero-order hold; hits land where requested. The issue's goal is >= 95 % of the reachable
+throws returned; the test asserts 75 % (measured: 8 of 8 in the last runs, 15-16 of 17 over
+40 s) so that one unlucky compute-budget overrun on a loaded CI machine does not fail it."""
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from volley_bringup import cells
+
+pytestmark = pytest.mark.timeout(420)
+SIM_TIME = 18.0          # the thrower throws every 2.2 s from 0.5 s: 8 throws
+
+
+def test_human_scenario_returns_the_throws(ros_graph, tmp_path):
+    summary_file = tmp_path / "referee.json"
+    nodes = cells.cell_nodes("human", overrides={"air_table_sim": {"max_sim_time": SIM_TIME},
+                                                 "referee": {"summary_file": str(summary_file)}})
+    ros_graph.start(nodes)
+    deadline = time.monotonic() + 360
+    while ros_graph.group.poll()["air_table_sim"] is None:
+        assert time.monotonic() < deadline, "the sim did not reach its max_sim_time"
+        time.sleep(0.5)
+    assert ros_graph.group.poll()["air_table_sim"] == 0
+    ros_graph.group.stop()             # SIGINT: the referee writes its summary
+    s = json.loads(summary_file.read_text())
+    score, torque, hits = s["score"], s["torque"]["left"], s["hit_stats"]["left"]
+    # a rally still open at the end counts once the robot returned it
+    rallies = s["rallies"] + ([s["rally_open"]] if s["rally_open"] and s["rally_open"]["length"] else [])
+    # A throw the robot can reach: the referee saw it hit the puck, or the rally ended
+    # without the puck ever being hit (not returned); throws the thrower put out are not.
+    reachable = [r for r in rallies if r.get("reason") != "out" or r["length"] > 0]
+    returned = [r for r in rallies if r["length"] >= 1]
+    planner = "\n".join(ros_graph.group.output("left/deformation_planner"))
+    print(f"\n{score['throws']} throws, {len(reachable)} reachable, {len(returned)} returned; hits "
+          f"{score['hits/left']}, matched {hits.get('matched', 0)}, position error mean "
+          f"{hits.get('position_error_mm_mean', float('nan')):.2f} mm max {hits.get('position_error_mm_max', float('nan')):.2f} mm, "
+          f"timing error mean {hits.get('timing_error_ms_mean_abs', float('nan')):.1f} ms; torque checked "
+          f"{torque['checked']}, violations {torque['violations']} (max excess {torque['max_excess']:.3f} Nm), "
+          f"during contacts {torque['during_contact']} (max excess {torque['during_contact_max_excess']:.3f} Nm), "
+          f"boundary {torque['boundary']}; plans executed {torque['plans_execute']}, stopped {torque['plans_stop']}; "
+          f"worst {torque['worst']}")
+    assert score["throws"] >= 8
+    assert len(returned) >= 0.75 * len(reachable), [(r["index"], r.get("reason"), r["length"]) for r in rallies]
+    assert hits["matched"] >= 0.75 * len(reachable) and hits["position_error_mm_mean"] <= 5.0
+    assert torque["plans_execute"] >= len(returned) and torque["checked"] > 1000
+    # The published bounds assume no disturbance (deformation_planner disturbance_torque 0, its
+    # default): the 1 ms zero-order hold of the CT+PD loop is outside that model and shows as
+    # excursions of a few 0.01 Nm (0.02 Nm measured). Anything larger is a real violation.
+    assert torque["max_excess"] <= 0.05, torque["worst"]
+    assert "Traceback" not in planner
