@@ -81,13 +81,20 @@ def build_parser() -> argparse.ArgumentParser:
     launch.set_defaults(func=cmd_launch)
 
     demo = sub.add_parser(
-        "demo", help="short lockstep run of the cell, then print what happened (make demo)",
-        description="Run the cell in lockstep until the simulator reaches --sim-time seconds of sim time "
-                    "(its max_sim_time), then print what happened.",
+        "demo", help="a recorded lockstep run of a scenario, then what happened and a report (make demo)",
+        description="Run a scenario in lockstep until the simulator reaches --sim-time seconds of sim time, "
+                    "record every topic to a rosbag2 MCAP bag, print what happened (throws, returns, hits, "
+                    "rally length, hit errors, torque check, planner compute times, real-time factor) and write "
+                    "the report of the bag (volley report).",
     )
-    demo.add_argument("--sim-time", type=float, default=3.0, metavar="S", help="sim seconds to run (default 3)")
-    demo.add_argument("--timeout", type=float, default=120.0, metavar="S",
-                      help="give up after S wall seconds (default 120)")
+    demo.add_argument("--scenario", choices=[k for k in cells.SCENARIOS if k != "default"], default="human",
+                      help="which scenario (default human)")
+    demo.add_argument("--sim-time", type=float, default=20.0, metavar="S", help="sim seconds to run (default 20)")
+    demo.add_argument("--bag", default=None, metavar="DIR",
+                      help="bag directory to write (default bags/demo_<scenario>; replaced if it exists)")
+    demo.add_argument("--no-record", action="store_true", help="do not record a bag (and so no report)")
+    demo.add_argument("--timeout", type=float, default=900.0, metavar="S",
+                      help="give up after S wall seconds (default 900)")
     demo.add_argument("--domain-id", type=int, default=None, metavar="N",
                       help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one)")
     demo.set_defaults(func=cmd_demo)
@@ -134,12 +141,30 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    import json
+    import shutil
+    import tempfile
+    from pathlib import Path
+
     domain_id = args.domain_id if args.domain_id is not None else _env_domain_or_free()
     sim = "air_table_sim"
-    nodes = cells.cell_nodes(sync="lockstep", overrides={sim: {"max_sim_time": float(args.sim_time)}})
+    summary_file = Path(tempfile.mkdtemp(prefix="volley_demo_")) / "referee.json"
+    overrides = {sim: {"max_sim_time": float(args.sim_time)}, "referee": {"summary_file": str(summary_file)}}
+    nodes = cells.cell_nodes(args.scenario, sync="lockstep", overrides=overrides)
+    nodes.append(cells.cell_node("volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml"))
+    bag = None
+    if not args.no_record:
+        bag = Path(args.bag or Path("bags") / f"demo_{args.scenario}").resolve()
+        if bag.exists():
+            shutil.rmtree(bag)
+        bag.parent.mkdir(parents=True, exist_ok=True)
+        # sim time as the bag's log time: a lockstep run replays at sim speed
+        nodes.append(cells.cell_node("volley_bringup", "bag_recorder", "bag_recorder", params_file="bag_recorder.yaml",
+                                     parameters={"output": str(bag)}))
     started = time.monotonic()
     with ProcessGroup(domain_id) as group:
-        _say(f"demo: {args.sim_time:g} s of sim time in lockstep, ROS domain {group.domain_id}:")
+        _say(f"demo: scenario '{args.scenario}', {args.sim_time:g} s of sim time in lockstep, ROS domain "
+             f"{group.domain_id}" + (f", recording to {bag}" if bag else "") + ":")
         _print_nodes(nodes)
         group.start(nodes)
         reason = group.wait(args.timeout)
@@ -148,15 +173,56 @@ def cmd_demo(args: argparse.Namespace) -> int:
     code = _finish(group)
     sim_ok = reason is WaitReason.REQUIRED_EXIT and group.required_exited == sim and group.poll()[sim] == 0
     _say("what happened:")
-    print(f"  sim time {args.sim_time:g} s, wall time {wall:.2f} s (incl. start-up)"
-          + (f", {args.sim_time / wall:.2f}x real time" if sim_ok and wall > 0 else ""))
+    print(f"  sim time {args.sim_time:g} s, wall time {wall:.1f} s incl. start-up"
+          + (f" ({args.sim_time / wall:.2f}x real time)" if sim_ok and wall > 0 else ""))
+    for line in _summary_lines(group.output(sim))[:1]:
+        print(f"  sim: {line.split('summary: ', 1)[-1]}")
     if not sim_ok:
         print(f"  the sim did not finish its {args.sim_time:g} s cleanly ({reason.value})")
+    if summary_file.is_file():
+        for line in _referee_lines(json.loads(summary_file.read_text())):
+            print(f"  {line}")
+    else:
+        print("  (no referee summary)")
     for spec in nodes:
-        print(f"  {spec.label} summary:")
-        for line in _summary_lines(group.output(spec.label)):
-            print(f"    {line}")
+        if spec.executable in ("deformation_planner", "hit_strategy", "bag_recorder"):
+            for line in _summary_lines(group.output(spec.label))[:1]:
+                print(f"  {spec.label}: {line.split('summary: ', 1)[-1]}")
+    if bag is not None and (bag / "metadata.yaml").is_file():
+        from .report import ReportError, make_report
+        try:
+            res = make_report(bag, progress=False)
+            print(f"  bag: {bag} ({sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.1f} MB); "
+                  f"replay: volley bag play {bag}")
+            print(f"  report: {res.out / 'index.html'} ({len(res.images)} figures, {res.wall:.1f} s)")
+        except ReportError as err:
+            print(f"  report failed: {err}")
+            code = 1
     return code if sim_ok else 1
+
+
+def _referee_lines(s: dict) -> list[str]:
+    """What the referee's JSON summary says, in a few lines."""
+    sc = s["score"]
+    robots = s["robots"]
+    rallies = s["rallies"] + ([s["rally_open"]] if s.get("rally_open") and s["rally_open"]["length"] else [])
+    longest = max((r["length"] for r in rallies), default=0)
+    lines = [f"throws {sc['throws']}, rallies {len(rallies)}, longest rally {longest} returns"]
+    for r in robots:
+        t, h = s["torque"][r], s["hit_stats"][r]
+        if not sc.get(f"hits/{r}") and not t["plans_execute"]:
+            continue
+        lines.append(f"{r}: hits {sc[f'hits/{r}']}, returns {sc[f'returns/{r}']}, net faults "
+                     f"{sc[f'net_faults/{r}']}, outs {sc[f'outs/{r}']}")
+        if h.get("matched"):
+            lines.append(f"{r}: {h['matched']} hits matched a request: position error mean "
+                         f"{h['position_error_mm_mean']:.2f} mm (max {h['position_error_mm_max']:.2f}), timing "
+                         f"error mean {h['timing_error_ms_mean_abs']:.1f} ms (max {h['timing_error_ms_max_abs']:.1f})")
+        lines.append(f"{r}: plans executed {t['plans_execute']}, stopped {t['plans_stop']}; torques checked "
+                     f"against their certified bounds {t['checked']}: outside {t['violations']} (max excess "
+                     f"{t['max_excess']:.3f} Nm); around contacts {t.get('during_contact', 0)} (max excess "
+                     f"{t.get('during_contact_max_excess', 0.0):.3f} Nm, not certified)")
+    return lines
 
 
 def _env_domain_or_free() -> int:
