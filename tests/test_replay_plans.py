@@ -1,0 +1,103 @@
+"""Replay into fresh nodes (issue #6): the recorded `/mocap/puck/pose` stream of the sample
+bag `bags/human_rally` (a `human` scenario run), played with its recorded `/clock` into a
+fresh hit_strategy + deformation_planner for the left robot, reproduces the recorded hit
+requests and the recorded plans.
+
+The strategy is a deterministic function of the frames and their stamps, so every recorded
+request comes back with the same hit time and hit state. The planner's verdict also depends
+on the wall time Algorithm 1 gets (compute_budget), so a plan is compared where both the
+recorded and the replayed verdict is 'execute': same motion, start, hit and end times."""
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from volley_bringup import cells
+from volley_bringup.orchestration import NodeSpec
+from volley_planner import hit_request
+
+pytestmark = pytest.mark.timeout(240)
+BAG = Path(__file__).resolve().parents[1] / "bags" / "human_rally"
+
+
+def recorded(topic: str) -> list:
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+    msg_type = MultiDOFJointTrajectory if topic.endswith("hit_request") else DiagnosticArray
+    with Reader(BAG) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        return [deserialize_message(raw, msg_type) for _, _, raw in reader.messages(connections=conns)]
+
+
+def feasibility(msg) -> dict:
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+def test_replayed_mocap_stream_reproduces_the_recorded_plans(ros_graph):
+    assert (BAG / "metadata.yaml").is_file(), f"sample bag {BAG} missing"
+    rec_requests = [hit_request.from_msg(m, "left") for m in recorded("/left/hit_request")]
+    rec_plans = [feasibility(m) for m in recorded("/left/feasibility")]
+    assert rec_requests and any(p["verdict"] == "execute" for p in rec_plans)
+
+    requests, plans, lock = [], [], threading.Lock()
+    node = ros_graph.node
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+    def on_request(m):
+        with lock:
+            requests.append(hit_request.from_msg(m, "left"))
+
+    def on_feasibility(m):
+        with lock:
+            plans.append(feasibility(m))
+    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, qos)
+    node.create_subscription(DiagnosticArray, "/left/feasibility", on_feasibility, qos)
+    strategy = cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml",
+                               {"mode": "human"})
+    planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
+                              "deformation_planner.yaml", {"max_real_time_factor": 0.5})
+    player = NodeSpec("volley_bringup", "bag_player", "bag_player",
+                      params_files=[cells.config_file("bag_player.yaml")],
+                      parameters={"bag": str(BAG), "topics": ["/mocap/puck/pose"], "clock": True,
+                                  "wait_for_subscribers": 20.0, "delay": 3.0})
+    ros_graph.start([strategy, planner])
+    ros_graph.wait_for_topics(["/left/hit_request", "/left/feasibility"], timeout=60)
+    ros_graph.start([player])
+    deadline = time.monotonic() + 150
+    while ros_graph.group.poll()["bag_player"] is None:
+        assert time.monotonic() < deadline, "the player did not finish"
+        time.sleep(0.2)
+    time.sleep(1.0)
+    with lock:
+        reqs, got = list(requests), list(plans)
+
+    print(f"\nrecorded {len(rec_requests)} requests / {len(rec_plans)} verdicts, replayed {len(reqs)} / {len(got)}")
+    assert len(reqs) == len(rec_requests)
+    for a, b in zip(rec_requests, reqs):
+        assert b.t_hit == pytest.approx(a.t_hit, abs=1e-6)
+        np.testing.assert_allclose(b.x, a.x, atol=1e-9)
+        np.testing.assert_allclose(b.xd, a.xd, atol=1e-9)
+    by_hit = {}
+    for p in got:
+        by_hit.setdefault(round(float(p["t_hit"]), 6), []).append(p)
+    compared = 0
+    for p in rec_plans:
+        if p["verdict"] != "execute":
+            continue
+        for q in by_hit.get(round(float(p["t_hit"]), 6), []):
+            if q["verdict"] == "execute" and q["t_start"] == p["t_start"]:
+                assert (q["motion_id"], q["t_final"]) == (p["motion_id"], p["t_final"])
+                np.testing.assert_allclose(json.loads(q["bounds"])["hi"], json.loads(p["bounds"])["hi"], atol=1e-9)
+                compared += 1
+                break
+    executed = sum(p["verdict"] == "execute" for p in rec_plans)
+    print(f"recorded executed plans {executed}, reproduced exactly {compared}")
+    assert compared >= 1 and compared >= executed // 2
