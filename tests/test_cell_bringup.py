@@ -76,13 +76,13 @@ def test_volley_demo_runs_the_sim_to_its_max_sim_time(ros_graph, tmp_path):
     referee's account of it and the report of the bag."""
     bag = tmp_path / "demo_bag"
     result = subprocess.run(
-        [sys.executable, "-m", "volley_bringup.cli", "demo", "--sim-time", "1.5", "--bag", str(bag),
+        [sys.executable, "-m", "volley_bringup.cli", "demo", "--sim-time", "2.5", "--bag", str(bag),
          "--domain-id", str(ros_graph.domain_id)],
         capture_output=True, text=True, timeout=240)
     out = result.stdout
     assert result.returncode == 0, out[-3000:] + result.stderr[-3000:]
     assert "required node air_table_sim exited (0)" in out
-    assert "  sim: 1500 steps, 1.500 s sim time" in out
-    assert "  throws 1, rallies" in out                     # the first throw comes at 0.5 s
+    assert "  sim: 2500 steps, 2.500 s sim time" in out
+    assert "  throws 1, rallies" in out                     # the first throw comes at 2 s
     assert (bag / "metadata.yaml").is_file() and f"report: {bag / 'report' / 'index.html'}" in out
     assert "Traceback" not in out + result.stderr

@@ -139,7 +139,9 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
           f"max {last_err.max():.2f}; first request median {np.median(first_err):.2f} max {first_err.max():.2f}")
     assert 18 <= len(by_throw) <= THROWS
     assert np.median(last_err) <= 5.0
-    assert max(counts) <= 10          # hysteresis: no replanning storm
+    # hysteresis: no replanning storm -- at most one request per min_interval (40 ms) from the
+    # first one until freeze_lead (80 ms) before the hit, i.e. <= 15 for the ~0.6 s leads here
+    assert max(counts) <= 15 and np.mean(counts) <= 10
     out = "\n".join(ros_graph.group.output("left/hit_strategy"))
     for field in ("pose.position", "capture_time"):
         assert f"rejected /mocap/puck/pose: {field}" in out, out[-2000:]

@@ -167,7 +167,8 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
     left, right = data["torque"]["left"], data["torque"]["right"]
     for st in (left, right):                         # (lost on the way as above: rarely a few)
         assert 0.9 * n_window <= st["checked"] <= n_window, (t0, t1, last, st)
-        assert st["received"] == st["checked"] + st["unplanned"] and st["outside_bounds_grid"] == 0, st
+        assert (st["received"] == st["checked"] + st["unplanned"] + st["boundary"] + st["during_contact"]
+                    and st["outside_bounds_grid"] == 0), st
     assert (left["violations"], left["plans_execute"]) == (0, 1), left
     assert right["violations"] == right["checked"], right
     assert 0.0 < right["max_excess"] <= 18.4

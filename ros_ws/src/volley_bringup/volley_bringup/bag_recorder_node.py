@@ -20,17 +20,16 @@ from __future__ import annotations
 
 import fnmatch
 import importlib
-import math
 import time
 from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.event_handler import SubscriptionEventCallbacks
 
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from . import bags
 
@@ -75,8 +74,7 @@ class BagRecorderNode(Node):
         self.drained = 0
         self.lost: Counter = Counter()
         self.skipped: dict[str, str] = {}
-        self._last_warn: dict[str, float] = {}
-        self._suppressed: Counter = Counter()
+        self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
         self._clock = self.get_clock()
         self.started_wall = time.monotonic()
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics",
@@ -110,18 +108,7 @@ class BagRecorderNode(Node):
             "diagnostics_period": (1.0, "seconds (node clock) between /diagnostics reports", fr(0.01, 60.0)),
             "warn_throttle": (5.0, "wall seconds between repeated warnings about the same topic", fr(0.0, 600.0)),
         }
-        return {name: self.declare_parameter(name, default, ParameterDescriptor(
-                    description=desc, read_only=True, **extra)).value
-                for name, (default, desc, extra) in specs.items()}
-
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= self.warn_period:
-            self._last_warn[key] = now
-            more = self._suppressed.pop(key, 0)
-            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
-        else:
-            self._suppressed[key] += 1
+        return declare_read_only(self, specs)
 
     # --- discovery -----------------------------------------------------------------------
     def _wanted(self, topic: str) -> bool:

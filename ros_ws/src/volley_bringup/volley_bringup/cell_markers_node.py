@@ -23,7 +23,6 @@ volley_description (volley_bringup.cell_geometry); this node only adapts message
 from __future__ import annotations
 
 import math
-import time
 from collections import Counter
 
 import numpy as np
@@ -31,7 +30,7 @@ from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -41,7 +40,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from volley_description import ROBOTS, load_cell
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from .cell_geometry import FRAME, ROBOT_RGBA, Box, CellGeometry, Disc, GeometryInputError, HeldPath, decimate, path_end_ns
 
@@ -91,8 +90,7 @@ class CellMarkersNode(Node):
         self.published = 0
         self.static_published = 0
         self.rejected: Counter = Counter()
-        self._last_warn: dict[str, float] = {}
-        self._suppressed: Counter = Counter()
+        self._warn = ThrottledWarnings(self.get_logger(), float(p["warn_throttle"]))
 
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -133,20 +131,9 @@ class CellMarkersNode(Node):
             "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
         }
-        return {name: self.declare_parameter(name, default, ParameterDescriptor(
-                    description=desc, read_only=True, **extra)).value
-                for name, (default, desc, extra) in specs.items()}
+        return declare_read_only(self, specs)
 
     # --- warnings ----------------------------------------------------------------------------
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= self.warn_period:
-            self._last_warn[key] = now
-            more = self._suppressed.pop(key, 0)
-            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
-        else:
-            self._suppressed[key] += 1
-
     def _reject(self, topic: str, err: GeometryInputError) -> None:
         self.rejected[f"{topic}: {err.field}"] += 1
         self._warn(f"{topic}:{err.field}", f"rejected {topic}: {err}")

@@ -99,8 +99,11 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                                    {"max_real_time_factor": 0.5 if sync == "lockstep" else 1.0}))
         # human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight
         # to land beyond the net); rally: one throw per rally, at alternating robots.
+        # The first throw at 2 s of sim time: DDS discovery between planner and controller
+        # takes a moment (a plan nobody hears is not executed: "no_controller").
         thrower = ({"target": "left", "mode": "schedule", "period": 2.2} if scenario == "human"
                    else {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0})
+        thrower["first_throw_at"] = 2.0
         nodes.append(cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
                                parameters=thrower))
         nodes.append(cell_node("volley_sim", "referee", "referee", params_file="referee.yaml"))

@@ -21,6 +21,35 @@ def float_range(lo: float, hi: float) -> list:
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
 
 
+def declare_read_only(node, specs: dict) -> dict:
+    """Declare ``specs`` (name -> (default, description, ParameterDescriptor extras such as
+    ``floating_point_range``)) as read-only parameters of ``node``; returns name -> value."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    return {name: node.declare_parameter(name, default, ParameterDescriptor(
+                description=desc, read_only=True, **extra)).value
+            for name, (default, desc, extra) in specs.items()}
+
+
+class ThrottledWarnings:
+    """``warn(key, text)``: a warning per ``key`` at most every ``period`` wall seconds; the
+    next one that goes out says how many were held back meanwhile (DESIGN.md §7)."""
+
+    def __init__(self, logger, period: float):
+        from collections import Counter
+        self.logger, self.period = logger, float(period)
+        self._last: dict = {}
+        self._held = Counter()
+
+    def __call__(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last.get(key, -float("inf")) >= self.period:
+            self._last[key] = now
+            more = self._held.pop(key, 0)
+            self.logger.warning(text + (f" ({more} more since last report)" if more else ""))
+        else:
+            self._held[key] += 1
+
+
 def quiet_at_shutdown(callback):
     """Decorator for node callbacks. Ctrl-C can land inside a callback: rclpy raises
     KeyboardInterrupt there, or a publish fails on the context going down. Both are the

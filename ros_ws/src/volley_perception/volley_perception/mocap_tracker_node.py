@@ -15,20 +15,19 @@ volley_perception.mocap (pure numpy); this node only adapts messages.
 from __future__ import annotations
 
 import math
-import time
 from collections import Counter, deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from volley_description import ROBOTS, joint_names, load_cell
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
 
@@ -87,8 +86,7 @@ class MocapTrackerNode(Node):
         self.pending: deque[MocapFrame] = deque()
         self.rejected: Counter = Counter()
         self.published = 0
-        self._last_warn: dict[str, float] = {}
-        self._suppressed: Counter = Counter()
+        self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
 
         self.pub_pose = self.create_publisher(PoseStamped, "/mocap/puck/pose", qos_profile_sensor_data)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -149,18 +147,7 @@ class MocapTrackerNode(Node):
             "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
         }
-        return {name: self.declare_parameter(name, default, ParameterDescriptor(
-                    description=desc, read_only=True, **extra)).value
-                for name, (default, desc, extra) in specs.items()}
-
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= self.warn_period:
-            self._last_warn[key] = now
-            more = self._suppressed.pop(key, 0)
-            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
-        else:
-            self._suppressed[key] += 1
+        return declare_read_only(self, specs)
 
     def _reject(self, topic: str, err: InputError) -> None:
         self.rejected[f"{topic}: {err.field}"] += 1

@@ -293,3 +293,26 @@ def test_config_is_validated():
     assert OnlineConfig(compute_budget=0.02, max_real_time_factor=0.8, publish_reserve=0.002).wall_budget == \
         pytest.approx(0.023)
     assert math.isfinite(OnlineConfig().wall_budget)
+
+
+def test_updates_before_and_after_the_swing_starts_stay_continuous_for_the_controller(planner, cell):
+    """A request, an update while the arm still waits at rest (the swing starts
+    max_swing_duration before the hit), and one after the swing started: every trajectory
+    is accepted by the controller's own continuity check (volley_control.reference)."""
+    op = online(planner, compute_budget=0.04, max_real_time_factor=0.02)
+    ref = Reference(hold(cell.rest_q("left")))
+    t_hit = NOW + 0.7                          # the swing from rest starts at NOW + 0.25
+    x, xd = np.asarray(PAPER_HIT, float), np.asarray(PAPER_HIT_VELOCITY, float)
+    starts = []
+    for now, dx in ((NOW, 0.0), (NOW + 0.1, 0.004), (NOW + 0.2, 0.008), (NOW + 0.3, 0.012)):
+        d = op.handle(HitRequest("left", now, t_hit + dx / 10, x + [dx, 0, 0], xd), now)
+        assert d.verdict == "execute", d.reasons
+        a = d.trajectory
+        ref.splice(JointTrajectory(a.start_ns + a.times_from_start_ns, a.positions, a.velocities, a.accelerations),
+                   int(now * 1e9), 0.01, 0.1, 5_000_000)       # raises on a jump
+        starts.append((round(d.t_start, 4), round(d.motion_start_time, 4)))
+    # the first three start the swing from rest, max_swing_duration before their hit (the last
+    # no later than the swing it replaces), the fourth re-deforms the running swing
+    assert starts[0][0] == starts[0][1] == pytest.approx(t_hit - 0.45, abs=1e-9)
+    assert all(s == m for s, m in starts[:3]) and starts[2][0] <= starts[1][0]
+    assert starts[3][0] > starts[3][1] == starts[2][1]

@@ -176,7 +176,10 @@ def test_open_loop_return_rate(cell, fp, database_hits):
     when the paddle passes the requested hit state (kinematically, real MuJoCo contacts)."""
     sim = AirTableSim()
     _disable_paddle(sim, "right")     # the partner's paddle at rest must not catch the return
-    st = HitStrategy(cell, "left", StrategyConfig(mode="cooperative"), fp, database_hits=database_hits)
+    # A kinematic paddle does not yield and keeps its velocity through the contact: the
+    # strategy's arm-inertia and contact-centring corrections are for the real arm (below).
+    st = HitStrategy(cell, "left", StrategyConfig(mode="cooperative", arm_inertia=False, contact_shift=0.0), fp,
+                     database_hits=database_hits)
     outcomes = {}
     for s in throws(cell, "left", 100, seed=11):
         sim.reset()
@@ -191,3 +194,73 @@ def test_open_loop_return_rate(cell, fp, database_hits):
     rate = outcomes.get("return", 0) / 100
     print(f"open-loop check, 100 throws: {outcomes}; return rate {rate:.2f}")
     assert rate >= 0.95
+
+
+def test_closed_loop_returns_with_the_real_arm(cell, fp, database_hits):
+    """The same throws with the dynamic arm: Algorithm 1 plans the swing from rest to the
+    requested hit state, the CT+PD law (1 ms zero-order hold) drives it in MuJoCo. Without the
+    strategy's arm inertia and contact centring the returns come out 15-35 % slow and most
+    end in the net; with them the return rate is that of the kinematic check."""
+    from volley_control.ct_pd import ComputedTorquePD
+    from volley_description.arm_model import build_arm_model
+    from volley_planner.algorithm1 import Algorithm1, PlanningInput, TaskState
+
+    alg = Algorithm1(MotionDatabase.load(), cell, warm_start=True)
+    law = ComputedTorquePD(build_arm_model(cell, "left"))
+    sim = AirTableSim()
+    _disable_paddle(sim, "right")
+    st = HitStrategy(cell, "left", StrategyConfig(mode="human"), fp, database_hits=database_hits)
+    rest = cell.rest_q("left")
+    r, net_h = cell.params["puck"]["radius"], cell.params["table"]["net_height"]
+    outcomes, speed_ratio = {}, []
+    for s in throws(cell, "left", 20, seed=4):
+        sim.reset()
+        sim.set_puck_state(s)
+        for _ in range(100):                      # the strategy sees the flight 0.1 s after the throw
+            sim.step()
+        p, now = sim.puck_state(), sim.step_index * sim.dt
+        res = st.plan(fp.predict(PuckState(p.x, p.y, p.vx, p.vy, p.wz), 1.6, now), now)
+        if res.plan is None:
+            outcomes["no plan"] = outcomes.get("no plan", 0) + 1
+            continue
+        h = res.plan
+        t_hit = h.request_t_hit
+        t_start = t_hit - round((t_hit - max(now + 0.04, t_hit - 0.45)) / 1e-3) * 1e-3
+        pl = alg.plan(PlanningInput(current_time=now, start_time=t_start, start_state=TaskState(alg.rest),
+                                    hit_state=TaskState(h.request_x, h.xd_base), t_hit=t_hit, compute_budget=1.0))
+        if not pl.feasible:
+            outcomes["infeasible"] = outcomes.get("infeasible", 0) + 1
+            continue
+        tr, outcome, crossed, t_touch = pl.trajectory, "miss", False, None
+        while sim.step_index * sim.dt < h.t_hit + 2.0:
+            t = sim.step_index * sim.dt
+            q, qd = sim.arm_state("left")
+            i = int(round((t - tr.t[0]) / 1e-3))
+            if 0 <= i < len(tr.t):
+                des = (tr.q[i], tr.qd[i], tr.qdd[i])
+            else:
+                des = (rest if i < 0 else tr.q[-1], np.zeros(3), np.zeros(3))
+            sim.apply_effort("left", law.torque(q, qd, *des))
+            before = sim.puck_state()
+            sim.step()
+            ps = sim.puck_state()
+            if t_touch is None and abs(t - h.t_hit) < 0.05 and math.hypot(ps.vx - before.vx, ps.vy - before.vy) > 0.02:
+                t_touch = t
+            if t_touch is None:
+                continue
+            if t - t_touch > 0.03 and len(speed_ratio) < sum(outcomes.values()) + 1:
+                speed_ratio.append(math.hypot(ps.vx, ps.vy) / np.linalg.norm(h.v_out))
+            if abs(ps.x) < cell.params["table"]["net_thickness"] / 2 + r + 1e-3 and ps.y < net_h + r:
+                outcome = "net"
+                break
+            crossed |= ps.x > 0
+            if ps.y <= r + 2e-3 and ps.vy <= 0:
+                outcome = "return" if crossed else "short"
+                break
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+    ratio = np.array(speed_ratio)
+    print(f"closed loop, 20 throws: {outcomes}; outgoing speed / planned: median {np.median(ratio):.3f}, "
+          f"range {ratio.min():.3f}-{ratio.max():.3f}")
+    planned = sum(v for k, v in outcomes.items() if k not in ("no plan", "infeasible"))
+    assert outcomes.get("return", 0) >= 0.9 * planned and planned >= 15
+    assert 0.9 <= np.median(ratio) <= 1.1

@@ -27,7 +27,7 @@ import time
 from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -35,7 +35,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
 from .hit_request import HitRequestError, from_msg
@@ -105,8 +105,7 @@ class DeformationPlannerNode(Node):
         self.online = OnlinePlanner(planner, robot, self.config)
         self.warn_period = p["warn_throttle"]
         self.rejected: Counter = Counter()
-        self._last_warn: dict[str, float] = {}
-        self._suppressed: Counter = Counter()
+        self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", qos)
@@ -173,18 +172,7 @@ class DeformationPlannerNode(Node):
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
             "motion_database": ("", "motion database directory; empty: the one volley_planner ships", {}),
         }
-        return {name: self.declare_parameter(name, default, ParameterDescriptor(
-                    description=desc, read_only=True, **extra)).value
-                for name, (default, desc, extra) in specs.items()}
-
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= self.warn_period:
-            self._last_warn[key] = now
-            more = self._suppressed.pop(key, 0)
-            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
-        else:
-            self._suppressed[key] += 1
+        return declare_read_only(self, specs)
 
     def _sim_now_ns(self) -> int:
         return max(self.get_clock().now().nanoseconds, self._clock_ns)
@@ -226,7 +214,8 @@ class DeformationPlannerNode(Node):
         traj = None
         if d.verdict == EXECUTE:
             traj = trajectory_message(d.trajectory, self.joint_names)
-            d = self.online.commit(d, self._latest_sim_ns() * 1e-9)
+            d = self.online.commit(d, self._latest_sim_ns() * 1e-9,
+                                   controller_listening=self.pub_traj.get_subscription_count() > 0)
         if d.verdict == EXECUTE:
             self.pub_traj.publish(traj)
         self.pub_feas.publish(feasibility_message(d, self.robot, self._latest_sim_ns()))

@@ -26,13 +26,13 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, load_cell
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstimator
 
 from . import hit_request
@@ -90,14 +90,18 @@ class HitStrategyNode(Node):
         self.frames = 0
         self.last_frame_ns: int | None = None
         self.next_diag_ns = 0
-        self._last_warn: dict[str, float] = {}
-        self._suppressed: Counter = Counter()
+        self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_request = self.create_publisher(MultiDOFJointTrajectory, "hit_request", reliable)
         self.pub_path = self.create_publisher(Path, "puck_prediction", reliable)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
-        self.create_subscription(PoseStamped, "/mocap/puck/pose", self._on_pose, qos_profile_sensor_data)
+        # Best effort like the tracker's publisher, but deep: a frame that arrives while a plan
+        # is computed waits instead of being dropped (the node's output is then a function of
+        # the frames alone, so a replayed bag reproduces the requests).
+        frames = QoSProfile(depth=200, reliability=qos_profile_sensor_data.reliability,
+                            durability=qos_profile_sensor_data.durability)
+        self.create_subscription(PoseStamped, "/mocap/puck/pose", self._on_pose, frames)
         self.get_logger().info(
             f"hit strategy for {robot}: mode {scfg.mode}, lead {scfg.min_lead:.2f}-{scfg.max_lead:.2f} s, "
             f"return flight {scfg.flight_time[0]:.2f}-{scfg.flight_time[1]:.2f} s"
@@ -145,18 +149,7 @@ class HitStrategyNode(Node):
             "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
         }
-        return {name: self.declare_parameter(name, default, ParameterDescriptor(
-                    description=desc, read_only=True, **extra)).value
-                for name, (default, desc, extra) in specs.items()}
-
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= self.warn_period:
-            self._last_warn[key] = now
-            more = self._suppressed.pop(key, 0)
-            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
-        else:
-            self._suppressed[key] += 1
+        return declare_read_only(self, specs)
 
     def _reject(self, field: str, text: str) -> None:
         self.rejected[field] += 1

@@ -260,7 +260,8 @@ class OnlinePlanner:
         self.active: ActivePlan | None = None
         self.last_stopped: HitRequest | None = None
         self.plan_counter = 0
-        self.counts = {k: 0 for k in ("requests", EXECUTE, "infeasible", "compute_budget", "stale", "late", IGNORED)}
+        self.counts = {k: 0 for k in ("requests", EXECUTE, "infeasible", "compute_budget", "stale", "late",
+                                      "no_controller", IGNORED)}
 
     # ------------------------------------------------------------------ state
     def plan_at(self, t: float) -> ActivePlan | None:
@@ -297,20 +298,29 @@ class OnlinePlanner:
             d.reasons.append(f"stale: hit time {req.t_hit:.4f} s is not after now {now:.4f} s + compute budget "
                              f"{cfg.compute_budget * 1e3:.1f} ms")
             return self._finish(d)
-        k = math.floor((req.t_hit - earliest) / self.planner.dt + 1e-9)
-        if a is not None and a.motion_start_time > earliest:
-            a = None     # the current swing has not started: the arm is at rest until then
-        if a is None:
+        dt = self.planner.dt
+        k = math.floor((req.t_hit - earliest) / dt + 1e-9)          # t_start >= earliest
+        at_rest_until = math.inf
+        if a is not None and req.t_hit - math.ceil((req.t_hit - a.motion_start_time) / dt - 1e-9) * dt >= earliest:
+            # The current swing has not started by the earliest start on the grid: the arm
+            # rests until its start, so the new motion may replace it from rest -- starting
+            # no later than that start.
+            at_rest_until, a = a.motion_start_time, None
+        from_rest = a is None
+        if from_rest:
             # From rest the swing need not start at once: a hit far ahead is served by waiting
             # at rest and swinging for at most max_swing_duration (the stored motions' phase 1
             # lasts 0.375-0.44 s; re-timing it onto a much longer phase is outside Algorithm 1's
             # time_scale_range).
-            k = min(k, int(round(cfg.max_swing_duration / self.planner.dt)))
-        t_start = req.t_hit - k * self.planner.dt          # on the 1 ms grid that ends at t_hit
+            k = min(k, int(round(cfg.max_swing_duration / dt)))
+            if math.isfinite(at_rest_until):
+                k = max(k, math.ceil((req.t_hit - at_rest_until) / dt - 1e-9))
+        t_start = req.t_hit - k * dt          # on the 1 ms grid that ends at t_hit
         motion_start = a.motion_start_time if a is not None and t_start < a.t_hit else t_start
         d.t_start, d.motion_start_time = t_start, motion_start
         inp = PlanningInput(current_time=now, start_time=t_start, motion_start_time=motion_start,
-                            start_state=self.desired_state(t_start), hit_state=TaskState(req.x, req.xd),
+                            start_state=self.rest if from_rest else self.desired_state(t_start),
+                            hit_state=TaskState(req.x, req.xd),
                             t_hit=req.t_hit, return_to_rest=ReturnToRest(), compute_budget=cfg.wall_budget,
                             bound_method=cfg.bound_method, disturbance=cfg.disturbance,
                             hit_contact=hit_contact(req.x[2], cfg), max_candidates=cfg.max_candidates)
@@ -325,7 +335,7 @@ class OnlinePlanner:
         d.trajectory = trajectory_arrays(res, req.t_hit, cfg.point_period)
         return d
 
-    def commit(self, d: Decision, latest_sim_time: float | None = None) -> Decision:
+    def commit(self, d: Decision, latest_sim_time: float | None = None, controller_listening: bool = True) -> Decision:
         """Just before publishing an 'execute' decision: if its start time is no longer
         ``min_start_lead`` ahead of the latest sim time seen (``latest_sim_time``; without one,
         the bound ``now + wall time since receipt * max_real_time_factor``), it turns into a
@@ -333,6 +343,12 @@ class OnlinePlanner:
         if d.verdict != EXECUTE or d.committed:
             return d
         cfg = self.config
+        if not controller_listening:
+            # Published into the void the motion would not run, yet the planner would deform
+            # the next request from it: not a plan then (DDS discovery not done, controller down).
+            d.verdict, d.kind, d.trajectory = STOP, "no_controller", None
+            d.reasons = ["no controller subscribed to joint_trajectory: the motion would not be executed"]
+            return self._finish(d)
         elapsed = self.wall() - d.wall_received
         sim = d.t_now + elapsed * cfg.max_real_time_factor if latest_sim_time is None else latest_sim_time
         if d.t_start - sim < cfg.min_start_lead:

@@ -27,14 +27,14 @@ from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 from volley_planner.hit_request import HitRequestError, from_msg
 
 from .referee import Referee, RefereeConfig, RefereeInputError, parse_feasibility
@@ -112,8 +112,7 @@ class RefereeNode(Node):
         self.reversals = 0
         self.rejected: Counter = Counter()
         self.accepted: Counter = Counter()
-        self._last_warn: dict[str, float] = {}
-        self._suppressed: Counter = Counter()
+        self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
         self._summary = None
         self.summary_path = None
         self.wall_start = time.monotonic()
@@ -160,20 +159,9 @@ class RefereeNode(Node):
                               dict(floating_point_range=float_range(0.0, 60.0))),
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
         })
-        return {name: self.declare_parameter(name, default, ParameterDescriptor(
-                    description=desc, read_only=True, **extra)).value
-                for name, (default, desc, extra) in specs.items()}
+        return declare_read_only(self, specs)
 
     # --- warnings ----------------------------------------------------------------------------
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= self.p["warn_throttle"]:
-            self._last_warn[key] = now
-            more = self._suppressed.pop(key, 0)
-            self.get_logger().warning(text + (f" ({more} more since last report)" if more else ""))
-        else:
-            self._suppressed[key] += 1
-
     def _reject(self, topic: str, err) -> None:
         field = getattr(err, "field", "message")
         self.rejected[f"{topic}: {field}"] += 1
