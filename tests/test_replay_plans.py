@@ -5,8 +5,10 @@ requests and the recorded plans.
 
 The strategy is a deterministic function of the frames and their stamps, so every recorded
 request comes back with the same hit time and hit state. The planner's verdict also depends
-on the wall time Algorithm 1 gets (compute_budget), so a plan is compared where both the
-recorded and the replayed verdict is 'execute': same motion, start, hit and end times."""
+on the wall time Algorithm 1 gets (compute_budget) and a re-deformation's start on the sim time
+the request was heard at, so a plan is compared where both verdicts are 'execute' with the
+same start (every plan that starts a swing from rest): same motion, hit and end times, and the
+same certified torque bounds."""
 from __future__ import annotations
 
 import json
@@ -18,7 +20,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from trajectory_msgs.msg import MultiDOFJointTrajectory
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from volley_bringup import cells
 from volley_bringup.orchestration import NodeSpec
@@ -60,6 +62,8 @@ def test_replayed_mocap_stream_reproduces_the_recorded_plans(ros_graph):
             plans.append(feasibility(m))
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, qos)
     node.create_subscription(DiagnosticArray, "/left/feasibility", on_feasibility, qos)
+    # The probe stands in for the controller: the planner publishes no plan nobody hears.
+    node.create_subscription(JointTrajectory, "/left/joint_trajectory", lambda m: None, qos)
     strategy = cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml",
                                {"mode": "human"})
     planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
@@ -85,19 +89,20 @@ def test_replayed_mocap_stream_reproduces_the_recorded_plans(ros_graph):
         assert b.t_hit == pytest.approx(a.t_hit, abs=1e-6)
         np.testing.assert_allclose(b.x, a.x, atol=1e-9)
         np.testing.assert_allclose(b.xd, a.xd, atol=1e-9)
-    by_hit = {}
-    for p in got:
-        by_hit.setdefault(round(float(p["t_hit"]), 6), []).append(p)
+    # the same requests in the same order give the same plan ids
+    by_id = {q["plan_id"]: q for q in got}
     compared = 0
     for p in rec_plans:
-        if p["verdict"] != "execute":
+        q = by_id.get(p["plan_id"])
+        # a re-deformation starts at now + compute budget: its start depends on when the
+        # request was heard (sim time at receipt), which the replay reproduces only roughly
+        if p["verdict"] != "execute" or q is None or q["verdict"] != "execute" or q["t_start"] != p["t_start"]:
             continue
-        for q in by_hit.get(round(float(p["t_hit"]), 6), []):
-            if q["verdict"] == "execute" and q["t_start"] == p["t_start"]:
-                assert (q["motion_id"], q["t_final"]) == (p["motion_id"], p["t_final"])
-                np.testing.assert_allclose(json.loads(q["bounds"])["hi"], json.loads(p["bounds"])["hi"], atol=1e-9)
-                compared += 1
-                break
+        assert (q["t_hit"], q["motion_id"], q["t_final"]) == (p["t_hit"], p["motion_id"], p["t_final"])
+        np.testing.assert_allclose(json.loads(q["bounds"])["hi"], json.loads(p["bounds"])["hi"], atol=1e-9)
+        compared += 1
     executed = sum(p["verdict"] == "execute" for p in rec_plans)
+    for name, ps in (("recorded", rec_plans), ("replayed", got)):
+        print(name, [(p["verdict"], p["motion_id"], p["t_start"], p["t_hit"]) for p in ps])
     print(f"recorded executed plans {executed}, reproduced exactly {compared}")
     assert compared >= 1 and compared >= executed // 2
