@@ -6,7 +6,8 @@ From the referee's JSON summary: every throw is counted; the robot returns the t
 can reach over the net into the opponent's field; every executed motion stays inside its
 certified torque bounds away from the paddle contacts and the plan's own end points (those
 are counted apart by the referee, see volley_sim.referee) up to the unmodelled 1 ms
-zero-order hold; hits land where requested. The issue's goal is >= 95 % of the reachable
+zero-order hold and the interpolation between the 5 ms trajectory points; hits land where
+requested. The issue's goal is >= 95 % of the reachable
 throws returned; the test asserts 75 % (measured: 8 of 8 in the last runs, 15-16 of 17 over
 40 s) so that one unlucky compute-budget overrun on a loaded CI machine does not fail it."""
 from __future__ import annotations
@@ -54,8 +55,10 @@ def test_human_scenario_returns_the_throws(ros_graph, tmp_path):
     assert len(returned) >= 0.75 * len(reachable), [(r["index"], r.get("reason"), r["length"]) for r in rallies]
     assert hits["matched"] >= 0.75 * len(reachable) and hits["position_error_mm_mean"] <= 5.0
     assert torque["plans_execute"] >= len(returned) and torque["checked"] > 1000
-    # The published bounds assume no disturbance (deformation_planner disturbance_torque 0, its
-    # default): the 1 ms zero-order hold of the CT+PD loop is outside that model and shows as
+    # The certificate is for the 1 ms samples of the deformed motion with no disturbance
+    # (deformation_planner disturbance_torque 0, its default). The controller interpolates the
+    # 5 ms points (up to 0.061 Nm of torque away from those samples, bench/planner_latency.py)
+    # and holds each torque for 1 ms; both are outside the certified model and show as
     # excursions of a few 0.01 Nm (0.02 Nm measured). Anything larger is a real violation.
-    assert torque["max_excess"] <= 0.05, torque["worst"]
+    assert torque["max_excess"] <= 0.1, torque["worst"]
     assert "Traceback" not in planner
