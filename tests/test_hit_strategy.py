@@ -111,7 +111,12 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     # Group the requests by throw (the latest /sim/puck/set_state before the request) and keep
     # the first hit window of each: without a planner the puck flies on past t_h, bounces off
     # the side board and comes back for a second window that a playing robot never sees.
-    assert len(throws) == THROWS, throws
+    # The thrower follows the ground-truth stamps, so its schedule is exact in sim time; the
+    # set_state messages the probe heard must agree (the first ones can be missed while the
+    # probe's subscription is still being discovered).
+    schedule = [2.0 + k * PERIOD for k in range(THROWS)]
+    assert len(throws) >= THROWS - 2 and all(min(abs(t - s) for s in schedule) < 0.005 for t in throws), throws
+    throws = schedule
     by_throw: dict[int, list] = {}
     for r in reqs:
         k = int(np.searchsorted(throws, r.t_request, side="right")) - 1
