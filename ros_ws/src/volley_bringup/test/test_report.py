@@ -483,3 +483,39 @@ def test_redeformation_motion_start_and_retimed_original_match_the_planner():
     sel = (t_o > plans[1].motion_start + 1e-6) & (t_o < plans[1].t_final - 1e-6)
     np.testing.assert_allclose(x_o[sel], second.result.motion.original(t_o[sel]), atol=1e-6)
     assert report_data.superseded(plans, 0) and not report_data.superseded(plans, 1)
+
+
+SAMPLE_BAG = Path(__file__).resolve().parents[4] / "bags" / "human_rally"
+
+
+@pytest.mark.skipif(not (SAMPLE_BAG / "metadata.yaml").is_file(), reason="no sample bag in this checkout")
+def test_report_of_the_sample_bag(tmp_path):
+    """The committed sample bag (a `human` scenario run recorded by bag_recorder): every
+    figure is made and its data is the bag's -- the torque series are the recorded effort
+    commands, one hit figure per executed plan, the throws of the timeline the recorded
+    set_state messages."""
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+    from sensor_msgs.msg import JointState
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    res = report.make_report(SAMPLE_BAG, tmp_path / "report", progress=False)
+    assert not res.missing, res.missing
+    assert {"torques", "tracking", "hits", "puck", "compute", "timeline"} <= set(res.figures)
+    efforts, verdicts, throws = [], [], 0
+    with Reader(SAMPLE_BAG) as reader:
+        for c, _, raw in reader.messages():
+            if c.topic == "/left/effort_command":
+                m = deserialize_message(raw, JointState)
+                efforts.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
+            elif c.topic == "/left/feasibility":
+                m = deserialize_message(raw, DiagnosticArray)
+                verdicts.append({kv.key: kv.value for kv in m.status[0].values}["verdict"])
+            elif c.topic == "/sim/puck/set_state":
+                throws += 1
+    d = res.figures["torques"].data["left"]
+    np.testing.assert_allclose(np.sort(d["t"]), np.sort(efforts), atol=1e-9)
+    assert len(res.figures["hits"].images) == min(12, verdicts.count("execute"))
+    assert throws >= 3 and (tmp_path / "report" / "index.html").is_file()
+    html = (tmp_path / "report" / "index.html").read_text()
+    assert all(name in html for name in res.images)
