@@ -1,0 +1,39 @@
+"""The `rally` scenario end to end (issue #6): both robots play one puck cooperatively (eq. 40
+with R, K > 0: gentle returns to a well-conditioned hit point of the partner), every node a
+real process in lockstep, judged by the referee's JSON summary."""
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from volley_bringup import cells
+
+pytestmark = pytest.mark.timeout(600)
+SIM_TIME = 30.0
+
+
+def test_rally_both_robots_keep_the_puck_going(ros_graph, tmp_path):
+    summary_file = tmp_path / "referee.json"
+    ros_graph.start(cells.cell_nodes("rally", overrides={"air_table_sim": {"max_sim_time": SIM_TIME},
+                                                         "referee": {"summary_file": str(summary_file)}}))
+    deadline = time.monotonic() + 540
+    while ros_graph.group.poll()["air_table_sim"] is None:
+        assert time.monotonic() < deadline, "the sim did not reach its max_sim_time"
+        time.sleep(0.5)
+    assert ros_graph.group.poll()["air_table_sim"] == 0
+    ros_graph.group.stop()
+    s = json.loads(summary_file.read_text())
+    score = s["score"]
+    rallies = s["rallies"] + ([s["rally_open"]] if s["rally_open"] else [])
+    longest = max(r["length"] for r in rallies)
+    excess = {r: s["torque"][r]["max_excess"] for r in ("left", "right")}
+    print(f"\n{score['throws']} throws, rallies {[(r['length'], r.get('reason', 'open')) for r in rallies]}, "
+          f"returns left {score['returns/left']} right {score['returns/right']}, torque max excess outside "
+          f"contacts {excess}, hit stats {s['hit_stats']}")
+    # measured: longest rallies of 7, 8 and 29 returns in 30-40 s runs; the floor leaves room
+    # for a compute-budget overrun on a loaded machine
+    assert longest >= 4 and score["returns/left"] + score["returns/right"] >= 8
+    assert score["returns/left"] >= 2 and score["returns/right"] >= 2
+    assert max(excess.values()) <= 0.1                   # interpolation + 1 ms hold (test_scenario_human)
