@@ -178,14 +178,11 @@ def damped_flight(p0, v0, t, g: float, c: float) -> tuple[np.ndarray, np.ndarray
     return p0 + (v0 - a / c) * (1.0 - e) / c + (a / c) * t, (v0 - a / c) * e + a / c
 
 
-def solve_hit_batch(v_in, w_in, v_out, p: ImpactParams, omega_d: float = 0.0, mass_ratio=1.0):
-    """Vectorised ``impact_model.solve_hit`` with ω_h = 0 and the contact at the paddle
-    centre: returns the face normal n (N, 2), the contact-point (= paddle) velocity u (N, 2),
-    the outgoing spin ω' (N,) and whether friction slides (N,). Rows with Δv = 0 get NaN.
-    ``mass_ratio`` (scalar or (N,)): μ = m_eff / (m_eff + m_puck) of a paddle that yields
-    (1: immovable, the impact model of ``impact_model``); it scales the impulse the same
-    relative paddle velocity produces, in the normal and the tangential direction alike (the
-    tangential effective mass is taken equal to the normal one)."""
+def hit_normal_batch(v_in, w_in, v_out, p: ImpactParams, omega_d: float = 0.0):
+    """The geometric half of the vectorised ``impact_model.solve_hit`` (ω_h = 0, contact at the
+    paddle centre): the face normal n (N, 2) that turns incoming (v_in, w_in) into v_out with
+    φ_h minimising (ω' - ω_d)², the outgoing spin ω' (N,) and whether friction slides (N,).
+    None of it depends on how the paddle yields. Rows with Δv = 0 get NaN."""
     v_in, v_out = np.atleast_2d(v_in), np.atleast_2d(v_out)
     w_in = np.broadcast_to(np.asarray(w_in, float), v_in.shape[:1])
     dv = v_out - v_in
@@ -198,13 +195,35 @@ def solve_hit_batch(v_in, w_in, v_out, p: ImpactParams, omega_d: float = 0.0, ma
     beta = np.clip(beta, -beta_max, beta_max)
     theta = np.arctan2(dv[:, 1], dv[:, 0]) - beta
     n = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    j_t = dv[:, 1] * n[:, 0] - dv[:, 0] * n[:, 1]         # dv . t, t = z x n
+    return n, w_in - 2.0 * j_t / p.radius, sliding
+
+
+def paddle_velocity_batch(v_in, w_in, v_out, n, p: ImpactParams, mass_ratio=1.0) -> np.ndarray:
+    """The contact-point (= paddle) velocity u (N, 2) that, with face normal ``n`` from
+    :func:`hit_normal_batch`, gives the impulse v_out - v_in. ``mass_ratio`` (scalar or (N,)):
+    μ = m_eff / (m_eff + m_puck) of a paddle that yields (1: immovable, the impact model of
+    ``impact_model``); it scales the impulse the same relative paddle velocity produces, in the
+    normal and the tangential direction alike (the tangential effective mass is taken equal to
+    the normal one)."""
+    v_in, v_out = np.atleast_2d(v_in), np.atleast_2d(v_out)
+    w_in = np.broadcast_to(np.asarray(w_in, float), v_in.shape[:1])
+    dv = v_out - v_in
     t = np.stack([-n[:, 1], n[:, 0]], axis=1)
     j_n, j_t = np.sum(dv * n, axis=1), np.sum(dv * t, axis=1)
     mu = np.broadcast_to(np.asarray(mass_ratio, float), j_n.shape)
     u_n = np.sum(v_in * n, axis=1) + j_n / ((1.0 + p.e) * mu)
     u_t = np.sum(v_in * t, axis=1) - w_in * p.radius + 3.0 * j_t / (p.stick * mu)
-    u = u_n[:, None] * n + u_t[:, None] * t
-    return n, u, w_in - 2.0 * j_t / p.radius, sliding
+    return u_n[:, None] * n + u_t[:, None] * t
+
+
+def solve_hit_batch(v_in, w_in, v_out, p: ImpactParams, omega_d: float = 0.0, mass_ratio=1.0):
+    """Vectorised ``impact_model.solve_hit`` with ω_h = 0 and the contact at the paddle
+    centre: the face normal n (N, 2), the contact-point (= paddle) velocity u (N, 2), the
+    outgoing spin ω' (N,) and whether friction slides (N,) -- :func:`hit_normal_batch` then
+    :func:`paddle_velocity_batch`."""
+    n, w_out, sliding = hit_normal_batch(v_in, w_in, v_out, p, omega_d)
+    return n, paddle_velocity_batch(v_in, w_in, v_out, n, p, mass_ratio), w_out, sliding
 
 
 class ManipulabilityMap:
@@ -364,8 +383,8 @@ class HitStrategy:
 
         # own hit: inverse impact, φ_h minimising (ω' - ω_d)², reach and paddle speed
         omega_d = cfg.omega_max if cfg.mode == "competitive" else 0.0
-        n, u, w_out, _ = solve_hit_batch(S[hi, 2:4], S[hi, 4], v_out, self.impact, omega_d)
-        ok &= np.all(np.isfinite(u), axis=1)
+        n, w_out, _ = hit_normal_batch(S[hi, 2:4], S[hi, 4], v_out, self.impact, omega_d)
+        ok &= np.all(np.isfinite(n), axis=1)
         phi = np.arctan2(n[:, 1], n[:, 0]) - self.side * math.pi / 2
         axis = np.stack([np.cos(phi), np.sin(phi)], axis=1)
         centre = p0 - (self.r + self.impact.half_thickness) * n
@@ -377,16 +396,16 @@ class HitStrategy:
         ok &= reach
         if not ok.any():
             return StrategyResult(None, "no reachable paddle pose for any return", n_eval, 0)
+        # The paddle is not immovable: during the ~15 ms contact the CT+PD loop (bandwidth
+        # ~sqrt(k_p) = 37 rad/s) hardly reacts, so the puck meets the arm's task-space
+        # inertia along the normal, m_eff = 1 / (n^T J_v M^-1 J_v^T n). The impulse per unit
+        # puck mass shrinks by mu = m_eff / (m_eff + m_puck); the paddle velocity that still
+        # gives the desired v' follows from the same solve with (1 + e) mu in place of 1 + e.
+        mu = np.ones(n_eval)
         if cfg.arm_inertia:
-            # The paddle is not immovable: during the ~15 ms contact the CT+PD loop (bandwidth
-            # ~sqrt(k_p) = 37 rad/s) hardly reacts, so the puck meets the arm's task-space
-            # inertia along the normal, m_eff = 1 / (n^T J_v M^-1 J_v^T n). The impulse per unit
-            # puck mass shrinks by mu = m_eff / (m_eff + m_puck); the paddle velocity that still
-            # gives the desired v' follows from the same solve with (1 + e) mu in place of 1 + e.
-            mu = np.ones(n_eval)
             sel = np.nonzero(ok)[0]
             mu[sel] = self._mass_ratio(q[sel], n[sel] @ self.R)
-            n, u, w_out, _ = solve_hit_batch(S[hi, 2:4], S[hi, 4], v_out, self.impact, omega_d, mass_ratio=mu)
+        u = paddle_velocity_batch(S[hi, 2:4], S[hi, 4], v_out, n, self.impact, mass_ratio=mu)
         speed = np.linalg.norm(u, axis=1)
         ok &= speed <= cfg.max_paddle_speed
         if not ok.any():
