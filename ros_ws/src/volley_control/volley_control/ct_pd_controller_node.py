@@ -13,7 +13,6 @@ lockstep its answers are exactly paired with the sim's steps.
 """
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -27,7 +26,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
 from .reference import Reference, TrajectoryError, build_trajectory, move_to
@@ -70,7 +69,7 @@ class CtPdControllerNode(Node):
         self.lost = False
         self.counters = {"steps": 0, "clips": [0, 0, 0], "trajectories_accepted": 0, "trajectories_rejected": 0,
                          "missed_joint_states": 0, "resyncs": 0, "bad_joint_states": 0}
-        self._last_warn: dict[str, float] = {}
+        self._warn = ThrottledWarnings(self.get_logger(), 1.0)
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_cmd = self.create_publisher(JointState, "effort_command", qos)
@@ -125,12 +124,6 @@ class CtPdControllerNode(Node):
                                                   read_only=True)),
         }
         return {name: self.declare_parameter(name, default, desc).value for name, (default, desc) in specs.items()}
-
-    def _warn(self, key: str, text: str, period: float = 1.0) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= period:
-            self._last_warn[key] = now
-            self.get_logger().warning(text)
 
     # --- inputs --------------------------------------------------------------------------
     def _synchronise(self, t_ns: int, q, qd, why: str) -> None:

@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from volley_description import joint_names
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node, spin_once
+from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node, spin_once
 
 from .sim_core import AirTableSim, CommandError, PuckState
 
@@ -44,24 +44,6 @@ def _stamp_ns(stamp) -> int:
 
 def _set_stamp(stamp, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
-
-
-class Throttle:
-    """At most one message per key per ``period`` seconds of wall time, with the number
-    suppressed in between, so a flood of bad input never floods the log."""
-
-    def __init__(self, period: float = 1.0):
-        self.period = period
-        self._last: dict[str, float] = {}
-        self._suppressed: dict[str, int] = {}
-
-    def __call__(self, key: str) -> int | None:
-        now = time.monotonic()
-        if now - self._last.get(key, -math.inf) >= self.period:
-            self._last[key] = now
-            return self._suppressed.pop(key, 0)
-        self._suppressed[key] = self._suppressed.get(key, 0) + 1
-        return None
 
 
 class AirTableSimNode(Node):
@@ -76,7 +58,7 @@ class AirTableSimNode(Node):
         self.real_time_factor = p["real_time_factor"]
         self.max_sim_time_ns = int(p["max_sim_time"] * 1e9)
         self.diag_period_steps = max(1, int(round(p["diagnostics_period"] / self.sim.dt)))
-        self.throttle = Throttle(p["warn_throttle"])
+        self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
         self.wait_for_controllers = p["wait_for_controllers"]
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -164,12 +146,6 @@ class AirTableSimNode(Node):
         return values
 
     # --- inputs --------------------------------------------------------------------------
-    def _warn(self, key: str, text: str) -> None:
-        suppressed = self.throttle(key)
-        if suppressed is not None:
-            more = f" ({suppressed} more since last report)" if suppressed else ""
-            self.get_logger().warning(text + more)
-
     @quiet_at_shutdown
     def _on_effort(self, robot: str, msg: JointState) -> None:
         topic = self.cmd_topic[robot]
