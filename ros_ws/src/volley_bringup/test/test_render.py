@@ -21,6 +21,7 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from volley_bringup import render  # noqa: E402
+from volley_bringup.bags import decode_cdr  # noqa: E402
 
 pytestmark = pytest.mark.timeout(180)
 DT_NS = 1_000_000
@@ -251,16 +252,16 @@ def test_cdr_that_rosbags_rejects_is_read_with_rclpy():
     raw = serialize_message(JointState(name=["a", "b"], position=[1.0, 2.0], velocity=[3.0, 4.0]))
     with pytest.raises(SerdeError):
         store.deserialize_cdr(raw, "sensor_msgs/msg/JointState")
-    msg = render.deserialize(store, raw, "sensor_msgs/msg/JointState")
+    msg = decode_cdr(store, raw, "sensor_msgs/msg/JointState")
     assert list(msg.name) == ["a", "b"] and list(msg.position) == [1.0, 2.0] and len(msg.effort) == 0
     traj = JointTrajectory(joint_names=["a"], points=[JointTrajectoryPoint(positions=[float(k)]) for k in range(3)])
     for k, pt in enumerate(traj.points):
         pt.time_from_start.sec = k
-    back = render.deserialize(store, serialize_message(traj), "trajectory_msgs/msg/JointTrajectory")
+    back = decode_cdr(store, serialize_message(traj), "trajectory_msgs/msg/JointTrajectory")
     assert [list(p.positions) for p in back.points] == [[0.0], [1.0], [2.0]]
     assert [p.time_from_start.sec for p in back.points] == [0, 1, 2]
     full = serialize_message(JointState(name=["a"], position=[1.0], velocity=[2.0], effort=[3.0]))
-    assert list(render.deserialize(store, full, "sensor_msgs/msg/JointState").effort) == [3.0]  # rosbags path
+    assert list(decode_cdr(store, full, "sensor_msgs/msg/JointState").effort) == [3.0]  # rosbags path
 
 
 def test_frame_times_and_current_path():

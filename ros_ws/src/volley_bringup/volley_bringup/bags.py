@@ -112,6 +112,45 @@ def _typestore():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+def decode_cdr(store, raw, msgtype: str, rclpy_types: dict | None = None):
+    """A message from its CDR bytes: rosbags' deserializer of ``store``, or, where rosbags
+    rejects the bytes, rclpy's own (the type support that serialized them; imported lazily).
+
+    rmw_fastrtps aligns the position after an *empty* sequence of 8-byte elements (a
+    JointState without efforts, a JointTrajectoryPoint without efforts); rosbags does not,
+    so its strict size check fails on such messages (a trailing pad) or it reads the rest of
+    the message shifted. ``rclpy_types`` (msgtype -> rclpy class), when given, remembers the
+    types rosbags rejected so later messages of that type go to rclpy directly."""
+    cls = rclpy_types.get(msgtype) if rclpy_types is not None else None
+    if cls is None:
+        from rosbags.serde import SerdeError
+        try:
+            return store.deserialize_cdr(raw, msgtype)
+        except SerdeError as err:
+            try:
+                import importlib
+                pkg, _, name = msgtype.split("/")
+                cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
+            except (ImportError, AttributeError, ValueError):
+                raise err from None
+        if rclpy_types is not None:
+            rclpy_types[msgtype] = cls
+    from rclpy.serialization import deserialize_message
+    return deserialize_message(bytes(raw), cls)
+
+
+class CdrDecoder:
+    """``decoder(raw, msgtype)``: :func:`decode_cdr` with the Jazzy typestore, remembering the
+    types rosbags rejects (the report reads hundreds of thousands of messages)."""
+
+    def __init__(self):
+        self.store = _typestore()
+        self.rclpy_types: dict = {}
+
+    def __call__(self, raw, msgtype: str):
+        return decode_cdr(self.store, raw, msgtype, self.rclpy_types)
+
+
 def installed_msg_file(msgtype: str) -> Path:
     """``share/<pkg>/msg/<Type>.msg`` of an installed interface package (ament index)."""
     parts = msgtype.split("/")

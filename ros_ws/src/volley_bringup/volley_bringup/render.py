@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .bags import CdrDecoder
 from .cell_geometry import ROBOT_RGBA, CellGeometry, GeometryInputError, HeldPath, decimate, path_end_ns
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".webm", ".avi", ".mov")
@@ -89,36 +90,11 @@ class Recording:
         return int(min([self.puck.t[-1]] + [s.t[-1] for s in self.arms.values()]))
 
 
-def deserialize(store, raw, typename: str):
-    """A message from its CDR bytes: rosbags' deserializer of the Jazzy typestore, or, where
-    rosbags rejects the bytes, rclpy's own (the type support that serialized them).
-
-    rmw_fastrtps aligns the position after an *empty* sequence of 8-byte elements (a
-    JointState without efforts, a JointTrajectoryPoint without efforts); rosbags does not,
-    so its strict size check fails on such messages (a trailing pad) or it reads the rest of
-    the message shifted. rclpy's deserialize_message reads them as they were written."""
-    from rosbags.serde import SerdeError
-    try:
-        return store.deserialize_cdr(raw, typename)
-    except SerdeError as err:
-        rosbags_error = err
-    try:
-        import importlib
-
-        from rclpy.serialization import deserialize_message
-        pkg, _, name = typename.split("/")
-        cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
-    except (ImportError, AttributeError, ValueError):
-        raise rosbags_error from None
-    return deserialize_message(bytes(raw), cls)
-
-
 def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right"),
              prediction_horizon: float = 2.0) -> Recording:
     """Read the states and plans of ``robots`` from a rosbag2 bag (directory with
     metadata.yaml) with rosbags and the ROS 2 Jazzy typestore."""
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
 
     path = Path(bag)
     if not path.exists():
@@ -127,7 +103,7 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
     needed.update({f"/{r}/joint_states": TYPES["joint_states"] for r in robots})
     optional = {f"/{r}/puck_prediction": TYPES["puck_prediction"] for r in robots}
     optional.update({f"/{r}/joint_trajectory": TYPES["joint_trajectory"] for r in robots})
-    store = get_typestore(Stores.ROS2_JAZZY)
+    decode = CdrDecoder()
     try:
         reader = Reader(path)
         reader.open()
@@ -159,7 +135,7 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
         horizon_ns = int(prediction_horizon * 1e9)
         for conn, _, raw in reader.messages(connections=use):
             try:
-                msg = deserialize(store, raw, conn.msgtype)
+                msg = decode(raw, conn.msgtype)
             except Exception as err:  # noqa: BLE001 - a corrupt message: count it, go on
                 key = f"{conn.topic}: CDR ({err})"
                 skipped[key] = skipped.get(key, 0) + 1

@@ -5,7 +5,7 @@ Reading (:func:`read_bag`): rosbags' rosbag2 Reader; each message is decoded wit
 Jazzy typestore (``deserialize_cdr``) or, for a type whose CDR rosbags rejects, with rclpy's
 own type support from then on (rmw_fastrtps pads after an empty sequence of 8-byte elements,
 e.g. a JointState without positions -- every effort_command -- which rosbags does not; see
-``render.deserialize``). Every time is the message's header stamp (sim time, seconds): the
+``bags.decode_cdr``). Every time is the message's header stamp (sim time, seconds): the
 bag's log times are receive times (wall clock by default, ``bag_recorder``) and are ignored.
 
 Figures and the topics they need (``<r>`` = each robot found in the bag):
@@ -64,6 +64,8 @@ from typing import Callable
 
 import numpy as np
 
+from .bags import CdrDecoder
+
 ROBOTS = ("left", "right")
 TRUTH = "/sim/puck/ground_truth"
 SET_STATE = "/sim/puck/set_state"
@@ -119,36 +121,6 @@ def _float(v: str) -> float:
 
 
 # ------------------------------------------------------------------------------ decoding
-class Decoder:
-    """CDR bytes -> message: rosbags first; a type rosbags rejects once is decoded with rclpy's
-    type support (the one that serialized it) from then on (module docstring)."""
-
-    def __init__(self):
-        from rosbags.typesys import Stores, get_typestore
-        self.store = get_typestore(Stores.ROS2_JAZZY)
-        self.rclpy_types: dict[str, object] = {}
-
-    def __call__(self, raw, msgtype: str):
-        cls = self.rclpy_types.get(msgtype)
-        if cls is not None:
-            from rclpy.serialization import deserialize_message
-            return deserialize_message(bytes(raw), cls)
-        from rosbags.serde import SerdeError
-        try:
-            return self.store.deserialize_cdr(raw, msgtype)
-        except SerdeError as err:
-            try:
-                import importlib
-
-                from rclpy.serialization import deserialize_message
-                pkg, _, name = msgtype.split("/")
-                cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
-            except (ImportError, AttributeError, ValueError):
-                raise err from None
-            self.rclpy_types[msgtype] = cls
-            return deserialize_message(bytes(raw), cls)
-
-
 # ------------------------------------------------------------------------------ records
 @dataclass
 class Series:
@@ -345,7 +317,7 @@ def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = No
                     data.wrong_type[topic] = mt
         use = [c for c in reader.connections if c.topic in wanted and c.topic not in data.wrong_type]
         total = sum(int(c.msgcount) for c in use)
-        dec = Decoder()
+        dec = CdrDecoder()
         buf: dict = {}
         done, last = 0, time.perf_counter()
         if progress:
