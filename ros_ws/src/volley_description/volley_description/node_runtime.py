@@ -100,35 +100,133 @@ def spin_once(executor, context, timeout_sec: float) -> None:
         raise ExternalShutdownException() from None
 
 
+class ShutdownWatch:
+    """SIGINT/SIGTERM handling that cannot be starved, and a watchdog on the teardown.
+
+    A Python signal handler runs only when the main thread is back in the interpreter; a
+    main thread stuck inside rclpy's C++ (an executor that does not wake, a teardown that
+    deadlocks) would never see the signal, and the node would sit there until SIGKILL,
+    taking its summary with it. CPython's C-level handler also writes the signal number
+    to the ``signal.set_wakeup_fd`` pipe, from whichever thread the kernel picked and
+    whatever the main thread is doing; a thread of ours reads that pipe and shuts the
+    context down (that wakes the executor, and the spin loop ends on ``rclpy.ok()``). The
+    Python-level handler does nothing, so no KeyboardInterrupt lands inside a callback.
+    (Blocking the signals and ``sigwait`` would not do: numpy's BLAS threads exist before
+    any node code runs and would take the signals with their default action.)
+
+    If the process has not finished ``grace`` seconds after the signal (or at once on a
+    second signal), the watchdog prints every thread's stack (so the hang can be found),
+    makes sure the summary was given, and exits with 0: the node's work is done, only
+    rclpy's teardown is stuck. It never cuts the summary stage short (a bag being
+    finalised must be finished)."""
+
+    def __init__(self, context, name: str, grace: float = 3.0):
+        import os
+        import signal
+        import threading
+        self.context, self.name, self.grace = context, name, float(grace)
+        self.node = None
+        self.stage = "spinning"          # spinning -> summary -> teardown -> done
+        self._cond = threading.Condition()
+        self._signals = 0
+        self._wanted = {int(signal.SIGINT), int(signal.SIGTERM)}
+        read_end, write_end = os.pipe()
+        os.set_blocking(write_end, False)  # the C handler must never block
+        signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
+        for sig in self._wanted:
+            signal.signal(sig, lambda signum, frame: None)
+        threading.Thread(target=self._wait_for_signals, args=(read_end,), name="signals",
+                         daemon=True).start()
+
+    def enter(self, stage: str) -> bool:
+        """Move to ``stage``; False (and no move) for 'summary' once the watchdog gave it."""
+        with self._cond:
+            if stage == "summary" and self.stage != "spinning":
+                return False
+            self.stage = stage
+            self._cond.notify_all()
+            return True
+
+    def _wait_for_signals(self, read_end: int) -> None:
+        import os
+        import signal
+        import threading
+        while True:
+            for signum in os.read(read_end, 64):
+                if signum not in self._wanted:
+                    continue
+                with self._cond:
+                    self._signals += 1
+                    first = self._signals == 1
+                    self._cond.notify_all()
+                try:
+                    self.context.try_shutdown()
+                except Exception:  # noqa: BLE001 - already shut down
+                    pass
+                if first:
+                    threading.Thread(target=self._watchdog, args=(signal.Signals(signum).name,),
+                                     name="shutdown-watchdog", daemon=True).start()
+
+    def _watchdog(self, signame: str) -> None:
+        with self._cond:
+            deadline, seen = time.monotonic() + self.grace, self._signals
+            while self.stage != "done":
+                if self.stage == "summary":          # may take long (a bag is finalised): no limit
+                    self._cond.wait()
+                    deadline, seen = time.monotonic() + self.grace, self._signals
+                    continue
+                left = deadline - time.monotonic()
+                if left <= 0 or self._signals > seen:  # no progress for `grace` s, or another signal
+                    stage = self.stage
+                    self.stage = "watchdog"          # the main thread's summary stage is ours now
+                    break
+                before = self.stage
+                self._cond.wait(timeout=left)
+                if self.stage != before:             # progress: a new grace time for the next stage
+                    deadline, seen = time.monotonic() + self.grace, self._signals
+            else:
+                return
+        self._give_up(signame, stage)
+
+    def _give_up(self, signame: str, stage: str) -> None:
+        import faulthandler
+        import os
+        print(f"[WARN] [{time.time():.9f}] [{self.name}]: still running {self.grace:.1f} s after "
+              f"{signame} (stuck while {stage}); stacks of all threads follow, then exit",
+              file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        if stage == "spinning" and self.node is not None:
+            try:
+                _log_summary(self.node)
+            except Exception as err:  # noqa: BLE001 - we are leaving anyway; say why it failed
+                print(f"[ERROR] [{time.time():.9f}] [{self.name}]: summary failed: {err}",
+                      file=sys.stderr, flush=True)
+        sys.stderr.flush()
+        sys.stdout.flush()
+        os._exit(0)
+
+
 def run_node(node_class, name: str, args=None, executor_kind: str | None = None) -> int:
     """Create ``node_class()``, spin it until shutdown and stop it cleanly.
 
     If the node has ``run(executor)`` that is its loop (the sim owns time and steps
     itself); otherwise the executor spins. ``executor_kind`` defaults to the node's
-    ``executor`` parameter when it declares one, else 'events'."""
-    import signal
-
+    ``executor`` parameter when it declares one, else 'events'. SIGINT/SIGTERM shut the
+    context down (``ShutdownWatch``); the summary comes before rclpy's teardown."""
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    # Our own SIGINT/SIGTERM handler only shuts the context down: the loops below end on
+    # Our own signal handling only shuts the context down: the loops below end on
     # rclpy.ok(). rclpy's default handler also raises KeyboardInterrupt wherever the main
     # thread happens to be — inside an executor callback that is a stack trace in the log.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     context = rclpy.get_default_context()
-
-    def stop(signum, frame):
-        try:
-            context.try_shutdown()
-        except Exception:  # noqa: BLE001 - already shut down
-            pass
-    signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
+    watch = ShutdownWatch(context, name)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = executor = None
     try:
-        node = node_class()
+        node = watch.node = node_class()
         kind = executor_kind or (node.get_parameter("executor").value if node.has_parameter("executor")
                                  else "events")
         executor = make_executor(node, kind)
@@ -141,14 +239,18 @@ def run_node(node_class, name: str, args=None, executor_kind: str | None = None)
         pass
     except (ValueError, ParameterException) as err:  # bad parameters: say so, exit 2, no traceback
         (node.get_logger() if node else rclpy.logging.get_logger(name)).fatal(str(err))
+        watch.enter("done")
         return 2
     finally:
+        if node is not None and watch.enter("summary"):
+            _log_summary(node)
+        watch.enter("teardown")
         if executor is not None:
             executor.shutdown()  # before destroy_node: the EventsExecutor can deadlock otherwise
         if node is not None:
-            _log_summary(node)
             node.destroy_node()
         rclpy.try_shutdown()
+        watch.enter("done")
     return 0
 
 
