@@ -66,7 +66,7 @@ test: build
 	$(ENV) && python -m pytest $(PYTEST_ARGS) $(WS)/src/*/test tests
 
 demo: build
-	$(ENV) && volley demo
+	$(ENV) && volley demo --scenario human && volley demo --scenario juggle
 
 bench: build
 	$(ENV) && python bench/sim_rtf.py && python bench/controller.py && python bench/deformation.py \

@@ -13,6 +13,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/motion_database", glob("motion_database/*")),
+        ("share/" + package_name + "/motion_database_juggle", glob("motion_database_juggle/*")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -12,6 +12,11 @@
     sync_mode: lockstep
     # Robots simulated and published under /<robot>/...
     robots: [left, right]
+    # Pucks simulated, one MuJoCo body each, published on /sim/<name>/ground_truth and
+    # placed through /sim/<name>/set_state (read-only; unique names [a-z][a-z0-9_]*).
+    # [puck, puck2] for juggling: same physical spec (cell.yaml puck:), puck2 rests at
+    # cell.yaml puck.extra_initial_positions[0] (the first puck mirrored across the net).
+    pucks: [puck]
     # Wall seconds lockstep waits for a controller command before it holds the last
     # command and counts a miss.
     lockstep_timeout: 0.05

@@ -6,6 +6,7 @@
     rate: 30.0                  # dynamic markers (arms, paddles, puck, paths) per s of sim time, 1-1000
     static_period: 1.0          # wall s between re-publications of table, boards, net, mounts, 0.05-3600
     robots: [left, right]       # arms to draw
+    pucks: [puck]               # pucks to draw (/sim/<name>/ground_truth), the first one drives the rate
     max_path_points: 200        # predicted/planned paths thinned to at most this many points, 2-100000
     plan_linger: 0.5            # s sim time a planned path stays after its last point, 0-600
     prediction_horizon: 2.0     # s sim time a predicted path without pose times stays, 0.01-600

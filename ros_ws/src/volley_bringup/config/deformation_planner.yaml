@@ -9,6 +9,14 @@
     compute_budget: 0.04
     # From rest, the swing starts at most this long (s) before the hit; it waits at rest before.
     max_swing_duration: 0.45
+    # Chaining hits (juggling: one robot, two pucks). A request whose hit time is within
+    # same_hit_window (s) of the active plan's hit updates that hit; a later one is the next
+    # hit: it waits until hit_done_after (s) past the active hit, then is planned from rest
+    # after the active motion ends if that leaves a swing of min_swing_from_rest (s), else
+    # re-deformed from the returning arm.
+    same_hit_window: 0.15
+    hit_done_after: 0.03
+    min_swing_from_rest: 0.3
     # The puck's push on the paddle at the hit, in the torque bounds (eq. 27): peak force (N;
     # 30 g changing speed by ~2.5 m/s in a ~15 ms soft contact peaks near 8 N) and how far
     # off the paddle centre it may act (m). contact_force 0.0: no contact term (default: with
@@ -34,4 +42,4 @@
     warn_throttle: 1.0              # wall s between repeated warnings per cause
     diagnostics_period: 1.0         # wall s between /diagnostics reports
     cell_file: ''
-    motion_database: ''             # empty: the database volley_planner ships
+    motion_database: ''             # '': the default database volley_planner ships; 'juggle': the juggling one

@@ -4,6 +4,7 @@
 /**/hit_strategy:
   ros__parameters:
     robot: ''                   # '' = from the namespace
+    puck: puck                  # follows /mocap/<puck>/pose (juggling: a second node with puck2)
     # eq. 40 weights: cooperative (R, K > 0: gentle balls at a well-conditioned partner hit
     # point), competitive (R, K < 0), human (K = 0).
     mode: cooperative
@@ -18,6 +19,7 @@
     database_weight: 1.0        # eq. 41 distance of the hit state to the stored motions
     max_database_distance: 0.2  # m: hit position at most this far from a stored motion's
     use_motion_database: true
+    motion_database: ''         # '' default, 'juggle', or a directory (the planner's database)
     # hysteresis (no replanning storm)
     position_tolerance: 0.005   # m
     velocity_tolerance: 0.05    # m/s

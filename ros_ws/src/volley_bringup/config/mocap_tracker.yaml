@@ -2,6 +2,7 @@
 # emulator of the puck. Defaults here equal the node's declared defaults.
 /**/mocap_tracker:
   ros__parameters:
+    puck: puck                  # tracks /sim/<puck>/ground_truth, publishes /mocap/<puck>/pose
     rate: 250.0                 # Hz of sim time: frames at multiples of 4 ms
     latency: 0.004              # s sim time from capture to publish
     # Marker (x, y) pairs on the puck (m, puck frame), asymmetric so yaw is observable.

@@ -9,8 +9,12 @@
     first_throw_at: 0.5
     # per_rally: the puck must rest this long (s), or rally_timeout pass, before the next throw.
     settle_time: 0.3
+    rest_speed: 0.05            # m/s: slower than this counts as resting
     rally_timeout: 6.0
     # 0: no limit.
     max_throws: 0
     seed: 0
+    # The puck thrown: /sim/<puck>/set_state and /sim/<puck>/ground_truth (puck2: the
+    # second puck of a two-puck cell).
+    puck: puck
     cell_file: ''

@@ -1,5 +1,6 @@
 # Parameters of volley_sim/referee (issue #6): hits, returns, faults, rally lengths, hit
-# accuracy against the hit requests and the torque check against the certified bounds.
+# accuracy against the hit requests, the torque check against the certified bounds and,
+# with several pucks, the juggling count.
 # The rules are documented in volley_sim/referee.py. Defaults here equal the node's declared
 # defaults.
 /**/referee:
@@ -7,6 +8,11 @@
     summary_file: ''            # JSON summary at the end of the run (also on SIGINT/SIGTERM); '' = none
     score_period: 0.1           # s sim time between /referee/score messages (and one per event)
     robots: [left, right]
+    # Pucks refereed: /sim/<name>/ground_truth and /sim/<name>/set_state each, a game per puck
+    # (the juggle scenario sets [puck, puck2]). /referee/score: the first puck's keys as with
+    # one puck, the others' prefixed '<name>/', plus juggle/hits_in_a_row (robot hits of any
+    # puck in play since the last fault of any puck), juggle/max_hits_in_a_row, juggle/hits.
+    pucks: [puck]
     check_torques: true         # effort commands vs the bounds of /<robot>/feasibility
     max_events: 20000           # events kept in the summary file (all are counted and logged)
     log_hits: true              # a log line per hit report

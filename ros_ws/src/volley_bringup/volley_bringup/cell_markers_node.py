@@ -1,6 +1,7 @@
 """cell_markers: the cell as visualization_msgs/MarkerArray on /cell/markers (issue #7).
 
-  in   /sim/puck/ground_truth       nav_msgs/Odometry            puck; its stamps drive the rate
+  in   /sim/<puck>/ground_truth     nav_msgs/Odometry            per puck of ``pucks`` (default [puck]);
+                                                                the first puck's stamps drive the rate
   in   /<robot>/joint_states        sensor_msgs/JointState       arms and paddles (forward kinematics)
   in   /<robot>/puck_prediction     nav_msgs/Path (frame table)  predicted puck path
   in   /<robot>/joint_trajectory    trajectory_msgs/JointTrajectory  planned paddle path (FK of positions)
@@ -18,10 +19,13 @@ whenever the ground-truth stamps cross a multiple of 1/``rate`` of sim time, so 
 the output follows sim time exactly, however fast the sim runs. Each marker carries the stamp
 of the data it shows: the puck and the paths that ground-truth stamp, the arms, joints and
 paddles the stamp of the joint state they were computed from. Geometry comes from
-volley_description (volley_bringup.cell_geometry); this node only adapts messages.
+volley_description (volley_bringup.cell_geometry); this node only adapts messages. With
+several pucks (``pucks:=[puck, puck2]``) each is a disc in namespace ``puck`` with id = its
+index in ``pucks`` and the sim's colour for that index.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 
@@ -39,7 +43,8 @@ from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from volley_description import ROBOTS, load_cell
+from volley_description import ROBOTS, load_cell, validate_pucks
+from volley_description.mjcf import puck_rgba
 from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from .cell_geometry import FRAME, ROBOT_RGBA, Box, CellGeometry, Disc, GeometryInputError, HeldPath, decimate, path_end_ns
@@ -69,6 +74,7 @@ class CellMarkersNode(Node):
             if r not in ROBOTS:
                 raise ValueError(f"robots: unknown robot {r!r}; expected some of {ROBOTS}")
         self.robots = tuple(p["robots"])
+        self.pucks = validate_pucks(p["pucks"])
         self.geo = CellGeometry(load_cell(p["cell_file"] or None))
         self.period_ns = int(round(1e9 / p["rate"]))
         self.linger_ns = int(round(p["plan_linger"] * 1e9))
@@ -81,7 +87,7 @@ class CellMarkersNode(Node):
         self.next_pub_ns: int | None = None
         self.next_diag_ns = 0
         self.last_truth_ns: int | None = None
-        self.puck_xy: tuple[float, float] | None = None
+        self.puck_xy: dict[str, tuple[float, float]] = {}   # puck name -> latest (x, y)
         self.joint_msgs: dict[str, JointState] = {}
         self.q: dict[str, tuple[np.ndarray, int]] = {}
         self.predictions: dict[str, HeldPath] = {}
@@ -97,7 +103,8 @@ class CellMarkersNode(Node):
         self.pub = self.create_publisher(MarkerArray, "/cell/markers", latched)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
-        self.create_subscription(Odometry, "/sim/puck/ground_truth", self._on_truth, reliable)
+        for n in self.pucks:
+            self.create_subscription(Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_truth(n, m), reliable)
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         for r in self.robots:
             self.create_subscription(JointState, f"/{r}/joint_states",
@@ -120,6 +127,8 @@ class CellMarkersNode(Node):
             "rate": (30.0, "dynamic markers per second of sim time (on the ground-truth stamps)", fr(1.0, 1000.0)),
             "static_period": (1.0, "wall seconds between re-publications of the static markers", fr(0.05, 3600.0)),
             "robots": (list(ROBOTS), "arms to draw (joint states, predictions, plans)", {}),
+            "pucks": (["puck"], "pucks to draw (/sim/<name>/ground_truth); the first one's stamps drive the rate",
+                      {"additional_constraints": "non-empty, unique, each matching [a-z][a-z0-9_]*"}),
             "max_path_points": (200, "predicted/planned paths are thinned to at most this many points",
                                 dict(integer_range=[IntegerRange(from_value=2, to_value=100000, step=1)])),
             "plan_linger": (0.5, "keep drawing a planned path this long (s sim time) after its last point",
@@ -140,8 +149,8 @@ class CellMarkersNode(Node):
 
     # --- inputs ------------------------------------------------------------------------------
     @quiet_at_shutdown
-    def _on_truth(self, msg: Odometry) -> None:
-        topic = "/sim/puck/ground_truth"
+    def _on_truth(self, puck: str, msg: Odometry) -> None:
+        topic = f"/sim/{puck}/ground_truth"
         p = msg.pose.pose.position
         try:
             if msg.header.frame_id != FRAME:
@@ -151,8 +160,10 @@ class CellMarkersNode(Node):
         except GeometryInputError as err:
             self._reject(topic, err)
             return
+        self.puck_xy[puck] = (p.x, p.y)
+        if puck != self.pucks[0]:
+            return
         t = _ns(msg.header.stamp)
-        self.puck_xy = (p.x, p.y)
         if self.next_pub_ns is None or t < self.next_pub_ns - 2 * self.period_ns:
             self.next_pub_ns = t  # first message, or time went back (a restarted sim)
             self.next_diag_ns = t
@@ -289,8 +300,12 @@ class CellMarkersNode(Node):
                     m.action = Marker.DELETE
                     arr.markers.append(m)
                     self.shown.discard(key)
-        if self.puck_xy is not None:
-            arr.markers.append(self._disc("puck", 0, g.puck(*self.puck_xy), t_ns))
+        for i, n in enumerate(self.pucks):
+            if n in self.puck_xy:
+                disc = g.puck(*self.puck_xy[n])   # the first puck keeps cell_geometry's colour
+                if i > 0:
+                    disc = dataclasses.replace(disc, rgba=puck_rgba(i))
+                arr.markers.append(self._disc("puck", i, disc, t_ns))
         return arr
 
     def _publish_dynamic(self, t_ns: int) -> None:

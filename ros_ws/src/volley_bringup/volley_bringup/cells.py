@@ -23,9 +23,25 @@ SCENARIOS = {
     "default": "the simulator and a CT+PD controller per arm holding rest",
     "human": "the puck_thrower throws at the left robot; it returns each throw over the net (eq. 40, K = 0)",
     "rally": "both robots, one puck, cooperative returns (eq. 40, R, K > 0)",
+    "juggle": "both robots, two pucks on two orbits (left->right low, right->left high), cooperative (Fig. 11)",
 }
 #: robots that play in each scenario (hit_strategy + deformation_planner each)
-PLAYERS = {"default": (), "human": ("left",), "rally": ROBOTS}
+PLAYERS = {"default": (), "human": ("left",), "rally": ROBOTS, "juggle": ROBOTS}
+#: pucks on the table in each scenario (the sim's ``pucks``; one tracker and strategy per puck)
+PUCKS = {"default": ("puck",), "human": ("puck",), "rally": ("puck",), "juggle": ("puck", "puck2")}
+#: juggling orbits (Fig. 11): the apex band (table y, m) of the returns each robot plays --
+#: left sends both pucks right on a low parabola, right sends them back on a high one, so the
+#: two orbits do not cross between the hit regions. The flight-time bands keep the period of
+#: a cycle (and so the phase between the two pucks) nearly constant.
+#: (The strategy library alone, ideal impacts: left -> right 0.7 s, right -> left 1.16 s, a
+#: cycle of ~1.85 s.)
+JUGGLE_ORBITS = {"left": {"apex_min": 0.6, "apex_max": 0.8, "flight_time": [1.1, 1.5]},
+                 "right": {"apex_min": 1.0, "apex_max": 1.25, "flight_time": [1.4, 1.8]}}
+#: the first throw of each puck in ``juggle`` (target, sim time): ``puck`` at the left robot;
+#: ``puck2`` at the right one about half a cycle later, thrown from the left side while
+#: ``puck`` flies back high (a human throw's apex is ~0.55 m: the two pass 0.4 m apart), so
+#: each robot meets a puck every ~0.9 s (a return plus a swing fit between).
+JUGGLE_FIRST_THROWS = {"puck": ("left", 2.0), "puck2": ("right", 3.7)}
 
 
 def config_dir() -> Path:
@@ -84,30 +100,69 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
     if sync not in SYNC_MODES:
         raise ValueError(f"unknown sync mode {sync!r}; expected one of {', '.join(SYNC_MODES)}")
 
+    pucks = PUCKS[scenario]
     nodes = [sim_node(sync)] + controller_nodes()
+    if pucks != ("puck",):
+        nodes[0].parameters["pucks"] = list(pucks)
     players = PLAYERS[scenario]
     if players:
-        nodes.append(cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml"))
+        for puck in pucks:
+            nodes.append(cell_node("volley_perception", "mocap_tracker", "mocap_tracker", _puck_ns("", puck),
+                                   "mocap_tracker.yaml", _puck_param(puck)))
         mode = "human" if scenario == "human" else "cooperative"
         for robot in players:
-            nodes.append(cell_node("volley_planner", "hit_strategy", "hit_strategy", robot, "hit_strategy.yaml",
-                                   {"mode": mode}))
+            for puck in pucks:
+                params = {"mode": mode, **_puck_param(puck)}
+                if scenario == "juggle":
+                    params.update(JUGGLE_ORBITS[robot], motion_database="juggle")
+                node = cell_node("volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck),
+                                 "hit_strategy.yaml", params)
+                if puck != "puck":
+                    # /<robot>/<puck>/hit_strategy: its prediction stays in its namespace, its
+                    # requests go to the robot's one planner
+                    node.parameters["robot"] = robot
+                    node.ros_args += ["-r", f"hit_request:=/{robot}/hit_request"]
+                nodes.append(node)
             # Lockstep runs the whole cell at ~0.4x real time on two cores: Algorithm 1 may then
             # spend compute_budget / 0.5 of wall time (the 'late' check still uses the sim's clock).
+            planner = {"max_real_time_factor": 0.5 if sync == "lockstep" else 1.0}
+            if scenario == "juggle":
+                # motions made for the orbits' hit states; on two cores the juggling cell (15
+                # processes) runs lockstep at ~0.2x real time
+                planner.update(motion_database="juggle", max_real_time_factor=0.25 if sync == "lockstep" else 1.0)
             nodes.append(cell_node("volley_planner", "deformation_planner", "deformation_planner", robot,
-                                   "deformation_planner.yaml",
-                                   {"max_real_time_factor": 0.5 if sync == "lockstep" else 1.0}))
+                                   "deformation_planner.yaml", planner))
         # human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight
         # to land beyond the net); rally: one throw per rally, at alternating robots.
         # The first throw at 2 s of sim time: DDS discovery between planner and controller
         # takes a moment (a plan nobody hears is not executed: "no_controller").
-        thrower = ({"target": "left", "mode": "schedule", "period": 2.2} if scenario == "human"
-                   else {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0})
-        thrower["first_throw_at"] = 2.0
-        nodes.append(cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                               parameters=thrower))
-        nodes.append(cell_node("volley_sim", "referee", "referee", params_file="referee.yaml"))
+        # juggle: each puck is thrown in once, and again whenever it was lost.
+        for i, puck in enumerate(pucks):
+            if scenario == "human":
+                thrower = {"target": "left", "mode": "schedule", "period": 2.2, "first_throw_at": 2.0}
+            elif scenario == "juggle":
+                # a lost puck (sliding on the bottom board) is thrown in again at once
+                target, first = JUGGLE_FIRST_THROWS[puck]
+                thrower = {"target": target, "mode": "per_rally", "rally_timeout": 120.0, "rest_speed": 0.3,
+                           "first_throw_at": first, "seed": i, **_puck_param(puck)}
+            else:
+                thrower = {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0, "first_throw_at": 2.0}
+            nodes.append(cell_node("volley_sim", "puck_thrower", "puck_thrower", _puck_ns("", puck),
+                                   "puck_thrower.yaml", thrower))
+        nodes.append(cell_node("volley_sim", "referee", "referee", params_file="referee.yaml",
+                               parameters={} if pucks == ("puck",) else {"pucks": list(pucks)}))
     return _apply_overrides(nodes, overrides or {})
+
+
+def _puck_ns(namespace: str, puck: str) -> str:
+    """Namespace of a per-puck node: the first puck's nodes keep theirs (``/left/hit_strategy``),
+    the others' get the puck's name below it (``/left/puck2/hit_strategy``, ``/puck2/mocap_tracker``),
+    so the node names -- and with them the ``/**/name`` sections of the parameter files -- stay."""
+    return namespace if puck == "puck" else f"{namespace}/{puck}".lstrip("/")
+
+
+def _puck_param(puck: str) -> dict:
+    return {} if puck == "puck" else {"puck": puck}
 
 
 def _apply_overrides(nodes: list[NodeSpec], overrides: Mapping[str, Mapping[str, object]]) -> list[NodeSpec]:

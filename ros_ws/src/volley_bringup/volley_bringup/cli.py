@@ -151,7 +151,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     summary_file = Path(tempfile.mkdtemp(prefix="volley_demo_")) / "referee.json"
     overrides = {sim: {"max_sim_time": float(args.sim_time)}, "referee": {"summary_file": str(summary_file)}}
     nodes = cells.cell_nodes(args.scenario, sync="lockstep", overrides=overrides)
-    nodes.append(cells.cell_node("volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml"))
+    pucks = cells.PUCKS[args.scenario]
+    nodes.append(cells.cell_node("volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml",
+                                 parameters={} if pucks == ("puck",) else {"pucks": list(pucks)}))
     bag = None
     if not args.no_record:
         bag = Path(args.bag or Path("bags") / f"demo_{args.scenario}").resolve()
@@ -208,6 +210,10 @@ def _referee_lines(s: dict) -> list[str]:
     rallies = s["rallies"] + ([s["rally_open"]] if s.get("rally_open") and s["rally_open"]["length"] else [])
     longest = max((r["length"] for r in rallies), default=0)
     lines = [f"throws {sc['throws']}, rallies {len(rallies)}, longest rally {longest} returns"]
+    jug = s.get("juggle")
+    if jug and len(s.get("pucks", {})) > 1:
+        lines.append(f"juggling {', '.join(s['pucks'])}: {jug['hits']} hits, at most {jug['max_hits_in_a_row']} "
+                     f"in a row, {len(jug.get('faults', []))} faults")
     for r in robots:
         t, h = s["torque"][r], s["hit_stats"][r]
         if not sc.get(f"hits/{r}") and not t["plans_execute"]:

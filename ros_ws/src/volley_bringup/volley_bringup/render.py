@@ -6,7 +6,9 @@ table, one frame every 1/fps s of *sim* time (header stamps, not the bag's recei
 
 - ``/sim/puck/ground_truth`` (nav_msgs/Odometry) -> the puck's qpos (``cell.puck_qpos``:
   x, y, yaw), ``/<robot>/joint_states`` -> each arm's qpos (``cell.arms[robot].qpos``), then
-  ``mj_forward``; each frame takes the latest sample at or before its time;
+  ``mj_forward``; each frame takes the latest sample at or before its time. Every other
+  ``/sim/<name>/ground_truth`` in the bag (a cell with several pucks, e.g. ``puck2``) is drawn
+  too: the model is then built with those pucks (``load_cell(pucks=...)``, ``puck`` first);
 - ``/<robot>/puck_prediction`` (nav_msgs/Path, frame `table`) and the planned paddle path,
   the forward kinematics of ``/<robot>/joint_trajectory`` positions (volley_bringup.cell_geometry),
   are added to MuJoCo's scene as capsules while they are current (the table frame is MuJoCo's
@@ -29,6 +31,7 @@ import argparse
 import bisect
 import math
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,6 +44,7 @@ from .cell_geometry import ROBOT_RGBA, CellGeometry, GeometryInputError, HeldPat
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".webm", ".avi", ".mov")
 TRUTH_TOPIC = "/sim/puck/ground_truth"
+PUCK_TRUTH = re.compile(r"/sim/([a-z][a-z0-9_]*)/ground_truth")
 TYPES = {
     "ground_truth": "nav_msgs/msg/Odometry",
     "joint_states": "sensor_msgs/msg/JointState",
@@ -73,21 +77,25 @@ class Series:
 
 @dataclass
 class Recording:
-    puck: Series                                   # x, y, yaw
+    puck: Series                                   # x, y, yaw of the first puck (``puck``)
     arms: dict[str, Series]                        # q1..q3 per robot
     predictions: dict[str, list[HeldPath]] = field(default_factory=dict)
     plans: dict[str, list[HeldPath]] = field(default_factory=dict)
     skipped: dict[str, int] = field(default_factory=dict)   # "topic: field" -> messages not usable
+    pucks: dict[str, Series] = field(default_factory=dict)   # every puck by name, the first is ``puck``
+
+    def __post_init__(self):
+        self.pucks = self.pucks or {"puck": self.puck}
 
     @property
     def start_ns(self) -> int:
         """The first instant at which every state is known."""
-        return int(max([self.puck.t[0]] + [s.t[0] for s in self.arms.values()]))
+        return int(max([s.t[0] for s in self.pucks.values()] + [s.t[0] for s in self.arms.values()]))
 
     @property
     def end_ns(self) -> int:
         """The last instant at which every state is still recorded."""
-        return int(min([self.puck.t[-1]] + [s.t[-1] for s in self.arms.values()]))
+        return int(min([s.t[-1] for s in self.pucks.values()] + [s.t[-1] for s in self.arms.values()]))
 
 
 def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right"),
@@ -114,6 +122,10 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
         for c in reader.connections:
             conns.setdefault(c.topic, []).append(c)
         counts = {t: sum(c.msgcount for c in cs) for t, cs in conns.items()}
+        # Further pucks: every other /sim/<name>/ground_truth with messages, after ``puck``.
+        needed.update({t: TYPES["ground_truth"] for t in sorted(counts)
+                       if PUCK_TRUTH.fullmatch(t) and t != TRUTH_TOPIC and counts[t] > 0})
+        truths = {t: PUCK_TRUTH.fullmatch(t).group(1) for t in needed if PUCK_TRUTH.fullmatch(t)}
         missing = [t for t in needed if counts.get(t, 0) == 0]
         if missing:
             have = ", ".join(f"{t} ({n})" for t, n in sorted(counts.items())) or "none"
@@ -124,7 +136,7 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
                 if c.msgtype != want:
                     raise RenderError(f"{path}: {topic} has type {c.msgtype}, expected {want}")
         use = [c for t in list(needed) + list(optional) for c in conns.get(t, [])]
-        puck_t, puck_v = [], []
+        puck_t, puck_v = {n: [] for n in truths.values()}, {n: [] for n in truths.values()}
         arm_t = {r: [] for r in robots}
         arm_v = {r: [] for r in robots}
         preds = {r: [] for r in robots}
@@ -141,13 +153,13 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
                 skipped[key] = skipped.get(key, 0) + 1
                 continue
             try:
-                if conn.topic == TRUTH_TOPIC:
+                if conn.topic in truths:
                     p, o = msg.pose.pose.position, msg.pose.pose.orientation
                     yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
                     if not all(math.isfinite(v) for v in (p.x, p.y, yaw)):
                         raise GeometryInputError("pose.pose", "contains NaN or inf")
-                    puck_t.append(_ns(msg.header.stamp))
-                    puck_v.append((p.x, p.y, yaw))
+                    puck_t[truths[conn.topic]].append(_ns(msg.header.stamp))
+                    puck_v[truths[conn.topic]].append((p.x, p.y, yaw))
                     continue
                 robot, kind = topic_robot[conn.topic]
                 if kind == "joint_states":
@@ -172,7 +184,8 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
                 skipped[key] = skipped.get(key, 0) + 1
     finally:
         reader.close()
-    for topic, samples in [(TRUTH_TOPIC, puck_t)] + [(f"/{r}/joint_states", arm_t[r]) for r in robots]:
+    for topic, samples in [(t, puck_t[n]) for t, n in truths.items()] + [(f"/{r}/joint_states", arm_t[r])
+                                                                          for r in robots]:
         if not samples:
             raise RenderError(f"{path}: no usable message on {topic} (skipped: {skipped})")
 
@@ -180,7 +193,8 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
         t = np.asarray(t, np.int64)
         order = np.argsort(t, kind="stable")
         return Series(t[order], np.asarray(v, float)[order])
-    return Recording(puck=series(puck_t, puck_v), arms={r: series(arm_t[r], arm_v[r]) for r in robots},
+    pucks = {n: series(puck_t[n], puck_v[n]) for n in truths.values()}
+    return Recording(puck=pucks["puck"], pucks=pucks, arms={r: series(arm_t[r], arm_v[r]) for r in robots},
                      predictions={r: sorted(v, key=lambda h: h.start_ns) for r, v in preds.items()},
                      plans={r: sorted(v, key=lambda h: h.start_ns) for r, v in plans.items()}, skipped=skipped)
 
@@ -251,9 +265,11 @@ class SceneRenderer:
             scn.ngeom += 1
 
     def render(self, puck_qpos, arm_q: dict, overlays=()) -> np.ndarray:
-        """RGB image (H, W, 3) uint8 of the cell in this state; ``overlays``: (points, rgba)."""
+        """RGB image (H, W, 3) uint8 of the cell in this state; ``puck_qpos``: the first puck's
+        (x, y, yaw) or a dict puck name -> (x, y, yaw); ``overlays``: (points, rgba)."""
         d = self.data
-        d.qpos[self.cell.puck_qpos] = puck_qpos
+        for name, q in (puck_qpos.items() if isinstance(puck_qpos, dict) else [(self.cell.pucks[0], puck_qpos)]):
+            d.qpos[self.cell.puck_index(name).qpos] = q
         for r, q in arm_q.items():
             d.qpos[self.cell.arms[r].qpos] = q
         d.qvel[:] = 0.0
@@ -375,6 +391,11 @@ def render_bag(bag, out, *, fps: float = 50.0, width: int = 640, height: int = 4
     cell = load_cell(cell_file or None)
     geo = CellGeometry(cell)
     rec = read_bag(bag, geo, robots, prediction_horizon)
+    if list(rec.pucks) != list(cell.pucks):
+        try:
+            cell = load_cell(cell_file or None, pucks=list(rec.pucks))
+        except ValueError as err:
+            raise RenderError(f"{bag}: cannot draw the pucks {list(rec.pucks)}: {err}") from None
     times = frame_times(rec.start_ns, rec.end_ns, fps)
     if len(times) == 0:
         raise RenderError(f"{bag}: the states never overlap in time (nothing to render)")
@@ -382,7 +403,7 @@ def render_bag(bag, out, *, fps: float = 50.0, width: int = 640, height: int = 4
     sink = FrameSink(Path(out), width, height, fps, log=log)
     bar = Progress(len(times), log) if progress else None
     linger_ns = int(plan_linger * 1e9)
-    puck = rec.puck.at(times)
+    pucks = {n: s.at(times) for n, s in rec.pucks.items()}
     arms = {r: s.at(times) for r, s in rec.arms.items()}
     try:
         for k, t in enumerate(times):
@@ -394,7 +415,7 @@ def render_bag(bag, out, *, fps: float = 50.0, width: int = 640, height: int = 4
                 plan = current(rec.plans.get(r, []), int(t), linger_ns)
                 if plan is not None and len(plan.points) >= 2:
                     overlays.append((decimate(plan.points, 300), (*ROBOT_RGBA[r][:3], 0.7)))
-            img = scene.render(puck[k], {r: a[k] for r, a in arms.items()}, overlays)
+            img = scene.render({n: v[k] for n, v in pucks.items()}, {r: a[k] for r, a in arms.items()}, overlays)
             if label:
                 img = _label(img, f"t = {t / 1e9:7.3f} s")
             sink.write(img)

@@ -42,6 +42,10 @@ puck:
   linear_damping: 0.05      # 1/s: velocity decays as exp(-c t) on the air cushion
   angular_damping: 0.05     # 1/s for the yaw spin
   initial_position: [-0.1, 0.036]   # /sim/reset: lying on the bottom board by the net, clear of both arms
+  # Rest positions (/sim/reset) of the second, third, ... puck of a cell with several pucks
+  # (load_cell(pucks=...), the sim's `pucks` parameter), in that list's order: the second
+  # ("puck2") mirrors the first across the net; all lie on the bottom board, clear of the arms.
+  extra_initial_positions: [[0.1, 0.036], [-0.3, 0.036], [0.3, 0.036]]
 
 # Coefficients of restitution the planner's impact model uses. MuJoCo has no restitution
 # parameter; contact.* below are solref/solimp values calibrated so that MuJoCo reproduces

@@ -5,6 +5,9 @@ the index bookkeeping everybody needs (which qpos/qvel/ctrl entries belong to wh
     cell.model                          # mujoco.MjModel
     cell.rest_q("left")                 # joint angles of the rest pose (IK of rest_task)
     data = cell.make_data()             # MjData in the initial state (arms at rest)
+    cell.puck_index("puck").qpos        # qpos addresses (x, y, yaw) of a puck
+
+    two = load_cell(pucks=("puck", "puck2"))   # a cell with two pucks (juggling)
 """
 from __future__ import annotations
 
@@ -17,7 +20,7 @@ import numpy as np
 import yaml
 
 from .kinematics import PlanarArm
-from .mjcf import ROBOTS, base_position, base_quaternion, build_mjcf
+from .mjcf import DEFAULT_PUCKS, ROBOTS, base_position, base_quaternion, build_mjcf, puck_rest_positions, validate_pucks
 
 PACKAGE = "volley_description"
 
@@ -60,12 +63,33 @@ class ArmIndex:
 
 
 @dataclass
+class PuckIndex:
+    """Where one puck lives in MuJoCo's state vectors: qpos and dof addresses of its
+    ``<name>_x``, ``<name>_y``, ``<name>_yaw`` joints, and its rest position (x, y)."""
+    qpos: np.ndarray
+    dof: np.ndarray
+    rest: tuple[float, float]
+
+
+@dataclass
 class Cell:
     params: dict
     model: object  # mujoco.MjModel
     arms: dict[str, ArmIndex] = field(default_factory=dict)
+    #: puck names in model order (default ``("puck",)``) and their state addresses
+    pucks: tuple[str, ...] = DEFAULT_PUCKS
+    puck_indices: dict[str, PuckIndex] = field(default_factory=dict)
+    #: qpos/dof addresses of the first puck (``puck`` in the default cell)
     puck_qpos: np.ndarray = None
     puck_dof: np.ndarray = None
+
+    def puck_index(self, name: str = "puck") -> PuckIndex:
+        """qpos/dof addresses and rest position of the puck ``name``; ValueError for a puck
+        the model does not have."""
+        try:
+            return self.puck_indices[name]
+        except KeyError:
+            raise ValueError(f"unknown puck {name!r}; this cell has {list(self.pucks)}") from None
 
     @property
     def tau_nom(self) -> float:
@@ -95,7 +119,7 @@ class Cell:
         return np.asarray(base_position(self.params, robot), float), rot
 
     def make_data(self):
-        """MjData in the initial state: arms at rest, puck at its initial position, at rest."""
+        """MjData in the initial state: arms at rest, pucks at their rest positions, at rest."""
         import mujoco
         data = mujoco.MjData(self.model)
         self.reset_data(data)
@@ -106,29 +130,38 @@ class Cell:
         mujoco.mj_resetData(self.model, data)
         for robot, idx in self.arms.items():
             data.qpos[idx.qpos] = self.rest_q(robot)
-        data.qpos[self.puck_qpos[:2]] = self.params["puck"]["initial_position"]
+        for idx in self.puck_indices.values():
+            data.qpos[idx.qpos[:2]] = idx.rest
         mujoco.mj_forward(self.model, data)
 
 
-def load_cell(path: str | os.PathLike | None = None, overrides: dict | None = None) -> Cell:
+def load_cell(path: str | os.PathLike | None = None, overrides: dict | None = None,
+              pucks=DEFAULT_PUCKS) -> Cell:
     """Build the cell from cell.yaml (``path`` or the package default). ``overrides`` is a
     nested dict merged over the YAML (e.g. ``{"contact": {"board_dampratio": 0.1}}``),
-    used by the calibration tool and tests."""
+    used by the calibration tool and tests. ``pucks``: the puck names, one body each
+    (volley_description.mjcf; the default is the single puck ``puck``); ValueError for an
+    empty list, a repeated name or one not matching ``[a-z][a-z0-9_]*``."""
     import mujoco
+    names = validate_pucks(pucks)
     params = load_cell_params(path)
     if overrides:
         params = _merged(params, overrides)
-    model = mujoco.MjModel.from_xml_string(build_mjcf(params))
-    cell = Cell(params=params, model=model)
+    model = mujoco.MjModel.from_xml_string(build_mjcf(params, names))
+    cell = Cell(params=params, model=model, pucks=names)
     for robot in ROBOTS:
         jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in joint_names(robot)]
         aids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{robot}_motor_{j}") for j in (1, 2, 3)]
         cell.arms[robot] = ArmIndex(qpos=np.array([model.jnt_qposadr[j] for j in jids]),
                                     dof=np.array([model.jnt_dofadr[j] for j in jids]),
                                     ctrl=np.array(aids))
-    pj = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ("puck_x", "puck_y", "puck_yaw")]
-    cell.puck_qpos = np.array([model.jnt_qposadr[j] for j in pj])
-    cell.puck_dof = np.array([model.jnt_dofadr[j] for j in pj])
+    rest = puck_rest_positions(params, names)
+    for name in names:
+        pj = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{name}_{j}") for j in ("x", "y", "yaw")]
+        cell.puck_indices[name] = PuckIndex(qpos=np.array([model.jnt_qposadr[j] for j in pj]),
+                                            dof=np.array([model.jnt_dofadr[j] for j in pj]), rest=rest[name])
+    first = cell.puck_indices[names[0]]
+    cell.puck_qpos, cell.puck_dof = first.qpos, first.dof
     return cell
 
 

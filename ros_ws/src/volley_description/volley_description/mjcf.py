@@ -16,12 +16,25 @@ Modelling choices (DESIGN.md §4):
   instead of MuJoCo's per-geom mixing. Arm links are visual only.
 - The puck's collision geom is a sphere centred in the paddle plane: in a planar contact
   it behaves like the disc's rim, and sphere-box contacts are MuJoCo's most robust.
+- Several pucks (``build_mjcf(cell, pucks=("puck", "puck2"))``, for juggling): one body per
+  name, all with cell.yaml's ``puck:`` spec, each with its own rest position
+  (``puck_rest_positions``) and colour, contact pairs of every puck with every board, the
+  net and each paddle, and a pair for every two pucks. The default ``pucks=("puck",)`` gives
+  exactly the single-puck model (same XML text).
 """
 from __future__ import annotations
 
 import math
+import re
 
 ROBOTS = ("left", "right")
+#: The puck names of the default cell: one puck, ``puck``.
+DEFAULT_PUCKS = ("puck",)
+PUCK_NAME = re.compile(r"[a-z][a-z0-9_]*")
+# Visual colour per puck, in the order of the puck list (then repeating): the first puck is
+# black (as in the single-puck cell), the second purple, clear of the arms' orange and blue
+# and the green predictions.
+_PUCK_RGBA = ((0.05, 0.05, 0.05, 1.0), (0.5, 0.1, 0.6, 1.0), (0.1, 0.5, 0.45, 1.0), (0.6, 0.5, 0.05, 1.0))
 
 # Base-frame orientation in the table frame, as MuJoCo quaternions (w, x, y, z).
 # left: x_base = -y_table, y_base = +x_table (towards the net), z_base = +z_table.
@@ -105,14 +118,50 @@ def contact_solref(cell: dict, kind: str) -> tuple[float, float]:
     return (c["timeconst"], c[f"{kind}_dampratio"])
 
 
-def build_mjcf(cell: dict) -> str:
-    """Return the MJCF XML string of the whole cell described by ``cell`` (cell.yaml)."""
+def puck_rgba(index: int) -> tuple[float, float, float, float]:
+    """Visual colour of the ``index``-th puck of the puck list (0: black, 1: purple, ...)."""
+    return _PUCK_RGBA[index % len(_PUCK_RGBA)]
+
+
+def validate_pucks(pucks) -> tuple[str, ...]:
+    """The puck names as a tuple; ValueError unless they are a non-empty list of unique
+    names matching ``[a-z][a-z0-9_]*`` (they become MJCF names and ROS topic tokens)."""
+    if isinstance(pucks, str):
+        raise ValueError(f"pucks: expected a list of names, got the string {pucks!r}")
+    names = tuple(pucks)
+    if not names:
+        raise ValueError("pucks: at least one puck is needed")
+    bad = [n for n in names if not isinstance(n, str) or not PUCK_NAME.fullmatch(n)]
+    if bad:
+        raise ValueError(f"pucks: {bad} are not names of the form [a-z][a-z0-9_]*")
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ValueError(f"pucks: {dupes} given more than once")
+    return names
+
+
+def puck_rest_positions(cell: dict, pucks=DEFAULT_PUCKS) -> dict[str, tuple[float, float]]:
+    """Rest position (x, y) in the table frame of each puck (what /sim/reset restores).
+
+    The first puck lies at cell.yaml ``puck.initial_position``; the second, third, ... at
+    the entries of ``puck.extra_initial_positions`` in order (the second mirrors the first
+    across the net). ValueError when there are more pucks than rest positions."""
+    names = validate_pucks(pucks)
+    p = cell["puck"]
+    spots = [tuple(p["initial_position"])] + [tuple(xy) for xy in p.get("extra_initial_positions", [])]
+    if len(names) > len(spots):
+        raise ValueError(f"pucks: {len(names)} pucks but cell.yaml has rest positions for {len(spots)} "
+                         "(puck.initial_position + puck.extra_initial_positions)")
+    return {n: (float(xy[0]), float(xy[1])) for n, xy in zip(names, spots)}
+
+
+def _puck_xml(cell: dict, name: str, index: int, rest: tuple[float, float]) -> str:
+    """One puck body. The first puck's body sits at the table origin (its joints' qpos is
+    its position); the others' bodies sit at their rest positions with the slide joints'
+    ``ref`` there, so their qpos is the table-frame position too and qpos0 (mj_resetData)
+    already keeps the pucks apart."""
     t, p = cell["table"], cell["puck"]
-    alpha = math.radians(t["tilt_deg"])
-    g = t["gravity"]
-    gravity = (0.0, -g * math.sin(alpha), -g * math.cos(alpha))
     z = t["surface_z"]
-    w, l = t["width"], t["length"]
     r, hh, mp = p["radius"], p["half_height"], p["mass"]
     # Linear damping c (1/s) of the air cushion as a joint damping b = c m (N s/m); the
     # yaw spin likewise with the disc's polar inertia.
@@ -120,6 +169,32 @@ def build_mjcf(cell: dict) -> str:
     ixx_puck = 0.25 * mp * r * r + mp * (2 * hh) ** 2 / 12.0
     b_lin = p["linear_damping"] * mp
     b_ang = p["angular_damping"] * izz_puck
+    x0, y0 = (0.0, 0.0) if index == 0 else rest
+    rgba = _v(*puck_rgba(index))
+    return f"""    <body name="{name}" pos="{_v(x0, y0, z)}">
+      <joint name="{name}_x" type="slide" axis="1 0 0" damping="{_v(b_lin)}" ref="{_v(x0)}"/>
+      <joint name="{name}_y" type="slide" axis="0 1 0" damping="{_v(b_lin)}" ref="{_v(y0)}"/>
+      <joint name="{name}_yaw" type="hinge" axis="0 0 1" damping="{_v(b_ang)}" limited="false"/>
+      <inertial pos="0 0 0" mass="{_v(mp)}" diaginertia="{_v(ixx_puck, ixx_puck, izz_puck)}"/>
+      <geom name="{name}_collision" type="sphere" size="{_v(r)}" contype="0" conaffinity="0" group="3" mass="0"/>
+      <geom name="{name}_visual" type="cylinder" size="{_v(r, hh)}" rgba="{rgba}"
+            contype="0" conaffinity="0" mass="0"/>
+      <geom name="{name}_stripe" type="box" pos="{_v(r / 2, 0, hh)}" size="{_v(r / 2, 0.004, 0.001)}"
+            rgba="1 1 1 1" contype="0" conaffinity="0" mass="0"/>
+    </body>"""
+
+
+def build_mjcf(cell: dict, pucks=DEFAULT_PUCKS) -> str:
+    """Return the MJCF XML string of the whole cell described by ``cell`` (cell.yaml), with
+    one puck body per name in ``pucks`` (default: the single puck ``puck``)."""
+    t = cell["table"]
+    names = validate_pucks(pucks)
+    rest = puck_rest_positions(cell, names)
+    alpha = math.radians(t["tilt_deg"])
+    g = t["gravity"]
+    gravity = (0.0, -g * math.sin(alpha), -g * math.cos(alpha))
+    z = t["surface_z"]
+    w, l = t["width"], t["length"]
     solimp = _v(*cell["contact"]["solimp"])
     fb, fp = cell["friction"]["board"], cell["friction"]["paddle"]
 
@@ -128,13 +203,22 @@ def build_mjcf(cell: dict) -> str:
         f'    <geom name="{n}" type="box" pos="{_v(*pos)}" size="{_v(*size)}" rgba="0.55 0.4 0.25 1" '
         'contype="0" conaffinity="0"/>' for n, pos, size in boards)
     net_h, net_t = t["net_height"], t["net_thickness"]
+    board_pair = f'condim="3" friction="{_v(fb, fb)}" solref="{_v(*contact_solref(cell, "board"))}" solimp="{solimp}"'
+    paddle_pair = f'condim="3" friction="{_v(fp, fp)}" solref="{_v(*contact_solref(cell, "paddle"))}" solimp="{solimp}"'
     pairs = []
-    for name in [b[0] for b in boards] + ["net"]:
-        pairs.append(f'    <pair geom1="puck_collision" geom2="{name}" condim="3" '
-                     f'friction="{_v(fb, fb)}" solref="{_v(*contact_solref(cell, "board"))}" solimp="{solimp}"/>')
-    for robot in ROBOTS:
-        pairs.append(f'    <pair geom1="puck_collision" geom2="{robot}_paddle" condim="3" '
-                     f'friction="{_v(fp, fp)}" solref="{_v(*contact_solref(cell, "paddle"))}" solimp="{solimp}"/>')
+    for puck in names:
+        for name in [b[0] for b in boards] + ["net"]:
+            pairs.append(f'    <pair geom1="{puck}_collision" geom2="{name}" {board_pair}/>')
+        for robot in ROBOTS:
+            pairs.append(f'    <pair geom1="{puck}_collision" geom2="{robot}_paddle" {paddle_pair}/>')
+    # Puck-puck contacts use the board parameters (friction, solref, solimp): the puck's
+    # rim is the same material whatever it hits, and MuJoCo's solref shapes the constraint's
+    # reference acceleration independently of the effective mass, so two free pucks bounce
+    # with about the board's restitution (0.8); no separate calibration.
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            pairs.append(f'    <pair geom1="{a}_collision" geom2="{b}_collision" {board_pair}/>')
+    puck_xml = "\n".join(_puck_xml(cell, n, i, rest[n]) for i, n in enumerate(names))
     arms = "\n".join(_arm_xml(cell, robot) for robot in ROBOTS)
     actuators = "\n".join(
         f'    <motor name="{robot}_motor_{j}" joint="{robot}_joint_{j}" gear="1" ctrllimited="true" '
@@ -155,17 +239,7 @@ def build_mjcf(cell: dict) -> str:
 {board_xml}
     <geom name="net" type="box" pos="{_v(0, net_h / 2, z)}" size="{_v(net_t / 2, net_h / 2, t["board_height"] / 2)}"
           rgba="0.95 0.55 0.1 1" contype="0" conaffinity="0"/>
-    <body name="puck" pos="{_v(0, 0, z)}">
-      <joint name="puck_x" type="slide" axis="1 0 0" damping="{_v(b_lin)}" ref="0"/>
-      <joint name="puck_y" type="slide" axis="0 1 0" damping="{_v(b_lin)}" ref="0"/>
-      <joint name="puck_yaw" type="hinge" axis="0 0 1" damping="{_v(b_ang)}" limited="false"/>
-      <inertial pos="0 0 0" mass="{_v(mp)}" diaginertia="{_v(ixx_puck, ixx_puck, izz_puck)}"/>
-      <geom name="puck_collision" type="sphere" size="{_v(r)}" contype="0" conaffinity="0" group="3" mass="0"/>
-      <geom name="puck_visual" type="cylinder" size="{_v(r, hh)}" rgba="0.05 0.05 0.05 1"
-            contype="0" conaffinity="0" mass="0"/>
-      <geom name="puck_stripe" type="box" pos="{_v(r / 2, 0, hh)}" size="{_v(r / 2, 0.004, 0.001)}"
-            rgba="1 1 1 1" contype="0" conaffinity="0" mass="0"/>
-    </body>
+{puck_xml}
 {arms}
   </worldbody>
   <contact>
@@ -179,15 +253,16 @@ def build_mjcf(cell: dict) -> str:
 
 
 def main(argv=None) -> int:
-    """``write_mjcf [OUT]``: write the default cell's MJCF (for MuJoCo's viewer)."""
+    """``write_mjcf [OUT] [--pucks puck puck2]``: write the default cell's MJCF (for MuJoCo's viewer)."""
     import argparse
 
     from .cell import default_cell_path, load_cell_params
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("out", nargs="?", default="-", help="output file, '-' for stdout")
     ap.add_argument("--cell", default=None, help="cell.yaml (default: the package's)")
+    ap.add_argument("--pucks", nargs="+", default=list(DEFAULT_PUCKS), help="puck names (default: puck)")
     args = ap.parse_args(argv)
-    xml = build_mjcf(load_cell_params(args.cell or default_cell_path()))
+    xml = build_mjcf(load_cell_params(args.cell or default_cell_path()), pucks=args.pucks)
     if args.out == "-":
         print(xml, end="")
     else:

@@ -1,10 +1,13 @@
 """mocap_tracker: a 250 Hz marker-based motion-capture system for the puck (issue #5).
 
-  in   /sim/puck/ground_truth  nav_msgs/Odometry     1 kHz, frame 'table', sim-time stamps
-  in   /<robot>/joint_states   sensor_msgs/JointState  paddle poses (occlusion)
-  out  /mocap/puck/pose        geometry_msgs/PoseStamped  frame 'table', stamp = capture time,
-                                                          sensor-data QoS
-  out  /diagnostics            counters: captured, published, dropped by cause, rejected input
+  in   /sim/<puck>/ground_truth  nav_msgs/Odometry     1 kHz, frame 'table', sim-time stamps
+  in   /<robot>/joint_states     sensor_msgs/JointState  paddle poses (occlusion)
+  out  /mocap/<puck>/pose        geometry_msgs/PoseStamped  frame 'table', stamp = capture time,
+                                                            sensor-data QoS
+  out  /diagnostics              counters: captured, published, dropped by cause, rejected input
+
+``<puck>`` is the read-only parameter ``puck`` (default ``puck``): one tracker per puck, e.g.
+a second one with ``puck:=puck2`` (and a node name of its own) in a cell with two pucks.
 
 Time is the ground truth's stamps (like the controller uses its joint states'): a frame is
 captured from the ground-truth message whose stamp reaches the next multiple of the capture
@@ -27,6 +30,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from volley_description import ROBOTS, joint_names, load_cell
+from volley_description.mjcf import PUCK_NAME
 from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
@@ -50,6 +54,11 @@ class MocapTrackerNode(Node):
     def __init__(self):
         super().__init__("mocap_tracker")
         p = self._declare_parameters()
+        if not PUCK_NAME.fullmatch(p["puck"]):
+            raise ValueError(f"parameter puck: {p['puck']!r} is not a puck name of the form [a-z][a-z0-9_]*")
+        self.puck = p["puck"]
+        self.truth_topic = f"/sim/{self.puck}/ground_truth"
+        self.pose_topic = f"/mocap/{self.puck}/pose"
         cell = load_cell(p["cell_file"] or None)
         markers = p["marker_positions"]
         if len(markers) % 2 or len(markers) < 6:
@@ -88,12 +97,12 @@ class MocapTrackerNode(Node):
         self.published = 0
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
 
-        self.pub_pose = self.create_publisher(PoseStamped, "/mocap/puck/pose", qos_profile_sensor_data)
+        self.pub_pose = self.create_publisher(PoseStamped, self.pose_topic, qos_profile_sensor_data)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
         # Every ground-truth sample of a capture instant matters: a deep reliable queue rides
         # out a stall of the node (up to 1 s of sim time) without losing frames.
-        self.create_subscription(Odometry, "/sim/puck/ground_truth", self._on_ground_truth,
+        self.create_subscription(Odometry, self.truth_topic, self._on_ground_truth,
                                  QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         if self.occlusion:
             for r in p["robots"]:
@@ -105,7 +114,7 @@ class MocapTrackerNode(Node):
         self._msg = PoseStamped()
         self._msg.header.frame_id = "table"
         self.get_logger().info(
-            f"mocap tracker: {p['rate']:.0f} Hz, latency {self.latency_ns / 1e6:.1f} ms, "
+            f"mocap tracker: {self.truth_topic} -> {self.pose_topic}, {p['rate']:.0f} Hz, latency {self.latency_ns / 1e6:.1f} ms, "
             f"{len(self.config.markers)} markers sigma={self.config.noise_sigma * 1e3:.2f} mm, "
             f"min_markers={self.config.min_markers}, seed={self.config.seed}, occlusion={'on' if self.occlusion else 'off'}")
 
@@ -117,6 +126,8 @@ class MocapTrackerNode(Node):
             return dict(integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
         d = MocapConfig()
         specs = {
+            "puck": ("puck", "the puck tracked: subscribes /sim/<puck>/ground_truth, publishes /mocap/<puck>/pose",
+                     {"additional_constraints": "a name of the form [a-z][a-z0-9_]*"}),
             "rate": (250.0, "capture rate in Hz of sim time (frames at multiples of 1/rate)", fr(1.0, 1000.0)),
             "latency": (0.004, "capture-to-publish latency, s of sim time", fr(0.0, 1.0)),
             "marker_positions": ([float(v) for m in DEFAULT_MARKERS for v in m],
@@ -206,7 +217,7 @@ class MocapTrackerNode(Node):
         try:
             t, x, y, yaw = self._parse_ground_truth(msg)
         except InputError as err:
-            self._reject("/sim/puck/ground_truth", err)
+            self._reject(self.truth_topic, err)
             return
         self.last_gt_ns = t
         # publish what the latency releases, oldest first

@@ -316,3 +316,62 @@ def test_updates_before_and_after_the_swing_starts_stay_continuous_for_the_contr
     assert starts[0][0] == starts[0][1] == pytest.approx(t_hit - 0.45, abs=1e-9)
     assert all(s == m for s, m in starts[:3]) and starts[2][0] <= starts[1][0]
     assert starts[3][0] > starts[3][1] == starts[2][1]
+
+
+# ---------------------------------------------------------------------- chaining hits (juggling)
+def test_a_later_hit_waits_for_the_active_one_then_chains_from_rest(planner, cell):
+    op = online(planner)
+    first = op.handle(request(), NOW)                     # hit at NOW + 0.7
+    assert first.verdict == "execute"
+    t1 = NOW + 0.35                                       # mid-swing: a second puck's request
+    gap = first.t_final - first.request.t_hit + 0.45      # the next hit after the return and a full swing
+    second_req = request(t=t1, lead=NOW + LEAD + gap - t1)
+    d = op.handle(second_req, t1)
+    assert d.verdict == "queued" and d.plan_id is None and op.counts["queued"] == 1
+    assert op.active.plan_id == first.plan_id            # the running swing is untouched
+    # an update of the active hit (within same_hit_window) still re-deforms the active swing
+    upd = op.handle(request(t=t1 + 0.01, lead=NOW + LEAD - t1 - 0.01, hit=np.add(PAPER_HIT, (0.01, 0, 0))), t1 + 0.01)
+    assert upd.verdict == "execute" and upd.motion_start_time == first.t_start
+    # a newer request for the next hit replaces the queued one
+    newer = request(t=t1 + 0.02, lead=second_req.t_hit - t1 - 0.02, hit=np.add(PAPER_HIT, (-0.01, 0, 0)))
+    assert op.handle(newer, t1 + 0.02).verdict == "queued"
+    assert op.pending_due(NOW + LEAD) is None             # the active hit is not over yet
+    now = NOW + LEAD + op.config.hit_done_after
+    req = op.pending_due(now)
+    assert req is newer and op.pending is None
+    d = op.handle(req, now)
+    assert d.verdict == "execute", d.reasons
+    # from rest, after the first motion ended, on the grid ending at the new hit
+    assert d.t_start >= upd.t_final - 1e-9
+    assert d.request.t_hit - d.t_start <= op.config.max_swing_duration + 1e-9
+    np.testing.assert_allclose(d.trajectory.positions[0], cell.rest_q("left"), atol=1e-12)
+    np.testing.assert_allclose(d.trajectory.velocities[0], 0.0, atol=1e-12)
+    # the controller takes it after the first one: continuous at its start
+    ref = Reference(hold(cell.rest_q("left")))
+    ref.splice(controller_trajectory(first.trajectory), int(NOW * 1e9), TOL_Q, TOL_QD, MAX_LAG_NS)
+    ref.splice(controller_trajectory(upd.trajectory), int(round((t1 + 0.01) * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
+    ref.splice(controller_trajectory(d.trajectory), int(round(now * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
+    h = d.result.trajectory.index_of(req.t_hit)
+    np.testing.assert_allclose(cell.kinematics().forward(d.result.trajectory.q[h])[:2], req.x[:2], atol=1e-9)
+
+
+def test_a_next_hit_too_close_for_a_swing_from_rest_is_redeformed_from_the_returning_arm(planner, cell):
+    op = online(planner)
+    first = op.handle(request(), NOW)
+    t_hit2 = first.t_final + 0.1                          # less than min_swing_from_rest after the end
+    assert op.handle(request(t=NOW + 0.3, lead=t_hit2 - NOW - 0.3), NOW + 0.3).verdict == "queued"
+    now = NOW + LEAD + 0.05
+    req = op.pending_due(now)
+    d = op.handle(req, now)
+    if d.verdict == "execute":                            # from the desired state of the returning arm
+        s = first.result.motion.state(d.t_start)
+        np.testing.assert_allclose(d.result.task.x[0], s.x, atol=1e-12)
+        assert d.t_start < first.t_final
+    else:                                                 # or a stop that says why; never published
+        assert d.kind in ("infeasible", "compute_budget") and d.reasons and d.trajectory is None
+        assert op.active.plan_id == first.plan_id
+
+
+def test_chaining_config_is_validated():
+    with pytest.raises(ValueError, match="hit_done_after"):
+        OnlineConfig(hit_done_after=0.2, same_hit_window=0.1)

@@ -1,13 +1,15 @@
 """``build_motion_database``: the offline generator of the motion database (Sec. V-B, Fig. 7).
 
-    ros2 run volley_planner build_motion_database [--out DIR] [--seed 0] [--count 5]
+    ros2 run volley_planner build_motion_database [--out DIR] [--seed 0] [--count 5] [--juggle]
 
 Solves the paper's example motion (Sec. V-D, Fig. 13) and ``--count`` further two-phase
 motions with varied hit states and durations (drawn with ``numpy.random.default_rng(seed)``
 from :class:`volley_planner.motion_database.SpecRanges`; a spec whose solve fails a check is
 reported and replaced by the next draw), for the default cell's left arm in its base frame
 (the right arm is its mirror image), and writes ``index.json`` + ``motions.npz`` to ``--out``.
-Same seed, same cell: the same motions. One line of progress per solve.
+``--juggle`` adds the juggling motions (:func:`volley_planner.motion_database.juggle_specs`)
+after those: the ``juggle`` database. Same seed, same cell: the same motions. One line of
+progress per solve.
 """
 from __future__ import annotations
 
@@ -29,6 +31,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--count", type=int, default=5, help="varied motions besides the paper's example (default 5)")
     p.add_argument("--cell", type=Path, default=None, help="cell.yaml (default: volley_description's)")
     p.add_argument("--max-attempts", type=int, default=50, help="give up after this many solves")
+    p.add_argument("--juggle", action="store_true",
+                   help="also the juggling motions (motion_database.juggle_specs; the juggle database: "
+                        "--out ros_ws/src/volley_planner/motion_database_juggle --juggle)")
     return p
 
 
@@ -39,12 +44,13 @@ def main(argv=None) -> int:
         return 2
     from volley_description import load_cell
 
-    from .motion_database import build_motion_database, paper_example_spec, varied_specs
+    from .motion_database import build_motion_database, juggle_specs, paper_example_spec, varied_specs
     from .optimal_motion import ArmParameters
 
     cell = load_cell(args.cell)
     params = ArmParameters.from_cell(cell, "left")
-    total = args.count + 1
+    extra = juggle_specs() if args.juggle else []
+    total = args.count + 1 + len(extra)
     specs = itertools.islice(itertools.chain([paper_example_spec()], varied_specs(args.seed, params)),
                              args.max_attempts)
     accepted = [0]
@@ -66,9 +72,12 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     try:
-        db = build_motion_database(specs, params=params, count=total, skip_failures=True, progress=progress,
+        db = build_motion_database(specs, params=params, count=args.count + 1, skip_failures=True, progress=progress,
                                    metadata={"generator": {"seed": args.seed, "count": args.count,
+                                                           "juggle": bool(args.juggle),
                                                            "command": "build_motion_database"}})
+        if extra:  # after the varied ones, so the database starts like the default one
+            db.motions += build_motion_database(extra, params=params, progress=progress).motions
     except RuntimeError as e:
         print(f"build_motion_database: {e}", file=sys.stderr)
         return 1

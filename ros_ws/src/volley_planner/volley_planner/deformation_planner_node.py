@@ -40,7 +40,7 @@ from volley_description.node_runtime import ThrottledWarnings, declare_read_only
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
 from .hit_request import HitRequestError, from_msg
 from .motion_database import MotionDatabase
-from .online_planner import IGNORED, Decision, OnlineConfig, OnlinePlanner, ReplanThresholds, TrajectoryArrays
+from .online_planner import IGNORED, QUEUED, Decision, OnlineConfig, OnlinePlanner, ReplanThresholds, TrajectoryArrays
 from .torque_bounds import TORQUE_BOUND_METHODS
 
 
@@ -99,6 +99,8 @@ class DeformationPlannerNode(Node):
             max_real_time_factor=p["max_real_time_factor"], publish_reserve=p["publish_reserve"],
             min_start_lead=p["min_start_lead"], max_swing_duration=p["max_swing_duration"],
             contact_force=p["contact_force"], contact_offset=p["contact_offset"],
+            same_hit_window=p["same_hit_window"], hit_done_after=p["hit_done_after"],
+            min_swing_from_rest=p["min_swing_from_rest"],
             thresholds=ReplanThresholds(p["replan_position_threshold"], p["replan_angle_threshold"],
                                         p["replan_velocity_threshold"], p["replan_angular_velocity_threshold"],
                                         p["replan_time_threshold"]))
@@ -116,7 +118,7 @@ class DeformationPlannerNode(Node):
         # The latest /clock, also while a plan is being computed (the executor is busy then):
         # commit() peeks at this keep-last-1 queue (see _latest_sim_ns).
         self._clock_ns = 0
-        self._clock_peek = self.create_subscription(ClockMsg, "/clock", self._on_clock,
+        self._clock_peek = self.create_subscription(ClockMsg, "/clock", self._on_clock_tick,
                                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         # wall clock: the counters are reported also when sim time stands still
         self.create_timer(p["diagnostics_period"], self._on_diagnostics_timer,
@@ -137,6 +139,13 @@ class DeformationPlannerNode(Node):
             "max_swing_duration": (0.45, "from rest, start the swing at most this long before the hit, s "
                                          "(wait at rest before; the stored swings last 0.375-0.44 s)",
                                    fr(0.05, 2.0)),
+            "same_hit_window": (0.15, "a request whose hit time is within this of the active hit (s) updates "
+                                      "it; a later one is the next hit and waits (juggling)", fr(0.01, 5.0)),
+            "hit_done_after": (0.03, "the next hit is planned this long (s) after the active hit",
+                               fr(0.0, 1.0)),
+            "min_swing_from_rest": (0.3, "chain from rest after the active motion when that leaves a swing of "
+                                         "at least this (s); else re-deform from the returning arm",
+                                    fr(0.05, 2.0)),
             "contact_force": (0.0, "peak force of the puck on the paddle at the hit, N (eq. 27 contact in the "
                                     "torque bounds); 0: no contact term", fr(0.0, 1000.0)),
             "contact_offset": (0.03, "contact point at most this far from the paddle centre, m", fr(0.0, 0.2)),
@@ -170,7 +179,8 @@ class DeformationPlannerNode(Node):
             "warn_throttle": (1.0, "wall s between repeated warnings about the same cause", fr(0.0, 60.0)),
             "diagnostics_period": (1.0, "wall s between /diagnostics reports", fr(0.01, 60.0)),
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
-            "motion_database": ("", "motion database directory; empty: the one volley_planner ships", {}),
+            "motion_database": ("", "motion database: '' the default one volley_planner ships, 'juggle' the "
+                                    "juggling one (motion_database_juggle), or a directory", {}),
         }
         return declare_read_only(self, specs)
 
@@ -179,6 +189,15 @@ class DeformationPlannerNode(Node):
 
     def _on_clock(self, msg: ClockMsg) -> None:
         self._clock_ns = max(self._clock_ns, msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+    @quiet_at_shutdown
+    def _on_clock_tick(self, msg: ClockMsg) -> None:
+        """/clock from the executor: also plans a queued next hit once the active one is over."""
+        self._on_clock(msg)
+        if self.online.pending is not None:
+            req = self.online.pending_due(self._clock_ns * 1e-9)
+            if req is not None:
+                self._plan(req, time.perf_counter(), self._clock_ns)
 
     def _latest_sim_ns(self) -> int:
         """The latest sim time seen, including a /clock that arrived while this callback ran:
@@ -208,7 +227,13 @@ class DeformationPlannerNode(Node):
             self.rejected["clock"] += 1
             self._warn("clock", "rejected hit_request: no sim time yet (/clock)")
             return
+        self._plan(req, wall, now_ns)
+
+    def _plan(self, req, wall: float, now_ns: int) -> None:
         d = self.online.decide(req, now_ns * 1e-9, wall)
+        if d.verdict == QUEUED:
+            self.get_logger().debug(d.reasons[0])
+            return
         if d.verdict == IGNORED:
             return
         traj = None
@@ -255,7 +280,7 @@ class DeformationPlannerNode(Node):
         c = self.online.counts
         return (f"summary: {c['requests']} requests, {c[EXECUTE]} executed, stopped: {c['infeasible']} infeasible, "
                 f"{c['stale']} stale, {c['late']} late, {c['compute_budget']} over budget; {c[IGNORED]} ignored "
-                f"(within thresholds), rejected {dict(self.rejected) or 0}")
+                f"(within thresholds), {c[QUEUED]} queued behind an active hit, rejected {dict(self.rejected) or 0}")
 
 
 def main(args=None) -> int:

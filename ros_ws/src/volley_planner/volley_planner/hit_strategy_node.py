@@ -1,6 +1,9 @@
 """hit_strategy: puck estimation + flight prediction + eq. 40 strategy for one robot (issue #5).
 
-  in   /mocap/puck/pose          geometry_msgs/PoseStamped, frame 'table', stamp = capture time
+  in   /mocap/<puck>/pose        geometry_msgs/PoseStamped, frame 'table', stamp = capture time
+                                 (parameter ``puck``, default 'puck'; juggling runs one node
+                                 per robot and puck, the second as /<robot>/puck2/hit_strategy
+                                 with ``puck:=puck2`` and hit_request remapped to the robot's)
   out  /<robot>/hit_request      trajectory_msgs/MultiDOFJointTrajectory (volley_planner.hit_request)
   out  /<robot>/puck_prediction  nav_msgs/Path, frame 'table': the predicted incoming flight up to
                                  t_h, then the planned return up to its landing (one pose per
@@ -31,7 +34,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from volley_description import ROBOTS, load_cell
+from volley_description import ROBOTS, load_cell, validate_pucks
 from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstimator
 
@@ -56,12 +59,16 @@ class HitStrategyNode(Node):
             v = list(p[name])
             if len(v) != 2 or not v[0] < v[1]:
                 raise ValueError(f"{name}: expected [lo, hi] with lo < hi, got {v}")
+        validate_pucks([p["puck"]])
         self.robot = robot
+        self.puck = p["puck"]
+        self.pose_topic = f"/mocap/{self.puck}/pose"
         cell = load_cell(p["cell_file"] or None)
         database_hits = None
         if p["use_motion_database"]:
             from .motion_database import MotionDatabase
-            database_hits = [(m.spec.hit, m.spec.hit_velocity) for m in MotionDatabase.load()]
+            database_hits = [(m.spec.hit, m.spec.hit_velocity)
+                             for m in MotionDatabase.load(p["motion_database"] or None)]
         scfg = StrategyConfig(mode=p["mode"], min_lead=p["min_lead"], max_lead=p["max_lead"],
                               flight_time=tuple(p["flight_time"]), landing_fraction=tuple(p["landing_fraction"]),
                               apex_band=tuple(band) if band else None, net_clearance=p["net_clearance"],
@@ -101,9 +108,9 @@ class HitStrategyNode(Node):
         # the frames alone, so a replayed bag reproduces the requests).
         frames = QoSProfile(depth=200, reliability=qos_profile_sensor_data.reliability,
                             durability=qos_profile_sensor_data.durability)
-        self.create_subscription(PoseStamped, "/mocap/puck/pose", self._on_pose, frames)
+        self.create_subscription(PoseStamped, self.pose_topic, self._on_pose, frames)
         self.get_logger().info(
-            f"hit strategy for {robot}: mode {scfg.mode}, lead {scfg.min_lead:.2f}-{scfg.max_lead:.2f} s, "
+            f"hit strategy for {robot} on {self.pose_topic}: mode {scfg.mode}, lead {scfg.min_lead:.2f}-{scfg.max_lead:.2f} s, "
             f"return flight {scfg.flight_time[0]:.2f}-{scfg.flight_time[1]:.2f} s"
             + (f", apex band {band}" if band else "")
             + f", motion database term {'on' if database_hits else 'off'}")
@@ -117,6 +124,8 @@ class HitStrategyNode(Node):
         s, f = StrategyConfig(), FilterConfig()
         specs = {
             "robot": ("", "left or right; empty: from the namespace", {}),
+            "puck": ("puck", "which puck: follows /mocap/<puck>/pose (one node per robot and puck when "
+                             "juggling)", {}),
             "mode": (s.mode, "eq. 40 weights: cooperative (R, K > 0), competitive (R, K < 0), human (K = 0)", {}),
             "min_lead": (s.min_lead, "a new hit is at least this far ahead, s (swing + compute budget)", fr(0.0, 2.0)),
             "max_lead": (s.max_lead, "hits further ahead than this are not planned, s", fr(0.05, 5.0)),
@@ -133,6 +142,8 @@ class HitStrategyNode(Node):
             "max_database_distance": (s.max_database_distance, "hit positions at most this far from a stored "
                                                                "motion's, m; 0: no limit", fr(0.0, 5.0)),
             "use_motion_database": (True, "load the motion database for that term", {}),
+            "motion_database": ("", "that database: '' the default one, 'juggle' the juggling one, or a "
+                                    "directory (use the deformation planner's)", {}),
             "position_tolerance": (f.position_tolerance, "re-issue when the hit pose moves more than this, m",
                                    fr(0.0, 0.1)),
             "velocity_tolerance": (f.velocity_tolerance, "or the hit velocity by more than this, m/s", fr(0.0, 2.0)),
@@ -153,7 +164,7 @@ class HitStrategyNode(Node):
 
     def _reject(self, field: str, text: str) -> None:
         self.rejected[field] += 1
-        self._warn(field, f"rejected /mocap/puck/pose: {field}: {text}")
+        self._warn(field, f"rejected {self.pose_topic}: {field}: {text}")
 
     # --- input ---------------------------------------------------------------------------
     @quiet_at_shutdown

@@ -76,6 +76,36 @@ class SpecRanges:
     time_step: float = 0.005                  # times are rounded to this (multiples of 1 ms)
 
 
+#: The juggle scenario's hit states in ``<robot>_base`` (x, y, φ), (ẋ, ẏ, ω): what eq. 40 asks
+#: for on the orbits of ``volley_bringup.cells.JUGGLE_ORBITS`` (the left robot sends the pucks
+#: right on the low orbit, the right robot back on the high one; measured with the strategy
+#: library on ideal impacts). The varied motions above are drawn around the paper's example,
+#: whose hit velocity points 125-165 deg; the orbits need 90 and 175 deg, and Algorithm 1
+#: cannot deform that far within the torque limits -- hence motions made for them (Fig. 7:
+#: the database covers the expected hit states).
+JUGGLE_HITS = {
+    "juggle_low": ((0.98, 0.36, 0.80), (-0.01, 0.60, 0.0)),
+    "juggle_high": ((1.02, 0.63, 0.84), (-0.64, 0.05, 0.0)),
+}
+#: (dx, dy, dφ, speed factor, t_hit, t_final) of the motions made per juggle hit state
+JUGGLE_VARIANTS = ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
+                   (0.04, -0.02, 0.05, 1.15, 0.42, 0.82))
+
+
+def juggle_specs(base: MotionSpec | None = None) -> list[MotionSpec]:
+    """The specs of the juggling motions (:data:`JUGGLE_HITS` x :data:`JUGGLE_VARIANTS`), named
+    ``juggle_low_1 ...``; other settings from ``base`` (default: the paper example's)."""
+    import dataclasses
+    base = base or paper_example_spec()
+    out = []
+    for name, (hit, vel) in JUGGLE_HITS.items():
+        for k, (dx, dy, dphi, f, t_hit, t_final) in enumerate(JUGGLE_VARIANTS, 1):
+            out.append(dataclasses.replace(
+                base, hit=(hit[0] + dx, hit[1] + dy, hit[2] + dphi), hit_velocity=(vel[0] * f, vel[1] * f, vel[2]),
+                t_hit=t_hit, t_final=t_final, name=f"{name}_{k}"))
+    return out
+
+
 def reachable(spec: MotionSpec, params: ArmParameters) -> str | None:
     """Why the spec's boundary states are not admissible (None if they are): IK on the elbow
     branch, joint range with margins, joint speed at the hit within 80 % of the limit."""
@@ -154,17 +184,31 @@ def source_directory() -> Path:
     return Path(__file__).resolve().parents[1] / "motion_database"
 
 
-def default_directory() -> Path:
-    """The database this package ships: the source tree's when running from the sources (or
-    a symlink install), else ``share/volley_planner/motion_database`` from the ament index."""
-    src = source_directory()
+#: the databases this package ships: name -> directory (in the sources and in share/)
+PACKAGED = {"default": "motion_database", "juggle": "motion_database_juggle"}
+
+
+def default_directory(name: str = "default") -> Path:
+    """A database this package ships (:data:`PACKAGED`): the source tree's when running from
+    the sources (or a symlink install), else ``share/volley_planner/<dir>`` from the ament index."""
+    src = source_directory().parent / PACKAGED[name]
     if (src / INDEX_FILE).is_file():
         return src
     try:
         from ament_index_python.packages import get_package_share_directory
-        return Path(get_package_share_directory(PACKAGE)) / "motion_database"
+        return Path(get_package_share_directory(PACKAGE)) / PACKAGED[name]
     except Exception:  # not installed either: report the source path
         return src
+
+
+def resolve_directory(where=None) -> Path:
+    """None or '' -> the default database; a name of :data:`PACKAGED` ('juggle') -> that
+    shipped database; anything else is a directory."""
+    if where is None or str(where) == "":
+        return default_directory()
+    if str(where) in PACKAGED:
+        return default_directory(str(where))
+    return Path(where)
 
 
 _GROUPS = ("knots", "dense")
@@ -240,8 +284,9 @@ class MotionDatabase:
 
     @classmethod
     def load(cls, directory=None) -> "MotionDatabase":
-        """Read a database written by :meth:`save` (default: :func:`default_directory`)."""
-        d = Path(directory) if directory is not None else default_directory()
+        """Read a database written by :meth:`save`: ``directory`` as :func:`resolve_directory`
+        takes it (default: the package's default database)."""
+        d = resolve_directory(directory)
         index = json.loads((d / INDEX_FILE).read_text(encoding="utf-8"))
         if index.get("format") != FORMAT or index.get("version") != VERSION:
             raise ValueError(f"{d / INDEX_FILE}: not a {FORMAT} v{VERSION} index")

@@ -27,6 +27,12 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
 - *Stop*: stale requests (hit time not beyond now + Δt_comp), infeasible plans and plans
   whose start time passed while computing ("late") are never published; the current plan
   (certified earlier) goes on; the verdict says why.
+- *Next hit* (juggling: two pucks, one robot): a request whose hit time is more than
+  ``same_hit_window`` after the active plan's hit, while that hit is still ahead, is a
+  different hit. It must not re-deform the running swing away from the first puck: it is
+  queued (verdict 'queued', the newest one kept) and planned by :meth:`pending_due` once the
+  active hit is ``hit_done_after`` past -- from rest after the active motion ends if that
+  leaves a swing of ``min_swing_from_rest``, else re-deformed from the returning arm.
 - *No replanning storm*: a request that differs from the active plan's request (or from the
   last request stopped for a reason that time cannot cure) by less than the
   :class:`ReplanThresholds` is ignored.
@@ -53,6 +59,7 @@ from .hit_request import HitRequest
 from .torque_bounds import TORQUE_BOUND_METHODS
 
 IGNORED = "ignored"
+QUEUED = "queued"
 FEASIBILITY_KEYS = ("plan_id", "verdict", "motion_id", "bound_method", "compute_time_ms", "t_request", "t_start",
                     "t_hit", "t_final", "min_margin", "reasons", "bounds")
 
@@ -82,7 +89,9 @@ class OnlineConfig:
     seconds of the budget kept for building and sending the message; ``min_start_lead``: the
     start must still be this far (sim s) ahead of the latest sim time when publishing;
     ``point_period``: spacing of the trajectory points (s, a multiple of 1 ms);
-    ``bound_method``, ``disturbance``, ``max_candidates``: passed to Algorithm 1."""
+    ``bound_method``, ``disturbance``, ``max_candidates``: passed to Algorithm 1;
+    ``same_hit_window``, ``hit_done_after``, ``min_swing_from_rest``: chaining hits (module
+    docstring, *Next hit*)."""
     compute_budget: float = 0.02
     bound_method: str = "mixed"
     disturbance: Disturbance = Disturbance()
@@ -98,6 +107,9 @@ class OnlineConfig:
     contact_offset: float = 0.03        # m: contact point off the paddle centre along its axis
     contact_before: float = 0.005       # s of the contact window before t_hit
     contact_after: float = 0.02         # s after t_hit (the soft contact lasts ~15 ms)
+    same_hit_window: float = 0.15       # s: a request this close to the active hit time updates that hit
+    hit_done_after: float = 0.03        # s after the active hit before a queued next hit is planned
+    min_swing_from_rest: float = 0.3    # s: shortest swing from rest after the active motion ends
 
     def __post_init__(self):
         if self.bound_method not in TORQUE_BOUND_METHODS:
@@ -111,6 +123,9 @@ class OnlineConfig:
                              f"got {self.publish_reserve}")
         if not self.max_swing_duration > 0:
             raise ValueError(f"max_swing_duration must be > 0, got {self.max_swing_duration}")
+        if not 0 <= self.hit_done_after < self.same_hit_window:
+            raise ValueError(f"need 0 <= hit_done_after < same_hit_window, got {self.hit_done_after} and "
+                             f"{self.same_hit_window}")
         if not self.point_period >= DT - 1e-12:
             raise ValueError(f"point_period must be >= {DT} s, got {self.point_period}")
 
@@ -259,9 +274,10 @@ class OnlinePlanner:
         self.rest = TaskState(planner.rest)
         self.active: ActivePlan | None = None
         self.last_stopped: HitRequest | None = None
+        self.pending: HitRequest | None = None      # the next hit, while the active one is ahead
         self.plan_counter = 0
         self.counts = {k: 0 for k in ("requests", EXECUTE, "infeasible", "compute_budget", "stale", "late",
-                                      "no_controller", IGNORED)}
+                                      "no_controller", IGNORED, QUEUED)}
 
     # ------------------------------------------------------------------ state
     def plan_at(self, t: float) -> ActivePlan | None:
@@ -276,6 +292,21 @@ class OnlinePlanner:
             return self.rest
         return a.result.motion.state(max(t, a.t_start))
 
+    def is_next_hit(self, req: HitRequest, now: float) -> bool:
+        """``req`` is a later, different hit (another puck, juggling) while the active plan's hit
+        is still ahead or in contact: it must not replace that swing."""
+        a = self.active
+        cfg = self.config
+        return (a is not None and now < a.t_hit + cfg.hit_done_after
+                and req.t_hit > a.t_hit + cfg.same_hit_window)
+
+    def pending_due(self, now: float) -> HitRequest | None:
+        """The queued next-hit request once the active hit is over (then no longer queued)."""
+        if self.pending is None or self.is_next_hit(self.pending, now):
+            return None
+        req, self.pending = self.pending, None
+        return req
+
     # ------------------------------------------------------------------ one request
     def decide(self, req: HitRequest, now: float, wall_received: float | None = None) -> Decision:
         """Algorithm 1 for ``req`` at sim time ``now``. An 'execute' decision is not active
@@ -283,6 +314,14 @@ class OnlinePlanner:
         w0 = self.wall() if wall_received is None else wall_received
         cfg = self.config
         self.counts["requests"] += 1
+        if self.is_next_hit(req, now):
+            # Juggling: two pucks, one robot. The swing to the active hit goes on; the newest
+            # request for the next hit waits and is planned when the active hit is over
+            # (pending_due), from wherever the arm then is.
+            self.pending = req
+            return self._count(Decision(QUEUED, QUEUED, req, reasons=[
+                f"next hit at {req.t_hit:.3f} s waits for the active hit at {self.active.t_hit:.3f} s"],
+                t_now=now, wall_received=w0))
         a = self.active if self.active is not None and now <= self.active.t_final else None
         if a is not None and cfg.thresholds.same(req, a.request):
             return self._count(Decision(IGNORED, IGNORED, req, reasons=[
@@ -306,6 +345,12 @@ class OnlinePlanner:
             # rests until its start, so the new motion may replace it from rest -- starting
             # no later than that start.
             at_rest_until, a = a.motion_start_time, None
+        elif a is not None and a.t_hit < earliest and req.t_hit - a.t_final >= cfg.min_swing_from_rest:
+            # The active hit is over and the arm is back at rest early enough for a swing of
+            # at least min_swing_from_rest: a motion from rest after the active one ends
+            # (chaining hits, juggling). Otherwise it re-deforms from the returning arm.
+            at_rest_from, a = a.t_final, None
+            k = min(k, math.floor((req.t_hit - at_rest_from) / dt + 1e-9))
         from_rest = a is None
         if from_rest:
             # From rest the swing need not start at once: a hit far ahead is served by waiting
@@ -393,5 +438,5 @@ def interpolation_error(samples, arrays: TrajectoryArrays, interpolate) -> dict:
     return {"q": err[0], "qd": err[1], "qdd": err[2], "values": got}
 
 
-__all__ = ["Decision", "FEASIBILITY_KEYS", "IGNORED", "OnlineConfig", "OnlinePlanner", "ReplanThresholds",
+__all__ = ["Decision", "FEASIBILITY_KEYS", "IGNORED", "QUEUED", "OnlineConfig", "OnlinePlanner", "ReplanThresholds",
            "TrajectoryArrays", "interpolation_error", "point_indices", "trajectory_arrays"]

@@ -358,3 +358,239 @@ def test_time_reversed_ground_truth_is_rejected(sim):
     ref.add_effort("left", 1.0, (0, 0, 0))
     with pytest.raises(RefereeInputError):
         ref.add_effort("left", 0.5, (0, 0, 0))
+
+
+# --- several pucks (juggling) ----------------------------------------------------------------
+# Scripted ground truth in the referee's own free-flight model (juggle_script): the arms rest,
+# every contact is one velocity change at a point touching a paddle face or the net.
+import juggle_script as J  # noqa: E402
+
+TWO = ("puck", "puck2")
+
+
+@pytest.fixture(scope="module")
+def cell(sim):
+    return sim.cell
+
+
+def _juggle_run(cell, pucks=TWO, t_end=4.4, each_step=None, scripts=None):
+    scripts = scripts or J.juggle(cell)
+    ref = Referee(cell, pucks=pucks)
+    J.feed(ref, cell, scripts, t_end, each_step=each_step(ref) if each_step else None)
+    return ref, scripts
+
+
+def test_two_pucks_juggled_count_hits_in_a_row_and_a_fault_of_either_resets_it(cell):
+    """Both robots hit both pucks in turn: the count runs over the hits of both; puck2's net
+    fault ends its rally and resets the count, puck's rally goes on and counts again."""
+    a, b = J.juggle(cell)
+    assert J.min_distance(a, b) > 0.1                       # the two pucks never touch
+    ref, _ = _juggle_run(cell, scripts=(a, b))
+    summ = ref.finish()
+    kinds = [(e["kind"], e.get("puck"), e["robot"]) for e in summ["events"]
+             if e["kind"] in ("hit", "net_fault", "rally_end")]
+    assert kinds == [("hit", "puck", "left"), ("hit", "puck2", "left"), ("hit", "puck", "right"),
+                     ("hit", "puck2", "right"), ("hit", "puck", "left"), ("hit", "puck2", "left"),
+                     ("net_fault", "puck2", "left"), ("rally_end", "puck2", "left"), ("hit", "puck", "right")]
+    hit_times = [e["t"] for e in summ["events"] if e["kind"] == "hit"]
+    assert hit_times == pytest.approx(sorted(a.contacts + b.contacts[:-1]))   # at the scripted contacts
+    assert all("puck" in e for e in summ["events"])        # every event of a two-puck cell names its puck
+
+    j = summ["juggle"]
+    assert (j["hits"], j["max_hits_in_a_row"], j["hits_in_a_row"]) == (7, 6, 1)
+    (fault,) = j["faults"]
+    assert (fault["puck"], fault["reason"], fault["loser"], fault["hits_in_a_row"]) == ("puck2", "net_fault", "left", 6)
+    assert fault["t"] == pytest.approx(b.contacts[-1])
+
+    s = summ["score"]
+    assert (s["juggle/hits"], s["juggle/max_hits_in_a_row"], s["juggle/hits_in_a_row"]) == (7, 6, 1)
+    # the first puck's keys as with one puck, puck2's prefixed
+    assert (s["throws"], s["hits/left"], s["hits/right"], s["returns/left"], s["returns/right"]) == (1, 2, 2, 2, 1)
+    assert (s["rally_active"], s["rally_length"], s["rallies_ended"]) == (True, 3, 0)
+    assert (s["puck2/throws"], s["puck2/hits/left"], s["puck2/hits/right"], s["puck2/net_faults/left"]) == (1, 2, 1, 1)
+    assert (s["puck2/rally_active"], s["puck2/rallies_ended"], s["puck2/last_rally_length"]) == (False, 1, 2)
+    assert not any(k.startswith("puck/") for k in s)
+    assert s["efforts/left"] == 0 and "puck2/efforts/left" not in s          # the torque check is one
+
+    # the summary: top-level = the first puck, "pucks" = each
+    assert set(summ["pucks"]) == set(TWO)
+    p2 = summ["pucks"]["puck2"]
+    assert p2["rallies"][0]["reason"] == "net_fault" and p2["rallies"][0]["length"] == 2
+    assert summ["rally_open"]["length"] == 3 and p2["rally_open"] is None
+    assert [h["puck"] for h in p2["hits"]] == ["puck2"] * 3 and len(summ["hits"]) == 4
+    assert summ["pucks"]["puck"]["hits"] == summ["hits"]
+    for p in summ["pucks"].values():
+        assert p["counts"]["unexplained_impulses"] == 0 and p["counts"]["puck_contacts"] == 0
+    json.dumps(summ, allow_nan=False)
+
+    # The first puck's keys are what a single-puck referee says about that puck alone.
+    alone = Referee(cell)
+    J.feed(alone, cell, [a], 4.4)
+    one = alone.finish()
+    assert {k: v for k, v in s.items() if not k.startswith(("puck2/", "juggle/"))} == \
+        {k: v for k, v in one["score"].items() if not k.startswith("juggle/")}
+    assert one["juggle"]["max_hits_in_a_row"] == 4 and one["juggle"]["hits_in_a_row"] == 4   # its rally's hits
+
+
+def test_hits_in_a_row_with_one_puck_is_the_hits_of_the_rally(cell):
+    """One puck: the count is the robot hits of the running rally, reset at every rally end
+    (here a net fault, then a rethrow during play)."""
+    a = J.PuckScript(cell, "puck")
+    fl, fr = J.face_point(cell, "left"), J.face_point(cell, "right")
+    a.throw(1.0, (0.5, 0.9), fl, 0.6)
+    a.hit_to(fr, 0.8)
+    a.hit_to(fl, 1.1)
+    a.hit_to(J.net_point(cell, 0.2), 0.25)             # left into the net
+    v = a.samples[-1][3:5]
+    a.bounce((-0.6 * v[0], v[1]), 0.05)
+    a.throw(3.9, (0.5, 0.9), fl, 0.6)                  # next rally: one hit, then rethrown
+    a.hit_to(fr, 0.8)
+    a.throw(4.8, (0.5, 0.9), fl, 0.6)
+    ref = Referee(cell)
+    J.feed(ref, cell, [a], 5.0)
+    summ = ref.finish()
+    assert [r["reason"] for r in summ["rallies"]] == ["net_fault", "rethrown"]
+    j = summ["juggle"]
+    assert [(f["reason"], f["hits_in_a_row"]) for f in j["faults"]] == [("net_fault", 3), ("rethrown", 1)]
+    assert (j["hits"], j["max_hits_in_a_row"], j["hits_in_a_row"]) == (4, 3, 0)
+    assert "puck" not in summ["events"][0]              # one puck: events as before
+    assert summ["pucks"]["puck"]["score"]["throws"] == 3 == summ["score"]["throws"]
+
+
+def test_contact_windows_of_puck2_excuse_torques_at_its_hits(cell):
+    """One torque check over both robots: around puck2's hit by the right paddle (2.85 s)
+    the right arm's commands count apart (during_contact); the same excursion elsewhere, or
+    with a referee that knows only the first puck, is a violation."""
+    t0, t1 = 2.7, 3.0
+    rec = _record("R", t0, t1, [t0, 2.85, t1], [[-1.0] * 3] * 2, [[1.0] * 3] * 2)
+    t_c = 2.85
+
+    def efforts(ref):
+        ref.add_feasibility(parse_feasibility("right", rec))
+
+        def each(t):
+            k = round(t * 1000)
+            if 2650 <= k <= 3050:
+                tau = 5.0 if 2849 <= k <= 2890 else 3.0 if k == 2750 else 0.0
+                ref.add_effort("right", t, (tau, 0.0, 0.0))
+        return each
+
+    ref, (a, b) = _juggle_run(cell, each_step=efforts)
+    assert t_c in b.contacts and not any(t0 <= t <= t1 for t in a.contacts)
+    summ = ref.finish()
+    st = summ["torque"]["right"]
+    (h,) = [h for h in summ["pucks"]["puck2"]["hits"] if h["robot"] == "right"]
+    assert h["t_contact"] == pytest.approx(t_c)
+    lo, hi = h["t_contact"] - 0.002, h["t_contact"] + h["contact_duration"] + 0.05      # the guard window
+    window = [t for t in (round(k * 1e-3, 9) for k in range(2700, 3001)) if lo <= t <= hi]
+    assert 50 <= len(window) <= 55
+    assert (st["violations"], st["boundary"], st["during_contact"]) == (1, 2, len(window)), st
+    assert st["worst"]["t"] == pytest.approx(2.75) and st["max_excess"] == pytest.approx(2.0)
+    assert st["during_contact_max_excess"] == pytest.approx(4.0)
+    assert st["checked"] == 301 - 2 - len(window)
+
+    only_first, _ = _juggle_run(cell, pucks=("puck",), each_step=efforts)
+    st1 = only_first.finish()["torque"]["right"]
+    assert st1["during_contact"] == 0 and st1["violations"] == 1 + 42, st1   # 2.849 .. 2.890 outside too
+
+
+def test_a_hit_takes_the_request_meant_for_its_puck(cell):
+    """Two pucks reach the left paddle 40 ms apart, at -5 cm and +5 cm along it. Requests are
+    not labelled: each hit takes the latest request whose hit position is nearest to its puck
+    at t_hit (the latest by arrival alone would give puck's hit puck2's request)."""
+    a, b = J.PuckScript(cell, "puck"), J.PuckScript(cell, "puck2")
+    a.throw(1.0, (0.5, 0.9), J.face_point(cell, "left", -0.05), 0.6)
+    a.hit_to(J.face_point(cell, "right", -0.05), 0.8)
+    b.throw(1.04, (0.6, 1.0), J.face_point(cell, "left", 0.05), 0.6)
+    b.hit_to(J.face_point(cell, "right", 0.05), 0.8)
+    assert J.min_distance(a, b) > 0.08                     # they never touch
+    x, y, phi = cell.params["arm"]["rest_task"]
+    along = np.array([math.cos(phi), math.sin(phi)])
+
+    def req(t_request, t_hit, s):
+        p = np.array([x, y]) + s * along
+        return HitRequest("left", t_request, t_hit, (p[0], p[1], phi), (0.0, 0.0, 0.0))
+
+    requests = {0.9: req(0.9, 1.61, -0.05),     # an earlier estimate of puck's hit ...
+                1.0: req(1.0, 1.60, -0.05),     # ... refined: this one is in force
+                1.1: req(1.1, 1.64, 0.05)}      # puck2's, arriving last
+
+    def each_step(ref):
+        def each(t):
+            if t in requests:
+                ref.add_hit_request(requests[t])
+        return each
+
+    ref, _ = _juggle_run(cell, t_end=1.9, each_step=each_step, scripts=(a, b))
+    summ = ref.finish()
+    (ha,), (hb,) = summ["hits"], summ["pucks"]["puck2"]["hits"]
+    assert ha["t_contact"] == pytest.approx(1.60) and hb["t_contact"] == pytest.approx(1.64)
+    assert ha["request"]["t_hit"] == pytest.approx(1.60) and ha["request"]["t_request"] == pytest.approx(1.0)
+    assert hb["request"]["t_hit"] == pytest.approx(1.64) and hb["request"]["t_request"] == pytest.approx(1.1)
+    for h in (ha, hb):                      # the paddle rests at the centre: 5 cm from either request
+        assert h["at_contact"]["position_error_mm"] == pytest.approx(50.0, abs=1e-6)
+    s = summ["score"]
+    assert s["hits_matched/left"] == 1 and s["puck2/hits_matched/left"] == 1
+    assert s["hit_position_error_mm_mean/left"] == pytest.approx(50.0, abs=1e-6)
+
+    # one puck, same requests: the latest within the window (puck2's) as before
+    alone = Referee(cell)
+    J.feed(alone, cell, [a], 1.9, each_step=each_step(alone))
+    assert alone.finish()["hits"][0]["request"]["t_request"] == pytest.approx(1.1)
+
+
+def test_two_pucks_colliding_in_mujoco_is_a_puck_contact(sim):
+    """The real two-puck cell (AirTableSim(pucks=...)): puck thrown into puck2, both falling
+    alike, so they meet head-on in the air. A puck_contact for each, no hit, no
+    unexplained impulse; a referee that knows only one puck cannot explain the impulse."""
+    try:
+        two = AirTableSim(pucks=TWO)
+    except TypeError:
+        pytest.skip("AirTableSim has no pucks yet")
+    two.reset()
+    refs = {"two": Referee(two.cell, pucks=TWO), "one": Referee(two.cell)}
+    for _ in range(5):
+        two.step()
+    t = two.time_ns / 1e9
+    for name, st in (("puck", PuckState(-0.3, 0.8, 0.0, 1.5, 0.0, 0.0)), ("puck2", PuckState(0.3, 0.8, 0.0, 0.0, 0.0, 0.0))):
+        two.set_puck_state(st, name)
+        for ref in refs.values():
+            if name in ref.pucks:
+                ref.add_set_state(t, st.x, st.y, st.vx, st.vy, puck=name)
+    for _ in range(500):
+        two.step()
+        t = two.time_ns / 1e9
+        for ref in refs.values():
+            for r in ROBOTS:
+                q, qd = two.arm_state(r)
+                ref.add_paddle(r, t, q, qd)
+            for name in ref.pucks:
+                s = two.puck_state(name)
+                ref.add_puck(t, s.x, s.y, s.vx, s.vy, puck=name)
+    summ = refs["two"].finish()
+    contacts = [e for e in summ["events"] if e["kind"] == "puck_contact"]
+    assert sorted((e["puck"], e["other"]) for e in contacts) == [("puck", "puck2"), ("puck2", "puck")], summ["events"]
+    assert abs(contacts[0]["t"] - contacts[1]["t"]) <= 0.002
+    gap = math.hypot(contacts[0]["x"] - contacts[1]["x"], contacts[0]["y"] - contacts[1]["y"])
+    assert gap == pytest.approx(2 * two.cell.params["puck"]["radius"], abs=0.005)          # rim to rim
+    for p in summ["pucks"].values():
+        assert p["counts"]["puck_contacts"] == 1 and p["counts"]["unexplained_impulses"] == 0
+        assert p["score"]["hits/left"] == p["score"]["hits/right"] == 0
+    assert summ["score"]["throws"] == 1 and summ["score"]["puck2/resets"] == 1     # puck2 was placed at rest
+    assert summ["rally_open"] is not None                                        # the collision is no fault
+    assert refs["one"].finish()["counts"]["unexplained_impulses"] > 0
+
+
+def test_puck_names_are_validated(cell):
+    for bad in ([], ["puck", "puck"], ["Puck"], "puck", ["puck", "2nd"]):
+        with pytest.raises(ValueError, match="pucks"):
+            Referee(cell, pucks=bad)
+    ref = Referee(cell, pucks=TWO)
+    with pytest.raises(RefereeInputError) as err:
+        ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0, puck="puck3")
+    assert err.value.field == "puck"
+    ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0, puck="puck2")        # each puck's stamps on their own
+    ref.add_puck(1.0, 0.5, 0.8, 0.0, 0.0)
+    with pytest.raises(RefereeInputError) as err:
+        ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0, puck="puck2")
+    assert err.value.field == "header.stamp"

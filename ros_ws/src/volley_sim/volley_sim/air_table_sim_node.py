@@ -1,8 +1,17 @@
 """air_table_sim: the MuJoCo air table as a ROS 2 node; it owns time (DESIGN.md §6).
 
-Publishes (every 1 ms step): /clock, /<robot>/joint_states, /sim/puck/ground_truth;
-/diagnostics every ``diagnostics_period`` of sim time. Subscribes /<robot>/effort_command
-and /sim/puck/set_state; serves /sim/reset (std_srvs/Trigger).
+Publishes (every 1 ms step): /clock, /<robot>/joint_states, /sim/<puck>/ground_truth per
+puck (nav_msgs/Odometry, child_frame_id = the puck's name); /diagnostics every
+``diagnostics_period`` of sim time. Subscribes /<robot>/effort_command and
+/sim/<puck>/set_state per puck; serves /sim/reset (std_srvs/Trigger: every puck back to its
+rest position).
+
+``pucks`` (read-only, default ``[puck]``) names the pucks: ``pucks:=[puck, puck2]`` gives a
+cell with two pucks (juggling), each with its own topics (/sim/puck2/ground_truth,
+/sim/puck2/set_state), the same physical spec (cell.yaml ``puck:``), its own rest position
+(cell.yaml ``puck.extra_initial_positions``) and contacts with the other pucks. A set_state
+is validated per puck (rejected, counted under its topic: off the table, NaN/inf,
+implausibly fast, overlapping another puck) and moves only that puck.
 
 sync_mode=lockstep: publish the state of step k, wait until every *active* controller
 (one with a publisher on its effort_command topic) has answered with a command stamped
@@ -32,7 +41,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from volley_description import joint_names
+from volley_description import joint_names, validate_pucks
 from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node, spin_once
 
 from .sim_core import AirTableSim, CommandError, PuckState
@@ -51,8 +60,9 @@ class AirTableSimNode(Node):
         super().__init__("air_table_sim")
         p = self._declare_parameters()
         self.sync_mode = p["sync_mode"]
-        self.sim = AirTableSim(p["cell_file"] or None, robots=p["robots"])
+        self.sim = AirTableSim(p["cell_file"] or None, robots=p["robots"], pucks=p["pucks"])
         self.robots = self.sim.robots
+        self.pucks = self.sim.pucks
         self.lockstep_timeout = p["lockstep_timeout"]
         self.command_max_age_ns = int(p["command_max_age"] * 1e9)
         self.real_time_factor = p["real_time_factor"]
@@ -63,7 +73,7 @@ class AirTableSimNode(Node):
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_clock = self.create_publisher(Clock, "/clock", reliable)
-        self.pub_gt = self.create_publisher(Odometry, "/sim/puck/ground_truth", reliable)
+        self.pub_gt = {n: self.create_publisher(Odometry, f"/sim/{n}/ground_truth", reliable) for n in self.pucks}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
         self.pub_js = {}
         self.cmd_topic = {}
@@ -75,15 +85,19 @@ class AirTableSimNode(Node):
             self.cmd_topic[r] = f"/{r}/effort_command"
             self.create_subscription(JointState, self.cmd_topic[r],
                                      lambda msg, r=r: self._on_effort(r, msg), reliable)
-        self.create_subscription(Odometry, "/sim/puck/set_state", self._on_set_state, reliable)
+        for n in self.pucks:
+            self.create_subscription(Odometry, f"/sim/{n}/set_state", lambda msg, n=n: self._on_set_state(n, msg),
+                                     reliable)
         self.create_service(Trigger, "/sim/reset", self._on_reset)
 
         self._js_msgs = {r: JointState(name=joint_names(r)) for r in self.robots}
         self._clock_msg = Clock()
-        self._gt_msg = Odometry()
-        self._gt_msg.header.frame_id = "table"
-        self._gt_msg.child_frame_id = "puck"
-        self._gt_msg.pose.pose.position.z = float(self.sim.cell.params["table"]["surface_z"])
+        self._gt_msgs = {}
+        for n in self.pucks:
+            g = self._gt_msgs[n] = Odometry()
+            g.header.frame_id = "table"
+            g.child_frame_id = n
+            g.pose.pose.position.z = float(self.sim.cell.params["table"]["surface_z"])
         self._next_graph_check = 0.0
         self._next_diag_wall = 0.0
         self.overruns = 0
@@ -95,7 +109,7 @@ class AirTableSimNode(Node):
         self.latency_us = {r: collections.deque(maxlen=100_000) for r in self.robots}
         self.wall_start = None
         self.get_logger().info(
-            f"air table ready: sync_mode={self.sync_mode}, robots={list(self.robots)}, "
+            f"air table ready: sync_mode={self.sync_mode}, robots={list(self.robots)}, pucks={list(self.pucks)}, "
             f"dt={self.sim.dt * 1e3:.1f} ms, tau_nom={self.sim.tau_nom} Nm, "
             f"in-plane gravity={self.sim.cell.gravity_in_plane:.3f} m/s^2"
             + (f", stops at {p['max_sim_time']:.3f} s sim time" if self.max_sim_time_ns else ""))
@@ -111,6 +125,10 @@ class AirTableSimNode(Node):
             "robots": (["left", "right"], ParameterDescriptor(
                 description="arms whose effort commands the sim applies and publishes state for",
                 read_only=True)),
+            "pucks": (["puck"], ParameterDescriptor(
+                description="puck names: one puck body each, topics /sim/<name>/ground_truth and "
+                            "/sim/<name>/set_state; unique names of the form [a-z][a-z0-9_]*",
+                read_only=True, additional_constraints="non-empty, unique, each matching [a-z][a-z0-9_]*")),
             "lockstep_timeout": (0.05, ParameterDescriptor(
                 description="lockstep: wall seconds to wait for a controller's answer before holding "
                             "its last command and counting a miss", floating_point_range=float_range(0.0005, 10.0))),
@@ -143,6 +161,10 @@ class AirTableSimNode(Node):
             raise ValueError(f"parameter executor must be 'events' or 'single_threaded', got {values['executor']!r}")
         if values["sync_mode"] not in ("lockstep", "realtime"):
             raise ValueError(f"parameter sync_mode must be 'lockstep' or 'realtime', got {values['sync_mode']!r}")
+        try:
+            values["pucks"] = validate_pucks(values["pucks"])
+        except ValueError as err:
+            raise ValueError(f"parameter {err}") from None
         return values
 
     # --- inputs --------------------------------------------------------------------------
@@ -181,8 +203,8 @@ class AirTableSimNode(Node):
         self.active.add(robot)
 
     @quiet_at_shutdown
-    def _on_set_state(self, msg: Odometry) -> None:
-        topic = "/sim/puck/set_state"
+    def _on_set_state(self, puck: str, msg: Odometry) -> None:
+        topic = f"/sim/{puck}/set_state"
         try:
             if msg.header.frame_id not in ("", "table"):
                 raise CommandError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
@@ -191,12 +213,12 @@ class AirTableSimNode(Node):
                 raise CommandError("pose.orientation", "contains NaN or inf")
             yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
             p, v, w = msg.pose.pose.position, msg.twist.twist.linear, msg.twist.twist.angular
-            self.sim.set_puck_state(PuckState(p.x, p.y, yaw, v.x, v.y, w.z))
+            self.sim.set_puck_state(PuckState(p.x, p.y, yaw, v.x, v.y, w.z), puck)
         except CommandError as err:
             self.sim.reject(topic, err)
             self._warn(f"{topic}:{err.field}", f"rejected {topic}: {err}")
             return
-        self.get_logger().info(f"puck set to ({p.x:.3f}, {p.y:.3f}) m, v=({v.x:.2f}, {v.y:.2f}) m/s, "
+        self.get_logger().info(f"{puck} set to ({p.x:.3f}, {p.y:.3f}) m, v=({v.x:.2f}, {v.y:.2f}) m/s, "
                                f"w={w.z:.1f} rad/s at t={self.sim.time_ns / 1e9:.3f} s")
 
     @quiet_at_shutdown
@@ -222,13 +244,14 @@ class AirTableSimNode(Node):
         self._published_at = time.perf_counter()
         _set_stamp(self._clock_msg.clock, ns)
         self.pub_clock.publish(self._clock_msg)
-        s = self.sim.puck_state()
-        g = self._gt_msg
-        _set_stamp(g.header.stamp, ns)
-        g.pose.pose.position.x, g.pose.pose.position.y = s.x, s.y
-        g.pose.pose.orientation.z, g.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)
-        g.twist.twist.linear.x, g.twist.twist.linear.y, g.twist.twist.angular.z = s.vx, s.vy, s.wz
-        self.pub_gt.publish(g)
+        for n in self.pucks:
+            s = self.sim.puck_state(n)
+            g = self._gt_msgs[n]
+            _set_stamp(g.header.stamp, ns)
+            g.pose.pose.position.x, g.pose.pose.position.y = s.x, s.y
+            g.pose.pose.orientation.z, g.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)
+            g.twist.twist.linear.x, g.twist.twist.linear.y, g.twist.twist.angular.z = s.vx, s.vy, s.wz
+            self.pub_gt[n].publish(g)
 
     def diagnostics(self) -> DiagnosticArray:
         c = self.sim.counters

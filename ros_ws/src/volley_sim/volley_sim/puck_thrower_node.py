@@ -1,7 +1,9 @@
 """puck_thrower: the human opponent (issue #5). Throws the puck from the far side into a
-robot's field through /sim/puck/set_state, with seeded human-like throws (volley_sim.throws).
+robot's field through /sim/<puck>/set_state, with seeded human-like throws (volley_sim.throws).
+``<puck>`` is the read-only parameter ``puck`` (default ``puck``; ``puck2`` throws the second
+puck of a two-puck cell).
 
-Time is the sim's: the node follows /sim/puck/ground_truth stamps, so in lockstep the throws
+Time is the sim's: the node follows /sim/<puck>/ground_truth stamps, so in lockstep the throws
 land on the same sim steps on every run. mode=schedule throws every ``period`` s of sim time;
 mode=per_rally throws once the last rally is over (the puck has rested for ``settle_time``,
 or ``rally_timeout`` passed).
@@ -17,6 +19,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from volley_description import load_cell
+from volley_description.mjcf import PUCK_NAME
 from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
 
 from .throws import Thrower
@@ -37,11 +40,18 @@ class PuckThrowerNode(Node):
                                                         floating_point_range=float_range(0.0, 600.0))),
             "settle_time": (0.3, ParameterDescriptor(description="per_rally: the puck rests this long (s) "
                                                                  "before the next throw", floating_point_range=float_range(0.0, 60.0))),
+            "rest_speed": (0.05, ParameterDescriptor(description="per_rally: below this speed (m/s) the puck "
+                                                                 "counts as resting (juggling: a puck sliding on the "
+                                                                 "bottom board is lost long before it stops)",
+                                                     floating_point_range=float_range(0.0, 5.0))),
             "rally_timeout": (6.0, ParameterDescriptor(description="per_rally: throw again after this long (s) "
                                                                    "whatever the puck does", floating_point_range=float_range(0.5, 600.0))),
             "max_throws": (0, ParameterDescriptor(description="stop after this many throws; 0: no limit",
                                                   integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)])),
             "seed": (0, ParameterDescriptor(description="seed of the throw distribution", read_only=True)),
+            "puck": ("puck", ParameterDescriptor(description="the puck thrown: publishes /sim/<puck>/set_state, "
+                                                             "follows /sim/<puck>/ground_truth", read_only=True,
+                                                 additional_constraints="a name of the form [a-z][a-z0-9_]*")),
             "cell_file": ("", ParameterDescriptor(description="cell.yaml; empty: volley_description's default",
                                                   read_only=True)),
         }
@@ -50,20 +60,22 @@ class PuckThrowerNode(Node):
             raise ValueError(f"parameter target must be left, right or alternate, got {p['target']!r}")
         if p["mode"] not in ("schedule", "per_rally"):
             raise ValueError(f"parameter mode must be schedule or per_rally, got {p['mode']!r}")
+        if not PUCK_NAME.fullmatch(p["puck"]):
+            raise ValueError(f"parameter puck: {p['puck']!r} is not a puck name of the form [a-z][a-z0-9_]*")
         self.p = p
         cell = load_cell(p["cell_file"] or None)
         self.thrower = Thrower(cell.gravity_in_plane, cell.params["puck"]["linear_damping"], seed=p["seed"])
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub = self.create_publisher(Odometry, "/sim/puck/set_state", qos)
+        self.pub = self.create_publisher(Odometry, f"/sim/{p['puck']}/set_state", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-        self.create_subscription(Odometry, "/sim/puck/ground_truth", self._on_truth, qos)
+        self.create_subscription(Odometry, f"/sim/{p['puck']}/ground_truth", self._on_truth, qos)
         self.throws = 0
         self.next_throw_ns = int(p["first_throw_at"] * 1e9)
         self.last_throw_ns = None
         self.resting_since_ns = None
         self.last_stamp_ns = -1
-        self.get_logger().info(f"throwing at {p['target']} ({p['mode']}), first at t={p['first_throw_at']:.2f} s, "
-                               f"seed {p['seed']}")
+        self.get_logger().info(f"throwing {p['puck']} at {p['target']} ({p['mode']}), "
+                               f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}")
 
     @quiet_at_shutdown
     def _on_truth(self, msg: Odometry) -> None:
@@ -75,7 +87,7 @@ class PuckThrowerNode(Node):
             return
         if self.p["mode"] == "per_rally" and self.last_throw_ns is not None:
             v = msg.twist.twist.linear
-            if math.hypot(v.x, v.y) < 0.05:
+            if math.hypot(v.x, v.y) < self.p["rest_speed"]:
                 self.resting_since_ns = self.resting_since_ns or t
             else:
                 self.resting_since_ns = None
@@ -92,7 +104,7 @@ class PuckThrowerNode(Node):
             target = "left" if self.throws % 2 == 0 else "right"
         s = self.thrower.throw(target)
         msg = Odometry()
-        msg.header.frame_id, msg.child_frame_id = "table", "puck"
+        msg.header.frame_id, msg.child_frame_id = "table", self.p["puck"]
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
         msg.pose.pose.position.x, msg.pose.pose.position.y = s.x, s.y
         msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)

@@ -2,10 +2,11 @@
 says what happened -- throws, hits, good returns, faults, rally lengths, how well each hit
 matched its request, and whether any commanded torque left its certified bound.
 
-    ref = Referee(load_cell())
+    ref = Referee(load_cell())                # pucks=("puck", "puck2"): several pucks (juggling)
     ref.add_paddle("left", t, q, qd)          # /<robot>/joint_states
     ref.add_puck(t, x, y, vx, vy)             # /sim/puck/ground_truth (table frame)
     ref.add_set_state(t, x, y, vx, vy)        # /sim/puck/set_state (a throw or a placement)
+    ref.add_puck(t, x, y, vx, vy, puck="puck2")   # /sim/puck2/ground_truth (likewise add_set_state)
     ref.add_hit_request(req)                  # volley_planner.hit_request.HitRequest
     ref.add_effort(robot, t, tau)             # /<robot>/effort_command
     ref.add_feasibility(parse_feasibility(robot, key_values))   # /<robot>/feasibility
@@ -71,7 +72,8 @@ Rules
 Per hit (``hit_report``, once the contact is over and the paddle history around it is in)
 ------------------------------------------------------------------------------------------
 The request is the latest (by arrival) ``hit_request`` of that robot with
-|t_hit - t_contact| <= ``hit_match_window``. Compared in the robot's base frame (the
+|t_hit - t_contact| <= ``hit_match_window`` (and, with several pucks, meant for this puck:
+see *Several pucks*). Compared in the robot's base frame (the
 request's frame): at the contact (the paddle state at the contact's first sample -- the soft
 contact starts before the paddle centre reaches the hit state) and at the *closest
 approach*, the paddle sample within t_hit ± ``hit_match_window`` whose centre is nearest
@@ -97,16 +99,60 @@ Counted apart as well, each with its own max excess, because the certificate the
 publishes does not cover them by construction: the samples at a plan's own t_start and
 t_final (``boundary``: the commanded acceleration jumps there between the hold and the
 motion, the bounds hold on the open intervals), and the samples from
-``contact_guard_before`` before a paddle contact of that robot until
+``contact_guard_before`` before a paddle contact of that robot (with any puck) until
 ``contact_guard_after`` after it (``during_contact``: the puck's push and the CT+PD loop's
 answer to it, ~1/sqrt(k_p) = 27 ms; the planner's eq. 27 contact term is off by default,
 deformation_planner ``contact_force``).
 
+Several pucks (juggling)
+------------------------
+``Referee(cell, pucks=("puck", "puck2"))``: each puck has a game of its own -- its ground
+truth and set_states, contacts, throws, rallies, faults, hits and hit reports, all by the
+rules above, exactly as if it were alone -- while the paddles, the hit requests, the torque
+check and the event list are shared. The pucks' samples are processed in one time order
+(``processing_delay`` behind the newest sample of any puck). The other pucks are objects
+too (``puck:<name>``, discs of the puck's radius, from their ground truth at the same
+stamp): a collision between two pucks is a ``puck_contact`` event of each (counted in
+``counts["puck_contacts"]``), no fault, no hit, and not an unexplained impulse.
+
+Hit requests carry no puck. A contact of puck P with robot Q's paddle is compared with the
+latest (by arrival) request of Q within ``hit_match_window`` whose hit position is nearest
+to P: for each candidate request, the requested paddle centre (table frame) is compared
+with every puck's ground-truth position at the request's t_hit, and the request belongs to
+the nearest puck (a puck not heard within 20 ms of t_hit takes no part; no puck heard: the
+request may match any puck). With one puck this is the rule above. A hit report waits until
+every candidate's t_hit + ``hit_match_window`` has passed.
+
+The torque check is one over all robots: the ``during_contact`` windows come from the
+paddle contacts of every puck (finished hits, hits awaiting their report, contacts under
+way). ``boundary`` samples are counted apart first, as with one puck.
+
+Juggling: ``hits_in_a_row`` is the number of robot hits, of any puck in play (in a rally),
+since the last fault of any puck, where every rally end is a fault: a net fault, an out, a
+reach-over (that hit itself does not count), a landing or a throw not returned (the puck
+came down), a timeout (it came to rest / was not played for ``rally_timeout``), a rethrow
+during play, a reset or teleport, or a restart of the time line. A throw of one puck while
+another is in play is no fault. ``max_hits_in_a_row`` is the largest value it reached,
+``juggle/hits`` the total of those hits. With one puck, ``hits_in_a_row`` is the number of
+robot hits in the running rally (double touches included; 0 between rallies) and the
+maximum is the most hits of one rally. ``hits/<robot>`` counts every paddle contact
+(also of a puck not in play).
+
+Outputs with several pucks: ``score()`` keeps every key of the first puck as it is with
+one puck and adds each other puck's keys prefixed ``<name>/`` (``puck2/throws``,
+``puck2/hits/left``, ``puck2/hits_matched/left`` ...; the torque keys are not per puck),
+and for every cell ``juggle/hits_in_a_row``, ``juggle/max_hits_in_a_row``,
+``juggle/hits``. ``finish()`` keeps its top-level fields for the first puck and adds
+``pucks`` ({name: that puck's summary}, every puck) and ``juggle`` ({hits, hits_in_a_row,
+max_hits_in_a_row, faults: [{t, puck, rally, reason, loser, hits_in_a_row}]}). Events and
+hit records of a cell with several pucks name their ``puck``.
+
 Events and bookkeeping
 ----------------------
 Event kinds: throw, hit, return_ok, net_fault, out, reach_over, landed, rally_end, reset
-(a teleport or placement that is no throw), hit_report (the per-hit comparison above) and
-torque_violation (the first violating sample of each plan; all are counted). ``score()``
+(a teleport or placement that is no throw), hit_report (the per-hit comparison above),
+torque_violation (the first violating sample of each plan; all are counted) and, with
+several pucks, puck_contact. ``score()``
 is a flat dict of counters (the /referee/score KeyValues), ``finish()`` the summary: score,
 rallies, hits, torque statistics per robot and per plan, events. What the referee could not
 see is counted, not guessed: ``missed_samples`` (ground-truth steps lost on the way, from
@@ -120,9 +166,12 @@ from __future__ import annotations
 import bisect
 import json
 import math
+from collections import deque
 from dataclasses import dataclass, field, asdict
 
 import numpy as np
+# the cell's rule for puck names (MJCF names and ROS topic tokens): one source of truth
+from volley_description.mjcf import DEFAULT_PUCKS, validate_pucks
 
 ROBOTS = ("left", "right")
 BOARDS = ("board_bottom", "board_top", "board_left", "board_right")
@@ -130,7 +179,11 @@ BOARDS = ("board_bottom", "board_top", "board_left", "board_right")
 #: a JSON time) agree only to rounding; a stamp within this of a plan's edge is on the edge.
 TIME_EPS = 1e-9
 EVENT_KINDS = ("throw", "hit", "return_ok", "net_fault", "out", "reach_over", "landed", "rally_end",
-               "reset", "hit_report", "torque_violation")
+               "reset", "hit_report", "torque_violation", "puck_contact")
+#: s: a puck's ground truth this close to a stamp is its position then (puck-puck touches)
+SAME_STEP = 6e-4
+#: s: a puck's ground truth this close to a request's t_hit locates it (request -> puck)
+NEAR_STAMP = 0.02
 
 
 class RefereeInputError(ValueError):
@@ -364,6 +417,11 @@ class _Paddles:
             return None
         return self.samples[robot][i]
 
+    def to_table(self, robot, x, y) -> tuple:
+        """A point (x, y) of ``robot``'s base frame in the table frame."""
+        bx, by, r00, r01, r10, r11 = self.base[robot]
+        return (bx + r00 * x + r01 * y, by + r10 * x + r11 * y)
+
     def window(self, robot, t0, t1) -> list:
         times = self.times[robot]
         i, j = bisect.bisect_left(times, t0), bisect.bisect_right(times, t1)
@@ -410,151 +468,93 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-class Referee:
-    """Feed it timestamped samples in any interleaving (each topic in stamp order); it
-    processes the ground truth ``processing_delay`` behind the newest sample."""
+class _Track:
+    """A puck's raw ground-truth positions as they arrive (the other pucks' games look up
+    where it was: puck-puck touches, which puck a hit request was for)."""
 
-    def __init__(self, cell, config: RefereeConfig = RefereeConfig(), robots=ROBOTS):
-        self.cfg = config.validate()
-        self.robots = tuple(robots)
-        for r in self.robots:
-            if r not in ROBOTS:
-                raise ValueError(f"unknown robot {r!r}; expected some of {ROBOTS}")
-        p = cell.params
-        t = p["table"]
-        self.r = float(p["puck"]["radius"])
-        self.c = float(p["puck"]["linear_damping"])
-        self.dt = float(p["timestep"])          # the sim's step: ground truth comes every dt
-        self.g = float(cell.gravity_in_plane)
-        self.w2, self.length = float(t["width"]) / 2, float(t["length"])
-        self.net_h, self.net_ht = float(t["net_height"]), float(t["net_thickness"]) / 2
-        self.paddles = _Paddles(cell, self.robots, max(config.history, 4 * config.hit_match_window))
-        self.objects = [f"{r}_paddle" for r in self.robots] + ["net", *BOARDS]
+    def __init__(self, history: float):
+        self.history = history
+        self.times: list = []
+        self.xy: list = []
 
-        self.pending_puck: list = []        # samples not yet processed, stamp order
+    def add(self, t, x, y) -> None:
+        self.times.append(t)
+        self.xy.append((x, y))
+        if len(self.times) > 256 and self.times[0] < t - 2 * self.history:
+            cut = bisect.bisect_left(self.times, t - self.history)
+            del self.times[:cut], self.xy[:cut]
+
+    def at(self, t, max_dt) -> tuple | None:
+        """The position of the sample nearest to ``t`` if it is at most ``max_dt`` away."""
+        times = self.times
+        i = bisect.bisect_left(times, t)
+        best = None
+        for j in (i - 1, i):
+            if 0 <= j < len(times) and abs(times[j] - t) <= max_dt and (
+                    best is None or abs(times[j] - t) < abs(times[best] - t)):
+                best = j
+        return None if best is None else self.xy[best]
+
+    def clear(self) -> None:
+        self.times.clear()
+        self.xy.clear()
+
+
+class _PuckGame:
+    """The game of one puck: its ground truth, contacts, throws, rally, faults and hits (the
+    rules of the module docstring). The paddles, the requests, the torque check and the
+    events are the Referee's, shared by every puck."""
+
+    def __init__(self, ref: "Referee", name: str):
+        self.ref, self.name, self.cfg = ref, name, ref.cfg
+        self.robots = ref.robots
+        self.others = tuple(p for p in ref.pucks if p != name)
+        #: added to the events and hit records of a cell with several pucks
+        self.label = {"puck": name} if len(ref.pucks) > 1 else {}
+        self.r, self.c, self.dt, self.g = ref.r, ref.c, ref.dt, ref.g
+        self.w2, self.length, self.net_h, self.net_ht = ref.w2, ref.length, ref.net_h, ref.net_ht
+        self.paddles = ref.paddles
+        self.objects = ([f"{r}_paddle" for r in self.robots] + ["net", *BOARDS]
+                        + [f"puck:{o}" for o in self.others])
+
+        self.pending: deque = deque()      # samples not yet processed, stamp order
         self.latest_t = -math.inf
         self.t_first = None                 # first ground-truth stamp heard
         self.prev = None                    # last processed sample (t, x, y, vx, vy)
         self.prev_touch: dict = {}          # obj -> normal (nx, ny) at the previous sample
         self.contacts: dict[str, _Contact] = {}
         self.pending_set: list = []         # (t, x, y, vx, vy, wz)
-        self.requests = {r: [] for r in self.robots}
         self.rally: _Rally | None = None
         self.rallies: list = []
-        self.events: list[Event] = []
-        self._new: list[Event] = []
         self.hits: list[dict] = []          # finalised hit reports
         self._open_hits: list = []          # (contact, record) awaiting their report
         self.counts = {"throws": 0, "placements": 0, "resets": 0, "teleports": 0, "set_state_not_applied": 0,
                        "unexplained_impulses": 0, "samples": 0, "missed_samples": 0,
                        "gaps": 0, "landed": 0}
+        if self.others:
+            self.counts["puck_contacts"] = 0
         self.per = {who: {"hits": 0, "returns": 0, "net_faults": 0, "outs": 0, "reach_overs": 0}
                     for who in (*self.robots, "thrower")}
-        self.n_events = 0
-        # torque check
-        self.plans = {r: [] for r in self.robots}
-        self.plan_stats: dict = {}
-        self.efforts = {r: [] for r in self.robots}
-        self.torque = {r: {"received": 0, "missed": 0, "t_first": None, "t_last": None, "checked": 0,
-                           "violations": 0, "max_excess": 0.0, "worst": None, "unplanned": 0,
-                           "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0,
-                           "boundary": 0, "boundary_max_excess": 0.0, "during_contact": 0,
-                           "during_contact_max_excess": 0.0} for r in self.robots}
-        self.finished = None
+
+    def _emit(self, kind: str, t: float, robot=None, /, **data) -> Event:
+        return self.ref._emit(kind, t, robot, **self.label, **data)
 
     # --- input -------------------------------------------------------------------------------
-    def add_paddle(self, robot: str, t: float, q, qd) -> None:
-        self.paddles.add(robot, float(t), tuple(float(v) for v in q), tuple(float(v) for v in qd))
-
-    def add_puck(self, t: float, x: float, y: float, vx: float, vy: float) -> None:
-        t = float(t)
-        last = self.pending_puck[-1][0] if self.pending_puck else (self.prev[0] if self.prev else -math.inf)
+    def add(self, t: float, x: float, y: float, vx: float, vy: float) -> None:
+        last = self.pending[-1][0] if self.pending else (self.prev[0] if self.prev else -math.inf)
         if not t > last:
             raise RefereeInputError("header.stamp", f"{t:.6f} s is not after the last ground truth")
         if self.t_first is None:
             self.t_first = t
-        self.pending_puck.append((t, float(x), float(y), float(vx), float(vy)))
+        self.pending.append((t, x, y, vx, vy))
         self.latest_t = t
-        self._process(t - self.cfg.processing_delay)
 
-    def add_set_state(self, t: float, x: float, y: float, vx: float, vy: float, wz: float = 0.0) -> None:
-        """A /sim/puck/set_state. An unstamped (or older than the ground truth by more than
-        the window) one counts from the newest ground truth."""
-        t = float(t)
+    def add_set_state(self, t: float, x: float, y: float, vx: float, vy: float, wz: float) -> None:
         if not math.isfinite(t) or t < self.latest_t - self.cfg.set_state_window:
             t = self.latest_t if math.isfinite(self.latest_t) else 0.0
-        self.pending_set.append((t, float(x), float(y), float(vx), float(vy), float(wz)))
-
-    def add_hit_request(self, req) -> None:
-        """``req``: volley_planner.hit_request.HitRequest (robot, t_request, t_hit, x, xd)."""
-        if req.robot not in self.requests:
-            raise RefereeInputError("robot", f"{req.robot!r} is not refereed ({self.robots})")
-        self.requests[req.robot].append(req)
-        if len(self.requests[req.robot]) > 200:
-            del self.requests[req.robot][:100]
-
-    def add_effort(self, robot: str, t: float, tau) -> None:
-        buf = self.efforts[robot]
-        t = float(t)
-        tau = tuple(float(v) for v in tau)
-        self.torque[robot]["received"] += 1
-        if buf and t <= buf[-1][0]:
-            if t == buf[-1][0]:
-                buf[-1] = (t, tau)    # a repeated answer to the same joint state: the last counts
-                return
-            raise RefereeInputError("header.stamp", f"{t:.6f} s is before the last effort command "
-                                                    f"({buf[-1][0]:.6f} s)")
-        st = self.torque[robot]
-        if st["t_last"] is not None:
-            missed = int(round((t - st["t_last"]) / self.dt)) - 1
-            if missed > 0:
-                st["missed"] += missed
-        else:
-            st["t_first"] = t
-        st["t_last"] = t
-        buf.append((t, tau))
-        if len(buf) > 64 and buf[0][0] < t - self.cfg.torque_check_delay:
-            self._check_torques(robot, t - self.cfg.torque_check_delay)
-
-    def add_feasibility(self, rec: FeasibilityRecord) -> None:
-        if rec.robot not in self.plans:
-            raise RefereeInputError("status.name", f"robot {rec.robot!r} is not refereed ({self.robots})")
-        st = self.torque[rec.robot]
-        if rec.verdict != "execute":
-            st["plans_stop"] += 1
-            return
-        st["plans_execute"] += 1
-        self.plans[rec.robot].append(rec)
-        self.plan_stats[(rec.robot, rec.plan_id)] = {
-            "robot": rec.robot, "plan_id": rec.plan_id, "motion_id": rec.motion_id, "t_start": rec.t_start,
-            "t_final": rec.t_final, "t_hit": rec.t_hit, "intervals": int(rec.edges.size - 1), "checked": 0,
-            "violations": 0, "max_excess": 0.0}
-
-    # --- output ------------------------------------------------------------------------------
-    def poll_events(self) -> list[Event]:
-        out, self._new = self._new, []
-        return out
-
-    def _emit(self, kind: str, t: float, robot=None, /, **data) -> Event:
-        ev = Event(kind, t, robot, data)
-        self.n_events += 1
-        if len(self.events) < self.cfg.max_events:
-            self.events.append(ev)
-        self._new.append(ev)
-        return ev
+        self.pending_set.append((t, x, y, vx, vy, wz))
 
     # --- ground-truth processing -------------------------------------------------------------
-    def _process(self, until: float) -> None:
-        n = 0
-        for s in self.pending_puck:
-            if s[0] > until:
-                break
-            self._sample(*s)
-            n += 1
-        if n:
-            del self.pending_puck[:n]
-            self._finalise_hits(self.prev[0])
-
     def _match_set_state(self, t, x, y, vx, vy, jump: bool):
         cfg, keep, hit = self.cfg, [], None
         for s in self.pending_set:
@@ -676,6 +676,14 @@ class Referee:
             d, nx, ny = _rect_distance(x, y, cx, cy, s.axis[0], s.axis[1], ax, ay)
             if d < lim:
                 out[f"{r}_paddle"] = (nx, ny)
+        for o in self.others:
+            p = self.ref.tracks[o].at(t, SAME_STEP)
+            if p is None:
+                continue
+            dx, dy = x - p[0], y - p[1]
+            d = math.hypot(dx, dy)
+            if 0.0 < d < self.r + lim:
+                out[f"puck:{o}"] = (dx / d, dy / d)
         return out
 
     def _close(self, c: _Contact) -> None:
@@ -721,6 +729,11 @@ class Referee:
         if c.obj.endswith("_paddle"):
             self._on_hit(c)
             return
+        if c.obj.startswith("puck:"):
+            self.counts["puck_contacts"] += 1
+            self._emit("puck_contact", t, None, other=c.obj[5:], x=x, y=y,
+                       rally=self.rally.index if self.rally else None)
+            return
         r = self.rally
         if r is None:
             return
@@ -751,7 +764,7 @@ class Referee:
         t = c.t_start
         self.per[robot]["hits"] += 1
         vb, va = c.v_before, c.v_after
-        rec = {"robot": robot, "t_contact": t, "puck_position": list(c.pos), "v_before": list(vb),
+        rec = {"robot": robot, **self.label, "t_contact": t, "puck_position": list(c.pos), "v_before": list(vb),
                "rally": self.rally.index if self.rally else None, "closed": False}
         c.hit_index = len(self._open_hits)
         self._open_hits.append((c, rec))
@@ -770,6 +783,7 @@ class Referee:
             self._fault("reach_over", t, robot, x=c.pos[0])
             return
         r.t_last_hit = t
+        self.ref._juggle_hit(t, self.name, robot)
 
     def _end_rally(self, t, reason: str, loser) -> None:
         r = self.rally
@@ -786,6 +800,7 @@ class Referee:
         self._emit("rally_end", t, loser, rally=r.index, reason=reason, length=r.length, loser=loser, winner=winner,
                    duration=t - r.t_throw)
         self.rally = None
+        self.ref._juggle_fault(t, self.name, r.index, reason, loser)
 
     # --- hit reports -------------------------------------------------------------------------
     def _finalise_hits(self, now: float, force: bool = False) -> None:
@@ -796,6 +811,8 @@ class Referee:
         for c, rec in self._open_hits:
             req = self._match_request(rec["robot"], rec["t_contact"])
             t_ref = max(rec["t_contact"], req.t_hit if req is not None else -math.inf)
+            if self.others:       # every candidate's puck positions at its t_hit must be in
+                t_ref = max([t_ref] + [q.t_hit for q in self._candidates(rec["robot"], rec["t_contact"])])
             if not force and not (rec["closed"] and now >= t_ref + w):
                 keep.append((c, rec))
                 continue
@@ -807,15 +824,19 @@ class Referee:
             self._compare(rec, c.paddle, req)
             self.hits.append(rec)
             self._emit("hit_report", rec["t_contact"], rec["robot"],
-                       **{k: v for k, v in rec.items() if k != "robot"})
+                       **{k: v for k, v in rec.items() if k not in ("robot", "puck")})
         self._open_hits = keep
         for i, (c, _) in enumerate(self._open_hits):
             c.hit_index = i
 
-    def _match_request(self, robot, t_contact):
+    def _candidates(self, robot, t_contact) -> list:
+        """The robot's requests with |t_hit - t_contact| within the window, latest first."""
         w = self.cfg.hit_match_window
-        for req in reversed(self.requests.get(robot, [])):
-            if abs(req.t_hit - t_contact) <= w:
+        return [req for req in reversed(self.ref.requests.get(robot, [])) if abs(req.t_hit - t_contact) <= w]
+
+    def _match_request(self, robot, t_contact):
+        for req in self._candidates(robot, t_contact):
+            if not self.others or self.ref.request_puck(req) in (self.name, None):
                 return req
         return None
 
@@ -847,6 +868,286 @@ class Referee:
         if best is not None:
             rec["at_closest"] = self._errors(best[1], req)
             rec["timing_error_ms"] = 1e3 * (best[1].t - req.t_hit)
+
+    def near_contact(self, robot: str, t: float) -> bool:
+        """Whether ``t`` lies in the guard window around a contact of this puck with
+        ``robot``'s paddle (finished hits, hits awaiting their report, a contact under way)."""
+        lo, hi = self.cfg.contact_guard_before, self.cfg.contact_guard_after
+        for h in reversed(self.hits):
+            if h["robot"] != robot:
+                continue
+            t0 = h["t_contact"]
+            t1 = t0 + h.get("contact_duration", 0.0)
+            if t0 - lo <= t <= t1 + hi:
+                return True
+            if t1 + hi < t - 1.0:
+                break
+        for c, rec in self._open_hits:
+            if rec["robot"] == robot and c.t_start - lo <= t and (not rec["closed"] or t <= c.t_last + hi):
+                return True
+        c = self.contacts.get(f"{robot}_paddle")
+        return c is not None and t >= c.t_start - lo
+
+    # --- reports -----------------------------------------------------------------------------
+    def hit_stats(self, robot) -> dict:
+        hs = [h for h in self.hits if h["robot"] == robot and h.get("at_closest")]
+        if not hs:
+            return {"matched": 0}
+        pos = [h["at_closest"]["position_error_mm"] for h in hs]
+        tim = [abs(h["timing_error_ms"]) for h in hs]
+        vel = [h["at_closest"]["velocity_error"] for h in hs]
+        return {"matched": len(hs), "position_error_mm_mean": float(np.mean(pos)),
+                "position_error_mm_max": float(np.max(pos)), "timing_error_ms_mean_abs": float(np.mean(tim)),
+                "timing_error_ms_max_abs": float(np.max(tim)), "velocity_error_mean": float(np.mean(vel))}
+
+    def score_head(self) -> dict:
+        """This puck's game counters (the first keys of /referee/score)."""
+        lengths = [r["length"] for r in self.rallies]
+        out = {"t": self.latest_t if math.isfinite(self.latest_t) else 0.0,       # newest ground truth heard
+               "t_processed": self.prev[0] if self.prev else 0.0,               # processing_delay behind
+               "throws": self.counts["throws"],
+               "rallies_ended": len(self.rallies), "rally_active": self.rally is not None,
+               "rally_length": self.rally.length if self.rally else 0,
+               "last_rally_length": lengths[-1] if lengths else 0, "max_rally_length": max(lengths, default=0),
+               "mean_rally_length": float(np.mean(lengths)) if lengths else 0.0, "landed": self.counts["landed"],
+               "resets": self.counts["placements"] + self.counts["teleports"]}
+        for who, c in self.per.items():
+            for k, v in c.items():
+                out[f"{k}/{who}"] = v
+        return out
+
+    def score_hits(self, robot) -> dict:
+        """This puck's hit-accuracy keys of ``robot``."""
+        hs = self.hit_stats(robot)
+        out = {f"hits_matched/{robot}": hs["matched"]}
+        if hs["matched"]:
+            out[f"hit_position_error_mm_mean/{robot}"] = hs["position_error_mm_mean"]
+            out[f"hit_timing_error_ms_mean_abs/{robot}"] = hs["timing_error_ms_mean_abs"]
+        return out
+
+    def score(self) -> dict:
+        out = self.score_head()
+        for r in self.robots:
+            out.update(self.score_hits(r))
+        return out
+
+    def settle(self, force_hits: bool) -> None:
+        """What finish() / a time-line restart settle of this puck: the last hits, the
+        set_states never seen."""
+        if self.prev is not None:
+            self._finalise_hits(self.prev[0], force=force_hits)
+
+    def restart(self) -> None:
+        if self.prev is not None:
+            self._finalise_hits(self.prev[0], force=True)
+            if self.rally is not None:
+                self._end_rally(self.prev[0], "time_reset", None)
+        self._close_all()
+        self.prev, self.prev_touch, self.pending_set = None, {}, []
+        self.latest_t = -math.inf
+
+    def summary(self) -> dict:
+        """This puck's part of finish() (call after the Referee settled everything)."""
+        rally_open = None
+        if self.rally is not None:
+            r = self.rally
+            rally_open = {"index": r.index, "t_throw": r.t_throw, "length": r.length, "hitter": r.hitter}
+        return {"t_first": self.t_first, "t_end": self.prev[0] if self.prev else 0.0, "score": self.score(),
+                "counts": dict(self.counts), "per": self.per, "rallies": self.rallies, "rally_open": rally_open,
+                "hits": self.hits, "hit_stats": {r: self.hit_stats(r) for r in self.robots}}
+
+
+class Referee:
+    """Feed it timestamped samples in any interleaving (each topic in stamp order); it
+    processes the ground truth ``processing_delay`` behind the newest sample (of any puck).
+
+    ``pucks``: the puck names (default the single ``puck``); ``puck=`` of add_puck and
+    add_set_state names one (default: the first). Attributes of the single-puck referee
+    (``counts``, ``per``, ``rally``, ``rallies``, ``hits``, ...) are the first puck's;
+    ``games[name]`` holds each puck's."""
+
+    def __init__(self, cell, config: RefereeConfig = RefereeConfig(), robots=ROBOTS, pucks=DEFAULT_PUCKS):
+        self.cfg = config.validate()
+        self.robots = tuple(robots)
+        for r in self.robots:
+            if r not in ROBOTS:
+                raise ValueError(f"unknown robot {r!r}; expected some of {ROBOTS}")
+        self.pucks = validate_pucks(pucks)
+        p = cell.params
+        t = p["table"]
+        self.r = float(p["puck"]["radius"])
+        self.c = float(p["puck"]["linear_damping"])
+        self.dt = float(p["timestep"])          # the sim's step: ground truth comes every dt
+        self.g = float(cell.gravity_in_plane)
+        self.w2, self.length = float(t["width"]) / 2, float(t["length"])
+        self.net_h, self.net_ht = float(t["net_height"]), float(t["net_thickness"]) / 2
+        history = max(config.history, 4 * config.hit_match_window)
+        self.paddles = _Paddles(cell, self.robots, history)
+        self.tracks = {name: _Track(history) for name in self.pucks}
+
+        self.latest_any = -math.inf         # newest ground-truth stamp of any puck
+        self.requests = {r: [] for r in self.robots}
+        self.events: list[Event] = []
+        self._new: list[Event] = []
+        self.n_events = 0
+        self.games = {name: _PuckGame(self, name) for name in self.pucks}
+        self.first = self.games[self.pucks[0]]
+        # juggling (module docstring)
+        self.juggle = {"hits": 0, "hits_in_a_row": 0, "max_hits_in_a_row": 0, "faults": []}
+        # torque check
+        self.plans = {r: [] for r in self.robots}
+        self.plan_stats: dict = {}
+        self.efforts = {r: [] for r in self.robots}
+        self.torque = {r: {"received": 0, "missed": 0, "t_first": None, "t_last": None, "checked": 0,
+                           "violations": 0, "max_excess": 0.0, "worst": None, "unplanned": 0,
+                           "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0,
+                           "boundary": 0, "boundary_max_excess": 0.0, "during_contact": 0,
+                           "during_contact_max_excess": 0.0} for r in self.robots}
+        self.finished = None
+
+    # --- the first puck's game, as the single-puck referee had it ---------------------------
+    counts = property(lambda self: self.first.counts)
+    per = property(lambda self: self.first.per)
+    rally = property(lambda self: self.first.rally)
+    rallies = property(lambda self: self.first.rallies)
+    hits = property(lambda self: self.first.hits)
+    prev = property(lambda self: self.first.prev)
+    latest_t = property(lambda self: self.first.latest_t)
+    t_first = property(lambda self: self.first.t_first)
+    contacts = property(lambda self: self.first.contacts)
+    pending_set = property(lambda self: self.first.pending_set)
+
+    def _game(self, puck) -> _PuckGame:
+        if puck is None:
+            return self.first
+        try:
+            return self.games[puck]
+        except KeyError:
+            raise RefereeInputError("puck", f"{puck!r} is not refereed ({list(self.pucks)})") from None
+
+    # --- input -------------------------------------------------------------------------------
+    def add_paddle(self, robot: str, t: float, q, qd) -> None:
+        self.paddles.add(robot, float(t), tuple(float(v) for v in q), tuple(float(v) for v in qd))
+
+    def add_puck(self, t: float, x: float, y: float, vx: float, vy: float, puck: str | None = None) -> None:
+        """A ground-truth sample of ``puck`` (default the first); RefereeInputError
+        ``header.stamp`` unless after that puck's last one."""
+        g = self._game(puck)
+        t = float(t)
+        g.add(t, float(x), float(y), float(vx), float(vy))
+        self.tracks[g.name].add(t, float(x), float(y))
+        self.latest_any = max(self.latest_any, t)
+        self._process(self.latest_any - self.cfg.processing_delay)
+
+    def add_set_state(self, t: float, x: float, y: float, vx: float, vy: float, wz: float = 0.0,
+                      puck: str | None = None) -> None:
+        """A /sim/<puck>/set_state. An unstamped (or older than that puck's ground truth by
+        more than the window) one counts from its newest ground truth."""
+        self._game(puck).add_set_state(float(t), float(x), float(y), float(vx), float(vy), float(wz))
+
+    def add_hit_request(self, req) -> None:
+        """``req``: volley_planner.hit_request.HitRequest (robot, t_request, t_hit, x, xd)."""
+        if req.robot not in self.requests:
+            raise RefereeInputError("robot", f"{req.robot!r} is not refereed ({self.robots})")
+        self.requests[req.robot].append(req)
+        if len(self.requests[req.robot]) > 200:
+            del self.requests[req.robot][:100]
+
+    def add_effort(self, robot: str, t: float, tau) -> None:
+        buf = self.efforts[robot]
+        t = float(t)
+        tau = tuple(float(v) for v in tau)
+        self.torque[robot]["received"] += 1
+        if buf and t <= buf[-1][0]:
+            if t == buf[-1][0]:
+                buf[-1] = (t, tau)    # a repeated answer to the same joint state: the last counts
+                return
+            raise RefereeInputError("header.stamp", f"{t:.6f} s is before the last effort command "
+                                                    f"({buf[-1][0]:.6f} s)")
+        st = self.torque[robot]
+        if st["t_last"] is not None:
+            missed = int(round((t - st["t_last"]) / self.dt)) - 1
+            if missed > 0:
+                st["missed"] += missed
+        else:
+            st["t_first"] = t
+        st["t_last"] = t
+        buf.append((t, tau))
+        if len(buf) > 64 and buf[0][0] < t - self.cfg.torque_check_delay:
+            self._check_torques(robot, t - self.cfg.torque_check_delay)
+
+    def add_feasibility(self, rec: FeasibilityRecord) -> None:
+        if rec.robot not in self.plans:
+            raise RefereeInputError("status.name", f"robot {rec.robot!r} is not refereed ({self.robots})")
+        st = self.torque[rec.robot]
+        if rec.verdict != "execute":
+            st["plans_stop"] += 1
+            return
+        st["plans_execute"] += 1
+        self.plans[rec.robot].append(rec)
+        self.plan_stats[(rec.robot, rec.plan_id)] = {
+            "robot": rec.robot, "plan_id": rec.plan_id, "motion_id": rec.motion_id, "t_start": rec.t_start,
+            "t_final": rec.t_final, "t_hit": rec.t_hit, "intervals": int(rec.edges.size - 1), "checked": 0,
+            "violations": 0, "max_excess": 0.0}
+
+    # --- output ------------------------------------------------------------------------------
+    def poll_events(self) -> list[Event]:
+        out, self._new = self._new, []
+        return out
+
+    def _emit(self, kind: str, t: float, robot=None, /, **data) -> Event:
+        ev = Event(kind, t, robot, data)
+        self.n_events += 1
+        if len(self.events) < self.cfg.max_events:
+            self.events.append(ev)
+        self._new.append(ev)
+        return ev
+
+    # --- ground-truth processing -------------------------------------------------------------
+    def _process(self, until: float) -> None:
+        """Every puck's samples up to ``until``, in one time order (ties: puck list order)."""
+        games = list(self.games.values())
+        done = []
+        while True:
+            best = None
+            for g in games:
+                if g.pending and g.pending[0][0] <= until and (best is None or g.pending[0][0] < best.pending[0][0]):
+                    best = g
+            if best is None:
+                break
+            best._sample(*best.pending.popleft())
+            if best not in done:
+                done.append(best)
+        for g in done:
+            g._finalise_hits(g.prev[0])
+
+    def request_puck(self, req) -> str | None:
+        """The puck a hit request was for: the one nearest to the requested paddle centre at
+        the request's t_hit (None: no puck heard then)."""
+        cx, cy = self.paddles.to_table(req.robot, float(req.x[0]), float(req.x[1]))
+        best = None
+        for name, track in self.tracks.items():
+            p = track.at(req.t_hit, NEAR_STAMP)
+            if p is None:
+                continue
+            d = math.hypot(p[0] - cx, p[1] - cy)
+            if best is None or d < best[0]:
+                best = (d, name)
+        return best[1] if best else None
+
+    # --- juggling ----------------------------------------------------------------------------
+    def _juggle_hit(self, t: float, puck: str, robot: str) -> None:
+        j = self.juggle
+        j["hits"] += 1
+        j["hits_in_a_row"] += 1
+        j["max_hits_in_a_row"] = max(j["max_hits_in_a_row"], j["hits_in_a_row"])
+
+    def _juggle_fault(self, t: float, puck: str, rally: int, reason: str, loser) -> None:
+        j = self.juggle
+        if len(j["faults"]) < self.cfg.max_events:
+            j["faults"].append({"t": t, "puck": puck, "rally": rally, "reason": reason, "loser": loser,
+                                "hits_in_a_row": j["hits_in_a_row"]})
+        j["hits_in_a_row"] = 0
 
     # --- torque check ------------------------------------------------------------------------
     def _plan_at(self, robot, t):
@@ -906,53 +1207,21 @@ class Referee:
             del plans[:ended[-1]]
 
     def _near_contact(self, robot: str, t: float) -> bool:
-        """Whether ``t`` lies in the guard window around a paddle contact of ``robot``
-        (finished hits, or a contact still under way)."""
-        lo, hi = self.cfg.contact_guard_before, self.cfg.contact_guard_after
-        for h in reversed(self.hits):
-            if h["robot"] != robot:
-                continue
-            t0 = h["t_contact"]
-            t1 = t0 + h.get("contact_duration", 0.0)
-            if t0 - lo <= t <= t1 + hi:
-                return True
-            if t1 + hi < t - 1.0:
-                break
-        c = self.contacts.get(f"{robot}_paddle")
-        return c is not None and t >= c.t_start - lo
+        """Whether ``t`` lies in the guard window around a paddle contact of ``robot`` with
+        any puck (finished hits, hits awaiting their report, a contact under way)."""
+        return any(g.near_contact(robot, t) for g in self.games.values())
 
     # --- reports -----------------------------------------------------------------------------
     def _hit_stats(self, robot) -> dict:
-        hs = [h for h in self.hits if h["robot"] == robot and h.get("at_closest")]
-        if not hs:
-            return {"matched": 0}
-        pos = [h["at_closest"]["position_error_mm"] for h in hs]
-        tim = [abs(h["timing_error_ms"]) for h in hs]
-        vel = [h["at_closest"]["velocity_error"] for h in hs]
-        return {"matched": len(hs), "position_error_mm_mean": float(np.mean(pos)),
-                "position_error_mm_max": float(np.max(pos)), "timing_error_ms_mean_abs": float(np.mean(tim)),
-                "timing_error_ms_max_abs": float(np.max(tim)), "velocity_error_mean": float(np.mean(vel))}
+        return self.first.hit_stats(robot)
 
     def score(self) -> dict:
-        """Flat counters (the /referee/score KeyValues)."""
-        lengths = [r["length"] for r in self.rallies]
-        out = {"t": self.latest_t if math.isfinite(self.latest_t) else 0.0,       # newest ground truth heard
-               "t_processed": self.prev[0] if self.prev else 0.0,               # processing_delay behind
-               "throws": self.counts["throws"],
-               "rallies_ended": len(self.rallies), "rally_active": self.rally is not None,
-               "rally_length": self.rally.length if self.rally else 0,
-               "last_rally_length": lengths[-1] if lengths else 0, "max_rally_length": max(lengths, default=0),
-               "mean_rally_length": float(np.mean(lengths)) if lengths else 0.0, "landed": self.counts["landed"],
-               "resets": self.counts["placements"] + self.counts["teleports"]}
-        for who, c in self.per.items():
-            for k, v in c.items():
-                out[f"{k}/{who}"] = v
+        """Flat counters (the /referee/score KeyValues): the first puck's keys and the torque
+        keys as with one puck, then every other puck's keys prefixed ``<name>/``, then
+        ``juggle/...``."""
+        out = self.first.score_head()
         for r in self.robots:
-            hs = self._hit_stats(r)
-            out[f"hits_matched/{r}"] = hs["matched"]
-            if hs["matched"]:
-                out[f"hit_position_error_mm_mean/{r}"] = hs["position_error_mm_mean"]
-                out[f"hit_timing_error_ms_mean_abs/{r}"] = hs["timing_error_ms_mean_abs"]
+            out.update(self.first.score_hits(r))
             st = self.torque[r]
             out[f"efforts/{r}"] = st["received"]
             out[f"torque_checked/{r}"] = st["checked"]
@@ -961,24 +1230,29 @@ class Referee:
             out[f"torque_during_contact/{r}"] = st["during_contact"]
             out[f"torque_during_contact_max_excess/{r}"] = st["during_contact_max_excess"]
             out[f"torque_boundary/{r}"] = st["boundary"]
+        for name in self.pucks[1:]:
+            for k, v in self.games[name].score().items():
+                out[f"{name}/{k}"] = v
+        j = self.juggle
+        out["juggle/hits_in_a_row"] = j["hits_in_a_row"]
+        out["juggle/max_hits_in_a_row"] = j["max_hits_in_a_row"]
+        out["juggle/hits"] = j["hits"]
         return out
 
     def restart_time(self) -> None:
         """The sim's time line restarted (a new sim process): settle what the old one left,
-        end the rally and forget the old time line's samples and plans."""
+        end the rallies and forget the old time line's samples and plans."""
         self._process(math.inf)
         for r in self.robots:
             self._check_torques(r, math.inf)
             self.paddles.times[r].clear()
             self.paddles.samples[r].clear()
             self.plans[r].clear()
-        if self.prev is not None:
-            self._finalise_hits(self.prev[0], force=True)
-            if self.rally is not None:
-                self._end_rally(self.prev[0], "time_reset", None)
-        self._close_all()
-        self.prev, self.prev_touch, self.pending_set = None, {}, []
-        self.latest_t = -math.inf
+        for g in self.games.values():
+            g.restart()
+        for track in self.tracks.values():
+            track.clear()
+        self.latest_any = -math.inf
 
     def finish(self) -> dict:
         """Process everything still held back and return the summary (JSON-ready). Idempotent."""
@@ -987,22 +1261,22 @@ class Referee:
         self._process(math.inf)
         for r in self.robots:
             self._check_torques(r, math.inf)
-        if self.prev is not None:
-            self._finalise_hits(self.prev[0], force=True)
-        t_end = self.prev[0] if self.prev else 0.0
-        for s in self.pending_set:
-            self.counts["set_state_not_applied"] += 1
-        self.pending_set = []
-        rally_open = None
-        if self.rally is not None:
-            r = self.rally
-            rally_open = {"index": r.index, "t_throw": r.t_throw, "length": r.length, "hitter": r.hitter}
+        for g in self.games.values():
+            g.settle(force_hits=True)
+            g.counts["set_state_not_applied"] += len(g.pending_set)
+            g.pending_set = []
+        pucks = {name: g.summary() for name, g in self.games.items()}
+        first = pucks[self.pucks[0]]
+        j = self.juggle
         self.finished = {
-            "t_first": self.t_first, "t_end": t_end, "robots": list(self.robots), "config": asdict(self.cfg),
-            "score": self.score(),
-            "counts": dict(self.counts), "per": self.per, "rallies": self.rallies, "rally_open": rally_open,
-            "hits": self.hits, "hit_stats": {r: self._hit_stats(r) for r in self.robots},
+            "t_first": first["t_first"], "t_end": first["t_end"], "robots": list(self.robots),
+            "config": asdict(self.cfg), "score": self.score(),
+            "counts": first["counts"], "per": first["per"], "rallies": first["rallies"],
+            "rally_open": first["rally_open"], "hits": first["hits"], "hit_stats": first["hit_stats"],
             "torque": {r: dict(self.torque[r]) for r in self.robots},
             "plans": list(self.plan_stats.values()),
-            "events": [e.to_dict() for e in self.events], "events_total": self.n_events}
+            "events": [e.to_dict() for e in self.events], "events_total": self.n_events,
+            "pucks": pucks,
+            "juggle": {"hits": j["hits"], "hits_in_a_row": j["hits_in_a_row"],
+                       "max_hits_in_a_row": j["max_hits_in_a_row"], "faults": list(j["faults"])}}
         return self.finished

@@ -2,9 +2,10 @@
 the torque check are volley_sim.referee (pure Python, documented there); this node only
 turns messages into Referee calls and its results into messages, log lines and a file.
 
-  in   /sim/puck/ground_truth     nav_msgs/Odometry               1 kHz, frame 'table', twist in 'table'
+  in   /sim/<puck>/ground_truth   nav_msgs/Odometry               1 kHz, frame 'table', twist in 'table',
+                                                                  child_frame_id '<puck>' (or empty)
   in   /<robot>/joint_states      sensor_msgs/JointState          paddle poses (forward kinematics)
-  in   /sim/puck/set_state        nav_msgs/Odometry               throws (start a rally) / placements
+  in   /sim/<puck>/set_state      nav_msgs/Odometry               throws (start a rally) / placements
   in   /<robot>/hit_request       trajectory_msgs/MultiDOFJointTrajectory  requested paddle hit state
   in   /<robot>/effort_command    sensor_msgs/JointState          commanded torques (stamp = joint state's)
   in   /<robot>/feasibility       diagnostic_msgs/DiagnosticArray "<robot>/deformation_planner" records
@@ -13,8 +14,20 @@ turns messages into Referee calls and its results into messages, log lines and a
   out  ``summary_file``           JSON summary, written once at the end of the run (also on
                                   SIGINT/SIGTERM: node_runtime calls summary() on every exit path)
 
-Time is the ground truth's stamps. Malformed input is rejected with a throttled warning
-naming the field and counted (``rejected/<topic>: <field>`` on the score topic).
+``<puck>`` runs over the read-only parameter ``pucks`` (default ``[puck]``; ``[puck, puck2]``
+for juggling): one game per puck (throws, rallies, faults, hits, hit reports), one torque
+check over all robots whose contact windows come from the hits of every puck, and the
+juggling count ``hits_in_a_row`` (robot hits of any puck in play since the last fault of
+any puck; volley_sim.referee, "Several pucks"). /referee/score carries the first puck's
+keys exactly as with one puck, each other puck's keys prefixed ``<puck>/``
+(``puck2/throws``, ``puck2/hits/left``, ...), and ``juggle/hits_in_a_row``,
+``juggle/max_hits_in_a_row``, ``juggle/hits``; the summary file keeps its top-level fields
+for the first puck and adds ``pucks`` ({name: per-puck summary}) and ``juggle`` ({hits,
+max_hits_in_a_row, faults, ...}).
+
+Time is the ground truth's stamps (the score's stamp: the first puck's newest). Malformed
+input is rejected with a throttled warning naming the field and counted
+(``rejected/<topic>: <field>`` on the score topic).
 """
 from __future__ import annotations
 
@@ -37,7 +50,7 @@ from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 from volley_planner.hit_request import HitRequestError, from_msg
 
-from .referee import Referee, RefereeConfig, RefereeInputError, parse_feasibility
+from .referee import DEFAULT_PUCKS, Referee, RefereeConfig, RefereeInputError, parse_feasibility, validate_pucks
 
 
 def _ns(stamp) -> int:
@@ -97,19 +110,24 @@ class RefereeNode(Node):
                 raise ValueError(f"parameter robots: unknown robot {r!r}; expected some of {ROBOTS}")
         if len(set(robots)) != len(robots) or not robots:
             raise ValueError(f"parameter robots must name each robot once, got {robots}")
+        try:
+            pucks = list(validate_pucks(p["pucks"]))
+        except ValueError as err:
+            raise ValueError(f"parameter {err}") from None
         cfg = RefereeConfig(**{k: p[k] for k in _CONFIG_DOC}, max_events=p["max_events"])
         try:
             cfg.validate()
         except ValueError as err:
             raise ValueError(f"parameters: {err}") from None
         self.cell = load_cell(p["cell_file"] or None)
-        self.ref = Referee(self.cell, cfg, robots)
+        self.ref = Referee(self.cell, cfg, robots, pucks)
         self.robots = robots
+        self.pucks = pucks
         self.joints = {r: joint_names(r) for r in robots}
         self.score_period_ns = int(round(p["score_period"] * 1e9))
         self.next_score_ns = 0
-        self.last_gt_ns: int | None = None
-        self.reversals = 0
+        self.last_gt: dict[str, int | None] = {n: None for n in pucks}   # newest stamp per puck (ns)
+        self.reversals = {n: 0 for n in pucks}
         self.rejected: Counter = Counter()
         self.accepted: Counter = Counter()
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
@@ -122,8 +140,11 @@ class RefereeNode(Node):
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_score = self.create_publisher(DiagnosticArray, "/referee/score",
                                                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self.create_subscription(Odometry, "/sim/puck/ground_truth", self._on_ground_truth, deep)
-        self.create_subscription(Odometry, "/sim/puck/set_state", self._on_set_state, reliable)
+        for n in pucks:
+            self.create_subscription(Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_ground_truth(n, m),
+                                     deep)
+            self.create_subscription(Odometry, f"/sim/{n}/set_state", lambda m, n=n: self._on_set_state(n, m),
+                                     reliable)
         for r in robots:
             self.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: self._on_joint_state(r, m), deep)
             self.create_subscription(MultiDOFJointTrajectory, f"/{r}/hit_request",
@@ -135,7 +156,7 @@ class RefereeNode(Node):
                                          lambda m, r=r: self._on_feasibility(r, m), reliable)
         self._score_msg = DiagnosticArray()
         self.get_logger().info(
-            f"referee for {robots}: score every {p['score_period']:.3f} s sim time on /referee/score, "
+            f"referee for {robots}, pucks {pucks}: score every {p['score_period']:.3f} s sim time on /referee/score, "
             f"torque check {'on' if p['check_torques'] else 'off'}, summary -> {p['summary_file'] or '(none)'}")
 
     def _declare_parameters(self) -> dict:
@@ -148,6 +169,10 @@ class RefereeNode(Node):
             "score_period": (0.1, "s of sim time between /referee/score messages (also sent on every event)",
                              dict(floating_point_range=float_range(0.001, 60.0))),
             "robots": (list(ROBOTS), "robots to referee (their joint states, requests, efforts, plans)", {}),
+            "pucks": (list(DEFAULT_PUCKS), "pucks to referee: /sim/<name>/ground_truth and /sim/<name>/set_state "
+                                          "each; unique names of the form [a-z][a-z0-9_]*, the first one's score "
+                                          "keys unprefixed, the others' prefixed '<name>/'",
+                      dict(additional_constraints="non-empty list of unique names [a-z][a-z0-9_]*")),
             "check_torques": (True, "check effort commands against the certified bounds of /<robot>/feasibility", {}),
             "max_events": (d.max_events, "events kept in the summary file (all are counted and logged)",
                            dict(integer_range=[IntegerRange(from_value=0, to_value=10**7, step=1)])),
@@ -168,33 +193,48 @@ class RefereeNode(Node):
         self._warn(f"{topic}:{field}", f"rejected {topic}: {err}")
 
     # --- inputs ------------------------------------------------------------------------------
+    @property
+    def last_gt_ns(self) -> int | None:
+        """The stamp of the newest ground truth of the first puck (of any puck before the first
+        puck's is heard): the score's stamp."""
+        first = self.last_gt[self.pucks[0]]
+        if first is not None:
+            return first
+        return max((t for t in self.last_gt.values() if t is not None), default=None)
+
     @quiet_at_shutdown
-    def _on_ground_truth(self, msg: Odometry) -> None:
-        topic = "/sim/puck/ground_truth"
+    def _on_ground_truth(self, puck: str, msg: Odometry) -> None:
+        topic = f"/sim/{puck}/ground_truth"
         try:
             if msg.header.frame_id != "table":
                 raise RefereeInputError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
+            if msg.child_frame_id not in ("", puck):
+                raise RefereeInputError("child_frame_id", f"{msg.child_frame_id!r}, expected {puck!r}")
             p, v = msg.pose.pose.position, msg.twist.twist.linear
             if not all(math.isfinite(a) for a in (p.x, p.y)):
                 raise RefereeInputError("pose.pose.position", "contains NaN or inf")
             if not all(math.isfinite(a) for a in (v.x, v.y)):
                 raise RefereeInputError("twist.twist.linear", "contains NaN or inf")
             t = _ns(msg.header.stamp)
-            if self.last_gt_ns is not None and t <= self.last_gt_ns:
-                self.reversals += 1
-                if self.reversals < self.p["time_reversal_resync"]:
+            last = self.last_gt[puck]
+            if last is not None and t <= last:
+                self.reversals[puck] += 1
+                if self.reversals[puck] < self.p["time_reversal_resync"]:
                     raise RefereeInputError("header.stamp", f"time reversal: {t / 1e9:.3f} s after "
-                                                            f"{self.last_gt_ns / 1e9:.3f} s")
-                self.get_logger().warning(f"{self.reversals} time-reversed ground-truth messages: the sim restarted? "
-                                          f"following the new time line from {t / 1e9:.3f} s")
-                self.ref.restart_time()
+                                                            f"{last / 1e9:.3f} s")
+                self.get_logger().warning(f"{self.reversals[puck]} time-reversed ground-truth messages on {topic}: "
+                                          f"the sim restarted? following the new time line from {t / 1e9:.3f} s")
+                self.ref.restart_time()      # every puck's game and the torque check
                 self.next_score_ns = 0
-            self.reversals = 0
-            self.ref.add_puck(t * 1e-9, p.x, p.y, v.x, v.y)
+                for n in self.pucks:
+                    self.last_gt[n] = None
+                    self.reversals[n] = 0
+            self.reversals[puck] = 0
+            self.ref.add_puck(t * 1e-9, p.x, p.y, v.x, v.y, puck=puck)
         except RefereeInputError as err:
             self._reject(topic, err)
             return
-        self.last_gt_ns = t
+        self.last_gt[puck] = t
         self._after_input(t)
 
     @quiet_at_shutdown
@@ -221,11 +261,13 @@ class RefereeNode(Node):
         self.ref.add_paddle(robot, _ns(msg.header.stamp) * 1e-9, q, qd)
 
     @quiet_at_shutdown
-    def _on_set_state(self, msg: Odometry) -> None:
-        topic = "/sim/puck/set_state"
+    def _on_set_state(self, puck: str, msg: Odometry) -> None:
+        topic = f"/sim/{puck}/set_state"
         try:
             if msg.header.frame_id not in ("", "table"):
                 raise RefereeInputError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
+            if msg.child_frame_id not in ("", puck):
+                raise RefereeInputError("child_frame_id", f"{msg.child_frame_id!r}, expected {puck!r}")
             p, v, w = msg.pose.pose.position, msg.twist.twist.linear, msg.twist.twist.angular
             if not all(math.isfinite(a) for a in (p.x, p.y)):
                 raise RefereeInputError("pose.pose.position", "contains NaN or inf")
@@ -235,7 +277,7 @@ class RefereeNode(Node):
             self._reject(topic, err)
             return
         t = _ns(msg.header.stamp)
-        self.ref.add_set_state(t * 1e-9 if t else math.nan, p.x, p.y, v.x, v.y, w.z)
+        self.ref.add_set_state(t * 1e-9 if t else math.nan, p.x, p.y, v.x, v.y, w.z, puck=puck)
         self.accepted["set_state"] += 1
 
     @quiet_at_shutdown
@@ -340,7 +382,10 @@ class RefereeNode(Node):
                                                            else DiagnosticStatus.OK)
         msg = (f"throws {s['throws']}, rallies {s['rallies_ended']}, "
                f"rally length {s['rally_length'] if s['rally_active'] else s['last_rally_length']}"
-               f" (max {s['max_rally_length']})" + (f", {violations} torque violations" if violations else "")
+               f" (max {s['max_rally_length']})"
+               + (f", juggle {s['juggle/hits_in_a_row']} hits in a row (max {s['juggle/max_hits_in_a_row']})"
+                  if len(self.pucks) > 1 else "")
+               + (f", {violations} torque violations" if violations else "")
                + (" (rejected input present)" if self.rejected else ""))
         values = [KeyValue(key=k, value=(f"{v:.6g}" if isinstance(v, float) else str(v).lower()
                                          if isinstance(v, bool) else str(v))) for k, v in s.items()]
@@ -407,8 +452,16 @@ class RefereeNode(Node):
         per = ", ".join(f"{r}: {s[f'hits/{r}']} hits {s[f'returns/{r}']} returns {s[f'net_faults/{r}']} net faults "
                         f"{s[f'outs/{r}']} outs, torque {s[f'torque_violations/{r}']}/{s[f'torque_checked/{r}']} "
                         f"outside bounds" for r in self.robots)
+        juggle = ""
+        if len(self.pucks) > 1:
+            j = summ["juggle"]
+            others = "; ".join(f"{n}: {s[f'{n}/throws']} throws, {s[f'{n}/rallies_ended']} rallies (max length "
+                               f"{s[f'{n}/max_rally_length']}), hits "
+                               + ", ".join(f"{r} {s[f'{n}/hits/{r}']}" for r in self.robots) for n in self.pucks[1:])
+            juggle = (f"; juggle ({len(self.pucks)} pucks): {j['hits']} hits, max {j['max_hits_in_a_row']} in a row "
+                      f"(now {j['hits_in_a_row']}), {len(j['faults'])} faults; {others}")
         return (f"summary: {s['throws']} throws, {s['rallies_ended']} rallies (max length {s['max_rally_length']}) "
-                f"up to t={summ['t_end']:.3f} s sim time; {per}; rejected={dict(self.rejected) or 0}{where}")
+                f"up to t={summ['t_end']:.3f} s sim time; {per}{juggle}; rejected={dict(self.rejected) or 0}{where}")
 
 
 def main(args=None) -> int:

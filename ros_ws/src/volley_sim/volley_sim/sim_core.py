@@ -4,6 +4,11 @@ clipping, puck state injection, resets and health checks, each with counters.
 The node (air_table_sim_node) only turns messages into calls of ``AirTableSim`` and its
 counters into diagnostics; everything here is testable without an rclpy context.
 
+The cell has one puck, ``puck``, unless ``pucks`` names more (``AirTableSim(pucks=("puck",
+"puck2"))``, for juggling): every puck has the same physical spec, its own rest position,
+and collides with the boards, the net, the paddles and the other pucks. ``set_puck_state``
+and ``puck_state`` take the puck's name (default ``"puck"``).
+
 Time is an integer step counter (1 step = ``timestep`` = 1 ms): stamps derived from it are
 exact, and a reset restores the physical state but never moves time backwards, so
 ``/clock`` stays monotonic (DESIGN.md §6).
@@ -17,7 +22,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from volley_description import ROBOTS, joint_names, load_cell
+from volley_description import DEFAULT_PUCKS, ROBOTS, joint_names, load_cell
 
 
 _BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -57,8 +62,9 @@ class SimCounters:
 class AirTableSim:
     """MuJoCo cell stepped at a fixed 1 ms, with the arms' torques held between commands."""
 
-    def __init__(self, cell_file: str | None = None, robots=ROBOTS):
-        self.cell = load_cell(cell_file or None)
+    def __init__(self, cell_file: str | None = None, robots=ROBOTS, pucks=DEFAULT_PUCKS):
+        self.cell = load_cell(cell_file or None, pucks=pucks)   # validates the puck names
+        self.pucks = self.cell.pucks
         self.model = self.cell.model
         self.data = self.cell.make_data()
         self.dt = float(self.model.opt.timestep)
@@ -73,6 +79,7 @@ class AirTableSim:
         t = self.cell.params["table"]
         self._x_lim = t["width"] / 2 - self.cell.params["puck"]["radius"]
         self._y_lim = (self.cell.params["puck"]["radius"], t["length"] - self.cell.params["puck"]["radius"])
+        self._puck_diameter = 2.0 * self.cell.params["puck"]["radius"]
 
     # --- time --------------------------------------------------------------------------
     @property
@@ -117,8 +124,11 @@ class AirTableSim:
         self.counters.rejected[f"{topic}: {err.field}"] += 1
 
     # --- puck --------------------------------------------------------------------------
-    def set_puck_state(self, s: PuckState) -> None:
-        """Place the puck; raises CommandError for non-finite values or a pose off the table."""
+    def set_puck_state(self, s: PuckState, puck: str = "puck") -> None:
+        """Place the puck ``puck``; raises CommandError for non-finite values, a pose off the
+        table, an implausible speed or (with several pucks) a pose overlapping another puck,
+        and ValueError for a puck the cell does not have. Other pucks are not touched."""
+        idx = self.cell.puck_index(puck)
         vals = [s.x, s.y, s.yaw, s.vx, s.vy, s.wz]
         if not all(math.isfinite(v) for v in vals):
             raise CommandError("pose/twist", "contains NaN or inf")
@@ -126,14 +136,22 @@ class AirTableSim:
             raise CommandError("pose.position", f"({s.x:.3f}, {s.y:.3f}) is not on the table")
         if math.hypot(s.vx, s.vy) > 20.0 or abs(s.wz) > 200.0:
             raise CommandError("twist", "implausibly fast (> 20 m/s or > 200 rad/s)")
-        qa, da = self.cell.puck_qpos, self.cell.puck_dof
-        self.data.qpos[qa] = [s.x, s.y, s.yaw]
-        self.data.qvel[da] = [s.vx, s.vy, s.wz]
+        for other in self.pucks:
+            if other == puck:
+                continue
+            o = self.cell.puck_index(other).qpos
+            if math.hypot(s.x - self.data.qpos[o[0]], s.y - self.data.qpos[o[1]]) < self._puck_diameter:
+                raise CommandError("pose.position", f"({s.x:.3f}, {s.y:.3f}) overlaps puck {other!r} at "
+                                                    f"({self.data.qpos[o[0]]:.3f}, {self.data.qpos[o[1]]:.3f})")
+        self.data.qpos[idx.qpos] = [s.x, s.y, s.yaw]
+        self.data.qvel[idx.dof] = [s.vx, s.vy, s.wz]
         mujoco.mj_forward(self.model, self.data)
 
-    def puck_state(self) -> PuckState:
-        q = self.data.qpos[self.cell.puck_qpos]
-        v = self.data.qvel[self.cell.puck_dof]
+    def puck_state(self, puck: str = "puck") -> PuckState:
+        """State of the puck ``puck`` (table frame); ValueError for an unknown puck."""
+        idx = self.cell.puck_index(puck)
+        q = self.data.qpos[idx.qpos]
+        v = self.data.qvel[idx.dof]
         return PuckState(*(float(a) for a in q), *(float(a) for a in v))
 
     # --- arms --------------------------------------------------------------------------
@@ -143,7 +161,7 @@ class AirTableSim:
 
     # --- stepping ----------------------------------------------------------------------
     def reset(self) -> None:
-        """Arms at rest, puck at its initial position, torques zero. Time goes on."""
+        """Arms at rest, every puck at its rest position, torques zero. Time goes on."""
         self.cell.reset_data(self.data)
         for r in ROBOTS:
             self.torque[r] = np.zeros(3)
@@ -165,6 +183,11 @@ class AirTableSim:
                   if self.data.warning[w].number > n]
         if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
             problem = "non-finite state (NaN/inf in qpos/qvel)"
+            if len(self.pucks) > 1:   # say which puck went bad (the reset puts all back)
+                idx = {n: self.cell.puck_index(n) for n in self.pucks}
+                bad = [n for n, i in idx.items()
+                       if not (np.all(np.isfinite(self.data.qpos[i.qpos])) and np.all(np.isfinite(self.data.qvel[i.dof])))]
+                problem += f" (pucks: {', '.join(bad) or 'none'})"
         elif raised:
             problem = f"MuJoCo reported an unstable state ({', '.join(raised)})"
         if problem:
