@@ -35,8 +35,8 @@ PUCKS = {"default": ("puck",), "human": ("puck",), "rally": ("puck",), "juggle":
 #: a cycle (and so the phase between the two pucks) nearly constant.
 #: (The strategy library alone, ideal impacts: left -> right 0.7 s, right -> left 1.16 s, a
 #: cycle of ~1.85 s.)
-JUGGLE_ORBITS = {"left": {"apex_min": 0.6, "apex_max": 0.8, "flight_time": [1.1, 1.5]},
-                 "right": {"apex_min": 1.0, "apex_max": 1.25, "flight_time": [1.4, 1.8]}}
+JUGGLE_ORBITS = {"left": {"apex_min": 0.55, "apex_max": 0.85, "flight_time": [1.0, 1.6]},
+                 "right": {"apex_min": 0.95, "apex_max": 1.3, "flight_time": [1.3, 1.9]}}
 #: the first throw of each puck in ``juggle`` (target, sim time): ``puck`` at the left robot;
 #: ``puck2`` at the right one about half a cycle later, thrown from the left side while
 #: ``puck`` flies back high (a human throw's apex is ~0.55 m: the two pass 0.4 m apart), so
@@ -129,7 +129,11 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
             if scenario == "juggle":
                 # motions made for the orbits' hit states; on two cores the juggling cell (15
                 # processes) runs lockstep at ~0.2x real time
-                planner.update(motion_database="juggle", max_real_time_factor=0.25 if sync == "lockstep" else 1.0)
+                # processes) runs lockstep at ~0.2x real time; the orbits' hits are planned 0.5-1.3 s
+                # ahead, so Algorithm 1 may take 80 ms of sim time (their motions are near the
+                # torque limit: the certificate refines many intervals)
+                planner.update(motion_database="juggle", max_real_time_factor=0.25 if sync == "lockstep" else 1.0,
+                               compute_budget=0.08)
             nodes.append(cell_node("volley_planner", "deformation_planner", "deformation_planner", robot,
                                    "deformation_planner.yaml", planner))
         # human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight

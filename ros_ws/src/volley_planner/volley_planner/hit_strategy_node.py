@@ -299,6 +299,7 @@ class HitStrategyNode(Node):
         v = self.counter_values()
         return (f"summary: {v['frames']} frames, {v['requests_published']} hit requests "
                 f"(filter {self.filter.counters}), rejected={dict(self.rejected) or 0}, "
+                f"frames without a plan by reason {dict(self.plan_failures.most_common(3)) or 0}, "
                 f"compute median {v.get('compute_ms_median', 0)} ms p99 {v.get('compute_ms_p99', 0)} ms")
 
 

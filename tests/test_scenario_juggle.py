@@ -1,0 +1,41 @@
+"""The `juggle` scenario end to end (issue #6, the paper's Fig. 11): two pucks, both robots in
+cooperative mode, the left one returning both on a low orbit, the right one on a high orbit;
+every node a real process in lockstep (sim with two pucks, a tracker and a hit_strategy per
+puck, one deformation_planner per robot that chains the hits, a thrower per puck, the
+referee), judged by the referee's JSON summary."""
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from volley_bringup import cells
+
+pytestmark = pytest.mark.timeout(900)
+SIM_TIME = 30.0
+
+
+def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
+    summary_file = tmp_path / "referee.json"
+    ros_graph.start(cells.cell_nodes("juggle", overrides={"air_table_sim": {"max_sim_time": SIM_TIME},
+                                                          "referee": {"summary_file": str(summary_file)}}))
+    deadline = time.monotonic() + 800
+    while ros_graph.group.poll()["air_table_sim"] is None:
+        assert time.monotonic() < deadline, "the sim did not reach its max_sim_time"
+        time.sleep(0.5)
+    assert ros_graph.group.poll()["air_table_sim"] == 0
+    ros_graph.group.stop()
+    s = json.loads(summary_file.read_text())
+    jug, pucks = s["juggle"], s["pucks"]
+    hits = {p: {r: pucks[p]["score"][f"hits/{r}"] for r in ("left", "right")} for p in pucks}
+    excess = {r: s["torque"][r]["max_excess"] for r in ("left", "right")}
+    print(f"\njuggle {SIM_TIME:g} s: {jug['hits']} hits, max {jug['max_hits_in_a_row']} in a row, "
+          f"{len(jug['faults'])} faults {[(f['puck'], f['reason'], f['hits_in_a_row']) for f in jug['faults']]}; "
+          f"hits per puck and robot {hits}; torque max excess outside contacts {excess}")
+    assert set(pucks) == {"puck", "puck2"}
+    # both pucks were in the air together and both robots hit both of them
+    assert all(hits[p][r] >= 1 for p in pucks for r in ("left", "right")), hits
+    # measured (30 s): see the closing note; the floor leaves room for a loaded CI machine
+    assert jug["max_hits_in_a_row"] >= 6, jug
+    assert max(excess.values()) <= 0.1                   # interpolation + 1 ms hold (test_scenario_human)
