@@ -519,3 +519,46 @@ def test_report_of_the_sample_bag(tmp_path):
     assert throws >= 3 and (tmp_path / "report" / "index.html").is_file()
     html = (tmp_path / "report" / "index.html").read_text()
     assert all(name in html for name in res.images)
+
+
+SAMPLE_BAGS = sorted(p.parent for p in (SAMPLE_BAG.parent).glob("*/metadata.yaml")
+                     if not p.parent.name.startswith("demo_"))
+
+
+@pytest.mark.parametrize("bag", SAMPLE_BAGS, ids=lambda p: p.name)
+def test_every_sample_bag_opens_with_both_independent_readers(bag):
+    """rosbags' Reader and the mcap package's reader agree on every committed sample bag:
+    the same messages per topic as metadata.yaml says."""
+    import yaml
+    from collections import Counter
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    declared = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    with Reader(bag) as reader:
+        by_rosbags = Counter(c.topic for c, _, _ in reader.messages())
+    by_mcap = Counter()
+    for f in meta["relative_file_paths"]:
+        with open(bag / f, "rb") as stream:
+            for _, channel, _ in make_reader(stream).iter_messages():
+                by_mcap[channel.topic] += 1
+    assert by_rosbags == by_mcap == {k: v for k, v in declared.items() if v}
+
+
+JUGGLE_BAG = SAMPLE_BAG.parent / "juggle"
+
+
+@pytest.mark.skipif(not (JUGGLE_BAG / "metadata.yaml").is_file(), reason="no juggling bag in this checkout")
+def test_the_juggling_sample_bag_has_both_pucks_and_both_robots_hitting(tmp_path):
+    """The committed juggling bag (`juggle` scenario): both pucks' ground truth and mocap
+    streams, both robots' plans, and a report made from it."""
+    from rosbags.rosbag2 import Reader
+    with Reader(JUGGLE_BAG) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    for topic in ("/sim/puck/ground_truth", "/sim/puck2/ground_truth", "/mocap/puck/pose", "/mocap/puck2/pose",
+                  "/left/joint_trajectory", "/right/joint_trajectory", "/left/puck2/puck_prediction"):
+        assert counts.get(topic, 0) > 0, (topic, counts)
+    res = report.make_report(JUGGLE_BAG, tmp_path / "report", progress=False)
+    assert not res.missing and "torques" in res.figures

@@ -214,16 +214,20 @@ def _referee_lines(s: dict) -> list[str]:
     if jug and len(s.get("pucks", {})) > 1:
         lines.append(f"juggling {', '.join(s['pucks'])}: {jug['hits']} hits, at most {jug['max_hits_in_a_row']} "
                      f"in a row, {len(jug.get('faults', []))} faults")
+    # per puck when there are several (the top-level score is the first puck's)
+    games = s["pucks"] if len(s.get("pucks", {})) > 1 else {"": {"score": sc, "hit_stats": s["hit_stats"]}}
     for r in robots:
-        t, h = s["torque"][r], s["hit_stats"][r]
-        if not sc.get(f"hits/{r}") and not t["plans_execute"]:
+        t = s["torque"][r]
+        if not any(g["score"].get(f"hits/{r}") for g in games.values()) and not t["plans_execute"]:
             continue
-        lines.append(f"{r}: hits {sc[f'hits/{r}']}, returns {sc[f'returns/{r}']}, net faults "
-                     f"{sc[f'net_faults/{r}']}, outs {sc[f'outs/{r}']}")
-        if h.get("matched"):
-            lines.append(f"{r}: {h['matched']} hits matched a request: position error mean "
-                         f"{h['position_error_mm_mean']:.2f} mm (max {h['position_error_mm_max']:.2f}), timing "
-                         f"error mean {h['timing_error_ms_mean_abs']:.1f} ms (max {h['timing_error_ms_max_abs']:.1f})")
+        for name, g in games.items():
+            gs, h, who = g["score"], g["hit_stats"][r], f"{r} ({name})" if name else r
+            lines.append(f"{who}: hits {gs[f'hits/{r}']}, returns {gs[f'returns/{r}']}, net faults "
+                         f"{gs[f'net_faults/{r}']}, outs {gs[f'outs/{r}']}")
+            if h.get("matched"):
+                lines.append(f"{who}: {h['matched']} hits matched a request: position error mean "
+                             f"{h['position_error_mm_mean']:.2f} mm (max {h['position_error_mm_max']:.2f}), timing "
+                             f"error mean {h['timing_error_ms_mean_abs']:.1f} ms (max {h['timing_error_ms_max_abs']:.1f})")
         lines.append(f"{r}: plans executed {t['plans_execute']}, stopped {t['plans_stop']}; torques checked "
                      f"against their certified bounds {t['checked']}: outside {t['violations']} (max excess "
                      f"{t['max_excess']:.3f} Nm); around contacts {t.get('during_contact', 0)} (max excess "
