@@ -54,3 +54,32 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
                    for m in soon), f"the throw at t={t} s never shows in the ground truth"
     time.sleep(1.0)
     assert len(throws()) == 3, "max_throws not respected"
+
+
+def test_per_rally_throws_again_once_the_puck_touched_the_bottom_board(ros_graph):
+    """juggle's rule: with lost_below_y the next throw comes settle_time after the puck's
+    centre came below that y (it touched the bottom board), long before it would rest."""
+    truth, lock = {}, threading.Lock()
+
+    def on_truth(m):
+        with lock:
+            truth[ns(m.header.stamp)] = m.pose.pose.position.y
+    ros_graph.node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth, RELIABLE)
+    thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
+                              parameters={"mode": "per_rally", "first_throw_at": 2.5, "max_throws": 2,
+                                          "target": "left", "seed": 7, "settle_time": 0.3, "lost_below_y": 0.04,
+                                          "rally_timeout": 60.0})
+    ros_graph.start([cells.sim_node(), *cells.controller_nodes(), thrower])
+    deadline = time.monotonic() + 90
+
+    def throws():
+        return [THROW.search(line).groups() for line in ros_graph.group.output("puck_thrower") if THROW.search(line)]
+    while len(throws()) < 2:
+        assert time.monotonic() < deadline, f"throws so far: {throws()}"
+        time.sleep(0.05)
+    t1, t2 = (int(round(float(t[2]) * 1e9)) for t in throws())
+    with lock:
+        low = sorted(s for s, y in truth.items() if t1 < s < t2 and y < 0.04)
+    assert low, "the puck never came below lost_below_y between the throws"
+    # the second throw: settle_time after the first touch of the bottom board (+ a step)
+    assert (t2 - low[0]) * 1e-9 == pytest.approx(0.3, abs=0.003), (low[0], t2)

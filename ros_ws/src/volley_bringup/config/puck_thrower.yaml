@@ -10,6 +10,7 @@
     # per_rally: the puck must rest this long (s), or rally_timeout pass, before the next throw.
     settle_time: 0.3
     rest_speed: 0.05            # m/s: slower than this counts as resting
+    lost_below_y: 0.0           # m: a puck below this touched the bottom board: lost (0: off)
     rally_timeout: 6.0
     # 0: no limit.
     max_throws: 0

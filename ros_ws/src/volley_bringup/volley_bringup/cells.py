@@ -145,9 +145,11 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
             if scenario == "human":
                 thrower = {"target": "left", "mode": "schedule", "period": 2.2, "first_throw_at": 2.0}
             elif scenario == "juggle":
-                # a lost puck (sliding on the bottom board) is thrown in again at once
+                # a lost puck (one that touched the bottom board: the referee's landing, which
+                # ends its rally) is thrown in again 0.3 s later
                 target, first = JUGGLE_FIRST_THROWS[puck]
                 thrower = {"target": target, "mode": "per_rally", "rally_timeout": 120.0, "rest_speed": 0.3,
+                           "lost_below_y": 0.04,
                            "first_throw_at": first, "seed": i, **_puck_param(puck)}
             else:
                 thrower = {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0, "first_throw_at": 2.0}

@@ -375,3 +375,28 @@ def test_a_next_hit_too_close_for_a_swing_from_rest_is_redeformed_from_the_retur
 def test_chaining_config_is_validated():
     with pytest.raises(ValueError, match="hit_done_after"):
         OnlineConfig(hit_done_after=0.2, same_hit_window=0.1)
+
+
+def test_an_update_of_a_chained_plan_never_starts_before_the_arm_is_back_at_rest(planner, cell):
+    """A plan chained after another (from rest once that one ended) and then updated before
+    its swing starts is replaced from rest -- but not earlier than the first motion's end: until
+    then the arm is still returning (the controller would refuse the jump, or worse, follow a
+    plan the planner no longer has)."""
+    op = online(planner)
+    first = op.handle(request(), NOW)
+    t_hit2 = first.t_final + 0.44
+    assert op.handle(request(t=NOW + 0.3, lead=t_hit2 - NOW - 0.3), NOW + 0.3).verdict == "queued"
+    now = NOW + LEAD + op.config.hit_done_after
+    chained = op.handle(op.pending_due(now), now)
+    assert chained.verdict == "execute" and chained.t_start >= first.t_final - 1e-9
+    t = now + 0.01                                         # still before the first motion's end
+    upd = op.handle(request(t=t, lead=t_hit2 - t, hit=np.add(PAPER_HIT, (0.01, 0, 0))), t)
+    assert upd.verdict == "execute", upd.reasons
+    assert upd.t_start >= first.t_final - 1e-9, (upd.t_start, first.t_final)
+    assert op.active.rest_from == pytest.approx(first.t_final)
+    np.testing.assert_allclose(upd.trajectory.positions[0], cell.rest_q("left"), atol=1e-12)
+    # the controller takes both: the first motion, then the updated chained one
+    ref = Reference(hold(cell.rest_q("left")))
+    ref.splice(controller_trajectory(first.trajectory), int(NOW * 1e9), TOL_Q, TOL_QD, MAX_LAG_NS)
+    ref.splice(controller_trajectory(chained.trajectory), int(round(now * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
+    ref.splice(controller_trajectory(upd.trajectory), int(round(t * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)

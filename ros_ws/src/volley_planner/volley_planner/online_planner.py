@@ -184,6 +184,7 @@ class ActivePlan:
     t_hit: float
     t_final: float
     motion_start_time: float
+    rest_from: float = -math.inf       # the arm rests from here until the swing (chained plans)
 
 
 @dataclass
@@ -204,6 +205,7 @@ class Decision:
     t_start: float = math.nan
     t_final: float = math.nan
     motion_start_time: float = math.nan
+    rest_from: float = -math.inf
     trajectory: TrajectoryArrays | None = None
     compute_time: float = 0.0
     wall_received: float = 0.0
@@ -339,18 +341,18 @@ class OnlinePlanner:
             return self._finish(d)
         dt = self.planner.dt
         k = math.floor((req.t_hit - earliest) / dt + 1e-9)          # t_start >= earliest
-        at_rest_until = math.inf
+        at_rest_until, rest_from = math.inf, -math.inf
         if a is not None and req.t_hit - math.ceil((req.t_hit - a.motion_start_time) / dt - 1e-9) * dt >= earliest:
             # The current swing has not started by the earliest start on the grid: the arm
             # rests until its start, so the new motion may replace it from rest -- starting
-            # no later than that start.
-            at_rest_until, a = a.motion_start_time, None
+            # no later than that start, and no earlier than the arm is at rest (a plan
+            # chained after another starts when that one has ended).
+            at_rest_until, rest_from, a = a.motion_start_time, a.rest_from, None
         elif a is not None and a.t_hit < earliest and req.t_hit - a.t_final >= cfg.min_swing_from_rest:
             # The active hit is over and the arm is back at rest early enough for a swing of
             # at least min_swing_from_rest: a motion from rest after the active one ends
             # (chaining hits, juggling). Otherwise it re-deforms from the returning arm.
-            at_rest_from, a = a.t_final, None
-            k = min(k, math.floor((req.t_hit - at_rest_from) / dt + 1e-9))
+            rest_from, a = a.t_final, None
         from_rest = a is None
         if from_rest:
             # From rest the swing need not start at once: a hit far ahead is served by waiting
@@ -358,8 +360,11 @@ class OnlinePlanner:
             # lasts 0.375-0.44 s; re-timing it onto a much longer phase is outside Algorithm 1's
             # time_scale_range).
             k = min(k, int(round(cfg.max_swing_duration / dt)))
+            if math.isfinite(rest_from):
+                k = min(k, math.floor((req.t_hit - rest_from) / dt + 1e-9))
             if math.isfinite(at_rest_until):
                 k = max(k, math.ceil((req.t_hit - at_rest_until) / dt - 1e-9))
+            d.rest_from = rest_from
         t_start = req.t_hit - k * dt          # on the 1 ms grid that ends at t_hit
         motion_start = a.motion_start_time if a is not None and t_start < a.t_hit else t_start
         d.t_start, d.motion_start_time = t_start, motion_start
@@ -403,7 +408,7 @@ class OnlinePlanner:
                          f"{cfg.compute_budget * 1e3:.1f} ms)"]
             return self._finish(d)
         self.active = ActivePlan(d.plan_id, d.request, d.result, d.t_start, d.request.t_hit, d.t_final,
-                                 d.motion_start_time)
+                                 d.motion_start_time, d.rest_from)
         self.last_stopped = None
         return self._finish(d)
 

@@ -44,6 +44,10 @@ class PuckThrowerNode(Node):
                                                                  "counts as resting (juggling: a puck sliding on the "
                                                                  "bottom board is lost long before it stops)",
                                                      floating_point_range=float_range(0.0, 5.0))),
+            "lost_below_y": (0.0, ParameterDescriptor(description="per_rally: a puck whose centre comes below "
+                                                                  "this y (m) touched the bottom board and is lost: "
+                                                                  "thrown again settle_time later (juggling); 0: off",
+                                                      floating_point_range=float_range(0.0, 1.0))),
             "rally_timeout": (6.0, ParameterDescriptor(description="per_rally: throw again after this long (s) "
                                                                    "whatever the puck does", floating_point_range=float_range(0.5, 600.0))),
             "max_throws": (0, ParameterDescriptor(description="stop after this many throws; 0: no limit",
@@ -73,6 +77,7 @@ class PuckThrowerNode(Node):
         self.next_throw_ns = int(p["first_throw_at"] * 1e9)
         self.last_throw_ns = None
         self.resting_since_ns = None
+        self.lost_since_ns = None
         self.last_stamp_ns = -1
         self.get_logger().info(f"throwing {p['puck']} at {p['target']} ({p['mode']}), "
                                f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}")
@@ -91,7 +96,10 @@ class PuckThrowerNode(Node):
                 self.resting_since_ns = self.resting_since_ns or t
             else:
                 self.resting_since_ns = None
-            settled = self.resting_since_ns is not None and t - self.resting_since_ns >= self.p["settle_time"] * 1e9
+            if self.p["lost_below_y"] > 0 and msg.pose.pose.position.y < self.p["lost_below_y"]:
+                self.lost_since_ns = self.lost_since_ns or t
+            settled = any(since is not None and t - since >= self.p["settle_time"] * 1e9
+                          for since in (self.resting_since_ns, self.lost_since_ns))
             timed_out = t - self.last_throw_ns >= self.p["rally_timeout"] * 1e9
             if settled or timed_out:
                 self.next_throw_ns = min(self.next_throw_ns, t)
@@ -111,7 +119,7 @@ class PuckThrowerNode(Node):
         msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z = s.vx, s.vy, s.wz
         self.pub.publish(msg)
         self.throws += 1
-        self.last_throw_ns, self.resting_since_ns = t_ns, None
+        self.last_throw_ns, self.resting_since_ns, self.lost_since_ns = t_ns, None, None
         self.next_throw_ns = t_ns + int(self.p["period"] * 1e9) if self.p["mode"] == "schedule" else 2 ** 62
         self.get_logger().info(f"throw {self.throws} at {target} t={t_ns / 1e9:.3f} s: from ({s.x:.2f}, {s.y:.2f}) "
                                f"v=({s.vx:.2f}, {s.vy:.2f}) m/s, spin {s.wz:.1f} rad/s")
