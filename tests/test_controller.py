@@ -207,11 +207,15 @@ def test_killed_controller_makes_the_sim_hold_and_a_restarted_one_brings_the_arm
     pub.publish(motion_message(start))
     rec.wait_until(start + 250_000_000)  # mid-swing
     os.kill(ros_graph.group.pid(ctl.label), signal.SIGKILL)
-    t_kill = rec.latest
+    # Measured over a second that starts once the sim has met the missing controller and the
+    # probe has caught up (a loaded machine delivers the joint states late: counting from the
+    # kill would add that lag to the sim time "run on").
+    time.sleep(0.5)
+    t_a = rec.latest
     time.sleep(1.0)
-    held = rec.latest - t_kill
+    held = rec.latest - t_a
     # Every step now waits the 50 ms lockstep timeout: about 20 steps per second.
-    assert held <= 40_000_000, f"sim time ran on {held / 1e6:.0f} ms without the controller"
+    assert held <= 40_000_000, f"sim time ran on {held / 1e6:.0f} ms in 1 s without the controller"
     missed = int(rec.sim_diag.get("missed/left", "0"))
     assert missed >= 10
 

@@ -36,13 +36,18 @@ def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
     assert set(pucks) == {"puck", "puck2"}
     # both pucks were in the air together and both robots hit both of them
     assert all(hits[p][r] >= 1 for p in pucks for r in ("left", "right")), hits
-    # measured: 5-14 hits in a row in 14-30 s runs (goal 20 not met, see the README); the
-    # floor leaves room for a loaded CI machine
+    # measured: 5-9 hits in a row in 30 s runs, up to 14 in 20 s (goal 20 not met, see the
+    # README); the floor leaves room for a loaded CI machine
     assert jug["max_hits_in_a_row"] >= 4, jug
-    # Torques outside their certified bounds away from contacts: in most runs none or
-    # <= 0.1 Nm (interpolation + 1 ms hold, as in test_scenario_human), but one run of six had
-    # 36 samples of one chained plan up to 3.5 Nm outside (not explained yet: README, known
-    # issues). Asserted: rare -- under 1 % of the checked samples.
+    # Torques outside their certified bounds away from contacts: none in the 30 s run after the
+    # fix of online_planner's chaining (an update of a chained plan started before the arm was
+    # back at rest: the controller refused the jump and kept its motion, the referee compared it
+    # with the refused plan's bounds -- 242 samples up to 5.8 Nm in the run that found it).
+    # Asserted: rare -- under 1 % of the checked samples.
     for r in ("left", "right"):
         t = s["torque"][r]
         assert t["checked"] > 1000 and t["violations"] <= 0.01 * t["checked"], (r, t)
+        # and the controller took every plan the planner published (a refused one means the two
+        # disagree about the arm's state)
+        summary = [line for line in ros_graph.group.output(f"{r}/ct_pd_controller") if "summary:" in line]
+        assert summary and "/ rejected 0," in summary[-1], summary

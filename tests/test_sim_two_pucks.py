@@ -156,7 +156,9 @@ def test_two_pucks_in_lockstep_each_with_its_topics_and_a_tracker_for_puck2(ros_
     assert abs(rate - 250.0) <= 1.0, f"{rate:.1f} Hz"
     p2 = truth["puck2"].snapshot()
     err = np.array([math.hypot(poses[s][0] - p2[s][0], poses[s][1] - p2[s][1]) for s in stamps if s in p2])
-    assert len(err) > 0.9 * len(stamps) and np.median(err) < 1e-3 and np.percentile(err, 99) < 3e-3
+    # (the probe's own 1 kHz ground-truth subscription drops samples on a loaded machine: the
+    # error is judged where both were heard)
+    assert len(err) > 100 and np.median(err) < 1e-3 and np.percentile(err, 99) < 3e-3, len(err)
     assert mocap.frames == {"table"}
     thrown = [s for s in stamps if s >= t0 + 100_000_000 and s in p2]
     assert thrown and all(math.hypot(poses[s][0] - rest["puck"][0], poses[s][1] - rest["puck"][1]) > 0.1

@@ -151,8 +151,9 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                 thrower = {"target": target, "mode": "per_rally", "rally_timeout": 120.0, "rest_speed": 0.3,
                            "lost_below_y": 0.04,
                            "first_throw_at": first, "seed": i, **_puck_param(puck)}
-            else:
-                thrower = {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0, "first_throw_at": 2.0}
+            else:   # rally: the next throw 0.3 s after the puck touched the bottom board (rally over)
+                thrower = {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0, "first_throw_at": 2.0,
+                           "lost_below_y": 0.04}
             nodes.append(cell_node("volley_sim", "puck_thrower", "puck_thrower", _puck_ns("", puck),
                                    "puck_thrower.yaml", thrower))
         nodes.append(cell_node("volley_sim", "referee", "referee", params_file="referee.yaml",
