@@ -115,7 +115,9 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     # set_state messages the probe heard must agree (the first ones can be missed while the
     # probe's subscription is still being discovered).
     schedule = [2.0 + k * PERIOD for k in range(THROWS)]
-    assert len(throws) >= THROWS - 2 and all(min(abs(t - s) for s in schedule) < 0.005 for t in throws), throws
+    # (a throw may come a few steps late when the thrower lost ground truth under load; the
+    # schedule itself does not drift)
+    assert len(throws) >= THROWS - 2 and all(min(abs(t - s) for s in schedule) < 0.02 for t in throws), throws
     throws = schedule
     by_throw: dict[int, list] = {}
     for r in reqs:

@@ -32,8 +32,9 @@ def test_rally_both_robots_keep_the_puck_going(ros_graph, tmp_path):
     print(f"\n{score['throws']} throws, rallies {[(r['length'], r.get('reason', 'open')) for r in rallies]}, "
           f"returns left {score['returns/left']} right {score['returns/right']}, torque max excess outside "
           f"contacts {excess}, hit stats {s['hit_stats']}")
-    # measured: longest rallies of 7, 8 and 29 returns in 30-40 s runs; the floor leaves room
-    # for a compute-budget overrun on a loaded machine
+    # measured: longest rallies of 7, 8 and 29 returns in 30-40 s runs, 2 in one CI run (3
+    # throws: the next throw waited for the puck to rest), 11 with the next throw 0.3 s after
+    # the landing (6 throws); the floor leaves room for a compute-budget overrun under load
     assert longest >= 4 and score["returns/left"] + score["returns/right"] >= 8
     assert score["returns/left"] >= 2 and score["returns/right"] >= 2
     assert max(excess.values()) <= 0.1                   # interpolation + 1 ms hold (test_scenario_human)

@@ -120,7 +120,14 @@ class PuckThrowerNode(Node):
         self.pub.publish(msg)
         self.throws += 1
         self.last_throw_ns, self.resting_since_ns, self.lost_since_ns = t_ns, None, None
-        self.next_throw_ns = t_ns + int(self.p["period"] * 1e9) if self.p["mode"] == "schedule" else 2 ** 62
+        if self.p["mode"] == "schedule":
+            # on the schedule's own grid: a throw that came a few steps late (ground truth lost
+            # on a loaded machine) does not shift the ones after it
+            period_ns = int(round(self.p["period"] * 1e9))
+            while self.next_throw_ns <= t_ns:
+                self.next_throw_ns += period_ns
+        else:
+            self.next_throw_ns = 2 ** 62
         self.get_logger().info(f"throw {self.throws} at {target} t={t_ns / 1e9:.3f} s: from ({s.x:.2f}, {s.y:.2f}) "
                                f"v=({s.vx:.2f}, {s.vy:.2f}) m/s, spin {s.wz:.1f} rad/s")
         diag = DiagnosticArray(status=[DiagnosticStatus(
