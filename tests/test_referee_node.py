@@ -166,8 +166,10 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
     n_window = round((t1 - t0) * 1000) + 1          # effort commands stamped in [t0, t1]
     left, right = data["torque"]["left"], data["torque"]["right"]
     for st in (left, right):                         # (lost on the way as above: rarely a few)
-        # every command of the window is checked, or was lost on the way and counted as missed
-        assert n_window - st["missed"] <= st["checked"] <= n_window and st["checked"] > 0, (t0, t1, last, st)
+        # every command of the window is checked, or was lost on the way and counted as missed,
+        # or is one of the plan's own start/end samples (counted apart as boundary)
+        assert (n_window - st["missed"] - st["boundary"] <= st["checked"] <= n_window
+                and st["checked"] > 0), (t0, t1, last, st)
         assert (st["received"] == st["checked"] + st["unplanned"] + st["boundary"] + st["during_contact"]
                     and st["outside_bounds_grid"] == 0), st
     assert (left["violations"], left["plans_execute"]) == (0, 1), left
