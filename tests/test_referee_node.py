@@ -184,7 +184,9 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
         got = list(scores)
     stamps = [s for s, _, _ in got if s > 0]
     assert stamps == sorted(stamps)
-    assert max(b - a for a, b in zip(stamps, stamps[1:])) <= 0.15
+    # every 0.1 s of sim time; a starved referee may skip one period (it publishes on the sim
+    # time it has processed), never more
+    assert max(b - a for a, b in zip(stamps, stamps[1:])) <= 0.25
     final = got[-1][2]
     assert final["throws"] == str(len(throws))
     assert final["torque_violations/right"] == str(right["checked"]) and final["torque_violations/left"] == "0"
