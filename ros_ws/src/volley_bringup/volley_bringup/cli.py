@@ -93,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--bag", default=None, metavar="DIR",
                       help="bag directory to write (default bags/demo_<scenario>; replaced if it exists)")
     demo.add_argument("--no-record", action="store_true", help="do not record a bag (and so no report)")
+    demo.add_argument("-x", "--exclude", nargs="+", default=[], metavar="PATTERN",
+                      help="fnmatch patterns of topics not to record, e.g. '/*/reference' (keeps a bag small)")
     demo.add_argument("--timeout", type=float, default=900.0, metavar="S",
                       help="give up after S wall seconds (default 900)")
     demo.add_argument("--domain-id", type=int, default=None, metavar="N",
@@ -162,7 +164,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         bag.parent.mkdir(parents=True, exist_ok=True)
         # sim time as the bag's log time: a lockstep run replays at sim speed
         nodes.append(cells.cell_node("volley_bringup", "bag_recorder", "bag_recorder", params_file="bag_recorder.yaml",
-                                     parameters={"output": str(bag)}))
+                                     parameters={"output": str(bag), **({"exclude": list(args.exclude)}
+                                                                         if args.exclude else {})}))
     started = time.monotonic()
     with ProcessGroup(domain_id) as group:
         _say(f"demo: scenario '{args.scenario}', {args.sim_time:g} s of sim time in lockstep, ROS domain "
