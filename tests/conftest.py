@@ -14,7 +14,9 @@ or the start failed.
 """
 from __future__ import annotations
 
+import json
 import os
+import signal
 import threading
 import time
 from typing import Iterable
@@ -104,6 +106,32 @@ class RosGraph:
         if not done.wait(timeout):
             pytest.fail(f"no answer from {client.srv_name} within {timeout:g} s")
         return future.result()
+
+    def stop_node(self, label: str, sig: int = signal.SIGTERM, timeout: float = 15.0) -> None:
+        """Send ``sig`` to the process ``label`` and wait until it exited; it must exit 0
+        within ``timeout`` wall seconds (DESIGN.md §7: a clean shutdown on SIGINT/SIGTERM)."""
+        os.kill(self.group.pid(label), sig)
+        deadline = time.monotonic() + timeout
+        while self.group.poll()[label] is None:
+            assert time.monotonic() < deadline, f"{label} did not stop within {timeout:g} s of signal {sig}"
+            time.sleep(0.05)
+        assert self.group.poll()[label] == 0, f"{label} exited {self.group.poll()[label]} on signal {sig}"
+
+    def run_scenario(self, scenario: str, sim_time: float, summary_file, wall_timeout: float) -> dict:
+        """Run the cell of ``scenario`` in lockstep until the sim reaches ``sim_time`` (it exits 0
+        then), stop the graph (SIGINT: the referee writes its summary) and return the referee's
+        JSON summary, written to ``summary_file``."""
+        from volley_bringup import cells
+        self.start(cells.cell_nodes(scenario, overrides={"air_table_sim": {"max_sim_time": float(sim_time)},
+                                                         "referee": {"summary_file": str(summary_file)}}))
+        deadline = time.monotonic() + wall_timeout
+        while self.group.poll()["air_table_sim"] is None:
+            assert time.monotonic() < deadline, (f"the sim did not reach its max_sim_time of {sim_time:g} s "
+                                                 f"within {wall_timeout:g} s wall")
+            time.sleep(0.5)
+        assert self.group.poll()["air_table_sim"] == 0
+        self.group.stop()
+        return json.loads(summary_file.read_text())
 
     def close(self) -> None:
         """Stop every process, then the probe; each step runs even if an earlier one failed."""

@@ -12,9 +12,7 @@ against the in-plane gravity). And malformed input the referee must reject namin
 from __future__ import annotations
 
 import json
-import os
 import re
-import signal
 import threading
 import time
 
@@ -113,12 +111,7 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
     time.sleep(0.5)                                               # the last messages drain
     assert not summary.exists(), "summary written before the end of the run"
 
-    os.kill(ros_graph.group.pid("referee"), signal.SIGTERM)
-    deadline = time.monotonic() + 15
-    while ros_graph.group.poll()["referee"] is None:
-        assert time.monotonic() < deadline, "referee did not stop on SIGTERM"
-        time.sleep(0.05)
-    assert ros_graph.group.poll()["referee"] == 0
+    ros_graph.stop_node("referee")                               # SIGTERM: the summary is written
     out = ros_graph.group.output("referee")
 
     # --- the summary file: once, complete, no temporary left behind

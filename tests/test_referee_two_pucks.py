@@ -12,8 +12,6 @@ follow, so no queue overflows on a loaded machine and the counts are exact.
 from __future__ import annotations
 
 import json
-import os
-import signal
 import sys
 import threading
 import time
@@ -176,12 +174,7 @@ def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(
         time.sleep(0.02)
     time.sleep(0.3)
 
-    os.kill(ros_graph.group.pid("referee"), signal.SIGTERM)
-    deadline = time.monotonic() + 15
-    while ros_graph.group.poll()["referee"] is None:
-        assert time.monotonic() < deadline, "referee did not stop on SIGTERM"
-        time.sleep(0.05)
-    assert ros_graph.group.poll()["referee"] == 0
+    ros_graph.stop_node("referee")                               # SIGTERM: the summary is written
     out = ros_graph.group.output("referee")
     data = json.loads(summary.read_text())
 
@@ -258,12 +251,7 @@ def test_referee_follows_both_pucks_of_the_real_two_puck_sim(ros_graph, tmp_path
         assert time.monotonic() < deadline, "sim did not reach max_sim_time"
         time.sleep(0.1)
     time.sleep(0.5)
-    os.kill(ros_graph.group.pid("referee"), signal.SIGTERM)
-    deadline = time.monotonic() + 15
-    while ros_graph.group.poll()["referee"] is None:
-        assert time.monotonic() < deadline, "referee did not stop on SIGTERM"
-        time.sleep(0.05)
-    assert ros_graph.group.poll()["referee"] == 0
+    ros_graph.stop_node("referee")                               # SIGTERM: the summary is written
     data = json.loads(summary.read_text())
     assert data["node"]["rejected"] == {}, data["node"]["rejected"]
     for n in PUCKS:

@@ -12,29 +12,14 @@ throws returned; the test asserts 75 % (measured: 8 of 8 in the last runs, 15-16
 40 s) so that one unlucky compute-budget overrun on a loaded CI machine does not fail it."""
 from __future__ import annotations
 
-import json
-import time
-
 import pytest
-
-from volley_bringup import cells
 
 pytestmark = pytest.mark.timeout(420)
 SIM_TIME = 18.0          # the thrower throws every 2.2 s from 0.5 s: 8 throws
 
 
 def test_human_scenario_returns_the_throws(ros_graph, tmp_path):
-    summary_file = tmp_path / "referee.json"
-    nodes = cells.cell_nodes("human", overrides={"air_table_sim": {"max_sim_time": SIM_TIME},
-                                                 "referee": {"summary_file": str(summary_file)}})
-    ros_graph.start(nodes)
-    deadline = time.monotonic() + 360
-    while ros_graph.group.poll()["air_table_sim"] is None:
-        assert time.monotonic() < deadline, "the sim did not reach its max_sim_time"
-        time.sleep(0.5)
-    assert ros_graph.group.poll()["air_table_sim"] == 0
-    ros_graph.group.stop()             # SIGINT: the referee writes its summary
-    s = json.loads(summary_file.read_text())
+    s = ros_graph.run_scenario("human", SIM_TIME, tmp_path / "referee.json", wall_timeout=360)
     score, torque, hits = s["score"], s["torque"]["left"], s["hit_stats"]["left"]
     # a rally still open at the end counts once the robot returned it
     rallies = s["rallies"] + ([s["rally_open"]] if s["rally_open"] and s["rally_open"]["length"] else [])

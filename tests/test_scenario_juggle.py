@@ -5,28 +5,14 @@ puck, one deformation_planner per robot that chains the hits, a thrower per puck
 referee), judged by the referee's JSON summary."""
 from __future__ import annotations
 
-import json
-import time
-
 import pytest
-
-from volley_bringup import cells
 
 pytestmark = pytest.mark.timeout(900)
 SIM_TIME = 30.0
 
 
 def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
-    summary_file = tmp_path / "referee.json"
-    ros_graph.start(cells.cell_nodes("juggle", overrides={"air_table_sim": {"max_sim_time": SIM_TIME},
-                                                          "referee": {"summary_file": str(summary_file)}}))
-    deadline = time.monotonic() + 800
-    while ros_graph.group.poll()["air_table_sim"] is None:
-        assert time.monotonic() < deadline, "the sim did not reach its max_sim_time"
-        time.sleep(0.5)
-    assert ros_graph.group.poll()["air_table_sim"] == 0
-    ros_graph.group.stop()
-    s = json.loads(summary_file.read_text())
+    s = ros_graph.run_scenario("juggle", SIM_TIME, tmp_path / "referee.json", wall_timeout=800)
     jug, pucks = s["juggle"], s["pucks"]
     hits = {p: {r: pucks[p]["score"][f"hits/{r}"] for r in ("left", "right")} for p in pucks}
     excess = {r: s["torque"][r]["max_excess"] for r in ("left", "right")}

@@ -3,28 +3,14 @@ with R, K > 0: gentle returns to a well-conditioned hit point of the partner), e
 real process in lockstep, judged by the referee's JSON summary."""
 from __future__ import annotations
 
-import json
-import time
-
 import pytest
-
-from volley_bringup import cells
 
 pytestmark = pytest.mark.timeout(600)
 SIM_TIME = 30.0
 
 
 def test_rally_both_robots_keep_the_puck_going(ros_graph, tmp_path):
-    summary_file = tmp_path / "referee.json"
-    ros_graph.start(cells.cell_nodes("rally", overrides={"air_table_sim": {"max_sim_time": SIM_TIME},
-                                                         "referee": {"summary_file": str(summary_file)}}))
-    deadline = time.monotonic() + 540
-    while ros_graph.group.poll()["air_table_sim"] is None:
-        assert time.monotonic() < deadline, "the sim did not reach its max_sim_time"
-        time.sleep(0.5)
-    assert ros_graph.group.poll()["air_table_sim"] == 0
-    ros_graph.group.stop()
-    s = json.loads(summary_file.read_text())
+    s = ros_graph.run_scenario("rally", SIM_TIME, tmp_path / "referee.json", wall_timeout=540)
     score = s["score"]
     rallies = s["rallies"] + ([s["rally_open"]] if s["rally_open"] else [])
     longest = max(r["length"] for r in rallies)

@@ -21,15 +21,14 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from volley_bringup import render  # noqa: E402
+
+from render_camera import pixel, stamp  # noqa: E402  (this folder, on sys.path under pytest)
 from volley_bringup.bags import decode_cdr  # noqa: E402
 
 pytestmark = pytest.mark.timeout(180)
 DT_NS = 1_000_000
 ROBOTS = ("left", "right")
 
-
-def _stamp(msg_stamp, ns: int) -> None:
-    msg_stamp.sec, msg_stamp.nanosec = divmod(int(ns), 1_000_000_000)
 
 
 def write_sim_bag(path: Path, steps: int, *, robots=ROBOTS, truth: bool = True, plans: bool = True) -> dict:
@@ -77,13 +76,13 @@ def write_sim_bag(path: Path, steps: int, *, robots=ROBOTS, truth: bool = True, 
                 ps = PoseStamped()
                 s = pred.state_at(t)
                 ps.header.frame_id = "table"
-                _stamp(ps.header.stamp, int(round(t * 1e9)))
+                stamp(ps.header.stamp, int(round(t * 1e9)))
                 ps.pose.position.x, ps.pose.position.y = float(s.x), float(s.y)
                 ps.pose.orientation.w = 1.0
                 path_msg.poses.append(ps)
             write("/left/puck_prediction", "nav_msgs/msg/Path", path_msg, 0)
             traj = JointTrajectory()
-            _stamp(traj.header.stamp, plan_start_ns)
+            stamp(traj.header.stamp, plan_start_ns)
             traj.joint_names = joint_names("left")
             for k in range(0, len(motion.dense.t), 10):
                 pt = JointTrajectoryPoint(positions=[float(v) for v in motion.dense.q[k]],
@@ -100,13 +99,13 @@ def write_sim_bag(path: Path, steps: int, *, robots=ROBOTS, truth: bool = True, 
                 q, qd = sim.arm_state(r)
                 js = JointState(name=joint_names(r), position=[float(v) for v in q], velocity=[float(v) for v in qd],
                                 effort=[float(v) for v in sim.torque[r]])  # as air_table_sim publishes them
-                _stamp(js.header.stamp, t)
+                stamp(js.header.stamp, t)
                 write(f"/{r}/joint_states", "sensor_msgs/msg/JointState", js, t)
             s = sim.puck_state()
             if truth:
                 od = Odometry()
                 od.header.frame_id, od.child_frame_id = "table", "puck"
-                _stamp(od.header.stamp, t)
+                stamp(od.header.stamp, t)
                 od.pose.pose.position.x, od.pose.pose.position.y = s.x, s.y
                 od.pose.pose.orientation.z, od.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)
                 write("/sim/puck/ground_truth", "nav_msgs/msg/Odometry", od, t)
@@ -129,15 +128,6 @@ def sim_bag(tmp_path_factory):
     data = write_sim_bag(path, steps=400)  # 0.4 s of sim time, stamps 0 ... 400 ms
     return path, data
 
-
-def _pixel(cell, data, width, height, point) -> tuple[int, int]:
-    """Where a table-frame point lands in the image of the 'overhead' camera (pinhole)."""
-    import mujoco
-    cam = mujoco.mj_name2id(cell.model, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
-    rot = data.cam_xmat[cam].reshape(3, 3)
-    pc = rot.T @ (np.asarray(point, float) - data.cam_xpos[cam])
-    f = 0.5 * height / math.tan(math.radians(cell.model.cam_fovy[cam]) / 2)
-    return int(round(width / 2 + f * pc[0] / -pc[2] - 0.5)), int(round(height / 2 - f * pc[1] / -pc[2] - 0.5))
 
 
 def _frames(folder: Path) -> list[np.ndarray]:
@@ -166,7 +156,7 @@ def test_png_frames_follow_the_sim_time_and_show_the_puck_where_it_was(sim_bag, 
         s = data["truth"][k * 20 * DT_NS]
         # half a radius off the centre across the puck's x axis: clear of the white stripe
         # along +x and of the predicted path (which runs through the centre along the flight)
-        return _pixel(cell, d, 640, 480, (s.x - 0.5 * r * math.sin(s.yaw), s.y + 0.5 * r * math.cos(s.yaw), z))
+        return pixel(cell, d, 640, 480, (s.x - 0.5 * r * math.sin(s.yaw), s.y + 0.5 * r * math.cos(s.yaw), z))
 
     a, b = 2, 18
     (ua, va), (ub, vb) = puck_px(a), puck_px(b)
@@ -178,13 +168,13 @@ def test_png_frames_follow_the_sim_time_and_show_the_puck_where_it_was(sim_bag, 
     assert np.abs(frames[a].astype(int) - frames[b].astype(int)).max() > 100
     # the predicted path (green) is drawn ahead of the puck: its point 0.4 s after the throw
     s = data["prediction"].state_at(0.4)
-    u, v = _pixel(cell, d, 640, 480, (s.x, s.y, z))
+    u, v = pixel(cell, d, 640, 480, (s.x, s.y, z))
     patch = frames[a][v - 2:v + 3, u - 2:u + 3].reshape(-1, 3).astype(int)
     assert np.any((patch[:, 1] > patch[:, 0] + 60) & (patch[:, 1] > patch[:, 2] + 40)), "no predicted path"
     # the planned paddle path (left arm, orange) is there once the plan started (t >= 0.1 s)
     geo = render.CellGeometry(cell)
     mid = geo.paddle_path("left", [data["trajectory"].points[30].positions])[0]
-    u, v = _pixel(cell, d, 640, 480, mid)
+    u, v = pixel(cell, d, 640, 480, mid)
     before, during = frames[2][v - 2:v + 3, u - 2:u + 3], frames[10][v - 2:v + 3, u - 2:u + 3]
     assert np.abs(before.astype(int) - during.astype(int)).max() > 60, "no planned paddle path after its start"
 

@@ -14,12 +14,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from volley_bringup import render  # noqa: E402
 
+from render_camera import pixel, stamp  # noqa: E402  (this folder, on sys.path under pytest)
+
 pytestmark = pytest.mark.timeout(180)
 PUCKS = ("puck", "puck2")
 
-
-def _stamp(msg_stamp, ns: int) -> None:
-    msg_stamp.sec, msg_stamp.nanosec = divmod(int(ns), 1_000_000_000)
 
 
 def write_two_puck_bag(path: Path, steps: int) -> dict:
@@ -51,14 +50,14 @@ def write_two_puck_bag(path: Path, steps: int) -> dict:
             for r in ("left", "right"):
                 q, qd = sim.arm_state(r)
                 js = JointState(name=joint_names(r), position=[float(v) for v in q], velocity=[float(v) for v in qd])
-                _stamp(js.header.stamp, t)
+                stamp(js.header.stamp, t)
                 write(f"/{r}/joint_states", "sensor_msgs/msg/JointState", js, t)
                 sim.apply_effort(r, 400.0 * (rest[r] - q) - 40.0 * qd)
             for n in PUCKS:
                 s = sim.puck_state(n)
                 od = Odometry()
                 od.header.frame_id, od.child_frame_id = "table", n
-                _stamp(od.header.stamp, t)
+                stamp(od.header.stamp, t)
                 od.pose.pose.position.x, od.pose.pose.position.y = s.x, s.y
                 od.pose.pose.orientation.z, od.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)
                 write(f"/sim/{n}/ground_truth", "nav_msgs/msg/Odometry", od, t)
@@ -66,14 +65,6 @@ def write_two_puck_bag(path: Path, steps: int) -> dict:
             sim.step()
     return truth
 
-
-def _pixel(cell, data, width, height, point) -> tuple[int, int]:
-    import mujoco
-    cam = mujoco.mj_name2id(cell.model, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
-    rot = data.cam_xmat[cam].reshape(3, 3)
-    pc = rot.T @ (np.asarray(point, float) - data.cam_xpos[cam])
-    f = 0.5 * height / math.tan(math.radians(cell.model.cam_fovy[cam]) / 2)
-    return int(round(width / 2 + f * pc[0] / -pc[2] - 0.5)), int(round(height / 2 - f * pc[1] / -pc[2] - 0.5))
 
 
 def test_both_pucks_are_drawn_where_their_ground_truths_put_them(tmp_path):
@@ -96,7 +87,7 @@ def test_both_pucks_are_drawn_where_their_ground_truths_put_them(tmp_path):
 
     def px(name, k):
         s = truth[name][k * 20_000_000]
-        return _pixel(cell, d, 640, 480, (s.x - 0.5 * r * math.sin(s.yaw), s.y + 0.5 * r * math.cos(s.yaw), z))
+        return pixel(cell, d, 640, 480, (s.x - 0.5 * r * math.sin(s.yaw), s.y + 0.5 * r * math.cos(s.yaw), z))
 
     def patch(img, uv):
         u, v = uv
