@@ -79,7 +79,13 @@ def test_per_rally_throws_again_once_the_puck_touched_the_bottom_board(ros_graph
         time.sleep(0.05)
     t1, t2 = (int(round(float(t[2]) * 1e9)) for t in throws())
     with lock:
-        low = sorted(s for s, y in truth.items() if t1 < s < t2 and y < 0.04)
+        samples = sorted((s, y) for s, y in truth.items() if t1 < s < t2)
+    # the samples right after a throw still show the old puck at the bottom (set_state lands a
+    # few steps after its stamp): they must not count; the touch is the one after the flight
+    flying = next((s for s, y in samples if y >= 0.04), None)
+    assert flying is not None, "the thrown puck never showed up in the ground truth"
+    low = [s for s, y in samples if s > flying and y < 0.04]
     assert low, "the puck never came below lost_below_y between the throws"
+    assert (t2 - t1) * 1e-9 > 0.6, f"thrown again {(t2 - t1) * 1e-9:.3f} s after the first throw: before it landed"
     # the second throw: settle_time after the first touch of the bottom board (+ a step)
     assert (t2 - low[0]) * 1e-9 == pytest.approx(0.3, abs=0.003), (low[0], t2)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from volley_sim.sim_core import AirTableSim
-from volley_sim.throws import Thrower, release_velocity
+from volley_sim.throws import RallyWatch, Thrower, release_velocity
 
 
 def test_release_velocity_reaches_the_target_in_the_damped_flight():
@@ -49,3 +49,37 @@ def test_throws_clear_the_net_and_reach_the_robots_field(robot):
           f"{np.min(speeds):.2f}-{np.max(speeds):.2f} m/s (median {np.median(speeds):.2f})")
     assert ok >= 57
     assert 1.0 < np.median(speeds) < 4.0  # a speed a person slides a puck with
+
+
+MS = 1_000_000
+
+
+def _feed(watch, samples):
+    """samples: (t_ms, speed, y); the first t_ms at which the watch says the rally is over."""
+    return next((t for t, v, y in samples if watch.over(t * MS, v, y)), None)
+
+
+def test_rally_watch_ignores_the_old_puck_before_the_throw_lands():
+    """The sim applies a set_state a few steps after its stamp: the samples in between still
+    show the old puck resting on the bottom board. They neither end the rally as 'lost' nor
+    as 'resting'; the touch of the bottom board after the flight does, settle_time later."""
+    w = RallyWatch(settle_time=0.3, rest_speed=0.3, lost_below_y=0.04, rally_timeout=60.0)
+    assert _feed(w, [(t, 0.0, 0.03) for t in range(0, 2000)]) is None      # before any throw
+    w.thrown(2000 * MS)
+    stale = [(t, 0.0, 0.03) for t in range(2001, 2400)]                    # 400 ms of the old puck
+    flight = [(t, 1.5, 0.3) for t in range(2400, 3000)]
+    landed = [(t, 0.8, 0.03) for t in range(3000, 4000)]
+    assert _feed(w, stale + flight + landed) == 3300
+
+
+def test_rally_watch_rest_and_timeout():
+    w = RallyWatch(settle_time=0.3, rest_speed=0.05, lost_below_y=0.0, rally_timeout=6.0)
+    w.thrown(0)
+    # flies, comes to rest at y = 0.5 at 1 s: over 0.3 s later; below y = 0.04 does not count (off)
+    assert _feed(w, [(t, 1.0, 0.02) for t in range(1, 1000)] + [(t, 0.0, 0.5) for t in range(1000, 2000)]) == 1300
+    w.thrown(10_000 * MS)
+    # a moving puck is not resting; the rally times out 6 s after the throw
+    assert _feed(w, [(t, 1.0, 0.5) for t in range(10_001, 17_000)]) == 16_000
+    # a throw the sim never applies: the old puck rests on, only the timeout ends the rally
+    w.thrown(20_000 * MS)
+    assert _feed(w, [(t, 0.0, 0.5) for t in range(20_001, 27_000)]) == 26_000

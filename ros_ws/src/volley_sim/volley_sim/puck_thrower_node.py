@@ -5,8 +5,9 @@ puck of a two-puck cell).
 
 Time is the sim's: the node follows /sim/<puck>/ground_truth stamps, so in lockstep the throws
 land on the same sim steps on every run. mode=schedule throws every ``period`` s of sim time;
-mode=per_rally throws once the last rally is over (the puck has rested for ``settle_time``,
-or ``rally_timeout`` passed).
+mode=per_rally throws once the last rally is over (volley_sim.throws.RallyWatch: the puck
+rested for ``settle_time``, touched the bottom board ``settle_time`` ago, or ``rally_timeout``
+passed).
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from volley_description import load_cell
 from volley_description.mjcf import PUCK_NAME
 from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
 
-from .throws import Thrower
+from .throws import RallyWatch, Thrower
 
 
 class PuckThrowerNode(Node):
@@ -75,9 +76,7 @@ class PuckThrowerNode(Node):
         self.create_subscription(Odometry, f"/sim/{p['puck']}/ground_truth", self._on_truth, qos)
         self.throws = 0
         self.next_throw_ns = int(p["first_throw_at"] * 1e9)
-        self.last_throw_ns = None
-        self.resting_since_ns = None
-        self.lost_since_ns = None
+        self.rally = RallyWatch(p["settle_time"], p["rest_speed"], p["lost_below_y"], p["rally_timeout"])
         self.last_stamp_ns = -1
         self.get_logger().info(f"throwing {p['puck']} at {p['target']} ({p['mode']}), "
                                f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}")
@@ -90,18 +89,9 @@ class PuckThrowerNode(Node):
         self.last_stamp_ns = t
         if self.p["max_throws"] and self.throws >= self.p["max_throws"]:
             return
-        if self.p["mode"] == "per_rally" and self.last_throw_ns is not None:
+        if self.p["mode"] == "per_rally":
             v = msg.twist.twist.linear
-            if math.hypot(v.x, v.y) < self.p["rest_speed"]:
-                self.resting_since_ns = self.resting_since_ns or t
-            else:
-                self.resting_since_ns = None
-            if self.p["lost_below_y"] > 0 and msg.pose.pose.position.y < self.p["lost_below_y"]:
-                self.lost_since_ns = self.lost_since_ns or t
-            settled = any(since is not None and t - since >= self.p["settle_time"] * 1e9
-                          for since in (self.resting_since_ns, self.lost_since_ns))
-            timed_out = t - self.last_throw_ns >= self.p["rally_timeout"] * 1e9
-            if settled or timed_out:
+            if self.rally.over(t, math.hypot(v.x, v.y), msg.pose.pose.position.y):
                 self.next_throw_ns = min(self.next_throw_ns, t)
         if t >= self.next_throw_ns:
             self._throw(t)
@@ -119,7 +109,7 @@ class PuckThrowerNode(Node):
         msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z = s.vx, s.vy, s.wz
         self.pub.publish(msg)
         self.throws += 1
-        self.last_throw_ns, self.resting_since_ns, self.lost_since_ns = t_ns, None, None
+        self.rally.thrown(t_ns)
         if self.p["mode"] == "schedule":
             # on the schedule's own grid: a throw that came a few steps late (ground truth lost
             # on a loaded machine) does not shift the ones after it

@@ -61,3 +61,43 @@ class Thrower:
         v = release_velocity(p0, p1, u(*r.flight_time), self.g, self.c)
         return PuckState(float(p0[0]), float(p0[1]), float(u(-math.pi, math.pi)), float(v[0]), float(v[1]),
                          float(u(*r.spin)))
+
+
+class RallyWatch:
+    """When the puck_thrower's next ``per_rally`` throw is due, from the puck's ground truth.
+
+    A rally is over once the thrown puck rested (speed below ``rest_speed``) for
+    ``settle_time``, touched the bottom board (its centre below ``lost_below_y``; 0: off) and
+    ``settle_time`` passed since, or ``rally_timeout`` passed since the throw. Samples are
+    judged only from the moment the ground truth shows the thrown puck in flight (faster
+    than ``rest_speed``, above ``lost_below_y``): the sim applies a set_state a few steps
+    after its stamp, and the samples before that still show the old puck resting at the
+    bottom, which would end the new rally before it began. Times in integer nanoseconds.
+    """
+
+    def __init__(self, settle_time: float, rest_speed: float, lost_below_y: float, rally_timeout: float):
+        self.settle_ns = int(round(settle_time * 1e9))
+        self.timeout_ns = int(round(rally_timeout * 1e9))
+        self.rest_speed, self.lost_below_y = float(rest_speed), float(lost_below_y)
+        self.thrown_ns: int | None = None
+        self.in_flight = False
+        self.resting_since_ns: int | None = None
+        self.lost_since_ns: int | None = None
+
+    def thrown(self, t_ns: int) -> None:
+        """A throw was published at ``t_ns``: a new rally starts."""
+        self.thrown_ns, self.in_flight = int(t_ns), False
+        self.resting_since_ns = self.lost_since_ns = None
+
+    def over(self, t_ns: int, speed: float, y: float) -> bool:
+        """Feed one ground-truth sample; True once the rally is over (before any throw: never)."""
+        if self.thrown_ns is None:
+            return False
+        self.in_flight = self.in_flight or (speed >= self.rest_speed and y >= self.lost_below_y)
+        if self.in_flight:
+            self.resting_since_ns = (self.resting_since_ns or t_ns) if speed < self.rest_speed else None
+            if self.lost_below_y > 0 and y < self.lost_below_y:
+                self.lost_since_ns = self.lost_since_ns or t_ns
+        settled = any(since is not None and t_ns - since >= self.settle_ns
+                      for since in (self.resting_since_ns, self.lost_since_ns))
+        return settled or t_ns - self.thrown_ns >= self.timeout_ns
