@@ -5,7 +5,8 @@
   ros__parameters:
     robot: ''                       # empty: from the namespace
     # Δt_comp (Fig. 4): the new motion starts this long (sim s) after the request is received;
-    # Algorithm 1 gets compute_budget / max_real_time_factor - publish_reserve of wall time.
+    # budget_clock sim: Algorithm 1 may compute until compute_budget - min_start_lead -
+    # publish_reserve sim s have passed (wall: compute_budget / max_real_time_factor - publish_reserve wall s).
     compute_budget: 0.04
     # From rest, the swing starts at most this long (s) before the hit; it waits at rest before.
     max_swing_duration: 0.45
@@ -24,7 +25,9 @@
     # refinement; the referee counts torques during contacts separately).
     contact_force: 0.0
     contact_offset: 0.03
-    max_real_time_factor: 1.0       # sim s per wall s at most (lockstep ~0.8, realtime 1.0)
+    budget_clock: sim               # sim | wall: the clock Algorithm 1's budget is measured on
+    min_real_time_factor: 0.05      # sim: count at least this many sim s per wall s (a stalled sim)
+    max_real_time_factor: 1.0       # wall: sim s per wall s at most (lockstep ~0.8, realtime 1.0)
     publish_reserve: 0.002          # wall s kept for building and sending the trajectory
     min_start_lead: 0.005           # sim s the start must still be ahead when publishing, else 'late'
                                     # (the controller must have it before t_start: transit + its queue)

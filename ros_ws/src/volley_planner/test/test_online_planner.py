@@ -7,6 +7,7 @@ continuity tolerances). ``pytest -s`` prints the measured interpolation errors.
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -275,6 +276,39 @@ def test_spent_budget_stops(db_cell=None):
     assert op.last_stopped is None                             # may be retried
 
 
+def test_budget_in_sim_seconds_with_a_sim_clock():
+    """budget_clock 'sim': in lockstep the sim (and the arm) moves slower than the wall clock,
+    so Algorithm 1 may compute until compute_budget - min_start_lead - publish_reserve sim
+    seconds passed. The same slow computation that spends a 6 ms wall budget (1 ms per
+    reading of the planner's clock) executes when the sim advanced 0.1 ms per reading, and
+    stops once the sim clock says the budget is spent."""
+    from volley_description import load_cell
+    ticks = iter(range(10 ** 6))
+    slow = a1.Algorithm1(MotionDatabase.load(source_directory()), load_cell(), warm_start=False,
+                         clock=lambda: next(ticks) * 1e-3)          # 1 ms per reading
+    cfg = OnlineConfig(compute_budget=0.006, publish_reserve=0.002, min_real_time_factor=1e-6)
+    assert cfg.sim_budget == pytest.approx(0.006 - 0.0005 - 0.002)
+    reads = []
+
+    def lockstep_sim():               # 0.1 ms of sim time per reading
+        reads.append(None)
+        return NOW + 1e-4 * len(reads)
+    d = OnlinePlanner(slow, "left", cfg).decide(request(), NOW, sim_clock=lockstep_sim)
+    assert d.verdict == "execute", d.reasons
+    assert reads, "the sim clock was never read"
+    # the sim clock is read while certifying: a sim that jumped past the budget stops it
+    d = OnlinePlanner(slow, "left", cfg).decide(request(), NOW, sim_clock=lambda: NOW + 0.004)
+    assert d.verdict == "stop" and d.kind == "compute_budget", d.reasons
+    # a stalled sim: at least min_real_time_factor sim s per wall s are counted
+    stalled = OnlinePlanner(slow, "left", replace(cfg, min_real_time_factor=1.0),
+                            wall_clock=lambda: next(ticks) * 1e-3)
+    d = stalled.decide(request(), NOW, sim_clock=lambda: NOW)
+    assert d.verdict == "stop" and d.kind == "compute_budget", d.reasons
+    # budget_clock 'wall' ignores the sim clock: the 6 ms wall budget is spent as before
+    d = OnlinePlanner(slow, "left", replace(cfg, budget_clock="wall")).decide(request(), NOW, sim_clock=lockstep_sim)
+    assert d.verdict == "stop" and d.kind == "compute_budget", d.reasons
+
+
 def test_right_arm_plans_in_its_own_base_frame(planner, cell):
     left = online(planner, "left").handle(request("left"), NOW)
     right = online(planner, "right").handle(request("right"), NOW)
@@ -288,6 +322,12 @@ def test_config_is_validated():
         OnlineConfig(bound_method="fast")
     with pytest.raises(ValueError, match="publish_reserve"):
         OnlineConfig(compute_budget=0.01, publish_reserve=0.02)
+    with pytest.raises(ValueError, match="budget_clock"):
+        OnlineConfig(budget_clock="cpu")
+    with pytest.raises(ValueError, match="min_real_time_factor"):
+        OnlineConfig(min_real_time_factor=0.0)
+    with pytest.raises(ValueError, match="min_start_lead - publish_reserve"):
+        OnlineConfig(compute_budget=0.003, min_start_lead=0.002, publish_reserve=0.0015)
     with pytest.raises(ValueError, match="point_period"):
         OnlineConfig(point_period=0.0001)
     assert OnlineConfig(compute_budget=0.02, max_real_time_factor=0.8, publish_reserve=0.002).wall_budget == \

@@ -88,7 +88,8 @@ arm is its mirror image with the same joint-space dynamics in its own base frame
 planner serves both arms in their own base frames.
 
 Budget: the clock (``clock``, default ``time.perf_counter``) is read from the start of
-:meth:`Algorithm1.plan`. Before each candidate and each refinement level, a spent budget
+:meth:`Algorithm1.plan`, unless the input brings its own measure of the spent budget
+(``PlanningInput.budget_spent``, e.g. the sim seconds that passed: online_planner). Before each candidate and each refinement level, a spent budget
 stops the search; a motion certified only after the budget is not returned (Algorithm 1:
 ``t >= Δt_comp`` counts as failure) -- its start time would already have passed.
 """
@@ -185,7 +186,9 @@ class PlanningInput:
     ``compute_budget``: Δt_comp (s). ``bound_method``: 'mixed' | 'analytic' | 'inf_norm'.
     ``disturbance``: the assumed |tau_dist| etc. (``torque_bounds.Disturbance``; zero by
     default); ``hit_contact``: optional contact around the hit. ``weights``: eq. 41.
-    ``max_candidates``: i_max of Algorithm 1 (default: the whole database)."""
+    ``max_candidates``: i_max of Algorithm 1 (default: the whole database).
+    ``budget_spent``: optional ``() -> seconds`` of ``compute_budget`` spent so far, on the
+    caller's clock (default: the planner's wall clock since plan() began)."""
     current_time: float
     start_state: TaskState
     hit_state: TaskState
@@ -199,6 +202,7 @@ class PlanningInput:
     start_time: float | None = None
     motion_start_time: float | None = None
     max_candidates: int | None = None
+    budget_spent: Callable[[], float] | None = None
 
     @property
     def t_start(self) -> float:
@@ -466,7 +470,8 @@ class Algorithm1:
     # ------------------------------------------------------------------ the loop
     def plan(self, inp: PlanningInput) -> PlanningResult:
         t_begin = self.clock()
-        elapsed = lambda: self.clock() - t_begin          # noqa: E731
+        wall = lambda: self.clock() - t_begin             # noqa: E731
+        elapsed = wall if inp.budget_spent is None else inp.budget_spent
         if inp.bound_method not in TORQUE_BOUND_METHODS:
             raise ValueError(f"bound_method must be one of {sorted(TORQUE_BOUND_METHODS)}, got {inp.bound_method!r}")
         cost, terms = self.selection_costs(inp)
@@ -477,7 +482,7 @@ class Algorithm1:
         problem = self._timing_problem(inp)
         if problem is not None:
             result.reasons.append(Reason("timing", problem))
-            result.compute_time = elapsed()
+            result.compute_time = wall()
             return result
         budget = float(inp.compute_budget)
         n_max = len(order) if inp.max_candidates is None else min(len(order), int(inp.max_candidates))
@@ -517,7 +522,7 @@ class Algorithm1:
                 break
         if not result.tried and not result.reasons:
             result.reasons.append(Reason("compute_budget", "no candidate checked"))
-        result.compute_time = elapsed()
+        result.compute_time = wall()
         _release_error_envelopes()
         return result
 

@@ -97,6 +97,7 @@ class DeformationPlannerNode(Node):
             disturbance=Disturbance(tau_dist=list(dist) if len(dist) == 3 else dist[0]),
             max_candidates=p["max_candidates"] or None, point_period=p["trajectory_point_period"],
             max_real_time_factor=p["max_real_time_factor"], publish_reserve=p["publish_reserve"],
+            budget_clock=p["budget_clock"], min_real_time_factor=p["min_real_time_factor"],
             min_start_lead=p["min_start_lead"], max_swing_duration=p["max_swing_duration"],
             contact_force=p["contact_force"], contact_offset=p["contact_offset"],
             same_hit_window=p["same_hit_window"], hit_done_after=p["hit_done_after"],
@@ -164,6 +165,12 @@ class DeformationPlannerNode(Node):
                                dict(integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)])),
             "max_real_time_factor": (1.0, "sim s per wall s at most (lockstep ~0.8, realtime 1.0): "
                                           "Algorithm 1's wall budget is compute_budget / this", fr(0.01, 100.0)),
+            "budget_clock": ("sim", "sim: Algorithm 1 may compute until compute_budget - min_start_lead - "
+                                    "publish_reserve sim s passed (read from /clock while it computes); wall: "
+                                    "for compute_budget / max_real_time_factor - publish_reserve wall s",
+                             dict(additional_constraints="one of: sim, wall")),
+            "min_real_time_factor": (0.05, "budget_clock sim: count at least this many sim s per wall s (a "
+                                           "stalled sim still ends the computation)", fr(0.001, 100.0)),
             "publish_reserve": (0.002, "wall s of the budget kept for building and sending the trajectory",
                                 fr(0.0, 0.5)),
             "min_start_lead": (0.0005, "publish only if the start is still this far (sim s) ahead of the sim, "
@@ -230,7 +237,7 @@ class DeformationPlannerNode(Node):
         self._plan(req, wall, now_ns)
 
     def _plan(self, req, wall: float, now_ns: int) -> None:
-        d = self.online.decide(req, now_ns * 1e-9, wall)
+        d = self.online.decide(req, now_ns * 1e-9, wall, sim_clock=lambda: self._latest_sim_ns() * 1e-9)
         if d.verdict == QUEUED:
             self.get_logger().debug(d.reasons[0])
             return

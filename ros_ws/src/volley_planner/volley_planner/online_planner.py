@@ -16,9 +16,16 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
   ``t_start >= now + compute_budget`` (Δt_comp, Fig. 4: the robot keeps following its current
   plan while Algorithm 1 runs). ``t_start`` is put on the 1 ms sample grid that ends exactly at
   ``t_hit`` (t_start = t_hit - k dt), so the certified samples contain the hit instant. Algorithm
-  1 gets the wall-clock budget ``compute_budget / max_real_time_factor - publish_reserve``:
-  sim time runs at most ``max_real_time_factor`` times as fast as the wall clock (lockstep
-  ~0.8, realtime 1.0), and the message still has to be built and sent.
+  1's budget is measured on the clock that matters, the sim's: given a ``sim_clock`` (the node's
+  latest /clock, also while it computes) and ``budget_clock='sim'``, it may compute until
+  ``compute_budget - min_start_lead - publish_reserve`` sim seconds have passed since ``now``
+  (in lockstep on a loaded machine sim time runs at 0.2-0.4x of the wall clock, and the arm
+  moves only as fast as sim time; a stalled sim is covered by counting at least
+  ``min_real_time_factor`` sim s per wall s). Without a sim clock (or ``budget_clock='wall'``)
+  it gets the wall-clock budget ``compute_budget / max_real_time_factor - publish_reserve``:
+  sim time runs at most ``max_real_time_factor`` times as fast as the wall clock, and the
+  message still has to be built and sent. Either way :meth:`OnlinePlanner.commit` checks the
+  start against the latest sim time before anything is published ('late').
 - *Start state*: the desired state of the current plan at ``t_start``
   (:meth:`DeformedMotion.state`), or rest when idle; re-deformation mid-motion keeps the
   current swing's ``motion_start_time`` while the hit is still ahead, so the same part of
@@ -48,7 +55,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -86,7 +93,10 @@ class ReplanThresholds:
 class OnlineConfig:
     """``compute_budget``: Δt_comp in sim seconds (t_start >= now + Δt_comp);
     ``max_real_time_factor``: sim seconds per wall second at most; ``publish_reserve``: wall
-    seconds of the budget kept for building and sending the message; ``min_start_lead``: the
+    seconds of the budget kept for building and sending the message; ``budget_clock``: 'sim'
+    (Algorithm 1's budget in sim seconds when :meth:`OnlinePlanner.decide` gets a sim clock) or
+    'wall'; ``min_real_time_factor``: sim seconds counted per wall second at least (a stalled
+    sim still ends the computation); ``min_start_lead``: the
     start must still be this far (sim s) ahead of the latest sim time when publishing;
     ``point_period``: spacing of the trajectory points (s, a multiple of 1 ms);
     ``bound_method``, ``disturbance``, ``max_candidates``: passed to Algorithm 1;
@@ -99,6 +109,8 @@ class OnlineConfig:
     point_period: float = 0.005
     max_real_time_factor: float = 1.0
     publish_reserve: float = 0.002
+    budget_clock: str = "sim"
+    min_real_time_factor: float = 0.05
     min_start_lead: float = 0.0005
     thresholds: ReplanThresholds = ReplanThresholds()
     max_swing_duration: float = 0.45
@@ -121,6 +133,12 @@ class OnlineConfig:
         if not 0 <= self.publish_reserve < self.compute_budget / self.max_real_time_factor:
             raise ValueError(f"publish_reserve must be in [0, compute_budget / max_real_time_factor), "
                              f"got {self.publish_reserve}")
+        if self.budget_clock not in ("sim", "wall"):
+            raise ValueError(f"budget_clock must be 'sim' or 'wall', got {self.budget_clock!r}")
+        if not self.min_real_time_factor > 0:
+            raise ValueError(f"min_real_time_factor must be > 0, got {self.min_real_time_factor}")
+        if not self.sim_budget > 0:
+            raise ValueError(f"compute_budget - min_start_lead - publish_reserve must be > 0, got {self.sim_budget}")
         if not self.max_swing_duration > 0:
             raise ValueError(f"max_swing_duration must be > 0, got {self.max_swing_duration}")
         if not 0 <= self.hit_done_after < self.same_hit_window:
@@ -133,6 +151,13 @@ class OnlineConfig:
     def wall_budget(self) -> float:
         """Wall seconds Algorithm 1 may use."""
         return self.compute_budget / self.max_real_time_factor - self.publish_reserve
+
+    @property
+    def sim_budget(self) -> float:
+        """Sim seconds Algorithm 1 may use (budget_clock='sim'): the start must still be
+        min_start_lead ahead once the message is built and sent (publish_reserve, at most as
+        many sim seconds as wall seconds in realtime, fewer in lockstep)."""
+        return self.compute_budget - self.min_start_lead - self.publish_reserve
 
 
 @dataclass
@@ -310,9 +335,11 @@ class OnlinePlanner:
         return req
 
     # ------------------------------------------------------------------ one request
-    def decide(self, req: HitRequest, now: float, wall_received: float | None = None) -> Decision:
+    def decide(self, req: HitRequest, now: float, wall_received: float | None = None,
+               sim_clock: Callable[[], float] | None = None) -> Decision:
         """Algorithm 1 for ``req`` at sim time ``now``. An 'execute' decision is not active
-        until :meth:`commit`."""
+        until :meth:`commit`. ``sim_clock``: ``() -> latest sim time`` (s), read while
+        Algorithm 1 runs to measure its budget in sim seconds (module docstring, *Time*)."""
         w0 = self.wall() if wall_received is None else wall_received
         cfg = self.config
         self.counts["requests"] += 1
@@ -374,6 +401,10 @@ class OnlinePlanner:
                             t_hit=req.t_hit, return_to_rest=ReturnToRest(), compute_budget=cfg.wall_budget,
                             bound_method=cfg.bound_method, disturbance=cfg.disturbance,
                             hit_contact=hit_contact(req.x[2], cfg), max_candidates=cfg.max_candidates)
+        if sim_clock is not None and cfg.budget_clock == "sim":
+            wall, floor = self.wall, cfg.min_real_time_factor
+            inp = replace(inp, compute_budget=cfg.sim_budget,
+                          budget_spent=lambda: max(sim_clock() - now, (wall() - w0) * floor))
         res = self.planner.plan(inp)
         d.result = res
         if not res.feasible:
