@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -27,6 +27,7 @@ from volley_description.arm_model import build_arm_model
 pytestmark = pytest.mark.timeout(180)
 
 RELIABLE = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+OK, WARN = DiagnosticStatus.OK, DiagnosticStatus.WARN
 CELL = load_cell()
 ROBOT = "left"
 # The paper's example (Sec. V-D), optimal by direct collocation, from the motion database;
@@ -121,7 +122,15 @@ def paddle_error_mm(q, q_des) -> np.ndarray:
 def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_meanwhile(ros_graph):
     rec = ArmRecorder(ros_graph.node)
     pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
+    answers, lock = [], threading.Lock()
+
+    def on_status(m):
+        with lock:
+            answers.extend((ns(m.header.stamp), st.level, {kv.key: kv.value for kv in st.values}) for st in m.status)
+    ros_graph.node.create_subscription(DiagnosticArray, f"/{ROBOT}/trajectory_status", on_status,
+                                       QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     start_cell(ros_graph)
+    ros_graph.wait_for_topics([f"/{ROBOT}/trajectory_status"])
 
     def malformed(start):
         """Mid-motion: three bad trajectories; none may disturb the motion in progress."""
@@ -145,6 +154,14 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
     assert "rejected joint_trajectory: points[3].positions: contains NaN" in out
     assert "rejected joint_trajectory: points[0].positions: jumps" in out
     assert out.count("accepted trajectory") == 1
+    # one answer per trajectory, in arrival order, stamped with the trajectory's start: the
+    # planner and the referee learn from it which motion the arm follows
+    with lock:
+        got = [(a["accepted"], a.get("field"), level, int(a["start_ns"]) == t, int(a["points"]))
+               for t, level, a in answers]
+    n = len(motion_message(0).points)
+    assert got == [("true", None, OK, True, n), ("false", "joint_names", WARN, True, n),
+                   ("false", "points[3].positions", WARN, True, n), ("false", "points[0].positions", WARN, True, n)], got
     reports = ros_graph.group.stop()
     assert all(r.clean and r.returncode == 0 for r in reports), reports
     for name in ("air_table_sim", f"{ROBOT}/ct_pd_controller"):

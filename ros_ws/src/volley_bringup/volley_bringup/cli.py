@@ -231,7 +231,8 @@ def _referee_lines(s: dict) -> list[str]:
                 lines.append(f"{who}: {h['matched']} hits matched a request: position error mean "
                              f"{h['position_error_mm_mean']:.2f} mm (max {h['position_error_mm_max']:.2f}), timing "
                              f"error mean {h['timing_error_ms_mean_abs']:.1f} ms (max {h['timing_error_ms_max_abs']:.1f})")
-        lines.append(f"{r}: plans executed {t['plans_execute']}, stopped {t['plans_stop']}; torques checked "
+        lines.append(f"{r}: plans executed {t['plans_execute']} (refused by the controller "
+                     f"{t.get('plans_refused', 0)}), stopped {t['plans_stop']}; torques checked "
                      f"against their certified bounds {t['checked']}: outside {t['violations']} (max excess "
                      f"{t['max_excess']:.3f} Nm); around contacts {t.get('during_contact', 0)} (max excess "
                      f"{t.get('during_contact_max_excess', 0.0):.3f} Nm, not certified)")

@@ -6,6 +6,10 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
   out  effort_command    sensor_msgs/JointState   answers each joint state, same stamp
   out  reference         sensor_msgs/JointState   q_d, q̇_d, feed-forward torque
   out  tracking_error    sensor_msgs/JointState   e = q - q_d (position), ė (velocity)
+  out  trajectory_status diagnostic_msgs/DiagnosticArray  one answer per joint_trajectory received,
+                         in arrival order: accepted (OK) or rejected (WARN, the field and why);
+                         stamp = the trajectory's stamp (its start). The planner and the referee
+                         learn from it which motion the arm really follows.
   out  /diagnostics      counters: clips, rejected trajectories, missed/late joint states
 
 Time is the joint states' stamps: the controller needs no clock on its hot path, and in
@@ -76,6 +80,8 @@ class CtPdControllerNode(Node):
         self.pub_ref = self.create_publisher(JointState, "reference", qos)
         self.pub_err = self.create_publisher(JointState, "tracking_error", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
+        self.pub_status = self.create_publisher(DiagnosticArray, "trajectory_status",
+                                                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointState, "joint_states", self._on_state, qos)
         self.create_subscription(JointTrajectoryMsg, "joint_trajectory", self._on_trajectory, qos)
         self.create_timer(0.1, self._watchdog)  # wall clock: it watches for sim time stopping
@@ -200,10 +206,27 @@ class CtPdControllerNode(Node):
         except TrajectoryError as err:
             self.counters["trajectories_rejected"] += 1
             self.get_logger().warning(f"rejected joint_trajectory: {err}; keeping the current motion")
+            self._answer(msg, err)
             return
         self.counters["trajectories_accepted"] += 1
         self.get_logger().info(f"accepted trajectory: {len(msg.points)} points from t={traj.start_ns / 1e9:.3f} s "
                                f"to {traj.end_ns / 1e9:.3f} s")
+        self._answer(msg, None)
+
+    def _answer(self, msg: JointTrajectoryMsg, err: TrajectoryError | None) -> None:
+        """trajectory_status: what became of one joint_trajectory (module docstring)."""
+        values = [KeyValue(key="accepted", value="true" if err is None else "false"),
+                  KeyValue(key="start_ns", value=str(_ns(msg.header.stamp))),
+                  KeyValue(key="points", value=str(len(msg.points))),
+                  KeyValue(key="received_at_ns", value=str(self.last_state_ns if self.last_state_ns is not None else -1))]
+        if err is not None:
+            values += [KeyValue(key="field", value=err.field), KeyValue(key="reason", value=str(err))]
+        out = DiagnosticArray(status=[DiagnosticStatus(
+            level=DiagnosticStatus.OK if err is None else DiagnosticStatus.WARN,
+            name=f"{self.robot}/ct_pd_controller/trajectory", hardware_id=self.robot,
+            message="accepted" if err is None else f"rejected: {err}; keeping the current motion", values=values)])
+        out.header.stamp = msg.header.stamp
+        self.pub_status.publish(out)
 
     def _watchdog(self) -> None:
         if self.last_state_wall is None or self.lost:

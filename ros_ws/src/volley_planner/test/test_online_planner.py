@@ -309,6 +309,33 @@ def test_budget_in_sim_seconds_with_a_sim_clock():
     assert d.verdict == "stop" and d.kind == "compute_budget", d.reasons
 
 
+def test_a_plan_the_controller_refused_gives_way_to_the_one_it_replaced(planner):
+    """/<robot>/trajectory_status: the controller keeps its motion when it refuses a
+    trajectory, so the planner must deform the next request from that motion, not from the
+    refused one -- also when the refused one was replaced again before the answer came."""
+    op = online(planner)
+    a = op.handle(request(), NOW)
+    b = op.handle(request(hit=np.add(PAPER_HIT, [0.01, 0, 0])), NOW + 0.01)
+    assert a.verdict == b.verdict == "execute" and op.active.plan_id == b.plan_id
+
+    def answer(d, accepted):
+        return op.controller_answered(d.trajectory.start_ns, len(d.trajectory.times_from_start_ns), accepted)
+    assert answer(a, True) is None and op.active.plan_id == b.plan_id
+    assert answer(b, False).plan_id == b.plan_id                     # b was active: back to a
+    assert op.active.plan_id == a.plan_id and op.counts["refused"] == 1
+    np.testing.assert_allclose(op.desired_state(NOW + 0.5).x, a.result.motion.state(NOW + 0.5).x)
+    # an answer that matches nothing published (another planner's, a repeated one): ignored
+    assert answer(b, False) is None and op.active.plan_id == a.plan_id and op.counts["refused"] == 1
+    # c replaces a, d replaces c; c is refused while d is active (d stays: its own answer
+    # decides), then d is refused: back past c (refused) to a
+    c = op.handle(request(hit=np.add(PAPER_HIT, [0.02, 0, 0])), NOW + 0.02)
+    d = op.handle(request(hit=np.add(PAPER_HIT, [0.03, 0, 0])), NOW + 0.03)
+    assert c.verdict == d.verdict == "execute"
+    assert answer(c, False) is None and op.active.plan_id == d.plan_id
+    assert answer(d, False).plan_id == d.plan_id and op.active.plan_id == a.plan_id
+    assert op.counts["refused"] == 3
+
+
 def test_right_arm_plans_in_its_own_base_frame(planner, cell):
     left = online(planner, "left").handle(request("left"), NOW)
     right = online(planner, "right").handle(request("right"), NOW)

@@ -2,6 +2,8 @@
 
 Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relative):
   in   hit_request       trajectory_msgs/MultiDOFJointTrajectory  (volley_planner.hit_request)
+  in   trajectory_status diagnostic_msgs/DiagnosticArray  the controller's answer to each trajectory:
+                         a refused plan gives way to the one the arm still follows
   out  joint_trajectory  trajectory_msgs/JointTrajectory  q, q̇, q̈ points; stamp = start (sim time)
   out  feasibility       diagnostic_msgs/DiagnosticArray  one status per plan: verdict, motion,
                          bound margins, compute time, certified torque bounds (see below)
@@ -116,6 +118,8 @@ class DeformationPlannerNode(Node):
                                               QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
         self.create_subscription(MultiDOFJointTrajectory, "hit_request", self._on_request, qos)
+        self.create_subscription(DiagnosticArray, "trajectory_status", self._on_trajectory_status,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         # The latest /clock, also while a plan is being computed (the executor is busy then):
         # commit() peeks at this keep-last-1 queue (see _latest_sim_ns).
         self._clock_ns = 0
@@ -259,6 +263,29 @@ class DeformationPlannerNode(Node):
                 self.rejected["points[0].time_from_start (stale)"] += 1
             self._warn(f"stop:{d.kind}", f"plan {d.plan_id} stopped ({d.kind}): {d.reasons[0]}")
 
+    @quiet_at_shutdown
+    def _on_trajectory_status(self, msg: DiagnosticArray) -> None:
+        """The controller's answer to a published trajectory (online_planner, *The controller's
+        answer*): a refused plan is no longer the one the next request is deformed from."""
+        for st in msg.status:
+            v = {kv.key: kv.value for kv in st.values}
+            try:
+                start_ns, points, accepted = int(v["start_ns"]), int(v["points"]), v["accepted"]
+                if accepted not in ("true", "false"):
+                    raise ValueError(f"accepted={accepted!r}")
+            except (KeyError, ValueError) as err:
+                self.rejected["trajectory_status"] += 1
+                self._warn("bad:trajectory_status", f"ignored a trajectory_status without start_ns, points and "
+                                                    f"accepted true/false: {err}")
+                continue
+            refused = self.online.controller_answered(start_ns, points, accepted == "true")
+            if refused is not None:
+                back = self.online.active
+                self.get_logger().warning(
+                    f"the controller refused plan {refused.plan_id} ({v.get('reason', 'no reason given')}): it goes "
+                    f"on with " + (f"plan {back.plan_id}" if back is not None else "rest")
+                    + "; the next request is planned from there")
+
     # --- reporting -------------------------------------------------------------------------
     def counter_values(self) -> dict:
         v = {f"plans/{k}": n for k, n in self.online.counts.items()}
@@ -271,7 +298,7 @@ class DeformationPlannerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         v = self.counter_values()
-        trouble = bool(self.rejected) or any(self.online.counts[k] for k in ("late", "compute_budget"))
+        trouble = bool(self.rejected) or any(self.online.counts[k] for k in ("late", "compute_budget", "refused"))
         st = DiagnosticStatus(level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
                               name=f"{self.robot}/deformation_planner", hardware_id="volley_cell",
                               message="counters since start",
@@ -287,7 +314,8 @@ class DeformationPlannerNode(Node):
         c = self.online.counts
         return (f"summary: {c['requests']} requests, {c[EXECUTE]} executed, stopped: {c['infeasible']} infeasible, "
                 f"{c['stale']} stale, {c['late']} late, {c['compute_budget']} over budget; {c[IGNORED]} ignored "
-                f"(within thresholds), {c[QUEUED]} queued behind an active hit, rejected {dict(self.rejected) or 0}")
+                f"(within thresholds), {c[QUEUED]} queued behind an active hit, {c['refused']} refused by the controller, "
+                f"rejected {dict(self.rejected) or 0}")
 
 
 def main(args=None) -> int:

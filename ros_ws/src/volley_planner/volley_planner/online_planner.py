@@ -40,6 +40,11 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
   queued (verdict 'queued', the newest one kept) and planned by :meth:`pending_due` once the
   active hit is ``hit_done_after`` past -- from rest after the active motion ends if that
   leaves a swing of ``min_swing_from_rest``, else re-deformed from the returning arm.
+- *The controller's answer* (:meth:`OnlinePlanner.controller_answered`, from
+  ``/<robot>/trajectory_status``): the controller may still refuse a published trajectory (it
+  arrived after its start, or it does not continue the reference it follows). It then keeps
+  its motion, so the plan before the refused one is the active plan again, and the next
+  request is deformed from the state the arm is really in.
 - *No replanning storm*: a request that differs from the active plan's request (or from the
   last request stopped for a reason that time cannot cure) by less than the
   :class:`ReplanThresholds` is ignored.
@@ -55,6 +60,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -304,7 +310,12 @@ class OnlinePlanner:
         self.pending: HitRequest | None = None      # the next hit, while the active one is ahead
         self.plan_counter = 0
         self.counts = {k: 0 for k in ("requests", EXECUTE, "infeasible", "compute_budget", "stale", "late",
-                                      "no_controller", IGNORED, QUEUED)}
+                                      "no_controller", IGNORED, QUEUED, "refused")}
+        # published plans awaiting the controller's answer, in publication order:
+        # (start_ns, points, the plan, the active plan it replaced)
+        self._unanswered: deque = deque(maxlen=64)
+        self._replaced: dict[int, ActivePlan | None] = {}    # plan id -> the active plan it replaced
+        self._refused: set[int] = set()
 
     # ------------------------------------------------------------------ state
     def plan_at(self, t: float) -> ActivePlan | None:
@@ -438,10 +449,42 @@ class OnlinePlanner:
                          f"sim time {sim:.4f} s after {elapsed * 1e3:.2f} ms of computing (compute budget "
                          f"{cfg.compute_budget * 1e3:.1f} ms)"]
             return self._finish(d)
+        previous = self.active
         self.active = ActivePlan(d.plan_id, d.request, d.result, d.t_start, d.request.t_hit, d.t_final,
                                  d.motion_start_time, d.rest_from)
+        self._unanswered.append((int(d.trajectory.start_ns), int(len(d.trajectory.times_from_start_ns)),
+                                 self.active, previous))
+        self._replaced[d.plan_id] = previous
+        while len(self._replaced) > 64:
+            self._refused.discard(next(iter(self._replaced)))
+            self._replaced.pop(next(iter(self._replaced)))
         self.last_stopped = None
         return self._finish(d)
+
+    def controller_answered(self, start_ns: int, points: int, accepted: bool) -> ActivePlan | None:
+        """The controller's answer to a published trajectory (``start_ns``: its stamp, ``points``:
+        how many), in publication order. A refused plan that is still the active one gives way
+        to the plan it replaced -- the controller kept that motion -- or, if that one was refused
+        too, to the one before. Returns the refused plan if it was active (else None); answers
+        that match no published plan are ignored (e.g. another planner's)."""
+        for i, (s_ns, n, plan, previous) in enumerate(self._unanswered):
+            if s_ns == int(start_ns) and n == int(points):
+                break
+        else:
+            return None
+        for _ in range(i + 1):           # answered, or older ones whose answer was lost
+            self._unanswered.popleft()
+        if accepted:
+            return None
+        self.counts["refused"] += 1
+        self._refused.add(plan.plan_id)
+        if self.active is not plan:
+            return None
+        back = previous
+        while back is not None and back.plan_id in self._refused:
+            back = self._replaced.get(back.plan_id)
+        self.active = back
+        return plan
 
     def handle(self, req: HitRequest, now: float, latest_sim_time: Callable[[], float] | None = None) -> Decision:
         """:meth:`decide` then :meth:`commit` (for callers without a message to build)."""

@@ -328,6 +328,33 @@ def test_torque_check_waits_for_the_record_of_a_plan(sim):
     assert summ["torque"]["left"]["max_excess"] == pytest.approx(2.0)
 
 
+@pytest.mark.parametrize("refusal_first", [False, True])
+def test_a_plan_the_controller_refused_is_not_checked_the_one_before_stays(sim, refusal_first):
+    """/<robot>/trajectory_status: the controller refused plan B (it kept following A), so the
+    torques are A's, checked against A's bounds; B's narrow bounds would make them
+    violations. The refusal may come before B's feasibility record or after it."""
+    ref = Referee(sim.cell)
+    a = parse_feasibility("left", _record("A", 1.0, 1.3, [1.0, 1.3], [[-1] * 3], [[1] * 3]))
+    b = parse_feasibility("left", _record("B", 1.1, 1.3, [1.1, 1.3], [[0.9] * 3], [[1.0] * 3]))
+    ref.add_feasibility(a)
+    if refusal_first:
+        ref.add_trajectory_status("left", 1.1, accepted=False)
+        ref.add_feasibility(b)
+    else:
+        ref.add_feasibility(b)
+        ref.add_trajectory_status("left", 1.1, accepted=False)
+    ref.add_trajectory_status("left", 1.0, accepted=True)
+    for k in range(1, 300):
+        ref.add_effort("left", 1.0 + k * 1e-3, (0.5, 0.0, -0.5))      # inside A, outside B
+    summ = ref.finish()
+    st = summ["torque"]["left"]
+    assert (st["checked"], st["violations"], st["plans_execute"], st["plans_refused"]) == (299, 0, 2, 1), st
+    plans = {p["plan_id"]: p for p in summ["plans"]}
+    assert plans["B"]["refused"] and plans["B"]["checked"] == 0 and not plans["A"]["refused"]
+    with pytest.raises(RefereeInputError, match="status.name"):
+        ref.add_trajectory_status("middle", 1.0, accepted=False)
+
+
 @pytest.mark.parametrize("change, field", [
     ({"verdict": "maybe"}, "verdict"),
     ({"t_start": "soon"}, "t_start"),

@@ -90,7 +90,9 @@ plan goes on). Each effort command stamped t in [t_start, t_final] of the plan i
 checked joint by joint against its interval (t on an edge: the later interval; the last edge
 belongs to the last interval); a sample with some joint outside [lo - tol, hi + tol] is a
 violation. Commands are checked ``torque_check_delay`` after their stamp (so the record of a
-plan that starts at once is in), all remaining ones at ``finish()``. Reported per robot and
+plan that starts at once is in), all remaining ones at ``finish()``. A plan the controller
+refused (its ``trajectory_status``, ``add_trajectory_status``) never ran and is dropped; the
+plan before it stays in force (counted as ``plans_refused``). Reported per robot and
 per plan: checked samples, violations, max excess (Nm), the worst sample; samples in force of
 no plan or outside the plan's bound grid are counted apart. With the model the planner
 assumes this must stay at zero violations.
@@ -998,9 +1000,10 @@ class Referee:
         self.plans = {r: [] for r in self.robots}
         self.plan_stats: dict = {}
         self.efforts = {r: [] for r in self.robots}
+        self._refusals = {r: [] for r in self.robots}     # refused starts whose record has not come yet
         self.torque = {r: {"received": 0, "missed": 0, "t_first": None, "t_last": None, "checked": 0,
                            "violations": 0, "max_excess": 0.0, "worst": None, "unplanned": 0,
-                           "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0,
+                           "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0, "plans_refused": 0,
                            "boundary": 0, "boundary_max_excess": 0.0, "during_contact": 0,
                            "during_contact_max_excess": 0.0} for r in self.robots}
         self.finished = None
@@ -1084,11 +1087,36 @@ class Referee:
             st["plans_stop"] += 1
             return
         st["plans_execute"] += 1
-        self.plans[rec.robot].append(rec)
         self.plan_stats[(rec.robot, rec.plan_id)] = {
             "robot": rec.robot, "plan_id": rec.plan_id, "motion_id": rec.motion_id, "t_start": rec.t_start,
             "t_final": rec.t_final, "t_hit": rec.t_hit, "intervals": int(rec.edges.size - 1), "checked": 0,
-            "violations": 0, "max_excess": 0.0}
+            "violations": 0, "max_excess": 0.0, "refused": False}
+        pending = self._refusals[rec.robot]
+        match = next((i for i, t in enumerate(pending) if abs(t - rec.t_start) < 0.5e-3), None)
+        if match is not None:                 # the controller's refusal came before the record
+            del pending[match]
+            self._refuse(rec)
+            return
+        self.plans[rec.robot].append(rec)
+
+    def add_trajectory_status(self, robot: str, t_start: float, accepted: bool) -> None:
+        """The controller's answer to a trajectory starting at ``t_start`` (its
+        /<robot>/trajectory_status). A refused plan never ran: the plan before it stays in
+        force for the torque check (module docstring, *Torque check*)."""
+        if robot not in self.plans:
+            raise RefereeInputError("status.name", f"robot {robot!r} is not refereed ({self.robots})")
+        if accepted:
+            return
+        plans = self.plans[robot]
+        for i in range(len(plans) - 1, -1, -1):      # the newest plan with that start
+            if abs(plans[i].t_start - t_start) < 0.5e-3:
+                self._refuse(plans.pop(i))
+                return
+        self._refusals[robot].append(float(t_start))
+
+    def _refuse(self, rec: FeasibilityRecord) -> None:
+        self.torque[rec.robot]["plans_refused"] += 1
+        self.plan_stats[(rec.robot, rec.plan_id)]["refused"] = True
 
     # --- output ------------------------------------------------------------------------------
     def poll_events(self) -> list[Event]:

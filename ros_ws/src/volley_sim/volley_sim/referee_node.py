@@ -9,6 +9,8 @@ turns messages into Referee calls and its results into messages, log lines and a
   in   /<robot>/hit_request       trajectory_msgs/MultiDOFJointTrajectory  requested paddle hit state
   in   /<robot>/effort_command    sensor_msgs/JointState          commanded torques (stamp = joint state's)
   in   /<robot>/feasibility       diagnostic_msgs/DiagnosticArray "<robot>/deformation_planner" records
+  in   /<robot>/trajectory_status diagnostic_msgs/DiagnosticArray the controller's answers: a refused
+                                                                  plan is dropped from the torque check
   out  /referee/score             diagnostic_msgs/DiagnosticArray every ``score_period`` of sim time and
                                                                   on every event
   out  ``summary_file``           JSON summary, written once at the end of the run (also on
@@ -154,6 +156,8 @@ class RefereeNode(Node):
                                          deep)
                 self.create_subscription(DiagnosticArray, f"/{r}/feasibility",
                                          lambda m, r=r: self._on_feasibility(r, m), reliable)
+                self.create_subscription(DiagnosticArray, f"/{r}/trajectory_status",
+                                         lambda m, r=r: self._on_trajectory_status(r, m), reliable)
         self._score_msg = DiagnosticArray()
         self.get_logger().info(
             f"referee for {robots}, pucks {pucks}: score every {p['score_period']:.3f} s sim time on /referee/score, "
@@ -329,6 +333,24 @@ class RefereeNode(Node):
                 self._reject(topic, RefereeInputError(f"values[{err.field}]", err.problem))
                 continue
             self.accepted["feasibility"] += 1
+
+    @quiet_at_shutdown
+    def _on_trajectory_status(self, robot: str, msg: DiagnosticArray) -> None:
+        topic = f"/{robot}/trajectory_status"
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            try:
+                if values.get("accepted") not in ("true", "false"):
+                    raise RefereeInputError("values[accepted]", f"{values.get('accepted')!r}, expected true or false")
+                try:
+                    start_ns = int(values["start_ns"])
+                except (KeyError, ValueError):
+                    raise RefereeInputError("values[start_ns]", f"not an integer: {values.get('start_ns')!r}") from None
+                self.ref.add_trajectory_status(robot, start_ns * 1e-9, values["accepted"] == "true")
+            except RefereeInputError as err:
+                self._reject(topic, err)
+                continue
+            self.accepted["trajectory_status"] += 1
 
     # --- outputs -----------------------------------------------------------------------------
     def _after_input(self, t_ns: int) -> None:
