@@ -355,6 +355,30 @@ def test_a_plan_the_controller_refused_is_not_checked_the_one_before_stays(sim, 
         ref.add_trajectory_status("middle", 1.0, accepted=False)
 
 
+@pytest.mark.parametrize("answer_first", [False, True])
+def test_a_plan_that_reached_the_controller_late_is_in_force_from_its_arrival(sim, answer_first):
+    """The controller accepted B (start 1.1 s) only at 1.105 s (within its max_start_lag):
+    the commands up to 1.105 s still came from A and are checked against A's bounds, from
+    1.106 s on against B's; the first of them is B's boundary sample."""
+    ref = Referee(sim.cell)
+    ref.add_feasibility(parse_feasibility("left", _record("A", 1.0, 1.3, [1.0, 1.3], [[-1] * 3], [[1] * 3])))
+    b = parse_feasibility("left", _record("B", 1.1, 1.3, [1.1, 1.3], [[4] * 3], [[5] * 3]))
+    if answer_first:
+        ref.add_trajectory_status("left", 1.1, accepted=True, received_at=1.105)
+        ref.add_feasibility(b)
+    else:
+        ref.add_feasibility(b)
+        ref.add_trajectory_status("left", 1.1, accepted=True, received_at=1.105)
+    for k in range(1, 300):
+        t = 1.0 + k * 1e-3
+        ref.add_effort("left", t, (0.5,) * 3 if t < 1.1055 else (4.5,) * 3)
+    summ = ref.finish()
+    st = summ["torque"]["left"]
+    assert (st["violations"], st["boundary"], st["plans_late_at_controller"]) == (0, 1, 1), st
+    plans = {p["plan_id"]: p for p in summ["plans"]}
+    assert plans["A"]["checked"] == 105 and plans["B"]["checked"] == 299 - 105 - 1
+
+
 @pytest.mark.parametrize("change, field", [
     ({"verdict": "maybe"}, "verdict"),
     ({"t_start": "soon"}, "t_start"),

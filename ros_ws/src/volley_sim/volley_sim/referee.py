@@ -92,7 +92,9 @@ belongs to the last interval); a sample with some joint outside [lo - tol, hi + 
 violation. Commands are checked ``torque_check_delay`` after their stamp (so the record of a
 plan that starts at once is in), all remaining ones at ``finish()``. A plan the controller
 refused (its ``trajectory_status``, ``add_trajectory_status``) never ran and is dropped; the
-plan before it stays in force (counted as ``plans_refused``). Reported per robot and
+plan before it stays in force (counted as ``plans_refused``). One that reached the controller
+after its t_start is in force from the step after its arrival (the commands before came from
+the plan before it; counted as ``plans_late_at_controller``). Reported per robot and
 per plan: checked samples, violations, max excess (Nm), the worst sample; samples in force of
 no plan or outside the plan's bound grid are counted apart. With the model the planner
 assumes this must stay at zero violations.
@@ -266,6 +268,14 @@ class FeasibilityRecord:
     edges: np.ndarray | None = None   # K + 1 interval edges (sim s)
     lo: np.ndarray | None = None      # K x 3 certified lower bounds of the commanded torque
     hi: np.ndarray | None = None      # K x 3
+    # from when the controller follows it: t_start, or later if the trajectory reached the
+    # controller after its start (trajectory_status received_at_ns; the commands before that
+    # still came from the plan before)
+    t_in_force: float | None = None
+
+    @property
+    def in_force(self) -> float:
+        return self.t_start if self.t_in_force is None else self.t_in_force
 
 
 def _json_field(values: dict, key: str):
@@ -1000,10 +1010,12 @@ class Referee:
         self.plans = {r: [] for r in self.robots}
         self.plan_stats: dict = {}
         self.efforts = {r: [] for r in self.robots}
-        self._refusals = {r: [] for r in self.robots}     # refused starts whose record has not come yet
+        # controller answers (t_start, accepted, received_at) whose record has not come yet
+        self._answers = {r: [] for r in self.robots}
         self.torque = {r: {"received": 0, "missed": 0, "t_first": None, "t_last": None, "checked": 0,
                            "violations": 0, "max_excess": 0.0, "worst": None, "unplanned": 0,
                            "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0, "plans_refused": 0,
+                           "plans_late_at_controller": 0,
                            "boundary": 0, "boundary_max_excess": 0.0, "during_contact": 0,
                            "during_contact_max_excess": 0.0} for r in self.robots}
         self.finished = None
@@ -1091,28 +1103,41 @@ class Referee:
             "robot": rec.robot, "plan_id": rec.plan_id, "motion_id": rec.motion_id, "t_start": rec.t_start,
             "t_final": rec.t_final, "t_hit": rec.t_hit, "intervals": int(rec.edges.size - 1), "checked": 0,
             "violations": 0, "max_excess": 0.0, "refused": False}
-        pending = self._refusals[rec.robot]
-        match = next((i for i, t in enumerate(pending) if abs(t - rec.t_start) < 0.5e-3), None)
-        if match is not None:                 # the controller's refusal came before the record
-            del pending[match]
-            self._refuse(rec)
-            return
+        pending = self._answers[rec.robot]
+        match = next((i for i, a in enumerate(pending) if abs(a[0] - rec.t_start) < 0.5e-3), None)
+        if match is not None:                 # the controller's answer came before the record
+            _, accepted, received_at = pending.pop(match)
+            if not accepted:
+                self._refuse(rec)
+                return
+            self._in_force(rec, received_at)
         self.plans[rec.robot].append(rec)
 
-    def add_trajectory_status(self, robot: str, t_start: float, accepted: bool) -> None:
+    def add_trajectory_status(self, robot: str, t_start: float, accepted: bool,
+                              received_at: float | None = None) -> None:
         """The controller's answer to a trajectory starting at ``t_start`` (its
-        /<robot>/trajectory_status). A refused plan never ran: the plan before it stays in
-        force for the torque check (module docstring, *Torque check*)."""
+        /<robot>/trajectory_status), which reached it at sim time ``received_at``. A refused
+        plan never ran: the plan before it stays in force for the torque check. An accepted
+        one that arrived after its start is in force from the step after ``received_at``
+        (module docstring, *Torque check*)."""
         if robot not in self.plans:
             raise RefereeInputError("status.name", f"robot {robot!r} is not refereed ({self.robots})")
-        if accepted:
-            return
         plans = self.plans[robot]
         for i in range(len(plans) - 1, -1, -1):      # the newest plan with that start
-            if abs(plans[i].t_start - t_start) < 0.5e-3:
-                self._refuse(plans.pop(i))
+            if abs(plans[i].t_start - t_start) < 0.5e-3 and plans[i].t_in_force is None:
+                if accepted:
+                    self._in_force(plans[i], received_at)
+                else:
+                    self._refuse(plans.pop(i))
                 return
-        self._refusals[robot].append(float(t_start))
+        self._answers[robot].append((float(t_start), bool(accepted), received_at))
+        del self._answers[robot][:-64]
+
+    def _in_force(self, rec: FeasibilityRecord, received_at: float | None) -> None:
+        rec.t_in_force = rec.t_start
+        if received_at is not None and received_at + self.dt > rec.t_start + TIME_EPS:
+            rec.t_in_force = received_at + self.dt
+            self.torque[rec.robot]["plans_late_at_controller"] += 1
 
     def _refuse(self, rec: FeasibilityRecord) -> None:
         self.torque[rec.robot]["plans_refused"] += 1
@@ -1181,7 +1206,7 @@ class Referee:
     def _plan_at(self, robot, t):
         best = None
         for rec in self.plans[robot]:     # arrival order: a later plan replaces from its t_start
-            if rec.t_start <= t + TIME_EPS:
+            if rec.in_force <= t + TIME_EPS:
                 best = rec
         return best
 
@@ -1205,7 +1230,7 @@ class Referee:
             k = min(max(int(np.searchsorted(e, t + TIME_EPS, side="right")) - 1, 0), e.size - 2)
             lo, hi = plan.lo[k], plan.hi[k]
             excess = max(max(lo[j] - tau[j], tau[j] - hi[j]) for j in range(3))
-            apart = ("boundary" if min(abs(t - plan.t_start), abs(t - plan.t_final)) < 0.5e-3
+            apart = ("boundary" if min(abs(t - plan.in_force), abs(t - plan.t_final)) < 0.5e-3
                      else "during_contact" if self._near_contact(robot, t) else None)
             if apart is not None:
                 st[apart] += 1

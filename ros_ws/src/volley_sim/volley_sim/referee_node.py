@@ -346,7 +346,13 @@ class RefereeNode(Node):
                     start_ns = int(values["start_ns"])
                 except (KeyError, ValueError):
                     raise RefereeInputError("values[start_ns]", f"not an integer: {values.get('start_ns')!r}") from None
-                self.ref.add_trajectory_status(robot, start_ns * 1e-9, values["accepted"] == "true")
+                try:
+                    received_ns = int(values.get("received_at_ns", "-1"))
+                except ValueError:
+                    raise RefereeInputError("values[received_at_ns]",
+                                            f"not an integer: {values['received_at_ns']!r}") from None
+                self.ref.add_trajectory_status(robot, start_ns * 1e-9, values["accepted"] == "true",
+                                               received_ns * 1e-9 if received_ns >= 0 else None)
             except RefereeInputError as err:
                 self._reject(topic, err)
                 continue
