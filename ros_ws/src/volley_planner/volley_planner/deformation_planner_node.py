@@ -226,7 +226,9 @@ class DeformationPlannerNode(Node):
     @quiet_at_shutdown
     def _on_request(self, msg: MultiDOFJointTrajectory) -> None:
         wall = time.perf_counter()
-        now_ns = self._sim_now_ns()
+        # the newest /clock, not the executor's: on a loaded machine this callback may run
+        # well after the request came, and t_start = now + compute_budget must lie ahead
+        now_ns = self._latest_sim_ns()
         try:
             req = from_msg(msg, self.robot)
         except HitRequestError as err:
