@@ -26,6 +26,7 @@
     contact_force: 0.0
     contact_offset: 0.03
     budget_clock: sim               # sim | wall: the clock Algorithm 1's budget is measured on
+    max_compute_budget: 0.2         # sim s: a later start (swing from rest) leaves up to this much compute time
     min_real_time_factor: 0.05      # sim: count at least this many sim s per wall s (a stalled sim)
     max_real_time_factor: 1.0       # wall: sim s per wall s at most (lockstep ~0.8, realtime 1.0)
     publish_reserve: 0.002          # wall s kept for building and sending the trajectory

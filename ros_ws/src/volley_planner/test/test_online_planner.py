@@ -304,6 +304,16 @@ def test_budget_in_sim_seconds_with_a_sim_clock():
                             wall_clock=lambda: next(ticks) * 1e-3)
     d = stalled.decide(request(), NOW, sim_clock=lambda: NOW)
     assert d.verdict == "stop" and d.kind == "compute_budget", d.reasons
+    # a swing from rest starts max_swing_duration before the hit (here 0.25 s from now): with
+    # max_compute_budget the time until that start may be used, so the sim that jumped 4 ms
+    # does not stop it, one that jumped past the start does
+    later = replace(cfg, max_compute_budget=0.2)
+    assert later.budgets(0.25) == pytest.approx((0.2 - 0.002, 0.2 - 0.002))
+    assert later.budgets(0.004) == pytest.approx((cfg.sim_budget, cfg.wall_budget))   # never below
+    d = OnlinePlanner(slow, "left", later).decide(request(), NOW, sim_clock=lambda: NOW + 0.004)
+    assert d.verdict == "execute" and d.t_start - NOW == pytest.approx(LEAD - 0.45), d.reasons
+    d = OnlinePlanner(slow, "left", later).decide(request(), NOW, sim_clock=lambda: NOW + 0.199)
+    assert d.verdict == "stop" and d.kind == "compute_budget", d.reasons
     # budget_clock 'wall' ignores the sim clock: the 6 ms wall budget is spent as before
     d = OnlinePlanner(slow, "left", replace(cfg, budget_clock="wall")).decide(request(), NOW, sim_clock=lockstep_sim)
     assert d.verdict == "stop" and d.kind == "compute_budget", d.reasons

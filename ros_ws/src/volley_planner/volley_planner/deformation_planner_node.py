@@ -100,6 +100,7 @@ class DeformationPlannerNode(Node):
             max_candidates=p["max_candidates"] or None, point_period=p["trajectory_point_period"],
             max_real_time_factor=p["max_real_time_factor"], publish_reserve=p["publish_reserve"],
             budget_clock=p["budget_clock"], min_real_time_factor=p["min_real_time_factor"],
+            max_compute_budget=p["max_compute_budget"],
             min_start_lead=p["min_start_lead"], max_swing_duration=p["max_swing_duration"],
             contact_force=p["contact_force"], contact_offset=p["contact_offset"],
             same_hit_window=p["same_hit_window"], hit_done_after=p["hit_done_after"],
@@ -173,6 +174,9 @@ class DeformationPlannerNode(Node):
                                     "publish_reserve sim s passed (read from /clock while it computes); wall: "
                                     "for compute_budget / max_real_time_factor - publish_reserve wall s",
                              dict(additional_constraints="one of: sim, wall")),
+            "max_compute_budget": (0.2, "sim s: a motion that starts later than now + compute_budget (a swing "
+                                        "from rest) may compute until its start, at most this long; 0: "
+                                        "compute_budget only", fr(0.0, 5.0)),
             "min_real_time_factor": (0.05, "budget_clock sim: count at least this many sim s per wall s (a "
                                            "stalled sim still ends the computation)", fr(0.001, 100.0)),
             "publish_reserve": (0.002, "wall s of the budget kept for building and sending the trajectory",

@@ -24,8 +24,11 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
   ``min_real_time_factor`` sim s per wall s). Without a sim clock (or ``budget_clock='wall'``)
   it gets the wall-clock budget ``compute_budget / max_real_time_factor - publish_reserve``:
   sim time runs at most ``max_real_time_factor`` times as fast as the wall clock, and the
-  message still has to be built and sent. Either way :meth:`OnlinePlanner.commit` checks the
-  start against the latest sim time before anything is published ('late').
+  message still has to be built and sent. A motion that starts later than ``now +
+  compute_budget`` (a swing from rest waits at rest until ``max_swing_duration`` before the
+  hit) may use the time until its start, up to ``max_compute_budget`` (Fig. 4: what counts
+  is that the plan is out before its start). Either way :meth:`OnlinePlanner.commit` checks
+  the start against the latest sim time before anything is published ('late').
 - *Start state*: the desired state of the current plan at ``t_start``
   (:meth:`DeformedMotion.state`), or rest when idle; re-deformation mid-motion keeps the
   current swing's ``motion_start_time`` while the hit is still ahead, so the same part of
@@ -102,7 +105,9 @@ class OnlineConfig:
     seconds of the budget kept for building and sending the message; ``budget_clock``: 'sim'
     (Algorithm 1's budget in sim seconds when :meth:`OnlinePlanner.decide` gets a sim clock) or
     'wall'; ``min_real_time_factor``: sim seconds counted per wall second at least (a stalled
-    sim still ends the computation); ``min_start_lead``: the
+    sim still ends the computation); ``max_compute_budget``: when the new motion starts later
+    than now + compute_budget (a swing from rest waits for its start), Algorithm 1 may use the
+    time until that start, up to this many sim seconds (0: compute_budget only); ``min_start_lead``: the
     start must still be this far (sim s) ahead of the latest sim time when publishing;
     ``point_period``: spacing of the trajectory points (s, a multiple of 1 ms);
     ``bound_method``, ``disturbance``, ``max_candidates``: passed to Algorithm 1;
@@ -117,6 +122,7 @@ class OnlineConfig:
     publish_reserve: float = 0.002
     budget_clock: str = "sim"
     min_real_time_factor: float = 0.05
+    max_compute_budget: float = 0.0     # sim s: a later start leaves this much compute time at most
     min_start_lead: float = 0.0005
     thresholds: ReplanThresholds = ReplanThresholds()
     max_swing_duration: float = 0.45
@@ -141,6 +147,8 @@ class OnlineConfig:
                              f"got {self.publish_reserve}")
         if self.budget_clock not in ("sim", "wall"):
             raise ValueError(f"budget_clock must be 'sim' or 'wall', got {self.budget_clock!r}")
+        if not self.max_compute_budget >= 0:
+            raise ValueError(f"max_compute_budget must be >= 0, got {self.max_compute_budget}")
         if not self.min_real_time_factor > 0:
             raise ValueError(f"min_real_time_factor must be > 0, got {self.min_real_time_factor}")
         if not self.sim_budget > 0:
@@ -164,6 +172,17 @@ class OnlineConfig:
         min_start_lead ahead once the message is built and sent (publish_reserve, at most as
         many sim seconds as wall seconds in realtime, fewer in lockstep)."""
         return self.compute_budget - self.min_start_lead - self.publish_reserve
+
+    def budgets(self, slack: float) -> tuple[float, float]:
+        """(sim, wall) seconds Algorithm 1 may use for a motion that starts ``slack`` sim s
+        after now: the time until the start (less the lead and the publishing reserve), at
+        least the compute_budget's share, at most max_compute_budget."""
+        sim, wall = self.sim_budget, self.wall_budget
+        if self.max_compute_budget > 0:
+            until_start = min(self.max_compute_budget, slack - self.min_start_lead)
+            sim = max(sim, until_start - self.publish_reserve)
+            wall = max(wall, until_start / self.max_real_time_factor - self.publish_reserve)
+        return sim, wall
 
 
 @dataclass
@@ -406,15 +425,16 @@ class OnlinePlanner:
         t_start = req.t_hit - k * dt          # on the 1 ms grid that ends at t_hit
         motion_start = a.motion_start_time if a is not None and t_start < a.t_hit else t_start
         d.t_start, d.motion_start_time = t_start, motion_start
+        sim_budget, wall_budget = cfg.budgets(t_start - now)
         inp = PlanningInput(current_time=now, start_time=t_start, motion_start_time=motion_start,
                             start_state=self.rest if from_rest else self.desired_state(t_start),
                             hit_state=TaskState(req.x, req.xd),
-                            t_hit=req.t_hit, return_to_rest=ReturnToRest(), compute_budget=cfg.wall_budget,
+                            t_hit=req.t_hit, return_to_rest=ReturnToRest(), compute_budget=wall_budget,
                             bound_method=cfg.bound_method, disturbance=cfg.disturbance,
                             hit_contact=hit_contact(req.x[2], cfg), max_candidates=cfg.max_candidates)
         if sim_clock is not None and cfg.budget_clock == "sim":
             wall, floor = self.wall, cfg.min_real_time_factor
-            inp = replace(inp, compute_budget=cfg.sim_budget,
+            inp = replace(inp, compute_budget=sim_budget,
                           budget_spent=lambda: max(sim_clock() - now, (wall() - w0) * floor))
         res = self.planner.plan(inp)
         d.result = res
