@@ -562,3 +562,135 @@ def test_the_juggling_sample_bag_has_both_pucks_and_both_robots_hitting(tmp_path
         assert counts.get(topic, 0) > 0, (topic, counts)
     res = report.make_report(JUGGLE_BAG, tmp_path / "report", progress=False)
     assert not res.missing and "torques" in res.figures
+
+
+# ------------------------------------------------------------------------------ several pucks
+def test_one_puck_figure_names_no_puck(made):
+    """One puck: the legend and the hit labels are the single-puck ones (no puck names)."""
+    f = made.figures["puck"]
+    assert f.drawn["legend"] == ["net", "actual (ground truth)", "predicted (puck_prediction)", "requested hit",
+                                 "actual hit (closest approach)"]
+    assert list(f.drawn["paths"]) == ["puck"] and list(f.data["pucks"]) == ["puck"]
+    assert [h["puck"] for h in f.data["hits"]] == ["puck"]
+    assert f.drawn["hit_labels"] and not any(lab.startswith("puck") for lab in f.drawn["hit_labels"])
+    assert made.bag.puck_names == ["puck"] and made.bag.pucks["puck"] is made.bag.puck
+    assert made.bag.predictions["left"] is made.bag.puck_predictions[("left", "puck")]
+
+
+def _juggle_topics(topics) -> dict:
+    """topic -> [(stamp s, x, y)] (Odometry) or [stamp s] (Path), deserialized with rclpy."""
+    from nav_msgs.msg import Odometry, Path as PathMsg
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+    out = {t: [] for t in topics}
+    with Reader(JUGGLE_BAG) as reader:
+        for c, _, raw in reader.messages(connections=[c for c in reader.connections if c.topic in out]):
+            if c.msgtype == "nav_msgs/msg/Odometry":
+                m = deserialize_message(raw, Odometry)
+                out[c.topic].append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.pose.pose.position.x,
+                                     m.pose.pose.position.y))
+            else:
+                m = deserialize_message(raw, PathMsg)
+                out[c.topic].append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
+    return out
+
+
+JUGGLE_TOPICS = ("/sim/puck/ground_truth", "/sim/puck2/ground_truth", "/sim/puck/set_state", "/sim/puck2/set_state",
+                 "/left/puck_prediction", "/left/puck2/puck_prediction", "/right/puck_prediction",
+                 "/right/puck2/puck_prediction")
+
+
+@pytest.fixture(scope="module")
+def juggle(tmp_path_factory):
+    import yaml
+    if not (JUGGLE_BAG / "metadata.yaml").is_file():
+        pytest.skip("no juggling bag in this checkout")
+    meta = yaml.safe_load((JUGGLE_BAG / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    res = report.make_report(JUGGLE_BAG, tmp_path_factory.mktemp("juggle") / "report", progress=False, max_hits=0)
+    return res, counts, _juggle_topics(JUGGLE_TOPICS)
+
+
+def test_juggle_every_puck_is_read(juggle):
+    """Both pucks' ground truth, set_state and per-robot predictions, as many samples as
+    metadata.yaml counts and equal to the topics' messages; the first puck's API unchanged."""
+    res, counts, msgs = juggle
+    data = res.bag
+    assert data.puck_names == ["puck", "puck2"] and list(data.pucks) == ["puck", "puck2"]
+    assert data.puck is data.pucks["puck"] and data.set_states == data.puck_set_states["puck"]
+    for n in ("puck", "puck2"):
+        s, truth = data.pucks[n], np.array(msgs[f"/sim/{n}/ground_truth"])
+        assert len(s.t) == counts[f"/sim/{n}/ground_truth"] == len(truth) > 7000
+        np.testing.assert_allclose(s.t, truth[:, 0], atol=1e-9)
+        np.testing.assert_array_equal(s.v[:, :2], truth[:, 1:])
+        states = data.puck_set_states[n]
+        assert len(states) == counts[f"/sim/{n}/set_state"]
+        np.testing.assert_allclose([st[:3] for st in states], msgs[f"/sim/{n}/set_state"], atol=1e-9)
+    assert [len(data.puck_set_states[n]) for n in ("puck", "puck2")] == [1, 3]      # the bag's README run
+    for r in ("left", "right"):
+        assert data.predictions[r] is data.puck_predictions[(r, "puck")]
+        for n, topic in (("puck", f"/{r}/puck_prediction"), ("puck2", f"/{r}/puck2/puck_prediction")):
+            preds = data.puck_predictions[(r, n)]
+            assert len(preds) == counts[topic] > 0 and all(p.puck == n and p.robot == r for p in preds)
+            np.testing.assert_allclose([p.stamp for p in preds], msgs[topic], atol=1e-9)
+    assert not data.wrong_type and not any("puck" in k for k in data.skipped), data.skipped
+
+
+def test_juggle_puck_figure_draws_both_pucks_and_their_hits(juggle):
+    res, counts, msgs = juggle
+    f = res.figures["puck"]
+    d = f.data
+    # a drawn path per puck, its points (less the NaN breaks at teleports) the puck's ground truth
+    assert list(f.drawn["paths"]) == ["puck", "puck2"]
+    for n, xy in f.drawn["paths"].items():
+        truth = np.array(msgs[f"/sim/{n}/ground_truth"])[:, 1:]
+        drawn = xy[~np.isnan(xy[:, 0])]
+        np.testing.assert_array_equal(drawn, truth)
+        np.testing.assert_array_equal(d["pucks"][n]["xy"], truth)
+    assert not np.array_equal(f.drawn["paths"]["puck"], f.drawn["paths"]["puck2"])
+    np.testing.assert_array_equal(d["actual"]["xy"], d["pucks"]["puck"]["xy"])
+    assert {"puck actual (ground truth)", "puck2 actual (ground truth)", "puck predicted (puck_prediction)",
+            "puck2 predicted (puck2/puck_prediction)"} <= set(f.drawn["legend"])
+    # every prediction, on its own puck
+    per_puck = {n: sum(counts[f"/{r}/{t}"] for r in ("left", "right")) for n, t in
+                (("puck", "puck_prediction"), ("puck2", "puck2/puck_prediction"))}
+    assert {n: sum(p["puck"] == n for p in d["predictions"]) for n in per_puck} == per_puck
+    for p in d["predictions"]:       # against its own puck the first 0.2 s of a prediction are close
+        early = (p["t"] - p["stamp"]) < 0.2
+        assert np.nanmedian(p["error_mm"][early]) < 20, (p["robot"], p["puck"], p["stamp"])
+    # each hit on the puck passing nearest to its requested point within t_hit ± HIT_WINDOW
+    truth = {n: np.array(msgs[f"/sim/{n}/ground_truth"]) for n in ("puck", "puck2")}
+    near = {}
+    for h in d["hits"]:
+        dist = {}
+        for n, tr in truth.items():
+            sel = np.abs(tr[:, 0] - h["t_hit"]) <= report_data.HIT_WINDOW
+            dist[n] = np.linalg.norm(tr[sel, 1:] - h["requested_puck_xy"], axis=1).min() if sel.any() else np.inf
+        assert h["puck"] == min(dist, key=dist.get), (h["robot"], h["plan_id"], dist)
+        if dist[h["puck"]] < 0.03:   # a hit that met its puck: the actual hit is on that puck, close to the request
+            assert h["distance_mm"] < 30, h
+            near.setdefault(h["puck"], []).append((h["robot"], h["plan_id"]))
+    assert set(near) == {"puck", "puck2"} and len(near["puck2"]) >= 2 and len(near["puck"]) >= 6, near
+    assert {r for r, _ in near["puck2"]} == {"left", "right"}
+    labels = f.drawn["hit_labels"]
+    assert sum(lab.startswith("puck2: ") for lab in labels) == sum(h["puck"] == "puck2" for h in d["hits"]
+                                                                     if "actual_puck_xy" in h)
+    assert sum(lab.startswith("puck: ") for lab in labels) >= 6
+
+
+def test_juggle_timeline_has_every_pucks_throws_and_referee_events(juggle):
+    res, counts, msgs = juggle
+    tl = res.figures["timeline"].data
+    for n in ("puck", "puck2"):
+        throws = [e for e in tl["events"] if e["lane"] == "throws" and e["puck"] == n]
+        assert len(throws) == counts[f"/sim/{n}/set_state"]
+        np.testing.assert_allclose([e["t"] for e in throws], [t for t, _, _ in msgs[f"/sim/{n}/set_state"]],
+                                   atol=1e-9)
+    # the referee's per-puck counters (puck2/hits/<robot>, ...) are drawn on their lanes, by puck
+    final = res.bag.scores[-1][1]
+    for lane, base in (("hits", "hits"), ("returns", "returns")):
+        for r in ("left", "right"):
+            for n, key in (("puck", f"{base}/{r}"), ("puck2", f"puck2/{base}/{r}")):
+                got = [e for e in tl["events"] if e["lane"] == lane and e["who"] == r and e["puck"] == n]
+                assert len(got) == int(final[key]), (key, got)
+    assert "puck2" not in tl["counters_not_drawn"]

@@ -13,11 +13,15 @@ figure needs; every function here returns the series it plots):
 - ``torques_<robot>.png``: the commanded torques (effort_command) against the certified
   enclosure [lo, hi] per interval of the plan in force (Figs. 14-16), violations counted;
 - ``tracking_<robot>.png``: e and ė (tracking_error) against the certified ±bounds (eq. 30);
-- ``puck.png``: the actual puck path, the predicted paths (puck_prediction) and their error,
-  the requested vs the actual hit points;
+- ``puck.png``: the actual path of every puck in the bag (``/sim/<puck>/ground_truth``; with
+  several pucks each in its own colour, the MuJoCo model's, and named in the legend), the
+  predicted paths (``puck_prediction``, ``<puck>/puck_prediction``: robot colour, a line style
+  per puck) and their error, the requested vs the actual hit points (each hit on the puck it
+  belongs to, named in its label when there are several);
 - ``compute.png``: planner compute times, histogram and box plot per robot and verdict (Fig. 17);
-- ``timeline.png``: throws, hit requests, plans (execute spans, stops), and the referee's
-  hits, returns, faults and rally ends.
+- ``timeline.png``: throws and placements of every puck, hit requests, plans (execute spans,
+  stops), and the referee's hits, returns, faults and rally ends (with several pucks the
+  throws and the events of the pucks after the first are named by puck).
 
 Missing topics: every figure whose topics are in the bag is made; the page and stderr name
 the figures that are not and the topics they lack, and the command then exits with code 1
@@ -41,6 +45,11 @@ from .report_data import ReportError
 
 ROBOT_COLORS = {"left": "#d9592f", "right": "#3373d9"}
 JOINT_COLORS = ("#1f77b4", "#2ca02c", "#9467bd")
+#: the first puck's colour in the puck figure (its line in the timeline: "0.2"); the pucks
+#: after it have the colours the cell's MuJoCo model (and so ``volley render``) gives them
+FIRST_PUCK_COLOR = "0.35"
+#: prediction line style per puck (in the order of the bag's pucks)
+PUCK_STYLES = ("--", "-.", ":", (0, (6, 2, 1, 2, 1, 2)))
 #: the files a report writes (a re-run into the same folder removes only these)
 FIGURE_FILES = ("hits_*_*.png", "torques_*.png", "tracking_*.png", "puck.png", "compute.png", "timeline.png")
 TITLES = {
@@ -59,6 +68,7 @@ class FigureResult:
     data: object = None
     images: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    drawn: dict = field(default_factory=dict)   # what a figure drew (puck: "paths", "hit_labels", "legend")
 
 
 @dataclass
@@ -83,6 +93,12 @@ def _plt():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+def puck_colors(names, first=FIRST_PUCK_COLOR) -> dict:
+    """Puck name -> colour: ``first`` for the first puck, the MJCF's ``puck_rgba`` for the others."""
+    from volley_description.mjcf import puck_rgba
+    return {n: first if i == 0 else tuple(puck_rgba(i)[:3]) for i, n in enumerate(names)}
 
 
 def _save(fig, out: Path, name: str, images: list) -> None:
@@ -216,38 +232,57 @@ def plot_puck(data: rd.BagData, robots: list, out: Path) -> FigureResult:
     plt = _plt()
     cell = load_cell()
     d = rd.puck_data(data, robots, cell)
-    res = FigureResult("puck", data=d)
+    res = FigureResult("puck", data=d, drawn={"paths": {}, "hit_labels": []})
+    names = list(d["pucks"])
+    several = len(names) > 1
+    colors = puck_colors(names)
+    style = {n: PUCK_STYLES[i % len(PUCK_STYLES)] for i, n in enumerate(names)}
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(14, 5.5), gridspec_kw={"width_ratios": (1.6, 1.0)})
     t = cell.params["table"]
     w, length, net = float(t["width"]), float(t["length"]), float(t["net_height"])
     ax.plot([-w / 2, w / 2, w / 2, -w / 2, -w / 2], [0, 0, length, length, 0], color="0.3", lw=1.5)
     ax.plot([0, 0], [0, net], color="0.1", lw=3, label="net")
-    xy = d["actual"]["xy"].copy()
-    if len(xy) > 1:              # no line across a teleport (throw, reset)
-        jump = np.flatnonzero(np.linalg.norm(np.diff(xy, axis=0), axis=1) > 0.05) + 1
-        xy = np.insert(xy, jump, np.nan, axis=0)
-    ax.plot(xy[:, 0], xy[:, 1], color="0.35", lw=1, label="actual (ground truth)")
-    for k, p in enumerate(d["predictions"]):
-        ax.plot(p["xy"][:, 0], p["xy"][:, 1], "--", color=ROBOT_COLORS[p["robot"]], lw=1.6, alpha=0.8,
-                label="predicted (puck_prediction)" if k == 0 else None)
+    for n, path in d["pucks"].items():
+        xy = path["xy"].copy()
+        if len(xy) > 1:              # no line across a teleport (throw, reset)
+            jump = np.flatnonzero(np.linalg.norm(np.diff(xy, axis=0), axis=1) > 0.05) + 1
+            xy = np.insert(xy, jump, np.nan, axis=0)
+        (line,) = ax.plot(xy[:, 0], xy[:, 1], color=colors[n], lw=1,
+                          label=f"{n} actual (ground truth)" if several else "actual (ground truth)")
+        res.drawn["paths"][n] = np.asarray(line.get_xydata())     # (N + breaks, 2), NaN at the breaks
+    labelled = set()
+    for p in d["predictions"]:
+        label = None
+        if p["puck"] not in labelled:
+            labelled.add(p["puck"])
+            topic = rd.prediction_topic("<r>", p["puck"]).removeprefix("/<r>/")
+            label = f"{p['puck']} predicted ({topic})" if several else "predicted (puck_prediction)"
+        ax.plot(p["xy"][:, 0], p["xy"][:, 1], linestyle=style[p["puck"]], color=ROBOT_COLORS[p["robot"]], lw=1.6,
+                alpha=0.8, label=label)
         if len(p["t"]):
-            ax2.plot(p["t"] - p["stamp"], p["error_mm"], color=ROBOT_COLORS[p["robot"]], lw=0.8, alpha=0.6)
+            ax2.plot(p["t"] - p["stamp"], p["error_mm"], linestyle=style[p["puck"]] if several else "-",
+                     color=ROBOT_COLORS[p["robot"]], lw=0.8, alpha=0.6)
     for k, h in enumerate(d["hits"]):
         ax.plot(*h["requested_puck_xy"], "*", ms=14, color="gold", mec="k", label="requested hit" if k == 0 else None)
         if "actual_puck_xy" in h:
             ax.plot(*h["actual_puck_xy"], "o", ms=8, mfc="none", mec="red", mew=2,
                     label="actual hit (closest approach)" if k == 0 else None)
-            ax.annotate(f"{h['robot']} {h['plan_id']}: {h['distance_mm']:.0f} mm, "
-                        f"{(h['actual_t'] - h['t_hit']) * 1e3:+.0f} ms", h["actual_puck_xy"], fontsize=8,
-                        xytext=(6, 6), textcoords="offset points")
+            text = ((f"{h['puck']}: " if several else "") + f"{h['robot']} {h['plan_id']}: {h['distance_mm']:.0f} mm, "
+                    f"{(h['actual_t'] - h['t_hit']) * 1e3:+.0f} ms")
+            ax.annotate(text, h["actual_puck_xy"], fontsize=8, xytext=(6, 6), textcoords="offset points",
+                        color=colors[h["puck"]] if several else "k")
+            res.drawn["hit_labels"].append(text)
     ax.set_aspect("equal")
     ax.set_xlabel("x, table (m)")
     ax.set_ylabel("y, table (m)")
-    ax.legend(fontsize=8, loc="upper center", ncol=3)
+    leg = ax.legend(fontsize=8, loc="upper center", ncol=3)
+    res.drawn["legend"] = [tx.get_text() for tx in leg.get_texts()]
     ax.grid(alpha=0.3)
     ax2.set_xlabel("prediction lead (s after the prediction's stamp)")
     ax2.set_ylabel("|predicted - actual| (mm)")
-    ax2.set_title(f"{len(d['predictions'])} predictions", fontsize=9)
+    per_puck = ", ".join(f"{n} {sum(p['puck'] == n for p in d['predictions'])}" for n in names)
+    ax2.set_title(f"{len(d['predictions'])} predictions" + (f" ({per_puck}; line style per puck)" if several else ""),
+                  fontsize=9)
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     _save(fig, out, "puck.png", res.images)
@@ -297,19 +332,32 @@ def plot_timeline(data: rd.BagData, out: Path) -> FigureResult:
     for s in d["stops"]:
         ax.plot(s["t"], y["plans"], "x", color="red", ms=8)
     markers = {"throws": "v", "requests": ".", "hits": "o", "returns": "^", "faults": "X", "rally ends": "s"}
+    names = data.puck_names
+    several = len(names) > 1
+    pcolor = puck_colors(names, first="0.2")
     for e in d["events"]:
-        c = ROBOT_COLORS.get(e["who"], "0.2")
-        ax.plot(e["t"], y[e["lane"]], markers.get(e["lane"], "d"), color=c, ms=7)
+        if e["lane"] == "throws":            # a throw has no robot: the puck's colour, named with several
+            c = pcolor.get(e["puck"], "0.2")
+        else:
+            c = ROBOT_COLORS.get(e["who"], "0.2")
+        other = several and e["puck"] not in ("", names[0])
+        ax.plot(e["t"], y[e["lane"]], markers.get(e["lane"], "d"), color=c, ms=7,
+                **({"mec": pcolor[e["puck"]], "mew": 1.5} if other and e["lane"] != "throws" else {}))
         if e["lane"] in ("faults", "rally ends"):
             ax.annotate(e["detail"], (e["t"], y[e["lane"]]), fontsize=7, rotation=20, xytext=(3, 5),
                         textcoords="offset points")
+        elif several and (e["lane"] == "throws" or other):
+            ax.annotate(e["puck"], (e["t"], y[e["lane"]]), fontsize=7, xytext=(3, 5), textcoords="offset points",
+                        color=pcolor[e["puck"]])
     ax.set_yticks(list(y.values()), list(y.keys()))
     t0, t1 = rd.sim_span(data)
     if math.isfinite(t0):
         ax.set_xlim(t0, t1)
     ax.set_xlabel("sim time (s)")
     ax.grid(axis="x", alpha=0.3)
-    ax.set_title("plans: bars = execute (| the hit), x = stop; colours: left orange, right blue", fontsize=9)
+    ax.set_title("plans: bars = execute (| the hit), x = stop; colours: left orange, right blue"
+                 + ("; throws and the events of the pucks after the first named (edge: the puck's colour)"
+                    if several else ""), fontsize=9)
     fig.tight_layout()
     _save(fig, out, "timeline.png", res.images)
     if d["counters_not_drawn"]:

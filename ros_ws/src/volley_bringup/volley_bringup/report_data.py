@@ -8,7 +8,9 @@ e.g. a JointState without positions -- every effort_command -- which rosbags doe
 ``bags.decode_cdr``). Every time is the message's header stamp (sim time, seconds): the
 bag's log times are receive times (wall clock by default, ``bag_recorder``) and are ignored.
 
-Figures and the topics they need (``<r>`` = each robot found in the bag):
+Figures and the topics they need (``<r>`` = each robot found in the bag; ``<p>`` = each puck
+found in the bag, the ``<p>`` of every ``/sim/<p>/ground_truth``, ``puck`` first, then the
+others sorted):
 
 =========  ==================================================  ============================================
 figure     needs                                               what (paper)
@@ -19,10 +21,13 @@ hits       /<r>/feasibility, /<r>/joint_trajectory             task-space path p
 torques    /<r>/effort_command, /<r>/feasibility               commanded torques vs the certified enclosure
                                                                per interval (Figs. 14-16)
 tracking   /<r>/tracking_error, /<r>/feasibility               |e|, |ė| vs the certified bounds (eq. 30)
-puck       /sim/puck/ground_truth, /<r>/puck_prediction        predicted vs actual puck path, hit points
-                                                               (uses /<r>/hit_request, /<r>/joint_states)
+puck       /sim/puck/ground_truth, /<r>/puck_prediction        predicted vs actual path of every puck, hit
+                                                               points (uses /sim/<p>/ground_truth,
+                                                               /<r>/<p>/puck_prediction for the pucks after
+                                                               the first, /<r>/hit_request, /<r>/joint_states)
 compute    /<r>/feasibility                                    planner compute times (Fig. 17)
 timeline   /sim/puck/set_state, /referee/score                 throws, requests, plans, hits, returns, faults
+                                                               (uses /sim/<p>/set_state: every puck's throws)
 =========  ==================================================  ============================================
 
 A per-robot figure is made for the robots that have its topics (the others are named in the
@@ -50,7 +55,14 @@ The actual hit (puck figure) is the closest approach: within t_hit ± ``HIT_WIND
 ground-truth sample at which the puck centre is nearest to the measured paddle centre
 (forward kinematics of the joint states in the table frame). The requested hit point is the
 puck centre touching the requested paddle pose's face: paddle centre + (puck radius +
-paddle half thickness) · face normal (strategy.puck_position_at_hit).
+paddle half thickness) · face normal (strategy.puck_position_at_hit). With several pucks a
+hit request (which does not name its puck) belongs to the puck whose ground truth passes
+nearest to the requested hit point within t_hit ± ``HIT_WINDOW`` (:func:`hit_puck`), and its
+actual hit is looked for on that puck's ground truth.
+
+Several pucks: ``BagData.puck``, ``predictions`` (robot -> list) and ``set_states`` stay the
+first puck's; ``pucks`` (name -> Series), ``puck_predictions`` ((robot, puck) -> list) and
+``puck_set_states`` (name -> list) hold every puck's, the first included.
 """
 from __future__ import annotations
 
@@ -67,8 +79,10 @@ import numpy as np
 from .bags import CdrDecoder
 
 ROBOTS = ("left", "right")
+FIRST_PUCK = "puck"
 TRUTH = "/sim/puck/ground_truth"
 SET_STATE = "/sim/puck/set_state"
+PUCK_TRUTH = re.compile(r"/sim/([a-z][a-z0-9_]*)/ground_truth")
 SCORE = "/referee/score"
 HIT_WINDOW = 0.05          # s either side of t_hit searched for the actual hit
 THROW_SPEED = 0.05         # m/s: a set_state at least this fast is a throw, else a placement
@@ -76,6 +90,8 @@ THROW_SPEED = 0.05         # m/s: a set_state at least this fast is a throw, els
 TYPES = {
     TRUTH: "nav_msgs/msg/Odometry",
     SET_STATE: "nav_msgs/msg/Odometry",
+    "truth": "nav_msgs/msg/Odometry",
+    "set_state": "nav_msgs/msg/Odometry",
     SCORE: "diagnostic_msgs/msg/DiagnosticArray",
     "joint_states": "sensor_msgs/msg/JointState",
     "effort_command": "sensor_msgs/msg/JointState",
@@ -103,6 +119,18 @@ ALL_FIGURE_TOPICS = sorted({t for g, _ in FIGURES.values() for t in g}
 
 class ReportError(ValueError):
     """The bag cannot be reported on (not a bag, nothing usable); the message says why."""
+
+
+def puck_names(topics) -> list[str]:
+    """The pucks of a bag: the ``<name>`` of every ``/sim/<name>/ground_truth`` topic,
+    ``puck`` first, then the others sorted."""
+    names = {m.group(1) for t in topics if (m := PUCK_TRUTH.fullmatch(t))}
+    return sorted(names, key=lambda n: (n != FIRST_PUCK, n))
+
+
+def prediction_topic(robot: str, puck: str) -> str:
+    """``/<robot>/puck_prediction`` for the first puck, ``/<robot>/<puck>/puck_prediction`` else."""
+    return f"/{robot}/puck_prediction" if puck == FIRST_PUCK else f"/{robot}/{puck}/puck_prediction"
 
 
 def _ns(stamp) -> int:
@@ -172,6 +200,7 @@ class Prediction:
     stamp: float
     t: np.ndarray
     xy: np.ndarray
+    puck: str = FIRST_PUCK
 
 
 @dataclass
@@ -179,15 +208,19 @@ class BagData:
     path: Path
     topics: dict               # topic -> (msgtype, message count)
     robots: list
-    puck: Series | None = None                     # x, y, vx, vy (table frame)
+    puck: Series | None = None                     # x, y, vx, vy (table frame) of the first puck
+    pucks: dict = field(default_factory=dict)      # puck name -> Series (x, y, vx, vy), `puck` first
     joints: dict = field(default_factory=dict)     # robot -> Series q1..3, qd1..3
     effort: dict = field(default_factory=dict)     # robot -> Series tau1..3
     tracking: dict = field(default_factory=dict)   # robot -> Series e1..3, ed1..3
     trajectories: dict = field(default_factory=dict)
     plans: dict = field(default_factory=dict)      # robot -> [Plan] in receipt order
     requests: dict = field(default_factory=dict)   # robot -> [HitRequest]
-    predictions: dict = field(default_factory=dict)
-    set_states: list = field(default_factory=list)  # (t, x, y, vx, vy)
+    predictions: dict = field(default_factory=dict)        # robot -> [Prediction] of the first puck
+    puck_predictions: dict = field(default_factory=dict)   # (robot, puck) -> [Prediction]
+    set_states: list = field(default_factory=list)  # (t, x, y, vx, vy) of the first puck
+    puck_set_states: dict = field(default_factory=dict)    # puck name -> [(t, x, y, vx, vy)]
+    puck_names: list = field(default_factory=list)  # `puck` + every /sim/<name>/ground_truth (puck_names)
     scores: list = field(default_factory=list)     # (t, {key: value}, message)
     skipped: dict = field(default_factory=dict)    # "topic: field (why)" -> messages not usable
     wrong_type: dict = field(default_factory=dict)  # topic -> recorded type (not read)
@@ -304,11 +337,16 @@ def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = No
             topics[c.topic] = (mt, n + int(c.msgcount))
         if robots is None:
             robots = [r for r in ROBOTS if any(t.startswith(f"/{r}/") for t in topics)]
-        data = BagData(p, topics, list(robots))
-        wanted = {TRUTH: (None, "truth"), SET_STATE: (None, "set_state"), SCORE: (None, "score")}
+        data = BagData(p, topics, list(robots), puck_names=puck_names([TRUTH, *topics]))
+        wanted = {SCORE: (None, "score", None)}           # topic -> (robot, kind, puck)
+        for n in data.puck_names:
+            wanted[f"/sim/{n}/ground_truth"] = (None, "truth", n)
+            wanted[f"/sim/{n}/set_state"] = (None, "set_state", n)
         for r in data.robots:
             for k in ROBOT_TOPICS:
-                wanted[f"/{r}/{k}"] = (r, k)
+                wanted[f"/{r}/{k}"] = (r, k, FIRST_PUCK if k == "puck_prediction" else None)
+            for n in data.puck_names[1:]:
+                wanted[prediction_topic(r, n)] = (r, "puck_prediction", n)
         for topic, (mt, _) in topics.items():
             if topic in wanted:
                 kind = wanted[topic][1]
@@ -327,14 +365,14 @@ def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = No
             if progress and done % 2000 == 0 and time.perf_counter() - last > 1.0:
                 last = time.perf_counter()
                 progress(done, total)
-            robot, kind = wanted[conn.topic]
+            robot, kind, puck = wanted[conn.topic]
             try:
                 msg = dec(raw, conn.msgtype)
             except Exception as err:  # noqa: BLE001 - a corrupt message: count it, go on
                 _skip(data.skipped, f"{conn.topic}: CDR ({type(err).__name__})")
                 continue
             try:
-                _take(data, buf, robot, kind, conn.topic, msg, from_msg)
+                _take(data, buf, robot, kind, puck, msg, from_msg)
             except (ValueError, HitRequestError) as err:
                 _skip(data.skipped, f"{conn.topic}: {err}")
         if progress:
@@ -347,15 +385,15 @@ def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = No
     return data
 
 
-def _take(data: BagData, buf: dict, robot, kind: str, topic: str, msg, from_msg) -> None:
+def _take(data: BagData, buf: dict, robot, kind: str, puck, msg, from_msg) -> None:
     if kind in ("truth", "set_state"):
         pp, tw = msg.pose.pose.position, msg.twist.twist.linear
         row = (pp.x, pp.y, tw.x, tw.y)
         if not all(math.isfinite(v) for v in row):
             raise ValueError("pose/twist: NaN or inf")
-        buf.setdefault(kind, ([], []))
-        buf[kind][0].append(_s(msg.header.stamp))
-        buf[kind][1].append(row)
+        t, v = buf.setdefault((kind, puck), ([], []))
+        t.append(_s(msg.header.stamp))
+        v.append(row)
     elif kind == "score":
         for st in msg.status:
             data.scores.append((_s(msg.header.stamp), {kv.key: kv.value for kv in st.values}, st.message))
@@ -389,16 +427,22 @@ def _take(data: BagData, buf: dict, robot, kind: str, topic: str, msg, from_msg)
             raise ValueError(f"header.frame_id: {msg.header.frame_id!r}, expected 'table'")
         ts = np.array([_s(ps.header.stamp) for ps in msg.poses], float)
         xy = np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses], float).reshape(-1, 2)
-        data.predictions.setdefault(robot, []).append(Prediction(robot, _s(msg.header.stamp), ts, xy))
+        data.puck_predictions.setdefault((robot, puck), []).append(
+            Prediction(robot, _s(msg.header.stamp), ts, xy, puck))
+        if puck == FIRST_PUCK:
+            data.predictions[robot] = data.puck_predictions[(robot, puck)]
 
 
 def _finish(data: BagData, buf: dict) -> None:
-    if "truth" in buf:
-        data.puck = Series.build(*buf["truth"], 4)
-    if "set_state" in buf:
-        s = Series.build(*buf["set_state"], 4)
-        data.set_states = [(float(t), *map(float, v)) for t, v in zip(s.t, s.v)]
-    for (kind, robot), (t, v) in ((k, v) for k, v in buf.items() if isinstance(k, tuple)):
+    for n in data.puck_names:
+        if ("truth", n) in buf:
+            data.pucks[n] = Series.build(*buf[("truth", n)], 4)
+        if ("set_state", n) in buf:
+            s = Series.build(*buf[("set_state", n)], 4)
+            data.puck_set_states[n] = [(float(t), *map(float, v)) for t, v in zip(s.t, s.v)]
+    data.puck = data.pucks.get(FIRST_PUCK)
+    data.set_states = data.puck_set_states.get(FIRST_PUCK, [])
+    for (kind, robot), (t, v) in ((k, v) for k, v in buf.items() if k[0] not in ("truth", "set_state")):
         target = {"joint_states": data.joints, "effort_command": data.effort, "tracking_error": data.tracking}[kind]
         target[robot] = Series.build(t, v, 3 if kind == "effort_command" else 6)
     data.scores.sort(key=lambda s: s[0])
@@ -589,17 +633,39 @@ def _interp(series: Series, t: np.ndarray, cols) -> np.ndarray:
     return out
 
 
+def _window(truth: Series, t_hit: float) -> np.ndarray:
+    return (truth.t >= t_hit - HIT_WINDOW) & (truth.t <= t_hit + HIT_WINDOW)
+
+
+def hit_puck(data: BagData, t_hit: float, puck_xy) -> str:
+    """The puck a hit belongs to: the one whose ground truth passes nearest to the requested
+    puck position ``puck_xy`` within t_hit ± ``HIT_WINDOW`` (the first puck if none is there)."""
+    best, name = math.inf, next(iter(data.pucks), FIRST_PUCK)
+    for n, truth in data.pucks.items():
+        sel = _window(truth, t_hit)
+        if sel.any():
+            dist = float(np.linalg.norm(truth.v[sel, :2] - np.asarray(puck_xy)[:2], axis=1).min())
+            if dist < best:
+                best, name = dist, n
+    return name
+
+
 def puck_data(data: BagData, robots: list, cell) -> dict:
-    """Ground truth, every prediction with its error (mm) against the ground truth at its own
-    pose times, and per (not superseded) executed plan the requested vs the actual hit point."""
+    """Per puck (``data.pucks``) the ground truth, every prediction with its error (mm) against
+    that puck's ground truth at its own pose times, and per (not superseded) executed plan the
+    requested vs the actual hit point, on the puck the hit belongs to (:func:`hit_puck`).
+    ``actual`` is the first puck's ground truth, ``pucks`` every puck's."""
     from volley_planner.impact_model import paddle_from_task
 
     truth = data.puck
-    d = {"actual": {"t": truth.t, "xy": truth.v[:, :2]}, "predictions": [], "hits": []}
+    d = {"actual": {"t": truth.t, "xy": truth.v[:, :2]},
+         "pucks": {n: {"t": s.t, "xy": s.v[:, :2]} for n, s in data.pucks.items()}, "predictions": [], "hits": []}
     for r in robots:
-        for pr in data.predictions.get(r, []):
-            err = np.linalg.norm(pr.xy - _interp(truth, pr.t, (0, 1)), axis=1) * 1e3 if pr.t.size else np.zeros(0)
-            d["predictions"].append({"robot": r, "stamp": pr.stamp, "t": pr.t, "xy": pr.xy, "error_mm": err})
+        for n, s in data.pucks.items():
+            for pr in data.puck_predictions.get((r, n), []):
+                err = np.linalg.norm(pr.xy - _interp(s, pr.t, (0, 1)), axis=1) * 1e3 if pr.t.size else np.zeros(0)
+                d["predictions"].append({"robot": r, "puck": n, "stamp": pr.stamp, "t": pr.t, "xy": pr.xy,
+                                         "error_mm": err})
     standoff = float(cell.params["puck"]["radius"]) + float(cell.params["arm"]["paddle_half_size"][1])
     kin = cell.kinematics()
     for r in robots:
@@ -618,9 +684,11 @@ def puck_data(data: BagData, robots: list, cell) -> dict:
                 x_h, xd_h = req.x, req.xd
             pad = paddle_from_task(cell, r, x_h, xd_h)
             puck_req = np.array([pad.x, pad.y]) + standoff * pad.normal
-            h = {"robot": r, "plan_id": p.plan_id, "t_hit": p.t_hit, "requested_paddle_xy": np.array([pad.x, pad.y]),
-                 "requested_puck_xy": puck_req}
-            sel = (truth.t >= p.t_hit - HIT_WINDOW) & (truth.t <= p.t_hit + HIT_WINDOW)
+            name = hit_puck(data, p.t_hit, puck_req)
+            truth = data.pucks[name]
+            h = {"robot": r, "plan_id": p.plan_id, "puck": name, "t_hit": p.t_hit,
+                 "requested_paddle_xy": np.array([pad.x, pad.y]), "requested_puck_xy": puck_req}
+            sel = _window(truth, p.t_hit)
             js = data.joints.get(r)
             if sel.any():
                 ts = truth.t[sel]
@@ -678,19 +746,22 @@ def _int(v: str):
 
 
 def timeline_data(data: BagData) -> dict:
-    """Events on lanes: throws/placements (/sim/puck/set_state), hit requests, plans (execute
-    spans, stops), and every increase of a referee event counter (parsed generically from the
-    /referee/score key/values: ``<counter>[/<who>]`` integer values, lanes by ``SCORE_LANES``
+    """Events on lanes: throws/placements of every puck (/sim/<puck>/set_state), hit requests,
+    plans (execute spans, stops), and every increase of a referee event counter (parsed
+    generically from the /referee/score key/values: ``[<puck>/]<counter>[/<who>]`` integer
+    values, ``<puck>/`` the prefix of a puck other than the first, lanes by ``SCORE_LANES``
     patterns; gauges and other counters are listed in ``counters_not_drawn``), timed by
-    ``last_event`` when it names that counter, else by the score's stamp."""
+    ``last_event`` when it names that counter, else by the score's stamp. Every event names
+    its ``puck`` ("" for requests)."""
     events = []
-    for t, x, y, vx, vy in data.set_states:
-        speed = math.hypot(vx, vy)
-        events.append({"t": t, "lane": "throws", "label": "throw" if speed >= THROW_SPEED else "placement",
-                       "who": "", "detail": f"({x:.2f}, {y:.2f}) m at {speed:.2f} m/s"})
+    for n, states in data.puck_set_states.items():
+        for t, x, y, vx, vy in states:
+            speed = math.hypot(vx, vy)
+            events.append({"t": t, "lane": "throws", "label": "throw" if speed >= THROW_SPEED else "placement",
+                           "who": "", "puck": n, "detail": f"({x:.2f}, {y:.2f}) m at {speed:.2f} m/s"})
     for r in data.robots:
         for q in data.requests.get(r, []):
-            events.append({"t": q.t_request, "lane": "requests", "label": "request", "who": r,
+            events.append({"t": q.t_request, "lane": "requests", "label": "request", "who": r, "puck": "",
                            "detail": f"t_hit {q.t_hit:.3f} s"})
     plans, stops = [], []
     for r in data.robots:
@@ -704,12 +775,15 @@ def timeline_data(data: BagData) -> dict:
                               "reason": "; ".join(str(x) for x in p.reasons) or "stop"})
     prev: dict = {}
     not_drawn: set = set()
+    prefixed = {f"{n}/": n for n in data.puck_names[1:]}
     for t, values, _ in data.scores:
         m = _LAST_EVENT.match(values.get("last_event", ""))
         ev_key, ev_t = (EVENT_KEYS.get(m.group(1)), float(m.group(3))) if m else (None, None)
         for key, val in values.items():
             n = _int(val)
-            if n is None or SCORE_GAUGES.match(key):
+            puck = next((pk for pre, pk in prefixed.items() if key.startswith(pre)), FIRST_PUCK)
+            counter = key[len(puck) + 1:] if puck != FIRST_PUCK else key
+            if n is None or SCORE_GAUGES.match(counter):
                 continue
             before = prev.get(key)
             prev[key] = n
@@ -717,26 +791,26 @@ def timeline_data(data: BagData) -> dict:
                 before = 0
             if n <= before:
                 continue
-            base, _, who = key.partition("/")
+            base, _, who = counter.partition("/")
             lane = next((ln for ln, pat in SCORE_LANES if pat.search(base)), None)
             if lane is None:
                 not_drawn.add(base)
                 continue
             tt = ev_t if (ev_key == base and ev_t is not None) else t
             for _ in range(min(n - before, 50)):
-                events.append({"t": tt, "lane": lane, "label": base, "who": who, "detail": key})
+                events.append({"t": tt, "lane": lane, "label": base, "who": who, "puck": puck, "detail": key})
     events.sort(key=lambda e: e["t"])
     return {"events": events, "plans": plans, "stops": stops, "counters_not_drawn": sorted(not_drawn)}
 
 
 def sim_span(data: BagData) -> tuple[float, float]:
     """(first, last) stamp over the 1 kHz series (s)."""
-    ts = [s.t for s in [data.puck, *data.joints.values(), *data.effort.values()] if s is not None and len(s.t)]
+    ts = [s.t for s in [*data.pucks.values(), *data.joints.values(), *data.effort.values()] if len(s.t)]
     if not ts:
         return (math.nan, math.nan)
     return (float(min(t[0] for t in ts)), float(max(t[-1] for t in ts)))
 
 
 __all__ = ["ALL_FIGURE_TOPICS", "BagData", "FIGURES", "Plan", "ReportError", "Series", "assign_plans",
-           "compute_data", "hits_data", "interval_index", "original_path", "puck_data", "read_bag",
-           "timeline_data", "torque_data", "tracking_data"]
+           "compute_data", "hit_puck", "hits_data", "interval_index", "original_path", "prediction_topic",
+           "puck_data", "puck_names", "read_bag", "timeline_data", "torque_data", "tracking_data"]
