@@ -46,6 +46,25 @@ def parked_cell(tmp_path):
     return str(path)
 
 
+def parked_nodes(cell_file: str, period: float, throws: int) -> list:
+    """sim, both controllers, the mocap tracker, a scheduled thrower (from 2 s, at the left
+    robot, seed 3) and the left hit_strategy, all on the parked cell; no planner."""
+    cf = {"cell_file": cell_file}
+    sim = cells.sim_node()
+    sim.parameters.update(cf)
+    ctrls = cells.controller_nodes()
+    for c in ctrls:
+        c.parameters.update(cf)
+    return [sim, *ctrls,
+            cells.cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml",
+                            parameters=cf),
+            cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
+                            parameters={**cf, "mode": "schedule", "period": period, "first_throw_at": 2.0,
+                                        "max_throws": throws, "target": "left", "seed": 3}),
+            cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml",
+                            parameters=cf)]
+
+
 def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     requests, truth, throw_times, lock = [], {}, [], threading.Lock()
 
@@ -67,21 +86,7 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth,
                              QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
-    cf = {"cell_file": parked_cell}
-    sim = cells.sim_node()
-    sim.parameters.update(cf)
-    ctrls = cells.controller_nodes()
-    for c in ctrls:
-        c.parameters.update(cf)
-    nodes = [sim, *ctrls,
-             cells.cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml",
-                             parameters=cf),
-             cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                             parameters={**cf, "mode": "schedule", "period": PERIOD, "first_throw_at": 2.0,
-                                         "max_throws": THROWS, "target": "left", "seed": 3}),
-             cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml",
-                             parameters=cf)]
-    ros_graph.start(nodes)
+    ros_graph.start(parked_nodes(parked_cell, period=PERIOD, throws=THROWS))
     ros_graph.wait_for_topics(["/mocap/puck/pose", "/left/hit_request"], timeout=60)
 
     # A few implausible poses straight into the strategy: off the table, NaN, time reversal.
@@ -152,3 +157,49 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     out = "\n".join(ros_graph.group.output("left/hit_strategy"))
     for field in ("pose.position", "capture_time"):
         assert f"rejected /mocap/puck/pose: {field}" in out, out[-2000:]
+
+
+def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_graph, parked_cell):
+    """/left/feasibility 'stop' (stop_kind infeasible) for the request's t_hit: the strategy
+    avoids that hit and issues another one for the same throw, away from it (another hit
+    time or return: strategy.RequestFilter.planner_stopped). The probe plays the planner."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    requests, lock = [], threading.Lock()
+    node = ros_graph.node
+    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    feas = node.create_publisher(DiagnosticArray, "/left/feasibility", reliable)
+
+    def on_request(m):
+        r = hit_request.from_msg(m, "left")
+        with lock:
+            requests.append(r)
+            first = len(requests) == 1
+        if first:            # refuse the first request, as Algorithm 1 does when it is infeasible
+            out = DiagnosticArray(status=[DiagnosticStatus(
+                level=DiagnosticStatus.WARN, name="left/deformation_planner", hardware_id="left", values=[
+                    KeyValue(key="plan_id", value="1"), KeyValue(key="verdict", value="stop"),
+                    KeyValue(key="t_hit", value=f"{r.t_hit:.9f}"), KeyValue(key="stop_kind", value="infeasible"),
+                    KeyValue(key="reasons", value='["|tau| of joint 1 beyond 18.4"]')])])
+            feas.publish(out)
+    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
+    ros_graph.start(parked_nodes(parked_cell, period=5.0, throws=1))
+    ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
+    deadline = time.monotonic() + 120
+    while True:
+        out = "\n".join(ros_graph.group.output("left/hit_strategy"))
+        with lock:
+            reqs = list(requests)
+        if "could not certify 1 before" in out:
+            break
+        assert time.monotonic() < deadline, f"no new hit after the refusal; requests {len(reqs)}:\n{out[-2000:]}"
+        time.sleep(0.2)
+    time.sleep(0.5)
+    with lock:
+        reqs = list(requests)
+    assert "the planner could not certify the hit at t=" in out
+    a = reqs[0]
+    later = [r for r in reqs[1:] if r.t_request < a.t_hit]
+    assert later, "no request after the refused one before its hit time"
+    b = later[0]
+    # the replacement is away from the refused hit (RequestFilter's avoid_position/velocity)
+    assert (np.linalg.norm(b.x[:2] - a.x[:2]) >= 0.03 or np.linalg.norm(b.xd[:2] - a.xd[:2]) >= 0.3), (a, b)

@@ -3,8 +3,9 @@ bag `bags/human_rally` (a `human` scenario run), played with its recorded `/cloc
 fresh hit_strategy + deformation_planner for the left robot, reproduces the recorded hit
 requests and the recorded plans.
 
-The strategy is a deterministic function of the frames and their stamps, so every recorded
-request comes back with the same hit time and hit state. The planner's verdict also depends
+The strategy (with ``replan_on_infeasible`` off, as the bag was recorded) is a deterministic
+function of the frames and their stamps, so every recorded request comes back with the same
+hit time and hit state. The planner's verdict also depends
 on the wall time Algorithm 1 gets (compute_budget) and a re-deformation's start on the sim time
 the request was heard at, so a plan is compared where both verdicts are 'execute' with the
 same start (every plan that starts a swing from rest): same motion, hit and end times, and the
@@ -64,8 +65,10 @@ def test_replayed_mocap_stream_reproduces_the_recorded_plans(ros_graph):
     node.create_subscription(DiagnosticArray, "/left/feasibility", on_feasibility, qos)
     # The probe stands in for the controller: the planner publishes no plan nobody hears.
     node.create_subscription(JointTrajectory, "/left/joint_trajectory", lambda m: None, qos)
+    # replan_on_infeasible off: the requests are then a function of the frames alone (the
+    # sample bag was recorded so); with it, a verdict's arrival time would matter as well
     strategy = cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml",
-                               {"mode": "human"})
+                               {"mode": "human", "replan_on_infeasible": False})
     planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
                               "deformation_planner.yaml", {"max_real_time_factor": 0.5})
     player = NodeSpec("volley_bringup", "bag_player", "bag_player",

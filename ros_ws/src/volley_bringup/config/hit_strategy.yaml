@@ -20,6 +20,8 @@
     max_database_distance: 0.2  # m: hit position at most this far from a stored motion's
     use_motion_database: true
     motion_database: ''         # '' default, 'juggle', or a directory (the planner's database)
+    # a request the planner could not certify is avoided, another hit chosen for the flight
+    replan_on_infeasible: true
     # hysteresis (no replanning storm)
     position_tolerance: 0.005   # m
     velocity_tolerance: 0.05    # m/s

@@ -121,7 +121,8 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                     # /<robot>/<puck>/hit_strategy: its prediction stays in its namespace, its
                     # requests go to the robot's one planner
                     node.parameters["robot"] = robot
-                    node.ros_args += ["-r", f"hit_request:=/{robot}/hit_request"]
+                    node.ros_args += ["-r", f"hit_request:=/{robot}/hit_request",
+                                      "-r", f"feasibility:=/{robot}/feasibility"]
                 nodes.append(node)
             # Lockstep runs the whole cell at ~0.4x real time on two cores: Algorithm 1 may then
             # spend compute_budget / 0.5 of wall time (the 'late' check still uses the sim's clock).

@@ -101,7 +101,7 @@ def test_feasibility_record_exact_format(planner):
     v = dict(d.feasibility_values())
     assert [k for k, _ in d.feasibility_values()] == list(FEASIBILITY_KEYS)
     assert v["plan_id"] == "1" and v["verdict"] == "execute" and v["motion_id"] == "paper_example"
-    assert v["bound_method"] == "mixed" and float(v["compute_time_ms"]) > 0
+    assert v["bound_method"] == "mixed" and float(v["compute_time_ms"]) > 0 and v["stop_kind"] == ""
     assert float(v["t_request"]) == NOW and float(v["t_hit"]) == NOW + LEAD
     assert float(v["t_start"]) == pytest.approx(d.t_start, abs=1e-9)
     assert float(v["t_final"]) == pytest.approx(d.t_final, abs=1e-9)
@@ -235,6 +235,7 @@ def test_infeasible_request_stops_with_reasons_and_keeps_the_current_plan(planne
     assert d.reasons and all(isinstance(r, str) and r for r in d.reasons)
     v = dict(d.feasibility_values())
     assert json.loads(v["reasons"]) == d.reasons and "bounds" not in v and v["motion_id"] == ""
+    assert v["stop_kind"] == "infeasible"
     assert d.message == d.result.summary() and d.message.startswith("stop")
     assert op.active.plan_id == first.plan_id                  # the certified plan goes on
     # the same request again is not re-planned (no storm of stops)

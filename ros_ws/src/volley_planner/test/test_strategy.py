@@ -122,6 +122,34 @@ def test_request_filter_has_hysteresis(cell, fp):
     assert flt.counters["suppressed"] + flt.counters["skipped"] > 10 * issued
 
 
+def test_a_hit_the_planner_could_not_certify_is_avoided_for_that_flight(cell, fp, database_hits):
+    """feasibility 'stop' (infeasible) for the committed request: the filter drops it and the
+    next evaluation chooses a hit away from it (another hit time or return); a verdict for
+    another hit time is not ours; the avoided hits are forgotten with the flight (reset)."""
+    st = HitStrategy(cell, "left", StrategyConfig(), fp, database_hits=database_hits)
+    flt = RequestFilter(st, FilterConfig())
+    s = throws(cell, "left", 1, seed=5)[0]
+    puck = PuckState(s.x, s.y, s.vx, s.vy, s.wz)
+    first = flt.step(0.0, puck)
+    assert first.publish
+    a = first.plan
+    assert not flt.planner_stopped(a.request_t_hit + 0.01) and flt.committed is a
+    assert flt.planner_stopped(a.request_t_hit)
+    assert flt.committed is None and flt.counters["refused"] == 1 and flt.refused == [a]
+    again = flt.step(0.004, puck)
+    assert again.publish and "could not certify 1" in again.why
+    b = again.plan
+    apart = (np.linalg.norm(b.x_base[:2] - a.x_base[:2]) >= st.config.avoid_position
+             or np.linalg.norm(b.xd_base[:2] - a.xd_base[:2]) >= st.config.avoid_velocity)
+    assert apart, (a.x_base, b.x_base, a.xd_base, b.xd_base)
+    # halved database distance, doubled weight: closer to a stored motion's hit than before
+    dist = lambda p: min(np.linalg.norm(np.asarray(h[0][:2]) - p.x_base[:2]) for h in database_hits)  # noqa: E731
+    assert dist(b) <= st.config.max_database_distance / 2 + 1e-9
+    flt.reset()
+    again = flt.step(0.0, puck)                 # the same frame as the first: the same hit again
+    assert flt.refused == [] and again.publish and again.plan.t_hit == a.t_hit
+
+
 # ----------------------------------------------------------------------- open-loop check
 def _disable_paddle(sim, robot):
     for i in range(sim.model.npair):

@@ -18,7 +18,8 @@ this node only translates messages and parameters.
 message = PlanningResult.summary(); values "plan_id", "verdict" (execute|stop), "motion_id",
 "bound_method", "compute_time_ms" (wall ms from receipt of the request to the verdict),
 "t_request", "t_start", "t_hit", "t_final" (sim s), "min_margin" (JSON list of 3, Nm; nulls
-on stop), "reasons" (JSON list of strings, empty on execute), "bounds" (execute only: JSON
+on stop), "reasons" (JSON list of strings, empty on execute), "stop_kind" (why it stopped:
+infeasible | compute_budget | stale | late | no_controller; empty on execute), "bounds" (execute only: JSON
 {"t": K+1 interval edges in sim s, "lo": K×3, "hi": K×3}, the certified commanded-torque
 enclosure per interval).
 """

@@ -5,6 +5,10 @@
                                  per robot and puck, the second as /<robot>/puck2/hit_strategy
                                  with ``puck:=puck2`` and hit_request remapped to the robot's)
   out  /<robot>/hit_request      trajectory_msgs/MultiDOFJointTrajectory (volley_planner.hit_request)
+  in   /<robot>/feasibility      diagnostic_msgs/DiagnosticArray: the planner's verdicts; a request it
+                                 could not certify ('stop', stop_kind 'infeasible') is avoided and
+                                 another hit chosen for the same flight (``replan_on_infeasible``;
+                                 the puck2 node remaps it to the robot's, like hit_request)
   out  /<robot>/puck_prediction  nav_msgs/Path, frame 'table': the predicted incoming flight up to
                                  t_h, then the planned return up to its landing (one pose per
                                  ``path_dt``, each stamped with its predicted time)
@@ -109,6 +113,9 @@ class HitStrategyNode(Node):
         frames = QoSProfile(depth=200, reliability=qos_profile_sensor_data.reliability,
                             durability=qos_profile_sensor_data.durability)
         self.create_subscription(PoseStamped, self.pose_topic, self._on_pose, frames)
+        if p["replan_on_infeasible"]:
+            self.create_subscription(DiagnosticArray, "feasibility", self._on_feasibility,
+                                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.get_logger().info(
             f"hit strategy for {robot} on {self.pose_topic}: mode {scfg.mode}, lead {scfg.min_lead:.2f}-{scfg.max_lead:.2f} s, "
             f"return flight {scfg.flight_time[0]:.2f}-{scfg.flight_time[1]:.2f} s"
@@ -152,6 +159,9 @@ class HitStrategyNode(Node):
             "min_interval": (f.min_interval, "s of sim time between two requests", fr(0.0, 1.0)),
             "evaluate_period": (f.evaluate_period, "re-plan a committed hit at most this often, s of sim time",
                                 fr(0.0, 1.0)),
+            "replan_on_infeasible": (True, "a request the planner could not certify (feasibility: stop, "
+                                           "infeasible) is avoided and another hit chosen for the same flight; "
+                                           "false: the requests depend on the frames alone", {}),
             "min_frames": (10, "frames the estimate must have fused before it is used", ir(2, 1000)),
             "max_velocity_sigma": (0.03, "the estimate is used once its velocity sigma is below this, m/s",
                                    fr(1e-4, 10.0)),
@@ -167,6 +177,21 @@ class HitStrategyNode(Node):
         self._warn(field, f"rejected {self.pose_topic}: {field}: {text}")
 
     # --- input ---------------------------------------------------------------------------
+    @quiet_at_shutdown
+    def _on_feasibility(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            v = {kv.key: kv.value for kv in st.values}
+            if v.get("verdict") != "stop" or v.get("stop_kind") != "infeasible":
+                continue
+            try:
+                t_hit = float(v["t_hit"])
+            except (KeyError, ValueError):
+                self.rejected["feasibility: t_hit"] += 1
+                continue
+            if self.filter.planner_stopped(t_hit):
+                self.get_logger().info(f"the planner could not certify the hit at t={t_hit:.3f} s (plan "
+                                       f"{v.get('plan_id', '?')}): choosing another hit for this flight")
+
     @quiet_at_shutdown
     def _on_pose(self, msg: PoseStamped) -> None:
         t0 = time.perf_counter()

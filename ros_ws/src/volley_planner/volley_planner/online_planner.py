@@ -77,7 +77,7 @@ from .torque_bounds import TORQUE_BOUND_METHODS
 IGNORED = "ignored"
 QUEUED = "queued"
 FEASIBILITY_KEYS = ("plan_id", "verdict", "motion_id", "bound_method", "compute_time_ms", "t_request", "t_start",
-                    "t_hit", "t_final", "min_margin", "reasons", "bounds")
+                    "t_hit", "t_final", "min_margin", "reasons", "stop_kind", "bounds")
 
 
 @dataclass(frozen=True)
@@ -280,7 +280,8 @@ class Decision:
                   ("compute_time_ms", f"{self.compute_time * 1e3:.3f}"),
                   ("t_request", _sec(self.request.t_request)), ("t_start", _sec(self.t_start)),
                   ("t_hit", _sec(self.request.t_hit)), ("t_final", _sec(self.t_final)),
-                  ("min_margin", json.dumps(margin)), ("reasons", json.dumps([] if ok else list(self.reasons)))]
+                  ("min_margin", json.dumps(margin)), ("reasons", json.dumps([] if ok else list(self.reasons))),
+                  ("stop_kind", "" if ok else self.kind)]
         if ok:
             b = r.bounds
             # "e"/"ed": the certified |e|, |ė| tracking-error bounds per interval (eq. 30)

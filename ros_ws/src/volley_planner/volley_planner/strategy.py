@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Sequence
 
 import numpy as np
 
@@ -108,6 +109,8 @@ class StrategyConfig:
     opponent_samples: int = 16
     arm_inertia: bool = True                      # the paddle yields: task-space inertia (see plan)
     contact_shift: float | None = None            # s; None: half the soft paddle contact (centring)
+    avoid_position: float = 0.03                  # m: around a hit the planner could not certify ...
+    avoid_velocity: float = 0.3                   # m/s: ... no new request (plan(avoid=...))
 
     def resolved_weights(self) -> StrategyWeights:
         return self.weights if self.weights is not None else weights_for_mode(self.mode)
@@ -309,12 +312,20 @@ class HitStrategy:
 
     # ---- the optimisation ---------------------------------------------------------------
     def plan(self, prediction: FlightPrediction, now: float, keep: HitPlan | None = None,
-             t_window: float = 0.0, min_lead: float | None = None) -> StrategyResult:
+             t_window: float = 0.0, min_lead: float | None = None,
+             avoid: Sequence[HitPlan] = ()) -> StrategyResult:
         """Best hit for ``prediction`` (table frame, same clock as ``now``). ``keep``: a
         committed plan -- only hit times within ``t_window`` of its t_h and its return (landing
         point, flight time) are considered, so an update refines the state, it does not jump
-        (hysteresis); ``min_lead`` then replaces the config's (the swing is under way)."""
+        (hysteresis); ``min_lead`` then replaces the config's (the swing is under way).
+        ``avoid``: hits the planner could not certify for this flight (``RequestFilter``): hit
+        states within ``avoid_position`` and ``avoid_velocity`` of one of them are not
+        admissible, and each one halves ``max_database_distance`` and doubles
+        ``database_weight`` (the stored motions' torques break the limits when deformed far)."""
         cfg = self.config
+        if avoid:
+            cfg = replace(cfg, max_database_distance=cfg.max_database_distance * 0.5 ** len(avoid),
+                          database_weight=cfg.database_weight * 2.0 ** len(avoid))
         fixed_t_hit = None if keep is None else keep.t_hit
         lead = cfg.min_lead if min_lead is None else min_lead
         # candidate hit times: the first stretch of the flight inside the region (own map,
@@ -442,6 +453,9 @@ class HitStrategy:
             term_db = cfg.database_weight * np.min(self.k_c1 * np.sum(dxd ** 2, -1) + self.k_c2 * np.sum(dx ** 2, -1), 1)
             if cfg.max_database_distance > 0:
                 adm &= np.min(np.linalg.norm(dx[..., :2], axis=-1), axis=1) <= cfg.max_database_distance
+        for p in avoid:
+            adm &= ~((np.linalg.norm(x_base[sel, :2] - p.x_base[:2], axis=1) < cfg.avoid_position)
+                     & (np.linalg.norm(xd_base[sel, :2] - p.xd_base[:2], axis=1) < cfg.avoid_velocity))
         term_own = cfg.own_speed_weight * speed[sel] ** 2
         cost = np.where(adm, term_R + term_K + term_db + term_own, np.inf)
         if not np.isfinite(cost).any():
@@ -519,14 +533,30 @@ class RequestFilter:
         self.committed: HitPlan | None = None
         self.last_publish = -math.inf
         self.counters = {"issued": 0, "updated": 0, "suppressed": 0, "frozen": 0, "dropped": 0, "no_plan": 0,
-                         "skipped": 0}
+                         "skipped": 0, "refused": 0}
         self.last_evaluation = -math.inf
         self.last_reason = ""
         self.prediction: FlightPrediction | None = None
+        self.refused: list[HitPlan] = []      # hits of this flight the planner could not certify
 
     def reset(self) -> None:
         self.committed = None
         self.last_evaluation = -math.inf
+        self.refused = []
+
+    def planner_stopped(self, t_hit: float) -> bool:
+        """The planner could not certify the request for hit time ``t_hit`` (its feasibility
+        verdict 'stop', kind 'infeasible'). If that is the committed hit, it is dropped and
+        avoided from now on for this flight, so the next evaluation chooses another hit time
+        or return instead of re-issuing nearly the same state. Returns whether it was ours."""
+        c = self.committed
+        if c is None or abs(c.request_t_hit - t_hit) > 1e-6:
+            return False
+        self.refused.append(c)
+        self.committed = None
+        self.last_evaluation = -math.inf      # choose anew at the next frame
+        self.counters["refused"] += 1
+        return True
 
     def step(self, now: float, puck: PuckState) -> FilterDecision:
         """One estimate of the puck (table frame, at time ``now``): predict its flight (up to
@@ -535,6 +565,7 @@ class RequestFilter:
         cfg, c = self.config, self.committed
         if c is not None and now > c.t_hit + cfg.release_after:
             self.committed = c = None
+        self.refused = [p for p in self.refused if now <= p.t_hit + cfg.release_after]
         if c is not None and now >= c.t_hit - cfg.freeze_lead:
             self.counters["frozen"] += 1
             return FilterDecision(False, c, "frozen before the hit")
@@ -550,7 +581,7 @@ class RequestFilter:
             if res.plan is None:
                 # the committed hit time no longer works: plan afresh
                 self.prediction = predictor.predict(puck, scfg.max_lead + 0.01, now)
-                res = self.strategy.plan(self.prediction, now)
+                res = self.strategy.plan(self.prediction, now, avoid=self.refused)
                 if res.plan is None:
                     self.counters["no_plan"] += 1
                     self.last_reason = res.reason
@@ -567,12 +598,13 @@ class RequestFilter:
                 return FilterDecision(False, c, "within tolerance" if not moved else "too soon")
             return self._publish(now, p, "prediction moved the hit state", "updated")
         self.prediction = predictor.predict(puck, scfg.max_lead + 0.01, now)
-        res = self.strategy.plan(self.prediction, now)
+        res = self.strategy.plan(self.prediction, now, avoid=self.refused)
         if res.plan is None:
             self.counters["no_plan"] += 1
             self.last_reason = res.reason
             return FilterDecision(False, None, res.reason)
-        return self._publish(now, res.plan, "new hit", "issued")
+        return self._publish(now, res.plan, "new hit" if not self.refused else
+                             f"new hit (the planner could not certify {len(self.refused)} before)", "issued")
 
     def _publish(self, now: float, plan: HitPlan, why: str, counter: str) -> FilterDecision:
         self.committed = plan
