@@ -118,23 +118,22 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                 node = cell_node("volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck),
                                  "hit_strategy.yaml", params)
                 if puck != "puck":
-                    # /<robot>/<puck>/hit_strategy: its prediction stays in its namespace, its
-                    # requests go to the robot's one planner
+                    # /<robot>/<puck>/hit_strategy: its prediction and its requests stay in its
+                    # namespace (the robot's one planner listens to /<robot>/<puck>/hit_request,
+                    # so it knows the puck), the planner's verdicts come from the robot's
                     node.parameters["robot"] = robot
-                    node.ros_args += ["-r", f"hit_request:=/{robot}/hit_request",
-                                      "-r", f"feasibility:=/{robot}/feasibility"]
+                    node.ros_args += ["-r", f"feasibility:=/{robot}/feasibility"]
                 nodes.append(node)
             # Lockstep runs the whole cell at ~0.4x real time on two cores: Algorithm 1 may then
             # spend compute_budget / 0.5 of wall time (the 'late' check still uses the sim's clock).
             planner = {"max_real_time_factor": 0.5 if sync == "lockstep" else 1.0}
             if scenario == "juggle":
                 # motions made for the orbits' hit states; on two cores the juggling cell (15
-                # processes) runs lockstep at ~0.2x real time
                 # processes) runs lockstep at ~0.2x real time; the orbits' hits are planned 0.5-1.3 s
                 # ahead, so Algorithm 1 may take 80 ms of sim time (their motions are near the
-                # torque limit: the certificate refines many intervals)
+                # torque limit: the certificate refines many intervals); a request topic per puck
                 planner.update(motion_database="juggle", max_real_time_factor=0.25 if sync == "lockstep" else 1.0,
-                               compute_budget=0.08)
+                               compute_budget=0.08, pucks=list(PUCKS[scenario]))
             nodes.append(cell_node("volley_planner", "deformation_planner", "deformation_planner", robot,
                                    "deformation_planner.yaml", planner))
         # human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight

@@ -347,6 +347,7 @@ def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = No
                 wanted[f"/{r}/{k}"] = (r, k, FIRST_PUCK if k == "puck_prediction" else None)
             for n in data.puck_names[1:]:
                 wanted[prediction_topic(r, n)] = (r, "puck_prediction", n)
+                wanted[f"/{r}/{n}/hit_request"] = (r, "hit_request", n)    # juggling: a topic per puck
         for topic, (mt, _) in topics.items():
             if topic in wanted:
                 kind = wanted[topic][1]
@@ -421,7 +422,8 @@ def _take(data: BagData, buf: dict, robot, kind: str, puck, msg, from_msg) -> No
             plans = data.plans.setdefault(robot, [])
             plans.append(parse_plan(robot, _s(msg.header.stamp), len(plans), {kv.key: kv.value for kv in st.values}))
     elif kind == "hit_request":
-        data.requests.setdefault(robot, []).append(from_msg(msg, robot))
+        data.requests.setdefault(robot, []).append(from_msg(msg, robot, puck or FIRST_PUCK))
+        data.requests[robot].sort(key=lambda r: r.t_request)     # several topics: in request order
     elif kind == "puck_prediction":
         if msg.header.frame_id != "table":
             raise ValueError(f"header.frame_id: {msg.header.frame_id!r}, expected 'table'")

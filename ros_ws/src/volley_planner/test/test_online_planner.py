@@ -433,6 +433,31 @@ def test_a_later_hit_waits_for_the_active_one_then_chains_from_rest(planner, cel
     np.testing.assert_allclose(cell.kinematics().forward(d.result.trajectory.q[h])[:2], req.x[:2], atol=1e-9)
 
 
+def test_another_pucks_request_never_reshapes_the_swing_and_an_earlier_one_takes_it_over(planner):
+    """Juggling, with the puck known from the request's topic: puck2's hit 50 ms after the
+    active one (inside same_hit_window, which an update of the same puck may move by) is the
+    next hit and waits; puck2's hit 50 ms before it comes first, takes the swing over, and the
+    displaced request of the first puck is queued to be planned after it."""
+    op = online(planner)
+    first = op.handle(request(), NOW)                                   # puck, hit at NOW + 0.7
+    assert first.verdict == "execute"
+    t1 = NOW + 0.1
+    near = replace(request(t=t1, lead=LEAD + 0.05 - 0.1, hit=np.add(PAPER_HIT, (0.02, 0, 0))), puck="puck2")
+    d = op.handle(near, t1)
+    assert d.verdict == "queued" and op.active.plan_id == first.plan_id and op.pending is near
+    # without the puck (same puck), the same request is an update of the active hit
+    same = online(planner)
+    same.handle(request(), NOW)
+    assert same.handle(replace(near, puck="puck"), t1).verdict == "execute"
+    early = replace(request(t=t1 + 0.01, lead=LEAD - 0.05 - 0.11, hit=np.add(PAPER_HIT, (0.02, 0, 0))), puck="puck2")
+    d = op.handle(early, t1 + 0.01)
+    assert d.verdict == "execute" and d.displaced is first.request, d.reasons
+    assert op.active.request is early and op.pending is first.request
+    assert d.motion_start_time == first.t_start                         # the running swing, re-deformed
+    assert op.pending_due(early.t_hit) is None                          # waits until puck2's hit is over
+    assert op.pending_due(early.t_hit + op.config.hit_done_after) is first.request
+
+
 def test_a_next_hit_too_close_for_a_swing_from_rest_is_redeformed_from_the_returning_arm(planner, cell):
     op = online(planner)
     first = op.handle(request(), NOW)

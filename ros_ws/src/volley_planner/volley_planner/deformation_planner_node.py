@@ -2,6 +2,8 @@
 
 Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relative):
   in   hit_request       trajectory_msgs/MultiDOFJointTrajectory  (volley_planner.hit_request)
+  in   <puck>/hit_request  the same for every other puck of the ``pucks`` parameter (juggling:
+                         puck2/hit_request from /<robot>/puck2/hit_strategy)
   in   trajectory_status diagnostic_msgs/DiagnosticArray  the controller's answer to each trajectory:
                          a refused plan gives way to the one the arm still follows
   out  joint_trajectory  trajectory_msgs/JointTrajectory  q, q̇, q̈ points; stamp = start (sim time)
@@ -37,7 +39,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
-from volley_description import ROBOTS, joint_names, load_cell
+from volley_description import ROBOTS, joint_names, load_cell, validate_pucks
 from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
@@ -119,7 +121,13 @@ class DeformationPlannerNode(Node):
         self.pub_feas = self.create_publisher(DiagnosticArray, "feasibility",
                                               QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-        self.create_subscription(MultiDOFJointTrajectory, "hit_request", self._on_request, qos)
+        # one request topic per puck: hit_request for the first, <puck>/hit_request for the
+        # others (juggling), so the planner knows which puck a request is for
+        validate_pucks(p["pucks"])
+        self.pucks = list(p["pucks"])
+        for i, puck in enumerate(self.pucks):
+            self.create_subscription(MultiDOFJointTrajectory, "hit_request" if i == 0 else f"{puck}/hit_request",
+                                     lambda m, puck=puck: self._on_request(m, puck), qos)
         self.create_subscription(DiagnosticArray, "trajectory_status", self._on_trajectory_status,
                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         # The latest /clock, also while a plan is being computed (the executor is busy then):
@@ -195,6 +203,8 @@ class DeformationPlannerNode(Node):
             "warn_throttle": (1.0, "wall s between repeated warnings about the same cause", fr(0.0, 60.0)),
             "diagnostics_period": (1.0, "wall s between /diagnostics reports", fr(0.01, 60.0)),
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
+            "pucks": (["puck"], "the pucks whose hit strategies send requests: the first on hit_request, "
+                                "each other one on <puck>/hit_request (juggling: [puck, puck2])", {}),
             "motion_database": ("", "motion database: '' the default one volley_planner ships, 'juggle' the "
                                     "juggling one (motion_database_juggle), or a directory", {}),
         }
@@ -229,13 +239,13 @@ class DeformationPlannerNode(Node):
 
     # --- input -----------------------------------------------------------------------------
     @quiet_at_shutdown
-    def _on_request(self, msg: MultiDOFJointTrajectory) -> None:
+    def _on_request(self, msg: MultiDOFJointTrajectory, puck: str = "puck") -> None:
         wall = time.perf_counter()
         # the newest /clock, not the executor's: on a loaded machine this callback may run
         # well after the request came, and t_start = now + compute_budget must lie ahead
         now_ns = self._latest_sim_ns()
         try:
-            req = from_msg(msg, self.robot)
+            req = from_msg(msg, self.robot, puck)
         except HitRequestError as err:
             self.rejected[err.field] += 1
             self._warn(f"bad:{err.field}", f"rejected hit_request: {err}")

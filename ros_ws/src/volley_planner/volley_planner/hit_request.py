@@ -35,12 +35,15 @@ class HitRequestError(ValueError):
 @dataclass(frozen=True)
 class HitRequest:
     """Hit state (x_h, ẋ_h) of ``robot``'s paddle in its base frame at absolute sim time
-    ``t_hit``, requested at ``t_request`` (both in seconds)."""
+    ``t_hit``, requested at ``t_request`` (both in seconds). ``puck``: which puck it is for
+    (not in the message: the topic says it -- /<robot>/hit_request for the first puck,
+    /<robot>/<puck>/hit_request for the others)."""
     robot: str
     t_request: float
     t_hit: float
     x: np.ndarray          # (x, y, φ)
     xd: np.ndarray         # (ẋ, ẏ, ω)
+    puck: str = "puck"
 
     def __post_init__(self):
         if self.robot not in ROBOTS:
@@ -89,9 +92,10 @@ def to_msg(req: HitRequest):
     return msg
 
 
-def from_msg(msg, robot: str) -> HitRequest:
-    """Validate a ``MultiDOFJointTrajectory`` and return the :class:`HitRequest`; raises
-    :class:`HitRequestError` naming the field for anything malformed."""
+def from_msg(msg, robot: str, puck: str = "puck") -> HitRequest:
+    """Validate a ``MultiDOFJointTrajectory`` and return the :class:`HitRequest` (for
+    ``puck``: the topic it came on says which); raises :class:`HitRequestError` naming the
+    field for anything malformed."""
     if msg.header.frame_id != f"{robot}_base":
         raise HitRequestError("header.frame_id", f"expected '{robot}_base', got {msg.header.frame_id!r}")
     if list(msg.joint_names) != [f"{robot}_paddle"]:
@@ -115,4 +119,4 @@ def from_msg(msg, robot: str) -> HitRequest:
         raise HitRequestError("points[0].time_from_start", f"must be positive, got {lead}")
     return HitRequest(robot, t_req, t_req + lead,
                       np.array([tf.translation.x, tf.translation.y, phi]),
-                      np.array([tw.linear.x, tw.linear.y, tw.angular.z]))
+                      np.array([tw.linear.x, tw.linear.y, tw.angular.z]), puck)

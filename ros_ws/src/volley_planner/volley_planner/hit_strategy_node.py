@@ -3,8 +3,10 @@
   in   /mocap/<puck>/pose        geometry_msgs/PoseStamped, frame 'table', stamp = capture time
                                  (parameter ``puck``, default 'puck'; juggling runs one node
                                  per robot and puck, the second as /<robot>/puck2/hit_strategy
-                                 with ``puck:=puck2`` and hit_request remapped to the robot's)
-  out  /<robot>/hit_request      trajectory_msgs/MultiDOFJointTrajectory (volley_planner.hit_request)
+                                 with ``puck:=puck2``)
+  out  hit_request               trajectory_msgs/MultiDOFJointTrajectory (volley_planner.hit_request):
+                                 /<robot>/hit_request, /<robot>/puck2/hit_request for the second
+                                 puck (the planner's ``pucks`` parameter)
   in   /<robot>/feasibility      diagnostic_msgs/DiagnosticArray: the planner's verdicts; a request it
                                  could not certify ('stop', stop_kind 'infeasible') is avoided and
                                  another hit chosen for the same flight (``replan_on_infeasible``;

@@ -37,12 +37,14 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
 - *Stop*: stale requests (hit time not beyond now + Δt_comp), infeasible plans and plans
   whose start time passed while computing ("late") are never published; the current plan
   (certified earlier) goes on; the verdict says why.
-- *Next hit* (juggling: two pucks, one robot): a request whose hit time is more than
-  ``same_hit_window`` after the active plan's hit, while that hit is still ahead, is a
-  different hit. It must not re-deform the running swing away from the first puck: it is
+- *Next hit* (juggling: two pucks, one robot): a request for another puck (``HitRequest.puck``,
+  from the topic it came on) whose hit is after the active plan's, or one for the same puck
+  more than ``same_hit_window`` after it, while that hit is still ahead, is a different hit. It must not re-deform the running swing away from the first puck: it is
   queued (verdict 'queued', the newest one kept) and planned by :meth:`pending_due` once the
   active hit is ``hit_done_after`` past -- from rest after the active motion ends if that
   leaves a swing of ``min_swing_from_rest``, else re-deformed from the returning arm.
+  Another puck's request whose hit comes *before* the active one takes the swing over (its
+  hit is first); the displaced request is queued and planned after it in the same way.
 - *The controller's answer* (:meth:`OnlinePlanner.controller_answered`, from
   ``/<robot>/trajectory_status``): the controller may still refuse a published trajectory (it
   arrived after its start, or it does not continue the reference it follows). It then keeps
@@ -260,6 +262,7 @@ class Decision:
     compute_time: float = 0.0
     wall_received: float = 0.0
     committed: bool = False
+    displaced: HitRequest | None = None   # another puck's hit this plan takes the swing from
 
     @property
     def message(self) -> str:
@@ -352,11 +355,25 @@ class OnlinePlanner:
 
     def is_next_hit(self, req: HitRequest, now: float) -> bool:
         """``req`` is a later, different hit (another puck, juggling) while the active plan's hit
-        is still ahead or in contact: it must not replace that swing."""
+        is still ahead or in contact: it must not replace that swing. For the same puck a
+        request more than ``same_hit_window`` after the active hit; for another puck (the
+        request's topic says which) any request after it."""
         a = self.active
         cfg = self.config
-        return (a is not None and now < a.t_hit + cfg.hit_done_after
-                and req.t_hit > a.t_hit + cfg.same_hit_window)
+        if a is None or now >= a.t_hit + cfg.hit_done_after:
+            return False
+        if req.puck != a.request.puck:
+            return req.t_hit > a.t_hit
+        return req.t_hit > a.t_hit + cfg.same_hit_window
+
+    def _takes_over(self, req: HitRequest, now: float) -> HitRequest | None:
+        """The active hit that ``req``, another puck's earlier hit, takes the swing from (it is
+        queued again once ``req``'s plan runs), else None."""
+        a = self.active
+        if (a is not None and now < a.t_hit + self.config.hit_done_after and req.puck != a.request.puck
+                and req.t_hit <= a.t_hit):
+            return a.request
+        return None
 
     def pending_due(self, now: float) -> HitRequest | None:
         """The queued next-hit request once the active hit is over (then no longer queued)."""
@@ -391,7 +408,7 @@ class OnlinePlanner:
                 "request within the replan thresholds of the last stopped request"], t_now=now, wall_received=w0))
         self.plan_counter += 1
         d = Decision(STOP, "stale", req, plan_id=self.plan_counter, bound_method=cfg.bound_method, t_now=now,
-                     wall_received=w0)
+                     wall_received=w0, displaced=self._takes_over(req, now))
         earliest = now + cfg.compute_budget
         if not req.t_hit > earliest:
             d.reasons.append(f"stale: hit time {req.t_hit:.4f} s is not after now {now:.4f} s + compute budget "
@@ -476,6 +493,10 @@ class OnlinePlanner:
         self._unanswered.append((int(d.trajectory.start_ns), int(len(d.trajectory.times_from_start_ns)),
                                  self.active, previous))
         self._replaced[d.plan_id] = previous
+        if d.displaced is not None:
+            # the other puck's hit comes first; the displaced one waits (a queued request was
+            # either this puck's, now served, or the displaced one's older one)
+            self.pending = d.displaced
         while len(self._replaced) > 64:
             self._refused.discard(next(iter(self._replaced)))
             self._replaced.pop(next(iter(self._replaced)))

@@ -7,6 +7,7 @@ turns messages into Referee calls and its results into messages, log lines and a
   in   /<robot>/joint_states      sensor_msgs/JointState          paddle poses (forward kinematics)
   in   /sim/<puck>/set_state      nav_msgs/Odometry               throws (start a rally) / placements
   in   /<robot>/hit_request       trajectory_msgs/MultiDOFJointTrajectory  requested paddle hit state
+       /<robot>/<puck>/hit_request                                     (every puck after the first)
   in   /<robot>/effort_command    sensor_msgs/JointState          commanded torques (stamp = joint state's)
   in   /<robot>/feasibility       diagnostic_msgs/DiagnosticArray "<robot>/deformation_planner" records
   in   /<robot>/trajectory_status diagnostic_msgs/DiagnosticArray the controller's answers: a refused
@@ -149,8 +150,10 @@ class RefereeNode(Node):
                                      reliable)
         for r in robots:
             self.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: self._on_joint_state(r, m), deep)
-            self.create_subscription(MultiDOFJointTrajectory, f"/{r}/hit_request",
-                                     lambda m, r=r: self._on_hit_request(r, m), reliable)
+            for i, n in enumerate(pucks):      # /<robot>/hit_request, /<robot>/<puck>/hit_request
+                topic = f"/{r}/hit_request" if i == 0 else f"/{r}/{n}/hit_request"
+                self.create_subscription(MultiDOFJointTrajectory, topic,
+                                         lambda m, r=r, topic=topic: self._on_hit_request(r, m, topic), reliable)
             if p["check_torques"]:
                 self.create_subscription(JointState, f"/{r}/effort_command", lambda m, r=r: self._on_effort(r, m),
                                          deep)
@@ -285,8 +288,8 @@ class RefereeNode(Node):
         self.accepted["set_state"] += 1
 
     @quiet_at_shutdown
-    def _on_hit_request(self, robot: str, msg: MultiDOFJointTrajectory) -> None:
-        topic = f"/{robot}/hit_request"
+    def _on_hit_request(self, robot: str, msg: MultiDOFJointTrajectory, topic: str = "") -> None:
+        topic = topic or f"/{robot}/hit_request"
         try:
             req = from_msg(msg, robot)
         except HitRequestError as err:
