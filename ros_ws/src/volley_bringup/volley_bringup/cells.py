@@ -37,6 +37,9 @@ PUCKS = {"default": ("puck",), "human": ("puck",), "rally": ("puck",), "juggle":
 #: cycle of ~1.85 s.)
 JUGGLE_ORBITS = {"left": {"apex_min": 0.55, "apex_max": 0.85, "flight_time": [1.0, 1.6]},
                  "right": {"apex_min": 0.95, "apex_max": 1.3, "flight_time": [1.3, 1.9]}}
+#: no update of a juggling hit in its last 130 ms: the planner's compute budget there is
+#: 80 ms, so a later update could start only at the hit (never certified) and stop instead
+JUGGLE_FREEZE_LEAD = 0.13
 #: the first throw of each puck in ``juggle`` (target, sim time): ``puck`` at the left robot;
 #: ``puck2`` at the right one about half a cycle later, thrown from the left side while
 #: ``puck`` flies back high (a human throw's apex is ~0.55 m: the two pass 0.4 m apart), so
@@ -114,7 +117,7 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
             for puck in pucks:
                 params = {"mode": mode, **_puck_param(puck)}
                 if scenario == "juggle":
-                    params.update(JUGGLE_ORBITS[robot], motion_database="juggle")
+                    params.update(JUGGLE_ORBITS[robot], motion_database="juggle", freeze_lead=JUGGLE_FREEZE_LEAD)
                 node = cell_node("volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck),
                                  "hit_strategy.yaml", params)
                 if puck != "puck":
