@@ -43,7 +43,11 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
         time.sleep(0.05)
     got = throws()
     times = [float(t[2]) for t in got]
-    assert [round(b - a, 3) for a, b in zip(times, times[1:])] == [0.5, 0.5], f"not on the schedule: {times}"
+    # on the schedule's grid (2.5, 3.0, 3.5 s): never early; a throw may come a few steps late
+    # when the thrower heard the ground truth late on a loaded machine (2.503 s in one CI
+    # run), and that does not shift the later ones
+    lateness = [round(t - (2.5 + 0.5 * k), 3) for k, t in enumerate(times)]
+    assert all(0 <= d <= 0.02 for d in lateness), f"not on the schedule: {times}"
     assert [t[1] for t in got] == ["left", "right", "left"]  # alternate
     for _, target, t, x, y, vx, vy in got:
         assert (float(x) > 0) == (target == "left"), "thrown from the far side"
