@@ -146,6 +146,21 @@ def test_closed_loop_from_an_initial_tracking_error_stays_inside(arm, dyn, paper
     _print_table("initial error |e(0)| <= (2, 2, 4) mrad, |ed(0)| <= (0.02, 0.03, 0.05) rad/s", rows)
 
 
+def test_initial_error_bounds_do_not_depend_on_where_the_grid_starts():
+    """The online planner's grids are in absolute sim time: the free response of an initial
+    error must be measured from the grid's start (it was measured from t = 0, which made it
+    vanish for a motion starting 10 s into a run)."""
+    gains = PDGains()
+    t = np.linspace(0.0, 0.3, 31)
+    w = np.full((30, 3), 0.5)
+    init = (np.array([2e-3, 2e-3, 4e-3]), np.array([0.02, 0.03, 0.05]))
+    e, ed = tracking_error_bounds(t, w, gains, init)
+    e10, ed10 = tracking_error_bounds(t + 10.0, w, gains, init)
+    np.testing.assert_allclose(e10, e, rtol=1e-9)
+    np.testing.assert_allclose(ed10, ed, rtol=1e-9)
+    assert np.all(e[0] >= init[0]) and np.all(ed[0] >= init[1])     # the first interval holds e(t_0)
+
+
 def test_error_bound_is_the_exact_worst_case_and_paper_eq30_is_not_sound():
     """For a constant bound W the error bound tends to W / k_p (the steady state of a constant
     disturbance: attained), and ed to 2 W / (e sqrt(k_p)) (attained by a switching input).

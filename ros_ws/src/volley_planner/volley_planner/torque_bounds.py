@@ -187,9 +187,11 @@ def _envelope_matrices(times_bytes: bytes, omega_bytes: bytes):
 
 
 def _initial_error_envelope(times, omega, e0, ed0):
-    """Bounds of the free response from ``|e(0)| <= e0``, ``|ed(0)| <= ed0`` on each interval:
-    ``e = e^{-wt}(e0 (1 + wt) + ed0' t)``, ``ed = e^{-wt}(ed0 (1 - wt) - w^2 e0 t)``."""
-    a, b = times[:-1, None], times[1:, None]
+    """Bounds of the free response from ``|e(t_0)| <= e0``, ``|ed(t_0)| <= ed0`` on each
+    interval, t_0 = ``times[0]`` (the grid may be in absolute sim time):
+    ``e = e^{-wt}(e0 (1 + wt) + ed0' t)``, ``ed = e^{-wt}(ed0 (1 - wt) - w^2 e0 t)``, t = time - t_0."""
+    rel = np.asarray(times, float) - float(times[0])
+    a, b = rel[:-1, None], rel[1:, None]
     w = omega[None, :]
     e0 = np.asarray(e0, float)[None, :]
     ed0 = np.asarray(ed0, float)[None, :]
