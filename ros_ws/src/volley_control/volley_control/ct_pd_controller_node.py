@@ -8,7 +8,8 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
   out  tracking_error    sensor_msgs/JointState   e = q - q_d (position), ė (velocity)
   out  trajectory_status diagnostic_msgs/DiagnosticArray  one answer per joint_trajectory received,
                          in arrival order: accepted (OK) or rejected (WARN, the field and why);
-                         stamp = the trajectory's stamp (its start). The planner and the referee
+                         stamp = the trajectory's stamp (its start); keys in
+                         volley_description.trajectory_status. The planner and the referee
                          learn from it which motion the arm really follows.
   out  /diagnostics      counters: clips, rejected trajectories, missed/late joint states
 
@@ -31,6 +32,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
 from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node
+from volley_description.trajectory_status import status_values
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
 from .reference import Reference, TrajectoryError, build_trajectory, move_to
@@ -215,12 +217,9 @@ class CtPdControllerNode(Node):
 
     def _answer(self, msg: JointTrajectoryMsg, err: TrajectoryError | None) -> None:
         """trajectory_status: what became of one joint_trajectory (module docstring)."""
-        values = [KeyValue(key="accepted", value="true" if err is None else "false"),
-                  KeyValue(key="start_ns", value=str(_ns(msg.header.stamp))),
-                  KeyValue(key="points", value=str(len(msg.points))),
-                  KeyValue(key="received_at_ns", value=str(self.last_state_ns if self.last_state_ns is not None else -1))]
-        if err is not None:
-            values += [KeyValue(key="field", value=err.field), KeyValue(key="reason", value=str(err))]
+        field, reason = (err.field, str(err)) if err is not None else ("", "")
+        values = [KeyValue(key=k, value=v)
+                  for k, v in status_values(_ns(msg.header.stamp), len(msg.points), self.last_state_ns, field, reason)]
         out = DiagnosticArray(status=[DiagnosticStatus(
             level=DiagnosticStatus.OK if err is None else DiagnosticStatus.WARN,
             name=f"{self.robot}/ct_pd_controller/trajectory", hardware_id=self.robot,

@@ -41,6 +41,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJ
 
 from volley_description import ROBOTS, joint_names, load_cell, validate_pucks
 from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_description.trajectory_status import TrajectoryStatusError, parse_status
 
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
 from .hit_request import HitRequestError, from_msg
@@ -285,21 +286,20 @@ class DeformationPlannerNode(Node):
         """The controller's answer to a published trajectory (online_planner, *The controller's
         answer*): a refused plan is no longer the one the next request is deformed from."""
         for st in msg.status:
-            v = {kv.key: kv.value for kv in st.values}
             try:
-                start_ns, points, accepted = int(v["start_ns"]), int(v["points"]), v["accepted"]
-                if accepted not in ("true", "false"):
-                    raise ValueError(f"accepted={accepted!r}")
-            except (KeyError, ValueError) as err:
+                a = parse_status({kv.key: kv.value for kv in st.values})
+                if a.points is None:
+                    raise TrajectoryStatusError("points", "missing")
+            except TrajectoryStatusError as err:
                 self.rejected["trajectory_status"] += 1
                 self._warn("bad:trajectory_status", f"ignored a trajectory_status without start_ns, points and "
                                                     f"accepted true/false: {err}")
                 continue
-            refused = self.online.controller_answered(start_ns, points, accepted == "true")
+            refused = self.online.controller_answered(a.start_ns, a.points, a.accepted)
             if refused is not None:
                 back = self.online.active
                 self.get_logger().warning(
-                    f"the controller refused plan {refused.plan_id} ({v.get('reason', 'no reason given')}): it goes "
+                    f"the controller refused plan {refused.plan_id} ({a.reason or 'no reason given'}): it goes "
                     f"on with " + (f"plan {back.plan_id}" if back is not None else "rest")
                     + "; the next request is planned from there")
 

@@ -334,8 +334,7 @@ class OnlinePlanner:
         self.plan_counter = 0
         self.counts = {k: 0 for k in ("requests", EXECUTE, "infeasible", "compute_budget", "stale", "late",
                                       "no_controller", IGNORED, QUEUED, "refused")}
-        # published plans awaiting the controller's answer, in publication order:
-        # (start_ns, points, the plan, the active plan it replaced)
+        # published plans awaiting the controller's answer, in publication order: (start_ns, points, plan)
         self._unanswered: deque = deque(maxlen=64)
         self._replaced: dict[int, ActivePlan | None] = {}    # plan id -> the active plan it replaced
         self._refused: set[int] = set()
@@ -358,22 +357,23 @@ class OnlinePlanner:
         is still ahead or in contact: it must not replace that swing. For the same puck a
         request more than ``same_hit_window`` after the active hit; for another puck (the
         request's topic says which) any request after it."""
-        a = self.active
-        cfg = self.config
-        if a is None or now >= a.t_hit + cfg.hit_done_after:
+        a = self._hit_ahead(now)
+        if a is None:
             return False
         if req.puck != a.request.puck:
             return req.t_hit > a.t_hit
-        return req.t_hit > a.t_hit + cfg.same_hit_window
+        return req.t_hit > a.t_hit + self.config.same_hit_window
 
     def _takes_over(self, req: HitRequest, now: float) -> HitRequest | None:
         """The active hit that ``req``, another puck's earlier hit, takes the swing from (it is
         queued again once ``req``'s plan runs), else None."""
+        a = self._hit_ahead(now)
+        return a.request if a is not None and req.puck != a.request.puck and req.t_hit <= a.t_hit else None
+
+    def _hit_ahead(self, now: float) -> ActivePlan | None:
+        """The active plan while its hit is ahead or in contact (until ``hit_done_after`` past it)."""
         a = self.active
-        if (a is not None and now < a.t_hit + self.config.hit_done_after and req.puck != a.request.puck
-                and req.t_hit <= a.t_hit):
-            return a.request
-        return None
+        return a if a is not None and now < a.t_hit + self.config.hit_done_after else None
 
     def pending_due(self, now: float) -> HitRequest | None:
         """The queued next-hit request once the active hit is over (then no longer queued)."""
@@ -490,16 +490,16 @@ class OnlinePlanner:
         previous = self.active
         self.active = ActivePlan(d.plan_id, d.request, d.result, d.t_start, d.request.t_hit, d.t_final,
                                  d.motion_start_time, d.rest_from)
-        self._unanswered.append((int(d.trajectory.start_ns), int(len(d.trajectory.times_from_start_ns)),
-                                 self.active, previous))
+        self._unanswered.append((int(d.trajectory.start_ns), int(len(d.trajectory.times_from_start_ns)), self.active))
         self._replaced[d.plan_id] = previous
         if d.displaced is not None:
             # the other puck's hit comes first; the displaced one waits (a queued request was
             # either this puck's, now served, or the displaced one's older one)
             self.pending = d.displaced
         while len(self._replaced) > 64:
-            self._refused.discard(next(iter(self._replaced)))
-            self._replaced.pop(next(iter(self._replaced)))
+            oldest = next(iter(self._replaced))
+            del self._replaced[oldest]
+            self._refused.discard(oldest)
         self.last_stopped = None
         return self._finish(d)
 
@@ -509,7 +509,7 @@ class OnlinePlanner:
         to the plan it replaced -- the controller kept that motion -- or, if that one was refused
         too, to the one before. Returns the refused plan if it was active (else None); answers
         that match no published plan are ignored (e.g. another planner's)."""
-        for i, (s_ns, n, plan, previous) in enumerate(self._unanswered):
+        for i, (s_ns, n, plan) in enumerate(self._unanswered):
             if s_ns == int(start_ns) and n == int(points):
                 break
         else:
@@ -522,7 +522,7 @@ class OnlinePlanner:
         self._refused.add(plan.plan_id)
         if self.active is not plan:
             return None
-        back = previous
+        back = self._replaced.get(plan.plan_id)
         while back is not None and back.plan_id in self._refused:
             back = self._replaced.get(back.plan_id)
         self.active = back

@@ -51,6 +51,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_description.trajectory_status import TrajectoryStatusError, parse_status
 from volley_planner.hit_request import HitRequestError, from_msg
 
 from .referee import DEFAULT_PUCKS, Referee, RefereeConfig, RefereeInputError, parse_feasibility, validate_pucks
@@ -341,21 +342,13 @@ class RefereeNode(Node):
     def _on_trajectory_status(self, robot: str, msg: DiagnosticArray) -> None:
         topic = f"/{robot}/trajectory_status"
         for st in msg.status:
-            values = {kv.key: kv.value for kv in st.values}
             try:
-                if values.get("accepted") not in ("true", "false"):
-                    raise RefereeInputError("values[accepted]", f"{values.get('accepted')!r}, expected true or false")
-                try:
-                    start_ns = int(values["start_ns"])
-                except (KeyError, ValueError):
-                    raise RefereeInputError("values[start_ns]", f"not an integer: {values.get('start_ns')!r}") from None
-                try:
-                    received_ns = int(values.get("received_at_ns", "-1"))
-                except ValueError:
-                    raise RefereeInputError("values[received_at_ns]",
-                                            f"not an integer: {values['received_at_ns']!r}") from None
-                self.ref.add_trajectory_status(robot, start_ns * 1e-9, values["accepted"] == "true",
-                                               received_ns * 1e-9 if received_ns >= 0 else None)
+                a = parse_status({kv.key: kv.value for kv in st.values})
+                self.ref.add_trajectory_status(robot, a.start_ns * 1e-9, a.accepted,
+                                               None if a.received_at_ns is None else a.received_at_ns * 1e-9)
+            except TrajectoryStatusError as err:
+                self._reject(topic, RefereeInputError(f"values[{err.field}]", err.problem))
+                continue
             except RefereeInputError as err:
                 self._reject(topic, err)
                 continue

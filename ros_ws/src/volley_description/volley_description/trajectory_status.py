@@ -1,0 +1,71 @@
+"""``/<robot>/trajectory_status``: the controller's answer to each joint_trajectory (pure Python).
+
+One DiagnosticStatus per received trajectory, in arrival order, stamped with the trajectory's
+stamp (its start). Its KeyValues (all strings):
+
+  accepted        "true" | "false"
+  start_ns        the trajectory's header.stamp, integer ns of sim time
+  points          how many points it had
+  received_at_ns  the controller's newest joint-state stamp when it arrived (-1: none yet)
+  field, reason   on a refusal: the offending field and why
+
+The controller builds them (``status_values``); the deformation planner and the referee read
+them (``parse_status``), so the three agree on one contract.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+class TrajectoryStatusError(ValueError):
+    """A trajectory_status that cannot be used; ``field`` names the offending key."""
+
+    def __init__(self, field: str, problem: str):
+        super().__init__(f"{field}: {problem}")
+        self.field = field
+        self.problem = problem
+
+
+@dataclass(frozen=True)
+class TrajectoryAnswer:
+    accepted: bool
+    start_ns: int
+    points: int | None = None           # None: not given
+    received_at_ns: int | None = None   # None: not given or -1
+    field: str = ""
+    reason: str = ""
+
+
+def status_values(start_ns: int, points: int, received_at_ns: int | None,
+                  error_field: str = "", error: str = "") -> list[tuple[str, str]]:
+    """The KeyValues (key, value) of one answer; ``error_field``/``error`` set: a refusal."""
+    values = [("accepted", "false" if error_field else "true"), ("start_ns", str(int(start_ns))),
+              ("points", str(int(points))), ("received_at_ns", str(-1 if received_at_ns is None else int(received_at_ns)))]
+    if error_field:
+        values += [("field", error_field), ("reason", error)]
+    return values
+
+
+def _int(values: dict, key: str, required: bool) -> int | None:
+    if key not in values:
+        if required:
+            raise TrajectoryStatusError(key, f"missing (keys present: {sorted(values)})")
+        return None
+    try:
+        return int(values[key])
+    except (TypeError, ValueError):
+        raise TrajectoryStatusError(key, f"not an integer: {values[key]!r}") from None
+
+
+def parse_status(values: dict) -> TrajectoryAnswer:
+    """One status's KeyValues (key -> string) as a :class:`TrajectoryAnswer`; raises
+    :class:`TrajectoryStatusError` naming the key for anything missing or malformed
+    (``points`` and ``received_at_ns`` may be missing)."""
+    accepted = values.get("accepted")
+    if accepted not in ("true", "false"):
+        raise TrajectoryStatusError("accepted", f"{accepted!r}, expected true or false")
+    received = _int(values, "received_at_ns", required=False)
+    return TrajectoryAnswer(accepted == "true", _int(values, "start_ns", required=True),
+                            _int(values, "points", required=False),
+                            received if received is not None and received >= 0 else None,
+                            values.get("field", ""), values.get("reason", ""))
