@@ -56,9 +56,10 @@ ground-truth sample at which the puck centre is nearest to the measured paddle c
 (forward kinematics of the joint states in the table frame). The requested hit point is the
 puck centre touching the requested paddle pose's face: paddle centre + (puck radius +
 paddle half thickness) · face normal (strategy.puck_position_at_hit). With several pucks a
-hit request (which does not name its puck) belongs to the puck whose ground truth passes
+hit request belongs to the puck whose ground truth passes
 nearest to the requested hit point within t_hit ± ``HIT_WINDOW`` (:func:`hit_puck`), and its
-actual hit is looked for on that puck's ground truth.
+actual hit is looked for on that puck's ground truth (bags recorded before the per-puck
+``/<robot>/<puck>/hit_request`` topics have every request on ``/<robot>/hit_request``).
 
 Several pucks: ``BagData.puck``, ``predictions`` (robot -> list) and ``set_states`` stay the
 first puck's; ``pucks`` (name -> Series), ``puck_predictions`` ((robot, puck) -> list) and
@@ -423,7 +424,6 @@ def _take(data: BagData, buf: dict, robot, kind: str, puck, msg, from_msg) -> No
             plans.append(parse_plan(robot, _s(msg.header.stamp), len(plans), {kv.key: kv.value for kv in st.values}))
     elif kind == "hit_request":
         data.requests.setdefault(robot, []).append(from_msg(msg, robot, puck or FIRST_PUCK))
-        data.requests[robot].sort(key=lambda r: r.t_request)     # several topics: in request order
     elif kind == "puck_prediction":
         if msg.header.frame_id != "table":
             raise ValueError(f"header.frame_id: {msg.header.frame_id!r}, expected 'table'")
@@ -448,6 +448,8 @@ def _finish(data: BagData, buf: dict) -> None:
         target = {"joint_states": data.joints, "effort_command": data.effort, "tracking_error": data.tracking}[kind]
         target[robot] = Series.build(t, v, 3 if kind == "effort_command" else 6)
     data.scores.sort(key=lambda s: s[0])
+    for reqs in data.requests.values():         # several request topics (one per puck): in request order
+        reqs.sort(key=lambda r: r.t_request)
     for r, plans in data.plans.items():
         _motion_starts(plans)
 

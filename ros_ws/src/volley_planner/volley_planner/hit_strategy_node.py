@@ -10,7 +10,7 @@
   in   /<robot>/feasibility      diagnostic_msgs/DiagnosticArray: the planner's verdicts; a request it
                                  could not certify ('stop', stop_kind 'infeasible') is avoided and
                                  another hit chosen for the same flight (``replan_on_infeasible``;
-                                 the puck2 node remaps it to the robot's, like hit_request)
+                                 the puck2 node remaps it to the robot's: one planner per robot)
   out  /<robot>/puck_prediction  nav_msgs/Path, frame 'table': the predicted incoming flight up to
                                  t_h, then the planned return up to its landing (one pose per
                                  ``path_dt``, each stamped with its predicted time)

@@ -289,8 +289,7 @@ class RefereeNode(Node):
         self.accepted["set_state"] += 1
 
     @quiet_at_shutdown
-    def _on_hit_request(self, robot: str, msg: MultiDOFJointTrajectory, topic: str = "") -> None:
-        topic = topic or f"/{robot}/hit_request"
+    def _on_hit_request(self, robot: str, msg: MultiDOFJointTrajectory, topic: str) -> None:
         try:
             req = from_msg(msg, robot)
         except HitRequestError as err:
