@@ -86,10 +86,7 @@ def motion_message(start_ns: int, every: int = 1) -> JointTrajectory:
     return msg
 
 
-def start_cell(ros_graph, lockstep_timeout=5.0, **controller_params):
-    # lockstep_timeout: how long the sim waits for a command before it counts a miss; a
-    # controller starved for over 1 s on a loaded CI machine was counted once (run_motion
-    # asserts no miss, so that the comparison is the exact lockstep one)
+def start_cell(ros_graph, lockstep_timeout=1.0, **controller_params):
     sim = cells.sim_node()
     sim.parameters.update({"robots": [ROBOT], "lockstep_timeout": lockstep_timeout})
     ctl = cells.controller_nodes([ROBOT])[0]
