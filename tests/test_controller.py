@@ -62,6 +62,14 @@ class ArmRecorder:
             if st.name == "air_table_sim":
                 self.sim_diag = {kv.key: kv.value for kv in st.values}
 
+    def diag_after(self, t_ns: int, timeout: float = 30.0) -> dict[str, str]:
+        """The sim's first /diagnostics report from sim time ``t_ns`` or later."""
+        deadline = time.monotonic() + timeout
+        while float(self.sim_diag.get("sim_time", "-1")) * 1e9 < t_ns - 1e6:
+            assert time.monotonic() < deadline, f"no sim /diagnostics after {t_ns / 1e9:.3f} s: {self.sim_diag}"
+            time.sleep(0.01)
+        return dict(self.sim_diag)
+
     def wait_until(self, t_ns: int, timeout: float = 60.0) -> None:
         deadline = time.monotonic() + timeout
         while self.latest < t_ns:
@@ -98,16 +106,21 @@ def start_cell(ros_graph, lockstep_timeout=1.0, **controller_params):
 
 def run_motion(ros_graph, rec, pub, extra=None):
     """Send the motion to start 0.5 s of sim time after the probe's latest joint state (its
-    subscription may match the sim a little after the sim started); return (t_ns, q)."""
+    subscription may match the sim a little after the sim started); return (t_ns, q).
+
+    No command may be missed from before the motion to its end. Misses before that are not
+    counted: the sim's very first joint state can go out before the controller's
+    subscription has matched, and that step at t = 0 is then never answered."""
     rec.wait_until(50_000_000)
+    before = rec.diag_after(50_000_000)["missed/left"]
     start = rec.latest + 500_000_000
     pub.publish(motion_message(start))
     if extra:
         extra(start)
     end = start + int(round(MOTION.t[-1] * 1e9))
     rec.wait_until(end + 100_000_000)
-    time.sleep(0.6)  # one more /diagnostics report
-    assert rec.sim_diag.get("missed/left") == "0", f"the controller missed steps: {rec.sim_diag}"
+    after = rec.diag_after(end + 100_000_000)
+    assert after["missed/left"] == before, f"the controller missed steps ({before} before the motion): {after}"
     ts = start + np.round(MOTION.t * 1e9).astype(np.int64)
     with rec.lock:
         q = np.array([rec.q[t] for t in ts])
