@@ -10,6 +10,7 @@ waiting paddle first (no planner moves it here), this test's cell parks the arms
 in the top corners (rest_task (0.3, -0.1, π) in the base frame), everything else default."""
 from __future__ import annotations
 
+import signal
 import threading
 import time
 
@@ -203,3 +204,49 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
     b = later[0]
     # the replacement is away from the refused hit (RequestFilter's avoid_position/velocity)
     assert (np.linalg.norm(b.x[:2] - a.x[:2]) >= 0.03 or np.linalg.norm(b.xd[:2] - a.xd[:2]) >= 0.3), (a, b)
+
+
+def test_other_pucks_predictions_are_followed_and_bad_ones_rejected(ros_graph, parked_cell):
+    """avoid_pucks: the strategy follows the other puck's puck_prediction (Path) from both
+    robots; malformed ones (wrong frame, NaN, unordered stamps) are rejected with a warning and
+    counted, and the node goes on; a good one is used: the requests' log lines give the
+    return's closest approach to it."""
+    from nav_msgs.msg import Path
+    node = ros_graph.node
+    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(Path, "/right/puck2/puck_prediction", reliable)
+    nodes = parked_nodes(parked_cell, period=5.0, throws=1)
+    assert nodes[-1].name == "hit_strategy"
+    nodes[-1].parameters["avoid_pucks"] = ["puck2"]
+    ros_graph.start(nodes)
+    ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() == 0:
+        assert time.monotonic() < deadline, "hit_strategy does not subscribe to /right/puck2/puck_prediction"
+        time.sleep(0.1)
+
+    def path(frame="table", xy=((1.0, 1.4), (1.05, 1.4)), t=(0.0, 100.0)):
+        p = Path()
+        p.header.frame_id = frame
+        for (x, y), s in zip(xy, t):
+            ps = PoseStamped()
+            ps.header.frame_id = frame
+            ps.header.stamp.sec, ps.header.stamp.nanosec = divmod(int(s * 1e9), 1_000_000_000)
+            ps.pose.position.x, ps.pose.position.y, ps.pose.orientation.w = x, y, 1.0
+            p.poses.append(ps)
+        return p
+    pub.publish(path(frame="map"))
+    pub.publish(path(xy=((1.0, float("nan")), (1.0, 1.4))))
+    pub.publish(path(t=(5.0, 1.0)))
+    pub.publish(path())            # parked in the far top corner for 100 s: far from any return
+    deadline = time.monotonic() + 120
+    while "m from the other pucks" not in "\n".join(ros_graph.group.output("left/hit_strategy")):
+        assert time.monotonic() < deadline, "no request that was checked against the other puck"
+        time.sleep(0.2)
+    ros_graph.stop_node("left/hit_strategy", signal.SIGINT)
+    out = "\n".join(ros_graph.group.output("left/hit_strategy"))
+    assert "rejected /right/puck2/puck_prediction: header.frame_id 'map'" in out
+    assert "rejected /right/puck2/puck_prediction: poses: need at least two finite samples at increasing times" in out
+    assert ("rejected={'/right/puck2/puck_prediction: header.frame_id': 1, "
+            "'/right/puck2/puck_prediction: poses': 2}") in out, out[-1500:]
+    assert "Traceback" not in out

@@ -69,3 +69,70 @@ def test_tracker_publishes_at_250_hz_of_sim_time_stamped_with_the_capture(ros_gr
     else:
         assert abs(rate - 250.0) <= 1.0
     assert np.median(err) < 1e-3 and np.percentile(err, 99) < 3e-3  # σ = 0.5 mm per marker
+
+
+def test_bad_input_is_rejected_counted_and_loses_no_frame(ros_graph):
+    """The probe plays the sim (ground truth at 1 kHz of its own stamps) for a tracker alone.
+    A NaN ground truth at a capture instant, unreadable bytes, a time reversal and a joint
+    state with the wrong joints are rejected with a warning and counted; every good capture
+    instant still gives its frame (published once the ground truth passes capture + 4 ms)."""
+    import signal
+    from sensor_msgs.msg import JointState
+    poses, lock = [], threading.Lock()
+
+    def on_pose(m):
+        with lock:
+            poses.append(ns(m.header.stamp))
+    node = ros_graph.node
+    node.create_subscription(PoseStamped, "/mocap/puck/pose", on_pose,
+                             QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability))
+    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    gt = node.create_publisher(Odometry, "/sim/puck/ground_truth", reliable)
+    js = node.create_publisher(JointState, "/left/joint_states", qos_profile_sensor_data)
+    tracker = cells.cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml",
+                              parameters={"dropout_probability": 0.0, "burst_probability": 0.0,
+                                          "outlier_probability": 0.0, "ghost_rate": 0.0})
+    ros_graph.start([tracker])
+    deadline = time.monotonic() + 30
+    while gt.get_subscription_count() == 0 or js.get_subscription_count() == 0 \
+            or node.count_publishers("/mocap/puck/pose") == 0:
+        assert time.monotonic() < deadline, "the tracker did not match the probe"
+        time.sleep(0.1)
+    time.sleep(0.5)
+
+    def truth(t_ms, x=0.3):
+        m = Odometry()
+        m.header.frame_id, m.child_frame_id = "table", "puck"
+        m.header.stamp.sec, m.header.stamp.nanosec = 0, t_ms * 1_000_000
+        m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.orientation.w = x, 0.8, 1.0
+        return m
+    for t in range(4, 30):
+        if t == 8:
+            gt.publish(truth(8, x=float("nan")))      # a capture instant: rejected, its frame lost
+        elif t == 10:
+            gt.publish(b"\x00\x01\x00")               # unreadable bytes
+            gt.publish(truth(10))
+        elif t == 14:
+            gt.publish(truth(14))
+            gt.publish(truth(12))                     # time reversal
+        elif t == 15:
+            bad = JointState(name=["left_joint_1", "wrist"], position=[0.0, 0.0])
+            js.publish(bad)
+            time.sleep(0.2)                           # it arrives before the capture at 16 ms
+            gt.publish(truth(15))
+        else:
+            gt.publish(truth(t))
+        time.sleep(0.01)
+    time.sleep(1.0)
+    ros_graph.stop_node("mocap_tracker", signal.SIGINT)
+    out = "\n".join(ros_graph.group.output("mocap_tracker"))
+    with lock:
+        got = sorted(poses)
+    assert got == [t * 1_000_000 for t in (4, 12, 16, 20, 24)], got   # 8: the NaN one; 28: not due yet
+    assert "rejected /sim/puck/ground_truth: pose.pose.position: contains NaN or inf" in out
+    assert "rejected /sim/puck/ground_truth: header.stamp: not a CDR message with a header" in out
+    assert "rejected /left/joint_states: name/position" in out
+    # (the time reversal's warning is held back: one per field and second; it is counted)
+    assert ("rejected={'/sim/puck/ground_truth: pose.pose.position': 1, '/sim/puck/ground_truth: header.stamp': 2, "
+            "'/left/joint_states: name/position': 1}") in out, out[-800:]
+    assert "Traceback" not in out

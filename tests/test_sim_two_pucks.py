@@ -179,6 +179,24 @@ def test_a_bad_pucks_parameter_is_a_clear_error(ros_graph, pucks):
     assert "FATAL" in out and "pucks" in out and "Traceback" not in out
 
 
+@pytest.mark.parametrize("package, executable, own", [("volley_sim", "puck_thrower", "the thrown puck"),
+                                                     ("volley_planner", "hit_strategy", "this node's own puck")])
+@pytest.mark.parametrize("avoid", [["puck"], ["Puck2"]])
+def test_a_bad_avoid_pucks_parameter_is_a_clear_error(ros_graph, package, executable, own, avoid):
+    """The puck the node serves itself, or a malformed name: FATAL, exit code 2; the default
+    (no other pucks) starts."""
+    node = cells.cell_node(package, executable, executable, "left" if executable == "hit_strategy" else "",
+                           f"{executable}.yaml", {"avoid_pucks": avoid})
+    ros_graph.start([node])
+    label = node.label
+    wait_until(lambda: ros_graph.group.poll()[label] is not None, 30,
+               f"{executable} kept running with avoid_pucks {avoid}")
+    out = "\n".join(ros_graph.group.output(label))
+    assert ros_graph.group.poll()[label] == 2
+    assert "FATAL" in out and "Traceback" not in out
+    assert (own if avoid == ["puck"] else "Puck2") in out
+
+
 def test_cell_markers_draw_every_puck(ros_graph):
     from visualization_msgs.msg import MarkerArray
     from rclpy.qos import DurabilityPolicy

@@ -117,7 +117,8 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
             for puck in pucks:
                 params = {"mode": mode, **_puck_param(puck)}
                 if scenario == "juggle":
-                    params.update(JUGGLE_ORBITS[robot], motion_database="juggle", freeze_lead=JUGGLE_FREEZE_LEAD)
+                    params.update(JUGGLE_ORBITS[robot], motion_database="juggle", freeze_lead=JUGGLE_FREEZE_LEAD,
+                                  avoid_pucks=[o for o in pucks if o != puck])
                 node = cell_node("volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck),
                                  "hit_strategy.yaml", params)
                 if puck != "puck":
@@ -152,7 +153,7 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                 # ends its rally) is thrown in again 0.3 s later
                 target, first = JUGGLE_FIRST_THROWS[puck]
                 thrower = {"target": target, "mode": "per_rally", "rally_timeout": 120.0, "rest_speed": 0.3,
-                           "lost_below_y": 0.04,
+                           "lost_below_y": 0.04, "avoid_pucks": [o for o in pucks if o != puck],
                            "first_throw_at": first, "seed": i, **_puck_param(puck)}
             else:   # rally: the next throw 0.3 s after the puck touched the bottom board (rally over)
                 thrower = {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0, "first_throw_at": 2.0,

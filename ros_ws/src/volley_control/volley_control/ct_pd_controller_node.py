@@ -31,7 +31,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node, stream_qos
 from volley_description.trajectory_status import status_values
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
@@ -78,9 +78,10 @@ class CtPdControllerNode(Node):
         self._warn = ThrottledWarnings(self.get_logger(), 1.0)
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_cmd = self.create_publisher(JointState, "effort_command", qos)
-        self.pub_ref = self.create_publisher(JointState, "reference", qos)
-        self.pub_err = self.create_publisher(JointState, "tracking_error", qos)
+        stream = stream_qos()
+        self.pub_cmd = self.create_publisher(JointState, "effort_command", stream)
+        self.pub_ref = self.create_publisher(JointState, "reference", stream)
+        self.pub_err = self.create_publisher(JointState, "tracking_error", stream)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
         self.pub_status = self.create_publisher(DiagnosticArray, "trajectory_status",
                                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))

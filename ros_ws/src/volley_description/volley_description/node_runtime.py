@@ -21,6 +21,22 @@ def float_range(lo: float, hi: float) -> list:
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
 
 
+STREAM_HISTORY = 1000
+
+
+def stream_qos():
+    """QoS of a publisher of a 1 kHz stream (/clock, joint states, ground truth, effort
+    commands, references): reliable, keep-last ``STREAM_HISTORY`` (1 s of sim time).
+
+    Why deep: a reliable keep-last writer drops its oldest sample, acknowledged or not, once
+    its history is full. With depth 10 a subscriber that stalls for more than 10 ms (the bag
+    recorder on a loaded machine) lost bursts of 10-50 ms of every stream. The writer's
+    history only holds samples that are not yet acknowledged; live subscribers that keep up
+    see no difference."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=STREAM_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
+
+
 def declare_read_only(node, specs: dict) -> dict:
     """Declare ``specs`` (name -> (default, description, ParameterDescriptor extras such as
     ``floating_point_range``)) as read-only parameters of ``node``; returns name -> value."""

@@ -14,10 +14,21 @@ captured from the ground-truth message whose stamp reaches the next multiple of 
 period (4 ms at 250 Hz) and published when the ground-truth stamps reach capture time +
 ``latency``. So in lockstep the output is deterministic for a given seed. The noise model is
 volley_perception.mocap (pure numpy); this node only adapts messages.
+
+Cost per message. Both inputs come at 1 kHz (three topics), but only every fourth ground
+truth (a capture instant) and the paddle poses at that instant are used. So the
+subscriptions are raw (serialized bytes): a ground-truth message is deserialized and
+checked only at a capture instant (the others give just their stamp, read from the CDR
+header: ``cdr_stamp_ns``), and only the newest joint state per robot is kept and turned
+into a paddle pose at a capture. Deserializing and checking every message made the node
+fall behind the sim on a loaded machine (a publish lag of 50-70 ms of sim time median in a
+juggling run on two cores), and the strategies then planned late. Bad input is rejected,
+counted and warned about when it is used (DESIGN.md §7); a malformed stamp at any time.
 """
 from __future__ import annotations
 
 import math
+import struct
 from collections import Counter, deque
 
 import numpy as np
@@ -27,6 +38,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import IntegerRange
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from volley_description import ROBOTS, joint_names, load_cell
@@ -42,6 +54,18 @@ def _ns(stamp) -> int:
 
 def _set_stamp(stamp, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """``header.stamp`` (ns) of a serialized message whose first field is a std_msgs/Header
+    (nav_msgs/Odometry, sensor_msgs/JointState): after the 4-byte CDR encapsulation header
+    (byte 1: 0 big-endian, 1 little-endian), int32 sec and uint32 nanosec."""
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        raise InputError("header.stamp", f"not a CDR message with a header ({len(data)} bytes)")
+    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    if nsec >= 1_000_000_000:
+        raise InputError("header.stamp", f"nanosec {nsec} out of range")
+    return sec * 1_000_000_000 + nsec
 
 
 class InputError(ValueError):
@@ -87,6 +111,7 @@ class MocapTrackerNode(Node):
         self.bases = {r: cell.base_pose(r) for r in ROBOTS}
         self.robot_joints = {r: joint_names(r) for r in ROBOTS}
         self.paddles: dict[str, Occluder] = {}
+        self.latest_joint_states: dict[str, bytes] = {}     # robot -> newest serialized JointState
 
         self.last_gt_ns: int | None = None
         self.next_capture_ns: int | None = None
@@ -95,6 +120,7 @@ class MocapTrackerNode(Node):
         self.pending: deque[MocapFrame] = deque()
         self.rejected: Counter = Counter()
         self.published = 0
+        self.publish_lag_ms: list[float] = []    # sim clock at publish - (capture time + latency)
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
 
         self.pub_pose = self.create_publisher(PoseStamped, self.pose_topic, qos_profile_sensor_data)
@@ -103,14 +129,15 @@ class MocapTrackerNode(Node):
         # Every ground-truth sample of a capture instant matters: a deep reliable queue rides
         # out a stall of the node (up to 1 s of sim time) without losing frames.
         self.create_subscription(Odometry, self.truth_topic, self._on_ground_truth,
-                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         if self.occlusion:
             for r in p["robots"]:
                 if r not in ROBOTS:
                     raise ValueError(f"robots: unknown robot {r!r}; expected some of {ROBOTS}")
                 # Only the latest paddle pose matters for occlusion.
                 self.create_subscription(JointState, f"/{r}/joint_states",
-                                         lambda msg, r=r: self._on_joint_state(r, msg), qos_profile_sensor_data)
+                                         lambda data, r=r: self.latest_joint_states.__setitem__(r, data),
+                                         qos_profile_sensor_data, raw=True)
         self._msg = PoseStamped()
         self._msg.header.frame_id = "table"
         self.get_logger().info(
@@ -165,7 +192,17 @@ class MocapTrackerNode(Node):
         self._warn(f"{topic}:{err.field}", f"rejected {topic}: {err}")
 
     # --- inputs --------------------------------------------------------------------------
-    @quiet_at_shutdown
+    def _update_paddles(self) -> None:
+        """The paddle poses from the newest joint state of each robot (at a capture)."""
+        while self.latest_joint_states:
+            robot, data = self.latest_joint_states.popitem()
+            try:
+                msg = deserialize_message(data, JointState)
+            except Exception as err:  # noqa: BLE001 - rclpy raises several types on bad bytes
+                self._reject(f"/{robot}/joint_states", InputError("message", f"not a JointState ({err})"))
+                continue
+            self._on_joint_state(robot, msg)
+
     def _on_joint_state(self, robot: str, msg: JointState) -> None:
         topic = f"/{robot}/joint_states"
         try:
@@ -200,6 +237,11 @@ class MocapTrackerNode(Node):
         if abs(p.x) > xl or not yl <= p.y <= yh:
             raise InputError("pose.pose.position", f"({p.x:.3f}, {p.y:.3f}) is off the table")
         t = _ns(msg.header.stamp)
+        yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
+        return t, p.x, p.y, yaw
+
+    def _check_stamp(self, t: int) -> None:
+        """Time reversal: rejected, until ``time_reversal_resync`` in a row (a restarted sim)."""
         if self.last_gt_ns is not None and t <= self.last_gt_ns:
             self.reversals += 1
             if self.reversals < self.resync_after:
@@ -209,13 +251,15 @@ class MocapTrackerNode(Node):
             self.pending.clear()
             self.next_capture_ns = None
         self.reversals = 0
-        yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
-        return t, p.x, p.y, yaw
 
     @quiet_at_shutdown
-    def _on_ground_truth(self, msg: Odometry) -> None:
+    def _on_ground_truth(self, data: bytes) -> None:
         try:
-            t, x, y, yaw = self._parse_ground_truth(msg)
+            t = cdr_stamp_ns(data)
+            self._check_stamp(t)
+            capture = self.next_capture_ns is None or t >= self.next_capture_ns
+            if capture:
+                t, x, y, yaw = self._parse_ground_truth(deserialize_message(data, Odometry))
         except InputError as err:
             self._reject(self.truth_topic, err)
             return
@@ -231,6 +275,8 @@ class MocapTrackerNode(Node):
             self.emu.counters["late_captures"] += 1
             self.next_capture_ns = -(-t // self.period_ns) * self.period_ns
         if t == self.next_capture_ns:
+            if self.occlusion:
+                self._update_paddles()
             occ = list(self.paddles.values()) if self.occlusion else []
             out = self.emu.capture(t, x, y, yaw, occ)
             self.next_capture_ns = (t // self.period_ns + 1) * self.period_ns
@@ -250,6 +296,9 @@ class MocapTrackerNode(Node):
         m.pose.orientation.z, m.pose.orientation.w = math.sin(f.yaw / 2), math.cos(f.yaw / 2)
         self.pub_pose.publish(m)
         self.published += 1
+        self.publish_lag_ms.append((self.get_clock().now().nanoseconds - f.capture_time_ns - self.latency_ns) * 1e-6)
+        if len(self.publish_lag_ms) > 5000:
+            del self.publish_lag_ms[:2500]
 
     # --- reporting -----------------------------------------------------------------------
     def counter_values(self) -> dict:
@@ -259,6 +308,10 @@ class MocapTrackerNode(Node):
              "ghost_markers": c["ghost_markers"], "outlier_markers": c["outlier_markers"]}
         v.update({f"dropped/{k}": c[f"dropped/{k}"] for k in DROP_CAUSES})
         v.update({f"rejected/{k}": n for k, n in sorted(self.rejected.items())})
+        if self.publish_lag_ms:
+            lag = np.array(self.publish_lag_ms)
+            v["publish_lag_ms_median"] = round(float(np.median(lag)), 1)
+            v["publish_lag_ms_p99"] = round(float(np.percentile(lag, 99)), 1)
         return v
 
     def diagnostics(self) -> DiagnosticArray:
@@ -280,7 +333,9 @@ class MocapTrackerNode(Node):
         dropped = {k: n for k, n in v.items() if k.startswith("dropped/") and n}
         t = (self.last_gt_ns or 0) / 1e9
         return (f"summary: {v['frames_captured']} frames captured, {v['frames_published']} published up to "
-                f"t={t:.3f} s sim time, dropped={dropped or 0}, rejected={dict(self.rejected) or 0}")
+                f"t={t:.3f} s sim time, dropped={dropped or 0}, rejected={dict(self.rejected) or 0}, "
+                f"publish lag (sim clock - due) median {v.get('publish_lag_ms_median', 0)} ms "
+                f"p99 {v.get('publish_lag_ms_p99', 0)} ms")
 
 
 def main(args=None) -> int:

@@ -11,7 +11,7 @@ from volley_description import load_cell
 from volley_planner.flight_predictor import FlightPredictor, PuckState
 from volley_planner.impact_model import ImpactParams, solve_hit
 from volley_planner.motion_database import MotionDatabase
-from volley_planner.strategy import (FilterConfig, HitStrategy, RequestFilter, StrategyConfig, damped_flight,
+from volley_planner.strategy import (FilterConfig, HitStrategy, PuckTraffic, RequestFilter, StrategyConfig, damped_flight,
                                      release_velocities, solve_hit_batch, weights_for_mode)
 from volley_sim.sim_core import AirTableSim
 from volley_sim.throws import Thrower
@@ -148,6 +148,56 @@ def test_a_hit_the_planner_could_not_certify_is_avoided_for_that_flight(cell, fp
     flt.reset()
     again = flt.step(0.0, puck)                 # the same frame as the first: the same hit again
     assert flt.refused == [] and again.publish and again.plan.t_hit == a.t_hit
+
+
+def test_puck_traffic_takes_the_newest_prediction_of_each_puck():
+    tr = PuckTraffic()
+    assert tr.positions([0.5]).shape == (0, 1, 2)
+    tr.update("puck2", "left", 0.0, [0.0, 1.0, 2.0], [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    # a newer prediction from t = 1.5 on: it owns the times from its start, the old one before
+    tr.update("puck2", "right", 1.0, [1.5, 3.0], [[0.0, 1.0], [0.0, 2.5]])
+    got = tr.positions([0.5, 1.2, 1.5, 2.0, 3.0, 3.5])[0]
+    np.testing.assert_allclose(got[:5], [[0.5, 0.0], [1.2, 0.0], [0.0, 1.0], [0.0, 1.5], [0.0, 2.5]])
+    assert np.isnan(got[5]).all()                    # nothing covers t = 3.5
+    tr.forget_before(2.5)                            # the first one ended at 2.0
+    assert np.isnan(tr.positions([0.5])[0]).all()
+    tr.update("puck3", "left", 0.0, [0.0, 1.0, 1.0, 2.0], [[0, 0], [1, 0], [9, 9], [2, 0]])   # a repeated stamp
+    np.testing.assert_allclose(tr.positions([1.0, 1.5])[1], [[1.0, 0.0], [1.5, 0.0]])
+    for bad in (([0.0, 0.0], [[0, 0], [1, 1]]), ([0.0], [[0, 0]]), ([0.0, 1.0], [[0, math.nan], [1, 1]]),
+                ([1.0, 0.0], [[0, 0], [1, 1]]),
+                ([0.0, 1.0], [[0, 0, 0], [1, 1, 1]])):
+        with pytest.raises(ValueError):
+            tr.update("puck2", "left", 5.0, *bad)
+    np.testing.assert_allclose(tr.positions([2.0])[0, 0], [0.0, 1.5])   # untouched by bad input
+
+
+def test_a_return_keeps_clear_of_another_pucks_predicted_flight(cell, fp):
+    """Juggling: a second puck sits on the best return's path. With puck_clearance the
+    strategy picks another return that passes it at least that far; one that cannot avoid it
+    still hits (the closest approach is then no criterion)."""
+    cfg = StrategyConfig(puck_clearance=0.12)
+    free = HitStrategy(cell, "left", cfg, fp)
+    s = throws(cell, "left", 1, seed=3)[0]
+    pred = fp.predict(PuckState(s.x, s.y, s.vx, s.vy, s.wz), 1.6)
+    best = free.plan(pred, 0.0).plan
+    # the other puck hovers where the best return is 40 % into its flight, for the whole run
+    t_cross = best.t_hit + 0.4 * best.flight_time
+    at, _ = damped_flight(np.array([best.puck_in.x, best.puck_in.y]), best.v_out, 0.4 * best.flight_time, free.g, free.c)
+    t = np.linspace(0.0, t_cross + 2.0, 50)
+    st = HitStrategy(cell, "left", cfg, fp)
+    st.traffic = PuckTraffic()
+    st.traffic.update("puck2", "right", 0.0, t, np.tile(at, (t.size, 1)))
+    other = st.plan(pred, 0.0).plan
+    assert other is not None and st.last_clearance >= 0.12
+    assert other.flight_time != best.flight_time or not np.allclose(other.landing, best.landing) \
+        or other.t_hit != best.t_hit
+    # everywhere on the table at once: nothing keeps clear, the strategy still returns the puck
+    xs, ys = np.meshgrid(np.linspace(-1.4, 1.4, 15), np.linspace(0.05, 1.6, 9))
+    st.traffic = PuckTraffic()
+    for i, (x, y) in enumerate(zip(xs.ravel(), ys.ravel())):
+        st.traffic.update(f"p{i}", "left", 0.0, t, np.tile([x, y], (t.size, 1)))
+    crowded = st.plan(pred, 0.0).plan
+    assert crowded is not None and st.last_clearance < 0.12
 
 
 # ----------------------------------------------------------------------- open-loop check

@@ -14,6 +14,10 @@
   out  /<robot>/puck_prediction  nav_msgs/Path, frame 'table': the predicted incoming flight up to
                                  t_h, then the planned return up to its landing (one pose per
                                  ``path_dt``, each stamped with its predicted time)
+  in   other pucks' predictions   nav_msgs/Path: /<robot>/puck_prediction (first puck) or
+                                 /<robot>/<puck>/puck_prediction of both robots, for every puck of
+                                 ``avoid_pucks`` (juggling): a return that passes closer than
+                                 ``puck_clearance`` to one is not chosen if another one can be
   out  /diagnostics              counters: frames by estimator outcome, rejected input by field,
                                  requests issued/updated/suppressed/frozen, plans that failed
                                  (by reason), compute time per frame
@@ -46,7 +50,13 @@ from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstima
 
 from . import hit_request
 from .flight_predictor import FlightPredictor, PuckState
-from .strategy import MODES, FilterConfig, HitStrategy, RequestFilter, StrategyConfig
+from .strategy import MODES, FilterConfig, HitStrategy, PuckTraffic, RequestFilter, StrategyConfig
+
+
+def prediction_topic(robot: str, puck: str) -> str:
+    """Where /<robot>'s hit_strategy for ``puck`` publishes its prediction: the first puck's
+    node runs in the robot's namespace, the others' in /<robot>/<puck> (volley_bringup.cells)."""
+    return f"/{robot}/puck_prediction" if puck == "puck" else f"/{robot}/{puck}/puck_prediction"
 
 
 class HitStrategyNode(Node):
@@ -66,6 +76,11 @@ class HitStrategyNode(Node):
             if len(v) != 2 or not v[0] < v[1]:
                 raise ValueError(f"{name}: expected [lo, hi] with lo < hi, got {v}")
         validate_pucks([p["puck"]])
+        avoid = [a for a in p["avoid_pucks"] if a]
+        if avoid:
+            validate_pucks(avoid)
+        if p["puck"] in avoid:
+            raise ValueError(f"avoid_pucks: {avoid} contains this node's own puck {p['puck']!r}")
         self.robot = robot
         self.puck = p["puck"]
         self.pose_topic = f"/mocap/{self.puck}/pose"
@@ -79,13 +94,16 @@ class HitStrategyNode(Node):
                               flight_time=tuple(p["flight_time"]), landing_fraction=tuple(p["landing_fraction"]),
                               apex_band=tuple(band) if band else None, net_clearance=p["net_clearance"],
                               max_paddle_speed=p["max_paddle_speed"], database_weight=p["database_weight"],
-                              max_database_distance=p["max_database_distance"])
+                              max_database_distance=p["max_database_distance"],
+                              puck_clearance=p["puck_clearance"] if avoid else 0.0)
         fcfg = FilterConfig(position_tolerance=p["position_tolerance"], velocity_tolerance=p["velocity_tolerance"],
                             t_window=p["t_window"], freeze_lead=p["freeze_lead"], min_interval=p["min_interval"],
                             evaluate_period=p["evaluate_period"])
         self.predictor = FlightPredictor(cell)
         self.strategy = HitStrategy(cell, robot, scfg, self.predictor, database_hits=database_hits)
         self.filter = RequestFilter(self.strategy, fcfg)
+        if avoid:
+            self.strategy.traffic = PuckTraffic()
         self.estimator = PuckEstimator.from_cell_params(cell.params)
         self.min_frames = p["min_frames"]
         self.max_velocity_sigma = p["max_velocity_sigma"]
@@ -99,6 +117,7 @@ class HitStrategyNode(Node):
         self.rejected: Counter = Counter()
         self.plan_failures: Counter = Counter()
         self.compute_ms: list[float] = []
+        self.frame_lag_ms: list[float] = []      # sim clock when a frame is handled - its capture time
         self.published = 0
         self.frames = 0
         self.last_frame_ns: int | None = None
@@ -115,6 +134,10 @@ class HitStrategyNode(Node):
         frames = QoSProfile(depth=200, reliability=qos_profile_sensor_data.reliability,
                             durability=qos_profile_sensor_data.durability)
         self.create_subscription(PoseStamped, self.pose_topic, self._on_pose, frames)
+        for puck in avoid:
+            for r in ROBOTS:
+                self.create_subscription(Path, prediction_topic(r, puck),
+                                         lambda m, puck=puck, r=r: self._on_other_prediction(puck, r, m), reliable)
         if p["replan_on_infeasible"]:
             self.create_subscription(DiagnosticArray, "feasibility", self._on_feasibility,
                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
@@ -122,7 +145,8 @@ class HitStrategyNode(Node):
             f"hit strategy for {robot} on {self.pose_topic}: mode {scfg.mode}, lead {scfg.min_lead:.2f}-{scfg.max_lead:.2f} s, "
             f"return flight {scfg.flight_time[0]:.2f}-{scfg.flight_time[1]:.2f} s"
             + (f", apex band {band}" if band else "")
-            + f", motion database term {'on' if database_hits else 'off'}")
+            + f", motion database term {'on' if database_hits else 'off'}"
+            + (f", returns keep {p['puck_clearance']:.2f} m from {avoid}" if avoid else ""))
 
     def _declare_parameters(self) -> dict:
         def fr(lo, hi):
@@ -150,6 +174,10 @@ class HitStrategyNode(Node):
                                                    "(eq. 41 metric) in eq. 40", fr(0.0, 100.0)),
             "max_database_distance": (s.max_database_distance, "hit positions at most this far from a stored "
                                                                "motion's, m; 0: no limit", fr(0.0, 5.0)),
+            "avoid_pucks": ([""], "other pucks whose predicted flights (their strategies' puck_prediction, "
+                                  "both robots) a return keeps clear of (juggling); [''] or []: none", {}),
+            "puck_clearance": (0.12, "closest approach, m, centre to centre, of a return to another puck's "
+                                     "predicted flight (avoid_pucks); 2 radii = 0.07", fr(0.0, 1.0)),
             "use_motion_database": (True, "load the motion database for that term", {}),
             "motion_database": ("", "that database: '' the default one, 'juggle' the juggling one, or a "
                                     "directory (use the deformation planner's)", {}),
@@ -179,6 +207,22 @@ class HitStrategyNode(Node):
         self._warn(field, f"rejected {self.pose_topic}: {field}: {text}")
 
     # --- input ---------------------------------------------------------------------------
+    @quiet_at_shutdown
+    def _on_other_prediction(self, puck: str, robot: str, msg: Path) -> None:
+        topic = prediction_topic(robot, puck)
+        if msg.header.frame_id != "table":
+            self.rejected[f"{topic}: header.frame_id"] += 1
+            self._warn(f"{topic}: frame", f"rejected {topic}: header.frame_id {msg.header.frame_id!r}, "
+                                          "expected 'table'")
+            return
+        t = np.array([ps.header.stamp.sec + ps.header.stamp.nanosec * 1e-9 for ps in msg.poses])
+        xy = np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]).reshape(-1, 2)
+        try:
+            self.strategy.traffic.update(puck, robot, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t, xy)
+        except ValueError as err:          # NaN, unordered or too few poses: the older one stays
+            self.rejected[f"{topic}: poses"] += 1
+            self._warn(f"{topic}: poses", f"rejected {topic}: poses: {err}")
+
     @quiet_at_shutdown
     def _on_feasibility(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -221,8 +265,10 @@ class HitStrategyNode(Node):
             self.filter.reset()      # the puck went elsewhere (hit, throw, reset): plan anew
         self._plan(t_ns)
         self.compute_ms.append((time.perf_counter() - t0) * 1e3)
+        self.frame_lag_ms.append((self.get_clock().now().nanoseconds - t_ns) * 1e-6)
         if len(self.compute_ms) > 5000:
             del self.compute_ms[:2500]
+            del self.frame_lag_ms[:2500]
         if t_ns >= self.next_diag_ns:
             self.pub_diag.publish(self.diagnostics())
             self.next_diag_ns = t_ns + self.diag_period_ns
@@ -254,6 +300,8 @@ class HitStrategyNode(Node):
         # Moving away in the opponent's half: nothing to plan (saves the prediction).
         if self.filter.committed is None and not in_own_half and not towards_us:
             return
+        if self.strategy.traffic is not None:
+            self.strategy.traffic.forget_before(now)
         decision = self.filter.step(now, PuckState(est.x, est.y, est.vx, est.vy, est.omega))
         if not decision.publish:
             if decision.plan is None and self.filter.last_reason:
@@ -273,7 +321,9 @@ class HitStrategyNode(Node):
             f"{decision.why}: hit at t={plan.t_hit:.3f} s ({plan.t_hit - now:.3f} s ahead), paddle "
             f"({plan.x_base[0]:.3f}, {plan.x_base[1]:.3f}, {plan.x_base[2]:.3f}) moving "
             f"({plan.xd_base[0]:.2f}, {plan.xd_base[1]:.2f}) m/s; return to x={plan.landing[0]:.2f} m in "
-            f"{plan.flight_time:.2f} s, apex {plan.apex:.2f} m")
+            f"{plan.flight_time:.2f} s, apex {plan.apex:.2f} m"
+            + (f", {self.strategy.last_clearance:.2f} m from the other pucks"
+               if self.strategy.traffic is not None and math.isfinite(self.strategy.last_clearance or math.inf) else ""))
 
     def _path(self, now: float, plan) -> Path:
         path = Path()
@@ -281,6 +331,7 @@ class HitStrategyNode(Node):
         path.header.stamp.sec, path.header.stamp.nanosec = divmod(int(round(now * 1e9)), 1_000_000_000)
         pred = self.filter.prediction
         t_in = np.arange(now, plan.t_hit, self.path_dt)
+        t_in = t_in[t_in < plan.t_hit - 1e-6]     # (arange may end a rounding error before t_h)
         xs = [pred.states_at(t_in)[:, :2]] if t_in.size else []
         ret = self.predictor.predict(plan.return_state(), plan.flight_time, plan.t_hit)
         t_out = np.arange(plan.t_hit, plan.t_hit + plan.flight_time + 1e-9, self.path_dt)
@@ -306,6 +357,9 @@ class HitStrategyNode(Node):
             a = np.array(self.compute_ms)
             v["compute_ms_median"] = round(float(np.median(a)), 3)
             v["compute_ms_p99"] = round(float(np.percentile(a, 99)), 3)
+            lag = np.array(self.frame_lag_ms)
+            v["frame_lag_ms_median"] = round(float(np.median(lag)), 1)
+            v["frame_lag_ms_p99"] = round(float(np.percentile(lag, 99)), 1)
         return v
 
     def diagnostics(self) -> DiagnosticArray:
@@ -327,7 +381,9 @@ class HitStrategyNode(Node):
         return (f"summary: {v['frames']} frames, {v['requests_published']} hit requests "
                 f"(filter {self.filter.counters}), rejected={dict(self.rejected) or 0}, "
                 f"frames without a plan by reason {dict(self.plan_failures.most_common(3)) or 0}, "
-                f"compute median {v.get('compute_ms_median', 0)} ms p99 {v.get('compute_ms_p99', 0)} ms")
+                f"compute median {v.get('compute_ms_median', 0)} ms p99 {v.get('compute_ms_p99', 0)} ms, "
+                f"frame lag (sim clock - capture) median {v.get('frame_lag_ms_median', 0)} ms "
+                f"p99 {v.get('frame_lag_ms_p99', 0)} ms")
 
 
 def main(args=None) -> int:

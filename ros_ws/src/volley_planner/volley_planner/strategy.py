@@ -111,6 +111,9 @@ class StrategyConfig:
     contact_shift: float | None = None            # s; None: half the soft paddle contact (centring)
     avoid_position: float = 0.03                  # m: around a hit the planner could not certify ...
     avoid_velocity: float = 0.3                   # m/s: ... no new request (plan(avoid=...))
+    puck_clearance: float = 0.0                   # m between the return's centre and another puck's
+                                                  # predicted centre (HitStrategy.traffic); 0: off
+    clearance_samples: int = 24                   # samples of the return flight for that check
 
     def resolved_weights(self) -> StrategyWeights:
         return self.weights if self.weights is not None else weights_for_mode(self.mode)
@@ -267,6 +270,52 @@ class ManipulabilityMap:
 
 
 # --------------------------------------------------------------------------- the strategy
+class PuckTraffic:
+    """The predicted flights of the other pucks on the table (juggling), for keeping a return
+    clear of them.
+
+    Each source (a hit_strategy's ``puck_prediction``: the incoming flight up to its hit, then
+    the return it planned) gives sampled centres ``xy`` at increasing times ``t``, stamped with
+    the time it was predicted. ``positions(times)`` interpolates, for each time, the newest
+    prediction (by stamp) of each puck that covers it; times no prediction covers are NaN.
+    A newer prediction of a puck replaces the older ones from its own start on: a prediction
+    that ended with a hit that did not happen (a fault) is not followed past a newer one."""
+
+    def __init__(self):
+        self._paths: dict[str, dict[str, tuple[float, np.ndarray, np.ndarray]]] = {}
+
+    def update(self, puck: str, source: str, stamp: float, t, xy) -> None:
+        t, xy = np.asarray(t, float), np.asarray(xy, float)
+        if t.ndim != 1 or xy.shape != (t.size, 2):
+            raise ValueError(f"need times (N,) and centres (N, 2), got {t.shape} and {xy.shape}")
+        if t.size and np.all(np.diff(t) >= 0):     # repeated stamps: the first sample of each
+            keep = np.r_[True, np.diff(t) > 0]
+            t, xy = t[keep], xy[keep]
+        if t.size < 2 or np.any(np.diff(t) <= 0) or not (np.all(np.isfinite(t)) and np.all(np.isfinite(xy))):
+            raise ValueError("need at least two finite samples at increasing times")
+        self._paths.setdefault(puck, {})[source] = (float(stamp), t, xy)
+
+    def forget_before(self, t: float) -> None:
+        """Drop predictions that ended before ``t``."""
+        for paths in self._paths.values():
+            for src in [k for k, (_, ts, _) in paths.items() if ts[-1] < t]:
+                del paths[src]
+
+    def positions(self, times) -> np.ndarray:
+        """``(P, N, 2)`` predicted centres of the P pucks at ``times`` (N,); NaN where unknown."""
+        times = np.asarray(times, float).ravel()
+        out = np.full((len(self._paths), times.size, 2), np.nan)
+        for i, paths in enumerate(self._paths.values()):
+            cut = np.inf          # newer predictions own the times from their start on
+            for _, ts, xy in sorted(paths.values(), key=lambda v: -v[0]):
+                m = (times >= ts[0]) & (times <= min(ts[-1], cut)) & np.isnan(out[i, :, 0])
+                if m.any():
+                    out[i, m, 0] = np.interp(times[m], ts, xy[:, 0])
+                    out[i, m, 1] = np.interp(times[m], ts, xy[:, 1])
+                cut = min(cut, ts[0])
+        return out
+
+
 class HitStrategy:
     """Eq. 40 for one robot of the cell. ``database_hits``: optional (x_h, ẋ_h) pairs (base
     frame) of the stored motions for the eq. 41 proximity term; ``predictor``: share one
@@ -309,6 +358,8 @@ class HitStrategy:
             self.db = (xs, xds)
         self.k_c1, self.k_c2 = selection_weights
         self._sign = -1.0 if robot == "left" else 1.0      # own half: x < 0 for left
+        self.traffic: PuckTraffic | None = None             # other pucks (config.puck_clearance)
+        self.last_clearance: float | None = None            # closest approach of the last plan, m
 
     # ---- the optimisation ---------------------------------------------------------------
     def plan(self, prediction: FlightPrediction, now: float, keep: HitPlan | None = None,
@@ -456,12 +507,18 @@ class HitStrategy:
         for p in avoid:
             adm &= ~((np.linalg.norm(x_base[sel, :2] - p.x_base[:2], axis=1) < cfg.avoid_position)
                      & (np.linalg.norm(xd_base[sel, :2] - p.xd_base[:2], axis=1) < cfg.avoid_velocity))
+        clearance = self._clearance(th[hi[sel]], p0[sel], v_out[sel], Tf[sel])
+        if cfg.puck_clearance > 0 and np.any(adm & (clearance >= cfg.puck_clearance)):
+            # keep clear of the other pucks if any admissible return can; otherwise the
+            # closest approach is not a criterion (no hit at all loses the puck for sure)
+            adm &= clearance >= cfg.puck_clearance
         term_own = cfg.own_speed_weight * speed[sel] ** 2
         cost = np.where(adm, term_R + term_K + term_db + term_own, np.inf)
         if not np.isfinite(cost).any():
             return StrategyResult(None, "no admissible return (partner reach, distance to the stored motions)", n_eval, 0)
         b = int(np.argmin(cost))
         j = sel[b]
+        self.last_clearance = float(clearance[b])
         plan = HitPlan(
             robot=self.robot, t_hit=float(th[hi[j]]), puck_in=PuckState.from_array(S[hi[j]]),
             v_out=v_out[j].copy(), omega_out=float(w_out[j]),
@@ -473,6 +530,22 @@ class HitStrategy:
                         "own_speed": float(term_own[b])},
             shift=self.shift)
         return StrategyResult(plan, "", n_eval, int(np.isfinite(cost).sum()))
+
+    def _clearance(self, t_hit, p0, v_out, flight_time) -> np.ndarray:
+        """Closest approach (m, centre to centre) of each return (released at ``p0`` with
+        ``v_out`` at ``t_hit``, sampled over its ``flight_time``) to the other pucks' predicted
+        flights (``traffic``); inf where nothing is known."""
+        n = len(t_hit)
+        if self.traffic is None or self.config.puck_clearance <= 0 or n == 0:
+            return np.full(n, np.inf)
+        frac = np.linspace(0.0, 1.0, self.config.clearance_samples + 1)[1:]
+        tt = frac[None, :] * np.asarray(flight_time)[:, None]                        # (M, K)
+        pos, _ = damped_flight(p0[:, None, :], v_out[:, None, :], tt, self.g, self.c)
+        others = self.traffic.positions(np.asarray(t_hit)[:, None] + tt)           # (P, M*K, 2)
+        if others.shape[0] == 0:
+            return np.full(n, np.inf)
+        d = np.linalg.norm(others.reshape(others.shape[0], n, -1, 2) - pos[None], axis=-1)
+        return np.min(np.where(np.isnan(d), np.inf, d), axis=(0, 2))
 
     def _mass_ratio(self, q, n_base) -> np.ndarray:
         """μ = m_eff / (m_eff + m_puck) per row of joint angles ``q`` (M, 3) and base-frame face

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from volley_sim.sim_core import AirTableSim
-from volley_sim.throws import RallyWatch, Thrower, release_velocity
+from volley_sim.sim_core import PuckState
+from volley_sim.throws import RallyWatch, Thrower, closest_approach, release_velocity
 
 
 def test_release_velocity_reaches_the_target_in_the_damped_flight():
@@ -83,3 +84,22 @@ def test_rally_watch_rest_and_timeout():
     # a throw the sim never applies: the old puck rests on, only the timeout ends the rally
     w.thrown(20_000 * MS)
     assert _feed(w, [(t, 0.0, 0.5) for t in range(20_001, 27_000)]) == 26_000
+
+
+def test_closest_approach_of_a_throw_to_the_other_pucks():
+    g, c, table = 2.5, 0.0, (1.2, 1.6, 0.035)
+    throw = PuckState(0.4, 0.3, 0.0, -1.0, 1.0, 0.0)
+    assert closest_approach(throw, [], g, c, *table, horizon=1.0) == float("inf")
+    assert closest_approach(throw, [throw], g, c, *table, horizon=1.0) == 0.0
+    # a mirrored throw from the other side meets it at x = 0 after 0.4 s, not within 0.2 s
+    mirror = PuckState(-0.4, 0.3, 0.0, 1.0, 1.0, 0.0)
+    assert closest_approach(throw, [mirror], g, c, *table, horizon=1.0) < 1e-9
+    assert closest_approach(throw, [mirror], g, c, *table, horizon=0.2) == pytest.approx(0.4)
+    # a puck lying on the bottom board stays there: one dropped from 0.3 m above lands on it
+    lying = PuckState(-0.1, 0.035, 0.0, 0.0, 0.0, 0.0)
+    dropped = PuckState(-0.1, 0.3, 0.0, 0.0, 0.0, 0.0)
+    assert closest_approach(dropped, [lying], g, c, *table, horizon=0.3) > 0.1
+    assert closest_approach(dropped, [lying], g, c, *table, horizon=1.0) == 0.0
+    # damping slows both alike: the same meeting point (x = 0) a little later, between two
+    # 10 ms samples (closing at 2 m/s: within 2 cm)
+    assert closest_approach(throw, [mirror], g, 0.2, *table, horizon=1.0) < 0.02

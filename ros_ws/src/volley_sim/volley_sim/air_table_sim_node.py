@@ -42,7 +42,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from volley_description import joint_names, validate_pucks
-from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node, spin_once
+from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node, spin_once, stream_qos
 
 from .sim_core import AirTableSim, CommandError, PuckState
 
@@ -72,8 +72,9 @@ class AirTableSimNode(Node):
         self.wait_for_controllers = p["wait_for_controllers"]
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_clock = self.create_publisher(Clock, "/clock", reliable)
-        self.pub_gt = {n: self.create_publisher(Odometry, f"/sim/{n}/ground_truth", reliable) for n in self.pucks}
+        stream = stream_qos()
+        self.pub_clock = self.create_publisher(Clock, "/clock", stream)
+        self.pub_gt = {n: self.create_publisher(Odometry, f"/sim/{n}/ground_truth", stream) for n in self.pucks}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
         self.pub_js = {}
         self.cmd_topic = {}
@@ -81,7 +82,7 @@ class AirTableSimNode(Node):
         self.last_cmd_ns = {r: -1 for r in self.robots}   # stamp of the latest accepted command
         self.active = set()
         for r in self.robots:
-            self.pub_js[r] = self.create_publisher(JointState, f"/{r}/joint_states", reliable)
+            self.pub_js[r] = self.create_publisher(JointState, f"/{r}/joint_states", stream)
             self.cmd_topic[r] = f"/{r}/effort_command"
             self.create_subscription(JointState, self.cmd_topic[r],
                                      lambda msg, r=r: self._on_effort(r, msg), reliable)

@@ -8,6 +8,11 @@ land on the same sim steps on every run. mode=schedule throws every ``period`` s
 mode=per_rally throws once the last rally is over (volley_sim.throws.RallyWatch: the puck
 rested for ``settle_time``, touched the bottom board ``settle_time`` ago, or ``rally_timeout``
 passed).
+
+With ``avoid_pucks`` (juggling) the thrower also follows those pucks' ground truth and waits
+for a clear moment: of up to ``max_draws`` throws it takes the first whose free flight keeps
+``throw_clearance`` from every other puck's over ``clearance_horizon``
+(volley_sim.throws.closest_approach); if none does, it tries again ``retry_after`` later.
 """
 from __future__ import annotations
 
@@ -18,12 +23,16 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 
 from volley_description import load_cell
 from volley_description.mjcf import PUCK_NAME
 from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
 
-from .throws import RallyWatch, Thrower
+from volley_description import validate_pucks
+
+from .sim_core import PuckState
+from .throws import RallyWatch, Thrower, closest_approach
 
 
 class PuckThrowerNode(Node):
@@ -57,6 +66,20 @@ class PuckThrowerNode(Node):
             "puck": ("puck", ParameterDescriptor(description="the puck thrown: publishes /sim/<puck>/set_state, "
                                                              "follows /sim/<puck>/ground_truth", read_only=True,
                                                  additional_constraints="a name of the form [a-z][a-z0-9_]*")),
+            "avoid_pucks": ([""], ParameterDescriptor(description="other pucks a throw keeps clear of "
+                                                                  "(juggling: follows /sim/<puck>/ground_truth); "
+                                                                  "['']: none", read_only=True)),
+            "throw_clearance": (0.15, ParameterDescriptor(description="avoid_pucks: closest approach, m, centre to "
+                                                                      "centre, of a throw's free flight to another "
+                                                                      "puck's", floating_point_range=float_range(0.0, 2.0))),
+            "clearance_horizon": (0.8, ParameterDescriptor(description="avoid_pucks: s of flight that closest "
+                                                                       "approach is judged over",
+                                                           floating_point_range=float_range(0.05, 5.0))),
+            "max_draws": (20, ParameterDescriptor(description="avoid_pucks: throws drawn before waiting",
+                                                  integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)])),
+            "retry_after": (0.05, ParameterDescriptor(description="avoid_pucks: s of sim time before drawing "
+                                                                  "again when no throw was clear",
+                                                      floating_point_range=float_range(0.001, 10.0))),
             "cell_file": ("", ParameterDescriptor(description="cell.yaml; empty: volley_description's default",
                                                   read_only=True)),
         }
@@ -67,19 +90,50 @@ class PuckThrowerNode(Node):
             raise ValueError(f"parameter mode must be schedule or per_rally, got {p['mode']!r}")
         if not PUCK_NAME.fullmatch(p["puck"]):
             raise ValueError(f"parameter puck: {p['puck']!r} is not a puck name of the form [a-z][a-z0-9_]*")
+        avoid = [a for a in p["avoid_pucks"] if a]
+        if avoid:
+            validate_pucks(avoid)
+        if p["puck"] in avoid:
+            raise ValueError(f"parameter avoid_pucks: {avoid} contains the thrown puck {p['puck']!r}")
         self.p = p
         cell = load_cell(p["cell_file"] or None)
+        t = cell.params["table"]
+        self.table = (float(t["width"]) / 2, float(t["length"]), float(cell.params["puck"]["radius"]))
+        self.others: dict[str, bytes | None] = {a: None for a in avoid}
+        self.waits = 0
         self.thrower = Thrower(cell.gravity_in_plane, cell.params["puck"]["linear_damping"], seed=p["seed"])
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(Odometry, f"/sim/{p['puck']}/set_state", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
         self.create_subscription(Odometry, f"/sim/{p['puck']}/ground_truth", self._on_truth, qos)
+        for other in avoid:
+            # raw: 1 kHz each, and only the newest one matters when a throw is due
+            self.create_subscription(Odometry, f"/sim/{other}/ground_truth",
+                                     lambda data, other=other: self.others.__setitem__(other, data), qos, raw=True)
         self.throws = 0
         self.next_throw_ns = int(p["first_throw_at"] * 1e9)
         self.rally = RallyWatch(p["settle_time"], p["rest_speed"], p["lost_below_y"], p["rally_timeout"])
         self.last_stamp_ns = -1
         self.get_logger().info(f"throwing {p['puck']} at {p['target']} ({p['mode']}), "
-                               f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}")
+                               f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}"
+                               + (f"; keeps {p['throw_clearance']:.2f} m from {avoid}" if avoid else ""))
+
+    def _other_states(self) -> list[PuckState]:
+        """The other pucks' newest ground truth (serialized until now); unreadable or
+        non-finite ones are left out (the sim publishes them; nothing to reject here)."""
+        out = []
+        for data in self.others.values():
+            if data is None:
+                continue
+            try:
+                m = deserialize_message(data, Odometry)
+            except Exception:  # noqa: BLE001 - rclpy raises several types on bad bytes
+                continue
+            p, v = m.pose.pose.position, m.twist.twist.linear
+            s = PuckState(p.x, p.y, 0.0, v.x, v.y, m.twist.twist.angular.z)
+            if all(math.isfinite(a) for a in (s.x, s.y, s.vx, s.vy)):
+                out.append(s)
+        return out
 
     @quiet_at_shutdown
     def _on_truth(self, msg: Odometry) -> None:
@@ -101,6 +155,19 @@ class PuckThrowerNode(Node):
         if target == "alternate":
             target = "left" if self.throws % 2 == 0 else "right"
         s = self.thrower.throw(target)
+        if self.others:
+            others, g, c = self._other_states(), self.thrower.g, self.thrower.c
+            clear = lambda st: closest_approach(st, others, g, c, *self.table, self.p["clearance_horizon"])  # noqa: E731
+            draws = 1
+            while clear(s) < self.p["throw_clearance"] and draws < self.p["max_draws"]:
+                s, draws = self.thrower.throw(target), draws + 1
+            if clear(s) < self.p["throw_clearance"]:
+                self.waits += 1
+                self.next_throw_ns = t_ns + int(round(self.p["retry_after"] * 1e9))
+                if self.waits % 20 == 1:
+                    self.get_logger().info(f"no throw of {draws} clear of {list(self.others)} at t={t_ns / 1e9:.3f} s: "
+                                           f"waiting (waits so far: {self.waits})")
+                return
         msg = Odometry()
         msg.header.frame_id, msg.child_frame_id = "table", self.p["puck"]
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
@@ -127,7 +194,7 @@ class PuckThrowerNode(Node):
         self.pub_diag.publish(diag)
 
     def summary(self) -> str:
-        return f"summary: {self.throws} throws"
+        return f"summary: {self.throws} throws" + (f", {self.waits} waits for a clear throw" if self.others else "")
 
 
 def main(args=None) -> int:

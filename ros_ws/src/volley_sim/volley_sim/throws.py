@@ -63,6 +63,31 @@ class Thrower:
                          float(u(*r.spin)))
 
 
+def closest_approach(throw: PuckState, others, g: float, c: float, half_width: float, length: float,
+                     radius: float, horizon: float, dt: float = 0.01) -> float:
+    """Closest approach (m, centre to centre) within ``horizon`` s between a throw and each
+    puck of ``others`` (PuckStates), every flight free and damped (the closed form of
+    ``release_velocity``) and clipped to the table (a puck on a board stays on it); inf
+    without others. A cheap look ahead for a thrower that waits for a clear moment, not a
+    simulation: hits and bounces off the boards are not modelled."""
+    if not others:
+        return math.inf
+    t = np.arange(0.0, horizon + 1e-9, dt)[:, None]
+    lo = np.array([-half_width + radius, radius])
+    hi = np.array([half_width - radius, length - radius])
+
+    def flight(s: PuckState) -> np.ndarray:
+        p0, v0, a = np.array([s.x, s.y]), np.array([s.vx, s.vy]), np.array([0.0, -g])
+        if c <= 1e-9:
+            p = p0 + v0 * t + 0.5 * a * t * t
+        else:
+            p = p0 + (v0 - a / c) * (1.0 - np.exp(-c * t)) / c + (a / c) * t
+        return np.clip(p, lo, hi)
+
+    mine = flight(throw)
+    return float(min(np.linalg.norm(flight(o) - mine, axis=1).min() for o in others))
+
+
 class RallyWatch:
     """When the puck_thrower's next ``per_rally`` throw is due, from the puck's ground truth.
 
