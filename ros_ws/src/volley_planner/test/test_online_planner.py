@@ -459,17 +459,27 @@ def test_another_pucks_request_never_reshapes_the_swing_and_an_earlier_one_takes
 
 
 def test_a_next_hit_too_close_for_a_swing_from_rest_is_redeformed_from_the_returning_arm(planner, cell):
-    op = online(planner)
+    op = online(planner, compute_budget=0.05)
     first = op.handle(request(), NOW)
-    t_hit2 = first.t_final + 0.1                          # less than min_swing_from_rest after the end
+    t_hit2 = first.t_final + 0.25                         # less than min_swing_from_rest after the end
     assert op.handle(request(t=NOW + 0.3, lead=t_hit2 - NOW - 0.3), NOW + 0.3).verdict == "queued"
-    now = NOW + LEAD + 0.05
+    # it waits for the returning arm until the hit is max_swing_duration + Δt_comp ahead
+    cfg = op.config
+    due = t_hit2 - cfg.max_swing_duration - cfg.compute_budget
+    assert NOW + LEAD + cfg.hit_done_after < due - 0.05
+    assert op.pending_due(NOW + LEAD + 0.05) is None and op.pending_due(due - 0.002) is None
+    # an update meanwhile waits too (the newest one is kept)
+    upd = request(t=due - 0.01, lead=t_hit2 - (due - 0.01), hit=np.add(PAPER_HIT, (0.005, 0, 0)))
+    assert op.handle(upd, due - 0.01).verdict == "queued" and op.pending is upd
+    now = due + 0.001
     req = op.pending_due(now)
+    assert req is upd
     d = op.handle(req, now)
     if d.verdict == "execute":                            # from the desired state of the returning arm
         s = first.result.motion.state(d.t_start)
         np.testing.assert_allclose(d.result.task.x[0], s.x, atol=1e-12)
         assert d.t_start < first.t_final
+        assert t_hit2 - d.t_start <= cfg.max_swing_duration + 1e-9
     else:                                                 # or a stop that says why; never published
         assert d.kind in ("infeasible", "compute_budget") and d.reasons and d.trajectory is None
         assert op.active.plan_id == first.plan_id

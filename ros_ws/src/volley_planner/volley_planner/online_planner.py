@@ -42,7 +42,8 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
   more than ``same_hit_window`` after it, while that hit is still ahead, is a different hit. It must not re-deform the running swing away from the first puck: it is
   queued (verdict 'queued', the newest one kept) and planned by :meth:`pending_due` once the
   active hit is ``hit_done_after`` past -- from rest after the active motion ends if that
-  leaves a swing of ``min_swing_from_rest``, else re-deformed from the returning arm.
+  leaves a swing of ``min_swing_from_rest``, else re-deformed from the returning arm, once
+  the hit is at most ``max_swing_duration`` + Δt_comp ahead (it waits queued until then).
   Another puck's request whose hit comes *before* the active one takes the swing over (its
   hit is first); the displaced request is queued and planned after it in the same way.
 - *The controller's answer* (:meth:`OnlinePlanner.controller_answered`, from
@@ -370,14 +371,26 @@ class OnlinePlanner:
         a = self._hit_ahead(now)
         return a.request if a is not None and req.puck != a.request.puck and req.t_hit <= a.t_hit else None
 
+    def _waits_in_return(self, req: HitRequest, now: float) -> bool:
+        """A next hit that comes too soon after the active motion's end for a swing from rest
+        (``min_swing_from_rest``) is re-deformed from the returning arm -- but not before
+        ``max_swing_duration`` ahead of it: the arm goes on returning meanwhile and is slower
+        and nearer rest then, so the deformation at the start is smaller. (Started at once,
+        right after the active hit, juggling swings needed 60-77 Nm at their start.)"""
+        a, cfg = self.active, self.config
+        return (a is not None and now >= a.t_hit + cfg.hit_done_after and now < a.t_final
+                and req.t_hit - a.t_final < cfg.min_swing_from_rest
+                and now + cfg.compute_budget < req.t_hit - cfg.max_swing_duration)
+
     def _hit_ahead(self, now: float) -> ActivePlan | None:
         """The active plan while its hit is ahead or in contact (until ``hit_done_after`` past it)."""
         a = self.active
         return a if a is not None and now < a.t_hit + self.config.hit_done_after else None
 
     def pending_due(self, now: float) -> HitRequest | None:
-        """The queued next-hit request once the active hit is over (then no longer queued)."""
-        if self.pending is None or self.is_next_hit(self.pending, now):
+        """The queued next-hit request once the active hit is over and it need not wait for
+        the returning arm (:meth:`_waits_in_return`); then no longer queued."""
+        if self.pending is None or self.is_next_hit(self.pending, now) or self._waits_in_return(self.pending, now):
             return None
         req, self.pending = self.pending, None
         return req
@@ -399,6 +412,11 @@ class OnlinePlanner:
             return self._count(Decision(QUEUED, QUEUED, req, reasons=[
                 f"next hit at {req.t_hit:.3f} s waits for the active hit at {self.active.t_hit:.3f} s"],
                 t_now=now, wall_received=w0))
+        if self._waits_in_return(req, now):
+            self.pending = req
+            return self._count(Decision(QUEUED, QUEUED, req, reasons=[
+                f"next hit at {req.t_hit:.3f} s waits for the returning arm until {cfg.max_swing_duration:.2f} s "
+                "before it"], t_now=now, wall_received=w0))
         a = self.active if self.active is not None and now <= self.active.t_final else None
         if a is not None and cfg.thresholds.same(req, a.request):
             return self._count(Decision(IGNORED, IGNORED, req, reasons=[
