@@ -257,8 +257,13 @@ class DeformedMotion:
         t = np.atleast_1d(np.asarray(t, float))
         return self.original(t, derivative) + self.spline(t, derivative)
 
+    def derivatives(self, t, orders=(0, 1, 2)) -> tuple[np.ndarray, ...]:
+        """``tuple(self(t, k) for k in orders)``, each polynomial evaluated in one pass."""
+        t = np.atleast_1d(np.asarray(t, float))
+        return tuple(o + s for o, s in zip(self.original.derivatives(t, orders), self.spline.derivatives(t, orders)))
+
     def state(self, t: float) -> TaskState:
-        return TaskState(*(self(t, k)[0] for k in range(3)))
+        return TaskState(*(v[0] for v in self.derivatives(t)))
 
 
 @dataclass
@@ -571,10 +576,10 @@ class Algorithm1:
         rest = self.rest if inp.return_to_rest.pose is None else inp.return_to_rest.pose
         k = m.hit_index
 
-        def state(t, piece=None):
-            return np.stack([pp([t], d, piece=piece)[0] for d in range(ORDER)])
-
-        o0, oh_minus, oh_plus, of = state(t0), state(th, k - 1), state(th, k), state(tf)
+        # x_o and its derivatives at t0, t_hit (one-sided: pieces k - 1 and k) and t_final
+        pieces = np.array([pp.piece_index(t0), k - 1, k, pp.piece_index(tf)])
+        o = np.stack(pp.derivatives([t0, th, th, tf], range(ORDER), piece=pieces), axis=1)    # (4, ORDER, 3)
+        o0, oh_minus, oh_plus, of = o
         s0 = np.stack([inp.start_state.x, inp.start_state.xd])
         sh = np.stack([inp.hit_state.x, inp.hit_state.xd])
         sf = np.stack([rest, np.zeros(3)])
@@ -603,7 +608,7 @@ class Algorithm1:
     def _samples(self, motion: DeformedMotion) -> tuple[TaskTrajectorySamples, JointTrajectorySamples]:
         t0, th, tf = motion.times
         t = self.sample_times(t0, th, tf)
-        x, xd, xdd = (motion(t, k) for k in range(3))
+        x, xd, xdd = motion.derivatives(t, range(3))
         q = om.inverse_kinematics(self.params, x)
         cols = lambda a: (a[:, 0], a[:, 1], a[:, 2])      # noqa: E731
         with np.errstate(all="ignore"):

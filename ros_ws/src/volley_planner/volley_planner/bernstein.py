@@ -295,20 +295,39 @@ class PiecewisePolynomial:
         """Value (or ``derivative``-th time derivative) at times ``t``: ``(len(t), d)``.
         ``piece``: evaluate that piece's polynomial (also at its end point, where a
         discontinuous function would otherwise take the next piece's value)."""
+        return self.derivatives(t, (derivative,), piece)[0]
+
+    def derivatives(self, t, orders=(0, 1, 2), piece=None) -> tuple[np.ndarray, ...]:
+        """``tuple(self(t, k, piece) for k in orders)`` in one pass: the piece lookup, the
+        local times and one Horner loop are shared by all orders (the derivative
+        coefficients, zero-padded at the high powers, go through the same Horner steps, so
+        every value is bit for bit the one of a single-order call)."""
         t = np.atleast_1d(np.asarray(t, float))
+        bp = self.breakpoints
         j = self.piece_index(t) if piece is None else np.broadcast_to(np.asarray(piece), t.shape)
-        h = self.durations[j]
-        s = (t - self.breakpoints[j]) / h
-        c = self.coeffs[j]                                   # (n, l+1, d)
-        for _ in range(derivative):
-            if c.shape[1] == 1:
-                c = np.zeros_like(c)
-                break
-            c = c[:, 1:, :] * np.arange(1, c.shape[1])[None, :, None]
-        out = c[:, -1, :].copy()
-        for k in range(c.shape[1] - 2, -1, -1):
-            out = out * s[:, None] + c[:, k, :]
-        return out / h[:, None] ** derivative
+        h = bp[j + 1] - bp[j]
+        s = (t - bp[j]) / h
+        c0 = self.coeffs
+        n_c = c0.shape[1]
+        n_r, d = len(orders), c0.shape[2]
+        dc = np.zeros((c0.shape[0], n_c, n_r, d))            # (K, l+1, R, d)
+        hp = np.empty((t.size, n_r, 1))
+        for i, r in enumerate(orders):
+            c = c0
+            for _ in range(r):
+                if c.shape[1] == 1:
+                    c = np.zeros_like(c)
+                    break
+                c = c[:, 1:, :] * np.arange(1, c.shape[1])[None, :, None]
+            dc[:, :c.shape[1], i] = c
+            hp[:, i, 0] = 1.0 if r == 0 else h if r == 1 else h ** r
+        c = dc.reshape(c0.shape[0], n_c, n_r * d)[j]        # (n, l+1, R d)
+        out = c[:, -1].copy()
+        sc = s[:, None]
+        for k in range(n_c - 2, -1, -1):
+            out = out * sc + c[:, k]
+        out = out.reshape(t.size, n_r, d) / hp
+        return tuple(out[:, i, :] for i in range(n_r))
 
     def control_points(self) -> np.ndarray:
         return bernstein_control_points(self.coeffs)
