@@ -196,8 +196,12 @@ def test_original_bounds_eq19(db):
     for m in db:
         ob = OriginalBounds.precompute(m.trajectory(), m.bounds_subdivisions)
         for f in ("x", "xd", "xdd"):
-            np.testing.assert_array_equal(getattr(ob.bounds, f).lo, getattr(m.bounds, f).lo)
-            np.testing.assert_array_equal(getattr(ob.bounds, f).hi, getattr(m.bounds, f).hi)
+            # equal up to the outward rounding: the database may have been written by an
+            # earlier, equally sound, rounding of the interval operations (a few ulps of the
+            # control points, amplified by l (l-1) / h^2 in the differences of eq. 25)
+            for end in ("lo", "hi"):
+                stored, fresh = getattr(getattr(m.bounds, f), end), getattr(getattr(ob.bounds, f), end)
+                np.testing.assert_allclose(fresh, stored, rtol=0, atol=1e-12 * np.abs(stored).max())
         assert m.original_bounds().bounds is m.bounds
         d = m.dense
         k = np.clip(np.searchsorted(m.grid, d.t, side="right") - 1, 0, m.grid.size - 2)

@@ -14,8 +14,14 @@ numpy arrays. Here one operation costs a handful of numpy calls whatever the num
 grid intervals.
 
 Rounding. Every operation whose floating-point result may be inexact is rounded outwards:
-``+ - * /`` and ``sqr`` move the computed end points one ulp outwards with
-``np.nextafter`` (round-to-nearest is within half an ulp, so the enclosure stays sound);
+``+ - * /`` and ``sqr`` move the computed end points at least one ulp outwards
+(round-to-nearest is within half an ulp, so the enclosure stays sound), as
+``x +- (|x| eps + eta)`` with ``eta`` the smallest subnormal: ``|x| eps`` is at least the
+spacing of the floats around ``x`` and ``eta`` covers ``x = 0`` and subnormals, so the rounded
+result lies at or beyond ``np.nextafter(x, +-inf)`` (at most ~2 ulps further out). Three
+vectorised multiply/add calls are several times faster than ``np.nextafter``, which numpy
+evaluates element by element through libm. A wrong-signed infinite end point (only from an
+overflow) becomes NaN, which every check treats as not certified;
 sums over an axis subtract/add the a-priori error bound of floating-point summation
 (gamma_{n-1} * sum|x_i|, Higham, *Accuracy and Stability of Numerical Algorithms*, Thm 4.1,
 valid for any summation order); the elementary functions ``cos``, ``sin``, ``arccos``,
@@ -33,12 +39,22 @@ _INF = np.inf
 _TINY = np.finfo(float).tiny
 
 
+_ETA = 5e-324                 # smallest subnormal
+
+
 def _down(x):
-    return np.nextafter(x, -_INF)
+    """A float <= ``np.nextafter(x, -inf)`` (see the module docstring on rounding)."""
+    d = np.abs(x) * EPS
+    d += _ETA
+    return x - d
 
 
 def _up(x):
-    return np.nextafter(x, _INF)
+    """A float >= ``np.nextafter(x, inf)`` (see the module docstring on rounding)."""
+    d = np.abs(x) * EPS
+    d += _ETA
+    d += x
+    return d
 
 
 class Interval:
