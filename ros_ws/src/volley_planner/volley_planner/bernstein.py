@@ -210,8 +210,12 @@ def bernstein_bounds(coeffs, duration, orders=(0, 1, 2), subdivisions: int = 0,
             out.append(Interval(lo, hi))
         return tuple(out)
     a = np.asarray(coeffs, float)
-    t = _restriction_matrix(a.shape[-2] - 1, s0, s1)
+    l = a.shape[-2] - 1
+    t = _restriction_matrix(l, s0, s1)
     inv_h = 1.0 / h
+    orders = tuple(int(r) for r in orders)
+    if not subdivisions and orders and max(orders) <= l and a.ndim == 3:
+        return _restricted_bounds(a, l, t, inv_h, orders)
     for r in orders:
         ar = power_derivative(a, r)
         if r:
@@ -224,6 +228,54 @@ def bernstein_bounds(coeffs, duration, orders=(0, 1, 2), subdivisions: int = 0,
             lo, hi = ctrl.lo.min(axis=-2), ctrl.hi.max(axis=-2)
         out.append(Interval(lo, hi))
     return tuple(out)
+
+
+@lru_cache(maxsize=None)
+def _stacked_orders(degree: int, orders: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For :func:`_restricted_bounds`: ``P_{l-r}`` of every order ``r`` in the top-left block of
+    an ``(R, l+1, l+1)`` stack (zero elsewhere), the error factors of
+    :func:`control_point_enclosure` per order ``(R, 1, 1)`` and an ``(R, l+1, 1)`` mask that is
+    0 on the ``l+1-r`` control points of order ``r`` and inf on the padding."""
+    l = int(degree)
+    pad = np.zeros((len(orders), l + 1, l + 1))
+    coef = np.zeros((len(orders), 1, 1))
+    mask = np.full((len(orders), l + 1, 1), np.inf)
+    for i, r in enumerate(orders):
+        n = l + 1 - r
+        pad[i, :n, :n] = power_to_bernstein_matrix(n - 1)
+        g = _gamma(6 * (n - 1 + 2))
+        coef[i] = 2.0 * g + _gamma(2 * r + 2) * (1 + 2.0 * g)
+        mask[i, :n] = 0.0
+    for v in (pad, coef, mask):
+        v.setflags(write=False)
+    return pad, coef, mask
+
+
+def _restricted_bounds(a, l, t, inv_h, orders) -> tuple[Interval, ...]:
+    """The restricted branch of :func:`bernstein_bounds` (no subdivision) for all ``orders``
+    at once: each order's derivative coefficients are zero-padded to ``l+1`` and its
+    power->Bernstein matrix ``P_{l-r}`` (eq. 22) is the top-left block of a padded one, so one
+    stacked product gives every order's control points -- the same sums as
+    :func:`control_point_enclosure` plus exact zero terms, with the same error bound per
+    order -- and the padding is masked out (+-inf) of the hull."""
+    k, d = a.shape[0], a.shape[2]
+    pad, coef, mask = _stacked_orders(l, orders)
+    ar = np.zeros((k, len(orders), l + 1, d))
+    for i, r in enumerate(orders):
+        c = power_derivative(a, r)
+        if r:
+            c = c * (inv_h ** r)[:, None, None]
+        ar[:, i, :l + 1 - r] = c
+    pt = pad @ t[:, None]                                    # (K, R, l+1, l+1)
+    ctrl = pt @ ar
+    err = _up(coef * (pt @ np.abs(ar)))
+    clo = _down(ctrl - err) + mask
+    chi = _up(ctrl + err) - mask
+    lo, hi = clo[:, :, 0], chi[:, :, 0]                      # (K, R, d); a loop over the
+    for j in range(1, l + 1):                                # l+1 points beats a reduction
+        lo = np.minimum(lo, clo[:, :, j])                    # along a short middle axis
+        hi = np.maximum(hi, chi[:, :, j])
+    return tuple(Interval(lo[:, i], hi[:, i]) for i in range(len(orders)))
 
 
 def derivative_control_points(ctrl: Interval, order: int, duration) -> Interval:
