@@ -106,7 +106,7 @@ from . import optimal_motion as om
 from .arm_dynamics import ArmDynamics
 from .bernstein import PiecewisePolynomial
 from .deformation import BoundaryConditions, deform_trajectory
-from .intervals import EPS
+from .intervals import EPS, _stack
 from .kinematic_bounds import (KinematicBounds, OriginalBounds, TaskBounds, equitemporal_grid, kinematic_bounds,
                                superimposed_grid)
 from .torque_bounds import (TORQUE_BOUND_METHODS, ContactDisturbance, Disturbance, PDGains, TorqueBounds,
@@ -613,7 +613,7 @@ class Algorithm1:
         cols = lambda a: (a[:, 0], a[:, 1], a[:, 2])      # noqa: E731
         with np.errstate(all="ignore"):
             qd, qdd = om.task_to_joint(self.params.link_lengths, cols(q), cols(xd), cols(xdd))
-            qd, qdd = np.stack(qd, -1), np.stack(qdd, -1)
+            qd, qdd = _stack(qd, -1), _stack(qdd, -1)
             tau = self.dyn.inverse_dynamics(q, qd, qdd)
         return TaskTrajectorySamples(t, x, xd, xdd), JointTrajectorySamples(t, q, qd, qdd, tau, self.dt)
 

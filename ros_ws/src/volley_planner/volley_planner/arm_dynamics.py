@@ -130,8 +130,8 @@ class ArmDynamics:
         m13 = a3 + b23 * c3 + b13 * c23
         m12 = a2 + a3 + b12 * c2 + 2 * b23 * c3 + b13 * c23
         m11 = a1 + a2 + a3 + 2 * b12 * c2 + 2 * b23 * c3 + 2 * b13 * c23 + ar[0]
-        return np.stack([np.stack([m11, m12, m13], -1), np.stack([m12, m22, m23], -1),
-                         np.stack([m13, m23, m33], -1)], -2)
+        return ia._stack([ia._stack([m11, m12, m13], -1), ia._stack([m12, m22, m23], -1),
+                          ia._stack([m13, m23, m33], -1)], -2)
 
     def coriolis(self, q, qd) -> np.ndarray:
         """C(q, qd) qd, ``(..., 3)``."""
@@ -145,7 +145,7 @@ class ArmDynamics:
         h1 = -b12 * s2 * qd[..., 1] * (w1 + w2) - t3 - b13 * s23 * (qd[..., 1] + qd[..., 2]) * (w1 + w3)
         h2 = (b12 * s2 + b13 * s23) * w1 * w1 - t3
         h3 = b13 * s23 * w1 * w1 + b23 * s3 * w2 * w2
-        return np.stack([h1, h2, h3], -1)
+        return ia._stack([h1, h2, h3], -1)
 
     def gravity_torque(self, q) -> np.ndarray:
         """G(q), ``(..., 3)``."""
@@ -200,8 +200,8 @@ class ArmDynamics:
     def _relative_angles(q: Interval) -> Interval:
         """(q2, q3, q2 + q3), ``(..., 3)``."""
         q23 = q[..., 1] + q[..., 2]
-        return ia._new(np.stack([q.lo[..., 1], q.lo[..., 2], q23.lo], -1),
-                       np.stack([q.hi[..., 1], q.hi[..., 2], q23.hi], -1))
+        return ia._new(ia._stack([q.lo[..., 1], q.lo[..., 2], q23.lo], -1),
+                       ia._stack([q.hi[..., 1], q.hi[..., 2], q23.hi], -1))
 
     def mass_matrix_interval(self, q: Interval) -> Interval:
         """[M]([q]) ``(..., 3, 3)``: M's entries with the exact ranges of c2, c3, c23."""

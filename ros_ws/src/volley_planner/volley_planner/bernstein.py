@@ -37,7 +37,7 @@ from math import comb
 
 import numpy as np
 
-from .intervals import Interval, _down, _gamma, _up
+from .intervals import Interval, _clip, _down, _gamma, _up
 
 
 # ---------------------------------------------------------------------- basis conversion
@@ -341,7 +341,7 @@ class PiecewisePolynomial:
 
     def piece_index(self, t) -> np.ndarray:
         """Index of the piece that contains ``t`` (the last piece for the end point)."""
-        return np.clip(np.searchsorted(self.breakpoints, t, side="right") - 1, 0, len(self.coeffs) - 1)
+        return _clip(np.searchsorted(self.breakpoints, t, side="right") - 1, 0, len(self.coeffs) - 1)
 
     def __call__(self, t, derivative: int = 0, piece=None) -> np.ndarray:
         """Value (or ``derivative``-th time derivative) at times ``t``: ``(len(t), d)``.

@@ -295,10 +295,24 @@ def point(x) -> Interval:
     return Interval(x)
 
 
+def _stack(arrays, axis=-1) -> np.ndarray:
+    """``np.stack`` of equally shaped arrays (no checks; a new axis per array and one
+    ``np.concatenate``, a few times cheaper than ``np.stack`` for the small arrays here)."""
+    first = np.asarray(arrays[0])
+    ax = axis % (first.ndim + 1)
+    idx = (slice(None),) * ax + (None,)
+    return np.concatenate([np.asarray(a)[idx] for a in arrays], axis=ax)
+
+
+def _clip(x, lo, hi):
+    """``np.clip`` as two ufunc calls (``np.clip`` has a slow Python-level wrapper)."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def stack(intervals, axis=-1) -> Interval:
     """Stack equally shaped intervals along a new axis (like ``np.stack``)."""
-    return _new(np.stack([i.lo for i in intervals], axis=axis),
-                np.stack([i.hi for i in intervals], axis=axis))
+    return _new(_stack([i.lo for i in intervals], axis=axis),
+                _stack([i.hi for i in intervals], axis=axis))
 
 
 def concatenate(intervals, axis=0) -> Interval:
@@ -334,7 +348,7 @@ def sin(x: Interval) -> Interval:
 
 def cos_sin(x: Interval) -> tuple[Interval, Interval]:
     """``(cos([x]), sin([x]))`` in one call."""
-    both = cos(Interval(np.stack([x.lo, x.lo - 0.5 * np.pi]), np.stack([x.hi, x.hi - 0.5 * np.pi])))
+    both = cos(_new(_stack([x.lo, x.lo - 0.5 * np.pi], 0), _stack([x.hi, x.hi - 0.5 * np.pi], 0)))
     return both[0], both[1]
 
 
@@ -357,8 +371,8 @@ def exp(x: Interval) -> Interval:
 def arccos(x: Interval) -> Interval:
     """``arccos`` (decreasing) of the part of ``[x]`` inside ``[-1, 1]``; NaN where the
     interval lies entirely outside."""
-    lo = np.clip(x.lo, -1.0, 1.0)
-    hi = np.clip(x.hi, -1.0, 1.0)
+    lo = _clip(x.lo, -1.0, 1.0)
+    hi = _clip(x.hi, -1.0, 1.0)
     bad = (x.lo > 1.0) | (x.hi < -1.0)
     m = 16.0 * EPS
     r_lo = np.maximum(np.arccos(hi) - m, 0.0)
@@ -373,8 +387,8 @@ def atan2(y: Interval, x: Interval) -> Interval:
     negative x axis) the angle is extreme at corners. Boxes that contain the origin or
     straddle the cut get ``[-pi, pi]``.
     """
-    corners = np.stack([np.arctan2(y.lo, x.lo), np.arctan2(y.lo, x.hi),
-                        np.arctan2(y.hi, x.lo), np.arctan2(y.hi, x.hi)])
+    corners = _stack([np.arctan2(y.lo, x.lo), np.arctan2(y.lo, x.hi),
+                      np.arctan2(y.hi, x.lo), np.arctan2(y.hi, x.hi)], 0)
     lo = corners.min(axis=0)
     hi = corners.max(axis=0)
     cut = (x.lo <= 0) & (y.lo <= 0) & (y.hi >= 0)   # origin inside or the cut crossed
@@ -521,7 +535,7 @@ def _lambda_min_lower(a: np.ndarray) -> np.ndarray:
              + a13 * (a12 * a23 - b22 * a13))
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(p > 0, det_b / (2.0 * p * p * p), 0.0)
-    phi = np.arccos(np.clip(r, -1.0, 1.0)) / 3.0
+    phi = np.arccos(_clip(r, -1.0, 1.0)) / 3.0
     l_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
     fro = np.sqrt(a11 * a11 + a22 * a22 + a33 * a33 + 2.0 * p1)
     return l_min - (1e-6 * p + 72.0 * EPS * fro)

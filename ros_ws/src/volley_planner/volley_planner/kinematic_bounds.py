@@ -62,7 +62,7 @@ class SuperimposedGrid:
 
     def interval_of(self, t) -> np.ndarray:
         """Index of the interval containing ``t`` (the last interval for the end point)."""
-        return np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, self.n_intervals - 1)
+        return ia._clip(np.searchsorted(self.times, t, side="right") - 1, 0, self.n_intervals - 1)
 
 
 def superimposed_grid(original_breakpoints, deformation_breakpoints, *extra_grids) -> SuperimposedGrid:
@@ -81,8 +81,8 @@ def superimposed_grid(original_breakpoints, deformation_breakpoints, *extra_grid
         times = np.union1d(times, np.asarray(g, float))
     times = times[(times >= t0) & (times <= t1)]
     mid = 0.5 * (times[:-1] + times[1:])
-    oi = np.clip(np.searchsorted(ob, mid, side="right") - 1, 0, ob.size - 2)
-    di = np.clip(np.searchsorted(db, mid, side="right") - 1, 0, db.size - 2)
+    oi = ia._clip(np.searchsorted(ob, mid, side="right") - 1, 0, ob.size - 2)
+    di = ia._clip(np.searchsorted(db, mid, side="right") - 1, 0, db.size - 2)
     return SuperimposedGrid(times, oi, di)
 
 
@@ -178,7 +178,7 @@ def _shoulder_offset_angle(l1: float, l2: float, q2: Interval) -> Interval:
             inside = (q2.lo <= c) & (c <= q2.hi)
             v = beta(c)
             vals.append(np.where(inside, v, vals[0]))
-    v = np.stack(vals)
+    v = ia._stack(vals, 0)
     m = 32 * EPS
     return Interval(v.min(axis=0) - m, v.max(axis=0) + m)
 
@@ -240,8 +240,8 @@ def jacobian_inverse_interval(link_lengths, q: Interval, phi: Interval | None = 
         a12 = a12.intersect(phi - q3)
     half = 0.5 * np.pi
     # cos(q1), cos(a12), sin = cos(. - pi/2) of q1, a12, q2, q3, q23
-    lo = np.stack([q1.lo, a12.lo, q1.lo - half, a12.lo - half, q2.lo - half, q3.lo - half, q23.lo - half], -1)
-    hi = np.stack([q1.hi, a12.hi, q1.hi - half, a12.hi - half, q2.hi - half, q3.hi - half, q23.hi - half], -1)
+    lo = ia._stack([q1.lo, a12.lo, q1.lo - half, a12.lo - half, q2.lo - half, q3.lo - half, q23.lo - half], -1)
+    hi = ia._stack([q1.hi, a12.hi, q1.hi - half, a12.hi - half, q2.hi - half, q3.hi - half, q23.hi - half], -1)
     t = ia.cos(ia._new(lo, hi))
     v = t[..., [0, 2, 1, 3, 5, 6]]                       # c1, s1, c12, s12, s3, s23
     num = _jinv_numerator_map(l1, l2, l3)(v)             # (..., 9)
