@@ -373,7 +373,7 @@ class PiecewisePolynomial:
                 c = c[:, 1:, :] * np.arange(1, c.shape[1])[None, :, None]
             dc[:, :c.shape[1], i] = c
             hp[:, i, 0] = 1.0 if r == 0 else h if r == 1 else h ** r
-        c = dc.reshape(c0.shape[0], n_c, n_r * d)[j]        # (n, l+1, R d)
+        c = dc.reshape(c0.shape[0], n_c, n_r * d).take(j, axis=0)   # (n, l+1, R d)
         out = c[:, -1].copy()
         sc = s[:, None]
         for k in range(n_c - 2, -1, -1):

@@ -76,9 +76,7 @@ def superimposed_grid(original_breakpoints, deformation_breakpoints, *extra_grid
     t0, t1 = max(ob[0], db[0]), min(ob[-1], db[-1])
     if not t1 > t0:
         raise ValueError("original and deformation grids do not overlap")
-    times = np.union1d(ob, db)
-    for g in extra_grids:
-        times = np.union1d(times, np.asarray(g, float))
+    times = np.unique(np.concatenate([ob, db, *(np.asarray(g, float).ravel() for g in extra_grids)]))
     times = times[(times >= t0) & (times <= t1)]
     mid = 0.5 * (times[:-1] + times[1:])
     oi = ia._clip(np.searchsorted(ob, mid, side="right") - 1, 0, ob.size - 2)
@@ -183,6 +181,16 @@ def _shoulder_offset_angle(l1: float, l2: float, q2: Interval) -> Interval:
     return Interval(v.min(axis=0) - m, v.max(axis=0) + m)
 
 
+@lru_cache(maxsize=16)
+def _link_squares(l1: float, l2: float) -> tuple[Interval, Interval]:
+    """``[l1]^2, [l2]^2`` (outward rounded), computed once per arm."""
+    out = Interval(l1).sqr(), Interval(l2).sqr()
+    for iv in out:
+        iv.lo.setflags(write=False)
+        iv.hi.setflags(write=False)
+    return out
+
+
 def inverse_kinematics_interval(link_lengths, elbow_sign: int, x: Interval) -> Interval:
     """Enclosure of the closed-form IK (``PlanarArm.inverse``) over the task box ``[x]``
     ``(..., 3)`` = (x, y, phi): wrist point, ``q2 = +-arccos(c2)``,
@@ -192,7 +200,8 @@ def inverse_kinematics_interval(link_lengths, elbow_sign: int, x: Interval) -> I
     cphi, sphi = ia.cos_sin(phi)
     wx = x[..., 0] - cphi * l3
     wy = x[..., 1] - sphi * l3
-    num = wx.sqr() + wy.sqr() - Interval(l1).sqr() - Interval(l2).sqr()
+    l1_sq, l2_sq = _link_squares(l1, l2)
+    num = wx.sqr() + wy.sqr() - l1_sq - l2_sq
     c2 = num / l1 / l2 * 0.5          # every constant operation rounded outwards
     unreachable = (c2.lo > 1.0) | (c2.hi < -1.0)
     q2p = ia.arccos(c2)
