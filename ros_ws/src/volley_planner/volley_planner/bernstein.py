@@ -79,17 +79,27 @@ def restrict_power_coeffs(coeffs, s0, s1) -> np.ndarray:
     return _restriction_matrix(np.asarray(coeffs).shape[-2] - 1, s0, s1) @ np.asarray(coeffs, float)
 
 
+@lru_cache(maxsize=None)
+def _restriction_pattern(degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The parts of :func:`_restriction_matrix` that depend on the degree only: powers
+    ``0..l``, ``C(n, m)`` as ``[m, n]``, the index ``max(n - m, 0)`` and the mask ``n >= m``."""
+    l = int(degree)
+    pw = np.arange(l + 1)
+    nm = pw[None, :] - pw[:, None]         # [m, n] -> n - m
+    out = pw, _binomials(l).T[None], np.clip(nm, 0, l), nm >= 0
+    for v in out:
+        v.setflags(write=False)
+    return out
+
+
 def _restriction_matrix(degree, s0, s1) -> np.ndarray:
     """``T[k, m, n] = C(n, m) s0^(n-m) H^m`` (``n >= m``), so that ``a' = T @ a``."""
-    l = int(degree)
+    pw, binom, idx, mask = _restriction_pattern(int(degree))
     s0 = np.asarray(s0, float)
     h = np.asarray(s1, float) - s0
-    pw = np.arange(l + 1)
     s0p = s0[..., None] ** pw              # (K, l+1)
     hp = h[..., None] ** pw
-    nm = pw[None, :] - pw[:, None]         # [m, n] -> n - m
-    mask = nm >= 0
-    t = _binomials(l).T[None] * s0p[..., np.clip(nm, 0, l)] * hp[..., :, None]
+    t = binom * s0p[..., idx] * hp[..., :, None]
     return np.where(mask, t, 0.0)
 
 
@@ -234,21 +244,29 @@ def bernstein_bounds(coeffs, duration, orders=(0, 1, 2), subdivisions: int = 0,
 def _stacked_orders(degree: int, orders: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For :func:`_restricted_bounds`: ``P_{l-r}`` of every order ``r`` in the top-left block of
     an ``(R, l+1, l+1)`` stack (zero elsewhere), the error factors of
-    :func:`control_point_enclosure` per order ``(R, 1, 1)`` and an ``(R, l+1, 1)`` mask that is
-    0 on the ``l+1-r`` control points of order ``r`` and inf on the padding."""
+    :func:`control_point_enclosure` per order ``(R, 1, 1)``, an ``(R, l+1, 1)`` mask that is
+    0 on the ``l+1-r`` control points of order ``r`` and inf on the padding, and the
+    ``(R, l+1, l+1)`` integer matrices of :func:`power_derivative` (one entry per row, so the
+    product with them is the exact single multiplication of ``power_derivative``)."""
     l = int(degree)
     pad = np.zeros((len(orders), l + 1, l + 1))
     coef = np.zeros((len(orders), 1, 1))
     mask = np.full((len(orders), l + 1, 1), np.inf)
+    deriv = np.zeros((len(orders), l + 1, l + 1))
     for i, r in enumerate(orders):
         n = l + 1 - r
         pad[i, :n, :n] = power_to_bernstein_matrix(n - 1)
         g = _gamma(6 * (n - 1 + 2))
         coef[i] = 2.0 * g + _gamma(2 * r + 2) * (1 + 2.0 * g)
         mask[i, :n] = 0.0
-    for v in (pad, coef, mask):
+        kk = np.arange(r, l + 1)
+        f = np.ones(n)
+        for j in range(r):                                   # the factors of power_derivative
+            f = f * (kk - j)
+        deriv[i, np.arange(n), kk] = f
+    for v in (pad, coef, mask, deriv):
         v.setflags(write=False)
-    return pad, coef, mask
+    return pad, coef, mask, deriv
 
 
 def _restricted_bounds(a, l, t, inv_h, orders) -> tuple[Interval, ...]:
@@ -257,24 +275,26 @@ def _restricted_bounds(a, l, t, inv_h, orders) -> tuple[Interval, ...]:
     power->Bernstein matrix ``P_{l-r}`` (eq. 22) is the top-left block of a padded one, so one
     stacked product gives every order's control points -- the same sums as
     :func:`control_point_enclosure` plus exact zero terms, with the same error bound per
-    order -- and the padding is masked out (+-inf) of the hull."""
+    order -- and the padding is masked out (+-inf) of the hull, whose two ends are then
+    rounded outwards (instead of every control point)."""
     k, d = a.shape[0], a.shape[2]
-    pad, coef, mask = _stacked_orders(l, orders)
-    ar = np.zeros((k, len(orders), l + 1, d))
-    for i, r in enumerate(orders):
-        c = power_derivative(a, r)
-        if r:
-            c = c * (inv_h ** r)[:, None, None]
-        ar[:, i, :l + 1 - r] = c
+    pad, coef, mask, deriv = _stacked_orders(l, orders)
+    scale = np.empty((k, len(orders), 1, 1))                 # (1 / h)^r as power_derivative's
+    for i, r in enumerate(orders):                           # callers compute it
+        scale[:, i, 0, 0] = 1.0 if r == 0 else inv_h if r == 1 else inv_h ** r
+    ar = (deriv @ a[:, None]) * scale                        # (K, R, l+1, d), zero-padded
     pt = pad @ t[:, None]                                    # (K, R, l+1, l+1)
     ctrl = pt @ ar
     err = _up(coef * (pt @ np.abs(ar)))
-    clo = _down(ctrl - err) + mask
-    chi = _up(ctrl + err) - mask
+    clo = ctrl - err + mask                                  # (exact: + 0 or + inf)
+    chi = ctrl + err - mask
     lo, hi = clo[:, :, 0], chi[:, :, 0]                      # (K, R, d); a loop over the
     for j in range(1, l + 1):                                # l+1 points beats a reduction
         lo = np.minimum(lo, clo[:, :, j])                    # along a short middle axis
         hi = np.maximum(hi, chi[:, :, j])
+    # round the hull's ends outwards, not every control point: round-to-nearest is
+    # monotone, so each exact c_j - e_j is >= (the rounded minimum) - ulp/2 >= _down(it)
+    lo, hi = _down(lo), _up(hi)
     return tuple(Interval(lo[:, i], hi[:, i]) for i in range(len(orders)))
 
 
