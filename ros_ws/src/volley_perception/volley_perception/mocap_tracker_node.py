@@ -19,8 +19,10 @@ Cost per message. Both inputs come at 1 kHz (three topics), but only every fourt
 truth (a capture instant) and the paddle poses at that instant are used. So the
 subscriptions are raw (serialized bytes): a ground-truth message is deserialized and
 checked only at a capture instant (the others give just their stamp, read from the CDR
-header: ``cdr_stamp_ns``), and only the newest joint state per robot is kept and turned
-into a paddle pose at a capture. Deserializing and checking every message made the node
+header: ``cdr_stamp_ns``), and the joint states are not spun at all: a keep-last-1
+subscription per robot on a helper node that no executor spins (``<name>_paddle_poll``)
+is polled for its newest message at a capture and turned into a paddle pose (no Python
+callback for the 2 kHz of joint states). Deserializing and checking every message made the node
 fall behind the sim on a loaded machine (a publish lag of 50-70 ms of sim time median in a
 juggling run on two cores), and the strategies then planned late. Bad input is rejected,
 counted and warned about when it is used (DESIGN.md §7); a malformed stamp at any time.
@@ -111,7 +113,8 @@ class MocapTrackerNode(Node):
         self.bases = {r: cell.base_pose(r) for r in ROBOTS}
         self.robot_joints = {r: joint_names(r) for r in ROBOTS}
         self.paddles: dict[str, Occluder] = {}
-        self.latest_joint_states: dict[str, bytes] = {}     # robot -> newest serialized JointState
+        self._poll_node: Node | None = None
+        self._paddle_polls: dict = {}                         # robot -> polled joint_states subscription
 
         self.last_gt_ns: int | None = None
         self.next_capture_ns: int | None = None
@@ -134,10 +137,15 @@ class MocapTrackerNode(Node):
             for r in p["robots"]:
                 if r not in ROBOTS:
                     raise ValueError(f"robots: unknown robot {r!r}; expected some of {ROBOTS}")
-                # Only the latest paddle pose matters for occlusion.
-                self.create_subscription(JointState, f"/{r}/joint_states",
-                                         lambda data, r=r: self.latest_joint_states.__setitem__(r, data),
-                                         qos_profile_sensor_data, raw=True)
+                # Only the latest paddle pose matters for occlusion: polled at a capture
+                # (_update_paddles) from a node no executor spins.
+                if self._poll_node is None:
+                    self._poll_node = Node(f"{self.get_name()}_paddle_poll", namespace=self.get_namespace(),
+                                           context=self.context, start_parameter_services=False,
+                                           enable_rosout=False)
+                self._paddle_polls[r] = self._poll_node.create_subscription(
+                    JointState, f"/{r}/joint_states", lambda _: None,
+                    QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability), raw=True)
         self._msg = PoseStamped()
         self._msg.header.frame_id = "table"
         self.get_logger().info(
@@ -193,9 +201,17 @@ class MocapTrackerNode(Node):
 
     # --- inputs --------------------------------------------------------------------------
     def _update_paddles(self) -> None:
-        """The paddle poses from the newest joint state of each robot (at a capture)."""
-        while self.latest_joint_states:
-            robot, data = self.latest_joint_states.popitem()
+        """The paddle poses from the newest joint state of each robot (at a capture); a robot
+        with no new joint state since the last capture keeps its paddle pose."""
+        for robot, sub in self._paddle_polls.items():
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(JointState, True)
+            except Exception:  # noqa: BLE001 - destroyed at shutdown: nothing newer
+                taken = None
+            if taken is None:
+                continue
+            data = taken[0]
             try:
                 msg = deserialize_message(data, JointState)
             except Exception as err:  # noqa: BLE001 - rclpy raises several types on bad bytes
@@ -324,6 +340,12 @@ class MocapTrackerNode(Node):
         if self.last_gt_ns is not None:
             _set_stamp(arr.header.stamp, self.last_gt_ns)
         return arr
+
+    def destroy_node(self) -> None:
+        if self._poll_node is not None:
+            self._poll_node.destroy_node()
+            self._poll_node = None
+        super().destroy_node()
 
     def final_diagnostics(self) -> None:
         self.pub_diag.publish(self.diagnostics())
