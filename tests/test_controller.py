@@ -146,17 +146,19 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
     ros_graph.wait_for_topics([f"/{ROBOT}/trajectory_status"])
 
     def malformed(start):
-        """Mid-motion: three bad trajectories; none may disturb the motion in progress."""
-        rec.wait_until(start + 50_000_000)  # the motion is running
+        """Mid-motion: three bad trajectories; none may disturb the motion in progress. They
+        are built before the motion runs and sent back to back (building one of 900 points
+        takes the probe ~0.2 s: built in between, the third once reached the controller after
+        its start, at 0.74x real time, and was refused as stale instead)."""
         t = start + 450_000_000  # mid-swing, and ahead of the sim even if the probe lags
         bad = motion_message(t)
         bad.joint_names = ["left_joint_1", "left_joint_2", "wrist"]
-        pub.publish(bad)
         nan = motion_message(t)
         nan.points[3].positions[1] = math.nan
-        pub.publish(nan)
         jump = motion_message(t)  # starts at rest while the arm is mid-swing
-        pub.publish(jump)
+        rec.wait_until(start + 50_000_000)  # the motion is running
+        for m in (bad, nan, jump):
+            pub.publish(m)
 
     ts, q = run_motion(ros_graph, rec, pub, extra=malformed)
     err = paddle_error_mm(q, MOTION.q)

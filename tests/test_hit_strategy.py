@@ -170,12 +170,20 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     feas = node.create_publisher(DiagnosticArray, "/left/feasibility", reliable)
 
+    def same_hit(r, a):
+        """``r`` is ``a`` or one of its small updates: within the strategy's avoid radii
+        (avoid_position, avoid_velocity), whatever its hit time."""
+        return np.linalg.norm(r.x[:2] - a.x[:2]) < 0.03 and np.linalg.norm(r.xd[:2] - a.xd[:2]) < 0.3
+
     def on_request(m):
         r = hit_request.from_msg(m, "left")
         with lock:
             requests.append(r)
-            first = len(requests) == 1
-        if first:            # refuse the first request, as Algorithm 1 does when it is infeasible
+            refuse = same_hit(r, requests[0])
+        # Refuse the first hit, as Algorithm 1 does when it is infeasible -- and its updates:
+        # the strategy may update its request before the verdict on the first one arrives,
+        # and a verdict on a request it has since replaced is not about its committed hit.
+        if refuse:
             out = DiagnosticArray(status=[DiagnosticStatus(
                 level=DiagnosticStatus.WARN, name="left/deformation_planner", hardware_id="left", values=[
                     KeyValue(key="plan_id", value="1"), KeyValue(key="verdict", value="stop"),
@@ -199,11 +207,12 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
         reqs = list(requests)
     assert "the planner could not certify the hit at t=" in out
     a = reqs[0]
-    later = [r for r in reqs[1:] if r.t_request < a.t_hit]
-    assert later, "no request after the refused one before its hit time"
-    b = later[0]
-    # the replacement is away from the refused hit (RequestFilter's avoid_position/velocity)
-    assert (np.linalg.norm(b.x[:2] - a.x[:2]) >= 0.03 or np.linalg.norm(b.xd[:2] - a.xd[:2]) >= 0.3), (a, b)
+    before_hit = [r for r in reqs[1:] if r.t_request < a.t_hit]
+    away = [i for i, r in enumerate(before_hit) if not same_hit(r, a)]
+    # a replacement away from the refused hit (RequestFilter's avoid_position/velocity); its
+    # later updates follow the prediction and may drift back near it (then they are refused
+    # too, and avoided as well)
+    assert away, f"no request away from the refused hit before its hit time: {before_hit}"
 
 
 def test_other_pucks_predictions_are_followed_and_bad_ones_rejected(ros_graph, parked_cell):

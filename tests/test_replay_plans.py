@@ -9,7 +9,9 @@ hit time and hit state. The planner's verdict also depends
 on the wall time Algorithm 1 gets (compute_budget) and a re-deformation's start on the sim time
 the request was heard at, so a plan is compared where both verdicts are 'execute' with the
 same start (every plan that starts a swing from rest): same motion, hit and end times, and the
-same certified torque bounds."""
+same certified torque bounds. The bag is played at half speed: the run was recorded in
+lockstep at about 0.3x real time, and at full speed a slow moment of the machine (the player
+once fell 319 ms behind) left Algorithm 1 too little of its budget (in sim seconds)."""
 from __future__ import annotations
 
 import json
@@ -74,7 +76,7 @@ def test_replayed_mocap_stream_reproduces_the_recorded_plans(ros_graph):
     player = NodeSpec("volley_bringup", "bag_player", "bag_player",
                       params_files=[cells.config_file("bag_player.yaml")],
                       parameters={"bag": str(BAG), "topics": ["/mocap/puck/pose"], "clock": True,
-                                  "wait_for_subscribers": 20.0, "delay": 3.0})
+                                  "wait_for_subscribers": 20.0, "delay": 3.0, "rate": 0.5})
     ros_graph.start([strategy, planner])
     ros_graph.wait_for_topics(["/left/hit_request", "/left/feasibility"], timeout=60)
     ros_graph.start([player])

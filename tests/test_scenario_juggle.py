@@ -34,7 +34,14 @@ def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
     for r in ("left", "right"):
         t = s["torque"][r]
         assert t["checked"] > 1000 and t["violations"] <= 0.01 * t["checked"], (r, t)
-        # and the controller took every plan the planner published (a refused one means the two
-        # disagree about the arm's state)
-        summary = [line for line in ros_graph.group.output(f"{r}/ct_pd_controller") if "summary:" in line]
-        assert summary and "/ rejected 0," in summary[-1], summary
+        # and the controller took every plan the planner published, but for one that reached
+        # it after its start (the planner's /clock lags on a loaded machine; the planner then
+        # goes on from the plan the arm follows: trajectory_status): any other refusal means
+        # the two disagree about the arm's state
+        out = ros_graph.group.output(f"{r}/ct_pd_controller")
+        refused = [line for line in out if "rejected joint_trajectory" in line]
+        assert all("header.stamp: starts" in line and "in the past" in line for line in refused), refused
+        summary = [line for line in out if "summary:" in line]
+        assert summary and "trajectories accepted" in summary[-1], summary
+        n_refused = int(summary[-1].split("/ rejected ")[1].split(",")[0])
+        assert n_refused <= 3, summary
