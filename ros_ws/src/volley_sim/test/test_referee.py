@@ -645,3 +645,21 @@ def test_puck_names_are_validated(cell):
     with pytest.raises(RefereeInputError) as err:
         ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0, puck="puck2")
     assert err.value.field == "header.stamp"
+
+
+def test_an_unexplained_impulse_in_a_robots_half_guards_its_torque_check(sim):
+    """A push of the puck that no touch explains (a paddle contact the referee did not see)
+    counts as a contact of the robot in whose half it happened: its torques there are
+    counted apart (during_contact), not as violations; the other robot's are not excused."""
+    run = Run(sim)
+    run.throw(-0.5, 0.8, -0.2, 0.0)
+    run.step(100)
+    s = run.sim.puck_state()
+    t_k = run.t
+    assert not run.ref._near_contact("left", t_k + 0.01)
+    run.sim.set_puck_state(PuckState(s.x, s.y, 0.0, s.vx + 1.0, s.vy + 0.5, 0.0))   # nobody touched it
+    run.step(30)
+    assert run.ref.counts["unexplained_impulses"] >= 1
+    assert run.ref._near_contact("left", t_k + 0.01)
+    assert not run.ref._near_contact("right", t_k + 0.01)
+    assert not run.ref._near_contact("left", t_k - 0.1)

@@ -106,7 +106,11 @@ motion, the bounds hold on the open intervals), and the samples from
 ``contact_guard_before`` before a paddle contact of that robot (with any puck) until
 ``contact_guard_after`` after it (``during_contact``: the puck's push and the CT+PD loop's
 answer to it, ~1/sqrt(k_p) = 27 ms; the planner's eq. 27 contact term is off by default,
-deformation_planner ``contact_force``).
+deformation_planner ``contact_force``). An unexplained impulse of the puck in a robot's half
+counts as such a contact for the torque check: nothing but that robot's paddle or arm can
+push the puck there, and a paddle contact is unexplained when its touch was not seen (in
+one rally run a return went unseen so, and its push was counted as 3.7 Nm outside the
+bounds).
 
 Several pucks (juggling)
 ------------------------
@@ -540,6 +544,7 @@ class _PuckGame:
         self.rallies: list = []
         self.hits: list[dict] = []          # finalised hit reports
         self._open_hits: list = []          # (contact, record) awaiting their report
+        self.impulses: list[tuple[float, float]] = []   # (t, x) of unexplained impulses, recent
         self.counts = {"throws": 0, "placements": 0, "resets": 0, "teleports": 0, "set_state_not_applied": 0,
                        "unexplained_impulses": 0, "samples": 0, "missed_samples": 0,
                        "gaps": 0, "landed": 0}
@@ -658,6 +663,9 @@ class _PuckGame:
                 self._close(c)
         if not explained and math.hypot(rx, ry) > 10 * thr:
             self.counts["unexplained_impulses"] += 1
+            self.impulses.append((t, x))
+            if len(self.impulses) > 200:
+                del self.impulses[:100]
         self.prev_touch = touch
         if self.rally is not None and t - self.rally.t_last_hit > self.cfg.rally_timeout:
             self._end_rally(t, "timeout", None)
@@ -897,6 +905,12 @@ class _PuckGame:
         for c, rec in self._open_hits:
             if rec["robot"] == robot and c.t_start - lo <= t and (not rec["closed"] or t <= c.t_last + hi):
                 return True
+        own = -1.0 if robot == "left" else 1.0           # the robot's half: x < 0 for left
+        for ti, xi in reversed(self.impulses):
+            if ti - lo <= t <= ti + hi and xi * own > 0:
+                return True
+            if ti + hi < t - 1.0:
+                break
         c = self.contacts.get(f"{robot}_paddle")
         return c is not None and t >= c.t_start - lo
 
