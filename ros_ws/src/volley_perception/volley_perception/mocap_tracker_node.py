@@ -50,10 +50,6 @@ from volley_description.node_runtime import ThrottledWarnings, declare_read_only
 from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
 
 
-def _ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 def _set_stamp(stamp, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
 
@@ -238,7 +234,7 @@ class MocapTrackerNode(Node):
         self.paddles[robot] = Occluder(float(c[0]), float(c[1]), math.atan2(axis[1], axis[0]),
                                        *self.paddle_half, margin=self.occlusion_margin)
 
-    def _parse_ground_truth(self, msg: Odometry) -> tuple[int, float, float, float]:
+    def _parse_ground_truth(self, msg: Odometry) -> tuple[float, float, float]:
         if msg.header.frame_id != "table":
             raise InputError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
         p, o = msg.pose.pose.position, msg.pose.pose.orientation
@@ -252,9 +248,8 @@ class MocapTrackerNode(Node):
         xl, yl, yh = self.table_box
         if abs(p.x) > xl or not yl <= p.y <= yh:
             raise InputError("pose.pose.position", f"({p.x:.3f}, {p.y:.3f}) is off the table")
-        t = _ns(msg.header.stamp)
         yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
-        return t, p.x, p.y, yaw
+        return p.x, p.y, yaw
 
     def _check_stamp(self, t: int) -> None:
         """Time reversal: rejected, until ``time_reversal_resync`` in a row (a restarted sim)."""
@@ -275,7 +270,7 @@ class MocapTrackerNode(Node):
             self._check_stamp(t)
             capture = self.next_capture_ns is None or t >= self.next_capture_ns
             if capture:
-                t, x, y, yaw = self._parse_ground_truth(deserialize_message(data, Odometry))
+                x, y, yaw = self._parse_ground_truth(deserialize_message(data, Odometry))   # t: from the CDR
         except InputError as err:
             self._reject(self.truth_topic, err)
             return

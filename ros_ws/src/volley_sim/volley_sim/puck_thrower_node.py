@@ -158,10 +158,11 @@ class PuckThrowerNode(Node):
         if self.others:
             others, g, c = self._other_states(), self.thrower.g, self.thrower.c
             clear = lambda st: closest_approach(st, others, g, c, *self.table, self.p["clearance_horizon"])  # noqa: E731
-            draws = 1
-            while clear(s) < self.p["throw_clearance"] and draws < self.p["max_draws"]:
+            draws, gap = 1, clear(s)
+            while gap < self.p["throw_clearance"] and draws < self.p["max_draws"]:
                 s, draws = self.thrower.throw(target), draws + 1
-            if clear(s) < self.p["throw_clearance"]:
+                gap = clear(s)
+            if gap < self.p["throw_clearance"]:
                 self.waits += 1
                 self.next_throw_ns = t_ns + int(round(self.p["retry_after"] * 1e9))
                 if self.waits % 20 == 1:
