@@ -123,7 +123,8 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     schedule = [2.0 + k * PERIOD for k in range(THROWS)]
     # (a throw may come a few steps late when the thrower lost ground truth under load; the
     # schedule itself does not drift)
-    assert len(throws) >= THROWS - 2 and all(min(abs(t - s) for s in schedule) < 0.02 for t in throws), throws
+    off = [round(t, 3) for t in throws if min(abs(t - s) for s in schedule) >= 0.02]
+    assert len(throws) >= THROWS - 2 and not off, f"{len(throws)} throws heard; off the schedule: {off}"
     throws = schedule
     by_throw: dict[int, list] = {}
     for r in reqs:
