@@ -87,9 +87,24 @@ JUGGLE_HITS = {
     "juggle_low": ((0.98, 0.36, 0.80), (-0.01, 0.60, 0.0)),
     "juggle_high": ((1.02, 0.63, 0.84), (-0.64, 0.05, 0.0)),
 }
-#: (dx, dy, dφ, speed factor, t_hit, t_final) of the motions made per juggle hit state
-JUGGLE_VARIANTS = ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
-                   (0.04, -0.02, 0.05, 1.15, 0.42, 0.82))
+#: (dx, dy, dφ, speed factor, t_hit, t_final[, turn]) of the motions made per juggle hit state:
+#: the hit state moved by (dx, dy, dφ), its velocity scaled by the factor and turned by
+#: ``turn`` degrees. The first three of each are the original ones; the others cover what the
+#: strategies asked for in a 30 s juggling run (right: x 0.82-1.29 m, φ 0.63-1.6 rad, ẋ -1.96
+#: to -0.3 m/s) and give the return phase 0.45-0.5 s: stopping the arm from the hit velocity
+#: is what needed the torque (juggle_high_1 with t_final 0.80 -> 0.90: max |τ| 16.6 -> 12.5 Nm).
+JUGGLE_VARIANTS = {
+    "juggle_low": ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
+                   (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
+                   (0.0, 0.0, 0.0, 1.0, 0.44, 0.90), (-0.06, -0.1, -0.2, 0.6, 0.40, 0.80),
+                   (0.0, 0.1, 0.15, 1.0, 0.42, 0.85, 40.0)),
+    "juggle_high": ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
+                    (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
+                    (0.12, -0.02, 0.10, 1.4, 0.42, 0.88), (-0.12, -0.03, -0.10, 1.2, 0.40, 0.85),
+                    (0.0, 0.0, 0.0, 1.0, 0.44, 0.90), (0.05, 0.08, 0.0, 0.8, 0.42, 0.85),
+                    (0.05, -0.1, 0.3, 1.3, 0.42, 0.88, -35.0), (0.1, 0.0, 0.0, 1.6, 0.44, 0.94),
+                    (-0.04, 0.03, -0.05, 0.9, 0.40, 0.85), (0.04, -0.02, 0.05, 1.15, 0.44, 0.90)),
+}
 
 
 def juggle_specs(base: MotionSpec | None = None) -> list[MotionSpec]:
@@ -99,9 +114,12 @@ def juggle_specs(base: MotionSpec | None = None) -> list[MotionSpec]:
     base = base or paper_example_spec()
     out = []
     for name, (hit, vel) in JUGGLE_HITS.items():
-        for k, (dx, dy, dphi, f, t_hit, t_final) in enumerate(JUGGLE_VARIANTS, 1):
+        for k, (dx, dy, dphi, f, t_hit, t_final, *turn) in enumerate(JUGGLE_VARIANTS[name], 1):
+            a = math.radians(turn[0]) if turn else 0.0
+            vx, vy = vel[0] * f, vel[1] * f
             out.append(dataclasses.replace(
-                base, hit=(hit[0] + dx, hit[1] + dy, hit[2] + dphi), hit_velocity=(vel[0] * f, vel[1] * f, vel[2]),
+                base, hit=(hit[0] + dx, hit[1] + dy, hit[2] + dphi),
+                hit_velocity=(vx * math.cos(a) - vy * math.sin(a), vx * math.sin(a) + vy * math.cos(a), vel[2]),
                 t_hit=t_hit, t_final=t_final, name=f"{name}_{k}"))
     return out
 

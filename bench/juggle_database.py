@@ -1,0 +1,136 @@
+"""How much of a juggling run's hit requests a motion database can certify (issue #6).
+
+    python bench/juggle_database.py [--bag bags/juggle] [--database juggle] [--baseline-ref HEAD~1]
+
+Reads every ``/<robot>/[<puck>/]hit_request`` of the recorded bag(s) and plans each one with a
+fresh ``OnlinePlanner`` from rest (the swing starts ``max_swing_duration`` or the time left
+after Δt_comp before the hit), once per database, side by side in one process: the share
+certified (Algorithm 1's verdict 'execute'), the share among hits at least 0.5 s ahead (a
+request that late is a robot's first one for a flight; later ones are updates that the
+running cell re-deforms mid-motion, which this bench does not replay), and the compute time.
+``--baseline-ref`` adds the juggle database of that git revision first (the baseline).
+The compute budget is not the limit here (wall budget 8 s): the verdicts are about torque.
+Writes bench/results/juggle_database.json.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+DB_PATH = "ros_ws/src/volley_planner/motion_database_juggle"
+
+
+def hit_requests(bags: list[Path]) -> list:
+    """(robot, HitRequest) of every hit_request in the bags, in log-time order."""
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from volley_bringup.bags import bag_info, read_messages
+    from volley_planner import hit_request
+    out = []
+    for bag in bags:
+        topics = [t.name for t in bag_info(bag).topics if t.name.endswith("/hit_request")]
+        for topic, _t, raw in read_messages(bag, topics):
+            robot = topic.strip("/").split("/")[0]
+            out.append((robot, hit_request.from_msg(deserialize_message(raw, MultiDOFJointTrajectory), robot)))
+    return out
+
+
+def baseline_database(ref: str, into: Path) -> Path:
+    """``DB_PATH`` at git revision ``ref``, written to ``into``."""
+    into.mkdir(parents=True, exist_ok=True)
+    for name in ("index.json", "motions.npz"):
+        data = subprocess.run(["git", "-C", str(REPO), "show", f"{ref}:{DB_PATH}/{name}"], check=True,
+                              capture_output=True).stdout
+        (into / name).write_bytes(data)
+    return into
+
+
+def certify(database: str, requests: list) -> dict:
+    from volley_description import load_cell
+    from volley_planner.algorithm1 import Algorithm1
+    from volley_planner.motion_database import MotionDatabase
+    from volley_planner.online_planner import OnlineConfig, OnlinePlanner
+
+    db = MotionDatabase.load(database)
+    planner = Algorithm1(db, load_cell())
+    # Δt_comp as in the juggle cell (80 ms); a wall budget of 8 s so that only torque decides
+    cfg = OnlineConfig(compute_budget=0.08, max_real_time_factor=0.01)
+    per_robot: dict = collections.defaultdict(lambda: {"requests": 0, "certified": 0, "far": 0, "far_certified": 0,
+                                                       "times_ms": [], "kinds": collections.Counter()})
+    for i, (robot, req) in enumerate(requests):
+        op = OnlinePlanner(planner, robot, cfg)
+        ahead = req.t_hit - req.t_request
+        now = 100.0 + 5.0 * i                      # each from rest, far from the others
+        r = type(req)(robot, now, now + ahead, req.x, req.xd)
+        t0 = time.perf_counter()
+        d = op.decide(r, now)
+        s = per_robot[robot]
+        s["times_ms"].append((time.perf_counter() - t0) * 1e3)
+        ok = d.verdict == "execute"
+        s["requests"] += 1
+        s["certified"] += ok
+        s["kinds"][d.kind] += 1
+        if ahead >= 0.5:
+            s["far"] += 1
+            s["far_certified"] += ok
+    out = {}
+    for robot, s in sorted(per_robot.items()):
+        t = np.asarray(s["times_ms"])
+        out[robot] = {"requests": s["requests"], "certified": s["certified"], "far": s["far"],
+                      "far_certified": s["far_certified"], "kinds": dict(s["kinds"]),
+                      "median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90))}
+    return {"database": str(database), "motions": len(db), "robots": out}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bag", action="append", type=Path, help="bag(s) with hit_request topics (default bags/juggle)")
+    ap.add_argument("--database", action="append", help="database name or directory (default: juggle)")
+    ap.add_argument("--baseline-ref", help="git revision whose juggle database is the baseline (first column)")
+    args = ap.parse_args(argv)
+    bags = args.bag or [REPO / "bags" / "juggle"]
+    requests = hit_requests(bags)
+    if not requests:
+        print(f"no hit_request messages in {', '.join(map(str, bags))}", file=sys.stderr)
+        return 2
+    print(f"{len(requests)} hit requests from {', '.join(map(str, bags))}", flush=True)
+    databases = list(args.database or ["juggle"])
+    tmp = tempfile.TemporaryDirectory()
+    if args.baseline_ref:
+        databases.insert(0, str(baseline_database(args.baseline_ref, Path(tmp.name) / "baseline")))
+    results = []
+    for name in databases:
+        r = certify(name, requests)
+        results.append(r)
+        label = f"{args.baseline_ref} (baseline)" if args.baseline_ref and name == databases[0] else name
+        for robot, s in r["robots"].items():
+            print(f"{label:>24s} ({r['motions']:2d} motions) {robot:5s}: certified {s['certified']:3d}/{s['requests']:3d} "
+                  f"({100 * s['certified'] / s['requests']:3.0f} %), >= 0.5 s ahead {s['far_certified']}/{s['far']}, "
+                  f"plan median {s['median_ms']:.1f} ms p90 {s['p90_ms']:.1f} ms", flush=True)
+    if len(results) > 1:
+        base = results[0]["robots"]
+        for r in results[1:]:
+            for robot, s in r["robots"].items():
+                b = base[robot]
+                print(f"ratio {r['database']} / baseline, {robot}: certified x{s['certified'] / max(b['certified'], 1):.2f}, "
+                      f"plan median x{s['median_ms'] / b['median_ms']:.2f}")
+    (HERE / "results").mkdir(exist_ok=True)
+    (HERE / "results" / "juggle_database.json").write_text(json.dumps(
+        {"bags": [str(b) for b in bags], "requests": len(requests), "results": results}, indent=2))
+    tmp.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
