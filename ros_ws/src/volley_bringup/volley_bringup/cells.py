@@ -40,6 +40,11 @@ JUGGLE_ORBITS = {"left": {"apex_min": 0.55, "apex_max": 0.85, "flight_time": [1.
 #: no update of a juggling hit in its last 130 ms: the planner's compute budget there is
 #: 80 ms, so a later update could start only at the hit (never certified) and stop instead
 JUGGLE_FREEZE_LEAD = 0.13
+#: juggling hits stay near the stored motions: of the hit requests of a 30 s juggling run that
+#: were at most 0.06 (|Δx|² + |Δẋ|², SI units) from a stored hit state, Algorithm 1 certified
+#: 100 of 100 from rest, of those farther 26 of 45 (bench/juggle_database.py's requests). The
+#: strategy's eq. 41 term counts 4x and a hit lies at most 0.1 m from a stored one.
+JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
 #: the first throw of each puck in ``juggle`` (target, sim time): ``puck`` at the left robot;
 #: ``puck2`` at the right one about half a cycle later, thrown from the left side while
 #: ``puck`` flies back high (a human throw's apex is ~0.55 m: the two pass 0.4 m apart), so
@@ -117,7 +122,8 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
             for puck in pucks:
                 params = {"mode": mode, **_puck_param(puck)}
                 if scenario == "juggle":
-                    params.update(JUGGLE_ORBITS[robot], motion_database="juggle", freeze_lead=JUGGLE_FREEZE_LEAD,
+                    params.update({**JUGGLE_ORBITS[robot], **JUGGLE_DATABASE}, motion_database="juggle",
+                                  freeze_lead=JUGGLE_FREEZE_LEAD,
                                   avoid_pucks=[o for o in pucks if o != puck])
                 node = cell_node("volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck),
                                  "hit_strategy.yaml", params)
