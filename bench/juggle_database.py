@@ -7,7 +7,8 @@ fresh ``OnlinePlanner`` from rest (the swing starts ``max_swing_duration`` or th
 after Δt_comp before the hit), once per database, side by side in one process: the share
 certified (Algorithm 1's verdict 'execute'), the share among hits at least 0.5 s ahead (a
 request that late is a robot's first one for a flight; later ones are updates that the
-running cell re-deforms mid-motion, which this bench does not replay), and the compute time.
+running cell re-deforms mid-motion, which this bench does not replay) and among those by the request's distance to the nearest
+stored hit state (|Δx|² + |Δẋ|², SI units, φ wrapped), and the compute time.
 ``--baseline-ref`` adds the juggle database of that git revision first (the baseline).
 The compute budget is not the limit here (wall budget 8 s): the verdicts are about torque.
 Writes bench/results/juggle_database.json.
@@ -28,6 +29,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 DB_PATH = "ros_ws/src/volley_planner/motion_database_juggle"
+#: bins of a request's distance to the nearest stored hit state
+BINS = ((0.0, 0.03), (0.03, 0.06), (0.06, 0.1), (0.1, 0.2), (0.2, float("inf")))
 
 
 def hit_requests(bags: list[Path]) -> list:
@@ -64,10 +67,13 @@ def certify(database: str, requests: list) -> dict:
 
     db = MotionDatabase.load(database)
     planner = Algorithm1(db, load_cell())
+    stored_x = np.array([m.spec.hit for m in db])
+    stored_xd = np.array([m.spec.hit_velocity for m in db])
     # Δt_comp as in the juggle cell (80 ms); a wall budget of 8 s so that only torque decides
     cfg = OnlineConfig(compute_budget=0.08, max_real_time_factor=0.01)
     per_robot: dict = collections.defaultdict(lambda: {"requests": 0, "certified": 0, "far": 0, "far_certified": 0,
-                                                       "times_ms": [], "kinds": collections.Counter()})
+                                                       "times_ms": [], "kinds": collections.Counter(),
+                                                       "by_distance": {f"{lo}-{hi}": [0, 0] for lo, hi in BINS}})
     for i, (robot, req) in enumerate(requests):
         op = OnlinePlanner(planner, robot, cfg)
         ahead = req.t_hit - req.t_request
@@ -81,7 +87,14 @@ def certify(database: str, requests: list) -> dict:
         s["requests"] += 1
         s["certified"] += ok
         s["kinds"][d.kind] += 1
+        dx = req.x - stored_x
+        dx[:, 2] = (dx[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        dist = float(np.min(np.sum(dx ** 2, 1) + np.sum((req.xd - stored_xd) ** 2, 1)))
         if ahead >= 0.5:
+            for lo, hi in BINS:
+                if lo <= dist < hi:
+                    s["by_distance"][f"{lo}-{hi}"][0] += ok
+                    s["by_distance"][f"{lo}-{hi}"][1] += 1
             s["far"] += 1
             s["far_certified"] += ok
     out = {}
@@ -89,6 +102,7 @@ def certify(database: str, requests: list) -> dict:
         t = np.asarray(s["times_ms"])
         out[robot] = {"requests": s["requests"], "certified": s["certified"], "far": s["far"],
                       "far_certified": s["far_certified"], "kinds": dict(s["kinds"]),
+                      "by_distance": {k: v for k, v in s["by_distance"].items() if v[1]},
                       "median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90))}
     return {"database": str(database), "motions": len(db), "robots": out}
 
@@ -118,6 +132,8 @@ def main(argv=None) -> int:
             print(f"{label:>24s} ({r['motions']:2d} motions) {robot:5s}: certified {s['certified']:3d}/{s['requests']:3d} "
                   f"({100 * s['certified'] / s['requests']:3.0f} %), >= 0.5 s ahead {s['far_certified']}/{s['far']}, "
                   f"plan median {s['median_ms']:.1f} ms p90 {s['p90_ms']:.1f} ms", flush=True)
+            print(" " * 26 + ">= 0.5 s ahead, by distance to the nearest stored hit state: " + ", ".join(
+                f"[{k}) {c}/{n}" for k, (c, n) in s["by_distance"].items()), flush=True)
     if len(results) > 1:
         base = results[0]["robots"]
         for r in results[1:]:

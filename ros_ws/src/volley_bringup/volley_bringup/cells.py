@@ -40,10 +40,11 @@ JUGGLE_ORBITS = {"left": {"apex_min": 0.55, "apex_max": 0.85, "flight_time": [1.
 #: no update of a juggling hit in its last 130 ms: the planner's compute budget there is
 #: 80 ms, so a later update could start only at the hit (never certified) and stop instead
 JUGGLE_FREEZE_LEAD = 0.13
-#: juggling hits stay near the stored motions: of the hit requests of a 30 s juggling run that
-#: were at most 0.06 (|Δx|² + |Δẋ|², SI units) from a stored hit state, Algorithm 1 certified
-#: 100 of 100 from rest, of those farther 26 of 45 (bench/juggle_database.py's requests). The
-#: strategy's eq. 41 term counts 4x and a hit lies at most 0.1 m from a stored one.
+#: juggling hits stay near the stored motions: of the hit requests (at least 0.5 s ahead) of a
+#: 30 s juggling run that were less than 0.06 (|Δx|² + |Δẋ|², SI units) from a stored hit state,
+#: Algorithm 1 certified 102 of 102 from rest, of those 0.06-0.1 away 36 of 41, of those farther
+#: 25 of 39 (bench/juggle_database.py). The strategy's eq. 41 term counts 4x, and a hit lies at
+#: most 0.1 m from a stored one.
 JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
 #: the first throw of each puck in ``juggle`` (target, sim time): ``puck`` at the left robot;
 #: ``puck2`` at the right one about half a cycle later, thrown from the left side while
