@@ -106,11 +106,11 @@ from . import optimal_motion as om
 from .arm_dynamics import ArmDynamics
 from .bernstein import PiecewisePolynomial
 from .deformation import BoundaryConditions, deform_trajectory
-from .intervals import EPS, _stack
-from .kinematic_bounds import (KinematicBounds, OriginalBounds, TaskBounds, equitemporal_grid, kinematic_bounds,
-                               superimposed_grid)
+from .intervals import EPS, Interval, _stack
+from .kinematic_bounds import (KinematicBounds, OriginalBounds, SuperimposedGrid, TaskBounds, equitemporal_grid,
+                               kinematic_bounds_on_grid, superimposed_grid)
 from .torque_bounds import (TORQUE_BOUND_METHODS, ContactDisturbance, Disturbance, PDGains, TorqueBounds,
-                            contact_torque_from_force)
+                            contact_torque_from_force, intervals_independent)
 
 DT = 1e-3
 ORDER = 2                     # cubic deformation: positions and velocities at the boundaries
@@ -660,6 +660,10 @@ class Algorithm1:
         """Kinematic and torque bounds, splitting failing intervals (module docstring).
         Returns (certified, last KinematicBounds, last TorqueBounds); fills the verdict."""
         kin = tb = None
+        # with intervals bounded independently of each other (no disturbance or contact), a
+        # refinement level re-uses the bounds of the intervals it did not split
+        reuse = inp.hit_contact is None and intervals_independent(inp.disturbance)
+        previous = None
         for level in range(self.max_refinements + 1):
             if elapsed() >= budget:
                 verdict.verdict = "not checked"
@@ -671,8 +675,14 @@ class Algorithm1:
             # the precomputed eq. 19 bounds hold for whole original intervals; on a finer grid
             # the original pieces are restricted to the sub-intervals
             mode = "precomputed" if level == 0 and refine.size == 0 else "restrict"
-            kin = kinematic_bounds(self.arm, ob, motion.spline, extra_grids=(*extra, refine), original_mode=mode)
-            tb = self._torque_bounds(kin, inp)
+            grid = superimposed_grid(ob.trajectory.breakpoints, motion.spline.breakpoints, *extra, refine)
+            if previous is not None and previous[0] == mode:
+                kin, tb = self._refined_bounds(ob, motion, grid, mode, inp, *previous[1:])
+            else:
+                kin = kinematic_bounds_on_grid(self.arm, ob, motion.spline, grid, original_mode=mode)
+                tb = self._torque_bounds(kin, inp)
+            if reuse:
+                previous = (mode, kin, tb)
             bad, reasons = self._bound_violations(m.name, kin, tb)
             verdict.n_intervals, verdict.refinements = kin.grid.n_intervals, level
             if not bad.any():
@@ -692,6 +702,47 @@ class Algorithm1:
             pts = t[idx, None] + (t[idx + 1] - t[idx])[:, None] * (np.arange(1, self.split) / self.split)[None, :]
             refine = np.union1d(refine, pts.ravel())
         return False, kin, tb  # pragma: no cover
+
+    def _refined_bounds(self, ob, motion, grid, mode, inp, kin0: KinematicBounds, tb0: TorqueBounds):
+        """The bounds on the refined ``grid`` from those on the previous grid ``kin0.grid`` (a
+        subset of its points): an interval of both grids keeps its bounds (each interval's
+        bounds depend on that interval only, see ``kinematic_bounds_on_grid`` and
+        ``torque_bounds.intervals_independent``), the new sub-intervals are bounded in one call
+        on a grid of just their end points. That grid's intervals between two runs of new
+        sub-intervals ('gaps') are not intervals of ``grid``: their rows are dropped."""
+        t = grid.times
+        told = kin0.grid.times
+        pos = np.searchsorted(t, told)
+        if not np.array_equal(t[pos], told):                 # pragma: no cover - refine only adds points
+            raise AssertionError("the refined grid does not contain the previous one")
+        kept = pos[1:] == pos[:-1] + 1                       # interval k of the old grid is pos[k] of the new
+        old_rows, new_rows = np.flatnonzero(kept), pos[:-1][kept]
+        fresh = np.ones(grid.n_intervals, bool)
+        fresh[new_rows] = False
+        j = np.flatnonzero(fresh)
+        p = np.union1d(j, j + 1)                             # end points of the new sub-intervals
+        sub = SuperimposedGrid(t[p], grid.original_index[p[:-1]], grid.deformation_index[p[:-1]])
+        genuine = p[1:] == p[:-1] + 1                        # sub interval i is interval p[i] of grid
+        with np.errstate(all="ignore"):                      # the gap rows may be out of reach
+            kin1 = kinematic_bounds_on_grid(self.arm, ob, motion.spline, sub, original_mode=mode)
+        tb1 = self._torque_bounds(kin1, inp)
+        n = grid.n_intervals
+
+        def merge(a0, a1):
+            if a0 is None:
+                return None
+            if isinstance(a0, Interval):
+                return Interval(merge(a0.lo, a1.lo), merge(a0.hi, a1.hi))
+            out = np.empty((n,) + a0.shape[1:], a0.dtype)
+            out[new_rows] = a0[old_rows]
+            out[j] = a1[genuine]
+            return out
+        kin = KinematicBounds(grid, *(merge(getattr(kin0, f), getattr(kin1, f))
+                                      for f in ("x", "xd", "xdd", "q", "qd", "qdd", "theta", "omega")))
+        tb = TorqueBounds(tb0.method, t, merge(tb0.tau, tb1.tau), merge(tb0.e, tb1.e), merge(tb0.ed, tb1.ed),
+                          merge(tb0.w, tb1.w), merge(tb0.lambda_m, tb1.lambda_m), merge(tb0.tau_norm, tb1.tau_norm),
+                          certified=tb0.certified and tb1.certified)
+        return kin, tb
 
     def _torque_bounds(self, kin: KinematicBounds, inp: PlanningInput) -> TorqueBounds:
         dist = inp.disturbance

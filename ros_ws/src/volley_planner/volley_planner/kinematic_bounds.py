@@ -349,11 +349,20 @@ def kinematic_bounds(arm, original, x_s, offset=None, extra_grids=(),
     ``offset``: delta_x_i; default: ``x_s.offset`` if it has one, else none;
     ``extra_grids``: further grids to superimpose (e.g. ``equitemporal_grid(...)``).
     """
+    x_s_pp = as_piecewise_polynomial(x_s)
+    traj = original.trajectory if isinstance(original, OriginalBounds) else original
+    grid = superimposed_grid(traj.breakpoints, x_s_pp.breakpoints, *extra_grids)
+    return kinematic_bounds_on_grid(arm, original, x_s, grid, offset, original_mode, subdivisions)
+
+
+def kinematic_bounds_on_grid(arm, original, x_s, grid: SuperimposedGrid, offset=None,
+                             original_mode: str = "precomputed", subdivisions: int = 0) -> KinematicBounds:
+    """:func:`kinematic_bounds` on a given grid (with its piece indices). Every interval's
+    bounds depend on that interval only (its end points and pieces), so the bounds of some
+    intervals of a grid can be computed on a grid of just those (Algorithm 1's refinement)."""
     if offset is None:
         offset = getattr(x_s, "offset", None)
     x_s = as_piecewise_polynomial(x_s)
-    traj = original.trajectory if isinstance(original, OriginalBounds) else original
-    grid = superimposed_grid(traj.breakpoints, x_s.breakpoints, *extra_grids)
     task = task_space_bounds(grid, original, x_s, offset, original_mode, subdivisions)
     q, qd, qdd, theta, omega = joint_space_bounds(arm.l, arm.elbow_sign, task)
     return KinematicBounds(grid, task.x, task.xd, task.xdd, q, qd, qdd, theta, omega)

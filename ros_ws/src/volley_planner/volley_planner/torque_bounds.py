@@ -389,6 +389,18 @@ def _torque_analytic_form(setup: _Setup, m: Interval, e, ed) -> Interval:
     return ia.matvec(m, a) + n + setup.tau_ext_c
 
 
+def intervals_independent(disturbance: Disturbance) -> bool:
+    """True if every method bounds each interval from that interval's kinematic bounds alone:
+    without a disturbance, a contact, a mass-matrix error or an initial error the tracking
+    errors are zero (the certificate is skipped) and every remaining step (``[M]``, eq. 39,
+    eq. 32 / Appendix C) is per interval. Otherwise the error bounds of eq. 30 convolve over
+    the whole grid. (The condition of ``_Setup.zero`` before the contact profile is built.)"""
+    d = disturbance
+    return (d.contact is None and not np.any(d.tau_dist)
+            and (d.delta_m is None or not np.any(d.delta_m))
+            and (d.initial_error is None or not np.any(d.initial_error)))
+
+
 def _unbounded(shape) -> Interval:
     return Interval(np.full(shape, -np.inf), np.full(shape, np.inf))
 
