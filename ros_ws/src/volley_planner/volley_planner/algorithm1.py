@@ -417,6 +417,20 @@ def _assemble(grid: SuperimposedGrid, parts) -> tuple[KinematicBounds, TorqueBou
     return kin, tb
 
 
+def _leading_rows(grid: SuperimposedGrid, kin: KinematicBounds, tb: TorqueBounds) -> tuple[KinematicBounds,
+                                                                                        TorqueBounds]:
+    """Bounds on ``grid`` from bounds whose first ``grid.n_intervals`` rows are its intervals."""
+    n = grid.n_intervals
+
+    def head(a):
+        return None if a is None else a[:n]
+    kin = KinematicBounds(grid, *(head(getattr(kin, f)) for f in _KIN_FIELDS))
+    tb = TorqueBounds(tb.method, grid.times, *(head(getattr(tb, f)) for f in ("tau", "e", "ed", "w", "lambda_m",
+                                                                               "tau_norm")),
+                      certified=tb.certified)
+    return kin, tb
+
+
 # ---------------------------------------------------------------------- the planner
 @dataclass(frozen=True)
 class JointLimits:
@@ -847,7 +861,8 @@ class Algorithm1:
                 if spec is not None:
                     sources.append(_Rows(mode, spec.starts, spec.ends, j.size + np.arange(spec.n_intervals),
                                          kin1, tb1))
-            kin, tb = _assemble(grid, parts)
+            # the whole grid bounded in that one call (level 0): its leading rows, as views
+            kin, tb = _leading_rows(grid, kin1, tb1) if len(parts) == 1 and j.size == n else _assemble(grid, parts)
         sources[:] = [s for s in sources if s.speculative] + [_Rows(mode, starts, ends, np.arange(n), kin, tb, False)]
         return kin, tb
 
