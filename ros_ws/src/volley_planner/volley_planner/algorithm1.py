@@ -115,7 +115,7 @@ from typing import Callable
 import numpy as np
 
 from . import optimal_motion as om
-from .arm_dynamics import ArmDynamics
+from .arm_dynamics import ArmDynamics, link_trig
 from .bernstein import PiecewisePolynomial
 from .deformation import BoundaryConditions, deform_trajectory
 from .intervals import EPS, Interval, _clip, _stack
@@ -703,9 +703,10 @@ class Algorithm1:
         q = om.inverse_kinematics(self.params, x)
         cols = lambda a: (a[:, 0], a[:, 1], a[:, 2])      # noqa: E731
         with np.errstate(all="ignore"):
-            qd, qdd = om.task_to_joint(self.params.link_lengths, cols(q), cols(xd), cols(xdd))
+            trig = link_trig(cols(q))                      # shared by J^-1, Jdot qd and tau
+            qd, qdd = om.task_to_joint(self.params.link_lengths, cols(q), cols(xd), cols(xdd), trig=trig)
             qd, qdd = _stack(qd, -1), _stack(qdd, -1)
-            tau = self.dyn.inverse_dynamics(q, qd, qdd)
+            tau = self.dyn.inverse_dynamics(q, qd, qdd, trig=trig)
         return TaskTrajectorySamples(t, x, xd, xdd), JointTrajectorySamples(t, q, qd, qdd, tau, self.dt)
 
     def _try(self, m: _Motion, inp: PlanningInput, verdict: CandidateVerdict, elapsed, budget):
