@@ -117,7 +117,7 @@ import numpy as np
 from . import optimal_motion as om
 from .arm_dynamics import ArmDynamics, link_trig
 from .bernstein import PiecewisePolynomial
-from .deformation import BoundaryConditions, deform_trajectory
+from .deformation import boundary_differences, hermite_coefficients
 from .intervals import EPS, Interval, _clip, _stack
 from .kinematic_bounds import (IntervalSet, KinematicBounds, OriginalBounds, SuperimposedGrid, TaskBounds,
                                equitemporal_grid, kinematic_bounds_on_grid, piece_indices, superimposed_grid)
@@ -674,11 +674,13 @@ class Algorithm1:
         s0 = np.stack([inp.start_state.x, inp.start_state.xd])
         sh = np.stack([inp.hit_state.x, inp.hit_state.xd])
         sf = np.stack([rest, np.zeros(3)])
-        d1 = deform_trajectory(BoundaryConditions([t0, th], np.stack([s0, sh])), np.stack([o0, oh_minus]), ORDER)
-        d2 = deform_trajectory(BoundaryConditions([th, tf], np.stack([sh, sf])), np.stack([oh_plus, of]), ORDER)
-        coeffs = np.concatenate((d1.coeffs, d2.coeffs)).copy()
-        coeffs[0, 0] += d1.offset
-        coeffs[1, 0] += d2.offset
+        # deformation.deform_trajectory per phase, without re-validating the checked inputs
+        diff1, offset1 = boundary_differences(np.stack([s0, sh]), np.stack([o0, oh_minus]))
+        diff2, offset2 = boundary_differences(np.stack([sh, sf]), np.stack([oh_plus, of]))
+        coeffs = np.concatenate((hermite_coefficients(np.array([t0, th]), diff1),
+                                 hermite_coefficients(np.array([th, tf]), diff2)))
+        coeffs[0, 0] += offset1
+        coeffs[1, 0] += offset2
         xs = PiecewisePolynomial(np.array([t0, th, tf]), coeffs)
         diffs = np.stack([s0 - o0, sh - oh_minus, sh - oh_plus, sf - of])
         size = (float(np.abs(diffs[:, 0]).max()), float(np.abs(diffs[:, 1]).max()))

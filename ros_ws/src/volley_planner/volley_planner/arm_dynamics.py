@@ -50,8 +50,8 @@ from .intervals import Interval
 
 
 class LinkTrig(NamedTuple):
-    """cos/sin of the angles that the Jacobian (inverse), Jdot qd and the dynamics of the 3R
-    arm share, computed once per set of configurations: the absolute link angles
+    """cos/sin of the angles that J^-1 and Jdot qd (eq. 26) and C qd, G of the dynamics
+    (eq. 21) of the 3R arm share, computed once per set of configurations: the absolute link angles
     ``th1 = q1, th2 = q1 + q2, th3 = th2 + q3`` and the relative ones ``q2, q3, q2 + q3``."""
     c1: object
     s1: object
