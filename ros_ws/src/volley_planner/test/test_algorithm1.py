@@ -268,33 +268,3 @@ def test_bad_timing_stops(planner):
     assert not res.feasible and res.reasons[0].bound == "timing"
     res = planner.plan(request(t_hit=0.1, t_final=None))         # s = 3.75: outside the re-timing range
     assert not res.feasible and all(r.bound == "timing" for r in res.reasons)
-
-
-def test_reused_and_speculative_bounds_are_the_full_recomputation(planner):
-    """Refinement levels re-use the bounds of the intervals they do not split and level 0
-    bounds guessed splits in the same call: the result is bit for bit the one of bounding
-    every level's whole grid (verdicts, grids, reasons, margins), certified or not."""
-    full = a1.Algorithm1.__new__(a1.Algorithm1)
-    full.__dict__.update(planner.__dict__)
-    full.reuse_bounds, full.speculation = False, None
-    rng = np.random.default_rng(3)
-    inputs = [request(NEAR_HIT, NEAR_VELOCITY), request(velocity=(-6.0, 4.2, 0.0), max_candidates=2)]
-    inputs += [request(np.add(PAPER_HIT, np.r_[rng.uniform(-0.03, 0.03, 2), 0.0]),
-                       np.add(PAPER_HIT_VELOCITY, np.r_[rng.uniform(-0.2, 0.2, 2), 0.0]),
-                       t_hit=PAPER_T_HIT + rng.uniform(-0.03, 0.03)) for _ in range(6)]
-    refined = 0
-    for inp in inputs:
-        a, b = planner.plan(inp), full.plan(inp)
-        assert (a.feasible, a.motion_id) == (b.feasible, b.motion_id)
-        assert [(v.motion_id, v.verdict, v.n_intervals, v.refinements, [vars(r) for r in v.reasons])
-                for v in a.tried] == [(v.motion_id, v.verdict, v.n_intervals, v.refinements,
-                                       [vars(r) for r in v.reasons]) for v in b.tried]
-        refined += sum(v.refinements > 0 for v in a.tried)
-        if a.feasible:
-            np.testing.assert_array_equal(a.kinematics.grid.times, b.kinematics.grid.times)
-            np.testing.assert_array_equal(a.margins, b.margins)
-            for f in ("q", "qd", "qdd", "theta", "omega"):
-                np.testing.assert_array_equal(getattr(a.kinematics, f).lo, getattr(b.kinematics, f).lo)
-                np.testing.assert_array_equal(getattr(a.kinematics, f).hi, getattr(b.kinematics, f).hi)
-            np.testing.assert_array_equal(a.bounds.lambda_m.lo, b.bounds.lambda_m.lo)
-    assert refined >= 2                                       # the re-use was exercised

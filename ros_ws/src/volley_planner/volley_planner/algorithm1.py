@@ -83,18 +83,6 @@ refinement points the precomputed eq. 19 bounds of the original intervals are us
 paper's method); on a finer grid the original pieces are restricted to the sub-intervals.
 Every step only ever uses enclosures on each interval, so any grid certifies soundly.
 
-Re-used bounds. Without a disturbance, contact, mass-matrix error or initial error the
-tracking errors are zero and every interval's kinematic (eqs. 24-26) and torque bounds
-(eqs. 31-39) depend on that interval alone (``torque_bounds.intervals_independent``). A
-refinement level then keeps the bounds of the intervals it did not split and bounds only the
-new sub-intervals; and level 0 bounds, in the same call, the sub-intervals of the intervals it
-will probably fail on (``speculation``: where the 1 ms samples' largest |tau| plus the warm
-start's excess of the bound over its samples at the same phase-normalised place, widened by
-15 % and 0.25 Nm, exceeds tau_nom), so that a first refinement usually needs no call of its
-own. Which intervals are bounded in which call is all that the guess decides: the bounds, the
-grids, the verdicts and the reasons are those of bounding each level's whole grid, bit for bit
-(elementwise and per-interval numpy operations; a test compares them).
-
 Frames: task states are in the robot's base frame. The database is the left arm's; the right
 arm is its mirror image with the same joint-space dynamics in its own base frame, so one
 planner serves both arms in their own base frames.
@@ -115,14 +103,14 @@ from typing import Callable
 import numpy as np
 
 from . import optimal_motion as om
-from .arm_dynamics import ArmDynamics, link_trig
+from .arm_dynamics import ArmDynamics
 from .bernstein import PiecewisePolynomial
-from .deformation import boundary_differences, hermite_coefficients
-from .intervals import EPS, Interval, _clip, _stack
-from .kinematic_bounds import (IntervalSet, KinematicBounds, OriginalBounds, SuperimposedGrid, TaskBounds,
-                               equitemporal_grid, kinematic_bounds_on_grid, piece_indices, superimposed_grid)
+from .deformation import BoundaryConditions, deform_trajectory
+from .intervals import EPS, _stack
+from .kinematic_bounds import (KinematicBounds, OriginalBounds, TaskBounds, equitemporal_grid, kinematic_bounds,
+                               superimposed_grid)
 from .torque_bounds import (TORQUE_BOUND_METHODS, ContactDisturbance, Disturbance, PDGains, TorqueBounds,
-                            contact_torque_from_force, intervals_independent)
+                            contact_torque_from_force)
 
 DT = 1e-3
 ORDER = 2                     # cubic deformation: positions and velocities at the boundaries
@@ -370,67 +358,6 @@ def _release_error_envelopes() -> None:
         clear()
 
 
-# ---------------------------------------------------------------------- re-used bounds
-@dataclass
-class _Rows:
-    """Bounds of some intervals (sorted, disjoint: ``starts``, ``ends``), rows ``rows`` of
-    ``kin`` and ``tb``, computed with ``original_mode`` ``mode``."""
-    mode: str
-    starts: np.ndarray
-    ends: np.ndarray
-    rows: np.ndarray
-    kin: KinematicBounds
-    tb: TorqueBounds
-    speculative: bool = True
-
-
-_KIN_FIELDS = ("x", "xd", "xdd", "q", "qd", "qdd", "theta", "omega")
-
-
-def _sampled_max(times: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Per interval of the grid ``times``: the largest of ``values (N, 3)`` at the sorted
-    sample times ``t`` from its start on (an interval without a sample: the next sample's)."""
-    idx = np.minimum(np.searchsorted(t, times[:-1]), t.size - 1)
-    return np.maximum.reduceat(values, idx, axis=0)
-
-
-def _assemble(grid: SuperimposedGrid, parts) -> tuple[KinematicBounds, TorqueBounds]:
-    """Bounds on ``grid`` from the rows of other bounds: ``parts`` = [(kin, tb, source rows,
-    grid rows)] covering every interval of ``grid`` once."""
-    n = grid.n_intervals
-
-    def merge(get):
-        first = get(parts[0])
-        if first is None:
-            return None
-        if isinstance(first, Interval):
-            return Interval(merge(lambda p: get(p).lo), merge(lambda p: get(p).hi))
-        out = np.empty((n,) + first.shape[1:], first.dtype)
-        for p in parts:
-            out[p[3]] = get(p)[p[2]]
-        return out
-    kin = KinematicBounds(grid, *(merge(lambda p, f=f: getattr(p[0], f)) for f in _KIN_FIELDS))
-    tb0 = parts[0][1]
-    tb = TorqueBounds(tb0.method, grid.times, *(merge(lambda p, f=f: getattr(p[1], f))
-                                                for f in ("tau", "e", "ed", "w", "lambda_m", "tau_norm")),
-                      certified=all(p[1].certified for p in parts))
-    return kin, tb
-
-
-def _leading_rows(grid: SuperimposedGrid, kin: KinematicBounds, tb: TorqueBounds) -> tuple[KinematicBounds,
-                                                                                        TorqueBounds]:
-    """Bounds on ``grid`` from bounds whose first ``grid.n_intervals`` rows are its intervals."""
-    n = grid.n_intervals
-
-    def head(a):
-        return None if a is None else a[:n]
-    kin = KinematicBounds(grid, *(head(getattr(kin, f)) for f in _KIN_FIELDS))
-    tb = TorqueBounds(tb.method, grid.times, *(head(getattr(tb, f)) for f in ("tau", "e", "ed", "w", "lambda_m",
-                                                                               "tau_norm")),
-                      certified=tb.certified)
-    return kin, tb
-
-
 # ---------------------------------------------------------------------- the planner
 @dataclass(frozen=True)
 class JointLimits:
@@ -457,8 +384,6 @@ class _Motion:
     bounds: TaskBounds
     subdivisions: int
     grid_hint: np.ndarray = field(default_factory=lambda: np.zeros(0))   # phase-normalised u in (0, 2)
-    warm_u: np.ndarray = field(default_factory=lambda: np.zeros(0))      # u of the warm start's final grid
-    warm_excess: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # its |tau| bound - samples
 
 
 class Algorithm1:
@@ -470,19 +395,12 @@ class Algorithm1:
     each splitting a failing interval into ``split`` parts, while the grid stays within
     ``max_intervals``; ``initial_intervals``: an optional equitemporal grid (eq. 2) added at
     level 0; ``time_scale_range``: admissible s = stored / requested phase duration;
-    ``dt``: sampling of the result; ``clock``: seconds, for the compute budget;
-    ``speculation``: ``(absolute Nm, relative)`` margins of the guess which intervals level 0
-    will fail on, whose splits it bounds in the same call (module docstring; None: off)."""
-
-    #: re-use the bounds of unsplit intervals across refinement levels where the intervals are
-    #: bounded independently (False: every level on the whole grid, the reference of the tests)
-    reuse_bounds = True
+    ``dt``: sampling of the result; ``clock``: seconds, for the compute budget."""
 
     def __init__(self, database, cell, gains: PDGains = PDGains(), limits: JointLimits | None = None,
                  max_refinements: int = 3, split: int = 4, max_intervals: int = 600,
                  initial_intervals: int = 0, time_scale_range: tuple = (0.5, 2.0), dt: float = DT,
-                 warm_start: bool = True, clock: Callable[[], float] = time.perf_counter,
-                 speculation: tuple | None = (0.25, 0.15)):
+                 warm_start: bool = True, clock: Callable[[], float] = time.perf_counter):
         self.cell = cell
         self.arm = cell.kinematics()
         self.params = om.ArmParameters.from_cell(cell, "left")
@@ -504,7 +422,6 @@ class Algorithm1:
         self.time_scale_range = (float(time_scale_range[0]), float(time_scale_range[1]))
         self.dt = float(dt)
         self.clock = clock
-        self.speculation = None if speculation is None else (float(speculation[0]), float(speculation[1]))
         self.motions = []
         for i, m in enumerate(database):
             ob = m.original_bounds()
@@ -520,29 +437,21 @@ class Algorithm1:
         self._phase2 = np.array([m.t_final - m.t_hit for m in self.motions])
         if warm_start:
             for m in self.motions:
-                m.grid_hint, m.warm_u, m.warm_excess = self._learn_grid(m)
+                m.grid_hint = self._learn_grid(m)
 
-    def _learn_grid(self, m: _Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _learn_grid(self, m: _Motion) -> np.ndarray:
         """Warm start of the refinement: certify the stored motion itself (its own timing, mixed
         bounds, no disturbance) and keep the refinement points it needed, as phase-normalised
         times u (phase 1: u = t / t_h in [0, 1], phase 2: 1 + (t - t_h) / (t_f - t_h)). A
-        request then starts from that grid, re-timed; deterministic (no learning online).
-        Also returns that grid (in u) and per interval and joint how far its |tau| bound
-        exceeds the largest |tau| of the 1 ms samples (for the speculation of level 0)."""
+        request then starts from that grid, re-timed; deterministic (no learning online)."""
         inp = PlanningInput(0.0, TaskState(self.rest), TaskState(m.hit, m.hit_velocity), m.t_hit,
                             ReturnToRest(self.rest, m.t_final), compute_budget=math.inf)
         pp, ob, _ = self._retime(m, inp)
         motion, _ = self._deform(m, inp, pp, (1.0, 1.0))
         v = CandidateVerdict(m.name, m.index, 0.0, (0.0, 0.0, 0.0), (1.0, 1.0), "")
-        _, kin, tb = self._certify(m, inp, motion, ob, [], np.zeros(0), v, lambda: 0.0, math.inf)
-
-        def u_of(t):
-            return np.where(t <= m.t_hit, t / m.t_hit, 1.0 + (t - m.t_hit) / (m.t_final - m.t_hit))
-        t = kin.grid.times
-        _, joints = self._samples(motion)
-        with np.errstate(invalid="ignore"):
-            excess = np.nan_to_num(tb.tau_abs_max - _sampled_max(t, joints.t, np.abs(joints.tau)), posinf=0.0)
-        return u_of(np.setdiff1d(t, pp.breakpoints)), u_of(t), excess
+        _, kin, _ = self._certify(m, inp, motion, ob, [], np.zeros(0), v, lambda: 0.0, math.inf)
+        t = np.setdiff1d(kin.grid.times, pp.breakpoints)
+        return np.where(t <= m.t_hit, t / m.t_hit, 1.0 + (t - m.t_hit) / (m.t_final - m.t_hit))
 
     # ------------------------------------------------------------------ eq. 41
     def selection_costs(self, inp: PlanningInput) -> tuple[np.ndarray, np.ndarray]:
@@ -674,13 +583,11 @@ class Algorithm1:
         s0 = np.stack([inp.start_state.x, inp.start_state.xd])
         sh = np.stack([inp.hit_state.x, inp.hit_state.xd])
         sf = np.stack([rest, np.zeros(3)])
-        # deformation.deform_trajectory per phase, without re-validating the checked inputs
-        diff1, offset1 = boundary_differences(np.stack([s0, sh]), np.stack([o0, oh_minus]))
-        diff2, offset2 = boundary_differences(np.stack([sh, sf]), np.stack([oh_plus, of]))
-        coeffs = np.concatenate((hermite_coefficients(np.array([t0, th]), diff1),
-                                 hermite_coefficients(np.array([th, tf]), diff2)))
-        coeffs[0, 0] += offset1
-        coeffs[1, 0] += offset2
+        d1 = deform_trajectory(BoundaryConditions([t0, th], np.stack([s0, sh])), np.stack([o0, oh_minus]), ORDER)
+        d2 = deform_trajectory(BoundaryConditions([th, tf], np.stack([sh, sf])), np.stack([oh_plus, of]), ORDER)
+        coeffs = np.concatenate((d1.coeffs, d2.coeffs)).copy()
+        coeffs[0, 0] += d1.offset
+        coeffs[1, 0] += d2.offset
         xs = PiecewisePolynomial(np.array([t0, th, tf]), coeffs)
         diffs = np.stack([s0 - o0, sh - oh_minus, sh - oh_plus, sf - of])
         size = (float(np.abs(diffs[:, 0]).max()), float(np.abs(diffs[:, 1]).max()))
@@ -705,10 +612,9 @@ class Algorithm1:
         q = om.inverse_kinematics(self.params, x)
         cols = lambda a: (a[:, 0], a[:, 1], a[:, 2])      # noqa: E731
         with np.errstate(all="ignore"):
-            trig = link_trig(cols(q))                      # shared by J^-1, Jdot qd and tau
-            qd, qdd = om.task_to_joint(self.params.link_lengths, cols(q), cols(xd), cols(xdd), trig=trig)
+            qd, qdd = om.task_to_joint(self.params.link_lengths, cols(q), cols(xd), cols(xdd))
             qd, qdd = _stack(qd, -1), _stack(qdd, -1)
-            tau = self.dyn.inverse_dynamics(q, qd, qdd, trig=trig)
+            tau = self.dyn.inverse_dynamics(q, qd, qdd)
         return TaskTrajectorySamples(t, x, xd, xdd), JointTrajectorySamples(t, q, qd, qdd, tau, self.dt)
 
     def _try(self, m: _Motion, inp: PlanningInput, verdict: CandidateVerdict, elapsed, budget):
@@ -747,19 +653,13 @@ class Algorithm1:
         ts = inp.t_motion_start
         hint = np.where(u <= 1.0, ts + u * (th - ts), th + (u - 1.0) * (tf - th))
         hint = hint[(hint > t0) & (hint < tf)]
-        ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget, joints)
+        ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget)
         return (motion, task, joints, kin, tb) if ok else None
 
-    def _certify(self, m, inp, motion, ob, extra, refine, verdict, elapsed, budget, samples=None):
+    def _certify(self, m, inp, motion, ob, extra, refine, verdict, elapsed, budget):
         """Kinematic and torque bounds, splitting failing intervals (module docstring).
-        Returns (certified, last KinematicBounds, last TorqueBounds); fills the verdict.
-        ``samples``: the 1 ms samples of the motion (for the speculation of level 0)."""
+        Returns (certified, last KinematicBounds, last TorqueBounds); fills the verdict."""
         kin = tb = None
-        # with intervals bounded independently of each other (no disturbance or contact), a
-        # refinement level re-uses the bounds of the intervals it did not split, and level 0
-        # bounds the likely splits of the first refinement in the same call (module docstring)
-        reuse = self.reuse_bounds and inp.hit_contact is None and intervals_independent(inp.disturbance)
-        sources = []
         for level in range(self.max_refinements + 1):
             if elapsed() >= budget:
                 verdict.verdict = "not checked"
@@ -771,14 +671,8 @@ class Algorithm1:
             # the precomputed eq. 19 bounds hold for whole original intervals; on a finer grid
             # the original pieces are restricted to the sub-intervals
             mode = "precomputed" if level == 0 and refine.size == 0 else "restrict"
-            grid = superimposed_grid(ob.trajectory.breakpoints, motion.spline.breakpoints, *extra, refine)
-            if reuse:
-                spec = self._speculative_intervals(m, inp, motion, grid, samples) \
-                    if level == 0 and mode == "restrict" else None
-                kin, tb = self._reused_bounds(ob, motion, grid, mode, inp, sources, spec)
-            else:
-                kin = kinematic_bounds_on_grid(self.arm, ob, motion.spline, grid, original_mode=mode)
-                tb = self._torque_bounds(kin, inp)
+            kin = kinematic_bounds(self.arm, ob, motion.spline, extra_grids=(*extra, refine), original_mode=mode)
+            tb = self._torque_bounds(kin, inp)
             bad, reasons = self._bound_violations(m.name, kin, tb)
             verdict.n_intervals, verdict.refinements = kin.grid.n_intervals, level
             if not bad.any():
@@ -795,79 +689,9 @@ class Algorithm1:
                 verdict.verdict = "infeasible"
                 verdict.reasons.extend(reasons)
                 return False, kin, tb
-            refine = np.union1d(refine, self._split_points(t, idx).ravel())
+            pts = t[idx, None] + (t[idx + 1] - t[idx])[:, None] * (np.arange(1, self.split) / self.split)[None, :]
+            refine = np.union1d(refine, pts.ravel())
         return False, kin, tb  # pragma: no cover
-
-    def _split_points(self, t: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """``(len(idx), split - 1)`` points splitting the intervals ``idx`` of the grid ``t``
-        into ``split`` equal parts."""
-        return t[idx, None] + (t[idx + 1] - t[idx])[:, None] * (np.arange(1, self.split) / self.split)[None, :]
-
-    def _speculative_intervals(self, m: _Motion, inp: PlanningInput, motion: DeformedMotion,
-                               grid: SuperimposedGrid, samples: JointTrajectorySamples) -> IntervalSet | None:
-        """The sub-intervals a first refinement would create from the intervals of ``grid``
-        that level 0 is likely to fail on: those where the 1 ms samples' largest |tau| plus the
-        warm start's excess of the bound over the samples (same phase-normalised place),
-        widened by ``speculation``, exceeds tau_nom. A guess only: it decides what is bounded
-        in which call, never a bound."""
-        if self.speculation is None or m.warm_u.size == 0 or samples is None:
-            return None
-        t0, th, tf = motion.times
-        ts = inp.t_motion_start
-        t = grid.times
-        mid = 0.5 * (t[:-1] + t[1:])
-        u = np.where(mid <= th, (mid - ts) / (th - ts), 1.0 + (mid - th) / (tf - th))
-        w = _clip(np.searchsorted(m.warm_u, u) - 1, 0, m.warm_u.size - 2)
-        absolute, relative = self.speculation
-        guess = _sampled_max(t, samples.t, np.abs(samples.tau)) + m.warm_excess[w] * (1.0 + relative)
-        idx = np.flatnonzero((guess > self.tau_nom - absolute).any(axis=1))
-        if idx.size == 0:
-            return None
-        pts = np.concatenate((t[idx, None], self._split_points(t, idx), t[idx + 1, None]), axis=1)
-        starts, ends = pts[:, :-1].ravel(), pts[:, 1:].ravel()
-        return IntervalSet(starts, ends, *piece_indices(motion.original.breakpoints, motion.spline.breakpoints,
-                                                        starts, ends))
-
-    def _reused_bounds(self, ob, motion, grid: SuperimposedGrid, mode: str, inp: PlanningInput, sources: list,
-                       spec: IntervalSet | None) -> tuple[KinematicBounds, TorqueBounds]:
-        """Kinematic and torque bounds on ``grid`` for intervals bounded independently of each
-        other (``torque_bounds.intervals_independent``): an interval already bounded in
-        ``mode`` (an interval of the previous level's grid, or a speculative sub-interval of
-        level 0, in ``sources``) keeps its bounds -- they depend on that interval only, see
-        ``kinematic_bounds_on_grid`` --, the others and the speculative ``spec`` are bounded in
-        one call on an :class:`IntervalSet`. ``sources`` is updated for the next level."""
-        n = grid.n_intervals
-        starts, ends = grid.starts, grid.ends
-        parts = []                                            # (kin, tb, source rows, grid rows)
-        todo = np.ones(n, bool)
-        for src in sources:
-            if src.mode != mode or not todo.any():
-                continue
-            i = np.minimum(np.searchsorted(src.starts, starts), src.starts.size - 1)
-            hit = todo & (src.starts[i] == starts) & (src.ends[i] == ends)
-            if hit.any():
-                parts.append((src.kin, src.tb, src.rows[i[hit]], np.flatnonzero(hit)))
-                todo &= ~hit
-        j = np.flatnonzero(todo)
-        if not parts and spec is None:
-            kin = kinematic_bounds_on_grid(self.arm, ob, motion.spline, grid, original_mode=mode)
-            tb = self._torque_bounds(kin, inp)
-        else:
-            if j.size or spec is not None:
-                new = IntervalSet(starts[j], ends[j], grid.original_index[j], grid.deformation_index[j])
-                if spec is not None:
-                    new = IntervalSet(*(np.concatenate((getattr(new, f), getattr(spec, f))) for f in
-                                        ("starts", "ends", "original_index", "deformation_index")))
-                kin1 = kinematic_bounds_on_grid(self.arm, ob, motion.spline, new, original_mode=mode)
-                tb1 = self._torque_bounds(kin1, inp)
-                parts.append((kin1, tb1, np.arange(j.size), j))
-                if spec is not None:
-                    sources.append(_Rows(mode, spec.starts, spec.ends, j.size + np.arange(spec.n_intervals),
-                                         kin1, tb1))
-            # the whole grid bounded in that one call (level 0): its leading rows, as views
-            kin, tb = _leading_rows(grid, kin1, tb1) if len(parts) == 1 and j.size == n else _assemble(grid, parts)
-        sources[:] = [s for s in sources if s.speculative] + [_Rows(mode, starts, ends, np.arange(n), kin, tb, False)]
-        return kin, tb
 
     def _torque_bounds(self, kin: KinematicBounds, inp: PlanningInput) -> TorqueBounds:
         dist = inp.disturbance

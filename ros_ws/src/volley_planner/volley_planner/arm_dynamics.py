@@ -41,37 +41,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import NamedTuple
 
 import numpy as np
 
 from . import intervals as ia
 from .intervals import Interval
-
-
-class LinkTrig(NamedTuple):
-    """cos/sin of the angles that J^-1 and Jdot qd (eq. 26) and C qd, G of the dynamics
-    (eq. 21) of the 3R arm share, computed once per set of configurations: the absolute link angles
-    ``th1 = q1, th2 = q1 + q2, th3 = th2 + q3`` and the relative ones ``q2, q3, q2 + q3``."""
-    c1: object
-    s1: object
-    c12: object
-    s12: object
-    c123: object
-    s123: object
-    s2: object
-    s3: object
-    s23: object
-
-
-def link_trig(q, m=np) -> LinkTrig:
-    """:class:`LinkTrig` of ``q`` = (q1, q2, q3) (three arrays, or CasADi symbols with
-    ``m = casadi``); the sums are formed as everywhere else (``(q1 + q2) + q3``), so every
-    value is the one the separate evaluations give."""
-    a12 = q[0] + q[1]
-    a123 = a12 + q[2]
-    return LinkTrig(m.cos(q[0]), m.sin(q[0]), m.cos(a12), m.sin(a12), m.cos(a123), m.sin(a123),
-                    m.sin(q[1]), m.sin(q[2]), m.sin(q[1] + q[2]))
 
 
 @dataclass(frozen=True)
@@ -159,13 +133,10 @@ class ArmDynamics:
         return ia._stack([ia._stack([m11, m12, m13], -1), ia._stack([m12, m22, m23], -1),
                           ia._stack([m13, m23, m33], -1)], -2)
 
-    def coriolis(self, q, qd, trig: LinkTrig | None = None) -> np.ndarray:
-        """C(q, qd) qd, ``(..., 3)``. ``trig``: :func:`link_trig` of q, if at hand."""
+    def coriolis(self, q, qd) -> np.ndarray:
+        """C(q, qd) qd, ``(..., 3)``."""
         q, qd = np.asarray(q, float), np.asarray(qd, float)
-        if trig is None:
-            s2, s3, s23 = np.sin(q[..., 1]), np.sin(q[..., 2]), np.sin(q[..., 1] + q[..., 2])
-        else:
-            s2, s3, s23 = trig.s2, trig.s3, trig.s23
+        s2, s3, s23 = np.sin(q[..., 1]), np.sin(q[..., 2]), np.sin(q[..., 1] + q[..., 2])
         w1 = qd[..., 0]
         w2 = w1 + qd[..., 1]
         w3 = w2 + qd[..., 2]
@@ -176,16 +147,12 @@ class ArmDynamics:
         h3 = b13 * s23 * w1 * w1 + b23 * s3 * w2 * w2
         return ia._stack([h1, h2, h3], -1)
 
-    def gravity_torque(self, q, trig: LinkTrig | None = None) -> np.ndarray:
-        """G(q), ``(..., 3)``. ``trig``: :func:`link_trig` of q, if at hand."""
+    def gravity_torque(self, q) -> np.ndarray:
+        """G(q), ``(..., 3)``."""
+        q = np.asarray(q, float)
+        th = np.cumsum(q, axis=-1)
         gx, gy = self.gravity
-        if trig is None:
-            th = np.cumsum(np.asarray(q, float), axis=-1)
-            sin_th, cos_th = np.sin(th), np.cos(th)
-        else:
-            sin_th = ia._stack([trig.s1, trig.s12, trig.s123], -1)
-            cos_th = ia._stack([trig.c1, trig.c12, trig.c123], -1)
-        p = self.gamma * (gx * sin_th - gy * cos_th)
+        p = self.gamma * (gx * np.sin(th) - gy * np.cos(th))
         return np.cumsum(p[..., ::-1], axis=-1)[..., ::-1]
 
     def friction(self, qd) -> np.ndarray:
@@ -193,16 +160,15 @@ class ArmDynamics:
         qd = np.asarray(qd, float)
         return self.viscous_friction * qd + self.coulomb_friction * np.sign(qd)
 
-    def nonlinear(self, q, qd, friction: bool = True, trig: LinkTrig | None = None) -> np.ndarray:
+    def nonlinear(self, q, qd, friction: bool = True) -> np.ndarray:
         """N(q, qd) = C qd + G + F (eq. 21)."""
-        n = self.coriolis(q, qd, trig) + self.gravity_torque(q, trig)
+        n = self.coriolis(q, qd) + self.gravity_torque(q)
         return n + self.friction(qd) if friction else n
 
-    def inverse_dynamics(self, q, qd, qdd, friction: bool = True, trig: LinkTrig | None = None) -> np.ndarray:
-        """tau = M(q) qdd + N(q, qd). ``trig``: :func:`link_trig` of q, if at hand (the same
-        numbers, fewer evaluations of sin and cos)."""
+    def inverse_dynamics(self, q, qd, qdd, friction: bool = True) -> np.ndarray:
+        """tau = M(q) qdd + N(q, qd)."""
         m = self.mass_matrix(q)
-        return np.einsum("...ij,...j->...i", m, np.asarray(qdd, float)) + self.nonlinear(q, qd, friction, trig)
+        return np.einsum("...ij,...j->...i", m, np.asarray(qdd, float)) + self.nonlinear(q, qd, friction)
 
     def forward_dynamics(self, q, qd, tau, friction: bool = True) -> np.ndarray:
         """qdd = M^-1 (tau - N)."""

@@ -60,35 +60,9 @@ class SuperimposedGrid:
     def durations(self) -> np.ndarray:
         return np.diff(self.times)
 
-    @property
-    def starts(self) -> np.ndarray:
-        return self.times[:-1]
-
-    @property
-    def ends(self) -> np.ndarray:
-        return self.times[1:]
-
     def interval_of(self, t) -> np.ndarray:
         """Index of the interval containing ``t`` (the last interval for the end point)."""
         return ia._clip(np.searchsorted(self.times, t, side="right") - 1, 0, self.n_intervals - 1)
-
-
-@dataclass
-class IntervalSet:
-    """Some intervals of superimposed grids, not necessarily adjacent (``starts``, ``ends``
-    ``(K,)``) with their piece indices: bounds are computed per interval, so the intervals a
-    refinement of Algorithm 1 needs can be bounded in one call. Not a grid: ``times`` is None
-    (and so the ``grid_times`` of torque bounds on it; only bounds that do not couple the
-    intervals, ``torque_bounds.intervals_independent``, can be computed on it)."""
-    starts: np.ndarray
-    ends: np.ndarray
-    original_index: np.ndarray
-    deformation_index: np.ndarray
-    times = None
-
-    @property
-    def n_intervals(self) -> int:
-        return self.starts.size
 
 
 def superimposed_grid(original_breakpoints, deformation_breakpoints, *extra_grids) -> SuperimposedGrid:
@@ -104,17 +78,10 @@ def superimposed_grid(original_breakpoints, deformation_breakpoints, *extra_grid
         raise ValueError("original and deformation grids do not overlap")
     times = np.unique(np.concatenate([ob, db, *(np.asarray(g, float).ravel() for g in extra_grids)]))
     times = times[(times >= t0) & (times <= t1)]
-    return SuperimposedGrid(times, *piece_indices(ob, db, times[:-1], times[1:]))
-
-
-def piece_indices(original_breakpoints, deformation_breakpoints, starts, ends) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the original and the deformation piece containing each interval
-    ``[starts, ends]`` (of a superimposed grid: each lies inside one piece of each)."""
-    ob, db = original_breakpoints, deformation_breakpoints
-    mid = 0.5 * (starts + ends)
+    mid = 0.5 * (times[:-1] + times[1:])
     oi = ia._clip(np.searchsorted(ob, mid, side="right") - 1, 0, ob.size - 2)
     di = ia._clip(np.searchsorted(db, mid, side="right") - 1, 0, db.size - 2)
-    return oi, di
+    return SuperimposedGrid(times, oi, di)
 
 
 def equitemporal_grid(t0: float, t1: float, n_intervals: int) -> np.ndarray:
@@ -122,13 +89,13 @@ def equitemporal_grid(t0: float, t1: float, n_intervals: int) -> np.ndarray:
     return np.linspace(t0, t1, int(n_intervals) + 1)
 
 
-def _local_window(breakpoints, index, starts, ends) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalised sub-interval ``[s0, s1]`` of piece ``index`` covering ``[starts, ends]``,
+def _local_window(breakpoints, index, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised sub-interval ``[s0, s1]`` of piece ``index`` covering ``[t_k, t_{k+1}]``,
     widened by a few ulps so that rounding of the affine map cannot lose a sliver."""
     bp = np.asarray(breakpoints, float)
     h = bp[index + 1] - bp[index]
-    s0 = np.maximum((starts - bp[index]) / h - 4 * EPS, 0.0)
-    s1 = np.minimum((ends - bp[index]) / h + 4 * EPS, 1.0)
+    s0 = np.maximum((times[:-1] - bp[index]) / h - 4 * EPS, 0.0)
+    s1 = np.minimum((times[1:] - bp[index]) / h + 4 * EPS, 1.0)
     return s0, s1, h
 
 
@@ -163,14 +130,7 @@ def piecewise_bounds_on_grid(pp: PiecewisePolynomial, grid_times, piece_index,
     """Bounds (eq. 25) of ``pp`` and its first two derivatives on each grid interval,
     restricting the containing piece to the interval."""
     times = np.asarray(grid_times, float)
-    return piecewise_bounds_on_intervals(pp, times[:-1], times[1:], piece_index, subdivisions)
-
-
-def piecewise_bounds_on_intervals(pp: PiecewisePolynomial, starts, ends, piece_index,
-                                  subdivisions: int = 0) -> TaskBounds:
-    """:func:`piecewise_bounds_on_grid` on the intervals ``[starts, ends]`` (each inside its
-    piece ``piece_index``)."""
-    s0, s1, h = _local_window(pp.breakpoints, piece_index, np.asarray(starts, float), np.asarray(ends, float))
+    s0, s1, h = _local_window(pp.breakpoints, piece_index, times)
     x, xd, xdd = bernstein_bounds(pp.coeffs[piece_index], h, (0, 1, 2), subdivisions, s0, s1)
     return TaskBounds(x, xd, xdd)
 
@@ -193,11 +153,10 @@ def task_space_bounds(grid: SuperimposedGrid, original, x_s: PiecewisePolynomial
     if original_mode == "precomputed":
         bo = original.bounds[grid.original_index]
     elif original_mode == "restrict":
-        bo = piecewise_bounds_on_intervals(original.trajectory, grid.starts, grid.ends, grid.original_index,
-                                           subdivisions)
+        bo = piecewise_bounds_on_grid(original.trajectory, grid.times, grid.original_index, subdivisions)
     else:
         raise ValueError("original_mode must be 'precomputed' or 'restrict'")
-    bs = piecewise_bounds_on_intervals(x_s, grid.starts, grid.ends, grid.deformation_index, subdivisions)
+    bs = piecewise_bounds_on_grid(x_s, grid.times, grid.deformation_index, subdivisions)
     x = bo.x + bs.x
     if offset is not None:
         x = x + np.asarray(offset, float)
@@ -390,20 +349,11 @@ def kinematic_bounds(arm, original, x_s, offset=None, extra_grids=(),
     ``offset``: delta_x_i; default: ``x_s.offset`` if it has one, else none;
     ``extra_grids``: further grids to superimpose (e.g. ``equitemporal_grid(...)``).
     """
-    x_s_pp = as_piecewise_polynomial(x_s)
-    traj = original.trajectory if isinstance(original, OriginalBounds) else original
-    grid = superimposed_grid(traj.breakpoints, x_s_pp.breakpoints, *extra_grids)
-    return kinematic_bounds_on_grid(arm, original, x_s, grid, offset, original_mode, subdivisions)
-
-
-def kinematic_bounds_on_grid(arm, original, x_s, grid: SuperimposedGrid | IntervalSet, offset=None,
-                             original_mode: str = "precomputed", subdivisions: int = 0) -> KinematicBounds:
-    """:func:`kinematic_bounds` on a given grid (with its piece indices) or
-    :class:`IntervalSet`. Every interval's bounds depend on that interval only (its end points
-    and pieces), so any intervals can be bounded together (Algorithm 1's refinement)."""
     if offset is None:
         offset = getattr(x_s, "offset", None)
     x_s = as_piecewise_polynomial(x_s)
+    traj = original.trajectory if isinstance(original, OriginalBounds) else original
+    grid = superimposed_grid(traj.breakpoints, x_s.breakpoints, *extra_grids)
     task = task_space_bounds(grid, original, x_s, offset, original_mode, subdivisions)
     q, qd, qdd, theta, omega = joint_space_bounds(arm.l, arm.elbow_sign, task)
     return KinematicBounds(grid, task.x, task.xd, task.xdd, q, qd, qdd, theta, omega)

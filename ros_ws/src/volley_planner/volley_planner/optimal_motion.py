@@ -65,7 +65,6 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from .arm_dynamics import LinkTrig, link_trig
 from .bernstein import PiecewisePolynomial
 from .kinematic_bounds import OriginalBounds, TaskBounds
 
@@ -323,19 +322,16 @@ def forward_kinematics(l, q, m=np):
             a123)
 
 
-def jacobian_inverse_times(l, q, v, m=np, trig: LinkTrig | None = None):
+def jacobian_inverse_times(l, q, v, m=np):
     """``J(q)^-1 v`` in closed form (rows as in ``kinematic_bounds.jacobian_inverse_interval``):
 
         row 1 = [c12, s12, l3 s3] / (l1 s2)
         row 2 = -[l1 c1 + l2 c12, l1 s1 + l2 s12, l3 (l1 s23 + l2 s3)] / (l1 l2 s2)
-        row 3 = [c1, s1, l2 s2 + l3 s23] / (l2 s2)
-
-    ``trig``: ``arm_dynamics.link_trig(q, m)``, if at hand."""
+        row 3 = [c1, s1, l2 s2 + l3 s23] / (l2 s2)"""
     l1, l2, l3 = l
-    if trig is None:
-        trig = link_trig(q, m)
-    c1, s1, c12, s12 = trig.c1, trig.s1, trig.c12, trig.s12
-    s2, s3, s23 = trig.s2, trig.s3, trig.s23
+    c1, s1 = m.cos(q[0]), m.sin(q[0])
+    c12, s12 = m.cos(q[0] + q[1]), m.sin(q[0] + q[1])
+    s2, s3, s23 = m.sin(q[1]), m.sin(q[2]), m.sin(q[1] + q[2])
     r1 = (c12 * v[0] + s12 * v[1] + l3 * s3 * v[2]) / (l1 * s2)
     r2 = -((l1 * c1 + l2 * c12) * v[0] + (l1 * s1 + l2 * s12) * v[1]
            + l3 * (l1 * s23 + l2 * s3) * v[2]) / (l1 * l2 * s2)
@@ -343,28 +339,22 @@ def jacobian_inverse_times(l, q, v, m=np, trig: LinkTrig | None = None):
     return r1, r2, r3
 
 
-def jdot_qd(l, q, qd, m=np, trig: LinkTrig | None = None):
+def jdot_qd(l, q, qd, m=np):
     """``Jdot(q, qd) qd`` = (-sum l_i cos(theta_i) w_i^2, -sum l_i sin(theta_i) w_i^2, 0),
-    theta_i / w_i the absolute link angles / angular velocities. ``trig``:
-    ``arm_dynamics.link_trig(q, m)``, if at hand."""
-    if trig is None:
-        trig = link_trig(q, m)
-    c, s = (trig.c1, trig.c12, trig.c123), (trig.s1, trig.s12, trig.s123)
+    theta_i / w_i the absolute link angles / angular velocities."""
+    th = (q[0], q[0] + q[1], q[0] + q[1] + q[2])
     w = (qd[0], qd[0] + qd[1], qd[0] + qd[1] + qd[2])
-    ax = -(l[0] * c[0] * w[0] ** 2 + l[1] * c[1] * w[1] ** 2 + l[2] * c[2] * w[2] ** 2)
-    ay = -(l[0] * s[0] * w[0] ** 2 + l[1] * s[1] * w[1] ** 2 + l[2] * s[2] * w[2] ** 2)
+    ax = -(l[0] * m.cos(th[0]) * w[0] ** 2 + l[1] * m.cos(th[1]) * w[1] ** 2 + l[2] * m.cos(th[2]) * w[2] ** 2)
+    ay = -(l[0] * m.sin(th[0]) * w[0] ** 2 + l[1] * m.sin(th[1]) * w[1] ** 2 + l[2] * m.sin(th[2]) * w[2] ** 2)
     return ax, ay, 0.0 * w[0]
 
 
-def task_to_joint(l, q, xd, xdd, m=np, trig: LinkTrig | None = None):
+def task_to_joint(l, q, xd, xdd, m=np):
     """(qd, qdd) of the joint motion through ``q`` with task velocity/acceleration xd, xdd:
-    ``qd = J^-1 xd``, ``qdd = J^-1 (xdd - Jdot qd)`` (the arm is square, eq. 26); the sines
-    and cosines of q once for all three (``trig``: ``arm_dynamics.link_trig(q, m)``)."""
-    if trig is None:
-        trig = link_trig(q, m)
-    qd = jacobian_inverse_times(l, q, xd, m, trig)
-    a = jdot_qd(l, q, qd, m, trig)
-    qdd = jacobian_inverse_times(l, q, (xdd[0] - a[0], xdd[1] - a[1], xdd[2] - a[2]), m, trig)
+    ``qd = J^-1 xd``, ``qdd = J^-1 (xdd - Jdot qd)`` (the arm is square, eq. 26)."""
+    qd = jacobian_inverse_times(l, q, xd, m)
+    a = jdot_qd(l, q, qd, m)
+    qdd = jacobian_inverse_times(l, q, (xdd[0] - a[0], xdd[1] - a[1], xdd[2] - a[2]), m)
     return qd, qdd
 
 

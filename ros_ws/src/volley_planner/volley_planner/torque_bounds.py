@@ -285,14 +285,14 @@ def contact_torque_from_force(kin: KinematicBounds, link_lengths, force_lo, forc
 
 
 # ---------------------------------------------------------------------- shared pieces
-def _contact_profile(starts, ends, contact: ContactDisturbance | None):
-    """Per interval ``[starts, ends]``: disturbance radius (K, 3) and the fed-forward torque
-    interval (K, 3) (hull with 0 on intervals only partly inside the contact window)."""
-    k = starts.size
+def _contact_profile(times, contact: ContactDisturbance | None):
+    """Per interval: disturbance radius (K, 3) and the fed-forward torque interval (K, 3)
+    (hull with 0 on intervals only partly inside the contact window)."""
+    k = times.size - 1
     if contact is None:
         z = np.zeros((k, 3))
         return z, Interval(z)
-    a, b = starts, ends
+    a, b = times[:-1], times[1:]
     overlap = (a <= contact.t_end) & (b >= contact.t_start)      # closed window and intervals
     inside = (a >= contact.t_start) & (b <= contact.t_end)
     c = np.broadcast_to(np.asarray(contact.tau_center, float), (k, 3))
@@ -309,8 +309,8 @@ class _Setup:
 
     def __init__(self, kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains, dist: Disturbance):
         self.kin, self.dyn, self.gains, self.dist = kin, dyn, gains, dist
-        self.times = kin.grid.times          # None on a kinematic_bounds.IntervalSet
-        self.contact_radius, self.tau_ext_c = _contact_profile(kin.grid.starts, kin.grid.ends, dist.contact)
+        self.times = kin.grid.times
+        self.contact_radius, self.tau_ext_c = _contact_profile(self.times, dist.contact)
         self.d_ext = self.contact_radius + dist.tau_dist                     # (K, 3)
         self.qdd_mag = kin.qdd.mag
         self.zero = (not np.any(self.d_ext)) and (dist.delta_m is None or not np.any(dist.delta_m)) \
@@ -348,13 +348,11 @@ def _certified_errors(setup: _Setup, w_from_mass, estimate_w):
     |M_p^-1 d|; ``estimate_w(d)`` -> point estimate. Returns
     ``(e, ed, w, m_interval, certified)`` with [M] evaluated on the hypothesis box."""
     times, gains, init = setup.times, setup.gains, setup.dist.initial_error
-    k = setup.kin.grid.n_intervals
+    k = times.size - 1
     if setup.zero:
         z = np.zeros((k, 3))
         m = setup.dyn.mass_matrix_interval(setup.kin.q)
         return z, z, z, m, True
-    if times is None:
-        raise ValueError("the tracking-error bounds need the whole grid, not an IntervalSet")
     d0 = setup.d_total(np.zeros((k, 3)), np.zeros((k, 3)))
     # guess: the steady-state gains applied to the running maximum of the estimated W (no
     # convolution needed for a guess), plus the free response of the initial error
@@ -389,18 +387,6 @@ def _torque_analytic_form(setup: _Setup, m: Interval, e, ed) -> Interval:
     qd, omega = setup.qd_box(ed)
     n = setup.dyn.nonlinear_interval(q, qd, omega, theta)
     return ia.matvec(m, a) + n + setup.tau_ext_c
-
-
-def intervals_independent(disturbance: Disturbance) -> bool:
-    """True if every method bounds each interval from that interval's kinematic bounds alone:
-    without a disturbance, a contact, a mass-matrix error or an initial error the tracking
-    errors are zero (the certificate is skipped) and every remaining step (``[M]``, eq. 39,
-    eq. 32 / Appendix C) is per interval. Otherwise the error bounds of eq. 30 convolve over
-    the whole grid. (The condition of ``_Setup.zero`` before the contact profile is built.)"""
-    d = disturbance
-    return (d.contact is None and not np.any(d.tau_dist)
-            and (d.delta_m is None or not np.any(d.delta_m))
-            and (d.initial_error is None or not np.any(d.initial_error)))
 
 
 def _unbounded(shape) -> Interval:
