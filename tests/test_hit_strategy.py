@@ -123,7 +123,9 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     schedule = [2.0 + k * PERIOD for k in range(THROWS)]
     # (a throw may come a few steps late when the thrower lost ground truth under load; the
     # schedule itself does not drift)
-    off = [round(t, 3) for t in throws if min(abs(t - s) for s in schedule) >= 0.02]
+    # (a stalled thrower loses the ground-truth samples around a due throw and throws on the
+    # next one it sees: a clean-clone CI run's throw came more than 20 ms late)
+    off = [round(t, 3) for t in throws if min(abs(t - s) for s in schedule) >= 0.1]
     assert len(throws) >= THROWS - 2 and not off, f"{len(throws)} throws heard; off the schedule: {off}"
     throws = schedule
     by_throw: dict[int, list] = {}
@@ -259,4 +261,57 @@ def test_other_pucks_predictions_are_followed_and_bad_ones_rejected(ros_graph, p
     assert "rejected /right/puck2/puck_prediction: poses: need at least two finite samples at increasing times" in out
     assert ("rejected={'/right/puck2/puck_prediction: header.frame_id': 1, "
             "'/right/puck2/puck_prediction: poses': 2}") in out, out[-1500:]
+    assert "Traceback" not in out
+
+
+def test_the_robots_other_hits_come_from_the_planners_verdicts(ros_graph, parked_cell):
+    """hit_spacing: an 'execute' verdict on /left/feasibility for a request this node did not
+    send is the robot's hit of another puck (logged, and kept from while possible: the choice
+    itself is the unit test's); the verdicts for its own requests are not; a verdict with a
+    bad t_hit is rejected and counted. The probe plays the planner."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    requests, lock = [], threading.Lock()
+    node = ros_graph.node
+    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    feas = node.create_publisher(DiagnosticArray, "/left/feasibility", reliable)
+
+    def verdict(plan_id, t_hit):
+        return DiagnosticArray(status=[DiagnosticStatus(
+            level=DiagnosticStatus.OK, name="left/deformation_planner", hardware_id="left", values=[
+                KeyValue(key="plan_id", value=str(plan_id)), KeyValue(key="verdict", value="execute"),
+                KeyValue(key="t_hit", value=t_hit), KeyValue(key="stop_kind", value="")])])
+
+    def on_request(m):
+        r = hit_request.from_msg(m, "left")
+        with lock:
+            requests.append(r)
+            n = len(requests)
+        feas.publish(verdict(100 + n, f"{r.t_hit:.9f}"))       # its own requests: executed
+    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
+    nodes = parked_nodes(parked_cell, period=5.0, throws=1)
+    assert nodes[-1].name == "hit_strategy"
+    nodes[-1].parameters["hit_spacing"] = 0.8
+    ros_graph.start(nodes)
+    ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
+    deadline = time.monotonic() + 30
+    while feas.get_subscription_count() == 0:
+        assert time.monotonic() < deadline, "hit_strategy does not subscribe to /left/feasibility"
+        time.sleep(0.1)
+    feas.publish(verdict(7, "nan"))
+    feas.publish(verdict(8, "soon"))
+    feas.publish(verdict(9, "1.900000000"))                    # the other puck's hit, before the throw's
+    deadline = time.monotonic() + 120
+    while True:
+        with lock:
+            n = len(requests)
+        if n >= 2:
+            break
+        assert time.monotonic() < deadline, "fewer than two hit requests"
+        time.sleep(0.2)
+    time.sleep(1.0)
+    ros_graph.stop_node("left/hit_strategy", signal.SIGINT)
+    out = "\n".join(ros_graph.group.output("left/hit_strategy"))
+    other = [line for line in out.splitlines() if "for another puck hits at" in line]
+    assert len(other) == 1 and "plan 9 for another puck hits at t=1.900 s: new hits keep 0.80 s" in other[0], other
+    assert "'feasibility: t_hit': 2" in out, out[-1500:]
     assert "Traceback" not in out

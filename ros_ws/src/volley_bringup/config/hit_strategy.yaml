@@ -20,6 +20,12 @@
     max_database_distance: 0.2  # m: hit position at most this far from a stored motion's
     use_motion_database: true
     motion_database: ''         # '' default, 'juggle', or a directory (the planner's database)
+    # juggling (the cell sets these for its two pucks): returns keep puck_clearance (m) from
+    # the avoid_pucks' predicted flights, hits keep hit_spacing (s) from the robot's planned
+    # hits of other pucks, each while some admissible hit can
+    avoid_pucks: ['']
+    puck_clearance: 0.12
+    hit_spacing: 0.0
     # a request the planner could not certify is avoided, another hit chosen for the flight
     replan_on_infeasible: true
     # hysteresis (no replanning storm)

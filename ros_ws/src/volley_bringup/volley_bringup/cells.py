@@ -46,6 +46,10 @@ JUGGLE_FREEZE_LEAD = 0.13
 #: 25 of 39 (bench/juggle_database.py). The strategy's eq. 41 term counts 4x, and a hit lies at
 #: most 0.1 m from a stored one.
 JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
+#: one arm meets both pucks: a swing from rest (<= 0.45 s) needs the return of the hit before
+#: it done (0.37-0.5 s after that hit) plus the planner's min_swing_from_rest (0.3 s); a hit
+#: closer to the other puck's re-deforms the returning arm, which needed 25-170 Nm
+JUGGLE_HIT_SPACING = 0.8
 #: the first throw of each puck in ``juggle`` (target, sim time): ``puck`` at the left robot;
 #: ``puck2`` at the right one about half a cycle later, thrown from the left side while
 #: ``puck`` flies back high (a human throw's apex is ~0.55 m: the two pass 0.4 m apart), so
@@ -123,7 +127,8 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
             for puck in pucks:
                 params = {"mode": mode, **_puck_param(puck)}
                 if scenario == "juggle":
-                    params.update({**JUGGLE_ORBITS[robot], **JUGGLE_DATABASE}, motion_database="juggle",
+                    params.update({**JUGGLE_ORBITS[robot], **JUGGLE_DATABASE}, hit_spacing=JUGGLE_HIT_SPACING,
+                                  motion_database="juggle",
                                   freeze_lead=JUGGLE_FREEZE_LEAD,
                                   avoid_pucks=[o for o in pucks if o != puck])
                 node = cell_node("volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck),

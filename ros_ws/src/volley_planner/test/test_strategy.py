@@ -200,6 +200,23 @@ def test_a_return_keeps_clear_of_another_pucks_predicted_flight(cell, fp):
     assert crowded is not None and st.last_clearance < 0.12
 
 
+def test_a_hit_keeps_its_spacing_from_the_robots_other_hits(cell, fp):
+    """Juggling: the robot's plan for the other puck hits 0.77 s before the best hit here.
+    With hit_spacing 0.8 s the strategy picks a hit at least 0.8 s after it (later in the
+    flight's window); when no hit of the window can keep the spacing, it still hits."""
+    s = throws(cell, "left", 1, seed=3)[0]
+    pred = fp.predict(PuckState(s.x, s.y, s.vx, s.vy, s.wz), 1.6)
+    best = HitStrategy(cell, "left", StrategyConfig(), fp).plan(pred, 0.0).plan
+    st = HitStrategy(cell, "left", StrategyConfig(hit_spacing=0.8), fp)
+    assert st.plan(pred, 0.0).plan.t_hit == best.t_hit              # no other hits: no effect
+    st.other_hits = [best.t_hit - 0.77]
+    spaced = st.plan(pred, 0.0).plan
+    assert spaced is not None and spaced.t_hit - st.other_hits[0] >= 0.8 - 1e-9, (spaced.t_hit, best.t_hit)
+    st.other_hits = [best.t_hit - 1.5, best.t_hit, best.t_hit + 1.5]   # every hit of the window too close
+    crowded = st.plan(pred, 0.0).plan
+    assert crowded is not None and crowded.t_hit == best.t_hit
+
+
 # ----------------------------------------------------------------------- open-loop check
 def _disable_paddle(sim, robot):
     for i in range(sim.model.npair):

@@ -10,7 +10,10 @@
   in   /<robot>/feasibility      diagnostic_msgs/DiagnosticArray: the planner's verdicts; a request it
                                  could not certify ('stop', stop_kind 'infeasible') is avoided and
                                  another hit chosen for the same flight (``replan_on_infeasible``;
-                                 the puck2 node remaps it to the robot's: one planner per robot)
+                                 the puck2 node remaps it to the robot's: one planner per robot);
+                                 with ``hit_spacing`` (juggling) the 'execute' verdicts for the
+                                 other pucks' requests are the robot's other hits, which a hit
+                                 keeps that far from in time while some admissible hit can
   out  /<robot>/puck_prediction  nav_msgs/Path, frame 'table': the predicted incoming flight up to
                                  t_h, then the planned return up to its landing (one pose per
                                  ``path_dt``, each stamped with its predicted time)
@@ -33,7 +36,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
+from collections import Counter, deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -95,7 +98,8 @@ class HitStrategyNode(Node):
                               apex_band=tuple(band) if band else None, net_clearance=p["net_clearance"],
                               max_paddle_speed=p["max_paddle_speed"], database_weight=p["database_weight"],
                               max_database_distance=p["max_database_distance"],
-                              puck_clearance=p["puck_clearance"] if avoid else 0.0)
+                              puck_clearance=p["puck_clearance"] if avoid else 0.0,
+                              hit_spacing=p["hit_spacing"])
         fcfg = FilterConfig(position_tolerance=p["position_tolerance"], velocity_tolerance=p["velocity_tolerance"],
                             t_window=p["t_window"], freeze_lead=p["freeze_lead"], min_interval=p["min_interval"],
                             evaluate_period=p["evaluate_period"])
@@ -112,6 +116,7 @@ class HitStrategyNode(Node):
         self.diag_period_ns = int(round(p["diagnostics_period"] * 1e9))
         self.own_dir = -1.0 if robot == "left" else 1.0
         self.pending_t_hit: float | None = None     # t_h of the last committed hit
+        self.own_t_hits: deque = deque(maxlen=64)    # t_h of this node's requests (vs other pucks')
         self.after_hit, self.after_hit_since = False, -math.inf
 
         self.rejected: Counter = Counter()
@@ -178,6 +183,9 @@ class HitStrategyNode(Node):
                                   "both robots) a return keeps clear of (juggling); [''] or []: none", {}),
             "puck_clearance": (0.12, "closest approach, m, centre to centre, of a return to another puck's "
                                      "predicted flight (avoid_pucks); 2 radii = 0.07", fr(0.0, 1.0)),
+            "hit_spacing": (0.0, "s: a hit keeps this far in time from the robot's planned hits of other pucks "
+                                 "(its planner's 'execute' verdicts for requests not from this node) while some "
+                                 "admissible hit can; 0: off", fr(0.0, 3.0)),
             "use_motion_database": (True, "load the motion database for that term", {}),
             "motion_database": ("", "that database: '' the default one, 'juggle' the juggling one, or a "
                                     "directory (use the deformation planner's)", {}),
@@ -227,12 +235,24 @@ class HitStrategyNode(Node):
     def _on_feasibility(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             v = {kv.key: kv.value for kv in st.values}
-            if v.get("verdict") != "stop" or v.get("stop_kind") != "infeasible":
+            executed = v.get("verdict") == "execute"
+            if not executed and (v.get("verdict") != "stop" or v.get("stop_kind") != "infeasible"):
                 continue
             try:
                 t_hit = float(v["t_hit"])
+                if not math.isfinite(t_hit):
+                    raise ValueError(t_hit)
             except (KeyError, ValueError):
                 self.rejected["feasibility: t_hit"] += 1
+                continue
+            if executed:
+                # the robot's plan for another puck's hit (hit_spacing); ours are in own_t_hits
+                if self.strategy.config.hit_spacing > 0 and not any(abs(t_hit - o) < 1e-6 for o in self.own_t_hits) \
+                        and not any(abs(t_hit - o) < 1e-6 for o in self.strategy.other_hits):
+                    self.strategy.other_hits.append(t_hit)
+                    self.get_logger().info(f"the robot's plan {v.get('plan_id', '?')} for another puck hits at "
+                                           f"t={t_hit:.3f} s: new hits keep {self.strategy.config.hit_spacing:.2f} s "
+                                           "from it while they can")
                 continue
             if self.filter.planner_stopped(t_hit):
                 self.get_logger().info(f"the planner could not certify the hit at t={t_hit:.3f} s (plan "
@@ -302,6 +322,9 @@ class HitStrategyNode(Node):
             return
         if self.strategy.traffic is not None:
             self.strategy.traffic.forget_before(now)
+        if self.strategy.other_hits:
+            spacing = self.strategy.config.hit_spacing
+            self.strategy.other_hits = [t for t in self.strategy.other_hits if t > now - spacing][-32:]
         decision = self.filter.step(now, PuckState(est.x, est.y, est.vx, est.vy, est.omega))
         if not decision.publish:
             if decision.plan is None and self.filter.last_reason:
@@ -315,6 +338,7 @@ class HitStrategyNode(Node):
             return
         req = hit_request.HitRequest(self.robot, stamp, plan.request_t_hit, plan.request_x, plan.xd_base)
         self.pub_request.publish(hit_request.to_msg(req))
+        self.own_t_hits.append(plan.request_t_hit)
         self.pub_path.publish(self._path(now, plan))
         self.published += 1
         self.get_logger().info(

@@ -114,6 +114,8 @@ class StrategyConfig:
     puck_clearance: float = 0.0                   # m between the return's centre and another puck's
                                                   # predicted centre (HitStrategy.traffic); 0: off
     clearance_samples: int = 24                   # samples of the return flight for that check
+    hit_spacing: float = 0.0                      # s from the robot's planned hits of other pucks
+                                                  # (HitStrategy.other_hits, juggling); 0: off
 
     def resolved_weights(self) -> StrategyWeights:
         return self.weights if self.weights is not None else weights_for_mode(self.mode)
@@ -360,6 +362,7 @@ class HitStrategy:
         self._sign = -1.0 if robot == "left" else 1.0      # own half: x < 0 for left
         self.traffic: PuckTraffic | None = None             # other pucks (config.puck_clearance)
         self.last_clearance: float | None = None            # closest approach of the last plan, m
+        self.other_hits: list[float] = []                   # t_h of this robot's plans for other pucks
 
     # ---- the optimisation ---------------------------------------------------------------
     def plan(self, prediction: FlightPrediction, now: float, keep: HitPlan | None = None,
@@ -512,6 +515,14 @@ class HitStrategy:
             # keep clear of the other pucks if any admissible return can; otherwise the
             # closest approach is not a criterion (no hit at all loses the puck for sure)
             adm &= clearance >= cfg.puck_clearance
+        if cfg.hit_spacing > 0 and self.other_hits:
+            # one arm, two pucks: a swing from rest needs the return of the hit before it
+            # done (OnlinePlanner's min_swing_from_rest after the stored motion's t_final);
+            # a hit closer to another one re-deforms a returning arm, which rarely certifies.
+            # Like the clearance: a criterion only while some admissible hit keeps it.
+            gap = np.min(np.abs(th[hi[sel]][:, None] - np.asarray(self.other_hits, float)[None, :]), axis=1)
+            if np.any(adm & (gap >= cfg.hit_spacing)):
+                adm &= gap >= cfg.hit_spacing
         term_own = cfg.own_speed_weight * speed[sel] ** 2
         cost = np.where(adm, term_R + term_K + term_db + term_own, np.inf)
         if not np.isfinite(cost).any():

@@ -27,7 +27,7 @@ from rclpy.serialization import deserialize_message
 
 from volley_description import load_cell
 from volley_description.mjcf import PUCK_NAME
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node, stream_qos
+from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
 
 from volley_description import validate_pucks
 
@@ -105,10 +105,11 @@ class PuckThrowerNode(Node):
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(Odometry, f"/sim/{p['puck']}/set_state", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-        # Deep (as the sim's writer): the throw falls on the first ground-truth stamp at or past
-        # its due time, so a stall of this node with a depth of 10 dropped the samples around it
-        # and threw up to tens of ms late (a clean-clone CI run saw a throw off its schedule).
-        self.create_subscription(Odometry, f"/sim/{p['puck']}/ground_truth", self._on_truth, stream_qos())
+        # Shallow on purpose: a stalled thrower catches up with the newest ground truth (its throw
+        # then comes a few ms late) instead of working through a backlog and throwing, with a
+        # schedule-true stamp, into a sim that has moved on (a deep queue made the referee take
+        # throws for resets).
+        self.create_subscription(Odometry, f"/sim/{p['puck']}/ground_truth", self._on_truth, qos)
         for other in avoid:
             # raw: 1 kHz each, and only the newest one matters when a throw is due
             self.create_subscription(Odometry, f"/sim/{other}/ground_truth",
