@@ -66,6 +66,20 @@ def parked_nodes(cell_file: str, period: float, throws: int) -> list:
                             parameters=cf)]
 
 
+def start_strategy_heard_by(ros_graph, cell_file: str, strategy_params: dict, pub, topic: str) -> None:
+    """The parked cell with one throw (after 2 s) and ``strategy_params`` for the strategy;
+    returns once the strategy subscribes to the probe's ``pub`` on ``topic``."""
+    nodes = parked_nodes(cell_file, period=5.0, throws=1)
+    assert nodes[-1].name == "hit_strategy"
+    nodes[-1].parameters.update(strategy_params)
+    ros_graph.start(nodes)
+    ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() == 0:
+        assert time.monotonic() < deadline, f"hit_strategy does not subscribe to {topic}"
+        time.sleep(0.1)
+
+
 def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     requests, truth, throw_times, lock = [], {}, [], threading.Lock()
 
@@ -227,15 +241,7 @@ def test_other_pucks_predictions_are_followed_and_bad_ones_rejected(ros_graph, p
     node = ros_graph.node
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Path, "/right/puck2/puck_prediction", reliable)
-    nodes = parked_nodes(parked_cell, period=5.0, throws=1)
-    assert nodes[-1].name == "hit_strategy"
-    nodes[-1].parameters["avoid_pucks"] = ["puck2"]
-    ros_graph.start(nodes)
-    ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
-    deadline = time.monotonic() + 30
-    while pub.get_subscription_count() == 0:
-        assert time.monotonic() < deadline, "hit_strategy does not subscribe to /right/puck2/puck_prediction"
-        time.sleep(0.1)
+    start_strategy_heard_by(ros_graph, parked_cell, {"avoid_pucks": ["puck2"]}, pub, "/right/puck2/puck_prediction")
 
     def path(frame="table", xy=((1.0, 1.4), (1.05, 1.4)), t=(0.0, 100.0)):
         p = Path()
@@ -288,15 +294,7 @@ def test_the_robots_other_hits_come_from_the_planners_verdicts(ros_graph, parked
             n = len(requests)
         feas.publish(verdict(100 + n, f"{r.t_hit:.9f}"))       # its own requests: executed
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
-    nodes = parked_nodes(parked_cell, period=5.0, throws=1)
-    assert nodes[-1].name == "hit_strategy"
-    nodes[-1].parameters["hit_spacing"] = 0.8
-    ros_graph.start(nodes)
-    ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
-    deadline = time.monotonic() + 30
-    while feas.get_subscription_count() == 0:
-        assert time.monotonic() < deadline, "hit_strategy does not subscribe to /left/feasibility"
-        time.sleep(0.1)
+    start_strategy_heard_by(ros_graph, parked_cell, {"hit_spacing": 0.8}, feas, "/left/feasibility")
     feas.publish(verdict(7, "nan"))
     feas.publish(verdict(8, "soon"))
     feas.publish(verdict(9, "1.900000000"))                    # the other puck's hit, before the throw's
