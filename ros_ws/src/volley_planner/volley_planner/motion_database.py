@@ -92,7 +92,8 @@ JUGGLE_HITS = {
 #: ``turn`` degrees. The first three of each are the original ones; the others cover what the
 #: strategies asked for in a 30 s juggling run (right: x 0.82-1.29 m, φ 0.63-1.6 rad, ẋ -1.96
 #: to -0.3 m/s) and give the return phase 0.45-0.5 s: stopping the arm from the hit velocity
-#: is what needed the torque (juggle_high_1 with t_final 0.80 -> 0.90: max |τ| 16.6 -> 12.5 Nm).
+#: is what needed the torque (juggle_high_1's hit state with t_h 0.44 s and t_final 0.90 s instead of
+#: 0.40 and 0.80 s, juggle_high_6: max |τ| 16.6 -> 12.5 Nm).
 JUGGLE_VARIANTS = {
     "juggle_low": ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
                    (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
