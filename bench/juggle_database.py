@@ -120,13 +120,11 @@ def main(argv=None) -> int:
         return 2
     print(f"{len(requests)} hit requests from {', '.join(map(str, bags))}", flush=True)
     databases = list(args.database or ["juggle"])
-    tmp = tempfile.TemporaryDirectory()
-    if args.baseline_ref:
-        databases.insert(0, str(baseline_database(args.baseline_ref, Path(tmp.name) / "baseline")))
-    results = []
-    for name in databases:
-        r = certify(name, requests)
-        results.append(r)
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.baseline_ref:
+            databases.insert(0, str(baseline_database(args.baseline_ref, Path(tmp) / "baseline")))
+        results = [certify(name, requests) for name in databases]
+    for name, r in zip(databases, results):
         label = f"{args.baseline_ref} (baseline)" if args.baseline_ref and name == databases[0] else name
         for robot, s in r["robots"].items():
             print(f"{label:>24s} ({r['motions']:2d} motions) {robot:5s}: certified {s['certified']:3d}/{s['requests']:3d} "
@@ -144,7 +142,6 @@ def main(argv=None) -> int:
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "juggle_database.json").write_text(json.dumps(
         {"bags": [str(b) for b in bags], "requests": len(requests), "results": results}, indent=2))
-    tmp.cleanup()
     return 0
 
 

@@ -48,7 +48,7 @@ JUGGLE_FREEZE_LEAD = 0.13
 JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
 #: one arm meets both pucks: a swing from rest (<= 0.45 s) needs the return of the hit before
 #: it done (0.37-0.5 s after that hit) plus the planner's min_swing_from_rest (0.3 s); a hit
-#: closer to the other puck's re-deforms the returning arm, which needed 25-170 Nm
+#: closer to the other puck's re-deforms the returning arm, which needed 52-170 Nm in one run
 JUGGLE_HIT_SPACING = 0.8
 #: the first throw of each puck in ``juggle`` (target, sim time): ``puck`` at the left robot;
 #: ``puck2`` at the right one about half a cycle later, thrown from the left side while

@@ -235,7 +235,8 @@ class HitStrategyNode(Node):
     def _on_feasibility(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             v = {kv.key: kv.value for kv in st.values}
-            executed = v.get("verdict") == "execute"
+            # another puck's executed hit matters only with hit_spacing
+            executed = v.get("verdict") == "execute" and self.strategy.config.hit_spacing > 0
             if not executed and (v.get("verdict") != "stop" or v.get("stop_kind") != "infeasible"):
                 continue
             try:
@@ -247,8 +248,8 @@ class HitStrategyNode(Node):
                 continue
             if executed:
                 # the robot's plan for another puck's hit (hit_spacing); ours are in own_t_hits
-                if self.strategy.config.hit_spacing > 0 and not any(abs(t_hit - o) < 1e-6 for o in self.own_t_hits) \
-                        and not any(abs(t_hit - o) < 1e-6 for o in self.strategy.other_hits):
+                known = (*self.own_t_hits, *self.strategy.other_hits)
+                if not any(abs(t_hit - o) < 1e-6 for o in known):
                     self.strategy.other_hits.append(t_hit)
                     self.get_logger().info(f"the robot's plan {v.get('plan_id', '?')} for another puck hits at "
                                            f"t={t_hit:.3f} s: new hits keep {self.strategy.config.hit_spacing:.2f} s "

@@ -106,9 +106,8 @@ class PuckThrowerNode(Node):
         self.pub = self.create_publisher(Odometry, f"/sim/{p['puck']}/set_state", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
         # Shallow on purpose: a stalled thrower catches up with the newest ground truth (its throw
-        # then comes a few ms late) instead of working through a backlog and throwing, with a
-        # schedule-true stamp, into a sim that has moved on (a deep queue made the referee take
-        # throws for resets).
+        # then comes late by the samples it lost) instead of working through a backlog and
+        # throwing, with a schedule-true stamp, into a sim that has moved on.
         self.create_subscription(Odometry, f"/sim/{p['puck']}/ground_truth", self._on_truth, qos)
         for other in avoid:
             # raw: 1 kHz each, and only the newest one matters when a throw is due
