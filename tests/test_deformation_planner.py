@@ -117,8 +117,20 @@ def start(ros_graph, both_controllers=True):
     probe.wait(lambda: probe.latest > 0, 30, "joint states")
     # the planner reports its counters every second, stamped with its sim time: it has /clock
     probe.wait(lambda: probe.planner_sim_time > 0, 30, "the planner's sim time")
-    time.sleep(0.3)   # the planner's publishers matched the probe's subscriptions
+    # Both ends of planner -> controller matched (DDS matches writer and reader separately):
+    # in two loaded CI runs plan 1, published 1.3 and 2.3 s after the planner started, never
+    # reached the controller, while the probe heard it.
+    probe.wait(lambda: _diag_int(probe, f"{ROBOT}/ct_pd_controller", "trajectory_publishers") >= 1, 30,
+               "the controller's joint_trajectory reader to match the planner")
+    probe.wait(lambda: _diag_int(probe, f"{ROBOT}/deformation_planner", "trajectory_subscribers") >= 2, 30,
+               "the planner's joint_trajectory writer to match the controller and the probe")
+    time.sleep(0.3)   # the planner's other publishers matched the probe's subscriptions
     return probe
+
+
+def _diag_int(probe, name: str, key: str) -> int:
+    with probe.lock:
+        return int(probe.diagnostics.get(name, {}).get(key, 0))
 
 
 def check_efforts_inside_bounds(probe, plans):

@@ -11,7 +11,11 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
                          stamp = the trajectory's stamp (its start); keys in
                          volley_description.trajectory_status. The planner and the referee
                          learn from it which motion the arm really follows.
-  out  /diagnostics      counters: clips, rejected trajectories, missed/late joint states
+  out  /diagnostics      counters: clips, rejected trajectories, missed/late joint states, and
+                         trajectory_publishers: the writers this node's joint_trajectory reader
+                         has matched (0: a plan published now would not reach it; DDS
+                         discovery matches both ends separately, and on a loaded machine it
+                         took seconds, so tests wait for this before their first plan)
 
 Time is the joint states' stamps: the controller needs no clock on its hot path, and in
 lockstep its answers are exactly paired with the sim's steps.
@@ -86,7 +90,7 @@ class CtPdControllerNode(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, "trajectory_status",
                                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointState, "joint_states", self._on_state, qos)
-        self.create_subscription(JointTrajectoryMsg, "joint_trajectory", self._on_trajectory, qos)
+        self.sub_traj = self.create_subscription(JointTrajectoryMsg, "joint_trajectory", self._on_trajectory, qos)
         self.create_timer(0.1, self._watchdog)  # wall clock: it watches for sim time stopping
         self._cmd = JointState(name=self.joint_names)
         self._ref = JointState(name=self.joint_names)
@@ -240,7 +244,8 @@ class CtPdControllerNode(Node):
         c = self.counters
         values = {"steps": c["steps"], "trajectories_accepted": c["trajectories_accepted"],
                   "trajectories_rejected": c["trajectories_rejected"], "missed_joint_states": c["missed_joint_states"],
-                  "bad_joint_states": c["bad_joint_states"], "resyncs": c["resyncs"]}
+                  "bad_joint_states": c["bad_joint_states"], "resyncs": c["resyncs"],
+                  "trajectory_publishers": self.sub_traj.get_publisher_count()}
         values.update({f"clips/{j}": n for j, n in zip(self.joint_names, c["clips"])})
         trouble = any(c["clips"]) or c["missed_joint_states"] or c["trajectories_rejected"]
         st = DiagnosticStatus(level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,

@@ -9,7 +9,9 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
   out  joint_trajectory  trajectory_msgs/JointTrajectory  q, q̇, q̈ points; stamp = start (sim time)
   out  feasibility       diagnostic_msgs/DiagnosticArray  one status per plan: verdict, motion,
                          bound margins, compute time, certified torque bounds (see below)
-  out  /diagnostics      counters: requests, plans by verdict, rejected input by field
+  out  /diagnostics      counters: requests, plans by verdict, rejected input by field, and
+                         trajectory_subscribers: the readers the joint_trajectory writer has
+                         matched (the controller's among them before a plan can reach it)
 
 Sim time comes from /clock (use_sim_time, cell_common.yaml). The planning itself
 (start time, start state, re-deformation, stops, thresholds) is volley_planner.online_planner;
@@ -307,6 +309,7 @@ class DeformationPlannerNode(Node):
     def counter_values(self) -> dict:
         v = {f"plans/{k}": n for k, n in self.online.counts.items()}
         v.update({f"rejected/{k}": n for k, n in sorted(self.rejected.items())})
+        v["trajectory_subscribers"] = self.pub_traj.get_subscription_count()
         return v
 
     @quiet_at_shutdown
