@@ -108,12 +108,22 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     # A few implausible poses straight into the strategy: off the table, NaN, time reversal.
     bad = node.create_publisher(PoseStamped, "/mocap/puck/pose", qos_profile_sensor_data)
     time.sleep(1.0)      # discovery, and real frames before the time-reversed one
-    for x, y, stamp_ns in ((5.0, 0.5, 10**15), (float("nan"), 0.5, 10**15), (0.0, 0.5, 1)):
+    for x, y, stamp_ns, field in ((5.0, 0.5, 10**15, "pose.position"), (float("nan"), 0.5, 10**15, "pose.x"),
+                                  (0.0, 0.5, 1, "capture_time")):
         m = PoseStamped()
         m.header.frame_id = "table"
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         m.pose.position.x, m.pose.position.y, m.pose.orientation.w = x, y, 1.0
-        bad.publish(m)
+        # best effort (sensor data): a busy strategy's short queue can drop one among the
+        # tracker's frames (a loaded CI run lost the third), so send it again until rejected
+        for _ in range(10):
+            bad.publish(m)
+            t_sent = time.monotonic()
+            while (f"rejected /mocap/puck/pose: {field}" not in "\n".join(ros_graph.group.output("left/hit_strategy"))
+                   and time.monotonic() - t_sent < 1.0):
+                time.sleep(0.05)
+            if f"rejected /mocap/puck/pose: {field}" in "\n".join(ros_graph.group.output("left/hit_strategy")):
+                break
 
     end_ns = int((2.0 + PERIOD * THROWS + 0.8) * 1e9)   # past the last throw's hit
     deadline = time.monotonic() + 180
@@ -174,7 +184,7 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     # first one until freeze_lead (80 ms) before the hit, i.e. <= 15 for the ~0.6 s leads here
     assert max(counts) <= 15 and np.mean(counts) <= 10
     out = "\n".join(ros_graph.group.output("left/hit_strategy"))
-    for field in ("pose.position", "capture_time"):
+    for field in ("pose.position", "pose.x", "capture_time"):
         assert f"rejected /mocap/puck/pose: {field}" in out, out[-2000:]
 
 
