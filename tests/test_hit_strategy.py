@@ -20,7 +20,6 @@ import yaml
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_bringup import cells
@@ -324,55 +323,3 @@ def test_the_robots_other_hits_come_from_the_planners_verdicts(ros_graph, parked
     assert len(other) == 1 and "plan 9 for another puck hits at t=1.900 s: new hits keep 0.80 s" in other[0], other
     assert "'feasibility: t_hit': 2" in out, out[-1500:]
     assert "Traceback" not in out
-
-
-def test_a_refused_update_keeps_the_certified_swing(ros_graph, parked_cell):
-    """/left/feasibility 'execute' for the first request of a throw, then 'stop' (infeasible)
-    for its update: the arm goes on with the certified swing, so the strategy holds that hit
-    (no more updates, no other hit for the throw: strategy.RequestFilter.planner_stopped) and
-    says so. The probe plays the planner."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    requests, lock = [], threading.Lock()
-    node = ros_graph.node
-    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-    feas = node.create_publisher(DiagnosticArray, "/left/feasibility", reliable)
-
-    def verdict(n, r, ok):
-        return DiagnosticArray(status=[DiagnosticStatus(
-            level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN, name="left/deformation_planner",
-            hardware_id="left", values=[
-                KeyValue(key="plan_id", value=str(n)), KeyValue(key="verdict", value="execute" if ok else "stop"),
-                KeyValue(key="t_hit", value=f"{r.t_hit:.9f}"),
-                KeyValue(key="stop_kind", value="" if ok else "infeasible")])])
-
-    def on_request(m):
-        r = hit_request.from_msg(m, "left")
-        with lock:
-            requests.append(r)
-            n = len(requests)
-        feas.publish(verdict(n, r, ok=n == 1))       # certify the first, refuse the rest
-    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
-    start_strategy_heard_by(ros_graph, parked_cell, {}, feas, "/left/feasibility")
-    deadline = time.monotonic() + 120
-    while True:
-        out = "\n".join(ros_graph.group.output("left/hit_strategy"))
-        if "the arm keeps its certified swing" in out:
-            break
-        with lock:
-            n = len(requests)
-        assert time.monotonic() < deadline, f"no held hit; {n} requests:\n{out[-2000:]}"
-        time.sleep(0.2)
-    with lock:
-        first, n_held = requests[0], len(requests)
-    # until the first hit is over no request goes out
-    clock = []
-    node.create_subscription(Clock, "/clock", lambda m: clock.append(m.clock.sec + m.clock.nanosec * 1e-9), 10)
-    deadline = time.monotonic() + 60
-    while not clock or clock[-1] < first.t_hit + 0.2:
-        assert time.monotonic() < deadline, f"sim time did not pass the hit at {first.t_hit:.3f} s"
-        time.sleep(0.1)
-    with lock:
-        during = [r for r in requests[n_held:] if r.t_request <= first.t_hit]
-    assert n_held == 2 and during == [], (n_held, during)
-    assert f"keeps its certified swing for t={first.t_hit:.3f} s" in out
-    assert "choosing another hit for this flight" not in out

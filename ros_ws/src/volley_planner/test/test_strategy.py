@@ -133,8 +133,8 @@ def test_a_hit_the_planner_could_not_certify_is_avoided_for_that_flight(cell, fp
     first = flt.step(0.0, puck)
     assert first.publish
     a = first.plan
-    assert flt.planner_stopped(a.request_t_hit + 0.01) == "" and flt.committed is a
-    assert flt.planner_stopped(a.request_t_hit) == "dropped"
+    assert not flt.planner_stopped(a.request_t_hit + 0.01) and flt.committed is a
+    assert flt.planner_stopped(a.request_t_hit)
     assert flt.committed is None and flt.counters["refused"] == 1 and flt.refused == [a]
     again = flt.step(0.004, puck)
     assert again.publish and "could not certify 1" in again.why
@@ -359,37 +359,3 @@ def test_closed_loop_returns_with_the_real_arm(cell, fp, database_hits):
     planned = sum(v for k, v in outcomes.items() if k not in ("no plan", "infeasible"))
     assert outcomes.get("return", 0) >= 0.9 * planned and planned >= 15
     assert 0.9 <= np.median(ratio) <= 1.1
-
-
-def test_a_refused_update_keeps_the_certified_swing(cell, fp, database_hits):
-    """An update of a hit the planner certified, then refused: the arm goes on with the
-    certified swing, so that request is committed again and held (no more updates of it, no
-    other hit for the flight); a refusal of a new hit still drops and avoids it; the hold ends
-    with the hit."""
-    st = HitStrategy(cell, "left", StrategyConfig(), fp, database_hits=database_hits)
-    flt = RequestFilter(st, FilterConfig())
-    s = throws(cell, "left", 1, seed=5)[0]
-    puck = PuckState(s.x, s.y, s.vx, s.vy, s.wz)
-    a = flt.step(0.0, puck).plan
-    assert not flt.planner_executed(a.request_t_hit + 0.01) and flt.executing is None
-    assert flt.planner_executed(a.request_t_hit) and flt.executing is a
-    # the estimate moves the hit 2 cm along x: an update goes out
-    moved = PuckState(s.x + 0.02, s.y, s.vx, s.vy, s.wz)
-    upd = flt.step(0.05, moved)
-    assert upd.publish and "moved" in upd.why and upd.plan is not a
-    b = upd.plan
-    assert flt.planner_executed(a.request_t_hit) and flt.executing is a   # a late verdict on a: still ours
-    assert flt.planner_stopped(b.request_t_hit) == "kept"
-    assert flt.committed is a and flt.held is a and flt.refused == []
-    assert flt.counters["kept_after_refused_update"] == 1 and flt.counters["refused"] == 1
-    held = flt.step(0.1, PuckState(s.x + 0.04, s.y, s.vx, s.vy, s.wz))
-    assert not held.publish and held.plan is a and held.why.startswith("held")
-    assert flt.planner_stopped(b.request_t_hit) == ""        # not the committed request any more
-    # the hit is over: the next flight starts without a hold or a certified swing
-    after = a.t_hit + flt.config.release_after + 0.01
-    flt.step(after, puck)
-    assert flt.held is None and flt.executing is None and not flt.planner_executed(a.request_t_hit)
-    # a refused new hit (nothing certified for it) is dropped and avoided, as before
-    flt.reset()
-    c = flt.step(0.0, puck).plan
-    assert flt.planner_stopped(c.request_t_hit) == "dropped" and flt.committed is None and flt.refused == [c]

@@ -10,9 +10,7 @@
   in   /<robot>/feasibility      diagnostic_msgs/DiagnosticArray: the planner's verdicts; a request it
                                  could not certify ('stop', stop_kind 'infeasible') is avoided and
                                  another hit chosen for the same flight (``replan_on_infeasible``;
-                                 the puck2 node remaps it to the robot's: one planner per robot),
-                                 unless it updated a hit the planner had certified: then the arm
-                                 keeps that swing and the hit is no longer updated;
+                                 the puck2 node remaps it to the robot's: one planner per robot);
                                  with ``hit_spacing`` (juggling) the 'execute' verdicts for the
                                  other pucks' requests are the robot's other hits, which a hit
                                  keeps that far from in time while some admissible hit can
@@ -237,7 +235,8 @@ class HitStrategyNode(Node):
     def _on_feasibility(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             v = {kv.key: kv.value for kv in st.values}
-            executed = v.get("verdict") == "execute"
+            # another puck's executed hit matters only with hit_spacing
+            executed = v.get("verdict") == "execute" and self.strategy.config.hit_spacing > 0
             if not executed and (v.get("verdict") != "stop" or v.get("stop_kind") != "infeasible"):
                 continue
             try:
@@ -248,8 +247,6 @@ class HitStrategyNode(Node):
                 self.rejected["feasibility: t_hit"] += 1
                 continue
             if executed:
-                if self.filter.planner_executed(t_hit) or self.strategy.config.hit_spacing <= 0:
-                    continue
                 # the robot's plan for another puck's hit (hit_spacing); ours are in own_t_hits
                 known = (*self.own_t_hits, *self.strategy.other_hits)
                 if not any(abs(t_hit - o) < 1e-6 for o in known):
@@ -258,15 +255,9 @@ class HitStrategyNode(Node):
                                            f"t={t_hit:.3f} s: new hits keep {self.strategy.config.hit_spacing:.2f} s "
                                            "from it while they can")
                 continue
-            outcome = self.filter.planner_stopped(t_hit)
-            if outcome == "dropped":
+            if self.filter.planner_stopped(t_hit):
                 self.get_logger().info(f"the planner could not certify the hit at t={t_hit:.3f} s (plan "
                                        f"{v.get('plan_id', '?')}): choosing another hit for this flight")
-            elif outcome == "kept":
-                held = self.filter.committed
-                self.get_logger().info(f"the planner could not certify the update of the hit at t={t_hit:.3f} s "
-                                       f"(plan {v.get('plan_id', '?')}): the arm keeps its certified swing for "
-                                       f"t={held.request_t_hit:.3f} s, no more updates of it")
 
     @quiet_at_shutdown
     def _on_pose(self, msg: PoseStamped) -> None:

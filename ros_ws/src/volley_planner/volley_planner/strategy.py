@@ -610,70 +610,37 @@ class RequestFilter:
     request goes out only when the hit state moved by more than the tolerances, at most every
     ``min_interval``, and never after ``t_h - freeze_lead``; the strategy runs at most every
     ``evaluate_period``. If the puck no longer passes the
-    committed hit time, the filter drops the commitment and plans afresh.
-
-    The planner's verdicts come back through :meth:`planner_executed` and
-    :meth:`planner_stopped`. A refused *update* of a hit the arm is already swinging for
-    keeps that swing: the planner never publishes the refused motion, so the arm goes on with
-    the last certified one, and choosing another hit for the flight would only ask for a
-    second motion the arm cannot start (in juggling runs this churn followed most refused
-    mid-swing updates)."""
+    committed hit time, the filter drops the commitment and plans afresh."""
 
     def __init__(self, strategy: HitStrategy, config: FilterConfig = FilterConfig()):
         self.strategy, self.config = strategy, config
         self.committed: HitPlan | None = None
         self.last_publish = -math.inf
         self.counters = {"issued": 0, "updated": 0, "suppressed": 0, "frozen": 0, "dropped": 0, "no_plan": 0,
-                         "skipped": 0, "refused": 0, "kept_after_refused_update": 0, "held": 0}
+                         "skipped": 0, "refused": 0}
         self.last_evaluation = -math.inf
         self.last_reason = ""
         self.prediction: FlightPrediction | None = None
         self.refused: list[HitPlan] = []      # hits of this flight the planner could not certify
-        # the last request of the committed hit the planner certified (the arm follows it);
-        # None until one is, and again with every new hit
-        self.executing: HitPlan | None = None
-        self.held: HitPlan | None = None      # an update of it was refused: no more updates
-        self.chain: list[HitPlan] = []        # the committed hit's requests: the first and its updates
 
     def reset(self) -> None:
         self.committed = None
         self.last_evaluation = -math.inf
         self.refused = []
-        self.executing = self.held = None
-        self.chain = []
 
-    def planner_executed(self, t_hit: float) -> bool:
-        """The planner certified and published the request for hit time ``t_hit`` (verdict
-        'execute'). Returns whether that is a request of the committed hit (the verdict on
-        one may come after its next update went out)."""
-        for p in reversed(self.chain):
-            if abs(p.request_t_hit - t_hit) <= 1e-6:
-                self.executing = p
-                return True
-        return False
-
-    def planner_stopped(self, t_hit: float) -> str:
+    def planner_stopped(self, t_hit: float) -> bool:
         """The planner could not certify the request for hit time ``t_hit`` (its feasibility
-        verdict 'stop', kind 'infeasible'). Returns '' if that is not the committed request.
-
-        'kept': it updated a hit whose earlier request the planner certified; the arm swings
-        for that one, which is committed again and held (no more updates of it). 'dropped':
-        the hit is dropped and avoided from now on for this flight, so the next evaluation
-        chooses another hit time or return instead of re-issuing nearly the same state."""
+        verdict 'stop', kind 'infeasible'). If that is the committed hit, it is dropped and
+        avoided from now on for this flight, so the next evaluation chooses another hit time
+        or return instead of re-issuing nearly the same state. Returns whether it was ours."""
         c = self.committed
         if c is None or abs(c.request_t_hit - t_hit) > 1e-6:
-            return ""
-        self.counters["refused"] += 1
-        e = self.executing
-        if e is not None and e is not c:
-            self.committed = self.held = e
-            self.counters["kept_after_refused_update"] += 1
-            return "kept"
+            return False
         self.refused.append(c)
-        self.committed = self.executing = None
-        self.chain = []
+        self.committed = None
         self.last_evaluation = -math.inf      # choose anew at the next frame
-        return "dropped"
+        self.counters["refused"] += 1
+        return True
 
     def step(self, now: float, puck: PuckState) -> FilterDecision:
         """One estimate of the puck (table frame, at time ``now``): predict its flight (up to
@@ -681,15 +648,11 @@ class RequestFilter:
         flight predicted last."""
         cfg, c = self.config, self.committed
         if c is not None and now > c.t_hit + cfg.release_after:
-            self.committed = c = self.executing = self.held = None
-            self.chain = []
+            self.committed = c = None
         self.refused = [p for p in self.refused if now <= p.t_hit + cfg.release_after]
         if c is not None and now >= c.t_hit - cfg.freeze_lead:
             self.counters["frozen"] += 1
             return FilterDecision(False, c, "frozen before the hit")
-        if c is not None and c is self.held:
-            self.counters["held"] += 1
-            return FilterDecision(False, c, "held: the planner refused an update, the arm keeps its certified swing")
         predictor, scfg = self.strategy.predictor, self.strategy.config
         if now - self.last_evaluation < cfg.evaluate_period:
             self.counters["skipped"] += 1
@@ -728,10 +691,6 @@ class RequestFilter:
                              f"new hit (the planner could not certify {len(self.refused)} before)", "issued")
 
     def _publish(self, now: float, plan: HitPlan, why: str, counter: str) -> FilterDecision:
-        if counter != "updated":
-            self.executing = self.held = None     # a new hit: nothing certified for it yet
-            self.chain = []
-        self.chain.append(plan)
         self.committed = plan
         self.last_publish = now
         self.counters[counter] += 1
