@@ -93,3 +93,53 @@ def test_per_rally_throws_again_once_the_puck_touched_the_bottom_board(ros_graph
     assert (t2 - t1) * 1e-9 > 0.6, f"thrown again {(t2 - t1) * 1e-9:.3f} s after the first throw: before it landed"
     # the second throw: settle_time after the first touch of the bottom board (+ a step)
     assert (t2 - low[0]) * 1e-9 == pytest.approx(0.3, abs=0.003), (low[0], t2)
+
+
+def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
+    """turn_band (juggling): the second throw is due at 3.5 s while the other puck flies in
+    the target's (left) field towards the net; the thrower waits and throws once that puck
+    has crossed the net away from the left robot, within the band."""
+    pucks = ["puck", "puck2"]
+    truth2, lock = {}, threading.Lock()
+
+    def on_truth2(m):
+        with lock:
+            truth2[ns(m.header.stamp)] = (m.pose.pose.position.x, m.twist.twist.linear.x)
+    node = ros_graph.node
+    node.create_subscription(Odometry, "/sim/puck2/ground_truth", on_truth2, RELIABLE)
+    set2 = node.create_publisher(Odometry, "/sim/puck2/set_state", RELIABLE)
+    sim = cells.sim_node()
+    sim.parameters["pucks"] = pucks
+    thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
+                              parameters={"mode": "schedule", "period": 1.0, "first_throw_at": 2.5, "max_throws": 2,
+                                          "target": "left", "seed": 7, "avoid_pucks": ["puck2"],
+                                          "throw_clearance": 0.0, "turn_band": 0.35, "turn_max_wait": 2.0})
+    ros_graph.start([sim, *cells.controller_nodes(), thrower])
+
+    def latest():
+        with lock:
+            return max(truth2, default=0)
+    deadline = time.monotonic() + 90
+    while latest() < 3_200_000_000:
+        assert time.monotonic() < deadline, "no puck2 ground truth up to 3.2 s"
+        time.sleep(0.01)
+    launch = Odometry()
+    launch.header.frame_id, launch.child_frame_id = "table", "puck2"
+    launch.header.stamp.sec, launch.header.stamp.nanosec = divmod(latest(), 1_000_000_000)
+    launch.pose.pose.position.x, launch.pose.pose.position.y, launch.pose.pose.orientation.w = -0.3, 0.8, 1.0
+    launch.twist.twist.linear.x, launch.twist.twist.linear.y = 0.6, 1.0     # crosses the net ~0.5 s later
+    set2.publish(launch)
+
+    def throws():
+        return [THROW.search(line).groups() for line in ros_graph.group.output("puck_thrower") if THROW.search(line)]
+    while len(throws()) < 2:
+        assert time.monotonic() < deadline, f"throws so far: {throws()}"
+        time.sleep(0.05)
+    t2 = float(throws()[1][2])
+    out = "\n".join(ros_graph.group.output("puck_thrower"))
+    # due at 3.5 s (a stalled thrower hears that sample a few steps late)
+    assert re.search(r"throw due at t=3\.5\d\d s: waiting for \['puck2'\] to cross the net away from left", out), out
+    with lock:
+        x, vx = truth2[min(truth2, key=lambda s: abs(s - int(round(t2 * 1e9))))]
+    assert 3.55 <= t2 <= 4.5 and 0.0 <= x <= 0.35 and vx > 0, (t2, x, vx)
+    assert f"(in turn after {t2 - 3.5:.2f} s)" in out, out

@@ -18,4 +18,15 @@
     # The puck thrown: /sim/<puck>/set_state and /sim/<puck>/ground_truth (puck2: the
     # second puck of a two-puck cell).
     puck: puck
+    # Juggling: other pucks a throw keeps throw_clearance (m) from over clearance_horizon (s)
+    # of free flight (max_draws throws drawn, then again retry_after s later); [''] none.
+    avoid_pucks: ['']
+    throw_clearance: 0.15
+    clearance_horizon: 0.8
+    max_draws: 20
+    retry_after: 0.05
+    # A throw after the first waits, at most turn_max_wait s, until every other puck in play
+    # is at most turn_band m past the net moving away from the target robot (0: off).
+    turn_band: 0.0
+    turn_max_wait: 2.5
     cell_file: ''

@@ -55,6 +55,9 @@ JUGGLE_HIT_SPACING = 0.8
 #: ``puck`` flies back high (a human throw's apex is ~0.55 m: the two pass 0.4 m apart), so
 #: each robot meets a puck every ~0.9 s (a return plus a swing fit between).
 JUGGLE_FIRST_THROWS = {"puck": ("left", 2.0), "puck2": ("right", 3.7)}
+#: a lost puck is thrown in again once the other one has just crossed the net away from the
+#: target robot (at most this far past it, m): in turn with it, as the first throws are
+JUGGLE_TURN_BAND = 0.35
 
 
 def config_dir() -> Path:
@@ -166,6 +169,7 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                 target, first = JUGGLE_FIRST_THROWS[puck]
                 thrower = {"target": target, "mode": "per_rally", "rally_timeout": 120.0, "rest_speed": 0.3,
                            "lost_below_y": 0.04, "avoid_pucks": [o for o in pucks if o != puck],
+                           "turn_band": JUGGLE_TURN_BAND,
                            "first_throw_at": first, "seed": i, **_puck_param(puck)}
             else:   # rally: the next throw 0.3 s after the puck touched the bottom board (rally over)
                 thrower = {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0, "first_throw_at": 2.0,

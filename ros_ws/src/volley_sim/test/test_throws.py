@@ -4,7 +4,7 @@ import pytest
 
 from volley_sim.sim_core import AirTableSim
 from volley_sim.sim_core import PuckState
-from volley_sim.throws import RallyWatch, Thrower, closest_approach, release_velocity
+from volley_sim.throws import RallyWatch, Thrower, closest_approach, in_turn, release_velocity
 
 
 def test_release_velocity_reaches_the_target_in_the_damped_flight():
@@ -103,3 +103,22 @@ def test_closest_approach_of_a_throw_to_the_other_pucks():
     # damping slows both alike: the same meeting point (x = 0) a little later, between two
     # 10 ms samples (closing at 2 m/s: within 2 cm)
     assert closest_approach(throw, [mirror], g, 0.2, *table, horizon=1.0) < 0.02
+
+
+def test_a_throw_is_in_turn_once_the_other_puck_crossed_the_net_away_from_the_target():
+    """in_turn: the other puck just past the net (within the band) moving away from the
+    target robot; before the net, beyond the band, or coming back: not in turn; a puck out of
+    play (resting, or on the bottom board) does not count."""
+    def puck(x, vx, y=0.8, vy=0.5):
+        return PuckState(x, y, 0.0, vx, vy, 0.0)
+    args = dict(net_band=0.35, rest_speed=0.3, lost_below_y=0.04)
+    assert in_turn([], "left", **args)
+    assert in_turn([puck(0.2, 1.0)], "left", **args)            # the left robot just returned it
+    assert not in_turn([puck(-0.2, 1.0)], "left", **args)       # still in the left field
+    assert not in_turn([puck(0.5, 1.0)], "left", **args)        # beyond the band
+    assert not in_turn([puck(0.2, -1.0)], "left", **args)       # coming at the left robot
+    assert in_turn([puck(-0.2, -1.0)], "right", **args)         # mirrored for the right robot
+    assert not in_turn([puck(0.2, 1.0)], "right", **args)
+    assert in_turn([puck(-0.6, 0.0, vy=0.1)], "left", **args)   # resting: out of play
+    assert in_turn([puck(-0.6, 1.0, y=0.03)], "left", **args)   # on the bottom board: lost
+    assert not in_turn([puck(0.2, 1.0), puck(-0.6, 1.0)], "left", **args)   # every one must be

@@ -13,6 +13,10 @@ With ``avoid_pucks`` (juggling) the thrower also follows those pucks' ground tru
 for a clear moment: of up to ``max_draws`` throws it takes the first whose free flight keeps
 ``throw_clearance`` from every other puck's over ``clearance_horizon``
 (volley_sim.throws.closest_approach); if none does, it tries again ``retry_after`` later.
+With ``turn_band`` > 0 a throw after the first also waits, at most ``turn_max_wait``, until
+every other puck in play has just crossed the net away from the target robot
+(volley_sim.throws.in_turn): a puck lost while juggling comes back half a cycle from the
+other one, not at whatever phase its loss left it.
 """
 from __future__ import annotations
 
@@ -32,7 +36,7 @@ from volley_description.node_runtime import float_range, quiet_at_shutdown, run_
 from volley_description import validate_pucks
 
 from .sim_core import PuckState
-from .throws import RallyWatch, Thrower, closest_approach
+from .throws import RallyWatch, Thrower, closest_approach, in_turn
 
 
 class PuckThrowerNode(Node):
@@ -80,6 +84,14 @@ class PuckThrowerNode(Node):
             "retry_after": (0.05, ParameterDescriptor(description="avoid_pucks: s of sim time before drawing "
                                                                   "again when no throw was clear",
                                                       floating_point_range=float_range(0.001, 10.0))),
+            "turn_band": (0.0, ParameterDescriptor(description="avoid_pucks: a throw after the first waits "
+                                                               "until every other puck in play is at most this far "
+                                                               "(m) past the net, moving away from the target "
+                                                               "robot (juggling: in turn); 0: off",
+                                                   floating_point_range=float_range(0.0, 1.2))),
+            "turn_max_wait": (2.5, ParameterDescriptor(description="turn_band: throw anyway after waiting this "
+                                                                   "long (s of sim time)",
+                                                       floating_point_range=float_range(0.0, 60.0))),
             "cell_file": ("", ParameterDescriptor(description="cell.yaml; empty: volley_description's default",
                                                   read_only=True)),
         }
@@ -101,6 +113,8 @@ class PuckThrowerNode(Node):
         self.table = (float(t["width"]) / 2, float(t["length"]), float(cell.params["puck"]["radius"]))
         self.others: dict[str, bytes | None] = {a: None for a in avoid}
         self.waits = 0
+        self.turn_waits = 0
+        self.due_since_ns: int | None = None    # the throw is due since (turn_band waits)
         self.thrower = Thrower(cell.gravity_in_plane, cell.params["puck"]["linear_damping"], seed=p["seed"])
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(Odometry, f"/sim/{p['puck']}/set_state", qos)
@@ -157,6 +171,17 @@ class PuckThrowerNode(Node):
         target = self.p["target"]
         if target == "alternate":
             target = "left" if self.throws % 2 == 0 else "right"
+        if self.others and self.p["turn_band"] > 0 and self.throws > 0:
+            self.due_since_ns = t_ns if self.due_since_ns is None else self.due_since_ns
+            waited = t_ns - self.due_since_ns
+            if waited < self.p["turn_max_wait"] * 1e9 and not in_turn(
+                    self._other_states(), target, self.p["turn_band"], self.p["rest_speed"], self.p["lost_below_y"]):
+                if waited == 0:
+                    self.turn_waits += 1
+                    self.get_logger().info(f"throw due at t={t_ns / 1e9:.3f} s: waiting for {list(self.others)} to "
+                                           f"cross the net away from {target} (at most {self.p['turn_max_wait']:.1f} s)")
+                self.next_throw_ns = t_ns + int(round(self.p["retry_after"] * 1e9))
+                return
         s = self.thrower.throw(target)
         if self.others:
             others, g, c = self._other_states(), self.thrower.g, self.thrower.c
@@ -180,6 +205,12 @@ class PuckThrowerNode(Node):
         msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z = s.vx, s.vy, s.wz
         self.pub.publish(msg)
         self.throws += 1
+        waited = ""
+        if self.due_since_ns is not None:
+            w = (t_ns - self.due_since_ns) / 1e9
+            waited = (f" (in turn after {w:.2f} s)" if w < self.p["turn_max_wait"]
+                      else f" (not in turn after {w:.2f} s: thrown anyway)")
+        self.due_since_ns = None
         self.rally.thrown(t_ns)
         if self.p["mode"] == "schedule":
             # on the schedule's own grid: a throw that came a few steps late (ground truth lost
@@ -190,7 +221,7 @@ class PuckThrowerNode(Node):
         else:
             self.next_throw_ns = 2 ** 62
         self.get_logger().info(f"throw {self.throws} at {target} t={t_ns / 1e9:.3f} s: from ({s.x:.2f}, {s.y:.2f}) "
-                               f"v=({s.vx:.2f}, {s.vy:.2f}) m/s, spin {s.wz:.1f} rad/s")
+                               f"v=({s.vx:.2f}, {s.vy:.2f}) m/s, spin {s.wz:.1f} rad/s{waited}")
         diag = DiagnosticArray(status=[DiagnosticStatus(
             level=DiagnosticStatus.OK, name="puck_thrower", hardware_id="volley_cell", message="throws so far",
             values=[KeyValue(key="throws", value=str(self.throws)), KeyValue(key="last_target", value=target)])])
@@ -198,7 +229,8 @@ class PuckThrowerNode(Node):
         self.pub_diag.publish(diag)
 
     def summary(self) -> str:
-        return f"summary: {self.throws} throws" + (f", {self.waits} waits for a clear throw" if self.others else "")
+        return (f"summary: {self.throws} throws" + (f", {self.waits} waits for a clear throw" if self.others else "")
+                + (f", {self.turn_waits} throws waited for their turn" if self.p["turn_band"] > 0 else ""))
 
 
 def main(args=None) -> int:
