@@ -96,50 +96,65 @@ def test_per_rally_throws_again_once_the_puck_touched_the_bottom_board(ros_graph
 
 
 def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
-    """turn_band (juggling): the second throw is due at 3.5 s while the other puck flies in
-    the target's (left) field towards the net; the thrower waits and throws once that puck
-    has crossed the net away from the left robot, within the band."""
-    pucks = ["puck", "puck2"]
+    """turn_band (juggling): a throw after the first is due while the other puck flies in the
+    target's (left) field towards the net; the thrower waits and throws once that puck has
+    crossed the net away from the left robot, within the band."""
     truth2, lock = {}, threading.Lock()
 
     def on_truth2(m):
         with lock:
-            truth2[ns(m.header.stamp)] = (m.pose.pose.position.x, m.twist.twist.linear.x)
+            truth2[ns(m.header.stamp)] = (m.pose.pose.position.x, m.twist.twist.linear.x, m.twist.twist.linear.y)
     node = ros_graph.node
     node.create_subscription(Odometry, "/sim/puck2/ground_truth", on_truth2, RELIABLE)
     set2 = node.create_publisher(Odometry, "/sim/puck2/set_state", RELIABLE)
     sim = cells.sim_node()
-    sim.parameters["pucks"] = pucks
+    sim.parameters["pucks"] = ["puck", "puck2"]
     thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                              parameters={"mode": "schedule", "period": 1.0, "first_throw_at": 2.5, "max_throws": 2,
+                              parameters={"mode": "schedule", "period": 1.0, "first_throw_at": 2.5, "max_throws": 4,
                                           "target": "left", "seed": 7, "avoid_pucks": ["puck2"],
-                                          "throw_clearance": 0.0, "turn_band": 0.35, "turn_max_wait": 2.0})
+                                          "throw_clearance": 0.0, "turn_band": 0.35, "turn_max_wait": 0.9})
     ros_graph.start([sim, *cells.controller_nodes(), thrower])
 
     def latest():
         with lock:
             return max(truth2, default=0)
-    deadline = time.monotonic() + 90
-    while latest() < 3_200_000_000:
-        assert time.monotonic() < deadline, "no puck2 ground truth up to 3.2 s"
-        time.sleep(0.01)
-    launch = Odometry()
-    launch.header.frame_id, launch.child_frame_id = "table", "puck2"
-    launch.header.stamp.sec, launch.header.stamp.nanosec = divmod(latest(), 1_000_000_000)
-    launch.pose.pose.position.x, launch.pose.pose.position.y, launch.pose.pose.orientation.w = -0.3, 0.8, 1.0
-    launch.twist.twist.linear.x, launch.twist.twist.linear.y = 0.6, 1.0     # crosses the net ~0.5 s later
-    set2.publish(launch)
 
     def throws():
         return [THROW.search(line).groups() for line in ros_graph.group.output("puck_thrower") if THROW.search(line)]
-    while len(throws()) < 2:
-        assert time.monotonic() < deadline, f"throws so far: {throws()}"
-        time.sleep(0.05)
-    t2 = float(throws()[1][2])
+    deadline = time.monotonic() + 100
+    # Throw k + 1 is due at 2.5 + k s. 0.45 s before (in the probe's view of sim time) the probe
+    # launches puck2 from the left field towards the net, which it crosses ~0.7 s later. The
+    # probe hears the sim late under load; when the launch was not in flight by the due time,
+    # the next throw is tried.
+    for k in (1, 2, 3):
+        due = 2.5 + k
+        while latest() < (due - 0.45) * 1e9:
+            assert time.monotonic() < deadline, f"no puck2 ground truth up to {due - 0.45:.2f} s"
+            time.sleep(0.005)
+        launch = Odometry()
+        launch.header.frame_id, launch.child_frame_id = "table", "puck2"
+        launch.header.stamp.sec, launch.header.stamp.nanosec = divmod(latest(), 1_000_000_000)
+        launch.pose.pose.position.x, launch.pose.pose.position.y, launch.pose.pose.orientation.w = -0.5, 0.8, 1.0
+        launch.twist.twist.linear.x, launch.twist.twist.linear.y = 0.7, 1.0
+        set2.publish(launch)
+        while len(throws()) < k + 1:
+            assert time.monotonic() < deadline, f"throws so far: {throws()}"
+            time.sleep(0.05)
+        with lock:
+            at_due = truth2.get(int(round(due * 1e9)))
+        if at_due is not None and at_due[0] < 0 and at_due[1] > 0.3:      # in flight towards the net
+            break
+    else:
+        pytest.fail("puck2's launch was never in flight when a throw was due")
+    t = float(throws()[k][2])
     out = "\n".join(ros_graph.group.output("puck_thrower"))
-    # due at 3.5 s (a stalled thrower hears that sample a few steps late)
-    assert re.search(r"throw due at t=3\.5\d\d s: waiting for \['puck2'\] to cross the net away from left", out), out
+    # due at 2.5 + k s (a stalled thrower hears that sample a few steps late)
+    assert re.search(rf"throw due at t={due:.1f}\d\d s: waiting for \['puck2'\] to cross the net away from left", out), out
+    # the thrower judged puck2's newest ground truth, which a loaded thrower hears ahead of the
+    # stamp it throws at (by 0.1-0.2 s with two busy processes on the two cores): in the band
+    # within 0.25 s of the throw
     with lock:
-        x, vx = truth2[min(truth2, key=lambda s: abs(s - int(round(t2 * 1e9))))]
-    assert 3.55 <= t2 <= 4.5 and 0.0 <= x <= 0.35 and vx > 0, (t2, x, vx)
-    assert f"(in turn after {t2 - 3.5:.2f} s)" in out, out
+        near = [v for s, v in truth2.items() if abs(s * 1e-9 - t) <= 0.25]
+    assert due + 0.05 <= t < due + 0.9, (due, t)
+    assert any(0.0 <= x <= 0.35 and vx > 0 for x, vx, _ in near), (t, near[::20])
+    assert re.search(rf"throw {k + 1} at left t={t:.3f} s: .* \(in turn after \d\.\d\d s\)", out), out
