@@ -222,6 +222,11 @@ class ShutdownWatch:
         os._exit(0)
 
 
+#: s the rclpy teardown may take before faulthandler ends the process (stacks, exit 1): within
+#: the orchestration's 5 s after SIGINT, before it sends SIGTERM and then SIGKILL
+TEARDOWN_LIMIT = 4.0
+
+
 def run_node(node_class, name: str, args=None, executor_kind: str | None = None) -> int:
     """Create ``node_class()``, spin it until shutdown and stop it cleanly.
 
@@ -261,11 +266,17 @@ def run_node(node_class, name: str, args=None, executor_kind: str | None = None)
         if node is not None and watch.enter("summary"):
             _log_summary(node)
         watch.enter("teardown")
+        # The watchdog above is a Python thread: a teardown stuck in rclpy's C++ while holding
+        # the GIL starves it (a hit_strategy was SIGKILLed after its summary in one CI run).
+        # faulthandler's timer is a C thread: it prints every thread's stack and exits 1.
+        import faulthandler
+        faulthandler.dump_traceback_later(TEARDOWN_LIMIT, exit=True)
         if executor is not None:
             executor.shutdown()  # before destroy_node: the EventsExecutor can deadlock otherwise
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
         watch.enter("done")
     return 0
 
