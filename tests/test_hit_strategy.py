@@ -117,11 +117,7 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
         # tracker's frames (a loaded CI run lost the third), so send it again until rejected
         for _ in range(10):
             bad.publish(m)
-            t_sent = time.monotonic()
-            while (f"rejected /mocap/puck/pose: {field}" not in "\n".join(ros_graph.group.output("left/hit_strategy"))
-                   and time.monotonic() - t_sent < 1.0):
-                time.sleep(0.05)
-            if f"rejected /mocap/puck/pose: {field}" in "\n".join(ros_graph.group.output("left/hit_strategy")):
+            if ros_graph.group.wait_for_output("left/hit_strategy", f"rejected /mocap/puck/pose: {field}", 1.0):
                 break
 
     end_ns = int((2.0 + PERIOD * THROWS + 0.8) * 1e9)   # past the last throw's hit
