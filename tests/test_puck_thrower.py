@@ -21,6 +21,11 @@ def ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def logged_throws(ros_graph) -> list[tuple[str, ...]]:
+    """The throws in the thrower's log: (number, target, t, x, y, vx, vy) as strings."""
+    return [m.groups() for m in map(THROW.search, ros_graph.group.output("puck_thrower")) if m]
+
+
 def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
     truth, lock = {}, threading.Lock()
 
@@ -35,13 +40,11 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
     # free-runs several times faster than a Python node can follow 1 kHz ground truth.
     ros_graph.start([cells.sim_node(), *cells.controller_nodes(), thrower])
     deadline = time.monotonic() + 90
-
-    def throws():
-        return [THROW.search(line).groups() for line in ros_graph.group.output("puck_thrower") if THROW.search(line)]
-    while len(throws()) < 3 or max(truth, default=0) < float(throws()[-1][2]) * 1e9 + 500_000_000:
-        assert time.monotonic() < deadline, f"throws so far: {throws()}"
+    while (len(logged_throws(ros_graph)) < 3
+           or max(truth, default=0) < float(logged_throws(ros_graph)[-1][2]) * 1e9 + 500_000_000):
+        assert time.monotonic() < deadline, f"throws so far: {logged_throws(ros_graph)}"
         time.sleep(0.05)
-    got = throws()
+    got = logged_throws(ros_graph)
     times = [float(t[2]) for t in got]
     # on the schedule's grid (2.5, 3.0, 3.5 s): never early; a throw may come a few steps late
     # when the thrower heard the ground truth late on a loaded machine (2.503 s in one CI
@@ -57,7 +60,7 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
         assert any(abs(m.twist.twist.linear.x - float(vx)) < 0.03 and abs(m.twist.twist.linear.y - float(vy)) < 0.03
                    for m in soon), f"the throw at t={t} s never shows in the ground truth"
     time.sleep(1.0)
-    assert len(throws()) == 3, "max_throws not respected"
+    assert len(logged_throws(ros_graph)) == 3, "max_throws not respected"
 
 
 def test_per_rally_throws_again_once_the_puck_touched_the_bottom_board(ros_graph):
@@ -75,13 +78,10 @@ def test_per_rally_throws_again_once_the_puck_touched_the_bottom_board(ros_graph
                                           "rally_timeout": 60.0})
     ros_graph.start([cells.sim_node(), *cells.controller_nodes(), thrower])
     deadline = time.monotonic() + 90
-
-    def throws():
-        return [THROW.search(line).groups() for line in ros_graph.group.output("puck_thrower") if THROW.search(line)]
-    while len(throws()) < 2:
-        assert time.monotonic() < deadline, f"throws so far: {throws()}"
+    while len(logged_throws(ros_graph)) < 2:
+        assert time.monotonic() < deadline, f"throws so far: {logged_throws(ros_graph)}"
         time.sleep(0.05)
-    t1, t2 = (int(round(float(t[2]) * 1e9)) for t in throws())
+    t1, t2 = (int(round(float(t[2]) * 1e9)) for t in logged_throws(ros_graph))
     with lock:
         samples = sorted((s, y) for s, y in truth.items() if t1 < s < t2)
     # the samples right after a throw still show the old puck at the bottom (set_state lands a
@@ -103,7 +103,7 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
 
     def on_truth2(m):
         with lock:
-            truth2[ns(m.header.stamp)] = (m.pose.pose.position.x, m.twist.twist.linear.x, m.twist.twist.linear.y)
+            truth2[ns(m.header.stamp)] = (m.pose.pose.position.x, m.twist.twist.linear.x)
     node = ros_graph.node
     node.create_subscription(Odometry, "/sim/puck2/ground_truth", on_truth2, RELIABLE)
     set2 = node.create_publisher(Odometry, "/sim/puck2/set_state", RELIABLE)
@@ -119,8 +119,6 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
         with lock:
             return max(truth2, default=0)
 
-    def throws():
-        return [THROW.search(line).groups() for line in ros_graph.group.output("puck_thrower") if THROW.search(line)]
     deadline = time.monotonic() + 100
     # Throw k + 1 is due at 2.5 + k s. 0.45 s before (in the probe's view of sim time) the probe
     # launches puck2 from the left field towards the net, which it crosses ~0.7 s later. The
@@ -137,8 +135,8 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
         launch.pose.pose.position.x, launch.pose.pose.position.y, launch.pose.pose.orientation.w = -0.5, 0.8, 1.0
         launch.twist.twist.linear.x, launch.twist.twist.linear.y = 0.7, 1.0
         set2.publish(launch)
-        while len(throws()) < k + 1:
-            assert time.monotonic() < deadline, f"throws so far: {throws()}"
+        while len(logged_throws(ros_graph)) < k + 1:
+            assert time.monotonic() < deadline, f"throws so far: {logged_throws(ros_graph)}"
             time.sleep(0.05)
         with lock:
             at_due = truth2.get(int(round(due * 1e9)))
@@ -146,7 +144,7 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
             break
     else:
         pytest.fail("puck2's launch was never in flight when a throw was due")
-    t = float(throws()[k][2])
+    t = float(logged_throws(ros_graph)[k][2])
     out = "\n".join(ros_graph.group.output("puck_thrower"))
     # due at 2.5 + k s (a stalled thrower hears that sample a few steps late)
     assert re.search(rf"throw due at t={due:.1f}\d\d s: waiting for \['puck2'\] to cross the net away from left", out), out
@@ -156,5 +154,5 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
     with lock:
         near = [v for s, v in truth2.items() if abs(s * 1e-9 - t) <= 0.25]
     assert due + 0.05 <= t < due + 0.9, (due, t)
-    assert any(0.0 <= x <= 0.35 and vx > 0 for x, vx, _ in near), (t, near[::20])
+    assert any(0.0 <= x <= 0.35 and vx > 0 for x, vx in near), (t, near[::20])
     assert re.search(rf"throw {k + 1} at left t={t:.3f} s: .* \(in turn after \d\.\d\d s\)", out), out
