@@ -27,6 +27,7 @@
     min_throw_speed: 0.1        # m/s: slower set_state = placement, not a throw
     set_state_window: 0.5       # s for a set_state to show in the ground truth
     set_state_tolerance: 0.01   # m, m/s
+    set_state_hold: 2.5         # s an unexplained teleport waits for a late set_state (0: none)
     rally_timeout: 10.0         # s without a hit end a rally
     processing_delay: 0.02      # s of ground truth held back (late joint states / set_states)
     # Hits vs requests.

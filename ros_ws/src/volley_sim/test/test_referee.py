@@ -25,7 +25,7 @@ if _PLANNER not in sys.path:
 from volley_planner.flight_predictor import PuckState as FlightState  # noqa: E402
 from volley_planner.hit_request import HitRequest  # noqa: E402
 from volley_planner.impact_model import ImpactParams, solve_hit, task_from_paddle  # noqa: E402
-from volley_sim.referee import Referee, RefereeInputError, parse_feasibility  # noqa: E402
+from volley_sim.referee import Referee, RefereeConfig, RefereeInputError, parse_feasibility  # noqa: E402
 from volley_sim.sim_core import AirTableSim, PuckState  # noqa: E402
 from volley_sim.throws import release_velocity  # noqa: E402
 
@@ -36,12 +36,12 @@ class Run:
     """AirTableSim + Referee, fed exactly as the node feeds it (joint states, then ground
     truth, of every step). Arms are held or driven kinematically by ``drive(t) -> (q, qd)``."""
 
-    def __init__(self, sim: AirTableSim):
+    def __init__(self, sim: AirTableSim, config: RefereeConfig = RefereeConfig()):
         self.sim = sim
         sim.reset()
         self.cell = sim.cell
         self.kin = self.cell.kinematics()
-        self.ref = Referee(self.cell)
+        self.ref = Referee(self.cell, config)
         self.drive = {r: (lambda t, q=self.cell.rest_q(r): (q, np.zeros(3))) for r in ROBOTS}
         self.g = self.cell.gravity_in_plane
         self.c = self.cell.params["puck"]["linear_damping"]
@@ -229,6 +229,55 @@ def test_set_state_not_in_the_ground_truth_and_unexplained_teleports(sim):
     summ = run.ref.finish()
     assert run.kinds(summ) == ["throw", "rally_end", "reset"]
     assert summ["rallies"][0]["reason"] == "reset"
+
+
+def test_a_set_state_heard_seconds_late_still_counts_as_its_throw(sim):
+    """A reliable set_state lost on a loaded host reaches the referee at the writer's repair,
+    seconds after the sim applied it (a clean-clone CI run counted 2 throws so as resets). The
+    teleport holds the puck's processing until the late set_state, stamped before it, comes."""
+    run = Run(sim)
+    run.step(5)
+    t_throw = run.t
+    run.throw(0.4, 0.6, -1.5, 1.0, tell_referee=False)
+    run.step(1500)                                    # 1.5 s of ground truth, no set_state yet
+    assert run.ref.counts["set_state_holds"] == 1
+    assert [e.kind for e in run.ref.poll_events()] == []       # neither a throw nor a reset yet
+    assert run.ref.prev[0] < t_throw + 0.0015                    # held at the teleport
+    run.ref.add_set_state(t_throw, 0.4, 0.6, -1.5, 1.0)
+    run.step(5)
+    events = run.ref.poll_events()
+    assert [e.kind for e in events][:1] == ["throw"] and abs(events[0].t - t_throw) < 2e-3, events
+    assert run.ref.counts["throws"] == 1 and run.ref.counts["late_set_states"] == 1
+    assert run.ref.prev[0] > t_throw + 1.4                       # caught up at once
+    summ = run.ref.finish()
+    assert "reset" not in run.kinds(summ)
+
+
+def test_a_teleport_nobody_announces_is_a_reset_once_the_hold_is_over(sim):
+    run = Run(sim, RefereeConfig(set_state_hold=0.5))
+    run.step(5)
+    run.throw(0.4, 0.6, -1.5, 1.0)
+    run.step(50)
+    t_teleport = run.t
+    run.sim.set_puck_state(PuckState(0.5, 0.9, 0.0, 0.0, 0.0, 0.0))
+    run.step(400)
+    assert [e.kind for e in run.ref.poll_events()] == ["throw"]     # the reset waits
+    run.step(150)
+    events = run.ref.poll_events()
+    assert [e.kind for e in events] == ["rally_end", "reset"], events
+    assert abs(events[1].t - t_teleport) < 2e-3
+    assert run.ref.counts["set_state_holds"] == 1 and run.ref.counts["late_set_states"] == 0
+
+
+def test_without_a_hold_a_teleport_is_a_reset_at_once(sim):
+    run = Run(sim, RefereeConfig(set_state_hold=0.0))
+    run.step(5)
+    run.throw(0.4, 0.6, -1.5, 1.0)
+    run.step(50)
+    run.sim.set_puck_state(PuckState(0.5, 0.9, 0.0, 0.0, 0.0, 0.0))
+    run.step(30)
+    assert [e.kind for e in run.ref.poll_events()] == ["throw", "rally_end", "reset"]
+    assert run.ref.counts["set_state_holds"] == 0
 
 
 # --- hit accuracy ----------------------------------------------------------------------------

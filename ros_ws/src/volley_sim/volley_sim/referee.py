@@ -35,7 +35,13 @@ when its accumulated normal Δv reaches ``min_contact_dv``; a graze below that i
 Its time is the sample at which its first impulse acted. One registered paddle contact is
 one hit, however long the paddle carries the puck. A position inconsistent with the
 velocity (more than ``jump_tolerance`` off) is a teleport: a throw if it matches a pending
-``set_state``, else a reset (``/sim/reset``, a placement).
+``set_state``, else a reset (``/sim/reset``, a placement). A set_state can reach the referee
+seconds after the sim applied it (a reliable sample lost on a loaded host waits for the
+writer's repair), so a teleport that no pending set_state explains holds that puck's
+processing at the teleport, at most ``set_state_hold`` of its ground truth, for a late
+set_state (stamped before it) to match it; only then is it a reset. While a puck is held, the
+torque check waits too (its contact windows come from the pucks). ``counts``:
+``set_state_holds`` (teleports held), ``late_set_states`` (of those, explained by a late one).
 
 Rules
 -----
@@ -214,6 +220,7 @@ class RefereeConfig:
     min_throw_speed: float = 0.1        # m/s: slower set_state = placement, not a throw
     set_state_window: float = 0.5       # s: a set_state not seen in the ground truth by then is dropped
     set_state_tolerance: float = 0.01   # m / m/s
+    set_state_hold: float = 2.5         # s: an unexplained teleport waits this long for a late set_state
     hit_match_window: float = 0.05      # s
     processing_delay: float = 0.02      # s of ground truth held back (late set_state / joint states)
     rally_timeout: float = 10.0         # s without a hit ends the rally
@@ -540,12 +547,14 @@ class _PuckGame:
         self.prev_touch: dict = {}          # obj -> normal (nx, ny) at the previous sample
         self.contacts: dict[str, _Contact] = {}
         self.pending_set: list = []         # (t, x, y, vx, vy, wz)
+        self.held_at = None                 # stamp of the teleport held for a late set_state
         self.rally: _Rally | None = None
         self.rallies: list = []
         self.hits: list[dict] = []          # finalised hit reports
         self._open_hits: list = []          # (contact, record) awaiting their report
         self.impulses: list[tuple[float, float]] = []   # (t, x) of unexplained impulses, recent
         self.counts = {"throws": 0, "placements": 0, "resets": 0, "teleports": 0, "set_state_not_applied": 0,
+                       "set_state_holds": 0, "late_set_states": 0,
                        "unexplained_impulses": 0, "samples": 0, "missed_samples": 0,
                        "gaps": 0, "landed": 0}
         if self.others:
@@ -567,33 +576,66 @@ class _PuckGame:
         self.latest_t = t
 
     def add_set_state(self, t: float, x: float, y: float, vx: float, vy: float, wz: float) -> None:
-        if not math.isfinite(t) or t < self.latest_t - self.cfg.set_state_window:
+        # Older than the window before the ground truth processed so far (not the newest
+        # heard: a held teleport waits for exactly such a late one): taken as now.
+        processed = self.prev[0] if self.prev is not None else self.latest_t
+        if not math.isfinite(t) or t < processed - self.cfg.set_state_window:
             t = self.latest_t if math.isfinite(self.latest_t) else 0.0
         self.pending_set.append((t, x, y, vx, vy, wz))
 
     # --- ground-truth processing -------------------------------------------------------------
+    def _explains(self, s, t, x, y, vx, vy, jump: bool) -> bool:
+        """Set_state ``s`` is the sample (t, x, y, vx, vy): the sim applies a set_state at its
+        next step after it arrives, so the puck is then where it says, moved on by its
+        velocity and gravity since. "tight": it was applied about when stamped; "loose" (only
+        at a teleport): applied later."""
+        ts, xs, ys, vxs, vys, _ = s
+        tau = t - ts
+        if tau < -1e-9 or tau > self.cfg.set_state_window:
+            return False
+        tol = self.cfg.set_state_tolerance
+        if math.hypot(vx - vxs, vy - vys) > tol + (self.g + self.c * 20.0) * tau:
+            return False
+        if math.hypot(x - xs - vxs * tau, y - ys - vys * tau) <= tol + self.g * tau * tau:
+            return True
+        return jump and math.hypot(x - xs, y - ys) <= tol + (math.hypot(vxs, vys) + self.g * tau) * tau
+
     def _match_set_state(self, t, x, y, vx, vy, jump: bool):
-        cfg, keep, hit = self.cfg, [], None
+        keep, hit = [], None
         for s in self.pending_set:
-            ts, xs, ys, vxs, vys, _ = s
-            tau = t - ts
-            if tau > cfg.set_state_window:
+            if t - s[0] > self.cfg.set_state_window:
                 self.counts["set_state_not_applied"] += 1
                 continue
-            if hit is None and tau >= -1e-9:
-                # The sim applies a set_state at its next step after it arrives: the puck is
-                # then where it says, moved on by its velocity and gravity since. "tight": it
-                # was applied about when stamped; "loose" (only at a teleport): applied later.
-                tol = cfg.set_state_tolerance
-                tight = math.hypot(x - xs - vxs * tau, y - ys - vys * tau) <= tol + self.g * tau * tau
-                dv = math.hypot(vx - vxs, vy - vys) <= tol + (self.g + self.c * 20.0) * tau
-                loose = math.hypot(x - xs, y - ys) <= tol + (math.hypot(vxs, vys) + self.g * tau) * tau
-                if dv and (tight or (jump and loose)):
-                    hit = s
-                    continue
+            if hit is None and self._explains(s, t, x, y, vx, vy, jump):
+                hit = s
+                continue
             keep.append(s)
         self.pending_set = keep
         return hit
+
+    def _is_jump(self, prev, t, x, y, vx, vy) -> bool:
+        dt = t - prev[0]
+        return math.hypot(x - prev[1] - 0.5 * dt * (vx + prev[3]),
+                          y - prev[2] - 0.5 * dt * (vy + prev[4])) > self.cfg.jump_tolerance
+
+    def held(self) -> bool:
+        """The next sample is a teleport no pending set_state explains, and a late set_state
+        may still come (``set_state_hold`` of this puck's ground truth after it): its
+        processing waits there (module docstring)."""
+        if self.cfg.set_state_hold <= 0 or self.prev is None or not self.pending:
+            return False
+        t, x, y, vx, vy = self.pending[0]
+        if self.latest_t - t >= self.cfg.set_state_hold or t - self.prev[0] > self.cfg.max_sample_gap:
+            return False
+        if self.held_at == t:
+            return not any(self._explains(s, t, x, y, vx, vy, True) for s in self.pending_set)
+        if not self._is_jump(self.prev, t, x, y, vx, vy):
+            return False
+        if any(self._explains(s, t, x, y, vx, vy, True) for s in self.pending_set):
+            return False
+        self.held_at = t
+        self.counts["set_state_holds"] += 1
+        return True
 
     def _sample(self, t, x, y, vx, vy) -> None:
         self.counts["samples"] += 1
@@ -606,12 +648,12 @@ class _PuckGame:
             self.counts["gaps"] += 1
             self._close_all()
             prev = None
-        jump = False
-        if prev is not None:
-            dt = t - prev[0]
-            jump = math.hypot(x - prev[1] - 0.5 * dt * (vx + prev[3]),
-                              y - prev[2] - 0.5 * dt * (vy + prev[4])) > self.cfg.jump_tolerance
+        jump = prev is not None and self._is_jump(prev, t, x, y, vx, vy)
         applied = self._match_set_state(t, x, y, vx, vy, jump) if self.pending_set else None
+        if self.held_at is not None:
+            if self.held_at == t and applied is not None:
+                self.counts["late_set_states"] += 1
+            self.held_at = None
         if applied is not None:
             self._close_all()
             self.prev, self.prev_touch = (t, x, y, vx, vy), {}
@@ -970,7 +1012,7 @@ class _PuckGame:
                 self._end_rally(self.prev[0], "time_reset", None)
         self._close_all()
         self.prev, self.prev_touch, self.pending_set = None, {}, []
-        self.latest_t = -math.inf
+        self.latest_t, self.held_at = -math.inf, None
 
     def summary(self) -> dict:
         """This puck's part of finish() (call after the Referee settled everything)."""
@@ -1007,7 +1049,9 @@ class Referee:
         self.g = float(cell.gravity_in_plane)
         self.w2, self.length = float(t["width"]) / 2, float(t["length"])
         self.net_h, self.net_ht = float(t["net_height"]), float(t["net_thickness"]) / 2
-        history = max(config.history, 4 * config.hit_match_window)
+        # a puck held for a late set_state is processed up to set_state_hold late: the
+        # paddle history its contacts need must still be there
+        history = max(config.history, 4 * config.hit_match_window, config.set_state_hold + 0.5)
         self.paddles = _Paddles(cell, self.robots, history)
         self.tracks = {name: _Track(history) for name in self.pucks}
 
@@ -1102,8 +1146,15 @@ class Referee:
             st["t_first"] = t
         st["t_last"] = t
         buf.append((t, tau))
-        if len(buf) > 64 and buf[0][0] < t - self.cfg.torque_check_delay:
-            self._check_torques(robot, t - self.cfg.torque_check_delay)
+        until = min(t - self.cfg.torque_check_delay, self._contacts_known_until())
+        if len(buf) > 64 and buf[0][0] < until:
+            self._check_torques(robot, until)
+
+    def _contacts_known_until(self) -> float:
+        """Up to where every contact window of the torque check is known: before the
+        guard of a contact at the teleport a held puck waits at."""
+        held = [g.pending[0][0] for g in self.games.values() if g.held_at is not None and g.pending]
+        return min(held) - self.cfg.contact_guard_before - self.dt if held else math.inf
 
     def add_feasibility(self, rec: FeasibilityRecord) -> None:
         if rec.robot not in self.plans:
@@ -1171,8 +1222,9 @@ class Referee:
         return ev
 
     # --- ground-truth processing -------------------------------------------------------------
-    def _process(self, until: float) -> None:
-        """Every puck's samples up to ``until``, in one time order (ties: puck list order)."""
+    def _process(self, until: float, hold: bool = True) -> None:
+        """Every puck's samples up to ``until``, in one time order (ties: puck list order); a
+        puck held for a late set_state stops at its teleport (unless not ``hold``)."""
         games = list(self.games.values())
         done = []
         while True:
@@ -1182,6 +1234,9 @@ class Referee:
                     best = g
             if best is None:
                 break
+            if hold and best.held():
+                games.remove(best)
+                continue
             best._sample(*best.pending.popleft())
             if best not in done:
                 done.append(best)
@@ -1309,7 +1364,7 @@ class Referee:
     def restart_time(self) -> None:
         """The sim's time line restarted (a new sim process): settle what the old one left,
         end the rallies and forget the old time line's samples and plans."""
-        self._process(math.inf)
+        self._process(math.inf, hold=False)
         for r in self.robots:
             self._check_torques(r, math.inf)
             self.paddles.times[r].clear()
@@ -1325,7 +1380,7 @@ class Referee:
         """Process everything still held back and return the summary (JSON-ready). Idempotent."""
         if self.finished is not None:
             return self.finished
-        self._process(math.inf)
+        self._process(math.inf, hold=False)
         for r in self.robots:
             self._check_torques(r, math.inf)
         for g in self.games.values():

@@ -89,6 +89,8 @@ _CONFIG_DOC = {
     "min_throw_speed": ("m/s: a slower set_state is a placement, not a throw", (0.0, 20.0)),
     "set_state_window": ("s of sim time a set_state may take to show in the ground truth", (1e-3, 10.0)),
     "set_state_tolerance": ("m and m/s: match of a set_state with the ground truth", (1e-4, 1.0)),
+    "set_state_hold": ("s of a puck's ground truth an unexplained teleport waits for a late set_state "
+                       "(0: none; the torque check waits with it)", (0.0, 5.0)),
     "hit_match_window": ("s: a hit request matches a contact when |t_hit - t_contact| is within this", (1e-3, 1.0)),
     "processing_delay": ("s of sim time the ground truth is held back for late joint states/set_states",
                          (0.0, 1.0)),
@@ -483,8 +485,12 @@ class RefereeNode(Node):
                                + ", ".join(f"{r} {s[f'{n}/hits/{r}']}" for r in self.robots) for n in self.pucks[1:])
             juggle = (f"; juggle ({len(self.pucks)} pucks): {j['hits']} hits, max {j['max_hits_in_a_row']} in a row "
                       f"(now {j['hits_in_a_row']}), {len(j['faults'])} faults; {others}")
+        holds = sum(p["counts"]["set_state_holds"] for p in summ["pucks"].values())
+        late = sum(p["counts"]["late_set_states"] for p in summ["pucks"].values())
+        held = f"; {holds} teleports held for a late set_state, {late} of them throws heard late" if holds else ""
         return (f"summary: {s['throws']} throws, {s['rallies_ended']} rallies (max length {s['max_rally_length']}) "
-                f"up to t={summ['t_end']:.3f} s sim time; {per}{juggle}; rejected={dict(self.rejected) or 0}{where}")
+                f"up to t={summ['t_end']:.3f} s sim time; {per}{juggle}{held}; "
+                f"rejected={dict(self.rejected) or 0}{where}")
 
 
 def main(args=None) -> int:
