@@ -153,6 +153,51 @@ def test_grandchildren_do_not_survive_stop():
     assert "1 leftover(s) SIGKILLed" in format_exit_table([r])
 
 
+def test_children_get_sigterm_when_the_group_owner_is_killed(tmp_path):
+    """A SIGKILLed owner (say a pytest killed by CI) runs no cleanup: its children must not
+    run on in their own sessions. They get SIGTERM (the parent-death signal), so they can
+    still shut down cleanly."""
+    marker = tmp_path / "terminated"
+    child = textwrap.dedent(f"""
+        import signal, sys, time
+        def on_term(*_):
+            open({str(marker)!r}, "w").write("SIGTERM")
+            sys.exit(0)
+        signal.signal(signal.SIGTERM, on_term)
+        print("ready", flush=True)
+        while True:
+            time.sleep(0.05)
+    """)
+    owner = textwrap.dedent(f"""
+        import sys, time
+        from volley_bringup.orchestration import ProcessGroup
+        group = ProcessGroup({DOMAIN}, echo=False)
+        pid = group.start_process("child", [sys.executable, "-c", {child!r}])
+        assert group.wait_for_output("child", "ready", timeout=10)
+        print("child", pid, flush=True)
+        time.sleep(60)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", owner], stdout=subprocess.PIPE, text=True)
+    pid = None
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("child "), line
+        pid = int(line.split()[1])
+        assert alive(pid)
+        proc.kill()
+        proc.wait(10)
+        deadline = time.monotonic() + 10
+        while alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not alive(pid)
+        assert marker.read_text() == "SIGTERM"
+    finally:
+        proc.kill()
+        proc.wait(10)
+        if pid is not None and alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
 def test_context_manager_stops_everything_when_the_body_raises():
     with pytest.raises(RuntimeError):
         with ProcessGroup(DOMAIN, echo=False) as group:

@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import ctypes
 import enum
 import fcntl
+import functools
 import hashlib
 import json
 import os
@@ -239,12 +241,28 @@ class _Child:
         return self.popen.pid
 
 
-def _default_stop_signals() -> None:
-    """Runs in the child before exec: a shell without job control starts background jobs
-    with SIGINT ignored, and an ignored disposition survives exec, so a node started from
-    such a shell (CI, `make ... &`) would never see our SIGINT. Restore the defaults."""
+#: prctl(2) option: the signal a child gets when the thread that started it dies.
+PR_SET_PDEATHSIG = 1
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+
+
+def _child_setup(parent_pid: int) -> None:
+    """Runs in the child before exec.
+
+    - A shell without job control starts background jobs with SIGINT ignored, and an
+      ignored disposition survives exec, so a node started from such a shell (CI,
+      `make ... &`) would never see our SIGINT. Restore the defaults.
+    - SIGTERM when the parent dies (Linux parent-death signal): a parent killed by a signal
+      (a SIGTERMed or SIGKILLed pytest, whose fixture cleanup never runs) would otherwise
+      leave its nodes running in their own sessions. SIGTERM, not SIGKILL, so a recorder
+      still finalises its bag. The signal follows the *thread* that called Popen: start
+      groups from a thread that lives as long as they do (the main thread does)."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if _LIBC is not None:
+        _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        if os.getppid() != parent_pid:      # the parent died before prctl took effect
+            os._exit(1)
 
 
 class ProcessGroup:
@@ -297,7 +315,7 @@ class ProcessGroup:
             stderr=subprocess.STDOUT,
             env=self._env,
             start_new_session=True,
-            preexec_fn=_default_stop_signals,
+            preexec_fn=functools.partial(_child_setup, os.getpid()),
         )
         child = _Child(name, popen, required, collections.deque(maxlen=self._keep_lines))
         child.reader = threading.Thread(target=self._pump, args=(child,), name=f"log:{name}", daemon=True)
