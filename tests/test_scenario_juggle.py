@@ -18,7 +18,9 @@ def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
     excess = {r: s["torque"][r]["max_excess"] for r in ("left", "right")}
     print(f"\njuggle {SIM_TIME:g} s: {jug['hits']} hits, max {jug['max_hits_in_a_row']} in a row, "
           f"{len(jug['faults'])} faults {[(f['puck'], f['reason'], f['hits_in_a_row']) for f in jug['faults']]}; "
-          f"hits per puck and robot {hits}; torque max excess outside contacts {excess}")
+          f"hits per puck and robot {hits}; torque max excess outside contacts {excess}; hit error medians "
+          f"{s['hit_accuracy'].get('position_error_mm_median', float('nan')):.2f} mm, "
+          f"|{s['hit_accuracy'].get('timing_error_ms_median_abs', float('nan')):.1f}| ms")
     assert set(pucks) == {"puck", "puck2"}
     # both pucks were in the air together and both robots hit both of them
     assert all(hits[p][r] >= 1 for p in pucks for r in ("left", "right")), hits

@@ -213,6 +213,11 @@ def _referee_lines(s: dict) -> list[str]:
     rallies = s["rallies"] + ([s["rally_open"]] if s.get("rally_open") and s["rally_open"]["length"] else [])
     longest = max((r["length"] for r in rallies), default=0)
     lines = [f"throws {sc['throws']}, rallies {len(rallies)}, longest rally {longest} returns"]
+    acc = s.get("hit_accuracy", {})
+    if acc.get("matched"):
+        ok = acc["position_error_mm_median"] <= 5.0 and acc["timing_error_ms_median_abs"] <= 2.0
+        lines.append(f"hit accuracy, all {acc['matched']} matched hits (goal: medians <= 5 mm, <= 2 ms: "
+                     f"{'met' if ok else 'not met'}): {_hit_errors(acc)}")
     jug = s.get("juggle")
     if jug and len(s.get("pucks", {})) > 1:
         lines.append(f"juggling {', '.join(s['pucks'])}: {jug['hits']} hits, at most {jug['max_hits_in_a_row']} "
@@ -228,15 +233,21 @@ def _referee_lines(s: dict) -> list[str]:
             lines.append(f"{who}: hits {gs[f'hits/{r}']}, returns {gs[f'returns/{r}']}, net faults "
                          f"{gs[f'net_faults/{r}']}, outs {gs[f'outs/{r}']}")
             if h.get("matched"):
-                lines.append(f"{who}: {h['matched']} hits matched a request: position error mean "
-                             f"{h['position_error_mm_mean']:.2f} mm (max {h['position_error_mm_max']:.2f}), timing "
-                             f"error mean {h['timing_error_ms_mean_abs']:.1f} ms (max {h['timing_error_ms_max_abs']:.1f})")
+                lines.append(f"{who}: {h['matched']} hits matched a request: {_hit_errors(h)}")
         lines.append(f"{r}: plans executed {t['plans_execute']} (refused by the controller "
                      f"{t.get('plans_refused', 0)}), stopped {t['plans_stop']}; torques checked "
                      f"against their certified bounds {t['checked']}: outside {t['violations']} (max excess "
                      f"{t['max_excess']:.3f} Nm); around contacts {t.get('during_contact', 0)} (max excess "
                      f"{t.get('during_contact_max_excess', 0.0):.3f} Nm, not certified)")
     return lines
+
+
+def _hit_errors(h: dict) -> str:
+    """Position and timing errors of referee.hit_error_stats (median first: the goals are medians)."""
+    return (f"position error median {h['position_error_mm_median']:.2f} mm (mean {h['position_error_mm_mean']:.2f}, "
+            f"max {h['position_error_mm_max']:.2f}), timing error median |{h['timing_error_ms_median_abs']:.1f}| ms "
+            f"(signed {h['timing_error_ms_median']:+.1f}, + late; mean |{h['timing_error_ms_mean_abs']:.1f}|, "
+            f"max |{h['timing_error_ms_max_abs']:.1f}|)")
 
 
 def _env_domain_or_free() -> int:

@@ -25,7 +25,8 @@ if _PLANNER not in sys.path:
 from volley_planner.flight_predictor import PuckState as FlightState  # noqa: E402
 from volley_planner.hit_request import HitRequest  # noqa: E402
 from volley_planner.impact_model import ImpactParams, solve_hit, task_from_paddle  # noqa: E402
-from volley_sim.referee import Referee, RefereeConfig, RefereeInputError, parse_feasibility  # noqa: E402
+from volley_sim.referee import (PaddleSample, Referee, RefereeConfig, RefereeInputError, _closest_approach,  # noqa: E402
+                               hit_error_stats, parse_feasibility)
 from volley_sim.sim_core import AirTableSim, PuckState  # noqa: E402
 from volley_sim.throws import release_velocity  # noqa: E402
 
@@ -281,6 +282,32 @@ def test_without_a_hold_a_teleport_is_a_reset_at_once(sim):
 
 
 # --- hit accuracy ----------------------------------------------------------------------------
+def test_the_closest_approach_is_found_between_the_samples():
+    """A paddle moving at 1 m/s along x, sampled every ms; the requested position is where
+    it is at t = 2.6 ms: the nearest sample alone (3 ms) would be 0.4 ms late and 0.4 mm
+    off, refined on the segments it is exact."""
+    samples = [PaddleSample(1e-3 * k, (1e-3 * k, 0.5, 0.1 * k), (1.0, 0.0, 100.0), (0.0, 0.0), (1.0, 0.0))
+               for k in range(7)]
+    c = _closest_approach(samples, (2.6e-3, 0.5001))
+    assert c.t == pytest.approx(2.6e-3, abs=1e-9)
+    assert c.x[0] == pytest.approx(2.6e-3) and c.x[2] == pytest.approx(0.26) and c.xd == (1.0, 0.0, 100.0)
+    assert _closest_approach(samples, (-1.0, 0.5)).t == 0.0          # before the first sample: the first
+    assert _closest_approach(samples[:1], (2.6e-3, 0.5)).t == 0.0     # one sample: that one
+    assert _closest_approach([], (0.0, 0.0)) is None
+
+
+def test_hit_error_stats_give_means_medians_and_the_signed_timing():
+    def hit(pos, tim):
+        return {"timing_error_ms": tim, "at_closest": {"position_error_mm": pos, "velocity_error": 0.1}}
+    hits = [hit(1.0, 3.0), hit(2.0, -1.0), hit(9.0, 2.0), {"timing_error_ms": None, "at_closest": None}]
+    st = hit_error_stats(hits)
+    assert st["matched"] == 3                           # the unmatched one is left out
+    assert st["position_error_mm_median"] == 2.0 and st["position_error_mm_mean"] == pytest.approx(4.0)
+    assert st["timing_error_ms_median"] == 2.0 and st["timing_error_ms_median_abs"] == 2.0
+    assert st["timing_error_ms_mean_abs"] == pytest.approx(2.0) and st["timing_error_ms_max_abs"] == 3.0
+    assert hit_error_stats([]) == {"matched": 0}
+
+
 @pytest.mark.parametrize("shift", [0.0, 0.010])
 def test_hit_errors_against_the_request(sim, shift):
     """The request asks for the paddle state the stroke has at t_h + shift, labelled
@@ -304,6 +331,10 @@ def test_hit_errors_against_the_request(sim, shift):
     assert h["at_contact"]["position_error_mm"] == pytest.approx(expected, abs=0.3)
     assert h["contact_minus_t_hit_ms"] == pytest.approx(-2e3 * shift, abs=2.0)
     assert summ["hit_stats"]["left"]["matched"] == 1
+    acc = summ["hit_accuracy"]       # every robot and puck: here the one hit
+    assert acc["matched"] == 1 and acc["timing_error_ms_median"] == pytest.approx(h["timing_error_ms"])
+    assert acc["timing_error_ms_median_abs"] == pytest.approx(abs(h["timing_error_ms"]))
+    assert acc["position_error_mm_median"] == pytest.approx(h["at_closest"]["position_error_mm"])
 
 
 def test_a_request_far_from_the_contact_does_not_match(sim):

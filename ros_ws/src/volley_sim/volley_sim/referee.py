@@ -82,8 +82,10 @@ The request is the latest (by arrival) ``hit_request`` of that robot with
 see *Several pucks*). Compared in the robot's base frame (the
 request's frame): at the contact (the paddle state at the contact's first sample -- the soft
 contact starts before the paddle centre reaches the hit state) and at the *closest
-approach*, the paddle sample within t_hit ± ``hit_match_window`` whose centre is nearest
-to the requested position. Timing error = t_closest - t_hit (positive: late); position
+approach*, the point within t_hit ± ``hit_match_window`` where the paddle centre came
+nearest to the requested position (the nearest sample, refined on the segments to its
+neighbours, states linear in time between them: sub-step timing). Timing error =
+t_closest - t_hit (positive: late); position
 error in mm, orientation error (wrapped) in rad, velocity errors |ẋ - ẋ_h| (m/s) and
 |ω - ω_h| (rad/s).
 
@@ -168,7 +170,8 @@ Event kinds: throw, hit, return_ok, net_fault, out, reach_over, landed, rally_en
 torque_violation (the first violating sample of each plan; all are counted) and, with
 several pucks, puck_contact. ``score()``
 is a flat dict of counters (the /referee/score KeyValues), ``finish()`` the summary: score,
-rallies, hits, torque statistics per robot and per plan, events. What the referee could not
+rallies, hits, torque statistics per robot and per plan, events, and ``hit_accuracy``: the
+hit errors (mean, median, max) of every robot and puck together. What the referee could not
 see is counted, not guessed: ``missed_samples`` (ground-truth steps lost on the way, from
 the stamps and the cell's timestep), per robot missed effort commands, ``t_first`` (the
 first ground truth heard; a throw applied shortly before it still counts at that sample),
@@ -379,6 +382,40 @@ class PaddleSample:
     axis: tuple         # (cos, sin) of the paddle axis, table frame
 
 
+def _closest_approach(samples: list, x) -> PaddleSample | None:
+    """The point of the paddle's path nearest to the requested position ``x`` (base frame):
+    the nearest sample, refined on the segments to its neighbours (linear in time between
+    1 ms samples). Why refined: a motion's 1 ms grid ends at t_hit, which lies a fraction of
+    a sim step off the sampled stamps, so the nearest sample alone quantises the timing
+    error to whole steps plus that fraction (+0.4 ms, +1.4 ms, ... in a human run)."""
+    if not samples:
+        return None
+    dist = [math.hypot(s.x[0] - x[0], s.x[1] - x[1]) for s in samples]
+    i = min(range(len(samples)), key=dist.__getitem__)
+    best, best_d = samples[i], dist[i]
+    for a, b in ((i - 1, i), (i, i + 1)):
+        if a < 0 or b >= len(samples):
+            continue
+        pa, pb = samples[a], samples[b]
+        ex, ey = pb.x[0] - pa.x[0], pb.x[1] - pa.x[1]
+        ee = ex * ex + ey * ey
+        if ee <= 0.0:
+            continue
+        u = min(max(((x[0] - pa.x[0]) * ex + (x[1] - pa.x[1]) * ey) / ee, 0.0), 1.0)
+        d = math.hypot(pa.x[0] + u * ex - x[0], pa.x[1] + u * ey - x[1])
+        if d < best_d:
+            best, best_d = _between(pa, pb, u), d
+    return best
+
+
+def _between(a: PaddleSample, b: PaddleSample, u: float) -> PaddleSample:
+    """Linear interpolation from ``a`` (u = 0) to ``b`` (u = 1); angles along the short way."""
+    def lerp(p, q):
+        return tuple(pi + u * (qi - pi) for pi, qi in zip(p, q))
+    x = lerp(a.x[:2], b.x[:2]) + (a.x[2] + u * _wrap(b.x[2] - a.x[2]),)
+    return PaddleSample(a.t + u * (b.t - a.t), x, lerp(a.xd, b.xd), lerp(a.centre, b.centre), lerp(a.axis, b.axis))
+
+
 class _Paddles:
     """Forward kinematics of the paddles and their recent history."""
 
@@ -521,6 +558,24 @@ class _Track:
     def clear(self) -> None:
         self.times.clear()
         self.xy.clear()
+
+
+def hit_error_stats(hits) -> dict:
+    """Errors of the hit reports ``hits`` that matched a request, at the closest approach:
+    position (mm) and timing (ms, signed: positive = late) -- mean, median (the issue's goals
+    are medians: <= 5 mm, <= 2 ms) and max -- and the mean velocity error."""
+    hs = [h for h in hits if h.get("at_closest")]
+    if not hs:
+        return {"matched": 0}
+    pos = [h["at_closest"]["position_error_mm"] for h in hs]
+    signed = [h["timing_error_ms"] for h in hs]
+    tim = np.abs(signed)
+    vel = [h["at_closest"]["velocity_error"] for h in hs]
+    return {"matched": len(hs), "position_error_mm_mean": float(np.mean(pos)),
+            "position_error_mm_median": float(np.median(pos)), "position_error_mm_max": float(np.max(pos)),
+            "timing_error_ms_mean_abs": float(np.mean(tim)), "timing_error_ms_median_abs": float(np.median(tim)),
+            "timing_error_ms_median": float(np.median(signed)), "timing_error_ms_max_abs": float(np.max(tim)),
+            "velocity_error_mean": float(np.mean(vel))}
 
 
 class _PuckGame:
@@ -922,14 +977,10 @@ class _PuckGame:
         if at_contact is not None:
             rec["at_contact"] = self._errors(at_contact, req)
         w = self.cfg.hit_match_window
-        best = None
-        for s in self.paddles.window(rec["robot"], req.t_hit - w, req.t_hit + w):
-            d = math.hypot(s.x[0] - req.x[0], s.x[1] - req.x[1])
-            if best is None or d < best[0]:
-                best = (d, s)
-        if best is not None:
-            rec["at_closest"] = self._errors(best[1], req)
-            rec["timing_error_ms"] = 1e3 * (best[1].t - req.t_hit)
+        closest = _closest_approach(self.paddles.window(rec["robot"], req.t_hit - w, req.t_hit + w), req.x)
+        if closest is not None:
+            rec["at_closest"] = self._errors(closest, req)
+            rec["timing_error_ms"] = 1e3 * (closest.t - req.t_hit)
 
     def near_contact(self, robot: str, t: float) -> bool:
         """Whether ``t`` lies in the guard window around a contact of this puck with
@@ -958,15 +1009,7 @@ class _PuckGame:
 
     # --- reports -----------------------------------------------------------------------------
     def hit_stats(self, robot) -> dict:
-        hs = [h for h in self.hits if h["robot"] == robot and h.get("at_closest")]
-        if not hs:
-            return {"matched": 0}
-        pos = [h["at_closest"]["position_error_mm"] for h in hs]
-        tim = [abs(h["timing_error_ms"]) for h in hs]
-        vel = [h["at_closest"]["velocity_error"] for h in hs]
-        return {"matched": len(hs), "position_error_mm_mean": float(np.mean(pos)),
-                "position_error_mm_max": float(np.max(pos)), "timing_error_ms_mean_abs": float(np.mean(tim)),
-                "timing_error_ms_max_abs": float(np.max(tim)), "velocity_error_mean": float(np.mean(vel))}
+        return hit_error_stats([h for h in self.hits if h["robot"] == robot])
 
     def score_head(self) -> dict:
         """This puck's game counters (the first keys of /referee/score)."""
@@ -989,8 +1032,9 @@ class _PuckGame:
         hs = self.hit_stats(robot)
         out = {f"hits_matched/{robot}": hs["matched"]}
         if hs["matched"]:
-            out[f"hit_position_error_mm_mean/{robot}"] = hs["position_error_mm_mean"]
-            out[f"hit_timing_error_ms_mean_abs/{robot}"] = hs["timing_error_ms_mean_abs"]
+            for k in ("position_error_mm_mean", "position_error_mm_median", "timing_error_ms_mean_abs",
+                      "timing_error_ms_median_abs"):
+                out[f"hit_{k}/{robot}"] = hs[k]
         return out
 
     def score(self) -> dict:
@@ -1395,6 +1439,8 @@ class Referee:
             "config": asdict(self.cfg), "score": self.score(),
             "counts": first["counts"], "per": first["per"], "rallies": first["rallies"],
             "rally_open": first["rally_open"], "hits": first["hits"], "hit_stats": first["hit_stats"],
+            # every robot's hits of every puck: the figure the issue's accuracy goals are about
+            "hit_accuracy": hit_error_stats([h for g in self.games.values() for h in g.hits]),
             "torque": {r: dict(self.torque[r]) for r in self.robots},
             "plans": list(self.plan_stats.values()),
             "events": [e.to_dict() for e in self.events], "events_total": self.n_events,
