@@ -254,6 +254,30 @@ def test_a_set_state_heard_seconds_late_still_counts_as_its_throw(sim):
     assert "reset" not in run.kinds(summ)
 
 
+def test_the_torque_check_waits_while_a_puck_is_held(sim):
+    """Its contact windows come from the pucks: effort commands after the held teleport are
+    not checked until the puck's processing goes on (none of these is in a plan: each checked
+    one counts as ``unplanned``)."""
+    run = Run(sim)
+
+    def step_with_efforts(n):
+        for _ in range(n):
+            run.step()
+            run.ref.add_effort("left", run.t, (0.0, 0.0, 0.0))
+
+    step_with_efforts(400)
+    t_throw = run.t
+    run.throw(0.4, 0.6, -1.5, 1.0, tell_referee=False)
+    step_with_efforts(1000)
+    checked = run.ref.torque["left"]["unplanned"]
+    assert checked > 0 and run.ref.efforts["left"][0][0] < t_throw + 0.002   # none checked past the hold
+    run.ref.add_set_state(t_throw, 0.4, 0.6, -1.5, 1.0)
+    step_with_efforts(100)
+    # caught up: everything older than torque_check_delay (0.2 s) is checked now
+    assert run.ref.efforts["left"][0][0] > run.t - 0.2 - 0.002
+    assert run.ref.torque["left"]["unplanned"] > checked + 800
+
+
 def test_a_teleport_nobody_announces_is_a_reset_once_the_hold_is_over(sim):
     run = Run(sim, RefereeConfig(set_state_hold=0.5))
     run.step(5)
