@@ -30,6 +30,7 @@ HERE = Path(__file__).resolve().parent
 IDLE_NODE = """
 import sys
 import rclpy
+import rclpy.executors
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from volley_description.node_runtime import make_executor, spin_once
@@ -40,7 +41,7 @@ print("ready", flush=True)
 try:
     while rclpy.ok():
         spin_once(executor, node.context, 0.1)
-except KeyboardInterrupt:
+except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
     pass
 """
 
@@ -61,16 +62,22 @@ def main() -> int:
     domain = allocate_domain_id()
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    rclpy.init()
-    node = rclpy.create_node("clock_cost_bench")
-    pub = node.create_publisher(Clock, "/clock", 10)
+    node = None
     try:
+        rclpy.init()
+        node = rclpy.create_node("clock_cost_bench")
+        pub = node.create_publisher(Clock, "/clock", 10)
         with ProcessGroup(domain, echo=False) as group:
             pids = {v: group.start_process(v, [sys.executable, "-c", IDLE_NODE, v]) for v in ("off", "on")}
             for v in pids:
                 if not group.wait_for_output(v, "ready", timeout=30):
                     raise SystemExit(f"the idle node '{v}' did not start: {group.output(v)}")
-            time.sleep(2.0)                          # discovery
+            deadline = time.monotonic() + 30         # the "on" node's /clock reader matched
+            while pub.get_subscription_count() < 1:
+                if time.monotonic() > deadline:
+                    raise SystemExit("the use_sim_time node never subscribed to /clock")
+                time.sleep(0.1)
+            time.sleep(1.0)
             before = {v: cpu_seconds(p) for v, p in pids.items()}
             msg, n, t0 = Clock(), 0, time.monotonic()
             print(f"publishing /clock at {args.rate:g} Hz for {args.seconds:g} s ...", flush=True)
@@ -82,7 +89,8 @@ def main() -> int:
             wall = time.monotonic() - t0
             cpu = {v: 100.0 * (cpu_seconds(p) - before[v]) / wall for v, p in pids.items()}
     finally:
-        node.destroy_node()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
         release_domain_id(domain)
     rate = n / wall

@@ -225,8 +225,10 @@ def test_rate_offset_topics_and_clock(ros_graph, tmp_path):
     normal, clock1 = play("play1")
     fast, clock2 = play("play2", "--rate", "2", "--clock")
     assert [x for _, x in normal] == [x for _, x in fast] == [float(i) for i in range(101)]
-    span1, span2 = normal[-1][0] - normal[0][0], fast[-1][0] - fast[0][0]
-    assert 1.7 < span1 < 2.6, span1                 # recorded 2.0 s
+    # From the 11th message on: a probe busy when the replay starts hears the first ones late
+    # and all at once (a loaded clean-clone run measured 1.67 s from the first)
+    span1, span2 = normal[-1][0] - normal[10][0], fast[-1][0] - fast[10][0]
+    assert 1.5 < span1 < 2.4, span1                 # recorded 1.8 s from the 11th message
     assert 1.6 < span1 / span2 < 2.4, (span1, span2)  # --rate 2 halves it
     assert clock1 == []                               # no /clock unless asked
     assert clock2 == sorted(clock2) and len(clock2) == 101  # the recorded /clock

@@ -27,7 +27,7 @@ pytestmark = pytest.mark.timeout(120)
 THROW = re.compile(r"throw (\d+) at (\w+) t=([\d.]+) s")
 APPLIED = re.compile(r"puck set to .* at t=([\d.]+) s")
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-MAX_SIM_TIME = 3.8
+MAX_SIM_TIME = 4.3
 
 
 def feasibility(robot, plan_id, t0, t1, lo, hi, **over):
@@ -100,7 +100,11 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
         time.sleep(0.02)
     t0 = round(last[0] + 1.2, 3)                 # stamp = the newest ground truth the referee heard
     t1 = round(t0 + 0.3, 3)
-    assert t1 < MAX_SIM_TIME - 0.1, f"the graph came up too late (sim time {last[0]})"
+    # The last score the probe gets is a periodic one (on SIGTERM the context is down before
+    # the summary): efforts younger than torque_check_delay (0.2 s) at the end are checked only
+    # in finish(), so the window must end before that plus a score period. In one loaded CI
+    # run it ended 0.1-0.3 s before a 3.8 s end: the last score counted 298 of 299 samples.
+    assert t1 < MAX_SIM_TIME - 0.4, f"the graph came up too late (sim time {last[0]})"
     publish_when_matched(feas["left"], feasibility("left", "probe-left", t0, t1, -18.4, 18.4))
     publish_when_matched(feas["right"], feasibility("right", "probe-right", t0, t1, 0.0, 0.0))
 

@@ -243,7 +243,19 @@ class _Child:
 
 #: prctl(2) option: the signal a child gets when the thread that started it dies.
 PR_SET_PDEATHSIG = 1
-_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+
+def _load_prctl():
+    """libc's prctl, looked up here in the parent: the child must not run the dynamic loader
+    between fork and exec (its lock may be held by another thread of the parent)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    fn = ctypes.CDLL(None, use_errno=True).prctl
+    fn.argtypes = (ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong)
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_PRCTL = _load_prctl()
 
 
 def _child_setup(parent_pid: int) -> None:
@@ -259,8 +271,8 @@ def _child_setup(parent_pid: int) -> None:
       groups from a thread that lives as long as they do (the main thread does)."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if _LIBC is not None:
-        _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if _PRCTL is not None:
+        _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
         if os.getppid() != parent_pid:      # the parent died before prctl took effect
             os._exit(1)
 

@@ -155,23 +155,26 @@ def min_distance(a: PuckScript, b: PuckScript) -> float:
     return min(d) if d else math.inf
 
 
-def events_by_step(scripts, t_end: float) -> dict:
-    """step -> [("set_state" | "puck", name, values)] in feeding order."""
+def events_by_step(scripts, t_end: float, set_state_delay=None) -> dict:
+    """step -> [("set_state" | "puck", name, values)] in feeding order; ``set_state_delay``:
+    {puck: s} -- that puck's set_states arrive this much later (with their own stamps)."""
     out: dict = {}
     for s in scripts:
+        late = (set_state_delay or {}).get(s.name, 0.0)
         for st in s.set_states:
-            out.setdefault(int(round(st[0] / DT)), []).append(("set_state", s.name, st))
+            out.setdefault(int(round((st[0] + late) / DT)), []).append(("set_state", s.name, st))
         for sm in s.samples:
             out.setdefault(int(round(sm[0] / DT)), []).append(("puck", s.name, sm))
     return {k: v for k, v in out.items() if k * DT <= t_end + 1e-9}
 
 
-def feed(ref, cell, scripts, t_end: float, t_start: float = 0.5, each_step=None) -> None:
+def feed(ref, cell, scripts, t_end: float, t_start: float = 0.5, each_step=None, set_state_delay=None) -> None:
     """Feed ``ref`` (a volley_sim.referee.Referee) as the node would: every step the joint
     states of both arms at rest, then each puck's set_state / ground truth of that step;
-    ``each_step(t)`` after them (effort commands, requests)."""
+    ``each_step(t)`` after them (effort commands, requests); ``set_state_delay`` as in
+    events_by_step."""
     rest = {r: tuple(float(v) for v in cell.rest_q(r)) for r in ref.robots}
-    steps = events_by_step(scripts, t_end)
+    steps = events_by_step(scripts, t_end, set_state_delay)
     for k in range(int(round(t_start / DT)), int(round(t_end / DT)) + 1):
         t = _t(k)
         for r, q in rest.items():

@@ -38,9 +38,10 @@ velocity (more than ``jump_tolerance`` off) is a teleport: a throw if it matches
 ``set_state``, else a reset (``/sim/reset``, a placement). A set_state can reach the referee
 seconds after the sim applied it (a reliable sample lost on a loaded host waits for the
 writer's repair), so a teleport that no pending set_state explains holds that puck's
-processing at the teleport, at most ``set_state_hold`` of its ground truth, for a late
-set_state (stamped before it) to match it; only then is it a reset. While a puck is held, the
-torque check waits too (its contact windows come from the pucks). ``counts``:
+processing at the teleport, at most ``set_state_hold`` of ground truth, for a late set_state
+(stamped before it) to match it; only then is it a reset. While a puck is held, every puck
+waits (one time order for the shared juggling count) and so does the torque check (its
+contact windows come from the pucks). ``counts``:
 ``set_state_holds`` (teleports held), ``late_set_states`` (of those, explained by a late one).
 
 Rules
@@ -680,7 +681,9 @@ class _PuckGame:
         if self.cfg.set_state_hold <= 0 or self.prev is None or not self.pending:
             return False
         t, x, y, vx, vy = self.pending[0]
-        if self.latest_t - t >= self.cfg.set_state_hold or t - self.prev[0] > self.cfg.max_sample_gap:
+        # on the newest ground truth of any puck: a puck whose stream stopped is let go too
+        newest = max(self.latest_t, self.ref.latest_any)
+        if newest - t >= self.cfg.set_state_hold or t - self.prev[0] > self.cfg.max_sample_gap:
             return False
         if self.held_at == t:
             return not any(self._explains(s, t, x, y, vx, vy, True) for s in self.pending_set)
@@ -1268,7 +1271,7 @@ class Referee:
     # --- ground-truth processing -------------------------------------------------------------
     def _process(self, until: float, hold: bool = True) -> None:
         """Every puck's samples up to ``until``, in one time order (ties: puck list order); a
-        puck held for a late set_state stops at its teleport (unless not ``hold``)."""
+        puck held for a late set_state stops them all at its teleport (unless not ``hold``)."""
         games = list(self.games.values())
         done = []
         while True:
@@ -1279,8 +1282,7 @@ class Referee:
             if best is None:
                 break
             if hold and best.held():
-                games.remove(best)
-                continue
+                break       # every puck waits there: the shared juggling count needs one time order
             best._sample(*best.pending.popleft())
             if best not in done:
                 done.append(best)

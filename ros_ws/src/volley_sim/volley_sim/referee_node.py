@@ -487,7 +487,8 @@ class RefereeNode(Node):
                       f"(now {j['hits_in_a_row']}), {len(j['faults'])} faults; {others}")
         holds = sum(p["counts"]["set_state_holds"] for p in summ["pucks"].values())
         late = sum(p["counts"]["late_set_states"] for p in summ["pucks"].values())
-        held = f"; {holds} teleports held for a late set_state, {late} of them throws heard late" if holds else ""
+        held = (f"; {holds} teleports held for a late set_state, {late} of them explained by one"
+                if holds else "")
         return (f"summary: {s['throws']} throws, {s['rallies_ended']} rallies (max length {s['max_rally_length']}) "
                 f"up to t={summ['t_end']:.3f} s sim time; {per}{juggle}{held}; "
                 f"rejected={dict(self.rejected) or 0}{where}")
