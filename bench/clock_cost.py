@@ -81,7 +81,7 @@ def main() -> int:
             before = {v: cpu_seconds(p) for v, p in pids.items()}
             msg, n, t0 = Clock(), 0, time.monotonic()
             print(f"publishing /clock at {args.rate:g} Hz for {args.seconds:g} s ...", flush=True)
-            while (now := time.monotonic()) - t0 < args.seconds:
+            while time.monotonic() - t0 < args.seconds:
                 n += 1
                 msg.clock.sec, msg.clock.nanosec = divmod(n * int(1e9 / args.rate), 1_000_000_000)
                 pub.publish(msg)

@@ -244,6 +244,7 @@ class _Child:
 #: prctl(2) option: the signal a child gets when the thread that started it dies.
 PR_SET_PDEATHSIG = 1
 
+
 def _load_prctl():
     """libc's prctl, looked up here in the parent: the child must not run the dynamic loader
     between fork and exec (its lock may be held by another thread of the parent)."""

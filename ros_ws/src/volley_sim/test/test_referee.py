@@ -535,22 +535,30 @@ def _juggle_run(cell, pucks=TWO, t_end=4.4, each_step=None, scripts=None):
     return ref, scripts
 
 
+def _puck_thrown_from_rest_and_puck2_into_the_net(cell):
+    """puck rests on the bottom board until its throw at 1.00 s (a teleport then); left hits
+    it at 1.60, right at 2.40. puck2 is thrown at 1.45, left hits it at 2.05 into the net
+    (2.30, left's fault)."""
+    fl, fr = J.face_point(cell, "left"), J.face_point(cell, "right")
+    a, b = J.PuckScript(cell, "puck"), J.PuckScript(cell, "puck2")
+    a.throw(1.0, (0.5, 0.9), fl, 0.6)
+    a.hit_to(fr, 0.8)
+    a.hit_to(fl, 1.1)
+    b.throw(1.45, (0.6, 1.0), fl, 0.6)
+    b.hit_to(J.net_point(cell, 0.2), 0.25)
+    v = b.samples[-1][3:5]
+    b.bounce((-0.6 * v[0], v[1]), 0.05)
+    r = float(cell.params["puck"]["radius"])
+    a.samples[:0] = [(J._t(k), 0.3, r, 0.0, 0.0) for k in range(500, 1001)]
+    return a, b
+
+
 def test_a_late_set_state_of_one_puck_changes_nothing_of_the_juggle(cell):
     """puck's set_state arrives 1.5 s after its throw, so puck is held at its teleport. puck2
     is held with it: puck2's hit at 2.05 s and its net fault at 2.30 s must enter the shared
     juggling count after puck's hit at 1.60 s, not before it. Events, counts and the fault's
     streak are those of the on-time run."""
-    fl, fr = J.face_point(cell, "left"), J.face_point(cell, "right")
-    a, b = J.PuckScript(cell, "puck"), J.PuckScript(cell, "puck2")
-    a.throw(1.0, (0.5, 0.9), fl, 0.6)            # left hits it at 1.60, right at 2.40
-    a.hit_to(fr, 0.8)
-    a.hit_to(fl, 1.1)
-    b.throw(1.45, (0.6, 1.0), fl, 0.6)           # left hits it at 2.05, into the net at 2.30
-    b.hit_to(J.net_point(cell, 0.2), 0.25)
-    v = b.samples[-1][3:5]
-    b.bounce((-0.6 * v[0], v[1]), 0.05)
-    r = float(cell.params["puck"]["radius"])     # puck rests on the bottom board until its throw
-    a.samples[:0] = [(J._t(k), 0.3, r, 0.0, 0.0) for k in range(500, 1001)]
+    a, b = _puck_thrown_from_rest_and_puck2_into_the_net(cell)
     on_time = Referee(cell, pucks=TWO)
     J.feed(on_time, cell, (a, b), 3.0)
     late = Referee(cell, pucks=TWO)
@@ -568,15 +576,7 @@ def test_a_late_set_state_of_one_puck_changes_nothing_of_the_juggle(cell):
 def test_a_held_puck_whose_ground_truth_stops_is_let_go_on_the_others_time(cell):
     """puck teleports, no set_state comes and its ground truth stops: puck2's time releases
     the hold (set_state_hold 1 s), so puck2's net fault is refereed before finish()."""
-    fl = J.face_point(cell, "left")
-    a, b = J.PuckScript(cell, "puck"), J.PuckScript(cell, "puck2")
-    a.throw(1.0, (0.5, 0.9), fl, 0.6)
-    b.throw(1.45, (0.6, 1.0), fl, 0.6)
-    b.hit_to(J.net_point(cell, 0.2), 0.25)
-    v = b.samples[-1][3:5]
-    b.bounce((-0.6 * v[0], v[1]), 0.05)
-    r = float(cell.params["puck"]["radius"])
-    a.samples[:0] = [(J._t(k), 0.3, r, 0.0, 0.0) for k in range(500, 1001)]
+    a, b = _puck_thrown_from_rest_and_puck2_into_the_net(cell)
     a.samples = [sm for sm in a.samples if sm[0] < 1.2]            # puck's stream stops at 1.2 s
     ref = Referee(cell, RefereeConfig(set_state_hold=1.0), pucks=TWO)
     J.feed(ref, cell, (a, b), 2.4, set_state_delay={"puck": 100.0})  # its set_state never comes

@@ -685,14 +685,13 @@ class _PuckGame:
         newest = max(self.latest_t, self.ref.latest_any)
         if newest - t >= self.cfg.set_state_hold or t - self.prev[0] > self.cfg.max_sample_gap:
             return False
-        if self.held_at == t:
-            return not any(self._explains(s, t, x, y, vx, vy, True) for s in self.pending_set)
-        if not self._is_jump(self.prev, t, x, y, vx, vy):
+        if self.held_at != t and not self._is_jump(self.prev, t, x, y, vx, vy):
             return False
         if any(self._explains(s, t, x, y, vx, vy, True) for s in self.pending_set):
             return False
-        self.held_at = t
-        self.counts["set_state_holds"] += 1
+        if self.held_at != t:
+            self.held_at = t
+            self.counts["set_state_holds"] += 1
         return True
 
     def _sample(self, t, x, y, vx, vy) -> None:
@@ -1193,9 +1192,10 @@ class Referee:
             st["t_first"] = t
         st["t_last"] = t
         buf.append((t, tau))
-        until = min(t - self.cfg.torque_check_delay, self._contacts_known_until())
-        if len(buf) > 64 and buf[0][0] < until:
-            self._check_torques(robot, until)
+        if len(buf) > 64:
+            until = min(t - self.cfg.torque_check_delay, self._contacts_known_until())
+            if buf[0][0] < until:
+                self._check_torques(robot, until)
 
     def _contacts_known_until(self) -> float:
         """Up to where every contact window of the torque check is known: before the
