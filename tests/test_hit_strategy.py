@@ -183,10 +183,13 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
         assert f"rejected /mocap/puck/pose: {field}" in out, out[-2000:]
 
 
-def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_graph, parked_cell):
-    """/left/feasibility 'stop' (stop_kind infeasible) for the request's t_hit: the strategy
-    avoids that hit and issues another one for the same throw, away from it (another hit
-    time or return: strategy.RequestFilter.planner_stopped). The probe plays the planner."""
+@pytest.mark.parametrize("stop_kind", ["infeasible", "compute_budget"])
+def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_graph, parked_cell, stop_kind):
+    """/left/feasibility 'stop' for the request's t_hit, with a stop_kind that leaves the hit
+    unserved (infeasible; compute_budget: the planner does not retry by itself, and the filter
+    alone would re-send only once the prediction moved): the strategy avoids that hit and
+    issues another one for the same throw, away from it (another hit time or return:
+    strategy.RequestFilter.planner_stopped). The probe plays the planner."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     requests, lock = [], threading.Lock()
     node = ros_graph.node
@@ -210,7 +213,7 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
             out = DiagnosticArray(status=[DiagnosticStatus(
                 level=DiagnosticStatus.WARN, name="left/deformation_planner", hardware_id="left", values=[
                     KeyValue(key="plan_id", value="1"), KeyValue(key="verdict", value="stop"),
-                    KeyValue(key="t_hit", value=f"{r.t_hit:.9f}"), KeyValue(key="stop_kind", value="infeasible"),
+                    KeyValue(key="t_hit", value=f"{r.t_hit:.9f}"), KeyValue(key="stop_kind", value=stop_kind),
                     KeyValue(key="reasons", value='["|tau| of joint 1 beyond 18.4"]')])])
             feas.publish(out)
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
@@ -228,7 +231,7 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
     time.sleep(0.5)
     with lock:
         reqs = list(requests)
-    assert "the planner could not certify the hit at t=" in out
+    assert "the planner could not certify the hit at t=" in out and f", {stop_kind}): choosing another" in out
     a = reqs[0]
     before_hit = [r for r in reqs[1:] if r.t_request < a.t_hit]
     away = [i for i, r in enumerate(before_hit) if not same_hit(r, a)]
@@ -236,6 +239,47 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
     # later updates follow the prediction and may drift back near it (then they are refused
     # too, and avoided as well)
     assert away, f"no request away from the refused hit before its hit time: {before_hit}"
+
+
+def test_a_stop_for_time_of_an_update_keeps_a_hit_whose_plan_runs(ros_graph, parked_cell):
+    """The first request of a hit is executed; its updates stop for time ('compute_budget'):
+    the executed plan goes on serving the hit, so the strategy keeps it (no "could not certify",
+    its updates stay near the first request) instead of choosing another one."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    requests, lock = [], threading.Lock()
+    node = ros_graph.node
+    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    feas = node.create_publisher(DiagnosticArray, "/left/feasibility", reliable)
+
+    def on_request(m):
+        r = hit_request.from_msg(m, "left")
+        with lock:
+            requests.append(r)
+            n = len(requests)
+        verdict, kind = ("execute", "") if n == 1 else ("stop", "compute_budget")
+        feas.publish(DiagnosticArray(status=[DiagnosticStatus(
+            level=DiagnosticStatus.OK, name="left/deformation_planner", hardware_id="left", values=[
+                KeyValue(key="plan_id", value=str(n)), KeyValue(key="verdict", value=verdict),
+                KeyValue(key="t_hit", value=f"{r.t_hit:.9f}"), KeyValue(key="stop_kind", value=kind)])]))
+    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
+    ros_graph.start(parked_nodes(parked_cell, period=5.0, throws=1))
+    ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
+    deadline = time.monotonic() + 120
+    while True:
+        with lock:
+            n = len(requests)
+        if n >= 3:
+            break
+        assert time.monotonic() < deadline, f"fewer than two updates of the first request: {n} requests"
+        time.sleep(0.2)
+    time.sleep(0.5)
+    out = "\n".join(ros_graph.group.output("left/hit_strategy"))
+    assert "could not certify" not in out, out[-2000:]
+    with lock:
+        reqs = list(requests)
+    a = reqs[0]
+    updates = [r for r in reqs[1:] if r.t_request < a.t_hit]
+    assert updates and all(abs(r.t_hit - a.t_hit) < 0.2 for r in updates), (a, updates)
 
 
 def test_other_pucks_predictions_are_followed_and_bad_ones_rejected(ros_graph, parked_cell):

@@ -147,7 +147,8 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
     t = float(logged_throws(ros_graph)[k][2])
     out = "\n".join(ros_graph.group.output("puck_thrower"))
     # due at 2.5 + k s (a stalled thrower hears that sample a few steps late)
-    assert re.search(rf"throw due at t={due:.1f}\d\d s: waiting for \['puck2'\] to cross the net away from left", out), out
+    assert re.search(rf"throw due at t={due:.1f}\d\d s: waiting for \['puck2'\] to move away from left "
+                     r"between \+0\.00 and \+0\.35 m past the net", out), out
     # the thrower judged puck2's newest ground truth, which a loaded thrower hears ahead of the
     # stamp it throws at (by 0.1-0.2 s with two busy processes on the two cores): in the band
     # within 0.25 s of the throw

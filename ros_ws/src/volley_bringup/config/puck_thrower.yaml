@@ -26,7 +26,9 @@
     max_draws: 20
     retry_after: 0.05
     # A throw after the first waits, at most turn_max_wait s, until every other puck in play
-    # is at most turn_band m past the net moving away from the target robot (0: off).
+    # moves away from the target robot between turn_band_start and turn_band_start + turn_band
+    # m past the net (negative: in the target robot's field; turn_band 0: off).
     turn_band: 0.0
+    turn_band_start: 0.0
     turn_max_wait: 2.5
     cell_file: ''

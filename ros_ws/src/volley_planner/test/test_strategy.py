@@ -131,7 +131,7 @@ def test_a_hit_the_planner_could_not_certify_is_avoided_for_that_flight(cell, fp
     s = throws(cell, "left", 1, seed=5)[0]
     puck = PuckState(s.x, s.y, s.vx, s.vy, s.wz)
     first = flt.step(0.0, puck)
-    assert first.publish
+    assert first.publish and first.new_hit
     a = first.plan
     assert not flt.planner_stopped(a.request_t_hit + 0.01) and flt.committed is a
     assert flt.planner_stopped(a.request_t_hit)
@@ -148,6 +148,25 @@ def test_a_hit_the_planner_could_not_certify_is_avoided_for_that_flight(cell, fp
     flt.reset()
     again = flt.step(0.0, puck)                 # the same frame as the first: the same hit again
     assert flt.refused == [] and again.publish and again.plan.t_hit == a.t_hit
+
+
+def test_which_planner_verdicts_leave_the_hit_unserved():
+    """The node drops and avoids its committed hit after the stops that leave it unserved, and
+    only after those: not after an execute, nor after a request the active or a pending plan
+    serves ('ignored', 'queued'), nor after an unknown kind, nor after a stop for time of an
+    update while an earlier plan of the hit runs."""
+    from volley_planner.hit_strategy_node import leaves_hit_unserved
+    for kind in ("infeasible", "compute_budget", "late"):
+        assert leaves_hit_unserved({"verdict": "stop", "stop_kind": kind}), kind
+    assert not leaves_hit_unserved({"verdict": "execute", "stop_kind": ""})
+    for kind in ("ignored", "queued", "stale", "no_controller", "", "something new"):
+        assert not leaves_hit_unserved({"verdict": "stop", "stop_kind": kind}), kind
+    assert not leaves_hit_unserved({"verdict": "stop"})
+    # an earlier request of the committed hit was executed: its plan goes on after a stop of
+    # an update for time (budget, late); a hit state that cannot be certified is still avoided
+    assert leaves_hit_unserved({"verdict": "stop", "stop_kind": "infeasible"}, served=True)
+    for kind in ("compute_budget", "late"):
+        assert not leaves_hit_unserved({"verdict": "stop", "stop_kind": kind}, served=True), kind
 
 
 def test_puck_traffic_takes_the_newest_prediction_of_each_puck():
@@ -215,6 +234,31 @@ def test_a_hit_keeps_its_spacing_from_the_robots_other_hits(cell, fp):
     st.other_hits = [best.t_hit - 1.5, best.t_hit, best.t_hit + 1.5]   # every hit of the window too close
     crowded = st.plan(pred, 0.0).plan
     assert crowded is not None and crowded.t_hit == best.t_hit
+
+
+def test_a_return_reaches_the_partner_apart_from_the_other_pucks_visits(cell, fp):
+    """Juggling: another puck is predicted in the partner's hitting region for 0.2 s around
+    when the partner would best hit this puck's best return. With opponent_spacing 0.6 s the
+    strategy picks a return (hit time, flight) the partner meets at least 0.6 s from that
+    visit; when every return would meet it too soon, it still returns the best one."""
+    s = throws(cell, "left", 1, seed=3)[0]
+    pred = fp.predict(PuckState(s.x, s.y, s.vx, s.vy, s.wz), 1.6)
+    best = HitStrategy(cell, "left", StrategyConfig(), fp).plan(pred, 0.0).plan
+    st = HitStrategy(cell, "left", StrategyConfig(opponent_spacing=0.6), fp)
+    st.traffic = PuckTraffic()
+    assert st.plan(pred, 0.0).plan.t_partner == best.t_partner         # no other pucks: no effect
+    tp = best.t_partner
+    at, _ = damped_flight(np.array([best.puck_in.x, best.puck_in.y]), best.v_out, tp - best.t_hit, st.g, st.c)
+    assert st.opp_map(at) > 0                                          # the partner's region
+    t = np.linspace(tp - 0.1, tp + 0.1, 11)
+    st.traffic.update("puck2", "right", 0.0, t, np.tile(at, (t.size, 1)))
+    spaced = st.plan(pred, 0.0).plan
+    assert spaced is not None and min(abs(spaced.t_partner - t)) >= 0.6 - 0.02, (spaced.t_partner, tp)
+    # the partner's region busy for the whole run: no return keeps the spacing, one still goes
+    t = np.linspace(0.0, 5.0, 251)
+    st.traffic.update("puck2", "right", 1.0, t, np.tile(at, (t.size, 1)))
+    crowded = st.plan(pred, 0.0).plan
+    assert crowded is not None and crowded.t_partner == best.t_partner
 
 
 # ----------------------------------------------------------------------- open-loop check

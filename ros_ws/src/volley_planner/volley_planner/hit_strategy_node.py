@@ -8,8 +8,9 @@
                                  /<robot>/hit_request, /<robot>/puck2/hit_request for the second
                                  puck (the planner's ``pucks`` parameter)
   in   /<robot>/feasibility      diagnostic_msgs/DiagnosticArray: the planner's verdicts; a request it
-                                 could not certify ('stop', stop_kind 'infeasible') is avoided and
-                                 another hit chosen for the same flight (``replan_on_infeasible``;
+                                 did not execute ('stop', stop_kind 'infeasible', 'compute_budget'
+                                 or 'late': REPLAN_STOP_KINDS) is avoided and another hit chosen
+                                 for the same flight (``replan_on_infeasible``;
                                  the puck2 node remaps it to the robot's: one planner per robot);
                                  with ``hit_spacing`` (juggling) the 'execute' verdicts for the
                                  other pucks' requests are the robot's other hits, which a hit
@@ -55,6 +56,25 @@ from . import hit_request
 from .flight_predictor import FlightPredictor, PuckState
 from .strategy import MODES, FilterConfig, HitStrategy, PuckTraffic, RequestFilter, StrategyConfig
 
+#: the planner's stops after which the committed hit may be left unserved: 'infeasible' (no
+#: motion certified), 'compute_budget' (the budget ran out before one was: the planner does not
+#: retry by itself, and the filter sends an update only when the prediction moves -- in one
+#: juggling run the strategy waited for that until 0.14 s before the hit, too late for any
+#: motion), 'late' (certified, but its start had passed). Not these: 'ignored' and 'queued'
+#: (the active or a pending plan serves the request), 'stale' (the hit is nearer than the
+#: compute budget; the freeze lead keeps the strategy from sending those).
+REPLAN_STOP_KINDS = ("infeasible", "compute_budget", "late")
+
+
+def leaves_hit_unserved(verdict: dict, served: bool = False) -> bool:
+    """Whether a feasibility verdict (its key/values) says the planner will not execute the
+    request: 'stop' with one of ``REPLAN_STOP_KINDS``. ``served``: an earlier request of the
+    same committed hit was executed; its plan still runs after a 'compute_budget' or 'late'
+    stop of an update, so only 'infeasible' (the hit state itself could not be certified)
+    counts then."""
+    if verdict.get("verdict") != "stop" or verdict.get("stop_kind") not in REPLAN_STOP_KINDS:
+        return False
+    return not served or verdict.get("stop_kind") == "infeasible"
 
 def prediction_topic(robot: str, puck: str) -> str:
     """Where /<robot>'s hit_strategy for ``puck`` publishes its prediction: the first puck's
@@ -99,7 +119,8 @@ class HitStrategyNode(Node):
                               max_paddle_speed=p["max_paddle_speed"], database_weight=p["database_weight"],
                               max_database_distance=p["max_database_distance"],
                               puck_clearance=p["puck_clearance"] if avoid else 0.0,
-                              hit_spacing=p["hit_spacing"])
+                              hit_spacing=p["hit_spacing"],
+                              opponent_spacing=p["opponent_spacing"] if avoid else 0.0)
         fcfg = FilterConfig(position_tolerance=p["position_tolerance"], velocity_tolerance=p["velocity_tolerance"],
                             t_window=p["t_window"], freeze_lead=p["freeze_lead"], min_interval=p["min_interval"],
                             evaluate_period=p["evaluate_period"])
@@ -117,6 +138,8 @@ class HitStrategyNode(Node):
         self.own_dir = -1.0 if robot == "left" else 1.0
         self.pending_t_hit: float | None = None     # t_h of the last committed hit
         self.own_t_hits: deque = deque(maxlen=64)    # t_h of this node's requests (vs other pucks')
+        self.commit_t_hits: list[float] = []         # t_h of the requests of the committed hit
+        self.commit_served = False                   # one of them was executed
         self.after_hit, self.after_hit_since = False, -math.inf
 
         self.rejected: Counter = Counter()
@@ -186,6 +209,9 @@ class HitStrategyNode(Node):
             "hit_spacing": (0.0, "s: a hit keeps this far in time from the robot's planned hits of other pucks "
                                  "(its planner's 'execute' verdicts for requests not from this node) while some "
                                  "admissible hit can; 0: off", fr(0.0, 3.0)),
+            "opponent_spacing": (0.0, "s: a return's arrival at the partner robot keeps this far in time from "
+                                      "the other pucks' predicted visits to its hitting region (avoid_pucks) "
+                                      "while some admissible return can; 0: off", fr(0.0, 3.0)),
             "use_motion_database": (True, "load the motion database for that term", {}),
             "motion_database": ("", "that database: '' the default one, 'juggle' the juggling one, or a "
                                     "directory (use the deformation planner's)", {}),
@@ -197,8 +223,8 @@ class HitStrategyNode(Node):
             "min_interval": (f.min_interval, "s of sim time between two requests", fr(0.0, 1.0)),
             "evaluate_period": (f.evaluate_period, "re-plan a committed hit at most this often, s of sim time",
                                 fr(0.0, 1.0)),
-            "replan_on_infeasible": (True, "a request the planner could not certify (feasibility: stop, "
-                                           "infeasible) is avoided and another hit chosen for the same flight; "
+            "replan_on_infeasible": (True, "a request the planner did not execute (feasibility: stop, "
+                                           "infeasible, compute_budget or late) is avoided and another hit chosen for the same flight; "
                                            "false: the requests depend on the frames alone", {}),
             "min_frames": (10, "frames the estimate must have fused before it is used", ir(2, 1000)),
             "max_velocity_sigma": (0.03, "the estimate is used once its velocity sigma is below this, m/s",
@@ -236,8 +262,8 @@ class HitStrategyNode(Node):
         for st in msg.status:
             v = {kv.key: kv.value for kv in st.values}
             # another puck's executed hit matters only with hit_spacing
-            executed = v.get("verdict") == "execute" and self.strategy.config.hit_spacing > 0
-            if not executed and (v.get("verdict") != "stop" or v.get("stop_kind") != "infeasible"):
+            executed = v.get("verdict") == "execute"
+            if not executed and not leaves_hit_unserved(v, self.commit_served):
                 continue
             try:
                 t_hit = float(v["t_hit"])
@@ -247,17 +273,21 @@ class HitStrategyNode(Node):
                 self.rejected["feasibility: t_hit"] += 1
                 continue
             if executed:
-                # the robot's plan for another puck's hit (hit_spacing); ours are in own_t_hits
-                known = (*self.own_t_hits, *self.strategy.other_hits)
-                if not any(abs(t_hit - o) < 1e-6 for o in known):
-                    self.strategy.other_hits.append(t_hit)
-                    self.get_logger().info(f"the robot's plan {v.get('plan_id', '?')} for another puck hits at "
-                                           f"t={t_hit:.3f} s: new hits keep {self.strategy.config.hit_spacing:.2f} s "
-                                           "from it while they can")
+                if any(abs(t_hit - o) < 1e-6 for o in self.commit_t_hits):
+                    self.commit_served = True       # a plan for the committed hit runs
+                elif self.strategy.config.hit_spacing > 0:
+                    # the robot's plan for another puck's hit; ours are in own_t_hits
+                    known = (*self.own_t_hits, *self.strategy.other_hits)
+                    if not any(abs(t_hit - o) < 1e-6 for o in known):
+                        self.strategy.other_hits.append(t_hit)
+                        self.get_logger().info(
+                            f"the robot's plan {v.get('plan_id', '?')} for another puck hits at t={t_hit:.3f} s: new "
+                            f"hits keep {self.strategy.config.hit_spacing:.2f} s from it while they can")
                 continue
             if self.filter.planner_stopped(t_hit):
                 self.get_logger().info(f"the planner could not certify the hit at t={t_hit:.3f} s (plan "
-                                       f"{v.get('plan_id', '?')}): choosing another hit for this flight")
+                                       f"{v.get('plan_id', '?')}, {v.get('stop_kind')}): choosing another hit for "
+                                       "this flight")
 
     @quiet_at_shutdown
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -340,6 +370,9 @@ class HitStrategyNode(Node):
         req = hit_request.HitRequest(self.robot, stamp, plan.request_t_hit, plan.request_x, plan.xd_base)
         self.pub_request.publish(hit_request.to_msg(req))
         self.own_t_hits.append(plan.request_t_hit)
+        if decision.new_hit:
+            self.commit_t_hits, self.commit_served = [], False
+        self.commit_t_hits.append(plan.request_t_hit)
         self.pub_path.publish(self._path(now, plan))
         self.published += 1
         self.get_logger().info(

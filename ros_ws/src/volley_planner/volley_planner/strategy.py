@@ -116,6 +116,9 @@ class StrategyConfig:
     clearance_samples: int = 24                   # samples of the return flight for that check
     hit_spacing: float = 0.0                      # s from the robot's planned hits of other pucks
                                                   # (HitStrategy.other_hits, juggling); 0: off
+    opponent_spacing: float = 0.0                 # s between the return's arrival at the opponent
+                                                  # and the other pucks' time in its hitting
+                                                  # region (HitStrategy.traffic, juggling); 0: off
 
     def resolved_weights(self) -> StrategyWeights:
         return self.weights if self.weights is not None else weights_for_mode(self.mode)
@@ -140,6 +143,8 @@ class HitPlan:
     cost: float
     cost_terms: dict = field(default_factory=dict)
     shift: float = 0.0            # s: the request is for t_hit + shift (contact centring)
+    t_partner: float = math.nan   # when the partner would best hit the return (its best
+                                  # manipulability along the flight; opponent_spacing)
 
     @property
     def request_t_hit(self) -> float:
@@ -523,6 +528,16 @@ class HitStrategy:
             gap = np.min(np.abs(th[hi[sel]][:, None] - np.asarray(self.other_hits, float)[None, :]), axis=1)
             if np.any(adm & (gap >= cfg.hit_spacing)):
                 adm &= gap >= cfg.hit_spacing
+        t_opp = th[hi[sel]] + tt[np.arange(sel.size), k_best]
+        if cfg.opponent_spacing > 0:
+            # the partner robot meets one puck at a time: its hit of this return (at the best
+            # manipulability point, t_opp) should come apart from the other pucks' visits to
+            # its region, or the two arrive together and one is lost. Without this the phase
+            # between two juggled pucks drifts: a hit squeezed next to the other puck's (hit
+            # spacing not kept) sends both to the partner 0.5 s apart. Soft, like the above.
+            gap = self._opponent_gap(t_opp, now)
+            if np.any(adm & (gap >= cfg.opponent_spacing)):
+                adm &= gap >= cfg.opponent_spacing
         term_own = cfg.own_speed_weight * speed[sel] ** 2
         cost = np.where(adm, term_R + term_K + term_db + term_own, np.inf)
         if not np.isfinite(cost).any():
@@ -539,8 +554,27 @@ class HitStrategy:
             cost=float(cost[b]),
             cost_terms={"R": float(term_R[b]), "K": float(term_K[b]), "database": float(term_db[b]),
                         "own_speed": float(term_own[b])},
-            shift=self.shift)
+            shift=self.shift, t_partner=float(t_opp[b]))
         return StrategyResult(plan, "", n_eval, int(np.isfinite(cost).sum()))
+
+    def _opponent_gap(self, t_opp, now: float, dt: float = 0.02) -> np.ndarray:
+        """For each time ``t_opp`` (the partner's hit of a return): the smallest ``|t_opp - t|``
+        over the times ``t`` (every ``dt`` from ``now``) at which another puck is predicted inside
+        the partner's hitting region (``traffic``); inf where nothing is known."""
+        t_opp = np.asarray(t_opp, float)
+        if self.traffic is None or t_opp.size == 0:
+            return np.full(t_opp.shape, np.inf)
+        grid = np.arange(now, float(t_opp.max()) + self.config.opponent_spacing + dt, dt)
+        pos = self.traffic.positions(grid)                                          # (P, N, 2)
+        if pos.shape[0] == 0:
+            return np.full(t_opp.shape, np.inf)
+        known = ~np.isnan(pos[..., 0])
+        inside = np.zeros(known.shape, bool)
+        inside[known] = self.opp_map(pos[known]) > 0
+        busy = grid[inside.any(axis=0)]
+        if busy.size == 0:
+            return np.full(t_opp.shape, np.inf)
+        return np.min(np.abs(t_opp[:, None] - busy[None, :]), axis=1)
 
     def _clearance(self, t_hit, p0, v_out, flight_time) -> np.ndarray:
         """Closest approach (m, centre to centre) of each return (released at ``p0`` with
@@ -600,6 +634,7 @@ class FilterDecision:
     publish: bool
     plan: HitPlan | None
     why: str
+    new_hit: bool = False         # a new commitment ('issued'), not an update of the committed hit
 
 
 class RequestFilter:
@@ -629,8 +664,9 @@ class RequestFilter:
         self.refused = []
 
     def planner_stopped(self, t_hit: float) -> bool:
-        """The planner could not certify the request for hit time ``t_hit`` (its feasibility
-        verdict 'stop', kind 'infeasible'). If that is the committed hit, it is dropped and
+        """The planner did not execute the request for hit time ``t_hit`` (its feasibility
+        verdict 'stop', kind 'infeasible', 'compute_budget' or 'late':
+        ``hit_strategy_node.REPLAN_STOP_KINDS``). If that is the committed hit, it is dropped and
         avoided from now on for this flight, so the next evaluation chooses another hit time
         or return instead of re-issuing nearly the same state. Returns whether it was ours."""
         c = self.committed
@@ -694,7 +730,7 @@ class RequestFilter:
         self.committed = plan
         self.last_publish = now
         self.counters[counter] += 1
-        return FilterDecision(True, plan, why)
+        return FilterDecision(True, plan, why, new_hit=counter == "issued")
 
 
 def _wrap(a: float) -> float:

@@ -122,3 +122,10 @@ def test_a_throw_is_in_turn_once_the_other_puck_crossed_the_net_away_from_the_ta
     assert in_turn([puck(-0.6, 0.0, vy=0.1)], "left", **args)   # resting: out of play
     assert in_turn([puck(-0.6, 1.0, y=0.03)], "left", **args)   # on the bottom board: lost
     assert not in_turn([puck(0.2, 1.0), puck(-0.6, 1.0)], "left", **args)   # every one must be
+    # a band that starts in the target's field: just after the target robot's hit
+    early = dict(args, band_start=-0.4)
+    assert in_turn([puck(-0.2, 1.0)], "left", **early)
+    assert not in_turn([puck(0.2, 1.0)], "left", **early)       # past the band's end (-0.05 m)
+    assert not in_turn([puck(-0.5, 1.0)], "left", **early)      # not yet in it
+    assert not in_turn([puck(-0.2, -1.0)], "left", **early)     # coming at the left robot
+    assert in_turn([puck(0.2, -1.0)], "right", **early)         # mirrored

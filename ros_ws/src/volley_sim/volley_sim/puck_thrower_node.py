@@ -14,7 +14,8 @@ for a clear moment: of up to ``max_draws`` throws it takes the first whose free 
 ``throw_clearance`` from every other puck's over ``clearance_horizon``
 (volley_sim.throws.closest_approach); if none does, it tries again ``retry_after`` later.
 With ``turn_band`` > 0 a throw after the first also waits, at most ``turn_max_wait``, until
-every other puck in play has just crossed the net away from the target robot
+every other puck in play moves away from the target robot within the band from
+``turn_band_start`` to ``turn_band_start + turn_band`` m past the net
 (volley_sim.throws.in_turn): a puck lost while juggling comes back half a cycle from the
 other one, not at whatever phase its loss left it.
 """
@@ -89,6 +90,11 @@ class PuckThrowerNode(Node):
                                                                "(m) past the net, moving away from the target "
                                                                "robot (juggling: in turn); 0: off",
                                                    floating_point_range=float_range(0.0, 1.2))),
+            "turn_band_start": (0.0, ParameterDescriptor(description="turn_band: where the band starts, m past "
+                                                                     "the net away from the target robot (negative: "
+                                                                     "in the target robot's field, i.e. sooner after "
+                                                                     "its hit)",
+                                                         floating_point_range=float_range(-1.2, 1.2))),
             "turn_max_wait": (2.5, ParameterDescriptor(description="turn_band: throw anyway after waiting this "
                                                                    "long (s of sim time)",
                                                        floating_point_range=float_range(0.0, 60.0))),
@@ -175,11 +181,15 @@ class PuckThrowerNode(Node):
             self.due_since_ns = t_ns if self.due_since_ns is None else self.due_since_ns
             waited = t_ns - self.due_since_ns
             if waited < self.p["turn_max_wait"] * 1e9 and not in_turn(
-                    self._other_states(), target, self.p["turn_band"], self.p["rest_speed"], self.p["lost_below_y"]):
+                    self._other_states(), target, self.p["turn_band"], self.p["rest_speed"], self.p["lost_below_y"],
+                    self.p["turn_band_start"]):
                 if waited == 0:
                     self.turn_waits += 1
+                    a = self.p["turn_band_start"]
                     self.get_logger().info(f"throw due at t={t_ns / 1e9:.3f} s: waiting for {list(self.others)} to "
-                                           f"cross the net away from {target} (at most {self.p['turn_max_wait']:.1f} s)")
+                                           f"move away from {target} between {a:+.2f} and "
+                                           f"{a + self.p['turn_band']:+.2f} m past the net "
+                                           f"(at most {self.p['turn_max_wait']:.1f} s)")
                 self.next_throw_ns = t_ns + int(round(self.p["retry_after"] * 1e9))
                 return
         s = self.thrower.throw(target)

@@ -88,20 +88,26 @@ def closest_approach(throw: PuckState, others, g: float, c: float, half_width: f
     return float(min(np.linalg.norm(flight(o) - mine, axis=1).min() for o in others))
 
 
-def in_turn(others, target: str, net_band: float, rest_speed: float, lost_below_y: float) -> bool:
+def in_turn(others, target: str, net_band: float, rest_speed: float, lost_below_y: float,
+            band_start: float = 0.0) -> bool:
     """Juggling: whether a puck thrown at ``target`` now comes to it in turn with the others.
 
     True when every other puck in play (faster than ``rest_speed``, above ``lost_below_y``)
-    has just crossed the net away from ``target``: between the net (x = 0) and ``net_band``
-    m past it, moving away. The target robot has then just hit it; a throw reaches that robot
-    about 0.7 s later and the other puck comes back after a whole cycle (~1.9 s), so the robot
-    meets the two about half a cycle apart, where a return plus a swing from rest fit between
-    (cells.JUGGLE_HIT_SPACING). Without others in play: True."""
+    moves away from ``target`` inside the band from ``band_start`` to ``band_start +
+    net_band`` m past the net (x = 0; a negative ``band_start`` starts the band in the target
+    robot's field). The target robot has then just hit it; a throw reaches that robot about
+    0.75 s later and the other puck comes back after a whole cycle (1.75-1.9 s in juggling),
+    so the robot meets the two about half a cycle apart, where a return plus a swing from rest
+    fit between (cells.JUGGLE_HIT_SPACING). With the band just past the net (``band_start``
+    0) the throw comes 0.35-0.55 s after that hit, which leaves the thrown puck only 0.45-0.65 s
+    before the other's next hit at the target robot; starting the band in the target's field
+    throws earlier, nearer half a cycle (cells.JUGGLE_TURN_BAND). Without others in play:
+    True."""
     away = 1.0 if target == "left" else -1.0       # the left robot's field is x < 0
     for s in others:
         if math.hypot(s.vx, s.vy) <= rest_speed or s.y <= lost_below_y:
             continue
-        if not (0.0 <= away * s.x <= net_band and away * s.vx > 0.0):
+        if not (band_start <= away * s.x <= band_start + net_band and away * s.vx > 0.0):
             return False
     return True
 
