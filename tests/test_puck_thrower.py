@@ -33,8 +33,12 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
         with lock:
             truth[ns(m.header.stamp)] = m
     ros_graph.node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth, RELIABLE)
+    # the probe must hear the ground truth from before the first throw on: 2.5 s of sim time
+    # was not always enough for its discovery on a loaded machine (one CI run saw nothing of
+    # the first throw's 200 ms)
+    first = 4.0
     thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                              parameters={"mode": "schedule", "period": 0.5, "first_throw_at": 2.5,  # probe matched by then
+                              parameters={"mode": "schedule", "period": 0.5, "first_throw_at": first,
                                           "max_throws": 3, "target": "alternate", "seed": 7})
     # With the controllers the sim runs in lockstep near real time, as in the cell; alone it
     # free-runs several times faster than a Python node can follow 1 kHz ground truth.
@@ -46,10 +50,10 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
         time.sleep(0.05)
     got = logged_throws(ros_graph)
     times = [float(t[2]) for t in got]
-    # on the schedule's grid (2.5, 3.0, 3.5 s): never early; a throw may come a few steps late
-    # when the thrower heard the ground truth late on a loaded machine (2.503 s in one CI
+    # on the schedule's grid (4.0, 4.5, 5.0 s): never early; a throw may come a few steps late
+    # when the thrower heard the ground truth late on a loaded machine (+3 ms in one CI
     # run), and that does not shift the later ones
-    lateness = [round(t - (2.5 + 0.5 * k), 3) for k, t in enumerate(times)]
+    lateness = [round(t - (first + 0.5 * k), 3) for k, t in enumerate(times)]
     assert all(0 <= d <= 0.02 for d in lateness), f"not on the schedule: {times}"
     assert [t[1] for t in got] == ["left", "right", "left"]  # alternate
     for _, target, t, x, y, vx, vy in got:
@@ -57,6 +61,8 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
         t0 = int(round(float(t) * 1e9))
         with lock:
             soon = [m for s, m in truth.items() if t0 <= s <= t0 + 200_000_000]
+            heard_from = min(truth, default=None)
+        assert heard_from is not None and heard_from < t0, f"the probe heard the ground truth only from {heard_from} ns"
         assert any(abs(m.twist.twist.linear.x - float(vx)) < 0.03 and abs(m.twist.twist.linear.y - float(vy)) < 0.03
                    for m in soon), f"the throw at t={t} s never shows in the ground truth"
     time.sleep(1.0)

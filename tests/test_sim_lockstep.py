@@ -124,16 +124,20 @@ def test_time_advances_exactly_one_ms_per_answered_step(ros_graph, cell):
 
 def test_missing_controller_makes_the_sim_hold_and_count_misses(ros_graph, cell):
     ctl, diag, _ = cell
-    start_sim(ros_graph, lockstep_timeout=0.02)
+    # 50 ms: the probe plays both controllers from this (busy) process, and must answer every
+    # step in time once the right arm is back; with 20 ms a loaded run missed the deadline
+    # for both arms now and then (6 more misses than the one the check below allows)
+    timeout = 0.05
+    start_sim(ros_graph, lockstep_timeout=timeout)
     ctl.wait_steps(100)
     ctl.muted.add("right")
     n0 = ctl.count("left")
     time.sleep(1.5)
     held = ctl.count("left") - n0
-    # Each step now waits the 20 ms timeout for the right arm: at most ~75 steps in 1.5 s
+    # Each step now waits the timeout for the right arm: at most ~30 steps in 1.5 s
     # (answered steps run at several hundred per second).
-    assert held <= 1.5 / 0.02 + 5, f"{held} steps in 1.5 s: the sim did not wait for the missing controller"
-    v = diag.wait_for(lambda d: int(d["missed/right"]) >= 20)
+    assert held <= 1.5 / timeout + 5, f"{held} steps in 1.5 s: the sim did not wait for the missing controller"
+    v = diag.wait_for(lambda d: int(d["missed/right"]) >= 10)
     assert v["missed/left"] == "0"
     ctl.muted.clear()
     n1 = ctl.count("left")

@@ -50,27 +50,26 @@ JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
 #: it done (0.37-0.5 s after that hit) plus the planner's min_swing_from_rest (0.3 s); a hit
 #: closer to the other puck's re-deforms the returning arm, which needed 52-170 Nm in one run
 JUGGLE_HIT_SPACING = 0.8
-#: and the partner too: a return reaches it this far (s) from the other puck's visits to its
-#: hitting region (which begin ~0.25 s before that puck's hit), so the two pucks stay about half
-#: a cycle apart instead of drifting together (one 60 s run: the left robot's two hits 0.61 s
-#: apart sent both pucks to the right one 0.56 s apart, and it missed one)
-JUGGLE_OPPONENT_SPACING = 0.6
+#: and the partner: a return may also be made to reach it this far (s) from the other puck's
+#: visits to its hitting region (strategy ``opponent_spacing``), against the two pucks drifting
+#: together (one 60 s run: the left robot's two hits 0.61 s apart sent both pucks to the right
+#: one 0.56 s apart, and it missed one). Off: with 0.6 s, 3 alternated 30 s runs each gave
+#: max in a row 29, 15, 23 (16 faults in 125 hits) against 20, 29, 23 (16 in 137) without it.
+JUGGLE_OPPONENT_SPACING = 0.0
 #: the first throw of each puck in ``juggle`` (target, sim time): ``puck`` at the left robot;
 #: ``puck2`` at the right one about half a cycle later, thrown from the left side while
 #: ``puck`` flies back high (a human throw's apex is ~0.55 m: the two pass 0.4 m apart), so
 #: each robot meets a puck every ~0.9 s (a return plus a swing fit between).
 JUGGLE_FIRST_THROWS = {"puck": ("left", 2.0), "puck2": ("right", 3.7)}
-#: a lost puck is thrown in again just after the target robot hit the other one: once that one
-#: moves away from the target robot between JUGGLE_TURN_BAND_START and that + JUGGLE_TURN_BAND
-#: m past the net (negative: still in the target's field). The thrown puck reaches the robot
-#: ~0.75 s after the throw and the other comes back a cycle (1.75-1.9 s) after its hit, so the
-#: throw is due ~0.15 s after that hit, where the other puck is ~0.2-0.3 m short of the net
-#: (left hits at x -0.45..-0.77 m, low and fast; right ones at 0.33-0.38 m, high and slow).
-#: The band used to start at the net (0..0.35 m past it): throws 0.35-0.55 s after the hit,
-#: whose puck then met the robot 0.45-0.65 s before the other's next hit, inside
-#: JUGGLE_HIT_SPACING (traced in a 60 s run: the robot served one and missed the other).
-JUGGLE_TURN_BAND = 0.25
-JUGGLE_TURN_BAND_START = -0.3
+#: a lost puck is thrown in again in turn with the other one: once that one moves away from the
+#: target robot between JUGGLE_TURN_BAND_START and that + JUGGLE_TURN_BAND m past the net
+#: (negative: still in the target's field). The thrown puck reaches the robot ~0.75 s after the
+#: throw and the other comes back a cycle (1.75-1.9 s) after the robot's hit of it; a band at the
+#: net throws 0.35-0.55 s after that hit, half a cycle would be ~0.15 s after it (the band
+#: from -0.3 m). Both gave the same play in 3 alternated 30 s runs each (the same runs as
+#: JUGGLE_OPPONENT_SPACING's, which changed together with this), so the band stays at the net.
+JUGGLE_TURN_BAND = 0.35
+JUGGLE_TURN_BAND_START = 0.0
 
 
 def config_dir() -> Path:
