@@ -163,3 +163,22 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
     assert due + 0.05 <= t < due + 0.9, (due, t)
     assert any(0.0 <= x <= 0.35 and vx > 0 for x, vx in near), (t, near[::20])
     assert re.search(rf"throw {k + 1} at left t={t:.3f} s: .* \(in turn after \d\.\d\d s\)", out), out
+
+
+def test_a_throw_range_outside_the_robots_field_is_refused(ros_graph):
+    """target_x / target_y: [lo, hi] inside the target robot's field; otherwise the thrower
+    names the parameter and exits 2 (before it throws anything)."""
+    bad = {"thrower_x": {"target_x": [0.2, 0.5]},           # the thrower's own half
+           "thrower_y": {"target_y": [0.7, 0.4]},           # lo > hi
+           "thrower_n": {"target_x": [-0.7]}}               # not a pair
+    ros_graph.start([cells.cell_node("volley_sim", "puck_thrower", name, params_file="puck_thrower.yaml",
+                                     parameters=params) for name, params in bad.items()])
+    deadline = time.monotonic() + 30
+    while any(ros_graph.group.poll()[name] is None for name in bad):
+        assert time.monotonic() < deadline, ros_graph.group.poll()
+        time.sleep(0.05)
+    for name, params in bad.items():
+        (field, _), = params.items()
+        assert ros_graph.group.poll()[name] == 2, name
+        assert any(f"parameter {field}:" in line and "is not [lo, hi]" in line
+                   for line in ros_graph.group.output(name)), ros_graph.group.output(name)

@@ -15,6 +15,10 @@
     # 0: no limit.
     max_throws: 0
     seed: 0
+    # Where a throw passes (m, [lo, hi], drawn uniformly) for a throw at the left robot;
+    # mirrored in x for the right one.
+    target_x: [-0.75, -0.45]
+    target_y: [0.35, 0.75]
     # The puck thrown: /sim/<puck>/set_state and /sim/<puck>/ground_truth (puck2: the
     # second puck of a two-puck cell).
     puck: puck

@@ -61,6 +61,17 @@ JUGGLE_OPPONENT_SPACING = 0.0
 #: ``puck`` flies back high (a human throw's apex is ~0.55 m: the two pass 0.4 m apart), so
 #: each robot meets a puck every ~0.9 s (a return plus a swing fit between).
 JUGGLE_FIRST_THROWS = {"puck": ("left", 2.0), "puck2": ("right", 3.7)}
+#: where the throws of a puck pass (the thrower's target_x, target_y, m, for a throw at the left
+#: robot); {} keeps the thrower's defaults (x -0.75..-0.45, y 0.35..0.75). With those the left
+#: robot hit the first throw at (-0.51, 0.49) in every run; its return reached the right robot
+#: 0.5 s later needing 0.85-1.06 m/s of paddle speed for the high return (0.45-0.5 in steady
+#: juggling), which the right planner could not certify in 5 of 14 runs (the puck then met the
+#: arm unplanned and went into the net). Passing x -0.75..-0.6, y 0.6..0.75 (near the left
+#: robot's steady hits) the left hit it at (-0.72, 0.61) and the right needed 0.56 m/s, and the
+#: first return held in 3 of 3 runs -- but in 3 alternated 30 s runs each the play was not
+#: better: max in a row 41, 5, 37 (128 hits, 19 faults) against 20, 24, 42 (141 hits, 12
+#: faults; the first return held in all three of those too). So the defaults stay.
+JUGGLE_THROW_TARGETS: dict = {}
 #: a lost puck is thrown in again in turn with the other one: once that one moves away from the
 #: target robot between JUGGLE_TURN_BAND_START and that + JUGGLE_TURN_BAND m past the net
 #: (negative: still in the target's field). The thrown puck reaches the robot ~0.75 s after the
@@ -183,7 +194,8 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                 thrower = {"target": target, "mode": "per_rally", "rally_timeout": 120.0, "rest_speed": 0.3,
                            "lost_below_y": 0.04, "avoid_pucks": [o for o in pucks if o != puck],
                            "turn_band": JUGGLE_TURN_BAND, "turn_band_start": JUGGLE_TURN_BAND_START,
-                           "first_throw_at": first, "seed": i, **_puck_param(puck)}
+                           "first_throw_at": first, "seed": i, **JUGGLE_THROW_TARGETS.get(puck, {}),
+                           **_puck_param(puck)}
             else:   # rally: the next throw 0.3 s after the puck touched the bottom board (rally over)
                 thrower = {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0, "first_throw_at": 2.0,
                            "lost_below_y": 0.04}

@@ -37,7 +37,15 @@ from volley_description.node_runtime import float_range, quiet_at_shutdown, run_
 from volley_description import validate_pucks
 
 from .sim_core import PuckState
-from .throws import RallyWatch, Thrower, closest_approach, in_turn
+from .throws import RallyWatch, Thrower, ThrowRanges, closest_approach, in_turn
+
+
+def _range(p: dict, name: str, lo: float, hi: float) -> tuple[float, float]:
+    """Parameter ``name`` as a (lo, hi) range strictly inside (``lo``, ``hi``)."""
+    v = [float(x) for x in p[name]]
+    if len(v) != 2 or not all(math.isfinite(x) for x in v) or not lo < v[0] <= v[1] < hi:
+        raise ValueError(f"parameter {name}: {list(p[name])} is not [lo, hi] with {lo:g} < lo <= hi < {hi:g}")
+    return v[0], v[1]
 
 
 class PuckThrowerNode(Node):
@@ -68,6 +76,11 @@ class PuckThrowerNode(Node):
             "max_throws": (0, ParameterDescriptor(description="stop after this many throws; 0: no limit",
                                                   integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)])),
             "seed": (0, ParameterDescriptor(description="seed of the throw distribution", read_only=True)),
+            "target_x": (list(ThrowRanges.target_x), ParameterDescriptor(
+                description="[lo, hi] m: where a throw passes, drawn uniformly, in x of a throw at the left robot "
+                            "(mirrored for the right one; in its field: hi < 0)", read_only=True)),
+            "target_y": (list(ThrowRanges.target_y), ParameterDescriptor(
+                description="[lo, hi] m: ... and in y (above the bottom board)", read_only=True)),
             "puck": ("puck", ParameterDescriptor(description="the puck thrown: publishes /sim/<puck>/set_state, "
                                                              "follows /sim/<puck>/ground_truth", read_only=True,
                                                  additional_constraints="a name of the form [a-z][a-z0-9_]*")),
@@ -116,12 +129,15 @@ class PuckThrowerNode(Node):
         self.p = p
         cell = load_cell(p["cell_file"] or None)
         t = cell.params["table"]
+        ranges = ThrowRanges(target_x=_range(p, "target_x", -float(t["width"]) / 2, 0.0),
+                             target_y=_range(p, "target_y", 0.0, float(t["length"])))
         self.table = (float(t["width"]) / 2, float(t["length"]), float(cell.params["puck"]["radius"]))
         self.others: dict[str, bytes | None] = {a: None for a in avoid}
         self.waits = 0
         self.turn_waits = 0
         self.due_since_ns: int | None = None    # the throw is due since (turn_band waits)
-        self.thrower = Thrower(cell.gravity_in_plane, cell.params["puck"]["linear_damping"], seed=p["seed"])
+        self.thrower = Thrower(cell.gravity_in_plane, cell.params["puck"]["linear_damping"], seed=p["seed"],
+                               ranges=ranges)
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(Odometry, f"/sim/{p['puck']}/set_state", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
@@ -138,7 +154,9 @@ class PuckThrowerNode(Node):
         self.rally = RallyWatch(p["settle_time"], p["rest_speed"], p["lost_below_y"], p["rally_timeout"])
         self.last_stamp_ns = -1
         self.get_logger().info(f"throwing {p['puck']} at {p['target']} ({p['mode']}), "
-                               f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}"
+                               f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}, passing x in "
+                               f"[{ranges.target_x[0]:+.2f}, {ranges.target_x[1]:+.2f}] m (for the left robot; "
+                               f"mirrored for the right), y in [{ranges.target_y[0]:.2f}, {ranges.target_y[1]:.2f}] m"
                                + (f"; keeps {p['throw_clearance']:.2f} m from {avoid}" if avoid else ""))
 
     def _other_states(self) -> list[PuckState]:
