@@ -117,10 +117,16 @@ def test_markers_follow_the_sim(ros_graph):
     def dyn():
         with lock:
             return [a for a in arrays if any(m.ns == "puck" for m in a.markers)]
-    deadline = time.monotonic() + 40
+    def heard_since_match():
+        with lock:
+            first = min(truth)
+        return [a for a in dyn() if t_of(a) >= first]
+    deadline = time.monotonic() + 60
     plan_end = now + int(0.6e9) + int(0.5e9)
-    while not dyn() or t_of(dyn()[-1]) < plan_end + int(0.3e9):
-        assert time.monotonic() < deadline, f"{len(dyn())} dynamic arrays so far"
+    # past the plan's end, and enough arrays heard for the checks below (a loaded probe
+    # hears some late or not at all: 26 of ~42 in one CI run)
+    while not dyn() or t_of(dyn()[-1]) < plan_end + int(0.3e9) or len(heard_since_match()) <= 30:
+        assert time.monotonic() < deadline, f"{len(dyn())} dynamic arrays so far, {len(heard_since_match())} heard"
         time.sleep(0.05)
     with lock:
         all_arrays, gt, js = list(arrays), dict(truth), dict(joints)

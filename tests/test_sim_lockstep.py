@@ -124,17 +124,17 @@ def test_time_advances_exactly_one_ms_per_answered_step(ros_graph, cell):
 
 def test_missing_controller_makes_the_sim_hold_and_count_misses(ros_graph, cell):
     ctl, diag, _ = cell
-    # 50 ms: the probe plays both controllers from this (busy) process, and must answer every
-    # step in time once the right arm is back; with 20 ms a loaded run missed the deadline
-    # for both arms now and then (6 more misses than the one the check below allows)
-    timeout = 0.05
+    # 100 ms: the probe plays both controllers from this (busy) process, and must answer
+    # each step in time once the right arm is back; with 20 ms, and once with 50 ms, a
+    # loaded run missed the deadline now and then
+    timeout = 0.1
     start_sim(ros_graph, lockstep_timeout=timeout)
     ctl.wait_steps(100)
     ctl.muted.add("right")
     n0 = ctl.count("left")
     time.sleep(1.5)
     held = ctl.count("left") - n0
-    # Each step now waits the timeout for the right arm: at most ~30 steps in 1.5 s
+    # Each step now waits the timeout for the right arm: at most ~15 steps in 1.5 s
     # (answered steps run at several hundred per second).
     assert held <= 1.5 / timeout + 5, f"{held} steps in 1.5 s: the sim did not wait for the missing controller"
     v = diag.wait_for(lambda d: int(d["missed/right"]) >= 10)
@@ -143,9 +143,12 @@ def test_missing_controller_makes_the_sim_hold_and_count_misses(ros_graph, cell)
     n1 = ctl.count("left")
     time.sleep(1.0)
     assert ctl.count("left") - n1 > 3 * held, "stepping did not speed up once the controller answered again"
-    misses = int(diag.values["missed/right"])
+    misses, n2 = int(diag.values["missed/right"]), ctl.count("left")
     time.sleep(0.5)
-    assert int(diag.values["missed/right"]) <= misses + 1
+    # answered again, the right arm misses (almost) no step: every step missed while muted;
+    # a stall of the probe may still cost one now and then (a loaded run: 2 in 0.5 s)
+    steps = ctl.count("left") - n2
+    assert int(diag.values["missed/right"]) - misses <= max(1, steps // 100), (misses, steps, diag.values)
 
 
 def test_reset_restores_the_initial_state_and_time_goes_on(ros_graph, cell):
