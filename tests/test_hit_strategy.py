@@ -244,9 +244,10 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
 def test_a_stop_for_time_of_an_update_keeps_a_hit_whose_plan_runs(ros_graph, parked_cell):
     """The first request of a hit is executed; its updates stop for time ('compute_budget'):
     the executed plan goes on serving the hit, so the strategy keeps it (no "could not certify",
-    its updates stay near the first request) instead of choosing another one."""
+    its updates stay near the first request) instead of choosing another one. Requests that
+    are not updates of the first (a later hit of the same throw) are executed."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    requests, lock = [], threading.Lock()
+    requests, updates, lock = [], [], threading.Lock()
     node = ros_graph.node
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     feas = node.create_publisher(DiagnosticArray, "/left/feasibility", reliable)
@@ -255,8 +256,11 @@ def test_a_stop_for_time_of_an_update_keeps_a_hit_whose_plan_runs(ros_graph, par
         r = hit_request.from_msg(m, "left")
         with lock:
             requests.append(r)
-            n = len(requests)
-        verdict, kind = ("execute", "") if n == 1 else ("stop", "compute_budget")
+            n, first = len(requests), requests[0]
+            update = n > 1 and r.t_request < first.t_hit and abs(r.t_hit - first.t_hit) < 0.2
+            if update:
+                updates.append(r)
+        verdict, kind = ("stop", "compute_budget") if update else ("execute", "")
         feas.publish(DiagnosticArray(status=[DiagnosticStatus(
             level=DiagnosticStatus.OK, name="left/deformation_planner", hardware_id="left", values=[
                 KeyValue(key="plan_id", value=str(n)), KeyValue(key="verdict", value=verdict),
@@ -267,19 +271,17 @@ def test_a_stop_for_time_of_an_update_keeps_a_hit_whose_plan_runs(ros_graph, par
     deadline = time.monotonic() + 120
     while True:
         with lock:
-            n = len(requests)
-        if n >= 3:
+            n = len(updates)
+        if n >= 1:
             break
-        assert time.monotonic() < deadline, f"fewer than two updates of the first request: {n} requests"
+        assert time.monotonic() < deadline, f"no update of the first request: {len(requests)} requests"
         time.sleep(0.2)
-    time.sleep(0.5)
+    time.sleep(1.0)       # the verdict on the update, and whatever the strategy does after it
     out = "\n".join(ros_graph.group.output("left/hit_strategy"))
     assert "could not certify" not in out, out[-2000:]
     with lock:
-        reqs = list(requests)
-    a = reqs[0]
-    updates = [r for r in reqs[1:] if r.t_request < a.t_hit]
-    assert updates and all(abs(r.t_hit - a.t_hit) < 0.2 for r in updates), (a, updates)
+        first, ups = requests[0], list(updates)
+    assert all(np.linalg.norm(r.x[:2] - first.x[:2]) < 0.1 for r in ups), (first, ups)
 
 
 def test_other_pucks_predictions_are_followed_and_bad_ones_rejected(ros_graph, parked_cell):

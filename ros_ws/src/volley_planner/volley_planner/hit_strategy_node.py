@@ -76,6 +76,7 @@ def leaves_hit_unserved(verdict: dict, served: bool = False) -> bool:
         return False
     return not served or verdict.get("stop_kind") == "infeasible"
 
+
 def prediction_topic(robot: str, puck: str) -> str:
     """Where /<robot>'s hit_strategy for ``puck`` publishes its prediction: the first puck's
     node runs in the robot's namespace, the others' in /<robot>/<puck> (volley_bringup.cells)."""
@@ -224,8 +225,9 @@ class HitStrategyNode(Node):
             "evaluate_period": (f.evaluate_period, "re-plan a committed hit at most this often, s of sim time",
                                 fr(0.0, 1.0)),
             "replan_on_infeasible": (True, "a request the planner did not execute (feasibility: stop, "
-                                           "infeasible, compute_budget or late) is avoided and another hit chosen for the same flight; "
-                                           "false: the requests depend on the frames alone", {}),
+                                           "infeasible, compute_budget or late) is avoided and another hit "
+                                           "chosen for the same flight; false: the requests depend on the "
+                                           "frames alone", {}),
             "min_frames": (10, "frames the estimate must have fused before it is used", ir(2, 1000)),
             "max_velocity_sigma": (0.03, "the estimate is used once its velocity sigma is below this, m/s",
                                    fr(1e-4, 10.0)),
@@ -261,7 +263,7 @@ class HitStrategyNode(Node):
     def _on_feasibility(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             v = {kv.key: kv.value for kv in st.values}
-            # another puck's executed hit matters only with hit_spacing
+            # an execute of ours: the committed hit is served; of another puck's: with hit_spacing
             executed = v.get("verdict") == "execute"
             if not executed and not leaves_hit_unserved(v, self.commit_served):
                 continue
