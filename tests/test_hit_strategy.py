@@ -38,6 +38,18 @@ def ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def feasibility_verdict(plan_id, verdict: str, t_hit, stop_kind: str = "", **extra):
+    """The left planner's /left/feasibility DiagnosticArray for one request (the probe plays
+    the planner): ``t_hit`` a float (written as the planner does) or a raw string."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    t = t_hit if isinstance(t_hit, str) else f"{t_hit:.9f}"
+    values = {"plan_id": str(plan_id), "verdict": verdict, "t_hit": t, "stop_kind": stop_kind, **extra}
+    return DiagnosticArray(status=[DiagnosticStatus(
+        level=DiagnosticStatus.OK if verdict == "execute" else DiagnosticStatus.WARN,
+        name="left/deformation_planner", hardware_id="left",
+        values=[KeyValue(key=k, value=v) for k, v in values.items()])])
+
+
 @pytest.fixture
 def parked_cell(tmp_path):
     params = yaml.safe_load(default_cell_path().read_text())
@@ -190,7 +202,7 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
     alone would re-send only once the prediction moved): the strategy avoids that hit and
     issues another one for the same throw, away from it (another hit time or return:
     strategy.RequestFilter.planner_stopped). The probe plays the planner."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from diagnostic_msgs.msg import DiagnosticArray
     requests, lock = [], threading.Lock()
     node = ros_graph.node
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -210,12 +222,7 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
         # the strategy may update its request before the verdict on the first one arrives,
         # and a verdict on a request it has since replaced is not about its committed hit.
         if refuse:
-            out = DiagnosticArray(status=[DiagnosticStatus(
-                level=DiagnosticStatus.WARN, name="left/deformation_planner", hardware_id="left", values=[
-                    KeyValue(key="plan_id", value="1"), KeyValue(key="verdict", value="stop"),
-                    KeyValue(key="t_hit", value=f"{r.t_hit:.9f}"), KeyValue(key="stop_kind", value=stop_kind),
-                    KeyValue(key="reasons", value='["|tau| of joint 1 beyond 18.4"]')])])
-            feas.publish(out)
+            feas.publish(feasibility_verdict(1, "stop", r.t_hit, stop_kind, reasons='["|tau| of joint 1 beyond 18.4"]'))
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
     ros_graph.start(parked_nodes(parked_cell, period=5.0, throws=1))
     ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
@@ -246,7 +253,7 @@ def test_a_stop_for_time_of_an_update_keeps_a_hit_whose_plan_runs(ros_graph, par
     the executed plan goes on serving the hit, so the strategy keeps it (no "could not certify",
     its updates stay near the first request) instead of choosing another one. Requests that
     are not updates of the first (a later hit of the same throw) are executed."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from diagnostic_msgs.msg import DiagnosticArray
     requests, updates, lock = [], [], threading.Lock()
     node = ros_graph.node
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -261,10 +268,7 @@ def test_a_stop_for_time_of_an_update_keeps_a_hit_whose_plan_runs(ros_graph, par
             if update:
                 updates.append(r)
         verdict, kind = ("stop", "compute_budget") if update else ("execute", "")
-        feas.publish(DiagnosticArray(status=[DiagnosticStatus(
-            level=DiagnosticStatus.OK, name="left/deformation_planner", hardware_id="left", values=[
-                KeyValue(key="plan_id", value=str(n)), KeyValue(key="verdict", value=verdict),
-                KeyValue(key="t_hit", value=f"{r.t_hit:.9f}"), KeyValue(key="stop_kind", value=kind)])]))
+        feas.publish(feasibility_verdict(n, verdict, r.t_hit, kind))
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
     ros_graph.start(parked_nodes(parked_cell, period=5.0, throws=1))
     ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
@@ -327,17 +331,14 @@ def test_the_robots_other_hits_come_from_the_planners_verdicts(ros_graph, parked
     send is the robot's hit of another puck (logged, and kept from while possible: the choice
     itself is the unit test's); the verdicts for its own requests are not; a verdict with a
     bad t_hit is rejected and counted. The probe plays the planner."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from diagnostic_msgs.msg import DiagnosticArray
     requests, lock = [], threading.Lock()
     node = ros_graph.node
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     feas = node.create_publisher(DiagnosticArray, "/left/feasibility", reliable)
 
     def verdict(plan_id, t_hit):
-        return DiagnosticArray(status=[DiagnosticStatus(
-            level=DiagnosticStatus.OK, name="left/deformation_planner", hardware_id="left", values=[
-                KeyValue(key="plan_id", value=str(plan_id)), KeyValue(key="verdict", value="execute"),
-                KeyValue(key="t_hit", value=t_hit), KeyValue(key="stop_kind", value="")])])
+        return feasibility_verdict(plan_id, "execute", t_hit)
 
     def on_request(m):
         r = hit_request.from_msg(m, "left")

@@ -1,6 +1,7 @@
 """Strategy (eq. 40): unit checks of its parts, the modes, the hysteresis, and the open-loop
 check of issue #5 -- 100 seeded human throws, the paddle moved kinematically through the
 requested hit state in MuJoCo, returns over the net into the opponent's field."""
+import dataclasses
 import math
 
 import mujoco
@@ -11,8 +12,9 @@ from volley_description import load_cell
 from volley_planner.flight_predictor import FlightPredictor, PuckState
 from volley_planner.impact_model import ImpactParams, solve_hit
 from volley_planner.motion_database import MotionDatabase
-from volley_planner.strategy import (FilterConfig, HitStrategy, PuckTraffic, RequestFilter, StrategyConfig, damped_flight,
-                                     release_velocities, solve_hit_batch, weights_for_mode)
+from volley_planner.strategy import (REPLAN_STOP_KINDS, FilterConfig, HitStrategy, PuckTraffic, RequestFilter,
+                                     StrategyConfig, damped_flight, release_velocities, solve_hit_batch,
+                                     weights_for_mode)
 from volley_sim.sim_core import AirTableSim
 from volley_sim.throws import Thrower
 
@@ -131,7 +133,7 @@ def test_a_hit_the_planner_could_not_certify_is_avoided_for_that_flight(cell, fp
     s = throws(cell, "left", 1, seed=5)[0]
     puck = PuckState(s.x, s.y, s.vx, s.vy, s.wz)
     first = flt.step(0.0, puck)
-    assert first.publish and first.new_hit
+    assert first.publish
     a = first.plan
     assert not flt.planner_stopped(a.request_t_hit + 0.01) and flt.committed is a
     assert flt.planner_stopped(a.request_t_hit)
@@ -150,23 +152,38 @@ def test_a_hit_the_planner_could_not_certify_is_avoided_for_that_flight(cell, fp
     assert flt.refused == [] and again.publish and again.plan.t_hit == a.t_hit
 
 
-def test_which_planner_verdicts_leave_the_hit_unserved():
-    """The node drops and avoids its committed hit after the stops that leave it unserved, and
-    only after those: not after an execute, nor after a request the active or a pending plan
-    serves ('ignored', 'queued'), nor after an unknown kind, nor after a stop for time of an
-    update while an earlier plan of the hit runs."""
-    from volley_planner.hit_strategy_node import leaves_hit_unserved
-    for kind in ("infeasible", "compute_budget", "late"):
-        assert leaves_hit_unserved({"verdict": "stop", "stop_kind": kind}), kind
-    assert not leaves_hit_unserved({"verdict": "execute", "stop_kind": ""})
+def test_which_planner_stops_drop_the_committed_hit(cell, fp, database_hits):
+    """The filter drops and avoids its committed hit after the stops that leave it unserved
+    (REPLAN_STOP_KINDS), and only after those: not after a request the active or a pending plan
+    serves ('ignored', 'queued'), nor an unknown kind, nor a stop for time of an update while
+    the plan of an earlier request of the hit runs; a new hit is unserved again."""
+    st = HitStrategy(cell, "left", StrategyConfig(), fp, database_hits=database_hits)
+    s = throws(cell, "left", 1, seed=5)[0]
+    puck = PuckState(s.x, s.y, s.vx, s.vy, s.wz)
+    assert REPLAN_STOP_KINDS == ("infeasible", "compute_budget", "late")
+    for kind in REPLAN_STOP_KINDS:
+        flt = RequestFilter(st, FilterConfig())
+        a = flt.step(0.0, puck).plan
+        assert flt.planner_stopped(a.request_t_hit, kind) and flt.committed is None, kind
+    flt = RequestFilter(st, FilterConfig())
+    a = flt.step(0.0, puck).plan
     for kind in ("ignored", "queued", "stale", "no_controller", "", "something new"):
-        assert not leaves_hit_unserved({"verdict": "stop", "stop_kind": kind}), kind
-    assert not leaves_hit_unserved({"verdict": "stop"})
-    # an earlier request of the committed hit was executed: its plan goes on after a stop of
-    # an update for time (budget, late); a hit state that cannot be certified is still avoided
-    assert leaves_hit_unserved({"verdict": "stop", "stop_kind": "infeasible"}, served=True)
+        assert not flt.planner_stopped(a.request_t_hit, kind) and flt.committed is a, kind
+    # an execute of another hit time is not ours; of the committed request, it serves the hit
+    assert not flt.planner_executed(a.request_t_hit + 0.01) and not flt.served
+    assert flt.planner_executed(a.request_t_hit) and flt.served
+    # an update of the committed hit (the same flight, moved): its stop for time leaves the
+    # first plan running; a hit state that cannot be certified is avoided all the same
+    b = dataclasses.replace(a, t_hit=a.t_hit + 0.004)            # t_h within t_window
+    assert flt._publish(0.04, b, "prediction moved the hit state", "updated").publish
+    assert flt.commitment_t_hits == [a.request_t_hit, b.request_t_hit] and flt.served
     for kind in ("compute_budget", "late"):
-        assert not leaves_hit_unserved({"verdict": "stop", "stop_kind": kind}, served=True), kind
+        assert not flt.planner_stopped(b.request_t_hit, kind) and flt.committed is b, kind
+    assert flt.planner_stopped(b.request_t_hit, "infeasible") and flt.committed is None
+    # the next commitment is a new hit: not served until one of its requests is executed
+    c = flt.step(0.004, puck).plan
+    assert c is not None and not flt.served and flt.commitment_t_hits == [c.request_t_hit]
+    assert flt.planner_stopped(c.request_t_hit, "compute_budget") and flt.committed is None
 
 
 def test_puck_traffic_takes_the_newest_prediction_of_each_puck():

@@ -9,7 +9,7 @@
                                  puck (the planner's ``pucks`` parameter)
   in   /<robot>/feasibility      diagnostic_msgs/DiagnosticArray: the planner's verdicts; a request it
                                  did not execute ('stop', stop_kind 'infeasible', 'compute_budget'
-                                 or 'late': REPLAN_STOP_KINDS) is avoided and another hit chosen
+                                 or 'late': strategy.REPLAN_STOP_KINDS) is avoided and another hit chosen
                                  for the same flight (``replan_on_infeasible``;
                                  the puck2 node remaps it to the robot's: one planner per robot);
                                  with ``hit_spacing`` (juggling) the 'execute' verdicts for the
@@ -54,27 +54,8 @@ from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstima
 
 from . import hit_request
 from .flight_predictor import FlightPredictor, PuckState
-from .strategy import MODES, FilterConfig, HitStrategy, PuckTraffic, RequestFilter, StrategyConfig
-
-#: the planner's stops after which the committed hit may be left unserved: 'infeasible' (no
-#: motion certified), 'compute_budget' (the budget ran out before one was: the planner does not
-#: retry by itself, and the filter sends an update only when the prediction moves -- in one
-#: juggling run the strategy waited for that until 0.14 s before the hit, too late for any
-#: motion), 'late' (certified, but its start had passed). Not these: 'ignored' and 'queued'
-#: (the active or a pending plan serves the request), 'stale' (the hit is nearer than the
-#: compute budget; the freeze lead keeps the strategy from sending those).
-REPLAN_STOP_KINDS = ("infeasible", "compute_budget", "late")
-
-
-def leaves_hit_unserved(verdict: dict, served: bool = False) -> bool:
-    """Whether a feasibility verdict (its key/values) says the planner will not execute the
-    request: 'stop' with one of ``REPLAN_STOP_KINDS``. ``served``: an earlier request of the
-    same committed hit was executed; its plan still runs after a 'compute_budget' or 'late'
-    stop of an update, so only 'infeasible' (the hit state itself could not be certified)
-    counts then."""
-    if verdict.get("verdict") != "stop" or verdict.get("stop_kind") not in REPLAN_STOP_KINDS:
-        return False
-    return not served or verdict.get("stop_kind") == "infeasible"
+from .strategy import (MODES, REPLAN_STOP_KINDS, FilterConfig, HitStrategy, PuckTraffic, RequestFilter,
+                       StrategyConfig)
 
 
 def prediction_topic(robot: str, puck: str) -> str:
@@ -139,8 +120,6 @@ class HitStrategyNode(Node):
         self.own_dir = -1.0 if robot == "left" else 1.0
         self.pending_t_hit: float | None = None     # t_h of the last committed hit
         self.own_t_hits: deque = deque(maxlen=64)    # t_h of this node's requests (vs other pucks')
-        self.commit_t_hits: list[float] = []         # t_h of the requests of the committed hit
-        self.commit_served = False                   # one of them was executed
         self.after_hit, self.after_hit_since = False, -math.inf
 
         self.rejected: Counter = Counter()
@@ -263,9 +242,9 @@ class HitStrategyNode(Node):
     def _on_feasibility(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             v = {kv.key: kv.value for kv in st.values}
-            # an execute of ours: the committed hit is served; of another puck's: with hit_spacing
             executed = v.get("verdict") == "execute"
-            if not executed and not leaves_hit_unserved(v, self.commit_served):
+            stopped = v.get("verdict") == "stop" and v.get("stop_kind") in REPLAN_STOP_KINDS
+            if not executed and not stopped:
                 continue
             try:
                 t_hit = float(v["t_hit"])
@@ -275,10 +254,9 @@ class HitStrategyNode(Node):
                 self.rejected["feasibility: t_hit"] += 1
                 continue
             if executed:
-                if any(abs(t_hit - o) < 1e-6 for o in self.commit_t_hits):
-                    self.commit_served = True       # a plan for the committed hit runs
-                elif self.strategy.config.hit_spacing > 0:
-                    # the robot's plan for another puck's hit; ours are in own_t_hits
+                # the committed hit's plan runs (the filter notes it); else, with hit_spacing, it
+                # may be the robot's plan for another puck's hit (ours are in own_t_hits)
+                if not self.filter.planner_executed(t_hit) and self.strategy.config.hit_spacing > 0:
                     known = (*self.own_t_hits, *self.strategy.other_hits)
                     if not any(abs(t_hit - o) < 1e-6 for o in known):
                         self.strategy.other_hits.append(t_hit)
@@ -286,7 +264,7 @@ class HitStrategyNode(Node):
                             f"the robot's plan {v.get('plan_id', '?')} for another puck hits at t={t_hit:.3f} s: new "
                             f"hits keep {self.strategy.config.hit_spacing:.2f} s from it while they can")
                 continue
-            if self.filter.planner_stopped(t_hit):
+            if self.filter.planner_stopped(t_hit, v["stop_kind"]):
                 self.get_logger().info(f"the planner could not certify the hit at t={t_hit:.3f} s (plan "
                                        f"{v.get('plan_id', '?')}, {v.get('stop_kind')}): choosing another hit for "
                                        "this flight")
@@ -372,9 +350,6 @@ class HitStrategyNode(Node):
         req = hit_request.HitRequest(self.robot, stamp, plan.request_t_hit, plan.request_x, plan.xd_base)
         self.pub_request.publish(hit_request.to_msg(req))
         self.own_t_hits.append(plan.request_t_hit)
-        if decision.new_hit:
-            self.commit_t_hits, self.commit_served = [], False
-        self.commit_t_hits.append(plan.request_t_hit)
         self.pub_path.publish(self._path(now, plan))
         self.published += 1
         self.get_logger().info(

@@ -634,7 +634,16 @@ class FilterDecision:
     publish: bool
     plan: HitPlan | None
     why: str
-    new_hit: bool = False         # a new commitment ('issued'), not an update of the committed hit
+
+
+#: the planner's stops (feasibility verdict 'stop', its ``stop_kind``) after which the committed
+#: hit may be left unserved: 'infeasible' (no motion certified), 'compute_budget' (the budget ran
+#: out before one was: the planner does not retry by itself, and the filter sends an update only
+#: when the prediction moves -- in one juggling run the strategy waited for that until 0.14 s
+#: before the hit, too late for any motion), 'late' (certified, but its start had passed). Not
+#: these: 'ignored' and 'queued' (the active or a pending plan serves the request), 'stale' (the
+#: hit is nearer than the compute budget; the freeze lead keeps the strategy from sending those).
+REPLAN_STOP_KINDS = ("infeasible", "compute_budget", "late")
 
 
 class RequestFilter:
@@ -657,18 +666,35 @@ class RequestFilter:
         self.last_reason = ""
         self.prediction: FlightPrediction | None = None
         self.refused: list[HitPlan] = []      # hits of this flight the planner could not certify
+        self.commitment_t_hits: list[float] = []  # request t_h of the committed hit: first + updates
+        self.served = False                   # the planner executed one of those requests
 
     def reset(self) -> None:
         self.committed = None
         self.last_evaluation = -math.inf
         self.refused = []
 
-    def planner_stopped(self, t_hit: float) -> bool:
-        """The planner did not execute the request for hit time ``t_hit`` (its feasibility
-        verdict 'stop', kind 'infeasible', 'compute_budget' or 'late':
-        ``hit_strategy_node.REPLAN_STOP_KINDS``). If that is the committed hit, it is dropped and
-        avoided from now on for this flight, so the next evaluation chooses another hit time
-        or return instead of re-issuing nearly the same state. Returns whether it was ours."""
+    def planner_executed(self, t_hit: float) -> bool:
+        """The planner executed the request for hit time ``t_hit`` (verdict 'execute'). Returns
+        whether it is a request of the committed hit (its first or an update): the hit is then
+        served, and a later stop for time of an update leaves it so (:meth:`planner_stopped`)."""
+        if not any(abs(t_hit - o) < 1e-6 for o in self.commitment_t_hits):
+            return False
+        self.served = True
+        return True
+
+    def planner_stopped(self, t_hit: float, kind: str = "infeasible") -> bool:
+        """The planner did not execute the request for hit time ``t_hit`` (feasibility verdict
+        'stop' of kind ``kind``). If that is the committed request and the stop leaves the hit
+        unserved, the hit is dropped and avoided from now on for this flight, so the next
+        evaluation chooses another hit time or return instead of re-issuing nearly the same
+        state. A stop leaves the hit unserved if its kind is one of :data:`REPLAN_STOP_KINDS`,
+        except a stop for time ('compute_budget', 'late') of an update while the plan of an
+        earlier request of the hit runs (:meth:`planner_executed`): that plan still serves it;
+        a hit state that cannot be certified ('infeasible') is avoided all the same. Returns
+        whether the hit was dropped."""
+        if kind not in REPLAN_STOP_KINDS or (self.served and kind != "infeasible"):
+            return False
         c = self.committed
         if c is None or abs(c.request_t_hit - t_hit) > 1e-6:
             return False
@@ -730,7 +756,10 @@ class RequestFilter:
         self.committed = plan
         self.last_publish = now
         self.counters[counter] += 1
-        return FilterDecision(True, plan, why, new_hit=counter == "issued")
+        if counter == "issued":           # a new commitment, not an update of the committed hit
+            self.commitment_t_hits, self.served = [], False
+        self.commitment_t_hits.append(plan.request_t_hit)
+        return FilterDecision(True, plan, why)
 
 
 def _wrap(a: float) -> float:
