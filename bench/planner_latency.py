@@ -62,8 +62,11 @@ def in_process(n: int) -> dict:
     from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
     cell = load_cell()
     planner = a1.Algorithm1(MotionDatabase.load(), cell)
+    # the warm start learnt at tau_nom itself (before warm_start_torque_fraction), side by side
+    at_tau_nom = a1.Algorithm1(MotionDatabase.load(), cell, warm_start_torque_fraction=1.0)
     names = ["left_joint_1", "left_joint_2", "left_joint_3"]
     bare, online, full, verdicts = [], [], [], []
+    bare_tau_nom, passes, passes_tau_nom = [], [], []
     op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=BUDGET))
     clock = time.perf_counter
     for req in requests(n):
@@ -74,8 +77,13 @@ def in_process(n: int) -> dict:
                                start_state=op.desired_state(d.t_start), hit_state=a1.TaskState(req.x, req.xd),
                                t_hit=req.t_hit, compute_budget=BUDGET)
         t0 = clock()
-        planner.plan(inp)
+        r = planner.plan(inp)
         bare.append((clock() - t0) * 1e3)
+        t0 = clock()
+        r0 = at_tau_nom.plan(inp)
+        bare_tau_nom.append((clock() - t0) * 1e3)
+        passes.append(1 + sum(v.refinements for v in r.tried))
+        passes_tau_nom.append(1 + sum(v.refinements for v in r0.tried))
         # b: decide + commit; c: and the messages
         op.active = op.last_stopped = None
         t0 = clock()
@@ -92,6 +100,9 @@ def in_process(n: int) -> dict:
         op.active = op.last_stopped = None
         del msg
     return {"bare_plan": stats(bare), "online_decide_commit": stats(online), "online_with_messages": stats(full),
+            "bare_plan_warm_start_at_tau_nom": stats(bare_tau_nom),
+            "certificate_passes": {"warm_start_fraction": float(np.mean(passes)),
+                                   "warm_start_at_tau_nom": float(np.mean(passes_tau_nom))},
             "executed": verdicts.count("execute"), "requests": n}
 
 
@@ -212,7 +223,11 @@ def main() -> int:
     base = res["in_process"]["bare_plan"]
     print(f"bare Algorithm1.plan (baseline): median {base['median_ms']:.2f} ms, p99 {base['p99_ms']:.2f} ms "
           f"({res['in_process']['executed']}/{args.requests} executed)")
-    rows = [("online decide+commit", res["in_process"]["online_decide_commit"]),
+    cp = res["in_process"]["certificate_passes"]
+    print(f"certificate passes per plan: {cp['warm_start_fraction']:.2f} (warm start at "
+          f"{a1.Algorithm1.WARM_START_TORQUE_FRACTION} tau_nom), {cp['warm_start_at_tau_nom']:.2f} (at tau_nom)")
+    rows = [("bare plan, warm start at tau_nom (before)", res["in_process"]["bare_plan_warm_start_at_tau_nom"]),
+            ("online decide+commit", res["in_process"]["online_decide_commit"]),
             ("+ ROS messages", res["in_process"]["online_with_messages"]),
             ("node: request -> trajectory", res["across_processes"]["request_to_trajectory"]),
             ("node: request -> feasibility", res["across_processes"]["request_to_feasibility"]),

@@ -36,6 +36,8 @@
     disturbance_torque: [0.0, 0.0, 0.0]   # assumed |tau_dist| per joint, Nm (eq. 29)
     trajectory_point_period: 0.005  # s between joint_trajectory points (+ the samples at the hit and the end)
     warm_start: true                # certify the database once at start-up, reuse its refinement grids
+    warm_start_torque_fraction: 0.8 # ... refined further as if the torque limit were 0.8 tau_nom
+                                    # (1.0: only as far as tau_nom; bench/planner_latency.py)
     max_candidates: 0               # i_max of Algorithm 1; 0: the whole database
     # While a plan is active, a request closer than all of these to its request is ignored.
     replan_position_threshold: 0.002          # m

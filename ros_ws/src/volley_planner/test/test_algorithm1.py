@@ -268,3 +268,33 @@ def test_bad_timing_stops(planner):
     assert not res.feasible and res.reasons[0].bound == "timing"
     res = planner.plan(request(t_hit=0.1, t_final=None))         # s = 3.75: outside the re-timing range
     assert not res.feasible and all(r.bound == "timing" for r in res.reasons)
+
+
+def test_warm_start_refined_below_tau_nom_spares_the_requests_a_refinement(db, cell, planner):
+    """warm_start_torque_fraction: the hint learnt at 0.8 tau_nom contains the one learnt at
+    tau_nom, within half of max_intervals, and requests near the paper example (as in
+    bench/planner_latency.py: +-3 cm, +-0.2 m/s) certify without a refinement pass of their
+    own, where with the hint at tau_nom some need one; the verdicts are the same."""
+    at_nom = a1.Algorithm1(db, cell, warm_start_torque_fraction=1.0)
+    assert planner.warm_start_torque_fraction == a1.Algorithm1.WARM_START_TORQUE_FRACTION == 0.8
+    for fine, coarse in zip(planner.motions, at_nom.motions):
+        assert np.all(np.isin(coarse.grid_hint, fine.grid_hint)), fine.name
+    assert all(n <= max(planner.max_intervals // 2, c) for (_, n, _), (_, c, _) in
+               zip(planner.warm_start_report, at_nom.warm_start_report))
+    assert [r[2] for r in planner.warm_start_report] == [r[2] for r in at_nom.warm_start_report]
+    rng = np.random.default_rng(0)
+    passes, passes_nom = [], []
+    for _ in range(12):
+        inp = request(hit=np.add(PAPER_HIT, np.r_[rng.uniform(-0.03, 0.03, 2), 0.0]),
+                      velocity=np.add(PAPER_HIT_VELOCITY, np.r_[rng.uniform(-0.2, 0.2, 2), 0.0]))
+        r, r0 = planner.plan(inp), at_nom.plan(inp)
+        assert r.feasible == r0.feasible and r.motion_id == r0.motion_id
+        passes.append(sum(v.refinements for v in r.tried))
+        passes_nom.append(sum(v.refinements for v in r0.tried))
+    assert sum(passes) == 0 and sum(passes_nom) > 0, (passes, passes_nom)
+
+
+@pytest.mark.parametrize("fraction", [0.0, -0.5, 1.5, float("nan")])
+def test_a_warm_start_fraction_outside_0_1_is_refused(db, cell, fraction):
+    with pytest.raises(ValueError, match="warm_start_torque_fraction"):
+        a1.Algorithm1(db, cell, warm_start_torque_fraction=fraction)

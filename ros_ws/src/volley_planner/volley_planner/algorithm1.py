@@ -77,8 +77,10 @@ the bounds recomputed (original pieces restricted to the sub-intervals, ``origin
 (a failed tracking-error certificate is retried once only). Starting from the stored grid, the
 paper example certifies after two refinements (118 intervals, ~10 ms). Warm start
 (``warm_start=True``, at construction, ~0.15 s): every stored motion is certified once at its
-own timing and the refinement points it needed are kept in phase-normalised time; a request
-starts from that grid, re-timed, so a nearby request needs 0-1 refinements. Without any
+own timing and the refinement points it needed are kept in phase-normalised time, then refined
+on as if the torque limit were ``warm_start_torque_fraction`` (0.8) x tau_nom; a request
+starts from that grid, re-timed, so a nearby request needs no refinement (at fraction 1, half
+of them needed one: ``bench/planner_latency.py``). Without any
 refinement points the precomputed eq. 19 bounds of the original intervals are used (the
 paper's method); on a finer grid the original pieces are restricted to the sub-intervals.
 Every step only ever uses enclosures on each interval, so any grid certifies soundly.
@@ -395,12 +397,18 @@ class Algorithm1:
     each splitting a failing interval into ``split`` parts, while the grid stays within
     ``max_intervals``; ``initial_intervals``: an optional equitemporal grid (eq. 2) added at
     level 0; ``time_scale_range``: admissible s = stored / requested phase duration;
-    ``dt``: sampling of the result; ``clock``: seconds, for the compute budget."""
+    ``dt``: sampling of the result; ``warm_start``: learn a refinement grid per motion at
+    construction, refined to ``warm_start_torque_fraction`` x tau_nom (:meth:`_learn_grid`);
+    ``clock``: seconds, for the compute budget."""
+
+    #: default of ``warm_start_torque_fraction`` (:meth:`_learn_grid`)
+    WARM_START_TORQUE_FRACTION = 0.8
 
     def __init__(self, database, cell, gains: PDGains = PDGains(), limits: JointLimits | None = None,
                  max_refinements: int = 3, split: int = 4, max_intervals: int = 600,
                  initial_intervals: int = 0, time_scale_range: tuple = (0.5, 2.0), dt: float = DT,
-                 warm_start: bool = True, clock: Callable[[], float] = time.perf_counter):
+                 warm_start: bool = True, warm_start_torque_fraction: float = WARM_START_TORQUE_FRACTION,
+                 clock: Callable[[], float] = time.perf_counter):
         self.cell = cell
         self.arm = cell.kinematics()
         self.params = om.ArmParameters.from_cell(cell, "left")
@@ -435,6 +443,10 @@ class Algorithm1:
         self._hit_velocities = np.array([m.hit_velocity for m in self.motions])
         self._phase1 = np.array([m.t_hit for m in self.motions])
         self._phase2 = np.array([m.t_final - m.t_hit for m in self.motions])
+        if not 0.0 < warm_start_torque_fraction <= 1.0:
+            raise ValueError(f"warm_start_torque_fraction must be in (0, 1], got {warm_start_torque_fraction}")
+        self.warm_start_torque_fraction = float(warm_start_torque_fraction)
+        self.warm_start_report: list[tuple[str, int, bool]] = []    # (motion, hint intervals, certified)
         if warm_start:
             for m in self.motions:
                 m.grid_hint = self._learn_grid(m)
@@ -443,13 +455,30 @@ class Algorithm1:
         """Warm start of the refinement: certify the stored motion itself (its own timing, mixed
         bounds, no disturbance) and keep the refinement points it needed, as phase-normalised
         times u (phase 1: u = t / t_h in [0, 1], phase 2: 1 + (t - t_h) / (t_f - t_h)). A
-        request then starts from that grid, re-timed; deterministic (no learning online)."""
+        request then starts from that grid, re-timed; deterministic (no learning online).
+
+        Then, for a grid with room left (under half of ``max_intervals``), the refinement goes
+        on from it as if the torque limit were ``warm_start_torque_fraction`` x tau_nom, within
+        half of ``max_intervals``, and that finer grid is kept whether or not the motion
+        certifies so (the bounds overestimate; most do not): a request deforms the motion and
+        moves its torques, and a grid that only just certifies the stored motion needed another
+        refinement pass for half of the requests near it (``bench/planner_latency.py``). The
+        cap leaves a request room for its own refinement. ``warm_start_report``: per motion,
+        the hint's intervals and whether the motion certified at tau_nom."""
         inp = PlanningInput(0.0, TaskState(self.rest), TaskState(m.hit, m.hit_velocity), m.t_hit,
                             ReturnToRest(self.rest, m.t_final), compute_budget=math.inf)
         pp, ob, _ = self._retime(m, inp)
         motion, _ = self._deform(m, inp, pp, (1.0, 1.0))
-        v = CandidateVerdict(m.name, m.index, 0.0, (0.0, 0.0, 0.0), (1.0, 1.0), "")
-        _, kin, _ = self._certify(m, inp, motion, ob, [], np.zeros(0), v, lambda: 0.0, math.inf)
+
+        def certify(refine, **kw):
+            v = CandidateVerdict(m.name, m.index, 0.0, (0.0, 0.0, 0.0), (1.0, 1.0), "")
+            return self._certify(m, inp, motion, ob, [], refine, v, lambda: 0.0, math.inf, **kw)
+        ok, kin, _ = certify(np.zeros(0))
+        cap = self.max_intervals // 2
+        if self.warm_start_torque_fraction < 1.0 and kin.grid.n_intervals < cap:
+            _, kin, _ = certify(np.setdiff1d(kin.grid.times, pp.breakpoints), max_intervals=cap,
+                                tau_limit=self.warm_start_torque_fraction * self.tau_nom)
+        self.warm_start_report.append((m.name, kin.grid.n_intervals, ok))
         t = np.setdiff1d(kin.grid.times, pp.breakpoints)
         return np.where(t <= m.t_hit, t / m.t_hit, 1.0 + (t - m.t_hit) / (m.t_final - m.t_hit))
 
@@ -656,10 +685,13 @@ class Algorithm1:
         ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget)
         return (motion, task, joints, kin, tb) if ok else None
 
-    def _certify(self, m, inp, motion, ob, extra, refine, verdict, elapsed, budget):
-        """Kinematic and torque bounds, splitting failing intervals (module docstring).
-        Returns (certified, last KinematicBounds, last TorqueBounds); fills the verdict."""
+    def _certify(self, m, inp, motion, ob, extra, refine, verdict, elapsed, budget, tau_limit=None,
+                 max_intervals=None):
+        """Kinematic and torque bounds, splitting failing intervals (module docstring), the
+        torque bounds against ``tau_limit`` (default tau_nom). Returns (certified, last
+        KinematicBounds, last TorqueBounds); fills the verdict."""
         kin = tb = None
+        max_intervals = self.max_intervals if max_intervals is None else max_intervals
         for level in range(self.max_refinements + 1):
             if elapsed() >= budget:
                 verdict.verdict = "not checked"
@@ -673,7 +705,7 @@ class Algorithm1:
             mode = "precomputed" if level == 0 and refine.size == 0 else "restrict"
             kin = kinematic_bounds(self.arm, ob, motion.spline, extra_grids=(*extra, refine), original_mode=mode)
             tb = self._torque_bounds(kin, inp)
-            bad, reasons = self._bound_violations(m.name, kin, tb)
+            bad, reasons = self._bound_violations(m.name, kin, tb, tau_limit)
             verdict.n_intervals, verdict.refinements = kin.grid.n_intervals, level
             if not bad.any():
                 return True, kin, tb
@@ -681,9 +713,9 @@ class Algorithm1:
             idx = np.flatnonzero(bad)
             hopeless = not tb.certified and level >= 1    # finer intervals did not rescue the certificate
             if (level == self.max_refinements or hopeless
-                    or t.size - 1 + idx.size * (self.split - 1) > self.max_intervals):
+                    or t.size - 1 + idx.size * (self.split - 1) > max_intervals):
                 why = (f"after {level} refinement(s)" if level == self.max_refinements or hopeless
-                       else f"refining further would exceed {self.max_intervals} intervals")
+                       else f"refining further would exceed {max_intervals} intervals")
                 for r in reasons:
                     r.message += f" (bound, {why}; the 1 ms samples are within the limits)"
                 verdict.verdict = "infeasible"
@@ -747,9 +779,11 @@ class Algorithm1:
         add("torque", a - self.tau_nom, a, np.full(a.shape, self.tau_nom), "Nm", "|tau|")
         return out
 
-    def _bound_violations(self, name: str, kin: KinematicBounds, tb: TorqueBounds) -> tuple[np.ndarray, list]:
-        """Per interval: does any bound exceed its limit; reasons: the worst interval per
-        bound and joint."""
+    def _bound_violations(self, name: str, kin: KinematicBounds, tb: TorqueBounds,
+                          tau_limit: float | None = None) -> tuple[np.ndarray, list]:
+        """Per interval: does any bound exceed its limit (torque: ``tau_limit``, default
+        tau_nom); reasons: the worst interval per bound and joint."""
+        tau_lim = self.tau_nom if tau_limit is None else float(tau_limit)
         k = kin.grid.n_intervals
         times = kin.grid.times
         reasons = []
@@ -799,8 +833,8 @@ class Algorithm1:
                 bad |= True
             else:
                 mag = tb.tau_abs_max
-                lim = np.full(3, self.tau_nom)
-                m = ~tb.feasible(self.tau_nom) & valid[:, None]
+                lim = np.full(3, tau_lim)
+                m = ~tb.feasible(tau_lim) & valid[:, None]
                 worst("torque", m, mag - lim, mag, lim, "Nm", f"|tau| ({tb.method})")
                 bad |= m.any(axis=1)
         return bad, reasons

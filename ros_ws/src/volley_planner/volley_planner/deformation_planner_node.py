@@ -98,7 +98,8 @@ class DeformationPlannerNode(Node):
         cell = load_cell(p["cell_file"] or None)
         db = MotionDatabase.load(p["motion_database"] or None)
         t0 = time.perf_counter()
-        planner = Algorithm1(db, cell, warm_start=p["warm_start"])
+        planner = Algorithm1(db, cell, warm_start=p["warm_start"],
+                             warm_start_torque_fraction=p["warm_start_torque_fraction"])
         t_init = time.perf_counter() - t0
         self.config = OnlineConfig(
             compute_budget=p["compute_budget"], bound_method=p["bound_method"],
@@ -146,8 +147,11 @@ class DeformationPlannerNode(Node):
         self.get_logger().info(
             f"deformation planner for {robot}: {len(db)} motions ({', '.join(db.names)}), "
             f"{p['bound_method']} bounds, compute budget {p['compute_budget'] * 1e3:.1f} ms, points every "
-            f"{p['trajectory_point_period'] * 1e3:.0f} ms, warm start {'on' if p['warm_start'] else 'off'} "
-            f"({t_init:.2f} s); waiting for {self.resolve_topic_name('hit_request')}")
+            f"{p['trajectory_point_period'] * 1e3:.0f} ms, warm start "
+            + (f"on, refined to {p['warm_start_torque_fraction']:.2f} tau_nom (hints of "
+               f"{min(r[1] for r in planner.warm_start_report)}-{max(r[1] for r in planner.warm_start_report)} "
+               f"intervals)" if p["warm_start"] else "off")
+            + f" ({t_init:.2f} s); waiting for {self.resolve_topic_name('hit_request')}")
 
     def _declare_parameters(self) -> dict:
         def fr(lo, hi):
@@ -178,6 +182,10 @@ class DeformationPlannerNode(Node):
                                         fr(0.001, 0.05)),
             "warm_start": (True, "certify every database motion once at start-up and reuse its refinement "
                                  "grid (algorithm1)", {}),
+            "warm_start_torque_fraction": (0.8, "the warm start refines each motion's grid further as if the "
+                                                "torque limit were this fraction of tau_nom, so a request near "
+                                                "it needs no refinement pass of its own (Algorithm1._learn_grid)",
+                                           fr(0.05, 1.0)),
             "max_candidates": (0, "i_max of Algorithm 1: motions tried per request; 0: all",
                                dict(integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)])),
             "max_real_time_factor": (1.0, "sim s per wall s at most (lockstep ~0.8, realtime 1.0): "
