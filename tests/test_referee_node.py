@@ -164,11 +164,12 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
     left, right = data["torque"]["left"], data["torque"]["right"]
     for st in (left, right):                         # (lost on the way as above: rarely a few)
         # every command of the window is checked, or was lost on the way and counted as missed,
-        # or is one of the plan's own start/end samples (counted apart as boundary)
-        assert (n_window - st["missed"] - st["boundary"] <= st["checked"] <= n_window
+        # or is one of the plan's own start/end samples (counted apart as boundary), or came
+        # after a step the sim held (a lockstep miss on a loaded machine: after_held)
+        assert (n_window - st["missed"] - st["boundary"] - st["after_held"] <= st["checked"] <= n_window
                 and st["checked"] > 0), (t0, t1, last, st)
         assert (st["received"] == st["checked"] + st["unplanned"] + st["boundary"] + st["during_contact"]
-                    and st["outside_bounds_grid"] == 0), st
+                + st["after_held"] and st["outside_bounds_grid"] == 0), st
     assert (left["violations"], left["plans_execute"]) == (0, 1), left
     assert right["violations"] == right["checked"], right
     assert 0.0 < right["max_excess"] <= 18.4

@@ -39,6 +39,9 @@
     # apart (the planner certifies no contact by default; the CT+PD loop answers for ~27 ms).
     contact_guard_before: 0.002
     contact_guard_after: 0.05
+    # Torques from a step whose command the sim did not apply as sent (held after a lockstep
+    # miss, or clipped: joint_states.effort) until this long after it are counted apart too.
+    held_guard_after: 0.05
     torque_check_delay: 0.2     # s an effort command waits for its plan's feasibility record
     time_reversal_resync: 1000
     warn_throttle: 1.0

@@ -419,6 +419,49 @@ def test_torque_check_counts_samples_outside_the_certified_bounds(sim):
     assert summ["score"]["torque_violations/left"] == 4
 
 
+def test_torques_after_a_step_the_sim_held_count_apart(sim):
+    """A step whose command the sim did not apply as sent -- its applied torque (the next
+    joint_states' effort) differs, or no command came for it -- and the held_guard_after
+    (50 ms) after it count apart (after_held), with their own max excess: the certificate
+    assumes every command applied for its own step. The same excursion with every command
+    applied as sent is a violation; so is one after the guard."""
+    def run(held_at=None, gap_at=None, gap_applied=None):
+        ref = Referee(sim.cell)
+        ref.add_feasibility(parse_feasibility("left", _record(
+            "A", 1.0, 1.4, [1.0, 1.4], [[-1, -1, -1]], [[1, 1, 1]])))
+        for k in range(990, 1000):        # the sim ran before the controller's first command
+            ref.add_applied("left", round(k * 1e-3 + 1e-3, 9), (0.0, 0.0, 0.0))
+        for k in range(1000, 1401):
+            t = round(k * 1e-3, 9)
+            tau = (2.0, 0.0, 0.0) if 1205 <= k <= 1230 or k == 1320 else (0.0, 0.0, 0.0)
+            if gap_at is not None and gap_at[0] <= k < gap_at[1]:
+                # no command for this step: the sim held the one before, or (lost on the way
+                # to the referee only) applied one the referee never saw
+                ref.add_applied("left", round(t + 1e-3, 9), gap_applied)
+                continue
+            ref.add_effort("left", t, tau)
+            # the sim applied this step's command, or held the one before (a miss)
+            applied = (9.0, 9.0, 9.0) if k == held_at else tau
+            ref.add_applied("left", round(t + 1e-3, 9), applied)
+        ref.add_puck(1.5, 0.0, 0.8, 0.0, 0.0)
+        summ = ref.finish()
+        assert summ["score"]["torque_after_held/left"] == summ["torque"]["left"]["after_held"]
+        assert summ["score"]["held_steps/left"] == summ["torque"]["left"]["held_steps"]
+        return summ["torque"]["left"]
+
+    plain = run()
+    assert (plain["violations"], plain["after_held"], plain["held_steps"]) == (27, 0, 0), plain
+    held = run(held_at=1200)             # held at 1.200 s: samples 1.200 .. 1.250 count apart
+    assert (held["held_steps"], held["after_held"], held["violations"]) == (1, 51, 1), held
+    assert held["after_held_max_excess"] == pytest.approx(1.0) and held["worst"]["t"] == pytest.approx(1.32)
+    assert held["checked"] + held["after_held"] + held["boundary"] == plain["checked"] + plain["boundary"]
+    gap = run(gap_at=(1198, 1201), gap_applied=(0.0, 0.0, 0.0))   # held over 1.198 .. 1.200 s
+    assert (gap["held_steps"], gap["violations"], gap["missed"]) == (3, 1, 3), gap
+    assert gap["after_held"] == 50, gap          # 1.201 .. 1.250 s: within 50 ms of 1.200 s
+    lost = run(gap_at=(1198, 1201), gap_applied=(0.5, 0.0, 0.0))  # applied, not heard by the referee
+    assert (lost["held_steps"], lost["violations"], lost["after_held"]) == (0, 27, 0), lost
+
+
 def test_torque_check_waits_for_the_record_of_a_plan(sim):
     """Effort commands that arrive before their plan's feasibility record are still checked
     (the check runs torque_check_delay behind)."""

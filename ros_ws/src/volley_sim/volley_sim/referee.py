@@ -121,6 +121,18 @@ push the puck there, and a paddle contact is unexplained when its touch was not 
 one rally run a return went unseen so, and its push was counted as 3.7 Nm outside the
 bounds).
 
+Counted apart too (``after_held``, with its max excess): the samples from a step whose command
+the sim did not apply as sent until ``held_guard_after`` after it. In lockstep a controller
+that does not answer within the sim's ``lockstep_timeout`` has its last torque held for the
+step (its late answer is rejected as stale), and a command beyond tau_nom is clipped; the
+certificate assumes each command is applied for its own 1 ms step, so the tracking error
+such a step leaves, and the PD torque that answers it, are outside its model (a loaded
+``juggle`` run: the right controller missed 45 steps in a row and its next commands were up
+to 1.1 Nm outside their bounds). Such a step is known from the torque the sim reports as
+applied (the ``effort`` of the next ``joint_states``: ``add_applied``) when it differs from
+the command, or, for a step whose command never came, when it is the command before. A
+joint_states without efforts (not this sim) gives no applied torques and no held steps.
+
 Several pucks (juggling)
 ------------------------
 ``Referee(cell, pucks=("puck", "puck2"))``: each puck has a game of its own -- its ground
@@ -196,6 +208,12 @@ BOARDS = ("board_bottom", "board_top", "board_left", "board_right")
 #: s: stamps are integer nanoseconds, so seconds as floats (a stamp's sec + nanosec 1e-9,
 #: a JSON time) agree only to rounding; a stamp within this of a plan's edge is on the edge.
 TIME_EPS = 1e-9
+APPLIED_KEPT = 5000      # steps of applied torques kept (5 s; the check runs 0.2 s behind)
+
+
+def _same(a, b) -> bool:
+    """Two torque triples equal to rounding (a command and the torque the sim applied)."""
+    return max(abs(x - y) for x, y in zip(a, b)) <= 1e-9
 EVENT_KINDS = ("throw", "hit", "return_ok", "net_fault", "out", "reach_over", "landed", "rally_end",
                "reset", "hit_report", "torque_violation", "puck_contact")
 #: s: a puck's ground truth this close to a stamp is its position then (puck-puck touches)
@@ -231,6 +249,7 @@ class RefereeConfig:
     torque_tolerance: float = 1e-6      # Nm
     contact_guard_before: float = 0.002 # s before a paddle contact ...
     contact_guard_after: float = 0.05   # s ... and after it: torques here are the contact's (see docstring)
+    held_guard_after: float = 0.05      # s after a step whose command was not applied as sent (docstring)
     torque_check_delay: float = 0.2     # s
     history: float = 1.0                # s of paddle history kept
     max_events: int = 20000             # events kept for the summary (all are counted)
@@ -1121,7 +1140,12 @@ class Referee:
                            "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0, "plans_refused": 0,
                            "plans_late_at_controller": 0,
                            "boundary": 0, "boundary_max_excess": 0.0, "during_contact": 0,
-                           "during_contact_max_excess": 0.0} for r in self.robots}
+                           "during_contact_max_excess": 0.0, "held_steps": 0, "after_held": 0,
+                           "after_held_max_excess": 0.0} for r in self.robots}
+        # torques the sim applied, by step index (add_applied), and the recent held steps
+        self.applied: dict = {r: {} for r in self.robots}
+        self.held: dict = {r: [] for r in self.robots}      # sorted step times
+        self._last_command: dict = {r: None for r in self.robots}    # of the checked samples
         self.finished = None
 
     # --- the first puck's game, as the single-puck referee had it ---------------------------
@@ -1171,6 +1195,17 @@ class Referee:
         self.requests[req.robot].append(req)
         if len(self.requests[req.robot]) > 200:
             del self.requests[req.robot][:100]
+
+    def add_applied(self, robot: str, t: float, tau) -> None:
+        """The torque the sim applied over the step that ended at ``t`` (the ``effort`` of its
+        ``joint_states`` stamped ``t``): compared with the command of that step."""
+        if robot not in self.applied:
+            raise RefereeInputError("robot", f"{robot!r} is not refereed ({self.robots})")
+        applied = self.applied[robot]
+        applied[int(round(float(t) / self.dt)) - 1] = tuple(float(v) for v in tau)
+        # an arm with no commands (no controller) never has them popped by the torque check
+        while len(applied) > APPLIED_KEPT:
+            applied.pop(next(iter(applied)))
 
     def add_effort(self, robot: str, t: float, tau) -> None:
         buf = self.efforts[robot]
@@ -1325,15 +1360,48 @@ class Referee:
                 best = rec
         return best
 
+    def _held_step(self, robot: str, t: float) -> None:
+        """Step ``t`` was held (gaps are found on arrival, other held steps when checked:
+        kept sorted, each step once)."""
+        held = self.held[robot]
+        i = bisect.bisect_left(held, t - 0.5 * self.dt)
+        if i < len(held) and held[i] <= t + 0.5 * self.dt:
+            return
+        held.insert(i, t)
+        self.torque[robot]["held_steps"] += 1
+
+    def _after_held(self, robot: str, t: float) -> bool:
+        """Whether ``t`` lies within ``held_guard_after`` after a held step (samples are
+        checked in time order, so the held steps before that window are forgotten here)."""
+        held, guard = self.held[robot], self.cfg.held_guard_after
+        k = 0
+        while k < len(held) and held[k] + guard + TIME_EPS < t:
+            k += 1
+        del held[:k]
+        return bool(held) and held[0] <= t + TIME_EPS
+
     def _check_torques(self, robot: str, until: float) -> None:
         buf = self.efforts[robot]
         st = self.torque[robot]
         tol = self.cfg.torque_tolerance
+        applied = self.applied[robot]
         n = 0
         for t, tau in buf:
             if t > until:
                 break
             n += 1
+            step = int(round(t / self.dt))
+            # steps before this one that no command reached: held if the sim kept the last torque
+            last = self._last_command[robot]
+            while applied and next(iter(applied)) < step:
+                k = next(iter(applied))
+                kept = applied.pop(k)
+                if last is not None and _same(kept, last):
+                    self._held_step(robot, k * self.dt)
+            done = applied.pop(step, None)
+            if done is not None and not _same(done, tau):
+                self._held_step(robot, t)      # held (its answer came late) or clipped
+            self._last_command[robot] = tau
             plan = self._plan_at(robot, t)
             if plan is None or t > plan.t_final + TIME_EPS:
                 st["unplanned"] += 1
@@ -1346,7 +1414,8 @@ class Referee:
             lo, hi = plan.lo[k], plan.hi[k]
             excess = max(max(lo[j] - tau[j], tau[j] - hi[j]) for j in range(3))
             apart = ("boundary" if min(abs(t - plan.in_force), abs(t - plan.t_final)) < 0.5e-3
-                     else "during_contact" if self._near_contact(robot, t) else None)
+                     else "during_contact" if self._near_contact(robot, t)
+                     else "after_held" if self._after_held(robot, t) else None)
             if apart is not None:
                 st[apart] += 1
                 st[f"{apart}_max_excess"] = max(st[f"{apart}_max_excess"], excess)
@@ -1367,6 +1436,8 @@ class Referee:
                 ps["max_excess"] = max(ps["max_excess"], excess)
         if n:
             del buf[:n]
+        if not math.isfinite(until):
+            applied.clear()
         # Plans that ended before every sample still to come: the last of them (arrival
         # order) supersedes all earlier ones for those samples and leaves them uncovered.
         plans = self.plans[robot]
@@ -1398,6 +1469,9 @@ class Referee:
             out[f"torque_during_contact/{r}"] = st["during_contact"]
             out[f"torque_during_contact_max_excess/{r}"] = st["during_contact_max_excess"]
             out[f"torque_boundary/{r}"] = st["boundary"]
+            out[f"torque_after_held/{r}"] = st["after_held"]
+            out[f"torque_after_held_max_excess/{r}"] = st["after_held_max_excess"]
+            out[f"held_steps/{r}"] = st["held_steps"]
         for name in self.pucks[1:]:
             for k, v in self.games[name].score().items():
                 out[f"{name}/{k}"] = v

@@ -99,6 +99,8 @@ _CONFIG_DOC = {
     "contact_guard_before": ("s before a paddle contact from which torques count apart (contact)", (0.0, 0.5)),
     "contact_guard_after": ("s after a paddle contact until which torques count apart (the loop's answer)",
                             (0.0, 1.0)),
+    "held_guard_after": ("s after a step whose command the sim did not apply as sent (held after a lockstep "
+                         "miss, or clipped) until which torques count apart", (0.0, 1.0)),
     "torque_check_delay": ("s of sim time an effort command waits for its plan's feasibility record",
                            (0.0, 10.0)),
     "history": ("s of paddle history kept for the hit comparison", (0.1, 60.0)),
@@ -268,7 +270,17 @@ class RefereeNode(Node):
         except RefereeInputError as err:
             self._reject(topic, err)
             return
-        self.ref.add_paddle(robot, _ns(msg.header.stamp) * 1e-9, q, qd)
+        t = _ns(msg.header.stamp) * 1e-9
+        self.ref.add_paddle(robot, t, q, qd)
+        # the torque the sim applied over the step before (optional: effort may be empty)
+        if msg.effort:
+            tau = [msg.effort[i] for i in order] if len(msg.effort) == len(names) else None
+            if tau is None or not all(math.isfinite(a) for a in tau):
+                self._reject(topic, RefereeInputError(
+                    "effort", f"{len(msg.effort)} values for {len(names)} names, or NaN/inf: not used "
+                              "for the held-step check (the positions are)"))
+                return
+            self.ref.add_applied(robot, t, tau)
 
     @quiet_at_shutdown
     def _on_set_state(self, puck: str, msg: Odometry) -> None:
