@@ -19,6 +19,7 @@ import time
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_bringup import cells
@@ -83,6 +84,11 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
     publish_when_matched(node.create_publisher(MultiDOFJointTrajectory, "/right/hit_request", RELIABLE), bad_request)
     assert ros_graph.group.wait_for_output("referee", "rejected /left/feasibility: values[bounds]", 10)
     assert ros_graph.group.wait_for_output("referee", "rejected /right/hit_request: header.frame_id", 10)
+    # a joint state whose applied torques are NaN: its positions count, its efforts do not
+    bad_state = JointState(name=[f"left_joint_{i}" for i in (1, 2, 3)], position=[0.0] * 3, velocity=[0.0] * 3,
+                           effort=[float("nan"), 0.0, 0.0])
+    publish_when_matched(node.create_publisher(JointState, "/left/joint_states", RELIABLE), bad_state)
+    assert ros_graph.group.wait_for_output("referee", "rejected /left/joint_states: effort", 10)
     ros_graph.start([thrower, sim, *cells.controller_nodes()])
 
     # Once the referee hears both controllers: plans for a window starting 1.2 s ahead of the
@@ -159,7 +165,8 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
 
     # --- torque check against the probe's plans, with the controllers' real commands
     assert data["node"]["rejected"] == {"/left/feasibility: values[bounds]": 1,
-                                        "/right/hit_request: header.frame_id": 1}
+                                        "/right/hit_request: header.frame_id": 1,
+                                        "/left/joint_states: effort": 1}
     n_window = round((t1 - t0) * 1000) + 1          # effort commands stamped in [t0, t1]
     left, right = data["torque"]["left"], data["torque"]["right"]
     for st in (left, right):                         # (lost on the way as above: rarely a few)
