@@ -238,8 +238,8 @@ def _referee_lines(s: dict) -> list[str]:
                      f"{t.get('plans_refused', 0)}), stopped {t['plans_stop']}; torques checked "
                      f"against their certified bounds {t['checked']}: outside {t['violations']} (max excess "
                      f"{t['max_excess']:.3f} Nm); around contacts {t.get('during_contact', 0)} (max excess "
-                     f"{t.get('during_contact_max_excess', 0.0):.3f} Nm, not certified); after held steps "
-                     f"{t.get('after_held', 0)} of {t.get('held_steps', 0)} (max excess "
+                     f"{t.get('during_contact_max_excess', 0.0):.3f} Nm, not certified); after "
+                     f"{t.get('held_steps', 0)} held steps {t.get('after_held', 0)} (max excess "
                      f"{t.get('after_held_max_excess', 0.0):.3f} Nm, outside the model)")
     return lines
 
