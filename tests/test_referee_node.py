@@ -70,12 +70,15 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
     sim = cells.sim_node()
     sim.parameters["max_sim_time"] = MAX_SIM_TIME
 
-    # The referee first, the rest once it listens.
-    ros_graph.start([referee])
+    # The referee and the thrower first, the rest once the referee listens: the thrower's
+    # set_states reach only the readers it has matched when it throws (a CI run lost the
+    # first one to the referee when both came up with the sim: a teleport counted as a reset).
+    ros_graph.start([referee, thrower])
     ros_graph.wait_for_topics(["/referee/score"], timeout=30)
     deadline = time.monotonic() + 30
-    while node.count_subscribers("/sim/puck/set_state") < 1 or node.count_subscribers("/left/feasibility") < 1:
-        assert time.monotonic() < deadline, "referee never subscribed"
+    while (node.count_subscribers("/sim/puck/set_state") < 1 or node.count_subscribers("/left/feasibility") < 1
+           or node.count_publishers("/sim/puck/set_state") < 1):
+        assert time.monotonic() < deadline, "referee never subscribed, or the thrower never advertised"
         time.sleep(0.05)
     feas = {r: node.create_publisher(DiagnosticArray, f"/{r}/feasibility", RELIABLE) for r in ("left", "right")}
     publish_when_matched(feas["left"], feasibility("left", "bad", 0.0, 1.0, -1.0, 1.0, bounds=None))  # no bounds
@@ -89,7 +92,7 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
                            effort=[float("nan"), 0.0, 0.0])
     publish_when_matched(node.create_publisher(JointState, "/left/joint_states", RELIABLE), bad_state)
     assert ros_graph.group.wait_for_output("referee", "rejected /left/joint_states: effort", 10)
-    ros_graph.start([thrower, sim, *cells.controller_nodes()])
+    ros_graph.start([sim, *cells.controller_nodes()])
 
     # Once the referee hears both controllers: plans for a window starting 1.2 s ahead of the
     # score's sim time. On this shared machine the referee can lag up to its 1000-message
