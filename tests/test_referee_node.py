@@ -28,7 +28,7 @@ pytestmark = pytest.mark.timeout(120)
 THROW = re.compile(r"throw (\d+) at (\w+) t=([\d.]+) s")
 APPLIED = re.compile(r"puck set to .* at t=([\d.]+) s")
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-MAX_SIM_TIME = 4.3
+MAX_SIM_TIME = 5.5      # s; a loaded CI run heard both controllers only at 2.44 s (discovery)
 
 
 def feasibility(robot, plan_id, t0, t1, lo, hi, **over):
