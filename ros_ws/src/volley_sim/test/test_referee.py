@@ -461,6 +461,19 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
     lost = run(gap_at=(1198, 1201), gap_applied=(0.5, 0.0, 0.0))  # applied, not heard by the referee
     assert (lost["held_steps"], lost["violations"], lost["after_held"]) == (0, 27, 0), lost
 
+    # joint states heard after their commands were checked (a referee lagging on that topic):
+    # nothing to compare, and not commandless steps either (at rest the torque repeats, so
+    # a late applied torque would look held)
+    ref = Referee(sim.cell)
+    ref.add_feasibility(parse_feasibility("left", _record("A", 1.0, 1.4, [1.0, 1.4], [[-1, -1, -1]], [[1, 1, 1]])))
+    for k in range(1000, 1401):
+        ref.add_effort("left", round(k * 1e-3, 9), (0.0, 0.0, 0.0))
+        if k >= 1300:       # the check runs 0.2 s behind: these come after it passed 1.0-1.1 s
+            ref.add_applied("left", round((k - 300) * 1e-3 + 1e-3, 9), (0.0, 0.0, 0.0))
+    ref.add_puck(1.5, 0.0, 0.8, 0.0, 0.0)
+    late = ref.finish()["torque"]["left"]
+    assert (late["held_steps"], late["after_held"], late["violations"]) == (0, 0, 0), late
+
 
 def test_torque_check_waits_for_the_record_of_a_plan(sim):
     """Effort commands that arrive before their plan's feasibility record are still checked

@@ -131,7 +131,10 @@ such a step leaves, and the PD torque that answers it, are outside its model (a 
 to 1.1 Nm outside their bounds). Such a step is known from the torque the sim reports as
 applied (the ``effort`` of the next ``joint_states``: ``add_applied``) when it differs from
 the command, or, for a step whose command never came, when it is the command before. A
-joint_states without efforts (not this sim) gives no applied torques and no held steps.
+joint_states without efforts (not this sim) gives no applied torques and no held steps; one
+heard after its step's command was checked (the referee behind on that topic) is dropped, not
+taken for a step without a command (at rest the torque repeats: it would look held -- a
+loaded `juggle` run counted 260 held steps for 5 misses so).
 
 Several pucks (juggling)
 ------------------------
@@ -1146,6 +1149,7 @@ class Referee:
         self.applied: dict = {r: {} for r in self.robots}
         self.held: dict = {r: [] for r in self.robots}      # sorted step times
         self._last_command: dict = {r: None for r in self.robots}    # of the checked samples
+        self._last_step: dict = {r: -1 << 62 for r in self.robots}     # step index of the last checked one
         self.finished = None
 
     # --- the first puck's game, as the single-puck referee had it ---------------------------
@@ -1202,7 +1206,10 @@ class Referee:
         if robot not in self.applied:
             raise RefereeInputError("robot", f"{robot!r} is not refereed ({self.robots})")
         applied = self.applied[robot]
-        applied[int(round(float(t) / self.dt)) - 1] = tuple(float(v) for v in tau)
+        step = int(round(float(t) / self.dt)) - 1
+        if step <= self._last_step[robot]:
+            return      # its command is checked already (joint states heard late): nothing to compare
+        applied[step] = tuple(float(v) for v in tau)
         # an arm with no commands (no controller) never has them popped by the torque check
         while len(applied) > APPLIED_KEPT:
             applied.pop(next(iter(applied)))
@@ -1401,7 +1408,7 @@ class Referee:
             done = applied.pop(step, None)
             if done is not None and not _same(done, tau):
                 self._held_step(robot, t)      # held (its answer came late) or clipped
-            self._last_command[robot] = tau
+            self._last_command[robot], self._last_step[robot] = tau, step
             plan = self._plan_at(robot, t)
             if plan is None or t > plan.t_final + TIME_EPS:
                 st["unplanned"] += 1
