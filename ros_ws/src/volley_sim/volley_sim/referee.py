@@ -127,7 +127,7 @@ that does not answer within the sim's ``lockstep_timeout`` has its last torque h
 step (its late answer is rejected as stale), and a command beyond tau_nom is clipped; the
 certificate assumes each command is applied for its own 1 ms step, so the tracking error
 such a step leaves, and the PD torque that answers it, are outside its model (a loaded
-``juggle`` run: the right controller missed 45 steps in a row and its next commands were up
+``juggle`` run: the right controller missed ~40 steps in a row and its next commands were up
 to 1.1 Nm outside their bounds). Such a step is known from the torque the sim reports as
 applied (the ``effort`` of the next ``joint_states``: ``add_applied``) when it differs from
 the command, or, for a step whose command never came, when it is the command before. A
