@@ -212,17 +212,17 @@ BOARDS = ("board_bottom", "board_top", "board_left", "board_right")
 #: a JSON time) agree only to rounding; a stamp within this of a plan's edge is on the edge.
 TIME_EPS = 1e-9
 APPLIED_KEPT = 5000      # steps of applied torques kept (5 s; the check runs 0.2 s behind)
-
-
-def _same(a, b) -> bool:
-    """Two torque triples equal to rounding (a command and the torque the sim applied)."""
-    return max(abs(x - y) for x, y in zip(a, b)) <= 1e-9
 EVENT_KINDS = ("throw", "hit", "return_ok", "net_fault", "out", "reach_over", "landed", "rally_end",
                "reset", "hit_report", "torque_violation", "puck_contact")
 #: s: a puck's ground truth this close to a stamp is its position then (puck-puck touches)
 SAME_STEP = 6e-4
 #: s: a puck's ground truth this close to a request's t_hit locates it (request -> puck)
 NEAR_STAMP = 0.02
+
+
+def _same(a, b) -> bool:
+    """Two torque triples equal to rounding (a command and the torque the sim applied)."""
+    return max(abs(x - y) for x, y in zip(a, b)) <= 1e-9
 
 
 class RefereeInputError(ValueError):
@@ -1368,8 +1368,8 @@ class Referee:
         return best
 
     def _held_step(self, robot: str, t: float) -> None:
-        """Step ``t`` was held (gaps are found on arrival, other held steps when checked:
-        kept sorted, each step once)."""
+        """Step ``t`` was held: kept sorted, each step once (the torque check finds held steps
+        in time order, but joint states heard out of order can give an earlier one)."""
         held = self.held[robot]
         i = bisect.bisect_left(held, t - 0.5 * self.dt)
         if i < len(held) and held[i] <= t + 0.5 * self.dt:
