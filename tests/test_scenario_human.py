@@ -50,5 +50,5 @@ def test_human_scenario_returns_the_throws(ros_graph, tmp_path):
     # switches motions shortly before the hit (one CI run: 0.138 Nm 1 ms after the start of
     # a plan that began 69 ms before its hit; not analysed, as in the rally test, which allows
     # 0.2 Nm). Violations of the certificate itself are Nm-sized.
-    assert torque["max_excess"] <= 0.2, torque["worst"]
+    assert torque["max_excess"] <= 0.2, torque
     assert "Traceback" not in planner

@@ -26,4 +26,4 @@ def test_rally_both_robots_keep_the_puck_going(ros_graph, tmp_path):
     # interpolation + 1 ms hold give <= 0.084 Nm (test_scenario_human); one CI run with 17+
     # plans per robot reached 0.136 Nm, always joint 3 late in the return (-1 Nm, bound 0.04 Nm
     # wide), in most plans: not analysed yet (README, known issues)
-    assert max(excess.values()) <= 0.2
+    assert max(excess.values()) <= 0.2, {r: s["torque"][r] for r in ("left", "right")}

@@ -43,6 +43,9 @@
     # miss, or clipped: joint_states.effort) until this long after it are counted apart too.
     held_guard_after: 0.05
     torque_check_delay: 0.2     # s an effort command waits for its plan's feasibility record
+    # ... and for the ground truth and joint states that judge it (contacts, held steps), when
+    # one of them lags (a reliable stream stalls until a lost sample is repaired), at most:
+    torque_check_max_wait: 5.0
     time_reversal_resync: 1000
     warn_throttle: 1.0
     cell_file: ''

@@ -425,24 +425,32 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
     (50 ms) after it count apart (after_held), with their own max excess: the certificate
     assumes every command applied for its own step. The same excursion with every command
     applied as sent is a violation; so is one after the guard."""
-    def run(held_at=None, gap_at=None, gap_applied=None):
-        ref = Referee(sim.cell)
+    def run(held_at=None, gap_at=None, gap_applied=None, joint_states_lag=0, config=RefereeConfig()):
+        ref = Referee(sim.cell, config)
         ref.add_feasibility(parse_feasibility("left", _record(
             "A", 1.0, 1.4, [1.0, 1.4], [[-1, -1, -1]], [[1, 1, 1]])))
+        late = []                          # joint states on their way (a stalled stream)
+
+        def applied_at(t, tau):
+            late.append((t, tau))
+            while late and late[0][0] <= t - joint_states_lag * 1e-3 + 1e-9:
+                ref.add_applied("left", *late.pop(0))
         for k in range(990, 1000):        # the sim ran before the controller's first command
-            ref.add_applied("left", round(k * 1e-3 + 1e-3, 9), (0.0, 0.0, 0.0))
+            applied_at(round(k * 1e-3 + 1e-3, 9), (0.0, 0.0, 0.0))
         for k in range(1000, 1401):
             t = round(k * 1e-3, 9)
             tau = (2.0, 0.0, 0.0) if 1205 <= k <= 1230 or k == 1320 else (0.0, 0.0, 0.0)
             if gap_at is not None and gap_at[0] <= k < gap_at[1]:
                 # no command for this step: the sim held the one before, or (lost on the way
                 # to the referee only) applied one the referee never saw
-                ref.add_applied("left", round(t + 1e-3, 9), gap_applied)
+                applied_at(round(t + 1e-3, 9), gap_applied)
                 continue
             ref.add_effort("left", t, tau)
             # the sim applied this step's command, or held the one before (a miss)
             applied = (9.0, 9.0, 9.0) if k == held_at else tau
-            ref.add_applied("left", round(t + 1e-3, 9), applied)
+            applied_at(round(t + 1e-3, 9), applied)
+        for t, tau in late:
+            ref.add_applied("left", t, tau)
         ref.add_puck(1.5, 0.0, 0.8, 0.0, 0.0)
         summ = ref.finish()
         assert summ["score"]["torque_after_held/left"] == summ["torque"]["left"]["after_held"]
@@ -461,18 +469,21 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
     lost = run(gap_at=(1198, 1201), gap_applied=(0.5, 0.0, 0.0))  # applied, not heard by the referee
     assert (lost["held_steps"], lost["violations"], lost["after_held"]) == (0, 27, 0), lost
 
-    # joint states heard after their commands were checked (a referee lagging on that topic):
-    # nothing to compare, and not commandless steps either (at rest the torque repeats, so
-    # a late applied torque would look held)
-    ref = Referee(sim.cell)
-    ref.add_feasibility(parse_feasibility("left", _record("A", 1.0, 1.4, [1.0, 1.4], [[-1, -1, -1]], [[1, 1, 1]])))
-    for k in range(1000, 1401):
-        ref.add_effort("left", round(k * 1e-3, 9), (0.0, 0.0, 0.0))
-        if k >= 1300:       # the check runs 0.2 s behind: these come after it passed 1.0-1.1 s
-            ref.add_applied("left", round((k - 300) * 1e-3 + 1e-3, 9), (0.0, 0.0, 0.0))
-    ref.add_puck(1.5, 0.0, 0.8, 0.0, 0.0)
-    late = ref.finish()["torque"]["left"]
-    assert (late["held_steps"], late["after_held"], late["violations"]) == (0, 0, 0), late
+    # the joint states stalled 300 ms behind the commands (a reliable stream waiting for the
+    # repair of a lost sample): the check waits for them and finds the held step as on time;
+    # without the wait its applied torque came after the check and the step was missed
+    # (27 violations)
+    stalled = run(held_at=1200, joint_states_lag=300)
+    assert (stalled["held_steps"], stalled["after_held"], stalled["violations"]) == (1, 51, 1), stalled
+    assert stalled["waited_joint_states_max"] == pytest.approx(0.3, abs=2e-3), stalled
+    assert stalled["checked_before_heard"] == 0
+    # a stall longer than torque_check_max_wait: those commands are checked without them and
+    # counted; their late applied torques are dropped, not taken for commandless (held) steps
+    # -- at rest the torque repeats, so they would look held
+    short = run(held_at=1200, joint_states_lag=300,
+                config=RefereeConfig(torque_check_delay=0.05, torque_check_max_wait=0.1))
+    assert (short["held_steps"], short["after_held"], short["violations"]) == (0, 0, 27), short
+    assert short["checked_before_heard"] > 0
 
 
 def test_torque_check_waits_for_the_record_of_a_plan(sim):
@@ -486,6 +497,20 @@ def test_torque_check_waits_for_the_record_of_a_plan(sim):
     st = summ["torque"]["left"]       # the sample at the plan's own t_start counts apart (boundary)
     assert (st["checked"], st["violations"], st["boundary"]) == (99, 99, 1)
     assert summ["torque"]["left"]["max_excess"] == pytest.approx(2.0)
+
+
+def test_a_plan_record_heard_after_the_check_passed_its_start_is_counted(sim):
+    """The check runs torque_check_delay (0.2 s) behind the commands; a record heard 0.3 s
+    after its plan started came too late for its first samples (checked against no plan
+    then): counted, and the samples from the check's frontier on are checked against it."""
+    ref = Referee(sim.cell)
+    for k in range(1000, 1401):
+        ref.add_effort("left", round(k * 1e-3, 9), (3.0, 0.0, 0.0))
+        if k == 1300:
+            ref.add_feasibility(parse_feasibility("left", _record("B", 1.0, 1.4, [1.0, 1.4], [[-1] * 3], [[1] * 3])))
+    st = ref.finish()["torque"]["left"]
+    assert st["plans_heard_after_check"] == 1 and st["unplanned"] > 0 and st["violations"] > 0, st
+    assert st["unplanned"] + st["violations"] + st["boundary"] == 401
 
 
 @pytest.mark.parametrize("refusal_first", [False, True])
@@ -752,6 +777,32 @@ def test_contact_windows_of_puck2_excuse_torques_at_its_hits(cell):
     only_first, _ = _juggle_run(cell, pucks=("puck",), each_step=efforts)
     st1 = only_first.finish()["torque"]["right"]
     assert st1["during_contact"] == 0 and st1["violations"] == 1 + 42, st1   # 2.849 .. 2.890 outside too
+
+
+def test_torque_check_waits_for_the_ground_truth_of_a_contact(cell):
+    """The ground truth of both pucks reaches the referee 0.5 s after the effort commands (a
+    stalled reliable stream): the check waits for it, so the torques around puck2's hit by
+    the right paddle count apart as with the streams in step; checked 0.2 s behind the
+    commands alone they were 42 more violations."""
+    t0, t1 = 2.7, 3.0
+    rec = _record("R", t0, t1, [t0, 2.85, t1], [[-1.0] * 3] * 2, [[1.0] * 3] * 2)
+
+    def efforts_ahead(ref):
+        ref.add_feasibility(parse_feasibility("right", rec))
+
+        def each(t):
+            k = round(t * 1000) + 500           # the commands of 0.5 s later
+            if 2650 <= k <= 3400:               # after 3.0 s in force of no plan
+                tau = 5.0 if 2849 <= k <= 2890 else 3.0 if k == 2750 else 0.0
+                ref.add_effort("right", round(k * 1e-3, 9), (tau, 0.0, 0.0))
+        return each
+
+    ref, _ = _juggle_run(cell, each_step=efforts_ahead)
+    st = ref.finish()["torque"]["right"]
+    assert (st["violations"], st["boundary"]) == (1, 2), st
+    assert 50 <= st["during_contact"] <= 55 and st["during_contact_max_excess"] == pytest.approx(4.0)
+    assert st["waited_ground_truth_max"] == pytest.approx(0.5, abs=2e-3) and st["checked_before_heard"] == 0
+    assert st["waited_joint_states_max"] == 0.0          # no efforts in these joint states
 
 
 def test_a_hit_takes_the_request_meant_for_its_puck(cell):

@@ -99,7 +99,16 @@ plan goes on). Each effort command stamped t in [t_start, t_final] of the plan i
 checked joint by joint against its interval (t on an edge: the later interval; the last edge
 belongs to the last interval); a sample with some joint outside [lo - tol, hi + tol] is a
 violation. Commands are checked ``torque_check_delay`` after their stamp (so the record of a
-plan that starts at once is in), all remaining ones at ``finish()``. A plan the controller
+plan that starts at once is in), all remaining ones at ``finish()``; and only once every
+stream that judges them has come as far -- the ground truth of every puck heard (the contact
+windows below) and the robot's joint states with efforts (the held steps below): on a loaded
+host one reliable stream can stall for seconds, until the writer repairs a lost sample,
+while the effort commands flow on. That wait is reported per robot
+(``waited_ground_truth_max``, ``waited_joint_states_max``, s of sim time beyond the delay) and
+ends after ``torque_check_max_wait``; commands checked then, before their streams were heard,
+are counted (``checked_before_heard``). A plan whose record, or refusal, was heard only
+after the check had passed its t_start had its first samples checked against the plan
+before it (``plans_heard_after_check``). A plan the controller
 refused (its ``trajectory_status``, ``add_trajectory_status``) never ran and is dropped; the
 plan before it stays in force (counted as ``plans_refused``). One that reached the controller
 after its t_start is in force from the step after its arrival (the commands before came from
@@ -254,6 +263,7 @@ class RefereeConfig:
     contact_guard_after: float = 0.05   # s ... and after it: torques here are the contact's (see docstring)
     held_guard_after: float = 0.05      # s after a step whose command was not applied as sent (docstring)
     torque_check_delay: float = 0.2     # s
+    torque_check_max_wait: float = 5.0  # s an effort command waits at most for lagging ground truth / joint states
     history: float = 1.0                # s of paddle history kept
     max_events: int = 20000             # events kept for the summary (all are counted)
 
@@ -1144,9 +1154,12 @@ class Referee:
                            "plans_late_at_controller": 0,
                            "boundary": 0, "boundary_max_excess": 0.0, "during_contact": 0,
                            "during_contact_max_excess": 0.0, "held_steps": 0, "after_held": 0,
-                           "after_held_max_excess": 0.0} for r in self.robots}
+                           "after_held_max_excess": 0.0, "waited_ground_truth_max": 0.0,
+                           "waited_joint_states_max": 0.0, "checked_before_heard": 0,
+                           "plans_heard_after_check": 0} for r in self.robots}
         # torques the sim applied, by step index (add_applied), and the recent held steps
         self.applied: dict = {r: {} for r in self.robots}
+        self._applied_newest: dict = {r: -math.inf for r in self.robots}   # newest joint_states stamp with efforts
         self.held: dict = {r: [] for r in self.robots}      # sorted step times
         self._last_command: dict = {r: None for r in self.robots}    # of the checked samples
         self._last_step: dict = {r: -1 << 62 for r in self.robots}     # step index of the last checked one
@@ -1206,9 +1219,12 @@ class Referee:
         if robot not in self.applied:
             raise RefereeInputError("robot", f"{robot!r} is not refereed ({self.robots})")
         applied = self.applied[robot]
+        self._applied_newest[robot] = max(self._applied_newest[robot], float(t))
         step = int(round(float(t) / self.dt)) - 1
         if step <= self._last_step[robot]:
-            return      # its command is checked already (joint states heard late): nothing to compare
+            # its command is checked already: nothing to compare (the check waits for the
+            # joint states up to torque_check_max_wait, so only a longer lag comes here)
+            return
         applied[step] = tuple(float(v) for v in tau)
         # an arm with no commands (no controller) never has them popped by the torque check
         while len(applied) > APPLIED_KEPT:
@@ -1235,9 +1251,40 @@ class Referee:
         st["t_last"] = t
         buf.append((t, tau))
         if len(buf) > 64:
-            until = min(t - self.cfg.torque_check_delay, self._contacts_known_until())
+            until = self._check_until(robot, t)
             if buf[0][0] < until:
                 self._check_torques(robot, until)
+
+    def _check_until(self, robot: str, t: float) -> float:
+        """Up to where ``robot``'s commands can be checked once the one stamped ``t`` is in:
+        ``torque_check_delay`` behind it (for its plan's feasibility record), behind the
+        ground truth of every puck heard (the contact windows) and behind the joint states
+        with efforts (the held steps) -- a reliable stream can stall for seconds on a loaded
+        host while the others flow (module docstring, *Torque check*) -- but at most
+        ``torque_check_max_wait`` behind ``t``."""
+        cfg, st = self.cfg, self.torque[robot]
+        until = t - cfg.torque_check_delay
+        heard = [g.latest_t for g in self.games.values() if g.latest_t > -math.inf]
+        if heard:
+            gt = min(heard) - max(cfg.torque_check_delay, cfg.processing_delay + cfg.contact_guard_before)
+            if gt < until:
+                st["waited_ground_truth_max"] = max(st["waited_ground_truth_max"], until - gt)
+                until = gt
+        if self._applied_newest[robot] > -math.inf:
+            ap = self._applied_newest[robot] - max(cfg.torque_check_delay, self.dt)
+            if ap < until:
+                st["waited_joint_states_max"] = max(st["waited_joint_states_max"], t - cfg.torque_check_delay - ap)
+                until = ap
+        until = min(until, self._contacts_known_until())
+        floor = t - max(cfg.torque_check_max_wait, cfg.torque_check_delay)
+        if until < floor:
+            for s, _ in self.efforts[robot]:        # sorted; the ones checked now come first
+                if s > floor:
+                    break
+                if s > until:
+                    st["checked_before_heard"] += 1
+            until = floor
+        return until
 
     def _contacts_known_until(self) -> float:
         """Up to where every contact window of the torque check is known: before the
@@ -1253,6 +1300,8 @@ class Referee:
             st["plans_stop"] += 1
             return
         st["plans_execute"] += 1
+        if rec.t_start < self._last_step[rec.robot] * self.dt - TIME_EPS:
+            st["plans_heard_after_check"] += 1     # its first samples went against the plan before it
         self.plan_stats[(rec.robot, rec.plan_id)] = {
             "robot": rec.robot, "plan_id": rec.plan_id, "motion_id": rec.motion_id, "t_start": rec.t_start,
             "t_final": rec.t_final, "t_hit": rec.t_hit, "intervals": int(rec.edges.size - 1), "checked": 0,
@@ -1276,6 +1325,8 @@ class Referee:
         (module docstring, *Torque check*)."""
         if robot not in self.plans:
             raise RefereeInputError("status.name", f"robot {robot!r} is not refereed ({self.robots})")
+        if not accepted and t_start < self._last_step[robot] * self.dt - TIME_EPS:
+            self.torque[robot]["plans_heard_after_check"] += 1   # checked against the refused plan
         plans = self.plans[robot]
         for i in range(len(plans) - 1, -1, -1):      # the newest plan with that start
             if abs(plans[i].t_start - t_start) < 0.5e-3 and plans[i].t_in_force is None:

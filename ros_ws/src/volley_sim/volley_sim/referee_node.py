@@ -103,6 +103,9 @@ _CONFIG_DOC = {
                          "miss, or clipped) until which torques count apart", (0.0, 1.0)),
     "torque_check_delay": ("s of sim time an effort command waits for its plan's feasibility record",
                            (0.0, 10.0)),
+    "torque_check_max_wait": ("s of sim time an effort command waits at most for the ground truth and joint "
+                              "states that judge it, when one of them lags (then it is checked without them)",
+                              (0.0, 60.0)),
     "history": ("s of paddle history kept for the hit comparison", (0.1, 60.0)),
 }
 
@@ -501,8 +504,16 @@ class RefereeNode(Node):
         late = sum(p["counts"]["late_set_states"] for p in summ["pucks"].values())
         held = (f"; {holds} teleports held for a late set_state, {late} of them explained by one"
                 if holds else "")
+        waits = "; ".join(
+            f"{r} waited for ground truth {t['waited_ground_truth_max']:.3f} s, joint states "
+            f"{t['waited_joint_states_max']:.3f} s, {t['checked_before_heard']} checked before they came, "
+            f"{t['plans_heard_after_check']} plans heard after the check"
+            for r, t in summ["torque"].items()
+            if t["waited_ground_truth_max"] > 0.05 or t["waited_joint_states_max"] > 0.05
+            or t["checked_before_heard"] or t["plans_heard_after_check"])
+        waits = f"; torque check: {waits}" if waits else ""
         return (f"summary: {s['throws']} throws, {s['rallies_ended']} rallies (max length {s['max_rally_length']}) "
-                f"up to t={summ['t_end']:.3f} s sim time; {per}{juggle}{held}; "
+                f"up to t={summ['t_end']:.3f} s sim time; {per}{juggle}{held}{waits}; "
                 f"rejected={dict(self.rejected) or 0}{where}")
 
 
