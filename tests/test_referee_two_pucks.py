@@ -97,8 +97,9 @@ def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(
     node = ros_graph.node
     node.create_subscription(DiagnosticArray, "/referee/score", on_score, DEEP)
     summary = tmp_path / "referee.json"
+    # the torque window below is laid out for a 50 ms guard after the contact
     referee = cells.cell_node("volley_sim", "referee", "referee", params_file="referee.yaml",
-                              parameters={"summary_file": str(summary), "pucks": PUCKS})
+                              parameters={"summary_file": str(summary), "pucks": PUCKS, "contact_guard_after": 0.05})
     bad = cells.cell_node("volley_sim", "referee", "referee_bad", params_file="referee.yaml",
                           parameters={"pucks": ["puck", "puck"]})
     ros_graph.start([referee, bad])

@@ -46,9 +46,10 @@ def test_human_scenario_returns_the_throws(ros_graph, tmp_path):
     # (deformation_planner disturbance_torque 0, its default). The controller interpolates the
     # 5 ms points (up to 0.061 Nm of torque away from those samples, bench/planner_latency.py)
     # and holds each torque for 1 ms; both are outside the certified model and show as
-    # excursions of a few 0.01 Nm (0.02 Nm measured), more right after a re-deformation that
-    # switches motions shortly before the hit (one CI run: 0.138 Nm 1 ms after the start of
-    # a plan that began 69 ms before its hit; not analysed, as in the rally test, which allows
-    # 0.2 Nm). Violations of the certificate itself are Nm-sized.
+    # excursions of a few mNm (0.004 Nm measured with the referee's 0.2 s guard after a hit;
+    # 0.02 Nm with 50 ms: the loop's answer to the push), more right after a re-deformation
+    # that switches motions shortly before the hit (one CI run: 0.138 Nm 1 ms after the start
+    # of a plan that began 69 ms before its hit; not analysed). Violations of the certificate
+    # itself are Nm-sized.
     assert torque["max_excess"] <= 0.2, torque
     assert "Traceback" not in planner

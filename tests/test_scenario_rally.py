@@ -23,7 +23,9 @@ def test_rally_both_robots_keep_the_puck_going(ros_graph, tmp_path):
     # the landing (6 throws); the floor leaves room for a compute-budget overrun under load
     assert longest >= 4 and score["returns/left"] + score["returns/right"] >= 8
     assert score["returns/left"] >= 2 and score["returns/right"] >= 2
-    # interpolation + 1 ms hold give <= 0.084 Nm (test_scenario_human); one CI run with 17+
-    # plans per robot reached 0.136 Nm, always joint 3 late in the return (-1 Nm, bound 0.04 Nm
-    # wide), in most plans: not analysed yet (README, known issues)
+    # With the referee's former 50 ms guard after a hit, joint 3 went up to 0.024 Nm (0.136 Nm
+    # in one CI run) outside its bounds in the ~10 samples right after the guard of most hits:
+    # the CT+PD loop's answer to the push, 57 % of it left after 50 ms. With 0.2 s (2 % left)
+    # one run gave 29 violations of 19008 samples, up to 0.005 Nm, all 1-3 ms before a plan's
+    # t_final (interpolation and the 1 ms hold, outside the certified model)
     assert max(excess.values()) <= 0.2, {r: s["torque"][r] for r in ("left", "right")}

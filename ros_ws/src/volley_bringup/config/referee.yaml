@@ -36,12 +36,13 @@
     # Torque check.
     torque_tolerance: 1.0e-6    # Nm
     # Torques from this long before a paddle contact until this long after it are counted
-    # apart (the planner certifies no contact by default; the CT+PD loop answers for ~27 ms).
+    # apart (the planner certifies no contact by default; the CT+PD loop's answer to the push
+    # decays as (1 + w t) exp(-w t), w = sqrt(kp) = 29 rad/s for joint 3: 2 % left at 0.2 s).
     contact_guard_before: 0.002
-    contact_guard_after: 0.05
+    contact_guard_after: 0.2
     # Torques from a step whose command the sim did not apply as sent (held after a lockstep
     # miss, or clipped: joint_states.effort) until this long after it are counted apart too.
-    held_guard_after: 0.05
+    held_guard_after: 0.2
     torque_check_delay: 0.2     # s an effort command waits for its plan's feasibility record
     # ... and for the ground truth and joint states that judge it (contacts, held steps), when
     # one of them lags (a reliable stream stalls until a lost sample is repaired), at most:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,8 @@ from volley_sim.sim_core import AirTableSim, PuckState  # noqa: E402
 from volley_sim.throws import release_velocity  # noqa: E402
 
 ROBOTS = ("left", "right")
+# the window tests below are laid out for 50 ms guards after a contact or a held step
+GUARDS_50MS = RefereeConfig(contact_guard_after=0.05, held_guard_after=0.05)
 
 
 class Run:
@@ -425,7 +428,7 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
     (50 ms) after it count apart (after_held), with their own max excess: the certificate
     assumes every command applied for its own step. The same excursion with every command
     applied as sent is a violation; so is one after the guard."""
-    def run(held_at=None, gap_at=None, gap_applied=None, joint_states_lag=0, config=RefereeConfig()):
+    def run(held_at=None, gap_at=None, gap_applied=None, joint_states_lag=0, config=GUARDS_50MS):
         ref = Referee(sim.cell, config)
         ref.add_feasibility(parse_feasibility("left", _record(
             "A", 1.0, 1.4, [1.0, 1.4], [[-1, -1, -1]], [[1, 1, 1]])))
@@ -481,7 +484,7 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
     # counted; their late applied torques are dropped, not taken for commandless (held) steps
     # -- at rest the torque repeats, so they would look held
     short = run(held_at=1200, joint_states_lag=300,
-                config=RefereeConfig(torque_check_delay=0.05, torque_check_max_wait=0.1))
+                config=replace(GUARDS_50MS, torque_check_delay=0.05, torque_check_max_wait=0.1))
     assert (short["held_steps"], short["after_held"], short["violations"]) == (0, 0, 27), short
     assert short["checked_before_heard"] > 0
 
@@ -609,9 +612,9 @@ def cell(sim):
     return sim.cell
 
 
-def _juggle_run(cell, pucks=TWO, t_end=4.4, each_step=None, scripts=None):
+def _juggle_run(cell, pucks=TWO, t_end=4.4, each_step=None, scripts=None, config=RefereeConfig()):
     scripts = scripts or J.juggle(cell)
-    ref = Referee(cell, pucks=pucks)
+    ref = Referee(cell, config, pucks=pucks)
     J.feed(ref, cell, scripts, t_end, each_step=each_step(ref) if each_step else None)
     return ref, scripts
 
@@ -760,7 +763,7 @@ def test_contact_windows_of_puck2_excuse_torques_at_its_hits(cell):
                 ref.add_effort("right", t, (tau, 0.0, 0.0))
         return each
 
-    ref, (a, b) = _juggle_run(cell, each_step=efforts)
+    ref, (a, b) = _juggle_run(cell, each_step=efforts, config=GUARDS_50MS)
     assert t_c in b.contacts and not any(t0 <= t <= t1 for t in a.contacts)
     summ = ref.finish()
     st = summ["torque"]["right"]
@@ -774,7 +777,7 @@ def test_contact_windows_of_puck2_excuse_torques_at_its_hits(cell):
     assert st["during_contact_max_excess"] == pytest.approx(4.0)
     assert st["checked"] == 301 - 2 - len(window)
 
-    only_first, _ = _juggle_run(cell, pucks=("puck",), each_step=efforts)
+    only_first, _ = _juggle_run(cell, pucks=("puck",), each_step=efforts, config=GUARDS_50MS)
     st1 = only_first.finish()["torque"]["right"]
     assert st1["during_contact"] == 0 and st1["violations"] == 1 + 42, st1   # 2.849 .. 2.890 outside too
 
@@ -797,7 +800,7 @@ def test_torque_check_waits_for_the_ground_truth_of_a_contact(cell):
                 ref.add_effort("right", round(k * 1e-3, 9), (tau, 0.0, 0.0))
         return each
 
-    ref, _ = _juggle_run(cell, each_step=efforts_ahead)
+    ref, _ = _juggle_run(cell, each_step=efforts_ahead, config=GUARDS_50MS)
     st = ref.finish()["torque"]["right"]
     assert (st["violations"], st["boundary"]) == (1, 2), st
     assert 50 <= st["during_contact"] <= 55 and st["during_contact_max_excess"] == pytest.approx(4.0)

@@ -123,8 +123,12 @@ t_final (``boundary``: the commanded acceleration jumps there between the hold a
 motion, the bounds hold on the open intervals), and the samples from
 ``contact_guard_before`` before a paddle contact of that robot (with any puck) until
 ``contact_guard_after`` after it (``during_contact``: the puck's push and the CT+PD loop's
-answer to it, ~1/sqrt(k_p) = 27 ms; the planner's eq. 27 contact term is off by default,
-deformation_planner ``contact_force``). An unexplained impulse of the puck in a robot's half
+answer to it; the planner's eq. 27 contact term is off by default, deformation_planner
+``contact_force``). The answer decays as the loop's error does: critically damped, the
+slowest joint (k_p = 841, ω_n = 29 rad/s) keeps (1 + ω_n t) e^(-ω_n t) of a push -- 57 %
+50 ms later, 2 % 200 ms later -- so both guards after a disturbance default to 0.2 s. With
+50 ms, a 30 s ``rally`` run counted 230 samples outside their bounds, up to 0.024 Nm, all
+of joint 3 and all in the ~10 samples right after the guard of a hit (64-65 ms after it). An unexplained impulse of the puck in a robot's half
 counts as such a contact for the torque check: nothing but that robot's paddle or arm can
 push the puck there, and a paddle contact is unexplained when its touch was not seen (in
 one rally run a return went unseen so, and its push was counted as 3.7 Nm outside the
@@ -260,8 +264,8 @@ class RefereeConfig:
     rally_timeout: float = 10.0         # s without a hit ends the rally
     torque_tolerance: float = 1e-6      # Nm
     contact_guard_before: float = 0.002 # s before a paddle contact ...
-    contact_guard_after: float = 0.05   # s ... and after it: torques here are the contact's (see docstring)
-    held_guard_after: float = 0.05      # s after a step whose command was not applied as sent (docstring)
+    contact_guard_after: float = 0.2    # s ... and after it: torques here are the contact's (see docstring)
+    held_guard_after: float = 0.2       # s after a step whose command was not applied as sent (docstring)
     torque_check_delay: float = 0.2     # s
     torque_check_max_wait: float = 5.0  # s an effort command waits at most for lagging ground truth / joint states
     history: float = 1.0                # s of paddle history kept

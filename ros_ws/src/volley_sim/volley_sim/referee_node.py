@@ -97,7 +97,8 @@ _CONFIG_DOC = {
     "rally_timeout": ("s of sim time without a hit that end a rally", (0.1, 1e4)),
     "torque_tolerance": ("Nm beyond a certified bound that is still inside it (rounding)", (0.0, 1.0)),
     "contact_guard_before": ("s before a paddle contact from which torques count apart (contact)", (0.0, 0.5)),
-    "contact_guard_after": ("s after a paddle contact until which torques count apart (the loop's answer)",
+    "contact_guard_after": ("s after a paddle contact until which torques count apart (the CT+PD loop's "
+                            "answer: 2 % of it left after 0.2 s with kp = 841)",
                             (0.0, 1.0)),
     "held_guard_after": ("s after a step whose command the sim did not apply as sent (held after a lockstep "
                          "miss, or clipped) until which torques count apart", (0.0, 1.0)),
