@@ -122,6 +122,22 @@ def test_time_advances_exactly_one_ms_per_answered_step(ros_graph, cell):
     assert set(v["active_controllers"].split(",")) == {"left", "right"}
 
 
+def test_clock_period_publishes_clock_every_nth_step_and_the_state_every_step(ros_graph, cell):
+    """clock_period 10 ms: /clock on the steps at multiples of 10 ms (from t = 0), joint
+    states still every 1 ms step."""
+    ctl, _, clock = cell
+    start_sim(ros_graph, clock_period=0.01)
+    ctl.wait_steps(500)
+    s = np.array(ctl.stamps["left"][:500])
+    assert s[0] == 0 and np.all(np.diff(s) == 1_000_000)
+    deadline = time.monotonic() + 10
+    while (not clock or clock[-1] < s[-1] - 20_000_000) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    c = np.array([t for t in clock if t <= s[-1]])
+    assert c[0] == 0 and np.all(np.diff(c) == 10_000_000), c[:10]
+    assert len(c) == s[-1] // 10_000_000 + 1
+
+
 def test_missing_controller_makes_the_sim_hold_and_count_misses(ros_graph, cell):
     ctl, diag, _ = cell
     # 100 ms: the probe plays both controllers from this (busy) process, and must answer

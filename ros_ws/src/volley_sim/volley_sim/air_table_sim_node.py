@@ -68,6 +68,7 @@ class AirTableSimNode(Node):
         self.real_time_factor = p["real_time_factor"]
         self.max_sim_time_ns = int(p["max_sim_time"] * 1e9)
         self.diag_period_steps = max(1, int(round(p["diagnostics_period"] / self.sim.dt)))
+        self.clock_period_ns = max(1, int(round(p["clock_period"] / self.sim.dt))) * self.sim.dt_ns
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
         self.wait_for_controllers = p["wait_for_controllers"]
 
@@ -141,6 +142,11 @@ class AirTableSimNode(Node):
             "max_sim_time": (0.0, ParameterDescriptor(
                 description="stop (exit 0, with a summary) at this sim time in s; 0 runs until shut down",
                 floating_point_range=float_range(0.0, 1e6))),
+            "clock_period": (0.001, ParameterDescriptor(
+                description="sim seconds between /clock messages (a multiple of the 1 ms step; every step by "
+                            "default). Every node with use_sim_time handles each one: at 1 ms they cost each "
+                            "rclpy node ~17 % of a core at RTF 1 (bench/clock_rate.py)",
+                floating_point_range=float_range(0.001, 0.1))),
             "diagnostics_period": (0.1, ParameterDescriptor(
                 description="sim seconds between /diagnostics reports", floating_point_range=float_range(0.001, 60.0))),
             "warn_throttle": (1.0, ParameterDescriptor(
@@ -243,8 +249,9 @@ class AirTableSimNode(Node):
             m.position, m.velocity, m.effort = q.tolist(), v.tolist(), self.sim.torque[r].tolist()
             self.pub_js[r].publish(m)
         self._published_at = time.perf_counter()
-        _set_stamp(self._clock_msg.clock, ns)
-        self.pub_clock.publish(self._clock_msg)
+        if ns % self.clock_period_ns == 0:
+            _set_stamp(self._clock_msg.clock, ns)
+            self.pub_clock.publish(self._clock_msg)
         for n in self.pucks:
             s = self.sim.puck_state(n)
             g = self._gt_msgs[n]
