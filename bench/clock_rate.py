@@ -53,7 +53,7 @@ def run(scenario: str, sim_time: float, clock_period: float, timeout: float) -> 
     robots = ("left", "right")
     return {"rtf": float(re.search(r"RTF ([0-9.]+)", line).group(1)), "us_per_step": per_step,
             "throws": int(score["throws"]), "returns": sum(int(score[f"returns/{r}"]) for r in robots),
-            "hits": sum(int(score[f"hits/{r}"]) for r in robots),
+            "hits": int(data["juggle"]["hits"]),          # every puck's
             "max_hits_in_a_row": int(data["juggle"]["max_hits_in_a_row"])}
 
 
