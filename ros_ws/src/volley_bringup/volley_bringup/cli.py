@@ -95,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--no-record", action="store_true", help="do not record a bag (and so no report)")
     demo.add_argument("-x", "--exclude", nargs="+", default=[], metavar="PATTERN",
                       help="fnmatch patterns of topics not to record, e.g. '/*/reference' (keeps a bag small)")
+    _add_clock_period_argument(demo)
     demo.add_argument("--timeout", type=float, default=900.0, metavar="S",
                       help="give up after S wall seconds (default 900)")
     demo.add_argument("--domain-id", type=int, default=None, metavar="N",
@@ -107,9 +108,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def clock_period(text: str) -> float:
+    """argparse type of ``--clock-period``: seconds, 0.001-0.1, a whole number of 1 ms steps."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if not 0.001 <= value <= 0.1 or abs(value * 1000 - round(value * 1000)) > 1e-6:
+        raise argparse.ArgumentTypeError(f"{text} s: must be a whole number of 1 ms sim steps in 0.001-0.1 s")
+    return value
+
+
+def _sim_overrides(args: argparse.Namespace) -> dict:
+    """The sim parameters the cell options set (``--clock-period``)."""
+    return {} if args.clock_period is None else {"clock_period": args.clock_period}
+
+
+def _add_clock_period_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--clock-period", type=clock_period, default=None, metavar="S",
+                        help="publish /clock every S s of sim time (the sim's clock_period; default every 1 ms "
+                             "step). 0.01 ran the cell 1.55x faster in lockstep (bench/clock_rate.py), but the "
+                             "planners' 'now' and compute budget then come from a /clock up to S old")
+
+
 def _add_cell_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sync", choices=cells.SYNC_MODES, default="lockstep",
                         help="sim sync_mode: lockstep (deterministic, as fast as possible) or realtime")
+    _add_clock_period_argument(parser)
     parser.add_argument("--scenario", choices=list(cells.SCENARIOS), default="default",
                         help="which cell graph: " + "; ".join(f"{k}: {v}" for k, v in cells.SCENARIOS.items()))
     parser.add_argument("--domain-id", type=int, default=None, metavar="N",
@@ -132,7 +157,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    nodes = cells.cell_nodes(args.scenario, args.sync)
+    sim = _sim_overrides(args)
+    nodes = cells.cell_nodes(args.scenario, args.sync, overrides={"air_table_sim": sim} if sim else None)
     with ProcessGroup(args.domain_id, log_file=args.log_file) as group:
         _say(f"cell '{args.scenario}' ({args.sync}) in ROS domain {group.domain_id}:")
         _print_nodes(nodes)
@@ -151,7 +177,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     domain_id = args.domain_id if args.domain_id is not None else _env_domain_or_free()
     sim = "air_table_sim"
     summary_file = Path(tempfile.mkdtemp(prefix="volley_demo_")) / "referee.json"
-    overrides = {sim: {"max_sim_time": float(args.sim_time)}, "referee": {"summary_file": str(summary_file)}}
+    overrides = {sim: {"max_sim_time": float(args.sim_time), **_sim_overrides(args)},
+                 "referee": {"summary_file": str(summary_file)}}
     nodes = cells.cell_nodes(args.scenario, sync="lockstep", overrides=overrides)
     pucks = cells.PUCKS[args.scenario]
     nodes.append(cells.cell_node("volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml",

@@ -112,7 +112,7 @@ class AirTableSimNode(Node):
         self.wall_start = None
         self.get_logger().info(
             f"air table ready: sync_mode={self.sync_mode}, robots={list(self.robots)}, pucks={list(self.pucks)}, "
-            f"dt={self.sim.dt * 1e3:.1f} ms, tau_nom={self.sim.tau_nom} Nm, "
+            f"dt={self.sim.dt * 1e3:.1f} ms, /clock every {self.clock_period_ns / 1e6:g} ms, tau_nom={self.sim.tau_nom} Nm, "
             f"in-plane gravity={self.sim.cell.gravity_in_plane:.3f} m/s^2"
             + (f", stops at {p['max_sim_time']:.3f} s sim time" if self.max_sim_time_ns else ""))
 
