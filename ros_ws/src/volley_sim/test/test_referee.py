@@ -489,6 +489,29 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
     assert short["checked_before_heard"] > 0
 
 
+def test_a_restarted_time_line_checks_held_steps_and_plans_as_the_first(sim):
+    """restart_time (a new sim process: time starts again): the same commands, applied
+    torques and plan on the new time line give the same torque accounting as on the first."""
+    ref = Referee(sim.cell, GUARDS_50MS)
+
+    def run():
+        ref.add_feasibility(parse_feasibility("left", _record("A", 1.0, 1.4, [1.0, 1.4], [[-1] * 3], [[1] * 3])))
+        for k in range(1000, 1401):
+            t = round(k * 1e-3, 9)
+            tau = (2.0, 0.0, 0.0) if 1205 <= k <= 1230 else (0.0, 0.0, 0.0)
+            ref.add_effort("left", t, tau)
+            ref.add_applied("left", round(t + 1e-3, 9), (9.0, 9.0, 9.0) if k == 1200 else tau)
+        ref.add_puck(1.5, 0.0, 0.8, 0.0, 0.0)
+        ref._check_torques("left", math.inf)
+        return {k: ref.torque["left"][k] for k in ("held_steps", "after_held", "violations", "plans_heard_after_check")}
+
+    first = run()
+    assert first == {"held_steps": 1, "after_held": 51, "violations": 0, "plans_heard_after_check": 0}, first
+    ref.restart_time()
+    second = run()
+    assert second == {k: 2 * v for k, v in first.items()}, second
+
+
 def test_torque_check_waits_for_the_record_of_a_plan(sim):
     """Effort commands that arrive before their plan's feasibility record are still checked
     (the check runs torque_check_delay behind)."""

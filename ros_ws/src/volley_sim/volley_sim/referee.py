@@ -1552,6 +1552,12 @@ class Referee:
             self.paddles.times[r].clear()
             self.paddles.samples[r].clear()
             self.plans[r].clear()
+            # the torque check's place on the old time line (else the new one's applied
+            # torques would all look heard after their check, and every plan late)
+            self.applied[r].clear()
+            self.held[r].clear()
+            self._applied_newest[r] = -math.inf
+            self._last_command[r], self._last_step[r] = None, -1 << 62
         for g in self.games.values():
             g.restart()
         for track in self.tracks.values():
