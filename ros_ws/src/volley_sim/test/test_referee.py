@@ -422,39 +422,48 @@ def test_torque_check_counts_samples_outside_the_certified_bounds(sim):
     assert summ["score"]["torque_violations/left"] == 4
 
 
+def _feed_held_step_run(ref, held_at=None, gap_at=None, gap_applied=None, joint_states_lag=0) -> None:
+    """Plan A (1.0-1.4 s, bounds +-1 Nm) and the left arm's commands of it: 2 Nm on joint 1
+    at 1.205-1.230 s and 1.320 s, else 0; the sim's applied torque of each step (the next
+    joint_states' effort) is the command, or 9 Nm at ``held_at`` (a held step). Steps in
+    ``gap_at`` have no command, their applied torque ``gap_applied``; the joint states reach
+    the referee ``joint_states_lag`` steps late. A puck sample at 1.5 s ends it."""
+    ref.add_feasibility(parse_feasibility("left", _record(
+        "A", 1.0, 1.4, [1.0, 1.4], [[-1, -1, -1]], [[1, 1, 1]])))
+    late = []                          # joint states on their way (a stalled stream)
+
+    def applied_at(t, tau):
+        late.append((t, tau))
+        while late and late[0][0] <= t - joint_states_lag * 1e-3 + 1e-9:
+            ref.add_applied("left", *late.pop(0))
+    for k in range(990, 1000):        # the sim ran before the controller's first command
+        applied_at(round(k * 1e-3 + 1e-3, 9), (0.0, 0.0, 0.0))
+    for k in range(1000, 1401):
+        t = round(k * 1e-3, 9)
+        tau = (2.0, 0.0, 0.0) if 1205 <= k <= 1230 or k == 1320 else (0.0, 0.0, 0.0)
+        if gap_at is not None and gap_at[0] <= k < gap_at[1]:
+            # no command for this step: the sim held the one before, or (lost on the way
+            # to the referee only) applied one the referee never saw
+            applied_at(round(t + 1e-3, 9), gap_applied)
+            continue
+        ref.add_effort("left", t, tau)
+        # the sim applied this step's command, or held the one before (a miss)
+        applied = (9.0, 9.0, 9.0) if k == held_at else tau
+        applied_at(round(t + 1e-3, 9), applied)
+    for t, tau in late:
+        ref.add_applied("left", t, tau)
+    ref.add_puck(1.5, 0.0, 0.8, 0.0, 0.0)
+
+
 def test_torques_after_a_step_the_sim_held_count_apart(sim):
     """A step whose command the sim did not apply as sent -- its applied torque (the next
     joint_states' effort) differs, or no command came for it -- and the held_guard_after
     (50 ms) after it count apart (after_held), with their own max excess: the certificate
     assumes every command applied for its own step. The same excursion with every command
     applied as sent is a violation; so is one after the guard."""
-    def run(held_at=None, gap_at=None, gap_applied=None, joint_states_lag=0, config=GUARDS_50MS):
+    def run(config=GUARDS_50MS, **feed):
         ref = Referee(sim.cell, config)
-        ref.add_feasibility(parse_feasibility("left", _record(
-            "A", 1.0, 1.4, [1.0, 1.4], [[-1, -1, -1]], [[1, 1, 1]])))
-        late = []                          # joint states on their way (a stalled stream)
-
-        def applied_at(t, tau):
-            late.append((t, tau))
-            while late and late[0][0] <= t - joint_states_lag * 1e-3 + 1e-9:
-                ref.add_applied("left", *late.pop(0))
-        for k in range(990, 1000):        # the sim ran before the controller's first command
-            applied_at(round(k * 1e-3 + 1e-3, 9), (0.0, 0.0, 0.0))
-        for k in range(1000, 1401):
-            t = round(k * 1e-3, 9)
-            tau = (2.0, 0.0, 0.0) if 1205 <= k <= 1230 or k == 1320 else (0.0, 0.0, 0.0)
-            if gap_at is not None and gap_at[0] <= k < gap_at[1]:
-                # no command for this step: the sim held the one before, or (lost on the way
-                # to the referee only) applied one the referee never saw
-                applied_at(round(t + 1e-3, 9), gap_applied)
-                continue
-            ref.add_effort("left", t, tau)
-            # the sim applied this step's command, or held the one before (a miss)
-            applied = (9.0, 9.0, 9.0) if k == held_at else tau
-            applied_at(round(t + 1e-3, 9), applied)
-        for t, tau in late:
-            ref.add_applied("left", t, tau)
-        ref.add_puck(1.5, 0.0, 0.8, 0.0, 0.0)
+        _feed_held_step_run(ref, **feed)
         summ = ref.finish()
         assert summ["score"]["torque_after_held/left"] == summ["torque"]["left"]["after_held"]
         assert summ["score"]["held_steps/left"] == summ["torque"]["left"]["held_steps"]
@@ -492,24 +501,17 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
 def test_a_restarted_time_line_checks_held_steps_and_plans_as_the_first(sim):
     """restart_time (a new sim process: time starts again): the same commands, applied
     torques and plan on the new time line give the same torque accounting as on the first."""
-    ref = Referee(sim.cell, GUARDS_50MS)
-
-    def run():
-        ref.add_feasibility(parse_feasibility("left", _record("A", 1.0, 1.4, [1.0, 1.4], [[-1] * 3], [[1] * 3])))
-        for k in range(1000, 1401):
-            t = round(k * 1e-3, 9)
-            tau = (2.0, 0.0, 0.0) if 1205 <= k <= 1230 else (0.0, 0.0, 0.0)
-            ref.add_effort("left", t, tau)
-            ref.add_applied("left", round(t + 1e-3, 9), (9.0, 9.0, 9.0) if k == 1200 else tau)
-        ref.add_puck(1.5, 0.0, 0.8, 0.0, 0.0)
-        ref._check_torques("left", math.inf)
-        return {k: ref.torque["left"][k] for k in ("held_steps", "after_held", "violations", "plans_heard_after_check")}
-
-    first = run()
-    assert first == {"held_steps": 1, "after_held": 51, "violations": 0, "plans_heard_after_check": 0}, first
-    ref.restart_time()
-    second = run()
-    assert second == {k: 2 * v for k, v in first.items()}, second
+    keys = ("held_steps", "after_held", "violations", "plans_heard_after_check")
+    once = Referee(sim.cell, GUARDS_50MS)
+    _feed_held_step_run(once, held_at=1200)
+    first = {k: once.finish()["torque"]["left"][k] for k in keys}
+    assert first == {"held_steps": 1, "after_held": 51, "violations": 1, "plans_heard_after_check": 0}, first
+    twice = Referee(sim.cell, GUARDS_50MS)
+    _feed_held_step_run(twice, held_at=1200)
+    twice.restart_time()
+    _feed_held_step_run(twice, held_at=1200)
+    both = {k: twice.finish()["torque"]["left"][k] for k in keys}
+    assert both == {k: 2 * v for k, v in first.items()}, both
 
 
 def test_torque_check_waits_for_the_record_of_a_plan(sim):
