@@ -1290,6 +1290,10 @@ class Referee:
             until = floor
         return until
 
+    def _checked_past(self, robot: str, t: float) -> bool:
+        """Whether the torque check of ``robot`` has already checked a command after ``t``."""
+        return t < self._last_step[robot] * self.dt - TIME_EPS
+
     def _contacts_known_until(self) -> float:
         """Up to where every contact window of the torque check is known: before the
         guard of a contact at the teleport a held puck waits at."""
@@ -1304,7 +1308,7 @@ class Referee:
             st["plans_stop"] += 1
             return
         st["plans_execute"] += 1
-        if rec.t_start < self._last_step[rec.robot] * self.dt - TIME_EPS:
+        if self._checked_past(rec.robot, rec.t_start):
             st["plans_heard_after_check"] += 1     # its first samples went against the plan before it
         self.plan_stats[(rec.robot, rec.plan_id)] = {
             "robot": rec.robot, "plan_id": rec.plan_id, "motion_id": rec.motion_id, "t_start": rec.t_start,
@@ -1329,7 +1333,7 @@ class Referee:
         (module docstring, *Torque check*)."""
         if robot not in self.plans:
             raise RefereeInputError("status.name", f"robot {robot!r} is not refereed ({self.robots})")
-        if not accepted and t_start < self._last_step[robot] * self.dt - TIME_EPS:
+        if not accepted and self._checked_past(robot, t_start):
             self.torque[robot]["plans_heard_after_check"] += 1   # checked against the refused plan
         plans = self.plans[robot]
         for i in range(len(plans) - 1, -1, -1):      # the newest plan with that start
