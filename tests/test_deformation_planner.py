@@ -173,8 +173,12 @@ def test_hit_request_executes_hits_the_pose_and_redeforms_mid_motion(ros_graph):
     assert start1 > t_req and t_hit - start1 in [ns(p.time_from_start) for p in first.points]
     bounds1 = json.loads(v["bounds"])
 
-    # mid-motion: the hit moves 1.4 cm (the strategy's prediction improved)
-    t_upd = start1 + 100_000_000
+    # mid-motion: the hit moves 1.4 cm (the strategy's prediction improved). 50 ms into the
+    # 450 ms swing: with the 250 ms budget the new plan starts ~150 ms before the hit, room for
+    # the sim to run on while the request travels. At 100 ms in it started 87-100 ms before the
+    # hit, and in one clean-clone run the planner heard the update 67 ms of sim time late: it
+    # would have started 33 ms before the hit, needing 76 Nm on joint 1 (infeasible).
+    t_upd = start1 + 50_000_000
     probe.wait_sim(t_upd)
     moved = np.add(PAPER_HIT, (0.01, -0.01, 0.0))
     probe.request(probe.latest, t_hit, hit=moved)
