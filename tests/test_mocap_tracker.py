@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -20,9 +21,22 @@ def ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def _tracker_counters(m) -> dict | None:
+    for st in m.status:
+        if st.name == "mocap_tracker":
+            return {kv.key: float(kv.value) for kv in st.values}
+    return None
+
+
 @pytest.mark.parametrize("dropouts", [False, True])
 def test_tracker_publishes_at_250_hz_of_sim_time_stamped_with_the_capture(ros_graph, dropouts):
-    poses, truth, lock = {}, {}, threading.Lock()
+    """The rate is the tracker's own: frames published between two of its /diagnostics
+    reports (reliable) over their sim-time span. The probe's best-effort subscription is
+    not the measure: when the probe's process stalls (a loaded host), its transport drops
+    frames the tracker did publish (a clean-clone run received 234 Hz while the tracker
+    published every frame; stopping the probe for 1.5 s gives 221 Hz). The probe checks
+    what it got: every stamp on the 4 ms capture grid, most of the grid, within the noise."""
+    poses, truth, reports, lock = {}, {}, [], threading.Lock()
 
     def on_pose(m):
         with lock:
@@ -31,6 +45,12 @@ def test_tracker_publishes_at_250_hz_of_sim_time_stamped_with_the_capture(ros_gr
     def on_truth(m):
         with lock:
             truth[ns(m.header.stamp)] = (m.pose.pose.position.x, m.pose.pose.position.y)
+
+    def on_diag(m):
+        c = _tracker_counters(m)
+        if c is not None:
+            with lock:
+                reports.append((ns(m.header.stamp), c))
     # Sensor-data QoS like the tracker's publisher, with a deep queue so the probe itself
     # does not drop frames while it also takes the 1 kHz ground truth.
     ros_graph.node.create_subscription(PoseStamped, "/mocap/puck/pose", on_pose,
@@ -38,10 +58,12 @@ def test_tracker_publishes_at_250_hz_of_sim_time_stamped_with_the_capture(ros_gr
                                                   durability=qos_profile_sensor_data.durability))
     ros_graph.node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth,
                                        QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE))
+    ros_graph.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag,
+                                       QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     quiet = {} if dropouts else {"dropout_probability": 0.0, "burst_probability": 0.0, "outlier_probability": 0.0,
                                  "ghost_rate": 0.0, "occlusion": False}
     tracker = cells.cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml",
-                              parameters=quiet)
+                              parameters={**quiet, "diagnostics_period": 0.5})
     thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
                               parameters={"mode": "schedule", "period": 1.0, "first_throw_at": 0.5})
     ros_graph.start([cells.sim_node(), *cells.controller_nodes(), tracker, thrower])
@@ -50,24 +72,31 @@ def test_tracker_publishes_at_250_hz_of_sim_time_stamped_with_the_capture(ros_gr
     while True:
         with lock:
             stamps = sorted(poses)
-        if len(stamps) > 1 and stamps[-1] - stamps[0] >= 3_000_000_000:
+            spans = [r[0] for r in reports if r[1]["frames_published"] > 0]
+        if len(stamps) > 1 and stamps[-1] - stamps[0] >= 3_000_000_000 and spans and spans[-1] - spans[0] >= 3e9:
             break
-        assert time.monotonic() < deadline, f"{len(stamps)} poses"
+        assert time.monotonic() < deadline, f"{len(stamps)} poses, {len(spans)} diagnostics reports"
         time.sleep(0.05)
     with lock:
         stamps = np.array(sorted(poses))
         pts = {s: poses[s] for s in stamps}
         gt = dict(truth)
+        publishing = [r for r in reports if r[1]["frames_published"] > 0]
+        first, last = publishing[0], publishing[-1]
     assert np.all(stamps % 4_000_000 == 0), "captures off the 4 ms grid"
     span = (stamps[-1] - stamps[0]) / 1e9
-    rate = (len(stamps) - 1) / span
+    received = (len(stamps) - 1) / span
+    published = (last[1]["frames_published"] - first[1]["frames_published"]) / ((last[0] - first[0]) / 1e9)
+    late = last[1]["late_captures"] - first[1]["late_captures"]
     err = np.array([np.hypot(pts[s][0] - gt[s][0], pts[s][1] - gt[s][1]) for s in stamps if s in gt])
-    print(f"\ndropouts={dropouts}: {rate:.1f} Hz of sim time over {span:.2f} s, position error median "
-          f"{1e3 * np.median(err):.2f} mm, p99 {1e3 * np.percentile(err, 99):.2f} mm")
+    print(f"\ndropouts={dropouts}: the tracker published {published:.1f} Hz of sim time over "
+          f"{(last[0] - first[0]) / 1e9:.2f} s ({late:.0f} late captures); the probe received {received:.1f} Hz "
+          f"over {span:.2f} s; position error median {1e3 * np.median(err):.2f} mm, p99 {1e3 * np.percentile(err, 99):.2f} mm")
     if dropouts:
-        assert 200 < rate <= 251
+        assert 200 < published <= 251
     else:
-        assert abs(rate - 250.0) <= 1.0
+        assert abs(published - 250.0) <= 1.0 and late == 0
+    assert received >= 0.8 * published, "the probe received under 80 % of the published frames"
     assert np.median(err) < 1e-3 and np.percentile(err, 99) < 3e-3  # σ = 0.5 mm per marker
 
 
