@@ -27,5 +27,8 @@ def test_rally_both_robots_keep_the_puck_going(ros_graph, tmp_path):
     # in one CI run) outside its bounds in the ~10 samples right after the guard of most hits:
     # the CT+PD loop's answer to the push, 57 % of it left after 50 ms. With 0.2 s (2 % left)
     # one run gave 29 violations of 19008 samples, up to 0.005 Nm, all 1-3 ms before a plan's
-    # t_final (interpolation and the 1 ms hold, outside the certified model)
+    # t_final (interpolation and the 1 ms hold, outside the certified model). One CI run had
+    # 0.357 Nm at the first command of a re-deformation certified with 0.006 Nm of margin:
+    # the PD answer to the error the arm inherited from the plan before (the 1 kHz loop keeps
+    # it 0.2-2 mrad off mid-swing); plans are now certified from the measured tracking error
     assert max(excess.values()) <= 0.2, {r: s["torque"][r] for r in ("left", "right")}

@@ -45,6 +45,10 @@
     replan_velocity_threshold: 0.02           # m/s
     replan_angular_velocity_threshold: 0.1    # rad/s
     replan_time_threshold: 0.002              # s
+    # A re-deformation takes over from an arm that is off its reference (the 1 kHz loop):
+    # certify it from the controller's newest tracking_error instead of assuming zero error.
+    initial_error_from_tracking: true
+    tracking_error_max_age: 0.05    # sim s: an older tracking_error is not used
     warn_throttle: 1.0              # wall s between repeated warnings per cause
     diagnostics_period: 1.0         # wall s between /diagnostics reports
     cell_file: ''

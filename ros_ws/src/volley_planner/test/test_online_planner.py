@@ -513,3 +513,72 @@ def test_an_update_of_a_chained_plan_never_starts_before_the_arm_is_back_at_rest
     ref.splice(controller_trajectory(first.trajectory), int(NOW * 1e9), TOL_Q, TOL_QD, MAX_LAG_NS)
     ref.splice(controller_trajectory(chained.trajectory), int(round(now * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
     ref.splice(controller_trajectory(upd.trajectory), int(round(t * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
+
+
+def _ct_pd_commands(cell, d, e0, ed0, n=60):
+    """The CT + PD commands (volley_control.ct_pd, the controller's law) over the first ``n``
+    certified samples of decision ``d`` when the arm starts ``(e0, ed0)`` off the plan and the
+    error then follows the free error dynamics (exact model); and the certified bounds there."""
+    from volley_control.ct_pd import ComputedTorquePD
+    from volley_description.arm_model import build_arm_model
+    law = ComputedTorquePD(build_arm_model(cell, "left"))
+    w = np.sqrt(law.kp)
+    tr, b = d.result.trajectory, d.result.bounds
+    k = b.tau.lo.shape[0]
+    out = []
+    for i in range(n):
+        s = tr.t[i] - tr.t[0]
+        decay = np.exp(-w * s)
+        e = decay * (e0 * (1 + w * s) + ed0 * s)
+        ed = decay * (ed0 * (1 - w * s) - w * w * e0 * s)
+        tau = law.torque(tr.q[i] + e, tr.qd[i] + ed, tr.q[i], tr.qd[i], tr.qdd[i])
+        j = min(max(int(np.searchsorted(b.grid_times, tr.t[i] + 1e-12, side="right")) - 1, 0), k - 1)
+        out.append((tau, b.tau.lo[j], b.tau.hi[j]))
+    return out
+
+
+def test_a_redeformation_is_certified_from_the_measured_tracking_error(planner, cell):
+    """The arm is off its reference when a re-deformation takes over (the 1 kHz loop): with the
+    controller's measured error the certified bounds hold the commands the CT + PD law then
+    computes; assuming zero error (the former behaviour) they do not."""
+    from volley_planner.online_planner import TrackingError, initial_error_bound
+    # a 30 s rally had up to 0.3 / 1.1 / 3.5 mrad and 8 / 50 / 180 mrad/s at re-deformation starts;
+    # joint 1 here is larger, so that the zero-error bounds of this (not tight) plan visibly fail
+    e0, ed0 = np.array([1e-3, -1e-3, 2e-3]), np.array([0.03, -0.03, 0.1])
+    t1 = NOW + 0.3
+    moved = np.add(PAPER_HIT, (0.02, -0.01, 0.0))
+    outside = {}
+    for inherit in (True, False):
+        op = online(planner, inherit_tracking_error=inherit)
+        op.handle(request(), NOW)
+        d = op.handle(request(t=t1, lead=NOW + LEAD - t1, hit=moved), t1, tracking_error=TrackingError(t1, e0, ed0))
+        assert d.verdict == "execute", d.reasons
+        values = dict(d.feasibility_values())
+        cmds = _ct_pd_commands(cell, d, e0, ed0)
+        outside[inherit] = max(float(np.max(np.maximum(lo - tau, tau - hi))) for tau, lo, hi in cmds)
+        if inherit:
+            bound = initial_error_bound(e0, ed0, planner.gains.omega)
+            np.testing.assert_allclose(d.initial_error[0], bound[0])
+            np.testing.assert_allclose(d.initial_error[1], bound[1])
+            assert np.all(bound[0] >= np.abs(e0)) and np.all(bound[1] >= np.abs(ed0))
+            np.testing.assert_allclose(json.loads(values["initial_error"])["ed"], bound[1])
+        else:
+            assert d.initial_error is None and json.loads(values["initial_error"]) is None
+    print(f"\nmax excess of the CT+PD commands over the first 60 ms: certified from the measured error "
+          f"{outside[True]:+.4f} Nm, from zero error {outside[False]:+.4f} Nm")
+    assert outside[True] <= 1e-9
+    assert outside[False] > 0.05
+
+
+def test_an_old_or_negligible_tracking_error_is_not_used(planner):
+    from volley_planner.online_planner import TrackingError
+    op = online(planner)
+    op.handle(request(), NOW)
+    t1 = NOW + 0.3
+    e, ed = np.full(3, 1e-3), np.full(3, 0.02)
+    assert op._inherited_error(TrackingError(t1 - 0.2, e, ed), t1) is None          # 0.2 s old > 0.05 s
+    assert op._inherited_error(TrackingError(t1, np.zeros(3), np.full(3, 1e-6)), t1) is None
+    assert op._inherited_error(TrackingError(t1, np.full(3, np.nan), ed), t1) is None
+    assert op._inherited_error(TrackingError(t1 - 0.01, e, ed), t1) is not None
+    with pytest.raises(ValueError, match="tracking_error_max_age"):
+        OnlineConfig(tracking_error_max_age=0.0)

@@ -6,6 +6,11 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
                          puck2/hit_request from /<robot>/puck2/hit_strategy)
   in   trajectory_status diagnostic_msgs/DiagnosticArray  the controller's answer to each trajectory:
                          a refused plan gives way to the one the arm still follows
+  in   tracking_error    sensor_msgs/JointState  the controller's e, ė (1 kHz): a plan is certified
+                         from the newest one (online_planner, *Inherited tracking error*). Not
+                         spun: a keep-last-1 subscription on a helper node no executor spins
+                         (``<name>_error_poll``) is read once per request, so the 1 kHz stream
+                         costs no Python callback
   out  joint_trajectory  trajectory_msgs/JointTrajectory  q, q̇, q̈ points; stamp = start (sim time)
   out  feasibility       diagnostic_msgs/DiagnosticArray  one status per plan: verdict, motion,
                          bound margins, compute time, certified torque bounds (see below)
@@ -23,7 +28,9 @@ message = PlanningResult.summary(); values "plan_id", "verdict" (execute|stop), 
 "bound_method", "compute_time_ms" (wall ms from receipt of the request to the verdict),
 "t_request", "t_start", "t_hit", "t_final" (sim s), "min_margin" (JSON list of 3, Nm; nulls
 on stop), "reasons" (JSON list of strings, empty on execute), "stop_kind" (why it stopped:
-infeasible | compute_budget | stale | late | no_controller; empty on execute), "bounds" (execute only: JSON
+infeasible | compute_budget | stale | late | no_controller; empty on execute), "initial_error"
+(JSON {"e": 3, "ed": 3}: the |e|, |ė| bounds at t_start the plan was certified from, or null:
+zero assumed), "bounds" (execute only: JSON
 {"t": K+1 interval edges in sim s, "lo": K×3, "hi": K×3}, the certified commanded-torque
 enclosure per interval).
 """
@@ -38,7 +45,9 @@ from rcl_interfaces.msg import IntegerRange
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell, validate_pucks
@@ -48,7 +57,8 @@ from volley_description.trajectory_status import TrajectoryStatusError, parse_st
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
 from .hit_request import HitRequestError, from_msg
 from .motion_database import MotionDatabase
-from .online_planner import IGNORED, QUEUED, Decision, OnlineConfig, OnlinePlanner, ReplanThresholds, TrajectoryArrays
+from .online_planner import (IGNORED, QUEUED, Decision, OnlineConfig, OnlinePlanner, ReplanThresholds, TrackingError,
+                             TrajectoryArrays)
 from .torque_bounds import TORQUE_BOUND_METHODS
 
 
@@ -79,6 +89,16 @@ def feasibility_message(d: Decision, robot: str, stamp_ns: int) -> DiagnosticArr
     arr = DiagnosticArray(status=[st])
     _set_stamp(arr.header.stamp, stamp_ns)
     return arr
+
+
+def _take_newest(sub, msg_type, raw: bool):
+    """The message waiting in a keep-last-1 subscription's queue (taken out of it), or None."""
+    try:
+        with sub.handle:
+            taken = sub.handle.take_message(msg_type, raw)
+    except Exception:  # noqa: BLE001 - destroyed at shutdown: nothing newer
+        taken = None
+    return None if taken is None else taken[0]
 
 
 class DeformationPlannerNode(Node):
@@ -112,6 +132,8 @@ class DeformationPlannerNode(Node):
             contact_force=p["contact_force"], contact_offset=p["contact_offset"],
             same_hit_window=p["same_hit_window"], hit_done_after=p["hit_done_after"],
             min_swing_from_rest=p["min_swing_from_rest"],
+            inherit_tracking_error=p["initial_error_from_tracking"],
+            tracking_error_max_age=p["tracking_error_max_age"],
             thresholds=ReplanThresholds(p["replan_position_threshold"], p["replan_angle_threshold"],
                                         p["replan_velocity_threshold"], p["replan_angular_velocity_threshold"],
                                         p["replan_time_threshold"]))
@@ -139,6 +161,15 @@ class DeformationPlannerNode(Node):
         self._clock_ns = 0
         self._clock_peek = self.create_subscription(ClockMsg, "/clock", self._on_clock_tick,
                                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        # The controller's tracking error, read once per request (module docstring).
+        self._error_poll_node, self._error_poll = None, None
+        if p["initial_error_from_tracking"]:
+            self._error_poll_node = Node(f"{self.get_name()}_error_poll", namespace=self.get_namespace(),
+                                         context=self.context, start_parameter_services=False, enable_rosout=False)
+            self._error_poll = self._error_poll_node.create_subscription(
+                JointState, "tracking_error", lambda _: None,
+                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+        self._tracking_error: TrackingError | None = None
         # wall clock: the counters are reported also when sim time stands still
         self.create_timer(p["diagnostics_period"], self._on_diagnostics_timer,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -211,6 +242,11 @@ class DeformationPlannerNode(Node):
             "replan_angular_velocity_threshold": (0.1, "... and angular velocity less than this (rad/s) ...",
                                                   fr(0.0, 100.0)),
             "replan_time_threshold": (0.002, "... and whose hit time moved less than this (s)", fr(0.0, 1.0)),
+            "initial_error_from_tracking": (True, "certify each plan from the controller's newest tracking_error "
+                                                  "(|e|, |ė| at t_start bounded by the free error dynamics); "
+                                                  "false: assume zero error at t_start", {}),
+            "tracking_error_max_age": (0.05, "sim s: an older tracking_error is not used (zero error assumed)",
+                                       fr(0.001, 10.0)),
             "warn_throttle": (1.0, "wall s between repeated warnings about the same cause", fr(0.0, 60.0)),
             "diagnostics_period": (1.0, "wall s between /diagnostics reports", fr(0.01, 60.0)),
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
@@ -239,13 +275,9 @@ class DeformationPlannerNode(Node):
     def _latest_sim_ns(self) -> int:
         """The latest sim time seen, including a /clock that arrived while this callback ran:
         taken from the subscription's queue directly (the executor finds it empty later)."""
-        try:
-            with self._clock_peek.handle:
-                taken = self._clock_peek.handle.take_message(ClockMsg, False)
-        except Exception:  # noqa: BLE001 - destroyed at shutdown: nothing newer
-            taken = None
+        taken = _take_newest(self._clock_peek, ClockMsg, raw=False)
         if taken is not None:
-            self._on_clock(taken[0])
+            self._on_clock(taken)
         return self._sim_now_ns()
 
     # --- input -----------------------------------------------------------------------------
@@ -268,8 +300,29 @@ class DeformationPlannerNode(Node):
             return
         self._plan(req, wall, now_ns)
 
+    def _latest_tracking_error(self) -> TrackingError | None:
+        """The newest tracking_error (kept until a newer one comes); bad ones are rejected and
+        counted (DESIGN.md §7) and the plan then assumes what it had before."""
+        if self._error_poll is None:
+            return None
+        taken = _take_newest(self._error_poll, JointState, raw=True)
+        if taken is not None:
+            try:
+                m = deserialize_message(taken, JointState)
+                order = [list(m.name).index(j) for j in self.joint_names]
+                e = [m.position[i] for i in order]
+                ed = [m.velocity[i] for i in order]
+                if not all(math.isfinite(v) for v in e + ed):
+                    raise ValueError("contains NaN or inf")
+                self._tracking_error = TrackingError(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, e, ed)
+            except Exception as err:  # noqa: BLE001 - bytes, names or sizes: all the same to the sender
+                self.rejected["tracking_error"] += 1
+                self._warn("bad:tracking_error", f"rejected tracking_error: {err}")
+        return self._tracking_error
+
     def _plan(self, req, wall: float, now_ns: int) -> None:
-        d = self.online.decide(req, now_ns * 1e-9, wall, sim_clock=lambda: self._latest_sim_ns() * 1e-9)
+        d = self.online.decide(req, now_ns * 1e-9, wall, sim_clock=lambda: self._latest_sim_ns() * 1e-9,
+                               tracking_error=self._latest_tracking_error())
         if d.verdict == QUEUED:
             self.get_logger().debug(d.reasons[0])
             return
@@ -337,6 +390,12 @@ class DeformationPlannerNode(Node):
 
     def final_diagnostics(self) -> None:
         self._publish_diagnostics()
+
+    def destroy_node(self) -> None:
+        if self._error_poll_node is not None:
+            self._error_poll_node.destroy_node()
+            self._error_poll_node = self._error_poll = None
+        super().destroy_node()
 
     def summary(self) -> str:
         c = self.online.counts

@@ -33,6 +33,19 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
   (:meth:`DeformedMotion.state`), or rest when idle; re-deformation mid-motion keeps the
   current swing's ``motion_start_time`` while the hit is still ahead, so the same part of
   the same original motion is deformed again (algorithm1's module docstring).
+- *Inherited tracking error*: the certificate (torque_bounds) assumes the motion starts with
+  zero tracking error unless it is given a bound of it. A swing from rest does, but a
+  re-deformation takes over from an arm that is following the current plan with some error:
+  the 1 kHz zero-order-hold loop is outside the continuous-time error dynamics of Sec. IV-C,
+  and in a 30 s ``rally`` the arm was 0.2-2 mrad and 2-30 mrad/s off its reference at the
+  start of most re-deformations. The controller's PD answer to that error (its
+  ``M (-K_p e - K_v ė)``) was up to 0.47 Nm at a plan's first command, beyond the bound of a
+  plan certified with 0.006 Nm of margin (a CI run: 0.36 Nm outside). Given the measured error
+  (:class:`TrackingError`, the controller's ``tracking_error`` at time t), the plan is
+  certified from ``(|e(t_start)|, |ė(t_start)|) <=`` :func:`initial_error_bound` (the free
+  response of the critically damped error dynamics from t on, its maximum over all later
+  times: the bound does not rely on how far ahead t_start is). Measurements older than
+  ``tracking_error_max_age`` (or none) are not used: then, as before, zero is assumed.
 - *Selection, deformation, certificate*: :meth:`Algorithm1.plan` (eq. 41, Sec. III, Sec. IV).
 - *Stop*: stale requests (hit time not beyond now + Δt_comp), infeasible plans and plans
   whose start time passed while computing ("late") are never published; the current plan
@@ -80,7 +93,27 @@ from .torque_bounds import TORQUE_BOUND_METHODS
 IGNORED = "ignored"
 QUEUED = "queued"
 FEASIBILITY_KEYS = ("plan_id", "verdict", "motion_id", "bound_method", "compute_time_ms", "t_request", "t_start",
-                    "t_hit", "t_final", "min_margin", "reasons", "stop_kind", "bounds")
+                    "t_hit", "t_final", "min_margin", "reasons", "stop_kind", "initial_error", "bounds")
+
+
+@dataclass(frozen=True)
+class TrackingError:
+    """The controller's tracking error ``e = q - q_d``, ``ed = q̇ - q̇_d`` (rad, rad/s, joint
+    order) at sim time ``t`` (s): its ``tracking_error`` topic."""
+    t: float
+    e: np.ndarray
+    ed: np.ndarray
+
+
+def initial_error_bound(e, ed, omega) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of ``|e|`` and ``|ė|`` at any time after a measured error ``(e, ed)`` under the
+    error dynamics ``ë + 2 ω ė + ω² e = 0`` (CT + PD with an exact model, K_v = 2 sqrt(K_p),
+    Sec. IV-C; ``omega`` = sqrt(K_p) per joint). The free response is
+    ``e(t) = e^{-ωt} (e_0 (1 + ωt) + ė_0 t)``, ``ė(t) = e^{-ωt} (ė_0 (1 - ωt) - ω² e_0 t)``, and
+    with ``(1 + ωt) e^{-ωt} <= 1``, ``t e^{-ωt} <= 1 / (e ω)``, ``|1 - ωt| e^{-ωt} <= 1``:
+    ``|e(t)| <= |e_0| + |ė_0| / (e ω)``, ``|ė(t)| <= |ė_0| + ω |e_0| / e``."""
+    e, ed, w = np.abs(np.asarray(e, float)), np.abs(np.asarray(ed, float)), np.asarray(omega, float)
+    return e + ed / (math.e * w), ed + w * e / math.e
 
 
 @dataclass(frozen=True)
@@ -137,6 +170,8 @@ class OnlineConfig:
     same_hit_window: float = 0.15       # s: a request this close to the active hit time updates that hit
     hit_done_after: float = 0.03        # s after the active hit before a queued next hit is planned
     min_swing_from_rest: float = 0.3    # s: shortest swing from rest after the active motion ends
+    inherit_tracking_error: bool = True  # certify from the measured tracking error (module docstring)
+    tracking_error_max_age: float = 0.05  # s of sim time: an older measurement is not used
 
     def __post_init__(self):
         if self.bound_method not in TORQUE_BOUND_METHODS:
@@ -163,6 +198,8 @@ class OnlineConfig:
                              f"{self.same_hit_window}")
         if not self.point_period >= DT - 1e-12:
             raise ValueError(f"point_period must be >= {DT} s, got {self.point_period}")
+        if not self.tracking_error_max_age > 0:
+            raise ValueError(f"tracking_error_max_age must be > 0, got {self.tracking_error_max_age}")
 
     @property
     def wall_budget(self) -> float:
@@ -264,6 +301,7 @@ class Decision:
     wall_received: float = 0.0
     committed: bool = False
     displaced: HitRequest | None = None   # another puck's hit this plan takes the swing from
+    initial_error: tuple | None = None     # (|e|, |ė|) bounds at t_start the plan was certified from
 
     @property
     def message(self) -> str:
@@ -285,7 +323,10 @@ class Decision:
                   ("t_request", _sec(self.request.t_request)), ("t_start", _sec(self.t_start)),
                   ("t_hit", _sec(self.request.t_hit)), ("t_final", _sec(self.t_final)),
                   ("min_margin", json.dumps(margin)), ("reasons", json.dumps([] if ok else list(self.reasons))),
-                  ("stop_kind", "" if ok else self.kind)]
+                  ("stop_kind", "" if ok else self.kind),
+                  ("initial_error", json.dumps(None if self.initial_error is None else
+                                               {"e": [float(v) for v in self.initial_error[0]],
+                                                "ed": [float(v) for v in self.initial_error[1]]}))]
         if ok:
             b = r.bounds
             # "e"/"ed": the certified |e|, |ė| tracking-error bounds per interval (eq. 30)
@@ -397,10 +438,12 @@ class OnlinePlanner:
 
     # ------------------------------------------------------------------ one request
     def decide(self, req: HitRequest, now: float, wall_received: float | None = None,
-               sim_clock: Callable[[], float] | None = None) -> Decision:
+               sim_clock: Callable[[], float] | None = None, tracking_error: TrackingError | None = None) -> Decision:
         """Algorithm 1 for ``req`` at sim time ``now``. An 'execute' decision is not active
         until :meth:`commit`. ``sim_clock``: ``() -> latest sim time`` (s), read while
-        Algorithm 1 runs to measure its budget in sim seconds (module docstring, *Time*)."""
+        Algorithm 1 runs to measure its budget in sim seconds (module docstring, *Time*).
+        ``tracking_error``: the controller's latest measured error (module docstring,
+        *Inherited tracking error*)."""
         w0 = self.wall() if wall_received is None else wall_received
         cfg = self.config
         self.counts["requests"] += 1
@@ -462,11 +505,15 @@ class OnlinePlanner:
         motion_start = a.motion_start_time if a is not None and t_start < a.t_hit else t_start
         d.t_start, d.motion_start_time = t_start, motion_start
         sim_budget, wall_budget = cfg.budgets(t_start - now)
+        disturbance = cfg.disturbance
+        d.initial_error = self._inherited_error(tracking_error, now)
+        if d.initial_error is not None:
+            disturbance = replace(disturbance, initial_error=d.initial_error)
         inp = PlanningInput(current_time=now, start_time=t_start, motion_start_time=motion_start,
                             start_state=self.rest if from_rest else self.desired_state(t_start),
                             hit_state=TaskState(req.x, req.xd),
                             t_hit=req.t_hit, return_to_rest=ReturnToRest(), compute_budget=wall_budget,
-                            bound_method=cfg.bound_method, disturbance=cfg.disturbance,
+                            bound_method=cfg.bound_method, disturbance=disturbance,
                             hit_contact=hit_contact(req.x[2], cfg), max_candidates=cfg.max_candidates)
         if sim_clock is not None and cfg.budget_clock == "sim":
             wall, floor = self.wall, cfg.min_real_time_factor
@@ -546,10 +593,26 @@ class OnlinePlanner:
         self.active = back
         return plan
 
-    def handle(self, req: HitRequest, now: float, latest_sim_time: Callable[[], float] | None = None) -> Decision:
+    def handle(self, req: HitRequest, now: float, latest_sim_time: Callable[[], float] | None = None,
+               tracking_error: TrackingError | None = None) -> Decision:
         """:meth:`decide` then :meth:`commit` (for callers without a message to build)."""
-        d = self.decide(req, now)
+        d = self.decide(req, now, tracking_error=tracking_error)
         return self.commit(d, latest_sim_time() if latest_sim_time else None)
+
+    def _inherited_error(self, m: TrackingError | None, now: float) -> tuple | None:
+        """The (|e|, |ė|) bounds a plan starting after ``now`` is certified from: from a
+        measurement at most ``tracking_error_max_age`` old (:func:`initial_error_bound`), or
+        None (zero assumed) without one, when switched off, or for a negligible error (below
+        1 µrad and 10 µrad/s: the certificate's zero-error path is faster)."""
+        cfg = self.config
+        if m is None or not cfg.inherit_tracking_error or not abs(now - m.t) <= cfg.tracking_error_max_age:
+            return None
+        e, ed = np.asarray(m.e, float), np.asarray(m.ed, float)
+        if e.shape != (3,) or ed.shape != (3,) or not (np.all(np.isfinite(e)) and np.all(np.isfinite(ed))):
+            return None
+        if np.abs(e).max() < 1e-6 and np.abs(ed).max() < 1e-5:
+            return None
+        return initial_error_bound(e, ed, self.planner.gains.omega)
 
     # ------------------------------------------------------------------ bookkeeping
     def _count(self, d: Decision) -> Decision:
@@ -578,4 +641,5 @@ def interpolation_error(samples, arrays: TrajectoryArrays, interpolate) -> dict:
 
 
 __all__ = ["Decision", "FEASIBILITY_KEYS", "IGNORED", "QUEUED", "OnlineConfig", "OnlinePlanner", "ReplanThresholds",
+           "TrackingError", "initial_error_bound",
            "TrajectoryArrays", "interpolation_error", "point_indices", "trajectory_arrays"]
