@@ -146,6 +146,29 @@ def test_closed_loop_from_an_initial_tracking_error_stays_inside(arm, dyn, paper
     _print_table("initial error |e(0)| <= (2, 2, 4) mrad, |ed(0)| <= (0.02, 0.03, 0.05) rad/s", rows)
 
 
+def test_an_initial_error_alone_is_bounded_by_its_free_response(arm, dyn, paper):
+    """No disturbance, only an initial error (the online planner's re-deformation): the
+    certificate takes the free response's envelope directly. It holds the closed loop; its
+    error bounds equal the general certificate loop's (forced here by a 1e-300 Nm disturbance)
+    and its torque bounds lie inside the loop's ([M] on the box of the bound itself, not of
+    the loop's larger hypothesis)."""
+    motion, kb = paper
+    e0, ed0 = np.array([1e-3, -1e-3, 2e-3]), np.array([0.01, -0.02, 0.05])
+    signs = np.array([[1, 1, 1], [-1, 1, -1], [1, -1, -1], [-1, -1, 1], [1, 1, -1], [-1, -1, -1]], float)
+    res = simulate_ct_pd(arm, dyn, motion.deformed, disturbance_laws(0.0, 6, seed=4), 6,
+                         initial_error=(signs * e0, signs[::-1] * ed0), t_final=0.3)
+    init = (np.abs(e0), np.abs(ed0))
+    rows = {}
+    for name, fn in TORQUE_BOUND_METHODS.items():
+        direct = fn(kb, dyn, PDGains(), Disturbance(initial_error=init))
+        loop = fn(kb, dyn, PDGains(), Disturbance(tau_dist=1e-300, initial_error=init))
+        assert direct.certified and loop.certified
+        np.testing.assert_allclose(direct.e, loop.e, rtol=1e-9, atol=1e-12)
+        assert np.all(direct.tau.lo >= loop.tau.lo - 1e-12) and np.all(direct.tau.hi <= loop.tau.hi + 1e-12)
+        rows[name] = _closed_loop_check(kb, res, direct)
+    _print_table("initial error only |e(0)| <= (1, 1, 2) mrad, |ed(0)| <= (0.01, 0.02, 0.05) rad/s", rows)
+
+
 def test_initial_error_bounds_do_not_depend_on_where_the_grid_starts():
     """The online planner's grids are in absolute sim time: the free response of an initial
     error must be measured from the grid's start (it was measured from t = 0, which made it

@@ -353,6 +353,14 @@ def _certified_errors(setup: _Setup, w_from_mass, estimate_w):
         z = np.zeros((k, 3))
         m = setup.dyn.mass_matrix_interval(setup.kin.q)
         return z, z, z, m, True
+    if init is not None and not np.any(setup.d_ext) and setup.dist.delta_m is None:
+        # Only an initial error: w = M_p^-1 tau_dist = 0 whatever [M] is, so the error is the
+        # free response and its envelope is the bound -- no hypothesis, no convolution (the
+        # K x K envelope matrices of a new grid cost most of a certificate pass).
+        e0, ed0 = _initial_error_envelope(times, gains.omega, *init)
+        e, ed = _up(e0), _up(ed0)
+        z = np.zeros((k, 3))
+        return e, ed, z, setup.dyn.mass_matrix_interval(setup.q_box(e)[0]), True
     d0 = setup.d_total(np.zeros((k, 3)), np.zeros((k, 3)))
     # guess: the steady-state gains applied to the running maximum of the estimated W (no
     # convolution needed for a guess), plus the free response of the initial error
