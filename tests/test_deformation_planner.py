@@ -249,3 +249,24 @@ def test_infeasible_request_stops_and_malformed_one_is_rejected(ros_graph):
     assert all(r.clean and r.returncode == 0 for r in reports), reports
     text = "\n".join(ros_graph.group.output(f"{ROBOT}/deformation_planner"))
     assert "Traceback" not in text and "summary: 2 requests" in text
+
+
+def test_a_malformed_tracking_error_is_rejected_with_the_field_named():
+    """What the node does with each tracking_error it reads for a plan (no processes): a bad one
+    is rejected naming the field (the node counts and warns, and keeps the last good one)."""
+    from sensor_msgs.msg import JointState
+    from volley_planner.deformation_planner_node import tracking_error_from_msg
+    joints = [f"{ROBOT}_joint_{i}" for i in (1, 2, 3)]
+
+    def msg(names=joints, e=(1e-3, 2e-3, 3e-3), ed=(0.01, 0.02, 0.03)):
+        m = JointState(name=list(names), position=list(e), velocity=list(ed))
+        m.header.stamp.sec, m.header.stamp.nanosec = 12, 500_000_000
+        return m
+    ok = tracking_error_from_msg(msg(names=joints[::-1], e=(3e-3, 2e-3, 1e-3), ed=(0.03, 0.02, 0.01)), joints)
+    assert ok.t == 12.5 and ok.e == [1e-3, 2e-3, 3e-3] and ok.ed == [0.01, 0.02, 0.03]   # by name
+    with pytest.raises(ValueError, match=r"name: \['left_joint_3'\] missing"):
+        tracking_error_from_msg(msg(names=joints[:2] + ["wrist"]), joints)
+    with pytest.raises(ValueError, match="position/velocity: 2/3 values for 3 names"):
+        tracking_error_from_msg(msg(e=(0.0, 0.0)), joints)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        tracking_error_from_msg(msg(ed=(0.0, float("nan"), 0.0)), joints)

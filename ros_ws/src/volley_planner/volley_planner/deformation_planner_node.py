@@ -91,6 +91,22 @@ def feasibility_message(d: Decision, robot: str, stamp_ns: int) -> DiagnosticArr
     return arr
 
 
+def tracking_error_from_msg(msg: JointState, joints: list[str]) -> TrackingError:
+    """The controller's ``tracking_error`` (position = e, velocity = ė by joint name) in
+    ``joints`` order; ValueError naming the field for anything else."""
+    names = list(msg.name)
+    missing = [j for j in joints if j not in names]
+    if missing:
+        raise ValueError(f"name: {missing} missing (got {names})")
+    if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+        raise ValueError(f"position/velocity: {len(msg.position)}/{len(msg.velocity)} values for {len(names)} names")
+    e = [float(msg.position[names.index(j)]) for j in joints]
+    ed = [float(msg.velocity[names.index(j)]) for j in joints]
+    if not all(math.isfinite(v) for v in e + ed):
+        raise ValueError("position/velocity: contains NaN or inf")
+    return TrackingError(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, e, ed)
+
+
 def _take_newest(sub, msg_type, raw: bool):
     """The message waiting in a keep-last-1 subscription's queue (taken out of it), or None."""
     try:
@@ -308,14 +324,9 @@ class DeformationPlannerNode(Node):
         taken = _take_newest(self._error_poll, JointState, raw=True)
         if taken is not None:
             try:
-                m = deserialize_message(taken, JointState)
-                order = [list(m.name).index(j) for j in self.joint_names]
-                e = [m.position[i] for i in order]
-                ed = [m.velocity[i] for i in order]
-                if not all(math.isfinite(v) for v in e + ed):
-                    raise ValueError("contains NaN or inf")
-                self._tracking_error = TrackingError(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, e, ed)
-            except Exception as err:  # noqa: BLE001 - bytes, names or sizes: all the same to the sender
+                self._tracking_error = tracking_error_from_msg(deserialize_message(taken, JointState),
+                                                               self.joint_names)
+            except Exception as err:  # noqa: BLE001 - bytes (rclpy raises several types) or content
                 self.rejected["tracking_error"] += 1
                 self._warn("bad:tracking_error", f"rejected tracking_error: {err}")
         return self._tracking_error

@@ -1,0 +1,79 @@
+"""What certifying a plan from a measured tracking error costs Algorithm 1 (issue #6).
+
+    python bench/initial_error_cost.py [--requests 30]
+
+The deformation planner certifies a re-deformation from the controller's measured tracking
+error (online_planner, *Inherited tracking error*). Side by side in one process, on the same
+seeded requests as bench/planner_latency.py (each planned from rest, so every case runs the
+same motions), the bare ``Algorithm1.plan`` call:
+
+1. zero initial error (the baseline: the certificate's zero-error path);
+2. a typical inherited error (1 mrad, 20 mrad/s per joint) through the direct bound, the free
+   response of the error dynamics (torque_bounds._certified_errors);
+3. the largest one seen at a re-deformation's start in a 30 s rally (0.3 / 1.1 / 3.5 mrad,
+   8 / 50 / 180 mrad/s);
+4. case 2 through the general certificate loop (forced by a 1e-300 Nm disturbance): what
+   the direct bound saves.
+
+Prints medians, p90 and ratios to case 1; writes bench/results/initial_error_cost.json.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from planner_latency import requests
+
+from volley_description import load_cell
+from volley_planner import algorithm1 as a1
+from volley_planner.motion_database import MotionDatabase
+from volley_planner.torque_bounds import Disturbance
+
+HERE = Path(__file__).resolve().parent
+TYPICAL = (np.full(3, 1e-3), np.full(3, 0.02))
+LARGEST = (np.array([0.3e-3, 1.1e-3, 3.5e-3]), np.array([0.008, 0.05, 0.18]))
+CASES = {
+    "zero error": Disturbance(),
+    "typical error, direct bound": Disturbance(initial_error=TYPICAL),
+    "largest error, direct bound": Disturbance(initial_error=LARGEST),
+    "typical error, general loop": Disturbance(tau_dist=1e-300, initial_error=TYPICAL),
+}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--requests", type=int, default=30)
+    args = ap.parse_args()
+    planner = a1.Algorithm1(MotionDatabase.load(), load_cell())
+    ms = {name: [] for name in CASES}
+    feasible = {name: 0 for name in CASES}
+    for i, req in enumerate(requests(args.requests)):
+        for name, dist in CASES.items():       # interleaved: the machine is shared
+            inp = a1.PlanningInput(current_time=req.t_request, start_time=req.t_request + 0.01,
+                                   motion_start_time=req.t_request + 0.01, start_state=a1.TaskState(planner.rest),
+                                   hit_state=a1.TaskState(req.x, req.xd), t_hit=req.t_hit, compute_budget=1.0,
+                                   disturbance=dist)
+            t0 = time.perf_counter()
+            r = planner.plan(inp)
+            ms[name].append((time.perf_counter() - t0) * 1e3)
+            feasible[name] += bool(r.feasible)
+        print(f"  request {i + 1}/{args.requests}", end="\r", flush=True)
+    base = float(np.median(ms["zero error"]))
+    out = {}
+    print(f"\nAlgorithm 1, {args.requests} requests from rest (bare call, ms):")
+    for name in CASES:
+        a = np.asarray(ms[name])
+        out[name] = {"median_ms": float(np.median(a)), "p90_ms": float(np.percentile(a, 90)),
+                     "ratio_to_zero_error": float(np.median(a)) / base, "feasible": feasible[name]}
+        print(f"  {name:30s} median {np.median(a):6.1f}  p90 {np.percentile(a, 90):6.1f}  "
+              f"x{np.median(a) / base:4.2f}  feasible {feasible[name]}/{args.requests}")
+    (HERE / "results").mkdir(exist_ok=True)
+    (HERE / "results" / "initial_error_cost.json").write_text(json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
