@@ -29,7 +29,7 @@ from volley_planner import hit_request
 from volley_planner.flight_predictor import FlightPredictor
 from volley_planner.strategy import HitStrategy
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = pytest.mark.timeout(420)
 THROWS = 20
 PERIOD = 1.0
 
@@ -133,7 +133,8 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
                 break
 
     end_ns = int((2.0 + PERIOD * THROWS + 0.8) * 1e9)   # past the last throw's hit
-    deadline = time.monotonic() + 180
+    # ~23 s of sim time: 180 s of wall time were too few on a loaded host (RTF 0.09 in one run)
+    deadline = time.monotonic() + 330
     while True:
         with lock:
             latest = max(truth) if truth else 0
@@ -187,9 +188,18 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
           f"max {last_err.max():.2f}; first request median {np.median(first_err):.2f} max {first_err.max():.2f}")
     assert 18 <= len(by_throw) <= THROWS
     assert np.median(last_err) <= 5.0
-    # hysteresis: no replanning storm -- at most one request per min_interval (40 ms) from the
-    # first one until freeze_lead (80 ms) before the hit, i.e. <= 15 for the ~0.6 s leads here
-    assert max(counts) <= 15 and np.mean(counts) <= 10
+    # hysteresis: no replanning storm -- updates at most one per min_interval (40 ms) from the
+    # first request until freeze_lead (80 ms) before the hit; a new commitment (the committed
+    # hit time no longer works, or a new track) is not rate-limited, so allow 3 of those. So
+    # each throw's bound comes from its own lead: 16 for the usual ~0.6 s. (A flat 15 failed a
+    # clean-clone run: a throw 24 ms late, with 0.84-0.93 s of lead and a request of the track
+    # before it, got 16.)
+    min_interval, freeze_lead = 0.04, 0.08      # hit_strategy.yaml
+    for k, rs in sorted(by_throw.items()):
+        allowed = 3 + int((rs[0].t_hit - freeze_lead - rs[0].t_request) / min_interval)
+        assert len(rs) <= allowed, (f"throw {k}: {len(rs)} requests in {rs[0].t_hit - rs[0].t_request:.3f} s "
+                                    f"of lead (at most {allowed})")
+    assert np.mean(counts) <= 10
     out = "\n".join(ros_graph.group.output("left/hit_strategy"))
     for field in ("pose.position", "pose.x", "capture_time"):
         assert f"rejected /mocap/puck/pose: {field}" in out, out[-2000:]
