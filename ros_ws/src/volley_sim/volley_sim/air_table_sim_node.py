@@ -35,6 +35,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -53,6 +54,10 @@ def _stamp_ns(stamp) -> int:
 
 def _set_stamp(stamp, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+
+
+#: s an ending run waits at most for its subscribers to acknowledge the last samples
+FINAL_ACK_TIMEOUT = 3.0
 
 
 class AirTableSimNode(Node):
@@ -280,7 +285,23 @@ class AirTableSimNode(Node):
         return arr
 
     def final_diagnostics(self) -> None:
+        """At the end of a run that ended by itself (``max_sim_time``; after Ctrl-C the
+        context is gone and this is not called): the last report, then wait until every
+        subscriber has acknowledged what was published. A reliable sample that a reader has
+        not yet received is lost when the writer's process exits: a recorder that was busy
+        subscribing to the controllers' topics as the sim stopped got 854 of its 1000 steps
+        (a clean-clone run of tests/test_bags.py). At most ``FINAL_ACK_TIMEOUT`` in all."""
         self.pub_diag.publish(self.diagnostics())
+        deadline = time.monotonic() + FINAL_ACK_TIMEOUT
+        pubs = [self.pub_clock, *self.pub_gt.values(), *self.pub_js.values(), self.pub_diag]
+        unacked = []
+        for pub in pubs:
+            left = deadline - time.monotonic()
+            if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                unacked.append(pub.topic_name)
+        if unacked:
+            self.get_logger().warning(f"not every subscriber acknowledged the last samples of {unacked} within "
+                                      f"{FINAL_ACK_TIMEOUT:.0f} s: a slow one may miss the end of the run")
 
     def summary(self) -> str:
         c = self.sim.counters
