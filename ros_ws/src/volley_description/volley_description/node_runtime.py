@@ -85,6 +85,18 @@ def quiet_at_shutdown(callback):
     return wrapper
 
 
+def take_newest(sub, msg_type, raw: bool):
+    """The message waiting in a subscription's queue, taken out of it (for a keep-last-1
+    subscription: the newest), or None. For queues read on demand instead of spun (a /clock
+    peek while a callback runs, a 1 kHz stream on a helper node no executor spins)."""
+    try:
+        with sub.handle:
+            taken = sub.handle.take_message(msg_type, raw)
+    except Exception:  # noqa: BLE001 - destroyed at shutdown: nothing newer
+        taken = None
+    return None if taken is None else taken[0]
+
+
 def make_executor(node, kind: str = "events"):
     """rclpy's EventsExecutor unless ``kind`` is 'single_threaded': its spin_once costs
     about half of the SingleThreadedExecutor's (which rebuilds its wait set on every call),

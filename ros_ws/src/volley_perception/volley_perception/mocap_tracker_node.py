@@ -45,7 +45,8 @@ from sensor_msgs.msg import JointState
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.mjcf import PUCK_NAME
-from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown,
+                                             run_node, take_newest)
 
 from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
 
@@ -200,14 +201,9 @@ class MocapTrackerNode(Node):
         """The paddle poses from the newest joint state of each robot (at a capture); a robot
         with no new joint state since the last capture keeps its paddle pose."""
         for robot, sub in self._paddle_polls.items():
-            try:
-                with sub.handle:
-                    taken = sub.handle.take_message(JointState, True)
-            except Exception:  # noqa: BLE001 - destroyed at shutdown: nothing newer
-                taken = None
-            if taken is None:
+            data = take_newest(sub, JointState, raw=True)
+            if data is None:
                 continue
-            data = taken[0]
             try:
                 msg = deserialize_message(data, JointState)
             except Exception as err:  # noqa: BLE001 - rclpy raises several types on bad bytes

@@ -51,7 +51,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell, validate_pucks
-from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown,
+                                             run_node, take_newest)
 from volley_description.trajectory_status import TrajectoryStatusError, parse_status
 
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
@@ -105,16 +106,6 @@ def tracking_error_from_msg(msg: JointState, joints: list[str]) -> TrackingError
     if not all(math.isfinite(v) for v in e + ed):
         raise ValueError("position/velocity: contains NaN or inf")
     return TrackingError(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, e, ed)
-
-
-def _take_newest(sub, msg_type, raw: bool):
-    """The message waiting in a keep-last-1 subscription's queue (taken out of it), or None."""
-    try:
-        with sub.handle:
-            taken = sub.handle.take_message(msg_type, raw)
-    except Exception:  # noqa: BLE001 - destroyed at shutdown: nothing newer
-        taken = None
-    return None if taken is None else taken[0]
 
 
 class DeformationPlannerNode(Node):
@@ -291,7 +282,7 @@ class DeformationPlannerNode(Node):
     def _latest_sim_ns(self) -> int:
         """The latest sim time seen, including a /clock that arrived while this callback ran:
         taken from the subscription's queue directly (the executor finds it empty later)."""
-        taken = _take_newest(self._clock_peek, ClockMsg, raw=False)
+        taken = take_newest(self._clock_peek, ClockMsg, raw=False)
         if taken is not None:
             self._on_clock(taken)
         return self._sim_now_ns()
@@ -321,7 +312,7 @@ class DeformationPlannerNode(Node):
         counted (DESIGN.md §7) and the plan then assumes what it had before."""
         if self._error_poll is None:
             return None
-        taken = _take_newest(self._error_poll, JointState, raw=True)
+        taken = take_newest(self._error_poll, JointState, raw=True)
         if taken is not None:
             try:
                 self._tracking_error = tracking_error_from_msg(deserialize_message(taken, JointState),
