@@ -49,6 +49,10 @@
     # certify it from the controller's newest tracking_error instead of assuming zero error.
     initial_error_from_tracking: true
     tracking_error_max_age: 0.05    # sim s: an older tracking_error is not used
+    # A request that comes before the controller answered the active plan (trajectory_status)
+    # waits for that answer up to this long (sim s): a plan deformed from one the controller
+    # then refuses would be refused too. 0: never waits.
+    controller_answer_timeout: 0.1
     warn_throttle: 1.0              # wall s between repeated warnings per cause
     diagnostics_period: 1.0         # wall s between /diagnostics reports
     cell_file: ''

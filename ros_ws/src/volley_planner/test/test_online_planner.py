@@ -15,12 +15,12 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "volley_control"))
 
-from volley_control.reference import JointTrajectory, Reference, hold  # noqa: E402
+from volley_control.reference import JointTrajectory, Reference, TrajectoryError, hold  # noqa: E402
 from volley_planner import algorithm1 as a1  # noqa: E402
 from volley_planner.arm_dynamics import ArmDynamics  # noqa: E402
 from volley_planner.hit_request import HitRequest  # noqa: E402
 from volley_planner.motion_database import MotionDatabase, source_directory  # noqa: E402
-from volley_planner.online_planner import (FEASIBILITY_KEYS, IGNORED, OnlineConfig, OnlinePlanner,  # noqa: E402
+from volley_planner.online_planner import (FEASIBILITY_KEYS, HELD, IGNORED, OnlineConfig, OnlinePlanner,  # noqa: E402
                                            ReplanThresholds, interpolation_error, point_indices)
 from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY  # noqa: E402
 
@@ -323,8 +323,9 @@ def test_budget_in_sim_seconds_with_a_sim_clock():
 def test_a_plan_the_controller_refused_gives_way_to_the_one_it_replaced(planner):
     """/<robot>/trajectory_status: the controller keeps its motion when it refuses a
     trajectory, so the planner must deform the next request from that motion, not from the
-    refused one -- also when the refused one was replaced again before the answer came."""
-    op = online(planner)
+    refused one -- also when the refused one was replaced again before the answer came
+    (answer_timeout 0: the requests do not wait for the answers, see the test below)."""
+    op = online(planner, answer_timeout=0.0)
     a = op.handle(request(), NOW)
     b = op.handle(request(hit=np.add(PAPER_HIT, [0.01, 0, 0])), NOW + 0.01)
     assert a.verdict == b.verdict == "execute" and op.active.plan_id == b.plan_id
@@ -345,6 +346,59 @@ def test_a_plan_the_controller_refused_gives_way_to_the_one_it_replaced(planner)
     assert answer(c, False) is None and op.active.plan_id == d.plan_id
     assert answer(d, False).plan_id == d.plan_id and op.active.plan_id == a.plan_id
     assert op.counts["refused"] == 3
+
+
+def test_a_request_waits_for_the_controllers_answer_to_the_active_plan(planner, cell):
+    """A request that comes before the controller answered the active plan is held: deformed
+    from that plan it would be refused with it (the CI run of online_planner's docstring).
+    Here plan b, a re-deformation of a mid-swing, is refused (it reached the controller after
+    its start); the request that came meanwhile is planned from a once the answer is in, and
+    the controller's own splice check (volley_control.reference) takes it. Without the hold it
+    is deformed from b and the controller refuses it too. A controller that has never answered
+    is not waited for, and the wait ends after answer_timeout."""
+    hit_b, hit_c = np.add(PAPER_HIT, [0.03, 0, 0]), np.add(PAPER_HIT, [0.0, 0.03, 0])
+
+    def answer(op, d, accepted):
+        return op.controller_answered(d.trajectory.start_ns, len(d.trajectory.times_from_start_ns), accepted)
+
+    def run(answer_timeout):
+        op = online(planner, answer_timeout=answer_timeout)
+        ref = Reference(hold(cell.rest_q("left")))
+        a = op.handle(request(), NOW)                          # the swing starts at NOW + 0.25
+        ref.splice(controller_trajectory(a.trajectory), int(NOW * 1e9), TOL_Q, TOL_QD, MAX_LAG_NS)
+        answer(op, a, True)
+        b = op.handle(request(t=NOW + 0.15, lead=LEAD - 0.15, hit=hit_b), NOW + 0.15)
+        assert b.verdict == "execute" and b.motion_start_time == a.t_start, b.reasons    # re-deformed from a
+        c = op.decide(request(t=NOW + 0.3, lead=LEAD - 0.3, hit=hit_c), NOW + 0.3)
+        return op, ref, a, b, c
+
+    op, ref, a, b, c = run(answer_timeout=0.5)
+    assert (c.verdict, c.kind, c.plan_id) == ("queued", HELD, None) and op.counts[HELD] == 1, c.reasons
+    assert f"plan {b.plan_id}" in c.reasons[0] and op.held is c.request
+    assert op.pending_due(NOW + 0.31) is None                              # still no answer
+    assert answer(op, b, False).plan_id == b.plan_id and op.active.plan_id == a.plan_id
+    req = op.pending_due(NOW + 0.31)
+    assert req is c.request and op.held is None
+    d = op.commit(op.decide(req, NOW + 0.31), NOW + 0.31)     # published at NOW + 0.31
+    assert d.verdict == "execute" and d.motion_start_time == a.t_start, d.reasons
+    ref.splice(controller_trajectory(d.trajectory), int(round((NOW + 0.31) * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
+    # the wait times out: answer_timeout after d's publication the held request is due anyway
+    e = op.decide(request(t=NOW + 0.32, lead=LEAD - 0.32, hit=hit_b), NOW + 0.32)
+    assert e.kind == HELD
+    assert op.pending_due(NOW + 0.31 + 0.45) is None and op.pending_due(NOW + 0.31 + 0.5) is e.request
+
+    # without the hold: c is deformed from the refused b, and the controller refuses it too
+    op, ref, a, b, c = run(answer_timeout=0.0)
+    assert c.verdict == "execute" and c.motion_start_time == a.t_start
+    c = op.commit(c)
+    assert answer(op, b, False) is None and op.active.plan_id == c.plan_id     # c's own answer decides
+    with pytest.raises(TrajectoryError, match="jumps"):
+        ref.splice(controller_trajectory(c.trajectory), int(round((NOW + 0.3) * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
+
+    # no answer ever heard (a controller that does not answer, a replay with a probe): no wait
+    op = online(planner)
+    op.handle(request(), NOW)
+    assert op.handle(request(t=NOW + 0.15, lead=LEAD - 0.15, hit=hit_b), NOW + 0.15).verdict == "execute"
 
 
 def test_right_arm_plans_in_its_own_base_frame(planner, cell):

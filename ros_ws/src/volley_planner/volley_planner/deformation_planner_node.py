@@ -5,7 +5,9 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
   in   <puck>/hit_request  the same for every other puck of the ``pucks`` parameter (juggling:
                          puck2/hit_request from /<robot>/puck2/hit_strategy)
   in   trajectory_status diagnostic_msgs/DiagnosticArray  the controller's answer to each trajectory:
-                         a refused plan gives way to the one the arm still follows
+                         a refused plan gives way to the one the arm still follows, and a
+                         request waits for the answer to the active plan (online_planner,
+                         *Waiting for that answer*)
   in   tracking_error    sensor_msgs/JointState  the controller's e, ė (1 kHz): a plan is certified
                          from the newest one (online_planner, *Inherited tracking error*). Not
                          spun: a keep-last-1 subscription on a helper node no executor spins
@@ -58,7 +60,7 @@ from volley_description.trajectory_status import TrajectoryStatusError, parse_st
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
 from .hit_request import HitRequestError, from_msg
 from .motion_database import MotionDatabase
-from .online_planner import (IGNORED, QUEUED, Decision, OnlineConfig, OnlinePlanner, ReplanThresholds, TrackingError,
+from .online_planner import (HELD, IGNORED, QUEUED, Decision, OnlineConfig, OnlinePlanner, ReplanThresholds, TrackingError,
                              TrajectoryArrays)
 from .torque_bounds import TORQUE_BOUND_METHODS
 
@@ -141,6 +143,7 @@ class DeformationPlannerNode(Node):
             min_swing_from_rest=p["min_swing_from_rest"],
             inherit_tracking_error=p["initial_error_from_tracking"],
             tracking_error_max_age=p["tracking_error_max_age"],
+            answer_timeout=p["controller_answer_timeout"],
             thresholds=ReplanThresholds(p["replan_position_threshold"], p["replan_angle_threshold"],
                                         p["replan_velocity_threshold"], p["replan_angular_velocity_threshold"],
                                         p["replan_time_threshold"]))
@@ -254,6 +257,10 @@ class DeformationPlannerNode(Node):
                                                   "false: assume zero error at t_start", {}),
             "tracking_error_max_age": (0.05, "sim s: an older tracking_error is not used (zero error assumed)",
                                        fr(0.001, 10.0)),
+            "controller_answer_timeout": (0.1, "sim s a request waits for the controller's trajectory_status "
+                                               "answer to the active plan before it is deformed from that "
+                                               "plan anyway; 0: never waits (once the controller answered "
+                                               "any plan)", fr(0.0, 5.0)),
             "warn_throttle": (1.0, "wall s between repeated warnings about the same cause", fr(0.0, 60.0)),
             "diagnostics_period": (1.0, "wall s between /diagnostics reports", fr(0.01, 60.0)),
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
@@ -272,9 +279,13 @@ class DeformationPlannerNode(Node):
 
     @quiet_at_shutdown
     def _on_clock_tick(self, msg: ClockMsg) -> None:
-        """/clock from the executor: also plans a queued next hit once the active one is over."""
+        """/clock from the executor: also plans a held request or a queued next hit once due."""
         self._on_clock(msg)
-        if self.online.pending is not None:
+        self._plan_due()
+
+    def _plan_due(self) -> None:
+        """Plans the held or queued request once it is due (online_planner.pending_due)."""
+        if self.online.pending is not None or self.online.held is not None:
             req = self.online.pending_due(self._clock_ns * 1e-9)
             if req is not None:
                 self._plan(req, time.perf_counter(), self._clock_ns)
@@ -326,7 +337,9 @@ class DeformationPlannerNode(Node):
         d = self.online.decide(req, now_ns * 1e-9, wall, sim_clock=lambda: self._latest_sim_ns() * 1e-9,
                                tracking_error=self._latest_tracking_error())
         if d.verdict == QUEUED:
-            self.get_logger().debug(d.reasons[0])
+            # held: rare (the answer normally comes 1-2 ms of sim time after the plan)
+            (self.get_logger().info if d.kind == HELD else self.get_logger().debug)(
+                f"hit request for t={req.t_hit:.3f} s {d.reasons[0]}")
             return
         if d.verdict == IGNORED:
             return
@@ -367,6 +380,7 @@ class DeformationPlannerNode(Node):
                     f"the controller refused plan {refused.plan_id} ({a.reason or 'no reason given'}): it goes "
                     f"on with " + (f"plan {back.plan_id}" if back is not None else "rest")
                     + "; the next request is planned from there")
+        self._plan_due()      # a request held for this answer
 
     # --- reporting -------------------------------------------------------------------------
     def counter_values(self) -> dict:
@@ -403,7 +417,8 @@ class DeformationPlannerNode(Node):
         c = self.online.counts
         return (f"summary: {c['requests']} requests, {c[EXECUTE]} executed, stopped: {c['infeasible']} infeasible, "
                 f"{c['stale']} stale, {c['late']} late, {c['compute_budget']} over budget; {c[IGNORED]} ignored "
-                f"(within thresholds), {c[QUEUED]} queued behind an active hit, {c['refused']} refused by the controller, "
+                f"(within thresholds), {c[QUEUED]} queued behind an active hit, {c[HELD]} held for the controller's answer, "
+                f"{c['refused']} refused by the controller, "
                 f"rejected {dict(self.rejected) or 0}")
 
 

@@ -64,6 +64,17 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
   arrived after its start, or it does not continue the reference it follows). It then keeps
   its motion, so the plan before the refused one is the active plan again, and the next
   request is deformed from the state the arm is really in.
+- *Waiting for that answer*: a request that would be planned while the active plan has no
+  answer yet is held (verdict 'queued', kind 'held', the newest one kept) until the answer
+  comes or ``answer_timeout`` of sim time has passed since the plan was published; then
+  :meth:`pending_due` gives it back. Deformed from an unanswered plan, a plan is a bet on its
+  acceptance: in a loaded CI run the controller refused a plan that reached it 46 ms after its
+  start, and then three more the planner had deformed from it before the refusal came back
+  (jumps of 0.0129 rad, 0.33 and 0.69 rad/s from the reference the arm followed). The answer
+  normally comes 1-2 ms of sim time after publication (a 15 s ``juggle`` bag: 127 plans, none
+  of 177 requests arrived inside that window), so the hold costs nothing then. It applies only
+  once the controller has answered a plan: a controller that never answers (or a replay with
+  a probe instead of one) is not waited for.
 - *No replanning storm*: a request that differs from the active plan's request (or from the
   last request stopped for a reason that time cannot cure) by less than the
   :class:`ReplanThresholds` is ignored.
@@ -92,6 +103,7 @@ from .torque_bounds import TORQUE_BOUND_METHODS
 
 IGNORED = "ignored"
 QUEUED = "queued"
+HELD = "held"           # kind of a 'queued' verdict: waits for the controller's answer
 FEASIBILITY_KEYS = ("plan_id", "verdict", "motion_id", "bound_method", "compute_time_ms", "t_request", "t_start",
                     "t_hit", "t_final", "min_margin", "reasons", "stop_kind", "initial_error", "bounds")
 
@@ -172,6 +184,7 @@ class OnlineConfig:
     min_swing_from_rest: float = 0.3    # s: shortest swing from rest after the active motion ends
     inherit_tracking_error: bool = True  # certify from the measured tracking error (module docstring)
     tracking_error_max_age: float = 0.05  # s of sim time: an older measurement is not used
+    answer_timeout: float = 0.1         # s of sim time a request waits for the controller's answer (0: off)
 
     def __post_init__(self):
         if self.bound_method not in TORQUE_BOUND_METHODS:
@@ -196,6 +209,8 @@ class OnlineConfig:
         if not 0 <= self.hit_done_after < self.same_hit_window:
             raise ValueError(f"need 0 <= hit_done_after < same_hit_window, got {self.hit_done_after} and "
                              f"{self.same_hit_window}")
+        if not self.answer_timeout >= 0:
+            raise ValueError(f"answer_timeout must be >= 0, got {self.answer_timeout}")
         if not self.point_period >= DT - 1e-12:
             raise ValueError(f"point_period must be >= {DT} s, got {self.point_period}")
         if not self.tracking_error_max_age > 0:
@@ -373,11 +388,14 @@ class OnlinePlanner:
         self.active: ActivePlan | None = None
         self.last_stopped: HitRequest | None = None
         self.pending: HitRequest | None = None      # the next hit, while the active one is ahead
+        self.held: HitRequest | None = None         # waits for the controller's answer to the active plan
         self.plan_counter = 0
         self.counts = {k: 0 for k in ("requests", EXECUTE, "infeasible", "compute_budget", "stale", "late",
-                                      "no_controller", IGNORED, QUEUED, "refused")}
-        # published plans awaiting the controller's answer, in publication order: (start_ns, points, plan)
+                                      "no_controller", IGNORED, QUEUED, HELD, "refused")}
+        # published plans awaiting the controller's answer, in publication order:
+        # (start_ns, points, plan, sim time of publication)
         self._unanswered: deque = deque(maxlen=64)
+        self._controller_answers = False     # it has answered a plan: the hold applies
         self._replaced: dict[int, ActivePlan | None] = {}    # plan id -> the active plan it replaced
         self._refused: set[int] = set()
 
@@ -428,9 +446,25 @@ class OnlinePlanner:
         a = self.active
         return a if a is not None and now < a.t_hit + self.config.hit_done_after else None
 
+    def awaiting_answer(self, now: float) -> ActivePlan | None:
+        """The active plan while the controller has not answered it, for at most
+        ``answer_timeout`` of sim time after its publication (module docstring, *Waiting for
+        that answer*), else None."""
+        a = self.active
+        if a is None or not self._controller_answers or not self.config.answer_timeout > 0:
+            return None
+        for _, _, plan, t_published in self._unanswered:
+            if plan is a:
+                return a if now - t_published < self.config.answer_timeout else None
+        return None
+
     def pending_due(self, now: float) -> HitRequest | None:
-        """The queued next-hit request once the active hit is over and it need not wait for
-        the returning arm (:meth:`_waits_in_return`); then no longer queued."""
+        """The held request once the controller answered (or the wait timed out), else the
+        queued next-hit request once the active hit is over and it need not wait for the
+        returning arm (:meth:`_waits_in_return`); then no longer held or queued."""
+        if self.held is not None and self.awaiting_answer(now) is None:
+            req, self.held = self.held, None
+            return req
         if self.pending is None or self.is_next_hit(self.pending, now) or self._waits_in_return(self.pending, now):
             return None
         req, self.pending = self.pending, None
@@ -467,6 +501,13 @@ class OnlinePlanner:
         if self.last_stopped is not None and cfg.thresholds.same(req, self.last_stopped):
             return self._count(Decision(IGNORED, IGNORED, req, reasons=[
                 "request within the replan thresholds of the last stopped request"], t_now=now, wall_received=w0))
+        waiting = self.awaiting_answer(now)
+        if waiting is not None:
+            self.held = req
+            return self._count(Decision(QUEUED, HELD, req, reasons=[
+                f"waits for the controller's answer to plan {waiting.plan_id}"], t_now=now, wall_received=w0))
+        if self.held is not None and self.held.puck == req.puck:
+            self.held = None             # this newer request for the same puck replaces it
         self.plan_counter += 1
         d = Decision(STOP, "stale", req, plan_id=self.plan_counter, bound_method=cfg.bound_method, t_now=now,
                      wall_received=w0, displaced=self._takes_over(req, now))
@@ -555,7 +596,8 @@ class OnlinePlanner:
         previous = self.active
         self.active = ActivePlan(d.plan_id, d.request, d.result, d.t_start, d.request.t_hit, d.t_final,
                                  d.motion_start_time, d.rest_from)
-        self._unanswered.append((int(d.trajectory.start_ns), int(len(d.trajectory.times_from_start_ns)), self.active))
+        self._unanswered.append((int(d.trajectory.start_ns), int(len(d.trajectory.times_from_start_ns)), self.active,
+                                 sim))
         self._replaced[d.plan_id] = previous
         if d.displaced is not None:
             # the other puck's hit comes first; the displaced one waits (a queued request was
@@ -574,11 +616,12 @@ class OnlinePlanner:
         to the plan it replaced -- the controller kept that motion -- or, if that one was refused
         too, to the one before. Returns the refused plan if it was active (else None); answers
         that match no published plan are ignored (e.g. another planner's)."""
-        for i, (s_ns, n, plan) in enumerate(self._unanswered):
+        for i, (s_ns, n, plan, _) in enumerate(self._unanswered):
             if s_ns == int(start_ns) and n == int(points):
                 break
         else:
             return None
+        self._controller_answers = True
         for _ in range(i + 1):           # answered, or older ones whose answer was lost
             self._unanswered.popleft()
         if accepted:
@@ -640,6 +683,6 @@ def interpolation_error(samples, arrays: TrajectoryArrays, interpolate) -> dict:
     return {"q": err[0], "qd": err[1], "qdd": err[2], "values": got}
 
 
-__all__ = ["Decision", "FEASIBILITY_KEYS", "IGNORED", "QUEUED", "OnlineConfig", "OnlinePlanner", "ReplanThresholds",
+__all__ = ["Decision", "FEASIBILITY_KEYS", "HELD", "IGNORED", "QUEUED", "OnlineConfig", "OnlinePlanner", "ReplanThresholds",
            "TrackingError", "initial_error_bound",
            "TrajectoryArrays", "interpolation_error", "point_indices", "trajectory_arrays"]
