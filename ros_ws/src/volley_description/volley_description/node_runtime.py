@@ -85,6 +85,16 @@ def quiet_at_shutdown(callback):
     return wrapper
 
 
+def unspun_helper_node(node, suffix: str):
+    """A node ``<name>_<suffix>`` beside ``node`` (its namespace and context) that no executor
+    spins: the home of subscriptions read on demand with :func:`take_newest`, so a 1 kHz
+    stream costs no Python callback. No parameter services, no /rosout; destroy it in the
+    owner's ``destroy_node``."""
+    from rclpy.node import Node
+    return Node(f"{node.get_name()}_{suffix}", namespace=node.get_namespace(), context=node.context,
+                start_parameter_services=False, enable_rosout=False)
+
+
 def take_newest(sub, msg_type, raw: bool):
     """The message waiting in a subscription's queue, taken out of it (for a keep-last-1
     subscription: the newest), or None. For queues read on demand instead of spun (a /clock

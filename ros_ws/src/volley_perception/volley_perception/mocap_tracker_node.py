@@ -46,7 +46,7 @@ from sensor_msgs.msg import JointState
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.mjcf import PUCK_NAME
 from volley_description.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown,
-                                             run_node, take_newest)
+                                             run_node, take_newest, unspun_helper_node)
 
 from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
 
@@ -137,9 +137,7 @@ class MocapTrackerNode(Node):
                 # Only the latest paddle pose matters for occlusion: polled at a capture
                 # (_update_paddles) from a node no executor spins.
                 if self._poll_node is None:
-                    self._poll_node = Node(f"{self.get_name()}_paddle_poll", namespace=self.get_namespace(),
-                                           context=self.context, start_parameter_services=False,
-                                           enable_rosout=False)
+                    self._poll_node = unspun_helper_node(self, "paddle_poll")
                 self._paddle_polls[r] = self._poll_node.create_subscription(
                     JointState, f"/{r}/joint_states", lambda _: None,
                     QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability), raw=True)

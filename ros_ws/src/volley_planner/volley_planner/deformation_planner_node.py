@@ -54,7 +54,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJ
 
 from volley_description import ROBOTS, joint_names, load_cell, validate_pucks
 from volley_description.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown,
-                                             run_node, take_newest)
+                                             run_node, take_newest, unspun_helper_node)
 from volley_description.trajectory_status import TrajectoryStatusError, parse_status
 
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
@@ -174,8 +174,7 @@ class DeformationPlannerNode(Node):
         # The controller's tracking error, read once per request (module docstring).
         self._error_poll_node, self._error_poll = None, None
         if p["initial_error_from_tracking"]:
-            self._error_poll_node = Node(f"{self.get_name()}_error_poll", namespace=self.get_namespace(),
-                                         context=self.context, start_parameter_services=False, enable_rosout=False)
+            self._error_poll_node = unspun_helper_node(self, "error_poll")
             self._error_poll = self._error_poll_node.create_subscription(
                 JointState, "tracking_error", lambda _: None,
                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)

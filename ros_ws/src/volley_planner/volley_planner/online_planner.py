@@ -71,10 +71,11 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
   acceptance: in a loaded CI run the controller refused a plan that reached it 46 ms after its
   start, and then three more the planner had deformed from it before the refusal came back
   (jumps of 0.0129 rad, 0.33 and 0.69 rad/s from the reference the arm followed). The answer
-  normally comes 1-2 ms of sim time after publication (a 15 s ``juggle`` bag: 127 plans, none
-  of 177 requests arrived inside that window), so the hold costs nothing then. It applies only
-  once the controller has answered a plan: a controller that never answers (or a replay with
-  a probe instead of one) is not waited for.
+  normally comes 1-2 ms of sim time after publication (a 15 s ``juggle`` bag, 127 plans), so
+  the hold is short and rare: in a 30 s ``juggle`` test 4 of 252 requests were held, each
+  for about 7 ms of wall time, until the controller's answer. It applies only once the
+  controller has answered a plan: a controller that never answers (or a replay with a probe
+  instead of one) is not waited for.
 - *No replanning storm*: a request that differs from the active plan's request (or from the
   last request stopped for a reason that time cannot cure) by less than the
   :class:`ReplanThresholds` is ignored.
