@@ -20,19 +20,16 @@ Prints medians, p90 and ratios to case 1; writes bench/results/initial_error_cos
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
 
 import numpy as np
-from planner_latency import requests
+from planner_latency import from_rest_input, requests, timing, write_results
 
 from volley_description import load_cell
 from volley_planner import algorithm1 as a1
 from volley_planner.motion_database import MotionDatabase
 from volley_planner.torque_bounds import Disturbance
 
-HERE = Path(__file__).resolve().parent
 TYPICAL = (np.full(3, 1e-3), np.full(3, 0.02))
 LARGEST = (np.array([0.3e-3, 1.1e-3, 3.5e-3]), np.array([0.008, 0.05, 0.18]))
 CASES = {
@@ -52,10 +49,7 @@ def main() -> int:
     feasible = {name: 0 for name in CASES}
     for i, req in enumerate(requests(args.requests)):
         for name, dist in CASES.items():       # interleaved: the machine is shared
-            inp = a1.PlanningInput(current_time=req.t_request, start_time=req.t_request + 0.01,
-                                   motion_start_time=req.t_request + 0.01, start_state=a1.TaskState(planner.rest),
-                                   hit_state=a1.TaskState(req.x, req.xd), t_hit=req.t_hit, compute_budget=1.0,
-                                   disturbance=dist)
+            inp = from_rest_input(planner, req, disturbance=dist)
             t0 = time.perf_counter()
             r = planner.plan(inp)
             ms[name].append((time.perf_counter() - t0) * 1e3)
@@ -65,13 +59,10 @@ def main() -> int:
     out = {}
     print(f"\nAlgorithm 1, {args.requests} requests from rest (bare call, ms):")
     for name in CASES:
-        a = np.asarray(ms[name])
-        out[name] = {"median_ms": float(np.median(a)), "p90_ms": float(np.percentile(a, 90)),
-                     "ratio_to_zero_error": float(np.median(a)) / base, "feasible": feasible[name]}
-        print(f"  {name:30s} median {np.median(a):6.1f}  p90 {np.percentile(a, 90):6.1f}  "
-              f"x{np.median(a) / base:4.2f}  feasible {feasible[name]}/{args.requests}")
-    (HERE / "results").mkdir(exist_ok=True)
-    (HERE / "results" / "initial_error_cost.json").write_text(json.dumps(out, indent=2) + "\n")
+        s = out[name] = {**timing(ms[name], base), "feasible": feasible[name]}     # ratio: to zero error
+        print(f"  {name:30s} median {s['median_ms']:6.1f}  p90 {s['p90_ms']:6.1f}  "
+              f"x{s['ratio']:4.2f}  feasible {feasible[name]}/{args.requests}")
+    write_results("initial_error_cost", out)
     return 0
 
 

@@ -52,6 +52,30 @@ def requests(n: int, seed: int = 0) -> list[HitRequest]:
     return out
 
 
+def from_rest_input(planner, req: HitRequest, **kw):
+    """Algorithm 1's input for ``req`` planned from rest, starting 10 ms after the request
+    (the benches that compare certificate variants on the same motions); ``kw`` overrides."""
+    kw.setdefault("compute_budget", 1.0)
+    return a1.PlanningInput(current_time=req.t_request, start_time=req.t_request + 0.01,
+                            motion_start_time=req.t_request + 0.01, start_state=a1.TaskState(planner.rest),
+                            hit_state=a1.TaskState(req.x, req.xd), t_hit=req.t_hit, **kw)
+
+
+def timing(ms, base_median_ms: float) -> dict:
+    """Median, p90 (ms) and the median's ratio to a baseline median run in the same process."""
+    a = np.asarray(ms, float)
+    med = float(np.median(a))
+    return {"median_ms": med, "p90_ms": float(np.percentile(a, 90)), "ratio": med / base_median_ms}
+
+
+def write_results(name: str, obj) -> Path:
+    """``bench/results/<name>.json``."""
+    out = HERE / "results" / f"{name}.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps(obj, indent=2) + "\n")
+    return out
+
+
 def stats(ms: list[float]) -> dict:
     a = np.asarray(ms)
     return {"n": int(a.size), "median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)),
@@ -242,11 +266,8 @@ def main() -> int:
         print(f"points every {r['period_ms']:.0f} ms ({r['points']}): |Δq| {r['q_rad']:.1e} rad, "
               f"|Δq̇| {r['qd_rad_s']:.1e} rad/s, |Δq̈| {r['qdd_rad_s2']:.2f} rad/s^2, paddle {r['paddle_mm']:.1e} mm, "
               f"|Δτ| {r['tau_Nm']:.3f} Nm")
-    out = HERE / "results" / "planner_latency.json"
-    out.parent.mkdir(exist_ok=True)
     res["machine"] = {"cpus": os.cpu_count(), "load_average": list(os.getloadavg())}
-    out.write_text(json.dumps(res, indent=2) + "\n")
-    print(f"wrote {out}")
+    print(f"wrote {write_results('planner_latency', res)}")
     return 0
 
 

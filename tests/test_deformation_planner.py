@@ -270,3 +270,38 @@ def test_a_malformed_tracking_error_is_rejected_with_the_field_named():
         tracking_error_from_msg(msg(e=(0.0, 0.0)), joints)
     with pytest.raises(ValueError, match="NaN or inf"):
         tracking_error_from_msg(msg(ed=(0.0, float("nan"), 0.0)), joints)
+
+
+@pytest.mark.parametrize("params, expect", [
+    ({"disturbance_torque": [0.01], "bound_method": "mixed"}, "warning"),
+    ({"disturbance_torque": [0.01], "bound_method": "analytic"}, "quiet"),
+    ({"bound_method": "fast"}, "fatal"),
+])
+def test_bound_method_and_disturbance_parameters(ros_graph, params, expect):
+    """A bound method that does not exist: FATAL, exit code 2. An assumed disturbance with
+    mixed bounds starts but warns that they certify no plan there (bench/disturbance_methods.py);
+    with analytic bounds it does not warn."""
+    node = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
+                           "deformation_planner.yaml", parameters=params)
+    ros_graph.start([node])
+    label = node.label
+    deadline = time.monotonic() + 60
+    while True:
+        out = "\n".join(ros_graph.group.output(label))
+        if ros_graph.group.poll()[label] is not None or "waiting for" in out:
+            break
+        assert time.monotonic() < deadline, f"the planner neither started nor exited with {params}:\n{out}"
+        time.sleep(0.1)
+    assert "Traceback" not in out
+    if expect == "fatal":
+        deadline = time.monotonic() + 10
+        while ros_graph.group.poll()[label] is None:
+            assert time.monotonic() < deadline, f"the planner kept running with {params}"
+            time.sleep(0.05)
+        out = "\n".join(ros_graph.group.output(label))
+        assert ros_graph.group.poll()[label] == 2 and "FATAL" in out and "bound_method" in out, out
+        return
+    warned = "with mixed bounds" in out and "bound_method:=analytic" in out
+    assert warned == (expect == "warning"), out
+    reports = ros_graph.group.stop()
+    assert all(r.clean and r.returncode == 0 for r in reports), reports

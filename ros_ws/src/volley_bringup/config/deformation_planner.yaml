@@ -33,7 +33,9 @@
     min_start_lead: 0.005           # sim s the start must still be ahead when publishing, else 'late'
                                     # (the controller must have it before t_start: transit + its queue)
     bound_method: mixed             # mixed | analytic | inf_norm (Sec. IV)
-    disturbance_torque: [0.0, 0.0, 0.0]   # assumed |tau_dist| per joint, Nm (eq. 29)
+    disturbance_torque: [0.0, 0.0, 0.0]   # assumed |tau_dist| per joint, Nm (eq. 29); with > 0 use
+                                          # bound_method analytic: at 0.01 Nm mixed certified 0 of 10
+                                          # requests, analytic 10 of 10 (bench/disturbance_methods.py)
     trajectory_point_period: 0.005  # s between joint_trajectory points (+ the samples at the hit and the end)
     warm_start: true                # certify the database once at start-up, reuse its refinement grids
     warm_start_torque_fraction: 0.8 # ... refined further as if the torque limit were 0.8 tau_nom

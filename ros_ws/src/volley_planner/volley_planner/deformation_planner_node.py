@@ -122,6 +122,12 @@ class DeformationPlannerNode(Node):
         dist = p["disturbance_torque"]
         if len(dist) not in (1, 3) or not all(math.isfinite(v) and v >= 0 for v in dist):
             raise ValueError(f"disturbance_torque must be 1 or 3 finite values >= 0 (Nm), got {list(dist)}")
+        if any(v > 0 for v in dist) and p["bound_method"] != "analytic":
+            # bench/disturbance_methods.py: 0.01 Nm, 10 requests: mixed 0/10, inf_norm 0/10, analytic 10/10
+            self.get_logger().warning(
+                f"disturbance_torque {list(dist)} Nm with {p['bound_method']} bounds: these enclose M^-1 by its "
+                "largest eigenvalue (mixed) or row sums (inf_norm) and certified no plan at 0.01 Nm in "
+                "bench/disturbance_methods.py; bound_method:=analytic certified all of them")
         self.robot = robot
         self.joint_names = joint_names(robot)
         cell = load_cell(p["cell_file"] or None)
@@ -216,7 +222,8 @@ class DeformationPlannerNode(Node):
             "bound_method": ("mixed", "torque bounds of the certificate: mixed, analytic or inf_norm (Sec. IV)",
                              dict(additional_constraints="mixed, analytic, inf_norm")),
             "disturbance_torque": ([0.0, 0.0, 0.0], "assumed |tau_dist| per joint, Nm (eq. 29); one value "
-                                                    "or three", {}),
+                                                    "or three (> 0: use bound_method analytic, "
+                                                    "bench/disturbance_methods.py)", {}),
             "trajectory_point_period": (0.005, "spacing of the joint_trajectory points, s (the 1 ms samples "
                                                "before the hit, the hit and the end are always points)",
                                         fr(0.001, 0.05)),
