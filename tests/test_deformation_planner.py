@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
@@ -305,3 +305,83 @@ def test_bound_method_and_disturbance_parameters(ros_graph, params, expect):
     assert warned == (expect == "warning"), out
     reports = ros_graph.group.stop()
     assert all(r.clean and r.returncode == 0 for r in reports), reports
+
+
+def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redeforms_from_the_plan_before(ros_graph):
+    """The planner's side of /<robot>/trajectory_status, across processes, with the probe as
+    the controller (it publishes /clock, so sim time stands still while the planner works):
+    plan 1 is accepted; plan 2, a re-deformation mid-swing, gets no answer yet; the request
+    that comes meanwhile waits for it (no trajectory, a log line, plans/held on
+    /diagnostics); when plan 2 is refused, the waiting request is planned from plan 1, and
+    the controller's own splice check (volley_control.reference) takes it."""
+    from rosgraph_msgs.msg import Clock
+
+    from volley_control.reference import JointTrajectory as Reference_, Reference, hold
+    from volley_description.trajectory_status import status_values
+
+    planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
+                              "deformation_planner.yaml", parameters={"compute_budget": 0.1})
+    probe = Probe(ros_graph.node)
+    pub_clock = ros_graph.node.create_publisher(Clock, "/clock", RELIABLE)
+    pub_status = ros_graph.node.create_publisher(DiagnosticArray, f"/{ROBOT}/trajectory_status", RELIABLE)
+    ros_graph.start([planner])
+
+    def clock(t_ns):
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
+        pub_clock.publish(c)
+
+    def answer(traj, accepted):
+        st = DiagnosticStatus(name=f"{ROBOT}/ct_pd_controller", values=[
+            KeyValue(key=k, value=v) for k, v in status_values(
+                ns(traj.header.stamp), len(traj.points), None,
+                "" if accepted else "header.stamp", "" if accepted else "starts 46.4 ms in the past")])
+        pub_status.publish(DiagnosticArray(status=[st]))
+
+    def as_reference(traj):
+        t0 = ns(traj.header.stamp)
+        return Reference_(np.array([t0 + ns(p.time_from_start) for p in traj.points]),
+                          *(np.array([getattr(p, f) for p in traj.points])
+                            for f in ("positions", "velocities", "accelerations")))
+
+    t0 = 10_000_000_000
+    probe.wait(lambda: (clock(t0), pub_clock.get_subscription_count() > 0
+                        and probe.pub.get_subscription_count() > 0
+                        and ros_graph.node.count_subscribers(f"/{ROBOT}/trajectory_status") > 0)[1], 60,
+               "the planner's subscriptions")
+    probe.wait(lambda: (clock(t0), probe.planner_sim_time >= t0)[1], 30, "the planner's sim time")
+    time.sleep(0.3)
+    lead = int(LEAD * 1e9)
+    probe.request(t0, t0 + lead)                          # plan 1: from rest, swing at t_h - 0.45 s
+    probe.wait(lambda: len(probe.trajectories) == 1, 30, "plan 1")
+    plan1 = probe.trajectories[0]
+    answer(plan1, True)
+    ref = Reference(hold(CELL.rest_q(ROBOT)))
+    ref.splice(as_reference(plan1), t0, 0.01, 0.1, 5_000_000)
+    t1 = t0 + lead - 300_000_000                          # mid-swing
+    clock(t1)
+    probe.wait(lambda: probe.planner_sim_time >= t1 or time.sleep(0.05), 10, "the planner at t1")
+    probe.request(t1, t0 + lead, hit=np.add(PAPER_HIT, [0.03, 0.0, 0.0]))      # plan 2: re-deformed
+    probe.wait(lambda: len(probe.trajectories) == 2, 30, "plan 2")
+    plan2 = probe.trajectories[1]
+    assert ns(plan2.header.stamp) > t1
+    t2 = t1 + 10_000_000
+    clock(t2)
+    time.sleep(0.2)
+    probe.request(t2, t0 + lead, hit=np.add(PAPER_HIT, [0.0, 0.03, 0.0]))      # waits for plan 2's answer
+    name = f"{ROBOT}/deformation_planner"
+    probe.wait(lambda: probe.diagnostics.get(name, {}).get("plans/held") == "1", 10, "plans/held = 1")
+    time.sleep(0.5)
+    assert len(probe.trajectories) == 2, "a request was deformed from a plan the controller had not answered"
+    assert "waits for the controller's answer to plan 2" in "\n".join(ros_graph.group.output(name))
+    answer(plan2, False)                                  # refused: the arm stays on plan 1
+    probe.wait(lambda: len(probe.trajectories) == 3, 30, "plan 3 after the refusal")
+    plan3 = probe.trajectories[2]
+    ref.splice(as_reference(plan3), t2, 0.01, 0.1, 5_000_000)   # continues plan 1: no jump
+    # deformed from plan 2 instead, it would jump (the unit test in test_online_planner shows it)
+    out = "\n".join(ros_graph.group.output(name))
+    assert "the controller refused plan 2" in out and "goes on with plan 1" in out
+    reports = ros_graph.group.stop()
+    assert all(r.clean and r.returncode == 0 for r in reports), reports
+    text = "\n".join(ros_graph.group.output(name))
+    assert "1 held for the controller's answer" in text and "1 refused by the controller" in text
