@@ -620,13 +620,13 @@ def test_juggle_every_puck_is_read(juggle):
     assert data.puck is data.pucks["puck"] and data.set_states == data.puck_set_states["puck"]
     for n in ("puck", "puck2"):
         s, truth = data.pucks[n], np.array(msgs[f"/sim/{n}/ground_truth"])
-        assert len(s.t) == counts[f"/sim/{n}/ground_truth"] == len(truth) > 7000
+        assert len(s.t) == counts[f"/sim/{n}/ground_truth"] == len(truth) > 6300     # 6.35 s at 1 kHz
         np.testing.assert_allclose(s.t, truth[:, 0], atol=1e-9)
         np.testing.assert_array_equal(s.v[:, :2], truth[:, 1:])
         states = data.puck_set_states[n]
         assert len(states) == counts[f"/sim/{n}/set_state"]
         np.testing.assert_allclose([st[:3] for st in states], msgs[f"/sim/{n}/set_state"], atol=1e-9)
-    assert [len(data.puck_set_states[n]) for n in ("puck", "puck2")] == [1, 3]      # the bag's README run
+    assert [len(data.puck_set_states[n]) for n in ("puck", "puck2")] == [1, 1]      # the bag's README run: no puck lost
     for r in ("left", "right"):
         assert data.predictions[r] is data.puck_predictions[(r, "puck")]
         for n, topic in (("puck", f"/{r}/puck_prediction"), ("puck2", f"/{r}/puck2/puck_prediction")):
@@ -670,12 +670,12 @@ def test_juggle_puck_figure_draws_both_pucks_and_their_hits(juggle):
         if dist[h["puck"]] < 0.03:   # a hit that met its puck: the actual hit is on that puck, close to the request
             assert h["distance_mm"] < 30, h
             near.setdefault(h["puck"], []).append((h["robot"], h["plan_id"]))
-    assert set(near) == {"puck", "puck2"} and len(near["puck2"]) >= 2 and len(near["puck"]) >= 6, near
+    assert set(near) == {"puck", "puck2"} and len(near["puck2"]) >= 3 and len(near["puck"]) >= 4, near
     assert {r for r, _ in near["puck2"]} == {"left", "right"}
     labels = f.drawn["hit_labels"]
     assert sum(lab.startswith("puck2: ") for lab in labels) == sum(h["puck"] == "puck2" for h in d["hits"]
                                                                      if "actual_puck_xy" in h)
-    assert sum(lab.startswith("puck: ") for lab in labels) >= 6
+    assert sum(lab.startswith("puck: ") for lab in labels) >= 4
 
 
 def test_juggle_timeline_has_every_pucks_throws_and_referee_events(juggle):
