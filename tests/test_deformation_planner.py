@@ -44,12 +44,13 @@ class Probe:
 
     def __init__(self, node):
         self.lock = threading.Lock()
-        self.q, self.effort = {}, {}
+        self.q, self.effort, self.error = {}, {}, {}
         self.latest = 0
         self.trajectories, self.feasibility, self.diagnostics = [], [], {}
         self.planner_sim_time = 0
         node.create_subscription(JointState, f"/{ROBOT}/joint_states", self._on_state, RELIABLE)
         node.create_subscription(JointState, f"/{ROBOT}/effort_command", self._on_effort, RELIABLE)
+        node.create_subscription(JointState, f"/{ROBOT}/tracking_error", self._on_error, RELIABLE)
         node.create_subscription(JointTrajectory, f"/{ROBOT}/joint_trajectory",
                                  lambda m: self._append(self.trajectories, m), RELIABLE)
         node.create_subscription(DiagnosticArray, f"/{ROBOT}/feasibility",
@@ -71,6 +72,10 @@ class Probe:
     def _on_effort(self, m):
         with self.lock:
             self.effort[ns(m.header.stamp)] = np.array(m.effort)
+
+    def _on_error(self, m):
+        with self.lock:
+            self.error[ns(m.header.stamp)] = (np.array(m.position), np.array(m.velocity))
 
     def _on_diag(self, m):
         for st in m.status:
@@ -139,18 +144,43 @@ def check_efforts_inside_bounds(probe, plans):
     worst = -math.inf
     n = 0
     with probe.lock:
-        efforts = dict(probe.effort)
-    for start_ns, end_ns, b in plans:
+        efforts = dict(sorted(probe.effort.items()))
+        errors = dict(probe.error)
+    outside = []
+    for i, (start_ns, end_ns, b) in enumerate(plans):
         t_edges = np.array(b["t"])
         lo, hi = np.array(b["lo"]), np.array(b["hi"])
         for t, tau in efforts.items():
             if not start_ns <= t < end_ns:
                 continue
-            k = min(max(int(np.searchsorted(t_edges, t * 1e-9, side="right")) - 1, 0), len(lo) - 1)
+            # A stamp on an edge belongs to the interval that starts there, as in the referee
+            # (TIME_EPS): the 1 ms sample there is the next piece's. That matters at t_hit, where
+            # the motion's acceleration jumps when its two phases were re-timed apart (the
+            # torque stepped from (1.45, 2.14, -0.19) to (-6.85, -1.64, -0.75) Nm). The edge, a
+            # JSON float, lies up to an ulp either side of the integer-ns stamp: without the
+            # 1 ns, a clean-clone run compared the sample at t_hit with the interval before.
+            k = min(max(int(np.searchsorted(t_edges, t * 1e-9 + 1e-9, side="right")) - 1, 0), len(lo) - 1)
             excess = np.maximum(lo[k] - tau, tau - hi[k]).max()
             worst = max(worst, excess)
-            assert excess <= 0, f"effort {tau} at t={t / 1e9:.3f} s outside [{lo[k]}, {hi[k]}] (interval {k})"
+            if excess > 0:
+                outside.append((excess, t, i, k, tau, lo[k], hi[k]))
             n += 1
+    if outside:
+        # the whole story of a miss, for a run that cannot be repeated: every sample outside,
+        # and around the worst one the efforts, the bounds and the controller's tracking error
+        ex, t_w, i_w, k_w, *_ = max(outside, key=lambda o: o[0])
+        lines = [f"{len(outside)} of {n} effort samples outside their plan's certified bounds, worst "
+                 f"{ex:.3f} Nm at t={t_w / 1e9:.4f} s (plan {i_w + 1}, interval {k_w}); plans (start, end) "
+                 f"{[(s_ / 1e9, e_ / 1e9) for s_, e_, _ in plans]}; interval edges near it "
+                 f"{np.array(plans[i_w][2]['t'])[max(k_w - 2, 0):k_w + 3]}"]
+        lines += [f"  t={t / 1e9:.4f} plan {i + 1} interval {k} effort {np.round(tau, 3)} bounds "
+                  f"[{np.round(lo, 3)}, {np.round(hi, 3)}] excess {e:.3f}" for e, t, i, k, tau, lo, hi in outside[:40]]
+        for t in sorted(efforts):
+            if abs(t - t_w) <= 5_000_000:
+                e = errors.get(t)
+                lines.append(f"  t={t / 1e9:.4f} effort {np.round(efforts[t], 3)} tracking error "
+                             + (f"e {np.round(e[0] * 1e3, 3)} mrad, ed {np.round(e[1] * 1e3, 2)} mrad/s" if e else "-"))
+        raise AssertionError("\n".join(lines))
     return n, worst
 
 

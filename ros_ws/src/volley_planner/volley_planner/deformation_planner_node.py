@@ -170,8 +170,9 @@ class DeformationPlannerNode(Node):
         for i, puck in enumerate(self.pucks):
             self.create_subscription(MultiDOFJointTrajectory, "hit_request" if i == 0 else f"{puck}/hit_request",
                                      lambda m, puck=puck: self._on_request(m, puck), qos)
-        self.create_subscription(DiagnosticArray, "trajectory_status", self._on_trajectory_status,
-                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        # also read on demand before each plan (_take_waiting_answers)
+        self._status_sub = self.create_subscription(DiagnosticArray, "trajectory_status", self._on_trajectory_status,
+                                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         # The latest /clock, also while a plan is being computed (the executor is busy then):
         # commit() peeks at this keep-last-1 queue (see _latest_sim_ns).
         self._clock_ns = 0
@@ -340,6 +341,7 @@ class DeformationPlannerNode(Node):
         return self._tracking_error
 
     def _plan(self, req, wall: float, now_ns: int) -> None:
+        self._take_waiting_answers()
         d = self.online.decide(req, now_ns * 1e-9, wall, sim_clock=lambda: self._latest_sim_ns() * 1e-9,
                                tracking_error=self._latest_tracking_error())
         if d.verdict == QUEUED:
@@ -369,6 +371,21 @@ class DeformationPlannerNode(Node):
     def _on_trajectory_status(self, msg: DiagnosticArray) -> None:
         """The controller's answer to a published trajectory (online_planner, *The controller's
         answer*): a refused plan is no longer the one the next request is deformed from."""
+        self._take_answer(msg)
+        self._plan_due()      # a request held for this answer
+
+    def _take_waiting_answers(self) -> None:
+        """Answers already in the subscription's queue, before a request is planned: the
+        executor runs callbacks in arrival order, so an answer that came while the plan before
+        was computing would otherwise wait behind the request -- which would then be held for
+        it (one juggling run: 4 holds, one of them for an answer already waiting)."""
+        for _ in range(100):                  # the queue's depth
+            msg = take_newest(self._status_sub, DiagnosticArray, raw=False)
+            if msg is None:
+                return
+            self._take_answer(msg)
+
+    def _take_answer(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             try:
                 a = parse_status({kv.key: kv.value for kv in st.values})
@@ -386,7 +403,6 @@ class DeformationPlannerNode(Node):
                     f"the controller refused plan {refused.plan_id} ({a.reason or 'no reason given'}): it goes "
                     f"on with " + (f"plan {back.plan_id}" if back is not None else "rest")
                     + "; the next request is planned from there")
-        self._plan_due()      # a request held for this answer
 
     # --- reporting -------------------------------------------------------------------------
     def counter_values(self) -> dict:
