@@ -72,8 +72,9 @@ What it does per request (Fig. 4 and Algorithm 1 of the paper, Sec. II-B / IV-B 
   start, and then three more the planner had deformed from it before the refusal came back
   (jumps of 0.0129 rad, 0.33 and 0.69 rad/s from the reference the arm followed). The answer
   normally comes 1-2 ms of sim time after publication (a 15 s ``juggle`` bag, 127 plans), so
-  the hold is short and rare: in a 30 s ``juggle`` test 4 of 252 requests were held, each
-  for about 7 ms of wall time, until the controller's answer. It applies only once the
+  the hold is short and rare: in a 30 s ``juggle`` test 2 of 224 requests were held, until
+  the controller's answer 2-12 ms of wall time later (the node takes the answers already
+  waiting in its queue before it plans). It applies only once the
   controller has answered a plan: a controller that never answers (or a replay with a probe
   instead of one) is not waited for.
 - *No replanning storm*: a request that differs from the active plan's request (or from the
