@@ -32,7 +32,8 @@
     publish_reserve: 0.002          # wall s kept for building and sending the trajectory
     min_start_lead: 0.005           # sim s the start must still be ahead when publishing, else 'late'
                                     # (the controller must have it before t_start: transit + its queue)
-    bound_method: mixed             # mixed | analytic | inf_norm (Sec. IV)
+    bound_method: mixed             # mixed | analytic | inf_norm (Sec. IV); inf_norm certified none of
+                                    # bench/disturbance_methods.py's requests with the shipped database
     disturbance_torque: [0.0, 0.0, 0.0]   # assumed |tau_dist| per joint, Nm (eq. 29); with > 0 use
                                           # bound_method analytic: at 0.01 Nm mixed certified 0 of 10
                                           # requests, analytic 10 of 10 (bench/disturbance_methods.py)

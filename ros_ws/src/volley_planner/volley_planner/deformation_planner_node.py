@@ -220,7 +220,9 @@ class DeformationPlannerNode(Node):
             "contact_offset": (0.03, "contact point at most this far from the paddle centre, m", fr(0.0, 0.2)),
             "compute_budget": (0.04, "Δt_comp: sim s between receiving a request and the start of the new "
                                      "motion (Fig. 4); Algorithm 1 gets it in wall time", fr(0.001, 1.0)),
-            "bound_method": ("mixed", "torque bounds of the certificate: mixed, analytic or inf_norm (Sec. IV)",
+            "bound_method": ("mixed", "torque bounds of the certificate: mixed, analytic or inf_norm (Sec. IV); "
+                                      "with an assumed disturbance use analytic; inf_norm certified none of "
+                                      "bench/disturbance_methods.py's requests with the shipped database",
                              dict(additional_constraints="mixed, analytic, inf_norm")),
             "disturbance_torque": ([0.0, 0.0, 0.0], "assumed |tau_dist| per joint, Nm (eq. 29); one value "
                                                     "or three (> 0: use bound_method analytic, "
