@@ -636,3 +636,32 @@ def test_an_old_or_negligible_tracking_error_is_not_used(planner):
     assert op._inherited_error(TrackingError(t1 - 0.01, e, ed), t1) is not None
     with pytest.raises(ValueError, match="tracking_error_max_age"):
         OnlineConfig(tracking_error_max_age=0.0)
+
+
+def test_the_sample_at_the_hit_is_the_next_pieces_and_inside_the_interval_from_the_hit(planner):
+    """A swing from rest re-times the stored phase 1 onto the time until the hit (here
+    0.375 s onto 0.45 s) and keeps phase 2, so the acceleration, and the torque, step at t_h.
+    The 1 ms sample at t_h -- the trajectory point the controller executes there -- is the
+    later piece's, and it lies inside the certified interval that starts at t_h; the value
+    just before t_h lies inside the interval that ends there. The referee and
+    tests/test_deformation_planner.py count a stamp on an edge to the interval that starts
+    there for this reason (a clean-clone run compared it with the interval before)."""
+    op = online(planner)
+    d = op.handle(request(lead=0.9), NOW)
+    assert d.verdict == "execute" and d.request.t_hit - d.t_start == pytest.approx(0.45, abs=1e-9)
+    th, m, tr, b = d.request.t_hit, d.result.motion, d.result.trajectory, d.result.bounds
+    before, after = m(th - 1e-7, 2).ravel(), m(th + 1e-7, 2).ravel()
+    assert np.max(np.abs(after - before)) > 1.0, (before, after)          # the step exists
+    i = int(np.argmin(np.abs(np.asarray(tr.t) - th)))
+    assert abs(tr.t[i] - th) < 1e-9
+    tau_at, tau_before = np.asarray(tr.tau)[i], np.asarray(tr.tau)[i - 1]
+    g = np.asarray(b.grid_times)
+    k = int(np.argmin(np.abs(g - th)))
+    assert abs(g[k] - th) < 1e-9                                           # t_h is an edge
+    lo, hi = np.asarray(b.tau.lo), np.asarray(b.tau.hi)
+    assert np.all(lo[k] <= tau_at) and np.all(tau_at <= hi[k]), (tau_at, lo[k], hi[k])
+    # the sample 1 ms before lies in the interval(s) before t_h
+    j = int(np.searchsorted(g, tr.t[i - 1], side="right")) - 1
+    assert j < k and np.all(lo[j] <= tau_before) and np.all(tau_before <= hi[j])
+    # and the step is real: the sample at t_h is outside the last interval before t_h
+    assert np.any(tau_at < lo[k - 1]) or np.any(tau_at > hi[k - 1]), (tau_at, lo[k - 1], hi[k - 1])
