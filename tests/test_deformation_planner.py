@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from volley_bringup import cells
-from volley_description import load_cell
+from volley_description import joint_names, load_cell
 from volley_planner.hit_request import HitRequest, to_msg
 from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
 
@@ -346,7 +346,7 @@ def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redefor
     the controller's own splice check (volley_control.reference) takes it."""
     from rosgraph_msgs.msg import Clock
 
-    from volley_control.reference import JointTrajectory as Reference_, Reference, hold
+    from volley_control.reference import Reference, build_trajectory, hold
     from volley_description.trajectory_status import status_values
 
     planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
@@ -368,11 +368,10 @@ def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redefor
                 "" if accepted else "header.stamp", "" if accepted else "starts 46.4 ms in the past")])
         pub_status.publish(DiagnosticArray(status=[st]))
 
-    def as_reference(traj):
-        t0 = ns(traj.header.stamp)
-        return Reference_(np.array([t0 + ns(p.time_from_start) for p in traj.points]),
-                          *(np.array([getattr(p, f) for p in traj.points])
-                            for f in ("positions", "velocities", "accelerations")))
+    def as_reference(traj):      # the controller's own reading of the message
+        return build_trajectory(joint_names(ROBOT), traj.joint_names, ns(traj.header.stamp),
+                                [ns(p.time_from_start) for p in traj.points],
+                                *([getattr(p, f) for p in traj.points] for f in ("positions", "velocities", "accelerations")))
 
     t0 = 10_000_000_000
     probe.wait(lambda: (clock(t0), pub_clock.get_subscription_count() > 0

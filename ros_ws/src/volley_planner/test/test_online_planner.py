@@ -60,6 +60,11 @@ def controller_interpolation(times_ns, q, qd, qdd):
     return f
 
 
+def answer(op, d, accepted):
+    """The controller's trajectory_status answer to decision ``d``'s published trajectory."""
+    return op.controller_answered(d.trajectory.start_ns, len(d.trajectory.times_from_start_ns), accepted)
+
+
 def controller_trajectory(arrays):
     return JointTrajectory(arrays.start_ns + arrays.times_from_start_ns, arrays.positions, arrays.velocities,
                            arrays.accelerations)
@@ -330,21 +335,19 @@ def test_a_plan_the_controller_refused_gives_way_to_the_one_it_replaced(planner)
     b = op.handle(request(hit=np.add(PAPER_HIT, [0.01, 0, 0])), NOW + 0.01)
     assert a.verdict == b.verdict == "execute" and op.active.plan_id == b.plan_id
 
-    def answer(d, accepted):
-        return op.controller_answered(d.trajectory.start_ns, len(d.trajectory.times_from_start_ns), accepted)
-    assert answer(a, True) is None and op.active.plan_id == b.plan_id
-    assert answer(b, False).plan_id == b.plan_id                     # b was active: back to a
+    assert answer(op, a, True) is None and op.active.plan_id == b.plan_id
+    assert answer(op, b, False).plan_id == b.plan_id                     # b was active: back to a
     assert op.active.plan_id == a.plan_id and op.counts["refused"] == 1
     np.testing.assert_allclose(op.desired_state(NOW + 0.5).x, a.result.motion.state(NOW + 0.5).x)
     # an answer that matches nothing published (another planner's, a repeated one): ignored
-    assert answer(b, False) is None and op.active.plan_id == a.plan_id and op.counts["refused"] == 1
+    assert answer(op, b, False) is None and op.active.plan_id == a.plan_id and op.counts["refused"] == 1
     # c replaces a, d replaces c; c is refused while d is active (d stays: its own answer
     # decides), then d is refused: back past c (refused) to a
     c = op.handle(request(hit=np.add(PAPER_HIT, [0.02, 0, 0])), NOW + 0.02)
     d = op.handle(request(hit=np.add(PAPER_HIT, [0.03, 0, 0])), NOW + 0.03)
     assert c.verdict == d.verdict == "execute"
-    assert answer(c, False) is None and op.active.plan_id == d.plan_id
-    assert answer(d, False).plan_id == d.plan_id and op.active.plan_id == a.plan_id
+    assert answer(op, c, False) is None and op.active.plan_id == d.plan_id
+    assert answer(op, d, False).plan_id == d.plan_id and op.active.plan_id == a.plan_id
     assert op.counts["refused"] == 3
 
 
@@ -357,9 +360,6 @@ def test_a_request_waits_for_the_controllers_answer_to_the_active_plan(planner, 
     is deformed from b and the controller refuses it too. A controller that has never answered
     is not waited for, and the wait ends after answer_timeout."""
     hit_b, hit_c = np.add(PAPER_HIT, [0.03, 0, 0]), np.add(PAPER_HIT, [0.0, 0.03, 0])
-
-    def answer(op, d, accepted):
-        return op.controller_answered(d.trajectory.start_ns, len(d.trajectory.times_from_start_ns), accepted)
 
     def run(answer_timeout):
         op = online(planner, answer_timeout=answer_timeout)
