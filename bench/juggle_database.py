@@ -1,6 +1,7 @@
 """How much of a juggling run's hit requests a motion database can certify (issue #6).
 
     python bench/juggle_database.py [--bag bags/juggle] [--database juggle] [--baseline-ref HEAD~1]
+                                    [--return-scales 1 1.25 1.5]
 
 Reads every ``/<robot>/[<puck>/]hit_request`` of the recorded bag(s) and plans each one with a
 fresh ``OnlinePlanner`` from rest (the swing starts ``max_swing_duration`` or the time left
@@ -10,6 +11,10 @@ request that late is a robot's first one for a flight; later ones are updates th
 running cell re-deforms mid-motion, which this bench does not replay) and among those by the request's distance to the nearest
 stored hit state (|Δx|² + |Δẋ|², SI units, φ wrapped), and the compute time.
 ``--baseline-ref`` adds the juggle database of that git revision first (the baseline).
+``--return-scales`` plans every database a second time with that ladder of returns
+(``OnlineConfig.return_duration_scales``, Algorithm1 "Slower returns"), beside the stored
+returns alone, and reports the certified shares and the plan times of the requests that
+stop (a request nothing certifies tries every rung before it stops).
 The compute budget is not the limit here (wall budget 8 s): the verdicts are about torque.
 Writes bench/results/juggle_database.json.
 """
@@ -59,7 +64,7 @@ def baseline_database(ref: str, into: Path) -> Path:
     return into
 
 
-def certify(database: str, requests: list) -> dict:
+def certify(database: str, requests: list, return_scales=(1.0,)) -> dict:
     from volley_description import load_cell
     from volley_planner.algorithm1 import Algorithm1
     from volley_planner.motion_database import MotionDatabase
@@ -70,9 +75,10 @@ def certify(database: str, requests: list) -> dict:
     stored_x = np.array([m.spec.hit for m in db])
     stored_xd = np.array([m.spec.hit_velocity for m in db])
     # Δt_comp as in the juggle cell (80 ms); a wall budget of 8 s so that only torque decides
-    cfg = OnlineConfig(compute_budget=0.08, max_real_time_factor=0.01)
+    cfg = OnlineConfig(compute_budget=0.08, max_real_time_factor=0.01, return_duration_scales=tuple(return_scales))
     per_robot: dict = collections.defaultdict(lambda: {"requests": 0, "certified": 0, "far": 0, "far_certified": 0,
-                                                       "times_ms": [], "kinds": collections.Counter(),
+                                                       "times_ms": [], "stop_ms": [], "kinds": collections.Counter(),
+                                                       "return_scales": collections.Counter(),
                                                        "by_distance": {f"{lo}-{hi}": [0, 0] for lo, hi in BINS}})
     for i, (robot, req) in enumerate(requests):
         op = OnlinePlanner(planner, robot, cfg)
@@ -86,6 +92,10 @@ def certify(database: str, requests: list) -> dict:
         ok = d.verdict == "execute"
         s["requests"] += 1
         s["certified"] += ok
+        if ok:
+            s["return_scales"][f"{d.result.return_scale:g}"] += 1
+        elif ahead >= 0.5:
+            s["stop_ms"].append(s["times_ms"][-1])
         s["kinds"][d.kind] += 1
         dx = req.x - stored_x
         dx[:, 2] = (dx[:, 2] + np.pi) % (2 * np.pi) - np.pi
@@ -103,8 +113,10 @@ def certify(database: str, requests: list) -> dict:
         out[robot] = {"requests": s["requests"], "certified": s["certified"], "far": s["far"],
                       "far_certified": s["far_certified"], "kinds": dict(s["kinds"]),
                       "by_distance": {k: v for k, v in s["by_distance"].items() if v[1]},
-                      "median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90))}
-    return {"database": str(database), "motions": len(db), "robots": out}
+                      "median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)),
+                      "stop_median_ms": float(np.median(s["stop_ms"])) if s["stop_ms"] else None,
+                      "return_scales": dict(s["return_scales"])}
+    return {"database": str(database), "motions": len(db), "return_scales": list(return_scales), "robots": out}
 
 
 def main(argv=None) -> int:
@@ -112,6 +124,8 @@ def main(argv=None) -> int:
     ap.add_argument("--bag", action="append", type=Path, help="bag(s) with hit_request topics (default bags/juggle)")
     ap.add_argument("--database", action="append", help="database name or directory (default: juggle)")
     ap.add_argument("--baseline-ref", help="git revision whose juggle database is the baseline (first column)")
+    ap.add_argument("--return-scales", type=float, nargs="+", metavar="S",
+                    help="also plan with this ladder of return durations (e.g. 1 1.25 1.5)")
     args = ap.parse_args(argv)
     bags = args.bag or [REPO / "bags" / "juggle"]
     requests = hit_requests(bags)
@@ -123,13 +137,20 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         if args.baseline_ref:
             databases.insert(0, str(baseline_database(args.baseline_ref, Path(tmp) / "baseline")))
-        results = [certify(name, requests) for name in databases]
-    for name, r in zip(databases, results):
+        runs = [(name, (1.0,)) for name in databases]
+        if args.return_scales:
+            runs += [(name, tuple(args.return_scales)) for name in databases]
+        results = [certify(name, requests, scales) for name, scales in runs]
+    for (name, scales), r in zip(runs, results):
         label = f"{args.baseline_ref} (baseline)" if args.baseline_ref and name == databases[0] else name
+        if args.return_scales:
+            label += f" returns {'/'.join(f'{v:g}' for v in scales)}"
         for robot, s in r["robots"].items():
             print(f"{label:>24s} ({r['motions']:2d} motions) {robot:5s}: certified {s['certified']:3d}/{s['requests']:3d} "
                   f"({100 * s['certified'] / s['requests']:3.0f} %), >= 0.5 s ahead {s['far_certified']}/{s['far']}, "
-                  f"plan median {s['median_ms']:.1f} ms p90 {s['p90_ms']:.1f} ms", flush=True)
+                  f"plan median {s['median_ms']:.1f} ms p90 {s['p90_ms']:.1f} ms"
+                  + (f", the stops' median >= 0.5 s ahead {s['stop_median_ms']:.1f} ms" if s["stop_median_ms"] is not None else "")
+                  + (f", certified by return {s['return_scales']}" if len(scales) > 1 else ""), flush=True)
             print(" " * 26 + ">= 0.5 s ahead, by distance to the nearest stored hit state: " + ", ".join(
                 f"[{k}) {c}/{n}" for k, (c, n) in s["by_distance"].items()), flush=True)
     if len(results) > 1:
@@ -137,7 +158,7 @@ def main(argv=None) -> int:
         for r in results[1:]:
             for robot, s in r["robots"].items():
                 b = base[robot]
-                print(f"ratio {r['database']} / baseline, {robot}: certified x{s['certified'] / max(b['certified'], 1):.2f}, "
+                print(f"ratio {r['database']} returns {r['return_scales']} / baseline, {robot}: certified x{s['certified'] / max(b['certified'], 1):.2f}, "
                       f"plan median x{s['median_ms'] / b['median_ms']:.2f}")
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "juggle_database.json").write_text(json.dumps(

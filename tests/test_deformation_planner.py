@@ -306,11 +306,12 @@ def test_a_malformed_tracking_error_is_rejected_with_the_field_named():
     ({"disturbance_torque": [0.01], "bound_method": "mixed"}, "warning"),
     ({"disturbance_torque": [0.01], "bound_method": "analytic"}, "quiet"),
     ({"bound_method": "fast"}, "fatal"),
+    ({"return_duration_scales": [1.0, 3.0]}, "fatal"),
 ])
 def test_bound_method_and_disturbance_parameters(ros_graph, params, expect):
-    """A bound method that does not exist: FATAL, exit code 2. An assumed disturbance with
-    mixed bounds starts but warns that they certify no plan there (bench/disturbance_methods.py);
-    with analytic bounds it does not warn."""
+    """A bound method that does not exist, or a return scale outside [0.5, 2]: FATAL naming the
+    parameter, exit code 2. An assumed disturbance with mixed bounds starts but warns that they
+    certify no plan there (bench/disturbance_methods.py); with analytic bounds it does not warn."""
     node = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
                            "deformation_planner.yaml", parameters=params)
     ros_graph.start([node])
@@ -329,7 +330,7 @@ def test_bound_method_and_disturbance_parameters(ros_graph, params, expect):
             assert time.monotonic() < deadline, f"the planner kept running with {params}"
             time.sleep(0.05)
         out = "\n".join(ros_graph.group.output(label))
-        assert ros_graph.group.poll()[label] == 2 and "FATAL" in out and "bound_method" in out, out
+        assert ros_graph.group.poll()[label] == 2 and "FATAL" in out and next(iter(params)) in out, out
         return
     warned = "with mixed bounds" in out and "bound_method:=analytic" in out
     assert warned == (expect == "warning"), out
@@ -414,3 +415,46 @@ def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redefor
     assert all(r.clean and r.returncode == 0 for r in reports), reports
     text = "\n".join(ros_graph.group.output(name))
     assert "1 held for the controller's answer" in text and "1 refused by the controller" in text
+
+
+def test_return_duration_scales_reach_algorithm1_and_a_slower_return_is_published(ros_graph):
+    """``return_duration_scales`` across processes, with the probe as /clock: the juggling
+    request of test_algorithm1's slower-return test (left robot, juggle database, from rest)
+    fails with every stored return; with [1.0, 1.25] the node publishes juggle_high_8 returning
+    1.25 x as long, says so on /feasibility (return_scale, t_final, the summary) and in its log."""
+    from rosgraph_msgs.msg import Clock
+
+    from volley_planner.motion_database import MotionDatabase
+
+    planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
+                              "deformation_planner.yaml",
+                              parameters={"motion_database": "juggle", "return_duration_scales": [1.0, 1.25],
+                                          "max_real_time_factor": 0.25})
+    probe = Probe(ros_graph.node)
+    pub_clock = ros_graph.node.create_publisher(Clock, "/clock", RELIABLE)
+    ros_graph.start([planner])
+
+    def clock(t_ns):
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
+        pub_clock.publish(c)
+
+    t0 = 10_000_000_000
+    probe.wait(lambda: (clock(t0), pub_clock.get_subscription_count() > 0
+                        and probe.pub.get_subscription_count() > 0)[1], 60, "the planner's subscriptions")
+    probe.wait(lambda: (clock(t0), probe.planner_sim_time >= t0)[1], 30, "the planner's sim time")
+    t_hit = t0 + int(LEAD * 1e9)
+    probe.request(t0, t_hit, hit=(1.086, 0.6685, 1.1348), velocity=(0.0365, 0.3681, 0.0))
+    probe.wait(lambda: len(probe.feasibility) >= 1, 30, "the verdict")
+    st, v = probe.verdict(0)
+    assert v["verdict"] == "execute" and v["motion_id"] == "juggle_high_8" and v["return_scale"] == "1.25", st.message
+    stored = next(m for m in MotionDatabase.load("juggle") if m.name == "juggle_high_8")
+    assert float(v["t_final"]) - float(v["t_hit"]) == pytest.approx(1.25 * (stored.t_final - stored.t_hit), abs=1e-6)
+    assert "juggle_high_8 (return x1.25)" in st.message
+    probe.wait(lambda: len(probe.trajectories) >= 1, 10, "the trajectory")
+    traj = probe.trajectories[0]
+    assert ns(traj.header.stamp) + ns(traj.points[-1].time_from_start) == pytest.approx(float(v["t_final"]) * 1e9, abs=2)
+    assert json.loads(v["bounds"])["t"][-1] == pytest.approx(float(v["t_final"]), abs=1e-9)
+    reports = ros_graph.group.stop()
+    assert all(r.clean and r.returncode == 0 for r in reports), reports
+    assert "execute juggle_high_8 (return x1.25)" in "\n".join(ros_graph.group.output(f"{ROBOT}/deformation_planner"))

@@ -18,6 +18,11 @@
     same_hit_window: 0.15
     hit_done_after: 0.03
     min_swing_from_rest: 0.3
+    # The returns to rest tried in turn, as factors of each stored motion's own return: a
+    # motion that failed only after the hit is tried again with the next, slower return
+    # (algorithm1, "Slower returns"). [1.0]: the paper's fixed return; `volley launch cell
+    # --scenario juggle` uses [1.0, 1.25, 1.5] (cells.JUGGLE_RETURN_SCALES).
+    return_duration_scales: [1.0]
     # The puck's push on the paddle at the hit, in the torque bounds (eq. 27): peak force (N;
     # 30 g changing speed by ~2.5 m/s in a ~15 ms soft contact peaks near 8 N) and how far
     # off the paddle centre it may act (m). contact_force 0.0: no contact term (default: with

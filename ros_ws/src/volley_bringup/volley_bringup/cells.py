@@ -50,6 +50,12 @@ JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
 #: it done (0.37-0.5 s after that hit) plus the planner's min_swing_from_rest (0.3 s); a hit
 #: closer to the other puck's re-deforms the returning arm, which needed 52-170 Nm in one run
 JUGGLE_HIT_SPACING = 0.8
+#: the planners' returns to rest tried in turn (Algorithm1 "Slower returns"): of the left robot's
+#: first requests of a flight in a recorded 30 s run (156, planned from rest), 143 certified with
+#: the stored returns, 153 with these; the right robot's 6 failures (of 49) fail with any return
+#: (bench/juggle_database.py --return-scales 1 1.25 1.5). A request nothing certifies takes ~3x
+#: as long to stop (median 46 -> 146 ms of wall time; the cell's budget is 80 ms of sim time).
+JUGGLE_RETURN_SCALES = [1.0, 1.25, 1.5]
 #: and the partner: a return may also be made to reach it this far (s) from the other puck's
 #: visits to its hitting region (strategy ``opponent_spacing``), against the two pucks drifting
 #: together (one 60 s run: the left robot's two hits 0.61 s apart sent both pucks to the right
@@ -176,7 +182,8 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                 # ahead, so Algorithm 1 may take 80 ms of sim time (their motions are near the
                 # torque limit: the certificate refines many intervals); a request topic per puck
                 planner.update(motion_database="juggle", max_real_time_factor=0.25 if sync == "lockstep" else 1.0,
-                               compute_budget=0.08, pucks=list(PUCKS[scenario]))
+                               compute_budget=0.08, pucks=list(PUCKS[scenario]),
+                               return_duration_scales=JUGGLE_RETURN_SCALES)
             nodes.append(cell_node("volley_planner", "deformation_planner", "deformation_planner", robot,
                                    "deformation_planner.yaml", planner))
         # human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight

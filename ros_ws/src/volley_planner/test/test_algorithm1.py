@@ -270,6 +270,77 @@ def test_bad_timing_stops(planner):
     assert not res.feasible and all(r.bound == "timing" for r in res.reasons)
 
 
+# ---------------------------------------------------------------------- slower returns
+#: a hit request of a recorded 30 s juggle run (the left robot, rounded), planned from rest:
+#: with each stored return every juggle motion fails only after the hit (juggle_high_8 by
+#: 0.46 Nm of joint-1 torque, sampled); with a return 1.25 x as long juggle_high_8 certifies
+JUGGLE_HIT, JUGGLE_VELOCITY = (1.086, 0.6685, 1.1348), (0.0365, 0.3681, 0.0)
+
+
+@pytest.fixture(scope="module")
+def juggle_planner(cell):
+    return a1.Algorithm1(MotionDatabase.load("juggle"), cell)
+
+
+def from_rest(planner, scales, hit=JUGGLE_HIT, velocity=JUGGLE_VELOCITY, t_hit=0.45):
+    return a1.PlanningInput(current_time=0.0, start_state=a1.TaskState(planner.rest),
+                            hit_state=a1.TaskState(hit, velocity), t_hit=t_hit,
+                            return_to_rest=a1.ReturnToRest(duration_scales=scales), compute_budget=10.0)
+
+
+def test_a_motion_that_fails_only_after_the_hit_is_tried_again_with_a_slower_return(juggle_planner, arm):
+    planner = juggle_planner
+    fixed = planner.plan(from_rest(planner, (1.0,)))
+    assert not fixed.feasible and len(fixed.tried) == len(planner.motions)
+    assert all(a1._only_after(v.reasons, 0.45) for v in fixed.tried)
+    assert any(r.bound == "torque" and r.sampled for r in fixed.reasons)
+    inp = from_rest(planner, (1.0, 1.25, 1.5))
+    res = planner.plan(inp)
+    assert res.feasible and res.motion_id == "juggle_high_8" and res.return_scale == 1.25
+    m = next(m for m in planner.motions if m.name == "juggle_high_8")
+    assert res.motion.times[-1] == pytest.approx(0.45 + 1.25 * (m.t_final - m.t_hit), abs=1e-12)
+    # the first pass is the fixed return's, verdict for verdict; then the slower return
+    n = len(planner.motions)
+    assert [(v.motion_id, v.verdict) for v in res.tried[:n]] == [(v.motion_id, v.verdict) for v in fixed.tried]
+    assert all(v.return_scale == 1.0 for v in res.tried[:n])
+    assert all(v.return_scale == 1.25 for v in res.tried[n:]) and res.tried[-1].verdict == "feasible"
+    assert res.tried[-1].time_scale[1] == pytest.approx(1 / 1.25) and "juggle_high_8 (return x1.25)" in res.summary()
+    # the certificate covers the whole slower plan: Pinocchio's torques of its samples inside
+    assert res.kinematics.grid.times[-1] == res.motion.times[-1] == res.trajectory.t[-1]
+    check_boundaries(arm, res, inp)
+    check_torques_inside_bounds(arm, res)
+
+
+def test_a_motion_that_fails_before_the_hit_is_not_tried_again(juggle_planner):
+    """Phase 1 does not depend on the return: failures there are final. A hit 0.15 s ahead
+    needs every stored swing re-timed beyond time_scale_range, so no motion is retried."""
+    planner = juggle_planner
+    res = planner.plan(from_rest(planner, (1.0, 1.25, 1.5), t_hit=0.15))
+    assert not res.feasible and len(res.tried) == len(planner.motions)
+    assert all(v.return_scale == 1.0 for v in res.tried)
+    assert all(r.bound == "timing" and r.message.startswith("phase 1") for r in res.reasons)
+    assert not a1._only_after(res.reasons[:1], 0.15)
+    after = a1.Reason("torque", "x", t_start=0.15)
+    before = a1.Reason("torque", "x", t_start=0.149)
+    assert a1._only_after([after], 0.15) and not a1._only_after([after, before], 0.15)
+    assert not a1._only_after([], 0.15)
+    assert not a1._only_after([a1.Reason("tracking_certificate", "x")], 0.15)
+
+
+def test_duration_scales_are_validated_and_ignored_with_a_fixed_t_final(planner):
+    for bad in ((), (0.0,), (1.0, -1.25), (float("nan"),), (float("inf"),)):
+        with pytest.raises(ValueError, match="duration_scales"):
+            a1.ReturnToRest(duration_scales=bad)
+    assert a1.ReturnToRest(duration_scales=[1, 1.25]).duration_scales == (1.0, 1.25)
+    # an explicit t_final fixes phase 2: one pass, whatever the scales
+    res = planner.plan(a1.PlanningInput(
+        current_time=0.0, start_state=a1.TaskState(PAPER_REST), hit_state=a1.TaskState(PAPER_HIT, PAPER_HIT_VELOCITY),
+        t_hit=PAPER_T_HIT, return_to_rest=a1.ReturnToRest(t_final=0.5, duration_scales=(1.0, 1.5)),
+        compute_budget=10.0))
+    assert not res.feasible or res.motion.times[-1] == 0.5
+    assert all(v.return_scale == 1.0 for v in res.tried)
+
+
 def test_warm_start_refined_below_tau_nom_spares_the_requests_a_refinement(db, cell, planner):
     """warm_start_torque_fraction: the hint learnt at 0.8 tau_nom contains the one learnt at
     tau_nom, within half of max_intervals, and requests near the paper example (as in

@@ -58,6 +58,21 @@ one-sided original states at t_hit. The deformed motion is C^1 at t_hit (positio
 velocity prescribed; the acceleration jumps there, as for any cubic deformation, Sec. III).
 ``time_scale_range`` rejects candidates that would need an extreme re-timing.
 
+Slower returns: the paper fixes the return's duration too, and so does the first pass here.
+When no motion is certified, the motions whose every failure lay after the hit (phase 2:
+torque, reach or joint range on an interval from t_hit on) are tried again with phase 2 lasting
+s x their own return, for the next s of ``ReturnToRest.duration_scales`` (e.g. (1, 1.25, 1.5)),
+within the same compute budget. Phase 1 and its deformation do not depend on the return, so a
+motion that failed before the hit would fail again and is not retried. The re-timing of
+phase 2 by 1/s scales its accelerations of x_o by 1/s^2 and gives the deformation that brings
+the arm from the hit state back to rest more time. Of the left robot's first requests of a
+flight in a recorded 30 s ``juggle`` run (156, planned from rest), 143 certified with the
+stored returns and 153 with (1, 1.25, 1.5): 6 with 1.25 x, 4 with 1.5 x; none more of the
+right robot's 49 (43), which fail by up to 89 Nm on joint 1 (``bench/juggle_database.py
+--return-scales``). A request nothing certifies takes ~3x as long to stop (146 against 46 ms
+median there). The arm is back at rest later, which a next hit (juggling) sees through the
+plan's t_final.
+
 Re-deformation mid-motion: ``start_state`` is the robot's desired state at ``start_time``
 (default ``current_time``); ``motion_start_time`` is when the current swing started (default:
 ``start_time``, a swing from rest). Phase 1 of x_o is mapped onto [motion_start_time, t_hit]
@@ -143,13 +158,22 @@ class TaskState:
 @dataclass(frozen=True)
 class ReturnToRest:
     """The end of phase 2: ``pose`` (default: the cell's ``arm.rest_task``) at rest at the
-    absolute time ``t_final`` (default: t_hit + the chosen motion's own return duration)."""
+    absolute time ``t_final`` (default: t_hit + s x the chosen motion's own return duration).
+
+    ``duration_scales``: the factors s tried in turn when ``t_final`` is not given (module
+    docstring, *Slower returns*): a motion that failed only after the hit is tried again
+    with the next, slower return. The default (1,) is the paper's fixed return."""
     pose: np.ndarray | None = None
     t_final: float | None = None
+    duration_scales: tuple = (1.0,)
 
     def __post_init__(self):
         if self.pose is not None:
             object.__setattr__(self, "pose", _vec3(self.pose, "pose"))
+        scales = tuple(float(s) for s in np.atleast_1d(np.asarray(self.duration_scales, float)))
+        if not scales or not all(math.isfinite(s) and s > 0 for s in scales):
+            raise ValueError(f"duration_scales must be positive finite factors, got {self.duration_scales!r}")
+        object.__setattr__(self, "duration_scales", scales)
 
 
 @dataclass(frozen=True)
@@ -216,6 +240,11 @@ class PlanningInput:
 
 
 # ---------------------------------------------------------------------- result types
+def _with_return(motion_id: str, return_scale: float) -> str:
+    """A motion's name, with its return's scale where that is not the motion's own."""
+    return motion_id if return_scale == 1.0 else f"{motion_id} (return x{return_scale:g})"
+
+
 @dataclass
 class JointTrajectorySamples:
     """The motion to execute, every ``dt`` from the start time: ``t (N,)``, ``q, qd, qdd,
@@ -307,6 +336,11 @@ class CandidateVerdict:
     refinements: int = 0
     compute_time: float = 0.0
     deformation_size: tuple = (math.nan, math.nan)   # max |D| position, velocity at the boundaries
+    return_scale: float = 1.0                        # phase 2 / the motion's own return (*Slower returns*)
+
+    @property
+    def label(self) -> str:
+        return _with_return(self.motion_id, self.return_scale)
 
 
 @dataclass
@@ -336,12 +370,14 @@ class PlanningResult:
     tried: list = field(default_factory=list)
     ranking: list = field(default_factory=list)
     compute_time: float = 0.0
+    return_scale: float = 1.0           # of the executed plan's phase 2 (*Slower returns*)
 
     def summary(self) -> str:
         """One line for logs / the feasibility topic."""
-        tried = ", ".join(f"{v.motion_id}:{v.verdict}" for v in self.tried)
+        tried = ", ".join(f"{v.label}:{v.verdict}" for v in self.tried)
         if self.feasible:
-            return (f"execute {self.motion_id} (min torque margin {np.round(self.min_margin, 3).tolist()} Nm, "
+            return (f"execute {_with_return(self.motion_id, self.return_scale)} (min torque margin "
+                    f"{np.round(self.min_margin, 3).tolist()} Nm, "
                     f"{self.kinematics.grid.n_intervals} intervals, {self.bounds.method}) in "
                     f"{self.compute_time * 1e3:.2f} ms; tried {tried}")
         first = str(self.reasons[0]) if self.reasons else "no reason"
@@ -358,6 +394,17 @@ def _release_error_envelopes() -> None:
     clear = getattr(getattr(torque_bounds, "_envelope_matrices", None), "cache_clear", None)
     if clear is not None:
         clear()
+
+
+def _only_after(reasons: list, t_hit: float) -> bool:
+    """Every reason lies after the hit: an interval or sample of phase 2, or phase 2's re-timing
+    (the grid has a breakpoint at t_hit, so no interval straddles it). Phase 1 does not depend
+    on the return, so a motion with any other reason fails again with a slower one."""
+    def after(r: Reason) -> bool:
+        if r.bound == "timing":
+            return r.message.startswith("phase 2")
+        return r.t_start is not None and r.t_start >= t_hit
+    return bool(reasons) and all(after(r) for r in reasons)
 
 
 # ---------------------------------------------------------------------- the planner
@@ -520,21 +567,41 @@ class Algorithm1:
             return result
         budget = float(inp.compute_budget)
         n_max = len(order) if inp.max_candidates is None else min(len(order), int(inp.max_candidates))
-        for rank, i in enumerate(order[:n_max]):
+        rtr = inp.return_to_rest
+        candidates = [int(i) for i in order[:n_max]]
+        for scale in ((1.0,) if rtr.t_final is not None else rtr.duration_scales):
+            retry: list[int] = []
+            if self._candidates(result, inp, candidates, cost, terms, scale, elapsed, budget, retry) or not retry:
+                break
+            candidates = retry
+        if not result.tried and not result.reasons:
+            result.reasons.append(Reason("compute_budget", "no candidate checked"))
+        result.compute_time = wall()
+        _release_error_envelopes()
+        return result
+
+    def _candidates(self, result: PlanningResult, inp: PlanningInput, candidates: list[int], cost, terms,
+                    return_scale: float, elapsed, budget: float, retry: list[int]) -> bool:
+        """One pass of Algorithm 1's loop over ``candidates`` (database indices in eq. 41
+        order) with phase 2 lasting ``return_scale`` x each motion's own return. Fills
+        ``result``; True when the search is over (a motion certified, or the budget spent);
+        ``retry`` gets the motions whose every failure lay after the hit (*Slower returns*)."""
+        th, scale = float(inp.t_hit), float(return_scale)
+        for rank, i in enumerate(candidates):
             m = self.motions[i]
             verdict = CandidateVerdict(m.name, int(i), float(cost[i]), tuple(float(v) for v in terms[i]),
-                                       (math.nan, math.nan), "not checked")
+                                       (math.nan, math.nan), "not checked", return_scale=scale)
             if elapsed() >= budget:
-                left = [self.motions[j].name for j in order[rank:n_max]]
+                left = [self.motions[j].name for j in candidates[rank:]]
                 result.reasons.append(Reason(
                     "compute_budget", f"compute budget of {budget * 1e3:.3f} ms spent after {elapsed() * 1e3:.3f} ms; "
                     f"not checked: {', '.join(left)}", value=elapsed(), limit=budget))
                 result.tried.extend(CandidateVerdict(self.motions[j].name, int(j), float(cost[j]),
                                                      tuple(float(v) for v in terms[j]), (math.nan, math.nan),
-                                                     "not checked") for j in order[rank:n_max])
-                break
+                                                     "not checked", return_scale=scale) for j in candidates[rank:])
+                return True
             t_cand = self.clock()
-            outcome = self._try(m, inp, verdict, elapsed, budget)
+            outcome = self._try(m, inp, verdict, elapsed, budget, return_scale)
             verdict.compute_time = self.clock() - t_cand
             result.tried.append(verdict)
             if outcome is not None:
@@ -544,21 +611,20 @@ class Algorithm1:
                         "compute_budget", f"{m.name} was certified after {elapsed() * 1e3:.3f} ms, beyond the "
                         f"compute budget of {budget * 1e3:.3f} ms: not executed", motion_id=m.name,
                         value=elapsed(), limit=budget))
-                    break
+                    return True
                 verdict.verdict = "feasible"
                 self._fill(result, m, outcome)
-                break
+                result.return_scale = scale
+                return True
             result.reasons.extend(verdict.reasons)
             if verdict.verdict == "not checked":        # budget spent inside the candidate
                 result.tried.extend(CandidateVerdict(self.motions[j].name, int(j), float(cost[j]),
                                                      tuple(float(v) for v in terms[j]), (math.nan, math.nan),
-                                                     "not checked") for j in order[rank + 1:n_max])
-                break
-        if not result.tried and not result.reasons:
-            result.reasons.append(Reason("compute_budget", "no candidate checked"))
-        result.compute_time = wall()
-        _release_error_envelopes()
-        return result
+                                                     "not checked", return_scale=scale) for j in candidates[rank + 1:])
+                return True
+            if verdict.verdict == "infeasible" and _only_after(verdict.reasons, th):
+                retry.append(i)
+        return False
 
     # ------------------------------------------------------------------ pieces
     def _timing_problem(self, inp: PlanningInput) -> str | None:
@@ -578,10 +644,13 @@ class Algorithm1:
             return "compute budget must be >= 0"
         return None
 
-    def _retime(self, m: _Motion, inp: PlanningInput) -> tuple[PiecewisePolynomial, OriginalBounds, tuple]:
-        """x_o re-timed onto [motion_start, t_hit] and [t_hit, t_final] (module docstring)."""
+    def _retime(self, m: _Motion, inp: PlanningInput,
+                return_scale: float = 1.0) -> tuple[PiecewisePolynomial, OriginalBounds, tuple]:
+        """x_o re-timed onto [motion_start, t_hit] and [t_hit, t_final] (module docstring);
+        without a given t_final, phase 2 lasts ``return_scale`` x the motion's own return."""
         ts, th = inp.t_motion_start, float(inp.t_hit)
-        tf = th + (m.t_final - m.t_hit) if inp.return_to_rest.t_final is None else float(inp.return_to_rest.t_final)
+        tf = (th + return_scale * (m.t_final - m.t_hit) if inp.return_to_rest.t_final is None
+              else float(inp.return_to_rest.t_final))
         g, k = m.grid, m.hit_index
         b1 = ts + (g[:k + 1] / m.t_hit) * (th - ts)
         b2 = th + ((g[k:] - m.t_hit) / (m.t_final - m.t_hit)) * (tf - th)
@@ -646,9 +715,10 @@ class Algorithm1:
             tau = self.dyn.inverse_dynamics(q, qd, qdd)
         return TaskTrajectorySamples(t, x, xd, xdd), JointTrajectorySamples(t, q, qd, qdd, tau, self.dt)
 
-    def _try(self, m: _Motion, inp: PlanningInput, verdict: CandidateVerdict, elapsed, budget):
+    def _try(self, m: _Motion, inp: PlanningInput, verdict: CandidateVerdict, elapsed, budget,
+             return_scale: float = 1.0):
         """Deform and check one motion; returns the certified pieces or None (verdict filled)."""
-        pp, ob, scale = self._retime(m, inp)
+        pp, ob, scale = self._retime(m, inp, return_scale)
         verdict.time_scale = scale
         lo, hi = self.time_scale_range
         for phase, s in zip((1, 2), scale):

@@ -27,7 +27,8 @@ this node only translates messages and parameters.
 /<robot>/feasibility: header.stamp = sim time of the verdict; one DiagnosticStatus, name
 "<robot>/deformation_planner", hardware_id "<robot>", level OK (execute) or WARN (stop),
 message = PlanningResult.summary(); values "plan_id", "verdict" (execute|stop), "motion_id",
-"bound_method", "compute_time_ms" (wall ms from receipt of the request to the verdict),
+"return_scale" (execute: the return's duration / the motion's own, parameter
+return_duration_scales; empty on stop), "bound_method", "compute_time_ms" (wall ms from receipt of the request to the verdict),
 "t_request", "t_start", "t_hit", "t_final" (sim s), "min_margin" (JSON list of 3, Nm; nulls
 on stop), "reasons" (JSON list of strings, empty on execute), "stop_kind" (why it stopped:
 infeasible | compute_budget | stale | late | no_controller; empty on execute), "initial_error"
@@ -122,6 +123,9 @@ class DeformationPlannerNode(Node):
         dist = p["disturbance_torque"]
         if len(dist) not in (1, 3) or not all(math.isfinite(v) and v >= 0 for v in dist):
             raise ValueError(f"disturbance_torque must be 1 or 3 finite values >= 0 (Nm), got {list(dist)}")
+        scales = list(p["return_duration_scales"])
+        if not scales or not all(math.isfinite(v) and 0.5 <= v <= 2.0 for v in scales):
+            raise ValueError(f"return_duration_scales must be 1 or more factors in [0.5, 2.0], got {scales}")
         if any(v > 0 for v in dist) and p["bound_method"] != "analytic":
             # bench/disturbance_methods.py: 0.01 Nm, 10 requests: mixed 0/10, inf_norm 0/10, analytic 10/10
             self.get_logger().warning(
@@ -150,6 +154,7 @@ class DeformationPlannerNode(Node):
             inherit_tracking_error=p["initial_error_from_tracking"],
             tracking_error_max_age=p["tracking_error_max_age"],
             answer_timeout=p["controller_answer_timeout"],
+            return_duration_scales=tuple(p["return_duration_scales"]),
             thresholds=ReplanThresholds(p["replan_position_threshold"], p["replan_angle_threshold"],
                                         p["replan_velocity_threshold"], p["replan_angular_velocity_threshold"],
                                         p["replan_time_threshold"]))
@@ -215,6 +220,10 @@ class DeformationPlannerNode(Node):
             "min_swing_from_rest": (0.3, "chain from rest after the active motion when that leaves a swing of "
                                          "at least this (s); else re-deform from the returning arm",
                                     fr(0.05, 2.0)),
+            "return_duration_scales": ([1.0], "the returns to rest tried in turn, as factors of each stored "
+                                              "motion's own return duration: a motion that failed only after "
+                                              "the hit is tried again with the next, slower one (algorithm1, "
+                                              "Slower returns); [1.0]: the paper's fixed return", {}),
             "contact_force": (0.0, "peak force of the puck on the paddle at the hit, N (eq. 27 contact in the "
                                     "torque bounds); 0: no contact term", fr(0.0, 1000.0)),
             "contact_offset": (0.03, "contact point at most this far from the paddle centre, m", fr(0.0, 0.2)),

@@ -106,8 +106,8 @@ from .torque_bounds import TORQUE_BOUND_METHODS
 IGNORED = "ignored"
 QUEUED = "queued"
 HELD = "held"           # kind of a 'queued' verdict: waits for the controller's answer
-FEASIBILITY_KEYS = ("plan_id", "verdict", "motion_id", "bound_method", "compute_time_ms", "t_request", "t_start",
-                    "t_hit", "t_final", "min_margin", "reasons", "stop_kind", "initial_error", "bounds")
+FEASIBILITY_KEYS = ("plan_id", "verdict", "motion_id", "return_scale", "bound_method", "compute_time_ms", "t_request",
+                    "t_start", "t_hit", "t_final", "min_margin", "reasons", "stop_kind", "initial_error", "bounds")
 
 
 @dataclass(frozen=True)
@@ -162,7 +162,8 @@ class OnlineConfig:
     ``point_period``: spacing of the trajectory points (s, a multiple of 1 ms);
     ``bound_method``, ``disturbance``, ``max_candidates``: passed to Algorithm 1;
     ``same_hit_window``, ``hit_done_after``, ``min_swing_from_rest``: chaining hits (module
-    docstring, *Next hit*)."""
+    docstring, *Next hit*); ``return_duration_scales``: the returns Algorithm 1 tries in turn,
+    as factors of each motion's own (``ReturnToRest.duration_scales``; (1,): the paper's)."""
     compute_budget: float = 0.02
     bound_method: str = "mixed"
     disturbance: Disturbance = Disturbance()
@@ -187,6 +188,7 @@ class OnlineConfig:
     inherit_tracking_error: bool = True  # certify from the measured tracking error (module docstring)
     tracking_error_max_age: float = 0.05  # s of sim time: an older measurement is not used
     answer_timeout: float = 0.1         # s of sim time a request waits for the controller's answer (0: off)
+    return_duration_scales: tuple = (1.0,)  # phase 2 / the motion's own return, tried in turn
 
     def __post_init__(self):
         if self.bound_method not in TORQUE_BOUND_METHODS:
@@ -213,6 +215,9 @@ class OnlineConfig:
                              f"{self.same_hit_window}")
         if not self.answer_timeout >= 0:
             raise ValueError(f"answer_timeout must be >= 0, got {self.answer_timeout}")
+        # validated (and made a tuple of floats) by the ReturnToRest it becomes
+        object.__setattr__(self, "return_duration_scales",
+                           ReturnToRest(duration_scales=self.return_duration_scales).duration_scales)
         if not self.point_period >= DT - 1e-12:
             raise ValueError(f"point_period must be >= {DT} s, got {self.point_period}")
         if not self.tracking_error_max_age > 0:
@@ -335,7 +340,8 @@ class Decision:
         ok = self.verdict == EXECUTE
         margin = [float(v) for v in r.min_margin] if ok else [None, None, None]
         values = [("plan_id", str(self.plan_id)), ("verdict", self.verdict),
-                  ("motion_id", (r.motion_id or "") if ok else ""), ("bound_method", self.bound_method),
+                  ("motion_id", (r.motion_id or "") if ok else ""),
+                  ("return_scale", f"{r.return_scale:g}" if ok else ""), ("bound_method", self.bound_method),
                   ("compute_time_ms", f"{self.compute_time * 1e3:.3f}"),
                   ("t_request", _sec(self.request.t_request)), ("t_start", _sec(self.t_start)),
                   ("t_hit", _sec(self.request.t_hit)), ("t_final", _sec(self.t_final)),
@@ -555,7 +561,8 @@ class OnlinePlanner:
         inp = PlanningInput(current_time=now, start_time=t_start, motion_start_time=motion_start,
                             start_state=self.rest if from_rest else self.desired_state(t_start),
                             hit_state=TaskState(req.x, req.xd),
-                            t_hit=req.t_hit, return_to_rest=ReturnToRest(), compute_budget=wall_budget,
+                            t_hit=req.t_hit, return_to_rest=ReturnToRest(duration_scales=cfg.return_duration_scales),
+                            compute_budget=wall_budget,
                             bound_method=cfg.bound_method, disturbance=disturbance,
                             hit_contact=hit_contact(req.x[2], cfg), max_candidates=cfg.max_candidates)
         if sim_clock is not None and cfg.budget_clock == "sim":
