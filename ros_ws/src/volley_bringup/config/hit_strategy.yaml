@@ -22,8 +22,9 @@
     motion_database: ''         # '' default, 'juggle', or a directory (the planner's database)
     # juggling (the cell sets these for its two pucks): returns keep puck_clearance (m) from
     # the avoid_pucks' predicted flights, hits keep hit_spacing (s) from the robot's planned
-    # hits of other pucks, returns reach the partner opponent_spacing (s) from the other
-    # pucks' visits to its hitting region, each while some admissible hit can
+    # hits of other pucks (else as far from them as can be), returns reach the partner
+    # opponent_spacing (s) from the other pucks' visits to its hitting region, each while
+    # some admissible hit can
     avoid_pucks: ['']
     puck_clearance: 0.12
     hit_spacing: 0.0

@@ -423,6 +423,9 @@ def test_config_is_validated():
         OnlineConfig(compute_budget=0.003, min_start_lead=0.002, publish_reserve=0.0015)
     with pytest.raises(ValueError, match="point_period"):
         OnlineConfig(point_period=0.0001)
+    with pytest.raises(ValueError, match="duration_scales"):
+        OnlineConfig(return_duration_scales=(1.0, 0.0))
+    assert OnlineConfig(return_duration_scales=[1, 1.25]).return_duration_scales == (1.0, 1.25)
     assert OnlineConfig(compute_budget=0.02, max_real_time_factor=0.8, publish_reserve=0.002).wall_budget == \
         pytest.approx(0.023)
     assert math.isfinite(OnlineConfig().wall_budget)

@@ -239,7 +239,8 @@ def test_a_return_keeps_clear_of_another_pucks_predicted_flight(cell, fp):
 def test_a_hit_keeps_its_spacing_from_the_robots_other_hits(cell, fp):
     """Juggling: the robot's plan for the other puck hits 0.77 s before the best hit here.
     With hit_spacing 0.8 s the strategy picks a hit at least 0.8 s after it (later in the
-    flight's window); when no hit of the window can keep the spacing, it still hits."""
+    flight's window); when no hit of the window can keep the spacing, it still hits, as far
+    from the other hits as the window allows."""
     s = throws(cell, "left", 1, seed=3)[0]
     pred = fp.predict(PuckState(s.x, s.y, s.vx, s.vy, s.wz), 1.6)
     best = HitStrategy(cell, "left", StrategyConfig(), fp).plan(pred, 0.0).plan
@@ -248,9 +249,15 @@ def test_a_hit_keeps_its_spacing_from_the_robots_other_hits(cell, fp):
     st.other_hits = [best.t_hit - 0.77]
     spaced = st.plan(pred, 0.0).plan
     assert spaced is not None and spaced.t_hit - st.other_hits[0] >= 0.8 - 1e-9, (spaced.t_hit, best.t_hit)
-    st.other_hits = [best.t_hit - 1.5, best.t_hit, best.t_hit + 1.5]   # every hit of the window too close
-    crowded = st.plan(pred, 0.0).plan
-    assert crowded is not None and crowded.t_hit == best.t_hit
+    # no hit of the window can keep 3 s from a hit 0.3 s before the best one: the strategy
+    # still hits, as far from that hit as the window allows (before: the best hit itself)
+    far = HitStrategy(cell, "left", StrategyConfig(hit_spacing=3.0), fp)
+    far.other_hits = [best.t_hit - 0.3]
+    crowded = far.plan(pred, 0.0).plan
+    assert crowded is not None and crowded.t_hit > best.t_hit + 0.05, (crowded.t_hit, best.t_hit)
+    far.other_hits = [crowded.t_hit + 0.01]          # just after it: now the earliest hit is farthest
+    early = far.plan(pred, 0.0).plan
+    assert early is not None and early.t_hit < best.t_hit, (early.t_hit, best.t_hit)
 
 
 def test_a_return_reaches_the_partner_apart_from_the_other_pucks_visits(cell, fp):

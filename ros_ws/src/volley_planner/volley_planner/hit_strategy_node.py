@@ -188,7 +188,8 @@ class HitStrategyNode(Node):
                                      "predicted flight (avoid_pucks); 2 radii = 0.07", fr(0.0, 1.0)),
             "hit_spacing": (0.0, "s: a hit keeps this far in time from the robot's planned hits of other pucks "
                                  "(its planner's 'execute' verdicts for requests not from this node) while some "
-                                 "admissible hit can; 0: off", fr(0.0, 3.0)),
+                                 "admissible hit can, else it is as far from them as can be; 0: off",
+                            fr(0.0, 3.0)),
             "opponent_spacing": (0.0, "s: a return's arrival at the partner robot keeps this far in time from "
                                       "the other pucks' predicted visits to its hitting region (avoid_pucks) "
                                       "while some admissible return can; 0: off", fr(0.0, 3.0)),

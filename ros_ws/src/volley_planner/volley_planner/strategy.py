@@ -115,7 +115,8 @@ class StrategyConfig:
                                                   # predicted centre (HitStrategy.traffic); 0: off
     clearance_samples: int = 24                   # samples of the return flight for that check
     hit_spacing: float = 0.0                      # s from the robot's planned hits of other pucks
-                                                  # (HitStrategy.other_hits, juggling); 0: off
+                                                  # (HitStrategy.other_hits, juggling; else as far
+                                                  # from them as the flight allows); 0: off
     opponent_spacing: float = 0.0                 # s between the return's arrival at the opponent
                                                   # and the other pucks' time in its hitting
                                                   # region (HitStrategy.traffic, juggling); 0: off
@@ -524,10 +525,14 @@ class HitStrategy:
             # one arm, two pucks: a swing from rest needs the return of the hit before it
             # done (OnlinePlanner's min_swing_from_rest after the stored motion's t_final);
             # a hit closer to another one re-deforms a returning arm, which rarely certifies.
-            # Like the clearance: a criterion only while some admissible hit keeps it.
+            # While no admissible hit keeps it, the hits as far as can be from the others: each
+            # step further out is time for the return and the swing (a 30 s juggle test: a
+            # hit 0.62 s after the other puck's, re-deforming the returning arm, needed 61 Nm).
             gap = np.min(np.abs(th[hi[sel]][:, None] - np.asarray(self.other_hits, float)[None, :]), axis=1)
             if np.any(adm & (gap >= cfg.hit_spacing)):
                 adm &= gap >= cfg.hit_spacing
+            elif np.any(adm):
+                adm &= gap >= np.max(gap[adm])
         t_opp = th[hi[sel]] + tt[np.arange(sel.size), k_best]
         if cfg.opponent_spacing > 0:
             # the partner robot meets one puck at a time: its hit of this return (at the best
