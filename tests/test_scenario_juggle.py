@@ -24,10 +24,12 @@ def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
     assert set(pucks) == {"puck", "puck2"}
     # both pucks were in the air together and both robots hit both of them
     assert all(hits[p][r] >= 1 for p in pucks for r in ("left", "right")), hits
-    # measured after the tracker kept up with the sim and the returns kept clear of the other
-    # puck: 20, 14, 20, 11 and 6 hits in a row in five 30 s runs (before: 3-16; goal 20 in
-    # every run not met, see the README); the floor leaves room for a loaded CI machine
-    assert jug["max_hits_in_a_row"] >= 4, jug
+    # with the planners' slower returns and the hits kept as far apart as the flights allow
+    # (2026-12-23): 49, 21, 29, 36, 26, 18, 24, 23, 52 and 50 hits in a row in ten 30 s
+    # runs; with the slower returns alone 16-41 in nine (before them: 10-45 in five, 5-8 in
+    # earlier sessions' runs). The issue's 20 in every run is not met (the README); the floor
+    # leaves room for a loaded CI machine
+    assert jug["max_hits_in_a_row"] >= 10, jug
     # Torques outside their certified bounds away from contacts: none in the 30 s run after the
     # fix of online_planner's chaining (an update of a chained plan started before the arm was
     # back at rest: the controller refused the jump and kept its motion, the referee compared it
