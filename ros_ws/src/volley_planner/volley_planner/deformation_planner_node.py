@@ -28,14 +28,14 @@ this node only translates messages and parameters.
 "<robot>/deformation_planner", hardware_id "<robot>", level OK (execute) or WARN (stop),
 message = PlanningResult.summary(); values "plan_id", "verdict" (execute|stop), "motion_id",
 "return_scale" (execute: the return's duration / the motion's own, parameter
-return_duration_scales; empty on stop), "bound_method", "compute_time_ms" (wall ms from receipt of the request to the verdict),
-"t_request", "t_start", "t_hit", "t_final" (sim s), "min_margin" (JSON list of 3, Nm; nulls
-on stop), "reasons" (JSON list of strings, empty on execute), "stop_kind" (why it stopped:
-infeasible | compute_budget | stale | late | no_controller; empty on execute), "initial_error"
-(JSON {"e": 3, "ed": 3}: the |e|, |ė| bounds at t_start the plan was certified from, or null:
-zero assumed), "bounds" (execute only: JSON
-{"t": K+1 interval edges in sim s, "lo": K×3, "hi": K×3}, the certified commanded-torque
-enclosure per interval).
+return_duration_scales; empty on stop), "bound_method", "compute_time_ms" (wall ms from
+receipt of the request to the verdict), "t_request", "t_start", "t_hit", "t_final" (sim s),
+"min_margin" (JSON list of 3, Nm; nulls on stop), "reasons" (JSON list of strings, empty on
+execute), "stop_kind" (why it stopped: infeasible | compute_budget | stale | late |
+no_controller; empty on execute), "initial_error" (JSON {"e": 3, "ed": 3}: the |e|, |ė|
+bounds at t_start the plan was certified from, or null: zero assumed), "bounds" (execute
+only: JSON {"t": K+1 interval edges in sim s, "lo": K×3, "hi": K×3}, the certified
+commanded-torque enclosure per interval).
 """
 from __future__ import annotations
 
