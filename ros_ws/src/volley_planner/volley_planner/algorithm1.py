@@ -303,9 +303,10 @@ class Reason:
     'reach' (out of the workspace / singular), 'joint_position', 'joint_velocity',
     'joint_acceleration', 'torque', 'tracking_certificate'; ``interval``: index in the
     candidate's superimposed grid (None where not applicable) and its time range
-    ``[t_start, t_end]``; ``joint`` 1..3 (None: not joint-specific); ``value`` vs ``limit``;
-    ``sampled``: True if the 1 ms samples themselves violate the limit (a certain
-    violation), False if only the conservative bound does (not certifiable)."""
+    ``[t_start, t_end]`` (a 'timing' reason: the phase's); ``joint`` 1..3 (None: not
+    joint-specific); ``value`` vs ``limit``; ``sampled``: True if the 1 ms samples themselves
+    violate the limit (a certain violation), False if only the conservative bound does (not
+    certifiable)."""
     bound: str
     message: str
     motion_id: str | None = None
@@ -398,13 +399,10 @@ def _release_error_envelopes() -> None:
 
 def _only_after(reasons: list, t_hit: float) -> bool:
     """Every reason lies after the hit: an interval or sample of phase 2, or phase 2's re-timing
-    (the grid has a breakpoint at t_hit, so no interval straddles it). Phase 1 does not depend
-    on the return, so a motion with any other reason fails again with a slower one."""
-    def after(r: Reason) -> bool:
-        if r.bound == "timing":
-            return r.message.startswith("phase 2")
-        return r.t_start is not None and r.t_start >= t_hit
-    return bool(reasons) and all(after(r) for r in reasons)
+    (its reason spans [t_hit, t_final]; the grid has a breakpoint at t_hit, so no interval
+    straddles it). Phase 1 does not depend on the return, so a motion with any other reason
+    (or one without a time) fails again with a slower one."""
+    return bool(reasons) and all(r.t_start is not None and r.t_start >= t_hit for r in reasons)
 
 
 # ---------------------------------------------------------------------- the planner
@@ -587,18 +585,19 @@ class Algorithm1:
         ``result``; True when the search is over (a motion certified, or the budget spent);
         ``retry`` gets the motions whose every failure lay after the hit (*Slower returns*)."""
         th, scale = float(inp.t_hit), float(return_scale)
+
+        def unchecked(j: int) -> CandidateVerdict:
+            return CandidateVerdict(self.motions[j].name, int(j), float(cost[j]), tuple(float(v) for v in terms[j]),
+                                    (math.nan, math.nan), "not checked", return_scale=scale)
         for rank, i in enumerate(candidates):
             m = self.motions[i]
-            verdict = CandidateVerdict(m.name, int(i), float(cost[i]), tuple(float(v) for v in terms[i]),
-                                       (math.nan, math.nan), "not checked", return_scale=scale)
+            verdict = unchecked(i)
             if elapsed() >= budget:
                 left = [self.motions[j].name for j in candidates[rank:]]
                 result.reasons.append(Reason(
                     "compute_budget", f"compute budget of {budget * 1e3:.3f} ms spent after {elapsed() * 1e3:.3f} ms; "
                     f"not checked: {', '.join(left)}", value=elapsed(), limit=budget))
-                result.tried.extend(CandidateVerdict(self.motions[j].name, int(j), float(cost[j]),
-                                                     tuple(float(v) for v in terms[j]), (math.nan, math.nan),
-                                                     "not checked", return_scale=scale) for j in candidates[rank:])
+                result.tried.extend(unchecked(j) for j in candidates[rank:])
                 return True
             t_cand = self.clock()
             outcome = self._try(m, inp, verdict, elapsed, budget, return_scale)
@@ -618,9 +617,7 @@ class Algorithm1:
                 return True
             result.reasons.extend(verdict.reasons)
             if verdict.verdict == "not checked":        # budget spent inside the candidate
-                result.tried.extend(CandidateVerdict(self.motions[j].name, int(j), float(cost[j]),
-                                                     tuple(float(v) for v in terms[j]), (math.nan, math.nan),
-                                                     "not checked", return_scale=scale) for j in candidates[rank + 1:])
+                result.tried.extend(unchecked(j) for j in candidates[rank + 1:])
                 return True
             if verdict.verdict == "infeasible" and _only_after(verdict.reasons, th):
                 retry.append(i)
@@ -721,16 +718,17 @@ class Algorithm1:
         pp, ob, scale = self._retime(m, inp, return_scale)
         verdict.time_scale = scale
         lo, hi = self.time_scale_range
-        for phase, s in zip((1, 2), scale):
+        th, tf = float(inp.t_hit), float(pp.breakpoints[-1])
+        for phase, s, (t0, t1) in zip((1, 2), scale, ((inp.t_motion_start, th), (th, tf))):
             if not lo <= s <= hi:
                 verdict.verdict = "infeasible"
                 verdict.reasons.append(Reason(
                     "timing", f"phase {phase} would be re-timed by s = {s:.3f} (stored / requested duration), "
-                    f"outside [{lo}, {hi}]", motion_id=m.name, value=s, limit=hi if s > hi else lo))
+                    f"outside [{lo}, {hi}]", motion_id=m.name, t_start=t0, t_end=t1, value=s,
+                    limit=hi if s > hi else lo))
                 return None
         motion, size = self._deform(m, inp, pp, scale)
         verdict.deformation_size = size
-        th = float(inp.t_hit)
         extra = []
         if inp.hit_contact is not None:
             c = inp.hit_contact

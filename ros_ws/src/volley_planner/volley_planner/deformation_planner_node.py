@@ -123,9 +123,6 @@ class DeformationPlannerNode(Node):
         dist = p["disturbance_torque"]
         if len(dist) not in (1, 3) or not all(math.isfinite(v) and v >= 0 for v in dist):
             raise ValueError(f"disturbance_torque must be 1 or 3 finite values >= 0 (Nm), got {list(dist)}")
-        scales = list(p["return_duration_scales"])
-        if not scales or not all(math.isfinite(v) and 0.5 <= v <= 2.0 for v in scales):
-            raise ValueError(f"return_duration_scales must be 1 or more factors in [0.5, 2.0], got {scales}")
         if any(v > 0 for v in dist) and p["bound_method"] != "analytic":
             # bench/disturbance_methods.py: 0.01 Nm, 10 requests: mixed 0/10, inf_norm 0/10, analytic 10/10
             self.get_logger().warning(
@@ -140,6 +137,11 @@ class DeformationPlannerNode(Node):
         planner = Algorithm1(db, cell, warm_start=p["warm_start"],
                              warm_start_torque_fraction=p["warm_start_torque_fraction"])
         t_init = time.perf_counter() - t0
+        # phase 2 is re-timed by s = 1 / scale, which Algorithm 1 allows within time_scale_range
+        scales, (lo, hi) = list(p["return_duration_scales"]), planner.time_scale_range
+        if not scales or not all(math.isfinite(v) and 1.0 / hi <= v <= 1.0 / lo for v in scales):
+            raise ValueError(f"return_duration_scales must be 1 or more factors in [{1.0 / hi:g}, {1.0 / lo:g}] "
+                             f"(Algorithm 1's time_scale_range), got {scales}")
         self.config = OnlineConfig(
             compute_budget=p["compute_budget"], bound_method=p["bound_method"],
             disturbance=Disturbance(tau_dist=list(dist) if len(dist) == 3 else dist[0]),
