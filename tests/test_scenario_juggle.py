@@ -24,12 +24,10 @@ def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
     assert set(pucks) == {"puck", "puck2"}
     # both pucks were in the air together and both robots hit both of them
     assert all(hits[p][r] >= 1 for p in pucks for r in ("left", "right")), hits
-    # with the planners' slower returns and the hits kept as far apart as the flights allow
-    # (2026-12-23): 49, 21, 29, 36, 26, 18, 24, 23, 52 and 50 hits in a row in ten 30 s
-    # runs; with the slower returns alone 16-41 in nine (before them: 10-45 in five, 5-8 in
-    # earlier sessions' runs). The issue's 20 in every run is not met (the README); the floor
-    # leaves room for a loaded CI machine
-    assert jug["max_hits_in_a_row"] >= 10, jug
+    # the issue's 20 in a row. With hit_spacing 1.0 s (cells.JUGGLE_HIT_SPACING, 2026-12-23)
+    # two 30 s runs had 52 and 52 in a row, no fault (two 60 s runs: 96 and 108); with 0.9 s
+    # six had 40-54; with 0.8 s fifteen had 18-52 (median 24), 20 missed in one of them
+    assert jug["max_hits_in_a_row"] >= 20, jug
     # Torques outside their certified bounds away from contacts: none in the 30 s run after the
     # fix of online_planner's chaining (an update of a chained plan started before the arm was
     # back at rest: the controller refused the jump and kept its motion, the referee compared it

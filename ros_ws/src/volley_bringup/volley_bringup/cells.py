@@ -46,10 +46,21 @@ JUGGLE_FREEZE_LEAD = 0.13
 #: 25 of 39 (bench/juggle_database.py). The strategy's eq. 41 term counts 4x, and a hit lies at
 #: most 0.1 m from a stored one.
 JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
-#: one arm meets both pucks: a swing from rest (<= 0.45 s) needs the return of the hit before
-#: it done (0.37-0.5 s after that hit) plus the planner's min_swing_from_rest (0.3 s); a hit
-#: closer to the other puck's re-deforms the returning arm, which needed 52-170 Nm in one run
-JUGGLE_HIT_SPACING = 0.8
+#: one arm meets both pucks: a swing from rest (the stored ones take 0.38-0.44 s) needs the
+#: return of the hit before it done (0.37-0.5 s after that hit). A hit closer to the other
+#: puck's squeezes the swing (phase 1 re-timed faster: 8 of the 9 infeasible stops of one 30 s
+#: run's right planner were swings of 0.25-0.43 s from the end of its last return, joint 1 at
+#: 18.8-63 Nm) or re-deforms the returning arm (52-170 Nm in another run). Each arm meets a
+#: puck about every 0.97 s (median gap), and 0.8 s left a quarter of the gaps under 0.85 s;
+#: past that mean the spacing often cannot be kept, and then the hits farthest from the other
+#: puck's are taken (both robots' gaps under 0.85 s in 60 s runs: 2 and 5 with 1.0 s, 13 and
+#: 11 with 0.9 s). Alternated runs (2026-12-23):
+#: 0.9 against 0.8, 30 s, 4 each: max in a row 46, 40, 54, 53 (faults 1, 1, 0, 0) against
+#: 21, 31, 24, 24 (4, 1, 4, 7); the right planner's infeasible stops 0, 8, 3, 2 against
+#: 11, 8, 9, 13. 1.0 against 0.9, 30 s, 2 each: 52, 52 against 54, 54 (no fault in any);
+#: 60 s, 2 each: 96, 108 (faults 1, 0; right planner's stops 8, 7) against 52, 57 (6, 3;
+#: 36, 10)
+JUGGLE_HIT_SPACING = 1.0
 #: the planners' returns to rest tried in turn (Algorithm1 "Slower returns"): of the left robot's
 #: first requests of a flight in a recorded 30 s run (156, planned from rest), 143 certified with
 #: the stored returns, 153 with these; the right robot's 6 failures (of 49) fail with any return
