@@ -25,7 +25,7 @@ def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
     # both pucks were in the air together and both robots hit both of them
     assert all(hits[p][r] >= 1 for p in pucks for r in ("left", "right")), hits
     # the 20 in a row. With hit_spacing 1.0 s (cells.JUGGLE_HIT_SPACING, 2026-12-23)
-    # two 30 s runs had 52 and 52 in a row, no fault (two 60 s runs: 96 and 108); with 0.9 s
+    # two 30 s runs had 52 and 52 in a row, no fault (four 60 s runs: 96, 108, 45, 56); with 0.9 s
     # six had 40-54; with 0.8 s fifteen had 18-52 (median 24), 20 missed in one of them
     assert jug["max_hits_in_a_row"] >= 20, jug
     # Torques outside their certified bounds away from contacts: none in the 30 s run after the

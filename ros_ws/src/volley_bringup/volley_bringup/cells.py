@@ -59,7 +59,7 @@ JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
 #: 21, 31, 24, 24 (4, 1, 4, 7); the right planner's infeasible stops 0, 8, 3, 2 against
 #: 11, 8, 9, 13. 1.0 against 0.9, 30 s, 2 each: 52, 52 against 54, 54 (no fault in any);
 #: 60 s, 2 each: 96, 108 (faults 1, 0; right planner's stops 8, 7) against 52, 57 (6, 3;
-#: 36, 10)
+#: 36, 10); two more 60 s runs at 1.0: 45, 56 (5, 1; 10, 9)
 JUGGLE_HIT_SPACING = 1.0
 #: the planners' returns to rest tried in turn (Algorithm1 "Slower returns"): of the left robot's
 #: first requests of a flight in a recorded 30 s run (156, planned from rest), 143 certified with
