@@ -420,7 +420,7 @@ def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redefor
 def test_return_duration_scales_reach_algorithm1_and_a_slower_return_is_published(ros_graph):
     """``return_duration_scales`` across processes, with the probe as /clock: the juggling
     request of test_algorithm1's slower-return test (left robot, juggle database, from rest)
-    fails with every stored return; with [1.0, 1.25] the node publishes juggle_low_7 returning
+    fails with every stored return; with [1.0, 1.25] the node publishes juggle_high_8 returning
     1.25 x as long, says so on /feasibility (return_scale, t_final, the summary) and in its log."""
     from rosgraph_msgs.msg import Clock
 
@@ -444,17 +444,17 @@ def test_return_duration_scales_reach_algorithm1_and_a_slower_return_is_publishe
                         and probe.pub.get_subscription_count() > 0)[1], 60, "the planner's subscriptions")
     probe.wait(lambda: (clock(t0), probe.planner_sim_time >= t0)[1], 30, "the planner's sim time")
     t_hit = t0 + int(LEAD * 1e9)
-    probe.request(t0, t_hit, hit=(1.1332, 0.736, 1.1579), velocity=(-0.1456, 0.3556, 0.0))
+    probe.request(t0, t_hit, hit=(1.086, 0.6685, 1.1348), velocity=(0.0365, 0.3681, 0.0))
     probe.wait(lambda: len(probe.feasibility) >= 1, 30, "the verdict")
     st, v = probe.verdict(0)
-    assert v["verdict"] == "execute" and v["motion_id"] == "juggle_low_7" and v["return_scale"] == "1.25", st.message
-    stored = next(m for m in MotionDatabase.load("juggle") if m.name == "juggle_low_7")
+    assert v["verdict"] == "execute" and v["motion_id"] == "juggle_high_8" and v["return_scale"] == "1.25", st.message
+    stored = next(m for m in MotionDatabase.load("juggle") if m.name == "juggle_high_8")
     assert float(v["t_final"]) - float(v["t_hit"]) == pytest.approx(1.25 * (stored.t_final - stored.t_hit), abs=1e-6)
-    assert "juggle_low_7 (return x1.25)" in st.message
+    assert "juggle_high_8 (return x1.25)" in st.message
     probe.wait(lambda: len(probe.trajectories) >= 1, 10, "the trajectory")
     traj = probe.trajectories[0]
     assert ns(traj.header.stamp) + ns(traj.points[-1].time_from_start) == pytest.approx(float(v["t_final"]) * 1e9, abs=2)
     assert json.loads(v["bounds"])["t"][-1] == pytest.approx(float(v["t_final"]), abs=1e-9)
     reports = ros_graph.group.stop()
     assert all(r.clean and r.returncode == 0 for r in reports), reports
-    assert "execute juggle_low_7 (return x1.25)" in "\n".join(ros_graph.group.output(f"{ROBOT}/deformation_planner"))
+    assert "execute juggle_high_8 (return x1.25)" in "\n".join(ros_graph.group.output(f"{ROBOT}/deformation_planner"))

@@ -271,11 +271,10 @@ def test_bad_timing_stops(planner):
 
 
 # ---------------------------------------------------------------------- slower returns
-#: a hit request of a recorded 60 s juggle run (the left robot, a puck thrown in after a fault,
-#: rounded), planned from rest: with each stored return every juggle motion fails only after the
-#: hit (the nearest, juggle_low_7, by 2.6 Nm of joint-1 torque just after it, sampled); with a
-#: return 1.25 x as long juggle_low_7 certifies
-JUGGLE_HIT, JUGGLE_VELOCITY = (1.1332, 0.736, 1.1579), (-0.1456, 0.3556, 0.0)
+#: a hit request of a recorded 30 s juggle run (the left robot, rounded), planned from rest:
+#: with each stored return every juggle motion fails only after the hit (juggle_high_8 by
+#: 0.46 Nm of joint-1 torque, sampled); with a return 1.25 x as long juggle_high_8 certifies
+JUGGLE_HIT, JUGGLE_VELOCITY = (1.086, 0.6685, 1.1348), (0.0365, 0.3681, 0.0)
 
 
 @pytest.fixture(scope="module")
@@ -297,15 +296,15 @@ def test_a_motion_that_fails_only_after_the_hit_is_tried_again_with_a_slower_ret
     assert any(r.bound == "torque" and r.sampled for r in fixed.reasons)
     inp = from_rest(planner, (1.0, 1.25, 1.5))
     res = planner.plan(inp)
-    assert res.feasible and res.motion_id == "juggle_low_7" and res.return_scale == 1.25
-    m = next(m for m in planner.motions if m.name == "juggle_low_7")
+    assert res.feasible and res.motion_id == "juggle_high_8" and res.return_scale == 1.25
+    m = next(m for m in planner.motions if m.name == "juggle_high_8")
     assert res.motion.times[-1] == pytest.approx(0.45 + 1.25 * (m.t_final - m.t_hit), abs=1e-12)
     # the first pass is the fixed return's, verdict for verdict; then the slower return
     n = len(planner.motions)
     assert [(v.motion_id, v.verdict) for v in res.tried[:n]] == [(v.motion_id, v.verdict) for v in fixed.tried]
     assert all(v.return_scale == 1.0 for v in res.tried[:n])
     assert all(v.return_scale == 1.25 for v in res.tried[n:]) and res.tried[-1].verdict == "feasible"
-    assert res.tried[-1].time_scale[1] == pytest.approx(1 / 1.25) and "juggle_low_7 (return x1.25)" in res.summary()
+    assert res.tried[-1].time_scale[1] == pytest.approx(1 / 1.25) and "juggle_high_8 (return x1.25)" in res.summary()
     # the certificate covers the whole slower plan: Pinocchio's torques of its samples inside
     assert res.kinematics.grid.times[-1] == res.motion.times[-1] == res.trajectory.t[-1]
     check_boundaries(arm, res, inp)

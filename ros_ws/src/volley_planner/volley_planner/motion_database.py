@@ -97,13 +97,11 @@ JUGGLE_HITS = {
 #: juggle_high_12, the outermost (x 1.22 m): the right robot's requests at x 1.18-1.23 m, y 0.65-0.7 m
 #: (two 60 s / 30 s runs' bags: 0.15-0.17 m from juggle_high_3, 0.097 from the faster juggle_high_4)
 #: certified with no stored motion from rest (joint 1 needed 22.6-27 Nm), and one such flight was lost.
-#: juggle_low_7 (x 1.13 m, y 0.72 m, slow): the left robot's requests for a puck thrown in after a fault
-#: (the 60 s run's bag: 6 requests of one flight, 0.09-0.11 m from varied_02, 22-28 Nm on joint 1).
 JUGGLE_VARIANTS = {
     "juggle_low": ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
                    (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
                    (0.0, 0.0, 0.0, 1.0, 0.44, 0.90), (-0.06, -0.1, -0.2, 0.6, 0.40, 0.80),
-                   (0.0, 0.1, 0.15, 1.0, 0.42, 0.85, 40.0), (0.15, 0.36, 0.35, 0.6, 0.42, 0.85, 26.0)),
+                   (0.0, 0.1, 0.15, 1.0, 0.42, 0.85, 40.0)),
     "juggle_high": ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
                     (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
                     (0.12, -0.02, 0.10, 1.4, 0.42, 0.88), (-0.12, -0.03, -0.10, 1.2, 0.40, 0.85),
