@@ -18,6 +18,7 @@
     max_paddle_speed: 2.5       # m/s
     database_weight: 1.0        # eq. 41 distance of the hit state to the stored motions
     max_database_distance: 0.2  # m: hit position at most this far from a stored motion's
+    max_wrist_distance: 0.0     # m: wrist at most this far from the base while a hit can; 0: off
     use_motion_database: true
     motion_database: ''         # '' default, 'juggle', or a directory (the planner's database)
     # juggling (the cell sets these for its two pucks): returns keep puck_clearance (m) from

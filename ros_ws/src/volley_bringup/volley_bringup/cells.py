@@ -46,6 +46,14 @@ JUGGLE_FREEZE_LEAD = 0.13
 #: 25 of 39 (bench/juggle_database.py). The strategy's eq. 41 term counts 4x, and a hit lies at
 #: most 0.1 m from a stored one.
 JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
+#: the juggling hits keep the wrist (joint-3 axis) within this distance of the base (m; l1 + l2
+#: = 1.3 m) while some admissible hit can: the stretched arm certifies worst. Planned from rest,
+#: every one of the 82 requests (>= 0.5 s ahead) of five recorded runs that no stored motion
+#: certified had its wrist at 1.162 m or beyond; of the 2622 certified ones, 145 were beyond
+#: 1.16 m. The outermost stored hit's wrist is at 1.122 m (varied_03). Adding a motion further
+#: out (x 1.22 m) did not help: requests 0.014 m from it still failed, and its reach drew hits
+#: further out (a 60 s run: 31 in a row, 9 faults, 17 infeasible stops of the right planner).
+JUGGLE_MAX_WRIST_DISTANCE = 1.16
 #: one arm meets both pucks: a swing from rest (the stored ones take 0.38-0.44 s) needs the
 #: return of the hit before it done (0.37-0.5 s after that hit). A hit closer to the other
 #: puck's squeezes the swing (phase 1 re-timed faster: 8 of the 9 infeasible stops of one 30 s
@@ -171,6 +179,7 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                 params = {"mode": mode, **_puck_param(puck)}
                 if scenario == "juggle":
                     params.update({**JUGGLE_ORBITS[robot], **JUGGLE_DATABASE}, hit_spacing=JUGGLE_HIT_SPACING,
+                                  max_wrist_distance=JUGGLE_MAX_WRIST_DISTANCE,
                                   opponent_spacing=JUGGLE_OPPONENT_SPACING,
                                   motion_database="juggle",
                                   freeze_lead=JUGGLE_FREEZE_LEAD,

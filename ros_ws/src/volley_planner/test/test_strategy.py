@@ -260,6 +260,27 @@ def test_a_hit_keeps_its_spacing_from_the_robots_other_hits(cell, fp):
     assert early is not None and early.t_hit < best.t_hit, (early.t_hit, best.t_hit)
 
 
+def _wrist_distance(cell, plan):
+    l3 = cell.params["arm"]["link_lengths"][2]
+    x, y, phi = plan.x_base
+    return math.hypot(x - l3 * math.cos(phi), y - l3 * math.sin(phi))
+
+
+def test_a_hit_keeps_the_wrist_within_max_wrist_distance_while_some_hit_can(cell, fp):
+    """The best hit of a throw has its wrist at w from the base. With max_wrist_distance
+    w - 0.03 m the strategy takes another hit of the flight, with its wrist within that; with a
+    limit no hit can keep (0.1 m) it still hits, the best hit as without the limit."""
+    s = throws(cell, "left", 1, seed=3)[0]
+    pred = fp.predict(PuckState(s.x, s.y, s.vx, s.vy, s.wz), 1.6)
+    best = HitStrategy(cell, "left", StrategyConfig(), fp).plan(pred, 0.0).plan
+    w = _wrist_distance(cell, best)
+    inner = HitStrategy(cell, "left", StrategyConfig(max_wrist_distance=w - 0.03), fp).plan(pred, 0.0).plan
+    assert inner is not None and _wrist_distance(cell, inner) <= w - 0.03 + 1e-12, (w, inner)
+    assert best.cost < inner.cost                         # the limit, not the cost, moved it
+    none = HitStrategy(cell, "left", StrategyConfig(max_wrist_distance=0.1), fp).plan(pred, 0.0).plan
+    assert none is not None and none.t_hit == best.t_hit and np.allclose(none.x_base, best.x_base)
+
+
 def test_a_return_reaches_the_partner_apart_from_the_other_pucks_visits(cell, fp):
     """Juggling: another puck is predicted in the partner's hitting region for 0.2 s around
     when the partner would best hit this puck's best return. With opponent_spacing 0.6 s the

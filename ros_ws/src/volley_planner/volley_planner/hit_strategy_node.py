@@ -100,6 +100,7 @@ class HitStrategyNode(Node):
                               apex_band=tuple(band) if band else None, net_clearance=p["net_clearance"],
                               max_paddle_speed=p["max_paddle_speed"], database_weight=p["database_weight"],
                               max_database_distance=p["max_database_distance"],
+                              max_wrist_distance=p["max_wrist_distance"],
                               puck_clearance=p["puck_clearance"] if avoid else 0.0,
                               hit_spacing=p["hit_spacing"],
                               opponent_spacing=p["opponent_spacing"] if avoid else 0.0)
@@ -182,6 +183,9 @@ class HitStrategyNode(Node):
                                                    "(eq. 41 metric) in eq. 40", fr(0.0, 100.0)),
             "max_database_distance": (s.max_database_distance, "hit positions at most this far from a stored "
                                                                "motion's, m; 0: no limit", fr(0.0, 5.0)),
+            "max_wrist_distance": (s.max_wrist_distance, "m: the wrist (joint-3 axis) of a hit at most this far "
+                                                         "from the base while some admissible hit keeps it (the "
+                                                         "stretched arm certifies worst); 0: off", fr(0.0, 2.0)),
             "avoid_pucks": ([""], "other pucks whose predicted flights (their strategies' puck_prediction, "
                                   "both robots) a return keeps clear of (juggling); [''] or []: none", {}),
             "puck_clearance": (0.12, "closest approach, m, centre to centre, of a return to another puck's "

@@ -94,9 +94,6 @@ JUGGLE_HITS = {
 #: to -0.3 m/s) and give the return phase 0.45-0.5 s: stopping the arm from the hit velocity
 #: is what needed the torque (juggle_high_1's hit state with t_h 0.44 s and t_final 0.90 s instead of
 #: 0.40 and 0.80 s, juggle_high_6: max |τ| 16.6 -> 12.5 Nm).
-#: juggle_high_12, the outermost (x 1.22 m): the right robot's requests at x 1.18-1.23 m, y 0.65-0.7 m
-#: (two 60 s / 30 s runs' bags: 0.15-0.17 m from juggle_high_3, 0.097 from the faster juggle_high_4)
-#: certified with no stored motion from rest (joint 1 needed 22.6-27 Nm), and one such flight was lost.
 JUGGLE_VARIANTS = {
     "juggle_low": ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
                    (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
@@ -107,8 +104,7 @@ JUGGLE_VARIANTS = {
                     (0.12, -0.02, 0.10, 1.4, 0.42, 0.88), (-0.12, -0.03, -0.10, 1.2, 0.40, 0.85),
                     (0.0, 0.0, 0.0, 1.0, 0.44, 0.90), (0.05, 0.08, 0.0, 0.8, 0.42, 0.85),
                     (0.05, -0.1, 0.3, 1.3, 0.42, 0.88, -35.0), (0.1, 0.0, 0.0, 1.6, 0.44, 0.94),
-                    (-0.04, 0.03, -0.05, 0.9, 0.40, 0.85), (0.04, -0.02, 0.05, 1.15, 0.44, 0.90),
-                    (0.2, 0.02, 0.15, 1.05, 0.44, 0.92)),
+                    (-0.04, 0.03, -0.05, 0.9, 0.40, 0.85), (0.04, -0.02, 0.05, 1.15, 0.44, 0.90)),
 }
 
 

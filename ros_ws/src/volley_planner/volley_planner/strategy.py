@@ -34,8 +34,10 @@ What the terms are here (the paper leaves the details open):
 * Additions, documented as such: ``database_weight`` × the smallest eq. 41 distance of the
   hit state to a stored motion's hit state, with hit positions at most
   ``max_database_distance`` from a stored one (a request Algorithm 1 can certify: large
-  deformations of these fast motions break the torque limits), and ``own_speed_weight`` ×
-  |v_paddle|² as a tie-break.
+  deformations of these fast motions break the torque limits), ``max_wrist_distance`` (the
+  wrist, the joint-3 axis, at most that far from the base while some admissible hit keeps it:
+  near the stretched arm joint 1 carries the most inertia and the swings there need the most
+  torque), and ``own_speed_weight`` × |v_paddle|² as a tie-break.
 
 Contact centring (``contact_shift``, an addition): the soft paddle contact lasts ~15 ms from
 the touch at t_c, and the planned motion brakes right after its hit time (phase 2 of the
@@ -105,6 +107,8 @@ class StrategyConfig:
     require_opponent_reach: bool | None = None    # None: when K > 0 (cooperative)
     database_weight: float = 1.0
     max_database_distance: float = 0.2            # m: hit position at most this far from a stored one
+    max_wrist_distance: float = 0.0               # m from the base to the wrist (joint 3) while some
+                                                  # admissible hit keeps it; 0: off
     own_speed_weight: float = 0.01
     opponent_samples: int = 16
     arm_inertia: bool = True                      # the paddle yields: task-space inertia (see plan)
@@ -350,6 +354,7 @@ class HitStrategy:
         self.shift = (contact_dwell(prm, "paddle") / 2 if config.contact_shift is None
                       else float(config.contact_shift))
         self.puck_mass = float(prm["puck"]["mass"])
+        self._link_lengths = np.asarray(prm["arm"]["link_lengths"], float)
         self.region = self.predictor.regions[robot]
         self.opp_region = self.predictor.regions[other(robot)]
         self.opp_map = ManipulabilityMap(self.opp_region, 2 * self.half_w, self.length)
@@ -513,6 +518,16 @@ class HitStrategy:
             term_db = cfg.database_weight * np.min(self.k_c1 * np.sum(dxd ** 2, -1) + self.k_c2 * np.sum(dx ** 2, -1), 1)
             if cfg.max_database_distance > 0:
                 adm &= np.min(np.linalg.norm(dx[..., :2], axis=-1), axis=1) <= cfg.max_database_distance
+        if cfg.max_wrist_distance > 0:
+            # Soft, like the spacings below: the stretched arm certifies worst. Of 2704 requests
+            # of five recorded juggle runs planned from rest (>= 0.5 s ahead, 23 motions), all
+            # 82 that no motion certified had the wrist >= 1.162 m from the base (l1 + l2 =
+            # 1.3 m), against 145 of the 2622 certified ones (the outermost stored hit: 1.122 m)
+            l3 = self._link_lengths[2]
+            wrist = x_base[sel, :2] - l3 * np.column_stack([np.cos(x_base[sel, 2]), np.sin(x_base[sel, 2])])
+            inner = np.linalg.norm(wrist, axis=1) <= cfg.max_wrist_distance
+            if np.any(adm & inner):
+                adm &= inner
         for p in avoid:
             adm &= ~((np.linalg.norm(x_base[sel, :2] - p.x_base[:2], axis=1) < cfg.avoid_position)
                      & (np.linalg.norm(xd_base[sel, :2] - p.xd_base[:2], axis=1) < cfg.avoid_velocity))
@@ -601,7 +616,7 @@ class HitStrategy:
         """μ = m_eff / (m_eff + m_puck) per row of joint angles ``q`` (M, 3) and base-frame face
         normals ``n_base`` (M, 2), with the closed-form M(q) of ``arm_dynamics``."""
         M = self.dynamics.mass_matrix(q)
-        l = np.asarray(self.cell.params["arm"]["link_lengths"], float)
+        l = self._link_lengths
         th = np.cumsum(q, axis=1)
         d = np.stack([-np.sin(th), np.cos(th)], axis=1) * l          # (M, 2, 3): l_i (-sin, cos)θ_i
         Jv = np.flip(np.cumsum(np.flip(d, axis=2), axis=2), axis=2)    # column j: sum over i >= j
