@@ -9,7 +9,8 @@ after Δt_comp before the hit), once per database, side by side in one process: 
 certified (Algorithm 1's verdict 'execute'), the share among hits at least 0.5 s ahead (a
 request that late is a robot's first one for a flight; later ones are updates that the
 running cell re-deforms mid-motion, which this bench does not replay) and among those by the request's distance to the nearest
-stored hit state (|Δx|² + |Δẋ|², SI units, φ wrapped), and the compute time.
+stored hit state (|Δx|² + |Δẋ|², SI units, φ wrapped) and by the distance of the wrist (the
+joint-3 axis) from the base, and the compute time.
 ``--baseline-ref`` adds the juggle database of that git revision first (the baseline).
 ``--return-scales`` plans every database a second time with that ladder of returns
 (``OnlineConfig.return_duration_scales``, Algorithm1 "Slower returns"), beside the stored
@@ -36,6 +37,9 @@ REPO = HERE.parent
 DB_PATH = "ros_ws/src/volley_planner/motion_database_juggle"
 #: bins of a request's distance to the nearest stored hit state
 BINS = ((0.0, 0.03), (0.03, 0.06), (0.06, 0.1), (0.1, 0.2), (0.2, float("inf")))
+#: bins of the distance of a request's wrist (the joint-3 axis) from the base, m (l1 + l2 = 1.3 m;
+#: the juggling strategies' max_wrist_distance is 1.16 m)
+WRIST_BINS = ((0.0, 1.0), (1.0, 1.1), (1.1, 1.16), (1.16, 1.2), (1.2, float("inf")))
 
 
 def hit_requests(bags: list[Path]) -> list:
@@ -74,12 +78,14 @@ def certify(database: str, requests: list, return_scales=(1.0,)) -> dict:
     planner = Algorithm1(db, load_cell())
     stored_x = np.array([m.spec.hit for m in db])
     stored_xd = np.array([m.spec.hit_velocity for m in db])
+    l3 = float(planner.params.link_lengths[2])
     # Δt_comp as in the juggle cell (80 ms); a wall budget of 8 s so that only torque decides
     cfg = OnlineConfig(compute_budget=0.08, max_real_time_factor=0.01, return_duration_scales=tuple(return_scales))
     per_robot: dict = collections.defaultdict(lambda: {"requests": 0, "certified": 0, "far": 0, "far_certified": 0,
                                                        "times_ms": [], "stop_ms": [], "kinds": collections.Counter(),
                                                        "return_scales": collections.Counter(),
-                                                       "by_distance": {f"{lo}-{hi}": [0, 0] for lo, hi in BINS}})
+                                                       "by_distance": {f"{lo}-{hi}": [0, 0] for lo, hi in BINS},
+                                                       "by_wrist": {f"{lo}-{hi}": [0, 0] for lo, hi in WRIST_BINS}})
     for i, (robot, req) in enumerate(requests):
         op = OnlinePlanner(planner, robot, cfg)
         ahead = req.t_hit - req.t_request
@@ -100,11 +106,13 @@ def certify(database: str, requests: list, return_scales=(1.0,)) -> dict:
         dx = req.x - stored_x
         dx[:, 2] = (dx[:, 2] + np.pi) % (2 * np.pi) - np.pi
         dist = float(np.min(np.sum(dx ** 2, 1) + np.sum((req.xd - stored_xd) ** 2, 1)))
+        wrist = float(np.hypot(req.x[0] - l3 * np.cos(req.x[2]), req.x[1] - l3 * np.sin(req.x[2])))
         if ahead >= 0.5:
-            for lo, hi in BINS:
-                if lo <= dist < hi:
-                    s["by_distance"][f"{lo}-{hi}"][0] += ok
-                    s["by_distance"][f"{lo}-{hi}"][1] += 1
+            for key, value, bins in (("by_distance", dist, BINS), ("by_wrist", wrist, WRIST_BINS)):
+                for lo, hi in bins:
+                    if lo <= value < hi:
+                        s[key][f"{lo}-{hi}"][0] += ok
+                        s[key][f"{lo}-{hi}"][1] += 1
             s["far"] += 1
             s["far_certified"] += ok
     out = {}
@@ -113,6 +121,7 @@ def certify(database: str, requests: list, return_scales=(1.0,)) -> dict:
         out[robot] = {"requests": s["requests"], "certified": s["certified"], "far": s["far"],
                       "far_certified": s["far_certified"], "kinds": dict(s["kinds"]),
                       "by_distance": {k: v for k, v in s["by_distance"].items() if v[1]},
+                      "by_wrist": {k: v for k, v in s["by_wrist"].items() if v[1]},
                       "median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)),
                       "stop_median_ms": float(np.median(s["stop_ms"])) if s["stop_ms"] else None,
                       "return_scales": dict(s["return_scales"])}
@@ -153,6 +162,8 @@ def main(argv=None) -> int:
                   + (f", certified by return {s['return_scales']}" if len(scales) > 1 else ""), flush=True)
             print(" " * 26 + ">= 0.5 s ahead, by distance to the nearest stored hit state: " + ", ".join(
                 f"[{k}) {c}/{n}" for k, (c, n) in s["by_distance"].items()), flush=True)
+            print(" " * 26 + ">= 0.5 s ahead, by the wrist's distance from the base (m): " + ", ".join(
+                f"[{k}) {c}/{n}" for k, (c, n) in s["by_wrist"].items()), flush=True)
     if len(results) > 1:
         base = results[0]["robots"]
         for r in results[1:]:
