@@ -80,16 +80,27 @@ class RosGraph:
         """Until every topic is in the graph with at least one publisher; fails naming the
         missing ones (and the exit codes of processes that died meanwhile)."""
         wanted = list(topics)
+        self._wait_until_none_missing(lambda: [t for t in wanted if self.node.count_publishers(t) == 0],
+                                      "no publisher on", timeout, 0.05)
+
+    def wait_for_subscribers(self, publishers, timeout: float = 30.0) -> None:
+        """Until every publisher of the probe has a matched subscription (a volatile message
+        published before that is lost); fails naming the unmatched topics."""
+        wanted = list(publishers)
+        self._wait_until_none_missing(lambda: [p.topic_name for p in wanted if p.get_subscription_count() == 0],
+                                      "no subscriber on", timeout, 0.01)
+
+    def _wait_until_none_missing(self, missing, what: str, timeout: float, period: float) -> None:
         deadline = time.monotonic() + timeout
         while True:
-            missing = [t for t in wanted if self.node.count_publishers(t) == 0]
-            if not missing:
+            left = missing()
+            if not left:
                 return
             if time.monotonic() > deadline:
                 dead = {n: rc for n, rc in self.group.poll().items() if rc is not None}
-                pytest.fail(f"no publisher on {missing} after {timeout:g} s (domain {self.domain_id}); "
+                pytest.fail(f"{what} {left} after {timeout:g} s (domain {self.domain_id}); "
                             f"exited processes: {dead or 'none'}")
-            time.sleep(0.05)
+            time.sleep(period)
 
     def wait_for_service(self, service_type, name: str, timeout: float = 30.0):
         """A ready client of ``name`` (fails the test after ``timeout``)."""

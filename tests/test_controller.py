@@ -104,15 +104,6 @@ def start_cell(ros_graph, lockstep_timeout=1.0, **controller_params):
     return ctl
 
 
-def wait_for_subscriber(pub, timeout: float = 30.0) -> None:
-    """Until the controller's subscription has matched ``pub`` (a volatile message published
-    before that is lost)."""
-    deadline = time.monotonic() + timeout
-    while pub.get_subscription_count() < 1:
-        assert time.monotonic() < deadline, f"nothing subscribed to {pub.topic_name} in {timeout} s"
-        time.sleep(0.01)
-
-
 def run_motion(ros_graph, rec, pub, extra=None):
     """Send the motion to start 0.5 s of sim time after the probe's latest joint state (its
     subscription may match the sim a little after the sim started); return (t_ns, q).
@@ -123,7 +114,7 @@ def run_motion(ros_graph, rec, pub, extra=None):
     is sent once the controller's subscription has matched the test's publisher: sent before
     that (volatile), it is lost (a clean-clone run: the controller accepted 0 trajectories and
     the arm held rest, 0.47 rad off the motion)."""
-    wait_for_subscriber(pub)
+    ros_graph.wait_for_subscribers([pub])
     rec.wait_until(50_000_000)
     before = rec.diag_after(50_000_000)["missed/left"]
     start = rec.latest + 500_000_000
@@ -247,7 +238,7 @@ def test_killed_controller_makes_the_sim_hold_and_a_restarted_one_brings_the_arm
     rec = ArmRecorder(ros_graph.node)
     pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
     ctl = start_cell(ros_graph, lockstep_timeout=0.05, return_to_rest_time=0.5)
-    wait_for_subscriber(pub)
+    ros_graph.wait_for_subscribers([pub])
     rec.wait_until(50_000_000)
     start = rec.latest + 200_000_000
     pub.publish(motion_message(start))
