@@ -109,14 +109,30 @@ class RosGraph:
             pytest.fail(f"service {name} not available after {timeout:g} s (domain {self.domain_id})")
         return client
 
-    def call(self, client, request, timeout: float = 10.0):
-        """Call a service and wait for the answer (the background executor serves it)."""
-        future = client.call_async(request)
-        done = threading.Event()
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout):
-            pytest.fail(f"no answer from {client.srv_name} within {timeout:g} s")
-        return future.result()
+    def call(self, client, request, timeout: float = 10.0, resend_every: float | None = None):
+        """Call a service and wait for the answer (the background executor serves it).
+
+        ``resend_every`` (s) is for idempotent queries (list/get parameters): Fast DDS drops a
+        response when the client's response reader has not matched the server's writer within
+        100 ms of the answer ("failed to send response (timeout): client will not receive
+        response", ros2/rmw_fastrtps#467, #704), and says the caller should send the request
+        again. A busy server (the realtime sim on two cores) can take longer than that, so such
+        a query is sent again every ``resend_every`` s until ``timeout``.
+        """
+        deadline = time.monotonic() + timeout
+        sent = 0
+        while True:
+            future = client.call_async(request)
+            sent += 1
+            done = threading.Event()
+            future.add_done_callback(lambda _: done.set())
+            left = deadline - time.monotonic()
+            if done.wait(min(left, resend_every) if resend_every else left):
+                return future.result()
+            client.remove_pending_request(future)
+            if time.monotonic() >= deadline:
+                pytest.fail(f"no answer from {client.srv_name} within {timeout:g} s "
+                            f"({sent} request{'s' if sent > 1 else ''} sent)")
 
     def stop_node(self, label: str, sig: int = signal.SIGTERM, timeout: float = 15.0) -> None:
         """Send ``sig`` to the process ``label`` and wait until it exited; it must exit 0

@@ -46,13 +46,13 @@ def test_nodes_declare_every_configured_parameter(ros_graph, sync):
     for spec in specs:
         fqn = spec.fully_qualified_name
         lister = ros_graph.wait_for_service(ListParameters, f"{fqn}/list_parameters", timeout=60)
-        declared = set(ros_graph.call(lister, ListParameters.Request()).result.names)
+        declared = set(ros_graph.call(lister, ListParameters.Request(), resend_every=2.0).result.names)
         undeclared = configured_keys(spec) - declared
         assert not undeclared, f"{fqn} does not declare {sorted(undeclared)} (declared: {sorted(declared)})"
 
         getter = ros_graph.wait_for_service(GetParameters, f"{fqn}/get_parameters")
         names = sorted(spec.parameters)
-        values = ros_graph.call(getter, GetParameters.Request(names=names)).values
+        values = ros_graph.call(getter, GetParameters.Request(names=names), resend_every=2.0).values
         assert dict(zip(names, map(parameter_value, values))) == spec.parameters  # -p beats the files
 
 

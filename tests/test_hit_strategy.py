@@ -86,10 +86,7 @@ def start_strategy_heard_by(ros_graph, cell_file: str, strategy_params: dict, pu
     nodes[-1].parameters.update(strategy_params)
     ros_graph.start(nodes)
     ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
-    deadline = time.monotonic() + 30
-    while pub.get_subscription_count() == 0:
-        assert time.monotonic() < deadline, f"hit_strategy does not subscribe to {topic}"
-        time.sleep(0.1)
+    ros_graph.wait_for_subscribers([pub])
 
 
 def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):

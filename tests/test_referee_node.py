@@ -42,11 +42,9 @@ def feasibility(robot, plan_id, t0, t1, lo, hi, **over):
         KeyValue(key=k, value=v) for k, v in values.items()])])
 
 
-def publish_when_matched(pub, msg, timeout=15.0):
-    deadline = time.monotonic() + timeout
-    while pub.get_subscription_count() < 1:
-        assert time.monotonic() < deadline, f"nobody subscribes {pub.topic_name}"
-        time.sleep(0.02)
+def publish_when_matched(ros_graph, pub, msg) -> None:
+    """Publish ``msg`` once the referee's subscription has matched ``pub`` (volatile)."""
+    ros_graph.wait_for_subscribers([pub])
     pub.publish(msg)
 
 
@@ -81,16 +79,16 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
         assert time.monotonic() < deadline, "referee never subscribed, or the thrower never advertised"
         time.sleep(0.05)
     feas = {r: node.create_publisher(DiagnosticArray, f"/{r}/feasibility", RELIABLE) for r in ("left", "right")}
-    publish_when_matched(feas["left"], feasibility("left", "bad", 0.0, 1.0, -1.0, 1.0, bounds=None))  # no bounds
+    publish_when_matched(ros_graph, feas["left"], feasibility("left", "bad", 0.0, 1.0, -1.0, 1.0, bounds=None))  # no bounds
     bad_request = MultiDOFJointTrajectory()
     bad_request.header.frame_id = "table"                                                      # not right_base
-    publish_when_matched(node.create_publisher(MultiDOFJointTrajectory, "/right/hit_request", RELIABLE), bad_request)
+    publish_when_matched(ros_graph, node.create_publisher(MultiDOFJointTrajectory, "/right/hit_request", RELIABLE), bad_request)
     assert ros_graph.group.wait_for_output("referee", "rejected /left/feasibility: values[bounds]", 10)
     assert ros_graph.group.wait_for_output("referee", "rejected /right/hit_request: header.frame_id", 10)
     # a joint state whose applied torques are NaN: its positions count, its efforts do not
     bad_state = JointState(name=[f"left_joint_{i}" for i in (1, 2, 3)], position=[0.0] * 3, velocity=[0.0] * 3,
                            effort=[float("nan"), 0.0, 0.0])
-    publish_when_matched(node.create_publisher(JointState, "/left/joint_states", RELIABLE), bad_state)
+    publish_when_matched(ros_graph, node.create_publisher(JointState, "/left/joint_states", RELIABLE), bad_state)
     assert ros_graph.group.wait_for_output("referee", "rejected /left/joint_states: effort", 10)
     ros_graph.start([sim, *cells.controller_nodes()])
 
@@ -114,8 +112,8 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
     # in finish(), so the window must end before that plus a score period. In one loaded CI
     # run it ended 0.1-0.3 s before a 3.8 s end: the last score counted 298 of 299 samples.
     assert t1 < MAX_SIM_TIME - 0.4, f"the graph came up too late (sim time {last[0]})"
-    publish_when_matched(feas["left"], feasibility("left", "probe-left", t0, t1, -18.4, 18.4))
-    publish_when_matched(feas["right"], feasibility("right", "probe-right", t0, t1, 0.0, 0.0))
+    publish_when_matched(ros_graph, feas["left"], feasibility("left", "probe-left", t0, t1, -18.4, 18.4))
+    publish_when_matched(ros_graph, feas["right"], feasibility("right", "probe-right", t0, t1, 0.0, 0.0))
 
     deadline = time.monotonic() + 60
     while ros_graph.group.poll()["air_table_sim"] is None:      # max_sim_time ends the sim

@@ -73,14 +73,6 @@ def feasibility(robot, plan_id, t0, tm, t1, lo, hi) -> DiagnosticArray:
         KeyValue(key=k, value=v) for k, v in values.items()])])
 
 
-def wait_matched(pubs, timeout=30.0) -> None:
-    deadline = time.monotonic() + timeout
-    for pub in pubs:
-        while pub.get_subscription_count() < 1:
-            assert time.monotonic() < deadline, f"nobody subscribes {pub.topic_name}"
-            time.sleep(0.02)
-
-
 def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(ros_graph, tmp_path):
     from volley_planner.hit_request import HitRequest, to_msg
 
@@ -110,7 +102,7 @@ def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(
     effort = node.create_publisher(JointState, "/right/effort_command", DEEP)
     feas = node.create_publisher(DiagnosticArray, "/right/feasibility", RELIABLE)
     requests = node.create_publisher(MultiDOFJointTrajectory, "/left/hit_request", RELIABLE)
-    wait_matched([*gt.values(), *sets.values(), *joints.values(), effort, feas, requests])
+    ros_graph.wait_for_subscribers([*gt.values(), *sets.values(), *joints.values(), effort, feas, requests])
 
     # A repeated puck name is a bad parameter: that referee says so and exits 2.
     deadline = time.monotonic() + 30
