@@ -7,7 +7,9 @@ one run (the machine is shared: read the ratios):
 
 1. in process, the same seeded requests near the paper example (Sec. V-D; +-3 cm, +-0.2 m/s,
    t_h 0.45-0.6 s ahead, each from rest):
-   a. the bare ``Algorithm1.plan`` call (the baseline),
+   a. the bare ``Algorithm1.plan`` call (the baseline; as the node runs it, with the 1 kHz
+      loop's own error in the bounds), beside the same call with the warm start at tau_nom
+      and with the continuous-time loop alone (volley_planner.sampled_loop),
    b. ``OnlinePlanner.decide + commit`` (start time, start state, trajectory arrays),
    c. b + the ROS messages the node publishes (JointTrajectory, feasibility DiagnosticArray);
 2. across processes: the real ``deformation_planner`` node (its own process, /clock published
@@ -36,6 +38,7 @@ from volley_planner.hit_request import HitRequest, to_msg
 from volley_planner.motion_database import MotionDatabase
 from volley_planner.online_planner import OnlineConfig, OnlinePlanner, interpolation_error
 from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
+from volley_planner.sampled_loop import SampledLoop
 
 HERE = Path(__file__).resolve().parent
 BUDGET = 0.05     # generous, so that the figures are not cut by the budget
@@ -85,12 +88,16 @@ def stats(ms: list[float]) -> dict:
 def in_process(n: int) -> dict:
     from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
     cell = load_cell()
-    planner = a1.Algorithm1(MotionDatabase.load(), cell)
-    # the warm start learnt at tau_nom itself (before warm_start_torque_fraction), side by side
-    at_tau_nom = a1.Algorithm1(MotionDatabase.load(), cell, warm_start_torque_fraction=1.0)
+    # as the node runs it: with the 1 kHz loop's own error in the bounds (sampled_loop)
+    loop = SampledLoop(point_period=OnlineConfig().point_period)
+    planner = a1.Algorithm1(MotionDatabase.load(), cell, sampled_loop=loop)
+    # side by side: the warm start learnt at tau_nom itself (before warm_start_torque_fraction),
+    # and the continuous-time loop alone (before the sampled loop)
+    at_tau_nom = a1.Algorithm1(MotionDatabase.load(), cell, warm_start_torque_fraction=1.0, sampled_loop=loop)
+    continuous = a1.Algorithm1(MotionDatabase.load(), cell)
     names = ["left_joint_1", "left_joint_2", "left_joint_3"]
     bare, online, full, verdicts = [], [], [], []
-    bare_tau_nom, passes, passes_tau_nom = [], [], []
+    bare_tau_nom, bare_continuous, passes, passes_tau_nom = [], [], [], []
     op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=BUDGET))
     clock = time.perf_counter
     for req in requests(n):
@@ -106,6 +113,9 @@ def in_process(n: int) -> dict:
         t0 = clock()
         r0 = at_tau_nom.plan(inp)
         bare_tau_nom.append((clock() - t0) * 1e3)
+        t0 = clock()
+        continuous.plan(inp)
+        bare_continuous.append((clock() - t0) * 1e3)
         passes.append(1 + sum(v.refinements for v in r.tried))
         passes_tau_nom.append(1 + sum(v.refinements for v in r0.tried))
         # b: decide + commit; c: and the messages
@@ -125,6 +135,7 @@ def in_process(n: int) -> dict:
         del msg
     return {"bare_plan": stats(bare), "online_decide_commit": stats(online), "online_with_messages": stats(full),
             "bare_plan_warm_start_at_tau_nom": stats(bare_tau_nom),
+            "bare_plan_continuous_loop_only": stats(bare_continuous),
             "certificate_passes": {"warm_start_fraction": float(np.mean(passes)),
                                    "warm_start_at_tau_nom": float(np.mean(passes_tau_nom))},
             "executed": verdicts.count("execute"), "requests": n}
@@ -251,6 +262,7 @@ def main() -> int:
     print(f"certificate passes per plan: {cp['warm_start_fraction']:.2f} (warm start at "
           f"{a1.Algorithm1.WARM_START_TORQUE_FRACTION} tau_nom), {cp['warm_start_at_tau_nom']:.2f} (at tau_nom)")
     rows = [("bare plan, warm start at tau_nom (before)", res["in_process"]["bare_plan_warm_start_at_tau_nom"]),
+            ("bare plan, continuous-time loop only (before)", res["in_process"]["bare_plan_continuous_loop_only"]),
             ("online decide+commit", res["in_process"]["online_decide_commit"]),
             ("+ ROS messages", res["in_process"]["online_with_messages"]),
             ("node: request -> trajectory", res["across_processes"]["request_to_trajectory"]),

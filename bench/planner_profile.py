@@ -3,7 +3,8 @@
     python bench/planner_profile.py [--requests 60] [--top 25]
 
 Plans the seeded requests of ``bench/planner_latency.py`` (near the paper example, each from
-rest) with the bare ``Algorithm1.plan`` call, times them, then plans them again under
+rest) with the bare ``Algorithm1.plan`` call as the node runs it (the 1 kHz loop's own error
+in the bounds, volley_planner.sampled_loop), times them, then plans them again under
 cProfile and prints, per phase of ``plan``, the share of the profiled time and the calls per
 plan, followed by the top functions by cumulative time. The phase shares are ratios within
 one profiled run (cProfile slows every call alike), so they hold on a busy machine too; the
@@ -28,6 +29,7 @@ from volley_description import load_cell  # noqa: E402
 from volley_planner import algorithm1 as a1  # noqa: E402
 from volley_planner.motion_database import MotionDatabase  # noqa: E402
 from volley_planner.online_planner import OnlineConfig, OnlinePlanner  # noqa: E402
+from volley_planner.sampled_loop import SampledLoop  # noqa: E402
 
 #: phases of Algorithm1.plan: (label, module file, function name)
 PHASES = [("certify (bounds + refinement)", "algorithm1.py", "_certify"),
@@ -38,8 +40,9 @@ PHASES = [("certify (bounds + refinement)", "algorithm1.py", "_certify"),
 
 
 def inputs(n: int) -> list:
-    planner = a1.Algorithm1(MotionDatabase.load(), load_cell())
-    op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=pl.BUDGET))
+    cfg = OnlineConfig(compute_budget=pl.BUDGET)
+    planner = a1.Algorithm1(MotionDatabase.load(), load_cell(), sampled_loop=SampledLoop(point_period=cfg.point_period))
+    op = OnlinePlanner(planner, "left", cfg)
     out = []
     for req in pl.requests(n):
         d = op.decide(req, req.t_request)

@@ -23,12 +23,6 @@ KNOWN_BOUNDS = {"timing", "compute_budget", "reach", "joint_position", "joint_ve
 
 
 @pytest.fixture(scope="module")
-def cell():
-    from volley_description import load_cell
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
 def db():
     return MotionDatabase.load(source_directory())
 
@@ -36,12 +30,6 @@ def db():
 @pytest.fixture(scope="module")
 def planner(db, cell):
     return a1.Algorithm1(db, cell)
-
-
-@pytest.fixture(scope="module")
-def arm(cell):
-    from volley_description.arm_model import build_arm_model
-    return build_arm_model(cell, "left")
 
 
 def request(hit=PAPER_HIT, velocity=PAPER_HIT_VELOCITY, t_hit=PAPER_T_HIT, t_final=PAPER_T_FINAL, budget=10.0, **kw):

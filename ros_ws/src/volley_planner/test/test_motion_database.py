@@ -18,18 +18,6 @@ from planner_reference import pin_task, pin_tau, wrap
 
 
 @pytest.fixture(scope="module")
-def cell():
-    from volley_description import load_cell
-    return load_cell()
-
-
-@pytest.fixture(scope="module")
-def arm(cell):
-    from volley_description.arm_model import build_arm_model
-    return build_arm_model(cell, "left")
-
-
-@pytest.fixture(scope="module")
 def params(cell):
     return om.ArmParameters.from_cell(cell, "left")
 

@@ -28,7 +28,9 @@ The loop (Algorithm 1, Sec. II-B; Sec. V-B):
    d. *certify* it (Sec. IV): kinematic bounds on the superimposed grid (eqs. 19, 24-26;
       reach / singularity, joint range, optional speed and acceleration limits) and torque
       bounds with the requested method (analytic, mixed, inf-norm; eqs. 27-39, disturbance
-      and an optional contact around the hit). Intervals whose bound exceeds a limit are
+      and an optional contact around the hit; with ``sampled_loop``, the 1 kHz loop's own
+      tracking error predicted from the samples of c, :mod:`sampled_loop`). Intervals whose
+      bound exceeds a limit are
       split and re-bounded (adaptive refinement, below); the first motion whose every
       interval is certified is returned.
 3. Stop ("stop" verdict) when no motion is certified or the budget is spent, with reasons.
@@ -126,6 +128,7 @@ from .deformation import BoundaryConditions, deform_trajectory
 from .intervals import EPS, _stack
 from .kinematic_bounds import (KinematicBounds, OriginalBounds, TaskBounds, equitemporal_grid, kinematic_bounds,
                                superimposed_grid)
+from .sampled_loop import LoopError, SampledLoop, sampled_loop_error
 from .torque_bounds import (TORQUE_BOUND_METHODS, ContactDisturbance, Disturbance, PDGains, TorqueBounds,
                             contact_torque_from_force)
 
@@ -444,7 +447,10 @@ class Algorithm1:
     level 0; ``time_scale_range``: admissible s = stored / requested phase duration;
     ``dt``: sampling of the result; ``warm_start``: learn a refinement grid per motion at
     construction, refined to ``warm_start_torque_fraction`` x tau_nom (:meth:`_learn_grid`);
-    ``clock``: seconds, for the compute budget."""
+    ``clock``: seconds, for the compute budget; ``sampled_loop``: a
+    :class:`sampled_loop.SampledLoop` (its ``dt`` must be ``dt``) to include the sampled
+    control loop's own tracking error in the torque bounds, or None for the continuous-time
+    loop of Sec. IV-C alone."""
 
     #: default of ``warm_start_torque_fraction`` (:meth:`_learn_grid`)
     WARM_START_TORQUE_FRACTION = 0.8
@@ -453,7 +459,7 @@ class Algorithm1:
                  max_refinements: int = 3, split: int = 4, max_intervals: int = 600,
                  initial_intervals: int = 0, time_scale_range: tuple = (0.5, 2.0), dt: float = DT,
                  warm_start: bool = True, warm_start_torque_fraction: float = WARM_START_TORQUE_FRACTION,
-                 clock: Callable[[], float] = time.perf_counter):
+                 clock: Callable[[], float] = time.perf_counter, sampled_loop: SampledLoop | None = None):
         self.cell = cell
         self.arm = cell.kinematics()
         self.params = om.ArmParameters.from_cell(cell, "left")
@@ -475,6 +481,10 @@ class Algorithm1:
         self.time_scale_range = (float(time_scale_range[0]), float(time_scale_range[1]))
         self.dt = float(dt)
         self.clock = clock
+        if sampled_loop is not None and abs(sampled_loop.dt - self.dt) > 1e-12:
+            raise ValueError(f"the sampled loop's dt ({sampled_loop.dt} s) must be the sampling dt ({self.dt} s): "
+                             "its error is predicted on the 1 ms samples")
+        self.sampled_loop = sampled_loop
         self.motions = []
         for i, m in enumerate(database):
             ob = m.original_bounds()
@@ -514,10 +524,12 @@ class Algorithm1:
                             ReturnToRest(self.rest, m.t_final), compute_budget=math.inf)
         pp, ob, _ = self._retime(m, inp)
         motion, _ = self._deform(m, inp, pp, (1.0, 1.0))
+        loop_error = self._loop_error(self._samples(motion)[1], m.t_hit)
 
         def certify(refine, **kw):
             v = CandidateVerdict(m.name, m.index, 0.0, (0.0, 0.0, 0.0), (1.0, 1.0), "")
-            return self._certify(m, inp, motion, ob, [], refine, v, lambda: 0.0, math.inf, **kw)
+            return self._certify(m, inp, motion, ob, [], refine, v, lambda: 0.0, math.inf,
+                                 loop_error=loop_error, **kw)
         ok, kin, _ = certify(np.zeros(0))
         cap = self.max_intervals // 2
         if self.warm_start_torque_fraction < 1.0 and kin.grid.n_intervals < cap:
@@ -750,11 +762,12 @@ class Algorithm1:
         ts = inp.t_motion_start
         hint = np.where(u <= 1.0, ts + u * (th - ts), th + (u - 1.0) * (tf - th))
         hint = hint[(hint > t0) & (hint < tf)]
-        ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget)
+        ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget,
+                                    loop_error=self._loop_error(joints, th))
         return (motion, task, joints, kin, tb) if ok else None
 
     def _certify(self, m, inp, motion, ob, extra, refine, verdict, elapsed, budget, tau_limit=None,
-                 max_intervals=None):
+                 max_intervals=None, loop_error: LoopError | None = None):
         """Kinematic and torque bounds, splitting failing intervals (module docstring), the
         torque bounds against ``tau_limit`` (default tau_nom). Returns (certified, last
         KinematicBounds, last TorqueBounds); fills the verdict."""
@@ -772,7 +785,7 @@ class Algorithm1:
             # the original pieces are restricted to the sub-intervals
             mode = "precomputed" if level == 0 and refine.size == 0 else "restrict"
             kin = kinematic_bounds(self.arm, ob, motion.spline, extra_grids=(*extra, refine), original_mode=mode)
-            tb = self._torque_bounds(kin, inp)
+            tb = self._torque_bounds(kin, inp, loop_error)
             bad, reasons = self._bound_violations(m.name, kin, tb, tau_limit)
             verdict.n_intervals, verdict.refinements = kin.grid.n_intervals, level
             if not bad.any():
@@ -793,7 +806,15 @@ class Algorithm1:
             refine = np.union1d(refine, pts.ravel())
         return False, kin, tb  # pragma: no cover
 
-    def _torque_bounds(self, kin: KinematicBounds, inp: PlanningInput) -> TorqueBounds:
+    def _loop_error(self, joints: JointTrajectorySamples, t_hit: float) -> LoopError | None:
+        """The sampled loop's own error along the 1 ms samples (None: not modelled)."""
+        if self.sampled_loop is None:
+            return None
+        return sampled_loop_error(joints.t, joints.q, joints.qd, joints.qdd, self.gains, self.dyn, self.sampled_loop,
+                                  t_hit=t_hit)
+
+    def _torque_bounds(self, kin: KinematicBounds, inp: PlanningInput,
+                       loop_error: LoopError | None = None) -> TorqueBounds:
         dist = inp.disturbance
         c = inp.hit_contact
         if c is not None:
@@ -803,7 +824,8 @@ class Algorithm1:
             th = float(inp.t_hit)
             dist = Disturbance(dist.tau_dist, ContactDisturbance(th - c.before, th + c.after, center, radius),
                                dist.delta_m, dist.initial_error)
-        return TORQUE_BOUND_METHODS[inp.bound_method](kin, self.dyn, self.gains, dist)
+        loop = None if loop_error is None else loop_error.on_grid(kin.grid.times)
+        return TORQUE_BOUND_METHODS[inp.bound_method](kin, self.dyn, self.gains, dist, loop=loop)
 
     # ------------------------------------------------------------------ violations
     def _sample_violations(self, name: str, js: JointTrajectorySamples, grid) -> list[Reason]:

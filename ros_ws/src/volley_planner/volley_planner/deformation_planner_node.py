@@ -63,6 +63,7 @@ from .hit_request import HitRequestError, from_msg
 from .motion_database import MotionDatabase
 from .online_planner import (HELD, IGNORED, QUEUED, Decision, OnlineConfig, OnlinePlanner, ReplanThresholds, TrackingError,
                              TrajectoryArrays)
+from .sampled_loop import SampledLoop
 from .torque_bounds import TORQUE_BOUND_METHODS
 
 
@@ -134,8 +135,10 @@ class DeformationPlannerNode(Node):
         cell = load_cell(p["cell_file"] or None)
         db = MotionDatabase.load(p["motion_database"] or None)
         t0 = time.perf_counter()
+        loop = (SampledLoop(point_period=p["trajectory_point_period"], relative_margin=p["sampled_loop_margin"])
+                if p["sampled_loop_error"] else None)
         planner = Algorithm1(db, cell, warm_start=p["warm_start"],
-                             warm_start_torque_fraction=p["warm_start_torque_fraction"])
+                             warm_start_torque_fraction=p["warm_start_torque_fraction"], sampled_loop=loop)
         t_init = time.perf_counter() - t0
         # phase 2 is re-timed by s = 1 / scale, which Algorithm 1 allows within time_scale_range
         scales, (lo, hi) = list(p["return_duration_scales"]), planner.time_scale_range
@@ -200,7 +203,10 @@ class DeformationPlannerNode(Node):
             self.get_logger().warning("use_sim_time is false: hit requests are stamped in sim time")
         self.get_logger().info(
             f"deformation planner for {robot}: {len(db)} motions ({', '.join(db.names)}), "
-            f"{p['bound_method']} bounds, compute budget {p['compute_budget'] * 1e3:.1f} ms, points every "
+            f"{p['bound_method']} bounds"
+            + (f" with the 1 kHz loop's own error (margin {p['sampled_loop_margin']:g})" if loop else
+               " (continuous-time loop only)")
+            + f", compute budget {p['compute_budget'] * 1e3:.1f} ms, points every "
             f"{p['trajectory_point_period'] * 1e3:.0f} ms, warm start "
             + (f"on, refined to {p['warm_start_torque_fraction']:.2f} tau_nom (hints of "
                f"{min(r[1] for r in planner.warm_start_report)}-{max(r[1] for r in planner.warm_start_report)} "
@@ -241,6 +247,12 @@ class DeformationPlannerNode(Node):
             "trajectory_point_period": (0.005, "spacing of the joint_trajectory points, s (the 1 ms samples "
                                                "before the hit, the hit and the end are always points)",
                                         fr(0.001, 0.05)),
+            "sampled_loop_error": (True, "include the 1 kHz loop's own tracking error (torque held for 1 ms "
+                                         "on the simulator's semi-implicit steps, volley_planner.sampled_loop) "
+                                         "in the torque bounds; false: the continuous-time loop of Sec. IV-C "
+                                         "only, whose bounds the commanded torque can leave by ~0.02 Nm", {}),
+            "sampled_loop_margin": (0.05, "relative widening of the predicted loop error (the prediction is "
+                                          "within 3e-4 of MuJoCo's; test_sampled_loop.py)", fr(0.0, 1.0)),
             "warm_start": (True, "certify every database motion once at start-up and reuse its refinement "
                                  "grid (algorithm1)", {}),
             "warm_start_torque_fraction": (0.8, "the warm start refines each motion's grid further as if the "

@@ -101,6 +101,7 @@ import numpy as np
 from .algorithm1 import (DT, EXECUTE, STOP, Algorithm1, Disturbance, HitContact, PlanningInput, PlanningResult,
                          ReturnToRest, TaskState)
 from .hit_request import HitRequest
+from .sampled_loop import point_indices
 from .torque_bounds import TORQUE_BOUND_METHODS
 
 IGNORED = "ignored"
@@ -265,19 +266,6 @@ class TrajectoryArrays:
         return (self.start_ns + self.times_from_start_ns) * 1e-9
 
 
-def point_indices(t: np.ndarray, t_hit: float, period: float, dt: float = DT) -> np.ndarray:
-    """Indices of the 1 ms samples ``t`` sent as points: every ``period`` from the start, the
-    sample before the hit and the hit (the acceleration jumps at t_hit, Sec. III: the jump
-    only spoils one 1 ms segment) and the final sample."""
-    step = max(1, int(round(period / dt)))
-    idx = set(range(0, len(t), step))
-    idx.add(len(t) - 1)
-    h = int(np.argmin(np.abs(t - t_hit)))
-    if abs(t[h] - t_hit) < 1e-9:
-        idx.update({h, max(h - 1, 0)})
-    return np.array(sorted(idx), dtype=np.int64)
-
-
 def trajectory_arrays(result: PlanningResult, t_hit: float, period: float) -> TrajectoryArrays:
     """The message points of a feasible result (see :func:`point_indices`)."""
     tr = result.trajectory
@@ -352,10 +340,11 @@ class Decision:
                                                 "ed": [float(v) for v in self.initial_error[1]]}))]
         if ok:
             b = r.bounds
-            # "e"/"ed": the certified |e|, |ė| tracking-error bounds per interval (eq. 30)
+            # "e"/"ed": the certified |e|, |ė| tracking-error bounds per interval (eq. 30), with
+            # the sampled loop's own error where Algorithm 1 models it (sampled_loop)
             values.append(("bounds", json.dumps({"t": b.grid_times.tolist(), "lo": b.tau.lo.tolist(),
-                                                 "hi": b.tau.hi.tolist(), "e": np.asarray(b.e).tolist(),
-                                                 "ed": np.asarray(b.ed).tolist()})))
+                                                 "hi": b.tau.hi.tolist(), "e": np.asarray(b.e_total).tolist(),
+                                                 "ed": np.asarray(b.ed_total).tolist()})))
         return values
 
 
@@ -392,6 +381,11 @@ class OnlinePlanner:
         self.robot = robot
         self.config = config
         self.wall = wall_clock
+        loop = planner.sampled_loop
+        if loop is not None and (loop.point_period is None or abs(loop.point_period - config.point_period) > 1e-12):
+            # the loop's error is predicted for the reference the controller interpolates
+            raise ValueError(f"Algorithm 1's sampled loop assumes points every {loop.point_period} s, the "
+                             f"trajectories carry one every {config.point_period} s")
         self.rest = TaskState(planner.rest)
         self.active: ActivePlan | None = None
         self.last_stopped: HitRequest | None = None

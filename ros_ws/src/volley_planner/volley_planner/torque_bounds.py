@@ -53,6 +53,15 @@ Torque bounds, per joint and interval, three methods:
 
 All three bound the torque the controller commands (what saturates); the paper's eq. 37
 additionally adds ``||tau_ext_dist||`` which the command does not contain.
+
+The sampled loop (``loop``, :mod:`sampled_loop`): the cell's controller runs every 1 ms with
+the torque held, on a semi-implicitly integrated plant, and tracks its interpolation of the
+trajectory points; that loop has an error of its own even with an exact model (0.2-2 mrad,
+with ``u`` a few hundredths of a Nm). Given its prediction per interval (``LoopOffsets``),
+every method evaluates the torque on ``[q] = [q_d] + [e_loop] + [e]``,
+``[qd] = [qd_d] + [ed_loop] + [ed]`` and ``[qdd_d] + [u_loop] + [u]``, where ``[e], [ed]``
+and ``[u]`` are the certified (continuous-time) parts above: the error equations are
+linear, so the two superpose.
 """
 from __future__ import annotations
 
@@ -65,6 +74,7 @@ from . import intervals as ia
 from .arm_dynamics import ArmDynamics
 from .intervals import EPS, Interval, _gamma, _up
 from .kinematic_bounds import KinematicBounds
+from .sampled_loop import LoopOffsets
 
 PAPER_KP = (1369.0, 1089.0, 841.0)
 PAPER_KV = (74.0, 66.0, 58.0)
@@ -125,7 +135,8 @@ class TorqueBounds:
     ``tau``: Interval (K, 3) of commanded joint torques; ``e``, ``ed``: (K, 3) bounds of
     ``|e|``, ``|ed|``; ``w``: (K, 3) bound of ``|M_p^-1 tau_dist|``; ``lambda_m``: Interval (K,)
     eigenvalue enclosure of [M] (mixed, inf-norm); ``tau_norm``: (K,) matrix-norm bound
-    (inf-norm only); ``certified``: the error-bound certificate succeeded."""
+    (inf-norm only); ``certified``: the error-bound certificate succeeded; ``loop``: the
+    sampled loop's own error the bounds include (:mod:`sampled_loop`), or None."""
     method: str
     grid_times: np.ndarray
     tau: Interval
@@ -135,6 +146,17 @@ class TorqueBounds:
     lambda_m: Interval | None = None
     tau_norm: np.ndarray | None = None
     certified: bool = True
+    loop: LoopOffsets | None = None
+
+    @property
+    def e_total(self) -> np.ndarray:
+        """``(K, 3)`` bound of the whole ``|e|``: the certified part plus the sampled loop's."""
+        return self.e if self.loop is None else _up(self.e + self.loop.e.mag)
+
+    @property
+    def ed_total(self) -> np.ndarray:
+        """``(K, 3)`` bound of the whole ``|ė|``."""
+        return self.ed if self.loop is None else _up(self.ed + self.loop.ed.mag)
 
     @property
     def tau_abs_max(self) -> np.ndarray:
@@ -304,15 +326,33 @@ def _contact_profile(times, contact: ContactDisturbance | None):
     return radius, Interval(lo, hi)
 
 
+def _cumulative(x: Interval) -> Interval:
+    """Running sums over the joints (absolute link angles/velocities from relative ones)."""
+    parts = [x[..., 0]]
+    for i in range(1, x.shape[-1]):
+        parts.append(parts[-1] + x[..., i])
+    return ia.stack(parts, -1)
+
+
 class _Setup:
     """What all methods share for one motion and disturbance."""
 
-    def __init__(self, kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains, dist: Disturbance):
+    def __init__(self, kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains, dist: Disturbance,
+                 loop: LoopOffsets | None = None):
         self.kin, self.dyn, self.gains, self.dist = kin, dyn, gains, dist
         self.times = kin.grid.times
         self.contact_radius, self.tau_ext_c = _contact_profile(self.times, dist.contact)
         self.d_ext = self.contact_radius + dist.tau_dist                     # (K, 3)
-        self.qdd_mag = kin.qdd.mag
+        # the reference boxes the certified error is added to: [q_d], [qd_d], [qdd_d], shifted
+        # by the sampled loop's own error and PD action (sampled_loop) where it is modelled
+        self.q_ref, self.theta_ref = kin.q, kin.theta
+        self.qd_ref, self.omega_ref = kin.qd, kin.omega
+        self.acc_ref = kin.qdd
+        if loop is not None:
+            self.q_ref, self.theta_ref = kin.q + loop.e, kin.theta + _cumulative(loop.e)
+            self.qd_ref, self.omega_ref = kin.qd + loop.ed, kin.omega + _cumulative(loop.ed)
+            self.acc_ref = kin.qdd + loop.u
+        self.qdd_mag = self.acc_ref.mag                                      # |qdd_d + u_loop|
         self.zero = (not np.any(self.d_ext)) and (dist.delta_m is None or not np.any(dist.delta_m)) \
             and (dist.initial_error is None or not np.any(dist.initial_error))
 
@@ -326,15 +366,15 @@ class _Setup:
     def q_box(self, e):
         """[q] = [q_d] + [-e, e] and the absolute angles."""
         ei = Interval.symmetric(e)
-        q = self.kin.q + ei
+        q = self.q_ref + ei
         ce = np.cumsum(e, axis=-1) * (1 + 4 * EPS)
-        theta = self.kin.theta + Interval.symmetric(ce)
+        theta = self.theta_ref + Interval.symmetric(ce)
         return q, theta
 
     def qd_box(self, ed):
-        qd = self.kin.qd + Interval.symmetric(ed)
+        qd = self.qd_ref + Interval.symmetric(ed)
         ce = np.cumsum(ed, axis=-1) * (1 + 4 * EPS)
-        omega = self.kin.omega + Interval.symmetric(ce)
+        omega = self.omega_ref + Interval.symmetric(ce)
         return qd, omega
 
     def plant_mass_matrix(self, m: Interval) -> Interval:
@@ -351,7 +391,7 @@ def _certified_errors(setup: _Setup, w_from_mass, estimate_w):
     k = times.size - 1
     if setup.zero:
         z = np.zeros((k, 3))
-        m = setup.dyn.mass_matrix_interval(setup.kin.q)
+        m = setup.dyn.mass_matrix_interval(setup.q_ref)
         return z, z, z, m, True
     if init is not None and not np.any(setup.d_ext) and setup.dist.delta_m is None:
         # Only an initial error: w = M_p^-1 tau_dist = 0 whatever [M] is, so the error is the
@@ -383,14 +423,14 @@ def _certified_errors(setup: _Setup, w_from_mass, estimate_w):
         e_g = np.maximum(1.5 * e, e_g) + 1e-12
         ed_g = np.maximum(1.5 * ed, ed_g) + 1e-12
     inf = np.full((k, 3), np.inf)
-    return inf, inf, inf, setup.dyn.mass_matrix_interval(setup.kin.q), False
+    return inf, inf, inf, setup.dyn.mass_matrix_interval(setup.q_ref), False
 
 
 def _torque_analytic_form(setup: _Setup, m: Interval, e, ed) -> Interval:
     """Eq. 32 with eq. 33: ``[M]([qdd_d] + [u]) + [N]([q], [qd]) + [tau_ext_c]``."""
     gains = setup.gains
     u_rad = _up(gains.kp * e + gains.kv * ed)
-    a = setup.kin.qdd + Interval.symmetric(u_rad)
+    a = setup.acc_ref + Interval.symmetric(u_rad)
     q, theta = setup.q_box(e)
     qd, omega = setup.qd_box(ed)
     n = setup.dyn.nonlinear_interval(q, qd, omega, theta)
@@ -403,10 +443,11 @@ def _unbounded(shape) -> Interval:
 
 # ---------------------------------------------------------------------- the three methods
 def torque_bounds_analytic(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
-                           disturbance: Disturbance = Disturbance()) -> TorqueBounds:
+                           disturbance: Disturbance = Disturbance(),
+                           loop: LoopOffsets | None = None) -> TorqueBounds:
     """Analytic bounds (eqs. 30-33): ``[M^-1]`` by adj/det (eq. 31), certified ``[e], [ed]``,
     ``[tau] = [M]([qdd_d] + [u]) + [N] + tau_ext_c``."""
-    setup = _Setup(kin, dyn, gains, disturbance)
+    setup = _Setup(kin, dyn, gains, disturbance, loop)
 
     def w_from_mass(mp, d):
         minv = inverse_mass_matrix_adj_det(mp)
@@ -419,15 +460,16 @@ def torque_bounds_analytic(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
 
     e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
     tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
-    return TorqueBounds("analytic", kin.grid.times, tau, e, ed, w, certified=ok)
+    return TorqueBounds("analytic", kin.grid.times, tau, e, ed, w, certified=ok, loop=loop)
 
 
 def torque_bounds_mixed(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
-                        disturbance: Disturbance = Disturbance()) -> TorqueBounds:
+                        disturbance: Disturbance = Disturbance(),
+                        loop: LoopOffsets | None = None) -> TorqueBounds:
     """Mixed bounds (eqs. 38-39): the analytic form of eq. 32 with
     ``[M^-1] subset [-1, 1] sqrt(3) / lambda_min J_3`` (eq. 38), ``lambda_min`` the lower end of
     the Rohn enclosure (eq. 39) of the plant's [M] on the interval."""
-    setup = _Setup(kin, dyn, gains, disturbance)
+    setup = _Setup(kin, dyn, gains, disturbance, loop)
     sqrt_m = np.sqrt(3.0) * (1 + 2 * EPS)
     store = {}
 
@@ -446,13 +488,14 @@ def torque_bounds_mixed(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains =
     e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
     lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
     tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
-    return TorqueBounds("mixed", kin.grid.times, tau, e, ed, w, lambda_m=lam, certified=ok)
+    return TorqueBounds("mixed", kin.grid.times, tau, e, ed, w, lambda_m=lam, certified=ok, loop=loop)
 
 
 def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
-                           disturbance: Disturbance = Disturbance()) -> TorqueBounds:
+                           disturbance: Disturbance = Disturbance(),
+                           loop: LoopOffsets | None = None) -> TorqueBounds:
     """Infinity-norm bounds (eqs. 34-37, Appendix C), per joint and as the matrix norm."""
-    setup = _Setup(kin, dyn, gains, disturbance)
+    setup = _Setup(kin, dyn, gains, disturbance, loop)
     store = {}
 
     def w_from_mass(mp, d):
@@ -475,8 +518,8 @@ def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
     cbar = dyn.coriolis_norm_coefficients(q)
     gbar = dyn.gravity_interval(q, theta).mag
     u_inf = _up((gains.kp * e + gains.kv * ed).max(axis=-1))
-    qdd_inf = kin.qdd.mag.max(axis=-1)
-    qd_mag = kin.qd.mag
+    qdd_inf = setup.qdd_mag.max(axis=-1)
+    qd_mag = setup.qd_ref.mag
     v_inf = _up((qd_mag + ed).max(axis=-1))
     fbar = _up(dyn.viscous_friction * (qd_mag + ed) + dyn.coulomb_friction)
     ext = setup.tau_ext_c.mag
@@ -488,7 +531,7 @@ def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
         tau_i = np.full(e.shape, np.inf)
         tau_norm = np.full(e.shape[0], np.inf)
     return TorqueBounds("inf_norm", kin.grid.times, Interval(-tau_i, tau_i), e, ed, w,
-                        lambda_m=lam, tau_norm=tau_norm, certified=ok)
+                        lambda_m=lam, tau_norm=tau_norm, certified=ok, loop=loop)
 
 
 def _quiet(fn):

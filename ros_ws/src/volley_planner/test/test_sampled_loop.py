@@ -1,0 +1,163 @@
+"""The sampled loop's own tracking error (volley_planner.sampled_loop) against MuJoCo.
+
+The plant is the cell's MuJoCo model (1 ms semi-implicit steps); the controller is CT + PD on
+the Pinocchio model of the same cell (RNEA at q̈_d + u, viscous friction), its torque held for
+a step, as the ct_pd_controller does. Nothing here uses the planner's closed-form dynamics.
+"""
+import numpy as np
+import pytest
+
+from volley_planner import algorithm1 as a1
+from volley_planner.arm_dynamics import ArmDynamics
+from volley_planner.motion_database import MotionDatabase, source_directory
+from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT
+from volley_planner.sampled_loop import LoopError, SampledLoop, hermite_reference, point_indices, sampled_loop_error
+from volley_planner.torque_bounds import PDGains
+
+
+def run_mujoco(cell, arm, q_d, qd_d, qdd_d, gains=PDGains(), tracked=None):
+    """CT + PD at every sample (1 ms) on MuJoCo, from the reference's first state: the
+    measured e, ė (against q_d) and the commanded torques at the samples (all but the last).
+    ``tracked``: (q, qd, qdd) the controller tracks instead of the samples (its
+    interpolation through the trajectory points)."""
+    q_c, qd_c, qdd_c = (q_d, qd_d, qdd_d) if tracked is None else tracked
+    import mujoco
+    import pinocchio as pin
+    data_pin = arm.data()
+    idx = cell.arms["left"]
+    d = cell.make_data()
+    d.qpos[idx.qpos], d.qvel[idx.dof] = q_d[0], qd_d[0]
+    mujoco.mj_forward(cell.model, d)
+    e, ed, tau = [], [], []
+    for k in range(len(q_d) - 1):
+        q, qd = d.qpos[idx.qpos].copy(), d.qvel[idx.dof].copy()
+        u = -gains.kp * (q - q_c[k]) - gains.kv * (qd - qd_c[k])
+        t = pin.rnea(arm.model, data_pin, q, qd, qdd_c[k] + u) + arm.viscous_friction * qd
+        e.append(q - q_d[k]), ed.append(qd - qd_d[k]), tau.append(t)
+        d.ctrl[idx.ctrl] = t
+        mujoco.mj_step(cell.model, d)
+    return np.array(e), np.array(ed), np.array(tau)
+
+
+def smooth_reference(cell, n=2001, dt=1e-3):
+    """Each joint swings about rest, amplitude ramped in over 0.2 s (q, q̇, q̈ exact)."""
+    t = np.arange(n) * dt
+    amp, w = np.array([0.15, 0.2, 0.25]), np.array([4.0, 5.0, 6.0])
+    r = 1.0 - np.exp(-(t / 0.2) ** 2)
+    rd = 2.0 * t / 0.04 * np.exp(-(t / 0.2) ** 2)
+    rdd = (2.0 / 0.04 - 4.0 * t * t / 0.04 ** 2) * np.exp(-(t / 0.2) ** 2)
+    tt, r, rd, rdd = t[:, None], r[:, None], rd[:, None], rdd[:, None]
+    s, c = np.sin(w * tt), np.cos(w * tt)
+    q = cell.rest_q("left") + amp * r * s
+    qd = amp * (rd * s + r * w * c)
+    qdd = amp * (rdd * s + 2.0 * rd * w * c - r * w * w * s)
+    return t, q, qd, qdd
+
+
+def test_the_predicted_error_is_the_error_mujoco_produces(cell, arm):
+    t, q, qd, qdd = smooth_reference(cell)
+    e, ed, _ = run_mujoco(cell, arm, q, qd, qdd)
+    pred = sampled_loop_error(t, q, qd, qdd, PDGains(), ArmDynamics.from_cell(cell))
+    size = np.abs(e).max(axis=0)
+    # the loop's error is real (0.1-0.4 mrad here, the continuous certificate says 0) ...
+    assert np.all(size > 5e-5)
+    # ... and the recursion predicts it (measured: within 3e-4 of its size; 7 % without
+    # the implicit damping)
+    np.testing.assert_array_less(np.abs(pred.e[:-1] - e).max(axis=0), 2e-3 * size)
+    np.testing.assert_array_less(np.abs(pred.ed[:-1] - ed).max(axis=0), 2e-3 * np.abs(ed).max(axis=0))
+    rough = sampled_loop_error(t, q, qd, qdd, PDGains(), ArmDynamics.from_cell(cell),
+                               SampledLoop(implicit_damping=False))
+    assert np.abs(rough.e[:-1] - e).max() > 10 * np.abs(pred.e[:-1] - e).max()
+
+
+def test_on_grid_takes_the_hull_from_the_sample_before_to_the_sample_after_each_interval():
+    rng = np.random.default_rng(4)
+    t = np.arange(300) * 1e-3
+    x = rng.normal(size=(300, 3))
+    err = LoopError(t, x, 2 * x, 3 * x, SampledLoop(relative_margin=0.0, absolute_margin=0.0))
+    grid = np.unique(np.r_[0.0, np.sort(rng.uniform(0.0, t[-1], 60)), t[-1], 0.1, 0.1005, 0.1007])
+    off = err.on_grid(grid)
+    for i in range(grid.size - 1):
+        a = np.flatnonzero(t <= grid[i] + 1e-12)[-1]
+        b = np.flatnonzero(t >= grid[i + 1] - 1e-12)[0]
+        np.testing.assert_array_equal(off.e.lo[i], x[a:b + 1].min(axis=0))
+        np.testing.assert_array_equal(off.e.hi[i], x[a:b + 1].max(axis=0))
+        np.testing.assert_array_equal(off.u.hi[i], 3 * x[a:b + 1].max(axis=0))
+    wide = LoopError(t, x, x, x, SampledLoop(relative_margin=0.1, absolute_margin=1e-6)).on_grid(grid)
+    assert np.all(wide.e.hi - off.e.hi >= 0.1 * np.abs(off.e.hi) + 1e-6 - 1e-15)
+
+
+def controller_reference(tr, t_hit, period):
+    """The ct_pd_controller's own interpolation (volley_control.reference) through the points
+    the planner sends, at the 1 ms samples."""
+    from volley_control.reference import JointTrajectory
+    idx = point_indices(tr.t, t_hit, period)
+    ns = np.round(tr.t * 1e9).astype(np.int64)
+    ref = JointTrajectory(ns[idx], tr.q[idx], tr.qd[idx], tr.qdd[idx])
+    got = [ref.sample(int(t)) for t in ns]
+    return tuple(np.array([getattr(g, f) for g in got]) for f in ("q", "qd", "qdd"))
+
+
+@pytest.fixture(scope="module")
+def planned(cell):
+    """Three plans with the sampled loop of 5 ms points: near the paper request and the paper
+    request from rest, and a re-deformation 0.1 s into the first; with the same plans'
+    bounds for the continuous loop alone."""
+    db = MotionDatabase.load(source_directory())
+    planner = a1.Algorithm1(db, cell, sampled_loop=SampledLoop(point_period=0.005))
+    plain = a1.Algorithm1(db, cell)
+
+    def request(hit, velocity):
+        return a1.PlanningInput(current_time=0.0, start_state=a1.TaskState(PAPER_REST),
+                                hit_state=a1.TaskState(hit, velocity), t_hit=PAPER_T_HIT,
+                                return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL), compute_budget=10.0)
+    near = request(np.add(PAPER_HIT, (-0.03, 0.04, 0.0)), np.add(PAPER_HIT_VELOCITY, (-0.12, 0.16, 0)))
+    first = planner.plan(near)
+    assert first.feasible
+    again = a1.PlanningInput(current_time=0.1, start_state=first.motion.state(0.1),
+                             hit_state=a1.TaskState(np.add(PAPER_HIT, (-0.01, 0.04, 0.0)), PAPER_HIT_VELOCITY),
+                             t_hit=PAPER_T_HIT, return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL),
+                             compute_budget=10.0, motion_start_time=0.0)
+    inputs = [near, request(PAPER_HIT, PAPER_HIT_VELOCITY), again]
+    return [(inp, planner.plan(inp), plain.plan(inp)) for inp in inputs]
+
+
+def test_hermite_reference_is_the_controllers_interpolation(planned):
+    inp, res, _ = planned[0]
+    tr = res.trajectory
+    mine = hermite_reference(tr.t, tr.q, tr.qd, tr.qdd, point_indices(tr.t, inp.t_hit, 0.005))
+    theirs = controller_reference(tr, inp.t_hit, 0.005)
+    # (at the final sample the controller already holds rest: q̈ = 0 there, a step the referee
+    # leaves out as a plan boundary)
+    for a, b, tol in zip(mine, theirs, (1e-12, 1e-9, 1e-6)):
+        np.testing.assert_allclose(a[:-1], b[:-1], rtol=0, atol=tol)
+    # between the points it is not the certified motion (bench/planner_latency.py: ~1 rad/s^2)
+    assert np.abs(mine[2] - tr.qdd).max() > 0.01
+
+
+def test_the_certified_bounds_hold_every_torque_mujoco_commands(cell, arm, planned):
+    """The planned motions tracked on MuJoCo by CT + PD through the controller's interpolation
+    of the 5 ms points: every commanded torque inside its interval's bound, every measured
+    |e| within e_total. The continuous loop alone bounds e by 0 and leaves the PD torque out."""
+    loop_torque = []
+    for inp, res, plain in planned:
+        assert res.feasible and res.bounds.loop is not None
+        tr, tb = res.trajectory, res.bounds
+        e, _, tau = run_mujoco(cell, arm, tr.q, tr.qd, tr.qdd, tracked=controller_reference(tr, inp.t_hit, 0.005))
+        k = res.kinematics.grid.interval_of(tr.t[:-1])
+        assert np.all(tau >= tb.tau.lo[k]) and np.all(tau <= tb.tau.hi[k])
+        assert np.all(np.abs(e) <= tb.e_total[k])
+        loop_torque.append(np.abs(tau - tr.tau[:-1]).max())
+        if inp.start_state.xd is None or not np.any(inp.start_state.xd):
+            assert plain.feasible and np.all(plain.bounds.e == 0.0)
+    assert max(loop_torque) > 1e-3
+
+
+def test_a_sampled_loop_must_run_at_the_sampling_period(cell):
+    db = MotionDatabase.load(source_directory())
+    with pytest.raises(ValueError, match="sampled loop's dt"):
+        a1.Algorithm1(db, cell, warm_start=False, sampled_loop=SampledLoop(dt=2e-3))
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        SampledLoop(dt=0.0)
+    with pytest.raises(ValueError, match="margins"):
+        SampledLoop(relative_margin=-0.1)
