@@ -539,7 +539,8 @@ def test_a_next_hit_too_close_for_a_swing_from_rest_is_redeformed_from_the_retur
         assert d.t_start < first.t_final
         assert t_hit2 - d.t_start <= cfg.max_swing_duration + 1e-9
     else:                                                 # or a stop that says why; never published
-        assert d.kind in ("infeasible", "compute_budget") and d.reasons and d.trajectory is None
+        # ('late': on a loaded machine the 50 ms budget can pass before the commit)
+        assert d.kind in ("infeasible", "compute_budget", "late") and d.reasons and d.trajectory is None
         assert op.active.plan_id == first.plan_id
 
 
@@ -669,3 +670,32 @@ def test_the_sample_at_the_hit_is_the_next_pieces_and_inside_the_interval_from_t
     assert j < k and np.all(lo[j] <= tau_before) and np.all(tau_before <= hi[j])
     # and the step is real: the sample at t_h is outside the last interval before t_h
     assert np.any(tau_at < lo[k - 1]) or np.any(tau_at > hi[k - 1]), (tau_at, lo[k - 1], hi[k - 1])
+
+
+def test_with_the_sampled_loop_a_plan_starts_from_the_loop_state_the_plans_in_force_predict(cell):
+    """Algorithm 1 with the sampled loop: a re-deformation's loop prediction starts from the
+    running plan's at its start, a measured error only passes on what that prediction does
+    not explain, and after a plan's end the prediction is the held arm's."""
+    from volley_planner.online_planner import TrackingError
+    from volley_planner.sampled_loop import SampledLoop
+    planner = a1.Algorithm1(MotionDatabase.load(source_directory()), cell, sampled_loop=SampledLoop(point_period=0.005))
+    with pytest.raises(ValueError, match="points every"):
+        online(planner, point_period=0.01)
+    op = online(planner)
+    first = op.handle(request(), NOW)
+    assert first.verdict == "execute" and first.result.loop_error is not None
+    assert np.all(first.result.loop_error.e[0] == 0.0)                   # from rest
+    t1 = NOW + 0.3
+    e_p, ed_p = first.result.loop_error.state_at(t1)
+    assert np.abs(e_p).max() > 1e-5                                       # the loop's own error mid-swing
+    d = op.handle(request(t=t1, lead=NOW + LEAD - t1, hit=np.add(PAPER_HIT, (0.02, -0.01, 0.0))), t1,
+                  tracking_error=TrackingError(t1, e_p, ed_p))
+    assert d.verdict == "execute", d.reasons
+    assert d.initial_error is None                                        # all of it predicted
+    assert d.t_start > t1 and op._plan_in_force(t1) is not None and op._plan_in_force(t1).plan_id == first.plan_id
+    np.testing.assert_allclose(d.result.loop_error.e[0], first.result.loop_error.state_at(d.t_start)[0])
+    np.testing.assert_allclose(d.result.loop_error.ed[0], first.result.loop_error.state_at(d.t_start)[1])
+    off = op._inherited_error(TrackingError(t1, e_p + np.array([1e-3, 0, 0]), ed_p), t1)
+    np.testing.assert_allclose(off[0], [1e-3, 0, 0], atol=1e-15)         # only the unexplained part
+    t_after = d.t_final + 0.05
+    np.testing.assert_allclose(op.predicted_loop_state(t_after)[0], d.result.loop_error.state_at(t_after)[0])

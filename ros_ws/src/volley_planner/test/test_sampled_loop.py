@@ -15,18 +15,19 @@ from volley_planner.sampled_loop import LoopError, SampledLoop, hermite_referenc
 from volley_planner.torque_bounds import PDGains
 
 
-def run_mujoco(cell, arm, q_d, qd_d, qdd_d, gains=PDGains(), tracked=None):
+def run_mujoco(cell, arm, q_d, qd_d, qdd_d, gains=PDGains(), tracked=None, initial=None):
     """CT + PD at every sample (1 ms) on MuJoCo, from the reference's first state: the
     measured e, ė (against q_d) and the commanded torques at the samples (all but the last).
     ``tracked``: (q, qd, qdd) the controller tracks instead of the samples (its
-    interpolation through the trajectory points)."""
+    interpolation through the trajectory points); ``initial``: (e, ė) to start from."""
     q_c, qd_c, qdd_c = (q_d, qd_d, qdd_d) if tracked is None else tracked
     import mujoco
     import pinocchio as pin
     data_pin = arm.data()
     idx = cell.arms["left"]
     d = cell.make_data()
-    d.qpos[idx.qpos], d.qvel[idx.dof] = q_d[0], qd_d[0]
+    e0, ed0 = (0.0, 0.0) if initial is None else initial
+    d.qpos[idx.qpos], d.qvel[idx.dof] = q_d[0] + e0, qd_d[0] + ed0
     mujoco.mj_forward(cell.model, d)
     e, ed, tau = [], [], []
     for k in range(len(q_d) - 1):
@@ -70,11 +71,26 @@ def test_the_predicted_error_is_the_error_mujoco_produces(cell, arm):
     assert np.abs(rough.e[:-1] - e).max() > 10 * np.abs(pred.e[:-1] - e).max()
 
 
+def test_the_prediction_carries_an_initial_error(cell, arm):
+    """From a 2 mrad / 30 mrad/s error the prediction follows MuJoCo's loop."""
+    t, q, qd, qdd = smooth_reference(cell, n=801)
+    initial = (np.array([2e-3, -1e-3, 1.5e-3]), np.array([0.03, -0.02, 0.01]))
+    pred = sampled_loop_error(t, q, qd, qdd, PDGains(), ArmDynamics.from_cell(cell), initial=initial)
+    e, ed, _ = run_mujoco(cell, arm, q, qd, qdd, initial=initial)
+    np.testing.assert_allclose(pred.e[0], initial[0])
+    # (the implicit damping of the PD part, left out of the recursion, weighs more here: the
+    # initial error's PD answer is large; measured 2.4e-3 of |ė| on joint 3)
+    np.testing.assert_array_less(np.abs(pred.e[:-1] - e).max(axis=0), 5e-3 * np.abs(e).max(axis=0))
+    np.testing.assert_array_less(np.abs(pred.ed[:-1] - ed).max(axis=0), 5e-3 * np.abs(ed).max(axis=0))
+    np.testing.assert_array_equal(pred.state_at(t[5])[0], pred.e[5])
+
+
 def test_on_grid_takes_the_hull_from_the_sample_before_to_the_sample_after_each_interval():
     rng = np.random.default_rng(4)
     t = np.arange(300) * 1e-3
     x = rng.normal(size=(300, 3))
-    err = LoopError(t, x, 2 * x, 3 * x, SampledLoop(relative_margin=0.0, absolute_margin=0.0))
+    g = PDGains()
+    err = LoopError(t, x, 2 * x, 3 * x, SampledLoop(relative_margin=0.0, absolute_margin=0.0), g.kp, g.kv)
     grid = np.unique(np.r_[0.0, np.sort(rng.uniform(0.0, t[-1], 60)), t[-1], 0.1, 0.1005, 0.1007])
     off = err.on_grid(grid)
     for i in range(grid.size - 1):
@@ -83,7 +99,7 @@ def test_on_grid_takes_the_hull_from_the_sample_before_to_the_sample_after_each_
         np.testing.assert_array_equal(off.e.lo[i], x[a:b + 1].min(axis=0))
         np.testing.assert_array_equal(off.e.hi[i], x[a:b + 1].max(axis=0))
         np.testing.assert_array_equal(off.u.hi[i], 3 * x[a:b + 1].max(axis=0))
-    wide = LoopError(t, x, x, x, SampledLoop(relative_margin=0.1, absolute_margin=1e-6)).on_grid(grid)
+    wide = LoopError(t, x, x, x, SampledLoop(relative_margin=0.1, absolute_margin=1e-6), g.kp, g.kv).on_grid(grid)
     assert np.all(wide.e.hi - off.e.hi >= 0.1 * np.abs(off.e.hi) + 1e-6 - 1e-15)
 
 
@@ -161,3 +177,28 @@ def test_a_sampled_loop_must_run_at_the_sampling_period(cell):
         SampledLoop(dt=0.0)
     with pytest.raises(ValueError, match="margins"):
         SampledLoop(relative_margin=-0.1)
+
+
+def test_after_the_end_the_prediction_is_the_held_arms_error(cell, arm, planned):
+    """After a plan's last sample the controller holds its last point (zero velocity and
+    acceleration; the return's own acceleration at the end steps to 0): state_at is the
+    discrete free response MuJoCo's held arm shows, which a plan chained after it starts
+    from (OnlinePlanner.predicted_loop_state)."""
+    inp, res, _ = planned[1]
+    tr = res.trajectory
+    n_hold = 120
+    t = np.r_[tr.t, tr.t[-1] + np.arange(1, n_hold + 1) * 1e-3]
+    qi, qdi, qddi = controller_reference(tr, inp.t_hit, 0.005)
+    hold = lambda x, v: np.r_[x, np.repeat(v[None], n_hold, axis=0)]      # noqa: E731
+    zero = np.zeros(3)
+    e, ed, _ = run_mujoco(cell, arm, hold(tr.q, tr.q[-1]), hold(tr.qd, zero), hold(tr.qdd, zero),
+                          tracked=(hold(qi, tr.q[-1]), hold(qdi, zero), hold(qddi, zero)))
+    err = res.loop_error
+    assert np.abs(e[len(tr.t) + 20]).max() > 1e-4          # the step at the end leaves an error
+    size, size_d = np.abs(e).max(), np.abs(ed).max()
+    for steps in (1, 20, 100):
+        e_s, ed_s = err.state_at(tr.t[-1] + steps * 1e-3)
+        k = len(tr.t) - 1 + steps
+        np.testing.assert_allclose(e_s, e[k], rtol=0, atol=5e-3 * size)
+        np.testing.assert_allclose(ed_s, ed[k], rtol=0, atol=5e-3 * size_d)
+    assert t.size == len(e) + 1

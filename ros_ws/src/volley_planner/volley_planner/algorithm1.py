@@ -217,7 +217,9 @@ class PlanningInput:
     default); ``hit_contact``: optional contact around the hit. ``weights``: eq. 41.
     ``max_candidates``: i_max of Algorithm 1 (default: the whole database).
     ``budget_spent``: optional ``() -> seconds`` of ``compute_budget`` spent so far, on the
-    caller's clock (default: the planner's wall clock since plan() began)."""
+    caller's clock (default: the planner's wall clock since plan() began). ``loop_state``:
+    ``(e, ė)`` of the sampled loop at the start, as the current plan's prediction says
+    (:meth:`sampled_loop.LoopError.state_at`; default zero; only with ``sampled_loop``)."""
     current_time: float
     start_state: TaskState
     hit_state: TaskState
@@ -232,6 +234,7 @@ class PlanningInput:
     motion_start_time: float | None = None
     max_candidates: int | None = None
     budget_spent: Callable[[], float] | None = None
+    loop_state: tuple | None = None
 
     @property
     def t_start(self) -> float:
@@ -358,7 +361,8 @@ class PlanningResult:
     ``min_margin`` (per joint). ``reasons``: why it stopped (per tried motion the worst
     violation per bound and joint, plus budget / timing reasons). ``tried``: per candidate
     verdicts in eq. 41 order. ``ranking``: (motion index, eq. 41 cost) of all motions.
-    ``compute_time``: seconds from the start of plan()."""
+    ``compute_time``: seconds from the start of plan(). ``loop_error``: the sampled loop's
+    predicted error along the trajectory (with ``sampled_loop``), else None."""
     feasible: bool
     verdict: str
     motion_id: str | None = None
@@ -375,6 +379,7 @@ class PlanningResult:
     ranking: list = field(default_factory=list)
     compute_time: float = 0.0
     return_scale: float = 1.0           # of the executed plan's phase 2 (*Slower returns*)
+    loop_error: LoopError | None = None
 
     def summary(self) -> str:
         """One line for logs / the feasibility topic."""
@@ -762,9 +767,9 @@ class Algorithm1:
         ts = inp.t_motion_start
         hint = np.where(u <= 1.0, ts + u * (th - ts), th + (u - 1.0) * (tf - th))
         hint = hint[(hint > t0) & (hint < tf)]
-        ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget,
-                                    loop_error=self._loop_error(joints, th))
-        return (motion, task, joints, kin, tb) if ok else None
+        loop_error = self._loop_error(joints, th, inp.loop_state)
+        ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget, loop_error=loop_error)
+        return (motion, task, joints, kin, tb, loop_error) if ok else None
 
     def _certify(self, m, inp, motion, ob, extra, refine, verdict, elapsed, budget, tau_limit=None,
                  max_intervals=None, loop_error: LoopError | None = None):
@@ -806,12 +811,12 @@ class Algorithm1:
             refine = np.union1d(refine, pts.ravel())
         return False, kin, tb  # pragma: no cover
 
-    def _loop_error(self, joints: JointTrajectorySamples, t_hit: float) -> LoopError | None:
+    def _loop_error(self, joints: JointTrajectorySamples, t_hit: float, initial=None) -> LoopError | None:
         """The sampled loop's own error along the 1 ms samples (None: not modelled)."""
         if self.sampled_loop is None:
             return None
         return sampled_loop_error(joints.t, joints.q, joints.qd, joints.qdd, self.gains, self.dyn, self.sampled_loop,
-                                  t_hit=t_hit)
+                                  t_hit=t_hit, initial=initial)
 
     def _torque_bounds(self, kin: KinematicBounds, inp: PlanningInput,
                        loop_error: LoopError | None = None) -> TorqueBounds:
@@ -930,7 +935,7 @@ class Algorithm1:
         return bad, reasons
 
     def _fill(self, result: PlanningResult, m: _Motion, outcome) -> None:
-        motion, task, joints, kin, tb = outcome
+        motion, task, joints, kin, tb, result.loop_error = outcome
         result.feasible, result.verdict = True, EXECUTE
         result.motion_id, result.motion_index = m.name, m.index
         result.trajectory, result.task, result.motion = joints, task, motion

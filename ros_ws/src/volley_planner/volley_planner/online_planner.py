@@ -552,13 +552,16 @@ class OnlinePlanner:
         d.initial_error = self._inherited_error(tracking_error, now)
         if d.initial_error is not None:
             disturbance = replace(disturbance, initial_error=d.initial_error)
+        # the sampled loop's error at the start as the plans in force predict it (sampled_loop)
+        loop_state = self.predicted_loop_state(t_start) if self.planner.sampled_loop is not None else None
         inp = PlanningInput(current_time=now, start_time=t_start, motion_start_time=motion_start,
                             start_state=self.rest if from_rest else self.desired_state(t_start),
                             hit_state=TaskState(req.x, req.xd),
                             t_hit=req.t_hit, return_to_rest=ReturnToRest(duration_scales=cfg.return_duration_scales),
                             compute_budget=wall_budget,
                             bound_method=cfg.bound_method, disturbance=disturbance,
-                            hit_contact=hit_contact(req.x[2], cfg), max_candidates=cfg.max_candidates)
+                            hit_contact=hit_contact(req.x[2], cfg), max_candidates=cfg.max_candidates,
+                            loop_state=loop_state)
         if sim_clock is not None and cfg.budget_clock == "sim":
             wall, floor = self.wall, cfg.min_real_time_factor
             inp = replace(inp, compute_budget=sim_budget,
@@ -656,9 +659,31 @@ class OnlinePlanner:
         e, ed = np.asarray(m.e, float), np.asarray(m.ed, float)
         if e.shape != (3,) or ed.shape != (3,) or not (np.all(np.isfinite(e)) and np.all(np.isfinite(ed))):
             return None
+        if self.planner.sampled_loop is not None:
+            # what the sampled loop explains is carried by the plan's loop_state; the rest
+            # (contacts, model errors) decays freely from the measurement
+            predicted = self.predicted_loop_state(m.t)
+            if predicted is not None:
+                e, ed = e - predicted[0], ed - predicted[1]
         if np.abs(e).max() < 1e-6 and np.abs(ed).max() < 1e-5:
             return None
         return initial_error_bound(e, ed, self.planner.gains.omega)
+
+    def _plan_in_force(self, t: float) -> ActivePlan | None:
+        """The committed plan the controller follows at sim time ``t`` (a plan replaces the
+        one before it from its start), or None."""
+        p = self.active
+        while p is not None and t < p.t_start - 1e-9:
+            p = self._replaced.get(p.plan_id)
+        return p
+
+    def predicted_loop_state(self, t: float) -> tuple | None:
+        """``(e, ė)`` of the sampled loop at ``t`` as the plan in force predicts it
+        (:meth:`sampled_loop.LoopError.state_at`: after its end, the free response of the
+        hold), or None without one."""
+        p = self._plan_in_force(t)
+        err = None if p is None or p.result is None else p.result.loop_error
+        return None if err is None else err.state_at(t)
 
     # ------------------------------------------------------------------ bookkeeping
     def _count(self, d: Decision) -> Decision:

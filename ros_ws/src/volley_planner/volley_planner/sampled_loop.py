@@ -50,7 +50,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.signal import lfilter
+from scipy.signal import lfilter, lfiltic
 
 from .intervals import Interval
 
@@ -88,13 +88,33 @@ class LoopOffsets:
 
 @dataclass(frozen=True)
 class LoopError:
-    """The sampled loop's predicted ``e, ed, u`` (N, 3) at the samples ``t`` (N,), from zero
-    error at ``t[0]``."""
+    """The sampled loop's predicted ``e, ed, u`` (N, 3) at the samples ``t`` (N,), from the
+    given error at ``t[0]`` (default zero); ``kp, kv``: the gains it was run with."""
     t: np.ndarray
     e: np.ndarray
     ed: np.ndarray
     u: np.ndarray
     loop: SampledLoop
+    kp: np.ndarray
+    kv: np.ndarray
+
+    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted ``(e, ė)`` at ``t``: at the nearest sample within the plan; after its
+        last sample the controller holds the last point (zero velocity and acceleration), so
+        the discrete loop's free response from there; before the first, the first."""
+        if t <= self.t[0]:
+            return self.e[0].copy(), self.ed[0].copy()
+        dt = self.loop.dt
+        if t <= self.t[-1] + 0.5 * dt:
+            i = int(np.clip(np.rint((t - self.t[0]) / dt), 0, self.t.size - 1))
+            return self.e[i].copy(), self.ed[i].copy()
+        steps = int(np.rint((t - self.t[-1]) / dt))
+        e, ed = np.empty(3), np.empty(3)
+        for j in range(3):
+            kp, kv = self.kp[j], self.kv[j]
+            a = np.array([[1.0 - dt * dt * kp, dt * (1.0 - dt * kv)], [-dt * kp, 1.0 - dt * kv]])
+            e[j], ed[j] = np.linalg.matrix_power(a, steps) @ np.array([self.e[-1, j], self.ed[-1, j]])
+        return e, ed
 
     def on_grid(self, grid_times) -> LoopOffsets:
         """The hulls per interval of ``grid_times`` (module docstring), widened."""
@@ -180,7 +200,7 @@ def hermite_reference(t, q, qd, qdd, idx) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoop(),
-                       t_hit: float | None = None) -> LoopError:
+                       t_hit: float | None = None, initial=None) -> LoopError:
     """The recursion of the module docstring on the certified samples ``t (N,)`` (every
     ``loop.dt``; a last sample off that spacing is dropped), ``q, qd, qdd (N, 3)``;
     ``gains``: :class:`torque_bounds.PDGains`; ``dyn``: :class:`arm_dynamics.ArmDynamics`
@@ -188,7 +208,9 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
     ``loop.point_period`` the controller tracks :func:`hermite_reference` through the points
     of :func:`point_indices` (``t_hit`` needed): the error stays relative to the certified
     samples, and ``u`` is the whole acceleration offset the controller adds to ``qdd_d``,
-    ``qdd_i - qdd_d + K_p (q_i - q_d) + K_v (qd_i - qd_d) - K_p e - K_v ė``."""
+    ``qdd_i - qdd_d + K_p (q_i - q_d) + K_v (qd_i - qd_d) - K_p e - K_v ė``. ``initial``:
+    the loop's ``(e, ė)`` at ``t[0]`` (the current plan's prediction there,
+    :meth:`LoopError.state_at`), default zero."""
     t = np.asarray(t, float)
     dt = loop.dt
     q, qd, qdd = (np.asarray(v, float) for v in (q, qd, qdd))
@@ -206,6 +228,9 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
     q, qd, qdd, qddi, ff = q[:n], qd[:n], qdd[:n], qddi[:n], ff[:n]
     e = np.zeros((n, 3))
     ed = np.zeros((n, 3))
+    e0, ed0 = (np.zeros(3), np.zeros(3)) if initial is None else (np.asarray(initial[0], float),
+                                                                  np.asarray(initial[1], float))
+    e[0], ed[0] = e0, ed0
     if n >= 2:
         rp = dt * qd[1:] - (q[1:] - q[:-1])
         rv = dt * (qdd[:-1] + ff[:-1]) - (qd[1:] - qd[:-1])
@@ -224,7 +249,10 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
         s = rp + dt * rv
         s[1:] -= c * rp[:-1]
         for j in range(3):
-            e[1:, j] = lfilter([1.0], [1.0, -(2.0 - dt * kv[j] - dt * dt * kp[j]), c[j]], s[:, j])
+            den = [1.0, -(2.0 - dt * kv[j] - dt * dt * kp[j]), c[j]]
+            # past outputs y[-1] = e_0, y[-2] = e_{-1} = e_0 - dt ė_0 (ė_0 = (e_0 - e_{-1}) / dt)
+            zi = lfiltic([1.0], den, [e0[j], e0[j] - dt * ed0[j]])
+            e[1:, j] = lfilter([1.0], den, s[:, j], zi=zi)[0]
         ed[1:] = (e[1:] - e[:-1] - rp) / dt
     u = ff - (kp * e + kv * ed)
-    return LoopError(t[:n], e, ed, u, loop)
+    return LoopError(t[:n], e, ed, u, loop, kp, kv)
