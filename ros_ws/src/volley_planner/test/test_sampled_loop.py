@@ -202,3 +202,31 @@ def test_after_the_end_the_prediction_is_the_held_arms_error(cell, arm, planned)
         np.testing.assert_allclose(e_s, e[k], rtol=0, atol=5e-3 * size)
         np.testing.assert_allclose(ed_s, ed[k], rtol=0, atol=5e-3 * size_d)
     assert t.size == len(e) + 1
+
+
+def test_the_switch_envelopes_hold_the_loops_answer_to_a_late_switch(cell):
+    """A plan switch comes up to one step after the plan's first sample: a velocity error of
+    at most |Δq̈| dt. Its answer (the prediction from ė(0) = ±dv, against ė(0) = 0) lies
+    inside the envelopes on_grid adds, sample by sample."""
+    t, q, qd, qdd = smooth_reference(cell, n=400)
+    dyn, g = ArmDynamics.from_cell(cell), PDGains()
+    before = qdd[0] + np.array([30.0, -40.0, 50.0])                  # the old plan's acceleration
+    base = sampled_loop_error(t, q, qd, qdd, g, dyn, qdd_before=before,
+                              loop=SampledLoop(relative_margin=0.0, absolute_margin=0.0))
+    np.testing.assert_allclose(base.switch_dv, np.abs(qdd[0] - before) * 1e-3)
+    grid = np.linspace(t[0], t[-1], 80)
+    off = base.on_grid(grid)
+    k = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, grid.size - 2)
+    for sign in (1.0, -1.0):
+        for lag in (0, 1):          # the perturbation from the first or the second sample on
+            dv = sign * base.switch_dv
+            init = (np.zeros(3), np.zeros(3)) if lag else (dv * 1e-3 / 2, dv)
+            pert = sampled_loop_error(t[lag:], q[lag:], qd[lag:], qdd[lag:], g, dyn,
+                                      initial=(base.e[lag] + init[0], base.ed[lag] + init[1] + (dv if lag else 0)))
+            for name in ("e", "ed", "u"):
+                x = getattr(pert, name)
+                iv = getattr(off, name)
+                assert np.all(x >= iv.lo[k[lag:]] - 1e-12) and np.all(x <= iv.hi[k[lag:]] + 1e-12), (name, sign, lag)
+    plain = sampled_loop_error(t, q, qd, qdd, g, dyn)
+    assert plain.switch_dv is None
+    assert np.all(off.u.hi - off.u.lo >= 0) and np.any(off.u.hi > plain.on_grid(grid).u.hi + 1e-3)

@@ -218,8 +218,10 @@ class PlanningInput:
     ``max_candidates``: i_max of Algorithm 1 (default: the whole database).
     ``budget_spent``: optional ``() -> seconds`` of ``compute_budget`` spent so far, on the
     caller's clock (default: the planner's wall clock since plan() began). ``loop_state``:
-    ``(e, ė)`` of the sampled loop at the start, as the current plan's prediction says
-    (:meth:`sampled_loop.LoopError.state_at`; default zero; only with ``sampled_loop``)."""
+    ``(e, ė, qdd_before)`` of the sampled loop at the start, as the current plan's
+    prediction says (:meth:`sampled_loop.LoopError.state_at` and the reference acceleration
+    the controller commands there; default: zero error, and no switch term; only with
+    ``sampled_loop``)."""
     current_time: float
     start_state: TaskState
     hit_state: TaskState
@@ -815,8 +817,9 @@ class Algorithm1:
         """The sampled loop's own error along the 1 ms samples (None: not modelled)."""
         if self.sampled_loop is None:
             return None
+        state = (None, None) if initial is None else (initial[:2], initial[2])
         return sampled_loop_error(joints.t, joints.q, joints.qd, joints.qdd, self.gains, self.dyn, self.sampled_loop,
-                                  t_hit=t_hit, initial=initial)
+                                  t_hit=t_hit, initial=state[0], qdd_before=state[1])
 
     def _torque_bounds(self, kin: KinematicBounds, inp: PlanningInput,
                        loop_error: LoopError | None = None) -> TorqueBounds:

@@ -663,8 +663,7 @@ class OnlinePlanner:
             # what the sampled loop explains is carried by the plan's loop_state; the rest
             # (contacts, model errors) decays freely from the measurement
             predicted = self.predicted_loop_state(m.t)
-            if predicted is not None:
-                e, ed = e - predicted[0], ed - predicted[1]
+            e, ed = e - predicted[0], ed - predicted[1]
         if np.abs(e).max() < 1e-6 and np.abs(ed).max() < 1e-5:
             return None
         return initial_error_bound(e, ed, self.planner.gains.omega)
@@ -677,13 +676,16 @@ class OnlinePlanner:
             p = self._replaced.get(p.plan_id)
         return p
 
-    def predicted_loop_state(self, t: float) -> tuple | None:
-        """``(e, ė)`` of the sampled loop at ``t`` as the plan in force predicts it
+    def predicted_loop_state(self, t: float) -> tuple:
+        """``(e, ė, qdd_ref)`` of the sampled loop at ``t`` as the plan in force predicts it
         (:meth:`sampled_loop.LoopError.state_at`: after its end, the free response of the
-        hold), or None without one."""
+        hold) and the reference acceleration the controller commands there; at rest
+        (no plan in force with a prediction) zero."""
         p = self._plan_in_force(t)
         err = None if p is None or p.result is None else p.result.loop_error
-        return None if err is None else err.state_at(t)
+        if err is None:
+            return np.zeros(3), np.zeros(3), np.zeros(3)
+        return (*err.state_at(t), err.reference_acceleration_at(t))
 
     # ------------------------------------------------------------------ bookkeeping
     def _count(self, d: Decision) -> Decision:

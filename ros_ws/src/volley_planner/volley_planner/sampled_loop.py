@@ -89,7 +89,10 @@ class LoopOffsets:
 @dataclass(frozen=True)
 class LoopError:
     """The sampled loop's predicted ``e, ed, u`` (N, 3) at the samples ``t`` (N,), from the
-    given error at ``t[0]`` (default zero); ``kp, kv``: the gains it was run with."""
+    given error at ``t[0]`` (default zero); ``kp, kv``: the gains it was run with;
+    ``qdd_ref`` (N, 3): the acceleration the controller commands as reference there (its
+    interpolation; 0 at the last sample, where it holds); ``switch_dv`` (3,): the bound of
+    the velocity error the switch to this plan may add (:func:`sampled_loop_error`)."""
     t: np.ndarray
     e: np.ndarray
     ed: np.ndarray
@@ -97,6 +100,43 @@ class LoopError:
     loop: SampledLoop
     kp: np.ndarray
     kv: np.ndarray
+    qdd_ref: np.ndarray | None = None
+    switch_dv: np.ndarray | None = None
+
+    def reference_acceleration_at(self, t: float) -> np.ndarray:
+        """The reference acceleration the controller commands at ``t`` under this plan (the
+        nearest sample; 0 after the end, holding)."""
+        if self.qdd_ref is None or t > self.t[-1] + 0.5 * self.loop.dt:
+            return np.zeros(3)
+        i = int(np.clip(np.rint((t - self.t[0]) / self.loop.dt), 0, self.t.size - 1))
+        return self.qdd_ref[i].copy()
+
+    def _switch_envelopes(self):
+        """(N, 3) bounds of what the switch adds to e, ė and u at the samples: the discrete
+        loop's free response from ``ė(0) = ±dv``, ``e(0) = ±dv dt / 2`` (the worse of the two
+        sign combinations), at each sample the larger of its value there and one sample
+        earlier (the switch comes up to one step after ``t[0]``)."""
+        dt, n = self.loop.dt, self.t.size
+        dv = self.switch_dv
+        de = dv * dt / 2
+        env = [np.zeros((n, 3)) for _ in range(3)]
+        for sign in (1.0, -1.0):
+            e = np.zeros((n, 3))
+            for j in range(3):
+                den = [1.0, -(2.0 - dt * self.kv[j] - dt * dt * self.kp[j]), 1.0 - dt * self.kv[j]]
+                e0, ed0 = sign * de[j], dv[j]
+                e[0, j] = e0
+                if n > 1:
+                    e[1:, j] = lfilter([1.0], den, np.zeros(n - 1), zi=lfiltic([1.0], den, [e0, e0 - dt * ed0]))[0]
+            ed = np.empty_like(e)
+            ed[0] = dv
+            ed[1:] = (e[1:] - e[:-1]) / dt
+            u = -(self.kp * e + self.kv * ed)
+            for k, x in enumerate((e, ed, u)):
+                x = np.abs(x)
+                x[1:] = np.maximum(x[1:], x[:-1])
+                env[k] = np.maximum(env[k], x)
+        return tuple(env)
 
     def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Predicted ``(e, ė)`` at ``t``: at the nearest sample within the plan; after its
@@ -124,9 +164,11 @@ class LoopError:
         a = np.clip(np.searchsorted(t, g + 1e-12, side="right") - 1, 0, t.size - 1)
         b = np.clip(np.searchsorted(t, g - 1e-12, side="left"), 0, t.size - 1)
         out = []
-        for x in (self.e, self.ed, self.u):
-            lo = _window_reduce(np.minimum, x, a, b)
-            hi = _window_reduce(np.maximum, x, a, b)
+        spread = ((0.0, 0.0, 0.0) if self.switch_dv is None or not np.any(self.switch_dv)
+                  else self._switch_envelopes())
+        for x, pm in zip((self.e, self.ed, self.u), spread):
+            lo = _window_reduce(np.minimum, x - pm, a, b)
+            hi = _window_reduce(np.maximum, x + pm, a, b)
             pad = self.loop.relative_margin * np.maximum(np.abs(lo), np.abs(hi)) + self.loop.absolute_margin
             out.append(Interval(lo - pad, hi + pad))
         return LoopOffsets(*out)
@@ -200,7 +242,7 @@ def hermite_reference(t, q, qd, qdd, idx) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoop(),
-                       t_hit: float | None = None, initial=None) -> LoopError:
+                       t_hit: float | None = None, initial=None, qdd_before=None) -> LoopError:
     """The recursion of the module docstring on the certified samples ``t (N,)`` (every
     ``loop.dt``; a last sample off that spacing is dropped), ``q, qd, qdd (N, 3)``;
     ``gains``: :class:`torque_bounds.PDGains`; ``dyn``: :class:`arm_dynamics.ArmDynamics`
@@ -210,7 +252,12 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
     samples, and ``u`` is the whole acceleration offset the controller adds to ``qdd_d``,
     ``qdd_i - qdd_d + K_p (q_i - q_d) + K_v (qd_i - qd_d) - K_p e - K_v ė``. ``initial``:
     the loop's ``(e, ė)`` at ``t[0]`` (the current plan's prediction there,
-    :meth:`LoopError.state_at`), default zero."""
+    :meth:`LoopError.state_at`), default zero. ``qdd_before``: the reference acceleration
+    the controller commanded just before ``t[0]`` (the plan in force; 0 at rest): the new
+    plan starts on the 1 ms grid that ends at its hit, the controller switches at its next
+    step, up to ``dt`` later, so the old acceleration acts up to ``dt`` longer than the
+    recursion has it: a velocity error of at most ``|qdd_i(t0) - qdd_before| dt`` (15 mrad/s
+    at a motion switch in a juggle run), whose free response :meth:`LoopError.on_grid` adds."""
     t = np.asarray(t, float)
     dt = loop.dt
     q, qd, qdd = (np.asarray(v, float) for v in (q, qd, qdd))
@@ -255,4 +302,7 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
             e[1:, j] = lfilter([1.0], den, s[:, j], zi=zi)[0]
         ed[1:] = (e[1:] - e[:-1] - rp) / dt
     u = ff - (kp * e + kv * ed)
-    return LoopError(t[:n], e, ed, u, loop, kp, kv)
+    qdd_ref = qddi.copy()
+    qdd_ref[-1] = 0.0                     # the controller holds the last point
+    switch_dv = None if qdd_before is None else np.abs(qddi[0] - np.asarray(qdd_before, float)) * dt
+    return LoopError(t[:n], e, ed, u, loop, kp, kv, qdd_ref, switch_dv)
