@@ -40,9 +40,10 @@ def run_mujoco(cell, arm, q_d, qd_d, qdd_d, gains=PDGains(), tracked=None, initi
     return np.array(e), np.array(ed), np.array(tau)
 
 
-def smooth_reference(cell, n=2001, dt=1e-3):
-    """Each joint swings about rest, amplitude ramped in over 0.2 s (q, q̇, q̈ exact)."""
-    t = np.arange(n) * dt
+def smooth_reference(cell, n=2001, dt=1e-3, t=None):
+    """Each joint swings about rest, amplitude ramped in over 0.2 s (q, q̇, q̈ exact), at
+    ``t`` (default every ``dt``, ``n`` samples)."""
+    t = np.arange(n) * dt if t is None else np.asarray(t, float)
     amp, w = np.array([0.15, 0.2, 0.25]), np.array([4.0, 5.0, 6.0])
     r = 1.0 - np.exp(-(t / 0.2) ** 2)
     rd = 2.0 * t / 0.04 * np.exp(-(t / 0.2) ** 2)
@@ -204,29 +205,45 @@ def test_after_the_end_the_prediction_is_the_held_arms_error(cell, arm, planned)
     assert t.size == len(e) + 1
 
 
-def test_the_switch_envelopes_hold_the_loops_answer_to_a_late_switch(cell):
-    """A plan switch comes up to one step after the plan's first sample: a velocity error of
-    at most |Δq̈| dt. Its answer (the prediction from ė(0) = ±dv, against ė(0) = 0) lies
-    inside the envelopes on_grid adds, sample by sample."""
-    t, q, qd, qdd = smooth_reference(cell, n=400)
-    dyn, g = ArmDynamics.from_cell(cell), PDGains()
-    before = qdd[0] + np.array([30.0, -40.0, 50.0])                  # the old plan's acceleration
-    base = sampled_loop_error(t, q, qd, qdd, g, dyn, qdd_before=before,
-                              loop=SampledLoop(relative_margin=0.0, absolute_margin=0.0))
-    np.testing.assert_allclose(base.switch_dv, np.abs(qdd[0] - before) * 1e-3)
-    grid = np.linspace(t[0], t[-1], 80)
-    off = base.on_grid(grid)
-    k = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, grid.size - 2)
-    for sign in (1.0, -1.0):
-        for lag in (0, 1):          # the perturbation from the first or the second sample on
-            dv = sign * base.switch_dv
-            init = (np.zeros(3), np.zeros(3)) if lag else (dv * 1e-3 / 2, dv)
-            pert = sampled_loop_error(t[lag:], q[lag:], qd[lag:], qdd[lag:], g, dyn,
-                                      initial=(base.e[lag] + init[0], base.ed[lag] + init[1] + (dv if lag else 0)))
-            for name in ("e", "ed", "u"):
-                x = getattr(pert, name)
-                iv = getattr(off, name)
-                assert np.all(x >= iv.lo[k[lag:]] - 1e-12) and np.all(x <= iv.hi[k[lag:]] + 1e-12), (name, sign, lag)
-    plain = sampled_loop_error(t, q, qd, qdd, g, dyn)
-    assert plain.switch_dv is None
-    assert np.all(off.u.hi - off.u.lo >= 0) and np.any(off.u.hi > plain.on_grid(grid).u.hi + 1e-3)
+def test_a_plan_switch_between_steps_starts_the_loop_off_by_the_old_acceleration(cell, arm):
+    """The new reference starts at t0 = 99.6 ms, between the simulator's steps: the controller
+    takes it over at 100 ms, so the old reference acceleration (here 6-10 rad/s^2 off the
+    new one's) acts 0.4 ms longer. With qdd_before the prediction (on the plan's samples,
+    0.4 ms ahead) follows MuJoCo's loop; without it, it misses the jump of ė."""
+    import mujoco
+    import pinocchio as pin
+    dt, t0, n = 1e-3, 0.0996, 300
+    t_plan = t0 + np.arange(n) * dt
+    q, qd, qdd = smooth_reference(cell, t=t_plan)[1:]
+    a_old = qdd[0] + np.array([-6.0, 8.0, -10.0])        # (the torque stays within the actuators' range)
+    t_s = 0.099                                         # the last step under the old reference
+    q_s = q[0] + qd[0] * (t_s - t0) + 0.5 * a_old * (t_s - t0) ** 2
+    qd_s = qd[0] + a_old * (t_s - t0)
+    g, data_pin, idx = PDGains(), arm.data(), cell.arms["left"]
+    d = cell.make_data()
+    d.time = t_s
+    d.qpos[idx.qpos], d.qvel[idx.dof] = q_s, qd_s
+    mujoco.mj_forward(cell.model, d)
+    t_sim = t_s + np.arange(n) * dt                     # 99, 100, 101, ... ms
+    refs = [(q_s, qd_s, a_old)] + list(zip(*smooth_reference(cell, t=t_sim[1:])[1:]))
+    e = []
+    for k, (rq, rqd, rqdd) in enumerate(refs):
+        qm, qdm = d.qpos[idx.qpos].copy(), d.qvel[idx.dof].copy()
+        if k:
+            e.append(np.r_[qm - rq, qdm - rqd])
+        u = -g.kp * (qm - rq) - g.kv * (qdm - rqd)
+        d.ctrl[idx.ctrl] = pin.rnea(arm.model, data_pin, qm, qdm, rqdd + u) + arm.viscous_friction * qdm
+        mujoco.mj_step(cell.model, d)
+    e = np.array(e)[:-1]                                # at 100, 101, ... ms
+    dyn = ArmDynamics.from_cell(cell)
+    residual = {}
+    for name, before in (("with", a_old), ("without", None)):
+        pred = sampled_loop_error(t_plan, q, qd, qdd, g, dyn, qdd_before=before)
+        # the prediction at the controller's steps: between the plan's samples (0.4 ms apart)
+        at = np.array([np.interp(t_sim[1:len(e) + 1], pred.t, x) for x in np.c_[pred.e, pred.ed].T]).T
+        residual[name] = np.abs(at - e).max(axis=0)
+    size = np.abs(e).max(axis=0)
+    print(f"\nswitch 0.4 ms late: residual / size with qdd_before {np.round(residual['with'] / size, 4)}, "
+          f"without {np.round(residual['without'] / size, 4)}")
+    np.testing.assert_array_less(residual["with"], 0.05 * size)      # measured 0.3-3 %
+    assert np.all(residual["without"] > 5 * residual["with"])

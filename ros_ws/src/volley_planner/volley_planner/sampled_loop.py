@@ -46,6 +46,7 @@ the sampled loop either: this module is the model of the loop the cell runs.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -59,11 +60,13 @@ from .intervals import Interval
 class SampledLoop:
     """The controller's period ``dt`` (s); ``point_period``: the trajectory message's point
     spacing (s; the controller tracks the quintic Hermite interpolant through the points,
-    :func:`point_indices`), None when it gets every sample; whether the plant takes its joint
+    :func:`point_indices`), None when it gets every sample; ``sim_grid``: the controller
+    steps at whole multiples of ``dt`` of sim time (the simulator's steps); whether the plant takes its joint
     damping implicitly (MuJoCo ``implicitfast``/``implicit``); the widening of the predicted
     offsets (``relative_margin`` of their magnitude plus ``absolute_margin``)."""
     dt: float = 1e-3
     point_period: float | None = None
+    sim_grid: bool = True
     implicit_damping: bool = True
     relative_margin: float = 0.05
     absolute_margin: float = 1e-9
@@ -91,8 +94,7 @@ class LoopError:
     """The sampled loop's predicted ``e, ed, u`` (N, 3) at the samples ``t`` (N,), from the
     given error at ``t[0]`` (default zero); ``kp, kv``: the gains it was run with;
     ``qdd_ref`` (N, 3): the acceleration the controller commands as reference there (its
-    interpolation; 0 at the last sample, where it holds); ``switch_dv`` (3,): the bound of
-    the velocity error the switch to this plan may add (:func:`sampled_loop_error`)."""
+    interpolation; 0 at the last sample, where it holds)."""
     t: np.ndarray
     e: np.ndarray
     ed: np.ndarray
@@ -101,7 +103,6 @@ class LoopError:
     kp: np.ndarray
     kv: np.ndarray
     qdd_ref: np.ndarray | None = None
-    switch_dv: np.ndarray | None = None
 
     def reference_acceleration_at(self, t: float) -> np.ndarray:
         """The reference acceleration the controller commands at ``t`` under this plan (the
@@ -110,33 +111,6 @@ class LoopError:
             return np.zeros(3)
         i = int(np.clip(np.rint((t - self.t[0]) / self.loop.dt), 0, self.t.size - 1))
         return self.qdd_ref[i].copy()
-
-    def _switch_envelopes(self):
-        """(N, 3) bounds of what the switch adds to e, ė and u at the samples: the discrete
-        loop's free response from ``ė(0) = ±dv``, ``e(0) = ±dv dt / 2`` (the worse of the two
-        sign combinations), at each sample the larger of its value there and one sample
-        earlier (the switch comes up to one step after ``t[0]``)."""
-        dt, n = self.loop.dt, self.t.size
-        dv = self.switch_dv
-        de = dv * dt / 2
-        env = [np.zeros((n, 3)) for _ in range(3)]
-        for sign in (1.0, -1.0):
-            e = np.zeros((n, 3))
-            for j in range(3):
-                den = [1.0, -(2.0 - dt * self.kv[j] - dt * dt * self.kp[j]), 1.0 - dt * self.kv[j]]
-                e0, ed0 = sign * de[j], dv[j]
-                e[0, j] = e0
-                if n > 1:
-                    e[1:, j] = lfilter([1.0], den, np.zeros(n - 1), zi=lfiltic([1.0], den, [e0, e0 - dt * ed0]))[0]
-            ed = np.empty_like(e)
-            ed[0] = dv
-            ed[1:] = (e[1:] - e[:-1]) / dt
-            u = -(self.kp * e + self.kv * ed)
-            for k, x in enumerate((e, ed, u)):
-                x = np.abs(x)
-                x[1:] = np.maximum(x[1:], x[:-1])
-                env[k] = np.maximum(env[k], x)
-        return tuple(env)
 
     def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Predicted ``(e, ė)`` at ``t``: at the nearest sample within the plan; after its
@@ -164,11 +138,9 @@ class LoopError:
         a = np.clip(np.searchsorted(t, g + 1e-12, side="right") - 1, 0, t.size - 1)
         b = np.clip(np.searchsorted(t, g - 1e-12, side="left"), 0, t.size - 1)
         out = []
-        spread = ((0.0, 0.0, 0.0) if self.switch_dv is None or not np.any(self.switch_dv)
-                  else self._switch_envelopes())
-        for x, pm in zip((self.e, self.ed, self.u), spread):
-            lo = _window_reduce(np.minimum, x - pm, a, b)
-            hi = _window_reduce(np.maximum, x + pm, a, b)
+        for x in (self.e, self.ed, self.u):
+            lo = _window_reduce(np.minimum, x, a, b)
+            hi = _window_reduce(np.maximum, x, a, b)
             pad = self.loop.relative_margin * np.maximum(np.abs(lo), np.abs(hi)) + self.loop.absolute_margin
             out.append(Interval(lo - pad, hi + pad))
         return LoopOffsets(*out)
@@ -254,10 +226,13 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
     the loop's ``(e, ė)`` at ``t[0]`` (the current plan's prediction there,
     :meth:`LoopError.state_at`), default zero. ``qdd_before``: the reference acceleration
     the controller commanded just before ``t[0]`` (the plan in force; 0 at rest): the new
-    plan starts on the 1 ms grid that ends at its hit, the controller switches at its next
-    step, up to ``dt`` later, so the old acceleration acts up to ``dt`` longer than the
-    recursion has it: a velocity error of at most ``|qdd_i(t0) - qdd_before| dt`` (15 mrad/s
-    at a motion switch in a juggle run), whose free response :meth:`LoopError.on_grid` adds."""
+    plan starts on the 1 ms grid that ends at its hit, while the controller steps at whole
+    multiples of ``dt`` of sim time (``loop.sim_grid``), so it takes the new plan over
+    ``phi = ceil(t0 / dt) dt - t0`` later and the old acceleration acts that much longer:
+    the loop starts ``(qdd_before - qdd_i(t0)) phi`` off in velocity (and ``phi^2 / 2`` of it
+    in position) against the new reference, 15 mrad/s at a motion switch in a juggle run.
+    The recursion then runs on the plan's samples, ``phi`` ahead of the controller's (the
+    hull of neighbouring samples in :meth:`LoopError.on_grid` covers that shift)."""
     t = np.asarray(t, float)
     dt = loop.dt
     q, qd, qdd = (np.asarray(v, float) for v in (q, qd, qdd))
@@ -277,6 +252,10 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
     ed = np.zeros((n, 3))
     e0, ed0 = (np.zeros(3), np.zeros(3)) if initial is None else (np.asarray(initial[0], float),
                                                                   np.asarray(initial[1], float))
+    if qdd_before is not None and loop.sim_grid and t.size:
+        phi = math.ceil(t[0] / dt - 1e-6) * dt - t[0]
+        jump = np.asarray(qdd_before, float) - qddi[0]
+        e0, ed0 = e0 + jump * (0.5 * phi * phi), ed0 + jump * phi
     e[0], ed[0] = e0, ed0
     if n >= 2:
         rp = dt * qd[1:] - (q[1:] - q[:-1])
@@ -304,5 +283,4 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
     u = ff - (kp * e + kv * ed)
     qdd_ref = qddi.copy()
     qdd_ref[-1] = 0.0                     # the controller holds the last point
-    switch_dv = None if qdd_before is None else np.abs(qddi[0] - np.asarray(qdd_before, float)) * dt
-    return LoopError(t[:n], e, ed, u, loop, kp, kv, qdd_ref, switch_dv)
+    return LoopError(t[:n], e, ed, u, loop, kp, kv, qdd_ref)
