@@ -3,8 +3,8 @@ bag `bags/human_rally` (a `human` scenario run), played with its recorded `/cloc
 fresh hit_strategy + deformation_planner for the left robot, reproduces the recorded hit
 requests and the recorded plans.
 
-The strategy (``replan_on_infeasible`` off) and the planner (``warm_start_torque_fraction`` 1)
-run as the bag was recorded. The strategy is then a deterministic function of the frames and their stamps, so every recorded request comes back with the same
+The strategy (``replan_on_infeasible`` off) and the planner (``warm_start_torque_fraction`` 1,
+``sampled_loop_error`` off) run as the bag was recorded. The strategy is then a deterministic function of the frames and their stamps, so every recorded request comes back with the same
 hit time and hit state. The planner's verdict also depends
 on the wall time Algorithm 1 gets (compute_budget) and a re-deformation's start on the sim time
 the request was heard at, so a plan is compared where both verdicts are 'execute' with the
@@ -72,10 +72,12 @@ def test_replayed_mocap_stream_reproduces_the_recorded_plans(ros_graph):
     strategy = cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml",
                                {"mode": "human", "replan_on_infeasible": False})
     # warm_start_torque_fraction 1: the planner's grids as the sample bag was recorded (the
-    # certified bounds are per interval of the grid; a finer warm start gives other intervals)
+    # certified bounds are per interval of the grid; a finer warm start gives other intervals);
+    # sampled_loop_error off: the bag was recorded before the bounds included the 1 kHz loop's error
     planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
                               "deformation_planner.yaml", {"max_real_time_factor": 0.5,
-                                                           "warm_start_torque_fraction": 1.0})
+                                                           "warm_start_torque_fraction": 1.0,
+                                                           "sampled_loop_error": False})
     player = NodeSpec("volley_bringup", "bag_player", "bag_player",
                       params_files=[cells.config_file("bag_player.yaml")],
                       parameters={"bag": str(BAG), "topics": ["/mocap/puck/pose"], "clock": True,
