@@ -37,12 +37,20 @@ the shifted reference. The torque bounds add these offsets to ``[q] = [q_d] + [e
 ``[qd]`` and ``[u]`` (superposition: the continuous certificate bounds what disturbances,
 mass errors and the inherited initial error add to it).
 
+Three more things the cell's loop does, all in the recursion: the controller tracks its
+quintic interpolation of the trajectory points (``point_period``: :func:`hermite_reference`
+gives the reference terms, and ``u`` becomes the whole acceleration it adds to ``qdd_d``); a
+plan starts from the loop state the plan in force predicts at its start (``initial``,
+:meth:`LoopError.state_at`, after a plan's end the held arm's free response); and the
+controller takes a plan over at its next whole-millisecond step, so the old reference
+acceleration acts that fraction of a step longer (``qdd_before``).
+
 Against MuJoCo (the cell's arm, CT + PD on the Pinocchio model, a smooth 2 s joint motion,
-``tests/test_sampled_loop.py``) the prediction is within 3e-4 of the error's own size; what
-is left is the ``u`` part of ``delta_k`` (dropped above, 0.1 % of ``u``) and rounding. The
-margins are for that, for the controller's quintic interpolation between message points and
-for floating point; they are not a proof, as the continuous certificate is not a proof for
-the sampled loop either: this module is the model of the loop the cell runs.
+``volley_planner/test/test_sampled_loop.py``) the prediction is within 3e-4 of the error's
+own size; what is left is the ``u`` part of ``delta_k`` (dropped above, 0.1 % of ``u`` in
+steady tracking, 2.4e-3 of ``ė`` after a large initial error) and rounding. The margins are
+for that and for floating point; they are not a proof, as the continuous certificate is not
+a proof for the sampled loop either: this module is the model of the loop the cell runs.
 """
 from __future__ import annotations
 
