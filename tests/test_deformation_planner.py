@@ -219,13 +219,16 @@ def test_hit_request_executes_hits_the_pose_and_redeforms_mid_motion(ros_graph):
     start2, t_final2 = ns(second.header.stamp), int(round(float(v2["t_final"]) * 1e9))
     assert t_upd < start2 < t_hit
     bounds2 = json.loads(v2["bounds"])
-    # at rest the arm was (nearly) on its reference; 50 ms into the swing the controller's
-    # measured tracking error is not zero, and the re-deformation is certified from it
+    # at rest the arm was (nearly) on its reference; 50 ms into the swing it is off by the 1 kHz
+    # loop's own error, which the running plan predicts (sampled_loop_error, the default): the
+    # re-deformation is certified from that prediction -- its published e, ė bounds are not zero
+    # from its first interval on -- and inherits only what the prediction leaves unexplained
     at_rest = json.loads(v["initial_error"])
     assert at_rest is None or max(at_rest["e"] + at_rest["ed"]) < 1e-3, v["initial_error"]
     inherited = json.loads(v2["initial_error"])
-    assert inherited is not None and len(inherited["e"]) == len(inherited["ed"]) == 3, v2["initial_error"]
-    assert all(math.isfinite(x) and x >= 0 for x in inherited["e"] + inherited["ed"]) and max(inherited["ed"]) > 0
+    assert inherited is None or (len(inherited["e"]) == len(inherited["ed"]) == 3 and all(
+        math.isfinite(x) and x >= 0 for x in inherited["e"] + inherited["ed"])), v2["initial_error"]
+    assert max(bounds2["e"][0]) > 1e-5 and max(bounds2["ed"][0]) > 1e-4, (bounds2["e"][0], bounds2["ed"][0])
 
     probe.wait_sim(t_final2 + 50_000_000)
     with probe.lock:
