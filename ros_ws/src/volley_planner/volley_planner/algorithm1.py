@@ -531,7 +531,7 @@ class Algorithm1:
                             ReturnToRest(self.rest, m.t_final), compute_budget=math.inf)
         pp, ob, _ = self._retime(m, inp)
         motion, _ = self._deform(m, inp, pp, (1.0, 1.0))
-        loop_error = self._loop_error(self._samples(motion)[1], m.t_hit)
+        loop_error = None if self.sampled_loop is None else self._loop_error(self._samples(motion)[1], m.t_hit)
 
         def certify(refine, **kw):
             v = CandidateVerdict(m.name, m.index, 0.0, (0.0, 0.0, 0.0), (1.0, 1.0), "")
@@ -817,9 +817,9 @@ class Algorithm1:
         """The sampled loop's own error along the 1 ms samples (None: not modelled)."""
         if self.sampled_loop is None:
             return None
-        state = (None, None) if initial is None else (initial[:2], initial[2])
+        e0, ed0, qdd_before = (None, None, None) if initial is None else initial
         return sampled_loop_error(joints.t, joints.q, joints.qd, joints.qdd, self.gains, self.dyn, self.sampled_loop,
-                                  t_hit=t_hit, initial=state[0], qdd_before=state[1])
+                                  t_hit=t_hit, initial=None if initial is None else (e0, ed0), qdd_before=qdd_before)
 
     def _torque_bounds(self, kin: KinematicBounds, inp: PlanningInput,
                        loop_error: LoopError | None = None) -> TorqueBounds:

@@ -112,24 +112,26 @@ class LoopError:
     kv: np.ndarray
     qdd_ref: np.ndarray | None = None
 
+    def _nearest(self, t: float) -> int | None:
+        """Index of the sample nearest ``t``, or None after the last one (plus dt/2)."""
+        if t > self.t[-1] + 0.5 * self.loop.dt:
+            return None
+        return int(np.clip(np.rint((t - self.t[0]) / self.loop.dt), 0, self.t.size - 1))
+
     def reference_acceleration_at(self, t: float) -> np.ndarray:
         """The reference acceleration the controller commands at ``t`` under this plan (the
         nearest sample; 0 after the end, holding)."""
-        if self.qdd_ref is None or t > self.t[-1] + 0.5 * self.loop.dt:
-            return np.zeros(3)
-        i = int(np.clip(np.rint((t - self.t[0]) / self.loop.dt), 0, self.t.size - 1))
-        return self.qdd_ref[i].copy()
+        i = self._nearest(t)
+        return np.zeros(3) if self.qdd_ref is None or i is None else self.qdd_ref[i].copy()
 
     def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Predicted ``(e, ė)`` at ``t``: at the nearest sample within the plan; after its
         last sample the controller holds the last point (zero velocity and acceleration), so
         the discrete loop's free response from there; before the first, the first."""
-        if t <= self.t[0]:
-            return self.e[0].copy(), self.ed[0].copy()
-        dt = self.loop.dt
-        if t <= self.t[-1] + 0.5 * dt:
-            i = int(np.clip(np.rint((t - self.t[0]) / dt), 0, self.t.size - 1))
+        i = self._nearest(t)
+        if i is not None:
             return self.e[i].copy(), self.ed[i].copy()
+        dt = self.loop.dt
         steps = int(np.rint((t - self.t[-1]) / dt))
         e, ed = np.empty(3), np.empty(3)
         for j in range(3):

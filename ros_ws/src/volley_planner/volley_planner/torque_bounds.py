@@ -326,14 +326,6 @@ def _contact_profile(times, contact: ContactDisturbance | None):
     return radius, Interval(lo, hi)
 
 
-def _cumulative(x: Interval) -> Interval:
-    """Running sums over the joints (absolute link angles/velocities from relative ones)."""
-    parts = [x[..., 0]]
-    for i in range(1, x.shape[-1]):
-        parts.append(parts[-1] + x[..., i])
-    return ia.stack(parts, -1)
-
-
 class _Setup:
     """What all methods share for one motion and disturbance."""
 
@@ -349,8 +341,10 @@ class _Setup:
         self.qd_ref, self.omega_ref = kin.qd, kin.omega
         self.acc_ref = kin.qdd
         if loop is not None:
-            self.q_ref, self.theta_ref = kin.q + loop.e, kin.theta + _cumulative(loop.e)
-            self.qd_ref, self.omega_ref = kin.qd + loop.ed, kin.omega + _cumulative(loop.ed)
+            self.q_ref = kin.q + loop.e
+            self.theta_ref = kin.theta + ArmDynamics.absolute_angles_interval(loop.e)
+            self.qd_ref = kin.qd + loop.ed
+            self.omega_ref = kin.omega + ArmDynamics.absolute_velocities_interval(loop.ed)
             self.acc_ref = kin.qdd + loop.u
         self.qdd_mag = self.acc_ref.mag                                      # |qdd_d + u_loop|
         self.zero = (not np.any(self.d_ext)) and (dist.delta_m is None or not np.any(dist.delta_m)) \
