@@ -13,8 +13,12 @@ one run (the machine is shared: read the ratios):
    b. ``OnlinePlanner.decide + commit`` (start time, start state, trajectory arrays),
    c. b + the ROS messages the node publishes (JointTrajectory, feasibility DiagnosticArray);
 2. across processes: the real ``deformation_planner`` node (its own process, /clock published
-   by this script), wall time from publishing a hit_request to receiving the trajectory and
-   the feasibility verdict;
+   by this script), wall time from publishing a hit_request to the arrival of the trajectory
+   and of the feasibility verdict (raw subscriptions: the probe does not deserialize them);
+   side by side, the same probe against an *echo* process (``--echo-child``): the node's
+   message code without Algorithm 1 (takes the hit_request with ``hit_request.from_msg``,
+   answers with ``trajectory_message`` of one stored 197-point plan and its
+   ``feasibility_message``), the floor of the transport and message work a plan adds to;
 3. the controller's interpolation error through the published points against the certified
    1 ms samples, per point period (volley_control.reference, the controller's own code).
 Writes bench/results/planner_latency.json.
@@ -24,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import threading
 import time
@@ -32,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from volley_description import load_cell
+from volley_description.node_runtime import freeze_startup_objects
 from volley_planner import algorithm1 as a1
 from volley_planner.arm_dynamics import ArmDynamics
 from volley_planner.hit_request import HitRequest, to_msg
@@ -95,10 +101,13 @@ def in_process(n: int) -> dict:
     # and the continuous-time loop alone (before the sampled loop)
     at_tau_nom = a1.Algorithm1(MotionDatabase.load(), cell, warm_start_torque_fraction=1.0, sampled_loop=loop)
     continuous = a1.Algorithm1(MotionDatabase.load(), cell)
+    op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=BUDGET))
     names = ["left_joint_1", "left_joint_2", "left_joint_3"]
+    # as every node does once it is built (node_runtime.freeze_startup_objects): without it a
+    # full collection of the ~100k start-up objects (~40 ms) lands in some request's time
+    freeze_startup_objects()
     bare, online, full, verdicts = [], [], [], []
     bare_tau_nom, bare_continuous, passes, passes_tau_nom = [], [], [], []
-    op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=BUDGET))
     clock = time.perf_counter
     for req in requests(n):
         now = req.t_request
@@ -169,37 +178,100 @@ def interpolation(periods=(0.001, 0.002, 0.005, 0.01, 0.02)) -> list[dict]:
     return [{k: float(v) if not isinstance(v, int) else v for k, v in r.items()} for r in out]
 
 
-def across_processes(n: int) -> dict:
+def echo_child() -> int:
+    """The echo process of ``across_processes``: answers each /left/hit_request with one
+    stored plan, through the deformation_planner node's own message functions."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
+    from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
+    from volley_planner.hit_request import from_msg
+
+    loop = SampledLoop(point_period=OnlineConfig().point_period)
+    op = OnlinePlanner(a1.Algorithm1(MotionDatabase.load(), load_cell(), sampled_loop=loop), "left",
+                       OnlineConfig(compute_budget=BUDGET))
+    req = requests(1)[0]
+    d = op.commit(op.decide(req, req.t_request), req.t_request)
+    if d.verdict != "execute":
+        raise RuntimeError(f"the stored plan did not execute: {d.message}")
+    names = ["left_joint_1", "left_joint_2", "left_joint_3"]
+    rclpy.init()
+    node = rclpy.create_node("planner_latency_echo")
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pub_traj = node.create_publisher(JointTrajectory, "/left/joint_trajectory", qos)
+    pub_feas = node.create_publisher(DiagnosticArray, "/left/feasibility", qos)
+
+    def answer(msg):
+        from_msg(msg, "left", "puck")
+        pub_traj.publish(trajectory_message(d.trajectory, names))
+        pub_feas.publish(feasibility_message(d, "left", int(req.t_request * 1e9)))
+    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", answer, qos)
+    node.create_subscription(Clock, "/clock", lambda m: None, qos)      # as the node follows it
+    print(f"echo ready: {len(d.trajectory.indices)} points", flush=True)
+    try:
+        while rclpy.ok():
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def across_processes(n: int, echo: bool = False) -> dict:
+    """Request -> arrival of the trajectory / verdict from the deformation_planner node, or
+    (``echo``) from the echo process. Before each request this process times the bare
+    ``Algorithm1.plan`` call on the same request (``bare_interleaved``), so the node's figures
+    have a baseline from the same minute: the machine's speed drifts by 2x over minutes."""
+    import subprocess
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
     from volley_bringup import cells
     from volley_bringup.orchestration import ProcessGroup, allocate_domain_id, release_domain_id
 
+    cfg = OnlineConfig(compute_budget=BUDGET)
+    planner = a1.Algorithm1(MotionDatabase.load(), load_cell(), sampled_loop=SampledLoop(point_period=cfg.point_period))
+    op = OnlinePlanner(planner, "left", cfg)
     domain = allocate_domain_id()
-    lat_traj, lat_feas, compute = [], [], []
+    lat_traj, lat_feas, compute, bare = [], [], [], []
     try:
         with ProcessGroup(domain, echo=False) as group:
-            spec = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
-                                   "deformation_planner.yaml", parameters={"compute_budget": BUDGET})
-            group.start([spec])
+            if echo:
+                env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+                child = subprocess.Popen([sys.executable, __file__, "--echo-child"], env=env)
+            else:
+                child = None
+                spec = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
+                                       "deformation_planner.yaml", parameters={"compute_budget": BUDGET})
+                group.start([spec])
             ctx = rclpy.Context()
             rclpy.init(context=ctx, domain_id=domain)
             node = rclpy.create_node("planner_latency_probe", context=ctx)
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
             got: dict[str, float] = {}
             lock = threading.Lock()
+            both = threading.Event()     # waited on, not polled: the probe stays off the CPU
 
-            def mark(key, m=None):
+            def mark(key, raw=None):
                 with lock:
                     got.setdefault(key, time.perf_counter())
-                    if m is not None:
-                        got["compute_ms"] = float({kv.key: kv.value for kv in m.status[0].values}["compute_time_ms"])
-            node.create_subscription(JointTrajectory, "/left/joint_trajectory", lambda m: mark("traj"), qos)
-            node.create_subscription(DiagnosticArray, "/left/feasibility", lambda m: mark("feas", m), qos)
+                    if raw is not None:
+                        got["feas_raw"] = raw
+                    if "traj" in got and "feas" in got:
+                        both.set()
+            # raw: the arrival time, not the probe's own deserialization (~1.7 ms for 197 points)
+            node.create_subscription(JointTrajectory, "/left/joint_trajectory", lambda m: mark("traj"), qos, raw=True)
+            node.create_subscription(DiagnosticArray, "/left/feasibility", lambda m: mark("feas", m), qos, raw=True)
             pub_clock = node.create_publisher(Clock, "/clock", qos)
             pub = node.create_publisher(MultiDOFJointTrajectory, "/left/hit_request", qos)
             ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
@@ -217,33 +289,46 @@ def across_processes(n: int) -> dict:
                 time.sleep(0.05)
             time.sleep(1.0)
             for req in requests(n):
+                d = op.decide(req, req.t_request)
+                inp = a1.PlanningInput(current_time=req.t_request, start_time=d.t_start,
+                                       motion_start_time=d.motion_start_time, start_state=op.desired_state(d.t_start),
+                                       hit_state=a1.TaskState(req.x, req.xd), t_hit=req.t_hit, compute_budget=BUDGET)
+                t0 = time.perf_counter()
+                planner.plan(inp)
+                bare.append((time.perf_counter() - t0) * 1e3)
+                op.active = op.last_stopped = None
                 clock(req.t_request)
                 time.sleep(0.05)                    # the planner has the new time
                 with lock:
                     got.clear()
+                    both.clear()
                 t0 = time.perf_counter()
                 pub.publish(to_msg(req))
-                end = time.monotonic() + 2.0
-                while time.monotonic() < end:
-                    with lock:
-                        if "traj" in got and "feas" in got:
-                            break
-                    time.sleep(0.0005)
+                both.wait(2.0)
                 with lock:
                     if "traj" in got:
                         lat_traj.append((got["traj"] - t0) * 1e3)
                     if "feas" in got:
                         lat_feas.append((got["feas"] - t0) * 1e3)
-                        compute.append(got["compute_ms"])
+                        m = deserialize_message(got["feas_raw"], DiagnosticArray)
+                        compute.append(float({kv.key: kv.value for kv in m.status[0].values}["compute_time_ms"]))
                 time.sleep(0.1)
             ex.shutdown()
             node.destroy_node()
             rclpy.shutdown(context=ctx)
+            if child is not None:
+                child.send_signal(signal.SIGINT)
+                try:
+                    child.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    child.kill()
+                    child.wait()
     finally:
         release_domain_id(domain)
     return {"request_to_trajectory": stats(lat_traj) if lat_traj else None,
             "request_to_feasibility": stats(lat_feas) if lat_feas else None,
             "node_reported_compute_time": stats(compute) if compute else None,
+            "bare_interleaved": stats(bare),
             "trajectories": len(lat_traj), "requests": n}
 
 
@@ -251,9 +336,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--requests", type=int, default=60)
     ap.add_argument("--node-requests", type=int, default=20)
+    ap.add_argument("--echo-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.echo_child:
+        return echo_child()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     res = {"in_process": in_process(args.requests), "interpolation": interpolation(),
+           "across_processes_echo": across_processes(args.node_requests, echo=True),
            "across_processes": across_processes(args.node_requests)}
     base = res["in_process"]["bare_plan"]
     print(f"bare Algorithm1.plan (baseline): median {base['median_ms']:.2f} ms, p99 {base['p99_ms']:.2f} ms "
@@ -265,15 +354,25 @@ def main() -> int:
             ("bare plan, continuous-time loop only (before)", res["in_process"]["bare_plan_continuous_loop_only"]),
             ("online decide+commit", res["in_process"]["online_decide_commit"]),
             ("+ ROS messages", res["in_process"]["online_with_messages"]),
-            ("node: request -> trajectory", res["across_processes"]["request_to_trajectory"]),
-            ("node: request -> feasibility", res["across_processes"]["request_to_feasibility"]),
-            ("node: reported compute_time_ms", res["across_processes"]["node_reported_compute_time"])]
-    for name, s in rows:
-        if s is None:
-            print(f"{name}: no data")
-            continue
-        print(f"{name}: median {s['median_ms']:.2f} ms ({s['median_ms'] / base['median_ms']:.2f}x baseline), "
-              f"p99 {s['p99_ms']:.2f} ms ({s['p99_ms'] / base['p99_ms']:.2f}x baseline); goal p99 <= 3 ms")
+            ]
+    for name, st in rows:
+        print(f"{name}: median {st['median_ms']:.2f} ms ({st['median_ms'] / base['median_ms']:.2f}x baseline), "
+              f"p99 {st['p99_ms']:.2f} ms ({st['p99_ms'] / base['p99_ms']:.2f}x baseline); goal p99 <= 3 ms")
+    # across processes: against the bare call timed before each request (the same minutes)
+    for key, label in (("across_processes_echo", "echo (no Algorithm 1)"), ("across_processes", "node")):
+        r = res[key]
+        b = r["bare_interleaved"]
+        print(f"{label}: the bare plan, timed here before each request: median {b['median_ms']:.2f} ms, "
+              f"p99 {b['p99_ms']:.2f} ms")
+        # the echo's verdict carries the stored plan's compute time: not a figure of this run
+        for what in ("request_to_trajectory", "request_to_feasibility") + (() if key.endswith("echo") else
+                                                                            ("node_reported_compute_time",)):
+            st = r[what]
+            if st is None:
+                print(f"  {what}: no data")
+                continue
+            print(f"  {what}: median {st['median_ms']:.2f} ms ({st['median_ms'] / b['median_ms']:.2f}x that), "
+                  f"p99 {st['p99_ms']:.2f} ms ({st['p99_ms'] / b['p99_ms']:.2f}x); goal p99 <= 3 ms")
     for r in res["interpolation"]:
         print(f"points every {r['period_ms']:.0f} ms ({r['points']}): |Δq| {r['q_rad']:.1e} rad, "
               f"|Δq̇| {r['qd_rad_s']:.1e} rad/s, |Δq̈| {r['qdd_rad_s2']:.2f} rad/s^2, paddle {r['paddle_mm']:.1e} mm, "

@@ -1,7 +1,8 @@
 """node_runtime.run_node on SIGINT/SIGTERM, in real child processes with a real rclpy node:
 a spinning node stops at once with one summary line; a main thread that never comes back
 is caught by the watchdog (stacks printed, summary given, exit 0) after the grace time or
-at once on a second signal; a long summary (a bag being finalised) is never cut short."""
+at once on a second signal; a long summary (a bag being finalised) is never cut short; the
+start-up objects are frozen out of the garbage collector unless VOLLEY_GC_FREEZE=0."""
 from __future__ import annotations
 
 import os
@@ -18,7 +19,7 @@ from volley_bringup.orchestration import allocate_domain_id, release_domain_id
 pytestmark = pytest.mark.timeout(60)
 
 NODE = textwrap.dedent("""
-    import sys, time
+    import gc, sys, time
     from rclpy.node import Node
     from volley_description.node_runtime import run_node
 
@@ -38,6 +39,8 @@ NODE = textwrap.dedent("""
         def summary(self):
             if MODE == "slow_summary":
                 time.sleep(4.5)          # e.g. a large bag being finalised
+            if MODE == "gc":
+                return f"summary: probe frozen={gc.get_freeze_count()}"
             return "summary: probe " + MODE
 
     sys.exit(run_node(Probe, "probe"))
@@ -109,3 +112,15 @@ def test_a_long_summary_is_not_cut_short(child_env):
     assert took > 4.4, (took, out)
     assert "still running" not in out, out
     assert out.count("summary: probe slow_summary") == 1, out
+
+
+@pytest.mark.parametrize("setting, frozen", [(None, True), ("0", False)])
+def test_the_start_up_objects_are_frozen_out_of_the_collector(child_env, setting, frozen):
+    if setting is not None:
+        child_env["VOLLEY_GC_FREEZE"] = setting
+    code, _, out = stop(start("gc", child_env), [signal.SIGINT])
+    assert code == 0, out
+    line = next(v for v in out.splitlines() if "summary: probe frozen=" in v)
+    count = int(line.rsplit("=", 1)[1])
+    # an rclpy node's imports alone leave tens of thousands of tracked objects
+    assert (count > 10_000) if frozen else (count == 0), line

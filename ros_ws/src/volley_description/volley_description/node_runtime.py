@@ -11,6 +11,8 @@ and exit code 2.
 """
 from __future__ import annotations
 
+import gc
+import os
 import sys
 import time
 
@@ -248,6 +250,28 @@ class ShutdownWatch:
 #: the orchestration's 5 s after SIGINT, before it sends SIGTERM and then SIGKILL
 TEARDOWN_LIMIT = 4.0
 
+#: environment variable: ``0`` keeps the start-up objects in the collector (bench/gc_pause.py)
+GC_FREEZE_ENV = "VOLLEY_GC_FREEZE"
+
+
+def freeze_startup_objects() -> bool:
+    """Collect once, then move every surviving object into the collector's permanent
+    generation (``gc.freeze``); False when ``VOLLEY_GC_FREEZE=0`` turned it off.
+
+    Why: what a node builds at start-up (modules, the MuJoCo/Pinocchio models, the motion
+    database and its warm start: ~90k tracked objects) lives as long as the process, yet
+    every full collection walks it again while holding the GIL. In a 10 s juggle run each
+    node's full collection took 23-58 ms of CPU (a gc callback's ``thread_time``), 120-290 ms
+    of wall time on the loaded machine; the referee and the markers had one each mid-run.
+    Frozen objects are skipped, so a later full collection only walks what the run itself
+    keeps (bench/gc_pause.py measures both). Cycles among frozen objects are never freed;
+    those objects were meant to live until exit anyway."""
+    if os.environ.get(GC_FREEZE_ENV, "1") == "0":
+        return False
+    gc.collect()
+    gc.freeze()
+    return True
+
 
 def run_node(node_class, name: str, args=None, executor_kind: str | None = None) -> int:
     """Create ``node_class()``, spin it until shutdown and stop it cleanly.
@@ -270,6 +294,7 @@ def run_node(node_class, name: str, args=None, executor_kind: str | None = None)
     node = executor = None
     try:
         node = watch.node = node_class()
+        freeze_startup_objects()
         kind = executor_kind or (node.get_parameter("executor").value if node.has_parameter("executor")
                                  else "events")
         executor = make_executor(node, kind)
