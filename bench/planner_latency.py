@@ -15,10 +15,12 @@ one run (the machine is shared: read the ratios):
 2. across processes: the real ``deformation_planner`` node (its own process, /clock published
    by this script), wall time from publishing a hit_request to the arrival of the trajectory
    and of the feasibility verdict (raw subscriptions: the probe does not deserialize them);
-   side by side, the same probe against an *echo* process (``--echo-child``): the node's
-   message code without Algorithm 1 (takes the hit_request with ``hit_request.from_msg``,
-   answers with ``trajectory_message`` of one stored 197-point plan and its
-   ``feasibility_message``), the floor of the transport and message work a plan adds to;
+   side by side, the same probe against two *echo* processes (``--echo-child MODE``):
+   ``messages``, the node's message code without Algorithm 1 (takes the hit_request with
+   ``hit_request.from_msg``, answers with ``trajectory_message`` of one stored 197-point plan
+   and its ``feasibility_message``), the floor of the work a plan adds to; and ``raw``, the
+   middleware alone (the request taken raw, the same two answers published as bytes
+   serialized once at start-up);
 3. the controller's interpolation error through the published points against the certified
    1 ms samples, per point period (volley_control.reference, the controller's own code).
 Writes bench/results/planner_latency.json.
@@ -178,12 +180,14 @@ def interpolation(periods=(0.001, 0.002, 0.005, 0.01, 0.02)) -> list[dict]:
     return [{k: float(v) if not isinstance(v, int) else v for k, v in r.items()} for r in out]
 
 
-def echo_child() -> int:
+def echo_child(mode: str) -> int:
     """The echo process of ``across_processes``: answers each /left/hit_request with one
-    stored plan, through the deformation_planner node's own message functions."""
+    stored plan, through the deformation_planner node's own message functions
+    (``messages``) or as bytes serialized once (``raw``)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
     from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -204,13 +208,21 @@ def echo_child() -> int:
     pub_traj = node.create_publisher(JointTrajectory, "/left/joint_trajectory", qos)
     pub_feas = node.create_publisher(DiagnosticArray, "/left/feasibility", qos)
 
-    def answer(msg):
-        from_msg(msg, "left", "puck")
-        pub_traj.publish(trajectory_message(d.trajectory, names))
-        pub_feas.publish(feasibility_message(d, "left", int(req.t_request * 1e9)))
-    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", answer, qos)
+    if mode == "raw":
+        traj_bytes = serialize_message(trajectory_message(d.trajectory, names))
+        feas_bytes = serialize_message(feasibility_message(d, "left", int(req.t_request * 1e9)))
+
+        def answer(_raw):
+            pub_traj.publish(traj_bytes)
+            pub_feas.publish(feas_bytes)
+    else:
+        def answer(msg):
+            from_msg(msg, "left", "puck")
+            pub_traj.publish(trajectory_message(d.trajectory, names))
+            pub_feas.publish(feasibility_message(d, "left", int(req.t_request * 1e9)))
+    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", answer, qos, raw=mode == "raw")
     node.create_subscription(Clock, "/clock", lambda m: None, qos)      # as the node follows it
-    print(f"echo ready: {len(d.trajectory.indices)} points", flush=True)
+    print(f"echo ({mode}) ready: {len(d.trajectory.indices)} points", flush=True)
     try:
         while rclpy.ok():
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -222,9 +234,9 @@ def echo_child() -> int:
     return 0
 
 
-def across_processes(n: int, echo: bool = False) -> dict:
+def across_processes(n: int, echo: str | None = None) -> dict:
     """Request -> arrival of the trajectory / verdict from the deformation_planner node, or
-    (``echo``) from the echo process. Before each request this process times the bare
+    (``echo``: 'messages' or 'raw') from an echo process. Before each request this process times the bare
     ``Algorithm1.plan`` call on the same request (``bare_interleaved``), so the node's figures
     have a baseline from the same minute: the machine's speed drifts by 2x over minutes."""
     import subprocess
@@ -248,7 +260,7 @@ def across_processes(n: int, echo: bool = False) -> dict:
         with ProcessGroup(domain, echo=False) as group:
             if echo:
                 env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-                child = subprocess.Popen([sys.executable, __file__, "--echo-child"], env=env)
+                child = subprocess.Popen([sys.executable, __file__, "--echo-child", echo], env=env)
             else:
                 child = None
                 spec = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
@@ -336,13 +348,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--requests", type=int, default=60)
     ap.add_argument("--node-requests", type=int, default=20)
-    ap.add_argument("--echo-child", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--echo-child", choices=("messages", "raw"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.echo_child:
-        return echo_child()
+        return echo_child(args.echo_child)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     res = {"in_process": in_process(args.requests), "interpolation": interpolation(),
-           "across_processes_echo": across_processes(args.node_requests, echo=True),
+           "across_processes_echo_raw": across_processes(args.node_requests, echo="raw"),
+           "across_processes_echo": across_processes(args.node_requests, echo="messages"),
            "across_processes": across_processes(args.node_requests)}
     base = res["in_process"]["bare_plan"]
     print(f"bare Algorithm1.plan (baseline): median {base['median_ms']:.2f} ms, p99 {base['p99_ms']:.2f} ms "
@@ -359,13 +372,15 @@ def main() -> int:
         print(f"{name}: median {st['median_ms']:.2f} ms ({st['median_ms'] / base['median_ms']:.2f}x baseline), "
               f"p99 {st['p99_ms']:.2f} ms ({st['p99_ms'] / base['p99_ms']:.2f}x baseline); goal p99 <= 3 ms")
     # across processes: against the bare call timed before each request (the same minutes)
-    for key, label in (("across_processes_echo", "echo (no Algorithm 1)"), ("across_processes", "node")):
+    for key, label in (("across_processes_echo_raw", "echo of bytes (the middleware alone)"),
+                       ("across_processes_echo", "echo of the node's message code (no Algorithm 1)"),
+                       ("across_processes", "node")):
         r = res[key]
         b = r["bare_interleaved"]
         print(f"{label}: the bare plan, timed here before each request: median {b['median_ms']:.2f} ms, "
               f"p99 {b['p99_ms']:.2f} ms")
         # the echo's verdict carries the stored plan's compute time: not a figure of this run
-        for what in ("request_to_trajectory", "request_to_feasibility") + (() if key.endswith("echo") else
+        for what in ("request_to_trajectory", "request_to_feasibility") + (() if "echo" in key else
                                                                             ("node_reported_compute_time",)):
             st = r[what]
             if st is None:
