@@ -93,17 +93,34 @@ def stats(ms: list[float]) -> dict:
             "max_ms": float(a.max())}
 
 
+def online_planner(cell=None) -> OnlinePlanner:
+    """The left robot's online layer on Algorithm 1 as the node builds it (the 1 kHz loop's
+    own error in the bounds, volley_planner.sampled_loop), with the compute budget ``BUDGET``."""
+    cfg = OnlineConfig(compute_budget=BUDGET)
+    planner = a1.Algorithm1(MotionDatabase.load(), load_cell() if cell is None else cell,
+                            sampled_loop=SampledLoop(point_period=cfg.point_period))
+    return OnlinePlanner(planner, "left", cfg)
+
+
+def online_input(op: OnlinePlanner, req: HitRequest) -> a1.PlanningInput:
+    """The bare call's input for ``req``: the start time and start state ``op`` chooses (its
+    ``decide``, which plans once; ``op`` is left without an active or stopped plan)."""
+    d = op.decide(req, req.t_request)
+    op.active = op.last_stopped = None
+    return a1.PlanningInput(current_time=req.t_request, start_time=d.t_start, motion_start_time=d.motion_start_time,
+                            start_state=op.desired_state(d.t_start), hit_state=a1.TaskState(req.x, req.xd),
+                            t_hit=req.t_hit, compute_budget=BUDGET)
+
+
 def in_process(n: int) -> dict:
     from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
     cell = load_cell()
-    # as the node runs it: with the 1 kHz loop's own error in the bounds (sampled_loop)
-    loop = SampledLoop(point_period=OnlineConfig().point_period)
-    planner = a1.Algorithm1(MotionDatabase.load(), cell, sampled_loop=loop)
+    op = online_planner(cell)           # as the node runs it
+    planner, loop = op.planner, op.planner.sampled_loop
     # side by side: the warm start learnt at tau_nom itself (before warm_start_torque_fraction),
     # and the continuous-time loop alone (before the sampled loop)
     at_tau_nom = a1.Algorithm1(MotionDatabase.load(), cell, warm_start_torque_fraction=1.0, sampled_loop=loop)
     continuous = a1.Algorithm1(MotionDatabase.load(), cell)
-    op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=BUDGET))
     names = ["left_joint_1", "left_joint_2", "left_joint_3"]
     # as every node does once it is built (node_runtime.freeze_startup_objects): without it a
     # full collection of the ~100k start-up objects (~40 ms) lands in some request's time
@@ -114,10 +131,7 @@ def in_process(n: int) -> dict:
     for req in requests(n):
         now = req.t_request
         # a: the bare call on the very input the online layer builds
-        d = op.decide(req, now)
-        inp = a1.PlanningInput(current_time=now, start_time=d.t_start, motion_start_time=d.motion_start_time,
-                               start_state=op.desired_state(d.t_start), hit_state=a1.TaskState(req.x, req.xd),
-                               t_hit=req.t_hit, compute_budget=BUDGET)
+        inp = online_input(op, req)
         t0 = clock()
         r = planner.plan(inp)
         bare.append((clock() - t0) * 1e3)
@@ -130,7 +144,6 @@ def in_process(n: int) -> dict:
         passes.append(1 + sum(v.refinements for v in r.tried))
         passes_tau_nom.append(1 + sum(v.refinements for v in r0.tried))
         # b: decide + commit; c: and the messages
-        op.active = op.last_stopped = None
         t0 = clock()
         d = op.commit(op.decide(req, now), now)
         online.append((clock() - t0) * 1e3)
@@ -194,9 +207,7 @@ def echo_child(mode: str) -> int:
     from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
     from volley_planner.hit_request import from_msg
 
-    loop = SampledLoop(point_period=OnlineConfig().point_period)
-    op = OnlinePlanner(a1.Algorithm1(MotionDatabase.load(), load_cell(), sampled_loop=loop), "left",
-                       OnlineConfig(compute_budget=BUDGET))
+    op = online_planner()
     req = requests(1)[0]
     d = op.commit(op.decide(req, req.t_request), req.t_request)
     if d.verdict != "execute":
@@ -251,9 +262,7 @@ def across_processes(n: int, echo: str | None = None) -> dict:
     from volley_bringup import cells
     from volley_bringup.orchestration import ProcessGroup, allocate_domain_id, release_domain_id
 
-    cfg = OnlineConfig(compute_budget=BUDGET)
-    planner = a1.Algorithm1(MotionDatabase.load(), load_cell(), sampled_loop=SampledLoop(point_period=cfg.point_period))
-    op = OnlinePlanner(planner, "left", cfg)
+    op = online_planner()
     domain = allocate_domain_id()
     lat_traj, lat_feas, compute, bare = [], [], [], []
     try:
@@ -301,14 +310,10 @@ def across_processes(n: int, echo: str | None = None) -> dict:
                 time.sleep(0.05)
             time.sleep(1.0)
             for req in requests(n):
-                d = op.decide(req, req.t_request)
-                inp = a1.PlanningInput(current_time=req.t_request, start_time=d.t_start,
-                                       motion_start_time=d.motion_start_time, start_state=op.desired_state(d.t_start),
-                                       hit_state=a1.TaskState(req.x, req.xd), t_hit=req.t_hit, compute_budget=BUDGET)
+                inp = online_input(op, req)
                 t0 = time.perf_counter()
-                planner.plan(inp)
+                op.planner.plan(inp)
                 bare.append((time.perf_counter() - t0) * 1e3)
-                op.active = op.last_stopped = None
                 clock(req.t_request)
                 time.sleep(0.05)                    # the planner has the new time
                 with lock:

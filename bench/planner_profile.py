@@ -25,11 +25,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import planner_latency as pl  # noqa: E402  (the same requests)
 
-from volley_description import load_cell  # noqa: E402
-from volley_planner import algorithm1 as a1  # noqa: E402
-from volley_planner.motion_database import MotionDatabase  # noqa: E402
-from volley_planner.online_planner import OnlineConfig, OnlinePlanner  # noqa: E402
-from volley_planner.sampled_loop import SampledLoop  # noqa: E402
 
 #: phases of Algorithm1.plan: (label, module file, function name)
 PHASES = [("certify (bounds + refinement)", "algorithm1.py", "_certify"),
@@ -39,19 +34,9 @@ PHASES = [("certify (bounds + refinement)", "algorithm1.py", "_certify"),
           ("deformation (Sec. III)", "algorithm1.py", "_deform")]
 
 
-def inputs(n: int) -> list:
-    cfg = OnlineConfig(compute_budget=pl.BUDGET)
-    planner = a1.Algorithm1(MotionDatabase.load(), load_cell(), sampled_loop=SampledLoop(point_period=cfg.point_period))
-    op = OnlinePlanner(planner, "left", cfg)
-    out = []
-    for req in pl.requests(n):
-        d = op.decide(req, req.t_request)
-        out.append(a1.PlanningInput(current_time=req.t_request, start_time=d.t_start,
-                                    motion_start_time=d.motion_start_time, start_state=op.desired_state(d.t_start),
-                                    hit_state=a1.TaskState(req.x, req.xd), t_hit=req.t_hit,
-                                    compute_budget=pl.BUDGET))
-        op.active = op.last_stopped = None
-    return planner, out
+def inputs(n: int) -> tuple:
+    op = pl.online_planner()
+    return op.planner, [pl.online_input(op, req) for req in pl.requests(n)]
 
 
 def main() -> int:

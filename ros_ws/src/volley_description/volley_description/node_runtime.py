@@ -259,10 +259,11 @@ def freeze_startup_objects() -> bool:
     generation (``gc.freeze``); False when ``VOLLEY_GC_FREEZE=0`` turned it off.
 
     Why: what a node builds at start-up (modules, the MuJoCo/Pinocchio models, the motion
-    database and its warm start: ~90k tracked objects) lives as long as the process, yet
+    database and its warm start: 58k-101k tracked objects) lives as long as the process, yet
     every full collection walks it again while holding the GIL. In a 10 s juggle run each
     node's full collection took 23-58 ms of CPU (a gc callback's ``thread_time``), 120-290 ms
-    of wall time on the loaded machine; the referee and the markers had one each mid-run.
+    of wall time on the loaded machine; the planners, the referee and the markers had one
+    more after start-up.
     Frozen objects are skipped, so a later full collection only walks what the run itself
     keeps (bench/gc_pause.py measures both). Cycles among frozen objects are never freed;
     those objects were meant to live until exit anyway."""
