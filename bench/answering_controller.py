@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 
 from volley_description import joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_description.node_runtime import run_node
+from volley_description.node_runtime import command_qos, run_node
 
 
 class AnsweringController(Node):
@@ -24,7 +24,7 @@ class AnsweringController(Node):
         arm = build_arm_model(load_cell(), robot)
         self.model, self.data = arm.model, arm.data()
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub = self.create_publisher(JointState, f"/{robot}/effort_command", qos)
+        self.pub = self.create_publisher(JointState, f"/{robot}/effort_command", command_qos())
         self.msg = JointState(name=joint_names(robot))
         self.create_subscription(JointState, f"/{robot}/joint_states", self.on_state, qos)
 

@@ -297,8 +297,9 @@ def test_recording_the_lockstep_cell_loses_no_step(ros_graph, tmp_path):
                 last = {kv.key: kv.value for kv in st.values}
     assert last is not None and int(last["steps"]) == steps  # the sim's own count of published steps
     counts = {t.name: t.count for t in bags.bag_info(out).topics}
-    for topic in ("/clock", "/left/joint_states", "/right/joint_states", "/sim/puck/ground_truth"):
+    for topic in ("/left/joint_states", "/right/joint_states", "/sim/puck/ground_truth"):
         assert counts[topic] == steps, (topic, counts[topic])
+    assert counts["/clock"] == steps // 10, counts["/clock"]     # clock_period 10 ms (air_table_sim.yaml)
     report = {}
     for robot in ("left", "right"):
         for kind in ("effort_command", "reference", "tracking_error"):

@@ -234,7 +234,11 @@ def test_mass_mismatch_errors_stay_inside_the_planner_error_bounds(ros_graph):
     assert ratio.max() >= 0.2, "the mismatch should be visible against the bound"
 
 
-def test_killed_controller_makes_the_sim_hold_and_a_restarted_one_brings_the_arm_to_rest(ros_graph):
+def test_killed_controller_is_waited_for_until_its_liveliness_lapses_and_a_restarted_one_brings_the_arm_to_rest(
+        ros_graph):
+    """SIGKILL mid-swing: the sim does not step past the dead controller's missing answer until
+    its writer's liveliness lease (command_qos) has lapsed; then it drops it (one miss) and runs
+    on; the restarted controller is waited for again and brings the arm back to rest."""
     rec = ArmRecorder(ros_graph.node)
     pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
     ctl = start_cell(ros_graph, lockstep_timeout=0.05, return_to_rest_time=0.5)
@@ -244,19 +248,20 @@ def test_killed_controller_makes_the_sim_hold_and_a_restarted_one_brings_the_arm
     pub.publish(motion_message(start))
     rec.wait_until(start + 250_000_000)  # mid-swing
     os.kill(ros_graph.group.pid(ctl.label), signal.SIGKILL)
-    # Measured over a second that starts once the sim has met the missing controller and the
-    # probe has caught up (a loaded machine delivers the joint states late: counting from the
-    # kill would add that lag to the sim time "run on").
-    time.sleep(0.5)
+    killed = time.monotonic()
+    # Within the lease (COMMAND_LIVELINESS_LEASE, 2 s) the controller counts as there: sim time
+    # stands still (from 0.3 s on: the probe may still be catching up on states until then).
+    time.sleep(0.3)
     t_a = rec.latest
-    time.sleep(1.0)
-    held = rec.latest - t_a
-    # Every step now waits the 50 ms lockstep timeout: about 20 steps per second.
-    assert held <= 40_000_000, f"sim time ran on {held / 1e6:.0f} ms in 1 s without the controller"
-    missed = int(rec.sim_diag.get("missed/left", "0"))
-    assert missed >= 10
+    time.sleep(max(0.0, killed + 1.0 - time.monotonic()))
+    assert rec.latest == t_a, f"sim time ran on {(rec.latest - t_a) / 1e6:.0f} ms past a controller still in its lease"
+    assert ros_graph.group.wait_for_output("air_table_sim", "controller for left gone (liveliness lost)", timeout=20)
+    rec.wait_until(t_a + 200_000_000, timeout=60)       # dropped: the sim runs on
+    assert int(rec.sim_diag.get("missed/left", "0")) == 1
 
     ros_graph.group.start_process("left/ct_pd_controller (restarted)", node_command(ctl))
+    # dropped, the sim runs on at full speed: the 1.5 s to rest count from the resync
+    assert ros_graph.group.wait_for_output("left/ct_pd_controller (restarted)", "synchronised at", timeout=60)
     t_restart = rec.latest
     rec.wait_until(t_restart + 1_500_000_000, timeout=120)
     with rec.lock:

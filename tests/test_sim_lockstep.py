@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import signal
 import threading
 import time
 
@@ -17,6 +18,7 @@ from std_srvs.srv import Trigger
 
 from volley_bringup import cells
 from volley_description import joint_names, load_cell
+from volley_description.node_runtime import command_qos
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -31,7 +33,9 @@ def ns(stamp) -> int:
 class TwoControllers:
     """Answers every /<robot>/joint_states with a command carrying the state's stamp, as a
     lockstep controller must; ``torque[robot]`` sets what it sends, ``mute`` stops one robot
-    answering while its publisher stays in the graph."""
+    answering while its publisher stays in the graph (a slow controller), ``leave`` takes its
+    publisher off the graph (a controller gone) and ``rejoin`` brings it back. The commands go
+    out with the effort topic's QoS (command_qos: a liveliness lease the sim watches)."""
 
     def __init__(self, node):
         self.node = node
@@ -41,7 +45,7 @@ class TwoControllers:
         self.last_state = {r: None for r in ROBOTS}
         self.positions = {r: {} for r in ROBOTS}  # stamp (ns) -> joint positions
         self.lock = threading.Lock()
-        self.pub = {r: node.create_publisher(JointState, f"/{r}/effort_command", RELIABLE) for r in ROBOTS}
+        self.pub = {r: node.create_publisher(JointState, f"/{r}/effort_command", command_qos()) for r in ROBOTS}
         for r in ROBOTS:
             node.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: self._on_state(r, m), RELIABLE)
 
@@ -50,11 +54,21 @@ class TwoControllers:
             self.stamps[robot].append(ns(state.header.stamp))
             self.last_state[robot] = state
             self.positions[robot][ns(state.header.stamp)] = list(state.position)
-        if robot in self.muted:
+            pub = self.pub[robot]
+        if robot in self.muted or pub is None:
             return
         cmd = JointState(name=joint_names(robot), effort=list(self.torque[robot]))
         cmd.header.stamp = state.header.stamp
-        self.pub[robot].publish(cmd)
+        pub.publish(cmd)
+
+    def leave(self, robot: str) -> None:
+        with self.lock:
+            pub, self.pub[robot] = self.pub[robot], None
+        self.node.destroy_publisher(pub)
+
+    def rejoin(self, robot: str) -> None:
+        with self.lock:
+            self.pub[robot] = self.node.create_publisher(JointState, f"/{robot}/effort_command", command_qos())
 
     def count(self, robot: str) -> int:
         with self.lock:
@@ -108,7 +122,7 @@ def cell(ros_graph):
 
 def test_time_advances_exactly_one_ms_per_answered_step(ros_graph, cell):
     ctl, diag, clock = cell
-    start_sim(ros_graph)
+    start_sim(ros_graph, clock_period=0.001)
     ctl.wait_steps(800)
     for r in ROBOTS:
         s = np.array(ctl.stamps[r][:800])
@@ -123,10 +137,10 @@ def test_time_advances_exactly_one_ms_per_answered_step(ros_graph, cell):
 
 
 def test_clock_period_publishes_clock_every_nth_step_and_the_state_every_step(ros_graph, cell):
-    """clock_period 10 ms: /clock on the steps at multiples of 10 ms (from t = 0), joint
-    states still every 1 ms step."""
+    """clock_period 10 ms (the default): /clock on the steps at multiples of 10 ms (from t = 0),
+    joint states still every 1 ms step."""
     ctl, _, clock = cell
-    start_sim(ros_graph, clock_period=0.01)
+    start_sim(ros_graph)
     ctl.wait_steps(500)
     s = np.array(ctl.stamps["left"][:500])
     assert s[0] == 0 and np.all(np.diff(s) == 1_000_000)
@@ -138,33 +152,48 @@ def test_clock_period_publishes_clock_every_nth_step_and_the_state_every_step(ro
     assert len(c) == s[-1] // 10_000_000 + 1
 
 
-def test_missing_controller_makes_the_sim_hold_and_count_misses(ros_graph, cell):
+def test_a_slow_controller_is_waited_for_without_a_miss(ros_graph, cell):
+    """A controller that is there but does not answer (muted: its writer stays on the graph,
+    alive) holds the sim at its step for as long as it takes: no step, no miss; the sim asks
+    again every lockstep_timeout. Once it answers, the run goes on from that very step."""
     ctl, diag, _ = cell
-    # 100 ms: the probe plays both controllers from this (busy) process, and must answer
-    # each step in time once the right arm is back; with 20 ms, and once with 50 ms, a
-    # loaded run missed the deadline now and then
-    timeout = 0.1
-    start_sim(ros_graph, lockstep_timeout=timeout)
+    start_sim(ros_graph, lockstep_timeout=0.1)
     ctl.wait_steps(100)
     ctl.muted.add("right")
+    time.sleep(0.3)                     # the steps already under way finish
     n0 = ctl.count("left")
     time.sleep(1.5)
-    held = ctl.count("left") - n0
-    # Each step now waits the timeout for the right arm: at most ~15 steps in 1.5 s
-    # (answered steps run at several hundred per second).
-    assert held <= 1.5 / timeout + 5, f"{held} steps in 1.5 s: the sim did not wait for the missing controller"
-    v = diag.wait_for(lambda d: int(d["missed/right"]) >= 10)
-    assert v["missed/left"] == "0"
+    assert ctl.count("left") == n0, "the sim stepped past a live controller that had not answered"
+    v = diag.wait_for(lambda d: int(d["slow_waits/right"]) >= 5)
+    assert v["missed/right"] == "0" and v["missed/left"] == "0", v
     ctl.muted.clear()
-    n1 = ctl.count("left")
-    time.sleep(1.0)
-    assert ctl.count("left") - n1 > 3 * held, "stepping did not speed up once the controller answered again"
-    misses, n2 = int(diag.values["missed/right"]), ctl.count("left")
-    time.sleep(0.5)
-    # answered again, the right arm misses (almost) no step: every step missed while muted;
-    # a stall of the probe may still cost one now and then (a loaded run: 2 in 0.5 s)
-    steps = ctl.count("left") - n2
-    assert int(diag.values["missed/right"]) - misses <= max(1, steps // 100), (misses, steps, diag.values)
+    ctl.wait_steps(300)
+    s = np.array(ctl.stamps["left"])
+    assert np.all(np.diff(s) == 1_000_000), "a step was skipped or repeated while the sim waited"
+    v = diag.wait_for(lambda d: int(d["steps"]) > n0 + 200)
+    assert v["missed/right"] == "0" and v["missed/left"] == "0", v
+
+
+def test_a_controller_that_leaves_is_dropped_and_waited_for_again_once_back(ros_graph, cell):
+    """Its writer off the graph: dropped within lockstep_timeout (one miss: the step it was
+    due), the sim runs on without it; back on the graph, the sim waits for it again."""
+    ctl, diag, _ = cell
+    start_sim(ros_graph, lockstep_timeout=0.1)
+    ctl.wait_steps(100)
+    ctl.leave("right")
+    v = diag.wait_for(lambda d: d["active_controllers"] == "left", timeout=10)
+    n0 = ctl.count("left")
+    ctl.wait_steps(500)                 # runs on without the right arm's answers
+    v = diag.wait_for(lambda d: int(d["steps"]) > n0 + 300)
+    assert int(v["missed/right"]) <= 1 and v["missed/left"] == "0", v
+    ctl.rejoin("right")
+    v = diag.wait_for(lambda d: set(d["active_controllers"].split(",")) == {"left", "right"}, timeout=20)
+    misses = int(v["missed/right"])
+    ctl.wait_steps(300)
+    v = diag.wait_for(lambda d: int(d["steps"]) > int(v["steps"]) + 200)
+    assert int(v["missed/right"]) == misses, f"a live, answering controller missed steps: {v}"
+    s = np.array(ctl.stamps["left"])
+    assert np.all(np.diff(s) == 1_000_000)
 
 
 def test_reset_restores_the_initial_state_and_time_goes_on(ros_graph, cell):
@@ -209,7 +238,7 @@ def test_malformed_input_is_rejected_naming_the_field_and_the_sim_keeps_stepping
     ctl, diag, _ = cell
     start_sim(ros_graph, warn_throttle=0.0)
     ctl.wait_steps(50)
-    bad = ros_graph.node.create_publisher(JointState, "/left/effort_command", RELIABLE)
+    bad = ros_graph.node.create_publisher(JointState, "/left/effort_command", command_qos())
     set_state = ros_graph.node.create_publisher(Odometry, "/sim/puck/set_state", RELIABLE)
     stamp = ctl.last_state["left"].header.stamp
     for names, effort in [(["left_joint_1", "left_joint_2", "elbow"], [0.0, 0.0, 0.0]),   # unknown joint
@@ -276,3 +305,64 @@ def test_a_parameter_of_the_wrong_type_is_a_clear_error_not_a_traceback(ros_grap
     out = "\n".join(ros_graph.group.output("air_table_sim"))
     assert ros_graph.group.poll()["air_table_sim"] == 2
     assert "FATAL" in out and "max_sim_time" in out and "Traceback" not in out
+
+
+def _seeded_cell_run(ros_graph, tag: str, states: dict, subs, sim_time: float = 1.0) -> str:
+    """The sim and both CT+PD controllers (a seeded random torque disturbance on each, so the
+    arms move) for ``sim_time`` s in lockstep with the default lockstep_timeout; the probe's
+    ``subs`` keep every joint state of the run in ``states`` (the controllers start once they
+    have matched the sim: it holds until then); returns the sim's summary line."""
+    from volley_bringup.orchestration import node_command
+    states.clear()
+    sim, *controllers = cells.cell_nodes(overrides={
+        "air_table_sim": {"max_sim_time": sim_time},
+        **{f"{r}/ct_pd_controller": {"disturbance_bound": 3.0, "disturbance_seed": 7} for r in ROBOTS}})
+    ros_graph.group.start_process(f"{tag}/{sim.label}", node_command(sim))
+    deadline = time.monotonic() + 60
+    while not all(sub.get_publisher_count() for sub in subs):
+        assert time.monotonic() < deadline, "the probe never matched the sim's joint states"
+        time.sleep(0.05)
+    for spec in controllers:
+        ros_graph.group.start_process(f"{tag}/{spec.label}", node_command(spec))
+    assert ros_graph.group.wait_for_output(f"{tag}/air_table_sim", "summary:", timeout=120)
+    for spec in controllers:
+        ros_graph.stop_node(f"{tag}/{spec.label}", signal.SIGINT)
+    return next(x for x in ros_graph.group.output(f"{tag}/air_table_sim") if "summary:" in x)
+
+
+def test_lockstep_under_a_cpu_hog_misses_nothing_and_gives_the_same_run(ros_graph):
+    """The same seeded run idle and with a busy loop on every core beside it: no miss in
+    either, and every joint state of the two runs equal to the last bit."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    from hog import Hog
+
+    states: dict = {}
+    lock = threading.Lock()
+
+    def on_state(robot, msg):
+        with lock:
+            states[(robot, ns(msg.header.stamp))] = (tuple(msg.position), tuple(msg.velocity))
+
+    subs = [ros_graph.node.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: on_state(r, m),
+                                               RELIABLE) for r in ROBOTS]
+    idle_line = _seeded_cell_run(ros_graph, "idle", states, subs)
+    time.sleep(0.5)
+    with lock:
+        idle = dict(states)
+    with Hog(seconds=300):
+        hog_line = _seeded_cell_run(ros_graph, "hog", states, subs)
+    time.sleep(0.5)
+    with lock:
+        hogged = dict(states)
+    for line in (idle_line, hog_line):
+        assert "missed commands={'left': 0, 'right': 0}" in line, line
+    print(f"idle: {idle_line}\nhog: {hog_line}")
+    steps = [k for k in idle if k[0] == "left"]
+    assert len(steps) == 1000 and set(idle) == set(hogged), (len(steps), len(idle), len(hogged))
+    moved = max(abs(a - b) for k in idle for a, b in zip(idle[k][0], idle[("left", 0)][0] if k[0] == "left"
+                                                               else idle[("right", 0)][0]))
+    assert moved > 1e-3, "the seeded disturbance did not move the arms: the comparison would be empty"
+    differ = [k for k in idle if idle[k] != hogged[k]]
+    assert not differ, f"{len(differ)} joint states differ, first at {min(differ)}"

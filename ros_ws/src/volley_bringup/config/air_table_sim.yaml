@@ -26,6 +26,16 @@
     real_time_factor: 1.0
     # Sim seconds after which the sim logs a summary and exits 0; 0.0 = run forever.
     max_sim_time: 0.0
+    # Sim seconds between /clock messages (a whole number of 1 ms steps). Every node with
+    # use_sim_time handles each one; nodes that need finer time (planner "now" and budget,
+    # thrower schedule, tracker captures) read the stamps of the data they act on.
+    clock_period: 0.01
+    # Real-time scheduling of this process, as ros2_control's controller manager: SCHED_FIFO
+    # priority (0 = off; volley launch --realtime-priority 50 sets it), CPUs to run on
+    # ([] = any), mlockall. Refused by the OS: a warning, and the sim goes on.
+    realtime_priority: 0
+    # cpu_affinity: [1]    (unset: any CPU)
+    lock_memory: false
     # Sim seconds between /diagnostics messages.
     diagnostics_period: 0.1
     # cell.yaml to load; '' = volley_description's default cell.

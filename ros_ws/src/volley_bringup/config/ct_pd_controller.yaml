@@ -21,3 +21,8 @@
     watchdog_timeout: 0.5
     diagnostics_period: 0.1
     cell_file: ''
+    # Real-time scheduling of this process, as ros2_control's controller manager: SCHED_FIFO
+    # priority (0 = off; volley launch --realtime-priority 50 sets it), CPUs (unset = any), mlockall.
+    realtime_priority: 0
+    # cpu_affinity: [1]    (unset: any CPU)
+    lock_memory: false

@@ -9,14 +9,35 @@ from volley_bringup import cells, cli
 @pytest.mark.parametrize("argv", [["launch", "cell", "--scenario", "juggle"], ["demo", "--scenario", "juggle"]])
 def test_clock_period_reaches_the_sim_and_only_when_given(argv):
     parser = cli.build_parser()
-    args = parser.parse_args(argv + ["--clock-period", "0.01"])
-    assert args.clock_period == 0.01 and cli._sim_overrides(args) == {"clock_period": 0.01}
-    nodes = cells.cell_nodes("juggle", overrides={"air_table_sim": cli._sim_overrides(args)})
+    args = parser.parse_args(argv + ["--clock-period", "0.02"])
+    assert args.clock_period == 0.02 and cli._cell_overrides(args) == {"air_table_sim": {"clock_period": 0.02}}
+    nodes = cells.cell_nodes("juggle", overrides=cli._cell_overrides(args))
     (sim,) = [n for n in nodes if n.label == "air_table_sim"]
-    assert sim.parameters["clock_period"] == 0.01
+    assert sim.parameters["clock_period"] == 0.02
     assert all("clock_period" not in n.parameters for n in nodes if n is not sim)
     plain = parser.parse_args(argv)
-    assert plain.clock_period is None and cli._sim_overrides(plain) == {}
+    assert plain.clock_period is None and cli._cell_overrides(plain) == {}
+
+
+@pytest.mark.parametrize("argv", [["launch", "cell", "--scenario", "human"], ["demo", "--scenario", "human"]])
+def test_realtime_priority_and_affinity_reach_the_1khz_path_only(argv):
+    args = cli.build_parser().parse_args(argv + ["--realtime-priority", "50", "--cpu-affinity", "1"])
+    nodes = cells.cell_nodes("human", overrides=cli._cell_overrides(args))
+    rt = {"realtime_priority": 50, "lock_memory": True, "cpu_affinity": [1]}
+    for n in nodes:
+        got = {k: n.parameters[k] for k in rt if k in n.parameters}
+        assert got == (rt if n.label in ("air_table_sim", "left/ct_pd_controller", "right/ct_pd_controller")
+                       else {}), n.label
+
+
+@pytest.mark.parametrize("bad", [["--realtime-priority", "100"], ["--realtime-priority", "-1"],
+                                 ["--cpu-affinity", "a"], ["--cpu-affinity", "-1"]])
+def test_bad_realtime_options_are_usage_errors(bad, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.build_parser().parse_args(["demo"] + bad)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert bad[0] in err and "Traceback" not in err
 
 
 @pytest.mark.parametrize("bad", ["0.0005", "0.0015", "0.2", "fast", "nan"])

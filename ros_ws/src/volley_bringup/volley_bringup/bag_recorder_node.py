@@ -12,7 +12,10 @@ publishers (reliable only if every publisher offers reliable, e.g. best effort f
 sensor-data /mocap/puck/pose; transient local only if all offer it) with a deep keep-last
 queue (``queue_depth``) that rides out a stall of this process; the publishers' offered
 profiles go into the bag. Each message is logged with its receive time on the node clock:
-the system clock by default (rosbag2's default), sim time with ``use_sim_time:=true``.
+the system clock by default (rosbag2's default), sim time with ``use_sim_time:=true``. With
+sim time the log time is the newer of the clock and the newest stamp recorded on the sim's
+own state topics (``SIM_TIME_TOPICS``: stamped with the sim time of their 1 ms step), so log
+times keep the step's resolution while /clock comes every 10 ms.
 
 SIGINT/SIGTERM finalise the bag (MCAP summary + metadata.yaml) before exit code 0.
 """
@@ -29,10 +32,13 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.event_handler import SubscriptionEventCallbacks
 
-from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import (ThrottledWarnings, cdr_stamp_ns, declare_read_only, float_range,
+                                             quiet_at_shutdown, run_node)
 
 from . import bags
 
+#: topics whose header stamp is the sim time of the step they were published at (the sim's own)
+SIM_TIME_TOPICS = ("/sim/*/ground_truth", "/*/joint_states")
 #: rosbag2 leaves these out unless asked (--include-hidden-topics); so do we.
 HIDDEN_PREFIX = "_"
 
@@ -76,6 +82,9 @@ class BagRecorderNode(Node):
         self.skipped: dict[str, str] = {}
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
         self._clock = self.get_clock()
+        self._sim_time = self.get_parameter("use_sim_time").value
+        self._stamp_topics: set = set()     # recorded topics whose header stamps are sim time
+        self._stamp_ns = 0
         self.started_wall = time.monotonic()
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics",
                                               QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -147,6 +156,8 @@ class BagRecorderNode(Node):
                              reliability=ReliabilityPolicy(adapted.reliability),
                              durability=DurabilityPolicy(adapted.durability))
             self.connections[topic] = conn
+            if self._sim_time and any(fnmatch.fnmatchcase(topic, pat) for pat in SIM_TIME_TOPICS):
+                self._stamp_topics.add(topic)
             events = SubscriptionEventCallbacks(message_lost=lambda info, t=topic: self._on_lost(t, info))
             self.subscriptions_by_topic[topic] = self.create_subscription(
                 cls, topic, lambda data, c=conn: self._on_message(c, data), qos, raw=True, event_callbacks=events)
@@ -162,8 +173,15 @@ class BagRecorderNode(Node):
     # --- recording -----------------------------------------------------------------------
     def _on_message(self, conn, data: bytes) -> None:
         # Hot path (about 10^4 calls/s in the cell): no decorator, no logging.
+        now = self._clock.now().nanoseconds
+        if conn.topic in self._stamp_topics:
+            try:
+                self._stamp_ns = max(self._stamp_ns, cdr_stamp_ns(data))
+            except ValueError:
+                pass                       # recorded as it came; its log time is the clock's
+            now = max(now, self._stamp_ns)
         try:
-            self.writer.write(conn, self._clock.now().nanoseconds, data)
+            self.writer.write(conn, now, data)
         except Exception:
             if self.writer.closed or not self.context.ok():
                 return  # a message delivered while the bag is being finalised

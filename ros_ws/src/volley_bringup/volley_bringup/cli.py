@@ -96,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("-x", "--exclude", nargs="+", default=[], metavar="PATTERN",
                       help="fnmatch patterns of topics not to record, e.g. '/*/reference' (keeps a bag small)")
     _add_clock_period_argument(demo)
+    _add_realtime_arguments(demo)
     demo.add_argument("--timeout", type=float, default=900.0, metavar="S",
                       help="give up after S wall seconds (default 900)")
     demo.add_argument("--domain-id", type=int, default=None, metavar="N",
@@ -119,22 +120,51 @@ def clock_period(text: str) -> float:
     return value
 
 
-def _sim_overrides(args: argparse.Namespace) -> dict:
-    """The sim parameters the cell options set (``--clock-period``)."""
-    return {} if args.clock_period is None else {"clock_period": args.clock_period}
+def _cell_overrides(args: argparse.Namespace) -> dict:
+    """Node label -> parameters the cell options set: ``--clock-period`` on the sim,
+    ``--realtime-priority`` / ``--cpu-affinity`` on the 1 kHz path (the sim, the controllers)."""
+    out = {"air_table_sim": {} if args.clock_period is None else {"clock_period": args.clock_period}}
+    rt = {}
+    if args.realtime_priority:
+        rt.update(realtime_priority=args.realtime_priority, lock_memory=True)
+    if args.cpu_affinity:
+        rt["cpu_affinity"] = list(args.cpu_affinity)
+    if rt:
+        for label in ("air_table_sim", *(f"{r}/ct_pd_controller" for r in cells.ROBOTS)):
+            out.setdefault(label, {}).update(rt)
+    return {k: v for k, v in out.items() if v}
+
+
+def cpu_list(text: str) -> list[int]:
+    """argparse type of ``--cpu-affinity``: ``1`` or ``0,1``."""
+    try:
+        cpus = [int(c) for c in text.split(",") if c.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a comma-separated list of CPU numbers: {text!r}") from None
+    if not cpus or min(cpus) < 0:
+        raise argparse.ArgumentTypeError(f"not a list of CPU numbers >= 0: {text!r}")
+    return cpus
+
+
+def _add_realtime_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--realtime-priority", type=int, default=0, choices=range(0, 100), metavar="N",
+                        help="SCHED_FIFO priority N (ros2_control uses 50) and locked memory for the sim and the "
+                             "controllers; 0 (default) leaves the scheduler alone. Refused: a warning, the cell runs")
+    parser.add_argument("--cpu-affinity", type=cpu_list, default=None, metavar="CPUS",
+                        help="pin the sim and the controllers to these CPUs, e.g. 1 or 0,1")
 
 
 def _add_clock_period_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--clock-period", type=clock_period, default=None, metavar="S",
-                        help="publish /clock every S s of sim time (the sim's clock_period; default every 1 ms "
-                             "step). 0.01 ran the cell 1.55x faster in lockstep (bench/clock_rate.py), but the "
-                             "planners' 'now' and compute budget then come from a /clock up to S old")
+                        help="publish /clock every S s of sim time (the sim's clock_period, default 0.01); "
+                             "nodes that need finer time read the stamps of the data they act on")
 
 
 def _add_cell_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sync", choices=cells.SYNC_MODES, default="lockstep",
                         help="sim sync_mode: lockstep (deterministic, as fast as possible) or realtime")
     _add_clock_period_argument(parser)
+    _add_realtime_arguments(parser)
     parser.add_argument("--scenario", choices=list(cells.SCENARIOS), default="default",
                         help="which cell graph: " + "; ".join(f"{k}: {v}" for k, v in cells.SCENARIOS.items()))
     parser.add_argument("--domain-id", type=int, default=None, metavar="N",
@@ -157,8 +187,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    sim = _sim_overrides(args)
-    nodes = cells.cell_nodes(args.scenario, args.sync, overrides={"air_table_sim": sim} if sim else None)
+    nodes = cells.cell_nodes(args.scenario, args.sync, overrides=_cell_overrides(args))
     with ProcessGroup(args.domain_id, log_file=args.log_file) as group:
         _say(f"cell '{args.scenario}' ({args.sync}) in ROS domain {group.domain_id}:")
         _print_nodes(nodes)
@@ -177,8 +206,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     domain_id = args.domain_id if args.domain_id is not None else _env_domain_or_free()
     sim = "air_table_sim"
     summary_file = Path(tempfile.mkdtemp(prefix="volley_demo_")) / "referee.json"
-    overrides = {sim: {"max_sim_time": float(args.sim_time), **_sim_overrides(args)},
-                 "referee": {"summary_file": str(summary_file)}}
+    overrides = _cell_overrides(args)
+    overrides.setdefault(sim, {})["max_sim_time"] = float(args.sim_time)
+    overrides["referee"] = {"summary_file": str(summary_file)}
     nodes = cells.cell_nodes(args.scenario, sync="lockstep", overrides=overrides)
     pucks = cells.PUCKS[args.scenario]
     nodes.append(cells.cell_node("volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml",

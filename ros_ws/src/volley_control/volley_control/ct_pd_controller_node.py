@@ -18,7 +18,11 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
                          took seconds, so tests wait for this before their first plan)
 
 Time is the joint states' stamps: the controller needs no clock on its hot path, and in
-lockstep its answers are exactly paired with the sim's steps.
+lockstep its answers are exactly paired with the sim's steps. A joint state stamped like the
+previous one is the sim asking again (its first sample may have gone out before this node's
+reader matched): the same command goes out again. ``realtime_priority`` / ``cpu_affinity`` /
+``lock_memory``: real-time scheduling as ros2_control's controller manager does it
+(``volley_description.realtime``).
 """
 from __future__ import annotations
 
@@ -35,7 +39,8 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node, stream_qos
+from volley_description.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
+                                             quiet_at_shutdown, realtime_parameters, run_node, stream_qos)
 from volley_description.trajectory_status import status_values
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
@@ -78,12 +83,13 @@ class CtPdControllerNode(Node):
         self.last_state_wall = None
         self.lost = False
         self.counters = {"steps": 0, "clips": [0, 0, 0], "trajectories_accepted": 0, "trajectories_rejected": 0,
-                         "missed_joint_states": 0, "resyncs": 0, "bad_joint_states": 0}
+                         "missed_joint_states": 0, "resyncs": 0, "bad_joint_states": 0,
+                         "repeated_joint_states": 0}
         self._warn = ThrottledWarnings(self.get_logger(), 1.0)
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         stream = stream_qos()
-        self.pub_cmd = self.create_publisher(JointState, "effort_command", stream)
+        self.pub_cmd = self.create_publisher(JointState, "effort_command", command_qos())
         self.pub_ref = self.create_publisher(JointState, "reference", stream)
         self.pub_err = self.create_publisher(JointState, "tracking_error", stream)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
@@ -100,6 +106,7 @@ class CtPdControllerNode(Node):
             f"CT+PD for {robot}: Kp={self.law.kp.tolist()}, Kv={self.law.kv.tolist()}, "
             f"mass_scale={p['mass_scale']}, disturbance_bound={p['disturbance_bound']} Nm; "
             f"waiting for {self.resolve_topic_name('joint_states')}")
+        self.realtime = apply_realtime_parameters(self, p)
 
     def _declare_parameters(self) -> dict:
         specs = {
@@ -135,6 +142,7 @@ class CtPdControllerNode(Node):
                 description="sim seconds between /diagnostics reports", floating_point_range=float_range(0.001, 60.0))),
             "cell_file": ("", ParameterDescriptor(description="cell.yaml; empty: volley_description's default",
                                                   read_only=True)),
+            **realtime_parameters(),
         }
         return {name: self.declare_parameter(name, default, desc).value for name, (default, desc) in specs.items()}
 
@@ -162,6 +170,10 @@ class CtPdControllerNode(Node):
             self._warn("bad_state", f"ignoring joint state: {err}")
             return
         self.last_state_wall = time.monotonic()
+        if self.reference is not None and t == self.last_state_ns and not self.lost:
+            self.counters["repeated_joint_states"] += 1
+            self.pub_cmd.publish(self._cmd)   # the sim asks again: the same answer
+            return
         if self.reference is None:
             self._synchronise(t, q, qd, "first joint state")
         elif t <= self.last_state_ns:
@@ -245,6 +257,7 @@ class CtPdControllerNode(Node):
         values = {"steps": c["steps"], "trajectories_accepted": c["trajectories_accepted"],
                   "trajectories_rejected": c["trajectories_rejected"], "missed_joint_states": c["missed_joint_states"],
                   "bad_joint_states": c["bad_joint_states"], "resyncs": c["resyncs"],
+                  "repeated_joint_states": c["repeated_joint_states"], "realtime": self.realtime.describe(),
                   "trajectory_publishers": self.sub_traj.get_publisher_count()}
         values.update({f"clips/{j}": n for j, n in zip(self.joint_names, c["clips"])})
         trouble = any(c["clips"]) or c["missed_joint_states"] or c["trajectories_rejected"]
@@ -260,7 +273,8 @@ class CtPdControllerNode(Node):
         c = self.counters
         return (f"summary: {c['steps']} commands, clips {c['clips']}, trajectories accepted "
                 f"{c['trajectories_accepted']} / rejected {c['trajectories_rejected']}, missed joint states "
-                f"{c['missed_joint_states']}, resyncs {c['resyncs']}")
+                f"{c['missed_joint_states']}, resyncs {c['resyncs']}, repeated joint states "
+                f"{c['repeated_joint_states']}, scheduling: {self.realtime.describe()}")
 
 
 def main(args=None) -> int:

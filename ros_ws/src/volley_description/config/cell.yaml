@@ -31,6 +31,10 @@ arm:
   viscous_friction: [0.05, 0.05, 0.02] # N m s/rad, the F(q, qdot) of eq. 21
   joint_range: [[-1.6, 1.6], [-2.8, 2.8], [-2.8, 2.8]]
   tau_nom: 18.4             # nominal torque per joint (paper), Nm
+  # The sim's stand-in for a drive's brake once an arm's controller is gone: computed torque
+  # (MuJoCo's own M and bias) holding the position of that moment, critically damped (1/s^2, 1/s).
+  brake_kp: 100.0
+  brake_kv: 20.0
   paddle_half_size: [0.08, 0.008, 0.02]  # flat paddle along link 3; hits with its +y face
   rest_task: [1.3, 0.3, 0.7853981633974483]   # paddle (x, y, phi) at rest, base frame
   elbow_sign: 1             # IK branch: +1 keeps the elbow on the board side

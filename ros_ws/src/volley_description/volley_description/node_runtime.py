@@ -39,6 +39,24 @@ def stream_qos():
     return QoSProfile(depth=STREAM_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
 
 
+#: s: the effort command writer's liveliness lease (command_qos)
+COMMAND_LIVELINESS_LEASE = 2.0
+
+
+def command_qos():
+    """QoS of ``/<robot>/effort_command`` on both ends: :func:`stream_qos` plus AUTOMATIC
+    liveliness with a ``COMMAND_LIVELINESS_LEASE`` lease. The controller's process renews it
+    while it runs; the sim hears a killed or frozen controller lose it within the lease,
+    where DDS would take its participant's 20 s lease to remove the writer from the graph.
+    A reader asking for the default (infinite) lease still matches."""
+    from rclpy.duration import Duration
+    from rclpy.qos import LivelinessPolicy
+    qos = stream_qos()
+    qos.liveliness = LivelinessPolicy.AUTOMATIC
+    qos.liveliness_lease_duration = Duration(seconds=COMMAND_LIVELINESS_LEASE)
+    return qos
+
+
 def declare_read_only(node, specs: dict) -> dict:
     """Declare ``specs`` (name -> (default, description, ParameterDescriptor extras such as
     ``floating_point_range``)) as read-only parameters of ``node``; returns name -> value."""
@@ -46,6 +64,39 @@ def declare_read_only(node, specs: dict) -> dict:
     return {name: node.declare_parameter(name, default, ParameterDescriptor(
                 description=desc, read_only=True, **extra)).value
             for name, (default, desc, extra) in specs.items()}
+
+
+def realtime_parameters() -> dict:
+    """The real-time scheduling parameters of a 1 kHz node (name -> (default, ParameterDescriptor)),
+    as ros2_control's controller manager names them; :func:`apply_realtime_parameters` uses them."""
+    from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
+    return {
+        "realtime_priority": (0, ParameterDescriptor(
+            description="SCHED_FIFO priority of every thread of this process (ros2_control uses 50); "
+                        "0 keeps the default scheduler. Refused: a warning, and the node goes on",
+            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)])),
+        "cpu_affinity": ([], ParameterDescriptor(
+            description="CPUs this process may run on, e.g. [1]; empty: any",
+            type=ParameterType.PARAMETER_INTEGER_ARRAY, read_only=True)),
+        "lock_memory": (False, ParameterDescriptor(
+            description="mlockall(MCL_CURRENT | MCL_FUTURE): no page faults on the 1 kHz path",
+            read_only=True)),
+    }
+
+
+def apply_realtime_parameters(node, values: dict):
+    """Apply the node's real-time parameters (:func:`realtime_parameters`) to its process and
+    log what was granted: INFO when all of it, WARN naming each refusal (the node goes on)."""
+    from .realtime import RealtimeRequest, apply_realtime
+    request = RealtimeRequest(int(values["realtime_priority"]), tuple(int(c) for c in values["cpu_affinity"]),
+                              bool(values["lock_memory"]))
+    grant = apply_realtime(request)
+    if grant.refused:
+        node.get_logger().warning(f"real-time scheduling only partly granted: {grant.describe()}; refused: "
+                                  + "; ".join(grant.refused) + ". Going on without it")
+    elif request.wanted:
+        node.get_logger().info(f"real-time scheduling granted: {grant.describe()}")
+    return grant
 
 
 class ThrottledWarnings:
@@ -85,6 +136,20 @@ def quiet_at_shutdown(callback):
                 raise
     wrapper.__doc__ = callback.__doc__
     return wrapper
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """``header.stamp`` (ns) of a serialized message whose first field is a std_msgs/Header
+    (nav_msgs/Odometry, sensor_msgs/JointState): after the 4-byte CDR encapsulation header
+    (byte 1: 0 big-endian, 1 little-endian), int32 sec and uint32 nanosec. Read from the raw
+    bytes so a 1 kHz stream's time costs no deserialization; ValueError on anything else."""
+    import struct
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        raise ValueError(f"not a CDR message with a header ({len(data)} bytes)")
+    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    if nsec >= 1_000_000_000:
+        raise ValueError(f"nanosec {nsec} out of range")
+    return sec * 1_000_000_000 + nsec
 
 
 def unspun_helper_node(node, suffix: str):

@@ -30,7 +30,6 @@ counted and warned about when it is used (DESIGN.md §7); a malformed stamp at a
 from __future__ import annotations
 
 import math
-import struct
 from collections import Counter, deque
 
 import numpy as np
@@ -47,6 +46,7 @@ from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.mjcf import PUCK_NAME
 from volley_description.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown,
                                              run_node, take_newest, unspun_helper_node)
+from volley_description.node_runtime import cdr_stamp_ns as raw_stamp_ns
 
 from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
 
@@ -56,15 +56,11 @@ def _set_stamp(stamp, ns: int) -> None:
 
 
 def cdr_stamp_ns(data: bytes) -> int:
-    """``header.stamp`` (ns) of a serialized message whose first field is a std_msgs/Header
-    (nav_msgs/Odometry, sensor_msgs/JointState): after the 4-byte CDR encapsulation header
-    (byte 1: 0 big-endian, 1 little-endian), int32 sec and uint32 nanosec."""
-    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
-        raise InputError("header.stamp", f"not a CDR message with a header ({len(data)} bytes)")
-    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-    if nsec >= 1_000_000_000:
-        raise InputError("header.stamp", f"nanosec {nsec} out of range")
-    return sec * 1_000_000_000 + nsec
+    """node_runtime.cdr_stamp_ns, its errors as this node's InputError on header.stamp."""
+    try:
+        return raw_stamp_ns(data)
+    except ValueError as err:
+        raise InputError("header.stamp", str(err)) from None
 
 
 class InputError(ValueError):

@@ -9,10 +9,10 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
                          request waits for the answer to the active plan (online_planner,
                          *Waiting for that answer*)
   in   tracking_error    sensor_msgs/JointState  the controller's e, ė (1 kHz): a plan is certified
-                         from the newest one (online_planner, *Inherited tracking error*). Not
-                         spun: a keep-last-1 subscription on a helper node no executor spins
-                         (``<name>_error_poll``) is read once per request, so the 1 kHz stream
-                         costs no Python callback
+                         from the newest one (online_planner, *Inherited tracking error*); its
+                         stamp is also the planner's sub-step sim time. Not spun: a keep-last-1
+                         subscription on a helper node no executor spins (``<name>_error_poll``)
+                         is read on demand, so the 1 kHz stream costs no Python callback
   out  joint_trajectory  trajectory_msgs/JointTrajectory  q, q̇, q̈ points; stamp = start (sim time)
   out  feasibility       diagnostic_msgs/DiagnosticArray  one status per plan: verdict, motion,
                          bound margins, compute time, certified torque bounds (see below)
@@ -20,7 +20,10 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
                          trajectory_subscribers: the readers the joint_trajectory writer has
                          matched (the controller's among them before a plan can reach it)
 
-Sim time comes from /clock (use_sim_time, cell_common.yaml). The planning itself
+Sim time: the newer of /clock (use_sim_time, cell_common.yaml; the sim sends it every
+``clock_period``, 10 ms by default) and the stamp of the controller's newest tracking_error
+(the state of the sim step it answered), read on demand, so "now" and the compute budget
+stay within a step of the sim's time however slowly /clock comes. The planning itself
 (start time, start state, re-deformation, stops, thresholds) is volley_planner.online_planner;
 this node only translates messages and parameters.
 
@@ -54,8 +57,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell, validate_pucks
-from volley_description.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown,
-                                             run_node, take_newest, unspun_helper_node)
+from volley_description.node_runtime import (ThrottledWarnings, cdr_stamp_ns, declare_read_only, float_range,
+                                             quiet_at_shutdown, run_node, take_newest, unspun_helper_node)
 from volley_description.trajectory_status import TrajectoryStatusError, parse_status
 
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
@@ -188,13 +191,15 @@ class DeformationPlannerNode(Node):
         self._clock_ns = 0
         self._clock_peek = self.create_subscription(ClockMsg, "/clock", self._on_clock_tick,
                                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
-        # The controller's tracking error, read once per request (module docstring).
-        self._error_poll_node, self._error_poll = None, None
-        if p["initial_error_from_tracking"]:
-            self._error_poll_node = unspun_helper_node(self, "error_poll")
-            self._error_poll = self._error_poll_node.create_subscription(
-                JointState, "tracking_error", lambda _: None,
-                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+        # The controller's tracking error, read on demand: the initial error of a plan (when
+        # initial_error_from_tracking) and, by its stamp, sim time between /clock messages.
+        self._use_tracking_error = p["initial_error_from_tracking"]
+        self._error_poll_node = unspun_helper_node(self, "error_poll")
+        self._error_poll = self._error_poll_node.create_subscription(
+            JointState, "tracking_error", lambda _: None,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+        self._error_raw: bytes | None = None          # newest tracking_error, not yet decoded
+        self._error_stamp_ns = 0
         self._tracking_error: TrackingError | None = None
         # wall clock: the counters are reported also when sim time stands still
         self.create_timer(p["diagnostics_period"], self._on_diagnostics_timer,
@@ -304,7 +309,21 @@ class DeformationPlannerNode(Node):
         return declare_read_only(self, specs)
 
     def _sim_now_ns(self) -> int:
-        return max(self.get_clock().now().nanoseconds, self._clock_ns)
+        return max(self.get_clock().now().nanoseconds, self._clock_ns, self._error_stamp_ns)
+
+    def _poll_tracking_error(self) -> None:
+        """Take the newest tracking_error off its queue: its stamp is sim time at once, its
+        content is decoded only when a plan needs it (:meth:`_latest_tracking_error`)."""
+        taken = take_newest(self._error_poll, JointState, raw=True)
+        if taken is None:
+            return
+        try:
+            self._error_stamp_ns = max(self._error_stamp_ns, cdr_stamp_ns(taken))
+        except ValueError as err:
+            self.rejected["tracking_error"] += 1
+            self._warn("bad:tracking_error", f"rejected tracking_error: header.stamp: {err}")
+            return
+        self._error_raw = taken
 
     def _on_clock(self, msg: ClockMsg) -> None:
         self._clock_ns = max(self._clock_ns, msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
@@ -318,9 +337,10 @@ class DeformationPlannerNode(Node):
     def _plan_due(self) -> None:
         """Plans the held or queued request once it is due (online_planner.pending_due)."""
         if self.online.pending is not None or self.online.held is not None:
-            req = self.online.pending_due(self._clock_ns * 1e-9)
+            now_ns = self._latest_sim_ns()
+            req = self.online.pending_due(now_ns * 1e-9)
             if req is not None:
-                self._plan(req, time.perf_counter(), self._clock_ns)
+                self._plan(req, time.perf_counter(), now_ns)
 
     def _latest_sim_ns(self) -> int:
         """The latest sim time seen, including a /clock that arrived while this callback ran:
@@ -328,6 +348,7 @@ class DeformationPlannerNode(Node):
         taken = take_newest(self._clock_peek, ClockMsg, raw=False)
         if taken is not None:
             self._on_clock(taken)
+        self._poll_tracking_error()
         return self._sim_now_ns()
 
     # --- input -----------------------------------------------------------------------------
@@ -353,9 +374,10 @@ class DeformationPlannerNode(Node):
     def _latest_tracking_error(self) -> TrackingError | None:
         """The newest tracking_error (kept until a newer one comes); bad ones are rejected and
         counted (DESIGN.md §7) and the plan then assumes what it had before."""
-        if self._error_poll is None:
+        if not self._use_tracking_error:
             return None
-        taken = take_newest(self._error_poll, JointState, raw=True)
+        self._poll_tracking_error()
+        taken, self._error_raw = self._error_raw, None
         if taken is not None:
             try:
                 self._tracking_error = tracking_error_from_msg(deserialize_message(taken, JointState),

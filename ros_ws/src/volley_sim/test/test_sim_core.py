@@ -95,3 +95,24 @@ def test_puck_flies_and_bounces_inside_the_table():
         assert sim.step() is None
         s = sim.puck_state()
         assert abs(s.x) < w and -0.01 < s.y < sim.cell.params["table"]["length"] + 0.01
+
+
+def test_the_brake_holds_an_arm_where_it_was_until_the_next_command():
+    """A gone controller's arm (engage_brake): held at the position of that moment against
+    in-plane gravity and its own speed, within tau_nom; a command releases it."""
+    sim = AirTableSim()
+    sim.apply_effort("left", np.array([6.0, 3.0, 0.5]))
+    for _ in range(150):                        # the arm swings under a constant torque
+        sim.step()
+    q0, qd0 = sim.arm_state("left")
+    assert np.abs(qd0).max() > 0.3
+    sim.engage_brake("left")
+    peak = 0.0
+    for _ in range(2000):
+        sim.step()
+        peak = max(peak, np.abs(sim.torque["left"]).max())
+    q, qd = sim.arm_state("left")
+    assert np.abs(q - q0).max() < 0.15 and np.abs(qd).max() < 1e-3, (q - q0, qd)
+    assert peak <= sim.tau_nom
+    sim.apply_effort("left", np.zeros(3))
+    assert "left" not in sim.braked and np.all(sim.torque["left"] == 0.0)

@@ -13,23 +13,27 @@ cell with two pucks (juggling), each with its own topics (/sim/puck2/ground_trut
 is validated per puck (rejected, counted under its topic: off the table, NaN/inf,
 implausibly fast, overlapping another puck) and moves only that puck.
 
-sync_mode=lockstep: publish the state of step k, wait until every *active* controller
-(one with a publisher on its effort_command topic) has answered with a command stamped
-t_k, or until ``lockstep_timeout`` of wall time passes (then hold the last command and
-count a miss), then step. sync_mode=realtime: step on the wall clock (scaled by
-``real_time_factor``) with the latest fresh command; a step without a fresh command counts
-as a miss, falling behind the wall clock counts as an overrun.
+The 1 kHz cycle (``command_cycle``): publish the state of step k, integrate k -> k+1 with
+the command that answers it. sync_mode=lockstep: wait for every *active* controller's answer
+(a controller is active while its effort_command writer is on the graph, alive, and hears
+our joint states); every ``lockstep_timeout`` of wall time without it, the sim checks the
+controller: still there, it sends state k again and goes on waiting (no miss: a slow
+controller never changes the run); gone, it is dropped (one miss; the brake of
+``AirTableSim.engage_brake`` holds its arm) and waited for again once it is back. sync_mode=realtime: step on the wall clock (scaled by
+``real_time_factor``); the answer must arrive before the next step's tick, else the newest
+accepted command is held and the step counts as a miss; the summary gives each robot's
+command-age histogram and round-trip latency. Falling behind the wall clock counts as an
+overrun. ``realtime_priority`` / ``cpu_affinity`` / ``lock_memory``: as ros2_control's
+controller manager (``volley_description.realtime``).
 
 Ground-truth twist is expressed in the ``table`` frame (not the puck's spinning body
 frame): that is what predictors and the referee need.
 """
 from __future__ import annotations
 
-import collections
 import math
 import time
 
-import numpy as np
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -37,14 +41,17 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from volley_description import joint_names, validate_pucks
-from volley_description.node_runtime import ThrottledWarnings, float_range, quiet_at_shutdown, run_node, spin_once, stream_qos
+from volley_description.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
+                                             quiet_at_shutdown, realtime_parameters, run_node, spin_once, stream_qos)
 
+from .command_cycle import CommandAges
 from .sim_core import AirTableSim, CommandError, PuckState
 
 
@@ -87,11 +94,14 @@ class AirTableSimNode(Node):
         self.answered = {r: False for r in self.robots}   # lockstep: command for step k arrived
         self.last_cmd_ns = {r: -1 for r in self.robots}   # stamp of the latest accepted command
         self.active = set()
+        self.alive = {r: True for r in self.robots}       # effort writer's liveliness (QoS event)
+        self.slow_waits = {r: 0 for r in self.robots}     # lockstep timeouts with the controller still there
         for r in self.robots:
             self.pub_js[r] = self.create_publisher(JointState, f"/{r}/joint_states", stream)
             self.cmd_topic[r] = f"/{r}/effort_command"
-            self.create_subscription(JointState, self.cmd_topic[r],
-                                     lambda msg, r=r: self._on_effort(r, msg), reliable)
+            events = SubscriptionEventCallbacks(liveliness=lambda info, r=r: self._on_liveliness(r, info))
+            self.create_subscription(JointState, self.cmd_topic[r], lambda msg, r=r: self._on_effort(r, msg),
+                                     command_qos(), event_callbacks=events)
         for n in self.pucks:
             self.create_subscription(Odometry, f"/sim/{n}/set_state", lambda msg, n=n: self._on_set_state(n, msg),
                                      reliable)
@@ -110,11 +120,10 @@ class AirTableSimNode(Node):
         self.overruns = 0
         # Where the wall time goes (perf_counter seconds), for the summary and bench/sim_rtf.py.
         self.timing = {"physics": 0.0, "publish": 0.0, "wait": 0.0}
-        # joint_states -> effort_command round trip per robot (wall µs from publishing the
-        # state of step k to accepting the command stamped k), the last 10^5 steps.
-        self._published_at = 0.0
-        self.latency_us = {r: collections.deque(maxlen=100_000) for r in self.robots}
+        # per robot: the applied command's age per step, and the state -> command round trip
+        self.ages = CommandAges(self.robots, self.sim.dt_ns)
         self.wall_start = None
+        self.realtime = apply_realtime_parameters(self, p)
         self.get_logger().info(
             f"air table ready: sync_mode={self.sync_mode}, robots={list(self.robots)}, pucks={list(self.pucks)}, "
             f"dt={self.sim.dt * 1e3:.1f} ms, /clock every {self.clock_period_ns / 1e6:g} ms, tau_nom={self.sim.tau_nom} Nm, "
@@ -147,10 +156,11 @@ class AirTableSimNode(Node):
             "max_sim_time": (0.0, ParameterDescriptor(
                 description="stop (exit 0, with a summary) at this sim time in s; 0 runs until shut down",
                 floating_point_range=float_range(0.0, 1e6))),
-            "clock_period": (0.001, ParameterDescriptor(
-                description="sim seconds between /clock messages (a multiple of the 1 ms step; every step by "
-                            "default). Every node with use_sim_time handles each one: at 1 ms they cost each "
-                            "rclpy node ~17 % of a core at RTF 1 (bench/clock_rate.py)",
+            "clock_period": (0.01, ParameterDescriptor(
+                description="sim seconds between /clock messages (a multiple of the 1 ms step). Every node "
+                            "with use_sim_time handles each one (at 1 ms ~17 % of a core per rclpy node at "
+                            "RTF 1); nodes needing finer time read the stamps of the data they act on, as with "
+                            "Gazebo's 10 Hz clock (bench/clock_rate.py, bench/cell_rtf.py)",
                 floating_point_range=float_range(0.001, 0.1))),
             "diagnostics_period": (0.1, ParameterDescriptor(
                 description="sim seconds between /diagnostics reports", floating_point_range=float_range(0.001, 60.0))),
@@ -165,6 +175,7 @@ class AirTableSimNode(Node):
                 read_only=True, additional_constraints="one of: events, single_threaded")),
             "cell_file": ("", ParameterDescriptor(
                 description="cell.yaml to load; empty: volley_description's default", read_only=True)),
+            **realtime_parameters(),
         }
         values = {}
         for name, (default, desc) in specs.items():
@@ -188,6 +199,11 @@ class AirTableSimNode(Node):
             stamp = _stamp_ns(msg.header.stamp)
             now = self.sim.time_ns
             if self.sync_mode == "lockstep":
+                if stamp == self.last_cmd_ns[robot] and stamp < now:
+                    return    # a repeat of an answer already applied (the state was sent again)
+                if stamp < now and robot not in self.active:
+                    self._join(robot)   # its answer to a step the sim did not wait for
+                    return
                 if stamp < now:
                     raise CommandError("header.stamp", f"stale: answers t={stamp / 1e9:.3f} s, sim is at {now / 1e9:.3f} s")
                 if stamp > now:
@@ -208,11 +224,11 @@ class AirTableSimNode(Node):
             names = ", ".join(f"{robot}_joint_{i + 1} {tau[i]:+.2f}" for i in clipped)
             self._warn(f"{topic}:clip", f"clipped to +/-{self.sim.tau_nom} Nm: {names} "
                                         f"(clips so far: {sum(self.sim.counters.clips.values())})")
-        if stamp == now:
-            self.latency_us[robot].append((time.perf_counter() - self._published_at) * 1e6)
+        self.ages.accepted(robot, stamp, now, time.perf_counter())
         self.last_cmd_ns[robot] = stamp
         self.answered[robot] = True
-        self.active.add(robot)
+        if robot not in self.active:
+            self._join(robot)
 
     @quiet_at_shutdown
     def _on_set_state(self, puck: str, msg: Odometry) -> None:
@@ -253,7 +269,7 @@ class AirTableSimNode(Node):
             _set_stamp(m.header.stamp, ns)
             m.position, m.velocity, m.effort = q.tolist(), v.tolist(), self.sim.torque[r].tolist()
             self.pub_js[r].publish(m)
-        self._published_at = time.perf_counter()
+        self.ages.published(ns, time.perf_counter())
         if ns % self.clock_period_ns == 0:
             _set_stamp(self._clock_msg.clock, ns)
             self.pub_clock.publish(self._clock_msg)
@@ -273,6 +289,10 @@ class AirTableSimNode(Node):
                   "instabilities": str(c.instabilities), "overruns": str(self.overruns),
                   "active_controllers": ",".join(sorted(self.active))}
         values.update({f"missed/{r}": str(c.missed[r]) for r in self.robots})
+        values.update({f"slow_waits/{r}": str(self.slow_waits[r]) for r in self.robots})
+        for r in self.robots:
+            values.update(self.ages.values(r))
+        values["realtime"] = self.realtime.describe()
         values.update({f"clips/{j}": str(c.clips[j]) for r in self.robots for j in joint_names(r)})
         values.update({f"rejected/{k}": str(n) for k, n in sorted(c.rejected.items())})
         trouble = c.instabilities or any(c.missed.values()) or any(c.clips.values()) or c.rejected
@@ -309,8 +329,7 @@ class AirTableSimNode(Node):
         wall = time.monotonic() - self.wall_start if self.wall_start else 0.0
         clips = {k: v for k, v in c.clips.items() if v}
         per_step = {k: f"{1e6 * v / max(c.steps, 1):.0f}" for k, v in self.timing.items()}
-        latency = {r: (f"p50={np.percentile(v, 50):.0f}us p99={np.percentile(v, 99):.0f}us" if v else "n/a")
-                   for r, v in self.latency_us.items()}
+        cycle = "; ".join(f"{r}: {self.ages.describe(r)}" for r in self.robots)
         return (f"summary: {c.steps} steps, {t:.3f} s sim time in {wall:.2f} s wall "
                 f"(RTF {t / wall if wall > 0 else float('nan'):.2f}), sync_mode={self.sync_mode}, "
                 f"active controllers={sorted(self.active) or 'none'}, "
@@ -318,26 +337,49 @@ class AirTableSimNode(Node):
                 f"torque clips={clips or 0}, rejected={dict(c.rejected) or 0}, "
                 f"resets={c.resets}, instabilities={c.instabilities}, overruns={self.overruns}, "
                 f"us/step physics={per_step['physics']} publish={per_step['publish']} "
-                f"wait+callbacks={per_step['wait']}, command latency {latency}")
+                f"wait+callbacks={per_step['wait']}, slow controller waits={self.slow_waits}, "
+                f"scheduling: {self.realtime.describe()}, command cycle: {cycle}")
 
     # --- the loop ------------------------------------------------------------------------
+    def _on_liveliness(self, robot: str, info) -> None:
+        """The effort writer's liveliness (command_qos: a lease the controller's process renews
+        while it runs, so a killed or frozen controller is noticed without waiting for DDS
+        to drop its participant)."""
+        self.alive[robot] = info.alive_count > 0
+
+    def _controller_present(self, robot: str) -> bool:
+        """Publishes effort commands, alive, AND already hears our joint states (waiting on a
+        controller whose subscription is not matched yet would wait for nothing)."""
+        return (self.alive[robot] and self.count_publishers(self.cmd_topic[robot]) > 0
+                and self.pub_js[robot].get_subscription_count() > 0)
+
     def _refresh_active(self) -> None:
-        """Controllers are active while they have a publisher on their effort topic (and a
-        subscription to their joint states)."""
+        """Controllers are active while present (graph checked every 0.1 s of wall time)."""
         now = time.monotonic()
         if now < self._next_graph_check:
             return
         self._next_graph_check = now + 0.1
         for r in self.robots:
-            # Present = publishes effort commands AND already hears our joint states;
-            # waiting on a controller whose subscription is not matched yet costs a miss.
-            if self.count_publishers(self.cmd_topic[r]) > 0 and self.pub_js[r].get_subscription_count() > 0:
+            if self._controller_present(r):
                 if r not in self.active:
-                    self.get_logger().info(f"controller for {r} present: lockstep waits for it")
-                self.active.add(r)
+                    self._join(r)
             elif r in self.active:
-                self.get_logger().warning(f"controller for {r} gone: its last torque is held")
-                self.active.discard(r)
+                self._drop_controller(r)
+
+    def _join(self, robot: str) -> None:
+        """A controller (back) on the graph, known by its answer before the graph check saw it:
+        lockstep waits for it from the next step on."""
+        self.active.add(robot)
+        self.get_logger().info(f"controller for {robot} present: lockstep waits for it")
+
+    def _drop_controller(self, robot: str) -> None:
+        """A controller gone: step without it, its arm held by the brake (sim_core) until a
+        command comes again."""
+        self.active.discard(robot)
+        self.sim.engage_brake(robot)
+        why = "liveliness lost" if not self.alive[robot] else f"no writer on {self.cmd_topic[robot]} / reader of its joint states"
+        self.get_logger().warning(f"controller for {robot} gone ({why}) at t={self.sim.time_ns / 1e9:.3f} s: "
+                                  "stepping without it, its arm held by the brake; waited for again once it is back")
 
     def _await_controllers(self, executor) -> None:
         deadline = time.monotonic() + self.wait_for_controllers
@@ -383,6 +425,7 @@ class AirTableSimNode(Node):
                 self._wait_lockstep(executor)
             else:
                 t0 = self._wait_realtime(executor, t0, dt_wall, step_k)
+            self._record_cycle(step_k)
             tc = clock()
             problem = self.sim.step()
             timing["publish"] += tb - ta
@@ -401,22 +444,39 @@ class AirTableSimNode(Node):
             # costs ~90 µs, a tenth of a step, so it is not done unconditionally.)
             spin_once(executor, self.context, 0.0)
             return
-        deadline = time.monotonic() + self.lockstep_timeout
+        started = time.monotonic()
+        deadline = started + self.lockstep_timeout
         while True:
             waiting = [r for r in self.active if not self.answered[r]]
             if not waiting:
                 return
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                for r in waiting:
-                    self.sim.count_miss(r)
-                    self._warn(f"miss:{r}", f"no effort command from {r} for t={self.sim.time_ns / 1e9:.3f} s "
-                                            f"within {self.lockstep_timeout * 1e3:.0f} ms: holding its last torque "
-                                            f"(misses so far: {self.sim.counters.missed[r]})")
-                return
+                self._lockstep_timeout(waiting, time.monotonic() - started)
+                deadline = time.monotonic() + self.lockstep_timeout
+                continue
             spin_once(executor, self.context, remaining)
             if not rclpy.ok(context=self.context):
                 return
+
+    def _lockstep_timeout(self, waiting: list[str], waited: float) -> None:
+        """No answer within lockstep_timeout: a controller that is gone is dropped (a miss);
+        one still there is slow, so the state goes out to it again (a sample sent before its
+        reader matched is never delivered; the controller answers a repeat with the same
+        command) and the sim goes on waiting."""
+        t = self.sim.time_ns / 1e9
+        for r in waiting:
+            if self._controller_present(r):
+                self.slow_waits[r] += 1
+                self.pub_js[r].publish(self._js_msgs[r])
+                self._warn(f"slow:{r}", f"lockstep: waiting {waited:.2f} s for the controller of {r} at t={t:.3f} s "
+                                        f"(still there; slow waits so far: {self.slow_waits[r]})")
+            else:
+                self._drop_controller(r)
+                self.sim.count_miss(r)
+        if time.monotonic() > self._next_diag_wall:     # a held sim still reports
+            self.pub_diag.publish(self.diagnostics())
+            self._next_diag_wall = time.monotonic() + 0.5
 
     def _wait_realtime(self, executor, t0: float, dt_wall: float, step_ns: int) -> float:
         target = t0 + (self.sim.step_index + 1) * dt_wall
@@ -435,10 +495,15 @@ class AirTableSimNode(Node):
                 self._warn("overrun", f"{late * 1e3:.0f} ms behind the wall clock: re-anchoring "
                                       f"(overruns so far: {self.overruns})")
                 t0 += late
-        for r in self.active:
-            if self.last_cmd_ns[r] < step_ns:
-                self.sim.count_miss(r)
         return t0
+
+    def _record_cycle(self, step_ns: int) -> None:
+        """The age of the command each active controller's arm gets at this step; in realtime
+        an answer that missed its tick is a miss (in lockstep only a dropped controller is)."""
+        for r in self.active:
+            age = self.ages.applied(r, step_ns, self.last_cmd_ns[r])
+            if age != 0 and self.sync_mode == "realtime":
+                self.sim.count_miss(r)
 
 
 def main(args=None) -> int:

@@ -74,6 +74,10 @@ class AirTableSim:
             joint_names(r)  # validates
         self.tau_nom = self.cell.tau_nom
         self.torque = {r: np.zeros(3) for r in ROBOTS}  # applied (clipped) torque per arm
+        self.braked: dict[str, np.ndarray] = {}          # robot -> position its brake holds
+        arm = self.cell.params["arm"]
+        self._brake_gains = (float(arm["brake_kp"]), float(arm["brake_kv"]))
+        self._mass = np.zeros((self.model.nv, self.model.nv))
         self.counters = SimCounters()
         self.step_index = 0
         t = self.cell.params["table"]
@@ -115,7 +119,23 @@ class AirTableSim:
         for i in idx:
             self.counters.clips[f"{robot}_joint_{i + 1}"] += 1
         self.torque[robot] = clipped
+        self.braked.pop(robot, None)
         return idx
+
+    def engage_brake(self, robot: str) -> None:
+        """Hold ``robot``'s arm where it is, as a drive does when its commands stop: from now
+        on each step applies ``M (K_p (q_b - q) - K_v qd) + bias`` (brake_kp / brake_kv of
+        cell.yaml, MuJoCo's own model), clipped to tau_nom, until the next command."""
+        self.braked[robot] = self.arm_state(robot)[0]
+
+    def _brake_torque(self, robot: str) -> np.ndarray:
+        dof = self.cell.arms[robot].dof
+        q, qd = self.arm_state(robot)
+        mujoco.mj_fullM(self.model, self.data, self._mass)
+        kp, kv = self._brake_gains
+        acc = kp * (self.braked[robot] - q) - kv * qd
+        tau = self._mass[np.ix_(dof, dof)] @ acc + self.data.qfrc_bias[dof]
+        return np.clip(tau, -self.tau_nom, self.tau_nom)
 
     def count_miss(self, robot: str) -> None:
         self.counters.missed[robot] += 1
@@ -165,11 +185,15 @@ class AirTableSim:
         self.cell.reset_data(self.data)
         for r in ROBOTS:
             self.torque[r] = np.zeros(3)
+        for r in self.braked:
+            self.braked[r] = self.arm_state(r)[0]
         self.counters.resets += 1
 
     def step(self) -> str | None:
         """Advance one timestep with the held torques. Returns None, or a description of
         the instability that forced a reset (the step still counts: time advances)."""
+        for r in self.braked:
+            self.torque[r] = self._brake_torque(r)
         for r in ROBOTS:
             self.data.ctrl[self.cell.arms[r].ctrl] = self.torque[r]
         # MuJoCo itself resets the data when it meets a bad qpos/qvel/qacc and only raises
