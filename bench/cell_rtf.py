@@ -75,7 +75,7 @@ def run(scenario: str, mode: str, config: str, sim_time: float, record: bool, ti
     try:
         with ProcessGroup(domain, echo=False) as group:
             group.start(nodes)
-            pids = {label: group.pid(label) for label in group.names()}
+            pids = {label: group.pid(label) for label in group.names}
             t0, cpu0 = time.monotonic(), {k: cpu_seconds(p) for k, p in pids.items()}
             deadline = t0 + timeout
             while group.poll()["air_table_sim"] is None:

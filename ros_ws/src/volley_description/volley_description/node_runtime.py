@@ -152,6 +152,36 @@ def cdr_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+def ros_type_name(msg_type) -> str:
+    """``sensor_msgs/msg/JointState`` for rclpy's ``sensor_msgs.msg.JointState``."""
+    package = msg_type.__module__.split(".")[0]
+    return f"{package}/msg/{msg_type.__name__}"
+
+
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
+
+
+_TYPESTORE = None
+
+
+def fast_subscription(node, msg_type, topic: str, callback, qos):
+    """``create_subscription`` for a 1 kHz stream that the callback only reads: the message
+    arrives raw and is decoded by rosbags' CDR deserializer (the same library that writes
+    the bags), which gives the same field names with float64 sequences as numpy arrays
+    (test with ``len(...)``, not truthiness). Why not rclpy's: it builds the Python message
+    field by field with type checks, 58 µs for a nav_msgs/Odometry and 17 µs for a
+    JointState against rosbags' 13 and 10 µs; a raw callback also skips part of the
+    executor's work (bench/take_cost.py). Only for reading: the objects are not rclpy messages."""
+    name = ros_type_name(msg_type)
+    deserialize = _typestore().deserialize_cdr
+    return node.create_subscription(msg_type, topic, lambda data: callback(deserialize(data, name)), qos, raw=True)
+
+
 def unspun_helper_node(node, suffix: str):
     """A node ``<name>_<suffix>`` beside ``node`` (its namespace and context) that no executor
     spins: the home of subscriptions read on demand with :func:`take_newest`, so a 1 kHz

@@ -32,7 +32,7 @@ from rclpy.serialization import deserialize_message
 
 from volley_description import load_cell
 from volley_description.mjcf import PUCK_NAME
-from volley_description.node_runtime import float_range, quiet_at_shutdown, run_node
+from volley_description.node_runtime import fast_subscription, float_range, quiet_at_shutdown, run_node
 
 from volley_description import validate_pucks
 
@@ -144,7 +144,7 @@ class PuckThrowerNode(Node):
         # Shallow on purpose: a stalled thrower catches up with the newest ground truth (its throw
         # then comes late by the samples it lost) instead of working through a backlog and
         # throwing, with a schedule-true stamp, into a sim that has moved on.
-        self.create_subscription(Odometry, f"/sim/{p['puck']}/ground_truth", self._on_truth, qos)
+        fast_subscription(self, Odometry, f"/sim/{p['puck']}/ground_truth", self._on_truth, qos)
         for other in avoid:
             # raw: 1 kHz each, and only the newest one matters when a throw is due
             self.create_subscription(Odometry, f"/sim/{other}/ground_truth",
