@@ -32,8 +32,9 @@ def ns(stamp) -> int:
 
 class TwoControllers:
     """Answers every /<robot>/joint_states with a command carrying the state's stamp, as a
-    lockstep controller must; ``torque[robot]`` sets what it sends, ``mute`` stops one robot
-    answering while its publisher stays in the graph (a slow controller), ``leave`` takes its
+    lockstep controller must; ``torque[robot]`` sets what it sends, ``muted`` holds one robot's
+    answer back while its publisher stays in the graph (a slow controller: ``unmute`` sends the
+    answer to the state it holds), ``leave`` takes its
     publisher off the graph (a controller gone) and ``rejoin`` brings it back. The commands go
     out with the effort topic's QoS (command_qos: a liveliness lease the sim watches)."""
 
@@ -41,6 +42,7 @@ class TwoControllers:
         self.node = node
         self.torque = {r: [0.0, 0.0, 0.0] for r in ROBOTS}
         self.muted: set[str] = set()
+        self.held: dict = {}
         self.stamps = {r: [] for r in ROBOTS}
         self.last_state = {r: None for r in ROBOTS}
         self.positions = {r: {} for r in ROBOTS}  # stamp (ns) -> joint positions
@@ -55,11 +57,23 @@ class TwoControllers:
             self.last_state[robot] = state
             self.positions[robot][ns(state.header.stamp)] = list(state.position)
             pub = self.pub[robot]
-        if robot in self.muted or pub is None:
-            return
+            if robot in self.muted:
+                self.held[robot] = state
+                return
+        if pub is not None:
+            self._answer(robot, state, pub)
+
+    def _answer(self, robot: str, state: JointState, pub) -> None:
         cmd = JointState(name=joint_names(robot), effort=list(self.torque[robot]))
         cmd.header.stamp = state.header.stamp
         pub.publish(cmd)
+
+    def unmute(self, robot: str) -> None:
+        with self.lock:
+            self.muted.discard(robot)
+            state = self.held.pop(robot, None)
+        if state is not None:
+            self._answer(robot, state, self.pub[robot])
 
     def leave(self, robot: str) -> None:
         with self.lock:
@@ -153,9 +167,9 @@ def test_clock_period_publishes_clock_every_nth_step_and_the_state_every_step(ro
 
 
 def test_a_slow_controller_is_waited_for_without_a_miss(ros_graph, cell):
-    """A controller that is there but does not answer (muted: its writer stays on the graph,
-    alive) holds the sim at its step for as long as it takes: no step, no miss; the sim asks
-    again every lockstep_timeout. Once it answers, the run goes on from that very step."""
+    """A controller that is there but slow to answer (muted: its writer stays on the graph,
+    alive, and its answer is held back) holds the sim at its step for as long as it takes: no
+    step, no miss. Once it answers, the run goes on from that very step."""
     ctl, diag, _ = cell
     start_sim(ros_graph, lockstep_timeout=0.1)
     ctl.wait_steps(100)
@@ -166,7 +180,7 @@ def test_a_slow_controller_is_waited_for_without_a_miss(ros_graph, cell):
     assert ctl.count("left") == n0, "the sim stepped past a live controller that had not answered"
     v = diag.wait_for(lambda d: int(d["slow_waits/right"]) >= 5)
     assert v["missed/right"] == "0" and v["missed/left"] == "0", v
-    ctl.muted.clear()
+    ctl.unmute("right")
     ctl.wait_steps(300)
     s = np.array(ctl.stamps["left"])
     assert np.all(np.diff(s) == 1_000_000), "a step was skipped or repeated while the sim waited"

@@ -18,9 +18,7 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
                          took seconds, so tests wait for this before their first plan)
 
 Time is the joint states' stamps: the controller needs no clock on its hot path, and in
-lockstep its answers are exactly paired with the sim's steps. A joint state stamped like the
-previous one is the sim asking again (its first sample may have gone out before this node's
-reader matched): the same command goes out again. ``realtime_priority`` / ``cpu_affinity`` /
+lockstep its answers are exactly paired with the sim's steps. ``realtime_priority`` / ``cpu_affinity`` /
 ``lock_memory``: real-time scheduling as ros2_control's controller manager does it
 (``volley_description.realtime``).
 """
@@ -83,8 +81,7 @@ class CtPdControllerNode(Node):
         self.last_state_wall = None
         self.lost = False
         self.counters = {"steps": 0, "clips": [0, 0, 0], "trajectories_accepted": 0, "trajectories_rejected": 0,
-                         "missed_joint_states": 0, "resyncs": 0, "bad_joint_states": 0,
-                         "repeated_joint_states": 0}
+                         "missed_joint_states": 0, "resyncs": 0, "bad_joint_states": 0}
         self._warn = ThrottledWarnings(self.get_logger(), 1.0)
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -170,10 +167,6 @@ class CtPdControllerNode(Node):
             self._warn("bad_state", f"ignoring joint state: {err}")
             return
         self.last_state_wall = time.monotonic()
-        if self.reference is not None and t == self.last_state_ns and not self.lost:
-            self.counters["repeated_joint_states"] += 1
-            self.pub_cmd.publish(self._cmd)   # the sim asks again: the same answer
-            return
         if self.reference is None:
             self._synchronise(t, q, qd, "first joint state")
         elif t <= self.last_state_ns:
@@ -257,7 +250,7 @@ class CtPdControllerNode(Node):
         values = {"steps": c["steps"], "trajectories_accepted": c["trajectories_accepted"],
                   "trajectories_rejected": c["trajectories_rejected"], "missed_joint_states": c["missed_joint_states"],
                   "bad_joint_states": c["bad_joint_states"], "resyncs": c["resyncs"],
-                  "repeated_joint_states": c["repeated_joint_states"], "realtime": self.realtime.describe(),
+                  "realtime": self.realtime.describe(),
                   "trajectory_publishers": self.sub_traj.get_publisher_count()}
         values.update({f"clips/{j}": n for j, n in zip(self.joint_names, c["clips"])})
         trouble = any(c["clips"]) or c["missed_joint_states"] or c["trajectories_rejected"]
@@ -273,8 +266,7 @@ class CtPdControllerNode(Node):
         c = self.counters
         return (f"summary: {c['steps']} commands, clips {c['clips']}, trajectories accepted "
                 f"{c['trajectories_accepted']} / rejected {c['trajectories_rejected']}, missed joint states "
-                f"{c['missed_joint_states']}, resyncs {c['resyncs']}, repeated joint states "
-                f"{c['repeated_joint_states']}, scheduling: {self.realtime.describe()}")
+                f"{c['missed_joint_states']}, resyncs {c['resyncs']}, scheduling: {self.realtime.describe()}")
 
 
 def main(args=None) -> int:

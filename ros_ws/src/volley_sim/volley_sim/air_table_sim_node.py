@@ -16,9 +16,9 @@ implausibly fast, overlapping another puck) and moves only that puck.
 The 1 kHz cycle (``command_cycle``): publish the state of step k, integrate k -> k+1 with
 the command that answers it. sync_mode=lockstep: wait for every *active* controller's answer
 (a controller is active while its effort_command writer is on the graph, alive, and hears
-our joint states); every ``lockstep_timeout`` of wall time without it, the sim checks the
-controller: still there, it sends state k again and goes on waiting (no miss: a slow
-controller never changes the run); gone, it is dropped (one miss; the brake of
+our joint states; one that joins is waited for from the next step on); every
+``lockstep_timeout`` of wall time without it, the sim checks the controller: still there, it
+goes on waiting (no miss: a slow controller never changes the run); gone, it is dropped (one miss; the brake of
 ``AirTableSim.engage_brake`` holds its arm) and waited for again once it is back. sync_mode=realtime: step on the wall clock (scaled by
 ``real_time_factor``); the answer must arrive before the next step's tick, else the newest
 accepted command is held and the step counts as a miss; the summary gives each robot's
@@ -199,8 +199,6 @@ class AirTableSimNode(Node):
             stamp = _stamp_ns(msg.header.stamp)
             now = self.sim.time_ns
             if self.sync_mode == "lockstep":
-                if stamp == self.last_cmd_ns[robot] and stamp < now:
-                    return    # a repeat of an answer already applied (the state was sent again)
                 if stamp < now and robot not in self.active:
                     self._join(robot)   # its answer to a step the sim did not wait for
                     return
@@ -363,6 +361,9 @@ class AirTableSimNode(Node):
             if self._controller_present(r):
                 if r not in self.active:
                     self._join(r)
+                    # this step's state may have gone out before its reader matched: it is
+                    # waited for from the next step on
+                    self.answered[r] = True
             elif r in self.active:
                 self._drop_controller(r)
 
@@ -413,6 +414,8 @@ class AirTableSimNode(Node):
                 break
             step_k = self.sim.time_ns
             ta = clock()
+            for r in self.robots:
+                self.answered[r] = False      # (answers are taken in the wait below)
             self.publish_state()
             # Every diagnostics_period of sim time, and at least twice a wall second so
             # that a held sim (missing controller) still reports its misses.
@@ -436,8 +439,6 @@ class AirTableSimNode(Node):
                                         f"simulation goes on (instabilities: {self.sim.counters.instabilities})")
 
     def _wait_lockstep(self, executor) -> None:
-        for r in self.robots:
-            self.answered[r] = False
         if not self.active:
             # Nobody to wait for: one non-blocking pass for set_state / reset / graph events.
             # (With controllers the blocking spins below serve those too; a spin_once(0)
@@ -461,14 +462,12 @@ class AirTableSimNode(Node):
 
     def _lockstep_timeout(self, waiting: list[str], waited: float) -> None:
         """No answer within lockstep_timeout: a controller that is gone is dropped (a miss);
-        one still there is slow, so the state goes out to it again (a sample sent before its
-        reader matched is never delivered; the controller answers a repeat with the same
-        command) and the sim goes on waiting."""
+        one still there is slow, and the sim goes on waiting (its reader had matched before
+        the state went out: _refresh_active, so the reliable sample reaches it)."""
         t = self.sim.time_ns / 1e9
         for r in waiting:
             if self._controller_present(r):
                 self.slow_waits[r] += 1
-                self.pub_js[r].publish(self._js_msgs[r])
                 self._warn(f"slow:{r}", f"lockstep: waiting {waited:.2f} s for the controller of {r} at t={t:.3f} s "
                                         f"(still there; slow waits so far: {self.slow_waits[r]})")
             else:
