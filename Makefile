@@ -71,7 +71,8 @@ demo: build
 bench: build
 	$(ENV) && python bench/sim_rtf.py && python bench/controller.py && python bench/deformation.py \
 	  && python bench/bounds.py && python bench/torque_bound_figures.py && python bench/motion_database_figures.py \
-	  && python bench/clock_cost.py && python bench/gc_pause.py
+	  && python bench/clock_cost.py && python bench/gc_pause.py && python bench/take_cost.py \
+	  && python bench/cell_rtf.py
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log $(STAMPS)

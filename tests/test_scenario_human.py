@@ -53,3 +53,6 @@ def test_human_scenario_returns_the_throws(ros_graph, tmp_path):
     # itself are Nm-sized.
     assert torque["max_excess"] <= 0.2, torque
     assert "Traceback" not in planner
+    # lockstep waits for every live controller: no step without its command (DESIGN.md §6)
+    sim = [line for line in ros_graph.group.output("air_table_sim") if "summary:" in line]
+    assert sim and "missed commands={'left': 0, 'right': 0}" in sim[-1], sim

@@ -15,7 +15,9 @@ profiles go into the bag. Each message is logged with its receive time on the no
 the system clock by default (rosbag2's default), sim time with ``use_sim_time:=true``. With
 sim time the log time is the newer of the clock and the newest stamp recorded on the sim's
 own state topics (``SIM_TIME_TOPICS``: stamped with the sim time of their 1 ms step), so log
-times keep the step's resolution while /clock comes every 10 ms.
+times keep the step's resolution while /clock comes every 10 ms. A sample on those topics
+stamped like the one before it on the same topic (the sim sending a joint state again to a
+controller that had not matched it) is not recorded twice.
 
 SIGINT/SIGTERM finalise the bag (MCAP summary + metadata.yaml) before exit code 0.
 """
@@ -79,12 +81,14 @@ class BagRecorderNode(Node):
         self.received: Counter = Counter()
         self.drained = 0
         self.lost: Counter = Counter()
+        self.repeats: Counter = Counter()
         self.skipped: dict[str, str] = {}
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
         self._clock = self.get_clock()
         self._sim_time = self.get_parameter("use_sim_time").value
         self._stamp_topics: set = set()     # recorded topics whose header stamps are sim time
         self._stamp_ns = 0
+        self._last_stamp: dict[str, int] = {}   # per stamp topic: the last stamp recorded
         self.started_wall = time.monotonic()
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics",
                                               QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -176,9 +180,15 @@ class BagRecorderNode(Node):
         now = self._clock.now().nanoseconds
         if conn.topic in self._stamp_topics:
             try:
-                self._stamp_ns = max(self._stamp_ns, cdr_stamp_ns(data))
+                stamp = cdr_stamp_ns(data)
             except ValueError:
-                pass                       # recorded as it came; its log time is the clock's
+                stamp = None               # recorded as it came; its log time is the clock's
+            if stamp is not None:
+                if self._last_stamp.get(conn.topic) == stamp:
+                    self.repeats[conn.topic] += 1
+                    return
+                self._last_stamp[conn.topic] = stamp
+                self._stamp_ns = max(self._stamp_ns, stamp)
             now = max(now, self._stamp_ns)
         try:
             self.writer.write(conn, now, data)
@@ -200,6 +210,7 @@ class BagRecorderNode(Node):
              "messages_received": sum(self.received.values()), "messages_lost": sum(self.lost.values())}
         v.update({f"received{t}": n for t, n in sorted(self.received.items())})
         v.update({f"lost{t}": n for t, n in sorted(self.lost.items())})
+        v.update({f"repeated{t}": n for t, n in sorted(self.repeats.items())})
         v.update({f"skipped{t}": why for t, why in sorted(self.skipped.items())})
         return v
 

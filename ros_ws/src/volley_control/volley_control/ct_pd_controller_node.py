@@ -18,7 +18,9 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
                          took seconds, so tests wait for this before their first plan)
 
 Time is the joint states' stamps: the controller needs no clock on its hot path, and in
-lockstep its answers are exactly paired with the sim's steps. ``realtime_priority`` / ``cpu_affinity`` /
+lockstep its answers are exactly paired with the sim's steps. A joint state stamped like the
+previous one is the sim sending it again (until a new controller has answered once): the same
+command goes out again. ``realtime_priority`` / ``cpu_affinity`` /
 ``lock_memory``: real-time scheduling as ros2_control's controller manager does it
 (``volley_description.realtime``).
 """
@@ -167,6 +169,9 @@ class CtPdControllerNode(Node):
             self._warn("bad_state", f"ignoring joint state: {err}")
             return
         self.last_state_wall = time.monotonic()
+        if self.reference is not None and t == self.last_state_ns and not self.lost:
+            self.pub_cmd.publish(self._cmd)   # the sim asks again: the same answer
+            return
         if self.reference is None:
             self._synchronise(t, q, qd, "first joint state")
         elif t <= self.last_state_ns:

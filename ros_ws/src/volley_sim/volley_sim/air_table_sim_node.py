@@ -18,7 +18,9 @@ the command that answers it. sync_mode=lockstep: wait for every *active* control
 (a controller is active while its effort_command writer is on the graph, alive, and hears
 our joint states; one that joins is waited for from the next step on); every
 ``lockstep_timeout`` of wall time without it, the sim checks the controller: still there, it
-goes on waiting (no miss: a slow controller never changes the run); gone, it is dropped (one miss; the brake of
+goes on waiting (no miss: a slow controller never changes the run), and until the controller
+has answered once it sends the state again (DDS matches the two ends one at a time, and a
+sample that reached a reader not yet matched to the writer is dropped); gone, it is dropped (one miss; the brake of
 ``AirTableSim.engage_brake`` holds its arm) and waited for again once it is back. sync_mode=realtime: step on the wall clock (scaled by
 ``real_time_factor``); the answer must arrive before the next step's tick, else the newest
 accepted command is held and the step counts as a miss; the summary gives each robot's
@@ -96,6 +98,7 @@ class AirTableSimNode(Node):
         self.active = set()
         self.alive = {r: True for r in self.robots}       # effort writer's liveliness (QoS event)
         self.slow_waits = {r: 0 for r in self.robots}     # lockstep timeouts with the controller still there
+        self.joined_ns = {r: 0 for r in self.robots}      # sim time a controller (last) joined
         for r in self.robots:
             self.pub_js[r] = self.create_publisher(JointState, f"/{r}/joint_states", stream)
             self.cmd_topic[r] = f"/{r}/effort_command"
@@ -199,6 +202,8 @@ class AirTableSimNode(Node):
             stamp = _stamp_ns(msg.header.stamp)
             now = self.sim.time_ns
             if self.sync_mode == "lockstep":
+                if stamp == self.last_cmd_ns[robot] and stamp < now:
+                    return    # its answer to a state sent again, already applied
                 if stamp < now and robot not in self.active:
                     self._join(robot)   # its answer to a step the sim did not wait for
                     return
@@ -371,6 +376,7 @@ class AirTableSimNode(Node):
         """A controller (back) on the graph, known by its answer before the graph check saw it:
         lockstep waits for it from the next step on."""
         self.active.add(robot)
+        self.joined_ns[robot] = self.sim.time_ns
         self.get_logger().info(f"controller for {robot} present: lockstep waits for it")
 
     def _drop_controller(self, robot: str) -> None:
@@ -462,12 +468,14 @@ class AirTableSimNode(Node):
 
     def _lockstep_timeout(self, waiting: list[str], waited: float) -> None:
         """No answer within lockstep_timeout: a controller that is gone is dropped (a miss);
-        one still there is slow, and the sim goes on waiting (its reader had matched before
-        the state went out: _refresh_active, so the reliable sample reaches it)."""
+        one still there is slow, and the sim goes on waiting; one that has not answered since
+        it joined gets the state again (module docstring; the controller answers a repeat)."""
         t = self.sim.time_ns / 1e9
         for r in waiting:
             if self._controller_present(r):
                 self.slow_waits[r] += 1
+                if self.last_cmd_ns[r] < self.joined_ns[r]:
+                    self.pub_js[r].publish(self._js_msgs[r])
                 self._warn(f"slow:{r}", f"lockstep: waiting {waited:.2f} s for the controller of {r} at t={t:.3f} s "
                                         f"(still there; slow waits so far: {self.slow_waits[r]})")
             else:
