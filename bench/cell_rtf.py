@@ -11,6 +11,8 @@ machine drift hits all alike):
   current    the cell's defaults (air_table_sim.yaml), default scheduler
   rt50       the defaults with ``--realtime-priority 50`` (sim + controllers SCHED_FIFO 50,
              memory locked), as ``volley launch --realtime-priority 50`` sets it
+  rt50_cpu1  the same pinned to the last CPU (``--cpu-affinity``): the FIFO path can take
+             one core only, the other nodes keep the rest
 
 Per run it reads the sim's summary (RTF, µs per step in physics / publish / wait, misses,
 the command-age histogram and the round-trip latency), the referee's JSON summary (returns,
@@ -41,10 +43,13 @@ sys.path.insert(0, str(HERE))
 from hog import Hog  # noqa: E402
 
 RT = {"realtime_priority": 50, "lock_memory": True}
+LAST_CPU = max(os.sched_getaffinity(0))
 CONFIGS = {
     "previous": {"air_table_sim": {"clock_period": 0.001}},
     "current": {},
     "rt50": {"air_table_sim": dict(RT), "left/ct_pd_controller": dict(RT), "right/ct_pd_controller": dict(RT)},
+    "rt50_cpu1": {label: {**RT, "cpu_affinity": [LAST_CPU]}
+                  for label in ("air_table_sim", "left/ct_pd_controller", "right/ct_pd_controller")},
 }
 SUMMARY = re.compile(r"summary: (\d+) steps, ([\d.]+) s sim time in ([\d.]+) s wall \(RTF ([\d.]+)\)")
 TICK = os.sysconf("SC_CLK_TCK")
@@ -143,7 +148,7 @@ def main() -> int:
     ap.add_argument("--sim-time", type=float, default=10.0, help="sim seconds per run (default 10)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--modes", nargs="+", default=["lockstep", "realtime"], choices=cells.SYNC_MODES)
-    ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS),
+    ap.add_argument("--configs", nargs="+", default=["previous", "current", "rt50"], choices=list(CONFIGS),
                     help="configurations to compare; 'previous' is the baseline of the ratios")
     ap.add_argument("--record", action="store_true", help="also run the bag recorder (as make demo does)")
     ap.add_argument("--hog", action="store_true", help="a bounded busy loop on every core beside the cell")

@@ -359,8 +359,10 @@ def test_lockstep_under_a_cpu_hog_misses_nothing_and_gives_the_same_run(ros_grap
         with lock:
             states[(robot, ns(msg.header.stamp))] = (tuple(msg.position), tuple(msg.velocity))
 
+    # a queue for a whole run: under the hog this probe's executor may fall far behind
+    whole_run = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
     subs = [ros_graph.node.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: on_state(r, m),
-                                               RELIABLE) for r in ROBOTS]
+                                               whole_run) for r in ROBOTS]
     idle_line = _seeded_cell_run(ros_graph, "idle", states, subs)
     time.sleep(0.5)
     with lock:

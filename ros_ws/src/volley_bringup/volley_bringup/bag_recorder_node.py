@@ -14,10 +14,11 @@ queue (``queue_depth``) that rides out a stall of this process; the publishers' 
 profiles go into the bag. Each message is logged with its receive time on the node clock:
 the system clock by default (rosbag2's default), sim time with ``use_sim_time:=true``. With
 sim time the log time is the newer of the clock and the newest stamp recorded on the sim's
-own state topics (``SIM_TIME_TOPICS``: stamped with the sim time of their 1 ms step), so log
-times keep the step's resolution while /clock comes every 10 ms. A sample on those topics
-stamped like the one before it on the same topic (the sim sending a joint state again to a
-controller that had not matched it) is not recorded twice.
+own state topics and the controllers' answers (``SIM_TIME_TOPICS``: stamped with the sim time
+of their 1 ms step), so log times keep the step's resolution while /clock comes every 10 ms.
+A sample on those topics stamped like the one before it on the same topic (the sim sending a
+joint state again to a controller that had not matched it, and the controller's answer to
+it) is not recorded twice.
 
 SIGINT/SIGTERM finalise the bag (MCAP summary + metadata.yaml) before exit code 0.
 """
@@ -39,8 +40,11 @@ from volley_description.node_runtime import (ThrottledWarnings, cdr_stamp_ns, de
 
 from . import bags
 
-#: topics whose header stamp is the sim time of the step they were published at (the sim's own)
-SIM_TIME_TOPICS = ("/sim/*/ground_truth", "/*/joint_states")
+#: topics whose header stamp is the sim time of a step: the sim's states and the controllers'
+#: answers to them (a state sent again is answered again: the repeat is not recorded)
+SIM_TIME_TOPICS = ("/sim/*/ground_truth", "/*/joint_states", "/*/effort_command")
+#: ns: a stamp further ahead of the node clock than this is not taken as the time
+MAX_STAMP_LEAD_NS = 1_000_000_000
 #: rosbag2 leaves these out unless asked (--include-hidden-topics); so do we.
 HIDDEN_PREFIX = "_"
 
@@ -86,7 +90,7 @@ class BagRecorderNode(Node):
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
         self._clock = self.get_clock()
         self._sim_time = self.get_parameter("use_sim_time").value
-        self._stamp_topics: set = set()     # recorded topics whose header stamps are sim time
+        self._stamp_topics: set = set()     # recorded topics whose header stamps are a step's sim time
         self._stamp_ns = 0
         self._last_stamp: dict[str, int] = {}   # per stamp topic: the last stamp recorded
         self.started_wall = time.monotonic()
@@ -160,7 +164,7 @@ class BagRecorderNode(Node):
                              reliability=ReliabilityPolicy(adapted.reliability),
                              durability=DurabilityPolicy(adapted.durability))
             self.connections[topic] = conn
-            if self._sim_time and any(fnmatch.fnmatchcase(topic, pat) for pat in SIM_TIME_TOPICS):
+            if any(fnmatch.fnmatchcase(topic, pat) for pat in SIM_TIME_TOPICS):
                 self._stamp_topics.add(topic)
             events = SubscriptionEventCallbacks(message_lost=lambda info, t=topic: self._on_lost(t, info))
             self.subscriptions_by_topic[topic] = self.create_subscription(
@@ -188,7 +192,8 @@ class BagRecorderNode(Node):
                     self.repeats[conn.topic] += 1
                     return
                 self._last_stamp[conn.topic] = stamp
-                self._stamp_ns = max(self._stamp_ns, stamp)
+                if self._sim_time and stamp <= now + MAX_STAMP_LEAD_NS:   # one stamp far ahead must not
+                    self._stamp_ns = max(self._stamp_ns, stamp)                 # move all later log times
             now = max(now, self._stamp_ns)
         try:
             self.writer.write(conn, now, data)

@@ -373,8 +373,8 @@ class AirTableSimNode(Node):
                 self._drop_controller(r)
 
     def _join(self, robot: str) -> None:
-        """A controller (back) on the graph, known by its answer before the graph check saw it:
-        lockstep waits for it from the next step on."""
+        """A controller (back) on the graph, seen by the graph check or by an answer before
+        it: lockstep waits for it (from the next step on, when it joins during a step)."""
         self.active.add(robot)
         self.joined_ns[robot] = self.sim.time_ns
         self.get_logger().info(f"controller for {robot} present: lockstep waits for it")
