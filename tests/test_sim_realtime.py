@@ -5,6 +5,7 @@ reports each robot's command-age histogram and round-trip latency. Figures are p
 asserted (timings belong to bench/cell_rtf.py); what is asserted is that they are there and add up."""
 from __future__ import annotations
 
+import os
 import re
 
 import pytest
@@ -12,7 +13,8 @@ import pytest
 from volley_bringup import cells
 
 pytestmark = pytest.mark.timeout(120)
-RT = {"realtime_priority": 50, "lock_memory": True}
+CPU = max(os.sched_getaffinity(0))
+RT = {"realtime_priority": 50, "lock_memory": True, "cpu_affinity": [CPU]}
 
 
 def test_a_short_realtime_run_with_priorities_reports_its_cycle_and_its_scheduling(ros_graph):
@@ -21,7 +23,7 @@ def test_a_short_realtime_run_with_priorities_reports_its_cycle_and_its_scheduli
     ros_graph.start(nodes)
     assert ros_graph.group.wait_for_output("air_table_sim", "summary:", timeout=90)
     sim = "\n".join(ros_graph.group.output("air_table_sim"))
-    granted = "real-time scheduling granted: SCHED_FIFO priority 50" in sim
+    granted = "real-time scheduling granted: SCHED_FIFO priority 50 on" in sim and f"CPUs [{CPU}]" in sim
     refused = "real-time scheduling only partly granted" in sim
     assert granted != refused, sim[-3000:]
     line = next(x for x in sim.splitlines() if "summary:" in x)

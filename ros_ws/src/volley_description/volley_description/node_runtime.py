@@ -70,13 +70,15 @@ def realtime_parameters() -> dict:
     """The real-time scheduling parameters of a 1 kHz node (name -> (default, ParameterDescriptor)),
     as ros2_control's controller manager names them; :func:`apply_realtime_parameters` uses them."""
     from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
+    from rclpy.parameter import Parameter
     return {
         "realtime_priority": (0, ParameterDescriptor(
             description="SCHED_FIFO priority of every thread of this process (ros2_control uses 50); "
                         "0 keeps the default scheduler. Refused: a warning, and the node goes on",
             read_only=True, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)])),
-        "cpu_affinity": ([], ParameterDescriptor(
-            description="CPUs this process may run on, e.g. [1]; empty: any",
+        # declared by type, without a value: rclpy types an empty list default as a byte array
+        "cpu_affinity": (Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
+            description="CPUs this process may run on, e.g. [1]; unset: any",
             type=ParameterType.PARAMETER_INTEGER_ARRAY, read_only=True)),
         "lock_memory": (False, ParameterDescriptor(
             description="mlockall(MCL_CURRENT | MCL_FUTURE): no page faults on the 1 kHz path",
@@ -88,8 +90,8 @@ def apply_realtime_parameters(node, values: dict):
     """Apply the node's real-time parameters (:func:`realtime_parameters`) to its process and
     log what was granted: INFO when all of it, WARN naming each refusal (the node goes on)."""
     from .realtime import RealtimeRequest, apply_realtime
-    request = RealtimeRequest(int(values["realtime_priority"]), tuple(int(c) for c in values["cpu_affinity"]),
-                              bool(values["lock_memory"]))
+    request = RealtimeRequest(int(values["realtime_priority"]),
+                              tuple(int(c) for c in (values["cpu_affinity"] or ())), bool(values["lock_memory"]))
     grant = apply_realtime(request)
     if grant.refused:
         node.get_logger().warning(f"real-time scheduling only partly granted: {grant.describe()}; refused: "
