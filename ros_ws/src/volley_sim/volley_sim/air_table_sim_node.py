@@ -254,8 +254,7 @@ class AirTableSimNode(Node):
 
     @quiet_at_shutdown
     def _on_reset(self, request, response):
-        self.sim.reset()
-        self.answered = {r: False for r in self.robots}
+        self.sim.reset()     # (not the answers of this step: the loop clears them per step)
         response.success = True
         response.message = f"cell reset at t={self.sim.time_ns / 1e9:.3f} s (reset #{self.sim.counters.resets})"
         self.get_logger().info(response.message)

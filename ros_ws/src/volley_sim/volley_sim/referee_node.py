@@ -50,8 +50,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell
-from volley_description.node_runtime import (ThrottledWarnings, declare_read_only, fast_subscription, float_range,
-                                             quiet_at_shutdown, run_node)
+from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 from volley_description.trajectory_status import TrajectoryStatusError, parse_status
 from volley_planner.hit_request import HitRequestError, from_msg
 
@@ -154,19 +153,19 @@ class RefereeNode(Node):
         self.pub_score = self.create_publisher(DiagnosticArray, "/referee/score",
                                                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         for n in pucks:
-            fast_subscription(self, Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_ground_truth(n, m),
-                              deep)
+            self.create_subscription(Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_ground_truth(n, m),
+                                     deep)
             self.create_subscription(Odometry, f"/sim/{n}/set_state", lambda m, n=n: self._on_set_state(n, m),
                                      reliable)
         for r in robots:
-            fast_subscription(self, JointState, f"/{r}/joint_states", lambda m, r=r: self._on_joint_state(r, m), deep)
+            self.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: self._on_joint_state(r, m), deep)
             for i, n in enumerate(pucks):      # /<robot>/hit_request, /<robot>/<puck>/hit_request
                 topic = f"/{r}/hit_request" if i == 0 else f"/{r}/{n}/hit_request"
                 self.create_subscription(MultiDOFJointTrajectory, topic,
                                          lambda m, r=r, topic=topic: self._on_hit_request(r, m, topic), reliable)
             if p["check_torques"]:
-                fast_subscription(self, JointState, f"/{r}/effort_command", lambda m, r=r: self._on_effort(r, m),
-                                  deep)
+                self.create_subscription(JointState, f"/{r}/effort_command", lambda m, r=r: self._on_effort(r, m),
+                                         deep)
                 self.create_subscription(DiagnosticArray, f"/{r}/feasibility",
                                          lambda m, r=r: self._on_feasibility(r, m), reliable)
                 self.create_subscription(DiagnosticArray, f"/{r}/trajectory_status",
