@@ -38,7 +38,6 @@ from rcl_interfaces.msg import IntegerRange
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory
@@ -46,8 +45,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from volley_description import ROBOTS, load_cell, validate_pucks
 from volley_description.mjcf import puck_rgba
-from volley_description.node_runtime import (ThrottledWarnings, declare_read_only, fast_subscription, float_range,
-                                             quiet_at_shutdown, run_node)
+from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from .cell_geometry import FRAME, ROBOT_RGBA, Box, CellGeometry, Disc, GeometryInputError, HeldPath, decimate, path_end_ns
 
@@ -90,7 +88,7 @@ class CellMarkersNode(Node):
         self.next_diag_ns = 0
         self.last_truth_ns: int | None = None
         self.puck_xy: dict[str, tuple[float, float]] = {}   # puck name -> latest (x, y)
-        self.joint_msgs: dict[str, bytes] = {}
+        self.joint_msgs: dict[str, JointState] = {}
         self.q: dict[str, tuple[np.ndarray, int]] = {}
         self.predictions: dict[str, HeldPath] = {}
         self.plans: dict[str, HeldPath] = {}
@@ -106,12 +104,11 @@ class CellMarkersNode(Node):
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
         for n in self.pucks:
-            fast_subscription(self, Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_truth(n, m), reliable)
+            self.create_subscription(Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_truth(n, m), reliable)
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         for r in self.robots:
-            # raw, decoded only when drawn (a 1 kHz stream, drawn at the marker rate)
             self.create_subscription(JointState, f"/{r}/joint_states",
-                                     lambda m, r=r: self.joint_msgs.__setitem__(r, m), latest, raw=True)
+                                     lambda m, r=r: self.joint_msgs.__setitem__(r, m), latest)
             self.create_subscription(Path, f"/{r}/puck_prediction", lambda m, r=r: self._on_prediction(r, m), reliable)
             self.create_subscription(JointTrajectory, f"/{r}/joint_trajectory",
                                      lambda m, r=r: self._on_trajectory(r, m), reliable)
@@ -212,9 +209,8 @@ class CellMarkersNode(Node):
 
     def _joint_angles(self, robot: str) -> tuple[np.ndarray, int] | None:
         """(q, stamp) of the latest good joint state of ``robot``."""
-        raw = self.joint_msgs.pop(robot, None)
-        if raw is not None:
-            msg = deserialize_message(raw, JointState)
+        msg = self.joint_msgs.pop(robot, None)
+        if msg is not None:
             try:
                 self.q[robot] = (self.geo.joint_vector(robot, msg.name, msg.position), _ns(msg.header.stamp))
             except GeometryInputError as err:
