@@ -65,6 +65,8 @@ def _set_stamp(stamp, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
+#: wall s a controller that joined may take to give its first answer before it is dropped again
+JOIN_TIMEOUT = 2.0
 #: s an ending run waits at most for its subscribers to acknowledge the last samples
 FINAL_ACK_TIMEOUT = 3.0
 
@@ -378,12 +380,13 @@ class AirTableSimNode(Node):
         self.joined_ns[robot] = self.sim.time_ns
         self.get_logger().info(f"controller for {robot} present: lockstep waits for it")
 
-    def _drop_controller(self, robot: str) -> None:
+    def _drop_controller(self, robot: str, why: str = "") -> None:
         """A controller gone: step without it, its arm held by the brake (sim_core) until a
         command comes again."""
         self.active.discard(robot)
         self.sim.engage_brake(robot)
-        why = "liveliness lost" if not self.alive[robot] else f"no writer on {self.cmd_topic[robot]} / reader of its joint states"
+        why = why or ("liveliness lost" if not self.alive[robot]
+                      else f"no writer on {self.cmd_topic[robot]} / reader of its joint states")
         self.get_logger().warning(f"controller for {robot} gone ({why}) at t={self.sim.time_ns / 1e9:.3f} s: "
                                   "stepping without it, its arm held by the brake; waited for again once it is back")
 
@@ -471,9 +474,15 @@ class AirTableSimNode(Node):
         it joined gets the state again (module docstring; the controller answers a repeat)."""
         t = self.sim.time_ns / 1e9
         for r in waiting:
-            if self._controller_present(r):
+            unanswered = self.last_cmd_ns[r] < self.joined_ns[r]
+            if unanswered and waited > JOIN_TIMEOUT:
+                # never answered since it joined: the graph may still count a dead one's
+                # reader (its participant's lease); not live yet, it joins by its first answer
+                self._drop_controller(r, f"no answer in {waited:.1f} s since it joined")
+                self.sim.count_miss(r)
+            elif self._controller_present(r):
                 self.slow_waits[r] += 1
-                if self.last_cmd_ns[r] < self.joined_ns[r]:
+                if unanswered:
                     self.pub_js[r].publish(self._js_msgs[r])
                 self._warn(f"slow:{r}", f"lockstep: waiting {waited:.2f} s for the controller of {r} at t={t:.3f} s "
                                         f"(still there; slow waits so far: {self.slow_waits[r]})")
