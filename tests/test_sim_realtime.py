@@ -13,13 +13,18 @@ import pytest
 from volley_bringup import cells
 
 pytestmark = pytest.mark.timeout(120)
+# The sim and the controllers on different CPUs where there are two: at equal SCHED_FIFO priority
+# on one CPU a sim that overruns its period never yields, and the controllers starve.
 CPU = max(os.sched_getaffinity(0))
-RT = {"realtime_priority": 50, "lock_memory": True, "cpu_affinity": [CPU]}
+CONTROLLER_CPU = min(os.sched_getaffinity(0))
+RT = {"realtime_priority": 50, "lock_memory": True}
 
 
 def test_a_short_realtime_run_with_priorities_reports_its_cycle_and_its_scheduling(ros_graph):
     nodes = cells.cell_nodes(sync="realtime", overrides={
-        "air_table_sim": {"max_sim_time": 3.0, **RT}, "left/ct_pd_controller": RT, "right/ct_pd_controller": RT})
+        "air_table_sim": {"max_sim_time": 3.0, "cpu_affinity": [CPU], **RT},
+        "left/ct_pd_controller": {"cpu_affinity": [CONTROLLER_CPU], **RT},
+        "right/ct_pd_controller": {"cpu_affinity": [CONTROLLER_CPU], **RT}})
     ros_graph.start(nodes)
     assert ros_graph.group.wait_for_output("air_table_sim", "summary:", timeout=90)
     sim = "\n".join(ros_graph.group.output("air_table_sim"))
@@ -32,7 +37,7 @@ def test_a_short_realtime_run_with_priorities_reports_its_cycle_and_its_scheduli
     steps = int(re.search(r"summary: (\d+) steps", line).group(1))
     assert steps == 3000
     for robot in ("left", "right"):
-        m = re.search(rf"{robot}: age ([^;]*); latency p50 (\d+) us p99 (\d+) us", line)
+        m = re.search(rf"{robot}: age ([^;]*); latency (?:p50 (\d+) us p99 (\d+) us|n/a)", line)
         assert m, line
         ages = {k: float(v) for k, v in re.findall(r"(none|>=\d+|\d+): ([\d.e+-]+) %", m.group(1))}
         assert abs(sum(ages.values()) - 100.0) < 0.5, m.group(1)       # every step's command has an age

@@ -622,6 +622,17 @@ def test_time_reversed_ground_truth_is_rejected(sim):
     ref.add_effort("left", 1.0, (0, 0, 0))
     with pytest.raises(RefereeInputError):
         ref.add_effort("left", 0.5, (0, 0, 0))
+    assert ref.torque["left"]["received"] == 1
+
+
+def test_a_repeated_answer_to_one_joint_state_is_one_command_the_last_counting(sim):
+    ref = Referee(sim.cell)
+    ref.add_effort("left", 1.0, (1, 0, 0))
+    ref.add_effort("left", 1.0, (2, 0, 0))         # the sim resent the state; the controller answered again
+    ref.add_effort("left", 1.001, (3, 0, 0))
+    st = ref.torque["left"]
+    assert (st["received"], st["repeated"], st["missed"]) == (2, 1, 0)
+    assert ref.efforts["left"] == [(1.0, (2.0, 0.0, 0.0)), (1.001, (3.0, 0.0, 0.0))]
 
 
 # --- several pucks (juggling) ----------------------------------------------------------------

@@ -1152,7 +1152,7 @@ class Referee:
         self.efforts = {r: [] for r in self.robots}
         # controller answers (t_start, accepted, received_at) whose record has not come yet
         self._answers = {r: [] for r in self.robots}
-        self.torque = {r: {"received": 0, "missed": 0, "t_first": None, "t_last": None, "checked": 0,
+        self.torque = {r: {"received": 0, "repeated": 0, "missed": 0, "t_first": None, "t_last": None, "checked": 0,
                            "violations": 0, "max_excess": 0.0, "worst": None, "unplanned": 0,
                            "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0, "plans_refused": 0,
                            "plans_late_at_controller": 0,
@@ -1238,14 +1238,17 @@ class Referee:
         buf = self.efforts[robot]
         t = float(t)
         tau = tuple(float(v) for v in tau)
-        self.torque[robot]["received"] += 1
         if buf and t <= buf[-1][0]:
             if t == buf[-1][0]:
-                buf[-1] = (t, tau)    # a repeated answer to the same joint state: the last counts
+                # a repeated answer to the same joint state (the sim resends a state until a
+                # joining controller answers): the last counts, "received" counts commands once
+                buf[-1] = (t, tau)
+                self.torque[robot]["repeated"] += 1
                 return
             raise RefereeInputError("header.stamp", f"{t:.6f} s is before the last effort command "
                                                     f"({buf[-1][0]:.6f} s)")
         st = self.torque[robot]
+        st["received"] += 1
         if st["t_last"] is not None:
             missed = int(round((t - st["t_last"]) / self.dt)) - 1
             if missed > 0:
