@@ -1,6 +1,8 @@
 # Volley cell: set-up, build, test, demo, benchmarks.
 #   make demo   set everything up on first use, then run the cell and print what happened
 #   make test   set everything up on first use, then run every test (.ci/run calls this)
+#   make check  lint (ruff) and the package rules of DESIGN.md §3 (checks/)
+#   make unit   the library tests of every package without the slow ones
 #   make bench  benchmarks under bench/ (figures as ratios, JSON under bench/results/)
 # Set-up is idempotent: the venv is rebuilt only when requirements change, the workspace
 # only when a file under ros_ws/src changes.
@@ -21,7 +23,7 @@ export ROS_DOMAIN_ID ?= $(shell echo $$(( 100 + $$$$ % 100 )))
 
 ENV := source $(VENV)/bin/activate && source $(WS)/install/setup.bash
 
-.PHONY: setup venv debs build test unit integration demo bench clean
+.PHONY: setup venv debs build check test unit integration demo bench clean
 
 setup: build
 
@@ -56,8 +58,11 @@ $(STAMPS)/build: $(STAMPS)/venv $(SRC_FILES) | $(STAMPS)/debs
 	@chmod +x $(VENV)/bin/volley
 	@touch $@
 
+check: build
+	$(ENV) && ruff check . && python -m pytest -q -p no:cacheprovider checks
+
 unit: build
-	$(ENV) && python -m pytest -q $(WS)/src/*/test
+	$(ENV) && python -m pytest -q -m "not slow" $(WS)/src/*/test
 
 integration: build
 	$(ENV) && python -m pytest -q tests

@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 
 from volley_description import joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_description.node_runtime import command_qos, run_node
+from volley_common.node_runtime import command_qos, run_node
 
 
 class AnsweringController(Node):

@@ -13,6 +13,8 @@ machine drift hits all alike):
              memory locked), as ``volley launch --realtime-priority 50`` sets it
   rt50_cpu1  the same pinned to the last CPU (``--cpu-affinity``): the FIFO path can take
              one core only, the other nodes keep the rest
+  composed   the defaults with the light nodes in one component_container process
+             (``volley launch cell --compose``)
 
 Per run it reads the sim's summary (RTF, µs per step in physics / publish / wait, misses,
 the command-age histogram and the round-trip latency), the referee's JSON summary (returns,
@@ -35,7 +37,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from volley_bringup import cells
+from volley_bringup import cells, container
 from volley_bringup.orchestration import ProcessGroup, allocate_domain_id, release_domain_id
 
 HERE = Path(__file__).resolve().parent
@@ -50,7 +52,9 @@ CONFIGS = {
     "rt50": {"air_table_sim": dict(RT), "left/ct_pd_controller": dict(RT), "right/ct_pd_controller": dict(RT)},
     "rt50_cpu1": {label: {**RT, "cpu_affinity": [LAST_CPU]}
                   for label in ("air_table_sim", "left/ct_pd_controller", "right/ct_pd_controller")},
+    "composed": {},
 }
+COMPOSED = {"composed"}
 SUMMARY = re.compile(r"summary: (\d+) steps, ([\d.]+) s sim time in ([\d.]+) s wall \(RTF ([\d.]+)\)")
 TICK = os.sysconf("SC_CLK_TCK")
 
@@ -73,6 +77,8 @@ def _overrides(config: str, sim_time: float, summary: Path) -> dict:
 def run(scenario: str, mode: str, config: str, sim_time: float, record: bool, timeout: float) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="cell_rtf_"))
     nodes = cells.cell_nodes(scenario, sync=mode, overrides=_overrides(config, sim_time, tmp / "referee.json"))
+    if config in COMPOSED:
+        nodes = container.compose(nodes)
     if record:
         nodes.append(cells.cell_node("volley_bringup", "bag_recorder", "bag_recorder",
                                      params_file="bag_recorder.yaml", parameters={"output": str(tmp / "bag")}))

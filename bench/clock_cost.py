@@ -5,7 +5,7 @@ beside the same node with it off, in the same run (#6 note: the cell's real-time
 
 This script publishes /clock at ``--rate`` Hz (the sim publishes it every 1 ms step, DESIGN.md
 §5) and starts two idle nodes as separate processes through the orchestration, spun the way
-every node of the cell spins (volley_description.node_runtime: EventsExecutor, spin_once):
+every node of the cell spins (volley_common.node_runtime: EventsExecutor, spin_once):
   off   use_sim_time false (the baseline: no /clock subscription)
   on    use_sim_time true  (rclpy's TimeSource takes and converts every /clock message)
 Prints each node's CPU in percent of one core and the difference per 1000 /clock messages;
@@ -33,7 +33,7 @@ import rclpy
 import rclpy.executors
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from volley_description.node_runtime import make_executor, spin_once
+from volley_common.node_runtime import make_executor, spin_once
 rclpy.init()
 node = Node("idle_" + sys.argv[1], parameter_overrides=[Parameter("use_sim_time", value=sys.argv[1] == "on")])
 executor = make_executor(node)

@@ -51,7 +51,7 @@ def child(name: str, repeats: int) -> dict:
 
     import rclpy
 
-    from volley_description.node_runtime import freeze_startup_objects
+    from volley_common.node_runtime import freeze_startup_objects
     module, cls, ros_args = NODES[name]
     rclpy.init(args=["gc_pause", "--ros-args", *ros_args])
     node = getattr(importlib.import_module(module), cls)()

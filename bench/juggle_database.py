@@ -48,7 +48,7 @@ def hit_requests(bags: list[Path]) -> list:
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     from volley_bringup.bags import bag_info, read_messages
-    from volley_planner import hit_request
+    from volley_common import hit_request
     out = []
     for bag in bags:
         topics = [t.name for t in bag_info(bag).topics if t.name.endswith("/hit_request")]

@@ -39,10 +39,10 @@ from pathlib import Path
 import numpy as np
 
 from volley_description import load_cell
-from volley_description.node_runtime import freeze_startup_objects
+from volley_common.node_runtime import freeze_startup_objects
 from volley_planner import algorithm1 as a1
 from volley_planner.arm_dynamics import ArmDynamics
-from volley_planner.hit_request import HitRequest, to_msg
+from volley_common.hit_request import HitRequest, to_msg
 from volley_planner.motion_database import MotionDatabase
 from volley_planner.online_planner import OnlineConfig, OnlinePlanner, interpolation_error
 from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
@@ -205,7 +205,7 @@ def echo_child(mode: str) -> int:
     from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
     from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
-    from volley_planner.hit_request import from_msg
+    from volley_common.hit_request import from_msg
 
     op = online_planner()
     req = requests(1)[0]

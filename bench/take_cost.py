@@ -29,7 +29,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from volley_description.node_runtime import fast_subscription, take_newest, unspun_helper_node
+from volley_common.node_runtime import fast_subscription, take_newest, unspun_helper_node
 
 HERE = Path(__file__).resolve().parent
 TYPES = {"odometry": Odometry, "joint_state": JointState}

@@ -110,6 +110,7 @@ def _published_bag(ros_graph, tmp_path, n=1000) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_record_then_replay_gives_back_exactly_the_published_messages(ros_graph, tmp_path):
     n = 1000
     bag = _published_bag(ros_graph, tmp_path, n)
@@ -197,6 +198,7 @@ def _timed_bag(path: Path, n: int = 101, span_s: float = 2.0) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_rate_offset_topics_and_clock(ros_graph, tmp_path):
     bag = _timed_bag(tmp_path / "timed")
     arrivals, clocks, lock = [], [], threading.Lock()

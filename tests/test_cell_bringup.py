@@ -71,6 +71,7 @@ def test_volley_launch_cell_publishes_and_stops_cleanly_on_sigint(ros_graph):
     assert not any("Traceback" in line for line in output)
 
 
+@pytest.mark.slow
 def test_volley_demo_runs_the_sim_to_its_max_sim_time(ros_graph, tmp_path):
     """`volley demo` (what `make demo` runs): the human scenario recorded to a bag, the
     referee's account of it and the report of the bag."""

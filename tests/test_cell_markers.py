@@ -6,7 +6,6 @@ kinematics of the cell model; the predicted path is the published one; dynamic a
 at the parameter rate of sim time and a planned path is deleted once it is over."""
 from __future__ import annotations
 
-import math
 import threading
 import time
 

@@ -24,7 +24,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from volley_bringup import cells
 from volley_description import joint_names, load_cell
-from volley_planner.hit_request import HitRequest, to_msg
+from volley_common.hit_request import HitRequest, to_msg
 from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
 
 pytestmark = pytest.mark.timeout(120)
@@ -351,7 +351,7 @@ def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redefor
     from rosgraph_msgs.msg import Clock
 
     from volley_control.reference import Reference, build_trajectory, hold
-    from volley_description.trajectory_status import status_values
+    from volley_common.trajectory_status import status_values
 
     planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
                               "deformation_planner.yaml", parameters={"compute_budget": 0.1})

@@ -25,7 +25,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from volley_bringup import cells
 from volley_description import load_cell
 from volley_description.cell import default_cell_path
-from volley_planner import hit_request
+from volley_common import hit_request
 from volley_planner.flight_predictor import FlightPredictor
 from volley_planner.strategy import HitStrategy
 
@@ -40,10 +40,25 @@ def ns(stamp) -> int:
 
 def feasibility_verdict(plan_id, verdict: str, t_hit, stop_kind: str = "", **extra):
     """The left planner's /left/feasibility DiagnosticArray for one request (the probe plays
-    the planner): ``t_hit`` a float (written as the planner does) or a raw string."""
+    the planner, encoding as it does): ``t_hit`` a float, or a raw string put in its place."""
+    import math
+
+    import numpy as np
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    t = t_hit if isinstance(t_hit, str) else f"{t_hit:.9f}"
-    values = {"plan_id": str(plan_id), "verdict": verdict, "t_hit": t, "stop_kind": stop_kind, **extra}
+    from volley_common import feasibility as F
+    try:
+        t = float(t_hit)
+    except ValueError:
+        t = math.nan
+    t = t if math.isfinite(t) else 1.0                 # the other times of a record with a bad t_hit
+    rec = F.FeasibilityRecord(str(plan_id), F.Verdict(verdict), F.StopKind(stop_kind) if stop_kind else None,
+                              motion_id="paper_example", compute_time_ms=1.0, t_request=t - 0.5, t_start=t - 0.4,
+                              t_hit=t, t_final=t + 0.4,
+                              bounds=F.CertifiedBounds(np.array([t - 0.4, t + 0.4]), -np.ones((1, 3)), np.ones((1, 3))))
+    values = dict(F.encode(rec))
+    if isinstance(t_hit, str):
+        values["t_hit"] = t_hit
+    values.update(extra)
     return DiagnosticArray(status=[DiagnosticStatus(
         level=DiagnosticStatus.OK if verdict == "execute" else DiagnosticStatus.WARN,
         name="left/deformation_planner", hardware_id="left",
@@ -89,6 +104,7 @@ def start_strategy_heard_by(ros_graph, cell_file: str, strategy_params: dict, pu
     ros_graph.wait_for_subscribers([pub])
 
 
+@pytest.mark.slow
 def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     requests, truth, throw_times, lock = [], {}, [], threading.Lock()
 

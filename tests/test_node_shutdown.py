@@ -21,7 +21,7 @@ pytestmark = pytest.mark.timeout(60)
 NODE = textwrap.dedent("""
     import gc, sys, time
     from rclpy.node import Node
-    from volley_description.node_runtime import run_node
+    from volley_common.node_runtime import run_node
 
     MODE = sys.argv[1]
 

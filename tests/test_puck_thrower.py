@@ -26,6 +26,7 @@ def logged_throws(ros_graph) -> list[tuple[str, ...]]:
     return [m.groups() for m in map(THROW.search, ros_graph.group.output("puck_thrower")) if m]
 
 
+@pytest.mark.slow
 def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
     truth, lock = {}, threading.Lock()
 

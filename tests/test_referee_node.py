@@ -48,6 +48,7 @@ def publish_when_matched(ros_graph, pub, msg) -> None:
     pub.publish(msg)
 
 
+@pytest.mark.slow
 def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary(ros_graph, tmp_path):
     scores, lock = [], threading.Lock()
 

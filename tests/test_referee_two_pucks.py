@@ -74,7 +74,7 @@ def feasibility(robot, plan_id, t0, tm, t1, lo, hi) -> DiagnosticArray:
 
 
 def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(ros_graph, tmp_path):
-    from volley_planner.hit_request import HitRequest, to_msg
+    from volley_common.hit_request import HitRequest, to_msg
 
     cell = load_cell()
     a, b = J.juggle(cell, PUCKS)
@@ -218,6 +218,7 @@ def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(
     assert "puck2: 1 throws, 1 rallies (max length 2), hits left 2, right 1" in line, line
 
 
+@pytest.mark.slow
 def test_referee_follows_both_pucks_of_the_real_two_puck_sim(ros_graph, tmp_path):
     """The topic contract with air_table_sim pucks:=[puck, puck2]: a puck_thrower per puck,
     the controllers holding rest; the referee hears both ground truths (child_frame_id = the

@@ -27,7 +27,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from volley_bringup import cells
 from volley_bringup.orchestration import NodeSpec
-from volley_planner import hit_request
+from volley_common import hit_request
 
 pytestmark = pytest.mark.timeout(240)
 BAG = Path(__file__).resolve().parents[1] / "bags" / "human_rally"
@@ -46,6 +46,7 @@ def feasibility(msg) -> dict:
     return {kv.key: kv.value for kv in msg.status[0].values}
 
 
+@pytest.mark.slow
 def test_replayed_mocap_stream_reproduces_the_recorded_plans(ros_graph):
     assert (BAG / "metadata.yaml").is_file(), f"sample bag {BAG} missing"
     rec_requests = [hit_request.from_msg(m, "left") for m in recorded("/left/hit_request")]

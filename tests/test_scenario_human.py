@@ -18,6 +18,7 @@ pytestmark = pytest.mark.timeout(420)
 SIM_TIME = 18.0          # the thrower throws every 2.2 s from 0.5 s: 8 throws
 
 
+@pytest.mark.slow
 def test_human_scenario_returns_the_throws(ros_graph, tmp_path):
     s = ros_graph.run_scenario("human", SIM_TIME, tmp_path / "referee.json", wall_timeout=360)
     score, torque, hits = s["score"], s["torque"]["left"], s["hit_stats"]["left"]

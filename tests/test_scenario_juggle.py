@@ -11,6 +11,7 @@ pytestmark = pytest.mark.timeout(900)
 SIM_TIME = 30.0
 
 
+@pytest.mark.slow
 def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
     s = ros_graph.run_scenario("juggle", SIM_TIME, tmp_path / "referee.json", wall_timeout=800)
     jug, pucks = s["juggle"], s["pucks"]

@@ -9,6 +9,7 @@ pytestmark = pytest.mark.timeout(600)
 SIM_TIME = 30.0
 
 
+@pytest.mark.slow
 def test_rally_both_robots_keep_the_puck_going(ros_graph, tmp_path):
     s = ros_graph.run_scenario("rally", SIM_TIME, tmp_path / "referee.json", wall_timeout=540)
     score = s["score"]

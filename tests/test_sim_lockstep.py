@@ -18,7 +18,7 @@ from std_srvs.srv import Trigger
 
 from volley_bringup import cells
 from volley_description import joint_names, load_cell
-from volley_description.node_runtime import command_qos
+from volley_common.node_runtime import command_qos
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -344,6 +344,7 @@ def _seeded_cell_run(ros_graph, tag: str, states: dict, subs, sim_time: float = 
     return next(x for x in ros_graph.group.output(f"{tag}/air_table_sim") if "summary:" in x)
 
 
+@pytest.mark.slow
 def test_lockstep_under_a_cpu_hog_misses_nothing_and_gives_the_same_run(ros_graph):
     """The same seeded run idle and with a busy loop on every core beside it: no miss in
     either, and every joint state of the two runs equal to the last bit."""

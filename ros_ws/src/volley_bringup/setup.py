@@ -27,6 +27,9 @@ setup(
             "bag_recorder = volley_bringup.bag_recorder_node:main",
             "bag_player = volley_bringup.bag_player_node:main",
             "cell_markers = volley_bringup.cell_markers_node:main",
+            "component_container = volley_bringup.container:main",
         ],
+        # the ros_graph fixture for topic-level tests in any folder (volley_bringup.testing)
+        "pytest11": ["volley_graph = volley_bringup.testing"],
     },
 )

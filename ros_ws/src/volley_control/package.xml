@@ -12,6 +12,7 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>volley_description</exec_depend>
+  <exec_depend>volley_common</exec_depend>
 
   <exec_depend>pinocchio</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -11,7 +11,6 @@
   <exec_depend>python3-yaml</exec_depend>
 
   <exec_depend>pinocchio</exec_depend>
-  <exec_depend>rclpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

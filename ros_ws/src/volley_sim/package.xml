@@ -17,7 +17,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>volley_description</exec_depend>
-  <exec_depend>volley_planner</exec_depend>
+  <exec_depend>volley_common</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

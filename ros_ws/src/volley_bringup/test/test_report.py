@@ -81,7 +81,7 @@ def write_run_bag(path: Path) -> dict:
     from volley_description.arm_model import build_arm_model
     from volley_planner.algorithm1 import Algorithm1
     from volley_planner.flight_predictor import FlightPredictor, PuckState as PredState
-    from volley_planner.hit_request import HitRequest, to_msg
+    from volley_common.hit_request import HitRequest, to_msg
     from volley_planner.impact_model import paddle_from_task
     from volley_planner.motion_database import MotionDatabase
     from volley_planner.online_planner import OnlineConfig, OnlinePlanner
@@ -461,7 +461,7 @@ def test_redeformation_motion_start_and_retimed_original_match_the_planner():
     re-timed original equals the planner's own x_o (DeformedMotion.original) at its times."""
     from volley_description import load_cell
     from volley_planner.algorithm1 import Algorithm1
-    from volley_planner.hit_request import HitRequest
+    from volley_common.hit_request import HitRequest
     from volley_planner.motion_database import MotionDatabase
     from volley_planner.online_planner import OnlineConfig, OnlinePlanner
     from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
@@ -550,6 +550,7 @@ def test_every_sample_bag_opens_with_both_independent_readers(bag):
 JUGGLE_BAG = SAMPLE_BAG.parent / "juggle"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not (JUGGLE_BAG / "metadata.yaml").is_file(), reason="no juggling bag in this checkout")
 def test_the_juggling_sample_bag_has_both_pucks_and_both_robots_hitting(tmp_path):
     """The committed juggling bag (`juggle` scenario): both pucks' ground truth and mocap

@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from volley_description.node_runtime import float_range
+from volley_common.node_runtime import float_range
 
 from . import bags
 from .bag_recorder_node import message_class
@@ -169,7 +169,7 @@ class BagPlayerNode(Node):
 
 
 def main(args=None) -> int:
-    from volley_description.node_runtime import run_node
+    from volley_common.node_runtime import run_node
     return run_node(BagPlayerNode, "bag_player", args)
 
 

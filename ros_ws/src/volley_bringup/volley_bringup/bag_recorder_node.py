@@ -35,7 +35,7 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.event_handler import SubscriptionEventCallbacks
 
-from volley_description.node_runtime import (ThrottledWarnings, cdr_stamp_ns, declare_read_only, float_range,
+from volley_common.node_runtime import (ThrottledWarnings, cdr_stamp_ns, declare_read_only, float_range,
                                              quiet_at_shutdown, run_node)
 
 from . import bags

@@ -45,7 +45,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from volley_description import ROBOTS, load_cell, validate_pucks
 from volley_description.mjcf import puck_rgba
-from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_common.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from .cell_geometry import FRAME, ROBOT_RGBA, Box, CellGeometry, Disc, GeometryInputError, HeldPath, decimate, path_end_ns
 
@@ -67,8 +67,8 @@ def _rgba(c) -> ColorRGBA:
 
 
 class CellMarkersNode(Node):
-    def __init__(self):
-        super().__init__("cell_markers")
+    def __init__(self, **node_options):
+        super().__init__("cell_markers", **node_options)   # node_options: a component container's cli_args
         p = self._declare_parameters()
         for r in p["robots"]:
             if r not in ROBOTS:

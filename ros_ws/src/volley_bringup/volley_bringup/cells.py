@@ -29,81 +29,45 @@ SCENARIOS = {
 PLAYERS = {"default": (), "human": ("left",), "rally": ROBOTS, "juggle": ROBOTS}
 #: pucks on the table in each scenario (the sim's ``pucks``; one tracker and strategy per puck)
 PUCKS = {"default": ("puck",), "human": ("puck",), "rally": ("puck",), "juggle": ("puck", "puck2")}
-#: juggling orbits (Fig. 11): the apex band (table y, m) of the returns each robot plays --
-#: left sends both pucks right on a low parabola, right sends them back on a high one, so the
-#: two orbits do not cross between the hit regions. The flight-time bands keep the period of
-#: a cycle (and so the phase between the two pucks) nearly constant.
-#: (The strategy library alone, ideal impacts: left -> right 0.7 s, right -> left 1.16 s, a
-#: cycle of ~1.85 s.)
+#: juggling orbits (Fig. 11): the apex band (table y, m) of the returns each robot plays.
+#: Left sends both pucks right on a low parabola, right sends them back on a high one, so the
+#: orbits do not cross between the hit regions; the flight-time bands keep the cycle's period
+#: (and so the phase between the pucks) nearly constant.
 JUGGLE_ORBITS = {"left": {"apex_min": 0.55, "apex_max": 0.85, "flight_time": [1.0, 1.6]},
                  "right": {"apex_min": 0.95, "apex_max": 1.3, "flight_time": [1.3, 1.9]}}
 #: no update of a juggling hit in its last 130 ms: the planner's compute budget there is
 #: 80 ms, so a later update could start only at the hit (never certified) and stop instead
 JUGGLE_FREEZE_LEAD = 0.13
-#: juggling hits stay near the stored motions: of the hit requests (at least 0.5 s ahead) of a
-#: 30 s juggling run that were less than 0.06 (|Δx|² + |Δẋ|², SI units) from a stored hit state,
-#: Algorithm 1 certified 102 of 102 from rest, of those 0.06-0.1 away 36 of 41, of those farther
-#: 25 of 39 (bench/juggle_database.py). The strategy's eq. 41 term counts 4x, and a hit lies at
-#: most 0.1 m from a stored one.
+#: juggling hits stay near the stored motions (eq. 41 term 4x, at most 0.1 m from a stored
+#: hit): requests far from every stored hit state certify much less often from rest
+#: (bench/juggle_database.py measures it on a recorded run)
 JUGGLE_DATABASE = {"database_weight": 4.0, "max_database_distance": 0.1}
-#: the juggling hits keep the wrist (joint-3 axis) within this distance of the base (m; l1 + l2
-#: = 1.3 m) while some admissible hit can: the stretched arm certifies worst. Planned from rest,
-#: every one of the 82 requests (>= 0.5 s ahead) of five recorded runs that no stored motion
-#: certified had its wrist at 1.162 m or beyond; of the 2622 certified ones, 145 were beyond
-#: 1.16 m. The outermost stored hit's wrist is at 1.122 m (varied_03). Adding a motion further
-#: out (x 1.22 m) did not help: requests 0.014 m from it still failed, and its reach drew hits
-#: further out (a 60 s run: 31 in a row, 9 faults, 17 infeasible stops of the right planner).
+#: the wrist (joint-3 axis) stays within this distance of the base (m; l1 + l2 = 1.3 m) while
+#: some admissible hit can: the stretched arm certifies worst, and the outermost stored hit's
+#: wrist is at 1.122 m (varied_03)
 JUGGLE_MAX_WRIST_DISTANCE = 1.16
-#: one arm meets both pucks: a swing from rest (the stored ones take 0.38-0.44 s) needs the
-#: return of the hit before it done (0.37-0.5 s after that hit). A hit closer to the other
-#: puck's squeezes the swing (phase 1 re-timed faster: 8 of the 9 infeasible stops of one 30 s
-#: run's right planner were swings of 0.25-0.43 s from the end of its last return, joint 1 at
-#: 18.8-63 Nm) or re-deforms the returning arm (52-170 Nm in another run). Each arm meets a
-#: puck about every 0.97 s (median gap), and 0.8 s left a quarter of the gaps under 0.85 s;
-#: past that mean the spacing often cannot be kept, and then the hits farthest from the other
-#: puck's are taken (both robots' gaps under 0.85 s in 60 s runs: 2 and 5 with 1.0 s, 13 and
-#: 11 with 0.9 s). Alternated runs (2026-12-23):
-#: 0.9 against 0.8, 30 s, 4 each: max in a row 46, 40, 54, 53 (faults 1, 1, 0, 0) against
-#: 21, 31, 24, 24 (4, 1, 4, 7); the right planner's infeasible stops 0, 8, 3, 2 against
-#: 11, 8, 9, 13. 1.0 against 0.9, 30 s, 2 each: 52, 52 against 54, 54 (no fault in any);
-#: 60 s, 2 each: 96, 108 (faults 1, 0; right planner's stops 8, 7) against 52, 57 (6, 3;
-#: 36, 10); two more 60 s runs at 1.0: 45, 56 (5, 1; 10, 9)
+#: one arm meets both pucks: a swing from rest (0.38-0.44 s) needs the return of the hit before
+#: it done (0.37-0.5 s after that hit). Hits closer in time squeeze the swing or re-deform the
+#: returning arm, and those rarely certify; where the spacing cannot be kept, the hits
+#: farthest from the other puck's are taken.
 JUGGLE_HIT_SPACING = 1.0
-#: the planners' returns to rest tried in turn (Algorithm1 "Slower returns"): of the left robot's
-#: first requests of a flight in a recorded 30 s run (156, planned from rest), 143 certified with
-#: the stored returns, 153 with these; the right robot's 6 failures (of 49) fail with any return
-#: (bench/juggle_database.py --return-scales 1 1.25 1.5). A request nothing certifies takes ~3x
-#: as long to stop (median 46 -> 146 ms of wall time; the cell's budget is 80 ms of sim time).
+#: the planners' returns to rest tried in turn (Algorithm1 "Slower returns"): more first
+#: requests of a flight certify from rest; a request nothing certifies takes longer to stop
 JUGGLE_RETURN_SCALES = [1.0, 1.25, 1.5]
-#: and the partner: a return may also be made to reach it this far (s) from the other puck's
-#: visits to its hitting region (strategy ``opponent_spacing``), against the two pucks drifting
-#: together (one 60 s run: the left robot's two hits 0.61 s apart sent both pucks to the right
-#: one 0.56 s apart, and it missed one). Off: with 0.6 s, 3 alternated 30 s runs each gave
-#: max in a row 29, 15, 23 (16 faults in 125 hits) against 20, 29, 23 (16 in 137) without it.
+#: the strategy's ``opponent_spacing`` (s): off, it did not improve the play
 JUGGLE_OPPONENT_SPACING = 0.0
 #: the first throw of each puck in ``juggle`` (target, sim time): ``puck`` at the left robot;
 #: ``puck2`` at the right one about half a cycle later, thrown from the left side while
-#: ``puck`` flies back high (a human throw's apex is ~0.55 m: the two pass 0.4 m apart), so
-#: each robot meets a puck every ~0.9 s (a return plus a swing fit between).
+#: ``puck`` flies back high (the two pass 0.4 m apart), so each robot meets a puck every
+#: ~0.9 s (a return plus a swing fit between).
 JUGGLE_FIRST_THROWS = {"puck": ("left", 2.0), "puck2": ("right", 3.7)}
 #: where the throws of a puck pass (the thrower's target_x, target_y, m, for a throw at the left
-#: robot); {} keeps the thrower's defaults (x -0.75..-0.45, y 0.35..0.75). With those the left
-#: robot hit the first throw at (-0.51, 0.49) in every run; its return reached the right robot
-#: 0.5 s later needing 0.85-1.06 m/s of paddle speed for the high return (0.45-0.5 in steady
-#: juggling), which the right planner could not certify in 5 of 14 runs (the puck then met the
-#: arm unplanned and went into the net). Passing x -0.75..-0.6, y 0.6..0.75 (near the left
-#: robot's steady hits) the left hit it at (-0.72, 0.61) and the right needed 0.56 m/s, and the
-#: first return held in 3 of 3 runs -- but in 3 alternated 30 s runs each the play was not
-#: better: max in a row 41, 5, 37 (128 hits, 19 faults) against 20, 24, 42 (141 hits, 12
-#: faults; the first return held in all three of those too). So the defaults stay.
+#: robot); {} keeps the thrower's defaults (x -0.75..-0.45, y 0.35..0.75)
 JUGGLE_THROW_TARGETS: dict = {}
 #: a lost puck is thrown in again in turn with the other one: once that one moves away from the
 #: target robot between JUGGLE_TURN_BAND_START and that + JUGGLE_TURN_BAND m past the net
 #: (negative: still in the target's field). The thrown puck reaches the robot ~0.75 s after the
-#: throw and the other comes back a cycle (1.75-1.9 s) after the robot's hit of it; a band at the
-#: net throws 0.35-0.55 s after that hit, half a cycle would be ~0.15 s after it (the band
-#: from -0.3 m). Both gave the same play in 3 alternated 30 s runs each (the same runs as
-#: JUGGLE_OPPONENT_SPACING's, which changed together with this), so the band stays at the net.
+#: throw, so a band at the net throws it about half a cycle after the other puck's hit.
 JUGGLE_TURN_BAND = 0.35
 JUGGLE_TURN_BAND_START = 0.0
 

@@ -14,7 +14,7 @@ import signal
 import sys
 import time
 
-from . import bag_cli, cells, render, report
+from . import bag_cli, cells, container, render, report
 from .orchestration import (ExecutableNotFound, NodeSpec, ProcessGroup, WaitReason, allocate_domain_id,
                             format_exit_table, resolve_executable)
 
@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="stop after S wall seconds (default: until Ctrl-C or the sim exits)")
     _add_cell_arguments(launch)
     launch.add_argument("--log-file", default=None, metavar="PATH", help="also append every prefixed log line here")
+    launch.add_argument("--compose", action="store_true",
+                        help="run the light nodes (trackers, strategies, throwers, referee, markers) in one "
+                             "component_container process instead of one process each")
     launch.set_defaults(func=cmd_launch)
 
     demo = sub.add_parser(
@@ -188,6 +191,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     nodes = cells.cell_nodes(args.scenario, args.sync, overrides=_cell_overrides(args))
+    if args.compose:
+        nodes = container.compose(nodes)
     with ProcessGroup(args.domain_id, log_file=args.log_file) as group:
         _say(f"cell '{args.scenario}' ({args.sync}) in ROS domain {group.domain_id}:")
         _print_nodes(nodes)

@@ -22,7 +22,6 @@ import enum
 import fcntl
 import functools
 import hashlib
-import json
 import os
 import random
 import signal
@@ -68,6 +67,7 @@ class NodeSpec:
     parameters: dict[str, object] = field(default_factory=dict)
     ros_args: list[str] = field(default_factory=list)
     required: bool = False
+    arguments: list[str] = field(default_factory=list)    # before --ros-args (launch_ros's ``arguments``)
 
     @property
     def fully_qualified_name(self) -> str:
@@ -137,7 +137,7 @@ def resolve_executable(package: str, executable: str) -> Path:
 
 def node_command(spec: NodeSpec) -> list[str]:
     """Full argv of a node: ``exe --ros-args -r __node:=NAME ...``."""
-    return [str(resolve_executable(spec.package, spec.executable)), *spec.ros_arguments()]
+    return [str(resolve_executable(spec.package, spec.executable)), *map(str, spec.arguments), *spec.ros_arguments()]
 
 
 def node_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:

@@ -67,7 +67,6 @@ first puck's; ``pucks`` (name -> Series), ``puck_predictions`` ((robot, puck) ->
 """
 from __future__ import annotations
 
-import json
 import math
 import re
 import time
@@ -76,6 +75,8 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+from volley_common import feasibility
 
 from .bags import CdrDecoder
 
@@ -140,13 +141,6 @@ def _ns(stamp) -> int:
 
 def _s(stamp) -> float:
     return _ns(stamp) * 1e-9
-
-
-def _float(v: str) -> float:
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return math.nan
 
 
 # ------------------------------------------------------------------------------ decoding
@@ -281,36 +275,14 @@ def _vec(values, order, field_name: str) -> list:
 
 
 def parse_plan(robot: str, stamp: float, index: int, values: dict) -> Plan:
-    """A feasibility status's key/values as a :class:`Plan`; ValueError naming the key."""
-    def get(k, default=""):
-        return values.get(k, default)
-
-    def js(k, default):
-        try:
-            return json.loads(values[k]) if k in values else default
-        except json.JSONDecodeError:
-            raise ValueError(f"{k}: not JSON") from None
-    verdict = get("verdict")
-    if not verdict:
-        raise ValueError("verdict: missing")
+    """A feasibility status's key/values as a :class:`Plan` (the contract's rules:
+    volley_common.feasibility.decode); ValueError naming the key."""
+    r = feasibility.decode(values)
     bounds = None
-    if verdict == "execute":
-        b = js("bounds", None)
-        if not isinstance(b, dict) or not {"t", "lo", "hi"} <= set(b):
-            raise ValueError("bounds: missing or without t/lo/hi")
-        bounds = {k: np.asarray(v, float) for k, v in b.items() if k in ("t", "lo", "hi", "e", "ed")}
-        k = len(bounds["t"]) - 1
-        for key in ("lo", "hi", "e", "ed"):
-            if key in bounds and bounds[key].shape != (k, 3):
-                raise ValueError(f"bounds: {key} has shape {bounds[key].shape}, expected ({k}, 3)")
-    p = Plan(robot, stamp, index, dict(values), str(get("plan_id")), verdict, str(get("motion_id")),
-             str(get("bound_method")), _float(get("compute_time_ms", "nan")), _float(get("t_request", "nan")),
-             _float(get("t_start", "nan")), _float(get("t_hit", "nan")), _float(get("t_final", "nan")),
-             js("min_margin", []), js("reasons", []), bounds)
-    if verdict == "execute" and not (math.isfinite(p.t_start) and math.isfinite(p.t_hit)
-                                     and math.isfinite(p.t_final) and p.t_start <= p.t_hit <= p.t_final):
-        raise ValueError("t_start/t_hit/t_final: not finite and increasing on an execute verdict")
-    return p
+    if r.bounds is not None:
+        bounds = {k: v for k in ("t", "lo", "hi", "e", "ed") if (v := getattr(r.bounds, k)) is not None}
+    return Plan(robot, stamp, index, dict(values), r.plan_id, str(r.verdict), r.motion_id, r.bound_method,
+                r.compute_time_ms, r.t_request, r.t_start, r.t_hit, r.t_final, r.min_margin, r.reasons, bounds)
 
 
 def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = None) -> BagData:
@@ -318,7 +290,7 @@ def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = No
     default every robot with a ``/<robot>/`` topic in the bag; ``progress(done, total)`` is
     called now and then while reading."""
     from rosbags.rosbag2 import Reader
-    from volley_planner.hit_request import HitRequestError, from_msg
+    from volley_common.hit_request import HitRequestError, from_msg
 
     p = Path(path)
     if not p.exists():
@@ -474,11 +446,9 @@ def executed(data: BagData, robot: str) -> list:
 
 
 def assign_plans(t: np.ndarray, plans: list) -> np.ndarray:
-    """Index into ``plans`` (receipt order) of the plan in force at each time, -1 if none: a
-    later plan replaces the earlier ones from its t_start on; after t_final no plan."""
-    idx = np.full(t.shape, -1, int)
-    for i, p in enumerate(plans):
-        idx[t >= p.t_start - 1e-12] = i
+    """Index into ``plans`` (receipt order) of the plan in force at each time, -1 if none
+    (feasibility.plans_in_force); after its t_final a plan certifies nothing: -1 there too."""
+    idx = feasibility.plans_in_force(t, np.array([p.t_start for p in plans]))
     ends = np.array([p.t_final for p in plans] + [-math.inf])
     idx[(idx >= 0) & (t > ends[idx] + 1e-12)] = -1
     return idx

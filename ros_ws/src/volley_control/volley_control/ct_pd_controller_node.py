@@ -9,7 +9,7 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
   out  trajectory_status diagnostic_msgs/DiagnosticArray  one answer per joint_trajectory received,
                          in arrival order: accepted (OK) or rejected (WARN, the field and why);
                          stamp = the trajectory's stamp (its start); keys in
-                         volley_description.trajectory_status. The planner and the referee
+                         volley_common.trajectory_status. The planner and the referee
                          learn from it which motion the arm really follows.
   out  /diagnostics      counters: clips, rejected trajectories, missed/late joint states, and
                          trajectory_publishers: the writers this node's joint_trajectory reader
@@ -22,14 +22,13 @@ lockstep its answers are exactly paired with the sim's steps. A joint state stam
 previous one is the sim sending it again (until a new controller has answered once): the same
 command goes out again. ``realtime_priority`` / ``cpu_affinity`` /
 ``lock_memory``: real-time scheduling as ros2_control's controller manager does it
-(``volley_description.realtime``).
+(``volley_common.realtime``).
 """
 from __future__ import annotations
 
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -39,9 +38,9 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_description.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
+from volley_common.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
                                              quiet_at_shutdown, realtime_parameters, run_node, stream_qos)
-from volley_description.trajectory_status import status_values
+from volley_common.trajectory_status import status_values
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
 from .reference import Reference, TrajectoryError, build_trajectory, move_to

@@ -60,6 +60,7 @@ def flight(rng, n_frames, x0=None, v0=None, e_board=E, mocap=None):
     return out
 
 
+@pytest.mark.slow
 def test_velocity_error_converges_with_frames_for_the_default_noise():
     rng = np.random.default_rng(7)
     checkpoints = (2, 3, 5, 10, 20, 40, 80)

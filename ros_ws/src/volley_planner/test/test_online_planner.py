@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "volley_control"))
 from volley_control.reference import JointTrajectory, Reference, TrajectoryError, hold  # noqa: E402
 from volley_planner import algorithm1 as a1  # noqa: E402
 from volley_planner.arm_dynamics import ArmDynamics  # noqa: E402
-from volley_planner.hit_request import HitRequest  # noqa: E402
+from volley_common.hit_request import HitRequest  # noqa: E402
 from volley_planner.motion_database import MotionDatabase, source_directory  # noqa: E402
 from volley_planner.online_planner import (FEASIBILITY_KEYS, HELD, IGNORED, OnlineConfig, OnlinePlanner,  # noqa: E402
                                            ReplanThresholds, interpolation_error, point_indices)

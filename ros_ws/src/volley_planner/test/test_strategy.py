@@ -355,6 +355,7 @@ def _kinematic_hit(sim, cell, robot, plan, window=0.03):
     return "miss"
 
 
+@pytest.mark.slow
 def test_open_loop_return_rate(cell, fp, database_hits):
     """Issue #5: >= 95 % of 100 random throws return over the net into the opponent's field
     when the paddle passes the requested hit state (kinematically, real MuJoCo contacts)."""

@@ -277,7 +277,7 @@ def _restricted_bounds(a, l, t, inv_h, orders) -> tuple[Interval, ...]:
     :func:`control_point_enclosure` plus exact zero terms, with the same error bound per
     order -- and the padding is masked out (+-inf) of the hull, whose two ends are then
     rounded outwards (instead of every control point)."""
-    k, d = a.shape[0], a.shape[2]
+    k = a.shape[0]
     pad, coef, mask, deriv = _stacked_orders(l, orders)
     scale = np.empty((k, len(orders), 1, 1))                 # (1 / h)^r as power_derivative's
     for i, r in enumerate(orders):                           # callers compute it

@@ -1,7 +1,7 @@
 """deformation_planner: Algorithm 1 of the paper online, one node per robot (issue #6).
 
 Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relative):
-  in   hit_request       trajectory_msgs/MultiDOFJointTrajectory  (volley_planner.hit_request)
+  in   hit_request       trajectory_msgs/MultiDOFJointTrajectory  (volley_common.hit_request)
   in   <puck>/hit_request  the same for every other puck of the ``pucks`` parameter (juggling:
                          puck2/hit_request from /<robot>/puck2/hit_strategy)
   in   trajectory_status diagnostic_msgs/DiagnosticArray  the controller's answer to each trajectory:
@@ -57,12 +57,12 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell, validate_pucks
-from volley_description.node_runtime import (ThrottledWarnings, cdr_stamp_ns, declare_read_only, float_range,
+from volley_common.node_runtime import (ThrottledWarnings, cdr_stamp_ns, declare_read_only, float_range,
                                              quiet_at_shutdown, run_node, take_newest, unspun_helper_node)
-from volley_description.trajectory_status import TrajectoryStatusError, parse_status
+from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
-from .hit_request import HitRequestError, from_msg
+from volley_common.hit_request import HitRequestError, from_msg
 from .motion_database import MotionDatabase
 from .online_planner import (HELD, IGNORED, QUEUED, Decision, OnlineConfig, OnlinePlanner, ReplanThresholds, TrackingError,
                              TrajectoryArrays)
@@ -128,7 +128,6 @@ class DeformationPlannerNode(Node):
         if len(dist) not in (1, 3) or not all(math.isfinite(v) and v >= 0 for v in dist):
             raise ValueError(f"disturbance_torque must be 1 or 3 finite values >= 0 (Nm), got {list(dist)}")
         if any(v > 0 for v in dist) and p["bound_method"] != "analytic":
-            # bench/disturbance_methods.py: 0.01 Nm, 10 requests: mixed 0/10, inf_norm 0/10, analytic 10/10
             self.get_logger().warning(
                 f"disturbance_torque {list(dist)} Nm with {p['bound_method']} bounds: these enclose M^-1 by its "
                 "largest eigenvalue (mixed) or row sums (inf_norm) and certified no plan at 0.01 Nm in "

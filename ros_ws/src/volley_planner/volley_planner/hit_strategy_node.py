@@ -4,7 +4,7 @@
                                  (parameter ``puck``, default 'puck'; juggling runs one node
                                  per robot and puck, the second as /<robot>/puck2/hit_strategy
                                  with ``puck:=puck2``)
-  out  hit_request               trajectory_msgs/MultiDOFJointTrajectory (volley_planner.hit_request):
+  out  hit_request               trajectory_msgs/MultiDOFJointTrajectory (volley_common.hit_request):
                                  /<robot>/hit_request, /<robot>/puck2/hit_request for the second
                                  puck (the planner's ``pucks`` parameter)
   in   /<robot>/feasibility      diagnostic_msgs/DiagnosticArray: the planner's verdicts; a request it
@@ -49,10 +49,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, load_cell, validate_pucks
-from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_common.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstimator
 
-from . import hit_request
+from volley_common import feasibility, hit_request
 from .flight_predictor import FlightPredictor, PuckState
 from .strategy import (MODES, REPLAN_STOP_KINDS, FilterConfig, HitStrategy, PuckTraffic, RequestFilter,
                        StrategyConfig)
@@ -65,8 +65,8 @@ def prediction_topic(robot: str, puck: str) -> str:
 
 
 class HitStrategyNode(Node):
-    def __init__(self):
-        super().__init__("hit_strategy")
+    def __init__(self, **node_options):
+        super().__init__("hit_strategy", **node_options)   # node_options: a component container's cli_args
         p = self._declare_parameters()
         robot = p["robot"] or self.get_namespace().strip("/")
         if robot not in ROBOTS:
@@ -246,16 +246,16 @@ class HitStrategyNode(Node):
     @quiet_at_shutdown
     def _on_feasibility(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
-            v = {kv.key: kv.value for kv in st.values}
-            executed = v.get("verdict") == "execute"
-            stopped = v.get("verdict") == "stop" and v.get("stop_kind") in REPLAN_STOP_KINDS
-            if not executed and not stopped:
-                continue
             try:
-                t_hit = float(v["t_hit"])
-                if not math.isfinite(t_hit):
-                    raise ValueError(t_hit)
-            except (KeyError, ValueError):
+                rec = feasibility.decode({kv.key: kv.value for kv in st.values})
+            except feasibility.FeasibilityError as err:
+                self.rejected[f"feasibility: {err.field}"] += 1
+                continue
+            executed = rec.executed
+            if not executed and rec.stop_kind not in REPLAN_STOP_KINDS:
+                continue
+            t_hit = rec.t_hit
+            if not math.isfinite(t_hit):
                 self.rejected["feasibility: t_hit"] += 1
                 continue
             if executed:
@@ -266,12 +266,12 @@ class HitStrategyNode(Node):
                     if not any(abs(t_hit - o) < 1e-6 for o in known):
                         self.strategy.other_hits.append(t_hit)
                         self.get_logger().info(
-                            f"the robot's plan {v.get('plan_id', '?')} for another puck hits at t={t_hit:.3f} s: new "
+                            f"the robot's plan {rec.plan_id} for another puck hits at t={t_hit:.3f} s: new "
                             f"hits keep {self.strategy.config.hit_spacing:.2f} s from it while they can")
                 continue
-            if self.filter.planner_stopped(t_hit, v["stop_kind"]):
+            if self.filter.planner_stopped(t_hit, rec.stop_kind):
                 self.get_logger().info(f"the planner could not certify the hit at t={t_hit:.3f} s (plan "
-                                       f"{v.get('plan_id', '?')}, {v.get('stop_kind')}): choosing another hit for "
+                                       f"{rec.plan_id}, {rec.stop_kind}): choosing another hit for "
                                        "this flight")
 
     @quiet_at_shutdown
@@ -294,9 +294,9 @@ class HitStrategyNode(Node):
             return
         self.frames += 1
         self.last_frame_ns = t_ns
-        if outcome is Outcome.REJECTED:
-            self._warn("jump", f"gated out a pose that jumps from the track at ({msg.pose.position.x:.3f}, "
-                               f"{msg.pose.position.y:.3f}) m (outlier; the track goes on)")
+        if outcome is Outcome.REJECTED:      # routine (mocap outliers): counted in the summary
+            self.get_logger().debug(f"gated out a pose that jumps from the track at ({msg.pose.position.x:.3f}, "
+                                    f"{msg.pose.position.y:.3f}) m (outlier; the track goes on)")
         elif outcome is Outcome.REINITIALISED:
             self.filter.reset()      # the puck went elsewhere (hit, throw, reset): plan anew
         self._plan(t_ns)
@@ -418,7 +418,8 @@ class HitStrategyNode(Node):
 
     def summary(self) -> str:
         v = self.counter_values()
-        return (f"summary: {v['frames']} frames, {v['requests_published']} hit requests "
+        return (f"summary: {v['frames']} frames ({self.estimator.counters[Outcome.REJECTED.value]} gated out as "
+                f"outliers), {v['requests_published']} hit requests "
                 f"(filter {self.filter.counters}), rejected={dict(self.rejected) or 0}, "
                 f"frames without a plan by reason {dict(self.plan_failures.most_common(3)) or 0}, "
                 f"compute median {v.get('compute_ms_median', 0)} ms p99 {v.get('compute_ms_p99', 0)} ms, "

@@ -89,7 +89,6 @@ against the certified 1 ms samples is measured by the unit tests and
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections import deque
@@ -100,7 +99,8 @@ import numpy as np
 
 from .algorithm1 import (DT, EXECUTE, STOP, Algorithm1, Disturbance, HitContact, PlanningInput, PlanningResult,
                          ReturnToRest, TaskState)
-from .hit_request import HitRequest
+from volley_common import feasibility
+from volley_common.hit_request import HitRequest
 from .sampled_loop import point_indices
 from .torque_bounds import TORQUE_BOUND_METHODS
 
@@ -321,31 +321,29 @@ class Decision:
         s = self.result.summary()
         return s if self.kind in (EXECUTE, "infeasible", "compute_budget") else f"stop ({self.kind}): {self.reasons[0]}; {s}"
 
-    def feasibility_values(self) -> list[tuple[str, str]]:
-        """The KeyValues of /<robot>/feasibility (strings; JSON for lists; ``bounds`` only on
-        execute: the certified commanded-torque enclosure per interval)."""
-        r = self.result
-        ok = self.verdict == EXECUTE
-        margin = [float(v) for v in r.min_margin] if ok else [None, None, None]
-        values = [("plan_id", str(self.plan_id)), ("verdict", self.verdict),
-                  ("motion_id", (r.motion_id or "") if ok else ""),
-                  ("return_scale", f"{r.return_scale:g}" if ok else ""), ("bound_method", self.bound_method),
-                  ("compute_time_ms", f"{self.compute_time * 1e3:.3f}"),
-                  ("t_request", _sec(self.request.t_request)), ("t_start", _sec(self.t_start)),
-                  ("t_hit", _sec(self.request.t_hit)), ("t_final", _sec(self.t_final)),
-                  ("min_margin", json.dumps(margin)), ("reasons", json.dumps([] if ok else list(self.reasons))),
-                  ("stop_kind", "" if ok else self.kind),
-                  ("initial_error", json.dumps(None if self.initial_error is None else
-                                               {"e": [float(v) for v in self.initial_error[0]],
-                                                "ed": [float(v) for v in self.initial_error[1]]}))]
+    def feasibility_record(self) -> feasibility.FeasibilityRecord:
+        """This decision as the /<robot>/feasibility contract's record (``bounds`` only on
+        execute: the certified commanded-torque enclosure and the |e|, |ė| bounds per interval,
+        eq. 30, with the sampled loop's own error where Algorithm 1 models it)."""
+        r, ok = self.result, self.verdict == EXECUTE
+        rec = feasibility.FeasibilityRecord(
+            str(self.plan_id), feasibility.Verdict(self.verdict), None if ok else feasibility.StopKind(self.kind),
+            bound_method=self.bound_method, compute_time_ms=self.compute_time * 1e3,
+            t_request=self.request.t_request, t_start=self.t_start, t_hit=self.request.t_hit, t_final=self.t_final,
+            reasons=[] if ok else list(self.reasons),
+            initial_error=None if self.initial_error is None else
+            {"e": [float(v) for v in self.initial_error[0]], "ed": [float(v) for v in self.initial_error[1]]})
         if ok:
             b = r.bounds
-            # "e"/"ed": the certified |e|, |ė| tracking-error bounds per interval (eq. 30), with
-            # the sampled loop's own error where Algorithm 1 models it (sampled_loop)
-            values.append(("bounds", json.dumps({"t": b.grid_times.tolist(), "lo": b.tau.lo.tolist(),
-                                                 "hi": b.tau.hi.tolist(), "e": np.asarray(b.e_total).tolist(),
-                                                 "ed": np.asarray(b.ed_total).tolist()})))
-        return values
+            rec.motion_id, rec.return_scale = r.motion_id or "", r.return_scale
+            rec.min_margin = [float(v) for v in r.min_margin]
+            rec.bounds = feasibility.CertifiedBounds(b.grid_times, b.tau.lo, b.tau.hi, np.asarray(b.e_total),
+                                                     np.asarray(b.ed_total))
+        return rec
+
+    def feasibility_values(self) -> list[tuple[str, str]]:
+        """The KeyValues of /<robot>/feasibility (volley_common.feasibility.encode)."""
+        return feasibility.encode(self.feasibility_record())
 
 
 def hit_contact(phi: float, cfg: OnlineConfig) -> HitContact | None:
@@ -362,10 +360,6 @@ def hit_contact(phi: float, cfg: OnlineConfig) -> HitContact | None:
     m = cfg.contact_offset * f * math.hypot(1.0, cfg.contact_friction)
     return HitContact(force_lo=np.array([*corners.min(axis=0), -m]), force_hi=np.array([*corners.max(axis=0), m]),
                       before=cfg.contact_before, after=cfg.contact_after)
-
-
-def _sec(t: float) -> str:
-    return "nan" if not math.isfinite(t) else f"{t:.9f}"
 
 
 class OnlinePlanner:

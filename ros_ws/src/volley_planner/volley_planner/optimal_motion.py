@@ -574,8 +574,9 @@ def solve_optimal_motion(spec: MotionSpec, cell=None, robot: str = "left", param
         pxd.append(v0 + a0 * tt + jerk * tt ** 2 / 2)
         pxdd.append(a0 + jerk * tt)
     # column order of Q: the knots, then interval-major Gauss nodes (see _point_times)
-    order = lambda parts: ca.horzcat(parts[0], *[ca.horzcat(*[parts[1 + g][:, k] for g in range(GAUSS_NODES)])
-                                                  for k in range(K)])
+    def order(parts):
+        return ca.horzcat(parts[0], *[ca.horzcat(*[parts[1 + g][:, k] for g in range(GAUSS_NODES)])
+                                      for k in range(K)])
     res, taus, qds = point.map(lay.n_points)(Q, order(px), order(pxd), order(pxdd))
     # defects: the cubic of interval k ends in knot k+1 (position and velocity; the
     # acceleration is continuous by construction) -> x_o is a C^2 cubic spline

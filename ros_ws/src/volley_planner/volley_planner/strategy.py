@@ -59,6 +59,8 @@ from typing import Sequence
 
 import numpy as np
 
+from volley_common.feasibility import StopKind
+
 from .flight_predictor import FlightPrediction, FlightPredictor, HittingRegion, PuckState, contact_dwell
 from .arm_dynamics import ArmDynamics
 from .impact_model import ImpactParams
@@ -659,11 +661,11 @@ class FilterDecision:
 #: the planner's stops (feasibility verdict 'stop', its ``stop_kind``) after which the committed
 #: hit may be left unserved: 'infeasible' (no motion certified), 'compute_budget' (the budget ran
 #: out before one was: the planner does not retry by itself, and the filter sends an update only
-#: when the prediction moves -- in one juggling run the strategy waited for that until 0.14 s
-#: before the hit, too late for any motion), 'late' (certified, but its start had passed). Not
+#: when the prediction moves, which may be too late for any motion), 'late' (certified, but its
+#: start had passed). Not
 #: these: 'ignored' and 'queued' (the active or a pending plan serves the request), 'stale' (the
 #: hit is nearer than the compute budget; the freeze lead keeps the strategy from sending those).
-REPLAN_STOP_KINDS = ("infeasible", "compute_budget", "late")
+REPLAN_STOP_KINDS = (StopKind.INFEASIBLE, StopKind.COMPUTE_BUDGET, StopKind.LATE)
 
 
 class RequestFilter:
@@ -703,7 +705,7 @@ class RequestFilter:
         self.served = True
         return True
 
-    def planner_stopped(self, t_hit: float, kind: str = "infeasible") -> bool:
+    def planner_stopped(self, t_hit: float, kind: str = StopKind.INFEASIBLE) -> bool:
         """The planner did not execute the request for hit time ``t_hit`` (feasibility verdict
         'stop' of kind ``kind``). If that is the committed request and the stop leaves the hit
         unserved, the hit is dropped and avoided from now on for this flight, so the next
@@ -713,7 +715,7 @@ class RequestFilter:
         earlier request of the hit runs (:meth:`planner_executed`): that plan still serves it;
         a hit state that cannot be certified ('infeasible') is avoided all the same. Returns
         whether the hit was dropped."""
-        if kind not in REPLAN_STOP_KINDS or (self.served and kind != "infeasible"):
+        if kind not in REPLAN_STOP_KINDS or (self.served and kind != StopKind.INFEASIBLE):
             return False
         c = self.committed
         if c is None or abs(c.request_t_hit - t_hit) > 1e-6:

@@ -24,7 +24,7 @@ if _PLANNER not in sys.path:
     sys.path.insert(0, _PLANNER)
 
 from volley_planner.flight_predictor import PuckState as FlightState  # noqa: E402
-from volley_planner.hit_request import HitRequest  # noqa: E402
+from volley_common.hit_request import HitRequest  # noqa: E402
 from volley_planner.impact_model import ImpactParams, solve_hit, task_from_paddle  # noqa: E402
 from volley_sim.referee import (PaddleSample, Referee, RefereeConfig, RefereeInputError, _closest_approach,  # noqa: E402
                                hit_error_stats, parse_feasibility)

@@ -26,7 +26,7 @@ sample that reached a reader not yet matched to the writer is dropped); gone, it
 accepted command is held and the step counts as a miss; the summary gives each robot's
 command-age histogram and round-trip latency. Falling behind the wall clock counts as an
 overrun. ``realtime_priority`` / ``cpu_affinity`` / ``lock_memory``: as ros2_control's
-controller manager (``volley_description.realtime``).
+controller manager (``volley_common.realtime``).
 
 Ground-truth twist is expressed in the ``table`` frame (not the puck's spinning body
 frame): that is what predictors and the referee need.
@@ -50,7 +50,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from volley_description import joint_names, validate_pucks
-from volley_description.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
+from volley_common.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
                                              quiet_at_shutdown, realtime_parameters, run_node, spin_once, stream_qos)
 
 from .command_cycle import CommandAges

@@ -32,7 +32,7 @@ from rclpy.serialization import deserialize_message
 
 from volley_description import load_cell
 from volley_description.mjcf import PUCK_NAME
-from volley_description.node_runtime import fast_subscription, float_range, quiet_at_shutdown, run_node
+from volley_common.node_runtime import fast_subscription, float_range, quiet_at_shutdown, run_node
 
 from volley_description import validate_pucks
 
@@ -49,8 +49,8 @@ def _range(p: dict, name: str, lo: float, hi: float) -> tuple[float, float]:
 
 
 class PuckThrowerNode(Node):
-    def __init__(self):
-        super().__init__("puck_thrower")
+    def __init__(self, **node_options):
+        super().__init__("puck_thrower", **node_options)   # node_options: a component container's cli_args
 
         specs = {
             "target": ("left", ParameterDescriptor(description="robot to throw at: left, right or alternate",

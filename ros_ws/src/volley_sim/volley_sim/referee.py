@@ -7,7 +7,7 @@ matched its request, and whether any commanded torque left its certified bound.
     ref.add_puck(t, x, y, vx, vy)             # /sim/puck/ground_truth (table frame)
     ref.add_set_state(t, x, y, vx, vy)        # /sim/puck/set_state (a throw or a placement)
     ref.add_puck(t, x, y, vx, vy, puck="puck2")   # /sim/puck2/ground_truth (likewise add_set_state)
-    ref.add_hit_request(req)                  # volley_planner.hit_request.HitRequest
+    ref.add_hit_request(req)                  # volley_common.hit_request.HitRequest
     ref.add_effort(robot, t, tau)             # /<robot>/effort_command
     ref.add_feasibility(parse_feasibility(robot, key_values))   # /<robot>/feasibility
     for ev in ref.poll_events(): ...          # Event(kind, t, robot, data)
@@ -210,12 +210,13 @@ sim), ``unexplained_impulses`` (a velocity change with nothing in touch).
 from __future__ import annotations
 
 import bisect
-import json
 import math
 from collections import deque
 from dataclasses import dataclass, field, asdict
 
 import numpy as np
+
+from volley_common import feasibility
 # the cell's rule for puck names (MJCF names and ROS topic tokens): one source of truth
 from volley_description.mjcf import DEFAULT_PUCKS, validate_pucks
 
@@ -329,66 +330,18 @@ class FeasibilityRecord:
         return self.t_start if self.t_in_force is None else self.t_in_force
 
 
-def _json_field(values: dict, key: str):
-    try:
-        return json.loads(values[key])
-    except (TypeError, ValueError) as err:
-        raise RefereeInputError(key, f"not JSON: {err}") from None
-
-
 def parse_feasibility(robot: str, values: dict) -> FeasibilityRecord:
-    """A ``/<robot>/feasibility`` status's KeyValues (key -> string) as a record; raises
-    RefereeInputError naming the key for anything missing or malformed."""
-    required = ("plan_id", "verdict", "motion_id", "compute_time_ms", "t_request", "t_start", "t_hit",
-                "t_final", "min_margin", "reasons")
-    missing = [k for k in required if k not in values]
-    if missing:
-        raise RefereeInputError(missing[0], f"missing (keys present: {sorted(values)})")
-    verdict = values["verdict"]
-    if verdict not in ("execute", "stop"):
-        raise RefereeInputError("verdict", f"{verdict!r}, expected 'execute' or 'stop'")
-    times = {}
-    for k in ("compute_time_ms", "t_request", "t_start", "t_hit", "t_final"):
-        try:
-            times[k] = float(values[k])
-        except (TypeError, ValueError):
-            if verdict == "execute":
-                raise RefereeInputError(k, f"not a number: {values[k]!r}") from None
-            times[k] = math.nan
-        if not math.isfinite(times[k]) and verdict == "execute":   # a stop may have no motion times
-            raise RefereeInputError(k, f"not finite: {values[k]!r}")
-    margin = _json_field(values, "min_margin")
-    reasons = _json_field(values, "reasons")
-    if not isinstance(reasons, list):
-        raise RefereeInputError("reasons", "not a JSON list")
-    rec = FeasibilityRecord(robot, str(values["plan_id"]), verdict, str(values["motion_id"]), times["t_request"],
-                            times["t_start"], times["t_hit"], times["t_final"], times["compute_time_ms"],
-                            margin if isinstance(margin, list) else [margin], reasons)
-    if verdict != "execute":
-        return rec
-    if not rec.t_start <= rec.t_final:
-        raise RefereeInputError("t_final", f"{rec.t_final} before t_start {rec.t_start}")
-    if "bounds" not in values:
-        raise RefereeInputError("bounds", "missing on an execute verdict")
-    b = _json_field(values, "bounds")
-    if not isinstance(b, dict) or not {"t", "lo", "hi"} <= set(b):
-        raise RefereeInputError("bounds", "needs a JSON object with 't', 'lo' and 'hi'")
+    """A ``/<robot>/feasibility`` status's KeyValues (key -> string) as the referee's record
+    (the contract's rules: volley_common.feasibility.decode); raises RefereeInputError naming
+    the key for anything missing or malformed."""
     try:
-        edges = np.asarray(b["t"], float).reshape(-1)
-        lo, hi = np.asarray(b["lo"], float), np.asarray(b["hi"], float)
-    except (TypeError, ValueError) as err:
-        raise RefereeInputError("bounds", f"not numeric: {err}") from None
-    k = edges.size - 1
-    if k < 1 or not np.all(np.isfinite(edges)) or np.any(np.diff(edges) <= 0):
-        raise RefereeInputError("bounds.t", "needs >= 2 finite, strictly increasing edges")
-    for name, a in (("bounds.lo", lo), ("bounds.hi", hi)):
-        if a.shape != (k, 3):
-            raise RefereeInputError(name, f"shape {a.shape}, expected ({k}, 3) for {k + 1} edges")
-        if np.any(np.isnan(a)):
-            raise RefereeInputError(name, "contains NaN")
-    if np.any(lo > hi):
-        raise RefereeInputError("bounds.lo", "above bounds.hi")
-    rec.edges, rec.lo, rec.hi = edges, lo, hi
+        r = feasibility.decode(values)
+    except feasibility.FeasibilityError as err:
+        raise RefereeInputError(err.field, err.problem) from None
+    rec = FeasibilityRecord(robot, r.plan_id, str(r.verdict), r.motion_id, r.t_request, r.t_start, r.t_hit,
+                            r.t_final, r.compute_time_ms, r.min_margin, r.reasons)
+    if r.bounds is not None:
+        rec.edges, rec.lo, rec.hi = r.bounds.t, r.bounds.lo, r.bounds.hi
     return rec
 
 
@@ -918,7 +871,7 @@ class _PuckGame:
         robot = c.obj[:-7]
         t = c.t_start
         self.per[robot]["hits"] += 1
-        vb, va = c.v_before, c.v_after
+        vb = c.v_before
         rec = {"robot": robot, **self.label, "t_contact": t, "puck_position": list(c.pos), "v_before": list(vb),
                "rally": self.rally.index if self.rally else None, "closed": False}
         c.hit_index = len(self._open_hits)
@@ -1210,7 +1163,7 @@ class Referee:
         self._game(puck).add_set_state(float(t), float(x), float(y), float(vx), float(vy), float(wz))
 
     def add_hit_request(self, req) -> None:
-        """``req``: volley_planner.hit_request.HitRequest (robot, t_request, t_hit, x, xd)."""
+        """``req``: volley_common.hit_request.HitRequest (robot, t_request, t_hit, x, xd)."""
         if req.robot not in self.requests:
             raise RefereeInputError("robot", f"{req.robot!r} is not refereed ({self.robots})")
         self.requests[req.robot].append(req)
@@ -1423,11 +1376,7 @@ class Referee:
 
     # --- torque check ------------------------------------------------------------------------
     def _plan_at(self, robot, t):
-        best = None
-        for rec in self.plans[robot]:     # arrival order: a later plan replaces from its t_start
-            if rec.in_force <= t + TIME_EPS:
-                best = rec
-        return best
+        return feasibility.plan_in_force(self.plans[robot], t, start=lambda rec: rec.in_force)
 
     def _held_step(self, robot: str, t: float) -> None:
         """Step ``t`` was held: kept sorted, each step once (the torque check finds held steps

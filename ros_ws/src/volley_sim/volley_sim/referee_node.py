@@ -50,9 +50,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell
-from volley_description.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
-from volley_description.trajectory_status import TrajectoryStatusError, parse_status
-from volley_planner.hit_request import HitRequestError, from_msg
+from volley_common.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_common.trajectory_status import TrajectoryStatusError, parse_status
+from volley_common.hit_request import HitRequestError, from_msg
 
 from .referee import DEFAULT_PUCKS, Referee, RefereeConfig, RefereeInputError, parse_feasibility, validate_pucks
 
@@ -112,8 +112,8 @@ _CONFIG_DOC = {
 
 
 class RefereeNode(Node):
-    def __init__(self):
-        super().__init__("referee")
+    def __init__(self, **node_options):
+        super().__init__("referee", **node_options)   # node_options: a component container's cli_args
         p = self._declare_parameters()
         self.p = p
         robots = list(p["robots"])

@@ -262,7 +262,7 @@ class ShutdownWatch:
         import signal
         import threading
         self.context, self.name, self.grace = context, name, float(grace)
-        self.node = None
+        self.nodes: list = []            # their summaries, should the watchdog have to give them
         self.stage = "spinning"          # spinning -> summary -> teardown -> done
         self._cond = threading.Condition()
         self._signals = 0
@@ -332,9 +332,10 @@ class ShutdownWatch:
               f"{signame} (stuck while {stage}); stacks of all threads follow, then exit",
               file=sys.stderr, flush=True)
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
-        if stage == "spinning" and self.node is not None:
+        if stage == "spinning" and self.nodes:
             try:
-                _log_summary(self.node)
+                for node in self.nodes:
+                    _log_summary(node)
             except Exception as err:  # noqa: BLE001 - we are leaving anyway; say why it failed
                 print(f"[ERROR] [{time.time():.9f}] [{self.name}]: summary failed: {err}",
                       file=sys.stderr, flush=True)
@@ -378,6 +379,13 @@ def run_node(node_class, name: str, args=None, executor_kind: str | None = None)
     itself); otherwise the executor spins. ``executor_kind`` defaults to the node's
     ``executor`` parameter when it declares one, else 'events'. SIGINT/SIGTERM shut the
     context down (``ShutdownWatch``); the summary comes before rclpy's teardown."""
+    return run_nodes([node_class], name, args, executor_kind)
+
+
+def run_nodes(factories, name: str, args=None, executor_kind: str | None = None) -> int:
+    """:func:`run_node` for several nodes in one process and one executor (a component
+    container, volley_bringup.container): each factory builds one node; every node's summary
+    is given at the end. A node with its own ``run`` loop must be alone."""
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
@@ -389,27 +397,27 @@ def run_node(node_class, name: str, args=None, executor_kind: str | None = None)
     context = rclpy.get_default_context()
     watch = ShutdownWatch(context, name)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = executor = None
+    nodes, executor = watch.nodes, None
     try:
-        node = watch.node = node_class()
+        for factory in factories:
+            nodes.append(factory())
         freeze_startup_objects()
-        kind = executor_kind or (node.get_parameter("executor").value if node.has_parameter("executor")
-                                 else "events")
-        executor = make_executor(node, kind)
-        if hasattr(node, "run"):
-            node.run(executor)
+        executor = _executor_for(nodes, executor_kind)
+        if len(nodes) == 1 and hasattr(nodes[0], "run"):
+            nodes[0].run(executor)
         else:
-            while rclpy.ok(context=node.context):
-                spin_once(executor, node.context, 0.1)
+            while rclpy.ok(context=context):
+                spin_once(executor, context, 0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as err:  # bad parameters: say so, exit 2, no traceback
-        (node.get_logger() if node else rclpy.logging.get_logger(name)).fatal(str(err))
+        (nodes[-1].get_logger() if nodes else rclpy.logging.get_logger(name)).fatal(str(err))
         watch.enter("done")
         return 2
     finally:
-        if node is not None and watch.enter("summary"):
-            _log_summary(node)
+        if nodes and watch.enter("summary"):
+            for node in nodes:
+                _log_summary(node)
         watch.enter("teardown")
         # The watchdog above is a Python thread: a teardown stuck in rclpy's C++ while holding
         # the GIL starves it (a hit_strategy was SIGKILLed after its summary in one CI run).
@@ -418,12 +426,22 @@ def run_node(node_class, name: str, args=None, executor_kind: str | None = None)
         faulthandler.dump_traceback_later(TEARDOWN_LIMIT, exit=True)
         if executor is not None:
             executor.shutdown()  # before destroy_node: the EventsExecutor can deadlock otherwise
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
         faulthandler.cancel_dump_traceback_later()
         watch.enter("done")
     return 0
+
+
+def _executor_for(nodes, executor_kind: str | None):
+    first = nodes[0]
+    kind = executor_kind or (first.get_parameter("executor").value if first.has_parameter("executor")
+                             else "events")
+    executor = make_executor(first, kind)
+    for node in nodes[1:]:
+        executor.add_node(node)
+    return executor
 
 
 def _log_summary(node) -> None:

@@ -2,7 +2,7 @@
 and the referee read back; a malformed answer names its key."""
 import pytest
 
-from volley_description.trajectory_status import TrajectoryStatusError, parse_status, status_values
+from volley_common.trajectory_status import TrajectoryStatusError, parse_status, status_values
 
 
 def test_answers_round_trip():

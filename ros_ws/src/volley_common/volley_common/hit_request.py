@@ -21,15 +21,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .contract import ContractError
+
 ROBOTS = ("left", "right")
 
 
-class HitRequestError(ValueError):
+class HitRequestError(ContractError):
     """A hit-request message that cannot be used; ``field`` names the offending field."""
-
-    def __init__(self, field: str, problem: str):
-        super().__init__(f"{field}: {problem}")
-        self.field = field
 
 
 @dataclass(frozen=True)

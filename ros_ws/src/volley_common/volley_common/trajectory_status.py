@@ -16,14 +16,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .contract import ContractError
 
-class TrajectoryStatusError(ValueError):
+
+class TrajectoryStatusError(ContractError):
     """A trajectory_status that cannot be used; ``field`` names the offending key."""
-
-    def __init__(self, field: str, problem: str):
-        super().__init__(f"{field}: {problem}")
-        self.field = field
-        self.problem = problem
 
 
 @dataclass(frozen=True)

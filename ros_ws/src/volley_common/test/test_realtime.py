@@ -1,4 +1,4 @@
-"""volley_description.realtime: what is asked, what the OS grants, what it refuses (the
+"""volley_common.realtime: what is asked, what the OS grants, what it refuses (the
 refusals in a child process whose capabilities setpriv dropped, as on a machine without
 CAP_SYS_NICE / CAP_IPC_LOCK; the grants only where this process may have them)."""
 import json
@@ -9,13 +9,13 @@ import sys
 
 import pytest
 
-from volley_description.realtime import RealtimeRequest, apply_realtime
+from volley_common.realtime import RealtimeRequest, apply_realtime
 
 PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CHILD = """
 import json, os, sys, threading
 sys.path.insert(0, sys.argv[1])
-from volley_description.realtime import RealtimeRequest, apply_realtime, process_threads
+from volley_common.realtime import RealtimeRequest, apply_realtime, process_threads
 ev = threading.Event()
 threading.Thread(target=ev.wait, daemon=True).start()          # a second thread, as DDS has
 g = apply_realtime(RealtimeRequest(priority=int(sys.argv[2]), cpu_affinity=tuple(json.loads(sys.argv[3])),

@@ -1,0 +1,77 @@
+"""component_container: several of the cell's light nodes in one process, as a ROS 2
+component container runs composable nodes (``volley launch cell --compose``).
+
+Each node keeps its own command-line arguments (name, namespace, parameter files, remaps:
+the ``--ros-args`` block ``volley run`` would give it, passed as the node's ``cli_args``), so
+a composed node behaves as it does alone; all of them share one executor and one DDS
+participant's process. rclpy has no composable-node loader (rclcpp_components is C++), so
+this module is that loader for our own node classes: ``COMPOSABLE`` names them.
+
+    component_container SPEC.json [--ros-args ...]
+
+SPEC.json: a list of {"class": "module:Class", "label": str, "ros_args": [...]}.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+#: (package, executable) -> the node class a container can load
+COMPOSABLE = {
+    ("volley_perception", "mocap_tracker"): "volley_perception.mocap_tracker_node:MocapTrackerNode",
+    ("volley_planner", "hit_strategy"): "volley_planner.hit_strategy_node:HitStrategyNode",
+    ("volley_sim", "puck_thrower"): "volley_sim.puck_thrower_node:PuckThrowerNode",
+    ("volley_sim", "referee"): "volley_sim.referee_node:RefereeNode",
+    ("volley_bringup", "cell_markers"): "volley_bringup.cell_markers_node:CellMarkersNode",
+}
+
+
+def compose(nodes: list, name: str = "component_container") -> list:
+    """``nodes`` (NodeSpecs) with every composable one moved into one container process
+    (itself a NodeSpec, labelled ``name``); the others, and all of them if fewer than two
+    are composable, stay as they are."""
+    from .orchestration import NodeSpec
+    inside = [n for n in nodes if (n.package, n.executable) in COMPOSABLE]
+    if len(inside) < 2:
+        return list(nodes)
+    spec = [{"class": COMPOSABLE[(n.package, n.executable)], "label": n.label, "ros_args": n.ros_arguments()}
+            for n in inside]
+    text = json.dumps(spec, indent=1, sort_keys=True)
+    folder = Path(tempfile.gettempdir()) / "volley_params"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"container_{hashlib.sha1(text.encode()).hexdigest()[:16]}.json"
+    path.write_text(text, encoding="utf-8")
+    container = NodeSpec("volley_bringup", "component_container", name, arguments=[str(path)],
+                         required=any(n.required for n in inside))
+    return [n for n in nodes if n not in inside] + [container]
+
+
+def load_class(path: str):
+    module, _, name = path.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def node_factories(spec: list[dict]) -> list:
+    """One factory per entry: the class built with the entry's own ``--ros-args`` only."""
+    def factory(entry):
+        cls = load_class(entry["class"])
+        return lambda: cls(cli_args=list(entry["ros_args"]), use_global_arguments=False)
+    return [factory(e) for e in spec]
+
+
+def main(argv=None) -> int:
+    from volley_common.node_runtime import run_nodes
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0].startswith("-"):
+        print("usage: component_container SPEC.json [--ros-args ...]", file=sys.stderr)
+        return 2
+    spec = json.loads(Path(argv[0]).read_text())
+    return run_nodes(node_factories(spec), "component_container", [sys.argv[0], *argv[1:]])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
