@@ -13,8 +13,8 @@ machine drift hits all alike):
              memory locked), as ``volley launch --realtime-priority 50`` sets it
   rt50_cpu1  the same pinned to the last CPU (``--cpu-affinity``): the FIFO path can take
              one core only, the other nodes keep the rest
-  composed   the defaults with the light nodes in one component_container process
-             (``volley launch cell --compose``)
+  composed   the defaults with each puck's light nodes in one component_container process
+             and the referee with the markers in another (``volley launch cell --compose``)
 
 Per run it reads the sim's summary (RTF, µs per step in physics / publish / wait, misses,
 the command-age histogram and the round-trip latency), the referee's JSON summary (returns,

@@ -45,7 +45,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from volley_description import ROBOTS, load_cell, validate_pucks
 from volley_description.mjcf import puck_rgba
-from volley_common.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_common.node_runtime import stamp_ns, ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 
 from .cell_geometry import FRAME, ROBOT_RGBA, Box, CellGeometry, Disc, GeometryInputError, HeldPath, decimate, path_end_ns
 
@@ -53,9 +53,6 @@ STATIC_NAMESPACES = ("table", "boards", "net", "mounts")
 DYNAMIC_NAMESPACES = ("arms", "joints", "paddles", "puck", "predicted_path", "planned_path")
 ROBOT_ID = {r: i for i, r in enumerate(ROBOTS)}
 
-
-def _ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -163,7 +160,7 @@ class CellMarkersNode(Node):
         self.puck_xy[puck] = (p.x, p.y)
         if puck != self.pucks[0]:
             return
-        t = _ns(msg.header.stamp)
+        t = stamp_ns(msg.header.stamp)
         if self.next_pub_ns is None or t < self.next_pub_ns - 2 * self.period_ns:
             self.next_pub_ns = t  # first message, or time went back (a restarted sim)
             self.next_diag_ns = t
@@ -189,11 +186,11 @@ class CellMarkersNode(Node):
                 if not all(math.isfinite(v) for v in (q.x, q.y, q.z)):
                     raise GeometryInputError(f"poses[{i}].pose.position", "contains NaN or inf")
                 pts.append((q.x, q.y, q.z or self.geo.surface_z))
-                stamps.append(_ns(ps.header.stamp))
+                stamps.append(stamp_ns(ps.header.stamp))
         except GeometryInputError as err:
             self._reject(topic, err)
             return
-        start = _ns(msg.header.stamp)
+        start = stamp_ns(msg.header.stamp)
         self.predictions[robot] = HeldPath(np.array(pts).reshape(-1, 3), start, path_end_ns(start, stamps, self.horizon_ns))
 
     @quiet_at_shutdown
@@ -204,7 +201,7 @@ class CellMarkersNode(Node):
         except GeometryInputError as err:
             self._reject(topic, err)
             return
-        start = _ns(msg.header.stamp)
+        start = stamp_ns(msg.header.stamp)
         self.plans[robot] = HeldPath(pts, start, start + int(round(ts[-1] * 1e9)))
 
     def _joint_angles(self, robot: str) -> tuple[np.ndarray, int] | None:
@@ -212,7 +209,7 @@ class CellMarkersNode(Node):
         msg = self.joint_msgs.pop(robot, None)
         if msg is not None:
             try:
-                self.q[robot] = (self.geo.joint_vector(robot, msg.name, msg.position), _ns(msg.header.stamp))
+                self.q[robot] = (self.geo.joint_vector(robot, msg.name, msg.position), stamp_ns(msg.header.stamp))
             except GeometryInputError as err:
                 self._reject(f"/{robot}/joint_states", err)  # keep drawing the last good pose
         return self.q.get(robot)

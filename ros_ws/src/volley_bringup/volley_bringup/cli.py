@@ -78,9 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="stop after S wall seconds (default: until Ctrl-C or the sim exits)")
     _add_cell_arguments(launch)
     launch.add_argument("--log-file", default=None, metavar="PATH", help="also append every prefixed log line here")
-    launch.add_argument("--compose", action="store_true",
-                        help="run the light nodes (trackers, strategies, throwers, referee, markers) in one "
-                             "component_container process instead of one process each")
+    _add_compose_argument(launch)
     launch.set_defaults(func=cmd_launch)
 
     demo = sub.add_parser(
@@ -100,6 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="fnmatch patterns of topics not to record, e.g. '/*/reference' (keeps a bag small)")
     _add_clock_period_argument(demo)
     _add_realtime_arguments(demo)
+    _add_compose_argument(demo)
     demo.add_argument("--timeout", type=float, default=900.0, metavar="S",
                       help="give up after S wall seconds (default 900)")
     demo.add_argument("--domain-id", type=int, default=None, metavar="N",
@@ -163,6 +162,20 @@ def _add_clock_period_argument(parser: argparse.ArgumentParser) -> None:
                              "nodes that need finer time read the stamps of the data they act on")
 
 
+def _node_output(group: ProcessGroup, spec: NodeSpec) -> list[str]:
+    """The log lines of ``spec``'s node: its process's, or its own lines of its container's."""
+    if spec.label in group.names:
+        return group.output(spec.label)
+    return [line for name in group.names if name.startswith("container_") for line in group.output(name)
+            if f"[{spec.fully_qualified_name}]" in line]
+
+
+def _add_compose_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--compose", action="store_true",
+                        help="run the light nodes (trackers, strategies, throwers, referee, markers) in one "
+                             "component_container process instead of one process each (faster on few cores)")
+
+
 def _add_cell_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sync", choices=cells.SYNC_MODES, default="lockstep",
                         help="sim sync_mode: lockstep (deterministic, as fast as possible) or realtime")
@@ -218,6 +231,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     pucks = cells.PUCKS[args.scenario]
     nodes.append(cells.cell_node("volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml",
                                  parameters={} if pucks == ("puck",) else {"pucks": list(pucks)}))
+    cell = list(nodes)
+    if args.compose:
+        nodes = container.compose(nodes)
     bag = None
     if not args.no_record:
         bag = Path(args.bag or Path("bags") / f"demo_{args.scenario}").resolve()
@@ -251,9 +267,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
             print(f"  {line}")
     else:
         print("  (no referee summary)")
-    for spec in nodes:
+    for spec in cell + [n for n in nodes if n.executable == "bag_recorder"]:
         if spec.executable in ("deformation_planner", "hit_strategy", "bag_recorder"):
-            for line in _summary_lines(group.output(spec.label))[:1]:
+            for line in _summary_lines(_node_output(group, spec))[:1]:
                 print(f"  {spec.label}: {line.split('summary: ', 1)[-1]}")
     if bag is not None and (bag / "metadata.yaml").is_file():
         from .report import ReportError, make_report

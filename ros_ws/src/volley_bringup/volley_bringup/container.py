@@ -1,5 +1,6 @@
 """component_container: several of the cell's light nodes in one process, as a ROS 2
-component container runs composable nodes (``volley launch cell --compose``).
+component container runs composable nodes (``volley launch cell --compose``: one container,
+or with several pucks one per puck and one for the referee and markers, :func:`compose`).
 
 Each node keeps its own command-line arguments (name, namespace, parameter files, remaps:
 the ``--ros-args`` block ``volley run`` would give it, passed as the node's ``cli_args``), so
@@ -30,24 +31,51 @@ COMPOSABLE = {
 }
 
 
-def compose(nodes: list, name: str = "component_container") -> list:
-    """``nodes`` (NodeSpecs) with every composable one moved into one container process
-    (itself a NodeSpec, labelled ``name``); the others, and all of them if fewer than two
-    are composable, stay as they are."""
+def group_of(node, pucks: set) -> str:
+    """Which container a composable node goes to. With one puck, one container for all. With
+    more, one per puck (its tracker, strategies and thrower follow that puck's 1 kHz ground
+    truth) and one for the referee and the markers: one container for the juggling cell's
+    nine nodes starved them, its executor thread falling behind the sim, and the robots
+    returned nothing (bench/cell_rtf.py --scenario juggle, config composed)."""
+    if len(pucks) < 2:
+        return "cell"
+    if node.executable in ("referee", "cell_markers"):
+        return "referee"
+    return _puck(node)
+
+
+def _puck(node) -> str:
+    return str(node.parameters.get("puck", "puck"))
+
+
+def compose(nodes: list) -> list:
+    """``nodes`` (NodeSpecs) with the composable ones moved into one container process per
+    :func:`group_of` (itself a NodeSpec, labelled ``container_<group>``); a group of one node
+    and the nodes that are not composable stay as they are."""
+    composable = [n for n in nodes if (n.package, n.executable) in COMPOSABLE]
+    pucks = {_puck(n) for n in composable if n.executable != "referee" and n.executable != "cell_markers"}
+    groups: dict[str, list] = {}
+    for n in composable:
+        groups.setdefault(group_of(n, pucks), []).append(n)
+    containers, inside = [], []
+    for group, members in groups.items():
+        if len(members) > 1:
+            containers.append(_container(f"container_{group}", members))
+            inside += members
+    return [n for n in nodes if n not in inside] + containers
+
+
+def _container(name: str, members: list):
     from .orchestration import NodeSpec
-    inside = [n for n in nodes if (n.package, n.executable) in COMPOSABLE]
-    if len(inside) < 2:
-        return list(nodes)
     spec = [{"class": COMPOSABLE[(n.package, n.executable)], "label": n.label, "ros_args": n.ros_arguments()}
-            for n in inside]
+            for n in members]
     text = json.dumps(spec, indent=1, sort_keys=True)
     folder = Path(tempfile.gettempdir()) / "volley_params"
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"container_{hashlib.sha1(text.encode()).hexdigest()[:16]}.json"
+    path = folder / f"{name}_{hashlib.sha1(text.encode()).hexdigest()[:16]}.json"
     path.write_text(text, encoding="utf-8")
-    container = NodeSpec("volley_bringup", "component_container", name, arguments=[str(path)],
-                         required=any(n.required for n in inside))
-    return [n for n in nodes if n not in inside] + [container]
+    return NodeSpec("volley_bringup", "component_container", name, arguments=[str(path)],
+                    required=any(n.required for n in members))
 
 
 def load_class(path: str):
@@ -70,7 +98,7 @@ def main(argv=None) -> int:
         print("usage: component_container SPEC.json [--ros-args ...]", file=sys.stderr)
         return 2
     spec = json.loads(Path(argv[0]).read_text())
-    return run_nodes(node_factories(spec), "component_container", [sys.argv[0], *argv[1:]])
+    return run_nodes(node_factories(spec), Path(argv[0]).stem, [sys.argv[0], *argv[1:]])
 
 
 if __name__ == "__main__":

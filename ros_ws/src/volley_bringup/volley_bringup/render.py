@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
+from volley_common.node_runtime import stamp_ns
+
 from .bags import CdrDecoder
 from .cell_geometry import ROBOT_RGBA, CellGeometry, GeometryInputError, HeldPath, decimate, path_end_ns
 
@@ -57,9 +59,6 @@ PREDICTION_RGBA = (0.1, 0.7, 0.2, 0.9)
 class RenderError(ValueError):
     """The bag cannot be rendered (missing topics, not a bag, bad options)."""
 
-
-def _ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 # ------------------------------------------------------------------------------ the bag
@@ -158,16 +157,16 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
                     yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
                     if not all(math.isfinite(v) for v in (p.x, p.y, yaw)):
                         raise GeometryInputError("pose.pose", "contains NaN or inf")
-                    puck_t[truths[conn.topic]].append(_ns(msg.header.stamp))
+                    puck_t[truths[conn.topic]].append(stamp_ns(msg.header.stamp))
                     puck_v[truths[conn.topic]].append((p.x, p.y, yaw))
                     continue
                 robot, kind = topic_robot[conn.topic]
                 if kind == "joint_states":
                     arm_v[robot].append(geo.joint_vector(robot, msg.name, msg.position))
-                    arm_t[robot].append(_ns(msg.header.stamp))
+                    arm_t[robot].append(stamp_ns(msg.header.stamp))
                 elif kind == "joint_trajectory":
                     ts, pts = geo.trajectory_points(robot, msg.joint_names, msg.points)
-                    start = _ns(msg.header.stamp)
+                    start = stamp_ns(msg.header.stamp)
                     plans[robot].append(HeldPath(pts, start, start + int(round(ts[-1] * 1e9))))
                 else:
                     if msg.header.frame_id != "table":
@@ -176,8 +175,8 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
                                     for ps in msg.poses], float).reshape(-1, 3)
                     if not np.all(np.isfinite(pts)):
                         raise GeometryInputError("poses", "contains NaN or inf")
-                    start = _ns(msg.header.stamp)
-                    preds[robot].append(HeldPath(pts, start, path_end_ns(start, [_ns(ps.header.stamp) for ps in msg.poses],
+                    start = stamp_ns(msg.header.stamp)
+                    preds[robot].append(HeldPath(pts, start, path_end_ns(start, [stamp_ns(ps.header.stamp) for ps in msg.poses],
                                                                           horizon_ns)))
             except GeometryInputError as err:
                 key = f"{conn.topic}: {err.field}"

@@ -76,6 +76,8 @@ from typing import Callable
 
 import numpy as np
 
+from volley_common.node_runtime import stamp_ns
+
 from volley_common import feasibility
 
 from .bags import CdrDecoder
@@ -135,12 +137,9 @@ def prediction_topic(robot: str, puck: str) -> str:
     return f"/{robot}/puck_prediction" if puck == FIRST_PUCK else f"/{robot}/{puck}/puck_prediction"
 
 
-def _ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
 
 def _s(stamp) -> float:
-    return _ns(stamp) * 1e-9
+    return stamp_ns(stamp) * 1e-9
 
 
 # ------------------------------------------------------------------------------ decoding
@@ -385,7 +384,7 @@ def _take(data: BagData, buf: dict, robot, kind: str, puck, msg, from_msg) -> No
         if not msg.points:
             raise ValueError("points: empty")
         start = _s(msg.header.stamp)
-        ts = np.array([start + _ns(pt.time_from_start) * 1e-9 for pt in msg.points])
+        ts = np.array([start + stamp_ns(pt.time_from_start) * 1e-9 for pt in msg.points])
         q = np.array([_vec(pt.positions, order, f"points[{i}].positions") for i, pt in enumerate(msg.points)])
         data.trajectories.setdefault(robot, []).append(Trajectory(robot, start, ts, q))
     elif kind == "feasibility":

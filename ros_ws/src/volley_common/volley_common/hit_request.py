@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from volley_description.kinematics import wrap_angle
+
 from .contract import ContractError
 
 ROBOTS = ("left", "right")
@@ -110,7 +112,7 @@ def from_msg(msg, robot: str, puck: str = "puck") -> HitRequest:
     if abs(q[0]) > 1e-6 or abs(q[1]) > 1e-6:
         raise HitRequestError("points[0].transforms[0].rotation", "not a rotation about z (planar task space)")
     phi = 2.0 * math.atan2(q[2], q[3])
-    phi = (phi + math.pi) % (2 * math.pi) - math.pi
+    phi = wrap_angle(phi)
     t_req = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
     lead = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9
     if lead <= 0.0:

@@ -140,6 +140,11 @@ def quiet_at_shutdown(callback):
     return wrapper
 
 
+def stamp_ns(stamp) -> int:
+    """A builtin_interfaces/Time (rclpy's or rosbags') as integer ns."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def cdr_stamp_ns(data: bytes) -> int:
     """``header.stamp`` (ns) of a serialized message whose first field is a std_msgs/Header
     (nav_msgs/Odometry, sensor_msgs/JointState): after the 4-byte CDR encapsulation header

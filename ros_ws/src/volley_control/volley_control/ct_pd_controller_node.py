@@ -38,16 +38,13 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_common.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
+from volley_common.node_runtime import (stamp_ns, ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
                                              quiet_at_shutdown, realtime_parameters, run_node, stream_qos)
 from volley_common.trajectory_status import status_values
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
 from .reference import Reference, TrajectoryError, build_trajectory, move_to
 
-
-def _ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _dur_ns(d) -> int:
@@ -154,7 +151,7 @@ class CtPdControllerNode(Node):
 
     @quiet_at_shutdown
     def _on_state(self, msg: JointState) -> None:
-        t = _ns(msg.header.stamp)
+        t = stamp_ns(msg.header.stamp)
         try:
             if sorted(msg.name) != sorted(self.joint_names) or len(msg.position) != 3 or len(msg.velocity) != 3:
                 raise TrajectoryError("joint_states", f"names {list(msg.name)} / sizes do not match {self.joint_names}")
@@ -215,7 +212,7 @@ class CtPdControllerNode(Node):
             if self.reference is None:
                 raise TrajectoryError("joint_states", "no joint state received yet: nothing to splice onto")
             pts = msg.points
-            traj = build_trajectory(self.joint_names, msg.joint_names, _ns(msg.header.stamp),
+            traj = build_trajectory(self.joint_names, msg.joint_names, stamp_ns(msg.header.stamp),
                                     [_dur_ns(p.time_from_start) for p in pts], [p.positions for p in pts],
                                     [p.velocities for p in pts], [p.accelerations for p in pts], self.joint_range)
             self.reference.splice(traj, self.last_state_ns, self.tol_q, self.tol_qd, self.max_start_lag_ns)
@@ -233,7 +230,7 @@ class CtPdControllerNode(Node):
         """trajectory_status: what became of one joint_trajectory (module docstring)."""
         field, reason = (err.field, str(err)) if err is not None else ("", "")
         values = [KeyValue(key=k, value=v)
-                  for k, v in status_values(_ns(msg.header.stamp), len(msg.points), self.last_state_ns, field, reason)]
+                  for k, v in status_values(stamp_ns(msg.header.stamp), len(msg.points), self.last_state_ns, field, reason)]
         out = DiagnosticArray(status=[DiagnosticStatus(
             level=DiagnosticStatus.OK if err is None else DiagnosticStatus.WARN,
             name=f"{self.robot}/ct_pd_controller/trajectory", hardware_id=self.robot,

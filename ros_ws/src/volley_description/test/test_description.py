@@ -164,3 +164,15 @@ def test_bad_cell_file_raises(tmp_path, text):
     bad.write_text(text, encoding="utf-8")
     with pytest.raises(ValueError, match="not a cell description"):
         load_cell_params(bad)
+
+
+def test_wrap_angle_keeps_floats_floats_and_wraps_arrays_alike():
+    import math
+
+    from volley_description.kinematics import wrap_angle
+    a = np.array([-3 * math.pi, -math.pi, 0.0, math.pi, 2.5 * math.pi])
+    wrapped = wrap_angle(a)
+    assert isinstance(wrap_angle(3.5), float) and isinstance(wrapped, np.ndarray)
+    np.testing.assert_allclose(wrapped, [-math.pi, -math.pi, 0.0, -math.pi, 0.5 * math.pi], atol=1e-12)
+    assert [wrap_angle(float(v)) for v in a] == wrapped.tolist()
+    assert np.all((wrapped >= -math.pi) & (wrapped < math.pi))

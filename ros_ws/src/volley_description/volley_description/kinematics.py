@@ -6,7 +6,16 @@ paper's example motion (Sec. V-D) and of every hit request.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+
+def wrap_angle(a):
+    """``a`` (rad) wrapped into [-π, π): a float for a float, an array for an array."""
+    if isinstance(a, (float, int)):
+        return (a + math.pi) % (2 * math.pi) - math.pi
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 class PlanarArm:

@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from volley_description.kinematics import wrap_angle
+
 #: Marker positions in the puck frame (m). Radius 0.035 m puck; pairwise distances
 #: 24.7, 26.2, 31.8, 36.6, 39.3, 43.7 mm (all distinct, so no symmetric mis-labelling).
 DEFAULT_MARKERS = ((0.024, 0.0), (-0.006, 0.021), (-0.019, -0.008), (0.004, -0.017))
@@ -122,10 +124,6 @@ class MocapConfig:
 def rot(theta: float) -> np.ndarray:
     c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, -s], [s, c]])
-
-
-def wrap_angle(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def kabsch_2d(model: np.ndarray, observed: np.ndarray) -> tuple[float, np.ndarray, float]:

@@ -50,9 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-def wrap_angle(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+from volley_description.kinematics import wrap_angle
 
 
 # --- errors ------------------------------------------------------------------------------

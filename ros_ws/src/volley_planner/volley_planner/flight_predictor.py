@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from volley_description.kinematics import wrap_angle
+
 ROBOTS = ("left", "right")
 
 
@@ -396,7 +398,7 @@ class HittingRegion:
         q2 = self.arm.elbow_sign * np.arccos(np.clip(c2, -1.0, 1.0))
         q1 = np.arctan2(wy, wx) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
         q3 = phi - q1 - q2
-        q3 = (q3 + np.pi) % (2 * np.pi) - np.pi
+        q3 = wrap_angle(q3)
         q = np.stack([q1, q2, q3], axis=-1)
         ok = reach & np.all((q >= self.q_lo) & (q <= self.q_hi), axis=-1) & (np.abs(np.sin(q2)) >= self.min_sin_q2)
         return q, ok

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from volley_description.kinematics import wrap_angle
+
 from .flight_predictor import PuckState, contact_dwell
 
 
@@ -161,7 +163,7 @@ def solve_hit(puck: PuckState, v_out, p: ImpactParams, omega_d: float = 0.0, *,
     u_t = float(v @ t) - w * p.radius + 3.0 * j_t / p.stick     # slip s = -3 j_t / κ
     u = u_n * n + u_t * t
     phi = theta_n - side * math.pi / 2
-    phi = (phi + math.pi) % (2 * math.pi) - math.pi
+    phi = wrap_angle(phi)
     axis = np.array([math.cos(phi), math.sin(phi)])
     q = puck.position - p.radius * n
     centre = q - p.half_thickness * n - offset * axis

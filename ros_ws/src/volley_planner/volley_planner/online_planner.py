@@ -100,6 +100,7 @@ import numpy as np
 from .algorithm1 import (DT, EXECUTE, STOP, Algorithm1, Disturbance, HitContact, PlanningInput, PlanningResult,
                          ReturnToRest, TaskState)
 from volley_common import feasibility
+from volley_description.kinematics import wrap_angle
 from volley_common.hit_request import HitRequest
 from .sampled_loop import point_indices
 from .torque_bounds import TORQUE_BOUND_METHODS
@@ -143,7 +144,7 @@ class ReplanThresholds:
     time: float = 0.002
 
     def same(self, a: HitRequest, b: HitRequest) -> bool:
-        dphi = (a.x[2] - b.x[2] + math.pi) % (2 * math.pi) - math.pi
+        dphi = wrap_angle(a.x[2] - b.x[2])
         return (math.hypot(*(a.x[:2] - b.x[:2])) < self.position and abs(dphi) < self.angle
                 and math.hypot(*(a.xd[:2] - b.xd[:2])) < self.velocity
                 and abs(a.xd[2] - b.xd[2]) < self.angular_velocity and abs(a.t_hit - b.t_hit) < self.time)

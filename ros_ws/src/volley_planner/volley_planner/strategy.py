@@ -60,6 +60,7 @@ from typing import Sequence
 import numpy as np
 
 from volley_common.feasibility import StopKind
+from volley_description.kinematics import wrap_angle
 
 from .flight_predictor import FlightPrediction, FlightPredictor, HittingRegion, PuckState, contact_dwell
 from .arm_dynamics import ArmDynamics
@@ -515,7 +516,7 @@ class HitStrategy:
         term_db = np.zeros(sel.size)
         if self.db is not None and cfg.database_weight:
             dx = x_base[sel, None, :] - self.db[0][None]
-            dx[..., 2] = (dx[..., 2] + np.pi) % (2 * np.pi) - np.pi
+            dx[..., 2] = wrap_angle(dx[..., 2])
             dxd = xd_base[sel, None, :] - self.db[1][None]
             term_db = cfg.database_weight * np.min(self.k_c1 * np.sum(dxd ** 2, -1) + self.k_c2 * np.sum(dx ** 2, -1), 1)
             if cfg.max_database_distance > 0:
@@ -758,7 +759,7 @@ class RequestFilter:
                 return self._publish(now, res.plan, "the committed hit time no longer works", "issued")
             p = res.plan
             moved = (np.linalg.norm(p.x_base[:2] - c.x_base[:2]) > cfg.position_tolerance
-                     or abs(_wrap(p.x_base[2] - c.x_base[2])) > cfg.angle_tolerance
+                     or abs(wrap_angle(p.x_base[2] - c.x_base[2])) > cfg.angle_tolerance
                      or np.max(np.abs(p.xd_base - c.xd_base)) > cfg.velocity_tolerance
                      or abs(p.t_hit - c.t_hit) > cfg.t_window / 2)
             if not moved or now - self.last_publish < cfg.min_interval:
@@ -784,5 +785,3 @@ class RequestFilter:
         return FilterDecision(True, plan, why)
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi

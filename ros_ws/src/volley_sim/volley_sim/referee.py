@@ -218,6 +218,7 @@ import numpy as np
 
 from volley_common import feasibility
 # the cell's rule for puck names (MJCF names and ROS topic tokens): one source of truth
+from volley_description.kinematics import wrap_angle
 from volley_description.mjcf import DEFAULT_PUCKS, validate_pucks
 
 ROBOTS = ("left", "right")
@@ -402,7 +403,7 @@ def _between(a: PaddleSample, b: PaddleSample, u: float) -> PaddleSample:
     """Linear interpolation from ``a`` (u = 0) to ``b`` (u = 1); angles along the short way."""
     def lerp(p, q):
         return tuple(pi + u * (qi - pi) for pi, qi in zip(p, q))
-    x = lerp(a.x[:2], b.x[:2]) + (a.x[2] + u * _wrap(b.x[2] - a.x[2]),)
+    x = lerp(a.x[:2], b.x[:2]) + (a.x[2] + u * wrap_angle(b.x[2] - a.x[2]),)
     return PaddleSample(a.t + u * (b.t - a.t), x, lerp(a.xd, b.xd), lerp(a.centre, b.centre), lerp(a.axis, b.axis))
 
 
@@ -514,8 +515,6 @@ def _other(side: str) -> str:
     return "right" if side == "left" else "left"
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class _Track:
@@ -952,7 +951,7 @@ class _PuckGame:
     def _errors(s: PaddleSample, req) -> dict:
         x, xd = np.asarray(req.x, float), np.asarray(req.xd, float)
         return {"position_error_mm": 1e3 * math.hypot(s.x[0] - x[0], s.x[1] - x[1]),
-                "orientation_error": float(_wrap(s.x[2] - x[2])),
+                "orientation_error": float(wrap_angle(s.x[2] - x[2])),
                 "velocity_error": math.hypot(s.xd[0] - xd[0], s.xd[1] - xd[1]),
                 "angular_velocity_error": float(s.xd[2] - xd[2])}
 

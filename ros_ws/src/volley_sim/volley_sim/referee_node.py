@@ -50,15 +50,12 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell
-from volley_common.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_common.node_runtime import stamp_ns, ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
 from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 from volley_common.hit_request import HitRequestError, from_msg
 
 from .referee import DEFAULT_PUCKS, Referee, RefereeConfig, RefereeInputError, parse_feasibility, validate_pucks
 
-
-def _ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -231,7 +228,7 @@ class RefereeNode(Node):
                 raise RefereeInputError("pose.pose.position", "contains NaN or inf")
             if not all(math.isfinite(a) for a in (v.x, v.y)):
                 raise RefereeInputError("twist.twist.linear", "contains NaN or inf")
-            t = _ns(msg.header.stamp)
+            t = stamp_ns(msg.header.stamp)
             last = self.last_gt[puck]
             if last is not None and t <= last:
                 self.reversals[puck] += 1
@@ -274,7 +271,7 @@ class RefereeNode(Node):
         except RefereeInputError as err:
             self._reject(topic, err)
             return
-        t = _ns(msg.header.stamp) * 1e-9
+        t = stamp_ns(msg.header.stamp) * 1e-9
         self.ref.add_paddle(robot, t, q, qd)
         # the torque the sim applied over the step before (optional: effort may be empty)
         if len(msg.effort):
@@ -302,7 +299,7 @@ class RefereeNode(Node):
         except RefereeInputError as err:
             self._reject(topic, err)
             return
-        t = _ns(msg.header.stamp)
+        t = stamp_ns(msg.header.stamp)
         self.ref.add_set_state(t * 1e-9 if t else math.nan, p.x, p.y, v.x, v.y, w.z, puck=puck)
         self.accepted["set_state"] += 1
 
@@ -328,7 +325,7 @@ class RefereeNode(Node):
             tau = [msg.effort[names.index(n)] for n in want]
             if not all(math.isfinite(a) for a in tau):
                 raise RefereeInputError("effort", "contains NaN or inf")
-            self.ref.add_effort(robot, _ns(msg.header.stamp) * 1e-9, tau)
+            self.ref.add_effort(robot, stamp_ns(msg.header.stamp) * 1e-9, tau)
         except RefereeInputError as err:
             self._reject(topic, err)
             return
