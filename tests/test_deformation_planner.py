@@ -275,9 +275,9 @@ def test_infeasible_request_stops_and_malformed_one_is_rejected(ros_graph):
     assert v2["verdict"] == "stop" and "stale" in json.loads(v2["reasons"])[0]
     time.sleep(0.5)
     assert len(probe.trajectories) == 0, "an infeasible or stale request published a trajectory"
-    out = "\n".join(ros_graph.group.output(f"{ROBOT}/deformation_planner"))
-    assert "rejected hit_request: joint_names" in out and "stopped (infeasible)" in out
-    assert "stopped (stale)" in out
+    # the log reaches us through the process's pipe: on a loaded machine a line can lag
+    for text in ("rejected hit_request: joint_names", "stopped (infeasible)", "stopped (stale)"):
+        assert ros_graph.group.wait_for_output(f"{ROBOT}/deformation_planner", text, 10), text
     reports = ros_graph.group.stop()
     assert all(r.clean and r.returncode == 0 for r in reports), reports
     text = "\n".join(ros_graph.group.output(f"{ROBOT}/deformation_planner"))

@@ -245,7 +245,9 @@ def test_reset_restores_the_initial_state_and_time_goes_on(ros_graph, cell):
         np.testing.assert_allclose(ctl.positions[r][first_after], rest[r], atol=1e-4)
     puck = next(m for m in gt if ns(m.header.stamp) == first_after).pose.pose.position
     assert (puck.x, puck.y) == pytest.approx(tuple(params["puck"]["initial_position"]), abs=1e-4)
-    assert clock[-1] > t_before and np.all(np.diff(np.array(clock)) > 0), "reset moved /clock backwards"
+    # /clock comes every clock_period (10 ms): wait for one after the reset, then none went back
+    ros_graph.wait_until(lambda: clock[-1] > t_before, timeout=30, what="a /clock after the reset")
+    assert np.all(np.diff(np.array(clock)) > 0), "reset moved /clock backwards"
 
 
 def test_malformed_input_is_rejected_naming_the_field_and_the_sim_keeps_stepping(ros_graph, cell):
