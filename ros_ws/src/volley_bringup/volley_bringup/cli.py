@@ -14,7 +14,7 @@ import signal
 import sys
 import time
 
-from . import bag_cli, cells, container, render, report
+from . import bag_cli, cells, container, node_docs, render, report
 from .orchestration import (ExecutableNotFound, NodeSpec, ProcessGroup, WaitReason, allocate_domain_id,
                             format_exit_table, resolve_executable)
 
@@ -105,9 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one)")
     demo.set_defaults(func=cmd_demo)
 
-    bag_cli.register(sub)
-    render.register(sub)
-    report.register(sub)
+    for module in (bag_cli, node_docs, render, report):
+        module.register(sub)
     return parser
 
 

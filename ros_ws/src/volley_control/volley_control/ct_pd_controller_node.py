@@ -52,8 +52,8 @@ def _dur_ns(d) -> int:
 
 
 class CtPdControllerNode(Node):
-    def __init__(self):
-        super().__init__("ct_pd_controller")
+    def __init__(self, **node_options):
+        super().__init__("ct_pd_controller", **node_options)   # node_options: cli_args of volley docs
         p = self._declare_parameters()
         robot = p["robot"] or self.get_namespace().strip("/")
         if robot not in ROBOTS:

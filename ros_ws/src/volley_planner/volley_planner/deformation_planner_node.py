@@ -116,8 +116,8 @@ def tracking_error_from_msg(msg: JointState, joints: list[str]) -> TrackingError
 
 
 class DeformationPlannerNode(Node):
-    def __init__(self):
-        super().__init__("deformation_planner")
+    def __init__(self, **node_options):
+        super().__init__("deformation_planner", **node_options)   # node_options: cli_args of volley docs
         p = self._declare_parameters()
         robot = p["robot"] or self.get_namespace().strip("/")
         if robot not in ROBOTS:

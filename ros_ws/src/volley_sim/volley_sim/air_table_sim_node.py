@@ -72,8 +72,8 @@ FINAL_ACK_TIMEOUT = 3.0
 
 
 class AirTableSimNode(Node):
-    def __init__(self):
-        super().__init__("air_table_sim")
+    def __init__(self, **node_options):
+        super().__init__("air_table_sim", **node_options)   # node_options: cli_args of volley docs
         p = self._declare_parameters()
         self.sync_mode = p["sync_mode"]
         self.sim = AirTableSim(p["cell_file"] or None, robots=p["robots"], pucks=p["pucks"])
