@@ -24,8 +24,7 @@ def test_compose_puts_one_pucks_nodes_in_one_container_and_two_pucks_in_three():
     inside = [n for n in nodes if n.label in ("mocap_tracker", "left/hit_strategy", "puck_thrower", "referee")]
     assert [e["label"] for e in spec] == [n.label for n in inside]
     assert [e["ros_args"] for e in spec] == [n.ros_arguments() for n in inside]
-    juggle = container.compose(cells.cell_nodes("juggle") + [cells.cell_node(
-        "volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml")])
+    juggle = container.compose(cells.cell_nodes("juggle") + [cells.markers_node("juggle")])
     boxes = {n.label: [e["label"] for e in json.loads(open(n.arguments[0]).read())]
              for n in juggle if n.executable == "component_container"}
     assert boxes == {"container_puck": ["mocap_tracker", "left/hit_strategy", "right/hit_strategy", "puck_thrower"],

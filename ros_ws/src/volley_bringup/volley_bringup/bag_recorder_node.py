@@ -36,7 +36,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from rclpy.event_handler import SubscriptionEventCallbacks
 
 from volley_common.node_runtime import (ThrottledWarnings, cdr_stamp_ns, declare_read_only, float_range,
-                                             quiet_at_shutdown, run_node)
+                                        quiet_at_shutdown, run_node)
 
 from . import bags
 

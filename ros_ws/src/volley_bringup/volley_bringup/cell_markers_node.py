@@ -45,14 +45,14 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from volley_description import ROBOTS, load_cell, validate_pucks
 from volley_description.mjcf import puck_rgba
-from volley_common.node_runtime import stamp_ns, ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_common.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node,
+                                        stamp_ns)
 
 from .cell_geometry import FRAME, ROBOT_RGBA, Box, CellGeometry, Disc, GeometryInputError, HeldPath, decimate, path_end_ns
 
 STATIC_NAMESPACES = ("table", "boards", "net", "mounts")
 DYNAMIC_NAMESPACES = ("arms", "joints", "paddles", "puck", "predicted_path", "planned_path")
 ROBOT_ID = {r: i for i, r in enumerate(ROBOTS)}
-
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -65,7 +65,7 @@ def _rgba(c) -> ColorRGBA:
 
 class CellMarkersNode(Node):
     def __init__(self, **node_options):
-        super().__init__("cell_markers", **node_options)   # node_options: a component container's cli_args
+        super().__init__("cell_markers", **node_options)   # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         for r in p["robots"]:
             if r not in ROBOTS:

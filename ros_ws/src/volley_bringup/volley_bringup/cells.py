@@ -197,6 +197,13 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
     return _apply_overrides(nodes, overrides or {})
 
 
+def markers_node(scenario: str = "default") -> NodeSpec:
+    """The cell_markers node for ``scenario``'s pucks (``volley demo`` adds it to the cell)."""
+    pucks = PUCKS[scenario]
+    return cell_node("volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml",
+                     parameters={} if pucks == ("puck",) else {"pucks": list(pucks)})
+
+
 def _puck_ns(namespace: str, puck: str) -> str:
     """Namespace of a per-puck node: the first puck's nodes keep theirs (``/left/hit_strategy``),
     the others' get the puck's name below it (``/left/puck2/hit_strategy``, ``/puck2/mocap_tracker``),

@@ -165,14 +165,15 @@ def _node_output(group: ProcessGroup, spec: NodeSpec) -> list[str]:
     """The log lines of ``spec``'s node: its process's, or its own lines of its container's."""
     if spec.label in group.names:
         return group.output(spec.label)
-    return [line for name in group.names if name.startswith("container_") for line in group.output(name)
+    return [line for name in group.names if name.startswith(container.PREFIX) for line in group.output(name)
             if f"[{spec.fully_qualified_name}]" in line]
 
 
 def _add_compose_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compose", action="store_true",
-                        help="run the light nodes (trackers, strategies, throwers, referee, markers) in one "
-                             "component_container process instead of one process each (faster on few cores)")
+                        help="run the light nodes (trackers, strategies, throwers, referee, markers) in "
+                             "component_container processes, one per puck with two pucks, instead of one "
+                             "process each (faster on few cores)")
 
 
 def _add_cell_arguments(parser: argparse.ArgumentParser) -> None:
@@ -227,9 +228,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     overrides.setdefault(sim, {})["max_sim_time"] = float(args.sim_time)
     overrides["referee"] = {"summary_file": str(summary_file)}
     nodes = cells.cell_nodes(args.scenario, sync="lockstep", overrides=overrides)
-    pucks = cells.PUCKS[args.scenario]
-    nodes.append(cells.cell_node("volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml",
-                                 parameters={} if pucks == ("puck",) else {"pucks": list(pucks)}))
+    nodes.append(cells.markers_node(args.scenario))
     cell = list(nodes)
     if args.compose:
         nodes = container.compose(nodes)

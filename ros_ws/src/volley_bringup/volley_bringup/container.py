@@ -14,11 +14,9 @@ SPEC.json: a list of {"class": "module:Class", "label": str, "ros_args": [...]}.
 """
 from __future__ import annotations
 
-import hashlib
 import importlib
 import json
 import sys
-import tempfile
 from pathlib import Path
 
 #: (package, executable) -> the node class a container can load
@@ -31,6 +29,12 @@ COMPOSABLE = {
 }
 
 
+#: a container's process label: PREFIX + its group
+PREFIX = "container_"
+#: composable nodes that follow every puck, not one
+CELL_WIDE = ("referee", "cell_markers")
+
+
 def group_of(node, pucks: set) -> str:
     """Which container a composable node goes to. With one puck, one container for all. With
     more, one per puck (its tracker, strategies and thrower follow that puck's 1 kHz ground
@@ -39,7 +43,7 @@ def group_of(node, pucks: set) -> str:
     returned nothing (bench/cell_rtf.py --scenario juggle, config composed)."""
     if len(pucks) < 2:
         return "cell"
-    if node.executable in ("referee", "cell_markers"):
+    if node.executable in CELL_WIDE:
         return "referee"
     return _puck(node)
 
@@ -53,27 +57,23 @@ def compose(nodes: list) -> list:
     :func:`group_of` (itself a NodeSpec, labelled ``container_<group>``); a group of one node
     and the nodes that are not composable stay as they are."""
     composable = [n for n in nodes if (n.package, n.executable) in COMPOSABLE]
-    pucks = {_puck(n) for n in composable if n.executable != "referee" and n.executable != "cell_markers"}
+    pucks = {_puck(n) for n in composable if n.executable not in CELL_WIDE}
     groups: dict[str, list] = {}
     for n in composable:
         groups.setdefault(group_of(n, pucks), []).append(n)
     containers, inside = [], []
     for group, members in groups.items():
         if len(members) > 1:
-            containers.append(_container(f"container_{group}", members))
+            containers.append(_container(PREFIX + group, members))
             inside += members
     return [n for n in nodes if n not in inside] + containers
 
 
 def _container(name: str, members: list):
-    from .orchestration import NodeSpec
+    from .orchestration import NodeSpec, content_file
     spec = [{"class": COMPOSABLE[(n.package, n.executable)], "label": n.label, "ros_args": n.ros_arguments()}
             for n in members]
-    text = json.dumps(spec, indent=1, sort_keys=True)
-    folder = Path(tempfile.gettempdir()) / "volley_params"
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{name}_{hashlib.sha1(text.encode()).hexdigest()[:16]}.json"
-    path.write_text(text, encoding="utf-8")
+    path = content_file(json.dumps(spec, indent=1, sort_keys=True), ".json", prefix=f"{name}_")
     return NodeSpec("volley_bringup", "component_container", name, arguments=[str(path)],
                     required=any(n.required for n in members))
 

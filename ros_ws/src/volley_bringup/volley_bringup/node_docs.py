@@ -26,8 +26,7 @@ TYPES = {1: "bool", 2: "int", 3: "double", 4: "string", 5: "byte[]", 6: "bool[]"
 def documented_nodes() -> list:
     """One NodeSpec per distinct node executable, as the juggle cell configures it."""
     from . import cells
-    nodes = cells.cell_nodes("juggle") + [cells.cell_node("volley_bringup", "cell_markers", "cell_markers",
-                                                          params_file="cell_markers.yaml")]
+    nodes = cells.cell_nodes("juggle") + [cells.markers_node("juggle")]
     seen, out = set(), []
     for n in nodes:
         if (n.package, n.executable) not in seen:

@@ -99,14 +99,20 @@ class NodeSpec:
         a dict in ``parameters=``. The path is a hash of the content: same spec, same file."""
         text = yaml.safe_dump({self.fully_qualified_name: {"ros__parameters": dict(self.parameters)}},
                               default_flow_style=False, sort_keys=True)
-        folder = Path(tempfile.gettempdir()) / "volley_params"
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"{hashlib.sha1(text.encode()).hexdigest()[:16]}.yaml"
-        if not path.exists():
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(text, encoding="utf-8")
-            tmp.replace(path)
-        return path
+        return content_file(text, ".yaml")
+
+
+def content_file(text: str, suffix: str, prefix: str = "") -> Path:
+    """``text`` in a file named by its hash under the temp folder's ``volley_params/`` (same
+    text, same file; written atomically, so a process reading it never sees half of it)."""
+    folder = Path(tempfile.gettempdir()) / "volley_params"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{prefix}{hashlib.sha1(text.encode()).hexdigest()[:16]}{suffix}"
+    if not path.exists():
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    return path
 
 
 def _absolute_namespace(namespace: str) -> str:

@@ -60,7 +60,6 @@ class RenderError(ValueError):
     """The bag cannot be rendered (missing topics, not a bag, bad options)."""
 
 
-
 # ------------------------------------------------------------------------------ the bag
 @dataclass
 class Series:

@@ -76,9 +76,8 @@ from typing import Callable
 
 import numpy as np
 
-from volley_common.node_runtime import stamp_ns
-
 from volley_common import feasibility
+from volley_common.node_runtime import stamp_ns
 
 from .bags import CdrDecoder
 
@@ -135,7 +134,6 @@ def puck_names(topics) -> list[str]:
 def prediction_topic(robot: str, puck: str) -> str:
     """``/<robot>/puck_prediction`` for the first puck, ``/<robot>/<puck>/puck_prediction`` else."""
     return f"/{robot}/puck_prediction" if puck == FIRST_PUCK else f"/{robot}/{puck}/puck_prediction"
-
 
 
 def _s(stamp) -> float:

@@ -141,7 +141,7 @@ def quiet_at_shutdown(callback):
 
 
 def stamp_ns(stamp) -> int:
-    """A builtin_interfaces/Time (rclpy's or rosbags') as integer ns."""
+    """A builtin_interfaces/Time or Duration (rclpy's or rosbags') as integer ns."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 

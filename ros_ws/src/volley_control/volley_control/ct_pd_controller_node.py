@@ -38,22 +38,17 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_common.node_runtime import (stamp_ns, ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
-                                             quiet_at_shutdown, realtime_parameters, run_node, stream_qos)
+from volley_common.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
+                                        quiet_at_shutdown, realtime_parameters, run_node, stamp_ns, stream_qos)
 from volley_common.trajectory_status import status_values
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
 from .reference import Reference, TrajectoryError, build_trajectory, move_to
 
 
-
-def _dur_ns(d) -> int:
-    return d.sec * 1_000_000_000 + d.nanosec
-
-
 class CtPdControllerNode(Node):
     def __init__(self, **node_options):
-        super().__init__("ct_pd_controller", **node_options)   # node_options: cli_args of volley docs
+        super().__init__("ct_pd_controller", **node_options)   # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         robot = p["robot"] or self.get_namespace().strip("/")
         if robot not in ROBOTS:
@@ -213,7 +208,7 @@ class CtPdControllerNode(Node):
                 raise TrajectoryError("joint_states", "no joint state received yet: nothing to splice onto")
             pts = msg.points
             traj = build_trajectory(self.joint_names, msg.joint_names, stamp_ns(msg.header.stamp),
-                                    [_dur_ns(p.time_from_start) for p in pts], [p.positions for p in pts],
+                                    [stamp_ns(p.time_from_start) for p in pts], [p.positions for p in pts],
                                     [p.velocities for p in pts], [p.accelerations for p in pts], self.joint_range)
             self.reference.splice(traj, self.last_state_ns, self.tol_q, self.tol_qd, self.max_start_lag_ns)
         except TrajectoryError as err:

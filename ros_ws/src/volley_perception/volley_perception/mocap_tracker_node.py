@@ -45,7 +45,7 @@ from sensor_msgs.msg import JointState
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.mjcf import PUCK_NAME
 from volley_common.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown,
-                                             run_node, take_newest, unspun_helper_node)
+                                        run_node, take_newest, unspun_helper_node)
 from volley_common.node_runtime import cdr_stamp_ns as raw_stamp_ns
 
 from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
@@ -71,7 +71,7 @@ class InputError(ValueError):
 
 class MocapTrackerNode(Node):
     def __init__(self, **node_options):
-        super().__init__("mocap_tracker", **node_options)   # node_options: a component container's cli_args
+        super().__init__("mocap_tracker", **node_options)   # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         if not PUCK_NAME.fullmatch(p["puck"]):
             raise ValueError(f"parameter puck: {p['puck']!r} is not a puck name of the form [a-z][a-z0-9_]*")

@@ -58,7 +58,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJ
 
 from volley_description import ROBOTS, joint_names, load_cell, validate_pucks
 from volley_common.node_runtime import (ThrottledWarnings, cdr_stamp_ns, declare_read_only, float_range,
-                                             quiet_at_shutdown, run_node, take_newest, unspun_helper_node)
+                                        quiet_at_shutdown, run_node, stamp_ns, take_newest, unspun_helper_node)
+from volley_common.feasibility import StopKind
 from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 
 from .algorithm1 import EXECUTE, Algorithm1, Disturbance
@@ -117,7 +118,7 @@ def tracking_error_from_msg(msg: JointState, joints: list[str]) -> TrackingError
 
 class DeformationPlannerNode(Node):
     def __init__(self, **node_options):
-        super().__init__("deformation_planner", **node_options)   # node_options: cli_args of volley docs
+        super().__init__("deformation_planner", **node_options)   # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         robot = p["robot"] or self.get_namespace().strip("/")
         if robot not in ROBOTS:
@@ -325,7 +326,7 @@ class DeformationPlannerNode(Node):
         self._error_raw = taken
 
     def _on_clock(self, msg: ClockMsg) -> None:
-        self._clock_ns = max(self._clock_ns, msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+        self._clock_ns = max(self._clock_ns, stamp_ns(msg.clock))
 
     @quiet_at_shutdown
     def _on_clock_tick(self, msg: ClockMsg) -> None:
@@ -409,7 +410,7 @@ class DeformationPlannerNode(Node):
             self.get_logger().info(f"plan {d.plan_id}: {d.message}; {len(traj.points)} points from "
                                    f"t={d.t_start:.3f} s, hit t={req.t_hit:.3f} s, end t={d.t_final:.3f} s")
         else:
-            if d.kind == "stale":
+            if d.kind == StopKind.STALE:
                 self.rejected["points[0].time_from_start (stale)"] += 1
             self._warn(f"stop:{d.kind}", f"plan {d.plan_id} stopped ({d.kind}): {d.reasons[0]}")
 
@@ -463,7 +464,7 @@ class DeformationPlannerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         v = self.counter_values()
-        trouble = bool(self.rejected) or any(self.online.counts[k] for k in ("late", "compute_budget", "refused"))
+        trouble = bool(self.rejected) or any(self.online.counts[k] for k in (StopKind.LATE, StopKind.COMPUTE_BUDGET, "refused"))
         st = DiagnosticStatus(level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
                               name=f"{self.robot}/deformation_planner", hardware_id="volley_cell",
                               message="counters since start",

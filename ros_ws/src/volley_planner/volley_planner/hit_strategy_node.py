@@ -49,7 +49,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, load_cell, validate_pucks
-from volley_common.node_runtime import ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_common.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node,
+                                        stamp_ns)
 from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstimator
 
 from volley_common import feasibility, hit_request
@@ -66,7 +67,7 @@ def prediction_topic(robot: str, puck: str) -> str:
 
 class HitStrategyNode(Node):
     def __init__(self, **node_options):
-        super().__init__("hit_strategy", **node_options)   # node_options: a component container's cli_args
+        super().__init__("hit_strategy", **node_options)   # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         robot = p["robot"] or self.get_namespace().strip("/")
         if robot not in ROBOTS:
@@ -285,7 +286,7 @@ class HitStrategyNode(Node):
         if not all(math.isfinite(v) for v in q) or abs(math.sqrt(sum(v * v for v in q)) - 1.0) > 1e-3:
             self._reject("pose.orientation", f"not a finite unit quaternion: {q}")
             return
-        t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        t_ns = stamp_ns(msg.header.stamp)
         yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
         try:
             outcome = self.estimator.update(t_ns, msg.pose.position.x, msg.pose.position.y, yaw)

@@ -97,11 +97,12 @@ from typing import Callable
 
 import numpy as np
 
+from volley_common.feasibility import CertifiedBounds, FeasibilityRecord, StopKind, Verdict, encode
+from volley_common.hit_request import HitRequest
+from volley_description.kinematics import wrap_angle
+
 from .algorithm1 import (DT, EXECUTE, STOP, Algorithm1, Disturbance, HitContact, PlanningInput, PlanningResult,
                          ReturnToRest, TaskState)
-from volley_common import feasibility
-from volley_description.kinematics import wrap_angle
-from volley_common.hit_request import HitRequest
 from .sampled_loop import point_indices
 from .torque_bounds import TORQUE_BOUND_METHODS
 
@@ -320,15 +321,15 @@ class Decision:
         if self.result is None:
             return f"stop ({self.kind}): " + "; ".join(self.reasons)
         s = self.result.summary()
-        return s if self.kind in (EXECUTE, "infeasible", "compute_budget") else f"stop ({self.kind}): {self.reasons[0]}; {s}"
+        return s if self.kind in (EXECUTE, StopKind.INFEASIBLE, StopKind.COMPUTE_BUDGET) else f"stop ({self.kind}): {self.reasons[0]}; {s}"
 
-    def feasibility_record(self) -> feasibility.FeasibilityRecord:
+    def feasibility_record(self) -> FeasibilityRecord:
         """This decision as the /<robot>/feasibility contract's record (``bounds`` only on
         execute: the certified commanded-torque enclosure and the |e|, |ė| bounds per interval,
         eq. 30, with the sampled loop's own error where Algorithm 1 models it)."""
         r, ok = self.result, self.verdict == EXECUTE
-        rec = feasibility.FeasibilityRecord(
-            str(self.plan_id), feasibility.Verdict(self.verdict), None if ok else feasibility.StopKind(self.kind),
+        rec = FeasibilityRecord(
+            str(self.plan_id), Verdict(self.verdict), None if ok else StopKind(self.kind),
             bound_method=self.bound_method, compute_time_ms=self.compute_time * 1e3,
             t_request=self.request.t_request, t_start=self.t_start, t_hit=self.request.t_hit, t_final=self.t_final,
             reasons=[] if ok else list(self.reasons),
@@ -338,13 +339,12 @@ class Decision:
             b = r.bounds
             rec.motion_id, rec.return_scale = r.motion_id or "", r.return_scale
             rec.min_margin = [float(v) for v in r.min_margin]
-            rec.bounds = feasibility.CertifiedBounds(b.grid_times, b.tau.lo, b.tau.hi, np.asarray(b.e_total),
-                                                     np.asarray(b.ed_total))
+            rec.bounds = CertifiedBounds(b.grid_times, b.tau.lo, b.tau.hi, np.asarray(b.e_total), np.asarray(b.ed_total))
         return rec
 
     def feasibility_values(self) -> list[tuple[str, str]]:
         """The KeyValues of /<robot>/feasibility (volley_common.feasibility.encode)."""
-        return feasibility.encode(self.feasibility_record())
+        return encode(self.feasibility_record())
 
 
 def hit_contact(phi: float, cfg: OnlineConfig) -> HitContact | None:
@@ -387,8 +387,7 @@ class OnlinePlanner:
         self.pending: HitRequest | None = None      # the next hit, while the active one is ahead
         self.held: HitRequest | None = None         # waits for the controller's answer to the active plan
         self.plan_counter = 0
-        self.counts = {k: 0 for k in ("requests", EXECUTE, "infeasible", "compute_budget", "stale", "late",
-                                      "no_controller", IGNORED, QUEUED, HELD, "refused")}
+        self.counts = {k: 0 for k in ("requests", EXECUTE, *StopKind, IGNORED, QUEUED, HELD, "refused")}
         # published plans awaiting the controller's answer, in publication order:
         # (start_ns, points, plan, sim time of publication)
         self._unanswered: deque = deque(maxlen=64)
@@ -506,7 +505,7 @@ class OnlinePlanner:
         if self.held is not None and self.held.puck == req.puck:
             self.held = None             # this newer request for the same puck replaces it
         self.plan_counter += 1
-        d = Decision(STOP, "stale", req, plan_id=self.plan_counter, bound_method=cfg.bound_method, t_now=now,
+        d = Decision(STOP, StopKind.STALE, req, plan_id=self.plan_counter, bound_method=cfg.bound_method, t_now=now,
                      wall_received=w0, displaced=self._takes_over(req, now))
         earliest = now + cfg.compute_budget
         if not req.t_hit > earliest:
@@ -564,7 +563,7 @@ class OnlinePlanner:
         res = self.planner.plan(inp)
         d.result = res
         if not res.feasible:
-            d.kind = "compute_budget" if any(r.bound == "compute_budget" for r in res.reasons) else "infeasible"
+            d.kind = StopKind.COMPUTE_BUDGET if any(r.bound == "compute_budget" for r in res.reasons) else StopKind.INFEASIBLE
             d.reasons = [str(r) for r in res.reasons] or ["Algorithm 1 found no feasible motion"]
             return self._finish(d)
         d.verdict, d.kind = EXECUTE, EXECUTE
@@ -583,13 +582,13 @@ class OnlinePlanner:
         if not controller_listening:
             # Published into the void the motion would not run, yet the planner would deform
             # the next request from it: not a plan then (DDS discovery not done, controller down).
-            d.verdict, d.kind, d.trajectory = STOP, "no_controller", None
+            d.verdict, d.kind, d.trajectory = STOP, StopKind.NO_CONTROLLER, None
             d.reasons = ["no controller subscribed to joint_trajectory: the motion would not be executed"]
             return self._finish(d)
         elapsed = self.wall() - d.wall_received
         sim = d.t_now + elapsed * cfg.max_real_time_factor if latest_sim_time is None else latest_sim_time
         if d.t_start - sim < cfg.min_start_lead:
-            d.verdict, d.kind, d.trajectory = STOP, "late", None
+            d.verdict, d.kind, d.trajectory = STOP, StopKind.LATE, None
             d.reasons = [f"late: start time {d.t_start:.4f} s is not {cfg.min_start_lead * 1e3:.1f} ms ahead of the "
                          f"sim time {sim:.4f} s after {elapsed * 1e3:.2f} ms of computing (compute budget "
                          f"{cfg.compute_budget * 1e3:.1f} ms)"]
@@ -690,7 +689,7 @@ class OnlinePlanner:
         return d
 
     def _finish(self, d: Decision) -> Decision:
-        if d.verdict == STOP and d.kind in ("infeasible", "stale"):
+        if d.verdict == STOP and d.kind in (StopKind.INFEASIBLE, StopKind.STALE):
             self.last_stopped = d.request       # time cannot cure these: do not plan them again
         return self._count(d)
 

@@ -51,14 +51,11 @@ from std_srvs.srv import Trigger
 
 from volley_description import joint_names, validate_pucks
 from volley_common.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
-                                             quiet_at_shutdown, realtime_parameters, run_node, spin_once, stream_qos)
+                                        quiet_at_shutdown, realtime_parameters, run_node, spin_once, stamp_ns,
+                                        stream_qos)
 
 from .command_cycle import CommandAges
 from .sim_core import AirTableSim, CommandError, PuckState
-
-
-def _stamp_ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -73,7 +70,7 @@ FINAL_ACK_TIMEOUT = 3.0
 
 class AirTableSimNode(Node):
     def __init__(self, **node_options):
-        super().__init__("air_table_sim", **node_options)   # node_options: cli_args of volley docs
+        super().__init__("air_table_sim", **node_options)   # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         self.sync_mode = p["sync_mode"]
         self.sim = AirTableSim(p["cell_file"] or None, robots=p["robots"], pucks=p["pucks"])
@@ -201,7 +198,7 @@ class AirTableSimNode(Node):
         topic = self.cmd_topic[robot]
         try:
             tau = self.sim.parse_effort(robot, msg.name, msg.effort)
-            stamp = _stamp_ns(msg.header.stamp)
+            stamp = stamp_ns(msg.header.stamp)
             now = self.sim.time_ns
             if self.sync_mode == "lockstep":
                 if stamp == self.last_cmd_ns[robot] and stamp < now:

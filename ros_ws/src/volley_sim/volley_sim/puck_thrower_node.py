@@ -32,7 +32,7 @@ from rclpy.serialization import deserialize_message
 
 from volley_description import load_cell
 from volley_description.mjcf import PUCK_NAME
-from volley_common.node_runtime import fast_subscription, float_range, quiet_at_shutdown, run_node
+from volley_common.node_runtime import fast_subscription, float_range, quiet_at_shutdown, run_node, stamp_ns
 
 from volley_description import validate_pucks
 
@@ -50,7 +50,7 @@ def _range(p: dict, name: str, lo: float, hi: float) -> tuple[float, float]:
 
 class PuckThrowerNode(Node):
     def __init__(self, **node_options):
-        super().__init__("puck_thrower", **node_options)   # node_options: a component container's cli_args
+        super().__init__("puck_thrower", **node_options)   # node_options: cli_args etc. (container, volley docs)
 
         specs = {
             "target": ("left", ParameterDescriptor(description="robot to throw at: left, right or alternate",
@@ -178,7 +178,7 @@ class PuckThrowerNode(Node):
 
     @quiet_at_shutdown
     def _on_truth(self, msg: Odometry) -> None:
-        t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        t = stamp_ns(msg.header.stamp)
         if t <= self.last_stamp_ns:
             return  # a repeated or reordered ground-truth stamp: nothing new to decide on
         self.last_stamp_ns = t

@@ -217,8 +217,8 @@ from dataclasses import dataclass, field, asdict
 import numpy as np
 
 from volley_common import feasibility
-# the cell's rule for puck names (MJCF names and ROS topic tokens): one source of truth
 from volley_description.kinematics import wrap_angle
+# the cell's rule for puck names (MJCF names and ROS topic tokens): one source of truth
 from volley_description.mjcf import DEFAULT_PUCKS, validate_pucks
 
 ROBOTS = ("left", "right")
@@ -513,8 +513,6 @@ def _half(x: float) -> str:
 
 def _other(side: str) -> str:
     return "right" if side == "left" else "left"
-
-
 
 
 class _Track:

@@ -50,12 +50,12 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell
-from volley_common.node_runtime import stamp_ns, ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node
+from volley_common.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node,
+                                        stamp_ns)
 from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 from volley_common.hit_request import HitRequestError, from_msg
 
 from .referee import DEFAULT_PUCKS, Referee, RefereeConfig, RefereeInputError, parse_feasibility, validate_pucks
-
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -110,7 +110,7 @@ _CONFIG_DOC = {
 
 class RefereeNode(Node):
     def __init__(self, **node_options):
-        super().__init__("referee", **node_options)   # node_options: a component container's cli_args
+        super().__init__("referee", **node_options)   # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         self.p = p
         robots = list(p["robots"])
