@@ -59,7 +59,7 @@ $(STAMPS)/build: $(STAMPS)/venv $(SRC_FILES) | $(STAMPS)/debs
 	@touch $@
 
 check: build
-	$(ENV) && ruff check . && python -m pytest -q -p no:cacheprovider checks
+	$(ENV) && ruff check . && ruff format --check . && python -m pytest -q -p no:cacheprovider checks
 
 unit: build
 	$(ENV) && python -m pytest -q -m "not slow" $(WS)/src/*/test

@@ -5,6 +5,7 @@ middleware's cost rather than a control law's.
 
     python bench/answering_controller.py left --ros-args ...
 """
+
 import sys
 
 import numpy as np

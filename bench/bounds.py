@@ -20,6 +20,7 @@ laws inside the assumed interval, bounds_validation.disturbance_laws) gives the 
 and the deviation bound - true maximum in Nm (Fig. 17b). Prints medians and ratios; writes
 bench/results/bounds.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,8 +41,12 @@ except ImportError:  # plain source tree
 
 from volley_description import load_cell  # noqa: E402
 from volley_planner.arm_dynamics import ArmDynamics  # noqa: E402
-from volley_planner.bounds_validation import (disturbance_laws, paper_like_motion, sample_true_motion,  # noqa: E402
-                                              simulate_ct_pd)
+from volley_planner.bounds_validation import (
+    disturbance_laws,
+    paper_like_motion,
+    sample_true_motion,  # noqa: E402
+    simulate_ct_pd,
+)
 from volley_planner.kinematic_bounds import OriginalBounds, kinematic_bounds  # noqa: E402
 from volley_planner.torque_bounds import TORQUE_BOUND_METHODS, Disturbance, PDGains  # noqa: E402
 
@@ -59,7 +64,7 @@ def main(argv=None) -> int:
     cell = load_cell()
     arm, dyn, gains = cell.kinematics(), ArmDynamics.from_cell(cell), PDGains()
     motion = paper_like_motion()
-    original = OriginalBounds.precompute(motion.original, subdivisions=2)      # offline (eq. 19)
+    original = OriginalBounds.precompute(motion.original, subdivisions=2)  # offline (eq. 19)
     dist = Disturbance(tau_dist=TAU_DIST)
     grids = [motion.deformation_grid]
     kin = kinematic_bounds(arm, original, motion.spline, extra_grids=grids)
@@ -73,8 +78,8 @@ def main(argv=None) -> int:
 
     jobs = {"kinematic": run_kinematic, "sampled": run_sampled}
     for name, fn in TORQUE_BOUND_METHODS.items():
-        jobs[name] = (lambda f: (lambda: f(kin, dyn, gains, dist)))(fn)
-    for fn in jobs.values():                               # warm-up (caches, first-call costs)
+        jobs[name] = (lambda f: lambda: f(kin, dyn, gains, dist))(fn)
+    for fn in jobs.values():  # warm-up (caches, first-call costs)
         fn()
     times = {name: [] for name in jobs}
     order = list(jobs)
@@ -87,47 +92,67 @@ def main(argv=None) -> int:
 
     med = {k: float(np.median(v)) for k, v in times.items()}
     q = {k: [float(np.percentile(v, 25)), float(np.percentile(v, 75))] for k, v in times.items()}
-    print(f"bounds of the paper-like motion: {kin.grid.n_intervals} intervals, |tau_dist| <= {TAU_DIST} Nm, "
-          f"{args.repeats} repetitions (median, [25 %, 75 %])")
+    print(
+        f"bounds of the paper-like motion: {kin.grid.n_intervals} intervals, |tau_dist| <= {TAU_DIST} Nm, "
+        f"{args.repeats} repetitions (median, [25 %, 75 %])"
+    )
     for k in jobs:
-        print(f"  {k:10s} {med[k] * 1e6:9.1f} us  [{q[k][0] * 1e6:8.1f}, {q[k][1] * 1e6:8.1f}]  "
-              f"= {med[k] / med['mixed']:5.2f} x mixed")
+        print(
+            f"  {k:10s} {med[k] * 1e6:9.1f} us  [{q[k][0] * 1e6:8.1f}, {q[k][1] * 1e6:8.1f}]  "
+            f"= {med[k] / med['mixed']:5.2f} x mixed"
+        )
     ok = med["mixed"] < GOAL_MIXED_S
-    print(f"  goal: mixed bounds for the whole motion < 1 ms median: {'met' if ok else 'NOT met'} "
-          f"({med['mixed'] * 1e3:.3f} ms); kinematic + mixed = {(med['kinematic'] + med['mixed']) * 1e3:.3f} ms; "
-          f"sampled point check / mixed = {med['sampled'] / med['mixed']:.2f}")
+    print(
+        f"  goal: mixed bounds for the whole motion < 1 ms median: {'met' if ok else 'NOT met'} "
+        f"({med['mixed'] * 1e3:.3f} ms); kinematic + mixed = {(med['kinematic'] + med['mixed']) * 1e3:.3f} ms; "
+        f"sampled point check / mixed = {med['sampled'] / med['mixed']:.2f}"
+    )
 
     # tightness against closed-loop runs with disturbances inside the interval
-    res = simulate_ct_pd(arm, dyn, motion.deformed, disturbance_laws(TAU_DIST, args.repeats, seed=args.seed),
-                         args.repeats, gains)
-    true_max = np.abs(res.tau).max(axis=0)                       # (runs, 3)
+    res = simulate_ct_pd(
+        arm, dyn, motion.deformed, disturbance_laws(TAU_DIST, args.repeats, seed=args.seed), args.repeats, gains
+    )
+    true_max = np.abs(res.tau).max(axis=0)  # (runs, 3)
     k = kin.grid.interval_of(res.t)
     tight, dev, contained = {}, {}, {}
     for name, fn in TORQUE_BOUND_METHODS.items():
         tb = fn(kin, dyn, gains, dist)
-        bound = tb.tau.mag.max(axis=0)                           # (3,)
+        bound = tb.tau.mag.max(axis=0)  # (3,)
         tight[name] = np.median(bound[None, :] / true_max, axis=0).tolist()
         dev[name] = np.median(bound[None, :] - true_max, axis=0).tolist()
-        contained[name] = bool(np.all((res.tau >= tb.tau.lo[k][:, None] - 1e-9)
-                                      & (res.tau <= tb.tau.hi[k][:, None] + 1e-9))
-                               and np.all(np.abs(res.e) <= tb.e[k][:, None] * (1 + 1e-6) + 1e-12))
-    print(f"tightness over {args.repeats} closed-loop runs: bound / true max |tau_i| (median), "
-          "deviation bound - true max [Nm]")
+        contained[name] = bool(
+            np.all((res.tau >= tb.tau.lo[k][:, None] - 1e-9) & (res.tau <= tb.tau.hi[k][:, None] + 1e-9))
+            and np.all(np.abs(res.e) <= tb.e[k][:, None] * (1 + 1e-6) + 1e-12)
+        )
+    print(
+        f"tightness over {args.repeats} closed-loop runs: bound / true max |tau_i| (median), "
+        "deviation bound - true max [Nm]"
+    )
     print("  method       j1     j2     j3      dev j1  dev j2  dev j3   contained")
     for name in TORQUE_BOUND_METHODS:
-        print(f"  {name:9s} " + " ".join(f"{v:6.2f}" for v in tight[name]) + "   "
-              + " ".join(f"{v:7.2f}" for v in dev[name]) + f"   {contained[name]}")
+        print(
+            f"  {name:9s} "
+            + " ".join(f"{v:6.2f}" for v in tight[name])
+            + "   "
+            + " ".join(f"{v:7.2f}" for v in dev[name])
+            + f"   {contained[name]}"
+        )
     print(f"  true max |tau| (median over runs): {np.median(true_max, axis=0).round(3).tolist()} Nm")
 
     out = {
         "motion": {"n_intervals": int(kin.grid.n_intervals), "t_hit": motion.t_hit, "t_final": motion.t_final},
-        "tau_dist": TAU_DIST, "repeats": args.repeats,
+        "tau_dist": TAU_DIST,
+        "repeats": args.repeats,
         "time_s": {"median": med, "iqr": q, "all": {k: list(map(float, v)) for k, v in times.items()}},
         "ratio_to_mixed": {k: med[k] / med["mixed"] for k in med},
         "goal_mixed_below_1ms": ok,
-        "tightness_median": tight, "deviation_median_Nm": dev, "closed_loop_contained": contained,
+        "tightness_median": tight,
+        "deviation_median_Nm": dev,
+        "closed_loop_contained": contained,
         "true_max_tau_median": np.median(true_max, axis=0).tolist(),
-        "python": sys.version.split()[0], "numpy": np.__version__, "machine": platform.machine(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "machine": platform.machine(),
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1))

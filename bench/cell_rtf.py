@@ -24,6 +24,7 @@ medians, each configuration's RTF as a ratio of ``previous`` in the same mode, a
 share per node; writes bench/results/cell_rtf.json. ``--hog``: a bounded busy loop at nice 0
 on every core beside the cell (``hog.py``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,8 +51,10 @@ CONFIGS = {
     "previous": {"air_table_sim": {"clock_period": 0.001}},
     "current": {},
     "rt50": {"air_table_sim": dict(RT), "left/ct_pd_controller": dict(RT), "right/ct_pd_controller": dict(RT)},
-    "rt50_cpu1": {label: {**RT, "cpu_affinity": [LAST_CPU]}
-                  for label in ("air_table_sim", "left/ct_pd_controller", "right/ct_pd_controller")},
+    "rt50_cpu1": {
+        label: {**RT, "cpu_affinity": [LAST_CPU]}
+        for label in ("air_table_sim", "left/ct_pd_controller", "right/ct_pd_controller")
+    },
     "composed": {},
 }
 COMPOSED = {"composed"}
@@ -80,8 +83,15 @@ def run(scenario: str, mode: str, config: str, sim_time: float, record: bool, ti
     if config in COMPOSED:
         nodes = container.compose(nodes)
     if record:
-        nodes.append(cells.cell_node("volley_bringup", "bag_recorder", "bag_recorder",
-                                     params_file="bag_recorder.yaml", parameters={"output": str(tmp / "bag")}))
+        nodes.append(
+            cells.cell_node(
+                "volley_bringup",
+                "bag_recorder",
+                "bag_recorder",
+                params_file="bag_recorder.yaml",
+                parameters={"output": str(tmp / "bag")},
+            )
+        )
     domain = allocate_domain_id()
     try:
         with ProcessGroup(domain, echo=False) as group:
@@ -108,22 +118,33 @@ def _parse(line: str, referee: dict, cpu: dict) -> dict:
     m = SUMMARY.search(line)
     per_step = {k: int(v) for k, v in re.findall(r"(physics|publish|wait\+callbacks)=(\d+)", line)}
     missed = {r: int(n) for r, n in re.findall(r"'(left|right)': (\d+)", line.split("missed commands=")[1][:60])}
-    lat = {r: (int(a), int(b)) for r, a, b in re.findall(r"(left|right): age [^;]*; latency p50 (\d+) us p99 (\d+) us",
-                                                         line)}
+    lat = {
+        r: (int(a), int(b))
+        for r, a, b in re.findall(r"(left|right): age [^;]*; latency p50 (\d+) us p99 (\d+) us", line)
+    }
     torque = referee["torque"]
     robots = [r for r in ("left", "right") if r in torque]
-    return {"rtf": float(m.group(4)), "steps": int(m.group(1)), "us_per_step": per_step, "missed": missed,
-            "latency_us": lat, "realtime": "SCHED_FIFO" in line,
-            "returns": sum(int(referee["score"].get(f"returns/{r}", 0)) for r in robots),
-            "throws": int(referee["score"]["throws"]),
-            "torque_outside": sum(int(torque[r]["violations"]) for r in robots),
-            "torque_checked": sum(int(torque[r]["checked"]) for r in robots), "cpu_share": cpu}
+    return {
+        "rtf": float(m.group(4)),
+        "steps": int(m.group(1)),
+        "us_per_step": per_step,
+        "missed": missed,
+        "latency_us": lat,
+        "realtime": "SCHED_FIFO" in line,
+        "returns": sum(int(referee["score"].get(f"returns/{r}", 0)) for r in robots),
+        "throws": int(referee["score"]["throws"]),
+        "torque_outside": sum(int(torque[r]["violations"]) for r in robots),
+        "torque_checked": sum(int(torque[r]["checked"]) for r in robots),
+        "cpu_share": cpu,
+    }
 
 
 def _report(runs: dict, modes, configs) -> None:
     med = statistics.median
-    print(f"\n{'mode':<9}{'config':<10}{'RTF':>6}{'ratio':>7}{'physics':>9}{'publish':>9}{'wait':>7}"
-          f"{'miss/steps':>12}{'lat p99 us':>11}{'returns':>9}{'tau out':>9}")
+    print(
+        f"\n{'mode':<9}{'config':<10}{'RTF':>6}{'ratio':>7}{'physics':>9}{'publish':>9}{'wait':>7}"
+        f"{'miss/steps':>12}{'lat p99 us':>11}{'returns':>9}{'tau out':>9}"
+    )
     for mode in modes:
         base = med(r["rtf"] for r in runs[mode]["previous"]) if "previous" in configs else None
         for c in configs:
@@ -133,19 +154,20 @@ def _report(runs: dict, modes, configs) -> None:
             miss = sum(sum(r["missed"].values()) for r in rs)
             steps = sum(r["steps"] for r in rs) * 2
             p99 = max((max(v[1] for v in r["latency_us"].values()) for r in rs if r["latency_us"]), default=0)
-            print(f"{mode:<9}{c:<10}{rtf:>6.2f}{(rtf / base if base else float('nan')):>6.2f}x"
-                  f"{ps['physics']:>7.0f}us{ps['publish']:>7.0f}us{ps['wait+callbacks']:>5.0f}us"
-                  f"{miss:>6}/{steps:<6}{p99:>9}"
-                  f"{sum(r['returns'] for r in rs):>5}/{sum(r['throws'] for r in rs):<3}"
-                  f"{sum(r['torque_outside'] for r in rs):>9}")
+            print(
+                f"{mode:<9}{c:<10}{rtf:>6.2f}{(rtf / base if base else float('nan')):>6.2f}x"
+                f"{ps['physics']:>7.0f}us{ps['publish']:>7.0f}us{ps['wait+callbacks']:>5.0f}us"
+                f"{miss:>6}/{steps:<6}{p99:>9}"
+                f"{sum(r['returns'] for r in rs):>5}/{sum(r['throws'] for r in rs):<3}"
+                f"{sum(r['torque_outside'] for r in rs):>9}"
+            )
     print("\nCPU share per node (one core = 1.00), median over the runs:")
     for mode in modes:
         for c in configs:
             rs = runs[mode][c]
             shares = {k: med(r["cpu_share"][k] for r in rs) for k in rs[0]["cpu_share"]}
             top = sorted(shares.items(), key=lambda kv: -kv[1])
-            print(f"  {mode}/{c}: total {sum(shares.values()):.2f}; " +
-                  ", ".join(f"{k} {v:.2f}" for k, v in top))
+            print(f"  {mode}/{c}: total {sum(shares.values()):.2f}; " + ", ".join(f"{k} {v:.2f}" for k, v in top))
 
 
 def main() -> int:
@@ -154,8 +176,13 @@ def main() -> int:
     ap.add_argument("--sim-time", type=float, default=10.0, help="sim seconds per run (default 10)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--modes", nargs="+", default=["lockstep", "realtime"], choices=cells.SYNC_MODES)
-    ap.add_argument("--configs", nargs="+", default=["previous", "current", "rt50"], choices=list(CONFIGS),
-                    help="configurations to compare; 'previous' is the baseline of the ratios")
+    ap.add_argument(
+        "--configs",
+        nargs="+",
+        default=["previous", "current", "rt50"],
+        choices=list(CONFIGS),
+        help="configurations to compare; 'previous' is the baseline of the ratios",
+    )
     ap.add_argument("--record", action="store_true", help="also run the bag recorder (as make demo does)")
     ap.add_argument("--hog", action="store_true", help="a bounded busy loop on every core beside the cell")
     ap.add_argument("--timeout", type=float, default=900.0, help="wall seconds per run")
@@ -171,8 +198,11 @@ def main() -> int:
                     print(f"[{k}/{total}] {args.scenario} {mode} {c}, {args.sim_time:g} s ...", end=" ", flush=True)
                     r = run(args.scenario, mode, c, args.sim_time, args.record, args.timeout)
                     runs[mode][c].append(r)
-                    print(f"RTF {r['rtf']:.2f}, misses {r['missed']}, latency {r['latency_us']}, "
-                          f"{r['returns']}/{r['throws']} returns, {r['torque_outside']} torques outside", flush=True)
+                    print(
+                        f"RTF {r['rtf']:.2f}, misses {r['missed']}, latency {r['latency_us']}, "
+                        f"{r['returns']}/{r['throws']} returns, {r['torque_outside']} torques outside",
+                        flush=True,
+                    )
     _report(runs, args.modes, args.configs)
     out = HERE / "results" / "cell_rtf.json"
     out.parent.mkdir(exist_ok=True)

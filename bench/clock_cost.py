@@ -11,6 +11,7 @@ every node of the cell spins (volley_common.node_runtime: EventsExecutor, spin_o
 Prints each node's CPU in percent of one core and the difference per 1000 /clock messages;
 writes bench/results/clock_cost.json. The cell runs about 14 nodes with use_sim_time.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -72,7 +73,7 @@ def main() -> int:
             for v in pids:
                 if not group.wait_for_output(v, "ready", timeout=30):
                     raise SystemExit(f"the idle node '{v}' did not start: {group.output(v)}")
-            deadline = time.monotonic() + 30         # the "on" node's /clock reader matched
+            deadline = time.monotonic() + 30  # the "on" node's /clock reader matched
             while pub.get_subscription_count() < 1:
                 if time.monotonic() > deadline:
                     raise SystemExit("the use_sim_time node never subscribed to /clock")
@@ -95,11 +96,18 @@ def main() -> int:
         release_domain_id(domain)
     rate = n / wall
     extra = cpu["on"] - cpu["off"]
-    print(f"/clock {rate:.0f} per s: idle node, use_sim_time off {cpu['off']:.1f} % of a core (baseline), "
-          f"on {cpu['on']:.1f} % ({extra:+.1f} points, {extra * 1000.0 / rate:.1f} % of a core "
-          f"per 1000 /clock per s)")
-    out = {"clock_rate": rate, "seconds": wall, "cpu_percent_off": cpu["off"], "cpu_percent_on": cpu["on"],
-           "extra_percent": extra}
+    print(
+        f"/clock {rate:.0f} per s: idle node, use_sim_time off {cpu['off']:.1f} % of a core (baseline), "
+        f"on {cpu['on']:.1f} % ({extra:+.1f} points, {extra * 1000.0 / rate:.1f} % of a core "
+        f"per 1000 /clock per s)"
+    )
+    out = {
+        "clock_rate": rate,
+        "seconds": wall,
+        "cpu_percent_off": cpu["off"],
+        "cpu_percent_on": cpu["on"],
+        "extra_percent": extra,
+    }
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "clock_cost.json").write_text(json.dumps(out, indent=2) + "\n")
     return 0

@@ -13,6 +13,7 @@
 Goals: compute < 50 µs median, latency p99 < 0.5 ms, misses < 0.1 % in realtime.
 Writes bench/results/controller.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -53,8 +54,11 @@ def compute_times(n: int = 20000) -> dict:
         pin.nonLinearEffects(arm.model, data, q, qd)
         t2 = clock()
         law_ns[i], bare_ns[i] = t1 - t0, t2 - t1
-    return {"law_us_median": float(np.median(law_ns) / 1e3), "law_us_p99": float(np.percentile(law_ns, 99) / 1e3),
-            "pinocchio_us_median": float(np.median(bare_ns) / 1e3)}
+    return {
+        "law_us_median": float(np.median(law_ns) / 1e3),
+        "law_us_p99": float(np.percentile(law_ns, 99) / 1e3),
+        "pinocchio_us_median": float(np.median(bare_ns) / 1e3),
+    }
 
 
 LATENCY = re.compile(r"command latency (\{.*\})")
@@ -72,7 +76,9 @@ def graph_run(sync: str, sim_time: float, real_controllers: bool) -> dict:
                 group.start(cells.controller_nodes())
             else:
                 for robot in ("left", "right"):
-                    group.start_process(f"answering_{robot}", [sys.executable, str(HERE / "answering_controller.py"), robot])
+                    group.start_process(
+                        f"answering_{robot}", [sys.executable, str(HERE / "answering_controller.py"), robot]
+                    )
             group.start([sim])
             group.wait(duration=sim_time * 20 + 120)
         out = "\n".join(group.output("air_table_sim"))  # after stop(): every line read
@@ -84,11 +90,17 @@ def graph_run(sync: str, sim_time: float, real_controllers: bool) -> dict:
 
     def num(text, key):
         return float(re.search(rf"{key}=(\d+)us", text).group(1))
-    return {"sync": sync, "controllers": "ct_pd_controller" if real_controllers else "answering (baseline)",
-            "steps": int(steps), "rtf": float(rtf),
-            "latency_us_p50": {r: num(v, "p50") for r, v in lat.items()},
-            "latency_us_p99": {r: num(v, "p99") for r, v in lat.items()},
-            "missed": missed, "missed_fraction": {r: missed[r] / int(steps) for r in missed}}
+
+    return {
+        "sync": sync,
+        "controllers": "ct_pd_controller" if real_controllers else "answering (baseline)",
+        "steps": int(steps),
+        "rtf": float(rtf),
+        "latency_us_p50": {r: num(v, "p50") for r, v in lat.items()},
+        "latency_us_p99": {r: num(v, "p99") for r, v in lat.items()},
+        "missed": missed,
+        "missed_fraction": {r: missed[r] / int(steps) for r in missed},
+    }
 
 
 def main() -> int:
@@ -101,12 +113,18 @@ def main() -> int:
 
     print("control law compute time (20000 random states) ...", flush=True)
     comp = compute_times()
-    print(f"  CT+PD law: median {comp['law_us_median']:.1f} us, p99 {comp['law_us_p99']:.1f} us "
-          f"(goal < 50 us median); bare crba+nonLinearEffects {comp['pinocchio_us_median']:.1f} us "
-          f"-> law / bare = {comp['law_us_median'] / comp['pinocchio_us_median']:.1f}x")
+    print(
+        f"  CT+PD law: median {comp['law_us_median']:.1f} us, p99 {comp['law_us_p99']:.1f} us "
+        f"(goal < 50 us median); bare crba+nonLinearEffects {comp['pinocchio_us_median']:.1f} us "
+        f"-> law / bare = {comp['law_us_median'] / comp['pinocchio_us_median']:.1f}x"
+    )
     runs = []
-    plan = [("lockstep", args.lockstep_time, False), ("lockstep", args.lockstep_time, True),
-            ("realtime", args.realtime_time, False), ("realtime", args.realtime_time, True)]
+    plan = [
+        ("lockstep", args.lockstep_time, False),
+        ("lockstep", args.lockstep_time, True),
+        ("realtime", args.realtime_time, False),
+        ("realtime", args.realtime_time, True),
+    ]
     for sync, t, real in plan:
         print(f"{sync}, {t:g} s sim time, {'ct_pd_controller' if real else 'answering baseline'} x2 ...", flush=True)
         runs.append(graph_run(sync, t, real))
@@ -114,8 +132,10 @@ def main() -> int:
     for r in runs:
         p50, p99 = r["latency_us_p50"], r["latency_us_p99"]
         miss = ", ".join(f"{100 * f:.3f}%" for f in r["missed_fraction"].values())
-        print(f"  {r['sync']:<9}{r['controllers']:<22}{r['rtf']:>6.2f}{p50['left']:>9.0f}/{p50['right']:<6.0f}us"
-              f"{p99['left']:>9.0f}/{p99['right']:<6.0f}us{miss:>16}")
+        print(
+            f"  {r['sync']:<9}{r['controllers']:<22}{r['rtf']:>6.2f}{p50['left']:>9.0f}/{p50['right']:<6.0f}us"
+            f"{p99['left']:>9.0f}/{p99['right']:<6.0f}us{miss:>16}"
+        )
     for sync in ("lockstep", "realtime"):
         base, real = [r for r in runs if r["sync"] == sync]
         ratio = np.mean(list(real["latency_us_p99"].values())) / np.mean(list(base["latency_us_p99"].values()))

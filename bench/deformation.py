@@ -29,6 +29,7 @@ reported, ratios are against `spline` from the same run. Also times the deformat
 1000-sample two-phase 3-D motion (coefficients + evaluation). Writes
 bench/results/deformation.json and bench/results/deformation.png (log-log).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -65,10 +66,11 @@ def original_motion(duration: float):
         tau = np.asarray(t, float)[:, None] / duration
         w = 2 * np.pi / duration
         # sin²(π τ) = (1 - cos(w t)) / 2
-        c = np.cos(w * duration * tau + k * np.pi / 2) * w ** k
-        s = np.sin(w * duration * tau + k * np.pi / 2) * w ** k
+        c = np.cos(w * duration * tau + k * np.pi / 2) * w**k
+        s = np.sin(w * duration * tau + k * np.pi / 2) * w**k
         base = (REST[None] if k == 0 else 0.0) + amp * (0.5 * (k == 0) - 0.5 * c)
         return base + swing * s
+
     return x_o
 
 
@@ -79,12 +81,13 @@ def problem(n_samples: int):
     t_hit = t[(n_samples - 1) // 2]
     times = np.array([0.0, t_hit, duration])
     x_o = original_motion(duration)
-    orig_states = np.stack([x_o(times, 0), x_o(times, 1)], axis=1)          # (3, 2, 3)
+    orig_states = np.stack([x_o(times, 0), x_o(times, 1)], axis=1)  # (3, 2, 3)
     rest_new = REST + np.array([0.05, -0.03, 0.1])
     hit_new = HIT + np.array([-0.08, 0.06, 0.05])
     v_hit = np.array([-1.0, 0.7, 0.0]) * min(1.0, 0.75 / max(duration, 1e-9))
-    desired = np.stack([np.stack([rest_new, hit_new, rest_new]),
-                        np.stack([np.zeros(3), v_hit, np.zeros(3)])], axis=1)  # (3, 2, 3)
+    desired = np.stack(
+        [np.stack([rest_new, hit_new, rest_new]), np.stack([np.zeros(3), v_hit, np.zeros(3)])], axis=1
+    )  # (3, 2, 3)
     return t, times, x_o(t, 0), orig_states, BoundaryConditions(times, desired)
 
 
@@ -115,6 +118,7 @@ def make_methods(n_samples: int, with_dmp: bool, dense_max: int):
     learn_s = None
     if with_dmp:
         from movement_primitives.dmp import DMPWithFinalVelocity
+
         i_hit = int(round(times[1] / DT))
         phases = [(slice(0, i_hit + 1), 0, 1), (slice(i_hit, n_samples), 1, 2)]
         dmps = []
@@ -130,13 +134,19 @@ def make_methods(n_samples: int, with_dmp: bool, dense_max: int):
         def run_dmp():
             out = []
             for k, (dmp, a, b) in enumerate(dmps):
-                dmp.configure(start_y=cond.states[a, 0], start_yd=cond.states[a, 1],
-                              start_ydd=np.zeros(3), goal_y=cond.states[b, 0],
-                              goal_yd=cond.states[b, 1], goal_ydd=np.zeros(3))
+                dmp.configure(
+                    start_y=cond.states[a, 0],
+                    start_yd=cond.states[a, 1],
+                    start_ydd=np.zeros(3),
+                    goal_y=cond.states[b, 0],
+                    goal_yd=cond.states[b, 1],
+                    goal_ydd=np.zeros(3),
+                )
                 _, y = dmp.open_loop()
-                y = y[:lengths[k]]  # open_loop's float arange can add a sample past the goal
+                y = y[: lengths[k]]  # open_loop's float arange can add a sample past the goal
                 out.append(y if k == 0 else y[1:])
             return np.concatenate(out)
+
         methods["dmp"] = run_dmp
     return methods, (t, times, x_o, cond), learn_s
 
@@ -173,8 +183,10 @@ def bench_sizes(sizes, repeats, dmp_budget, dense_max):
         for m, fn in methods.items():
             if m not in ("dmp", "spline_coef"):
                 y = fn()
-                accuracy[m] = {"boundary_pos_err": boundary_error(y, t, times, cond),
-                               "max_dev_from_spline": float(np.abs(y - ref).max())}
+                accuracy[m] = {
+                    "boundary_pos_err": boundary_error(y, t, times, cond),
+                    "max_dev_from_spline": float(np.abs(y - ref).max()),
+                }
         dmp_spent = 0.0
         for rep in range(repeats):
             for m, fn in methods.items():
@@ -186,21 +198,30 @@ def bench_sizes(sizes, repeats, dmp_budget, dense_max):
                     results[m].append(time.perf_counter() - start)
                     dmp_spent += results[m][-1]
                     if rep == 0:
-                        accuracy[m] = {"boundary_pos_err": boundary_error(y, t, times, cond),
-                                       "max_dev_from_spline": float(np.abs(y - ref).max())}
+                        accuracy[m] = {
+                            "boundary_pos_err": boundary_error(y, t, times, cond),
+                            "max_dev_from_spline": float(np.abs(y - ref).max()),
+                        }
                 else:
                     results[m].append(time_call(fn))
-        rows[n] = {"median_s": {m: statistics.median(v) for m, v in results.items() if v},
-                   "runs_s": results, "accuracy": accuracy, "dmp_imitate_s": learn_s}
+        rows[n] = {
+            "median_s": {m: statistics.median(v) for m, v in results.items() if v},
+            "runs_s": results,
+            "accuracy": accuracy,
+            "dmp_imitate_s": learn_s,
+        }
         med = rows[n]["median_s"]
-        line = f"{n:>7d} " + " ".join(f"{med[m] * 1e3:>11.3f}" if m in med else f"{'-':>11s}"
-                                      for m in COLUMNS)
-        line += "   " + " ".join(f"{med[m] / med['spline']:>8.0f}x" if m in med else f"{'-':>9s}"
-                                 for m in ("lte_banded", "lte_diff", "lte_dense", "dmp"))
+        line = f"{n:>7d} " + " ".join(f"{med[m] * 1e3:>11.3f}" if m in med else f"{'-':>11s}" for m in COLUMNS)
+        line += "   " + " ".join(
+            f"{med[m] / med['spline']:>8.0f}x" if m in med else f"{'-':>9s}"
+            for m in ("lte_banded", "lte_diff", "lte_dense", "dmp")
+        )
         print(line, flush=True)
         if dmp_on and dmp_spent > dmp_budget:
-            print(f"        (DMP took {dmp_spent:.1f} s at n_s={n} > budget {dmp_budget:.0f} s: "
-                  "not run at larger sizes)", flush=True)
+            print(
+                f"        (DMP took {dmp_spent:.1f} s at n_s={n} > budget {dmp_budget:.0f} s: not run at larger sizes)",
+                flush=True,
+            )
             dmp_on = False
     return rows
 
@@ -231,21 +252,27 @@ def bench_1000(calls: int):
             start = time.perf_counter_ns()
             fn()
             samples.append(time.perf_counter_ns() - start)
-        out[name] = {"median_us": statistics.median(samples) / 1e3,
-                     "p90_us": float(np.percentile(samples, 90)) / 1e3}
+        out[name] = {"median_us": statistics.median(samples) / 1e3, "p90_us": float(np.percentile(samples, 90)) / 1e3}
     return out
 
 
 def plot(rows, path):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
-    labels = {"spline": "spline deformation (general API)", "spline_grid": "spline deformation (precomputed grid)",
-              "lte_banded": "LTE, banded Cholesky", "lte_diff": "LTE, n-th differences",
-              "lte_kkt": "LTE, sparse KKT (SuperLU)", "dmp": "DMP with final velocity",
-              "spline_coef": "spline coefficients only (no sampling)",
-              "lte_dense": "LTE, dense least squares (eq. 12 literally)"}
+    labels = {
+        "spline": "spline deformation (general API)",
+        "spline_grid": "spline deformation (precomputed grid)",
+        "lte_banded": "LTE, banded Cholesky",
+        "lte_diff": "LTE, n-th differences",
+        "lte_kkt": "LTE, sparse KKT (SuperLU)",
+        "dmp": "DMP with final velocity",
+        "spline_coef": "spline coefficients only (no sampling)",
+        "lte_dense": "LTE, dense least squares (eq. 12 literally)",
+    }
     for m in COLUMNS:
         pts = [(n, r["median_s"][m]) for n, r in rows.items() if m in r["median_s"]]
         if pts:
@@ -262,27 +289,42 @@ def plot(rows, path):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sizes", type=int, nargs="+",
-                    default=[100, 316, 1000, 3162, 10000, 31623, 100000])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 316, 1000, 3162, 10000, 31623, 100000])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--dmp-budget", type=float, default=40.0,
-                    help="stop repeating DMP at a size after this many seconds; skip larger sizes")
+    ap.add_argument(
+        "--dmp-budget",
+        type=float,
+        default=40.0,
+        help="stop repeating DMP at a size after this many seconds; skip larger sizes",
+    )
     ap.add_argument("--calls-1000", type=int, default=5000)
     ap.add_argument("--dense-max", type=int, default=1000, help="largest n_s for the dense LTE solve (O(n_s^3))")
     args = ap.parse_args(argv)
 
     print(f"medians of {args.repeats} repeats, ms per deformation step; ratios vs `spline`")
-    print(f"{'n_s':>7s} " + " ".join(f"{m:>11s}" for m in COLUMNS)
-          + "   " + " ".join(f"{m + '/spl':>9s}" for m in ("lte_bnd", "lte_dif", "lte_dns", "dmp")))
+    print(
+        f"{'n_s':>7s} "
+        + " ".join(f"{m:>11s}" for m in COLUMNS)
+        + "   "
+        + " ".join(f"{m + '/spl':>9s}" for m in ("lte_bnd", "lte_dif", "lte_dns", "dmp"))
+    )
     rows = bench_sizes(args.sizes, args.repeats, args.dmp_budget, args.dense_max)
 
     print("\naccuracy (m): max |position - desired| at the boundary samples; max |x - spline|")
     for n, r in rows.items():
         acc = r["accuracy"]
-        print(f"{n:>7d} " + "  ".join(f"{m}: {a['boundary_pos_err']:.1e}/{a['max_dev_from_spline']:.1e}"
-                                      for m, a in acc.items() if m != "spline"))
-    print("(LTE's O(Δt) deviation is its one-sided derivative constraints; at large n_s the banded and"
-          " KKT solves add the normal equations' conditioning ~ (n_s/π)^4 on top)")
+        print(
+            f"{n:>7d} "
+            + "  ".join(
+                f"{m}: {a['boundary_pos_err']:.1e}/{a['max_dev_from_spline']:.1e}"
+                for m, a in acc.items()
+                if m != "spline"
+            )
+        )
+    print(
+        "(LTE's O(Δt) deviation is its one-sided derivative constraints; at large n_s the banded and"
+        " KKT solves add the normal equations' conditioning ~ (n_s/π)^4 on top)"
+    )
 
     one_k = bench_1000(args.calls_1000)
     print(f"\n1000-sample two-phase 3-D cubic deformation, median of {args.calls_1000} calls (goal < 50 µs):")
@@ -292,31 +334,50 @@ def main(argv=None):
     goals = {}
     if 10000 in rows:
         med = rows[10000]["median_s"]
-        goals = {"lte_over_spline_at_1e4": {m: med[m] / med["spline"] for m in ("lte_banded", "lte_diff", "lte_kkt")},
-                 "lte_over_spline_coef_at_1e4": {m: med[m] / med["spline_coef"]
-                                                 for m in ("lte_banded", "lte_diff", "lte_kkt")},
-                 "dmp_over_spline_at_1e4": med["dmp"] / med["spline"] if "dmp" in med else None,
-                 "lte_over_spline_grid_at_1e4": {m: med[m] / med["spline_grid"]
-                                                 for m in ("lte_banded", "lte_diff", "lte_kkt")},
-                 "dmp_over_spline_grid_at_1e4": med["dmp"] / med["spline_grid"] if "dmp" in med else None}
+        goals = {
+            "lte_over_spline_at_1e4": {m: med[m] / med["spline"] for m in ("lte_banded", "lte_diff", "lte_kkt")},
+            "lte_over_spline_coef_at_1e4": {
+                m: med[m] / med["spline_coef"] for m in ("lte_banded", "lte_diff", "lte_kkt")
+            },
+            "dmp_over_spline_at_1e4": med["dmp"] / med["spline"] if "dmp" in med else None,
+            "lte_over_spline_grid_at_1e4": {
+                m: med[m] / med["spline_grid"] for m in ("lte_banded", "lte_diff", "lte_kkt")
+            },
+            "dmp_over_spline_grid_at_1e4": med["dmp"] / med["spline_grid"] if "dmp" in med else None,
+        }
         lte = min(goals["lte_over_spline_at_1e4"].values())
-        print(f"\nat n_s = 10^4: fastest LTE / spline = {lte:.0f}x (goal >= 100x), "
-              f"DMP / spline = {goals['dmp_over_spline_at_1e4'] or float('nan'):.0f}x (goal >= 1000x)")
-        print(f"               fastest LTE / spline_grid = {min(goals['lte_over_spline_grid_at_1e4'].values()):.0f}x, "
-              f"fastest LTE / spline_coef = {min(goals['lte_over_spline_coef_at_1e4'].values()):.0f}x")
+        print(
+            f"\nat n_s = 10^4: fastest LTE / spline = {lte:.0f}x (goal >= 100x), "
+            f"DMP / spline = {goals['dmp_over_spline_at_1e4'] or float('nan'):.0f}x (goal >= 1000x)"
+        )
+        print(
+            f"               fastest LTE / spline_grid = {min(goals['lte_over_spline_grid_at_1e4'].values()):.0f}x, "
+            f"fastest LTE / spline_coef = {min(goals['lte_over_spline_coef_at_1e4'].values()):.0f}x"
+        )
 
     (HERE / "results").mkdir(exist_ok=True)
     result = {
-        "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
-                    "numpy": np.__version__, "platform": platform.platform()},
-        "config": vars(args), "dt_s": DT, "order": 2, "dim": 3, "phases": 2,
+        "machine": {
+            "python": platform.python_version(),
+            "cpu_count": os.cpu_count(),
+            "numpy": np.__version__,
+            "platform": platform.platform(),
+        },
+        "config": vars(args),
+        "dt_s": DT,
+        "order": 2,
+        "dim": 3,
+        "phases": 2,
         "sizes": {str(n): r for n, r in rows.items()},
-        "deformation_1000": one_k, "goals": goals,
-        "notes": ["spline_grid excludes GridDeformer construction (once per database motion)",
-                  "spline_coef returns the spline (coefficients), not samples",
-                  f"lte_dense only for n_s <= {args.dense_max} (O(n_s^3))",
-                  "dmp excludes imitate() (learning, once per motion); see dmp_imitate_s",
-                  f"dmp is not run at sizes after one whose runs took > {args.dmp_budget} s"],
+        "deformation_1000": one_k,
+        "goals": goals,
+        "notes": [
+            "spline_grid excludes GridDeformer construction (once per database motion)",
+            "spline_coef returns the spline (coefficients), not samples",
+            f"lte_dense only for n_s <= {args.dense_max} (O(n_s^3))",
+            "dmp excludes imitate() (learning, once per motion); see dmp_imitate_s",
+            f"dmp is not run at sizes after one whose runs took > {args.dmp_budget} s",
+        ],
     }
     (HERE / "results" / "deformation.json").write_text(json.dumps(result, indent=1))
     plot(rows, HERE / "results" / "deformation.png")

@@ -22,6 +22,7 @@ Prints, per method and level: feasible plans, median and p90 time, the ratio of 
 to the baseline's, the median smallest torque margin of the feasible plans, and the first
 reason of a stop. Writes bench/results/disturbance_methods.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -42,8 +43,9 @@ BASELINE = ("mixed", 0.0)
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--requests", type=int, default=10)
-    ap.add_argument("--levels", type=float, nargs="+", default=[0.0, 0.001, 0.01, 0.05],
-                    help="assumed |tau_dist| per joint, Nm")
+    ap.add_argument(
+        "--levels", type=float, nargs="+", default=[0.0, 0.001, 0.01, 0.05], help="assumed |tau_dist| per joint, Nm"
+    )
     args = ap.parse_args()
     assert set(METHODS) <= set(TORQUE_BOUND_METHODS)
     planner = a1.Algorithm1(MotionDatabase.load(), load_cell())
@@ -55,10 +57,11 @@ def main() -> int:
     why = {c: "" for c in cases}
     reqs = list(requests(args.requests))
     for i, req in enumerate(reqs):
-        for c in cases:                           # interleaved: the machine is shared
+        for c in cases:  # interleaved: the machine is shared
             method, d = c
-            inp = from_rest_input(planner, req, compute_budget=2.0, bound_method=method,
-                                  disturbance=Disturbance(tau_dist=d))
+            inp = from_rest_input(
+                planner, req, compute_budget=2.0, bound_method=method, disturbance=Disturbance(tau_dist=d)
+            )
             t0 = time.perf_counter()
             r = planner.plan(inp)
             ms[c].append((time.perf_counter() - t0) * 1e3)
@@ -69,19 +72,31 @@ def main() -> int:
         print(f"  request {i + 1}/{len(reqs)}", end="\r", flush=True)
     base = float(np.median(ms[BASELINE]))
     out = []
-    print(f"\nAlgorithm 1 under an assumed disturbance, {len(reqs)} requests from rest (bare call; baseline "
-          f"{BASELINE[0]}, d = 0: median {base:.1f} ms)")
-    print(f"  {'method':9s} {'d (Nm)':>7s} {'feasible':>9s} {'median ms':>10s} {'p90 ms':>7s} {'ratio':>6s} "
-          f"{'margin Nm':>10s}  first stop")
+    print(
+        f"\nAlgorithm 1 under an assumed disturbance, {len(reqs)} requests from rest (bare call; baseline "
+        f"{BASELINE[0]}, d = 0: median {base:.1f} ms)"
+    )
+    print(
+        f"  {'method':9s} {'d (Nm)':>7s} {'feasible':>9s} {'median ms':>10s} {'p90 ms':>7s} {'ratio':>6s} "
+        f"{'margin Nm':>10s}  first stop"
+    )
     for c in cases:
         n_ok = len(margin[c])
-        row = {"method": c[0], "disturbance_torque": c[1], "feasible": n_ok, "requests": len(reqs),
-               **timing(ms[c], base),
-               "median_min_margin_nm": float(np.median(margin[c])) if n_ok else None, "first_stop": why[c]}
+        row = {
+            "method": c[0],
+            "disturbance_torque": c[1],
+            "feasible": n_ok,
+            "requests": len(reqs),
+            **timing(ms[c], base),
+            "median_min_margin_nm": float(np.median(margin[c])) if n_ok else None,
+            "first_stop": why[c],
+        }
         out.append(row)
         mg = f"{row['median_min_margin_nm']:10.3f}" if n_ok else f"{'-':>10s}"
-        print(f"  {c[0]:9s} {c[1]:7.3g} {n_ok:>4d}/{len(reqs):<4d} {row['median_ms']:10.1f} {row['p90_ms']:7.1f} "
-              f"{row['ratio']:5.2f}x {mg}  {why[c][:110]}")
+        print(
+            f"  {c[0]:9s} {c[1]:7.3g} {n_ok:>4d}/{len(reqs):<4d} {row['median_ms']:10.1f} {row['p90_ms']:7.1f} "
+            f"{row['ratio']:5.2f}x {mg}  {why[c][:110]}"
+        )
     write_results("disturbance_methods", out)
     return 0
 

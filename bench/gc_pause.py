@@ -11,6 +11,7 @@ cost the nodes before) and ``--repeats`` times after, in the same process. CPU t
 collecting thread (``time.thread_time``), so a busy machine stretches neither; the ratio is
 the figure to read. Writes bench/results/gc_pause.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,8 +29,7 @@ HERE = Path(__file__).resolve().parent
 
 #: node -> (module, class, ROS arguments)
 NODES = {
-    "deformation_planner": ("volley_planner.deformation_planner_node", "DeformationPlannerNode",
-                            ["-r", "__ns:=/left"]),
+    "deformation_planner": ("volley_planner.deformation_planner_node", "DeformationPlannerNode", ["-r", "__ns:=/left"]),
     "ct_pd_controller": ("volley_control.ct_pd_controller_node", "CtPdControllerNode", ["-r", "__ns:=/left"]),
     "air_table_sim": ("volley_sim.air_table_sim_node", "AirTableSimNode", []),
     "hit_strategy": ("volley_planner.hit_strategy_node", "HitStrategyNode", ["-r", "__ns:=/left"]),
@@ -52,6 +52,7 @@ def child(name: str, repeats: int) -> dict:
     import rclpy
 
     from volley_common.node_runtime import freeze_startup_objects
+
     module, cls, ros_args = NODES[name]
     rclpy.init(args=["gc_pause", "--ros-args", *ros_args])
     node = getattr(importlib.import_module(module), cls)()
@@ -60,8 +61,13 @@ def child(name: str, repeats: int) -> dict:
     os.environ.pop("VOLLEY_GC_FREEZE", None)
     freeze_startup_objects()
     after = collect_ms(repeats)
-    res = {"node": name, "tracked_objects": tracked, "frozen": gc.get_freeze_count(),
-           "full_collection_ms_before": float(np.median(before)), "full_collection_ms_after": float(np.median(after))}
+    res = {
+        "node": name,
+        "tracked_objects": tracked,
+        "frozen": gc.get_freeze_count(),
+        "full_collection_ms_before": float(np.median(before)),
+        "full_collection_ms_after": float(np.median(after)),
+    }
     node.destroy_node()
     rclpy.try_shutdown()
     return res
@@ -69,8 +75,12 @@ def child(name: str, repeats: int) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--nodes", nargs="+", default=["deformation_planner", "ct_pd_controller", "air_table_sim"],
-                    choices=sorted(NODES))
+    ap.add_argument(
+        "--nodes",
+        nargs="+",
+        default=["deformation_planner", "ct_pd_controller", "air_table_sim"],
+        choices=sorted(NODES),
+    )
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--child", help=argparse.SUPPRESS)
     a = ap.parse_args()
@@ -78,14 +88,20 @@ def main() -> int:
         print(json.dumps(child(a.child, a.repeats)))
         return 0
     from volley_bringup.orchestration import allocate_domain_id, release_domain_id
+
     rows = []
     for name in a.nodes:
         domain = allocate_domain_id()
         try:
             env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
             print(f"building {name} ...", flush=True)
-            out = subprocess.run([sys.executable, __file__, "--child", name, "--repeats", str(a.repeats)],
-                                 env=env, capture_output=True, text=True, timeout=300)
+            out = subprocess.run(
+                [sys.executable, __file__, "--child", name, "--repeats", str(a.repeats)],
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=300,
+            )
         finally:
             release_domain_id(domain)
         if out.returncode != 0:
@@ -95,8 +111,10 @@ def main() -> int:
     print(f"{'node':22s} {'tracked':>8s} {'full gc before':>15s} {'after freeze':>13s} {'ratio':>9s}")
     for r in rows:
         r["ratio"] = r["full_collection_ms_after"] / r["full_collection_ms_before"]
-        print(f"{r['node']:22s} {r['tracked_objects']:8d} {r['full_collection_ms_before']:12.2f} ms "
-              f"{r['full_collection_ms_after']:10.3f} ms {r['ratio']:9.5f}")
+        print(
+            f"{r['node']:22s} {r['tracked_objects']:8d} {r['full_collection_ms_before']:12.2f} ms "
+            f"{r['full_collection_ms_after']:10.3f} ms {r['ratio']:9.5f}"
+        )
     path = HERE / "results" / "gc_pause.json"
     path.parent.mkdir(exist_ok=True)
     path.write_text(json.dumps({"repeats": a.repeats, "nodes": rows}, indent=2) + "\n")

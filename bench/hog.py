@@ -4,6 +4,7 @@
     with Hog(seconds=120):        # bench/cell_rtf.py --hog, tests/test_sim_lockstep.py
         ...
 """
+
 from __future__ import annotations
 
 import os
@@ -21,8 +22,7 @@ class Hog:
 
     def __enter__(self) -> "Hog":
         if self.enabled:
-            self.procs = [subprocess.Popen([sys.executable, "-c", LOOP, str(self.seconds)])
-                          for _ in range(self.cores)]
+            self.procs = [subprocess.Popen([sys.executable, "-c", LOOP, str(self.seconds)]) for _ in range(self.cores)]
         return self
 
     def __exit__(self, *exc) -> None:

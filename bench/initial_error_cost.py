@@ -17,6 +17,7 @@ same motions), the bare ``Algorithm1.plan`` call:
 
 Prints medians, p90 and ratios to case 1; writes bench/results/initial_error_cost.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,7 +49,7 @@ def main() -> int:
     ms = {name: [] for name in CASES}
     feasible = {name: 0 for name in CASES}
     for i, req in enumerate(requests(args.requests)):
-        for name, dist in CASES.items():       # interleaved: the machine is shared
+        for name, dist in CASES.items():  # interleaved: the machine is shared
             inp = from_rest_input(planner, req, disturbance=dist)
             t0 = time.perf_counter()
             r = planner.plan(inp)
@@ -59,9 +60,11 @@ def main() -> int:
     out = {}
     print(f"\nAlgorithm 1, {args.requests} requests from rest (bare call, ms):")
     for name in CASES:
-        s = out[name] = {**timing(ms[name], base), "feasible": feasible[name]}     # ratio: to zero error
-        print(f"  {name:30s} median {s['median_ms']:6.1f}  p90 {s['p90_ms']:6.1f}  "
-              f"x{s['ratio']:4.2f}  feasible {feasible[name]}/{args.requests}")
+        s = out[name] = {**timing(ms[name], base), "feasible": feasible[name]}  # ratio: to zero error
+        print(
+            f"  {name:30s} median {s['median_ms']:6.1f}  p90 {s['p90_ms']:6.1f}  "
+            f"x{s['ratio']:4.2f}  feasible {feasible[name]}/{args.requests}"
+        )
     write_results("initial_error_cost", out)
     return 0
 

@@ -19,6 +19,7 @@ stop (a request nothing certifies tries every rung before it stops).
 The compute budget is not the limit here (wall budget 8 s): the verdicts are about torque.
 Writes bench/results/juggle_database.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,6 +50,7 @@ def hit_requests(bags: list[Path]) -> list:
 
     from volley_bringup.bags import bag_info, read_messages
     from volley_common import hit_request
+
     out = []
     for bag in bags:
         topics = [t.name for t in bag_info(bag).topics if t.name.endswith("/hit_request")]
@@ -62,8 +64,9 @@ def baseline_database(ref: str, into: Path) -> Path:
     """``DB_PATH`` at git revision ``ref``, written to ``into``."""
     into.mkdir(parents=True, exist_ok=True)
     for name in ("index.json", "motions.npz"):
-        data = subprocess.run(["git", "-C", str(REPO), "show", f"{ref}:{DB_PATH}/{name}"], check=True,
-                              capture_output=True).stdout
+        data = subprocess.run(
+            ["git", "-C", str(REPO), "show", f"{ref}:{DB_PATH}/{name}"], check=True, capture_output=True
+        ).stdout
         (into / name).write_bytes(data)
     return into
 
@@ -84,15 +87,24 @@ def certify(database: str, requests: list, return_scales=(1.0,)) -> dict:
     l3 = float(planner.params.link_lengths[2])
     # Δt_comp as in the juggle cell (80 ms); a wall budget of 8 s so that only torque decides
     cfg = OnlineConfig(compute_budget=0.08, max_real_time_factor=0.01, return_duration_scales=tuple(return_scales))
-    per_robot: dict = collections.defaultdict(lambda: {"requests": 0, "certified": 0, "far": 0, "far_certified": 0,
-                                                       "times_ms": [], "stop_ms": [], "kinds": collections.Counter(),
-                                                       "return_scales": collections.Counter(),
-                                                       "by_distance": {f"{lo}-{hi}": [0, 0] for lo, hi in BINS},
-                                                       "by_wrist": {f"{lo}-{hi}": [0, 0] for lo, hi in WRIST_BINS}})
+    per_robot: dict = collections.defaultdict(
+        lambda: {
+            "requests": 0,
+            "certified": 0,
+            "far": 0,
+            "far_certified": 0,
+            "times_ms": [],
+            "stop_ms": [],
+            "kinds": collections.Counter(),
+            "return_scales": collections.Counter(),
+            "by_distance": {f"{lo}-{hi}": [0, 0] for lo, hi in BINS},
+            "by_wrist": {f"{lo}-{hi}": [0, 0] for lo, hi in WRIST_BINS},
+        }
+    )
     for i, (robot, req) in enumerate(requests):
         op = OnlinePlanner(planner, robot, cfg)
         ahead = req.t_hit - req.t_request
-        now = 100.0 + 5.0 * i                      # each from rest, far from the others
+        now = 100.0 + 5.0 * i  # each from rest, far from the others
         r = type(req)(robot, now, now + ahead, req.x, req.xd)
         t0 = time.perf_counter()
         d = op.decide(r, now)
@@ -108,7 +120,7 @@ def certify(database: str, requests: list, return_scales=(1.0,)) -> dict:
         s["kinds"][d.kind] += 1
         dx = req.x - stored_x
         dx[:, 2] = (dx[:, 2] + np.pi) % (2 * np.pi) - np.pi
-        dist = float(np.min(np.sum(dx ** 2, 1) + np.sum((req.xd - stored_xd) ** 2, 1)))
+        dist = float(np.min(np.sum(dx**2, 1) + np.sum((req.xd - stored_xd) ** 2, 1)))
         wrist = float(np.hypot(req.x[0] - l3 * np.cos(req.x[2]), req.x[1] - l3 * np.sin(req.x[2])))
         if ahead >= 0.5:
             for key, value, bins in (("by_distance", dist, BINS), ("by_wrist", wrist, WRIST_BINS)):
@@ -121,13 +133,19 @@ def certify(database: str, requests: list, return_scales=(1.0,)) -> dict:
     out = {}
     for robot, s in sorted(per_robot.items()):
         t = np.asarray(s["times_ms"])
-        out[robot] = {"requests": s["requests"], "certified": s["certified"], "far": s["far"],
-                      "far_certified": s["far_certified"], "kinds": dict(s["kinds"]),
-                      "by_distance": {k: v for k, v in s["by_distance"].items() if v[1]},
-                      "by_wrist": {k: v for k, v in s["by_wrist"].items() if v[1]},
-                      "median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)),
-                      "stop_median_ms": float(np.median(s["stop_ms"])) if s["stop_ms"] else None,
-                      "return_scales": dict(s["return_scales"])}
+        out[robot] = {
+            "requests": s["requests"],
+            "certified": s["certified"],
+            "far": s["far"],
+            "far_certified": s["far_certified"],
+            "kinds": dict(s["kinds"]),
+            "by_distance": {k: v for k, v in s["by_distance"].items() if v[1]},
+            "by_wrist": {k: v for k, v in s["by_wrist"].items() if v[1]},
+            "median_ms": float(np.median(t)),
+            "p90_ms": float(np.percentile(t, 90)),
+            "stop_median_ms": float(np.median(s["stop_ms"])) if s["stop_ms"] else None,
+            "return_scales": dict(s["return_scales"]),
+        }
     return {"database": str(database), "motions": len(db), "return_scales": list(return_scales), "robots": out}
 
 
@@ -136,8 +154,13 @@ def main(argv=None) -> int:
     ap.add_argument("--bag", action="append", type=Path, help="bag(s) with hit_request topics (default bags/juggle)")
     ap.add_argument("--database", action="append", help="database name or directory (default: juggle)")
     ap.add_argument("--baseline-ref", help="git revision whose juggle database is the baseline (first column)")
-    ap.add_argument("--return-scales", type=float, nargs="+", metavar="S",
-                    help="also plan with this ladder of return durations (e.g. 1 1.25 1.5)")
+    ap.add_argument(
+        "--return-scales",
+        type=float,
+        nargs="+",
+        metavar="S",
+        help="also plan with this ladder of return durations (e.g. 1 1.25 1.5)",
+    )
     args = ap.parse_args(argv)
     bags = args.bag or [REPO / "bags" / "juggle"]
     requests = hit_requests(bags)
@@ -158,25 +181,43 @@ def main(argv=None) -> int:
         if args.return_scales:
             label += f" returns {'/'.join(f'{v:g}' for v in scales)}"
         for robot, s in r["robots"].items():
-            print(f"{label:>24s} ({r['motions']:2d} motions) {robot:5s}: certified {s['certified']:3d}/{s['requests']:3d} "
-                  f"({100 * s['certified'] / s['requests']:3.0f} %), >= 0.5 s ahead {s['far_certified']}/{s['far']}, "
-                  f"plan median {s['median_ms']:.1f} ms p90 {s['p90_ms']:.1f} ms"
-                  + (f", the stops' median >= 0.5 s ahead {s['stop_median_ms']:.1f} ms" if s["stop_median_ms"] is not None else "")
-                  + (f", certified by return {s['return_scales']}" if len(scales) > 1 else ""), flush=True)
-            print(" " * 26 + ">= 0.5 s ahead, by distance to the nearest stored hit state: " + ", ".join(
-                f"[{k}) {c}/{n}" for k, (c, n) in s["by_distance"].items()), flush=True)
-            print(" " * 26 + ">= 0.5 s ahead, by the wrist's distance from the base (m): " + ", ".join(
-                f"[{k}) {c}/{n}" for k, (c, n) in s["by_wrist"].items()), flush=True)
+            print(
+                f"{label:>24s} ({r['motions']:2d} motions) {robot:5s}: certified {s['certified']:3d}/{s['requests']:3d} "
+                f"({100 * s['certified'] / s['requests']:3.0f} %), >= 0.5 s ahead {s['far_certified']}/{s['far']}, "
+                f"plan median {s['median_ms']:.1f} ms p90 {s['p90_ms']:.1f} ms"
+                + (
+                    f", the stops' median >= 0.5 s ahead {s['stop_median_ms']:.1f} ms"
+                    if s["stop_median_ms"] is not None
+                    else ""
+                )
+                + (f", certified by return {s['return_scales']}" if len(scales) > 1 else ""),
+                flush=True,
+            )
+            print(
+                " " * 26
+                + ">= 0.5 s ahead, by distance to the nearest stored hit state: "
+                + ", ".join(f"[{k}) {c}/{n}" for k, (c, n) in s["by_distance"].items()),
+                flush=True,
+            )
+            print(
+                " " * 26
+                + ">= 0.5 s ahead, by the wrist's distance from the base (m): "
+                + ", ".join(f"[{k}) {c}/{n}" for k, (c, n) in s["by_wrist"].items()),
+                flush=True,
+            )
     if len(results) > 1:
         base = results[0]["robots"]
         for r in results[1:]:
             for robot, s in r["robots"].items():
                 b = base[robot]
-                print(f"ratio {r['database']} returns {r['return_scales']} / baseline, {robot}: certified x{s['certified'] / max(b['certified'], 1):.2f}, "
-                      f"plan median x{s['median_ms'] / b['median_ms']:.2f}")
+                print(
+                    f"ratio {r['database']} returns {r['return_scales']} / baseline, {robot}: certified x{s['certified'] / max(b['certified'], 1):.2f}, "
+                    f"plan median x{s['median_ms'] / b['median_ms']:.2f}"
+                )
     (HERE / "results").mkdir(exist_ok=True)
-    (HERE / "results" / "juggle_database.json").write_text(json.dumps(
-        {"bags": [str(b) for b in bags], "requests": len(requests), "results": results}, indent=2))
+    (HERE / "results" / "juggle_database.json").write_text(
+        json.dumps({"bags": [str(b) for b in bags], "requests": len(requests), "results": results}, indent=2)
+    )
     return 0
 
 

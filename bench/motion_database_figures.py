@@ -10,6 +10,7 @@ Fig. 13 (motion_database_fig13.png): the paper's example motion (Sec. V-D): (a) 
         per-interval bounds (shaded), (b) the optimal joint torques with +-tau_nom.
 Also writes motion_database.json (per motion: spec and solver stats, as stored).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -62,13 +63,15 @@ def fig7(db, cell, path):
         draw_table(ax, cell)
         for m, c in zip(db, colors):
             xy = to_table(cell, "left", m.dense.x)
-            ax.plot(xy[:, 0], xy[:, 1], "--", color=c, lw=1.5,
-                    label=f"{m.name}: t_h {m.t_hit:.3f} s, t_f {m.t_final:.3f} s")
+            ax.plot(
+                xy[:, 0], xy[:, 1], "--", color=c, lw=1.5, label=f"{m.name}: t_h {m.t_hit:.3f} s, t_f {m.t_final:.3f} s"
+            )
             h = to_table(cell, "left", m.spec.hit)
             v = np.asarray(m.spec.hit_velocity[:2]) @ rot.T
             ax.plot(*h, "o", ms=9, mfc="none", mec="red", mew=2)
-            ax.arrow(h[0], h[1], 0.05 * v[0], 0.05 * v[1], width=0.002 if zoom else 0.004, color=c,
-                     length_includes_head=True)
+            ax.arrow(
+                h[0], h[1], 0.05 * v[0], 0.05 * v[1], width=0.002 if zoom else 0.004, color=c, length_includes_head=True
+            )
         rest = to_table(cell, "left", ex.spec.rest)
         ax.plot(*rest, "o", ms=12, mfc="gold", mec="k", label="rest", zorder=5)
         for q, shade in ((ex.dense.q[0], "0.6"), (ex.dense.q[ex.dense.index_of(ex.t_hit)], "0.2")):
@@ -113,8 +116,9 @@ def fig13(db, cell, path):
     ax.axhline(-tn, color="k", lw=0.8, label=f"±τ_nom = {tn} Nm")
     ax.set_ylabel("joint torque [Nm]")
     ax.set_xlabel("t [s]")
-    ax.set_title(f"Fig. 13b: optimal joint torques (J = {m.stats.cost:.2f} N²m²s, max |τ| = "
-                 f"{m.stats.max_abs_tau:.2f} Nm)")
+    ax.set_title(
+        f"Fig. 13b: optimal joint torques (J = {m.stats.cost:.2f} N²m²s, max |τ| = {m.stats.max_abs_tau:.2f} Nm)"
+    )
     for ax in axes:
         for t in grid:
             ax.axvline(t, color="k", ls="--", lw=0.5, alpha=0.5)
@@ -135,15 +139,21 @@ def main(argv=None) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     fig7(db, cell, a.out / "motion_database_fig7.png")
     fig13(db, cell, a.out / "motion_database_fig13.png")
-    summary = [{"name": m.name, "spec": m.spec.to_dict(), "stats": m.stats.to_dict(),
-                "n_intervals": int(m.grid.size - 1)} for m in db]
+    summary = [
+        {"name": m.name, "spec": m.spec.to_dict(), "stats": m.stats.to_dict(), "n_intervals": int(m.grid.size - 1)}
+        for m in db
+    ]
     (a.out / "motion_database.json").write_text(json.dumps(summary, indent=1) + "\n")
     for m in db:
         s = m.stats
-        print(f"{m.name:14s} J {s.cost:8.3f} Nm^2 s  max|tau| {s.max_abs_tau:6.2f} Nm  "
-              f"{s.iterations:3d} it  {s.solve_time:.2f} s")
-    print(f"wrote {a.out / 'motion_database_fig7.png'}, {a.out / 'motion_database_fig13.png'}, "
-          f"{a.out / 'motion_database.json'}")
+        print(
+            f"{m.name:14s} J {s.cost:8.3f} Nm^2 s  max|tau| {s.max_abs_tau:6.2f} Nm  "
+            f"{s.iterations:3d} it  {s.solve_time:.2f} s"
+        )
+    print(
+        f"wrote {a.out / 'motion_database_fig7.png'}, {a.out / 'motion_database_fig13.png'}, "
+        f"{a.out / 'motion_database.json'}"
+    )
     return 0
 
 

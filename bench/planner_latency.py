@@ -25,6 +25,7 @@ one run (the machine is shared: read the ratios):
    1 ms samples, per point period (volley_control.reference, the controller's own code).
 Writes bench/results/planner_latency.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,7 +50,7 @@ from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
 from volley_planner.sampled_loop import SampledLoop
 
 HERE = Path(__file__).resolve().parent
-BUDGET = 0.05     # generous, so that the figures are not cut by the budget
+BUDGET = 0.05  # generous, so that the figures are not cut by the budget
 
 
 def requests(n: int, seed: int = 0) -> list[HitRequest]:
@@ -57,9 +58,15 @@ def requests(n: int, seed: int = 0) -> list[HitRequest]:
     out = []
     for i in range(n):
         t = 10.0 + 3.0 * i
-        out.append(HitRequest("left", t, t + rng.uniform(0.45, 0.6),
-                              np.add(PAPER_HIT, np.r_[rng.uniform(-0.03, 0.03, 2), 0.0]),
-                              np.add(PAPER_HIT_VELOCITY, np.r_[rng.uniform(-0.2, 0.2, 2), 0.0])))
+        out.append(
+            HitRequest(
+                "left",
+                t,
+                t + rng.uniform(0.45, 0.6),
+                np.add(PAPER_HIT, np.r_[rng.uniform(-0.03, 0.03, 2), 0.0]),
+                np.add(PAPER_HIT_VELOCITY, np.r_[rng.uniform(-0.2, 0.2, 2), 0.0]),
+            )
+        )
     return out
 
 
@@ -67,9 +74,15 @@ def from_rest_input(planner, req: HitRequest, **kw):
     """Algorithm 1's input for ``req`` planned from rest, starting 10 ms after the request
     (the benches that compare certificate variants on the same motions); ``kw`` overrides."""
     kw.setdefault("compute_budget", 1.0)
-    return a1.PlanningInput(current_time=req.t_request, start_time=req.t_request + 0.01,
-                            motion_start_time=req.t_request + 0.01, start_state=a1.TaskState(planner.rest),
-                            hit_state=a1.TaskState(req.x, req.xd), t_hit=req.t_hit, **kw)
+    return a1.PlanningInput(
+        current_time=req.t_request,
+        start_time=req.t_request + 0.01,
+        motion_start_time=req.t_request + 0.01,
+        start_state=a1.TaskState(planner.rest),
+        hit_state=a1.TaskState(req.x, req.xd),
+        t_hit=req.t_hit,
+        **kw,
+    )
 
 
 def timing(ms, base_median_ms: float) -> dict:
@@ -89,16 +102,23 @@ def write_results(name: str, obj) -> Path:
 
 def stats(ms: list[float]) -> dict:
     a = np.asarray(ms)
-    return {"n": int(a.size), "median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)),
-            "max_ms": float(a.max())}
+    return {
+        "n": int(a.size),
+        "median_ms": float(np.median(a)),
+        "p99_ms": float(np.percentile(a, 99)),
+        "max_ms": float(a.max()),
+    }
 
 
 def online_planner(cell=None) -> OnlinePlanner:
     """The left robot's online layer on Algorithm 1 as the node builds it (the 1 kHz loop's
     own error in the bounds, volley_planner.sampled_loop), with the compute budget ``BUDGET``."""
     cfg = OnlineConfig(compute_budget=BUDGET)
-    planner = a1.Algorithm1(MotionDatabase.load(), load_cell() if cell is None else cell,
-                            sampled_loop=SampledLoop(point_period=cfg.point_period))
+    planner = a1.Algorithm1(
+        MotionDatabase.load(),
+        load_cell() if cell is None else cell,
+        sampled_loop=SampledLoop(point_period=cfg.point_period),
+    )
     return OnlinePlanner(planner, "left", cfg)
 
 
@@ -107,15 +127,22 @@ def online_input(op: OnlinePlanner, req: HitRequest) -> a1.PlanningInput:
     ``decide``, which plans once; ``op`` is left without an active or stopped plan)."""
     d = op.decide(req, req.t_request)
     op.active = op.last_stopped = None
-    return a1.PlanningInput(current_time=req.t_request, start_time=d.t_start, motion_start_time=d.motion_start_time,
-                            start_state=op.desired_state(d.t_start), hit_state=a1.TaskState(req.x, req.xd),
-                            t_hit=req.t_hit, compute_budget=BUDGET)
+    return a1.PlanningInput(
+        current_time=req.t_request,
+        start_time=d.t_start,
+        motion_start_time=d.motion_start_time,
+        start_state=op.desired_state(d.t_start),
+        hit_state=a1.TaskState(req.x, req.xd),
+        t_hit=req.t_hit,
+        compute_budget=BUDGET,
+    )
 
 
 def in_process(n: int) -> dict:
     from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
+
     cell = load_cell()
-    op = online_planner(cell)           # as the node runs it
+    op = online_planner(cell)  # as the node runs it
     planner, loop = op.planner, op.planner.sampled_loop
     # side by side: the warm start learnt at tau_nom itself (before warm_start_torque_fraction),
     # and the continuous-time loop alone (before the sampled loop)
@@ -157,16 +184,24 @@ def in_process(n: int) -> dict:
         verdicts.append(d.verdict)
         op.active = op.last_stopped = None
         del msg
-    return {"bare_plan": stats(bare), "online_decide_commit": stats(online), "online_with_messages": stats(full),
-            "bare_plan_warm_start_at_tau_nom": stats(bare_tau_nom),
-            "bare_plan_continuous_loop_only": stats(bare_continuous),
-            "certificate_passes": {"warm_start_fraction": float(np.mean(passes)),
-                                   "warm_start_at_tau_nom": float(np.mean(passes_tau_nom))},
-            "executed": verdicts.count("execute"), "requests": n}
+    return {
+        "bare_plan": stats(bare),
+        "online_decide_commit": stats(online),
+        "online_with_messages": stats(full),
+        "bare_plan_warm_start_at_tau_nom": stats(bare_tau_nom),
+        "bare_plan_continuous_loop_only": stats(bare_continuous),
+        "certificate_passes": {
+            "warm_start_fraction": float(np.mean(passes)),
+            "warm_start_at_tau_nom": float(np.mean(passes_tau_nom)),
+        },
+        "executed": verdicts.count("execute"),
+        "requests": n,
+    }
 
 
 def interpolation(periods=(0.001, 0.002, 0.005, 0.01, 0.02)) -> list[dict]:
     from volley_control.reference import JointTrajectory
+
     cell = load_cell()
     planner = a1.Algorithm1(MotionDatabase.load(), cell)
     dyn, kin = ArmDynamics.from_cell(cell), cell.kinematics()
@@ -174,6 +209,7 @@ def interpolation(periods=(0.001, 0.002, 0.005, 0.01, 0.02)) -> list[dict]:
     def interp(t, q, qd, qdd):
         j = JointTrajectory(t, q, qd, qdd)
         return lambda tn: (lambda s: (s.q, s.qd, s.qdd))(j.sample(tn))
+
     out = []
     for period in periods:
         op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=0.2, point_period=period))
@@ -186,10 +222,18 @@ def interpolation(periods=(0.001, 0.002, 0.005, 0.01, 0.02)) -> list[dict]:
         v = e["values"]
         dtau = np.abs(dyn.inverse_dynamics(v[:, 0], v[:, 1], v[:, 2]) - body.tau).max(axis=0)
         paddle = max(np.linalg.norm(kin.forward(a)[:2] - kin.forward(b)[:2]) for a, b in zip(v[:, 0], body.q))
-        out.append({"period_ms": period * 1e3, "points": int(len(d.trajectory.indices)),
-                    "q_rad": e["q"].max(), "qd_rad_s": e["qd"].max(), "qdd_rad_s2": e["qdd"].max(),
-                    "paddle_mm": paddle * 1e3, "tau_Nm": dtau.max(),
-                    "final_sample_qdd_jump_rad_s2": float(np.abs(tr.qdd[-1]).max())})
+        out.append(
+            {
+                "period_ms": period * 1e3,
+                "points": int(len(d.trajectory.indices)),
+                "q_rad": e["q"].max(),
+                "qd_rad_s": e["qd"].max(),
+                "qdd_rad_s2": e["qdd"].max(),
+                "paddle_mm": paddle * 1e3,
+                "tau_Nm": dtau.max(),
+                "final_sample_qdd_jump_rad_s2": float(np.abs(tr.qdd[-1]).max()),
+            }
+        )
     return [{k: float(v) if not isinstance(v, int) else v for k, v in r.items()} for r in out]
 
 
@@ -227,12 +271,14 @@ def echo_child(mode: str) -> int:
             pub_traj.publish(traj_bytes)
             pub_feas.publish(feas_bytes)
     else:
+
         def answer(msg):
             from_msg(msg, "left", "puck")
             pub_traj.publish(trajectory_message(d.trajectory, names))
             pub_feas.publish(feasibility_message(d, "left", int(req.t_request * 1e9)))
+
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", answer, qos, raw=mode == "raw")
-    node.create_subscription(Clock, "/clock", lambda m: None, qos)      # as the node follows it
+    node.create_subscription(Clock, "/clock", lambda m: None, qos)  # as the node follows it
     print(f"echo ({mode}) ready: {len(d.trajectory.indices)} points", flush=True)
     try:
         while rclpy.ok():
@@ -272,8 +318,14 @@ def across_processes(n: int, echo: str | None = None) -> dict:
                 child = subprocess.Popen([sys.executable, __file__, "--echo-child", echo], env=env)
             else:
                 child = None
-                spec = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
-                                       "deformation_planner.yaml", parameters={"compute_budget": BUDGET})
+                spec = cells.cell_node(
+                    "volley_planner",
+                    "deformation_planner",
+                    "deformation_planner",
+                    "left",
+                    "deformation_planner.yaml",
+                    parameters={"compute_budget": BUDGET},
+                )
                 group.start([spec])
             ctx = rclpy.Context()
             rclpy.init(context=ctx, domain_id=domain)
@@ -281,7 +333,7 @@ def across_processes(n: int, echo: str | None = None) -> dict:
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
             got: dict[str, float] = {}
             lock = threading.Lock()
-            both = threading.Event()     # waited on, not polled: the probe stays off the CPU
+            both = threading.Event()  # waited on, not polled: the probe stays off the CPU
 
             def mark(key, raw=None):
                 with lock:
@@ -290,6 +342,7 @@ def across_processes(n: int, echo: str | None = None) -> dict:
                         got["feas_raw"] = raw
                     if "traj" in got and "feas" in got:
                         both.set()
+
             # raw: the arrival time, not the probe's own deserialization (~1.7 ms for 197 points)
             node.create_subscription(JointTrajectory, "/left/joint_trajectory", lambda m: mark("traj"), qos, raw=True)
             node.create_subscription(DiagnosticArray, "/left/feasibility", lambda m: mark("feas", m), qos, raw=True)
@@ -303,9 +356,11 @@ def across_processes(n: int, echo: str | None = None) -> dict:
                 c = Clock()
                 c.clock.sec, c.clock.nanosec = int(t), int(round((t % 1) * 1e9))
                 pub_clock.publish(c)
+
             deadline = time.monotonic() + 60
-            while (pub.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0) \
-                    and time.monotonic() < deadline:
+            while (
+                pub.get_subscription_count() == 0 or pub_clock.get_subscription_count() == 0
+            ) and time.monotonic() < deadline:
                 clock(5.0)
                 time.sleep(0.05)
             time.sleep(1.0)
@@ -315,7 +370,7 @@ def across_processes(n: int, echo: str | None = None) -> dict:
                 op.planner.plan(inp)
                 bare.append((time.perf_counter() - t0) * 1e3)
                 clock(req.t_request)
-                time.sleep(0.05)                    # the planner has the new time
+                time.sleep(0.05)  # the planner has the new time
                 with lock:
                     got.clear()
                     both.clear()
@@ -342,11 +397,14 @@ def across_processes(n: int, echo: str | None = None) -> dict:
                     child.wait()
     finally:
         release_domain_id(domain)
-    return {"request_to_trajectory": stats(lat_traj) if lat_traj else None,
-            "request_to_feasibility": stats(lat_feas) if lat_feas else None,
-            "node_reported_compute_time": stats(compute) if compute else None,
-            "bare_interleaved": stats(bare),
-            "trajectories": len(lat_traj), "requests": n}
+    return {
+        "request_to_trajectory": stats(lat_traj) if lat_traj else None,
+        "request_to_feasibility": stats(lat_feas) if lat_feas else None,
+        "node_reported_compute_time": stats(compute) if compute else None,
+        "bare_interleaved": stats(bare),
+        "trajectories": len(lat_traj),
+        "requests": n,
+    }
 
 
 def main() -> int:
@@ -358,45 +416,64 @@ def main() -> int:
     if args.echo_child:
         return echo_child(args.echo_child)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    res = {"in_process": in_process(args.requests), "interpolation": interpolation(),
-           "across_processes_echo_raw": across_processes(args.node_requests, echo="raw"),
-           "across_processes_echo": across_processes(args.node_requests, echo="messages"),
-           "across_processes": across_processes(args.node_requests)}
+    res = {
+        "in_process": in_process(args.requests),
+        "interpolation": interpolation(),
+        "across_processes_echo_raw": across_processes(args.node_requests, echo="raw"),
+        "across_processes_echo": across_processes(args.node_requests, echo="messages"),
+        "across_processes": across_processes(args.node_requests),
+    }
     base = res["in_process"]["bare_plan"]
-    print(f"bare Algorithm1.plan (baseline): median {base['median_ms']:.2f} ms, p99 {base['p99_ms']:.2f} ms "
-          f"({res['in_process']['executed']}/{args.requests} executed)")
+    print(
+        f"bare Algorithm1.plan (baseline): median {base['median_ms']:.2f} ms, p99 {base['p99_ms']:.2f} ms "
+        f"({res['in_process']['executed']}/{args.requests} executed)"
+    )
     cp = res["in_process"]["certificate_passes"]
-    print(f"certificate passes per plan: {cp['warm_start_fraction']:.2f} (warm start at "
-          f"{a1.Algorithm1.WARM_START_TORQUE_FRACTION} tau_nom), {cp['warm_start_at_tau_nom']:.2f} (at tau_nom)")
-    rows = [("bare plan, warm start at tau_nom (before)", res["in_process"]["bare_plan_warm_start_at_tau_nom"]),
-            ("bare plan, continuous-time loop only (before)", res["in_process"]["bare_plan_continuous_loop_only"]),
-            ("online decide+commit", res["in_process"]["online_decide_commit"]),
-            ("+ ROS messages", res["in_process"]["online_with_messages"]),
-            ]
+    print(
+        f"certificate passes per plan: {cp['warm_start_fraction']:.2f} (warm start at "
+        f"{a1.Algorithm1.WARM_START_TORQUE_FRACTION} tau_nom), {cp['warm_start_at_tau_nom']:.2f} (at tau_nom)"
+    )
+    rows = [
+        ("bare plan, warm start at tau_nom (before)", res["in_process"]["bare_plan_warm_start_at_tau_nom"]),
+        ("bare plan, continuous-time loop only (before)", res["in_process"]["bare_plan_continuous_loop_only"]),
+        ("online decide+commit", res["in_process"]["online_decide_commit"]),
+        ("+ ROS messages", res["in_process"]["online_with_messages"]),
+    ]
     for name, st in rows:
-        print(f"{name}: median {st['median_ms']:.2f} ms ({st['median_ms'] / base['median_ms']:.2f}x baseline), "
-              f"p99 {st['p99_ms']:.2f} ms ({st['p99_ms'] / base['p99_ms']:.2f}x baseline); goal p99 <= 3 ms")
+        print(
+            f"{name}: median {st['median_ms']:.2f} ms ({st['median_ms'] / base['median_ms']:.2f}x baseline), "
+            f"p99 {st['p99_ms']:.2f} ms ({st['p99_ms'] / base['p99_ms']:.2f}x baseline); goal p99 <= 3 ms"
+        )
     # across processes: against the bare call timed before each request (the same minutes)
-    for key, label in (("across_processes_echo_raw", "echo of bytes (the middleware alone)"),
-                       ("across_processes_echo", "echo of the node's message code (no Algorithm 1)"),
-                       ("across_processes", "node")):
+    for key, label in (
+        ("across_processes_echo_raw", "echo of bytes (the middleware alone)"),
+        ("across_processes_echo", "echo of the node's message code (no Algorithm 1)"),
+        ("across_processes", "node"),
+    ):
         r = res[key]
         b = r["bare_interleaved"]
-        print(f"{label}: the bare plan, timed here before each request: median {b['median_ms']:.2f} ms, "
-              f"p99 {b['p99_ms']:.2f} ms")
+        print(
+            f"{label}: the bare plan, timed here before each request: median {b['median_ms']:.2f} ms, "
+            f"p99 {b['p99_ms']:.2f} ms"
+        )
         # the echo's verdict carries the stored plan's compute time: not a figure of this run
-        for what in ("request_to_trajectory", "request_to_feasibility") + (() if "echo" in key else
-                                                                            ("node_reported_compute_time",)):
+        for what in ("request_to_trajectory", "request_to_feasibility") + (
+            () if "echo" in key else ("node_reported_compute_time",)
+        ):
             st = r[what]
             if st is None:
                 print(f"  {what}: no data")
                 continue
-            print(f"  {what}: median {st['median_ms']:.2f} ms ({st['median_ms'] / b['median_ms']:.2f}x that), "
-                  f"p99 {st['p99_ms']:.2f} ms ({st['p99_ms'] / b['p99_ms']:.2f}x); goal p99 <= 3 ms")
+            print(
+                f"  {what}: median {st['median_ms']:.2f} ms ({st['median_ms'] / b['median_ms']:.2f}x that), "
+                f"p99 {st['p99_ms']:.2f} ms ({st['p99_ms'] / b['p99_ms']:.2f}x); goal p99 <= 3 ms"
+            )
     for r in res["interpolation"]:
-        print(f"points every {r['period_ms']:.0f} ms ({r['points']}): |Δq| {r['q_rad']:.1e} rad, "
-              f"|Δq̇| {r['qd_rad_s']:.1e} rad/s, |Δq̈| {r['qdd_rad_s2']:.2f} rad/s^2, paddle {r['paddle_mm']:.1e} mm, "
-              f"|Δτ| {r['tau_Nm']:.3f} Nm")
+        print(
+            f"points every {r['period_ms']:.0f} ms ({r['points']}): |Δq| {r['q_rad']:.1e} rad, "
+            f"|Δq̇| {r['qd_rad_s']:.1e} rad/s, |Δq̈| {r['qdd_rad_s2']:.2f} rad/s^2, paddle {r['paddle_mm']:.1e} mm, "
+            f"|Δτ| {r['tau_Nm']:.3f} Nm"
+        )
     res["machine"] = {"cpus": os.cpu_count(), "load_average": list(os.getloadavg())}
     print(f"wrote {write_results('planner_latency', res)}")
     return 0

@@ -10,6 +10,7 @@ plan, followed by the top functions by cumulative time. The phase shares are rat
 one profiled run (cProfile slows every call alike), so they hold on a busy machine too; the
 timed figures do not.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,11 +28,13 @@ import planner_latency as pl  # noqa: E402  (the same requests)
 
 
 #: phases of Algorithm1.plan: (label, module file, function name)
-PHASES = [("certify (bounds + refinement)", "algorithm1.py", "_certify"),
-          ("  kinematic bounds (eqs. 19, 24-26)", "kinematic_bounds.py", "kinematic_bounds"),
-          ("  torque bounds", "algorithm1.py", "_torque_bounds"),
-          ("1 ms samples + necessary check", "algorithm1.py", "_samples"),
-          ("deformation (Sec. III)", "algorithm1.py", "_deform")]
+PHASES = [
+    ("certify (bounds + refinement)", "algorithm1.py", "_certify"),
+    ("  kinematic bounds (eqs. 19, 24-26)", "kinematic_bounds.py", "kinematic_bounds"),
+    ("  torque bounds", "algorithm1.py", "_torque_bounds"),
+    ("1 ms samples + necessary check", "algorithm1.py", "_samples"),
+    ("deformation (Sec. III)", "algorithm1.py", "_deform"),
+]
 
 
 def inputs(n: int) -> tuple:
@@ -50,8 +53,10 @@ def main() -> int:
         t0 = time.perf_counter()
         planner.plan(inp)
         ms.append((time.perf_counter() - t0) * 1e3)
-    print(f"bare Algorithm1.plan, {len(ms)} requests: median {np.median(ms):.2f} ms, "
-          f"p99 {np.percentile(ms, 99):.2f} ms (goal p99 <= 3 ms)")
+    print(
+        f"bare Algorithm1.plan, {len(ms)} requests: median {np.median(ms):.2f} ms, "
+        f"p99 {np.percentile(ms, 99):.2f} ms (goal p99 <= 3 ms)"
+    )
     prof = cProfile.Profile()
     prof.enable()
     for inp in inps:

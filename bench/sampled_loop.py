@@ -14,6 +14,7 @@ torque samples outside their bound and the worst excess, the smallest slack to a
 the PD torque (command minus nominal inverse dynamics), the torque margin to tau_nom and the
 bare plan time, as ratios against the baseline.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -43,6 +44,7 @@ def track(cell, arm, res, t_hit, gains=PDGains()):
     import mujoco
     import pinocchio as pin
     from volley_control.reference import JointTrajectory
+
     tr = res.trajectory
     idx = point_indices(tr.t, t_hit, PERIOD, tr.dt)
     ns = np.round(tr.t * 1e9).astype(np.int64)
@@ -70,8 +72,10 @@ def main() -> int:
     _, inputs = pp.inputs(a.requests)
     cell, db = load_cell(), MotionDatabase.load()
     arm = build_arm_model(cell, "left")
-    planners = {"continuous loop (baseline)": a1.Algorithm1(db, cell),
-                "sampled loop": a1.Algorithm1(db, cell, sampled_loop=SampledLoop(point_period=PERIOD))}
+    planners = {
+        "continuous loop (baseline)": a1.Algorithm1(db, cell),
+        "sampled loop": a1.Algorithm1(db, cell, sampled_loop=SampledLoop(point_period=PERIOD)),
+    }
     # the re-deformations: 0.1 s into the baseline's plan of each request, the hit 1 cm further
     base = planners["continuous loop (baseline)"]
     cases = []
@@ -80,15 +84,29 @@ def main() -> int:
         cases.append(inp)
         if first.feasible:
             t1 = round(inp.t_start + 0.1, 3)
-            cases.append(a1.PlanningInput(current_time=t1, start_time=t1, motion_start_time=inp.t_motion_start,
-                                          start_state=first.motion.state(t1),
-                                          hit_state=a1.TaskState(inp.hit_state.x + np.array([0.01, 0.0, 0.0]),
-                                                                 inp.hit_state.xd),
-                                          t_hit=inp.t_hit, compute_budget=inp.compute_budget))
+            cases.append(
+                a1.PlanningInput(
+                    current_time=t1,
+                    start_time=t1,
+                    motion_start_time=inp.t_motion_start,
+                    start_state=first.motion.state(t1),
+                    hit_state=a1.TaskState(inp.hit_state.x + np.array([0.01, 0.0, 0.0]), inp.hit_state.xd),
+                    t_hit=inp.t_hit,
+                    compute_budget=inp.compute_budget,
+                )
+            )
     rows = {}
     for name, planner in planners.items():
-        r = {"certified": 0, "samples": 0, "outside": 0, "worst": 0.0, "slack": np.inf, "pd": 0.0,
-             "margin": [], "ms": []}
+        r = {
+            "certified": 0,
+            "samples": 0,
+            "outside": 0,
+            "worst": 0.0,
+            "slack": np.inf,
+            "pd": 0.0,
+            "margin": [],
+            "ms": [],
+        }
         for i, inp in enumerate(cases):
             t0 = time.perf_counter()
             res = planner.plan(inp)
@@ -111,13 +129,15 @@ def main() -> int:
         rows[name] = r
     b0 = rows["continuous loop (baseline)"]
     for name, r in rows.items():
-        print(f"{name}: {r['certified']}/{len(cases)} certified ({len(inputs)} from rest + their re-deformations); "
-              f"torque samples outside their bound {r['outside']} of {r['samples']} (worst {r['worst']:.4f} Nm), "
-              f"smallest slack {r['slack']:.4f} Nm; largest PD torque {r['pd']:.4f} Nm; "
-              f"min margin to tau_nom median {np.median(r['margin']):.3f} Nm; "
-              f"bare plan median {np.median(r['ms']):.2f} ms "
-              f"({np.median(r['ms']) / np.median(b0['ms']):.2f}x baseline), "
-              f"p99 {np.percentile(r['ms'], 99):.2f} ms ({np.percentile(r['ms'], 99) / np.percentile(b0['ms'], 99):.2f}x)")
+        print(
+            f"{name}: {r['certified']}/{len(cases)} certified ({len(inputs)} from rest + their re-deformations); "
+            f"torque samples outside their bound {r['outside']} of {r['samples']} (worst {r['worst']:.4f} Nm), "
+            f"smallest slack {r['slack']:.4f} Nm; largest PD torque {r['pd']:.4f} Nm; "
+            f"min margin to tau_nom median {np.median(r['margin']):.3f} Nm; "
+            f"bare plan median {np.median(r['ms']):.2f} ms "
+            f"({np.median(r['ms']) / np.median(b0['ms']):.2f}x baseline), "
+            f"p99 {np.percentile(r['ms'], 99):.2f} ms ({np.percentile(r['ms'], 99) / np.percentile(b0['ms'], 99):.2f}x)"
+        )
     return 0
 
 

@@ -18,6 +18,7 @@ Runs, each `--repeats` times, interleaved so machine drift hits all alike:
 Prints medians, ratios against `bare`, and where the sim's time goes per step (physics,
 publishing, waiting for answers incl. callbacks); writes bench/results/sim_rtf.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,8 +40,11 @@ from volley_sim.sim_core import AirTableSim
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from clock_cost import IDLE_NODE  # noqa: E402  (the same idle node)
-SUMMARY = re.compile(r"summary: (\d+) steps, ([\d.]+) s sim time in ([\d.]+) s wall \(RTF ([\d.]+)\).*"
-                     r"us/step physics=(\d+) publish=(\d+) wait\+callbacks=(\d+)")
+
+SUMMARY = re.compile(
+    r"summary: (\d+) steps, ([\d.]+) s sim time in ([\d.]+) s wall \(RTF ([\d.]+)\).*"
+    r"us/step physics=(\d+) publish=(\d+) wait\+callbacks=(\d+)"
+)
 
 
 def bare_rtf(seconds: float) -> float:
@@ -76,11 +80,17 @@ def node_run(sim_time: float, controllers: bool, executor: str, followers: int =
                     raise RuntimeError(f"idle follower {i} did not start: {group.output(f'follower_{i}')}")
             if controllers:
                 for robot in ("left", "right"):
-                    group.start_process(f"controller_{robot}",
-                                        [sys.executable, str(HERE / "answering_controller.py"), robot])
+                    group.start_process(
+                        f"controller_{robot}", [sys.executable, str(HERE / "answering_controller.py"), robot]
+                    )
             sim = cells.sim_node()  # the sim alone: the bench's controllers answer
-            sim.parameters.update({"max_sim_time": float(sim_time), "executor": executor,
-                                   "wait_for_controllers": 30.0 if controllers else 0.0})
+            sim.parameters.update(
+                {
+                    "max_sim_time": float(sim_time),
+                    "executor": executor,
+                    "wait_for_controllers": 30.0 if controllers else 0.0,
+                }
+            )
             group.start([sim])
             group.wait(duration=sim_time * 20 + 60)
         out = "\n".join(group.output("air_table_sim"))  # after stop(): every line read
@@ -89,8 +99,15 @@ def node_run(sim_time: float, controllers: bool, executor: str, followers: int =
             raise RuntimeError(f"no summary from the sim:\n{out[-2000:]}")
         steps, simt, wall, rtf, phys, pub, wait = m.groups()
         missed = re.search(r"missed commands=(\{[^}]*\})", out).group(1)
-        return {"rtf": float(rtf), "steps": int(steps), "wall_s": float(wall), "us_physics": int(phys),
-                "us_publish": int(pub), "us_wait": int(wait), "missed": missed}
+        return {
+            "rtf": float(rtf),
+            "steps": int(steps),
+            "wall_s": float(wall),
+            "us_physics": int(phys),
+            "us_publish": int(pub),
+            "us_wait": int(wait),
+            "missed": missed,
+        }
     finally:
         release_domain_id(domain)
 
@@ -99,8 +116,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sim-time", type=float, default=5.0, help="sim seconds per node run")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--followers", type=int, default=11,
-                    help="idle /clock followers in the 'followers' run (the juggle cell's other nodes: 11; 0: no such run)")
+    ap.add_argument(
+        "--followers",
+        type=int,
+        default=11,
+        help="idle /clock followers in the 'followers' run (the juggle cell's other nodes: 11; 0: no such run)",
+    )
     ap.add_argument("--out", default=str(HERE / "results" / "sim_rtf.json"))
     args = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -115,8 +136,9 @@ def main() -> int:
         runs["lockstep"].append(node_run(args.sim_time, controllers=True, executor="events"))
         runs["lockstep_st"].append(node_run(args.sim_time, controllers=True, executor="single_threaded"))
         if args.followers > 0:
-            runs["followers"].append(node_run(args.sim_time, controllers=True, executor="events",
-                                              followers=args.followers))
+            runs["followers"].append(
+                node_run(args.sim_time, controllers=True, executor="events", followers=args.followers)
+            )
 
     def med(key, field=None):
         vals = [r[field] if field else r for r in runs[key]]
@@ -129,18 +151,25 @@ def main() -> int:
     print(f"  {'core':<13}{med('core'):>9.1f}{med('core') / bare:>9.3f}")
     for key in kinds:
         r = med(key, "rtf")
-        print(f"  {key:<13}{r:>9.2f}{r / bare:>9.4f}   {med(key, 'us_physics'):>12.0f} us {med(key, 'us_publish'):>5.0f} us "
-              f"{med(key, 'us_wait'):>9.0f} us   {runs[key][-1]['missed']}")
+        print(
+            f"  {key:<13}{r:>9.2f}{r / bare:>9.4f}   {med(key, 'us_physics'):>12.0f} us {med(key, 'us_publish'):>5.0f} us "
+            f"{med(key, 'us_wait'):>9.0f} us   {runs[key][-1]['missed']}"
+        )
     ls, st = med("lockstep", "rtf"), med("lockstep_st", "rtf")
-    print(f"\nlockstep with two controllers: RTF {ls:.2f} (target >= 1.5); "
-          f"EventsExecutor / SingleThreadedExecutor = {ls / st:.2f}x")
+    print(
+        f"\nlockstep with two controllers: RTF {ls:.2f} (target >= 1.5); "
+        f"EventsExecutor / SingleThreadedExecutor = {ls / st:.2f}x"
+    )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps({"sim_time": args.sim_time, "followers": args.followers, "runs": runs},
-                                         indent=2))
+    Path(args.out).write_text(
+        json.dumps({"sim_time": args.sim_time, "followers": args.followers, "runs": runs}, indent=2)
+    )
     if args.followers > 0:
         fo = med("followers", "rtf")
-        print(f"lockstep with two controllers and {args.followers} idle /clock followers: RTF {fo:.2f} "
-              f"({fo / ls:.2f}x lockstep without them): the ceiling of the whole cell's lockstep RTF here")
+        print(
+            f"lockstep with two controllers and {args.followers} idle /clock followers: RTF {fo:.2f} "
+            f"({fo / ls:.2f}x lockstep without them): the ceiling of the whole cell's lockstep RTF here"
+        )
     print(f"raw numbers: {args.out}")
     return 0
 

@@ -14,6 +14,7 @@ same loop, the estimator alone is the baseline. Reported: median and p99 per fra
   update            frames that re-planned at the committed t_h (hysteresis path)
 Budget: one 4 ms frame; goal p99 <= 1 ms. Writes bench/results/strategy.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,14 +37,17 @@ from volley_planner.strategy import FilterConfig, HitStrategy, RequestFilter, St
 from volley_sim.sim_core import AirTableSim
 from volley_sim.throws import Thrower
 
-MIN_FRAMES, MAX_VEL_SIGMA = 10, 0.03      # the node's defaults (config/hit_strategy.yaml)
+MIN_FRAMES, MAX_VEL_SIGMA = 10, 0.03  # the node's defaults (config/hit_strategy.yaml)
 
 
 def stats(ms):
     a = np.asarray(ms, float)
-    return {"n": int(a.size), "median_ms": float(np.median(a)) if a.size else math.nan,
-            "p99_ms": float(np.percentile(a, 99)) if a.size else math.nan,
-            "max_ms": float(a.max()) if a.size else math.nan}
+    return {
+        "n": int(a.size),
+        "median_ms": float(np.median(a)) if a.size else math.nan,
+        "p99_ms": float(np.percentile(a, 99)) if a.size else math.nan,
+        "max_ms": float(a.max()) if a.size else math.nan,
+    }
 
 
 def main(argv=None) -> int:
@@ -54,7 +58,7 @@ def main(argv=None) -> int:
 
     cell = load_cell()
     sim = AirTableSim()
-    for i in range(sim.model.npair):       # clean passes: no paddle contacts
+    for i in range(sim.model.npair):  # clean passes: no paddle contacts
         if "paddle" in (mujoco.mj_id2name(sim.model, mujoco.mjtObj.mjOBJ_GEOM, sim.model.pair_geom2[i]) or ""):
             sim.model.pair_margin[i] = -10.0
     fp = FlightPredictor(cell)
@@ -99,22 +103,39 @@ def main(argv=None) -> int:
                 t_update.append((t2 - t0) * 1e3)
         print(f"throw {k + 1}/{args.throws}: {len(t_total)} frames so far, {requests} requests", file=sys.stderr)
 
-    res = {"estimator": stats(t_est), "frame_total": stats(t_total), "fresh_plan": stats(t_fresh),
-           "update": stats(t_update)}
+    res = {
+        "estimator": stats(t_est),
+        "frame_total": stats(t_total),
+        "fresh_plan": stats(t_fresh),
+        "update": stats(t_update),
+    }
     base = res["estimator"]["median_ms"]
     print(f"\nper mocap frame over {args.throws} throws ({len(t_total)} frames, {requests} hit requests):")
     print(f"{'path':14s} {'frames':>7s} {'median ms':>10s} {'p99 ms':>8s} {'max ms':>8s} {'median/estimator':>17s}")
     for name, r in res.items():
-        print(f"{name:14s} {r['n']:7d} {r['median_ms']:10.3f} {r['p99_ms']:8.3f} {r['max_ms']:8.3f} "
-              f"{r['median_ms'] / base:17.1f}")
+        print(
+            f"{name:14s} {r['n']:7d} {r['median_ms']:10.3f} {r['p99_ms']:8.3f} {r['max_ms']:8.3f} "
+            f"{r['median_ms'] / base:17.1f}"
+        )
     p99 = res["frame_total"]["p99_ms"]
-    print(f"budget one 4 ms frame: p99 {p99:.3f} ms ({'within' if p99 <= 4 else 'OVER'}); goal p99 <= 1 ms: "
-          f"{'met' if p99 <= 1.0 else 'not met'}")
+    print(
+        f"budget one 4 ms frame: p99 {p99:.3f} ms ({'within' if p99 <= 4 else 'OVER'}); goal p99 <= 1 ms: "
+        f"{'met' if p99 <= 1.0 else 'not met'}"
+    )
     out = Path(__file__).resolve().parent / "results"
     out.mkdir(exist_ok=True)
-    (out / "strategy.json").write_text(json.dumps({"args": vars(args), "python": platform.python_version(),
-                                                   "machine": platform.machine(), "results": res,
-                                                   "requests": requests}, indent=2))
+    (out / "strategy.json").write_text(
+        json.dumps(
+            {
+                "args": vars(args),
+                "python": platform.python_version(),
+                "machine": platform.machine(),
+                "results": res,
+                "requests": requests,
+            },
+            indent=2,
+        )
+    )
     return 0
 
 

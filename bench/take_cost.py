@@ -13,6 +13,7 @@ threads included) per message, as a ratio of ``callback`` measured in the same r
   take_raw        raw bytes drained from an unspun helper node's queue by a timer
 Writes bench/results/take_cost.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,7 +34,7 @@ from volley_common.node_runtime import fast_subscription, take_newest, unspun_he
 
 HERE = Path(__file__).resolve().parent
 TYPES = {"odometry": Odometry, "joint_state": JointState}
-PUBLISHER = r'''
+PUBLISHER = r"""
 import sys, time
 import rclpy
 from rclpy.node import Node
@@ -56,7 +57,7 @@ for i in range(int(sys.argv[1])):
     if i % 10 == 0:
         time.sleep(0.0005)
 time.sleep(2.0)
-'''
+"""
 
 
 def cpu() -> float:
@@ -87,6 +88,7 @@ def measure(way: str, cls, n: int) -> float:
         def drain():
             while take_newest(sub, cls, True) is not None:
                 got[0] += 1
+
         node.create_timer(0.02, drain)
     pub = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(n), next(k for k, v in TYPES.items() if v is cls)])
     try:

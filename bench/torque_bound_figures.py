@@ -15,6 +15,7 @@ Writes (PNG, matplotlib Agg):
 Each panel shows the nominal torque of the motion (thin lines), tau_nom (dashed) and the grids
 (original: dashed, deformation: dotted).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,8 +40,14 @@ from volley_description import load_cell  # noqa: E402
 from volley_planner.arm_dynamics import ArmDynamics  # noqa: E402
 from volley_planner.bounds_validation import paper_like_motion, sample_true_motion  # noqa: E402
 from volley_planner.kinematic_bounds import OriginalBounds, kinematic_bounds  # noqa: E402
-from volley_planner.torque_bounds import (ContactDisturbance, Disturbance, PDGains,  # noqa: E402
-                                          torque_bounds_analytic, torque_bounds_inf_norm, torque_bounds_mixed)
+from volley_planner.torque_bounds import (
+    ContactDisturbance,
+    Disturbance,
+    PDGains,  # noqa: E402
+    torque_bounds_analytic,
+    torque_bounds_inf_norm,
+    torque_bounds_mixed,
+)
 
 COLORS = ("tab:red", "tab:green", "tab:blue")
 
@@ -95,8 +102,9 @@ def main(argv=None) -> int:
     arm, dyn, gains = cell.kinematics(), ArmDynamics.from_cell(cell), PDGains()
     tau_nom = cell.tau_nom
     motion = paper_like_motion()
-    kin = kinematic_bounds(arm, OriginalBounds.precompute(motion.original, 2), motion.spline,
-                           extra_grids=[motion.deformation_grid])
+    kin = kinematic_bounds(
+        arm, OriginalBounds.precompute(motion.original, 2), motion.spline, extra_grids=[motion.deformation_grid]
+    )
     true = sample_true_motion(arm, dyn, motion.deformed, np.linspace(0, motion.t_final, 2001))
     k = kin.grid.n_intervals
 
@@ -120,8 +128,9 @@ def main(argv=None) -> int:
     for ax, d in zip(axes, (0.01, big)):
         tb = torque_bounds_analytic(kin, dyn, gains, Disturbance(tau_dist=d))
         _band(ax, tb)
-        _decorate(ax, motion, true, tau_nom,
-                  f"analytic bounds, |tau_dist,i| <= {d} Nm (certifiable up to {d_max:.3f} Nm)")
+        _decorate(
+            ax, motion, true, tau_nom, f"analytic bounds, |tau_dist,i| <= {d} Nm (certifiable up to {d_max:.3f} Nm)"
+        )
     axes[0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "torque_bounds_fig15_analytic.png", dpi=130)
@@ -130,9 +139,11 @@ def main(argv=None) -> int:
     # Fig. 16: mixed, no / small disturbance / contact at the hit
     th = motion.t_hit
     contact = ContactDisturbance(th - 0.005, th + 0.005, [2.0, 2.0, 2.0], [0.065] * 3)
-    cases = ((Disturbance(), "mixed bounds, tau_dist = 0"),
-             (Disturbance(tau_dist=0.01), "mixed bounds, |tau_dist,i| <= 0.01 Nm"),
-             (Disturbance(contact=contact), "mixed, contact at t_h: tau_ext,av = 2 Nm, +-0.065 Nm"))
+    cases = (
+        (Disturbance(), "mixed bounds, tau_dist = 0"),
+        (Disturbance(tau_dist=0.01), "mixed bounds, |tau_dist,i| <= 0.01 Nm"),
+        (Disturbance(contact=contact), "mixed, contact at t_h: tau_ext,av = 2 Nm, +-0.065 Nm"),
+    )
     fig, axes = plt.subplots(1, 3, figsize=(17, 4.2), sharey=True)
     for ax, (dist, title) in zip(axes, cases):
         tb = torque_bounds_mixed(kin, dyn, gains, dist)

@@ -5,6 +5,7 @@
 - the cell model (volley_description) imports no rclpy; outside volley_common and
   volley_bringup only the ``*_node.py`` adapters import rclpy or ROS message packages.
 """
+
 from __future__ import annotations
 
 import ast
@@ -15,10 +16,28 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "ros_ws" / "src"
 #: DESIGN.md §3, top to bottom: a package may depend only on packages above it
-LAYERS = ["volley_description", "volley_common", "volley_sim", "volley_perception",
-          "volley_planner", "volley_control", "volley_bringup"]
-ROS_MODULES = ("rclpy", "rcl_interfaces", "rosgraph_msgs", "sensor_msgs", "nav_msgs", "geometry_msgs",
-               "trajectory_msgs", "diagnostic_msgs", "std_msgs", "std_srvs", "visualization_msgs")
+LAYERS = [
+    "volley_description",
+    "volley_common",
+    "volley_sim",
+    "volley_perception",
+    "volley_planner",
+    "volley_control",
+    "volley_bringup",
+]
+ROS_MODULES = (
+    "rclpy",
+    "rcl_interfaces",
+    "rosgraph_msgs",
+    "sensor_msgs",
+    "nav_msgs",
+    "geometry_msgs",
+    "trajectory_msgs",
+    "diagnostic_msgs",
+    "std_msgs",
+    "std_srvs",
+    "visualization_msgs",
+)
 MAY_USE_ROS = ("volley_common", "volley_bringup")
 
 
@@ -53,7 +72,7 @@ def test_every_package_has_a_layer():
 
 @pytest.mark.parametrize("package", LAYERS)
 def test_imports_are_declared_and_point_up(package):
-    allowed = set(LAYERS[:LAYERS.index(package)])
+    allowed = set(LAYERS[: LAYERS.index(package)])
     deps = declared(package)
     for path in modules(package):
         for name in imported(path) & set(LAYERS) - {package}:

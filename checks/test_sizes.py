@@ -2,6 +2,7 @@
 
 The code that is over today is listed with its size: it may shrink, not grow, and nothing
 new may join the list. When an entry gets within the limit, delete it here."""
+
 from __future__ import annotations
 
 import ast
@@ -20,14 +21,18 @@ def sizes() -> tuple[dict, dict]:
         modules[rel] = text.count("\n")
         for node in ast.walk(ast.parse(text)):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                functions[f"{rel}::{node.name}"] = max(functions.get(f"{rel}::{node.name}", 0),
-                                                       node.end_lineno - node.lineno + 1)
+                functions[f"{rel}::{node.name}"] = max(
+                    functions.get(f"{rel}::{node.name}", 0), node.end_lineno - node.lineno + 1
+                )
     return functions, modules
 
 
 def over(measured: dict, limit: int, known: dict) -> list[str]:
-    return [f"{name}: {n} lines (limit {limit}{f', was {known[name]}' if name in known else ''})"
-            for name, n in sorted(measured.items()) if n > max(limit, known.get(name, 0))]
+    return [
+        f"{name}: {n} lines (limit {limit}{f', was {known[name]}' if name in known else ''})"
+        for name, n in sorted(measured.items())
+        if n > max(limit, known.get(name, 0))
+    ]
 
 
 def test_no_function_or_module_grows_past_its_limit():

@@ -8,6 +8,7 @@ the replay; bad input is one clear line and exit code 1 (CLI) or 2 (node), no tr
 The lockstep cell (sim + 2 controllers) recorded: every step of the sim's topics is in the
 bag, the controllers' topics from their first recorded step on without a gap.
 """
+
 from __future__ import annotations
 
 import os
@@ -120,15 +121,17 @@ def test_record_then_replay_gives_back_exactly_the_published_messages(ros_graph,
     assert (info.version, info.storage) == (9, "mcap")
     assert info.compression.startswith("zstd") and info.chunks >= 1
     assert {t.name: t.count for t in info.topics} == {"/test/joint_states": n, "/test/pose": n // 4}
-    assert {q.reliability for q in info.topic("/test/joint_states").offered_qos} == {1}   # reliable
-    assert {q.reliability for q in info.topic("/test/pose").offered_qos} == {2}           # best effort
+    assert {q.reliability for q in info.topic("/test/joint_states").offered_qos} == {1}  # reliable
+    assert {q.reliability for q in info.topic("/test/pose").offered_qos} == {2}  # best effort
     recorded = {"/test/joint_states": [], "/test/pose": []}
     for topic, _, raw in bags.read_messages(bag):
         recorded[topic].append(raw)
-    assert [deserialize_message(r, JointState).position[0] for r in recorded["/test/joint_states"]] == \
-        [float(i) for i in range(n)]
-    assert [deserialize_message(r, PoseStamped).pose.position.x for r in recorded["/test/pose"]] == \
-        [float(i) for i in range(0, n, 4)]
+    assert [deserialize_message(r, JointState).position[0] for r in recorded["/test/joint_states"]] == [
+        float(i) for i in range(n)
+    ]
+    assert [deserialize_message(r, PoseStamped).pose.position.x for r in recorded["/test/pose"]] == [
+        float(i) for i in range(0, n, 4)
+    ]
     # Independent reader: the MCAP file itself, through mcap's indexed reader.
     via_mcap = {"/test/joint_states": [], "/test/pose": []}
     for topic, schema, _, data in bags.read_mcap_messages(bag):
@@ -146,11 +149,18 @@ def test_record_then_replay_gives_back_exactly_the_published_messages(ros_graph,
         def cb(raw):
             with lock:
                 got[topic].append(raw)
+
         return cb
+
     deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
     ros_graph.node.create_subscription(JointState, "/test/joint_states", keep("/test/joint_states"), deep, raw=True)
-    ros_graph.node.create_subscription(PoseStamped, "/test/pose", keep("/test/pose"),
-                                       QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+    ros_graph.node.create_subscription(
+        PoseStamped,
+        "/test/pose",
+        keep("/test/pose"),
+        QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT),
+        raw=True,
+    )
     ros_graph.group.start_process("play", [*VOLLEY, "bag", "play", str(bag), "--wait-for-subscribers", "20"])
     assert _wait_exit(ros_graph, "play", 40) == 0, ros_graph.group.output("play")
     _no_traceback(ros_graph.group.output("play"))
@@ -176,11 +186,14 @@ def test_a_signal_finalises_the_bag(ros_graph, tmp_path, sig):
     assert (out / "metadata.yaml").is_file()
     info = bags.bag_info(out)
     js = info.topic("/test/joint_states").count
-    assert js > 100   # ~1 kHz for ~1 s
+    assert js > 100  # ~1 kHz for ~1 s
     assert sum(1 for t, _, _ in bags.read_messages(out) if t == "/test/joint_states") == js
     assert sum(1 for t, _, _, _ in bags.read_mcap_messages(out) if t == "/test/joint_states") == js
     # consecutive: the recorder lost nothing in between
-    xs = [deserialize_message(raw, JointState).position[0] for _, _, raw in bags.read_messages(out, ["/test/joint_states"])]
+    xs = [
+        deserialize_message(raw, JointState).position[0]
+        for _, _, raw in bags.read_messages(out, ["/test/joint_states"])
+    ]
     assert xs == [xs[0] + k for k in range(len(xs))]
 
 
@@ -210,6 +223,7 @@ def test_rate_offset_topics_and_clock(ros_graph, tmp_path):
     def on_clock(m):
         with lock:
             clocks.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec)
+
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     ros_graph.node.create_subscription(JointState, "/timed", on_js, qos)
     ros_graph.node.create_subscription(Clock, "/clock", on_clock, qos)
@@ -230,9 +244,9 @@ def test_rate_offset_topics_and_clock(ros_graph, tmp_path):
     # From the 11th message on: a probe busy when the replay starts hears the first ones late
     # and all at once (a loaded clean-clone run measured 1.67 s from the first)
     span1, span2 = normal[-1][0] - normal[10][0], fast[-1][0] - fast[10][0]
-    assert 1.5 < span1 < 2.4, span1                 # recorded 1.8 s from the 11th message
+    assert 1.5 < span1 < 2.4, span1  # recorded 1.8 s from the 11th message
     assert 1.6 < span1 / span2 < 2.4, (span1, span2)  # --rate 2 halves it
-    assert clock1 == []                               # no /clock unless asked
+    assert clock1 == []  # no /clock unless asked
     assert clock2 == sorted(clock2) and len(clock2) == 101  # the recorded /clock
 
     later, _ = play("play3", "--topics", "/timed", "--start-offset", "1.0")
@@ -280,8 +294,9 @@ def test_recording_the_lockstep_cell_loses_no_step(ros_graph, tmp_path):
     out = tmp_path / "cell"
     steps = 1000
     _record(ros_graph, out)
-    sim, *controllers = cells.cell_nodes(overrides={"air_table_sim": {"max_sim_time": steps / 1000,
-                                                                      "wait_for_controllers": 60.0}})
+    sim, *controllers = cells.cell_nodes(
+        overrides={"air_table_sim": {"max_sim_time": steps / 1000, "wait_for_controllers": 60.0}}
+    )
     ros_graph.start([sim])
     for topic in ("/clock", "/left/joint_states", "/right/joint_states", "/sim/puck/ground_truth"):
         assert ros_graph.group.wait_for_output("record", f"recording {topic} ", 30), topic
@@ -301,7 +316,7 @@ def test_recording_the_lockstep_cell_loses_no_step(ros_graph, tmp_path):
     counts = {t.name: t.count for t in bags.bag_info(out).topics}
     for topic in ("/left/joint_states", "/right/joint_states", "/sim/puck/ground_truth"):
         assert counts[topic] == steps, (topic, counts[topic])
-    assert counts["/clock"] == steps // 10, counts["/clock"]     # clock_period 10 ms (air_table_sim.yaml)
+    assert counts["/clock"] == steps // 10, counts["/clock"]  # clock_period 10 ms (air_table_sim.yaml)
     report = {}
     for robot in ("left", "right"):
         for kind in ("effort_command", "reference", "tracking_error"):

@@ -2,6 +2,7 @@
 every key of the parameter files is a parameter the running node declares (a typo would
 be silently ignored by rclpy), overrides win over the files, and the cell starts, publishes
 and stops cleanly on SIGINT."""
+
 from __future__ import annotations
 
 import subprocess
@@ -25,16 +26,26 @@ def configured_keys(spec) -> set[str]:
     for path in spec.params_files:
         with open(path, encoding="utf-8") as f:
             for pattern, body in yaml.safe_load(f).items():
-                if pattern in ("/**", fqn, fqn.lstrip("/")) or (pattern.startswith("/**/") and fqn.endswith(pattern[3:])):
+                if pattern in ("/**", fqn, fqn.lstrip("/")) or (
+                    pattern.startswith("/**/") and fqn.endswith(pattern[3:])
+                ):
                     keys |= set(body["ros__parameters"])
     return keys
 
 
 def parameter_value(value):
     """The Python value of an rcl_interfaces/ParameterValue."""
-    field = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value", 5: "byte_array_value",
-             6: "bool_array_value", 7: "integer_array_value", 8: "double_array_value",
-             9: "string_array_value"}[value.type]
+    field = {
+        1: "bool_value",
+        2: "integer_value",
+        3: "double_value",
+        4: "string_value",
+        5: "byte_array_value",
+        6: "bool_array_value",
+        7: "integer_array_value",
+        8: "double_array_value",
+        9: "string_array_value",
+    }[value.type]
     result = getattr(value, field)
     return list(result) if field.endswith("array_value") else result
 
@@ -58,7 +69,9 @@ def test_nodes_declare_every_configured_parameter(ros_graph, sync):
 
 def test_volley_launch_cell_publishes_and_stops_cleanly_on_sigint(ros_graph):
     ros_graph.group.start_process(
-        "volley", [sys.executable, "-m", "volley_bringup.cli", "launch", "cell", "--domain-id", str(ros_graph.domain_id)])
+        "volley",
+        [sys.executable, "-m", "volley_bringup.cli", "launch", "cell", "--domain-id", str(ros_graph.domain_id)],
+    )
     # Every node up (the controllers' own publishers exist once they are constructed), so
     # the SIGINT tests shutdown, not an interrupted start-up.
     ros_graph.wait_for_topics(SIM_TOPICS + ["/left/reference", "/right/reference"], timeout=60)
@@ -77,13 +90,26 @@ def test_volley_demo_runs_the_sim_to_its_max_sim_time(ros_graph, tmp_path):
     referee's account of it and the report of the bag."""
     bag = tmp_path / "demo_bag"
     result = subprocess.run(
-        [sys.executable, "-m", "volley_bringup.cli", "demo", "--sim-time", "2.5", "--bag", str(bag),
-         "--domain-id", str(ros_graph.domain_id)],
-        capture_output=True, text=True, timeout=240)
+        [
+            sys.executable,
+            "-m",
+            "volley_bringup.cli",
+            "demo",
+            "--sim-time",
+            "2.5",
+            "--bag",
+            str(bag),
+            "--domain-id",
+            str(ros_graph.domain_id),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     out = result.stdout
     assert result.returncode == 0, out[-3000:] + result.stderr[-3000:]
     assert "required node air_table_sim exited (0)" in out
     assert "  sim: 2500 steps, 2.500 s sim time" in out
-    assert "  throws 1, rallies" in out                     # the first throw comes at 2 s
+    assert "  throws 1, rallies" in out  # the first throw comes at 2 s
     assert (bag / "metadata.yaml").is_file() and f"report: {bag / 'report' / 'index.html'}" in out
     assert "Traceback" not in out + result.stderr

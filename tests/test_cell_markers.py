@@ -4,6 +4,7 @@ namespaces, everything in frame `table`; the puck marker sits at the ground-trut
 its stamp; the arm's paddle end and the planned paddle path agree with MuJoCo's own forward
 kinematics of the cell model; the predicted path is the published one; dynamic arrays come
 at the parameter rate of sim time and a planned path is deleted once it is over."""
+
 from __future__ import annotations
 
 import threading
@@ -58,10 +59,14 @@ def test_markers_follow_the_sim(ros_graph):
     def on_joints(m):
         with lock:
             joints[ns(m.header.stamp)] = np.array(m.position)
+
     node = ros_graph.node
-    node.create_subscription(MarkerArray, "/cell/markers", on_markers,
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    node.create_subscription(
+        MarkerArray,
+        "/cell/markers",
+        on_markers,
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+    )
     node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth, RELIABLE)
     node.create_subscription(JointState, "/left/joint_states", on_joints, RELIABLE)
     set_state = node.create_publisher(Odometry, "/sim/puck/set_state", QoSProfile(depth=10))
@@ -78,8 +83,12 @@ def test_markers_follow_the_sim(ros_graph):
     ros_graph.start([sim, markers])
     ros_graph.wait_for_topics(["/cell/markers", "/sim/puck/ground_truth"], timeout=60)
     deadline = time.monotonic() + 30
-    while not (node.count_subscribers("/sim/puck/set_state") and node.count_subscribers("/left/joint_trajectory")
-               and node.count_subscribers("/left/puck_prediction") and truth):
+    while not (
+        node.count_subscribers("/sim/puck/set_state")
+        and node.count_subscribers("/left/joint_trajectory")
+        and node.count_subscribers("/left/puck_prediction")
+        and truth
+    ):
         assert time.monotonic() < deadline, "sim or cell_markers never subscribed"
         time.sleep(0.05)
     time.sleep(0.3)  # let the new publishers match
@@ -116,10 +125,12 @@ def test_markers_follow_the_sim(ros_graph):
     def dyn():
         with lock:
             return [a for a in arrays if any(m.ns == "puck" for m in a.markers)]
+
     def heard_since_match():
         with lock:
             first = min(truth)
         return [a for a in dyn() if t_of(a) >= first]
+
     deadline = time.monotonic() + 60
     plan_end = now + int(0.6e9) + int(0.5e9)
     # past the plan's end, and enough arrays heard for the checks below (a loaded probe
@@ -175,8 +186,9 @@ def test_markers_follow_the_sim(ros_graph):
     assert arm_checked >= 0.8 * len(checked)
     xy = np.array(moved)
     assert np.ptp(xy[:, 0]) > 0.3, "the puck marker never moved"
-    arm_ends = np.array([[m.points[-1].x, m.points[-1].y] for a in dynamic for m in a.markers
-                          if m.ns == "arms" and m.id == 0])
+    arm_ends = np.array(
+        [[m.points[-1].x, m.points[-1].y] for a in dynamic for m in a.markers if m.ns == "arms" and m.id == 0]
+    )
     assert len(arm_ends) >= len(dynamic) - 2, "arrays without the arms"
     assert np.ptp(arm_ends, axis=0).max() > 0.05, "the arm marker never moved"
 
@@ -191,5 +203,7 @@ def test_markers_follow_the_sim(ros_graph):
     assert all(ns(m.header.stamp) <= plan_end for m in with_plan)
     deleted = [m for a in dynamic for m in a.markers if m.ns == "planned_path" and m.action == Marker.DELETE]
     assert deleted and ns(deleted[0].header.stamp) > plan_end, "the finished plan was not deleted"
-    print(f"\n{len(dynamic)} dynamic arrays over {(stamps[-1] - stamps[0]) / 1e9:.2f} s of sim time, "
-          f"{len(static)} static arrays")
+    print(
+        f"\n{len(dynamic)} dynamic arrays over {(stamps[-1] - stamps[0]) / 1e9:.2f} s of sim time, "
+        f"{len(static)} static arrays"
+    )

@@ -1,4 +1,5 @@
 """ct_pd_controller against the MuJoCo sim, real processes in lockstep (issue #4)."""
+
 from __future__ import annotations
 
 import math
@@ -88,9 +89,14 @@ def motion_message(start_ns: int, every: int = 1) -> JointTrajectory:
     idx = sorted(set(idx) | {hit})  # the phase boundary must be a point
     for i in idx:
         tfs = int(round(MOTION.t[i] * 1e9))
-        msg.points.append(JointTrajectoryPoint(
-            positions=MOTION.q[i].tolist(), velocities=MOTION.qd[i].tolist(), accelerations=MOTION.qdd[i].tolist(),
-            time_from_start=Duration(sec=tfs // 1_000_000_000, nanosec=tfs % 1_000_000_000)))
+        msg.points.append(
+            JointTrajectoryPoint(
+                positions=MOTION.q[i].tolist(),
+                velocities=MOTION.qd[i].tolist(),
+                accelerations=MOTION.qdd[i].tolist(),
+                time_from_start=Duration(sec=tfs // 1_000_000_000, nanosec=tfs % 1_000_000_000),
+            )
+        )
     return msg
 
 
@@ -144,8 +150,13 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
     def on_status(m):
         with lock:
             answers.extend((ns(m.header.stamp), st.level, {kv.key: kv.value for kv in st.values}) for st in m.status)
-    ros_graph.node.create_subscription(DiagnosticArray, f"/{ROBOT}/trajectory_status", on_status,
-                                       QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+
+    ros_graph.node.create_subscription(
+        DiagnosticArray,
+        f"/{ROBOT}/trajectory_status",
+        on_status,
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+    )
     start_cell(ros_graph)
     ros_graph.wait_for_topics([f"/{ROBOT}/trajectory_status"])
 
@@ -166,7 +177,7 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
 
     ts, q = run_motion(ros_graph, rec, pub, extra=malformed)
     err = paddle_error_mm(q, MOTION.q)
-    print(f"\npaddle position error, exact model: max {err.max():.4f} mm, rms {np.sqrt((err ** 2).mean()):.4f} mm")
+    print(f"\npaddle position error, exact model: max {err.max():.4f} mm, rms {np.sqrt((err**2).mean()):.4f} mm")
     assert err.max() < 1.0
     out = "\n".join(ros_graph.group.output(f"{ROBOT}/ct_pd_controller"))
     assert "rejected joint_trajectory: joint_names" in out
@@ -176,11 +187,16 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
     # one answer per trajectory, in arrival order, stamped with the trajectory's start: the
     # planner and the referee learn from it which motion the arm follows
     with lock:
-        got = [(a["accepted"], a.get("field"), level, int(a["start_ns"]) == t, int(a["points"]))
-               for t, level, a in answers]
+        got = [
+            (a["accepted"], a.get("field"), level, int(a["start_ns"]) == t, int(a["points"])) for t, level, a in answers
+        ]
     n = len(motion_message(0).points)
-    assert got == [("true", None, OK, True, n), ("false", "joint_names", WARN, True, n),
-                   ("false", "points[3].positions", WARN, True, n), ("false", "points[0].positions", WARN, True, n)], got
+    assert got == [
+        ("true", None, OK, True, n),
+        ("false", "joint_names", WARN, True, n),
+        ("false", "points[3].positions", WARN, True, n),
+        ("false", "points[0].positions", WARN, True, n),
+    ], got
     reports = ros_graph.group.stop()
     assert all(r.clean and r.returncode == 0 for r in reports), reports
     for name in ("air_table_sim", f"{ROBOT}/ct_pd_controller"):
@@ -212,7 +228,7 @@ def test_mass_mismatch_errors_stay_inside_the_planner_error_bounds(ros_graph):
     w = np.array(w) + np.einsum("kij,kj->ki", np.array(m_inv), d_tau)
     step = 10
     edges = np.arange(0, len(MOTION.t), step)
-    w_bound = 1.2 * np.array([w[a:a + step + 1].max(0) for a in edges[:-1]])
+    w_bound = 1.2 * np.array([w[a : a + step + 1].max(0) for a in edges[:-1]])
     rec = ArmRecorder(ros_graph.node)
     pub = ros_graph.node.create_publisher(JointTrajectory, f"/{ROBOT}/joint_trajectory", RELIABLE)
     start_cell(ros_graph, mass_scale=scale)
@@ -226,16 +242,19 @@ def test_mass_mismatch_errors_stay_inside_the_planner_error_bounds(ros_graph):
     initial = (np.abs(q[0] - MOTION.q[0]), np.abs(qd0 - MOTION.qd[0]))
     e_bound, _ = tracking_error_bounds(MOTION.t[edges], w_bound, PDGains(), initial_error=initial)
     e = np.abs(q - MOTION.q)
-    e_per_interval = np.array([e[a:a + step + 1].max(0) for a in edges[:-1]])
+    e_per_interval = np.array([e[a : a + step + 1].max(0) for a in edges[:-1]])
     ratio = e_per_interval / e_bound
     print(f"\n+10 % mass: max |e| per joint {e.max(0)} rad; max measured/bound per joint {ratio.max(0)}")
     worst = np.unravel_index(np.argmax(ratio), ratio.shape)
-    assert np.all(ratio <= 1.0), f"interval {worst[0]}, joint {worst[1] + 1}: |e| {e_per_interval[worst]} > {e_bound[worst]}"
+    assert np.all(ratio <= 1.0), (
+        f"interval {worst[0]}, joint {worst[1] + 1}: |e| {e_per_interval[worst]} > {e_bound[worst]}"
+    )
     assert ratio.max() >= 0.2, "the mismatch should be visible against the bound"
 
 
 def test_killed_controller_is_waited_for_until_its_liveliness_lapses_and_a_restarted_one_brings_the_arm_to_rest(
-        ros_graph):
+    ros_graph,
+):
     """SIGKILL mid-swing: the sim does not step past the dead controller's missing answer until
     its writer's liveliness lease (command_qos) has lapsed; then it drops it (one miss) and runs
     on; the restarted controller is waited for again and brings the arm back to rest."""
@@ -256,7 +275,7 @@ def test_killed_controller_is_waited_for_until_its_liveliness_lapses_and_a_resta
     time.sleep(max(0.0, killed + 1.0 - time.monotonic()))
     assert rec.latest == t_a, f"sim time ran on {(rec.latest - t_a) / 1e6:.0f} ms past a controller still in its lease"
     assert ros_graph.group.wait_for_output("air_table_sim", "controller for left gone (liveliness lost)", timeout=20)
-    rec.wait_until(t_a + 200_000_000, timeout=60)       # dropped: the sim runs on
+    rec.wait_until(t_a + 200_000_000, timeout=60)  # dropped: the sim runs on
     assert int(rec.sim_diag.get("missed/left", "0")) == 1
 
     ros_graph.group.start_process("left/ct_pd_controller (restarted)", node_command(ctl))

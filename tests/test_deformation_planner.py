@@ -8,6 +8,7 @@ stay inside the published bounds. A request updated mid-motion re-deforms the ru
 (a second trajectory the controller accepts); an infeasible request stops with reasons and no
 trajectory; a malformed one is rejected with a warning naming the field and counted.
 """
+
 from __future__ import annotations
 
 import json
@@ -51,10 +52,12 @@ class Probe:
         node.create_subscription(JointState, f"/{ROBOT}/joint_states", self._on_state, RELIABLE)
         node.create_subscription(JointState, f"/{ROBOT}/effort_command", self._on_effort, RELIABLE)
         node.create_subscription(JointState, f"/{ROBOT}/tracking_error", self._on_error, RELIABLE)
-        node.create_subscription(JointTrajectory, f"/{ROBOT}/joint_trajectory",
-                                 lambda m: self._append(self.trajectories, m), RELIABLE)
-        node.create_subscription(DiagnosticArray, f"/{ROBOT}/feasibility",
-                                 lambda m: self._append(self.feasibility, m), RELIABLE)
+        node.create_subscription(
+            JointTrajectory, f"/{ROBOT}/joint_trajectory", lambda m: self._append(self.trajectories, m), RELIABLE
+        )
+        node.create_subscription(
+            DiagnosticArray, f"/{ROBOT}/feasibility", lambda m: self._append(self.feasibility, m), RELIABLE
+        )
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, RELIABLE)
         self.pub = node.create_publisher(MultiDOFJointTrajectory, f"/{ROBOT}/hit_request", RELIABLE)
         self.node = node
@@ -94,8 +97,9 @@ class Probe:
         self.wait(lambda: self.latest >= t_ns, timeout, f"sim time {t_ns / 1e9:.3f} s")
 
     def request(self, t_request_ns, t_hit_ns, hit=PAPER_HIT, velocity=PAPER_HIT_VELOCITY):
-        req = HitRequest(ROBOT, t_request_ns * 1e-9, t_hit_ns * 1e-9, np.asarray(hit, float),
-                         np.asarray(velocity, float))
+        req = HitRequest(
+            ROBOT, t_request_ns * 1e-9, t_hit_ns * 1e-9, np.asarray(hit, float), np.asarray(velocity, float)
+        )
         msg = to_msg(req)
         self.pub.publish(msg)
         return msg
@@ -112,12 +116,19 @@ def start(ros_graph, both_controllers=True):
         sim.parameters["robots"] = [ROBOT]
     # Two shared cores run the sim, the controllers and the planner here: a budget well above
     # Algorithm 1's ~5 ms on an idle core, so that the test checks the behaviour, not the load.
-    planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
-                              "deformation_planner.yaml", parameters={"compute_budget": 0.25})
+    planner = cells.cell_node(
+        "volley_planner",
+        "deformation_planner",
+        "deformation_planner",
+        ROBOT,
+        "deformation_planner.yaml",
+        parameters={"compute_budget": 0.25},
+    )
     probe = Probe(ros_graph.node)
     ros_graph.start([sim, *cells.controller_nodes(cells.ROBOTS if both_controllers else [ROBOT]), planner])
-    ros_graph.wait_for_topics([f"/{ROBOT}/joint_states", f"/{ROBOT}/feasibility", f"/{ROBOT}/joint_trajectory"],
-                              timeout=60)
+    ros_graph.wait_for_topics(
+        [f"/{ROBOT}/joint_states", f"/{ROBOT}/feasibility", f"/{ROBOT}/joint_trajectory"], timeout=60
+    )
     probe.wait(lambda: ros_graph.node.count_subscribers(f"/{ROBOT}/hit_request") > 0, 30, "the planner")
     probe.wait(lambda: probe.latest > 0, 30, "joint states")
     # the planner reports its counters every second, stamped with its sim time: it has /clock
@@ -125,11 +136,17 @@ def start(ros_graph, both_controllers=True):
     # Both ends of planner -> controller matched (DDS matches writer and reader separately):
     # in two loaded CI runs plan 1, published 1.3 and 2.3 s after the planner started, never
     # reached the controller, while the probe heard it.
-    probe.wait(lambda: _diag_int(probe, f"{ROBOT}/ct_pd_controller", "trajectory_publishers") >= 1, 30,
-               "the controller's joint_trajectory reader to match the planner")
-    probe.wait(lambda: _diag_int(probe, f"{ROBOT}/deformation_planner", "trajectory_subscribers") >= 2, 30,
-               "the planner's joint_trajectory writer to match the controller and the probe")
-    time.sleep(0.3)   # the planner's other publishers matched the probe's subscriptions
+    probe.wait(
+        lambda: _diag_int(probe, f"{ROBOT}/ct_pd_controller", "trajectory_publishers") >= 1,
+        30,
+        "the controller's joint_trajectory reader to match the planner",
+    )
+    probe.wait(
+        lambda: _diag_int(probe, f"{ROBOT}/deformation_planner", "trajectory_subscribers") >= 2,
+        30,
+        "the planner's joint_trajectory writer to match the controller and the probe",
+    )
+    time.sleep(0.3)  # the planner's other publishers matched the probe's subscriptions
     return probe
 
 
@@ -169,17 +186,24 @@ def check_efforts_inside_bounds(probe, plans):
         # the whole story of a miss, for a run that cannot be repeated: every sample outside,
         # and around the worst one the efforts, the bounds and the controller's tracking error
         ex, t_w, i_w, k_w, *_ = max(outside, key=lambda o: o[0])
-        lines = [f"{len(outside)} of {n} effort samples outside their plan's certified bounds, worst "
-                 f"{ex:.3f} Nm at t={t_w / 1e9:.4f} s (plan {i_w + 1}, interval {k_w}); plans (start, end) "
-                 f"{[(s_ / 1e9, e_ / 1e9) for s_, e_, _ in plans]}; interval edges near it "
-                 f"{np.array(plans[i_w][2]['t'])[max(k_w - 2, 0):k_w + 3]}"]
-        lines += [f"  t={t / 1e9:.4f} plan {i + 1} interval {k} effort {np.round(tau, 3)} bounds "
-                  f"[{np.round(lo, 3)}, {np.round(hi, 3)}] excess {e:.3f}" for e, t, i, k, tau, lo, hi in outside[:40]]
+        lines = [
+            f"{len(outside)} of {n} effort samples outside their plan's certified bounds, worst "
+            f"{ex:.3f} Nm at t={t_w / 1e9:.4f} s (plan {i_w + 1}, interval {k_w}); plans (start, end) "
+            f"{[(s_ / 1e9, e_ / 1e9) for s_, e_, _ in plans]}; interval edges near it "
+            f"{np.array(plans[i_w][2]['t'])[max(k_w - 2, 0) : k_w + 3]}"
+        ]
+        lines += [
+            f"  t={t / 1e9:.4f} plan {i + 1} interval {k} effort {np.round(tau, 3)} bounds "
+            f"[{np.round(lo, 3)}, {np.round(hi, 3)}] excess {e:.3f}"
+            for e, t, i, k, tau, lo, hi in outside[:40]
+        ]
         for t in sorted(efforts):
             if abs(t - t_w) <= 5_000_000:
                 e = errors.get(t)
-                lines.append(f"  t={t / 1e9:.4f} effort {np.round(efforts[t], 3)} tracking error "
-                             + (f"e {np.round(e[0] * 1e3, 3)} mrad, ed {np.round(e[1] * 1e3, 2)} mrad/s" if e else "-"))
+                lines.append(
+                    f"  t={t / 1e9:.4f} effort {np.round(efforts[t], 3)} tracking error "
+                    + (f"e {np.round(e[0] * 1e3, 3)} mrad, ed {np.round(e[1] * 1e3, 2)} mrad/s" if e else "-")
+                )
         raise AssertionError("\n".join(lines))
     return n, worst
 
@@ -226,8 +250,10 @@ def test_hit_request_executes_hits_the_pose_and_redeforms_mid_motion(ros_graph):
     at_rest = json.loads(v["initial_error"])
     assert at_rest is None or max(at_rest["e"] + at_rest["ed"]) < 1e-3, v["initial_error"]
     inherited = json.loads(v2["initial_error"])
-    assert inherited is None or (len(inherited["e"]) == len(inherited["ed"]) == 3 and all(
-        math.isfinite(x) and x >= 0 for x in inherited["e"] + inherited["ed"])), v2["initial_error"]
+    assert inherited is None or (
+        len(inherited["e"]) == len(inherited["ed"]) == 3
+        and all(math.isfinite(x) and x >= 0 for x in inherited["e"] + inherited["ed"])
+    ), v2["initial_error"]
     assert max(bounds2["e"][0]) > 1e-5 and max(bounds2["ed"][0]) > 1e-4, (bounds2["e"][0], bounds2["ed"][0])
 
     probe.wait_sim(t_final2 + 50_000_000)
@@ -248,13 +274,13 @@ def test_hit_request_executes_hits_the_pose_and_redeforms_mid_motion(ros_graph):
     assert out.count("accepted trajectory") == 2 and "rejected joint_trajectory" not in out, out
     with probe.lock:
         q_end = probe.q[probe.latest]
-    np.testing.assert_allclose(q_end, CELL.rest_q(ROBOT), atol=2e-3)   # back at rest
+    np.testing.assert_allclose(q_end, CELL.rest_q(ROBOT), atol=2e-3)  # back at rest
 
 
 def test_infeasible_request_stops_and_malformed_one_is_rejected(ros_graph):
     probe = start(ros_graph, both_controllers=False)
     t_req = probe.latest
-    probe.request(t_req, t_req + int(LEAD * 1e9), velocity=(-8.0, 0.0, 0.0))    # far too fast
+    probe.request(t_req, t_req + int(LEAD * 1e9), velocity=(-8.0, 0.0, 0.0))  # far too fast
     probe.wait(lambda: len(probe.feasibility) >= 1, 10, "a feasibility verdict")
     st, v = probe.verdict(0)
     assert v["verdict"] == "stop" and st.level == DiagnosticStatus.WARN and "bounds" not in v
@@ -265,12 +291,14 @@ def test_infeasible_request_stops_and_malformed_one_is_rejected(ros_graph):
     bad = to_msg(HitRequest(ROBOT, t, t + LEAD, np.asarray(PAPER_HIT), np.asarray(PAPER_HIT_VELOCITY)))
     bad.joint_names = ["wrist"]
     probe.pub.publish(bad)
-    stale = to_msg(HitRequest(ROBOT, t - 1.0, t - 0.5,
-                              np.asarray(PAPER_HIT), np.asarray(PAPER_HIT_VELOCITY)))
+    stale = to_msg(HitRequest(ROBOT, t - 1.0, t - 0.5, np.asarray(PAPER_HIT), np.asarray(PAPER_HIT_VELOCITY)))
     probe.pub.publish(stale)
     name = f"{ROBOT}/deformation_planner"
-    probe.wait(lambda: probe.diagnostics.get(name, {}).get("rejected/joint_names") == "1"
-               and len(probe.feasibility) >= 2, 10, "the rejection counted on /diagnostics")
+    probe.wait(
+        lambda: probe.diagnostics.get(name, {}).get("rejected/joint_names") == "1" and len(probe.feasibility) >= 2,
+        10,
+        "the rejection counted on /diagnostics",
+    )
     st2, v2 = probe.verdict(1)
     assert v2["verdict"] == "stop" and "stale" in json.loads(v2["reasons"])[0]
     time.sleep(0.5)
@@ -289,14 +317,16 @@ def test_a_malformed_tracking_error_is_rejected_with_the_field_named():
     is rejected naming the field (the node counts and warns, and keeps the last good one)."""
     from sensor_msgs.msg import JointState
     from volley_planner.deformation_planner_node import tracking_error_from_msg
+
     joints = [f"{ROBOT}_joint_{i}" for i in (1, 2, 3)]
 
     def msg(names=joints, e=(1e-3, 2e-3, 3e-3), ed=(0.01, 0.02, 0.03)):
         m = JointState(name=list(names), position=list(e), velocity=list(ed))
         m.header.stamp.sec, m.header.stamp.nanosec = 12, 500_000_000
         return m
+
     ok = tracking_error_from_msg(msg(names=joints[::-1], e=(3e-3, 2e-3, 1e-3), ed=(0.03, 0.02, 0.01)), joints)
-    assert ok.t == 12.5 and ok.e == [1e-3, 2e-3, 3e-3] and ok.ed == [0.01, 0.02, 0.03]   # by name
+    assert ok.t == 12.5 and ok.e == [1e-3, 2e-3, 3e-3] and ok.ed == [0.01, 0.02, 0.03]  # by name
     with pytest.raises(ValueError, match=r"name: \['left_joint_3'\] missing"):
         tracking_error_from_msg(msg(names=joints[:2] + ["wrist"]), joints)
     with pytest.raises(ValueError, match="position/velocity: 2/3 values for 3 names"):
@@ -305,18 +335,27 @@ def test_a_malformed_tracking_error_is_rejected_with_the_field_named():
         tracking_error_from_msg(msg(ed=(0.0, float("nan"), 0.0)), joints)
 
 
-@pytest.mark.parametrize("params, expect", [
-    ({"disturbance_torque": [0.01], "bound_method": "mixed"}, "warning"),
-    ({"disturbance_torque": [0.01], "bound_method": "analytic"}, "quiet"),
-    ({"bound_method": "fast"}, "fatal"),
-    ({"return_duration_scales": [1.0, 3.0]}, "fatal"),
-])
+@pytest.mark.parametrize(
+    "params, expect",
+    [
+        ({"disturbance_torque": [0.01], "bound_method": "mixed"}, "warning"),
+        ({"disturbance_torque": [0.01], "bound_method": "analytic"}, "quiet"),
+        ({"bound_method": "fast"}, "fatal"),
+        ({"return_duration_scales": [1.0, 3.0]}, "fatal"),
+    ],
+)
 def test_bound_method_and_disturbance_parameters(ros_graph, params, expect):
     """A bound method that does not exist, or a return scale outside [0.5, 2]: FATAL naming the
     parameter, exit code 2. An assumed disturbance with mixed bounds starts but warns that they
     certify no plan there (bench/disturbance_methods.py); with analytic bounds it does not warn."""
-    node = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
-                           "deformation_planner.yaml", parameters=params)
+    node = cells.cell_node(
+        "volley_planner",
+        "deformation_planner",
+        "deformation_planner",
+        ROBOT,
+        "deformation_planner.yaml",
+        parameters=params,
+    )
     ros_graph.start([node])
     label = node.label
     deadline = time.monotonic() + 60
@@ -353,8 +392,14 @@ def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redefor
     from volley_control.reference import Reference, build_trajectory, hold
     from volley_common.trajectory_status import status_values
 
-    planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
-                              "deformation_planner.yaml", parameters={"compute_budget": 0.1})
+    planner = cells.cell_node(
+        "volley_planner",
+        "deformation_planner",
+        "deformation_planner",
+        ROBOT,
+        "deformation_planner.yaml",
+        parameters={"compute_budget": 0.1},
+    )
     probe = Probe(ros_graph.node)
     pub_clock = ros_graph.node.create_publisher(Clock, "/clock", RELIABLE)
     pub_status = ros_graph.node.create_publisher(DiagnosticArray, f"/{ROBOT}/trajectory_status", RELIABLE)
@@ -366,51 +411,70 @@ def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redefor
         pub_clock.publish(c)
 
     def answer(traj, accepted):
-        st = DiagnosticStatus(name=f"{ROBOT}/ct_pd_controller", values=[
-            KeyValue(key=k, value=v) for k, v in status_values(
-                ns(traj.header.stamp), len(traj.points), None,
-                "" if accepted else "header.stamp", "" if accepted else "starts 46.4 ms in the past")])
+        st = DiagnosticStatus(
+            name=f"{ROBOT}/ct_pd_controller",
+            values=[
+                KeyValue(key=k, value=v)
+                for k, v in status_values(
+                    ns(traj.header.stamp),
+                    len(traj.points),
+                    None,
+                    "" if accepted else "header.stamp",
+                    "" if accepted else "starts 46.4 ms in the past",
+                )
+            ],
+        )
         pub_status.publish(DiagnosticArray(status=[st]))
 
-    def as_reference(traj):      # the controller's own reading of the message
-        return build_trajectory(joint_names(ROBOT), traj.joint_names, ns(traj.header.stamp),
-                                [ns(p.time_from_start) for p in traj.points],
-                                *([getattr(p, f) for p in traj.points] for f in ("positions", "velocities", "accelerations")))
+    def as_reference(traj):  # the controller's own reading of the message
+        return build_trajectory(
+            joint_names(ROBOT),
+            traj.joint_names,
+            ns(traj.header.stamp),
+            [ns(p.time_from_start) for p in traj.points],
+            *([getattr(p, f) for p in traj.points] for f in ("positions", "velocities", "accelerations")),
+        )
 
     t0 = 10_000_000_000
-    probe.wait(lambda: (clock(t0), pub_clock.get_subscription_count() > 0
-                        and probe.pub.get_subscription_count() > 0
-                        and ros_graph.node.count_subscribers(f"/{ROBOT}/trajectory_status") > 0)[1], 60,
-               "the planner's subscriptions")
+    probe.wait(
+        lambda: (
+            clock(t0),
+            pub_clock.get_subscription_count() > 0
+            and probe.pub.get_subscription_count() > 0
+            and ros_graph.node.count_subscribers(f"/{ROBOT}/trajectory_status") > 0,
+        )[1],
+        60,
+        "the planner's subscriptions",
+    )
     probe.wait(lambda: (clock(t0), probe.planner_sim_time >= t0)[1], 30, "the planner's sim time")
     time.sleep(0.3)
     lead = int(LEAD * 1e9)
-    probe.request(t0, t0 + lead)                          # plan 1: from rest, swing at t_h - 0.45 s
+    probe.request(t0, t0 + lead)  # plan 1: from rest, swing at t_h - 0.45 s
     probe.wait(lambda: len(probe.trajectories) == 1, 30, "plan 1")
     plan1 = probe.trajectories[0]
     answer(plan1, True)
     ref = Reference(hold(CELL.rest_q(ROBOT)))
     ref.splice(as_reference(plan1), t0, 0.01, 0.1, 5_000_000)
-    t1 = t0 + lead - 300_000_000                          # mid-swing
+    t1 = t0 + lead - 300_000_000  # mid-swing
     clock(t1)
     probe.wait(lambda: probe.planner_sim_time >= t1 or time.sleep(0.05), 10, "the planner at t1")
-    probe.request(t1, t0 + lead, hit=np.add(PAPER_HIT, [0.03, 0.0, 0.0]))      # plan 2: re-deformed
+    probe.request(t1, t0 + lead, hit=np.add(PAPER_HIT, [0.03, 0.0, 0.0]))  # plan 2: re-deformed
     probe.wait(lambda: len(probe.trajectories) == 2, 30, "plan 2")
     plan2 = probe.trajectories[1]
     assert ns(plan2.header.stamp) > t1
     t2 = t1 + 10_000_000
     clock(t2)
     time.sleep(0.2)
-    probe.request(t2, t0 + lead, hit=np.add(PAPER_HIT, [0.0, 0.03, 0.0]))      # waits for plan 2's answer
+    probe.request(t2, t0 + lead, hit=np.add(PAPER_HIT, [0.0, 0.03, 0.0]))  # waits for plan 2's answer
     name = f"{ROBOT}/deformation_planner"
     probe.wait(lambda: probe.diagnostics.get(name, {}).get("plans/held") == "1", 10, "plans/held = 1")
     time.sleep(0.5)
     assert len(probe.trajectories) == 2, "a request was deformed from a plan the controller had not answered"
     assert "waits for the controller's answer to plan 2" in "\n".join(ros_graph.group.output(name))
-    answer(plan2, False)                                  # refused: the arm stays on plan 1
+    answer(plan2, False)  # refused: the arm stays on plan 1
     probe.wait(lambda: len(probe.trajectories) == 3, 30, "plan 3 after the refusal")
     plan3 = probe.trajectories[2]
-    ref.splice(as_reference(plan3), t2, 0.01, 0.1, 5_000_000)   # continues plan 1: no jump
+    ref.splice(as_reference(plan3), t2, 0.01, 0.1, 5_000_000)  # continues plan 1: no jump
     # deformed from plan 2 instead, it would jump (the unit test in test_online_planner shows it)
     out = "\n".join(ros_graph.group.output(name))
     assert "the controller refused plan 2" in out and "goes on with plan 1" in out
@@ -429,10 +493,14 @@ def test_return_duration_scales_reach_algorithm1_and_a_slower_return_is_publishe
 
     from volley_planner.motion_database import MotionDatabase
 
-    planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", ROBOT,
-                              "deformation_planner.yaml",
-                              parameters={"motion_database": "juggle", "return_duration_scales": [1.0, 1.25],
-                                          "max_real_time_factor": 0.25})
+    planner = cells.cell_node(
+        "volley_planner",
+        "deformation_planner",
+        "deformation_planner",
+        ROBOT,
+        "deformation_planner.yaml",
+        parameters={"motion_database": "juggle", "return_duration_scales": [1.0, 1.25], "max_real_time_factor": 0.25},
+    )
     probe = Probe(ros_graph.node)
     pub_clock = ros_graph.node.create_publisher(Clock, "/clock", RELIABLE)
     ros_graph.start([planner])
@@ -443,8 +511,11 @@ def test_return_duration_scales_reach_algorithm1_and_a_slower_return_is_publishe
         pub_clock.publish(c)
 
     t0 = 10_000_000_000
-    probe.wait(lambda: (clock(t0), pub_clock.get_subscription_count() > 0
-                        and probe.pub.get_subscription_count() > 0)[1], 60, "the planner's subscriptions")
+    probe.wait(
+        lambda: (clock(t0), pub_clock.get_subscription_count() > 0 and probe.pub.get_subscription_count() > 0)[1],
+        60,
+        "the planner's subscriptions",
+    )
     probe.wait(lambda: (clock(t0), probe.planner_sim_time >= t0)[1], 30, "the planner's sim time")
     t_hit = t0 + int(LEAD * 1e9)
     probe.request(t0, t_hit, hit=(1.086, 0.6685, 1.1348), velocity=(0.0365, 0.3681, 0.0))
@@ -456,7 +527,9 @@ def test_return_duration_scales_reach_algorithm1_and_a_slower_return_is_publishe
     assert "juggle_high_8 (return x1.25)" in st.message
     probe.wait(lambda: len(probe.trajectories) >= 1, 10, "the trajectory")
     traj = probe.trajectories[0]
-    assert ns(traj.header.stamp) + ns(traj.points[-1].time_from_start) == pytest.approx(float(v["t_final"]) * 1e9, abs=2)
+    assert ns(traj.header.stamp) + ns(traj.points[-1].time_from_start) == pytest.approx(
+        float(v["t_final"]) * 1e9, abs=2
+    )
     assert json.loads(v["bounds"])["t"][-1] == pytest.approx(float(v["t_final"]), abs=1e-9)
     reports = ros_graph.group.stop()
     assert all(r.clean and r.returncode == 0 for r in reports), reports

@@ -8,6 +8,7 @@ the actual puck position at the touch within 5 mm (median); requests are few per
 So that the comparison with the ground truth at t_h is not spoilt by the puck meeting the
 waiting paddle first (no planner moves it here), this test's cell parks the arms' rest pose
 in the top corners (rest_task (0.3, -0.1, π) in the base frame), everything else default."""
+
 from __future__ import annotations
 
 import signal
@@ -46,23 +47,38 @@ def feasibility_verdict(plan_id, verdict: str, t_hit, stop_kind: str = "", **ext
     import numpy as np
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from volley_common import feasibility as F
+
     try:
         t = float(t_hit)
     except ValueError:
         t = math.nan
-    t = t if math.isfinite(t) else 1.0                 # the other times of a record with a bad t_hit
-    rec = F.FeasibilityRecord(str(plan_id), F.Verdict(verdict), F.StopKind(stop_kind) if stop_kind else None,
-                              motion_id="paper_example", compute_time_ms=1.0, t_request=t - 0.5, t_start=t - 0.4,
-                              t_hit=t, t_final=t + 0.4,
-                              bounds=F.CertifiedBounds(np.array([t - 0.4, t + 0.4]), -np.ones((1, 3)), np.ones((1, 3))))
+    t = t if math.isfinite(t) else 1.0  # the other times of a record with a bad t_hit
+    rec = F.FeasibilityRecord(
+        str(plan_id),
+        F.Verdict(verdict),
+        F.StopKind(stop_kind) if stop_kind else None,
+        motion_id="paper_example",
+        compute_time_ms=1.0,
+        t_request=t - 0.5,
+        t_start=t - 0.4,
+        t_hit=t,
+        t_final=t + 0.4,
+        bounds=F.CertifiedBounds(np.array([t - 0.4, t + 0.4]), -np.ones((1, 3)), np.ones((1, 3))),
+    )
     values = dict(F.encode(rec))
     if isinstance(t_hit, str):
         values["t_hit"] = t_hit
     values.update(extra)
-    return DiagnosticArray(status=[DiagnosticStatus(
-        level=DiagnosticStatus.OK if verdict == "execute" else DiagnosticStatus.WARN,
-        name="left/deformation_planner", hardware_id="left",
-        values=[KeyValue(key=k, value=v) for k, v in values.items()])])
+    return DiagnosticArray(
+        status=[
+            DiagnosticStatus(
+                level=DiagnosticStatus.OK if verdict == "execute" else DiagnosticStatus.WARN,
+                name="left/deformation_planner",
+                hardware_id="left",
+                values=[KeyValue(key=k, value=v) for k, v in values.items()],
+            )
+        ]
+    )
 
 
 @pytest.fixture
@@ -83,14 +99,29 @@ def parked_nodes(cell_file: str, period: float, throws: int) -> list:
     ctrls = cells.controller_nodes()
     for c in ctrls:
         c.parameters.update(cf)
-    return [sim, *ctrls,
-            cells.cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml",
-                            parameters=cf),
-            cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                            parameters={**cf, "mode": "schedule", "period": period, "first_throw_at": 2.0,
-                                        "max_throws": throws, "target": "left", "seed": 3}),
-            cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml",
-                            parameters=cf)]
+    return [
+        sim,
+        *ctrls,
+        cells.cell_node(
+            "volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml", parameters=cf
+        ),
+        cells.cell_node(
+            "volley_sim",
+            "puck_thrower",
+            "puck_thrower",
+            params_file="puck_thrower.yaml",
+            parameters={
+                **cf,
+                "mode": "schedule",
+                "period": period,
+                "first_throw_at": 2.0,
+                "max_throws": throws,
+                "target": "left",
+                "seed": 3,
+            },
+        ),
+        cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml", parameters=cf),
+    ]
 
 
 def start_strategy_heard_by(ros_graph, cell_file: str, strategy_params: dict, pub, topic: str) -> None:
@@ -119,21 +150,31 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     def on_truth(m):
         with lock:
             truth[ns(m.header.stamp)] = (m.pose.pose.position.x, m.pose.pose.position.y)
+
     node = ros_graph.node
-    node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request,
-                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    node.create_subscription(Odometry, "/sim/puck/set_state", on_throw,
-                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth,
-                             QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(
+        MultiDOFJointTrajectory,
+        "/left/hit_request",
+        on_request,
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+    )
+    node.create_subscription(
+        Odometry, "/sim/puck/set_state", on_throw, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    )
+    node.create_subscription(
+        Odometry, "/sim/puck/ground_truth", on_truth, QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    )
     ros_graph.start(parked_nodes(parked_cell, period=PERIOD, throws=THROWS))
     ros_graph.wait_for_topics(["/mocap/puck/pose", "/left/hit_request"], timeout=60)
 
     # A few implausible poses straight into the strategy: off the table, NaN, time reversal.
     bad = node.create_publisher(PoseStamped, "/mocap/puck/pose", qos_profile_sensor_data)
-    time.sleep(1.0)      # discovery, and real frames before the time-reversed one
-    for x, y, stamp_ns, field in ((5.0, 0.5, 10**15, "pose.position"), (float("nan"), 0.5, 10**15, "pose.x"),
-                                  (0.0, 0.5, 1, "capture_time")):
+    time.sleep(1.0)  # discovery, and real frames before the time-reversed one
+    for x, y, stamp_ns, field in (
+        (5.0, 0.5, 10**15, "pose.position"),
+        (float("nan"), 0.5, 10**15, "pose.x"),
+        (0.0, 0.5, 1, "capture_time"),
+    ):
         m = PoseStamped()
         m.header.frame_id = "table"
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
@@ -145,7 +186,7 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
             if ros_graph.group.wait_for_output("left/hit_strategy", f"rejected /mocap/puck/pose: {field}", 1.0):
                 break
 
-    end_ns = int((2.0 + PERIOD * THROWS + 0.8) * 1e9)   # past the last throw's hit
+    end_ns = int((2.0 + PERIOD * THROWS + 0.8) * 1e9)  # past the last throw's hit
     # ~23 s of sim time: 180 s of wall time were too few on a loaded host (RTF 0.09 in one run)
     deadline = time.monotonic() + 330
     while True:
@@ -193,12 +234,16 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
             t_ns = int(round((r.t_hit - strategy.shift) * 1e3)) * 1_000_000
             errs.append(np.hypot(*(strategy.puck_position_at_hit(r.x - r.xd * strategy.shift) - np.array(gt[t_ns]))))
     for (k, rs), e in zip(sorted(by_throw.items()), last_err):
-        print(f"throw {k}: {len(rs)} requests at t = {[round(r.t_request, 3) for r in rs]} for t_h = "
-              f"{sorted({round(r.t_hit, 3) for r in rs})}, last error {1e3 * e:.2f} mm")
+        print(
+            f"throw {k}: {len(rs)} requests at t = {[round(r.t_request, 3) for r in rs]} for t_h = "
+            f"{sorted({round(r.t_hit, 3) for r in rs})}, last error {1e3 * e:.2f} mm"
+        )
     first_err, last_err = 1e3 * np.array(first_err), 1e3 * np.array(last_err)
-    print(f"\n{len(by_throw)} of {THROWS} throws got hit requests ({sum(counts)} requests, {np.mean(counts):.1f} "
-          f"per throw); puck at t_h vs ground truth [mm]: last request median {np.median(last_err):.2f} "
-          f"max {last_err.max():.2f}; first request median {np.median(first_err):.2f} max {first_err.max():.2f}")
+    print(
+        f"\n{len(by_throw)} of {THROWS} throws got hit requests ({sum(counts)} requests, {np.mean(counts):.1f} "
+        f"per throw); puck at t_h vs ground truth [mm]: last request median {np.median(last_err):.2f} "
+        f"max {last_err.max():.2f}; first request median {np.median(first_err):.2f} max {first_err.max():.2f}"
+    )
     assert 18 <= len(by_throw) <= THROWS
     assert np.median(last_err) <= 5.0
     # hysteresis: no replanning storm -- updates at most one per min_interval (40 ms) from the
@@ -208,11 +253,12 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     # clean-clone run: a throw 24 ms late, with 0.84-0.93 s of lead and a request of the track
     # before it, got 16. The lead-based bound alone failed another: a stalled strategy's first
     # request of a throw came 0.14 s before the hit, and 8 followed.)
-    min_interval, freeze_lead = 0.04, 0.08      # hit_strategy.yaml
+    min_interval, freeze_lead = 0.04, 0.08  # hit_strategy.yaml
     for k, rs in sorted(by_throw.items()):
         allowed = max(15, 3 + int((rs[0].t_hit - freeze_lead - rs[0].t_request) / min_interval))
-        assert len(rs) <= allowed, (f"throw {k}: {len(rs)} requests in {rs[0].t_hit - rs[0].t_request:.3f} s "
-                                    f"of lead (at most {allowed})")
+        assert len(rs) <= allowed, (
+            f"throw {k}: {len(rs)} requests in {rs[0].t_hit - rs[0].t_request:.3f} s of lead (at most {allowed})"
+        )
     assert np.mean(counts) <= 10
     out = "\n".join(ros_graph.group.output("left/hit_strategy"))
     for field in ("pose.position", "pose.x", "capture_time"):
@@ -227,6 +273,7 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
     issues another one for the same throw, away from it (another hit time or return:
     strategy.RequestFilter.planner_stopped). The probe plays the planner."""
     from diagnostic_msgs.msg import DiagnosticArray
+
     requests, lock = [], threading.Lock()
     node = ros_graph.node
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -247,6 +294,7 @@ def test_a_request_the_planner_could_not_certify_is_replaced_by_another_hit(ros_
         # and a verdict on a request it has since replaced is not about its committed hit.
         if refuse:
             feas.publish(feasibility_verdict(1, "stop", r.t_hit, stop_kind, reasons='["|tau| of joint 1 beyond 18.4"]'))
+
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
     ros_graph.start(parked_nodes(parked_cell, period=5.0, throws=1))
     ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
@@ -278,6 +326,7 @@ def test_a_stop_for_time_of_an_update_keeps_a_hit_whose_plan_runs(ros_graph, par
     its updates stay near the first request) instead of choosing another one. Requests that
     are not updates of the first (a later hit of the same throw) are executed."""
     from diagnostic_msgs.msg import DiagnosticArray
+
     requests, updates, lock = [], [], threading.Lock()
     node = ros_graph.node
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -293,6 +342,7 @@ def test_a_stop_for_time_of_an_update_keeps_a_hit_whose_plan_runs(ros_graph, par
                 updates.append(r)
         verdict, kind = ("stop", "compute_budget") if update else ("execute", "")
         feas.publish(feasibility_verdict(n, verdict, r.t_hit, kind))
+
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
     ros_graph.start(parked_nodes(parked_cell, period=5.0, throws=1))
     ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
@@ -304,7 +354,7 @@ def test_a_stop_for_time_of_an_update_keeps_a_hit_whose_plan_runs(ros_graph, par
             break
         assert time.monotonic() < deadline, f"no update of the first request: {len(requests)} requests"
         time.sleep(0.2)
-    time.sleep(1.0)       # the verdict on the update, and whatever the strategy does after it
+    time.sleep(1.0)  # the verdict on the update, and whatever the strategy does after it
     out = "\n".join(ros_graph.group.output("left/hit_strategy"))
     assert "could not certify" not in out, out[-2000:]
     with lock:
@@ -318,6 +368,7 @@ def test_other_pucks_predictions_are_followed_and_bad_ones_rejected(ros_graph, p
     counted, and the node goes on; a good one is used: the requests' log lines give the
     return's closest approach to it."""
     from nav_msgs.msg import Path
+
     node = ros_graph.node
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Path, "/right/puck2/puck_prediction", reliable)
@@ -333,10 +384,11 @@ def test_other_pucks_predictions_are_followed_and_bad_ones_rejected(ros_graph, p
             ps.pose.position.x, ps.pose.position.y, ps.pose.orientation.w = x, y, 1.0
             p.poses.append(ps)
         return p
+
     pub.publish(path(frame="map"))
     pub.publish(path(xy=((1.0, float("nan")), (1.0, 1.4))))
     pub.publish(path(t=(5.0, 1.0)))
-    pub.publish(path())            # parked in the far top corner for 100 s: far from any return
+    pub.publish(path())  # parked in the far top corner for 100 s: far from any return
     deadline = time.monotonic() + 120
     while "m from the other pucks" not in "\n".join(ros_graph.group.output("left/hit_strategy")):
         assert time.monotonic() < deadline, "no request that was checked against the other puck"
@@ -345,8 +397,9 @@ def test_other_pucks_predictions_are_followed_and_bad_ones_rejected(ros_graph, p
     out = "\n".join(ros_graph.group.output("left/hit_strategy"))
     assert "rejected /right/puck2/puck_prediction: header.frame_id 'map'" in out
     assert "rejected /right/puck2/puck_prediction: poses: need at least two finite samples at increasing times" in out
-    assert ("rejected={'/right/puck2/puck_prediction: header.frame_id': 1, "
-            "'/right/puck2/puck_prediction: poses': 2}") in out, out[-1500:]
+    assert (
+        "rejected={'/right/puck2/puck_prediction: header.frame_id': 1, '/right/puck2/puck_prediction: poses': 2}"
+    ) in out, out[-1500:]
     assert "Traceback" not in out
 
 
@@ -356,6 +409,7 @@ def test_the_robots_other_hits_come_from_the_planners_verdicts(ros_graph, parked
     itself is the unit test's); the verdicts for its own requests are not; a verdict with a
     bad t_hit is rejected and counted. The probe plays the planner."""
     from diagnostic_msgs.msg import DiagnosticArray
+
     requests, lock = [], threading.Lock()
     node = ros_graph.node
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -369,12 +423,13 @@ def test_the_robots_other_hits_come_from_the_planners_verdicts(ros_graph, parked
         with lock:
             requests.append(r)
             n = len(requests)
-        feas.publish(verdict(100 + n, f"{r.t_hit:.9f}"))       # its own requests: executed
+        feas.publish(verdict(100 + n, f"{r.t_hit:.9f}"))  # its own requests: executed
+
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, reliable)
     start_strategy_heard_by(ros_graph, parked_cell, {"hit_spacing": 0.8}, feas, "/left/feasibility")
     feas.publish(verdict(7, "nan"))
     feas.publish(verdict(8, "soon"))
-    feas.publish(verdict(9, "1.900000000"))                    # the other puck's hit, before the throw's
+    feas.publish(verdict(9, "1.900000000"))  # the other puck's hit, before the throw's
     deadline = time.monotonic() + 120
     while True:
         with lock:

@@ -1,5 +1,6 @@
 """mocap_tracker against the sim (issue #5): 250 Hz of sim time, stamped with the capture
 time, the pose within the marker noise of the ground truth at that time."""
+
 from __future__ import annotations
 
 import threading
@@ -51,21 +52,48 @@ def test_tracker_publishes_at_250_hz_of_sim_time_stamped_with_the_capture(ros_gr
         if c is not None:
             with lock:
                 reports.append((ns(m.header.stamp), c))
+
     # Sensor-data QoS like the tracker's publisher, with a deep queue so the probe itself
     # does not drop frames while it also takes the 1 kHz ground truth.
-    ros_graph.node.create_subscription(PoseStamped, "/mocap/puck/pose", on_pose,
-                                       QoSProfile(depth=1000, reliability=qos_profile_sensor_data.reliability,
-                                                  durability=qos_profile_sensor_data.durability))
-    ros_graph.node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth,
-                                       QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE))
-    ros_graph.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag,
-                                       QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    quiet = {} if dropouts else {"dropout_probability": 0.0, "burst_probability": 0.0, "outlier_probability": 0.0,
-                                 "ghost_rate": 0.0, "occlusion": False}
-    tracker = cells.cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml",
-                              parameters={**quiet, "diagnostics_period": 0.5})
-    thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                              parameters={"mode": "schedule", "period": 1.0, "first_throw_at": 0.5})
+    ros_graph.node.create_subscription(
+        PoseStamped,
+        "/mocap/puck/pose",
+        on_pose,
+        QoSProfile(
+            depth=1000, reliability=qos_profile_sensor_data.reliability, durability=qos_profile_sensor_data.durability
+        ),
+    )
+    ros_graph.node.create_subscription(
+        Odometry, "/sim/puck/ground_truth", on_truth, QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+    )
+    ros_graph.node.create_subscription(
+        DiagnosticArray, "/diagnostics", on_diag, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    )
+    quiet = (
+        {}
+        if dropouts
+        else {
+            "dropout_probability": 0.0,
+            "burst_probability": 0.0,
+            "outlier_probability": 0.0,
+            "ghost_rate": 0.0,
+            "occlusion": False,
+        }
+    )
+    tracker = cells.cell_node(
+        "volley_perception",
+        "mocap_tracker",
+        "mocap_tracker",
+        params_file="mocap_tracker.yaml",
+        parameters={**quiet, "diagnostics_period": 0.5},
+    )
+    thrower = cells.cell_node(
+        "volley_sim",
+        "puck_thrower",
+        "puck_thrower",
+        params_file="puck_thrower.yaml",
+        parameters={"mode": "schedule", "period": 1.0, "first_throw_at": 0.5},
+    )
     ros_graph.start([cells.sim_node(), *cells.controller_nodes(), tracker, thrower])
     ros_graph.wait_for_topics(["/mocap/puck/pose"], timeout=60)
     deadline = time.monotonic() + 60
@@ -89,9 +117,11 @@ def test_tracker_publishes_at_250_hz_of_sim_time_stamped_with_the_capture(ros_gr
     published = (last[1]["frames_published"] - first[1]["frames_published"]) / ((last[0] - first[0]) / 1e9)
     late = last[1]["late_captures"] - first[1]["late_captures"]
     err = np.array([np.hypot(pts[s][0] - gt[s][0], pts[s][1] - gt[s][1]) for s in stamps if s in gt])
-    print(f"\ndropouts={dropouts}: the tracker published {published:.1f} Hz of sim time over "
-          f"{(last[0] - first[0]) / 1e9:.2f} s ({late:.0f} late captures); the probe received {received:.1f} Hz "
-          f"over {span:.2f} s; position error median {1e3 * np.median(err):.2f} mm, p99 {1e3 * np.percentile(err, 99):.2f} mm")
+    print(
+        f"\ndropouts={dropouts}: the tracker published {published:.1f} Hz of sim time over "
+        f"{(last[0] - first[0]) / 1e9:.2f} s ({late:.0f} late captures); the probe received {received:.1f} Hz "
+        f"over {span:.2f} s; position error median {1e3 * np.median(err):.2f} mm, p99 {1e3 * np.percentile(err, 99):.2f} mm"
+    )
     if dropouts:
         assert 200 < published <= 251
     else:
@@ -107,24 +137,39 @@ def test_bad_input_is_rejected_counted_and_loses_no_frame(ros_graph):
     instant still gives its frame (published once the ground truth passes capture + 4 ms)."""
     import signal
     from sensor_msgs.msg import JointState
+
     poses, lock = [], threading.Lock()
 
     def on_pose(m):
         with lock:
             poses.append(ns(m.header.stamp))
+
     node = ros_graph.node
-    node.create_subscription(PoseStamped, "/mocap/puck/pose", on_pose,
-                             QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability))
+    node.create_subscription(
+        PoseStamped, "/mocap/puck/pose", on_pose, QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability)
+    )
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     gt = node.create_publisher(Odometry, "/sim/puck/ground_truth", reliable)
     js = node.create_publisher(JointState, "/left/joint_states", qos_profile_sensor_data)
-    tracker = cells.cell_node("volley_perception", "mocap_tracker", "mocap_tracker", params_file="mocap_tracker.yaml",
-                              parameters={"dropout_probability": 0.0, "burst_probability": 0.0,
-                                          "outlier_probability": 0.0, "ghost_rate": 0.0})
+    tracker = cells.cell_node(
+        "volley_perception",
+        "mocap_tracker",
+        "mocap_tracker",
+        params_file="mocap_tracker.yaml",
+        parameters={
+            "dropout_probability": 0.0,
+            "burst_probability": 0.0,
+            "outlier_probability": 0.0,
+            "ghost_rate": 0.0,
+        },
+    )
     ros_graph.start([tracker])
     deadline = time.monotonic() + 30
-    while gt.get_subscription_count() == 0 or js.get_subscription_count() == 0 \
-            or node.count_publishers("/mocap/puck/pose") == 0:
+    while (
+        gt.get_subscription_count() == 0
+        or js.get_subscription_count() == 0
+        or node.count_publishers("/mocap/puck/pose") == 0
+    ):
         assert time.monotonic() < deadline, "the tracker did not match the probe"
         time.sleep(0.1)
     time.sleep(0.5)
@@ -135,19 +180,20 @@ def test_bad_input_is_rejected_counted_and_loses_no_frame(ros_graph):
         m.header.stamp.sec, m.header.stamp.nanosec = 0, t_ms * 1_000_000
         m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.orientation.w = x, 0.8, 1.0
         return m
+
     for t in range(4, 30):
         if t == 8:
-            gt.publish(truth(8, x=float("nan")))      # a capture instant: rejected, its frame lost
+            gt.publish(truth(8, x=float("nan")))  # a capture instant: rejected, its frame lost
         elif t == 10:
-            gt.publish(b"\x00\x01\x00")               # unreadable bytes
+            gt.publish(b"\x00\x01\x00")  # unreadable bytes
             gt.publish(truth(10))
         elif t == 14:
             gt.publish(truth(14))
-            gt.publish(truth(12))                     # time reversal
+            gt.publish(truth(12))  # time reversal
         elif t == 15:
             bad = JointState(name=["left_joint_1", "wrist"], position=[0.0, 0.0])
             js.publish(bad)
-            time.sleep(0.2)                           # it arrives before the capture at 16 ms
+            time.sleep(0.2)  # it arrives before the capture at 16 ms
             gt.publish(truth(15))
         else:
             gt.publish(truth(t))
@@ -157,11 +203,13 @@ def test_bad_input_is_rejected_counted_and_loses_no_frame(ros_graph):
     out = "\n".join(ros_graph.group.output("mocap_tracker"))
     with lock:
         got = sorted(poses)
-    assert got == [t * 1_000_000 for t in (4, 12, 16, 20, 24)], got   # 8: the NaN one; 28: not due yet
+    assert got == [t * 1_000_000 for t in (4, 12, 16, 20, 24)], got  # 8: the NaN one; 28: not due yet
     assert "rejected /sim/puck/ground_truth: pose.pose.position: contains NaN or inf" in out
     assert "rejected /sim/puck/ground_truth: header.stamp: not a CDR message with a header" in out
     assert "rejected /left/joint_states: name/position" in out
     # (the time reversal's warning is held back: one per field and second; it is counted)
-    assert ("rejected={'/sim/puck/ground_truth: pose.pose.position': 1, '/sim/puck/ground_truth: header.stamp': 2, "
-            "'/left/joint_states: name/position': 1}") in out, out[-800:]
+    assert (
+        "rejected={'/sim/puck/ground_truth: pose.pose.position': 1, '/sim/puck/ground_truth: header.stamp': 2, "
+        "'/left/joint_states: name/position': 1}"
+    ) in out, out[-800:]
     assert "Traceback" not in out

@@ -3,6 +3,7 @@ a spinning node stops at once with one summary line; a main thread that never co
 is caught by the watchdog (stacks printed, summary given, exit 0) after the grace time or
 at once on a second signal; a long summary (a bag being finalised) is never cut short; the
 start-up objects are frozen out of the garbage collector unless VOLLEY_GC_FREEZE=0."""
+
 from __future__ import annotations
 
 import os
@@ -50,17 +51,17 @@ NODE = textwrap.dedent("""
 @pytest.fixture
 def child_env():
     domain = allocate_domain_id()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     yield env
     release_domain_id(domain)
 
 
 def start(mode: str, env: dict) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, "-c", NODE, mode], env=env, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", NODE, mode], env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    )
     assert proc.stdout.readline().strip() == "ready"
-    time.sleep(0.3)                       # into the spin loop / run()
+    time.sleep(0.3)  # into the spin loop / run()
     return proc
 
 
@@ -94,7 +95,7 @@ def test_a_main_thread_that_never_returns_is_caught_by_the_watchdog(child_env):
     assert code == 0, out
     assert 2.9 < took < 8.0, (took, out)
     assert "still running 3.0 s after SIGINT (stuck while spinning)" in out, out
-    assert "in run" in out, out                        # the stack says where it was stuck
+    assert "in run" in out, out  # the stack says where it was stuck
     assert out.count("summary: probe stuck") == 1, out
 
 

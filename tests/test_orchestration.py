@@ -1,6 +1,7 @@
 """ProcessGroup and the `volley` command on plain python children: log prefixing, the
 SIGINT -> SIGTERM -> SIGKILL escalation, exit-code reporting, nothing left alive after
 stop(), domain allocation and `volley run` resolution errors. No ROS node needed."""
+
 from __future__ import annotations
 
 import io
@@ -15,9 +16,16 @@ import time
 import pytest
 import yaml
 
-from volley_bringup.orchestration import (ExecutableNotFound, NodeSpec, ProcessGroup, WaitReason,
-                                          allocate_domain_id, format_exit_table,
-                                          release_domain_id, resolve_executable)
+from volley_bringup.orchestration import (
+    ExecutableNotFound,
+    NodeSpec,
+    ProcessGroup,
+    WaitReason,
+    allocate_domain_id,
+    format_exit_table,
+    release_domain_id,
+    resolve_executable,
+)
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -34,9 +42,13 @@ CLEAN_ON_SIGINT = textwrap.dedent("""
         print('bye', flush=True)
         sys.exit(0)
 """)
-IGNORES_SIGINT = "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\nprint('ready', flush=True)\n" + SLEEP_FOREVER
-IGNORES_BOTH = ("import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
-                "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nprint('ready', flush=True)\n" + SLEEP_FOREVER)
+IGNORES_SIGINT = (
+    "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\nprint('ready', flush=True)\n" + SLEEP_FOREVER
+)
+IGNORES_BOTH = (
+    "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+    "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nprint('ready', flush=True)\n" + SLEEP_FOREVER
+)
 
 
 def py(code: str) -> list[str]:
@@ -81,12 +93,22 @@ def test_output_is_prefixed_echoed_kept_and_logged(tmp_path):
 
 def test_children_get_the_project_environment():
     with ProcessGroup(DOMAIN, echo=False, env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) as group:
-        group.start_process("env", py("import os\nfor k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', "
-                                      "'PYTHONUNBUFFERED', 'RCUTILS_COLORIZED_OUTPUT'): print(k, os.environ[k])\n"
-                                      "print('sid', os.getsid(0) == os.getpid())"))
+        group.start_process(
+            "env",
+            py(
+                "import os\nfor k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', "
+                "'PYTHONUNBUFFERED', 'RCUTILS_COLORIZED_OUTPUT'): print(k, os.environ[k])\n"
+                "print('sid', os.getsid(0) == os.getpid())"
+            ),
+        )
         group.wait(10)
-    assert group.output("env") == [f"ROS_DOMAIN_ID {DOMAIN}", "ROS_AUTOMATIC_DISCOVERY_RANGE LOCALHOST",
-                                   "PYTHONUNBUFFERED 1", "RCUTILS_COLORIZED_OUTPUT 0", "sid True"]
+    assert group.output("env") == [
+        f"ROS_DOMAIN_ID {DOMAIN}",
+        "ROS_AUTOMATIC_DISCOVERY_RANGE LOCALHOST",
+        "PYTHONUNBUFFERED 1",
+        "RCUTILS_COLORIZED_OUTPUT 0",
+        "sid True",
+    ]
 
 
 def test_domain_id_comes_from_argument_or_environment(monkeypatch):
@@ -106,8 +128,10 @@ def test_domain_id_comes_from_argument_or_environment(monkeypatch):
 @pytest.mark.timeout(30)
 def test_stop_escalates_sigint_sigterm_sigkill_and_reports_exit_codes():
     with ProcessGroup(DOMAIN, echo=False) as group:
-        pids = {name: start_ready(group, name, code) for name, code in
-                [("polite", CLEAN_ON_SIGINT), ("deaf_int", IGNORES_SIGINT), ("deaf_both", IGNORES_BOTH)]}
+        pids = {
+            name: start_ready(group, name, code)
+            for name, code in [("polite", CLEAN_ON_SIGINT), ("deaf_int", IGNORES_SIGINT), ("deaf_both", IGNORES_BOTH)]
+        }
         group.start_process("done", py("import sys; sys.exit(3)"))
         group.start_process("fine", py("pass"))
         while any(group.poll()[n] is None for n in ("done", "fine")):
@@ -131,7 +155,9 @@ def test_stop_escalates_sigint_sigterm_sigkill_and_reports_exit_codes():
 
 
 def test_grandchildren_do_not_survive_stop():
-    grandchild = IGNORES_BOTH.replace("print('ready', flush=True)", "import os; print('grandchild', os.getpid(), flush=True)")
+    grandchild = IGNORES_BOTH.replace(
+        "print('ready', flush=True)", "import os; print('grandchild', os.getpid(), flush=True)"
+    )
     parent = textwrap.dedent(f"""
         import subprocess, sys, time
         subprocess.Popen([sys.executable, '-c', {grandchild!r}])
@@ -249,21 +275,46 @@ def test_wait_returns_on_ctrl_c():
 
 
 def test_node_spec_command_line_is_the_ros2_run_one():
-    spec = NodeSpec("pkg", "exe", "planner", namespace="left", params_files=["/a.yaml", "/b.yaml"],
-                    parameters={"mode": "fast", "rate": 1.0, "on": True, "n": 3, "robots": ["left", "right"],
-                                "tag": "1.0"},
-                    ros_args=["--log-level", "debug"])
+    spec = NodeSpec(
+        "pkg",
+        "exe",
+        "planner",
+        namespace="left",
+        params_files=["/a.yaml", "/b.yaml"],
+        parameters={"mode": "fast", "rate": 1.0, "on": True, "n": 3, "robots": ["left", "right"], "tag": "1.0"},
+        ros_args=["--log-level", "debug"],
+    )
     assert spec.fully_qualified_name == "/left/planner" and spec.label == "left/planner"
     args = spec.ros_arguments()
     overrides = spec.overrides_file()
     assert args == [
-        "--ros-args", "-r", "__node:=planner", "-r", "__ns:=/left",
-        "--params-file", "/a.yaml", "--params-file", "/b.yaml", "--params-file", str(overrides),
-        "--log-level", "debug",
+        "--ros-args",
+        "-r",
+        "__node:=planner",
+        "-r",
+        "__ns:=/left",
+        "--params-file",
+        "/a.yaml",
+        "--params-file",
+        "/b.yaml",
+        "--params-file",
+        str(overrides),
+        "--log-level",
+        "debug",
     ]
     # parameters go last, under the node's full name, typed as given (a string stays a string)
-    assert yaml.safe_load(overrides.read_text()) == {"/left/planner": {"ros__parameters": {
-        "mode": "fast", "rate": 1.0, "on": True, "n": 3, "robots": ["left", "right"], "tag": "1.0"}}}
+    assert yaml.safe_load(overrides.read_text()) == {
+        "/left/planner": {
+            "ros__parameters": {
+                "mode": "fast",
+                "rate": 1.0,
+                "on": True,
+                "n": 3,
+                "robots": ["left", "right"],
+                "tag": "1.0",
+            }
+        }
+    }
     assert NodeSpec("pkg", "exe", "sim").ros_arguments() == ["--ros-args", "-r", "__node:=sim"]
 
 
@@ -272,7 +323,9 @@ def test_resolve_executable_like_ros2_run():
     assert path.parts[-3:] == ("lib", "volley_bringup", "volley") and os.access(path, os.X_OK)
     with pytest.raises(ExecutableNotFound, match="package 'no_such_package' not found"):
         resolve_executable("no_such_package", "x")
-    with pytest.raises(ExecutableNotFound, match="executable 'no_such_exe' not found in package 'volley_bringup'.*volley"):
+    with pytest.raises(
+        ExecutableNotFound, match="executable 'no_such_exe' not found in package 'volley_bringup'.*volley"
+    ):
         resolve_executable("volley_bringup", "no_such_exe")
 
 
@@ -288,14 +341,18 @@ def test_start_resolves_every_node_before_starting_any():
 
 
 def volley(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "volley_bringup.cli", *args], capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "volley_bringup.cli", *args], capture_output=True, text=True, timeout=timeout
+    )
 
 
-@pytest.mark.parametrize("package, executable, message", [
-    ("no_such_package", "air_table_sim", "package 'no_such_package' not found on the ament index"),
-    ("volley_bringup", "no_such_exe", "executable 'no_such_exe' not found in package 'volley_bringup'"),
-])
+@pytest.mark.parametrize(
+    "package, executable, message",
+    [
+        ("no_such_package", "air_table_sim", "package 'no_such_package' not found on the ament index"),
+        ("volley_bringup", "no_such_exe", "executable 'no_such_exe' not found in package 'volley_bringup'"),
+    ],
+)
 def test_volley_run_unknown_names_fail_clearly(package, executable, message):
     result = volley("run", package, executable)
     assert result.returncode != 0
@@ -313,8 +370,13 @@ def test_volley_run_execs_with_prefix_and_passes_arguments_through():
 
 def test_volley_launch_without_a_domain_fails_clearly():
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
-    result = subprocess.run([sys.executable, "-m", "volley_bringup.cli", "launch", "cell"], capture_output=True,
-                            text=True, timeout=30, env=env)
+    result = subprocess.run(
+        [sys.executable, "-m", "volley_bringup.cli", "launch", "cell"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env=env,
+    )
     assert result.returncode != 0 and "ROS_DOMAIN_ID" in result.stderr and "Traceback" not in result.stderr
 
 
@@ -332,9 +394,13 @@ def test_allocate_domain_id_gives_distinct_locked_ids():
 
 def test_allocate_domain_id_respects_other_processes(tmp_path):
     holder = subprocess.Popen(
-        py(f"from volley_bringup.orchestration import allocate_domain_id\n"
-           f"print(allocate_domain_id(7, 7, {str(tmp_path)!r}), flush=True)\nimport time; time.sleep(60)"),
-        stdout=subprocess.PIPE, text=True)
+        py(
+            f"from volley_bringup.orchestration import allocate_domain_id\n"
+            f"print(allocate_domain_id(7, 7, {str(tmp_path)!r}), flush=True)\nimport time; time.sleep(60)"
+        ),
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "7"
         with pytest.raises(RuntimeError, match="every ROS domain in 7..7"):

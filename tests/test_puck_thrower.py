@@ -1,5 +1,6 @@
 """puck_thrower in the cell: seeded throws on a sim-time schedule, applied by the sim
 (issue #5). The throws are read from the thrower's log and checked in the ground truth."""
+
 from __future__ import annotations
 
 import re
@@ -33,20 +34,34 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
     def on_truth(m):
         with lock:
             truth[ns(m.header.stamp)] = m
+
     ros_graph.node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth, RELIABLE)
     # the probe must hear the ground truth from before the first throw on: 2.5 s of sim time
     # was not always enough for its discovery on a loaded machine (one CI run saw nothing of
     # the first throw's 200 ms)
     first = 4.0
-    thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                              parameters={"mode": "schedule", "period": 0.5, "first_throw_at": first,
-                                          "max_throws": 3, "target": "alternate", "seed": 7})
+    thrower = cells.cell_node(
+        "volley_sim",
+        "puck_thrower",
+        "puck_thrower",
+        params_file="puck_thrower.yaml",
+        parameters={
+            "mode": "schedule",
+            "period": 0.5,
+            "first_throw_at": first,
+            "max_throws": 3,
+            "target": "alternate",
+            "seed": 7,
+        },
+    )
     # With the controllers the sim runs in lockstep near real time, as in the cell; alone it
     # free-runs several times faster than a Python node can follow 1 kHz ground truth.
     ros_graph.start([cells.sim_node(), *cells.controller_nodes(), thrower])
     deadline = time.monotonic() + 90
-    while (len(logged_throws(ros_graph)) < 3
-           or max(truth, default=0) < float(logged_throws(ros_graph)[-1][2]) * 1e9 + 500_000_000):
+    while (
+        len(logged_throws(ros_graph)) < 3
+        or max(truth, default=0) < float(logged_throws(ros_graph)[-1][2]) * 1e9 + 500_000_000
+    ):
         assert time.monotonic() < deadline, f"throws so far: {logged_throws(ros_graph)}"
         time.sleep(0.05)
     got = logged_throws(ros_graph)
@@ -64,8 +79,10 @@ def test_scheduled_throws_are_applied_by_the_sim(ros_graph):
             soon = [m for s, m in truth.items() if t0 <= s <= t0 + 200_000_000]
             heard_from = min(truth, default=None)
         assert heard_from is not None and heard_from < t0, f"the probe heard the ground truth only from {heard_from} ns"
-        assert any(abs(m.twist.twist.linear.x - float(vx)) < 0.03 and abs(m.twist.twist.linear.y - float(vy)) < 0.03
-                   for m in soon), f"the throw at t={t} s never shows in the ground truth"
+        assert any(
+            abs(m.twist.twist.linear.x - float(vx)) < 0.03 and abs(m.twist.twist.linear.y - float(vy)) < 0.03
+            for m in soon
+        ), f"the throw at t={t} s never shows in the ground truth"
     time.sleep(1.0)
     assert len(logged_throws(ros_graph)) == 3, "max_throws not respected"
 
@@ -78,11 +95,24 @@ def test_per_rally_throws_again_once_the_puck_touched_the_bottom_board(ros_graph
     def on_truth(m):
         with lock:
             truth[ns(m.header.stamp)] = m.pose.pose.position.y
+
     ros_graph.node.create_subscription(Odometry, "/sim/puck/ground_truth", on_truth, RELIABLE)
-    thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                              parameters={"mode": "per_rally", "first_throw_at": 2.5, "max_throws": 2,
-                                          "target": "left", "seed": 7, "settle_time": 0.3, "lost_below_y": 0.04,
-                                          "rally_timeout": 60.0})
+    thrower = cells.cell_node(
+        "volley_sim",
+        "puck_thrower",
+        "puck_thrower",
+        params_file="puck_thrower.yaml",
+        parameters={
+            "mode": "per_rally",
+            "first_throw_at": 2.5,
+            "max_throws": 2,
+            "target": "left",
+            "seed": 7,
+            "settle_time": 0.3,
+            "lost_below_y": 0.04,
+            "rally_timeout": 60.0,
+        },
+    )
     ros_graph.start([cells.sim_node(), *cells.controller_nodes(), thrower])
     deadline = time.monotonic() + 90
     while len(logged_throws(ros_graph)) < 2:
@@ -111,15 +141,30 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
     def on_truth2(m):
         with lock:
             truth2[ns(m.header.stamp)] = (m.pose.pose.position.x, m.twist.twist.linear.x)
+
     node = ros_graph.node
     node.create_subscription(Odometry, "/sim/puck2/ground_truth", on_truth2, RELIABLE)
     set2 = node.create_publisher(Odometry, "/sim/puck2/set_state", RELIABLE)
     sim = cells.sim_node()
     sim.parameters["pucks"] = ["puck", "puck2"]
-    thrower = cells.cell_node("volley_sim", "puck_thrower", "puck_thrower", params_file="puck_thrower.yaml",
-                              parameters={"mode": "schedule", "period": 1.0, "first_throw_at": 2.5, "max_throws": 4,
-                                          "target": "left", "seed": 7, "avoid_pucks": ["puck2"],
-                                          "throw_clearance": 0.0, "turn_band": 0.35, "turn_max_wait": 0.9})
+    thrower = cells.cell_node(
+        "volley_sim",
+        "puck_thrower",
+        "puck_thrower",
+        params_file="puck_thrower.yaml",
+        parameters={
+            "mode": "schedule",
+            "period": 1.0,
+            "first_throw_at": 2.5,
+            "max_throws": 4,
+            "target": "left",
+            "seed": 7,
+            "avoid_pucks": ["puck2"],
+            "throw_clearance": 0.0,
+            "turn_band": 0.35,
+            "turn_max_wait": 0.9,
+        },
+    )
     ros_graph.start([sim, *cells.controller_nodes(), thrower])
 
     def latest():
@@ -147,15 +192,18 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
             time.sleep(0.05)
         with lock:
             at_due = truth2.get(int(round(due * 1e9)))
-        if at_due is not None and at_due[0] < 0 and at_due[1] > 0.3:      # in flight towards the net
+        if at_due is not None and at_due[0] < 0 and at_due[1] > 0.3:  # in flight towards the net
             break
     else:
         pytest.fail("puck2's launch was never in flight when a throw was due")
     t = float(logged_throws(ros_graph)[k][2])
     out = "\n".join(ros_graph.group.output("puck_thrower"))
     # due at 2.5 + k s (a stalled thrower hears that sample a few steps late)
-    assert re.search(rf"throw due at t={due:.1f}\d\d s: waiting for \['puck2'\] to move away from left "
-                     r"between \+0\.00 and \+0\.35 m past the net", out), out
+    assert re.search(
+        rf"throw due at t={due:.1f}\d\d s: waiting for \['puck2'\] to move away from left "
+        r"between \+0\.00 and \+0\.35 m past the net",
+        out,
+    ), out
     # the thrower judged puck2's newest ground truth, which a loaded thrower hears ahead of the
     # stamp it throws at (by 0.1-0.2 s with two busy processes on the two cores): in the band
     # within 0.25 s of the throw
@@ -169,17 +217,24 @@ def test_a_throw_after_the_first_waits_for_its_turn(ros_graph):
 def test_a_throw_range_outside_the_robots_field_is_refused(ros_graph):
     """target_x / target_y: [lo, hi] inside the target robot's field; otherwise the thrower
     names the parameter and exits 2 (before it throws anything)."""
-    bad = {"thrower_x": {"target_x": [0.2, 0.5]},           # the thrower's own half
-           "thrower_y": {"target_y": [0.7, 0.4]},           # lo > hi
-           "thrower_n": {"target_x": [-0.7]}}               # not a pair
-    ros_graph.start([cells.cell_node("volley_sim", "puck_thrower", name, params_file="puck_thrower.yaml",
-                                     parameters=params) for name, params in bad.items()])
+    bad = {
+        "thrower_x": {"target_x": [0.2, 0.5]},  # the thrower's own half
+        "thrower_y": {"target_y": [0.7, 0.4]},  # lo > hi
+        "thrower_n": {"target_x": [-0.7]},
+    }  # not a pair
+    ros_graph.start(
+        [
+            cells.cell_node("volley_sim", "puck_thrower", name, params_file="puck_thrower.yaml", parameters=params)
+            for name, params in bad.items()
+        ]
+    )
     deadline = time.monotonic() + 30
     while any(ros_graph.group.poll()[name] is None for name in bad):
         assert time.monotonic() < deadline, ros_graph.group.poll()
         time.sleep(0.05)
     for name, params in bad.items():
-        (field, _), = params.items()
+        ((field, _),) = params.items()
         assert ros_graph.group.poll()[name] == 2, name
-        assert any(f"parameter {field}:" in line and "is not [lo, hi]" in line
-                   for line in ros_graph.group.output(name)), ros_graph.group.output(name)
+        assert any(
+            f"parameter {field}:" in line and "is not [lo, hi]" in line for line in ros_graph.group.output(name)
+        ), ros_graph.group.output(name)

@@ -1,5 +1,6 @@
 """The topic-level test the README shows, verbatim below the marker line (and
 test_the_readme_shows_this_example keeps the two equal)."""
+
 import pathlib
 
 
@@ -15,7 +16,7 @@ from volley_bringup import cells
 
 
 def test_sim_time_goes_forward(ros_graph):
-    ros_graph.start(cells.cell_nodes())        # the sim and both controllers, in a domain of its own
+    ros_graph.start(cells.cell_nodes())  # the sim and both controllers, in a domain of its own
     ticks = []
     ros_graph.node.create_subscription(Clock, "/clock", ticks.append, 10)
     ros_graph.wait_until(lambda: len(ticks) >= 10, timeout=60, what="10 /clock messages")

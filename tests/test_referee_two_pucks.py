@@ -9,6 +9,7 @@ used by the library tests): both robots hit both pucks in turn, then puck2 goes 
 The probe streams them in 50 ms slices of sim time and waits for the referee's score to
 follow, so no queue overflows on a loaded machine and the counts are exact.
 """
+
 from __future__ import annotations
 
 import json
@@ -37,7 +38,7 @@ PUCKS = ["puck", "puck2"]
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 T_END = 4.4
-SLICE = 50                       # steps (ms of sim time) per slice
+SLICE = 50  # steps (ms of sim time) per slice
 
 
 def _stamp(header, t: float) -> None:
@@ -65,12 +66,26 @@ def joint_state(names, t: float, position=None, velocity=None, effort=None) -> J
 
 
 def feasibility(robot, plan_id, t0, tm, t1, lo, hi) -> DiagnosticArray:
-    values = {"plan_id": plan_id, "verdict": "execute", "motion_id": "probe", "compute_time_ms": "1.0",
-              "t_request": str(t0 - 0.1), "t_start": str(t0), "t_hit": str(tm), "t_final": str(t1),
-              "min_margin": "[0.1, 0.1, 0.1]", "reasons": "[]",
-              "bounds": json.dumps({"t": [t0, tm, t1], "lo": [[lo] * 3] * 2, "hi": [[hi] * 3] * 2})}
-    return DiagnosticArray(status=[DiagnosticStatus(name=f"{robot}/deformation_planner", values=[
-        KeyValue(key=k, value=v) for k, v in values.items()])])
+    values = {
+        "plan_id": plan_id,
+        "verdict": "execute",
+        "motion_id": "probe",
+        "compute_time_ms": "1.0",
+        "t_request": str(t0 - 0.1),
+        "t_start": str(t0),
+        "t_hit": str(tm),
+        "t_final": str(t1),
+        "min_margin": "[0.1, 0.1, 0.1]",
+        "reasons": "[]",
+        "bounds": json.dumps({"t": [t0, tm, t1], "lo": [[lo] * 3] * 2, "hi": [[hi] * 3] * 2}),
+    }
+    return DiagnosticArray(
+        status=[
+            DiagnosticStatus(
+                name=f"{robot}/deformation_planner", values=[KeyValue(key=k, value=v) for k, v in values.items()]
+            )
+        ]
+    )
 
 
 def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(ros_graph, tmp_path):
@@ -90,10 +105,16 @@ def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(
     node.create_subscription(DiagnosticArray, "/referee/score", on_score, DEEP)
     summary = tmp_path / "referee.json"
     # the torque window below is laid out for a 50 ms guard after the contact
-    referee = cells.cell_node("volley_sim", "referee", "referee", params_file="referee.yaml",
-                              parameters={"summary_file": str(summary), "pucks": PUCKS, "contact_guard_after": 0.05})
-    bad = cells.cell_node("volley_sim", "referee", "referee_bad", params_file="referee.yaml",
-                          parameters={"pucks": ["puck", "puck"]})
+    referee = cells.cell_node(
+        "volley_sim",
+        "referee",
+        "referee",
+        params_file="referee.yaml",
+        parameters={"summary_file": str(summary), "pucks": PUCKS, "contact_guard_after": 0.05},
+    )
+    bad = cells.cell_node(
+        "volley_sim", "referee", "referee_bad", params_file="referee.yaml", parameters={"pucks": ["puck", "puck"]}
+    )
     ros_graph.start([referee, bad])
 
     gt = {n: node.create_publisher(Odometry, f"/sim/{n}/ground_truth", DEEP) for n in PUCKS}
@@ -167,7 +188,7 @@ def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(
         time.sleep(0.02)
     time.sleep(0.3)
 
-    ros_graph.stop_node("referee")                               # SIGTERM: the summary is written
+    ros_graph.stop_node("referee")  # SIGTERM: the summary is written
     out = ros_graph.group.output("referee")
     data = json.loads(summary.read_text())
 
@@ -181,11 +202,19 @@ def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(
     # --- the juggle: 6 hits in a row over both pucks, puck2's net fault, then 1 more
     j = data["juggle"]
     assert (j["hits"], j["max_hits_in_a_row"], j["hits_in_a_row"]) == (7, 6, 1), j
-    assert [(f["puck"], f["reason"], f["loser"], f["hits_in_a_row"]) for f in j["faults"]] == \
-        [("puck2", "net_fault", "left", 6)]
+    assert [(f["puck"], f["reason"], f["loser"], f["hits_in_a_row"]) for f in j["faults"]] == [
+        ("puck2", "net_fault", "left", 6)
+    ]
     hits = [(e["puck"], e["robot"]) for e in data["events"] if e["kind"] == "hit"]
-    assert hits == [("puck", "left"), ("puck2", "left"), ("puck", "right"), ("puck2", "right"),
-                    ("puck", "left"), ("puck2", "left"), ("puck", "right")]
+    assert hits == [
+        ("puck", "left"),
+        ("puck2", "left"),
+        ("puck", "right"),
+        ("puck2", "right"),
+        ("puck", "left"),
+        ("puck2", "left"),
+        ("puck", "right"),
+    ]
 
     # --- per puck: top-level = the first puck, "pucks" = each
     assert data["rally_open"]["length"] == 3 and data["rallies"] == []
@@ -224,28 +253,49 @@ def test_referee_follows_both_pucks_of_the_real_two_puck_sim(ros_graph, tmp_path
     the controllers holding rest; the referee hears both ground truths (child_frame_id = the
     puck, nothing rejected) and counts each puck's throw in its own game."""
     summary = tmp_path / "referee.json"
-    referee = cells.cell_node("volley_sim", "referee", "referee", params_file="referee.yaml",
-                              parameters={"summary_file": str(summary), "pucks": PUCKS})
-    throwers = [cells.cell_node("volley_sim", "puck_thrower", f"puck_thrower_{n}", params_file="puck_thrower.yaml",
-                                parameters={"mode": "schedule", "period": 5.0, "first_throw_at": t, "max_throws": 1,
-                                            "target": "right", "seed": i, "puck": n})
-                for i, (n, t) in enumerate((("puck", 2.0), ("puck2", 2.4)))]
+    referee = cells.cell_node(
+        "volley_sim",
+        "referee",
+        "referee",
+        params_file="referee.yaml",
+        parameters={"summary_file": str(summary), "pucks": PUCKS},
+    )
+    throwers = [
+        cells.cell_node(
+            "volley_sim",
+            "puck_thrower",
+            f"puck_thrower_{n}",
+            params_file="puck_thrower.yaml",
+            parameters={
+                "mode": "schedule",
+                "period": 5.0,
+                "first_throw_at": t,
+                "max_throws": 1,
+                "target": "right",
+                "seed": i,
+                "puck": n,
+            },
+        )
+        for i, (n, t) in enumerate((("puck", 2.0), ("puck2", 2.4)))
+    ]
     sim = cells.sim_node()
     sim.parameters.update({"pucks": PUCKS, "max_sim_time": 3.5})
     ros_graph.start([referee])
     ros_graph.wait_for_topics(["/referee/score"], timeout=30)
     node = ros_graph.node
     deadline = time.monotonic() + 30
-    while any(node.count_subscribers(f"/sim/{n}/{topic}") < 1 for n in PUCKS for topic in ("ground_truth", "set_state")):
+    while any(
+        node.count_subscribers(f"/sim/{n}/{topic}") < 1 for n in PUCKS for topic in ("ground_truth", "set_state")
+    ):
         assert time.monotonic() < deadline, "referee never subscribed to both pucks"
         time.sleep(0.05)
     ros_graph.start([*throwers, sim, *cells.controller_nodes()])
     deadline = time.monotonic() + 90
-    while ros_graph.group.poll()["air_table_sim"] is None:      # max_sim_time ends the sim
+    while ros_graph.group.poll()["air_table_sim"] is None:  # max_sim_time ends the sim
         assert time.monotonic() < deadline, "sim did not reach max_sim_time"
         time.sleep(0.1)
     time.sleep(0.5)
-    ros_graph.stop_node("referee")                               # SIGTERM: the summary is written
+    ros_graph.stop_node("referee")  # SIGTERM: the summary is written
     data = json.loads(summary.read_text())
     assert data["node"]["rejected"] == {}, data["node"]["rejected"]
     for n in PUCKS:

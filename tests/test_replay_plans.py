@@ -12,6 +12,7 @@ same start (every plan that starts a swing from rest): same motion, hit and end 
 same certified torque bounds. The bag is played at half speed: the run was recorded in
 lockstep at about 0.3x real time, and at full speed a slow moment of the machine (the player
 once fell 319 ms behind) left Algorithm 1 too little of its budget (in sim seconds)."""
+
 from __future__ import annotations
 
 import json
@@ -36,6 +37,7 @@ BAG = Path(__file__).resolve().parents[1] / "bags" / "human_rally"
 def recorded(topic: str) -> list:
     from rclpy.serialization import deserialize_message
     from rosbags.rosbag2 import Reader
+
     msg_type = MultiDOFJointTrajectory if topic.endswith("hit_request") else DiagnosticArray
     with Reader(BAG) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
@@ -64,25 +66,46 @@ def test_replayed_mocap_stream_reproduces_the_recorded_plans(ros_graph):
     def on_feasibility(m):
         with lock:
             plans.append(feasibility(m))
+
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", on_request, qos)
     node.create_subscription(DiagnosticArray, "/left/feasibility", on_feasibility, qos)
     # The probe stands in for the controller: the planner publishes no plan nobody hears.
     node.create_subscription(JointTrajectory, "/left/joint_trajectory", lambda m: None, qos)
     # replan_on_infeasible off: the requests are then a function of the frames alone (the
     # sample bag was recorded so); with it, a verdict's arrival time would matter as well
-    strategy = cells.cell_node("volley_planner", "hit_strategy", "hit_strategy", "left", "hit_strategy.yaml",
-                               {"mode": "human", "replan_on_infeasible": False})
+    strategy = cells.cell_node(
+        "volley_planner",
+        "hit_strategy",
+        "hit_strategy",
+        "left",
+        "hit_strategy.yaml",
+        {"mode": "human", "replan_on_infeasible": False},
+    )
     # warm_start_torque_fraction 1: the planner's grids as the sample bag was recorded (the
     # certified bounds are per interval of the grid; a finer warm start gives other intervals);
     # sampled_loop_error off: the bag was recorded before the bounds included the 1 kHz loop's error
-    planner = cells.cell_node("volley_planner", "deformation_planner", "deformation_planner", "left",
-                              "deformation_planner.yaml", {"max_real_time_factor": 0.5,
-                                                           "warm_start_torque_fraction": 1.0,
-                                                           "sampled_loop_error": False})
-    player = NodeSpec("volley_bringup", "bag_player", "bag_player",
-                      params_files=[cells.config_file("bag_player.yaml")],
-                      parameters={"bag": str(BAG), "topics": ["/mocap/puck/pose"], "clock": True,
-                                  "wait_for_subscribers": 20.0, "delay": 3.0, "rate": 0.5})
+    planner = cells.cell_node(
+        "volley_planner",
+        "deformation_planner",
+        "deformation_planner",
+        "left",
+        "deformation_planner.yaml",
+        {"max_real_time_factor": 0.5, "warm_start_torque_fraction": 1.0, "sampled_loop_error": False},
+    )
+    player = NodeSpec(
+        "volley_bringup",
+        "bag_player",
+        "bag_player",
+        params_files=[cells.config_file("bag_player.yaml")],
+        parameters={
+            "bag": str(BAG),
+            "topics": ["/mocap/puck/pose"],
+            "clock": True,
+            "wait_for_subscribers": 20.0,
+            "delay": 3.0,
+            "rate": 0.5,
+        },
+    )
     ros_graph.start([strategy, planner])
     ros_graph.wait_for_topics(["/left/hit_request", "/left/feasibility"], timeout=60)
     ros_graph.start([player])

@@ -10,12 +10,13 @@ zero-order hold and the interpolation between the 5 ms trajectory points; hits l
 requested. The issue's goal is >= 95 % of the reachable
 throws returned; the test asserts 75 % (measured: 8 of 8 in the last runs, 15-16 of 17 over
 40 s) so that one unlucky compute-budget overrun on a loaded CI machine does not fail it."""
+
 from __future__ import annotations
 
 import pytest
 
 pytestmark = pytest.mark.timeout(420)
-SIM_TIME = 18.0          # the thrower throws every 2.2 s from 0.5 s: 8 throws
+SIM_TIME = 18.0  # the thrower throws every 2.2 s from 0.5 s: 8 throws
 
 
 @pytest.mark.slow
@@ -29,16 +30,18 @@ def test_human_scenario_returns_the_throws(ros_graph, tmp_path):
     reachable = [r for r in rallies if r.get("reason") != "out" or r["length"] > 0]
     returned = [r for r in rallies if r["length"] >= 1]
     planner = "\n".join(ros_graph.group.output("left/deformation_planner"))
-    print(f"\n{score['throws']} throws, {len(reachable)} reachable, {len(returned)} returned; hits "
-          f"{score['hits/left']}, matched {hits.get('matched', 0)}, position error mean "
-          f"{hits.get('position_error_mm_mean', float('nan')):.2f} mm max {hits.get('position_error_mm_max', float('nan')):.2f} mm, "
-          f"timing error mean {hits.get('timing_error_ms_mean_abs', float('nan')):.1f} ms; medians "
-          f"{hits.get('position_error_mm_median', float('nan')):.2f} mm, "
-          f"|{hits.get('timing_error_ms_median_abs', float('nan')):.1f}| ms (goals 5 mm, 2 ms); torque checked "
-          f"{torque['checked']}, violations {torque['violations']} (max excess {torque['max_excess']:.3f} Nm), "
-          f"during contacts {torque['during_contact']} (max excess {torque['during_contact_max_excess']:.3f} Nm), "
-          f"boundary {torque['boundary']}; plans executed {torque['plans_execute']}, stopped {torque['plans_stop']}; "
-          f"worst {torque['worst']}")
+    print(
+        f"\n{score['throws']} throws, {len(reachable)} reachable, {len(returned)} returned; hits "
+        f"{score['hits/left']}, matched {hits.get('matched', 0)}, position error mean "
+        f"{hits.get('position_error_mm_mean', float('nan')):.2f} mm max {hits.get('position_error_mm_max', float('nan')):.2f} mm, "
+        f"timing error mean {hits.get('timing_error_ms_mean_abs', float('nan')):.1f} ms; medians "
+        f"{hits.get('position_error_mm_median', float('nan')):.2f} mm, "
+        f"|{hits.get('timing_error_ms_median_abs', float('nan')):.1f}| ms (goals 5 mm, 2 ms); torque checked "
+        f"{torque['checked']}, violations {torque['violations']} (max excess {torque['max_excess']:.3f} Nm), "
+        f"during contacts {torque['during_contact']} (max excess {torque['during_contact_max_excess']:.3f} Nm), "
+        f"boundary {torque['boundary']}; plans executed {torque['plans_execute']}, stopped {torque['plans_stop']}; "
+        f"worst {torque['worst']}"
+    )
     assert score["throws"] >= 8
     assert len(returned) >= 0.75 * len(reachable), [(r["index"], r.get("reason"), r["length"]) for r in rallies]
     assert hits["matched"] >= 0.75 * len(reachable) and hits["position_error_mm_mean"] <= 5.0

@@ -3,6 +3,7 @@ cooperative mode, the left one returning both on a low orbit, the right one on a
 every node a real process in lockstep (sim with two pucks, a tracker and a hit_strategy per
 puck, one deformation_planner per robot that chains the hits, a thrower per puck, the
 referee), judged by the referee's JSON summary."""
+
 from __future__ import annotations
 
 import pytest
@@ -17,11 +18,13 @@ def test_juggle_two_pucks_both_robots(ros_graph, tmp_path):
     jug, pucks = s["juggle"], s["pucks"]
     hits = {p: {r: pucks[p]["score"][f"hits/{r}"] for r in ("left", "right")} for p in pucks}
     excess = {r: s["torque"][r]["max_excess"] for r in ("left", "right")}
-    print(f"\njuggle {SIM_TIME:g} s: {jug['hits']} hits, max {jug['max_hits_in_a_row']} in a row, "
-          f"{len(jug['faults'])} faults {[(f['puck'], f['reason'], f['hits_in_a_row']) for f in jug['faults']]}; "
-          f"hits per puck and robot {hits}; torque max excess outside contacts {excess}; hit error medians "
-          f"{s['hit_accuracy'].get('position_error_mm_median', float('nan')):.2f} mm, "
-          f"|{s['hit_accuracy'].get('timing_error_ms_median_abs', float('nan')):.1f}| ms")
+    print(
+        f"\njuggle {SIM_TIME:g} s: {jug['hits']} hits, max {jug['max_hits_in_a_row']} in a row, "
+        f"{len(jug['faults'])} faults {[(f['puck'], f['reason'], f['hits_in_a_row']) for f in jug['faults']]}; "
+        f"hits per puck and robot {hits}; torque max excess outside contacts {excess}; hit error medians "
+        f"{s['hit_accuracy'].get('position_error_mm_median', float('nan')):.2f} mm, "
+        f"|{s['hit_accuracy'].get('timing_error_ms_median_abs', float('nan')):.1f}| ms"
+    )
     assert set(pucks) == {"puck", "puck2"}
     # both pucks were in the air together and both robots hit both of them
     assert all(hits[p][r] >= 1 for p in pucks for r in ("left", "right")), hits

@@ -1,6 +1,7 @@
 """The `rally` scenario end to end (issue #6): both robots play one puck cooperatively (eq. 40
 with R, K > 0: gentle returns to a well-conditioned hit point of the partner), every node a
 real process in lockstep, judged by the referee's JSON summary."""
+
 from __future__ import annotations
 
 import pytest
@@ -16,9 +17,11 @@ def test_rally_both_robots_keep_the_puck_going(ros_graph, tmp_path):
     rallies = s["rallies"] + ([s["rally_open"]] if s["rally_open"] else [])
     longest = max(r["length"] for r in rallies)
     excess = {r: s["torque"][r]["max_excess"] for r in ("left", "right")}
-    print(f"\n{score['throws']} throws, rallies {[(r['length'], r.get('reason', 'open')) for r in rallies]}, "
-          f"returns left {score['returns/left']} right {score['returns/right']}, torque max excess outside "
-          f"contacts {excess}, hit stats {s['hit_stats']}")
+    print(
+        f"\n{score['throws']} throws, rallies {[(r['length'], r.get('reason', 'open')) for r in rallies]}, "
+        f"returns left {score['returns/left']} right {score['returns/right']}, torque max excess outside "
+        f"contacts {excess}, hit stats {s['hit_stats']}"
+    )
     # measured: longest rallies of 7, 8 and 29 returns in 30-40 s runs, 2 in one CI run (3
     # throws: the next throw waited for the puck to rest), 11 with the next throw 0.3 s after
     # the landing (6 throws); the floor leaves room for a compute-budget overrun under load

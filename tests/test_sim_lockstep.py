@@ -1,5 +1,6 @@
 """air_table_sim in lockstep, driven by the test's probe node acting as both controllers
 (issue #2, part 6). Real processes, real DDS on loopback, a domain per test."""
+
 from __future__ import annotations
 
 import math
@@ -174,7 +175,7 @@ def test_a_slow_controller_is_waited_for_without_a_miss(ros_graph, cell):
     start_sim(ros_graph, lockstep_timeout=0.1)
     ctl.wait_steps(100)
     ctl.muted.add("right")
-    time.sleep(0.3)                     # the steps already under way finish
+    time.sleep(0.3)  # the steps already under way finish
     n0 = ctl.count("left")
     time.sleep(1.5)
     assert ctl.count("left") == n0, "the sim stepped past a live controller that had not answered"
@@ -197,7 +198,7 @@ def test_a_controller_that_leaves_is_dropped_and_waited_for_again_once_back(ros_
     ctl.leave("right")
     v = diag.wait_for(lambda d: d["active_controllers"] == "left", timeout=10)
     n0 = ctl.count("left")
-    ctl.wait_steps(500)                 # runs on without the right arm's answers
+    ctl.wait_steps(500)  # runs on without the right arm's answers
     v = diag.wait_for(lambda d: int(d["steps"]) > n0 + 300)
     assert int(v["missed/right"]) <= 1 and v["missed/left"] == "0", v
     ctl.rejoin("right")
@@ -257,9 +258,11 @@ def test_malformed_input_is_rejected_naming_the_field_and_the_sim_keeps_stepping
     bad = ros_graph.node.create_publisher(JointState, "/left/effort_command", command_qos())
     set_state = ros_graph.node.create_publisher(Odometry, "/sim/puck/set_state", RELIABLE)
     stamp = ctl.last_state["left"].header.stamp
-    for names, effort in [(["left_joint_1", "left_joint_2", "elbow"], [0.0, 0.0, 0.0]),   # unknown joint
-                          (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, math.nan, 0.0]),
-                          (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, 0.0])]:  # wrong length
+    for names, effort in [
+        (["left_joint_1", "left_joint_2", "elbow"], [0.0, 0.0, 0.0]),  # unknown joint
+        (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, math.nan, 0.0]),
+        (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, 0.0]),
+    ]:  # wrong length
         msg = JointState(name=names, effort=effort)
         msg.header.stamp = stamp
         bad.publish(msg)
@@ -329,10 +332,14 @@ def _seeded_cell_run(ros_graph, tag: str, states: dict, subs, sim_time: float = 
     ``subs`` keep every joint state of the run in ``states`` (the controllers start once they
     have matched the sim: it holds until then); returns the sim's summary line."""
     from volley_bringup.orchestration import node_command
+
     states.clear()
-    sim, *controllers = cells.cell_nodes(overrides={
-        "air_table_sim": {"max_sim_time": sim_time},
-        **{f"{r}/ct_pd_controller": {"disturbance_bound": 3.0, "disturbance_seed": 7} for r in ROBOTS}})
+    sim, *controllers = cells.cell_nodes(
+        overrides={
+            "air_table_sim": {"max_sim_time": sim_time},
+            **{f"{r}/ct_pd_controller": {"disturbance_bound": 3.0, "disturbance_seed": 7} for r in ROBOTS},
+        }
+    )
     ros_graph.group.start_process(f"{tag}/{sim.label}", node_command(sim))
     deadline = time.monotonic() + 60
     while not all(sub.get_publisher_count() for sub in subs):
@@ -352,6 +359,7 @@ def test_lockstep_under_a_cpu_hog_misses_nothing_and_gives_the_same_run(ros_grap
     either, and every joint state of the two runs equal to the last bit."""
     import sys
     from pathlib import Path
+
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
     from hog import Hog
 
@@ -364,8 +372,10 @@ def test_lockstep_under_a_cpu_hog_misses_nothing_and_gives_the_same_run(ros_grap
 
     # a queue for a whole run: under the hog this probe's executor may fall far behind
     whole_run = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-    subs = [ros_graph.node.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: on_state(r, m),
-                                               whole_run) for r in ROBOTS]
+    subs = [
+        ros_graph.node.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: on_state(r, m), whole_run)
+        for r in ROBOTS
+    ]
     idle_line = _seeded_cell_run(ros_graph, "idle", states, subs)
     time.sleep(0.5)
     with lock:
@@ -380,8 +390,11 @@ def test_lockstep_under_a_cpu_hog_misses_nothing_and_gives_the_same_run(ros_grap
     print(f"idle: {idle_line}\nhog: {hog_line}")
     steps = [k for k in idle if k[0] == "left"]
     assert len(steps) == 1000 and set(idle) == set(hogged), (len(steps), len(idle), len(hogged))
-    moved = max(abs(a - b) for k in idle for a, b in zip(idle[k][0], idle[("left", 0)][0] if k[0] == "left"
-                                                               else idle[("right", 0)][0]))
+    moved = max(
+        abs(a - b)
+        for k in idle
+        for a, b in zip(idle[k][0], idle[("left", 0)][0] if k[0] == "left" else idle[("right", 0)][0])
+    )
     assert moved > 1e-3, "the seeded disturbance did not move the arms: the comparison would be empty"
     differ = [k for k in idle if idle[k] != hogged[k]]
     assert not differ, f"{len(differ)} joint states differ, first at {min(differ)}"

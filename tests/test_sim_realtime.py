@@ -3,6 +3,7 @@
 controllers run a few seconds paced to the wall clock, say what the OS granted, and the sim
 reports each robot's command-age histogram and round-trip latency. Figures are printed, not
 asserted (timings belong to bench/cell_rtf.py); what is asserted is that they are there and add up."""
+
 from __future__ import annotations
 
 import os
@@ -21,10 +22,14 @@ RT = {"realtime_priority": 50, "lock_memory": True}
 
 
 def test_a_short_realtime_run_with_priorities_reports_its_cycle_and_its_scheduling(ros_graph):
-    nodes = cells.cell_nodes(sync="realtime", overrides={
-        "air_table_sim": {"max_sim_time": 3.0, "cpu_affinity": [CPU], **RT},
-        "left/ct_pd_controller": {"cpu_affinity": [CONTROLLER_CPU], **RT},
-        "right/ct_pd_controller": {"cpu_affinity": [CONTROLLER_CPU], **RT}})
+    nodes = cells.cell_nodes(
+        sync="realtime",
+        overrides={
+            "air_table_sim": {"max_sim_time": 3.0, "cpu_affinity": [CPU], **RT},
+            "left/ct_pd_controller": {"cpu_affinity": [CONTROLLER_CPU], **RT},
+            "right/ct_pd_controller": {"cpu_affinity": [CONTROLLER_CPU], **RT},
+        },
+    )
     ros_graph.start(nodes)
     assert ros_graph.group.wait_for_output("air_table_sim", "summary:", timeout=90)
     sim = "\n".join(ros_graph.group.output("air_table_sim"))
@@ -40,7 +45,7 @@ def test_a_short_realtime_run_with_priorities_reports_its_cycle_and_its_scheduli
         m = re.search(rf"{robot}: age ([^;]*); latency (?:p50 (\d+) us p99 (\d+) us|n/a)", line)
         assert m, line
         ages = {k: float(v) for k, v in re.findall(r"(none|>=\d+|\d+): ([\d.e+-]+) %", m.group(1))}
-        assert abs(sum(ages.values()) - 100.0) < 0.5, m.group(1)       # every step's command has an age
+        assert abs(sum(ages.values()) - 100.0) < 0.5, m.group(1)  # every step's command has an age
         missed = int(re.search(rf"'{robot}': (\d+)", line.split("missed commands=")[1]).group(1))
         # a miss is a step whose command was not the answer to that step's state (3 digits shown)
         assert abs(missed - steps * (100.0 - ages.get("0", 0.0)) / 100.0) <= 1.0 + 0.005 * steps, (missed, ages)

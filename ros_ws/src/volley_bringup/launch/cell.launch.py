@@ -6,6 +6,7 @@ The nodes come from volley_bringup.cells.cell_nodes(), the same data `volley lau
 and the integration tests start, so this file never lists nodes or parameters itself.
 (`launch` is not installable in the pip environment; there use `volley launch cell`.)
 """
+
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
@@ -37,10 +38,17 @@ def _cell_actions(context):
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value="default", choices=list(cells.SCENARIOS),
-                              description="which cell graph (volley_bringup.cells.SCENARIOS)"),
-        DeclareLaunchArgument("sync", default_value="lockstep", choices=list(cells.SYNC_MODES),
-                              description="air_table_sim sync_mode"),
-        OpaqueFunction(function=_cell_actions),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "scenario",
+                default_value="default",
+                choices=list(cells.SCENARIOS),
+                description="which cell graph (volley_bringup.cells.SCENARIOS)",
+            ),
+            DeclareLaunchArgument(
+                "sync", default_value="lockstep", choices=list(cells.SYNC_MODES), description="air_table_sim sync_mode"
+            ),
+            OpaqueFunction(function=_cell_actions),
+        ]
+    )

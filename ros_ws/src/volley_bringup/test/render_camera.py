@@ -1,5 +1,6 @@
 """Helpers shared by the render tests: stamping a message from nanoseconds, and where a
 table-frame point lands in the image of a MuJoCo camera (a pinhole, as MuJoCo renders it)."""
+
 from __future__ import annotations
 
 import math
@@ -15,6 +16,7 @@ def stamp(msg_stamp, ns: int) -> None:
 def pixel(cell, data, width: int, height: int, point, camera: str = "overhead") -> tuple[int, int]:
     """(column, row) of a table-frame point in a ``width`` x ``height`` image of ``camera``."""
     import mujoco
+
     cam = mujoco.mj_name2id(cell.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
     rot = data.cam_xmat[cam].reshape(3, 3)
     pc = rot.T @ (np.asarray(point, float) - data.cam_xpos[cam])

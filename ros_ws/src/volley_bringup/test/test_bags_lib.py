@@ -1,5 +1,6 @@
 """volley_bringup.bags without ROS processes: rosbag2 v9 + MCAP (zstd chunks) written by
 rosbags, read back by rosbags and by mcap, summaries, QoS and argument errors."""
+
 from __future__ import annotations
 
 import pytest
@@ -38,10 +39,13 @@ def test_writes_a_rosbag2_v9_mcap_bag_with_zstd_chunks(tmp_path):
     # chunk compression inside the MCAP (what rosbag2's mcap plugin does), not file/message compression
     assert (meta["compression_mode"], meta["compression_format"]) == ("", "")
     from mcap.reader import make_reader
+
     with open(bag / "b.mcap", "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {"zstd"}
-    assert sum(c.compressed_size for c in summary.chunk_indexes) < sum(c.uncompressed_size for c in summary.chunk_indexes)
+    assert sum(c.compressed_size for c in summary.chunk_indexes) < sum(
+        c.uncompressed_size for c in summary.chunk_indexes
+    )
     assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
     assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
 
@@ -116,6 +120,7 @@ def test_a_bag_left_by_an_error_is_still_finalised(tmp_path):
 
 def test_definitions_from_installed_msg_files_match_the_typestore():
     from rosbags.typesys import Stores, get_typestore
+
     empty = get_typestore(Stores.EMPTY)  # knows nothing: every nested type comes from share/<pkg>/msg
     msgdef, rihs = bags.message_definition(empty, "nav_msgs/msg/Odometry")
     jazzy = get_typestore(Stores.ROS2_JAZZY)
@@ -131,8 +136,11 @@ def test_graph_hash_must_match_the_stored_definition(tmp_path):
     with bags.BagWriter(tmp_path / "b") as w:
         with pytest.raises(bags.BagError, match="type hash"):
             w.add_topic("/js", "sensor_msgs/msg/JointState", type_hash="RIHS01_" + "0" * 64)
-        w.add_topic("/js", "sensor_msgs/msg/JointState",
-                    type_hash="RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e")
+        w.add_topic(
+            "/js",
+            "sensor_msgs/msg/JointState",
+            type_hash="RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
+        )
         with pytest.raises(bags.BagError, match="already"):
             w.add_topic("/js", "sensor_msgs/msg/JointState")
 
@@ -143,7 +151,7 @@ def test_qos_round_trip_and_adaptation():
     assert bags.QosSpec().to_rosbags().deadline.sec == 9223372036  # rmw's infinite duration
     reliable, best_effort, latched = bags.QosSpec(), bags.QosSpec(reliability=2), bags.QosSpec(durability=1)
     assert bags.playback_qos([reliable, reliable], depth=77) == bags.QosSpec(depth=77)
-    assert bags.playback_qos([reliable, best_effort]).reliability == 2   # any best effort: best effort
+    assert bags.playback_qos([reliable, best_effort]).reliability == 2  # any best effort: best effort
     assert bags.playback_qos([latched]).durability == 1
     assert bags.playback_qos([latched, reliable]).durability == 2
 
@@ -169,4 +177,5 @@ def test_playback_qos_of_a_recorded_topic(tmp_path):
 
 def test_default_bag_name_is_rosbag2_style():
     import datetime
+
     assert bags.default_bag_name(datetime.datetime(2025, 1, 2, 3, 4, 5)) == "rosbag2_2025_01_02-03_04_05"

@@ -1,5 +1,6 @@
 """volley_bringup.cell_geometry (pure, no ROS context) against the MuJoCo model it is read
 from, and the Foxglove layout file that shows /cell/markers."""
+
 from __future__ import annotations
 
 import json
@@ -32,8 +33,10 @@ def test_arm_points_and_paddle_are_mujocos_forward_kinematics(cell, robot):
         data.qpos[cell.arms[robot].qpos] = q
         mujoco.mj_forward(cell.model, data)
         pts = geo.arm_points(robot, q)
-        body = [mujoco.mj_name2id(cell.model, mujoco.mjtObj.mjOBJ_BODY, f"{robot}_{n}")
-                for n in ("base", "link_2", "link_3")]
+        body = [
+            mujoco.mj_name2id(cell.model, mujoco.mjtObj.mjOBJ_BODY, f"{robot}_{n}")
+            for n in ("base", "link_2", "link_3")
+        ]
         site = mujoco.mj_name2id(cell.model, mujoco.mjtObj.mjOBJ_SITE, f"{robot}_paddle_centre")
         want = np.vstack([data.xpos[b] for b in body] + [data.site_xpos[site]])
         assert np.abs(pts - want).max() < 1e-12
@@ -75,6 +78,7 @@ def test_bad_joint_messages_name_the_field(cell):
         def __init__(self, q, t):
             self.positions = q
             self.time_from_start = type("D", (), {"sec": t, "nanosec": 0})()
+
     with pytest.raises(GeometryInputError) as e:
         geo.trajectory_points("left", names, [Pt([0, 0, 0], 0), Pt([0, math.inf, 0], 1)])
     assert e.value.field == "points[1].positions"
@@ -90,8 +94,8 @@ def test_decimate_and_path_times():
     d = decimate(pts, 50)
     assert len(d) == 50 and d[0, 0] == 0 and d[-1, 0] == 999 and np.all(np.diff(d[:, 0]) > 0)
     assert decimate(pts[:10], 50) is not None and len(decimate(pts[:10], 50)) == 10
-    assert path_end_ns(100, [0, 0, 0], 50) == 150          # poses without times: a horizon
-    assert path_end_ns(100, [110, 120, 300], 50) == 300    # predicted times: the last one
+    assert path_end_ns(100, [0, 0, 0], 50) == 150  # poses without times: a horizon
+    assert path_end_ns(100, [110, 120, 300], 50) == 300  # predicted times: the last one
     h = HeldPath(np.zeros((2, 3)), 100, 300)
     assert not h.visible(99, 0) and h.visible(100, 0) and h.visible(300, 0) and not h.visible(301, 0)
     assert h.visible(350, 50)
@@ -103,6 +107,7 @@ def test_foxglove_layout_shows_the_cell_topics():
 
     def leaves(node):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
     assert sorted(leaves(layout["layout"])) == sorted(panels)
     three_d = panels["3D!cell"]
     assert three_d["followTf"] == "table" and three_d["topics"]["/cell/markers"]["visible"]

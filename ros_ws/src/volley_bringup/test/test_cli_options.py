@@ -1,4 +1,5 @@
 """`volley launch cell` / `volley demo` options that set node parameters (issue #6)."""
+
 from __future__ import annotations
 
 import pytest
@@ -26,12 +27,15 @@ def test_realtime_priority_and_affinity_reach_the_1khz_path_only(argv):
     rt = {"realtime_priority": 50, "lock_memory": True, "cpu_affinity": [1]}
     for n in nodes:
         got = {k: n.parameters[k] for k in rt if k in n.parameters}
-        assert got == (rt if n.label in ("air_table_sim", "left/ct_pd_controller", "right/ct_pd_controller")
-                       else {}), n.label
+        assert got == (rt if n.label in ("air_table_sim", "left/ct_pd_controller", "right/ct_pd_controller") else {}), (
+            n.label
+        )
 
 
-@pytest.mark.parametrize("bad", [["--realtime-priority", "100"], ["--realtime-priority", "-1"],
-                                 ["--cpu-affinity", "a"], ["--cpu-affinity", "-1"]])
+@pytest.mark.parametrize(
+    "bad",
+    [["--realtime-priority", "100"], ["--realtime-priority", "-1"], ["--cpu-affinity", "a"], ["--cpu-affinity", "-1"]],
+)
 def test_bad_realtime_options_are_usage_errors(bad, capsys):
     with pytest.raises(SystemExit) as exc:
         cli.build_parser().parse_args(["demo"] + bad)

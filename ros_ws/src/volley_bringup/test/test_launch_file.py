@@ -6,6 +6,7 @@ installed package + executable and existing params files (runs after `make build
 install/setup.bash sourced). That every yaml key is a parameter the node really declares is
 checked against the running nodes in tests/test_cell_bringup.py.
 """
+
 from __future__ import annotations
 
 import ast
@@ -102,8 +103,9 @@ def test_installed_configs_are_the_source_ones():
 
 
 def test_overrides_and_bad_names():
-    (sim,) = [s for s in cells.cell_nodes(overrides={"air_table_sim": {"max_sim_time": 3.0}})
-              if s.name == "air_table_sim"]
+    (sim,) = [
+        s for s in cells.cell_nodes(overrides={"air_table_sim": {"max_sim_time": 3.0}}) if s.name == "air_table_sim"
+    ]
     assert sim.parameters["max_sim_time"] == 3.0
     assert "max_sim_time" not in cells.cell_nodes()[0].parameters  # overrides do not leak
     with pytest.raises(ValueError, match="no_such_node"):
@@ -129,5 +131,6 @@ def _load_params_file(path) -> dict[str, dict]:
 
 def _applies_to(sections: dict, spec) -> bool:
     fqn = spec.fully_qualified_name
-    return any(key in ("/**", fqn, fqn.lstrip("/")) or (key.startswith("/**/") and fqn.endswith(key[3:]))
-               for key in sections)
+    return any(
+        key in ("/**", fqn, fqn.lstrip("/")) or (key.startswith("/**/") and fqn.endswith(key[3:])) for key in sections
+    )

@@ -7,6 +7,7 @@ bag's sim duration and --fps, the puck is drawn where the ground truth says it w
 frame (dark pixels there, table colour where it was not), the predicted path is drawn, and a
 bag without the needed topics is a clear error with exit code 1 and no traceback.
 """
+
 from __future__ import annotations
 
 import math
@@ -28,7 +29,6 @@ from volley_bringup.bags import decode_cdr  # noqa: E402
 pytestmark = pytest.mark.timeout(180)
 DT_NS = 1_000_000
 ROBOTS = ("left", "right")
-
 
 
 def write_sim_bag(path: Path, steps: int, *, robots=ROBOTS, truth: bool = True, plans: bool = True) -> dict:
@@ -85,11 +85,14 @@ def write_sim_bag(path: Path, steps: int, *, robots=ROBOTS, truth: bool = True, 
             stamp(traj.header.stamp, plan_start_ns)
             traj.joint_names = joint_names("left")
             for k in range(0, len(motion.dense.t), 10):
-                pt = JointTrajectoryPoint(positions=[float(v) for v in motion.dense.q[k]],
-                                          velocities=[float(v) for v in motion.dense.qd[k]],
-                                          accelerations=[float(v) for v in motion.dense.qdd[k]])
-                pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(int(round(motion.dense.t[k] * 1e9)),
-                                                                            1_000_000_000)
+                pt = JointTrajectoryPoint(
+                    positions=[float(v) for v in motion.dense.q[k]],
+                    velocities=[float(v) for v in motion.dense.qd[k]],
+                    accelerations=[float(v) for v in motion.dense.qdd[k]],
+                )
+                pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(
+                    int(round(motion.dense.t[k] * 1e9)), 1_000_000_000
+                )
                 traj.points.append(pt)
             write("/left/joint_trajectory", "trajectory_msgs/msg/JointTrajectory", traj, plan_start_ns)
             out["prediction"], out["trajectory"] = pred, traj
@@ -97,8 +100,12 @@ def write_sim_bag(path: Path, steps: int, *, robots=ROBOTS, truth: bool = True, 
             t = sim.time_ns
             for r in robots:
                 q, qd = sim.arm_state(r)
-                js = JointState(name=joint_names(r), position=[float(v) for v in q], velocity=[float(v) for v in qd],
-                                effort=[float(v) for v in sim.torque[r]])  # as air_table_sim publishes them
+                js = JointState(
+                    name=joint_names(r),
+                    position=[float(v) for v in q],
+                    velocity=[float(v) for v in qd],
+                    effort=[float(v) for v in sim.torque[r]],
+                )  # as air_table_sim publishes them
                 stamp(js.header.stamp, t)
                 write(f"/{r}/joint_states", "sensor_msgs/msg/JointState", js, t)
             s = sim.puck_state()
@@ -114,7 +121,9 @@ def write_sim_bag(path: Path, steps: int, *, robots=ROBOTS, truth: bool = True, 
                 q, qd = sim.arm_state(r)
                 qd_ref, q_ref = np.zeros(3), rest[r]
                 if plans and r == "left" and t >= plan_start_ns:
-                    k = min(int(np.searchsorted(motion.dense.t, (t - plan_start_ns) / 1e9 - 1e-9)), len(motion.dense.t) - 1)
+                    k = min(
+                        int(np.searchsorted(motion.dense.t, (t - plan_start_ns) / 1e9 - 1e-9)), len(motion.dense.t) - 1
+                    )
                     q_ref, qd_ref = motion.dense.q[k], motion.dense.qd[k]
                 sim.apply_effort(r, kp * (q_ref - q) + kd * (qd_ref - qd))
             sim.step()
@@ -129,14 +138,15 @@ def sim_bag(tmp_path_factory):
     return path, data
 
 
-
 def _frames(folder: Path) -> list[np.ndarray]:
     from PIL import Image
+
     return [np.asarray(Image.open(p).convert("RGB")) for p in sorted(folder.glob("frame_*.png"))]
 
 
 def test_png_frames_follow_the_sim_time_and_show_the_puck_where_it_was(sim_bag, tmp_path):
     from volley_description import load_cell
+
     bag, data = sim_bag
     out = tmp_path / "frames"
     res = render.render_bag(bag, out, fps=50, width=640, height=480, progress=False, label=False)
@@ -148,6 +158,7 @@ def test_png_frames_follow_the_sim_time_and_show_the_puck_where_it_was(sim_bag, 
     cell = load_cell()
     d = cell.make_data()
     import mujoco
+
     mujoco.mj_forward(cell.model, d)
     r = cell.params["puck"]["radius"]
     z = cell.params["table"]["surface_z"]
@@ -161,26 +172,27 @@ def test_png_frames_follow_the_sim_time_and_show_the_puck_where_it_was(sim_bag, 
     a, b = 2, 18
     (ua, va), (ub, vb) = puck_px(a), puck_px(b)
     assert math.hypot(ua - ub, va - vb) > 30, "the puck should have moved across the image"
-    dark = lambda img, u, v: img[v - 1:v + 2, u - 1:u + 2].mean() < 140  # noqa: E731 - black puck, lit
-    light = lambda img, u, v: img[v - 1:v + 2, u - 1:u + 2].mean() > 200  # noqa: E731 - table surface
+    dark = lambda img, u, v: img[v - 1 : v + 2, u - 1 : u + 2].mean() < 140  # noqa: E731 - black puck, lit
+    light = lambda img, u, v: img[v - 1 : v + 2, u - 1 : u + 2].mean() > 200  # noqa: E731 - table surface
     assert dark(frames[a], ua, va) and dark(frames[b], ub, vb), "no puck where the ground truth puts it"
     assert light(frames[a], ub, vb) and light(frames[b], ua, va), "puck drawn where it was not"
     assert np.abs(frames[a].astype(int) - frames[b].astype(int)).max() > 100
     # the predicted path (green) is drawn ahead of the puck: its point 0.4 s after the throw
     s = data["prediction"].state_at(0.4)
     u, v = pixel(cell, d, 640, 480, (s.x, s.y, z))
-    patch = frames[a][v - 2:v + 3, u - 2:u + 3].reshape(-1, 3).astype(int)
+    patch = frames[a][v - 2 : v + 3, u - 2 : u + 3].reshape(-1, 3).astype(int)
     assert np.any((patch[:, 1] > patch[:, 0] + 60) & (patch[:, 1] > patch[:, 2] + 40)), "no predicted path"
     # the planned paddle path (left arm, orange) is there once the plan started (t >= 0.1 s)
     geo = render.CellGeometry(cell)
     mid = geo.paddle_path("left", [data["trajectory"].points[30].positions])[0]
     u, v = pixel(cell, d, 640, 480, mid)
-    before, during = frames[2][v - 2:v + 3, u - 2:u + 3], frames[10][v - 2:v + 3, u - 2:u + 3]
+    before, during = frames[2][v - 2 : v + 3, u - 2 : u + 3], frames[10][v - 2 : v + 3, u - 2 : u + 3]
     assert np.abs(before.astype(int) - during.astype(int)).max() > 60, "no planned paddle path after its start"
 
 
 def test_mp4_has_the_frames_of_the_sim_duration(sim_bag, tmp_path):
     import imageio_ffmpeg
+
     bag, _ = sim_bag
     out = tmp_path / "rally.mp4"
     res = render.render_bag(bag, out, fps=25, width=320, height=240, progress=False)
@@ -196,8 +208,25 @@ def test_mp4_has_the_frames_of_the_sim_duration(sim_bag, tmp_path):
 def test_cli_renders_and_reports_the_rate(sim_bag, tmp_path):
     bag, _ = sim_bag
     out = tmp_path / "cli_frames"
-    proc = subprocess.run([sys.executable, "-m", "volley_bringup.render", str(bag), "--out", str(out), "--fps", "10",
-                           "--width", "160", "--height", "120"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "volley_bringup.render",
+            str(bag),
+            "--out",
+            str(out),
+            "--fps",
+            "10",
+            "--width",
+            "160",
+            "--height",
+            "120",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "rendered 5 frames (160x120, 10 fps" in proc.stdout and "frames/s" in proc.stdout
     assert "render [" in proc.stderr  # the progress bar
@@ -209,25 +238,38 @@ def test_bag_without_the_needed_topics_is_a_clear_error(tmp_path):
     write_sim_bag(bag, steps=20, robots=("left",), plans=False)
     with pytest.raises(render.RenderError, match=r"no messages on /right/joint_states"):
         render.render_bag(bag, tmp_path / "x", progress=False)
-    proc = subprocess.run([sys.executable, "-m", "volley_bringup.render", str(bag), "--out", str(tmp_path / "y")],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "volley_bringup.render", str(bag), "--out", str(tmp_path / "y")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 1
     assert "volley render:" in proc.stderr and "/right/joint_states" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "y").exists()
     # only one robot asked for: renders
-    res = render.render_bag(bag, tmp_path / "left_only", robots=("left",), fps=500, width=64, height=48,
-                            progress=False)
+    res = render.render_bag(bag, tmp_path / "left_only", robots=("left",), fps=500, width=64, height=48, progress=False)
     assert res.frames == 11  # 20 ms at 500 fps
 
 
 def test_not_a_bag_is_a_clear_error(tmp_path):
     (tmp_path / "empty").mkdir()
-    proc = subprocess.run([sys.executable, "-m", "volley_bringup.render", str(tmp_path / "empty")],
-                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "volley_bringup.render", str(tmp_path / "empty")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 1 and "not a readable rosbag2 bag" in proc.stderr and "Traceback" not in proc.stderr
-    proc = subprocess.run([sys.executable, "-m", "volley_bringup.render", str(tmp_path / "missing")],
-                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "volley_bringup.render", str(tmp_path / "missing")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 1 and "no such bag" in proc.stderr
 
 
@@ -238,6 +280,7 @@ def test_cdr_that_rosbags_rejects_is_read_with_rclpy():
     from rosbags.typesys import Stores, get_typestore
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
     store = get_typestore(Stores.ROS2_JAZZY)
     raw = serialize_message(JointState(name=["a", "b"], position=[1.0, 2.0], velocity=[3.0, 4.0]))
     with pytest.raises(SerdeError):

@@ -1,6 +1,7 @@
 """``volley render`` of a two-puck run: every /sim/<name>/ground_truth in the bag is drawn,
 each puck where its own ground truth puts it (the second one in its own colour). The bag
 comes from a real run of AirTableSim(pucks=("puck", "puck2")), written with rosbags."""
+
 from __future__ import annotations
 
 import math
@@ -18,7 +19,6 @@ from render_camera import pixel, stamp  # noqa: E402  (this folder, on sys.path 
 
 pytestmark = pytest.mark.timeout(180)
 PUCKS = ("puck", "puck2")
-
 
 
 def write_two_puck_bag(path: Path, steps: int) -> dict:
@@ -45,6 +45,7 @@ def write_two_puck_bag(path: Path, steps: int) -> dict:
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
             writer.write(conns[topic], t_ns, serialize_message(msg))
+
         for _ in range(steps + 1):
             t = sim.time_ns
             for r in ("left", "right"):
@@ -66,12 +67,12 @@ def write_two_puck_bag(path: Path, steps: int) -> dict:
     return truth
 
 
-
 def test_both_pucks_are_drawn_where_their_ground_truths_put_them(tmp_path):
     import mujoco
     from PIL import Image
 
     from volley_description import load_cell
+
     bag = tmp_path / "juggle"
     truth = write_two_puck_bag(bag, steps=400)
     rec = render.read_bag(bag, render.CellGeometry(load_cell()))
@@ -91,7 +92,7 @@ def test_both_pucks_are_drawn_where_their_ground_truths_put_them(tmp_path):
 
     def patch(img, uv):
         u, v = uv
-        return img[v - 1:v + 2, u - 1:u + 2].reshape(-1, 3).mean(axis=0)
+        return img[v - 1 : v + 2, u - 1 : u + 2].reshape(-1, 3).mean(axis=0)
 
     def purple(c):
         return c[0] > c[1] + 25 and c[2] > c[1] + 25
@@ -101,5 +102,6 @@ def test_both_pucks_are_drawn_where_their_ground_truths_put_them(tmp_path):
     for k in (a, b):
         assert purple(patch(frames[k], px("puck2", k))), f"frame {k}: no puck2 where its ground truth puts it"
         assert patch(frames[k], px("puck", k)).mean() < 140, f"frame {k}: no (black) puck at its rest position"
-    assert patch(frames[a], px("puck2", b)).mean() > 200 and patch(frames[b], px("puck2", a)).mean() > 200, \
+    assert patch(frames[a], px("puck2", b)).mean() > 200 and patch(frames[b], px("puck2", a)).mean() > 200, (
         "puck2 drawn where it was not"
+    )

@@ -18,6 +18,7 @@ each message a real rclpy message serialized with ``rclpy.serialization.serializ
 and written with rosbags' rosbag2 Writer (version 9, MCAP). Then the report's figure DATA is
 checked against what was written.
 """
+
 from __future__ import annotations
 
 import json
@@ -36,13 +37,13 @@ from volley_bringup import report, report_data
 pytestmark = pytest.mark.timeout(240)
 DT_NS = 1_000_000
 ROBOTS = ("left", "right")
-T_REQUEST = 0.1          # s: the paper example is requested at 0.1 s ...
-T_HIT = 0.675            # ... for a hit 0.375 s after the earliest start (0.1 s + 0.2 s budget)
-BUDGET = 0.2             # sim s (generous: the machine is shared)
-T_THROW = 0.325          # the puck is thrown 0.35 s before the hit
+T_REQUEST = 0.1  # s: the paper example is requested at 0.1 s ...
+T_HIT = 0.675  # ... for a hit 0.375 s after the earliest start (0.1 s + 0.2 s budget)
+BUDGET = 0.2  # sim s (generous: the machine is shared)
+T_THROW = 0.325  # the puck is thrown 0.35 s before the hit
 FLIGHT = T_HIT - T_THROW
-STALE_AT = 0.9           # a request whose hit is too close: a stop verdict
-STEPS = 1260             # 1.26 s of sim time (the plan ends at 1.2 s)
+STALE_AT = 0.9  # a request whose hit is too close: a stop verdict
+STEPS = 1260  # 1.26 s of sim time (the plan ends at 1.2 s)
 
 
 def _stamp(msg_stamp, t) -> None:
@@ -52,16 +53,28 @@ def _stamp(msg_stamp, t) -> None:
 
 def _diag(name, values, t, level=0, message=""):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    arr = DiagnosticArray(status=[DiagnosticStatus(level=level, name=name, hardware_id="volley_cell", message=message,
-                                                   values=[KeyValue(key=k, value=v) for k, v in values])])
+
+    arr = DiagnosticArray(
+        status=[
+            DiagnosticStatus(
+                level=level,
+                name=name,
+                hardware_id="volley_cell",
+                message=message,
+                values=[KeyValue(key=k, value=v) for k, v in values],
+            )
+        ]
+    )
     _stamp(arr.header.stamp, t)
     return arr
 
 
 def _score_values(score: dict, last_event: str):
     """The KeyValues of referee_node.score_array."""
-    vals = [(k, (f"{v:.6g}" if isinstance(v, float) else str(v).lower() if isinstance(v, bool) else str(v)))
-            for k, v in score.items()]
+    vals = [
+        (k, (f"{v:.6g}" if isinstance(v, float) else str(v).lower() if isinstance(v, bool) else str(v)))
+        for k, v in score.items()
+    ]
     return vals + [("last_event", last_event)]
 
 
@@ -97,8 +110,16 @@ def write_run_bag(path: Path) -> dict:
     refs = {r: Reference(hold(cell.rest_q(r))) for r in ROBOTS}
     online = OnlinePlanner(Algorithm1(MotionDatabase.load(), cell), "left", OnlineConfig(compute_budget=BUDGET))
     referee = Referee(cell)
-    written = {"effort": {r: [] for r in ROBOTS}, "error": {r: [] for r in ROBOTS}, "feasibility": [],
-               "trajectory": None, "predictions": [], "truth": [], "requests": [], "score": []}
+    written = {
+        "effort": {r: [] for r in ROBOTS},
+        "error": {r: [] for r in ROBOTS},
+        "feasibility": [],
+        "trajectory": None,
+        "predictions": [],
+        "truth": [],
+        "requests": [],
+        "score": [],
+    }
 
     # the throw: free flight (in-plane gravity) onto the puck position at the hit, arriving along -n
     paddle = paddle_from_task(cell, "left", PAPER_HIT, PAPER_HIT_VELOCITY)
@@ -107,7 +128,7 @@ def write_run_bag(path: Path) -> dict:
     g = np.array([0.0, -cell.gravity_in_plane])
     v_arrive = -0.75 * paddle.normal
     v0 = v_arrive - g * FLIGHT
-    p0 = p_hit - v0 * FLIGHT - 0.5 * g * FLIGHT ** 2
+    p0 = p_hit - v0 * FLIGHT - 0.5 * g * FLIGHT**2
     throw = PuckState(float(p0[0]), float(p0[1]), 0.0, float(v0[0]), float(v0[1]), 0.0)
     written.update(throw=throw, puck_at_hit=p_hit)
     predictor = FlightPredictor(cell)
@@ -149,25 +170,43 @@ def write_run_bag(path: Path) -> dict:
                 traj = JointTrajectoryMsg(joint_names=joint_names("left"))
                 _stamp(traj.header.stamp, int(arr.start_ns))
                 for k in range(len(arr.times_from_start_ns)):
-                    pt = JointTrajectoryPoint(positions=arr.positions[k].tolist(),
-                                              velocities=arr.velocities[k].tolist(),
-                                              accelerations=arr.accelerations[k].tolist())
-                    pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(int(arr.times_from_start_ns[k]),
-                                                                                1_000_000_000)
+                    pt = JointTrajectoryPoint(
+                        positions=arr.positions[k].tolist(),
+                        velocities=arr.velocities[k].tolist(),
+                        accelerations=arr.accelerations[k].tolist(),
+                    )
+                    pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(
+                        int(arr.times_from_start_ns[k]), 1_000_000_000
+                    )
                     traj.points.append(pt)
                 d = online.commit(d, now)
                 assert d.verdict == "execute", d.reasons
                 write("/left/joint_trajectory", "trajectory_msgs/msg/JointTrajectory", traj, now)
                 pts = traj.points
-                refs["left"].splice(build_trajectory(
-                    joint_names("left"), traj.joint_names, arr.start_ns,
-                    [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in pts],
-                    [p.positions for p in pts], [p.velocities for p in pts], [p.accelerations for p in pts],
-                    joint_range["left"]), int(round(now * 1e9)), 0.01, 0.1, 5_000_000)
+                refs["left"].splice(
+                    build_trajectory(
+                        joint_names("left"),
+                        traj.joint_names,
+                        arr.start_ns,
+                        [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in pts],
+                        [p.positions for p in pts],
+                        [p.velocities for p in pts],
+                        [p.accelerations for p in pts],
+                        joint_range["left"],
+                    ),
+                    int(round(now * 1e9)),
+                    0.01,
+                    0.1,
+                    5_000_000,
+                )
                 written["trajectory"] = arr
             values = d.feasibility_values()
-            write("/left/feasibility", "diagnostic_msgs/msg/DiagnosticArray",
-                  _diag("left/deformation_planner", values, now, message=d.message), now)
+            write(
+                "/left/feasibility",
+                "diagnostic_msgs/msg/DiagnosticArray",
+                _diag("left/deformation_planner", values, now, message=d.message),
+                now,
+            )
             written["feasibility"].append(dict(values))
             referee.add_feasibility(parse_feasibility("left", dict(values)))
 
@@ -216,8 +255,12 @@ def write_run_bag(path: Path) -> dict:
                 _stamp(cmd.header.stamp, t_ns)
                 write(f"/{r}/effort_command", "sensor_msgs/msg/JointState", cmd, t)
                 referee.add_effort(r, t, tau)
-                ref = JointState(name=names, position=d.q.tolist(), velocity=d.qd.tolist(),
-                                 effort=laws[r].feed_forward(d.q, d.qd, d.qdd).tolist())
+                ref = JointState(
+                    name=names,
+                    position=d.q.tolist(),
+                    velocity=d.qd.tolist(),
+                    effort=laws[r].feed_forward(d.q, d.qd, d.qdd).tolist(),
+                )
                 _stamp(ref.header.stamp, t_ns)
                 write(f"/{r}/reference", "sensor_msgs/msg/JointState", ref, t)
                 err = JointState(name=names, position=(q - d.q).tolist(), velocity=(qd - d.qd).tolist())
@@ -231,8 +274,12 @@ def write_run_bag(path: Path) -> dict:
                 ev = events[-1]
                 last_event = f"{ev.kind} {ev.robot or ''} t={ev.t:.3f}".replace("  ", " ")
                 written["score"].append((t, [e.kind for e in events], referee.score()))
-                write("/referee/score", "diagnostic_msgs/msg/DiagnosticArray",
-                      _diag("referee", _score_values(referee.score(), last_event), t), t)
+                write(
+                    "/referee/score",
+                    "diagnostic_msgs/msg/DiagnosticArray",
+                    _diag("referee", _score_values(referee.score(), last_event), t),
+                    t,
+                )
             sim.step()
         referee.finish()
         written["referee_events"] = [(e.kind, e.robot, e.t) for e in referee.events]
@@ -242,9 +289,13 @@ def write_run_bag(path: Path) -> dict:
 def copy_bag(src: Path, dst: Path, drop: set) -> None:
     """The same bag without the topics in ``drop`` (raw bytes copied, nothing re-serialized)."""
     from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+
     with Reader(src) as reader, Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conns = {c.id: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, rihs01=c.digest)
-                 for c in reader.connections if c.topic not in drop}
+        conns = {
+            c.id: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, rihs01=c.digest)
+            for c in reader.connections
+            if c.topic not in drop
+        }
         for c, t, raw in reader.messages():
             if c.id in conns:
                 writer.write(conns[c.id], t, raw)
@@ -277,7 +328,7 @@ def test_the_run_is_what_the_figures_need(run):
     verdicts = [f["verdict"] for f in w["feasibility"]]
     assert verdicts == ["execute", "stop"]
     kinds = [k for k, _, _ in w["referee_events"]]
-    assert "throw" in kinds and "hit" in kinds, kinds       # the paddle met the thrown puck
+    assert "throw" in kinds and "hit" in kinds, kinds  # the paddle met the thrown puck
 
 
 # ------------------------------------------------------------------------------ data per figure
@@ -308,7 +359,7 @@ def test_torque_series_are_the_effort_commands_and_bounds_the_certified_ones(mad
     if d["first_violation"] is not None:
         assert d["first_violation"] >= t_contact
     assert d["labels"] == ["left_joint_1", "left_joint_2", "left_joint_3"]
-    assert "right" not in made.figures["torques"].data       # no /right/feasibility in the bag
+    assert "right" not in made.figures["torques"].data  # no /right/feasibility in the bag
     assert any("right" in n and "/right/feasibility" in n for n in made.figures["torques"].notes)
 
 
@@ -329,10 +380,11 @@ def test_tracking_errors_and_their_bounds(made, run):
     i = np.clip(np.searchsorted(b["t"], te[in_plan], side="right") - 1, 0, len(b["e"]) - 1)
     assert d["checked"] == int(in_plan.sum()) > 800
     assert d["violations_e"] == [int((np.abs(e[in_plan, j]) > np.array(b["e"])[i, j] + 1e-12).sum()) for j in range(3)]
-    assert d["violations_ed"] == [int((np.abs(ed[in_plan, j]) > np.array(b["ed"])[i, j] + 1e-12).sum())
-                                  for j in range(3)]
+    assert d["violations_ed"] == [
+        int((np.abs(ed[in_plan, j]) > np.array(b["ed"])[i, j] + 1e-12).sum()) for j in range(3)
+    ]
     np.testing.assert_array_equal(d["bound_e"][in_plan], np.array(b["e"])[i])
-    assert np.abs(e).max() > 0                    # the error is real, not zero by construction
+    assert np.abs(e).max() > 0  # the error is real, not zero by construction
     assert d["max_abs_e"] == [float(np.abs(e[in_plan, j]).max()) for j in range(3)]
 
 
@@ -340,6 +392,7 @@ def test_hit_paths_original_vs_deformed(made, run):
     from volley_description import load_cell
     from volley_planner.motion_database import MotionDatabase
     from volley_planner.optimal_motion import PAPER_HIT
+
     _, w = run
     (hit,) = made.figures["hits"].data
     assert hit["robot"] == "left" and hit["motion_id"] == "paper_example" and hit["plan_id"] == "1"
@@ -429,15 +482,26 @@ def test_missing_topics_clear_error_and_the_other_figures_are_made(run, tmp_path
 
 def test_not_a_bag_and_empty_bag_exit_1_without_traceback(tmp_path):
     env = dict(os.environ)
-    res = subprocess.run([sys.executable, "-m", "volley_bringup.report", str(tmp_path / "nope")],
-                         capture_output=True, text=True, env=env, timeout=60)
+    res = subprocess.run(
+        [sys.executable, "-m", "volley_bringup.report", str(tmp_path / "nope")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert res.returncode == 1 and "Traceback" not in res.stderr and "nope" in res.stderr
     empty = tmp_path / "empty"
     from rosbags.rosbag2 import StoragePlugin, Writer
+
     with Writer(empty, version=9, storage_plugin=StoragePlugin.MCAP):
         pass
-    res = subprocess.run([sys.executable, "-m", "volley_bringup.report", str(empty), "--out", str(tmp_path / "o")],
-                         capture_output=True, text=True, env=env, timeout=60)
+    res = subprocess.run(
+        [sys.executable, "-m", "volley_bringup.report", str(empty), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert res.returncode == 1 and "Traceback" not in res.stderr
     assert "/sim/puck/ground_truth" in res.stderr and "/<robot>/feasibility" in res.stderr
     assert set(report_data.ALL_FIGURE_TOPICS) >= {"/sim/puck/ground_truth", "/<robot>/feasibility"}
@@ -445,6 +509,7 @@ def test_not_a_bag_and_empty_bag_exit_1_without_traceback(tmp_path):
 
 def test_register_adds_the_subcommand():
     import argparse
+
     p = argparse.ArgumentParser(prog="volley")
     sub = p.add_subparsers(dest="command")
     report.register(sub)
@@ -468,18 +533,22 @@ def test_redeformation_motion_start_and_retimed_original_match_the_planner():
 
     db = MotionDatabase.load()
     online = OnlinePlanner(Algorithm1(db, load_cell()), "left", OnlineConfig(compute_budget=BUDGET))
-    first = online.handle(HitRequest("left", T_REQUEST, T_HIT, np.array(PAPER_HIT), np.array(PAPER_HIT_VELOCITY)),
-                          T_REQUEST)
+    first = online.handle(
+        HitRequest("left", T_REQUEST, T_HIT, np.array(PAPER_HIT), np.array(PAPER_HIT_VELOCITY)), T_REQUEST
+    )
     hit2 = np.array(PAPER_HIT) + np.array([0.02, 0.0, 0.0])
     second = online.handle(HitRequest("left", 0.35, T_HIT + 0.015, hit2, np.array(PAPER_HIT_VELOCITY)), 0.35)
     assert first.verdict == second.verdict == "execute", second.reasons
     assert second.motion_start_time == first.t_start < second.t_start
-    plans = [report_data.parse_plan("left", t, i, dict(d.feasibility_values()))
-             for i, (t, d) in enumerate(((T_REQUEST, first), (0.35, second)))]
+    plans = [
+        report_data.parse_plan("left", t, i, dict(d.feasibility_values()))
+        for i, (t, d) in enumerate(((T_REQUEST, first), (0.35, second)))
+    ]
     report_data._motion_starts(plans)
     assert plans[1].motion_start == pytest.approx(second.motion_start_time, abs=1e-9)
-    t_o, x_o = report_data.original_path(db[plans[1].motion_id], plans[1].motion_start, plans[1].t_hit,
-                                         plans[1].t_final)
+    t_o, x_o = report_data.original_path(
+        db[plans[1].motion_id], plans[1].motion_start, plans[1].t_hit, plans[1].t_final
+    )
     sel = (t_o > plans[1].motion_start + 1e-6) & (t_o < plans[1].t_final - 1e-6)
     np.testing.assert_allclose(x_o[sel], second.result.motion.original(t_o[sel]), atol=1e-6)
     assert report_data.superseded(plans, 0) and not report_data.superseded(plans, 1)
@@ -521,8 +590,9 @@ def test_report_of_the_sample_bag(tmp_path):
     assert all(name in html for name in res.images)
 
 
-SAMPLE_BAGS = sorted(p.parent for p in (SAMPLE_BAG.parent).glob("*/metadata.yaml")
-                     if not p.parent.name.startswith("demo_"))
+SAMPLE_BAGS = sorted(
+    p.parent for p in (SAMPLE_BAG.parent).glob("*/metadata.yaml") if not p.parent.name.startswith("demo_")
+)
 
 
 @pytest.mark.parametrize("bag", SAMPLE_BAGS, ids=lambda p: p.name)
@@ -556,10 +626,18 @@ def test_the_juggling_sample_bag_has_both_pucks_and_both_robots_hitting(tmp_path
     """The committed juggling bag (`juggle` scenario): both pucks' ground truth and mocap
     streams, both robots' plans, and a report made from it."""
     from rosbags.rosbag2 import Reader
+
     with Reader(JUGGLE_BAG) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-    for topic in ("/sim/puck/ground_truth", "/sim/puck2/ground_truth", "/mocap/puck/pose", "/mocap/puck2/pose",
-                  "/left/joint_trajectory", "/right/joint_trajectory", "/left/puck2/puck_prediction"):
+    for topic in (
+        "/sim/puck/ground_truth",
+        "/sim/puck2/ground_truth",
+        "/mocap/puck/pose",
+        "/mocap/puck2/pose",
+        "/left/joint_trajectory",
+        "/right/joint_trajectory",
+        "/left/puck2/puck_prediction",
+    ):
         assert counts.get(topic, 0) > 0, (topic, counts)
     res = report.make_report(JUGGLE_BAG, tmp_path / "report", progress=False)
     assert not res.missing and "torques" in res.figures
@@ -569,8 +647,13 @@ def test_the_juggling_sample_bag_has_both_pucks_and_both_robots_hitting(tmp_path
 def test_one_puck_figure_names_no_puck(made):
     """One puck: the legend and the hit labels are the single-puck ones (no puck names)."""
     f = made.figures["puck"]
-    assert f.drawn["legend"] == ["net", "actual (ground truth)", "predicted (puck_prediction)", "requested hit",
-                                 "actual hit (closest approach)"]
+    assert f.drawn["legend"] == [
+        "net",
+        "actual (ground truth)",
+        "predicted (puck_prediction)",
+        "requested hit",
+        "actual hit (closest approach)",
+    ]
     assert list(f.drawn["paths"]) == ["puck"] and list(f.data["pucks"]) == ["puck"]
     assert [h["puck"] for h in f.data["hits"]] == ["puck"]
     assert f.drawn["hit_labels"] and not any(lab.startswith("puck") for lab in f.drawn["hit_labels"])
@@ -583,27 +666,37 @@ def _juggle_topics(topics) -> dict:
     from nav_msgs.msg import Odometry, Path as PathMsg
     from rclpy.serialization import deserialize_message
     from rosbags.rosbag2 import Reader
+
     out = {t: [] for t in topics}
     with Reader(JUGGLE_BAG) as reader:
         for c, _, raw in reader.messages(connections=[c for c in reader.connections if c.topic in out]):
             if c.msgtype == "nav_msgs/msg/Odometry":
                 m = deserialize_message(raw, Odometry)
-                out[c.topic].append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.pose.pose.position.x,
-                                     m.pose.pose.position.y))
+                out[c.topic].append(
+                    (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.pose.pose.position.x, m.pose.pose.position.y)
+                )
             else:
                 m = deserialize_message(raw, PathMsg)
                 out[c.topic].append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
     return out
 
 
-JUGGLE_TOPICS = ("/sim/puck/ground_truth", "/sim/puck2/ground_truth", "/sim/puck/set_state", "/sim/puck2/set_state",
-                 "/left/puck_prediction", "/left/puck2/puck_prediction", "/right/puck_prediction",
-                 "/right/puck2/puck_prediction")
+JUGGLE_TOPICS = (
+    "/sim/puck/ground_truth",
+    "/sim/puck2/ground_truth",
+    "/sim/puck/set_state",
+    "/sim/puck2/set_state",
+    "/left/puck_prediction",
+    "/left/puck2/puck_prediction",
+    "/right/puck_prediction",
+    "/right/puck2/puck_prediction",
+)
 
 
 @pytest.fixture(scope="module")
 def juggle(tmp_path_factory):
     import yaml
+
     if not (JUGGLE_BAG / "metadata.yaml").is_file():
         pytest.skip("no juggling bag in this checkout")
     meta = yaml.safe_load((JUGGLE_BAG / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -621,13 +714,13 @@ def test_juggle_every_puck_is_read(juggle):
     assert data.puck is data.pucks["puck"] and data.set_states == data.puck_set_states["puck"]
     for n in ("puck", "puck2"):
         s, truth = data.pucks[n], np.array(msgs[f"/sim/{n}/ground_truth"])
-        assert len(s.t) == counts[f"/sim/{n}/ground_truth"] == len(truth) > 6300     # 6.35 s at 1 kHz
+        assert len(s.t) == counts[f"/sim/{n}/ground_truth"] == len(truth) > 6300  # 6.35 s at 1 kHz
         np.testing.assert_allclose(s.t, truth[:, 0], atol=1e-9)
         np.testing.assert_array_equal(s.v[:, :2], truth[:, 1:])
         states = data.puck_set_states[n]
         assert len(states) == counts[f"/sim/{n}/set_state"]
         np.testing.assert_allclose([st[:3] for st in states], msgs[f"/sim/{n}/set_state"], atol=1e-9)
-    assert [len(data.puck_set_states[n]) for n in ("puck", "puck2")] == [1, 1]      # the bag's README run: no puck lost
+    assert [len(data.puck_set_states[n]) for n in ("puck", "puck2")] == [1, 1]  # the bag's README run: no puck lost
     for r in ("left", "right"):
         assert data.predictions[r] is data.puck_predictions[(r, "puck")]
         for n, topic in (("puck", f"/{r}/puck_prediction"), ("puck2", f"/{r}/puck2/puck_prediction")):
@@ -650,13 +743,19 @@ def test_juggle_puck_figure_draws_both_pucks_and_their_hits(juggle):
         np.testing.assert_array_equal(d["pucks"][n]["xy"], truth)
     assert not np.array_equal(f.drawn["paths"]["puck"], f.drawn["paths"]["puck2"])
     np.testing.assert_array_equal(d["actual"]["xy"], d["pucks"]["puck"]["xy"])
-    assert {"puck actual (ground truth)", "puck2 actual (ground truth)", "puck predicted (puck_prediction)",
-            "puck2 predicted (puck2/puck_prediction)"} <= set(f.drawn["legend"])
+    assert {
+        "puck actual (ground truth)",
+        "puck2 actual (ground truth)",
+        "puck predicted (puck_prediction)",
+        "puck2 predicted (puck2/puck_prediction)",
+    } <= set(f.drawn["legend"])
     # every prediction, on its own puck
-    per_puck = {n: sum(counts[f"/{r}/{t}"] for r in ("left", "right")) for n, t in
-                (("puck", "puck_prediction"), ("puck2", "puck2/puck_prediction"))}
+    per_puck = {
+        n: sum(counts[f"/{r}/{t}"] for r in ("left", "right"))
+        for n, t in (("puck", "puck_prediction"), ("puck2", "puck2/puck_prediction"))
+    }
     assert {n: sum(p["puck"] == n for p in d["predictions"]) for n in per_puck} == per_puck
-    for p in d["predictions"]:       # against its own puck the first 0.2 s of a prediction are close
+    for p in d["predictions"]:  # against its own puck the first 0.2 s of a prediction are close
         early = (p["t"] - p["stamp"]) < 0.2
         assert np.nanmedian(p["error_mm"][early]) < 20, (p["robot"], p["puck"], p["stamp"])
     # each hit on the puck passing nearest to its requested point within t_hit ± HIT_WINDOW
@@ -668,14 +767,15 @@ def test_juggle_puck_figure_draws_both_pucks_and_their_hits(juggle):
             sel = np.abs(tr[:, 0] - h["t_hit"]) <= report_data.HIT_WINDOW
             dist[n] = np.linalg.norm(tr[sel, 1:] - h["requested_puck_xy"], axis=1).min() if sel.any() else np.inf
         assert h["puck"] == min(dist, key=dist.get), (h["robot"], h["plan_id"], dist)
-        if dist[h["puck"]] < 0.03:   # a hit that met its puck: the actual hit is on that puck, close to the request
+        if dist[h["puck"]] < 0.03:  # a hit that met its puck: the actual hit is on that puck, close to the request
             assert h["distance_mm"] < 30, h
             near.setdefault(h["puck"], []).append((h["robot"], h["plan_id"]))
     assert set(near) == {"puck", "puck2"} and len(near["puck2"]) >= 3 and len(near["puck"]) >= 4, near
     assert {r for r, _ in near["puck2"]} == {"left", "right"}
     labels = f.drawn["hit_labels"]
-    assert sum(lab.startswith("puck2: ") for lab in labels) == sum(h["puck"] == "puck2" for h in d["hits"]
-                                                                     if "actual_puck_xy" in h)
+    assert sum(lab.startswith("puck2: ") for lab in labels) == sum(
+        h["puck"] == "puck2" for h in d["hits"] if "actual_puck_xy" in h
+    )
     assert sum(lab.startswith("puck: ") for lab in labels) >= 4
 
 
@@ -685,8 +785,7 @@ def test_juggle_timeline_has_every_pucks_throws_and_referee_events(juggle):
     for n in ("puck", "puck2"):
         throws = [e for e in tl["events"] if e["lane"] == "throws" and e["puck"] == n]
         assert len(throws) == counts[f"/sim/{n}/set_state"]
-        np.testing.assert_allclose([e["t"] for e in throws], [t for t, _, _ in msgs[f"/sim/{n}/set_state"]],
-                                   atol=1e-9)
+        np.testing.assert_allclose([e["t"] for e in throws], [t for t, _, _ in msgs[f"/sim/{n}/set_state"]], atol=1e-9)
     # the referee's per-puck counters (puck2/hits/<robot>, ...) are drawn on their lanes, by puck
     final = res.bag.scores[-1][1]
     for lane, base in (("hits", "hits"), ("returns", "returns")):

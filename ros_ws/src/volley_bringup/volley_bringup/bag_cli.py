@@ -10,6 +10,7 @@ error message and exit code 1, nothing started), then exec the bag_recorder / ba
 node resolved through the ament index, as ``volley run`` does: the node is this process,
 so Ctrl-C / SIGTERM reach it directly and it finalises the bag.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,59 +27,102 @@ PACKAGE = "volley_bringup"
 def register(subparsers) -> None:
     """Add ``bag`` with its record / play / info subcommands to the ``volley`` parser."""
     bag = subparsers.add_parser(
-        "bag", help="record, play and inspect rosbag2 MCAP bags, like `ros2 bag`",
+        "bag",
+        help="record, play and inspect rosbag2 MCAP bags, like `ros2 bag`",
         description="rosbag2 bags (metadata.yaml version 9 + MCAP with zstd chunks) that `ros2 bag` "
-                    "and Foxglove open. Subcommands: record, play, info.")
+        "and Foxglove open. Subcommands: record, play, info.",
+    )
     sub = bag.add_subparsers(dest="bag_command", metavar="SUBCOMMAND")
     bag.set_defaults(func=lambda args: (bag.print_help(), 2)[1])
 
     rec = sub.add_parser(
-        "record", help="record topics to a bag until Ctrl-C (runs the bag_recorder node)",
+        "record",
+        help="record topics to a bag until Ctrl-C (runs the bag_recorder node)",
         description="Subscribe (raw, QoS adapted to the publishers) to every topic of the graph, polling "
-                    "for new ones, or to the TOPICs given, and write them to a new bag. Ctrl-C or SIGTERM "
-                    "finalises it.")
+        "for new ones, or to the TOPICs given, and write them to a new bag. Ctrl-C or SIGTERM "
+        "finalises it.",
+    )
     rec.add_argument("topics", nargs="*", metavar="TOPIC", help="topics to record (default: all)")
     rec.add_argument("-a", "--all", action="store_true", help="record every topic (the default without TOPICs)")
-    rec.add_argument("-o", "--output", default=None, metavar="DIR",
-                     help="bag directory to create (default: rosbag2_YYYY_MM_DD-HH_MM_SS)")
-    rec.add_argument("-x", "--exclude", action="append", default=[], metavar="PATTERN",
-                     help="fnmatch pattern of topics to leave out (repeatable), e.g. '/rosout'")
+    rec.add_argument(
+        "-o",
+        "--output",
+        default=None,
+        metavar="DIR",
+        help="bag directory to create (default: rosbag2_YYYY_MM_DD-HH_MM_SS)",
+    )
+    rec.add_argument(
+        "-x",
+        "--exclude",
+        action="append",
+        default=[],
+        metavar="PATTERN",
+        help="fnmatch pattern of topics to leave out (repeatable), e.g. '/rosout'",
+    )
     rec.add_argument("--include-hidden-topics", action="store_true", help="also record hidden topics")
-    rec.add_argument("--use-sim-time", action="store_true",
-                     help="log time = sim time (/clock) at receipt instead of the system time")
-    rec.add_argument("--compression", choices=bags.COMPRESSIONS, default="zstd",
-                     help="MCAP chunk compression (default zstd)")
-    rec.add_argument("--queue-depth", type=int, default=None, metavar="N",
-                     help="subscription queue depth (default from config/bag_recorder.yaml)")
+    rec.add_argument(
+        "--use-sim-time", action="store_true", help="log time = sim time (/clock) at receipt instead of the system time"
+    )
+    rec.add_argument(
+        "--compression", choices=bags.COMPRESSIONS, default="zstd", help="MCAP chunk compression (default zstd)"
+    )
+    rec.add_argument(
+        "--queue-depth",
+        type=int,
+        default=None,
+        metavar="N",
+        help="subscription queue depth (default from config/bag_recorder.yaml)",
+    )
     _add_domain_argument(rec)
     rec.set_defaults(func=cmd_record)
 
     play = sub.add_parser(
-        "play", help="replay a bag with its recorded timing (runs the bag_player node)",
-        description="Publish the recorded serialized messages with the recorded timing and QoS.")
+        "play",
+        help="replay a bag with its recorded timing (runs the bag_player node)",
+        description="Publish the recorded serialized messages with the recorded timing and QoS.",
+    )
     play.add_argument("bag", metavar="BAG", help="bag directory")
     play.add_argument("-r", "--rate", type=float, default=1.0, help="speed factor (default 1)")
     play.add_argument("-l", "--loop", action="store_true", help="start over at the end, until Ctrl-C")
     play.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="play only these topics")
     play.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="start S seconds into the bag")
-    play.add_argument("--clock", nargs="?", type=float, const=0.0, default=None, metavar="HZ",
-                      help="publish /clock: the recorded /clock if the bag has one, else the bag time at HZ "
-                           "(default 100)")
+    play.add_argument(
+        "--clock",
+        nargs="?",
+        type=float,
+        const=0.0,
+        default=None,
+        metavar="HZ",
+        help="publish /clock: the recorded /clock if the bag has one, else the bag time at HZ (default 100)",
+    )
     play.add_argument("-d", "--delay", type=float, default=0.0, metavar="S", help="wall seconds to wait first")
-    play.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
-                      help="wait up to S seconds until every played topic has a subscriber")
+    play.add_argument(
+        "--wait-for-subscribers",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="wait up to S seconds until every played topic has a subscriber",
+    )
     _add_domain_argument(play)
     play.set_defaults(func=cmd_play)
 
-    info = sub.add_parser("info", help="summarise a bag: duration, start/end, topics, counts, QoS, compression",
-                          description="Print what `ros2 bag info` prints.")
+    info = sub.add_parser(
+        "info",
+        help="summarise a bag: duration, start/end, topics, counts, QoS, compression",
+        description="Print what `ros2 bag info` prints.",
+    )
     info.add_argument("bag", metavar="BAG", help="bag directory")
     info.set_defaults(func=cmd_info)
 
 
 def _add_domain_argument(parser) -> None:
-    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
-                        help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID); also sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="N",
+        help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID); also sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST",
+    )
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -98,8 +142,11 @@ def cmd_record(args: argparse.Namespace) -> int:
         raise ValueError(f"--output: {output} exists already; rosbag2 bags are never overwritten")
     if not output.parent.is_dir():
         raise ValueError(f"--output: folder {output.parent} does not exist")
-    params: dict[str, object] = {"output": str(output), "compression": args.compression,
-                                 "include_hidden_topics": bool(args.include_hidden_topics)}
+    params: dict[str, object] = {
+        "output": str(output),
+        "compression": args.compression,
+        "include_hidden_topics": bool(args.include_hidden_topics),
+    }
     if args.topics:
         params["topics"] = [t if t.startswith("/") else "/" + t for t in args.topics]
     if args.exclude:
@@ -122,10 +169,15 @@ def cmd_play(args: argparse.Namespace) -> int:
         raise ValueError(f"--start-offset: {args.start_offset} s outside the bag's 0..{summary.duration_s:.3f} s")
     if args.clock is not None and args.clock < 0:
         raise ValueError(f"--clock: {args.clock} Hz must be > 0")
-    params: dict[str, object] = {"bag": str(Path(args.bag).absolute()), "rate": float(args.rate),
-                                 "loop": bool(args.loop), "start_offset": float(args.start_offset),
-                                 "clock": args.clock is not None, "delay": float(args.delay),
-                                 "wait_for_subscribers": float(args.wait_for_subscribers)}
+    params: dict[str, object] = {
+        "bag": str(Path(args.bag).absolute()),
+        "rate": float(args.rate),
+        "loop": bool(args.loop),
+        "start_offset": float(args.start_offset),
+        "clock": args.clock is not None,
+        "delay": float(args.delay),
+        "wait_for_subscribers": float(args.wait_for_subscribers),
+    }
     if args.clock:
         params["clock_rate"] = float(args.clock)
     if topics:

@@ -13,6 +13,7 @@ t0 = bag start + ``start_offset``. ``loop`` starts over at the end. A recorded /
 replayed unless ``clock`` is set (two clocks would fight a running sim). The node exits 0
 when playback ends (after reliable publishers' messages are acknowledged), and on Ctrl-C.
 """
+
 from __future__ import annotations
 
 import time
@@ -33,9 +34,12 @@ CLOCK_TOPIC = "/clock"
 
 
 def rclpy_qos(spec: bags.QosSpec) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(1, spec.depth),
-                      reliability=ReliabilityPolicy(spec.reliability if spec.reliability in (1, 2) else 1),
-                      durability=DurabilityPolicy(spec.durability if spec.durability in (1, 2) else 2))
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=max(1, spec.depth),
+        reliability=ReliabilityPolicy(spec.reliability if spec.reliability in (1, 2) else 1),
+        durability=DurabilityPolicy(spec.durability if spec.durability in (1, 2) else 2),
+    )
 
 
 class BagPlayerNode(Node):
@@ -52,29 +56,33 @@ class BagPlayerNode(Node):
         self.delay = p["delay"]
         self.wait_for_subscribers = p["wait_for_subscribers"]
         requested = [t if t.startswith("/") else "/" + t for t in p["topics"] if t]
-        topics = bags.check_topics(self.summary_info, requested) if requested else \
-            [t.name for t in self.summary_info.topics]
+        topics = (
+            bags.check_topics(self.summary_info, requested) if requested else [t.name for t in self.summary_info.topics]
+        )
         self.bag_has_clock = any(t.name == CLOCK_TOPIC for t in self.summary_info.topics)
         if not self.clock:
             topics = [t for t in topics if t != CLOCK_TOPIC]
         elif self.bag_has_clock and CLOCK_TOPIC not in topics:
             topics.append(CLOCK_TOPIC)
         if not topics:
-            raise ValueError(f"topics: nothing to play from {self.summary_info.path} "
-                             f"(only /clock, which needs clock:=true)")
+            raise ValueError(
+                f"topics: nothing to play from {self.summary_info.path} (only /clock, which needs clock:=true)"
+            )
         self.topics = topics
         offset_ns = int(round(p["start_offset"] * 1e9))
         if offset_ns > self.summary_info.end_ns - self.summary_info.start_ns:
-            raise ValueError(f"start_offset: {p['start_offset']} s is beyond the bag's "
-                             f"{self.summary_info.duration_s:.3f} s")
+            raise ValueError(
+                f"start_offset: {p['start_offset']} s is beyond the bag's {self.summary_info.duration_s:.3f} s"
+            )
         self.t0_ns = self.summary_info.start_ns + offset_ns
         playback = bags.topic_playback(self.summary_info)
         self.publishers_by_topic = {}
         for topic in topics:
             msgtype, qos = playback[topic]
             self.publishers_by_topic[topic] = self.create_publisher(message_class(msgtype), topic, rclpy_qos(qos))
-        self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, 10)
-                          if self.clock and not self.bag_has_clock else None)
+        self.clock_pub = (
+            self.create_publisher(Clock, CLOCK_TOPIC, 10) if self.clock and not self.bag_has_clock else None
+        )
         self.published = 0
         self.passes = 0
         self.late_max_s = 0.0
@@ -82,12 +90,17 @@ class BagPlayerNode(Node):
             f"playing {self.summary_info.path} ({self.summary_info.duration_s:.3f} s, "
             f"{self.summary_info.message_count} messages) from +{offset_ns / 1e9:.3f} s at rate {self.rate:g}"
             f"{', looping' if self.loop else ''}; topics {', '.join(topics)}"
-            + (f"; /clock {'from the bag' if self.bag_has_clock else 'at %g Hz' % p['clock_rate']}"
-               if self.clock else ""))
+            + (
+                f"; /clock {'from the bag' if self.bag_has_clock else 'at %g Hz' % p['clock_rate']}"
+                if self.clock
+                else ""
+            )
+        )
 
     def _declare_parameters(self) -> dict:
         def fr(lo, hi):
             return dict(floating_point_range=float_range(lo, hi))
+
         specs = {
             "bag": ("", "rosbag2 bag directory to play", {}),
             "rate": (1.0, "playback speed factor (2: twice as fast)", fr(1e-3, 1000.0)),
@@ -97,12 +110,18 @@ class BagPlayerNode(Node):
             "clock": (False, "publish /clock: the recorded one, or the bag time at clock_rate", {}),
             "clock_rate": (100.0, "Hz of the synthesised /clock when the bag has none", fr(0.1, 10000.0)),
             "delay": (0.0, "wall seconds to wait before playing (discovery)", fr(0.0, 3600.0)),
-            "wait_for_subscribers": (0.0, "wait up to this many wall seconds until every played topic "
-                                          "has a subscriber", fr(0.0, 3600.0)),
+            "wait_for_subscribers": (
+                0.0,
+                "wait up to this many wall seconds until every played topic has a subscriber",
+                fr(0.0, 3600.0),
+            ),
         }
-        return {name: self.declare_parameter(name, default, ParameterDescriptor(
-                    description=desc, read_only=True, **extra)).value
-                for name, (default, desc, extra) in specs.items()}
+        return {
+            name: self.declare_parameter(
+                name, default, ParameterDescriptor(description=desc, read_only=True, **extra)
+            ).value
+            for name, (default, desc, extra) in specs.items()
+        }
 
     # --- the loop ------------------------------------------------------------------------
     def _ok(self) -> bool:
@@ -120,8 +139,11 @@ class BagPlayerNode(Node):
     def run(self, executor) -> None:
         if self.wait_for_subscribers > 0:
             deadline = time.monotonic() + self.wait_for_subscribers
-            while self._ok() and time.monotonic() < deadline and \
-                    any(p.get_subscription_count() == 0 for p in self.publishers_by_topic.values()):
+            while (
+                self._ok()
+                and time.monotonic() < deadline
+                and any(p.get_subscription_count() == 0 for p in self.publishers_by_topic.values())
+            ):
                 executor.spin_once(timeout_sec=0.02)
         if not self._sleep_until(time.monotonic() + self.delay):
             return
@@ -163,13 +185,16 @@ class BagPlayerNode(Node):
                 pub.wait_for_all_acked(Duration(seconds=2.0))
 
     def summary(self) -> str:
-        return (f"summary: published {self.published} messages from {self.summary_info.path} in "
-                f"{self.passes} pass(es) at rate {self.rate:g}; latest publish {self.late_max_s * 1e3:.1f} ms "
-                f"after its due time")
+        return (
+            f"summary: published {self.published} messages from {self.summary_info.path} in "
+            f"{self.passes} pass(es) at rate {self.rate:g}; latest publish {self.late_max_s * 1e3:.1f} ms "
+            f"after its due time"
+        )
 
 
 def main(args=None) -> int:
     from volley_common.node_runtime import run_node
+
     return run_node(BagPlayerNode, "bag_player", args)
 
 

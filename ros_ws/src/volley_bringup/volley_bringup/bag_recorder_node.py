@@ -22,6 +22,7 @@ it) is not recorded twice.
 
 SIGINT/SIGTERM finalise the bag (MCAP summary + metadata.yaml) before exit code 0.
 """
+
 from __future__ import annotations
 
 import fnmatch
@@ -32,11 +33,17 @@ from collections import Counter
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import IntegerRange
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.event_handler import SubscriptionEventCallbacks
 
-from volley_common.node_runtime import (ThrottledWarnings, cdr_stamp_ns, declare_read_only, float_range,
-                                        quiet_at_shutdown, run_node)
+from volley_common.node_runtime import (
+    ThrottledWarnings,
+    cdr_stamp_ns,
+    declare_read_only,
+    float_range,
+    quiet_at_shutdown,
+    run_node,
+)
 
 from . import bags
 
@@ -51,10 +58,17 @@ HIDDEN_PREFIX = "_"
 
 def qos_spec(profile) -> bags.QosSpec:
     """rclpy QoSProfile -> the plain numbers volley_bringup.bags stores."""
-    return bags.QosSpec(int(profile.history), int(profile.depth), int(profile.reliability), int(profile.durability),
-                        profile.deadline.nanoseconds, profile.lifespan.nanoseconds, int(profile.liveliness),
-                        profile.liveliness_lease_duration.nanoseconds,
-                        bool(profile.avoid_ros_namespace_conventions))
+    return bags.QosSpec(
+        int(profile.history),
+        int(profile.depth),
+        int(profile.reliability),
+        int(profile.durability),
+        profile.deadline.nanoseconds,
+        profile.lifespan.nanoseconds,
+        int(profile.liveliness),
+        profile.liveliness_lease_duration.nanoseconds,
+        bool(profile.avoid_ros_namespace_conventions),
+    )
 
 
 def message_class(msgtype: str):
@@ -90,22 +104,27 @@ class BagRecorderNode(Node):
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
         self._clock = self.get_clock()
         self._sim_time = self.get_parameter("use_sim_time").value
-        self._stamp_topics: set = set()     # recorded topics whose header stamps are a step's sim time
+        self._stamp_topics: set = set()  # recorded topics whose header stamps are a step's sim time
         self._stamp_ns = 0
-        self._last_stamp: dict[str, int] = {}   # per stamp topic: the last stamp recorded
+        self._last_stamp: dict[str, int] = {}  # per stamp topic: the last stamp recorded
         self.started_wall = time.monotonic()
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics",
-                                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_diag = self.create_publisher(
+            DiagnosticArray, "/diagnostics", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
         self.create_timer(p["discovery_period"], self._discover)
         self.create_timer(p["diagnostics_period"], self._publish_diagnostics)
         self._discover()
-        what = ", ".join(self.topics) if self.topics else "every topic" + ("" if self.include_hidden else
-                                                                          " (hidden ones excluded)")
+        what = (
+            ", ".join(self.topics)
+            if self.topics
+            else "every topic" + ("" if self.include_hidden else " (hidden ones excluded)")
+        )
         self.get_logger().info(
             f"recording {what} to {self.path} (rosbag2 v{bags.BAG_VERSION}, mcap, "
             f"compression {p['compression']}), log time = "
             f"{'sim time' if self.get_parameter('use_sim_time').value else 'system time'} at receipt, "
-            f"queue depth {self.queue_depth}")
+            f"queue depth {self.queue_depth}"
+        )
 
     def _declare_parameters(self) -> dict:
         def fr(lo, hi):
@@ -116,11 +135,16 @@ class BagRecorderNode(Node):
             "topics": ([""], "topics to record; empty (['']): every topic of the graph", {}),
             "exclude": ([""], "fnmatch patterns of topics not to record, e.g. '/rosout'", {}),
             "include_hidden_topics": (False, "also record hidden topics (a name part starting with '_')", {}),
-            "compression": ("zstd", "zstd (MCAP chunk compression) or none",
-                            dict(additional_constraints="one of: zstd, none")),
-            "queue_depth": (10000, "keep-last depth of every subscription (messages buffered while this "
-                                   "process is busy)", dict(integer_range=[IntegerRange(
-                                       from_value=1, to_value=10**6, step=1)])),
+            "compression": (
+                "zstd",
+                "zstd (MCAP chunk compression) or none",
+                dict(additional_constraints="one of: zstd, none"),
+            ),
+            "queue_depth": (
+                10000,
+                "keep-last depth of every subscription (messages buffered while this process is busy)",
+                dict(integer_range=[IntegerRange(from_value=1, to_value=10**6, step=1)]),
+            ),
             "discovery_period": (0.05, "wall seconds between polls of the graph for new topics", fr(0.01, 60.0)),
             "diagnostics_period": (1.0, "seconds (node clock) between /diagnostics reports", fr(0.01, 60.0)),
             "warn_throttle": (5.0, "wall seconds between repeated warnings about the same topic", fr(0.0, 600.0)),
@@ -155,20 +179,26 @@ class BagRecorderNode(Node):
             offered = [qos_spec(info.qos_profile) for info in publishers]
             hashes = {str(info.topic_type_hash) for info in publishers}
             try:
-                conn = self.writer.add_topic(topic, msgtype, offered, type_hash=hashes.pop() if len(hashes) == 1 else None)
+                conn = self.writer.add_topic(
+                    topic, msgtype, offered, type_hash=hashes.pop() if len(hashes) == 1 else None
+                )
             except bags.BagError as err:
                 self._skip(topic, str(err))
                 continue
             adapted = bags.playback_qos(offered, depth=self.queue_depth)
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=adapted.depth,
-                             reliability=ReliabilityPolicy(adapted.reliability),
-                             durability=DurabilityPolicy(adapted.durability))
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=adapted.depth,
+                reliability=ReliabilityPolicy(adapted.reliability),
+                durability=DurabilityPolicy(adapted.durability),
+            )
             self.connections[topic] = conn
             if any(fnmatch.fnmatchcase(topic, pat) for pat in SIM_TIME_TOPICS):
                 self._stamp_topics.add(topic)
             events = SubscriptionEventCallbacks(message_lost=lambda info, t=topic: self._on_lost(t, info))
             self.subscriptions_by_topic[topic] = self.create_subscription(
-                cls, topic, lambda data, c=conn: self._on_message(c, data), qos, raw=True, event_callbacks=events)
+                cls, topic, lambda data, c=conn: self._on_message(c, data), qos, raw=True, event_callbacks=events
+            )
             self.get_logger().info(f"recording {topic} [{msgtype}] {adapted.describe()}")
         for topic in self.topics:
             if topic not in self.subscriptions_by_topic and topic not in self.skipped:
@@ -186,14 +216,14 @@ class BagRecorderNode(Node):
             try:
                 stamp = cdr_stamp_ns(data)
             except ValueError:
-                stamp = None               # recorded as it came; its log time is the clock's
+                stamp = None  # recorded as it came; its log time is the clock's
             if stamp is not None:
                 if self._last_stamp.get(conn.topic) == stamp:
                     self.repeats[conn.topic] += 1
                     return
                 self._last_stamp[conn.topic] = stamp
-                if self._sim_time and stamp <= now + MAX_STAMP_LEAD_NS:   # one stamp far ahead must not
-                    self._stamp_ns = max(self._stamp_ns, stamp)                 # move all later log times
+                if self._sim_time and stamp <= now + MAX_STAMP_LEAD_NS:  # one stamp far ahead must not
+                    self._stamp_ns = max(self._stamp_ns, stamp)  # move all later log times
             now = max(now, self._stamp_ns)
         try:
             self.writer.write(conn, now, data)
@@ -206,13 +236,18 @@ class BagRecorderNode(Node):
     def _on_lost(self, topic: str, info) -> None:
         n = int(info.total_count_change)
         self.lost[topic] += n
-        self._warn(f"lost:{topic}", f"{topic}: {n} message(s) lost before reaching the recorder "
-                                    f"({self.lost[topic]} so far)")
+        self._warn(
+            f"lost:{topic}", f"{topic}: {n} message(s) lost before reaching the recorder ({self.lost[topic]} so far)"
+        )
 
     # --- reporting -----------------------------------------------------------------------
     def counter_values(self) -> dict:
-        v = {"bag": str(self.path), "topics_recorded": len(self.connections),
-             "messages_received": sum(self.received.values()), "messages_lost": sum(self.lost.values())}
+        v = {
+            "bag": str(self.path),
+            "topics_recorded": len(self.connections),
+            "messages_received": sum(self.received.values()),
+            "messages_lost": sum(self.lost.values()),
+        }
         v.update({f"received{t}": n for t, n in sorted(self.received.items())})
         v.update({f"lost{t}": n for t, n in sorted(self.lost.items())})
         v.update({f"repeated{t}": n for t, n in sorted(self.repeats.items())})
@@ -226,10 +261,13 @@ class BagRecorderNode(Node):
     def diagnostics(self) -> DiagnosticArray:
         v = self.counter_values()
         trouble = bool(self.lost) or bool(self.skipped)
-        st = DiagnosticStatus(level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
-                              name="bag_recorder", hardware_id="volley_cell",
-                              message="counters since start" + (" (lost messages or skipped topics)" if trouble else ""),
-                              values=[KeyValue(key=k, value=str(n)) for k, n in v.items()])
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
+            name="bag_recorder",
+            hardware_id="volley_cell",
+            message="counters since start" + (" (lost messages or skipped topics)" if trouble else ""),
+            values=[KeyValue(key=k, value=str(n)) for k, n in v.items()],
+        )
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self._clock.now().to_msg()
         return arr
@@ -237,10 +275,12 @@ class BagRecorderNode(Node):
     def summary(self) -> str:
         self.finalise()
         per_topic = ", ".join(f"{t}={n}" for t, n in sorted(self.received.items()))
-        return (f"summary: bag {self.path} finalised: {sum(self.received.values())} messages on "
-                f"{len(self.connections)} topics in {time.monotonic() - self.started_wall:.1f} s wall "
-                f"({per_topic or 'none'}; {self.drained} taken from the queues at stop); lost={dict(self.lost) or 0}; "
-                f"skipped={self.skipped or 0}")
+        return (
+            f"summary: bag {self.path} finalised: {sum(self.received.values())} messages on "
+            f"{len(self.connections)} topics in {time.monotonic() - self.started_wall:.1f} s wall "
+            f"({per_topic or 'none'}; {self.drained} taken from the queues at stop); lost={dict(self.lost) or 0}; "
+            f"skipped={self.skipped or 0}"
+        )
 
     def finalise(self) -> None:
         """Write the MCAP summary and metadata.yaml (once). Subscriptions go first so no

@@ -23,6 +23,7 @@ Message definitions (stored in the MCAP schema records, as rosbag2 does) come fr
 rosbags Jazzy typestore; a type it does not know is loaded from the installed ``.msg`` file
 of its package (``share/<pkg>/msg/<Type>.msg`` on the ament index), dependencies included.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -52,43 +53,61 @@ class QosSpec:
     """One offered QoS profile as plain numbers (rmw enum values, durations in ns), so the
     node converts rclpy's QoSProfile without this module importing rclpy."""
 
-    history: int = 1            # 0 system default, 1 keep last, 2 keep all, 3 unknown
+    history: int = 1  # 0 system default, 1 keep last, 2 keep all, 3 unknown
     depth: int = 10
-    reliability: int = 1        # 1 reliable, 2 best effort
-    durability: int = 2         # 1 transient local, 2 volatile
+    reliability: int = 1  # 1 reliable, 2 best effort
+    durability: int = 2  # 1 transient local, 2 volatile
     deadline_ns: int = INFINITE_NS
     lifespan_ns: int = INFINITE_NS
-    liveliness: int = 1         # 1 automatic
+    liveliness: int = 1  # 1 automatic
     liveliness_lease_duration_ns: int = INFINITE_NS
     avoid_ros_namespace_conventions: bool = False
 
     def to_rosbags(self):
-        from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
-                                        QosTime)
+        from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
         def t(ns: int) -> QosTime:
             sec, nsec = divmod(int(ns), 1_000_000_000)
             return QosTime(sec, nsec)
-        return Qos(QosHistory(self.history), int(self.depth), QosReliability(self.reliability),
-                   QosDurability(self.durability), t(self.deadline_ns), t(self.lifespan_ns),
-                   QosLiveliness(self.liveliness), t(self.liveliness_lease_duration_ns),
-                   bool(self.avoid_ros_namespace_conventions))
+
+        return Qos(
+            QosHistory(self.history),
+            int(self.depth),
+            QosReliability(self.reliability),
+            QosDurability(self.durability),
+            t(self.deadline_ns),
+            t(self.lifespan_ns),
+            QosLiveliness(self.liveliness),
+            t(self.liveliness_lease_duration_ns),
+            bool(self.avoid_ros_namespace_conventions),
+        )
 
     @classmethod
     def from_rosbags(cls, qos) -> "QosSpec":
         def ns(t) -> int:
             return int(t.sec) * 1_000_000_000 + int(t.nsec)
-        return cls(qos.history.value, int(qos.depth), qos.reliability.value, qos.durability.value,
-                   ns(qos.deadline), ns(qos.lifespan), qos.liveliness.value, ns(qos.liveliness_lease_duration),
-                   bool(qos.avoid_ros_namespace_conventions))
+
+        return cls(
+            qos.history.value,
+            int(qos.depth),
+            qos.reliability.value,
+            qos.durability.value,
+            ns(qos.deadline),
+            ns(qos.lifespan),
+            qos.liveliness.value,
+            ns(qos.liveliness_lease_duration),
+            bool(qos.avoid_ros_namespace_conventions),
+        )
 
     def describe(self) -> str:
         rel = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown", 4: "best_available"}
         dur = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown", 4: "best_available"}
         hist = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
         depth = f"({self.depth})" if self.history == 1 else ""
-        return (f"{rel.get(self.reliability, self.reliability)}/{dur.get(self.durability, self.durability)}/"
-                f"{hist.get(self.history, self.history)}{depth}")
+        return (
+            f"{rel.get(self.reliability, self.reliability)}/{dur.get(self.durability, self.durability)}/"
+            f"{hist.get(self.history, self.history)}{depth}"
+        )
 
 
 def playback_qos(offered: Sequence[QosSpec], depth: int = 1000) -> QosSpec:
@@ -98,8 +117,7 @@ def playback_qos(offered: Sequence[QosSpec], depth: int = 1000) -> QosSpec:
     offered = list(offered)
     reliable = bool(offered) and all(q.reliability == 1 for q in offered)
     latched = bool(offered) and all(q.durability == 1 for q in offered)
-    return QosSpec(history=1, depth=int(depth), reliability=1 if reliable else 2,
-                   durability=1 if latched else 2)
+    return QosSpec(history=1, depth=int(depth), reliability=1 if reliable else 2, durability=1 if latched else 2)
 
 
 # --------------------------------------------------------------------------- message definitions
@@ -109,6 +127,7 @@ _UNKNOWN_TYPE = re.compile(r"Type '([^']+)' is unknown")
 
 def _typestore():
     from rosbags.typesys import Stores, get_typestore
+
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -124,11 +143,13 @@ def decode_cdr(store, raw, msgtype: str, rclpy_types: dict | None = None):
     cls = rclpy_types.get(msgtype) if rclpy_types is not None else None
     if cls is None:
         from rosbags.serde import SerdeError
+
         try:
             return store.deserialize_cdr(raw, msgtype)
         except SerdeError as err:
             try:
                 import importlib
+
                 pkg, _, name = msgtype.split("/")
                 cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
             except (ImportError, AttributeError, ValueError):
@@ -136,6 +157,7 @@ def decode_cdr(store, raw, msgtype: str, rclpy_types: dict | None = None):
         if rclpy_types is not None:
             rclpy_types[msgtype] = cls
     from rclpy.serialization import deserialize_message
+
     return deserialize_message(bytes(raw), cls)
 
 
@@ -160,6 +182,7 @@ def installed_msg_file(msgtype: str) -> Path:
     shares = []
     try:
         from ament_index_python.packages import get_package_share_directory
+
         shares.append(Path(get_package_share_directory(pkg)))
     except (ImportError, LookupError, ValueError):  # PackageNotFoundError is a KeyError
         pass
@@ -170,8 +193,10 @@ def installed_msg_file(msgtype: str) -> Path:
         path = share / kind / f"{name}.msg"
         if path.is_file():
             return path
-    raise BagError(f"message type {msgtype!r}: no {kind}/{name}.msg of package {pkg!r} on the ament index "
-                   f"or in {Path(sys.prefix) / 'share'}")
+    raise BagError(
+        f"message type {msgtype!r}: no {kind}/{name}.msg of package {pkg!r} on the ament index "
+        f"or in {Path(sys.prefix) / 'share'}"
+    )
 
 
 def message_definition(store, msgtype: str) -> tuple[str, str]:
@@ -212,8 +237,9 @@ class BagWriter:
     counts per topic are kept in ``counts``.
     """
 
-    def __init__(self, path: str | os.PathLike, compression: str = "zstd",
-                 custom_data: Mapping[str, str] | None = None):
+    def __init__(
+        self, path: str | os.PathLike, compression: str = "zstd", custom_data: Mapping[str, str] | None = None
+    ):
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
@@ -241,18 +267,20 @@ class BagWriter:
         self._open = True
         return self
 
-    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[QosSpec] = (),
-                  type_hash: str | None = None):
+    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[QosSpec] = (), type_hash: str | None = None):
         """Register a topic (once); returns the connection ``write`` takes. ``type_hash`` is the
         RIHS01 hash the graph reports; it must match the definition that gets stored."""
         if topic in self.connections:
             raise BagError(f"topic {topic}: already in the bag")
         msgdef, rihs01 = message_definition(self._store, msgtype)
         if type_hash and type_hash.startswith("RIHS01_") and type_hash != rihs01:
-            raise BagError(f"topic {topic}: the graph's type hash {type_hash} of {msgtype} differs from "
-                           f"the installed definition's {rihs01}")
-        conn = self._writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01,
-                                           offered_qos_profiles=[q.to_rosbags() for q in offered_qos])
+            raise BagError(
+                f"topic {topic}: the graph's type hash {type_hash} of {msgtype} differs from "
+                f"the installed definition's {rihs01}"
+            )
+        conn = self._writer.add_connection(
+            topic, msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=[q.to_rosbags() for q in offered_qos]
+        )
         self.connections[topic] = conn
         self.counts[topic] = 0
         return conn
@@ -287,8 +315,9 @@ def check_bag(path: str | os.PathLike) -> Path:
     if not p.is_dir():
         raise BagError(f"bag {p}: not a directory (a rosbag2 bag is a folder with metadata.yaml)")
     if not (p / "metadata.yaml").is_file():
-        raise BagError(f"bag {p}: no metadata.yaml (not a rosbag2 bag, or a recording that was killed "
-                       f"before it was finalised)")
+        raise BagError(
+            f"bag {p}: no metadata.yaml (not a rosbag2 bag, or a recording that was killed before it was finalised)"
+        )
     return p
 
 
@@ -321,7 +350,7 @@ class BagSummary:
     start_ns: int
     end_ns: int
     message_count: int
-    compression: str                 # e.g. "zstd (mcap chunks)" or "none"
+    compression: str  # e.g. "zstd (mcap chunks)" or "none"
     chunks: int
     topics: list[TopicSummary]
     size_bytes: int
@@ -344,10 +373,15 @@ def bag_info(path: str | os.PathLike) -> BagSummary:
 
     reader = _open_reader(path)
     try:
-        topics = [TopicSummary(name, info.msgtype or "?", int(info.msgcount),
-                               [QosSpec.from_rosbags(q) for c in info.connections
-                                for q in getattr(c.ext, "offered_qos_profiles", [])])
-                  for name, info in sorted(reader.topics.items())]
+        topics = [
+            TopicSummary(
+                name,
+                info.msgtype or "?",
+                int(info.msgcount),
+                [QosSpec.from_rosbags(q) for c in info.connections for q in getattr(c.ext, "offered_qos_profiles", [])],
+            )
+            for name, info in sorted(reader.topics.items())
+        ]
         count = int(reader.message_count)
         start = int(reader.start_time) if count else 0
         end = int(reader.end_time) - 1 if count else 0  # rosbags' end_time is one past the last message
@@ -372,12 +406,25 @@ def bag_info(path: str | os.PathLike) -> BagSummary:
     else:
         compression = "none"
     size = sum(f.stat().st_size for f in p.iterdir() if f.is_file())
-    return BagSummary(p, int(meta.get("version", 0)), str(meta.get("storage_identifier", "")), files,
-                      start, end, count, compression, chunks, topics, size, dict(meta.get("custom_data") or {}))
+    return BagSummary(
+        p,
+        int(meta.get("version", 0)),
+        str(meta.get("storage_identifier", "")),
+        files,
+        start,
+        end,
+        count,
+        compression,
+        chunks,
+        topics,
+        size,
+        dict(meta.get("custom_data") or {}),
+    )
 
 
 def _mcap_summary(path: Path):
     from mcap.reader import make_reader
+
     with open(path, "rb") as f:
         return make_reader(f).get_summary()
 
@@ -416,13 +463,18 @@ def check_topics(summary: BagSummary, topics: Iterable[str]) -> list[str]:
     have = {t.name for t in summary.topics}
     unknown = [t for t in topics if t not in have]
     if unknown:
-        raise BagError(f"topics: {', '.join(unknown)} not in bag {summary.path}; "
-                       f"it has {', '.join(sorted(have)) or 'no topics'}")
+        raise BagError(
+            f"topics: {', '.join(unknown)} not in bag {summary.path}; it has {', '.join(sorted(have)) or 'no topics'}"
+        )
     return topics
 
 
-def read_messages(path: str | os.PathLike, topics: Iterable[str] | None = None,
-                  start_ns: int | None = None, stop_ns: int | None = None) -> Iterator[tuple[str, int, bytes]]:
+def read_messages(
+    path: str | os.PathLike,
+    topics: Iterable[str] | None = None,
+    start_ns: int | None = None,
+    stop_ns: int | None = None,
+) -> Iterator[tuple[str, int, bytes]]:
     """(topic, log time ns, serialized bytes) in log-time order, via rosbags' Reader."""
     reader = _open_reader(path)
     try:

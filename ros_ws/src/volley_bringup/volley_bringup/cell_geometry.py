@@ -15,6 +15,7 @@ The table frame is MuJoCo's world frame (the surface is the world x-y plane, see
 volley_description.mjcf), so points here can be drawn straight into a MuJoCo scene.
 There is no tf in this project: everything is expressed in `table` directly.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,6 +42,7 @@ class GeometryInputError(ValueError):
 @dataclass(frozen=True)
 class Box:
     """An axis-aligned (in its own yaw) box in the table frame."""
+
     name: str
     center: tuple[float, float, float]
     half_size: tuple[float, float, float]
@@ -77,26 +79,42 @@ class CellGeometry:
     def static_boxes(self) -> list[Box]:
         """Every box geom of MuJoCo's world body: the surface, the four boards, the net."""
         import mujoco
+
         m = self.cell.model
         out = []
         for g in range(m.ngeom):
             if m.geom_bodyid[g] != 0 or m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
                 continue
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom_{g}"
-            out.append(Box(name, tuple(float(v) for v in m.geom_pos[g]), tuple(float(v) for v in m.geom_size[g]),
-                           0.0, tuple(float(v) for v in m.geom_rgba[g])))
+            out.append(
+                Box(
+                    name,
+                    tuple(float(v) for v in m.geom_pos[g]),
+                    tuple(float(v) for v in m.geom_size[g]),
+                    0.0,
+                    tuple(float(v) for v in m.geom_rgba[g]),
+                )
+            )
         return out
 
     def mounts(self) -> list[Disc]:
         """The arm mounts (cylinders at the base origins)."""
         import mujoco
+
         m = self.cell.model
         out = []
         for r in ROBOTS:
             g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{r}_mount")
             pos, _ = self.bases[r]
-            out.append(Disc(f"{r}_mount", tuple(float(v) for v in pos), float(m.geom_size[g][0]),
-                            float(m.geom_size[g][1]), tuple(float(v) for v in m.geom_rgba[g])))
+            out.append(
+                Disc(
+                    f"{r}_mount",
+                    tuple(float(v) for v in pos),
+                    float(m.geom_size[g][0]),
+                    float(m.geom_size[g][1]),
+                    tuple(float(v) for v in m.geom_rgba[g]),
+                )
+            )
         return out
 
     # --- frames -----------------------------------------------------------------------------
@@ -125,8 +143,9 @@ class CellGeometry:
         names = list(names)
         positions = list(positions)
         if sorted(names) != sorted(expected):
-            raise GeometryInputError("name" if field == "position" else "joint_names",
-                                     f"expected {expected}, got {names}")
+            raise GeometryInputError(
+                "name" if field == "position" else "joint_names", f"expected {expected}, got {names}"
+            )
         if len(positions) != len(names):
             raise GeometryInputError(field, f"{len(positions)} values for {len(names)} joints")
         q = np.array([positions[names.index(n)] for n in expected], float)
@@ -148,8 +167,13 @@ class CellGeometry:
         """The flat paddle: centred on the paddle point, along link 3 (angle phi)."""
         x, y, phi = self.kin.forward(np.asarray(q, float))
         c = self.to_table(robot, [(x, y)])[0]
-        return Box(f"{robot}_paddle", tuple(float(v) for v in c), self.paddle_half_size,
-                   self.yaw_to_table(robot, phi), (0.1, 0.1, 0.1, 1.0))
+        return Box(
+            f"{robot}_paddle",
+            tuple(float(v) for v in c),
+            self.paddle_half_size,
+            self.yaw_to_table(robot, phi),
+            (0.1, 0.1, 0.1, 1.0),
+        )
 
     def paddle_path(self, robot: str, joint_positions) -> np.ndarray:
         """(N, 3) paddle centres in the table frame for joint positions (N, 3)."""
@@ -176,8 +200,13 @@ class CellGeometry:
         return ts, self.paddle_path(robot, np.array(qs))
 
     def puck(self, x: float, y: float) -> Disc:
-        return Disc("puck", (float(x), float(y), self.surface_z), self.puck_radius, self.puck_half_height,
-                    (0.05, 0.05, 0.05, 1.0))
+        return Disc(
+            "puck",
+            (float(x), float(y), self.surface_z),
+            self.puck_radius,
+            self.puck_half_height,
+            (0.05, 0.05, 0.05, 1.0),
+        )
 
 
 def decimate(points: np.ndarray, max_points: int) -> np.ndarray:
@@ -193,6 +222,7 @@ def decimate(points: np.ndarray, max_points: int) -> np.ndarray:
 class HeldPath:
     """A path to draw from ``start_ns`` (its message's stamp, sim time) until ``end_ns``
     (its last point's time, when known) plus a linger; replaced by the next message."""
+
     points: np.ndarray
     start_ns: int
     end_ns: int | None

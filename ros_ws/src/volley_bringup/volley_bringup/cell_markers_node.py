@@ -23,6 +23,7 @@ volley_description (volley_bringup.cell_geometry); this node only adapts message
 several pucks (``pucks:=[puck, puck2]``) each is a disc in namespace ``puck`` with id = its
 index in ``pucks`` and the sim's colour for that index.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -45,10 +46,26 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from volley_description import ROBOTS, load_cell, validate_pucks
 from volley_description.mjcf import puck_rgba
-from volley_common.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node,
-                                        stamp_ns)
+from volley_common.node_runtime import (
+    ThrottledWarnings,
+    declare_read_only,
+    float_range,
+    quiet_at_shutdown,
+    run_node,
+    stamp_ns,
+)
 
-from .cell_geometry import FRAME, ROBOT_RGBA, Box, CellGeometry, Disc, GeometryInputError, HeldPath, decimate, path_end_ns
+from .cell_geometry import (
+    FRAME,
+    ROBOT_RGBA,
+    Box,
+    CellGeometry,
+    Disc,
+    GeometryInputError,
+    HeldPath,
+    decimate,
+    path_end_ns,
+)
 
 STATIC_NAMESPACES = ("table", "boards", "net", "mounts")
 DYNAMIC_NAMESPACES = ("arms", "joints", "paddles", "puck", "predicted_path", "planned_path")
@@ -65,7 +82,7 @@ def _rgba(c) -> ColorRGBA:
 
 class CellMarkersNode(Node):
     def __init__(self, **node_options):
-        super().__init__("cell_markers", **node_options)   # node_options: cli_args etc. (container, volley docs)
+        super().__init__("cell_markers", **node_options)  # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         for r in p["robots"]:
             if r not in ROBOTS:
@@ -84,7 +101,7 @@ class CellMarkersNode(Node):
         self.next_pub_ns: int | None = None
         self.next_diag_ns = 0
         self.last_truth_ns: int | None = None
-        self.puck_xy: dict[str, tuple[float, float]] = {}   # puck name -> latest (x, y)
+        self.puck_xy: dict[str, tuple[float, float]] = {}  # puck name -> latest (x, y)
         self.joint_msgs: dict[str, JointState] = {}
         self.q: dict[str, tuple[np.ndarray, int]] = {}
         self.predictions: dict[str, HeldPath] = {}
@@ -95,8 +112,9 @@ class CellMarkersNode(Node):
         self.rejected: Counter = Counter()
         self._warn = ThrottledWarnings(self.get_logger(), float(p["warn_throttle"]))
 
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
         self.pub = self.create_publisher(MarkerArray, "/cell/markers", latched)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
@@ -104,34 +122,50 @@ class CellMarkersNode(Node):
             self.create_subscription(Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_truth(n, m), reliable)
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         for r in self.robots:
-            self.create_subscription(JointState, f"/{r}/joint_states",
-                                     lambda m, r=r: self.joint_msgs.__setitem__(r, m), latest)
+            self.create_subscription(
+                JointState, f"/{r}/joint_states", lambda m, r=r: self.joint_msgs.__setitem__(r, m), latest
+            )
             self.create_subscription(Path, f"/{r}/puck_prediction", lambda m, r=r: self._on_prediction(r, m), reliable)
-            self.create_subscription(JointTrajectory, f"/{r}/joint_trajectory",
-                                     lambda m, r=r: self._on_trajectory(r, m), reliable)
+            self.create_subscription(
+                JointTrajectory, f"/{r}/joint_trajectory", lambda m, r=r: self._on_trajectory(r, m), reliable
+            )
         self.static_array = self._static_markers()
         self._publish_static()
         # Wall clock: static markers keep coming while the sim is paused or not started.
         self.create_timer(p["static_period"], self._publish_static, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"cell markers on /cell/markers (frame '{FRAME}'): dynamic at {p['rate']:g} Hz of sim time, "
-            f"static every {p['static_period']:g} s, robots {list(self.robots)}")
+            f"static every {p['static_period']:g} s, robots {list(self.robots)}"
+        )
 
     def _declare_parameters(self) -> dict:
         def fr(lo, hi):
             return dict(floating_point_range=float_range(lo, hi))
+
         specs = {
             "rate": (30.0, "dynamic markers per second of sim time (on the ground-truth stamps)", fr(1.0, 1000.0)),
             "static_period": (1.0, "wall seconds between re-publications of the static markers", fr(0.05, 3600.0)),
             "robots": (list(ROBOTS), "arms to draw (joint states, predictions, plans)", {}),
-            "pucks": (["puck"], "pucks to draw (/sim/<name>/ground_truth); the first one's stamps drive the rate",
-                      {"additional_constraints": "non-empty, unique, each matching [a-z][a-z0-9_]*"}),
-            "max_path_points": (200, "predicted/planned paths are thinned to at most this many points",
-                                dict(integer_range=[IntegerRange(from_value=2, to_value=100000, step=1)])),
-            "plan_linger": (0.5, "keep drawing a planned path this long (s sim time) after its last point",
-                            fr(0.0, 600.0)),
-            "prediction_horizon": (2.0, "draw a predicted path whose poses carry no times this long (s sim time)",
-                                   fr(0.01, 600.0)),
+            "pucks": (
+                ["puck"],
+                "pucks to draw (/sim/<name>/ground_truth); the first one's stamps drive the rate",
+                {"additional_constraints": "non-empty, unique, each matching [a-z][a-z0-9_]*"},
+            ),
+            "max_path_points": (
+                200,
+                "predicted/planned paths are thinned to at most this many points",
+                dict(integer_range=[IntegerRange(from_value=2, to_value=100000, step=1)]),
+            ),
+            "plan_linger": (
+                0.5,
+                "keep drawing a planned path this long (s sim time) after its last point",
+                fr(0.0, 600.0),
+            ),
+            "prediction_horizon": (
+                2.0,
+                "draw a predicted path whose poses carry no times this long (s sim time)",
+                fr(0.01, 600.0),
+            ),
             "line_width": (0.01, "width of the path line strips, m", fr(0.001, 0.2)),
             "warn_throttle": (1.0, "wall seconds between repeated warnings about the same field", fr(0.0, 60.0)),
             "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
@@ -181,7 +215,9 @@ class CellMarkersNode(Node):
             pts, stamps = [], []
             for i, ps in enumerate(msg.poses):
                 if ps.header.frame_id not in ("", FRAME):
-                    raise GeometryInputError(f"poses[{i}].header.frame_id", f"{ps.header.frame_id!r}, expected {FRAME!r}")
+                    raise GeometryInputError(
+                        f"poses[{i}].header.frame_id", f"{ps.header.frame_id!r}, expected {FRAME!r}"
+                    )
                 q = ps.pose.position
                 if not all(math.isfinite(v) for v in (q.x, q.y, q.z)):
                     raise GeometryInputError(f"poses[{i}].pose.position", "contains NaN or inf")
@@ -191,7 +227,9 @@ class CellMarkersNode(Node):
             self._reject(topic, err)
             return
         start = stamp_ns(msg.header.stamp)
-        self.predictions[robot] = HeldPath(np.array(pts).reshape(-1, 3), start, path_end_ns(start, stamps, self.horizon_ns))
+        self.predictions[robot] = HeldPath(
+            np.array(pts).reshape(-1, 3), start, path_end_ns(start, stamps, self.horizon_ns)
+        )
 
     @quiet_at_shutdown
     def _on_trajectory(self, robot: str, msg: JointTrajectory) -> None:
@@ -240,7 +278,9 @@ class CellMarkersNode(Node):
         m.color = _rgba(d.rgba)
         return m
 
-    def _line(self, ns: str, mid: int, pts, width: float, rgba, stamp_ns: int, mtype: int = Marker.LINE_STRIP) -> Marker:
+    def _line(
+        self, ns: str, mid: int, pts, width: float, rgba, stamp_ns: int, mtype: int = Marker.LINE_STRIP
+    ) -> Marker:
         m = self._marker(ns, mid, mtype, stamp_ns)
         m.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in pts]
         m.scale.x = width
@@ -282,15 +322,21 @@ class CellMarkersNode(Node):
                 q, tq = state
                 pts = g.arm_points(r, q)
                 arr.markers.append(self._line("arms", rid, pts, 2 * g.link_radius[0], ROBOT_RGBA[r], tq))
-                arr.markers.append(self._line("joints", rid, pts[:3], 2.4 * g.link_radius[0], (0.25, 0.25, 0.25, 1.0),
-                                              tq, Marker.SPHERE_LIST))
+                arr.markers.append(
+                    self._line(
+                        "joints", rid, pts[:3], 2.4 * g.link_radius[0], (0.25, 0.25, 0.25, 1.0), tq, Marker.SPHERE_LIST
+                    )
+                )
                 arr.markers.append(self._box("paddles", rid, g.paddle_box(r, q), tq))
-            for ns, held, rgba in (("predicted_path", self.predictions.get(r), (0.1, 0.7, 0.2, 1.0)),
-                                   ("planned_path", self.plans.get(r), (*ROBOT_RGBA[r][:3], 0.6))):
+            for ns, held, rgba in (
+                ("predicted_path", self.predictions.get(r), (0.1, 0.7, 0.2, 1.0)),
+                ("planned_path", self.plans.get(r), (*ROBOT_RGBA[r][:3], 0.6)),
+            ):
                 key = (ns, rid)
                 if held is not None and held.visible(t_ns, self.linger_ns) and len(held.points) >= 2:
-                    arr.markers.append(self._line(ns, rid, decimate(held.points, self.max_points), self.line_width,
-                                                  rgba, t_ns))
+                    arr.markers.append(
+                        self._line(ns, rid, decimate(held.points, self.max_points), self.line_width, rgba, t_ns)
+                    )
                     self.shown.add(key)
                 elif key in self.shown:
                     m = self._marker(ns, rid, Marker.LINE_STRIP, t_ns)
@@ -299,7 +345,7 @@ class CellMarkersNode(Node):
                     self.shown.discard(key)
         for i, n in enumerate(self.pucks):
             if n in self.puck_xy:
-                disc = g.puck(*self.puck_xy[n])   # the first puck keeps cell_geometry's colour
+                disc = g.puck(*self.puck_xy[n])  # the first puck keeps cell_geometry's colour
                 if i > 0:
                     disc = dataclasses.replace(disc, rgba=puck_rgba(i))
                 arr.markers.append(self._disc("puck", i, disc, t_ns))
@@ -316,10 +362,13 @@ class CellMarkersNode(Node):
         return v
 
     def diagnostics(self) -> DiagnosticArray:
-        st = DiagnosticStatus(level=DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
-                              name="cell_markers", hardware_id="volley_cell",
-                              message="counters since start" + (" (rejected input present)" if self.rejected else ""),
-                              values=[KeyValue(key=k, value=str(n)) for k, n in self.counter_values().items()])
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
+            name="cell_markers",
+            hardware_id="volley_cell",
+            message="counters since start" + (" (rejected input present)" if self.rejected else ""),
+            values=[KeyValue(key=k, value=str(n)) for k, n in self.counter_values().items()],
+        )
         arr = DiagnosticArray(status=[st])
         if self.last_truth_ns is not None:
             _set_stamp(arr.header.stamp, self.last_truth_ns)
@@ -330,8 +379,10 @@ class CellMarkersNode(Node):
 
     def summary(self) -> str:
         t = (self.last_truth_ns or 0) / 1e9
-        return (f"summary: {self.published} marker arrays up to t={t:.3f} s sim time, "
-                f"{self.static_published} static, rejected={dict(self.rejected) or 0}")
+        return (
+            f"summary: {self.published} marker arrays up to t={t:.3f} s sim time, "
+            f"{self.static_published} static, rejected={dict(self.rejected) or 0}"
+        )
 
 
 def main(args=None) -> int:

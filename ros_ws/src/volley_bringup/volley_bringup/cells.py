@@ -8,6 +8,7 @@ the same parameters.
 
 Parameter files live in ``share/volley_bringup/config`` (found through the ament index).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -33,8 +34,10 @@ PUCKS = {"default": ("puck",), "human": ("puck",), "rally": ("puck",), "juggle":
 #: Left sends both pucks right on a low parabola, right sends them back on a high one, so the
 #: orbits do not cross between the hit regions; the flight-time bands keep the cycle's period
 #: (and so the phase between the pucks) nearly constant.
-JUGGLE_ORBITS = {"left": {"apex_min": 0.55, "apex_max": 0.85, "flight_time": [1.0, 1.6]},
-                 "right": {"apex_min": 0.95, "apex_max": 1.3, "flight_time": [1.3, 1.9]}}
+JUGGLE_ORBITS = {
+    "left": {"apex_min": 0.55, "apex_max": 0.85, "flight_time": [1.0, 1.6]},
+    "right": {"apex_min": 0.95, "apex_max": 1.3, "flight_time": [1.3, 1.9]},
+}
 #: no update of a juggling hit in its last 130 ms: the planner's compute budget there is
 #: 80 ms, so a later update could start only at the hit (never certified) and stop instead
 JUGGLE_FREEZE_LEAD = 0.13
@@ -81,7 +84,7 @@ def config_dir() -> Path:
         return Path(__file__).resolve().parents[1] / "config"
     try:
         return Path(get_package_share_directory(PACKAGE)) / "config"
-    except (PackageNotFoundError, ValueError, OSError):   # OSError: no AMENT_PREFIX_PATH
+    except (PackageNotFoundError, ValueError, OSError):  # OSError: no AMENT_PREFIX_PATH
         return Path(__file__).resolve().parents[1] / "config"
 
 
@@ -105,8 +108,15 @@ def sim_node(sync: str = "lockstep") -> NodeSpec:
     )
 
 
-def cell_node(package: str, executable: str, name: str, namespace: str = "", params_file: str | None = None,
-              parameters: Mapping[str, object] | None = None, required: bool = False) -> NodeSpec:
+def cell_node(
+    package: str,
+    executable: str,
+    name: str,
+    namespace: str = "",
+    params_file: str | None = None,
+    parameters: Mapping[str, object] | None = None,
+    required: bool = False,
+) -> NodeSpec:
     """Any node other than the sim: cell_common.yaml (use_sim_time: true) first, then the
     node's own file from config/, then explicit parameters."""
     files = [config_file("cell_common.yaml")] + ([config_file(params_file)] if params_file else [])
@@ -115,12 +125,15 @@ def cell_node(package: str, executable: str, name: str, namespace: str = "", par
 
 def controller_nodes(robots=ROBOTS) -> list[NodeSpec]:
     """One CT+PD controller per robot, in the robot's namespace (/left, /right)."""
-    return [cell_node("volley_control", "ct_pd_controller", "ct_pd_controller", robot, "ct_pd_controller.yaml")
-            for robot in robots]
+    return [
+        cell_node("volley_control", "ct_pd_controller", "ct_pd_controller", robot, "ct_pd_controller.yaml")
+        for robot in robots
+    ]
 
 
-def cell_nodes(scenario: str = "default", sync: str = "lockstep",
-               overrides: Mapping[str, Mapping[str, object]] | None = None) -> list[NodeSpec]:
+def cell_nodes(
+    scenario: str = "default", sync: str = "lockstep", overrides: Mapping[str, Mapping[str, object]] | None = None
+) -> list[NodeSpec]:
     """Every node of the cell for ``scenario``; ``overrides`` maps a node label (``air_table_sim``,
     ``left/ct_pd_controller``) to parameters that win over the files."""
     if scenario not in SCENARIOS:
@@ -135,21 +148,33 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
     players = PLAYERS[scenario]
     if players:
         for puck in pucks:
-            nodes.append(cell_node("volley_perception", "mocap_tracker", "mocap_tracker", _puck_ns("", puck),
-                                   "mocap_tracker.yaml", _puck_param(puck)))
+            nodes.append(
+                cell_node(
+                    "volley_perception",
+                    "mocap_tracker",
+                    "mocap_tracker",
+                    _puck_ns("", puck),
+                    "mocap_tracker.yaml",
+                    _puck_param(puck),
+                )
+            )
         mode = "human" if scenario == "human" else "cooperative"
         for robot in players:
             for puck in pucks:
                 params = {"mode": mode, **_puck_param(puck)}
                 if scenario == "juggle":
-                    params.update({**JUGGLE_ORBITS[robot], **JUGGLE_DATABASE}, hit_spacing=JUGGLE_HIT_SPACING,
-                                  max_wrist_distance=JUGGLE_MAX_WRIST_DISTANCE,
-                                  opponent_spacing=JUGGLE_OPPONENT_SPACING,
-                                  motion_database="juggle",
-                                  freeze_lead=JUGGLE_FREEZE_LEAD,
-                                  avoid_pucks=[o for o in pucks if o != puck])
-                node = cell_node("volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck),
-                                 "hit_strategy.yaml", params)
+                    params.update(
+                        {**JUGGLE_ORBITS[robot], **JUGGLE_DATABASE},
+                        hit_spacing=JUGGLE_HIT_SPACING,
+                        max_wrist_distance=JUGGLE_MAX_WRIST_DISTANCE,
+                        opponent_spacing=JUGGLE_OPPONENT_SPACING,
+                        motion_database="juggle",
+                        freeze_lead=JUGGLE_FREEZE_LEAD,
+                        avoid_pucks=[o for o in pucks if o != puck],
+                    )
+                node = cell_node(
+                    "volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck), "hit_strategy.yaml", params
+                )
                 if puck != "puck":
                     # /<robot>/<puck>/hit_strategy: its prediction and its requests stay in its
                     # namespace (the robot's one planner listens to /<robot>/<puck>/hit_request,
@@ -165,11 +190,23 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                 # processes) runs lockstep at ~0.2x real time; the orbits' hits are planned 0.5-1.3 s
                 # ahead, so Algorithm 1 may take 80 ms of sim time (their motions are near the
                 # torque limit: the certificate refines many intervals); a request topic per puck
-                planner.update(motion_database="juggle", max_real_time_factor=0.25 if sync == "lockstep" else 1.0,
-                               compute_budget=0.08, pucks=list(PUCKS[scenario]),
-                               return_duration_scales=JUGGLE_RETURN_SCALES)
-            nodes.append(cell_node("volley_planner", "deformation_planner", "deformation_planner", robot,
-                                   "deformation_planner.yaml", planner))
+                planner.update(
+                    motion_database="juggle",
+                    max_real_time_factor=0.25 if sync == "lockstep" else 1.0,
+                    compute_budget=0.08,
+                    pucks=list(PUCKS[scenario]),
+                    return_duration_scales=JUGGLE_RETURN_SCALES,
+                )
+            nodes.append(
+                cell_node(
+                    "volley_planner",
+                    "deformation_planner",
+                    "deformation_planner",
+                    robot,
+                    "deformation_planner.yaml",
+                    planner,
+                )
+            )
         # human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight
         # to land beyond the net); rally: one throw per rally, at alternating robots.
         # The first throw at 2 s of sim time: DDS discovery between planner and controller
@@ -182,26 +219,55 @@ def cell_nodes(scenario: str = "default", sync: str = "lockstep",
                 # a lost puck (one that touched the bottom board: the referee's landing, which
                 # ends its rally) is thrown in again 0.3 s later
                 target, first = JUGGLE_FIRST_THROWS[puck]
-                thrower = {"target": target, "mode": "per_rally", "rally_timeout": 120.0, "rest_speed": 0.3,
-                           "lost_below_y": 0.04, "avoid_pucks": [o for o in pucks if o != puck],
-                           "turn_band": JUGGLE_TURN_BAND, "turn_band_start": JUGGLE_TURN_BAND_START,
-                           "first_throw_at": first, "seed": i, **JUGGLE_THROW_TARGETS.get(puck, {}),
-                           **_puck_param(puck)}
-            else:   # rally: the next throw 0.3 s after the puck touched the bottom board (rally over)
-                thrower = {"target": "alternate", "mode": "per_rally", "rally_timeout": 120.0, "first_throw_at": 2.0,
-                           "lost_below_y": 0.04}
-            nodes.append(cell_node("volley_sim", "puck_thrower", "puck_thrower", _puck_ns("", puck),
-                                   "puck_thrower.yaml", thrower))
-        nodes.append(cell_node("volley_sim", "referee", "referee", params_file="referee.yaml",
-                               parameters={} if pucks == ("puck",) else {"pucks": list(pucks)}))
+                thrower = {
+                    "target": target,
+                    "mode": "per_rally",
+                    "rally_timeout": 120.0,
+                    "rest_speed": 0.3,
+                    "lost_below_y": 0.04,
+                    "avoid_pucks": [o for o in pucks if o != puck],
+                    "turn_band": JUGGLE_TURN_BAND,
+                    "turn_band_start": JUGGLE_TURN_BAND_START,
+                    "first_throw_at": first,
+                    "seed": i,
+                    **JUGGLE_THROW_TARGETS.get(puck, {}),
+                    **_puck_param(puck),
+                }
+            else:  # rally: the next throw 0.3 s after the puck touched the bottom board (rally over)
+                thrower = {
+                    "target": "alternate",
+                    "mode": "per_rally",
+                    "rally_timeout": 120.0,
+                    "first_throw_at": 2.0,
+                    "lost_below_y": 0.04,
+                }
+            nodes.append(
+                cell_node(
+                    "volley_sim", "puck_thrower", "puck_thrower", _puck_ns("", puck), "puck_thrower.yaml", thrower
+                )
+            )
+        nodes.append(
+            cell_node(
+                "volley_sim",
+                "referee",
+                "referee",
+                params_file="referee.yaml",
+                parameters={} if pucks == ("puck",) else {"pucks": list(pucks)},
+            )
+        )
     return _apply_overrides(nodes, overrides or {})
 
 
 def markers_node(scenario: str = "default") -> NodeSpec:
     """The cell_markers node for ``scenario``'s pucks (``volley demo`` adds it to the cell)."""
     pucks = PUCKS[scenario]
-    return cell_node("volley_bringup", "cell_markers", "cell_markers", params_file="cell_markers.yaml",
-                     parameters={} if pucks == ("puck",) else {"pucks": list(pucks)})
+    return cell_node(
+        "volley_bringup",
+        "cell_markers",
+        "cell_markers",
+        params_file="cell_markers.yaml",
+        parameters={} if pucks == ("puck",) else {"pucks": list(pucks)},
+    )
 
 
 def _puck_ns(namespace: str, puck: str) -> str:

@@ -5,6 +5,7 @@ the pip environment where ros2cli and launch are not installable (DESIGN.md §2)
     volley launch cell --duration 10 --sync lockstep --domain-id 42
     volley demo
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,8 +16,15 @@ import sys
 import time
 
 from . import bag_cli, cells, container, node_docs, render, report
-from .orchestration import (ExecutableNotFound, NodeSpec, ProcessGroup, WaitReason, allocate_domain_id,
-                            format_exit_table, resolve_executable)
+from .orchestration import (
+    ExecutableNotFound,
+    NodeSpec,
+    ProcessGroup,
+    WaitReason,
+    allocate_domain_id,
+    format_exit_table,
+    resolve_executable,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C outside the places that handle it: quiet exit
         print("volley: interrupted", file=sys.stderr)
         return 130
-    except (ExecutableNotFound, ValueError, OSError) as err:   # OSError: files (missing, permissions)
+    except (ExecutableNotFound, ValueError, OSError) as err:  # OSError: files (missing, permissions)
         print(f"volley {args.command}: {err}", file=sys.stderr)
         return 1
 
@@ -48,61 +56,92 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="volley",
         description="Run, launch and demo the volley cell without ros2cli/launch (DESIGN.md §2). "
-                    "Every node is a separate OS process resolved through the ament index.",
+        "Every node is a separate OS process resolved through the ament index.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     run = sub.add_parser(
-        "run", help="run one executable of a package, like `ros2 run`",
+        "run",
+        help="run one executable of a package, like `ros2 run`",
         description="Resolve <prefix>/lib/PACKAGE/EXECUTABLE through the ament index, as `ros2 run` does, "
-                    "and exec it with the remaining arguments, e.g. "
-                    "`volley run volley_sim air_table_sim --ros-args -p sync_mode:=realtime`.",
+        "and exec it with the remaining arguments, e.g. "
+        "`volley run volley_sim air_table_sim --ros-args -p sync_mode:=realtime`.",
     )
-    run.add_argument("--prefix", default="",
-                     help="command to put in front of the executable, split like a shell does "
-                          "(e.g. 'gdb -ex run --args'), as `ros2 run --prefix`")
+    run.add_argument(
+        "--prefix",
+        default="",
+        help="command to put in front of the executable, split like a shell does "
+        "(e.g. 'gdb -ex run --args'), as `ros2 run --prefix`",
+    )
     run.add_argument("package", help="package name, e.g. volley_sim")
     run.add_argument("executable", help="executable of that package, e.g. air_table_sim")
     run.add_argument("argv", nargs=argparse.REMAINDER, help="arguments passed through, e.g. --ros-args -p k:=v")
     run.set_defaults(func=cmd_run)
 
     launch = sub.add_parser(
-        "launch", help="start the whole cell, like `ros2 launch volley_bringup cell.launch.py`",
+        "launch",
+        help="start the whole cell, like `ros2 launch volley_bringup cell.launch.py`",
         description="Start every node of the cell (volley_bringup.cells.cell_nodes) as its own process with "
-                    "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, echo their logs prefixed with [node], and stop "
-                    "them (SIGINT, then SIGTERM, then SIGKILL) on Ctrl-C, after --duration, or when a required "
-                    "node exits. Exit code 0 only if every node ended cleanly.",
+        "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, echo their logs prefixed with [node], and stop "
+        "them (SIGINT, then SIGTERM, then SIGKILL) on Ctrl-C, after --duration, or when a required "
+        "node exits. Exit code 0 only if every node ended cleanly.",
     )
     launch.add_argument("what", choices=["cell"], help="what to launch (only the cell so far)")
-    launch.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="stop after S wall seconds (default: until Ctrl-C or the sim exits)")
+    launch.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after S wall seconds (default: until Ctrl-C or the sim exits)",
+    )
     _add_cell_arguments(launch)
     launch.add_argument("--log-file", default=None, metavar="PATH", help="also append every prefixed log line here")
     _add_compose_argument(launch)
     launch.set_defaults(func=cmd_launch)
 
     demo = sub.add_parser(
-        "demo", help="a recorded lockstep run of a scenario, then what happened and a report (make demo)",
+        "demo",
+        help="a recorded lockstep run of a scenario, then what happened and a report (make demo)",
         description="Run a scenario in lockstep until the simulator reaches --sim-time seconds of sim time, "
-                    "record every topic to a rosbag2 MCAP bag, print what happened (throws, returns, hits, "
-                    "rally length, hit errors, torque check, planner compute times, real-time factor) and write "
-                    "the report of the bag (volley report).",
+        "record every topic to a rosbag2 MCAP bag, print what happened (throws, returns, hits, "
+        "rally length, hit errors, torque check, planner compute times, real-time factor) and write "
+        "the report of the bag (volley report).",
     )
-    demo.add_argument("--scenario", choices=[k for k in cells.SCENARIOS if k != "default"], default="human",
-                      help="which scenario (default human)")
+    demo.add_argument(
+        "--scenario",
+        choices=[k for k in cells.SCENARIOS if k != "default"],
+        default="human",
+        help="which scenario (default human)",
+    )
     demo.add_argument("--sim-time", type=float, default=20.0, metavar="S", help="sim seconds to run (default 20)")
-    demo.add_argument("--bag", default=None, metavar="DIR",
-                      help="bag directory to write (default bags/demo_<scenario>; replaced if it exists)")
+    demo.add_argument(
+        "--bag",
+        default=None,
+        metavar="DIR",
+        help="bag directory to write (default bags/demo_<scenario>; replaced if it exists)",
+    )
     demo.add_argument("--no-record", action="store_true", help="do not record a bag (and so no report)")
-    demo.add_argument("-x", "--exclude", nargs="+", default=[], metavar="PATTERN",
-                      help="fnmatch patterns of topics not to record, e.g. '/*/reference' (keeps a bag small)")
+    demo.add_argument(
+        "-x",
+        "--exclude",
+        nargs="+",
+        default=[],
+        metavar="PATTERN",
+        help="fnmatch patterns of topics not to record, e.g. '/*/reference' (keeps a bag small)",
+    )
     _add_clock_period_argument(demo)
     _add_realtime_arguments(demo)
     _add_compose_argument(demo)
-    demo.add_argument("--timeout", type=float, default=900.0, metavar="S",
-                      help="give up after S wall seconds (default 900)")
-    demo.add_argument("--domain-id", type=int, default=None, metavar="N",
-                      help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one)")
+    demo.add_argument(
+        "--timeout", type=float, default=900.0, metavar="S", help="give up after S wall seconds (default 900)"
+    )
+    demo.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="N",
+        help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one)",
+    )
     demo.set_defaults(func=cmd_demo)
 
     for module in (bag_cli, node_docs, render, report):
@@ -148,43 +187,80 @@ def cpu_list(text: str) -> list[int]:
 
 
 def _add_realtime_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--realtime-priority", type=int, default=0, choices=range(0, 100), metavar="N",
-                        help="SCHED_FIFO priority N (ros2_control uses 50) and locked memory for the sim and the "
-                             "controllers; 0 (default) leaves the scheduler alone. Refused: a warning, the cell runs")
-    parser.add_argument("--cpu-affinity", type=cpu_list, default=None, metavar="CPUS",
-                        help="pin the sim and the controllers to these CPUs, e.g. 1 or 0,1")
+    parser.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        choices=range(0, 100),
+        metavar="N",
+        help="SCHED_FIFO priority N (ros2_control uses 50) and locked memory for the sim and the "
+        "controllers; 0 (default) leaves the scheduler alone. Refused: a warning, the cell runs",
+    )
+    parser.add_argument(
+        "--cpu-affinity",
+        type=cpu_list,
+        default=None,
+        metavar="CPUS",
+        help="pin the sim and the controllers to these CPUs, e.g. 1 or 0,1",
+    )
 
 
 def _add_clock_period_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--clock-period", type=clock_period, default=None, metavar="S",
-                        help="publish /clock every S s of sim time (the sim's clock_period, default 0.01); "
-                             "nodes that need finer time read the stamps of the data they act on")
+    parser.add_argument(
+        "--clock-period",
+        type=clock_period,
+        default=None,
+        metavar="S",
+        help="publish /clock every S s of sim time (the sim's clock_period, default 0.01); "
+        "nodes that need finer time read the stamps of the data they act on",
+    )
 
 
 def _node_output(group: ProcessGroup, spec: NodeSpec) -> list[str]:
     """The log lines of ``spec``'s node: its process's, or its own lines of its container's."""
     if spec.label in group.names:
         return group.output(spec.label)
-    return [line for name in group.names if name.startswith(container.PREFIX) for line in group.output(name)
-            if f"[{spec.fully_qualified_name}]" in line]
+    return [
+        line
+        for name in group.names
+        if name.startswith(container.PREFIX)
+        for line in group.output(name)
+        if f"[{spec.fully_qualified_name}]" in line
+    ]
 
 
 def _add_compose_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--compose", action="store_true",
-                        help="run the light nodes (trackers, strategies, throwers, referee, markers) in "
-                             "component_container processes, one per puck with two pucks, instead of one "
-                             "process each (faster on few cores)")
+    parser.add_argument(
+        "--compose",
+        action="store_true",
+        help="run the light nodes (trackers, strategies, throwers, referee, markers) in "
+        "component_container processes, one per puck with two pucks, instead of one "
+        "process each (faster on few cores)",
+    )
 
 
 def _add_cell_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--sync", choices=cells.SYNC_MODES, default="lockstep",
-                        help="sim sync_mode: lockstep (deterministic, as fast as possible) or realtime")
+    parser.add_argument(
+        "--sync",
+        choices=cells.SYNC_MODES,
+        default="lockstep",
+        help="sim sync_mode: lockstep (deterministic, as fast as possible) or realtime",
+    )
     _add_clock_period_argument(parser)
     _add_realtime_arguments(parser)
-    parser.add_argument("--scenario", choices=list(cells.SCENARIOS), default="default",
-                        help="which cell graph: " + "; ".join(f"{k}: {v}" for k, v in cells.SCENARIOS.items()))
-    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
-                        help="ROS_DOMAIN_ID of every node (default: $ROS_DOMAIN_ID; one must be given)")
+    parser.add_argument(
+        "--scenario",
+        choices=list(cells.SCENARIOS),
+        default="default",
+        help="which cell graph: " + "; ".join(f"{k}: {v}" for k, v in cells.SCENARIOS.items()),
+    )
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="N",
+        help="ROS_DOMAIN_ID of every node (default: $ROS_DOMAIN_ID; one must be given)",
+    )
 
 
 # --------------------------------------------------------------------------- run
@@ -239,13 +315,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
             shutil.rmtree(bag)
         bag.parent.mkdir(parents=True, exist_ok=True)
         # sim time as the bag's log time: a lockstep run replays at sim speed
-        nodes.append(cells.cell_node("volley_bringup", "bag_recorder", "bag_recorder", params_file="bag_recorder.yaml",
-                                     parameters={"output": str(bag), **({"exclude": list(args.exclude)}
-                                                                         if args.exclude else {})}))
+        nodes.append(
+            cells.cell_node(
+                "volley_bringup",
+                "bag_recorder",
+                "bag_recorder",
+                params_file="bag_recorder.yaml",
+                parameters={"output": str(bag), **({"exclude": list(args.exclude)} if args.exclude else {})},
+            )
+        )
     started = time.monotonic()
     with ProcessGroup(domain_id) as group:
-        _say(f"demo: scenario '{args.scenario}', {args.sim_time:g} s of sim time in lockstep, ROS domain "
-             f"{group.domain_id}" + (f", recording to {bag}" if bag else "") + ":")
+        _say(
+            f"demo: scenario '{args.scenario}', {args.sim_time:g} s of sim time in lockstep, ROS domain "
+            f"{group.domain_id}" + (f", recording to {bag}" if bag else "") + ":"
+        )
         _print_nodes(nodes)
         group.start(nodes)
         reason = group.wait(args.timeout)
@@ -254,8 +338,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     code = _finish(group)
     sim_ok = reason is WaitReason.REQUIRED_EXIT and group.required_exited == sim and group.poll()[sim] == 0
     _say("what happened:")
-    print(f"  sim time {args.sim_time:g} s, wall time {wall:.1f} s incl. start-up"
-          + (f" ({args.sim_time / wall:.2f}x real time)" if sim_ok and wall > 0 else ""))
+    print(
+        f"  sim time {args.sim_time:g} s, wall time {wall:.1f} s incl. start-up"
+        + (f" ({args.sim_time / wall:.2f}x real time)" if sim_ok and wall > 0 else "")
+    )
     for line in _summary_lines(group.output(sim))[:1]:
         print(f"  sim: {line.split('summary: ', 1)[-1]}")
     if not sim_ok:
@@ -271,10 +357,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 print(f"  {spec.label}: {line.split('summary: ', 1)[-1]}")
     if bag is not None and (bag / "metadata.yaml").is_file():
         from .report import ReportError, make_report
+
         try:
             res = make_report(bag, progress=False)
-            print(f"  bag: {bag} ({sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.1f} MB); "
-                  f"replay: volley bag play {bag}")
+            print(
+                f"  bag: {bag} ({sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.1f} MB); "
+                f"replay: volley bag play {bag}"
+            )
             print(f"  report: {res.out / 'index.html'} ({len(res.images)} figures, {res.wall:.1f} s)")
         except ReportError as err:
             print(f"  report failed: {err}")
@@ -292,12 +381,16 @@ def _referee_lines(s: dict) -> list[str]:
     acc = s.get("hit_accuracy", {})
     if acc.get("matched"):
         ok = acc["position_error_mm_median"] <= 5.0 and acc["timing_error_ms_median_abs"] <= 2.0
-        lines.append(f"hit accuracy, all {acc['matched']} matched hits (goal: medians <= 5 mm, <= 2 ms: "
-                     f"{'met' if ok else 'not met'}): {_hit_errors(acc)}")
+        lines.append(
+            f"hit accuracy, all {acc['matched']} matched hits (goal: medians <= 5 mm, <= 2 ms: "
+            f"{'met' if ok else 'not met'}): {_hit_errors(acc)}"
+        )
     jug = s.get("juggle")
     if jug and len(s.get("pucks", {})) > 1:
-        lines.append(f"juggling {', '.join(s['pucks'])}: {jug['hits']} hits, at most {jug['max_hits_in_a_row']} "
-                     f"in a row, {len(jug.get('faults', []))} faults")
+        lines.append(
+            f"juggling {', '.join(s['pucks'])}: {jug['hits']} hits, at most {jug['max_hits_in_a_row']} "
+            f"in a row, {len(jug.get('faults', []))} faults"
+        )
     # per puck when there are several (the top-level score is the first puck's)
     games = s["pucks"] if len(s.get("pucks", {})) > 1 else {"": {"score": sc, "hit_stats": s["hit_stats"]}}
     for r in robots:
@@ -306,26 +399,32 @@ def _referee_lines(s: dict) -> list[str]:
             continue
         for name, g in games.items():
             gs, h, who = g["score"], g["hit_stats"][r], f"{r} ({name})" if name else r
-            lines.append(f"{who}: hits {gs[f'hits/{r}']}, returns {gs[f'returns/{r}']}, net faults "
-                         f"{gs[f'net_faults/{r}']}, outs {gs[f'outs/{r}']}")
+            lines.append(
+                f"{who}: hits {gs[f'hits/{r}']}, returns {gs[f'returns/{r}']}, net faults "
+                f"{gs[f'net_faults/{r}']}, outs {gs[f'outs/{r}']}"
+            )
             if h.get("matched"):
                 lines.append(f"{who}: {h['matched']} hits matched a request: {_hit_errors(h)}")
-        lines.append(f"{r}: plans executed {t['plans_execute']} (refused by the controller "
-                     f"{t.get('plans_refused', 0)}), stopped {t['plans_stop']}; torques checked "
-                     f"against their certified bounds {t['checked']}: outside {t['violations']} (max excess "
-                     f"{t['max_excess']:.3f} Nm); around contacts {t.get('during_contact', 0)} (max excess "
-                     f"{t.get('during_contact_max_excess', 0.0):.3f} Nm, not certified); after "
-                     f"{t.get('held_steps', 0)} held steps {t.get('after_held', 0)} (max excess "
-                     f"{t.get('after_held_max_excess', 0.0):.3f} Nm, outside the model)")
+        lines.append(
+            f"{r}: plans executed {t['plans_execute']} (refused by the controller "
+            f"{t.get('plans_refused', 0)}), stopped {t['plans_stop']}; torques checked "
+            f"against their certified bounds {t['checked']}: outside {t['violations']} (max excess "
+            f"{t['max_excess']:.3f} Nm); around contacts {t.get('during_contact', 0)} (max excess "
+            f"{t.get('during_contact_max_excess', 0.0):.3f} Nm, not certified); after "
+            f"{t.get('held_steps', 0)} held steps {t.get('after_held', 0)} (max excess "
+            f"{t.get('after_held_max_excess', 0.0):.3f} Nm, outside the model)"
+        )
     return lines
 
 
 def _hit_errors(h: dict) -> str:
     """Position and timing errors of referee.hit_error_stats (median first: the goals are medians)."""
-    return (f"position error median {h['position_error_mm_median']:.2f} mm (mean {h['position_error_mm_mean']:.2f}, "
-            f"max {h['position_error_mm_max']:.2f}), timing error median |{h['timing_error_ms_median_abs']:.1f}| ms "
-            f"(signed {h['timing_error_ms_median']:+.1f}, + late; mean |{h['timing_error_ms_mean_abs']:.1f}|, "
-            f"max |{h['timing_error_ms_max_abs']:.1f}|)")
+    return (
+        f"position error median {h['position_error_mm_median']:.2f} mm (mean {h['position_error_mm_mean']:.2f}, "
+        f"max {h['position_error_mm_max']:.2f}), timing error median |{h['timing_error_ms_median_abs']:.1f}| ms "
+        f"(signed {h['timing_error_ms_median']:+.1f}, + late; mean |{h['timing_error_ms_mean_abs']:.1f}|, "
+        f"max |{h['timing_error_ms_max_abs']:.1f}|)"
+    )
 
 
 def _env_domain_or_free() -> int:
@@ -349,7 +448,9 @@ def _print_nodes(nodes: list[NodeSpec]) -> None:
 
 def _why_stopping(reason: WaitReason, group: ProcessGroup, duration: float | None) -> str:
     if reason is WaitReason.REQUIRED_EXIT:
-        return f"required node {group.required_exited} exited ({group.poll()[group.required_exited]}); stopping the rest"
+        return (
+            f"required node {group.required_exited} exited ({group.poll()[group.required_exited]}); stopping the rest"
+        )
     if reason is WaitReason.DURATION:
         return f"{duration:g} s passed; stopping"
     if reason is WaitReason.INTERRUPTED:

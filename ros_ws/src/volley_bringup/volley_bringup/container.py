@@ -12,6 +12,7 @@ this module is that loader for our own node classes: ``COMPOSABLE`` names them.
 
 SPEC.json: a list of {"class": "module:Class", "label": str, "ros_args": [...]}.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -71,11 +72,15 @@ def compose(nodes: list) -> list:
 
 def _container(name: str, members: list):
     from .orchestration import NodeSpec, content_file
-    spec = [{"class": COMPOSABLE[(n.package, n.executable)], "label": n.label, "ros_args": n.ros_arguments()}
-            for n in members]
+
+    spec = [
+        {"class": COMPOSABLE[(n.package, n.executable)], "label": n.label, "ros_args": n.ros_arguments()}
+        for n in members
+    ]
     path = content_file(json.dumps(spec, indent=1, sort_keys=True), ".json", prefix=f"{name}_")
-    return NodeSpec("volley_bringup", "component_container", name, arguments=[str(path)],
-                    required=any(n.required for n in members))
+    return NodeSpec(
+        "volley_bringup", "component_container", name, arguments=[str(path)], required=any(n.required for n in members)
+    )
 
 
 def load_class(path: str):
@@ -85,14 +90,17 @@ def load_class(path: str):
 
 def node_factories(spec: list[dict]) -> list:
     """One factory per entry: the class built with the entry's own ``--ros-args`` only."""
+
     def factory(entry):
         cls = load_class(entry["class"])
         return lambda: cls(cli_args=list(entry["ros_args"]), use_global_arguments=False)
+
     return [factory(e) for e in spec]
 
 
 def main(argv=None) -> int:
     from volley_common.node_runtime import run_nodes
+
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0].startswith("-"):
         print("usage: component_container SPEC.json [--ros-args ...]", file=sys.stderr)

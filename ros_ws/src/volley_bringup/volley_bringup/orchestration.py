@@ -13,6 +13,7 @@ same way. So the pieces are small and explicit:
 Every child gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the group's
 ``ROS_DOMAIN_ID`` so parallel cells and tests never hear each other.
 """
+
 from __future__ import annotations
 
 import collections
@@ -67,7 +68,7 @@ class NodeSpec:
     parameters: dict[str, object] = field(default_factory=dict)
     ros_args: list[str] = field(default_factory=list)
     required: bool = False
-    arguments: list[str] = field(default_factory=list)    # before --ros-args (launch_ros's ``arguments``)
+    arguments: list[str] = field(default_factory=list)  # before --ros-args (launch_ros's ``arguments``)
 
     @property
     def fully_qualified_name(self) -> str:
@@ -97,8 +98,11 @@ class NodeSpec:
         (cell_common.yaml) has opened ``/**`` they rank before the node's own
         ``/**/name`` section, so the file would win. This is also what launch_ros does with
         a dict in ``parameters=``. The path is a hash of the content: same spec, same file."""
-        text = yaml.safe_dump({self.fully_qualified_name: {"ros__parameters": dict(self.parameters)}},
-                              default_flow_style=False, sort_keys=True)
+        text = yaml.safe_dump(
+            {self.fully_qualified_name: {"ros__parameters": dict(self.parameters)}},
+            default_flow_style=False,
+            sort_keys=True,
+        )
         return content_file(text, ".yaml")
 
 
@@ -280,7 +284,7 @@ def _child_setup(parent_pid: int) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if _PRCTL is not None:
         _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-        if os.getppid() != parent_pid:      # the parent died before prctl took effect
+        if os.getppid() != parent_pid:  # the parent died before prctl took effect
             os._exit(1)
 
 
@@ -415,7 +419,9 @@ class ProcessGroup:
         except KeyboardInterrupt:
             return WaitReason.INTERRUPTED
 
-    def stop(self, sigint_timeout: float = 5.0, sigterm_timeout: float = 3.0, sigkill_timeout: float = 2.0) -> list[ExitReport]:
+    def stop(
+        self, sigint_timeout: float = 5.0, sigterm_timeout: float = 3.0, sigkill_timeout: float = 2.0
+    ) -> list[ExitReport]:
         """SIGINT every child's session, wait; SIGTERM the ones left, wait; then SIGKILL.
 
         A Ctrl-C (or SIGTERM) while stopping does not interrupt stop(): it skips to the next
@@ -504,7 +510,7 @@ def _session_members(pgid: int) -> list[int]:
                 stat = f.read()
         except OSError:
             continue
-        fields = stat[stat.rfind(")") + 2:].split()  # after "(comm)": state ppid pgrp ...
+        fields = stat[stat.rfind(")") + 2 :].split()  # after "(comm)": state ppid pgrp ...
         if len(fields) >= 3 and fields[0] != "Z" and int(fields[2]) == pgid:
             members.append(int(entry))
     return members

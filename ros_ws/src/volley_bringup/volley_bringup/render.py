@@ -25,6 +25,7 @@ installs) unless MUJOCO_GL is already set (e.g. ``MUJOCO_GL=osmesa`` with libosm
 A bag that lacks the needed topics, or is not a bag, is a RenderError (a ValueError): the
 ``volley`` command prints it and exits with code 1, without a traceback.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -64,6 +65,7 @@ class RenderError(ValueError):
 @dataclass
 class Series:
     """Samples of one state: stamps (ns, sorted) and values (N, k)."""
+
     t: np.ndarray
     v: np.ndarray
 
@@ -75,12 +77,12 @@ class Series:
 
 @dataclass
 class Recording:
-    puck: Series                                   # x, y, yaw of the first puck (``puck``)
-    arms: dict[str, Series]                        # q1..q3 per robot
+    puck: Series  # x, y, yaw of the first puck (``puck``)
+    arms: dict[str, Series]  # q1..q3 per robot
     predictions: dict[str, list[HeldPath]] = field(default_factory=dict)
     plans: dict[str, list[HeldPath]] = field(default_factory=dict)
-    skipped: dict[str, int] = field(default_factory=dict)   # "topic: field" -> messages not usable
-    pucks: dict[str, Series] = field(default_factory=dict)   # every puck by name, the first is ``puck``
+    skipped: dict[str, int] = field(default_factory=dict)  # "topic: field" -> messages not usable
+    pucks: dict[str, Series] = field(default_factory=dict)  # every puck by name, the first is ``puck``
 
     def __post_init__(self):
         self.pucks = self.pucks or {"puck": self.puck}
@@ -96,8 +98,9 @@ class Recording:
         return int(min([s.t[-1] for s in self.pucks.values()] + [s.t[-1] for s in self.arms.values()]))
 
 
-def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right"),
-             prediction_horizon: float = 2.0) -> Recording:
+def read_bag(
+    bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right"), prediction_horizon: float = 2.0
+) -> Recording:
     """Read the states and plans of ``robots`` from a rosbag2 bag (directory with
     metadata.yaml) with rosbags and the ROS 2 Jazzy typestore."""
     from rosbags.rosbag2 import Reader
@@ -121,14 +124,21 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
             conns.setdefault(c.topic, []).append(c)
         counts = {t: sum(c.msgcount for c in cs) for t, cs in conns.items()}
         # Further pucks: every other /sim/<name>/ground_truth with messages, after ``puck``.
-        needed.update({t: TYPES["ground_truth"] for t in sorted(counts)
-                       if PUCK_TRUTH.fullmatch(t) and t != TRUTH_TOPIC and counts[t] > 0})
+        needed.update(
+            {
+                t: TYPES["ground_truth"]
+                for t in sorted(counts)
+                if PUCK_TRUTH.fullmatch(t) and t != TRUTH_TOPIC and counts[t] > 0
+            }
+        )
         truths = {t: PUCK_TRUTH.fullmatch(t).group(1) for t in needed if PUCK_TRUTH.fullmatch(t)}
         missing = [t for t in needed if counts.get(t, 0) == 0]
         if missing:
             have = ", ".join(f"{t} ({n})" for t, n in sorted(counts.items())) or "none"
-            raise RenderError(f"{path}: no messages on {', '.join(missing)}; needed: {', '.join(needed)}. "
-                              f"Topics in the bag (messages): {have}")
+            raise RenderError(
+                f"{path}: no messages on {', '.join(missing)}; needed: {', '.join(needed)}. "
+                f"Topics in the bag (messages): {have}"
+            )
         for topic, want in {**needed, **optional}.items():
             for c in conns.get(topic, []):
                 if c.msgtype != want:
@@ -140,8 +150,9 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
         preds = {r: [] for r in robots}
         plans = {r: [] for r in robots}
         skipped: dict[str, int] = {}
-        topic_robot = {f"/{r}/{k}": (r, k) for r in robots for k in ("joint_states", "puck_prediction",
-                                                                          "joint_trajectory")}
+        topic_robot = {
+            f"/{r}/{k}": (r, k) for r in robots for k in ("joint_states", "puck_prediction", "joint_trajectory")
+        }
         horizon_ns = int(prediction_horizon * 1e9)
         for conn, _, raw in reader.messages(connections=use):
             try:
@@ -170,20 +181,29 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
                 else:
                     if msg.header.frame_id != "table":
                         raise GeometryInputError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
-                    pts = np.array([(ps.pose.position.x, ps.pose.position.y, ps.pose.position.z or geo.surface_z)
-                                    for ps in msg.poses], float).reshape(-1, 3)
+                    pts = np.array(
+                        [
+                            (ps.pose.position.x, ps.pose.position.y, ps.pose.position.z or geo.surface_z)
+                            for ps in msg.poses
+                        ],
+                        float,
+                    ).reshape(-1, 3)
                     if not np.all(np.isfinite(pts)):
                         raise GeometryInputError("poses", "contains NaN or inf")
                     start = stamp_ns(msg.header.stamp)
-                    preds[robot].append(HeldPath(pts, start, path_end_ns(start, [stamp_ns(ps.header.stamp) for ps in msg.poses],
-                                                                          horizon_ns)))
+                    preds[robot].append(
+                        HeldPath(
+                            pts, start, path_end_ns(start, [stamp_ns(ps.header.stamp) for ps in msg.poses], horizon_ns)
+                        )
+                    )
             except GeometryInputError as err:
                 key = f"{conn.topic}: {err.field}"
                 skipped[key] = skipped.get(key, 0) + 1
     finally:
         reader.close()
-    for topic, samples in [(t, puck_t[n]) for t, n in truths.items()] + [(f"/{r}/joint_states", arm_t[r])
-                                                                          for r in robots]:
+    for topic, samples in [(t, puck_t[n]) for t, n in truths.items()] + [
+        (f"/{r}/joint_states", arm_t[r]) for r in robots
+    ]:
         if not samples:
             raise RenderError(f"{path}: no usable message on {topic} (skipped: {skipped})")
 
@@ -191,10 +211,16 @@ def read_bag(bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right")
         t = np.asarray(t, np.int64)
         order = np.argsort(t, kind="stable")
         return Series(t[order], np.asarray(v, float)[order])
+
     pucks = {n: series(puck_t[n], puck_v[n]) for n in truths.values()}
-    return Recording(puck=pucks["puck"], pucks=pucks, arms={r: series(arm_t[r], arm_v[r]) for r in robots},
-                     predictions={r: sorted(v, key=lambda h: h.start_ns) for r, v in preds.items()},
-                     plans={r: sorted(v, key=lambda h: h.start_ns) for r, v in plans.items()}, skipped=skipped)
+    return Recording(
+        puck=pucks["puck"],
+        pucks=pucks,
+        arms={r: series(arm_t[r], arm_v[r]) for r in robots},
+        predictions={r: sorted(v, key=lambda h: h.start_ns) for r, v in preds.items()},
+        plans={r: sorted(v, key=lambda h: h.start_ns) for r, v in plans.items()},
+        skipped=skipped,
+    )
 
 
 def frame_times(start_ns: int, end_ns: int, fps: float) -> np.ndarray:
@@ -227,6 +253,7 @@ class SceneRenderer:
 
     def __init__(self, cell, width: int, height: int, camera: str = "overhead", path_radius: float = 0.006):
         import mujoco
+
         self.mujoco = mujoco
         self.cell = cell
         self.model = cell.model
@@ -243,7 +270,8 @@ class SceneRenderer:
         except Exception as err:  # noqa: BLE001 - no GL context: say what to install
             raise RenderError(
                 f"no offscreen OpenGL context with MUJOCO_GL={gl!r}: {err}. Install Debian's libegl1 libegl-mesa0 "
-                "libgl1-mesa-dri libopengl0 (make build does), or set MUJOCO_GL=osmesa with libosmesa6") from None
+                "libgl1-mesa-dri libopengl0 (make build does), or set MUJOCO_GL=osmesa with libosmesa6"
+            ) from None
 
     def close(self) -> None:
         self.renderer.close()
@@ -266,7 +294,7 @@ class SceneRenderer:
         """RGB image (H, W, 3) uint8 of the cell in this state; ``puck_qpos``: the first puck's
         (x, y, yaw) or a dict puck name -> (x, y, yaw); ``overlays``: (points, rgba)."""
         d = self.data
-        for name, q in (puck_qpos.items() if isinstance(puck_qpos, dict) else [(self.cell.pucks[0], puck_qpos)]):
+        for name, q in puck_qpos.items() if isinstance(puck_qpos, dict) else [(self.cell.pucks[0], puck_qpos)]:
             d.qpos[self.cell.puck_index(name).qpos] = q
         for r, q in arm_q.items():
             d.qpos[self.cell.arms[r].qpos] = q
@@ -280,6 +308,7 @@ class SceneRenderer:
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
     from PIL import Image, ImageDraw
+
     im = Image.fromarray(img)
     draw = ImageDraw.Draw(im)
     draw.rectangle((0, 0, 8 + 7 * len(text), 18), fill=(0, 0, 0))
@@ -299,14 +328,23 @@ class FrameSink:
             except ImportError:
                 self.out = out.with_suffix("")
                 self.out = self.out.with_name(self.out.name + "_frames")
-                print(f"volley render: no video encoder (imageio-ffmpeg) installed: writing PNG frames to {self.out}/",
-                      file=log)
+                print(
+                    f"volley render: no video encoder (imageio-ffmpeg) installed: writing PNG frames to {self.out}/",
+                    file=log,
+                )
             else:
                 out.parent.mkdir(parents=True, exist_ok=True)
                 self.kind = "video"
-                self._gen = imageio_ffmpeg.write_frames(str(out), (width, height), fps=fps, codec="libx264",
-                                                        pix_fmt_out="yuv420p", quality=8, macro_block_size=1,
-                                                        ffmpeg_log_level="error")
+                self._gen = imageio_ffmpeg.write_frames(
+                    str(out),
+                    (width, height),
+                    fps=fps,
+                    codec="libx264",
+                    pix_fmt_out="yuv420p",
+                    quality=8,
+                    macro_block_size=1,
+                    ffmpeg_log_level="error",
+                )
                 self._gen.send(None)
         if self.kind == "frames":
             self.out.mkdir(parents=True, exist_ok=True)
@@ -319,6 +357,7 @@ class FrameSink:
             self._gen.send(np.ascontiguousarray(img))
         else:
             from PIL import Image
+
             Image.fromarray(img).save(self.out / f"frame_{self.count:05d}.png", compress_level=1)
         self.count += 1
 
@@ -346,8 +385,10 @@ class Progress:
         self._last, self._decile = now, decile
         fill = self.width * done // self.total
         rate = done / max(now - self.t0, 1e-9)
-        line = (f"render [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total} frames, "
-                f"t={sim_t:.2f} s sim, {rate:.1f} frames/s")
+        line = (
+            f"render [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total} frames, "
+            f"t={sim_t:.2f} s sim, {rate:.1f} frames/s"
+        )
         print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=self.stream, flush=True)
         if self.tty and done >= self.total:
             print(file=self.stream, flush=True)
@@ -356,7 +397,7 @@ class Progress:
 @dataclass
 class RenderResult:
     out: Path
-    kind: str               # "video" or "frames"
+    kind: str  # "video" or "frames"
     frames: int
     width: int
     height: int
@@ -371,10 +412,22 @@ class RenderResult:
         return self.frames / self.wall_seconds if self.wall_seconds > 0 else float("inf")
 
 
-def render_bag(bag, out, *, fps: float = 50.0, width: int = 640, height: int = 480, camera: str = "overhead",
-               robots=("left", "right"), plan_linger: float = 0.5, prediction_horizon: float = 2.0,
-               label: bool = True, cell_file: str | None = None, progress: bool = True,
-               log=sys.stderr) -> RenderResult:
+def render_bag(
+    bag,
+    out,
+    *,
+    fps: float = 50.0,
+    width: int = 640,
+    height: int = 480,
+    camera: str = "overhead",
+    robots=("left", "right"),
+    plan_linger: float = 0.5,
+    prediction_horizon: float = 2.0,
+    label: bool = True,
+    cell_file: str | None = None,
+    progress: bool = True,
+    log=sys.stderr,
+) -> RenderResult:
     """Render ``bag`` to ``out`` (video or PNG folder); see the module docstring."""
     if not 1.0 <= fps <= 1000.0:
         raise RenderError(f"--fps: {fps} is outside [1, 1000]")
@@ -383,6 +436,7 @@ def render_bag(bag, out, *, fps: float = 50.0, width: int = 640, height: int = 4
     ensure_gl_backend()
     t0 = time.monotonic()
     from volley_description import ROBOTS, load_cell
+
     unknown = [r for r in robots if r not in ROBOTS]
     if unknown:
         raise RenderError(f"--robots: unknown {unknown}; expected some of {ROBOTS}")
@@ -422,39 +476,74 @@ def render_bag(bag, out, *, fps: float = 50.0, width: int = 640, height: int = 4
     finally:
         sink.close()
         scene.close()
-    return RenderResult(out=sink.out, kind=sink.kind, frames=sink.count, width=width, height=height, fps=fps,
-                        sim_start=rec.start_ns / 1e9, sim_end=rec.end_ns / 1e9,
-                        wall_seconds=time.monotonic() - t0, skipped=rec.skipped)
+    return RenderResult(
+        out=sink.out,
+        kind=sink.kind,
+        frames=sink.count,
+        width=width,
+        height=height,
+        fps=fps,
+        sim_start=rec.start_ns / 1e9,
+        sim_end=rec.end_ns / 1e9,
+        wall_seconds=time.monotonic() - t0,
+        skipped=rec.skipped,
+    )
 
 
 # ------------------------------------------------------------------------------ command line
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("bag", help="rosbag2 bag directory (metadata.yaml + MCAP), e.g. from volley bag record")
-    p.add_argument("--out", default="rally.mp4", metavar="PATH",
-                   help="video file (.mp4/.mkv/.webm/.avi/.mov) or a folder for PNG frames (default rally.mp4)")
+    p.add_argument(
+        "--out",
+        default="rally.mp4",
+        metavar="PATH",
+        help="video file (.mp4/.mkv/.webm/.avi/.mov) or a folder for PNG frames (default rally.mp4)",
+    )
     p.add_argument("--fps", type=float, default=50.0, help="frames per second of sim time (default 50)")
     p.add_argument("--width", type=int, default=640, help="image width in pixels, even (default 640, max 1280)")
     p.add_argument("--height", type=int, default=480, help="image height in pixels, even (default 480, max 960)")
     p.add_argument("--camera", default="overhead", help="camera of the cell's MuJoCo model (default overhead)")
     p.add_argument("--robots", nargs="+", default=["left", "right"], help="arms in the bag (default: left right)")
-    p.add_argument("--plan-linger", type=float, default=0.5, metavar="S",
-                   help="draw a planned paddle path until S sim seconds after its last point (default 0.5)")
-    p.add_argument("--prediction-horizon", type=float, default=2.0, metavar="S",
-                   help="draw a predicted path without pose times for S sim seconds (default 2)")
+    p.add_argument(
+        "--plan-linger",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="draw a planned paddle path until S sim seconds after its last point (default 0.5)",
+    )
+    p.add_argument(
+        "--prediction-horizon",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="draw a predicted path without pose times for S sim seconds (default 2)",
+    )
     p.add_argument("--no-label", action="store_true", help="no sim-time label in the corner")
     p.add_argument("--cell", default=None, metavar="YAML", help="cell.yaml (default: volley_description's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    res = render_bag(args.bag, args.out, fps=args.fps, width=args.width, height=args.height, camera=args.camera,
-                     robots=tuple(args.robots), plan_linger=args.plan_linger,
-                     prediction_horizon=args.prediction_horizon, label=not args.no_label, cell_file=args.cell,
-                     progress=not args.quiet)
+    res = render_bag(
+        args.bag,
+        args.out,
+        fps=args.fps,
+        width=args.width,
+        height=args.height,
+        camera=args.camera,
+        robots=tuple(args.robots),
+        plan_linger=args.plan_linger,
+        prediction_horizon=args.prediction_horizon,
+        label=not args.no_label,
+        cell_file=args.cell,
+        progress=not args.quiet,
+    )
     where = f"{res.out}" if res.kind == "video" else f"{res.out}/frame_*.png"
-    print(f"rendered {res.frames} frames ({res.width}x{res.height}, {res.fps:g} fps of sim time, "
-          f"t={res.sim_start:.3f}-{res.sim_end:.3f} s) to {where} in {res.wall_seconds:.1f} s "
-          f"({res.frames_per_second:.1f} frames/s)")
+    print(
+        f"rendered {res.frames} frames ({res.width}x{res.height}, {res.fps:g} fps of sim time, "
+        f"t={res.sim_start:.3f}-{res.sim_end:.3f} s) to {where} in {res.wall_seconds:.1f} s "
+        f"({res.frames_per_second:.1f} frames/s)"
+    )
     if res.skipped:
         print(f"skipped unusable messages: {res.skipped}", file=sys.stderr)
     return 0
@@ -463,10 +552,12 @@ def cmd_render(args: argparse.Namespace) -> int:
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``render`` subcommand to the ``volley`` command's subparsers."""
     p = subparsers.add_parser(
-        "render", help="offscreen MuJoCo video of a recorded bag",
+        "render",
+        help="offscreen MuJoCo video of a recorded bag",
         description="Render a rosbag2 bag of the cell (puck ground truth, joint states, predicted and planned "
-                    "paths) with MuJoCo offscreen (MUJOCO_GL=egl unless set) at --fps of sim time to a video or "
-                    "a folder of PNG frames.")
+        "paths) with MuJoCo offscreen (MUJOCO_GL=egl unless set) at --fps of sim time to a video or "
+        "a folder of PNG frames.",
+    )
     add_arguments(p)
     p.set_defaults(func=cmd_render)
     return p

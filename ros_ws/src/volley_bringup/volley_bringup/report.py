@@ -28,6 +28,7 @@ the figures that are not and the topics they lack, and the command then exits wi
 (no traceback). A bag from which no figure at all can be made is an error before anything is
 written. Progress goes to stderr (``--quiet`` turns it off).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -68,16 +69,16 @@ class FigureResult:
     data: object = None
     images: list = field(default_factory=list)
     notes: list = field(default_factory=list)
-    drawn: dict = field(default_factory=dict)   # what a figure drew (puck: "paths", "hit_labels", "legend")
+    drawn: dict = field(default_factory=dict)  # what a figure drew (puck: "paths", "hit_labels", "legend")
 
 
 @dataclass
 class ReportResult:
     out: Path
     bag: rd.BagData
-    figures: dict                  # name -> FigureResult (made figures only)
-    missing: dict                  # name -> [topics it lacks]
-    images: list                   # PNG file names, in page order
+    figures: dict  # name -> FigureResult (made figures only)
+    missing: dict  # name -> [topics it lacks]
+    images: list  # PNG file names, in page order
     read_seconds: float = 0.0
     plot_seconds: float = 0.0
     wall: float = 0.0
@@ -90,14 +91,17 @@ def default_out(bag) -> Path:
 
 def _plt():
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
 def puck_colors(names, first=FIRST_PUCK_COLOR) -> dict:
     """Puck name -> colour: ``first`` for the first puck, the MJCF's ``puck_rgba`` for the others."""
     from volley_description.mjcf import puck_rgba
+
     return {n: first if i == 0 else tuple(puck_rgba(i)[:3]) for i, n in enumerate(names)}
 
 
@@ -124,8 +128,14 @@ def plot_hits(data: rd.BagData, robots: list, out: Path, max_hits: int = 12) -> 
         ax = fig.add_subplot(gs[:, 0])
         if "original" in h:
             ax.plot(h["original"]["x"][:, 0], h["original"]["x"][:, 1], "--", color="0.45", label="original (database)")
-        ax.plot(h["deformed"]["x"][:, 0], h["deformed"]["x"][:, 1], "-", color=ROBOT_COLORS[h["robot"]], lw=2,
-                label="deformed (joint_trajectory)")
+        ax.plot(
+            h["deformed"]["x"][:, 0],
+            h["deformed"]["x"][:, 1],
+            "-",
+            color=ROBOT_COLORS[h["robot"]],
+            lw=2,
+            label="deformed (joint_trajectory)",
+        )
         if "actual" in h and len(h["actual"]["t"]):
             ax.plot(h["actual"]["x"][:, 0], h["actual"]["x"][:, 1], ":", color="k", label="executed (joint_states)")
         ax.plot(*h["requested"][:2], "*", ms=14, color="gold", mec="k", label="requested hit")
@@ -177,8 +187,14 @@ def plot_torques(data: rd.BagData, robots: list, out: Path, tau_nom: float) -> F
         fig, axes = plt.subplots(3, 1, figsize=(12, 8), sharex=True)
         for j, ax in enumerate(axes):
             for k, p in enumerate(d["plans"]):
-                _step_band(ax, p["edges"], p["lo"][:, j], p["hi"][:, j], "tab:green",
-                           "certified [τ] per interval" if k == 0 else None)
+                _step_band(
+                    ax,
+                    p["edges"],
+                    p["lo"][:, j],
+                    p["hi"][:, j],
+                    "tab:green",
+                    "certified [τ] per interval" if k == 0 else None,
+                )
             ax.plot(d["t"], d["tau"][:, j], color=JOINT_COLORS[j], lw=0.9, label="effort_command")
             bad = (d["tau"][:, j] < d["lo"][:, j] - 1e-9) | (d["tau"][:, j] > d["hi"][:, j] + 1e-9)
             if bad.any():
@@ -186,8 +202,11 @@ def plot_torques(data: rd.BagData, robots: list, out: Path, tau_nom: float) -> F
             ax.axhline(tau_nom, color="k", ls="--", lw=0.7)
             ax.axhline(-tau_nom, color="k", ls="--", lw=0.7, label="±τ_nom")
             ax.set_ylabel(f"{d['labels'][j]} (Nm)")
-            ax.set_title(f"violations {d['violations'][j]} of {d['checked']} checked, max excess "
-                         f"{d['max_excess'][j]:.3g} Nm", fontsize=9, loc="right")
+            ax.set_title(
+                f"violations {d['violations'][j]} of {d['checked']} checked, max excess {d['max_excess'][j]:.3g} Nm",
+                fontsize=9,
+                loc="right",
+            )
             ax.grid(alpha=0.3)
             if j == 0:
                 ax.legend(fontsize=8, loc="upper left", ncol=4)
@@ -206,13 +225,20 @@ def plot_tracking(data: rd.BagData, robots: list, out: Path) -> FigureResult:
         res.data[r] = d
         fig, axes = plt.subplots(3, 2, figsize=(13, 8), sharex=True)
         for j in range(3):
-            for c, (key, bkey, unit, vkey) in enumerate((("e", "e", "rad", "violations_e"),
-                                                          ("ed", "ed", "rad/s", "violations_ed"))):
+            for c, (key, bkey, unit, vkey) in enumerate(
+                (("e", "e", "rad", "violations_e"), ("ed", "ed", "rad/s", "violations_ed"))
+            ):
                 ax = axes[j, c]
                 for k, p in enumerate(d["plans"]):
                     if bkey in p:
-                        _step_band(ax, p["edges"], -p[bkey][:, j], p[bkey][:, j], "tab:green",
-                                   "certified bound" if k == 0 else None)
+                        _step_band(
+                            ax,
+                            p["edges"],
+                            -p[bkey][:, j],
+                            p[bkey][:, j],
+                            "tab:green",
+                            "certified bound" if k == 0 else None,
+                        )
                 ax.plot(d["t"], d[key][:, j], color=JOINT_COLORS[j], lw=0.9, label=f"{key} (tracking_error)")
                 ax.set_ylabel(f"{'e' if c == 0 else 'ė'}{j + 1} ({unit})")
                 ax.set_title(f"outside {d[vkey][j]} of {d['checked']}", fontsize=9, loc="right")
@@ -229,6 +255,7 @@ def plot_tracking(data: rd.BagData, robots: list, out: Path) -> FigureResult:
 
 def plot_puck(data: rd.BagData, robots: list, out: Path) -> FigureResult:
     from volley_description import load_cell
+
     plt = _plt()
     cell = load_cell()
     d = rd.puck_data(data, robots, cell)
@@ -244,12 +271,17 @@ def plot_puck(data: rd.BagData, robots: list, out: Path) -> FigureResult:
     ax.plot([0, 0], [0, net], color="0.1", lw=3, label="net")
     for n, path in d["pucks"].items():
         xy = path["xy"].copy()
-        if len(xy) > 1:              # no line across a teleport (throw, reset)
+        if len(xy) > 1:  # no line across a teleport (throw, reset)
             jump = np.flatnonzero(np.linalg.norm(np.diff(xy, axis=0), axis=1) > 0.05) + 1
             xy = np.insert(xy, jump, np.nan, axis=0)
-        (line,) = ax.plot(xy[:, 0], xy[:, 1], color=colors[n], lw=1,
-                          label=f"{n} actual (ground truth)" if several else "actual (ground truth)")
-        res.drawn["paths"][n] = np.asarray(line.get_xydata())     # (N + breaks, 2), NaN at the breaks
+        (line,) = ax.plot(
+            xy[:, 0],
+            xy[:, 1],
+            color=colors[n],
+            lw=1,
+            label=f"{n} actual (ground truth)" if several else "actual (ground truth)",
+        )
+        res.drawn["paths"][n] = np.asarray(line.get_xydata())  # (N + breaks, 2), NaN at the breaks
     labelled = set()
     for p in d["predictions"]:
         label = None
@@ -257,20 +289,47 @@ def plot_puck(data: rd.BagData, robots: list, out: Path) -> FigureResult:
             labelled.add(p["puck"])
             topic = rd.prediction_topic("<r>", p["puck"]).removeprefix("/<r>/")
             label = f"{p['puck']} predicted ({topic})" if several else "predicted (puck_prediction)"
-        ax.plot(p["xy"][:, 0], p["xy"][:, 1], linestyle=style[p["puck"]], color=ROBOT_COLORS[p["robot"]], lw=1.6,
-                alpha=0.8, label=label)
+        ax.plot(
+            p["xy"][:, 0],
+            p["xy"][:, 1],
+            linestyle=style[p["puck"]],
+            color=ROBOT_COLORS[p["robot"]],
+            lw=1.6,
+            alpha=0.8,
+            label=label,
+        )
         if len(p["t"]):
-            ax2.plot(p["t"] - p["stamp"], p["error_mm"], linestyle=style[p["puck"]] if several else "-",
-                     color=ROBOT_COLORS[p["robot"]], lw=0.8, alpha=0.6)
+            ax2.plot(
+                p["t"] - p["stamp"],
+                p["error_mm"],
+                linestyle=style[p["puck"]] if several else "-",
+                color=ROBOT_COLORS[p["robot"]],
+                lw=0.8,
+                alpha=0.6,
+            )
     for k, h in enumerate(d["hits"]):
         ax.plot(*h["requested_puck_xy"], "*", ms=14, color="gold", mec="k", label="requested hit" if k == 0 else None)
         if "actual_puck_xy" in h:
-            ax.plot(*h["actual_puck_xy"], "o", ms=8, mfc="none", mec="red", mew=2,
-                    label="actual hit (closest approach)" if k == 0 else None)
-            text = ((f"{h['puck']}: " if several else "") + f"{h['robot']} {h['plan_id']}: {h['distance_mm']:.0f} mm, "
-                    f"{(h['actual_t'] - h['t_hit']) * 1e3:+.0f} ms")
-            ax.annotate(text, h["actual_puck_xy"], fontsize=8, xytext=(6, 6), textcoords="offset points",
-                        color=colors[h["puck"]] if several else "k")
+            ax.plot(
+                *h["actual_puck_xy"],
+                "o",
+                ms=8,
+                mfc="none",
+                mec="red",
+                mew=2,
+                label="actual hit (closest approach)" if k == 0 else None,
+            )
+            text = (
+                f"{h['puck']}: " if several else ""
+            ) + f"{h['robot']} {h['plan_id']}: {h['distance_mm']:.0f} mm, {(h['actual_t'] - h['t_hit']) * 1e3:+.0f} ms"
+            ax.annotate(
+                text,
+                h["actual_puck_xy"],
+                fontsize=8,
+                xytext=(6, 6),
+                textcoords="offset points",
+                color=colors[h["puck"]] if several else "k",
+            )
             res.drawn["hit_labels"].append(text)
     ax.set_aspect("equal")
     ax.set_xlabel("x, table (m)")
@@ -281,8 +340,9 @@ def plot_puck(data: rd.BagData, robots: list, out: Path) -> FigureResult:
     ax2.set_xlabel("prediction lead (s after the prediction's stamp)")
     ax2.set_ylabel("|predicted - actual| (mm)")
     per_puck = ", ".join(f"{n} {sum(p['puck'] == n for p in d['predictions'])}" for n in names)
-    ax2.set_title(f"{len(d['predictions'])} predictions" + (f" ({per_puck}; line style per puck)" if several else ""),
-                  fontsize=9)
+    ax2.set_title(
+        f"{len(d['predictions'])} predictions" + (f" ({per_puck}; line style per puck)" if several else ""), fontsize=9
+    )
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     _save(fig, out, "puck.png", res.images)
@@ -294,15 +354,25 @@ def plot_puck(data: rd.BagData, robots: list, out: Path) -> FigureResult:
 def plot_compute(data: rd.BagData, robots: list, out: Path) -> FigureResult:
     plt = _plt()
     res = FigureResult("compute", data={r: rd.compute_data(data, r) for r in robots})
-    series = [(f"{r} {v}", np.asarray(ms, float), ROBOT_COLORS[r]) for r, dd in res.data.items()
-              for v, ms in sorted(dd.items()) if len(ms)]
+    series = [
+        (f"{r} {v}", np.asarray(ms, float), ROBOT_COLORS[r])
+        for r, dd in res.data.items()
+        for v, ms in sorted(dd.items())
+        if len(ms)
+    ]
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
     if series:
         allv = np.concatenate([s for _, s, _ in series])
         bins = np.linspace(0, max(allv.max(), 1e-3) * 1.05, 30)
         for lab, s, c in series:
-            ax.hist(s, bins=bins, alpha=0.5, color=c, hatch="//" if "stop" in lab else None,
-                    label=f"{lab} (n={len(s)}, median {np.median(s):.2f} ms)")
+            ax.hist(
+                s,
+                bins=bins,
+                alpha=0.5,
+                color=c,
+                hatch="//" if "stop" in lab else None,
+                label=f"{lab} (n={len(s)}, median {np.median(s):.2f} ms)",
+            )
         ax2.boxplot([s for _, s, _ in series], tick_labels=[lab for lab, _, _ in series], orientation="vertical")
         ax.legend(fontsize=8)
     else:
@@ -336,33 +406,49 @@ def plot_timeline(data: rd.BagData, out: Path) -> FigureResult:
     several = len(names) > 1
     pcolor = puck_colors(names, first="0.2")
     for e in d["events"]:
-        if e["lane"] == "throws":            # a throw has no robot: the puck's colour, named with several
+        if e["lane"] == "throws":  # a throw has no robot: the puck's colour, named with several
             c = pcolor.get(e["puck"], "0.2")
         else:
             c = ROBOT_COLORS.get(e["who"], "0.2")
         other = several and e["puck"] not in ("", names[0])
-        ax.plot(e["t"], y[e["lane"]], markers.get(e["lane"], "d"), color=c, ms=7,
-                **({"mec": pcolor[e["puck"]], "mew": 1.5} if other and e["lane"] != "throws" else {}))
+        ax.plot(
+            e["t"],
+            y[e["lane"]],
+            markers.get(e["lane"], "d"),
+            color=c,
+            ms=7,
+            **({"mec": pcolor[e["puck"]], "mew": 1.5} if other and e["lane"] != "throws" else {}),
+        )
         if e["lane"] in ("faults", "rally ends"):
-            ax.annotate(e["detail"], (e["t"], y[e["lane"]]), fontsize=7, rotation=20, xytext=(3, 5),
-                        textcoords="offset points")
+            ax.annotate(
+                e["detail"], (e["t"], y[e["lane"]]), fontsize=7, rotation=20, xytext=(3, 5), textcoords="offset points"
+            )
         elif several and (e["lane"] == "throws" or other):
-            ax.annotate(e["puck"], (e["t"], y[e["lane"]]), fontsize=7, xytext=(3, 5), textcoords="offset points",
-                        color=pcolor[e["puck"]])
+            ax.annotate(
+                e["puck"],
+                (e["t"], y[e["lane"]]),
+                fontsize=7,
+                xytext=(3, 5),
+                textcoords="offset points",
+                color=pcolor[e["puck"]],
+            )
     ax.set_yticks(list(y.values()), list(y.keys()))
     t0, t1 = rd.sim_span(data)
     if math.isfinite(t0):
         ax.set_xlim(t0, t1)
     ax.set_xlabel("sim time (s)")
     ax.grid(axis="x", alpha=0.3)
-    ax.set_title("plans: bars = execute (| the hit), x = stop; colours: left orange, right blue"
-                 + ("; throws and the events of the pucks after the first named (edge: the puck's colour)"
-                    if several else ""), fontsize=9)
+    ax.set_title(
+        "plans: bars = execute (| the hit), x = stop; colours: left orange, right blue"
+        + ("; throws and the events of the pucks after the first named (edge: the puck's colour)" if several else ""),
+        fontsize=9,
+    )
     fig.tight_layout()
     _save(fig, out, "timeline.png", res.images)
     if d["counters_not_drawn"]:
-        res.notes.append("referee counters that rose but are not timeline events: "
-                         + ", ".join(d["counters_not_drawn"]))
+        res.notes.append(
+            "referee counters that rose but are not timeline events: " + ", ".join(d["counters_not_drawn"])
+        )
     return res
 
 
@@ -371,8 +457,9 @@ def _fmt_missing(name: str, topics: list) -> str:
     return f"{name} (needs {', '.join(topics)})"
 
 
-def make_report(bag, out=None, *, robots=None, progress: bool = True, max_hits: int = 12,
-                stream=sys.stderr) -> ReportResult:
+def make_report(
+    bag, out=None, *, robots=None, progress: bool = True, max_hits: int = 12, stream=sys.stderr
+) -> ReportResult:
     """Read ``bag``, write every figure it has the topics for and ``index.html`` into ``out``
     (default :func:`default_out`). Raises ReportError if no figure can be made."""
     t_begin = time.perf_counter()
@@ -390,15 +477,18 @@ def make_report(bag, out=None, *, robots=None, progress: bool = True, max_hits: 
     missing = {name: m for name in rd.FIGURES if (m := data.missing_for(name)) is not None}
     if len(missing) == len(rd.FIGURES):
         have = ", ".join(f"{t} ({n})" for t, (_, n) in sorted(data.topics.items())) or "none"
-        raise ReportError(f"bag {data.path}: no figure can be made; missing topics: "
-                          + "; ".join(_fmt_missing(k, v) for k, v in missing.items())
-                          + f". Topics in the bag (messages): {have}")
+        raise ReportError(
+            f"bag {data.path}: no figure can be made; missing topics: "
+            + "; ".join(_fmt_missing(k, v) for k, v in missing.items())
+            + f". Topics in the bag (messages): {have}"
+        )
     out = default_out(bag) if out is None else Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    for pattern in FIGURE_FILES:        # a re-run must not leave figures of an older run (only ours)
+    for pattern in FIGURE_FILES:  # a re-run must not leave figures of an older run (only ours)
         for old in out.glob(pattern):
             old.unlink()
     from volley_description import load_cell
+
     tau_nom = float(load_cell().tau_nom)
     figures: dict = {}
     t_plot = time.perf_counter()
@@ -432,10 +522,12 @@ def render_html(res: ReportResult) -> str:
     d = res.bag
     t0, t1 = rd.sim_span(d)
     esc = html.escape
-    rows = "".join(f"<tr><td>{esc(t)}</td><td>{esc(mt)}</td><td>{n}</td></tr>"
-                   for t, (mt, n) in sorted(d.topics.items()))
+    rows = "".join(
+        f"<tr><td>{esc(t)}</td><td>{esc(mt)}</td><td>{n}</td></tr>" for t, (mt, n) in sorted(d.topics.items())
+    )
     parts = [
-        "<!DOCTYPE html>", "<html><head><meta charset='utf-8'>",
+        "<!DOCTYPE html>",
+        "<html><head><meta charset='utf-8'>",
         f"<title>volley report: {esc(d.path.name)}</title>",
         "<style>body{font-family:sans-serif;max-width:1400px;margin:auto}img{max-width:100%;border:1px solid #ccc}"
         "td{padding:0 8px}.missing{color:#a00}.note{color:#555}</style></head><body>",
@@ -450,7 +542,7 @@ def render_html(res: ReportResult) -> str:
     for name, f in res.figures.items():
         parts.append(f"<h2 id='{name}'>{esc(TITLES[name])}</h2>")
         parts += [f"<p class='note'>{esc(n)}</p>" for n in f.notes]
-        parts += [f"<p><img src=\"{esc(img)}\" alt=\"{esc(img)}\"></p>" for img in f.images]
+        parts += [f'<p><img src="{esc(img)}" alt="{esc(img)}"></p>' for img in f.images]
     if d.skipped or d.wrong_type:
         parts.append("<h2>Messages not used</h2><ul>")
         parts += [f"<li>{esc(k)}: {n}</li>" for k, n in sorted(d.skipped.items())]
@@ -465,19 +557,29 @@ def render_html(res: ReportResult) -> str:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("bag", help="rosbag2 bag directory (metadata.yaml + MCAP), e.g. from volley bag record")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: BAG/report)")
-    p.add_argument("--robots", nargs="+", default=None, choices=rd.ROBOTS,
-                   help="robots to report on (default: every robot with topics in the bag)")
+    p.add_argument(
+        "--robots",
+        nargs="+",
+        default=None,
+        choices=rd.ROBOTS,
+        help="robots to report on (default: every robot with topics in the bag)",
+    )
     p.add_argument("--max-hits", type=int, default=12, metavar="N", help="Fig. 8 figures for at most N plans (12)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     res = make_report(args.bag, args.out, robots=args.robots, progress=not args.quiet, max_hits=args.max_hits)
-    print(f"wrote {len(res.images)} figures and {res.out / 'index.html'} in {res.wall:.1f} s "
-          f"(reading {res.read_seconds:.1f} s, figures {res.plot_seconds:.1f} s)")
+    print(
+        f"wrote {len(res.images)} figures and {res.out / 'index.html'} in {res.wall:.1f} s "
+        f"(reading {res.read_seconds:.1f} s, figures {res.plot_seconds:.1f} s)"
+    )
     if res.missing:
-        print("volley report: figures not made, topics missing from the bag: "
-              + "; ".join(_fmt_missing(k, v) for k, v in res.missing.items()), file=sys.stderr)
+        print(
+            "volley report: figures not made, topics missing from the bag: "
+            + "; ".join(_fmt_missing(k, v) for k, v in res.missing.items()),
+            file=sys.stderr,
+        )
         return 1
     for name, f in res.figures.items():
         for n in f.notes:
@@ -488,11 +590,13 @@ def cmd_report(args: argparse.Namespace) -> int:
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``report`` subcommand to the ``volley`` command's subparsers."""
     p = subparsers.add_parser(
-        "report", help="PNG figures + HTML page of a recorded bag",
+        "report",
+        help="PNG figures + HTML page of a recorded bag",
         description="Read a rosbag2 bag of the cell and write figures (hits original vs deformed, torques and "
-                    "tracking errors vs their certified bounds, puck prediction, planner compute times, rally "
-                    "timeline) and an index.html that shows them. Exit code 1 if some figure's topics are "
-                    "missing (the others are still made).")
+        "tracking errors vs their certified bounds, puck prediction, planner compute times, rally "
+        "timeline) and an index.html that shows them. Exit code 1 if some figure's topics are "
+        "missing (the others are still made).",
+    )
     add_arguments(p)
     p.set_defaults(func=cmd_report)
     return p

@@ -65,6 +65,7 @@ Several pucks: ``BagData.puck``, ``predictions`` (robot -> list) and ``set_state
 first puck's; ``pucks`` (name -> Series), ``puck_predictions`` ((robot, puck) -> list) and
 ``puck_set_states`` (name -> list) hold every puck's, the first included.
 """
+
 from __future__ import annotations
 
 import math
@@ -87,8 +88,8 @@ TRUTH = "/sim/puck/ground_truth"
 SET_STATE = "/sim/puck/set_state"
 PUCK_TRUTH = re.compile(r"/sim/([a-z][a-z0-9_]*)/ground_truth")
 SCORE = "/referee/score"
-HIT_WINDOW = 0.05          # s either side of t_hit searched for the actual hit
-THROW_SPEED = 0.05         # m/s: a set_state at least this fast is a throw, else a placement
+HIT_WINDOW = 0.05  # s either side of t_hit searched for the actual hit
+THROW_SPEED = 0.05  # m/s: a set_state at least this fast is a throw, else a placement
 
 TYPES = {
     TRUTH: "nav_msgs/msg/Odometry",
@@ -104,8 +105,15 @@ TYPES = {
     "hit_request": "trajectory_msgs/msg/MultiDOFJointTrajectory",
     "puck_prediction": "nav_msgs/msg/Path",
 }
-ROBOT_TOPICS = ("joint_states", "effort_command", "tracking_error", "joint_trajectory", "feasibility",
-                "hit_request", "puck_prediction")
+ROBOT_TOPICS = (
+    "joint_states",
+    "effort_command",
+    "tracking_error",
+    "joint_trajectory",
+    "feasibility",
+    "hit_request",
+    "puck_prediction",
+)
 
 #: figure -> (global topics needed, per-robot topic kinds needed); see the module docstring.
 FIGURES = {
@@ -116,8 +124,9 @@ FIGURES = {
     "compute": ((), ("feasibility",)),
     "timeline": ((SET_STATE, SCORE), ()),
 }
-ALL_FIGURE_TOPICS = sorted({t for g, _ in FIGURES.values() for t in g}
-                           | {f"/<robot>/{k}" for _, kinds in FIGURES.values() for k in kinds})
+ALL_FIGURE_TOPICS = sorted(
+    {t for g, _ in FIGURES.values() for t in g} | {f"/<robot>/{k}" for _, kinds in FIGURES.values() for k in kinds}
+)
 
 
 class ReportError(ValueError):
@@ -145,6 +154,7 @@ def _s(stamp) -> float:
 @dataclass
 class Series:
     """Samples sorted by stamp: ``t (N,)`` in sim seconds, ``v (N, k)``."""
+
     t: np.ndarray
     v: np.ndarray
 
@@ -159,9 +169,10 @@ class Series:
 @dataclass
 class Plan:
     """One /<robot>/feasibility record (key/value strings parsed; ``values`` keeps them all)."""
+
     robot: str
     stamp: float
-    index: int                 # order of receipt on the topic
+    index: int  # order of receipt on the topic
     values: dict
     plan_id: str
     verdict: str
@@ -174,16 +185,16 @@ class Plan:
     t_final: float
     min_margin: list
     reasons: list
-    bounds: dict | None        # {"t": (K+1,), "lo", "hi", "e", "ed": (K, 3)} as arrays, execute only
+    bounds: dict | None  # {"t": (K+1,), "lo", "hi", "e", "ed": (K, 3)} as arrays, execute only
     motion_start: float = math.nan
 
 
 @dataclass
 class Trajectory:
     robot: str
-    start: float               # header.stamp (s)
-    t: np.ndarray              # absolute point times (s)
-    q: np.ndarray              # (N, 3) in joint order 1..3
+    start: float  # header.stamp (s)
+    t: np.ndarray  # absolute point times (s)
+    q: np.ndarray  # (N, 3) in joint order 1..3
 
 
 @dataclass
@@ -198,23 +209,23 @@ class Prediction:
 @dataclass
 class BagData:
     path: Path
-    topics: dict               # topic -> (msgtype, message count)
+    topics: dict  # topic -> (msgtype, message count)
     robots: list
-    puck: Series | None = None                     # x, y, vx, vy (table frame) of the first puck
-    pucks: dict = field(default_factory=dict)      # puck name -> Series (x, y, vx, vy), `puck` first
-    joints: dict = field(default_factory=dict)     # robot -> Series q1..3, qd1..3
-    effort: dict = field(default_factory=dict)     # robot -> Series tau1..3
-    tracking: dict = field(default_factory=dict)   # robot -> Series e1..3, ed1..3
+    puck: Series | None = None  # x, y, vx, vy (table frame) of the first puck
+    pucks: dict = field(default_factory=dict)  # puck name -> Series (x, y, vx, vy), `puck` first
+    joints: dict = field(default_factory=dict)  # robot -> Series q1..3, qd1..3
+    effort: dict = field(default_factory=dict)  # robot -> Series tau1..3
+    tracking: dict = field(default_factory=dict)  # robot -> Series e1..3, ed1..3
     trajectories: dict = field(default_factory=dict)
-    plans: dict = field(default_factory=dict)      # robot -> [Plan] in receipt order
-    requests: dict = field(default_factory=dict)   # robot -> [HitRequest]
-    predictions: dict = field(default_factory=dict)        # robot -> [Prediction] of the first puck
-    puck_predictions: dict = field(default_factory=dict)   # (robot, puck) -> [Prediction]
+    plans: dict = field(default_factory=dict)  # robot -> [Plan] in receipt order
+    requests: dict = field(default_factory=dict)  # robot -> [HitRequest]
+    predictions: dict = field(default_factory=dict)  # robot -> [Prediction] of the first puck
+    puck_predictions: dict = field(default_factory=dict)  # (robot, puck) -> [Prediction]
     set_states: list = field(default_factory=list)  # (t, x, y, vx, vy) of the first puck
-    puck_set_states: dict = field(default_factory=dict)    # puck name -> [(t, x, y, vx, vy)]
+    puck_set_states: dict = field(default_factory=dict)  # puck name -> [(t, x, y, vx, vy)]
     puck_names: list = field(default_factory=list)  # `puck` + every /sim/<name>/ground_truth (puck_names)
-    scores: list = field(default_factory=list)     # (t, {key: value}, message)
-    skipped: dict = field(default_factory=dict)    # "topic: field (why)" -> messages not usable
+    scores: list = field(default_factory=list)  # (t, {key: value}, message)
+    skipped: dict = field(default_factory=dict)  # "topic: field (why)" -> messages not usable
     wrong_type: dict = field(default_factory=dict)  # topic -> recorded type (not read)
     messages: int = 0
     read_seconds: float = 0.0
@@ -243,8 +254,9 @@ class BagData:
         if missing_glob or (kinds and not ok):
             lacking = list(missing_glob)
             if kinds and not ok:
-                lacking += ([t for r in self.robots for t in missing[r]] if self.robots
-                            else [f"/<robot>/{k}" for k in kinds])
+                lacking += (
+                    [t for r in self.robots for t in missing[r]] if self.robots else [f"/<robot>/{k}" for k in kinds]
+                )
             return lacking
         return None
 
@@ -278,8 +290,24 @@ def parse_plan(robot: str, stamp: float, index: int, values: dict) -> Plan:
     bounds = None
     if r.bounds is not None:
         bounds = {k: v for k in ("t", "lo", "hi", "e", "ed") if (v := getattr(r.bounds, k)) is not None}
-    return Plan(robot, stamp, index, dict(values), r.plan_id, str(r.verdict), r.motion_id, r.bound_method,
-                r.compute_time_ms, r.t_request, r.t_start, r.t_hit, r.t_final, r.min_margin, r.reasons, bounds)
+    return Plan(
+        robot,
+        stamp,
+        index,
+        dict(values),
+        r.plan_id,
+        str(r.verdict),
+        r.motion_id,
+        r.bound_method,
+        r.compute_time_ms,
+        r.t_request,
+        r.t_start,
+        r.t_hit,
+        r.t_final,
+        r.min_margin,
+        r.reasons,
+        bounds,
+    )
 
 
 def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = None) -> BagData:
@@ -308,7 +336,7 @@ def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = No
         if robots is None:
             robots = [r for r in ROBOTS if any(t.startswith(f"/{r}/") for t in topics)]
         data = BagData(p, topics, list(robots), puck_names=puck_names([TRUTH, *topics]))
-        wanted = {SCORE: (None, "score", None)}           # topic -> (robot, kind, puck)
+        wanted = {SCORE: (None, "score", None)}  # topic -> (robot, kind, puck)
         for n in data.puck_names:
             wanted[f"/sim/{n}/ground_truth"] = (None, "truth", n)
             wanted[f"/sim/{n}/set_state"] = (None, "set_state", n)
@@ -317,7 +345,7 @@ def read_bag(path, robots=None, progress: Callable[[int, int], None] | None = No
                 wanted[f"/{r}/{k}"] = (r, k, FIRST_PUCK if k == "puck_prediction" else None)
             for n in data.puck_names[1:]:
                 wanted[prediction_topic(r, n)] = (r, "puck_prediction", n)
-                wanted[f"/{r}/{n}/hit_request"] = (r, "hit_request", n)    # juggling: a topic per puck
+                wanted[f"/{r}/{n}/hit_request"] = (r, "hit_request", n)  # juggling: a topic per puck
         for topic, (mt, _) in topics.items():
             if topic in wanted:
                 kind = wanted[topic][1]
@@ -399,7 +427,8 @@ def _take(data: BagData, buf: dict, robot, kind: str, puck, msg, from_msg) -> No
         ts = np.array([_s(ps.header.stamp) for ps in msg.poses], float)
         xy = np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses], float).reshape(-1, 2)
         data.puck_predictions.setdefault((robot, puck), []).append(
-            Prediction(robot, _s(msg.header.stamp), ts, xy, puck))
+            Prediction(robot, _s(msg.header.stamp), ts, xy, puck)
+        )
         if puck == FIRST_PUCK:
             data.predictions[robot] = data.puck_predictions[(robot, puck)]
 
@@ -417,7 +446,7 @@ def _finish(data: BagData, buf: dict) -> None:
         target = {"joint_states": data.joints, "effort_command": data.effort, "tracking_error": data.tracking}[kind]
         target[robot] = Series.build(t, v, 3 if kind == "effort_command" else 6)
     data.scores.sort(key=lambda s: s[0])
-    for reqs in data.requests.values():         # several request topics (one per puck): in request order
+    for reqs in data.requests.values():  # several request topics (one per puck): in request order
         reqs.sort(key=lambda r: r.t_request)
     for r, plans in data.plans.items():
         _motion_starts(plans)
@@ -461,8 +490,15 @@ def interval_index(edges: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def _plan_dict(p: Plan, keys) -> dict:
-    d = {"plan_id": p.plan_id, "motion_id": p.motion_id, "bound_method": p.bound_method, "t_start": p.t_start,
-         "t_hit": p.t_hit, "t_final": p.t_final, "edges": p.bounds["t"]}
+    d = {
+        "plan_id": p.plan_id,
+        "motion_id": p.motion_id,
+        "bound_method": p.bound_method,
+        "t_start": p.t_start,
+        "t_hit": p.t_hit,
+        "t_final": p.t_final,
+        "edges": p.bounds["t"],
+    }
     for k in keys:
         if k in p.bounds:
             d[k] = p.bounds[k]
@@ -495,14 +531,21 @@ def torque_data(data: BagData, robot: str) -> dict:
     above = np.where(checked[:, None], s.v - hi, 0.0)
     excess = np.maximum(np.maximum(below, above), 0.0)
     tol = 1e-9
-    return {"robot": robot, "labels": [f"{robot}_joint_{j}" for j in (1, 2, 3)], "t": s.t, "tau": s.v,
-            "lo": lo, "hi": hi, "plans": [_plan_dict(p, ("lo", "hi")) for p in plans],
-            "checked": int(checked.sum()), "unplanned": int((pi < 0).sum()),
-            "outside_grid": int(((pi >= 0) & (ii < 0)).sum()),
-            "violations": [int((excess[:, j] > tol).sum()) for j in range(3)],
-            "max_excess": [float(excess[:, j].max(initial=0.0)) for j in range(3)],
-            "first_violation": (float(s.t[np.argmax((excess > tol).any(axis=1))])
-                                if (excess > tol).any() else None)}
+    return {
+        "robot": robot,
+        "labels": [f"{robot}_joint_{j}" for j in (1, 2, 3)],
+        "t": s.t,
+        "tau": s.v,
+        "lo": lo,
+        "hi": hi,
+        "plans": [_plan_dict(p, ("lo", "hi")) for p in plans],
+        "checked": int(checked.sum()),
+        "unplanned": int((pi < 0).sum()),
+        "outside_grid": int(((pi >= 0) & (ii < 0)).sum()),
+        "violations": [int((excess[:, j] > tol).sum()) for j in range(3)],
+        "max_excess": [float(excess[:, j].max(initial=0.0)) for j in range(3)],
+        "first_violation": (float(s.t[np.argmax((excess > tol).any(axis=1))]) if (excess > tol).any() else None),
+    }
 
 
 def tracking_data(data: BagData, robot: str) -> dict:
@@ -521,13 +564,21 @@ def tracking_data(data: BagData, robot: str) -> dict:
     e, ed = s.v[:, :3], s.v[:, 3:]
     checked = ~np.isnan(be[:, 0])
     tol = 1e-12
-    return {"robot": robot, "labels": [f"{robot}_joint_{j}" for j in (1, 2, 3)], "t": s.t, "e": e, "ed": ed,
-            "bound_e": be, "bound_ed": bed, "plans": [_plan_dict(p, ("e", "ed")) for p in plans],
-            "checked": int(checked.sum()),
-            "violations_e": [int((np.abs(e[checked, j]) > be[checked, j] + tol).sum()) for j in range(3)],
-            "violations_ed": [int((np.abs(ed[checked, j]) > bed[checked, j] + tol).sum()) for j in range(3)],
-            "max_abs_e": [float(np.abs(e[checked, j]).max(initial=0.0)) for j in range(3)],
-            "max_abs_ed": [float(np.abs(ed[checked, j]).max(initial=0.0)) for j in range(3)]}
+    return {
+        "robot": robot,
+        "labels": [f"{robot}_joint_{j}" for j in (1, 2, 3)],
+        "t": s.t,
+        "e": e,
+        "ed": ed,
+        "bound_e": be,
+        "bound_ed": bed,
+        "plans": [_plan_dict(p, ("e", "ed")) for p in plans],
+        "checked": int(checked.sum()),
+        "violations_e": [int((np.abs(e[checked, j]) > be[checked, j] + tol).sum()) for j in range(3)],
+        "violations_ed": [int((np.abs(ed[checked, j]) > bed[checked, j] + tol).sum()) for j in range(3)],
+        "max_abs_e": [float(np.abs(e[checked, j]).max(initial=0.0)) for j in range(3)],
+        "max_abs_ed": [float(np.abs(ed[checked, j]).max(initial=0.0)) for j in range(3)],
+    }
 
 
 # ------------------------------------------------------------------------------ Fig. 8
@@ -536,8 +587,9 @@ def original_path(motion, motion_start: float, t_hit: float, t_final: float) -> 
     (algorithm1 "Timing"): phase 1 and phase 2 mapped affinely and independently."""
     t, x = np.asarray(motion.dense.t, float), np.asarray(motion.dense.x, float)
     th, tf = float(motion.t_hit), float(motion.t_final)
-    out = np.where(t <= th, motion_start + t / th * (t_hit - motion_start),
-                   t_hit + (t - th) / (tf - th) * (t_final - t_hit))
+    out = np.where(
+        t <= th, motion_start + t / th * (t_hit - motion_start), t_hit + (t - th) / (tf - th) * (t_final - t_hit)
+    )
     return out, x
 
 
@@ -556,7 +608,7 @@ def _trajectory_for(data: BagData, p: Plan):
 
 def superseded(plans: list, i: int) -> bool:
     """Plan ``i`` was replaced before its hit by a later executed plan."""
-    return any(q.t_start <= plans[i].t_hit for q in plans[i + 1:])
+    return any(q.t_start <= plans[i].t_hit for q in plans[i + 1 :])
 
 
 def hits_data(data: BagData, robot: str, database, kinematics) -> list:
@@ -572,10 +624,17 @@ def hits_data(data: BagData, robot: str, database, kinematics) -> list:
             motion = database[p.motion_id]
         except (KeyError, IndexError):
             motion = None
-        d = {"robot": robot, "plan_id": p.plan_id, "motion_id": p.motion_id, "t_start": p.t_start,
-             "t_hit": p.t_hit, "t_final": p.t_final, "motion_start": p.motion_start,
-             "superseded": superseded(plans, i),
-             "deformed": {"t": tr.t, "x": np.array([kinematics.forward(q) for q in tr.q])}}
+        d = {
+            "robot": robot,
+            "plan_id": p.plan_id,
+            "motion_id": p.motion_id,
+            "t_start": p.t_start,
+            "t_hit": p.t_hit,
+            "t_final": p.t_final,
+            "motion_start": p.motion_start,
+            "superseded": superseded(plans, i),
+            "deformed": {"t": tr.t, "x": np.array([kinematics.forward(q) for q in tr.q])},
+        }
         if motion is not None:
             t_o, x_o = original_path(motion, p.motion_start, p.t_hit, p.t_final)
             d["original"] = {"t": t_o, "x": x_o}
@@ -629,14 +688,19 @@ def puck_data(data: BagData, robots: list, cell) -> dict:
     from volley_planner.impact_model import paddle_from_task
 
     truth = data.puck
-    d = {"actual": {"t": truth.t, "xy": truth.v[:, :2]},
-         "pucks": {n: {"t": s.t, "xy": s.v[:, :2]} for n, s in data.pucks.items()}, "predictions": [], "hits": []}
+    d = {
+        "actual": {"t": truth.t, "xy": truth.v[:, :2]},
+        "pucks": {n: {"t": s.t, "xy": s.v[:, :2]} for n, s in data.pucks.items()},
+        "predictions": [],
+        "hits": [],
+    }
     for r in robots:
         for n, s in data.pucks.items():
             for pr in data.puck_predictions.get((r, n), []):
                 err = np.linalg.norm(pr.xy - _interp(s, pr.t, (0, 1)), axis=1) * 1e3 if pr.t.size else np.zeros(0)
-                d["predictions"].append({"robot": r, "puck": n, "stamp": pr.stamp, "t": pr.t, "xy": pr.xy,
-                                         "error_mm": err})
+                d["predictions"].append(
+                    {"robot": r, "puck": n, "stamp": pr.stamp, "t": pr.t, "xy": pr.xy, "error_mm": err}
+                )
     standoff = float(cell.params["puck"]["radius"]) + float(cell.params["arm"]["paddle_half_size"][1])
     kin = cell.kinematics()
     for r in robots:
@@ -657,8 +721,14 @@ def puck_data(data: BagData, robots: list, cell) -> dict:
             puck_req = np.array([pad.x, pad.y]) + standoff * pad.normal
             name = hit_puck(data, p.t_hit, puck_req)
             truth = data.pucks[name]
-            h = {"robot": r, "plan_id": p.plan_id, "puck": name, "t_hit": p.t_hit,
-                 "requested_paddle_xy": np.array([pad.x, pad.y]), "requested_puck_xy": puck_req}
+            h = {
+                "robot": r,
+                "plan_id": p.plan_id,
+                "puck": name,
+                "t_hit": p.t_hit,
+                "requested_paddle_xy": np.array([pad.x, pad.y]),
+                "requested_puck_xy": puck_req,
+            }
             sel = _window(truth, p.t_hit)
             js = data.joints.get(r)
             if sel.any():
@@ -667,15 +737,22 @@ def puck_data(data: BagData, robots: list, cell) -> dict:
                 if js is not None and len(js.t):
                     q = _interp(js, ts, (0, 1, 2))
                     b, R = cell.base_pose(r)
-                    paddle = np.array([b[:2] + R[:2, :2] @ kin.forward(qq)[:2] if np.all(np.isfinite(qq))
-                                       else (np.nan, np.nan) for qq in q])
+                    paddle = np.array(
+                        [
+                            b[:2] + R[:2, :2] @ kin.forward(qq)[:2] if np.all(np.isfinite(qq)) else (np.nan, np.nan)
+                            for qq in q
+                        ]
+                    )
                     dist = np.linalg.norm(puck - paddle, axis=1)
                     k = int(np.nanargmin(dist)) if np.isfinite(dist).any() else int(np.argmin(np.abs(ts - p.t_hit)))
                     h["actual_paddle_xy"] = paddle[k]
                 else:
                     k = int(np.argmin(np.abs(ts - p.t_hit)))
-                h.update(actual_t=float(ts[k]), actual_puck_xy=puck[k],
-                         distance_mm=float(np.linalg.norm(puck[k] - puck_req) * 1e3))
+                h.update(
+                    actual_t=float(ts[k]),
+                    actual_puck_xy=puck[k],
+                    distance_mm=float(np.linalg.norm(puck[k] - puck_req) * 1e3),
+                )
             d["hits"].append(h)
     return d
 
@@ -695,16 +772,30 @@ def compute_data(data: BagData, robot: str) -> dict:
 # ------------------------------------------------------------------------------ timeline
 #: referee counter key (the part before '/') -> timeline lane, by pattern (so renamed or new
 #: counters of the same kind still land on their lane); other counters are not drawn (listed).
-SCORE_LANES = (("hits", re.compile(r"^hits?$")), ("returns", re.compile(r"^returns?(_ok)?$")),
-               ("faults", re.compile(r"fault|^outs?$|reach_over|violation")),
-               ("rally ends", re.compile(r"^rall(y|ies)_end|^landed$|^resets?$")))
+SCORE_LANES = (
+    ("hits", re.compile(r"^hits?$")),
+    ("returns", re.compile(r"^returns?(_ok)?$")),
+    ("faults", re.compile(r"fault|^outs?$|reach_over|violation")),
+    ("rally ends", re.compile(r"^rall(y|ies)_end|^landed$|^resets?$")),
+)
 #: referee keys that are levels or running totals, not events.
-SCORE_GAUGES = re.compile(r"^(t|rally_active|rally_length|last_rally_length|max_rally_length|mean_rally_length|"
-                          r"torque_checked|torque_max_excess|hits_matched|hit_.*|last_event)(/.*)?$")
+SCORE_GAUGES = re.compile(
+    r"^(t|rally_active|rally_length|last_rally_length|max_rally_length|mean_rally_length|"
+    r"torque_checked|torque_max_excess|hits_matched|hit_.*|last_event)(/.*)?$"
+)
 #: last_event kind -> counter key base it increments (for its exact time)
-EVENT_KEYS = {"hit": "hits", "return_ok": "returns", "net_fault": "net_faults", "out": "outs",
-              "reach_over": "reach_overs", "rally_end": "rallies_ended", "landed": "landed", "reset": "resets",
-              "throw": "throws", "torque_violation": "torque_violations"}
+EVENT_KEYS = {
+    "hit": "hits",
+    "return_ok": "returns",
+    "net_fault": "net_faults",
+    "out": "outs",
+    "reach_over": "reach_overs",
+    "rally_end": "rallies_ended",
+    "landed": "landed",
+    "reset": "resets",
+    "throw": "throws",
+    "torque_violation": "torque_violations",
+}
 _LAST_EVENT = re.compile(r"^(\w+)(?: (\w+))? t=([-\d.eE+]+)")
 LANES = ("throws", "requests", "plans", "hits", "returns", "faults", "rally ends")
 
@@ -728,22 +819,47 @@ def timeline_data(data: BagData) -> dict:
     for n, states in data.puck_set_states.items():
         for t, x, y, vx, vy in states:
             speed = math.hypot(vx, vy)
-            events.append({"t": t, "lane": "throws", "label": "throw" if speed >= THROW_SPEED else "placement",
-                           "who": "", "puck": n, "detail": f"({x:.2f}, {y:.2f}) m at {speed:.2f} m/s"})
+            events.append(
+                {
+                    "t": t,
+                    "lane": "throws",
+                    "label": "throw" if speed >= THROW_SPEED else "placement",
+                    "who": "",
+                    "puck": n,
+                    "detail": f"({x:.2f}, {y:.2f}) m at {speed:.2f} m/s",
+                }
+            )
     for r in data.robots:
         for q in data.requests.get(r, []):
-            events.append({"t": q.t_request, "lane": "requests", "label": "request", "who": r, "puck": "",
-                           "detail": f"t_hit {q.t_hit:.3f} s"})
+            events.append(
+                {
+                    "t": q.t_request,
+                    "lane": "requests",
+                    "label": "request",
+                    "who": r,
+                    "puck": "",
+                    "detail": f"t_hit {q.t_hit:.3f} s",
+                }
+            )
     plans, stops = [], []
     for r in data.robots:
         for p in data.plans.get(r, []):
             if p.verdict == "execute":
-                plans.append({"robot": r, "plan_id": p.plan_id, "motion_id": p.motion_id, "t_start": p.t_start,
-                              "t_hit": p.t_hit, "t_final": p.t_final})
+                plans.append(
+                    {
+                        "robot": r,
+                        "plan_id": p.plan_id,
+                        "motion_id": p.motion_id,
+                        "t_start": p.t_start,
+                        "t_hit": p.t_hit,
+                        "t_final": p.t_final,
+                    }
+                )
             elif p.verdict == "stop":
                 t = p.stamp if math.isfinite(p.stamp) and p.stamp > 0 else p.t_request
-                stops.append({"robot": r, "plan_id": p.plan_id, "t": t,
-                              "reason": "; ".join(str(x) for x in p.reasons) or "stop"})
+                stops.append(
+                    {"robot": r, "plan_id": p.plan_id, "t": t, "reason": "; ".join(str(x) for x in p.reasons) or "stop"}
+                )
     prev: dict = {}
     not_drawn: set = set()
     prefixed = {f"{n}/": n for n in data.puck_names[1:]}
@@ -753,7 +869,7 @@ def timeline_data(data: BagData) -> dict:
         for key, val in values.items():
             n = _int(val)
             puck = next((pk for pre, pk in prefixed.items() if key.startswith(pre)), FIRST_PUCK)
-            counter = key[len(puck) + 1:] if puck != FIRST_PUCK else key
+            counter = key[len(puck) + 1 :] if puck != FIRST_PUCK else key
             if n is None or SCORE_GAUGES.match(counter):
                 continue
             before = prev.get(key)
@@ -782,6 +898,24 @@ def sim_span(data: BagData) -> tuple[float, float]:
     return (float(min(t[0] for t in ts)), float(max(t[-1] for t in ts)))
 
 
-__all__ = ["ALL_FIGURE_TOPICS", "BagData", "FIGURES", "Plan", "ReportError", "Series", "assign_plans",
-           "compute_data", "hit_puck", "hits_data", "interval_index", "original_path", "prediction_topic",
-           "puck_data", "puck_names", "read_bag", "timeline_data", "torque_data", "tracking_data"]
+__all__ = [
+    "ALL_FIGURE_TOPICS",
+    "BagData",
+    "FIGURES",
+    "Plan",
+    "ReportError",
+    "Series",
+    "assign_plans",
+    "compute_data",
+    "hit_puck",
+    "hits_data",
+    "interval_index",
+    "original_path",
+    "prediction_topic",
+    "puck_data",
+    "puck_names",
+    "read_bag",
+    "timeline_data",
+    "torque_data",
+    "tracking_data",
+]

@@ -13,6 +13,7 @@ volley_bringup), so a test in any folder gets it once the workspace is sourced:
 an rclpy probe node in that domain. Teardown always stops every process and shuts the
 probe's context down, also when the test or the start failed.
 """
+
 from __future__ import annotations
 
 import json
@@ -32,8 +33,13 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
-from volley_bringup.orchestration import (NodeSpec, ProcessGroup, allocate_domain_id,  # noqa: E402
-                                          format_exit_table, release_domain_id)
+from volley_bringup.orchestration import (
+    NodeSpec,
+    ProcessGroup,
+    allocate_domain_id,  # noqa: E402
+    format_exit_table,
+    release_domain_id,
+)
 
 
 class RosGraph:
@@ -56,8 +62,7 @@ class RosGraph:
             self.group = ProcessGroup(self.domain_id)
             self.context = Context()
             # No rclpy signal handlers: Ctrl-C must stay pytest's.
-            rclpy.init(context=self.context, domain_id=self.domain_id,
-                       signal_handler_options=SignalHandlerOptions.NO)
+            rclpy.init(context=self.context, domain_id=self.domain_id, signal_handler_options=SignalHandlerOptions.NO)
             self.node = rclpy.create_node(name, context=self.context)
             self.executor = SingleThreadedExecutor(context=self.context)
             self.executor.add_node(self.node)
@@ -81,15 +86,17 @@ class RosGraph:
         """Until every topic is in the graph with at least one publisher; fails naming the
         missing ones (and the exit codes of processes that died meanwhile)."""
         wanted = list(topics)
-        self._wait_until_none_missing(lambda: [t for t in wanted if self.node.count_publishers(t) == 0],
-                                      "no publisher on", timeout, 0.05)
+        self._wait_until_none_missing(
+            lambda: [t for t in wanted if self.node.count_publishers(t) == 0], "no publisher on", timeout, 0.05
+        )
 
     def wait_for_subscribers(self, publishers, timeout: float = 30.0) -> None:
         """Until every publisher of the probe has a matched subscription (a volatile message
         published before that is lost); fails naming the unmatched topics."""
         wanted = list(publishers)
-        self._wait_until_none_missing(lambda: [p.topic_name for p in wanted if p.get_subscription_count() == 0],
-                                      "no subscriber on", timeout, 0.01)
+        self._wait_until_none_missing(
+            lambda: [p.topic_name for p in wanted if p.get_subscription_count() == 0], "no subscriber on", timeout, 0.01
+        )
 
     def _wait_until_none_missing(self, missing, what: str, timeout: float, period: float) -> None:
         deadline = time.monotonic() + timeout
@@ -99,8 +106,9 @@ class RosGraph:
                 return
             if time.monotonic() > deadline:
                 dead = {n: rc for n, rc in self.group.poll().items() if rc is not None}
-                pytest.fail(f"{what} {left} after {timeout:g} s (domain {self.domain_id}); "
-                            f"exited processes: {dead or 'none'}")
+                pytest.fail(
+                    f"{what} {left} after {timeout:g} s (domain {self.domain_id}); exited processes: {dead or 'none'}"
+                )
             time.sleep(period)
 
     def wait_until(self, predicate, timeout: float = 30.0, what: str = "the condition") -> None:
@@ -137,8 +145,10 @@ class RosGraph:
                 return future.result()
             client.remove_pending_request(future)
             if time.monotonic() >= deadline:
-                pytest.fail(f"no answer from {client.srv_name} within {timeout:g} s "
-                            f"({sent} request{'s' if sent > 1 else ''} sent)")
+                pytest.fail(
+                    f"no answer from {client.srv_name} within {timeout:g} s "
+                    f"({sent} request{'s' if sent > 1 else ''} sent)"
+                )
 
     def stop_node(self, label: str, sig: int = signal.SIGTERM, timeout: float = 15.0) -> None:
         """Send ``sig`` to the process ``label`` and wait until it exited; it must exit 0
@@ -155,12 +165,21 @@ class RosGraph:
         then), stop the graph (SIGINT: the referee writes its summary) and return the referee's
         JSON summary, written to ``summary_file``."""
         from volley_bringup import cells
-        self.start(cells.cell_nodes(scenario, overrides={"air_table_sim": {"max_sim_time": float(sim_time)},
-                                                         "referee": {"summary_file": str(summary_file)}}))
+
+        self.start(
+            cells.cell_nodes(
+                scenario,
+                overrides={
+                    "air_table_sim": {"max_sim_time": float(sim_time)},
+                    "referee": {"summary_file": str(summary_file)},
+                },
+            )
+        )
         deadline = time.monotonic() + wall_timeout
         while self.group.poll()["air_table_sim"] is None:
-            assert time.monotonic() < deadline, (f"the sim did not reach its max_sim_time of {sim_time:g} s "
-                                                 f"within {wall_timeout:g} s wall")
+            assert time.monotonic() < deadline, (
+                f"the sim did not reach its max_sim_time of {sim_time:g} s within {wall_timeout:g} s wall"
+            )
             time.sleep(0.5)
         assert self.group.poll()["air_table_sim"] == 0
         self.group.stop()

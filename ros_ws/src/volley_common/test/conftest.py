@@ -1,4 +1,5 @@
 """Make the package importable from the source tree, so the tests run without a colcon build."""
+
 import sys
 from pathlib import Path
 

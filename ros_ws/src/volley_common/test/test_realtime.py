@@ -1,6 +1,7 @@
 """volley_common.realtime: what is asked, what the OS grants, what it refuses (the
 refusals in a child process whose capabilities setpriv dropped, as on a machine without
 CAP_SYS_NICE / CAP_IPC_LOCK; the grants only where this process may have them)."""
+
 import json
 import os
 import shutil
@@ -27,8 +28,13 @@ print(json.dumps({"priority": g.priority, "threads": g.threads, "cpus": g.cpu_af
 
 
 def _child(priority, cpus, lock, prefix=()):
-    out = subprocess.run([*prefix, sys.executable, "-c", CHILD, PACKAGE_ROOT, str(priority), json.dumps(cpus),
-                          "1" if lock else "0"], capture_output=True, text=True, timeout=60, check=True)
+    out = subprocess.run(
+        [*prefix, sys.executable, "-c", CHILD, PACKAGE_ROOT, str(priority), json.dumps(cpus), "1" if lock else "0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
     return json.loads(out.stdout)
 
 
@@ -55,8 +61,9 @@ def test_refused_scheduling_is_reported_and_not_raised():
 
 def _may_use_fifo() -> bool:
     try:
-        return os.sched_get_priority_max(os.SCHED_FIFO) > 0 and (os.geteuid() == 0 or
-                                                                 os.getrlimit(os.RLIMIT_RTPRIO)[0] >= 10)
+        return os.sched_get_priority_max(os.SCHED_FIFO) > 0 and (
+            os.geteuid() == 0 or os.getrlimit(os.RLIMIT_RTPRIO)[0] >= 10
+        )
     except (AttributeError, OSError):
         return False
 

@@ -21,6 +21,7 @@ One DiagnosticStatus per plan, stamped with the sim time of the verdict, name
 The planner builds them (``encode``); the referee, the strategy and the report read them
 (``decode``), and ``plan_in_force`` is the one rule for which plan the arm follows.
 """
+
 from __future__ import annotations
 
 import enum
@@ -41,11 +42,12 @@ class Verdict(enum.StrEnum):
 
 class StopKind(enum.StrEnum):
     """Why a request was not executed."""
-    INFEASIBLE = "infeasible"            # Algorithm 1 certified no motion
-    COMPUTE_BUDGET = "compute_budget"    # the budget ran out before a certificate
-    STALE = "stale"                      # the request came too close to (or after) its hit
-    LATE = "late"                        # the plan's start passed while computing
-    NO_CONTROLLER = "no_controller"      # no controller reads the trajectory topic
+
+    INFEASIBLE = "infeasible"  # Algorithm 1 certified no motion
+    COMPUTE_BUDGET = "compute_budget"  # the budget ran out before a certificate
+    STALE = "stale"  # the request came too close to (or after) its hit
+    LATE = "late"  # the plan's start passed while computing
+    NO_CONTROLLER = "no_controller"  # no controller reads the trajectory topic
 
 
 class FeasibilityError(ContractError):
@@ -56,6 +58,7 @@ class FeasibilityError(ContractError):
 class CertifiedBounds:
     """Per interval k of the grid t[k]..t[k+1]: the commanded-torque enclosure [lo, hi] and
     (when given) the tracking-error bounds |e| ≤ e, |ė| ≤ ed (K×3 each)."""
+
     t: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
@@ -97,14 +100,19 @@ def _sec(t: float) -> str:
 def encode(rec: FeasibilityRecord) -> list[tuple[str, str]]:
     """The status's KeyValues (module docstring) of ``rec``."""
     ok = rec.executed
-    values = [("plan_id", str(rec.plan_id)), ("verdict", str(rec.verdict)), ("motion_id", rec.motion_id if ok else ""),
-              ("return_scale", f"{rec.return_scale:g}" if ok and rec.return_scale is not None else ""),
-              ("bound_method", rec.bound_method), ("compute_time_ms", f"{rec.compute_time_ms:.3f}"),
-              *((k, _sec(getattr(rec, k))) for k in TIMES),
-              ("min_margin", json.dumps(rec.min_margin if ok else [None, None, None])),
-              ("reasons", json.dumps([] if ok else [str(r) for r in rec.reasons])),
-              ("stop_kind", "" if ok else str(rec.stop_kind or "")),
-              ("initial_error", json.dumps(rec.initial_error))]
+    values = [
+        ("plan_id", str(rec.plan_id)),
+        ("verdict", str(rec.verdict)),
+        ("motion_id", rec.motion_id if ok else ""),
+        ("return_scale", f"{rec.return_scale:g}" if ok and rec.return_scale is not None else ""),
+        ("bound_method", rec.bound_method),
+        ("compute_time_ms", f"{rec.compute_time_ms:.3f}"),
+        *((k, _sec(getattr(rec, k))) for k in TIMES),
+        ("min_margin", json.dumps(rec.min_margin if ok else [None, None, None])),
+        ("reasons", json.dumps([] if ok else [str(r) for r in rec.reasons])),
+        ("stop_kind", "" if ok else str(rec.stop_kind or "")),
+        ("initial_error", json.dumps(rec.initial_error)),
+    ]
     if ok and rec.bounds is not None:
         b = rec.bounds
         out = {"t": np.asarray(b.t).tolist(), "lo": np.asarray(b.lo).tolist(), "hi": np.asarray(b.hi).tolist()}
@@ -131,7 +139,7 @@ def _times(values: dict, executed: bool) -> dict:
             if executed:
                 raise FeasibilityError(k, f"not a number: {values[k]!r}") from None
             out[k] = math.nan
-        if executed and not math.isfinite(out[k]):      # a stop may have no motion times
+        if executed and not math.isfinite(out[k]):  # a stop may have no motion times
             raise FeasibilityError(k, f"not finite: {values[k]!r}")
     return out
 
@@ -151,10 +159,16 @@ def decode(values: dict) -> FeasibilityRecord:
     margin, reasons = _json(values, "min_margin"), _json(values, "reasons")
     if not isinstance(reasons, list):
         raise FeasibilityError("reasons", "not a JSON list")
-    rec = FeasibilityRecord(str(values["plan_id"]), verdict, motion_id=str(values["motion_id"]),
-                            bound_method=str(values.get("bound_method", "")), **times,
-                            min_margin=margin if isinstance(margin, list) else [margin], reasons=reasons,
-                            initial_error=_json(values, "initial_error") if values.get("initial_error") else None)
+    rec = FeasibilityRecord(
+        str(values["plan_id"]),
+        verdict,
+        motion_id=str(values["motion_id"]),
+        bound_method=str(values.get("bound_method", "")),
+        **times,
+        min_margin=margin if isinstance(margin, list) else [margin],
+        reasons=reasons,
+        initial_error=_json(values, "initial_error") if values.get("initial_error") else None,
+    )
     if not executed:
         kind = values.get("stop_kind", "")
         try:
@@ -165,8 +179,9 @@ def decode(values: dict) -> FeasibilityRecord:
     if values.get("return_scale"):
         rec.return_scale = float(values["return_scale"])
     if not rec.t_start <= rec.t_hit <= rec.t_final:
-        raise FeasibilityError("t_final", f"t_start {rec.t_start}, t_hit {rec.t_hit}, t_final {rec.t_final}: "
-                                          "not in order")
+        raise FeasibilityError(
+            "t_final", f"t_start {rec.t_start}, t_hit {rec.t_hit}, t_final {rec.t_final}: not in order"
+        )
     rec.bounds = _bounds(values)
     return rec
 

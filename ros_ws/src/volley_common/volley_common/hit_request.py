@@ -14,6 +14,7 @@ One small explicit type (:class:`HitRequest`) plus its ROS message form (DESIGN.
 The message types are imported inside the conversion functions only, so the pure library
 (and its unit tests) never needs a ROS installation.
 """
+
 from __future__ import annotations
 
 import math
@@ -38,11 +39,12 @@ class HitRequest:
     ``t_hit``, requested at ``t_request`` (both in seconds). ``puck``: which puck it is for
     (not in the message: the topic says it -- /<robot>/hit_request for the first puck,
     /<robot>/<puck>/hit_request for the others)."""
+
     robot: str
     t_request: float
     t_hit: float
-    x: np.ndarray          # (x, y, φ)
-    xd: np.ndarray         # (ẋ, ẏ, ω)
+    x: np.ndarray  # (x, y, φ)
+    xd: np.ndarray  # (ẋ, ẏ, ω)
     puck: str = "puck"
 
     def __post_init__(self):
@@ -56,8 +58,9 @@ class HitRequest:
         if not (math.isfinite(self.t_request) and math.isfinite(self.t_hit)):
             raise HitRequestError("time_from_start", "non-finite time")
         if self.t_hit <= self.t_request:
-            raise HitRequestError("time_from_start", f"hit time {self.t_hit:.4f} s not after the request "
-                                                     f"{self.t_request:.4f} s")
+            raise HitRequestError(
+                "time_from_start", f"hit time {self.t_hit:.4f} s not after the request {self.t_request:.4f} s"
+            )
 
     @property
     def lead(self) -> float:
@@ -117,6 +120,11 @@ def from_msg(msg, robot: str, puck: str = "puck") -> HitRequest:
     lead = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9
     if lead <= 0.0:
         raise HitRequestError("points[0].time_from_start", f"must be positive, got {lead}")
-    return HitRequest(robot, t_req, t_req + lead,
-                      np.array([tf.translation.x, tf.translation.y, phi]),
-                      np.array([tw.linear.x, tw.linear.y, tw.angular.z]), puck)
+    return HitRequest(
+        robot,
+        t_req,
+        t_req + lead,
+        np.array([tf.translation.x, tf.translation.y, phi]),
+        np.array([tw.linear.x, tw.linear.y, tw.angular.z]),
+        puck,
+    )

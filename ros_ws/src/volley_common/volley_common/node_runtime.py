@@ -9,6 +9,7 @@ and exit code 2.
     def main(args=None):
         return run_node(MyNode, "my_node", args)   # MyNode may define summary() -> str
 """
+
 from __future__ import annotations
 
 import gc
@@ -20,6 +21,7 @@ import time
 def float_range(lo: float, hi: float) -> list:
     """``floating_point_range`` of a ParameterDescriptor: [lo, hi], any step."""
     from rcl_interfaces.msg import FloatingPointRange
+
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
 
 
@@ -36,6 +38,7 @@ def stream_qos():
     history only holds samples that are not yet acknowledged; live subscribers that keep up
     see no difference."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+
     return QoSProfile(depth=STREAM_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -51,6 +54,7 @@ def command_qos():
     A reader asking for the default (infinite) lease still matches."""
     from rclpy.duration import Duration
     from rclpy.qos import LivelinessPolicy
+
     qos = stream_qos()
     qos.liveliness = LivelinessPolicy.AUTOMATIC
     qos.liveliness_lease_duration = Duration(seconds=COMMAND_LIVELINESS_LEASE)
@@ -61,9 +65,13 @@ def declare_read_only(node, specs: dict) -> dict:
     """Declare ``specs`` (name -> (default, description, ParameterDescriptor extras such as
     ``floating_point_range``)) as read-only parameters of ``node``; returns name -> value."""
     from rcl_interfaces.msg import ParameterDescriptor
-    return {name: node.declare_parameter(name, default, ParameterDescriptor(
-                description=desc, read_only=True, **extra)).value
-            for name, (default, desc, extra) in specs.items()}
+
+    return {
+        name: node.declare_parameter(
+            name, default, ParameterDescriptor(description=desc, read_only=True, **extra)
+        ).value
+        for name, (default, desc, extra) in specs.items()
+    }
 
 
 def realtime_parameters() -> dict:
@@ -71,18 +79,32 @@ def realtime_parameters() -> dict:
     as ros2_control's controller manager names them; :func:`apply_realtime_parameters` uses them."""
     from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
     from rclpy.parameter import Parameter
+
     return {
-        "realtime_priority": (0, ParameterDescriptor(
-            description="SCHED_FIFO priority of every thread of this process (ros2_control uses 50); "
-                        "0 keeps the default scheduler. Refused: a warning, and the node goes on",
-            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)])),
+        "realtime_priority": (
+            0,
+            ParameterDescriptor(
+                description="SCHED_FIFO priority of every thread of this process (ros2_control uses 50); "
+                "0 keeps the default scheduler. Refused: a warning, and the node goes on",
+                read_only=True,
+                integer_range=[IntegerRange(from_value=0, to_value=99, step=1)],
+            ),
+        ),
         # declared by type, without a value: rclpy types an empty list default as a byte array
-        "cpu_affinity": (Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
-            description="CPUs this process may run on, e.g. [1]; unset: any",
-            type=ParameterType.PARAMETER_INTEGER_ARRAY, read_only=True)),
-        "lock_memory": (False, ParameterDescriptor(
-            description="mlockall(MCL_CURRENT | MCL_FUTURE): no page faults on the 1 kHz path",
-            read_only=True)),
+        "cpu_affinity": (
+            Parameter.Type.INTEGER_ARRAY,
+            ParameterDescriptor(
+                description="CPUs this process may run on, e.g. [1]; unset: any",
+                type=ParameterType.PARAMETER_INTEGER_ARRAY,
+                read_only=True,
+            ),
+        ),
+        "lock_memory": (
+            False,
+            ParameterDescriptor(
+                description="mlockall(MCL_CURRENT | MCL_FUTURE): no page faults on the 1 kHz path", read_only=True
+            ),
+        ),
     }
 
 
@@ -90,12 +112,19 @@ def apply_realtime_parameters(node, values: dict):
     """Apply the node's real-time parameters (:func:`realtime_parameters`) to its process and
     log what was granted: INFO when all of it, WARN naming each refusal (the node goes on)."""
     from .realtime import RealtimeRequest, apply_realtime
-    request = RealtimeRequest(int(values["realtime_priority"]),
-                              tuple(int(c) for c in (values["cpu_affinity"] or ())), bool(values["lock_memory"]))
+
+    request = RealtimeRequest(
+        int(values["realtime_priority"]),
+        tuple(int(c) for c in (values["cpu_affinity"] or ())),
+        bool(values["lock_memory"]),
+    )
     grant = apply_realtime(request)
     if grant.refused:
-        node.get_logger().warning(f"real-time scheduling only partly granted: {grant.describe()}; refused: "
-                                  + "; ".join(grant.refused) + ". Going on without it")
+        node.get_logger().warning(
+            f"real-time scheduling only partly granted: {grant.describe()}; refused: "
+            + "; ".join(grant.refused)
+            + ". Going on without it"
+        )
     elif request.wanted:
         node.get_logger().info(f"real-time scheduling granted: {grant.describe()}")
     return grant
@@ -107,6 +136,7 @@ class ThrottledWarnings:
 
     def __init__(self, logger, period: float):
         from collections import Counter
+
         self.logger, self.period = logger, float(period)
         self._last: dict = {}
         self._held = Counter()
@@ -125,6 +155,7 @@ def quiet_at_shutdown(callback):
     """Decorator for node callbacks. Ctrl-C can land inside a callback: rclpy raises
     KeyboardInterrupt there, or a publish fails on the context going down. Both are the
     shutdown (the spin loop ends on the context's state), not errors worth a stack trace."""
+
     def wrapper(self, *args):
         try:
             return callback(self, *args)
@@ -136,6 +167,7 @@ def quiet_at_shutdown(callback):
         except Exception:
             if self.context.ok():
                 raise
+
     wrapper.__doc__ = callback.__doc__
     return wrapper
 
@@ -151,6 +183,7 @@ def cdr_stamp_ns(data: bytes) -> int:
     (byte 1: 0 big-endian, 1 little-endian), int32 sec and uint32 nanosec. Read from the raw
     bytes so a 1 kHz stream's time costs no deserialization; ValueError on anything else."""
     import struct
+
     if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
         raise ValueError(f"not a CDR message with a header ({len(data)} bytes)")
     sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
@@ -167,6 +200,7 @@ def ros_type_name(msg_type) -> str:
 
 def _typestore():
     from rosbags.typesys import Stores, get_typestore
+
     global _TYPESTORE
     if _TYPESTORE is None:
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -195,8 +229,14 @@ def unspun_helper_node(node, suffix: str):
     stream costs no Python callback. No parameter services, no /rosout; destroy it in the
     owner's ``destroy_node``."""
     from rclpy.node import Node
-    return Node(f"{node.get_name()}_{suffix}", namespace=node.get_namespace(), context=node.context,
-                start_parameter_services=False, enable_rosout=False)
+
+    return Node(
+        f"{node.get_name()}_{suffix}",
+        namespace=node.get_namespace(),
+        context=node.context,
+        start_parameter_services=False,
+        enable_rosout=False,
+    )
 
 
 def take_newest(sub, msg_type, raw: bool):
@@ -216,10 +256,12 @@ def make_executor(node, kind: str = "events"):
     about half of the SingleThreadedExecutor's (which rebuilds its wait set on every call),
     and the cell's nodes spin at 1 kHz."""
     from rclpy.executors import SingleThreadedExecutor
+
     executor = None
     if kind == "events":
         try:
             from rclpy.experimental import EventsExecutor
+
             executor = EventsExecutor(context=node.context)
         except ImportError:
             node.get_logger().warning("rclpy has no EventsExecutor: using SingleThreadedExecutor")
@@ -234,6 +276,7 @@ def spin_once(executor, context, timeout_sec: float) -> None:
     arriving while the context goes down raises a pybind11 RuntimeError) into the
     ExternalShutdownException every node handles."""
     from rclpy.executors import ExternalShutdownException
+
     try:
         executor.spin_once(timeout_sec=timeout_sec)
     except RuntimeError:
@@ -266,9 +309,10 @@ class ShutdownWatch:
         import os
         import signal
         import threading
+
         self.context, self.name, self.grace = context, name, float(grace)
-        self.nodes: list = []            # their summaries, should the watchdog have to give them
-        self.stage = "spinning"          # spinning -> summary -> teardown -> done
+        self.nodes: list = []  # their summaries, should the watchdog have to give them
+        self.stage = "spinning"  # spinning -> summary -> teardown -> done
         self._cond = threading.Condition()
         self._signals = 0
         self._wanted = {int(signal.SIGINT), int(signal.SIGTERM)}
@@ -277,8 +321,7 @@ class ShutdownWatch:
         signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
         for sig in self._wanted:
             signal.signal(sig, lambda signum, frame: None)
-        threading.Thread(target=self._wait_for_signals, args=(read_end,), name="signals",
-                         daemon=True).start()
+        threading.Thread(target=self._wait_for_signals, args=(read_end,), name="signals", daemon=True).start()
 
     def enter(self, stage: str) -> bool:
         """Move to ``stage``; False (and no move) for 'summary' once the watchdog gave it."""
@@ -293,6 +336,7 @@ class ShutdownWatch:
         import os
         import signal
         import threading
+
         while True:
             for signum in os.read(read_end, 64):
                 if signum not in self._wanted:
@@ -306,25 +350,29 @@ class ShutdownWatch:
                 except Exception:  # noqa: BLE001 - already shut down
                     pass
                 if first:
-                    threading.Thread(target=self._watchdog, args=(signal.Signals(signum).name,),
-                                     name="shutdown-watchdog", daemon=True).start()
+                    threading.Thread(
+                        target=self._watchdog,
+                        args=(signal.Signals(signum).name,),
+                        name="shutdown-watchdog",
+                        daemon=True,
+                    ).start()
 
     def _watchdog(self, signame: str) -> None:
         with self._cond:
             deadline, seen = time.monotonic() + self.grace, self._signals
             while self.stage != "done":
-                if self.stage == "summary":          # may take long (a bag is finalised): no limit
+                if self.stage == "summary":  # may take long (a bag is finalised): no limit
                     self._cond.wait()
                     deadline, seen = time.monotonic() + self.grace, self._signals
                     continue
                 left = deadline - time.monotonic()
                 if left <= 0 or self._signals > seen:  # no progress for `grace` s, or another signal
                     stage = self.stage
-                    self.stage = "watchdog"          # the main thread's summary stage is ours now
+                    self.stage = "watchdog"  # the main thread's summary stage is ours now
                     break
                 before = self.stage
                 self._cond.wait(timeout=left)
-                if self.stage != before:             # progress: a new grace time for the next stage
+                if self.stage != before:  # progress: a new grace time for the next stage
                     deadline, seen = time.monotonic() + self.grace, self._signals
             else:
                 return
@@ -333,17 +381,20 @@ class ShutdownWatch:
     def _give_up(self, signame: str, stage: str) -> None:
         import faulthandler
         import os
-        print(f"[WARN] [{time.time():.9f}] [{self.name}]: still running {self.grace:.1f} s after "
-              f"{signame} (stuck while {stage}); stacks of all threads follow, then exit",
-              file=sys.stderr, flush=True)
+
+        print(
+            f"[WARN] [{time.time():.9f}] [{self.name}]: still running {self.grace:.1f} s after "
+            f"{signame} (stuck while {stage}); stacks of all threads follow, then exit",
+            file=sys.stderr,
+            flush=True,
+        )
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         if stage == "spinning" and self.nodes:
             try:
                 for node in self.nodes:
                     _log_summary(node)
             except Exception as err:  # noqa: BLE001 - we are leaving anyway; say why it failed
-                print(f"[ERROR] [{time.time():.9f}] [{self.name}]: summary failed: {err}",
-                      file=sys.stderr, flush=True)
+                print(f"[ERROR] [{time.time():.9f}] [{self.name}]: summary failed: {err}", file=sys.stderr, flush=True)
         sys.stderr.flush()
         sys.stdout.flush()
         os._exit(0)
@@ -428,6 +479,7 @@ def run_nodes(factories, name: str, args=None, executor_kind: str | None = None)
         # the GIL starves it (a hit_strategy was SIGKILLed after its summary in one CI run).
         # faulthandler's timer is a C thread: it prints every thread's stack and exits 1.
         import faulthandler
+
         faulthandler.dump_traceback_later(TEARDOWN_LIMIT, exit=True)
         if executor is not None:
             executor.shutdown()  # before destroy_node: the EventsExecutor can deadlock otherwise
@@ -441,8 +493,7 @@ def run_nodes(factories, name: str, args=None, executor_kind: str | None = None)
 
 def _executor_for(nodes, executor_kind: str | None):
     first = nodes[0]
-    kind = executor_kind or (first.get_parameter("executor").value if first.has_parameter("executor")
-                             else "events")
+    kind = executor_kind or (first.get_parameter("executor").value if first.has_parameter("executor") else "events")
     executor = make_executor(first, kind)
     for node in nodes[1:]:
         executor.add_node(node)
@@ -451,6 +502,7 @@ def _executor_for(nodes, executor_kind: str | None):
 
 def _log_summary(node) -> None:
     import rclpy
+
     if not hasattr(node, "summary"):
         return
     summary = node.summary()
@@ -461,5 +513,4 @@ def _log_summary(node) -> None:
     else:
         # After Ctrl-C the context is already shut down and the logger's /rosout
         # publisher would fail: write the console line ourselves.
-        print(f"[INFO] [{time.time():.9f}] [{node.get_fully_qualified_name()}]: {summary}",
-              file=sys.stderr, flush=True)
+        print(f"[INFO] [{time.time():.9f}] [{node.get_fully_qualified_name()}]: {summary}", file=sys.stderr, flush=True)

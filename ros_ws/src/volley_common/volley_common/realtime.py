@@ -11,6 +11,7 @@ CFS task costs the cycle as much as a late loop thread (``chrt -a`` does the sam
 No rclpy here: :func:`apply_realtime` takes what the node's parameters asked for and
 returns what was granted; the node logs it (:meth:`RealtimeGrant.describe`).
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -27,6 +28,7 @@ _MCL_CURRENT, _MCL_FUTURE = 1, 2
 class RealtimeRequest:
     """What a node asks for: SCHED_FIFO ``priority`` (1-99; 0 keeps the default scheduler),
     the CPUs to run on (empty: any), and whether to lock its memory (mlockall)."""
+
     priority: int = 0
     cpu_affinity: tuple[int, ...] = ()
     lock_memory: bool = False
@@ -47,6 +49,7 @@ class RealtimeRequest:
 class RealtimeGrant:
     """What the OS granted: the FIFO priority (0: none) and on how many threads, the CPU set
     (None: unchanged), whether memory is locked, and one line per refusal."""
+
     priority: int = 0
     threads: int = 0
     cpu_affinity: tuple[int, ...] | None = None
@@ -54,8 +57,9 @@ class RealtimeGrant:
     refused: list[str] = field(default_factory=list)
 
     def describe(self) -> str:
-        parts = [f"SCHED_FIFO priority {self.priority} on {self.threads} threads" if self.priority
-                 else "default scheduler"]
+        parts = [
+            f"SCHED_FIFO priority {self.priority} on {self.threads} threads" if self.priority else "default scheduler"
+        ]
         if self.cpu_affinity is not None:
             parts.append(f"CPUs {list(self.cpu_affinity)}")
         parts.append("memory locked" if self.memory_locked else "memory not locked")
@@ -85,7 +89,7 @@ def _set_fifo(priority: int, grant: RealtimeGrant) -> None:
         try:
             os.sched_setscheduler(tid, os.SCHED_FIFO, param)
             grant.threads += 1
-        except ProcessLookupError:   # the thread ended meanwhile
+        except ProcessLookupError:  # the thread ended meanwhile
             continue
         except OSError as err:
             grant.refused.append(f"SCHED_FIFO {priority}: {_why(err)}")
@@ -105,8 +109,7 @@ def _set_affinity(cpus: tuple[int, ...], grant: RealtimeGrant) -> None:
                 continue
         grant.cpu_affinity = tuple(sorted(os.sched_getaffinity(0)))
     except OSError as err:
-        grant.refused.append(f"cpu_affinity {list(cpus)}: {_why(err)} (CPUs here: "
-                             f"{sorted(os.sched_getaffinity(0))})")
+        grant.refused.append(f"cpu_affinity {list(cpus)}: {_why(err)} (CPUs here: {sorted(os.sched_getaffinity(0))})")
 
 
 def _lock_memory(grant: RealtimeGrant) -> None:

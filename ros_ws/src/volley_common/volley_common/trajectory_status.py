@@ -12,6 +12,7 @@ stamp (its start). Its KeyValues (all strings):
 The controller builds them (``status_values``); the deformation planner and the referee read
 them (``parse_status``), so the three agree on one contract.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -27,17 +28,22 @@ class TrajectoryStatusError(ContractError):
 class TrajectoryAnswer:
     accepted: bool
     start_ns: int
-    points: int | None = None           # None: not given
-    received_at_ns: int | None = None   # None: not given or -1
+    points: int | None = None  # None: not given
+    received_at_ns: int | None = None  # None: not given or -1
     field: str = ""
     reason: str = ""
 
 
-def status_values(start_ns: int, points: int, received_at_ns: int | None,
-                  error_field: str = "", error: str = "") -> list[tuple[str, str]]:
+def status_values(
+    start_ns: int, points: int, received_at_ns: int | None, error_field: str = "", error: str = ""
+) -> list[tuple[str, str]]:
     """The KeyValues (key, value) of one answer; ``error_field``/``error`` set: a refusal."""
-    values = [("accepted", "false" if error_field else "true"), ("start_ns", str(int(start_ns))),
-              ("points", str(int(points))), ("received_at_ns", str(-1 if received_at_ns is None else int(received_at_ns)))]
+    values = [
+        ("accepted", "false" if error_field else "true"),
+        ("start_ns", str(int(start_ns))),
+        ("points", str(int(points))),
+        ("received_at_ns", str(-1 if received_at_ns is None else int(received_at_ns))),
+    ]
     if error_field:
         values += [("field", error_field), ("reason", error)]
     return values
@@ -62,7 +68,11 @@ def parse_status(values: dict) -> TrajectoryAnswer:
     if accepted not in ("true", "false"):
         raise TrajectoryStatusError("accepted", f"{accepted!r}, expected true or false")
     received = _int(values, "received_at_ns", required=False)
-    return TrajectoryAnswer(accepted == "true", _int(values, "start_ns", required=True),
-                            _int(values, "points", required=False),
-                            received if received is not None and received >= 0 else None,
-                            values.get("field", ""), values.get("reason", ""))
+    return TrajectoryAnswer(
+        accepted == "true",
+        _int(values, "start_ns", required=True),
+        _int(values, "points", required=False),
+        received if received is not None and received >= 0 else None,
+        values.get("field", ""),
+        values.get("reason", ""),
+    )

@@ -1,4 +1,5 @@
 """Make the sources importable without a colcon build (plain pytest on the library)."""
+
 import sys
 from pathlib import Path
 

@@ -1,12 +1,12 @@
 """CT+PD law and reference interpolation without ROS (issue #4, unit tests)."""
+
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
 from volley_control.ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
-from volley_control.reference import (JointTrajectory, Reference, TrajectoryError, build_trajectory, hold,
-                                      move_to)
+from volley_control.reference import JointTrajectory, Reference, TrajectoryError, build_trajectory, hold, move_to
 from volley_description import joint_names, load_cell
 from volley_description.arm_model import build_arm_model
 
@@ -101,8 +101,9 @@ def test_quintic_hermite_reproduces_points_and_derivatives_exactly():
 
 def test_interpolation_is_consistent_with_its_own_derivatives():
     rng = np.random.default_rng(3)
-    traj = JointTrajectory([0, 100_000_000, 250_000_000], rng.normal(size=(3, 3)), rng.normal(size=(3, 3)),
-                           rng.normal(size=(3, 3)))
+    traj = JointTrajectory(
+        [0, 100_000_000, 250_000_000], rng.normal(size=(3, 3)), rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    )
     h = 1000  # ns
     for t in (10_000_000, 123_456_789, 200_000_000):
         a, b = traj.sample(t - h), traj.sample(t + h)
@@ -118,15 +119,25 @@ def _points(n=3, q=None):
     return [list(x) for x in q], [[0.0] * 3] * n, [[0.0] * 3] * n
 
 
-@pytest.mark.parametrize("names, tfs, q, v, a, field", [
-    (["left_joint_1", "left_joint_2", "wrist"], [0, 1, 2], *_points(), "joint_names"),
-    (NAMES, [], [], [], [], "points"),
-    (NAMES, [0, 1, 2], [[0, 0, 0], [0, 0], [0, 0, 0]], *_points()[1:], "points[1].positions"),
-    (NAMES, [0, 1, 2], [[0, 0, 0], [0, float("nan"), 0], [0, 0, 0]], *_points()[1:], "points[1].positions"),
-    (NAMES, [0, 1, 2], _points()[0], [[0, 0, 0], [0, 0, 0], [0, 0, float("inf")]], _points()[2], "points[2].velocities"),
-    (NAMES, [0, 2, 2], *_points(), "points[2].time_from_start"),
-    (NAMES, [0, 1, 2], [[0, 0, 0], [0, 9.0, 0], [0, 0, 0]], *_points()[1:], "points[1].positions"),  # joint range
-])
+@pytest.mark.parametrize(
+    "names, tfs, q, v, a, field",
+    [
+        (["left_joint_1", "left_joint_2", "wrist"], [0, 1, 2], *_points(), "joint_names"),
+        (NAMES, [], [], [], [], "points"),
+        (NAMES, [0, 1, 2], [[0, 0, 0], [0, 0], [0, 0, 0]], *_points()[1:], "points[1].positions"),
+        (NAMES, [0, 1, 2], [[0, 0, 0], [0, float("nan"), 0], [0, 0, 0]], *_points()[1:], "points[1].positions"),
+        (
+            NAMES,
+            [0, 1, 2],
+            _points()[0],
+            [[0, 0, 0], [0, 0, 0], [0, 0, float("inf")]],
+            _points()[2],
+            "points[2].velocities",
+        ),
+        (NAMES, [0, 2, 2], *_points(), "points[2].time_from_start"),
+        (NAMES, [0, 1, 2], [[0, 0, 0], [0, 9.0, 0], [0, 0, 0]], *_points()[1:], "points[1].positions"),  # joint range
+    ],
+)
 def test_malformed_trajectories_are_rejected_naming_the_field(names, tfs, q, v, a, field):
     with pytest.raises(TrajectoryError) as err:
         build_trajectory(NAMES, names, 0, tfs, q, v, a, ARM.joint_range)
@@ -134,8 +145,9 @@ def test_malformed_trajectories_are_rejected_naming_the_field(names, tfs, q, v, 
 
 
 def test_names_in_any_order_are_reordered():
-    traj = build_trajectory(NAMES, list(reversed(NAMES)), 5, [0, 10], [[3, 2, 1], [3, 2, 1]],
-                            [[0, 0, 0]] * 2, [[0, 0, 0]] * 2)
+    traj = build_trajectory(
+        NAMES, list(reversed(NAMES)), 5, [0, 10], [[3, 2, 1], [3, 2, 1]], [[0, 0, 0]] * 2, [[0, 0, 0]] * 2
+    )
     np.testing.assert_allclose(traj.q[0], [1, 2, 3])
 
 
@@ -146,10 +158,10 @@ def test_splice_replaces_the_rest_of_the_motion_from_its_start_and_checks_contin
     target = rest + np.array([0.1, 0.0, 0.0])
     motion = move_to(t0 + 100_000_000, rest, np.zeros(3), target, 0.5)
     ref.splice(motion, t0, 0.01, 0.1, 5_000_000)
-    np.testing.assert_allclose(ref.desired(t0 + 50_000_000).q, rest)          # before it starts
-    assert ref.desired(t0 + 300_000_000).q[0] > rest[0]                          # while it runs
-    np.testing.assert_allclose(ref.desired(t0 + 700_000_000).q, target)         # held after its end
-    jump = move_to(t0 + 800_000_000, rest, np.zeros(3), rest, 0.2)              # starts far from target
+    np.testing.assert_allclose(ref.desired(t0 + 50_000_000).q, rest)  # before it starts
+    assert ref.desired(t0 + 300_000_000).q[0] > rest[0]  # while it runs
+    np.testing.assert_allclose(ref.desired(t0 + 700_000_000).q, target)  # held after its end
+    jump = move_to(t0 + 800_000_000, rest, np.zeros(3), rest, 0.2)  # starts far from target
     with pytest.raises(TrajectoryError) as err:
         ref.splice(jump, t0 + 700_000_000, 0.01, 0.1, 5_000_000)
     assert err.value.field == "points[0].positions"

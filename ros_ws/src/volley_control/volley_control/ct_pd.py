@@ -7,6 +7,7 @@ With an exact model the closed loop obeys ë + K_v ė + K_p e = M⁻¹ τ_dist (
 dynamics under Sec. IV-C); critically damped for K_v = 2 sqrt(K_p). M and C q̇ + G come
 from Pinocchio (crba, nonLinearEffects) on the arm model built from volley_description.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -22,6 +23,7 @@ class ComputedTorquePD:
 
     def __init__(self, arm, kp=PAPER_KP, kv=PAPER_KV):
         import pinocchio as pin
+
         self._pin = pin
         self.model = arm.model
         self.data = arm.model.createData()

@@ -24,6 +24,7 @@ command goes out again. ``realtime_priority`` / ``cpu_affinity`` /
 ``lock_memory``: real-time scheduling as ros2_control's controller manager does it
 (``volley_common.realtime``).
 """
+
 from __future__ import annotations
 
 import time
@@ -38,8 +39,17 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
-from volley_common.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
-                                        quiet_at_shutdown, realtime_parameters, run_node, stamp_ns, stream_qos)
+from volley_common.node_runtime import (
+    ThrottledWarnings,
+    apply_realtime_parameters,
+    command_qos,
+    float_range,
+    quiet_at_shutdown,
+    realtime_parameters,
+    run_node,
+    stamp_ns,
+    stream_qos,
+)
 from volley_common.trajectory_status import status_values
 
 from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
@@ -48,7 +58,7 @@ from .reference import Reference, TrajectoryError, build_trajectory, move_to
 
 class CtPdControllerNode(Node):
     def __init__(self, **node_options):
-        super().__init__("ct_pd_controller", **node_options)   # node_options: cli_args etc. (container, volley docs)
+        super().__init__("ct_pd_controller", **node_options)  # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         robot = p["robot"] or self.get_namespace().strip("/")
         if robot not in ROBOTS:
@@ -69,12 +79,19 @@ class CtPdControllerNode(Node):
         self.rng = np.random.default_rng(p["disturbance_seed"])
         self.dt_ns = int(round(cell.params["timestep"] * 1e9))
 
-        self.reference: Reference | None = None   # set on the first joint state (synchronisation)
+        self.reference: Reference | None = None  # set on the first joint state (synchronisation)
         self.last_state_ns: int | None = None
         self.last_state_wall = None
         self.lost = False
-        self.counters = {"steps": 0, "clips": [0, 0, 0], "trajectories_accepted": 0, "trajectories_rejected": 0,
-                         "missed_joint_states": 0, "resyncs": 0, "bad_joint_states": 0}
+        self.counters = {
+            "steps": 0,
+            "clips": [0, 0, 0],
+            "trajectories_accepted": 0,
+            "trajectories_rejected": 0,
+            "missed_joint_states": 0,
+            "resyncs": 0,
+            "bad_joint_states": 0,
+        }
         self._warn = ThrottledWarnings(self.get_logger(), 1.0)
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -83,8 +100,9 @@ class CtPdControllerNode(Node):
         self.pub_ref = self.create_publisher(JointState, "reference", stream)
         self.pub_err = self.create_publisher(JointState, "tracking_error", stream)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-        self.pub_status = self.create_publisher(DiagnosticArray, "trajectory_status",
-                                                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_status = self.create_publisher(
+            DiagnosticArray, "trajectory_status", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        )
         self.create_subscription(JointState, "joint_states", self._on_state, qos)
         self.sub_traj = self.create_subscription(JointTrajectoryMsg, "joint_trajectory", self._on_trajectory, qos)
         self.create_timer(0.1, self._watchdog)  # wall clock: it watches for sim time stopping
@@ -95,43 +113,89 @@ class CtPdControllerNode(Node):
         self.get_logger().info(
             f"CT+PD for {robot}: Kp={self.law.kp.tolist()}, Kv={self.law.kv.tolist()}, "
             f"mass_scale={p['mass_scale']}, disturbance_bound={p['disturbance_bound']} Nm; "
-            f"waiting for {self.resolve_topic_name('joint_states')}")
+            f"waiting for {self.resolve_topic_name('joint_states')}"
+        )
         self.realtime = apply_realtime_parameters(self, p)
 
     def _declare_parameters(self) -> dict:
         specs = {
-            "robot": ("", ParameterDescriptor(description="left or right; empty: taken from the namespace",
-                                              read_only=True)),
-            "kp": (list(PAPER_KP), ParameterDescriptor(description="proportional gains K_p per joint (1/s^2)",
-                                                      read_only=True)),
-            "kv": (list(PAPER_KV), ParameterDescriptor(description="derivative gains K_v per joint (1/s)",
-                                                      read_only=True)),
-            "mass_scale": (1.0, ParameterDescriptor(
-                description="scale the controller model's link masses and inertias (model mismatch, eq. 28)",
-                read_only=True, floating_point_range=float_range(0.1, 10.0))),
-            "disturbance_bound": (0.0, ParameterDescriptor(
-                description="inject a uniform random joint torque in [-b, b] Nm each step (eq. 29)",
-                read_only=True, floating_point_range=float_range(0.0, 20.0))),
-            "disturbance_seed": (0, ParameterDescriptor(description="seed of the injected disturbance",
-                                                        read_only=True)),
-            "continuity_tolerance_position": (0.01, ParameterDescriptor(
-                description="a trajectory's first point may differ this much (rad) from the current reference",
-                floating_point_range=float_range(0.0, 10.0))),
-            "continuity_tolerance_velocity": (0.1, ParameterDescriptor(
-                description="same for velocities (rad/s)", floating_point_range=float_range(0.0, 100.0))),
-            "max_start_lag": (0.005, ParameterDescriptor(
-                description="a trajectory may start this long (s sim time) before it arrives",
-                floating_point_range=float_range(0.0, 1.0))),
-            "return_to_rest_time": (1.0, ParameterDescriptor(
-                description="on (re)synchronisation, move from the measured state to rest in this time (s)",
-                floating_point_range=float_range(0.05, 10.0))),
-            "watchdog_timeout": (0.5, ParameterDescriptor(
-                description="wall seconds without joint states before the controller reports them lost",
-                floating_point_range=float_range(0.01, 60.0))),
-            "diagnostics_period": (0.1, ParameterDescriptor(
-                description="sim seconds between /diagnostics reports", floating_point_range=float_range(0.001, 60.0))),
-            "cell_file": ("", ParameterDescriptor(description="cell.yaml; empty: volley_description's default",
-                                                  read_only=True)),
+            "robot": (
+                "",
+                ParameterDescriptor(description="left or right; empty: taken from the namespace", read_only=True),
+            ),
+            "kp": (
+                list(PAPER_KP),
+                ParameterDescriptor(description="proportional gains K_p per joint (1/s^2)", read_only=True),
+            ),
+            "kv": (
+                list(PAPER_KV),
+                ParameterDescriptor(description="derivative gains K_v per joint (1/s)", read_only=True),
+            ),
+            "mass_scale": (
+                1.0,
+                ParameterDescriptor(
+                    description="scale the controller model's link masses and inertias (model mismatch, eq. 28)",
+                    read_only=True,
+                    floating_point_range=float_range(0.1, 10.0),
+                ),
+            ),
+            "disturbance_bound": (
+                0.0,
+                ParameterDescriptor(
+                    description="inject a uniform random joint torque in [-b, b] Nm each step (eq. 29)",
+                    read_only=True,
+                    floating_point_range=float_range(0.0, 20.0),
+                ),
+            ),
+            "disturbance_seed": (
+                0,
+                ParameterDescriptor(description="seed of the injected disturbance", read_only=True),
+            ),
+            "continuity_tolerance_position": (
+                0.01,
+                ParameterDescriptor(
+                    description="a trajectory's first point may differ this much (rad) from the current reference",
+                    floating_point_range=float_range(0.0, 10.0),
+                ),
+            ),
+            "continuity_tolerance_velocity": (
+                0.1,
+                ParameterDescriptor(
+                    description="same for velocities (rad/s)", floating_point_range=float_range(0.0, 100.0)
+                ),
+            ),
+            "max_start_lag": (
+                0.005,
+                ParameterDescriptor(
+                    description="a trajectory may start this long (s sim time) before it arrives",
+                    floating_point_range=float_range(0.0, 1.0),
+                ),
+            ),
+            "return_to_rest_time": (
+                1.0,
+                ParameterDescriptor(
+                    description="on (re)synchronisation, move from the measured state to rest in this time (s)",
+                    floating_point_range=float_range(0.05, 10.0),
+                ),
+            ),
+            "watchdog_timeout": (
+                0.5,
+                ParameterDescriptor(
+                    description="wall seconds without joint states before the controller reports them lost",
+                    floating_point_range=float_range(0.01, 60.0),
+                ),
+            ),
+            "diagnostics_period": (
+                0.1,
+                ParameterDescriptor(
+                    description="sim seconds between /diagnostics reports",
+                    floating_point_range=float_range(0.001, 60.0),
+                ),
+            ),
+            "cell_file": (
+                "",
+                ParameterDescriptor(description="cell.yaml; empty: volley_description's default", read_only=True),
+            ),
             **realtime_parameters(),
         }
         return {name: self.declare_parameter(name, default, desc).value for name, (default, desc) in specs.items()}
@@ -141,8 +205,9 @@ class CtPdControllerNode(Node):
         """Start from what the arm does now: a smooth move from the measured state to rest."""
         self.reference = Reference(move_to(t_ns, q, qd, self.rest_q, self.return_time))
         self.counters["resyncs"] += 1
-        self.get_logger().info(f"synchronised at t={t_ns / 1e9:.3f} s ({why}): returning to rest "
-                               f"in {self.return_time:.2f} s")
+        self.get_logger().info(
+            f"synchronised at t={t_ns / 1e9:.3f} s ({why}): returning to rest in {self.return_time:.2f} s"
+        )
 
     @quiet_at_shutdown
     def _on_state(self, msg: JointState) -> None:
@@ -161,7 +226,7 @@ class CtPdControllerNode(Node):
             return
         self.last_state_wall = time.monotonic()
         if self.reference is not None and t == self.last_state_ns and not self.lost:
-            self.pub_cmd.publish(self._cmd)   # the sim asks again: the same answer
+            self.pub_cmd.publish(self._cmd)  # the sim asks again: the same answer
             return
         if self.reference is None:
             self._synchronise(t, q, qd, "first joint state")
@@ -184,11 +249,14 @@ class CtPdControllerNode(Node):
         if np.any(clipped != tau):
             for i in np.flatnonzero(clipped != tau):
                 self.counters["clips"][i] += 1
-            self._warn("clip", f"torque clipped to +/-{self.tau_nom} Nm: {np.round(tau, 2).tolist()} "
-                               f"(clips so far {self.counters['clips']})")
+            self._warn(
+                "clip",
+                f"torque clipped to +/-{self.tau_nom} Nm: {np.round(tau, 2).tolist()} "
+                f"(clips so far {self.counters['clips']})",
+            )
         self._cmd.header.stamp = msg.header.stamp
         self._cmd.effort = clipped.tolist()
-        self.pub_cmd.publish(self._cmd)   # first: the sim is waiting for it
+        self.pub_cmd.publish(self._cmd)  # first: the sim is waiting for it
         self.counters["steps"] += 1
 
         self._ref.header.stamp = msg.header.stamp
@@ -207,9 +275,16 @@ class CtPdControllerNode(Node):
             if self.reference is None:
                 raise TrajectoryError("joint_states", "no joint state received yet: nothing to splice onto")
             pts = msg.points
-            traj = build_trajectory(self.joint_names, msg.joint_names, stamp_ns(msg.header.stamp),
-                                    [stamp_ns(p.time_from_start) for p in pts], [p.positions for p in pts],
-                                    [p.velocities for p in pts], [p.accelerations for p in pts], self.joint_range)
+            traj = build_trajectory(
+                self.joint_names,
+                msg.joint_names,
+                stamp_ns(msg.header.stamp),
+                [stamp_ns(p.time_from_start) for p in pts],
+                [p.positions for p in pts],
+                [p.velocities for p in pts],
+                [p.accelerations for p in pts],
+                self.joint_range,
+            )
             self.reference.splice(traj, self.last_state_ns, self.tol_q, self.tol_qd, self.max_start_lag_ns)
         except TrajectoryError as err:
             self.counters["trajectories_rejected"] += 1
@@ -217,19 +292,30 @@ class CtPdControllerNode(Node):
             self._answer(msg, err)
             return
         self.counters["trajectories_accepted"] += 1
-        self.get_logger().info(f"accepted trajectory: {len(msg.points)} points from t={traj.start_ns / 1e9:.3f} s "
-                               f"to {traj.end_ns / 1e9:.3f} s")
+        self.get_logger().info(
+            f"accepted trajectory: {len(msg.points)} points from t={traj.start_ns / 1e9:.3f} s "
+            f"to {traj.end_ns / 1e9:.3f} s"
+        )
         self._answer(msg, None)
 
     def _answer(self, msg: JointTrajectoryMsg, err: TrajectoryError | None) -> None:
         """trajectory_status: what became of one joint_trajectory (module docstring)."""
         field, reason = (err.field, str(err)) if err is not None else ("", "")
-        values = [KeyValue(key=k, value=v)
-                  for k, v in status_values(stamp_ns(msg.header.stamp), len(msg.points), self.last_state_ns, field, reason)]
-        out = DiagnosticArray(status=[DiagnosticStatus(
-            level=DiagnosticStatus.OK if err is None else DiagnosticStatus.WARN,
-            name=f"{self.robot}/ct_pd_controller/trajectory", hardware_id=self.robot,
-            message="accepted" if err is None else f"rejected: {err}; keeping the current motion", values=values)])
+        values = [
+            KeyValue(key=k, value=v)
+            for k, v in status_values(stamp_ns(msg.header.stamp), len(msg.points), self.last_state_ns, field, reason)
+        ]
+        out = DiagnosticArray(
+            status=[
+                DiagnosticStatus(
+                    level=DiagnosticStatus.OK if err is None else DiagnosticStatus.WARN,
+                    name=f"{self.robot}/ct_pd_controller/trajectory",
+                    hardware_id=self.robot,
+                    message="accepted" if err is None else f"rejected: {err}; keeping the current motion",
+                    values=values,
+                )
+            ]
+        )
         out.header.stamp = msg.header.stamp
         self.pub_status.publish(out)
 
@@ -238,31 +324,43 @@ class CtPdControllerNode(Node):
             return
         if time.monotonic() - self.last_state_wall > self.watchdog_timeout:
             self.lost = True
-            self.get_logger().warning(f"no joint state for {self.watchdog_timeout:.1f} s (last at sim "
-                                      f"t={self.last_state_ns / 1e9:.3f} s): publishing nothing until they resume")
+            self.get_logger().warning(
+                f"no joint state for {self.watchdog_timeout:.1f} s (last at sim "
+                f"t={self.last_state_ns / 1e9:.3f} s): publishing nothing until they resume"
+            )
 
     def _diagnostics(self, stamp) -> DiagnosticArray:
         c = self.counters
-        values = {"steps": c["steps"], "trajectories_accepted": c["trajectories_accepted"],
-                  "trajectories_rejected": c["trajectories_rejected"], "missed_joint_states": c["missed_joint_states"],
-                  "bad_joint_states": c["bad_joint_states"], "resyncs": c["resyncs"],
-                  "realtime": self.realtime.describe(),
-                  "trajectory_publishers": self.sub_traj.get_publisher_count()}
+        values = {
+            "steps": c["steps"],
+            "trajectories_accepted": c["trajectories_accepted"],
+            "trajectories_rejected": c["trajectories_rejected"],
+            "missed_joint_states": c["missed_joint_states"],
+            "bad_joint_states": c["bad_joint_states"],
+            "resyncs": c["resyncs"],
+            "realtime": self.realtime.describe(),
+            "trajectory_publishers": self.sub_traj.get_publisher_count(),
+        }
         values.update({f"clips/{j}": n for j, n in zip(self.joint_names, c["clips"])})
         trouble = any(c["clips"]) or c["missed_joint_states"] or c["trajectories_rejected"]
-        st = DiagnosticStatus(level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
-                              name=f"{self.robot}/ct_pd_controller", hardware_id="volley_cell",
-                              message="counters since start",
-                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
+            name=f"{self.robot}/ct_pd_controller",
+            hardware_id="volley_cell",
+            message="counters since start",
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+        )
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = stamp
         return arr
 
     def summary(self) -> str:
         c = self.counters
-        return (f"summary: {c['steps']} commands, clips {c['clips']}, trajectories accepted "
-                f"{c['trajectories_accepted']} / rejected {c['trajectories_rejected']}, missed joint states "
-                f"{c['missed_joint_states']}, resyncs {c['resyncs']}, scheduling: {self.realtime.describe()}")
+        return (
+            f"summary: {c['steps']} commands, clips {c['clips']}, trajectories accepted "
+            f"{c['trajectories_accepted']} / rejected {c['trajectories_rejected']}, missed joint states "
+            f"{c['missed_joint_states']}, resyncs {c['resyncs']}, scheduling: {self.realtime.describe()}"
+        )
 
 
 def main(args=None) -> int:

@@ -6,6 +6,7 @@ it starts" (issue #4). Pure numpy: no ROS types here.
 Times are integer nanoseconds of sim time, like message stamps, so a trajectory's start
 and the joint-state stamps compare exactly.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -35,9 +36,9 @@ def quintic_hermite_coefficients(h: float, p0, v0, a0, p1, v1, a1) -> np.ndarray
     duration ``h``. Arrays broadcast over joints: returns shape (6, n_joints)."""
     p0, v0, a0, p1, v1, a1 = (np.asarray(x, float) for x in (p0, v0, a0, p1, v1, a1))
     dp = p1 - p0
-    c3 = (20 * dp - (8 * v1 + 12 * v0) * h - (3 * a0 - a1) * h * h) / (2 * h ** 3)
-    c4 = (-30 * dp + (14 * v1 + 16 * v0) * h + (3 * a0 - 2 * a1) * h * h) / (2 * h ** 4)
-    c5 = (12 * dp - 6 * (v1 + v0) * h - (a0 - a1) * h * h) / (2 * h ** 5)
+    c3 = (20 * dp - (8 * v1 + 12 * v0) * h - (3 * a0 - a1) * h * h) / (2 * h**3)
+    c4 = (-30 * dp + (14 * v1 + 16 * v0) * h + (3 * a0 - 2 * a1) * h * h) / (2 * h**4)
+    c5 = (12 * dp - 6 * (v1 + v0) * h - (a0 - a1) * h * h) / (2 * h**5)
     return np.stack([p0, v0, 0.5 * a0, c3, c4, c5])
 
 
@@ -55,9 +56,12 @@ class JointTrajectory:
         self.qdd = np.asarray(accelerations, float)
         t = (self.times_ns - self.times_ns[0]) * 1e-9
         self._t = t
-        self._coeffs = [quintic_hermite_coefficients(t[i + 1] - t[i], self.q[i], self.qd[i], self.qdd[i],
-                                                     self.q[i + 1], self.qd[i + 1], self.qdd[i + 1])
-                        for i in range(len(t) - 1)]
+        self._coeffs = [
+            quintic_hermite_coefficients(
+                t[i + 1] - t[i], self.q[i], self.qd[i], self.qdd[i], self.q[i + 1], self.qd[i + 1], self.qdd[i + 1]
+            )
+            for i in range(len(t) - 1)
+        ]
 
     @property
     def start_ns(self) -> int:
@@ -94,8 +98,16 @@ def move_to(t_ns: int, q0, qd0, q1, duration: float) -> JointTrajectory:
     return JointTrajectory([t_ns, t_ns + int(duration * 1e9)], [q0, q1], [qd0, z], [z, z])
 
 
-def build_trajectory(joint_order: list[str], names, start_ns: int, times_from_start_ns, positions,
-                     velocities, accelerations, joint_range=None) -> JointTrajectory:
+def build_trajectory(
+    joint_order: list[str],
+    names,
+    start_ns: int,
+    times_from_start_ns,
+    positions,
+    velocities,
+    accelerations,
+    joint_range=None,
+) -> JointTrajectory:
     """Validate a JointTrajectory message's content and build it in ``joint_order``.
 
     Raises TrajectoryError naming the field: joint names (unknown, missing, duplicate),
@@ -129,8 +141,10 @@ def build_trajectory(joint_order: list[str], names, start_ns: int, times_from_st
         out = np.argwhere((arrays[0] < lo) | (arrays[0] > hi))
         if len(out):
             i, j = out[0]
-            raise TrajectoryError(f"points[{i}].positions", f"{joint_order[j]} = {arrays[0][i, j]:.3f} rad "
-                                                            f"outside [{lo[j]:.2f}, {hi[j]:.2f}]")
+            raise TrajectoryError(
+                f"points[{i}].positions",
+                f"{joint_order[j]} = {arrays[0][i, j]:.3f} rad outside [{lo[j]:.2f}, {hi[j]:.2f}]",
+            )
     return JointTrajectory(start_ns + tfs, *arrays)
 
 
@@ -154,8 +168,9 @@ class Reference:
                 traj = p
         return traj.sample(t_ns)
 
-    def splice(self, traj: JointTrajectory, now_ns: int, tol_position: float, tol_velocity: float,
-               max_start_lag_ns: int) -> None:
+    def splice(
+        self, traj: JointTrajectory, now_ns: int, tol_position: float, tol_velocity: float, max_start_lag_ns: int
+    ) -> None:
         """Accept ``traj`` from its first point on, if it starts no earlier than
         ``max_start_lag_ns`` before ``now_ns`` and is continuous (within tolerances) with
         the reference at its start; raises TrajectoryError otherwise (nothing changes)."""
@@ -165,9 +180,11 @@ class Reference:
         dq = np.abs(traj.q[0] - here.q).max()
         dv = np.abs(traj.qd[0] - here.qd).max()
         if dq > tol_position:
-            raise TrajectoryError("points[0].positions", f"jumps {dq:.4f} rad from the current reference "
-                                                         f"(tolerance {tol_position})")
+            raise TrajectoryError(
+                "points[0].positions", f"jumps {dq:.4f} rad from the current reference (tolerance {tol_position})"
+            )
         if dv > tol_velocity:
-            raise TrajectoryError("points[0].velocities", f"jumps {dv:.3f} rad/s from the current reference "
-                                                          f"(tolerance {tol_velocity})")
+            raise TrajectoryError(
+                "points[0].velocities", f"jumps {dv:.3f} rad/s from the current reference (tolerance {tol_velocity})"
+            )
         self.pending = [p for p in self.pending if p.start_ns < traj.start_ns] + [traj]

@@ -1,6 +1,7 @@
 """Make the package importable from the source tree, so the tests run without a colcon
 build, and pin the tests to this tree's config/cell.yaml (not an installed share, which
 may be stale when a ROS workspace happens to be sourced)."""
+
 import sys
 from pathlib import Path
 
@@ -22,4 +23,5 @@ def cell_path() -> Path:
 @pytest.fixture(scope="session")
 def cell():
     from volley_description.cell import load_cell
+
     return load_cell(CELL_YAML)

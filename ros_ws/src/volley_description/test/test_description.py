@@ -1,6 +1,7 @@
 """The cell description: MuJoCo and Pinocchio agree, the generated MJCF is current and
 honours the paper's numbers, the paper's example motion is feasible, and the closed-form
 kinematics is self-consistent."""
+
 import copy
 from pathlib import Path
 
@@ -28,7 +29,7 @@ def test_pinocchio_matches_mujoco_dynamics(cell, robot):
     mass-matrix block and qfrc_bias for that arm's dofs at 100 random states."""
     arm = build_arm_model(cell, robot)
     pdata = arm.data()
-    bare = copy.deepcopy(arm.model)          # rigid bodies only: add the armature by hand
+    bare = copy.deepcopy(arm.model)  # rigid bodies only: add the armature by hand
     bare.armature = np.zeros(3)
     bdata = bare.createData()
     idx = cell.arms[robot]
@@ -78,15 +79,18 @@ def test_paper_example_is_feasible(cell):
         assert np.sign(q[1]) == kin.elbow_sign
         np.testing.assert_allclose(kin.forward(q), x, atol=1e-12, rtol=0)
         sigma_min = min(sigma_min, np.linalg.svd(kin.jacobian(q), compute_uv=False)[-1])
-    print(f"\nSec. V-D path: smallest Jacobian singular value {sigma_min:.4f}; "
-          f"q_rest {np.round(kin.inverse(rest), 4)}, q_hit {np.round(kin.inverse(hit), 4)}")
+    print(
+        f"\nSec. V-D path: smallest Jacobian singular value {sigma_min:.4f}; "
+        f"q_rest {np.round(kin.inverse(rest), 4)}, q_hit {np.round(kin.inverse(hit), 4)}"
+    )
     assert sigma_min > 0.05
 
 
 def test_committed_mjcf_is_current(cell_path):
     xml = Path(__file__).resolve().parents[1] / "mjcf" / "cell.xml"
-    assert xml.read_text(encoding="utf-8") == build_mjcf(load_cell_params(cell_path)), \
+    assert xml.read_text(encoding="utf-8") == build_mjcf(load_cell_params(cell_path)), (
         "mjcf/cell.xml is stale: regenerate it with `write_mjcf mjcf/cell.xml`"
+    )
 
 
 def test_mjcf_numbers(cell):
@@ -98,8 +102,9 @@ def test_mjcf_numbers(cell):
     assert model.nu == 6
     t = cell.params["table"]
     alpha = np.radians(t["tilt_deg"])
-    np.testing.assert_allclose(model.opt.gravity, [0.0, -t["gravity"] * np.sin(alpha), -t["gravity"] * np.cos(alpha)],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        model.opt.gravity, [0.0, -t["gravity"] * np.sin(alpha), -t["gravity"] * np.cos(alpha)], atol=1e-12
+    )
     assert 10.0 <= t["tilt_deg"] <= 20.0
     assert model.opt.timestep == cell.params["timestep"]
 
@@ -120,14 +125,14 @@ def test_arms_are_mirror_images(cell):
         # and the site is the closed-form FK in the base frame
         for r in ROBOTS:
             pos, rot = cell.base_pose(r)
-            np.testing.assert_allclose(rot.T @ (data.site_xpos[sites[r]] - pos), [*kin.forward(q)[:2], 0.0],
-                                       atol=1e-12)
+            np.testing.assert_allclose(rot.T @ (data.site_xpos[sites[r]] - pos), [*kin.forward(q)[:2], 0.0], atol=1e-12)
 
 
 def _branch_q(rng, kin, n):
     """Random joint angles inside the limits on the configured elbow branch."""
-    q = np.column_stack([rng.uniform(-1.5, 1.5, n), kin.elbow_sign * rng.uniform(0.05, 2.7, n),
-                         rng.uniform(-2.7, 2.7, n)])
+    q = np.column_stack(
+        [rng.uniform(-1.5, 1.5, n), kin.elbow_sign * rng.uniform(0.05, 2.7, n), rng.uniform(-2.7, 2.7, n)]
+    )
     return q
 
 
@@ -170,6 +175,7 @@ def test_wrap_angle_keeps_floats_floats_and_wraps_arrays_alike():
     import math
 
     from volley_description.kinematics import wrap_angle
+
     a = np.array([-3 * math.pi, -math.pi, 0.0, math.pi, 2.5 * math.pi])
     wrapped = wrap_angle(a)
     assert isinstance(wrap_angle(3.5), float) and isinstance(wrapped, np.ndarray)

@@ -5,6 +5,7 @@
 - An unactuated arm in MuJoCo follows Pinocchio's forward dynamics (ABA) with the viscous
   friction of eq. 21, step by step and integrated over 1 s.
 """
+
 import mujoco
 import numpy as np
 import pinocchio as pin
@@ -24,7 +25,7 @@ def test_free_puck_parabola(cell_path):
     # Across the net (x from -0.6 to +0.4) high above it; apex ~1.39 m, below the top board.
     data.qpos[[ix, iy]] = [-0.6, 0.6]
     data.qvel[cell.puck_dof] = [1.0, 2.0, 0.0]
-    for idx in cell.arms.values():   # arms clear of the flight: held at rest
+    for idx in cell.arms.values():  # arms clear of the flight: held at rest
         data.qvel[idx.dof] = 0.0
     mujoco.mj_forward(model, data)
     ts, xs, ys = [], [], []
@@ -67,8 +68,10 @@ def test_restitution_matches_cell(cell, kind):
     print(f"\n{kind} e (target {target}): " + "; ".join(lines))
 
 
-@pytest.mark.parametrize("kind,where", [("board", {"board": "board_top"}), ("board", {"board": "board_right"}),
-                                        ("paddle", {"robot": "right"})])
+@pytest.mark.parametrize(
+    "kind,where",
+    [("board", {"board": "board_top"}), ("board", {"board": "board_right"}), ("paddle", {"robot": "right"})],
+)
 def test_restitution_other_surfaces(cell, kind, where):
     """The same calibration holds for the other boards and the other (mirrored) paddle."""
     target = float(cell.params["restitution"][kind])
@@ -123,8 +126,10 @@ def test_unactuated_arm_matches_aba(cell, robot):
     # one tenth of the step must give about one tenth of the error.
     _, q_fine, _ = _arm_rollout(cell, robot, q0, v0, cell.model.opt.timestep / 10)
     err_fine = np.abs(q_fine - q_ref).max()
-    print(f"\n{robot}: max |qacc_mj - aba| {worst:.2e}; after 1 s |dq| {err_q:.2e} rad, |dv| {err_v:.2e} rad/s "
-          f"(h/10: |dq| {err_fine:.2e})")
+    print(
+        f"\n{robot}: max |qacc_mj - aba| {worst:.2e}; after 1 s |dq| {err_q:.2e} rad, |dv| {err_v:.2e} rad/s "
+        f"(h/10: |dq| {err_fine:.2e})"
+    )
     assert np.abs(q_ref - q0).max() > 0.1, "the arm should actually swing"
     assert worst < 1e-9
     # Semi-implicit Euler's global error ~ h/2 * T * |d qdd/dt| ~ 1e-3 rad here; 5 mrad bounds it.

@@ -1,6 +1,7 @@
 """Several pucks in one cell (juggling): the default model stays the single-puck one, text
 for text; a two-puck model has a body per puck with its own rest position and colour, the
 pucks fly their parabolas independently of each other and bounce off each other."""
+
 from pathlib import Path
 
 import mujoco
@@ -22,7 +23,7 @@ def test_default_is_the_single_puck_model_text_for_text(cell_path):
     assert build_mjcf(params, ["puck"]) == default
     committed = Path(__file__).resolve().parents[1] / "mjcf" / "cell.xml"
     assert committed.read_text(encoding="utf-8") == default
-    assert "puck2" not in default and default.count("<body name=\"puck\"") == 1
+    assert "puck2" not in default and default.count('<body name="puck"') == 1
 
 
 def test_default_model_sizes_are_the_single_puck_ones(cell):
@@ -50,7 +51,7 @@ def test_two_puck_model(cell_path):
             assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{name}_{g}") >= 0
     a, b = cell.puck_index("puck"), cell.puck_index("puck2")
     assert not set(a.qpos) & set(b.qpos) and not set(a.dof) & set(b.dof)
-    assert a.qpos.tolist() == cell.puck_qpos.tolist()   # puck_qpos: the first puck
+    assert a.qpos.tolist() == cell.puck_qpos.tolist()  # puck_qpos: the first puck
     # Same physical spec.
     body = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in TWO}
     assert m.body_mass[body["puck"]] == m.body_mass[body["puck2"]] == cell.params["puck"]["mass"]
@@ -87,8 +88,19 @@ def test_two_puck_model(cell_path):
     np.testing.assert_allclose(raw.qpos[b.qpos[:2]], rest["puck2"], atol=1e-15)
 
 
-@pytest.mark.parametrize("bad", [[], ["puck", "puck"], ["Puck"], ["2puck"], ["puck-2"], ["puck", ""], "puck",
-                                 ["puck", "puck2", "puck3", "puck4", "puck5"]])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        [],
+        ["puck", "puck"],
+        ["Puck"],
+        ["2puck"],
+        ["puck-2"],
+        ["puck", ""],
+        "puck",
+        ["puck", "puck2", "puck3", "puck4", "puck5"],
+    ],
+)
 def test_bad_puck_lists_are_refused(cell_path, bad):
     with pytest.raises(ValueError, match="puck"):
         load_cell(cell_path, pucks=bad)

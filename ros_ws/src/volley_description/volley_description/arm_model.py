@@ -9,6 +9,7 @@ paper (x, y, phi in ``<robot>_base``).
 Friction is not part of the Pinocchio model: the viscous coefficients (cell.yaml
 ``arm.viscous_friction``) are returned beside it as the F(q, qdot) = B qdot of eq. 21.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -21,9 +22,10 @@ from .cell import Cell, joint_names
 @dataclass
 class ArmModel:
     """Everything a controller or planner needs about one arm's dynamics."""
+
     robot: str
-    model: object          # pinocchio.Model (3 revolute joints about z, base frame)
-    paddle_frame: int      # pinocchio frame id of the paddle centre
+    model: object  # pinocchio.Model (3 revolute joints about z, base frame)
+    paddle_frame: int  # pinocchio frame id of the paddle centre
     viscous_friction: np.ndarray
     tau_nom: float
     joint_range: np.ndarray  # (3, 2)
@@ -33,10 +35,13 @@ class ArmModel:
 
 
 def _quat_to_rot(w, x, y, z) -> np.ndarray:
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def build_arm_model(cell: Cell, robot: str, mass_scale: float = 1.0) -> ArmModel:
@@ -60,18 +65,23 @@ def build_arm_model(cell: Cell, robot: str, mass_scale: float = 1.0) -> ArmModel
         if not np.allclose(mj.jnt_pos[jid], 0.0) or not np.allclose(mj.jnt_axis[jid], [0, 0, 1]):
             raise ValueError(f"{name}: expected a z-axis hinge at its body origin")
         # Placement of this body in its parent (the base for joint 1: identity in base frame).
-        placement = pin.SE3.Identity() if parent == 0 else pin.SE3(
-            _quat_to_rot(*mj.body_quat[bid]), np.asarray(mj.body_pos[bid], float))
+        placement = (
+            pin.SE3.Identity()
+            if parent == 0
+            else pin.SE3(_quat_to_rot(*mj.body_quat[bid]), np.asarray(mj.body_pos[bid], float))
+        )
         jmodel = pin.JointModelRZ()
         joint_id = model.addJoint(parent, jmodel, placement, name)
         r_i = _quat_to_rot(*mj.body_iquat[bid])
         inertia_com = r_i @ np.diag(mj.body_inertia[bid]) @ r_i.T
-        inertia = pin.Inertia(mass_scale * float(mj.body_mass[bid]), np.asarray(mj.body_ipos[bid], float),
-                              mass_scale * inertia_com)
+        inertia = pin.Inertia(
+            mass_scale * float(mj.body_mass[bid]), np.asarray(mj.body_ipos[bid], float), mass_scale * inertia_com
+        )
         model.appendBodyToJoint(joint_id, inertia, pin.SE3.Identity())
         joint_frame = model.addJointFrame(joint_id, prev_frame)
-        prev_frame = model.addBodyFrame(f"{robot}_link_{names.index(name) + 1}", joint_id,
-                                        pin.SE3.Identity(), joint_frame)
+        prev_frame = model.addBodyFrame(
+            f"{robot}_link_{names.index(name) + 1}", joint_id, pin.SE3.Identity(), joint_frame
+        )
         lo, hi = mj.jnt_range[jid]
         model.lowerPositionLimit[joint_id - 1] = lo
         model.upperPositionLimit[joint_id - 1] = hi
@@ -79,11 +89,22 @@ def build_arm_model(cell: Cell, robot: str, mass_scale: float = 1.0) -> ArmModel
         parent = joint_id
     model.armature = np.asarray(armature)
     sid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, f"{robot}_paddle_centre")
-    paddle = model.addFrame(pin.Frame(f"{robot}_paddle_centre", parent, prev_frame,
-                                      pin.SE3(np.eye(3), np.asarray(mj.site_pos[sid], float)),
-                                      pin.FrameType.OP_FRAME))
+    paddle = model.addFrame(
+        pin.Frame(
+            f"{robot}_paddle_centre",
+            parent,
+            prev_frame,
+            pin.SE3(np.eye(3), np.asarray(mj.site_pos[sid], float)),
+            pin.FrameType.OP_FRAME,
+        )
+    )
     model.effortLimit = np.full(3, cell.tau_nom)
     a = cell.params["arm"]
-    return ArmModel(robot=robot, model=model, paddle_frame=paddle,
-                    viscous_friction=np.asarray(a["viscous_friction"], float), tau_nom=cell.tau_nom,
-                    joint_range=np.asarray(a["joint_range"], float))
+    return ArmModel(
+        robot=robot,
+        model=model,
+        paddle_frame=paddle,
+        viscous_friction=np.asarray(a["viscous_friction"], float),
+        tau_nom=cell.tau_nom,
+        joint_range=np.asarray(a["joint_range"], float),
+    )

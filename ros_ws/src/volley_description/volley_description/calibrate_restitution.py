@@ -23,6 +23,7 @@ the scatter over phases and over 0.5..3 m/s.
 A measurement shoots the puck at a board or a paddle with gravity switched off and the
 puck's air-cushion damping removed, so that the only velocity change is the impact's.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,16 +36,17 @@ import numpy as np
 from .cell import Cell, default_cell_path, joint_names, load_cell, load_cell_params
 
 KINDS = ("board", "paddle")
-REFERENCE_SPEED = 1.5          # m/s, calibration impact speed
+REFERENCE_SPEED = 1.5  # m/s, calibration impact speed
 CHECK_SPEEDS = (0.5, 1.0, 1.5, 2.0, 3.0)
 PUCK_JOINTS = ("puck_x", "puck_y", "puck_yaw")
-PHASES = 8                     # arrival phases per time step averaged in the calibration
+PHASES = 8  # arrival phases per time step averaged in the calibration
 
 
 @dataclass
 class Impact:
     """Outcome of one simulated impact. Normal n points out of the hit surface, tangent
     t = z x n; velocities in m/s, spin in rad/s (about the table z axis)."""
+
     v_in_n: float
     v_in_t: float
     v_out_n: float
@@ -104,9 +106,18 @@ def impact_model(cell: Cell, kind: str, robot: str = "left"):
     return model, data
 
 
-def simulate_impact(cell: Cell, kind: str, speed: float, angle: float = 0.0, *,
-                    robot: str = "left", board: str = "board_left", gap: float = 0.01,
-                    phase: float = 0.0, max_time: float = 1.0) -> Impact:
+def simulate_impact(
+    cell: Cell,
+    kind: str,
+    speed: float,
+    angle: float = 0.0,
+    *,
+    robot: str = "left",
+    board: str = "board_left",
+    gap: float = 0.01,
+    phase: float = 0.0,
+    max_time: float = 1.0,
+) -> Impact:
     """Shoot the puck at ``speed`` m/s onto a board (``kind="board"``, geom ``board``) or
     onto ``robot``'s paddle (``kind="paddle"``, welded at rest, see ``impact_model``),
     ``angle`` rad from the surface normal (positive towards t = z x n), starting ``gap`` m
@@ -132,8 +143,8 @@ def simulate_impact(cell: Cell, kind: str, speed: float, angle: float = 0.0, *,
         raise ValueError(f"no geom named {target!r}")
     rot = data.geom_xmat[gid].reshape(3, 3)
     if kind == "paddle":
-        n = rot[:, 1].copy()                       # the paddle hits with its +y face
-    else:   # the board's thin axis, pointing towards the table centre
+        n = rot[:, 1].copy()  # the paddle hits with its +y face
+    else:  # the board's thin axis, pointing towards the table centre
         axis = int(np.argmin(np.asarray(model.geom_size[gid][:2])))
         toward = np.array([0.0, cell.params["table"]["length"] / 2, 0.0]) - data.geom_xpos[gid]
         n = rot[:, axis] * np.sign(rot[:, axis] @ toward)
@@ -153,7 +164,7 @@ def simulate_impact(cell: Cell, kind: str, speed: float, angle: float = 0.0, *,
     for _ in range(int(max_time / model.opt.timestep)):
         mujoco.mj_step(model, data)
         in_contact = False
-        for c in data.contact[:data.ncon]:
+        for c in data.contact[: data.ncon]:
             geoms = {int(c.geom[0]), int(c.geom[1])}
             if puck_gid in geoms:
                 if geoms != {puck_gid, gid}:
@@ -167,9 +178,15 @@ def simulate_impact(cell: Cell, kind: str, speed: float, angle: float = 0.0, *,
         elif touched:
             after += 1
             if after >= 3 and vel @ n > 0:
-                return Impact(v_in_n=float(v0 @ n), v_in_t=float(v0 @ t), v_out_n=float(vel @ n),
-                              v_out_t=float(vel @ t), spin_out=float(data.qvel[dadr[2]]),
-                              contact_steps=steps, max_penetration=max_pen)
+                return Impact(
+                    v_in_n=float(v0 @ n),
+                    v_in_t=float(v0 @ t),
+                    v_out_n=float(vel @ n),
+                    v_out_t=float(vel @ t),
+                    spin_out=float(data.qvel[dadr[2]]),
+                    contact_steps=steps,
+                    max_penetration=max_pen,
+                )
     raise RuntimeError(f"no completed impact on {target} within {max_time} s")
 
 
@@ -183,10 +200,19 @@ def phase_restitutions(cell: Cell, kind: str, speed: float, phases: int = PHASES
     return np.array([measure_restitution(cell, kind, speed, phase=k / phases, **kw) for k in range(phases)])
 
 
-def calibrate_dampratio(path, kind: str, target: float, speed: float = REFERENCE_SPEED,
-                        lo: float = 0.01, hi: float = 0.6, tol: float = 1e-5, log=print) -> float:
+def calibrate_dampratio(
+    path,
+    kind: str,
+    target: float,
+    speed: float = REFERENCE_SPEED,
+    lo: float = 0.01,
+    hi: float = 0.6,
+    tol: float = 1e-5,
+    log=print,
+) -> float:
     """Bisect ``contact.<kind>_dampratio`` so that the phase-averaged e at ``speed`` equals
     ``target``; e decreases monotonically with the damping ratio."""
+
     def e_of(zeta):
         cell = load_cell(path, {"contact": {f"{kind}_dampratio": zeta}})
         return float(phase_restitutions(cell, kind, speed).mean())
@@ -217,7 +243,7 @@ def coulomb_impact(v_n: float, v_t: float, e: float, mu: float, radius: float) -
     """(v_t out, spin out) of a rigid disc (I = m r^2 / 2, no initial spin) hitting a fixed
     wall with restitution e and Coulomb friction mu: the friction impulse stops the slip of
     the contact point if it can (v_t' = 2/3 v_t), else it slides, |J_t| = mu |J_n|."""
-    j_n = (1.0 + e) * abs(v_n)                      # per unit mass
+    j_n = (1.0 + e) * abs(v_n)  # per unit mass
     j_t = -np.sign(v_t) * min(mu * j_n, abs(v_t) / 3.0)
     return v_t + j_t, -2.0 * j_t / radius
 
@@ -232,18 +258,24 @@ def report(cell: Cell, speeds=CHECK_SPEEDS, log=print) -> dict:
         log(f"{kind}: target e={target}; mean e [min, max over {PHASES} arrival phases]:")
         for s, es in rows.items():
             log(f"  {s:.1f} m/s: {es.mean():.4f} [{es.min():.4f}, {es.max():.4f}]")
-        log(f"  all: {allv.min():.4f}..{allv.max():.4f} ({100 * (allv.min() / target - 1):+.1f}% / "
-            f"{100 * (allv.max() / target - 1):+.1f}%)")
+        log(
+            f"  all: {allv.min():.4f}..{allv.max():.4f} ({100 * (allv.min() / target - 1):+.1f}% / "
+            f"{100 * (allv.max() / target - 1):+.1f}%)"
+        )
         imp = simulate_impact(cell, kind, REFERENCE_SPEED)
-        log(f"  normal {REFERENCE_SPEED} m/s: {imp.contact_steps} steps in contact, max penetration "
+        log(
+            f"  normal {REFERENCE_SPEED} m/s: {imp.contact_steps} steps in contact, max penetration "
             f"{1e3 * imp.max_penetration:.1f} mm (3 m/s: "
-            f"{1e3 * simulate_impact(cell, kind, 3.0).max_penetration:.1f} mm)")
+            f"{1e3 * simulate_impact(cell, kind, 3.0).max_penetration:.1f} mm)"
+        )
         mu = float(cell.params["friction"][kind])
         for deg in (20.0, 45.0, 70.0):
             imp = simulate_impact(cell, kind, REFERENCE_SPEED, np.radians(deg))
             vt, w = coulomb_impact(imp.v_in_n, imp.v_in_t, target, mu, float(cell.params["puck"]["radius"]))
-            log(f"  {deg:.0f} deg: e_n {imp.restitution:.3f}, v_t {imp.v_in_t:.3f} -> {imp.v_out_t:.3f} m/s, "
-                f"spin {imp.spin_out:.1f} rad/s (rigid Coulomb mu={mu}: {vt:.3f} m/s, {w:.1f} rad/s)")
+            log(
+                f"  {deg:.0f} deg: e_n {imp.restitution:.3f}, v_t {imp.v_in_t:.3f} -> {imp.v_out_t:.3f} m/s, "
+                f"spin {imp.spin_out:.1f} rad/s (rigid Coulomb mu={mu}: {vt:.3f} m/s, {w:.1f} rad/s)"
+            )
         out[kind] = rows
     return out
 

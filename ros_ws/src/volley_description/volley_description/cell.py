@@ -9,6 +9,7 @@ the index bookkeeping everybody needs (which qpos/qvel/ctrl entries belong to wh
 
     two = load_cell(pucks=("puck", "puck2"))   # a cell with two pucks (juggling)
 """
+
 from __future__ import annotations
 
 import copy
@@ -30,6 +31,7 @@ def package_share() -> Path:
     ament index (colcon install, ros2 run), else the source tree (plain pytest)."""
     try:
         from ament_index_python.packages import get_package_share_directory
+
         return Path(get_package_share_directory(PACKAGE))
     except Exception:  # not installed: running from the source tree
         return Path(__file__).resolve().parents[1]
@@ -57,6 +59,7 @@ def joint_names(robot: str) -> list[str]:
 @dataclass
 class ArmIndex:
     """Where one arm lives in MuJoCo's state and control vectors."""
+
     qpos: np.ndarray
     dof: np.ndarray
     ctrl: np.ndarray
@@ -66,6 +69,7 @@ class ArmIndex:
 class PuckIndex:
     """Where one puck lives in MuJoCo's state vectors: qpos and dof addresses of its
     ``<name>_x``, ``<name>_y``, ``<name>_yaw`` joints, and its rest position (x, y)."""
+
     qpos: np.ndarray
     dof: np.ndarray
     rest: tuple[float, float]
@@ -112,21 +116,26 @@ class Cell:
     def base_pose(self, robot: str) -> tuple[np.ndarray, np.ndarray]:
         """(position, rotation matrix) of ``<robot>_base`` in the table frame."""
         w, x, y, z = base_quaternion(robot)
-        rot = np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        rot = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
         return np.asarray(base_position(self.params, robot), float), rot
 
     def make_data(self):
         """MjData in the initial state: arms at rest, pucks at their rest positions, at rest."""
         import mujoco
+
         data = mujoco.MjData(self.model)
         self.reset_data(data)
         return data
 
     def reset_data(self, data) -> None:
         import mujoco
+
         mujoco.mj_resetData(self.model, data)
         for robot, idx in self.arms.items():
             data.qpos[idx.qpos] = self.rest_q(robot)
@@ -135,14 +144,14 @@ class Cell:
         mujoco.mj_forward(self.model, data)
 
 
-def load_cell(path: str | os.PathLike | None = None, overrides: dict | None = None,
-              pucks=DEFAULT_PUCKS) -> Cell:
+def load_cell(path: str | os.PathLike | None = None, overrides: dict | None = None, pucks=DEFAULT_PUCKS) -> Cell:
     """Build the cell from cell.yaml (``path`` or the package default). ``overrides`` is a
     nested dict merged over the YAML (e.g. ``{"contact": {"board_dampratio": 0.1}}``),
     used by the calibration tool and tests. ``pucks``: the puck names, one body each
     (volley_description.mjcf; the default is the single puck ``puck``); ValueError for an
     empty list, a repeated name or one not matching ``[a-z][a-z0-9_]*``."""
     import mujoco
+
     names = validate_pucks(pucks)
     params = load_cell_params(path)
     if overrides:
@@ -152,14 +161,19 @@ def load_cell(path: str | os.PathLike | None = None, overrides: dict | None = No
     for robot in ROBOTS:
         jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in joint_names(robot)]
         aids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{robot}_motor_{j}") for j in (1, 2, 3)]
-        cell.arms[robot] = ArmIndex(qpos=np.array([model.jnt_qposadr[j] for j in jids]),
-                                    dof=np.array([model.jnt_dofadr[j] for j in jids]),
-                                    ctrl=np.array(aids))
+        cell.arms[robot] = ArmIndex(
+            qpos=np.array([model.jnt_qposadr[j] for j in jids]),
+            dof=np.array([model.jnt_dofadr[j] for j in jids]),
+            ctrl=np.array(aids),
+        )
     rest = puck_rest_positions(params, names)
     for name in names:
         pj = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{name}_{j}") for j in ("x", "y", "yaw")]
-        cell.puck_indices[name] = PuckIndex(qpos=np.array([model.jnt_qposadr[j] for j in pj]),
-                                            dof=np.array([model.jnt_dofadr[j] for j in pj]), rest=rest[name])
+        cell.puck_indices[name] = PuckIndex(
+            qpos=np.array([model.jnt_qposadr[j] for j in pj]),
+            dof=np.array([model.jnt_dofadr[j] for j in pj]),
+            rest=rest[name],
+        )
     first = cell.puck_indices[names[0]]
     cell.puck_qpos, cell.puck_dof = first.qpos, first.dof
     return cell

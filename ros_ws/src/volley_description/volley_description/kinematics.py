@@ -4,6 +4,7 @@ Task space x = (x, y, phi): the paddle centre and the paddle angle phi = q1 + q2
 (the angle of link 3, along which the flat paddle lies). These are the coordinates of the
 paper's example motion (Sec. V-D) and of every hit request.
 """
+
 from __future__ import annotations
 
 import math
@@ -34,9 +35,13 @@ class PlanarArm:
         q = np.asarray(q, float)
         a1, a12, a123 = q[0], q[0] + q[1], q[0] + q[1] + q[2]
         l1, l2, l3 = self.l
-        return np.array([l1 * np.cos(a1) + l2 * np.cos(a12) + l3 * np.cos(a123),
-                         l1 * np.sin(a1) + l2 * np.sin(a12) + l3 * np.sin(a123),
-                         a123])
+        return np.array(
+            [
+                l1 * np.cos(a1) + l2 * np.cos(a12) + l3 * np.cos(a123),
+                l1 * np.sin(a1) + l2 * np.sin(a12) + l3 * np.sin(a123),
+                a123,
+            ]
+        )
 
     def jacobian(self, q) -> np.ndarray:
         """d(x, y, phi)/dq, 3x3."""
@@ -45,9 +50,7 @@ class PlanarArm:
         l1, l2, l3 = self.l
         s1, s12, s123 = l1 * np.sin(a1), l2 * np.sin(a12), l3 * np.sin(a123)
         c1, c12, c123 = l1 * np.cos(a1), l2 * np.cos(a12), l3 * np.cos(a123)
-        return np.array([[-s1 - s12 - s123, -s12 - s123, -s123],
-                         [c1 + c12 + c123, c12 + c123, c123],
-                         [1.0, 1.0, 1.0]])
+        return np.array([[-s1 - s12 - s123, -s12 - s123, -s123], [c1 + c12 + c123, c12 + c123, c123], [1.0, 1.0, 1.0]])
 
     def inverse(self, x) -> np.ndarray:
         """Joint angles reaching task pose ``x`` on the configured elbow branch.

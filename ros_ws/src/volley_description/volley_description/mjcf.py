@@ -22,6 +22,7 @@ Modelling choices (DESIGN.md §4):
   net and each paddle, and a pair for every two pucks. The default ``pucks=("puck",)`` gives
   exactly the single-puck model (same XML text).
 """
+
 from __future__ import annotations
 
 import math
@@ -69,9 +70,11 @@ def _arm_xml(cell: dict, robot: str) -> str:
     bx, by, bz = base_position(cell, robot)
     rgba = "0.85 0.35 0.2 1" if robot == "left" else "0.2 0.45 0.85 1"
     parent_offsets = [0.0, L[0], L[1]]
-    out = [f'    <body name="{robot}_base" pos="{_v(bx, by, bz)}" quat="{_v(*base_quaternion(robot))}">',
-           f'      <geom name="{robot}_mount" type="cylinder" size="0.05 0.02" rgba="0.3 0.3 0.3 1" '
-           'contype="0" conaffinity="0"/>']
+    out = [
+        f'    <body name="{robot}_base" pos="{_v(bx, by, bz)}" quat="{_v(*base_quaternion(robot))}">',
+        f'      <geom name="{robot}_mount" type="cylinder" size="0.05 0.02" rgba="0.3 0.3 0.3 1" '
+        'contype="0" conaffinity="0"/>',
+    ]
     indent = "      "
     for i in range(3):
         j = i + 1
@@ -80,17 +83,24 @@ def _arm_xml(cell: dict, robot: str) -> str:
         ixx = 0.5 * m[i] * rad[i] ** 2
         iyy = izz[i]
         out.append(f'{indent}<body name="{robot}_link_{j}" pos="{_v(parent_offsets[i], 0, 0)}">')
-        out.append(f'{indent}  <joint name="{robot}_joint_{j}" type="hinge" axis="0 0 1" '
-                   f'range="{_v(*rng[i])}" limited="true" armature="{_v(arma[i])}" '
-                   f'damping="{_v(fric[i])}"/>')
-        out.append(f'{indent}  <inertial pos="{_v(com[i], 0, 0)}" mass="{_v(m[i])}" '
-                   f'diaginertia="{_v(ixx, iyy, izz[i])}"/>')
+        out.append(
+            f'{indent}  <joint name="{robot}_joint_{j}" type="hinge" axis="0 0 1" '
+            f'range="{_v(*rng[i])}" limited="true" armature="{_v(arma[i])}" '
+            f'damping="{_v(fric[i])}"/>'
+        )
+        out.append(
+            f'{indent}  <inertial pos="{_v(com[i], 0, 0)}" mass="{_v(m[i])}" diaginertia="{_v(ixx, iyy, izz[i])}"/>'
+        )
         length = L[i] if i < 2 else L[2] - hx
-        out.append(f'{indent}  <geom type="capsule" fromto="0 0 0 {_v(length, 0, 0)}" size="{_v(rad[i])}" '
-                   f'rgba="{rgba}" contype="0" conaffinity="0" mass="0"/>')
+        out.append(
+            f'{indent}  <geom type="capsule" fromto="0 0 0 {_v(length, 0, 0)}" size="{_v(rad[i])}" '
+            f'rgba="{rgba}" contype="0" conaffinity="0" mass="0"/>'
+        )
         indent += "  "
-    out.append(f'{indent}<geom name="{robot}_paddle" type="box" pos="{_v(L[2], 0, 0)}" '
-               f'size="{_v(hx, hy, hz)}" rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" mass="0"/>')
+    out.append(
+        f'{indent}<geom name="{robot}_paddle" type="box" pos="{_v(L[2], 0, 0)}" '
+        f'size="{_v(hx, hy, hz)}" rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" mass="0"/>'
+    )
     out.append(f'{indent}<site name="{robot}_paddle_centre" pos="{_v(L[2], 0, 0)}" size="0.01"/>')
     for _ in range(3):
         indent = indent[:-2]
@@ -150,8 +160,10 @@ def puck_rest_positions(cell: dict, pucks=DEFAULT_PUCKS) -> dict[str, tuple[floa
     p = cell["puck"]
     spots = [tuple(p["initial_position"])] + [tuple(xy) for xy in p.get("extra_initial_positions", [])]
     if len(names) > len(spots):
-        raise ValueError(f"pucks: {len(names)} pucks but cell.yaml has rest positions for {len(spots)} "
-                         "(puck.initial_position + puck.extra_initial_positions)")
+        raise ValueError(
+            f"pucks: {len(names)} pucks but cell.yaml has rest positions for {len(spots)} "
+            "(puck.initial_position + puck.extra_initial_positions)"
+        )
     return {n: (float(xy[0]), float(xy[1])) for n, xy in zip(names, spots)}
 
 
@@ -201,7 +213,9 @@ def build_mjcf(cell: dict, pucks=DEFAULT_PUCKS) -> str:
     boards = _boards(cell)
     board_xml = "\n".join(
         f'    <geom name="{n}" type="box" pos="{_v(*pos)}" size="{_v(*size)}" rgba="0.55 0.4 0.25 1" '
-        'contype="0" conaffinity="0"/>' for n, pos, size in boards)
+        'contype="0" conaffinity="0"/>'
+        for n, pos, size in boards
+    )
     net_h, net_t = t["net_height"], t["net_thickness"]
     board_pair = f'condim="3" friction="{_v(fb, fb)}" solref="{_v(*contact_solref(cell, "board"))}" solimp="{solimp}"'
     paddle_pair = f'condim="3" friction="{_v(fp, fp)}" solref="{_v(*contact_solref(cell, "paddle"))}" solimp="{solimp}"'
@@ -216,14 +230,16 @@ def build_mjcf(cell: dict, pucks=DEFAULT_PUCKS) -> str:
     # reference acceleration independently of the effective mass, so two free pucks bounce
     # with about the board's restitution (0.8); no separate calibration.
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        for b in names[i + 1 :]:
             pairs.append(f'    <pair geom1="{a}_collision" geom2="{b}_collision" {board_pair}/>')
     puck_xml = "\n".join(_puck_xml(cell, n, i, rest[n]) for i, n in enumerate(names))
     arms = "\n".join(_arm_xml(cell, robot) for robot in ROBOTS)
     actuators = "\n".join(
         f'    <motor name="{robot}_motor_{j}" joint="{robot}_joint_{j}" gear="1" ctrllimited="true" '
         f'ctrlrange="{_v(-cell["arm"]["tau_nom"], cell["arm"]["tau_nom"])}"/>'
-        for robot in ROBOTS for j in (1, 2, 3))
+        for robot in ROBOTS
+        for j in (1, 2, 3)
+    )
     return f"""<!-- Generated by volley_description.mjcf from config/cell.yaml: edit the YAML, not this file. -->
 <mujoco model="volley_cell">
   <compiler angle="radian" autolimits="true"/>
@@ -257,6 +273,7 @@ def main(argv=None) -> int:
     import argparse
 
     from .cell import default_cell_path, load_cell_params
+
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("out", nargs="?", default="-", help="output file, '-' for stdout")
     ap.add_argument("--cell", default=None, help="cell.yaml (default: the package's)")

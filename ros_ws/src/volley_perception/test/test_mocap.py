@@ -1,11 +1,22 @@
 """Mocap emulator: noise, dropouts, ghosts, occlusion, rigid fit (issue #5)."""
+
 import math
 
 import numpy as np
 import pytest
 
-from volley_perception.mocap import (DEFAULT_MARKERS, Dropout, MocapConfig, MocapEmulator, MocapFrame,
-                                     Occluder, fit_rigid_body, kabsch_2d, rot, wrap_angle)
+from volley_perception.mocap import (
+    DEFAULT_MARKERS,
+    Dropout,
+    MocapConfig,
+    MocapEmulator,
+    MocapFrame,
+    Occluder,
+    fit_rigid_body,
+    kabsch_2d,
+    rot,
+    wrap_angle,
+)
 
 CLEAN = dict(dropout_probability=0.0, burst_probability=0.0, outlier_probability=0.0, ghost_rate=0.0)
 
@@ -52,7 +63,7 @@ def test_defaults_drop_some_frames_and_survive_ghosts_and_outliers():
     assert c["dropped/burst"] > 0 and c["ghost_markers"] > 0 and c["outlier_markers"] > 0
     errs = np.array(errs)
     assert np.median(errs) < 0.0005
-    assert np.mean(errs > 0.003) < 0.002     # wrong fits are rare (the estimator's gate takes them)
+    assert np.mean(errs > 0.003) < 0.002  # wrong fits are rare (the estimator's gate takes them)
 
 
 def test_seeded_runs_repeat():
@@ -62,8 +73,9 @@ def test_seeded_runs_repeat():
 
 
 def test_ghosts_do_not_confuse_the_fit():
-    emu = MocapEmulator(MocapConfig(seed=2, dropout_probability=0, burst_probability=0,
-                                    outlier_probability=0, ghost_rate=3.0))
+    emu = MocapEmulator(
+        MocapConfig(seed=2, dropout_probability=0, burst_probability=0, outlier_probability=0, ghost_rate=3.0)
+    )
     rng = np.random.default_rng(4)
     for x, y, yaw in poses(rng, 300):
         f = emu.capture(0, x, y, yaw)
@@ -100,8 +112,16 @@ def test_fit_without_a_consistent_pair_is_none():
     assert fit_rigid_body(m, np.array([[0.0, 0.0], [0.2, 0.0]]), 0.0025, 0.005) is None
 
 
-@pytest.mark.parametrize("bad", [dict(min_markers=2), dict(min_markers=5), dict(noise_sigma=-1.0),
-                                 dict(dropout_probability=1.5), dict(markers=((0, 0), (1, 1)))])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(min_markers=2),
+        dict(min_markers=5),
+        dict(noise_sigma=-1.0),
+        dict(dropout_probability=1.5),
+        dict(markers=((0, 0), (1, 1))),
+    ],
+)
 def test_bad_config_raises(bad):
     with pytest.raises(ValueError):
         MocapEmulator(MocapConfig(**bad))

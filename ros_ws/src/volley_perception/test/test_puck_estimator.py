@@ -1,6 +1,7 @@
 """Puck state estimator on simulated flights seen through the default mocap (issue #5).
 
 Run with ``-s`` to see the convergence table."""
+
 import math
 
 import numpy as np
@@ -8,8 +9,14 @@ import pytest
 
 from volley_description import load_cell_params
 from volley_perception.mocap import MocapConfig, MocapEmulator, MocapFrame
-from volley_perception.puck_estimator import (EstimatorConfig, NonFiniteError, Outcome, OutOfTableError,
-                                              PuckEstimator, TimeReversalError)
+from volley_perception.puck_estimator import (
+    EstimatorConfig,
+    NonFiniteError,
+    Outcome,
+    OutOfTableError,
+    PuckEstimator,
+    TimeReversalError,
+)
 
 PARAMS = load_cell_params()
 G = PARAMS["table"]["gravity"] * math.sin(math.radians(PARAMS["table"]["tilt_deg"]))
@@ -82,10 +89,12 @@ def test_velocity_error_converges_with_frames_for_the_default_noise():
     print(" frames ~time[ms]  |v| err median  p90 [mm/s]   omega err median  p90 [rad/s]")
     for n in checkpoints:
         e, ew = np.array(errs[n]) * 1e3, np.array(werrs[n])
-        print(f" {n:6d}  {4 * (n - 1):8d}  {np.median(e):14.1f}  {np.percentile(e, 90):10.1f}"
-              f"   {np.median(ew):16.2f}  {np.percentile(ew, 90):10.2f}")
+        print(
+            f" {n:6d}  {4 * (n - 1):8d}  {np.median(e):14.1f}  {np.percentile(e, 90):10.1f}"
+            f"   {np.median(ew):16.2f}  {np.percentile(ew, 90):10.2f}"
+        )
     med = {n: np.median(errs[n]) for n in checkpoints}
-    assert med[20] < 0.02          # the issue's bar: < 2 cm/s after 20 frames
+    assert med[20] < 0.02  # the issue's bar: < 2 cm/s after 20 frames
     assert med[80] < 0.005
     assert all(med[a] >= med[b] for a, b in zip(checkpoints[2:], checkpoints[3:]))  # monotone from 5 on
 
@@ -99,7 +108,7 @@ def test_gate_rejects_injected_outliers():
         if not isinstance(m, MocapFrame):
             continue
         x, y = m.x, m.y
-        if k > 20 and k % 10 == 0:       # a 1-3 cm jump, as a wrong rigid fit would give
+        if k > 20 and k % 10 == 0:  # a 1-3 cm jump, as a wrong rigid fit would give
             injected += 1
             ang = rng.uniform(-math.pi, math.pi)
             d = rng.uniform(0.01, 0.03)
@@ -111,7 +120,7 @@ def test_gate_rejects_injected_outliers():
         if k > 20:
             errs.append(math.hypot(est.state.vx - v[0], est.state.vy - v[1]))
     assert injected >= 8 and rejected == injected
-    assert np.median(errs) < 0.02   # the outliers did not pull the estimate
+    assert np.median(errs) < 0.02  # the outliers did not pull the estimate
 
 
 def _bounce_run(e_board, seed):
@@ -195,7 +204,7 @@ def test_predict_goes_through_the_board():
     est = PuckEstimator.from_cell_params(PARAMS, EstimatorConfig())
     x0 = W / 2 - R - 0.05
     for k in range(20):
-        est.update(k * FRAME_NS, x0 - 0.08 + 0.004 * k, 0.8, 0.0)   # 1 m/s towards the right board
+        est.update(k * FRAME_NS, x0 - 0.08 + 0.004 * k, 0.8, 0.0)  # 1 m/s towards the right board
     pred = est.predict(est.t_ns + 100_000_000)
     assert pred.vx == pytest.approx(-E * 1.0, abs=0.05)
     assert pred.x < W / 2 - R

@@ -24,6 +24,7 @@ What a real optical system (Vicon/OptiTrack) does to a rigid body, reduced to th
     out = emu.capture(t_ns, x, y, yaw, occluders=[Occluder(px, py, phi, 0.08, 0.008)])
     if isinstance(out, MocapFrame): ...          # else a Dropout with .cause
 """
+
 from __future__ import annotations
 
 import math
@@ -45,6 +46,7 @@ DROP_CAUSES = ("burst", "occlusion", "dropout", "fit")
 class MocapFrame:
     """One published pose: capture time (sim ns), pose in the table frame, markers used,
     RMS residual of the rigid fit (m)."""
+
     capture_time_ns: int
     x: float
     y: float
@@ -56,6 +58,7 @@ class MocapFrame:
 @dataclass(frozen=True)
 class Dropout:
     """A captured frame that yields no pose, and why (one of ``DROP_CAUSES``)."""
+
     capture_time_ns: int
     cause: str
     n_markers: int
@@ -66,6 +69,7 @@ class Occluder:
     """A paddle seen from above: rectangle centred (x, y), long axis at ``angle`` (rad, table
     frame), half extents ``half_length`` x ``half_width``; markers within ``margin`` of it are
     hidden."""
+
     x: float
     y: float
     angle: float
@@ -86,17 +90,17 @@ class Occluder:
 @dataclass(frozen=True)
 class MocapConfig:
     markers: tuple = DEFAULT_MARKERS
-    noise_sigma: float = 0.0005           # m, per marker and axis
-    dropout_probability: float = 0.02     # per marker and frame
-    burst_probability: float = 0.002      # per frame: a burst of lost frames starts
-    burst_mean_frames: float = 5.0        # mean burst length (geometric)
-    outlier_probability: float = 0.005    # per marker and frame: reflected to a wrong place
-    outlier_distance: tuple = (0.003, 0.02)   # m, range of the outlier displacement
-    ghost_rate: float = 0.02              # mean ghost points per frame (Poisson)
-    ghost_radius: float = 0.06            # m, ghosts appear within this of the puck centre
+    noise_sigma: float = 0.0005  # m, per marker and axis
+    dropout_probability: float = 0.02  # per marker and frame
+    burst_probability: float = 0.002  # per frame: a burst of lost frames starts
+    burst_mean_frames: float = 5.0  # mean burst length (geometric)
+    outlier_probability: float = 0.005  # per marker and frame: reflected to a wrong place
+    outlier_distance: tuple = (0.003, 0.02)  # m, range of the outlier displacement
+    ghost_rate: float = 0.02  # mean ghost points per frame (Poisson)
+    ghost_radius: float = 0.06  # m, ghosts appear within this of the puck centre
     min_markers: int = 3
-    match_radius: float = 0.0025          # m, a model marker matches an observed point this close
-    max_residual: float = 0.0012          # m, RMS fit residual above which the frame is dropped
+    match_radius: float = 0.0025  # m, a model marker matches an observed point this close
+    max_residual: float = 0.0012  # m, RMS fit residual above which the frame is dropped
     seed: int = 0
 
     def validate(self) -> "MocapConfig":
@@ -131,7 +135,7 @@ def kabsch_2d(model: np.ndarray, observed: np.ndarray) -> tuple[float, np.ndarra
     ``observed ≈ R(angle) @ model + t`` (2-D Kabsch/Umeyama, no scale), and the RMS residual."""
     cm, co = model.mean(axis=0), observed.mean(axis=0)
     a, b = model - cm, observed - co
-    h = a.T @ b                     # sum of a_i b_i^T
+    h = a.T @ b  # sum of a_i b_i^T
     angle = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
     r = rot(angle)
     t = co - r @ cm
@@ -149,8 +153,8 @@ def fit_rigid_body(model: np.ndarray, points: np.ndarray, match_radius: float, p
         return None
     ii, jj = np.triu_indices(k, 1)
     aa, bb = np.nonzero(~np.eye(n, dtype=bool))
-    dp = np.linalg.norm(points[jj] - points[ii], axis=1)            # (P,)
-    dm = np.linalg.norm(model[bb] - model[aa], axis=1)              # (M,)
+    dp = np.linalg.norm(points[jj] - points[ii], axis=1)  # (P,)
+    dm = np.linalg.norm(model[bb] - model[aa], axis=1)  # (M,)
     hp, hm = np.nonzero(np.abs(dp[:, None] - dm[None, :]) < pair_tolerance)
     if len(hp) == 0:
         return None
@@ -188,8 +192,7 @@ class MocapEmulator:
         self._burst_left = 0
         self.counters: Counter = Counter()
 
-    def capture(self, capture_time_ns: int, x: float, y: float, yaw: float,
-                occluders=()) -> MocapFrame | Dropout:
+    def capture(self, capture_time_ns: int, x: float, y: float, yaw: float, occluders=()) -> MocapFrame | Dropout:
         """One camera frame of the puck at true pose (x, y, yaw), table frame."""
         cfg, rng = self.config, self.rng
         self.counters["captured"] += 1
@@ -221,7 +224,7 @@ class MocapEmulator:
             ghosts = np.stack([x + r * np.cos(a), y + r * np.sin(a)], 1)
             pts = np.concatenate([pts, ghosts])
             self.counters["ghost_markers"] += int(n_ghosts)
-        pts = pts[rng.permutation(len(pts))]          # the system sees unlabelled points
+        pts = pts[rng.permutation(len(pts))]  # the system sees unlabelled points
         n_true = int(visible.sum())
         if n_true < cfg.min_markers and len(pts) < cfg.min_markers:
             return self._drop(capture_time_ns, "occlusion" if occluded.any() else "dropout", n_true)
@@ -232,8 +235,9 @@ class MocapEmulator:
             return self._drop(capture_time_ns, "fit", 0 if fit is None else len(fit[3]))
         angle, t, residual, m_idx, _ = fit
         self.counters["published"] += 1
-        return MocapFrame(int(capture_time_ns), float(t[0]), float(t[1]), float(wrap_angle(angle)),
-                          int(len(m_idx)), residual)
+        return MocapFrame(
+            int(capture_time_ns), float(t[0]), float(t[1]), float(wrap_angle(angle)), int(len(m_idx)), residual
+        )
 
     def _drop(self, t_ns: int, cause: str, n: int) -> Dropout:
         self.counters[f"dropped/{cause}"] += 1

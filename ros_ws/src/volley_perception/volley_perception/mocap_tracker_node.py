@@ -27,6 +27,7 @@ fall behind the sim on a loaded machine (a publish lag of 50-70 ms of sim time m
 juggling run on two cores), and the strategies then planned late. Bad input is rejected,
 counted and warned about when it is used (DESIGN.md §7); a malformed stamp at any time.
 """
+
 from __future__ import annotations
 
 import math
@@ -44,8 +45,15 @@ from sensor_msgs.msg import JointState
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.mjcf import PUCK_NAME
-from volley_common.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown,
-                                        run_node, take_newest, unspun_helper_node)
+from volley_common.node_runtime import (
+    ThrottledWarnings,
+    declare_read_only,
+    float_range,
+    quiet_at_shutdown,
+    run_node,
+    take_newest,
+    unspun_helper_node,
+)
 from volley_common.node_runtime import cdr_stamp_ns as raw_stamp_ns
 
 from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
@@ -71,7 +79,7 @@ class InputError(ValueError):
 
 class MocapTrackerNode(Node):
     def __init__(self, **node_options):
-        super().__init__("mocap_tracker", **node_options)   # node_options: cli_args etc. (container, volley docs)
+        super().__init__("mocap_tracker", **node_options)  # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         if not PUCK_NAME.fullmatch(p["puck"]):
             raise ValueError(f"parameter puck: {p['puck']!r} is not a puck name of the form [a-z][a-z0-9_]*")
@@ -83,12 +91,20 @@ class MocapTrackerNode(Node):
         if len(markers) % 2 or len(markers) < 6:
             raise ValueError(f"marker_positions must be x, y pairs of at least 3 markers, got {len(markers)} values")
         self.config = MocapConfig(
-            markers=tuple(zip(markers[0::2], markers[1::2])), noise_sigma=p["noise_sigma"],
-            dropout_probability=p["dropout_probability"], burst_probability=p["burst_probability"],
-            burst_mean_frames=p["burst_mean_frames"], outlier_probability=p["outlier_probability"],
+            markers=tuple(zip(markers[0::2], markers[1::2])),
+            noise_sigma=p["noise_sigma"],
+            dropout_probability=p["dropout_probability"],
+            burst_probability=p["burst_probability"],
+            burst_mean_frames=p["burst_mean_frames"],
+            outlier_probability=p["outlier_probability"],
             outlier_distance=(p["outlier_distance_min"], p["outlier_distance_max"]),
-            ghost_rate=p["ghost_rate"], ghost_radius=p["ghost_radius"], min_markers=p["min_markers"],
-            match_radius=p["match_radius"], max_residual=p["max_residual"], seed=p["seed"]).validate()
+            ghost_rate=p["ghost_rate"],
+            ghost_radius=p["ghost_radius"],
+            min_markers=p["min_markers"],
+            match_radius=p["match_radius"],
+            max_residual=p["max_residual"],
+            seed=p["seed"],
+        ).validate()
         self.emu = MocapEmulator(self.config)
         self.period_ns = int(round(1e9 / p["rate"]))
         self.latency_ns = int(round(p["latency"] * 1e9))
@@ -107,7 +123,7 @@ class MocapTrackerNode(Node):
         self.robot_joints = {r: joint_names(r) for r in ROBOTS}
         self.paddles: dict[str, Occluder] = {}
         self._poll_node: Node | None = None
-        self._paddle_polls: dict = {}                         # robot -> polled joint_states subscription
+        self._paddle_polls: dict = {}  # robot -> polled joint_states subscription
 
         self.last_gt_ns: int | None = None
         self.next_capture_ns: int | None = None
@@ -116,7 +132,7 @@ class MocapTrackerNode(Node):
         self.pending: deque[MocapFrame] = deque()
         self.rejected: Counter = Counter()
         self.published = 0
-        self.publish_lag_ms: list[float] = []    # sim clock at publish - (capture time + latency)
+        self.publish_lag_ms: list[float] = []  # sim clock at publish - (capture time + latency)
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
 
         self.pub_pose = self.create_publisher(PoseStamped, self.pose_topic, qos_profile_sensor_data)
@@ -124,8 +140,13 @@ class MocapTrackerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
         # Every ground-truth sample of a capture instant matters: a deep reliable queue rides
         # out a stall of the node (up to 1 s of sim time) without losing frames.
-        self.create_subscription(Odometry, self.truth_topic, self._on_ground_truth,
-                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+        self.create_subscription(
+            Odometry,
+            self.truth_topic,
+            self._on_ground_truth,
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+            raw=True,
+        )
         if self.occlusion:
             for r in p["robots"]:
                 if r not in ROBOTS:
@@ -135,14 +156,19 @@ class MocapTrackerNode(Node):
                 if self._poll_node is None:
                     self._poll_node = unspun_helper_node(self, "paddle_poll")
                 self._paddle_polls[r] = self._poll_node.create_subscription(
-                    JointState, f"/{r}/joint_states", lambda _: None,
-                    QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability), raw=True)
+                    JointState,
+                    f"/{r}/joint_states",
+                    lambda _: None,
+                    QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability),
+                    raw=True,
+                )
         self._msg = PoseStamped()
         self._msg.header.frame_id = "table"
         self.get_logger().info(
             f"mocap tracker: {self.truth_topic} -> {self.pose_topic}, {p['rate']:.0f} Hz, latency {self.latency_ns / 1e6:.1f} ms, "
             f"{len(self.config.markers)} markers sigma={self.config.noise_sigma * 1e3:.2f} mm, "
-            f"min_markers={self.config.min_markers}, seed={self.config.seed}, occlusion={'on' if self.occlusion else 'off'}")
+            f"min_markers={self.config.min_markers}, seed={self.config.seed}, occlusion={'on' if self.occlusion else 'off'}"
+        )
 
     def _declare_parameters(self) -> dict:
         def fr(lo, hi):
@@ -150,36 +176,55 @@ class MocapTrackerNode(Node):
 
         def ir(lo, hi):
             return dict(integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
+
         d = MocapConfig()
         specs = {
-            "puck": ("puck", "the puck tracked: subscribes /sim/<puck>/ground_truth, publishes /mocap/<puck>/pose",
-                     {"additional_constraints": "a name of the form [a-z][a-z0-9_]*"}),
+            "puck": (
+                "puck",
+                "the puck tracked: subscribes /sim/<puck>/ground_truth, publishes /mocap/<puck>/pose",
+                {"additional_constraints": "a name of the form [a-z][a-z0-9_]*"},
+            ),
             "rate": (250.0, "capture rate in Hz of sim time (frames at multiples of 1/rate)", fr(1.0, 1000.0)),
             "latency": (0.004, "capture-to-publish latency, s of sim time", fr(0.0, 1.0)),
-            "marker_positions": ([float(v) for m in DEFAULT_MARKERS for v in m],
-                                 "marker (x, y) pairs in the puck frame, m, flattened; asymmetric", {}),
+            "marker_positions": (
+                [float(v) for m in DEFAULT_MARKERS for v in m],
+                "marker (x, y) pairs in the puck frame, m, flattened; asymmetric",
+                {},
+            ),
             "noise_sigma": (d.noise_sigma, "per-marker Gaussian noise per axis, m", fr(0.0, 0.01)),
             "dropout_probability": (d.dropout_probability, "chance a marker is missed in a frame", fr(0.0, 1.0)),
-            "burst_probability": (d.burst_probability, "chance per frame that a burst of lost frames starts",
-                                  fr(0.0, 1.0)),
+            "burst_probability": (
+                d.burst_probability,
+                "chance per frame that a burst of lost frames starts",
+                fr(0.0, 1.0),
+            ),
             "burst_mean_frames": (d.burst_mean_frames, "mean length of a burst, frames (geometric)", fr(1.0, 1000.0)),
-            "outlier_probability": (d.outlier_probability, "chance a marker is reflected to a wrong place",
-                                    fr(0.0, 1.0)),
+            "outlier_probability": (
+                d.outlier_probability,
+                "chance a marker is reflected to a wrong place",
+                fr(0.0, 1.0),
+            ),
             "outlier_distance_min": (d.outlier_distance[0], "smallest outlier displacement, m", fr(0.0, 1.0)),
             "outlier_distance_max": (d.outlier_distance[1], "largest outlier displacement, m", fr(0.0, 1.0)),
             "ghost_rate": (d.ghost_rate, "mean ghost points per frame (Poisson)", fr(0.0, 100.0)),
             "ghost_radius": (d.ghost_radius, "ghosts appear within this distance of the puck, m", fr(0.0, 1.0)),
             "min_markers": (d.min_markers, "publish a pose only with at least this many matched markers", ir(3, 16)),
-            "match_radius": (d.match_radius, "a model marker matches an observed point this close, m",
-                             fr(1e-5, 0.05)),
-            "max_residual": (d.max_residual, "drop a frame whose RMS rigid-fit residual exceeds this, m",
-                             fr(1e-5, 0.05)),
+            "match_radius": (d.match_radius, "a model marker matches an observed point this close, m", fr(1e-5, 0.05)),
+            "max_residual": (
+                d.max_residual,
+                "drop a frame whose RMS rigid-fit residual exceeds this, m",
+                fr(1e-5, 0.05),
+            ),
             "occlusion": (True, "hide markers in a paddle's shadow (needs /<robot>/joint_states)", {}),
             "occlusion_margin": (0.02, "markers within this of a paddle's footprint are hidden, m", fr(0.0, 0.5)),
             "robots": (list(ROBOTS), "arms whose paddles can occlude the puck", {}),
             "seed": (0, "seed of all the noise", {}),
-            "time_reversal_resync": (1000, "after this many consecutive time-reversed ground-truth messages "
-                                           "accept the new time line (the sim was restarted)", ir(1, 10**9)),
+            "time_reversal_resync": (
+                1000,
+                "after this many consecutive time-reversed ground-truth messages "
+                "accept the new time line (the sim was restarted)",
+                ir(1, 10**9),
+            ),
             "warn_throttle": (1.0, "wall seconds between repeated warnings about the same field", fr(0.0, 60.0)),
             "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
             "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
@@ -221,8 +266,9 @@ class MocapTrackerNode(Node):
         pos, rotm = self.bases[robot]
         c = pos[:2] + rotm[:2, :2] @ (x, y)
         axis = rotm[:2, :2] @ (math.cos(phi), math.sin(phi))
-        self.paddles[robot] = Occluder(float(c[0]), float(c[1]), math.atan2(axis[1], axis[0]),
-                                       *self.paddle_half, margin=self.occlusion_margin)
+        self.paddles[robot] = Occluder(
+            float(c[0]), float(c[1]), math.atan2(axis[1], axis[0]), *self.paddle_half, margin=self.occlusion_margin
+        )
 
     def _parse_ground_truth(self, msg: Odometry) -> tuple[float, float, float]:
         if msg.header.frame_id != "table":
@@ -247,8 +293,10 @@ class MocapTrackerNode(Node):
             self.reversals += 1
             if self.reversals < self.resync_after:
                 raise InputError("header.stamp", f"time reversal: {t / 1e9:.3f} s after {self.last_gt_ns / 1e9:.3f} s")
-            self.get_logger().warning(f"{self.reversals} time-reversed ground-truth messages: the sim restarted? "
-                                      f"following the new time line from {t / 1e9:.3f} s")
+            self.get_logger().warning(
+                f"{self.reversals} time-reversed ground-truth messages: the sim restarted? "
+                f"following the new time line from {t / 1e9:.3f} s"
+            )
             self.pending.clear()
             self.next_capture_ns = None
         self.reversals = 0
@@ -260,7 +308,7 @@ class MocapTrackerNode(Node):
             self._check_stamp(t)
             capture = self.next_capture_ns is None or t >= self.next_capture_ns
             if capture:
-                x, y, yaw = self._parse_ground_truth(deserialize_message(data, Odometry))   # t: from the CDR
+                x, y, yaw = self._parse_ground_truth(deserialize_message(data, Odometry))  # t: from the CDR
         except InputError as err:
             self._reject(self.truth_topic, err)
             return
@@ -269,7 +317,7 @@ class MocapTrackerNode(Node):
         while self.pending and self.pending[0].capture_time_ns + self.latency_ns <= t:
             self._publish(self.pending.popleft())
         if self.next_capture_ns is None:
-            self.next_capture_ns = -(-t // self.period_ns) * self.period_ns   # first multiple >= t
+            self.next_capture_ns = -(-t // self.period_ns) * self.period_ns  # first multiple >= t
         if t > self.next_capture_ns:
             # The ground truth of the capture instant never arrived (the node fell behind):
             # a camera does not capture late, so that frame is lost, and counted.
@@ -304,9 +352,14 @@ class MocapTrackerNode(Node):
     # --- reporting -----------------------------------------------------------------------
     def counter_values(self) -> dict:
         c = self.emu.counters
-        v = {"frames_captured": c["captured"], "frames_published": self.published,
-             "frames_pending": len(self.pending), "late_captures": c["late_captures"],
-             "ghost_markers": c["ghost_markers"], "outlier_markers": c["outlier_markers"]}
+        v = {
+            "frames_captured": c["captured"],
+            "frames_published": self.published,
+            "frames_pending": len(self.pending),
+            "late_captures": c["late_captures"],
+            "ghost_markers": c["ghost_markers"],
+            "outlier_markers": c["outlier_markers"],
+        }
         v.update({f"dropped/{k}": c[f"dropped/{k}"] for k in DROP_CAUSES})
         v.update({f"rejected/{k}": n for k, n in sorted(self.rejected.items())})
         if self.publish_lag_ms:
@@ -317,10 +370,13 @@ class MocapTrackerNode(Node):
 
     def diagnostics(self) -> DiagnosticArray:
         v = self.counter_values()
-        st = DiagnosticStatus(level=DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
-                              name="mocap_tracker", hardware_id="volley_cell",
-                              message="counters since start" + (" (rejected input present)" if self.rejected else ""),
-                              values=[KeyValue(key=k, value=str(n)) for k, n in v.items()])
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
+            name="mocap_tracker",
+            hardware_id="volley_cell",
+            message="counters since start" + (" (rejected input present)" if self.rejected else ""),
+            values=[KeyValue(key=k, value=str(n)) for k, n in v.items()],
+        )
         arr = DiagnosticArray(status=[st])
         if self.last_gt_ns is not None:
             _set_stamp(arr.header.stamp, self.last_gt_ns)
@@ -339,10 +395,12 @@ class MocapTrackerNode(Node):
         v = self.counter_values()
         dropped = {k: n for k, n in v.items() if k.startswith("dropped/") and n}
         t = (self.last_gt_ns or 0) / 1e9
-        return (f"summary: {v['frames_captured']} frames captured, {v['frames_published']} published up to "
-                f"t={t:.3f} s sim time, dropped={dropped or 0}, rejected={dict(self.rejected) or 0}, "
-                f"publish lag (sim clock - due) median {v.get('publish_lag_ms_median', 0)} ms "
-                f"p99 {v.get('publish_lag_ms_p99', 0)} ms")
+        return (
+            f"summary: {v['frames_captured']} frames captured, {v['frames_published']} published up to "
+            f"t={t:.3f} s sim time, dropped={dropped or 0}, rejected={dict(self.rejected) or 0}, "
+            f"publish lag (sim clock - due) median {v.get('publish_lag_ms_median', 0)} ms "
+            f"p99 {v.get('publish_lag_ms_p99', 0)} ms"
+        )
 
 
 def main(args=None) -> int:

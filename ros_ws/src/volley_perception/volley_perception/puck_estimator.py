@@ -41,6 +41,7 @@ Gating and faults:
   (capture time not after the previous frame's), OutOfTableError (pose off the playing
   surface). All are EstimatorError (a ValueError) with the offending ``field``.
 """
+
 from __future__ import annotations
 
 import enum
@@ -76,12 +77,12 @@ class OutOfTableError(EstimatorError):
 
 
 class Outcome(str, enum.Enum):
-    INITIALISED = "initialised"        # first frame (or after reset()): position only
+    INITIALISED = "initialised"  # first frame (or after reset()): position only
     ACCEPTED = "accepted"
-    BOUNCE = "bounce"                  # accepted; the prediction went through a board bounce
-    BOUNCE_REINIT = "bounce_reinit"    # gated out next to a board: velocity re-initialised
-    REJECTED = "rejected"              # gated out (outlier); state unchanged
-    REINITIALISED = "reinitialised"    # track lost (jump away from boards, long gap): restarted
+    BOUNCE = "bounce"  # accepted; the prediction went through a board bounce
+    BOUNCE_REINIT = "bounce_reinit"  # gated out next to a board: velocity re-initialised
+    REJECTED = "rejected"  # gated out (outlier); state unchanged
+    REINITIALISED = "reinitialised"  # track lost (jump away from boards, long gap): restarted
 
 
 # --- the cell ----------------------------------------------------------------------------
@@ -95,16 +96,19 @@ class PuckModel:
     @classmethod
     def from_cell_params(cls, p: dict) -> "PuckModel":
         t = p["table"]
-        return cls(gravity_in_plane=float(t["gravity"] * math.sin(math.radians(t["tilt_deg"]))),
-                   linear_damping=float(p["puck"]["linear_damping"]),
-                   angular_damping=float(p["puck"]["angular_damping"]),
-                   restitution_board=float(p["restitution"]["board"]))
+        return cls(
+            gravity_in_plane=float(t["gravity"] * math.sin(math.radians(t["tilt_deg"]))),
+            linear_damping=float(p["puck"]["linear_damping"]),
+            angular_damping=float(p["puck"]["angular_damping"]),
+            restitution_board=float(p["restitution"]["board"]),
+        )
 
 
 @dataclass(frozen=True)
 class TableGeometry:
     """Where the puck centre can be: x in [-(w/2 - r), w/2 - r], y in [r, length - r], and
     not inside the net (|x| < net_thickness/2 + r for y < net_height + r)."""
+
     width: float = 2.4
     length: float = 1.6
     puck_radius: float = 0.035
@@ -114,38 +118,49 @@ class TableGeometry:
     @classmethod
     def from_cell_params(cls, p: dict) -> "TableGeometry":
         t = p["table"]
-        return cls(float(t["width"]), float(t["length"]), float(p["puck"]["radius"]),
-                   float(t["net_height"]), float(t["net_thickness"]))
+        return cls(
+            float(t["width"]),
+            float(t["length"]),
+            float(p["puck"]["radius"]),
+            float(t["net_height"]),
+            float(t["net_thickness"]),
+        )
 
     def walls(self, y: float):
         """(name, axis, sign, limit): a constraint sign * (s[axis] - limit) >= 0 on the centre."""
         r = self.puck_radius
-        w = [("left_board", 0, +1, -self.width / 2 + r), ("right_board", 0, -1, self.width / 2 - r),
-             ("bottom_board", 1, +1, r), ("top_board", 1, -1, self.length - r)]
+        w = [
+            ("left_board", 0, +1, -self.width / 2 + r),
+            ("right_board", 0, -1, self.width / 2 - r),
+            ("bottom_board", 1, +1, r),
+            ("top_board", 1, -1, self.length - r),
+        ]
         if y < self.net_height:
-            w += [("net_left_face", 0, -1, -(self.net_thickness / 2 + r)),
-                  ("net_right_face", 0, +1, self.net_thickness / 2 + r)]
+            w += [
+                ("net_left_face", 0, -1, -(self.net_thickness / 2 + r)),
+                ("net_right_face", 0, +1, self.net_thickness / 2 + r),
+            ]
         return w
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    position_sigma: float = 0.0003     # m, per axis, of a fit with ``reference_markers`` markers
-    yaw_sigma: float = 0.015           # rad, same
-    reference_markers: int = 4         # sigma scales with sqrt(reference_markers / n_markers)
-    accel_noise: float = 0.02          # m/s^2/sqrt(Hz): white-acceleration process noise
-    alpha_noise: float = 2.0           # rad/s^2/sqrt(Hz): same for the spin
-    initial_velocity_sigma: float = 5.0    # m/s: diffuse prior of a (re)initialisation
-    initial_omega_sigma: float = 60.0      # rad/s
-    gate_chi2: float = 16.27           # 3 dof, 0.999
-    bounce_min_speed: float = 0.03     # m/s: slower normal contact is resting, not a bounce
-    bounce_velocity_sigma: float = 0.1     # m/s added to the normal velocity at a bounce (of 1 m/s)
-    bounce_tangent_sigma: float = 0.05     # m/s per m/s of normal speed: board friction
-    bounce_omega_sigma: float = 10.0       # rad/s: spin change at a bounce
-    bounce_zone: float = 0.02          # m beyond the contact line: a gated-out frame here is a bounce
+    position_sigma: float = 0.0003  # m, per axis, of a fit with ``reference_markers`` markers
+    yaw_sigma: float = 0.015  # rad, same
+    reference_markers: int = 4  # sigma scales with sqrt(reference_markers / n_markers)
+    accel_noise: float = 0.02  # m/s^2/sqrt(Hz): white-acceleration process noise
+    alpha_noise: float = 2.0  # rad/s^2/sqrt(Hz): same for the spin
+    initial_velocity_sigma: float = 5.0  # m/s: diffuse prior of a (re)initialisation
+    initial_omega_sigma: float = 60.0  # rad/s
+    gate_chi2: float = 16.27  # 3 dof, 0.999
+    bounce_min_speed: float = 0.03  # m/s: slower normal contact is resting, not a bounce
+    bounce_velocity_sigma: float = 0.1  # m/s added to the normal velocity at a bounce (of 1 m/s)
+    bounce_tangent_sigma: float = 0.05  # m/s per m/s of normal speed: board friction
+    bounce_omega_sigma: float = 10.0  # rad/s: spin change at a bounce
+    bounce_zone: float = 0.02  # m beyond the contact line: a gated-out frame here is a bounce
     max_consecutive_rejections: int = 2
-    max_speed: float = 20.0            # m/s: rejected frames implying more are not one track
-    max_gap: float = 0.25              # s without frames before the track restarts
+    max_speed: float = 20.0  # m/s: rejected frames implying more are not one track
+    max_gap: float = 0.25  # s without frames before the track restarts
     out_of_table_margin: float = 0.02  # m beyond the contact lines still accepted (contact penetration)
 
 
@@ -154,12 +169,12 @@ class PuckEstimate:
     t_ns: int
     x: float
     y: float
-    yaw: float          # unwrapped
+    yaw: float  # unwrapped
     vx: float
     vy: float
     omega: float
-    covariance: np.ndarray   # 6x6, order (x, y, yaw, vx, vy, omega)
-    frames: int              # frames fused since the last (re)initialisation
+    covariance: np.ndarray  # 6x6, order (x, y, yaw, vx, vy, omega)
+    frames: int  # frames fused since the last (re)initialisation
 
     @property
     def state(self) -> np.ndarray:
@@ -178,8 +193,12 @@ def _decay_terms(c: float, dt: float) -> tuple[float, float, float]:
 
 
 class PuckEstimator:
-    def __init__(self, model: PuckModel = PuckModel(), table: TableGeometry = TableGeometry(),
-                 config: EstimatorConfig = EstimatorConfig()):
+    def __init__(
+        self,
+        model: PuckModel = PuckModel(),
+        table: TableGeometry = TableGeometry(),
+        config: EstimatorConfig = EstimatorConfig(),
+    ):
         self.model, self.table, self.config = model, table, config
         self.counters: Counter = Counter()
         self.reset()
@@ -191,8 +210,8 @@ class PuckEstimator:
     def reset(self) -> None:
         self.s: np.ndarray | None = None
         self.P: np.ndarray | None = None
-        self.t_ns: int | None = None        # time of the state
-        self.last_frame_ns: int | None = None   # time of the last frame seen (accepted or not)
+        self.t_ns: int | None = None  # time of the state
+        self.last_frame_ns: int | None = None  # time of the last frame seen (accepted or not)
         self.frames = 0
         self._rejected: list[tuple[int, np.ndarray, int]] = []
         self.last_bounces: list[str] = []
@@ -215,9 +234,9 @@ class PuckEstimator:
         F[2, 5], F[5, 5] = phiw, ew
         u = np.array([0.0, -m.gravity_in_plane * psi, 0.0, 0.0, -m.gravity_in_plane * phi, 0.0])
         Q = np.zeros((6, 6))
-        for i, q in ((0, cfg.accel_noise ** 2), (1, cfg.accel_noise ** 2), (2, cfg.alpha_noise ** 2)):
-            Q[i, i] = q * dt ** 3 / 3
-            Q[i, i + 3] = Q[i + 3, i] = q * dt ** 2 / 2
+        for i, q in ((0, cfg.accel_noise**2), (1, cfg.accel_noise**2), (2, cfg.alpha_noise**2)):
+            Q[i, i] = q * dt**3 / 3
+            Q[i, i + 3] = Q[i + 3, i] = q * dt**2 / 2
             Q[i + 3, i + 3] = q * dt
         return F, u, Q
 
@@ -242,7 +261,7 @@ class PuckEstimator:
                     continue
                 if g0 <= 0:
                     tau = 0.0
-                else:   # bisection for the contact time (the flight is monotone enough in 4 ms)
+                else:  # bisection for the contact time (the flight is monotone enough in 4 ms)
                     lo, hi = 0.0, remaining
                     for _ in range(30):
                         mid = 0.5 * (lo + hi)
@@ -258,8 +277,8 @@ class PuckEstimator:
             tau, name, axis, sign = hit
             s = self._flow(s, tau)
             remaining -= tau
-            vn = sign * s[axis + 3]           # < 0: into the wall
-            if -vn < cfg.bounce_min_speed:    # resting contact: stop the normal motion
+            vn = sign * s[axis + 3]  # < 0: into the wall
+            if -vn < cfg.bounce_min_speed:  # resting contact: stop the normal motion
                 s[axis + 3] = 0.0
                 continue
             s[axis + 3] = -e_board * s[axis + 3]
@@ -270,7 +289,7 @@ class PuckEstimator:
             other = 1 - axis
             P[axis + 3, axis + 3] += (cfg.bounce_velocity_sigma * speed) ** 2
             P[other + 3, other + 3] += (cfg.bounce_tangent_sigma * speed) ** 2
-            P[5, 5] += cfg.bounce_omega_sigma ** 2
+            P[5, 5] += cfg.bounce_omega_sigma**2
             bounces.append(name)
         return self._flow(s, remaining), P, bounces
 
@@ -288,20 +307,24 @@ class PuckEstimator:
     def _R(self, n_markers: int) -> np.ndarray:
         cfg = self.config
         k = cfg.reference_markers / max(int(n_markers), 1)
-        return np.diag([cfg.position_sigma ** 2 * k, cfg.position_sigma ** 2 * k, cfg.yaw_sigma ** 2 * k])
+        return np.diag([cfg.position_sigma**2 * k, cfg.position_sigma**2 * k, cfg.yaw_sigma**2 * k])
 
     def _check(self, t_ns: int, z: np.ndarray) -> None:
         if not np.all(np.isfinite(z)):
             bad = [n for n, v in zip(("x", "y", "yaw"), z) if not math.isfinite(v)]
             raise NonFiniteError("pose." + ",".join(bad), "NaN or inf")
         if self.last_frame_ns is not None and t_ns <= self.last_frame_ns:
-            raise TimeReversalError("capture_time", f"{t_ns * 1e-9:.6f} s is not after the previous frame "
-                                                    f"at {self.last_frame_ns * 1e-9:.6f} s")
+            raise TimeReversalError(
+                "capture_time",
+                f"{t_ns * 1e-9:.6f} s is not after the previous frame at {self.last_frame_ns * 1e-9:.6f} s",
+            )
         tb, m = self.table, self.config.out_of_table_margin
         xl, yl, yh = tb.width / 2 - tb.puck_radius + m, tb.puck_radius - m, tb.length - tb.puck_radius + m
         if not (abs(z[0]) <= xl and yl <= z[1] <= yh):
-            raise OutOfTableError("pose.position", f"({z[0]:.3f}, {z[1]:.3f}) m is off the table "
-                                                   f"(|x| <= {xl:.3f}, {yl:.3f} <= y <= {yh:.3f})")
+            raise OutOfTableError(
+                "pose.position",
+                f"({z[0]:.3f}, {z[1]:.3f}) m is off the table (|x| <= {xl:.3f}, {yl:.3f} <= y <= {yh:.3f})",
+            )
 
     def _initialise(self, t_ns: int, z: np.ndarray, n_markers: int, velocity=None, vel_sigma=None) -> None:
         cfg = self.config
@@ -313,8 +336,8 @@ class PuckEstimator:
         if velocity is not None:
             self.s[3:] = velocity
         vs = vel_sigma if vel_sigma is not None else cfg.initial_velocity_sigma
-        self.P[3, 3] = self.P[4, 4] = vs ** 2
-        self.P[5, 5] = cfg.initial_omega_sigma ** 2
+        self.P[3, 3] = self.P[4, 4] = vs**2
+        self.P[5, 5] = cfg.initial_omega_sigma**2
         self.t_ns = int(t_ns)
         self.frames = 1
         self._rejected.clear()
@@ -329,7 +352,7 @@ class PuckEstimator:
         s_new = s + K @ yv
         IKH = np.eye(6)
         IKH[:, :3] -= K
-        P_new = IKH @ P @ IKH.T + K @ R @ K.T     # Joseph form
+        P_new = IKH @ P @ IKH.T + K @ R @ K.T  # Joseph form
         return s_new, P_new, d2
 
     def update(self, t_ns: int, x: float, y: float, yaw: float, n_markers: int = 4) -> Outcome:
@@ -346,7 +369,7 @@ class PuckEstimator:
         if dt > cfg.max_gap:
             self._initialise(t_ns, z, n_markers)
             return self._count(Outcome.REINITIALISED)
-        z[2] = self.s[2] + wrap_angle(z[2] - self.s[2] - self.s[5] * dt) + self.s[5] * dt   # unwrap
+        z[2] = self.s[2] + wrap_angle(z[2] - self.s[2] - self.s[5] * dt) + self.s[5] * dt  # unwrap
         s_pred, P_pred, bounces = self._propagate(self.s.copy(), self.P, dt)
         s_new, P_new, d2 = self._kalman_update(s_pred, P_pred, z, self._R(n_markers))
         if d2 <= cfg.gate_chi2:
@@ -362,9 +385,14 @@ class PuckEstimator:
             v = s_pred[3:].copy()
             if sign * v[axis] < 0:
                 v[axis] = -self.model.restitution_board * v[axis]
-            self._initialise(t_ns, z, n_markers, velocity=v,
-                             vel_sigma=max(1.0, cfg.bounce_velocity_sigma * 10) * max(abs(v[axis]), 0.1))
-            self.P[5, 5] = cfg.initial_omega_sigma ** 2
+            self._initialise(
+                t_ns,
+                z,
+                n_markers,
+                velocity=v,
+                vel_sigma=max(1.0, cfg.bounce_velocity_sigma * 10) * max(abs(v[axis]), 0.1),
+            )
+            self.P[5, 5] = cfg.initial_omega_sigma**2
             self.last_bounces = [wall[0]]
             return self._count(Outcome.BOUNCE_REINIT)
         # An outlier - or the puck went elsewhere (paddle hit, throw): buffer and decide.
@@ -372,7 +400,7 @@ class PuckEstimator:
         if len(self._rejected) >= 2:
             (ta, za, _), (tb, zb, _) = self._rejected[-2], self._rejected[-1]
             if np.hypot(*(zb[:2] - za[:2])) > cfg.max_speed * (tb - ta) * 1e-9:
-                self._rejected = self._rejected[-1:]   # not one track: the older one was an outlier
+                self._rejected = self._rejected[-1:]  # not one track: the older one was an outlier
         if len(self._rejected) >= cfg.max_consecutive_rejections:
             frames = list(self._rejected)
             t0, z0, n0 = frames[0]

@@ -1,4 +1,5 @@
 """Make the sources importable without a colcon build (plain pytest on the library)."""
+
 import sys
 from pathlib import Path
 
@@ -22,6 +23,7 @@ import pytest  # noqa: E402
 def cell():
     """The default cell (volley_description), as MuJoCo and Pinocchio load it."""
     from volley_description import load_cell
+
     return load_cell()
 
 
@@ -29,4 +31,5 @@ def cell():
 def arm(cell):
     """The left arm's Pinocchio model built from that cell (the independent reference)."""
     from volley_description.arm_model import build_arm_model
+
     return build_arm_model(cell, "left")

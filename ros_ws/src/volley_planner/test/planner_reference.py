@@ -1,11 +1,13 @@
 """Independent references for the planner tests: Pinocchio's paddle kinematics and inverse
 dynamics (with the cell's viscous friction), and angle wrapping."""
+
 import numpy as np
 
 
 def pin_task(arm, q, qd):
     """(x, y, phi) and its velocity of the paddle centre by Pinocchio."""
     import pinocchio as pin
+
     data = arm.data()
     pin.forwardKinematics(arm.model, data, q, qd)
     pin.updateFramePlacements(arm.model, data)
@@ -18,6 +20,7 @@ def pin_task(arm, q, qd):
 def pin_tau(arm, q, qd, qdd):
     """Inverse-dynamics torques along sampled q, q̇, q̈ (n, 3)."""
     import pinocchio as pin
+
     data = arm.data()
     return np.array([pin.rnea(arm.model, data, a, b, c) for a, b, c in zip(q, qd, qdd)]) + arm.viscous_friction * qd
 

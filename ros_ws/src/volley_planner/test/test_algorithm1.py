@@ -5,6 +5,7 @@ The returned 1 ms joint samples are checked against an independent model: Pinocc
 velocities and inverse dynamics (RNEA + viscous friction), never against the closed forms the
 planner uses. ``pytest -s`` prints the median planning time of a nearby request.
 """
+
 import time
 
 import numpy as np
@@ -16,10 +17,18 @@ from volley_planner.motion_database import MotionDatabase, source_directory
 from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT
 from planner_reference import pin_task, pin_tau, wrap
 
-NEAR_HIT = np.add(PAPER_HIT, (-0.03, 0.04, 0.0))               # 5 cm away
+NEAR_HIT = np.add(PAPER_HIT, (-0.03, 0.04, 0.0))  # 5 cm away
 NEAR_VELOCITY = np.add(PAPER_HIT_VELOCITY, (-0.12, 0.16, 0.0))  # 0.2 m/s away
-KNOWN_BOUNDS = {"timing", "compute_budget", "reach", "joint_position", "joint_velocity", "joint_acceleration",
-                "torque", "tracking_certificate"}
+KNOWN_BOUNDS = {
+    "timing",
+    "compute_budget",
+    "reach",
+    "joint_position",
+    "joint_velocity",
+    "joint_acceleration",
+    "torque",
+    "tracking_certificate",
+}
 
 
 @pytest.fixture(scope="module")
@@ -33,18 +42,26 @@ def planner(db, cell):
 
 
 def request(hit=PAPER_HIT, velocity=PAPER_HIT_VELOCITY, t_hit=PAPER_T_HIT, t_final=PAPER_T_FINAL, budget=10.0, **kw):
-    return a1.PlanningInput(current_time=0.0, start_state=a1.TaskState(PAPER_REST),
-                            hit_state=a1.TaskState(hit, velocity), t_hit=t_hit,
-                            return_to_rest=a1.ReturnToRest(t_final=t_final), compute_budget=budget, **kw)
+    return a1.PlanningInput(
+        current_time=0.0,
+        start_state=a1.TaskState(PAPER_REST),
+        hit_state=a1.TaskState(hit, velocity),
+        t_hit=t_hit,
+        return_to_rest=a1.ReturnToRest(t_final=t_final),
+        compute_budget=budget,
+        **kw,
+    )
 
 
 def check_boundaries(arm, res, inp, tol=1e-9):
     """FK / J qd of the returned joint samples at start, hit and end (Pinocchio)."""
     tr = res.trajectory
     rest = PAPER_REST if inp.return_to_rest.pose is None else inp.return_to_rest.pose
-    for t, x, xd in ((inp.t_start, inp.start_state.x, inp.start_state.xd),
-                     (inp.t_hit, inp.hit_state.x, inp.hit_state.xd),
-                     (res.motion.times[-1], rest, np.zeros(3))):
+    for t, x, xd in (
+        (inp.t_start, inp.start_state.x, inp.start_state.xd),
+        (inp.t_hit, inp.hit_state.x, inp.hit_state.xd),
+        (res.motion.times[-1], rest, np.zeros(3)),
+    ):
         i = tr.index_of(t)
         px, pv = pin_task(arm, tr.q[i], tr.qd[i])
         np.testing.assert_allclose(px[:2], x[:2], atol=tol, rtol=0)
@@ -56,7 +73,7 @@ def check_torques_inside_bounds(arm, res):
     """Pinocchio inverse dynamics of every 1 ms sample inside its interval's certified bound."""
     tr, kin, tb = res.trajectory, res.kinematics, res.bounds
     tau = pin_tau(arm, tr.q, tr.qd, tr.qdd)
-    np.testing.assert_allclose(tau, tr.tau, atol=1e-9)     # the samples' nominal torques
+    np.testing.assert_allclose(tau, tr.tau, atol=1e-9)  # the samples' nominal torques
     k = kin.grid.interval_of(tr.t)
     assert np.all(tau >= tb.tau.lo[k] - 1e-9) and np.all(tau <= tb.tau.hi[k] + 1e-9)
     assert np.all(np.abs(tau) <= arm.tau_nom)
@@ -69,22 +86,25 @@ def check_torques_inside_bounds(arm, res):
 def test_sorting_follows_eq41(planner, db):
     inp = request(NEAR_HIT, NEAR_VELOCITY, t_hit=0.4, t_final=0.85)
     w = inp.weights
-    manual = np.array([w.k_c1 * np.sum((inp.hit_state.xd - np.array(m.spec.hit_velocity)) ** 2)
-                       + w.k_c2 * np.sum((inp.hit_state.x - np.array(m.spec.hit)) ** 2)
-                       + w.k_c3 * ((0.4 - m.spec.t_hit) ** 2 + (0.45 - (m.spec.t_final - m.spec.t_hit)) ** 2)
-                       for m in db])
+    manual = np.array(
+        [
+            w.k_c1 * np.sum((inp.hit_state.xd - np.array(m.spec.hit_velocity)) ** 2)
+            + w.k_c2 * np.sum((inp.hit_state.x - np.array(m.spec.hit)) ** 2)
+            + w.k_c3 * ((0.4 - m.spec.t_hit) ** 2 + (0.45 - (m.spec.t_final - m.spec.t_hit)) ** 2)
+            for m in db
+        ]
+    )
     ranking = planner.ranking(inp)
     np.testing.assert_allclose([c for _, c in ranking], np.sort(manual), rtol=1e-12)
     assert [i for i, _ in ranking] == list(np.argsort(manual, kind="stable"))
     res = planner.plan(inp)
-    assert [v.motion_id for v in res.tried] == [db[i].name for i, _ in ranking][:len(res.tried)]
+    assert [v.motion_id for v in res.tried] == [db[i].name for i, _ in ranking][: len(res.tried)]
     # a request equal to a stored motion selects it at zero cost
     m = db["varied_03"]
     exact = request(m.spec.hit, m.spec.hit_velocity, m.spec.t_hit, m.spec.t_final)
     assert planner.ranking(exact)[0] == (db.names.index("varied_03"), 0.0)
     # duration term only: order by phase-duration mismatch
-    only_time = request(NEAR_HIT, NEAR_VELOCITY, t_hit=0.44, t_final=0.805,
-                        weights=a1.SelectionWeights(0.0, 0.0, 1.0))
+    only_time = request(NEAR_HIT, NEAR_VELOCITY, t_hit=0.44, t_final=0.805, weights=a1.SelectionWeights(0.0, 0.0, 1.0))
     assert db[planner.ranking(only_time)[0][0]].name == "varied_05"
 
 
@@ -96,7 +116,7 @@ def test_paper_request_returns_its_own_motion(planner, db, arm):
     assert res.tried[0].motion_id == "paper_example" and res.tried[0].cost == 0.0
     assert res.motion.time_scale == (1.0, 1.0)
     pos, vel = res.tried[0].deformation_size
-    assert pos < 1e-9 and vel < 1e-9                            # tiny deformation
+    assert pos < 1e-9 and vel < 1e-9  # tiny deformation
     assert np.abs(res.motion.spline.coeffs).max() < 1e-9
     # the executed motion is the stored optimal motion
     stored = db["paper_example"].dense
@@ -125,9 +145,11 @@ def test_nearby_request_feasible_and_exact(planner, arm):
         t0 = time.perf_counter()
         planner.plan(inp)
         times.append(time.perf_counter() - t0)
-    print(f"\nAlgorithm 1, nearby request (5 cm, 0.2 m/s; {res.motion_id}, {res.tried[0].n_intervals} intervals, "
-          f"{res.tried[0].refinements} refinement(s), mixed bounds): median {np.median(times) * 1e3:.2f} ms, "
-          f"min {np.min(times) * 1e3:.2f} ms over {len(times)} runs")
+    print(
+        f"\nAlgorithm 1, nearby request (5 cm, 0.2 m/s; {res.motion_id}, {res.tried[0].n_intervals} intervals, "
+        f"{res.tried[0].refinements} refinement(s), mixed bounds): median {np.median(times) * 1e3:.2f} ms, "
+        f"min {np.min(times) * 1e3:.2f} ms over {len(times)} runs"
+    )
 
 
 def test_retimed_request_meets_requested_times(planner, arm):
@@ -147,9 +169,10 @@ def test_per_phase_deformation_is_the_papers(planner, db):
     """Unscaled, the per-phase deformation equals deform_trajectory on [t_0, t_h, t_f]."""
     res = planner.plan(request(NEAR_HIT, NEAR_VELOCITY))
     traj = db["paper_example"].trajectory()
-    bc = BoundaryConditions.from_derivatives([0.0, PAPER_T_HIT, PAPER_T_FINAL],
-                                             [[PAPER_REST, NEAR_HIT, PAPER_REST],
-                                              [np.zeros(3), NEAR_VELOCITY, np.zeros(3)]])
+    bc = BoundaryConditions.from_derivatives(
+        [0.0, PAPER_T_HIT, PAPER_T_FINAL],
+        [[PAPER_REST, NEAR_HIT, PAPER_REST], [np.zeros(3), NEAR_VELOCITY, np.zeros(3)]],
+    )
     d = deform_trajectory(bc, lambda t, k: traj(t, k), 2)
     t = np.linspace(0, PAPER_T_FINAL, 301)
     for k in range(3):
@@ -163,17 +186,22 @@ def test_redeformation_mid_motion(planner, arm):
     assert first.feasible
     t1 = 0.1
     state = first.motion.state(t1)
-    inp = a1.PlanningInput(current_time=t1, start_state=state,
-                           hit_state=a1.TaskState(NEAR_HIT + np.array([0.02, 0.0, 0.0]), NEAR_VELOCITY),
-                           t_hit=PAPER_T_HIT, return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL),
-                           compute_budget=10.0, motion_start_time=0.0)
+    inp = a1.PlanningInput(
+        current_time=t1,
+        start_state=state,
+        hit_state=a1.TaskState(NEAR_HIT + np.array([0.02, 0.0, 0.0]), NEAR_VELOCITY),
+        t_hit=PAPER_T_HIT,
+        return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL),
+        compute_budget=10.0,
+        motion_start_time=0.0,
+    )
     res = planner.plan(inp)
     assert res.feasible and res.motion_id == first.motion_id
     assert res.trajectory.t[0] == t1
     np.testing.assert_allclose(res.task.x[0], state.x, atol=1e-12)
     np.testing.assert_allclose(res.task.xd[0], state.xd, atol=1e-12)
     # the re-planned motion differs from the old one by the cubic that moves the hit 2 cm
-    old = first.task.x[first.trajectory.index_of(t1):]
+    old = first.task.x[first.trajectory.index_of(t1) :]
     assert np.abs(res.task.x - old).max() == pytest.approx(0.02, abs=1e-9)
     i = res.trajectory.index_of(PAPER_T_HIT)
     np.testing.assert_allclose(res.task.x[i] - old[i], [0.02, 0, 0], atol=1e-12)
@@ -182,10 +210,9 @@ def test_redeformation_mid_motion(planner, arm):
 
 
 def test_other_methods_and_disturbance(planner, arm):
-    res = planner.plan(request(bound_method="analytic",
-                               disturbance=a1.Disturbance(tau_dist=0.001)))
+    res = planner.plan(request(bound_method="analytic", disturbance=a1.Disturbance(tau_dist=0.001)))
     assert res.feasible and res.bounds.method == "analytic"
-    assert np.all(res.bounds.e > 0)                           # the disturbance was accounted for
+    assert np.all(res.bounds.e > 0)  # the disturbance was accounted for
     check_torques_inside_bounds(arm, res)
     # inf-norm (eq. 37) is too conservative for this fast motion: stop, naming the torque bound
     res = planner.plan(request(bound_method="inf_norm", max_candidates=1))
@@ -201,7 +228,7 @@ def assert_named(reasons):
 
 
 def test_unreachable_request_stops(planner, db):
-    res = planner.plan(request(hit=(1.7, 0.5, 0.64)))           # 1.5 m arm: out of reach
+    res = planner.plan(request(hit=(1.7, 0.5, 0.64)))  # 1.5 m arm: out of reach
     assert not res.feasible and res.verdict == "stop" and res.trajectory is None
     assert len(res.tried) == len(db) and all(v.verdict == "infeasible" for v in res.tried)
     assert_named(res.reasons)
@@ -243,7 +270,7 @@ def test_zero_budget_stops(planner):
 
 def test_budget_spent_mid_search(db, cell):
     """A deterministic clock (1 ms per reading): the search stops after a few candidates."""
-    ticks = iter(range(10 ** 6))
+    ticks = iter(range(10**6))
     planner = a1.Algorithm1(db, cell, warm_start=False, clock=lambda: next(ticks) * 1e-3)
     res = planner.plan(request(hit=(1.7, 0.5, 0.64), budget=0.01))
     checked = [v for v in res.tried if v.verdict != "not checked"]
@@ -254,7 +281,7 @@ def test_budget_spent_mid_search(db, cell):
 def test_bad_timing_stops(planner):
     res = planner.plan(request(t_hit=0.0))
     assert not res.feasible and res.reasons[0].bound == "timing"
-    res = planner.plan(request(t_hit=0.1, t_final=None))         # s = 3.75: outside the re-timing range
+    res = planner.plan(request(t_hit=0.1, t_final=None))  # s = 3.75: outside the re-timing range
     assert not res.feasible and all(r.bound == "timing" for r in res.reasons)
 
 
@@ -271,9 +298,14 @@ def juggle_planner(cell):
 
 
 def from_rest(planner, scales, hit=JUGGLE_HIT, velocity=JUGGLE_VELOCITY, t_hit=0.45):
-    return a1.PlanningInput(current_time=0.0, start_state=a1.TaskState(planner.rest),
-                            hit_state=a1.TaskState(hit, velocity), t_hit=t_hit,
-                            return_to_rest=a1.ReturnToRest(duration_scales=scales), compute_budget=10.0)
+    return a1.PlanningInput(
+        current_time=0.0,
+        start_state=a1.TaskState(planner.rest),
+        hit_state=a1.TaskState(hit, velocity),
+        t_hit=t_hit,
+        return_to_rest=a1.ReturnToRest(duration_scales=scales),
+        compute_budget=10.0,
+    )
 
 
 def test_a_motion_that_fails_only_after_the_hit_is_tried_again_with_a_slower_return(juggle_planner, arm):
@@ -321,10 +353,16 @@ def test_duration_scales_are_validated_and_ignored_with_a_fixed_t_final(planner)
             a1.ReturnToRest(duration_scales=bad)
     assert a1.ReturnToRest(duration_scales=[1, 1.25]).duration_scales == (1.0, 1.25)
     # an explicit t_final fixes phase 2: one pass, whatever the scales
-    res = planner.plan(a1.PlanningInput(
-        current_time=0.0, start_state=a1.TaskState(PAPER_REST), hit_state=a1.TaskState(PAPER_HIT, PAPER_HIT_VELOCITY),
-        t_hit=PAPER_T_HIT, return_to_rest=a1.ReturnToRest(t_final=0.5, duration_scales=(1.0, 1.5)),
-        compute_budget=10.0))
+    res = planner.plan(
+        a1.PlanningInput(
+            current_time=0.0,
+            start_state=a1.TaskState(PAPER_REST),
+            hit_state=a1.TaskState(PAPER_HIT, PAPER_HIT_VELOCITY),
+            t_hit=PAPER_T_HIT,
+            return_to_rest=a1.ReturnToRest(t_final=0.5, duration_scales=(1.0, 1.5)),
+            compute_budget=10.0,
+        )
+    )
     assert not res.feasible or res.motion.times[-1] == 0.5
     assert all(v.return_scale == 1.0 for v in res.tried)
 
@@ -338,14 +376,18 @@ def test_warm_start_refined_below_tau_nom_spares_the_requests_a_refinement(db, c
     assert planner.warm_start_torque_fraction == a1.Algorithm1.WARM_START_TORQUE_FRACTION == 0.8
     for fine, coarse in zip(planner.motions, at_nom.motions):
         assert np.all(np.isin(coarse.grid_hint, fine.grid_hint)), fine.name
-    assert all(n <= max(planner.max_intervals // 2, c) for (_, n, _), (_, c, _) in
-               zip(planner.warm_start_report, at_nom.warm_start_report))
+    assert all(
+        n <= max(planner.max_intervals // 2, c)
+        for (_, n, _), (_, c, _) in zip(planner.warm_start_report, at_nom.warm_start_report)
+    )
     assert [r[2] for r in planner.warm_start_report] == [r[2] for r in at_nom.warm_start_report]
     rng = np.random.default_rng(0)
     passes, passes_nom = [], []
     for _ in range(12):
-        inp = request(hit=np.add(PAPER_HIT, np.r_[rng.uniform(-0.03, 0.03, 2), 0.0]),
-                      velocity=np.add(PAPER_HIT_VELOCITY, np.r_[rng.uniform(-0.2, 0.2, 2), 0.0]))
+        inp = request(
+            hit=np.add(PAPER_HIT, np.r_[rng.uniform(-0.03, 0.03, 2), 0.0]),
+            velocity=np.add(PAPER_HIT_VELOCITY, np.r_[rng.uniform(-0.2, 0.2, 2), 0.0]),
+        )
         r, r0 = planner.plan(inp), at_nom.plan(inp)
         assert r.feasible == r0.feasible and r.motion_id == r0.motion_id
         passes.append(sum(v.refinements for v in r.tried))

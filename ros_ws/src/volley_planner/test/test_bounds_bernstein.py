@@ -1,11 +1,17 @@
 """Bernstein bounds of piecewise polynomials (eq. 25, Appendix B) and de Casteljau subdivision."""
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from volley_planner.bernstein import (PiecewisePolynomial, bernstein_bounds, bernstein_control_points,
-                                      de_casteljau_split, power_to_bernstein_matrix,
-                                      restrict_power_coeffs)
+from volley_planner.bernstein import (
+    PiecewisePolynomial,
+    bernstein_bounds,
+    bernstein_control_points,
+    de_casteljau_split,
+    power_to_bernstein_matrix,
+    restrict_power_coeffs,
+)
 
 DEGREES = (1, 3, 5, 7)
 
@@ -21,8 +27,12 @@ def _tol(b):
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), degree=st.sampled_from(DEGREES),
-       subdivisions=st.integers(0, 2), scale=st.sampled_from([1e-3, 1.0, 1e3]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    degree=st.sampled_from(DEGREES),
+    subdivisions=st.integers(0, 2),
+    scale=st.sampled_from([1e-3, 1.0, 1e3]),
+)
 def test_bounds_contain_dense_samples(seed, degree, subdivisions, scale):
     pp = _random_pp(seed, degree, scale=scale)
     bounds = pp.bounds((0, 1, 2), subdivisions)
@@ -34,8 +44,7 @@ def test_bounds_contain_dense_samples(seed, degree, subdivisions, scale):
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), degree=st.sampled_from(DEGREES),
-       a=st.floats(0, 1), w=st.floats(1e-9, 1))
+@given(seed=st.integers(0, 2**32 - 1), degree=st.sampled_from(DEGREES), a=st.floats(0, 1), w=st.floats(1e-9, 1))
 def test_restricted_bounds_contain_samples_even_for_tiny_subintervals(seed, degree, a, w):
     """Superimposed grids contain arbitrarily short intervals: the bound on a sub-interval
     [s0, s1] of a piece must stay sound and finite however short it is."""
@@ -87,8 +96,9 @@ def test_conversion_and_split_reproduce_the_polynomial(degree):
     ctrl = bernstein_control_points(c[None])[0]
     s = np.linspace(0, 1, 101)
     from math import comb
-    basis = np.stack([comb(degree, k) * (1 - s) ** (degree - k) * s ** k for k in range(degree + 1)], -1)
-    power = np.stack([s ** k for k in range(degree + 1)], -1)
+
+    basis = np.stack([comb(degree, k) * (1 - s) ** (degree - k) * s**k for k in range(degree + 1)], -1)
+    power = np.stack([s**k for k in range(degree + 1)], -1)
     np.testing.assert_allclose(basis @ ctrl, power @ c, atol=1e-12)
     # end points interpolate; P is lower triangular with unit first column
     np.testing.assert_allclose(ctrl[0], c[0])
@@ -101,6 +111,7 @@ def test_conversion_and_split_reproduce_the_polynomial(degree):
 
 def test_constructors_match_their_sources():
     from scipy.interpolate import CubicSpline
+
     t = np.array([0.0, 0.3, 0.7, 1.0])
     y = np.array([[0.0, 1.0], [1.0, 0.0], [3.0, 2.0], [1.0, 1.0]])
     cs = CubicSpline(t, y)

@@ -1,4 +1,5 @@
 """Closed-form 3R dynamics vs Pinocchio, and the interval extensions of M, N, M^-1."""
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -32,14 +33,14 @@ def test_closed_form_matches_pinocchio(cell, dyn, robot):
         q = rng.uniform(-np.pi, np.pi, 3)
         qd = rng.uniform(-8, 8, 3)
         qdd = rng.uniform(-50, 50, 3)
-        m = pin.crba(am.model, data, q)                 # includes model.armature (Pinocchio 4.1)
+        m = pin.crba(am.model, data, q)  # includes model.armature (Pinocchio 4.1)
         m = np.triu(m) + np.triu(m, 1).T
         g = pin.computeGeneralizedGravity(am.model, data, q)
         nle = pin.nonLinearEffects(am.model, data, q, qd)
         np.testing.assert_allclose(dyn.mass_matrix(q), m, atol=1e-10, rtol=0)
         np.testing.assert_allclose(dyn.gravity_torque(q), g, atol=1e-10, rtol=0)
         np.testing.assert_allclose(dyn.coriolis(q, qd), nle - g, atol=1e-10, rtol=0)
-        tau = pin.rnea(am.model, data, q, qd, qdd)           # rnea also includes armature
+        tau = pin.rnea(am.model, data, q, qd, qdd)  # rnea also includes armature
         np.testing.assert_allclose(dyn.inverse_dynamics(q, qd, qdd, friction=False), tau, atol=1e-9, rtol=0)
     np.testing.assert_allclose(dyn.friction(np.array([1.0, -2.0, 3.0])), [0.05, -0.1, 0.06])
 
@@ -57,13 +58,23 @@ def _inside(rng, box, k):
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), width=st.sampled_from([1e-4, 0.02, 0.2]),
-       coulomb=st.booleans())
+@given(seed=st.integers(0, 2**32 - 1), width=st.sampled_from([1e-4, 0.02, 0.2]), coulomb=st.booleans())
 def test_interval_extensions_enclose_samples(dyn, seed, width, coulomb):
     rng = np.random.default_rng(seed)
-    d = dyn if not coulomb else ArmDynamics(dyn.link_lengths, dyn.link_masses, dyn.link_com,
-                                            dyn.link_izz, dyn.armature, dyn.viscous_friction,
-                                            [0.1, 0.05, 0.02], dyn.gravity + [0.0, 0.7])
+    d = (
+        dyn
+        if not coulomb
+        else ArmDynamics(
+            dyn.link_lengths,
+            dyn.link_masses,
+            dyn.link_com,
+            dyn.link_izz,
+            dyn.armature,
+            dyn.viscous_friction,
+            [0.1, 0.05, 0.02],
+            dyn.gravity + [0.0, 0.7],
+        )
+    )
     n = 16
     q = _box(rng, n, np.pi, width)
     qd = _box(rng, n, 6.0, 10 * width)
@@ -92,8 +103,10 @@ def test_interval_jacobians_enclose_samples(cell):
     rng = np.random.default_rng(3)
     q = Interval(np.array([[-0.3, 0.8, 0.1]]) - 0.02, np.array([[-0.3, 0.8, 0.1]]) + 0.02)
     jinv = jacobian_inverse_interval(arm.l, q)
-    theta = Interval(np.stack([q.lo[:, 0], q.lo[:, 0] + q.lo[:, 1], q.lo.sum(-1)], -1),
-                     np.stack([q.hi[:, 0], q.hi[:, 0] + q.hi[:, 1], q.hi.sum(-1)], -1))
+    theta = Interval(
+        np.stack([q.lo[:, 0], q.lo[:, 0] + q.lo[:, 1], q.lo.sum(-1)], -1),
+        np.stack([q.hi[:, 0], q.hi[:, 0] + q.hi[:, 1], q.hi.sum(-1)], -1),
+    )
     jt = jacobian_transpose_interval(arm.l, theta)
     for qi in _inside(rng, q, 200):
         j = arm.jacobian(qi[0])

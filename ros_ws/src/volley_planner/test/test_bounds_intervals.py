@@ -1,4 +1,5 @@
 """Vectorised interval arithmetic: every operation encloses random point evaluations."""
+
 from fractions import Fraction
 
 import numpy as np
@@ -130,7 +131,7 @@ def test_rohn_eigenvalue_enclosure_contains_member_eigenvalues(seed, width):
     m = Interval(c - r, c + r)
     plain = ia.rohn_eigenvalue_bounds(m, scaled=False)
     lam = ia.rohn_eigenvalue_bounds(m)
-    assert np.all(lam.lo >= plain.lo - 1e-12)           # scaling never loses
+    assert np.all(lam.lo >= plain.lo - 1e-12)  # scaling never loses
     for _ in range(40):
         e = rng.uniform(-1, 1, (16, 3, 3)) * r
         e = 0.5 * (e + np.swapaxes(e, -1, -2))

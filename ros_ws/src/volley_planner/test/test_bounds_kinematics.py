@@ -1,5 +1,6 @@
 """Kinematic bounds (eqs. 19, 24-26): dense samples of the true x_d, q, qd, qdd of random
 admissible deformed motions never leave the per-interval bounds of the superimposed grid."""
+
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
@@ -7,8 +8,12 @@ from hypothesis import assume, given, settings, strategies as st
 from volley_description import load_cell
 from volley_planner.bounds_validation import joint_motion, paper_like_motion, random_example_motion
 from volley_planner.intervals import Interval
-from volley_planner.kinematic_bounds import (OriginalBounds, inverse_kinematics_interval,
-                                             kinematic_bounds, superimposed_grid)
+from volley_planner.kinematic_bounds import (
+    OriginalBounds,
+    inverse_kinematics_interval,
+    kinematic_bounds,
+    superimposed_grid,
+)
 
 
 @pytest.fixture(scope="module")
@@ -34,14 +39,23 @@ def _check_samples(kb, motion, arm, n=3001):
 
 
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), degree=st.sampled_from([1, 3, 5, 7]),
-       mode=st.sampled_from(["precomputed", "restrict"]), subdivisions=st.integers(0, 2),
-       offset=st.sampled_from([0.0, 0.01]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    degree=st.sampled_from([1, 3, 5, 7]),
+    mode=st.sampled_from(["precomputed", "restrict"]),
+    subdivisions=st.integers(0, 2),
+    offset=st.sampled_from([0.0, 0.01]),
+)
 def test_dense_samples_stay_inside_kinematic_bounds(arm, seed, degree, mode, subdivisions, offset):
     motion = random_example_motion(np.random.default_rng(seed), degree, offset)
-    kb = kinematic_bounds(arm, OriginalBounds.precompute(motion.original, subdivisions), motion.spline,
-                          extra_grids=[motion.deformation_grid], original_mode=mode,
-                          subdivisions=subdivisions)
+    kb = kinematic_bounds(
+        arm,
+        OriginalBounds.precompute(motion.original, subdivisions),
+        motion.spline,
+        extra_grids=[motion.deformation_grid],
+        original_mode=mode,
+        subdivisions=subdivisions,
+    )
     # A random deformation may leave the region where the interval IK is certified (the
     # bounds then say so with valid=False): that is conservatism, not unsoundness; the
     # property checked here is containment wherever the bounds claim validity.
@@ -82,9 +96,10 @@ def test_paper_example_tightness_and_restrict_mode(arm):
     motion = paper_like_motion()
     ob = OriginalBounds.precompute(motion.original, 2)
     pre = kinematic_bounds(arm, ob, motion.spline, extra_grids=[motion.deformation_grid])
-    res = kinematic_bounds(arm, ob, motion.spline, extra_grids=[motion.deformation_grid],
-                           original_mode="restrict", subdivisions=2)
-    assert pre.grid.n_intervals == 68                       # the paper's 68 subintervals
+    res = kinematic_bounds(
+        arm, ob, motion.spline, extra_grids=[motion.deformation_grid], original_mode="restrict", subdivisions=2
+    )
+    assert pre.grid.n_intervals == 68  # the paper's 68 subintervals
     w_pre = _check_samples(pre, motion, arm)
     w_res = _check_samples(res, motion, arm)
     for name in ("x", "xd", "xdd", "q", "qd", "qdd"):
@@ -92,13 +107,17 @@ def test_paper_example_tightness_and_restrict_mode(arm):
         assert getattr(res, name).width.sum() < getattr(pre, name).width.sum()
     print("\nkinematic bound / true max |.| on the paper-like motion (precomputed x_o bounds):")
     for name, r in w_pre.items():
-        print(f"  {name:4s} " + "  ".join(f"{v:6.3f}" for v in r) + "   restrict: "
-              + "  ".join(f"{v:6.3f}" for v in w_res[name]))
+        print(
+            f"  {name:4s} "
+            + "  ".join(f"{v:6.3f}" for v in r)
+            + "   restrict: "
+            + "  ".join(f"{v:6.3f}" for v in w_res[name])
+        )
 
 
 def test_interval_ik_encloses_point_ik_and_flags_unreachable_boxes(arm):
     rng = np.random.default_rng(1)
-    c = np.array([[1.2, 0.4, 0.7], [1.0, 0.6, 0.5], [2.0, 0.0, 0.0]])     # last: out of reach
+    c = np.array([[1.2, 0.4, 0.7], [1.0, 0.6, 0.5], [2.0, 0.0, 0.0]])  # last: out of reach
     box = Interval(c - 0.01, c + 0.01)
     q = inverse_kinematics_interval(arm.l, arm.elbow_sign, box)
     assert np.all(np.isnan(q.lo[2]))

@@ -1,18 +1,31 @@
 """Tracking-error and torque bounds (eqs. 27-39): soundness against dense samples of the
 nominal motion and against closed-loop simulations of CT + PD on the exact model with
 disturbances inside the assumed interval; tightness = bound / true maximum is printed."""
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
 from volley_description import load_cell
 from volley_planner.arm_dynamics import ArmDynamics
-from volley_planner.bounds_validation import (disturbance_laws, paper_like_motion, random_example_motion,
-                                              sample_true_motion, simulate_ct_pd)
+from volley_planner.bounds_validation import (
+    disturbance_laws,
+    paper_like_motion,
+    random_example_motion,
+    sample_true_motion,
+    simulate_ct_pd,
+)
 from volley_planner.kinematic_bounds import OriginalBounds, kinematic_bounds
-from volley_planner.torque_bounds import (TORQUE_BOUND_METHODS, ContactDisturbance, Disturbance, PDGains,
-                                          contact_torque_from_force, torque_bounds_analytic,
-                                          torque_bounds_mixed, tracking_error_bounds)
+from volley_planner.torque_bounds import (
+    TORQUE_BOUND_METHODS,
+    ContactDisturbance,
+    Disturbance,
+    PDGains,
+    contact_torque_from_force,
+    torque_bounds_analytic,
+    torque_bounds_mixed,
+    tracking_error_bounds,
+)
 
 METHODS = list(TORQUE_BOUND_METHODS)
 
@@ -35,8 +48,9 @@ def dyn(cell):
 @pytest.fixture(scope="module")
 def paper(arm):
     motion = paper_like_motion()
-    kb = kinematic_bounds(arm, OriginalBounds.precompute(motion.original, 2), motion.spline,
-                          extra_grids=[motion.deformation_grid])
+    kb = kinematic_bounds(
+        arm, OriginalBounds.precompute(motion.original, 2), motion.spline, extra_grids=[motion.deformation_grid]
+    )
     return motion, kb
 
 
@@ -49,8 +63,9 @@ def _inside(iv, k, v, rtol=1e-9, atol=1e-9):
 @given(seed=st.integers(0, 2**32 - 1), degree=st.sampled_from([1, 3, 5, 7]))
 def test_nominal_torque_samples_inside_all_methods(arm, dyn, seed, degree):
     motion = random_example_motion(np.random.default_rng(seed), degree)
-    kb = kinematic_bounds(arm, OriginalBounds.precompute(motion.original, 1), motion.spline,
-                          extra_grids=[motion.deformation_grid])
+    kb = kinematic_bounds(
+        arm, OriginalBounds.precompute(motion.original, 1), motion.spline, extra_grids=[motion.deformation_grid]
+    )
     t = np.unique(np.r_[np.linspace(0, motion.t_final, 2001), kb.grid.times])
     true = sample_true_motion(arm, dyn, motion.deformed, t)
     k = kb.grid.interval_of(t)
@@ -58,7 +73,7 @@ def test_nominal_torque_samples_inside_all_methods(arm, dyn, seed, degree):
         tb = fn(kb, dyn, PDGains(), Disturbance())
         assert tb.certified and np.all(tb.e == 0) and np.all(tb.ed == 0)
         assert _inside(tb.tau, k, true.tau), name
-    tau_norm = TORQUE_BOUND_METHODS["inf_norm"](kb, dyn).tau_norm      # eq. 37, all joints at once
+    tau_norm = TORQUE_BOUND_METHODS["inf_norm"](kb, dyn).tau_norm  # eq. 37, all joints at once
     assert np.all(tau_norm[k] >= np.abs(true.tau).max(-1) - 1e-9)
 
 
@@ -77,16 +92,16 @@ def _print_table(title, rows):
     print(f"\n{title}")
     print("  method     tau bound / true max (j1 j2 j3)    e bound / true max (j1 j2 j3)")
     for name, (rt, re) in rows.items():
-        print(f"  {name:9s}  " + " ".join(f"{v:6.2f}" for v in rt) + "          "
-              + " ".join(f"{v:7.2f}" for v in re))
+        print(f"  {name:9s}  " + " ".join(f"{v:6.2f}" for v in rt) + "          " + " ".join(f"{v:7.2f}" for v in re))
 
 
 def test_closed_loop_with_bounded_disturbance_stays_inside(arm, dyn, paper):
     motion, kb = paper
     dist = Disturbance(tau_dist=0.01)
     res = simulate_ct_pd(arm, dyn, motion.deformed, disturbance_laws(dist.tau_dist, 6, seed=1), 6)
-    rows = {name: _closed_loop_check(kb, res, fn(kb, dyn, PDGains(), dist))
-            for name, fn in TORQUE_BOUND_METHODS.items()}
+    rows = {
+        name: _closed_loop_check(kb, res, fn(kb, dyn, PDGains(), dist)) for name, fn in TORQUE_BOUND_METHODS.items()
+    }
     _print_table("|tau_dist| <= 0.01 Nm, paper-like motion, 68 intervals", rows)
     # the analytic method is the tightest, the inf-norm method the most conservative (Fig. 17b)
     assert np.all(rows["analytic"][0] <= rows["mixed"][0] + 1e-9)
@@ -102,8 +117,14 @@ def test_closed_loop_with_contact_around_the_hit_stays_inside(arm, dyn, paper):
     contact = ContactDisturbance(*window, center, [0.065] * 3)
     dist = Disturbance(tau_dist=0.01, contact=contact)
     phases = np.arange(6)[:, None]
-    res = simulate_ct_pd(arm, dyn, motion.deformed, disturbance_laws(0.01, 6, seed=2), 6,
-                         contact=(*window, center, lambda t: center + 0.065 * np.sign(np.sin(400 * t + phases))))
+    res = simulate_ct_pd(
+        arm,
+        dyn,
+        motion.deformed,
+        disturbance_laws(0.01, 6, seed=2),
+        6,
+        contact=(*window, center, lambda t: center + 0.065 * np.sign(np.sin(400 * t + phases))),
+    )
     rows = {}
     for name in ("analytic", "mixed", "inf_norm"):
         tb = TORQUE_BOUND_METHODS[name](kb, dyn, PDGains(), dist)
@@ -138,11 +159,19 @@ def test_closed_loop_from_an_initial_tracking_error_stays_inside(arm, dyn, paper
     motion, kb = paper
     e0, ed0 = np.array([2e-3, -2e-3, 4e-3]), np.array([-0.02, 0.03, 0.05])
     signs = np.array([[1, 1, 1], [-1, 1, -1], [1, -1, -1], [-1, -1, 1], [1, 1, -1], [-1, -1, -1]], float)
-    res = simulate_ct_pd(arm, dyn, motion.deformed, disturbance_laws(0.01, 6, seed=4), 6,
-                         initial_error=(signs * e0, signs[::-1] * ed0), t_final=0.3)
+    res = simulate_ct_pd(
+        arm,
+        dyn,
+        motion.deformed,
+        disturbance_laws(0.01, 6, seed=4),
+        6,
+        initial_error=(signs * e0, signs[::-1] * ed0),
+        t_final=0.3,
+    )
     dist = Disturbance(tau_dist=0.01, initial_error=(np.abs(e0), np.abs(ed0)))
-    rows = {name: _closed_loop_check(kb, res, fn(kb, dyn, PDGains(), dist))
-            for name, fn in TORQUE_BOUND_METHODS.items()}
+    rows = {
+        name: _closed_loop_check(kb, res, fn(kb, dyn, PDGains(), dist)) for name, fn in TORQUE_BOUND_METHODS.items()
+    }
     _print_table("initial error |e(0)| <= (2, 2, 4) mrad, |ed(0)| <= (0.02, 0.03, 0.05) rad/s", rows)
 
 
@@ -155,8 +184,15 @@ def test_an_initial_error_alone_is_bounded_by_its_free_response(arm, dyn, paper)
     motion, kb = paper
     e0, ed0 = np.array([1e-3, -1e-3, 2e-3]), np.array([0.01, -0.02, 0.05])
     signs = np.array([[1, 1, 1], [-1, 1, -1], [1, -1, -1], [-1, -1, 1], [1, 1, -1], [-1, -1, -1]], float)
-    res = simulate_ct_pd(arm, dyn, motion.deformed, disturbance_laws(0.0, 6, seed=4), 6,
-                         initial_error=(signs * e0, signs[::-1] * ed0), t_final=0.3)
+    res = simulate_ct_pd(
+        arm,
+        dyn,
+        motion.deformed,
+        disturbance_laws(0.0, 6, seed=4),
+        6,
+        initial_error=(signs * e0, signs[::-1] * ed0),
+        t_final=0.3,
+    )
     init = (np.abs(e0), np.abs(ed0))
     rows = {}
     for name, fn in TORQUE_BOUND_METHODS.items():
@@ -181,7 +217,7 @@ def test_initial_error_bounds_do_not_depend_on_where_the_grid_starts():
     e10, ed10 = tracking_error_bounds(t + 10.0, w, gains, init)
     np.testing.assert_allclose(e10, e, rtol=1e-9)
     np.testing.assert_allclose(ed10, ed, rtol=1e-9)
-    assert np.all(e[0] >= init[0]) and np.all(ed[0] >= init[1])     # the first interval holds e(t_0)
+    assert np.all(e[0] >= init[0]) and np.all(ed[0] >= init[1])  # the first interval holds e(t_0)
 
 
 def test_error_bound_is_the_exact_worst_case_and_paper_eq30_is_not_sound():
@@ -200,7 +236,7 @@ def test_error_bound_is_the_exact_worst_case_and_paper_eq30_is_not_sound():
     v = np.zeros(3)
     emax = np.zeros(3)
     edmax = np.zeros(3)
-    t_switch = 1.0 - 1.0 / gains.omega                # sign of the impulse response of s/(s+w)^2
+    t_switch = 1.0 - 1.0 / gains.omega  # sign of the impulse response of s/(s+w)^2
     for i in range(int(1.0 / dt)):
         ti = i * dt
         u = np.where(ti < t_switch, 1.0, -1.0) if i * dt > 0.5 else 1.0
@@ -211,9 +247,9 @@ def test_error_bound_is_the_exact_worst_case_and_paper_eq30_is_not_sound():
             emax = np.maximum(emax, np.abs(x))
         edmax = np.maximum(edmax, np.abs(v))
     assert np.all(emax <= e[-1] * (1 + 1e-3)) and np.all(emax > 0.99 / gains.kp)
-    assert np.all(emax > 1.0 / (4 * gains.kp))                       # eq. 30 (e) violated
+    assert np.all(emax > 1.0 / (4 * gains.kp))  # eq. 30 (e) violated
     assert np.all(edmax <= ed[-1] * (1 + 1e-2))
-    assert np.all(edmax > 1.0 / (np.e * gains.omega))                # eq. 30 (ed) violated
+    assert np.all(edmax > 1.0 / (np.e * gains.omega))  # eq. 30 (ed) violated
 
 
 def test_uncertifiable_disturbance_gives_infinite_bounds(dyn, paper):

@@ -1,4 +1,5 @@
 """Spline deformation (Sec. III): boundary conditions, optimality (eq. 1a), LTE convergence."""
+
 from fractions import Fraction
 
 import numpy as np
@@ -6,9 +7,16 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.interpolate import BPoly
 
-from volley_planner.deformation import (BoundaryConditions, Deformation, GridDeformer,
-                                        boundary_differences, deform_trajectory,
-                                        falling_factorial, hermite_matrix, states_from_samples)
+from volley_planner.deformation import (
+    BoundaryConditions,
+    Deformation,
+    GridDeformer,
+    boundary_differences,
+    deform_trajectory,
+    falling_factorial,
+    hermite_matrix,
+    states_from_samples,
+)
 from volley_planner.lte import lte_deform, pinned_samples
 from volley_planner.weighted import deviation_cost
 
@@ -20,7 +28,8 @@ def original(dim):
 
     def x_o(t, k):
         t = np.asarray(t, float)[:, None]
-        return a * w ** k * np.sin(w * t + k * np.pi / 2) + (0.1 * t if k == 0 else 0.1 if k == 1 else 0.0)
+        return a * w**k * np.sin(w * t + k * np.pi / 2) + (0.1 * t if k == 0 else 0.1 if k == 1 else 0.0)
+
     return x_o
 
 
@@ -41,15 +50,15 @@ def test_hermite_matrix_inverts_end_conditions():
         h = hermite_matrix(n)
         for col in range(2 * n):  # unit end data -> polynomial with exactly that end data
             c = h[:, col][:, None]
-            got = [poly_derivative_at(c, 0.0, k)[0] for k in range(n)] + \
-                  [poly_derivative_at(c, 1.0, k)[0] for k in range(n)]
+            got = [poly_derivative_at(c, 0.0, k)[0] for k in range(n)] + [
+                poly_derivative_at(c, 1.0, k)[0] for k in range(n)
+            ]
             np.testing.assert_allclose(got, np.eye(2 * n)[col], atol=1e-14)
-    np.testing.assert_array_equal(hermite_matrix(2), [[1, 0, 0, 0], [0, 1, 0, 0],
-                                                      [-3, -2, 3, -1], [2, 1, -2, 1]])
+    np.testing.assert_array_equal(hermite_matrix(2), [[1, 0, 0, 0], [0, 1, 0, 0], [-3, -2, 3, -1], [2, 1, -2, 1]])
 
 
 TIMES = {  # boundary times t_b: one phase, two phases (hit at t_h), three phases; lengths
-    1: np.array([0.0, 0.75]),           # from 1 ms to 10 s to show the check is scale-aware
+    1: np.array([0.0, 0.75]),  # from 1 ms to 10 s to show the check is scale-aware
     2: np.array([0.0, 0.375, 0.75]),
     3: np.array([0.0, 1e-3, 0.5, 10.5]),
 }
@@ -73,8 +82,7 @@ def test_every_boundary_condition_met(order, phases, dim):
     # time it would carry h^-k. Septic pieces next to a 10 s interval have terms ~1e3x the
     # end value, so a bound relative to the end value alone would not be meaningful.
     powers = np.arange(2 * order)
-    term_size = [[np.abs(d.coeffs[j]).T @ falling_factorial(powers, k) for k in range(order)]
-                 for j in range(phases)]
+    term_size = [[np.abs(d.coeffs[j]).T @ falling_factorial(powers, k) for k in range(order)] for j in range(phases)]
     for j in range(phases):  # normalised local time: both ends of every piece, 1e-12
         for k in range(order):
             for s, jb in ((0.0, j), (1.0, j + 1)):
@@ -84,8 +92,12 @@ def test_every_boundary_condition_met(order, phases, dim):
     for k in range(order):  # physical units, through the public evaluate/apply
         x_d = d.apply(x_o(times, k), times, k)
         piece = np.minimum(np.arange(len(times)), phases - 1)  # evaluate uses the right piece
-        scale = 1.0 + np.abs(cond.states[:, k]) + np.abs(x_o(times, k)) \
+        scale = (
+            1.0
+            + np.abs(cond.states[:, k])
+            + np.abs(x_o(times, k))
             + np.array([term_size[j][k] for j in piece]) / h[piece, None] ** k
+        )
         assert np.all(np.abs(x_d - cond.states[:, k]) <= 1e-12 * scale)
 
 
@@ -102,8 +114,9 @@ def test_matches_scipy_hermite_interpolation(order):
     for c in range(2):
         ref = BPoly.from_derivatives(times, [diff[j, :, c] for j in range(len(times))])
         for r in range(order + 1):
-            np.testing.assert_allclose(d.evaluate(t, r)[:, c], ref(t, r),
-                                       rtol=1e-9, atol=1e-9 * np.abs(ref(t, r)).max())
+            np.testing.assert_allclose(
+                d.evaluate(t, r)[:, c], ref(t, r), rtol=1e-9, atol=1e-9 * np.abs(ref(t, r)).max()
+            )
 
 
 class Perturbed:
@@ -123,7 +136,7 @@ class Perturbed:
             h = b[jj + 1] - b[jj]
             s = (t[sel] - b[jj]) / h
             dc = np.polynomial.polynomial.polyder(c, derivative, axis=0)
-            out[sel] += np.polynomial.polynomial.polyval(s, dc).T / h ** derivative
+            out[sel] += np.polynomial.polynomial.polyval(s, dc).T / h**derivative
         return out
 
 
@@ -136,8 +149,13 @@ def bump_coefficients(rng, order, dim, amplitude):
 
 
 @settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), order=st.integers(1, 4), phases=st.integers(1, 3),
-       dim=st.sampled_from([1, 3]), amplitude=st.floats(1e-3, 10.0))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    order=st.integers(1, 4),
+    phases=st.integers(1, 3),
+    dim=st.sampled_from([1, 3]),
+    amplitude=st.floats(1e-3, 10.0),
+)
 def test_spline_minimises_nth_derivative_deviation(seed, order, phases, dim, amplitude):
     """Eq. 1a: every admissible perturbation has a larger J; J(x+η) = J(x) + J(η) (Appendix A)."""
     rng = np.random.default_rng(seed)
@@ -148,8 +166,12 @@ def test_spline_minimises_nth_derivative_deviation(seed, order, phases, dim, amp
     bumps = [bump_coefficients(rng, order, dim, amplitude) for _ in range(phases)]
     pert = Perturbed(d, bumps)
     for k in range(order):  # the perturbed motion is admissible
-        np.testing.assert_allclose(pert.evaluate(times, k), d.evaluate(times, k), rtol=0,
-                                   atol=1e-9 * max(1.0, np.abs(d.evaluate(times, k)).max()))
+        np.testing.assert_allclose(
+            pert.evaluate(times, k),
+            d.evaluate(times, k),
+            rtol=0,
+            atol=1e-9 * max(1.0, np.abs(d.evaluate(times, k)).max()),
+        )
     betas = np.eye(order)[-1]
 
     class Deviation:  # x_d^(n) - x_o^(n) computed from x_d, as eq. 1a reads
@@ -162,8 +184,9 @@ def test_spline_minimises_nth_derivative_deviation(seed, order, phases, dim, amp
 
     j_spline = deviation_cost(Deviation(d), times, betas, subintervals=4)
     j_pert = deviation_cost(Deviation(pert), times, betas, subintervals=4)
-    j_bump = deviation_cost(Perturbed(Deformation(d.breakpoints, np.zeros_like(d.coeffs), d.offset),
-                                      bumps), times, betas, subintervals=4)
+    j_bump = deviation_cost(
+        Perturbed(Deformation(d.breakpoints, np.zeros_like(d.coeffs), d.offset), bumps), times, betas, subintervals=4
+    )
     assert j_pert > j_spline
     assert abs(j_pert - j_spline - j_bump) <= 1e-8 * (j_pert + j_spline)
 
@@ -180,10 +203,13 @@ def test_two_phase_hit_example_is_c_n_minus_1():
     left = d.coeffs[0]  # the first piece at s = 1 is the left limit at t_h
     h0 = times[1] - times[0]
     for k in range(2):
-        np.testing.assert_allclose(poly_derivative_at(left, 1.0, k) / h0 ** k + x_o(times[1:2], k)[0]
-                                   + (d.offset if k == 0 else 0), cond.states[1, k], atol=1e-12)
+        np.testing.assert_allclose(
+            poly_derivative_at(left, 1.0, k) / h0**k + x_o(times[1:2], k)[0] + (d.offset if k == 0 else 0),
+            cond.states[1, k],
+            atol=1e-12,
+        )
         np.testing.assert_allclose(d.apply(x_o(times, k), times, k), cond.states[:, k], atol=1e-12)
-    a_left = poly_derivative_at(left, 1.0, 2) / h0 ** 2
+    a_left = poly_derivative_at(left, 1.0, 2) / h0**2
     a_right = d.evaluate(times[1:2], 2)[0]
     assert np.abs(a_left - a_right).max() > 1e-3  # acceleration jumps at the hit: C^1, not C^2
 
@@ -199,8 +225,12 @@ def test_grid_deformer_matches_general_path():
         d = deform_trajectory(cond, orig, order)
         g = GridDeformer(times, t, order, derivatives=range(order + 1))
         for r in range(order + 1):
-            np.testing.assert_allclose(g.deform(x_o(t, r), cond.states, orig, r), d.apply(x_o(t, r), t, r),
-                                       rtol=1e-12, atol=1e-12 * np.abs(d.evaluate(t, r)).max())
+            np.testing.assert_allclose(
+                g.deform(x_o(t, r), cond.states, orig, r),
+                d.apply(x_o(t, r), t, r),
+                rtol=1e-12,
+                atol=1e-12 * np.abs(d.evaluate(t, r)).max(),
+            )
         np.testing.assert_allclose(g.deformation(cond.states, orig).coeffs, d.coeffs, atol=1e-13)
 
 
@@ -214,16 +244,16 @@ def test_states_from_samples_exact_on_grid():
 
 def test_rejects_bad_input():
     with pytest.raises(ValueError):
-        BoundaryConditions([0.0, 0.0], np.zeros((2, 1, 1)))       # not increasing
+        BoundaryConditions([0.0, 0.0], np.zeros((2, 1, 1)))  # not increasing
     with pytest.raises(ValueError):
-        BoundaryConditions([0.0, 1.0], np.zeros((3, 1, 1)))       # wrong count
+        BoundaryConditions([0.0, 1.0], np.zeros((3, 1, 1)))  # wrong count
     with pytest.raises(ValueError):
         BoundaryConditions([0.0, 1.0], np.full((2, 1, 1), np.nan))
     cond = BoundaryConditions([0.0, 1.0], np.zeros((2, 2, 3)))
     with pytest.raises(ValueError):
-        deform_trajectory(cond, np.zeros((2, 2, 3)), 3)           # needs acceleration
+        deform_trajectory(cond, np.zeros((2, 2, 3)), 3)  # needs acceleration
     with pytest.raises(ValueError):
-        deform_trajectory(cond, np.zeros((2, 2, 2)), 2)           # wrong dimension
+        deform_trajectory(cond, np.zeros((2, 2, 2)), 2)  # wrong dimension
     d = deform_trajectory(cond, np.zeros((2, 2, 3)), 2)
     with pytest.raises(ValueError):
         d.evaluate([1.5])
@@ -231,6 +261,7 @@ def test_rejects_bad_input():
 
 
 # --- LTE (eqs. 8-12) as the reference -------------------------------------------------------
+
 
 def lte_errors(order, ks, solver):
     """max |P_LTE - x_d(spline)| / max |x_d - x_o| for n_d = 2k+1 samples over t_b = [0, .375, .75]."""
@@ -253,8 +284,10 @@ def lte_errors(order, ks, solver):
 def test_lte_converges_to_spline(order, solver):
     ks = np.array([25, 50, 100, 200, 400, 800, 3200 if solver == "differences" else 1600])
     errs = lte_errors(order, ks, solver)
-    print(f"\nLTE(n={order}, {solver}) vs spline, n_d = {list(2 * ks + 1)}: rel. max error "
-          + " ".join(f"{e:.2e}" for e in errs))
+    print(
+        f"\nLTE(n={order}, {solver}) vs spline, n_d = {list(2 * ks + 1)}: rel. max error "
+        + " ".join(f"{e:.2e}" for e in errs)
+    )
     assert np.all(np.diff(errs) < 0)
     rate = -np.polyfit(np.log(2 * ks + 1), np.log(errs), 1)[0]
     print(f"observed order of convergence {rate:.2f} (expected 1: one-sided derivative constraints)")

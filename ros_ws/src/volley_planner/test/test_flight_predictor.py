@@ -1,6 +1,7 @@
 """Flight predictor: closed form vs. integration, hitting region vs. IK, hit candidates, and
 0.3 s-ahead prediction against the MuJoCo sim (AirTableSim, paddle contacts disabled so
 the puck flies freely; ground-truth states, no estimation noise)."""
+
 import math
 
 import mujoco
@@ -27,7 +28,7 @@ def test_closed_form_matches_integration(fp):
     m = fp.model
     s0 = np.array([0.0, 0.8, 1.0, 0.5, 7.0])
     dt, s = 1e-5, s0.copy()
-    for _ in range(30000):     # 0.3 s, RK-free fine Euler of dv = (a - c v) dt
+    for _ in range(30000):  # 0.3 s, RK-free fine Euler of dv = (a - c v) dt
         s[2:4] += dt * (m.acc - m.c * s[2:4])
         s[:2] += dt * s[2:4]
         s[4] -= dt * m.c_w * s[4]
@@ -51,7 +52,7 @@ def test_hitting_region_is_reachable(cell, fp):
         inside = reg.contains(pts)
         assert 0.2 < inside.mean() < 0.5
         assert np.all(np.sign(pts[inside, 0]) == (-1 if robot == "left" else 1))
-        for p in pts[inside][:200]:      # some face/angle reaches it with the elbow-branch IK
+        for p in pts[inside][:200]:  # some face/angle reaches it with the elbow-branch IK
             ok = False
             for phi in reg.phis:
                 for side in (1.0, -1.0):
@@ -83,7 +84,7 @@ def test_prediction_0p3s_ahead_matches_mujoco(fp):
     """30 seeded throws of 0.5..3 m/s in any direction with ±20 rad/s spin, each predicted
     0.3 s ahead from the simulated state at 0, 0.15, ..., 0.75 s."""
     sim = AirTableSim()
-    for i in range(sim.model.npair):      # free flight: no paddle contacts
+    for i in range(sim.model.npair):  # free flight: no paddle contacts
         if "paddle" in mujoco.mj_id2name(sim.model, mujoco.mjtObj.mjOBJ_GEOM, sim.model.pair_geom2[i]):
             sim.model.pair_margin[i] = -10.0
     rng = np.random.default_rng(7)
@@ -106,11 +107,15 @@ def test_prediction_0p3s_ahead_matches_mujoco(fp):
             sim.step()
     errs, bounced = 1e3 * np.array(errs), np.array(bounced)
     eb = errs[bounced]
-    print(f"0.3 s-ahead position error [mm] over {errs.size} predictions: median {np.median(errs):.2f}  "
-          f"p75 {np.percentile(errs, 75):.2f}  p90 {np.percentile(errs, 90):.2f}  max {errs.max():.1f}")
-    print(f"  with a board/net contact in the window ({eb.size}): median {np.median(eb):.2f}  "
-          f"p90 {np.percentile(eb, 90):.2f}; without: median {np.median(errs[~bounced]):.2f}  "
-          f"max {errs[~bounced].max():.2f}")
+    print(
+        f"0.3 s-ahead position error [mm] over {errs.size} predictions: median {np.median(errs):.2f}  "
+        f"p75 {np.percentile(errs, 75):.2f}  p90 {np.percentile(errs, 90):.2f}  max {errs.max():.1f}"
+    )
+    print(
+        f"  with a board/net contact in the window ({eb.size}): median {np.median(eb):.2f}  "
+        f"p90 {np.percentile(eb, 90):.2f}; without: median {np.median(errs[~bounced]):.2f}  "
+        f"max {errs[~bounced].max():.2f}"
+    )
     assert np.median(errs) <= 5.0
     assert np.median(eb) <= 5.0
     assert errs[~bounced].max() <= 1.0

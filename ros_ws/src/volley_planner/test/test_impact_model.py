@@ -3,6 +3,7 @@ base<->table conversion, and agreement with MuJoCo collisions against a kinemati
 paddle (a heavy planar test body whose velocity is re-imposed every step, built from
 cell.yaml with build_mjcf + MjSpec; gravity and air damping off, as in
 volley_description.calibrate_restitution)."""
+
 import math
 
 import mujoco
@@ -12,8 +13,7 @@ import pytest
 from volley_description import load_cell
 from volley_description.mjcf import build_mjcf
 from volley_planner.flight_predictor import PuckState
-from volley_planner.impact_model import (ImpactParams, PaddleState, impact, paddle_from_task, solve_hit,
-                                         task_from_paddle)
+from volley_planner.impact_model import ImpactParams, PaddleState, impact, paddle_from_task, solve_hit, task_from_paddle
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +33,15 @@ def test_inverse_then_forward_gives_the_desired_velocity(prm):
         v_out = rng.uniform(-3, 3, 2)
         if np.linalg.norm(v_out - puck.velocity) < 0.1:
             continue
-        sol = solve_hit(puck, v_out, prm, omega_d=0.0, paddle_omega=rng.uniform(-2, 2),
-                        side=rng.choice([-1.0, 1.0]), offset=rng.uniform(-0.05, 0.05))
+        sol = solve_hit(
+            puck,
+            v_out,
+            prm,
+            omega_d=0.0,
+            paddle_omega=rng.uniform(-2, 2),
+            side=rng.choice([-1.0, 1.0]),
+            offset=rng.uniform(-0.05, 0.05),
+        )
         res = impact(puck, sol.paddle, prm)
         assert res.approaching and res.on_face
         np.testing.assert_allclose(res.after.velocity, v_out, atol=1e-9)
@@ -51,7 +58,7 @@ def test_phi_h_minimises_spin_error(prm):
         sol = solve_hit(puck, v_out, prm, omega_d)
         dv = v_out - puck.velocity
         best = math.inf
-        for beta in np.linspace(-math.atan(prm.mu), math.atan(prm.mu), 2001):   # the feasible cone
+        for beta in np.linspace(-math.atan(prm.mu), math.atan(prm.mu), 2001):  # the feasible cone
             w = puck.omega - 2 * np.linalg.norm(dv) * math.sin(beta) / prm.radius
             best = min(best, (w - omega_d) ** 2)
         assert (sol.omega_out - omega_d) ** 2 <= best + 1e-9
@@ -81,17 +88,23 @@ def _paddle_model(params, mass=100.0):
     spec = mujoco.MjSpec.from_string(build_mjcf(params))
     hx, hy, hz = params["arm"]["paddle_half_size"]
     body = spec.worldbody.add_body(name="test_paddle", pos=[0, 0, params["table"]["surface_z"]])
-    for name, typ, axis in (("tp_x", mujoco.mjtJoint.mjJNT_SLIDE, [1, 0, 0]),
-                            ("tp_y", mujoco.mjtJoint.mjJNT_SLIDE, [0, 1, 0]),
-                            ("tp_yaw", mujoco.mjtJoint.mjJNT_HINGE, [0, 0, 1])):
+    for name, typ, axis in (
+        ("tp_x", mujoco.mjtJoint.mjJNT_SLIDE, [1, 0, 0]),
+        ("tp_y", mujoco.mjtJoint.mjJNT_SLIDE, [0, 1, 0]),
+        ("tp_yaw", mujoco.mjtJoint.mjJNT_HINGE, [0, 0, 1]),
+    ):
         body.add_joint(name=name, type=typ, axis=axis)
     body.mass, body.inertia, body.explicitinertial = mass, [mass * 0.01] * 3, True
-    body.add_geom(name="test_paddle_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, hz],
-                  contype=0, conaffinity=0)
+    body.add_geom(name="test_paddle_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, hz], contype=0, conaffinity=0)
     c, fp = params["contact"], params["friction"]["paddle"]
-    spec.add_pair(geomname1="puck_collision", geomname2="test_paddle_geom", condim=3,
-                  friction=[fp, fp, 0.005, 0.0001, 0.0001],
-                  solref=[c["timeconst"], c["paddle_dampratio"]], solimp=c["solimp"])
+    spec.add_pair(
+        geomname1="puck_collision",
+        geomname2="test_paddle_geom",
+        condim=3,
+        friction=[fp, fp, 0.005, 0.0001, 0.0001],
+        solref=[c["timeconst"], c["paddle_dampratio"]],
+        solimp=c["solimp"],
+    )
     model = spec.compile()
     model.opt.gravity[:] = 0.0
     for n in ("puck_x", "puck_y", "puck_yaw"):
@@ -122,7 +135,7 @@ def _simulate(model, cell, puck, paddle, max_steps=400):
         prev = data.qpos[pq].copy(), data.qvel[pd].copy(), data.qpos[tq].copy()
         data.qvel[td] = [paddle.vx, paddle.vy, paddle.omega]
         mujoco.mj_step(model, data)
-        pairs = [{int(c.geom[0]), int(c.geom[1])} for c in data.contact[:data.ncon]]
+        pairs = [{int(c.geom[0]), int(c.geom[1])} for c in data.contact[: data.ncon]]
         assert all(p == {pgid, gid} for p in pairs if pgid in p), "puck touched another geom"
         if {pgid, gid} in pairs:
             if before is None:
@@ -152,21 +165,28 @@ def test_outgoing_velocity_matches_mujoco(cell, prm):
         t = np.array([-n[1], n[0]])
         v_pad = rng.uniform(0.0, 1.0) * n + rng.uniform(-0.5, 0.5) * t
         pad = PaddleState(-0.4, 1.0, phi, v_pad[0], v_pad[1], rng.uniform(-1, 1), side)
-        c0 = (np.array([pad.x, pad.y]) + rng.uniform(-0.04, 0.04) * pad.axis
-              + (prm.radius + prm.half_thickness + 0.012) * n)
+        c0 = (
+            np.array([pad.x, pad.y])
+            + rng.uniform(-0.04, 0.04) * pad.axis
+            + (prm.radius + prm.half_thickness + 0.012) * n
+        )
         a = rng.uniform(-1.05, 1.05)
         v = rng.uniform(0.5, 3.0) * (-math.cos(a) * n + math.sin(a) * t) + pad.point_velocity(c0 - prm.radius * n)
         before, at_contact, out = _simulate(model, cell, PuckState(*c0, *v, rng.uniform(-15, 15)), pad)
         pred = impact(before, at_contact, prm).after.velocity
-        if np.linalg.norm(out.velocity) < 0.5:      # not a return stroke (puck nearly stopped)
+        if np.linalg.norm(out.velocity) < 0.5:  # not a return stroke (puck nearly stopped)
             continue
         err.append(np.linalg.norm(out.velocity - pred) / np.linalg.norm(out.velocity))
         err_dv.append(np.linalg.norm(out.velocity - pred) / np.linalg.norm(out.velocity - before.velocity))
-        err_rigid.append(np.linalg.norm(out.velocity - impact(before, at_contact, rigid).after.velocity)
-                         / np.linalg.norm(out.velocity))
+        err_rigid.append(
+            np.linalg.norm(out.velocity - impact(before, at_contact, rigid).after.velocity)
+            / np.linalg.norm(out.velocity)
+        )
     err, err_dv, err_rigid = (100 * np.array(e) for e in (err, err_dv, err_rigid))
     for name, e in (("|dv'|/|v'|", err), ("|dv'|/|v'-v|", err_dv), ("rigid Coulomb |dv'|/|v'|", err_rigid)):
-        print(f"impact model error {name} [%]: median {np.median(e):.2f}  p90 {np.percentile(e, 90):.2f}  "
-              f"p95 {np.percentile(e, 95):.2f}  max {e.max():.2f}")
+        print(
+            f"impact model error {name} [%]: median {np.median(e):.2f}  p90 {np.percentile(e, 90):.2f}  "
+            f"p95 {np.percentile(e, 95):.2f}  max {e.max():.2f}"
+        )
     assert err.max() <= 5.0
     assert np.median(err) <= 2.0

@@ -4,6 +4,7 @@ Real Algorithm 1 and motion database throughout; the controller's side is the re
 volley_control.reference (quintic Hermite interpolation, splice rule with its default
 continuity tolerances). ``pytest -s`` prints the measured interpolation errors.
 """
+
 import json
 import math
 import sys
@@ -20,13 +21,21 @@ from volley_planner import algorithm1 as a1  # noqa: E402
 from volley_planner.arm_dynamics import ArmDynamics  # noqa: E402
 from volley_common.hit_request import HitRequest  # noqa: E402
 from volley_planner.motion_database import MotionDatabase, source_directory  # noqa: E402
-from volley_planner.online_planner import (FEASIBILITY_KEYS, HELD, IGNORED, OnlineConfig, OnlinePlanner,  # noqa: E402
-                                           ReplanThresholds, interpolation_error, point_indices)
+from volley_planner.online_planner import (
+    FEASIBILITY_KEYS,
+    HELD,
+    IGNORED,
+    OnlineConfig,
+    OnlinePlanner,  # noqa: E402
+    ReplanThresholds,
+    interpolation_error,
+    point_indices,
+)
 from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY  # noqa: E402
 
 NOW = 10.0
 LEAD = 0.7
-BUDGET = 0.2      # generous: the machine is shared (Algorithm 1 takes ~5 ms on an idle core)
+BUDGET = 0.2  # generous: the machine is shared (Algorithm 1 takes ~5 ms on an idle core)
 # the controller's defaults (ct_pd_controller.yaml)
 TOL_Q, TOL_QD, MAX_LAG_NS = 0.01, 0.1, 5_000_000
 
@@ -34,6 +43,7 @@ TOL_Q, TOL_QD, MAX_LAG_NS = 0.01, 0.1, 5_000_000
 @pytest.fixture(scope="module")
 def cell():
     from volley_description import load_cell
+
     return load_cell()
 
 
@@ -57,6 +67,7 @@ def controller_interpolation(times_ns, q, qd, qdd):
     def f(t_ns):
         s = traj.sample(t_ns)
         return s.q, s.qd, s.qdd
+
     return f
 
 
@@ -66,8 +77,9 @@ def answer(op, d, accepted):
 
 
 def controller_trajectory(arrays):
-    return JointTrajectory(arrays.start_ns + arrays.times_from_start_ns, arrays.positions, arrays.velocities,
-                           arrays.accelerations)
+    return JointTrajectory(
+        arrays.start_ns + arrays.times_from_start_ns, arrays.positions, arrays.velocities, arrays.accelerations
+    )
 
 
 # ---------------------------------------------------------------------- from rest
@@ -95,7 +107,7 @@ def test_request_from_rest_executes_with_points_at_hit_and_end(planner, cell):
     np.testing.assert_allclose(kin.forward(arr.positions[j])[:2], PAPER_HIT[:2], atol=1e-9)
     np.testing.assert_allclose(kin.jacobian(arr.positions[j]) @ arr.velocities[j], PAPER_HIT_VELOCITY, atol=1e-9)
     assert np.all(np.diff(arr.times_from_start_ns) > 0) and arr.times_from_start_ns[0] == 0
-    assert len(arr.indices) < len(tr.t) / 4                  # 5 ms spacing
+    assert len(arr.indices) < len(tr.t) / 4  # 5 ms spacing
     assert op.plan_at(NOW + LEAD).plan_id == d.plan_id == 1
     assert op.counts["execute"] == 1 and op.counts["requests"] == 1
 
@@ -106,7 +118,7 @@ def test_feasibility_record_exact_format(planner):
     v = dict(d.feasibility_values())
     assert [k for k, _ in d.feasibility_values()] == list(FEASIBILITY_KEYS)
     assert v["plan_id"] == "1" and v["verdict"] == "execute" and v["motion_id"] == "paper_example"
-    assert v["return_scale"] == "1"                                  # the motion's own return
+    assert v["return_scale"] == "1"  # the motion's own return
     assert v["bound_method"] == "mixed" and float(v["compute_time_ms"]) > 0 and v["stop_kind"] == ""
     assert float(v["t_request"]) == NOW and float(v["t_hit"]) == NOW + LEAD
     assert float(v["t_start"]) == pytest.approx(d.t_start, abs=1e-9)
@@ -117,7 +129,7 @@ def test_feasibility_record_exact_format(planner):
     tb = d.result.bounds
     k = tb.tau.lo.shape[0]
     assert len(b["t"]) == k + 1 and np.shape(b["lo"]) == np.shape(b["hi"]) == (k, 3)
-    np.testing.assert_array_equal(b["t"], tb.grid_times)           # JSON floats round-trip exactly
+    np.testing.assert_array_equal(b["t"], tb.grid_times)  # JSON floats round-trip exactly
     np.testing.assert_array_equal(b["lo"], tb.tau.lo)
     np.testing.assert_array_equal(b["hi"], tb.tau.hi)
     assert b["t"][0] == pytest.approx(d.t_start) and b["t"][-1] == pytest.approx(d.t_final)
@@ -142,23 +154,25 @@ def test_controller_interpolation_error_is_small(planner, cell, period):
     dtau = np.abs(dyn.inverse_dynamics(v[:, 0], v[:, 1], v[:, 2]) - body.tau).max(axis=0)
     kin = cell.kinematics()
     paddle = max(np.linalg.norm(kin.forward(a)[:2] - kin.forward(b)[:2]) for a, b in zip(v[:, 0], body.q))
-    print(f"\npoints every {period * 1e3:.0f} ms ({len(arr.indices)} points): max |Δq| {e['q'].max():.2e} rad, "
-          f"|Δq̇| {e['qd'].max():.2e} rad/s, |Δq̈| {e['qdd'].max():.2e} rad/s^2, paddle {paddle * 1e3:.2e} mm, "
-          f"|Δτ| {dtau.max():.3f} Nm")
+    print(
+        f"\npoints every {period * 1e3:.0f} ms ({len(arr.indices)} points): max |Δq| {e['q'].max():.2e} rad, "
+        f"|Δq̇| {e['qd'].max():.2e} rad/s, |Δq̈| {e['qdd'].max():.2e} rad/s^2, paddle {paddle * 1e3:.2e} mm, "
+        f"|Δτ| {dtau.max():.3f} Nm"
+    )
     if period <= 0.0011:
-        assert e["q"].max() == 0.0 and e["qdd"].max() < 1e-9      # every sample a point: exact
+        assert e["q"].max() == 0.0 and e["qdd"].max() < 1e-9  # every sample a point: exact
     # small against the controller's tracking (< 1 mm, test_controller) and its continuity tolerances
     assert paddle < 1e-5 and e["q"].max() < 1e-4 and e["qd"].max() < TOL_QD / 10
     assert dtau.max() < 0.5
 
 
 def test_point_indices():
-    t = 1.0 + np.arange(0, 101) * 1e-3                # 1.000 .. 1.100
-    idx = point_indices(t, 1.0371, 0.01)                # hit not on the grid: no extra point
+    t = 1.0 + np.arange(0, 101) * 1e-3  # 1.000 .. 1.100
+    idx = point_indices(t, 1.0371, 0.01)  # hit not on the grid: no extra point
     assert idx.tolist() == list(range(0, 101, 10))
     idx = point_indices(t, t[37], 0.01)
     assert {0, 36, 37, 100} <= set(idx.tolist()) and len(idx) == 13
-    idx = point_indices(t[:96], t[37], 0.01)            # the end is a point even off the spacing
+    idx = point_indices(t[:96], t[37], 0.01)  # the end is a point even off the spacing
     assert idx[-1] == 95
 
 
@@ -168,11 +182,11 @@ def test_updated_request_mid_motion_redeforms_continuously(planner, cell):
     first = op.handle(request(), NOW)
     ref = Reference(hold(cell.rest_q("left")))
     ref.splice(controller_trajectory(first.trajectory), int(NOW * 1e9), TOL_Q, TOL_QD, MAX_LAG_NS)
-    t1 = NOW + 0.3                                      # mid-swing (the first plan starts at NOW + 0.2)
+    t1 = NOW + 0.3  # mid-swing (the first plan starts at NOW + 0.2)
     moved = np.add(PAPER_HIT, (0.02, -0.01, 0.0))
     second = op.handle(request(t=t1, lead=NOW + LEAD - t1, hit=moved), t1)
     assert second.verdict == "execute", second.reasons
-    assert second.plan_id == 2 and second.motion_start_time == first.t_start   # same swing
+    assert second.plan_id == 2 and second.motion_start_time == first.t_start  # same swing
     assert second.result.motion_id == first.result.motion_id
     # starts from the first plan's desired state at its start time
     s = first.result.motion.state(second.t_start)
@@ -220,7 +234,7 @@ def test_desired_state_falls_back_to_rest(planner):
 # ---------------------------------------------------------------------- stops
 def test_stale_request_stops_without_planning(planner):
     op = online(planner)
-    d = op.handle(request(t=NOW, lead=0.03), NOW + 0.01)     # hit 20 ms ahead, budget 200 ms
+    d = op.handle(request(t=NOW, lead=0.03), NOW + 0.01)  # hit 20 ms ahead, budget 200 ms
     assert d.verdict == "stop" and d.kind == "stale" and d.result is None and d.trajectory is None
     assert "stale" in d.reasons[0] and "compute budget" in d.reasons[0]
     v = dict(d.feasibility_values())
@@ -228,7 +242,7 @@ def test_stale_request_stops_without_planning(planner):
     assert json.loads(v["reasons"]) == d.reasons and v["t_final"] == "nan"
     assert d.message.startswith("stop (stale)")
     assert op.counts["stale"] == 1 and op.active is None
-    d = op.handle(request(t=NOW, lead=0.5), NOW + 0.6)       # hit in the past
+    d = op.handle(request(t=NOW, lead=0.5), NOW + 0.6)  # hit in the past
     assert d.kind == "stale"
 
 
@@ -243,7 +257,7 @@ def test_infeasible_request_stops_with_reasons_and_keeps_the_current_plan(planne
     assert json.loads(v["reasons"]) == d.reasons and "bounds" not in v and v["motion_id"] == ""
     assert v["stop_kind"] == "infeasible"
     assert d.message == d.result.summary() and d.message.startswith("stop")
-    assert op.active.plan_id == first.plan_id                  # the certified plan goes on
+    assert op.active.plan_id == first.plan_id  # the certified plan goes on
     # the same request again is not re-planned (no storm of stops)
     again = op.handle(request(t=t1 + 0.004, lead=NOW + LEAD - t1 - 0.004, velocity=(-8.0, 0.0, 0.0)), t1 + 0.004)
     assert again.verdict == IGNORED
@@ -252,8 +266,8 @@ def test_infeasible_request_stops_with_reasons_and_keeps_the_current_plan(planne
 def test_late_commit_becomes_a_stop(planner):
     op = online(planner)
     d = op.decide(request(), NOW)
-    assert d.verdict == "execute" and op.active is None      # not active before commit
-    d = op.commit(d, latest_sim_time=d.t_start - 0.0001)     # the sim is already at the start
+    assert d.verdict == "execute" and op.active is None  # not active before commit
+    d = op.commit(d, latest_sim_time=d.t_start - 0.0001)  # the sim is already at the start
     assert d.verdict == "stop" and d.kind == "late" and d.trajectory is None and "late" in d.reasons[0]
     assert op.active is None and op.counts["late"] == 1
     assert d.message.startswith("stop (late)")
@@ -273,14 +287,16 @@ def test_late_commit_becomes_a_stop(planner):
 
 def test_spent_budget_stops(db_cell=None):
     from volley_description import load_cell
-    ticks = iter(range(10 ** 6))
-    slow = a1.Algorithm1(MotionDatabase.load(source_directory()), load_cell(), warm_start=False,
-                         clock=lambda: next(ticks) * 1e-3)          # 1 ms per reading
+
+    ticks = iter(range(10**6))
+    slow = a1.Algorithm1(
+        MotionDatabase.load(source_directory()), load_cell(), warm_start=False, clock=lambda: next(ticks) * 1e-3
+    )  # 1 ms per reading
     op = OnlinePlanner(slow, "left", OnlineConfig(compute_budget=0.006, publish_reserve=0.002))
     d = op.handle(request(), NOW)
     assert d.verdict == "stop" and d.kind == "compute_budget"
     assert any("compute budget" in r for r in d.reasons)
-    assert op.last_stopped is None                             # may be retried
+    assert op.last_stopped is None  # may be retried
 
 
 def test_budget_in_sim_seconds_with_a_sim_clock():
@@ -290,16 +306,19 @@ def test_budget_in_sim_seconds_with_a_sim_clock():
     reading of the planner's clock) executes when the sim advanced 0.1 ms per reading, and
     stops once the sim clock says the budget is spent."""
     from volley_description import load_cell
-    ticks = iter(range(10 ** 6))
-    slow = a1.Algorithm1(MotionDatabase.load(source_directory()), load_cell(), warm_start=False,
-                         clock=lambda: next(ticks) * 1e-3)          # 1 ms per reading
+
+    ticks = iter(range(10**6))
+    slow = a1.Algorithm1(
+        MotionDatabase.load(source_directory()), load_cell(), warm_start=False, clock=lambda: next(ticks) * 1e-3
+    )  # 1 ms per reading
     cfg = OnlineConfig(compute_budget=0.006, publish_reserve=0.002, min_real_time_factor=1e-6)
     assert cfg.sim_budget == pytest.approx(0.006 - 0.0005 - 0.002)
     reads = []
 
-    def lockstep_sim():               # 0.1 ms of sim time per reading
+    def lockstep_sim():  # 0.1 ms of sim time per reading
         reads.append(None)
         return NOW + 1e-4 * len(reads)
+
     d = OnlinePlanner(slow, "left", cfg).decide(request(), NOW, sim_clock=lockstep_sim)
     assert d.verdict == "execute", d.reasons
     assert reads, "the sim clock was never read"
@@ -307,8 +326,7 @@ def test_budget_in_sim_seconds_with_a_sim_clock():
     d = OnlinePlanner(slow, "left", cfg).decide(request(), NOW, sim_clock=lambda: NOW + 0.004)
     assert d.verdict == "stop" and d.kind == "compute_budget", d.reasons
     # a stalled sim: at least min_real_time_factor sim s per wall s are counted
-    stalled = OnlinePlanner(slow, "left", replace(cfg, min_real_time_factor=1.0),
-                            wall_clock=lambda: next(ticks) * 1e-3)
+    stalled = OnlinePlanner(slow, "left", replace(cfg, min_real_time_factor=1.0), wall_clock=lambda: next(ticks) * 1e-3)
     d = stalled.decide(request(), NOW, sim_clock=lambda: NOW)
     assert d.verdict == "stop" and d.kind == "compute_budget", d.reasons
     # a swing from rest starts max_swing_duration before the hit (here 0.25 s from now): with
@@ -316,7 +334,7 @@ def test_budget_in_sim_seconds_with_a_sim_clock():
     # does not stop it, one that jumped past the start does
     later = replace(cfg, max_compute_budget=0.2)
     assert later.budgets(0.25) == pytest.approx((0.2 - 0.002, 0.2 - 0.002))
-    assert later.budgets(0.004) == pytest.approx((cfg.sim_budget, cfg.wall_budget))   # never below
+    assert later.budgets(0.004) == pytest.approx((cfg.sim_budget, cfg.wall_budget))  # never below
     d = OnlinePlanner(slow, "left", later).decide(request(), NOW, sim_clock=lambda: NOW + 0.004)
     assert d.verdict == "execute" and d.t_start - NOW == pytest.approx(LEAD - 0.45), d.reasons
     d = OnlinePlanner(slow, "left", later).decide(request(), NOW, sim_clock=lambda: NOW + 0.199)
@@ -337,7 +355,7 @@ def test_a_plan_the_controller_refused_gives_way_to_the_one_it_replaced(planner)
     assert a.verdict == b.verdict == "execute" and op.active.plan_id == b.plan_id
 
     assert answer(op, a, True) is None and op.active.plan_id == b.plan_id
-    assert answer(op, b, False).plan_id == b.plan_id                     # b was active: back to a
+    assert answer(op, b, False).plan_id == b.plan_id  # b was active: back to a
     assert op.active.plan_id == a.plan_id and op.counts["refused"] == 1
     np.testing.assert_allclose(op.desired_state(NOW + 0.5).x, a.result.motion.state(NOW + 0.5).x)
     # an answer that matches nothing published (another planner's, a repeated one): ignored
@@ -365,22 +383,22 @@ def test_a_request_waits_for_the_controllers_answer_to_the_active_plan(planner, 
     def run(answer_timeout):
         op = online(planner, answer_timeout=answer_timeout)
         ref = Reference(hold(cell.rest_q("left")))
-        a = op.handle(request(), NOW)                          # the swing starts at NOW + 0.25
+        a = op.handle(request(), NOW)  # the swing starts at NOW + 0.25
         ref.splice(controller_trajectory(a.trajectory), int(NOW * 1e9), TOL_Q, TOL_QD, MAX_LAG_NS)
         answer(op, a, True)
         b = op.handle(request(t=NOW + 0.15, lead=LEAD - 0.15, hit=hit_b), NOW + 0.15)
-        assert b.verdict == "execute" and b.motion_start_time == a.t_start, b.reasons    # re-deformed from a
+        assert b.verdict == "execute" and b.motion_start_time == a.t_start, b.reasons  # re-deformed from a
         c = op.decide(request(t=NOW + 0.3, lead=LEAD - 0.3, hit=hit_c), NOW + 0.3)
         return op, ref, a, b, c
 
     op, ref, a, b, c = run(answer_timeout=0.5)
     assert (c.verdict, c.kind, c.plan_id) == ("queued", HELD, None) and op.counts[HELD] == 1, c.reasons
     assert f"plan {b.plan_id}" in c.reasons[0] and op.held is c.request
-    assert op.pending_due(NOW + 0.31) is None                              # still no answer
+    assert op.pending_due(NOW + 0.31) is None  # still no answer
     assert answer(op, b, False).plan_id == b.plan_id and op.active.plan_id == a.plan_id
     req = op.pending_due(NOW + 0.31)
     assert req is c.request and op.held is None
-    d = op.commit(op.decide(req, NOW + 0.31), NOW + 0.31)     # published at NOW + 0.31
+    d = op.commit(op.decide(req, NOW + 0.31), NOW + 0.31)  # published at NOW + 0.31
     assert d.verdict == "execute" and d.motion_start_time == a.t_start, d.reasons
     ref.splice(controller_trajectory(d.trajectory), int(round((NOW + 0.31) * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
     # the wait times out: answer_timeout after d's publication the held request is due anyway
@@ -392,7 +410,7 @@ def test_a_request_waits_for_the_controllers_answer_to_the_active_plan(planner, 
     op, ref, a, b, c = run(answer_timeout=0.0)
     assert c.verdict == "execute" and c.motion_start_time == a.t_start
     c = op.commit(c)
-    assert answer(op, b, False) is None and op.active.plan_id == c.plan_id     # c's own answer decides
+    assert answer(op, b, False) is None and op.active.plan_id == c.plan_id  # c's own answer decides
     with pytest.raises(TrajectoryError, match="jumps"):
         ref.splice(controller_trajectory(c.trajectory), int(round((NOW + 0.3) * 1e9)), TOL_Q, TOL_QD, MAX_LAG_NS)
 
@@ -426,8 +444,9 @@ def test_config_is_validated():
     with pytest.raises(ValueError, match="duration_scales"):
         OnlineConfig(return_duration_scales=(1.0, 0.0))
     assert OnlineConfig(return_duration_scales=[1, 1.25]).return_duration_scales == (1.0, 1.25)
-    assert OnlineConfig(compute_budget=0.02, max_real_time_factor=0.8, publish_reserve=0.002).wall_budget == \
-        pytest.approx(0.023)
+    assert OnlineConfig(
+        compute_budget=0.02, max_real_time_factor=0.8, publish_reserve=0.002
+    ).wall_budget == pytest.approx(0.023)
     assert math.isfinite(OnlineConfig().wall_budget)
 
 
@@ -437,15 +456,20 @@ def test_updates_before_and_after_the_swing_starts_stay_continuous_for_the_contr
     is accepted by the controller's own continuity check (volley_control.reference)."""
     op = online(planner, compute_budget=0.04, max_real_time_factor=0.02)
     ref = Reference(hold(cell.rest_q("left")))
-    t_hit = NOW + 0.7                          # the swing from rest starts at NOW + 0.25
+    t_hit = NOW + 0.7  # the swing from rest starts at NOW + 0.25
     x, xd = np.asarray(PAPER_HIT, float), np.asarray(PAPER_HIT_VELOCITY, float)
     starts = []
     for now, dx in ((NOW, 0.0), (NOW + 0.1, 0.004), (NOW + 0.2, 0.008), (NOW + 0.3, 0.012)):
         d = op.handle(HitRequest("left", now, t_hit + dx / 10, x + [dx, 0, 0], xd), now)
         assert d.verdict == "execute", d.reasons
         a = d.trajectory
-        ref.splice(JointTrajectory(a.start_ns + a.times_from_start_ns, a.positions, a.velocities, a.accelerations),
-                   int(now * 1e9), 0.01, 0.1, 5_000_000)       # raises on a jump
+        ref.splice(
+            JointTrajectory(a.start_ns + a.times_from_start_ns, a.positions, a.velocities, a.accelerations),
+            int(now * 1e9),
+            0.01,
+            0.1,
+            5_000_000,
+        )  # raises on a jump
         starts.append((round(d.t_start, 4), round(d.motion_start_time, 4)))
     # the first three start the swing from rest, max_swing_duration before their hit (the last
     # no later than the swing it replaces), the fourth re-deforms the running swing
@@ -457,21 +481,21 @@ def test_updates_before_and_after_the_swing_starts_stay_continuous_for_the_contr
 # ---------------------------------------------------------------------- chaining hits (juggling)
 def test_a_later_hit_waits_for_the_active_one_then_chains_from_rest(planner, cell):
     op = online(planner)
-    first = op.handle(request(), NOW)                     # hit at NOW + 0.7
+    first = op.handle(request(), NOW)  # hit at NOW + 0.7
     assert first.verdict == "execute"
-    t1 = NOW + 0.35                                       # mid-swing: a second puck's request
-    gap = first.t_final - first.request.t_hit + 0.45      # the next hit after the return and a full swing
+    t1 = NOW + 0.35  # mid-swing: a second puck's request
+    gap = first.t_final - first.request.t_hit + 0.45  # the next hit after the return and a full swing
     second_req = request(t=t1, lead=NOW + LEAD + gap - t1)
     d = op.handle(second_req, t1)
     assert d.verdict == "queued" and d.plan_id is None and op.counts["queued"] == 1
-    assert op.active.plan_id == first.plan_id            # the running swing is untouched
+    assert op.active.plan_id == first.plan_id  # the running swing is untouched
     # an update of the active hit (within same_hit_window) still re-deforms the active swing
     upd = op.handle(request(t=t1 + 0.01, lead=NOW + LEAD - t1 - 0.01, hit=np.add(PAPER_HIT, (0.01, 0, 0))), t1 + 0.01)
     assert upd.verdict == "execute" and upd.motion_start_time == first.t_start
     # a newer request for the next hit replaces the queued one
     newer = request(t=t1 + 0.02, lead=second_req.t_hit - t1 - 0.02, hit=np.add(PAPER_HIT, (-0.01, 0, 0)))
     assert op.handle(newer, t1 + 0.02).verdict == "queued"
-    assert op.pending_due(NOW + LEAD) is None             # the active hit is not over yet
+    assert op.pending_due(NOW + LEAD) is None  # the active hit is not over yet
     now = NOW + LEAD + op.config.hit_done_after
     req = op.pending_due(now)
     assert req is newer and op.pending is None
@@ -497,7 +521,7 @@ def test_another_pucks_request_never_reshapes_the_swing_and_an_earlier_one_takes
     next hit and waits; puck2's hit 50 ms before it comes first, takes the swing over, and the
     displaced request of the first puck is queued to be planned after it."""
     op = online(planner)
-    first = op.handle(request(), NOW)                                   # puck, hit at NOW + 0.7
+    first = op.handle(request(), NOW)  # puck, hit at NOW + 0.7
     assert first.verdict == "execute"
     t1 = NOW + 0.1
     near = replace(request(t=t1, lead=LEAD + 0.05 - 0.1, hit=np.add(PAPER_HIT, (0.02, 0, 0))), puck="puck2")
@@ -511,15 +535,15 @@ def test_another_pucks_request_never_reshapes_the_swing_and_an_earlier_one_takes
     d = op.handle(early, t1 + 0.01)
     assert d.verdict == "execute" and d.displaced is first.request, d.reasons
     assert op.active.request is early and op.pending is first.request
-    assert d.motion_start_time == first.t_start                         # the running swing, re-deformed
-    assert op.pending_due(early.t_hit) is None                          # waits until puck2's hit is over
+    assert d.motion_start_time == first.t_start  # the running swing, re-deformed
+    assert op.pending_due(early.t_hit) is None  # waits until puck2's hit is over
     assert op.pending_due(early.t_hit + op.config.hit_done_after) is first.request
 
 
 def test_a_next_hit_too_close_for_a_swing_from_rest_is_redeformed_from_the_returning_arm(planner, cell):
     op = online(planner, compute_budget=0.05)
     first = op.handle(request(), NOW)
-    t_hit2 = first.t_final + 0.25                         # less than min_swing_from_rest after the end
+    t_hit2 = first.t_final + 0.25  # less than min_swing_from_rest after the end
     assert op.handle(request(t=NOW + 0.3, lead=t_hit2 - NOW - 0.3), NOW + 0.3).verdict == "queued"
     # it waits for the returning arm until the hit is max_swing_duration + Δt_comp ahead
     cfg = op.config
@@ -533,12 +557,12 @@ def test_a_next_hit_too_close_for_a_swing_from_rest_is_redeformed_from_the_retur
     req = op.pending_due(now)
     assert req is upd
     d = op.handle(req, now)
-    if d.verdict == "execute":                            # from the desired state of the returning arm
+    if d.verdict == "execute":  # from the desired state of the returning arm
         s = first.result.motion.state(d.t_start)
         np.testing.assert_allclose(d.result.task.x[0], s.x, atol=1e-12)
         assert d.t_start < first.t_final
         assert t_hit2 - d.t_start <= cfg.max_swing_duration + 1e-9
-    else:                                                 # or a stop that says why; never published
+    else:  # or a stop that says why; never published
         # ('late': on a loaded machine the 50 ms budget can pass before the commit)
         assert d.kind in ("infeasible", "compute_budget", "late") and d.reasons and d.trajectory is None
         assert op.active.plan_id == first.plan_id
@@ -561,7 +585,7 @@ def test_an_update_of_a_chained_plan_never_starts_before_the_arm_is_back_at_rest
     now = NOW + LEAD + op.config.hit_done_after
     chained = op.handle(op.pending_due(now), now)
     assert chained.verdict == "execute" and chained.t_start >= first.t_final - 1e-9
-    t = now + 0.01                                         # still before the first motion's end
+    t = now + 0.01  # still before the first motion's end
     upd = op.handle(request(t=t, lead=t_hit2 - t, hit=np.add(PAPER_HIT, (0.01, 0, 0))), t)
     assert upd.verdict == "execute", upd.reasons
     assert upd.t_start >= first.t_final - 1e-9, (upd.t_start, first.t_final)
@@ -580,6 +604,7 @@ def _ct_pd_commands(cell, d, e0, ed0, n=60):
     error then follows the free error dynamics (exact model); and the certified bounds there."""
     from volley_control.ct_pd import ComputedTorquePD
     from volley_description.arm_model import build_arm_model
+
     law = ComputedTorquePD(build_arm_model(cell, "left"))
     w = np.sqrt(law.kp)
     tr, b = d.result.trajectory, d.result.bounds
@@ -601,6 +626,7 @@ def test_a_redeformation_is_certified_from_the_measured_tracking_error(planner, 
     controller's measured error the certified bounds hold the commands the CT + PD law then
     computes; assuming zero error (the former behaviour) they do not."""
     from volley_planner.online_planner import TrackingError, initial_error_bound
+
     # a 30 s rally had up to 0.3 / 1.1 / 3.5 mrad and 8 / 50 / 180 mrad/s at re-deformation starts;
     # joint 1 here is larger, so that the zero-error bounds of this (not tight) plan visibly fail
     e0, ed0 = np.array([1e-3, -1e-3, 2e-3]), np.array([0.03, -0.03, 0.1])
@@ -623,19 +649,22 @@ def test_a_redeformation_is_certified_from_the_measured_tracking_error(planner, 
             np.testing.assert_allclose(json.loads(values["initial_error"])["ed"], bound[1])
         else:
             assert d.initial_error is None and json.loads(values["initial_error"]) is None
-    print(f"\nmax excess of the CT+PD commands over the first 60 ms: certified from the measured error "
-          f"{outside[True]:+.4f} Nm, from zero error {outside[False]:+.4f} Nm")
+    print(
+        f"\nmax excess of the CT+PD commands over the first 60 ms: certified from the measured error "
+        f"{outside[True]:+.4f} Nm, from zero error {outside[False]:+.4f} Nm"
+    )
     assert outside[True] <= 1e-9
     assert outside[False] > 0.05
 
 
 def test_an_old_or_negligible_tracking_error_is_not_used(planner):
     from volley_planner.online_planner import TrackingError
+
     op = online(planner)
     op.handle(request(), NOW)
     t1 = NOW + 0.3
     e, ed = np.full(3, 1e-3), np.full(3, 0.02)
-    assert op._inherited_error(TrackingError(t1 - 0.2, e, ed), t1) is None          # 0.2 s old > 0.05 s
+    assert op._inherited_error(TrackingError(t1 - 0.2, e, ed), t1) is None  # 0.2 s old > 0.05 s
     assert op._inherited_error(TrackingError(t1, np.zeros(3), np.full(3, 1e-6)), t1) is None
     assert op._inherited_error(TrackingError(t1, np.full(3, np.nan), ed), t1) is None
     assert op._inherited_error(TrackingError(t1 - 0.01, e, ed), t1) is not None
@@ -656,13 +685,13 @@ def test_the_sample_at_the_hit_is_the_next_pieces_and_inside_the_interval_from_t
     assert d.verdict == "execute" and d.request.t_hit - d.t_start == pytest.approx(0.45, abs=1e-9)
     th, m, tr, b = d.request.t_hit, d.result.motion, d.result.trajectory, d.result.bounds
     before, after = m(th - 1e-7, 2).ravel(), m(th + 1e-7, 2).ravel()
-    assert np.max(np.abs(after - before)) > 1.0, (before, after)          # the step exists
+    assert np.max(np.abs(after - before)) > 1.0, (before, after)  # the step exists
     i = int(np.argmin(np.abs(np.asarray(tr.t) - th)))
     assert abs(tr.t[i] - th) < 1e-9
     tau_at, tau_before = np.asarray(tr.tau)[i], np.asarray(tr.tau)[i - 1]
     g = np.asarray(b.grid_times)
     k = int(np.argmin(np.abs(g - th)))
-    assert abs(g[k] - th) < 1e-9                                           # t_h is an edge
+    assert abs(g[k] - th) < 1e-9  # t_h is an edge
     lo, hi = np.asarray(b.tau.lo), np.asarray(b.tau.hi)
     assert np.all(lo[k] <= tau_at) and np.all(tau_at <= hi[k]), (tau_at, lo[k], hi[k])
     # the sample 1 ms before lies in the interval(s) before t_h
@@ -678,24 +707,28 @@ def test_with_the_sampled_loop_a_plan_starts_from_the_loop_state_the_plans_in_fo
     not explain, and after a plan's end the prediction is the held arm's."""
     from volley_planner.online_planner import TrackingError
     from volley_planner.sampled_loop import SampledLoop
+
     planner = a1.Algorithm1(MotionDatabase.load(source_directory()), cell, sampled_loop=SampledLoop(point_period=0.005))
     with pytest.raises(ValueError, match="points every"):
         online(planner, point_period=0.01)
     op = online(planner)
     first = op.handle(request(), NOW)
     assert first.verdict == "execute" and first.result.loop_error is not None
-    assert np.all(first.result.loop_error.e[0] == 0.0)                   # from rest
+    assert np.all(first.result.loop_error.e[0] == 0.0)  # from rest
     t1 = NOW + 0.3
     e_p, ed_p = first.result.loop_error.state_at(t1)
-    assert np.abs(e_p).max() > 1e-5                                       # the loop's own error mid-swing
-    d = op.handle(request(t=t1, lead=NOW + LEAD - t1, hit=np.add(PAPER_HIT, (0.02, -0.01, 0.0))), t1,
-                  tracking_error=TrackingError(t1, e_p, ed_p))
+    assert np.abs(e_p).max() > 1e-5  # the loop's own error mid-swing
+    d = op.handle(
+        request(t=t1, lead=NOW + LEAD - t1, hit=np.add(PAPER_HIT, (0.02, -0.01, 0.0))),
+        t1,
+        tracking_error=TrackingError(t1, e_p, ed_p),
+    )
     assert d.verdict == "execute", d.reasons
-    assert d.initial_error is None                                        # all of it predicted
+    assert d.initial_error is None  # all of it predicted
     assert d.t_start > t1 and op._plan_in_force(t1) is not None and op._plan_in_force(t1).plan_id == first.plan_id
     np.testing.assert_allclose(d.result.loop_error.e[0], first.result.loop_error.state_at(d.t_start)[0])
     np.testing.assert_allclose(d.result.loop_error.ed[0], first.result.loop_error.state_at(d.t_start)[1])
     off = op._inherited_error(TrackingError(t1, e_p + np.array([1e-3, 0, 0]), ed_p), t1)
-    np.testing.assert_allclose(off[0], [1e-3, 0, 0], atol=1e-15)         # only the unexplained part
+    np.testing.assert_allclose(off[0], [1e-3, 0, 0], atol=1e-15)  # only the unexplained part
     t_after = d.t_final + 0.05
     np.testing.assert_allclose(op.predicted_loop_state(t_after)[0], d.result.loop_error.state_at(t_after)[0])

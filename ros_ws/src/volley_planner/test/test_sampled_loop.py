@@ -4,6 +4,7 @@ The plant is the cell's MuJoCo model (1 ms semi-implicit steps); the controller 
 the Pinocchio model of the same cell (RNEA at q̈_d + u, viscous friction), its torque held for
 a step, as the ct_pd_controller does. Nothing here uses the planner's closed-form dynamics.
 """
+
 import numpy as np
 import pytest
 
@@ -23,6 +24,7 @@ def run_mujoco(cell, arm, q_d, qd_d, qdd_d, gains=PDGains(), tracked=None, initi
     q_c, qd_c, qdd_c = (q_d, qd_d, qdd_d) if tracked is None else tracked
     import mujoco
     import pinocchio as pin
+
     data_pin = arm.data()
     idx = cell.arms["left"]
     d = cell.make_data()
@@ -45,9 +47,9 @@ def smooth_reference(cell, n=2001, dt=1e-3, t=None):
     ``t`` (default every ``dt``, ``n`` samples)."""
     t = np.arange(n) * dt if t is None else np.asarray(t, float)
     amp, w = np.array([0.15, 0.2, 0.25]), np.array([4.0, 5.0, 6.0])
-    r = 1.0 - np.exp(-(t / 0.2) ** 2)
-    rd = 2.0 * t / 0.04 * np.exp(-(t / 0.2) ** 2)
-    rdd = (2.0 / 0.04 - 4.0 * t * t / 0.04 ** 2) * np.exp(-(t / 0.2) ** 2)
+    r = 1.0 - np.exp(-((t / 0.2) ** 2))
+    rd = 2.0 * t / 0.04 * np.exp(-((t / 0.2) ** 2))
+    rdd = (2.0 / 0.04 - 4.0 * t * t / 0.04**2) * np.exp(-((t / 0.2) ** 2))
     tt, r, rd, rdd = t[:, None], r[:, None], rd[:, None], rdd[:, None]
     s, c = np.sin(w * tt), np.cos(w * tt)
     q = cell.rest_q("left") + amp * r * s
@@ -67,8 +69,9 @@ def test_the_predicted_error_is_the_error_mujoco_produces(cell, arm):
     # the implicit damping)
     np.testing.assert_array_less(np.abs(pred.e[:-1] - e).max(axis=0), 2e-3 * size)
     np.testing.assert_array_less(np.abs(pred.ed[:-1] - ed).max(axis=0), 2e-3 * np.abs(ed).max(axis=0))
-    rough = sampled_loop_error(t, q, qd, qdd, PDGains(), ArmDynamics.from_cell(cell),
-                               SampledLoop(implicit_damping=False))
+    rough = sampled_loop_error(
+        t, q, qd, qdd, PDGains(), ArmDynamics.from_cell(cell), SampledLoop(implicit_damping=False)
+    )
     assert np.abs(rough.e[:-1] - e).max() > 10 * np.abs(pred.e[:-1] - e).max()
 
 
@@ -97,9 +100,9 @@ def test_on_grid_takes_the_hull_from_the_sample_before_to_the_sample_after_each_
     for i in range(grid.size - 1):
         a = np.flatnonzero(t <= grid[i] + 1e-12)[-1]
         b = np.flatnonzero(t >= grid[i + 1] - 1e-12)[0]
-        np.testing.assert_array_equal(off.e.lo[i], x[a:b + 1].min(axis=0))
-        np.testing.assert_array_equal(off.e.hi[i], x[a:b + 1].max(axis=0))
-        np.testing.assert_array_equal(off.u.hi[i], 3 * x[a:b + 1].max(axis=0))
+        np.testing.assert_array_equal(off.e.lo[i], x[a : b + 1].min(axis=0))
+        np.testing.assert_array_equal(off.e.hi[i], x[a : b + 1].max(axis=0))
+        np.testing.assert_array_equal(off.u.hi[i], 3 * x[a : b + 1].max(axis=0))
     wide = LoopError(t, x, x, x, SampledLoop(relative_margin=0.1, absolute_margin=1e-6), g.kp, g.kv).on_grid(grid)
     assert np.all(wide.e.hi - off.e.hi >= 0.1 * np.abs(off.e.hi) + 1e-6 - 1e-15)
 
@@ -108,6 +111,7 @@ def controller_reference(tr, t_hit, period):
     """The ct_pd_controller's own interpolation (volley_control.reference) through the points
     the planner sends, at the 1 ms samples."""
     from volley_control.reference import JointTrajectory
+
     idx = point_indices(tr.t, t_hit, period)
     ns = np.round(tr.t * 1e9).astype(np.int64)
     ref = JointTrajectory(ns[idx], tr.q[idx], tr.qd[idx], tr.qdd[idx])
@@ -125,16 +129,27 @@ def planned(cell):
     plain = a1.Algorithm1(db, cell)
 
     def request(hit, velocity):
-        return a1.PlanningInput(current_time=0.0, start_state=a1.TaskState(PAPER_REST),
-                                hit_state=a1.TaskState(hit, velocity), t_hit=PAPER_T_HIT,
-                                return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL), compute_budget=10.0)
+        return a1.PlanningInput(
+            current_time=0.0,
+            start_state=a1.TaskState(PAPER_REST),
+            hit_state=a1.TaskState(hit, velocity),
+            t_hit=PAPER_T_HIT,
+            return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL),
+            compute_budget=10.0,
+        )
+
     near = request(np.add(PAPER_HIT, (-0.03, 0.04, 0.0)), np.add(PAPER_HIT_VELOCITY, (-0.12, 0.16, 0)))
     first = planner.plan(near)
     assert first.feasible
-    again = a1.PlanningInput(current_time=0.1, start_state=first.motion.state(0.1),
-                             hit_state=a1.TaskState(np.add(PAPER_HIT, (-0.01, 0.04, 0.0)), PAPER_HIT_VELOCITY),
-                             t_hit=PAPER_T_HIT, return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL),
-                             compute_budget=10.0, motion_start_time=0.0)
+    again = a1.PlanningInput(
+        current_time=0.1,
+        start_state=first.motion.state(0.1),
+        hit_state=a1.TaskState(np.add(PAPER_HIT, (-0.01, 0.04, 0.0)), PAPER_HIT_VELOCITY),
+        t_hit=PAPER_T_HIT,
+        return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL),
+        compute_budget=10.0,
+        motion_start_time=0.0,
+    )
     inputs = [near, request(PAPER_HIT, PAPER_HIT_VELOCITY), again]
     return [(inp, planner.plan(inp), plain.plan(inp)) for inp in inputs]
 
@@ -190,12 +205,18 @@ def test_after_the_end_the_prediction_is_the_held_arms_error(cell, arm, planned)
     n_hold = 120
     t = np.r_[tr.t, tr.t[-1] + np.arange(1, n_hold + 1) * 1e-3]
     qi, qdi, qddi = controller_reference(tr, inp.t_hit, 0.005)
-    hold = lambda x, v: np.r_[x, np.repeat(v[None], n_hold, axis=0)]      # noqa: E731
+    hold = lambda x, v: np.r_[x, np.repeat(v[None], n_hold, axis=0)]  # noqa: E731
     zero = np.zeros(3)
-    e, ed, _ = run_mujoco(cell, arm, hold(tr.q, tr.q[-1]), hold(tr.qd, zero), hold(tr.qdd, zero),
-                          tracked=(hold(qi, tr.q[-1]), hold(qdi, zero), hold(qddi, zero)))
+    e, ed, _ = run_mujoco(
+        cell,
+        arm,
+        hold(tr.q, tr.q[-1]),
+        hold(tr.qd, zero),
+        hold(tr.qdd, zero),
+        tracked=(hold(qi, tr.q[-1]), hold(qdi, zero), hold(qddi, zero)),
+    )
     err = res.loop_error
-    assert np.abs(e[len(tr.t) + 20]).max() > 1e-4          # the step at the end leaves an error
+    assert np.abs(e[len(tr.t) + 20]).max() > 1e-4  # the step at the end leaves an error
     size, size_d = np.abs(e).max(), np.abs(ed).max()
     for steps in (1, 20, 100):
         e_s, ed_s = err.state_at(tr.t[-1] + steps * 1e-3)
@@ -212,11 +233,12 @@ def test_a_plan_switch_between_steps_starts_the_loop_off_by_the_old_acceleration
     0.4 ms ahead) follows MuJoCo's loop; without it, it misses the jump of ė."""
     import mujoco
     import pinocchio as pin
+
     dt, t0, n = 1e-3, 0.0996, 300
     t_plan = t0 + np.arange(n) * dt
     q, qd, qdd = smooth_reference(cell, t=t_plan)[1:]
-    a_old = qdd[0] + np.array([-6.0, 8.0, -10.0])        # (the torque stays within the actuators' range)
-    t_s = 0.099                                         # the last step under the old reference
+    a_old = qdd[0] + np.array([-6.0, 8.0, -10.0])  # (the torque stays within the actuators' range)
+    t_s = 0.099  # the last step under the old reference
     q_s = q[0] + qd[0] * (t_s - t0) + 0.5 * a_old * (t_s - t0) ** 2
     qd_s = qd[0] + a_old * (t_s - t0)
     g, data_pin, idx = PDGains(), arm.data(), cell.arms["left"]
@@ -224,7 +246,7 @@ def test_a_plan_switch_between_steps_starts_the_loop_off_by_the_old_acceleration
     d.time = t_s
     d.qpos[idx.qpos], d.qvel[idx.dof] = q_s, qd_s
     mujoco.mj_forward(cell.model, d)
-    t_sim = t_s + np.arange(n) * dt                     # 99, 100, 101, ... ms
+    t_sim = t_s + np.arange(n) * dt  # 99, 100, 101, ... ms
     refs = [(q_s, qd_s, a_old)] + list(zip(*smooth_reference(cell, t=t_sim[1:])[1:]))
     e = []
     for k, (rq, rqd, rqdd) in enumerate(refs):
@@ -234,16 +256,18 @@ def test_a_plan_switch_between_steps_starts_the_loop_off_by_the_old_acceleration
         u = -g.kp * (qm - rq) - g.kv * (qdm - rqd)
         d.ctrl[idx.ctrl] = pin.rnea(arm.model, data_pin, qm, qdm, rqdd + u) + arm.viscous_friction * qdm
         mujoco.mj_step(cell.model, d)
-    e = np.array(e)[:-1]                                # at 100, 101, ... ms
+    e = np.array(e)[:-1]  # at 100, 101, ... ms
     dyn = ArmDynamics.from_cell(cell)
     residual = {}
     for name, before in (("with", a_old), ("without", None)):
         pred = sampled_loop_error(t_plan, q, qd, qdd, g, dyn, qdd_before=before)
         # the prediction at the controller's steps: between the plan's samples (0.4 ms apart)
-        at = np.array([np.interp(t_sim[1:len(e) + 1], pred.t, x) for x in np.c_[pred.e, pred.ed].T]).T
+        at = np.array([np.interp(t_sim[1 : len(e) + 1], pred.t, x) for x in np.c_[pred.e, pred.ed].T]).T
         residual[name] = np.abs(at - e).max(axis=0)
     size = np.abs(e).max(axis=0)
-    print(f"\nswitch 0.4 ms late: residual / size with qdd_before {np.round(residual['with'] / size, 4)}, "
-          f"without {np.round(residual['without'] / size, 4)}")
-    np.testing.assert_array_less(residual["with"], 0.05 * size)      # measured 0.3-3 %
+    print(
+        f"\nswitch 0.4 ms late: residual / size with qdd_before {np.round(residual['with'] / size, 4)}, "
+        f"without {np.round(residual['without'] / size, 4)}"
+    )
+    np.testing.assert_array_less(residual["with"], 0.05 * size)  # measured 0.3-3 %
     assert np.all(residual["without"] > 5 * residual["with"])

@@ -1,6 +1,7 @@
 """Strategy (eq. 40): unit checks of its parts, the modes, the hysteresis, and the open-loop
 check of issue #5 -- 100 seeded human throws, the paddle moved kinematically through the
 requested hit state in MuJoCo, returns over the net into the opponent's field."""
+
 import dataclasses
 import math
 
@@ -12,9 +13,18 @@ from volley_description import load_cell
 from volley_planner.flight_predictor import FlightPredictor, PuckState
 from volley_planner.impact_model import ImpactParams, solve_hit
 from volley_planner.motion_database import MotionDatabase
-from volley_planner.strategy import (REPLAN_STOP_KINDS, FilterConfig, HitStrategy, PuckTraffic, RequestFilter,
-                                     StrategyConfig, damped_flight, release_velocities, solve_hit_batch,
-                                     weights_for_mode)
+from volley_planner.strategy import (
+    REPLAN_STOP_KINDS,
+    FilterConfig,
+    HitStrategy,
+    PuckTraffic,
+    RequestFilter,
+    StrategyConfig,
+    damped_flight,
+    release_velocities,
+    solve_hit_batch,
+    weights_for_mode,
+)
 from volley_sim.sim_core import AirTableSim
 from volley_sim.throws import Thrower
 
@@ -79,7 +89,10 @@ def test_modes_order_the_opponent_terms(cell, fp):
             speeds.append(np.linalg.norm(p.opponent_velocity[:2]))
             mani.append(p.opponent_manipulability)
         stats[mode] = (np.median(speeds), np.median(mani))
-    print("median opponent paddle speed [m/s], manipulability:", {k: tuple(round(x, 3) for x in v) for k, v in stats.items()})
+    print(
+        "median opponent paddle speed [m/s], manipulability:",
+        {k: tuple(round(x, 3) for x in v) for k, v in stats.items()},
+    )
     assert stats["cooperative"][0] < stats["competitive"][0]
     assert stats["cooperative"][1] > stats["competitive"][1]
     assert stats["cooperative"][1] > 0.5
@@ -116,7 +129,7 @@ def test_request_filter_has_hysteresis(cell, fp):
             issued += 1
             t_hits.add(round(d.plan.t_hit, 3))
             assert d.plan.t_hit - now >= flt.config.freeze_lead
-        if t_hits and now > min(t_hits) + 0.05:     # this hit is over (the free flight goes on)
+        if t_hits and now > min(t_hits) + 0.05:  # this hit is over (the free flight goes on)
             break
     print(f"filter over {k + 1} frames: {flt.counters}")
     assert issued >= 1 and issued <= 5
@@ -141,14 +154,16 @@ def test_a_hit_the_planner_could_not_certify_is_avoided_for_that_flight(cell, fp
     again = flt.step(0.004, puck)
     assert again.publish and "could not certify 1" in again.why
     b = again.plan
-    apart = (np.linalg.norm(b.x_base[:2] - a.x_base[:2]) >= st.config.avoid_position
-             or np.linalg.norm(b.xd_base[:2] - a.xd_base[:2]) >= st.config.avoid_velocity)
+    apart = (
+        np.linalg.norm(b.x_base[:2] - a.x_base[:2]) >= st.config.avoid_position
+        or np.linalg.norm(b.xd_base[:2] - a.xd_base[:2]) >= st.config.avoid_velocity
+    )
     assert apart, (a.x_base, b.x_base, a.xd_base, b.xd_base)
     # halved database distance, doubled weight: closer to a stored motion's hit than before
     dist = lambda p: min(np.linalg.norm(np.asarray(h[0][:2]) - p.x_base[:2]) for h in database_hits)  # noqa: E731
     assert dist(b) <= st.config.max_database_distance / 2 + 1e-9
     flt.reset()
-    again = flt.step(0.0, puck)                 # the same frame as the first: the same hit again
+    again = flt.step(0.0, puck)  # the same frame as the first: the same hit again
     assert flt.refused == [] and again.publish and again.plan.t_hit == a.t_hit
 
 
@@ -174,7 +189,7 @@ def test_which_planner_stops_drop_the_committed_hit(cell, fp, database_hits):
     assert flt.planner_executed(a.request_t_hit) and flt.served
     # an update of the committed hit (the same flight, moved): its stop for time leaves the
     # first plan running; a hit state that cannot be certified is avoided all the same
-    b = dataclasses.replace(a, t_hit=a.t_hit + 0.004)            # t_h within t_window
+    b = dataclasses.replace(a, t_hit=a.t_hit + 0.004)  # t_h within t_window
     assert flt._publish(0.04, b, "prediction moved the hit state", "updated").publish
     assert flt.commitment_t_hits == [a.request_t_hit, b.request_t_hit] and flt.served
     for kind in ("compute_budget", "late"):
@@ -194,17 +209,21 @@ def test_puck_traffic_takes_the_newest_prediction_of_each_puck():
     tr.update("puck2", "right", 1.0, [1.5, 3.0], [[0.0, 1.0], [0.0, 2.5]])
     got = tr.positions([0.5, 1.2, 1.5, 2.0, 3.0, 3.5])[0]
     np.testing.assert_allclose(got[:5], [[0.5, 0.0], [1.2, 0.0], [0.0, 1.0], [0.0, 1.5], [0.0, 2.5]])
-    assert np.isnan(got[5]).all()                    # nothing covers t = 3.5
-    tr.forget_before(2.5)                            # the first one ended at 2.0
+    assert np.isnan(got[5]).all()  # nothing covers t = 3.5
+    tr.forget_before(2.5)  # the first one ended at 2.0
     assert np.isnan(tr.positions([0.5])[0]).all()
-    tr.update("puck3", "left", 0.0, [0.0, 1.0, 1.0, 2.0], [[0, 0], [1, 0], [9, 9], [2, 0]])   # a repeated stamp
+    tr.update("puck3", "left", 0.0, [0.0, 1.0, 1.0, 2.0], [[0, 0], [1, 0], [9, 9], [2, 0]])  # a repeated stamp
     np.testing.assert_allclose(tr.positions([1.0, 1.5])[1], [[1.0, 0.0], [1.5, 0.0]])
-    for bad in (([0.0, 0.0], [[0, 0], [1, 1]]), ([0.0], [[0, 0]]), ([0.0, 1.0], [[0, math.nan], [1, 1]]),
-                ([1.0, 0.0], [[0, 0], [1, 1]]),
-                ([0.0, 1.0], [[0, 0, 0], [1, 1, 1]])):
+    for bad in (
+        ([0.0, 0.0], [[0, 0], [1, 1]]),
+        ([0.0], [[0, 0]]),
+        ([0.0, 1.0], [[0, math.nan], [1, 1]]),
+        ([1.0, 0.0], [[0, 0], [1, 1]]),
+        ([0.0, 1.0], [[0, 0, 0], [1, 1, 1]]),
+    ):
         with pytest.raises(ValueError):
             tr.update("puck2", "left", 5.0, *bad)
-    np.testing.assert_allclose(tr.positions([2.0])[0, 0], [0.0, 1.5])   # untouched by bad input
+    np.testing.assert_allclose(tr.positions([2.0])[0, 0], [0.0, 1.5])  # untouched by bad input
 
 
 def test_a_return_keeps_clear_of_another_pucks_predicted_flight(cell, fp):
@@ -218,15 +237,20 @@ def test_a_return_keeps_clear_of_another_pucks_predicted_flight(cell, fp):
     best = free.plan(pred, 0.0).plan
     # the other puck hovers where the best return is 40 % into its flight, for the whole run
     t_cross = best.t_hit + 0.4 * best.flight_time
-    at, _ = damped_flight(np.array([best.puck_in.x, best.puck_in.y]), best.v_out, 0.4 * best.flight_time, free.g, free.c)
+    at, _ = damped_flight(
+        np.array([best.puck_in.x, best.puck_in.y]), best.v_out, 0.4 * best.flight_time, free.g, free.c
+    )
     t = np.linspace(0.0, t_cross + 2.0, 50)
     st = HitStrategy(cell, "left", cfg, fp)
     st.traffic = PuckTraffic()
     st.traffic.update("puck2", "right", 0.0, t, np.tile(at, (t.size, 1)))
     other = st.plan(pred, 0.0).plan
     assert other is not None and st.last_clearance >= 0.12
-    assert other.flight_time != best.flight_time or not np.allclose(other.landing, best.landing) \
+    assert (
+        other.flight_time != best.flight_time
+        or not np.allclose(other.landing, best.landing)
         or other.t_hit != best.t_hit
+    )
     # everywhere on the table at once: nothing keeps clear, the strategy still returns the puck
     xs, ys = np.meshgrid(np.linspace(-1.4, 1.4, 15), np.linspace(0.05, 1.6, 9))
     st.traffic = PuckTraffic()
@@ -245,7 +269,7 @@ def test_a_hit_keeps_its_spacing_from_the_robots_other_hits(cell, fp):
     pred = fp.predict(PuckState(s.x, s.y, s.vx, s.vy, s.wz), 1.6)
     best = HitStrategy(cell, "left", StrategyConfig(), fp).plan(pred, 0.0).plan
     st = HitStrategy(cell, "left", StrategyConfig(hit_spacing=0.8), fp)
-    assert st.plan(pred, 0.0).plan.t_hit == best.t_hit              # no other hits: no effect
+    assert st.plan(pred, 0.0).plan.t_hit == best.t_hit  # no other hits: no effect
     st.other_hits = [best.t_hit - 0.77]
     spaced = st.plan(pred, 0.0).plan
     assert spaced is not None and spaced.t_hit - st.other_hits[0] >= 0.8 - 1e-9, (spaced.t_hit, best.t_hit)
@@ -255,7 +279,7 @@ def test_a_hit_keeps_its_spacing_from_the_robots_other_hits(cell, fp):
     far.other_hits = [best.t_hit - 0.3]
     crowded = far.plan(pred, 0.0).plan
     assert crowded is not None and crowded.t_hit > best.t_hit + 0.05, (crowded.t_hit, best.t_hit)
-    far.other_hits = [crowded.t_hit + 0.01]          # just after it: now the earliest hit is farthest
+    far.other_hits = [crowded.t_hit + 0.01]  # just after it: now the earliest hit is farthest
     early = far.plan(pred, 0.0).plan
     assert early is not None and early.t_hit < best.t_hit, (early.t_hit, best.t_hit)
 
@@ -276,7 +300,7 @@ def test_a_hit_keeps_the_wrist_within_max_wrist_distance_while_some_hit_can(cell
     w = _wrist_distance(cell, best)
     inner = HitStrategy(cell, "left", StrategyConfig(max_wrist_distance=w - 0.03), fp).plan(pred, 0.0).plan
     assert inner is not None and _wrist_distance(cell, inner) <= w - 0.03 + 1e-12, (w, inner)
-    assert best.cost < inner.cost                         # the limit, not the cost, moved it
+    assert best.cost < inner.cost  # the limit, not the cost, moved it
     none = HitStrategy(cell, "left", StrategyConfig(max_wrist_distance=0.1), fp).plan(pred, 0.0).plan
     assert none is not None and none.t_hit == best.t_hit and np.allclose(none.x_base, best.x_base)
 
@@ -291,10 +315,10 @@ def test_a_return_reaches_the_partner_apart_from_the_other_pucks_visits(cell, fp
     best = HitStrategy(cell, "left", StrategyConfig(), fp).plan(pred, 0.0).plan
     st = HitStrategy(cell, "left", StrategyConfig(opponent_spacing=0.6), fp)
     st.traffic = PuckTraffic()
-    assert st.plan(pred, 0.0).plan.t_partner == best.t_partner         # no other pucks: no effect
+    assert st.plan(pred, 0.0).plan.t_partner == best.t_partner  # no other pucks: no effect
     tp = best.t_partner
     at, _ = damped_flight(np.array([best.puck_in.x, best.puck_in.y]), best.v_out, tp - best.t_hit, st.g, st.c)
-    assert st.opp_map(at) > 0                                          # the partner's region
+    assert st.opp_map(at) > 0  # the partner's region
     t = np.linspace(tp - 0.1, tp + 0.1, 11)
     st.traffic.update("puck2", "right", 0.0, t, np.tile(at, (t.size, 1)))
     spaced = st.plan(pred, 0.0).plan
@@ -309,8 +333,10 @@ def test_a_return_reaches_the_partner_apart_from_the_other_pucks_visits(cell, fp
 # ----------------------------------------------------------------------- open-loop check
 def _disable_paddle(sim, robot):
     for i in range(sim.model.npair):
-        names = [mujoco.mj_id2name(sim.model, mujoco.mjtObj.mjOBJ_GEOM, g)
-                 for g in (sim.model.pair_geom1[i], sim.model.pair_geom2[i])]
+        names = [
+            mujoco.mj_id2name(sim.model, mujoco.mjtObj.mjOBJ_GEOM, g)
+            for g in (sim.model.pair_geom1[i], sim.model.pair_geom2[i])
+        ]
         if any(n and "paddle" in n and robot in n for n in names):
             sim.model.pair_margin[i] = -10.0
 
@@ -339,7 +365,7 @@ def _kinematic_hit(sim, cell, robot, plan, window=0.03):
         if v_ref is None and t >= plan.t_hit - 0.05:
             v_ref = np.array([before.vx, before.vy])
         if v_ref is not None and np.linalg.norm(np.array([s.vx, s.vy]) - v_ref) > 0.5:
-            hit_seen = True     # the soft contact takes ~15 steps: compare with before it
+            hit_seen = True  # the soft contact takes ~15 steps: compare with before it
         if not hit_seen:
             if t > plan.t_hit + 0.1:
                 return "miss"
@@ -360,11 +386,16 @@ def test_open_loop_return_rate(cell, fp, database_hits):
     """Issue #5: >= 95 % of 100 random throws return over the net into the opponent's field
     when the paddle passes the requested hit state (kinematically, real MuJoCo contacts)."""
     sim = AirTableSim()
-    _disable_paddle(sim, "right")     # the partner's paddle at rest must not catch the return
+    _disable_paddle(sim, "right")  # the partner's paddle at rest must not catch the return
     # A kinematic paddle does not yield and keeps its velocity through the contact: the
     # strategy's arm-inertia and contact-centring corrections are for the real arm (below).
-    st = HitStrategy(cell, "left", StrategyConfig(mode="cooperative", arm_inertia=False, contact_shift=0.0), fp,
-                     database_hits=database_hits)
+    st = HitStrategy(
+        cell,
+        "left",
+        StrategyConfig(mode="cooperative", arm_inertia=False, contact_shift=0.0),
+        fp,
+        database_hits=database_hits,
+    )
     outcomes = {}
     for s in throws(cell, "left", 100, seed=11):
         sim.reset()
@@ -401,7 +432,7 @@ def test_closed_loop_returns_with_the_real_arm(cell, fp, database_hits):
     for s in throws(cell, "left", 20, seed=4):
         sim.reset()
         sim.set_puck_state(s)
-        for _ in range(100):                      # the strategy sees the flight 0.1 s after the throw
+        for _ in range(100):  # the strategy sees the flight 0.1 s after the throw
             sim.step()
         p, now = sim.puck_state(), sim.step_index * sim.dt
         res = st.plan(fp.predict(PuckState(p.x, p.y, p.vx, p.vy, p.wz), 1.6, now), now)
@@ -411,8 +442,16 @@ def test_closed_loop_returns_with_the_real_arm(cell, fp, database_hits):
         h = res.plan
         t_hit = h.request_t_hit
         t_start = t_hit - round((t_hit - max(now + 0.04, t_hit - 0.45)) / 1e-3) * 1e-3
-        pl = alg.plan(PlanningInput(current_time=now, start_time=t_start, start_state=TaskState(alg.rest),
-                                    hit_state=TaskState(h.request_x, h.xd_base), t_hit=t_hit, compute_budget=1.0))
+        pl = alg.plan(
+            PlanningInput(
+                current_time=now,
+                start_time=t_start,
+                start_state=TaskState(alg.rest),
+                hit_state=TaskState(h.request_x, h.xd_base),
+                t_hit=t_hit,
+                compute_budget=1.0,
+            )
+        )
         if not pl.feasible:
             outcomes["infeasible"] = outcomes.get("infeasible", 0) + 1
             continue
@@ -444,8 +483,10 @@ def test_closed_loop_returns_with_the_real_arm(cell, fp, database_hits):
                 break
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
     ratio = np.array(speed_ratio)
-    print(f"closed loop, 20 throws: {outcomes}; outgoing speed / planned: median {np.median(ratio):.3f}, "
-          f"range {ratio.min():.3f}-{ratio.max():.3f}")
+    print(
+        f"closed loop, 20 throws: {outcomes}; outgoing speed / planned: median {np.median(ratio):.3f}, "
+        f"range {ratio.min():.3f}-{ratio.max():.3f}"
+    )
     planned = sum(v for k, v in outcomes.items() if k not in ("no plan", "infeasible"))
     assert outcomes.get("return", 0) >= 0.9 * planned and planned >= 15
     assert 0.9 <= np.median(ratio) <= 1.1

@@ -1,19 +1,30 @@
 """Weighted sum of derivatives (Sec. III-C): eq. 18 vs the least squares of eq. 16 vs the exact
 optimum of eq. 15 (Euler-Lagrange). Prints the gap figures quoted in weighted.py."""
+
 import numpy as np
 import pytest
 
 from volley_planner.deformation import boundary_differences, deform_trajectory
 from volley_planner.lte import lte_deform
-from volley_planner.weighted import (deviation_cost, literal_weighted_sum,
-                                     paper_weighted_deformation, weighted_deformation,
-                                     weighted_optimum)
+from volley_planner.weighted import (
+    deviation_cost,
+    literal_weighted_sum,
+    paper_weighted_deformation,
+    weighted_deformation,
+    weighted_optimum,
+)
 
 from test_deformation import TIMES, original, random_conditions
 
 BETAS = [  # (β_1..β_n): mild, stiff (boundary layers), repeated-ish and zero lower weights
-    [1.0, 1.0], [1e4, 1.0], [1e8, 1.0], [0.0, 1e3, 1.0], [1e4, 2e2, 1.0], [1.0, 2.0, 3.0, 1.0],
-    [1e6, 3e4, 3e2, 1.0], [0.0, 0.0, 0.0, 1.0],
+    [1.0, 1.0],
+    [1e4, 1.0],
+    [1e8, 1.0],
+    [0.0, 1e3, 1.0],
+    [1e4, 2e2, 1.0],
+    [1.0, 2.0, 3.0, 1.0],
+    [1e6, 3e4, 3e2, 1.0],
+    [0.0, 0.0, 0.0, 1.0],
 ]
 
 
@@ -82,7 +93,7 @@ class Perturbed:
             h = times[jj + 1] - times[jj]
             for c in range(out.shape[1]):
                 p = P.polyder(P.polymul(self.base, self.bumps[jj, :, c]), r)
-                out[sel, c] += P.polyval((t[sel] - times[jj]) / h, p) / h ** r
+                out[sel, c] += P.polyval((t[sel] - times[jj]) / h, p) / h**r
         return out
 
 
@@ -112,8 +123,9 @@ def test_only_highest_weight_reduces_to_the_spline():
         betas = np.eye(n)[-1]
         t = np.linspace(times[0], times[-1], 400)
         spline = deform_trajectory(cond, x_o, n).evaluate(t)
-        np.testing.assert_allclose(weighted_optimum(cond, x_o, betas).evaluate(t), spline,
-                                   atol=1e-9 * max(1.0, np.abs(spline).max()))
+        np.testing.assert_allclose(
+            weighted_optimum(cond, x_o, betas).evaluate(t), spline, atol=1e-9 * max(1.0, np.abs(spline).max())
+        )
 
 
 def test_least_squares_eq16_converges_to_exact_optimum_not_to_eq18():
@@ -147,7 +159,7 @@ def test_report_gap_between_eq18_and_exact_optimum():
     for n in (2, 3):
         for kappa in (0.3, 1.0, 3.0, 10.0, 100.0):
             betas = np.zeros(n)
-            betas[-1], betas[-2] = 1.0, kappa ** 2
+            betas[-1], betas[-2] = 1.0, kappa**2
             gaps, dev = [], []
             for _ in range(10):
                 cond = random_conditions(rng, times, n, 1)
@@ -156,8 +168,7 @@ def test_report_gap_between_eq18_and_exact_optimum():
                 sub = max(16, int(kappa))
                 gaps.append(deviation_cost(eq18, times, betas, sub) / deviation_cost(opt, times, betas, sub) - 1)
                 t = np.linspace(0, 1, 201)
-                dev.append(np.abs(eq18.evaluate(t) - opt.evaluate(t)).max()
-                           / np.abs(cond.states[:, 0]).max())
+                dev.append(np.abs(eq18.evaluate(t) - opt.evaluate(t)).max() / np.abs(cond.states[:, 0]).max())
             rows[n, kappa] = (np.median(gaps), np.max(gaps), np.median(dev))
     print("\nn  kappa   J18/Jopt-1 (median, worst)   max|x18-xopt|/max|x_b| (median)")
     for (n, kappa), (med, worst, dev) in rows.items():

@@ -112,6 +112,7 @@ Budget: the clock (``clock``, default ``time.perf_counter``) is read from the st
 stops the search; a motion certified only after the budget is not returned (Algorithm 1:
 ``t >= Δt_comp`` counts as failure) -- its start time would already have passed.
 """
+
 from __future__ import annotations
 
 import math
@@ -126,14 +127,26 @@ from .arm_dynamics import ArmDynamics
 from .bernstein import PiecewisePolynomial
 from .deformation import BoundaryConditions, deform_trajectory
 from .intervals import EPS, _stack
-from .kinematic_bounds import (KinematicBounds, OriginalBounds, TaskBounds, equitemporal_grid, kinematic_bounds,
-                               superimposed_grid)
+from .kinematic_bounds import (
+    KinematicBounds,
+    OriginalBounds,
+    TaskBounds,
+    equitemporal_grid,
+    kinematic_bounds,
+    superimposed_grid,
+)
 from .sampled_loop import LoopError, SampledLoop, sampled_loop_error
-from .torque_bounds import (TORQUE_BOUND_METHODS, ContactDisturbance, Disturbance, PDGains, TorqueBounds,
-                            contact_torque_from_force)
+from .torque_bounds import (
+    TORQUE_BOUND_METHODS,
+    ContactDisturbance,
+    Disturbance,
+    PDGains,
+    TorqueBounds,
+    contact_torque_from_force,
+)
 
 DT = 1e-3
-ORDER = 2                     # cubic deformation: positions and velocities at the boundaries
+ORDER = 2  # cubic deformation: positions and velocities at the boundaries
 STOP, EXECUTE = "stop", "execute"
 
 
@@ -149,6 +162,7 @@ def _vec3(v, name) -> np.ndarray:
 @dataclass(frozen=True)
 class TaskState:
     """Task state (x, y, phi) in the robot base frame and its first two derivatives."""
+
     x: np.ndarray
     xd: np.ndarray = (0.0, 0.0, 0.0)
     xdd: np.ndarray = (0.0, 0.0, 0.0)
@@ -166,6 +180,7 @@ class ReturnToRest:
     ``duration_scales``: the factors s tried in turn when ``t_final`` is not given (module
     docstring, *Slower returns*): a motion that failed only after the hit is tried again
     with the next, slower return. The default (1,) is the paper's fixed return."""
+
     pose: np.ndarray | None = None
     t_final: float | None = None
     duration_scales: tuple = (1.0,)
@@ -184,6 +199,7 @@ class SelectionWeights:
     """k_c1 (velocity, s^2/m^2), k_c2 (position, 1/m^2), k_c3 (duration, 1/s^2) of eq. 41.
     The defaults weigh 0.1 m/s of hit velocity like 3.2 cm of hit position and 32 ms of
     phase duration (the paper gives no values)."""
+
     k_c1: float = 1.0
     k_c2: float = 10.0
     k_c3: float = 10.0
@@ -195,6 +211,7 @@ class HitContact:
     in the base frame within [force_lo, force_hi] on [t_hit - before, t_hit + after]. The
     planner turns it into a :class:`torque_bounds.ContactDisturbance` per candidate
     (``contact_torque_from_force``) and puts the window's ends on the grid."""
+
     force_lo: np.ndarray
     force_hi: np.ndarray
     before: float = 0.005
@@ -222,6 +239,7 @@ class PlanningInput:
     prediction says (:meth:`sampled_loop.LoopError.state_at` and the reference acceleration
     the controller commands there; default: zero error, and no switch term; only with
     ``sampled_loop``)."""
+
     current_time: float
     start_state: TaskState
     hit_state: TaskState
@@ -257,6 +275,7 @@ def _with_return(motion_id: str, return_scale: float) -> str:
 class JointTrajectorySamples:
     """The motion to execute, every ``dt`` from the start time: ``t (N,)``, ``q, qd, qdd,
     tau (N, 3)`` (tau: nominal inverse dynamics, zero tracking error, no disturbance)."""
+
     t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
@@ -274,6 +293,7 @@ class JointTrajectorySamples:
 @dataclass
 class TaskTrajectorySamples:
     """The deformed task-space motion x_d at the same times: ``x, xd, xdd (N, 3)``."""
+
     t: np.ndarray
     x: np.ndarray
     xd: np.ndarray
@@ -287,6 +307,7 @@ class DeformedMotion:
     [motion_start_time, t_final]; ``spline``: x_s on [start, t_hit, t_final] including the
     translation of eq. 13 (per phase); ``time_scale``: (s1, s2), stored / requested phase
     duration."""
+
     original: PiecewisePolynomial
     spline: PiecewisePolynomial
     times: np.ndarray
@@ -315,6 +336,7 @@ class Reason:
     joint-specific); ``value`` vs ``limit``; ``sampled``: True if the 1 ms samples themselves
     violate the limit (a certain violation), False if only the conservative bound does (not
     certifiable)."""
+
     bound: str
     message: str
     motion_id: str | None = None
@@ -334,18 +356,19 @@ class Reason:
 @dataclass
 class CandidateVerdict:
     """One database motion as tried by Algorithm 1 (in eq. 41 order)."""
+
     motion_id: str
     index: int
     cost: float
     cost_terms: tuple
     time_scale: tuple
-    verdict: str                        # 'feasible' | 'infeasible' | 'late' | 'not checked'
+    verdict: str  # 'feasible' | 'infeasible' | 'late' | 'not checked'
     reasons: list = field(default_factory=list)
     n_intervals: int = 0
     refinements: int = 0
     compute_time: float = 0.0
-    deformation_size: tuple = (math.nan, math.nan)   # max |D| position, velocity at the boundaries
-    return_scale: float = 1.0                        # phase 2 / the motion's own return (*Slower returns*)
+    deformation_size: tuple = (math.nan, math.nan)  # max |D| position, velocity at the boundaries
+    return_scale: float = 1.0  # phase 2 / the motion's own return (*Slower returns*)
 
     @property
     def label(self) -> str:
@@ -365,6 +388,7 @@ class PlanningResult:
     verdicts in eq. 41 order. ``ranking``: (motion index, eq. 41 cost) of all motions.
     ``compute_time``: seconds from the start of plan(). ``loop_error``: the sampled loop's
     predicted error along the trajectory (with ``sampled_loop``), else None."""
+
     feasible: bool
     verdict: str
     motion_id: str | None = None
@@ -380,17 +404,19 @@ class PlanningResult:
     tried: list = field(default_factory=list)
     ranking: list = field(default_factory=list)
     compute_time: float = 0.0
-    return_scale: float = 1.0           # of the executed plan's phase 2 (*Slower returns*)
+    return_scale: float = 1.0  # of the executed plan's phase 2 (*Slower returns*)
     loop_error: LoopError | None = None
 
     def summary(self) -> str:
         """One line for logs / the feasibility topic."""
         tried = ", ".join(f"{v.label}:{v.verdict}" for v in self.tried)
         if self.feasible:
-            return (f"execute {_with_return(self.motion_id, self.return_scale)} (min torque margin "
-                    f"{np.round(self.min_margin, 3).tolist()} Nm, "
-                    f"{self.kinematics.grid.n_intervals} intervals, {self.bounds.method}) in "
-                    f"{self.compute_time * 1e3:.2f} ms; tried {tried}")
+            return (
+                f"execute {_with_return(self.motion_id, self.return_scale)} (min torque margin "
+                f"{np.round(self.min_margin, 3).tolist()} Nm, "
+                f"{self.kinematics.grid.n_intervals} intervals, {self.bounds.method}) in "
+                f"{self.compute_time * 1e3:.2f} ms; tried {tried}"
+            )
         first = str(self.reasons[0]) if self.reasons else "no reason"
         return f"stop after {self.compute_time * 1e3:.2f} ms: {first} (+{len(self.reasons) - 1} more); tried {tried}"
 
@@ -402,6 +428,7 @@ def _release_error_envelopes() -> None:
     ``max_intervals``); release them after each plan. (Only used with a non-zero
     disturbance.)"""
     from . import torque_bounds
+
     clear = getattr(getattr(torque_bounds, "_envelope_matrices", None), "cache_clear", None)
     if clear is not None:
         clear()
@@ -421,6 +448,7 @@ class JointLimits:
     """Kinematic limits of the certificate: ``position (3, 2)`` (default: cell.yaml
     ``arm.joint_range``), optional ``velocity`` and ``acceleration`` (rad/s, rad/s^2; one
     number or one per joint; the cell defines none)."""
+
     position: np.ndarray
     velocity: np.ndarray | None = None
     acceleration: np.ndarray | None = None
@@ -429,6 +457,7 @@ class JointLimits:
 @dataclass
 class _Motion:
     """A database motion in the form the online loop needs (computed once)."""
+
     index: int
     name: str
     grid: np.ndarray
@@ -440,7 +469,7 @@ class _Motion:
     trajectory: PiecewisePolynomial
     bounds: TaskBounds
     subdivisions: int
-    grid_hint: np.ndarray = field(default_factory=lambda: np.zeros(0))   # phase-normalised u in (0, 2)
+    grid_hint: np.ndarray = field(default_factory=lambda: np.zeros(0))  # phase-normalised u in (0, 2)
 
 
 class Algorithm1:
@@ -462,11 +491,23 @@ class Algorithm1:
     #: default of ``warm_start_torque_fraction`` (:meth:`_learn_grid`)
     WARM_START_TORQUE_FRACTION = 0.8
 
-    def __init__(self, database, cell, gains: PDGains = PDGains(), limits: JointLimits | None = None,
-                 max_refinements: int = 3, split: int = 4, max_intervals: int = 600,
-                 initial_intervals: int = 0, time_scale_range: tuple = (0.5, 2.0), dt: float = DT,
-                 warm_start: bool = True, warm_start_torque_fraction: float = WARM_START_TORQUE_FRACTION,
-                 clock: Callable[[], float] = time.perf_counter, sampled_loop: SampledLoop | None = None):
+    def __init__(
+        self,
+        database,
+        cell,
+        gains: PDGains = PDGains(),
+        limits: JointLimits | None = None,
+        max_refinements: int = 3,
+        split: int = 4,
+        max_intervals: int = 600,
+        initial_intervals: int = 0,
+        time_scale_range: tuple = (0.5, 2.0),
+        dt: float = DT,
+        warm_start: bool = True,
+        warm_start_torque_fraction: float = WARM_START_TORQUE_FRACTION,
+        clock: Callable[[], float] = time.perf_counter,
+        sampled_loop: SampledLoop | None = None,
+    ):
         self.cell = cell
         self.arm = cell.kinematics()
         self.params = om.ArmParameters.from_cell(cell, "left")
@@ -478,27 +519,40 @@ class Algorithm1:
         self.rest = _vec3(a["rest_task"], "rest_task")
         if limits is None:
             limits = JointLimits(np.asarray(a["joint_range"], float))
-        self.limits = JointLimits(np.asarray(limits.position, float).reshape(3, 2),
-                                  None if limits.velocity is None else np.broadcast_to(
-                                      np.asarray(limits.velocity, float), (3,)),
-                                  None if limits.acceleration is None else np.broadcast_to(
-                                      np.asarray(limits.acceleration, float), (3,)))
+        self.limits = JointLimits(
+            np.asarray(limits.position, float).reshape(3, 2),
+            None if limits.velocity is None else np.broadcast_to(np.asarray(limits.velocity, float), (3,)),
+            None if limits.acceleration is None else np.broadcast_to(np.asarray(limits.acceleration, float), (3,)),
+        )
         self.max_refinements, self.split, self.max_intervals = int(max_refinements), int(split), int(max_intervals)
         self.initial_intervals = int(initial_intervals)
         self.time_scale_range = (float(time_scale_range[0]), float(time_scale_range[1]))
         self.dt = float(dt)
         self.clock = clock
         if sampled_loop is not None and abs(sampled_loop.dt - self.dt) > 1e-12:
-            raise ValueError(f"the sampled loop's dt ({sampled_loop.dt} s) must be the sampling dt ({self.dt} s): "
-                             "its error is predicted on the 1 ms samples")
+            raise ValueError(
+                f"the sampled loop's dt ({sampled_loop.dt} s) must be the sampling dt ({self.dt} s): "
+                "its error is predicted on the 1 ms samples"
+            )
         self.sampled_loop = sampled_loop
         self.motions = []
         for i, m in enumerate(database):
             ob = m.original_bounds()
-            self.motions.append(_Motion(i, m.name, np.asarray(m.grid, float), m.spec.hit_index, m.t_hit,
-                                        m.t_final, np.asarray(m.spec.hit, float),
-                                        np.asarray(m.spec.hit_velocity, float), ob.trajectory, ob.bounds,
-                                        ob.subdivisions))
+            self.motions.append(
+                _Motion(
+                    i,
+                    m.name,
+                    np.asarray(m.grid, float),
+                    m.spec.hit_index,
+                    m.t_hit,
+                    m.t_final,
+                    np.asarray(m.spec.hit, float),
+                    np.asarray(m.spec.hit_velocity, float),
+                    ob.trajectory,
+                    ob.bounds,
+                    ob.subdivisions,
+                )
+            )
         if not self.motions:
             raise ValueError("empty motion database")
         self._hits = np.array([m.hit for m in self.motions])
@@ -508,7 +562,7 @@ class Algorithm1:
         if not 0.0 < warm_start_torque_fraction <= 1.0:
             raise ValueError(f"warm_start_torque_fraction must be in (0, 1], got {warm_start_torque_fraction}")
         self.warm_start_torque_fraction = float(warm_start_torque_fraction)
-        self.warm_start_report: list[tuple[str, int, bool]] = []    # (motion, hint intervals, certified)
+        self.warm_start_report: list[tuple[str, int, bool]] = []  # (motion, hint intervals, certified)
         if warm_start:
             for m in self.motions:
                 m.grid_hint = self._learn_grid(m)
@@ -527,21 +581,30 @@ class Algorithm1:
         refinement pass for half of the requests near it (``bench/planner_latency.py``). The
         cap leaves a request room for its own refinement. ``warm_start_report``: per motion,
         the hint's intervals and whether the motion certified at tau_nom."""
-        inp = PlanningInput(0.0, TaskState(self.rest), TaskState(m.hit, m.hit_velocity), m.t_hit,
-                            ReturnToRest(self.rest, m.t_final), compute_budget=math.inf)
+        inp = PlanningInput(
+            0.0,
+            TaskState(self.rest),
+            TaskState(m.hit, m.hit_velocity),
+            m.t_hit,
+            ReturnToRest(self.rest, m.t_final),
+            compute_budget=math.inf,
+        )
         pp, ob, _ = self._retime(m, inp)
         motion, _ = self._deform(m, inp, pp, (1.0, 1.0))
         loop_error = None if self.sampled_loop is None else self._loop_error(self._samples(motion)[1], m.t_hit)
 
         def certify(refine, **kw):
             v = CandidateVerdict(m.name, m.index, 0.0, (0.0, 0.0, 0.0), (1.0, 1.0), "")
-            return self._certify(m, inp, motion, ob, [], refine, v, lambda: 0.0, math.inf,
-                                 loop_error=loop_error, **kw)
+            return self._certify(m, inp, motion, ob, [], refine, v, lambda: 0.0, math.inf, loop_error=loop_error, **kw)
+
         ok, kin, _ = certify(np.zeros(0))
         cap = self.max_intervals // 2
         if self.warm_start_torque_fraction < 1.0 and kin.grid.n_intervals < cap:
-            _, kin, _ = certify(np.setdiff1d(kin.grid.times, pp.breakpoints), max_intervals=cap,
-                                tau_limit=self.warm_start_torque_fraction * self.tau_nom)
+            _, kin, _ = certify(
+                np.setdiff1d(kin.grid.times, pp.breakpoints),
+                max_intervals=cap,
+                tau_limit=self.warm_start_torque_fraction * self.tau_nom,
+            )
         self.warm_start_report.append((m.name, kin.grid.n_intervals, ok))
         t = np.setdiff1d(kin.grid.times, pp.breakpoints)
         return np.where(t <= m.t_hit, t / m.t_hit, 1.0 + (t - m.t_hit) / (m.t_final - m.t_hit))
@@ -568,7 +631,7 @@ class Algorithm1:
     # ------------------------------------------------------------------ the loop
     def plan(self, inp: PlanningInput) -> PlanningResult:
         t_begin = self.clock()
-        wall = lambda: self.clock() - t_begin             # noqa: E731
+        wall = lambda: self.clock() - t_begin  # noqa: E731
         elapsed = wall if inp.budget_spent is None else inp.budget_spent
         if inp.bound_method not in TORQUE_BOUND_METHODS:
             raise ValueError(f"bound_method must be one of {sorted(TORQUE_BOUND_METHODS)}, got {inp.bound_method!r}")
@@ -586,7 +649,7 @@ class Algorithm1:
         n_max = len(order) if inp.max_candidates is None else min(len(order), int(inp.max_candidates))
         rtr = inp.return_to_rest
         candidates = [int(i) for i in order[:n_max]]
-        for scale in ((1.0,) if rtr.t_final is not None else rtr.duration_scales):
+        for scale in (1.0,) if rtr.t_final is not None else rtr.duration_scales:
             retry: list[int] = []
             if self._candidates(result, inp, candidates, cost, terms, scale, elapsed, budget, retry) or not retry:
                 break
@@ -597,8 +660,18 @@ class Algorithm1:
         _release_error_envelopes()
         return result
 
-    def _candidates(self, result: PlanningResult, inp: PlanningInput, candidates: list[int], cost, terms,
-                    return_scale: float, elapsed, budget: float, retry: list[int]) -> bool:
+    def _candidates(
+        self,
+        result: PlanningResult,
+        inp: PlanningInput,
+        candidates: list[int],
+        cost,
+        terms,
+        return_scale: float,
+        elapsed,
+        budget: float,
+        retry: list[int],
+    ) -> bool:
         """One pass of Algorithm 1's loop over ``candidates`` (database indices in eq. 41
         order) with phase 2 lasting ``return_scale`` x each motion's own return. Fills
         ``result``; True when the search is over (a motion certified, or the budget spent);
@@ -606,16 +679,30 @@ class Algorithm1:
         th, scale = float(inp.t_hit), float(return_scale)
 
         def unchecked(j: int) -> CandidateVerdict:
-            return CandidateVerdict(self.motions[j].name, int(j), float(cost[j]), tuple(float(v) for v in terms[j]),
-                                    (math.nan, math.nan), "not checked", return_scale=scale)
+            return CandidateVerdict(
+                self.motions[j].name,
+                int(j),
+                float(cost[j]),
+                tuple(float(v) for v in terms[j]),
+                (math.nan, math.nan),
+                "not checked",
+                return_scale=scale,
+            )
+
         for rank, i in enumerate(candidates):
             m = self.motions[i]
             verdict = unchecked(i)
             if elapsed() >= budget:
                 left = [self.motions[j].name for j in candidates[rank:]]
-                result.reasons.append(Reason(
-                    "compute_budget", f"compute budget of {budget * 1e3:.3f} ms spent after {elapsed() * 1e3:.3f} ms; "
-                    f"not checked: {', '.join(left)}", value=elapsed(), limit=budget))
+                result.reasons.append(
+                    Reason(
+                        "compute_budget",
+                        f"compute budget of {budget * 1e3:.3f} ms spent after {elapsed() * 1e3:.3f} ms; "
+                        f"not checked: {', '.join(left)}",
+                        value=elapsed(),
+                        limit=budget,
+                    )
+                )
                 result.tried.extend(unchecked(j) for j in candidates[rank:])
                 return True
             t_cand = self.clock()
@@ -625,18 +712,24 @@ class Algorithm1:
             if outcome is not None:
                 if elapsed() > budget:
                     verdict.verdict = "late"
-                    result.reasons.append(Reason(
-                        "compute_budget", f"{m.name} was certified after {elapsed() * 1e3:.3f} ms, beyond the "
-                        f"compute budget of {budget * 1e3:.3f} ms: not executed", motion_id=m.name,
-                        value=elapsed(), limit=budget))
+                    result.reasons.append(
+                        Reason(
+                            "compute_budget",
+                            f"{m.name} was certified after {elapsed() * 1e3:.3f} ms, beyond the "
+                            f"compute budget of {budget * 1e3:.3f} ms: not executed",
+                            motion_id=m.name,
+                            value=elapsed(),
+                            limit=budget,
+                        )
+                    )
                     return True
                 verdict.verdict = "feasible"
                 self._fill(result, m, outcome)
                 result.return_scale = scale
                 return True
             result.reasons.extend(verdict.reasons)
-            if verdict.verdict == "not checked":        # budget spent inside the candidate
-                result.tried.extend(unchecked(j) for j in candidates[rank + 1:])
+            if verdict.verdict == "not checked":  # budget spent inside the candidate
+                result.tried.extend(unchecked(j) for j in candidates[rank + 1 :])
                 return True
             if verdict.verdict == "infeasible" and _only_after(verdict.reasons, th):
                 retry.append(i)
@@ -660,21 +753,25 @@ class Algorithm1:
             return "compute budget must be >= 0"
         return None
 
-    def _retime(self, m: _Motion, inp: PlanningInput,
-                return_scale: float = 1.0) -> tuple[PiecewisePolynomial, OriginalBounds, tuple]:
+    def _retime(
+        self, m: _Motion, inp: PlanningInput, return_scale: float = 1.0
+    ) -> tuple[PiecewisePolynomial, OriginalBounds, tuple]:
         """x_o re-timed onto [motion_start, t_hit] and [t_hit, t_final] (module docstring);
         without a given t_final, phase 2 lasts ``return_scale`` x the motion's own return."""
         ts, th = inp.t_motion_start, float(inp.t_hit)
-        tf = (th + return_scale * (m.t_final - m.t_hit) if inp.return_to_rest.t_final is None
-              else float(inp.return_to_rest.t_final))
+        tf = (
+            th + return_scale * (m.t_final - m.t_hit)
+            if inp.return_to_rest.t_final is None
+            else float(inp.return_to_rest.t_final)
+        )
         g, k = m.grid, m.hit_index
-        b1 = ts + (g[:k + 1] / m.t_hit) * (th - ts)
+        b1 = ts + (g[: k + 1] / m.t_hit) * (th - ts)
         b2 = th + ((g[k:] - m.t_hit) / (m.t_final - m.t_hit)) * (tf - th)
         b1[0], b1[-1], b2[0], b2[-1] = ts, th, th, tf
         bp = np.concatenate((b1, b2[1:]))
         if np.any(np.diff(bp) <= 0):
             raise ValueError("re-timed grid is not increasing")
-        ratio = np.diff(g) / np.diff(bp)                     # s per piece
+        ratio = np.diff(g) / np.diff(bp)  # s per piece
         pp = PiecewisePolynomial(bp, m.trajectory.coeffs)
         r = ratio[:, None]
         b = m.bounds
@@ -692,7 +789,7 @@ class Algorithm1:
 
         # x_o and its derivatives at t0, t_hit (one-sided: pieces k - 1 and k) and t_final
         pieces = np.array([pp.piece_index(t0), k - 1, k, pp.piece_index(tf)])
-        o = np.stack(pp.derivatives([t0, th, th, tf], range(ORDER), piece=pieces), axis=1)    # (4, ORDER, 3)
+        o = np.stack(pp.derivatives([t0, th, th, tf], range(ORDER), piece=pieces), axis=1)  # (4, ORDER, 3)
         o0, oh_minus, oh_plus, of = o
         s0 = np.stack([inp.start_state.x, inp.start_state.xd])
         sh = np.stack([inp.hit_state.x, inp.hit_state.xd])
@@ -724,15 +821,16 @@ class Algorithm1:
         t = self.sample_times(t0, th, tf)
         x, xd, xdd = motion.derivatives(t, range(3))
         q = om.inverse_kinematics(self.params, x)
-        cols = lambda a: (a[:, 0], a[:, 1], a[:, 2])      # noqa: E731
+        cols = lambda a: (a[:, 0], a[:, 1], a[:, 2])  # noqa: E731
         with np.errstate(all="ignore"):
             qd, qdd = om.task_to_joint(self.params.link_lengths, cols(q), cols(xd), cols(xdd))
             qd, qdd = _stack(qd, -1), _stack(qdd, -1)
             tau = self.dyn.inverse_dynamics(q, qd, qdd)
         return TaskTrajectorySamples(t, x, xd, xdd), JointTrajectorySamples(t, q, qd, qdd, tau, self.dt)
 
-    def _try(self, m: _Motion, inp: PlanningInput, verdict: CandidateVerdict, elapsed, budget,
-             return_scale: float = 1.0):
+    def _try(
+        self, m: _Motion, inp: PlanningInput, verdict: CandidateVerdict, elapsed, budget, return_scale: float = 1.0
+    ):
         """Deform and check one motion; returns the certified pieces or None (verdict filled)."""
         pp, ob, scale = self._retime(m, inp, return_scale)
         verdict.time_scale = scale
@@ -741,10 +839,18 @@ class Algorithm1:
         for phase, s, (t0, t1) in zip((1, 2), scale, ((inp.t_motion_start, th), (th, tf))):
             if not lo <= s <= hi:
                 verdict.verdict = "infeasible"
-                verdict.reasons.append(Reason(
-                    "timing", f"phase {phase} would be re-timed by s = {s:.3f} (stored / requested duration), "
-                    f"outside [{lo}, {hi}]", motion_id=m.name, t_start=t0, t_end=t1, value=s,
-                    limit=hi if s > hi else lo))
+                verdict.reasons.append(
+                    Reason(
+                        "timing",
+                        f"phase {phase} would be re-timed by s = {s:.3f} (stored / requested duration), "
+                        f"outside [{lo}, {hi}]",
+                        motion_id=m.name,
+                        t_start=t0,
+                        t_end=t1,
+                        value=s,
+                        limit=hi if s > hi else lo,
+                    )
+                )
                 return None
         motion, size = self._deform(m, inp, pp, scale)
         verdict.deformation_size = size
@@ -773,8 +879,21 @@ class Algorithm1:
         ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget, loop_error=loop_error)
         return (motion, task, joints, kin, tb, loop_error) if ok else None
 
-    def _certify(self, m, inp, motion, ob, extra, refine, verdict, elapsed, budget, tau_limit=None,
-                 max_intervals=None, loop_error: LoopError | None = None):
+    def _certify(
+        self,
+        m,
+        inp,
+        motion,
+        ob,
+        extra,
+        refine,
+        verdict,
+        elapsed,
+        budget,
+        tau_limit=None,
+        max_intervals=None,
+        loop_error: LoopError | None = None,
+    ):
         """Kinematic and torque bounds, splitting failing intervals (module docstring), the
         torque bounds against ``tau_limit`` (default tau_nom). Returns (certified, last
         KinematicBounds, last TorqueBounds); fills the verdict."""
@@ -783,10 +902,16 @@ class Algorithm1:
         for level in range(self.max_refinements + 1):
             if elapsed() >= budget:
                 verdict.verdict = "not checked"
-                verdict.reasons.append(Reason(
-                    "compute_budget", f"compute budget of {budget * 1e3:.3f} ms spent while certifying "
-                    f"(refinement level {level}, {verdict.n_intervals} intervals)", motion_id=m.name,
-                    value=elapsed(), limit=budget))
+                verdict.reasons.append(
+                    Reason(
+                        "compute_budget",
+                        f"compute budget of {budget * 1e3:.3f} ms spent while certifying "
+                        f"(refinement level {level}, {verdict.n_intervals} intervals)",
+                        motion_id=m.name,
+                        value=elapsed(),
+                        limit=budget,
+                    )
+                )
                 return False, kin, tb
             # the precomputed eq. 19 bounds hold for whole original intervals; on a finer grid
             # the original pieces are restricted to the sub-intervals
@@ -799,11 +924,13 @@ class Algorithm1:
                 return True, kin, tb
             t = kin.grid.times
             idx = np.flatnonzero(bad)
-            hopeless = not tb.certified and level >= 1    # finer intervals did not rescue the certificate
-            if (level == self.max_refinements or hopeless
-                    or t.size - 1 + idx.size * (self.split - 1) > max_intervals):
-                why = (f"after {level} refinement(s)" if level == self.max_refinements or hopeless
-                       else f"refining further would exceed {max_intervals} intervals")
+            hopeless = not tb.certified and level >= 1  # finer intervals did not rescue the certificate
+            if level == self.max_refinements or hopeless or t.size - 1 + idx.size * (self.split - 1) > max_intervals:
+                why = (
+                    f"after {level} refinement(s)"
+                    if level == self.max_refinements or hopeless
+                    else f"refining further would exceed {max_intervals} intervals"
+                )
                 for r in reasons:
                     r.message += f" (bound, {why}; the 1 ms samples are within the limits)"
                 verdict.verdict = "infeasible"
@@ -818,11 +945,22 @@ class Algorithm1:
         if self.sampled_loop is None:
             return None
         e0, ed0, qdd_before = (None, None, None) if initial is None else initial
-        return sampled_loop_error(joints.t, joints.q, joints.qd, joints.qdd, self.gains, self.dyn, self.sampled_loop,
-                                  t_hit=t_hit, initial=None if initial is None else (e0, ed0), qdd_before=qdd_before)
+        return sampled_loop_error(
+            joints.t,
+            joints.q,
+            joints.qd,
+            joints.qdd,
+            self.gains,
+            self.dyn,
+            self.sampled_loop,
+            t_hit=t_hit,
+            initial=None if initial is None else (e0, ed0),
+            qdd_before=qdd_before,
+        )
 
-    def _torque_bounds(self, kin: KinematicBounds, inp: PlanningInput,
-                       loop_error: LoopError | None = None) -> TorqueBounds:
+    def _torque_bounds(
+        self, kin: KinematicBounds, inp: PlanningInput, loop_error: LoopError | None = None
+    ) -> TorqueBounds:
         dist = inp.disturbance
         c = inp.hit_contact
         if c is not None:
@@ -830,8 +968,12 @@ class Algorithm1:
                 raise ValueError("give the contact either as disturbance.contact or as hit_contact, not both")
             center, radius = contact_torque_from_force(kin, self.arm.l, c.force_lo, c.force_hi, c.angle_margin)
             th = float(inp.t_hit)
-            dist = Disturbance(dist.tau_dist, ContactDisturbance(th - c.before, th + c.after, center, radius),
-                               dist.delta_m, dist.initial_error)
+            dist = Disturbance(
+                dist.tau_dist,
+                ContactDisturbance(th - c.before, th + c.after, center, radius),
+                dist.delta_m,
+                dist.initial_error,
+            )
         loop = None if loop_error is None else loop_error.on_grid(kin.grid.times)
         return TORQUE_BOUND_METHODS[inp.bound_method](kin, self.dyn, self.gains, dist, loop=loop)
 
@@ -848,28 +990,48 @@ class Algorithm1:
                     continue
                 w = ii[np.argmax(excess_tj[ii, j])]
                 k = int(grid.interval_of(t[w]))
-                out.append(Reason(bound, f"{what} of joint {j + 1} = {value_tj[w, j]:.3f} {unit} beyond "
-                                  f"{limit_tj[w, j]:.3f} at t = {t[w]:.3f} s (sampled; violated on "
-                                  f"[{t[ii[0]]:.3f}, {t[ii[-1]]:.3f}] s, interval {k})", motion_id=name,
-                                  interval=k, t_start=float(grid.times[k]), t_end=float(grid.times[k + 1]),
-                                  joint=j + 1, value=float(value_tj[w, j]), limit=float(limit_tj[w, j]),
-                                  sampled=True))
+                out.append(
+                    Reason(
+                        bound,
+                        f"{what} of joint {j + 1} = {value_tj[w, j]:.3f} {unit} beyond "
+                        f"{limit_tj[w, j]:.3f} at t = {t[w]:.3f} s (sampled; violated on "
+                        f"[{t[ii[0]]:.3f}, {t[ii[-1]]:.3f}] s, interval {k})",
+                        motion_id=name,
+                        interval=k,
+                        t_start=float(grid.times[k]),
+                        t_end=float(grid.times[k + 1]),
+                        joint=j + 1,
+                        value=float(value_tj[w, j]),
+                        limit=float(limit_tj[w, j]),
+                        sampled=True,
+                    )
+                )
 
         bad_reach = ~np.all(np.isfinite(js.q), axis=1) | ~np.all(np.isfinite(js.tau), axis=1)
         if bad_reach.any():
             ii = np.flatnonzero(bad_reach)
             k = int(grid.interval_of(t[ii[0]]))
-            out.append(Reason("reach", f"the deformed motion leaves the workspace of the elbow branch (or is "
-                              f"singular) on [{t[ii[0]]:.3f}, {t[ii[-1]]:.3f}] s (sampled; first in interval {k})",
-                              motion_id=name, interval=k, t_start=float(grid.times[k]),
-                              t_end=float(grid.times[k + 1]), sampled=True))
+            out.append(
+                Reason(
+                    "reach",
+                    f"the deformed motion leaves the workspace of the elbow branch (or is "
+                    f"singular) on [{t[ii[0]]:.3f}, {t[ii[-1]]:.3f}] s (sampled; first in interval {k})",
+                    motion_id=name,
+                    interval=k,
+                    t_start=float(grid.times[k]),
+                    t_end=float(grid.times[k + 1]),
+                    sampled=True,
+                )
+            )
             return out
         pos = self.limits.position
         q = js.q
         up, down = q - pos[:, 1], pos[:, 0] - q
         add("joint_position", np.maximum(up, down), q, np.where(up >= down, pos[:, 1], pos[:, 0]), "rad", "angle")
-        for bound, v, lim, unit in (("joint_velocity", js.qd, self.limits.velocity, "rad/s"),
-                                    ("joint_acceleration", js.qdd, self.limits.acceleration, "rad/s^2")):
+        for bound, v, lim, unit in (
+            ("joint_velocity", js.qd, self.limits.velocity, "rad/s"),
+            ("joint_acceleration", js.qdd, self.limits.acceleration, "rad/s^2"),
+        ):
             if lim is not None:
                 a = np.abs(v)
                 add(bound, a - lim, a, np.broadcast_to(lim, a.shape), unit, "|" + bound.split("_")[1] + "|")
@@ -877,8 +1039,9 @@ class Algorithm1:
         add("torque", a - self.tau_nom, a, np.full(a.shape, self.tau_nom), "Nm", "|tau|")
         return out
 
-    def _bound_violations(self, name: str, kin: KinematicBounds, tb: TorqueBounds,
-                          tau_limit: float | None = None) -> tuple[np.ndarray, list]:
+    def _bound_violations(
+        self, name: str, kin: KinematicBounds, tb: TorqueBounds, tau_limit: float | None = None
+    ) -> tuple[np.ndarray, list]:
         """Per interval: does any bound exceed its limit (torque: ``tau_limit``, default
         tau_nom); reasons: the worst interval per bound and joint."""
         tau_lim = self.tau_nom if tau_limit is None else float(tau_limit)
@@ -896,28 +1059,55 @@ class Algorithm1:
                     continue
                 ii = np.flatnonzero(mk)
                 w = int(ii[np.argmax(excess_kj[ii, j])])
-                reasons.append(Reason(bound, f"{what} bound of joint {j + 1} = {value_kj[w, j]:.3f} {unit} > "
-                                      f"{limit_kj[w, j]:.3f} on interval {w} [{times[w]:.4f}, {times[w + 1]:.4f}] s "
-                                      f"({ii.size} of {k} intervals)", motion_id=name, interval=w,
-                                      t_start=float(times[w]), t_end=float(times[w + 1]), joint=j + 1,
-                                      value=float(value_kj[w, j]), limit=float(limit_kj[w, j])))
+                reasons.append(
+                    Reason(
+                        bound,
+                        f"{what} bound of joint {j + 1} = {value_kj[w, j]:.3f} {unit} > "
+                        f"{limit_kj[w, j]:.3f} on interval {w} [{times[w]:.4f}, {times[w + 1]:.4f}] s "
+                        f"({ii.size} of {k} intervals)",
+                        motion_id=name,
+                        interval=w,
+                        t_start=float(times[w]),
+                        t_end=float(times[w + 1]),
+                        joint=j + 1,
+                        value=float(value_kj[w, j]),
+                        limit=float(limit_kj[w, j]),
+                    )
+                )
 
         if not valid.all():
             ii = np.flatnonzero(~valid)
-            reasons.append(Reason("reach", f"interval inverse kinematics / J^-1 undefined (out of reach or "
-                                  f"singular) on {ii.size} of {k} intervals, first {ii[0]} "
-                                  f"[{times[ii[0]]:.4f}, {times[ii[0] + 1]:.4f}] s", motion_id=name,
-                                  interval=int(ii[0]), t_start=float(times[ii[0]]), t_end=float(times[ii[0] + 1])))
+            reasons.append(
+                Reason(
+                    "reach",
+                    f"interval inverse kinematics / J^-1 undefined (out of reach or "
+                    f"singular) on {ii.size} of {k} intervals, first {ii[0]} "
+                    f"[{times[ii[0]]:.4f}, {times[ii[0] + 1]:.4f}] s",
+                    motion_id=name,
+                    interval=int(ii[0]),
+                    t_start=float(times[ii[0]]),
+                    t_end=float(times[ii[0] + 1]),
+                )
+            )
         with np.errstate(invalid="ignore"):
             pos = self.limits.position
             q = kin.q
             up, down = q.hi - pos[:, 1], pos[:, 0] - q.lo
             m = ((up > 0) | (down > 0)) & valid[:, None]
-            worst("joint_position", m, np.maximum(up, down), np.where(up >= down, q.hi, q.lo),
-                  np.where(up >= down, pos[:, 1], pos[:, 0]), "rad", "angle")
+            worst(
+                "joint_position",
+                m,
+                np.maximum(up, down),
+                np.where(up >= down, q.hi, q.lo),
+                np.where(up >= down, pos[:, 1], pos[:, 0]),
+                "rad",
+                "angle",
+            )
             bad |= m.any(axis=1)
-            for bound, iv, lim, unit in (("joint_velocity", kin.qd, self.limits.velocity, "rad/s"),
-                                         ("joint_acceleration", kin.qdd, self.limits.acceleration, "rad/s^2")):
+            for bound, iv, lim, unit in (
+                ("joint_velocity", kin.qd, self.limits.velocity, "rad/s"),
+                ("joint_acceleration", kin.qdd, self.limits.acceleration, "rad/s^2"),
+            ):
                 if lim is None:
                     continue
                 mag = iv.mag
@@ -925,9 +1115,14 @@ class Algorithm1:
                 worst(bound, m, mag - lim, mag, lim, unit, "|" + bound.split("_")[1] + "|")
                 bad |= m.any(axis=1)
             if not tb.certified:
-                reasons.append(Reason("tracking_certificate", "the tracking-error bounds could not be certified "
-                                      "(disturbance too large for the gains / mass-matrix enclosure)",
-                                      motion_id=name))
+                reasons.append(
+                    Reason(
+                        "tracking_certificate",
+                        "the tracking-error bounds could not be certified "
+                        "(disturbance too large for the gains / mass-matrix enclosure)",
+                        motion_id=name,
+                    )
+                )
                 bad |= True
             else:
                 mag = tb.tau_abs_max
@@ -948,6 +1143,21 @@ class Algorithm1:
         result.reasons = []
 
 
-__all__ = ["Algorithm1", "CandidateVerdict", "ContactDisturbance", "DeformedMotion", "Disturbance", "HitContact",
-           "JointLimits", "JointTrajectorySamples", "PDGains", "PlanningInput", "PlanningResult", "Reason",
-           "ReturnToRest", "SelectionWeights", "TaskState", "TaskTrajectorySamples"]
+__all__ = [
+    "Algorithm1",
+    "CandidateVerdict",
+    "ContactDisturbance",
+    "DeformedMotion",
+    "Disturbance",
+    "HitContact",
+    "JointLimits",
+    "JointTrajectorySamples",
+    "PDGains",
+    "PlanningInput",
+    "PlanningResult",
+    "Reason",
+    "ReturnToRest",
+    "SelectionWeights",
+    "TaskState",
+    "TaskTrajectorySamples",
+]

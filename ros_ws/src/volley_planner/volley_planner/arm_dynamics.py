@@ -37,6 +37,7 @@ The interval extensions evaluate the same expressions in outward-rounded interva
 arithmetic; the trigonometric factors get their exact ranges (``intervals.cos``), so the
 only overestimation is the dependency between the factors of one expression.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -51,6 +52,7 @@ from .intervals import Interval
 @dataclass(frozen=True)
 class ArmDynamics:
     """Rigid-body model of the planar 3R arm (see the module docstring for the formulae)."""
+
     link_lengths: np.ndarray
     link_masses: np.ndarray
     link_com: np.ndarray
@@ -61,8 +63,15 @@ class ArmDynamics:
     gravity: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self):
-        for name in ("link_lengths", "link_masses", "link_com", "link_izz", "armature",
-                     "viscous_friction", "coulomb_friction"):
+        for name in (
+            "link_lengths",
+            "link_masses",
+            "link_com",
+            "link_izz",
+            "armature",
+            "viscous_friction",
+            "coulomb_friction",
+        ):
             v = np.asarray(getattr(self, name), float).reshape(-1)
             if v.shape != (3,):
                 raise ValueError(f"{name} must have 3 entries, got {v.shape}")
@@ -72,16 +81,31 @@ class ArmDynamics:
             raise ValueError("gravity must be the in-plane vector (g_x, g_y)")
         object.__setattr__(self, "gravity", g)
         l, m, r, i = self.link_lengths, self.link_masses, self.link_com, self.link_izz
-        object.__setattr__(self, "alpha", np.array([
-            i[0] + m[0] * r[0] ** 2 + (m[1] + m[2]) * l[0] ** 2,
-            i[1] + m[1] * r[1] ** 2 + m[2] * l[1] ** 2,
-            i[2] + m[2] * r[2] ** 2]))
-        object.__setattr__(self, "beta", np.array([
-            (m[1] * r[1] + m[2] * l[1]) * l[0],     # beta12: cos q2
-            m[2] * r[2] * l[1],                     # beta23: cos q3
-            m[2] * r[2] * l[0]]))                   # beta13: cos(q2 + q3)
-        object.__setattr__(self, "gamma", np.array([
-            m[0] * r[0] + (m[1] + m[2]) * l[0], m[1] * r[1] + m[2] * l[1], m[2] * r[2]]))
+        object.__setattr__(
+            self,
+            "alpha",
+            np.array(
+                [
+                    i[0] + m[0] * r[0] ** 2 + (m[1] + m[2]) * l[0] ** 2,
+                    i[1] + m[1] * r[1] ** 2 + m[2] * l[1] ** 2,
+                    i[2] + m[2] * r[2] ** 2,
+                ]
+            ),
+        )
+        object.__setattr__(
+            self,
+            "beta",
+            np.array(
+                [
+                    (m[1] * r[1] + m[2] * l[1]) * l[0],  # beta12: cos q2
+                    m[2] * r[2] * l[1],  # beta23: cos q3
+                    m[2] * r[2] * l[0],
+                ]
+            ),
+        )  # beta13: cos(q2 + q3)
+        object.__setattr__(
+            self, "gamma", np.array([m[0] * r[0] + (m[1] + m[2]) * l[0], m[1] * r[1] + m[2] * l[1], m[2] * r[2]])
+        )
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -91,19 +115,30 @@ class ArmDynamics:
         a = cell.params["arm"]
         t = cell.params["table"]
         g_plane = float(t["gravity"]) * np.sin(np.radians(float(t["tilt_deg"])))
-        return cls(link_lengths=a["link_lengths"], link_masses=a["link_masses"],
-                   link_com=a["link_com"], link_izz=a["link_izz"],
-                   armature=a.get("armature", [0, 0, 0]),
-                   viscous_friction=a.get("viscous_friction", [0, 0, 0]),
-                   coulomb_friction=a.get("coulomb_friction", [0, 0, 0]),
-                   gravity=[g_plane, 0.0])
+        return cls(
+            link_lengths=a["link_lengths"],
+            link_masses=a["link_masses"],
+            link_com=a["link_com"],
+            link_izz=a["link_izz"],
+            armature=a.get("armature", [0, 0, 0]),
+            viscous_friction=a.get("viscous_friction", [0, 0, 0]),
+            coulomb_friction=a.get("coulomb_friction", [0, 0, 0]),
+            gravity=[g_plane, 0.0],
+        )
 
     def scaled(self, mass_scale: float) -> "ArmDynamics":
         """Every link mass and inertia scaled (the model-mismatch experiments of eq. 28;
         armature and friction unchanged, like ``build_arm_model(mass_scale=...)``)."""
-        return ArmDynamics(self.link_lengths, self.link_masses * mass_scale, self.link_com,
-                           self.link_izz * mass_scale, self.armature, self.viscous_friction,
-                           self.coulomb_friction, self.gravity)
+        return ArmDynamics(
+            self.link_lengths,
+            self.link_masses * mass_scale,
+            self.link_com,
+            self.link_izz * mass_scale,
+            self.armature,
+            self.viscous_friction,
+            self.coulomb_friction,
+            self.gravity,
+        )
 
     @cached_property
     def typical_inverse_mass(self) -> tuple[float, np.ndarray]:
@@ -130,8 +165,9 @@ class ArmDynamics:
         m13 = a3 + b23 * c3 + b13 * c23
         m12 = a2 + a3 + b12 * c2 + 2 * b23 * c3 + b13 * c23
         m11 = a1 + a2 + a3 + 2 * b12 * c2 + 2 * b23 * c3 + 2 * b13 * c23 + ar[0]
-        return ia._stack([ia._stack([m11, m12, m13], -1), ia._stack([m12, m22, m23], -1),
-                          ia._stack([m13, m23, m33], -1)], -2)
+        return ia._stack(
+            [ia._stack([m11, m12, m13], -1), ia._stack([m12, m22, m23], -1), ia._stack([m13, m23, m33], -1)], -2
+        )
 
     def coriolis(self, q, qd) -> np.ndarray:
         """C(q, qd) qd, ``(..., 3)``."""
@@ -177,31 +213,33 @@ class ArmDynamics:
 
     # ------------------------------------------------------------------ interval extensions
     # M entries (m11, m12, m13, m22, m23, m33) = const + L @ (beta12 c2, beta23 c3, beta13 c23)
-    _M_LIN = ia.LinearMap([[2.0, 2.0, 2.0], [1.0, 2.0, 1.0], [0.0, 1.0, 1.0],
-                           [0.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    _M_LIN = ia.LinearMap(
+        [[2.0, 2.0, 2.0], [1.0, 2.0, 1.0], [0.0, 1.0, 1.0], [0.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]]
+    )
     _M_FULL = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
     # (C qd) = _C_LIN @ (S12 A, S23 B, S13 C, (S12 + S13) w1^2, S13 w1^2, S23 w2^2) with
     # A = qd2 (w1 + w2), B = qd3 (w2 + w3), C = (qd2 + qd3)(w1 + w3), S12 = beta12 s2, ...
-    _C_LIN = ia.LinearMap([[-1.0, -1.0, -1.0, 0.0, 0.0, 0.0],
-                           [0.0, -1.0, 0.0, 1.0, 0.0, 0.0],
-                           [0.0, 0.0, 0.0, 0.0, 1.0, 1.0]])
-    _QD_LEFT = ia.LinearMap([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 1.0]])   # qd2, qd3, qd2+qd3
-    _W_RIGHT = ia.LinearMap([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [1.0, 0.0, 1.0]])   # w1+w2, w2+w3, w1+w3
-    _G_CUM = ia.LinearMap(np.triu(np.ones((3, 3))))                               # G_i = sum_{k>=i} p_k
-    _CUM = ia.LinearMap(np.tril(np.ones((3, 3))))                                 # absolute angles
+    _C_LIN = ia.LinearMap(
+        [[-1.0, -1.0, -1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 1.0, 1.0]]
+    )
+    _QD_LEFT = ia.LinearMap([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 1.0]])  # qd2, qd3, qd2+qd3
+    _W_RIGHT = ia.LinearMap([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [1.0, 0.0, 1.0]])  # w1+w2, w2+w3, w1+w3
+    _G_CUM = ia.LinearMap(np.triu(np.ones((3, 3))))  # G_i = sum_{k>=i} p_k
+    _CUM = ia.LinearMap(np.tril(np.ones((3, 3))))  # absolute angles
 
     def _m_entries(self, c: Interval) -> Interval:
         a1, a2, a3 = self.alpha
         ar = self.armature
         const = np.array([a1 + a2 + a3 + ar[0], a2 + a3, a3, a2 + a3 + ar[1], a3, a3 + ar[2]])
-        return self._M_LIN(c * self.beta) + const       # (..., 6)
+        return self._M_LIN(c * self.beta) + const  # (..., 6)
 
     @staticmethod
     def _relative_angles(q: Interval) -> Interval:
         """(q2, q3, q2 + q3), ``(..., 3)``."""
         q23 = q[..., 1] + q[..., 2]
-        return ia._new(ia._stack([q.lo[..., 1], q.lo[..., 2], q23.lo], -1),
-                       ia._stack([q.hi[..., 1], q.hi[..., 2], q23.hi], -1))
+        return ia._new(
+            ia._stack([q.lo[..., 1], q.lo[..., 2], q23.lo], -1), ia._stack([q.hi[..., 1], q.hi[..., 2], q23.hi], -1)
+        )
 
     def mass_matrix_interval(self, q: Interval) -> Interval:
         """[M]([q]) ``(..., 3, 3)``: M's entries with the exact ranges of c2, c3, c23."""
@@ -221,7 +259,7 @@ class ArmDynamics:
         return th if theta is None else th.intersect(theta)
 
     def _coriolis_from(self, s_rel: Interval, qd: Interval, w: Interval) -> Interval:
-        sn = s_rel * self.beta                                            # S12, S23, S13
+        sn = s_rel * self.beta  # S12, S23, S13
         f1 = self._S_SEL(sn)
         abc = self._QD_LEFT(qd) * self._W_RIGHT(w)
         wsq = w[..., [0, 0, 1]].sqr()
@@ -255,8 +293,14 @@ class ArmDynamics:
             f = f + Interval(np.sign(qd.lo), np.sign(qd.hi)) * self.coulomb_friction
         return f
 
-    def nonlinear_interval(self, q: Interval, qd: Interval, omega: Interval | None = None,
-                           theta: Interval | None = None, friction: bool = True) -> Interval:
+    def nonlinear_interval(
+        self,
+        q: Interval,
+        qd: Interval,
+        omega: Interval | None = None,
+        theta: Interval | None = None,
+        friction: bool = True,
+    ) -> Interval:
         """[N]([q], [qd]) = [C qd] + [G] + [F] (eq. 21). ``omega``, ``theta``: enclosures of
         the absolute link velocities/angles used instead of the ones implied by ``qd``, ``q``
         (pass them when they are tighter, e.g. from :class:`KinematicBounds`)."""

@@ -29,6 +29,7 @@ re-parametrisation) ``gamma_n * (|P| |T| |c_pow|)`` is added, after which all di
 subdivisions and scalings are done in outward-rounded interval arithmetic
 (:mod:`volley_planner.intervals`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -85,7 +86,7 @@ def _restriction_pattern(degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     ``0..l``, ``C(n, m)`` as ``[m, n]``, the index ``max(n - m, 0)`` and the mask ``n >= m``."""
     l = int(degree)
     pw = np.arange(l + 1)
-    nm = pw[None, :] - pw[:, None]         # [m, n] -> n - m
+    nm = pw[None, :] - pw[:, None]  # [m, n] -> n - m
     out = pw, _binomials(l).T[None], np.clip(nm, 0, l), nm >= 0
     for v in out:
         v.setflags(write=False)
@@ -97,7 +98,7 @@ def _restriction_matrix(degree, s0, s1) -> np.ndarray:
     pw, binom, idx, mask = _restriction_pattern(int(degree))
     s0 = np.asarray(s0, float)
     h = np.asarray(s1, float) - s0
-    s0p = s0[..., None] ** pw              # (K, l+1)
+    s0p = s0[..., None] ** pw  # (K, l+1)
     hp = h[..., None] ** pw
     t = binom * s0p[..., idx] * hp[..., :, None]
     return np.where(mask, t, 0.0)
@@ -147,8 +148,7 @@ def subdivide_control_points(ctrl: Interval, levels: int) -> Interval:
 
 
 # ---------------------------------------------------------------------- bounds
-def control_point_enclosure(coeffs, s0=None, s1=None, input_rel_err: float = 0.0,
-                            restriction=None) -> Interval:
+def control_point_enclosure(coeffs, s0=None, s1=None, input_rel_err: float = 0.0, restriction=None) -> Interval:
     """Interval control points ``(K, l+1, d)`` of the pieces ``coeffs (K, l+1, d)``,
     optionally restricted to ``[s0, s1]`` of each piece, including the floating-point error
     of the conversion (and a relative error ``input_rel_err`` of the coefficients themselves).
@@ -161,7 +161,7 @@ def control_point_enclosure(coeffs, s0=None, s1=None, input_rel_err: float = 0.0
         absum = np.einsum("km,...md->...kd", p, np.abs(a))
         g = _gamma(2 * (l + 2))
     else:
-        t = _restriction_matrix(l, s0, s1) if restriction is None else restriction[..., :l + 1, :l + 1]
+        t = _restriction_matrix(l, s0, s1) if restriction is None else restriction[..., : l + 1, : l + 1]
         pt = p @ t
         ctrl = pt @ a
         absum = pt @ np.abs(a)
@@ -186,8 +186,9 @@ def power_derivative(coeffs, order: int) -> np.ndarray:
     return a[..., order:, :] * f[:, None]
 
 
-def bernstein_bounds(coeffs, duration, orders=(0, 1, 2), subdivisions: int = 0,
-                     s0=None, s1=None) -> tuple[Interval, ...]:
+def bernstein_bounds(
+    coeffs, duration, orders=(0, 1, 2), subdivisions: int = 0, s0=None, s1=None
+) -> tuple[Interval, ...]:
     """Per-piece bounds (eq. 25) of the time derivatives ``orders`` of polynomial pieces.
 
     ``coeffs (K, l+1, d)``: normalised power coefficients; ``duration (K,)``: the real time
@@ -213,7 +214,7 @@ def bernstein_bounds(coeffs, duration, orders=(0, 1, 2), subdivisions: int = 0,
             # those (rather than the curve) keeps the rounding margins from being amplified
             c = ctrl if r == 0 else derivative_control_points(ctrl, r, dur)
             if subdivisions:
-                c = subdivide_control_points(c, subdivisions)     # (K, P, l+1-r, d)
+                c = subdivide_control_points(c, subdivisions)  # (K, P, l+1-r, d)
                 lo, hi = c.lo.min(axis=(-3, -2)), c.hi.max(axis=(-3, -2))
             else:
                 lo, hi = c.lo.min(axis=-2), c.hi.max(axis=-2)
@@ -229,7 +230,7 @@ def bernstein_bounds(coeffs, duration, orders=(0, 1, 2), subdivisions: int = 0,
     for r in orders:
         ar = power_derivative(a, r)
         if r:
-            ar = ar * (inv_h ** r)[:, None, None]
+            ar = ar * (inv_h**r)[:, None, None]
         ctrl = control_point_enclosure(ar, s0, s1, input_rel_err=_gamma(2 * r + 2), restriction=t)
         if subdivisions:
             ctrl = subdivide_control_points(ctrl, subdivisions)
@@ -261,7 +262,7 @@ def _stacked_orders(degree: int, orders: tuple) -> tuple[np.ndarray, np.ndarray,
         mask[i, :n] = 0.0
         kk = np.arange(r, l + 1)
         f = np.ones(n)
-        for j in range(r):                                   # the factors of power_derivative
+        for j in range(r):  # the factors of power_derivative
             f = f * (kk - j)
         deriv[i, np.arange(n), kk] = f
     for v in (pad, coef, mask, deriv):
@@ -279,18 +280,18 @@ def _restricted_bounds(a, l, t, inv_h, orders) -> tuple[Interval, ...]:
     rounded outwards (instead of every control point)."""
     k = a.shape[0]
     pad, coef, mask, deriv = _stacked_orders(l, orders)
-    scale = np.empty((k, len(orders), 1, 1))                 # (1 / h)^r as power_derivative's
-    for i, r in enumerate(orders):                           # callers compute it
-        scale[:, i, 0, 0] = 1.0 if r == 0 else inv_h if r == 1 else inv_h ** r
-    ar = (deriv @ a[:, None]) * scale                        # (K, R, l+1, d), zero-padded
-    pt = pad @ t[:, None]                                    # (K, R, l+1, l+1)
+    scale = np.empty((k, len(orders), 1, 1))  # (1 / h)^r as power_derivative's
+    for i, r in enumerate(orders):  # callers compute it
+        scale[:, i, 0, 0] = 1.0 if r == 0 else inv_h if r == 1 else inv_h**r
+    ar = (deriv @ a[:, None]) * scale  # (K, R, l+1, d), zero-padded
+    pt = pad @ t[:, None]  # (K, R, l+1, l+1)
     ctrl = pt @ ar
     err = _up(coef * (pt @ np.abs(ar)))
-    clo = ctrl - err + mask                                  # (exact: + 0 or + inf)
+    clo = ctrl - err + mask  # (exact: + 0 or + inf)
     chi = ctrl + err - mask
-    lo, hi = clo[:, :, 0], chi[:, :, 0]                      # (K, R, d); a loop over the
-    for j in range(1, l + 1):                                # l+1 points beats a reduction
-        lo = np.minimum(lo, clo[:, :, j])                    # along a short middle axis
+    lo, hi = clo[:, :, 0], chi[:, :, 0]  # (K, R, d); a loop over the
+    for j in range(1, l + 1):  # l+1 points beats a reduction
+        lo = np.minimum(lo, clo[:, :, j])  # along a short middle axis
         hi = np.maximum(hi, chi[:, :, j])
     # round the hull's ends outwards, not every control point: round-to-nearest is
     # monotone, so each exact c_j - e_j is >= (the rounded minimum) - ulp/2 >= _down(it)
@@ -329,6 +330,7 @@ class PiecewisePolynomial:
     ``breakpoints (K+1,)`` increasing; ``coeffs (K, l+1, d)``. The same arrays that the
     deformation produces for its spline part x_s; also used for the original motion x_o.
     """
+
     breakpoints: np.ndarray
     coeffs: np.ndarray
 
@@ -337,8 +339,7 @@ class PiecewisePolynomial:
         self.coeffs = np.asarray(self.coeffs, float)
         if self.coeffs.ndim == 2:
             self.coeffs = self.coeffs[:, :, None]
-        if (self.breakpoints.ndim != 1 or self.coeffs.ndim != 3
-                or self.coeffs.shape[0] != self.breakpoints.size - 1):
+        if self.breakpoints.ndim != 1 or self.coeffs.ndim != 3 or self.coeffs.shape[0] != self.breakpoints.size - 1:
             raise ValueError("need breakpoints (K+1,) and coeffs (K, degree+1, d)")
         if np.any(np.diff(self.breakpoints) <= 0):
             raise ValueError("breakpoints must be strictly increasing")
@@ -382,7 +383,7 @@ class PiecewisePolynomial:
         c0 = self.coeffs
         n_c = c0.shape[1]
         n_r, d = len(orders), c0.shape[2]
-        dc = np.zeros((c0.shape[0], n_c, n_r, d))            # (K, l+1, R, d)
+        dc = np.zeros((c0.shape[0], n_c, n_r, d))  # (K, l+1, R, d)
         hp = np.empty((t.size, n_r, 1))
         for i, r in enumerate(orders):
             c = c0
@@ -391,9 +392,9 @@ class PiecewisePolynomial:
                     c = np.zeros_like(c)
                     break
                 c = c[:, 1:, :] * np.arange(1, c.shape[1])[None, :, None]
-            dc[:, :c.shape[1], i] = c
-            hp[:, i, 0] = 1.0 if r == 0 else h if r == 1 else h ** r
-        c = dc.reshape(c0.shape[0], n_c, n_r * d).take(j, axis=0)   # (n, l+1, R d)
+            dc[:, : c.shape[1], i] = c
+            hp[:, i, 0] = 1.0 if r == 0 else h if r == 1 else h**r
+        c = dc.reshape(c0.shape[0], n_c, n_r * d).take(j, axis=0)  # (n, l+1, R d)
         out = c[:, -1].copy()
         sc = s[:, None]
         for k in range(n_c - 2, -1, -1):
@@ -449,10 +450,17 @@ class PiecewisePolynomial:
             if a.shape[0] != t.size:
                 a = a.T
             a0, a1 = a[:-1] * h * h, a[1:] * h * h
-            c = np.stack([x0, v0, 0.5 * a0,
-                          10 * (x1 - x0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1,
-                          -15 * (x1 - x0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1,
-                          6 * (x1 - x0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1], axis=1)
+            c = np.stack(
+                [
+                    x0,
+                    v0,
+                    0.5 * a0,
+                    10 * (x1 - x0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1,
+                    -15 * (x1 - x0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1,
+                    6 * (x1 - x0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1,
+                ],
+                axis=1,
+            )
         return cls(t, c)
 
     @classmethod
@@ -465,6 +473,6 @@ class PiecewisePolynomial:
         x = np.asarray(pp.x, float)
         h = np.diff(x)
         l = c.shape[0] - 1
-        asc = c[::-1].transpose(1, 0, 2)                 # (K, l+1, d) ascending in (t - x_j)
+        asc = c[::-1].transpose(1, 0, 2)  # (K, l+1, d) ascending in (t - x_j)
         scale = h[:, None] ** np.arange(l + 1)[None, :]
         return cls(x, asc * scale[:, :, None])

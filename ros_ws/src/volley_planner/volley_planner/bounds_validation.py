@@ -6,6 +6,7 @@ Used by the soundness tests, ``bench/bounds.py`` and ``bench/torque_bound_figure
 bounds of :mod:`kinematic_bounds` / :mod:`torque_bounds` must contain everything computed
 here, and tightness is reported against it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -27,6 +28,7 @@ PAPER_T_HIT = 0.375
 class ExampleMotion:
     """Original motion x_o (piecewise cubic on its own grid), the spline part x_s of a
     deformation to a new hit state, and the equitemporal deformation grid."""
+
     original: PiecewisePolynomial
     spline: PiecewisePolynomial
     deformation_grid: np.ndarray
@@ -41,21 +43,28 @@ class ExampleMotion:
 def two_phase_hermite(rest, hit, hit_velocity, t_hit, t_final) -> PiecewisePolynomial:
     """Cubic Hermite rest -> hit (with velocity) at ``t_hit`` -> rest at ``t_final``."""
     z = np.zeros(3)
-    return PiecewisePolynomial.hermite([0.0, t_hit, t_final], [rest, hit, rest],
-                                       [z, np.asarray(hit_velocity, float), z])
+    return PiecewisePolynomial.hermite(
+        [0.0, t_hit, t_final], [rest, hit, rest], [z, np.asarray(hit_velocity, float), z]
+    )
 
 
-def paper_like_motion(t_hit: float = PAPER_T_HIT, t_final: float = 1.0,
-                      new_hit=(1.05, 0.55, 0.70), new_hit_velocity=(-1.1, 0.8, 0.1),
-                      n_original_per_phase: int = 17, n_deformation: int = 35) -> ExampleMotion:
+def paper_like_motion(
+    t_hit: float = PAPER_T_HIT,
+    t_final: float = 1.0,
+    new_hit=(1.05, 0.55, 0.70),
+    new_hit_velocity=(-1.1, 0.8, 0.1),
+    n_original_per_phase: int = 17,
+    n_deformation: int = 35,
+) -> ExampleMotion:
     """The paper's Sec. V-D example as a two-phase motion: original rest (1.3, 0.3, pi/4) ->
     hit (1.1, 0.5, 0.64) with velocity (-1, 0.7, 0) at t_h = 0.375 s -> rest, on an original
     grid of ``n_original_per_phase`` intervals per phase; deformed (cubic spline part, n = 2)
     to ``new_hit`` / ``new_hit_velocity`` at the same time, with an equitemporal deformation
     grid of ``n_deformation`` intervals. Defaults give 68 superimposed intervals (Fig. 17)."""
     xo = two_phase_hermite(PAPER_REST, PAPER_HIT, PAPER_HIT_VELOCITY, t_hit, t_final)
-    grid = np.r_[np.linspace(0.0, t_hit, n_original_per_phase + 1),
-                 np.linspace(t_hit, t_final, n_original_per_phase + 1)[1:]]
+    grid = np.r_[
+        np.linspace(0.0, t_hit, n_original_per_phase + 1), np.linspace(t_hit, t_final, n_original_per_phase + 1)[1:]
+    ]
     xo = xo.restricted(grid)
     dx = np.asarray(new_hit, float) - PAPER_HIT
     dv = np.asarray(new_hit_velocity, float) - PAPER_HIT_VELOCITY
@@ -129,9 +138,14 @@ def jacobian(arm, q) -> np.ndarray:
     th = np.cumsum(q, axis=-1)
     s, c = np.sin(th) * arm.l, np.cos(th) * arm.l
     one = np.ones(q.shape[:-1])
-    return np.stack([np.stack([-(s[..., 0] + s[..., 1] + s[..., 2]), -(s[..., 1] + s[..., 2]), -s[..., 2]], -1),
-                     np.stack([c[..., 0] + c[..., 1] + c[..., 2], c[..., 1] + c[..., 2], c[..., 2]], -1),
-                     np.stack([one, one, one], -1)], -2)
+    return np.stack(
+        [
+            np.stack([-(s[..., 0] + s[..., 1] + s[..., 2]), -(s[..., 1] + s[..., 2]), -s[..., 2]], -1),
+            np.stack([c[..., 0] + c[..., 1] + c[..., 2], c[..., 1] + c[..., 2], c[..., 2]], -1),
+            np.stack([one, one, one], -1),
+        ],
+        -2,
+    )
 
 
 def joint_motion(arm, x, xd, xdd):
@@ -142,8 +156,7 @@ def joint_motion(arm, x, xd, xdd):
     th = np.cumsum(q, axis=-1)
     w = np.cumsum(qd, axis=-1)
     l = np.asarray(arm.l, float)
-    jdqd = np.stack([-(l * np.cos(th) * w ** 2).sum(-1), -(l * np.sin(th) * w ** 2).sum(-1),
-                     np.zeros(len(q))], -1)
+    jdqd = np.stack([-(l * np.cos(th) * w**2).sum(-1), -(l * np.sin(th) * w**2).sum(-1), np.zeros(len(q))], -1)
     qdd = np.linalg.solve(j, (np.asarray(xdd, float) - jdqd)[..., None])[..., 0]
     return q, qd, qdd
 
@@ -157,7 +170,7 @@ class TrueMotion:
     q: np.ndarray
     qd: np.ndarray
     qdd: np.ndarray
-    tau: np.ndarray     # nominal inverse-dynamics torque (no disturbance, zero error)
+    tau: np.ndarray  # nominal inverse-dynamics torque (no disturbance, zero error)
 
 
 def sample_true_motion(arm, dyn: ArmDynamics, trajectory: PiecewisePolynomial, t) -> TrueMotion:
@@ -171,15 +184,26 @@ def sample_true_motion(arm, dyn: ArmDynamics, trajectory: PiecewisePolynomial, t
 @dataclass
 class ClosedLoopResult:
     """Batch of closed-loop runs, arrays ``(n_steps + 1, batch, 3)`` at times ``t``."""
+
     t: np.ndarray
     e: np.ndarray
     ed: np.ndarray
     tau: np.ndarray
 
 
-def simulate_ct_pd(arm, dyn: ArmDynamics, trajectory: PiecewisePolynomial, disturbance,
-                   batch: int, gains: PDGains = PDGains(), dt: float = 5e-4, t_final=None,
-                   contact=None, delta_m=None, initial_error=None) -> ClosedLoopResult:
+def simulate_ct_pd(
+    arm,
+    dyn: ArmDynamics,
+    trajectory: PiecewisePolynomial,
+    disturbance,
+    batch: int,
+    gains: PDGains = PDGains(),
+    dt: float = 5e-4,
+    t_final=None,
+    contact=None,
+    delta_m=None,
+    initial_error=None,
+) -> ClosedLoopResult:
     """RK4 simulation of the plant ``(M + Delta M) qdd + N + tau_ext = tau + tau_d`` under the
     CT + PD controller ``tau = M (qdd_d - K_v ed - K_p e) + N + tau_ext_c`` (the exact model;
     with ``delta_m = None`` the error dynamics are exactly ``edd + K_v ed + K_p e =
@@ -194,7 +218,7 @@ def simulate_ct_pd(arm, dyn: ArmDynamics, trajectory: PiecewisePolynomial, distu
     t0, t1 = trajectory.span
     t1 = t1 if t_final is None else t_final
     n = int(round((t1 - t0) / dt))
-    th = t0 + 0.5 * dt * np.arange(2 * n + 1)              # half steps for RK4
+    th = t0 + 0.5 * dt * np.arange(2 * n + 1)  # half steps for RK4
     ref = sample_true_motion(arm, dyn, trajectory, th)
     kp, kv = gains.kp, gains.kv
     dm = None if delta_m is None else np.broadcast_to(np.asarray(delta_m, float), (batch, 3, 3))
@@ -260,10 +284,14 @@ def disturbance_laws(tau_dist, batch: int = 6, seed: int = 0, switch_period: flo
     def law(t, q, m):
         minv = np.linalg.inv(m)
         row = np.clip(kind - 1, 0, 2)
-        worst = np.sign(minv[np.arange(len(kind)), row])                 # (batch, 3)
+        worst = np.sign(minv[np.arange(len(kind)), row])  # (batch, 3)
         rand = levels[int(t / switch_period) % n_rand]
         bang = signs * np.sign(np.sin(2 * np.pi * 5.0 * t + phase))[:, None]
-        out = np.where(((kind >= 1) & (kind <= 3))[:, None], worst,
-                       np.where((kind == 4)[:, None], rand, np.where((kind == 5)[:, None], bang, 0.0)))
+        out = np.where(
+            ((kind >= 1) & (kind <= 3))[:, None],
+            worst,
+            np.where((kind == 4)[:, None], rand, np.where((kind == 5)[:, None], bang, 0.0)),
+        )
         return d * out
+
     return law

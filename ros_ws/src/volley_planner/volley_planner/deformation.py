@@ -35,6 +35,7 @@ rounding (~1e-15 relative) in s, whatever the interval length.
 
 No rclpy here: this is the pure library the deformation planner node calls.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -89,8 +90,9 @@ def hermite_matrix(order: int) -> np.ndarray:
     m = 2 * order
     # Rows: derivative k at s=0 is k! c_k; at s=1 it is Σ_i i!/(i-k)! c_i.
     a = [[Fraction(factorial(k)) if i == k else Fraction(0) for i in range(m)] for k in range(order)]
-    a += [[Fraction(factorial(i) // factorial(i - k)) if i >= k else Fraction(0) for i in range(m)]
-          for k in range(order)]
+    a += [
+        [Fraction(factorial(i) // factorial(i - k)) if i >= k else Fraction(0) for i in range(m)] for k in range(order)
+    ]
     inv = [[Fraction(int(r == c)) for c in range(m)] for r in range(m)]
     for col in range(m):  # Gauss-Jordan, exact
         piv = next(r for r in range(col, m) if a[r][col] != 0)
@@ -241,22 +243,22 @@ class Deformation:
 def original_states_at(original: OriginalStates, times: np.ndarray, order: int, dim: int) -> np.ndarray:
     """x_o^(k)(times[j]) for k < order as an array (len(times), order, dim)."""
     if callable(original):
-        states = np.stack([np.asarray(original(times, k), float).reshape(len(times), dim)
-                           for k in range(order)], axis=1)
+        states = np.stack(
+            [np.asarray(original(times, k), float).reshape(len(times), dim) for k in range(order)], axis=1
+        )
     else:
         states = np.asarray(original, dtype=float)
-        if states.ndim != 3 or states.shape[0] != len(times) or states.shape[1] < order \
-                or states.shape[2] != dim:
-            raise ValueError(f"original states must have shape ({len(times)}, >={order}, {dim}), "
-                             f"got {states.shape}")
+        if states.ndim != 3 or states.shape[0] != len(times) or states.shape[1] < order or states.shape[2] != dim:
+            raise ValueError(f"original states must have shape ({len(times)}, >={order}, {dim}), got {states.shape}")
         states = states[:, :order]
     if not np.all(np.isfinite(states)):
         raise ValueError("original states must be finite")
     return states
 
 
-def states_from_samples(t_samples: np.ndarray, derivative_samples: Sequence[np.ndarray],
-                        times: np.ndarray) -> np.ndarray:
+def states_from_samples(
+    t_samples: np.ndarray, derivative_samples: Sequence[np.ndarray], times: np.ndarray
+) -> np.ndarray:
     """Original states (len(times), len(derivative_samples), d) from sampled x_o, ẋ_o, ...
 
     derivative_samples[k] is x_o^(k) at t_samples, shape (len(t_samples), d). Exact where a
@@ -271,8 +273,7 @@ def states_from_samples(t_samples: np.ndarray, derivative_samples: Sequence[np.n
     w = ((times - t_samples[i]) / (t_samples[i + 1] - t_samples[i]))[:, None]
     w[np.isclose(w, 0.0, rtol=0, atol=1e-9)] = 0.0
     w[np.isclose(w, 1.0, rtol=0, atol=1e-9)] = 1.0
-    return np.stack([(1 - w) * np.asarray(x)[i] + w * np.asarray(x)[i + 1]
-                     for x in derivative_samples], axis=1)
+    return np.stack([(1 - w) * np.asarray(x)[i] + w * np.asarray(x)[i + 1] for x in derivative_samples], axis=1)
 
 
 def boundary_differences(desired: np.ndarray, original: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -291,14 +292,15 @@ def hermite_coefficients(breakpoints: np.ndarray, diff: np.ndarray) -> np.ndarra
     """coeffs (K, 2n, d) of x_s from the boundary differences D (K+1, n, d) (eq. 14)."""
     n = diff.shape[1]
     h = np.diff(breakpoints)
-    scale = h[:, None] ** np.arange(n)[None, :]           # d^k/ds^k = h^k d^k/dt^k
+    scale = h[:, None] ** np.arange(n)[None, :]  # d^k/ds^k = h^k d^k/dt^k
     scale = np.concatenate((scale, scale), axis=1)[:, :, None]
     ends = np.concatenate((diff[:-1], diff[1:]), axis=1)  # (K, 2n, d): start data, end data
     return hermite_matrix(n) @ (ends * scale)
 
 
-def deform_trajectory(conditions: BoundaryConditions, original: OriginalStates,
-                      order: int | None = None) -> Deformation:
+def deform_trajectory(
+    conditions: BoundaryConditions, original: OriginalStates, order: int | None = None
+) -> Deformation:
     """Spline deformation preserving the order-th derivative of x_o (Sec. III-B, eqs. 13-14).
 
     conditions: desired boundary states; the first `order` derivatives of each are imposed
@@ -312,8 +314,10 @@ def deform_trajectory(conditions: BoundaryConditions, original: OriginalStates,
     if not 1 <= n <= MAX_ORDER:
         raise ValueError(f"order must be 1..{MAX_ORDER}, got {n}")
     if conditions.n_derivs < n:
-        raise ValueError(f"order {n} needs boundary states up to derivative {n - 1}, "
-                         f"conditions have {conditions.n_derivs} derivatives")
+        raise ValueError(
+            f"order {n} needs boundary states up to derivative {n - 1}, "
+            f"conditions have {conditions.n_derivs} derivatives"
+        )
     desired = conditions.states[:, :n]
     x_o = original_states_at(original, conditions.times, n, conditions.dim)
     diff, offset = boundary_differences(desired, x_o)
@@ -331,8 +335,9 @@ class GridDeformer:
     interval. No Python loop over samples.
     """
 
-    def __init__(self, breakpoints: Sequence[float], t_samples: Sequence[float], order: int,
-                 derivatives: Sequence[int] = (0,)):
+    def __init__(
+        self, breakpoints: Sequence[float], t_samples: Sequence[float], order: int, derivatives: Sequence[int] = (0,)
+    ):
         self.breakpoints = _frozen(breakpoints)
         self.t_samples = _frozen(t_samples)
         self.order = int(order)
@@ -362,12 +367,12 @@ class GridDeformer:
 
     def deformation(self, desired_states: np.ndarray, original_states: np.ndarray) -> Deformation:
         """The Deformation (coefficients, offset) for these boundary states, each (K+1, n, d)."""
-        diff, offset = boundary_differences(np.asarray(desired_states, float),
-                                            np.asarray(original_states, float))
+        diff, offset = boundary_differences(np.asarray(desired_states, float), np.asarray(original_states, float))
         return Deformation(self.breakpoints, hermite_coefficients(self.breakpoints, diff), offset)
 
-    def deform(self, x_o_samples: np.ndarray, desired_states: np.ndarray,
-               original_states: np.ndarray, derivative: int = 0) -> np.ndarray:
+    def deform(
+        self, x_o_samples: np.ndarray, desired_states: np.ndarray, original_states: np.ndarray, derivative: int = 0
+    ) -> np.ndarray:
         """x_d^(derivative) at t_samples; x_o_samples is x_o^(derivative) there, (N, d)."""
         diff = desired_states - original_states
         offset = diff[0, 0].copy()

@@ -24,6 +24,7 @@ joint limits and away from the elbow singularity, for at least one of a set of s
 paddle angles. ``FlightPredictor.hit_candidates`` returns the samples (every 5 ms by
 default) of the first in-region stretch of the predicted flight.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,6 +42,7 @@ ROBOTS = ("left", "right")
 class PuckState:
     """Planar puck state in the table frame: position (m), velocity (m/s), spin ω (rad/s
     about the table z axis)."""
+
     x: float
     y: float
     vx: float
@@ -67,6 +69,7 @@ class PuckState:
 class Bounce:
     """A board or net contact: time of first touch, where (puck centre), which obstacle,
     the outward normal n, and the state just before / just after the (rigid) impact."""
+
     t: float
     obstacle: str
     normal: tuple
@@ -78,6 +81,7 @@ class Bounce:
 class HitCandidate:
     """A possible hit time t_h (s, same clock as the predicted initial state) with the
     predicted puck state at t_h."""
+
     t: float
     state: PuckState
 
@@ -85,21 +89,22 @@ class HitCandidate:
 @dataclass(frozen=True)
 class _Segment:
     t0: float
-    t1: float                  # end of the segment (next contact time or horizon)
-    s0: np.ndarray             # (x, y, vx, vy, ω) at t0
-    kind: str = "flight"       # "flight" or "contact" (dwell at a wall)
+    t1: float  # end of the segment (next contact time or horizon)
+    s0: np.ndarray  # (x, y, vx, vy, ω) at t0
+    kind: str = "flight"  # "flight" or "contact" (dwell at a wall)
     normal: np.ndarray | None = None
-    v_t_mean: float = 0.0      # contact segments: tangential speed during the dwell
+    v_t_mean: float = 0.0  # contact segments: tangential speed during the dwell
 
 
 @dataclass
 class FlightPrediction:
     """Piecewise closed-form trajectory from ``t0`` to ``t_end``."""
+
     t0: float
     t_end: float
     segments: list
     bounces: list = field(default_factory=list)
-    settled: bool = False      # stopped early: the puck came to rest on a board (bounce limit)
+    settled: bool = False  # stopped early: the puck came to rest on a board (bounce limit)
     _model: "FlightModel" = None
 
     def state_at(self, t: float) -> PuckState:
@@ -142,7 +147,7 @@ def contact_dwell(params: dict, kind: str = "board") -> float:
     c = params["contact"]
     tc, zeta, d = float(c["timeconst"]), float(c[f"{kind}_dampratio"]), float(c["solimp"][1])
     w0 = 1.0 / (math.sqrt(d) * tc * zeta)
-    damp = 1.0 / tc                           # = d * b / 2
+    damp = 1.0 / tc  # = d * b / 2
     wd = math.sqrt(max(w0 * w0 - damp * damp, 1e-12))
     return math.pi / wd
 
@@ -159,13 +164,13 @@ def disc_wall_impulse(v, omega, n, e, mu, radius, stick=1.0):
     ``stick`` (κ) of the contact point's slip if the cone allows it (κ = 1: rigid sticking),
     else slides with |J_t| = μ J_n."""
     n = np.asarray(n, float)
-    t = np.array([-n[1], n[0]])               # z x n
+    t = np.array([-n[1], n[0]])  # z x n
     v = np.asarray(v, float)
     vn, vt = float(v @ n), float(v @ t)
     if vn >= 0.0:
         return v.copy(), float(omega)
-    jn = -(1.0 + e) * vn                      # per unit mass
-    slip = vt - omega * radius                # contact-point velocity along t
+    jn = -(1.0 + e) * vn  # per unit mass
+    slip = vt - omega * radius  # contact-point velocity along t
     jt = -math.copysign(min(mu * jn, stick * abs(slip) / 3.0), slip) if mu > 0 else 0.0
     v_out = v + jn * n + jt * t
     return v_out, float(omega - 2.0 * jt / radius)
@@ -233,7 +238,7 @@ class FlightModel:
             return np.array([0.0, -1.0])
         x, y = xy
         qx, qy = abs(x) - self.net_t / 2, abs(y - self.net_h / 2) - self.net_h / 2
-        if qx > 0 and qy > 0:      # rounded corner of the net's top end
+        if qx > 0 and qy > 0:  # rounded corner of the net's top end
             n = np.array([math.copysign(qx, x), qy])
             return n / np.linalg.norm(n)
         if qx >= qy:
@@ -246,8 +251,16 @@ class FlightPredictor:
 
     ``cell``: a ``volley_description.Cell`` (only ``params`` and ``kinematics()`` are used)."""
 
-    def __init__(self, cell, *, friction: bool = True, dwell: bool = True,
-                 sample_dt: float = 0.002, max_bounces: int = 30, region_kw: dict | None = None):
+    def __init__(
+        self,
+        cell,
+        *,
+        friction: bool = True,
+        dwell: bool = True,
+        sample_dt: float = 0.002,
+        max_bounces: int = 30,
+        region_kw: dict | None = None,
+    ):
         self.cell = cell
         self.model = FlightModel(cell.params, friction=friction, dwell=dwell)
         self.sample_dt = float(sample_dt)
@@ -274,8 +287,9 @@ class FlightPredictor:
             v_out, w_out = disc_wall_impulse(before[2:4], before[4], n, m.e, m.mu, m.r, m.stick)
             after = np.array([*before[:2], *v_out, w_out])
             tang = np.array([-n[1], n[0]])
-            bounces.append(Bounce(tc, m.obstacle_names()[k], tuple(n), PuckState.from_array(before),
-                                  PuckState.from_array(after)))
+            bounces.append(
+                Bounce(tc, m.obstacle_names()[k], tuple(n), PuckState.from_array(before), PuckState.from_array(after))
+            )
             if len(bounces) >= self.max_bounces or (v_out @ n) < 0.02:
                 settled = True
                 segments.append(_Segment(tc, t_end, after, kind="contact", normal=n, v_t_mean=0.0))
@@ -312,7 +326,7 @@ class FlightPredictor:
                 if free.size == 0:
                     continue
                 dk = dk.copy()
-                dk[:free[0]] = 1.0
+                dk[: free[0]] = 1.0
             below = np.nonzero(dk < 0.0)[0]
             if below.size:
                 first[k] = int(below[0])
@@ -334,19 +348,23 @@ class FlightPredictor:
                 best = (hi, k)
         return best
 
-    def hit_candidates(self, state_or_prediction, robot: str, horizon: float = 2.0, t0: float = 0.0,
-                       dt: float = 0.005) -> list:
+    def hit_candidates(
+        self, state_or_prediction, robot: str, horizon: float = 2.0, t0: float = 0.0, dt: float = 0.005
+    ) -> list:
         """Samples (every ``dt``) of the first stretch of the flight inside ``robot``'s hitting
         region, each a ``HitCandidate``. Empty if the puck does not get there in time."""
-        pred = (state_or_prediction if isinstance(state_or_prediction, FlightPrediction)
-                else self.predict(state_or_prediction, horizon, t0))
+        pred = (
+            state_or_prediction
+            if isinstance(state_or_prediction, FlightPrediction)
+            else self.predict(state_or_prediction, horizon, t0)
+        )
         times = np.arange(pred.t0, pred.t_end + 1e-12, dt)
         states = pred.states_at(times)
         inside = self.regions[robot].contains(states[:, :2]) & ~pred.in_contact(times)
         idx = np.nonzero(inside)[0]
         if idx.size == 0:
             return []
-        stop = np.nonzero(~inside[idx[0]:])[0]
+        stop = np.nonzero(~inside[idx[0] :])[0]
         last = idx[0] + (stop[0] if stop.size else inside.size - idx[0])
         return [HitCandidate(float(times[i]), PuckState.from_array(states[i])) for i in range(idx[0], last)]
 
@@ -361,8 +379,17 @@ class HittingRegion:
     is reached by the elbow-branch IK with every joint ``joint_margin`` inside its range and
     |sin q2| ≥ ``min_sin_q2`` (away from the stretched/folded singularities)."""
 
-    def __init__(self, cell, robot: str, *, board_margin: float = 0.03, net_margin: float = 0.05,
-                 joint_margin: float = 0.05, min_sin_q2: float = 0.2, n_phi: int = 24):
+    def __init__(
+        self,
+        cell,
+        robot: str,
+        *,
+        board_margin: float = 0.03,
+        net_margin: float = 0.05,
+        joint_margin: float = 0.05,
+        min_sin_q2: float = 0.2,
+        n_phi: int = 24,
+    ):
         if robot not in ROBOTS:
             raise ValueError(f"unknown robot {robot!r}")
         prm = cell.params
@@ -370,7 +397,7 @@ class HittingRegion:
         self.arm = cell.kinematics()
         self.base, rot = cell.base_pose(robot)
         self.base = np.asarray(self.base[:2], float)
-        self.rot = np.asarray(rot)[:2, :2]             # base xy -> table xy
+        self.rot = np.asarray(rot)[:2, :2]  # base xy -> table xy
         self.r = float(prm["puck"]["radius"])
         self.standoff = self.r + float(prm["arm"]["paddle_half_size"][1])
         t = prm["table"]
@@ -385,7 +412,7 @@ class HittingRegion:
         self.phis = np.linspace(-np.pi, np.pi, n_phi, endpoint=False)
 
     def to_base(self, xy) -> np.ndarray:
-        return (np.atleast_2d(xy) - self.base) @ self.rot     # R^T (p - b) row-wise
+        return (np.atleast_2d(xy) - self.base) @ self.rot  # R^T (p - b) row-wise
 
     def ik(self, task) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised ``PlanarArm.inverse`` on (..., 3) task poses: (q, ok), ok False where out
@@ -405,15 +432,19 @@ class HittingRegion:
 
     def contains(self, xy) -> np.ndarray:
         xy = np.atleast_2d(np.asarray(xy, float))
-        inside = ((xy[:, 0] >= self.x_range[0]) & (xy[:, 0] <= self.x_range[1])
-                  & (xy[:, 1] >= self.y_range[0]) & (xy[:, 1] <= self.y_range[1]))
+        inside = (
+            (xy[:, 0] >= self.x_range[0])
+            & (xy[:, 0] <= self.x_range[1])
+            & (xy[:, 1] >= self.y_range[0])
+            & (xy[:, 1] <= self.y_range[1])
+        )
         if not inside.any():
             return inside
-        b = self.to_base(xy[inside])                              # (M, 2)
-        face_n = np.stack([-np.sin(self.phis), np.cos(self.phis)], axis=-1)   # (P, 2), +y face
+        b = self.to_base(xy[inside])  # (M, 2)
+        face_n = np.stack([-np.sin(self.phis), np.cos(self.phis)], axis=-1)  # (P, 2), +y face
         ok_any = np.zeros(b.shape[0], bool)
         for side in (1.0, -1.0):
-            p = b[:, None, :] - self.standoff * side * face_n[None, :, :]     # (M, P, 2)
+            p = b[:, None, :] - self.standoff * side * face_n[None, :, :]  # (M, P, 2)
             task = np.concatenate([p, np.broadcast_to(self.phis[None, :, None], p.shape[:2] + (1,))], axis=-1)
             ok_any |= self.ik(task)[1].any(axis=1)
         out = inside.copy()

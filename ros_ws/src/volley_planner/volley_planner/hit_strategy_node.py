@@ -33,6 +33,7 @@ bounces) fuses every frame; once it has ``min_frames`` frames and its velocity Ï
 prediction + eq. 40 + hysteresis), which decides whether a request is (re)issued. This node
 only translates messages and parameters; the algorithms are the pure modules.
 """
+
 from __future__ import annotations
 
 import math
@@ -49,14 +50,19 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, load_cell, validate_pucks
-from volley_common.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node,
-                                        stamp_ns)
+from volley_common.node_runtime import (
+    ThrottledWarnings,
+    declare_read_only,
+    float_range,
+    quiet_at_shutdown,
+    run_node,
+    stamp_ns,
+)
 from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstimator
 
 from volley_common import feasibility, hit_request
 from .flight_predictor import FlightPredictor, PuckState
-from .strategy import (MODES, REPLAN_STOP_KINDS, FilterConfig, HitStrategy, PuckTraffic, RequestFilter,
-                       StrategyConfig)
+from .strategy import MODES, REPLAN_STOP_KINDS, FilterConfig, HitStrategy, PuckTraffic, RequestFilter, StrategyConfig
 
 
 def prediction_topic(robot: str, puck: str) -> str:
@@ -67,7 +73,7 @@ def prediction_topic(robot: str, puck: str) -> str:
 
 class HitStrategyNode(Node):
     def __init__(self, **node_options):
-        super().__init__("hit_strategy", **node_options)   # node_options: cli_args etc. (container, volley docs)
+        super().__init__("hit_strategy", **node_options)  # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         robot = p["robot"] or self.get_namespace().strip("/")
         if robot not in ROBOTS:
@@ -94,20 +100,34 @@ class HitStrategyNode(Node):
         database_hits = None
         if p["use_motion_database"]:
             from .motion_database import MotionDatabase
-            database_hits = [(m.spec.hit, m.spec.hit_velocity)
-                             for m in MotionDatabase.load(p["motion_database"] or None)]
-        scfg = StrategyConfig(mode=p["mode"], min_lead=p["min_lead"], max_lead=p["max_lead"],
-                              flight_time=tuple(p["flight_time"]), landing_fraction=tuple(p["landing_fraction"]),
-                              apex_band=tuple(band) if band else None, net_clearance=p["net_clearance"],
-                              max_paddle_speed=p["max_paddle_speed"], database_weight=p["database_weight"],
-                              max_database_distance=p["max_database_distance"],
-                              max_wrist_distance=p["max_wrist_distance"],
-                              puck_clearance=p["puck_clearance"] if avoid else 0.0,
-                              hit_spacing=p["hit_spacing"],
-                              opponent_spacing=p["opponent_spacing"] if avoid else 0.0)
-        fcfg = FilterConfig(position_tolerance=p["position_tolerance"], velocity_tolerance=p["velocity_tolerance"],
-                            t_window=p["t_window"], freeze_lead=p["freeze_lead"], min_interval=p["min_interval"],
-                            evaluate_period=p["evaluate_period"])
+
+            database_hits = [
+                (m.spec.hit, m.spec.hit_velocity) for m in MotionDatabase.load(p["motion_database"] or None)
+            ]
+        scfg = StrategyConfig(
+            mode=p["mode"],
+            min_lead=p["min_lead"],
+            max_lead=p["max_lead"],
+            flight_time=tuple(p["flight_time"]),
+            landing_fraction=tuple(p["landing_fraction"]),
+            apex_band=tuple(band) if band else None,
+            net_clearance=p["net_clearance"],
+            max_paddle_speed=p["max_paddle_speed"],
+            database_weight=p["database_weight"],
+            max_database_distance=p["max_database_distance"],
+            max_wrist_distance=p["max_wrist_distance"],
+            puck_clearance=p["puck_clearance"] if avoid else 0.0,
+            hit_spacing=p["hit_spacing"],
+            opponent_spacing=p["opponent_spacing"] if avoid else 0.0,
+        )
+        fcfg = FilterConfig(
+            position_tolerance=p["position_tolerance"],
+            velocity_tolerance=p["velocity_tolerance"],
+            t_window=p["t_window"],
+            freeze_lead=p["freeze_lead"],
+            min_interval=p["min_interval"],
+            evaluate_period=p["evaluate_period"],
+        )
         self.predictor = FlightPredictor(cell)
         self.strategy = HitStrategy(cell, robot, scfg, self.predictor, database_hits=database_hits)
         self.filter = RequestFilter(self.strategy, fcfg)
@@ -120,14 +140,14 @@ class HitStrategyNode(Node):
         self.warn_period = p["warn_throttle"]
         self.diag_period_ns = int(round(p["diagnostics_period"] * 1e9))
         self.own_dir = -1.0 if robot == "left" else 1.0
-        self.pending_t_hit: float | None = None     # t_h of the last committed hit
-        self.own_t_hits: deque = deque(maxlen=64)    # t_h of this node's requests (vs other pucks')
+        self.pending_t_hit: float | None = None  # t_h of the last committed hit
+        self.own_t_hits: deque = deque(maxlen=64)  # t_h of this node's requests (vs other pucks')
         self.after_hit, self.after_hit_since = False, -math.inf
 
         self.rejected: Counter = Counter()
         self.plan_failures: Counter = Counter()
         self.compute_ms: list[float] = []
-        self.frame_lag_ms: list[float] = []      # sim clock when a frame is handled - its capture time
+        self.frame_lag_ms: list[float] = []  # sim clock when a frame is handled - its capture time
         self.published = 0
         self.frames = 0
         self.last_frame_ns: int | None = None
@@ -141,22 +161,32 @@ class HitStrategyNode(Node):
         # Best effort like the tracker's publisher, but deep: a frame that arrives while a plan
         # is computed waits instead of being dropped (the node's output is then a function of
         # the frames alone, so a replayed bag reproduces the requests).
-        frames = QoSProfile(depth=200, reliability=qos_profile_sensor_data.reliability,
-                            durability=qos_profile_sensor_data.durability)
+        frames = QoSProfile(
+            depth=200, reliability=qos_profile_sensor_data.reliability, durability=qos_profile_sensor_data.durability
+        )
         self.create_subscription(PoseStamped, self.pose_topic, self._on_pose, frames)
         for puck in avoid:
             for r in ROBOTS:
-                self.create_subscription(Path, prediction_topic(r, puck),
-                                         lambda m, puck=puck, r=r: self._on_other_prediction(puck, r, m), reliable)
+                self.create_subscription(
+                    Path,
+                    prediction_topic(r, puck),
+                    lambda m, puck=puck, r=r: self._on_other_prediction(puck, r, m),
+                    reliable,
+                )
         if p["replan_on_infeasible"]:
-            self.create_subscription(DiagnosticArray, "feasibility", self._on_feasibility,
-                                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+            self.create_subscription(
+                DiagnosticArray,
+                "feasibility",
+                self._on_feasibility,
+                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+            )
         self.get_logger().info(
             f"hit strategy for {robot} on {self.pose_topic}: mode {scfg.mode}, lead {scfg.min_lead:.2f}-{scfg.max_lead:.2f} s, "
             f"return flight {scfg.flight_time[0]:.2f}-{scfg.flight_time[1]:.2f} s"
             + (f", apex band {band}" if band else "")
             + f", motion database term {'on' if database_hits else 'off'}"
-            + (f", returns keep {p['puck_clearance']:.2f} m from {avoid}" if avoid else ""))
+            + (f", returns keep {p['puck_clearance']:.2f} m from {avoid}" if avoid else "")
+        )
 
     def _declare_parameters(self) -> dict:
         def fr(lo, hi):
@@ -164,58 +194,106 @@ class HitStrategyNode(Node):
 
         def ir(lo, hi):
             return dict(integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
+
         s, f = StrategyConfig(), FilterConfig()
         specs = {
             "robot": ("", "left or right; empty: from the namespace", {}),
-            "puck": ("puck", "which puck: follows /mocap/<puck>/pose (one node per robot and puck when "
-                             "juggling)", {}),
+            "puck": ("puck", "which puck: follows /mocap/<puck>/pose (one node per robot and puck when juggling)", {}),
             "mode": (s.mode, "eq. 40 weights: cooperative (R, K > 0), competitive (R, K < 0), human (K = 0)", {}),
             "min_lead": (s.min_lead, "a new hit is at least this far ahead, s (swing + compute budget)", fr(0.0, 2.0)),
             "max_lead": (s.max_lead, "hits further ahead than this are not planned, s", fr(0.05, 5.0)),
             "flight_time": (list(s.flight_time), "[lo, hi] s of the return from the hit to the bottom board", {}),
-            "landing_fraction": (list(s.landing_fraction),
-                                 "[lo, hi] where the return lands in the opponent half, 0 = net, 1 = board", {}),
+            "landing_fraction": (
+                list(s.landing_fraction),
+                "[lo, hi] where the return lands in the opponent half, 0 = net, 1 = board",
+                {},
+            ),
             "apex_min": (0.0, "lowest apex y of the return, m (juggling orbits; used when apex_max > 0)", fr(0.0, 2.0)),
-            "apex_max": (0.0, "highest apex y of the return, m; 0: only the net and the top board limit it",
-                         fr(0.0, 2.0)),
+            "apex_max": (
+                0.0,
+                "highest apex y of the return, m; 0: only the net and the top board limit it",
+                fr(0.0, 2.0),
+            ),
             "net_clearance": (s.net_clearance, "m between the puck edge and the net top", fr(0.0, 0.5)),
             "max_paddle_speed": (s.max_paddle_speed, "largest paddle speed a hit may need, m/s", fr(0.1, 10.0)),
-            "database_weight": (s.database_weight, "weight of the distance to the stored motions' hit states "
-                                                   "(eq. 41 metric) in eq. 40", fr(0.0, 100.0)),
-            "max_database_distance": (s.max_database_distance, "hit positions at most this far from a stored "
-                                                               "motion's, m; 0: no limit", fr(0.0, 5.0)),
-            "max_wrist_distance": (s.max_wrist_distance, "m: the wrist (joint-3 axis) of a hit at most this far "
-                                                         "from the base while some admissible hit keeps it (the "
-                                                         "stretched arm certifies worst); 0: off", fr(0.0, 2.0)),
-            "avoid_pucks": ([""], "other pucks whose predicted flights (their strategies' puck_prediction, "
-                                  "both robots) a return keeps clear of (juggling); [''] or []: none", {}),
-            "puck_clearance": (0.12, "closest approach, m, centre to centre, of a return to another puck's "
-                                     "predicted flight (avoid_pucks); 2 radii = 0.07", fr(0.0, 1.0)),
-            "hit_spacing": (0.0, "s: a hit keeps this far in time from the robot's planned hits of other pucks "
-                                 "(its planner's 'execute' verdicts for requests not from this node) while some "
-                                 "admissible hit can, else it is as far from them as can be; 0: off",
-                            fr(0.0, 3.0)),
-            "opponent_spacing": (0.0, "s: a return's arrival at the partner robot keeps this far in time from "
-                                      "the other pucks' predicted visits to its hitting region (avoid_pucks) "
-                                      "while some admissible return can; 0: off", fr(0.0, 3.0)),
+            "database_weight": (
+                s.database_weight,
+                "weight of the distance to the stored motions' hit states (eq. 41 metric) in eq. 40",
+                fr(0.0, 100.0),
+            ),
+            "max_database_distance": (
+                s.max_database_distance,
+                "hit positions at most this far from a stored motion's, m; 0: no limit",
+                fr(0.0, 5.0),
+            ),
+            "max_wrist_distance": (
+                s.max_wrist_distance,
+                "m: the wrist (joint-3 axis) of a hit at most this far "
+                "from the base while some admissible hit keeps it (the "
+                "stretched arm certifies worst); 0: off",
+                fr(0.0, 2.0),
+            ),
+            "avoid_pucks": (
+                [""],
+                "other pucks whose predicted flights (their strategies' puck_prediction, "
+                "both robots) a return keeps clear of (juggling); [''] or []: none",
+                {},
+            ),
+            "puck_clearance": (
+                0.12,
+                "closest approach, m, centre to centre, of a return to another puck's "
+                "predicted flight (avoid_pucks); 2 radii = 0.07",
+                fr(0.0, 1.0),
+            ),
+            "hit_spacing": (
+                0.0,
+                "s: a hit keeps this far in time from the robot's planned hits of other pucks "
+                "(its planner's 'execute' verdicts for requests not from this node) while some "
+                "admissible hit can, else it is as far from them as can be; 0: off",
+                fr(0.0, 3.0),
+            ),
+            "opponent_spacing": (
+                0.0,
+                "s: a return's arrival at the partner robot keeps this far in time from "
+                "the other pucks' predicted visits to its hitting region (avoid_pucks) "
+                "while some admissible return can; 0: off",
+                fr(0.0, 3.0),
+            ),
             "use_motion_database": (True, "load the motion database for that term", {}),
-            "motion_database": ("", "that database: '' the default one, 'juggle' the juggling one, or a "
-                                    "directory (use the deformation planner's)", {}),
-            "position_tolerance": (f.position_tolerance, "re-issue when the hit pose moves more than this, m",
-                                   fr(0.0, 0.1)),
+            "motion_database": (
+                "",
+                "that database: '' the default one, 'juggle' the juggling one, or a "
+                "directory (use the deformation planner's)",
+                {},
+            ),
+            "position_tolerance": (
+                f.position_tolerance,
+                "re-issue when the hit pose moves more than this, m",
+                fr(0.0, 0.1),
+            ),
             "velocity_tolerance": (f.velocity_tolerance, "or the hit velocity by more than this, m/s", fr(0.0, 2.0)),
             "t_window": (f.t_window, "an update may move t_h by this much, s", fr(0.0, 0.2)),
             "freeze_lead": (f.freeze_lead, "no updates closer than this to t_h, s", fr(0.0, 1.0)),
             "min_interval": (f.min_interval, "s of sim time between two requests", fr(0.0, 1.0)),
-            "evaluate_period": (f.evaluate_period, "re-plan a committed hit at most this often, s of sim time",
-                                fr(0.0, 1.0)),
-            "replan_on_infeasible": (True, "a request the planner did not execute (feasibility: stop, "
-                                           "infeasible, compute_budget or late) is avoided and another hit "
-                                           "chosen for the same flight; false: the requests depend on the "
-                                           "frames alone", {}),
+            "evaluate_period": (
+                f.evaluate_period,
+                "re-plan a committed hit at most this often, s of sim time",
+                fr(0.0, 1.0),
+            ),
+            "replan_on_infeasible": (
+                True,
+                "a request the planner did not execute (feasibility: stop, "
+                "infeasible, compute_budget or late) is avoided and another hit "
+                "chosen for the same flight; false: the requests depend on the "
+                "frames alone",
+                {},
+            ),
             "min_frames": (10, "frames the estimate must have fused before it is used", ir(2, 1000)),
-            "max_velocity_sigma": (0.03, "the estimate is used once its velocity sigma is below this, m/s",
-                                   fr(1e-4, 10.0)),
+            "max_velocity_sigma": (
+                0.03,
+                "the estimate is used once its velocity sigma is below this, m/s",
+                fr(1e-4, 10.0),
+            ),
             "path_dt": (0.01, "s between poses of puck_prediction", fr(0.001, 0.5)),
             "warn_throttle": (1.0, "wall seconds between repeated warnings about the same field", fr(0.0, 60.0)),
             "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
@@ -233,14 +311,15 @@ class HitStrategyNode(Node):
         topic = prediction_topic(robot, puck)
         if msg.header.frame_id != "table":
             self.rejected[f"{topic}: header.frame_id"] += 1
-            self._warn(f"{topic}: frame", f"rejected {topic}: header.frame_id {msg.header.frame_id!r}, "
-                                          "expected 'table'")
+            self._warn(
+                f"{topic}: frame", f"rejected {topic}: header.frame_id {msg.header.frame_id!r}, expected 'table'"
+            )
             return
         t = np.array([ps.header.stamp.sec + ps.header.stamp.nanosec * 1e-9 for ps in msg.poses])
         xy = np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]).reshape(-1, 2)
         try:
             self.strategy.traffic.update(puck, robot, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t, xy)
-        except ValueError as err:          # NaN, unordered or too few poses: the older one stays
+        except ValueError as err:  # NaN, unordered or too few poses: the older one stays
             self.rejected[f"{topic}: poses"] += 1
             self._warn(f"{topic}: poses", f"rejected {topic}: poses: {err}")
 
@@ -268,12 +347,15 @@ class HitStrategyNode(Node):
                         self.strategy.other_hits.append(t_hit)
                         self.get_logger().info(
                             f"the robot's plan {rec.plan_id} for another puck hits at t={t_hit:.3f} s: new "
-                            f"hits keep {self.strategy.config.hit_spacing:.2f} s from it while they can")
+                            f"hits keep {self.strategy.config.hit_spacing:.2f} s from it while they can"
+                        )
                 continue
             if self.filter.planner_stopped(t_hit, rec.stop_kind):
-                self.get_logger().info(f"the planner could not certify the hit at t={t_hit:.3f} s (plan "
-                                       f"{rec.plan_id}, {rec.stop_kind}): choosing another hit for "
-                                       "this flight")
+                self.get_logger().info(
+                    f"the planner could not certify the hit at t={t_hit:.3f} s (plan "
+                    f"{rec.plan_id}, {rec.stop_kind}): choosing another hit for "
+                    "this flight"
+                )
 
     @quiet_at_shutdown
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -290,16 +372,18 @@ class HitStrategyNode(Node):
         yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
         try:
             outcome = self.estimator.update(t_ns, msg.pose.position.x, msg.pose.position.y, yaw)
-        except EstimatorError as err:       # NaN, time reversal, off the table: state untouched
+        except EstimatorError as err:  # NaN, time reversal, off the table: state untouched
             self._reject(err.field, str(err).split(": ", 1)[-1])
             return
         self.frames += 1
         self.last_frame_ns = t_ns
-        if outcome is Outcome.REJECTED:      # routine (mocap outliers): counted in the summary
-            self.get_logger().debug(f"gated out a pose that jumps from the track at ({msg.pose.position.x:.3f}, "
-                                    f"{msg.pose.position.y:.3f}) m (outlier; the track goes on)")
+        if outcome is Outcome.REJECTED:  # routine (mocap outliers): counted in the summary
+            self.get_logger().debug(
+                f"gated out a pose that jumps from the track at ({msg.pose.position.x:.3f}, "
+                f"{msg.pose.position.y:.3f}) m (outlier; the track goes on)"
+            )
         elif outcome is Outcome.REINITIALISED:
-            self.filter.reset()      # the puck went elsewhere (hit, throw, reset): plan anew
+            self.filter.reset()  # the puck went elsewhere (hit, throw, reset): plan anew
         self._plan(t_ns)
         self.compute_ms.append((time.perf_counter() - t0) * 1e3)
         self.frame_lag_ms.append((self.get_clock().now().nanoseconds - t_ns) * 1e-6)
@@ -363,8 +447,12 @@ class HitStrategyNode(Node):
             f"({plan.x_base[0]:.3f}, {plan.x_base[1]:.3f}, {plan.x_base[2]:.3f}) moving "
             f"({plan.xd_base[0]:.2f}, {plan.xd_base[1]:.2f}) m/s; return to x={plan.landing[0]:.2f} m in "
             f"{plan.flight_time:.2f} s, apex {plan.apex:.2f} m"
-            + (f", {self.strategy.last_clearance:.2f} m from the other pucks"
-               if self.strategy.traffic is not None and math.isfinite(self.strategy.last_clearance or math.inf) else ""))
+            + (
+                f", {self.strategy.last_clearance:.2f} m from the other pucks"
+                if self.strategy.traffic is not None and math.isfinite(self.strategy.last_clearance or math.inf)
+                else ""
+            )
+        )
 
     def _path(self, now: float, plan) -> Path:
         path = Path()
@@ -372,7 +460,7 @@ class HitStrategyNode(Node):
         path.header.stamp.sec, path.header.stamp.nanosec = divmod(int(round(now * 1e9)), 1_000_000_000)
         pred = self.filter.prediction
         t_in = np.arange(now, plan.t_hit, self.path_dt)
-        t_in = t_in[t_in < plan.t_hit - 1e-6]     # (arange may end a rounding error before t_h)
+        t_in = t_in[t_in < plan.t_hit - 1e-6]  # (arange may end a rounding error before t_h)
         xs = [pred.states_at(t_in)[:, :2]] if t_in.size else []
         ret = self.predictor.predict(plan.return_state(), plan.flight_time, plan.t_hit)
         t_out = np.arange(plan.t_hit, plan.t_hit + plan.flight_time + 1e-9, self.path_dt)
@@ -405,10 +493,13 @@ class HitStrategyNode(Node):
 
     def diagnostics(self) -> DiagnosticArray:
         v = self.counter_values()
-        st = DiagnosticStatus(level=DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
-                              name=f"{self.robot}/hit_strategy", hardware_id=self.robot,
-                              message="counters since start" + (" (rejected input present)" if self.rejected else ""),
-                              values=[KeyValue(key=k, value=str(n)) for k, n in v.items()])
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
+            name=f"{self.robot}/hit_strategy",
+            hardware_id=self.robot,
+            message="counters since start" + (" (rejected input present)" if self.rejected else ""),
+            values=[KeyValue(key=k, value=str(n)) for k, n in v.items()],
+        )
         arr = DiagnosticArray(status=[st])
         if self.last_frame_ns is not None:
             arr.header.stamp.sec, arr.header.stamp.nanosec = divmod(self.last_frame_ns, 1_000_000_000)
@@ -419,13 +510,15 @@ class HitStrategyNode(Node):
 
     def summary(self) -> str:
         v = self.counter_values()
-        return (f"summary: {v['frames']} frames ({self.estimator.counters[Outcome.REJECTED.value]} gated out as "
-                f"outliers), {v['requests_published']} hit requests "
-                f"(filter {self.filter.counters}), rejected={dict(self.rejected) or 0}, "
-                f"frames without a plan by reason {dict(self.plan_failures.most_common(3)) or 0}, "
-                f"compute median {v.get('compute_ms_median', 0)} ms p99 {v.get('compute_ms_p99', 0)} ms, "
-                f"frame lag (sim clock - capture) median {v.get('frame_lag_ms_median', 0)} ms "
-                f"p99 {v.get('frame_lag_ms_p99', 0)} ms")
+        return (
+            f"summary: {v['frames']} frames ({self.estimator.counters[Outcome.REJECTED.value]} gated out as "
+            f"outliers), {v['requests_published']} hit requests "
+            f"(filter {self.filter.counters}), rejected={dict(self.rejected) or 0}, "
+            f"frames without a plan by reason {dict(self.plan_failures.most_common(3)) or 0}, "
+            f"compute median {v.get('compute_ms_median', 0)} ms p99 {v.get('compute_ms_p99', 0)} ms, "
+            f"frame lag (sim clock - capture) median {v.get('frame_lag_ms_median', 0)} ms "
+            f"p99 {v.get('frame_lag_ms_p99', 0)} ms"
+        )
 
 
 def main(args=None) -> int:

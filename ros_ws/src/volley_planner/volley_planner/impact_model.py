@@ -26,6 +26,7 @@ hence the φ_h minimising (ω' - ω_d)² is closed form: sin β = (ω - ω_d) r 
 to the cone. The paddle's normal velocity follows from restitution, its tangential velocity
 from the friction law (the smallest slip that produces j_t), both at the contact point.
 """
+
 from __future__ import annotations
 
 import math
@@ -40,12 +41,12 @@ from .flight_predictor import PuckState, contact_dwell
 
 @dataclass(frozen=True)
 class ImpactParams:
-    e: float                 # restitution
-    mu: float                # Coulomb friction coefficient
-    radius: float            # puck radius (m)
-    stick: float = 1.0       # κ: fraction of the slip the friction can remove (1 = rigid)
-    half_thickness: float = 0.008   # paddle half size along its face normal (m)
-    half_length: float = 0.08       # paddle half size along its axis (m)
+    e: float  # restitution
+    mu: float  # Coulomb friction coefficient
+    radius: float  # puck radius (m)
+    stick: float = 1.0  # κ: fraction of the slip the friction can remove (1 = rigid)
+    half_thickness: float = 0.008  # paddle half size along its face normal (m)
+    half_length: float = 0.08  # paddle half size along its axis (m)
 
     @staticmethod
     def from_cell(params: dict, kind: str = "paddle", soft: bool = True) -> "ImpactParams":
@@ -56,15 +57,21 @@ class ImpactParams:
             tau = contact_dwell(params, kind)
             stick = 1.0 - math.exp(-2.0 * tau / float(params["contact"]["timeconst"]))
         hx, hy, _ = params["arm"]["paddle_half_size"]
-        return ImpactParams(e=float(params["restitution"][kind]), mu=float(params["friction"][kind]),
-                            radius=float(params["puck"]["radius"]), stick=stick,
-                            half_thickness=float(hy), half_length=float(hx))
+        return ImpactParams(
+            e=float(params["restitution"][kind]),
+            mu=float(params["friction"][kind]),
+            radius=float(params["puck"]["radius"]),
+            stick=stick,
+            half_thickness=float(hy),
+            half_length=float(hx),
+        )
 
 
 @dataclass(frozen=True)
 class PaddleState:
     """Paddle centre pose and twist in the table frame. ``phi``: angle of the paddle's long
     axis; ``side`` = ±1 selects the hitting face, normal n = side·(-sin φ, cos φ)."""
+
     x: float
     y: float
     phi: float
@@ -89,20 +96,21 @@ class PaddleState:
 @dataclass(frozen=True)
 class ImpactResult:
     after: PuckState
-    j_n: float               # normal impulse per unit puck mass (m/s)
-    j_t: float               # tangential impulse per unit puck mass (m/s)
-    sliding: bool            # friction at the cone limit
-    on_face: bool            # contact point within the paddle face (not an edge hit)
-    approaching: bool        # False: no impact (separating), ``after`` = input
+    j_n: float  # normal impulse per unit puck mass (m/s)
+    j_t: float  # tangential impulse per unit puck mass (m/s)
+    sliding: bool  # friction at the cone limit
+    on_face: bool  # contact point within the paddle face (not an edge hit)
+    approaching: bool  # False: no impact (separating), ``after`` = input
 
 
 @dataclass(frozen=True)
 class HitSolution:
     """Paddle state at the hit (table frame) that sends the puck off with ``v_out``."""
-    paddle: PaddleState      # centre pose, velocity of the centre, angular velocity, face
-    v_out: np.ndarray        # outgoing puck velocity (= desired)
-    omega_out: float         # outgoing puck spin (closest achievable to ω_d)
-    beta: float              # angle from the impulse direction to the face normal (rad)
+
+    paddle: PaddleState  # centre pose, velocity of the centre, angular velocity, face
+    v_out: np.ndarray  # outgoing puck velocity (= desired)
+    omega_out: float  # outgoing puck spin (closest achievable to ω_d)
+    beta: float  # angle from the impulse direction to the face normal (rad)
     sliding: bool
 
 
@@ -134,12 +142,21 @@ def impact(puck: PuckState, paddle: PaddleState, p: ImpactParams) -> ImpactResul
     j_n, j_t, sliding = contact_impulse(v_rel_n, slip, p)
     v2 = v + j_n * n + j_t * t
     w2 = puck.omega - 2.0 * j_t / p.radius
-    return ImpactResult(PuckState(puck.x, puck.y, float(v2[0]), float(v2[1]), float(w2)),
-                        j_n, j_t, sliding, on_face, True)
+    return ImpactResult(
+        PuckState(puck.x, puck.y, float(v2[0]), float(v2[1]), float(w2)), j_n, j_t, sliding, on_face, True
+    )
 
 
-def solve_hit(puck: PuckState, v_out, p: ImpactParams, omega_d: float = 0.0, *,
-              paddle_omega: float = 0.0, side: float = 1.0, offset: float = 0.0) -> HitSolution:
+def solve_hit(
+    puck: PuckState,
+    v_out,
+    p: ImpactParams,
+    omega_d: float = 0.0,
+    *,
+    paddle_omega: float = 0.0,
+    side: float = 1.0,
+    offset: float = 0.0,
+) -> HitSolution:
     """Inverse model: the paddle state that turns the incoming ``puck`` (position = hit
     point, velocity, spin) into outgoing velocity ``v_out`` (2,), with φ_h minimising
     (ω' - ω_d)² (Sec. V-A; ω_d = 0 cooperative). ``paddle_omega``: the paddle's angular
@@ -159,8 +176,8 @@ def solve_hit(puck: PuckState, v_out, p: ImpactParams, omega_d: float = 0.0, *,
     n = np.array([math.cos(theta_n), math.sin(theta_n)])
     t = np.array([-n[1], n[0]])
     j_n, j_t = float(dv @ n), float(dv @ t)
-    u_n = float(v @ n) + j_n / (1.0 + p.e)                     # (u - v)·n = j_n / (1 + e)
-    u_t = float(v @ t) - w * p.radius + 3.0 * j_t / p.stick     # slip s = -3 j_t / κ
+    u_n = float(v @ n) + j_n / (1.0 + p.e)  # (u - v)·n = j_n / (1 + e)
+    u_t = float(v @ t) - w * p.radius + 3.0 * j_t / p.stick  # slip s = -3 j_t / κ
     u = u_n * n + u_t * t
     phi = theta_n - side * math.pi / 2
     phi = wrap_angle(phi)
@@ -169,8 +186,9 @@ def solve_hit(puck: PuckState, v_out, p: ImpactParams, omega_d: float = 0.0, *,
     centre = q - p.half_thickness * n - offset * axis
     d = q - centre
     v_p = u - paddle_omega * np.array([-d[1], d[0]])
-    paddle = PaddleState(float(centre[0]), float(centre[1]), phi, float(v_p[0]), float(v_p[1]),
-                         float(paddle_omega), float(side))
+    paddle = PaddleState(
+        float(centre[0]), float(centre[1]), phi, float(v_p[0]), float(v_p[1]), float(paddle_omega), float(side)
+    )
     return HitSolution(paddle, np.asarray(v_out, float), float(w - 2.0 * j_t / p.radius), beta, sliding)
 
 
@@ -184,8 +202,9 @@ def paddle_from_task(cell, robot: str, x_task, xdot_task=(0.0, 0.0, 0.0), side: 
     c = np.asarray(pos, float)[:2] + R @ x_task[:2]
     a = R @ np.array([math.cos(x_task[2]), math.sin(x_task[2])])
     v = R @ xdot_task[:2]
-    return PaddleState(float(c[0]), float(c[1]), math.atan2(a[1], a[0]), float(v[0]), float(v[1]),
-                       zz * float(xdot_task[2]), side * zz)
+    return PaddleState(
+        float(c[0]), float(c[1]), math.atan2(a[1], a[0]), float(v[0]), float(v[1]), zz * float(xdot_task[2]), side * zz
+    )
 
 
 def task_from_paddle(cell, robot: str, paddle: PaddleState) -> tuple[np.ndarray, np.ndarray, float]:
@@ -195,5 +214,4 @@ def task_from_paddle(cell, robot: str, paddle: PaddleState) -> tuple[np.ndarray,
     b = R.T @ (np.array([paddle.x, paddle.y]) - np.asarray(pos, float)[:2])
     a = R.T @ paddle.axis
     v = R.T @ np.array([paddle.vx, paddle.vy])
-    return (np.array([b[0], b[1], math.atan2(a[1], a[0])]),
-            np.array([v[0], v[1], zz * paddle.omega]), paddle.side * zz)
+    return (np.array([b[0], b[1], math.atan2(a[1], a[0])]), np.array([v[0], v[1], zz * paddle.omega]), paddle.side * zz)

@@ -30,6 +30,7 @@ the error of numpy's (not correctly rounded) implementations. Exact operations (
 end-point selection, hull, intersection) are not rounded. Underflow into subnormal numbers
 is not guarded (all quantities here are far from 1e-300).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,7 +40,7 @@ _INF = np.inf
 _TINY = np.finfo(float).tiny
 
 
-_ETA = 5e-324                 # smallest subnormal
+_ETA = 5e-324  # smallest subnormal
 
 
 def _down(x):
@@ -73,7 +74,7 @@ class Interval:
             hi = lo
         else:
             hi = np.asarray(hi, dtype=float)
-            if hi.shape != lo.shape:              # keep the invariant lo.shape == hi.shape
+            if hi.shape != lo.shape:  # keep the invariant lo.shape == hi.shape
                 lo, hi = np.broadcast_arrays(lo, hi)
         self.lo = lo
         self.hi = hi
@@ -254,8 +255,9 @@ class Interval:
         lo = self.lo.sum(axis=axis)
         hi = self.hi.sum(axis=axis)
         g = _gamma(n - 1)
-        return _new(lo - g * np.abs(self.lo).sum(axis=axis) - n * _TINY,
-                    hi + g * np.abs(self.hi).sum(axis=axis) + n * _TINY)
+        return _new(
+            lo - g * np.abs(self.lo).sum(axis=axis) - n * _TINY, hi + g * np.abs(self.hi).sum(axis=axis) + n * _TINY
+        )
 
     def hull(self, other: "Interval") -> "Interval":
         return _new(np.minimum(self.lo, other.lo), np.maximum(self.hi, other.hi))
@@ -311,13 +313,13 @@ def _clip(x, lo, hi):
 
 def stack(intervals, axis=-1) -> Interval:
     """Stack equally shaped intervals along a new axis (like ``np.stack``)."""
-    return _new(_stack([i.lo for i in intervals], axis=axis),
-                _stack([i.hi for i in intervals], axis=axis))
+    return _new(_stack([i.lo for i in intervals], axis=axis), _stack([i.hi for i in intervals], axis=axis))
 
 
 def concatenate(intervals, axis=0) -> Interval:
-    return _new(np.concatenate([i.lo for i in intervals], axis=axis),
-                np.concatenate([i.hi for i in intervals], axis=axis))
+    return _new(
+        np.concatenate([i.lo for i in intervals], axis=axis), np.concatenate([i.hi for i in intervals], axis=axis)
+    )
 
 
 # ---------------------------------------------------------------------- elementary functions
@@ -387,11 +389,12 @@ def atan2(y: Interval, x: Interval) -> Interval:
     negative x axis) the angle is extreme at corners. Boxes that contain the origin or
     straddle the cut get ``[-pi, pi]``.
     """
-    corners = _stack([np.arctan2(y.lo, x.lo), np.arctan2(y.lo, x.hi),
-                      np.arctan2(y.hi, x.lo), np.arctan2(y.hi, x.hi)], 0)
+    corners = _stack(
+        [np.arctan2(y.lo, x.lo), np.arctan2(y.lo, x.hi), np.arctan2(y.hi, x.lo), np.arctan2(y.hi, x.hi)], 0
+    )
     lo = corners.min(axis=0)
     hi = corners.max(axis=0)
-    cut = (x.lo <= 0) & (y.lo <= 0) & (y.hi >= 0)   # origin inside or the cut crossed
+    cut = (x.lo <= 0) & (y.lo <= 0) & (y.hi >= 0)  # origin inside or the cut crossed
     m = 16.0 * EPS
     lo = np.where(cut, -np.pi, lo - m)
     hi = np.where(cut, np.pi, hi + m)
@@ -461,8 +464,7 @@ def symmetric_eigenvalues_3x3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
         inv_p = np.where(p > 0, 1.0 / p, 0.0)
     c11, c22, c33 = b11 * inv_p, b22 * inv_p, b33 * inv_p
     c12, c13, c23 = a12 * inv_p, a13 * inv_p, a23 * inv_p
-    det_b = (c11 * (c22 * c33 - c23 * c23) - c12 * (c12 * c33 - c23 * c13)
-             + c13 * (c12 * c23 - c22 * c13))
+    det_b = c11 * (c22 * c33 - c23 * c23) - c12 * (c12 * c33 - c23 * c13) + c13 * (c12 * c23 - c22 * c13)
     r = np.clip(det_b / 2.0, -1.0, 1.0)
     phi = np.arccos(r) / 3.0
     l_max = q + 2.0 * p * np.cos(phi)
@@ -501,14 +503,14 @@ def rohn_eigenvalue_bounds(m: Interval, scaled: bool = True, floors=(1e-3, 1e-2,
     c = 0.5 * (c + np.swapaxes(c, -1, -2))
     eps_m = _up(np.maximum(m.hi - c, c - m.lo))
     eps_m = np.maximum(eps_m, np.swapaxes(eps_m, -1, -2))
-    rho = _up(eps_m.sum(axis=-1).max(axis=-1) * (1 + 4 * EPS))       # >= rho(M_eps)
+    rho = _up(eps_m.sum(axis=-1).max(axis=-1) * (1 + 4 * EPS))  # >= rho(M_eps)
     eye = np.eye(3)
-    plain = c - rho[..., None, None] * eye                               # Rohn (D = I)
+    plain = c - rho[..., None, None] * eye  # Rohn (D = I)
     if scaled:
         fl = np.asarray(floors, float).reshape((-1,) + (1,) * (c.ndim - 1))
         de = np.diagonal(eps_m, axis1=-2, axis2=-1)
         dc = np.abs(np.diagonal(c, axis1=-2, axis2=-1))
-        d2 = np.maximum(np.maximum(de, fl * dc), _TINY * 1e10)           # (F, ..., 3)
+        d2 = np.maximum(np.maximum(de, fl * dc), _TINY * 1e10)  # (F, ..., 3)
         dinv = 1.0 / np.sqrt(d2)
         f = eps_m * (dinv[..., :, None] * dinv[..., None, :])
         # rho_D <= largest row sum of the non-negative f (computed with rounding: margin)
@@ -531,8 +533,7 @@ def _lambda_min_lower(a: np.ndarray) -> np.ndarray:
     q = (a11 + a22 + a33) / 3.0
     b11, b22, b33 = a11 - q, a22 - q, a33 - q
     p = np.sqrt((b11 * b11 + b22 * b22 + b33 * b33 + 2.0 * p1) / 6.0)
-    det_b = (b11 * (b22 * b33 - a23 * a23) - a12 * (a12 * b33 - a23 * a13)
-             + a13 * (a12 * a23 - b22 * a13))
+    det_b = b11 * (b22 * b33 - a23 * a23) - a12 * (a12 * b33 - a23 * a13) + a13 * (a12 * a23 - b22 * a13)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(p > 0, det_b / (2.0 * p * p * p), 0.0)
     phi = np.arccos(_clip(r, -1.0, 1.0)) / 3.0

@@ -31,6 +31,7 @@ The joint-space enclosures are sound as long as the task box stays inside the wo
 the configured elbow branch with ``sin q2`` bounded away from 0; otherwise the bounds become
 NaN/inf and ``KinematicBounds.valid`` is False for that interval.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -48,6 +49,7 @@ from .intervals import EPS, Interval
 class SuperimposedGrid:
     """Superimposed grid (Fig. 4): times ``(K+1,)``, and for every interval the index of the
     original-motion piece and of the deformation piece that contain it."""
+
     times: np.ndarray
     original_index: np.ndarray
     deformation_index: np.ndarray
@@ -103,6 +105,7 @@ def _local_window(breakpoints, index, times) -> tuple[np.ndarray, np.ndarray, np
 @dataclass
 class TaskBounds:
     """Per-interval bounds of a task-space trajectory and its first two derivatives."""
+
     x: Interval
     xd: Interval
     xdd: Interval
@@ -115,6 +118,7 @@ class TaskBounds:
 class OriginalBounds:
     """Eq. 19: bounds of x_o, xd_o, xdd_o on each interval of the original grid, computed once
     (offline) from the polynomial pieces of the original motion."""
+
     trajectory: PiecewisePolynomial
     bounds: TaskBounds
     subdivisions: int = 0
@@ -125,8 +129,7 @@ class OriginalBounds:
         return cls(trajectory, TaskBounds(x, xd, xdd), subdivisions)
 
 
-def piecewise_bounds_on_grid(pp: PiecewisePolynomial, grid_times, piece_index,
-                             subdivisions: int = 0) -> TaskBounds:
+def piecewise_bounds_on_grid(pp: PiecewisePolynomial, grid_times, piece_index, subdivisions: int = 0) -> TaskBounds:
     """Bounds (eq. 25) of ``pp`` and its first two derivatives on each grid interval,
     restricting the containing piece to the interval."""
     times = np.asarray(grid_times, float)
@@ -135,9 +138,14 @@ def piecewise_bounds_on_grid(pp: PiecewisePolynomial, grid_times, piece_index,
     return TaskBounds(x, xd, xdd)
 
 
-def task_space_bounds(grid: SuperimposedGrid, original, x_s: PiecewisePolynomial,
-                      offset=None, original_mode: str = "precomputed",
-                      subdivisions: int = 0) -> TaskBounds:
+def task_space_bounds(
+    grid: SuperimposedGrid,
+    original,
+    x_s: PiecewisePolynomial,
+    offset=None,
+    original_mode: str = "precomputed",
+    subdivisions: int = 0,
+) -> TaskBounds:
     """Eq. 24: ``[x_d] = [x_o] + delta_x_i + [x_s]`` (and derivatives) per superimposed
     interval.
 
@@ -148,8 +156,11 @@ def task_space_bounds(grid: SuperimposedGrid, original, x_s: PiecewisePolynomial
     interval; ``"restrict"`` bounds the original pieces on the superimposed intervals.
     """
     if isinstance(original, PiecewisePolynomial):
-        original = OriginalBounds.precompute(original, subdivisions) if original_mode == "precomputed" \
+        original = (
+            OriginalBounds.precompute(original, subdivisions)
+            if original_mode == "precomputed"
             else OriginalBounds(original, None)
+        )
     if original_mode == "precomputed":
         bo = original.bounds[grid.original_index]
     elif original_mode == "restrict":
@@ -167,8 +178,10 @@ def task_space_bounds(grid: SuperimposedGrid, original, x_s: PiecewisePolynomial
 def _shoulder_offset_angle(l1: float, l2: float, q2: Interval) -> Interval:
     """Range of ``beta(q2) = atan2(l2 sin q2, l1 + l2 cos q2)`` over ``[q2]`` (q2 in (-pi, pi)):
     end points plus the stationary point ``cos q2 = -l2 / l1`` where it lies inside."""
+
     def beta(a):
         return np.arctan2(l2 * np.sin(a), l1 + l2 * np.cos(a))
+
     vals = [beta(q2.lo), beta(q2.hi)]
     if l2 < l1:
         qs = np.arccos(-l2 / l1)
@@ -202,7 +215,7 @@ def inverse_kinematics_interval(link_lengths, elbow_sign: int, x: Interval) -> I
     wy = x[..., 1] - sphi * l3
     l1_sq, l2_sq = _link_squares(l1, l2)
     num = wx.sqr() + wy.sqr() - l1_sq - l2_sq
-    c2 = num / l1 / l2 * 0.5          # every constant operation rounded outwards
+    c2 = num / l1 / l2 * 0.5  # every constant operation rounded outwards
     unreachable = (c2.lo > 1.0) | (c2.hi < -1.0)
     q2p = ia.arccos(c2)
     q2 = q2p if elbow_sign > 0 else -q2p
@@ -217,17 +230,27 @@ def inverse_kinematics_interval(link_lengths, elbow_sign: int, x: Interval) -> I
 class JacobianInverse:
     """Interval J^-1 of the 3R arm over a box of configurations, with the row for the
     absolute velocity of link 2 (w2 = qd1 + qd2) that the dynamics uses."""
-    jinv: Interval      # (..., 3, 3)
-    row_w2: Interval    # (..., 3)
+
+    jinv: Interval  # (..., 3, 3)
+    row_w2: Interval  # (..., 3)
 
 
 @lru_cache(maxsize=16)
 def _jinv_numerator_map(l1: float, l2: float, l3: float) -> ia.LinearMap:
     # v = (c1, s1, c12, s12, s3, s23) -> numerators of the rows of J^-1 (row-major 3x3)
-    return ia.LinearMap([
-        [0, 0, 1, 0, 0, 0], [0, 0, 0, 1, 0, 0], [0, 0, 0, 0, l3, 0],
-        [l1, 0, l2, 0, 0, 0], [0, l1, 0, l2, 0, 0], [0, 0, 0, 0, l3 * l2, l3 * l1],
-        [1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 0, 0, 0, l3]])
+    return ia.LinearMap(
+        [
+            [0, 0, 1, 0, 0, 0],
+            [0, 0, 0, 1, 0, 0],
+            [0, 0, 0, 0, l3, 0],
+            [l1, 0, l2, 0, 0, 0],
+            [0, l1, 0, l2, 0, 0],
+            [0, 0, 0, 0, l3 * l2, l3 * l1],
+            [1, 0, 0, 0, 0, 0],
+            [0, 1, 0, 0, 0, 0],
+            [0, 0, 0, 0, 0, l3],
+        ]
+    )
 
 
 def jacobian_inverse_interval(link_lengths, q: Interval, phi: Interval | None = None) -> JacobianInverse:
@@ -252,8 +275,8 @@ def jacobian_inverse_interval(link_lengths, q: Interval, phi: Interval | None = 
     lo = ia._stack([q1.lo, a12.lo, q1.lo - half, a12.lo - half, q2.lo - half, q3.lo - half, q23.lo - half], -1)
     hi = ia._stack([q1.hi, a12.hi, q1.hi - half, a12.hi - half, q2.hi - half, q3.hi - half, q23.hi - half], -1)
     t = ia.cos(ia._new(lo, hi))
-    v = t[..., [0, 2, 1, 3, 5, 6]]                       # c1, s1, c12, s12, s3, s23
-    num = _jinv_numerator_map(l1, l2, l3)(v)             # (..., 9)
+    v = t[..., [0, 2, 1, 3, 5, 6]]  # c1, s1, c12, s12, s3, s23
+    num = _jinv_numerator_map(l1, l2, l3)(v)  # (..., 9)
     s2 = t[..., 4:5]
     # 1 / (s2 * (l1, l1 l2, l2)); the constant product l1 l2 is widened by its rounding
     den = (s2 * np.array([l1, l1 * l2, l2])).widen(relative=4 * EPS)
@@ -289,6 +312,7 @@ class KinematicBounds:
     task ``x, xd, xdd``; joints ``q, qd, qdd``; absolute link angles ``theta`` (q1, q1 + q2,
     phi) and angular velocities ``omega`` (qd1, qd1 + qd2, phidot), which the dynamics uses
     for tighter enclosures."""
+
     grid: SuperimposedGrid
     x: Interval
     xd: Interval
@@ -338,8 +362,9 @@ def as_piecewise_polynomial(x) -> PiecewisePolynomial:
     return x if isinstance(x, PiecewisePolynomial) else PiecewisePolynomial(x.breakpoints, x.coeffs)
 
 
-def kinematic_bounds(arm, original, x_s, offset=None, extra_grids=(),
-                     original_mode: str = "precomputed", subdivisions: int = 0) -> KinematicBounds:
+def kinematic_bounds(
+    arm, original, x_s, offset=None, extra_grids=(), original_mode: str = "precomputed", subdivisions: int = 0
+) -> KinematicBounds:
     """Everything of Sec. IV-C1 for one deformed motion ``x_d = x_o + delta_x_i + x_s``.
 
     ``arm``: a ``PlanarArm`` (``cell.kinematics()``: link lengths ``l``, ``elbow_sign``);

@@ -47,6 +47,7 @@ is solved in the least-squares sense for the deformed samples P. Choices made he
   weights the squared residuals by β_i², i.e. eq. 15 with β_i².
 * Sample spacing. Δt = (t_nd - t_1)/(n_d - 1) (eq. 2 prints n_d; an off-by-one).
 """
+
 from __future__ import annotations
 
 from math import comb, factorial
@@ -67,10 +68,11 @@ def difference_stencil(order: int) -> np.ndarray:
 
 def difference_operator(n_samples: int, order: int, dt: float) -> sp.csr_matrix:
     """L_n: (n_samples - order, n_samples) sparse n-th forward difference / dt^n (eq. 10 for n=2)."""
-    st = difference_stencil(order) / dt ** order
+    st = difference_stencil(order) / dt**order
     rows = n_samples - order
-    return sp.diags([np.full(rows, v) for v in st], offsets=list(range(order + 1)),
-                    shape=(rows, n_samples), format="csr")
+    return sp.diags(
+        [np.full(rows, v) for v in st], offsets=list(range(order + 1)), shape=(rows, n_samples), format="csr"
+    )
 
 
 def _uniform_step(t_samples: np.ndarray) -> float:
@@ -80,8 +82,7 @@ def _uniform_step(t_samples: np.ndarray) -> float:
     return dt
 
 
-def pinned_samples(t_samples: np.ndarray, conditions: BoundaryConditions,
-                   order: int) -> tuple[np.ndarray, np.ndarray]:
+def pinned_samples(t_samples: np.ndarray, conditions: BoundaryConditions, order: int) -> tuple[np.ndarray, np.ndarray]:
     """(indices (M,), values (M, d)) of the samples the boundary conditions fix (eqs. 1b, 1c).
 
     Boundary times must be sample times. Around boundary j (sample i_j) the samples
@@ -117,11 +118,11 @@ def _normal_matrix_banded(n_samples: int, weights: Sequence[float], dt: float) -
     for i, w in enumerate(weights, start=1):
         if w == 0.0:
             continue
-        st = difference_stencil(i) / dt ** i
+        st = difference_stencil(i) / dt**i
         rows = n_samples - i
         for k in range(i + 1):
             for m in range(i + 1 - k):  # rows j touch (j+m, j+m+k), j = 0 .. rows-1
-                ab[u - k, m + k:m + k + rows] += w * st[m] * st[m + k]
+                ab[u - k, m + k : m + k + rows] += w * st[m] * st[m + k]
     return ab
 
 
@@ -141,7 +142,7 @@ def _restrict_banded(ab: np.ndarray, free: np.ndarray) -> np.ndarray:
     out = np.zeros((u + 1, free.size))
     out[u] = ab[u, free]
     for k in range(1, u + 1):
-        gap = free[k:] - free[:-k]       # original offset of compressed offset k
+        gap = free[k:] - free[:-k]  # original offset of compressed offset k
         ok = gap <= u
         out[u - k, k:][ok] = ab[u - gap[ok], free[k:][ok]]
     return out
@@ -157,8 +158,8 @@ def _segment_by_differences(q: np.ndarray, n: int) -> np.ndarray:
     """
     g_len = q.shape[0] - 1
     e = g_len - n + 1
-    start = np.array([np.diff(q[:n], k, axis=0)[0] for k in range(n)])        # (Δ^k Q)_0
-    end = np.array([np.diff(q[e:], k, axis=0)[0] for k in range(n)])          # (Δ^k Q)_e
+    start = np.array([np.diff(q[:n], k, axis=0)[0] for k in range(n)])  # (Δ^k Q)_0
+    end = np.array([np.diff(q[e:], k, axis=0)[0] for k in range(n)])  # (Δ^k Q)_e
     u = (e - 1 - np.arange(e)).astype(float)  # e-1-i for i = 0..e-1
     rows, rhs = [], []
     for k in range(n):
@@ -171,7 +172,7 @@ def _segment_by_differences(q: np.ndarray, n: int) -> np.ndarray:
         rows.append(binom_u / scale)
         rhs.append((end[k] - known) / scale)
     gmat = np.array(rows)
-    r = gmat.T @ np.linalg.solve(gmat @ gmat.T, np.array(rhs))                # (e, d)
+    r = gmat.T @ np.linalg.solve(gmat @ gmat.T, np.array(rhs))  # (e, d)
     # Rebuild Δ^{n-1} Q, ..., Q by cumulative sums from the start differences.
     diffs = r
     for k in range(n - 1, -1, -1):
@@ -183,9 +184,15 @@ def _binom(a: int, b: int) -> float:
     return float(comb(a, b)) if 0 <= b <= a else 0.0
 
 
-def lte_deform(t_samples: Sequence[float], x_o_samples: np.ndarray, conditions: BoundaryConditions,
-               order: int | None = None, *, betas: Sequence[float] | None = None,
-               solver: str = "banded") -> np.ndarray:
+def lte_deform(
+    t_samples: Sequence[float],
+    x_o_samples: np.ndarray,
+    conditions: BoundaryConditions,
+    order: int | None = None,
+    *,
+    betas: Sequence[float] | None = None,
+    solver: str = "banded",
+) -> np.ndarray:
     """Deformed samples P (n_d, d) by LTE (eq. 12), or the weighted LTE of eq. 16.
 
     t_samples:   (n_d,) equidistant; every conditions.times entry must be one of them.
@@ -227,20 +234,20 @@ def lte_deform(t_samples: Sequence[float], x_o_samples: np.ndarray, conditions: 
             rhs = -_banded_matvec(ab, q)[free]
             q[free] = solveh_banded(_restrict_banded(ab, free), rhs, lower=False, check_finite=False)
     elif solver == "kkt":
-        a = sp.vstack([np.sqrt(wi) * difference_operator(t_samples.size, i, unit_dt)
-                       for i, wi in enumerate(w, start=1) if wi > 0]).tocsr()
-        c = sp.csr_matrix((np.ones(idx.size), (np.arange(idx.size), idx)),
-                          shape=(idx.size, t_samples.size))
+        a = sp.vstack(
+            [np.sqrt(wi) * difference_operator(t_samples.size, i, unit_dt) for i, wi in enumerate(w, start=1) if wi > 0]
+        ).tocsr()
+        c = sp.csr_matrix((np.ones(idx.size), (np.arange(idx.size), idx)), shape=(idx.size, t_samples.size))
         kkt = sp.bmat([[a.T @ a, c.T], [c, None]], format="csc")
         rhs = np.vstack([np.zeros_like(x_o), q[idx]])
         sol = spsolve(kkt, rhs)
-        q = np.asarray(sol).reshape(-1, x_o.shape[1])[:t_samples.size]
+        q = np.asarray(sol).reshape(-1, x_o.shape[1])[: t_samples.size]
     elif solver == "differences":
         if np.count_nonzero(w) != 1:
             raise ValueError('solver="differences" handles a single derivative (betas = β_n e_n) only')
         bidx = np.rint((conditions.times - t_samples[0]) / dt).astype(int)
         for a, b in zip(bidx[:-1], bidx[1:]):
-            q[a:b + 1] = _segment_by_differences(q[a:b + 1], n)
+            q[a : b + 1] = _segment_by_differences(q[a : b + 1], n)
         q[idx] = pinned_p - x_o[idx]  # the pinned samples exactly, not their reconstruction
     else:
         raise ValueError(f"unknown solver {solver!r}")

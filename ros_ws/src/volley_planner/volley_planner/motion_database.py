@@ -20,6 +20,7 @@ Storage (package data, ``share/volley_planner/motion_database/``): ``index.json`
 version, arm parameters, generator settings, per motion its spec and stats) and
 ``motions.npz`` (compressed float64 arrays, ``m<i>.<group>.<field>``).
 """
+
 from __future__ import annotations
 
 import json
@@ -32,9 +33,23 @@ import numpy as np
 
 from .intervals import Interval
 from .kinematic_bounds import TaskBounds
-from .optimal_motion import (PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT, ArmParameters,
-                             MotionSpec, OptimalMotion, Samples, SolverStats, forward_kinematics,
-                             inverse_kinematics, jacobian_inverse_times, jacobian_times, solve_optimal_motion)
+from .optimal_motion import (
+    PAPER_HIT,
+    PAPER_HIT_VELOCITY,
+    PAPER_REST,
+    PAPER_T_FINAL,
+    PAPER_T_HIT,
+    ArmParameters,
+    MotionSpec,
+    OptimalMotion,
+    Samples,
+    SolverStats,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian_inverse_times,
+    jacobian_times,
+    solve_optimal_motion,
+)
 
 FORMAT = "volley_planner.motion_database"
 VERSION = 1
@@ -54,8 +69,15 @@ def paper_example_spec(**overrides) -> MotionSpec:
     """The example motion of Sec. V-D / Fig. 13: rest (1.3, 0.3, pi/4), hit (1.1, 0.5, 0.64)
     with velocity (-1, 0.7, 0) at t_h = 0.375 s, back to rest at t_f = 0.9 s (t_f is not
     given in the paper)."""
-    kw = dict(hit=PAPER_HIT, hit_velocity=PAPER_HIT_VELOCITY, t_hit=PAPER_T_HIT, t_final=PAPER_T_FINAL,
-              rest=PAPER_REST, joint_velocity_limit=DEFAULT_JOINT_VELOCITY_LIMIT, name="paper_example")
+    kw = dict(
+        hit=PAPER_HIT,
+        hit_velocity=PAPER_HIT_VELOCITY,
+        t_hit=PAPER_T_HIT,
+        t_final=PAPER_T_FINAL,
+        rest=PAPER_REST,
+        joint_velocity_limit=DEFAULT_JOINT_VELOCITY_LIMIT,
+        name="paper_example",
+    )
     kw.update(overrides)
     return MotionSpec(**kw)
 
@@ -64,16 +86,17 @@ def paper_example_spec(**overrides) -> MotionSpec:
 class SpecRanges:
     """Where the varied hit states of :func:`varied_specs` are drawn from (uniformly): near
     the paper's example, up the slope (-x) and towards the net (+y) like its velocity."""
+
     x: tuple = (1.0, 1.25)
     y: tuple = (0.35, 0.65)
     phi: tuple = (0.4, 0.9)
-    speed: tuple = (0.5, 1.5)                 # m/s
-    direction_deg: tuple = (125.0, 165.0)     # atan2(vy, vx); the example: 145 deg
-    omega: tuple = (-0.5, 0.5)                # rad/s
+    speed: tuple = (0.5, 1.5)  # m/s
+    direction_deg: tuple = (125.0, 165.0)  # atan2(vy, vx); the example: 145 deg
+    omega: tuple = (-0.5, 0.5)  # rad/s
     t_hit: tuple = (0.30, 0.45)
     t_final: tuple = (0.70, 1.00)
-    min_return: float = 0.35                  # t_final - t_hit at least (s)
-    time_step: float = 0.005                  # times are rounded to this (multiples of 1 ms)
+    min_return: float = 0.35  # t_final - t_hit at least (s)
+    time_step: float = 0.005  # times are rounded to this (multiples of 1 ms)
 
 
 #: The juggle scenario's hit states in ``<robot>_base`` (x, y, φ), (ẋ, ẏ, ω): what eq. 40 asks
@@ -95,16 +118,27 @@ JUGGLE_HITS = {
 #: is what needed the torque (juggle_high_1's hit state with t_h 0.44 s and t_final 0.90 s instead of
 #: 0.40 and 0.80 s, juggle_high_6: max |τ| 16.6 -> 12.5 Nm).
 JUGGLE_VARIANTS = {
-    "juggle_low": ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
-                   (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
-                   (0.0, 0.0, 0.0, 1.0, 0.44, 0.90), (-0.06, -0.1, -0.2, 0.6, 0.40, 0.80),
-                   (0.0, 0.1, 0.15, 1.0, 0.42, 0.85, 40.0)),
-    "juggle_high": ((0.0, 0.0, 0.0, 1.0, 0.40, 0.80), (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
-                    (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
-                    (0.12, -0.02, 0.10, 1.4, 0.42, 0.88), (-0.12, -0.03, -0.10, 1.2, 0.40, 0.85),
-                    (0.0, 0.0, 0.0, 1.0, 0.44, 0.90), (0.05, 0.08, 0.0, 0.8, 0.42, 0.85),
-                    (0.05, -0.1, 0.3, 1.3, 0.42, 0.88, -35.0), (0.1, 0.0, 0.0, 1.6, 0.44, 0.94),
-                    (-0.04, 0.03, -0.05, 0.9, 0.40, 0.85), (0.04, -0.02, 0.05, 1.15, 0.44, 0.90)),
+    "juggle_low": (
+        (0.0, 0.0, 0.0, 1.0, 0.40, 0.80),
+        (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
+        (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
+        (0.0, 0.0, 0.0, 1.0, 0.44, 0.90),
+        (-0.06, -0.1, -0.2, 0.6, 0.40, 0.80),
+        (0.0, 0.1, 0.15, 1.0, 0.42, 0.85, 40.0),
+    ),
+    "juggle_high": (
+        (0.0, 0.0, 0.0, 1.0, 0.40, 0.80),
+        (-0.04, 0.03, -0.05, 0.9, 0.38, 0.75),
+        (0.04, -0.02, 0.05, 1.15, 0.42, 0.82),
+        (0.12, -0.02, 0.10, 1.4, 0.42, 0.88),
+        (-0.12, -0.03, -0.10, 1.2, 0.40, 0.85),
+        (0.0, 0.0, 0.0, 1.0, 0.44, 0.90),
+        (0.05, 0.08, 0.0, 0.8, 0.42, 0.85),
+        (0.05, -0.1, 0.3, 1.3, 0.42, 0.88, -35.0),
+        (0.1, 0.0, 0.0, 1.6, 0.44, 0.94),
+        (-0.04, 0.03, -0.05, 0.9, 0.40, 0.85),
+        (0.04, -0.02, 0.05, 1.15, 0.44, 0.90),
+    ),
 }
 
 
@@ -112,16 +146,23 @@ def juggle_specs(base: MotionSpec | None = None) -> list[MotionSpec]:
     """The specs of the juggling motions (:data:`JUGGLE_HITS` x :data:`JUGGLE_VARIANTS`), named
     ``juggle_low_1 ...``; other settings from ``base`` (default: the paper example's)."""
     import dataclasses
+
     base = base or paper_example_spec()
     out = []
     for name, (hit, vel) in JUGGLE_HITS.items():
         for k, (dx, dy, dphi, f, t_hit, t_final, *turn) in enumerate(JUGGLE_VARIANTS[name], 1):
             a = math.radians(turn[0]) if turn else 0.0
             vx, vy = vel[0] * f, vel[1] * f
-            out.append(dataclasses.replace(
-                base, hit=(hit[0] + dx, hit[1] + dy, hit[2] + dphi),
-                hit_velocity=(vx * math.cos(a) - vy * math.sin(a), vx * math.sin(a) + vy * math.cos(a), vel[2]),
-                t_hit=t_hit, t_final=t_final, name=f"{name}_{k}"))
+            out.append(
+                dataclasses.replace(
+                    base,
+                    hit=(hit[0] + dx, hit[1] + dy, hit[2] + dphi),
+                    hit_velocity=(vx * math.cos(a) - vy * math.sin(a), vx * math.sin(a) + vy * math.cos(a), vel[2]),
+                    t_hit=t_hit,
+                    t_final=t_final,
+                    name=f"{name}_{k}",
+                )
+            )
     return out
 
 
@@ -143,8 +184,9 @@ def reachable(spec: MotionSpec, params: ArmParameters) -> str | None:
     return None
 
 
-def varied_specs(seed: int, params: ArmParameters, ranges: SpecRanges = SpecRanges(),
-                 base: MotionSpec | None = None) -> Iterator[MotionSpec]:
+def varied_specs(
+    seed: int, params: ArmParameters, ranges: SpecRanges = SpecRanges(), base: MotionSpec | None = None
+) -> Iterator[MotionSpec]:
     """Endless deterministic stream of admissible varied specs (``numpy.random.default_rng(
     seed)``), named ``varied_01, varied_02, ...``; other settings (rest, grid sizes, margins,
     speed limit) from ``base`` (default: the paper example's)."""
@@ -154,18 +196,25 @@ def varied_specs(seed: int, params: ArmParameters, ranges: SpecRanges = SpecRang
     k = 0
     while True:
         u = rng.uniform(size=8)
-        lerp = lambda rg, v: rg[0] + (rg[1] - rg[0]) * v          # noqa: E731
+        lerp = lambda rg, v: rg[0] + (rg[1] - rg[0]) * v  # noqa: E731
         step = r.time_step
         t_hit = round(lerp(r.t_hit, u[6]) / step) * step
         t_final = round(max(lerp(r.t_final, u[7]), t_hit + r.min_return) / step) * step
         speed, ang = lerp(r.speed, u[3]), math.radians(lerp(r.direction_deg, u[4]))
-        spec = MotionSpec(hit=(lerp(r.x, u[0]), lerp(r.y, u[1]), lerp(r.phi, u[2])),
-                          hit_velocity=(speed * math.cos(ang), speed * math.sin(ang), lerp(r.omega, u[5])),
-                          t_hit=round(t_hit, 6), t_final=round(t_final, 6), rest=base.rest,
-                          n_intervals=base.n_intervals, tau_margin=base.tau_margin,
-                          joint_margin=base.joint_margin, elbow_margin=base.elbow_margin,
-                          zero_rest_acceleration=base.zero_rest_acceleration,
-                          joint_velocity_limit=base.joint_velocity_limit, name=f"varied_{k + 1:02d}")
+        spec = MotionSpec(
+            hit=(lerp(r.x, u[0]), lerp(r.y, u[1]), lerp(r.phi, u[2])),
+            hit_velocity=(speed * math.cos(ang), speed * math.sin(ang), lerp(r.omega, u[5])),
+            t_hit=round(t_hit, 6),
+            t_final=round(t_final, 6),
+            rest=base.rest,
+            n_intervals=base.n_intervals,
+            tau_margin=base.tau_margin,
+            joint_margin=base.joint_margin,
+            elbow_margin=base.elbow_margin,
+            zero_rest_acceleration=base.zero_rest_acceleration,
+            joint_velocity_limit=base.joint_velocity_limit,
+            name=f"varied_{k + 1:02d}",
+        )
         if reachable(spec, params) is None:
             k += 1
             yield spec
@@ -215,6 +264,7 @@ def default_directory(name: str = "default") -> Path:
         return src
     try:
         from ament_index_python.packages import get_package_share_directory
+
         return Path(get_package_share_directory(PACKAGE)) / PACKAGED[name]
     except Exception:  # not installed either: report the source path
         return src
@@ -239,6 +289,7 @@ class MotionDatabase:
 
     ``motions``: list of :class:`OptimalMotion`; ``metadata``: format, frame, arm parameters
     (:class:`ArmParameters` as a dict), generator settings."""
+
     motions: list = field(default_factory=list)
     metadata: dict = field(default_factory=dict)
 
@@ -269,11 +320,16 @@ class MotionDatabase:
         cell.yaml changed since it was built: then rebuild it)."""
         mine = self.metadata.get("arm", {})
         theirs = params.to_dict()
-        bad = [k for k, v in theirs.items()
-               if k not in mine or not np.allclose(np.asarray(mine[k], float), np.asarray(v, float), rtol=rtol, atol=0)]
+        bad = [
+            k
+            for k, v in theirs.items()
+            if k not in mine or not np.allclose(np.asarray(mine[k], float), np.asarray(v, float), rtol=rtol, atol=0)
+        ]
         if bad:
-            raise ValueError(f"motion database was built for other arm parameters ({', '.join(bad)}); "
-                             "rebuild it with build_motion_database")
+            raise ValueError(
+                f"motion database was built for other arm parameters ({', '.join(bad)}); "
+                "rebuild it with build_motion_database"
+            )
 
     # ------------------------------------------------------------------ persistence
     def save(self, directory) -> Path:
@@ -291,12 +347,23 @@ class MotionDatabase:
                 iv = getattr(m.bounds, f)
                 arrays[f"{key}.bounds.{f}.lo"] = iv.lo
                 arrays[f"{key}.bounds.{f}.hi"] = iv.hi
-            entries.append({"key": key, "name": m.name, "spec": m.spec.to_dict(), "stats": m.stats.to_dict(),
-                            "bounds_subdivisions": m.bounds_subdivisions,
-                            "n_intervals": int(m.grid.size - 1), "n_dense": int(m.dense.t.size)})
-        index = {"format": FORMAT, "version": VERSION, **{k: v for k, v in self.metadata.items()
-                                                         if k not in ("format", "version", "motions")},
-                 "motions": entries}
+            entries.append(
+                {
+                    "key": key,
+                    "name": m.name,
+                    "spec": m.spec.to_dict(),
+                    "stats": m.stats.to_dict(),
+                    "bounds_subdivisions": m.bounds_subdivisions,
+                    "n_intervals": int(m.grid.size - 1),
+                    "n_dense": int(m.dense.t.size),
+                }
+            )
+        index = {
+            "format": FORMAT,
+            "version": VERSION,
+            **{k: v for k, v in self.metadata.items() if k not in ("format", "version", "motions")},
+            "motions": entries,
+        }
         np.savez_compressed(out / DATA_FILE, **arrays)
         (out / INDEX_FILE).write_text(json.dumps(index, indent=1) + "\n", encoding="utf-8")
         return out
@@ -314,12 +381,19 @@ class MotionDatabase:
             for e in index["motions"]:
                 key = e["key"]
                 groups = {g: Samples(*(z[f"{key}.{g}.{f}"] for f in Samples.FIELDS)) for g in _GROUPS}
-                bounds = TaskBounds(*(Interval(z[f"{key}.bounds.{f}.lo"], z[f"{key}.bounds.{f}.hi"])
-                                      for f in ("x", "xd", "xdd")))
-                motions.append(OptimalMotion(spec=MotionSpec.from_dict(e["spec"]), knots=groups["knots"],
-                                             dense=groups["dense"], bounds=bounds,
-                                             bounds_subdivisions=int(e["bounds_subdivisions"]),
-                                             stats=SolverStats(**e["stats"])))
+                bounds = TaskBounds(
+                    *(Interval(z[f"{key}.bounds.{f}.lo"], z[f"{key}.bounds.{f}.hi"]) for f in ("x", "xd", "xdd"))
+                )
+                motions.append(
+                    OptimalMotion(
+                        spec=MotionSpec.from_dict(e["spec"]),
+                        knots=groups["knots"],
+                        dense=groups["dense"],
+                        bounds=bounds,
+                        bounds_subdivisions=int(e["bounds_subdivisions"]),
+                        stats=SolverStats(**e["stats"]),
+                    )
+                )
         meta = {k: v for k, v in index.items() if k != "motions"}
         return cls(motions, meta)
 
@@ -327,10 +401,18 @@ class MotionDatabase:
 ProgressCallback = Callable[[int, "int | None", OptimalMotion, list], None]
 
 
-def build_motion_database(specs: Iterable[MotionSpec], *, cell=None, robot: str = "left",
-                          params: ArmParameters | None = None, count: int | None = None,
-                          skip_failures: bool = False, progress: ProgressCallback | None = None,
-                          bounds_subdivisions: int = 2, metadata: dict | None = None) -> MotionDatabase:
+def build_motion_database(
+    specs: Iterable[MotionSpec],
+    *,
+    cell=None,
+    robot: str = "left",
+    params: ArmParameters | None = None,
+    count: int | None = None,
+    skip_failures: bool = False,
+    progress: ProgressCallback | None = None,
+    bounds_subdivisions: int = 2,
+    metadata: dict | None = None,
+) -> MotionDatabase:
     """Solve every spec (:func:`solve_optimal_motion`) and collect the motions.
 
     ``count``: stop after that many accepted motions (``specs`` may then be endless, e.g.
@@ -342,6 +424,7 @@ def build_motion_database(specs: Iterable[MotionSpec], *, cell=None, robot: str 
     if params is None:
         if cell is None:
             from volley_description import load_cell
+
             cell = load_cell()
         params = ArmParameters.from_cell(cell, robot)
     total = count if count is not None else (len(specs) if hasattr(specs, "__len__") else None)
@@ -361,15 +444,29 @@ def build_motion_database(specs: Iterable[MotionSpec], *, cell=None, robot: str 
     names = [m.name for m in motions]
     if len(set(names)) != len(names):
         raise ValueError(f"motion names must be unique, got {names}")
-    meta = {"frame": FRAME, "mirror": "right arm: the same motions in right_base (mirror image)",
-            "robot": robot, "dt": 1e-3, "arm": params.to_dict(),
-            "transcription": "task-space C^2 cubic spline on the collocation grid, inverse dynamics at knots and "
-                             "3 Gauss-Legendre nodes per interval, IPOPT (volley_planner.optimal_motion)",
-            "bounds": "eq. 19 per interval of the optimal grid: kinematic_bounds.OriginalBounds.precompute"}
+    meta = {
+        "frame": FRAME,
+        "mirror": "right arm: the same motions in right_base (mirror image)",
+        "robot": robot,
+        "dt": 1e-3,
+        "arm": params.to_dict(),
+        "transcription": "task-space C^2 cubic spline on the collocation grid, inverse dynamics at knots and "
+        "3 Gauss-Legendre nodes per interval, IPOPT (volley_planner.optimal_motion)",
+        "bounds": "eq. 19 per interval of the optimal grid: kinematic_bounds.OriginalBounds.precompute",
+    }
     meta.update(metadata or {})
     return MotionDatabase(motions, meta)
 
 
-__all__ = ["DEFAULT_JOINT_VELOCITY_LIMIT", "MotionDatabase", "SpecRanges", "build_motion_database",
-           "default_directory", "motion_problems", "paper_example_spec", "reachable", "source_directory",
-           "varied_specs"]
+__all__ = [
+    "DEFAULT_JOINT_VELOCITY_LIMIT",
+    "MotionDatabase",
+    "SpecRanges",
+    "build_motion_database",
+    "default_directory",
+    "motion_problems",
+    "paper_example_spec",
+    "reachable",
+    "source_directory",
+    "varied_specs",
+]

@@ -87,6 +87,7 @@ quintic Hermite segments through q, q̇, q̈ (exact at the points). The interpol
 against the certified 1 ms samples is measured by the unit tests and
 ``bench/planner_latency.py``.
 """
+
 from __future__ import annotations
 
 import math
@@ -101,22 +102,48 @@ from volley_common.feasibility import CertifiedBounds, FeasibilityRecord, StopKi
 from volley_common.hit_request import HitRequest
 from volley_description.kinematics import wrap_angle
 
-from .algorithm1 import (DT, EXECUTE, STOP, Algorithm1, Disturbance, HitContact, PlanningInput, PlanningResult,
-                         ReturnToRest, TaskState)
+from .algorithm1 import (
+    DT,
+    EXECUTE,
+    STOP,
+    Algorithm1,
+    Disturbance,
+    HitContact,
+    PlanningInput,
+    PlanningResult,
+    ReturnToRest,
+    TaskState,
+)
 from .sampled_loop import point_indices
 from .torque_bounds import TORQUE_BOUND_METHODS
 
 IGNORED = "ignored"
 QUEUED = "queued"
-HELD = "held"           # kind of a 'queued' verdict: waits for the controller's answer
-FEASIBILITY_KEYS = ("plan_id", "verdict", "motion_id", "return_scale", "bound_method", "compute_time_ms", "t_request",
-                    "t_start", "t_hit", "t_final", "min_margin", "reasons", "stop_kind", "initial_error", "bounds")
+HELD = "held"  # kind of a 'queued' verdict: waits for the controller's answer
+FEASIBILITY_KEYS = (
+    "plan_id",
+    "verdict",
+    "motion_id",
+    "return_scale",
+    "bound_method",
+    "compute_time_ms",
+    "t_request",
+    "t_start",
+    "t_hit",
+    "t_final",
+    "min_margin",
+    "reasons",
+    "stop_kind",
+    "initial_error",
+    "bounds",
+)
 
 
 @dataclass(frozen=True)
 class TrackingError:
     """The controller's tracking error ``e = q - q_d``, ``ed = q̇ - q̇_d`` (rad, rad/s, joint
     order) at sim time ``t`` (s): its ``tracking_error`` topic."""
+
     t: float
     e: np.ndarray
     ed: np.ndarray
@@ -138,6 +165,7 @@ class ReplanThresholds:
     """A request closer than all of these to the active plan's request is ignored:
     ``position`` (m, |Δ(x, y)|), ``angle`` (rad, |Δφ|), ``velocity`` (m/s, |Δ(ẋ, ẏ)|),
     ``angular_velocity`` (rad/s, |Δω|), ``time`` (s, |Δt_h|)."""
+
     position: float = 0.002
     angle: float = 0.01
     velocity: float = 0.02
@@ -146,9 +174,13 @@ class ReplanThresholds:
 
     def same(self, a: HitRequest, b: HitRequest) -> bool:
         dphi = wrap_angle(a.x[2] - b.x[2])
-        return (math.hypot(*(a.x[:2] - b.x[:2])) < self.position and abs(dphi) < self.angle
-                and math.hypot(*(a.xd[:2] - b.xd[:2])) < self.velocity
-                and abs(a.xd[2] - b.xd[2]) < self.angular_velocity and abs(a.t_hit - b.t_hit) < self.time)
+        return (
+            math.hypot(*(a.x[:2] - b.x[:2])) < self.position
+            and abs(dphi) < self.angle
+            and math.hypot(*(a.xd[:2] - b.xd[:2])) < self.velocity
+            and abs(a.xd[2] - b.xd[2]) < self.angular_velocity
+            and abs(a.t_hit - b.t_hit) < self.time
+        )
 
 
 @dataclass(frozen=True)
@@ -167,6 +199,7 @@ class OnlineConfig:
     ``same_hit_window``, ``hit_done_after``, ``min_swing_from_rest``: chaining hits (module
     docstring, *Next hit*); ``return_duration_scales``: the returns Algorithm 1 tries in turn,
     as factors of each motion's own (``ReturnToRest.duration_scales``; (1,): the paper's)."""
+
     compute_budget: float = 0.02
     bound_method: str = "mixed"
     disturbance: Disturbance = Disturbance()
@@ -176,21 +209,21 @@ class OnlineConfig:
     publish_reserve: float = 0.002
     budget_clock: str = "sim"
     min_real_time_factor: float = 0.05
-    max_compute_budget: float = 0.0     # sim s: a later start leaves this much compute time at most
+    max_compute_budget: float = 0.0  # sim s: a later start leaves this much compute time at most
     min_start_lead: float = 0.0005
     thresholds: ReplanThresholds = ReplanThresholds()
     max_swing_duration: float = 0.45
-    contact_force: float = 0.0          # N: peak puck force on the paddle (0: no contact term)
-    contact_friction: float = 0.3       # friction coefficient of the paddle face
-    contact_offset: float = 0.03        # m: contact point off the paddle centre along its axis
-    contact_before: float = 0.005       # s of the contact window before t_hit
-    contact_after: float = 0.02         # s after t_hit (the soft contact lasts ~15 ms)
-    same_hit_window: float = 0.15       # s: a request this close to the active hit time updates that hit
-    hit_done_after: float = 0.03        # s after the active hit before a queued next hit is planned
-    min_swing_from_rest: float = 0.3    # s: shortest swing from rest after the active motion ends
+    contact_force: float = 0.0  # N: peak puck force on the paddle (0: no contact term)
+    contact_friction: float = 0.3  # friction coefficient of the paddle face
+    contact_offset: float = 0.03  # m: contact point off the paddle centre along its axis
+    contact_before: float = 0.005  # s of the contact window before t_hit
+    contact_after: float = 0.02  # s after t_hit (the soft contact lasts ~15 ms)
+    same_hit_window: float = 0.15  # s: a request this close to the active hit time updates that hit
+    hit_done_after: float = 0.03  # s after the active hit before a queued next hit is planned
+    min_swing_from_rest: float = 0.3  # s: shortest swing from rest after the active motion ends
     inherit_tracking_error: bool = True  # certify from the measured tracking error (module docstring)
     tracking_error_max_age: float = 0.05  # s of sim time: an older measurement is not used
-    answer_timeout: float = 0.1         # s of sim time a request waits for the controller's answer (0: off)
+    answer_timeout: float = 0.1  # s of sim time a request waits for the controller's answer (0: off)
     return_duration_scales: tuple = (1.0,)  # phase 2 / the motion's own return, tried in turn
 
     def __post_init__(self):
@@ -201,8 +234,9 @@ class OnlineConfig:
         if not self.max_real_time_factor > 0:
             raise ValueError(f"max_real_time_factor must be > 0, got {self.max_real_time_factor}")
         if not 0 <= self.publish_reserve < self.compute_budget / self.max_real_time_factor:
-            raise ValueError(f"publish_reserve must be in [0, compute_budget / max_real_time_factor), "
-                             f"got {self.publish_reserve}")
+            raise ValueError(
+                f"publish_reserve must be in [0, compute_budget / max_real_time_factor), got {self.publish_reserve}"
+            )
         if self.budget_clock not in ("sim", "wall"):
             raise ValueError(f"budget_clock must be 'sim' or 'wall', got {self.budget_clock!r}")
         if not self.max_compute_budget >= 0:
@@ -214,13 +248,15 @@ class OnlineConfig:
         if not self.max_swing_duration > 0:
             raise ValueError(f"max_swing_duration must be > 0, got {self.max_swing_duration}")
         if not 0 <= self.hit_done_after < self.same_hit_window:
-            raise ValueError(f"need 0 <= hit_done_after < same_hit_window, got {self.hit_done_after} and "
-                             f"{self.same_hit_window}")
+            raise ValueError(
+                f"need 0 <= hit_done_after < same_hit_window, got {self.hit_done_after} and {self.same_hit_window}"
+            )
         if not self.answer_timeout >= 0:
             raise ValueError(f"answer_timeout must be >= 0, got {self.answer_timeout}")
         # validated (and made a tuple of floats) by the ReturnToRest it becomes
-        object.__setattr__(self, "return_duration_scales",
-                           ReturnToRest(duration_scales=self.return_duration_scales).duration_scales)
+        object.__setattr__(
+            self, "return_duration_scales", ReturnToRest(duration_scales=self.return_duration_scales).duration_scales
+        )
         if not self.point_period >= DT - 1e-12:
             raise ValueError(f"point_period must be >= {DT} s, got {self.point_period}")
         if not self.tracking_error_max_age > 0:
@@ -255,6 +291,7 @@ class TrajectoryArrays:
     """The points of a ``trajectory_msgs/JointTrajectory``: ``start_ns`` (header.stamp, sim
     time), ``times_from_start_ns (N,)``, ``positions, velocities, accelerations (N, 3)``;
     ``indices``: which certified 1 ms samples they are."""
+
     start_ns: int
     times_from_start_ns: np.ndarray
     positions: np.ndarray
@@ -279,6 +316,7 @@ def trajectory_arrays(result: PlanningResult, t_hit: float, period: float) -> Tr
 @dataclass
 class ActivePlan:
     """A published plan: what the controller executes until ``t_final``."""
+
     plan_id: int
     request: HitRequest
     result: PlanningResult
@@ -286,7 +324,7 @@ class ActivePlan:
     t_hit: float
     t_final: float
     motion_start_time: float
-    rest_from: float = -math.inf       # the arm rests from here until the swing (chained plans)
+    rest_from: float = -math.inf  # the arm rests from here until the swing (chained plans)
 
 
 @dataclass
@@ -296,6 +334,7 @@ class Decision:
     ``result``: Algorithm 1's result (None if it did not run); ``trajectory``: the points to
     publish (execute only); ``compute_time``: wall seconds from receipt to the verdict;
     ``kind``: for counters ('execute', 'infeasible', 'stale', 'late', 'compute_budget', 'ignored')."""
+
     verdict: str
     kind: str
     request: HitRequest
@@ -312,8 +351,8 @@ class Decision:
     compute_time: float = 0.0
     wall_received: float = 0.0
     committed: bool = False
-    displaced: HitRequest | None = None   # another puck's hit this plan takes the swing from
-    initial_error: tuple | None = None     # (|e|, |ė|) bounds at t_start the plan was certified from
+    displaced: HitRequest | None = None  # another puck's hit this plan takes the swing from
+    initial_error: tuple | None = None  # (|e|, |ė|) bounds at t_start the plan was certified from
 
     @property
     def message(self) -> str:
@@ -321,7 +360,11 @@ class Decision:
         if self.result is None:
             return f"stop ({self.kind}): " + "; ".join(self.reasons)
         s = self.result.summary()
-        return s if self.kind in (EXECUTE, StopKind.INFEASIBLE, StopKind.COMPUTE_BUDGET) else f"stop ({self.kind}): {self.reasons[0]}; {s}"
+        return (
+            s
+            if self.kind in (EXECUTE, StopKind.INFEASIBLE, StopKind.COMPUTE_BUDGET)
+            else f"stop ({self.kind}): {self.reasons[0]}; {s}"
+        )
 
     def feasibility_record(self) -> FeasibilityRecord:
         """This decision as the /<robot>/feasibility contract's record (``bounds`` only on
@@ -329,17 +372,27 @@ class Decision:
         eq. 30, with the sampled loop's own error where Algorithm 1 models it)."""
         r, ok = self.result, self.verdict == EXECUTE
         rec = FeasibilityRecord(
-            str(self.plan_id), Verdict(self.verdict), None if ok else StopKind(self.kind),
-            bound_method=self.bound_method, compute_time_ms=self.compute_time * 1e3,
-            t_request=self.request.t_request, t_start=self.t_start, t_hit=self.request.t_hit, t_final=self.t_final,
+            str(self.plan_id),
+            Verdict(self.verdict),
+            None if ok else StopKind(self.kind),
+            bound_method=self.bound_method,
+            compute_time_ms=self.compute_time * 1e3,
+            t_request=self.request.t_request,
+            t_start=self.t_start,
+            t_hit=self.request.t_hit,
+            t_final=self.t_final,
             reasons=[] if ok else list(self.reasons),
-            initial_error=None if self.initial_error is None else
-            {"e": [float(v) for v in self.initial_error[0]], "ed": [float(v) for v in self.initial_error[1]]})
+            initial_error=None
+            if self.initial_error is None
+            else {"e": [float(v) for v in self.initial_error[0]], "ed": [float(v) for v in self.initial_error[1]]},
+        )
         if ok:
             b = r.bounds
             rec.motion_id, rec.return_scale = r.motion_id or "", r.return_scale
             rec.min_margin = [float(v) for v in r.min_margin]
-            rec.bounds = CertifiedBounds(b.grid_times, b.tau.lo, b.tau.hi, np.asarray(b.e_total), np.asarray(b.ed_total))
+            rec.bounds = CertifiedBounds(
+                b.grid_times, b.tau.lo, b.tau.hi, np.asarray(b.e_total), np.asarray(b.ed_total)
+            )
         return rec
 
     def feasibility_values(self) -> list[tuple[str, str]]:
@@ -359,8 +412,12 @@ def hit_contact(phi: float, cfg: OnlineConfig) -> HitContact | None:
     t = np.array([-n[1], n[0]])
     corners = np.array([[0.0, 0.0], -f * n + cfg.contact_friction * f * t, -f * n - cfg.contact_friction * f * t])
     m = cfg.contact_offset * f * math.hypot(1.0, cfg.contact_friction)
-    return HitContact(force_lo=np.array([*corners.min(axis=0), -m]), force_hi=np.array([*corners.max(axis=0), m]),
-                      before=cfg.contact_before, after=cfg.contact_after)
+    return HitContact(
+        force_lo=np.array([*corners.min(axis=0), -m]),
+        force_hi=np.array([*corners.max(axis=0), m]),
+        before=cfg.contact_before,
+        after=cfg.contact_after,
+    )
 
 
 class OnlinePlanner:
@@ -370,8 +427,13 @@ class OnlinePlanner:
     frame); ``wall_clock``: seconds (compute time, default ``time.perf_counter``; Algorithm 1
     measures its budget with its own clock)."""
 
-    def __init__(self, planner: Algorithm1, robot: str, config: OnlineConfig = OnlineConfig(),
-                 wall_clock: Callable[[], float] = time.perf_counter):
+    def __init__(
+        self,
+        planner: Algorithm1,
+        robot: str,
+        config: OnlineConfig = OnlineConfig(),
+        wall_clock: Callable[[], float] = time.perf_counter,
+    ):
         self.planner = planner
         self.robot = robot
         self.config = config
@@ -379,20 +441,22 @@ class OnlinePlanner:
         loop = planner.sampled_loop
         if loop is not None and (loop.point_period is None or abs(loop.point_period - config.point_period) > 1e-12):
             # the loop's error is predicted for the reference the controller interpolates
-            raise ValueError(f"Algorithm 1's sampled loop assumes points every {loop.point_period} s, the "
-                             f"trajectories carry one every {config.point_period} s")
+            raise ValueError(
+                f"Algorithm 1's sampled loop assumes points every {loop.point_period} s, the "
+                f"trajectories carry one every {config.point_period} s"
+            )
         self.rest = TaskState(planner.rest)
         self.active: ActivePlan | None = None
         self.last_stopped: HitRequest | None = None
-        self.pending: HitRequest | None = None      # the next hit, while the active one is ahead
-        self.held: HitRequest | None = None         # waits for the controller's answer to the active plan
+        self.pending: HitRequest | None = None  # the next hit, while the active one is ahead
+        self.held: HitRequest | None = None  # waits for the controller's answer to the active plan
         self.plan_counter = 0
         self.counts = {k: 0 for k in ("requests", EXECUTE, *StopKind, IGNORED, QUEUED, HELD, "refused")}
         # published plans awaiting the controller's answer, in publication order:
         # (start_ns, points, plan, sim time of publication)
         self._unanswered: deque = deque(maxlen=64)
-        self._controller_answers = False     # it has answered a plan: the hold applies
-        self._replaced: dict[int, ActivePlan | None] = {}    # plan id -> the active plan it replaced
+        self._controller_answers = False  # it has answered a plan: the hold applies
+        self._replaced: dict[int, ActivePlan | None] = {}  # plan id -> the active plan it replaced
         self._refused: set[int] = set()
 
     # ------------------------------------------------------------------ state
@@ -433,9 +497,13 @@ class OnlinePlanner:
         and nearer rest then, so the deformation at the start is smaller. (Started at once,
         right after the active hit, juggling swings needed 60-77 Nm at their start.)"""
         a, cfg = self.active, self.config
-        return (a is not None and now >= a.t_hit + cfg.hit_done_after and now < a.t_final
-                and req.t_hit - a.t_final < cfg.min_swing_from_rest
-                and now + cfg.compute_budget < req.t_hit - cfg.max_swing_duration)
+        return (
+            a is not None
+            and now >= a.t_hit + cfg.hit_done_after
+            and now < a.t_final
+            and req.t_hit - a.t_final < cfg.min_swing_from_rest
+            and now + cfg.compute_budget < req.t_hit - cfg.max_swing_duration
+        )
 
     def _hit_ahead(self, now: float) -> ActivePlan | None:
         """The active plan while its hit is ahead or in contact (until ``hit_done_after`` past it)."""
@@ -467,8 +535,14 @@ class OnlinePlanner:
         return req
 
     # ------------------------------------------------------------------ one request
-    def decide(self, req: HitRequest, now: float, wall_received: float | None = None,
-               sim_clock: Callable[[], float] | None = None, tracking_error: TrackingError | None = None) -> Decision:
+    def decide(
+        self,
+        req: HitRequest,
+        now: float,
+        wall_received: float | None = None,
+        sim_clock: Callable[[], float] | None = None,
+        tracking_error: TrackingError | None = None,
+    ) -> Decision:
         """Algorithm 1 for ``req`` at sim time ``now``. An 'execute' decision is not active
         until :meth:`commit`. ``sim_clock``: ``() -> latest sim time`` (s), read while
         Algorithm 1 runs to measure its budget in sim seconds (module docstring, *Time*).
@@ -482,38 +556,89 @@ class OnlinePlanner:
             # request for the next hit waits and is planned when the active hit is over
             # (pending_due), from wherever the arm then is.
             self.pending = req
-            return self._count(Decision(QUEUED, QUEUED, req, reasons=[
-                f"next hit at {req.t_hit:.3f} s waits for the active hit at {self.active.t_hit:.3f} s"],
-                t_now=now, wall_received=w0))
+            return self._count(
+                Decision(
+                    QUEUED,
+                    QUEUED,
+                    req,
+                    reasons=[f"next hit at {req.t_hit:.3f} s waits for the active hit at {self.active.t_hit:.3f} s"],
+                    t_now=now,
+                    wall_received=w0,
+                )
+            )
         if self._waits_in_return(req, now):
             self.pending = req
-            return self._count(Decision(QUEUED, QUEUED, req, reasons=[
-                f"next hit at {req.t_hit:.3f} s waits for the returning arm until {cfg.max_swing_duration:.2f} s "
-                "before it"], t_now=now, wall_received=w0))
+            return self._count(
+                Decision(
+                    QUEUED,
+                    QUEUED,
+                    req,
+                    reasons=[
+                        f"next hit at {req.t_hit:.3f} s waits for the returning arm until {cfg.max_swing_duration:.2f} s "
+                        "before it"
+                    ],
+                    t_now=now,
+                    wall_received=w0,
+                )
+            )
         a = self.active if self.active is not None and now <= self.active.t_final else None
         if a is not None and cfg.thresholds.same(req, a.request):
-            return self._count(Decision(IGNORED, IGNORED, req, reasons=[
-                f"request within the replan thresholds of active plan {a.plan_id}"], t_now=now, wall_received=w0))
+            return self._count(
+                Decision(
+                    IGNORED,
+                    IGNORED,
+                    req,
+                    reasons=[f"request within the replan thresholds of active plan {a.plan_id}"],
+                    t_now=now,
+                    wall_received=w0,
+                )
+            )
         if self.last_stopped is not None and cfg.thresholds.same(req, self.last_stopped):
-            return self._count(Decision(IGNORED, IGNORED, req, reasons=[
-                "request within the replan thresholds of the last stopped request"], t_now=now, wall_received=w0))
+            return self._count(
+                Decision(
+                    IGNORED,
+                    IGNORED,
+                    req,
+                    reasons=["request within the replan thresholds of the last stopped request"],
+                    t_now=now,
+                    wall_received=w0,
+                )
+            )
         waiting = self.awaiting_answer(now)
         if waiting is not None:
             self.held = req
-            return self._count(Decision(QUEUED, HELD, req, reasons=[
-                f"waits for the controller's answer to plan {waiting.plan_id}"], t_now=now, wall_received=w0))
+            return self._count(
+                Decision(
+                    QUEUED,
+                    HELD,
+                    req,
+                    reasons=[f"waits for the controller's answer to plan {waiting.plan_id}"],
+                    t_now=now,
+                    wall_received=w0,
+                )
+            )
         if self.held is not None and self.held.puck == req.puck:
-            self.held = None             # this newer request for the same puck replaces it
+            self.held = None  # this newer request for the same puck replaces it
         self.plan_counter += 1
-        d = Decision(STOP, StopKind.STALE, req, plan_id=self.plan_counter, bound_method=cfg.bound_method, t_now=now,
-                     wall_received=w0, displaced=self._takes_over(req, now))
+        d = Decision(
+            STOP,
+            StopKind.STALE,
+            req,
+            plan_id=self.plan_counter,
+            bound_method=cfg.bound_method,
+            t_now=now,
+            wall_received=w0,
+            displaced=self._takes_over(req, now),
+        )
         earliest = now + cfg.compute_budget
         if not req.t_hit > earliest:
-            d.reasons.append(f"stale: hit time {req.t_hit:.4f} s is not after now {now:.4f} s + compute budget "
-                             f"{cfg.compute_budget * 1e3:.1f} ms")
+            d.reasons.append(
+                f"stale: hit time {req.t_hit:.4f} s is not after now {now:.4f} s + compute budget "
+                f"{cfg.compute_budget * 1e3:.1f} ms"
+            )
             return self._finish(d)
         dt = self.planner.dt
-        k = math.floor((req.t_hit - earliest) / dt + 1e-9)          # t_start >= earliest
+        k = math.floor((req.t_hit - earliest) / dt + 1e-9)  # t_start >= earliest
         at_rest_until, rest_from = math.inf, -math.inf
         if a is not None and req.t_hit - math.ceil((req.t_hit - a.motion_start_time) / dt - 1e-9) * dt >= earliest:
             # The current swing has not started by the earliest start on the grid: the arm
@@ -538,7 +663,7 @@ class OnlinePlanner:
             if math.isfinite(at_rest_until):
                 k = max(k, math.ceil((req.t_hit - at_rest_until) / dt - 1e-9))
             d.rest_from = rest_from
-        t_start = req.t_hit - k * dt          # on the 1 ms grid that ends at t_hit
+        t_start = req.t_hit - k * dt  # on the 1 ms grid that ends at t_hit
         motion_start = a.motion_start_time if a is not None and t_start < a.t_hit else t_start
         d.t_start, d.motion_start_time = t_start, motion_start
         sim_budget, wall_budget = cfg.budgets(t_start - now)
@@ -548,22 +673,34 @@ class OnlinePlanner:
             disturbance = replace(disturbance, initial_error=d.initial_error)
         # the sampled loop's error at the start as the plans in force predict it (sampled_loop)
         loop_state = self.predicted_loop_state(t_start) if self.planner.sampled_loop is not None else None
-        inp = PlanningInput(current_time=now, start_time=t_start, motion_start_time=motion_start,
-                            start_state=self.rest if from_rest else self.desired_state(t_start),
-                            hit_state=TaskState(req.x, req.xd),
-                            t_hit=req.t_hit, return_to_rest=ReturnToRest(duration_scales=cfg.return_duration_scales),
-                            compute_budget=wall_budget,
-                            bound_method=cfg.bound_method, disturbance=disturbance,
-                            hit_contact=hit_contact(req.x[2], cfg), max_candidates=cfg.max_candidates,
-                            loop_state=loop_state)
+        inp = PlanningInput(
+            current_time=now,
+            start_time=t_start,
+            motion_start_time=motion_start,
+            start_state=self.rest if from_rest else self.desired_state(t_start),
+            hit_state=TaskState(req.x, req.xd),
+            t_hit=req.t_hit,
+            return_to_rest=ReturnToRest(duration_scales=cfg.return_duration_scales),
+            compute_budget=wall_budget,
+            bound_method=cfg.bound_method,
+            disturbance=disturbance,
+            hit_contact=hit_contact(req.x[2], cfg),
+            max_candidates=cfg.max_candidates,
+            loop_state=loop_state,
+        )
         if sim_clock is not None and cfg.budget_clock == "sim":
             wall, floor = self.wall, cfg.min_real_time_factor
-            inp = replace(inp, compute_budget=sim_budget,
-                          budget_spent=lambda: max(sim_clock() - now, (wall() - w0) * floor))
+            inp = replace(
+                inp, compute_budget=sim_budget, budget_spent=lambda: max(sim_clock() - now, (wall() - w0) * floor)
+            )
         res = self.planner.plan(inp)
         d.result = res
         if not res.feasible:
-            d.kind = StopKind.COMPUTE_BUDGET if any(r.bound == "compute_budget" for r in res.reasons) else StopKind.INFEASIBLE
+            d.kind = (
+                StopKind.COMPUTE_BUDGET
+                if any(r.bound == "compute_budget" for r in res.reasons)
+                else StopKind.INFEASIBLE
+            )
             d.reasons = [str(r) for r in res.reasons] or ["Algorithm 1 found no feasible motion"]
             return self._finish(d)
         d.verdict, d.kind = EXECUTE, EXECUTE
@@ -589,15 +726,19 @@ class OnlinePlanner:
         sim = d.t_now + elapsed * cfg.max_real_time_factor if latest_sim_time is None else latest_sim_time
         if d.t_start - sim < cfg.min_start_lead:
             d.verdict, d.kind, d.trajectory = STOP, StopKind.LATE, None
-            d.reasons = [f"late: start time {d.t_start:.4f} s is not {cfg.min_start_lead * 1e3:.1f} ms ahead of the "
-                         f"sim time {sim:.4f} s after {elapsed * 1e3:.2f} ms of computing (compute budget "
-                         f"{cfg.compute_budget * 1e3:.1f} ms)"]
+            d.reasons = [
+                f"late: start time {d.t_start:.4f} s is not {cfg.min_start_lead * 1e3:.1f} ms ahead of the "
+                f"sim time {sim:.4f} s after {elapsed * 1e3:.2f} ms of computing (compute budget "
+                f"{cfg.compute_budget * 1e3:.1f} ms)"
+            ]
             return self._finish(d)
         previous = self.active
-        self.active = ActivePlan(d.plan_id, d.request, d.result, d.t_start, d.request.t_hit, d.t_final,
-                                 d.motion_start_time, d.rest_from)
-        self._unanswered.append((int(d.trajectory.start_ns), int(len(d.trajectory.times_from_start_ns)), self.active,
-                                 sim))
+        self.active = ActivePlan(
+            d.plan_id, d.request, d.result, d.t_start, d.request.t_hit, d.t_final, d.motion_start_time, d.rest_from
+        )
+        self._unanswered.append(
+            (int(d.trajectory.start_ns), int(len(d.trajectory.times_from_start_ns)), self.active, sim)
+        )
         self._replaced[d.plan_id] = previous
         if d.displaced is not None:
             # the other puck's hit comes first; the displaced one waits (a queued request was
@@ -622,7 +763,7 @@ class OnlinePlanner:
         else:
             return None
         self._controller_answers = True
-        for _ in range(i + 1):           # answered, or older ones whose answer was lost
+        for _ in range(i + 1):  # answered, or older ones whose answer was lost
             self._unanswered.popleft()
         if accepted:
             return None
@@ -636,8 +777,13 @@ class OnlinePlanner:
         self.active = back
         return plan
 
-    def handle(self, req: HitRequest, now: float, latest_sim_time: Callable[[], float] | None = None,
-               tracking_error: TrackingError | None = None) -> Decision:
+    def handle(
+        self,
+        req: HitRequest,
+        now: float,
+        latest_sim_time: Callable[[], float] | None = None,
+        tracking_error: TrackingError | None = None,
+    ) -> Decision:
         """:meth:`decide` then :meth:`commit` (for callers without a message to build)."""
         d = self.decide(req, now, tracking_error=tracking_error)
         return self.commit(d, latest_sim_time() if latest_sim_time else None)
@@ -690,7 +836,7 @@ class OnlinePlanner:
 
     def _finish(self, d: Decision) -> Decision:
         if d.verdict == STOP and d.kind in (StopKind.INFEASIBLE, StopKind.STALE):
-            self.last_stopped = d.request       # time cannot cure these: do not plan them again
+            self.last_stopped = d.request  # time cannot cure these: do not plan them again
         return self._count(d)
 
 
@@ -698,8 +844,9 @@ def interpolation_error(samples, arrays: TrajectoryArrays, interpolate) -> dict:
     """Max |error| of the controller's interpolation through ``arrays`` against the certified
     1 ms ``samples`` (JointTrajectorySamples), per joint: q (rad), qd (rad/s), qdd (rad/s^2).
     ``interpolate(times_ns, q, qd, qdd) -> f(t_ns) -> (q, qd, qdd)`` is the controller's."""
-    f = interpolate(arrays.start_ns + arrays.times_from_start_ns, arrays.positions, arrays.velocities,
-                    arrays.accelerations)
+    f = interpolate(
+        arrays.start_ns + arrays.times_from_start_ns, arrays.positions, arrays.velocities, arrays.accelerations
+    )
     ts = np.round(samples.t * 1e9).astype(np.int64)
     got = np.array([np.concatenate(f(int(t))) for t in ts]).reshape(len(ts), 3, 3)
     ref = np.stack([samples.q, samples.qd, samples.qdd], axis=1)
@@ -707,6 +854,19 @@ def interpolation_error(samples, arrays: TrajectoryArrays, interpolate) -> dict:
     return {"q": err[0], "qd": err[1], "qdd": err[2], "values": got}
 
 
-__all__ = ["Decision", "FEASIBILITY_KEYS", "HELD", "IGNORED", "QUEUED", "OnlineConfig", "OnlinePlanner", "ReplanThresholds",
-           "TrackingError", "initial_error_bound",
-           "TrajectoryArrays", "interpolation_error", "point_indices", "trajectory_arrays"]
+__all__ = [
+    "Decision",
+    "FEASIBILITY_KEYS",
+    "HELD",
+    "IGNORED",
+    "QUEUED",
+    "OnlineConfig",
+    "OnlinePlanner",
+    "ReplanThresholds",
+    "TrackingError",
+    "initial_error_bound",
+    "TrajectoryArrays",
+    "interpolation_error",
+    "point_indices",
+    "trajectory_arrays",
+]

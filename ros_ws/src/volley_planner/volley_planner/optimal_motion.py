@@ -58,6 +58,7 @@ same spec gives the same motion bit for bit on one machine.
 [1] O. von Stryk, "Numerical solution of optimal control problems by direct collocation",
     1993 (DIRCOL), as cited by the paper.
 """
+
 from __future__ import annotations
 
 import time
@@ -68,13 +69,13 @@ import numpy as np
 from .bernstein import PiecewisePolynomial
 from .kinematic_bounds import OriginalBounds, TaskBounds
 
-DT_DENSE = 1e-3                       # the controller's 1 kHz sampling of the stored motion
+DT_DENSE = 1e-3  # the controller's 1 kHz sampling of the stored motion
 PAPER_REST = (1.3, 0.3, float(np.pi / 4))
 PAPER_HIT = (1.1, 0.5, 0.64)
 PAPER_HIT_VELOCITY = (-1.0, 0.7, 0.0)
 PAPER_T_HIT = 0.375
-PAPER_T_FINAL = 0.9                   # not given in the paper (Sec. V-D); the cell's choice
-GAUSS_NODES = 3                       # Gauss-Legendre nodes per interval (cost, path constraints)
+PAPER_T_FINAL = 0.9  # not given in the paper (Sec. V-D); the cell's choice
+GAUSS_NODES = 3  # Gauss-Legendre nodes per interval (cost, path constraints)
 
 
 # ---------------------------------------------------------------------- input / result types
@@ -98,6 +99,7 @@ class MotionSpec:
     ``zero_rest_acceleration``: also pin the acceleration at 0 and t_final to zero (the
     paper fixes position and velocity only); ``joint_velocity_limit`` (rad/s, one number or
     one per joint): optional kinematic constraint ``|qd_i| <= limit``."""
+
     hit: tuple
     hit_velocity: tuple
     t_hit: float
@@ -163,14 +165,15 @@ class MotionSpec:
 class ArmParameters:
     """The numbers of one arm the optimisation uses (cell.yaml ``arm``, gravity rotated into
     the robot base frame). Both arms are mirror images: the same numbers in their own frames."""
+
     link_lengths: np.ndarray
     link_masses: np.ndarray
     link_com: np.ndarray
     link_izz: np.ndarray
     armature: np.ndarray
     viscous_friction: np.ndarray
-    gravity: np.ndarray           # in-plane (g_x, g_y) in the base frame
-    joint_range: np.ndarray       # (3, 2)
+    gravity: np.ndarray  # in-plane (g_x, g_y) in the base frame
+    joint_range: np.ndarray  # (3, 2)
     tau_nom: float
     elbow_sign: int
 
@@ -180,15 +183,18 @@ class ArmParameters:
         _, rot = cell.base_pose(robot)
         g_table = np.asarray(cell.model.opt.gravity, float)
         g_base = rot.T @ g_table
-        return cls(link_lengths=np.asarray(a["link_lengths"], float),
-                   link_masses=np.asarray(a["link_masses"], float),
-                   link_com=np.asarray(a["link_com"], float),
-                   link_izz=np.asarray(a["link_izz"], float),
-                   armature=np.asarray(a.get("armature", [0, 0, 0]), float),
-                   viscous_friction=np.asarray(a.get("viscous_friction", [0, 0, 0]), float),
-                   gravity=np.array([g_base[0], g_base[1]]),
-                   joint_range=np.asarray(a["joint_range"], float),
-                   tau_nom=float(a["tau_nom"]), elbow_sign=int(a["elbow_sign"]))
+        return cls(
+            link_lengths=np.asarray(a["link_lengths"], float),
+            link_masses=np.asarray(a["link_masses"], float),
+            link_com=np.asarray(a["link_com"], float),
+            link_izz=np.asarray(a["link_izz"], float),
+            armature=np.asarray(a.get("armature", [0, 0, 0]), float),
+            viscous_friction=np.asarray(a.get("viscous_friction", [0, 0, 0]), float),
+            gravity=np.array([g_base[0], g_base[1]]),
+            joint_range=np.asarray(a["joint_range"], float),
+            tau_nom=float(a["tau_nom"]),
+            elbow_sign=int(a["elbow_sign"]),
+        )
 
     def to_dict(self) -> dict:
         return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in asdict(self).items()}
@@ -213,6 +219,7 @@ class ArmParameters:
 class Samples:
     """A two-phase motion sampled at times ``t (n,)``: task ``x, xd, xdd`` and joint
     ``q, qd, qdd, tau``, each ``(n, 3)``."""
+
     t: np.ndarray
     x: np.ndarray
     xd: np.ndarray
@@ -241,6 +248,7 @@ class SolverStats:
     solution; ``solve_time``: IPOPT's wall time (s, without building the NLP; summed over
     refinements); ``iterations`` likewise; ``tau_limit``: the torque limit finally imposed at
     the collocation points (tau_nom - tau_margin, lower after ``refinements``)."""
+
     status: str
     success: bool
     iterations: int
@@ -267,6 +275,7 @@ class OptimalMotion:
     joint motion by IK on the elbow branch, tau by inverse dynamics (eq. 21, with viscous
     friction); ``bounds``: eq. 19, the enclosures of x_o, xd_o, xdd_o on every interval of the
     optimal grid (Bernstein hull, ``bounds_subdivisions`` de Casteljau halvings)."""
+
     spec: MotionSpec
     knots: Samples
     dense: Samples
@@ -305,9 +314,11 @@ class OptimalMotion:
 # ``m`` is the math namespace (numpy or casadi) providing cos/sin.
 def _constants(p: ArmParameters):
     l, ms, r, i = p.link_lengths, p.link_masses, p.link_com, p.link_izz
-    alpha = (i[0] + ms[0] * r[0] ** 2 + (ms[1] + ms[2]) * l[0] ** 2,
-             i[1] + ms[1] * r[1] ** 2 + ms[2] * l[1] ** 2,
-             i[2] + ms[2] * r[2] ** 2)
+    alpha = (
+        i[0] + ms[0] * r[0] ** 2 + (ms[1] + ms[2]) * l[0] ** 2,
+        i[1] + ms[1] * r[1] ** 2 + ms[2] * l[1] ** 2,
+        i[2] + ms[2] * r[2] ** 2,
+    )
     beta = ((ms[1] * r[1] + ms[2] * l[1]) * l[0], ms[2] * r[2] * l[1], ms[2] * r[2] * l[0])
     gamma = (ms[0] * r[0] + (ms[1] + ms[2]) * l[0], ms[1] * r[1] + ms[2] * l[1], ms[2] * r[2])
     return [float(v) for v in alpha], [float(v) for v in beta], [float(v) for v in gamma]
@@ -317,24 +328,27 @@ def forward_kinematics(l, q, m=np):
     """(x, y, phi) of the paddle centre; ``q`` a sequence of the three joint angles."""
     a1, a12 = q[0], q[0] + q[1]
     a123 = a12 + q[2]
-    return (l[0] * m.cos(a1) + l[1] * m.cos(a12) + l[2] * m.cos(a123),
-            l[0] * m.sin(a1) + l[1] * m.sin(a12) + l[2] * m.sin(a123),
-            a123)
+    return (
+        l[0] * m.cos(a1) + l[1] * m.cos(a12) + l[2] * m.cos(a123),
+        l[0] * m.sin(a1) + l[1] * m.sin(a12) + l[2] * m.sin(a123),
+        a123,
+    )
 
 
 def jacobian_inverse_times(l, q, v, m=np):
     """``J(q)^-1 v`` in closed form (rows as in ``kinematic_bounds.jacobian_inverse_interval``):
 
-        row 1 = [c12, s12, l3 s3] / (l1 s2)
-        row 2 = -[l1 c1 + l2 c12, l1 s1 + l2 s12, l3 (l1 s23 + l2 s3)] / (l1 l2 s2)
-        row 3 = [c1, s1, l2 s2 + l3 s23] / (l2 s2)"""
+    row 1 = [c12, s12, l3 s3] / (l1 s2)
+    row 2 = -[l1 c1 + l2 c12, l1 s1 + l2 s12, l3 (l1 s23 + l2 s3)] / (l1 l2 s2)
+    row 3 = [c1, s1, l2 s2 + l3 s23] / (l2 s2)"""
     l1, l2, l3 = l
     c1, s1 = m.cos(q[0]), m.sin(q[0])
     c12, s12 = m.cos(q[0] + q[1]), m.sin(q[0] + q[1])
     s2, s3, s23 = m.sin(q[1]), m.sin(q[2]), m.sin(q[1] + q[2])
     r1 = (c12 * v[0] + s12 * v[1] + l3 * s3 * v[2]) / (l1 * s2)
-    r2 = -((l1 * c1 + l2 * c12) * v[0] + (l1 * s1 + l2 * s12) * v[1]
-           + l3 * (l1 * s23 + l2 * s3) * v[2]) / (l1 * l2 * s2)
+    r2 = -((l1 * c1 + l2 * c12) * v[0] + (l1 * s1 + l2 * s12) * v[1] + l3 * (l1 * s23 + l2 * s3) * v[2]) / (
+        l1 * l2 * s2
+    )
     r3 = (c1 * v[0] + s1 * v[1] + (l2 * s2 + l3 * s23) * v[2]) / (l2 * s2)
     return r1, r2, r3
 
@@ -387,9 +401,11 @@ def inverse_dynamics(p: ArmParameters, q, qd, qdd, m=np):
     g3 = p3
     g2 = p2 + g3
     g1 = p1 + g2
-    return (m11 * qdd[0] + m12 * qdd[1] + m13 * qdd[2] + h1 + g1 + bv[0] * qd[0],
-            m12 * qdd[0] + m22 * qdd[1] + m23 * qdd[2] + h2 + g2 + bv[1] * qd[1],
-            m13 * qdd[0] + m23 * qdd[1] + m33 * qdd[2] + h3 + g3 + bv[2] * qd[2])
+    return (
+        m11 * qdd[0] + m12 * qdd[1] + m13 * qdd[2] + h1 + g1 + bv[0] * qd[0],
+        m12 * qdd[0] + m22 * qdd[1] + m23 * qdd[2] + h2 + g2 + bv[1] * qd[1],
+        m13 * qdd[0] + m23 * qdd[1] + m33 * qdd[2] + h3 + g3 + bv[2] * qd[2],
+    )
 
 
 def _cols(a):
@@ -416,8 +432,9 @@ def joint_samples(p: ArmParameters, t, x, xd, xdd) -> Samples:
     qd, qdd = task_to_joint(p.link_lengths, _cols(q), _cols(xd), _cols(xdd))
     qd, qdd = np.stack(qd, -1), np.stack(qdd, -1)
     tau = np.stack(inverse_dynamics(p, _cols(q), _cols(qd), _cols(qdd)), -1)
-    return Samples(np.asarray(t, float), np.asarray(x, float), np.asarray(xd, float),
-                   np.asarray(xdd, float), q, qd, qdd, tau)
+    return Samples(
+        np.asarray(t, float), np.asarray(x, float), np.asarray(xd, float), np.asarray(xdd, float), q, qd, qdd, tau
+    )
 
 
 def dense_times(t_final: float, dt: float = DT_DENSE) -> np.ndarray:
@@ -458,8 +475,10 @@ def quintic_joint_motion(spec: MotionSpec, p: ArmParameters, t) -> Samples:
     t = np.asarray(t, float)
     q, qd, qdd = (np.zeros((t.size, 3)) for _ in range(3))
     first = t <= spec.t_hit
-    for mask, t0, h, a, b in ((first, 0.0, spec.t_hit, (q_rest, z, z), (q_hit, qd_hit, z)),
-                              (~first, spec.t_hit, spec.t_final - spec.t_hit, (q_hit, qd_hit, z), (q_rest, z, z))):
+    for mask, t0, h, a, b in (
+        (first, 0.0, spec.t_hit, (q_rest, z, z), (q_hit, qd_hit, z)),
+        (~first, spec.t_hit, spec.t_final - spec.t_hit, (q_hit, qd_hit, z), (q_rest, z, z)),
+    ):
         q[mask], qd[mask], qdd[mask] = _quintic(a, b, h, (t[mask] - t0) / h)
     l = p.link_lengths
     x = np.stack(forward_kinematics(l, _cols(q)), -1)
@@ -476,9 +495,11 @@ def jacobian_times(l, q, v, m=np):
     a123 = a12 + q[2]
     s1, s12, s123 = l[0] * m.sin(a1), l[1] * m.sin(a12), l[2] * m.sin(a123)
     c1, c12, c123 = l[0] * m.cos(a1), l[1] * m.cos(a12), l[2] * m.cos(a123)
-    return (-(s1 + s12 + s123) * v[0] - (s12 + s123) * v[1] - s123 * v[2],
-            (c1 + c12 + c123) * v[0] + (c12 + c123) * v[1] + c123 * v[2],
-            v[0] + v[1] + v[2])
+    return (
+        -(s1 + s12 + s123) * v[0] - (s12 + s123) * v[1] - s123 * v[2],
+        (c1 + c12 + c123) * v[0] + (c12 + c123) * v[1] + c123 * v[2],
+        v[0] + v[1] + v[2],
+    )
 
 
 # ---------------------------------------------------------------------- the NLP
@@ -520,9 +541,15 @@ def _point_times(grid: np.ndarray, nodes: np.ndarray) -> np.ndarray:
     return np.r_[grid, inner]
 
 
-def solve_optimal_motion(spec: MotionSpec, cell=None, robot: str = "left", params: ArmParameters | None = None,
-                         bounds_subdivisions: int = 2, ipopt_options: dict | None = None,
-                         max_refinements: int = 3) -> OptimalMotion:
+def solve_optimal_motion(
+    spec: MotionSpec,
+    cell=None,
+    robot: str = "left",
+    params: ArmParameters | None = None,
+    bounds_subdivisions: int = 2,
+    ipopt_options: dict | None = None,
+    max_refinements: int = 3,
+) -> OptimalMotion:
     """Solve the two-phase optimal control problem of Sec. V-D for ``spec`` (module docstring).
 
     ``params`` (or ``cell`` + ``robot``; default: the default cell's left arm) give the arm.
@@ -538,6 +565,7 @@ def solve_optimal_motion(spec: MotionSpec, cell=None, robot: str = "left", param
     if params is None:
         if cell is None:
             from volley_description import load_cell
+
             cell = load_cell()
         params = ArmParameters.from_cell(cell, robot)
     p = params
@@ -550,7 +578,7 @@ def solve_optimal_motion(spec: MotionSpec, cell=None, robot: str = "left", param
     lay = _Layout(K + 1, t_pts.size)
 
     w = ca.SX.sym("w", lay.size)
-    X = ca.reshape(w[lay.x], 3, K + 1)        # column k = knot k
+    X = ca.reshape(w[lay.x], 3, K + 1)  # column k = knot k
     XD = ca.reshape(w[lay.xd], 3, K + 1)
     XDD = ca.reshape(w[lay.xdd], 3, K + 1)
     Q = ca.reshape(w[lay.q], 3, lay.n_points)
@@ -558,8 +586,7 @@ def solve_optimal_motion(spec: MotionSpec, cell=None, robot: str = "left", param
     # one evaluation point: FK residual and inverse-dynamics torque (eq. 21)
     qs, xs, xds, xdds = (ca.SX.sym(n, 3) for n in ("q", "x", "xd", "xdd"))
     fk = forward_kinematics(l, [qs[i] for i in range(3)], ca)
-    qd, qdd = task_to_joint(l, [qs[i] for i in range(3)], [xds[i] for i in range(3)],
-                            [xdds[i] for i in range(3)], ca)
+    qd, qdd = task_to_joint(l, [qs[i] for i in range(3)], [xds[i] for i in range(3)], [xdds[i] for i in range(3)], ca)
     tau = inverse_dynamics(p, [qs[i] for i in range(3)], qd, qdd, ca)
     point = ca.Function("point", [qs, xs, xds, xdds], [ca.vertcat(*fk) - xs, ca.vertcat(*tau), ca.vertcat(*qd)])
 
@@ -570,21 +597,22 @@ def solve_optimal_motion(spec: MotionSpec, cell=None, robot: str = "left", param
     px, pxd, pxdd = [X], [XD], [XDD]
     for s in nodes:
         tt = hr * float(s)
-        px.append(x0 + v0 * tt + a0 * tt ** 2 / 2 + jerk * tt ** 3 / 6)
-        pxd.append(v0 + a0 * tt + jerk * tt ** 2 / 2)
+        px.append(x0 + v0 * tt + a0 * tt**2 / 2 + jerk * tt**3 / 6)
+        pxd.append(v0 + a0 * tt + jerk * tt**2 / 2)
         pxdd.append(a0 + jerk * tt)
+
     # column order of Q: the knots, then interval-major Gauss nodes (see _point_times)
     def order(parts):
-        return ca.horzcat(parts[0], *[ca.horzcat(*[parts[1 + g][:, k] for g in range(GAUSS_NODES)])
-                                      for k in range(K)])
+        return ca.horzcat(parts[0], *[ca.horzcat(*[parts[1 + g][:, k] for g in range(GAUSS_NODES)]) for k in range(K)])
+
     res, taus, qds = point.map(lay.n_points)(Q, order(px), order(pxd), order(pxdd))
     # defects: the cubic of interval k ends in knot k+1 (position and velocity; the
     # acceleration is continuous by construction) -> x_o is a C^2 cubic spline
-    defect_x = X[:, 1:] - (x0 + v0 * hr + (2 * a0 + a1) * hr ** 2 / 6)
+    defect_x = X[:, 1:] - (x0 + v0 * hr + (2 * a0 + a1) * hr**2 / 6)
     defect_v = XD[:, 1:] - (v0 + (a0 + a1) * hr / 2)
-    wq = (h[:, None] * weights[None, :]).ravel()          # quadrature weights, interval-major
-    tau_nodes = taus[:, K + 1:]
-    cost = ca.sum2(ca.sum1(tau_nodes ** 2) * ca.DM(wq).T)
+    wq = (h[:, None] * weights[None, :]).ravel()  # quadrature weights, interval-major
+    tau_nodes = taus[:, K + 1 :]
+    cost = ca.sum2(ca.sum1(tau_nodes**2) * ca.DM(wq).T)
 
     n_res = 3 * lay.n_points
     n_eq = n_res + 6 * K
@@ -618,9 +646,9 @@ def solve_optimal_motion(spec: MotionSpec, cell=None, robot: str = "left", param
     # initial guess: the joint-space quintic, evaluated at the knots and the Gauss nodes
     guess = quintic_joint_motion(spec, p, t_pts)
     w0 = np.empty(lay.size)
-    w0[lay.x] = guess.x[:K + 1].ravel()
-    w0[lay.xd] = guess.xd[:K + 1].ravel()
-    w0[lay.xdd] = guess.xdd[:K + 1].ravel()
+    w0[lay.x] = guess.x[: K + 1].ravel()
+    w0[lay.xd] = guess.xd[: K + 1].ravel()
+    w0[lay.xdd] = guess.xdd[: K + 1].ravel()
     w0[lay.q] = guess.q.ravel()
     w0 = np.clip(w0, lbx, ubx)
 
@@ -630,7 +658,7 @@ def solve_optimal_motion(spec: MotionSpec, cell=None, robot: str = "left", param
     n_tau = 3 * lay.n_points
     solve_time, iterations = 0.0, 0
     for refinement in range(max_refinements + 1):
-        lbg[n_eq:n_eq + n_tau], ubg[n_eq:n_eq + n_tau] = -tau_max, tau_max
+        lbg[n_eq : n_eq + n_tau], ubg[n_eq : n_eq + n_tau] = -tau_max, tau_max
         t0 = time.perf_counter()
         sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         solve_time += time.perf_counter() - t0
@@ -652,18 +680,47 @@ def solve_optimal_motion(spec: MotionSpec, cell=None, robot: str = "left", param
     gopt = np.asarray(sol["g"], float).ravel()
     knots = joint_samples(p, grid, xk, xdk, xddk)
     ob = OriginalBounds.precompute(pp, bounds_subdivisions)
-    stats = SolverStats(status=str(st.get("return_status", "")), success=bool(st.get("success", False)),
-                        iterations=iterations, cost=float(sol["f"]),
-                        cost_dense=integrate_cost(td, dense.tau), max_abs_tau=float(np.abs(dense.tau).max()),
-                        max_abs_qd=float(np.abs(dense.qd).max()),
-                        solve_time=solve_time, kinematic_residual=float(np.abs(gopt[:n_eq]).max()),
-                        tau_limit=float(tau_max), refinements=refinement)
-    return OptimalMotion(spec=spec, knots=knots, dense=dense, bounds=ob.bounds,
-                         bounds_subdivisions=bounds_subdivisions, stats=stats)
+    stats = SolverStats(
+        status=str(st.get("return_status", "")),
+        success=bool(st.get("success", False)),
+        iterations=iterations,
+        cost=float(sol["f"]),
+        cost_dense=integrate_cost(td, dense.tau),
+        max_abs_tau=float(np.abs(dense.tau).max()),
+        max_abs_qd=float(np.abs(dense.qd).max()),
+        solve_time=solve_time,
+        kinematic_residual=float(np.abs(gopt[:n_eq]).max()),
+        tau_limit=float(tau_max),
+        refinements=refinement,
+    )
+    return OptimalMotion(
+        spec=spec, knots=knots, dense=dense, bounds=ob.bounds, bounds_subdivisions=bounds_subdivisions, stats=stats
+    )
 
 
-__all__ = ["ArmParameters", "DT_DENSE", "IPOPT_OPTIONS", "MotionSpec", "OptimalMotion", "PAPER_HIT",
-           "PAPER_HIT_VELOCITY", "PAPER_REST", "PAPER_T_FINAL", "PAPER_T_HIT", "Samples", "SolverStats",
-           "dense_times", "forward_kinematics", "integrate_cost", "inverse_dynamics", "inverse_kinematics",
-           "jacobian_inverse_times", "jacobian_times", "jdot_qd", "joint_samples", "quintic_joint_motion",
-           "solve_optimal_motion", "task_to_joint"]
+__all__ = [
+    "ArmParameters",
+    "DT_DENSE",
+    "IPOPT_OPTIONS",
+    "MotionSpec",
+    "OptimalMotion",
+    "PAPER_HIT",
+    "PAPER_HIT_VELOCITY",
+    "PAPER_REST",
+    "PAPER_T_FINAL",
+    "PAPER_T_HIT",
+    "Samples",
+    "SolverStats",
+    "dense_times",
+    "forward_kinematics",
+    "integrate_cost",
+    "inverse_dynamics",
+    "inverse_kinematics",
+    "jacobian_inverse_times",
+    "jacobian_times",
+    "jdot_qd",
+    "joint_samples",
+    "quintic_joint_motion",
+    "solve_optimal_motion",
+    "task_to_joint",
+]

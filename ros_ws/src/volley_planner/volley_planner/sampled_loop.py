@@ -52,6 +52,7 @@ steady tracking, 2.4e-3 of ``ė`` after a large initial error) and rounding. The
 for that and for floating point; they are not a proof, as the continuous certificate is not
 a proof for the sampled loop either: this module is the model of the loop the cell runs.
 """
+
 from __future__ import annotations
 
 import math
@@ -72,6 +73,7 @@ class SampledLoop:
     steps at whole multiples of ``dt`` of sim time (the simulator's steps); whether the plant takes its joint
     damping implicitly (MuJoCo ``implicitfast``/``implicit``); the widening of the predicted
     offsets (``relative_margin`` of their magnitude plus ``absolute_margin``)."""
+
     dt: float = 1e-3
     point_period: float | None = None
     sim_grid: bool = True
@@ -92,6 +94,7 @@ class SampledLoop:
 class LoopOffsets:
     """Per interval of a bound grid: Interval (K, 3) hulls of the sampled loop's own
     ``e``, ``ė`` and PD acceleration ``u = -K_p e - K_v ė``."""
+
     e: Interval
     ed: Interval
     u: Interval
@@ -103,6 +106,7 @@ class LoopError:
     given error at ``t[0]`` (default zero); ``kp, kv``: the gains it was run with;
     ``qdd_ref`` (N, 3): the acceleration the controller commands as reference there (its
     interpolation; 0 at the last sample, where it holds)."""
+
     t: np.ndarray
     e: np.ndarray
     ed: np.ndarray
@@ -164,7 +168,7 @@ def _window_reduce(op, x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarra
     seg = op.reduceat(x, starts, axis=0)
     # reduceat gives x[starts[i]] where starts[i] >= starts[i+1]; the last segment runs to the
     # end of x, so it is recomputed on its own
-    seg[-1] = op.reduce(x[starts[-1]:ends[-1] + 1], axis=0)
+    seg[-1] = op.reduce(x[starts[-1] : ends[-1] + 1], axis=0)
     return op(op(seg, x[ends]), x[b[1:]])
 
 
@@ -183,8 +187,16 @@ def point_indices(t: np.ndarray, t_hit: float, period: float, dt: float = 1e-3) 
 
 #: power coefficients (u^0 .. u^5, u = s / h) of the quintic Hermite basis of
 #: (p0, h v0, h^2 a0, p1, h v1, h^2 a1): the controller's quintic_hermite_coefficients
-_HERMITE = np.array([[1, 0, 0, -10, 15, -6], [0, 1, 0, -6, 8, -3], [0, 0, 0.5, -1.5, 1.5, -0.5],
-                     [0, 0, 0, 10, -15, 6], [0, 0, 0, -4, 7, -3], [0, 0, 0, 0.5, -1, 0.5]])
+_HERMITE = np.array(
+    [
+        [1, 0, 0, -10, 15, -6],
+        [0, 1, 0, -6, 8, -3],
+        [0, 0, 0.5, -1.5, 1.5, -0.5],
+        [0, 0, 0, 10, -15, 6],
+        [0, 0, 0, -4, 7, -3],
+        [0, 0, 0, 0.5, -1, 0.5],
+    ]
+)
 
 
 @lru_cache(maxsize=16)
@@ -193,7 +205,7 @@ def _hermite_weights(n: int):
     samples u = j / n, j = 1 .. n-1, strictly inside a segment of n steps."""
     u = np.arange(1, n)[:, None] / n
     k = np.arange(6)
-    powers = u ** k
+    powers = u**k
     d1 = k * u ** np.maximum(k - 1, 0)
     d2 = k * (k - 1) * u ** np.maximum(k - 2, 0)
     return powers @ _HERMITE.T, d1 @ _HERMITE.T, d2 @ _HERMITE.T
@@ -223,8 +235,18 @@ def hermite_reference(t, q, qd, qdd, idx) -> tuple[np.ndarray, np.ndarray, np.nd
     return qi, qdi, qddi
 
 
-def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoop(),
-                       t_hit: float | None = None, initial=None, qdd_before=None) -> LoopError:
+def sampled_loop_error(
+    t,
+    q,
+    qd,
+    qdd,
+    gains,
+    dyn,
+    loop: SampledLoop = SampledLoop(),
+    t_hit: float | None = None,
+    initial=None,
+    qdd_before=None,
+) -> LoopError:
     """The recursion of the module docstring on the certified samples ``t (N,)`` (every
     ``loop.dt``; a last sample off that spacing is dropped), ``q, qd, qdd (N, 3)``;
     ``gains``: :class:`torque_bounds.PDGains`; ``dyn``: :class:`arm_dynamics.ArmDynamics`
@@ -251,17 +273,20 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
         if t_hit is None:
             raise ValueError("the sampled loop with a point_period needs t_hit (the points around the hit)")
         qi, qdi, qddi = hermite_reference(t, q, qd, qdd, point_indices(t, t_hit, loop.point_period, dt))
-        ff = (qddi - qdd) + kp * (qi - q) + kv * (qdi - qd)       # what the interpolant adds to qdd_d
+        ff = (qddi - qdd) + kp * (qi - q) + kv * (qdi - qd)  # what the interpolant adds to qdd_d
     else:
         qddi, ff = qdd, np.zeros_like(qdd)
     n = t.size
     if n >= 2 and abs((t[-1] - t[-2]) - dt) > 1e-9:
-        n -= 1                          # tf appended off the 1 ms grid: no controller sample
+        n -= 1  # tf appended off the 1 ms grid: no controller sample
     q, qd, qdd, qddi, ff = q[:n], qd[:n], qdd[:n], qddi[:n], ff[:n]
     e = np.zeros((n, 3))
     ed = np.zeros((n, 3))
-    e0, ed0 = (np.zeros(3), np.zeros(3)) if initial is None else (np.asarray(initial[0], float),
-                                                                  np.asarray(initial[1], float))
+    e0, ed0 = (
+        (np.zeros(3), np.zeros(3))
+        if initial is None
+        else (np.asarray(initial[0], float), np.asarray(initial[1], float))
+    )
     if qdd_before is not None and loop.sim_grid and t.size:
         phi = math.ceil(t[0] / dt - 1e-6) * dt - t[0]
         jump = np.asarray(qdd_before, float) - qddi[0]
@@ -277,7 +302,7 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
             at = np.arange(0, n - 1, 5)
             at = at if at[-1] == n - 2 else np.append(at, n - 2)
             m = dyn.mass_matrix(q[at]) + dt * np.diag(damping)
-            k = np.linalg.solve(m, np.broadcast_to(np.diag(damping), m.shape))        # (P, 3, 3)
+            k = np.linalg.solve(m, np.broadcast_to(np.diag(damping), m.shape))  # (P, 3, 3)
             steps = np.arange(n - 1)
             kk = np.stack([np.interp(steps, at, k[:, i, j]) for i in range(3) for j in range(3)], -1)
             rv = rv - dt * dt * (kk.reshape(-1, 3, 3) @ qddi[:-1, :, None])[..., 0]
@@ -292,5 +317,5 @@ def sampled_loop_error(t, q, qd, qdd, gains, dyn, loop: SampledLoop = SampledLoo
         ed[1:] = (e[1:] - e[:-1] - rp) / dt
     u = ff - (kp * e + kv * ed)
     qdd_ref = qddi.copy()
-    qdd_ref[-1] = 0.0                     # the controller holds the last point
+    qdd_ref[-1] = 0.0  # the controller holds the last point
     return LoopError(t[:n], e, ed, u, loop, kp, kv, qdd_ref)

@@ -51,6 +51,7 @@ here too: once a hit is requested, t_h is kept and only the state at that t_h is
 a new request is issued when it moves by more than the tolerances, never in the last
 ``freeze_lead`` before the hit.
 """
+
 from __future__ import annotations
 
 import math
@@ -77,6 +78,7 @@ def other(robot: str) -> str:
 @dataclass(frozen=True)
 class StrategyWeights:
     """R (diagonal, on (u_x, u_y, ω) of the opponent's hit) and K of eq. 40."""
+
     R: tuple = (1.0, 1.0, 0.001)
     K: float = 1.0
 
@@ -94,39 +96,39 @@ def weights_for_mode(mode: str) -> StrategyWeights:
 @dataclass(frozen=True)
 class StrategyConfig:
     mode: str = "cooperative"
-    weights: StrategyWeights | None = None        # None: weights_for_mode(mode)
-    omega_max: float = 15.0                       # rad/s: ω_d of the competitive mode
-    hit_time_step: float = 0.02                   # s between evaluated hit times (fresh plans)
-    min_lead: float = 0.3                         # s: t_h - now at least (swing + Δt_comp)
-    max_lead: float = 1.5                         # s: do not plan hits further ahead
-    landing_fraction: tuple = (0.25, 0.75)        # landing x in the opponent half, net → board
+    weights: StrategyWeights | None = None  # None: weights_for_mode(mode)
+    omega_max: float = 15.0  # rad/s: ω_d of the competitive mode
+    hit_time_step: float = 0.02  # s between evaluated hit times (fresh plans)
+    min_lead: float = 0.3  # s: t_h - now at least (swing + Δt_comp)
+    max_lead: float = 1.5  # s: do not plan hits further ahead
+    landing_fraction: tuple = (0.25, 0.75)  # landing x in the opponent half, net → board
     n_landing: int = 4
-    flight_time: tuple = (0.6, 1.2)               # s from the hit to the bottom board
+    flight_time: tuple = (0.6, 1.2)  # s from the hit to the bottom board
     n_flight: int = 5
-    apex_band: tuple | None = None                # (y_min, y_max) of the apex; None: net/top board only
-    net_clearance: float = 0.03                   # m above the net (puck edge)
-    top_clearance: float = 0.05                   # m below the top board (puck edge)
-    max_paddle_speed: float = 2.5                 # m/s of the contact point
-    require_opponent_reach: bool | None = None    # None: when K > 0 (cooperative)
+    apex_band: tuple | None = None  # (y_min, y_max) of the apex; None: net/top board only
+    net_clearance: float = 0.03  # m above the net (puck edge)
+    top_clearance: float = 0.05  # m below the top board (puck edge)
+    max_paddle_speed: float = 2.5  # m/s of the contact point
+    require_opponent_reach: bool | None = None  # None: when K > 0 (cooperative)
     database_weight: float = 1.0
-    max_database_distance: float = 0.2            # m: hit position at most this far from a stored one
-    max_wrist_distance: float = 0.0               # m from the base to the wrist (joint 3) while some
-                                                  # admissible hit keeps it; 0: off
+    max_database_distance: float = 0.2  # m: hit position at most this far from a stored one
+    max_wrist_distance: float = 0.0  # m from the base to the wrist (joint 3) while some
+    # admissible hit keeps it; 0: off
     own_speed_weight: float = 0.01
     opponent_samples: int = 16
-    arm_inertia: bool = True                      # the paddle yields: task-space inertia (see plan)
-    contact_shift: float | None = None            # s; None: half the soft paddle contact (centring)
-    avoid_position: float = 0.03                  # m: around a hit the planner could not certify ...
-    avoid_velocity: float = 0.3                   # m/s: ... no new request (plan(avoid=...))
-    puck_clearance: float = 0.0                   # m between the return's centre and another puck's
-                                                  # predicted centre (HitStrategy.traffic); 0: off
-    clearance_samples: int = 24                   # samples of the return flight for that check
-    hit_spacing: float = 0.0                      # s from the robot's planned hits of other pucks
-                                                  # (HitStrategy.other_hits, juggling; else as far
-                                                  # from them as the flight allows); 0: off
-    opponent_spacing: float = 0.0                 # s between the return's arrival at the opponent
-                                                  # and the other pucks' time in its hitting
-                                                  # region (HitStrategy.traffic, juggling); 0: off
+    arm_inertia: bool = True  # the paddle yields: task-space inertia (see plan)
+    contact_shift: float | None = None  # s; None: half the soft paddle contact (centring)
+    avoid_position: float = 0.03  # m: around a hit the planner could not certify ...
+    avoid_velocity: float = 0.3  # m/s: ... no new request (plan(avoid=...))
+    puck_clearance: float = 0.0  # m between the return's centre and another puck's
+    # predicted centre (HitStrategy.traffic); 0: off
+    clearance_samples: int = 24  # samples of the return flight for that check
+    hit_spacing: float = 0.0  # s from the robot's planned hits of other pucks
+    # (HitStrategy.other_hits, juggling; else as far
+    # from them as the flight allows); 0: off
+    opponent_spacing: float = 0.0  # s between the return's arrival at the opponent
+    # and the other pucks' time in its hitting
+    # region (HitStrategy.traffic, juggling); 0: off
 
     def resolved_weights(self) -> StrategyWeights:
         return self.weights if self.weights is not None else weights_for_mode(self.mode)
@@ -135,24 +137,25 @@ class StrategyConfig:
 @dataclass(frozen=True)
 class HitPlan:
     """The chosen hit. Table frame unless named ``*_base``."""
+
     robot: str
     t_hit: float
-    puck_in: PuckState            # predicted puck state at t_h (before the hit)
-    v_out: np.ndarray             # outgoing puck velocity (2,)
+    puck_in: PuckState  # predicted puck state at t_h (before the hit)
+    v_out: np.ndarray  # outgoing puck velocity (2,)
     omega_out: float
-    x_base: np.ndarray            # paddle (x, y, φ) in <robot>_base
-    xd_base: np.ndarray           # paddle (ẋ, ẏ, ω)
-    q: np.ndarray                 # joint angles at the hit (elbow-branch IK)
-    landing: np.ndarray           # where the return reaches the bottom board (table)
-    flight_time: float            # hit → landing (s)
-    apex: float                   # apex height y of the return
+    x_base: np.ndarray  # paddle (x, y, φ) in <robot>_base
+    xd_base: np.ndarray  # paddle (ẋ, ẏ, ω)
+    q: np.ndarray  # joint angles at the hit (elbow-branch IK)
+    landing: np.ndarray  # where the return reaches the bottom board (table)
+    flight_time: float  # hit → landing (s)
+    apex: float  # apex height y of the return
     opponent_manipulability: float
     opponent_velocity: np.ndarray  # (u_x, u_y, ω_in) of eq. 40
     cost: float
     cost_terms: dict = field(default_factory=dict)
-    shift: float = 0.0            # s: the request is for t_hit + shift (contact centring)
-    t_partner: float = math.nan   # when the partner would best hit the return (its best
-                                  # manipulability along the flight; opponent_spacing)
+    shift: float = 0.0  # s: the request is for t_hit + shift (contact centring)
+    t_partner: float = math.nan  # when the partner would best hit the return (its best
+    # manipulability along the flight; opponent_spacing)
 
     @property
     def request_t_hit(self) -> float:
@@ -165,16 +168,17 @@ class HitPlan:
         return self.x_base + self.xd_base * self.shift
 
     def return_state(self) -> PuckState:
-        return PuckState(self.puck_in.x, self.puck_in.y, float(self.v_out[0]), float(self.v_out[1]),
-                         float(self.omega_out))
+        return PuckState(
+            self.puck_in.x, self.puck_in.y, float(self.v_out[0]), float(self.v_out[1]), float(self.omega_out)
+        )
 
 
 @dataclass(frozen=True)
 class StrategyResult:
     plan: HitPlan | None
-    reason: str = ""                # why there is no plan
-    evaluated: int = 0              # (t_h, return) combinations evaluated
-    admissible: int = 0             # of which met every constraint
+    reason: str = ""  # why there is no plan
+    evaluated: int = 0  # (t_h, return) combinations evaluated
+    admissible: int = 0  # of which met every constraint
 
 
 # --------------------------------------------------------------------------- helpers
@@ -216,7 +220,7 @@ def hit_normal_batch(v_in, w_in, v_out, p: ImpactParams, omega_d: float = 0.0):
     beta = np.clip(beta, -beta_max, beta_max)
     theta = np.arctan2(dv[:, 1], dv[:, 0]) - beta
     n = np.stack([np.cos(theta), np.sin(theta)], axis=1)
-    j_t = dv[:, 1] * n[:, 0] - dv[:, 0] * n[:, 1]         # dv . t, t = z x n
+    j_t = dv[:, 1] * n[:, 0] - dv[:, 0] * n[:, 1]  # dv . t, t = z x n
     return n, w_in - 2.0 * j_t / p.radius, sliding
 
 
@@ -303,7 +307,7 @@ class PuckTraffic:
         t, xy = np.asarray(t, float), np.asarray(xy, float)
         if t.ndim != 1 or xy.shape != (t.size, 2):
             raise ValueError(f"need times (N,) and centres (N, 2), got {t.shape} and {xy.shape}")
-        if t.size and np.all(np.diff(t) >= 0):     # repeated stamps: the first sample of each
+        if t.size and np.all(np.diff(t) >= 0):  # repeated stamps: the first sample of each
             keep = np.r_[True, np.diff(t) > 0]
             t, xy = t[keep], xy[keep]
         if t.size < 2 or np.any(np.diff(t) <= 0) or not (np.all(np.isfinite(t)) and np.all(np.isfinite(xy))):
@@ -321,7 +325,7 @@ class PuckTraffic:
         times = np.asarray(times, float).ravel()
         out = np.full((len(self._paths), times.size, 2), np.nan)
         for i, paths in enumerate(self._paths.values()):
-            cut = np.inf          # newer predictions own the times from their start on
+            cut = np.inf  # newer predictions own the times from their start on
             for _, ts, xy in sorted(paths.values(), key=lambda v: -v[0]):
                 m = (times >= ts[0]) & (times <= min(ts[-1], cut)) & np.isnan(out[i, :, 0])
                 if m.any():
@@ -336,12 +340,18 @@ class HitStrategy:
     frame) of the stored motions for the eq. 41 proximity term; ``predictor``: share one
     FlightPredictor (its hitting regions are reused)."""
 
-    def __init__(self, cell, robot: str, config: StrategyConfig = StrategyConfig(),
-                 predictor: FlightPredictor | None = None, database_hits=None,
-                 selection_weights=(1.0, 10.0)):
+    def __init__(
+        self,
+        cell,
+        robot: str,
+        config: StrategyConfig = StrategyConfig(),
+        predictor: FlightPredictor | None = None,
+        database_hits=None,
+        selection_weights=(1.0, 10.0),
+    ):
         if robot not in ROBOTS:
             raise ValueError(f"unknown robot {robot!r}")
-        weights_for_mode(config.mode)   # validates the mode
+        weights_for_mode(config.mode)  # validates the mode
         self.cell, self.robot, self.config = cell, robot, config
         self.predictor = predictor or FlightPredictor(cell)
         prm = cell.params
@@ -354,8 +364,7 @@ class HitStrategy:
         self.net_h, self.net_t = float(t["net_height"]), float(t["net_thickness"])
         self.impact = ImpactParams.from_cell(prm, "paddle")
         self.dynamics = ArmDynamics.from_cell(cell)
-        self.shift = (contact_dwell(prm, "paddle") / 2 if config.contact_shift is None
-                      else float(config.contact_shift))
+        self.shift = contact_dwell(prm, "paddle") / 2 if config.contact_shift is None else float(config.contact_shift)
         self.puck_mass = float(prm["puck"]["mass"])
         self._link_lengths = np.asarray(prm["arm"]["link_lengths"], float)
         self.region = self.predictor.regions[robot]
@@ -366,22 +375,28 @@ class HitStrategy:
         self.base = np.asarray(pos, float)[:2]
         self.R = np.asarray(rot)[:2, :2]
         self.zz = math.copysign(1.0, float(np.asarray(rot)[2, 2]))
-        self.side = self.zz          # the link's +y face, in the table frame
+        self.side = self.zz  # the link's +y face, in the table frame
         self.db = None
         if database_hits is not None and len(database_hits):
             xs = np.array([np.asarray(h[0], float) for h in database_hits])
             xds = np.array([np.asarray(h[1], float) for h in database_hits])
             self.db = (xs, xds)
         self.k_c1, self.k_c2 = selection_weights
-        self._sign = -1.0 if robot == "left" else 1.0      # own half: x < 0 for left
-        self.traffic: PuckTraffic | None = None             # other pucks (config.puck_clearance)
-        self.last_clearance: float | None = None            # closest approach of the last plan, m
-        self.other_hits: list[float] = []                   # t_h of this robot's plans for other pucks
+        self._sign = -1.0 if robot == "left" else 1.0  # own half: x < 0 for left
+        self.traffic: PuckTraffic | None = None  # other pucks (config.puck_clearance)
+        self.last_clearance: float | None = None  # closest approach of the last plan, m
+        self.other_hits: list[float] = []  # t_h of this robot's plans for other pucks
 
     # ---- the optimisation ---------------------------------------------------------------
-    def plan(self, prediction: FlightPrediction, now: float, keep: HitPlan | None = None,
-             t_window: float = 0.0, min_lead: float | None = None,
-             avoid: Sequence[HitPlan] = ()) -> StrategyResult:
+    def plan(
+        self,
+        prediction: FlightPrediction,
+        now: float,
+        keep: HitPlan | None = None,
+        t_window: float = 0.0,
+        min_lead: float | None = None,
+        avoid: Sequence[HitPlan] = (),
+    ) -> StrategyResult:
         """Best hit for ``prediction`` (table frame, same clock as ``now``). ``keep``: a
         committed plan -- only hit times within ``t_window`` of its t_h and its return (landing
         point, flight time) are considered, so an update refines the state, it does not jump
@@ -392,8 +407,11 @@ class HitStrategy:
         ``database_weight`` (the stored motions' torques break the limits when deformed far)."""
         cfg = self.config
         if avoid:
-            cfg = replace(cfg, max_database_distance=cfg.max_database_distance * 0.5 ** len(avoid),
-                          database_weight=cfg.database_weight * 2.0 ** len(avoid))
+            cfg = replace(
+                cfg,
+                max_database_distance=cfg.max_database_distance * 0.5 ** len(avoid),
+                database_weight=cfg.database_weight * 2.0 ** len(avoid),
+            )
         fixed_t_hit = None if keep is None else keep.t_hit
         lead = cfg.min_lead if min_lead is None else min_lead
         # candidate hit times: the first stretch of the flight inside the region (own map,
@@ -407,18 +425,20 @@ class HitStrategy:
                 return StrategyResult(None, f"t_h = {fixed_t_hit:.3f} s is out of the lead window")
             return StrategyResult(None, f"no hit time with {lead:.2f} s <= t_h - now <= {cfg.max_lead:.2f} s")
         states = prediction.states_at(ts)
-        inside = (self.own_map(states[:, :2]) > 0) & ~prediction.in_contact(ts)   # cheap pre-filter
-        if inside.any():                                                         # exact at the edges
+        inside = (self.own_map(states[:, :2]) > 0) & ~prediction.in_contact(ts)  # cheap pre-filter
+        if inside.any():  # exact at the edges
             inside[inside] = self.region.contains(states[inside, :2])
         idx = np.nonzero(inside)[0]
         if idx.size == 0:
             if fixed_t_hit is not None:
-                return StrategyResult(None, f"the puck no longer passes the hitting region at t_h = {fixed_t_hit:.3f} s")
+                return StrategyResult(
+                    None, f"the puck no longer passes the hitting region at t_h = {fixed_t_hit:.3f} s"
+                )
             return StrategyResult(None, "the predicted flight does not enter the hitting region in the lead window")
-        stop = np.nonzero(~inside[idx[0]:])[0]
+        stop = np.nonzero(~inside[idx[0] :])[0]
         idx = np.arange(idx[0], idx[0] + (stop[0] if stop.size else inside.size - idx[0]))
         if fixed_t_hit is None:
-            idx = idx[::max(1, int(round(cfg.hit_time_step / 0.005)))]
+            idx = idx[:: max(1, int(round(cfg.hit_time_step / 0.005)))]
         S = states[idx]
         th = ts[idx]
 
@@ -442,7 +462,7 @@ class HitStrategy:
 
         # net: crossing x = 0 (x(t) = x0 + vx (1 - e^{-ct})/c) above net + clearance
         with np.errstate(divide="ignore", invalid="ignore"):
-            frac = -p0[:, 0] / v_out[:, 0]                          # (1 - e^{-ct})/c at the crossing
+            frac = -p0[:, 0] / v_out[:, 0]  # (1 - e^{-ct})/c at the crossing
             tc = np.where(self.c > 1e-9, -np.log1p(-self.c * frac) / self.c, frac)
         ok &= np.isfinite(tc) & (tc > 0) & (tc < Tf)
         yc, _ = damped_flight(p0, v_out, np.where(ok, tc, 0.0), self.g, self.c)
@@ -495,9 +515,9 @@ class HitStrategy:
         sel = np.nonzero(ok)[0]
         K = cfg.opponent_samples
         frac_t = np.linspace(0.0, 1.0, K + 2)[1:-1]
-        tt = tc[sel, None] + frac_t[None, :] * (Tf[sel] - tc[sel])[:, None]       # (M, K)
+        tt = tc[sel, None] + frac_t[None, :] * (Tf[sel] - tc[sel])[:, None]  # (M, K)
         pos, vel = damped_flight(p0[sel, None, :], v_out[sel, None, :], tt, self.g, self.c)
-        mani = self.opp_map(pos)                                                  # (M, K)
+        mani = self.opp_map(pos)  # (M, K)
         k_best = np.argmax(mani, axis=1)
         m_best = mani[np.arange(sel.size), k_best]
         v_opp_in = vel[np.arange(sel.size), k_best]
@@ -507,7 +527,7 @@ class HitStrategy:
         xdot_opp = np.column_stack([u_opp, w_opp_in])
         W = cfg.resolved_weights()
         Rw = np.asarray(W.R, float)
-        term_R = np.sum(Rw * xdot_opp ** 2, axis=1)
+        term_R = np.sum(Rw * xdot_opp**2, axis=1)
         term_K = -W.K * m_best
         require = cfg.require_opponent_reach if cfg.require_opponent_reach is not None else W.K > 0
         adm = np.isfinite(term_R)
@@ -518,7 +538,7 @@ class HitStrategy:
             dx = x_base[sel, None, :] - self.db[0][None]
             dx[..., 2] = wrap_angle(dx[..., 2])
             dxd = xd_base[sel, None, :] - self.db[1][None]
-            term_db = cfg.database_weight * np.min(self.k_c1 * np.sum(dxd ** 2, -1) + self.k_c2 * np.sum(dx ** 2, -1), 1)
+            term_db = cfg.database_weight * np.min(self.k_c1 * np.sum(dxd**2, -1) + self.k_c2 * np.sum(dx**2, -1), 1)
             if cfg.max_database_distance > 0:
                 adm &= np.min(np.linalg.norm(dx[..., :2], axis=-1), axis=1) <= cfg.max_database_distance
         if cfg.max_wrist_distance > 0:
@@ -532,8 +552,10 @@ class HitStrategy:
             if np.any(adm & inner):
                 adm &= inner
         for p in avoid:
-            adm &= ~((np.linalg.norm(x_base[sel, :2] - p.x_base[:2], axis=1) < cfg.avoid_position)
-                     & (np.linalg.norm(xd_base[sel, :2] - p.xd_base[:2], axis=1) < cfg.avoid_velocity))
+            adm &= ~(
+                (np.linalg.norm(x_base[sel, :2] - p.x_base[:2], axis=1) < cfg.avoid_position)
+                & (np.linalg.norm(xd_base[sel, :2] - p.xd_base[:2], axis=1) < cfg.avoid_velocity)
+            )
         clearance = self._clearance(th[hi[sel]], p0[sel], v_out[sel], Tf[sel])
         if cfg.puck_clearance > 0 and np.any(adm & (clearance >= cfg.puck_clearance)):
             # keep clear of the other pucks if any admissible return can; otherwise the
@@ -564,20 +586,36 @@ class HitStrategy:
         term_own = cfg.own_speed_weight * speed[sel] ** 2
         cost = np.where(adm, term_R + term_K + term_db + term_own, np.inf)
         if not np.isfinite(cost).any():
-            return StrategyResult(None, "no admissible return (partner reach, distance to the stored motions)", n_eval, 0)
+            return StrategyResult(
+                None, "no admissible return (partner reach, distance to the stored motions)", n_eval, 0
+            )
         b = int(np.argmin(cost))
         j = sel[b]
         self.last_clearance = float(clearance[b])
         plan = HitPlan(
-            robot=self.robot, t_hit=float(th[hi[j]]), puck_in=PuckState.from_array(S[hi[j]]),
-            v_out=v_out[j].copy(), omega_out=float(w_out[j]),
-            x_base=x_base[j].copy(), xd_base=xd_base[j].copy(), q=q[j].copy(),
-            landing=p1[j].copy(), flight_time=float(Tf[j]), apex=float(apex[j]),
-            opponent_manipulability=float(m_best[b]), opponent_velocity=xdot_opp[b].copy(),
+            robot=self.robot,
+            t_hit=float(th[hi[j]]),
+            puck_in=PuckState.from_array(S[hi[j]]),
+            v_out=v_out[j].copy(),
+            omega_out=float(w_out[j]),
+            x_base=x_base[j].copy(),
+            xd_base=xd_base[j].copy(),
+            q=q[j].copy(),
+            landing=p1[j].copy(),
+            flight_time=float(Tf[j]),
+            apex=float(apex[j]),
+            opponent_manipulability=float(m_best[b]),
+            opponent_velocity=xdot_opp[b].copy(),
             cost=float(cost[b]),
-            cost_terms={"R": float(term_R[b]), "K": float(term_K[b]), "database": float(term_db[b]),
-                        "own_speed": float(term_own[b])},
-            shift=self.shift, t_partner=float(t_opp[b]))
+            cost_terms={
+                "R": float(term_R[b]),
+                "K": float(term_K[b]),
+                "database": float(term_db[b]),
+                "own_speed": float(term_own[b]),
+            },
+            shift=self.shift,
+            t_partner=float(t_opp[b]),
+        )
         return StrategyResult(plan, "", n_eval, int(np.isfinite(cost).sum()))
 
     def _opponent_gap(self, t_opp, now: float, dt: float = 0.02) -> np.ndarray:
@@ -588,7 +626,7 @@ class HitStrategy:
         if self.traffic is None or t_opp.size == 0:
             return np.full(t_opp.shape, np.inf)
         grid = np.arange(now, float(t_opp.max()) + self.config.opponent_spacing + dt, dt)
-        pos = self.traffic.positions(grid)                                          # (P, N, 2)
+        pos = self.traffic.positions(grid)  # (P, N, 2)
         if pos.shape[0] == 0:
             return np.full(t_opp.shape, np.inf)
         known = ~np.isnan(pos[..., 0])
@@ -607,9 +645,9 @@ class HitStrategy:
         if self.traffic is None or self.config.puck_clearance <= 0 or n == 0:
             return np.full(n, np.inf)
         frac = np.linspace(0.0, 1.0, self.config.clearance_samples + 1)[1:]
-        tt = frac[None, :] * np.asarray(flight_time)[:, None]                        # (M, K)
+        tt = frac[None, :] * np.asarray(flight_time)[:, None]  # (M, K)
         pos, _ = damped_flight(p0[:, None, :], v_out[:, None, :], tt, self.g, self.c)
-        others = self.traffic.positions(np.asarray(t_hit)[:, None] + tt)           # (P, M*K, 2)
+        others = self.traffic.positions(np.asarray(t_hit)[:, None] + tt)  # (P, M*K, 2)
         if others.shape[0] == 0:
             return np.full(n, np.inf)
         d = np.linalg.norm(others.reshape(others.shape[0], n, -1, 2) - pos[None], axis=-1)
@@ -621,9 +659,9 @@ class HitStrategy:
         M = self.dynamics.mass_matrix(q)
         l = self._link_lengths
         th = np.cumsum(q, axis=1)
-        d = np.stack([-np.sin(th), np.cos(th)], axis=1) * l          # (M, 2, 3): l_i (-sin, cos)θ_i
-        Jv = np.flip(np.cumsum(np.flip(d, axis=2), axis=2), axis=2)    # column j: sum over i >= j
-        a = np.einsum("mi,mij->mj", n_base, Jv)                          # n^T J_v   (M, 3)
+        d = np.stack([-np.sin(th), np.cos(th)], axis=1) * l  # (M, 2, 3): l_i (-sin, cos)θ_i
+        Jv = np.flip(np.cumsum(np.flip(d, axis=2), axis=2), axis=2)  # column j: sum over i >= j
+        a = np.einsum("mi,mij->mj", n_base, Jv)  # n^T J_v   (M, 3)
         inv_m = np.einsum("mj,mj->m", a, np.linalg.solve(M, a[..., None])[..., 0])
         m_eff = 1.0 / inv_m
         return m_eff / (m_eff + self.puck_mass)
@@ -641,15 +679,15 @@ class HitStrategy:
 # --------------------------------------------------------------------------- hysteresis
 @dataclass(frozen=True)
 class FilterConfig:
-    position_tolerance: float = 0.005     # m: re-issue when the hit pose moves more
-    angle_tolerance: float = 0.03         # rad
-    velocity_tolerance: float = 0.05      # m/s (and rad/s)
-    t_window: float = 0.01                # s: t_h may move by this much on an update
-    freeze_lead: float = 0.08             # s: no updates closer than this to t_h
-    min_interval: float = 0.04            # s between two requests
-    release_after: float = 0.15           # s after t_h: the hit is over, plan anew
-    evaluate_period: float = 0.02         # s: evaluate (plan or re-plan) at most this often (an
-                                          # update cannot go out faster than min_interval anyway)
+    position_tolerance: float = 0.005  # m: re-issue when the hit pose moves more
+    angle_tolerance: float = 0.03  # rad
+    velocity_tolerance: float = 0.05  # m/s (and rad/s)
+    t_window: float = 0.01  # s: t_h may move by this much on an update
+    freeze_lead: float = 0.08  # s: no updates closer than this to t_h
+    min_interval: float = 0.04  # s between two requests
+    release_after: float = 0.15  # s after t_h: the hit is over, plan anew
+    evaluate_period: float = 0.02  # s: evaluate (plan or re-plan) at most this often (an
+    # update cannot go out faster than min_interval anyway)
 
 
 @dataclass
@@ -683,14 +721,22 @@ class RequestFilter:
         self.strategy, self.config = strategy, config
         self.committed: HitPlan | None = None
         self.last_publish = -math.inf
-        self.counters = {"issued": 0, "updated": 0, "suppressed": 0, "frozen": 0, "dropped": 0, "no_plan": 0,
-                         "skipped": 0, "refused": 0}
+        self.counters = {
+            "issued": 0,
+            "updated": 0,
+            "suppressed": 0,
+            "frozen": 0,
+            "dropped": 0,
+            "no_plan": 0,
+            "skipped": 0,
+            "refused": 0,
+        }
         self.last_evaluation = -math.inf
         self.last_reason = ""
         self.prediction: FlightPrediction | None = None
-        self.refused: list[HitPlan] = []      # hits of this flight the planner could not certify
+        self.refused: list[HitPlan] = []  # hits of this flight the planner could not certify
         self.commitment_t_hits: list[float] = []  # request t_h of the committed hit: first + updates
-        self.served = False                   # the planner executed one of those requests
+        self.served = False  # the planner executed one of those requests
 
     def reset(self) -> None:
         self.committed = None
@@ -723,7 +769,7 @@ class RequestFilter:
             return False
         self.refused.append(c)
         self.committed = None
-        self.last_evaluation = -math.inf      # choose anew at the next frame
+        self.last_evaluation = -math.inf  # choose anew at the next frame
         self.counters["refused"] += 1
         return True
 
@@ -745,8 +791,7 @@ class RequestFilter:
         self.last_evaluation = now
         if c is not None:
             self.prediction = predictor.predict(puck, c.t_hit + cfg.t_window + 0.01 - now, now)
-            res = self.strategy.plan(self.prediction, now, keep=c, t_window=cfg.t_window,
-                                     min_lead=cfg.freeze_lead)
+            res = self.strategy.plan(self.prediction, now, keep=c, t_window=cfg.t_window, min_lead=cfg.freeze_lead)
             if res.plan is None:
                 # the committed hit time no longer works: plan afresh
                 self.prediction = predictor.predict(puck, scfg.max_lead + 0.01, now)
@@ -758,10 +803,12 @@ class RequestFilter:
                 self.counters["dropped"] += 1
                 return self._publish(now, res.plan, "the committed hit time no longer works", "issued")
             p = res.plan
-            moved = (np.linalg.norm(p.x_base[:2] - c.x_base[:2]) > cfg.position_tolerance
-                     or abs(wrap_angle(p.x_base[2] - c.x_base[2])) > cfg.angle_tolerance
-                     or np.max(np.abs(p.xd_base - c.xd_base)) > cfg.velocity_tolerance
-                     or abs(p.t_hit - c.t_hit) > cfg.t_window / 2)
+            moved = (
+                np.linalg.norm(p.x_base[:2] - c.x_base[:2]) > cfg.position_tolerance
+                or abs(wrap_angle(p.x_base[2] - c.x_base[2])) > cfg.angle_tolerance
+                or np.max(np.abs(p.xd_base - c.xd_base)) > cfg.velocity_tolerance
+                or abs(p.t_hit - c.t_hit) > cfg.t_window / 2
+            )
             if not moved or now - self.last_publish < cfg.min_interval:
                 self.counters["suppressed"] += 1
                 return FilterDecision(False, c, "within tolerance" if not moved else "too soon")
@@ -772,16 +819,18 @@ class RequestFilter:
             self.counters["no_plan"] += 1
             self.last_reason = res.reason
             return FilterDecision(False, None, res.reason)
-        return self._publish(now, res.plan, "new hit" if not self.refused else
-                             f"new hit (the planner could not certify {len(self.refused)} before)", "issued")
+        return self._publish(
+            now,
+            res.plan,
+            "new hit" if not self.refused else f"new hit (the planner could not certify {len(self.refused)} before)",
+            "issued",
+        )
 
     def _publish(self, now: float, plan: HitPlan, why: str, counter: str) -> FilterDecision:
         self.committed = plan
         self.last_publish = now
         self.counters[counter] += 1
-        if counter == "issued":           # a new commitment, not an update of the committed hit
+        if counter == "issued":  # a new commitment, not an update of the committed hit
             self.commitment_t_hits, self.served = [], False
         self.commitment_t_hits.append(plan.request_t_hit)
         return FilterDecision(True, plan, why)
-
-

@@ -63,6 +63,7 @@ every method evaluates the torque on ``[q] = [q_d] + [e_loop] + [e]``,
 and ``[u]`` are the certified (continuous-time) parts above: the error equations are
 linear, so the two superpose.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -83,6 +84,7 @@ PAPER_KV = (74.0, 66.0, 58.0)
 @dataclass(frozen=True)
 class PDGains:
     """Outer-loop PD gains of the CT + PD controller (critically damped, K_v = 2 sqrt(K_p))."""
+
     kp: np.ndarray = field(default_factory=lambda: np.array(PAPER_KP))
     kv: np.ndarray = field(default_factory=lambda: np.array(PAPER_KV))
 
@@ -105,6 +107,7 @@ class ContactDisturbance:
     joint torque lies in ``tau_center +- tau_radius``; the controller feeds ``tau_center``
     forward, the deviation acts as disturbance. ``tau_center, tau_radius``: ``(3,)`` or per
     grid interval ``(K, 3)`` (see :func:`contact_torque_from_force`)."""
+
     t_start: float
     t_end: float
     tau_center: np.ndarray
@@ -117,6 +120,7 @@ class Disturbance:
     contact, an optional element-wise bound ``|Delta M_ij| <= delta_m[i, j]`` of the plant's
     mass-matrix error (eq. 28), and optional bounds ``(|e(0)|, |ed(0)|)`` of the initial
     tracking error (default: zero)."""
+
     tau_dist: np.ndarray = field(default_factory=lambda: np.zeros(3))
     contact: ContactDisturbance | None = None
     delta_m: np.ndarray | None = None
@@ -137,6 +141,7 @@ class TorqueBounds:
     eigenvalue enclosure of [M] (mixed, inf-norm); ``tau_norm``: (K,) matrix-norm bound
     (inf-norm only); ``certified``: the error-bound certificate succeeded; ``loop``: the
     sampled loop's own error the bounds include (:mod:`sampled_loop`), or None."""
+
     method: str
     grid_times: np.ndarray
     tau: Interval
@@ -196,7 +201,7 @@ def _envelope_matrices(times_bytes: bytes, omega_bytes: bytes):
     w = np.frombuffer(omega_bytes, float)[:, None, None]
     k = t.size - 1
     start = t[:-1]
-    hi_arg = np.maximum(t[1:, None] - start[None, :], 0.0)[None]      # (1, K, K)
+    hi_arg = np.maximum(t[1:, None] - start[None, :], 0.0)[None]  # (1, K, K)
     lo_arg = np.maximum(t[:-1, None] - start[None, :], 0.0)[None]
     mask = np.tril(np.ones((k, k), bool))[None]
     out = []
@@ -217,13 +222,14 @@ def _initial_error_envelope(times, omega, e0, ed0):
     w = omega[None, :]
     e0 = np.asarray(e0, float)[None, :]
     ed0 = np.asarray(ed0, float)[None, :]
-    decay = (1 + w * a) * np.exp(-w * a)                  # (1 + wt) e^{-wt}: decreasing
-    tpk = np.clip(1.0 / w, a, b)                          # t e^{-wt}: max at 1/w
+    decay = (1 + w * a) * np.exp(-w * a)  # (1 + wt) e^{-wt}: decreasing
+    tpk = np.clip(1.0 / w, a, b)  # t e^{-wt}: max at 1/w
     te = tpk * np.exp(-w * tpk)
     e_b = e0 * decay + ed0 * te
 
-    def c(t):                                             # |1 - wt| e^{-wt}
+    def c(t):  # |1 - wt| e^{-wt}
         return np.abs(1 - w * t) * np.exp(-w * t)
+
     t2 = np.clip(2.0 / w, a, b)
     c_max = np.maximum(np.maximum(c(a), c(b)), c(t2))
     ed_b = ed0 * c_max + w * w * e0 * te
@@ -237,7 +243,7 @@ def tracking_error_bounds(times, w_bound, gains: PDGains, initial_error=None):
     times = np.asarray(times, float)
     wb = np.asarray(w_bound, float)
     ghi_e, glo_e, ghi_d, glo_d = _envelope_matrices(times.tobytes(), gains.omega.tobytes())
-    dw = np.diff(wb, axis=0, prepend=0.0).T[:, :, None]     # (3, K, 1)
+    dw = np.diff(wb, axis=0, prepend=0.0).T[:, :, None]  # (3, K, 1)
     pos, neg = np.maximum(dw, 0.0), np.minimum(dw, 0.0)
     k = wb.shape[0]
     fl = 1.0 + 2.0 * _gamma(k + 1)
@@ -274,8 +280,7 @@ def inverse_mass_matrix_adj_det(m: Interval) -> Interval:
     a33 = p[..., 5] - sq[..., 2]
     det = (ia.stack([m11, m12, m13], -1) * ia.stack([a11, a12, a13], -1)).sum(-1)
     inv_det = det.reciprocal()
-    adj = ia.stack([ia.stack([a11, a12, a13], -1), ia.stack([a12, a22, a23], -1),
-                    ia.stack([a13, a23, a33], -1)], -2)
+    adj = ia.stack([ia.stack([a11, a12, a13], -1), ia.stack([a12, a22, a23], -1), ia.stack([a13, a23, a33], -1)], -2)
     return adj * Interval(inv_det.lo[..., None, None], inv_det.hi[..., None, None])
 
 
@@ -292,16 +297,17 @@ def jacobian_transpose_interval(link_lengths, theta: Interval) -> Interval:
     return ia.stack([ia.stack([jx[i], jy[i], one], -1) for i in range(3)], -2)
 
 
-def contact_torque_from_force(kin: KinematicBounds, link_lengths, force_lo, force_hi,
-                              angle_margin: float = 0.02):
+def contact_torque_from_force(kin: KinematicBounds, link_lengths, force_lo, force_hi, angle_margin: float = 0.02):
     """Eq. 27: ``[tau_ext] = [J^T]([q]) [F_ext]`` per interval for an external wrench
     ``F = (F_x, F_y, M_z)`` in ``[force_lo, force_hi]`` (base frame), as ``(center, radius)``,
     each ``(K, 3)``, for :class:`ContactDisturbance`. ``[q]`` is ``[q_d]`` with the absolute
     link angles widened by ``angle_margin`` (rad), which must cover the tracking error (the
     error bounds are computed after the contact torque; check ``cumsum(e) <= angle_margin``)."""
     jt = jacobian_transpose_interval(link_lengths, kin.theta.widen(absolute=angle_margin))
-    f = Interval(np.broadcast_to(np.asarray(force_lo, float), kin.q.shape),
-                 np.broadcast_to(np.asarray(force_hi, float), kin.q.shape))
+    f = Interval(
+        np.broadcast_to(np.asarray(force_lo, float), kin.q.shape),
+        np.broadcast_to(np.asarray(force_hi, float), kin.q.shape),
+    )
     tau = ia.matvec(jt, f)
     return tau.mid, tau.rad
 
@@ -315,7 +321,7 @@ def _contact_profile(times, contact: ContactDisturbance | None):
         z = np.zeros((k, 3))
         return z, Interval(z)
     a, b = times[:-1], times[1:]
-    overlap = (a <= contact.t_end) & (b >= contact.t_start)      # closed window and intervals
+    overlap = (a <= contact.t_end) & (b >= contact.t_start)  # closed window and intervals
     inside = (a >= contact.t_start) & (b <= contact.t_end)
     c = np.broadcast_to(np.asarray(contact.tau_center, float), (k, 3))
     r = np.broadcast_to(np.abs(np.asarray(contact.tau_radius, float)), (k, 3))
@@ -329,12 +335,13 @@ def _contact_profile(times, contact: ContactDisturbance | None):
 class _Setup:
     """What all methods share for one motion and disturbance."""
 
-    def __init__(self, kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains, dist: Disturbance,
-                 loop: LoopOffsets | None = None):
+    def __init__(
+        self, kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains, dist: Disturbance, loop: LoopOffsets | None = None
+    ):
         self.kin, self.dyn, self.gains, self.dist = kin, dyn, gains, dist
         self.times = kin.grid.times
         self.contact_radius, self.tau_ext_c = _contact_profile(self.times, dist.contact)
-        self.d_ext = self.contact_radius + dist.tau_dist                     # (K, 3)
+        self.d_ext = self.contact_radius + dist.tau_dist  # (K, 3)
         # the reference boxes the certified error is added to: [q_d], [qd_d], [qdd_d], shifted
         # by the sampled loop's own error and PD action (sampled_loop) where it is modelled
         self.q_ref, self.theta_ref = kin.q, kin.theta
@@ -346,15 +353,18 @@ class _Setup:
             self.qd_ref = kin.qd + loop.ed
             self.omega_ref = kin.omega + ArmDynamics.absolute_velocities_interval(loop.ed)
             self.acc_ref = kin.qdd + loop.u
-        self.qdd_mag = self.acc_ref.mag                                      # |qdd_d + u_loop|
-        self.zero = (not np.any(self.d_ext)) and (dist.delta_m is None or not np.any(dist.delta_m)) \
+        self.qdd_mag = self.acc_ref.mag  # |qdd_d + u_loop|
+        self.zero = (
+            (not np.any(self.d_ext))
+            and (dist.delta_m is None or not np.any(dist.delta_m))
             and (dist.initial_error is None or not np.any(dist.initial_error))
+        )
 
     def d_total(self, e_g, ed_g):
         """(K, 3) bound of |tau_dist| under the hypothesis |e| <= e_g, |ed| <= ed_g."""
         if self.dist.delta_m is None:
             return self.d_ext
-        v = self.qdd_mag + self.gains.kp * e_g + self.gains.kv * ed_g      # |qdd_d + u|
+        v = self.qdd_mag + self.gains.kp * e_g + self.gains.kv * ed_g  # |qdd_d + u|
         return _up(self.d_ext + _up(v @ self.dist.delta_m.T) * (1 + 8 * EPS))
 
     def q_box(self, e):
@@ -436,9 +446,13 @@ def _unbounded(shape) -> Interval:
 
 
 # ---------------------------------------------------------------------- the three methods
-def torque_bounds_analytic(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
-                           disturbance: Disturbance = Disturbance(),
-                           loop: LoopOffsets | None = None) -> TorqueBounds:
+def torque_bounds_analytic(
+    kin: KinematicBounds,
+    dyn: ArmDynamics,
+    gains: PDGains = PDGains(),
+    disturbance: Disturbance = Disturbance(),
+    loop: LoopOffsets | None = None,
+) -> TorqueBounds:
     """Analytic bounds (eqs. 30-33): ``[M^-1]`` by adj/det (eq. 31), certified ``[e], [ed]``,
     ``[tau] = [M]([qdd_d] + [u]) + [N] + tau_ext_c``."""
     setup = _Setup(kin, dyn, gains, disturbance, loop)
@@ -457,9 +471,13 @@ def torque_bounds_analytic(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
     return TorqueBounds("analytic", kin.grid.times, tau, e, ed, w, certified=ok, loop=loop)
 
 
-def torque_bounds_mixed(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
-                        disturbance: Disturbance = Disturbance(),
-                        loop: LoopOffsets | None = None) -> TorqueBounds:
+def torque_bounds_mixed(
+    kin: KinematicBounds,
+    dyn: ArmDynamics,
+    gains: PDGains = PDGains(),
+    disturbance: Disturbance = Disturbance(),
+    loop: LoopOffsets | None = None,
+) -> TorqueBounds:
     """Mixed bounds (eqs. 38-39): the analytic form of eq. 32 with
     ``[M^-1] subset [-1, 1] sqrt(3) / lambda_min J_3`` (eq. 38), ``lambda_min`` the lower end of
     the Rohn enclosure (eq. 39) of the plant's [M] on the interval."""
@@ -485,9 +503,13 @@ def torque_bounds_mixed(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains =
     return TorqueBounds("mixed", kin.grid.times, tau, e, ed, w, lambda_m=lam, certified=ok, loop=loop)
 
 
-def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains = PDGains(),
-                           disturbance: Disturbance = Disturbance(),
-                           loop: LoopOffsets | None = None) -> TorqueBounds:
+def torque_bounds_inf_norm(
+    kin: KinematicBounds,
+    dyn: ArmDynamics,
+    gains: PDGains = PDGains(),
+    disturbance: Disturbance = Disturbance(),
+    loop: LoopOffsets | None = None,
+) -> TorqueBounds:
     """Infinity-norm bounds (eqs. 34-37, Appendix C), per joint and as the matrix norm."""
     setup = _Setup(kin, dyn, gains, disturbance, loop)
     store = {}
@@ -497,7 +519,7 @@ def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
         store["lam"] = lam
         with np.errstate(divide="ignore"):
             inv = np.where(lam.lo > 0, _up(1.0 / lam.lo), np.inf)
-        dn = _up(np.sqrt(np.einsum("ki,ki->k", d, d)) * (1 + 4 * EPS))     # ||tau_dist||_2
+        dn = _up(np.sqrt(np.einsum("ki,ki->k", d, d)) * (1 + 4 * EPS))  # ||tau_dist||_2
         return _up(np.repeat((inv * dn)[:, None], 3, axis=1))
 
     lam_typ = dyn.typical_inverse_mass[0]
@@ -508,7 +530,7 @@ def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
     e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
     lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
     q, theta = setup.q_box(e)
-    mbar = _up(m.mag.sum(axis=-1) * (1 + 4 * EPS))                     # (K, 3) row sums
+    mbar = _up(m.mag.sum(axis=-1) * (1 + 4 * EPS))  # (K, 3) row sums
     cbar = dyn.coriolis_norm_coefficients(q)
     gbar = dyn.gravity_interval(q, theta).mag
     u_inf = _up((gains.kp * e + gains.kv * ed).max(axis=-1))
@@ -519,13 +541,24 @@ def torque_bounds_inf_norm(kin: KinematicBounds, dyn: ArmDynamics, gains: PDGain
     ext = setup.tau_ext_c.mag
     acc = _up((qdd_inf + u_inf) * (1 + 2 * EPS))
     tau_i = _up((mbar * acc[:, None] + cbar * _up(v_inf * v_inf)[:, None] + gbar + fbar + ext) * (1 + 8 * EPS))
-    tau_norm = _up((mbar.max(-1) * acc + cbar.max(-1) * v_inf * v_inf + gbar.max(-1) + fbar.max(-1)
-                    + ext.max(-1)) * (1 + 8 * EPS))
+    tau_norm = _up(
+        (mbar.max(-1) * acc + cbar.max(-1) * v_inf * v_inf + gbar.max(-1) + fbar.max(-1) + ext.max(-1)) * (1 + 8 * EPS)
+    )
     if not ok:
         tau_i = np.full(e.shape, np.inf)
         tau_norm = np.full(e.shape[0], np.inf)
-    return TorqueBounds("inf_norm", kin.grid.times, Interval(-tau_i, tau_i), e, ed, w,
-                        lambda_m=lam, tau_norm=tau_norm, certified=ok, loop=loop)
+    return TorqueBounds(
+        "inf_norm",
+        kin.grid.times,
+        Interval(-tau_i, tau_i),
+        e,
+        ed,
+        w,
+        lambda_m=lam,
+        tau_norm=tau_norm,
+        certified=ok,
+        loop=loop,
+    )
 
 
 def _quiet(fn):
@@ -537,6 +570,7 @@ def _quiet(fn):
     def wrapper(*args, **kwargs):
         with np.errstate(all="ignore"):
             return fn(*args, **kwargs)
+
     return wrapper
 
 

@@ -39,6 +39,7 @@ cost J(eq. 18)/J(exact) - 1, n = 2, random boundary data (median / worst of 20):
 lot for κ > ~3, where the weights are meant to matter: use weighted_deformation(...,
 exact=True) there. (test_weighted.py prints these figures.)
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -46,9 +47,16 @@ from typing import Sequence
 
 import numpy as np
 
-from .deformation import (MAX_ORDER, BoundaryConditions, Deformation, OriginalStates,
-                          boundary_differences, deform_trajectory, hermite_coefficients,
-                          original_states_at)
+from .deformation import (
+    MAX_ORDER,
+    BoundaryConditions,
+    Deformation,
+    OriginalStates,
+    boundary_differences,
+    deform_trajectory,
+    hermite_coefficients,
+    original_states_at,
+)
 
 
 def _validated_betas(betas: Sequence[float]) -> np.ndarray:
@@ -67,8 +75,9 @@ def _conditions_and_states(conditions: BoundaryConditions, original: OriginalSta
     return boundary_differences(conditions.states[:, :n], x_o)
 
 
-def paper_weighted_deformation(conditions: BoundaryConditions, original: OriginalStates,
-                               betas: Sequence[float]) -> Deformation:
+def paper_weighted_deformation(
+    conditions: BoundaryConditions, original: OriginalStates, betas: Sequence[float]
+) -> Deformation:
     """Eq. 18: the degree-(2n-1) spline meeting all conditions, i.e. the order-n Hermite spline.
 
     The β only fix n = len(betas); see the module docstring for why they cannot do more.
@@ -76,8 +85,9 @@ def paper_weighted_deformation(conditions: BoundaryConditions, original: Origina
     return deform_trajectory(conditions, original, _validated_betas(betas).size)
 
 
-def literal_weighted_sum(conditions: BoundaryConditions, original: OriginalStates,
-                         betas: Sequence[float]) -> Deformation:
+def literal_weighted_sum(
+    conditions: BoundaryConditions, original: OriginalStates, betas: Sequence[float]
+) -> Deformation:
     """Eq. 18 read literally: Σ β_i p_i / Σ β_i, p_i the degree-(2i-1) spline of derivative i.
 
     p_i meets the boundary states up to derivative i-1 only, so for n >= 2 the sum misses the
@@ -88,7 +98,7 @@ def literal_weighted_sum(conditions: BoundaryConditions, original: OriginalState
     diff, offset = _conditions_and_states(conditions, original, n)
     coeffs = np.zeros((conditions.n_boundaries - 1, 2 * n, conditions.dim))
     for i in range(1, n + 1):
-        coeffs[:, :2 * i] += b[i - 1] * hermite_coefficients(conditions.times, diff[:, :i])
+        coeffs[:, : 2 * i] += b[i - 1] * hermite_coefficients(conditions.times, diff[:, :i])
     return Deformation(conditions.times, coeffs / b.sum(), offset)
 
 
@@ -96,8 +106,8 @@ def _roots_in_interval_units(betas: np.ndarray, h: float) -> np.ndarray:
     """The 2n roots Λ = h λ of Σ_i (-1)^i β_i λ^(2i) (in normalised time s = t/h)."""
     n = betas.size
     c = betas * h ** (-2.0 * np.arange(1, n + 1)) * (-1.0) ** np.arange(1, n + 1)
-    i0 = int(np.flatnonzero(c)[0])          # lowest weighted derivative is i0 + 1
-    q = c[i0:] / np.abs(c[i0:]).max()       # q(μ) = Σ q_k μ^k, ascending
+    i0 = int(np.flatnonzero(c)[0])  # lowest weighted derivative is i0 + 1
+    q = c[i0:] / np.abs(c[i0:]).max()  # q(μ) = Σ q_k μ^k, ascending
     mu = np.roots(q[::-1]) if q.size > 1 else np.zeros(0)
     lam = np.sqrt(mu.astype(complex))
     return np.concatenate((np.zeros(2 * (i0 + 1), complex), lam, -lam))
@@ -113,8 +123,8 @@ class _Block:
     small terms because the roots lie within 7 of c and |s - a| <= 1. d/ds φ = φ B.
     """
 
-    roots: np.ndarray   # (m,) complex
-    anchor: float       # 1 if Re(centre) > 0 else 0, so that |e^{c (s-a)}| <= 1 on [0, 1]
+    roots: np.ndarray  # (m,) complex
+    anchor: float  # 1 if Re(centre) > 0 else 0, so that |e^{c (s-a)}| <= 1 on [0, 1]
 
     def __post_init__(self):
         m = self.roots.size
@@ -171,8 +181,8 @@ class WeightedOptimum:
     breakpoints: np.ndarray
     offset: np.ndarray
     betas: np.ndarray
-    _blocks: list = field(repr=False)   # per interval: list[_Block]
-    _coef: list = field(repr=False)     # per interval: (2n, d) complex
+    _blocks: list = field(repr=False)  # per interval: list[_Block]
+    _coef: list = field(repr=False)  # per interval: (2n, d) complex
 
     @property
     def dim(self) -> int:
@@ -194,7 +204,7 @@ class WeightedOptimum:
             if sel.any():
                 h = b[jj + 1] - b[jj]
                 s = (t[sel] - b[jj]) / h
-                out[sel] = (_basis(self._blocks[jj], s, derivative) @ self._coef[jj]).real / h ** derivative
+                out[sel] = (_basis(self._blocks[jj], s, derivative) @ self._coef[jj]).real / h**derivative
         return out[0] if scalar else out
 
     def apply(self, x_o_samples: np.ndarray, t_samples, derivative: int = 0) -> np.ndarray:
@@ -202,8 +212,9 @@ class WeightedOptimum:
         return np.asarray(x_o_samples, float) + x_s + (self.offset if derivative == 0 else 0.0)
 
 
-def weighted_optimum(conditions: BoundaryConditions, original: OriginalStates,
-                     betas: Sequence[float]) -> WeightedOptimum:
+def weighted_optimum(
+    conditions: BoundaryConditions, original: OriginalStates, betas: Sequence[float]
+) -> WeightedOptimum:
     """The exact minimiser of eq. 15 (Euler-Lagrange solution, see module docstring)."""
     b = _validated_betas(betas)
     n = b.size
@@ -213,27 +224,29 @@ def weighted_optimum(conditions: BoundaryConditions, original: OriginalStates,
     for j in range(h.size):
         blk = _blocks(_roots_in_interval_units(b, h[j]))
         ends = np.array([0.0, 1.0])
-        rows = [_basis(blk, ends, k) for k in range(n)]          # each (2, 2n)
+        rows = [_basis(blk, ends, k) for k in range(n)]  # each (2, 2n)
         mat = np.array([r[0] for r in rows] + [r[1] for r in rows])
         scale = h[j] ** np.arange(n)
         rhs = np.concatenate((diff[j] * scale[:, None], diff[j + 1] * scale[:, None]))
-        col = np.abs(mat).max(axis=0)                             # equilibrate columns
+        col = np.abs(mat).max(axis=0)  # equilibrate columns
         coef = np.linalg.solve(mat / col, rhs.astype(complex)) / col[:, None]
         blocks.append(blk)
         coefs.append(coef)
     return WeightedOptimum(conditions.times, offset, b, blocks, coefs)
 
 
-def weighted_deformation(conditions: BoundaryConditions, original: OriginalStates,
-                         betas: Sequence[float], exact: bool = False):
+def weighted_deformation(
+    conditions: BoundaryConditions, original: OriginalStates, betas: Sequence[float], exact: bool = False
+):
     """Weighted-sum deformation: eq. 18 (default, a Deformation) or the exact optimum of eq. 15."""
     if exact:
         return weighted_optimum(conditions, original, betas)
     return paper_weighted_deformation(conditions, original, betas)
 
 
-def deviation_cost(part, breakpoints: Sequence[float], betas: Sequence[float],
-                   subintervals: int = 16, nodes: int = 16) -> float:
+def deviation_cost(
+    part, breakpoints: Sequence[float], betas: Sequence[float], subintervals: int = 16, nodes: int = 16
+) -> float:
     """J of eq. 15 (eq. 1a for betas = e_n): ∫ Σ β_i ||x_s^(i)||² dt, composite Gauss-Legendre.
 
     part: anything with evaluate(t, derivative) giving x_s^(i) = x_d^(i) - x_o^(i) (i >= 1).

@@ -12,6 +12,7 @@ So every impulse is exactly where the script puts it, and there is nothing else.
 
 Used by ros_ws/src/volley_sim/test/test_referee.py and tests/test_referee_two_pucks.py.
 """
+
 from __future__ import annotations
 
 import math
@@ -33,10 +34,10 @@ class PuckScript:
         self.name = name
         self.g = float(cell.gravity_in_plane)
         self.c = float(cell.params["puck"]["linear_damping"])
-        self.samples: list[tuple] = []      # (t, x, y, vx, vy)
-        self.set_states: list[tuple] = []   # (t, x, y, vx, vy)
-        self.contacts: list[float] = []     # sim time of each contact (the referee's t_contact)
-        self.k = None                       # step of the last sample
+        self.samples: list[tuple] = []  # (t, x, y, vx, vy)
+        self.set_states: list[tuple] = []  # (t, x, y, vx, vy)
+        self.contacts: list[float] = []  # sim time of each contact (the referee's t_contact)
+        self.k = None  # step of the last sample
 
     # --- the discrete model ------------------------------------------------------------------
     def _step(self, x, v):
@@ -130,7 +131,7 @@ def paddle_at_rest(cell, robot: str):
     axis = rot @ np.array([math.cos(phi), math.sin(phi)])
     normal = np.array([-axis[1], axis[0]])
     if normal[1] < 0:
-        normal = -normal               # the face towards the table's middle (up-slope)
+        normal = -normal  # the face towards the table's middle (up-slope)
     return centre, axis, normal
 
 
@@ -180,7 +181,7 @@ def feed(ref, cell, scripts, t_end: float, t_start: float = 0.5, each_step=None,
         for r, q in rest.items():
             ref.add_paddle(r, t, q, (0.0, 0.0, 0.0))
         for kind, name, v in steps.get(k, []):
-            if name not in ref.pucks:            # a referee that knows fewer pucks
+            if name not in ref.pucks:  # a referee that knows fewer pucks
                 continue
             if kind == "set_state":
                 ref.add_set_state(v[0], v[1], v[2], v[3], v[4], puck=name)
@@ -205,7 +206,7 @@ def juggle(cell, pucks=("puck", "puck2")):
     a.hit_to(fr, low)
     a.hit_to(fl, high)
     a.hit_to(fr, low)
-    a.hit_to(fl, high)               # right's return at 4.30; the script stops before it lands
+    a.hit_to(fl, high)  # right's return at 4.30; the script stops before it lands
     b.throw(1.45, (0.6, 1.0), fl, 0.6)
     b.hit_to(fr, low)
     b.hit_to(fl, high)

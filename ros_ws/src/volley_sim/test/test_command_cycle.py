@@ -1,4 +1,5 @@
 """volley_sim.command_cycle: the age of the command applied at each step and the round trip."""
+
 import pytest
 
 from volley_sim.command_cycle import AGE_CAP, NO_COMMAND, CommandAges
@@ -24,14 +25,14 @@ def test_latency_is_from_the_answered_state_going_out():
     c = CommandAges(["left", "right"], MS, history=8)
     c.published(3 * MS, 10.0)
     c.published(4 * MS, 10.001)
-    c.accepted("left", 3 * MS, 4 * MS, 10.0012)     # answered state 3, arrived after state 4 went out
+    c.accepted("left", 3 * MS, 4 * MS, 10.0012)  # answered state 3, arrived after state 4 went out
     c.accepted("right", 4 * MS, 4 * MS, 10.0013)
-    c.accepted("right", 4 * MS - 20 * MS, 4 * MS, 10.0014)   # older than the history: not timed
+    c.accepted("right", 4 * MS - 20 * MS, 4 * MS, 10.0014)  # older than the history: not timed
     # percentiles to the upper edge of a 10 us bin, never above the largest latency seen
     assert c.latency_percentile_us("left", 50) == pytest.approx(1200.0)
     assert c.latency_percentile_us("right", 99) == pytest.approx(300.0)
     for _ in range(99):
-        c.accepted("right", 4 * MS, 4 * MS, 10.00105)             # 50 us
+        c.accepted("right", 4 * MS, 4 * MS, 10.00105)  # 50 us
     assert c.latency_percentile_us("right", 50) == pytest.approx(50.0)
     assert c.latency_percentile_us("right", 99) == pytest.approx(50.0)
     assert c.latency_percentile_us("right", 99.9) == pytest.approx(300.0)

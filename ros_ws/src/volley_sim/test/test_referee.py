@@ -8,6 +8,7 @@ sends it off with the chosen outgoing velocity, and the left paddle moves throug
 state on a straight task-space line. Where the puck then goes (over the net, into it, out)
 is up to MuJoCo.
 """
+
 from __future__ import annotations
 
 import json
@@ -26,8 +27,15 @@ if _PLANNER not in sys.path:
 from volley_planner.flight_predictor import PuckState as FlightState  # noqa: E402
 from volley_common.hit_request import HitRequest  # noqa: E402
 from volley_planner.impact_model import ImpactParams, solve_hit, task_from_paddle  # noqa: E402
-from volley_sim.referee import (PaddleSample, Referee, RefereeConfig, RefereeInputError, _closest_approach,  # noqa: E402
-                               hit_error_stats, parse_feasibility)
+from volley_sim.referee import (
+    PaddleSample,
+    Referee,
+    RefereeConfig,
+    RefereeInputError,
+    _closest_approach,  # noqa: E402
+    hit_error_stats,
+    parse_feasibility,
+)
 from volley_sim.sim_core import AirTableSim, PuckState  # noqa: E402
 from volley_sim.throws import release_velocity  # noqa: E402
 
@@ -91,6 +99,7 @@ def _closed_form_velocity(v0, t, g, c):
 class Stroke:
     """A throw from (0.4, 0.45) reaching the hit point P_h at t_h, returned by the left
     paddle towards ``target`` (reached after ``t2`` s in free flight)."""
+
     P_H = np.array([-0.47, 0.53])
 
     def __init__(self, run: Run, target, t2, flight=0.6):
@@ -102,7 +111,7 @@ class Stroke:
         sol = solve_hit(FlightState(*self.P_H, *v_in), v_out, ImpactParams.from_cell(run.cell.params))
         self.x_h, self.xd_h, side = task_from_paddle(run.cell, "left", sol.paddle)
         assert side == 1.0
-        self.t_throw = run.t + 0.05          # the module's sim keeps its time across tests
+        self.t_throw = run.t + 0.05  # the module's sim keeps its time across tests
         self.p0, self.t_h = p0, self.t_throw + flight
         run.drive["left"] = self.paddle
 
@@ -135,7 +144,7 @@ def test_puck_driven_into_a_paddle_is_exactly_one_hit(sim, speed):
     must still count once, with the puck coming off along the normal."""
     run = Run(sim)
     run.step(5)
-    centre = np.array([-0.7, 0.3])                  # rest pose (1.3, 0.3, π/4) in the table frame
+    centre = np.array([-0.7, 0.3])  # rest pose (1.3, 0.3, π/4) in the table frame
     n = np.array([1.0, 1.0]) / math.sqrt(2)
     start = centre + 0.2 * n
     run.throw(*start, *(-speed * n), tell_referee=False)
@@ -150,7 +159,7 @@ def test_puck_driven_into_a_paddle_is_exactly_one_hit(sim, speed):
     assert v_out @ n > 0.5 * speed, "the puck comes off the face"
     assert report["request"] is None
     assert summ["score"]["hits/left"] == 1 and summ["score"]["hits/right"] == 0
-    json.dumps(summ, allow_nan=False)               # the summary is plain JSON
+    json.dumps(summ, allow_nan=False)  # the summary is plain JSON
 
 
 def test_a_puck_passing_beside_the_paddle_is_no_hit(sim):
@@ -175,8 +184,13 @@ def test_a_return_over_the_net_counts(sim):
     stroke = Stroke(run, target=(0.5, 0.3), t2=0.8)
     summ = stroke.play()
     ev = summ["events"]
-    assert [e["kind"] for e in ev if e["kind"] != "hit_report"] == \
-        ["throw", "hit", "landed", "return_ok", "rally_end"], ev
+    assert [e["kind"] for e in ev if e["kind"] != "hit_report"] == [
+        "throw",
+        "hit",
+        "landed",
+        "return_ok",
+        "rally_end",
+    ], ev
     throw, hit, landed, ok, end = [e for e in ev if e["kind"] != "hit_report"]
     assert throw["target"] == "left" and throw["t"] == pytest.approx(stroke.t_throw + 0.001)
     assert hit["robot"] == "left" and hit["t"] == pytest.approx(stroke.t_h, abs=0.005)
@@ -184,15 +198,23 @@ def test_a_return_over_the_net_counts(sim):
     assert ok["robot"] == "left" and ok["rally_length"] == 1
     assert end["reason"] == "landed" and end["winner"] == "left" and end["length"] == 1
     s = summ["score"]
-    assert (s["throws"], s["returns/left"], s["net_faults/left"], s["outs/left"],
-            s["max_rally_length"]) == (1, 1, 0, 0, 1)
+    assert (s["throws"], s["returns/left"], s["net_faults/left"], s["outs/left"], s["max_rally_length"]) == (
+        1,
+        1,
+        0,
+        0,
+        1,
+    )
 
 
-@pytest.mark.parametrize("target, t2, fault, cause", [
-    ((0.0, 0.2), 0.35, "net_fault", "net"),          # straight into the net
-    ((0.3, 1.6), 0.6, "out", "top board"),            # over the net, onto the top board
-    ((1.2, 1.0), 0.5, "out", "board_right"),          # over the net, onto the board behind the right robot
-])
+@pytest.mark.parametrize(
+    "target, t2, fault, cause",
+    [
+        ((0.0, 0.2), 0.35, "net_fault", "net"),  # straight into the net
+        ((0.3, 1.6), 0.6, "out", "top board"),  # over the net, onto the top board
+        ((1.2, 1.0), 0.5, "out", "board_right"),  # over the net, onto the board behind the right robot
+    ],
+)
 def test_faults_after_a_hit(sim, target, t2, fault, cause):
     run = Run(sim)
     summ = Stroke(run, target=target, t2=t2).play(duration=1.5)
@@ -208,7 +230,7 @@ def test_faults_after_a_hit(sim, target, t2, fault, cause):
 
 def test_a_throw_landing_unhit_ends_the_rally_against_the_target(sim):
     run = Run(sim)
-    run.drive["left"] = lambda t: (np.array([-1.5, 0.0, 0.0]), np.zeros(3))   # paddle off the table
+    run.drive["left"] = lambda t: (np.array([-1.5, 0.0, 0.0]), np.zeros(3))  # paddle off the table
     run.step(5)
     p0 = np.array([0.4, 0.45])
     v0 = release_velocity(p0, np.array([-0.5, 0.036]), 0.7, run.g, run.c)
@@ -223,12 +245,12 @@ def test_a_throw_landing_unhit_ends_the_rally_against_the_target(sim):
 def test_set_state_not_in_the_ground_truth_and_unexplained_teleports(sim):
     run = Run(sim)
     run.step(5)
-    run.ref.add_set_state(run.t, 0.3, 0.8, -1.0, 0.5)     # announced, never applied (the sim rejected it)
+    run.ref.add_set_state(run.t, 0.3, 0.8, -1.0, 0.5)  # announced, never applied (the sim rejected it)
     run.step(700)
     assert run.ref.counts["set_state_not_applied"] == 1 and run.ref.counts["throws"] == 0
     run.throw(0.4, 0.6, -1.5, 1.0)
     run.step(50)
-    run.sim.set_puck_state(PuckState(0.5, 0.9, 0.0, 0.0, 0.0, 0.0))   # a reset nobody announced
+    run.sim.set_puck_state(PuckState(0.5, 0.9, 0.0, 0.0, 0.0, 0.0))  # a reset nobody announced
     run.step(50)
     summ = run.ref.finish()
     assert run.kinds(summ) == ["throw", "rally_end", "reset"]
@@ -243,16 +265,16 @@ def test_a_set_state_heard_seconds_late_still_counts_as_its_throw(sim):
     run.step(5)
     t_throw = run.t
     run.throw(0.4, 0.6, -1.5, 1.0, tell_referee=False)
-    run.step(1500)                                    # 1.5 s of ground truth, no set_state yet
+    run.step(1500)  # 1.5 s of ground truth, no set_state yet
     assert run.ref.counts["set_state_holds"] == 1
-    assert [e.kind for e in run.ref.poll_events()] == []       # neither a throw nor a reset yet
-    assert run.ref.prev[0] < t_throw + 0.0015                    # held at the teleport
+    assert [e.kind for e in run.ref.poll_events()] == []  # neither a throw nor a reset yet
+    assert run.ref.prev[0] < t_throw + 0.0015  # held at the teleport
     run.ref.add_set_state(t_throw, 0.4, 0.6, -1.5, 1.0)
     run.step(5)
     events = run.ref.poll_events()
     assert [e.kind for e in events][:1] == ["throw"] and abs(events[0].t - t_throw) < 2e-3, events
     assert run.ref.counts["throws"] == 1 and run.ref.counts["late_set_states"] == 1
-    assert run.ref.prev[0] > t_throw + 1.4                       # caught up at once
+    assert run.ref.prev[0] > t_throw + 1.4  # caught up at once
     summ = run.ref.finish()
     assert "reset" not in run.kinds(summ)
 
@@ -273,7 +295,7 @@ def test_the_torque_check_waits_while_a_puck_is_held(sim):
     run.throw(0.4, 0.6, -1.5, 1.0, tell_referee=False)
     step_with_efforts(1000)
     checked = run.ref.torque["left"]["unplanned"]
-    assert checked > 0 and run.ref.efforts["left"][0][0] < t_throw + 0.002   # none checked past the hold
+    assert checked > 0 and run.ref.efforts["left"][0][0] < t_throw + 0.002  # none checked past the hold
     run.ref.add_set_state(t_throw, 0.4, 0.6, -1.5, 1.0)
     step_with_efforts(100)
     # caught up: everything older than torque_check_delay (0.2 s) is checked now
@@ -289,7 +311,7 @@ def test_a_teleport_nobody_announces_is_a_reset_once_the_hold_is_over(sim):
     t_teleport = run.t
     run.sim.set_puck_state(PuckState(0.5, 0.9, 0.0, 0.0, 0.0, 0.0))
     run.step(400)
-    assert [e.kind for e in run.ref.poll_events()] == ["throw"]     # the reset waits
+    assert [e.kind for e in run.ref.poll_events()] == ["throw"]  # the reset waits
     run.step(150)
     events = run.ref.poll_events()
     assert [e.kind for e in events] == ["rally_end", "reset"], events
@@ -313,22 +335,24 @@ def test_the_closest_approach_is_found_between_the_samples():
     """A paddle moving at 1 m/s along x, sampled every ms; the requested position is where
     it is at t = 2.6 ms: the nearest sample alone (3 ms) would be 0.4 ms late and 0.4 mm
     off, refined on the segments it is exact."""
-    samples = [PaddleSample(1e-3 * k, (1e-3 * k, 0.5, 0.1 * k), (1.0, 0.0, 100.0), (0.0, 0.0), (1.0, 0.0))
-               for k in range(7)]
+    samples = [
+        PaddleSample(1e-3 * k, (1e-3 * k, 0.5, 0.1 * k), (1.0, 0.0, 100.0), (0.0, 0.0), (1.0, 0.0)) for k in range(7)
+    ]
     c = _closest_approach(samples, (2.6e-3, 0.5001))
     assert c.t == pytest.approx(2.6e-3, abs=1e-9)
     assert c.x[0] == pytest.approx(2.6e-3) and c.x[2] == pytest.approx(0.26) and c.xd == (1.0, 0.0, 100.0)
-    assert _closest_approach(samples, (-1.0, 0.5)).t == 0.0          # before the first sample: the first
-    assert _closest_approach(samples[:1], (2.6e-3, 0.5)).t == 0.0     # one sample: that one
+    assert _closest_approach(samples, (-1.0, 0.5)).t == 0.0  # before the first sample: the first
+    assert _closest_approach(samples[:1], (2.6e-3, 0.5)).t == 0.0  # one sample: that one
     assert _closest_approach([], (0.0, 0.0)) is None
 
 
 def test_hit_error_stats_give_means_medians_and_the_signed_timing():
     def hit(pos, tim):
         return {"timing_error_ms": tim, "at_closest": {"position_error_mm": pos, "velocity_error": 0.1}}
+
     hits = [hit(1.0, 3.0), hit(2.0, -1.0), hit(9.0, 2.0), {"timing_error_ms": None, "at_closest": None}]
     st = hit_error_stats(hits)
-    assert st["matched"] == 3                           # the unmatched one is left out
+    assert st["matched"] == 3  # the unmatched one is left out
     assert st["position_error_mm_median"] == 2.0 and st["position_error_mm_mean"] == pytest.approx(4.0)
     assert st["timing_error_ms_median"] == 2.0 and st["timing_error_ms_median_abs"] == 2.0
     assert st["timing_error_ms_mean_abs"] == pytest.approx(2.0) and st["timing_error_ms_max_abs"] == 3.0
@@ -358,7 +382,7 @@ def test_hit_errors_against_the_request(sim, shift):
     assert h["at_contact"]["position_error_mm"] == pytest.approx(expected, abs=0.3)
     assert h["contact_minus_t_hit_ms"] == pytest.approx(-2e3 * shift, abs=2.0)
     assert summ["hit_stats"]["left"]["matched"] == 1
-    acc = summ["hit_accuracy"]       # every robot and puck: here the one hit
+    acc = summ["hit_accuracy"]  # every robot and puck: here the one hit
     assert acc["matched"] == 1 and acc["timing_error_ms_median"] == pytest.approx(h["timing_error_ms"])
     assert acc["timing_error_ms_median_abs"] == pytest.approx(abs(h["timing_error_ms"]))
     assert acc["position_error_mm_median"] == pytest.approx(h["at_closest"]["position_error_mm"])
@@ -375,10 +399,19 @@ def test_a_request_far_from_the_contact_does_not_match(sim):
 # --- torque check ----------------------------------------------------------------------------
 def _record(plan_id, t0, t1, edges, lo, hi, verdict="execute", **over):
     """KeyValues of a feasibility status (all strings, JSON where the contract says so)."""
-    v = {"plan_id": plan_id, "verdict": verdict, "motion_id": "paper_example", "compute_time_ms": "3.2",
-         "t_request": str(t0 - 0.01), "t_start": str(t0), "t_hit": str((t0 + t1) / 2),
-         "t_final": str(t1), "min_margin": "[1.0, 2.0, 3.0]", "reasons": "[]",
-         "bounds": json.dumps({"t": edges, "lo": lo, "hi": hi})}
+    v = {
+        "plan_id": plan_id,
+        "verdict": verdict,
+        "motion_id": "paper_example",
+        "compute_time_ms": "3.2",
+        "t_request": str(t0 - 0.01),
+        "t_start": str(t0),
+        "t_hit": str((t0 + t1) / 2),
+        "t_final": str(t1),
+        "min_margin": "[1.0, 2.0, 3.0]",
+        "reasons": "[]",
+        "bounds": json.dumps({"t": edges, "lo": lo, "hi": hi}),
+    }
     v.update(over)
     return v
 
@@ -387,22 +420,24 @@ def test_torque_check_counts_samples_outside_the_certified_bounds(sim):
     ref = Referee(sim.cell)
     # plan A on [1.0, 1.2] in two intervals; plan B replaces it from 1.1 on; a stop verdict
     # changes nothing.
-    ref.add_feasibility(parse_feasibility("left", _record(
-        "A", 1.0, 1.2, [1.0, 1.1, 1.2], [[-1, -1, -1], [-2, -2, -2]], [[1, 1, 1], [2, 2, 2]])))
-    ref.add_feasibility(parse_feasibility("left", _record(
-        "B", 1.1, 1.3, [1.1, 1.3], [[-5, -5, -5]], [[0.5, 5, 5]])))
+    ref.add_feasibility(
+        parse_feasibility(
+            "left", _record("A", 1.0, 1.2, [1.0, 1.1, 1.2], [[-1, -1, -1], [-2, -2, -2]], [[1, 1, 1], [2, 2, 2]])
+        )
+    )
+    ref.add_feasibility(parse_feasibility("left", _record("B", 1.1, 1.3, [1.1, 1.3], [[-5, -5, -5]], [[0.5, 5, 5]])))
     ref.add_feasibility(parse_feasibility("left", _record("C", 1.15, 1.3, [], [], [], verdict="stop")))
     samples = {
-        0.95: (9.0, 0, 0),            # before any plan: unplanned
-        1.00: (99, 99, 99),           # plan A's own t_start: a boundary sample, counted apart
-        1.001: (1.0, -1.0, 0.0),      # on plan A's bounds exactly: inside
-        1.05: (1.0 + 5e-7, 0, 0),     # within the 1e-6 tolerance
-        1.06: (1.3, 0, 0),            # A interval 0: 0.3 above
-        1.09: (0, 0, -1.5),           # A interval 0: 0.5 below
-        1.101: (1.5, 0, 0),           # B from 1.1 on (not A's interval 1, [-2, 2]): 1.0 above 0.5
-        1.20: (0.4, 4.9, -4.9),       # B: inside
-        1.299: (0, 5.25, 0),          # B's last interval, 1 ms before its t_final: 0.25 above
-        1.31: (99, 99, 99),           # after B's t_final: unplanned
+        0.95: (9.0, 0, 0),  # before any plan: unplanned
+        1.00: (99, 99, 99),  # plan A's own t_start: a boundary sample, counted apart
+        1.001: (1.0, -1.0, 0.0),  # on plan A's bounds exactly: inside
+        1.05: (1.0 + 5e-7, 0, 0),  # within the 1e-6 tolerance
+        1.06: (1.3, 0, 0),  # A interval 0: 0.3 above
+        1.09: (0, 0, -1.5),  # A interval 0: 0.5 below
+        1.101: (1.5, 0, 0),  # B from 1.1 on (not A's interval 1, [-2, 2]): 1.0 above 0.5
+        1.20: (0.4, 4.9, -4.9),  # B: inside
+        1.299: (0, 5.25, 0),  # B's last interval, 1 ms before its t_final: 0.25 above
+        1.31: (99, 99, 99),  # after B's t_final: unplanned
     }
     for t, tau in samples.items():
         ref.add_effort("left", t, tau)
@@ -418,7 +453,7 @@ def test_torque_check_counts_samples_outside_the_certified_bounds(sim):
     assert (plans["B"]["checked"], plans["B"]["violations"]) == (3, 2)
     assert plans["A"]["max_excess"] == pytest.approx(0.5)
     violations = [e for e in summ["events"] if e["kind"] == "torque_violation"]
-    assert [e["plan_id"] for e in violations] == ["A", "B"]      # the first of each plan is an event
+    assert [e["plan_id"] for e in violations] == ["A", "B"]  # the first of each plan is an event
     assert summ["score"]["torque_violations/left"] == 4
 
 
@@ -428,15 +463,15 @@ def _feed_held_step_run(ref, held_at=None, gap_at=None, gap_applied=None, joint_
     joint_states' effort) is the command, or 9 Nm at ``held_at`` (a held step). Steps in
     ``gap_at`` have no command, their applied torque ``gap_applied``; the joint states reach
     the referee ``joint_states_lag`` steps late. A puck sample at 1.5 s ends it."""
-    ref.add_feasibility(parse_feasibility("left", _record(
-        "A", 1.0, 1.4, [1.0, 1.4], [[-1, -1, -1]], [[1, 1, 1]])))
-    late = []                          # joint states on their way (a stalled stream)
+    ref.add_feasibility(parse_feasibility("left", _record("A", 1.0, 1.4, [1.0, 1.4], [[-1, -1, -1]], [[1, 1, 1]])))
+    late = []  # joint states on their way (a stalled stream)
 
     def applied_at(t, tau):
         late.append((t, tau))
         while late and late[0][0] <= t - joint_states_lag * 1e-3 + 1e-9:
             ref.add_applied("left", *late.pop(0))
-    for k in range(990, 1000):        # the sim ran before the controller's first command
+
+    for k in range(990, 1000):  # the sim ran before the controller's first command
         applied_at(round(k * 1e-3 + 1e-3, 9), (0.0, 0.0, 0.0))
     for k in range(1000, 1401):
         t = round(k * 1e-3, 9)
@@ -461,6 +496,7 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
     (50 ms) after it count apart (after_held), with their own max excess: the certificate
     assumes every command applied for its own step. The same excursion with every command
     applied as sent is a violation; so is one after the guard."""
+
     def run(config=GUARDS_50MS, **feed):
         ref = Referee(sim.cell, config)
         _feed_held_step_run(ref, **feed)
@@ -471,13 +507,13 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
 
     plain = run()
     assert (plain["violations"], plain["after_held"], plain["held_steps"]) == (27, 0, 0), plain
-    held = run(held_at=1200)             # held at 1.200 s: samples 1.200 .. 1.250 count apart
+    held = run(held_at=1200)  # held at 1.200 s: samples 1.200 .. 1.250 count apart
     assert (held["held_steps"], held["after_held"], held["violations"]) == (1, 51, 1), held
     assert held["after_held_max_excess"] == pytest.approx(1.0) and held["worst"]["t"] == pytest.approx(1.32)
     assert held["checked"] + held["after_held"] + held["boundary"] == plain["checked"] + plain["boundary"]
-    gap = run(gap_at=(1198, 1201), gap_applied=(0.0, 0.0, 0.0))   # held over 1.198 .. 1.200 s
+    gap = run(gap_at=(1198, 1201), gap_applied=(0.0, 0.0, 0.0))  # held over 1.198 .. 1.200 s
     assert (gap["held_steps"], gap["violations"], gap["missed"]) == (3, 1, 3), gap
-    assert gap["after_held"] == 50, gap          # 1.201 .. 1.250 s: within 50 ms of 1.200 s
+    assert gap["after_held"] == 50, gap  # 1.201 .. 1.250 s: within 50 ms of 1.200 s
     lost = run(gap_at=(1198, 1201), gap_applied=(0.5, 0.0, 0.0))  # applied, not heard by the referee
     assert (lost["held_steps"], lost["violations"], lost["after_held"]) == (0, 27, 0), lost
 
@@ -492,8 +528,11 @@ def test_torques_after_a_step_the_sim_held_count_apart(sim):
     # a stall longer than torque_check_max_wait: those commands are checked without them and
     # counted; their late applied torques are dropped, not taken for commandless (held) steps
     # -- at rest the torque repeats, so they would look held
-    short = run(held_at=1200, joint_states_lag=300,
-                config=replace(GUARDS_50MS, torque_check_delay=0.05, torque_check_max_wait=0.1))
+    short = run(
+        held_at=1200,
+        joint_states_lag=300,
+        config=replace(GUARDS_50MS, torque_check_delay=0.05, torque_check_max_wait=0.1),
+    )
     assert (short["held_steps"], short["after_held"], short["violations"]) == (0, 0, 27), short
     assert short["checked_before_heard"] > 0
 
@@ -522,7 +561,7 @@ def test_torque_check_waits_for_the_record_of_a_plan(sim):
         ref.add_effort("left", 2.0 + k * 1e-3, (3.0, 0.0, 0.0))
     ref.add_feasibility(parse_feasibility("left", _record("late", 2.0, 2.2, [2.0, 2.2], [[-1] * 3], [[1] * 3])))
     summ = ref.finish()
-    st = summ["torque"]["left"]       # the sample at the plan's own t_start counts apart (boundary)
+    st = summ["torque"]["left"]  # the sample at the plan's own t_start counts apart (boundary)
     assert (st["checked"], st["violations"], st["boundary"]) == (99, 99, 1)
     assert summ["torque"]["left"]["max_excess"] == pytest.approx(2.0)
 
@@ -558,7 +597,7 @@ def test_a_plan_the_controller_refused_is_not_checked_the_one_before_stays(sim, 
         ref.add_trajectory_status("left", 1.1, accepted=False)
     ref.add_trajectory_status("left", 1.0, accepted=True)
     for k in range(1, 300):
-        ref.add_effort("left", 1.0 + k * 1e-3, (0.5, 0.0, -0.5))      # inside A, outside B
+        ref.add_effort("left", 1.0 + k * 1e-3, (0.5, 0.0, -0.5))  # inside A, outside B
     summ = ref.finish()
     st = summ["torque"]["left"]
     assert (st["checked"], st["violations"], st["plans_execute"], st["plans_refused"]) == (299, 0, 2, 1), st
@@ -592,15 +631,18 @@ def test_a_plan_that_reached_the_controller_late_is_in_force_from_its_arrival(si
     assert plans["A"]["checked"] == 105 and plans["B"]["checked"] == 299 - 105 - 1
 
 
-@pytest.mark.parametrize("change, field", [
-    ({"verdict": "maybe"}, "verdict"),
-    ({"t_start": "soon"}, "t_start"),
-    ({"min_margin": "[1, 2"}, "min_margin"),
-    ({"bounds": json.dumps({"t": [0, 1], "lo": [[0, 0]], "hi": [[1, 1, 1]]})}, "bounds.lo"),
-    ({"bounds": json.dumps({"t": [1, 0], "lo": [[0, 0, 0]], "hi": [[1, 1, 1]]})}, "bounds.t"),
-    ({"bounds": json.dumps({"t": [0, 1], "lo": [[2, 0, 0]], "hi": [[1, 1, 1]]})}, "bounds.lo"),
-    ({"bounds": json.dumps({"t": [0, 1]})}, "bounds"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"verdict": "maybe"}, "verdict"),
+        ({"t_start": "soon"}, "t_start"),
+        ({"min_margin": "[1, 2"}, "min_margin"),
+        ({"bounds": json.dumps({"t": [0, 1], "lo": [[0, 0]], "hi": [[1, 1, 1]]})}, "bounds.lo"),
+        ({"bounds": json.dumps({"t": [1, 0], "lo": [[0, 0, 0]], "hi": [[1, 1, 1]]})}, "bounds.t"),
+        ({"bounds": json.dumps({"t": [0, 1], "lo": [[2, 0, 0]], "hi": [[1, 1, 1]]})}, "bounds.lo"),
+        ({"bounds": json.dumps({"t": [0, 1]})}, "bounds"),
+    ],
+)
 def test_bad_feasibility_records_name_the_field(change, field):
     values = _record("X", 0.0, 1.0, [0.0, 1.0], [[0, 0, 0]], [[1, 1, 1]], **change)
     with pytest.raises(RefereeInputError) as err:
@@ -628,7 +670,7 @@ def test_time_reversed_ground_truth_is_rejected(sim):
 def test_a_repeated_answer_to_one_joint_state_is_one_command_the_last_counting(sim):
     ref = Referee(sim.cell)
     ref.add_effort("left", 1.0, (1, 0, 0))
-    ref.add_effort("left", 1.0, (2, 0, 0))         # the sim resent the state; the controller answered again
+    ref.add_effort("left", 1.0, (2, 0, 0))  # the sim resent the state; the controller answered again
     ref.add_effort("left", 1.001, (3, 0, 0))
     st = ref.torque["left"]
     assert (st["received"], st["repeated"], st["missed"]) == (2, 1, 0)
@@ -686,10 +728,11 @@ def test_a_late_set_state_of_one_puck_changes_nothing_of_the_juggle(cell):
     want, got = on_time.finish(), late.finish()
     assert got["pucks"]["puck"]["counts"]["late_set_states"] == 1
 
-    def events(summ):       # hit reports come out when their hit is settled: in another order
+    def events(summ):  # hit reports come out when their hit is settled: in another order
         return sorted((e["t"], e["kind"], e.get("puck")) for e in summ["events"])
+
     assert events(got) == events(want)
-    assert [f["hits_in_a_row"] for f in want["juggle"]["faults"]] == [2]     # puck 1.60, puck2 2.05
+    assert [f["hits_in_a_row"] for f in want["juggle"]["faults"]] == [2]  # puck 1.60, puck2 2.05
     assert got["juggle"] == want["juggle"] and got["score"] == want["score"]
 
 
@@ -697,7 +740,7 @@ def test_a_held_puck_whose_ground_truth_stops_is_let_go_on_the_others_time(cell)
     """puck teleports, no set_state comes and its ground truth stops: puck2's time releases
     the hold (set_state_hold 1 s), so puck2's net fault is refereed before finish()."""
     a, b = _puck_thrown_from_rest_and_puck2_into_the_net(cell)
-    a.samples = [sm for sm in a.samples if sm[0] < 1.2]            # puck's stream stops at 1.2 s
+    a.samples = [sm for sm in a.samples if sm[0] < 1.2]  # puck's stream stops at 1.2 s
     ref = Referee(cell, RefereeConfig(set_state_hold=1.0), pucks=TWO)
     J.feed(ref, cell, (a, b), 2.4, set_state_delay={"puck": 100.0})  # its set_state never comes
     kinds = [(e.kind, e.data.get("puck")) for e in ref.poll_events()]
@@ -708,17 +751,26 @@ def test_two_pucks_juggled_count_hits_in_a_row_and_a_fault_of_either_resets_it(c
     """Both robots hit both pucks in turn: the count runs over the hits of both; puck2's net
     fault ends its rally and resets the count, puck's rally goes on and counts again."""
     a, b = J.juggle(cell)
-    assert J.min_distance(a, b) > 0.1                       # the two pucks never touch
+    assert J.min_distance(a, b) > 0.1  # the two pucks never touch
     ref, _ = _juggle_run(cell, scripts=(a, b))
     summ = ref.finish()
-    kinds = [(e["kind"], e.get("puck"), e["robot"]) for e in summ["events"]
-             if e["kind"] in ("hit", "net_fault", "rally_end")]
-    assert kinds == [("hit", "puck", "left"), ("hit", "puck2", "left"), ("hit", "puck", "right"),
-                     ("hit", "puck2", "right"), ("hit", "puck", "left"), ("hit", "puck2", "left"),
-                     ("net_fault", "puck2", "left"), ("rally_end", "puck2", "left"), ("hit", "puck", "right")]
+    kinds = [
+        (e["kind"], e.get("puck"), e["robot"]) for e in summ["events"] if e["kind"] in ("hit", "net_fault", "rally_end")
+    ]
+    assert kinds == [
+        ("hit", "puck", "left"),
+        ("hit", "puck2", "left"),
+        ("hit", "puck", "right"),
+        ("hit", "puck2", "right"),
+        ("hit", "puck", "left"),
+        ("hit", "puck2", "left"),
+        ("net_fault", "puck2", "left"),
+        ("rally_end", "puck2", "left"),
+        ("hit", "puck", "right"),
+    ]
     hit_times = [e["t"] for e in summ["events"] if e["kind"] == "hit"]
-    assert hit_times == pytest.approx(sorted(a.contacts + b.contacts[:-1]))   # at the scripted contacts
-    assert all("puck" in e for e in summ["events"])        # every event of a two-puck cell names its puck
+    assert hit_times == pytest.approx(sorted(a.contacts + b.contacts[:-1]))  # at the scripted contacts
+    assert all("puck" in e for e in summ["events"])  # every event of a two-puck cell names its puck
 
     j = summ["juggle"]
     assert (j["hits"], j["max_hits_in_a_row"], j["hits_in_a_row"]) == (7, 6, 1)
@@ -734,7 +786,7 @@ def test_two_pucks_juggled_count_hits_in_a_row_and_a_fault_of_either_resets_it(c
     assert (s["puck2/throws"], s["puck2/hits/left"], s["puck2/hits/right"], s["puck2/net_faults/left"]) == (1, 2, 1, 1)
     assert (s["puck2/rally_active"], s["puck2/rallies_ended"], s["puck2/last_rally_length"]) == (False, 1, 2)
     assert not any(k.startswith("puck/") for k in s)
-    assert s["efforts/left"] == 0 and "puck2/efforts/left" not in s          # the torque check is one
+    assert s["efforts/left"] == 0 and "puck2/efforts/left" not in s  # the torque check is one
 
     # the summary: top-level = the first puck, "pucks" = each
     assert set(summ["pucks"]) == set(TWO)
@@ -751,9 +803,10 @@ def test_two_pucks_juggled_count_hits_in_a_row_and_a_fault_of_either_resets_it(c
     alone = Referee(cell)
     J.feed(alone, cell, [a], 4.4)
     one = alone.finish()
-    assert {k: v for k, v in s.items() if not k.startswith(("puck2/", "juggle/"))} == \
-        {k: v for k, v in one["score"].items() if not k.startswith("juggle/")}
-    assert one["juggle"]["max_hits_in_a_row"] == 4 and one["juggle"]["hits_in_a_row"] == 4   # its rally's hits
+    assert {k: v for k, v in s.items() if not k.startswith(("puck2/", "juggle/"))} == {
+        k: v for k, v in one["score"].items() if not k.startswith("juggle/")
+    }
+    assert one["juggle"]["max_hits_in_a_row"] == 4 and one["juggle"]["hits_in_a_row"] == 4  # its rally's hits
 
 
 def test_hits_in_a_row_with_one_puck_is_the_hits_of_the_rally(cell):
@@ -764,10 +817,10 @@ def test_hits_in_a_row_with_one_puck_is_the_hits_of_the_rally(cell):
     a.throw(1.0, (0.5, 0.9), fl, 0.6)
     a.hit_to(fr, 0.8)
     a.hit_to(fl, 1.1)
-    a.hit_to(J.net_point(cell, 0.2), 0.25)             # left into the net
+    a.hit_to(J.net_point(cell, 0.2), 0.25)  # left into the net
     v = a.samples[-1][3:5]
     a.bounce((-0.6 * v[0], v[1]), 0.05)
-    a.throw(3.9, (0.5, 0.9), fl, 0.6)                  # next rally: one hit, then rethrown
+    a.throw(3.9, (0.5, 0.9), fl, 0.6)  # next rally: one hit, then rethrown
     a.hit_to(fr, 0.8)
     a.throw(4.8, (0.5, 0.9), fl, 0.6)
     ref = Referee(cell)
@@ -777,7 +830,7 @@ def test_hits_in_a_row_with_one_puck_is_the_hits_of_the_rally(cell):
     j = summ["juggle"]
     assert [(f["reason"], f["hits_in_a_row"]) for f in j["faults"]] == [("net_fault", 3), ("rethrown", 1)]
     assert (j["hits"], j["max_hits_in_a_row"], j["hits_in_a_row"]) == (4, 3, 0)
-    assert "puck" not in summ["events"][0]              # one puck: events as before
+    assert "puck" not in summ["events"][0]  # one puck: events as before
     assert summ["pucks"]["puck"]["score"]["throws"] == 3 == summ["score"]["throws"]
 
 
@@ -797,6 +850,7 @@ def test_contact_windows_of_puck2_excuse_torques_at_its_hits(cell):
             if 2650 <= k <= 3050:
                 tau = 5.0 if 2849 <= k <= 2890 else 3.0 if k == 2750 else 0.0
                 ref.add_effort("right", t, (tau, 0.0, 0.0))
+
         return each
 
     ref, (a, b) = _juggle_run(cell, each_step=efforts, config=GUARDS_50MS)
@@ -805,7 +859,7 @@ def test_contact_windows_of_puck2_excuse_torques_at_its_hits(cell):
     st = summ["torque"]["right"]
     (h,) = [h for h in summ["pucks"]["puck2"]["hits"] if h["robot"] == "right"]
     assert h["t_contact"] == pytest.approx(t_c)
-    lo, hi = h["t_contact"] - 0.002, h["t_contact"] + h["contact_duration"] + 0.05      # the guard window
+    lo, hi = h["t_contact"] - 0.002, h["t_contact"] + h["contact_duration"] + 0.05  # the guard window
     window = [t for t in (round(k * 1e-3, 9) for k in range(2700, 3001)) if lo <= t <= hi]
     assert 50 <= len(window) <= 55
     assert (st["violations"], st["boundary"], st["during_contact"]) == (1, 2, len(window)), st
@@ -815,7 +869,7 @@ def test_contact_windows_of_puck2_excuse_torques_at_its_hits(cell):
 
     only_first, _ = _juggle_run(cell, pucks=("puck",), each_step=efforts, config=GUARDS_50MS)
     st1 = only_first.finish()["torque"]["right"]
-    assert st1["during_contact"] == 0 and st1["violations"] == 1 + 42, st1   # 2.849 .. 2.890 outside too
+    assert st1["during_contact"] == 0 and st1["violations"] == 1 + 42, st1  # 2.849 .. 2.890 outside too
 
 
 def test_torque_check_waits_for_the_ground_truth_of_a_contact(cell):
@@ -830,10 +884,11 @@ def test_torque_check_waits_for_the_ground_truth_of_a_contact(cell):
         ref.add_feasibility(parse_feasibility("right", rec))
 
         def each(t):
-            k = round(t * 1000) + 500           # the commands of 0.5 s later
-            if 2650 <= k <= 3400:               # after 3.0 s in force of no plan
+            k = round(t * 1000) + 500  # the commands of 0.5 s later
+            if 2650 <= k <= 3400:  # after 3.0 s in force of no plan
                 tau = 5.0 if 2849 <= k <= 2890 else 3.0 if k == 2750 else 0.0
                 ref.add_effort("right", round(k * 1e-3, 9), (tau, 0.0, 0.0))
+
         return each
 
     ref, _ = _juggle_run(cell, each_step=efforts_ahead, config=GUARDS_50MS)
@@ -841,7 +896,7 @@ def test_torque_check_waits_for_the_ground_truth_of_a_contact(cell):
     assert (st["violations"], st["boundary"]) == (1, 2), st
     assert 50 <= st["during_contact"] <= 55 and st["during_contact_max_excess"] == pytest.approx(4.0)
     assert st["waited_ground_truth_max"] == pytest.approx(0.5, abs=2e-3) and st["checked_before_heard"] == 0
-    assert st["waited_joint_states_max"] == 0.0          # no efforts in these joint states
+    assert st["waited_joint_states_max"] == 0.0  # no efforts in these joint states
 
 
 def test_a_hit_takes_the_request_meant_for_its_puck(cell):
@@ -853,7 +908,7 @@ def test_a_hit_takes_the_request_meant_for_its_puck(cell):
     a.hit_to(J.face_point(cell, "right", -0.05), 0.8)
     b.throw(1.04, (0.6, 1.0), J.face_point(cell, "left", 0.05), 0.6)
     b.hit_to(J.face_point(cell, "right", 0.05), 0.8)
-    assert J.min_distance(a, b) > 0.08                     # they never touch
+    assert J.min_distance(a, b) > 0.08  # they never touch
     x, y, phi = cell.params["arm"]["rest_task"]
     along = np.array([math.cos(phi), math.sin(phi)])
 
@@ -861,14 +916,17 @@ def test_a_hit_takes_the_request_meant_for_its_puck(cell):
         p = np.array([x, y]) + s * along
         return HitRequest("left", t_request, t_hit, (p[0], p[1], phi), (0.0, 0.0, 0.0))
 
-    requests = {0.9: req(0.9, 1.61, -0.05),     # an earlier estimate of puck's hit ...
-                1.0: req(1.0, 1.60, -0.05),     # ... refined: this one is in force
-                1.1: req(1.1, 1.64, 0.05)}      # puck2's, arriving last
+    requests = {
+        0.9: req(0.9, 1.61, -0.05),  # an earlier estimate of puck's hit ...
+        1.0: req(1.0, 1.60, -0.05),  # ... refined: this one is in force
+        1.1: req(1.1, 1.64, 0.05),
+    }  # puck2's, arriving last
 
     def each_step(ref):
         def each(t):
             if t in requests:
                 ref.add_hit_request(requests[t])
+
         return each
 
     ref, _ = _juggle_run(cell, t_end=1.9, each_step=each_step, scripts=(a, b))
@@ -877,7 +935,7 @@ def test_a_hit_takes_the_request_meant_for_its_puck(cell):
     assert ha["t_contact"] == pytest.approx(1.60) and hb["t_contact"] == pytest.approx(1.64)
     assert ha["request"]["t_hit"] == pytest.approx(1.60) and ha["request"]["t_request"] == pytest.approx(1.0)
     assert hb["request"]["t_hit"] == pytest.approx(1.64) and hb["request"]["t_request"] == pytest.approx(1.1)
-    for h in (ha, hb):                      # the paddle rests at the centre: 5 cm from either request
+    for h in (ha, hb):  # the paddle rests at the centre: 5 cm from either request
         assert h["at_contact"]["position_error_mm"] == pytest.approx(50.0, abs=1e-6)
     s = summ["score"]
     assert s["hits_matched/left"] == 1 and s["puck2/hits_matched/left"] == 1
@@ -902,7 +960,10 @@ def test_two_pucks_colliding_in_mujoco_is_a_puck_contact(sim):
     for _ in range(5):
         two.step()
     t = two.time_ns / 1e9
-    for name, st in (("puck", PuckState(-0.3, 0.8, 0.0, 1.5, 0.0, 0.0)), ("puck2", PuckState(0.3, 0.8, 0.0, 0.0, 0.0, 0.0))):
+    for name, st in (
+        ("puck", PuckState(-0.3, 0.8, 0.0, 1.5, 0.0, 0.0)),
+        ("puck2", PuckState(0.3, 0.8, 0.0, 0.0, 0.0, 0.0)),
+    ):
         two.set_puck_state(st, name)
         for ref in refs.values():
             if name in ref.pucks:
@@ -922,12 +983,12 @@ def test_two_pucks_colliding_in_mujoco_is_a_puck_contact(sim):
     assert sorted((e["puck"], e["other"]) for e in contacts) == [("puck", "puck2"), ("puck2", "puck")], summ["events"]
     assert abs(contacts[0]["t"] - contacts[1]["t"]) <= 0.002
     gap = math.hypot(contacts[0]["x"] - contacts[1]["x"], contacts[0]["y"] - contacts[1]["y"])
-    assert gap == pytest.approx(2 * two.cell.params["puck"]["radius"], abs=0.005)          # rim to rim
+    assert gap == pytest.approx(2 * two.cell.params["puck"]["radius"], abs=0.005)  # rim to rim
     for p in summ["pucks"].values():
         assert p["counts"]["puck_contacts"] == 1 and p["counts"]["unexplained_impulses"] == 0
         assert p["score"]["hits/left"] == p["score"]["hits/right"] == 0
-    assert summ["score"]["throws"] == 1 and summ["score"]["puck2/resets"] == 1     # puck2 was placed at rest
-    assert summ["rally_open"] is not None                                        # the collision is no fault
+    assert summ["score"]["throws"] == 1 and summ["score"]["puck2/resets"] == 1  # puck2 was placed at rest
+    assert summ["rally_open"] is not None  # the collision is no fault
     assert refs["one"].finish()["counts"]["unexplained_impulses"] > 0
 
 
@@ -939,7 +1000,7 @@ def test_puck_names_are_validated(cell):
     with pytest.raises(RefereeInputError) as err:
         ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0, puck="puck3")
     assert err.value.field == "puck"
-    ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0, puck="puck2")        # each puck's stamps on their own
+    ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0, puck="puck2")  # each puck's stamps on their own
     ref.add_puck(1.0, 0.5, 0.8, 0.0, 0.0)
     with pytest.raises(RefereeInputError) as err:
         ref.add_puck(1.0, 0.0, 0.8, 0.0, 0.0, puck="puck2")
@@ -956,7 +1017,7 @@ def test_an_unexplained_impulse_in_a_robots_half_guards_its_torque_check(sim):
     s = run.sim.puck_state()
     t_k = run.t
     assert not run.ref._near_contact("left", t_k + 0.01)
-    run.sim.set_puck_state(PuckState(s.x, s.y, 0.0, s.vx + 1.0, s.vy + 0.5, 0.0))   # nobody touched it
+    run.sim.set_puck_state(PuckState(s.x, s.y, 0.0, s.vx + 1.0, s.vy + 0.5, 0.0))  # nobody touched it
     run.step(30)
     assert run.ref.counts["unexplained_impulses"] >= 1
     assert run.ref._near_contact("left", t_k + 0.01)

@@ -1,4 +1,5 @@
 """AirTableSim without ROS: validation, clipping, resets, instability recovery."""
+
 import math
 
 import numpy as np
@@ -24,13 +25,16 @@ def test_effort_reordered_by_joint_name(sim):
     assert tau.tolist() == [1.0, 2.0, 3.0]
 
 
-@pytest.mark.parametrize("names, efforts, field", [
-    (["left_joint_1", "left_joint_2"], [0.0, 0.0], "name"),                      # missing joint
-    (["left_joint_1", "left_joint_2", "right_joint_3"], [0, 0, 0], "name"),     # wrong arm
-    (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, 0.0], "effort"),    # wrong length
-    (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, math.nan, 0.0], "effort"),
-    (["left_joint_1", "left_joint_2", "left_joint_3"], [math.inf, 0.0, 0.0], "effort"),
-])
+@pytest.mark.parametrize(
+    "names, efforts, field",
+    [
+        (["left_joint_1", "left_joint_2"], [0.0, 0.0], "name"),  # missing joint
+        (["left_joint_1", "left_joint_2", "right_joint_3"], [0, 0, 0], "name"),  # wrong arm
+        (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, 0.0], "effort"),  # wrong length
+        (["left_joint_1", "left_joint_2", "left_joint_3"], [0.0, math.nan, 0.0], "effort"),
+        (["left_joint_1", "left_joint_2", "left_joint_3"], [math.inf, 0.0, 0.0], "effort"),
+    ],
+)
 def test_bad_effort_commands_name_the_field(sim, names, efforts, field):
     with pytest.raises(CommandError) as err:
         sim.parse_effort("left", names, efforts)
@@ -50,9 +54,11 @@ def test_puck_state_roundtrip_and_rejections(sim):
     sim.set_puck_state(PuckState(0.3, 0.8, 0.5, 1.0, -0.5, 3.0))
     s = sim.puck_state()
     assert (s.x, s.y, s.yaw, s.vx, s.vy, s.wz) == pytest.approx((0.3, 0.8, 0.5, 1.0, -0.5, 3.0))
-    for bad, field in [(PuckState(5.0, 0.8, 0, 0, 0, 0), "pose.position"),
-                       (PuckState(0.0, math.nan, 0, 0, 0, 0), "pose/twist"),
-                       (PuckState(0.0, 0.8, 0, 50.0, 0, 0), "twist")]:
+    for bad, field in [
+        (PuckState(5.0, 0.8, 0, 0, 0, 0), "pose.position"),
+        (PuckState(0.0, math.nan, 0, 0, 0, 0), "pose/twist"),
+        (PuckState(0.0, 0.8, 0, 50.0, 0, 0), "twist"),
+    ]:
         with pytest.raises(CommandError) as err:
             sim.set_puck_state(bad)
         assert err.value.field == field
@@ -102,7 +108,7 @@ def test_the_brake_holds_an_arm_where_it_was_until_the_next_command():
     in-plane gravity and its own speed, within tau_nom; a command releases it."""
     sim = AirTableSim()
     sim.apply_effort("left", np.array([6.0, 3.0, 0.5]))
-    for _ in range(150):                        # the arm swings under a constant torque
+    for _ in range(150):  # the arm swings under a constant torque
         sim.step()
     q0, qd0 = sim.arm_state("left")
     assert np.abs(qd0).max() > 0.3

@@ -1,5 +1,6 @@
 """AirTableSim with two pucks (juggling), without ROS: each puck is placed, validated, read
 and reset on its own; the default sim is the single-puck one."""
+
 import math
 
 import numpy as np
@@ -39,14 +40,14 @@ def test_both_pucks_start_at_their_rest_positions(sim):
 
 
 def test_set_state_on_puck2_moves_only_puck2(sim):
-    twin = AirTableSim(pucks=TWO)      # the same cell without the throw
+    twin = AirTableSim(pucks=TWO)  # the same cell without the throw
     for s in (sim, twin):
         for _ in range(20):
             s.step()
     before = _state(sim.puck_state("puck"))
     sim.set_puck_state(PuckState(0.5, 1.0, 0.3, -1.0, 1.5, 4.0), "puck2")
     assert _state(sim.puck_state("puck2")) == pytest.approx((0.5, 1.0, 0.3, -1.0, 1.5, 4.0))
-    assert _state(sim.puck_state("puck")) == before      # not touched at all
+    assert _state(sim.puck_state("puck")) == before  # not touched at all
     for _ in range(300):
         assert sim.step() is None
         twin.step()
@@ -59,16 +60,18 @@ def test_set_state_on_puck2_moves_only_puck2(sim):
 def test_bad_states_are_rejected_per_puck(sim):
     sim.set_puck_state(PuckState(-0.5, 1.0, 0.0, 0.0, 0.0, 0.0), "puck")
     before = {n: _state(sim.puck_state(n)) for n in TWO}
-    for bad, field in [(PuckState(5.0, 0.8, 0, 0, 0, 0), "pose.position"),
-                       (PuckState(0.0, math.nan, 0, 0, 0, 0), "pose/twist"),
-                       (PuckState(0.0, 0.8, 0, 50.0, 0, 0), "twist"),
-                       (PuckState(-0.46, 1.01, 0, 0, 0, 0), "pose.position")]:   # on top of puck
+    for bad, field in [
+        (PuckState(5.0, 0.8, 0, 0, 0, 0), "pose.position"),
+        (PuckState(0.0, math.nan, 0, 0, 0, 0), "pose/twist"),
+        (PuckState(0.0, 0.8, 0, 50.0, 0, 0), "twist"),
+        (PuckState(-0.46, 1.01, 0, 0, 0, 0), "pose.position"),
+    ]:  # on top of puck
         with pytest.raises(CommandError) as err:
             sim.set_puck_state(bad, "puck2")
         assert err.value.field == field
     with pytest.raises(CommandError, match="overlaps puck 'puck'"):
         sim.set_puck_state(PuckState(-0.46, 1.01, 0, 0, 0, 0), "puck2")
-    assert {n: _state(sim.puck_state(n)) for n in TWO} == before     # rejected input changed nothing
+    assert {n: _state(sim.puck_state(n)) for n in TWO} == before  # rejected input changed nothing
     # Moving a puck to where it already is is no overlap with itself.
     sim.set_puck_state(PuckState(-0.5, 1.0, 0.0, 0.0, 0.0, 0.0), "puck")
     sim.reject("/sim/puck2/set_state", CommandError("pose.position", "test"))
@@ -111,7 +114,7 @@ def test_thrown_pucks_collide_and_stay_on_the_table(sim):
         closest = min(closest, math.hypot(a.x - b.x, a.y - b.y))
         for s in (a, b):
             assert abs(s.x) < w and -0.01 < s.y < length + 0.01
-        if k == 400:   # just after the bounce (~0.3 s): they move apart
+        if k == 400:  # just after the bounce (~0.3 s): they move apart
             assert a.vx < 0 < b.vx
     # Soft contact: at 4 m/s closing speed they overlap by ~1 cm (the boards' 3.9 mm at 1.5 m/s).
     assert 2 * r - 0.015 < closest < 2 * r, f"closest approach {closest:.4f} m: no contact, or passing through"

@@ -1,4 +1,5 @@
 """Throws of the emulated human opponent, flown in MuJoCo."""
+
 import numpy as np
 import pytest
 
@@ -46,8 +47,10 @@ def test_throws_clear_the_net_and_reach_the_robots_field(robot):
                 break
             prev_x = p.x
         ok += crossed_above_net and reached
-    print(f"\n{robot}: {ok}/60 throws over the net into the field; release speed "
-          f"{np.min(speeds):.2f}-{np.max(speeds):.2f} m/s (median {np.median(speeds):.2f})")
+    print(
+        f"\n{robot}: {ok}/60 throws over the net into the field; release speed "
+        f"{np.min(speeds):.2f}-{np.max(speeds):.2f} m/s (median {np.median(speeds):.2f})"
+    )
     assert ok >= 57
     assert 1.0 < np.median(speeds) < 4.0  # a speed a person slides a puck with
 
@@ -65,9 +68,9 @@ def test_rally_watch_ignores_the_old_puck_before_the_throw_lands():
     show the old puck resting on the bottom board. They neither end the rally as 'lost' nor
     as 'resting'; the touch of the bottom board after the flight does, settle_time later."""
     w = RallyWatch(settle_time=0.3, rest_speed=0.3, lost_below_y=0.04, rally_timeout=60.0)
-    assert _feed(w, [(t, 0.0, 0.03) for t in range(0, 2000)]) is None      # before any throw
+    assert _feed(w, [(t, 0.0, 0.03) for t in range(0, 2000)]) is None  # before any throw
     w.thrown(2000 * MS)
-    stale = [(t, 0.0, 0.03) for t in range(2001, 2400)]                    # 400 ms of the old puck
+    stale = [(t, 0.0, 0.03) for t in range(2001, 2400)]  # 400 ms of the old puck
     flight = [(t, 1.5, 0.3) for t in range(2400, 3000)]
     landed = [(t, 0.8, 0.03) for t in range(3000, 4000)]
     assert _feed(w, stale + flight + landed) == 3300
@@ -109,23 +112,25 @@ def test_a_throw_is_in_turn_once_the_other_puck_crossed_the_net_away_from_the_ta
     """in_turn: the other puck just past the net (within the band) moving away from the
     target robot; before the net, beyond the band, or coming back: not in turn; a puck out of
     play (resting, or on the bottom board) does not count."""
+
     def puck(x, vx, y=0.8, vy=0.5):
         return PuckState(x, y, 0.0, vx, vy, 0.0)
+
     args = dict(net_band=0.35, rest_speed=0.3, lost_below_y=0.04)
     assert in_turn([], "left", **args)
-    assert in_turn([puck(0.2, 1.0)], "left", **args)            # the left robot just returned it
-    assert not in_turn([puck(-0.2, 1.0)], "left", **args)       # still in the left field
-    assert not in_turn([puck(0.5, 1.0)], "left", **args)        # beyond the band
-    assert not in_turn([puck(0.2, -1.0)], "left", **args)       # coming at the left robot
-    assert in_turn([puck(-0.2, -1.0)], "right", **args)         # mirrored for the right robot
+    assert in_turn([puck(0.2, 1.0)], "left", **args)  # the left robot just returned it
+    assert not in_turn([puck(-0.2, 1.0)], "left", **args)  # still in the left field
+    assert not in_turn([puck(0.5, 1.0)], "left", **args)  # beyond the band
+    assert not in_turn([puck(0.2, -1.0)], "left", **args)  # coming at the left robot
+    assert in_turn([puck(-0.2, -1.0)], "right", **args)  # mirrored for the right robot
     assert not in_turn([puck(0.2, 1.0)], "right", **args)
-    assert in_turn([puck(-0.6, 0.0, vy=0.1)], "left", **args)   # resting: out of play
-    assert in_turn([puck(-0.6, 1.0, y=0.03)], "left", **args)   # on the bottom board: lost
-    assert not in_turn([puck(0.2, 1.0), puck(-0.6, 1.0)], "left", **args)   # every one must be
+    assert in_turn([puck(-0.6, 0.0, vy=0.1)], "left", **args)  # resting: out of play
+    assert in_turn([puck(-0.6, 1.0, y=0.03)], "left", **args)  # on the bottom board: lost
+    assert not in_turn([puck(0.2, 1.0), puck(-0.6, 1.0)], "left", **args)  # every one must be
     # a band that starts in the target's field: just after the target robot's hit
     early = dict(args, band_start=-0.4)
     assert in_turn([puck(-0.2, 1.0)], "left", **early)
-    assert not in_turn([puck(0.2, 1.0)], "left", **early)       # past the band's end (-0.05 m)
-    assert not in_turn([puck(-0.5, 1.0)], "left", **early)      # not yet in it
-    assert not in_turn([puck(-0.2, -1.0)], "left", **early)     # coming at the left robot
-    assert in_turn([puck(0.2, -1.0)], "right", **early)         # mirrored
+    assert not in_turn([puck(0.2, 1.0)], "left", **early)  # past the band's end (-0.05 m)
+    assert not in_turn([puck(-0.5, 1.0)], "left", **early)  # not yet in it
+    assert not in_turn([puck(-0.2, -1.0)], "left", **early)  # coming at the left robot
+    assert in_turn([puck(0.2, -1.0)], "right", **early)  # mirrored

@@ -31,6 +31,7 @@ controller manager (``volley_common.realtime``).
 Ground-truth twist is expressed in the ``table`` frame (not the puck's spinning body
 frame): that is what predictors and the referee need.
 """
+
 from __future__ import annotations
 
 import math
@@ -50,9 +51,18 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from volley_description import joint_names, validate_pucks
-from volley_common.node_runtime import (ThrottledWarnings, apply_realtime_parameters, command_qos, float_range,
-                                        quiet_at_shutdown, realtime_parameters, run_node, spin_once, stamp_ns,
-                                        stream_qos)
+from volley_common.node_runtime import (
+    ThrottledWarnings,
+    apply_realtime_parameters,
+    command_qos,
+    float_range,
+    quiet_at_shutdown,
+    realtime_parameters,
+    run_node,
+    spin_once,
+    stamp_ns,
+    stream_qos,
+)
 
 from .command_cycle import CommandAges
 from .sim_core import AirTableSim, CommandError, PuckState
@@ -70,7 +80,7 @@ FINAL_ACK_TIMEOUT = 3.0
 
 class AirTableSimNode(Node):
     def __init__(self, **node_options):
-        super().__init__("air_table_sim", **node_options)   # node_options: cli_args etc. (container, volley docs)
+        super().__init__("air_table_sim", **node_options)  # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         self.sync_mode = p["sync_mode"]
         self.sim = AirTableSim(p["cell_file"] or None, robots=p["robots"], pucks=p["pucks"])
@@ -92,21 +102,27 @@ class AirTableSimNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
         self.pub_js = {}
         self.cmd_topic = {}
-        self.answered = {r: False for r in self.robots}   # lockstep: command for step k arrived
-        self.last_cmd_ns = {r: -1 for r in self.robots}   # stamp of the latest accepted command
+        self.answered = {r: False for r in self.robots}  # lockstep: command for step k arrived
+        self.last_cmd_ns = {r: -1 for r in self.robots}  # stamp of the latest accepted command
         self.active = set()
-        self.alive = {r: True for r in self.robots}       # effort writer's liveliness (QoS event)
-        self.slow_waits = {r: 0 for r in self.robots}     # lockstep timeouts with the controller still there
-        self.joined_ns = {r: 0 for r in self.robots}      # sim time a controller (last) joined
+        self.alive = {r: True for r in self.robots}  # effort writer's liveliness (QoS event)
+        self.slow_waits = {r: 0 for r in self.robots}  # lockstep timeouts with the controller still there
+        self.joined_ns = {r: 0 for r in self.robots}  # sim time a controller (last) joined
         for r in self.robots:
             self.pub_js[r] = self.create_publisher(JointState, f"/{r}/joint_states", stream)
             self.cmd_topic[r] = f"/{r}/effort_command"
             events = SubscriptionEventCallbacks(liveliness=lambda info, r=r: self._on_liveliness(r, info))
-            self.create_subscription(JointState, self.cmd_topic[r], lambda msg, r=r: self._on_effort(r, msg),
-                                     command_qos(), event_callbacks=events)
+            self.create_subscription(
+                JointState,
+                self.cmd_topic[r],
+                lambda msg, r=r: self._on_effort(r, msg),
+                command_qos(),
+                event_callbacks=events,
+            )
         for n in self.pucks:
-            self.create_subscription(Odometry, f"/sim/{n}/set_state", lambda msg, n=n: self._on_set_state(n, msg),
-                                     reliable)
+            self.create_subscription(
+                Odometry, f"/sim/{n}/set_state", lambda msg, n=n: self._on_set_state(n, msg), reliable
+            )
         self.create_service(Trigger, "/sim/reset", self._on_reset)
 
         self._js_msgs = {r: JointState(name=joint_names(r)) for r in self.robots}
@@ -130,53 +146,112 @@ class AirTableSimNode(Node):
             f"air table ready: sync_mode={self.sync_mode}, robots={list(self.robots)}, pucks={list(self.pucks)}, "
             f"dt={self.sim.dt * 1e3:.1f} ms, /clock every {self.clock_period_ns / 1e6:g} ms, tau_nom={self.sim.tau_nom} Nm, "
             f"in-plane gravity={self.sim.cell.gravity_in_plane:.3f} m/s^2"
-            + (f", stops at {p['max_sim_time']:.3f} s sim time" if self.max_sim_time_ns else ""))
+            + (f", stops at {p['max_sim_time']:.3f} s sim time" if self.max_sim_time_ns else "")
+        )
 
     # --- parameters ----------------------------------------------------------------------
     def _declare_parameters(self) -> dict:
 
         specs = {
-            "sync_mode": ("lockstep", ParameterDescriptor(
-                description="lockstep: step when every active controller answered (or timeout); "
-                            "realtime: step on the wall clock", read_only=True,
-                additional_constraints="one of: lockstep, realtime")),
-            "robots": (["left", "right"], ParameterDescriptor(
-                description="arms whose effort commands the sim applies and publishes state for",
-                read_only=True)),
-            "pucks": (["puck"], ParameterDescriptor(
-                description="puck names: one puck body each, topics /sim/<name>/ground_truth and "
-                            "/sim/<name>/set_state; unique names of the form [a-z][a-z0-9_]*",
-                read_only=True, additional_constraints="non-empty, unique, each matching [a-z][a-z0-9_]*")),
-            "lockstep_timeout": (0.05, ParameterDescriptor(
-                description="lockstep: wall seconds to wait for a controller's answer before holding "
-                            "its last command and counting a miss", floating_point_range=float_range(0.0005, 10.0))),
-            "command_max_age": (0.02, ParameterDescriptor(
-                description="realtime: an effort command older than this (sim s) is stale and rejected",
-                floating_point_range=float_range(0.001, 1.0))),
-            "real_time_factor": (1.0, ParameterDescriptor(
-                description="realtime: target sim seconds per wall second", floating_point_range=float_range(0.01, 10.0))),
-            "max_sim_time": (0.0, ParameterDescriptor(
-                description="stop (exit 0, with a summary) at this sim time in s; 0 runs until shut down",
-                floating_point_range=float_range(0.0, 1e6))),
-            "clock_period": (0.01, ParameterDescriptor(
-                description="sim seconds between /clock messages (a multiple of the 1 ms step). Every node "
-                            "with use_sim_time handles each one (at 1 ms ~17 % of a core per rclpy node at "
-                            "RTF 1); nodes needing finer time read the stamps of the data they act on, as with "
-                            "Gazebo's 10 Hz clock (bench/clock_rate.py, bench/cell_rtf.py)",
-                floating_point_range=float_range(0.001, 0.1))),
-            "diagnostics_period": (0.1, ParameterDescriptor(
-                description="sim seconds between /diagnostics reports", floating_point_range=float_range(0.001, 60.0))),
-            "warn_throttle": (1.0, ParameterDescriptor(
-                description="wall seconds between repeated warnings about the same problem",
-                floating_point_range=float_range(0.0, 60.0))),
-            "wait_for_controllers": (0.0, ParameterDescriptor(
-                description="before the first step, wait up to this many wall seconds for a controller "
-                            "of every robot to appear (0: start at once)", floating_point_range=float_range(0.0, 600.0))),
-            "executor": ("events", ParameterDescriptor(
-                description="rclpy executor: events (fast, rclpy.experimental) or single_threaded",
-                read_only=True, additional_constraints="one of: events, single_threaded")),
-            "cell_file": ("", ParameterDescriptor(
-                description="cell.yaml to load; empty: volley_description's default", read_only=True)),
+            "sync_mode": (
+                "lockstep",
+                ParameterDescriptor(
+                    description="lockstep: step when every active controller answered (or timeout); "
+                    "realtime: step on the wall clock",
+                    read_only=True,
+                    additional_constraints="one of: lockstep, realtime",
+                ),
+            ),
+            "robots": (
+                ["left", "right"],
+                ParameterDescriptor(
+                    description="arms whose effort commands the sim applies and publishes state for", read_only=True
+                ),
+            ),
+            "pucks": (
+                ["puck"],
+                ParameterDescriptor(
+                    description="puck names: one puck body each, topics /sim/<name>/ground_truth and "
+                    "/sim/<name>/set_state; unique names of the form [a-z][a-z0-9_]*",
+                    read_only=True,
+                    additional_constraints="non-empty, unique, each matching [a-z][a-z0-9_]*",
+                ),
+            ),
+            "lockstep_timeout": (
+                0.05,
+                ParameterDescriptor(
+                    description="lockstep: wall seconds to wait for a controller's answer before holding "
+                    "its last command and counting a miss",
+                    floating_point_range=float_range(0.0005, 10.0),
+                ),
+            ),
+            "command_max_age": (
+                0.02,
+                ParameterDescriptor(
+                    description="realtime: an effort command older than this (sim s) is stale and rejected",
+                    floating_point_range=float_range(0.001, 1.0),
+                ),
+            ),
+            "real_time_factor": (
+                1.0,
+                ParameterDescriptor(
+                    description="realtime: target sim seconds per wall second",
+                    floating_point_range=float_range(0.01, 10.0),
+                ),
+            ),
+            "max_sim_time": (
+                0.0,
+                ParameterDescriptor(
+                    description="stop (exit 0, with a summary) at this sim time in s; 0 runs until shut down",
+                    floating_point_range=float_range(0.0, 1e6),
+                ),
+            ),
+            "clock_period": (
+                0.01,
+                ParameterDescriptor(
+                    description="sim seconds between /clock messages (a multiple of the 1 ms step). Every node "
+                    "with use_sim_time handles each one (at 1 ms ~17 % of a core per rclpy node at "
+                    "RTF 1); nodes needing finer time read the stamps of the data they act on, as with "
+                    "Gazebo's 10 Hz clock (bench/clock_rate.py, bench/cell_rtf.py)",
+                    floating_point_range=float_range(0.001, 0.1),
+                ),
+            ),
+            "diagnostics_period": (
+                0.1,
+                ParameterDescriptor(
+                    description="sim seconds between /diagnostics reports",
+                    floating_point_range=float_range(0.001, 60.0),
+                ),
+            ),
+            "warn_throttle": (
+                1.0,
+                ParameterDescriptor(
+                    description="wall seconds between repeated warnings about the same problem",
+                    floating_point_range=float_range(0.0, 60.0),
+                ),
+            ),
+            "wait_for_controllers": (
+                0.0,
+                ParameterDescriptor(
+                    description="before the first step, wait up to this many wall seconds for a controller "
+                    "of every robot to appear (0: start at once)",
+                    floating_point_range=float_range(0.0, 600.0),
+                ),
+            ),
+            "executor": (
+                "events",
+                ParameterDescriptor(
+                    description="rclpy executor: events (fast, rclpy.experimental) or single_threaded",
+                    read_only=True,
+                    additional_constraints="one of: events, single_threaded",
+                ),
+            ),
+            "cell_file": (
+                "",
+                ParameterDescriptor(
+                    description="cell.yaml to load; empty: volley_description's default", read_only=True
+                ),
+            ),
             **realtime_parameters(),
         }
         values = {}
@@ -202,14 +277,18 @@ class AirTableSimNode(Node):
             now = self.sim.time_ns
             if self.sync_mode == "lockstep":
                 if stamp == self.last_cmd_ns[robot] and stamp < now:
-                    return    # its answer to a state sent again, already applied
+                    return  # its answer to a state sent again, already applied
                 if stamp < now and robot not in self.active:
-                    self._join(robot)   # its answer to a step the sim did not wait for
+                    self._join(robot)  # its answer to a step the sim did not wait for
                     return
                 if stamp < now:
-                    raise CommandError("header.stamp", f"stale: answers t={stamp / 1e9:.3f} s, sim is at {now / 1e9:.3f} s")
+                    raise CommandError(
+                        "header.stamp", f"stale: answers t={stamp / 1e9:.3f} s, sim is at {now / 1e9:.3f} s"
+                    )
                 if stamp > now:
-                    raise CommandError("header.stamp", f"in the future: t={stamp / 1e9:.3f} s, sim is at {now / 1e9:.3f} s")
+                    raise CommandError(
+                        "header.stamp", f"in the future: t={stamp / 1e9:.3f} s, sim is at {now / 1e9:.3f} s"
+                    )
             else:
                 if stamp < self.last_cmd_ns[robot]:
                     raise CommandError("header.stamp", "time reversal: older than the previous command")
@@ -224,8 +303,10 @@ class AirTableSimNode(Node):
         clipped = self.sim.apply_effort(robot, tau)
         if clipped:
             names = ", ".join(f"{robot}_joint_{i + 1} {tau[i]:+.2f}" for i in clipped)
-            self._warn(f"{topic}:clip", f"clipped to +/-{self.sim.tau_nom} Nm: {names} "
-                                        f"(clips so far: {sum(self.sim.counters.clips.values())})")
+            self._warn(
+                f"{topic}:clip",
+                f"clipped to +/-{self.sim.tau_nom} Nm: {names} (clips so far: {sum(self.sim.counters.clips.values())})",
+            )
         self.ages.accepted(robot, stamp, now, time.perf_counter())
         self.last_cmd_ns[robot] = stamp
         self.answered[robot] = True
@@ -248,12 +329,14 @@ class AirTableSimNode(Node):
             self.sim.reject(topic, err)
             self._warn(f"{topic}:{err.field}", f"rejected {topic}: {err}")
             return
-        self.get_logger().info(f"{puck} set to ({p.x:.3f}, {p.y:.3f}) m, v=({v.x:.2f}, {v.y:.2f}) m/s, "
-                               f"w={w.z:.1f} rad/s at t={self.sim.time_ns / 1e9:.3f} s")
+        self.get_logger().info(
+            f"{puck} set to ({p.x:.3f}, {p.y:.3f}) m, v=({v.x:.2f}, {v.y:.2f}) m/s, "
+            f"w={w.z:.1f} rad/s at t={self.sim.time_ns / 1e9:.3f} s"
+        )
 
     @quiet_at_shutdown
     def _on_reset(self, request, response):
-        self.sim.reset()     # (not the answers of this step: the loop clears them per step)
+        self.sim.reset()  # (not the answers of this step: the loop clears them per step)
         response.success = True
         response.message = f"cell reset at t={self.sim.time_ns / 1e9:.3f} s (reset #{self.sim.counters.resets})"
         self.get_logger().info(response.message)
@@ -285,10 +368,15 @@ class AirTableSimNode(Node):
 
     def diagnostics(self) -> DiagnosticArray:
         c = self.sim.counters
-        values = {"sim_time": f"{self.sim.time_ns / 1e9:.3f}", "steps": str(c.steps),
-                  "sync_mode": self.sync_mode, "resets": str(c.resets),
-                  "instabilities": str(c.instabilities), "overruns": str(self.overruns),
-                  "active_controllers": ",".join(sorted(self.active))}
+        values = {
+            "sim_time": f"{self.sim.time_ns / 1e9:.3f}",
+            "steps": str(c.steps),
+            "sync_mode": self.sync_mode,
+            "resets": str(c.resets),
+            "instabilities": str(c.instabilities),
+            "overruns": str(self.overruns),
+            "active_controllers": ",".join(sorted(self.active)),
+        }
         values.update({f"missed/{r}": str(c.missed[r]) for r in self.robots})
         values.update({f"slow_waits/{r}": str(self.slow_waits[r]) for r in self.robots})
         for r in self.robots:
@@ -297,10 +385,13 @@ class AirTableSimNode(Node):
         values.update({f"clips/{j}": str(c.clips[j]) for r in self.robots for j in joint_names(r)})
         values.update({f"rejected/{k}": str(n) for k, n in sorted(c.rejected.items())})
         trouble = c.instabilities or any(c.missed.values()) or any(c.clips.values()) or c.rejected
-        st = DiagnosticStatus(level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
-                              name="air_table_sim", hardware_id="volley_cell",
-                              message="counters since start" + (" (misses/clips/rejections present)" if trouble else ""),
-                              values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK,
+            name="air_table_sim",
+            hardware_id="volley_cell",
+            message="counters since start" + (" (misses/clips/rejections present)" if trouble else ""),
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
         arr = DiagnosticArray(status=[st])
         _set_stamp(arr.header.stamp, self.sim.time_ns)
         return arr
@@ -321,8 +412,10 @@ class AirTableSimNode(Node):
             if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
                 unacked.append(pub.topic_name)
         if unacked:
-            self.get_logger().warning(f"not every subscriber acknowledged the last samples of {unacked} within "
-                                      f"{FINAL_ACK_TIMEOUT:.0f} s: a slow one may miss the end of the run")
+            self.get_logger().warning(
+                f"not every subscriber acknowledged the last samples of {unacked} within "
+                f"{FINAL_ACK_TIMEOUT:.0f} s: a slow one may miss the end of the run"
+            )
 
     def summary(self) -> str:
         c = self.sim.counters
@@ -331,15 +424,17 @@ class AirTableSimNode(Node):
         clips = {k: v for k, v in c.clips.items() if v}
         per_step = {k: f"{1e6 * v / max(c.steps, 1):.0f}" for k, v in self.timing.items()}
         cycle = "; ".join(f"{r}: {self.ages.describe(r)}" for r in self.robots)
-        return (f"summary: {c.steps} steps, {t:.3f} s sim time in {wall:.2f} s wall "
-                f"(RTF {t / wall if wall > 0 else float('nan'):.2f}), sync_mode={self.sync_mode}, "
-                f"active controllers={sorted(self.active) or 'none'}, "
-                f"missed commands={dict((r, c.missed[r]) for r in self.robots)}, "
-                f"torque clips={clips or 0}, rejected={dict(c.rejected) or 0}, "
-                f"resets={c.resets}, instabilities={c.instabilities}, overruns={self.overruns}, "
-                f"us/step physics={per_step['physics']} publish={per_step['publish']} "
-                f"wait+callbacks={per_step['wait']}, slow controller waits={self.slow_waits}, "
-                f"scheduling: {self.realtime.describe()}, command cycle: {cycle}")
+        return (
+            f"summary: {c.steps} steps, {t:.3f} s sim time in {wall:.2f} s wall "
+            f"(RTF {t / wall if wall > 0 else float('nan'):.2f}), sync_mode={self.sync_mode}, "
+            f"active controllers={sorted(self.active) or 'none'}, "
+            f"missed commands={dict((r, c.missed[r]) for r in self.robots)}, "
+            f"torque clips={clips or 0}, rejected={dict(c.rejected) or 0}, "
+            f"resets={c.resets}, instabilities={c.instabilities}, overruns={self.overruns}, "
+            f"us/step physics={per_step['physics']} publish={per_step['publish']} "
+            f"wait+callbacks={per_step['wait']}, slow controller waits={self.slow_waits}, "
+            f"scheduling: {self.realtime.describe()}, command cycle: {cycle}"
+        )
 
     # --- the loop ------------------------------------------------------------------------
     def _on_liveliness(self, robot: str, info) -> None:
@@ -351,8 +446,11 @@ class AirTableSimNode(Node):
     def _controller_present(self, robot: str) -> bool:
         """Publishes effort commands, alive, AND already hears our joint states (waiting on a
         controller whose subscription is not matched yet would wait for nothing)."""
-        return (self.alive[robot] and self.count_publishers(self.cmd_topic[robot]) > 0
-                and self.pub_js[robot].get_subscription_count() > 0)
+        return (
+            self.alive[robot]
+            and self.count_publishers(self.cmd_topic[robot]) > 0
+            and self.pub_js[robot].get_subscription_count() > 0
+        )
 
     def _refresh_active(self) -> None:
         """Controllers are active while present (graph checked every 0.1 s of wall time)."""
@@ -382,10 +480,15 @@ class AirTableSimNode(Node):
         command comes again."""
         self.active.discard(robot)
         self.sim.engage_brake(robot)
-        why = why or ("liveliness lost" if not self.alive[robot]
-                      else f"no writer on {self.cmd_topic[robot]} / reader of its joint states")
-        self.get_logger().warning(f"controller for {robot} gone ({why}) at t={self.sim.time_ns / 1e9:.3f} s: "
-                                  "stepping without it, its arm held by the brake; waited for again once it is back")
+        why = why or (
+            "liveliness lost"
+            if not self.alive[robot]
+            else f"no writer on {self.cmd_topic[robot]} / reader of its joint states"
+        )
+        self.get_logger().warning(
+            f"controller for {robot} gone ({why}) at t={self.sim.time_ns / 1e9:.3f} s: "
+            "stepping without it, its arm held by the brake; waited for again once it is back"
+        )
 
     def _await_controllers(self, executor) -> None:
         deadline = time.monotonic() + self.wait_for_controllers
@@ -396,8 +499,10 @@ class AirTableSimNode(Node):
                 return
             spin_once(executor, self.context, 0.05)
         missing = sorted(set(self.robots) - self.active)
-        self.get_logger().warning(f"no controller for {missing} after {self.wait_for_controllers:.1f} s: "
-                                  "starting without them (their arms get zero torque)")
+        self.get_logger().warning(
+            f"no controller for {missing} after {self.wait_for_controllers:.1f} s: "
+            "starting without them (their arms get zero torque)"
+        )
 
     def run(self, executor) -> None:
         """The sim's loop; Ctrl-C shuts the context down (node_runtime), after which a
@@ -420,7 +525,7 @@ class AirTableSimNode(Node):
             step_k = self.sim.time_ns
             ta = clock()
             for r in self.robots:
-                self.answered[r] = False      # (answers are taken in the wait below)
+                self.answered[r] = False  # (answers are taken in the wait below)
             self.publish_state()
             # Every diagnostics_period of sim time, and at least twice a wall second so
             # that a held sim (missing controller) still reports its misses.
@@ -440,8 +545,10 @@ class AirTableSimNode(Node):
             timing["wait"] += tc - tb
             timing["physics"] += clock() - tc
             if problem:
-                self.get_logger().error(f"{problem} at t={self.sim.time_ns / 1e9:.3f} s: cell reset, "
-                                        f"simulation goes on (instabilities: {self.sim.counters.instabilities})")
+                self.get_logger().error(
+                    f"{problem} at t={self.sim.time_ns / 1e9:.3f} s: cell reset, "
+                    f"simulation goes on (instabilities: {self.sim.counters.instabilities})"
+                )
 
     def _wait_lockstep(self, executor) -> None:
         if not self.active:
@@ -481,12 +588,15 @@ class AirTableSimNode(Node):
                 self.slow_waits[r] += 1
                 if unanswered:
                     self.pub_js[r].publish(self._js_msgs[r])
-                self._warn(f"slow:{r}", f"lockstep: waiting {waited:.2f} s for the controller of {r} at t={t:.3f} s "
-                                        f"(still there; slow waits so far: {self.slow_waits[r]})")
+                self._warn(
+                    f"slow:{r}",
+                    f"lockstep: waiting {waited:.2f} s for the controller of {r} at t={t:.3f} s "
+                    f"(still there; slow waits so far: {self.slow_waits[r]})",
+                )
             else:
                 self._drop_controller(r)
                 self.sim.count_miss(r)
-        if time.monotonic() > self._next_diag_wall:     # a held sim still reports
+        if time.monotonic() > self._next_diag_wall:  # a held sim still reports
             self.pub_diag.publish(self.diagnostics())
             self._next_diag_wall = time.monotonic() + 0.5
 
@@ -504,8 +614,10 @@ class AirTableSimNode(Node):
         if late > dt_wall:
             self.overruns += 1
             if late > 0.05:  # far behind: re-anchor instead of bursting to catch up
-                self._warn("overrun", f"{late * 1e3:.0f} ms behind the wall clock: re-anchoring "
-                                      f"(overruns so far: {self.overruns})")
+                self._warn(
+                    "overrun",
+                    f"{late * 1e3:.0f} ms behind the wall clock: re-anchoring (overruns so far: {self.overruns})",
+                )
                 t0 += late
         return t0
 

@@ -17,6 +17,7 @@ state it answers was -- is above 0: a miss. The planner's sampled-loop model
 (``volley_planner.sampled_loop``) is this cycle with age 0 at every step, in both modes; a
 miss is a step outside that model, and is counted and reported.
 """
+
 from __future__ import annotations
 
 from collections import Counter
@@ -41,7 +42,7 @@ class CommandAges:
     def __init__(self, robots, dt_ns: int, history: int = 256):
         self.dt_ns = int(dt_ns)
         self.ages = {r: Counter() for r in robots}
-        self._published = np.full(history, np.nan)   # wall s per step index modulo history
+        self._published = np.full(history, np.nan)  # wall s per step index modulo history
         self._latency = {r: np.zeros(LATENCY_BINS, dtype=np.int64) for r in robots}
         self._max_us = dict.fromkeys(robots, 0.0)
 
@@ -62,8 +63,7 @@ class CommandAges:
     def applied(self, robot: str, step_ns: int, command_ns: int | None) -> int:
         """Record the command (the stamp it answers; None: none yet) applied at ``step_ns``;
         returns its age in steps (``NO_COMMAND`` for none)."""
-        age = NO_COMMAND if command_ns is None or command_ns < 0 else min((step_ns - command_ns) // self.dt_ns,
-                                                                            AGE_CAP)
+        age = NO_COMMAND if command_ns is None or command_ns < 0 else min((step_ns - command_ns) // self.dt_ns, AGE_CAP)
         self.ages[robot][age] += 1
         return age
 
@@ -86,17 +86,24 @@ class CommandAges:
         total = sum(h.values())
         if not total:
             return "no steps"
-        parts = [f"{'none' if a == NO_COMMAND else (f'>={a}' if a == AGE_CAP else a)}: "
-                 f"{100.0 * h[a] / total:.3g} %" for a in sorted(h)]
+        parts = [
+            f"{'none' if a == NO_COMMAND else (f'>={a}' if a == AGE_CAP else a)}: {100.0 * h[a] / total:.3g} %"
+            for a in sorted(h)
+        ]
         p50, p99 = (self.latency_percentile_us(robot, p) for p in (50, 99))
-        tail = (f"; latency p50 {p50:.0f} us p99 {p99:.0f} us max {self._max_us[robot]:.0f} us" if p50 is not None
-                else "; latency n/a")
+        tail = (
+            f"; latency p50 {p50:.0f} us p99 {p99:.0f} us max {self._max_us[robot]:.0f} us"
+            if p50 is not None
+            else "; latency n/a"
+        )
         return "age " + ", ".join(parts) + tail
 
     def values(self, robot: str) -> dict[str, str]:
         """Diagnostics key/values: ``command_age/<robot>/<age>`` counts, latency percentiles."""
-        out = {f"command_age/{robot}/{'none' if a == NO_COMMAND else a}": str(n)
-               for a, n in sorted(self.ages[robot].items())}
+        out = {
+            f"command_age/{robot}/{'none' if a == NO_COMMAND else a}": str(n)
+            for a, n in sorted(self.ages[robot].items())
+        }
         for p in (50, 99, 99.9):
             v = self.latency_percentile_us(robot, p)
             if v is not None:

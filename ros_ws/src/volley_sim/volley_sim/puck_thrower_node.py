@@ -19,6 +19,7 @@ every other puck in play moves away from the target robot within the band from
 (volley_sim.throws.in_turn): a puck lost while juggling comes back half a cycle from the
 other one, not at whatever phase its loss left it.
 """
+
 from __future__ import annotations
 
 import math
@@ -50,69 +51,167 @@ def _range(p: dict, name: str, lo: float, hi: float) -> tuple[float, float]:
 
 class PuckThrowerNode(Node):
     def __init__(self, **node_options):
-        super().__init__("puck_thrower", **node_options)   # node_options: cli_args etc. (container, volley docs)
+        super().__init__("puck_thrower", **node_options)  # node_options: cli_args etc. (container, volley docs)
 
         specs = {
-            "target": ("left", ParameterDescriptor(description="robot to throw at: left, right or alternate",
-                                                   read_only=True, additional_constraints="left, right, alternate")),
-            "mode": ("per_rally", ParameterDescriptor(description="schedule (every period) or per_rally",
-                                                      read_only=True, additional_constraints="schedule, per_rally")),
-            "period": (2.0, ParameterDescriptor(description="schedule: sim seconds between throws",
-                                                floating_point_range=float_range(0.2, 600.0))),
-            "first_throw_at": (0.5, ParameterDescriptor(description="sim time of the first throw (s)",
-                                                        floating_point_range=float_range(0.0, 600.0))),
-            "settle_time": (0.3, ParameterDescriptor(description="per_rally: the puck rests this long (s) "
-                                                                 "before the next throw", floating_point_range=float_range(0.0, 60.0))),
-            "rest_speed": (0.05, ParameterDescriptor(description="per_rally: below this speed (m/s) the puck "
-                                                                 "counts as resting (juggling: a puck sliding on the "
-                                                                 "bottom board is lost long before it stops)",
-                                                     floating_point_range=float_range(0.0, 5.0))),
-            "lost_below_y": (0.0, ParameterDescriptor(description="per_rally: a puck whose centre comes below "
-                                                                  "this y (m) touched the bottom board and is lost: "
-                                                                  "thrown again settle_time later (juggling); 0: off",
-                                                      floating_point_range=float_range(0.0, 1.0))),
-            "rally_timeout": (6.0, ParameterDescriptor(description="per_rally: throw again after this long (s) "
-                                                                   "whatever the puck does", floating_point_range=float_range(0.5, 600.0))),
-            "max_throws": (0, ParameterDescriptor(description="stop after this many throws; 0: no limit",
-                                                  integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)])),
+            "target": (
+                "left",
+                ParameterDescriptor(
+                    description="robot to throw at: left, right or alternate",
+                    read_only=True,
+                    additional_constraints="left, right, alternate",
+                ),
+            ),
+            "mode": (
+                "per_rally",
+                ParameterDescriptor(
+                    description="schedule (every period) or per_rally",
+                    read_only=True,
+                    additional_constraints="schedule, per_rally",
+                ),
+            ),
+            "period": (
+                2.0,
+                ParameterDescriptor(
+                    description="schedule: sim seconds between throws", floating_point_range=float_range(0.2, 600.0)
+                ),
+            ),
+            "first_throw_at": (
+                0.5,
+                ParameterDescriptor(
+                    description="sim time of the first throw (s)", floating_point_range=float_range(0.0, 600.0)
+                ),
+            ),
+            "settle_time": (
+                0.3,
+                ParameterDescriptor(
+                    description="per_rally: the puck rests this long (s) before the next throw",
+                    floating_point_range=float_range(0.0, 60.0),
+                ),
+            ),
+            "rest_speed": (
+                0.05,
+                ParameterDescriptor(
+                    description="per_rally: below this speed (m/s) the puck "
+                    "counts as resting (juggling: a puck sliding on the "
+                    "bottom board is lost long before it stops)",
+                    floating_point_range=float_range(0.0, 5.0),
+                ),
+            ),
+            "lost_below_y": (
+                0.0,
+                ParameterDescriptor(
+                    description="per_rally: a puck whose centre comes below "
+                    "this y (m) touched the bottom board and is lost: "
+                    "thrown again settle_time later (juggling); 0: off",
+                    floating_point_range=float_range(0.0, 1.0),
+                ),
+            ),
+            "rally_timeout": (
+                6.0,
+                ParameterDescriptor(
+                    description="per_rally: throw again after this long (s) whatever the puck does",
+                    floating_point_range=float_range(0.5, 600.0),
+                ),
+            ),
+            "max_throws": (
+                0,
+                ParameterDescriptor(
+                    description="stop after this many throws; 0: no limit",
+                    integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)],
+                ),
+            ),
             "seed": (0, ParameterDescriptor(description="seed of the throw distribution", read_only=True)),
-            "target_x": (list(ThrowRanges.target_x), ParameterDescriptor(
-                description="[lo, hi] m: where a throw passes, drawn uniformly, in x of a throw at the left robot "
-                            "(mirrored for the right one; in its field: hi < 0)", read_only=True)),
-            "target_y": (list(ThrowRanges.target_y), ParameterDescriptor(
-                description="[lo, hi] m: ... and in y (above the bottom board)", read_only=True)),
-            "puck": ("puck", ParameterDescriptor(description="the puck thrown: publishes /sim/<puck>/set_state, "
-                                                             "follows /sim/<puck>/ground_truth", read_only=True,
-                                                 additional_constraints="a name of the form [a-z][a-z0-9_]*")),
-            "avoid_pucks": ([""], ParameterDescriptor(description="other pucks a throw keeps clear of "
-                                                                  "(juggling: follows /sim/<puck>/ground_truth); "
-                                                                  "['']: none", read_only=True)),
-            "throw_clearance": (0.15, ParameterDescriptor(description="avoid_pucks: closest approach, m, centre to "
-                                                                      "centre, of a throw's free flight to another "
-                                                                      "puck's", floating_point_range=float_range(0.0, 2.0))),
-            "clearance_horizon": (0.8, ParameterDescriptor(description="avoid_pucks: s of flight that closest "
-                                                                       "approach is judged over",
-                                                           floating_point_range=float_range(0.05, 5.0))),
-            "max_draws": (20, ParameterDescriptor(description="avoid_pucks: throws drawn before waiting",
-                                                  integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)])),
-            "retry_after": (0.05, ParameterDescriptor(description="avoid_pucks: s of sim time before drawing "
-                                                                  "again when no throw was clear",
-                                                      floating_point_range=float_range(0.001, 10.0))),
-            "turn_band": (0.0, ParameterDescriptor(description="avoid_pucks: a throw after the first waits "
-                                                               "until every other puck in play is at most this far "
-                                                               "(m) past the net, moving away from the target "
-                                                               "robot (juggling: in turn); 0: off",
-                                                   floating_point_range=float_range(0.0, 1.2))),
-            "turn_band_start": (0.0, ParameterDescriptor(description="turn_band: where the band starts, m past "
-                                                                     "the net away from the target robot (negative: "
-                                                                     "in the target robot's field, i.e. sooner after "
-                                                                     "its hit)",
-                                                         floating_point_range=float_range(-1.2, 1.2))),
-            "turn_max_wait": (2.5, ParameterDescriptor(description="turn_band: throw anyway after waiting this "
-                                                                   "long (s of sim time)",
-                                                       floating_point_range=float_range(0.0, 60.0))),
-            "cell_file": ("", ParameterDescriptor(description="cell.yaml; empty: volley_description's default",
-                                                  read_only=True)),
+            "target_x": (
+                list(ThrowRanges.target_x),
+                ParameterDescriptor(
+                    description="[lo, hi] m: where a throw passes, drawn uniformly, in x of a throw at the left robot "
+                    "(mirrored for the right one; in its field: hi < 0)",
+                    read_only=True,
+                ),
+            ),
+            "target_y": (
+                list(ThrowRanges.target_y),
+                ParameterDescriptor(description="[lo, hi] m: ... and in y (above the bottom board)", read_only=True),
+            ),
+            "puck": (
+                "puck",
+                ParameterDescriptor(
+                    description="the puck thrown: publishes /sim/<puck>/set_state, follows /sim/<puck>/ground_truth",
+                    read_only=True,
+                    additional_constraints="a name of the form [a-z][a-z0-9_]*",
+                ),
+            ),
+            "avoid_pucks": (
+                [""],
+                ParameterDescriptor(
+                    description="other pucks a throw keeps clear of "
+                    "(juggling: follows /sim/<puck>/ground_truth); "
+                    "['']: none",
+                    read_only=True,
+                ),
+            ),
+            "throw_clearance": (
+                0.15,
+                ParameterDescriptor(
+                    description="avoid_pucks: closest approach, m, centre to "
+                    "centre, of a throw's free flight to another "
+                    "puck's",
+                    floating_point_range=float_range(0.0, 2.0),
+                ),
+            ),
+            "clearance_horizon": (
+                0.8,
+                ParameterDescriptor(
+                    description="avoid_pucks: s of flight that closest approach is judged over",
+                    floating_point_range=float_range(0.05, 5.0),
+                ),
+            ),
+            "max_draws": (
+                20,
+                ParameterDescriptor(
+                    description="avoid_pucks: throws drawn before waiting",
+                    integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)],
+                ),
+            ),
+            "retry_after": (
+                0.05,
+                ParameterDescriptor(
+                    description="avoid_pucks: s of sim time before drawing again when no throw was clear",
+                    floating_point_range=float_range(0.001, 10.0),
+                ),
+            ),
+            "turn_band": (
+                0.0,
+                ParameterDescriptor(
+                    description="avoid_pucks: a throw after the first waits "
+                    "until every other puck in play is at most this far "
+                    "(m) past the net, moving away from the target "
+                    "robot (juggling: in turn); 0: off",
+                    floating_point_range=float_range(0.0, 1.2),
+                ),
+            ),
+            "turn_band_start": (
+                0.0,
+                ParameterDescriptor(
+                    description="turn_band: where the band starts, m past "
+                    "the net away from the target robot (negative: "
+                    "in the target robot's field, i.e. sooner after "
+                    "its hit)",
+                    floating_point_range=float_range(-1.2, 1.2),
+                ),
+            ),
+            "turn_max_wait": (
+                2.5,
+                ParameterDescriptor(
+                    description="turn_band: throw anyway after waiting this long (s of sim time)",
+                    floating_point_range=float_range(0.0, 60.0),
+                ),
+            ),
+            "cell_file": (
+                "",
+                ParameterDescriptor(description="cell.yaml; empty: volley_description's default", read_only=True),
+            ),
         }
         p = {name: self.declare_parameter(name, default, d).value for name, (default, d) in specs.items()}
         if p["target"] not in ("left", "right", "alternate"):
@@ -129,15 +228,18 @@ class PuckThrowerNode(Node):
         self.p = p
         cell = load_cell(p["cell_file"] or None)
         t = cell.params["table"]
-        ranges = ThrowRanges(target_x=_range(p, "target_x", -float(t["width"]) / 2, 0.0),
-                             target_y=_range(p, "target_y", 0.0, float(t["length"])))
+        ranges = ThrowRanges(
+            target_x=_range(p, "target_x", -float(t["width"]) / 2, 0.0),
+            target_y=_range(p, "target_y", 0.0, float(t["length"])),
+        )
         self.table = (float(t["width"]) / 2, float(t["length"]), float(cell.params["puck"]["radius"]))
         self.others: dict[str, bytes | None] = {a: None for a in avoid}
         self.waits = 0
         self.turn_waits = 0
-        self.due_since_ns: int | None = None    # the throw is due since (turn_band waits)
-        self.thrower = Thrower(cell.gravity_in_plane, cell.params["puck"]["linear_damping"], seed=p["seed"],
-                               ranges=ranges)
+        self.due_since_ns: int | None = None  # the throw is due since (turn_band waits)
+        self.thrower = Thrower(
+            cell.gravity_in_plane, cell.params["puck"]["linear_damping"], seed=p["seed"], ranges=ranges
+        )
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(Odometry, f"/sim/{p['puck']}/set_state", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
@@ -147,17 +249,24 @@ class PuckThrowerNode(Node):
         fast_subscription(self, Odometry, f"/sim/{p['puck']}/ground_truth", self._on_truth, qos)
         for other in avoid:
             # raw: 1 kHz each, and only the newest one matters when a throw is due
-            self.create_subscription(Odometry, f"/sim/{other}/ground_truth",
-                                     lambda data, other=other: self.others.__setitem__(other, data), qos, raw=True)
+            self.create_subscription(
+                Odometry,
+                f"/sim/{other}/ground_truth",
+                lambda data, other=other: self.others.__setitem__(other, data),
+                qos,
+                raw=True,
+            )
         self.throws = 0
         self.next_throw_ns = int(p["first_throw_at"] * 1e9)
         self.rally = RallyWatch(p["settle_time"], p["rest_speed"], p["lost_below_y"], p["rally_timeout"])
         self.last_stamp_ns = -1
-        self.get_logger().info(f"throwing {p['puck']} at {p['target']} ({p['mode']}), "
-                               f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}, passing x in "
-                               f"[{ranges.target_x[0]:+.2f}, {ranges.target_x[1]:+.2f}] m (for the left robot; "
-                               f"mirrored for the right), y in [{ranges.target_y[0]:.2f}, {ranges.target_y[1]:.2f}] m"
-                               + (f"; keeps {p['throw_clearance']:.2f} m from {avoid}" if avoid else ""))
+        self.get_logger().info(
+            f"throwing {p['puck']} at {p['target']} ({p['mode']}), "
+            f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}, passing x in "
+            f"[{ranges.target_x[0]:+.2f}, {ranges.target_x[1]:+.2f}] m (for the left robot; "
+            f"mirrored for the right), y in [{ranges.target_y[0]:.2f}, {ranges.target_y[1]:.2f}] m"
+            + (f"; keeps {p['throw_clearance']:.2f} m from {avoid}" if avoid else "")
+        )
 
     def _other_states(self) -> list[PuckState]:
         """The other pucks' newest ground truth (serialized until now); unreadable or
@@ -199,15 +308,22 @@ class PuckThrowerNode(Node):
             self.due_since_ns = t_ns if self.due_since_ns is None else self.due_since_ns
             waited = t_ns - self.due_since_ns
             if waited < self.p["turn_max_wait"] * 1e9 and not in_turn(
-                    self._other_states(), target, self.p["turn_band"], self.p["rest_speed"], self.p["lost_below_y"],
-                    self.p["turn_band_start"]):
+                self._other_states(),
+                target,
+                self.p["turn_band"],
+                self.p["rest_speed"],
+                self.p["lost_below_y"],
+                self.p["turn_band_start"],
+            ):
                 if waited == 0:
                     self.turn_waits += 1
                     a = self.p["turn_band_start"]
-                    self.get_logger().info(f"throw due at t={t_ns / 1e9:.3f} s: waiting for {list(self.others)} to "
-                                           f"move away from {target} between {a:+.2f} and "
-                                           f"{a + self.p['turn_band']:+.2f} m past the net "
-                                           f"(at most {self.p['turn_max_wait']:.1f} s)")
+                    self.get_logger().info(
+                        f"throw due at t={t_ns / 1e9:.3f} s: waiting for {list(self.others)} to "
+                        f"move away from {target} between {a:+.2f} and "
+                        f"{a + self.p['turn_band']:+.2f} m past the net "
+                        f"(at most {self.p['turn_max_wait']:.1f} s)"
+                    )
                 self.next_throw_ns = t_ns + int(round(self.p["retry_after"] * 1e9))
                 return
         s = self.thrower.throw(target)
@@ -222,8 +338,10 @@ class PuckThrowerNode(Node):
                 self.waits += 1
                 self.next_throw_ns = t_ns + int(round(self.p["retry_after"] * 1e9))
                 if self.waits % 20 == 1:
-                    self.get_logger().info(f"no throw of {draws} clear of {list(self.others)} at t={t_ns / 1e9:.3f} s: "
-                                           f"waiting (waits so far: {self.waits})")
+                    self.get_logger().info(
+                        f"no throw of {draws} clear of {list(self.others)} at t={t_ns / 1e9:.3f} s: "
+                        f"waiting (waits so far: {self.waits})"
+                    )
                 return
         msg = Odometry()
         msg.header.frame_id, msg.child_frame_id = "table", self.p["puck"]
@@ -236,8 +354,11 @@ class PuckThrowerNode(Node):
         waited = ""
         if self.due_since_ns is not None:
             w = (t_ns - self.due_since_ns) / 1e9
-            waited = (f" (in turn after {w:.2f} s)" if w < self.p["turn_max_wait"]
-                      else f" (not in turn after {w:.2f} s: thrown anyway)")
+            waited = (
+                f" (in turn after {w:.2f} s)"
+                if w < self.p["turn_max_wait"]
+                else f" (not in turn after {w:.2f} s: thrown anyway)"
+            )
         self.due_since_ns = None
         self.rally.thrown(t_ns)
         if self.p["mode"] == "schedule":
@@ -247,18 +368,31 @@ class PuckThrowerNode(Node):
             while self.next_throw_ns <= t_ns:
                 self.next_throw_ns += period_ns
         else:
-            self.next_throw_ns = 2 ** 62
-        self.get_logger().info(f"throw {self.throws} at {target} t={t_ns / 1e9:.3f} s: from ({s.x:.2f}, {s.y:.2f}) "
-                               f"v=({s.vx:.2f}, {s.vy:.2f}) m/s, spin {s.wz:.1f} rad/s{waited}")
-        diag = DiagnosticArray(status=[DiagnosticStatus(
-            level=DiagnosticStatus.OK, name="puck_thrower", hardware_id="volley_cell", message="throws so far",
-            values=[KeyValue(key="throws", value=str(self.throws)), KeyValue(key="last_target", value=target)])])
+            self.next_throw_ns = 2**62
+        self.get_logger().info(
+            f"throw {self.throws} at {target} t={t_ns / 1e9:.3f} s: from ({s.x:.2f}, {s.y:.2f}) "
+            f"v=({s.vx:.2f}, {s.vy:.2f}) m/s, spin {s.wz:.1f} rad/s{waited}"
+        )
+        diag = DiagnosticArray(
+            status=[
+                DiagnosticStatus(
+                    level=DiagnosticStatus.OK,
+                    name="puck_thrower",
+                    hardware_id="volley_cell",
+                    message="throws so far",
+                    values=[KeyValue(key="throws", value=str(self.throws)), KeyValue(key="last_target", value=target)],
+                )
+            ]
+        )
         diag.header.stamp = msg.header.stamp
         self.pub_diag.publish(diag)
 
     def summary(self) -> str:
-        return (f"summary: {self.throws} throws" + (f", {self.waits} waits for a clear throw" if self.others else "")
-                + (f", {self.turn_waits} throws waited for their turn" if self.p["turn_band"] > 0 else ""))
+        return (
+            f"summary: {self.throws} throws"
+            + (f", {self.waits} waits for a clear throw" if self.others else "")
+            + (f", {self.turn_waits} throws waited for their turn" if self.p["turn_band"] > 0 else "")
+        )
 
 
 def main(args=None) -> int:

@@ -207,6 +207,7 @@ first ground truth heard; a throw applied shortly before it still counts at that
 ``set_state_not_applied`` (a set_state never seen in the ground truth, e.g. rejected by the
 sim), ``unexplained_impulses`` (a velocity change with nothing in touch).
 """
+
 from __future__ import annotations
 
 import bisect
@@ -218,6 +219,7 @@ import numpy as np
 
 from volley_common import feasibility
 from volley_description.kinematics import wrap_angle
+
 # the cell's rule for puck names (MJCF names and ROS topic tokens): one source of truth
 from volley_description.mjcf import DEFAULT_PUCKS, validate_pucks
 
@@ -226,9 +228,21 @@ BOARDS = ("board_bottom", "board_top", "board_left", "board_right")
 #: s: stamps are integer nanoseconds, so seconds as floats (a stamp's sec + nanosec 1e-9,
 #: a JSON time) agree only to rounding; a stamp within this of a plan's edge is on the edge.
 TIME_EPS = 1e-9
-APPLIED_KEPT = 5000      # steps of applied torques kept (5 s; the check runs 0.2 s behind)
-EVENT_KINDS = ("throw", "hit", "return_ok", "net_fault", "out", "reach_over", "landed", "rally_end",
-               "reset", "hit_report", "torque_violation", "puck_contact")
+APPLIED_KEPT = 5000  # steps of applied torques kept (5 s; the check runs 0.2 s behind)
+EVENT_KINDS = (
+    "throw",
+    "hit",
+    "return_ok",
+    "net_fault",
+    "out",
+    "reach_over",
+    "landed",
+    "rally_end",
+    "reset",
+    "hit_report",
+    "torque_violation",
+    "puck_contact",
+)
 #: s: a puck's ground truth this close to a stamp is its position then (puck-puck touches)
 SAME_STEP = 6e-4
 #: s: a puck's ground truth this close to a request's t_hit locates it (request -> puck)
@@ -251,27 +265,27 @@ class RefereeInputError(ValueError):
 
 @dataclass(frozen=True)
 class RefereeConfig:
-    contact_tolerance: float = 0.003    # m beyond the puck radius that still counts as touching
-    step_dv_threshold: float = 5e-4     # m/s normal residual per sample that is a contact impulse
-    min_contact_dv: float = 0.05        # m/s accumulated normal Δv that registers a contact
-    merge_gap: float = 0.010            # s: impulses on one object closer than this are one contact
-    jump_tolerance: float = 0.005       # m: position off the velocity by more = teleport
-    max_sample_gap: float = 0.1         # s: a longer gap in the ground truth restarts the tracking
-    min_throw_speed: float = 0.1        # m/s: slower set_state = placement, not a throw
-    set_state_window: float = 0.5       # s: a set_state not seen in the ground truth by then is dropped
-    set_state_tolerance: float = 0.01   # m / m/s
-    set_state_hold: float = 2.5         # s: an unexplained teleport waits this long for a late set_state
-    hit_match_window: float = 0.05      # s
-    processing_delay: float = 0.02      # s of ground truth held back (late set_state / joint states)
-    rally_timeout: float = 10.0         # s without a hit ends the rally
-    torque_tolerance: float = 1e-6      # Nm
-    contact_guard_before: float = 0.002 # s before a paddle contact ...
-    contact_guard_after: float = 0.2    # s ... and after it: torques here are the contact's (see docstring)
-    held_guard_after: float = 0.2       # s after a step whose command was not applied as sent (docstring)
-    torque_check_delay: float = 0.2     # s
+    contact_tolerance: float = 0.003  # m beyond the puck radius that still counts as touching
+    step_dv_threshold: float = 5e-4  # m/s normal residual per sample that is a contact impulse
+    min_contact_dv: float = 0.05  # m/s accumulated normal Δv that registers a contact
+    merge_gap: float = 0.010  # s: impulses on one object closer than this are one contact
+    jump_tolerance: float = 0.005  # m: position off the velocity by more = teleport
+    max_sample_gap: float = 0.1  # s: a longer gap in the ground truth restarts the tracking
+    min_throw_speed: float = 0.1  # m/s: slower set_state = placement, not a throw
+    set_state_window: float = 0.5  # s: a set_state not seen in the ground truth by then is dropped
+    set_state_tolerance: float = 0.01  # m / m/s
+    set_state_hold: float = 2.5  # s: an unexplained teleport waits this long for a late set_state
+    hit_match_window: float = 0.05  # s
+    processing_delay: float = 0.02  # s of ground truth held back (late set_state / joint states)
+    rally_timeout: float = 10.0  # s without a hit ends the rally
+    torque_tolerance: float = 1e-6  # Nm
+    contact_guard_before: float = 0.002  # s before a paddle contact ...
+    contact_guard_after: float = 0.2  # s ... and after it: torques here are the contact's (see docstring)
+    held_guard_after: float = 0.2  # s after a step whose command was not applied as sent (docstring)
+    torque_check_delay: float = 0.2  # s
     torque_check_max_wait: float = 5.0  # s an effort command waits at most for lagging ground truth / joint states
-    history: float = 1.0                # s of paddle history kept
-    max_events: int = 20000             # events kept for the summary (all are counted)
+    history: float = 1.0  # s of paddle history kept
+    max_events: int = 20000  # events kept for the summary (all are counted)
 
     def validate(self) -> "RefereeConfig":
         for k, v in asdict(self).items():
@@ -286,7 +300,7 @@ class RefereeConfig:
 class Event:
     kind: str
     t: float
-    robot: str | None = None      # the robot (or "thrower") the event is about
+    robot: str | None = None  # the robot (or "thrower") the event is about
     data: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -318,9 +332,9 @@ class FeasibilityRecord:
     compute_time_ms: float
     min_margin: list
     reasons: list
-    edges: np.ndarray | None = None   # K + 1 interval edges (sim s)
-    lo: np.ndarray | None = None      # K x 3 certified lower bounds of the commanded torque
-    hi: np.ndarray | None = None      # K x 3
+    edges: np.ndarray | None = None  # K + 1 interval edges (sim s)
+    lo: np.ndarray | None = None  # K x 3 certified lower bounds of the commanded torque
+    hi: np.ndarray | None = None  # K x 3
     # from when the controller follows it: t_start, or later if the trajectory reached the
     # controller after its start (trajectory_status received_at_ns; the commands before that
     # still came from the plan before)
@@ -339,8 +353,19 @@ def parse_feasibility(robot: str, values: dict) -> FeasibilityRecord:
         r = feasibility.decode(values)
     except feasibility.FeasibilityError as err:
         raise RefereeInputError(err.field, err.problem) from None
-    rec = FeasibilityRecord(robot, r.plan_id, str(r.verdict), r.motion_id, r.t_request, r.t_start, r.t_hit,
-                            r.t_final, r.compute_time_ms, r.min_margin, r.reasons)
+    rec = FeasibilityRecord(
+        robot,
+        r.plan_id,
+        str(r.verdict),
+        r.motion_id,
+        r.t_request,
+        r.t_start,
+        r.t_hit,
+        r.t_final,
+        r.compute_time_ms,
+        r.min_margin,
+        r.reasons,
+    )
     if r.bounds is not None:
         rec.edges, rec.lo, rec.hi = r.bounds.t, r.bounds.lo, r.bounds.hi
     return rec
@@ -367,10 +392,10 @@ def _rect_distance(px, py, cx, cy, ca, sa, ax, ay):
 @dataclass
 class PaddleSample:
     t: float
-    x: tuple            # (x, y, φ) base frame
-    xd: tuple           # (ẋ, ẏ, ω) base frame
-    centre: tuple       # (x, y) table frame
-    axis: tuple         # (cos, sin) of the paddle axis, table frame
+    x: tuple  # (x, y, φ) base frame
+    xd: tuple  # (ẋ, ẏ, ω) base frame
+    centre: tuple  # (x, y) table frame
+    axis: tuple  # (cos, sin) of the paddle axis, table frame
 
 
 def _closest_approach(samples: list, x) -> PaddleSample | None:
@@ -401,8 +426,10 @@ def _closest_approach(samples: list, x) -> PaddleSample | None:
 
 def _between(a: PaddleSample, b: PaddleSample, u: float) -> PaddleSample:
     """Linear interpolation from ``a`` (u = 0) to ``b`` (u = 1); angles along the short way."""
+
     def lerp(p, q):
         return tuple(pi + u * (qi - pi) for pi, qi in zip(p, q))
+
     x = lerp(a.x[:2], b.x[:2]) + (a.x[2] + u * wrap_angle(b.x[2] - a.x[2]),)
     return PaddleSample(a.t + u * (b.t - a.t), x, lerp(a.xd, b.xd), lerp(a.centre, b.centre), lerp(a.axis, b.axis))
 
@@ -418,8 +445,14 @@ class _Paddles:
         for r in robots:
             pos, rot = cell.base_pose(r)
             rot = np.asarray(rot)
-            self.base[r] = (float(pos[0]), float(pos[1]), float(rot[0, 0]), float(rot[0, 1]),
-                            float(rot[1, 0]), float(rot[1, 1]))
+            self.base[r] = (
+                float(pos[0]),
+                float(pos[1]),
+                float(rot[0, 0]),
+                float(rot[0, 1]),
+                float(rot[1, 0]),
+                float(rot[1, 1]),
+            )
         self.history = history
         self.times = {r: [] for r in robots}
         self.samples = {r: [] for r in robots}
@@ -436,8 +469,13 @@ class _Paddles:
         yd = c1 * w1 + c12 * w12 + c123 * w123
         bx, by, r00, r01, r10, r11 = self.base[robot]
         ca, sa = math.cos(a123), math.sin(a123)
-        return PaddleSample(t, (x, y, a123), (xd, yd, w123), (bx + r00 * x + r01 * y, by + r10 * x + r11 * y),
-                            (r00 * ca + r01 * sa, r10 * ca + r11 * sa))
+        return PaddleSample(
+            t,
+            (x, y, a123),
+            (xd, yd, w123),
+            (bx + r00 * x + r01 * y, by + r10 * x + r11 * y),
+            (r00 * ca + r01 * sa, r10 * ca + r11 * sa),
+        )
 
     def add(self, robot, t, q, qd) -> None:
         times, samples = self.times[robot], self.samples[robot]
@@ -446,7 +484,7 @@ class _Paddles:
             if t == times[-1]:
                 samples[-1] = s
                 return
-            i = bisect.bisect_left(times, t)   # out of order: keep the history sorted
+            i = bisect.bisect_left(times, t)  # out of order: keep the history sorted
             if i < len(times) and times[i] == t:
                 samples[i] = s
             else:
@@ -499,8 +537,8 @@ class _Rally:
     index: int
     t_throw: float
     target: str
-    hitter: str               # "thrower" or a robot
-    hitter_half: str          # "left" / "right"
+    hitter: str  # "thrower" or a robot
+    hitter_half: str  # "left" / "right"
     crossed: bool = False
     length: int = 0
     t_last_hit: float = 0.0
@@ -537,8 +575,11 @@ class _Track:
         i = bisect.bisect_left(times, t)
         best = None
         for j in (i - 1, i):
-            if 0 <= j < len(times) and abs(times[j] - t) <= max_dt and (
-                    best is None or abs(times[j] - t) < abs(times[best] - t)):
+            if (
+                0 <= j < len(times)
+                and abs(times[j] - t) <= max_dt
+                and (best is None or abs(times[j] - t) < abs(times[best] - t))
+            ):
                 best = j
         return None if best is None else self.xy[best]
 
@@ -558,11 +599,17 @@ def hit_error_stats(hits) -> dict:
     signed = [h["timing_error_ms"] for h in hs]
     tim = np.abs(signed)
     vel = [h["at_closest"]["velocity_error"] for h in hs]
-    return {"matched": len(hs), "position_error_mm_mean": float(np.mean(pos)),
-            "position_error_mm_median": float(np.median(pos)), "position_error_mm_max": float(np.max(pos)),
-            "timing_error_ms_mean_abs": float(np.mean(tim)), "timing_error_ms_median_abs": float(np.median(tim)),
-            "timing_error_ms_median": float(np.median(signed)), "timing_error_ms_max_abs": float(np.max(tim)),
-            "velocity_error_mean": float(np.mean(vel))}
+    return {
+        "matched": len(hs),
+        "position_error_mm_mean": float(np.mean(pos)),
+        "position_error_mm_median": float(np.median(pos)),
+        "position_error_mm_max": float(np.max(pos)),
+        "timing_error_ms_mean_abs": float(np.mean(tim)),
+        "timing_error_ms_median_abs": float(np.median(tim)),
+        "timing_error_ms_median": float(np.median(signed)),
+        "timing_error_ms_max_abs": float(np.max(tim)),
+        "velocity_error_mean": float(np.mean(vel)),
+    }
 
 
 class _PuckGame:
@@ -579,30 +626,41 @@ class _PuckGame:
         self.r, self.c, self.dt, self.g = ref.r, ref.c, ref.dt, ref.g
         self.w2, self.length, self.net_h, self.net_ht = ref.w2, ref.length, ref.net_h, ref.net_ht
         self.paddles = ref.paddles
-        self.objects = ([f"{r}_paddle" for r in self.robots] + ["net", *BOARDS]
-                        + [f"puck:{o}" for o in self.others])
+        self.objects = [f"{r}_paddle" for r in self.robots] + ["net", *BOARDS] + [f"puck:{o}" for o in self.others]
 
-        self.pending: deque = deque()      # samples not yet processed, stamp order
+        self.pending: deque = deque()  # samples not yet processed, stamp order
         self.latest_t = -math.inf
-        self.t_first = None                 # first ground-truth stamp heard
-        self.prev = None                    # last processed sample (t, x, y, vx, vy)
-        self.prev_touch: dict = {}          # obj -> normal (nx, ny) at the previous sample
+        self.t_first = None  # first ground-truth stamp heard
+        self.prev = None  # last processed sample (t, x, y, vx, vy)
+        self.prev_touch: dict = {}  # obj -> normal (nx, ny) at the previous sample
         self.contacts: dict[str, _Contact] = {}
-        self.pending_set: list = []         # (t, x, y, vx, vy, wz)
-        self.held_at = None                 # stamp of the teleport held for a late set_state
+        self.pending_set: list = []  # (t, x, y, vx, vy, wz)
+        self.held_at = None  # stamp of the teleport held for a late set_state
         self.rally: _Rally | None = None
         self.rallies: list = []
-        self.hits: list[dict] = []          # finalised hit reports
-        self._open_hits: list = []          # (contact, record) awaiting their report
-        self.impulses: list[tuple[float, float]] = []   # (t, x) of unexplained impulses, recent
-        self.counts = {"throws": 0, "placements": 0, "resets": 0, "teleports": 0, "set_state_not_applied": 0,
-                       "set_state_holds": 0, "late_set_states": 0,
-                       "unexplained_impulses": 0, "samples": 0, "missed_samples": 0,
-                       "gaps": 0, "landed": 0}
+        self.hits: list[dict] = []  # finalised hit reports
+        self._open_hits: list = []  # (contact, record) awaiting their report
+        self.impulses: list[tuple[float, float]] = []  # (t, x) of unexplained impulses, recent
+        self.counts = {
+            "throws": 0,
+            "placements": 0,
+            "resets": 0,
+            "teleports": 0,
+            "set_state_not_applied": 0,
+            "set_state_holds": 0,
+            "late_set_states": 0,
+            "unexplained_impulses": 0,
+            "samples": 0,
+            "missed_samples": 0,
+            "gaps": 0,
+            "landed": 0,
+        }
         if self.others:
             self.counts["puck_contacts"] = 0
-        self.per = {who: {"hits": 0, "returns": 0, "net_faults": 0, "outs": 0, "reach_overs": 0}
-                    for who in (*self.robots, "thrower")}
+        self.per = {
+            who: {"hits": 0, "returns": 0, "net_faults": 0, "outs": 0, "reach_overs": 0}
+            for who in (*self.robots, "thrower")
+        }
 
     def _emit(self, kind: str, t: float, robot=None, /, **data) -> Event:
         return self.ref._emit(kind, t, robot, **self.label, **data)
@@ -657,8 +715,10 @@ class _PuckGame:
 
     def _is_jump(self, prev, t, x, y, vx, vy) -> bool:
         dt = t - prev[0]
-        return math.hypot(x - prev[1] - 0.5 * dt * (vx + prev[3]),
-                          y - prev[2] - 0.5 * dt * (vy + prev[4])) > self.cfg.jump_tolerance
+        return (
+            math.hypot(x - prev[1] - 0.5 * dt * (vx + prev[3]), y - prev[2] - 0.5 * dt * (vy + prev[4]))
+            > self.cfg.jump_tolerance
+        )
 
     def held(self) -> bool:
         """The next sample is a teleport no pending set_state explains, and a late set_state
@@ -686,7 +746,7 @@ class _PuckGame:
         if prev is not None:
             missed = int(round((t - prev[0]) / self.dt)) - 1
             if missed > 0:
-                self.counts["missed_samples"] += missed      # lost on the way (or a held sim)
+                self.counts["missed_samples"] += missed  # lost on the way (or a held sim)
         if prev is not None and t - prev[0] > self.cfg.max_sample_gap:
             self.counts["gaps"] += 1
             self._close_all()
@@ -725,7 +785,7 @@ class _PuckGame:
             self._on_cross(t, _half(xp), _half(x), yc)
         active = dict(touch)
         for obj, n in self.prev_touch.items():
-            active[obj] = n        # the force of this step acted at the previous state
+            active[obj] = n  # the force of this step acted at the previous state
         thr = self.cfg.step_dv_threshold
         explained = False
         for obj in self.objects:
@@ -836,8 +896,9 @@ class _PuckGame:
             return
         if c.obj.startswith("puck:"):
             self.counts["puck_contacts"] += 1
-            self._emit("puck_contact", t, None, other=c.obj[5:], x=x, y=y,
-                       rally=self.rally.index if self.rally else None)
+            self._emit(
+                "puck_contact", t, None, other=c.obj[5:], x=x, y=y, rally=self.rally.index if self.rally else None
+            )
             return
         r = self.rally
         if r is None:
@@ -869,8 +930,15 @@ class _PuckGame:
         t = c.t_start
         self.per[robot]["hits"] += 1
         vb = c.v_before
-        rec = {"robot": robot, **self.label, "t_contact": t, "puck_position": list(c.pos), "v_before": list(vb),
-               "rally": self.rally.index if self.rally else None, "closed": False}
+        rec = {
+            "robot": robot,
+            **self.label,
+            "t_contact": t,
+            "puck_position": list(c.pos),
+            "v_before": list(vb),
+            "rally": self.rally.index if self.rally else None,
+            "closed": False,
+        }
         c.hit_index = len(self._open_hits)
         self._open_hits.append((c, rec))
         self._emit("hit", t, robot, rally=rec["rally"], x=c.pos[0], y=c.pos[1], speed_in=math.hypot(*vb))
@@ -899,11 +967,29 @@ class _PuckGame:
             winner = _other(loser)
         elif loser == "thrower":
             winner = r.target
-        info = {"index": r.index, "t_throw": r.t_throw, "t_end": t, "duration": t - r.t_throw, "target": r.target,
-                "length": r.length, "reason": reason, "loser": loser, "winner": winner}
+        info = {
+            "index": r.index,
+            "t_throw": r.t_throw,
+            "t_end": t,
+            "duration": t - r.t_throw,
+            "target": r.target,
+            "length": r.length,
+            "reason": reason,
+            "loser": loser,
+            "winner": winner,
+        }
         self.rallies.append(info)
-        self._emit("rally_end", t, loser, rally=r.index, reason=reason, length=r.length, loser=loser, winner=winner,
-                   duration=t - r.t_throw)
+        self._emit(
+            "rally_end",
+            t,
+            loser,
+            rally=r.index,
+            reason=reason,
+            length=r.length,
+            loser=loser,
+            winner=winner,
+            duration=t - r.t_throw,
+        )
         self.rally = None
         self.ref._juggle_fault(t, self.name, r.index, reason, loser)
 
@@ -916,7 +1002,7 @@ class _PuckGame:
         for c, rec in self._open_hits:
             req = self._match_request(rec["robot"], rec["t_contact"])
             t_ref = max(rec["t_contact"], req.t_hit if req is not None else -math.inf)
-            if self.others:       # every candidate's puck positions at its t_hit must be in
+            if self.others:  # every candidate's puck positions at its t_hit must be in
                 t_ref = max([t_ref] + [q.t_hit for q in self._candidates(rec["robot"], rec["t_contact"])])
             if not force and not (rec["closed"] and now >= t_ref + w):
                 keep.append((c, rec))
@@ -928,8 +1014,12 @@ class _PuckGame:
             rec["speed_out"] = math.hypot(*c.v_after)
             self._compare(rec, c.paddle, req)
             self.hits.append(rec)
-            self._emit("hit_report", rec["t_contact"], rec["robot"],
-                       **{k: v for k, v in rec.items() if k not in ("robot", "puck")})
+            self._emit(
+                "hit_report",
+                rec["t_contact"],
+                rec["robot"],
+                **{k: v for k, v in rec.items() if k not in ("robot", "puck")},
+            )
         self._open_hits = keep
         for i, (c, _) in enumerate(self._open_hits):
             c.hit_index = i
@@ -948,10 +1038,12 @@ class _PuckGame:
     @staticmethod
     def _errors(s: PaddleSample, req) -> dict:
         x, xd = np.asarray(req.x, float), np.asarray(req.xd, float)
-        return {"position_error_mm": 1e3 * math.hypot(s.x[0] - x[0], s.x[1] - x[1]),
-                "orientation_error": float(wrap_angle(s.x[2] - x[2])),
-                "velocity_error": math.hypot(s.xd[0] - xd[0], s.xd[1] - xd[1]),
-                "angular_velocity_error": float(s.xd[2] - xd[2])}
+        return {
+            "position_error_mm": 1e3 * math.hypot(s.x[0] - x[0], s.x[1] - x[1]),
+            "orientation_error": float(wrap_angle(s.x[2] - x[2])),
+            "velocity_error": math.hypot(s.xd[0] - xd[0], s.xd[1] - xd[1]),
+            "angular_velocity_error": float(s.xd[2] - xd[2]),
+        }
 
     def _compare(self, rec: dict, at_contact: PaddleSample | None, req) -> None:
         if at_contact is not None:
@@ -959,8 +1051,12 @@ class _PuckGame:
         if req is None:
             rec["request"] = None
             return
-        rec["request"] = {"t_request": req.t_request, "t_hit": req.t_hit, "x": list(map(float, req.x)),
-                          "xd": list(map(float, req.xd))}
+        rec["request"] = {
+            "t_request": req.t_request,
+            "t_hit": req.t_hit,
+            "x": list(map(float, req.x)),
+            "xd": list(map(float, req.xd)),
+        }
         rec["contact_minus_t_hit_ms"] = 1e3 * (rec["t_contact"] - req.t_hit)
         if at_contact is not None:
             rec["at_contact"] = self._errors(at_contact, req)
@@ -986,7 +1082,7 @@ class _PuckGame:
         for c, rec in self._open_hits:
             if rec["robot"] == robot and c.t_start - lo <= t and (not rec["closed"] or t <= c.t_last + hi):
                 return True
-        own = -1.0 if robot == "left" else 1.0           # the robot's half: x < 0 for left
+        own = -1.0 if robot == "left" else 1.0  # the robot's half: x < 0 for left
         for ti, xi in reversed(self.impulses):
             if ti - lo <= t <= ti + hi and xi * own > 0:
                 return True
@@ -1002,14 +1098,19 @@ class _PuckGame:
     def score_head(self) -> dict:
         """This puck's game counters (the first keys of /referee/score)."""
         lengths = [r["length"] for r in self.rallies]
-        out = {"t": self.latest_t if math.isfinite(self.latest_t) else 0.0,       # newest ground truth heard
-               "t_processed": self.prev[0] if self.prev else 0.0,               # processing_delay behind
-               "throws": self.counts["throws"],
-               "rallies_ended": len(self.rallies), "rally_active": self.rally is not None,
-               "rally_length": self.rally.length if self.rally else 0,
-               "last_rally_length": lengths[-1] if lengths else 0, "max_rally_length": max(lengths, default=0),
-               "mean_rally_length": float(np.mean(lengths)) if lengths else 0.0, "landed": self.counts["landed"],
-               "resets": self.counts["placements"] + self.counts["teleports"]}
+        out = {
+            "t": self.latest_t if math.isfinite(self.latest_t) else 0.0,  # newest ground truth heard
+            "t_processed": self.prev[0] if self.prev else 0.0,  # processing_delay behind
+            "throws": self.counts["throws"],
+            "rallies_ended": len(self.rallies),
+            "rally_active": self.rally is not None,
+            "rally_length": self.rally.length if self.rally else 0,
+            "last_rally_length": lengths[-1] if lengths else 0,
+            "max_rally_length": max(lengths, default=0),
+            "mean_rally_length": float(np.mean(lengths)) if lengths else 0.0,
+            "landed": self.counts["landed"],
+            "resets": self.counts["placements"] + self.counts["teleports"],
+        }
         for who, c in self.per.items():
             for k, v in c.items():
                 out[f"{k}/{who}"] = v
@@ -1020,8 +1121,12 @@ class _PuckGame:
         hs = self.hit_stats(robot)
         out = {f"hits_matched/{robot}": hs["matched"]}
         if hs["matched"]:
-            for k in ("position_error_mm_mean", "position_error_mm_median", "timing_error_ms_mean_abs",
-                      "timing_error_ms_median_abs"):
+            for k in (
+                "position_error_mm_mean",
+                "position_error_mm_median",
+                "timing_error_ms_mean_abs",
+                "timing_error_ms_median_abs",
+            ):
                 out[f"hit_{k}/{robot}"] = hs[k]
         return out
 
@@ -1052,9 +1157,17 @@ class _PuckGame:
         if self.rally is not None:
             r = self.rally
             rally_open = {"index": r.index, "t_throw": r.t_throw, "length": r.length, "hitter": r.hitter}
-        return {"t_first": self.t_first, "t_end": self.prev[0] if self.prev else 0.0, "score": self.score(),
-                "counts": dict(self.counts), "per": self.per, "rallies": self.rallies, "rally_open": rally_open,
-                "hits": self.hits, "hit_stats": {r: self.hit_stats(r) for r in self.robots}}
+        return {
+            "t_first": self.t_first,
+            "t_end": self.prev[0] if self.prev else 0.0,
+            "score": self.score(),
+            "counts": dict(self.counts),
+            "per": self.per,
+            "rallies": self.rallies,
+            "rally_open": rally_open,
+            "hits": self.hits,
+            "hit_stats": {r: self.hit_stats(r) for r in self.robots},
+        }
 
 
 class Referee:
@@ -1077,7 +1190,7 @@ class Referee:
         t = p["table"]
         self.r = float(p["puck"]["radius"])
         self.c = float(p["puck"]["linear_damping"])
-        self.dt = float(p["timestep"])          # the sim's step: ground truth comes every dt
+        self.dt = float(p["timestep"])  # the sim's step: ground truth comes every dt
         self.g = float(cell.gravity_in_plane)
         self.w2, self.length = float(t["width"]) / 2, float(t["length"])
         self.net_h, self.net_ht = float(t["net_height"]), float(t["net_thickness"]) / 2
@@ -1087,7 +1200,7 @@ class Referee:
         self.paddles = _Paddles(cell, self.robots, history)
         self.tracks = {name: _Track(history) for name in self.pucks}
 
-        self.latest_any = -math.inf         # newest ground-truth stamp of any puck
+        self.latest_any = -math.inf  # newest ground-truth stamp of any puck
         self.requests = {r: [] for r in self.robots}
         self.events: list[Event] = []
         self._new: list[Event] = []
@@ -1102,21 +1215,43 @@ class Referee:
         self.efforts = {r: [] for r in self.robots}
         # controller answers (t_start, accepted, received_at) whose record has not come yet
         self._answers = {r: [] for r in self.robots}
-        self.torque = {r: {"received": 0, "repeated": 0, "missed": 0, "t_first": None, "t_last": None, "checked": 0,
-                           "violations": 0, "max_excess": 0.0, "worst": None, "unplanned": 0,
-                           "outside_bounds_grid": 0, "plans_execute": 0, "plans_stop": 0, "plans_refused": 0,
-                           "plans_late_at_controller": 0,
-                           "boundary": 0, "boundary_max_excess": 0.0, "during_contact": 0,
-                           "during_contact_max_excess": 0.0, "held_steps": 0, "after_held": 0,
-                           "after_held_max_excess": 0.0, "waited_ground_truth_max": 0.0,
-                           "waited_joint_states_max": 0.0, "checked_before_heard": 0,
-                           "plans_heard_after_check": 0} for r in self.robots}
+        self.torque = {
+            r: {
+                "received": 0,
+                "repeated": 0,
+                "missed": 0,
+                "t_first": None,
+                "t_last": None,
+                "checked": 0,
+                "violations": 0,
+                "max_excess": 0.0,
+                "worst": None,
+                "unplanned": 0,
+                "outside_bounds_grid": 0,
+                "plans_execute": 0,
+                "plans_stop": 0,
+                "plans_refused": 0,
+                "plans_late_at_controller": 0,
+                "boundary": 0,
+                "boundary_max_excess": 0.0,
+                "during_contact": 0,
+                "during_contact_max_excess": 0.0,
+                "held_steps": 0,
+                "after_held": 0,
+                "after_held_max_excess": 0.0,
+                "waited_ground_truth_max": 0.0,
+                "waited_joint_states_max": 0.0,
+                "checked_before_heard": 0,
+                "plans_heard_after_check": 0,
+            }
+            for r in self.robots
+        }
         # torques the sim applied, by step index (add_applied), and the recent held steps
         self.applied: dict = {r: {} for r in self.robots}
-        self._applied_newest: dict = {r: -math.inf for r in self.robots}   # newest joint_states stamp with efforts
-        self.held: dict = {r: [] for r in self.robots}      # sorted step times
-        self._last_command: dict = {r: None for r in self.robots}    # of the checked samples
-        self._last_step: dict = {r: -1 << 62 for r in self.robots}     # step index of the last checked one
+        self._applied_newest: dict = {r: -math.inf for r in self.robots}  # newest joint_states stamp with efforts
+        self.held: dict = {r: [] for r in self.robots}  # sorted step times
+        self._last_command: dict = {r: None for r in self.robots}  # of the checked samples
+        self._last_step: dict = {r: -1 << 62 for r in self.robots}  # step index of the last checked one
         self.finished = None
 
     # --- the first puck's game, as the single-puck referee had it ---------------------------
@@ -1153,8 +1288,9 @@ class Referee:
         self.latest_any = max(self.latest_any, t)
         self._process(self.latest_any - self.cfg.processing_delay)
 
-    def add_set_state(self, t: float, x: float, y: float, vx: float, vy: float, wz: float = 0.0,
-                      puck: str | None = None) -> None:
+    def add_set_state(
+        self, t: float, x: float, y: float, vx: float, vy: float, wz: float = 0.0, puck: str | None = None
+    ) -> None:
         """A /sim/<puck>/set_state. An unstamped (or older than that puck's ground truth by
         more than the window) one counts from its newest ground truth."""
         self._game(puck).add_set_state(float(t), float(x), float(y), float(vx), float(vy), float(wz))
@@ -1195,8 +1331,7 @@ class Referee:
                 buf[-1] = (t, tau)
                 self.torque[robot]["repeated"] += 1
                 return
-            raise RefereeInputError("header.stamp", f"{t:.6f} s is before the last effort command "
-                                                    f"({buf[-1][0]:.6f} s)")
+            raise RefereeInputError("header.stamp", f"{t:.6f} s is before the last effort command ({buf[-1][0]:.6f} s)")
         st = self.torque[robot]
         st["received"] += 1
         if st["t_last"] is not None:
@@ -1235,7 +1370,7 @@ class Referee:
         until = min(until, self._contacts_known_until())
         floor = t - max(cfg.torque_check_max_wait, cfg.torque_check_delay)
         if until < floor:
-            for s, _ in self.efforts[robot]:        # sorted; the ones checked now come first
+            for s, _ in self.efforts[robot]:  # sorted; the ones checked now come first
                 if s > floor:
                     break
                 if s > until:
@@ -1262,14 +1397,23 @@ class Referee:
             return
         st["plans_execute"] += 1
         if self._checked_past(rec.robot, rec.t_start):
-            st["plans_heard_after_check"] += 1     # its first samples went against the plan before it
+            st["plans_heard_after_check"] += 1  # its first samples went against the plan before it
         self.plan_stats[(rec.robot, rec.plan_id)] = {
-            "robot": rec.robot, "plan_id": rec.plan_id, "motion_id": rec.motion_id, "t_start": rec.t_start,
-            "t_final": rec.t_final, "t_hit": rec.t_hit, "intervals": int(rec.edges.size - 1), "checked": 0,
-            "violations": 0, "max_excess": 0.0, "refused": False}
+            "robot": rec.robot,
+            "plan_id": rec.plan_id,
+            "motion_id": rec.motion_id,
+            "t_start": rec.t_start,
+            "t_final": rec.t_final,
+            "t_hit": rec.t_hit,
+            "intervals": int(rec.edges.size - 1),
+            "checked": 0,
+            "violations": 0,
+            "max_excess": 0.0,
+            "refused": False,
+        }
         pending = self._answers[rec.robot]
         match = next((i for i, a in enumerate(pending) if abs(a[0] - rec.t_start) < 0.5e-3), None)
-        if match is not None:                 # the controller's answer came before the record
+        if match is not None:  # the controller's answer came before the record
             _, accepted, received_at = pending.pop(match)
             if not accepted:
                 self._refuse(rec)
@@ -1277,8 +1421,9 @@ class Referee:
             self._in_force(rec, received_at)
         self.plans[rec.robot].append(rec)
 
-    def add_trajectory_status(self, robot: str, t_start: float, accepted: bool,
-                              received_at: float | None = None) -> None:
+    def add_trajectory_status(
+        self, robot: str, t_start: float, accepted: bool, received_at: float | None = None
+    ) -> None:
         """The controller's answer to a trajectory starting at ``t_start`` (its
         /<robot>/trajectory_status), which reached it at sim time ``received_at``. A refused
         plan never ran: the plan before it stays in force for the torque check. An accepted
@@ -1287,9 +1432,9 @@ class Referee:
         if robot not in self.plans:
             raise RefereeInputError("status.name", f"robot {robot!r} is not refereed ({self.robots})")
         if not accepted and self._checked_past(robot, t_start):
-            self.torque[robot]["plans_heard_after_check"] += 1   # checked against the refused plan
+            self.torque[robot]["plans_heard_after_check"] += 1  # checked against the refused plan
         plans = self.plans[robot]
-        for i in range(len(plans) - 1, -1, -1):      # the newest plan with that start
+        for i in range(len(plans) - 1, -1, -1):  # the newest plan with that start
             if abs(plans[i].t_start - t_start) < 0.5e-3 and plans[i].t_in_force is None:
                 if accepted:
                     self._in_force(plans[i], received_at)
@@ -1336,7 +1481,7 @@ class Referee:
             if best is None:
                 break
             if hold and best.held():
-                break       # every puck waits there: the shared juggling count needs one time order
+                break  # every puck waits there: the shared juggling count needs one time order
             best._sample(*best.pending.popleft())
             if best not in done:
                 done.append(best)
@@ -1367,8 +1512,16 @@ class Referee:
     def _juggle_fault(self, t: float, puck: str, rally: int, reason: str, loser) -> None:
         j = self.juggle
         if len(j["faults"]) < self.cfg.max_events:
-            j["faults"].append({"t": t, "puck": puck, "rally": rally, "reason": reason, "loser": loser,
-                                "hits_in_a_row": j["hits_in_a_row"]})
+            j["faults"].append(
+                {
+                    "t": t,
+                    "puck": puck,
+                    "rally": rally,
+                    "reason": reason,
+                    "loser": loser,
+                    "hits_in_a_row": j["hits_in_a_row"],
+                }
+            )
         j["hits_in_a_row"] = 0
 
     # --- torque check ------------------------------------------------------------------------
@@ -1415,7 +1568,7 @@ class Referee:
                     self._held_step(robot, k * self.dt)
             done = applied.pop(step, None)
             if done is not None and not _same(done, tau):
-                self._held_step(robot, t)      # held (its answer came late) or clipped
+                self._held_step(robot, t)  # held (its answer came late) or clipped
             self._last_command[robot], self._last_step[robot] = tau, step
             plan = self._plan_at(robot, t)
             if plan is None or t > plan.t_final + TIME_EPS:
@@ -1428,9 +1581,15 @@ class Referee:
             k = min(max(int(np.searchsorted(e, t + TIME_EPS, side="right")) - 1, 0), e.size - 2)
             lo, hi = plan.lo[k], plan.hi[k]
             excess = max(max(lo[j] - tau[j], tau[j] - hi[j]) for j in range(3))
-            apart = ("boundary" if min(abs(t - plan.in_force), abs(t - plan.t_final)) < 0.5e-3
-                     else "during_contact" if self._near_contact(robot, t)
-                     else "after_held" if self._after_held(robot, t) else None)
+            apart = (
+                "boundary"
+                if min(abs(t - plan.in_force), abs(t - plan.t_final)) < 0.5e-3
+                else "during_contact"
+                if self._near_contact(robot, t)
+                else "after_held"
+                if self._after_held(robot, t)
+                else None
+            )
             if apart is not None:
                 st[apart] += 1
                 st[f"{apart}_max_excess"] = max(st[f"{apart}_max_excess"], excess)
@@ -1440,8 +1599,16 @@ class Referee:
             ps["checked"] += 1
             if excess > tol:
                 j = max(range(3), key=lambda j: max(lo[j] - tau[j], tau[j] - hi[j]))
-                worst = {"t": t, "joint": j + 1, "tau": tau[j], "lo": float(lo[j]), "hi": float(hi[j]),
-                         "excess": excess, "plan_id": plan.plan_id, "interval": k}
+                worst = {
+                    "t": t,
+                    "joint": j + 1,
+                    "tau": tau[j],
+                    "lo": float(lo[j]),
+                    "hi": float(hi[j]),
+                    "excess": excess,
+                    "plan_id": plan.plan_id,
+                    "interval": k,
+                }
                 st["violations"] += 1
                 ps["violations"] += 1
                 if ps["violations"] == 1:
@@ -1458,7 +1625,7 @@ class Referee:
         plans = self.plans[robot]
         ended = [i for i, p in enumerate(plans) if p.t_final < until]
         if ended and ended[-1] > 0:
-            del plans[:ended[-1]]
+            del plans[: ended[-1]]
 
     def _near_contact(self, robot: str, t: float) -> bool:
         """Whether ``t`` lies in the guard window around a paddle contact of ``robot`` with
@@ -1532,16 +1699,29 @@ class Referee:
         first = pucks[self.pucks[0]]
         j = self.juggle
         self.finished = {
-            "t_first": first["t_first"], "t_end": first["t_end"], "robots": list(self.robots),
-            "config": asdict(self.cfg), "score": self.score(),
-            "counts": first["counts"], "per": first["per"], "rallies": first["rallies"],
-            "rally_open": first["rally_open"], "hits": first["hits"], "hit_stats": first["hit_stats"],
+            "t_first": first["t_first"],
+            "t_end": first["t_end"],
+            "robots": list(self.robots),
+            "config": asdict(self.cfg),
+            "score": self.score(),
+            "counts": first["counts"],
+            "per": first["per"],
+            "rallies": first["rallies"],
+            "rally_open": first["rally_open"],
+            "hits": first["hits"],
+            "hit_stats": first["hit_stats"],
             # every robot's hits of every puck: the figure the issue's accuracy goals are about
             "hit_accuracy": hit_error_stats([h for g in self.games.values() for h in g.hits]),
             "torque": {r: dict(self.torque[r]) for r in self.robots},
             "plans": list(self.plan_stats.values()),
-            "events": [e.to_dict() for e in self.events], "events_total": self.n_events,
+            "events": [e.to_dict() for e in self.events],
+            "events_total": self.n_events,
             "pucks": pucks,
-            "juggle": {"hits": j["hits"], "hits_in_a_row": j["hits_in_a_row"],
-                       "max_hits_in_a_row": j["max_hits_in_a_row"], "faults": list(j["faults"])}}
+            "juggle": {
+                "hits": j["hits"],
+                "hits_in_a_row": j["hits_in_a_row"],
+                "max_hits_in_a_row": j["max_hits_in_a_row"],
+                "faults": list(j["faults"]),
+            },
+        }
         return self.finished

@@ -32,6 +32,7 @@ Time is the ground truth's stamps (the score's stamp: the first puck's newest). 
 input is rejected with a throttled warning naming the field and counted
 (``rejected/<topic>: <field>`` on the score topic).
 """
+
 from __future__ import annotations
 
 import json
@@ -50,8 +51,14 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, load_cell
-from volley_common.node_runtime import (ThrottledWarnings, declare_read_only, float_range, quiet_at_shutdown, run_node,
-                                        stamp_ns)
+from volley_common.node_runtime import (
+    ThrottledWarnings,
+    declare_read_only,
+    float_range,
+    quiet_at_shutdown,
+    run_node,
+    stamp_ns,
+)
 from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 from volley_common.hit_request import HitRequestError, from_msg
 
@@ -86,31 +93,39 @@ _CONFIG_DOC = {
     "min_throw_speed": ("m/s: a slower set_state is a placement, not a throw", (0.0, 20.0)),
     "set_state_window": ("s of sim time a set_state may take to show in the ground truth", (1e-3, 10.0)),
     "set_state_tolerance": ("m and m/s: match of a set_state with the ground truth", (1e-4, 1.0)),
-    "set_state_hold": ("s of a puck's ground truth an unexplained teleport waits for a late set_state "
-                       "(0: none; the torque check waits with it)", (0.0, 5.0)),
+    "set_state_hold": (
+        "s of a puck's ground truth an unexplained teleport waits for a late set_state "
+        "(0: none; the torque check waits with it)",
+        (0.0, 5.0),
+    ),
     "hit_match_window": ("s: a hit request matches a contact when |t_hit - t_contact| is within this", (1e-3, 1.0)),
-    "processing_delay": ("s of sim time the ground truth is held back for late joint states/set_states",
-                         (0.0, 1.0)),
+    "processing_delay": ("s of sim time the ground truth is held back for late joint states/set_states", (0.0, 1.0)),
     "rally_timeout": ("s of sim time without a hit that end a rally", (0.1, 1e4)),
     "torque_tolerance": ("Nm beyond a certified bound that is still inside it (rounding)", (0.0, 1.0)),
     "contact_guard_before": ("s before a paddle contact from which torques count apart (contact)", (0.0, 0.5)),
-    "contact_guard_after": ("s after a paddle contact until which torques count apart (the CT+PD loop's "
-                            "answer: 2 % of it left after 0.2 s with kp = 841)",
-                            (0.0, 1.0)),
-    "held_guard_after": ("s after a step whose command the sim did not apply as sent (held after a lockstep "
-                         "miss, or clipped) until which torques count apart", (0.0, 1.0)),
-    "torque_check_delay": ("s of sim time an effort command waits for its plan's feasibility record",
-                           (0.0, 10.0)),
-    "torque_check_max_wait": ("s of sim time an effort command waits at most for the ground truth and joint "
-                              "states that judge it, when one of them lags (then it is checked without them)",
-                              (0.0, 60.0)),
+    "contact_guard_after": (
+        "s after a paddle contact until which torques count apart (the CT+PD loop's "
+        "answer: 2 % of it left after 0.2 s with kp = 841)",
+        (0.0, 1.0),
+    ),
+    "held_guard_after": (
+        "s after a step whose command the sim did not apply as sent (held after a lockstep "
+        "miss, or clipped) until which torques count apart",
+        (0.0, 1.0),
+    ),
+    "torque_check_delay": ("s of sim time an effort command waits for its plan's feasibility record", (0.0, 10.0)),
+    "torque_check_max_wait": (
+        "s of sim time an effort command waits at most for the ground truth and joint "
+        "states that judge it, when one of them lags (then it is checked without them)",
+        (0.0, 60.0),
+    ),
     "history": ("s of paddle history kept for the hit comparison", (0.1, 60.0)),
 }
 
 
 class RefereeNode(Node):
     def __init__(self, **node_options):
-        super().__init__("referee", **node_options)   # node_options: cli_args etc. (container, volley docs)
+        super().__init__("referee", **node_options)  # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
         self.p = p
         robots = list(p["robots"])
@@ -135,7 +150,7 @@ class RefereeNode(Node):
         self.joints = {r: joint_names(r) for r in robots}
         self.score_period_ns = int(round(p["score_period"] * 1e9))
         self.next_score_ns = 0
-        self.last_gt: dict[str, int | None] = {n: None for n in pucks}   # newest stamp per puck (ns)
+        self.last_gt: dict[str, int | None] = {n: None for n in pucks}  # newest stamp per puck (ns)
         self.reversals = {n: 0 for n in pucks}
         self.rejected: Counter = Counter()
         self.accepted: Counter = Counter()
@@ -147,56 +162,92 @@ class RefereeNode(Node):
 
         deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_score = self.create_publisher(DiagnosticArray, "/referee/score",
-                                               QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_score = self.create_publisher(
+            DiagnosticArray, "/referee/score", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
         for n in pucks:
-            self.create_subscription(Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_ground_truth(n, m),
-                                     deep)
-            self.create_subscription(Odometry, f"/sim/{n}/set_state", lambda m, n=n: self._on_set_state(n, m),
-                                     reliable)
+            self.create_subscription(
+                Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_ground_truth(n, m), deep
+            )
+            self.create_subscription(Odometry, f"/sim/{n}/set_state", lambda m, n=n: self._on_set_state(n, m), reliable)
         for r in robots:
             self.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: self._on_joint_state(r, m), deep)
-            for i, n in enumerate(pucks):      # /<robot>/hit_request, /<robot>/<puck>/hit_request
+            for i, n in enumerate(pucks):  # /<robot>/hit_request, /<robot>/<puck>/hit_request
                 topic = f"/{r}/hit_request" if i == 0 else f"/{r}/{n}/hit_request"
-                self.create_subscription(MultiDOFJointTrajectory, topic,
-                                         lambda m, r=r, topic=topic: self._on_hit_request(r, m, topic), reliable)
+                self.create_subscription(
+                    MultiDOFJointTrajectory,
+                    topic,
+                    lambda m, r=r, topic=topic: self._on_hit_request(r, m, topic),
+                    reliable,
+                )
             if p["check_torques"]:
-                self.create_subscription(JointState, f"/{r}/effort_command", lambda m, r=r: self._on_effort(r, m),
-                                         deep)
-                self.create_subscription(DiagnosticArray, f"/{r}/feasibility",
-                                         lambda m, r=r: self._on_feasibility(r, m), reliable)
-                self.create_subscription(DiagnosticArray, f"/{r}/trajectory_status",
-                                         lambda m, r=r: self._on_trajectory_status(r, m), reliable)
+                self.create_subscription(JointState, f"/{r}/effort_command", lambda m, r=r: self._on_effort(r, m), deep)
+                self.create_subscription(
+                    DiagnosticArray, f"/{r}/feasibility", lambda m, r=r: self._on_feasibility(r, m), reliable
+                )
+                self.create_subscription(
+                    DiagnosticArray,
+                    f"/{r}/trajectory_status",
+                    lambda m, r=r: self._on_trajectory_status(r, m),
+                    reliable,
+                )
         self._score_msg = DiagnosticArray()
         self.get_logger().info(
             f"referee for {robots}, pucks {pucks}: score every {p['score_period']:.3f} s sim time on /referee/score, "
-            f"torque check {'on' if p['check_torques'] else 'off'}, summary -> {p['summary_file'] or '(none)'}")
+            f"torque check {'on' if p['check_torques'] else 'off'}, summary -> {p['summary_file'] or '(none)'}"
+        )
 
     def _declare_parameters(self) -> dict:
         d = RefereeConfig()
-        specs = {k: (getattr(d, k), desc, dict(floating_point_range=float_range(*rng)))
-                 for k, (desc, rng) in _CONFIG_DOC.items()}
-        specs.update({
-            "summary_file": ("", "JSON summary written at the end of the run (also on SIGINT/SIGTERM); "
-                                 "empty: none", {}),
-            "score_period": (0.1, "s of sim time between /referee/score messages (also sent on every event)",
-                             dict(floating_point_range=float_range(0.001, 60.0))),
-            "robots": (list(ROBOTS), "robots to referee (their joint states, requests, efforts, plans)", {}),
-            "pucks": (list(DEFAULT_PUCKS), "pucks to referee: /sim/<name>/ground_truth and /sim/<name>/set_state "
-                                          "each; unique names of the form [a-z][a-z0-9_]*, the first one's score "
-                                          "keys unprefixed, the others' prefixed '<name>/'",
-                      dict(additional_constraints="non-empty list of unique names [a-z][a-z0-9_]*")),
-            "check_torques": (True, "check effort commands against the certified bounds of /<robot>/feasibility", {}),
-            "max_events": (d.max_events, "events kept in the summary file (all are counted and logged)",
-                           dict(integer_range=[IntegerRange(from_value=0, to_value=10**7, step=1)])),
-            "log_hits": (True, "log a line per hit report (request vs actual paddle state)", {}),
-            "time_reversal_resync": (1000, "after this many consecutive time-reversed ground-truth messages follow "
-                                           "the new time line (the sim was restarted)",
-                                     dict(integer_range=[IntegerRange(from_value=1, to_value=10**9, step=1)])),
-            "warn_throttle": (1.0, "wall seconds between repeated warnings about the same field",
-                              dict(floating_point_range=float_range(0.0, 60.0))),
-            "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
-        })
+        specs = {
+            k: (getattr(d, k), desc, dict(floating_point_range=float_range(*rng)))
+            for k, (desc, rng) in _CONFIG_DOC.items()
+        }
+        specs.update(
+            {
+                "summary_file": (
+                    "",
+                    "JSON summary written at the end of the run (also on SIGINT/SIGTERM); empty: none",
+                    {},
+                ),
+                "score_period": (
+                    0.1,
+                    "s of sim time between /referee/score messages (also sent on every event)",
+                    dict(floating_point_range=float_range(0.001, 60.0)),
+                ),
+                "robots": (list(ROBOTS), "robots to referee (their joint states, requests, efforts, plans)", {}),
+                "pucks": (
+                    list(DEFAULT_PUCKS),
+                    "pucks to referee: /sim/<name>/ground_truth and /sim/<name>/set_state "
+                    "each; unique names of the form [a-z][a-z0-9_]*, the first one's score "
+                    "keys unprefixed, the others' prefixed '<name>/'",
+                    dict(additional_constraints="non-empty list of unique names [a-z][a-z0-9_]*"),
+                ),
+                "check_torques": (
+                    True,
+                    "check effort commands against the certified bounds of /<robot>/feasibility",
+                    {},
+                ),
+                "max_events": (
+                    d.max_events,
+                    "events kept in the summary file (all are counted and logged)",
+                    dict(integer_range=[IntegerRange(from_value=0, to_value=10**7, step=1)]),
+                ),
+                "log_hits": (True, "log a line per hit report (request vs actual paddle state)", {}),
+                "time_reversal_resync": (
+                    1000,
+                    "after this many consecutive time-reversed ground-truth messages follow "
+                    "the new time line (the sim was restarted)",
+                    dict(integer_range=[IntegerRange(from_value=1, to_value=10**9, step=1)]),
+                ),
+                "warn_throttle": (
+                    1.0,
+                    "wall seconds between repeated warnings about the same field",
+                    dict(floating_point_range=float_range(0.0, 60.0)),
+                ),
+                "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
+            }
+        )
         return declare_read_only(self, specs)
 
     # --- warnings ----------------------------------------------------------------------------
@@ -233,11 +284,12 @@ class RefereeNode(Node):
             if last is not None and t <= last:
                 self.reversals[puck] += 1
                 if self.reversals[puck] < self.p["time_reversal_resync"]:
-                    raise RefereeInputError("header.stamp", f"time reversal: {t / 1e9:.3f} s after "
-                                                            f"{last / 1e9:.3f} s")
-                self.get_logger().warning(f"{self.reversals[puck]} time-reversed ground-truth messages on {topic}: "
-                                          f"the sim restarted? following the new time line from {t / 1e9:.3f} s")
-                self.ref.restart_time()      # every puck's game and the torque check
+                    raise RefereeInputError("header.stamp", f"time reversal: {t / 1e9:.3f} s after {last / 1e9:.3f} s")
+                self.get_logger().warning(
+                    f"{self.reversals[puck]} time-reversed ground-truth messages on {topic}: "
+                    f"the sim restarted? following the new time line from {t / 1e9:.3f} s"
+                )
+                self.ref.restart_time()  # every puck's game and the torque check
                 self.next_score_ns = 0
                 for n in self.pucks:
                     self.last_gt[n] = None
@@ -277,9 +329,14 @@ class RefereeNode(Node):
         if len(msg.effort):
             tau = [msg.effort[i] for i in order] if len(msg.effort) == len(names) else None
             if tau is None or not all(math.isfinite(a) for a in tau):
-                self._reject(topic, RefereeInputError(
-                    "effort", f"{len(msg.effort)} values for {len(names)} names, or NaN/inf: not used "
-                              "for the held-step check (the positions are)"))
+                self._reject(
+                    topic,
+                    RefereeInputError(
+                        "effort",
+                        f"{len(msg.effort)} values for {len(names)} names, or NaN/inf: not used "
+                        "for the held-step check (the positions are)",
+                    ),
+                )
                 return
             self.ref.add_applied(robot, t, tau)
 
@@ -337,8 +394,10 @@ class RefereeNode(Node):
         name = f"{robot}/deformation_planner"
         statuses = [s for s in msg.status if s.name == name]
         if not statuses:
-            self._reject(topic, RefereeInputError("status.name", f"no status named {name!r} "
-                                                                 f"(got {[s.name for s in msg.status]})"))
+            self._reject(
+                topic,
+                RefereeInputError("status.name", f"no status named {name!r} (got {[s.name for s in msg.status]})"),
+            )
             return
         for st in statuses:
             values = {}
@@ -358,8 +417,9 @@ class RefereeNode(Node):
         for st in msg.status:
             try:
                 a = parse_status({kv.key: kv.value for kv in st.values})
-                self.ref.add_trajectory_status(robot, a.start_ns * 1e-9, a.accepted,
-                                               None if a.received_at_ns is None else a.received_at_ns * 1e-9)
+                self.ref.add_trajectory_status(
+                    robot, a.start_ns * 1e-9, a.accepted, None if a.received_at_ns is None else a.received_at_ns * 1e-9
+                )
             except TrajectoryStatusError as err:
                 self._reject(topic, RefereeInputError(f"values[{err.field}]", err.problem))
                 continue
@@ -391,46 +451,65 @@ class RefereeNode(Node):
             if not self.p["log_hits"]:
                 return
             d = ev.data
-            text = (f"hit_report {ev.robot} t={ev.t:.3f} s: contact {1e3 * d['contact_duration']:.0f} ms, "
-                    f"puck {math.hypot(*d['v_before']):.2f} -> {d['speed_out']:.2f} m/s")
+            text = (
+                f"hit_report {ev.robot} t={ev.t:.3f} s: contact {1e3 * d['contact_duration']:.0f} ms, "
+                f"puck {math.hypot(*d['v_before']):.2f} -> {d['speed_out']:.2f} m/s"
+            )
             if d.get("request") is None:
                 text += ", no matching hit request"
             else:
                 text += f", request t_hit={d['request']['t_hit']:.3f} s"
                 if "at_closest" in d:
                     c = d["at_closest"]
-                    text += (f", closest approach {c['position_error_mm']:.1f} mm at t-t_hit="
-                             f"{d['timing_error_ms']:+.1f} ms (phi {c['orientation_error']:+.3f} rad, "
-                             f"v {c['velocity_error']:.3f} m/s)")
+                    text += (
+                        f", closest approach {c['position_error_mm']:.1f} mm at t-t_hit="
+                        f"{d['timing_error_ms']:+.1f} ms (phi {c['orientation_error']:+.3f} rad, "
+                        f"v {c['velocity_error']:.3f} m/s)"
+                    )
                 if "at_contact" in d:
                     text += f", at contact {d['at_contact']['position_error_mm']:.1f} mm"
             log.info(text)
         elif ev.kind == "torque_violation":
             d = ev.data
-            log.error(f"torque outside its certified bound: {ev.robot} joint {d['joint']} t={ev.t:.3f} s "
-                      f"tau={d['tau']:.4f} Nm not in [{d['lo']:.4f}, {d['hi']:.4f}] (plan {d['plan_id']}, "
-                      f"interval {d['interval']}); further violations of this plan are counted only")
+            log.error(
+                f"torque outside its certified bound: {ev.robot} joint {d['joint']} t={ev.t:.3f} s "
+                f"tau={d['tau']:.4f} Nm not in [{d['lo']:.4f}, {d['hi']:.4f}] (plan {d['plan_id']}, "
+                f"interval {d['interval']}); further violations of this plan are counted only"
+            )
         else:
             log.info(str(ev))
 
     def score_array(self) -> DiagnosticArray:
         s = self.ref.score()
         violations = sum(s[f"torque_violations/{r}"] for r in self.robots)
-        level = DiagnosticStatus.ERROR if violations else (DiagnosticStatus.WARN if self.rejected
-                                                           else DiagnosticStatus.OK)
-        msg = (f"throws {s['throws']}, rallies {s['rallies_ended']}, "
-               f"rally length {s['rally_length'] if s['rally_active'] else s['last_rally_length']}"
-               f" (max {s['max_rally_length']})"
-               + (f", juggle {s['juggle/hits_in_a_row']} hits in a row (max {s['juggle/max_hits_in_a_row']})"
-                  if len(self.pucks) > 1 else "")
-               + (f", {violations} torque violations" if violations else "")
-               + (" (rejected input present)" if self.rejected else ""))
-        values = [KeyValue(key=k, value=(f"{v:.6g}" if isinstance(v, float) else str(v).lower()
-                                         if isinstance(v, bool) else str(v))) for k, v in s.items()]
+        level = (
+            DiagnosticStatus.ERROR if violations else (DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK)
+        )
+        msg = (
+            f"throws {s['throws']}, rallies {s['rallies_ended']}, "
+            f"rally length {s['rally_length'] if s['rally_active'] else s['last_rally_length']}"
+            f" (max {s['max_rally_length']})"
+            + (
+                f", juggle {s['juggle/hits_in_a_row']} hits in a row (max {s['juggle/max_hits_in_a_row']})"
+                if len(self.pucks) > 1
+                else ""
+            )
+            + (f", {violations} torque violations" if violations else "")
+            + (" (rejected input present)" if self.rejected else "")
+        )
+        values = [
+            KeyValue(
+                key=k, value=(f"{v:.6g}" if isinstance(v, float) else str(v).lower() if isinstance(v, bool) else str(v))
+            )
+            for k, v in s.items()
+        ]
         values.append(KeyValue(key="last_event", value=self.last_event))
         values += [KeyValue(key=f"rejected/{k}", value=str(n)) for k, n in sorted(self.rejected.items())]
-        arr = DiagnosticArray(status=[DiagnosticStatus(level=level, name="referee", hardware_id="volley_cell",
-                                                       message=msg, values=values)])
+        arr = DiagnosticArray(
+            status=[
+                DiagnosticStatus(level=level, name="referee", hardware_id="volley_cell", message=msg, values=values)
+            ]
+        )
         if self.last_gt_ns is not None:
             _set_stamp(arr.header.stamp, self.last_gt_ns)
         return arr
@@ -448,14 +527,20 @@ class RefereeNode(Node):
         if self._summary is not None:
             return self._summary
         summ = self.ref.finish()
-        for ev in self.ref.poll_events():      # what finishing settled (last hits, torque samples)
+        for ev in self.ref.poll_events():  # what finishing settled (last hits, torque samples)
             try:
                 self._log_event(ev)
             except Exception:  # noqa: BLE001 - logging after the context went down
                 pass
-        summ = dict(summ, node={"rejected": dict(self.rejected), "accepted": dict(self.accepted),
-                                "wall_time": time.monotonic() - self.wall_start,
-                                "parameters": {k: v for k, v in self.p.items()}})
+        summ = dict(
+            summ,
+            node={
+                "rejected": dict(self.rejected),
+                "accepted": dict(self.accepted),
+                "wall_time": time.monotonic() - self.wall_start,
+                "parameters": {k: v for k, v in self.p.items()},
+            },
+        )
         self._summary = summ
         path = self.p["summary_file"]
         if path:
@@ -470,7 +555,7 @@ class RefereeNode(Node):
                     os.fsync(f.fileno())
                 mask = os.umask(0)
                 os.umask(mask)
-                os.chmod(tmp, 0o666 & ~mask)       # mkstemp makes it 0600; a summary is for everybody
+                os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes it 0600; a summary is for everybody
                 os.replace(tmp, path)
             except BaseException:
                 if os.path.exists(tmp):
@@ -487,32 +572,43 @@ class RefereeNode(Node):
             summ = self._summary or self.ref.finish()
             where = f", summary file NOT written: {err}"
         s = summ["score"]
-        per = ", ".join(f"{r}: {s[f'hits/{r}']} hits {s[f'returns/{r}']} returns {s[f'net_faults/{r}']} net faults "
-                        f"{s[f'outs/{r}']} outs, torque {s[f'torque_violations/{r}']}/{s[f'torque_checked/{r}']} "
-                        f"outside bounds" for r in self.robots)
+        per = ", ".join(
+            f"{r}: {s[f'hits/{r}']} hits {s[f'returns/{r}']} returns {s[f'net_faults/{r}']} net faults "
+            f"{s[f'outs/{r}']} outs, torque {s[f'torque_violations/{r}']}/{s[f'torque_checked/{r}']} "
+            f"outside bounds"
+            for r in self.robots
+        )
         juggle = ""
         if len(self.pucks) > 1:
             j = summ["juggle"]
-            others = "; ".join(f"{n}: {s[f'{n}/throws']} throws, {s[f'{n}/rallies_ended']} rallies (max length "
-                               f"{s[f'{n}/max_rally_length']}), hits "
-                               + ", ".join(f"{r} {s[f'{n}/hits/{r}']}" for r in self.robots) for n in self.pucks[1:])
-            juggle = (f"; juggle ({len(self.pucks)} pucks): {j['hits']} hits, max {j['max_hits_in_a_row']} in a row "
-                      f"(now {j['hits_in_a_row']}), {len(j['faults'])} faults; {others}")
+            others = "; ".join(
+                f"{n}: {s[f'{n}/throws']} throws, {s[f'{n}/rallies_ended']} rallies (max length "
+                f"{s[f'{n}/max_rally_length']}), hits " + ", ".join(f"{r} {s[f'{n}/hits/{r}']}" for r in self.robots)
+                for n in self.pucks[1:]
+            )
+            juggle = (
+                f"; juggle ({len(self.pucks)} pucks): {j['hits']} hits, max {j['max_hits_in_a_row']} in a row "
+                f"(now {j['hits_in_a_row']}), {len(j['faults'])} faults; {others}"
+            )
         holds = sum(p["counts"]["set_state_holds"] for p in summ["pucks"].values())
         late = sum(p["counts"]["late_set_states"] for p in summ["pucks"].values())
-        held = (f"; {holds} teleports held for a late set_state, {late} of them explained by one"
-                if holds else "")
+        held = f"; {holds} teleports held for a late set_state, {late} of them explained by one" if holds else ""
         waits = "; ".join(
             f"{r} waited for ground truth {t['waited_ground_truth_max']:.3f} s, joint states "
             f"{t['waited_joint_states_max']:.3f} s, {t['checked_before_heard']} checked before they came, "
             f"{t['plans_heard_after_check']} plans heard after the check"
             for r, t in summ["torque"].items()
-            if t["waited_ground_truth_max"] > 0.05 or t["waited_joint_states_max"] > 0.05
-            or t["checked_before_heard"] or t["plans_heard_after_check"])
+            if t["waited_ground_truth_max"] > 0.05
+            or t["waited_joint_states_max"] > 0.05
+            or t["checked_before_heard"]
+            or t["plans_heard_after_check"]
+        )
         waits = f"; torque check: {waits}" if waits else ""
-        return (f"summary: {s['throws']} throws, {s['rallies_ended']} rallies (max length {s['max_rally_length']}) "
-                f"up to t={summ['t_end']:.3f} s sim time; {per}{juggle}{held}{waits}; "
-                f"rejected={dict(self.rejected) or 0}{where}")
+        return (
+            f"summary: {s['throws']} throws, {s['rallies_ended']} rallies (max length {s['max_rally_length']}) "
+            f"up to t={summ['t_end']:.3f} s sim time; {per}{juggle}{held}{waits}; "
+            f"rejected={dict(self.rejected) or 0}{where}"
+        )
 
 
 def main(args=None) -> int:

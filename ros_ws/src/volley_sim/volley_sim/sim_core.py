@@ -13,6 +13,7 @@ Time is an integer step counter (1 step = ``timestep`` = 1 ms): stamps derived f
 exact, and a reset restores the physical state but never moves time backwards, so
 ``/clock`` stays monotonic (DESIGN.md §6).
 """
+
 from __future__ import annotations
 
 import math
@@ -25,8 +26,11 @@ import numpy as np
 from volley_description import DEFAULT_PUCKS, ROBOTS, joint_names, load_cell
 
 
-_BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                       mujoco.mjtWarning.mjWARN_BADQACC)
+_BAD_STATE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 
 
 class CommandError(ValueError):
@@ -41,6 +45,7 @@ class CommandError(ValueError):
 @dataclass
 class PuckState:
     """Planar puck state in the table frame."""
+
     x: float
     y: float
     yaw: float
@@ -54,16 +59,16 @@ class SimCounters:
     steps: int = 0
     resets: int = 0
     instabilities: int = 0
-    clips: Counter = field(default_factory=Counter)        # joint name -> clipped commands
-    rejected: Counter = field(default_factory=Counter)     # "topic: reason" -> count
-    missed: Counter = field(default_factory=Counter)       # robot -> steps without a command
+    clips: Counter = field(default_factory=Counter)  # joint name -> clipped commands
+    rejected: Counter = field(default_factory=Counter)  # "topic: reason" -> count
+    missed: Counter = field(default_factory=Counter)  # robot -> steps without a command
 
 
 class AirTableSim:
     """MuJoCo cell stepped at a fixed 1 ms, with the arms' torques held between commands."""
 
     def __init__(self, cell_file: str | None = None, robots=ROBOTS, pucks=DEFAULT_PUCKS):
-        self.cell = load_cell(cell_file or None, pucks=pucks)   # validates the puck names
+        self.cell = load_cell(cell_file or None, pucks=pucks)  # validates the puck names
         self.pucks = self.cell.pucks
         self.model = self.cell.model
         self.data = self.cell.make_data()
@@ -74,7 +79,7 @@ class AirTableSim:
             joint_names(r)  # validates
         self.tau_nom = self.cell.tau_nom
         self.torque = {r: np.zeros(3) for r in ROBOTS}  # applied (clipped) torque per arm
-        self.braked: dict[str, np.ndarray] = {}          # robot -> position its brake holds
+        self.braked: dict[str, np.ndarray] = {}  # robot -> position its brake holds
         arm = self.cell.params["arm"]
         self._brake_gains = (float(arm["brake_kp"]), float(arm["brake_kv"]))
         self._mass = np.zeros((self.model.nv, self.model.nv))
@@ -161,8 +166,11 @@ class AirTableSim:
                 continue
             o = self.cell.puck_index(other).qpos
             if math.hypot(s.x - self.data.qpos[o[0]], s.y - self.data.qpos[o[1]]) < self._puck_diameter:
-                raise CommandError("pose.position", f"({s.x:.3f}, {s.y:.3f}) overlaps puck {other!r} at "
-                                                    f"({self.data.qpos[o[0]]:.3f}, {self.data.qpos[o[1]]:.3f})")
+                raise CommandError(
+                    "pose.position",
+                    f"({s.x:.3f}, {s.y:.3f}) overlaps puck {other!r} at "
+                    f"({self.data.qpos[o[0]]:.3f}, {self.data.qpos[o[1]]:.3f})",
+                )
         self.data.qpos[idx.qpos] = [s.x, s.y, s.yaw]
         self.data.qvel[idx.dof] = [s.vx, s.vy, s.wz]
         mujoco.mj_forward(self.model, self.data)
@@ -203,14 +211,16 @@ class AirTableSim:
         self.step_index += 1
         self.counters.steps += 1
         problem = None
-        raised = [w.name for w, n in zip(_BAD_STATE_WARNINGS, warnings_before)
-                  if self.data.warning[w].number > n]
+        raised = [w.name for w, n in zip(_BAD_STATE_WARNINGS, warnings_before) if self.data.warning[w].number > n]
         if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
             problem = "non-finite state (NaN/inf in qpos/qvel)"
-            if len(self.pucks) > 1:   # say which puck went bad (the reset puts all back)
+            if len(self.pucks) > 1:  # say which puck went bad (the reset puts all back)
                 idx = {n: self.cell.puck_index(n) for n in self.pucks}
-                bad = [n for n, i in idx.items()
-                       if not (np.all(np.isfinite(self.data.qpos[i.qpos])) and np.all(np.isfinite(self.data.qvel[i.dof])))]
+                bad = [
+                    n
+                    for n, i in idx.items()
+                    if not (np.all(np.isfinite(self.data.qpos[i.qpos])) and np.all(np.isfinite(self.data.qvel[i.dof])))
+                ]
                 problem += f" (pucks: {', '.join(bad) or 'none'})"
         elif raised:
             problem = f"MuJoCo reported an unstable state ({', '.join(raised)})"

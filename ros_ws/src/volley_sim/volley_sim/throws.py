@@ -9,6 +9,7 @@ in-plane gravity and the air-cushion damping (closed form, per axis:
 x(t) = x0 + (v0 + g/c)(1 - e^{-ct})/c - g t / c). Spin is drawn independently. The ranges
 give release speeds of roughly 1.5-3 m/s, what a person slides a puck with.
 """
+
 from __future__ import annotations
 
 import math
@@ -23,12 +24,13 @@ from .sim_core import PuckState
 class ThrowRanges:
     """Uniform ranges, in the frame of a throw towards the LEFT robot (mirrored in x for
     the right one). Release on the thrower's side of the net, target in the robot's field."""
-    release_x: tuple = (0.25, 0.5)      # clear of the thrower-side paddle at rest (x = 0.7)
+
+    release_x: tuple = (0.25, 0.5)  # clear of the thrower-side paddle at rest (x = 0.7)
     release_y: tuple = (0.15, 0.6)
-    target_x: tuple = (-0.75, -0.45)   # where the puck should pass ...
+    target_x: tuple = (-0.75, -0.45)  # where the puck should pass ...
     target_y: tuple = (0.35, 0.75)
-    flight_time: tuple = (0.6, 0.9)    # ... this long after release
-    spin: tuple = (-6.0, 6.0)          # rad/s
+    flight_time: tuple = (0.6, 0.9)  # ... this long after release
+    spin: tuple = (-6.0, 6.0)  # rad/s
 
 
 def release_velocity(p0, p1, t: float, g: float, c: float) -> np.ndarray:
@@ -36,7 +38,7 @@ def release_velocity(p0, p1, t: float, g: float, c: float) -> np.ndarray:
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
     if c <= 0:
         return np.array([(p1[0] - p0[0]) / t, (p1[1] - p0[1] + 0.5 * g * t * t) / t])
-    f = (1.0 - math.exp(-c * t)) / c            # displacement per unit initial velocity
+    f = (1.0 - math.exp(-c * t)) / c  # displacement per unit initial velocity
     vx = (p1[0] - p0[0]) / f
     vy = (p1[1] - p0[1] + g * t / c) / f - g / c
     return np.array([vx, vy])
@@ -59,12 +61,22 @@ class Thrower:
         p0 = np.array([sign * u(*r.release_x), u(*r.release_y)])
         p1 = np.array([sign * u(*r.target_x), u(*r.target_y)])
         v = release_velocity(p0, p1, u(*r.flight_time), self.g, self.c)
-        return PuckState(float(p0[0]), float(p0[1]), float(u(-math.pi, math.pi)), float(v[0]), float(v[1]),
-                         float(u(*r.spin)))
+        return PuckState(
+            float(p0[0]), float(p0[1]), float(u(-math.pi, math.pi)), float(v[0]), float(v[1]), float(u(*r.spin))
+        )
 
 
-def closest_approach(throw: PuckState, others, g: float, c: float, half_width: float, length: float,
-                     radius: float, horizon: float, dt: float = 0.01) -> float:
+def closest_approach(
+    throw: PuckState,
+    others,
+    g: float,
+    c: float,
+    half_width: float,
+    length: float,
+    radius: float,
+    horizon: float,
+    dt: float = 0.01,
+) -> float:
     """Closest approach (m, centre to centre) within ``horizon`` s between a throw and each
     puck of ``others`` (PuckStates), every flight free and damped (the closed form of
     ``release_velocity``) and clipped to the table (a puck on a board stays on it); inf
@@ -88,8 +100,9 @@ def closest_approach(throw: PuckState, others, g: float, c: float, half_width: f
     return float(min(np.linalg.norm(flight(o) - mine, axis=1).min() for o in others))
 
 
-def in_turn(others, target: str, net_band: float, rest_speed: float, lost_below_y: float,
-            band_start: float = 0.0) -> bool:
+def in_turn(
+    others, target: str, net_band: float, rest_speed: float, lost_below_y: float, band_start: float = 0.0
+) -> bool:
     """Juggling: whether a puck thrown at ``target`` now comes to it in turn with the others.
 
     True when every other puck in play (faster than ``rest_speed``, above ``lost_below_y``)
@@ -103,7 +116,7 @@ def in_turn(others, target: str, net_band: float, rest_speed: float, lost_below_
     before the other's next hit at the target robot; starting the band in the target's field
     throws earlier, nearer half a cycle (cells.JUGGLE_TURN_BAND). Without others in play:
     True."""
-    away = 1.0 if target == "left" else -1.0       # the left robot's field is x < 0
+    away = 1.0 if target == "left" else -1.0  # the left robot's field is x < 0
     for s in others:
         if math.hypot(s.vx, s.vy) <= rest_speed or s.y <= lost_below_y:
             continue
@@ -147,6 +160,8 @@ class RallyWatch:
             self.resting_since_ns = (self.resting_since_ns or t_ns) if speed < self.rest_speed else None
             if self.lost_below_y > 0 and y < self.lost_below_y:
                 self.lost_since_ns = self.lost_since_ns or t_ns
-        settled = any(since is not None and t_ns - since >= self.settle_ns
-                      for since in (self.resting_since_ns, self.lost_since_ns))
+        settled = any(
+            since is not None and t_ns - since >= self.settle_ns
+            for since in (self.resting_since_ns, self.lost_since_ns)
+        )
         return settled or t_ns - self.thrown_ns >= self.timeout_ns
