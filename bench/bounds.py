@@ -40,15 +40,15 @@ except ImportError:  # plain source tree
         sys.path.insert(0, str(HERE.parent / "ros_ws" / "src" / pkg))
 
 from volley_description import load_cell  # noqa: E402
-from volley_planner.arm_dynamics import ArmDynamics  # noqa: E402
-from volley_planner.bounds_validation import (
+from volley_planner.bounds.arm_dynamics import ArmDynamics  # noqa: E402
+from volley_planner.bounds.bounds_validation import (
     disturbance_laws,
     paper_like_motion,
     sample_true_motion,  # noqa: E402
     simulate_ct_pd,
 )
-from volley_planner.kinematic_bounds import OriginalBounds, kinematic_bounds  # noqa: E402
-from volley_planner.torque_bounds import TORQUE_BOUND_METHODS, Disturbance, PDGains  # noqa: E402
+from volley_planner.bounds.kinematic_bounds import OriginalBounds, kinematic_bounds  # noqa: E402
+from volley_planner.bounds.torque_bounds import TORQUE_BOUND_METHODS, Disturbance, PDGains  # noqa: E402
 
 TAU_DIST = 0.01
 GOAL_MIXED_S = 1e-3

@@ -8,7 +8,7 @@ with the hit in the middle. One "deformation step" moves the rest and hit states
 and velocities: n = 2, cubic spline part) and returns the n_s deformed samples:
 
   spline       deform_trajectory(...) + Deformation.apply(...): the general API, from boundary
-               states to samples (volley_planner.deformation)
+               states to samples (volley_planner.deformation.deformation)
   spline_grid  GridDeformer.deform: the same with the per-sample Hermite/Vandermonde rows
                precomputed once per database motion (boundary times are those of the motion)
   lte_banded   Laplacian trajectory editing, eqs. 8-12: hard constraints eliminated, banded
@@ -49,8 +49,8 @@ try:
 except ImportError:  # plain checkout: use the sources
     sys.path.insert(0, str(HERE.parent / "ros_ws" / "src" / "volley_planner"))
 
-from volley_planner.deformation import BoundaryConditions, GridDeformer, deform_trajectory  # noqa: E402
-from volley_planner.lte import difference_operator, lte_deform, pinned_samples  # noqa: E402
+from volley_planner.deformation.deformation import BoundaryConditions, GridDeformer, deform_trajectory  # noqa: E402
+from volley_planner.deformation.lte import difference_operator, lte_deform, pinned_samples  # noqa: E402
 
 DT = 1e-3
 REST = np.array([1.3, 0.3, np.pi / 4])

@@ -32,9 +32,9 @@ import numpy as np
 from planner_latency import from_rest_input, requests, timing, write_results
 
 from volley_description import load_cell
-from volley_planner import algorithm1 as a1
-from volley_planner.motion_database import MotionDatabase
-from volley_planner.torque_bounds import TORQUE_BOUND_METHODS, Disturbance
+from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.database.motion_database import MotionDatabase
+from volley_planner.bounds.torque_bounds import TORQUE_BOUND_METHODS, Disturbance
 
 METHODS = ("mixed", "analytic", "inf_norm")
 BASELINE = ("mixed", 0.0)

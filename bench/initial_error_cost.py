@@ -27,9 +27,9 @@ import numpy as np
 from planner_latency import from_rest_input, requests, timing, write_results
 
 from volley_description import load_cell
-from volley_planner import algorithm1 as a1
-from volley_planner.motion_database import MotionDatabase
-from volley_planner.torque_bounds import Disturbance
+from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.database.motion_database import MotionDatabase
+from volley_planner.bounds.torque_bounds import Disturbance
 
 TYPICAL = (np.full(3, 1e-3), np.full(3, 0.02))
 LARGEST = (np.array([0.3e-3, 1.1e-3, 3.5e-3]), np.array([0.008, 0.05, 0.18]))

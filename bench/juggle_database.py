@@ -73,11 +73,11 @@ def baseline_database(ref: str, into: Path) -> Path:
 
 def certify(database: str, requests: list, return_scales=(1.0,)) -> dict:
     from volley_description import load_cell
-    from volley_planner.algorithm1 import Algorithm1
-    from volley_planner.motion_database import MotionDatabase
-    from volley_planner.online_planner import OnlineConfig, OnlinePlanner
+    from volley_planner.algorithm1.algorithm1 import Algorithm1
+    from volley_planner.database.motion_database import MotionDatabase
+    from volley_planner.online.online_planner import OnlineConfig, OnlinePlanner
 
-    from volley_planner.sampled_loop import SampledLoop
+    from volley_planner.bounds.sampled_loop import SampledLoop
 
     db = MotionDatabase.load(database)
     # as the node certifies (the 1 kHz loop's own error in the bounds, 5 ms points)

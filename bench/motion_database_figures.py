@@ -33,7 +33,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from volley_description import load_cell  # noqa: E402
-from volley_planner.motion_database import MotionDatabase, default_directory  # noqa: E402
+from volley_planner.database.motion_database import MotionDatabase, default_directory  # noqa: E402
 
 
 def to_table(cell, robot, xy):

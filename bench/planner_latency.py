@@ -9,7 +9,7 @@ one run (the machine is shared: read the ratios):
    t_h 0.45-0.6 s ahead, each from rest):
    a. the bare ``Algorithm1.plan`` call (the baseline; as the node runs it, with the 1 kHz
       loop's own error in the bounds), beside the same call with the warm start at tau_nom
-      and with the continuous-time loop alone (volley_planner.sampled_loop),
+      and with the continuous-time loop alone (volley_planner.bounds.sampled_loop),
    b. ``OnlinePlanner.decide + commit`` (start time, start state, trajectory arrays),
    c. b + the ROS messages the node publishes (JointTrajectory, feasibility DiagnosticArray);
 2. across processes: the real ``deformation_planner`` node (its own process, /clock published
@@ -41,13 +41,13 @@ import numpy as np
 
 from volley_description import load_cell
 from volley_common.node_runtime import freeze_startup_objects
-from volley_planner import algorithm1 as a1
-from volley_planner.arm_dynamics import ArmDynamics
+from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.bounds.arm_dynamics import ArmDynamics
 from volley_common.hit_request import HitRequest, to_msg
-from volley_planner.motion_database import MotionDatabase
-from volley_planner.online_planner import OnlineConfig, OnlinePlanner, interpolation_error
-from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
-from volley_planner.sampled_loop import SampledLoop
+from volley_planner.database.motion_database import MotionDatabase
+from volley_planner.online.online_planner import OnlineConfig, OnlinePlanner, interpolation_error
+from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
+from volley_planner.bounds.sampled_loop import SampledLoop
 
 HERE = Path(__file__).resolve().parent
 BUDGET = 0.05  # generous, so that the figures are not cut by the budget
@@ -112,7 +112,7 @@ def stats(ms: list[float]) -> dict:
 
 def online_planner(cell=None) -> OnlinePlanner:
     """The left robot's online layer on Algorithm 1 as the node builds it (the 1 kHz loop's
-    own error in the bounds, volley_planner.sampled_loop), with the compute budget ``BUDGET``."""
+    own error in the bounds, volley_planner.bounds.sampled_loop), with the compute budget ``BUDGET``."""
     cfg = OnlineConfig(compute_budget=BUDGET)
     planner = a1.Algorithm1(
         MotionDatabase.load(),

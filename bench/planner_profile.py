@@ -4,7 +4,7 @@
 
 Plans the seeded requests of ``bench/planner_latency.py`` (near the paper example, each from
 rest) with the bare ``Algorithm1.plan`` call as the node runs it (the 1 kHz loop's own error
-in the bounds, volley_planner.sampled_loop), times them, then plans them again under
+in the bounds, volley_planner.bounds.sampled_loop), times them, then plans them again under
 cProfile and prints, per phase of ``plan``, the share of the profiled time and the calls per
 plan, followed by the top functions by cumulative time. The phase shares are ratios within
 one profiled run (cProfile slows every call alike), so they hold on a busy machine too; the

@@ -1,4 +1,4 @@
-"""The 1 kHz loop's own tracking error in the torque bounds (volley_planner.sampled_loop).
+"""The 1 kHz loop's own tracking error in the torque bounds (volley_planner.bounds.sampled_loop).
 
     python bench/sampled_loop.py [--requests 30]
 
@@ -29,11 +29,11 @@ import planner_profile as pp  # noqa: E402  (the same requests)
 
 from volley_description import load_cell  # noqa: E402
 from volley_description.arm_model import build_arm_model  # noqa: E402
-from volley_planner import algorithm1 as a1  # noqa: E402
-from volley_planner.motion_database import MotionDatabase  # noqa: E402
-from volley_planner.online_planner import OnlineConfig  # noqa: E402
-from volley_planner.sampled_loop import SampledLoop, point_indices  # noqa: E402
-from volley_planner.torque_bounds import PDGains  # noqa: E402
+from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.database.motion_database import MotionDatabase  # noqa: E402
+from volley_planner.online.online_planner import OnlineConfig  # noqa: E402
+from volley_planner.bounds.sampled_loop import SampledLoop, point_indices  # noqa: E402
+from volley_planner.bounds.torque_bounds import PDGains  # noqa: E402
 
 PERIOD = OnlineConfig().point_period
 

@@ -31,9 +31,9 @@ import numpy as np
 from volley_description import load_cell
 from volley_perception.mocap import MocapConfig, MocapEmulator, MocapFrame
 from volley_perception.puck_estimator import PuckEstimator
-from volley_planner.flight_predictor import FlightPredictor, PuckState
-from volley_planner.motion_database import MotionDatabase
-from volley_planner.strategy import FilterConfig, HitStrategy, RequestFilter, StrategyConfig
+from volley_perception.flight_predictor import FlightPredictor, PuckState
+from volley_planner.database.motion_database import MotionDatabase
+from volley_planner.strategy.strategy import FilterConfig, HitStrategy, RequestFilter, StrategyConfig
 from volley_sim.sim_core import AirTableSim
 from volley_sim.throws import Thrower
 

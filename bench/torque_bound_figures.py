@@ -37,10 +37,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from volley_description import load_cell  # noqa: E402
-from volley_planner.arm_dynamics import ArmDynamics  # noqa: E402
-from volley_planner.bounds_validation import paper_like_motion, sample_true_motion  # noqa: E402
-from volley_planner.kinematic_bounds import OriginalBounds, kinematic_bounds  # noqa: E402
-from volley_planner.torque_bounds import (
+from volley_planner.bounds.arm_dynamics import ArmDynamics  # noqa: E402
+from volley_planner.bounds.bounds_validation import paper_like_motion, sample_true_motion  # noqa: E402
+from volley_planner.bounds.kinematic_bounds import OriginalBounds, kinematic_bounds  # noqa: E402
+from volley_planner.bounds.torque_bounds import (
     ContactDisturbance,
     Disturbance,
     PDGains,  # noqa: E402

@@ -87,3 +87,26 @@ def test_only_node_adapters_import_ros(package):
         ros = imported(path) & set(ROS_MODULES)
         if package == "volley_description" or not path.name.endswith("_node.py"):
             assert not ros, f"{path.relative_to(SRC)} imports {sorted(ros)}: only *_node.py adapters may"
+
+
+#: volley_planner's subpackages, top to bottom: one may import only those above it
+PLANNER_LAYERS = ["bounds", "deformation", "database", "algorithm1", "online", "strategy"]
+
+
+def planner_imports(path: Path) -> set[str]:
+    """The volley_planner subpackages ``path`` imports."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        mods = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            mods = [node.module]
+        names.update(m.split(".")[1] for m in mods if m.startswith("volley_planner.") and m.count(".") >= 1)
+    return names
+
+
+@pytest.mark.parametrize("sub", PLANNER_LAYERS)
+def test_planner_subpackages_point_up(sub):
+    allowed = set(PLANNER_LAYERS[: PLANNER_LAYERS.index(sub) + 1])
+    for path in sorted((SRC / "volley_planner" / "volley_planner" / sub).rglob("*.py")):
+        wrong = planner_imports(path) - allowed
+        assert not wrong, f"{path.relative_to(SRC)} imports volley_planner.{sorted(wrong)}, not above {sub}"

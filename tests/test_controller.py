@@ -20,8 +20,8 @@ from volley_bringup import cells
 from volley_bringup.orchestration import node_command
 import pinocchio as pin
 
-from volley_planner.torque_bounds import PDGains, tracking_error_bounds
-from volley_planner.motion_database import MotionDatabase
+from volley_planner.bounds.torque_bounds import PDGains, tracking_error_bounds
+from volley_planner.database.motion_database import MotionDatabase
 from volley_description import joint_names, load_cell
 from volley_description.arm_model import build_arm_model
 
@@ -207,7 +207,7 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
 def test_mass_mismatch_errors_stay_inside_the_planner_error_bounds(ros_graph):
     """+10 % link masses/inertias in the controller's model. The error dynamics get
     w = M⁻¹ τ_dist with τ_dist = ΔM (q̈_d + u) + ΔN (eqs. 28-29); the planner library's
-    per-interval tracking-error bounds (volley_planner.torque_bounds.tracking_error_bounds,
+    per-interval tracking-error bounds (volley_planner.bounds.torque_bounds.tracking_error_bounds,
     the sound form of eq. 30) are evaluated on 10 ms intervals with |w| bounded by the
     maximum over the motion's 1 ms samples in the interval plus 20 % (for the feedback term
     u and the error's effect on M, N; a sampled, not an interval, bound of w), w including

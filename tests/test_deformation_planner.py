@@ -26,7 +26,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from volley_bringup import cells
 from volley_description import joint_names, load_cell
 from volley_common.hit_request import HitRequest, to_msg
-from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
+from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -491,7 +491,7 @@ def test_return_duration_scales_reach_algorithm1_and_a_slower_return_is_publishe
     1.25 x as long, says so on /feasibility (return_scale, t_final, the summary) and in its log."""
     from rosgraph_msgs.msg import Clock
 
-    from volley_planner.motion_database import MotionDatabase
+    from volley_planner.database.motion_database import MotionDatabase
 
     planner = cells.cell_node(
         "volley_planner",

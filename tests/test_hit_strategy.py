@@ -27,8 +27,8 @@ from volley_bringup import cells
 from volley_description import load_cell
 from volley_description.cell import default_cell_path
 from volley_common import hit_request
-from volley_planner.flight_predictor import FlightPredictor
-from volley_planner.strategy import HitStrategy
+from volley_perception.flight_predictor import FlightPredictor
+from volley_planner.strategy.strategy import HitStrategy
 
 pytestmark = pytest.mark.timeout(420)
 THROWS = 20

@@ -23,7 +23,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "build_motion_database = volley_planner.build_motion_database:main",
+            "build_motion_database = volley_planner.database.build_motion_database:main",
             "hit_strategy = volley_planner.hit_strategy_node:main",
             "deformation_planner = volley_planner.deformation_planner_node:main",
         ],

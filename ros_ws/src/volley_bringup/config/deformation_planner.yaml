@@ -44,7 +44,7 @@
                                           # requests, analytic 10 of 10 (bench/disturbance_methods.py)
     trajectory_point_period: 0.005  # s between joint_trajectory points (+ the samples at the hit and the end)
     sampled_loop_error: true        # the 1 kHz loop's own tracking error in the torque bounds
-                                    # (volley_planner.sampled_loop); false: continuous-time loop only
+                                    # (volley_planner.bounds.sampled_loop); false: continuous-time loop only
     sampled_loop_margin: 0.05       # relative widening of that predicted error
     warm_start: true                # certify the database once at start-up, reuse its refinement grids
     warm_start_torque_fraction: 0.8 # ... refined further as if the torque limit were 0.8 tau_nom

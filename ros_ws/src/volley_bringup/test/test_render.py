@@ -44,8 +44,8 @@ def write_sim_bag(path: Path, steps: int, *, robots=ROBOTS, truth: bool = True, 
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     from volley_description import joint_names
-    from volley_planner.flight_predictor import FlightPredictor, PuckState as PredState
-    from volley_planner.motion_database import MotionDatabase
+    from volley_perception.flight_predictor import FlightPredictor, PuckState as PredState
+    from volley_planner.database.motion_database import MotionDatabase
     from volley_sim.sim_core import AirTableSim, PuckState
 
     store = get_typestore(Stores.ROS2_JAZZY)

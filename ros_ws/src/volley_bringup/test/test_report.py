@@ -2,7 +2,7 @@
 
 The bag is made here from the real pieces, no mocks and no hand-written CDR:
 
-- the planner: ``volley_planner.online_planner.OnlinePlanner`` over ``Algorithm1`` and the
+- the planner: ``volley_planner.online.online_planner.OnlinePlanner`` over ``Algorithm1`` and the
   motion database answers the paper example's hit request (Sec. V-D: hit (1.1, 0.5, 0.64),
   ẋ_h = (-1, 0.7, 0), 0.375 s after the motion start), and a second, stale request (a stop);
 - the cell: ``volley_sim.sim_core.AirTableSim`` (MuJoCo, 1 ms) with a puck thrown so that it
@@ -10,7 +10,7 @@ The bag is made here from the real pieces, no mocks and no hand-written CDR:
   published trajectory through the controller's own interpolation (``volley_control.reference``),
   exactly as ct_pd_controller_node does (effort stamped with the joint state's stamp, reference
   and tracking error e = q - q_d every step);
-- the hit strategy's prediction: ``volley_planner.flight_predictor.FlightPredictor``;
+- the hit strategy's prediction: ``volley_perception.flight_predictor.FlightPredictor``;
 - the referee: ``volley_sim.referee.Referee`` fed the same samples; its score goes out as
   referee_node's ``/referee/score`` DiagnosticArray (counters + last_event);
 
@@ -92,13 +92,13 @@ def write_run_bag(path: Path) -> dict:
     from volley_control.reference import Reference, build_trajectory, hold
     from volley_description import joint_names, load_cell
     from volley_description.arm_model import build_arm_model
-    from volley_planner.algorithm1 import Algorithm1
-    from volley_planner.flight_predictor import FlightPredictor, PuckState as PredState
+    from volley_planner.algorithm1.algorithm1 import Algorithm1
+    from volley_perception.flight_predictor import FlightPredictor, PuckState as PredState
     from volley_common.hit_request import HitRequest, to_msg
-    from volley_planner.impact_model import paddle_from_task
-    from volley_planner.motion_database import MotionDatabase
-    from volley_planner.online_planner import OnlineConfig, OnlinePlanner
-    from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
+    from volley_planner.strategy.impact_model import paddle_from_task
+    from volley_planner.database.motion_database import MotionDatabase
+    from volley_planner.online.online_planner import OnlineConfig, OnlinePlanner
+    from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
     from volley_sim.referee import Referee, parse_feasibility
     from volley_sim.sim_core import AirTableSim, PuckState
 
@@ -390,8 +390,8 @@ def test_tracking_errors_and_their_bounds(made, run):
 
 def test_hit_paths_original_vs_deformed(made, run):
     from volley_description import load_cell
-    from volley_planner.motion_database import MotionDatabase
-    from volley_planner.optimal_motion import PAPER_HIT
+    from volley_planner.database.motion_database import MotionDatabase
+    from volley_planner.database.optimal_motion import PAPER_HIT
 
     _, w = run
     (hit,) = made.figures["hits"].data
@@ -525,11 +525,11 @@ def test_redeformation_motion_start_and_retimed_original_match_the_planner():
     report infers the same motion start from the two feasibility records alone, and its
     re-timed original equals the planner's own x_o (DeformedMotion.original) at its times."""
     from volley_description import load_cell
-    from volley_planner.algorithm1 import Algorithm1
+    from volley_planner.algorithm1.algorithm1 import Algorithm1
     from volley_common.hit_request import HitRequest
-    from volley_planner.motion_database import MotionDatabase
-    from volley_planner.online_planner import OnlineConfig, OnlinePlanner
-    from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
+    from volley_planner.database.motion_database import MotionDatabase
+    from volley_planner.online.online_planner import OnlineConfig, OnlinePlanner
+    from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
 
     db = MotionDatabase.load()
     online = OnlinePlanner(Algorithm1(db, load_cell()), "left", OnlineConfig(compute_budget=BUDGET))

@@ -114,7 +114,7 @@ def _save(fig, out: Path, name: str, images: list) -> None:
 # ------------------------------------------------------------------------------ figures
 def plot_hits(data: rd.BagData, robots: list, out: Path, max_hits: int = 12) -> FigureResult:
     from volley_description import load_cell
-    from volley_planner.motion_database import MotionDatabase
+    from volley_planner.database.motion_database import MotionDatabase
 
     plt = _plt()
     res = FigureResult("hits", data=[])

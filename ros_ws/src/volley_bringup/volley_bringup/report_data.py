@@ -42,7 +42,7 @@ plan's ``bounds.t`` edges containing t (on an edge: the later interval; the last
 to the last interval).
 
 Fig. 8's original motion: the motion database's stored motion ``motion_id`` re-timed as
-Algorithm 1 does (volley_planner.algorithm1, "Timing"): phase 1, [0, t_h^o], affinely onto
+Algorithm 1 does (volley_planner.algorithm1.algorithm1, "Timing"): phase 1, [0, t_h^o], affinely onto
 [motion start, t_hit], phase 2, [t_h^o, t_f^o], onto [t_hit, t_final]. The motion start is
 t_start for a swing from rest, or -- re-deformation mid-motion -- the motion start of the
 previous executed plan when this plan starts before that plan's hit and while it is still
@@ -685,7 +685,7 @@ def puck_data(data: BagData, robots: list, cell) -> dict:
     that puck's ground truth at its own pose times, and per (not superseded) executed plan the
     requested vs the actual hit point, on the puck the hit belongs to (:func:`hit_puck`).
     ``actual`` is the first puck's ground truth, ``pucks`` every puck's."""
-    from volley_planner.impact_model import paddle_from_task
+    from volley_planner.strategy.impact_model import paddle_from_task
 
     truth = data.puck
     d = {

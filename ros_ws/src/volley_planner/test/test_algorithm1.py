@@ -11,10 +11,10 @@ import time
 import numpy as np
 import pytest
 
-from volley_planner import algorithm1 as a1
-from volley_planner.deformation import BoundaryConditions, deform_trajectory
-from volley_planner.motion_database import MotionDatabase, source_directory
-from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT
+from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.deformation.deformation import BoundaryConditions, deform_trajectory
+from volley_planner.database.motion_database import MotionDatabase, source_directory
+from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT
 from planner_reference import pin_task, pin_tau, wrap
 
 NEAR_HIT = np.add(PAPER_HIT, (-0.03, 0.04, 0.0))  # 5 cm away

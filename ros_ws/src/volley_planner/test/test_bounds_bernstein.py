@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from volley_planner.bernstein import (
+from volley_planner.bounds.bernstein import (
     PiecewisePolynomial,
     bernstein_bounds,
     bernstein_control_points,

@@ -6,10 +6,10 @@ from hypothesis import given, settings, strategies as st
 
 from volley_description import load_cell
 from volley_description.arm_model import build_arm_model
-from volley_planner.arm_dynamics import ArmDynamics
-from volley_planner.intervals import Interval
-from volley_planner.kinematic_bounds import jacobian_inverse_interval
-from volley_planner.torque_bounds import inverse_mass_matrix_adj_det, jacobian_transpose_interval
+from volley_planner.bounds.arm_dynamics import ArmDynamics
+from volley_planner.bounds.intervals import Interval
+from volley_planner.bounds.kinematic_bounds import jacobian_inverse_interval
+from volley_planner.bounds.torque_bounds import inverse_mass_matrix_adj_det, jacobian_transpose_interval
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,8 @@ from fractions import Fraction
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from volley_planner import intervals as ia
-from volley_planner.intervals import Interval
+from volley_planner.bounds import intervals as ia
+from volley_planner.bounds.intervals import Interval
 
 N = 64
 

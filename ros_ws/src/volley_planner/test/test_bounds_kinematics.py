@@ -6,9 +6,9 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from volley_description import load_cell
-from volley_planner.bounds_validation import joint_motion, paper_like_motion, random_example_motion
-from volley_planner.intervals import Interval
-from volley_planner.kinematic_bounds import (
+from volley_planner.bounds.bounds_validation import joint_motion, paper_like_motion, random_example_motion
+from volley_planner.bounds.intervals import Interval
+from volley_planner.bounds.kinematic_bounds import (
     OriginalBounds,
     inverse_kinematics_interval,
     kinematic_bounds,
@@ -73,7 +73,7 @@ def test_explicit_offset_is_added(arm):
 
 def test_accepts_the_deformation_result_type(arm):
     """x_s as produced by deformation.py: breakpoints, coeffs and the offset delta_x_i."""
-    deformation = pytest.importorskip("volley_planner.deformation")
+    deformation = pytest.importorskip("volley_planner.deformation.deformation")
     motion = paper_like_motion()
     ob = OriginalBounds.precompute(motion.original)
     off = np.array([0.01, -0.02, 0.0])

@@ -7,16 +7,16 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from volley_description import load_cell
-from volley_planner.arm_dynamics import ArmDynamics
-from volley_planner.bounds_validation import (
+from volley_planner.bounds.arm_dynamics import ArmDynamics
+from volley_planner.bounds.bounds_validation import (
     disturbance_laws,
     paper_like_motion,
     random_example_motion,
     sample_true_motion,
     simulate_ct_pd,
 )
-from volley_planner.kinematic_bounds import OriginalBounds, kinematic_bounds
-from volley_planner.torque_bounds import (
+from volley_planner.bounds.kinematic_bounds import OriginalBounds, kinematic_bounds
+from volley_planner.bounds.torque_bounds import (
     TORQUE_BOUND_METHODS,
     ContactDisturbance,
     Disturbance,

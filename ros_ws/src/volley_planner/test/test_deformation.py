@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.interpolate import BPoly
 
-from volley_planner.deformation import (
+from volley_planner.deformation.deformation import (
     BoundaryConditions,
     Deformation,
     GridDeformer,
@@ -17,8 +17,8 @@ from volley_planner.deformation import (
     hermite_matrix,
     states_from_samples,
 )
-from volley_planner.lte import lte_deform, pinned_samples
-from volley_planner.weighted import deviation_cost
+from volley_planner.deformation.lte import lte_deform, pinned_samples
+from volley_planner.deformation.weighted import deviation_cost
 
 
 def original(dim):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from volley_description import load_cell
-from volley_planner.flight_predictor import FlightPredictor, PuckState
+from volley_perception.flight_predictor import FlightPredictor, PuckState
 from volley_sim.sim_core import AirTableSim
 from volley_sim.sim_core import PuckState as SimPuck
 

@@ -12,8 +12,15 @@ import pytest
 
 from volley_description import load_cell
 from volley_description.mjcf import build_mjcf
-from volley_planner.flight_predictor import PuckState
-from volley_planner.impact_model import ImpactParams, PaddleState, impact, paddle_from_task, solve_hit, task_from_paddle
+from volley_perception.flight_predictor import PuckState
+from volley_planner.strategy.impact_model import (
+    ImpactParams,
+    PaddleState,
+    impact,
+    paddle_from_task,
+    solve_hit,
+    task_from_paddle,
+)
 
 
 @pytest.fixture(scope="module")

@@ -12,9 +12,9 @@ import itertools
 import numpy as np
 import pytest
 
-from volley_planner import motion_database as mdb
-from volley_planner import optimal_motion as om
-from volley_planner.kinematic_bounds import OriginalBounds
+from volley_planner.database import motion_database as mdb
+from volley_planner.database import optimal_motion as om
+from volley_planner.bounds.kinematic_bounds import OriginalBounds
 from planner_reference import pin_task, pin_tau, wrap
 
 
@@ -251,7 +251,7 @@ def test_executable_regenerates_the_paper_example(db, tmp_path, capsys):
     options: identical iterates, in practice bit-identical); 1e-6 leaves room for another
     BLAS/CPU, whose rounding differences IPOPT converges away to its tolerance (1e-10) times
     the problem's conditioning -- far below 1e-6 in m, rad, Nm."""
-    from volley_planner.build_motion_database import main
+    from volley_planner.database.build_motion_database import main
 
     assert main(["--out", str(tmp_path), "--count", "0"]) == 0
     out = capsys.readouterr().out

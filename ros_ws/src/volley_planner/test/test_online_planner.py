@@ -1,4 +1,4 @@
-"""The online layer of the deformation planner (issue #6): volley_planner.online_planner.
+"""The online layer of the deformation planner (issue #6): volley_planner.online.online_planner.
 
 Real Algorithm 1 and motion database throughout; the controller's side is the real
 volley_control.reference (quintic Hermite interpolation, splice rule with its default
@@ -17,11 +17,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "volley_control"))
 
 from volley_control.reference import JointTrajectory, Reference, TrajectoryError, hold  # noqa: E402
-from volley_planner import algorithm1 as a1  # noqa: E402
-from volley_planner.arm_dynamics import ArmDynamics  # noqa: E402
+from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.bounds.arm_dynamics import ArmDynamics  # noqa: E402
 from volley_common.hit_request import HitRequest  # noqa: E402
-from volley_planner.motion_database import MotionDatabase, source_directory  # noqa: E402
-from volley_planner.online_planner import (
+from volley_planner.database.motion_database import MotionDatabase, source_directory  # noqa: E402
+from volley_planner.online.online_planner import (
     FEASIBILITY_KEYS,
     HELD,
     IGNORED,
@@ -31,7 +31,7 @@ from volley_planner.online_planner import (
     interpolation_error,
     point_indices,
 )
-from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY  # noqa: E402
+from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY  # noqa: E402
 
 NOW = 10.0
 LEAD = 0.7
@@ -625,7 +625,7 @@ def test_a_redeformation_is_certified_from_the_measured_tracking_error(planner, 
     """The arm is off its reference when a re-deformation takes over (the 1 kHz loop): with the
     controller's measured error the certified bounds hold the commands the CT + PD law then
     computes; assuming zero error (the former behaviour) they do not."""
-    from volley_planner.online_planner import TrackingError, initial_error_bound
+    from volley_planner.online.online_planner import TrackingError, initial_error_bound
 
     # a 30 s rally had up to 0.3 / 1.1 / 3.5 mrad and 8 / 50 / 180 mrad/s at re-deformation starts;
     # joint 1 here is larger, so that the zero-error bounds of this (not tight) plan visibly fail
@@ -658,7 +658,7 @@ def test_a_redeformation_is_certified_from_the_measured_tracking_error(planner, 
 
 
 def test_an_old_or_negligible_tracking_error_is_not_used(planner):
-    from volley_planner.online_planner import TrackingError
+    from volley_planner.online.online_planner import TrackingError
 
     op = online(planner)
     op.handle(request(), NOW)
@@ -705,8 +705,8 @@ def test_with_the_sampled_loop_a_plan_starts_from_the_loop_state_the_plans_in_fo
     """Algorithm 1 with the sampled loop: a re-deformation's loop prediction starts from the
     running plan's at its start, a measured error only passes on what that prediction does
     not explain, and after a plan's end the prediction is the held arm's."""
-    from volley_planner.online_planner import TrackingError
-    from volley_planner.sampled_loop import SampledLoop
+    from volley_planner.online.online_planner import TrackingError
+    from volley_planner.bounds.sampled_loop import SampledLoop
 
     planner = a1.Algorithm1(MotionDatabase.load(source_directory()), cell, sampled_loop=SampledLoop(point_period=0.005))
     with pytest.raises(ValueError, match="points every"):

@@ -1,4 +1,4 @@
-"""The sampled loop's own tracking error (volley_planner.sampled_loop) against MuJoCo.
+"""The sampled loop's own tracking error (volley_planner.bounds.sampled_loop) against MuJoCo.
 
 The plant is the cell's MuJoCo model (1 ms semi-implicit steps); the controller is CT + PD on
 the Pinocchio model of the same cell (RNEA at q̈_d + u, viscous friction), its torque held for
@@ -8,12 +8,18 @@ a step, as the ct_pd_controller does. Nothing here uses the planner's closed-for
 import numpy as np
 import pytest
 
-from volley_planner import algorithm1 as a1
-from volley_planner.arm_dynamics import ArmDynamics
-from volley_planner.motion_database import MotionDatabase, source_directory
-from volley_planner.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT
-from volley_planner.sampled_loop import LoopError, SampledLoop, hermite_reference, point_indices, sampled_loop_error
-from volley_planner.torque_bounds import PDGains
+from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.bounds.arm_dynamics import ArmDynamics
+from volley_planner.database.motion_database import MotionDatabase, source_directory
+from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT
+from volley_planner.bounds.sampled_loop import (
+    LoopError,
+    SampledLoop,
+    hermite_reference,
+    point_indices,
+    sampled_loop_error,
+)
+from volley_planner.bounds.torque_bounds import PDGains
 
 
 def run_mujoco(cell, arm, q_d, qd_d, qdd_d, gains=PDGains(), tracked=None, initial=None):

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from volley_description import load_cell
-from volley_planner.flight_predictor import FlightPredictor, PuckState
-from volley_planner.impact_model import ImpactParams, solve_hit
-from volley_planner.motion_database import MotionDatabase
-from volley_planner.strategy import (
+from volley_perception.flight_predictor import FlightPredictor, PuckState
+from volley_planner.strategy.impact_model import ImpactParams, solve_hit
+from volley_planner.database.motion_database import MotionDatabase
+from volley_planner.strategy.strategy import (
     REPLAN_STOP_KINDS,
     FilterConfig,
     HitStrategy,
@@ -419,7 +419,7 @@ def test_closed_loop_returns_with_the_real_arm(cell, fp, database_hits):
     end in the net; with them the return rate is that of the kinematic check."""
     from volley_control.ct_pd import ComputedTorquePD
     from volley_description.arm_model import build_arm_model
-    from volley_planner.algorithm1 import Algorithm1, PlanningInput, TaskState
+    from volley_planner.algorithm1.algorithm1 import Algorithm1, PlanningInput, TaskState
 
     alg = Algorithm1(MotionDatabase.load(), cell, warm_start=True)
     law = ComputedTorquePD(build_arm_model(cell, "left"))

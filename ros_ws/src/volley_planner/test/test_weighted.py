@@ -4,9 +4,9 @@ optimum of eq. 15 (Euler-Lagrange). Prints the gap figures quoted in weighted.py
 import numpy as np
 import pytest
 
-from volley_planner.deformation import boundary_differences, deform_trajectory
-from volley_planner.lte import lte_deform
-from volley_planner.weighted import (
+from volley_planner.deformation.deformation import boundary_differences, deform_trajectory
+from volley_planner.deformation.lte import lte_deform
+from volley_planner.deformation.weighted import (
     deviation_cost,
     literal_weighted_sum,
     paper_weighted_deformation,

@@ -24,7 +24,7 @@ Sim time: the newer of /clock (use_sim_time, cell_common.yaml; the sim sends it 
 ``clock_period``, 10 ms by default) and the stamp of the controller's newest tracking_error
 (the state of the sim step it answered), read on demand, so "now" and the compute budget
 stay within a step of the sim's time however slowly /clock comes. The planning itself
-(start time, start state, re-deformation, stops, thresholds) is volley_planner.online_planner;
+(start time, start state, re-deformation, stops, thresholds) is volley_planner.online.online_planner;
 this node only translates messages and parameters.
 
 /<robot>/feasibility: header.stamp = sim time of the verdict; one DiagnosticStatus, name
@@ -72,10 +72,10 @@ from volley_common.node_runtime import (
 from volley_common.feasibility import StopKind
 from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 
-from .algorithm1 import EXECUTE, Algorithm1, Disturbance
+from volley_planner.algorithm1.algorithm1 import EXECUTE, Algorithm1, Disturbance
 from volley_common.hit_request import HitRequestError, from_msg
-from .motion_database import MotionDatabase
-from .online_planner import (
+from volley_planner.database.motion_database import MotionDatabase
+from volley_planner.online.online_planner import (
     HELD,
     IGNORED,
     QUEUED,
@@ -86,8 +86,8 @@ from .online_planner import (
     TrackingError,
     TrajectoryArrays,
 )
-from .sampled_loop import SampledLoop
-from .torque_bounds import TORQUE_BOUND_METHODS
+from volley_planner.bounds.sampled_loop import SampledLoop
+from volley_planner.bounds.torque_bounds import TORQUE_BOUND_METHODS
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -360,7 +360,7 @@ class DeformationPlannerNode(Node):
             "sampled_loop_error": (
                 True,
                 "include the 1 kHz loop's own tracking error (torque held for 1 ms "
-                "on the simulator's semi-implicit steps, volley_planner.sampled_loop) "
+                "on the simulator's semi-implicit steps, volley_planner.bounds.sampled_loop) "
                 "in the torque bounds; false: the continuous-time loop of Sec. IV-C "
                 "only, whose bounds the commanded torque can leave by ~0.02 Nm",
                 {},

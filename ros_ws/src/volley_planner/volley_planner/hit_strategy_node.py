@@ -61,8 +61,16 @@ from volley_common.node_runtime import (
 from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstimator
 
 from volley_common import feasibility, hit_request
-from .flight_predictor import FlightPredictor, PuckState
-from .strategy import MODES, REPLAN_STOP_KINDS, FilterConfig, HitStrategy, PuckTraffic, RequestFilter, StrategyConfig
+from volley_perception.flight_predictor import FlightPredictor, PuckState
+from volley_planner.strategy.strategy import (
+    MODES,
+    REPLAN_STOP_KINDS,
+    FilterConfig,
+    HitStrategy,
+    PuckTraffic,
+    RequestFilter,
+    StrategyConfig,
+)
 
 
 def prediction_topic(robot: str, puck: str) -> str:
@@ -99,7 +107,7 @@ class HitStrategyNode(Node):
         cell = load_cell(p["cell_file"] or None)
         database_hits = None
         if p["use_motion_database"]:
-            from .motion_database import MotionDatabase
+            from volley_planner.database.motion_database import MotionDatabase
 
             database_hits = [
                 (m.spec.hit, m.spec.hit_velocity) for m in MotionDatabase.load(p["motion_database"] or None)

@@ -24,9 +24,9 @@ _PLANNER = str(Path(__file__).resolve().parents[2] / "volley_planner")
 if _PLANNER not in sys.path:
     sys.path.insert(0, _PLANNER)
 
-from volley_planner.flight_predictor import PuckState as FlightState  # noqa: E402
+from volley_perception.flight_predictor import PuckState as FlightState  # noqa: E402
 from volley_common.hit_request import HitRequest  # noqa: E402
-from volley_planner.impact_model import ImpactParams, solve_hit, task_from_paddle  # noqa: E402
+from volley_planner.strategy.impact_model import ImpactParams, solve_hit, task_from_paddle  # noqa: E402
 from volley_sim.referee import (
     PaddleSample,
     Referee,

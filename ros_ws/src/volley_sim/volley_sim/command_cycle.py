@@ -14,7 +14,7 @@ deadline:
 
 Otherwise the newest accepted command is held, and its *age* -- how many steps before k the
 state it answers was -- is above 0: a miss. The planner's sampled-loop model
-(``volley_planner.sampled_loop``) is this cycle with age 0 at every step, in both modes; a
+(``volley_planner.bounds.sampled_loop``) is this cycle with age 0 at every step, in both modes; a
 miss is a step outside that model, and is counted and reported.
 """
 

@@ -62,7 +62,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.signal import lfilter, lfiltic
 
-from .intervals import Interval
+from volley_planner.bounds.intervals import Interval
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ needs x_o to be C^2; the paper's originals are "piece-wise spline trajectories" 
 Task space rather than joint space because everything downstream consumes x_o as exactly
 this object: the deformation of Sec. III runs in task space, and eq. 19 bounds x_o per
 interval of its original grid (eq. 20) -- for a polynomial x_o these are the Bernstein
-enclosures of :class:`volley_planner.kinematic_bounds.OriginalBounds`, sound by
+enclosures of :class:`volley_planner.bounds.kinematic_bounds.OriginalBounds`, sound by
 construction. The joint motion is q(t) = IK(x_o(t)) on the configured elbow branch, exactly
 what the planner executes when it does not deform. (A quintic spline with free knot
 accelerations was tried first: 3 Gauss nodes cannot see its within-interval freedom and the
@@ -66,8 +66,8 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from .bernstein import PiecewisePolynomial
-from .kinematic_bounds import OriginalBounds, TaskBounds
+from volley_planner.bounds.bernstein import PiecewisePolynomial
+from volley_planner.bounds.kinematic_bounds import OriginalBounds, TaskBounds
 
 DT_DENSE = 1e-3  # the controller's 1 kHz sampling of the stored motion
 PAPER_REST = (1.3, 0.3, float(np.pi / 4))
@@ -374,7 +374,7 @@ def task_to_joint(l, q, xd, xdd, m=np):
 
 def inverse_dynamics(p: ArmParameters, q, qd, qdd, m=np):
     """``tau = M(q) qdd + C(q, qd) qd + G(q) + B qd`` (eq. 21) of the planar 3R arm in closed
-    form -- the formulas of :mod:`volley_planner.arm_dynamics` (see its docstring), written
+    form -- the formulas of :mod:`volley_planner.bounds.arm_dynamics` (see its docstring), written
     once more for CasADi symbols; armature on the diagonal of M, viscous friction B."""
     (a1, a2, a3), (b12, b23, b13), gam = _constants(p)
     ar, bv = p.armature, p.viscous_friction

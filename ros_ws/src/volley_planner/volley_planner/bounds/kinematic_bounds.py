@@ -14,7 +14,7 @@ Pipeline, per interval ``[t_k, t_{k+1}]`` of the superimposed grid (Fig. 4):
 
 Original-motion bounds (eq. 19). The original motion x_o is taken in its own piecewise
 polynomial form (the same normalised power representation as x_s, see
-:mod:`volley_planner.bernstein`), not as samples. Reason: a bound from samples needs a margin
+:mod:`volley_planner.bounds.bernstein`), not as samples. Reason: a bound from samples needs a margin
 that depends on a bound of the next higher derivative (for xdd_o: of the 4th derivative),
 which the samples do not provide, so it is sound only under an assumption; the Bernstein hull
 of the polynomial pieces is an enclosure by construction (Appendix B) and costs the same. An
@@ -39,9 +39,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import intervals as ia
-from .bernstein import PiecewisePolynomial, bernstein_bounds
-from .intervals import EPS, Interval
+from volley_planner.bounds import intervals as ia
+from volley_planner.bounds.bernstein import PiecewisePolynomial, bernstein_bounds
+from volley_planner.bounds.intervals import EPS, Interval
 
 
 # ---------------------------------------------------------------------- grid

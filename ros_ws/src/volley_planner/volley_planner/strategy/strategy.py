@@ -63,9 +63,15 @@ import numpy as np
 from volley_common.feasibility import StopKind
 from volley_description.kinematics import wrap_angle
 
-from .flight_predictor import FlightPrediction, FlightPredictor, HittingRegion, PuckState, contact_dwell
-from .arm_dynamics import ArmDynamics
-from .impact_model import ImpactParams
+from volley_perception.flight_predictor import (
+    FlightPrediction,
+    FlightPredictor,
+    HittingRegion,
+    PuckState,
+    contact_dwell,
+)
+from volley_planner.bounds.arm_dynamics import ArmDynamics
+from volley_planner.strategy.impact_model import ImpactParams
 
 ROBOTS = ("left", "right")
 MODES = ("cooperative", "competitive", "human")

@@ -4,10 +4,10 @@
 
 Solves the paper's example motion (Sec. V-D, Fig. 13) and ``--count`` further two-phase
 motions with varied hit states and durations (drawn with ``numpy.random.default_rng(seed)``
-from :class:`volley_planner.motion_database.SpecRanges`; a spec whose solve fails a check is
+from :class:`volley_planner.database.motion_database.SpecRanges`; a spec whose solve fails a check is
 reported and replaced by the next draw), for the default cell's left arm in its base frame
 (the right arm is its mirror image), and writes ``index.json`` + ``motions.npz`` to ``--out``.
-``--juggle`` adds the juggling motions (:func:`volley_planner.motion_database.juggle_specs`)
+``--juggle`` adds the juggling motions (:func:`volley_planner.database.motion_database.juggle_specs`)
 after those: the ``juggle`` database. Same seed, same cell: the same motions. One line of
 progress per solve.
 """
@@ -52,8 +52,13 @@ def main(argv=None) -> int:
         return 2
     from volley_description import load_cell
 
-    from .motion_database import build_motion_database, juggle_specs, paper_example_spec, varied_specs
-    from .optimal_motion import ArmParameters
+    from volley_planner.database.motion_database import (
+        build_motion_database,
+        juggle_specs,
+        paper_example_spec,
+        varied_specs,
+    )
+    from volley_planner.database.optimal_motion import ArmParameters
 
     cell = load_cell(args.cell)
     params = ArmParameters.from_cell(cell, "left")

@@ -36,7 +36,7 @@ import numpy as np
 
 from volley_description.kinematics import wrap_angle
 
-from .flight_predictor import PuckState, contact_dwell
+from volley_perception.flight_predictor import PuckState, contact_dwell
 
 
 @dataclass(frozen=True)

@@ -122,12 +122,12 @@ from typing import Callable
 
 import numpy as np
 
-from . import optimal_motion as om
-from .arm_dynamics import ArmDynamics
-from .bernstein import PiecewisePolynomial
-from .deformation import BoundaryConditions, deform_trajectory
-from .intervals import EPS, _stack
-from .kinematic_bounds import (
+from volley_planner.database import optimal_motion as om
+from volley_planner.bounds.arm_dynamics import ArmDynamics
+from volley_planner.bounds.bernstein import PiecewisePolynomial
+from volley_planner.deformation.deformation import BoundaryConditions, deform_trajectory
+from volley_planner.bounds.intervals import EPS, _stack
+from volley_planner.bounds.kinematic_bounds import (
     KinematicBounds,
     OriginalBounds,
     TaskBounds,
@@ -135,8 +135,8 @@ from .kinematic_bounds import (
     kinematic_bounds,
     superimposed_grid,
 )
-from .sampled_loop import LoopError, SampledLoop, sampled_loop_error
-from .torque_bounds import (
+from volley_planner.bounds.sampled_loop import LoopError, SampledLoop, sampled_loop_error
+from volley_planner.bounds.torque_bounds import (
     TORQUE_BOUND_METHODS,
     ContactDisturbance,
     Disturbance,
@@ -427,7 +427,7 @@ def _release_error_envelopes() -> None:
     and would hold up to 64 matrices of a few MB to tens of MB each (K up to
     ``max_intervals``); release them after each plan. (Only used with a non-zero
     disturbance.)"""
-    from . import torque_bounds
+    from volley_planner.bounds import torque_bounds
 
     clear = getattr(getattr(torque_bounds, "_envelope_matrices", None), "cache_clear", None)
     if clear is not None:

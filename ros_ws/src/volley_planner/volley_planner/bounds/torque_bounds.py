@@ -71,11 +71,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import intervals as ia
-from .arm_dynamics import ArmDynamics
-from .intervals import EPS, Interval, _gamma, _up
-from .kinematic_bounds import KinematicBounds
-from .sampled_loop import LoopOffsets
+from volley_planner.bounds import intervals as ia
+from volley_planner.bounds.arm_dynamics import ArmDynamics
+from volley_planner.bounds.intervals import EPS, Interval, _gamma, _up
+from volley_planner.bounds.kinematic_bounds import KinematicBounds
+from volley_planner.bounds.sampled_loop import LoopOffsets
 
 PAPER_KP = (1369.0, 1089.0, 841.0)
 PAPER_KV = (74.0, 66.0, 58.0)

@@ -8,7 +8,7 @@ states and time duration" (Fig. 7), selects one per hit request by eq. 41 and de
   ``x, xd, xdd`` (which define x_o as a C^2 spline) and joint ``q, qd, qdd, tau``;
 - the dense motion every 1 ms: task ``x_o, xd_o, xdd_o`` and joint ``q, qd, qdd, tau``;
 - eq. 19: the enclosures ``[x_o], [xd_o], [xdd_o]`` on every interval of the optimal grid
-  (:class:`volley_planner.kinematic_bounds.OriginalBounds`, Bernstein hull of the spline
+  (:class:`volley_planner.bounds.kinematic_bounds.OriginalBounds`, Bernstein hull of the spline
   pieces, sound by construction);
 - the spec that produced it and the solver's statistics.
 
@@ -31,9 +31,9 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from .intervals import Interval
-from .kinematic_bounds import TaskBounds
-from .optimal_motion import (
+from volley_planner.bounds.intervals import Interval
+from volley_planner.bounds.kinematic_bounds import TaskBounds
+from volley_planner.database.optimal_motion import (
     PAPER_HIT,
     PAPER_HIT_VELOCITY,
     PAPER_REST,
@@ -51,7 +51,7 @@ from .optimal_motion import (
     solve_optimal_motion,
 )
 
-FORMAT = "volley_planner.motion_database"
+FORMAT = "volley_planner.database.motion_database"
 VERSION = 1
 INDEX_FILE = "index.json"
 DATA_FILE = "motions.npz"
@@ -249,7 +249,7 @@ def motion_problems(motion: OptimalMotion, params: ArmParameters, tol: float = 1
 # ---------------------------------------------------------------------- the database
 def source_directory() -> Path:
     """``motion_database/`` of the source tree (next to the ``volley_planner`` package)."""
-    return Path(__file__).resolve().parents[1] / "motion_database"
+    return Path(__file__).resolve().parents[2] / "motion_database"
 
 
 #: the databases this package ships: name -> directory (in the sources and in share/)
@@ -451,7 +451,7 @@ def build_motion_database(
         "dt": 1e-3,
         "arm": params.to_dict(),
         "transcription": "task-space C^2 cubic spline on the collocation grid, inverse dynamics at knots and "
-        "3 Gauss-Legendre nodes per interval, IPOPT (volley_planner.optimal_motion)",
+        "3 Gauss-Legendre nodes per interval, IPOPT (volley_planner.database.optimal_motion)",
         "bounds": "eq. 19 per interval of the optimal grid: kinematic_bounds.OriginalBounds.precompute",
     }
     meta.update(metadata or {})

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .arm_dynamics import ArmDynamics
-from .bernstein import PiecewisePolynomial
-from .kinematic_bounds import equitemporal_grid
-from .torque_bounds import PDGains
+from volley_planner.bounds.arm_dynamics import ArmDynamics
+from volley_planner.bounds.bernstein import PiecewisePolynomial
+from volley_planner.bounds.kinematic_bounds import equitemporal_grid
+from volley_planner.bounds.torque_bounds import PDGains
 
 PAPER_REST = np.array([1.3, 0.3, np.pi / 4])
 PAPER_HIT = np.array([1.1, 0.5, 0.64])

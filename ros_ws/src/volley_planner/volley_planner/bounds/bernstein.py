@@ -27,7 +27,7 @@ Soundness under rounding: the control points are computed in floating point; an 
 error bound of the two linear maps (power->Bernstein and, for sub-intervals, the affine
 re-parametrisation) ``gamma_n * (|P| |T| |c_pow|)`` is added, after which all differences,
 subdivisions and scalings are done in outward-rounded interval arithmetic
-(:mod:`volley_planner.intervals`).
+(:mod:`volley_planner.bounds.intervals`).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from math import comb
 
 import numpy as np
 
-from .intervals import Interval, _clip, _down, _gamma, _up
+from volley_planner.bounds.intervals import Interval, _clip, _down, _gamma, _up
 
 
 # ---------------------------------------------------------------------- basis conversion

@@ -102,7 +102,7 @@ from volley_common.feasibility import CertifiedBounds, FeasibilityRecord, StopKi
 from volley_common.hit_request import HitRequest
 from volley_description.kinematics import wrap_angle
 
-from .algorithm1 import (
+from volley_planner.algorithm1.algorithm1 import (
     DT,
     EXECUTE,
     STOP,
@@ -114,8 +114,8 @@ from .algorithm1 import (
     ReturnToRest,
     TaskState,
 )
-from .sampled_loop import point_indices
-from .torque_bounds import TORQUE_BOUND_METHODS
+from volley_planner.bounds.sampled_loop import point_indices
+from volley_planner.bounds.torque_bounds import TORQUE_BOUND_METHODS
 
 IGNORED = "ignored"
 QUEUED = "queued"

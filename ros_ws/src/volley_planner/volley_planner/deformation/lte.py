@@ -58,7 +58,7 @@ import scipy.sparse as sp
 from scipy.linalg import solveh_banded
 from scipy.sparse.linalg import spsolve
 
-from .deformation import BoundaryConditions, MAX_ORDER
+from volley_planner.deformation.deformation import BoundaryConditions, MAX_ORDER
 
 
 def difference_stencil(order: int) -> np.ndarray:

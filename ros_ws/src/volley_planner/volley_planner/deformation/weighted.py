@@ -47,7 +47,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .deformation import (
+from volley_planner.deformation.deformation import (
     MAX_ORDER,
     BoundaryConditions,
     Deformation,

@@ -45,8 +45,8 @@ from functools import cached_property
 
 import numpy as np
 
-from . import intervals as ia
-from .intervals import Interval
+from volley_planner.bounds import intervals as ia
+from volley_planner.bounds.intervals import Interval
 
 
 @dataclass(frozen=True)
@@ -144,7 +144,7 @@ class ArmDynamics:
     def typical_inverse_mass(self) -> tuple[float, np.ndarray]:
         """``(min lambda(M), max_q |M^-1| element-wise)`` over a grid of configurations (M
         depends on q2, q3 only). A starting guess for the error-bound certificate of
-        :mod:`volley_planner.torque_bounds`, not a bound."""
+        :mod:`volley_planner.bounds.torque_bounds`, not a bound."""
         g = np.linspace(-np.pi, np.pi, 49)
         q2, q3 = np.meshgrid(g, g)
         q = np.stack([np.zeros(q2.size), q2.ravel(), q3.ravel()], -1)

@@ -1,0 +1,1 @@
+"""Algorithm 1: deform, certify, refine, over the database candidates."""

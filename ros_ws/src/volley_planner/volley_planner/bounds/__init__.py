@@ -1,0 +1,1 @@
+"""Certified bounds: interval arithmetic, Bernstein kinematic bounds, dynamics, torque bounds (Sec. IV)."""

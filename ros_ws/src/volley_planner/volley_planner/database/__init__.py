@@ -1,0 +1,1 @@
+"""The offline motion database: optimal motions (IPOPT) and their storage."""
