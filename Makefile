@@ -1,7 +1,8 @@
 # Volley cell: set-up, build, test, demo, benchmarks.
 #   make demo   set everything up on first use, then run the cell and print what happened
 #   make test   set everything up on first use, then run every test (.ci/run calls this)
-#   make check  lint (ruff) and the package rules of DESIGN.md §3 (checks/)
+#   make check  lint and format (ruff), types of the pure libraries (mypy) and the
+#               package rules of DESIGN.md §3 (checks/)
 #   make unit   the library tests of every package without the slow ones
 #   make bench  benchmarks under bench/ (figures as ratios, JSON under bench/results/)
 # Set-up is idempotent: the venv is rebuilt only when requirements change, the workspace
@@ -59,7 +60,8 @@ $(STAMPS)/build: $(STAMPS)/venv $(SRC_FILES) | $(STAMPS)/debs
 	@touch $@
 
 check: build
-	$(ENV) && ruff check . && ruff format --check . && python -m pytest -q -p no:cacheprovider checks
+	$(ENV) && ruff check . && ruff format --check . && \
+	  mypy -p volley_description -p volley_common -p volley_control && python -m pytest -q -p no:cacheprovider checks
 
 unit: build
 	$(ENV) && python -m pytest -q -m "not slow" $(WS)/src/*/test

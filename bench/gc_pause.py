@@ -33,7 +33,7 @@ NODES = {
     "ct_pd_controller": ("volley_control.ct_pd_controller_node", "CtPdControllerNode", ["-r", "__ns:=/left"]),
     "air_table_sim": ("volley_sim.air_table_sim_node", "AirTableSimNode", []),
     "hit_strategy": ("volley_planner.hit_strategy_node", "HitStrategyNode", ["-r", "__ns:=/left"]),
-    "referee": ("volley_sim.referee_node", "RefereeNode", []),
+    "referee": ("volley_referee.referee_node", "RefereeNode", []),
 }
 
 

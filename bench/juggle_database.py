@@ -75,13 +75,14 @@ def certify(database: str, requests: list, return_scales=(1.0,)) -> dict:
     from volley_description import load_cell
     from volley_planner.algorithm1.algorithm1 import Algorithm1
     from volley_planner.database.motion_database import MotionDatabase
-    from volley_planner.online.online_planner import OnlineConfig, OnlinePlanner
+    from volley_planner.online.config import OnlineConfig
+    from volley_planner.online.online_planner import OnlinePlanner
 
     from volley_planner.bounds.sampled_loop import SampledLoop
 
     db = MotionDatabase.load(database)
     # as the node certifies (the 1 kHz loop's own error in the bounds, 5 ms points)
-    planner = Algorithm1(db, load_cell(), sampled_loop=SampledLoop(point_period=OnlineConfig().point_period))
+    planner = Algorithm1(db, load_cell(), sampled_loop=SampledLoop(point_period=OnlineConfig().trajectory_point_period))
     stored_x = np.array([m.spec.hit for m in db])
     stored_xd = np.array([m.spec.hit_velocity for m in db])
     l3 = float(planner.params.link_lengths[2])

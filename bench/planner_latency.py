@@ -45,7 +45,9 @@ from volley_planner.algorithm1 import algorithm1 as a1
 from volley_planner.bounds.arm_dynamics import ArmDynamics
 from volley_common.hit_request import HitRequest, to_msg
 from volley_planner.database.motion_database import MotionDatabase
-from volley_planner.online.online_planner import OnlineConfig, OnlinePlanner, interpolation_error
+from volley_planner.online.config import OnlineConfig
+from volley_planner.online.decision import interpolation_error
+from volley_planner.online.online_planner import OnlinePlanner
 from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
 from volley_planner.bounds.sampled_loop import SampledLoop
 
@@ -212,7 +214,7 @@ def interpolation(periods=(0.001, 0.002, 0.005, 0.01, 0.02)) -> list[dict]:
 
     out = []
     for period in periods:
-        op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=0.2, point_period=period))
+        op = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=0.2, trajectory_point_period=period))
         d = op.handle(HitRequest("left", 10.0, 10.7, np.asarray(PAPER_HIT), np.asarray(PAPER_HIT_VELOCITY)), 10.0)
         if d.verdict != "execute":
             raise RuntimeError(f"the reference request did not execute: {d.message}")

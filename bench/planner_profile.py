@@ -31,9 +31,9 @@ import planner_latency as pl  # noqa: E402  (the same requests)
 PHASES = [
     ("certify (bounds + refinement)", "algorithm1.py", "_certify"),
     ("  kinematic bounds (eqs. 19, 24-26)", "kinematic_bounds.py", "kinematic_bounds"),
-    ("  torque bounds", "algorithm1.py", "_torque_bounds"),
+    ("  torque bounds", "certify.py", "candidate_torque_bounds"),
     ("1 ms samples + necessary check", "algorithm1.py", "_samples"),
-    ("deformation (Sec. III)", "algorithm1.py", "_deform"),
+    ("deformation (Sec. III)", "motions.py", "deform"),
 ]
 
 

@@ -31,11 +31,11 @@ from volley_description import load_cell  # noqa: E402
 from volley_description.arm_model import build_arm_model  # noqa: E402
 from volley_planner.algorithm1 import algorithm1 as a1
 from volley_planner.database.motion_database import MotionDatabase  # noqa: E402
-from volley_planner.online.online_planner import OnlineConfig  # noqa: E402
+from volley_planner.online.config import OnlineConfig
 from volley_planner.bounds.sampled_loop import SampledLoop, point_indices  # noqa: E402
 from volley_planner.bounds.torque_bounds import PDGains  # noqa: E402
 
-PERIOD = OnlineConfig().point_period
+PERIOD = OnlineConfig().trajectory_point_period
 
 
 def track(cell, arm, res, t_hit, gains=PDGains()):

@@ -33,7 +33,9 @@ from volley_perception.mocap import MocapConfig, MocapEmulator, MocapFrame
 from volley_perception.puck_estimator import PuckEstimator
 from volley_perception.flight_predictor import FlightPredictor, PuckState
 from volley_planner.database.motion_database import MotionDatabase
-from volley_planner.strategy.strategy import FilterConfig, HitStrategy, RequestFilter, StrategyConfig
+from volley_planner.strategy.config import FilterConfig, StrategyConfig
+from volley_planner.strategy.hit_search import HitStrategy
+from volley_planner.strategy.request_filter import RequestFilter
 from volley_sim.sim_core import AirTableSim
 from volley_sim.throws import Thrower
 

@@ -28,7 +28,7 @@ from volley_description import load_cell
 from volley_description.cell import default_cell_path
 from volley_common import hit_request
 from volley_perception.flight_predictor import FlightPredictor
-from volley_planner.strategy.strategy import HitStrategy
+from volley_planner.strategy.hit_search import HitStrategy
 
 pytestmark = pytest.mark.timeout(420)
 THROWS = 20

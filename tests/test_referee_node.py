@@ -80,7 +80,7 @@ def test_referee_counts_throws_checks_torques_publishes_score_and_writes_summary
     )
     summary = tmp_path / "referee.json"
     referee = cells.cell_node(
-        "volley_sim", "referee", "referee", params_file="referee.yaml", parameters={"summary_file": str(summary)}
+        "volley_referee", "referee", "referee", params_file="referee.yaml", parameters={"summary_file": str(summary)}
     )
     thrower = cells.cell_node(
         "volley_sim",

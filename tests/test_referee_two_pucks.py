@@ -28,7 +28,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from volley_bringup import cells
 from volley_description import joint_names, load_cell
 
-_SIM_TESTS = str(Path(__file__).resolve().parents[1] / "ros_ws" / "src" / "volley_sim" / "test")
+_SIM_TESTS = str(Path(__file__).resolve().parents[1] / "ros_ws" / "src" / "volley_referee" / "test")
 if _SIM_TESTS not in sys.path:
     sys.path.insert(0, _SIM_TESTS)
 import juggle_script as J  # noqa: E402
@@ -106,14 +106,14 @@ def test_referee_with_two_pucks_counts_the_juggle_per_puck_and_one_torque_check(
     summary = tmp_path / "referee.json"
     # the torque window below is laid out for a 50 ms guard after the contact
     referee = cells.cell_node(
-        "volley_sim",
+        "volley_referee",
         "referee",
         "referee",
         params_file="referee.yaml",
         parameters={"summary_file": str(summary), "pucks": PUCKS, "contact_guard_after": 0.05},
     )
     bad = cells.cell_node(
-        "volley_sim", "referee", "referee_bad", params_file="referee.yaml", parameters={"pucks": ["puck", "puck"]}
+        "volley_referee", "referee", "referee_bad", params_file="referee.yaml", parameters={"pucks": ["puck", "puck"]}
     )
     ros_graph.start([referee, bad])
 
@@ -254,7 +254,7 @@ def test_referee_follows_both_pucks_of_the_real_two_puck_sim(ros_graph, tmp_path
     puck, nothing rejected) and counts each puck's throw in its own game."""
     summary = tmp_path / "referee.json"
     referee = cells.cell_node(
-        "volley_sim",
+        "volley_referee",
         "referee",
         "referee",
         params_file="referee.yaml",

@@ -5,7 +5,7 @@ all real processes in lockstep, through the same cells.cell_nodes() as `volley l
 From the referee's JSON summary: every throw is counted; the robot returns the throws it
 can reach over the net into the opponent's field; every executed motion stays inside its
 certified torque bounds away from the paddle contacts and the plan's own end points (those
-are counted apart by the referee, see volley_sim.referee) up to the unmodelled 1 ms
+are counted apart by the referee, see volley_referee.torque_audit) up to the unmodelled 1 ms
 zero-order hold and the interpolation between the 5 ms trajectory points; hits land where
 requested. The issue's goal is >= 95 % of the reachable
 throws returned; the test asserts 75 % (measured: 8 of 8 in the last runs, 15-16 of 17 over

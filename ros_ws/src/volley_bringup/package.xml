@@ -11,6 +11,7 @@
   <exec_depend>volley_description</exec_depend>
   <exec_depend>volley_common</exec_depend>
   <exec_depend>volley_sim</exec_depend>
+  <exec_depend>volley_referee</exec_depend>
   <!-- bag_recorder / bag_player (issue #6) -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

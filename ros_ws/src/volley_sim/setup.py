@@ -23,7 +23,6 @@ setup(
         "console_scripts": [
             "air_table_sim = volley_sim.air_table_sim_node:main",
             "puck_thrower = volley_sim.puck_thrower_node:main",
-            "referee = volley_sim.referee_node:main",
         ],
     },
 )

@@ -1,7 +1,7 @@
-# Parameters of volley_sim/referee (issue #6): hits, returns, faults, rally lengths, hit
+# Parameters of volley_referee/referee (issue #6): hits, returns, faults, rally lengths, hit
 # accuracy against the hit requests, the torque check against the certified bounds and,
 # with several pucks, the juggling count.
-# The rules are documented in volley_sim/referee.py. Defaults here equal the node's declared
+# The rules are documented in volley_referee/referee.py and its modules. Defaults here equal the node's declared
 # defaults.
 /**/referee:
   ros__parameters:

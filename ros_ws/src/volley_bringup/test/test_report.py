@@ -11,7 +11,7 @@ The bag is made here from the real pieces, no mocks and no hand-written CDR:
   exactly as ct_pd_controller_node does (effort stamped with the joint state's stamp, reference
   and tracking error e = q - q_d every step);
 - the hit strategy's prediction: ``volley_perception.flight_predictor.FlightPredictor``;
-- the referee: ``volley_sim.referee.Referee`` fed the same samples; its score goes out as
+- the referee: ``volley_referee.referee.Referee`` fed the same samples; its score goes out as
   referee_node's ``/referee/score`` DiagnosticArray (counters + last_event);
 
 each message a real rclpy message serialized with ``rclpy.serialization.serialize_message``
@@ -99,7 +99,7 @@ def write_run_bag(path: Path) -> dict:
     from volley_planner.database.motion_database import MotionDatabase
     from volley_planner.online.online_planner import OnlineConfig, OnlinePlanner
     from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
-    from volley_sim.referee import Referee, parse_feasibility
+    from volley_referee.referee import Referee, parse_feasibility
     from volley_sim.sim_core import AirTableSim, PuckState
 
     store = get_typestore(Stores.ROS2_JAZZY)

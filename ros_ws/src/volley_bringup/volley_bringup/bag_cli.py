@@ -20,8 +20,10 @@ from pathlib import Path
 
 from . import bags, cells
 from .orchestration import NodeSpec, node_command, node_environment
+from .subcommand import add_domain_argument
 
 PACKAGE = "volley_bringup"
+DOMAIN_HELP = "ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID); also sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
 
 
 def register(subparsers) -> None:
@@ -34,7 +36,6 @@ def register(subparsers) -> None:
     )
     sub = bag.add_subparsers(dest="bag_command", metavar="SUBCOMMAND")
     bag.set_defaults(func=lambda args: (bag.print_help(), 2)[1])
-
     rec = sub.add_parser(
         "record",
         help="record topics to a bag until Ctrl-C (runs the bag_recorder node)",
@@ -42,14 +43,31 @@ def register(subparsers) -> None:
         "for new ones, or to the TOPICs given, and write them to a new bag. Ctrl-C or SIGTERM "
         "finalises it.",
     )
+    _add_record_arguments(rec)
+    add_domain_argument(rec, DOMAIN_HELP)
+    rec.set_defaults(func=cmd_record)
+    play = sub.add_parser(
+        "play",
+        help="replay a bag with its recorded timing (runs the bag_player node)",
+        description="Publish the recorded serialized messages with the recorded timing and QoS.",
+    )
+    _add_play_arguments(play)
+    add_domain_argument(play, DOMAIN_HELP)
+    play.set_defaults(func=cmd_play)
+    info = sub.add_parser(
+        "info",
+        help="summarise a bag: duration, start/end, topics, counts, QoS, compression",
+        description="Print what `ros2 bag info` prints.",
+    )
+    info.add_argument("bag", metavar="BAG", help="bag directory")
+    info.set_defaults(func=cmd_info)
+
+
+def _add_record_arguments(rec: argparse.ArgumentParser) -> None:
     rec.add_argument("topics", nargs="*", metavar="TOPIC", help="topics to record (default: all)")
     rec.add_argument("-a", "--all", action="store_true", help="record every topic (the default without TOPICs)")
     rec.add_argument(
-        "-o",
-        "--output",
-        default=None,
-        metavar="DIR",
-        help="bag directory to create (default: rosbag2_YYYY_MM_DD-HH_MM_SS)",
+        "-o", "--output", metavar="DIR", help="bag directory to create (default: rosbag2_YYYY_MM_DD-HH_MM_SS)"
     )
     rec.add_argument(
         "-x",
@@ -73,14 +91,9 @@ def register(subparsers) -> None:
         metavar="N",
         help="subscription queue depth (default from config/bag_recorder.yaml)",
     )
-    _add_domain_argument(rec)
-    rec.set_defaults(func=cmd_record)
 
-    play = sub.add_parser(
-        "play",
-        help="replay a bag with its recorded timing (runs the bag_player node)",
-        description="Publish the recorded serialized messages with the recorded timing and QoS.",
-    )
+
+def _add_play_arguments(play: argparse.ArgumentParser) -> None:
     play.add_argument("bag", metavar="BAG", help="bag directory")
     play.add_argument("-r", "--rate", type=float, default=1.0, help="speed factor (default 1)")
     play.add_argument("-l", "--loop", action="store_true", help="start over at the end, until Ctrl-C")
@@ -102,26 +115,6 @@ def register(subparsers) -> None:
         default=0.0,
         metavar="S",
         help="wait up to S seconds until every played topic has a subscriber",
-    )
-    _add_domain_argument(play)
-    play.set_defaults(func=cmd_play)
-
-    info = sub.add_parser(
-        "info",
-        help="summarise a bag: duration, start/end, topics, counts, QoS, compression",
-        description="Print what `ros2 bag info` prints.",
-    )
-    info.add_argument("bag", metavar="BAG", help="bag directory")
-    info.set_defaults(func=cmd_info)
-
-
-def _add_domain_argument(parser) -> None:
-    parser.add_argument(
-        "--domain-id",
-        type=int,
-        default=None,
-        metavar="N",
-        help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID); also sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST",
     )
 
 

@@ -19,18 +19,33 @@ from __future__ import annotations
 import time
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from volley_common.node_runtime import float_range
+from volley_common.params import Param, ParameterSpec
 
 from . import bags
 from .bag_recorder_node import message_class
 
 CLOCK_TOPIC = "/clock"
+SPEC = ParameterSpec(
+    Param("bag", "", "rosbag2 bag directory to play"),
+    Param("rate", 1.0, "playback speed factor (2: twice as fast)", range=(1e-3, 1000.0)),
+    Param("loop", False, "start over when the bag ends"),
+    Param("topics", [""], "topics to play; empty (['']): every recorded topic"),
+    Param("start_offset", 0.0, "seconds into the bag to start from", range=(0.0, 1e9)),
+    Param("clock", False, "publish /clock: the recorded one, or the bag time at clock_rate"),
+    Param("clock_rate", 100.0, "Hz of the synthesised /clock when the bag has none", range=(0.1, 10000.0)),
+    Param("delay", 0.0, "wall seconds to wait before playing (discovery)", range=(0.0, 3600.0)),
+    Param(
+        "wait_for_subscribers",
+        0.0,
+        "wait up to this many wall seconds until every played topic has a subscriber",
+        range=(0.0, 3600.0),
+    ),
+)
 
 
 def rclpy_qos(spec: bags.QosSpec) -> QoSProfile:
@@ -45,7 +60,7 @@ def rclpy_qos(spec: bags.QosSpec) -> QoSProfile:
 class BagPlayerNode(Node):
     def __init__(self):
         super().__init__("bag_player")
-        p = self._declare_parameters()
+        p = SPEC.declare(self)
         if not p["bag"]:
             raise ValueError("bag: no bag given (parameter 'bag', a rosbag2 directory)")
         self.summary_info = bags.bag_info(p["bag"])  # BagError (a ValueError): FATAL, exit 2
@@ -96,32 +111,6 @@ class BagPlayerNode(Node):
                 else ""
             )
         )
-
-    def _declare_parameters(self) -> dict:
-        def fr(lo, hi):
-            return dict(floating_point_range=float_range(lo, hi))
-
-        specs = {
-            "bag": ("", "rosbag2 bag directory to play", {}),
-            "rate": (1.0, "playback speed factor (2: twice as fast)", fr(1e-3, 1000.0)),
-            "loop": (False, "start over when the bag ends", {}),
-            "topics": ([""], "topics to play; empty (['']): every recorded topic", {}),
-            "start_offset": (0.0, "seconds into the bag to start from", fr(0.0, 1e9)),
-            "clock": (False, "publish /clock: the recorded one, or the bag time at clock_rate", {}),
-            "clock_rate": (100.0, "Hz of the synthesised /clock when the bag has none", fr(0.1, 10000.0)),
-            "delay": (0.0, "wall seconds to wait before playing (discovery)", fr(0.0, 3600.0)),
-            "wait_for_subscribers": (
-                0.0,
-                "wait up to this many wall seconds until every played topic has a subscriber",
-                fr(0.0, 3600.0),
-            ),
-        }
-        return {
-            name: self.declare_parameter(
-                name, default, ParameterDescriptor(description=desc, read_only=True, **extra)
-            ).value
-            for name, (default, desc, extra) in specs.items()
-        }
 
     # --- the loop ------------------------------------------------------------------------
     def _ok(self) -> bool:

@@ -31,7 +31,6 @@ import time
 from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import IntegerRange
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -39,11 +38,11 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from volley_common.node_runtime import (
     ThrottledWarnings,
     cdr_stamp_ns,
-    declare_read_only,
-    float_range,
     quiet_at_shutdown,
     run_node,
 )
+
+from volley_common.params import Param, ParameterSpec
 
 from . import bags
 
@@ -54,6 +53,22 @@ SIM_TIME_TOPICS = ("/sim/*/ground_truth", "/*/joint_states", "/*/effort_command"
 MAX_STAMP_LEAD_NS = 1_000_000_000
 #: rosbag2 leaves these out unless asked (--include-hidden-topics); so do we.
 HIDDEN_PREFIX = "_"
+SPEC = ParameterSpec(
+    Param("output", "", "bag directory to create (must not exist); empty: rosbag2_YYYY_MM_DD-HH_MM_SS"),
+    Param("topics", [""], "topics to record; empty (['']): every topic of the graph"),
+    Param("exclude", [""], "fnmatch patterns of topics not to record, e.g. '/rosout'"),
+    Param("include_hidden_topics", False, "also record hidden topics (a name part starting with '_')"),
+    Param("compression", "zstd", "zstd (MCAP chunk compression) or none", choices=("zstd", "none")),
+    Param(
+        "queue_depth",
+        10000,
+        "keep-last depth of every subscription (messages buffered while this process is busy)",
+        range=(1, 10**6),
+    ),
+    Param("discovery_period", 0.05, "wall seconds between polls of the graph for new topics", range=(0.01, 60.0)),
+    Param("diagnostics_period", 1.0, "seconds (node clock) between /diagnostics reports", range=(0.01, 60.0)),
+    Param("warn_throttle", 5.0, "wall seconds between repeated warnings about the same topic", range=(0.0, 600.0)),
+)
 
 
 def qos_spec(profile) -> bags.QosSpec:
@@ -84,7 +99,7 @@ def is_hidden(topic: str) -> bool:
 class BagRecorderNode(Node):
     def __init__(self):
         super().__init__("bag_recorder")
-        p = self._declare_parameters()
+        p = SPEC.declare(self)
         self.topics = [t if t.startswith("/") else "/" + t for t in p["topics"] if t]
         self.exclude = [x for x in p["exclude"] if x]
         self.include_hidden = p["include_hidden_topics"]
@@ -125,31 +140,6 @@ class BagRecorderNode(Node):
             f"{'sim time' if self.get_parameter('use_sim_time').value else 'system time'} at receipt, "
             f"queue depth {self.queue_depth}"
         )
-
-    def _declare_parameters(self) -> dict:
-        def fr(lo, hi):
-            return dict(floating_point_range=float_range(lo, hi))
-
-        specs = {
-            "output": ("", "bag directory to create (must not exist); empty: rosbag2_YYYY_MM_DD-HH_MM_SS", {}),
-            "topics": ([""], "topics to record; empty (['']): every topic of the graph", {}),
-            "exclude": ([""], "fnmatch patterns of topics not to record, e.g. '/rosout'", {}),
-            "include_hidden_topics": (False, "also record hidden topics (a name part starting with '_')", {}),
-            "compression": (
-                "zstd",
-                "zstd (MCAP chunk compression) or none",
-                dict(additional_constraints="one of: zstd, none"),
-            ),
-            "queue_depth": (
-                10000,
-                "keep-last depth of every subscription (messages buffered while this process is busy)",
-                dict(integer_range=[IntegerRange(from_value=1, to_value=10**6, step=1)]),
-            ),
-            "discovery_period": (0.05, "wall seconds between polls of the graph for new topics", fr(0.01, 60.0)),
-            "diagnostics_period": (1.0, "seconds (node clock) between /diagnostics reports", fr(0.01, 60.0)),
-            "warn_throttle": (5.0, "wall seconds between repeated warnings about the same topic", fr(0.0, 600.0)),
-        }
-        return declare_read_only(self, specs)
 
     # --- discovery -----------------------------------------------------------------------
     def _wanted(self, topic: str) -> bool:

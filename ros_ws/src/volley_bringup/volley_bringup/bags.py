@@ -18,6 +18,9 @@ not used, as for any MCAP bag with chunk compression).
     print(format_info(bag_info("run1")))
     for topic, t_ns, raw in read_messages("run1", topics=["/clock"]):
         ...
+    with BagReader("run1") as bag:              # decoded: m.msg, or m.error
+        for m in bag.messages(["/left/joint_states"]):
+            ...
 
 Message definitions (stored in the MCAP schema records, as rosbag2 does) come from the
 rosbags Jazzy typestore; a type it does not know is loaded from the installed ``.msg`` file
@@ -33,7 +36,7 @@ import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator, Mapping, Sequence
+from typing import Iterable, Iterator, Mapping, NamedTuple, Sequence
 
 #: rosbag2 bag format version the writer produces (Jazzy writes 9).
 BAG_VERSION = 9
@@ -469,23 +472,77 @@ def check_topics(summary: BagSummary, topics: Iterable[str]) -> list[str]:
     return topics
 
 
+class BagMessage(NamedTuple):
+    """One message of :meth:`BagReader.messages`: ``msg`` is the decoded message, None when
+    not decoding or when its CDR cannot be decoded (``error`` then says why)."""
+
+    topic: str
+    msgtype: str
+    log_ns: int  # receive time; the cell's readers use the header stamps instead
+    raw: bytes
+    msg: object = None
+    error: Exception | None = None
+
+
+class BagReader:
+    """A bag open for reading, the one reader of report, render and replay (``with`` closes
+    it): ``topics`` (topic -> (type, message count)) and :meth:`messages`, decoded with one
+    Jazzy typestore for the whole bag (:class:`CdrDecoder`)."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = check_bag(path)
+        self._reader = _open_reader(self.path)
+        self.topics: dict[str, tuple[str, int]] = {}
+        for c in self._reader.connections:
+            msgtype, count = self.topics.get(c.topic, (c.msgtype, 0))
+            self.topics[c.topic] = (msgtype, count + int(c.msgcount))
+        self._decode: CdrDecoder | None = None
+
+    def count(self, topics: Iterable[str]) -> int:
+        """Messages on ``topics`` in the bag."""
+        return sum(self.topics[t][1] for t in set(topics) if t in self.topics)
+
+    def messages(
+        self, topics: Iterable[str] | None = None, *, start_ns=None, stop_ns=None, decode: bool = True
+    ) -> Iterator[BagMessage]:
+        """The messages of ``topics`` (default every one) in log-time order, logged in
+        [``start_ns``, ``stop_ns``); decoded unless ``decode`` is False (replay publishes the
+        serialized bytes as they are). A message that cannot be decoded comes with its error."""
+        wanted = None if topics is None else set(topics)
+        conns = [c for c in self._reader.connections if wanted is None or c.topic in wanted]
+        if not conns:
+            return  # rosbags reads every connection when given none
+        if decode and self._decode is None:
+            self._decode = CdrDecoder()
+        for conn, t, raw in self._reader.messages(connections=conns, start=start_ns, stop=stop_ns):
+            msg = err = None
+            if decode:
+                try:
+                    msg = self._decode(raw, conn.msgtype)
+                except Exception as e:  # noqa: BLE001 - a corrupt message: the caller counts it
+                    err = e
+            yield BagMessage(conn.topic, conn.msgtype, int(t), raw, msg, err)
+
+    def close(self) -> None:
+        self._reader.close()
+
+    def __enter__(self) -> "BagReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def read_messages(
     path: str | os.PathLike,
     topics: Iterable[str] | None = None,
     start_ns: int | None = None,
     stop_ns: int | None = None,
 ) -> Iterator[tuple[str, int, bytes]]:
-    """(topic, log time ns, serialized bytes) in log-time order, via rosbags' Reader."""
-    reader = _open_reader(path)
-    try:
-        wanted = None if topics is None else set(topics)
-        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        if wanted is not None and not conns:
-            return
-        for conn, t, raw in reader.messages(connections=conns, start=start_ns, stop=stop_ns):
-            yield conn.topic, int(t), bytes(raw)
-    finally:
-        reader.close()
+    """(topic, log time ns, serialized bytes) in log-time order (:class:`BagReader`)."""
+    with BagReader(path) as bag:
+        for m in bag.messages(topics, start_ns=start_ns, stop_ns=stop_ns, decode=False):
+            yield m.topic, m.log_ns, bytes(m.raw)
 
 
 def read_mcap_messages(path: str | os.PathLike) -> Iterator[tuple[str, str, int, bytes]]:

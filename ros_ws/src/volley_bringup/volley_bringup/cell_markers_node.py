@@ -35,7 +35,6 @@ from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import IntegerRange
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -48,12 +47,12 @@ from volley_description import ROBOTS, load_cell, validate_pucks
 from volley_description.mjcf import puck_rgba
 from volley_common.node_runtime import (
     ThrottledWarnings,
-    declare_read_only,
-    float_range,
     quiet_at_shutdown,
     run_node,
     stamp_ns,
 )
+
+from volley_common.params import Param, ParameterSpec
 
 from .cell_geometry import (
     FRAME,
@@ -70,6 +69,34 @@ from .cell_geometry import (
 STATIC_NAMESPACES = ("table", "boards", "net", "mounts")
 DYNAMIC_NAMESPACES = ("arms", "joints", "paddles", "puck", "predicted_path", "planned_path")
 ROBOT_ID = {r: i for i, r in enumerate(ROBOTS)}
+SPEC = ParameterSpec(
+    Param("rate", 30.0, "dynamic markers per second of sim time (on the ground-truth stamps)", range=(1.0, 1000.0)),
+    Param("static_period", 1.0, "wall seconds between re-publications of the static markers", range=(0.05, 3600.0)),
+    Param("robots", list(ROBOTS), "arms to draw (joint states, predictions, plans)"),
+    Param(
+        "pucks",
+        ["puck"],
+        "pucks to draw (/sim/<name>/ground_truth); the first one's stamps drive the rate",
+        constraints="non-empty, unique, each matching [a-z][a-z0-9_]*",
+    ),
+    Param("max_path_points", 200, "predicted/planned paths are thinned to at most this many points", range=(2, 100000)),
+    Param(
+        "plan_linger",
+        0.5,
+        "keep drawing a planned path this long (s sim time) after its last point",
+        range=(0.0, 600.0),
+    ),
+    Param(
+        "prediction_horizon",
+        2.0,
+        "draw a predicted path whose poses carry no times this long (s sim time)",
+        range=(0.01, 600.0),
+    ),
+    Param("line_width", 0.01, "width of the path line strips, m", range=(0.001, 0.2)),
+    Param("warn_throttle", 1.0, "wall seconds between repeated warnings about the same field", range=(0.0, 60.0)),
+    Param("diagnostics_period", 1.0, "sim seconds between /diagnostics reports", range=(0.001, 60.0)),
+    Param("cell_file", "", "cell.yaml; empty: volley_description's default"),
+)
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -83,7 +110,7 @@ def _rgba(c) -> ColorRGBA:
 class CellMarkersNode(Node):
     def __init__(self, **node_options):
         super().__init__("cell_markers", **node_options)  # node_options: cli_args etc. (container, volley docs)
-        p = self._declare_parameters()
+        p = SPEC.declare(self)
         for r in p["robots"]:
             if r not in ROBOTS:
                 raise ValueError(f"robots: unknown robot {r!r}; expected some of {ROBOTS}")
@@ -137,41 +164,6 @@ class CellMarkersNode(Node):
             f"cell markers on /cell/markers (frame '{FRAME}'): dynamic at {p['rate']:g} Hz of sim time, "
             f"static every {p['static_period']:g} s, robots {list(self.robots)}"
         )
-
-    def _declare_parameters(self) -> dict:
-        def fr(lo, hi):
-            return dict(floating_point_range=float_range(lo, hi))
-
-        specs = {
-            "rate": (30.0, "dynamic markers per second of sim time (on the ground-truth stamps)", fr(1.0, 1000.0)),
-            "static_period": (1.0, "wall seconds between re-publications of the static markers", fr(0.05, 3600.0)),
-            "robots": (list(ROBOTS), "arms to draw (joint states, predictions, plans)", {}),
-            "pucks": (
-                ["puck"],
-                "pucks to draw (/sim/<name>/ground_truth); the first one's stamps drive the rate",
-                {"additional_constraints": "non-empty, unique, each matching [a-z][a-z0-9_]*"},
-            ),
-            "max_path_points": (
-                200,
-                "predicted/planned paths are thinned to at most this many points",
-                dict(integer_range=[IntegerRange(from_value=2, to_value=100000, step=1)]),
-            ),
-            "plan_linger": (
-                0.5,
-                "keep drawing a planned path this long (s sim time) after its last point",
-                fr(0.0, 600.0),
-            ),
-            "prediction_horizon": (
-                2.0,
-                "draw a predicted path whose poses carry no times this long (s sim time)",
-                fr(0.01, 600.0),
-            ),
-            "line_width": (0.01, "width of the path line strips, m", fr(0.001, 0.2)),
-            "warn_throttle": (1.0, "wall seconds between repeated warnings about the same field", fr(0.0, 60.0)),
-            "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
-            "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
-        }
-        return declare_read_only(self, specs)
 
     # --- warnings ----------------------------------------------------------------------------
     def _reject(self, topic: str, err: GeometryInputError) -> None:

@@ -140,122 +140,116 @@ def cell_nodes(
         raise ValueError(f"unknown scenario {scenario!r}; known: {', '.join(SCENARIOS)}")
     if sync not in SYNC_MODES:
         raise ValueError(f"unknown sync mode {sync!r}; expected one of {', '.join(SYNC_MODES)}")
-
     pucks = PUCKS[scenario]
     nodes = [sim_node(sync)] + controller_nodes()
     if pucks != ("puck",):
         nodes[0].parameters["pucks"] = list(pucks)
-    players = PLAYERS[scenario]
-    if players:
-        for puck in pucks:
-            nodes.append(
-                cell_node(
-                    "volley_perception",
-                    "mocap_tracker",
-                    "mocap_tracker",
-                    _puck_ns("", puck),
-                    "mocap_tracker.yaml",
-                    _puck_param(puck),
-                )
-            )
-        mode = "human" if scenario == "human" else "cooperative"
-        for robot in players:
-            for puck in pucks:
-                params = {"mode": mode, **_puck_param(puck)}
-                if scenario == "juggle":
-                    params.update(
-                        {**JUGGLE_ORBITS[robot], **JUGGLE_DATABASE},
-                        hit_spacing=JUGGLE_HIT_SPACING,
-                        max_wrist_distance=JUGGLE_MAX_WRIST_DISTANCE,
-                        opponent_spacing=JUGGLE_OPPONENT_SPACING,
-                        motion_database="juggle",
-                        freeze_lead=JUGGLE_FREEZE_LEAD,
-                        avoid_pucks=[o for o in pucks if o != puck],
-                    )
-                node = cell_node(
-                    "volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck), "hit_strategy.yaml", params
-                )
-                if puck != "puck":
-                    # /<robot>/<puck>/hit_strategy: its prediction and its requests stay in its
-                    # namespace (the robot's one planner listens to /<robot>/<puck>/hit_request,
-                    # so it knows the puck), the planner's verdicts come from the robot's
-                    node.parameters["robot"] = robot
-                    node.ros_args += ["-r", f"feasibility:=/{robot}/feasibility"]
-                nodes.append(node)
-            # Lockstep runs the whole cell at ~0.4x real time on two cores: Algorithm 1 may then
-            # spend compute_budget / 0.5 of wall time (the 'late' check still uses the sim's clock).
-            planner = {"max_real_time_factor": 0.5 if sync == "lockstep" else 1.0}
-            if scenario == "juggle":
-                # motions made for the orbits' hit states; on two cores the juggling cell (15
-                # processes) runs lockstep at ~0.2x real time; the orbits' hits are planned 0.5-1.3 s
-                # ahead, so Algorithm 1 may take 80 ms of sim time (their motions are near the
-                # torque limit: the certificate refines many intervals); a request topic per puck
-                planner.update(
-                    motion_database="juggle",
-                    max_real_time_factor=0.25 if sync == "lockstep" else 1.0,
-                    compute_budget=0.08,
-                    pucks=list(PUCKS[scenario]),
-                    return_duration_scales=JUGGLE_RETURN_SCALES,
-                )
-            nodes.append(
-                cell_node(
-                    "volley_planner",
-                    "deformation_planner",
-                    "deformation_planner",
-                    robot,
-                    "deformation_planner.yaml",
-                    planner,
-                )
-            )
-        # human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight
-        # to land beyond the net); rally: one throw per rally, at alternating robots.
-        # The first throw at 2 s of sim time: DDS discovery between planner and controller
-        # takes a moment (a plan nobody hears is not executed: "no_controller").
-        # juggle: each puck is thrown in once, and again whenever it was lost.
-        for i, puck in enumerate(pucks):
-            if scenario == "human":
-                thrower = {"target": "left", "mode": "schedule", "period": 2.2, "first_throw_at": 2.0}
-            elif scenario == "juggle":
-                # a lost puck (one that touched the bottom board: the referee's landing, which
-                # ends its rally) is thrown in again 0.3 s later
-                target, first = JUGGLE_FIRST_THROWS[puck]
-                thrower = {
-                    "target": target,
-                    "mode": "per_rally",
-                    "rally_timeout": 120.0,
-                    "rest_speed": 0.3,
-                    "lost_below_y": 0.04,
-                    "avoid_pucks": [o for o in pucks if o != puck],
-                    "turn_band": JUGGLE_TURN_BAND,
-                    "turn_band_start": JUGGLE_TURN_BAND_START,
-                    "first_throw_at": first,
-                    "seed": i,
-                    **JUGGLE_THROW_TARGETS.get(puck, {}),
-                    **_puck_param(puck),
-                }
-            else:  # rally: the next throw 0.3 s after the puck touched the bottom board (rally over)
-                thrower = {
-                    "target": "alternate",
-                    "mode": "per_rally",
-                    "rally_timeout": 120.0,
-                    "first_throw_at": 2.0,
-                    "lost_below_y": 0.04,
-                }
-            nodes.append(
-                cell_node(
-                    "volley_sim", "puck_thrower", "puck_thrower", _puck_ns("", puck), "puck_thrower.yaml", thrower
-                )
-            )
-        nodes.append(
+    if PLAYERS[scenario]:
+        nodes += [
             cell_node(
-                "volley_sim",
-                "referee",
-                "referee",
-                params_file="referee.yaml",
-                parameters={} if pucks == ("puck",) else {"pucks": list(pucks)},
+                "volley_perception",
+                "mocap_tracker",
+                "mocap_tracker",
+                _puck_ns("", puck),
+                "mocap_tracker.yaml",
+                _puck_param(puck),
             )
-        )
+            for puck in pucks
+        ]
+        for robot in PLAYERS[scenario]:
+            nodes += [strategy_node(scenario, robot, puck) for puck in pucks]
+            nodes.append(planner_node(scenario, sync, robot))
+        nodes += [thrower_node(scenario, i, puck) for i, puck in enumerate(pucks)]
+        referee = {} if pucks == ("puck",) else {"pucks": list(pucks)}
+        nodes.append(cell_node("volley_referee", "referee", "referee", params_file="referee.yaml", parameters=referee))
     return _apply_overrides(nodes, overrides or {})
+
+
+def strategy_node(scenario: str, robot: str, puck: str) -> NodeSpec:
+    """The hit_strategy of ``robot`` for ``puck``: the scenario's mode (and the juggling presets)."""
+    pucks = PUCKS[scenario]
+    params = {"mode": "human" if scenario == "human" else "cooperative", **_puck_param(puck)}
+    if scenario == "juggle":
+        params.update(
+            {**JUGGLE_ORBITS[robot], **JUGGLE_DATABASE},
+            hit_spacing=JUGGLE_HIT_SPACING,
+            max_wrist_distance=JUGGLE_MAX_WRIST_DISTANCE,
+            opponent_spacing=JUGGLE_OPPONENT_SPACING,
+            motion_database="juggle",
+            freeze_lead=JUGGLE_FREEZE_LEAD,
+            avoid_pucks=[o for o in pucks if o != puck],
+        )
+    node = cell_node(
+        "volley_planner", "hit_strategy", "hit_strategy", _puck_ns(robot, puck), "hit_strategy.yaml", params
+    )
+    if puck != "puck":
+        # /<robot>/<puck>/hit_strategy: its prediction and its requests stay in its namespace
+        # (the robot's one planner listens to /<robot>/<puck>/hit_request, so it knows the
+        # puck), the planner's verdicts come from the robot's
+        node.parameters["robot"] = robot
+        node.ros_args += ["-r", f"feasibility:=/{robot}/feasibility"]
+    return node
+
+
+def planner_node(scenario: str, sync: str, robot: str) -> NodeSpec:
+    """The deformation_planner of ``robot``: its wall budget for the sync mode, the juggling presets."""
+    # Lockstep runs the whole cell at ~0.4x real time on two cores: Algorithm 1 may then
+    # spend compute_budget / 0.5 of wall time (the 'late' check still uses the sim's clock).
+    planner: dict = {"max_real_time_factor": 0.5 if sync == "lockstep" else 1.0}
+    if scenario == "juggle":
+        # motions made for the orbits' hit states; on two cores the juggling cell (15
+        # processes) runs lockstep at ~0.2x real time; the orbits' hits are planned 0.5-1.3 s
+        # ahead, so Algorithm 1 may take 80 ms of sim time (their motions are near the
+        # torque limit: the certificate refines many intervals); a request topic per puck
+        planner.update(
+            motion_database="juggle",
+            max_real_time_factor=0.25 if sync == "lockstep" else 1.0,
+            compute_budget=0.08,
+            pucks=list(PUCKS[scenario]),
+            return_duration_scales=JUGGLE_RETURN_SCALES,
+        )
+    return cell_node(
+        "volley_planner", "deformation_planner", "deformation_planner", robot, "deformation_planner.yaml", planner
+    )
+
+
+def thrower_node(scenario: str, i: int, puck: str) -> NodeSpec:
+    """The puck_thrower of the ``i``-th puck.
+
+    human: a throw every 2.2 s (a return needs ~0.6 s to the hit + up to 1.2 s of flight to
+    land beyond the net); rally: one throw per rally, at alternating robots, the next 0.3 s
+    after the puck touched the bottom board. The first throw at 2 s of sim time: DDS
+    discovery between planner and controller takes a moment (a plan nobody hears is not
+    executed: "no_controller"). juggle: each puck is thrown in once, and again 0.3 s after it
+    was lost (touched the bottom board: the referee's landing, which ends its rally)."""
+    pucks = PUCKS[scenario]
+    if scenario == "human":
+        thrower = {"target": "left", "mode": "schedule", "period": 2.2, "first_throw_at": 2.0}
+    elif scenario == "juggle":
+        target, first = JUGGLE_FIRST_THROWS[puck]
+        thrower = {
+            "target": target,
+            "mode": "per_rally",
+            "rally_timeout": 120.0,
+            "rest_speed": 0.3,
+            "lost_below_y": 0.04,
+            "avoid_pucks": [o for o in pucks if o != puck],
+            "turn_band": JUGGLE_TURN_BAND,
+            "turn_band_start": JUGGLE_TURN_BAND_START,
+            "first_throw_at": first,
+            "seed": i,
+            **JUGGLE_THROW_TARGETS.get(puck, {}),
+            **_puck_param(puck),
+        }
+    else:
+        thrower = {
+            "target": "alternate",
+            "mode": "per_rally",
+            "rally_timeout": 120.0,
+            "first_throw_at": 2.0,
+            "lost_below_y": 0.04,
+        }
+    return cell_node("volley_sim", "puck_thrower", "puck_thrower", _puck_ns("", puck), "puck_thrower.yaml", thrower)
 
 
 def markers_node(scenario: str = "default") -> NodeSpec:

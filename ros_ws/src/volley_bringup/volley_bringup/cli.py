@@ -25,6 +25,7 @@ from .orchestration import (
     format_exit_table,
     resolve_executable,
 )
+from .subcommand import add_domain_argument
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,7 +60,15 @@ def build_parser() -> argparse.ArgumentParser:
         "Every node is a separate OS process resolved through the ament index.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_run(sub)
+    _add_launch(sub)
+    _add_demo(sub)
+    for module in (bag_cli, node_docs, render, report):
+        module.register(sub)
+    return parser
 
+
+def _add_run(sub) -> None:
     run = sub.add_parser(
         "run",
         help="run one executable of a package, like `ros2 run`",
@@ -78,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("argv", nargs=argparse.REMAINDER, help="arguments passed through, e.g. --ros-args -p k:=v")
     run.set_defaults(func=cmd_run)
 
+
+def _add_launch(sub) -> None:
     launch = sub.add_parser(
         "launch",
         help="start the whole cell, like `ros2 launch volley_bringup cell.launch.py`",
@@ -99,6 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_compose_argument(launch)
     launch.set_defaults(func=cmd_launch)
 
+
+def _add_demo(sub) -> None:
     demo = sub.add_parser(
         "demo",
         help="a recorded lockstep run of a scenario, then what happened and a report (make demo)",
@@ -135,18 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument(
         "--timeout", type=float, default=900.0, metavar="S", help="give up after S wall seconds (default 900)"
     )
-    demo.add_argument(
-        "--domain-id",
-        type=int,
-        default=None,
-        metavar="N",
-        help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one)",
-    )
+    add_domain_argument(demo, "ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one)")
     demo.set_defaults(func=cmd_demo)
-
-    for module in (bag_cli, node_docs, render, report):
-        module.register(sub)
-    return parser
 
 
 def clock_period(text: str) -> float:
@@ -254,13 +257,7 @@ def _add_cell_arguments(parser: argparse.ArgumentParser) -> None:
         default="default",
         help="which cell graph: " + "; ".join(f"{k}: {v}" for k, v in cells.SCENARIOS.items()),
     )
-    parser.add_argument(
-        "--domain-id",
-        type=int,
-        default=None,
-        metavar="N",
-        help="ROS_DOMAIN_ID of every node (default: $ROS_DOMAIN_ID; one must be given)",
-    )
+    add_domain_argument(parser, "ROS_DOMAIN_ID of every node (default: $ROS_DOMAIN_ID; one must be given)")
 
 
 # --------------------------------------------------------------------------- run
@@ -293,37 +290,13 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     import json
-    import shutil
     import tempfile
     from pathlib import Path
 
     domain_id = args.domain_id if args.domain_id is not None else _env_domain_or_free()
     sim = "air_table_sim"
     summary_file = Path(tempfile.mkdtemp(prefix="volley_demo_")) / "referee.json"
-    overrides = _cell_overrides(args)
-    overrides.setdefault(sim, {})["max_sim_time"] = float(args.sim_time)
-    overrides["referee"] = {"summary_file": str(summary_file)}
-    nodes = cells.cell_nodes(args.scenario, sync="lockstep", overrides=overrides)
-    nodes.append(cells.markers_node(args.scenario))
-    cell = list(nodes)
-    if args.compose:
-        nodes = container.compose(nodes)
-    bag = None
-    if not args.no_record:
-        bag = Path(args.bag or Path("bags") / f"demo_{args.scenario}").resolve()
-        if bag.exists():
-            shutil.rmtree(bag)
-        bag.parent.mkdir(parents=True, exist_ok=True)
-        # sim time as the bag's log time: a lockstep run replays at sim speed
-        nodes.append(
-            cells.cell_node(
-                "volley_bringup",
-                "bag_recorder",
-                "bag_recorder",
-                params_file="bag_recorder.yaml",
-                parameters={"output": str(bag), **({"exclude": list(args.exclude)} if args.exclude else {})},
-            )
-        )
+    nodes, cell, bag = _demo_nodes(args, summary_file)
     started = time.monotonic()
     with ProcessGroup(domain_id) as group:
         _say(
@@ -355,20 +328,56 @@ def cmd_demo(args: argparse.Namespace) -> int:
         if spec.executable in ("deformation_planner", "hit_strategy", "bag_recorder"):
             for line in _summary_lines(_node_output(group, spec))[:1]:
                 print(f"  {spec.label}: {line.split('summary: ', 1)[-1]}")
-    if bag is not None and (bag / "metadata.yaml").is_file():
-        from .report import ReportError, make_report
-
-        try:
-            res = make_report(bag, progress=False)
-            print(
-                f"  bag: {bag} ({sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.1f} MB); "
-                f"replay: volley bag play {bag}"
-            )
-            print(f"  report: {res.out / 'index.html'} ({len(res.images)} figures, {res.wall:.1f} s)")
-        except ReportError as err:
-            print(f"  report failed: {err}")
-            code = 1
+    if bag is not None and (bag / "metadata.yaml").is_file() and not _report_demo_bag(bag):
+        code = 1
     return code if sim_ok else 1
+
+
+def _demo_nodes(args: argparse.Namespace, summary_file) -> tuple[list, list, object]:
+    """(the nodes to start, the cell's nodes among them, the bag to record or None)."""
+    import shutil
+    from pathlib import Path
+
+    sim = "air_table_sim"
+    overrides = _cell_overrides(args)
+    overrides.setdefault(sim, {})["max_sim_time"] = float(args.sim_time)
+    overrides["referee"] = {"summary_file": str(summary_file)}
+    nodes = cells.cell_nodes(args.scenario, sync="lockstep", overrides=overrides)
+    nodes.append(cells.markers_node(args.scenario))
+    cell = list(nodes)
+    if args.compose:
+        nodes = container.compose(nodes)
+    if args.no_record:
+        return nodes, cell, None
+    bag = Path(args.bag or Path("bags") / f"demo_{args.scenario}").resolve()
+    if bag.exists():
+        shutil.rmtree(bag)
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    # sim time as the bag's log time: a lockstep run replays at sim speed
+    nodes.append(
+        cells.cell_node(
+            "volley_bringup",
+            "bag_recorder",
+            "bag_recorder",
+            params_file="bag_recorder.yaml",
+            parameters={"output": str(bag), **({"exclude": list(args.exclude)} if args.exclude else {})},
+        )
+    )
+    return nodes, cell, bag
+
+
+def _report_demo_bag(bag) -> bool:
+    """Write the report of the demo's bag and say where; False if it failed."""
+    from .report import ReportError, make_report
+
+    try:
+        res = make_report(bag, progress=False)
+    except ReportError as err:
+        print(f"  report failed: {err}")
+        return False
+    print(f"  bag: {bag} ({sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.1f} MB); replay: volley bag play {bag}")
+    print(f"  report: {res.out / 'index.html'} ({len(res.images)} figures, {res.wall:.1f} s)")
+    return True
 
 
 def _referee_lines(s: dict) -> list[str]:

@@ -25,7 +25,7 @@ COMPOSABLE = {
     ("volley_perception", "mocap_tracker"): "volley_perception.mocap_tracker_node:MocapTrackerNode",
     ("volley_planner", "hit_strategy"): "volley_planner.hit_strategy_node:HitStrategyNode",
     ("volley_sim", "puck_thrower"): "volley_sim.puck_thrower_node:PuckThrowerNode",
-    ("volley_sim", "referee"): "volley_sim.referee_node:RefereeNode",
+    ("volley_referee", "referee"): "volley_referee.referee_node:RefereeNode",
     ("volley_bringup", "cell_markers"): "volley_bringup.cell_markers_node:CellMarkersNode",
 }
 

@@ -74,8 +74,27 @@ def node_table(node) -> list[str]:
     return rows
 
 
+def configured_keys(spec) -> set[str]:
+    """The parameter names the cell sets for ``spec``'s node: its YAML sections (``/**/name``,
+    ``name`` or the full name; ``/**`` is everyone's, use_sim_time) and its preset values."""
+    import yaml
+
+    keys = set(spec.parameters)
+    for path in spec.params_files:
+        for section, body in (yaml.safe_load(Path(path).read_text()) or {}).items():
+            if section != "/**" and section.rsplit("/", 1)[-1] == spec.name:
+                keys.update((body or {}).get("ros__parameters", {}))
+    return keys
+
+
+def undeclared(node, spec) -> list[str]:
+    """Keys the cell's YAML files or presets set that the node does not declare: rclpy drops
+    them without a word, so a typo there would silently leave the default in force."""
+    return sorted(k for k in configured_keys(spec) if not node.has_parameter(k))
+
+
 def generate() -> str:
-    """The whole docs/parameters.md."""
+    """The whole docs/parameters.md; ValueError naming any YAML key no node declares."""
     import rclpy
     from rclpy.context import Context
 
@@ -94,6 +113,9 @@ def generate() -> str:
                 cli_args=spec.ros_arguments(), use_global_arguments=False, context=context
             )
             try:
+                unknown = undeclared(node, spec)
+                if unknown:
+                    raise ValueError(f"{spec.name}: {unknown} set by the cell but not declared by the node")
                 lines += [f"## `{spec.package}/{spec.executable}`", "", *node_table(node), ""]
             finally:
                 node.destroy_node()

@@ -42,8 +42,9 @@ import numpy as np
 
 from volley_common.node_runtime import stamp_ns
 
-from .bags import CdrDecoder
+from .bags import BagError, BagReader
 from .cell_geometry import ROBOT_RGBA, CellGeometry, GeometryInputError, HeldPath, decimate, path_end_ns
+from .subcommand import add_subcommand, run_standalone
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".webm", ".avi", ".mov")
 TRUTH_TOPIC = "/sim/puck/ground_truth"
@@ -55,6 +56,15 @@ TYPES = {
     "joint_trajectory": "trajectory_msgs/msg/JointTrajectory",
 }
 PREDICTION_RGBA = (0.1, 0.7, 0.2, 0.9)
+
+
+#: ``volley render --help``
+HELP = "offscreen MuJoCo video of a recorded bag"
+DESCRIPTION = (
+    "Render a rosbag2 bag of the cell (puck ground truth, joint states, predicted and planned "
+    "paths) with MuJoCo offscreen (MUJOCO_GL=egl unless set) at --fps of sim time to a video or "
+    "a folder of PNG frames."
+)
 
 
 class RenderError(ValueError):
@@ -102,125 +112,140 @@ def read_bag(
     bag: str | os.PathLike, geo: CellGeometry, robots=("left", "right"), prediction_horizon: float = 2.0
 ) -> Recording:
     """Read the states and plans of ``robots`` from a rosbag2 bag (directory with
-    metadata.yaml) with rosbags and the ROS 2 Jazzy typestore."""
-    from rosbags.rosbag2 import Reader
-
+    metadata.yaml) with :class:`bags.BagReader`."""
     path = Path(bag)
     if not path.exists():
         raise RenderError(f"{path}: no such bag")
-    needed = {TRUTH_TOPIC: TYPES["ground_truth"]}
-    needed.update({f"/{r}/joint_states": TYPES["joint_states"] for r in robots})
-    optional = {f"/{r}/puck_prediction": TYPES["puck_prediction"] for r in robots}
-    optional.update({f"/{r}/joint_trajectory": TYPES["joint_trajectory"] for r in robots})
-    decode = CdrDecoder()
     try:
-        reader = Reader(path)
-        reader.open()
-    except Exception as err:  # noqa: BLE001 - rosbags raises its own errors for broken bags
-        raise RenderError(f"{path}: not a readable rosbag2 bag ({err})") from None
-    try:
-        conns = {}
-        for c in reader.connections:
-            conns.setdefault(c.topic, []).append(c)
-        counts = {t: sum(c.msgcount for c in cs) for t, cs in conns.items()}
-        # Further pucks: every other /sim/<name>/ground_truth with messages, after ``puck``.
-        needed.update(
-            {
-                t: TYPES["ground_truth"]
-                for t in sorted(counts)
-                if PUCK_TRUTH.fullmatch(t) and t != TRUTH_TOPIC and counts[t] > 0
-            }
-        )
-        truths = {t: PUCK_TRUTH.fullmatch(t).group(1) for t in needed if PUCK_TRUTH.fullmatch(t)}
-        missing = [t for t in needed if counts.get(t, 0) == 0]
-        if missing:
-            have = ", ".join(f"{t} ({n})" for t, n in sorted(counts.items())) or "none"
-            raise RenderError(
-                f"{path}: no messages on {', '.join(missing)}; needed: {', '.join(needed)}. "
-                f"Topics in the bag (messages): {have}"
-            )
-        for topic, want in {**needed, **optional}.items():
-            for c in conns.get(topic, []):
-                if c.msgtype != want:
-                    raise RenderError(f"{path}: {topic} has type {c.msgtype}, expected {want}")
-        use = [c for t in list(needed) + list(optional) for c in conns.get(t, [])]
-        puck_t, puck_v = {n: [] for n in truths.values()}, {n: [] for n in truths.values()}
-        arm_t = {r: [] for r in robots}
-        arm_v = {r: [] for r in robots}
-        preds = {r: [] for r in robots}
-        plans = {r: [] for r in robots}
-        skipped: dict[str, int] = {}
-        topic_robot = {
-            f"/{r}/{k}": (r, k) for r in robots for k in ("joint_states", "puck_prediction", "joint_trajectory")
-        }
-        horizon_ns = int(prediction_horizon * 1e9)
-        for conn, _, raw in reader.messages(connections=use):
-            try:
-                msg = decode(raw, conn.msgtype)
-            except Exception as err:  # noqa: BLE001 - a corrupt message: count it, go on
-                key = f"{conn.topic}: CDR ({err})"
-                skipped[key] = skipped.get(key, 0) + 1
+        reader = BagReader(path)
+    except BagError as err:
+        raise RenderError(f"{path}: not a readable rosbag2 bag ({str(err).removeprefix(f'bag {path}: ')})") from None
+    with reader:
+        truths, topics = _bag_topics(path, reader.topics, robots)
+        samples = _Samples(geo, robots, truths, int(prediction_horizon * 1e9))
+        for m in reader.messages(topics):
+            if m.error is not None:  # a corrupt message: count it, go on
+                samples.skip(f"{m.topic}: CDR ({m.error})")
                 continue
             try:
-                if conn.topic in truths:
-                    p, o = msg.pose.pose.position, msg.pose.pose.orientation
-                    yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
-                    if not all(math.isfinite(v) for v in (p.x, p.y, yaw)):
-                        raise GeometryInputError("pose.pose", "contains NaN or inf")
-                    puck_t[truths[conn.topic]].append(stamp_ns(msg.header.stamp))
-                    puck_v[truths[conn.topic]].append((p.x, p.y, yaw))
-                    continue
-                robot, kind = topic_robot[conn.topic]
-                if kind == "joint_states":
-                    arm_v[robot].append(geo.joint_vector(robot, msg.name, msg.position))
-                    arm_t[robot].append(stamp_ns(msg.header.stamp))
-                elif kind == "joint_trajectory":
-                    ts, pts = geo.trajectory_points(robot, msg.joint_names, msg.points)
-                    start = stamp_ns(msg.header.stamp)
-                    plans[robot].append(HeldPath(pts, start, start + int(round(ts[-1] * 1e9))))
-                else:
-                    if msg.header.frame_id != "table":
-                        raise GeometryInputError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
-                    pts = np.array(
-                        [
-                            (ps.pose.position.x, ps.pose.position.y, ps.pose.position.z or geo.surface_z)
-                            for ps in msg.poses
-                        ],
-                        float,
-                    ).reshape(-1, 3)
-                    if not np.all(np.isfinite(pts)):
-                        raise GeometryInputError("poses", "contains NaN or inf")
-                    start = stamp_ns(msg.header.stamp)
-                    preds[robot].append(
-                        HeldPath(
-                            pts, start, path_end_ns(start, [stamp_ns(ps.header.stamp) for ps in msg.poses], horizon_ns)
-                        )
-                    )
+                samples.add(m.topic, m.msg)
             except GeometryInputError as err:
-                key = f"{conn.topic}: {err.field}"
-                skipped[key] = skipped.get(key, 0) + 1
-    finally:
-        reader.close()
-    for topic, samples in [(t, puck_t[n]) for t, n in truths.items()] + [
-        (f"/{r}/joint_states", arm_t[r]) for r in robots
-    ]:
-        if not samples:
-            raise RenderError(f"{path}: no usable message on {topic} (skipped: {skipped})")
+                samples.skip(f"{m.topic}: {err.field}")
+    return samples.recording(path)
 
-    def series(t, v) -> Series:
-        t = np.asarray(t, np.int64)
-        order = np.argsort(t, kind="stable")
-        return Series(t[order], np.asarray(v, float)[order])
 
-    pucks = {n: series(puck_t[n], puck_v[n]) for n in truths.values()}
-    return Recording(
-        puck=pucks["puck"],
-        pucks=pucks,
-        arms={r: series(arm_t[r], arm_v[r]) for r in robots},
-        predictions={r: sorted(v, key=lambda h: h.start_ns) for r, v in preds.items()},
-        plans={r: sorted(v, key=lambda h: h.start_ns) for r, v in plans.items()},
-        skipped=skipped,
+def _bag_topics(path: Path, topics: dict, robots) -> tuple[dict, list]:
+    """(ground-truth topic -> puck name, topics to read) for ``robots`` from the bag's
+    ``topics`` (topic -> (type, count)); RenderError when a needed topic has no messages or a
+    topic has another type than the one drawn."""
+    counts = {t: n for t, (_, n) in topics.items()}
+    needed = {TRUTH_TOPIC: TYPES["ground_truth"]}
+    needed.update({f"/{r}/joint_states": TYPES["joint_states"] for r in robots})
+    # Further pucks: every other /sim/<name>/ground_truth with messages, after ``puck``.
+    needed.update(
+        {t: TYPES["ground_truth"] for t in sorted(counts) if PUCK_TRUTH.fullmatch(t) and t != TRUTH_TOPIC and counts[t]}
     )
+    optional = {f"/{r}/puck_prediction": TYPES["puck_prediction"] for r in robots}
+    optional.update({f"/{r}/joint_trajectory": TYPES["joint_trajectory"] for r in robots})
+    missing = [t for t in needed if counts.get(t, 0) == 0]
+    if missing:
+        have = ", ".join(f"{t} ({n})" for t, n in sorted(counts.items())) or "none"
+        raise RenderError(
+            f"{path}: no messages on {', '.join(missing)}; needed: {', '.join(needed)}. "
+            f"Topics in the bag (messages): {have}"
+        )
+    for topic, want in {**needed, **optional}.items():
+        if topic in topics and topics[topic][0] != want:
+            raise RenderError(f"{path}: {topic} has type {topics[topic][0]}, expected {want}")
+    truths = {t: PUCK_TRUTH.fullmatch(t).group(1) for t in needed if PUCK_TRUTH.fullmatch(t)}
+    return truths, [*needed, *optional]
+
+
+def _puck_pose(msg) -> tuple[float, float, float]:
+    """(x, y, yaw) of a ground-truth Odometry."""
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
+    if not all(math.isfinite(v) for v in (p.x, p.y, yaw)):
+        raise GeometryInputError("pose.pose", "contains NaN or inf")
+    return (p.x, p.y, yaw)
+
+
+def _plan_path(geo: CellGeometry, robot: str, msg) -> HeldPath:
+    """The paddle path of a JointTrajectory (forward kinematics of its positions)."""
+    ts, pts = geo.trajectory_points(robot, msg.joint_names, msg.points)
+    start = stamp_ns(msg.header.stamp)
+    return HeldPath(pts, start, start + int(round(ts[-1] * 1e9)))
+
+
+def _prediction_path(geo: CellGeometry, msg, horizon_ns: int) -> HeldPath:
+    """A puck_prediction Path (frame ``table``) as points held until its last pose time."""
+    if msg.header.frame_id != "table":
+        raise GeometryInputError("header.frame_id", f"{msg.header.frame_id!r}, expected 'table'")
+    pts = np.array(
+        [(ps.pose.position.x, ps.pose.position.y, ps.pose.position.z or geo.surface_z) for ps in msg.poses], float
+    ).reshape(-1, 3)
+    if not np.all(np.isfinite(pts)):
+        raise GeometryInputError("poses", "contains NaN or inf")
+    start = stamp_ns(msg.header.stamp)
+    return HeldPath(pts, start, path_end_ns(start, [stamp_ns(ps.header.stamp) for ps in msg.poses], horizon_ns))
+
+
+class _Samples:
+    """What :func:`read_bag` collects, message by message, into a :class:`Recording`."""
+
+    def __init__(self, geo: CellGeometry, robots, truths: dict, horizon_ns: int):
+        self.geo, self.robots, self.truths, self.horizon_ns = geo, tuple(robots), truths, horizon_ns
+        self.pucks = {n: ([], []) for n in truths.values()}  # name -> (stamps, values)
+        self.arms = {r: ([], []) for r in robots}
+        self.predictions = {r: [] for r in robots}
+        self.plans = {r: [] for r in robots}
+        self.skipped: dict[str, int] = {}
+        kinds = ("joint_states", "puck_prediction", "joint_trajectory")
+        self.topic_robot = {f"/{r}/{k}": (r, k) for r in robots for k in kinds}
+
+    def skip(self, key: str) -> None:
+        self.skipped[key] = self.skipped.get(key, 0) + 1
+
+    def add(self, topic: str, msg) -> None:
+        """Take one decoded message; GeometryInputError if it is not usable."""
+        if topic in self.truths:
+            pose = _puck_pose(msg)
+            t, v = self.pucks[self.truths[topic]]
+            t.append(stamp_ns(msg.header.stamp))
+            v.append(pose)
+            return
+        robot, kind = self.topic_robot[topic]
+        if kind == "joint_states":
+            t, v = self.arms[robot]
+            v.append(self.geo.joint_vector(robot, msg.name, msg.position))
+            t.append(stamp_ns(msg.header.stamp))
+        elif kind == "joint_trajectory":
+            self.plans[robot].append(_plan_path(self.geo, robot, msg))
+        else:
+            self.predictions[robot].append(_prediction_path(self.geo, msg, self.horizon_ns))
+
+    def recording(self, path: Path) -> Recording:
+        """The samples sorted by stamp; RenderError if a needed topic had no usable message."""
+        for topic, (t, _) in [(t, self.pucks[n]) for t, n in self.truths.items()] + [
+            (f"/{r}/joint_states", self.arms[r]) for r in self.robots
+        ]:
+            if not t:
+                raise RenderError(f"{path}: no usable message on {topic} (skipped: {self.skipped})")
+        pucks = {n: _series(*tv) for n, tv in self.pucks.items()}
+        return Recording(
+            puck=pucks["puck"],
+            pucks=pucks,
+            arms={r: _series(*tv) for r, tv in self.arms.items()},
+            predictions={r: sorted(v, key=lambda h: h.start_ns) for r, v in self.predictions.items()},
+            plans={r: sorted(v, key=lambda h: h.start_ns) for r, v in self.plans.items()},
+            skipped=self.skipped,
+        )
+
+
+def _series(t, v) -> Series:
+    t = np.asarray(t, np.int64)
+    order = np.argsort(t, kind="stable")
+    return Series(t[order], np.asarray(v, float)[order])
 
 
 def frame_times(start_ns: int, end_ns: int, fps: float) -> np.ndarray:
@@ -435,44 +460,15 @@ def render_bag(
         raise RenderError(f"--width/--height: {width}x{height}; both must be even and at least 16")
     ensure_gl_backend()
     t0 = time.monotonic()
-    from volley_description import ROBOTS, load_cell
-
-    unknown = [r for r in robots if r not in ROBOTS]
-    if unknown:
-        raise RenderError(f"--robots: unknown {unknown}; expected some of {ROBOTS}")
-    cell = load_cell(cell_file or None)
-    geo = CellGeometry(cell)
-    rec = read_bag(bag, geo, robots, prediction_horizon)
-    if list(rec.pucks) != list(cell.pucks):
-        try:
-            cell = load_cell(cell_file or None, pucks=list(rec.pucks))
-        except ValueError as err:
-            raise RenderError(f"{bag}: cannot draw the pucks {list(rec.pucks)}: {err}") from None
+    cell, rec = _cell_and_recording(bag, robots, prediction_horizon, cell_file)
     times = frame_times(rec.start_ns, rec.end_ns, fps)
     if len(times) == 0:
         raise RenderError(f"{bag}: the states never overlap in time (nothing to render)")
     scene = SceneRenderer(cell, width, height, camera)
     sink = FrameSink(Path(out), width, height, fps, log=log)
     bar = Progress(len(times), log) if progress else None
-    linger_ns = int(plan_linger * 1e9)
-    pucks = {n: s.at(times) for n, s in rec.pucks.items()}
-    arms = {r: s.at(times) for r, s in rec.arms.items()}
     try:
-        for k, t in enumerate(times):
-            overlays = []
-            for r in robots:
-                pred = current(rec.predictions.get(r, []), int(t), linger_ns)
-                if pred is not None and len(pred.points) >= 2:
-                    overlays.append((decimate(pred.points, 300), PREDICTION_RGBA))
-                plan = current(rec.plans.get(r, []), int(t), linger_ns)
-                if plan is not None and len(plan.points) >= 2:
-                    overlays.append((decimate(plan.points, 300), (*ROBOT_RGBA[r][:3], 0.7)))
-            img = scene.render({n: v[k] for n, v in pucks.items()}, {r: a[k] for r, a in arms.items()}, overlays)
-            if label:
-                img = _label(img, f"t = {t / 1e9:7.3f} s")
-            sink.write(img)
-            if bar:
-                bar.update(k + 1, t / 1e9)
+        _draw_frames(scene, sink, rec, times, robots, int(plan_linger * 1e9), label, bar)
     finally:
         sink.close()
         scene.close()
@@ -488,6 +484,44 @@ def render_bag(
         wall_seconds=time.monotonic() - t0,
         skipped=rec.skipped,
     )
+
+
+def _cell_and_recording(bag, robots, prediction_horizon: float, cell_file: str | None):
+    """(the cell's MuJoCo model with the bag's pucks, the recording of ``robots``)."""
+    from volley_description import ROBOTS, load_cell
+
+    unknown = [r for r in robots if r not in ROBOTS]
+    if unknown:
+        raise RenderError(f"--robots: unknown {unknown}; expected some of {ROBOTS}")
+    cell = load_cell(cell_file or None)
+    rec = read_bag(bag, CellGeometry(cell), robots, prediction_horizon)
+    if list(rec.pucks) != list(cell.pucks):
+        try:
+            cell = load_cell(cell_file or None, pucks=list(rec.pucks))
+        except ValueError as err:
+            raise RenderError(f"{bag}: cannot draw the pucks {list(rec.pucks)}: {err}") from None
+    return cell, rec
+
+
+def _draw_frames(scene, sink, rec: Recording, times, robots, linger_ns: int, label: bool, bar) -> None:
+    """One frame per time: the state then, with the current predictions and plans."""
+    pucks = {n: s.at(times) for n, s in rec.pucks.items()}
+    arms = {r: s.at(times) for r, s in rec.arms.items()}
+    for k, t in enumerate(times):
+        overlays = []
+        for r in robots:
+            pred = current(rec.predictions.get(r, []), int(t), linger_ns)
+            if pred is not None and len(pred.points) >= 2:
+                overlays.append((decimate(pred.points, 300), PREDICTION_RGBA))
+            plan = current(rec.plans.get(r, []), int(t), linger_ns)
+            if plan is not None and len(plan.points) >= 2:
+                overlays.append((decimate(plan.points, 300), (*ROBOT_RGBA[r][:3], 0.7)))
+        img = scene.render({n: v[k] for n, v in pucks.items()}, {r: a[k] for r, a in arms.items()}, overlays)
+        if label:
+            img = _label(img, f"t = {t / 1e9:7.3f} s")
+        sink.write(img)
+        if bar:
+            bar.update(k + 1, t / 1e9)
 
 
 # ------------------------------------------------------------------------------ command line
@@ -551,31 +585,11 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``render`` subcommand to the ``volley`` command's subparsers."""
-    p = subparsers.add_parser(
-        "render",
-        help="offscreen MuJoCo video of a recorded bag",
-        description="Render a rosbag2 bag of the cell (puck ground truth, joint states, predicted and planned "
-        "paths) with MuJoCo offscreen (MUJOCO_GL=egl unless set) at --fps of sim time to a video or "
-        "a folder of PNG frames.",
-    )
-    add_arguments(p)
-    p.set_defaults(func=cmd_render)
-    return p
+    return add_subcommand(subparsers, "render", add_arguments, cmd_render, help=HELP, description=DESCRIPTION)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="volley render")
-    sub = parser.add_subparsers(dest="command")
-    register(sub)
-    args = parser.parse_args(["render", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except ValueError as err:  # RenderError and bad options: a clear line, exit 1
-        print(f"volley render: {err}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("volley render: interrupted", file=sys.stderr)
-        return 130
+    return run_standalone("render", register, argv)  # RenderError and bad options: one line, exit 1
 
 
 if __name__ == "__main__":

@@ -43,6 +43,7 @@ import numpy as np
 
 from . import report_data as rd
 from .report_data import ReportError
+from .subcommand import add_subcommand, run_standalone
 
 ROBOT_COLORS = {"left": "#d9592f", "right": "#3373d9"}
 JOINT_COLORS = ("#1f77b4", "#2ca02c", "#9467bd")
@@ -61,6 +62,16 @@ TITLES = {
     "compute": "Planner compute times (Fig. 17)",
     "timeline": "Rally timeline",
 }
+
+
+#: ``volley report --help``
+HELP = "PNG figures + HTML page of a recorded bag"
+DESCRIPTION = (
+    "Read a rosbag2 bag of the cell and write figures (hits original vs deformed, torques and "
+    "tracking errors vs their certified bounds, puck prediction, planner compute times, rally "
+    "timeline) and an index.html that shows them. Exit code 1 if some figure's topics are "
+    "missing (the others are still made)."
+)
 
 
 @dataclass
@@ -109,6 +120,12 @@ def _save(fig, out: Path, name: str, images: list) -> None:
     fig.savefig(out / name, dpi=100)
     _plt().close(fig)
     images.append(name)
+
+
+def _save_titled(fig, title: str, out: Path, name: str, images: list) -> None:
+    fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, out, name, images)
 
 
 # ------------------------------------------------------------------------------ figures
@@ -178,23 +195,21 @@ def _step_band(ax, edges, lo, hi, color, label=None):
     ax.plot(x, np.repeat(hi, 2), color=color, lw=0.6, alpha=0.7)
 
 
+def _plan_bands(ax, plans: list, band, label: str) -> None:
+    """Each plan's certified band per interval: ``band(plan)`` is (lo, hi) per interval, or None
+    where the plan has no such bound; the first plan's band carries ``label``."""
+    for k, p in enumerate(plans):
+        lo_hi = band(p)
+        if lo_hi is not None:
+            _step_band(ax, p["edges"], *lo_hi, "tab:green", label if k == 0 else None)
+
+
 def plot_torques(data: rd.BagData, robots: list, out: Path, tau_nom: float) -> FigureResult:
-    plt = _plt()
-    res = FigureResult("torques", data={})
-    for r in robots:
-        d = rd.torque_data(data, r)
-        res.data[r] = d
-        fig, axes = plt.subplots(3, 1, figsize=(12, 8), sharex=True)
+    res = FigureResult("torques", data={r: rd.torque_data(data, r) for r in robots})
+    for r, d in res.data.items():
+        fig, axes = _plt().subplots(3, 1, figsize=(12, 8), sharex=True)
         for j, ax in enumerate(axes):
-            for k, p in enumerate(d["plans"]):
-                _step_band(
-                    ax,
-                    p["edges"],
-                    p["lo"][:, j],
-                    p["hi"][:, j],
-                    "tab:green",
-                    "certified [τ] per interval" if k == 0 else None,
-                )
+            _plan_bands(ax, d["plans"], lambda p: (p["lo"][:, j], p["hi"][:, j]), "certified [τ] per interval")
             ax.plot(d["t"], d["tau"][:, j], color=JOINT_COLORS[j], lw=0.9, label="effort_command")
             bad = (d["tau"][:, j] < d["lo"][:, j] - 1e-9) | (d["tau"][:, j] > d["hi"][:, j] + 1e-9)
             if bad.any():
@@ -211,34 +226,20 @@ def plot_torques(data: rd.BagData, robots: list, out: Path, tau_nom: float) -> F
             if j == 0:
                 ax.legend(fontsize=8, loc="upper left", ncol=4)
         axes[-1].set_xlabel("sim time (s)")
-        fig.suptitle(f"{r}: commanded torque vs the certified enclosure of the plan in force")
-        fig.tight_layout()
-        _save(fig, out, f"torques_{r}.png", res.images)
+        title = f"{r}: commanded torque vs the certified enclosure of the plan in force"
+        _save_titled(fig, title, out, f"torques_{r}.png", res.images)
     return res
 
 
 def plot_tracking(data: rd.BagData, robots: list, out: Path) -> FigureResult:
-    plt = _plt()
-    res = FigureResult("tracking", data={})
-    for r in robots:
-        d = rd.tracking_data(data, r)
-        res.data[r] = d
-        fig, axes = plt.subplots(3, 2, figsize=(13, 8), sharex=True)
+    res = FigureResult("tracking", data={r: rd.tracking_data(data, r) for r in robots})
+    for r, d in res.data.items():
+        fig, axes = _plt().subplots(3, 2, figsize=(13, 8), sharex=True)
         for j in range(3):
-            for c, (key, bkey, unit, vkey) in enumerate(
-                (("e", "e", "rad", "violations_e"), ("ed", "ed", "rad/s", "violations_ed"))
-            ):
+            for c, (key, unit, vkey) in enumerate((("e", "rad", "violations_e"), ("ed", "rad/s", "violations_ed"))):
                 ax = axes[j, c]
-                for k, p in enumerate(d["plans"]):
-                    if bkey in p:
-                        _step_band(
-                            ax,
-                            p["edges"],
-                            -p[bkey][:, j],
-                            p[bkey][:, j],
-                            "tab:green",
-                            "certified bound" if k == 0 else None,
-                        )
+                bound = lambda p: (-p[key][:, j], p[key][:, j]) if key in p else None  # noqa: E731
+                _plan_bands(ax, d["plans"], bound, "certified bound")
                 ax.plot(d["t"], d[key][:, j], color=JOINT_COLORS[j], lw=0.9, label=f"{key} (tracking_error)")
                 ax.set_ylabel(f"{'e' if c == 0 else 'ė'}{j + 1} ({unit})")
                 ax.set_title(f"outside {d[vkey][j]} of {d['checked']}", fontsize=9, loc="right")
@@ -247,9 +248,8 @@ def plot_tracking(data: rd.BagData, robots: list, out: Path) -> FigureResult:
                     ax.legend(fontsize=8, loc="upper left")
         for ax in axes[-1]:
             ax.set_xlabel("sim time (s)")
-        fig.suptitle(f"{r}: tracking error e = q - q_d and ė vs the certified bounds per interval")
-        fig.tight_layout()
-        _save(fig, out, f"tracking_{r}.png", res.images)
+        title = f"{r}: tracking error e = q - q_d and ė vs the certified bounds per interval"
+        _save_titled(fig, title, out, f"tracking_{r}.png", res.images)
     return res
 
 
@@ -263,7 +263,6 @@ def plot_puck(data: rd.BagData, robots: list, out: Path) -> FigureResult:
     names = list(d["pucks"])
     several = len(names) > 1
     colors = puck_colors(names)
-    style = {n: PUCK_STYLES[i % len(PUCK_STYLES)] for i, n in enumerate(names)}
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(14, 5.5), gridspec_kw={"width_ratios": (1.6, 1.0)})
     t = cell.params["table"]
     w, length, net = float(t["width"]), float(t["length"]), float(t["net_height"])
@@ -274,63 +273,11 @@ def plot_puck(data: rd.BagData, robots: list, out: Path) -> FigureResult:
         if len(xy) > 1:  # no line across a teleport (throw, reset)
             jump = np.flatnonzero(np.linalg.norm(np.diff(xy, axis=0), axis=1) > 0.05) + 1
             xy = np.insert(xy, jump, np.nan, axis=0)
-        (line,) = ax.plot(
-            xy[:, 0],
-            xy[:, 1],
-            color=colors[n],
-            lw=1,
-            label=f"{n} actual (ground truth)" if several else "actual (ground truth)",
-        )
+        label = f"{n} actual (ground truth)" if several else "actual (ground truth)"
+        (line,) = ax.plot(xy[:, 0], xy[:, 1], color=colors[n], lw=1, label=label)
         res.drawn["paths"][n] = np.asarray(line.get_xydata())  # (N + breaks, 2), NaN at the breaks
-    labelled = set()
-    for p in d["predictions"]:
-        label = None
-        if p["puck"] not in labelled:
-            labelled.add(p["puck"])
-            topic = rd.prediction_topic("<r>", p["puck"]).removeprefix("/<r>/")
-            label = f"{p['puck']} predicted ({topic})" if several else "predicted (puck_prediction)"
-        ax.plot(
-            p["xy"][:, 0],
-            p["xy"][:, 1],
-            linestyle=style[p["puck"]],
-            color=ROBOT_COLORS[p["robot"]],
-            lw=1.6,
-            alpha=0.8,
-            label=label,
-        )
-        if len(p["t"]):
-            ax2.plot(
-                p["t"] - p["stamp"],
-                p["error_mm"],
-                linestyle=style[p["puck"]] if several else "-",
-                color=ROBOT_COLORS[p["robot"]],
-                lw=0.8,
-                alpha=0.6,
-            )
-    for k, h in enumerate(d["hits"]):
-        ax.plot(*h["requested_puck_xy"], "*", ms=14, color="gold", mec="k", label="requested hit" if k == 0 else None)
-        if "actual_puck_xy" in h:
-            ax.plot(
-                *h["actual_puck_xy"],
-                "o",
-                ms=8,
-                mfc="none",
-                mec="red",
-                mew=2,
-                label="actual hit (closest approach)" if k == 0 else None,
-            )
-            text = (
-                f"{h['puck']}: " if several else ""
-            ) + f"{h['robot']} {h['plan_id']}: {h['distance_mm']:.0f} mm, {(h['actual_t'] - h['t_hit']) * 1e3:+.0f} ms"
-            ax.annotate(
-                text,
-                h["actual_puck_xy"],
-                fontsize=8,
-                xytext=(6, 6),
-                textcoords="offset points",
-                color=colors[h["puck"]] if several else "k",
-            )
-            res.drawn["hit_labels"].append(text)
+    _draw_predictions(ax, ax2, d["predictions"], names)
+    res.drawn["hit_labels"] = _draw_hits(ax, d["hits"], colors, several)
     ax.set_aspect("equal")
     ax.set_xlabel("x, table (m)")
     ax.set_ylabel("y, table (m)")
@@ -349,6 +296,42 @@ def plot_puck(data: rd.BagData, robots: list, out: Path) -> FigureResult:
     if not d["predictions"]:
         res.notes.append("no puck_prediction messages")
     return res
+
+
+def _draw_predictions(ax, ax2, predictions: list, names: list) -> None:
+    """Each predicted path (robot colour, a line style per puck) and its error over its lead."""
+    several = len(names) > 1
+    style = {n: PUCK_STYLES[i % len(PUCK_STYLES)] for i, n in enumerate(names)}
+    labelled = set()
+    for p in predictions:
+        label = None
+        if p["puck"] not in labelled:
+            labelled.add(p["puck"])
+            topic = rd.prediction_topic("<r>", p["puck"]).removeprefix("/<r>/")
+            label = f"{p['puck']} predicted ({topic})" if several else "predicted (puck_prediction)"
+        color = ROBOT_COLORS[p["robot"]]
+        ax.plot(p["xy"][:, 0], p["xy"][:, 1], linestyle=style[p["puck"]], color=color, lw=1.6, alpha=0.8, label=label)
+        if len(p["t"]):
+            lead_style = style[p["puck"]] if several else "-"
+            ax2.plot(p["t"] - p["stamp"], p["error_mm"], linestyle=lead_style, color=color, lw=0.8, alpha=0.6)
+
+
+def _draw_hits(ax, hits: list, colors: dict, several: bool) -> list:
+    """Requested and actual hit points, the actual ones labelled; returns the labels."""
+    labels = []
+    for k, h in enumerate(hits):
+        ax.plot(*h["requested_puck_xy"], "*", ms=14, color="gold", mec="k", label="requested hit" if k == 0 else None)
+        if "actual_puck_xy" not in h:
+            continue
+        label = "actual hit (closest approach)" if k == 0 else None
+        ax.plot(*h["actual_puck_xy"], "o", ms=8, mfc="none", mec="red", mew=2, label=label)
+        text = (f"{h['puck']}: " if several else "") + (
+            f"{h['robot']} {h['plan_id']}: {h['distance_mm']:.0f} mm, {(h['actual_t'] - h['t_hit']) * 1e3:+.0f} ms"
+        )
+        color = colors[h["puck"]] if several else "k"
+        ax.annotate(text, h["actual_puck_xy"], fontsize=8, xytext=(6, 6), textcoords="offset points", color=color)
+        labels.append(text)
+    return labels
 
 
 def plot_compute(data: rd.BagData, robots: list, out: Path) -> FigureResult:
@@ -382,9 +365,7 @@ def plot_compute(data: rd.BagData, robots: list, out: Path) -> FigureResult:
     ax2.set_ylabel("compute time (ms)")
     for a in (ax, ax2):
         a.grid(alpha=0.3)
-    fig.suptitle("deformation planner: receipt of the request to the verdict")
-    fig.tight_layout()
-    _save(fig, out, "compute.png", res.images)
+    _save_titled(fig, "deformation planner: receipt of the request to the verdict", out, "compute.png", res.images)
     return res
 
 
@@ -401,43 +382,14 @@ def plot_timeline(data: rd.BagData, out: Path) -> FigureResult:
         ax.plot(p["t_hit"], y["plans"], "|", color="k", ms=12)
     for s in d["stops"]:
         ax.plot(s["t"], y["plans"], "x", color="red", ms=8)
-    markers = {"throws": "v", "requests": ".", "hits": "o", "returns": "^", "faults": "X", "rally ends": "s"}
-    names = data.puck_names
-    several = len(names) > 1
-    pcolor = puck_colors(names, first="0.2")
-    for e in d["events"]:
-        if e["lane"] == "throws":  # a throw has no robot: the puck's colour, named with several
-            c = pcolor.get(e["puck"], "0.2")
-        else:
-            c = ROBOT_COLORS.get(e["who"], "0.2")
-        other = several and e["puck"] not in ("", names[0])
-        ax.plot(
-            e["t"],
-            y[e["lane"]],
-            markers.get(e["lane"], "d"),
-            color=c,
-            ms=7,
-            **({"mec": pcolor[e["puck"]], "mew": 1.5} if other and e["lane"] != "throws" else {}),
-        )
-        if e["lane"] in ("faults", "rally ends"):
-            ax.annotate(
-                e["detail"], (e["t"], y[e["lane"]]), fontsize=7, rotation=20, xytext=(3, 5), textcoords="offset points"
-            )
-        elif several and (e["lane"] == "throws" or other):
-            ax.annotate(
-                e["puck"],
-                (e["t"], y[e["lane"]]),
-                fontsize=7,
-                xytext=(3, 5),
-                textcoords="offset points",
-                color=pcolor[e["puck"]],
-            )
+    _draw_events(ax, d["events"], y, data.puck_names)
     ax.set_yticks(list(y.values()), list(y.keys()))
     t0, t1 = rd.sim_span(data)
     if math.isfinite(t0):
         ax.set_xlim(t0, t1)
     ax.set_xlabel("sim time (s)")
     ax.grid(axis="x", alpha=0.3)
+    several = len(data.puck_names) > 1
     ax.set_title(
         "plans: bars = execute (| the hit), x = stop; colours: left orange, right blue"
         + ("; throws and the events of the pucks after the first named (edge: the puck's colour)" if several else ""),
@@ -450,6 +402,27 @@ def plot_timeline(data: rd.BagData, out: Path) -> FigureResult:
             "referee counters that rose but are not timeline events: " + ", ".join(d["counters_not_drawn"])
         )
     return res
+
+
+def _draw_events(ax, events: list, y: dict, names: list) -> None:
+    """The timeline's events on their lanes: robot colours; throws, and with several pucks the
+    events of the pucks after the first, marked with the puck's colour and named."""
+    markers = {"throws": "v", "requests": ".", "hits": "o", "returns": "^", "faults": "X", "rally ends": "s"}
+    several = len(names) > 1
+    pcolor = puck_colors(names, first="0.2")
+    for e in events:
+        if e["lane"] == "throws":  # a throw has no robot: the puck's colour, named with several
+            c = pcolor.get(e["puck"], "0.2")
+        else:
+            c = ROBOT_COLORS.get(e["who"], "0.2")
+        other = several and e["puck"] not in ("", names[0])
+        edge = {"mec": pcolor[e["puck"]], "mew": 1.5} if other and e["lane"] != "throws" else {}
+        ax.plot(e["t"], y[e["lane"]], markers.get(e["lane"], "d"), color=c, ms=7, **edge)
+        at = (e["t"], y[e["lane"]])
+        if e["lane"] in ("faults", "rally ends"):
+            ax.annotate(e["detail"], at, fontsize=7, rotation=20, xytext=(3, 5), textcoords="offset points")
+        elif several and (e["lane"] == "throws" or other):
+            ax.annotate(e["puck"], at, fontsize=7, xytext=(3, 5), textcoords="offset points", color=pcolor[e["puck"]])
 
 
 # ------------------------------------------------------------------------------ the report
@@ -589,32 +562,12 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``report`` subcommand to the ``volley`` command's subparsers."""
-    p = subparsers.add_parser(
-        "report",
-        help="PNG figures + HTML page of a recorded bag",
-        description="Read a rosbag2 bag of the cell and write figures (hits original vs deformed, torques and "
-        "tracking errors vs their certified bounds, puck prediction, planner compute times, rally "
-        "timeline) and an index.html that shows them. Exit code 1 if some figure's topics are "
-        "missing (the others are still made).",
-    )
-    add_arguments(p)
-    p.set_defaults(func=cmd_report)
-    return p
+    return add_subcommand(subparsers, "report", add_arguments, cmd_report, help=HELP, description=DESCRIPTION)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="volley report")
-    sub = parser.add_subparsers(dest="command")
-    register(sub)
-    args = parser.parse_args(["report", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except (ValueError, OSError) as err:  # ReportError, unusable bags and output folders: one line, exit 1
-        print(f"volley report: {err}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("volley report: interrupted", file=sys.stderr)
-        return 130
+    # ReportError, unusable bags and output folders: one line, exit 1
+    return run_standalone("report", register, argv, errors=(ValueError, OSError))
 
 
 if __name__ == "__main__":

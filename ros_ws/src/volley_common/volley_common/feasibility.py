@@ -215,7 +215,7 @@ P = TypeVar("P")
 TIME_EPS = 1e-9
 
 
-def plan_in_force(plans: Sequence[P], t: float, start: Callable[[P], float] = lambda p: p.t_start) -> P | None:
+def plan_in_force(plans: Sequence[P], t: float, start: Callable[[P], float] = lambda p: p.t_start) -> P | None:  # type: ignore[attr-defined]
     """The plan the arm follows at sim time ``t``: of ``plans`` in the order they reached the
     controller, the last one that has started (``start(p) <= t``). A plan replaces every
     earlier one from its start on (the controller switches at the new trajectory's first

@@ -74,42 +74,8 @@ def declare_read_only(node, specs: dict) -> dict:
     }
 
 
-def realtime_parameters() -> dict:
-    """The real-time scheduling parameters of a 1 kHz node (name -> (default, ParameterDescriptor)),
-    as ros2_control's controller manager names them; :func:`apply_realtime_parameters` uses them."""
-    from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
-    from rclpy.parameter import Parameter
-
-    return {
-        "realtime_priority": (
-            0,
-            ParameterDescriptor(
-                description="SCHED_FIFO priority of every thread of this process (ros2_control uses 50); "
-                "0 keeps the default scheduler. Refused: a warning, and the node goes on",
-                read_only=True,
-                integer_range=[IntegerRange(from_value=0, to_value=99, step=1)],
-            ),
-        ),
-        # declared by type, without a value: rclpy types an empty list default as a byte array
-        "cpu_affinity": (
-            Parameter.Type.INTEGER_ARRAY,
-            ParameterDescriptor(
-                description="CPUs this process may run on, e.g. [1]; unset: any",
-                type=ParameterType.PARAMETER_INTEGER_ARRAY,
-                read_only=True,
-            ),
-        ),
-        "lock_memory": (
-            False,
-            ParameterDescriptor(
-                description="mlockall(MCL_CURRENT | MCL_FUTURE): no page faults on the 1 kHz path", read_only=True
-            ),
-        ),
-    }
-
-
 def apply_realtime_parameters(node, values: dict):
-    """Apply the node's real-time parameters (:func:`realtime_parameters`) to its process and
+    """Apply the node's real-time parameters (``realtime.REALTIME_PARAMETERS``) to its process and
     log what was granted: INFO when all of it, WARN naming each refusal (the node goes on)."""
     from .realtime import RealtimeRequest, apply_realtime
 
@@ -139,7 +105,7 @@ class ThrottledWarnings:
 
         self.logger, self.period = logger, float(period)
         self._last: dict = {}
-        self._held = Counter()
+        self._held: Counter = Counter()
 
     def __call__(self, key: str, text: str) -> None:
         now = time.monotonic()

@@ -19,9 +19,25 @@ import errno
 import os
 from dataclasses import dataclass, field
 
+from .params import Param, ParameterSpec
+
 #: ros2_control's default ``thread_priority`` of the controller manager's update loop
 DEFAULT_PRIORITY = 50
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
+
+#: the real-time parameters of a 1 kHz node, as ros2_control's controller manager names them
+REALTIME_PARAMETERS = ParameterSpec(
+    Param(
+        "realtime_priority",
+        0,
+        "SCHED_FIFO priority of every thread of this process (ros2_control uses 50); "
+        "0 keeps the default scheduler. Refused: a warning, and the node goes on",
+        range=(0, 99),
+    ),
+    # declared by type, without a value: rclpy types an empty list default as a byte array
+    Param("cpu_affinity", None, "CPUs this process may run on, e.g. [1]; unset: any", unset_type="INTEGER_ARRAY"),
+    Param("lock_memory", False, "mlockall(MCL_CURRENT | MCL_FUTURE): no page faults on the 1 kHz path"),
+)
 
 
 @dataclass(frozen=True)

@@ -68,9 +68,11 @@ def parse_status(values: dict) -> TrajectoryAnswer:
     if accepted not in ("true", "false"):
         raise TrajectoryStatusError("accepted", f"{accepted!r}, expected true or false")
     received = _int(values, "received_at_ns", required=False)
+    start_ns = _int(values, "start_ns", required=True)
+    assert start_ns is not None  # required: _int raised otherwise
     return TrajectoryAnswer(
         accepted == "true",
-        _int(values, "start_ns", required=True),
+        start_ns,
         _int(values, "points", required=False),
         received if received is not None and received >= 0 else None,
         values.get("field", ""),

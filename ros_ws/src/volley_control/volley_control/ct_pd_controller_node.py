@@ -31,7 +31,6 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -43,16 +42,15 @@ from volley_common.node_runtime import (
     ThrottledWarnings,
     apply_realtime_parameters,
     command_qos,
-    float_range,
     quiet_at_shutdown,
-    realtime_parameters,
     run_node,
     stamp_ns,
     stream_qos,
 )
 from volley_common.trajectory_status import status_values
 
-from .ct_pd import PAPER_KP, PAPER_KV, ComputedTorquePD
+from .ct_pd import ComputedTorquePD
+from .parameters import CONTROLLER_PARAMETERS
 from .reference import Reference, TrajectoryError, build_trajectory, move_to
 
 
@@ -118,87 +116,7 @@ class CtPdControllerNode(Node):
         self.realtime = apply_realtime_parameters(self, p)
 
     def _declare_parameters(self) -> dict:
-        specs = {
-            "robot": (
-                "",
-                ParameterDescriptor(description="left or right; empty: taken from the namespace", read_only=True),
-            ),
-            "kp": (
-                list(PAPER_KP),
-                ParameterDescriptor(description="proportional gains K_p per joint (1/s^2)", read_only=True),
-            ),
-            "kv": (
-                list(PAPER_KV),
-                ParameterDescriptor(description="derivative gains K_v per joint (1/s)", read_only=True),
-            ),
-            "mass_scale": (
-                1.0,
-                ParameterDescriptor(
-                    description="scale the controller model's link masses and inertias (model mismatch, eq. 28)",
-                    read_only=True,
-                    floating_point_range=float_range(0.1, 10.0),
-                ),
-            ),
-            "disturbance_bound": (
-                0.0,
-                ParameterDescriptor(
-                    description="inject a uniform random joint torque in [-b, b] Nm each step (eq. 29)",
-                    read_only=True,
-                    floating_point_range=float_range(0.0, 20.0),
-                ),
-            ),
-            "disturbance_seed": (
-                0,
-                ParameterDescriptor(description="seed of the injected disturbance", read_only=True),
-            ),
-            "continuity_tolerance_position": (
-                0.01,
-                ParameterDescriptor(
-                    description="a trajectory's first point may differ this much (rad) from the current reference",
-                    floating_point_range=float_range(0.0, 10.0),
-                ),
-            ),
-            "continuity_tolerance_velocity": (
-                0.1,
-                ParameterDescriptor(
-                    description="same for velocities (rad/s)", floating_point_range=float_range(0.0, 100.0)
-                ),
-            ),
-            "max_start_lag": (
-                0.005,
-                ParameterDescriptor(
-                    description="a trajectory may start this long (s sim time) before it arrives",
-                    floating_point_range=float_range(0.0, 1.0),
-                ),
-            ),
-            "return_to_rest_time": (
-                1.0,
-                ParameterDescriptor(
-                    description="on (re)synchronisation, move from the measured state to rest in this time (s)",
-                    floating_point_range=float_range(0.05, 10.0),
-                ),
-            ),
-            "watchdog_timeout": (
-                0.5,
-                ParameterDescriptor(
-                    description="wall seconds without joint states before the controller reports them lost",
-                    floating_point_range=float_range(0.01, 60.0),
-                ),
-            ),
-            "diagnostics_period": (
-                0.1,
-                ParameterDescriptor(
-                    description="sim seconds between /diagnostics reports",
-                    floating_point_range=float_range(0.001, 60.0),
-                ),
-            ),
-            "cell_file": (
-                "",
-                ParameterDescriptor(description="cell.yaml; empty: volley_description's default", read_only=True),
-            ),
-            **realtime_parameters(),
-        }
-        return {name: self.declare_parameter(name, default, desc).value for name, (default, desc) in specs.items()}
+        return CONTROLLER_PARAMETERS.declare(self)
 
     # --- inputs --------------------------------------------------------------------------
     def _synchronise(self, t_ns: int, q, qd, why: str) -> None:

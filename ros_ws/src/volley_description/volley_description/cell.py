@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import os
 from dataclasses import dataclass, field
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -78,14 +79,14 @@ class PuckIndex:
 @dataclass
 class Cell:
     params: dict
-    model: object  # mujoco.MjModel
+    model: Any  # mujoco.MjModel
     arms: dict[str, ArmIndex] = field(default_factory=dict)
     #: puck names in model order (default ``("puck",)``) and their state addresses
     pucks: tuple[str, ...] = DEFAULT_PUCKS
     puck_indices: dict[str, PuckIndex] = field(default_factory=dict)
     #: qpos/dof addresses of the first puck (``puck`` in the default cell)
-    puck_qpos: np.ndarray = None
-    puck_dof: np.ndarray = None
+    puck_qpos: np.ndarray | None = None
+    puck_dof: np.ndarray | None = None
 
     def puck_index(self, name: str = "puck") -> PuckIndex:
         """qpos/dof addresses and rest position of the puck ``name``; ValueError for a puck
@@ -139,8 +140,8 @@ class Cell:
         mujoco.mj_resetData(self.model, data)
         for robot, idx in self.arms.items():
             data.qpos[idx.qpos] = self.rest_q(robot)
-        for idx in self.puck_indices.values():
-            data.qpos[idx.qpos[:2]] = idx.rest
+        for puck in self.puck_indices.values():
+            data.qpos[puck.qpos[:2]] = puck.rest
         mujoco.mj_forward(self.model, data)
 
 

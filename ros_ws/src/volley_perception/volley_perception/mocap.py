@@ -33,11 +33,67 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from volley_common.params import Param, ParameterSpec
+from volley_description import ROBOTS
 from volley_description.kinematics import wrap_angle
 
 #: Marker positions in the puck frame (m). Radius 0.035 m puck; pairwise distances
 #: 24.7, 26.2, 31.8, 36.6, 39.3, 43.7 mm (all distinct, so no symmetric mis-labelling).
 DEFAULT_MARKERS = ((0.024, 0.0), (-0.006, 0.021), (-0.019, -0.008), (0.004, -0.017))
+
+_NOISE = (
+    Param("noise_sigma", 0.0005, "per-marker Gaussian noise per axis, m", range=(0.0, 0.01)),
+    Param("dropout_probability", 0.02, "chance a marker is missed in a frame", range=(0.0, 1.0)),
+    Param("burst_probability", 0.002, "chance per frame that a burst of lost frames starts", range=(0.0, 1.0)),
+    Param("burst_mean_frames", 5.0, "mean length of a burst, frames (geometric)", range=(1.0, 1000.0)),
+    Param("outlier_probability", 0.005, "chance a marker is reflected to a wrong place", range=(0.0, 1.0)),
+    Param("outlier_distance_min", 0.003, "smallest outlier displacement, m", range=(0.0, 1.0)),
+    Param("outlier_distance_max", 0.02, "largest outlier displacement, m", range=(0.0, 1.0)),
+    Param("ghost_rate", 0.02, "mean ghost points per frame (Poisson)", range=(0.0, 100.0)),
+    Param("ghost_radius", 0.06, "ghosts appear within this distance of the puck, m", range=(0.0, 1.0)),
+)
+_FIT = (
+    Param("min_markers", 3, "publish a pose only with at least this many matched markers", range=(3, 16)),
+    Param("match_radius", 0.0025, "a model marker matches an observed point this close, m", range=(1e-5, 0.05)),
+    Param("max_residual", 0.0012, "drop a frame whose RMS rigid-fit residual exceeds this, m", range=(1e-5, 0.05)),
+)
+_TRACKER = (
+    Param("occlusion", True, "hide markers in a paddle's shadow (needs /<robot>/joint_states)"),
+    Param("occlusion_margin", 0.02, "markers within this of a paddle's footprint are hidden, m", range=(0.0, 0.5)),
+    Param("robots", list(ROBOTS), "arms whose paddles can occlude the puck"),
+    Param("seed", 0, "seed of all the noise"),
+    Param(
+        "time_reversal_resync",
+        1000,
+        "after this many consecutive time-reversed ground-truth messages accept the new time line "
+        "(the sim was restarted)",
+        range=(1, 10**9),
+    ),
+    Param("warn_throttle", 1.0, "wall seconds between repeated warnings about the same field", range=(0.0, 60.0)),
+    Param("diagnostics_period", 1.0, "sim seconds between /diagnostics reports", range=(0.001, 60.0)),
+    Param("cell_file", "", "cell.yaml; empty: volley_description's default"),
+)
+#: The mocap_tracker node's parameters (volley_common.params): its declare_parameter calls,
+#: docs/parameters.md and the defaults of ``MocapConfig``.
+MOCAP_TRACKER_PARAMETERS = ParameterSpec(
+    Param(
+        "puck",
+        "puck",
+        "the puck tracked: subscribes /sim/<puck>/ground_truth, publishes /mocap/<puck>/pose",
+        constraints="a name of the form [a-z][a-z0-9_]*",
+    ),
+    Param("rate", 250.0, "capture rate in Hz of sim time (frames at multiples of 1/rate)", range=(1.0, 1000.0)),
+    Param("latency", 0.004, "capture-to-publish latency, s of sim time", range=(0.0, 1.0)),
+    Param(
+        "marker_positions",
+        [float(v) for m in DEFAULT_MARKERS for v in m],
+        "marker (x, y) pairs in the puck frame, m, flattened; asymmetric",
+    ),
+    *_NOISE,
+    *_FIT,
+    *_TRACKER,
+)
+_P = MOCAP_TRACKER_PARAMETERS
 
 DROP_CAUSES = ("burst", "occlusion", "dropout", "fit")
 
@@ -89,19 +145,35 @@ class Occluder:
 
 @dataclass(frozen=True)
 class MocapConfig:
+    """The emulated system; defaults from ``MOCAP_TRACKER_PARAMETERS``."""
+
     markers: tuple = DEFAULT_MARKERS
-    noise_sigma: float = 0.0005  # m, per marker and axis
-    dropout_probability: float = 0.02  # per marker and frame
-    burst_probability: float = 0.002  # per frame: a burst of lost frames starts
-    burst_mean_frames: float = 5.0  # mean burst length (geometric)
-    outlier_probability: float = 0.005  # per marker and frame: reflected to a wrong place
-    outlier_distance: tuple = (0.003, 0.02)  # m, range of the outlier displacement
-    ghost_rate: float = 0.02  # mean ghost points per frame (Poisson)
-    ghost_radius: float = 0.06  # m, ghosts appear within this of the puck centre
-    min_markers: int = 3
-    match_radius: float = 0.0025  # m, a model marker matches an observed point this close
-    max_residual: float = 0.0012  # m, RMS fit residual above which the frame is dropped
-    seed: int = 0
+    noise_sigma: float = _P.default("noise_sigma")  # m, per marker and axis
+    dropout_probability: float = _P.default("dropout_probability")  # per marker and frame
+    burst_probability: float = _P.default("burst_probability")  # per frame: a burst of lost frames starts
+    burst_mean_frames: float = _P.default("burst_mean_frames")  # mean burst length (geometric)
+    outlier_probability: float = _P.default("outlier_probability")  # per marker and frame: to a wrong place
+    # m, range of the outlier displacement
+    outlier_distance: tuple = (_P.default("outlier_distance_min"), _P.default("outlier_distance_max"))
+    ghost_rate: float = _P.default("ghost_rate")  # mean ghost points per frame (Poisson)
+    ghost_radius: float = _P.default("ghost_radius")  # m, ghosts appear within this of the puck centre
+    min_markers: int = _P.default("min_markers")
+    match_radius: float = _P.default("match_radius")  # m, a model marker matches an observed point this close
+    max_residual: float = _P.default("max_residual")  # m, RMS fit residual above which the frame is dropped
+    seed: int = _P.default("seed")
+
+    @classmethod
+    def from_parameters(cls, p: dict) -> MocapConfig:
+        """The config of the tracker's parameter values (``MOCAP_TRACKER_PARAMETERS``), validated."""
+        markers = p["marker_positions"]
+        if len(markers) % 2 or len(markers) < 6:
+            raise ValueError(f"marker_positions must be x, y pairs of at least 3 markers, got {len(markers)} values")
+        names = [f for f in cls.__dataclass_fields__ if f not in ("markers", "outlier_distance")]
+        return cls(
+            markers=tuple(zip(markers[0::2], markers[1::2])),
+            outlier_distance=(p["outlier_distance_min"], p["outlier_distance_max"]),
+            **{f: p[f] for f in names},
+        ).validate()
 
     def validate(self) -> "MocapConfig":
         m = np.asarray(self.markers, float)

@@ -37,7 +37,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import IntegerRange
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
@@ -47,8 +46,6 @@ from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.mjcf import PUCK_NAME
 from volley_common.node_runtime import (
     ThrottledWarnings,
-    declare_read_only,
-    float_range,
     quiet_at_shutdown,
     run_node,
     take_newest,
@@ -56,7 +53,7 @@ from volley_common.node_runtime import (
 )
 from volley_common.node_runtime import cdr_stamp_ns as raw_stamp_ns
 
-from .mocap import DEFAULT_MARKERS, DROP_CAUSES, MocapConfig, MocapEmulator, MocapFrame, Occluder
+from .mocap import DROP_CAUSES, MOCAP_TRACKER_PARAMETERS, MocapConfig, MocapEmulator, MocapFrame, Occluder
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -80,31 +77,13 @@ class InputError(ValueError):
 class MocapTrackerNode(Node):
     def __init__(self, **node_options):
         super().__init__("mocap_tracker", **node_options)  # node_options: cli_args etc. (container, volley docs)
-        p = self._declare_parameters()
+        p = MOCAP_TRACKER_PARAMETERS.declare(self)
         if not PUCK_NAME.fullmatch(p["puck"]):
             raise ValueError(f"parameter puck: {p['puck']!r} is not a puck name of the form [a-z][a-z0-9_]*")
         self.puck = p["puck"]
         self.truth_topic = f"/sim/{self.puck}/ground_truth"
         self.pose_topic = f"/mocap/{self.puck}/pose"
-        cell = load_cell(p["cell_file"] or None)
-        markers = p["marker_positions"]
-        if len(markers) % 2 or len(markers) < 6:
-            raise ValueError(f"marker_positions must be x, y pairs of at least 3 markers, got {len(markers)} values")
-        self.config = MocapConfig(
-            markers=tuple(zip(markers[0::2], markers[1::2])),
-            noise_sigma=p["noise_sigma"],
-            dropout_probability=p["dropout_probability"],
-            burst_probability=p["burst_probability"],
-            burst_mean_frames=p["burst_mean_frames"],
-            outlier_probability=p["outlier_probability"],
-            outlier_distance=(p["outlier_distance_min"], p["outlier_distance_max"]),
-            ghost_rate=p["ghost_rate"],
-            ghost_radius=p["ghost_radius"],
-            min_markers=p["min_markers"],
-            match_radius=p["match_radius"],
-            max_residual=p["max_residual"],
-            seed=p["seed"],
-        ).validate()
+        self.config = MocapConfig.from_parameters(p)
         self.emu = MocapEmulator(self.config)
         self.period_ns = int(round(1e9 / p["rate"]))
         self.latency_ns = int(round(p["latency"] * 1e9))
@@ -113,14 +92,7 @@ class MocapTrackerNode(Node):
         self.warn_period = p["warn_throttle"]
         self.diag_period_ns = int(round(p["diagnostics_period"] * 1e9))
         self.resync_after = p["time_reversal_resync"]
-        self.surface_z = float(cell.params["table"]["surface_z"])
-        half = cell.params["table"]["width"] / 2
-        self.table_box = (half + 0.1, -0.1, cell.params["table"]["length"] + 0.1)
-        self.kin = cell.kinematics()
-        hx, hy, _ = cell.params["arm"]["paddle_half_size"]
-        self.paddle_half = (float(hx), float(hy))
-        self.bases = {r: cell.base_pose(r) for r in ROBOTS}
-        self.robot_joints = {r: joint_names(r) for r in ROBOTS}
+        self._load_cell(load_cell(p["cell_file"] or None))
         self.paddles: dict[str, Occluder] = {}
         self._poll_node: Node | None = None
         self._paddle_polls: dict = {}  # robot -> polled joint_states subscription
@@ -134,7 +106,27 @@ class MocapTrackerNode(Node):
         self.published = 0
         self.publish_lag_ms: list[float] = []  # sim clock at publish - (capture time + latency)
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
+        self._create_interfaces(p["robots"])
+        self._msg = PoseStamped()
+        self._msg.header.frame_id = "table"
+        self.get_logger().info(
+            f"mocap tracker: {self.truth_topic} -> {self.pose_topic}, {p['rate']:.0f} Hz, latency {self.latency_ns / 1e6:.1f} ms, "
+            f"{len(self.config.markers)} markers sigma={self.config.noise_sigma * 1e3:.2f} mm, "
+            f"min_markers={self.config.min_markers}, seed={self.config.seed}, occlusion={'on' if self.occlusion else 'off'}"
+        )
 
+    def _load_cell(self, cell) -> None:
+        """What the tracker needs of the cell: the table (bounds, surface), the arms (paddles)."""
+        self.surface_z = float(cell.params["table"]["surface_z"])
+        half = cell.params["table"]["width"] / 2
+        self.table_box = (half + 0.1, -0.1, cell.params["table"]["length"] + 0.1)
+        self.kin = cell.kinematics()
+        hx, hy, _ = cell.params["arm"]["paddle_half_size"]
+        self.paddle_half = (float(hx), float(hy))
+        self.bases = {r: cell.base_pose(r) for r in ROBOTS}
+        self.robot_joints = {r: joint_names(r) for r in ROBOTS}
+
+    def _create_interfaces(self, robots) -> None:
         self.pub_pose = self.create_publisher(PoseStamped, self.pose_topic, qos_profile_sensor_data)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
@@ -147,89 +139,22 @@ class MocapTrackerNode(Node):
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
             raw=True,
         )
-        if self.occlusion:
-            for r in p["robots"]:
-                if r not in ROBOTS:
-                    raise ValueError(f"robots: unknown robot {r!r}; expected some of {ROBOTS}")
-                # Only the latest paddle pose matters for occlusion: polled at a capture
-                # (_update_paddles) from a node no executor spins.
-                if self._poll_node is None:
-                    self._poll_node = unspun_helper_node(self, "paddle_poll")
-                self._paddle_polls[r] = self._poll_node.create_subscription(
-                    JointState,
-                    f"/{r}/joint_states",
-                    lambda _: None,
-                    QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability),
-                    raw=True,
-                )
-        self._msg = PoseStamped()
-        self._msg.header.frame_id = "table"
-        self.get_logger().info(
-            f"mocap tracker: {self.truth_topic} -> {self.pose_topic}, {p['rate']:.0f} Hz, latency {self.latency_ns / 1e6:.1f} ms, "
-            f"{len(self.config.markers)} markers sigma={self.config.noise_sigma * 1e3:.2f} mm, "
-            f"min_markers={self.config.min_markers}, seed={self.config.seed}, occlusion={'on' if self.occlusion else 'off'}"
-        )
-
-    def _declare_parameters(self) -> dict:
-        def fr(lo, hi):
-            return dict(floating_point_range=float_range(lo, hi))
-
-        def ir(lo, hi):
-            return dict(integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
-
-        d = MocapConfig()
-        specs = {
-            "puck": (
-                "puck",
-                "the puck tracked: subscribes /sim/<puck>/ground_truth, publishes /mocap/<puck>/pose",
-                {"additional_constraints": "a name of the form [a-z][a-z0-9_]*"},
-            ),
-            "rate": (250.0, "capture rate in Hz of sim time (frames at multiples of 1/rate)", fr(1.0, 1000.0)),
-            "latency": (0.004, "capture-to-publish latency, s of sim time", fr(0.0, 1.0)),
-            "marker_positions": (
-                [float(v) for m in DEFAULT_MARKERS for v in m],
-                "marker (x, y) pairs in the puck frame, m, flattened; asymmetric",
-                {},
-            ),
-            "noise_sigma": (d.noise_sigma, "per-marker Gaussian noise per axis, m", fr(0.0, 0.01)),
-            "dropout_probability": (d.dropout_probability, "chance a marker is missed in a frame", fr(0.0, 1.0)),
-            "burst_probability": (
-                d.burst_probability,
-                "chance per frame that a burst of lost frames starts",
-                fr(0.0, 1.0),
-            ),
-            "burst_mean_frames": (d.burst_mean_frames, "mean length of a burst, frames (geometric)", fr(1.0, 1000.0)),
-            "outlier_probability": (
-                d.outlier_probability,
-                "chance a marker is reflected to a wrong place",
-                fr(0.0, 1.0),
-            ),
-            "outlier_distance_min": (d.outlier_distance[0], "smallest outlier displacement, m", fr(0.0, 1.0)),
-            "outlier_distance_max": (d.outlier_distance[1], "largest outlier displacement, m", fr(0.0, 1.0)),
-            "ghost_rate": (d.ghost_rate, "mean ghost points per frame (Poisson)", fr(0.0, 100.0)),
-            "ghost_radius": (d.ghost_radius, "ghosts appear within this distance of the puck, m", fr(0.0, 1.0)),
-            "min_markers": (d.min_markers, "publish a pose only with at least this many matched markers", ir(3, 16)),
-            "match_radius": (d.match_radius, "a model marker matches an observed point this close, m", fr(1e-5, 0.05)),
-            "max_residual": (
-                d.max_residual,
-                "drop a frame whose RMS rigid-fit residual exceeds this, m",
-                fr(1e-5, 0.05),
-            ),
-            "occlusion": (True, "hide markers in a paddle's shadow (needs /<robot>/joint_states)", {}),
-            "occlusion_margin": (0.02, "markers within this of a paddle's footprint are hidden, m", fr(0.0, 0.5)),
-            "robots": (list(ROBOTS), "arms whose paddles can occlude the puck", {}),
-            "seed": (0, "seed of all the noise", {}),
-            "time_reversal_resync": (
-                1000,
-                "after this many consecutive time-reversed ground-truth messages "
-                "accept the new time line (the sim was restarted)",
-                ir(1, 10**9),
-            ),
-            "warn_throttle": (1.0, "wall seconds between repeated warnings about the same field", fr(0.0, 60.0)),
-            "diagnostics_period": (1.0, "sim seconds between /diagnostics reports", fr(0.001, 60.0)),
-            "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
-        }
-        return declare_read_only(self, specs)
+        if not self.occlusion:
+            return
+        for r in robots:
+            if r not in ROBOTS:
+                raise ValueError(f"robots: unknown robot {r!r}; expected some of {ROBOTS}")
+            # Only the latest paddle pose matters for occlusion: polled at a capture
+            # (_update_paddles) from a node no executor spins.
+            if self._poll_node is None:
+                self._poll_node = unspun_helper_node(self, "paddle_poll")
+            self._paddle_polls[r] = self._poll_node.create_subscription(
+                JointState,
+                f"/{r}/joint_states",
+                lambda _: None,
+                QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability),
+                raw=True,
+            )
 
     def _reject(self, topic: str, err: InputError) -> None:
         self.rejected[f"{topic}: {err.field}"] += 1
@@ -363,9 +288,8 @@ class MocapTrackerNode(Node):
         v.update({f"dropped/{k}": c[f"dropped/{k}"] for k in DROP_CAUSES})
         v.update({f"rejected/{k}": n for k, n in sorted(self.rejected.items())})
         if self.publish_lag_ms:
-            lag = np.array(self.publish_lag_ms)
-            v["publish_lag_ms_median"] = round(float(np.median(lag)), 1)
-            v["publish_lag_ms_p99"] = round(float(np.percentile(lag, 99)), 1)
+            median, p99 = np.percentile(np.array(self.publish_lag_ms), [50, 99])
+            v["publish_lag_ms_median"], v["publish_lag_ms_p99"] = round(float(median), 1), round(float(p99), 1)
         return v
 
     def diagnostics(self) -> DiagnosticArray:

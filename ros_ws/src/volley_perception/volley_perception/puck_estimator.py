@@ -86,6 +86,15 @@ class Outcome(str, enum.Enum):
 
 
 # --- the cell ----------------------------------------------------------------------------
+def _cell_floats(p: dict, *keys: str) -> list[float]:
+    """The cell parameters (cell.yaml) named by dotted keys such as ``"puck.radius"``."""
+    out = []
+    for key in keys:
+        section, name = key.split(".")
+        out.append(float(p[section][name]))
+    return out
+
+
 @dataclass(frozen=True)
 class PuckModel:
     gravity_in_plane: float = 9.81 * math.sin(math.radians(15.0))
@@ -96,12 +105,8 @@ class PuckModel:
     @classmethod
     def from_cell_params(cls, p: dict) -> "PuckModel":
         t = p["table"]
-        return cls(
-            gravity_in_plane=float(t["gravity"] * math.sin(math.radians(t["tilt_deg"]))),
-            linear_damping=float(p["puck"]["linear_damping"]),
-            angular_damping=float(p["puck"]["angular_damping"]),
-            restitution_board=float(p["restitution"]["board"]),
-        )
+        g = float(t["gravity"] * math.sin(math.radians(t["tilt_deg"])))
+        return cls(g, *_cell_floats(p, "puck.linear_damping", "puck.angular_damping", "restitution.board"))
 
 
 @dataclass(frozen=True)
@@ -117,14 +122,8 @@ class TableGeometry:
 
     @classmethod
     def from_cell_params(cls, p: dict) -> "TableGeometry":
-        t = p["table"]
-        return cls(
-            float(t["width"]),
-            float(t["length"]),
-            float(p["puck"]["radius"]),
-            float(t["net_height"]),
-            float(t["net_thickness"]),
-        )
+        keys = ("table.width", "table.length", "puck.radius", "table.net_height", "table.net_thickness")
+        return cls(*_cell_floats(p, *keys))
 
     def walls(self, y: float):
         """(name, axis, sign, limit): a constraint sign * (s[axis] - limit) >= 0 on the centre."""

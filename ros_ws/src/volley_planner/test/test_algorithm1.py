@@ -12,6 +12,9 @@ import numpy as np
 import pytest
 
 from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.algorithm1.types import PlanningInput, Reason, ReturnToRest, SelectionWeights, TaskState
+from volley_planner.algorithm1.motions import DatabaseMotion
+from volley_planner.bounds.torque_bounds import Disturbance
 from volley_planner.deformation.deformation import BoundaryConditions, deform_trajectory
 from volley_planner.database.motion_database import MotionDatabase, source_directory
 from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT
@@ -42,12 +45,12 @@ def planner(db, cell):
 
 
 def request(hit=PAPER_HIT, velocity=PAPER_HIT_VELOCITY, t_hit=PAPER_T_HIT, t_final=PAPER_T_FINAL, budget=10.0, **kw):
-    return a1.PlanningInput(
+    return PlanningInput(
         current_time=0.0,
-        start_state=a1.TaskState(PAPER_REST),
-        hit_state=a1.TaskState(hit, velocity),
+        start_state=TaskState(PAPER_REST),
+        hit_state=TaskState(hit, velocity),
         t_hit=t_hit,
-        return_to_rest=a1.ReturnToRest(t_final=t_final),
+        return_to_rest=ReturnToRest(t_final=t_final),
         compute_budget=budget,
         **kw,
     )
@@ -104,7 +107,7 @@ def test_sorting_follows_eq41(planner, db):
     exact = request(m.spec.hit, m.spec.hit_velocity, m.spec.t_hit, m.spec.t_final)
     assert planner.ranking(exact)[0] == (db.names.index("varied_03"), 0.0)
     # duration term only: order by phase-duration mismatch
-    only_time = request(NEAR_HIT, NEAR_VELOCITY, t_hit=0.44, t_final=0.805, weights=a1.SelectionWeights(0.0, 0.0, 1.0))
+    only_time = request(NEAR_HIT, NEAR_VELOCITY, t_hit=0.44, t_final=0.805, weights=SelectionWeights(0.0, 0.0, 1.0))
     assert db[planner.ranking(only_time)[0][0]].name == "varied_05"
 
 
@@ -186,12 +189,12 @@ def test_redeformation_mid_motion(planner, arm):
     assert first.feasible
     t1 = 0.1
     state = first.motion.state(t1)
-    inp = a1.PlanningInput(
+    inp = PlanningInput(
         current_time=t1,
         start_state=state,
-        hit_state=a1.TaskState(NEAR_HIT + np.array([0.02, 0.0, 0.0]), NEAR_VELOCITY),
+        hit_state=TaskState(NEAR_HIT + np.array([0.02, 0.0, 0.0]), NEAR_VELOCITY),
         t_hit=PAPER_T_HIT,
-        return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL),
+        return_to_rest=ReturnToRest(t_final=PAPER_T_FINAL),
         compute_budget=10.0,
         motion_start_time=0.0,
     )
@@ -210,7 +213,7 @@ def test_redeformation_mid_motion(planner, arm):
 
 
 def test_other_methods_and_disturbance(planner, arm):
-    res = planner.plan(request(bound_method="analytic", disturbance=a1.Disturbance(tau_dist=0.001)))
+    res = planner.plan(request(bound_method="analytic", disturbance=Disturbance(tau_dist=0.001)))
     assert res.feasible and res.bounds.method == "analytic"
     assert np.all(res.bounds.e > 0)  # the disturbance was accounted for
     check_torques_inside_bounds(arm, res)
@@ -253,7 +256,7 @@ def test_conservative_bound_stops_with_interval(planner):
     strict = a1.Algorithm1.__new__(a1.Algorithm1)
     strict.__dict__.update(planner.__dict__)
     strict.max_refinements = 0
-    strict.motions = [a1._Motion(**{**m.__dict__, "grid_hint": np.zeros(0)}) for m in planner.motions]
+    strict.motions = [DatabaseMotion(**{**m.__dict__, "grid_hint": np.zeros(0)}) for m in planner.motions]
     res = strict.plan(request(max_candidates=1))
     assert not res.feasible
     r = next(r for r in res.reasons if r.bound == "torque")
@@ -298,12 +301,12 @@ def juggle_planner(cell):
 
 
 def from_rest(planner, scales, hit=JUGGLE_HIT, velocity=JUGGLE_VELOCITY, t_hit=0.45):
-    return a1.PlanningInput(
+    return PlanningInput(
         current_time=0.0,
-        start_state=a1.TaskState(planner.rest),
-        hit_state=a1.TaskState(hit, velocity),
+        start_state=TaskState(planner.rest),
+        hit_state=TaskState(hit, velocity),
         t_hit=t_hit,
-        return_to_rest=a1.ReturnToRest(duration_scales=scales),
+        return_to_rest=ReturnToRest(duration_scales=scales),
         compute_budget=10.0,
     )
 
@@ -340,26 +343,26 @@ def test_a_motion_that_fails_before_the_hit_is_not_tried_again(juggle_planner):
     assert all(v.return_scale == 1.0 for v in res.tried)
     assert all(r.bound == "timing" and r.message.startswith("phase 1") for r in res.reasons)
     assert not a1._only_after(res.reasons[:1], 0.15)
-    after = a1.Reason("torque", "x", t_start=0.15)
-    before = a1.Reason("torque", "x", t_start=0.149)
+    after = Reason("torque", "x", t_start=0.15)
+    before = Reason("torque", "x", t_start=0.149)
     assert a1._only_after([after], 0.15) and not a1._only_after([after, before], 0.15)
     assert not a1._only_after([], 0.15)
-    assert not a1._only_after([a1.Reason("tracking_certificate", "x")], 0.15)
+    assert not a1._only_after([Reason("tracking_certificate", "x")], 0.15)
 
 
 def test_duration_scales_are_validated_and_ignored_with_a_fixed_t_final(planner):
     for bad in ((), (0.0,), (1.0, -1.25), (float("nan"),), (float("inf"),)):
         with pytest.raises(ValueError, match="duration_scales"):
-            a1.ReturnToRest(duration_scales=bad)
-    assert a1.ReturnToRest(duration_scales=[1, 1.25]).duration_scales == (1.0, 1.25)
+            ReturnToRest(duration_scales=bad)
+    assert ReturnToRest(duration_scales=[1, 1.25]).duration_scales == (1.0, 1.25)
     # an explicit t_final fixes phase 2: one pass, whatever the scales
     res = planner.plan(
-        a1.PlanningInput(
+        PlanningInput(
             current_time=0.0,
-            start_state=a1.TaskState(PAPER_REST),
-            hit_state=a1.TaskState(PAPER_HIT, PAPER_HIT_VELOCITY),
+            start_state=TaskState(PAPER_REST),
+            hit_state=TaskState(PAPER_HIT, PAPER_HIT_VELOCITY),
             t_hit=PAPER_T_HIT,
-            return_to_rest=a1.ReturnToRest(t_final=0.5, duration_scales=(1.0, 1.5)),
+            return_to_rest=ReturnToRest(t_final=0.5, duration_scales=(1.0, 1.5)),
             compute_budget=10.0,
         )
     )

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 
 from volley_planner.database import motion_database as mdb
+from volley_planner.bounds.samples import Samples
+from volley_planner.database import arm_model as am
 from volley_planner.database import optimal_motion as om
 from volley_planner.bounds.kinematic_bounds import OriginalBounds
 from planner_reference import pin_task, pin_tau, wrap
@@ -20,7 +22,7 @@ from planner_reference import pin_task, pin_tau, wrap
 
 @pytest.fixture(scope="module")
 def params(cell):
-    return om.ArmParameters.from_cell(cell, "left")
+    return am.ArmParameters.from_cell(cell, "left")
 
 
 @pytest.fixture(scope="module")
@@ -37,24 +39,24 @@ def test_closed_form_model_matches_pinocchio(params, arm, cell):
     q, qd, qdd = rng.uniform(-2.5, 2.5, size=(3, 50, 3))
     q[:, 1] = rng.uniform(0.2, 2.7, 50)  # away from sin q2 = 0
     cols = lambda a: (a[:, 0], a[:, 1], a[:, 2])  # noqa: E731
-    tau = np.stack(om.inverse_dynamics(params, cols(q), cols(qd), cols(qdd)), -1)
+    tau = np.stack(am.inverse_dynamics(params, cols(q), cols(qd), cols(qdd)), -1)
     np.testing.assert_allclose(tau, pin_tau(arm, q, qd, qdd), atol=1e-10)
     kin = cell.kinematics()
     data = arm.data()
     for i in range(10):
         j = kin.jacobian(q[i])
         np.testing.assert_allclose(
-            om.jacobian_inverse_times(params.link_lengths, q[i], qdd[i]), np.linalg.solve(j, qdd[i]), atol=1e-10
+            am.jacobian_inverse_times(params.link_lengths, q[i], qdd[i]), np.linalg.solve(j, qdd[i]), atol=1e-10
         )
-        np.testing.assert_allclose(om.forward_kinematics(params.link_lengths, q[i]), kin.forward(q[i]), atol=1e-12)
+        np.testing.assert_allclose(am.forward_kinematics(params.link_lengths, q[i]), kin.forward(q[i]), atol=1e-12)
         pin.forwardKinematics(arm.model, data, q[i], qd[i], np.zeros(3))
         acc = pin.getFrameClassicalAcceleration(
             arm.model, data, arm.paddle_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )
-        np.testing.assert_allclose(om.jdot_qd(params.link_lengths, q[i], qd[i])[:2], acc.linear[:2], atol=1e-10)
+        np.testing.assert_allclose(am.jdot_qd(params.link_lengths, q[i], qd[i])[:2], acc.linear[:2], atol=1e-10)
     # the CasADi graph of the same formulas evaluates to the same numbers
     s = [ca.SX.sym(n, 3) for n in ("q", "qd", "qdd")]
-    f = ca.Function("tau", s, [ca.vertcat(*om.inverse_dynamics(params, *[[v[k] for k in range(3)] for v in s], m=ca))])
+    f = ca.Function("tau", s, [ca.vertcat(*am.inverse_dynamics(params, *[[v[k] for k in range(3)] for v in s], m=ca))])
     np.testing.assert_allclose(np.asarray(f(q[0], qd[0], qdd[0])).ravel(), tau[0], atol=1e-12)
 
 
@@ -106,7 +108,7 @@ def test_database_loads(db, params):
         np.testing.assert_array_equal(d.t, om.dense_times(m.spec.t_final))
         assert np.all(np.diff(d.t) > 0) and np.allclose(np.diff(d.t), 1e-3)
         for smp in (k, d):
-            for f in om.Samples.FIELDS[1:]:
+            for f in Samples.FIELDS[1:]:
                 assert getattr(smp, f).shape == (smp.t.size, 3) and np.all(np.isfinite(getattr(smp, f)))
         assert m.bounds.x.shape == (k.t.size - 1, 3)
 
@@ -229,7 +231,7 @@ def test_save_load_round_trip(db, tmp_path):
     for a, b in zip(sub, back):
         assert a.spec == b.spec and a.stats == b.stats
         for g in ("knots", "dense"):
-            for f in om.Samples.FIELDS:
+            for f in Samples.FIELDS:
                 np.testing.assert_array_equal(getattr(getattr(a, g), f), getattr(getattr(b, g), f))
     (tmp_path / mdb.INDEX_FILE).write_text('{"format": "something else"}')
     with pytest.raises(ValueError):
@@ -261,7 +263,7 @@ def test_executable_regenerates_the_paper_example(db, tmp_path, capsys):
     assert new.spec == old.spec
     assert new.stats.status == old.stats.status
     for g in ("knots", "dense"):
-        for f in om.Samples.FIELDS:
+        for f in Samples.FIELDS:
             np.testing.assert_allclose(
                 getattr(getattr(new, g), f), getattr(getattr(old, g), f), atol=1e-6, rtol=0, err_msg=f"{g}.{f}"
             )

@@ -21,16 +21,9 @@ from volley_planner.algorithm1 import algorithm1 as a1
 from volley_planner.bounds.arm_dynamics import ArmDynamics  # noqa: E402
 from volley_common.hit_request import HitRequest  # noqa: E402
 from volley_planner.database.motion_database import MotionDatabase, source_directory  # noqa: E402
-from volley_planner.online.online_planner import (
-    FEASIBILITY_KEYS,
-    HELD,
-    IGNORED,
-    OnlineConfig,
-    OnlinePlanner,  # noqa: E402
-    ReplanThresholds,
-    interpolation_error,
-    point_indices,
-)
+from volley_planner.online.config import OnlineConfig, ReplanThresholds
+from volley_planner.online.decision import FEASIBILITY_KEYS, HELD, IGNORED, interpolation_error, point_indices
+from volley_planner.online.online_planner import OnlinePlanner
 from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY  # noqa: E402
 
 NOW = 10.0
@@ -53,7 +46,9 @@ def planner(cell):
 
 
 def online(planner, robot="left", **kw):
+    """The planner these tests drive: a fixed compute budget (no longer one for a later start)."""
     kw.setdefault("compute_budget", BUDGET)
+    kw.setdefault("max_compute_budget", 0.0)
     return OnlinePlanner(planner, robot, OnlineConfig(**kw))
 
 
@@ -144,7 +139,7 @@ def test_feasibility_record_exact_format(planner):
 def test_controller_interpolation_error_is_small(planner, cell, period):
     """The controller's quintic Hermite through the points against the certified 1 ms samples
     (the last sample excluded: after t_final the controller holds with q̈ = 0, see below)."""
-    op = online(planner, point_period=period)
+    op = online(planner, trajectory_point_period=period)
     d = op.handle(request(), NOW)
     tr, arr = d.result.trajectory, d.trajectory
     body = a1.JointTrajectorySamples(tr.t[:-1], tr.q[:-1], tr.qd[:-1], tr.qdd[:-1], tr.tau[:-1])
@@ -274,7 +269,9 @@ def test_late_commit_becomes_a_stop(planner):
     # no sim time seen: a slow wall clock, 300 ms of computing at real-time factor 1, passes
     # the start (200 ms after now)
     wall = [0.0]
-    op2 = OnlinePlanner(planner, "left", OnlineConfig(compute_budget=BUDGET), wall_clock=lambda: wall[0])
+    op2 = OnlinePlanner(
+        planner, "left", OnlineConfig(compute_budget=BUDGET, max_compute_budget=0.0), wall_clock=lambda: wall[0]
+    )
     d = op2.decide(request(), NOW)
     wall[0] = 0.3
     d = op2.commit(d)
@@ -292,7 +289,7 @@ def test_spent_budget_stops(db_cell=None):
     slow = a1.Algorithm1(
         MotionDatabase.load(source_directory()), load_cell(), warm_start=False, clock=lambda: next(ticks) * 1e-3
     )  # 1 ms per reading
-    op = OnlinePlanner(slow, "left", OnlineConfig(compute_budget=0.006, publish_reserve=0.002))
+    op = OnlinePlanner(slow, "left", OnlineConfig(compute_budget=0.006, publish_reserve=0.002, max_compute_budget=0.0))
     d = op.handle(request(), NOW)
     assert d.verdict == "stop" and d.kind == "compute_budget"
     assert any("compute budget" in r for r in d.reasons)
@@ -311,7 +308,7 @@ def test_budget_in_sim_seconds_with_a_sim_clock():
     slow = a1.Algorithm1(
         MotionDatabase.load(source_directory()), load_cell(), warm_start=False, clock=lambda: next(ticks) * 1e-3
     )  # 1 ms per reading
-    cfg = OnlineConfig(compute_budget=0.006, publish_reserve=0.002, min_real_time_factor=1e-6)
+    cfg = OnlineConfig(compute_budget=0.006, publish_reserve=0.002, min_real_time_factor=1e-6, max_compute_budget=0.0)
     assert cfg.sim_budget == pytest.approx(0.006 - 0.0005 - 0.002)
     reads = []
 
@@ -349,7 +346,7 @@ def test_a_plan_the_controller_refused_gives_way_to_the_one_it_replaced(planner)
     trajectory, so the planner must deform the next request from that motion, not from the
     refused one -- also when the refused one was replaced again before the answer came
     (answer_timeout 0: the requests do not wait for the answers, see the test below)."""
-    op = online(planner, answer_timeout=0.0)
+    op = online(planner, controller_answer_timeout=0.0)
     a = op.handle(request(), NOW)
     b = op.handle(request(hit=np.add(PAPER_HIT, [0.01, 0, 0])), NOW + 0.01)
     assert a.verdict == b.verdict == "execute" and op.active.plan_id == b.plan_id
@@ -381,7 +378,7 @@ def test_a_request_waits_for_the_controllers_answer_to_the_active_plan(planner, 
     hit_b, hit_c = np.add(PAPER_HIT, [0.03, 0, 0]), np.add(PAPER_HIT, [0.0, 0.03, 0])
 
     def run(answer_timeout):
-        op = online(planner, answer_timeout=answer_timeout)
+        op = online(planner, controller_answer_timeout=answer_timeout)
         ref = Reference(hold(cell.rest_q("left")))
         a = op.handle(request(), NOW)  # the swing starts at NOW + 0.25
         ref.splice(controller_trajectory(a.trajectory), int(NOW * 1e9), TOL_Q, TOL_QD, MAX_LAG_NS)
@@ -439,8 +436,8 @@ def test_config_is_validated():
         OnlineConfig(min_real_time_factor=0.0)
     with pytest.raises(ValueError, match="min_start_lead - publish_reserve"):
         OnlineConfig(compute_budget=0.003, min_start_lead=0.002, publish_reserve=0.0015)
-    with pytest.raises(ValueError, match="point_period"):
-        OnlineConfig(point_period=0.0001)
+    with pytest.raises(ValueError, match="trajectory_point_period"):
+        OnlineConfig(trajectory_point_period=0.0001)
     with pytest.raises(ValueError, match="duration_scales"):
         OnlineConfig(return_duration_scales=(1.0, 0.0))
     assert OnlineConfig(return_duration_scales=[1, 1.25]).return_duration_scales == (1.0, 1.25)
@@ -625,7 +622,7 @@ def test_a_redeformation_is_certified_from_the_measured_tracking_error(planner, 
     """The arm is off its reference when a re-deformation takes over (the 1 kHz loop): with the
     controller's measured error the certified bounds hold the commands the CT + PD law then
     computes; assuming zero error (the former behaviour) they do not."""
-    from volley_planner.online.online_planner import TrackingError, initial_error_bound
+    from volley_planner.online.decision import TrackingError, initial_error_bound
 
     # a 30 s rally had up to 0.3 / 1.1 / 3.5 mrad and 8 / 50 / 180 mrad/s at re-deformation starts;
     # joint 1 here is larger, so that the zero-error bounds of this (not tight) plan visibly fail
@@ -634,7 +631,7 @@ def test_a_redeformation_is_certified_from_the_measured_tracking_error(planner, 
     moved = np.add(PAPER_HIT, (0.02, -0.01, 0.0))
     outside = {}
     for inherit in (True, False):
-        op = online(planner, inherit_tracking_error=inherit)
+        op = online(planner, initial_error_from_tracking=inherit)
         op.handle(request(), NOW)
         d = op.handle(request(t=t1, lead=NOW + LEAD - t1, hit=moved), t1, tracking_error=TrackingError(t1, e0, ed0))
         assert d.verdict == "execute", d.reasons
@@ -710,7 +707,7 @@ def test_with_the_sampled_loop_a_plan_starts_from_the_loop_state_the_plans_in_fo
 
     planner = a1.Algorithm1(MotionDatabase.load(source_directory()), cell, sampled_loop=SampledLoop(point_period=0.005))
     with pytest.raises(ValueError, match="points every"):
-        online(planner, point_period=0.01)
+        online(planner, trajectory_point_period=0.01)
     op = online(planner)
     first = op.handle(request(), NOW)
     assert first.verdict == "execute" and first.result.loop_error is not None

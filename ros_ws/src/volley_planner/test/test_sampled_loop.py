@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.algorithm1.types import PlanningInput, ReturnToRest, TaskState
 from volley_planner.bounds.arm_dynamics import ArmDynamics
 from volley_planner.database.motion_database import MotionDatabase, source_directory
 from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY, PAPER_REST, PAPER_T_FINAL, PAPER_T_HIT
@@ -135,24 +136,24 @@ def planned(cell):
     plain = a1.Algorithm1(db, cell)
 
     def request(hit, velocity):
-        return a1.PlanningInput(
+        return PlanningInput(
             current_time=0.0,
-            start_state=a1.TaskState(PAPER_REST),
-            hit_state=a1.TaskState(hit, velocity),
+            start_state=TaskState(PAPER_REST),
+            hit_state=TaskState(hit, velocity),
             t_hit=PAPER_T_HIT,
-            return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL),
+            return_to_rest=ReturnToRest(t_final=PAPER_T_FINAL),
             compute_budget=10.0,
         )
 
     near = request(np.add(PAPER_HIT, (-0.03, 0.04, 0.0)), np.add(PAPER_HIT_VELOCITY, (-0.12, 0.16, 0)))
     first = planner.plan(near)
     assert first.feasible
-    again = a1.PlanningInput(
+    again = PlanningInput(
         current_time=0.1,
         start_state=first.motion.state(0.1),
-        hit_state=a1.TaskState(np.add(PAPER_HIT, (-0.01, 0.04, 0.0)), PAPER_HIT_VELOCITY),
+        hit_state=TaskState(np.add(PAPER_HIT, (-0.01, 0.04, 0.0)), PAPER_HIT_VELOCITY),
         t_hit=PAPER_T_HIT,
-        return_to_rest=a1.ReturnToRest(t_final=PAPER_T_FINAL),
+        return_to_rest=ReturnToRest(t_final=PAPER_T_FINAL),
         compute_budget=10.0,
         motion_start_time=0.0,
     )

@@ -13,18 +13,11 @@ from volley_description import load_cell
 from volley_perception.flight_predictor import FlightPredictor, PuckState
 from volley_planner.strategy.impact_model import ImpactParams, solve_hit
 from volley_planner.database.motion_database import MotionDatabase
-from volley_planner.strategy.strategy import (
-    REPLAN_STOP_KINDS,
-    FilterConfig,
-    HitStrategy,
-    PuckTraffic,
-    RequestFilter,
-    StrategyConfig,
-    damped_flight,
-    release_velocities,
-    solve_hit_batch,
-    weights_for_mode,
-)
+from volley_planner.strategy.config import FilterConfig, StrategyConfig, weights_for_mode
+from volley_planner.strategy.hit_search import HitStrategy
+from volley_planner.strategy.impact_batch import damped_flight, release_velocities, solve_hit_batch
+from volley_planner.strategy.request_filter import REPLAN_STOP_KINDS, RequestFilter
+from volley_planner.strategy.traffic import PuckTraffic
 from volley_sim.sim_core import AirTableSim
 from volley_sim.throws import Thrower
 

@@ -48,7 +48,6 @@ import time
 from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import IntegerRange
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -57,37 +56,24 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
-from volley_description import ROBOTS, joint_names, load_cell, validate_pucks
+from volley_description import ROBOTS, joint_names, validate_pucks
+from volley_common.feasibility import StopKind
+from volley_common.hit_request import HitRequestError, from_msg
 from volley_common.node_runtime import (
     ThrottledWarnings,
     cdr_stamp_ns,
-    declare_read_only,
-    float_range,
     quiet_at_shutdown,
     run_node,
     stamp_ns,
     take_newest,
     unspun_helper_node,
 )
-from volley_common.feasibility import StopKind
 from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 
-from volley_planner.algorithm1.algorithm1 import EXECUTE, Algorithm1, Disturbance
-from volley_common.hit_request import HitRequestError, from_msg
-from volley_planner.database.motion_database import MotionDatabase
-from volley_planner.online.online_planner import (
-    HELD,
-    IGNORED,
-    QUEUED,
-    Decision,
-    OnlineConfig,
-    OnlinePlanner,
-    ReplanThresholds,
-    TrackingError,
-    TrajectoryArrays,
-)
-from volley_planner.bounds.sampled_loop import SampledLoop
-from volley_planner.bounds.torque_bounds import TORQUE_BOUND_METHODS
+from volley_planner.algorithm1.algorithm1 import EXECUTE
+from volley_planner.online.config import PLANNER_PARAMETERS
+from volley_planner.online.decision import HELD, IGNORED, QUEUED, Decision, TrackingError, TrajectoryArrays
+from volley_planner.online.build import planner_from_parameters, startup_summary
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -146,104 +132,51 @@ def tracking_error_from_msg(msg: JointState, joints: list[str]) -> TrackingError
 class DeformationPlannerNode(Node):
     def __init__(self, **node_options):
         super().__init__("deformation_planner", **node_options)  # node_options: cli_args etc. (container, volley docs)
-        p = self._declare_parameters()
+        p = PLANNER_PARAMETERS.declare(self)
         robot = p["robot"] or self.get_namespace().strip("/")
         if robot not in ROBOTS:
             raise ValueError(f"robot must be one of {ROBOTS} (parameter 'robot' or the node namespace), got {robot!r}")
-        if p["bound_method"] not in TORQUE_BOUND_METHODS:
-            raise ValueError(f"bound_method must be one of {sorted(TORQUE_BOUND_METHODS)}, got {p['bound_method']!r}")
-        dist = p["disturbance_torque"]
-        if len(dist) not in (1, 3) or not all(math.isfinite(v) and v >= 0 for v in dist):
-            raise ValueError(f"disturbance_torque must be 1 or 3 finite values >= 0 (Nm), got {list(dist)}")
-        if any(v > 0 for v in dist) and p["bound_method"] != "analytic":
+        if any(v > 0 for v in p["disturbance_torque"]) and p["bound_method"] != "analytic":
             self.get_logger().warning(
-                f"disturbance_torque {list(dist)} Nm with {p['bound_method']} bounds: these enclose M^-1 by its "
-                "largest eigenvalue (mixed) or row sums (inf_norm) and certified no plan at 0.01 Nm in "
-                "bench/disturbance_methods.py; bound_method:=analytic certified all of them"
+                f"disturbance_torque {list(p['disturbance_torque'])} Nm with {p['bound_method']} bounds: these "
+                "enclose M^-1 by its largest eigenvalue (mixed) or row sums (inf_norm) and certified no plan at "
+                "0.01 Nm in bench/disturbance_methods.py; bound_method:=analytic certified all of them"
             )
         self.robot = robot
         self.joint_names = joint_names(robot)
-        cell = load_cell(p["cell_file"] or None)
-        db = MotionDatabase.load(p["motion_database"] or None)
         t0 = time.perf_counter()
-        loop = (
-            SampledLoop(point_period=p["trajectory_point_period"], relative_margin=p["sampled_loop_margin"])
-            if p["sampled_loop_error"]
-            else None
-        )
-        planner = Algorithm1(
-            db,
-            cell,
-            warm_start=p["warm_start"],
-            warm_start_torque_fraction=p["warm_start_torque_fraction"],
-            sampled_loop=loop,
-        )
+        self.online = planner_from_parameters(p, robot)
         t_init = time.perf_counter() - t0
-        # phase 2 is re-timed by s = 1 / scale, which Algorithm 1 allows within time_scale_range
-        scales, (lo, hi) = list(p["return_duration_scales"]), planner.time_scale_range
-        if not scales or not all(math.isfinite(v) and 1.0 / hi <= v <= 1.0 / lo for v in scales):
-            raise ValueError(
-                f"return_duration_scales must be 1 or more factors in [{1.0 / hi:g}, {1.0 / lo:g}] "
-                f"(Algorithm 1's time_scale_range), got {scales}"
-            )
-        self.config = OnlineConfig(
-            compute_budget=p["compute_budget"],
-            bound_method=p["bound_method"],
-            disturbance=Disturbance(tau_dist=list(dist) if len(dist) == 3 else dist[0]),
-            max_candidates=p["max_candidates"] or None,
-            point_period=p["trajectory_point_period"],
-            max_real_time_factor=p["max_real_time_factor"],
-            publish_reserve=p["publish_reserve"],
-            budget_clock=p["budget_clock"],
-            min_real_time_factor=p["min_real_time_factor"],
-            max_compute_budget=p["max_compute_budget"],
-            min_start_lead=p["min_start_lead"],
-            max_swing_duration=p["max_swing_duration"],
-            contact_force=p["contact_force"],
-            contact_offset=p["contact_offset"],
-            same_hit_window=p["same_hit_window"],
-            hit_done_after=p["hit_done_after"],
-            min_swing_from_rest=p["min_swing_from_rest"],
-            inherit_tracking_error=p["initial_error_from_tracking"],
-            tracking_error_max_age=p["tracking_error_max_age"],
-            answer_timeout=p["controller_answer_timeout"],
-            return_duration_scales=tuple(p["return_duration_scales"]),
-            thresholds=ReplanThresholds(
-                p["replan_position_threshold"],
-                p["replan_angle_threshold"],
-                p["replan_velocity_threshold"],
-                p["replan_angular_velocity_threshold"],
-                p["replan_time_threshold"],
-            ),
-        )
-        self.online = OnlinePlanner(planner, robot, self.config)
-        self.warn_period = p["warn_throttle"]
+        self.config = self.online.config
         self.rejected: Counter = Counter()
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
-
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", qos)
-        self.pub_feas = self.create_publisher(
-            DiagnosticArray, "feasibility", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self._create_interfaces(p)
+        if not self.get_parameter("use_sim_time").value:
+            self.get_logger().warning("use_sim_time is false: hit requests are stamped in sim time")
+        self.get_logger().info(
+            f"deformation planner for {robot}: {startup_summary(self.online)} ({t_init:.2f} s); "
+            f"waiting for {self.resolve_topic_name('hit_request')}"
         )
+
+    def _create_interfaces(self, p: dict) -> None:
+        """Publishers, subscriptions and the diagnostics timer (module docstring: topics)."""
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        deep = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_traj = self.create_publisher(JointTrajectory, "joint_trajectory", qos)
+        self.pub_feas = self.create_publisher(DiagnosticArray, "feasibility", deep)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
         # one request topic per puck: hit_request for the first, <puck>/hit_request for the
         # others (juggling), so the planner knows which puck a request is for
         validate_pucks(p["pucks"])
         self.pucks = list(p["pucks"])
         for i, puck in enumerate(self.pucks):
+            topic = "hit_request" if i == 0 else f"{puck}/hit_request"
             self.create_subscription(
-                MultiDOFJointTrajectory,
-                "hit_request" if i == 0 else f"{puck}/hit_request",
-                lambda m, puck=puck: self._on_request(m, puck),
-                qos,
+                MultiDOFJointTrajectory, topic, lambda m, puck=puck: self._on_request(m, puck), qos
             )
         # also read on demand before each plan (_take_waiting_answers)
         self._status_sub = self.create_subscription(
-            DiagnosticArray,
-            "trajectory_status",
-            self._on_trajectory_status,
-            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+            DiagnosticArray, "trajectory_status", self._on_trajectory_status, deep
         )
         # The latest /clock, also while a plan is being computed (the executor is busy then):
         # commit() peeks at this keep-last-1 queue (see _latest_sim_ns).
@@ -255,229 +188,16 @@ class DeformationPlannerNode(Node):
         # initial_error_from_tracking) and, by its stamp, sim time between /clock messages.
         self._use_tracking_error = p["initial_error_from_tracking"]
         self._error_poll_node = unspun_helper_node(self, "error_poll")
+        best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._error_poll = self._error_poll_node.create_subscription(
-            JointState,
-            "tracking_error",
-            lambda _: None,
-            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
-            raw=True,
+            JointState, "tracking_error", lambda _: None, best_effort, raw=True
         )
         self._error_raw: bytes | None = None  # newest tracking_error, not yet decoded
         self._error_stamp_ns = 0
         self._tracking_error: TrackingError | None = None
         # wall clock: the counters are reported also when sim time stands still
-        self.create_timer(
-            p["diagnostics_period"], self._on_diagnostics_timer, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        )
-        if not self.get_parameter("use_sim_time").value:
-            self.get_logger().warning("use_sim_time is false: hit requests are stamped in sim time")
-        self.get_logger().info(
-            f"deformation planner for {robot}: {len(db)} motions ({', '.join(db.names)}), "
-            f"{p['bound_method']} bounds"
-            + (
-                f" with the 1 kHz loop's own error (margin {p['sampled_loop_margin']:g})"
-                if loop
-                else " (continuous-time loop only)"
-            )
-            + f", compute budget {p['compute_budget'] * 1e3:.1f} ms, points every "
-            f"{p['trajectory_point_period'] * 1e3:.0f} ms, warm start "
-            + (
-                f"on, refined to {p['warm_start_torque_fraction']:.2f} tau_nom (hints of "
-                f"{min(r[1] for r in planner.warm_start_report)}-{max(r[1] for r in planner.warm_start_report)} "
-                f"intervals)"
-                if p["warm_start"]
-                else "off"
-            )
-            + f" ({t_init:.2f} s); waiting for {self.resolve_topic_name('hit_request')}"
-        )
-
-    def _declare_parameters(self) -> dict:
-        def fr(lo, hi):
-            return dict(floating_point_range=float_range(lo, hi))
-
-        specs = {
-            "robot": ("", "left or right; empty: taken from the namespace", {}),
-            "max_swing_duration": (
-                0.45,
-                "from rest, start the swing at most this long before the hit, s "
-                "(wait at rest before; the stored swings last 0.375-0.44 s)",
-                fr(0.05, 2.0),
-            ),
-            "same_hit_window": (
-                0.15,
-                "a request whose hit time is within this of the active hit (s) updates "
-                "it; a later one is the next hit and waits (juggling)",
-                fr(0.01, 5.0),
-            ),
-            "hit_done_after": (0.03, "the next hit is planned this long (s) after the active hit", fr(0.0, 1.0)),
-            "min_swing_from_rest": (
-                0.3,
-                "chain from rest after the active motion when that leaves a swing of "
-                "at least this (s); else re-deform from the returning arm",
-                fr(0.05, 2.0),
-            ),
-            "return_duration_scales": (
-                [1.0],
-                "the returns to rest tried in turn, as factors of each stored "
-                "motion's own return duration: a motion that failed only after "
-                "the hit is tried again with the next, slower one (algorithm1, "
-                "Slower returns); [1.0]: the paper's fixed return",
-                {},
-            ),
-            "contact_force": (
-                0.0,
-                "peak force of the puck on the paddle at the hit, N (eq. 27 contact in the "
-                "torque bounds); 0: no contact term",
-                fr(0.0, 1000.0),
-            ),
-            "contact_offset": (0.03, "contact point at most this far from the paddle centre, m", fr(0.0, 0.2)),
-            "compute_budget": (
-                0.04,
-                "Δt_comp: sim s between receiving a request and the start of the new "
-                "motion (Fig. 4); Algorithm 1 gets it in wall time",
-                fr(0.001, 1.0),
-            ),
-            "bound_method": (
-                "mixed",
-                "torque bounds of the certificate: mixed, analytic or inf_norm (Sec. IV); "
-                "with an assumed disturbance use analytic; inf_norm certified none of "
-                "bench/disturbance_methods.py's requests with the shipped database",
-                dict(additional_constraints="mixed, analytic, inf_norm"),
-            ),
-            "disturbance_torque": (
-                [0.0, 0.0, 0.0],
-                "assumed |tau_dist| per joint, Nm (eq. 29); one value "
-                "or three (> 0: use bound_method analytic, "
-                "bench/disturbance_methods.py)",
-                {},
-            ),
-            "trajectory_point_period": (
-                0.005,
-                "spacing of the joint_trajectory points, s (the 1 ms samples "
-                "before the hit, the hit and the end are always points)",
-                fr(0.001, 0.05),
-            ),
-            "sampled_loop_error": (
-                True,
-                "include the 1 kHz loop's own tracking error (torque held for 1 ms "
-                "on the simulator's semi-implicit steps, volley_planner.bounds.sampled_loop) "
-                "in the torque bounds; false: the continuous-time loop of Sec. IV-C "
-                "only, whose bounds the commanded torque can leave by ~0.02 Nm",
-                {},
-            ),
-            "sampled_loop_margin": (
-                0.05,
-                "relative widening of the predicted loop error (the prediction is "
-                "within 3e-4 of MuJoCo's; test_sampled_loop.py)",
-                fr(0.0, 1.0),
-            ),
-            "warm_start": (
-                True,
-                "certify every database motion once at start-up and reuse its refinement grid (algorithm1)",
-                {},
-            ),
-            "warm_start_torque_fraction": (
-                0.8,
-                "the warm start refines each motion's grid further as if the "
-                "torque limit were this fraction of tau_nom, so a request near "
-                "it needs no refinement pass of its own (Algorithm1._learn_grid)",
-                fr(0.05, 1.0),
-            ),
-            "max_candidates": (
-                0,
-                "i_max of Algorithm 1: motions tried per request; 0: all",
-                dict(integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]),
-            ),
-            "max_real_time_factor": (
-                1.0,
-                "sim s per wall s at most (lockstep ~0.8, realtime 1.0): "
-                "Algorithm 1's wall budget is compute_budget / this",
-                fr(0.01, 100.0),
-            ),
-            "budget_clock": (
-                "sim",
-                "sim: Algorithm 1 may compute until compute_budget - min_start_lead - "
-                "publish_reserve sim s passed (read from /clock while it computes); wall: "
-                "for compute_budget / max_real_time_factor - publish_reserve wall s",
-                dict(additional_constraints="one of: sim, wall"),
-            ),
-            "max_compute_budget": (
-                0.2,
-                "sim s: a motion that starts later than now + compute_budget (a swing "
-                "from rest) may compute until its start, at most this long; 0: "
-                "compute_budget only",
-                fr(0.0, 5.0),
-            ),
-            "min_real_time_factor": (
-                0.05,
-                "budget_clock sim: count at least this many sim s per wall s (a "
-                "stalled sim still ends the computation)",
-                fr(0.001, 100.0),
-            ),
-            "publish_reserve": (
-                0.002,
-                "wall s of the budget kept for building and sending the trajectory",
-                fr(0.0, 0.5),
-            ),
-            "min_start_lead": (
-                0.0005,
-                "publish only if the start is still this far (sim s) ahead of the sim, else report 'late'",
-                fr(0.0, 0.5),
-            ),
-            "replan_position_threshold": (
-                0.002,
-                "while a plan is active, ignore requests whose hit position moved less than this (m) ...",
-                fr(0.0, 1.0),
-            ),
-            "replan_angle_threshold": (0.01, "... and whose hit angle moved less than this (rad) ...", fr(0.0, 3.2)),
-            "replan_velocity_threshold": (
-                0.02,
-                "... and whose hit velocity changed less than this (m/s) ...",
-                fr(0.0, 10.0),
-            ),
-            "replan_angular_velocity_threshold": (
-                0.1,
-                "... and angular velocity less than this (rad/s) ...",
-                fr(0.0, 100.0),
-            ),
-            "replan_time_threshold": (0.002, "... and whose hit time moved less than this (s)", fr(0.0, 1.0)),
-            "initial_error_from_tracking": (
-                True,
-                "certify each plan from the controller's newest tracking_error "
-                "(|e|, |ė| at t_start bounded by the free error dynamics); "
-                "false: assume zero error at t_start",
-                {},
-            ),
-            "tracking_error_max_age": (
-                0.05,
-                "sim s: an older tracking_error is not used (zero error assumed)",
-                fr(0.001, 10.0),
-            ),
-            "controller_answer_timeout": (
-                0.1,
-                "sim s a request waits for the controller's trajectory_status "
-                "answer to the active plan before it is deformed from that "
-                "plan anyway; 0: never waits (once the controller answered "
-                "any plan)",
-                fr(0.0, 5.0),
-            ),
-            "warn_throttle": (1.0, "wall s between repeated warnings about the same cause", fr(0.0, 60.0)),
-            "diagnostics_period": (1.0, "wall s between /diagnostics reports", fr(0.01, 60.0)),
-            "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
-            "pucks": (
-                ["puck"],
-                "the pucks whose hit strategies send requests: the first on hit_request, "
-                "each other one on <puck>/hit_request (juggling: [puck, puck2])",
-                {},
-            ),
-            "motion_database": (
-                "",
-                "motion database: '' the default one volley_planner ships, 'juggle' the "
-                "juggling one (motion_database_juggle), or a directory",
-                {},
-            ),
-        }
-        return declare_read_only(self, specs)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(p["diagnostics_period"], self._on_diagnostics_timer, clock=steady)
 
     def _sim_now_ns(self) -> int:
         return max(self.get_clock().now().nanoseconds, self._clock_ns, self._error_stamp_ns)
@@ -506,12 +226,11 @@ class DeformationPlannerNode(Node):
         self._plan_due()
 
     def _plan_due(self) -> None:
-        """Plans the held or queued request once it is due (online_planner.pending_due)."""
+        """Plans the held or queued request once it is due (OnlinePlanner.handle_due)."""
         if self.online.pending is not None or self.online.held is not None:
-            now_ns = self._latest_sim_ns()
-            req = self.online.pending_due(now_ns * 1e-9)
-            if req is not None:
-                self._plan(req, time.perf_counter(), now_ns)
+            now = self._latest_sim_ns() * 1e-9
+            self._take_waiting_answers()
+            self._report(self.online.handle_due(now, **self._handle_arguments(time.perf_counter())))
 
     def _latest_sim_ns(self) -> int:
         """The latest sim time seen, including a /clock that arrived while this callback ran:
@@ -557,36 +276,38 @@ class DeformationPlannerNode(Node):
                 self._warn("bad:tracking_error", f"rejected tracking_error: {err}")
         return self._tracking_error
 
-    def _plan(self, req, wall: float, now_ns: int) -> None:
-        self._take_waiting_answers()
-        d = self.online.decide(
-            req,
-            now_ns * 1e-9,
-            wall,
+    def _handle_arguments(self, wall: float) -> dict:
+        """What :meth:`OnlinePlanner.handle` reads from the node: clocks, the tracking error,
+        whether the controller listens, and how a trajectory becomes a message."""
+        return dict(
+            wall_received=wall,
             sim_clock=lambda: self._latest_sim_ns() * 1e-9,
             tracking_error=self._latest_tracking_error(),
+            controller_listening=lambda: self.pub_traj.get_subscription_count() > 0,
+            encode=lambda arrays: trajectory_message(arrays, self.joint_names),
         )
+
+    def _plan(self, req, wall: float, now_ns: int) -> None:
+        self._take_waiting_answers()
+        self._report(self.online.handle(req, now_ns * 1e-9, **self._handle_arguments(wall)))
+
+    def _report(self, d: Decision | None) -> None:
+        """Publishes the decision's trajectory (execute) and feasibility record, and logs it."""
+        if d is None or d.verdict == IGNORED:
+            return
         if d.verdict == QUEUED:
             # held: rare (the answer normally comes 1-2 ms of sim time after the plan)
             (self.get_logger().info if d.kind == HELD else self.get_logger().debug)(
-                f"hit request for t={req.t_hit:.3f} s {d.reasons[0]}"
+                f"hit request for t={d.request.t_hit:.3f} s {d.reasons[0]}"
             )
             return
-        if d.verdict == IGNORED:
-            return
-        traj = None
         if d.verdict == EXECUTE:
-            traj = trajectory_message(d.trajectory, self.joint_names)
-            d = self.online.commit(
-                d, self._latest_sim_ns() * 1e-9, controller_listening=self.pub_traj.get_subscription_count() > 0
-            )
-        if d.verdict == EXECUTE:
-            self.pub_traj.publish(traj)
+            self.pub_traj.publish(d.encoded)
         self.pub_feas.publish(feasibility_message(d, self.robot, self._latest_sim_ns()))
         if d.verdict == EXECUTE:
             self.get_logger().info(
-                f"plan {d.plan_id}: {d.message}; {len(traj.points)} points from "
-                f"t={d.t_start:.3f} s, hit t={req.t_hit:.3f} s, end t={d.t_final:.3f} s"
+                f"plan {d.plan_id}: {d.message}; {len(d.encoded.points)} points from "
+                f"t={d.t_start:.3f} s, hit t={d.request.t_hit:.3f} s, end t={d.t_final:.3f} s"
             )
         else:
             if d.kind == StopKind.STALE:

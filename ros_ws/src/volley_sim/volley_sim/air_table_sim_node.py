@@ -41,7 +41,6 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -55,9 +54,7 @@ from volley_common.node_runtime import (
     ThrottledWarnings,
     apply_realtime_parameters,
     command_qos,
-    float_range,
     quiet_at_shutdown,
-    realtime_parameters,
     run_node,
     spin_once,
     stamp_ns,
@@ -65,6 +62,7 @@ from volley_common.node_runtime import (
 )
 
 from .command_cycle import CommandAges
+from .parameters import SIM_PARAMETERS
 from .sim_core import AirTableSim, CommandError, PuckState
 
 
@@ -95,35 +93,13 @@ class AirTableSimNode(Node):
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
         self.wait_for_controllers = p["wait_for_controllers"]
 
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        stream = stream_qos()
-        self.pub_clock = self.create_publisher(Clock, "/clock", stream)
-        self.pub_gt = {n: self.create_publisher(Odometry, f"/sim/{n}/ground_truth", stream) for n in self.pucks}
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
-        self.pub_js = {}
-        self.cmd_topic = {}
         self.answered = {r: False for r in self.robots}  # lockstep: command for step k arrived
         self.last_cmd_ns = {r: -1 for r in self.robots}  # stamp of the latest accepted command
         self.active = set()
         self.alive = {r: True for r in self.robots}  # effort writer's liveliness (QoS event)
         self.slow_waits = {r: 0 for r in self.robots}  # lockstep timeouts with the controller still there
         self.joined_ns = {r: 0 for r in self.robots}  # sim time a controller (last) joined
-        for r in self.robots:
-            self.pub_js[r] = self.create_publisher(JointState, f"/{r}/joint_states", stream)
-            self.cmd_topic[r] = f"/{r}/effort_command"
-            events = SubscriptionEventCallbacks(liveliness=lambda info, r=r: self._on_liveliness(r, info))
-            self.create_subscription(
-                JointState,
-                self.cmd_topic[r],
-                lambda msg, r=r: self._on_effort(r, msg),
-                command_qos(),
-                event_callbacks=events,
-            )
-        for n in self.pucks:
-            self.create_subscription(
-                Odometry, f"/sim/{n}/set_state", lambda msg, n=n: self._on_set_state(n, msg), reliable
-            )
-        self.create_service(Trigger, "/sim/reset", self._on_reset)
+        self._create_interfaces()
 
         self._js_msgs = {r: JointState(name=joint_names(r)) for r in self.robots}
         self._clock_msg = Clock()
@@ -149,118 +125,36 @@ class AirTableSimNode(Node):
             + (f", stops at {p['max_sim_time']:.3f} s sim time" if self.max_sim_time_ns else "")
         )
 
+    def _create_interfaces(self) -> None:
+        """/clock, ground truth, joint states, diagnostics; effort commands (with their
+        liveliness), set_state per puck and /sim/reset."""
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        stream = stream_qos()
+        self.pub_clock = self.create_publisher(Clock, "/clock", stream)
+        self.pub_gt = {n: self.create_publisher(Odometry, f"/sim/{n}/ground_truth", stream) for n in self.pucks}
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        self.pub_js = {}
+        self.cmd_topic = {}
+        for r in self.robots:
+            self.pub_js[r] = self.create_publisher(JointState, f"/{r}/joint_states", stream)
+            self.cmd_topic[r] = f"/{r}/effort_command"
+            events = SubscriptionEventCallbacks(liveliness=lambda info, r=r: self._on_liveliness(r, info))
+            self.create_subscription(
+                JointState,
+                self.cmd_topic[r],
+                lambda msg, r=r: self._on_effort(r, msg),
+                command_qos(),
+                event_callbacks=events,
+            )
+        for n in self.pucks:
+            self.create_subscription(
+                Odometry, f"/sim/{n}/set_state", lambda msg, n=n: self._on_set_state(n, msg), reliable
+            )
+        self.create_service(Trigger, "/sim/reset", self._on_reset)
+
     # --- parameters ----------------------------------------------------------------------
     def _declare_parameters(self) -> dict:
-
-        specs = {
-            "sync_mode": (
-                "lockstep",
-                ParameterDescriptor(
-                    description="lockstep: step when every active controller answered (or timeout); "
-                    "realtime: step on the wall clock",
-                    read_only=True,
-                    additional_constraints="one of: lockstep, realtime",
-                ),
-            ),
-            "robots": (
-                ["left", "right"],
-                ParameterDescriptor(
-                    description="arms whose effort commands the sim applies and publishes state for", read_only=True
-                ),
-            ),
-            "pucks": (
-                ["puck"],
-                ParameterDescriptor(
-                    description="puck names: one puck body each, topics /sim/<name>/ground_truth and "
-                    "/sim/<name>/set_state; unique names of the form [a-z][a-z0-9_]*",
-                    read_only=True,
-                    additional_constraints="non-empty, unique, each matching [a-z][a-z0-9_]*",
-                ),
-            ),
-            "lockstep_timeout": (
-                0.05,
-                ParameterDescriptor(
-                    description="lockstep: wall seconds to wait for a controller's answer before holding "
-                    "its last command and counting a miss",
-                    floating_point_range=float_range(0.0005, 10.0),
-                ),
-            ),
-            "command_max_age": (
-                0.02,
-                ParameterDescriptor(
-                    description="realtime: an effort command older than this (sim s) is stale and rejected",
-                    floating_point_range=float_range(0.001, 1.0),
-                ),
-            ),
-            "real_time_factor": (
-                1.0,
-                ParameterDescriptor(
-                    description="realtime: target sim seconds per wall second",
-                    floating_point_range=float_range(0.01, 10.0),
-                ),
-            ),
-            "max_sim_time": (
-                0.0,
-                ParameterDescriptor(
-                    description="stop (exit 0, with a summary) at this sim time in s; 0 runs until shut down",
-                    floating_point_range=float_range(0.0, 1e6),
-                ),
-            ),
-            "clock_period": (
-                0.01,
-                ParameterDescriptor(
-                    description="sim seconds between /clock messages (a multiple of the 1 ms step). Every node "
-                    "with use_sim_time handles each one (at 1 ms ~17 % of a core per rclpy node at "
-                    "RTF 1); nodes needing finer time read the stamps of the data they act on, as with "
-                    "Gazebo's 10 Hz clock (bench/clock_rate.py, bench/cell_rtf.py)",
-                    floating_point_range=float_range(0.001, 0.1),
-                ),
-            ),
-            "diagnostics_period": (
-                0.1,
-                ParameterDescriptor(
-                    description="sim seconds between /diagnostics reports",
-                    floating_point_range=float_range(0.001, 60.0),
-                ),
-            ),
-            "warn_throttle": (
-                1.0,
-                ParameterDescriptor(
-                    description="wall seconds between repeated warnings about the same problem",
-                    floating_point_range=float_range(0.0, 60.0),
-                ),
-            ),
-            "wait_for_controllers": (
-                0.0,
-                ParameterDescriptor(
-                    description="before the first step, wait up to this many wall seconds for a controller "
-                    "of every robot to appear (0: start at once)",
-                    floating_point_range=float_range(0.0, 600.0),
-                ),
-            ),
-            "executor": (
-                "events",
-                ParameterDescriptor(
-                    description="rclpy executor: events (fast, rclpy.experimental) or single_threaded",
-                    read_only=True,
-                    additional_constraints="one of: events, single_threaded",
-                ),
-            ),
-            "cell_file": (
-                "",
-                ParameterDescriptor(
-                    description="cell.yaml to load; empty: volley_description's default", read_only=True
-                ),
-            ),
-            **realtime_parameters(),
-        }
-        values = {}
-        for name, (default, desc) in specs.items():
-            values[name] = self.declare_parameter(name, default, desc).value
-        if values["executor"] not in ("events", "single_threaded"):
-            raise ValueError(f"parameter executor must be 'events' or 'single_threaded', got {values['executor']!r}")
-        if values["sync_mode"] not in ("lockstep", "realtime"):
-            raise ValueError(f"parameter sync_mode must be 'lockstep' or 'realtime', got {values['sync_mode']!r}")
+        values = SIM_PARAMETERS.declare(self)
         try:
             values["pucks"] = validate_pucks(values["pucks"])
         except ValueError as err:

@@ -26,18 +26,18 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from volley_description import load_cell
 from volley_description.mjcf import PUCK_NAME
-from volley_common.node_runtime import fast_subscription, float_range, quiet_at_shutdown, run_node, stamp_ns
+from volley_common.node_runtime import fast_subscription, quiet_at_shutdown, run_node, stamp_ns
 
 from volley_description import validate_pucks
 
 from .sim_core import PuckState
+from .parameters import THROWER_PARAMETERS
 from .throws import RallyWatch, Thrower, ThrowRanges, closest_approach, in_turn
 
 
@@ -53,171 +53,7 @@ class PuckThrowerNode(Node):
     def __init__(self, **node_options):
         super().__init__("puck_thrower", **node_options)  # node_options: cli_args etc. (container, volley docs)
 
-        specs = {
-            "target": (
-                "left",
-                ParameterDescriptor(
-                    description="robot to throw at: left, right or alternate",
-                    read_only=True,
-                    additional_constraints="left, right, alternate",
-                ),
-            ),
-            "mode": (
-                "per_rally",
-                ParameterDescriptor(
-                    description="schedule (every period) or per_rally",
-                    read_only=True,
-                    additional_constraints="schedule, per_rally",
-                ),
-            ),
-            "period": (
-                2.0,
-                ParameterDescriptor(
-                    description="schedule: sim seconds between throws", floating_point_range=float_range(0.2, 600.0)
-                ),
-            ),
-            "first_throw_at": (
-                0.5,
-                ParameterDescriptor(
-                    description="sim time of the first throw (s)", floating_point_range=float_range(0.0, 600.0)
-                ),
-            ),
-            "settle_time": (
-                0.3,
-                ParameterDescriptor(
-                    description="per_rally: the puck rests this long (s) before the next throw",
-                    floating_point_range=float_range(0.0, 60.0),
-                ),
-            ),
-            "rest_speed": (
-                0.05,
-                ParameterDescriptor(
-                    description="per_rally: below this speed (m/s) the puck "
-                    "counts as resting (juggling: a puck sliding on the "
-                    "bottom board is lost long before it stops)",
-                    floating_point_range=float_range(0.0, 5.0),
-                ),
-            ),
-            "lost_below_y": (
-                0.0,
-                ParameterDescriptor(
-                    description="per_rally: a puck whose centre comes below "
-                    "this y (m) touched the bottom board and is lost: "
-                    "thrown again settle_time later (juggling); 0: off",
-                    floating_point_range=float_range(0.0, 1.0),
-                ),
-            ),
-            "rally_timeout": (
-                6.0,
-                ParameterDescriptor(
-                    description="per_rally: throw again after this long (s) whatever the puck does",
-                    floating_point_range=float_range(0.5, 600.0),
-                ),
-            ),
-            "max_throws": (
-                0,
-                ParameterDescriptor(
-                    description="stop after this many throws; 0: no limit",
-                    integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)],
-                ),
-            ),
-            "seed": (0, ParameterDescriptor(description="seed of the throw distribution", read_only=True)),
-            "target_x": (
-                list(ThrowRanges.target_x),
-                ParameterDescriptor(
-                    description="[lo, hi] m: where a throw passes, drawn uniformly, in x of a throw at the left robot "
-                    "(mirrored for the right one; in its field: hi < 0)",
-                    read_only=True,
-                ),
-            ),
-            "target_y": (
-                list(ThrowRanges.target_y),
-                ParameterDescriptor(description="[lo, hi] m: ... and in y (above the bottom board)", read_only=True),
-            ),
-            "puck": (
-                "puck",
-                ParameterDescriptor(
-                    description="the puck thrown: publishes /sim/<puck>/set_state, follows /sim/<puck>/ground_truth",
-                    read_only=True,
-                    additional_constraints="a name of the form [a-z][a-z0-9_]*",
-                ),
-            ),
-            "avoid_pucks": (
-                [""],
-                ParameterDescriptor(
-                    description="other pucks a throw keeps clear of "
-                    "(juggling: follows /sim/<puck>/ground_truth); "
-                    "['']: none",
-                    read_only=True,
-                ),
-            ),
-            "throw_clearance": (
-                0.15,
-                ParameterDescriptor(
-                    description="avoid_pucks: closest approach, m, centre to "
-                    "centre, of a throw's free flight to another "
-                    "puck's",
-                    floating_point_range=float_range(0.0, 2.0),
-                ),
-            ),
-            "clearance_horizon": (
-                0.8,
-                ParameterDescriptor(
-                    description="avoid_pucks: s of flight that closest approach is judged over",
-                    floating_point_range=float_range(0.05, 5.0),
-                ),
-            ),
-            "max_draws": (
-                20,
-                ParameterDescriptor(
-                    description="avoid_pucks: throws drawn before waiting",
-                    integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)],
-                ),
-            ),
-            "retry_after": (
-                0.05,
-                ParameterDescriptor(
-                    description="avoid_pucks: s of sim time before drawing again when no throw was clear",
-                    floating_point_range=float_range(0.001, 10.0),
-                ),
-            ),
-            "turn_band": (
-                0.0,
-                ParameterDescriptor(
-                    description="avoid_pucks: a throw after the first waits "
-                    "until every other puck in play is at most this far "
-                    "(m) past the net, moving away from the target "
-                    "robot (juggling: in turn); 0: off",
-                    floating_point_range=float_range(0.0, 1.2),
-                ),
-            ),
-            "turn_band_start": (
-                0.0,
-                ParameterDescriptor(
-                    description="turn_band: where the band starts, m past "
-                    "the net away from the target robot (negative: "
-                    "in the target robot's field, i.e. sooner after "
-                    "its hit)",
-                    floating_point_range=float_range(-1.2, 1.2),
-                ),
-            ),
-            "turn_max_wait": (
-                2.5,
-                ParameterDescriptor(
-                    description="turn_band: throw anyway after waiting this long (s of sim time)",
-                    floating_point_range=float_range(0.0, 60.0),
-                ),
-            ),
-            "cell_file": (
-                "",
-                ParameterDescriptor(description="cell.yaml; empty: volley_description's default", read_only=True),
-            ),
-        }
-        p = {name: self.declare_parameter(name, default, d).value for name, (default, d) in specs.items()}
-        if p["target"] not in ("left", "right", "alternate"):
-            raise ValueError(f"parameter target must be left, right or alternate, got {p['target']!r}")
-        if p["mode"] not in ("schedule", "per_rally"):
-            raise ValueError(f"parameter mode must be schedule or per_rally, got {p['mode']!r}")
+        p = THROWER_PARAMETERS.declare(self)
         if not PUCK_NAME.fullmatch(p["puck"]):
             raise ValueError(f"parameter puck: {p['puck']!r} is not a puck name of the form [a-z][a-z0-9_]*")
         avoid = [a for a in p["avoid_pucks"] if a]
@@ -304,45 +140,11 @@ class PuckThrowerNode(Node):
         target = self.p["target"]
         if target == "alternate":
             target = "left" if self.throws % 2 == 0 else "right"
-        if self.others and self.p["turn_band"] > 0 and self.throws > 0:
-            self.due_since_ns = t_ns if self.due_since_ns is None else self.due_since_ns
-            waited = t_ns - self.due_since_ns
-            if waited < self.p["turn_max_wait"] * 1e9 and not in_turn(
-                self._other_states(),
-                target,
-                self.p["turn_band"],
-                self.p["rest_speed"],
-                self.p["lost_below_y"],
-                self.p["turn_band_start"],
-            ):
-                if waited == 0:
-                    self.turn_waits += 1
-                    a = self.p["turn_band_start"]
-                    self.get_logger().info(
-                        f"throw due at t={t_ns / 1e9:.3f} s: waiting for {list(self.others)} to "
-                        f"move away from {target} between {a:+.2f} and "
-                        f"{a + self.p['turn_band']:+.2f} m past the net "
-                        f"(at most {self.p['turn_max_wait']:.1f} s)"
-                    )
-                self.next_throw_ns = t_ns + int(round(self.p["retry_after"] * 1e9))
-                return
-        s = self.thrower.throw(target)
-        if self.others:
-            others, g, c = self._other_states(), self.thrower.g, self.thrower.c
-            clear = lambda st: closest_approach(st, others, g, c, *self.table, self.p["clearance_horizon"])  # noqa: E731
-            draws, gap = 1, clear(s)
-            while gap < self.p["throw_clearance"] and draws < self.p["max_draws"]:
-                s, draws = self.thrower.throw(target), draws + 1
-                gap = clear(s)
-            if gap < self.p["throw_clearance"]:
-                self.waits += 1
-                self.next_throw_ns = t_ns + int(round(self.p["retry_after"] * 1e9))
-                if self.waits % 20 == 1:
-                    self.get_logger().info(
-                        f"no throw of {draws} clear of {list(self.others)} at t={t_ns / 1e9:.3f} s: "
-                        f"waiting (waits so far: {self.waits})"
-                    )
-                return
+        if self._waits_for_turn(t_ns, target):
+            return
+        s = self._clear_throw(t_ns, target)
+        if s is None:
+            return
         msg = Odometry()
         msg.header.frame_id, msg.child_frame_id = "table", self.p["puck"]
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
@@ -354,11 +156,8 @@ class PuckThrowerNode(Node):
         waited = ""
         if self.due_since_ns is not None:
             w = (t_ns - self.due_since_ns) / 1e9
-            waited = (
-                f" (in turn after {w:.2f} s)"
-                if w < self.p["turn_max_wait"]
-                else f" (not in turn after {w:.2f} s: thrown anyway)"
-            )
+            in_time = w < self.p["turn_max_wait"]
+            waited = f" (in turn after {w:.2f} s)" if in_time else f" (not in turn after {w:.2f} s: thrown anyway)"
         self.due_since_ns = None
         self.rally.thrown(t_ns)
         if self.p["mode"] == "schedule":
@@ -373,18 +172,63 @@ class PuckThrowerNode(Node):
             f"throw {self.throws} at {target} t={t_ns / 1e9:.3f} s: from ({s.x:.2f}, {s.y:.2f}) "
             f"v=({s.vx:.2f}, {s.vy:.2f}) m/s, spin {s.wz:.1f} rad/s{waited}"
         )
-        diag = DiagnosticArray(
-            status=[
-                DiagnosticStatus(
-                    level=DiagnosticStatus.OK,
-                    name="puck_thrower",
-                    hardware_id="volley_cell",
-                    message="throws so far",
-                    values=[KeyValue(key="throws", value=str(self.throws)), KeyValue(key="last_target", value=target)],
-                )
-            ]
+        self._publish_throw_count(msg.header.stamp, target)
+
+    def _waits_for_turn(self, t_ns: int, target: str) -> bool:
+        """turn_band: a throw after the first waits (retrying every retry_after) until the
+        other pucks are in turn (throws.in_turn), at most turn_max_wait."""
+        if not (self.others and self.p["turn_band"] > 0 and self.throws > 0):
+            return False
+        self.due_since_ns = t_ns if self.due_since_ns is None else self.due_since_ns
+        waited = t_ns - self.due_since_ns
+        p = self.p
+        if waited >= p["turn_max_wait"] * 1e9 or in_turn(
+            self._other_states(), target, p["turn_band"], p["rest_speed"], p["lost_below_y"], p["turn_band_start"]
+        ):
+            return False
+        if waited == 0:
+            self.turn_waits += 1
+            a = p["turn_band_start"]
+            self.get_logger().info(
+                f"throw due at t={t_ns / 1e9:.3f} s: waiting for {list(self.others)} to move away from {target} "
+                f"between {a:+.2f} and {a + p['turn_band']:+.2f} m past the net (at most {p['turn_max_wait']:.1f} s)"
+            )
+        self.next_throw_ns = t_ns + int(round(p["retry_after"] * 1e9))
+        return True
+
+    def _clear_throw(self, t_ns: int, target: str):
+        """A throw at ``target`` whose flight keeps throw_clearance from the other pucks'
+        (max_draws tries), or None: then it is retried retry_after later."""
+        s = self.thrower.throw(target)
+        if not self.others:
+            return s
+        others, g, c = self._other_states(), self.thrower.g, self.thrower.c
+        clear = lambda st: closest_approach(st, others, g, c, *self.table, self.p["clearance_horizon"])  # noqa: E731
+        draws, gap = 1, clear(s)
+        while gap < self.p["throw_clearance"] and draws < self.p["max_draws"]:
+            s, draws = self.thrower.throw(target), draws + 1
+            gap = clear(s)
+        if gap >= self.p["throw_clearance"]:
+            return s
+        self.waits += 1
+        self.next_throw_ns = t_ns + int(round(self.p["retry_after"] * 1e9))
+        if self.waits % 20 == 1:
+            self.get_logger().info(
+                f"no throw of {draws} clear of {list(self.others)} at t={t_ns / 1e9:.3f} s: "
+                f"waiting (waits so far: {self.waits})"
+            )
+        return None
+
+    def _publish_throw_count(self, stamp, target: str) -> None:
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.OK,
+            name="puck_thrower",
+            hardware_id="volley_cell",
+            message="throws so far",
+            values=[KeyValue(key="throws", value=str(self.throws)), KeyValue(key="last_target", value=target)],
         )
-        diag.header.stamp = msg.header.stamp
+        diag = DiagnosticArray(status=[st])
+        diag.header.stamp = stamp
         self.pub_diag.publish(diag)
 
     def summary(self) -> str:

@@ -7,7 +7,9 @@
     else:               stop; result.reasons says which bound, interval, joint
 
 Explicit input and result types in the spirit of Ruckig's ``InputParameter`` / ``Trajectory``:
-:class:`PlanningInput` in, :class:`PlanningResult` out. Pure numpy, no rclpy.
+:class:`PlanningInput` in, :class:`PlanningResult` out (:mod:`.types`). Pure numpy, no rclpy.
+This module is the driver; one candidate is re-timed, deformed and sampled in :mod:`.motions`,
+checked in :mod:`.violations`, certified in :mod:`.certify` on the grid of :mod:`.grid`.
 
 The loop (Algorithm 1, Sec. II-B; Sec. V-B):
 
@@ -67,13 +69,9 @@ s x their own return, for the next s of ``ReturnToRest.duration_scales`` (e.g. (
 within the same compute budget. Phase 1 and its deformation do not depend on the return, so a
 motion that failed before the hit would fail again and is not retried. The re-timing of
 phase 2 by 1/s scales its accelerations of x_o by 1/s^2 and gives the deformation that brings
-the arm from the hit state back to rest more time. Of the left robot's first requests of a
-flight in a recorded 30 s ``juggle`` run (156, planned from rest), 143 certified with the
-stored returns and 153 with (1, 1.25, 1.5): 6 with 1.25 x, 4 with 1.5 x; none more of the
-right robot's 49 (43), which fail by up to 89 Nm on joint 1 (``bench/juggle_database.py
---return-scales``). A request nothing certifies takes ~3x as long to stop (146 against 46 ms
-median there). The arm is back at rest later, which a next hit (juggling) sees through the
-plan's t_final.
+the arm from the hit state back to rest more time. The cost: a request that nothing certifies
+takes longer to stop (``bench/juggle_database.py --return-scales`` measures both). The arm is
+back at rest later, which a next hit (juggling) sees through the plan's t_final.
 
 Re-deformation mid-motion: ``start_state`` is the robot's desired state at ``start_time``
 (default ``current_time``); ``motion_start_time`` is when the current swing started (default:
@@ -108,330 +106,50 @@ planner serves both arms in their own base frames.
 
 Budget: the clock (``clock``, default ``time.perf_counter``) is read from the start of
 :meth:`Algorithm1.plan`, unless the input brings its own measure of the spent budget
-(``PlanningInput.budget_spent``, e.g. the sim seconds that passed: online_planner). Before each candidate and each refinement level, a spent budget
-stops the search; a motion certified only after the budget is not returned (Algorithm 1:
-``t >= Δt_comp`` counts as failure) -- its start time would already have passed.
+(``PlanningInput.budget_spent``, e.g. the sim seconds that passed: online_planner). Before
+each candidate and each refinement level, a spent budget stops the search; a motion certified
+only after the budget is not returned (Algorithm 1: ``t >= Δt_comp`` counts as failure) -- its
+start time would already have passed.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
-from volley_planner.database import optimal_motion as om
+from volley_planner.algorithm1 import certify, motions
+from volley_planner.algorithm1.grid import Refinement, extra_grids, hint_times, phase_normalised
+from volley_planner.algorithm1.motions import DatabaseMotion
+
+# also re-exported (__all__): callers import the types together with Algorithm1
+from volley_planner.algorithm1.types import (
+    DT,
+    EXECUTE,
+    ORDER,
+    STOP,
+    CandidateVerdict,
+    DeformedMotion,
+    HitContact,
+    JointLimits,
+    JointTrajectorySamples,
+    PlanningInput,
+    PlanningResult,
+    Reason,
+    ReturnToRest,
+    SelectionWeights,
+    TaskState,
+    TaskTrajectorySamples,
+    task_vector,
+)
+from volley_planner.algorithm1.violations import bound_violations, sample_violations
 from volley_planner.bounds.arm_dynamics import ArmDynamics
-from volley_planner.bounds.bernstein import PiecewisePolynomial
-from volley_planner.deformation.deformation import BoundaryConditions, deform_trajectory
-from volley_planner.bounds.intervals import EPS, _stack
-from volley_planner.bounds.kinematic_bounds import (
-    KinematicBounds,
-    OriginalBounds,
-    TaskBounds,
-    equitemporal_grid,
-    kinematic_bounds,
-    superimposed_grid,
-)
-from volley_planner.bounds.sampled_loop import LoopError, SampledLoop, sampled_loop_error
-from volley_planner.bounds.torque_bounds import (
-    TORQUE_BOUND_METHODS,
-    ContactDisturbance,
-    Disturbance,
-    PDGains,
-    TorqueBounds,
-    contact_torque_from_force,
-)
-
-DT = 1e-3
-ORDER = 2  # cubic deformation: positions and velocities at the boundaries
-STOP, EXECUTE = "stop", "execute"
-
-
-def _vec3(v, name) -> np.ndarray:
-    a = np.asarray(v, float).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be 3 finite numbers (x, y, phi), got {v!r}")
-    a.setflags(write=False)
-    return a
-
-
-# ---------------------------------------------------------------------- input types
-@dataclass(frozen=True)
-class TaskState:
-    """Task state (x, y, phi) in the robot base frame and its first two derivatives."""
-
-    x: np.ndarray
-    xd: np.ndarray = (0.0, 0.0, 0.0)
-    xdd: np.ndarray = (0.0, 0.0, 0.0)
-
-    def __post_init__(self):
-        for k in ("x", "xd", "xdd"):
-            object.__setattr__(self, k, _vec3(getattr(self, k), k))
-
-
-@dataclass(frozen=True)
-class ReturnToRest:
-    """The end of phase 2: ``pose`` (default: the cell's ``arm.rest_task``) at rest at the
-    absolute time ``t_final`` (default: t_hit + s x the chosen motion's own return duration).
-
-    ``duration_scales``: the factors s tried in turn when ``t_final`` is not given (module
-    docstring, *Slower returns*): a motion that failed only after the hit is tried again
-    with the next, slower return. The default (1,) is the paper's fixed return."""
-
-    pose: np.ndarray | None = None
-    t_final: float | None = None
-    duration_scales: tuple = (1.0,)
-
-    def __post_init__(self):
-        if self.pose is not None:
-            object.__setattr__(self, "pose", _vec3(self.pose, "pose"))
-        scales = tuple(float(s) for s in np.atleast_1d(np.asarray(self.duration_scales, float)))
-        if not scales or not all(math.isfinite(s) and s > 0 for s in scales):
-            raise ValueError(f"duration_scales must be positive finite factors, got {self.duration_scales!r}")
-        object.__setattr__(self, "duration_scales", scales)
-
-
-@dataclass(frozen=True)
-class SelectionWeights:
-    """k_c1 (velocity, s^2/m^2), k_c2 (position, 1/m^2), k_c3 (duration, 1/s^2) of eq. 41.
-    The defaults weigh 0.1 m/s of hit velocity like 3.2 cm of hit position and 32 ms of
-    phase duration (the paper gives no values)."""
-
-    k_c1: float = 1.0
-    k_c2: float = 10.0
-    k_c3: float = 10.0
-
-
-@dataclass(frozen=True)
-class HitContact:
-    """A short contact around the hit (eq. 27, Fig. 16c): an external wrench (F_x, F_y, M_z)
-    in the base frame within [force_lo, force_hi] on [t_hit - before, t_hit + after]. The
-    planner turns it into a :class:`torque_bounds.ContactDisturbance` per candidate
-    (``contact_torque_from_force``) and puts the window's ends on the grid."""
-
-    force_lo: np.ndarray
-    force_hi: np.ndarray
-    before: float = 0.005
-    after: float = 0.005
-    angle_margin: float = 0.02
-
-
-@dataclass(frozen=True)
-class PlanningInput:
-    """One request to Algorithm 1 (times in seconds on the caller's clock, task states in
-    the robot base frame).
-
-    ``current_time``: when the request is made (t_start of Fig. 4). ``start_state``: the
-    desired state at ``start_time`` (default ``current_time``), where the new motion takes
-    over; an online caller uses start_time >= current_time + compute_budget.
-    ``motion_start_time``: start of the current swing (default start_time; see the module
-    docstring on re-deformation). ``hit_state`` (x_h, xd_h; its xdd is ignored) at ``t_hit``.
-    ``compute_budget``: Δt_comp (s). ``bound_method``: 'mixed' | 'analytic' | 'inf_norm'.
-    ``disturbance``: the assumed |tau_dist| etc. (``torque_bounds.Disturbance``; zero by
-    default); ``hit_contact``: optional contact around the hit. ``weights``: eq. 41.
-    ``max_candidates``: i_max of Algorithm 1 (default: the whole database).
-    ``budget_spent``: optional ``() -> seconds`` of ``compute_budget`` spent so far, on the
-    caller's clock (default: the planner's wall clock since plan() began). ``loop_state``:
-    ``(e, ė, qdd_before)`` of the sampled loop at the start, as the current plan's
-    prediction says (:meth:`sampled_loop.LoopError.state_at` and the reference acceleration
-    the controller commands there; default: zero error, and no switch term; only with
-    ``sampled_loop``)."""
-
-    current_time: float
-    start_state: TaskState
-    hit_state: TaskState
-    t_hit: float
-    return_to_rest: ReturnToRest = ReturnToRest()
-    compute_budget: float = 0.01
-    bound_method: str = "mixed"
-    disturbance: Disturbance = Disturbance()
-    hit_contact: HitContact | None = None
-    weights: SelectionWeights = SelectionWeights()
-    start_time: float | None = None
-    motion_start_time: float | None = None
-    max_candidates: int | None = None
-    budget_spent: Callable[[], float] | None = None
-    loop_state: tuple | None = None
-
-    @property
-    def t_start(self) -> float:
-        return float(self.current_time if self.start_time is None else self.start_time)
-
-    @property
-    def t_motion_start(self) -> float:
-        return self.t_start if self.motion_start_time is None else float(self.motion_start_time)
-
-
-# ---------------------------------------------------------------------- result types
-def _with_return(motion_id: str, return_scale: float) -> str:
-    """A motion's name, with its return's scale where that is not the motion's own."""
-    return motion_id if return_scale == 1.0 else f"{motion_id} (return x{return_scale:g})"
-
-
-@dataclass
-class JointTrajectorySamples:
-    """The motion to execute, every ``dt`` from the start time: ``t (N,)``, ``q, qd, qdd,
-    tau (N, 3)`` (tau: nominal inverse dynamics, zero tracking error, no disturbance)."""
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    tau: np.ndarray
-    dt: float = DT
-
-    def index_of(self, t: float) -> int:
-        i = int(np.argmin(np.abs(self.t - t)))
-        if abs(self.t[i] - t) > 1e-9:
-            raise ValueError(f"no sample at t = {t}")
-        return i
-
-
-@dataclass
-class TaskTrajectorySamples:
-    """The deformed task-space motion x_d at the same times: ``x, xd, xdd (N, 3)``."""
-
-    t: np.ndarray
-    x: np.ndarray
-    xd: np.ndarray
-    xdd: np.ndarray
-
-
-@dataclass
-class DeformedMotion:
-    """x_d = x_o(re-timed) + x_s as functions of time (for re-deformation: evaluate the
-    current plan's desired state at a later start time). ``original``: the re-timed x_o on
-    [motion_start_time, t_final]; ``spline``: x_s on [start, t_hit, t_final] including the
-    translation of eq. 13 (per phase); ``time_scale``: (s1, s2), stored / requested phase
-    duration."""
-
-    original: PiecewisePolynomial
-    spline: PiecewisePolynomial
-    times: np.ndarray
-    time_scale: tuple
-
-    def __call__(self, t, derivative: int = 0) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, float))
-        return self.original(t, derivative) + self.spline(t, derivative)
-
-    def derivatives(self, t, orders=(0, 1, 2)) -> tuple[np.ndarray, ...]:
-        """``tuple(self(t, k) for k in orders)``, each polynomial evaluated in one pass."""
-        t = np.atleast_1d(np.asarray(t, float))
-        return tuple(o + s for o, s in zip(self.original.derivatives(t, orders), self.spline.derivatives(t, orders)))
-
-    def state(self, t: float) -> TaskState:
-        return TaskState(*(v[0] for v in self.derivatives(t)))
-
-
-@dataclass
-class Reason:
-    """Why a candidate (or the whole request) failed. ``bound``: 'timing', 'compute_budget',
-    'reach' (out of the workspace / singular), 'joint_position', 'joint_velocity',
-    'joint_acceleration', 'torque', 'tracking_certificate'; ``interval``: index in the
-    candidate's superimposed grid (None where not applicable) and its time range
-    ``[t_start, t_end]`` (a 'timing' reason: the phase's); ``joint`` 1..3 (None: not
-    joint-specific); ``value`` vs ``limit``; ``sampled``: True if the 1 ms samples themselves
-    violate the limit (a certain violation), False if only the conservative bound does (not
-    certifiable)."""
-
-    bound: str
-    message: str
-    motion_id: str | None = None
-    interval: int | None = None
-    t_start: float | None = None
-    t_end: float | None = None
-    joint: int | None = None
-    value: float | None = None
-    limit: float | None = None
-    sampled: bool = False
-
-    def __str__(self) -> str:
-        where = f"{self.motion_id}: " if self.motion_id else ""
-        return where + self.message
-
-
-@dataclass
-class CandidateVerdict:
-    """One database motion as tried by Algorithm 1 (in eq. 41 order)."""
-
-    motion_id: str
-    index: int
-    cost: float
-    cost_terms: tuple
-    time_scale: tuple
-    verdict: str  # 'feasible' | 'infeasible' | 'late' | 'not checked'
-    reasons: list = field(default_factory=list)
-    n_intervals: int = 0
-    refinements: int = 0
-    compute_time: float = 0.0
-    deformation_size: tuple = (math.nan, math.nan)  # max |D| position, velocity at the boundaries
-    return_scale: float = 1.0  # phase 2 / the motion's own return (*Slower returns*)
-
-    @property
-    def label(self) -> str:
-        return _with_return(self.motion_id, self.return_scale)
-
-
-@dataclass
-class PlanningResult:
-    """Outcome of :meth:`Algorithm1.plan`.
-
-    ``feasible`` / ``verdict`` ('execute' | 'stop'); for a feasible plan: ``motion_id``,
-    ``trajectory`` (1 ms joint samples), ``task`` (task samples), ``motion`` (x_d as
-    functions), ``kinematics`` (the certified KinematicBounds), ``bounds`` (the TorqueBounds
-    that certified it), ``margins`` (tau_nom - |tau| bound, per interval and joint) and
-    ``min_margin`` (per joint). ``reasons``: why it stopped (per tried motion the worst
-    violation per bound and joint, plus budget / timing reasons). ``tried``: per candidate
-    verdicts in eq. 41 order. ``ranking``: (motion index, eq. 41 cost) of all motions.
-    ``compute_time``: seconds from the start of plan(). ``loop_error``: the sampled loop's
-    predicted error along the trajectory (with ``sampled_loop``), else None."""
-
-    feasible: bool
-    verdict: str
-    motion_id: str | None = None
-    motion_index: int | None = None
-    trajectory: JointTrajectorySamples | None = None
-    task: TaskTrajectorySamples | None = None
-    motion: DeformedMotion | None = None
-    kinematics: KinematicBounds | None = None
-    bounds: TorqueBounds | None = None
-    margins: np.ndarray | None = None
-    min_margin: np.ndarray | None = None
-    reasons: list = field(default_factory=list)
-    tried: list = field(default_factory=list)
-    ranking: list = field(default_factory=list)
-    compute_time: float = 0.0
-    return_scale: float = 1.0  # of the executed plan's phase 2 (*Slower returns*)
-    loop_error: LoopError | None = None
-
-    def summary(self) -> str:
-        """One line for logs / the feasibility topic."""
-        tried = ", ".join(f"{v.label}:{v.verdict}" for v in self.tried)
-        if self.feasible:
-            return (
-                f"execute {_with_return(self.motion_id, self.return_scale)} (min torque margin "
-                f"{np.round(self.min_margin, 3).tolist()} Nm, "
-                f"{self.kinematics.grid.n_intervals} intervals, {self.bounds.method}) in "
-                f"{self.compute_time * 1e3:.2f} ms; tried {tried}"
-            )
-        first = str(self.reasons[0]) if self.reasons else "no reason"
-        return f"stop after {self.compute_time * 1e3:.2f} ms: {first} (+{len(self.reasons) - 1} more); tried {tried}"
-
-
-def _release_error_envelopes() -> None:
-    """torque_bounds caches its (3, K, K) error-envelope matrices per grid (lru_cache, 64
-    entries). Online every request has a new grid, so the cache never hits across requests
-    and would hold up to 64 matrices of a few MB to tens of MB each (K up to
-    ``max_intervals``); release them after each plan. (Only used with a non-zero
-    disturbance.)"""
-    from volley_planner.bounds import torque_bounds
-
-    clear = getattr(getattr(torque_bounds, "_envelope_matrices", None), "cache_clear", None)
-    if clear is not None:
-        clear()
+from volley_planner.bounds.kinematic_bounds import kinematic_bounds, superimposed_grid
+from volley_planner.bounds.sampled_loop import LoopError, SampledLoop
+from volley_planner.bounds.torque_bounds import TORQUE_BOUND_METHODS, ContactDisturbance, Disturbance, PDGains
+from volley_planner.database import arm_model
 
 
 def _only_after(reasons: list, t_hit: float) -> bool:
@@ -442,34 +160,67 @@ def _only_after(reasons: list, t_hit: float) -> bool:
     return bool(reasons) and all(r.t_start is not None and r.t_start >= t_hit for r in reasons)
 
 
-# ---------------------------------------------------------------------- the planner
-@dataclass(frozen=True)
-class JointLimits:
-    """Kinematic limits of the certificate: ``position (3, 2)`` (default: cell.yaml
-    ``arm.joint_range``), optional ``velocity`` and ``acceleration`` (rad/s, rad/s^2; one
-    number or one per joint; the cell defines none)."""
-
-    position: np.ndarray
-    velocity: np.ndarray | None = None
-    acceleration: np.ndarray | None = None
+def _joint_limits(limits: JointLimits) -> JointLimits:
+    """``limits`` as arrays: position (3, 2), velocity and acceleration (3,) or None."""
+    return JointLimits(
+        np.asarray(limits.position, float).reshape(3, 2),
+        None if limits.velocity is None else np.broadcast_to(np.asarray(limits.velocity, float), (3,)),
+        None if limits.acceleration is None else np.broadcast_to(np.asarray(limits.acceleration, float), (3,)),
+    )
 
 
-@dataclass
-class _Motion:
-    """A database motion in the form the online loop needs (computed once)."""
+def _unchecked(m: DatabaseMotion, cost: float, terms, return_scale: float) -> CandidateVerdict:
+    """The verdict of a candidate before (or without) its check."""
+    return CandidateVerdict(
+        m.name,
+        int(m.index),
+        float(cost),
+        tuple(float(v) for v in terms),
+        (math.nan, math.nan),
+        "not checked",
+        return_scale=return_scale,
+    )
 
-    index: int
-    name: str
-    grid: np.ndarray
-    hit_index: int
-    t_hit: float
-    t_final: float
-    hit: np.ndarray
-    hit_velocity: np.ndarray
-    trajectory: PiecewisePolynomial
-    bounds: TaskBounds
-    subdivisions: int
-    grid_hint: np.ndarray = field(default_factory=lambda: np.zeros(0))  # phase-normalised u in (0, 2)
+
+def _timing_problem(inp: PlanningInput) -> str | None:
+    """What makes the request's times inconsistent, or None."""
+    t0, ts, th = inp.t_start, inp.t_motion_start, float(inp.t_hit)
+    if not all(np.isfinite([inp.current_time, t0, ts, th])):
+        return "times must be finite"
+    if t0 < inp.current_time:
+        return f"start time {t0} is before the request time {inp.current_time}"
+    if ts > t0:
+        return f"motion start time {ts} is after the start time {t0}"
+    if th <= t0:
+        return f"hit time {th} is not after the start time {t0}"
+    tf = inp.return_to_rest.t_final
+    if tf is not None and not tf > th:
+        return f"final time {tf} is not after the hit time {th}"
+    if not inp.compute_budget >= 0:
+        return "compute budget must be >= 0"
+    return None
+
+
+def _retiming_reason(m: DatabaseMotion, inp: PlanningInput, tf: float, scale, allowed) -> Reason | None:
+    """The first phase whose re-timing s = stored / requested duration is outside ``allowed``."""
+    lo, hi = allowed
+    th = float(inp.t_hit)
+    for phase, s, (t0, t1) in zip((1, 2), scale, ((inp.t_motion_start, th), (th, tf))):
+        if not lo <= s <= hi:
+            return Reason(
+                "timing",
+                f"phase {phase} would be re-timed by s = {s:.3f} (stored / requested duration), outside [{lo}, {hi}]",
+                motion_id=m.name,
+                t_start=t0,
+                t_end=t1,
+                value=s,
+                limit=hi if s > hi else lo,
+            )
+    return None
+
+
+def _budget_reason(message: str, elapsed, budget: float, motion_id: str | None = None) -> Reason:
+    return Reason("compute_budget", message, motion_id=motion_id, value=elapsed(), limit=budget)
 
 
 class Algorithm1:
@@ -510,20 +261,14 @@ class Algorithm1:
     ):
         self.cell = cell
         self.arm = cell.kinematics()
-        self.params = om.ArmParameters.from_cell(cell, "left")
+        self.params = arm_model.ArmParameters.from_cell(cell, "left")
         database.check_arm(self.params)
         self.dyn = ArmDynamics.from_cell(cell)
         self.gains = gains
         self.tau_nom = float(cell.tau_nom)
         a = cell.params["arm"]
-        self.rest = _vec3(a["rest_task"], "rest_task")
-        if limits is None:
-            limits = JointLimits(np.asarray(a["joint_range"], float))
-        self.limits = JointLimits(
-            np.asarray(limits.position, float).reshape(3, 2),
-            None if limits.velocity is None else np.broadcast_to(np.asarray(limits.velocity, float), (3,)),
-            None if limits.acceleration is None else np.broadcast_to(np.asarray(limits.acceleration, float), (3,)),
-        )
+        self.rest = task_vector(a["rest_task"], "rest_task")
+        self.limits = _joint_limits(JointLimits(np.asarray(a["joint_range"], float)) if limits is None else limits)
         self.max_refinements, self.split, self.max_intervals = int(max_refinements), int(split), int(max_intervals)
         self.initial_intervals = int(initial_intervals)
         self.time_scale_range = (float(time_scale_range[0]), float(time_scale_range[1]))
@@ -535,24 +280,7 @@ class Algorithm1:
                 "its error is predicted on the 1 ms samples"
             )
         self.sampled_loop = sampled_loop
-        self.motions = []
-        for i, m in enumerate(database):
-            ob = m.original_bounds()
-            self.motions.append(
-                _Motion(
-                    i,
-                    m.name,
-                    np.asarray(m.grid, float),
-                    m.spec.hit_index,
-                    m.t_hit,
-                    m.t_final,
-                    np.asarray(m.spec.hit, float),
-                    np.asarray(m.spec.hit_velocity, float),
-                    ob.trajectory,
-                    ob.bounds,
-                    ob.subdivisions,
-                )
-            )
+        self.motions = motions.database_motions(database)
         if not self.motions:
             raise ValueError("empty motion database")
         self._hits = np.array([m.hit for m in self.motions])
@@ -567,11 +295,11 @@ class Algorithm1:
             for m in self.motions:
                 m.grid_hint = self._learn_grid(m)
 
-    def _learn_grid(self, m: _Motion) -> np.ndarray:
+    def _learn_grid(self, m: DatabaseMotion) -> np.ndarray:
         """Warm start of the refinement: certify the stored motion itself (its own timing, mixed
         bounds, no disturbance) and keep the refinement points it needed, as phase-normalised
-        times u (phase 1: u = t / t_h in [0, 1], phase 2: 1 + (t - t_h) / (t_f - t_h)). A
-        request then starts from that grid, re-timed; deterministic (no learning online).
+        times u (:func:`grid.phase_normalised`). A request then starts from that grid,
+        re-timed; deterministic (no learning online).
 
         Then, for a grid with room left (under half of ``max_intervals``), the refinement goes
         on from it as if the torque limit were ``warm_start_torque_fraction`` x tau_nom, within
@@ -589,25 +317,24 @@ class Algorithm1:
             ReturnToRest(self.rest, m.t_final),
             compute_budget=math.inf,
         )
-        pp, ob, _ = self._retime(m, inp)
-        motion, _ = self._deform(m, inp, pp, (1.0, 1.0))
+        pp, ob, _ = motions.retime(m, inp)
+        motion, _ = motions.deform(m, inp, pp, (1.0, 1.0), self._rest_pose(inp))
         loop_error = None if self.sampled_loop is None else self._loop_error(self._samples(motion)[1], m.t_hit)
 
-        def certify(refine, **kw):
+        def certify_stored(refine, **kw):
             v = CandidateVerdict(m.name, m.index, 0.0, (0.0, 0.0, 0.0), (1.0, 1.0), "")
             return self._certify(m, inp, motion, ob, [], refine, v, lambda: 0.0, math.inf, loop_error=loop_error, **kw)
 
-        ok, kin, _ = certify(np.zeros(0))
+        ok, kin, _ = certify_stored(np.zeros(0))
         cap = self.max_intervals // 2
         if self.warm_start_torque_fraction < 1.0 and kin.grid.n_intervals < cap:
-            _, kin, _ = certify(
+            _, kin, _ = certify_stored(
                 np.setdiff1d(kin.grid.times, pp.breakpoints),
                 max_intervals=cap,
                 tau_limit=self.warm_start_torque_fraction * self.tau_nom,
             )
         self.warm_start_report.append((m.name, kin.grid.n_intervals, ok))
-        t = np.setdiff1d(kin.grid.times, pp.breakpoints)
-        return np.where(t <= m.t_hit, t / m.t_hit, 1.0 + (t - m.t_hit) / (m.t_final - m.t_hit))
+        return phase_normalised(np.setdiff1d(kin.grid.times, pp.breakpoints), m.t_hit, m.t_final)
 
     # ------------------------------------------------------------------ eq. 41
     def selection_costs(self, inp: PlanningInput) -> tuple[np.ndarray, np.ndarray]:
@@ -630,6 +357,8 @@ class Algorithm1:
 
     # ------------------------------------------------------------------ the loop
     def plan(self, inp: PlanningInput) -> PlanningResult:
+        """Algorithm 1 for one request (module docstring): the first candidate in eq. 41 order
+        that is certified within the compute budget, or a stop with its reasons."""
         t_begin = self.clock()
         wall = lambda: self.clock() - t_begin  # noqa: E731
         elapsed = wall if inp.budget_spent is None else inp.budget_spent
@@ -640,7 +369,7 @@ class Algorithm1:
         ranking = [(int(i), float(cost[i])) for i in order]
         result = PlanningResult(False, STOP, ranking=ranking)
 
-        problem = self._timing_problem(inp)
+        problem = _timing_problem(inp)
         if problem is not None:
             result.reasons.append(Reason("timing", problem))
             result.compute_time = wall()
@@ -657,7 +386,7 @@ class Algorithm1:
         if not result.tried and not result.reasons:
             result.reasons.append(Reason("compute_budget", "no candidate checked"))
         result.compute_time = wall()
-        _release_error_envelopes()
+        certify.release_error_envelopes()
         return result
 
     def _candidates(
@@ -665,10 +394,10 @@ class Algorithm1:
         result: PlanningResult,
         inp: PlanningInput,
         candidates: list[int],
-        cost,
-        terms,
+        cost: np.ndarray,
+        terms: np.ndarray,
         return_scale: float,
-        elapsed,
+        elapsed: Callable[[], float],
         budget: float,
         retry: list[int],
     ) -> bool:
@@ -677,30 +406,18 @@ class Algorithm1:
         ``result``; True when the search is over (a motion certified, or the budget spent);
         ``retry`` gets the motions whose every failure lay after the hit (*Slower returns*)."""
         th, scale = float(inp.t_hit), float(return_scale)
-
-        def unchecked(j: int) -> CandidateVerdict:
-            return CandidateVerdict(
-                self.motions[j].name,
-                int(j),
-                float(cost[j]),
-                tuple(float(v) for v in terms[j]),
-                (math.nan, math.nan),
-                "not checked",
-                return_scale=scale,
-            )
-
+        unchecked = lambda j: _unchecked(self.motions[j], cost[j], terms[j], scale)  # noqa: E731
         for rank, i in enumerate(candidates):
             m = self.motions[i]
             verdict = unchecked(i)
             if elapsed() >= budget:
-                left = [self.motions[j].name for j in candidates[rank:]]
+                left = ", ".join(self.motions[j].name for j in candidates[rank:])
                 result.reasons.append(
-                    Reason(
-                        "compute_budget",
+                    _budget_reason(
                         f"compute budget of {budget * 1e3:.3f} ms spent after {elapsed() * 1e3:.3f} ms; "
-                        f"not checked: {', '.join(left)}",
-                        value=elapsed(),
-                        limit=budget,
+                        f"not checked: {left}",
+                        elapsed,
+                        budget,
                     )
                 )
                 result.tried.extend(unchecked(j) for j in candidates[rank:])
@@ -710,22 +427,7 @@ class Algorithm1:
             verdict.compute_time = self.clock() - t_cand
             result.tried.append(verdict)
             if outcome is not None:
-                if elapsed() > budget:
-                    verdict.verdict = "late"
-                    result.reasons.append(
-                        Reason(
-                            "compute_budget",
-                            f"{m.name} was certified after {elapsed() * 1e3:.3f} ms, beyond the "
-                            f"compute budget of {budget * 1e3:.3f} ms: not executed",
-                            motion_id=m.name,
-                            value=elapsed(),
-                            limit=budget,
-                        )
-                    )
-                    return True
-                verdict.verdict = "feasible"
-                self._fill(result, m, outcome)
-                result.return_scale = scale
+                self._accept(result, m, verdict, outcome, elapsed, budget, scale)
                 return True
             result.reasons.extend(verdict.reasons)
             if verdict.verdict == "not checked":  # budget spent inside the candidate
@@ -735,147 +437,59 @@ class Algorithm1:
                 retry.append(i)
         return False
 
-    # ------------------------------------------------------------------ pieces
-    def _timing_problem(self, inp: PlanningInput) -> str | None:
-        t0, ts, th = inp.t_start, inp.t_motion_start, float(inp.t_hit)
-        if not all(np.isfinite([inp.current_time, t0, ts, th])):
-            return "times must be finite"
-        if t0 < inp.current_time:
-            return f"start time {t0} is before the request time {inp.current_time}"
-        if ts > t0:
-            return f"motion start time {ts} is after the start time {t0}"
-        if th <= t0:
-            return f"hit time {th} is not after the start time {t0}"
-        tf = inp.return_to_rest.t_final
-        if tf is not None and not tf > th:
-            return f"final time {tf} is not after the hit time {th}"
-        if not inp.compute_budget >= 0:
-            return "compute budget must be >= 0"
-        return None
+    def _accept(self, result, m: DatabaseMotion, verdict, outcome, elapsed, budget: float, scale: float) -> None:
+        """A certified candidate: the plan, unless the budget was spent by then ('late')."""
+        if elapsed() > budget:
+            verdict.verdict = "late"
+            result.reasons.append(
+                _budget_reason(
+                    f"{m.name} was certified after {elapsed() * 1e3:.3f} ms, beyond the "
+                    f"compute budget of {budget * 1e3:.3f} ms: not executed",
+                    elapsed,
+                    budget,
+                    motion_id=m.name,
+                )
+            )
+            return
+        verdict.verdict = "feasible"
+        self._fill(result, m, outcome)
+        result.return_scale = scale
 
-    def _retime(
-        self, m: _Motion, inp: PlanningInput, return_scale: float = 1.0
-    ) -> tuple[PiecewisePolynomial, OriginalBounds, tuple]:
-        """x_o re-timed onto [motion_start, t_hit] and [t_hit, t_final] (module docstring);
-        without a given t_final, phase 2 lasts ``return_scale`` x the motion's own return."""
-        ts, th = inp.t_motion_start, float(inp.t_hit)
-        tf = (
-            th + return_scale * (m.t_final - m.t_hit)
-            if inp.return_to_rest.t_final is None
-            else float(inp.return_to_rest.t_final)
-        )
-        g, k = m.grid, m.hit_index
-        b1 = ts + (g[: k + 1] / m.t_hit) * (th - ts)
-        b2 = th + ((g[k:] - m.t_hit) / (m.t_final - m.t_hit)) * (tf - th)
-        b1[0], b1[-1], b2[0], b2[-1] = ts, th, th, tf
-        bp = np.concatenate((b1, b2[1:]))
-        if np.any(np.diff(bp) <= 0):
-            raise ValueError("re-timed grid is not increasing")
-        ratio = np.diff(g) / np.diff(bp)  # s per piece
-        pp = PiecewisePolynomial(bp, m.trajectory.coeffs)
-        r = ratio[:, None]
-        b = m.bounds
-        # exact scaling of eq. 19 (xd by s, xdd by s^2), widened by the rounding of s
-        xd = (b.xd * r).widen(relative=4 * EPS)
-        xdd = (b.xdd * (r * r)).widen(relative=8 * EPS)
-        scale = ((m.t_hit / (th - ts)), ((m.t_final - m.t_hit) / (tf - th)))
-        return pp, OriginalBounds(pp, TaskBounds(b.x, xd, xdd), m.subdivisions), scale
-
-    def _deform(self, m: _Motion, inp: PlanningInput, pp: PiecewisePolynomial, scale) -> tuple[DeformedMotion, tuple]:
-        """Cubic deformation (n = 2) per phase; x_s carries the per-phase translation."""
-        t0, th, tf = inp.t_start, float(inp.t_hit), float(pp.breakpoints[-1])
-        rest = self.rest if inp.return_to_rest.pose is None else inp.return_to_rest.pose
-        k = m.hit_index
-
-        # x_o and its derivatives at t0, t_hit (one-sided: pieces k - 1 and k) and t_final
-        pieces = np.array([pp.piece_index(t0), k - 1, k, pp.piece_index(tf)])
-        o = np.stack(pp.derivatives([t0, th, th, tf], range(ORDER), piece=pieces), axis=1)  # (4, ORDER, 3)
-        o0, oh_minus, oh_plus, of = o
-        s0 = np.stack([inp.start_state.x, inp.start_state.xd])
-        sh = np.stack([inp.hit_state.x, inp.hit_state.xd])
-        sf = np.stack([rest, np.zeros(3)])
-        d1 = deform_trajectory(BoundaryConditions([t0, th], np.stack([s0, sh])), np.stack([o0, oh_minus]), ORDER)
-        d2 = deform_trajectory(BoundaryConditions([th, tf], np.stack([sh, sf])), np.stack([oh_plus, of]), ORDER)
-        coeffs = np.concatenate((d1.coeffs, d2.coeffs)).copy()
-        coeffs[0, 0] += d1.offset
-        coeffs[1, 0] += d2.offset
-        xs = PiecewisePolynomial(np.array([t0, th, tf]), coeffs)
-        diffs = np.stack([s0 - o0, sh - oh_minus, sh - oh_plus, sf - of])
-        size = (float(np.abs(diffs[:, 0]).max()), float(np.abs(diffs[:, 1]).max()))
-        return DeformedMotion(pp, xs, np.array([t0, th, tf]), scale), size
+    # ------------------------------------------------------------------ one candidate
+    def _rest_pose(self, inp: PlanningInput) -> np.ndarray:
+        return self.rest if inp.return_to_rest.pose is None else inp.return_to_rest.pose
 
     def sample_times(self, t0: float, th: float, tf: float) -> np.ndarray:
-        """t0, t0 + dt, ... up to tf (appended if not on the grid); samples within 1e-9 s of
-        t_hit or t_final are put exactly there."""
-        n = int(math.floor((tf - t0) / self.dt + 1e-9))
-        t = t0 + np.arange(n + 1) * self.dt
-        for b in (th, tf):
-            j = np.flatnonzero(np.abs(t - b) < 1e-9)
-            t[j] = b
-        if tf - t[-1] > 1e-9:
-            t = np.r_[t, tf]
-        return t
+        """:func:`motions.sample_times` at this planner's ``dt``."""
+        return motions.sample_times(t0, th, tf, self.dt)
 
     def _samples(self, motion: DeformedMotion) -> tuple[TaskTrajectorySamples, JointTrajectorySamples]:
-        t0, th, tf = motion.times
-        t = self.sample_times(t0, th, tf)
-        x, xd, xdd = motion.derivatives(t, range(3))
-        q = om.inverse_kinematics(self.params, x)
-        cols = lambda a: (a[:, 0], a[:, 1], a[:, 2])  # noqa: E731
-        with np.errstate(all="ignore"):
-            qd, qdd = om.task_to_joint(self.params.link_lengths, cols(q), cols(xd), cols(xdd))
-            qd, qdd = _stack(qd, -1), _stack(qdd, -1)
-            tau = self.dyn.inverse_dynamics(q, qd, qdd)
-        return TaskTrajectorySamples(t, x, xd, xdd), JointTrajectorySamples(t, q, qd, qdd, tau, self.dt)
+        return motions.sample(motion, self.params, self.dyn, self.dt)
 
-    def _try(
-        self, m: _Motion, inp: PlanningInput, verdict: CandidateVerdict, elapsed, budget, return_scale: float = 1.0
-    ):
+    def _try(self, m: DatabaseMotion, inp: PlanningInput, verdict: CandidateVerdict, elapsed, budget, return_scale=1.0):
         """Deform and check one motion; returns the certified pieces or None (verdict filled)."""
-        pp, ob, scale = self._retime(m, inp, return_scale)
+        pp, ob, scale = motions.retime(m, inp, return_scale)
         verdict.time_scale = scale
-        lo, hi = self.time_scale_range
-        th, tf = float(inp.t_hit), float(pp.breakpoints[-1])
-        for phase, s, (t0, t1) in zip((1, 2), scale, ((inp.t_motion_start, th), (th, tf))):
-            if not lo <= s <= hi:
-                verdict.verdict = "infeasible"
-                verdict.reasons.append(
-                    Reason(
-                        "timing",
-                        f"phase {phase} would be re-timed by s = {s:.3f} (stored / requested duration), "
-                        f"outside [{lo}, {hi}]",
-                        motion_id=m.name,
-                        t_start=t0,
-                        t_end=t1,
-                        value=s,
-                        limit=hi if s > hi else lo,
-                    )
-                )
-                return None
-        motion, size = self._deform(m, inp, pp, scale)
+        bad_timing = _retiming_reason(m, inp, float(pp.breakpoints[-1]), scale, self.time_scale_range)
+        if bad_timing is not None:
+            verdict.verdict = "infeasible"
+            verdict.reasons.append(bad_timing)
+            return None
+        motion, size = motions.deform(m, inp, pp, scale, self._rest_pose(inp))
         verdict.deformation_size = size
-        extra = []
-        if inp.hit_contact is not None:
-            c = inp.hit_contact
-            extra.append(np.clip([th - c.before, th + c.after], motion.times[0], motion.times[-1]))
-        if self.initial_intervals > 0:
-            extra.append(equitemporal_grid(motion.times[0], motion.times[-1], self.initial_intervals))
+        extra = extra_grids(inp, motion, self.initial_intervals)
         grid0 = superimposed_grid(pp.breakpoints, motion.times, *extra)
         # necessary check on the 1 ms samples (and the samples of the result)
         task, joints = self._samples(motion)
-        sampled = self._sample_violations(m.name, joints, grid0)
+        sampled = sample_violations(m.name, joints, grid0, self.limits, self.tau_nom)
         if sampled:
             verdict.verdict = "infeasible"
             verdict.n_intervals = grid0.n_intervals
             verdict.reasons.extend(sampled)
             return None
         # certificate with adaptive refinement, from the warm-start grid re-timed
-        u = m.grid_hint
-        t0, th, tf = motion.times
-        ts = inp.t_motion_start
-        hint = np.where(u <= 1.0, ts + u * (th - ts), th + (u - 1.0) * (tf - th))
-        hint = hint[(hint > t0) & (hint < tf)]
-        loop_error = self._loop_error(joints, th, inp.loop_state)
+        hint = hint_times(m.grid_hint, motion, inp.t_motion_start)
+        loop_error = self._loop_error(joints, motion.times[1], inp.loop_state)
         ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget, loop_error=loop_error)
         return (motion, task, joints, kin, tb, loop_error) if ok else None
 
@@ -892,247 +506,28 @@ class Algorithm1:
         budget,
         tau_limit=None,
         max_intervals=None,
-        loop_error: LoopError | None = None,
+        loop_error=None,
     ):
-        """Kinematic and torque bounds, splitting failing intervals (module docstring), the
-        torque bounds against ``tau_limit`` (default tau_nom). Returns (certified, last
-        KinematicBounds, last TorqueBounds); fills the verdict."""
-        kin = tb = None
+        """:func:`certify.certify` of the deformed ``motion`` with this planner's refinement,
+        the torque bounds against ``tau_limit`` (default tau_nom)."""
+        tau_lim = self.tau_nom if tau_limit is None else float(tau_limit)
         max_intervals = self.max_intervals if max_intervals is None else max_intervals
-        for level in range(self.max_refinements + 1):
-            if elapsed() >= budget:
-                verdict.verdict = "not checked"
-                verdict.reasons.append(
-                    Reason(
-                        "compute_budget",
-                        f"compute budget of {budget * 1e3:.3f} ms spent while certifying "
-                        f"(refinement level {level}, {verdict.n_intervals} intervals)",
-                        motion_id=m.name,
-                        value=elapsed(),
-                        limit=budget,
-                    )
-                )
-                return False, kin, tb
-            # the precomputed eq. 19 bounds hold for whole original intervals; on a finer grid
-            # the original pieces are restricted to the sub-intervals
-            mode = "precomputed" if level == 0 and refine.size == 0 else "restrict"
-            kin = kinematic_bounds(self.arm, ob, motion.spline, extra_grids=(*extra, refine), original_mode=mode)
-            tb = self._torque_bounds(kin, inp, loop_error)
-            bad, reasons = self._bound_violations(m.name, kin, tb, tau_limit)
-            verdict.n_intervals, verdict.refinements = kin.grid.n_intervals, level
-            if not bad.any():
-                return True, kin, tb
-            t = kin.grid.times
-            idx = np.flatnonzero(bad)
-            hopeless = not tb.certified and level >= 1  # finer intervals did not rescue the certificate
-            if level == self.max_refinements or hopeless or t.size - 1 + idx.size * (self.split - 1) > max_intervals:
-                why = (
-                    f"after {level} refinement(s)"
-                    if level == self.max_refinements or hopeless
-                    else f"refining further would exceed {max_intervals} intervals"
-                )
-                for r in reasons:
-                    r.message += f" (bound, {why}; the 1 ms samples are within the limits)"
-                verdict.verdict = "infeasible"
-                verdict.reasons.extend(reasons)
-                return False, kin, tb
-            pts = t[idx, None] + (t[idx + 1] - t[idx])[:, None] * (np.arange(1, self.split) / self.split)[None, :]
-            refine = np.union1d(refine, pts.ravel())
-        return False, kin, tb  # pragma: no cover
+
+        def bounds_on(points, mode):
+            kin = kinematic_bounds(self.arm, ob, motion.spline, extra_grids=(*extra, points), original_mode=mode)
+            return kin, certify.candidate_torque_bounds(kin, inp, self.arm.l, self.dyn, self.gains, loop_error)
+
+        def violations(kin, tb):
+            return bound_violations(m.name, kin, tb, self.limits, tau_lim)
+
+        refinement = Refinement(self.max_refinements, self.split, max_intervals)
+        return certify.certify(m.name, bounds_on, violations, refine, refinement, verdict, elapsed, budget)
 
     def _loop_error(self, joints: JointTrajectorySamples, t_hit: float, initial=None) -> LoopError | None:
         """The sampled loop's own error along the 1 ms samples (None: not modelled)."""
-        if self.sampled_loop is None:
-            return None
-        e0, ed0, qdd_before = (None, None, None) if initial is None else initial
-        return sampled_loop_error(
-            joints.t,
-            joints.q,
-            joints.qd,
-            joints.qdd,
-            self.gains,
-            self.dyn,
-            self.sampled_loop,
-            t_hit=t_hit,
-            initial=None if initial is None else (e0, ed0),
-            qdd_before=qdd_before,
-        )
+        return certify.loop_error_along(joints, t_hit, self.gains, self.dyn, self.sampled_loop, initial)
 
-    def _torque_bounds(
-        self, kin: KinematicBounds, inp: PlanningInput, loop_error: LoopError | None = None
-    ) -> TorqueBounds:
-        dist = inp.disturbance
-        c = inp.hit_contact
-        if c is not None:
-            if dist.contact is not None:
-                raise ValueError("give the contact either as disturbance.contact or as hit_contact, not both")
-            center, radius = contact_torque_from_force(kin, self.arm.l, c.force_lo, c.force_hi, c.angle_margin)
-            th = float(inp.t_hit)
-            dist = Disturbance(
-                dist.tau_dist,
-                ContactDisturbance(th - c.before, th + c.after, center, radius),
-                dist.delta_m,
-                dist.initial_error,
-            )
-        loop = None if loop_error is None else loop_error.on_grid(kin.grid.times)
-        return TORQUE_BOUND_METHODS[inp.bound_method](kin, self.dyn, self.gains, dist, loop=loop)
-
-    # ------------------------------------------------------------------ violations
-    def _sample_violations(self, name: str, js: JointTrajectorySamples, grid) -> list[Reason]:
-        out = []
-        t = js.t
-
-        def add(bound, excess_tj, value_tj, limit_tj, unit, what):
-            """One reason per joint with excess > 0: at the sample of the largest excess."""
-            for j in range(3):
-                ii = np.flatnonzero(excess_tj[:, j] > 0)
-                if not ii.size:
-                    continue
-                w = ii[np.argmax(excess_tj[ii, j])]
-                k = int(grid.interval_of(t[w]))
-                out.append(
-                    Reason(
-                        bound,
-                        f"{what} of joint {j + 1} = {value_tj[w, j]:.3f} {unit} beyond "
-                        f"{limit_tj[w, j]:.3f} at t = {t[w]:.3f} s (sampled; violated on "
-                        f"[{t[ii[0]]:.3f}, {t[ii[-1]]:.3f}] s, interval {k})",
-                        motion_id=name,
-                        interval=k,
-                        t_start=float(grid.times[k]),
-                        t_end=float(grid.times[k + 1]),
-                        joint=j + 1,
-                        value=float(value_tj[w, j]),
-                        limit=float(limit_tj[w, j]),
-                        sampled=True,
-                    )
-                )
-
-        bad_reach = ~np.all(np.isfinite(js.q), axis=1) | ~np.all(np.isfinite(js.tau), axis=1)
-        if bad_reach.any():
-            ii = np.flatnonzero(bad_reach)
-            k = int(grid.interval_of(t[ii[0]]))
-            out.append(
-                Reason(
-                    "reach",
-                    f"the deformed motion leaves the workspace of the elbow branch (or is "
-                    f"singular) on [{t[ii[0]]:.3f}, {t[ii[-1]]:.3f}] s (sampled; first in interval {k})",
-                    motion_id=name,
-                    interval=k,
-                    t_start=float(grid.times[k]),
-                    t_end=float(grid.times[k + 1]),
-                    sampled=True,
-                )
-            )
-            return out
-        pos = self.limits.position
-        q = js.q
-        up, down = q - pos[:, 1], pos[:, 0] - q
-        add("joint_position", np.maximum(up, down), q, np.where(up >= down, pos[:, 1], pos[:, 0]), "rad", "angle")
-        for bound, v, lim, unit in (
-            ("joint_velocity", js.qd, self.limits.velocity, "rad/s"),
-            ("joint_acceleration", js.qdd, self.limits.acceleration, "rad/s^2"),
-        ):
-            if lim is not None:
-                a = np.abs(v)
-                add(bound, a - lim, a, np.broadcast_to(lim, a.shape), unit, "|" + bound.split("_")[1] + "|")
-        a = np.abs(js.tau)
-        add("torque", a - self.tau_nom, a, np.full(a.shape, self.tau_nom), "Nm", "|tau|")
-        return out
-
-    def _bound_violations(
-        self, name: str, kin: KinematicBounds, tb: TorqueBounds, tau_limit: float | None = None
-    ) -> tuple[np.ndarray, list]:
-        """Per interval: does any bound exceed its limit (torque: ``tau_limit``, default
-        tau_nom); reasons: the worst interval per bound and joint."""
-        tau_lim = self.tau_nom if tau_limit is None else float(tau_limit)
-        k = kin.grid.n_intervals
-        times = kin.grid.times
-        reasons = []
-        valid = kin.valid
-        bad = ~valid
-
-        def worst(bound, mask_kj, excess_kj, value_kj, limit, unit, what):
-            limit_kj = np.broadcast_to(limit, mask_kj.shape)
-            for j in range(3):
-                mk = mask_kj[:, j]
-                if not mk.any():
-                    continue
-                ii = np.flatnonzero(mk)
-                w = int(ii[np.argmax(excess_kj[ii, j])])
-                reasons.append(
-                    Reason(
-                        bound,
-                        f"{what} bound of joint {j + 1} = {value_kj[w, j]:.3f} {unit} > "
-                        f"{limit_kj[w, j]:.3f} on interval {w} [{times[w]:.4f}, {times[w + 1]:.4f}] s "
-                        f"({ii.size} of {k} intervals)",
-                        motion_id=name,
-                        interval=w,
-                        t_start=float(times[w]),
-                        t_end=float(times[w + 1]),
-                        joint=j + 1,
-                        value=float(value_kj[w, j]),
-                        limit=float(limit_kj[w, j]),
-                    )
-                )
-
-        if not valid.all():
-            ii = np.flatnonzero(~valid)
-            reasons.append(
-                Reason(
-                    "reach",
-                    f"interval inverse kinematics / J^-1 undefined (out of reach or "
-                    f"singular) on {ii.size} of {k} intervals, first {ii[0]} "
-                    f"[{times[ii[0]]:.4f}, {times[ii[0] + 1]:.4f}] s",
-                    motion_id=name,
-                    interval=int(ii[0]),
-                    t_start=float(times[ii[0]]),
-                    t_end=float(times[ii[0] + 1]),
-                )
-            )
-        with np.errstate(invalid="ignore"):
-            pos = self.limits.position
-            q = kin.q
-            up, down = q.hi - pos[:, 1], pos[:, 0] - q.lo
-            m = ((up > 0) | (down > 0)) & valid[:, None]
-            worst(
-                "joint_position",
-                m,
-                np.maximum(up, down),
-                np.where(up >= down, q.hi, q.lo),
-                np.where(up >= down, pos[:, 1], pos[:, 0]),
-                "rad",
-                "angle",
-            )
-            bad |= m.any(axis=1)
-            for bound, iv, lim, unit in (
-                ("joint_velocity", kin.qd, self.limits.velocity, "rad/s"),
-                ("joint_acceleration", kin.qdd, self.limits.acceleration, "rad/s^2"),
-            ):
-                if lim is None:
-                    continue
-                mag = iv.mag
-                m = (mag > lim) & valid[:, None]
-                worst(bound, m, mag - lim, mag, lim, unit, "|" + bound.split("_")[1] + "|")
-                bad |= m.any(axis=1)
-            if not tb.certified:
-                reasons.append(
-                    Reason(
-                        "tracking_certificate",
-                        "the tracking-error bounds could not be certified "
-                        "(disturbance too large for the gains / mass-matrix enclosure)",
-                        motion_id=name,
-                    )
-                )
-                bad |= True
-            else:
-                mag = tb.tau_abs_max
-                lim = np.full(3, tau_lim)
-                m = ~tb.feasible(tau_lim) & valid[:, None]
-                worst("torque", m, mag - lim, mag, lim, "Nm", f"|tau| ({tb.method})")
-                bad |= m.any(axis=1)
-        return bad, reasons
-
-    def _fill(self, result: PlanningResult, m: _Motion, outcome) -> None:
+    def _fill(self, result: PlanningResult, m: DatabaseMotion, outcome) -> None:
         motion, task, joints, kin, tb, result.loop_error = outcome
         result.feasible, result.verdict = True, EXECUTE
         result.motion_id, result.motion_index = m.name, m.index
@@ -1143,7 +538,13 @@ class Algorithm1:
         result.reasons = []
 
 
+#: the driver and, re-exported for its callers, the types of :mod:`.types` and the
+#: torque-bound inputs of ``bounds.torque_bounds``
 __all__ = [
+    "DT",
+    "EXECUTE",
+    "ORDER",
+    "STOP",
     "Algorithm1",
     "CandidateVerdict",
     "ContactDisturbance",

@@ -323,8 +323,25 @@ def derivative_control_points(ctrl: Interval, order: int, duration) -> Interval:
 
 
 # ---------------------------------------------------------------------- piecewise polynomial
+class PiecewiseForm:
+    """Shape of a piecewise polynomial in the normalised power form of this module, for classes
+    with ``breakpoints (K+1,)`` and ``coeffs (K, l+1, d)``."""
+
+    @property
+    def degree(self) -> int:
+        return self.coeffs.shape[1] - 1
+
+    @property
+    def dim(self) -> int:
+        return self.coeffs.shape[2]
+
+    @property
+    def durations(self) -> np.ndarray:
+        return np.diff(self.breakpoints)
+
+
 @dataclass
-class PiecewisePolynomial:
+class PiecewisePolynomial(PiecewiseForm):
     """Piecewise polynomial in the normalised power form of this module.
 
     ``breakpoints (K+1,)`` increasing; ``coeffs (K, l+1, d)``. The same arrays that the
@@ -343,18 +360,6 @@ class PiecewisePolynomial:
             raise ValueError("need breakpoints (K+1,) and coeffs (K, degree+1, d)")
         if np.any(np.diff(self.breakpoints) <= 0):
             raise ValueError("breakpoints must be strictly increasing")
-
-    @property
-    def degree(self) -> int:
-        return self.coeffs.shape[1] - 1
-
-    @property
-    def dim(self) -> int:
-        return self.coeffs.shape[2]
-
-    @property
-    def durations(self) -> np.ndarray:
-        return np.diff(self.breakpoints)
 
     @property
     def span(self) -> tuple[float, float]:

@@ -16,6 +16,7 @@ import numpy as np
 from volley_planner.bounds.arm_dynamics import ArmDynamics
 from volley_planner.bounds.bernstein import PiecewisePolynomial
 from volley_planner.bounds.kinematic_bounds import equitemporal_grid
+from volley_planner.bounds.samples import Samples
 from volley_planner.bounds.torque_bounds import PDGains
 
 PAPER_REST = np.array([1.3, 0.3, np.pi / 4])
@@ -161,23 +162,12 @@ def joint_motion(arm, x, xd, xdd):
     return q, qd, qdd
 
 
-@dataclass
-class TrueMotion:
-    t: np.ndarray
-    x: np.ndarray
-    xd: np.ndarray
-    xdd: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    tau: np.ndarray  # nominal inverse-dynamics torque (no disturbance, zero error)
-
-
-def sample_true_motion(arm, dyn: ArmDynamics, trajectory: PiecewisePolynomial, t) -> TrueMotion:
+def sample_true_motion(arm, dyn: ArmDynamics, trajectory: PiecewisePolynomial, t) -> Samples:
+    """The true joint motion and nominal torques of ``trajectory`` sampled at ``t``."""
     t = np.asarray(t, float)
     x, xd, xdd = trajectory(t), trajectory(t, 1), trajectory(t, 2)
     q, qd, qdd = joint_motion(arm, x, xd, xdd)
-    return TrueMotion(t, x, xd, xdd, q, qd, qdd, dyn.inverse_dynamics(q, qd, qdd))
+    return Samples(t, x, xd, xdd, q, qd, qdd, dyn.inverse_dynamics(q, qd, qdd))
 
 
 # ---------------------------------------------------------------------- closed loop
@@ -189,6 +179,52 @@ class ClosedLoopResult:
     e: np.ndarray
     ed: np.ndarray
     tau: np.ndarray
+
+
+@dataclass
+class _CtPdLoop:
+    """The CT + PD controller on the exact model and the plant it drives (:func:`simulate_ct_pd`),
+    on the reference ``ref`` sampled at the RK4 half steps."""
+
+    dyn: ArmDynamics
+    ref: Samples
+    gains: PDGains
+    disturbance: object
+    contact: tuple | None
+    dm: np.ndarray | None
+
+    def external(self, t):
+        """(fed-forward contact torque, true external torque) at ``t``."""
+        contact = self.contact
+        if contact is None or not (contact[0] <= t <= contact[1]):
+            return 0.0, 0.0
+        return np.asarray(contact[2], float), contact[3](t)
+
+    def control(self, i, t, q, qd):
+        ref, dyn = self.ref, self.dyn
+        e = q - ref.q[i]
+        ed = qd - ref.qd[i]
+        m = dyn.mass_matrix(q)
+        n_ = dyn.nonlinear(q, qd)
+        v = ref.qdd[i] - self.gains.kv * ed - self.gains.kp * e
+        tau_c, tau_ext = self.external(t)
+        tau = np.einsum("bij,bj->bi", m, v) + n_ + tau_c
+        return e, ed, m, n_, v, tau, tau_ext
+
+    def accel(self, i, t, q, qd):
+        e, ed, m, n_, v, tau, tau_ext = self.control(i, t, q, qd)
+        mp = m if self.dm is None else m + self.dm
+        rhs = tau + self.disturbance(t, q, m) - n_ - tau_ext
+        return np.linalg.solve(mp, rhs[..., None])[..., 0]
+
+
+def _rk4_step(accel, i, t, q, qd, dt):
+    """One classical RK4 step of ``(q, qd)``; ``accel(i, t, q, qd)`` at half-step index i."""
+    k1q, k1v = qd, accel(i, t, q, qd)
+    k2q, k2v = qd + 0.5 * dt * k1v, accel(i + 1, t + 0.5 * dt, q + 0.5 * dt * k1q, qd + 0.5 * dt * k1v)
+    k3q, k3v = qd + 0.5 * dt * k2v, accel(i + 1, t + 0.5 * dt, q + 0.5 * dt * k2q, qd + 0.5 * dt * k2v)
+    k4q, k4v = qd + dt * k3v, accel(i + 2, t + dt, q + dt * k3q, qd + dt * k3v)
+    return q + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q), qd + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
 
 
 def simulate_ct_pd(
@@ -220,30 +256,8 @@ def simulate_ct_pd(
     n = int(round((t1 - t0) / dt))
     th = t0 + 0.5 * dt * np.arange(2 * n + 1)  # half steps for RK4
     ref = sample_true_motion(arm, dyn, trajectory, th)
-    kp, kv = gains.kp, gains.kv
     dm = None if delta_m is None else np.broadcast_to(np.asarray(delta_m, float), (batch, 3, 3))
-
-    def ext(t):
-        if contact is None or not (contact[0] <= t <= contact[1]):
-            return 0.0, 0.0
-        return np.asarray(contact[2], float), contact[3](t)
-
-    def control(i, t, q, qd):
-        e = q - ref.q[i]
-        ed = qd - ref.qd[i]
-        m = dyn.mass_matrix(q)
-        n_ = dyn.nonlinear(q, qd)
-        v = ref.qdd[i] - kv * ed - kp * e
-        tau_c, tau_ext = ext(t)
-        tau = np.einsum("bij,bj->bi", m, v) + n_ + tau_c
-        return e, ed, m, n_, v, tau, tau_ext
-
-    def accel(i, t, q, qd):
-        e, ed, m, n_, v, tau, tau_ext = control(i, t, q, qd)
-        mp = m if dm is None else m + dm
-        rhs = tau + disturbance(t, q, m) - n_ - tau_ext
-        return np.linalg.solve(mp, rhs[..., None])[..., 0]
-
+    loop = _CtPdLoop(dyn, ref, gains, disturbance, contact, dm)
     q = np.repeat(ref.q[:1], batch, axis=0)
     qd = np.repeat(ref.qd[:1], batch, axis=0)
     if initial_error is not None:
@@ -253,18 +267,13 @@ def simulate_ct_pd(
     for step in range(n + 1):
         i = 2 * step
         t = th[i]
-        e, ed, _m, _n, _v, tau, _ = control(i, t, q, qd)
+        e, ed, _m, _n, _v, tau, _ = loop.control(i, t, q, qd)
         out_e.append(e)
         out_ed.append(ed)
         out_tau.append(tau)
         if step == n:
             break
-        k1q, k1v = qd, accel(i, t, q, qd)
-        k2q, k2v = qd + 0.5 * dt * k1v, accel(i + 1, t + 0.5 * dt, q + 0.5 * dt * k1q, qd + 0.5 * dt * k1v)
-        k3q, k3v = qd + 0.5 * dt * k2v, accel(i + 1, t + 0.5 * dt, q + 0.5 * dt * k2q, qd + 0.5 * dt * k2v)
-        k4q, k4v = qd + dt * k3v, accel(i + 2, t + dt, q + dt * k3q, qd + dt * k3v)
-        q = q + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
-        qd = qd + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        q, qd = _rk4_step(loop.accel, i, t, q, qd, dt)
     return ClosedLoopResult(th[::2], np.array(out_e), np.array(out_ed), np.array(out_tau))
 
 

@@ -269,19 +269,41 @@ def sampled_loop_error(
     dt = loop.dt
     q, qd, qdd = (np.asarray(v, float) for v in (q, qd, qdd))
     kp, kv = np.asarray(gains.kp, float), np.asarray(gains.kv, float)
-    if loop.point_period is not None and t.size >= 2:
-        if t_hit is None:
-            raise ValueError("the sampled loop with a point_period needs t_hit (the points around the hit)")
-        qi, qdi, qddi = hermite_reference(t, q, qd, qdd, point_indices(t, t_hit, loop.point_period, dt))
-        ff = (qddi - qdd) + kp * (qi - q) + kv * (qdi - qd)  # what the interpolant adds to qdd_d
-    else:
-        qddi, ff = qdd, np.zeros_like(qdd)
+    qddi, ff = _interpolant_offset(t, q, qd, qdd, kp, kv, loop, t_hit)
     n = t.size
     if n >= 2 and abs((t[-1] - t[-2]) - dt) > 1e-9:
         n -= 1  # tf appended off the 1 ms grid: no controller sample
     q, qd, qdd, qddi, ff = q[:n], qd[:n], qdd[:n], qddi[:n], ff[:n]
     e = np.zeros((n, 3))
     ed = np.zeros((n, 3))
+    e0, ed0 = _initial_error(t, qddi, loop, initial, qdd_before)
+    e[0], ed[0] = e0, ed0
+    if n >= 2:
+        rp, rv = _step_residuals(q, qd, qdd, qddi, ff, dyn, loop)
+        e[1:], ed[1:] = _error_recursion(rp, rv, e0, ed0, kp, kv, dt)
+    u = ff - (kp * e + kv * ed)
+    qdd_ref = qddi.copy()
+    qdd_ref[-1] = 0.0  # the controller holds the last point
+    return LoopError(t[:n], e, ed, u, loop, kp, kv, qdd_ref)
+
+
+def _interpolant_offset(t, q, qd, qdd, kp, kv, loop: SampledLoop, t_hit):
+    """The reference acceleration the controller tracks and ``ff``, what its interpolant
+    through the points adds to qdd_d (zero without ``loop.point_period``)."""
+    if loop.point_period is not None and t.size >= 2:
+        if t_hit is None:
+            raise ValueError("the sampled loop with a point_period needs t_hit (the points around the hit)")
+        qi, qdi, qddi = hermite_reference(t, q, qd, qdd, point_indices(t, t_hit, loop.point_period, loop.dt))
+        ff = (qddi - qdd) + kp * (qi - q) + kv * (qdi - qd)  # what the interpolant adds to qdd_d
+    else:
+        qddi, ff = qdd, np.zeros_like(qdd)
+    return qddi, ff
+
+
+def _initial_error(t, qddi, loop: SampledLoop, initial, qdd_before):
+    """``(e, ė)`` at ``t[0]``: ``initial`` (default zero) plus the late take-over of the
+    new plan (``qdd_before``, see :func:`sampled_loop_error`)."""
+    dt = loop.dt
     e0, ed0 = (
         (np.zeros(3), np.zeros(3))
         if initial is None
@@ -291,31 +313,41 @@ def sampled_loop_error(
         phi = math.ceil(t[0] / dt - 1e-6) * dt - t[0]
         jump = np.asarray(qdd_before, float) - qddi[0]
         e0, ed0 = e0 + jump * (0.5 * phi * phi), ed0 + jump * phi
-    e[0], ed[0] = e0, ed0
-    if n >= 2:
-        rp = dt * qd[1:] - (q[1:] - q[:-1])
-        rv = dt * (qdd[:-1] + ff[:-1]) - (qd[1:] - qd[:-1])
-        if loop.implicit_damping and np.any(dyn.viscous_friction):
-            # delta_k = -dt (M_k + dt D)^-1 D qdd_k, with (M + dt D)^-1 D (smooth in q) from
-            # every 5th sample, interpolated linearly (a 3x3 solve per sample costs ~0.25 ms)
-            damping = np.asarray(dyn.viscous_friction, float)
-            at = np.arange(0, n - 1, 5)
-            at = at if at[-1] == n - 2 else np.append(at, n - 2)
-            m = dyn.mass_matrix(q[at]) + dt * np.diag(damping)
-            k = np.linalg.solve(m, np.broadcast_to(np.diag(damping), m.shape))  # (P, 3, 3)
-            steps = np.arange(n - 1)
-            kk = np.stack([np.interp(steps, at, k[:, i, j]) for i in range(3) for j in range(3)], -1)
-            rv = rv - dt * dt * (kk.reshape(-1, 3, 3) @ qddi[:-1, :, None])[..., 0]
-        c = 1.0 - dt * kv
-        s = rp + dt * rv
-        s[1:] -= c * rp[:-1]
-        for j in range(3):
-            den = [1.0, -(2.0 - dt * kv[j] - dt * dt * kp[j]), c[j]]
-            # past outputs y[-1] = e_0, y[-2] = e_{-1} = e_0 - dt ė_0 (ė_0 = (e_0 - e_{-1}) / dt)
-            zi = lfiltic([1.0], den, [e0[j], e0[j] - dt * ed0[j]])
-            e[1:, j] = lfilter([1.0], den, s[:, j], zi=zi)[0]
-        ed[1:] = (e[1:] - e[:-1] - rp) / dt
-    u = ff - (kp * e + kv * ed)
-    qdd_ref = qddi.copy()
-    qdd_ref[-1] = 0.0  # the controller holds the last point
-    return LoopError(t[:n], e, ed, u, loop, kp, kv, qdd_ref)
+    return e0, ed0
+
+
+def _step_residuals(q, qd, qdd, qddi, ff, dyn, loop: SampledLoop):
+    """Per step k: what the sampled step misses of the samples in position (``rp``) and
+    velocity (``rv``, with the simulator's implicit damping)."""
+    dt = loop.dt
+    n = q.shape[0]
+    rp = dt * qd[1:] - (q[1:] - q[:-1])
+    rv = dt * (qdd[:-1] + ff[:-1]) - (qd[1:] - qd[:-1])
+    if loop.implicit_damping and np.any(dyn.viscous_friction):
+        # delta_k = -dt (M_k + dt D)^-1 D qdd_k, with (M + dt D)^-1 D (smooth in q) from
+        # every 5th sample, interpolated linearly (a 3x3 solve per sample costs ~0.25 ms)
+        damping = np.asarray(dyn.viscous_friction, float)
+        at = np.arange(0, n - 1, 5)
+        at = at if at[-1] == n - 2 else np.append(at, n - 2)
+        m = dyn.mass_matrix(q[at]) + dt * np.diag(damping)
+        k = np.linalg.solve(m, np.broadcast_to(np.diag(damping), m.shape))  # (P, 3, 3)
+        steps = np.arange(n - 1)
+        kk = np.stack([np.interp(steps, at, k[:, i, j]) for i in range(3) for j in range(3)], -1)
+        rv = rv - dt * dt * (kk.reshape(-1, 3, 3) @ qddi[:-1, :, None])[..., 0]
+    return rp, rv
+
+
+def _error_recursion(rp, rv, e0, ed0, kp, kv, dt):
+    """The linear error recursion driven by the residuals, per joint as an IIR filter from
+    ``(e_0, ė_0)``: ``(e, ė)`` at the samples 1..n-1."""
+    c = 1.0 - dt * kv
+    s = rp + dt * rv
+    s[1:] -= c * rp[:-1]
+    e = np.empty((rp.shape[0], 3))
+    for j in range(3):
+        den = [1.0, -(2.0 - dt * kv[j] - dt * dt * kp[j]), c[j]]
+        # past outputs y[-1] = e_0, y[-2] = e_{-1} = e_0 - dt ė_0 (ė_0 = (e_0 - e_{-1}) / dt)
+        zi = lfiltic([1.0], den, [e0[j], e0[j] - dt * ed0[j]])
+        e[:, j] = lfilter([1.0], den, s[:, j], zi=zi)[0]
+    e_prev = np.concatenate((e0[None, :], e[:-1]))
+    return e, (e - e_prev - rp) / dt

@@ -338,7 +338,7 @@ class _Setup:
     def __init__(
         self, kin: KinematicBounds, dyn: ArmDynamics, gains: PDGains, dist: Disturbance, loop: LoopOffsets | None = None
     ):
-        self.kin, self.dyn, self.gains, self.dist = kin, dyn, gains, dist
+        self.kin, self.dyn, self.gains, self.dist, self.loop = kin, dyn, gains, dist, loop
         self.times = kin.grid.times
         self.contact_radius, self.tau_ext_c = _contact_profile(self.times, dist.contact)
         self.d_ext = self.contact_radius + dist.tau_dist  # (K, 3)
@@ -445,43 +445,50 @@ def _unbounded(shape) -> Interval:
     return Interval(np.full(shape, -np.inf), np.full(shape, np.inf))
 
 
+def _bound_method(core):
+    """The public form ``(kin, dyn, gains, disturbance, loop) -> TorqueBounds`` of a bound method
+    ``core(setup)``, run with floating-point warnings silenced: uncertifiable cases produce
+    inf/NaN on purpose (reported through ``certified`` and infinite bounds)."""
+
+    def method(
+        kin: KinematicBounds,
+        dyn: ArmDynamics,
+        gains: PDGains = PDGains(),
+        disturbance: Disturbance = Disturbance(),
+        loop: LoopOffsets | None = None,
+    ) -> TorqueBounds:
+        with np.errstate(all="ignore"):
+            return core(_Setup(kin, dyn, gains, disturbance, loop))
+
+    method.__name__, method.__qualname__, method.__doc__ = core.__name__, core.__qualname__, core.__doc__
+    return method
+
+
 # ---------------------------------------------------------------------- the three methods
-def torque_bounds_analytic(
-    kin: KinematicBounds,
-    dyn: ArmDynamics,
-    gains: PDGains = PDGains(),
-    disturbance: Disturbance = Disturbance(),
-    loop: LoopOffsets | None = None,
-) -> TorqueBounds:
+@_bound_method
+def torque_bounds_analytic(setup: _Setup) -> TorqueBounds:
     """Analytic bounds (eqs. 30-33): ``[M^-1]`` by adj/det (eq. 31), certified ``[e], [ed]``,
     ``[tau] = [M]([qdd_d] + [u]) + [N] + tau_ext_c``."""
-    setup = _Setup(kin, dyn, gains, disturbance, loop)
 
     def w_from_mass(mp, d):
         minv = inverse_mass_matrix_adj_det(mp)
         return _up(np.einsum("kij,kj->ki", minv.mag, d) * (1 + 8 * EPS))
 
-    minv_typ = dyn.typical_inverse_mass[1]
+    minv_typ = setup.dyn.typical_inverse_mass[1]
 
     def estimate(d):
         return d @ minv_typ.T
 
     e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
     tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
-    return TorqueBounds("analytic", kin.grid.times, tau, e, ed, w, certified=ok, loop=loop)
+    return TorqueBounds("analytic", setup.times, tau, e, ed, w, certified=ok, loop=setup.loop)
 
 
-def torque_bounds_mixed(
-    kin: KinematicBounds,
-    dyn: ArmDynamics,
-    gains: PDGains = PDGains(),
-    disturbance: Disturbance = Disturbance(),
-    loop: LoopOffsets | None = None,
-) -> TorqueBounds:
+@_bound_method
+def torque_bounds_mixed(setup: _Setup) -> TorqueBounds:
     """Mixed bounds (eqs. 38-39): the analytic form of eq. 32 with
     ``[M^-1] subset [-1, 1] sqrt(3) / lambda_min J_3`` (eq. 38), ``lambda_min`` the lower end of
     the Rohn enclosure (eq. 39) of the plant's [M] on the interval."""
-    setup = _Setup(kin, dyn, gains, disturbance, loop)
     sqrt_m = np.sqrt(3.0) * (1 + 2 * EPS)
     store = {}
 
@@ -492,7 +499,7 @@ def torque_bounds_mixed(
             inv = np.where(lam.lo > 0, _up(sqrt_m / lam.lo), np.inf)
         return _up(inv[:, None] * _up(d.sum(axis=-1, keepdims=True) * (1 + 4 * EPS)))
 
-    lam_typ = dyn.typical_inverse_mass[0]
+    lam_typ = setup.dyn.typical_inverse_mass[0]
 
     def estimate(d):
         return np.repeat(np.sqrt(3.0) / lam_typ * d.sum(axis=-1, keepdims=True), 3, axis=1)
@@ -500,18 +507,12 @@ def torque_bounds_mixed(
     e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
     lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
     tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
-    return TorqueBounds("mixed", kin.grid.times, tau, e, ed, w, lambda_m=lam, certified=ok, loop=loop)
+    return TorqueBounds("mixed", setup.times, tau, e, ed, w, lambda_m=lam, certified=ok, loop=setup.loop)
 
 
-def torque_bounds_inf_norm(
-    kin: KinematicBounds,
-    dyn: ArmDynamics,
-    gains: PDGains = PDGains(),
-    disturbance: Disturbance = Disturbance(),
-    loop: LoopOffsets | None = None,
-) -> TorqueBounds:
+@_bound_method
+def torque_bounds_inf_norm(setup: _Setup) -> TorqueBounds:
     """Infinity-norm bounds (eqs. 34-37, Appendix C), per joint and as the matrix norm."""
-    setup = _Setup(kin, dyn, gains, disturbance, loop)
     store = {}
 
     def w_from_mass(mp, d):
@@ -522,7 +523,7 @@ def torque_bounds_inf_norm(
         dn = _up(np.sqrt(np.einsum("ki,ki->k", d, d)) * (1 + 4 * EPS))  # ||tau_dist||_2
         return _up(np.repeat((inv * dn)[:, None], 3, axis=1))
 
-    lam_typ = dyn.typical_inverse_mass[0]
+    lam_typ = setup.dyn.typical_inverse_mass[0]
 
     def estimate(d):
         return np.repeat((np.linalg.norm(d, axis=1) / lam_typ)[:, None], 3, axis=1)
@@ -531,13 +532,13 @@ def torque_bounds_inf_norm(
     lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
     q, theta = setup.q_box(e)
     mbar = _up(m.mag.sum(axis=-1) * (1 + 4 * EPS))  # (K, 3) row sums
-    cbar = dyn.coriolis_norm_coefficients(q)
-    gbar = dyn.gravity_interval(q, theta).mag
-    u_inf = _up((gains.kp * e + gains.kv * ed).max(axis=-1))
+    cbar = setup.dyn.coriolis_norm_coefficients(q)
+    gbar = setup.dyn.gravity_interval(q, theta).mag
+    u_inf = _up((setup.gains.kp * e + setup.gains.kv * ed).max(axis=-1))
     qdd_inf = setup.qdd_mag.max(axis=-1)
     qd_mag = setup.qd_ref.mag
     v_inf = _up((qd_mag + ed).max(axis=-1))
-    fbar = _up(dyn.viscous_friction * (qd_mag + ed) + dyn.coulomb_friction)
+    fbar = _up(setup.dyn.viscous_friction * (qd_mag + ed) + setup.dyn.coulomb_friction)
     ext = setup.tau_ext_c.mag
     acc = _up((qdd_inf + u_inf) * (1 + 2 * EPS))
     tau_i = _up((mbar * acc[:, None] + cbar * _up(v_inf * v_inf)[:, None] + gbar + fbar + ext) * (1 + 8 * EPS))
@@ -549,7 +550,7 @@ def torque_bounds_inf_norm(
         tau_norm = np.full(e.shape[0], np.inf)
     return TorqueBounds(
         "inf_norm",
-        kin.grid.times,
+        setup.times,
         Interval(-tau_i, tau_i),
         e,
         ed,
@@ -557,26 +558,9 @@ def torque_bounds_inf_norm(
         lambda_m=lam,
         tau_norm=tau_norm,
         certified=ok,
-        loop=loop,
+        loop=setup.loop,
     )
 
-
-def _quiet(fn):
-    """Run a bound method with floating-point warnings silenced: uncertifiable cases produce
-    inf/NaN on purpose (reported through ``certified`` and infinite bounds)."""
-    import functools
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        with np.errstate(all="ignore"):
-            return fn(*args, **kwargs)
-
-    return wrapper
-
-
-torque_bounds_analytic = _quiet(torque_bounds_analytic)
-torque_bounds_mixed = _quiet(torque_bounds_mixed)
-torque_bounds_inf_norm = _quiet(torque_bounds_inf_norm)
 
 TORQUE_BOUND_METHODS = {
     "analytic": torque_bounds_analytic,

@@ -45,28 +45,9 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
-    if args.count < 0:
-        print("build_motion_database: --count must be >= 0", file=sys.stderr)
-        return 2
-    from volley_description import load_cell
-
-    from volley_planner.database.motion_database import (
-        build_motion_database,
-        juggle_specs,
-        paper_example_spec,
-        varied_specs,
-    )
-    from volley_planner.database.optimal_motion import ArmParameters
-
-    cell = load_cell(args.cell)
-    params = ArmParameters.from_cell(cell, "left")
-    extra = juggle_specs() if args.juggle else []
-    total = args.count + 1 + len(extra)
-    specs = itertools.islice(
-        itertools.chain([paper_example_spec()], varied_specs(args.seed, params)), args.max_attempts
-    )
+def _progress_printer(total: int):
+    """The ``progress`` callback of ``build_motion_database``: one line per solve, accepted
+    motions counted against ``total``; a failed paper example stops the build."""
     accepted = [0]
 
     def progress(i, _total, m, problems):
@@ -87,6 +68,42 @@ def main(argv=None) -> int:
         if problems and s.name == "paper_example":
             raise RuntimeError("the paper's example motion failed: " + "; ".join(problems))
 
+    return progress
+
+
+def _report(db, out: Path, t0: float) -> None:
+    """The closing line: how many motions, where, how large, how long, the range of J."""
+    size = sum(f.stat().st_size for f in out.iterdir() if f.is_file())
+    costs = np.array([m.stats.cost for m in db])
+    print(
+        f"wrote {len(db)} motions to {out} ({size / 1024:.0f} kB) in {time.perf_counter() - t0:.1f} s; "
+        f"J from {costs.min():.2f} to {costs.max():.2f} Nm^2 s"
+    )
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    if args.count < 0:
+        print("build_motion_database: --count must be >= 0", file=sys.stderr)
+        return 2
+    from volley_description import load_cell
+
+    from volley_planner.database.motion_database import (
+        build_motion_database,
+        juggle_specs,
+        paper_example_spec,
+        varied_specs,
+    )
+    from volley_planner.database.arm_model import ArmParameters
+
+    cell = load_cell(args.cell)
+    params = ArmParameters.from_cell(cell, "left")
+    extra = juggle_specs() if args.juggle else []
+    total = args.count + 1 + len(extra)
+    specs = itertools.islice(
+        itertools.chain([paper_example_spec()], varied_specs(args.seed, params)), args.max_attempts
+    )
+    progress = _progress_printer(total)
     t0 = time.perf_counter()
     try:
         db = build_motion_database(
@@ -115,13 +132,7 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return 1
-    out = db.save(args.out)
-    size = sum(f.stat().st_size for f in out.iterdir() if f.is_file())
-    costs = np.array([m.stats.cost for m in db])
-    print(
-        f"wrote {len(db)} motions to {out} ({size / 1024:.0f} kB) in {time.perf_counter() - t0:.1f} s; "
-        f"J from {costs.min():.2f} to {costs.max():.2f} Nm^2 s"
-    )
+    _report(db, db.save(args.out), t0)
     return 0
 
 

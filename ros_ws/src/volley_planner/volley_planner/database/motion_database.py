@@ -33,21 +33,23 @@ import numpy as np
 
 from volley_planner.bounds.intervals import Interval
 from volley_planner.bounds.kinematic_bounds import TaskBounds
+from volley_planner.bounds.samples import Samples
+from volley_planner.database.arm_model import (
+    ArmParameters,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian_inverse_times,
+    jacobian_times,
+)
 from volley_planner.database.optimal_motion import (
     PAPER_HIT,
     PAPER_HIT_VELOCITY,
     PAPER_REST,
     PAPER_T_FINAL,
     PAPER_T_HIT,
-    ArmParameters,
     MotionSpec,
     OptimalMotion,
-    Samples,
     SolverStats,
-    forward_kinematics,
-    inverse_kinematics,
-    jacobian_inverse_times,
-    jacobian_times,
     solve_optimal_motion,
 )
 

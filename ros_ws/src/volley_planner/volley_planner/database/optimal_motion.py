@@ -61,13 +61,26 @@ same spec gives the same motion bit for bit on one machine.
 
 from __future__ import annotations
 
-import time
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
 from volley_planner.bounds.bernstein import PiecewisePolynomial
 from volley_planner.bounds.kinematic_bounds import OriginalBounds, TaskBounds
+from volley_planner.bounds.samples import Samples
+from volley_planner.database.arm_model import (
+    ArmParameters,
+    columns,
+    forward_kinematics,
+    inverse_dynamics,
+    inverse_kinematics,
+    jacobian_inverse_times,
+    jacobian_times,
+    jdot_qd,
+    joint_samples,
+    task_to_joint,
+)
+from volley_planner.database.collocation import IPOPT_OPTIONS, transcribe
 
 DT_DENSE = 1e-3  # the controller's 1 kHz sampling of the stored motion
 PAPER_REST = (1.3, 0.3, float(np.pi / 4))
@@ -75,7 +88,6 @@ PAPER_HIT = (1.1, 0.5, 0.64)
 PAPER_HIT_VELOCITY = (-1.0, 0.7, 0.0)
 PAPER_T_HIT = 0.375
 PAPER_T_FINAL = 0.9  # not given in the paper (Sec. V-D); the cell's choice
-GAUSS_NODES = 3  # Gauss-Legendre nodes per interval (cost, path constraints)
 
 
 # ---------------------------------------------------------------------- input / result types
@@ -161,84 +173,6 @@ class MotionSpec:
         return cls(**d)
 
 
-@dataclass(frozen=True)
-class ArmParameters:
-    """The numbers of one arm the optimisation uses (cell.yaml ``arm``, gravity rotated into
-    the robot base frame). Both arms are mirror images: the same numbers in their own frames."""
-
-    link_lengths: np.ndarray
-    link_masses: np.ndarray
-    link_com: np.ndarray
-    link_izz: np.ndarray
-    armature: np.ndarray
-    viscous_friction: np.ndarray
-    gravity: np.ndarray  # in-plane (g_x, g_y) in the base frame
-    joint_range: np.ndarray  # (3, 2)
-    tau_nom: float
-    elbow_sign: int
-
-    @classmethod
-    def from_cell(cls, cell, robot: str = "left") -> "ArmParameters":
-        a = cell.params["arm"]
-        _, rot = cell.base_pose(robot)
-        g_table = np.asarray(cell.model.opt.gravity, float)
-        g_base = rot.T @ g_table
-        return cls(
-            link_lengths=np.asarray(a["link_lengths"], float),
-            link_masses=np.asarray(a["link_masses"], float),
-            link_com=np.asarray(a["link_com"], float),
-            link_izz=np.asarray(a["link_izz"], float),
-            armature=np.asarray(a.get("armature", [0, 0, 0]), float),
-            viscous_friction=np.asarray(a.get("viscous_friction", [0, 0, 0]), float),
-            gravity=np.array([g_base[0], g_base[1]]),
-            joint_range=np.asarray(a["joint_range"], float),
-            tau_nom=float(a["tau_nom"]),
-            elbow_sign=int(a["elbow_sign"]),
-        )
-
-    def to_dict(self) -> dict:
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "ArmParameters":
-        return cls(**{k: (np.asarray(v, float) if isinstance(v, list) else v) for k, v in d.items()})
-
-    def q2_bounds(self, spec: MotionSpec) -> tuple[float, float]:
-        lo, hi = self.joint_range[1] + np.array([spec.joint_margin, -spec.joint_margin])
-        if self.elbow_sign > 0:
-            return max(lo, spec.elbow_margin), hi
-        return lo, min(hi, -spec.elbow_margin)
-
-    def joint_bounds(self, spec: MotionSpec) -> np.ndarray:
-        b = self.joint_range + np.array([spec.joint_margin, -spec.joint_margin])
-        b[1] = self.q2_bounds(spec)
-        return b
-
-
-@dataclass
-class Samples:
-    """A two-phase motion sampled at times ``t (n,)``: task ``x, xd, xdd`` and joint
-    ``q, qd, qdd, tau``, each ``(n, 3)``."""
-
-    t: np.ndarray
-    x: np.ndarray
-    xd: np.ndarray
-    xdd: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    tau: np.ndarray
-
-    FIELDS = ("t", "x", "xd", "xdd", "q", "qd", "qdd", "tau")
-
-    def index_of(self, t: float) -> int:
-        """Index of the sample at time ``t`` (raises if there is none within 1e-9 s)."""
-        i = int(np.argmin(np.abs(self.t - t)))
-        if abs(self.t[i] - t) > 1e-9:
-            raise ValueError(f"no sample at t = {t}")
-        return i
-
-
 @dataclass
 class SolverStats:
     """How the solve went. ``cost``: the NLP objective (Gauss-Legendre quadrature of J on the
@@ -309,134 +243,6 @@ class OptimalMotion:
         return OriginalBounds(self.trajectory(), self.bounds, self.bounds_subdivisions)
 
 
-# ---------------------------------------------------------------------- closed-form model
-# The same formulas serve numpy (vectorised over leading axes) and CasADi SX (scalars):
-# ``m`` is the math namespace (numpy or casadi) providing cos/sin.
-def _constants(p: ArmParameters):
-    l, ms, r, i = p.link_lengths, p.link_masses, p.link_com, p.link_izz
-    alpha = (
-        i[0] + ms[0] * r[0] ** 2 + (ms[1] + ms[2]) * l[0] ** 2,
-        i[1] + ms[1] * r[1] ** 2 + ms[2] * l[1] ** 2,
-        i[2] + ms[2] * r[2] ** 2,
-    )
-    beta = ((ms[1] * r[1] + ms[2] * l[1]) * l[0], ms[2] * r[2] * l[1], ms[2] * r[2] * l[0])
-    gamma = (ms[0] * r[0] + (ms[1] + ms[2]) * l[0], ms[1] * r[1] + ms[2] * l[1], ms[2] * r[2])
-    return [float(v) for v in alpha], [float(v) for v in beta], [float(v) for v in gamma]
-
-
-def forward_kinematics(l, q, m=np):
-    """(x, y, phi) of the paddle centre; ``q`` a sequence of the three joint angles."""
-    a1, a12 = q[0], q[0] + q[1]
-    a123 = a12 + q[2]
-    return (
-        l[0] * m.cos(a1) + l[1] * m.cos(a12) + l[2] * m.cos(a123),
-        l[0] * m.sin(a1) + l[1] * m.sin(a12) + l[2] * m.sin(a123),
-        a123,
-    )
-
-
-def jacobian_inverse_times(l, q, v, m=np):
-    """``J(q)^-1 v`` in closed form (rows as in ``kinematic_bounds.jacobian_inverse_interval``):
-
-    row 1 = [c12, s12, l3 s3] / (l1 s2)
-    row 2 = -[l1 c1 + l2 c12, l1 s1 + l2 s12, l3 (l1 s23 + l2 s3)] / (l1 l2 s2)
-    row 3 = [c1, s1, l2 s2 + l3 s23] / (l2 s2)"""
-    l1, l2, l3 = l
-    c1, s1 = m.cos(q[0]), m.sin(q[0])
-    c12, s12 = m.cos(q[0] + q[1]), m.sin(q[0] + q[1])
-    s2, s3, s23 = m.sin(q[1]), m.sin(q[2]), m.sin(q[1] + q[2])
-    r1 = (c12 * v[0] + s12 * v[1] + l3 * s3 * v[2]) / (l1 * s2)
-    r2 = -((l1 * c1 + l2 * c12) * v[0] + (l1 * s1 + l2 * s12) * v[1] + l3 * (l1 * s23 + l2 * s3) * v[2]) / (
-        l1 * l2 * s2
-    )
-    r3 = (c1 * v[0] + s1 * v[1] + (l2 * s2 + l3 * s23) * v[2]) / (l2 * s2)
-    return r1, r2, r3
-
-
-def jdot_qd(l, q, qd, m=np):
-    """``Jdot(q, qd) qd`` = (-sum l_i cos(theta_i) w_i^2, -sum l_i sin(theta_i) w_i^2, 0),
-    theta_i / w_i the absolute link angles / angular velocities."""
-    th = (q[0], q[0] + q[1], q[0] + q[1] + q[2])
-    w = (qd[0], qd[0] + qd[1], qd[0] + qd[1] + qd[2])
-    ax = -(l[0] * m.cos(th[0]) * w[0] ** 2 + l[1] * m.cos(th[1]) * w[1] ** 2 + l[2] * m.cos(th[2]) * w[2] ** 2)
-    ay = -(l[0] * m.sin(th[0]) * w[0] ** 2 + l[1] * m.sin(th[1]) * w[1] ** 2 + l[2] * m.sin(th[2]) * w[2] ** 2)
-    return ax, ay, 0.0 * w[0]
-
-
-def task_to_joint(l, q, xd, xdd, m=np):
-    """(qd, qdd) of the joint motion through ``q`` with task velocity/acceleration xd, xdd:
-    ``qd = J^-1 xd``, ``qdd = J^-1 (xdd - Jdot qd)`` (the arm is square, eq. 26)."""
-    qd = jacobian_inverse_times(l, q, xd, m)
-    a = jdot_qd(l, q, qd, m)
-    qdd = jacobian_inverse_times(l, q, (xdd[0] - a[0], xdd[1] - a[1], xdd[2] - a[2]), m)
-    return qd, qdd
-
-
-def inverse_dynamics(p: ArmParameters, q, qd, qdd, m=np):
-    """``tau = M(q) qdd + C(q, qd) qd + G(q) + B qd`` (eq. 21) of the planar 3R arm in closed
-    form -- the formulas of :mod:`volley_planner.bounds.arm_dynamics` (see its docstring), written
-    once more for CasADi symbols; armature on the diagonal of M, viscous friction B."""
-    (a1, a2, a3), (b12, b23, b13), gam = _constants(p)
-    ar, bv = p.armature, p.viscous_friction
-    gx, gy = float(p.gravity[0]), float(p.gravity[1])
-    c2, c3, c23 = m.cos(q[1]), m.cos(q[2]), m.cos(q[1] + q[2])
-    s2, s3, s23 = m.sin(q[1]), m.sin(q[2]), m.sin(q[1] + q[2])
-    m33 = a3 + ar[2]
-    m23 = a3 + b23 * c3
-    m22 = a2 + a3 + 2 * b23 * c3 + ar[1]
-    m13 = a3 + b23 * c3 + b13 * c23
-    m12 = a2 + a3 + b12 * c2 + 2 * b23 * c3 + b13 * c23
-    m11 = a1 + a2 + a3 + 2 * b12 * c2 + 2 * b23 * c3 + 2 * b13 * c23 + ar[0]
-    w1 = qd[0]
-    w2 = w1 + qd[1]
-    w3 = w2 + qd[2]
-    t3 = b23 * s3 * qd[2] * (w2 + w3)
-    h1 = -b12 * s2 * qd[1] * (w1 + w2) - t3 - b13 * s23 * (qd[1] + qd[2]) * (w1 + w3)
-    h2 = (b12 * s2 + b13 * s23) * w1 * w1 - t3
-    h3 = b13 * s23 * w1 * w1 + b23 * s3 * w2 * w2
-    th1, th2, th3 = q[0], q[0] + q[1], q[0] + q[1] + q[2]
-    p3 = gam[2] * (gx * m.sin(th3) - gy * m.cos(th3))
-    p2 = gam[1] * (gx * m.sin(th2) - gy * m.cos(th2))
-    p1 = gam[0] * (gx * m.sin(th1) - gy * m.cos(th1))
-    g3 = p3
-    g2 = p2 + g3
-    g1 = p1 + g2
-    return (
-        m11 * qdd[0] + m12 * qdd[1] + m13 * qdd[2] + h1 + g1 + bv[0] * qd[0],
-        m12 * qdd[0] + m22 * qdd[1] + m23 * qdd[2] + h2 + g2 + bv[1] * qd[1],
-        m13 * qdd[0] + m23 * qdd[1] + m33 * qdd[2] + h3 + g3 + bv[2] * qd[2],
-    )
-
-
-def _cols(a):
-    a = np.asarray(a, float)
-    return a[..., 0], a[..., 1], a[..., 2]
-
-
-def inverse_kinematics(p: ArmParameters, x) -> np.ndarray:
-    """Vectorised closed-form IK (``PlanarArm.inverse``) on the configured elbow branch,
-    ``(n, 3)`` task samples -> ``(n, 3)`` joint angles. NaN where out of reach."""
-    l1, l2, l3 = p.link_lengths
-    x = np.atleast_2d(np.asarray(x, float))
-    wx, wy = x[:, 0] - l3 * np.cos(x[:, 2]), x[:, 1] - l3 * np.sin(x[:, 2])
-    c2 = (wx * wx + wy * wy - l1 * l1 - l2 * l2) / (2 * l1 * l2)
-    with np.errstate(invalid="ignore"):
-        q2 = p.elbow_sign * np.arccos(np.where(np.abs(c2) <= 1.0, c2, np.nan))
-    q1 = np.arctan2(wy, wx) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
-    return np.stack([q1, q2, x[:, 2] - q1 - q2], -1)
-
-
-def joint_samples(p: ArmParameters, t, x, xd, xdd) -> Samples:
-    """The joint motion and torques of the task motion (x, xd, xdd) sampled at ``t``."""
-    q = inverse_kinematics(p, x)
-    qd, qdd = task_to_joint(p.link_lengths, _cols(q), _cols(xd), _cols(xdd))
-    qd, qdd = np.stack(qd, -1), np.stack(qdd, -1)
-    tau = np.stack(inverse_dynamics(p, _cols(q), _cols(qd), _cols(qdd)), -1)
-    return Samples(
-        np.asarray(t, float), np.asarray(x, float), np.asarray(xd, float), np.asarray(xdd, float), q, qd, qdd, tau
-    )
-
-
 def dense_times(t_final: float, dt: float = DT_DENSE) -> np.ndarray:
     """``0, dt, 2 dt, ...`` up to ``t_final`` (appended if it is not a multiple of dt).
     Computed as ``k / rate`` so that multiples of 1 ms are exact to the last bit."""
@@ -481,64 +287,23 @@ def quintic_joint_motion(spec: MotionSpec, p: ArmParameters, t) -> Samples:
     ):
         q[mask], qd[mask], qdd[mask] = _quintic(a, b, h, (t[mask] - t0) / h)
     l = p.link_lengths
-    x = np.stack(forward_kinematics(l, _cols(q)), -1)
-    jqd = np.stack(jacobian_times(l, _cols(q), _cols(qd)), -1)
-    jqdd = np.stack(jacobian_times(l, _cols(q), _cols(qdd)), -1)
-    xdd = jqdd + np.stack(jdot_qd(l, _cols(q), _cols(qd)), -1)
-    tau = np.stack(inverse_dynamics(p, _cols(q), _cols(qd), _cols(qdd)), -1)
+    x = np.stack(forward_kinematics(l, columns(q)), -1)
+    jqd = np.stack(jacobian_times(l, columns(q), columns(qd)), -1)
+    jqdd = np.stack(jacobian_times(l, columns(q), columns(qdd)), -1)
+    xdd = jqdd + np.stack(jdot_qd(l, columns(q), columns(qd)), -1)
+    tau = np.stack(inverse_dynamics(p, columns(q), columns(qd), columns(qdd)), -1)
     return Samples(t, x, jqd, xdd, q, qd, qdd, tau)
 
 
-def jacobian_times(l, q, v, m=np):
-    """``J(q) v``: task velocity of the joint velocity ``v``."""
-    a1, a12 = q[0], q[0] + q[1]
-    a123 = a12 + q[2]
-    s1, s12, s123 = l[0] * m.sin(a1), l[1] * m.sin(a12), l[2] * m.sin(a123)
-    c1, c12, c123 = l[0] * m.cos(a1), l[1] * m.cos(a12), l[2] * m.cos(a123)
-    return (
-        -(s1 + s12 + s123) * v[0] - (s12 + s123) * v[1] - s123 * v[2],
-        (c1 + c12 + c123) * v[0] + (c12 + c123) * v[1] + c123 * v[2],
-        v[0] + v[1] + v[2],
-    )
+# ---------------------------------------------------------------------- the solve
+def _arm(params: ArmParameters | None, cell, robot: str) -> ArmParameters:
+    if params is not None:
+        return params
+    if cell is None:
+        from volley_description import load_cell
 
-
-# ---------------------------------------------------------------------- the NLP
-IPOPT_OPTIONS = {
-    "ipopt.print_level": 0,
-    "ipopt.sb": "yes",
-    "print_time": False,
-    "ipopt.tol": 1e-10,
-    "ipopt.acceptable_tol": 1e-8,
-    "ipopt.max_iter": 1000,
-    "ipopt.linear_solver": "mumps",
-    "ipopt.hessian_approximation": "exact",
-}
-
-
-def _gauss_legendre(n: int):
-    s, w = np.polynomial.legendre.leggauss(n)
-    return 0.5 * (s + 1.0), 0.5 * w
-
-
-@dataclass
-class _Layout:
-    n_knots: int
-    n_points: int
-
-    def __post_init__(self):
-        k = self.n_knots
-        self.x = slice(0, 3 * k)
-        self.xd = slice(3 * k, 6 * k)
-        self.xdd = slice(6 * k, 9 * k)
-        self.q = slice(9 * k, 9 * k + 3 * self.n_points)
-        self.size = 9 * k + 3 * self.n_points
-
-
-def _point_times(grid: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """Evaluation points: the knots, then the Gauss nodes of every interval (row-major)."""
-    h = np.diff(grid)
-    inner = (grid[:-1, None] + h[:, None] * nodes[None, :]).ravel()
-    return np.r_[grid, inner]
+        cell = load_cell()
+    return ArmParameters.from_cell(cell, robot)
 
 
 def solve_optimal_motion(
@@ -550,7 +315,8 @@ def solve_optimal_motion(
     ipopt_options: dict | None = None,
     max_refinements: int = 3,
 ) -> OptimalMotion:
-    """Solve the two-phase optimal control problem of Sec. V-D for ``spec`` (module docstring).
+    """Solve the two-phase optimal control problem of Sec. V-D for ``spec`` (module docstring;
+    the NLP: :mod:`collocation`).
 
     ``params`` (or ``cell`` + ``robot``; default: the default cell's left arm) give the arm.
     Returns an :class:`OptimalMotion`; check ``stats.success`` (IPOPT's verdict) -- a failed
@@ -560,115 +326,18 @@ def solve_optimal_motion(
     samples still exceed tau_nom in between, the point limit is tightened by the excess and
     the NLP solved again, at most ``max_refinements`` times (DirCol's refinement of the
     constraint grid, done here on the limit instead of the grid so the grid stays fixed)."""
-    import casadi as ca
-
-    if params is None:
-        if cell is None:
-            from volley_description import load_cell
-
-            cell = load_cell()
-        params = ArmParameters.from_cell(cell, robot)
-    p = params
-    l = [float(v) for v in p.link_lengths]
-    grid = spec.grid()
-    K = grid.size - 1
-    h = np.diff(grid)
-    nodes, weights = _gauss_legendre(GAUSS_NODES)
-    t_pts = _point_times(grid, nodes)
-    lay = _Layout(K + 1, t_pts.size)
-
-    w = ca.SX.sym("w", lay.size)
-    X = ca.reshape(w[lay.x], 3, K + 1)  # column k = knot k
-    XD = ca.reshape(w[lay.xd], 3, K + 1)
-    XDD = ca.reshape(w[lay.xdd], 3, K + 1)
-    Q = ca.reshape(w[lay.q], 3, lay.n_points)
-
-    # one evaluation point: FK residual and inverse-dynamics torque (eq. 21)
-    qs, xs, xds, xdds = (ca.SX.sym(n, 3) for n in ("q", "x", "xd", "xdd"))
-    fk = forward_kinematics(l, [qs[i] for i in range(3)], ca)
-    qd, qdd = task_to_joint(l, [qs[i] for i in range(3)], [xds[i] for i in range(3)], [xdds[i] for i in range(3)], ca)
-    tau = inverse_dynamics(p, [qs[i] for i in range(3)], qd, qdd, ca)
-    point = ca.Function("point", [qs, xs, xds, xdds], [ca.vertcat(*fk) - xs, ca.vertcat(*tau), ca.vertcat(*qd)])
-
-    # x_o at the Gauss nodes: cubic with linear acceleration on each interval
-    x0, v0, a0, a1 = X[:, :K], XD[:, :K], XDD[:, :K], XDD[:, 1:]
-    hr = ca.repmat(ca.DM(h).T, 3, 1)
-    jerk = (a1 - a0) / hr
-    px, pxd, pxdd = [X], [XD], [XDD]
-    for s in nodes:
-        tt = hr * float(s)
-        px.append(x0 + v0 * tt + a0 * tt**2 / 2 + jerk * tt**3 / 6)
-        pxd.append(v0 + a0 * tt + jerk * tt**2 / 2)
-        pxdd.append(a0 + jerk * tt)
-
-    # column order of Q: the knots, then interval-major Gauss nodes (see _point_times)
-    def order(parts):
-        return ca.horzcat(parts[0], *[ca.horzcat(*[parts[1 + g][:, k] for g in range(GAUSS_NODES)]) for k in range(K)])
-
-    res, taus, qds = point.map(lay.n_points)(Q, order(px), order(pxd), order(pxdd))
-    # defects: the cubic of interval k ends in knot k+1 (position and velocity; the
-    # acceleration is continuous by construction) -> x_o is a C^2 cubic spline
-    defect_x = X[:, 1:] - (x0 + v0 * hr + (2 * a0 + a1) * hr**2 / 6)
-    defect_v = XD[:, 1:] - (v0 + (a0 + a1) * hr / 2)
-    wq = (h[:, None] * weights[None, :]).ravel()  # quadrature weights, interval-major
-    tau_nodes = taus[:, K + 1 :]
-    cost = ca.sum2(ca.sum1(tau_nodes**2) * ca.DM(wq).T)
-
-    n_res = 3 * lay.n_points
-    n_eq = n_res + 6 * K
-    tau_max = p.tau_nom - spec.tau_margin
-    parts = [ca.vec(res), ca.vec(defect_x), ca.vec(defect_v), ca.vec(taus)]
-    lbg = [np.zeros(n_eq), np.full(3 * lay.n_points, -tau_max)]
-    ubg = [np.zeros(n_eq), np.full(3 * lay.n_points, tau_max)]
-    if spec.joint_velocity_limit is not None:
-        vmax = np.tile(np.asarray(spec.joint_velocity_limit), lay.n_points)
-        parts.append(ca.vec(qds))
-        lbg.append(-vmax)
-        ubg.append(vmax)
-    g = ca.vertcat(*parts)
-    lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
-
-    # variable bounds: fixed boundary states, joint range + elbow branch on every q_j
-    lbx, ubx = np.full(lay.size, -np.inf), np.full(lay.size, np.inf)
-    jb = p.joint_bounds(spec)
-    lbx[lay.q] = np.tile(jb[:, 0], lay.n_points)
-    ubx[lay.q] = np.tile(jb[:, 1], lay.n_points)
-    z = np.zeros(3)
-    for k, xv, vv in ((0, spec.rest, z), (spec.hit_index, spec.hit, spec.hit_velocity), (K, spec.rest, z)):
-        for sl, val in ((lay.x, xv), (lay.xd, vv)):
-            idx = np.arange(sl.start + 3 * k, sl.start + 3 * k + 3)
-            lbx[idx] = ubx[idx] = np.asarray(val, float)
-    if spec.zero_rest_acceleration:
-        for k in (0, K):
-            idx = np.arange(lay.xdd.start + 3 * k, lay.xdd.start + 3 * k + 3)
-            lbx[idx] = ubx[idx] = 0.0
-
+    p = _arm(params, cell, robot)
+    nlp = transcribe(spec, p, ipopt_options)
     # initial guess: the joint-space quintic, evaluated at the knots and the Gauss nodes
-    guess = quintic_joint_motion(spec, p, t_pts)
-    w0 = np.empty(lay.size)
-    w0[lay.x] = guess.x[: K + 1].ravel()
-    w0[lay.xd] = guess.xd[: K + 1].ravel()
-    w0[lay.xdd] = guess.xdd[: K + 1].ravel()
-    w0[lay.q] = guess.q.ravel()
-    w0 = np.clip(w0, lbx, ubx)
-
-    opts = dict(IPOPT_OPTIONS)
-    opts.update(ipopt_options or {})
-    solver = ca.nlpsol("optimal_motion", "ipopt", {"x": w, "f": cost, "g": g}, opts)
-    n_tau = 3 * lay.n_points
+    w0 = nlp.initial_point(quintic_joint_motion(spec, p, nlp.t_points))
+    tau_max = p.tau_nom - spec.tau_margin
     solve_time, iterations = 0.0, 0
     for refinement in range(max_refinements + 1):
-        lbg[n_eq : n_eq + n_tau], ubg[n_eq : n_eq + n_tau] = -tau_max, tau_max
-        t0 = time.perf_counter()
-        sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        solve_time += time.perf_counter() - t0
-        st = solver.stats()
+        sol, st, seconds = nlp.solve(w0, tau_max)
+        solve_time += seconds
         iterations += int(st.get("iter_count", -1))
-        wopt = np.asarray(sol["x"], float).ravel()
-        xk = wopt[lay.x].reshape(K + 1, 3)
-        xdk = wopt[lay.xd].reshape(K + 1, 3)
-        xddk = wopt[lay.xdd].reshape(K + 1, 3)
-        pp = PiecewisePolynomial.hermite(grid, xk, xdk, xddk)
+        xk, xdk, xddk = nlp.knot_states(sol)
+        pp = PiecewisePolynomial.hermite(nlp.grid, xk, xdk, xddk)
         td = dense_times(spec.t_final)
         dense = joint_samples(p, td, pp(td, 0), pp(td, 1), pp(td, 2))
         excess = float(np.abs(dense.tau).max()) - p.tau_nom
@@ -677,9 +346,6 @@ def solve_optimal_motion(
         # the limit holds at the collocation points only: tighten it by what the 1 ms
         # samples exceed tau_nom (plus 0.05 Nm) and solve again from the same initial guess
         tau_max -= excess + 0.05
-    gopt = np.asarray(sol["g"], float).ravel()
-    knots = joint_samples(p, grid, xk, xdk, xddk)
-    ob = OriginalBounds.precompute(pp, bounds_subdivisions)
     stats = SolverStats(
         status=str(st.get("return_status", "")),
         success=bool(st.get("success", False)),
@@ -689,10 +355,12 @@ def solve_optimal_motion(
         max_abs_tau=float(np.abs(dense.tau).max()),
         max_abs_qd=float(np.abs(dense.qd).max()),
         solve_time=solve_time,
-        kinematic_residual=float(np.abs(gopt[:n_eq]).max()),
+        kinematic_residual=nlp.kinematic_residual(sol),
         tau_limit=float(tau_max),
         refinements=refinement,
     )
+    knots = joint_samples(p, nlp.grid, xk, xdk, xddk)
+    ob = OriginalBounds.precompute(pp, bounds_subdivisions)
     return OptimalMotion(
         spec=spec, knots=knots, dense=dense, bounds=ob.bounds, bounds_subdivisions=bounds_subdivisions, stats=stats
     )

@@ -46,6 +46,8 @@ from typing import Callable, Sequence, Union
 
 import numpy as np
 
+from volley_planner.bounds.bernstein import PiecewiseForm
+
 MAX_ORDER = 4  # n = 1..4 (linear .. septic) as in the paper
 
 # x_o at the boundary times: either an array (K+1, >=n, d) of states x_o^(k)(t_j), or a
@@ -151,8 +153,21 @@ class BoundaryConditions:
         return self.states.shape[2]
 
 
+def times_in_span(t, breakpoints: np.ndarray, span: str = "") -> tuple[np.ndarray, bool]:
+    """``t`` as a 1-d float array and whether it was a scalar; raises unless every t lies in
+    [t_0, t_K] of ``breakpoints`` (to 1e-12 relative); ``span`` names it in the message."""
+    t = np.asarray(t, dtype=float)
+    scalar = t.ndim == 0
+    t = np.atleast_1d(t)
+    b = breakpoints
+    tol = 1e-12 * max(1.0, abs(b[0]), abs(b[-1]))
+    if t.size and (t.min() < b[0] - tol or t.max() > b[-1] + tol):
+        raise ValueError(f"t outside {span}[{b[0]}, {b[-1]}]")
+    return t, scalar
+
+
 @dataclass(frozen=True)
-class Deformation:
+class Deformation(PiecewiseForm):
     """Result of deform_trajectory: x_d = x_o + offset + x_s (eq. 13).
 
     breakpoints: (K+1,) the boundary times.
@@ -179,31 +194,14 @@ class Deformation:
         """n: the preserved derivative; x_s pieces have degree 2n-1."""
         return self.coeffs.shape[1] // 2
 
-    @property
-    def degree(self) -> int:
-        return self.coeffs.shape[1] - 1
-
-    @property
-    def dim(self) -> int:
-        return self.coeffs.shape[2]
-
-    @property
-    def durations(self) -> np.ndarray:
-        return np.diff(self.breakpoints)
-
     def evaluate(self, t, derivative: int = 0) -> np.ndarray:
         """x_s^(derivative)(t), shape (len(t), d) (or (d,) for scalar t).
 
         t must lie in [t_0, t_K]. At an interior boundary the right interval is used; the two
         sides agree up to derivative n-1, higher derivatives jump there (see module doc).
         """
-        t = np.asarray(t, dtype=float)
-        scalar = t.ndim == 0
-        t = np.atleast_1d(t)
+        t, scalar = times_in_span(t, self.breakpoints, "the deformation's time span ")
         b = self.breakpoints
-        tol = 1e-12 * max(1.0, abs(b[0]), abs(b[-1]))
-        if t.size and (t.min() < b[0] - tol or t.max() > b[-1] + tol):
-            raise ValueError(f"t outside the deformation's time span [{b[0]}, {b[-1]}]")
         if derivative < 0:
             raise ValueError("derivative must be >= 0")
         out = np.zeros((t.size, self.dim))

@@ -210,38 +210,16 @@ def lte_deform(
         raise ValueError(f"order must be 1..{MAX_ORDER} and <= conditions.n_derivs")
     if x_o.shape != (t_samples.size, conditions.dim):
         raise ValueError(f"x_o_samples must have shape ({t_samples.size}, {conditions.dim})")
-    w = np.zeros(n)
-    if betas is None:
-        w[-1] = 1.0
-    else:
-        w[:] = np.asarray(betas, float)
-        if np.any(w < 0) or w[-1] <= 0:
-            raise ValueError("betas must be >= 0 with beta_n > 0")
+    w = _betas(n, betas)
     dt = _uniform_step(t_samples)
-    # Row weights √(β_i Δt) (residual = Riemann sum of eq. 15); a common factor does not move
-    # the minimiser, so normalise it away to keep the matrix entries near 1.
-    w = w * dt / dt ** (2 * np.arange(1, n + 1))
-    w = w / w.max()
-    unit_dt = 1.0  # the dt powers are now in w; stencils are used with spacing 1
+    w = _row_weights(w, dt)
     idx, pinned_p = pinned_samples(t_samples, conditions, n)
     q = np.zeros_like(x_o)
     q[idx] = pinned_p - x_o[idx]
-
     if solver == "banded":
-        ab = _normal_matrix_banded(t_samples.size, w, unit_dt)
-        free = np.setdiff1d(np.arange(t_samples.size), idx, assume_unique=False)
-        if free.size:
-            rhs = -_banded_matvec(ab, q)[free]
-            q[free] = solveh_banded(_restrict_banded(ab, free), rhs, lower=False, check_finite=False)
+        _solve_banded(q, w, idx)
     elif solver == "kkt":
-        a = sp.vstack(
-            [np.sqrt(wi) * difference_operator(t_samples.size, i, unit_dt) for i, wi in enumerate(w, start=1) if wi > 0]
-        ).tocsr()
-        c = sp.csr_matrix((np.ones(idx.size), (np.arange(idx.size), idx)), shape=(idx.size, t_samples.size))
-        kkt = sp.bmat([[a.T @ a, c.T], [c, None]], format="csc")
-        rhs = np.vstack([np.zeros_like(x_o), q[idx]])
-        sol = spsolve(kkt, rhs)
-        q = np.asarray(sol).reshape(-1, x_o.shape[1])[: t_samples.size]
+        q = _solve_kkt(q, w, idx)
     elif solver == "differences":
         if np.count_nonzero(w) != 1:
             raise ValueError('solver="differences" handles a single derivative (betas = β_n e_n) only')
@@ -252,3 +230,52 @@ def lte_deform(
     else:
         raise ValueError(f"unknown solver {solver!r}")
     return x_o + q
+
+
+#: the stencils run with spacing 1: the powers of dt are in the row weights (_row_weights)
+_UNIT_DT = 1.0
+
+
+def _betas(n: int, betas) -> np.ndarray:
+    """The weights β_1..β_n of eq. 15/16 (default: only β_n = 1)."""
+    w = np.zeros(n)
+    if betas is None:
+        w[-1] = 1.0
+    else:
+        w[:] = np.asarray(betas, float)
+        if np.any(w < 0) or w[-1] <= 0:
+            raise ValueError("betas must be >= 0 with beta_n > 0")
+    return w
+
+
+def _row_weights(w: np.ndarray, dt: float) -> np.ndarray:
+    """The weights β_i as row weights √(β_i Δt) of the residual (the Riemann sum of eq. 15) on
+    unit spacing; a common factor does not move the minimiser, so it is normalised away to
+    keep the matrix entries near 1."""
+    n = w.size
+    w = w * dt / dt ** (2 * np.arange(1, n + 1))
+    return w / w.max()
+
+
+def _solve_banded(q: np.ndarray, w: np.ndarray, idx: np.ndarray) -> None:
+    """Fill the free samples of ``q`` (pinned ones at ``idx``): eliminate the pinned samples
+    from the normal equations and solve them by banded Cholesky."""
+    ab = _normal_matrix_banded(q.shape[0], w, _UNIT_DT)
+    free = np.setdiff1d(np.arange(q.shape[0]), idx, assume_unique=False)
+    if free.size:
+        rhs = -_banded_matvec(ab, q)[free]
+        q[free] = solveh_banded(_restrict_banded(ab, free), rhs, lower=False, check_finite=False)
+
+
+def _solve_kkt(q: np.ndarray, w: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """The minimiser with the pinned samples ``q[idx]`` as equality constraints: the sparse
+    KKT system, by SuperLU."""
+    n_samples = q.shape[0]
+    a = sp.vstack(
+        [np.sqrt(wi) * difference_operator(n_samples, i, _UNIT_DT) for i, wi in enumerate(w, start=1) if wi > 0]
+    ).tocsr()
+    c = sp.csr_matrix((np.ones(idx.size), (np.arange(idx.size), idx)), shape=(idx.size, n_samples))
+    kkt = sp.bmat([[a.T @ a, c.T], [c, None]], format="csc")
+    rhs = np.vstack([np.zeros_like(q), q[idx]])
+    sol = spsolve(kkt, rhs)
+    return np.asarray(sol).reshape(-1, q.shape[1])[:n_samples]

@@ -54,6 +54,7 @@ from volley_planner.deformation.deformation import (
     OriginalStates,
     boundary_differences,
     deform_trajectory,
+    times_in_span,
     hermite_coefficients,
     original_states_at,
 )
@@ -190,13 +191,8 @@ class WeightedOptimum:
 
     def evaluate(self, t, derivative: int = 0) -> np.ndarray:
         """x_s^(derivative)(t), shape (len(t), d) (or (d,) for scalar t); t in [t_0, t_K]."""
-        t = np.asarray(t, dtype=float)
-        scalar = t.ndim == 0
-        t = np.atleast_1d(t)
+        t, scalar = times_in_span(t, self.breakpoints)
         b = self.breakpoints
-        tol = 1e-12 * max(1.0, abs(b[0]), abs(b[-1]))
-        if t.size and (t.min() < b[0] - tol or t.max() > b[-1] + tol):
-            raise ValueError(f"t outside [{b[0]}, {b[-1]}]")
         j = np.clip(np.searchsorted(b, t, side="right") - 1, 0, b.size - 2)
         out = np.zeros((t.size, self.dim))
         for jj in range(b.size - 1):

@@ -93,311 +93,35 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field, replace
-from typing import Callable
+from dataclasses import replace
+from typing import Any, Callable
 
 import numpy as np
 
-from volley_common.feasibility import CertifiedBounds, FeasibilityRecord, StopKind, Verdict, encode
+from volley_common.feasibility import StopKind
 from volley_common.hit_request import HitRequest
-from volley_description.kinematics import wrap_angle
 
 from volley_planner.algorithm1.algorithm1 import (
-    DT,
     EXECUTE,
     STOP,
     Algorithm1,
-    Disturbance,
     HitContact,
     PlanningInput,
-    PlanningResult,
     ReturnToRest,
     TaskState,
 )
-from volley_planner.bounds.sampled_loop import point_indices
-from volley_planner.bounds.torque_bounds import TORQUE_BOUND_METHODS
-
-IGNORED = "ignored"
-QUEUED = "queued"
-HELD = "held"  # kind of a 'queued' verdict: waits for the controller's answer
-FEASIBILITY_KEYS = (
-    "plan_id",
-    "verdict",
-    "motion_id",
-    "return_scale",
-    "bound_method",
-    "compute_time_ms",
-    "t_request",
-    "t_start",
-    "t_hit",
-    "t_final",
-    "min_margin",
-    "reasons",
-    "stop_kind",
-    "initial_error",
-    "bounds",
+from volley_planner.online.config import OnlineConfig
+from volley_planner.online.decision import (
+    HELD,
+    IGNORED,
+    QUEUED,
+    ActivePlan,
+    Decision,
+    TrackingError,
+    TrajectoryArrays,
+    initial_error_bound,
+    trajectory_arrays,
 )
-
-
-@dataclass(frozen=True)
-class TrackingError:
-    """The controller's tracking error ``e = q - q_d``, ``ed = q̇ - q̇_d`` (rad, rad/s, joint
-    order) at sim time ``t`` (s): its ``tracking_error`` topic."""
-
-    t: float
-    e: np.ndarray
-    ed: np.ndarray
-
-
-def initial_error_bound(e, ed, omega) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of ``|e|`` and ``|ė|`` at any time after a measured error ``(e, ed)`` under the
-    error dynamics ``ë + 2 ω ė + ω² e = 0`` (CT + PD with an exact model, K_v = 2 sqrt(K_p),
-    Sec. IV-C; ``omega`` = sqrt(K_p) per joint). The free response is
-    ``e(t) = e^{-ωt} (e_0 (1 + ωt) + ė_0 t)``, ``ė(t) = e^{-ωt} (ė_0 (1 - ωt) - ω² e_0 t)``, and
-    with ``(1 + ωt) e^{-ωt} <= 1``, ``t e^{-ωt} <= 1 / (e ω)``, ``|1 - ωt| e^{-ωt} <= 1``:
-    ``|e(t)| <= |e_0| + |ė_0| / (e ω)``, ``|ė(t)| <= |ė_0| + ω |e_0| / e``."""
-    e, ed, w = np.abs(np.asarray(e, float)), np.abs(np.asarray(ed, float)), np.asarray(omega, float)
-    return e + ed / (math.e * w), ed + w * e / math.e
-
-
-@dataclass(frozen=True)
-class ReplanThresholds:
-    """A request closer than all of these to the active plan's request is ignored:
-    ``position`` (m, |Δ(x, y)|), ``angle`` (rad, |Δφ|), ``velocity`` (m/s, |Δ(ẋ, ẏ)|),
-    ``angular_velocity`` (rad/s, |Δω|), ``time`` (s, |Δt_h|)."""
-
-    position: float = 0.002
-    angle: float = 0.01
-    velocity: float = 0.02
-    angular_velocity: float = 0.1
-    time: float = 0.002
-
-    def same(self, a: HitRequest, b: HitRequest) -> bool:
-        dphi = wrap_angle(a.x[2] - b.x[2])
-        return (
-            math.hypot(*(a.x[:2] - b.x[:2])) < self.position
-            and abs(dphi) < self.angle
-            and math.hypot(*(a.xd[:2] - b.xd[:2])) < self.velocity
-            and abs(a.xd[2] - b.xd[2]) < self.angular_velocity
-            and abs(a.t_hit - b.t_hit) < self.time
-        )
-
-
-@dataclass(frozen=True)
-class OnlineConfig:
-    """``compute_budget``: Δt_comp in sim seconds (t_start >= now + Δt_comp);
-    ``max_real_time_factor``: sim seconds per wall second at most; ``publish_reserve``: wall
-    seconds of the budget kept for building and sending the message; ``budget_clock``: 'sim'
-    (Algorithm 1's budget in sim seconds when :meth:`OnlinePlanner.decide` gets a sim clock) or
-    'wall'; ``min_real_time_factor``: sim seconds counted per wall second at least (a stalled
-    sim still ends the computation); ``max_compute_budget``: when the new motion starts later
-    than now + compute_budget (a swing from rest waits for its start), Algorithm 1 may use the
-    time until that start, up to this many sim seconds (0: compute_budget only); ``min_start_lead``: the
-    start must still be this far (sim s) ahead of the latest sim time when publishing;
-    ``point_period``: spacing of the trajectory points (s, a multiple of 1 ms);
-    ``bound_method``, ``disturbance``, ``max_candidates``: passed to Algorithm 1;
-    ``same_hit_window``, ``hit_done_after``, ``min_swing_from_rest``: chaining hits (module
-    docstring, *Next hit*); ``return_duration_scales``: the returns Algorithm 1 tries in turn,
-    as factors of each motion's own (``ReturnToRest.duration_scales``; (1,): the paper's)."""
-
-    compute_budget: float = 0.02
-    bound_method: str = "mixed"
-    disturbance: Disturbance = Disturbance()
-    max_candidates: int | None = None
-    point_period: float = 0.005
-    max_real_time_factor: float = 1.0
-    publish_reserve: float = 0.002
-    budget_clock: str = "sim"
-    min_real_time_factor: float = 0.05
-    max_compute_budget: float = 0.0  # sim s: a later start leaves this much compute time at most
-    min_start_lead: float = 0.0005
-    thresholds: ReplanThresholds = ReplanThresholds()
-    max_swing_duration: float = 0.45
-    contact_force: float = 0.0  # N: peak puck force on the paddle (0: no contact term)
-    contact_friction: float = 0.3  # friction coefficient of the paddle face
-    contact_offset: float = 0.03  # m: contact point off the paddle centre along its axis
-    contact_before: float = 0.005  # s of the contact window before t_hit
-    contact_after: float = 0.02  # s after t_hit (the soft contact lasts ~15 ms)
-    same_hit_window: float = 0.15  # s: a request this close to the active hit time updates that hit
-    hit_done_after: float = 0.03  # s after the active hit before a queued next hit is planned
-    min_swing_from_rest: float = 0.3  # s: shortest swing from rest after the active motion ends
-    inherit_tracking_error: bool = True  # certify from the measured tracking error (module docstring)
-    tracking_error_max_age: float = 0.05  # s of sim time: an older measurement is not used
-    answer_timeout: float = 0.1  # s of sim time a request waits for the controller's answer (0: off)
-    return_duration_scales: tuple = (1.0,)  # phase 2 / the motion's own return, tried in turn
-
-    def __post_init__(self):
-        if self.bound_method not in TORQUE_BOUND_METHODS:
-            raise ValueError(f"bound_method must be one of {sorted(TORQUE_BOUND_METHODS)}, got {self.bound_method!r}")
-        if not self.compute_budget > 0:
-            raise ValueError(f"compute_budget must be > 0, got {self.compute_budget}")
-        if not self.max_real_time_factor > 0:
-            raise ValueError(f"max_real_time_factor must be > 0, got {self.max_real_time_factor}")
-        if not 0 <= self.publish_reserve < self.compute_budget / self.max_real_time_factor:
-            raise ValueError(
-                f"publish_reserve must be in [0, compute_budget / max_real_time_factor), got {self.publish_reserve}"
-            )
-        if self.budget_clock not in ("sim", "wall"):
-            raise ValueError(f"budget_clock must be 'sim' or 'wall', got {self.budget_clock!r}")
-        if not self.max_compute_budget >= 0:
-            raise ValueError(f"max_compute_budget must be >= 0, got {self.max_compute_budget}")
-        if not self.min_real_time_factor > 0:
-            raise ValueError(f"min_real_time_factor must be > 0, got {self.min_real_time_factor}")
-        if not self.sim_budget > 0:
-            raise ValueError(f"compute_budget - min_start_lead - publish_reserve must be > 0, got {self.sim_budget}")
-        if not self.max_swing_duration > 0:
-            raise ValueError(f"max_swing_duration must be > 0, got {self.max_swing_duration}")
-        if not 0 <= self.hit_done_after < self.same_hit_window:
-            raise ValueError(
-                f"need 0 <= hit_done_after < same_hit_window, got {self.hit_done_after} and {self.same_hit_window}"
-            )
-        if not self.answer_timeout >= 0:
-            raise ValueError(f"answer_timeout must be >= 0, got {self.answer_timeout}")
-        # validated (and made a tuple of floats) by the ReturnToRest it becomes
-        object.__setattr__(
-            self, "return_duration_scales", ReturnToRest(duration_scales=self.return_duration_scales).duration_scales
-        )
-        if not self.point_period >= DT - 1e-12:
-            raise ValueError(f"point_period must be >= {DT} s, got {self.point_period}")
-        if not self.tracking_error_max_age > 0:
-            raise ValueError(f"tracking_error_max_age must be > 0, got {self.tracking_error_max_age}")
-
-    @property
-    def wall_budget(self) -> float:
-        """Wall seconds Algorithm 1 may use."""
-        return self.compute_budget / self.max_real_time_factor - self.publish_reserve
-
-    @property
-    def sim_budget(self) -> float:
-        """Sim seconds Algorithm 1 may use (budget_clock='sim'): the start must still be
-        min_start_lead ahead once the message is built and sent (publish_reserve, at most as
-        many sim seconds as wall seconds in realtime, fewer in lockstep)."""
-        return self.compute_budget - self.min_start_lead - self.publish_reserve
-
-    def budgets(self, slack: float) -> tuple[float, float]:
-        """(sim, wall) seconds Algorithm 1 may use for a motion that starts ``slack`` sim s
-        after now: the time until the start (less the lead and the publishing reserve), at
-        least the compute_budget's share, at most max_compute_budget."""
-        sim, wall = self.sim_budget, self.wall_budget
-        if self.max_compute_budget > 0:
-            until_start = min(self.max_compute_budget, slack - self.min_start_lead)
-            sim = max(sim, until_start - self.publish_reserve)
-            wall = max(wall, until_start / self.max_real_time_factor - self.publish_reserve)
-        return sim, wall
-
-
-@dataclass
-class TrajectoryArrays:
-    """The points of a ``trajectory_msgs/JointTrajectory``: ``start_ns`` (header.stamp, sim
-    time), ``times_from_start_ns (N,)``, ``positions, velocities, accelerations (N, 3)``;
-    ``indices``: which certified 1 ms samples they are."""
-
-    start_ns: int
-    times_from_start_ns: np.ndarray
-    positions: np.ndarray
-    velocities: np.ndarray
-    accelerations: np.ndarray
-    indices: np.ndarray
-
-    @property
-    def times(self) -> np.ndarray:
-        """Absolute sim times of the points (s)."""
-        return (self.start_ns + self.times_from_start_ns) * 1e-9
-
-
-def trajectory_arrays(result: PlanningResult, t_hit: float, period: float) -> TrajectoryArrays:
-    """The message points of a feasible result (see :func:`point_indices`)."""
-    tr = result.trajectory
-    idx = point_indices(tr.t, t_hit, period, tr.dt)
-    ns = np.round(tr.t[idx] * 1e9).astype(np.int64)
-    return TrajectoryArrays(int(ns[0]), ns - ns[0], tr.q[idx], tr.qd[idx], tr.qdd[idx], idx)
-
-
-@dataclass
-class ActivePlan:
-    """A published plan: what the controller executes until ``t_final``."""
-
-    plan_id: int
-    request: HitRequest
-    result: PlanningResult
-    t_start: float
-    t_hit: float
-    t_final: float
-    motion_start_time: float
-    rest_from: float = -math.inf  # the arm rests from here until the swing (chained plans)
-
-
-@dataclass
-class Decision:
-    """The outcome of one hit request. ``verdict``: 'execute' (after :meth:`OnlinePlanner.commit`;
-    before it: to be published), 'stop' or 'ignored'. ``reasons``: strings (empty on execute);
-    ``result``: Algorithm 1's result (None if it did not run); ``trajectory``: the points to
-    publish (execute only); ``compute_time``: wall seconds from receipt to the verdict;
-    ``kind``: for counters ('execute', 'infeasible', 'stale', 'late', 'compute_budget', 'ignored')."""
-
-    verdict: str
-    kind: str
-    request: HitRequest
-    plan_id: int | None = None
-    bound_method: str = ""
-    result: PlanningResult | None = None
-    reasons: list = field(default_factory=list)
-    t_now: float = math.nan
-    t_start: float = math.nan
-    t_final: float = math.nan
-    motion_start_time: float = math.nan
-    rest_from: float = -math.inf
-    trajectory: TrajectoryArrays | None = None
-    compute_time: float = 0.0
-    wall_received: float = 0.0
-    committed: bool = False
-    displaced: HitRequest | None = None  # another puck's hit this plan takes the swing from
-    initial_error: tuple | None = None  # (|e|, |ė|) bounds at t_start the plan was certified from
-
-    @property
-    def message(self) -> str:
-        """PlanningResult.summary(), prefixed for stops that Algorithm 1 did not decide."""
-        if self.result is None:
-            return f"stop ({self.kind}): " + "; ".join(self.reasons)
-        s = self.result.summary()
-        return (
-            s
-            if self.kind in (EXECUTE, StopKind.INFEASIBLE, StopKind.COMPUTE_BUDGET)
-            else f"stop ({self.kind}): {self.reasons[0]}; {s}"
-        )
-
-    def feasibility_record(self) -> FeasibilityRecord:
-        """This decision as the /<robot>/feasibility contract's record (``bounds`` only on
-        execute: the certified commanded-torque enclosure and the |e|, |ė| bounds per interval,
-        eq. 30, with the sampled loop's own error where Algorithm 1 models it)."""
-        r, ok = self.result, self.verdict == EXECUTE
-        rec = FeasibilityRecord(
-            str(self.plan_id),
-            Verdict(self.verdict),
-            None if ok else StopKind(self.kind),
-            bound_method=self.bound_method,
-            compute_time_ms=self.compute_time * 1e3,
-            t_request=self.request.t_request,
-            t_start=self.t_start,
-            t_hit=self.request.t_hit,
-            t_final=self.t_final,
-            reasons=[] if ok else list(self.reasons),
-            initial_error=None
-            if self.initial_error is None
-            else {"e": [float(v) for v in self.initial_error[0]], "ed": [float(v) for v in self.initial_error[1]]},
-        )
-        if ok:
-            b = r.bounds
-            rec.motion_id, rec.return_scale = r.motion_id or "", r.return_scale
-            rec.min_margin = [float(v) for v in r.min_margin]
-            rec.bounds = CertifiedBounds(
-                b.grid_times, b.tau.lo, b.tau.hi, np.asarray(b.e_total), np.asarray(b.ed_total)
-            )
-        return rec
-
-    def feasibility_values(self) -> list[tuple[str, str]]:
-        """The KeyValues of /<robot>/feasibility (volley_common.feasibility.encode)."""
-        return encode(self.feasibility_record())
 
 
 def hit_contact(phi: float, cfg: OnlineConfig) -> HitContact | None:
@@ -439,11 +163,20 @@ class OnlinePlanner:
         self.config = config
         self.wall = wall_clock
         loop = planner.sampled_loop
-        if loop is not None and (loop.point_period is None or abs(loop.point_period - config.point_period) > 1e-12):
+        if loop is not None and (
+            loop.point_period is None or abs(loop.point_period - config.trajectory_point_period) > 1e-12
+        ):
             # the loop's error is predicted for the reference the controller interpolates
             raise ValueError(
                 f"Algorithm 1's sampled loop assumes points every {loop.point_period} s, the "
-                f"trajectories carry one every {config.point_period} s"
+                f"trajectories carry one every {config.trajectory_point_period} s"
+            )
+        # phase 2 is re-timed by s = 1 / scale, which Algorithm 1 allows within time_scale_range
+        lo, hi = planner.time_scale_range
+        if not all(1.0 / hi <= v <= 1.0 / lo for v in config.return_duration_scales):
+            raise ValueError(
+                f"return_duration_scales must be factors in [{1.0 / hi:g}, {1.0 / lo:g}] (Algorithm 1's "
+                f"time_scale_range), got {list(config.return_duration_scales)}"
             )
         self.rest = TaskState(planner.rest)
         self.active: ActivePlan | None = None
@@ -515,11 +248,11 @@ class OnlinePlanner:
         ``answer_timeout`` of sim time after its publication (module docstring, *Waiting for
         that answer*), else None."""
         a = self.active
-        if a is None or not self._controller_answers or not self.config.answer_timeout > 0:
+        if a is None or not self._controller_answers or not self.config.controller_answer_timeout > 0:
             return None
         for _, _, plan, t_published in self._unanswered:
             if plan is a:
-                return a if now - t_published < self.config.answer_timeout else None
+                return a if now - t_published < self.config.controller_answer_timeout else None
         return None
 
     def pending_due(self, now: float) -> HitRequest | None:
@@ -535,6 +268,32 @@ class OnlinePlanner:
         return req
 
     # ------------------------------------------------------------------ one request
+    def handle(
+        self,
+        req: HitRequest,
+        now: float,
+        *,
+        wall_received: float | None = None,
+        sim_clock: Callable[[], float] | None = None,
+        tracking_error: TrackingError | None = None,
+        controller_listening: Callable[[], bool] = lambda: True,
+        encode: Callable[[TrajectoryArrays], Any] | None = None,
+    ) -> Decision:
+        """One hit request from receipt to verdict: :meth:`decide`; for an 'execute' decision
+        the caller's message is built (``encode(trajectory)``, kept as ``Decision.encoded``)
+        before :meth:`commit` checks the start against ``sim_clock()``, so that building it
+        counts against the budget. Publish ``encoded`` only while the verdict is 'execute'."""
+        d = self.decide(req, now, wall_received, sim_clock, tracking_error)
+        if d.verdict == EXECUTE:
+            d.encoded = encode(d.trajectory) if encode is not None else None
+            d = self.commit(d, sim_clock() if sim_clock is not None else None, controller_listening())
+        return d
+
+    def handle_due(self, now: float, **kwargs) -> Decision | None:
+        """:meth:`handle` of the held or queued request once it is due (:meth:`pending_due`)."""
+        req = self.pending_due(now)
+        return None if req is None else self.handle(req, now, **kwargs)
+
     def decide(
         self,
         req: HitRequest,
@@ -551,72 +310,9 @@ class OnlinePlanner:
         w0 = self.wall() if wall_received is None else wall_received
         cfg = self.config
         self.counts["requests"] += 1
-        if self.is_next_hit(req, now):
-            # Juggling: two pucks, one robot. The swing to the active hit goes on; the newest
-            # request for the next hit waits and is planned when the active hit is over
-            # (pending_due), from wherever the arm then is.
-            self.pending = req
-            return self._count(
-                Decision(
-                    QUEUED,
-                    QUEUED,
-                    req,
-                    reasons=[f"next hit at {req.t_hit:.3f} s waits for the active hit at {self.active.t_hit:.3f} s"],
-                    t_now=now,
-                    wall_received=w0,
-                )
-            )
-        if self._waits_in_return(req, now):
-            self.pending = req
-            return self._count(
-                Decision(
-                    QUEUED,
-                    QUEUED,
-                    req,
-                    reasons=[
-                        f"next hit at {req.t_hit:.3f} s waits for the returning arm until {cfg.max_swing_duration:.2f} s "
-                        "before it"
-                    ],
-                    t_now=now,
-                    wall_received=w0,
-                )
-            )
-        a = self.active if self.active is not None and now <= self.active.t_final else None
-        if a is not None and cfg.thresholds.same(req, a.request):
-            return self._count(
-                Decision(
-                    IGNORED,
-                    IGNORED,
-                    req,
-                    reasons=[f"request within the replan thresholds of active plan {a.plan_id}"],
-                    t_now=now,
-                    wall_received=w0,
-                )
-            )
-        if self.last_stopped is not None and cfg.thresholds.same(req, self.last_stopped):
-            return self._count(
-                Decision(
-                    IGNORED,
-                    IGNORED,
-                    req,
-                    reasons=["request within the replan thresholds of the last stopped request"],
-                    t_now=now,
-                    wall_received=w0,
-                )
-            )
-        waiting = self.awaiting_answer(now)
-        if waiting is not None:
-            self.held = req
-            return self._count(
-                Decision(
-                    QUEUED,
-                    HELD,
-                    req,
-                    reasons=[f"waits for the controller's answer to plan {waiting.plan_id}"],
-                    t_now=now,
-                    wall_received=w0,
-                )
-            )
+        waits = self._queued_or_ignored(req, now, w0)
+        if waits is not None:
+            return self._count(waits)
         if self.held is not None and self.held.puck == req.puck:
             self.held = None  # this newer request for the same puck replaces it
         self.plan_counter += 1
@@ -630,54 +326,102 @@ class OnlinePlanner:
             wall_received=w0,
             displaced=self._takes_over(req, now),
         )
-        earliest = now + cfg.compute_budget
-        if not req.t_hit > earliest:
+        if not req.t_hit > now + cfg.compute_budget:
             d.reasons.append(
                 f"stale: hit time {req.t_hit:.4f} s is not after now {now:.4f} s + compute budget "
                 f"{cfg.compute_budget * 1e3:.1f} ms"
             )
             return self._finish(d)
-        dt = self.planner.dt
+        deformed = self._start_time(d, now)
+        inp = self._planning_input(d, deformed, tracking_error, sim_clock)
+        return self._verdict(d, self.planner.plan(inp))
+
+    def _queued_or_ignored(self, req: HitRequest, now: float, w0: float) -> Decision | None:
+        """The decision for a request that is not planned now -- a next hit (queued), one
+        within the replan thresholds (ignored), one held for the controller's answer -- or
+        None when it is to be planned."""
+        cfg, a = self.config, self.active
+
+        def decision(verdict: str, kind: str, reason: str) -> Decision:
+            return Decision(verdict, kind, req, reasons=[reason], t_now=now, wall_received=w0)
+
+        if self.is_next_hit(req, now):
+            # Juggling: the swing to the active hit goes on; the newest request for the next
+            # hit waits and is planned when the active hit is over (pending_due).
+            self.pending = req
+            return decision(
+                QUEUED, QUEUED, f"next hit at {req.t_hit:.3f} s waits for the active hit at {a.t_hit:.3f} s"
+            )
+        if self._waits_in_return(req, now):
+            self.pending = req
+            return decision(
+                QUEUED,
+                QUEUED,
+                f"next hit at {req.t_hit:.3f} s waits for the returning arm until {cfg.max_swing_duration:.2f} s before it",
+            )
+        if a is not None and now <= a.t_final and cfg.thresholds.same(req, a.request):
+            return decision(IGNORED, IGNORED, f"request within the replan thresholds of active plan {a.plan_id}")
+        if self.last_stopped is not None and cfg.thresholds.same(req, self.last_stopped):
+            return decision(IGNORED, IGNORED, "request within the replan thresholds of the last stopped request")
+        waiting = self.awaiting_answer(now)
+        if waiting is not None:
+            self.held = req
+            return decision(QUEUED, HELD, f"waits for the controller's answer to plan {waiting.plan_id}")
+        return None
+
+    def _start_time(self, d: Decision, now: float) -> ActivePlan | None:
+        """Sets ``d.t_start`` (on the 1 ms grid that ends at t_hit, at least Δt_comp ahead),
+        ``d.motion_start_time`` and ``d.rest_from``; returns the plan the new motion is
+        deformed from, None for a motion from rest (module docstring, *Time*, *Next hit*)."""
+        cfg, req, dt = self.config, d.request, self.planner.dt
+        a = self.active if self.active is not None and now <= self.active.t_final else None
+        earliest = now + cfg.compute_budget
         k = math.floor((req.t_hit - earliest) / dt + 1e-9)  # t_start >= earliest
         at_rest_until, rest_from = math.inf, -math.inf
         if a is not None and req.t_hit - math.ceil((req.t_hit - a.motion_start_time) / dt - 1e-9) * dt >= earliest:
             # The current swing has not started by the earliest start on the grid: the arm
             # rests until its start, so the new motion may replace it from rest -- starting
-            # no later than that start, and no earlier than the arm is at rest (a plan
-            # chained after another starts when that one has ended).
+            # no later than that start, and no earlier than the arm is at rest.
             at_rest_until, rest_from, a = a.motion_start_time, a.rest_from, None
         elif a is not None and a.t_hit < earliest and req.t_hit - a.t_final >= cfg.min_swing_from_rest:
             # The active hit is over and the arm is back at rest early enough for a swing of
-            # at least min_swing_from_rest: a motion from rest after the active one ends
-            # (chaining hits, juggling). Otherwise it re-deforms from the returning arm.
+            # at least min_swing_from_rest: a motion from rest after the active one ends.
             rest_from, a = a.t_final, None
-        from_rest = a is None
-        if from_rest:
-            # From rest the swing need not start at once: a hit far ahead is served by waiting
-            # at rest and swinging for at most max_swing_duration (the stored motions' phase 1
-            # lasts 0.375-0.44 s; re-timing it onto a much longer phase is outside Algorithm 1's
-            # time_scale_range).
+        if a is None:
+            # From rest a hit far ahead is served by waiting at rest and swinging for at most
+            # max_swing_duration (longer re-timing is outside Algorithm 1's time_scale_range).
             k = min(k, int(round(cfg.max_swing_duration / dt)))
             if math.isfinite(rest_from):
                 k = min(k, math.floor((req.t_hit - rest_from) / dt + 1e-9))
             if math.isfinite(at_rest_until):
                 k = max(k, math.ceil((req.t_hit - at_rest_until) / dt - 1e-9))
             d.rest_from = rest_from
-        t_start = req.t_hit - k * dt  # on the 1 ms grid that ends at t_hit
-        motion_start = a.motion_start_time if a is not None and t_start < a.t_hit else t_start
-        d.t_start, d.motion_start_time = t_start, motion_start
-        sim_budget, wall_budget = cfg.budgets(t_start - now)
+        d.t_start = req.t_hit - k * dt
+        d.motion_start_time = a.motion_start_time if a is not None and d.t_start < a.t_hit else d.t_start
+        return a
+
+    def _planning_input(
+        self,
+        d: Decision,
+        deformed: ActivePlan | None,
+        tracking_error: TrackingError | None,
+        sim_clock: Callable[[], float] | None,
+    ) -> PlanningInput:
+        """Algorithm 1's input for ``d``: start state, budget on the sim or wall clock, the
+        disturbance with the inherited tracking error, the hit contact and the loop state."""
+        cfg, req, now, w0 = self.config, d.request, d.t_now, d.wall_received
+        sim_budget, wall_budget = cfg.budgets(d.t_start - now)
         disturbance = cfg.disturbance
         d.initial_error = self._inherited_error(tracking_error, now)
         if d.initial_error is not None:
             disturbance = replace(disturbance, initial_error=d.initial_error)
         # the sampled loop's error at the start as the plans in force predict it (sampled_loop)
-        loop_state = self.predicted_loop_state(t_start) if self.planner.sampled_loop is not None else None
+        loop_state = self.predicted_loop_state(d.t_start) if self.planner.sampled_loop is not None else None
         inp = PlanningInput(
             current_time=now,
-            start_time=t_start,
-            motion_start_time=motion_start,
-            start_state=self.rest if from_rest else self.desired_state(t_start),
+            start_time=d.t_start,
+            motion_start_time=d.motion_start_time,
+            start_state=self.rest if deformed is None else self.desired_state(d.t_start),
             hit_state=TaskState(req.x, req.xd),
             t_hit=req.t_hit,
             return_to_rest=ReturnToRest(duration_scales=cfg.return_duration_scales),
@@ -693,19 +437,19 @@ class OnlinePlanner:
             inp = replace(
                 inp, compute_budget=sim_budget, budget_spent=lambda: max(sim_clock() - now, (wall() - w0) * floor)
             )
-        res = self.planner.plan(inp)
+        return inp
+
+    def _verdict(self, d: Decision, res) -> Decision:
+        """``d`` with Algorithm 1's result: a stop (infeasible or over budget) or 'execute'."""
         d.result = res
         if not res.feasible:
-            d.kind = (
-                StopKind.COMPUTE_BUDGET
-                if any(r.bound == "compute_budget" for r in res.reasons)
-                else StopKind.INFEASIBLE
-            )
+            over = any(r.bound == "compute_budget" for r in res.reasons)
+            d.kind = StopKind.COMPUTE_BUDGET if over else StopKind.INFEASIBLE
             d.reasons = [str(r) for r in res.reasons] or ["Algorithm 1 found no feasible motion"]
             return self._finish(d)
         d.verdict, d.kind = EXECUTE, EXECUTE
         d.t_final = float(res.motion.times[-1])
-        d.trajectory = trajectory_arrays(res, req.t_hit, cfg.point_period)
+        d.trajectory = trajectory_arrays(res, d.request.t_hit, self.config.trajectory_point_period)
         return d
 
     def commit(self, d: Decision, latest_sim_time: float | None = None, controller_listening: bool = True) -> Decision:
@@ -777,24 +521,13 @@ class OnlinePlanner:
         self.active = back
         return plan
 
-    def handle(
-        self,
-        req: HitRequest,
-        now: float,
-        latest_sim_time: Callable[[], float] | None = None,
-        tracking_error: TrackingError | None = None,
-    ) -> Decision:
-        """:meth:`decide` then :meth:`commit` (for callers without a message to build)."""
-        d = self.decide(req, now, tracking_error=tracking_error)
-        return self.commit(d, latest_sim_time() if latest_sim_time else None)
-
     def _inherited_error(self, m: TrackingError | None, now: float) -> tuple | None:
         """The (|e|, |ė|) bounds a plan starting after ``now`` is certified from: from a
         measurement at most ``tracking_error_max_age`` old (:func:`initial_error_bound`), or
         None (zero assumed) without one, when switched off, or for a negligible error (below
         1 µrad and 10 µrad/s: the certificate's zero-error path is faster)."""
         cfg = self.config
-        if m is None or not cfg.inherit_tracking_error or not abs(now - m.t) <= cfg.tracking_error_max_age:
+        if m is None or not cfg.initial_error_from_tracking or not abs(now - m.t) <= cfg.tracking_error_max_age:
             return None
         e, ed = np.asarray(m.e, float), np.asarray(m.ed, float)
         if e.shape != (3,) or ed.shape != (3,) or not (np.all(np.isfinite(e)) and np.all(np.isfinite(ed))):
@@ -838,35 +571,3 @@ class OnlinePlanner:
         if d.verdict == STOP and d.kind in (StopKind.INFEASIBLE, StopKind.STALE):
             self.last_stopped = d.request  # time cannot cure these: do not plan them again
         return self._count(d)
-
-
-def interpolation_error(samples, arrays: TrajectoryArrays, interpolate) -> dict:
-    """Max |error| of the controller's interpolation through ``arrays`` against the certified
-    1 ms ``samples`` (JointTrajectorySamples), per joint: q (rad), qd (rad/s), qdd (rad/s^2).
-    ``interpolate(times_ns, q, qd, qdd) -> f(t_ns) -> (q, qd, qdd)`` is the controller's."""
-    f = interpolate(
-        arrays.start_ns + arrays.times_from_start_ns, arrays.positions, arrays.velocities, arrays.accelerations
-    )
-    ts = np.round(samples.t * 1e9).astype(np.int64)
-    got = np.array([np.concatenate(f(int(t))) for t in ts]).reshape(len(ts), 3, 3)
-    ref = np.stack([samples.q, samples.qd, samples.qdd], axis=1)
-    err = np.abs(got - ref).max(axis=0)
-    return {"q": err[0], "qd": err[1], "qdd": err[2], "values": got}
-
-
-__all__ = [
-    "Decision",
-    "FEASIBILITY_KEYS",
-    "HELD",
-    "IGNORED",
-    "QUEUED",
-    "OnlineConfig",
-    "OnlinePlanner",
-    "ReplanThresholds",
-    "TrackingError",
-    "initial_error_bound",
-    "TrajectoryArrays",
-    "interpolation_error",
-    "point_indices",
-    "trajectory_arrays",
-]

@@ -1,5 +1,5 @@
 """referee: watches the cell and keeps the score (issue #6). The rules, the hit detection and
-the torque check are volley_sim.referee (pure Python, documented there); this node only
+the torque audit are volley_referee.referee (pure Python, documented there); this node only
 turns messages into Referee calls and its results into messages, log lines and a file.
 
   in   /sim/<puck>/ground_truth   nav_msgs/Odometry               1 kHz, frame 'table', twist in 'table',
@@ -21,7 +21,7 @@ turns messages into Referee calls and its results into messages, log lines and a
 for juggling): one game per puck (throws, rallies, faults, hits, hit reports), one torque
 check over all robots whose contact windows come from the hits of every puck, and the
 juggling count ``hits_in_a_row`` (robot hits of any puck in play since the last fault of
-any puck; volley_sim.referee, "Several pucks"). /referee/score carries the first puck's
+any puck; volley_referee.rules, "Several pucks"). /referee/score carries the first puck's
 keys exactly as with one puck, each other puck's keys prefixed ``<puck>/``
 (``puck2/throws``, ``puck2/hits/left``, ...), and ``juggle/hits_in_a_row``,
 ``juggle/max_hits_in_a_row``, ``juggle/hits``; the summary file keeps its top-level fields
@@ -44,25 +44,17 @@ from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import IntegerRange
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from volley_description import ROBOTS, joint_names, load_cell
-from volley_common.node_runtime import (
-    ThrottledWarnings,
-    declare_read_only,
-    float_range,
-    quiet_at_shutdown,
-    run_node,
-    stamp_ns,
-)
+from volley_description import joint_names, load_cell
+from volley_common.node_runtime import ThrottledWarnings, quiet_at_shutdown, run_node, stamp_ns
 from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 from volley_common.hit_request import HitRequestError, from_msg
 
-from .referee import DEFAULT_PUCKS, Referee, RefereeConfig, RefereeInputError, parse_feasibility, validate_pucks
+from .referee import REFEREE_PARAMETERS, Referee, RefereeInputError, parse_feasibility, referee_setup
 
 
 def _set_stamp(stamp, ns: int) -> None:
@@ -82,67 +74,11 @@ def _jsonable(v):
     return v
 
 
-# name -> (default, description, range (lo, hi))
-_CONFIG_DOC = {
-    "contact_tolerance": ("m beyond the puck radius at which the puck still touches an object", (0.0, 0.05)),
-    "step_dv_threshold": ("m/s: normal velocity residual per sample that counts as a contact impulse", (1e-6, 1.0)),
-    "min_contact_dv": ("m/s: accumulated normal velocity change that registers a contact (a hit)", (1e-4, 10.0)),
-    "merge_gap": ("s: impulses on one object closer in time than this are one contact", (1e-3, 1.0)),
-    "jump_tolerance": ("m: a position off its velocity by more is a teleport (throw/reset)", (1e-4, 1.0)),
-    "max_sample_gap": ("s: a longer gap in the ground truth restarts the contact tracking", (1e-3, 10.0)),
-    "min_throw_speed": ("m/s: a slower set_state is a placement, not a throw", (0.0, 20.0)),
-    "set_state_window": ("s of sim time a set_state may take to show in the ground truth", (1e-3, 10.0)),
-    "set_state_tolerance": ("m and m/s: match of a set_state with the ground truth", (1e-4, 1.0)),
-    "set_state_hold": (
-        "s of a puck's ground truth an unexplained teleport waits for a late set_state "
-        "(0: none; the torque check waits with it)",
-        (0.0, 5.0),
-    ),
-    "hit_match_window": ("s: a hit request matches a contact when |t_hit - t_contact| is within this", (1e-3, 1.0)),
-    "processing_delay": ("s of sim time the ground truth is held back for late joint states/set_states", (0.0, 1.0)),
-    "rally_timeout": ("s of sim time without a hit that end a rally", (0.1, 1e4)),
-    "torque_tolerance": ("Nm beyond a certified bound that is still inside it (rounding)", (0.0, 1.0)),
-    "contact_guard_before": ("s before a paddle contact from which torques count apart (contact)", (0.0, 0.5)),
-    "contact_guard_after": (
-        "s after a paddle contact until which torques count apart (the CT+PD loop's "
-        "answer: 2 % of it left after 0.2 s with kp = 841)",
-        (0.0, 1.0),
-    ),
-    "held_guard_after": (
-        "s after a step whose command the sim did not apply as sent (held after a lockstep "
-        "miss, or clipped) until which torques count apart",
-        (0.0, 1.0),
-    ),
-    "torque_check_delay": ("s of sim time an effort command waits for its plan's feasibility record", (0.0, 10.0)),
-    "torque_check_max_wait": (
-        "s of sim time an effort command waits at most for the ground truth and joint "
-        "states that judge it, when one of them lags (then it is checked without them)",
-        (0.0, 60.0),
-    ),
-    "history": ("s of paddle history kept for the hit comparison", (0.1, 60.0)),
-}
-
-
 class RefereeNode(Node):
     def __init__(self, **node_options):
         super().__init__("referee", **node_options)  # node_options: cli_args etc. (container, volley docs)
-        p = self._declare_parameters()
-        self.p = p
-        robots = list(p["robots"])
-        for r in robots:
-            if r not in ROBOTS:
-                raise ValueError(f"parameter robots: unknown robot {r!r}; expected some of {ROBOTS}")
-        if len(set(robots)) != len(robots) or not robots:
-            raise ValueError(f"parameter robots must name each robot once, got {robots}")
-        try:
-            pucks = list(validate_pucks(p["pucks"]))
-        except ValueError as err:
-            raise ValueError(f"parameter {err}") from None
-        cfg = RefereeConfig(**{k: p[k] for k in _CONFIG_DOC}, max_events=p["max_events"])
-        try:
-            cfg.validate()
-        except ValueError as err:
-            raise ValueError(f"parameters: {err}") from None
+        p = self.p = REFEREE_PARAMETERS.declare(self)
+        cfg, robots, pucks = referee_setup(p)
         self.cell = load_cell(p["cell_file"] or None)
         self.ref = Referee(self.cell, cfg, robots, pucks)
         self.robots = robots
@@ -159,20 +95,30 @@ class RefereeNode(Node):
         self.summary_path = None
         self.wall_start = time.monotonic()
         self.last_event = ""
-
-        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_score = self.create_publisher(
             DiagnosticArray, "/referee/score", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         )
-        for n in pucks:
+        self._subscribe(p["check_torques"])
+        self._score_msg = DiagnosticArray()
+        self.get_logger().info(
+            f"referee for {robots}, pucks {pucks}: score every {p['score_period']:.3f} s sim time on /referee/score, "
+            f"torque check {'on' if p['check_torques'] else 'off'}, summary -> {p['summary_file'] or '(none)'}"
+        )
+
+    def _subscribe(self, check_torques: bool) -> None:
+        """The inputs of the module docstring: every puck's ground truth and set_state, every
+        robot's joint states and hit requests, and (``check_torques``) its efforts, plans and
+        the controller's answers."""
+        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        for n in self.pucks:
             self.create_subscription(
                 Odometry, f"/sim/{n}/ground_truth", lambda m, n=n: self._on_ground_truth(n, m), deep
             )
             self.create_subscription(Odometry, f"/sim/{n}/set_state", lambda m, n=n: self._on_set_state(n, m), reliable)
-        for r in robots:
+        for r in self.robots:
             self.create_subscription(JointState, f"/{r}/joint_states", lambda m, r=r: self._on_joint_state(r, m), deep)
-            for i, n in enumerate(pucks):  # /<robot>/hit_request, /<robot>/<puck>/hit_request
+            for i, n in enumerate(self.pucks):  # /<robot>/hit_request, /<robot>/<puck>/hit_request
                 topic = f"/{r}/hit_request" if i == 0 else f"/{r}/{n}/hit_request"
                 self.create_subscription(
                     MultiDOFJointTrajectory,
@@ -180,75 +126,18 @@ class RefereeNode(Node):
                     lambda m, r=r, topic=topic: self._on_hit_request(r, m, topic),
                     reliable,
                 )
-            if p["check_torques"]:
-                self.create_subscription(JointState, f"/{r}/effort_command", lambda m, r=r: self._on_effort(r, m), deep)
-                self.create_subscription(
-                    DiagnosticArray, f"/{r}/feasibility", lambda m, r=r: self._on_feasibility(r, m), reliable
-                )
-                self.create_subscription(
-                    DiagnosticArray,
-                    f"/{r}/trajectory_status",
-                    lambda m, r=r: self._on_trajectory_status(r, m),
-                    reliable,
-                )
-        self._score_msg = DiagnosticArray()
-        self.get_logger().info(
-            f"referee for {robots}, pucks {pucks}: score every {p['score_period']:.3f} s sim time on /referee/score, "
-            f"torque check {'on' if p['check_torques'] else 'off'}, summary -> {p['summary_file'] or '(none)'}"
-        )
-
-    def _declare_parameters(self) -> dict:
-        d = RefereeConfig()
-        specs = {
-            k: (getattr(d, k), desc, dict(floating_point_range=float_range(*rng)))
-            for k, (desc, rng) in _CONFIG_DOC.items()
-        }
-        specs.update(
-            {
-                "summary_file": (
-                    "",
-                    "JSON summary written at the end of the run (also on SIGINT/SIGTERM); empty: none",
-                    {},
-                ),
-                "score_period": (
-                    0.1,
-                    "s of sim time between /referee/score messages (also sent on every event)",
-                    dict(floating_point_range=float_range(0.001, 60.0)),
-                ),
-                "robots": (list(ROBOTS), "robots to referee (their joint states, requests, efforts, plans)", {}),
-                "pucks": (
-                    list(DEFAULT_PUCKS),
-                    "pucks to referee: /sim/<name>/ground_truth and /sim/<name>/set_state "
-                    "each; unique names of the form [a-z][a-z0-9_]*, the first one's score "
-                    "keys unprefixed, the others' prefixed '<name>/'",
-                    dict(additional_constraints="non-empty list of unique names [a-z][a-z0-9_]*"),
-                ),
-                "check_torques": (
-                    True,
-                    "check effort commands against the certified bounds of /<robot>/feasibility",
-                    {},
-                ),
-                "max_events": (
-                    d.max_events,
-                    "events kept in the summary file (all are counted and logged)",
-                    dict(integer_range=[IntegerRange(from_value=0, to_value=10**7, step=1)]),
-                ),
-                "log_hits": (True, "log a line per hit report (request vs actual paddle state)", {}),
-                "time_reversal_resync": (
-                    1000,
-                    "after this many consecutive time-reversed ground-truth messages follow "
-                    "the new time line (the sim was restarted)",
-                    dict(integer_range=[IntegerRange(from_value=1, to_value=10**9, step=1)]),
-                ),
-                "warn_throttle": (
-                    1.0,
-                    "wall seconds between repeated warnings about the same field",
-                    dict(floating_point_range=float_range(0.0, 60.0)),
-                ),
-                "cell_file": ("", "cell.yaml; empty: volley_description's default", {}),
-            }
-        )
-        return declare_read_only(self, specs)
+            if not check_torques:
+                continue
+            self.create_subscription(JointState, f"/{r}/effort_command", lambda m, r=r: self._on_effort(r, m), deep)
+            self.create_subscription(
+                DiagnosticArray, f"/{r}/feasibility", lambda m, r=r: self._on_feasibility(r, m), reliable
+            )
+            self.create_subscription(
+                DiagnosticArray,
+                f"/{r}/trajectory_status",
+                lambda m, r=r: self._on_trajectory_status(r, m),
+                reliable,
+            )
 
     # --- warnings ----------------------------------------------------------------------------
     def _reject(self, topic: str, err) -> None:

@@ -10,7 +10,7 @@ So every impulse is exactly where the script puts it, and there is nothing else.
     s.bounce((-0.5, 0.0), 0.05)                               # e.g. off the net
     feed(ref, cell, [s, ...], t_end)                          # joint states at rest + ground truth
 
-Used by ros_ws/src/volley_sim/test/test_referee.py and tests/test_referee_two_pucks.py.
+Used by ros_ws/src/volley_referee/test/test_referee.py and tests/test_referee_two_pucks.py.
 """
 
 from __future__ import annotations
@@ -170,7 +170,7 @@ def events_by_step(scripts, t_end: float, set_state_delay=None) -> dict:
 
 
 def feed(ref, cell, scripts, t_end: float, t_start: float = 0.5, each_step=None, set_state_delay=None) -> None:
-    """Feed ``ref`` (a volley_sim.referee.Referee) as the node would: every step the joint
+    """Feed ``ref`` (a volley_referee.referee.Referee) as the node would: every step the joint
     states of both arms at rest, then each puck's set_state / ground truth of that step;
     ``each_step(t)`` after them (effort commands, requests); ``set_state_delay`` as in
     events_by_step."""

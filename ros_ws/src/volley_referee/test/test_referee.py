@@ -1,4 +1,4 @@
-"""The referee (volley_sim.referee) on scripted runs of the real MuJoCo cell (AirTableSim):
+"""The referee (volley_referee) on scripted runs of the real MuJoCo cell (AirTableSim):
 contacts come from the simulated physics, the paddles are driven kinematically (joint
 positions and velocities set every step), throws are set_state calls.
 
@@ -20,19 +20,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-_PLANNER = str(Path(__file__).resolve().parents[2] / "volley_planner")
-if _PLANNER not in sys.path:
-    sys.path.insert(0, _PLANNER)
+for _pkg in ("volley_planner", "volley_perception"):  # the impact model and the flight predictor
+    _src = str(Path(__file__).resolve().parents[2] / _pkg)
+    if _src not in sys.path:
+        sys.path.insert(0, _src)
 
 from volley_perception.flight_predictor import PuckState as FlightState  # noqa: E402
 from volley_common.hit_request import HitRequest  # noqa: E402
 from volley_planner.strategy.impact_model import ImpactParams, solve_hit, task_from_paddle  # noqa: E402
-from volley_sim.referee import (
-    PaddleSample,
+from volley_referee.contacts import PaddleSample  # noqa: E402
+from volley_referee.hit_reports import _closest_approach  # noqa: E402
+from volley_referee.referee import (  # noqa: E402
     Referee,
     RefereeConfig,
     RefereeInputError,
-    _closest_approach,  # noqa: E402
     hit_error_stats,
     parse_feasibility,
 )
