@@ -422,7 +422,10 @@ def run_nodes(factories, name: str, args=None, executor_kind: str | None = None)
     nodes, executor = watch.nodes, None
     try:
         for factory in factories:
-            nodes.append(factory())
+            node = _construct(factory, context)
+            if node is None:  # Ctrl-C / SIGTERM while the node was starting: a clean stop
+                return 0
+            nodes.append(node)
         freeze_startup_objects()
         executor = _executor_for(nodes, executor_kind)
         if len(nodes) == 1 and hasattr(nodes[0], "run"):
@@ -455,6 +458,21 @@ def run_nodes(factories, name: str, args=None, executor_kind: str | None = None)
         faulthandler.cancel_dump_traceback_later()
         watch.enter("done")
     return 0
+
+
+def _construct(factory, context):
+    """``factory()``, or None when a shutdown signal invalidated the context while it ran
+    (rclpy then fails the node's next create_* call; that is an interrupted start, not an
+    error)."""
+    import rclpy
+
+    try:
+        return factory()
+    except Exception:
+        if not rclpy.ok(context=context):
+            rclpy.logging.get_logger("node_runtime").info("shut down while starting")
+            return None
+        raise
 
 
 def _executor_for(nodes, executor_kind: str | None):

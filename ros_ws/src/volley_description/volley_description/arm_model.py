@@ -44,6 +44,29 @@ def _quat_to_rot(w, x, y, z) -> np.ndarray:
     )
 
 
+def _add_link(model, mj, robot: str, index: int, parent: int, prev_frame: int, bid: int, mass_scale: float):
+    """Joint ``index`` (a z hinge) and its link body, with MuJoCo's placement and inertia
+    (mass and inertia scaled by ``mass_scale``); returns (joint id, the link's frame id)."""
+    import pinocchio as pin
+
+    # Placement of this body in its parent (the base for joint 1: identity in base frame).
+    placement = (
+        pin.SE3.Identity()
+        if parent == 0
+        else pin.SE3(_quat_to_rot(*mj.body_quat[bid]), np.asarray(mj.body_pos[bid], float))
+    )
+    joint_id = model.addJoint(parent, pin.JointModelRZ(), placement, joint_names(robot)[index - 1])
+    r_i = _quat_to_rot(*mj.body_iquat[bid])
+    inertia_com = r_i @ np.diag(mj.body_inertia[bid]) @ r_i.T
+    inertia = pin.Inertia(
+        mass_scale * float(mj.body_mass[bid]), np.asarray(mj.body_ipos[bid], float), mass_scale * inertia_com
+    )
+    model.appendBodyToJoint(joint_id, inertia, pin.SE3.Identity())
+    joint_frame = model.addJointFrame(joint_id, prev_frame)
+    frame = model.addBodyFrame(f"{robot}_link_{index}", joint_id, pin.SE3.Identity(), joint_frame)
+    return joint_id, frame
+
+
 def build_arm_model(cell: Cell, robot: str, mass_scale: float = 1.0) -> ArmModel:
     """Pinocchio model of ``robot``'s arm. ``mass_scale`` scales every link's mass and
     inertia (model mismatch experiments, the Delta M of eq. 28)."""
@@ -64,24 +87,7 @@ def build_arm_model(cell: Cell, robot: str, mass_scale: float = 1.0) -> ArmModel
         bid = mj.jnt_bodyid[jid]
         if not np.allclose(mj.jnt_pos[jid], 0.0) or not np.allclose(mj.jnt_axis[jid], [0, 0, 1]):
             raise ValueError(f"{name}: expected a z-axis hinge at its body origin")
-        # Placement of this body in its parent (the base for joint 1: identity in base frame).
-        placement = (
-            pin.SE3.Identity()
-            if parent == 0
-            else pin.SE3(_quat_to_rot(*mj.body_quat[bid]), np.asarray(mj.body_pos[bid], float))
-        )
-        jmodel = pin.JointModelRZ()
-        joint_id = model.addJoint(parent, jmodel, placement, name)
-        r_i = _quat_to_rot(*mj.body_iquat[bid])
-        inertia_com = r_i @ np.diag(mj.body_inertia[bid]) @ r_i.T
-        inertia = pin.Inertia(
-            mass_scale * float(mj.body_mass[bid]), np.asarray(mj.body_ipos[bid], float), mass_scale * inertia_com
-        )
-        model.appendBodyToJoint(joint_id, inertia, pin.SE3.Identity())
-        joint_frame = model.addJointFrame(joint_id, prev_frame)
-        prev_frame = model.addBodyFrame(
-            f"{robot}_link_{names.index(name) + 1}", joint_id, pin.SE3.Identity(), joint_frame
-        )
+        joint_id, prev_frame = _add_link(model, mj, robot, names.index(name) + 1, parent, prev_frame, bid, mass_scale)
         lo, hi = mj.jnt_range[jid]
         model.lowerPositionLimit[joint_id - 1] = lo
         model.upperPositionLimit[joint_id - 1] = hi

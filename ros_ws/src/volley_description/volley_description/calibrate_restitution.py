@@ -106,6 +106,55 @@ def impact_model(cell: Cell, kind: str, robot: str = "left"):
     return model, data
 
 
+def _surface_normal(cell: Cell, model, data, gid: int, kind: str) -> np.ndarray:
+    """The in-plane unit normal of the surface hit: the paddle's +y face, or the board's thin
+    axis pointing towards the table centre."""
+    rot = data.geom_xmat[gid].reshape(3, 3)
+    if kind == "paddle":
+        n = rot[:, 1].copy()  # the paddle hits with its +y face
+    else:  # the board's thin axis, pointing towards the table centre
+        axis = int(np.argmin(np.asarray(model.geom_size[gid][:2])))
+        toward = np.array([0.0, cell.params["table"]["length"] / 2, 0.0]) - data.geom_xpos[gid]
+        n = rot[:, axis] * np.sign(rot[:, axis] @ toward)
+    n[2] = 0.0
+    return n / np.linalg.norm(n)
+
+
+def _run_until_rebound(model, data, puck_gid, gid, target, dadr, v0, n, t, max_time) -> Impact | None:
+    """Step until the puck has left the surface for 3 steps moving away: the impact then, or
+    None within ``max_time``. Any other geom touched is an error."""
+    import mujoco
+
+    steps, touched, after, max_pen = 0, False, 0, 0.0
+    for _ in range(int(max_time / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+        in_contact = False
+        for c in data.contact[: data.ncon]:
+            geoms = {int(c.geom[0]), int(c.geom[1])}
+            if puck_gid in geoms:
+                if geoms != {puck_gid, gid}:
+                    raise RuntimeError(f"puck touched an unexpected geom {sorted(geoms)} while aiming at {target}")
+                in_contact = True
+                max_pen = max(max_pen, -float(c.dist))
+        vel = np.array([data.qvel[dadr[0]], data.qvel[dadr[1]], 0.0])
+        if in_contact:
+            touched, after = True, 0
+            steps += 1
+        elif touched:
+            after += 1
+            if after >= 3 and vel @ n > 0:
+                return Impact(
+                    v_in_n=float(v0 @ n),
+                    v_in_t=float(v0 @ t),
+                    v_out_n=float(vel @ n),
+                    v_out_t=float(vel @ t),
+                    spin_out=float(data.qvel[dadr[2]]),
+                    contact_steps=steps,
+                    max_penetration=max_pen,
+                )
+    return None
+
+
 def simulate_impact(
     cell: Cell,
     kind: str,
@@ -141,15 +190,7 @@ def simulate_impact(
     gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, target)
     if gid < 0:
         raise ValueError(f"no geom named {target!r}")
-    rot = data.geom_xmat[gid].reshape(3, 3)
-    if kind == "paddle":
-        n = rot[:, 1].copy()  # the paddle hits with its +y face
-    else:  # the board's thin axis, pointing towards the table centre
-        axis = int(np.argmin(np.asarray(model.geom_size[gid][:2])))
-        toward = np.array([0.0, cell.params["table"]["length"] / 2, 0.0]) - data.geom_xpos[gid]
-        n = rot[:, axis] * np.sign(rot[:, axis] @ toward)
-    n[2] = 0.0
-    n /= np.linalg.norm(n)
+    n = _surface_normal(cell, model, data, gid, kind)
     t = np.cross([0.0, 0.0, 1.0], n)
     radius = float(model.geom_size[puck_gid][0])
     face = _face(model, data, gid, n)
@@ -160,33 +201,9 @@ def simulate_impact(
     data.qvel[dadr] = [v0[0], v0[1], 0.0]
     mujoco.mj_forward(model, data)
 
-    steps, touched, after, max_pen = 0, False, 0, 0.0
-    for _ in range(int(max_time / model.opt.timestep)):
-        mujoco.mj_step(model, data)
-        in_contact = False
-        for c in data.contact[: data.ncon]:
-            geoms = {int(c.geom[0]), int(c.geom[1])}
-            if puck_gid in geoms:
-                if geoms != {puck_gid, gid}:
-                    raise RuntimeError(f"puck touched an unexpected geom {sorted(geoms)} while aiming at {target}")
-                in_contact = True
-                max_pen = max(max_pen, -float(c.dist))
-        vel = np.array([data.qvel[dadr[0]], data.qvel[dadr[1]], 0.0])
-        if in_contact:
-            touched, after = True, 0
-            steps += 1
-        elif touched:
-            after += 1
-            if after >= 3 and vel @ n > 0:
-                return Impact(
-                    v_in_n=float(v0 @ n),
-                    v_in_t=float(v0 @ t),
-                    v_out_n=float(vel @ n),
-                    v_out_t=float(vel @ t),
-                    spin_out=float(data.qvel[dadr[2]]),
-                    contact_steps=steps,
-                    max_penetration=max_pen,
-                )
+    impact = _run_until_rebound(model, data, puck_gid, gid, target, dadr, v0, n, t, max_time)
+    if impact is not None:
+        return impact
     raise RuntimeError(f"no completed impact on {target} within {max_time} s")
 
 

@@ -196,27 +196,11 @@ def _puck_xml(cell: dict, name: str, index: int, rest: tuple[float, float]) -> s
     </body>"""
 
 
-def build_mjcf(cell: dict, pucks=DEFAULT_PUCKS) -> str:
-    """Return the MJCF XML string of the whole cell described by ``cell`` (cell.yaml), with
-    one puck body per name in ``pucks`` (default: the single puck ``puck``)."""
-    t = cell["table"]
-    names = validate_pucks(pucks)
-    rest = puck_rest_positions(cell, names)
-    alpha = math.radians(t["tilt_deg"])
-    g = t["gravity"]
-    gravity = (0.0, -g * math.sin(alpha), -g * math.cos(alpha))
-    z = t["surface_z"]
-    w, l = t["width"], t["length"]
+def _contact_pairs(cell: dict, names, boards) -> list[str]:
+    """The explicit contact pairs: each puck with the boards, the net and both paddles, and
+    the pucks with each other."""
     solimp = _v(*cell["contact"]["solimp"])
     fb, fp = cell["friction"]["board"], cell["friction"]["paddle"]
-
-    boards = _boards(cell)
-    board_xml = "\n".join(
-        f'    <geom name="{n}" type="box" pos="{_v(*pos)}" size="{_v(*size)}" rgba="0.55 0.4 0.25 1" '
-        'contype="0" conaffinity="0"/>'
-        for n, pos, size in boards
-    )
-    net_h, net_t = t["net_height"], t["net_thickness"]
     board_pair = f'condim="3" friction="{_v(fb, fb)}" solref="{_v(*contact_solref(cell, "board"))}" solimp="{solimp}"'
     paddle_pair = f'condim="3" friction="{_v(fp, fp)}" solref="{_v(*contact_solref(cell, "paddle"))}" solimp="{solimp}"'
     pairs = []
@@ -232,6 +216,28 @@ def build_mjcf(cell: dict, pucks=DEFAULT_PUCKS) -> str:
     for i, a in enumerate(names):
         for b in names[i + 1 :]:
             pairs.append(f'    <pair geom1="{a}_collision" geom2="{b}_collision" {board_pair}/>')
+    return pairs
+
+
+def build_mjcf(cell: dict, pucks=DEFAULT_PUCKS) -> str:
+    """Return the MJCF XML string of the whole cell described by ``cell`` (cell.yaml), with
+    one puck body per name in ``pucks`` (default: the single puck ``puck``)."""
+    t = cell["table"]
+    names = validate_pucks(pucks)
+    rest = puck_rest_positions(cell, names)
+    alpha = math.radians(t["tilt_deg"])
+    g = t["gravity"]
+    gravity = (0.0, -g * math.sin(alpha), -g * math.cos(alpha))
+    z = t["surface_z"]
+    w, l = t["width"], t["length"]
+    boards = _boards(cell)
+    board_xml = "\n".join(
+        f'    <geom name="{n}" type="box" pos="{_v(*pos)}" size="{_v(*size)}" rgba="0.55 0.4 0.25 1" '
+        'contype="0" conaffinity="0"/>'
+        for n, pos, size in boards
+    )
+    net_h, net_t = t["net_height"], t["net_thickness"]
+    pairs = _contact_pairs(cell, names, boards)
     puck_xml = "\n".join(_puck_xml(cell, n, i, rest[n]) for i, n in enumerate(names))
     arms = "\n".join(_arm_xml(cell, robot) for robot in ROBOTS)
     actuators = "\n".join(
