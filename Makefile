@@ -57,6 +57,7 @@ $(STAMPS)/build: $(STAMPS)/venv $(SRC_FILES) | $(STAMPS)/debs
 	    2>&1 | tail -n 4'
 	@printf '#!/usr/bin/env bash\n# The volley command (DESIGN.md §2), with the workspace sourced.\nhere=$$(cd "$$(dirname "$$(readlink -f "$$0")")/../.." && pwd)\nsource "$$here/$(WS)/install/setup.bash"\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=$${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}\nexec "$$here/$(VENV)/bin/python" -m volley_bringup.cli "$$@"\n' > $(VENV)/bin/volley
 	@chmod +x $(VENV)/bin/volley
+	$(ENV) && volley kernels
 	@touch $@
 
 check: build

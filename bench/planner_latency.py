@@ -1,6 +1,6 @@
 """deformation_planner latency benchmark (issue #6).
 
-    python bench/planner_latency.py [--requests 60] [--node-requests 20]
+    python bench/planner_latency.py [--requests 60] [--node-requests 20] [--trajectory-message both]
 
 Goal: Algorithm 1 from request to published trajectory p99 <= 3 ms. Measured side by side in
 one run (the machine is shared: read the ratios):
@@ -11,7 +11,9 @@ one run (the machine is shared: read the ratios):
       loop's own error in the bounds), beside the same call with the warm start at tau_nom
       and with the continuous-time loop alone (volley_planner.bounds.sampled_loop),
    b. ``OnlinePlanner.decide + commit`` (start time, start state, trajectory arrays),
-   c. b + the ROS messages the node publishes (JointTrajectory, feasibility DiagnosticArray);
+   c. b + the ROS messages the node publishes (feasibility DiagnosticArray, and the
+      JointTrajectory both ways: rclpy objects serialized, ``objects``, and the CDR bytes
+      written from the arrays, ``cdr``, volley_planner.trajectory_cdr, what the node sends);
 2. across processes: the real ``deformation_planner`` node (its own process, /clock published
    by this script), wall time from publishing a hit_request to the arrival of the trajectory
    and of the feasibility verdict (raw subscriptions: the probe does not deserialize them);
@@ -20,7 +22,10 @@ one run (the machine is shared: read the ratios):
    ``hit_request.from_msg``, answers with ``trajectory_message`` of one stored 197-point plan
    and its ``feasibility_message``), the floor of the work a plan adds to; and ``raw``, the
    middleware alone (the request taken raw, the same two answers published as bytes
-   serialized once at start-up);
+   serialized once at start-up); the node runs once per ``--trajectory-message`` encoding
+   (VOLLEY_TRAJECTORY_MESSAGE), and the summary prints its *overhead*: request -> trajectory
+   minus the bare plan timed before each request, p50 and p99, beside the raw echo's
+   request -> trajectory (the goal: overhead <= echo + 2 ms);
 3. the controller's interpolation error through the published points against the certified
    1 ms samples, per point period (volley_control.reference, the controller's own code).
 Writes bench/results/planner_latency.json.
@@ -119,7 +124,7 @@ def online_planner(cell=None) -> OnlinePlanner:
     planner = a1.Algorithm1(
         MotionDatabase.load(),
         load_cell() if cell is None else cell,
-        sampled_loop=SampledLoop(point_period=cfg.point_period),
+        sampled_loop=SampledLoop(point_period=cfg.trajectory_point_period),
     )
     return OnlinePlanner(planner, "left", cfg)
 
@@ -141,6 +146,7 @@ def online_input(op: OnlinePlanner, req: HitRequest) -> a1.PlanningInput:
 
 
 def in_process(n: int) -> dict:
+    from volley_planner import trajectory_cdr
     from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
 
     cell = load_cell()
@@ -154,7 +160,7 @@ def in_process(n: int) -> dict:
     # as every node does once it is built (node_runtime.freeze_startup_objects): without it a
     # full collection of the ~100k start-up objects (~40 ms) lands in some request's time
     freeze_startup_objects()
-    bare, online, full, verdicts = [], [], [], []
+    bare, online, full, full_cdr, verdicts = [], [], [], [], []
     bare_tau_nom, bare_continuous, passes, passes_tau_nom = [], [], [], []
     clock = time.perf_counter
     for req in requests(n):
@@ -183,13 +189,22 @@ def in_process(n: int) -> dict:
         d = op.commit(d, now)
         feasibility_message(d, "left", int(now * 1e9))
         full.append((clock() - t0) * 1e3)
-        verdicts.append(d.verdict)
         op.active = op.last_stopped = None
         del msg
+        t0 = clock()
+        d = op.decide(req, now)
+        raw = trajectory_cdr.encode(d.trajectory, names) if d.verdict == "execute" else None
+        d = op.commit(d, now)
+        feasibility_message(d, "left", int(now * 1e9))
+        full_cdr.append((clock() - t0) * 1e3)
+        verdicts.append(d.verdict)
+        op.active = op.last_stopped = None
+        del raw
     return {
         "bare_plan": stats(bare),
         "online_decide_commit": stats(online),
         "online_with_messages": stats(full),
+        "online_with_messages_cdr": stats(full_cdr),
         "bare_plan_warm_start_at_tau_nom": stats(bare_tau_nom),
         "bare_plan_continuous_loop_only": stats(bare_continuous),
         "certificate_passes": {
@@ -250,7 +265,7 @@ def echo_child(mode: str) -> int:
     from rosgraph_msgs.msg import Clock
     from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
-    from volley_planner.deformation_planner_node import feasibility_message, trajectory_message
+    from volley_planner.deformation_planner_node import feasibility_message, trajectory_encoder
     from volley_common.hit_request import from_msg
 
     op = online_planner()
@@ -266,17 +281,18 @@ def echo_child(mode: str) -> int:
     pub_feas = node.create_publisher(DiagnosticArray, "/left/feasibility", qos)
 
     if mode == "raw":
-        traj_bytes = serialize_message(trajectory_message(d.trajectory, names))
+        traj_bytes = serialize_message(trajectory_encoder(names, "objects")(d.trajectory))
         feas_bytes = serialize_message(feasibility_message(d, "left", int(req.t_request * 1e9)))
 
         def answer(_raw):
             pub_traj.publish(traj_bytes)
             pub_feas.publish(feas_bytes)
     else:
+        encode = trajectory_encoder(names, "objects" if mode == "messages" else "cdr")
 
         def answer(msg):
             from_msg(msg, "left", "puck")
-            pub_traj.publish(trajectory_message(d.trajectory, names))
+            pub_traj.publish(encode(d.trajectory))
             pub_feas.publish(feasibility_message(d, "left", int(req.t_request * 1e9)))
 
     node.create_subscription(MultiDOFJointTrajectory, "/left/hit_request", answer, qos, raw=mode == "raw")
@@ -293,11 +309,12 @@ def echo_child(mode: str) -> int:
     return 0
 
 
-def across_processes(n: int, echo: str | None = None) -> dict:
+def across_processes(n: int, echo: str | None = None, trajectory_message: str = "cdr") -> dict:
     """Request -> arrival of the trajectory / verdict from the deformation_planner node, or
     (``echo``: 'messages' or 'raw') from an echo process. Before each request this process times the bare
     ``Algorithm1.plan`` call on the same request (``bare_interleaved``), so the node's figures
-    have a baseline from the same minute: the machine's speed drifts by 2x over minutes."""
+    have a baseline from the same minute: the machine's speed drifts by 2x over minutes.
+    ``trajectory_message``: the node's VOLLEY_TRAJECTORY_MESSAGE (cdr | objects)."""
     import subprocess
 
     import rclpy
@@ -314,7 +331,8 @@ def across_processes(n: int, echo: str | None = None) -> dict:
     domain = allocate_domain_id()
     lat_traj, lat_feas, compute, bare = [], [], [], []
     try:
-        with ProcessGroup(domain, echo=False) as group:
+        env = dict(os.environ, VOLLEY_TRAJECTORY_MESSAGE=trajectory_message)
+        with ProcessGroup(domain, echo=False, env=env) as group:
             if echo:
                 env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
                 child = subprocess.Popen([sys.executable, __file__, "--echo-child", echo], env=env)
@@ -399,8 +417,11 @@ def across_processes(n: int, echo: str | None = None) -> dict:
                     child.wait()
     finally:
         release_domain_id(domain)
+    k = min(len(lat_traj), len(bare))
+    overhead = [lt - b for lt, b in zip(lat_traj, bare)] if k == len(lat_traj) == len(bare) else []
     return {
         "request_to_trajectory": stats(lat_traj) if lat_traj else None,
+        "overhead_over_bare": stats(overhead) if overhead else None,
         "request_to_feasibility": stats(lat_feas) if lat_feas else None,
         "node_reported_compute_time": stats(compute) if compute else None,
         "bare_interleaved": stats(bare),
@@ -413,7 +434,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--requests", type=int, default=60)
     ap.add_argument("--node-requests", type=int, default=20)
-    ap.add_argument("--echo-child", choices=("messages", "raw"), help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--trajectory-message",
+        choices=("cdr", "objects", "both"),
+        default="both",
+        help="the node's trajectory encoding (VOLLEY_TRAJECTORY_MESSAGE); both: one node run each",
+    )
+    ap.add_argument("--echo-child", choices=("messages", "cdr", "raw"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.echo_child:
         return echo_child(args.echo_child)
@@ -423,8 +450,10 @@ def main() -> int:
         "interpolation": interpolation(),
         "across_processes_echo_raw": across_processes(args.node_requests, echo="raw"),
         "across_processes_echo": across_processes(args.node_requests, echo="messages"),
-        "across_processes": across_processes(args.node_requests),
     }
+    encodings = ("cdr", "objects") if args.trajectory_message == "both" else (args.trajectory_message,)
+    for enc in encodings:
+        res[f"across_processes_{enc}"] = across_processes(args.node_requests, trajectory_message=enc)
     base = res["in_process"]["bare_plan"]
     print(
         f"bare Algorithm1.plan (baseline): median {base['median_ms']:.2f} ms, p99 {base['p99_ms']:.2f} ms "
@@ -439,7 +468,8 @@ def main() -> int:
         ("bare plan, warm start at tau_nom (before)", res["in_process"]["bare_plan_warm_start_at_tau_nom"]),
         ("bare plan, continuous-time loop only (before)", res["in_process"]["bare_plan_continuous_loop_only"]),
         ("online decide+commit", res["in_process"]["online_decide_commit"]),
-        ("+ ROS messages", res["in_process"]["online_with_messages"]),
+        ("+ ROS messages (trajectory as rclpy objects)", res["in_process"]["online_with_messages"]),
+        ("+ ROS messages (trajectory as CDR bytes)", res["in_process"]["online_with_messages_cdr"]),
     ]
     for name, st in rows:
         print(
@@ -450,7 +480,7 @@ def main() -> int:
     for key, label in (
         ("across_processes_echo_raw", "echo of bytes (the middleware alone)"),
         ("across_processes_echo", "echo of the node's message code (no Algorithm 1)"),
-        ("across_processes", "node"),
+        *((f"across_processes_{enc}", f"node, trajectory as {enc}") for enc in encodings),
     ):
         r = res[key]
         b = r["bare_interleaved"]
@@ -470,6 +500,19 @@ def main() -> int:
                 f"  {what}: median {st['median_ms']:.2f} ms ({st['median_ms'] / b['median_ms']:.2f}x that), "
                 f"p99 {st['p99_ms']:.2f} ms ({st['p99_ms'] / b['p99_ms']:.2f}x); goal p99 <= 3 ms"
             )
+    echo = res["across_processes_echo_raw"]["request_to_trajectory"]
+    for enc in encodings:
+        o = res[f"across_processes_{enc}"]["overhead_over_bare"]
+        if o is None or echo is None:
+            print(f"node overhead ({enc}): no data")
+            continue
+        print(
+            f"node overhead ({enc}) = request->trajectory - bare plan: median {o['median_ms']:.2f} ms, "
+            f"p99 {o['p99_ms']:.2f} ms; middleware echo median {echo['median_ms']:.2f} ms, p99 "
+            f"{echo['p99_ms']:.2f} ms; goal overhead <= echo + 2 ms: median "
+            f"{'met' if o['median_ms'] <= echo['median_ms'] + 2 else 'NOT met'}, p99 "
+            f"{'met' if o['p99_ms'] <= echo['p99_ms'] + 2 else 'NOT met'}"
+        )
     for r in res["interpolation"]:
         print(
             f"points every {r['period_ms']:.0f} ms ({r['points']}): |Δq| {r['q_rad']:.1e} rad, "

@@ -91,7 +91,7 @@ def test_only_node_adapters_import_ros(package):
 
 
 #: volley_planner's subpackages, top to bottom: one may import only those above it
-PLANNER_LAYERS = ["kernels", "bounds", "deformation", "database", "algorithm1", "online", "strategy"]
+PLANNER_LAYERS = ["bounds", "deformation", "database", "algorithm1", "online", "strategy"]
 
 
 def planner_imports(path: Path) -> set[str]:

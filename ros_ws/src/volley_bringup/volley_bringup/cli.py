@@ -15,7 +15,7 @@ import signal
 import sys
 import time
 
-from . import bag_cli, cells, container, node_docs, render, report
+from . import bag_cli, cells, container, kernels_cli, node_docs, render, report
 from .orchestration import (
     ExecutableNotFound,
     NodeSpec,
@@ -63,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub)
     _add_launch(sub)
     _add_demo(sub)
-    for module in (bag_cli, node_docs, render, report):
+    for module in (bag_cli, kernels_cli, node_docs, render, report):
         module.register(sub)
     return parser
 

@@ -114,13 +114,30 @@ def encode(rec: FeasibilityRecord) -> list[tuple[str, str]]:
         ("initial_error", json.dumps(rec.initial_error)),
     ]
     if ok and rec.bounds is not None:
-        b = rec.bounds
-        out = {"t": np.asarray(b.t).tolist(), "lo": np.asarray(b.lo).tolist(), "hi": np.asarray(b.hi).tolist()}
-        for k in ("e", "ed"):
-            if getattr(b, k) is not None:
-                out[k] = np.asarray(getattr(b, k)).tolist()
-        values.append(("bounds", json.dumps(out)))
+        values.append(("bounds", bounds_json(rec.bounds)))
     return values
+
+
+def bounds_json(b: CertifiedBounds) -> str:
+    """``json.dumps({"t": .., "lo": .., "hi": .., "e": .., "ed": ..})`` of the arrays (``e``,
+    ``ed`` when given), the same text: float arrays of 1 or 2 dimensions through the compiled
+    formatter (volley_common.float_json: repr's digits in one pass; imported here only, so
+    the readers never load numba), anything else through json.dumps."""
+    arrays = {k: np.asarray(getattr(b, k)) for k in ("t", "lo", "hi", "e", "ed") if getattr(b, k) is not None}
+    fast = [
+        k
+        for k, a in arrays.items()
+        if a.dtype.kind == "f" and a.itemsize <= 8 and (a.ndim == 1 or (a.ndim == 2 and a.shape[1] > 0))
+    ]
+    texts = {k: json.dumps(a.tolist()) for k, a in arrays.items() if k not in fast}
+    if fast:
+        try:
+            from . import float_json
+        except ImportError:  # numba missing: the same text, slower
+            texts.update({k: json.dumps(arrays[k].tolist()) for k in fast})
+        else:
+            texts.update(zip(fast, float_json.dumps_arrays([arrays[k] for k in fast])))
+    return "{" + ", ".join(f"{json.dumps(k)}: {texts[k]}" for k in arrays) + "}"
 
 
 def _json(values: dict, key: str):

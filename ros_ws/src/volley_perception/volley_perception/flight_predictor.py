@@ -23,6 +23,10 @@ be placed by the elbow-branch IK of ``volley_description.kinematics.PlanarArm`` 
 joint limits and away from the elbow singularity, for at least one of a set of sampled
 paddle angles. ``FlightPredictor.hit_candidates`` returns the samples (every 5 ms by
 default) of the first in-region stretch of the predicted flight.
+
+Compiled path: ``predict``, ``FlightPrediction.states_at`` / ``in_contact`` and
+``HittingRegion.contains`` run as numba loops (``flight_kernels``) unless
+``volley_common.kernels`` selects this numpy code, the reference.
 """
 
 from __future__ import annotations
@@ -33,6 +37,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from volley_description.kinematics import wrap_angle
+
+from volley_common import kernels
+from volley_perception import flight_kernels
 
 ROBOTS = ("left", "right")
 
@@ -106,12 +113,26 @@ class FlightPrediction:
     bounces: list = field(default_factory=list)
     settled: bool = False  # stopped early: the puck came to rest on a board (bounce limit)
     _model: "FlightModel" = None
+    _segs: np.ndarray | None = None  # the segments as ``flight_kernels`` rows (compiled path)
+
+    def segment_array(self) -> np.ndarray:
+        """The segments as ``flight_kernels.predict_flight`` rows (built once)."""
+        if self._segs is None:
+            rows = np.zeros((len(self.segments), 11))
+            for row, seg in zip(rows, self.segments):
+                row[:7] = seg.t0, seg.t1, *seg.s0[:5]
+                if seg.kind != "flight":
+                    row[7:] = flight_kernels.CONTACT, *seg.normal[:2], seg.v_t_mean
+            self._segs = rows
+        return self._segs
 
     def state_at(self, t: float) -> PuckState:
         return PuckState.from_array(self.states_at(np.array([t]))[0])
 
     def in_contact(self, times) -> np.ndarray:
         times = np.atleast_1d(np.asarray(times, float))
+        if kernels.compiled() and times.ndim == 1:
+            return flight_kernels.in_contact(self.segment_array(), np.ascontiguousarray(times))
         out = np.zeros(times.shape, bool)
         for seg in self.segments:
             if seg.kind == "contact":
@@ -120,6 +141,11 @@ class FlightPrediction:
 
     def states_at(self, times) -> np.ndarray:
         """(N, 5) states at ``times`` (clipped to [t0, t_end])."""
+        if kernels.compiled() and self.segments:
+            times = np.ascontiguousarray(np.atleast_1d(np.asarray(times, float)).ravel())
+            return flight_kernels.states_at(
+                self.segment_array(), float(self.t0), float(self.t_end), times, self._model.vector
+            )
         times = np.clip(np.atleast_1d(np.asarray(times, float)), self.t0, self.t_end)
         out = np.empty((times.size, 5))
         starts = np.array([s.t0 for s in self.segments])
@@ -195,6 +221,7 @@ class FlightModel:
         self.mu = float(params["friction"]["board"]) if friction else 0.0
         self.dwell = contact_dwell(params, "board") if dwell else 0.0
         self.stick = stick_fraction(params, "board") if soft else 1.0
+        self.vector = flight_kernels.model_vector(self)  # the constants for flight_kernels
 
     # closed-form propagation, vectorised over dt
     def propagate(self, s0, dt) -> np.ndarray:
@@ -269,6 +296,8 @@ class FlightPredictor:
 
     def predict(self, state: PuckState, horizon: float = 2.0, t0: float = 0.0) -> FlightPrediction:
         """Trajectory from ``state`` at time ``t0`` up to ``t0 + horizon``."""
+        if kernels.compiled():
+            return self._predict_compiled(state, horizon, t0)
         m = self.model
         s = state.as_array().astype(float)
         t, t_end = float(t0), float(t0) + float(horizon)
@@ -306,6 +335,26 @@ class FlightPredictor:
         pred = FlightPrediction(float(t0), t_end, segments, bounces, settled)
         pred._model = m
         return pred
+
+    def _predict_compiled(self, state: PuckState, horizon: float, t0: float) -> FlightPrediction:
+        """``predict`` by ``flight_kernels.predict_flight``, as the same objects."""
+        m = self.model
+        s0 = np.ascontiguousarray(state.as_array(), dtype=float)
+        segs, bnc, settled, t_end = flight_kernels.predict_flight(
+            s0, float(t0), float(horizon), m.vector, self.sample_dt, self.max_bounces
+        )
+        segments = [
+            _Segment(r[0], r[1], r[2:7].copy())
+            if r[7] == flight_kernels.FLIGHT
+            else _Segment(r[0], r[1], r[2:7].copy(), "contact", r[8:10].copy(), r[10])
+            for r in segs
+        ]
+        names = m.obstacle_names()
+        bounces = [
+            Bounce(b[0], names[int(b[1])], (b[2], b[3]), PuckState.from_array(b[4:9]), PuckState.from_array(b[9:14]))
+            for b in bnc
+        ]
+        return FlightPrediction(float(t0), float(t_end), segments, bounces, bool(settled), m, segs)
 
     def _first_contact(self, s, horizon, skip=None):
         """(dt, obstacle index) of the first wall contact within ``horizon``, or None."""
@@ -410,6 +459,7 @@ class HittingRegion:
         self.q_lo, self.q_hi = rng[:, 0] + joint_margin, rng[:, 1] - joint_margin
         self.min_sin_q2 = float(min_sin_q2)
         self.phis = np.linspace(-np.pi, np.pi, n_phi, endpoint=False)
+        self.vector = flight_kernels.region_vector(self)  # the constants for flight_kernels
 
     def to_base(self, xy) -> np.ndarray:
         return (np.atleast_2d(xy) - self.base) @ self.rot  # R^T (p - b) row-wise
@@ -432,6 +482,8 @@ class HittingRegion:
 
     def contains(self, xy) -> np.ndarray:
         xy = np.atleast_2d(np.asarray(xy, float))
+        if kernels.compiled() and xy.ndim == 2:
+            return flight_kernels.contains(np.ascontiguousarray(xy), self.vector, self.phis)
         inside = (
             (xy[:, 0] >= self.x_range[0])
             & (xy[:, 0] <= self.x_range[1])

@@ -37,6 +37,9 @@ Gating and faults:
 * ``max_consecutive_rejections`` mutually consistent rejected frames away from the boards mean
   the puck really moved elsewhere (a paddle hit, a throw, a reset): re-initialise from the
   buffered frames (REINITIALISED). A gap longer than ``max_gap`` also re-initialises.
+* Compiled path: the prediction and update steps (``_propagate``, ``_kalman_update``) run
+  as numba kernels (``estimator_kernels``) unless ``volley_common.kernels`` selects this
+  numpy code, the reference.
 * Invalid input raises, leaving the state untouched: NonFiniteError, TimeReversalError
   (capture time not after the previous frame's), OutOfTableError (pose off the playing
   surface). All are EstimatorError (a ValueError) with the offending ``field``.
@@ -52,6 +55,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from volley_description.kinematics import wrap_angle
+
+from volley_common import kernels
+from volley_perception import estimator_kernels
 
 
 # --- errors ------------------------------------------------------------------------------
@@ -199,6 +205,7 @@ class PuckEstimator:
         config: EstimatorConfig = EstimatorConfig(),
     ):
         self.model, self.table, self.config = model, table, config
+        self._fv = estimator_kernels.filter_vector(model, table, config)  # for the compiled steps
         self.counters: Counter = Counter()
         self.reset()
 
@@ -246,6 +253,11 @@ class PuckEstimator:
     def _propagate(self, s: np.ndarray, P: np.ndarray, dt: float):
         """Mean and covariance after ``dt`` of flight, reflecting off boards and net.
         Returns (s, P, names of the boards bounced off)."""
+        if kernels.compiled():
+            s, P, codes, n = estimator_kernels.propagate(
+                np.asarray(s, float), np.asarray(P, float), float(dt), self._fv
+            )
+            return s, P, [estimator_kernels.WALLS[c] for c in codes[:n]]
         F, _, Q = self._transition(dt)
         P = F @ P @ F.T + Q
         bounces = []
@@ -342,6 +354,9 @@ class PuckEstimator:
         self._rejected.clear()
 
     def _kalman_update(self, s, P, z, R):
+        if kernels.compiled():
+            s_new, P_new, d2 = estimator_kernels.kalman_update(s, P, np.asarray(z, float), R)
+            return s_new, P_new, float(d2)
         yv = z - s[:3]
         yv[2] = wrap_angle(yv[2])
         S = P[:3, :3] + R

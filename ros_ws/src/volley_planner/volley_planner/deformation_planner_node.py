@@ -13,7 +13,10 @@ Run one per robot in its namespace: ``--ros-args -r __ns:=/left``. Topics (relat
                          stamp is also the planner's sub-step sim time. Not spun: a keep-last-1
                          subscription on a helper node no executor spins (``<name>_error_poll``)
                          is read on demand, so the 1 kHz stream costs no Python callback
-  out  joint_trajectory  trajectory_msgs/JointTrajectory  q, q̇, q̈ points; stamp = start (sim time)
+  out  joint_trajectory  trajectory_msgs/JointTrajectory  q, q̇, q̈ points; stamp = start (sim time);
+                         published first, as CDR bytes written from the plan's arrays
+                         (volley_planner.trajectory_cdr; ``VOLLEY_TRAJECTORY_MESSAGE=objects``:
+                         rclpy message objects instead, the same message, for comparison)
   out  feasibility       diagnostic_msgs/DiagnosticArray  one status per plan: verdict, motion,
                          bound margins, compute time, certified torque bounds (see below)
   out  /diagnostics      counters: requests, plans by verdict, rejected input by field, and
@@ -44,6 +47,7 @@ commanded-torque enclosure per interval).
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections import Counter
 
@@ -57,6 +61,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, validate_pucks
+from volley_common import float_json
 from volley_common.feasibility import StopKind
 from volley_common.hit_request import HitRequestError, from_msg
 from volley_common.node_runtime import (
@@ -70,9 +75,12 @@ from volley_common.node_runtime import (
 )
 from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 
+from volley_planner import trajectory_cdr
 from volley_planner.algorithm1.algorithm1 import EXECUTE
 from volley_planner.online.config import PLANNER_PARAMETERS
 from volley_planner.online.decision import HELD, IGNORED, QUEUED, Decision, TrackingError, TrajectoryArrays
+from volley_common import kernels
+from volley_planner.algorithm1.warm_up import compilations, warm_up_kernels
 from volley_planner.online.build import planner_from_parameters, startup_summary
 
 
@@ -80,8 +88,28 @@ def _set_stamp(stamp, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
 
 
+#: how a plan's trajectory becomes what is published: ``cdr`` (default), its serialized bytes
+#: written from the arrays (volley_planner.trajectory_cdr), or ``objects``, rclpy's message
+#: objects (:func:`trajectory_message`, one per point; bench/planner_latency.py compares them)
+TRAJECTORY_ENCODING_ENV = "VOLLEY_TRAJECTORY_MESSAGE"
+TRAJECTORY_ENCODINGS = ("cdr", "objects")
+
+
+def trajectory_encoder(names: list[str], encoding: str | None = None):
+    """``arrays -> what pub_traj publishes`` for ``encoding`` (default: the environment's
+    ``VOLLEY_TRAJECTORY_MESSAGE``, else ``cdr``): bytes or a JointTrajectory, the same message."""
+    encoding = encoding or os.environ.get(TRAJECTORY_ENCODING_ENV) or "cdr"
+    if encoding not in TRAJECTORY_ENCODINGS:
+        raise ValueError(f"{TRAJECTORY_ENCODING_ENV} must be one of {TRAJECTORY_ENCODINGS}, got {encoding!r}")
+    names = list(names)
+    if encoding == "objects":
+        return lambda arrays: trajectory_message(arrays, names)
+    return lambda arrays: trajectory_cdr.encode(arrays, names)
+
+
 def trajectory_message(arrays: TrajectoryArrays, names: list[str]) -> JointTrajectory:
-    """The JointTrajectory of ``arrays`` (a few hundred points: plain attribute assignment)."""
+    """The JointTrajectory of ``arrays`` as rclpy objects (one per point: ~10x the time of
+    ``trajectory_cdr.encode``, which the node publishes; kept as its reference)."""
     msg = JointTrajectory()
     _set_stamp(msg.header.stamp, arrays.start_ns)
     msg.joint_names = list(names)
@@ -144,6 +172,11 @@ class DeformationPlannerNode(Node):
             )
         self.robot = robot
         self.joint_names = joint_names(robot)
+        self._encode_trajectory = trajectory_encoder(self.joint_names)
+        float_json.warm_up()  # the feasibility bounds' compiled JSON writer, before the first plan
+        if p["kernels"] == "numpy" or not kernels.compiled():
+            kernels.select("numpy")  # either this parameter or VOLLEY_KERNELS asked for the reference
+        self._warm_up_kernels()
         t0 = time.perf_counter()
         self.online = planner_from_parameters(p, robot)
         t_init = time.perf_counter() - t0
@@ -156,6 +189,19 @@ class DeformationPlannerNode(Node):
         self.get_logger().info(
             f"deformation planner for {robot}: {startup_summary(self.online)} ({t_init:.2f} s); "
             f"waiting for {self.resolve_topic_name('hit_request')}"
+        )
+
+    def _warm_up_kernels(self) -> None:
+        """Compile or load the certificate's kernels now, before the node says it is ready:
+        the first hit request of a run is then as fast as the hundredth."""
+        if not kernels.compiled():
+            self.get_logger().info("kernels: numpy (the reference implementation)")
+            return
+        t0 = time.perf_counter()
+        n = warm_up_kernels()
+        self.get_logger().info(
+            f"kernels: compiled, {n} warmed up and {compilations()} signatures ready in "
+            f"{time.perf_counter() - t0:.2f} s"
         )
 
     def _create_interfaces(self, p: dict) -> None:
@@ -284,7 +330,7 @@ class DeformationPlannerNode(Node):
             sim_clock=lambda: self._latest_sim_ns() * 1e-9,
             tracking_error=self._latest_tracking_error(),
             controller_listening=lambda: self.pub_traj.get_subscription_count() > 0,
-            encode=lambda arrays: trajectory_message(arrays, self.joint_names),
+            encode=self._encode_trajectory,
         )
 
     def _plan(self, req, wall: float, now_ns: int) -> None:
@@ -302,11 +348,11 @@ class DeformationPlannerNode(Node):
             )
             return
         if d.verdict == EXECUTE:
-            self.pub_traj.publish(d.encoded)
+            self.pub_traj.publish(d.encoded)  # first: nothing else between the plan and the arm
         self.pub_feas.publish(feasibility_message(d, self.robot, self._latest_sim_ns()))
         if d.verdict == EXECUTE:
             self.get_logger().info(
-                f"plan {d.plan_id}: {d.message}; {len(d.encoded.points)} points from "
+                f"plan {d.plan_id}: {d.message}; {d.trajectory.times_from_start_ns.size} points from "
                 f"t={d.t_start:.3f} s, hit t={d.request.t_hit:.3f} s, end t={d.t_final:.3f} s"
             )
         else:

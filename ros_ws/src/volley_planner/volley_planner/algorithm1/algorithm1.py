@@ -120,6 +120,8 @@ from typing import Callable
 
 import numpy as np
 
+from volley_common import kernels
+
 from volley_planner.algorithm1 import certify, motions
 from volley_planner.algorithm1.grid import Refinement, extra_grids, hint_times, phase_normalised
 from volley_planner.algorithm1.motions import DatabaseMotion
@@ -145,6 +147,7 @@ from volley_planner.algorithm1.types import (
     task_vector,
 )
 from volley_planner.algorithm1.violations import bound_violations, sample_violations
+from volley_planner.algorithm1.warm_up import warm_up_kernels
 from volley_planner.bounds.arm_dynamics import ArmDynamics
 from volley_planner.bounds.kinematic_bounds import kinematic_bounds, superimposed_grid
 from volley_planner.bounds.sampled_loop import LoopError, SampledLoop
@@ -291,6 +294,8 @@ class Algorithm1:
             raise ValueError(f"warm_start_torque_fraction must be in (0, 1], got {warm_start_torque_fraction}")
         self.warm_start_torque_fraction = float(warm_start_torque_fraction)
         self.warm_start_report: list[tuple[str, int, bool]] = []  # (motion, hint intervals, certified)
+        if kernels.compiled():
+            warm_up_kernels()  # compiled or loaded once per process, never on a request
         if warm_start:
             for m in self.motions:
                 m.grid_hint = self._learn_grid(m)

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from volley_common import kernels
+from volley_planner.algorithm1 import sample_kernels
 from volley_planner.algorithm1.types import (
     ORDER,
     DeformedMotion,
@@ -22,6 +24,7 @@ from volley_planner.bounds.bernstein import PiecewisePolynomial
 from volley_planner.bounds.intervals import EPS, _stack
 from volley_planner.bounds.kinematic_bounds import OriginalBounds, TaskBounds
 from volley_planner.database import arm_model
+from volley_planner.deformation import kernels as deformation_kernels
 from volley_planner.deformation.deformation import BoundaryConditions, deform_trajectory
 
 
@@ -102,6 +105,8 @@ def deform(
     """Cubic deformation (eqs. 13-18, n = 2) per phase; x_s carries the per-phase translation
     (eq. 13). ``rest``: the pose at t_final. Returns the motion and max |D| of the boundary
     positions and velocities."""
+    if kernels.compiled():
+        return _deform_compiled(m, inp, pp, scale, rest)
     t0, th, tf = inp.t_start, float(inp.t_hit), float(pp.breakpoints[-1])
     k = m.hit_index
 
@@ -121,6 +126,34 @@ def deform(
     diffs = np.stack([s0 - o0, sh - oh_minus, sh - oh_plus, sf - of])
     size = (float(np.abs(diffs[:, 0]).max()), float(np.abs(diffs[:, 1]).max()))
     return DeformedMotion(pp, xs, np.array([t0, th, tf]), scale), size
+
+
+def _f64(a) -> np.ndarray:
+    """``a`` as the C-contiguous float64 array the kernels take (no copy if it is one)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _deform_compiled(m: DatabaseMotion, inp: PlanningInput, pp: PiecewisePolynomial, scale, rest: np.ndarray):
+    """:func:`deform` by ``deformation.kernels``: the states of x_o at t0, t_hit (pieces k - 1
+    and k) and t_final, then both phases' Hermite coefficients in one call."""
+    t0, th, tf = inp.t_start, float(inp.t_hit), float(pp.breakpoints[-1])
+    k = m.hit_index
+    times = np.array([t0, th, tf])
+    bp, c = _f64(pp.breakpoints), _f64(pp.coeffs)
+    pieces = np.array([-1, k - 1, k, -1], dtype=np.int64)
+    o = deformation_kernels.piecewise_derivatives(bp, c, np.array([t0, th, th, tf]), pieces, ORDER)
+    desired = np.empty((4, ORDER, 3))
+    desired[0] = (inp.start_state.x, inp.start_state.xd)
+    desired[1] = desired[2] = (inp.hit_state.x, inp.hit_state.xd)
+    desired[3, 0], desired[3, 1] = rest, 0.0
+    coeffs, size = deformation_kernels.phase_coefficients(
+        times, np.ascontiguousarray(o.transpose(1, 0, 2)), desired, _HERMITE
+    )
+    xs = PiecewisePolynomial(times, coeffs)
+    return DeformedMotion(pp, xs, times.copy(), scale), (float(size[0]), float(size[1]))
+
+
+_HERMITE = deformation_kernels.hermite(ORDER)
 
 
 def sample_times(t0: float, th: float, tf: float, dt: float) -> np.ndarray:
@@ -143,6 +176,8 @@ def sample(
     Jdot qd), with the nominal torques of ``dyn`` (NaN where out of reach)."""
     t0, th, tf = motion.times
     t = sample_times(t0, th, tf, dt)
+    if kernels.compiled():
+        return _sample_compiled(motion, params, dyn, t, dt)
     x, xd, xdd = motion.derivatives(t, range(3))
     q = arm_model.inverse_kinematics(params, x)
     cols = lambda a: (a[:, 0], a[:, 1], a[:, 2])  # noqa: E731
@@ -151,3 +186,31 @@ def sample(
         qd, qdd = _stack(qd, -1), _stack(qdd, -1)
         tau = dyn.inverse_dynamics(q, qd, qdd)
     return TaskTrajectorySamples(t, x, xd, xdd), JointTrajectorySamples(t, q, qd, qdd, tau, dt)
+
+
+def _sample_compiled(motion: DeformedMotion, params: arm_model.ArmParameters, dyn, t: np.ndarray, dt: float):
+    """:func:`sample` by ``sample_kernels.sample_motion`` (one loop over the samples)."""
+    o, sp = motion.original, motion.spline
+    x, xd, xdd, q, qd, qdd, tau = sample_kernels.sample_motion(
+        _f64(t),
+        _f64(o.breakpoints),
+        _f64(o.coeffs),
+        _f64(sp.breakpoints),
+        _f64(sp.coeffs),
+        _f64(params.link_lengths),
+        float(params.elbow_sign),
+        _dynamics_table(dyn),
+    )
+    return TaskTrajectorySamples(t, x, xd, xdd), JointTrajectorySamples(t, q, qd, qdd, tau, dt)
+
+
+def _dynamics_table(dyn) -> np.ndarray:
+    """``sample_kernels.dynamics_table`` of ``dyn``, kept on it (ArmDynamics is frozen)."""
+    table = getattr(dyn, "_sample_kernel_table", None)
+    if table is None:
+        table = sample_kernels.dynamics_table(dyn)
+        try:
+            object.__setattr__(dyn, "_sample_kernel_table", table)
+        except (AttributeError, TypeError):  # no instance dict: computed per call
+            pass
+    return table

@@ -45,6 +45,8 @@ from functools import cached_property
 
 import numpy as np
 
+from volley_common import kernels
+from volley_planner.bounds import dynamics_kernels as dk
 from volley_planner.bounds import intervals as ia
 from volley_planner.bounds.intervals import Interval
 
@@ -151,6 +153,17 @@ class ArmDynamics:
         m = self.mass_matrix(q)
         return float(np.linalg.eigvalsh(m)[:, 0].min()), np.abs(np.linalg.inv(m)).max(axis=0)
 
+    @cached_property
+    def kernel_parameters(self) -> np.ndarray:
+        """The model as the one float64 vector the compiled kernels take (layout in
+        :mod:`dynamics_kernels`)."""
+        a1, a2, a3 = self.alpha
+        ar = self.armature
+        const = np.array([a1 + a2 + a3 + ar[0], a2 + a3, a3, a2 + a3 + ar[1], a3, a3 + ar[2]])
+        flag = [1.0 if np.any(self.coulomb_friction) else 0.0]
+        parts = [self.alpha, self.beta, self.gamma, ar, self.viscous_friction, self.coulomb_friction, self.gravity]
+        return np.ascontiguousarray(np.concatenate(parts + [flag, const]), dtype=float)
+
     # ------------------------------------------------------------------ point evaluation
     def mass_matrix(self, q) -> np.ndarray:
         """M(q), ``(..., 3, 3)``."""
@@ -243,6 +256,11 @@ class ArmDynamics:
 
     def mass_matrix_interval(self, q: Interval) -> Interval:
         """[M]([q]) ``(..., 3, 3)``: M's entries with the exact ranges of c2, c3, c23."""
+        if kernels.compiled():
+            lead = q.shape[:-1]
+            lo, hi = (dk.contiguous(x.reshape(-1, 3)) for x in (q.lo, q.hi))
+            m_lo, m_hi = dk.mass_kernel(lo, hi, self.kernel_parameters)
+            return ia._new(m_lo.reshape(lead + (3, 3)), m_hi.reshape(lead + (3, 3)))
         ent = self._m_entries(ia.cos(self._relative_angles(q)))
         return ent[..., self._M_FULL]
 
@@ -304,6 +322,17 @@ class ArmDynamics:
         """[N]([q], [qd]) = [C qd] + [G] + [F] (eq. 21). ``omega``, ``theta``: enclosures of
         the absolute link velocities/angles used instead of the ones implied by ``qd``, ``q``
         (pass them when they are tighter, e.g. from :class:`KinematicBounds`)."""
+        if (
+            kernels.compiled()
+            and friction
+            and omega is not None
+            and theta is not None
+            and q.shape == qd.shape == omega.shape == theta.shape
+        ):
+            lead = q.shape[:-1]
+            args = [dk.contiguous(x.reshape(-1, 3)) for v in (q, qd, omega, theta) for x in (v.lo, v.hi)]
+            lo, hi = dk.nonlinear_kernel(*args, self.kernel_parameters)
+            return ia._new(lo.reshape(lead + (3,)), hi.reshape(lead + (3,)))
         w = self.absolute_velocities_interval(qd) if omega is None else omega
         th = self.absolute_angles_interval(q) if theta is None else theta
         rel = self._relative_angles(q)

@@ -39,7 +39,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from volley_common import kernels
 from volley_planner.bounds import intervals as ia
+from volley_planner.bounds import kinematic_kernels
 from volley_planner.bounds.bernstein import PiecewisePolynomial, bernstein_bounds
 from volley_planner.bounds.intervals import EPS, Interval
 
@@ -155,6 +157,8 @@ def task_space_bounds(
     ``original_mode``: ``"precomputed"`` uses the eq. 19 bounds of the enclosing original
     interval; ``"restrict"`` bounds the original pieces on the superimposed intervals.
     """
+    if kernels.compiled() and kinematic_kernels.supports_task_space(original, x_s, offset, original_mode, subdivisions):
+        return TaskBounds(*kinematic_kernels.task_space_bounds(grid, original, x_s, offset, original_mode))
     if isinstance(original, PiecewisePolynomial):
         original = (
             OriginalBounds.precompute(original, subdivisions)
@@ -335,6 +339,8 @@ class KinematicBounds:
 def joint_space_bounds(link_lengths, elbow_sign: int, task: TaskBounds):
     """Eq. 26 for the 3R arm: ``([q], [qd], [qdd], [theta], [omega])`` from task bounds."""
     x, xd, xdd = task.x, task.xd, task.xdd
+    if kernels.compiled() and kinematic_kernels.supports_joint_space(link_lengths, x, xd, xdd):
+        return kinematic_kernels.joint_space_bounds(link_lengths, elbow_sign, x, xd, xdd)
     xc = x.mid
     k = x.shape[0]
     # the box and its centre (a degenerate box) in one call

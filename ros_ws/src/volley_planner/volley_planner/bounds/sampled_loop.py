@@ -62,6 +62,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.signal import lfilter, lfiltic
 
+from volley_common import kernels
+from volley_planner.bounds import loop_kernels
 from volley_planner.bounds.intervals import Interval
 
 
@@ -151,6 +153,8 @@ class LoopError:
         # last sample at or before each grid time, and the first at or after it
         a = np.clip(np.searchsorted(t, g + 1e-12, side="right") - 1, 0, t.size - 1)
         b = np.clip(np.searchsorted(t, g - 1e-12, side="left"), 0, t.size - 1)
+        if kernels.compiled():
+            return self._on_grid_compiled(a, b)
         out = []
         for x in (self.e, self.ed, self.u):
             lo = _window_reduce(np.minimum, x, a, b)
@@ -158,6 +162,18 @@ class LoopError:
             pad = self.loop.relative_margin * np.maximum(np.abs(lo), np.abs(hi)) + self.loop.absolute_margin
             out.append(Interval(lo - pad, hi + pad))
         return LoopOffsets(*out)
+
+    def _on_grid_compiled(self, a: np.ndarray, b: np.ndarray) -> LoopOffsets:
+        """:meth:`on_grid` by ``loop_kernels.window_hulls`` (the same hulls and widening)."""
+        a, b = a.astype(np.int64), b.astype(np.int64)
+        rel, absolute = float(self.loop.relative_margin), float(self.loop.absolute_margin)
+        hulls = [loop_kernels.window_hulls(_f64(x), a, b, rel, absolute) for x in (self.e, self.ed, self.u)]
+        return LoopOffsets(*(Interval(h[0], h[1]) for h in hulls))
+
+
+def _f64(a) -> np.ndarray:
+    """``a`` as the C-contiguous float64 array the kernels take (no copy if it is one)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _window_reduce(op, x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -199,6 +215,9 @@ _HERMITE = np.array(
 )
 
 
+_HERMITE_C = np.ascontiguousarray(_HERMITE, dtype=np.float64)
+
+
 @lru_cache(maxsize=16)
 def _hermite_weights(n: int):
     """Weights (n-1, 6) of the basis and of its first and second u-derivatives at the
@@ -218,6 +237,11 @@ def hermite_reference(t, q, qd, qdd, idx) -> tuple[np.ndarray, np.ndarray, np.nd
     evaluated together, as fixed weights of their end points (a gather and Horner per sample
     cost more than the rest of the loop's prediction)."""
     t = np.asarray(t, float)
+    if kernels.compiled():
+        qi, qdi, qddi = loop_kernels.hermite_reference(
+            _f64(t), _f64(q), _f64(qd), _f64(qdd), np.asarray(idx, np.int64), _HERMITE_C
+        )
+        return qi, qdi, qddi
     qi, qdi, qddi = q.copy(), qd.copy(), qdd.copy()
     idx = np.asarray(idx)
     steps = np.diff(idx)
@@ -274,6 +298,8 @@ def sampled_loop_error(
     if n >= 2 and abs((t[-1] - t[-2]) - dt) > 1e-9:
         n -= 1  # tf appended off the 1 ms grid: no controller sample
     q, qd, qdd, qddi, ff = q[:n], qd[:n], qdd[:n], qddi[:n], ff[:n]
+    if kernels.compiled():
+        return _loop_error_compiled(t[:n], q, qd, qdd, qddi, ff, kp, kv, dyn, loop, initial, qdd_before)
     e = np.zeros((n, 3))
     ed = np.zeros((n, 3))
     e0, ed0 = _initial_error(t, qddi, loop, initial, qdd_before)
@@ -285,6 +311,20 @@ def sampled_loop_error(
     qdd_ref = qddi.copy()
     qdd_ref[-1] = 0.0  # the controller holds the last point
     return LoopError(t[:n], e, ed, u, loop, kp, kv, qdd_ref)
+
+
+def _loop_error_compiled(t, q, qd, qdd, qddi, ff, kp, kv, dyn, loop: SampledLoop, initial, qdd_before) -> LoopError:
+    """:func:`sampled_loop_error` after the interpolant by ``loop_kernels.loop_error``."""
+    e0, ed0 = _initial_error(t, qddi, loop, initial, qdd_before)
+    damping = np.broadcast_to(np.asarray(dyn.viscous_friction, float), (3,))
+    implicit = bool(loop.implicit_damping and np.any(damping))
+    mass = np.stack([np.asarray(v, float) for v in (dyn.alpha, dyn.beta, dyn.armature)] + [damping])
+    e, ed, u = loop_kernels.loop_error(
+        *(_f64(v) for v in (q, qd, qdd, qddi, ff, kp, kv, e0, ed0)), float(loop.dt), mass, implicit
+    )
+    qdd_ref = qddi.copy()
+    qdd_ref[-1] = 0.0  # the controller holds the last point
+    return LoopError(t, e, ed, u, loop, kp, kv, qdd_ref)
 
 
 def _interpolant_offset(t, q, qd, qdd, kp, kv, loop: SampledLoop, t_hit):

@@ -71,6 +71,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from volley_common import kernels
 from volley_planner.bounds import intervals as ia
 from volley_planner.bounds.arm_dynamics import ArmDynamics
 from volley_planner.bounds.intervals import EPS, Interval, _gamma, _up
@@ -240,6 +241,10 @@ def tracking_error_bounds(times, w_bound, gains: PDGains, initial_error=None):
     """Sound per-interval bounds ``(ebar, edbar)`` (K, 3) of ``|e|`` and ``|ed|`` for
     ``edd + K_v ed + K_p e = w``, ``|w_i| <= w_bound[k, i]`` on interval ``k``, zero initial
     error unless ``initial_error = (|e(0)|, |ed(0)|)`` is given (see module docstring)."""
+    if kernels.compiled():
+        from volley_planner.bounds import torque_kernels
+
+        return torque_kernels.tracking_error_bounds(times, w_bound, gains, initial_error)
     times = np.asarray(times, float)
     wb = np.asarray(w_bound, float)
     ghi_e, glo_e, ghi_d, glo_d = _envelope_matrices(times.tobytes(), gains.omega.tobytes())
@@ -445,10 +450,20 @@ def _unbounded(shape) -> Interval:
     return Interval(np.full(shape, -np.inf), np.full(shape, np.inf))
 
 
+def _compiled_methods() -> tuple:
+    """The methods with a compiled path (``torque_kernels``, imported on first use: it
+    imports this module)."""
+    from volley_planner.bounds import torque_kernels
+
+    return torque_kernels.METHODS
+
+
 def _bound_method(core):
     """The public form ``(kin, dyn, gains, disturbance, loop) -> TorqueBounds`` of a bound method
     ``core(setup)``, run with floating-point warnings silenced: uncertifiable cases produce
-    inf/NaN on purpose (reported through ``certified`` and infinite bounds)."""
+    inf/NaN on purpose (reported through ``certified`` and infinite bounds). With the compiled
+    kernels selected (``volley_common.kernels``) the methods of ``torque_kernels.METHODS``
+    run there instead; ``core`` is the numpy reference."""
 
     def method(
         kin: KinematicBounds,
@@ -457,8 +472,14 @@ def _bound_method(core):
         disturbance: Disturbance = Disturbance(),
         loop: LoopOffsets | None = None,
     ) -> TorqueBounds:
+        if kernels.compiled() and name in _compiled_methods():
+            from volley_planner.bounds import torque_kernels
+
+            return torque_kernels.bounds(name, kin, dyn, gains, disturbance, loop)
         with np.errstate(all="ignore"):
             return core(_Setup(kin, dyn, gains, disturbance, loop))
+
+    name = core.__name__.removeprefix("torque_bounds_")
 
     method.__name__, method.__qualname__, method.__doc__ = core.__name__, core.__qualname__, core.__doc__
     return method

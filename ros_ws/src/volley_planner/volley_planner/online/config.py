@@ -176,6 +176,14 @@ PLANNER_PARAMETERS = ParameterSpec(
         "the pucks whose hit strategies send requests: the first on hit_request, each other one on <puck>/hit_request (juggling: [puck, puck2])",
     ),
     Param(
+        "kernels",
+        "compiled",
+        "the certificate's hot path: compiled (numba kernels, compiled or loaded from the cache at "
+        "start-up) or numpy (the reference implementation, to check a surprising verdict; also "
+        "VOLLEY_KERNELS=numpy: numpy if either says so)",
+        choices=("compiled", "numpy"),
+    ),
+    Param(
         "motion_database",
         "",
         "motion database: '' the default one volley_planner ships, 'juggle' the juggling one (motion_database_juggle), or a directory",

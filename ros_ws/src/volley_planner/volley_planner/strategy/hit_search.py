@@ -1,4 +1,4 @@
-"""Hit-state strategy (paper Sec. V-A/V-B, eq. 40; pure numpy).
+"""Hit-state strategy (paper Sec. V-A/V-B, eq. 40; numpy, with compiled rows).
 
 Given the predicted flight of the incoming puck, choose the hit time t_h (t_{n_d} of eq. 40)
 and the return parabola (v'_x, v'_y, ω'), and from them, with the inverse impact model, the
@@ -47,7 +47,10 @@ middle of the contact, t_h = t_c + τ/2, at the contact pose advanced by ẋ_h �
 (``HitPlan.request_t_hit`` / ``request_x``); ``t_hit``/``x_base`` stay the contact's.
 
 The hysteresis that keeps the request stable while frames arrive is ``request_filter``; the
-vectorised flight and impact pieces are ``impact_batch``.
+vectorised flight and impact pieces are ``impact_batch``. The rows of the grid (return, own
+hit, eq. 40 terms) run as one compiled loop (``search_kernels``) unless
+``volley_common.kernels`` selects the numpy steps, the reference; the flight prediction
+(volley_perception) follows the same switch.
 """
 
 from __future__ import annotations
@@ -61,7 +64,9 @@ import numpy as np
 from volley_description.kinematics import wrap_angle
 
 from volley_perception.flight_predictor import FlightPrediction, FlightPredictor, PuckState, contact_dwell
+from volley_common import kernels
 from volley_planner.bounds.arm_dynamics import ArmDynamics
+from volley_planner.strategy import search_kernels
 from volley_planner.strategy.impact_batch import (
     ManipulabilityMap,
     damped_flight,
@@ -75,6 +80,17 @@ from volley_planner.strategy.config import StrategyConfig, weights_for_mode
 from volley_planner.strategy.traffic import PuckTraffic
 
 ROBOTS = ("left", "right")
+NO_REACH = "no reachable paddle pose for any return"
+NO_SPEED = "no return over the net within the paddle speed limit"
+
+
+def warm_up() -> int:
+    """Compile (or load from numba's cache) the strategy's kernels, the flight prediction's
+    and the puck estimator's; returns how many ran. ``StrategySession`` calls it at
+    construction."""
+    from volley_perception import estimator_kernels, flight_kernels
+
+    return search_kernels.warm_up() + flight_kernels.warm_up() + estimator_kernels.warm_up()
 
 
 def other(robot: str) -> str:
@@ -230,6 +246,10 @@ class HitStrategy:
         self.traffic: PuckTraffic | None = None  # other pucks (config.puck_clearance)
         self.last_clearance: float | None = None  # closest approach of the last plan, m
         self.other_hits: list[float] = []  # t_h of this robot's plans for other pucks
+        self._static = search_kernels.static_vector(self)  # constants of the compiled rows
+        empty = np.zeros((0, 3))
+        self._db_rows = tuple(np.ascontiguousarray(a, float) for a in self.db) if self.db else (empty, empty)
+        self._axes: dict = {}
 
     # ---- the optimisation ---------------------------------------------------------------
     def plan(
@@ -264,12 +284,15 @@ class HitStrategy:
         hits = self._hit_times(prediction, now, cfg, lead, keep, t_window)
         if isinstance(hits, str):
             return StrategyResult(None, hits)
-        grid = self._return_grid(*hits, cfg, keep)
-        self._flight_constraints(grid, cfg)
-        reason = self._own_hit(grid, cfg)
+        if kernels.compiled():
+            grid, terms, reason = self._compiled_rows(*hits, cfg, keep)
+        else:
+            grid = self._return_grid(*hits, cfg, keep)
+            self._flight_constraints(grid, cfg)
+            reason = self._own_hit(grid, cfg)
+            terms = None if reason else self._opponent_terms(grid, cfg)
         if reason:
             return StrategyResult(None, reason, grid.size, 0)
-        terms = self._opponent_terms(grid, cfg)
         self._admissibility(grid, terms, cfg, now, avoid)
         cost = np.where(terms.adm, terms.total(), np.inf)
         if not np.isfinite(cost).any():
@@ -310,17 +333,43 @@ class HitStrategy:
             idx = idx[:: max(1, int(round(cfg.hit_time_step / 0.005)))]
         return ts[idx], states[idx]
 
+    def _grid_axes(self, cfg, keep) -> tuple[np.ndarray, np.ndarray]:
+        """The landing x and the flight times of the grid (a kept plan: its own)."""
+        if keep is not None:
+            return np.array([float(keep.landing[0])]), np.array([float(keep.flight_time)])
+        key = (cfg.landing_fraction, cfg.n_landing, cfg.flight_time, cfg.n_flight)
+        if key not in self._axes:
+            inner = self.net_t / 2 + self.r
+            outer = self.half_w - self.r
+            fr = np.linspace(*cfg.landing_fraction, cfg.n_landing)
+            land_x = -self._sign * (inner + fr * (outer - inner))
+            self._axes[key] = land_x, np.linspace(*cfg.flight_time, cfg.n_flight)
+        return self._axes[key]
+
+    def _compiled_rows(self, th, S, cfg, keep):
+        """``_return_grid``, ``_flight_constraints``, ``_own_hit`` and ``_opponent_terms`` by
+        ``search_kernels``: (grid, terms, why no row is left or '')."""
+        land_x, T = self._grid_axes(cfg, keep)
+        use_db = self.db is not None and bool(cfg.database_weight)
+        cv = search_kernels.config_vector(cfg, use_db)
+        S = np.ascontiguousarray(S, float)
+        *rows, status = search_kernels.grid_rows(S, land_x, T, self._static, cv, self.region.vector)
+        grid = CandidateGrid(th, S, *rows)
+        if status != search_kernels.OK:
+            return grid, None, NO_REACH if status == search_kernels.NO_REACH else NO_SPEED
+        sel = np.nonzero(grid.ok)[0]
+        g = grid
+        m_best, xdot, t_partner, Rt, Kt, db, own, db_d = search_kernels.row_terms(
+            sel, th[g.hi[sel]], g.p0, g.v_out, g.t_net, g.flight_time, g.w_out, g.speed, g.x_base, g.xd_base,
+            self._static, cv, self.opp_map.values, *self._db_rows,
+        )  # fmt: skip
+        terms = RowTerms(sel, m_best, xdot, t_partner, Rt, Kt, db, own, db_d if use_db else None)
+        return grid, terms, ""
+
     def _return_grid(self, th, S, cfg, keep) -> CandidateGrid:
         """Every hit time × landing x × flight time (a kept plan: its landing and flight time),
         with the release velocity of each return (closed-form damped flight)."""
-        inner = self.net_t / 2 + self.r
-        outer = self.half_w - self.r
-        if keep is None:
-            fr = np.linspace(*cfg.landing_fraction, cfg.n_landing)
-            land_x = -self._sign * (inner + fr * (outer - inner))
-            T = np.linspace(*cfg.flight_time, cfg.n_flight)
-        else:
-            land_x, T = np.array([keep.landing[0]]), np.array([keep.flight_time])
+        land_x, T = self._grid_axes(cfg, keep)
         H, Lx, Nt = len(th), len(land_x), len(T)
         hi, li, ti = (a.ravel() for a in np.meshgrid(np.arange(H), np.arange(Lx), np.arange(Nt), indexing="ij"))
         p0 = S[hi, :2]
@@ -370,7 +419,7 @@ class HitStrategy:
         g.q, reach = self.region.ik(g.x_base)
         g.ok &= reach
         if not g.ok.any():
-            return "no reachable paddle pose for any return"
+            return NO_REACH
         # The paddle is not immovable: during the ~15 ms contact the CT+PD loop (bandwidth
         # ~sqrt(k_p) = 37 rad/s) hardly reacts, so the puck meets the arm's task-space
         # inertia along the normal, m_eff = 1 / (n^T J_v M^-1 J_v^T n). The impulse per unit
@@ -384,7 +433,7 @@ class HitStrategy:
         g.speed = np.linalg.norm(u, axis=1)
         g.ok &= g.speed <= cfg.max_paddle_speed
         if not g.ok.any():
-            return "no return over the net within the paddle speed limit"
+            return NO_SPEED
         g.xd_base = np.column_stack([u @ self.R, np.zeros(g.size)])
         return ""
 

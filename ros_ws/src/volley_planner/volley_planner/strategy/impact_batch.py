@@ -1,8 +1,9 @@
-"""Vectorised flight and impact pieces of the eq. 40 search (pure numpy).
+"""Vectorised flight and impact pieces of the eq. 40 search (numpy, the reference).
 
 The damped flight of the puck in closed form (release velocities, positions), the batch
 inverse impact (``impact_model.solve_hit`` for many rows at once: ω_h = 0, contact at the
-paddle centre) and ``ManipulabilityMap``, the lookup of ω_max,opp over a half field.
+paddle centre) and ``ManipulabilityMap``, the lookup of ω_max,opp over a half field (its
+lookup compiled in ``search_kernels`` unless ``volley_common.kernels`` selects numpy).
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import math
 import numpy as np
 
 from volley_perception.flight_predictor import HittingRegion
+from volley_common import kernels
+from volley_planner.strategy import search_kernels
 from volley_planner.strategy.impact_model import ImpactParams
 
 
@@ -113,6 +116,9 @@ class ManipulabilityMap:
 
     def __call__(self, xy) -> np.ndarray:
         xy = np.asarray(xy, float)
+        if kernels.compiled() and xy.ndim == 2:
+            xy = np.ascontiguousarray(xy)
+            return search_kernels.map_values(self.values, xy, float(self.x0), float(self.y0), self.cell)
         i = np.floor((xy[..., 0] - self.x0) / self.cell).astype(int)
         j = np.floor((xy[..., 1] - self.y0) / self.cell).astype(int)
         ok = (i >= 0) & (i < self.values.shape[0]) & (j >= 0) & (j < self.values.shape[1])

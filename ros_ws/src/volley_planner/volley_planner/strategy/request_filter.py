@@ -1,4 +1,4 @@
-"""Hysteresis between the hit strategy and the planner (issue #5; pure numpy).
+"""Hysteresis between the hit strategy and the planner (issue #5; plain Python).
 
 Once a hit is requested, t_h is kept and only the state at that t_h is re-planned; a new
 request is issued when it moves by more than the tolerances, never in the last

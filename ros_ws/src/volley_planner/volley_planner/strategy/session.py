@@ -32,7 +32,7 @@ from volley_description import load_cell, validate_pucks
 from volley_perception.flight_predictor import FlightPredictor, PuckState
 from volley_perception.puck_estimator import EstimatorError, Outcome, PuckEstimator
 from volley_planner.strategy.config import MODES, STRATEGY_PARAMETERS, FilterConfig, StrategyConfig
-from volley_planner.strategy.hit_search import ROBOTS, HitPlan, HitStrategy
+from volley_planner.strategy.hit_search import ROBOTS, HitPlan, HitStrategy, warm_up
 from volley_planner.strategy.request_filter import REPLAN_STOP_KINDS, FilterDecision, RequestFilter
 from volley_planner.strategy.traffic import PuckTraffic
 
@@ -155,6 +155,7 @@ class StrategySession:
         clock: Callable[[], int] | None = None,
     ):
         self.config = config
+        self.kernels_warmed = warm_up()  # compile (or load) the kernels before the first frame
         self.predictor = FlightPredictor(cell)
         self.strategy = HitStrategy(cell, config.robot, search, self.predictor, database_hits=database_hits)
         self.filter = RequestFilter(self.strategy, hysteresis)

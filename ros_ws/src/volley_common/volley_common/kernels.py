@@ -10,7 +10,7 @@ The default is ``compiled``; ``VOLLEY_KERNELS=numpy`` in the environment, the pl
 ``kernels`` parameter or :func:`use` select the reference, e.g. to check a surprising
 verdict:
 
-    from volley_planner import kernels
+    from volley_common import kernels
     with kernels.use("numpy"):
         result = planner.plan(inp)
 """
