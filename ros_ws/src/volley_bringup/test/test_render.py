@@ -144,6 +144,7 @@ def _frames(folder: Path) -> list[np.ndarray]:
     return [np.asarray(Image.open(p).convert("RGB")) for p in sorted(folder.glob("frame_*.png"))]
 
 
+@pytest.mark.slow
 def test_png_frames_follow_the_sim_time_and_show_the_puck_where_it_was(sim_bag, tmp_path):
     from volley_description import load_cell
 

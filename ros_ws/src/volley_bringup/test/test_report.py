@@ -557,6 +557,7 @@ def test_redeformation_motion_start_and_retimed_original_match_the_planner():
 SAMPLE_BAG = Path(__file__).resolve().parents[4] / "bags" / "human_rally"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not (SAMPLE_BAG / "metadata.yaml").is_file(), reason="no sample bag in this checkout")
 def test_report_of_the_sample_bag(tmp_path):
     """The committed sample bag (a `human` scenario run recorded by bag_recorder): every
@@ -705,6 +706,7 @@ def juggle(tmp_path_factory):
     return res, counts, _juggle_topics(JUGGLE_TOPICS)
 
 
+@pytest.mark.slow
 def test_juggle_every_puck_is_read(juggle):
     """Both pucks' ground truth, set_state and per-robot predictions, as many samples as
     metadata.yaml counts and equal to the topics' messages; the first puck's API unchanged."""

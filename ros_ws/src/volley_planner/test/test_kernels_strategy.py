@@ -137,6 +137,7 @@ puck_states = st.builds(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(puck_states, st.sampled_from(["cooperative", "competitive", "human"]), st.booleans(), st.booleans())
 def test_random_flights_and_configs_give_the_same_hit(cell, fp, s, mode, band, inertia):
@@ -192,6 +193,7 @@ def test_mass_ratio_and_the_solve_match_numpy(strategy):
     assert all(0.0 < g < 1.0 and math.isfinite(g) for g in got)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**31 - 1))
 def test_the_estimator_gives_the_same_outcomes_and_estimates(cell, fp, seed):

@@ -405,6 +405,7 @@ def test_open_loop_return_rate(cell, fp, database_hits):
     assert rate >= 0.95
 
 
+@pytest.mark.slow
 def test_closed_loop_returns_with_the_real_arm(cell, fp, database_hits):
     """The same throws with the dynamic arm: Algorithm 1 plans the swing from rest to the
     requested hit state, the CT+PD law (1 ms zero-order hold) drives it in MuJoCo. Without the
