@@ -282,9 +282,10 @@ class ShutdownWatch:
         self._cond = threading.Condition()
         self._signals = 0
         self._wanted = {int(signal.SIGINT), int(signal.SIGTERM)}
-        read_end, write_end = os.pipe()
-        os.set_blocking(write_end, False)  # the C handler must never block
-        signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
+        read_end, self._write_end = os.pipe()
+        os.set_blocking(self._write_end, False)  # the C handler must never block
+        self._previous_fd = signal.set_wakeup_fd(self._write_end, warn_on_full_buffer=False)
+        self._previous = {sig: signal.getsignal(sig) for sig in self._wanted}
         for sig in self._wanted:
             signal.signal(sig, lambda signum, frame: None)
         threading.Thread(target=self._wait_for_signals, args=(read_end,), name="signals", daemon=True).start()
@@ -298,13 +299,28 @@ class ShutdownWatch:
             self._cond.notify_all()
             return True
 
+    def restore(self) -> None:
+        """Give the process back the signal handling it had before (a library caller, e.g.
+        a test running nodes in its own process, keeps its own Ctrl-C)."""
+        import os
+        import signal
+
+        signal.set_wakeup_fd(self._previous_fd)
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        os.close(self._write_end)
+
     def _wait_for_signals(self, read_end: int) -> None:
         import os
         import signal
         import threading
 
         while True:
-            for signum in os.read(read_end, 64):
+            data = os.read(read_end, 64)
+            if not data:  # restore() closed the write end
+                os.close(read_end)
+                return
+            for signum in data:
                 if signum not in self._wanted:
                     continue
                 with self._cond:
@@ -457,6 +473,7 @@ def run_nodes(factories, name: str, args=None, executor_kind: str | None = None)
         rclpy.try_shutdown()
         faulthandler.cancel_dump_traceback_later()
         watch.enter("done")
+        watch.restore()
     return 0
 
 
