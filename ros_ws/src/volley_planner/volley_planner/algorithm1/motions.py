@@ -199,18 +199,6 @@ def _sample_compiled(motion: DeformedMotion, params: arm_model.ArmParameters, dy
         _f64(sp.coeffs),
         _f64(params.link_lengths),
         float(params.elbow_sign),
-        _dynamics_table(dyn),
+        sample_kernels.dynamics_table(dyn),
     )
     return TaskTrajectorySamples(t, x, xd, xdd), JointTrajectorySamples(t, q, qd, qdd, tau, dt)
-
-
-def _dynamics_table(dyn) -> np.ndarray:
-    """``sample_kernels.dynamics_table`` of ``dyn``, kept on it (ArmDynamics is frozen)."""
-    table = getattr(dyn, "_sample_kernel_table", None)
-    if table is None:
-        table = sample_kernels.dynamics_table(dyn)
-        try:
-            object.__setattr__(dyn, "_sample_kernel_table", table)
-        except (AttributeError, TypeError):  # no instance dict: computed per call
-            pass
-    return table

@@ -121,11 +121,14 @@ def sample_motion(t, bp_o, c_o, bp_s, c_s, link, elbow, dyn):
 
 
 def dynamics_table(dyn) -> np.ndarray:
-    """``dyn``'s constants as the ``(7, 3)`` float64 table of the kernels."""
-    g = np.zeros(3)
-    g[:2] = np.asarray(dyn.gravity, float)[:2]
-    rows = (dyn.alpha, dyn.beta, dyn.gamma, dyn.armature, dyn.viscous_friction, dyn.coulomb_friction, g)
-    return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(r, float), (3,)) for r in rows]))
+    """``dyn``'s constants as the ``(7, 3)`` float64 table of :func:`sample_motion`: alpha,
+    beta, gamma, armature, viscous and Coulomb friction, (g_x, g_y, 0), read from
+    ``ArmDynamics.kernel_parameters`` (the one packing of the model, cached on it)."""
+    p = dyn.kernel_parameters
+    table = np.zeros((7, 3))
+    table[:6] = p[:18].reshape(6, 3)
+    table[6, :2] = p[18:20]
+    return table
 
 
 def warm_up() -> int:
