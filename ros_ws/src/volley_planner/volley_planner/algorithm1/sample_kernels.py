@@ -27,51 +27,54 @@ _JIT = {"cache": True, "fastmath": False, "error_model": "numpy"}
 
 
 @njit(**_JIT)
-def _inverse_kinematics(x, l, elbow, q):
-    """``arm_model.inverse_kinematics`` of one task sample into ``q (3,)``."""
+def _joint_sample(x, xd, xdd, l, elbow, dyn, q, qd, qdd, tau):
+    """One sample: ``arm_model.inverse_kinematics``, ``task_to_joint`` (with ``jdot_qd``) and
+    ``ArmDynamics.inverse_dynamics`` (eq. 21) into ``q, qd, qdd, tau (3,)``. Each sine and
+    cosine is evaluated once and shared by the three steps (they were 39 calls, now 9, the sums by addition theorems)."""
     l1, l2, l3 = l[0], l[1], l[2]
-    wx, wy = x[0] - l3 * math.cos(x[2]), x[1] - l3 * math.sin(x[2])
+    cp, sp = math.cos(x[2]), math.sin(x[2])
+    wx, wy = x[0] - l3 * cp, x[1] - l3 * sp
     c2 = (wx * wx + wy * wy - l1 * l1 - l2 * l2) / (2 * l1 * l2)
     q2 = elbow * math.acos(c2) if abs(c2) <= 1.0 else math.nan
-    q1 = math.atan2(wy, wx) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
-    q[0], q[1], q[2] = q1, q2, x[2] - q1 - q2
-
-
-@njit(**_JIT)
-def _jacobian_inverse_times(l, q, v0, v1, v2, out):
-    """``arm_model.jacobian_inverse_times`` into ``out (3,)``."""
-    l1, l2, l3 = l[0], l[1], l[2]
-    c1, s1 = math.cos(q[0]), math.sin(q[0])
-    c12, s12 = math.cos(q[0] + q[1]), math.sin(q[0] + q[1])
-    s2, s3, s23 = math.sin(q[1]), math.sin(q[2]), math.sin(q[1] + q[2])
-    out[0] = (c12 * v0 + s12 * v1 + l3 * s3 * v2) / (l1 * s2)
-    out[1] = -((l1 * c1 + l2 * c12) * v0 + (l1 * s1 + l2 * s12) * v1 + l3 * (l1 * s23 + l2 * s3) * v2) / (l1 * l2 * s2)
-    out[2] = (c1 * v0 + s1 * v1 + (l2 * s2 + l3 * s23) * v2) / (l2 * s2)
-
-
-@njit(**_JIT)
-def _task_to_joint(l, q, xd, xdd, qd, qdd):
-    """``arm_model.task_to_joint`` (with ``jdot_qd``) of one sample into ``qd, qdd (3,)``."""
-    _jacobian_inverse_times(l, q, xd[0], xd[1], xd[2], qd)
-    th0, th1 = q[0], q[0] + q[1]
-    th2 = th1 + q[2]
+    cq2, sq2 = math.cos(q2), math.sin(q2)
+    q1 = math.atan2(wy, wx) - math.atan2(l2 * sq2, l1 + l2 * cq2)
+    q3 = x[2] - q1 - q2
+    q[0], q[1], q[2] = q1, q2, q3
+    c1, s1, c3, s3 = math.cos(q1), math.sin(q1), math.cos(q3), math.sin(q3)
+    # the sums of angles by the addition theorems: agree with cos/sin of the sums to rounding
+    c12, s12 = c1 * cq2 - s1 * sq2, s1 * cq2 + c1 * sq2
+    c23, s23 = cq2 * c3 - sq2 * s3, sq2 * c3 + cq2 * s3
+    c123, s123 = c12 * c3 - s12 * s3, s12 * c3 + c12 * s3
+    # J^-1 rows (arm_model.jacobian_inverse_times), applied to xd, then to xdd - Jdot qd
+    d1, d12, d2 = l1 * sq2, l1 * l2 * sq2, l2 * sq2
+    r1 = (c12, s12, l3 * s3)
+    r2 = (l1 * c1 + l2 * c12, l1 * s1 + l2 * s12, l3 * (l1 * s23 + l2 * s3))
+    r3 = (c1, s1, l2 * sq2 + l3 * s23)
+    qd[0] = (r1[0] * xd[0] + r1[1] * xd[1] + r1[2] * xd[2]) / d1
+    qd[1] = -(r2[0] * xd[0] + r2[1] * xd[1] + r2[2] * xd[2]) / d12
+    qd[2] = (r3[0] * xd[0] + r3[1] * xd[1] + r3[2] * xd[2]) / d2
     w0 = qd[0]
     w1 = qd[0] + qd[1]
     w2 = w1 + qd[2]
-    ax = -(l[0] * math.cos(th0) * (w0 * w0) + l[1] * math.cos(th1) * (w1 * w1) + l[2] * math.cos(th2) * (w2 * w2))
-    ay = -(l[0] * math.sin(th0) * (w0 * w0) + l[1] * math.sin(th1) * (w1 * w1) + l[2] * math.sin(th2) * (w2 * w2))
-    _jacobian_inverse_times(l, q, xdd[0] - ax, xdd[1] - ay, xdd[2] - 0.0 * w0, qdd)
+    ax = -(l1 * c1 * (w0 * w0) + l2 * c12 * (w1 * w1) + l3 * c123 * (w2 * w2))
+    ay = -(l1 * s1 * (w0 * w0) + l2 * s12 * (w1 * w1) + l3 * s123 * (w2 * w2))
+    v0, v1, v2 = xdd[0] - ax, xdd[1] - ay, xdd[2] - 0.0 * w0
+    qdd[0] = (r1[0] * v0 + r1[1] * v1 + r1[2] * v2) / d1
+    qdd[1] = -(r2[0] * v0 + r2[1] * v1 + r2[2] * v2) / d12
+    qdd[2] = (r3[0] * v0 + r3[1] * v1 + r3[2] * v2) / d2
+    _inverse_dynamics(qd, qdd, dyn, (cq2, c3, c23, sq2, s3, s23), (s1, s12, s123, c1, c12, c123), tau)
 
 
 @njit(**_JIT)
-def _inverse_dynamics(q, qd, qdd, dyn, tau):
-    """``ArmDynamics.inverse_dynamics`` (eq. 21) into ``tau (3,)``; ``dyn (7, 3)``: alpha,
-    beta, gamma, armature, viscous and Coulomb friction, (g_x, g_y, 0)."""
+def _inverse_dynamics(qd, qdd, dyn, trig, theta_trig, tau):
+    """``ArmDynamics.inverse_dynamics`` (eq. 21) into ``tau (3,)``; ``trig``: cos, sin of q2,
+    q3, q2 + q3; ``theta_trig``: sin, cos of the absolute angles; ``dyn (7, 3)``: alpha, beta,
+    gamma, armature, viscous and Coulomb friction, (g_x, g_y, 0)."""
+    c2, c3, c23, s2, s3, s23 = trig
+    st1, st2, st3, ct1, ct2, ct3 = theta_trig
     a1, a2, a3 = dyn[0, 0], dyn[0, 1], dyn[0, 2]
     b12, b23, b13 = dyn[1, 0], dyn[1, 1], dyn[1, 2]
     ar = dyn[3]
-    c2, c3, c23 = math.cos(q[1]), math.cos(q[2]), math.cos(q[1] + q[2])
-    s2, s3, s23 = math.sin(q[1]), math.sin(q[2]), math.sin(q[1] + q[2])
     m33 = a3 + ar[2]
     m23 = a3 + b23 * c3
     m22 = a2 + a3 + 2 * b23 * c3 + ar[1]
@@ -86,12 +89,9 @@ def _inverse_dynamics(q, qd, qdd, dyn, tau):
     h2 = (b12 * s2 + b13 * s23) * w1 * w1 - t3
     h3 = b13 * s23 * w1 * w1 + b23 * s3 * w2 * w2
     gx, gy = dyn[6, 0], dyn[6, 1]
-    th1 = q[0]
-    th2 = th1 + q[1]
-    th3 = th2 + q[2]
-    p3 = dyn[2, 2] * (gx * math.sin(th3) - gy * math.cos(th3))
-    p2 = dyn[2, 1] * (gx * math.sin(th2) - gy * math.cos(th2))
-    p1 = dyn[2, 0] * (gx * math.sin(th1) - gy * math.cos(th1))
+    p3 = dyn[2, 2] * (gx * st3 - gy * ct3)
+    p2 = dyn[2, 1] * (gx * st2 - gy * ct2)
+    p1 = dyn[2, 0] * (gx * st1 - gy * ct1)
     g = (p3 + p2 + p1, p3 + p2, p3)
     h = (h1, h2, h3)
     mq = (
@@ -114,9 +114,7 @@ def sample_motion(t, bp_o, c_o, bp_s, c_s, link, elbow, dyn):
     eval_into(bp_o, c_o, t, free, np.int64(3), out)  # int64, not a literal: one signature
     eval_into(bp_s, c_s, t, free, np.int64(3), out)
     for i in range(t.size):
-        _inverse_kinematics(out[0, i], link, elbow, out[3, i])
-        _task_to_joint(link, out[3, i], out[1, i], out[2, i], out[4, i], out[5, i])
-        _inverse_dynamics(out[3, i], out[4, i], out[5, i], dyn, out[6, i])
+        _joint_sample(out[0, i], out[1, i], out[2, i], link, elbow, dyn, out[3, i], out[4, i], out[5, i], out[6, i])
     return out
 
 

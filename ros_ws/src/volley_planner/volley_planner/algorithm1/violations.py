@@ -67,6 +67,19 @@ def _out_of_reach(name: str, t: np.ndarray, bad_reach: np.ndarray, grid) -> Reas
     )
 
 
+def _samples_within(js: JointTrajectorySamples, limits: JointLimits, tau_nom: float) -> bool:
+    """No finite sample exceeds a limit: exactly when :func:`sample_violations` finds no excess
+    > 0 (``a - b > 0`` iff ``a > b`` for floats), without its per-joint search."""
+    pos = limits.position
+    if (js.q > pos[:, 1]).any() or (js.q < pos[:, 0]).any():
+        return False
+    for _, attr, limit, _ in _RATE_LIMITS:
+        lim = getattr(limits, limit)
+        if lim is not None and (np.abs(getattr(js, attr)) > lim).any():
+            return False
+    return not (np.abs(js.tau) > tau_nom).any()
+
+
 def sample_violations(name: str, js: JointTrajectorySamples, grid, limits: JointLimits, tau_nom: float) -> list[Reason]:
     """The limits the 1 ms samples exceed (reach, joint range and rates, |tau| <= tau_nom);
     ``grid``: the candidate's superimposed grid, to name the interval."""
@@ -75,6 +88,8 @@ def sample_violations(name: str, js: JointTrajectorySamples, grid, limits: Joint
     bad_reach = ~np.all(np.isfinite(js.q), axis=1) | ~np.all(np.isfinite(js.tau), axis=1)
     if bad_reach.any():
         return [_out_of_reach(name, t, bad_reach, grid)]
+    if _samples_within(js, limits, tau_nom):
+        return out  # the common case, in a few whole-array comparisons
 
     def add(*args):
         _worst_samples(out, name, t, grid, *args)
@@ -132,6 +147,21 @@ def _uncertified(name: str) -> Reason:
     )
 
 
+def _bounds_within(kin: KinematicBounds, tb: TorqueBounds, limits: JointLimits, tau_limit: float, valid) -> bool:
+    """Every interval is valid and within every limit: exactly when :func:`bound_violations`
+    masks no interval, without its per-joint search."""
+    if not (tb.certified and valid.all()):
+        return False
+    pos, q = limits.position, kin.q
+    if (q.hi > pos[:, 1]).any() or (q.lo < pos[:, 0]).any():
+        return False
+    for _, attr, limit, _ in _RATE_LIMITS:
+        lim = getattr(limits, limit)
+        if lim is not None and (getattr(kin, attr).mag > lim).any():
+            return False
+    return bool(tb.feasible(tau_limit).all())
+
+
 def bound_violations(
     name: str, kin: KinematicBounds, tb: TorqueBounds, limits: JointLimits, tau_limit: float
 ) -> tuple[np.ndarray, list]:
@@ -142,6 +172,8 @@ def bound_violations(
     reasons = []
     valid = kin.valid
     bad = ~valid
+    if _bounds_within(kin, tb, limits, tau_limit, valid):
+        return bad, reasons  # the common case, in a few whole-array comparisons
 
     def worst(*args):
         _worst_intervals(reasons, name, times, *args)

@@ -29,30 +29,48 @@ def _piece(bp, t):
 
 
 @njit(**_JIT)
+def _derivative_coefficients(coeffs, n_orders):
+    """``dc[r, j, k, m] = c_{k+r} (k+r) ... (k+1)`` of piece ``j``, the products in the order of
+    ``PiecewisePolynomial.derivatives`` (so the same floats), zero where ``k + r`` is past the
+    degree; computed once per call instead of once per sample."""
+    n_p, n_c, d = coeffs.shape
+    dc = np.zeros((n_orders, n_p, n_c, d))
+    for r in range(n_orders):
+        for j in range(n_p):
+            for k in range(n_c - r):
+                for m in range(d):
+                    c = coeffs[j, k + r, m]
+                    for q in range(r):
+                        c = c * (k + r - q)
+                    dc[r, j, k, m] = c
+    return dc
+
+
+@njit(**_JIT)
 def eval_into(bp, coeffs, t, pieces, n_orders, out):
     """Adds the derivatives 0 .. n_orders-1 of the piecewise polynomial (``bp (K+1,)``,
     ``coeffs (K, l+1, d)`` in normalised local time) at ``t (N,)`` to ``out (R, N, d)``;
     ``pieces[i] >= 0`` forces that piece (``derivatives(..., piece=)``). The operation order
     of ``PiecewisePolynomial.derivatives``: derivative coefficients c_{k+r} (k+r) ... (k+1),
-    a Horner loop over all l+1 (zero-padded) powers, then / h^r."""
+    a Horner loop over the powers, then / h^r. Its zero-padded leading terms are skipped:
+    ``0 * s + 0`` is 0 for the finite local times s in [0, 1]."""
     n_c, d = coeffs.shape[1], coeffs.shape[2]
+    dc = _derivative_coefficients(coeffs, n_orders)
     for i in range(t.size):
         j = pieces[i] if pieces[i] >= 0 else _piece(bp, t[i])
         h = bp[j + 1] - bp[j]
         s = (t[i] - bp[j]) / h
+        hp = 1.0
         for r in range(n_orders):
-            hp = 1.0 if r == 0 else h if r == 1 else h * h
-            for _ in range(r - 2):
-                hp = hp * h
+            if r == 1:
+                hp = h
+            elif r > 1:
+                hp = hp * h if r > 2 else h * h
+            top = n_c - 1 - r
             for m in range(d):
-                acc = 0.0
-                for k in range(n_c - 1, -1, -1):
-                    c = 0.0
-                    if k + r < n_c:
-                        c = coeffs[j, k + r, m]
-                        for q in range(r):
-                            c = c * (k + r - q)
-                    acc = c if k == n_c - 1 else acc * s + c
+                acc = dc[r, j, top, m] if top >= 0 else 0.0
+                for k in range(top - 1, -1, -1):
+                    acc = acc * s + dc[r, j, k, m]
                 out[r, i, m] += acc / hp
 
 
