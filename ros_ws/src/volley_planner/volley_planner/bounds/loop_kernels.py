@@ -22,37 +22,49 @@ _JIT = {"cache": True, "fastmath": False, "error_model": "numpy"}
 
 
 @njit(**_JIT)
+def _basis_weights(n, basis):
+    """``(n - 1, 3, 6)``: the basis and its first two u-derivatives at u = j / n, j = 1 .. n-1
+    (``sampled_loop._hermite_weights``, summed in the order of ``hermite_reference``)."""
+    w = np.zeros((max(n - 1, 0), 3, 6))
+    for jj in range(1, n):
+        u = jj / n
+        for b in range(6):
+            w0 = w1 = w2 = 0.0
+            for k in range(6):
+                w0 += u**k * basis[b, k]
+                w1 += k * u ** max(k - 1, 0) * basis[b, k]
+                w2 += k * (k - 1) * u ** max(k - 2, 0) * basis[b, k]
+            w[jj - 1, 0, b], w[jj - 1, 1, b], w[jj - 1, 2, b] = w0, w1, w2
+    return w
+
+
+@njit(**_JIT)
 def hermite_reference(t, q, qd, qdd, idx, basis):
     """``sampled_loop.hermite_reference``: ``basis (6, 6)`` the quintic Hermite power
-    coefficients (``_HERMITE``); returns ``(3, N, 3)`` = q, qd, qdd of the interpolant."""
+    coefficients (``_HERMITE``); returns ``(3, N, 3)`` = q, qd, qdd of the interpolant. The
+    weights depend only on a segment's number of steps: computed again only when it changes."""
     out = np.empty((3, t.size, 3))
     out[0], out[1], out[2] = q, qd, qdd
-    w = np.zeros((3, 6))
+    w = np.zeros((0, 3, 6))  # no segment yet
     ends = np.zeros((6, 3))
     for g in range(idx.size - 1):
         i0, i1 = idx[g], idx[g + 1]
         n = i1 - i0
         if n <= 1:
             continue
+        if w.shape[0] != n - 1:
+            w = _basis_weights(n, basis)
         h = t[i1] - t[i0]
         for c in range(3):
             ends[0, c], ends[1, c], ends[2, c] = q[i0, c], h * qd[i0, c], h * h * qdd[i0, c]
             ends[3, c], ends[4, c], ends[5, c] = q[i1, c], h * qd[i1, c], h * h * qdd[i1, c]
         for jj in range(1, n):
-            u = jj / n
-            for b in range(6):
-                w0 = w1 = w2 = 0.0
-                for k in range(6):
-                    w0 += u**k * basis[b, k]
-                    w1 += k * u ** max(k - 1, 0) * basis[b, k]
-                    w2 += k * (k - 1) * u ** max(k - 2, 0) * basis[b, k]
-                w[0, b], w[1, b], w[2, b] = w0, w1, w2
             for c in range(3):
                 a0 = a1 = a2 = 0.0
                 for b in range(6):
-                    a0 += w[0, b] * ends[b, c]
-                    a1 += w[1, b] * ends[b, c]
-                    a2 += w[2, b] * ends[b, c]
+                    a0 += w[jj - 1, 0, b] * ends[b, c]
+                    a1 += w[jj - 1, 1, b] * ends[b, c]
+                    a2 += w[jj - 1, 2, b] * ends[b, c]
                 out[0, i0 + jj, c], out[1, i0 + jj, c], out[2, i0 + jj, c] = a0, a1 / h, a2 / (h * h)
     return out
 

@@ -193,12 +193,9 @@ def point_indices(t: np.ndarray, t_hit: float, period: float, dt: float = 1e-3) 
     start, the sample before the hit and the hit (the acceleration jumps at t_hit, Sec. III:
     the jump only spoils one 1 ms segment) and the final sample."""
     step = max(1, int(round(period / dt)))
-    idx = set(range(0, len(t), step))
-    idx.add(len(t) - 1)
     h = int(np.argmin(np.abs(t - t_hit)))
-    if abs(t[h] - t_hit) < 1e-9:
-        idx.update({h, max(h - 1, 0)})
-    return np.array(sorted(idx), dtype=np.int64)
+    extra = [len(t) - 1] + ([h, max(h - 1, 0)] if abs(t[h] - t_hit) < 1e-9 else [])
+    return np.union1d(np.arange(0, len(t), step, dtype=np.int64), np.array(extra, dtype=np.int64))
 
 
 #: power coefficients (u^0 .. u^5, u = s / h) of the quintic Hermite basis of
