@@ -23,13 +23,17 @@
     # (algorithm1, "Slower returns"). [1.0]: the paper's fixed return; `volley launch cell
     # --scenario juggle` uses [1.0, 1.25, 1.5] (cells.JUGGLE_RETURN_SCALES).
     return_duration_scales: [1.0]
-    # The puck's push on the paddle at the hit, in the torque bounds (eq. 27): peak force (N;
-    # 30 g changing speed by ~2.5 m/s in a ~15 ms soft contact peaks near 8 N) and how far
-    # off the paddle centre it may act (m). contact_force 0.0: no contact term (default: with
-    # 5 N the tracking-error certificate already fails for the paper example, after ~0.5 s of
-    # refinement; the referee counts torques during contacts separately).
-    contact_force: 0.0
+    # The hit's contact model (eq. 27's [F_ext]): the puck's peak push (N), its friction and
+    # how far off the paddle centre it may act (m), over a window around t_hit (s). The values
+    # enclose what bench/contact_wrench.py measures in MuJoCo (tests/test_contact_model.py).
+    # certify_contact false: the bounds leave the contact out (the tracking-error certificate
+    # fails with it for the paper example) and the referee counts those torques apart.
+    certify_contact: false
+    contact_force: 20.0
+    contact_friction: 0.3
     contact_offset: 0.03
+    contact_before: 0.015
+    contact_after: 0.025
     budget_clock: sim               # sim | wall: the clock Algorithm 1's budget is measured on
     max_compute_budget: 0.2         # sim s: a later start (swing from rest) leaves up to this much compute time
     min_real_time_factor: 0.05      # sim: count at least this many sim s per wall s (a stalled sim)

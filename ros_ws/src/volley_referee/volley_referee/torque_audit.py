@@ -36,7 +36,7 @@ motion, the bounds hold on the open intervals), and the samples from
 ``contact_guard_before`` before a paddle contact of that robot (with any puck) until
 ``contact_guard_after`` after it (``during_contact``: the puck's push and the CT+PD loop's
 answer to it; the planner's eq. 27 contact term is off by default, deformation_planner
-``contact_force``). The answer decays as the loop's error does: critically damped, the
+``certify_contact``). The answer decays as the loop's error does: critically damped, the
 slowest joint (k_p = 841, ω_n = 29 rad/s) keeps (1 + ω_n t) e^(-ω_n t) of a push -- 57 %
 50 ms later, 2 % 200 ms later -- so both guards after a disturbance default to 0.2 s (with
 50 ms, joint 3 left its bounds in the samples right after the guard of a hit). An

@@ -2,7 +2,9 @@
 
 Publishes (every 1 ms step): /clock, /<robot>/joint_states, /sim/<puck>/ground_truth per
 puck (nav_msgs/Odometry, child_frame_id = the puck's name); /diagnostics every
-``diagnostics_period`` of sim time. Subscribes /<robot>/effort_command and
+``diagnostics_period`` of sim time; /sim/<robot>/paddle_wrench (geometry_msgs/WrenchStamped,
+``paddle_contact``) for every step in which a puck touches that paddle, stamped with the
+step's start, and one zero wrench at the first step without. Subscribes /<robot>/effort_command and
 /sim/<puck>/set_state per puck; serves /sim/reset (std_srvs/Trigger: every puck back to its
 rest position).
 
@@ -40,6 +42,7 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -62,6 +65,7 @@ from volley_common.node_runtime import (
 )
 
 from .command_cycle import CommandAges
+from .paddle_contact import PaddleContacts
 from .parameters import SIM_PARAMETERS
 from .sim_core import AirTableSim, CommandError, PuckState
 
@@ -100,6 +104,8 @@ class AirTableSimNode(Node):
         self.slow_waits = {r: 0 for r in self.robots}  # lockstep timeouts with the controller still there
         self.joined_ns = {r: 0 for r in self.robots}  # sim time a controller (last) joined
         self._create_interfaces()
+        self.paddle_contacts = PaddleContacts(self.sim.cell, self.robots)
+        self._touching: set[str] = set()  # robots whose paddle a puck touched in the last step
 
         self._js_msgs = {r: JointState(name=joint_names(r)) for r in self.robots}
         self._clock_msg = Clock()
@@ -151,6 +157,11 @@ class AirTableSimNode(Node):
                 Odometry, f"/sim/{n}/set_state", lambda msg, n=n: self._on_set_state(n, msg), reliable
             )
         self.create_service(Trigger, "/sim/reset", self._on_reset)
+        # every sample of a contact (~15 per hit) for the contact model: reliable, deep
+        deep = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_wrench = {
+            r: self.create_publisher(WrenchStamped, f"/sim/{r}/paddle_wrench", deep) for r in self.robots
+        }
 
     # --- parameters ----------------------------------------------------------------------
     def _declare_parameters(self) -> dict:
@@ -259,6 +270,23 @@ class AirTableSimNode(Node):
             g.pose.pose.orientation.z, g.pose.pose.orientation.w = math.sin(s.yaw / 2), math.cos(s.yaw / 2)
             g.twist.twist.linear.x, g.twist.twist.linear.y, g.twist.twist.angular.z = s.vx, s.vy, s.wz
             self.pub_gt[n].publish(g)
+
+    def _publish_paddle_wrenches(self, step_ns: int) -> None:
+        """The pucks' push on each paddle during the step that began at ``step_ns``, in the
+        robot's base frame (``<robot>_base``), the torque about the paddle centre."""
+        now = self.paddle_contacts.wrenches(self.sim.data) if self.sim.data.ncon else {}
+        for r in self.robots:
+            w = now.get(r)
+            if w is None and r not in self._touching:
+                continue
+            msg = WrenchStamped()
+            msg.header.frame_id = f"{r}_base"
+            _set_stamp(msg.header.stamp, step_ns)
+            if w is not None:
+                msg.wrench.force.x, msg.wrench.force.y = float(w.force[0]), float(w.force[1])
+                msg.wrench.torque.z = float(w.torque)
+            self.pub_wrench[r].publish(msg)
+        self._touching = set(now)
 
     def diagnostics(self) -> DiagnosticArray:
         c = self.sim.counters
@@ -435,6 +463,7 @@ class AirTableSimNode(Node):
             self._record_cycle(step_k)
             tc = clock()
             problem = self.sim.step()
+            self._publish_paddle_wrenches(step_k)
             timing["publish"] += tb - ta
             timing["wait"] += tc - tb
             timing["physics"] += clock() - tc

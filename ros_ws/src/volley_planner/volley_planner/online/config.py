@@ -46,12 +46,35 @@ PLANNER_PARAMETERS = ParameterSpec(
         range=(0.01, 100.0),
     ),
     Param(
+        "certify_contact",
+        False,
+        "put the hit's contact model (contact_force, contact_friction, contact_offset, contact_before, contact_after) into the torque bounds as eq. 27's [F_ext]; false: the bounds leave the contact out and the referee counts the torques around a hit apart",
+    ),
+    Param(
         "contact_force",
-        0.0,
-        "peak force of the puck on the paddle at the hit, N (eq. 27 contact in the torque bounds); 0: no contact term",
+        20.0,
+        "peak push of the puck on the paddle at a hit, N: the contact model's bound (bench/contact_wrench.py measures the pushes in MuJoCo; this is their peak with a margin, tests/test_contact_model.py checks it)",
         range=(0.0, 1000.0),
     ),
+    Param(
+        "contact_friction",
+        0.3,
+        "the contact model's bound of the tangential over the normal push: the friction coefficient of the puck-paddle pairs (cell.yaml friction.paddle)",
+        range=(0.0, 2.0),
+    ),
     Param("contact_offset", 0.03, "contact point at most this far from the paddle centre, m", range=(0.0, 0.2)),
+    Param(
+        "contact_before",
+        0.015,
+        "s of the contact window before the requested t_hit (the push can start early: the hit's timing error)",
+        range=(0.0, 0.1),
+    ),
+    Param(
+        "contact_after",
+        0.025,
+        "s of the contact window after the requested t_hit (the soft contact lasts ~15 ms)",
+        range=(0.0, 0.2),
+    ),
     Param(
         "compute_budget",
         0.04,
@@ -245,11 +268,12 @@ class OnlineConfig:
     min_start_lead: float = _P("min_start_lead")
     thresholds: ReplanThresholds = ReplanThresholds()
     max_swing_duration: float = _P("max_swing_duration")
+    certify_contact: bool = _P("certify_contact")
     contact_force: float = _P("contact_force")
-    contact_friction: float = 0.3  # friction coefficient of the paddle face
+    contact_friction: float = _P("contact_friction")
     contact_offset: float = _P("contact_offset")
-    contact_before: float = 0.005  # s of the contact window before t_hit
-    contact_after: float = 0.02  # s after t_hit (the soft contact lasts ~15 ms)
+    contact_before: float = _P("contact_before")
+    contact_after: float = _P("contact_after")
     same_hit_window: float = _P("same_hit_window")
     hit_done_after: float = _P("hit_done_after")
     min_swing_from_rest: float = _P("min_swing_from_rest")

@@ -124,13 +124,13 @@ from volley_planner.online.decision import (
 )
 
 
-def hit_contact(phi: float, cfg: OnlineConfig) -> HitContact | None:
-    """The puck's push on the paddle around t_hit as an eq. 27 contact (base frame): force
-    -f n + g t with 0 <= f <= contact_force along the face normal n = (-sin φ, cos φ) of the
-    hitting (+y) face, |g| <= μ f, applied ``contact_offset`` off the centre at most, so
-    |M_z| <= offset · f. The box is the bounding box of that friction cone."""
-    if cfg.contact_force <= 0:
-        return None
+def contact_box(phi: float, cfg: OnlineConfig) -> HitContact:
+    """The contact model of a hit with the paddle at angle ``phi`` (base frame), eq. 27's
+    [F_ext]: the puck's push -f n + g t with 0 <= f <= contact_force along the face normal
+    n = (-sin φ, cos φ) of the hitting (+y) face, |g| <= μ f (``contact_friction``), applied
+    ``contact_offset`` off the centre at most, so |M_z| <= offset · f · sqrt(1 + μ²); the box
+    is the bounding box of that friction cone, over the window ``contact_before`` before to
+    ``contact_after`` after t_hit."""
     f = cfg.contact_force
     n = np.array([-math.sin(phi), math.cos(phi)])
     t = np.array([-n[1], n[0]])
@@ -142,6 +142,14 @@ def hit_contact(phi: float, cfg: OnlineConfig) -> HitContact | None:
         before=cfg.contact_before,
         after=cfg.contact_after,
     )
+
+
+def hit_contact(phi: float, cfg: OnlineConfig) -> HitContact | None:
+    """:func:`contact_box` when the contact goes into the certificate (``certify_contact``
+    and a contact_force > 0), else None."""
+    if not cfg.certify_contact or cfg.contact_force <= 0:
+        return None
+    return contact_box(phi, cfg)
 
 
 class OnlinePlanner:
