@@ -7,8 +7,9 @@ loop's error from the plan in force, the published points of ``trajectory_arrays
 points are spliced into the controller's ``Reference`` (its own ``build_trajectory``) and
 tracked on the cell's MuJoCo model by its CT+PD law (``ComputedTorquePD``), one command per
 whole millisecond of sim time, held over the step, as ``ct_pd_controller`` and
-``air_table_sim`` do. On every tick inside a plan's span (t_start, t_final) the commanded
-torque lies in that tick's interval's certified [tau] and the joint angle in its [q_d]
+``air_table_sim`` do. On every tick after a plan's start until the next plan's, or, for the
+last plan, to the end of the hold it certifies after t_final, the commanded torque lies in
+that tick's interval of the bounds the node publishes and the joint angle in its [q_d]
 widened by the certified tracking error |e|."""
 
 import numpy as np
@@ -24,7 +25,9 @@ from volley_planner.bounds.sampled_loop import SampledLoop
 from volley_planner.database.motion_database import MotionDatabase
 from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
 from volley_planner.online.config import OnlineConfig
+from volley_planner.online.decision import certified_bounds
 from volley_planner.online.online_planner import OnlinePlanner
+from volley_common.feasibility import certified_until
 
 DT_NS = 1_000_000
 NAMES = joint_names("left")
@@ -79,21 +82,23 @@ def track(cell, decisions, t0_ns: int, t_end_ns: int):
     return out
 
 
-def excess(d, ticks) -> tuple[int, float, float]:
-    """Ticks strictly inside the plan's span; the largest excess of tau over [tau] and of the
-    arm's q over [q_d] + [-e, e], the desired angle's bound widened by the certified tracking
-    error (<= 0: inside)."""
+def excess(d, ticks, end: float) -> tuple[int, float, float]:
+    """Ticks strictly after the plan's start up to ``end``, against the bounds the node
+    publishes (``certified_bounds``: the plan's intervals, then the hold's); the largest excess
+    of tau over [tau] and of the arm's q over [q_d] + [-e, e], the desired angle's bound widened
+    by the certified tracking error (<= 0: inside; past t_final q_d is the held last point)."""
     res, t0, tf = d.result, d.t_start, d.t_final
-    grid = res.kinematics.grid
+    pub = certified_bounds(res)
+    qb = res.kinematics.q
     n, worst_tau, worst_q = 0, -np.inf, -np.inf
     for t_ns, q, tau in ticks:
         t = t_ns * 1e-9
-        if not t0 < t < tf:
+        if not t0 < t <= end:
             continue
-        k = int(grid.interval_of(t))
-        b, qb, e = res.bounds.tau, res.kinematics.q, res.bounds.e_total[k]
-        worst_tau = max(worst_tau, float(np.max(np.maximum(b.lo[k] - tau, tau - b.hi[k]))))
-        worst_q = max(worst_q, float(np.max(np.maximum(qb.lo[k] - e - q, q - qb.hi[k] - e))))
+        k = min(int(np.searchsorted(pub.t, t, side="right")) - 1, pub.t.size - 2)  # an edge: the later
+        worst_tau = max(worst_tau, float(np.max(np.maximum(pub.lo[k] - tau, tau - pub.hi[k]))))
+        lo, hi = (qb.lo[k], qb.hi[k]) if t < tf else (res.trajectory.q[-1], res.trajectory.q[-1])
+        worst_q = max(worst_q, float(np.max(np.maximum(lo - pub.e[k] - q, q - hi - pub.e[k]))))
         n += 1
     return n, worst_tau, worst_q
 
@@ -118,10 +123,11 @@ def test_every_command_of_a_plan_and_its_re_deformation_is_certified(cell, req):
     second = handle(op, moved, now2)
     assert second.t_start < req.t_hit  # a re-deformation of the running plan, not a new one
     t0_ns = int(np.floor(req.t_request * 1e3)) * DT_NS
-    ticks = track(cell, [first, second], t0_ns, int(np.ceil(second.t_final * 1e3)) * DT_NS + DT_NS)
-    first_ticks = [x for x in ticks if x[0] * 1e-9 < second.t_start]
-    for d, part in ((first, first_ticks), (second, ticks)):
-        n, worst_tau, worst_q = excess(d, part)
+    end = certified_until(second.t_final, certified_bounds(second.result).t)
+    assert end > second.t_final + 0.4  # the hold is certified too
+    ticks = track(cell, [first, second], t0_ns, int(np.ceil(end * 1e3)) * DT_NS)
+    for d, last in ((first, second.t_start), (second, end)):
+        n, worst_tau, worst_q = excess(d, [x for x in ticks if x[0] * 1e-9 < last], last)
         assert n >= 90, n
         assert worst_tau <= 0.0, f"plan {d.plan_id}: a command {worst_tau:.3g} Nm outside its certified [tau]"
-        assert worst_q <= 0.0, f"plan {d.plan_id}: an angle {worst_q:.3g} rad outside its certified [q_d] + [-e, e]"
+        assert worst_q <= 0.0, f"plan {d.plan_id}: an angle {worst_q:.3g} rad outside [q_d] + [-e, e]"

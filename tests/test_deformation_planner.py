@@ -26,6 +26,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from volley_bringup import cells
 from volley_description import joint_names, load_cell
 from volley_common.hit_request import HitRequest, to_msg
+from volley_planner.algorithm1.certify import HOLD_EDGES
 from volley_planner.database.optimal_motion import PAPER_HIT, PAPER_HIT_VELOCITY
 
 pytestmark = pytest.mark.timeout(120)
@@ -530,7 +531,9 @@ def test_return_duration_scales_reach_algorithm1_and_a_slower_return_is_publishe
     assert ns(traj.header.stamp) + ns(traj.points[-1].time_from_start) == pytest.approx(
         float(v["t_final"]) * 1e9, abs=2
     )
-    assert json.loads(v["bounds"])["t"][-1] == pytest.approx(float(v["t_final"]), abs=1e-9)
+    edges = json.loads(v["bounds"])["t"]  # the plan's intervals to t_final, then the hold's
+    tf = float(v["t_final"])
+    assert min(abs(e - tf) for e in edges) < 1e-9 and edges[-1] == pytest.approx(tf + HOLD_EDGES[-1], abs=1e-9)
     reports = ros_graph.group.stop()
     assert all(r.clean and r.returncode == 0 for r in reports), reports
     assert "execute juggle_high_8 (return x1.25)" in "\n".join(ros_graph.group.output(f"{ROBOT}/deformation_planner"))

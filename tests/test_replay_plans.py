@@ -133,7 +133,13 @@ def test_replayed_mocap_stream_reproduces_the_recorded_plans(ros_graph):
         if p["verdict"] != "execute" or q is None or q["verdict"] != "execute" or q["t_start"] != p["t_start"]:
             continue
         assert (q["t_hit"], q["motion_id"], q["t_final"]) == (p["t_hit"], p["motion_id"], p["t_final"])
-        np.testing.assert_allclose(json.loads(q["bounds"])["hi"], json.loads(p["bounds"])["hi"], atol=1e-9)
+        # the same certified intervals up to t_final; the replay's bounds then go on with the
+        # hold's intervals, which the recording's planner did not certify yet
+        bq, bp = json.loads(q["bounds"]), json.loads(p["bounds"])
+        k = len(bp["hi"])
+        np.testing.assert_allclose(bq["t"][: k + 1], bp["t"], atol=1e-9)
+        np.testing.assert_allclose(bq["hi"][:k], bp["hi"], atol=1e-9)
+        assert bq["t"][-1] > bp["t"][-1]
         compared += 1
     executed = sum(p["verdict"] == "execute" for p in rec_plans)
     for name, ps in (("recorded", rec_plans), ("replayed", got)):

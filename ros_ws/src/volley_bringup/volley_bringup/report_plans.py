@@ -21,9 +21,10 @@ def executed(data: BagData, robot: str) -> list:
 
 def assign_plans(t: np.ndarray, plans: list) -> np.ndarray:
     """Index into ``plans`` (receipt order) of the plan in force at each time, -1 if none
-    (feasibility.plans_in_force); after its t_final a plan certifies nothing: -1 there too."""
+    (feasibility.plans_in_force); after it certifies nothing (its t_final, or the end of the
+    hold it certifies, feasibility.certified_until): -1 there too."""
     idx = feasibility.plans_in_force(t, np.array([p.t_start for p in plans]))
-    ends = np.array([p.t_final for p in plans] + [-math.inf])
+    ends = np.array([feasibility.certified_until(p.t_final, p.bounds["t"]) for p in plans] + [-math.inf])
     idx[(idx >= 0) & (t > ends[idx] + 1e-12)] = -1
     return idx
 

@@ -16,10 +16,13 @@ One DiagnosticStatus per plan, stamped with the sim time of the verdict, name
                         plan was certified from (eq. 30's initial term); null: zero assumed
   bounds                execute only: JSON {"t": K+1 interval edges (sim s), "lo": K×3,
                         "hi": K×3, "e": K×3, "ed": K×3}: the certified commanded-torque
-                        enclosure per interval (eqs. 32–39) and the tracking-error bounds (eq. 30)
+                        enclosure per interval (eqs. 32–39) and the tracking-error bounds (eq. 30);
+                        from t_start to t_final, then on past it over the hold after the plan
+                        (the controller holding the last point), which the planner certifies too
 
 The planner builds them (``encode``); the referee, the strategy and the report read them
-(``decode``), and ``plan_in_force`` is the one rule for which plan the arm follows.
+(``decode``). ``plan_in_force`` is the one rule for which plan the arm follows, and
+``certified_until`` for how long its bounds cover the commands (to their last edge).
 """
 
 from __future__ import annotations
@@ -243,6 +246,19 @@ def plan_in_force(plans: Sequence[P], t: float, start: Callable[[P], float] = la
         if start(p) <= t + TIME_EPS:
             best = p
     return best
+
+
+def certified_until(t_final: float, edges) -> float:
+    """The last time a plan's bounds certify the arm's commands: the last of its ``bounds.t``
+    edges, past ``t_final`` when the plan certifies the hold after it (the planner's hold
+    intervals), else ``t_final``."""
+    return t_final if edges is None or len(edges) == 0 else max(t_final, float(edges[-1]))
+
+
+def certifies_hold(t_final: float, edges) -> bool:
+    """Whether the plan's bounds go on past ``t_final`` (the hold after it is certified): then
+    the switch to hold at t_final is inside the certificate, not a boundary."""
+    return certified_until(t_final, edges) > t_final + TIME_EPS
 
 
 def plans_in_force(t: np.ndarray, starts: np.ndarray) -> np.ndarray:

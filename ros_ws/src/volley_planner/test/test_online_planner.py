@@ -18,6 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "volley_control"))
 
 from volley_control.reference import JointTrajectory, Reference, TrajectoryError, hold  # noqa: E402
 from volley_planner.algorithm1 import algorithm1 as a1
+from volley_planner.algorithm1.certify import HOLD_EDGES
 from volley_planner.bounds.arm_dynamics import ArmDynamics  # noqa: E402
 from volley_common.hit_request import HitRequest  # noqa: E402
 from volley_planner.database.motion_database import MotionDatabase, source_directory  # noqa: E402
@@ -121,13 +122,15 @@ def test_feasibility_record_exact_format(planner):
     np.testing.assert_allclose(json.loads(v["min_margin"]), d.result.min_margin)
     assert json.loads(v["reasons"]) == []
     b = json.loads(v["bounds"])
-    tb = d.result.bounds
-    k = tb.tau.lo.shape[0]
-    assert len(b["t"]) == k + 1 and np.shape(b["lo"]) == np.shape(b["hi"]) == (k, 3)
-    np.testing.assert_array_equal(b["t"], tb.grid_times)  # JSON floats round-trip exactly
-    np.testing.assert_array_equal(b["lo"], tb.tau.lo)
-    np.testing.assert_array_equal(b["hi"], tb.tau.hi)
-    assert b["t"][0] == pytest.approx(d.t_start) and b["t"][-1] == pytest.approx(d.t_final)
+    tb, hold = d.result.bounds, d.result.hold
+    k, kh = tb.tau.lo.shape[0], hold.tau.lo.shape[0]  # the plan's intervals, then the hold's
+    assert len(b["t"]) == k + kh + 1 and np.shape(b["lo"]) == np.shape(b["hi"]) == (k + kh, 3)
+    np.testing.assert_array_equal(b["t"][: k + 1], tb.grid_times)  # JSON floats round-trip exactly
+    np.testing.assert_array_equal(b["t"][k:], hold.grid_times)
+    np.testing.assert_array_equal(b["lo"], np.vstack([tb.tau.lo, hold.tau.lo]))
+    np.testing.assert_array_equal(b["hi"], np.vstack([tb.tau.hi, hold.tau.hi]))
+    assert b["t"][0] == pytest.approx(d.t_start) and b["t"][k] == pytest.approx(d.t_final)
+    assert b["t"][-1] == pytest.approx(d.t_final + HOLD_EDGES[-1])
     # the nominal torques of the samples are inside the published bounds
     tr = d.result.trajectory
     i = np.clip(np.searchsorted(b["t"], tr.t, side="right") - 1, 0, k - 1)

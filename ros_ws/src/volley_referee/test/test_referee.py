@@ -491,6 +491,27 @@ def _feed_held_step_run(ref, held_at=None, gap_at=None, gap_applied=None, joint_
     ref.add_puck(1.5, 0.0, 0.8, 0.0, 0.0)
 
 
+def test_a_plan_whose_bounds_go_on_past_t_final_certifies_its_hold(sim):
+    """Bounds to 1.2 s for a plan ending at 1.1 s (the hold after it): the samples of the hold
+    are checked like any other, the switch at t_final is no boundary, after 1.2 s nothing."""
+    ref = Referee(sim.cell)
+    edges, lo, hi = [1.0, 1.1, 1.2], [[-1, -1, -1], [-0.5, -0.5, -0.5]], [[1, 1, 1], [0.5, 0.5, 0.5]]
+    ref.add_feasibility(parse_feasibility("left", _record("A", 1.0, 1.1, edges, lo, hi)))
+    samples = {
+        1.05: (0.9, 0, 0),  # the motion: inside
+        1.1: (0.4, 0, 0),  # t_final, on the edge: the hold's interval, inside
+        1.1004: (0.7, 0, 0),  # the hold: 0.2 above
+        1.15: (0, -0.4, 0),  # the hold: inside
+        1.21: (9.0, 0, 0),  # past the hold's bounds: unplanned
+    }
+    for t, tau in samples.items():
+        ref.add_effort("left", t, tau)
+    ref.add_puck(1.4, 0.0, 0.8, 0.0, 0.0)
+    st = ref.finish()["torque"]["left"]
+    assert (st["checked"], st["violations"], st["unplanned"], st["boundary"]) == (4, 1, 1, 0), st
+    assert st["max_excess"] == pytest.approx(0.2)
+
+
 def test_torques_after_a_step_the_sim_held_count_apart(sim):
     """A step whose command the sim did not apply as sent -- its applied torque (the next
     joint_states' effort) differs, or no command came for it -- and the held_guard_after

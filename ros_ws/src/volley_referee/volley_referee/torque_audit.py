@@ -7,8 +7,9 @@ Torque check (Sec. IV: the planner certifies [τ] per interval, eqs. 32-39)
 A ``feasibility`` record with verdict ``execute`` carries the certified commanded-torque
 enclosure [lo, hi] per interval of its ``bounds.t`` edges. A later execute plan replaces
 the earlier one from its t_start on (a ``stop`` verdict publishes no motion, so the earlier
-plan goes on). Each effort command stamped t in [t_start, t_final] of the plan in force is
-checked joint by joint against its interval (t on an edge: the later interval; the last edge
+plan goes on). Each effort command stamped t in [t_start, t_final] of the plan in force, or
+up to the last edge of its bounds where they go on past t_final (the certified hold after the
+plan, ``feasibility.certified_until``), is checked joint by joint against its interval (t on an edge: the later interval; the last edge
 belongs to the last interval); a sample with some joint outside [lo - tol, hi + tol] is a
 violation. Commands are checked ``torque_check_delay`` after their stamp (so the record of a
 plan that starts at once is in), all remaining ones at ``finish()``; and only once every
@@ -30,9 +31,10 @@ no plan or outside the plan's bound grid are counted apart. With the model the p
 assumes this must stay at zero violations.
 
 Counted apart as well, each with its own max excess, because the certificate the planner
-publishes does not cover them by construction: the samples at a plan's own t_start and
-t_final (``boundary``: the commanded acceleration jumps there between the hold and the
-motion, the bounds hold on the open intervals), and the samples from
+publishes does not cover them by construction: the samples at a plan's own t_start and,
+unless its bounds certify the hold after it, t_final (``boundary``: the commanded
+acceleration jumps there between the hold and the motion, the bounds hold on the open
+intervals), and the samples from
 ``contact_guard_before`` before a paddle contact of that robot (with any puck) until
 ``contact_guard_after`` after it (``during_contact``: the puck's push and the CT+PD loop's
 answer to it; the planner's eq. 27 contact term is off by default, deformation_planner
@@ -378,7 +380,7 @@ class TorqueAudit:
         # Plans that ended before every sample still to come: the last of them (arrival
         # order) supersedes all earlier ones for those samples and leaves them uncovered.
         plans = self.plans[robot]
-        ended = [i for i, p in enumerate(plans) if p.t_final < until]
+        ended = [i for i, p in enumerate(plans) if feasibility.certified_until(p.t_final, p.edges) < until]
         if ended and ended[-1] > 0:
             del plans[: ended[-1]]
 
@@ -404,7 +406,7 @@ class TorqueAudit:
         later interval), or counted apart (module docstring)."""
         st = self.torque[robot]
         plan = self._plan_at(robot, t)
-        if plan is None or t > plan.t_final + TIME_EPS:
+        if plan is None or t > feasibility.certified_until(plan.t_final, plan.edges) + TIME_EPS:
             st["unplanned"] += 1
             return
         e = plan.edges
@@ -428,7 +430,10 @@ class TorqueAudit:
     def _apart(self, robot: str, t: float, plan: FeasibilityRecord) -> str | None:
         """Why a sample the certificate does not cover is counted apart, or None: at the
         plan's own ends, during a contact, or after a held step (in that order)."""
-        if min(abs(t - plan.in_force), abs(t - plan.t_final)) < 0.5e-3:
+        ends = (
+            (plan.in_force,) if feasibility.certifies_hold(plan.t_final, plan.edges) else (plan.in_force, plan.t_final)
+        )
+        if min(abs(t - x) for x in ends) < 0.5e-3:
             return "boundary"
         if self.ref._near_contact(robot, t):
             return "during_contact"

@@ -151,7 +151,13 @@ from volley_planner.algorithm1.warm_up import warm_up_kernels
 from volley_planner.bounds.arm_dynamics import ArmDynamics
 from volley_planner.bounds.kinematic_bounds import kinematic_bounds, superimposed_grid
 from volley_planner.bounds.sampled_loop import LoopError, SampledLoop
-from volley_planner.bounds.torque_bounds import TORQUE_BOUND_METHODS, ContactDisturbance, Disturbance, PDGains
+from volley_planner.bounds.torque_bounds import (
+    TORQUE_BOUND_METHODS,
+    ContactDisturbance,
+    Disturbance,
+    PDGains,
+    TorqueBounds,
+)
 from volley_planner.database import arm_model
 
 
@@ -496,7 +502,19 @@ class Algorithm1:
         hint = hint_times(m.grid_hint, motion, inp.t_motion_start)
         loop_error = self._loop_error(joints, motion.times[1], inp.loop_state)
         ok, kin, tb = self._certify(m, inp, motion, ob, extra, hint, verdict, elapsed, budget, loop_error=loop_error)
-        return (motion, task, joints, kin, tb, loop_error) if ok else None
+        hold = self._hold(m, inp, kin, tb, joints, verdict) if ok else None
+        return (motion, task, joints, kin, tb, loop_error, hold) if hold is not None else None
+
+    def _hold(self, m, inp, kin, tb, joints, verdict) -> TorqueBounds | None:
+        """The hold after the plan certified (:func:`certify.hold_bounds`), else None with the
+        verdict 'infeasible' and its 'hold' reason."""
+        hold = certify.hold_bounds(kin, tb, joints, inp, self.dyn, self.gains, self.dt)
+        why = certify.hold_reason(m.name, hold, self.tau_nom)
+        if why is None:
+            return hold
+        verdict.verdict = "infeasible"
+        verdict.reasons.append(why)
+        return None
 
     def _certify(
         self,
@@ -533,7 +551,7 @@ class Algorithm1:
         return certify.loop_error_along(joints, t_hit, self.gains, self.dyn, self.sampled_loop, initial)
 
     def _fill(self, result: PlanningResult, m: DatabaseMotion, outcome) -> None:
-        motion, task, joints, kin, tb, result.loop_error = outcome
+        motion, task, joints, kin, tb, result.loop_error, result.hold = outcome
         result.feasible, result.verdict = True, EXECUTE
         result.motion_id, result.motion_index = m.name, m.index
         result.trajectory, result.task, result.motion = joints, task, motion

@@ -11,7 +11,9 @@ import numpy as np
 
 from volley_planner.algorithm1.grid import Refinement
 from volley_planner.algorithm1.types import CandidateVerdict, JointTrajectorySamples, PlanningInput, Reason
-from volley_planner.bounds.kinematic_bounds import KinematicBounds
+from volley_planner.bounds.arm_dynamics import ArmDynamics
+from volley_planner.bounds.intervals import Interval
+from volley_planner.bounds.kinematic_bounds import KinematicBounds, SuperimposedGrid
 from volley_planner.bounds.sampled_loop import LoopError, SampledLoop, sampled_loop_error
 from volley_planner.bounds.torque_bounds import (
     TORQUE_BOUND_METHODS,
@@ -132,6 +134,76 @@ def loop_error_along(
         t_hit=t_hit,
         initial=None if initial is None else (e0, ed0),
         qdd_before=qdd_before,
+    )
+
+
+#: s after t_final: the edges of the hold's intervals (finer first, where the error decays)
+HOLD_EDGES = np.array([0.0, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5])
+
+
+def hold_bounds(
+    kin: KinematicBounds,
+    tb: TorqueBounds,
+    joints: JointTrajectorySamples,
+    inp: PlanningInput,
+    dyn,
+    gains: PDGains,
+    dt: float,
+) -> TorqueBounds:
+    """The torque bounds of the hold after the plan (``HOLD_EDGES`` after t_final): the
+    controller then holds the last sample q_f (zero velocity and acceleration, the
+    controller's ``JointTrajectory.sample`` past its end), so its command is eq. 32 on
+    ``[q] = q_f + [e]``, ``[qd] = [ed]``, ``u = -K_p e - K_v ed`` with the free response of the
+    error (eq. 30 with ``initial_error``) from its bound at t_final: the last interval's
+    ``e_total``, ``ed_total``, plus what the last command before the switch adds. That command
+    was computed at the last whole millisecond before t_final and is held up to ``dt`` past
+    it, still with the plan's last acceleration qdd_f (the stored motions stop at rest with
+    it free: hundreds of rad/s^2 at the wrist), so the arm overshoots rest by up to
+    ``|qdd_f| dt`` in velocity and ``|qdd_f| dt^2 / 2`` in position. The request's persistent
+    disturbance and mass uncertainty act on as in the plan; the contact does not."""
+    qf = joints.q[-1]
+    qdd_f = np.abs(joints.qdd[-2:]).max(axis=0)  # what the last command before t_final had
+    e0 = tb.e_total[-1] + 0.5 * qdd_f * dt * dt
+    ed0 = tb.ed_total[-1] + qdd_f * dt
+    times = float(kin.grid.times[-1]) + HOLD_EDGES
+    k = times.size - 1
+    point = lambda v: Interval(np.broadcast_to(v, (k, 3)).copy())  # noqa: E731
+    q, zero = point(qf), point(np.zeros(3))
+    last = lambda iv: Interval(np.repeat(iv.lo[-1:], k, 0), np.repeat(iv.hi[-1:], k, 0))  # noqa: E731
+    idx = np.zeros(k, dtype=np.int64)
+    hold = KinematicBounds(
+        SuperimposedGrid(times, idx, idx),
+        last(kin.x),
+        zero,
+        zero,
+        q,
+        zero,
+        zero,
+        ArmDynamics.absolute_angles_interval(q),
+        zero,
+    )
+    d = inp.disturbance
+    dist = Disturbance(d.tau_dist, None, d.delta_m, (e0, ed0))
+    return TORQUE_BOUND_METHODS[inp.bound_method](hold, dyn, gains, dist)
+
+
+def hold_reason(name: str, hold: TorqueBounds, tau_nom: float) -> Reason | None:
+    """None if the hold is certified within ``tau_nom``, else why not (bound 'hold')."""
+    ok = hold.feasible(tau_nom) if hold.certified else np.zeros(hold.tau.lo.shape, bool)
+    if ok.all():
+        return None
+    k, j = (int(v) for v in np.argwhere(~ok)[0])
+    value = float(hold.tau_abs_max[k, j]) if hold.certified else float("inf")
+    t0, t1 = float(hold.grid_times[k]), float(hold.grid_times[k + 1])
+    return Reason(
+        "hold",
+        f"the hold after t_final: |tau| bound of joint {j + 1} = {value:.3f} Nm > {tau_nom:.3f} on [{t0:.4f}, {t1:.4f}] s",
+        motion_id=name,
+        t_start=t0,
+        t_end=t1,
+        joint=j + 1,
+        value=value,
+        limit=tau_nom,
     )
 
 

@@ -208,7 +208,8 @@ class DeformedMotion:
 class Reason:
     """Why a candidate (or the whole request) failed. ``bound``: 'timing', 'compute_budget',
     'reach' (out of the workspace / singular), 'joint_position', 'joint_velocity',
-    'joint_acceleration', 'torque', 'tracking_certificate'; ``interval``: index in the
+    'joint_acceleration', 'torque', 'tracking_certificate', 'hold' (the hold after t_final);
+    ``interval``: index in the
     candidate's superimposed grid (None where not applicable) and its time range
     ``[t_start, t_end]`` (a 'timing' reason: the phase's); ``joint`` 1..3 (None: not
     joint-specific); ``value`` vs ``limit``; ``sampled``: True if the 1 ms samples themselves
@@ -265,7 +266,8 @@ class PlanningResult:
     violation per bound and joint, plus budget / timing reasons). ``tried``: per candidate
     verdicts in eq. 41 order. ``ranking``: (motion index, eq. 41 cost) of all motions.
     ``compute_time``: seconds from the start of plan(). ``loop_error``: the sampled loop's
-    predicted error along the trajectory (with ``sampled_loop``), else None."""
+    predicted error along the trajectory (with ``sampled_loop``), else None. ``hold``: the
+    torque bounds of the hold after t_final (``certify.hold_bounds``), certified too."""
 
     feasible: bool
     verdict: str
@@ -284,6 +286,7 @@ class PlanningResult:
     compute_time: float = 0.0
     return_scale: float = 1.0  # of the executed plan's phase 2 (*Slower returns*)
     loop_error: LoopError | None = None
+    hold: TorqueBounds | None = None  # the certified hold after t_final (certify.hold_bounds)
 
     def summary(self) -> str:
         """One line for logs / the feasibility topic."""

@@ -80,6 +80,17 @@ class TrajectoryArrays:
         return (self.start_ns + self.times_from_start_ns) * 1e-9
 
 
+def certified_bounds(r: PlanningResult) -> CertifiedBounds:
+    """The plan's certified intervals, then those of the hold after t_final (``r.hold``):
+    the commanded-torque enclosure and the |e|, |ė| bounds of each."""
+    parts = [r.bounds] + ([r.hold] if r.hold is not None else [])
+    t = np.concatenate([parts[0].grid_times] + [p.grid_times[1:] for p in parts[1:]])
+    cat = lambda f: np.concatenate([np.asarray(f(p)) for p in parts])  # noqa: E731
+    return CertifiedBounds(
+        t, cat(lambda p: p.tau.lo), cat(lambda p: p.tau.hi), cat(lambda p: p.e_total), cat(lambda p: p.ed_total)
+    )
+
+
 def trajectory_arrays(result: PlanningResult, t_hit: float, period: float) -> TrajectoryArrays:
     """The message points of a feasible result (see :func:`point_indices`)."""
     tr = result.trajectory
@@ -163,12 +174,9 @@ class Decision:
             else {"e": [float(v) for v in self.initial_error[0]], "ed": [float(v) for v in self.initial_error[1]]},
         )
         if ok:
-            b = r.bounds
             rec.motion_id, rec.return_scale = r.motion_id or "", r.return_scale
             rec.min_margin = [float(v) for v in r.min_margin]
-            rec.bounds = CertifiedBounds(
-                b.grid_times, b.tau.lo, b.tau.hi, np.asarray(b.e_total), np.asarray(b.ed_total)
-            )
+            rec.bounds = certified_bounds(r)
         return rec
 
     def feasibility_values(self) -> list[tuple[str, str]]:
