@@ -20,7 +20,8 @@ and beside them ``shipped box``: the loop and the shipped contact model as it is
 (deformation_planner.yaml, ``contact_box``: its centre fed forward, half its box, 0 to
 contact_force, as the radius).
 
-Per step: how many plans stay certified, and per joint the torque radius (half the width of
+Per step: how many plans keep a tracking-error certificate and how many of those stay within
+tau_nom (the plan would still be executed on that grid), and per joint the torque radius (half the width of
 [tau]) at the worst interval, its median over the intervals and the largest in the contact
 window, with each term's share of the final radius in the window (the increments of the
 medians over the plans). Side by side, as the baseline, the same
@@ -45,8 +46,8 @@ from volley_planner.bounds.torque_bounds import (  # noqa: E402
     TORQUE_BOUND_METHODS,
     ContactDisturbance,
     Disturbance,
-    contact_torque_from_force,
 )
+from volley_planner.bounds.contact_torque import contact_torque_from_force  # noqa: E402
 from volley_planner.online.online_planner import contact_box  # noqa: E402
 
 STEPS = ("nominal", "+ loop", "+ contact", "+ d", "+ dM")
@@ -111,6 +112,7 @@ def run(n: int, method: str) -> dict:
     planner, cfg = op.planner, op.config
     rows = {m: {s: [] for s in (*STEPS, SIDE)} for m in (method, "analytic")}
     certified = {m: {s: 0 for s in (*STEPS, SIDE)} for m in rows}
+    within = {m: {s: 0 for s in (*STEPS, SIDE)} for m in rows}
     plans = 0
     for req in pl.requests(n):
         inp = pl.online_input(op, req)
@@ -124,11 +126,12 @@ def run(n: int, method: str) -> dict:
             for m in rows:
                 tb = TORQUE_BOUND_METHODS[m](kin, planner.dyn, planner.gains, dist, loop=loop)
                 certified[m][step] += int(tb.certified)
+                within[m][step] += int(tb.certified and bool(tb.feasible(planner.tau_nom).all()))
                 if tb.certified:
                     rows[m][step].append(radii(tb, kin, window))
         print(f"\r{plans} plans bounded", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
-    return {"plans": plans, "certified": certified, "rows": rows}
+    return {"plans": plans, "certified": certified, "within": within, "rows": rows}
 
 
 def median(rows, where: str) -> np.ndarray:
@@ -140,14 +143,16 @@ def report(out: dict, method: str) -> dict:
     for m, steps in out["rows"].items():
         print(f"\n{m} bounds, {out['plans']} certified plans; torque radius per joint (Nm), median over plans:")
         print(
-            f"  {'step':11s} {'certified':>9s}  {'worst interval':>23s}  {'median interval':>23s}  {'contact window':>23s}"
+            f"  {'step':11s} {'certified':>9s} {'<= tau_nom':>10s}  {'worst interval':>23s}  {'median interval':>23s}  "
+            f"{'contact window':>23s}"
         )
         table = {}
         for s in (*STEPS, SIDE):
             cols = [median(steps[s], w) for w in WHERE]
-            table[s] = {"certified": out["certified"][m][s], **{w: c.tolist() for w, c in zip(WHERE, cols)}}
+            cert, ok = out["certified"][m][s], out["within"][m][s]
+            table[s] = {"certified": cert, "within_tau_nom": ok, **{w: c.tolist() for w, c in zip(WHERE, cols)}}
             txt = "  ".join(" ".join(f"{v:7.3f}" for v in c) for c in cols)
-            print(f"  {s:11s} {out['certified'][m][s]:4d}/{out['plans']:<4d}  {txt}")
+            print(f"  {s:11s} {cert:4d}/{out['plans']:<4d} {ok:5d}/{out['plans']:<4d}  {txt}")
         last = next((s for s in reversed(STEPS) if steps[s]), None)
         if last is not None:
             final = median(steps[last], "contact")

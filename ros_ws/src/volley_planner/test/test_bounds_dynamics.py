@@ -9,7 +9,8 @@ from volley_description.arm_model import build_arm_model
 from volley_planner.bounds.arm_dynamics import ArmDynamics
 from volley_planner.bounds.intervals import Interval
 from volley_planner.bounds.kinematic_bounds import jacobian_inverse_interval
-from volley_planner.bounds.torque_bounds import inverse_mass_matrix_adj_det, jacobian_transpose_interval
+from volley_planner.bounds.contact_torque import jacobian_transpose_interval
+from volley_planner.bounds.torque_bounds import inverse_mass_matrix_adj_det
 
 
 @pytest.fixture(scope="module")

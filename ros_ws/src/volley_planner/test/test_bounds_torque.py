@@ -16,12 +16,12 @@ from volley_planner.bounds.bounds_validation import (
     simulate_ct_pd,
 )
 from volley_planner.bounds.kinematic_bounds import OriginalBounds, kinematic_bounds
+from volley_planner.bounds.contact_torque import contact_torque_from_force
 from volley_planner.bounds.torque_bounds import (
     TORQUE_BOUND_METHODS,
     ContactDisturbance,
     Disturbance,
     PDGains,
-    contact_torque_from_force,
     torque_bounds_analytic,
     torque_bounds_mixed,
     tracking_error_bounds,

@@ -21,8 +21,8 @@ from volley_planner.bounds.torque_bounds import (
     Disturbance,
     PDGains,
     TorqueBounds,
-    contact_torque_from_force,
 )
+from volley_planner.bounds.contact_torque import contact_torque_from_force
 
 
 def _budget_spent(name: str, level: int, verdict: CandidateVerdict, elapsed, budget: float) -> Reason:

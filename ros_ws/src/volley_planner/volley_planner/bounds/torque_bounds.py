@@ -107,7 +107,7 @@ class ContactDisturbance:
     """Short contact around the hit (eq. 27, Fig. 16c): on ``[t_start, t_end]`` the external
     joint torque lies in ``tau_center +- tau_radius``; the controller feeds ``tau_center``
     forward, the deviation acts as disturbance. ``tau_center, tau_radius``: ``(3,)`` or per
-    grid interval ``(K, 3)`` (see :func:`contact_torque_from_force`)."""
+    grid interval ``(K, 3)`` (see ``contact_torque.contact_torque_from_force``)."""
 
     t_start: float
     t_end: float
@@ -289,34 +289,6 @@ def inverse_mass_matrix_adj_det(m: Interval) -> Interval:
     return adj * Interval(inv_det.lo[..., None, None], inv_det.hi[..., None, None])
 
 
-def jacobian_transpose_interval(link_lengths, theta: Interval) -> Interval:
-    """``[J^T]`` ``(..., 3, 3)`` of the 3R arm over the absolute link angles ``theta``."""
-    l1, l2, l3 = (float(v) for v in link_lengths)
-    c, s = ia.cos_sin(theta)
-    sx = [s[..., 0] * l1, s[..., 1] * l2, s[..., 2] * l3]
-    cx = [c[..., 0] * l1, c[..., 1] * l2, c[..., 2] * l3]
-    one = Interval(np.ones(theta.shape[:-1]))
-    jx = [-(sx[0] + sx[1] + sx[2]), -(sx[1] + sx[2]), -sx[2]]
-    jy = [cx[0] + cx[1] + cx[2], cx[1] + cx[2], cx[2]]
-    # J^T row i = (J_x,i, J_y,i, 1)
-    return ia.stack([ia.stack([jx[i], jy[i], one], -1) for i in range(3)], -2)
-
-
-def contact_torque_from_force(kin: KinematicBounds, link_lengths, force_lo, force_hi, angle_margin: float = 0.02):
-    """Eq. 27: ``[tau_ext] = [J^T]([q]) [F_ext]`` per interval for an external wrench
-    ``F = (F_x, F_y, M_z)`` in ``[force_lo, force_hi]`` (base frame), as ``(center, radius)``,
-    each ``(K, 3)``, for :class:`ContactDisturbance`. ``[q]`` is ``[q_d]`` with the absolute
-    link angles widened by ``angle_margin`` (rad), which must cover the tracking error (the
-    error bounds are computed after the contact torque; check ``cumsum(e) <= angle_margin``)."""
-    jt = jacobian_transpose_interval(link_lengths, kin.theta.widen(absolute=angle_margin))
-    f = Interval(
-        np.broadcast_to(np.asarray(force_lo, float), kin.q.shape),
-        np.broadcast_to(np.asarray(force_hi, float), kin.q.shape),
-    )
-    tau = ia.matvec(jt, f)
-    return tau.mid, tau.rad
-
-
 # ---------------------------------------------------------------------- shared pieces
 def _contact_profile(times, contact: ContactDisturbance | None):
     """Per interval: disturbance radius (K, 3) and the fed-forward torque interval (K, 3)
@@ -485,22 +457,29 @@ def _bound_method(core):
     return method
 
 
+def _w_analytic(mp: Interval, d) -> np.ndarray:
+    """Eq. 31: ``w_i = sum_j mag([M_p^-1]_ij) d_j`` with ``[M_p^-1]`` by adj/det, (K, 3)."""
+    return _up(np.einsum("kij,kj->ki", inverse_mass_matrix_adj_det(mp).mag, d) * (1 + 8 * EPS))
+
+
+def _w_mixed(mp: Interval, d, store: dict) -> np.ndarray:
+    """Eq. 38: ``w = sqrt(3) / lambda_min([M_p]) sum_j d_j`` (K, 1); the Rohn enclosure of
+    eq. 39 is kept in ``store['lam']``."""
+    lam = ia.rohn_eigenvalue_bounds(mp)
+    store["lam"] = lam
+    with np.errstate(divide="ignore"):
+        inv = np.where(lam.lo > 0, _up(np.sqrt(3.0) * (1 + 2 * EPS) / lam.lo), np.inf)
+    return _up(inv[:, None] * _up(d.sum(axis=-1, keepdims=True) * (1 + 4 * EPS)))
+
+
 # ---------------------------------------------------------------------- the three methods
 @_bound_method
 def torque_bounds_analytic(setup: _Setup) -> TorqueBounds:
     """Analytic bounds (eqs. 30-33): ``[M^-1]`` by adj/det (eq. 31), certified ``[e], [ed]``,
     ``[tau] = [M]([qdd_d] + [u]) + [N] + tau_ext_c``."""
 
-    def w_from_mass(mp, d):
-        minv = inverse_mass_matrix_adj_det(mp)
-        return _up(np.einsum("kij,kj->ki", minv.mag, d) * (1 + 8 * EPS))
-
     minv_typ = setup.dyn.typical_inverse_mass[1]
-
-    def estimate(d):
-        return d @ minv_typ.T
-
-    e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
+    e, ed, w, m, ok = _certified_errors(setup, _w_analytic, lambda d: d @ minv_typ.T)
     tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
     return TorqueBounds("analytic", setup.times, tau, e, ed, w, certified=ok, loop=setup.loop)
 
@@ -510,22 +489,13 @@ def torque_bounds_mixed(setup: _Setup) -> TorqueBounds:
     """Mixed bounds (eqs. 38-39): the analytic form of eq. 32 with
     ``[M^-1] subset [-1, 1] sqrt(3) / lambda_min J_3`` (eq. 38), ``lambda_min`` the lower end of
     the Rohn enclosure (eq. 39) of the plant's [M] on the interval."""
-    sqrt_m = np.sqrt(3.0) * (1 + 2 * EPS)
-    store = {}
-
-    def w_from_mass(mp, d):
-        lam = ia.rohn_eigenvalue_bounds(mp)
-        store["lam"] = lam
-        with np.errstate(divide="ignore"):
-            inv = np.where(lam.lo > 0, _up(sqrt_m / lam.lo), np.inf)
-        return _up(inv[:, None] * _up(d.sum(axis=-1, keepdims=True) * (1 + 4 * EPS)))
-
+    store: dict = {}
     lam_typ = setup.dyn.typical_inverse_mass[0]
 
     def estimate(d):
         return np.repeat(np.sqrt(3.0) / lam_typ * d.sum(axis=-1, keepdims=True), 3, axis=1)
 
-    e, ed, w, m, ok = _certified_errors(setup, w_from_mass, estimate)
+    e, ed, w, m, ok = _certified_errors(setup, lambda mp, d: _w_mixed(mp, d, store), estimate)
     lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
     tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
     return TorqueBounds("mixed", setup.times, tau, e, ed, w, lambda_m=lam, certified=ok, loop=setup.loop)
