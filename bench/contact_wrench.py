@@ -28,14 +28,11 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from volley_bringup.contact_wrench import PaddleContact, outside_model, percentiles, read_contacts
+from volley_bringup.contact_wrench import PaddleContact, contact_model, model_excess, percentiles, read_contacts
 from volley_planner.online.config import OnlineConfig
-from volley_planner.online.online_planner import contact_box
 
 HERE = Path(__file__).resolve().parent
-YAML = HERE.parent / "ros_ws/src/volley_bringup/config/deformation_planner.yaml"
 KEEP_TOPICS = ("/sim/*/paddle_wrench", "/*/hit_request", "/*/*/hit_request", "/*/joint_states")
 #: everything else the cell publishes (volley demo records all but these)
 EXCLUDE = (
@@ -58,13 +55,6 @@ EXCLUDE = (
 STATS = ("peak_force", "duration", "impulse", "lever", "friction", "start_minus_t_hit", "end_minus_t_hit")
 
 
-def shipped_config() -> OnlineConfig:
-    """The planner's contact model as deformation_planner.yaml ships it."""
-    p = yaml.safe_load(YAML.read_text())["/**/deformation_planner"]["ros__parameters"]
-    keys = ("contact_force", "contact_friction", "contact_offset", "contact_before", "contact_after")
-    return OnlineConfig(**{k: p[k] for k in keys if k in p})
-
-
 def record(scenario: str, sim_time: float, out: Path) -> Path:
     bag = out / scenario
     cmd = ["volley", "demo", "--scenario", scenario, "--sim-time", str(sim_time), "--bag", str(bag), "-x", *EXCLUDE]
@@ -77,9 +67,8 @@ def check(contacts: list[PaddleContact], cfg: OnlineConfig) -> dict:
     """Samples of the planned hits (a contact that answers a hit request) outside the model's
     force box and outside its window around t_hit. A contact no request explains (a puck
     landing on a paddle at rest, or on its back) is no hit of the model: counted apart."""
-    box = lambda phi: (lambda c: (c.force_lo, c.force_hi))(contact_box(phi, cfg))  # noqa: E731
     timed = [c for c in contacts if c.t_hit is not None]
-    excess = np.concatenate([outside_model(c, box) for c in timed]) if timed else np.zeros(0)
+    excess = model_excess(timed, cfg)
     early = [c.t_hit - cfg.contact_before - c.t[0] for c in timed]
     late = [c.t[-1] + 1e-3 - (c.t_hit + cfg.contact_after) for c in timed]
     return {
@@ -148,7 +137,7 @@ def main() -> int:
     ap.add_argument("--bags", nargs="+", help="read these bags instead of recording")
     ap.add_argument("--keep", help="record into this directory (default: a temporary one)")
     a = ap.parse_args()
-    cfg = shipped_config()
+    cfg = contact_model()
     with tempfile.TemporaryDirectory(prefix="contact_wrench_") as tmp:
         out = Path(a.keep or tmp)
         bags = [Path(b) for b in a.bags] if a.bags else [record(s, a.sim_time, out) for s in a.scenarios]

@@ -5,19 +5,16 @@ at that sample's paddle angle, every contact inside the window around its reques
 
 from pathlib import Path
 
-import numpy as np
 import pytest
-import yaml
 
-from volley_bringup.contact_wrench import outside_model, read_contacts
+from volley_bringup.contact_wrench import CONTACT_MODEL_KEYS as KEYS
+from volley_bringup.contact_wrench import contact_model, model_excess, read_contacts
 from volley_description.cell import load_cell_params
 from volley_planner.online.config import PLANNER_PARAMETERS, OnlineConfig
-from volley_planner.online.online_planner import contact_box
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / "bags" / "contacts"
 YAML = ROOT / "ros_ws/src/volley_bringup/config/deformation_planner.yaml"
-KEYS = ("contact_force", "contact_friction", "contact_offset", "contact_before", "contact_after")
 
 
 @pytest.fixture(scope="module")
@@ -30,20 +27,13 @@ def contacts():
 
 
 def shipped(**change) -> OnlineConfig:
-    p = yaml.safe_load(YAML.read_text())["/**/deformation_planner"]["ros__parameters"]
-    values = {k: p[k] for k in KEYS}
-    assert values == {k: PLANNER_PARAMETERS.default(k) for k in KEYS}  # one model, YAML = node
-    return OnlineConfig(**{**values, **change})
-
-
-def excess(contacts, cfg) -> np.ndarray:
-    """Per sample of the planned hits: how far outside the model's box."""
-    box = lambda phi: (lambda c: (c.force_lo, c.force_hi))(contact_box(phi, cfg))  # noqa: E731
-    return np.concatenate([outside_model(c, box) for c in contacts])
+    cfg = contact_model(YAML)
+    assert {k: getattr(cfg, k) for k in KEYS} == {k: PLANNER_PARAMETERS.default(k) for k in KEYS}  # YAML = node
+    return contact_model(YAML, **change)
 
 
 def test_every_push_lies_in_the_shipped_box(contacts):
-    e = excess(contacts, shipped())
+    e = model_excess(contacts, shipped())
     assert e.size >= 100 and e.max() == 0.0
 
 
@@ -52,7 +42,7 @@ def test_a_smaller_model_misses_pushes(contacts, change):
     """The check can fail: a peak force or a lever arm below the measured ones leaves samples
     out. (Friction cannot be told apart this way: the box bounds the friction cone by its
     axis-aligned hull, which holds tangential pushes at any paddle angle but 0 and 90 deg.)"""
-    assert excess(contacts, shipped(**change)).max() > 0.0
+    assert model_excess(contacts, shipped(**change)).max() > 0.0
 
 
 def test_every_contact_lies_in_the_window_around_its_hit(contacts):

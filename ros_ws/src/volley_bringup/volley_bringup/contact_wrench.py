@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -24,6 +25,8 @@ from volley_bringup.bags import BagReader
 WRENCH = re.compile(r"^/sim/(left|right)/paddle_wrench$")
 REQUEST = re.compile(r"^/(left|right)(/[^/]+)?/hit_request$")
 DT = 1e-3
+#: the planner parameters of the contact model (deformation_planner, eq. 27's [F_ext])
+CONTACT_MODEL_KEYS = ("contact_force", "contact_friction", "contact_offset", "contact_before", "contact_after")
 
 
 def _t(stamp) -> float:
@@ -144,15 +147,36 @@ def _nearest(t_hits: list[float], t: float, window: float) -> float | None:
     return best if best is not None and abs(best - t) <= window else None
 
 
-def outside_model(contact: PaddleContact, box_of) -> np.ndarray:
-    """Per sample: how far (fx, fy, M_z) lies outside the model's box ``box_of(phi) ->
-    (lo (3,), hi (3,))`` (0 inside), the largest of the three components' excess."""
+def contact_model(params_file=None, **change):
+    """The planner's contact model (an ``OnlineConfig``) as a parameter file sets it (default:
+    the shipped deformation_planner.yaml), with ``change`` on top."""
+    import yaml
+
+    from volley_bringup.cells import config_file
+    from volley_planner.online.config import OnlineConfig
+
+    path = Path(params_file) if params_file else config_file("deformation_planner.yaml")
+    p = yaml.safe_load(path.read_text())["/**/deformation_planner"]["ros__parameters"]
+    return OnlineConfig(**{**{k: p[k] for k in CONTACT_MODEL_KEYS}, **change})
+
+
+def outside_model(contact: PaddleContact, cfg) -> np.ndarray:
+    """Per sample: how far (fx, fy, M_z) lies outside the contact model's box at that sample's
+    paddle angle (``online_planner.contact_box`` of ``cfg``), the largest of the three
+    components' excess (0 inside)."""
+    from volley_planner.online.online_planner import contact_box
+
     out = np.zeros(contact.t.size)
     for i, phi in enumerate(contact.phi):
-        lo, hi = box_of(float(phi))
+        box = contact_box(float(phi), cfg)
         v = np.array([*contact.force[i], contact.torque[i]])
-        out[i] = max(0.0, float(np.max(np.maximum(lo - v, v - hi))))
+        out[i] = max(0.0, float(np.max(np.maximum(box.force_lo - v, v - box.force_hi))))
     return out
+
+
+def model_excess(contacts: list[PaddleContact], cfg) -> np.ndarray:
+    """:func:`outside_model` of every sample of ``contacts``, in one array."""
+    return np.concatenate([outside_model(c, cfg) for c in contacts]) if contacts else np.zeros(0)
 
 
 def percentiles(values, qs=(50, 95, 100)) -> list[float]:
