@@ -32,6 +32,7 @@ from volley_description import load_cell
 from volley_common import kernels
 from volley_planner.algorithm1 import algorithm1 as a1
 from volley_planner.bounds import dynamics_kernels as dk
+from volley_planner.bounds import error_envelopes
 from volley_planner.bounds import torque_bounds as tb
 from volley_planner.bounds import torque_kernels as tk
 from volley_planner.bounds.arm_dynamics import ArmDynamics
@@ -98,7 +99,7 @@ def replay(cases, rounds: int) -> tuple[dict, dict]:
         for label, method, kin, dyn, gains, dist, loop in cases:
             res = {}
             for backend in ("numpy", "compiled"):
-                tb._envelope_matrices.cache_clear()  # a new grid per plan, as online (certify.py)
+                error_envelopes._envelope_matrices.cache_clear()  # a new grid per plan, as online (certify.py)
                 with kernels.use(backend):
                     ms, res[backend] = timed(lambda: tb.TORQUE_BOUND_METHODS[method](kin, dyn, gains, dist, loop))
                 times.setdefault((label, backend), []).append(ms)
@@ -156,7 +157,7 @@ def main() -> int:
         tk.mixed_w_kernel,
         tk.analytic_w_kernel,
     )
-    entry += (tk.envelope_kernel, tk.tracking_kernel)
+    entry += (tk.envelope_kernel, tk.tracking_kernel, tk.feedback_kernel)
     sigs = {k.__name__: len(k.signatures) for k in entry}
     checks["signatures"] = sigs
     print(

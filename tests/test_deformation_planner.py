@@ -218,7 +218,7 @@ def test_hit_request_executes_hits_the_pose_and_redeforms_mid_motion(ros_graph):
     st, v = probe.verdict(0)
     assert v["verdict"] == "execute", st.message
     assert st.level == DiagnosticStatus.OK and st.name == f"{ROBOT}/deformation_planner" and st.hardware_id == ROBOT
-    assert v["motion_id"] == "paper_example" and v["bound_method"] == "mixed" and v["plan_id"] == "1"
+    assert v["motion_id"] == "paper_example" and v["bound_method"] == "analytic" and v["plan_id"] == "1"
     assert all(m > 0 for m in json.loads(v["min_margin"])) and json.loads(v["reasons"]) == []
     assert float(v["t_hit"]) == pytest.approx(t_hit * 1e-9, abs=1e-9)
     probe.wait(lambda: len(probe.trajectories) >= 1, 5, "the trajectory")

@@ -41,11 +41,10 @@
     publish_reserve: 0.002          # wall s kept for building and sending the trajectory
     min_start_lead: 0.005           # sim s the start must still be ahead when publishing, else 'late'
                                     # (the controller must have it before t_start: transit + its queue)
-    bound_method: mixed             # mixed | analytic | inf_norm (Sec. IV); inf_norm certified none of
-                                    # bench/disturbance_methods.py's requests with the shipped database
-    disturbance_torque: [0.0, 0.0, 0.0]   # assumed |tau_dist| per joint, Nm (eq. 29); with > 0 use
-                                          # bound_method analytic: at 0.01 Nm mixed certified 0 of 10
-                                          # requests, analytic 10 of 10 (bench/disturbance_methods.py)
+    bound_method: analytic          # analytic | mixed | inf_norm (Sec. IV); the same without a
+                                    # disturbance, analytic the tightest with one
+    disturbance_torque: [0.0, 0.0, 0.0]   # assumed |tau_dist| per joint, Nm (eq. 29); keep bound_method
+                                          # analytic with > 0 (bench/disturbance_methods.py)
     trajectory_point_period: 0.005  # s between joint_trajectory points (+ the samples at the hit and the end)
     sampled_loop_error: true        # the 1 kHz loop's own tracking error in the torque bounds
                                     # (volley_planner.bounds.sampled_loop); false: continuous-time loop only

@@ -21,7 +21,9 @@ from volley_planner.bounds.torque_bounds import (
     TORQUE_BOUND_METHODS,
     ContactDisturbance,
     Disturbance,
+    U_GAIN,
     PDGains,
+    feedback_bounds,
     torque_bounds_analytic,
     torque_bounds_mixed,
     tracking_error_bounds,
@@ -250,6 +252,28 @@ def test_error_bound_is_the_exact_worst_case_and_paper_eq30_is_not_sound():
     assert np.all(emax > 1.0 / (4 * gains.kp))  # eq. 30 (e) violated
     assert np.all(edmax <= ed[-1] * (1 + 1e-2))
     assert np.all(edmax > 1.0 / (np.e * gains.omega))  # eq. 30 (ed) violated
+
+
+def test_feedback_bound_is_one_filter_output_and_attained():
+    """The feedback acceleration u = K_p e + K_v ed of a constant bound W tends to
+    (1 + 2 e^-2) W, about half of K_p ebar + K_v edbar (1 + 4/e): the worst input switches
+    sign where h = w (2 - w t) e^{-w t} does, 2/w before the end, and comes within 1 % of it."""
+    gains = PDGains()
+    t = np.linspace(0, 1.0, 101)
+    w = np.full((100, 3), 1.0)
+    e, ed = tracking_error_bounds(t, w, gains)
+    u = feedback_bounds(t, w, gains)
+    np.testing.assert_allclose(u[-1], U_GAIN, rtol=1e-6)
+    assert np.all(u <= gains.kp * e + gains.kv * ed) and np.all(u[-1] < 0.52 * (gains.kp * e + gains.kv * ed)[-1])
+    dt = 1e-5
+    x, v = np.zeros(3), np.zeros(3)
+    t_switch = 1.0 - 2.0 / gains.omega
+    for i in range(int(1.0 / dt)):
+        a = np.where(i * dt < t_switch, -1.0, 1.0) - gains.kv * v - gains.kp * x
+        v = v + dt * a
+        x = x + dt * v
+    reached = np.abs(gains.kp * x + gains.kv * v)
+    assert np.all(reached <= u[-1] * (1 + 1e-3)) and np.all(reached > 0.99 * U_GAIN)
 
 
 def test_uncertifiable_disturbance_gives_infinite_bounds(dyn, paper):

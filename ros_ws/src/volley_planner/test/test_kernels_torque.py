@@ -24,6 +24,7 @@ from volley_planner.bounds.torque_bounds import (
     Disturbance,
     PDGains,
     inverse_mass_matrix_adj_det,
+    feedback_bounds,
     tracking_error_bounds,
 )
 
@@ -44,6 +45,7 @@ ENTRY_KERNELS = (
     tk.analytic_w_kernel,
     tk.envelope_kernel,
     tk.tracking_kernel,
+    tk.feedback_kernel,
 )
 
 
@@ -157,7 +159,10 @@ def test_interval_dynamics_propagates_nan(dyn):
 
 # ---------------------------------------------------------------------- tracking errors
 def _simulate_error(times, w_of_t, kp, dt=5e-5):
-    """``edd + 2 sqrt(kp) ed + kp e = w(t)``, RK4 from rest; returns (t, e, ed)."""
+    """``edd + 2 sqrt(kp) ed + kp e = w(t)``, RK4 from rest with ``w`` held over each step
+    (its value at the step's middle: exact for a piecewise-constant ``w`` whose edges lie on
+    the ``dt`` grid; an edge inside a step let the substeps see the next value early, and the
+    simulated error then exceeded the exact one); returns (t, e, ed)."""
     kv = 2 * np.sqrt(kp)
     t = np.arange(times[0], times[-1], dt)
     x = np.zeros((2, 3))
@@ -165,8 +170,10 @@ def _simulate_error(times, w_of_t, kp, dt=5e-5):
     for i, ti in enumerate(t):
         out[i] = x
 
+        w_step = w_of_t(ti + dt / 2)
+
         def f(s, x):
-            return np.stack([x[1], w_of_t(s) - kv * x[1] - kp * x[0]])
+            return np.stack([x[1], w_step - kv * x[1] - kp * x[0]])
 
         a = f(ti, x)
         b = f(ti + dt / 2, x + dt / 2 * a)
@@ -180,7 +187,7 @@ def _simulate_error(times, w_of_t, kp, dt=5e-5):
 @given(seed=SEEDS)
 def test_tracking_errors_contain_a_simulated_response(seed):
     rng = np.random.default_rng(seed)
-    times = np.unique(np.r_[0.0, np.cumsum(rng.uniform(0.005, 0.03, 10))])
+    times = np.unique(np.round(np.r_[0.0, np.cumsum(rng.uniform(0.005, 0.03, 10))] / 5e-5) * 5e-5)
     wb = rng.uniform(0, 50, (times.size - 1, 3)) * rng.integers(0, 2, (times.size - 1, 3))
     gains = PDGains()
     sign = rng.choice([-1.0, 1.0], (times.size - 1, 3))
@@ -194,6 +201,9 @@ def test_tracking_errors_contain_a_simulated_response(seed):
     k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, times.size - 2)
     assert np.all(np.abs(es) <= e[k] * (1 + 1e-6) + 1e-12)
     assert np.all(np.abs(eds) <= ed[k] * (1 + 1e-6) + 1e-12)
+    us = np.abs(gains.kp * es + gains.kv * eds)  # the feedback acceleration, one filter output
+    for u in _both(feedback_bounds, times, wb, gains):
+        assert np.all(us <= u[k] * (1 + 1e-6) + 1e-12)
 
 
 @settings(max_examples=60, deadline=None)
@@ -206,7 +216,8 @@ def test_tracking_errors_not_looser(seed, initial):
     wb[rng.uniform(size=(n, 3)) < 0.2] = 0.0
     init = (rng.uniform(0, 1e-3, 3), rng.uniform(0, 1e-2, 3)) if initial else None
     ref, got = _both(tracking_error_bounds, times, wb, PDGains(), init)
-    for r, g, name in zip(ref, got, ("e", "ed")):
+    ref_u, got_u = _both(feedback_bounds, times, wb, PDGains(), init)
+    for r, g, name in zip((*ref, ref_u), (*got, got_u), ("e", "ed", "u")):
         _assert_not_looser(r, g, name)
         assert np.all(g >= 0)
 
@@ -281,10 +292,10 @@ def test_torque_kernel_contains_samples(dyn, seed, width):
     m = dyn.mass_matrix(q.mid)
     z = np.zeros((k, 3))
     gains = PDGains()
-    lo, hi = tk.torque_kernel(refs, m, m.copy(), e, ed, z, z, dyn.kernel_parameters, gains.kp, gains.kv)
+    u = gains.kp * e + gains.kv * ed
+    lo, hi = tk.torque_kernel(refs, m, m.copy(), e, ed, u, z, z, dyn.kernel_parameters)
     qs = _inside(rng, Interval(q.lo - e, q.hi + e), 12)
     qds = _inside(rng, Interval(qd.lo - ed, qd.hi + ed), 12)
-    u = gains.kp * e + gains.kv * ed
     a = _inside(rng, Interval(acc.lo - u, acc.hi + u), 12)
     tau = np.einsum("kij,nkj->nki", m, a) + dyn.nonlinear(qs, qds)
     tol = 1e-12 * (1 + np.abs(tau))  # the point evaluation's own rounding
@@ -324,4 +335,4 @@ def test_each_kernel_has_one_signature(dyn, paper):
 
 def test_warm_up_counts_the_kernels():
     assert dk.warm_up() == 4
-    assert tk.warm_up() == 8
+    assert tk.warm_up() == 9

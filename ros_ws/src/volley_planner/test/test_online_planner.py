@@ -115,7 +115,7 @@ def test_feasibility_record_exact_format(planner):
     assert [k for k, _ in d.feasibility_values()] == list(FEASIBILITY_KEYS)
     assert v["plan_id"] == "1" and v["verdict"] == "execute" and v["motion_id"] == "paper_example"
     assert v["return_scale"] == "1"  # the motion's own return
-    assert v["bound_method"] == "mixed" and float(v["compute_time_ms"]) > 0 and v["stop_kind"] == ""
+    assert v["bound_method"] == "analytic" and float(v["compute_time_ms"]) > 0 and v["stop_kind"] == ""
     assert float(v["t_request"]) == NOW and float(v["t_hit"]) == NOW + LEAD
     assert float(v["t_start"]) == pytest.approx(d.t_start, abs=1e-9)
     assert float(v["t_final"]) == pytest.approx(d.t_final, abs=1e-9)

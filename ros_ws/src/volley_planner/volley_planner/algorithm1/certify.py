@@ -208,13 +208,11 @@ def hold_reason(name: str, hold: TorqueBounds, tau_nom: float) -> Reason | None:
 
 
 def release_error_envelopes() -> None:
-    """torque_bounds caches its (3, K, K) error-envelope matrices per grid (lru_cache, 64
+    """error_envelopes caches its (3, K, K) envelope matrices per grid (lru_cache, 64
     entries). Online every request has a new grid, so the cache never hits across requests
     and would hold up to 64 matrices of a few MB to tens of MB each (K up to
     ``max_intervals``); release them after each plan. (Only used with a non-zero
     disturbance.)"""
-    from volley_planner.bounds import torque_bounds
+    from volley_planner.bounds import error_envelopes
 
-    clear = getattr(getattr(torque_bounds, "_envelope_matrices", None), "cache_clear", None)
-    if clear is not None:
-        clear()
+    error_envelopes._envelope_matrices.cache_clear()

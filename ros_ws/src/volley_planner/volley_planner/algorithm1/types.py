@@ -121,7 +121,7 @@ class PlanningInput:
     t_hit: float
     return_to_rest: ReturnToRest = ReturnToRest()
     compute_budget: float = 0.01
-    bound_method: str = "mixed"
+    bound_method: str = "analytic"
     disturbance: Disturbance = Disturbance()
     hit_contact: HitContact | None = None
     weights: SelectionWeights = SelectionWeights()

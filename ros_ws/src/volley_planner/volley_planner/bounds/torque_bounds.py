@@ -14,19 +14,12 @@ around the hit (eq. 27, Fig. 16c); its deviation ``tau_ext_eps``, a persistent d
 ``tau_dist`` (eq. 29). The motion is assumed to start with zero tracking error unless an
 ``initial_error`` bound is given.
 
-Tracking-error bounds (eq. 30, made sound). Each joint's error is the output of the critically
-damped filter ``1/(s + w_i)^2``, ``w_i = sqrt(k_pi)`` (K_v = 2 sqrt(K_p)), driven by ``w_i(t)``.
-For ``|w_i(t)| <= W_i(t)`` the exact worst case is the convolution with ``|g|``:
-``|e_i(t)| <= int_0^t |g_i(t - s)| W_i(s) ds``. With ``W_i`` constant per grid interval,
-Abel summation gives ``sum_j (W_j - W_{j-1}) G_i(t - t_j)`` with the monotone
-``G_i(x) = int_0^x |g_i|``; taking ``G_i`` at the interval end for increases and at the
-interval start for decreases bounds its maximum over each interval. For a constant bound this
-is ``W / k_pi`` for ``e`` and ``2 W / (e sqrt(k_pi))`` for ``ed`` -- the induced L-inf gains
-(L1 norms of the impulse responses). The paper's eq. 30 constants ``1/(4 k_pi)`` and
-``1/(e sqrt(k_pi))`` (and the H2 norms of eq. 36, which bound the error only for
-finite-energy disturbances) are 4x and 2x smaller, and a constant disturbance already exceeds
-them (steady state ``e = w / k_p``); they are not used here. After a short contact the
-bound decays with the filter instead of staying at the contact level (Fig. 16c).
+Tracking-error bounds (eq. 30, made sound; :mod:`error_envelopes`): each joint's error is the
+output of the critically damped filter ``1/(s + w_i)^2`` driven by ``w_i(t)``, bounded by the
+convolution of ``|g|`` with ``W_i`` (an Abel sum over the grid intervals); the feedback
+acceleration ``u`` is bounded the same way as one filter output (gain 1.27 instead of
+``K_p ebar + K_v edbar``'s 2.47 for a constant disturbance). After a short contact the bound
+decays with the filter instead of staying at the contact level (Fig. 16c).
 
 The bounds of ``M_p^-1`` needed for ``W`` depend on ``[q] = [q_d] + [e]``, i.e. on the result
 (and with Delta M, ``tau_par`` depends on ``u``). This is resolved by a certificate: guess
@@ -67,14 +60,19 @@ linear, so the two superpose.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 
 from volley_common import kernels
 from volley_planner.bounds import intervals as ia
 from volley_planner.bounds.arm_dynamics import ArmDynamics
-from volley_planner.bounds.intervals import EPS, Interval, _gamma, _up
+from volley_planner.bounds.error_envelopes import (  # noqa: F401  (tracking_error_bounds: public here)
+    U_GAIN,
+    _initial_error_envelope,
+    feedback_bounds,
+    tracking_error_bounds,
+)
+from volley_planner.bounds.intervals import EPS, Interval, _up
 from volley_planner.bounds.kinematic_bounds import KinematicBounds
 from volley_planner.bounds.sampled_loop import LoopOffsets
 
@@ -176,94 +174,6 @@ class TorqueBounds:
     def margin(self, tau_nom) -> np.ndarray:
         """``tau_nom - |tau|`` bound per interval and joint (negative: possibly infeasible)."""
         return np.asarray(tau_nom) - self.tau.mag
-
-
-# ---------------------------------------------------------------------- error envelopes
-def _g_abs_integral(x: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``int_0^x |s e^{-w s}| ds = (1 - (1 + w x) e^{-w x}) / w^2`` (x >= 0)."""
-    u = w * x
-    return (-np.expm1(-u) - u * np.exp(-u)) / (w * w)
-
-
-def _gd_abs_integral(x: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``int_0^x |(1 - w s) e^{-w s}| ds``: ``u e^{-u} / w`` for ``u = w x <= 1``, else
-    ``(2/e - u e^{-u}) / w``."""
-    u = w * x
-    ue = u * np.exp(-u)
-    return np.where(u <= 1.0, ue, 2.0 / np.e - ue) / w
-
-
-@lru_cache(maxsize=64)
-def _envelope_matrices(times_bytes: bytes, omega_bytes: bytes):
-    """``(Ghi_e, Glo_e, Ghi_ed, Glo_ed)``, each ``(3, K, K)``: for interval ``k`` and grid
-    start ``j <= k``, ``G(t_{k+1} - t_j)`` (upper, rounded up) and ``G(t_k - t_j)`` (lower,
-    rounded down); zero for ``j > k``."""
-    t = np.frombuffer(times_bytes, float)
-    w = np.frombuffer(omega_bytes, float)[:, None, None]
-    k = t.size - 1
-    start = t[:-1]
-    hi_arg = np.maximum(t[1:, None] - start[None, :], 0.0)[None]  # (1, K, K)
-    lo_arg = np.maximum(t[:-1, None] - start[None, :], 0.0)[None]
-    mask = np.tril(np.ones((k, k), bool))[None]
-    out = []
-    for fn, scale in ((_g_abs_integral, 1.0 / (w * w)), (_gd_abs_integral, 2.0 / (np.e * w))):
-        margin = 64.0 * EPS * scale
-        ghi = np.where(mask, fn(hi_arg, w) * (1 + 64 * EPS) + margin, 0.0)
-        glo = np.where(mask, np.maximum(fn(lo_arg, w) * (1 - 64 * EPS) - margin, 0.0), 0.0)
-        out += [ghi, glo]
-    return tuple(out)
-
-
-def _initial_error_envelope(times, omega, e0, ed0):
-    """Bounds of the free response from ``|e(t_0)| <= e0``, ``|ed(t_0)| <= ed0`` on each
-    interval, t_0 = ``times[0]`` (the grid may be in absolute sim time):
-    ``e = e^{-wt}(e0 (1 + wt) + ed0' t)``, ``ed = e^{-wt}(ed0 (1 - wt) - w^2 e0 t)``, t = time - t_0."""
-    rel = np.asarray(times, float) - float(times[0])
-    a, b = rel[:-1, None], rel[1:, None]
-    w = omega[None, :]
-    e0 = np.asarray(e0, float)[None, :]
-    ed0 = np.asarray(ed0, float)[None, :]
-    decay = (1 + w * a) * np.exp(-w * a)  # (1 + wt) e^{-wt}: decreasing
-    tpk = np.clip(1.0 / w, a, b)  # t e^{-wt}: max at 1/w
-    te = tpk * np.exp(-w * tpk)
-    e_b = e0 * decay + ed0 * te
-
-    def c(t):  # |1 - wt| e^{-wt}
-        return np.abs(1 - w * t) * np.exp(-w * t)
-
-    t2 = np.clip(2.0 / w, a, b)
-    c_max = np.maximum(np.maximum(c(a), c(b)), c(t2))
-    ed_b = ed0 * c_max + w * w * e0 * te
-    return e_b * (1 + 64 * EPS), ed_b * (1 + 64 * EPS)
-
-
-def tracking_error_bounds(times, w_bound, gains: PDGains, initial_error=None):
-    """Sound per-interval bounds ``(ebar, edbar)`` (K, 3) of ``|e|`` and ``|ed|`` for
-    ``edd + K_v ed + K_p e = w``, ``|w_i| <= w_bound[k, i]`` on interval ``k``, zero initial
-    error unless ``initial_error = (|e(0)|, |ed(0)|)`` is given (see module docstring)."""
-    if kernels.compiled():
-        from volley_planner.bounds import torque_kernels
-
-        return torque_kernels.tracking_error_bounds(times, w_bound, gains, initial_error)
-    times = np.asarray(times, float)
-    wb = np.asarray(w_bound, float)
-    ghi_e, glo_e, ghi_d, glo_d = _envelope_matrices(times.tobytes(), gains.omega.tobytes())
-    dw = np.diff(wb, axis=0, prepend=0.0).T[:, :, None]  # (3, K, 1)
-    pos, neg = np.maximum(dw, 0.0), np.minimum(dw, 0.0)
-    k = wb.shape[0]
-    fl = 1.0 + 2.0 * _gamma(k + 1)
-    e = ((ghi_e @ pos + glo_e @ neg)[..., 0].T) * fl + k * ia._TINY
-    ed = ((ghi_d @ pos + glo_d @ neg)[..., 0].T) * fl + k * ia._TINY
-    # the Abel sum is bounded by the running maximum of W times G(inf) as well
-    run_max = np.maximum.accumulate(wb, axis=0) * fl * (1 + 64 * EPS)
-    e = np.minimum(e, run_max / gains.kp)
-    ed = np.minimum(ed, run_max * (2.0 / np.e) / gains.omega * (1 + 8 * EPS))
-    e = np.maximum(e, 0.0)
-    ed = np.maximum(ed, 0.0)
-    if initial_error is not None:
-        e0, ed0 = _initial_error_envelope(times, gains.omega, *initial_error)
-        e, ed = e + e0, ed + ed0
-    return _up(e), _up(ed)
 
 
 # ---------------------------------------------------------------------- interval M^-1
@@ -407,10 +317,19 @@ def _certified_errors(setup: _Setup, w_from_mass, estimate_w):
     return inf, inf, inf, setup.dyn.mass_matrix_interval(setup.q_ref), False
 
 
-def _torque_analytic_form(setup: _Setup, m: Interval, e, ed) -> Interval:
-    """Eq. 32 with eq. 33: ``[M]([qdd_d] + [u]) + [N]([q], [qd]) + [tau_ext_c]``."""
+def feedback_radius(setup: _Setup, e, ed, w) -> np.ndarray:
+    """(K, 3) bound of ``|u|`` on the certified errors: the filter bound of
+    :func:`error_envelopes.feedback_bounds` from ``W``, never above ``K_p e + K_v ed``."""
     gains = setup.gains
-    u_rad = _up(gains.kp * e + gains.kv * ed)
+    u = _up(gains.kp * e + gains.kv * ed)
+    if not np.any(w):
+        return u
+    k = setup.times.size - 1
+    return np.minimum(u, feedback_bounds(setup.times, np.broadcast_to(w, (k, 3)), gains, setup.dist.initial_error))
+
+
+def _torque_analytic_form(setup: _Setup, m: Interval, e, ed, u_rad) -> Interval:
+    """Eq. 32 with eq. 33: ``[M]([qdd_d] + [u]) + [N]([q], [qd]) + [tau_ext_c]``."""
     a = setup.acc_ref + Interval.symmetric(u_rad)
     q, theta = setup.q_box(e)
     qd, omega = setup.qd_box(ed)
@@ -480,7 +399,7 @@ def torque_bounds_analytic(setup: _Setup) -> TorqueBounds:
 
     minv_typ = setup.dyn.typical_inverse_mass[1]
     e, ed, w, m, ok = _certified_errors(setup, _w_analytic, lambda d: d @ minv_typ.T)
-    tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
+    tau = _torque_analytic_form(setup, m, e, ed, feedback_radius(setup, e, ed, w)) if ok else _unbounded(e.shape)
     return TorqueBounds("analytic", setup.times, tau, e, ed, w, certified=ok, loop=setup.loop)
 
 
@@ -497,7 +416,7 @@ def torque_bounds_mixed(setup: _Setup) -> TorqueBounds:
 
     e, ed, w, m, ok = _certified_errors(setup, lambda mp, d: _w_mixed(mp, d, store), estimate)
     lam = store["lam"] if "lam" in store else ia.rohn_eigenvalue_bounds(setup.plant_mass_matrix(m))
-    tau = _torque_analytic_form(setup, m, e, ed) if ok else _unbounded(e.shape)
+    tau = _torque_analytic_form(setup, m, e, ed, feedback_radius(setup, e, ed, w)) if ok else _unbounded(e.shape)
     return TorqueBounds("mixed", setup.times, tau, e, ed, w, lambda_m=lam, certified=ok, loop=setup.loop)
 
 
@@ -525,7 +444,7 @@ def torque_bounds_inf_norm(setup: _Setup) -> TorqueBounds:
     mbar = _up(m.mag.sum(axis=-1) * (1 + 4 * EPS))  # (K, 3) row sums
     cbar = setup.dyn.coriolis_norm_coefficients(q)
     gbar = setup.dyn.gravity_interval(q, theta).mag
-    u_inf = _up((setup.gains.kp * e + setup.gains.kv * ed).max(axis=-1))
+    u_inf = _up(feedback_radius(setup, e, ed, w).max(axis=-1)) if ok else np.full(e.shape[0], np.inf)
     qdd_inf = setup.qdd_mag.max(axis=-1)
     qd_mag = setup.qd_ref.mag
     v_inf = _up((qd_mag + ed).max(axis=-1))

@@ -32,6 +32,7 @@ from numba import njit
 from volley_planner.bounds import dynamics_kernels as dk
 from volley_planner.bounds import torque_bounds as tb
 from volley_planner.bounds.dynamics_kernels import EPS, inner, TINY, contiguous, iadd, imul, mag, mn, mx, row3, up
+from volley_planner.bounds.error_envelopes import U_GAIN
 from volley_planner.bounds.intervals import _new, _up
 
 _JIT = dict(cache=True, fastmath=False, nogil=True, error_model="numpy")
@@ -90,16 +91,15 @@ def box_row(refs, r, k, e):
 
 
 @inner
-def torque_row(refs, k, m_lo, m_hi, e, ed, ext, p, kp, kv):
+def torque_row(refs, k, m_lo, m_hi, e, ed, u, ext, p):
     """Eq. 32 with eq. 33 on interval ``k``: ``[M]([qdd_d] + [u]) + [N]([q], [qd]) +
-    [tau_ext_c]`` (``_torque_analytic_form``); ``e, ed``: three floats each, ``ext``: three
-    (lo, hi) pairs; returns three (lo, hi) pairs."""
+    [tau_ext_c]`` (``_torque_analytic_form``); ``e, ed, u``: three floats each (``u`` the
+    feedback radius, ``torque_bounds.feedback_radius``), ``ext``: three (lo, hi) pairs;
+    returns three (lo, hi) pairs."""
     q, theta = box_row(refs, 0, k, e)
     qd, omega = box_row(refs, 4, k, ed)
     n = dk.nonlinear_row(q, qd, omega, theta, p)
-    u0 = up(kp[0] * e[0] + kv[0] * ed[0])
-    u1 = up(kp[1] * e[1] + kv[1] * ed[1])
-    u2 = up(kp[2] * e[2] + kv[2] * ed[2])
+    u0, u1, u2 = u
     a = (
         iadd(refs[8, k, 0], refs[9, k, 0], -u0, u0),
         iadd(refs[8, k, 1], refs[9, k, 1], -u1, u1),
@@ -158,7 +158,7 @@ def stacked(arrays):
 
 
 @njit(**_JIT)
-def zero_kernel(kin_arrays, loop_arrays, has_loop, p, kp, kv, want_lam):
+def zero_kernel(kin_arrays, loop_arrays, has_loop, p, want_lam):
     """The whole torque bound without a disturbance (zero error, no contact): reference
     boxes, [M]([q_ref]), the Rohn enclosure (if ``want_lam``) and the torque of eq. 32.
     ``kin_arrays``: the 10 (K, 3) arrays of :func:`reference_row`'s ``kin``, ``loop_arrays``
@@ -181,7 +181,7 @@ def zero_kernel(kin_arrays, loop_arrays, has_loop, p, kp, kv, want_lam):
         dk.store_mass(dk.mass_row((refs[0, k, 1], refs[1, k, 1]), (refs[0, k, 2], refs[1, k, 2]), p), m_lo, m_hi, k)
         if want_lam:
             lam_lo[k], lam_hi[k] = dk.rohn_row(m_lo, m_hi, k, c, e, cand)
-        store3(torque_row(refs, k, m_lo, m_hi, z, z, ext, p, kp, kv), tau_lo, tau_hi, k)
+        store3(torque_row(refs, k, m_lo, m_hi, z, z, z, ext, p), tau_lo, tau_hi, k)
     return tau_lo, tau_hi, lam_lo, lam_hi
 
 
@@ -209,15 +209,17 @@ def mass_on_box_kernel(refs, e, p):
 
 
 @njit(**_JIT)
-def torque_kernel(refs, m_lo, m_hi, e, ed, ext_lo, ext_hi, p, kp, kv):
-    """Eq. 32 with eq. 33 on every interval, for certified ``e``, ``ed`` (K, 3)."""
+def torque_kernel(refs, m_lo, m_hi, e, ed, u, ext_lo, ext_hi, p):
+    """Eq. 32 with eq. 33 on every interval, for certified ``e``, ``ed`` and the feedback
+    radius ``u`` (K, 3)."""
     n = refs.shape[1]
     tau_lo = np.empty((n, 3))
     tau_hi = np.empty((n, 3))
     for k in range(n):
         ek = (e[k, 0], e[k, 1], e[k, 2])
         edk = (ed[k, 0], ed[k, 1], ed[k, 2])
-        store3(torque_row(refs, k, m_lo, m_hi, ek, edk, row3(ext_lo, ext_hi, k), p, kp, kv), tau_lo, tau_hi, k)
+        uk = (u[k, 0], u[k, 1], u[k, 2])
+        store3(torque_row(refs, k, m_lo, m_hi, ek, edk, uk, row3(ext_lo, ext_hi, k), p), tau_lo, tau_hi, k)
     return tau_lo, tau_hi
 
 
@@ -250,33 +252,36 @@ def analytic_w_kernel(m_lo, m_hi, d):
 
 
 @inner
-def g_pair(u, w):
-    """``(G(x), Gd(x))`` for ``u = w x`` (``torque_bounds._g_abs_integral`` and
-    ``_gd_abs_integral``), up to a few eps absolute (the envelope margin ``64 eps G(inf)``
-    covers it): for ``u >= 1`` ``1 - e^{-u}`` without ``expm1`` (no cancellation there), for
-    ``u >= 40`` the limits ``1/w^2``, ``2/(e w)`` (``(1 + u) e^{-u} < 2e-16`` there)."""
+def g_triple(u, w):
+    """``(G(x), Gd(x), H(x))`` for ``u = w x`` (``error_envelopes._g_abs_integral``,
+    ``_gd_abs_integral``, ``_h_abs_integral``), up to a few eps absolute (the envelope margin
+    ``64 eps F(inf)`` covers it): for ``u >= 1`` ``1 - e^{-u}`` without ``expm1`` (no
+    cancellation there), for ``u >= 40`` the limits ``1/w^2``, ``2/(e w)``, ``1 + 2 e^{-2}``
+    (``(1 + u) e^{-u} < 2e-16`` there)."""
     if u >= 40.0:
-        return 1.0 / (w * w), TWO_OVER_E / w
+        return 1.0 / (w * w), TWO_OVER_E / w, U_GAIN
     ex = math.exp(-u)
     ue = u * ex
     one_minus = -math.expm1(-u) if u < 1.0 else 1.0 - ex
-    return (one_minus - ue) / (w * w), (ue if u <= 1.0 else TWO_OVER_E - ue) / w
+    h = one_minus + ue if u <= 2.0 else U_GAIN - ue + ex
+    return (one_minus - ue) / (w * w), (ue if u <= 1.0 else TWO_OVER_E - ue) / w, h
 
 
 @njit(**_JIT)
 def envelope_kernel(times, omega):
-    """``G_i(t_m - t_j)`` for ``j <= m`` (3, K + 1, K): ``int_0^x |g|`` of the error (``g``)
-    and of its derivative (``gd``) for the critically damped filter ``1/(s + w_i)^2``,
-    unrounded (:func:`g_pair`)."""
+    """``F_i(t_m - t_j)`` for ``j <= m`` (3, K + 1, K): ``int_0^x |f|`` of the error (``g``),
+    of its derivative (``gd``) and of the feedback acceleration (``h``) for the critically
+    damped filter ``1/(s + w_i)^2``, unrounded (:func:`g_triple`)."""
     n = times.size - 1
     g = np.zeros((3, n + 1, n))
     gd = np.zeros((3, n + 1, n))
+    h = np.zeros((3, n + 1, n))
     for i in range(3):
         w = omega[i]
         for m in range(n + 1):
             for j in range(min(m, n)):
-                g[i, m, j], gd[i, m, j] = g_pair(w * max(times[m] - times[j], 0.0), w)
-    return g, gd
+                g[i, m, j], gd[i, m, j], h[i, m, j] = g_triple(w * max(times[m] - times[j], 0.0), w)
+    return g, gd, h
 
 
 @njit(**_JIT)
@@ -332,6 +337,42 @@ def tracking_kernel(g, gd, wb, omega, kp, e0, ed0, has_init):
     return e, ed
 
 
+@njit(**_JIT)
+def feedback_kernel(h, wb, u0, has_init):
+    """``error_envelopes.feedback_bounds``: per joint the Abel sum of the disturbance steps
+    against the feedback envelope ``h``, capped by the running maximum of W times
+    ``U_GAIN``; plus ``u0`` (the free response's ``K_p e0 + K_v ed0``) if ``has_init``."""
+    n = wb.shape[0]
+    un = EPS / 2
+    fl = 1.0 + 2.0 * ((n + 1) * un / (1 - (n + 1) * un))
+    marg = 64.0 * EPS * U_GAIN
+    u = np.empty((n, 3))
+    pos = np.empty(n)
+    neg = np.empty(n)
+    for i in range(3):
+        prev = 0.0
+        for j in range(n):
+            dw = wb[j, i] - prev
+            prev = wb[j, i]
+            pos[j] = mx(dw, 0.0)
+            neg[j] = mn(dw, 0.0)
+        run = -np.inf
+        for k in range(n):
+            su = 0.0
+            sa = 0.0
+            for j in range(k + 1):
+                t1 = (h[i, k + 1, j] * (1 + 64 * EPS) + marg) * pos[j]
+                t2 = mx(h[i, k, j] * (1 - 64 * EPS) - marg, 0.0) * neg[j]
+                su += t1 + t2
+                sa += abs(t1) + abs(t2)
+            nt = 2 * (k + 1) + 4
+            gam = nt * un / (1 - nt * un)
+            run = mx(run, wb[k, i])
+            uk = mx(mn(up(su + gam * sa) + nt * TINY, run * U_GAIN * fl * (1 + 64 * EPS)), 0.0)
+            u[k, i] = up(uk + u0[k, i]) if has_init else up(uk)
+    return u
+
+
 # ---------------------------------------------------------------------- Python side
 def _kin_arrays(kin) -> tuple:
     """The 10 end-point arrays of [q], [theta], [qd], [omega], [qdd] (no copy if possible:
@@ -360,9 +401,7 @@ def _zero(method, kin, dyn, gains, dist, loop):
     ks = _kin_arrays(kin)
     ls, has_loop = _loop_arrays(loop, ks)
     want_lam = method != "analytic"
-    tau_lo, tau_hi, lam_lo, lam_hi = zero_kernel(
-        ks, ls, has_loop, dyn.kernel_parameters, contiguous(gains.kp), contiguous(gains.kv), want_lam
-    )
+    tau_lo, tau_hi, lam_lo, lam_hi = zero_kernel(ks, ls, has_loop, dyn.kernel_parameters, want_lam)
     z = np.zeros(tau_lo.shape)
     lam = _new(lam_lo, lam_hi) if want_lam else None
     return tb.TorqueBounds(method, kin.grid.times, _new(tau_lo, tau_hi), z, z, z, lambda_m=lam, loop=loop)
@@ -373,7 +412,7 @@ def tracking_error_bounds(times, w_bound, gains, initial_error=None, envelopes=N
     :func:`envelope_kernel` values of ``times`` if already computed."""
     times = contiguous(times)
     omega = contiguous(gains.omega)
-    g, gd = envelope_kernel(times, omega) if envelopes is None else envelopes
+    g, gd, _ = envelope_kernel(times, omega) if envelopes is None else envelopes
     k = times.size - 1
     wb = np.asarray(w_bound, float)
     wb = contiguous(np.broadcast_to(wb, (k, 3)) if wb.shape != (k, 3) else wb)
@@ -382,6 +421,21 @@ def tracking_error_bounds(times, w_bound, gains, initial_error=None, envelopes=N
     else:
         e0, ed0 = (contiguous(x) for x in tb._initial_error_envelope(times, gains.omega, *initial_error))
     return tracking_kernel(g, gd, wb, omega, contiguous(gains.kp), e0, ed0, initial_error is not None)
+
+
+def feedback_bounds(times, w_bound, gains, initial_error=None, envelopes=None):
+    """``error_envelopes.feedback_bounds`` compiled; ``envelopes`` as in
+    :func:`tracking_error_bounds`."""
+    times = contiguous(times)
+    _, _, h = envelope_kernel(times, contiguous(gains.omega)) if envelopes is None else envelopes
+    k = times.size - 1
+    wb = contiguous(np.broadcast_to(np.asarray(w_bound, float), (k, 3)))
+    if initial_error is None:
+        u0 = wb
+    else:
+        e0, ed0 = tb._initial_error_envelope(times, gains.omega, *initial_error)
+        u0 = contiguous(_up(gains.kp * e0 + gains.kv * ed0))
+    return feedback_kernel(h, wb, u0, initial_error is not None)
 
 
 def _refs(setup) -> np.ndarray:
@@ -413,16 +467,16 @@ def _guess(setup, estimate):
 
 def _certified_errors(setup, refs, p, w_from_mass, estimate):
     """``torque_bounds._certified_errors`` on the kernels: ``(e, ed, w, (m_lo, m_hi),
-    certified)``; ``w_from_mass((lo, hi), d)`` -> (K, 3)."""
+    certified, envelopes)``; ``w_from_mass((lo, hi), d)`` -> (K, 3)."""
     times, gains, init = setup.times, setup.gains, setup.dist.initial_error
     k = times.size - 1
     if setup.zero:
         z = np.zeros((k, 3))
-        return z, z, z, dk.mass_kernel(refs[0], refs[1], p), True
+        return z, z, z, dk.mass_kernel(refs[0], refs[1], p), True, None
     if init is not None and not np.any(setup.d_ext) and setup.dist.delta_m is None:
         e0, ed0 = tb._initial_error_envelope(times, gains.omega, *init)
         e, ed = _up(e0), _up(ed0)
-        return e, ed, np.zeros((k, 3)), mass_on_box_kernel(refs, contiguous(e), p), True
+        return e, ed, np.zeros((k, 3)), mass_on_box_kernel(refs, contiguous(e), p), True, None
     e_g, ed_g = _guess(setup, estimate)
     envelopes = envelope_kernel(contiguous(times), contiguous(gains.omega))
     for _ in range(8):
@@ -430,21 +484,24 @@ def _certified_errors(setup, refs, p, w_from_mass, estimate):
         w = w_from_mass(_plant(setup, m), contiguous(setup.d_total(e_g, ed_g)))
         e, ed = tracking_error_bounds(times, w, gains, init, envelopes)
         if np.all(e < e_g) and np.all(ed < ed_g):
-            return e, ed, w, m, True
+            return e, ed, w, m, True, envelopes
         if not (np.all(np.isfinite(e)) and np.all(np.isfinite(ed))):
             break
         e_g = np.maximum(1.5 * e, e_g) + 1e-12
         ed_g = np.maximum(1.5 * ed, ed_g) + 1e-12
     inf = np.full((k, 3), np.inf)
-    return inf, inf, inf, dk.mass_kernel(refs[0], refs[1], p), False
+    return inf, inf, inf, dk.mass_kernel(refs[0], refs[1], p), False, None
 
 
-def _torque(setup, refs, p, m, e, ed):
-    ext = setup.tau_ext_c
-    g = setup.gains
-    lo, hi = torque_kernel(
-        refs, m[0], m[1], e, ed, contiguous(ext.lo), contiguous(ext.hi), p, contiguous(g.kp), contiguous(g.kv)
-    )
+def _torque(setup, refs, p, m, e, ed, w, envelopes):
+    """Eq. 32 on the certified errors, with ``torque_bounds.feedback_radius``'s ``u``."""
+    ext, g = setup.tau_ext_c, setup.gains
+    u = _up(g.kp * e + g.kv * ed)
+    if np.any(w):
+        k = setup.times.size - 1
+        fb = feedback_bounds(setup.times, np.broadcast_to(w, (k, 3)), g, setup.dist.initial_error, envelopes)
+        u = np.minimum(u, fb)
+    lo, hi = torque_kernel(refs, m[0], m[1], e, ed, contiguous(u), contiguous(ext.lo), contiguous(ext.hi), p)
     return _new(lo, hi)
 
 
@@ -471,8 +528,8 @@ def _general(method, setup):
         def estimate(d):
             return d @ minv_typ.T
 
-    e, ed, w, m, ok = _certified_errors(setup, refs, p, w_from_mass, estimate)
-    tau = _torque(setup, refs, p, m, e, ed) if ok else tb._unbounded(e.shape)
+    e, ed, w, m, ok, envelopes = _certified_errors(setup, refs, p, w_from_mass, estimate)
+    tau = _torque(setup, refs, p, m, e, ed, w, envelopes) if ok else tb._unbounded(e.shape)
     lam = None
     if method == "mixed":
         lam = _new(*(store["lam"] if "lam" in store else dk.rohn_kernel(*_plant(setup, m))))
@@ -500,12 +557,13 @@ def warm_up() -> int:
     loop = np.zeros((6, 1, 3))
     q = np.zeros((1, 3))
     g3 = np.ones(3)
-    zero_kernel(tuple(kin), tuple(loop), True, p, g3, g3, True)
+    zero_kernel(tuple(kin), tuple(loop), True, p, True)
     refs = reference_kernel(kin, loop, True)
     m_lo, m_hi = mass_on_box_kernel(refs, q, p)
-    torque_kernel(refs, m_lo, m_hi, q, q, q, q, p, g3, g3)
+    torque_kernel(refs, m_lo, m_hi, q, q, q, q, q, p)
     mixed_w_kernel(m_lo, m_hi, q)
     analytic_w_kernel(m_lo, m_hi, q)
-    g, gd = envelope_kernel(np.array([0.0, 0.01]), g3)
+    g, gd, h = envelope_kernel(np.array([0.0, 0.01]), g3)
     tracking_kernel(g, gd, q, g3, g3, q, q, False)
-    return 8
+    feedback_kernel(h, q, q, False)
+    return 9

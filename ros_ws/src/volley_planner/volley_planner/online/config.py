@@ -83,8 +83,8 @@ PLANNER_PARAMETERS = ParameterSpec(
     ),
     Param(
         "bound_method",
-        "mixed",
-        "torque bounds of the certificate: mixed, analytic or inf_norm (Sec. IV); with an assumed disturbance use analytic; inf_norm certified none of bench/disturbance_methods.py's requests with the shipped database",
+        "analytic",
+        "torque bounds of the certificate: analytic, mixed or inf_norm (Sec. IV); without a disturbance all three agree, with one analytic is the tightest here (mixed encloses M^-1 by the light wrist's eigenvalue; inf_norm certified none of bench/disturbance_methods.py's requests)",
         choices=tuple(TORQUE_BOUND_METHODS),
     ),
     Param(
