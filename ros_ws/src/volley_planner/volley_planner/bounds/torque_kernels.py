@@ -284,6 +284,27 @@ def envelope_kernel(times, omega):
     return g, gd, h
 
 
+@inner
+def disturbance_steps(wb, i, pos, neg):
+    """The increases ``pos`` and decreases ``neg`` of joint ``i``'s W over the intervals."""
+    prev = 0.0
+    for j in range(wb.shape[0]):
+        dw = wb[j, i] - prev
+        prev = wb[j, i]
+        pos[j] = mx(dw, 0.0)
+        neg[j] = mn(dw, 0.0)
+
+
+@inner
+def abel_term(f, i, k, j, marg, pos, neg):
+    """Step ``j``'s term of the Abel sum on interval ``k`` (envelope ``f`` at the interval
+    end for an increase, at its start for a decrease, each rounded outward by ``marg``) and
+    its magnitude for the a-priori rounding bound."""
+    t1 = (f[i, k + 1, j] * (1 + 64 * EPS) + marg) * pos[j]
+    t2 = mx(f[i, k, j] * (1 - 64 * EPS) - marg, 0.0) * neg[j]
+    return t1 + t2, abs(t1) + abs(t2)
+
+
 @njit(**_JIT)
 def tracking_kernel(g, gd, wb, omega, kp, e0, ed0, has_init):
     """Eq. 30 in its sound form (``torque_bounds.tracking_error_bounds``): per joint the Abel
@@ -302,12 +323,7 @@ def tracking_kernel(g, gd, wb, omega, kp, e0, ed0, has_init):
         w = omega[i]
         marg_e = 64.0 * EPS * (1.0 / (w * w))
         marg_d = 64.0 * EPS * (2.0 / (math.e * w))
-        prev = 0.0
-        for j in range(n):
-            dw = wb[j, i] - prev
-            prev = wb[j, i]
-            pos[j] = mx(dw, 0.0)
-            neg[j] = mn(dw, 0.0)
+        disturbance_steps(wb, i, pos, neg)
         run = -np.inf
         for k in range(n):
             se = 0.0
@@ -315,14 +331,12 @@ def tracking_kernel(g, gd, wb, omega, kp, e0, ed0, has_init):
             sd = 0.0
             sda = 0.0
             for j in range(k + 1):
-                t1 = (g[i, k + 1, j] * (1 + 64 * EPS) + marg_e) * pos[j]
-                t2 = mx(g[i, k, j] * (1 - 64 * EPS) - marg_e, 0.0) * neg[j]
-                se += t1 + t2
-                sa += abs(t1) + abs(t2)
-                t1 = (gd[i, k + 1, j] * (1 + 64 * EPS) + marg_d) * pos[j]
-                t2 = mx(gd[i, k, j] * (1 - 64 * EPS) - marg_d, 0.0) * neg[j]
-                sd += t1 + t2
-                sda += abs(t1) + abs(t2)
+                t, a = abel_term(g, i, k, j, marg_e, pos, neg)
+                se += t
+                sa += a
+                t, a = abel_term(gd, i, k, j, marg_d, pos, neg)
+                sd += t
+                sda += a
             nt = 2 * (k + 1) + 4
             gam = nt * un / (1 - nt * un)
             run = mx(run, wb[k, i])
@@ -350,21 +364,15 @@ def feedback_kernel(h, wb, u0, has_init):
     pos = np.empty(n)
     neg = np.empty(n)
     for i in range(3):
-        prev = 0.0
-        for j in range(n):
-            dw = wb[j, i] - prev
-            prev = wb[j, i]
-            pos[j] = mx(dw, 0.0)
-            neg[j] = mn(dw, 0.0)
+        disturbance_steps(wb, i, pos, neg)
         run = -np.inf
         for k in range(n):
             su = 0.0
             sa = 0.0
             for j in range(k + 1):
-                t1 = (h[i, k + 1, j] * (1 + 64 * EPS) + marg) * pos[j]
-                t2 = mx(h[i, k, j] * (1 - 64 * EPS) - marg, 0.0) * neg[j]
-                su += t1 + t2
-                sa += abs(t1) + abs(t2)
+                t, a = abel_term(h, i, k, j, marg, pos, neg)
+                su += t
+                sa += a
             nt = 2 * (k + 1) + 4
             gam = nt * un / (1 - nt * un)
             run = mx(run, wb[k, i])
