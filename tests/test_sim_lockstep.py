@@ -47,6 +47,8 @@ class TwoControllers:
         self.stamps = {r: [] for r in ROBOTS}
         self.last_state = {r: None for r in ROBOTS}
         self.positions = {r: {} for r in ROBOTS}  # stamp (ns) -> joint positions
+        self.states = {r: {} for r in ROBOTS}  # stamp (ns) -> (position, velocity, effort)
+        self.answered = {r: -1 for r in ROBOTS}  # stamp of the last state answered
         self.lock = threading.Lock()
         self.pub = {r: node.create_publisher(JointState, f"/{r}/effort_command", command_qos()) for r in ROBOTS}
         for r in ROBOTS:
@@ -57,6 +59,7 @@ class TwoControllers:
             self.stamps[robot].append(ns(state.header.stamp))
             self.last_state[robot] = state
             self.positions[robot][ns(state.header.stamp)] = list(state.position)
+            self.states[robot][ns(state.header.stamp)] = (state.position, state.velocity, state.effort)
             pub = self.pub[robot]
             if robot in self.muted:
                 self.held[robot] = state
@@ -68,6 +71,7 @@ class TwoControllers:
         cmd = JointState(name=joint_names(robot), effort=list(self.torque[robot]))
         cmd.header.stamp = state.header.stamp
         pub.publish(cmd)
+        self.answered[robot] = max(self.answered[robot], ns(state.header.stamp))
 
     def unmute(self, robot: str) -> None:
         with self.lock:
@@ -123,7 +127,8 @@ def start_sim(ros_graph, **params):
     sim = cells.sim_node()  # the sim alone: the probe node plays both controllers
     sim.parameters.update(base)
     ros_graph.start([sim])
-    ros_graph.wait_for_topics(["/clock", "/left/joint_states", "/right/joint_states", "/sim/puck/ground_truth"])
+    states = [f"/{r}/joint_states" for r in base.get("robots", ROBOTS)]
+    ros_graph.wait_for_topics(["/clock", *states, "/sim/puck/ground_truth"])
 
 
 @pytest.fixture
@@ -209,6 +214,38 @@ def test_a_controller_that_leaves_is_dropped_and_waited_for_again_once_back(ros_
     assert int(v["missed/right"]) == misses, f"a live, answering controller missed steps: {v}"
     s = np.array(ctl.stamps["left"])
     assert np.all(np.diff(s) == 1_000_000)
+
+
+def test_a_silent_controller_in_realtime_gets_the_brake_within_command_timeout(ros_graph, cell):
+    """A controller whose writer stays on the graph, alive, but sends nothing (DESIGN.md §7):
+    its last torque -- here one that would drive the arm into its joint limits within a
+    second -- is held for at most command_timeout of sim time, then the brake takes the arm to
+    rest, once, counted; a fresh command releases it."""
+    ctl, diag, _ = cell
+    timeout = 0.02
+    # one arm at half the wall clock: the probe, one Python process, answers in time
+    start_sim(ros_graph, sync_mode="realtime", command_timeout=timeout, robots=["left"], real_time_factor=0.5)
+    ctl.torque["left"] = [2.0, 1.5, 0.3]
+    ctl.wait_steps(300)
+    with ctl.lock:
+        ctl.muted.add("left")
+    ctl.wait_steps(1500)
+    with ctl.lock:
+        last, states = ctl.answered["left"], dict(ctl.states["left"])
+    after = sorted(t for t in states if t > last)
+    stale = [t for t in after if np.allclose(states[t][2], ctl.torque["left"])]
+    assert stale and stale[-1] - last <= (timeout + 0.003) * 1e9, (len(stale), (stale[-1] - last) / 1e6)
+    limits = np.array(load_cell().params["arm"]["joint_range"])[:, 1]
+    q = np.array([states[t][0] for t in after])
+    assert np.all(np.abs(q) < limits - 0.1), np.abs(q).max(axis=0)
+    assert np.all(np.abs(states[after[-1]][1]) < 0.05), states[after[-1]][1]  # braked to rest
+    assert diag.wait_for(lambda d: "command_timeouts/left" in d)["command_timeouts/left"] == "1"
+    ctl.unmute("left")
+    ctl.wait_steps(200)
+    with ctl.lock:
+        newest = max(ctl.states["left"])
+        eff = ctl.states["left"][newest][2]
+    assert np.allclose(eff, ctl.torque["left"]), eff  # the brake let go at the fresh command
 
 
 def test_reset_restores_the_initial_state_and_time_goes_on(ros_graph, cell):

@@ -22,6 +22,9 @@
     lockstep_timeout: 0.05
     # Sim seconds after which an effort command is too old to apply (realtime mode).
     command_max_age: 0.02
+    # Sim seconds an active controller's newest command may be held; older, the brake takes
+    # the arm until a fresh command (ros2_control's command timeout).
+    command_timeout: 0.02
     # Realtime mode: sim seconds per wall second.
     real_time_factor: 1.0
     # Sim seconds after which the sim logs a summary and exits 0; 0.0 = run forever.

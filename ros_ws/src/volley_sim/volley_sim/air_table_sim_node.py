@@ -90,6 +90,8 @@ class AirTableSimNode(Node):
         self.pucks = self.sim.pucks
         self.lockstep_timeout = p["lockstep_timeout"]
         self.command_max_age_ns = int(p["command_max_age"] * 1e9)
+        self.command_timeout_ns = int(round(p["command_timeout"] * 1e9))
+        self.command_timeouts = {r: 0 for r in self.robots}  # brakes engaged by the command timeout
         self.real_time_factor = p["real_time_factor"]
         self.max_sim_time_ns = int(p["max_sim_time"] * 1e9)
         self.diag_period_steps = max(1, int(round(p["diagnostics_period"] / self.sim.dt)))
@@ -301,6 +303,7 @@ class AirTableSimNode(Node):
         }
         values.update({f"missed/{r}": str(c.missed[r]) for r in self.robots})
         values.update({f"slow_waits/{r}": str(self.slow_waits[r]) for r in self.robots})
+        values.update({f"command_timeouts/{r}": str(self.command_timeouts[r]) for r in self.robots})
         for r in self.robots:
             values.update(self.ages.values(r))
         values["realtime"] = self.realtime.describe()
@@ -355,6 +358,7 @@ class AirTableSimNode(Node):
             f"resets={c.resets}, instabilities={c.instabilities}, overruns={self.overruns}, "
             f"us/step physics={per_step['physics']} publish={per_step['publish']} "
             f"wait+callbacks={per_step['wait']}, slow controller waits={self.slow_waits}, "
+            f"command timeouts={self.command_timeouts}, "
             f"scheduling: {self.realtime.describe()}, command cycle: {cycle}"
         )
 
@@ -546,11 +550,24 @@ class AirTableSimNode(Node):
 
     def _record_cycle(self, step_ns: int) -> None:
         """The age of the command each active controller's arm gets at this step; in realtime
-        an answer that missed its tick is a miss (in lockstep only a dropped controller is)."""
+        an answer that missed its tick is a miss (in lockstep only a dropped controller is).
+        A command older than ``command_timeout`` is not held: the brake takes the arm."""
         for r in self.active:
             age = self.ages.applied(r, step_ns, self.last_cmd_ns[r])
             if age != 0 and self.sync_mode == "realtime":
                 self.sim.count_miss(r)
+            last = self.last_cmd_ns[r]
+            if last >= 0 and step_ns - last > self.command_timeout_ns and r not in self.sim.braked:
+                self._command_timed_out(r, step_ns - last)
+
+    def _command_timed_out(self, robot: str, age_ns: int) -> None:
+        self.sim.engage_brake(robot)
+        self.command_timeouts[robot] += 1
+        self.get_logger().warning(
+            f"command timeout for {robot} at t={self.sim.time_ns / 1e9:.3f} s: its newest command is "
+            f"{age_ns / 1e6:.0f} ms old (command_timeout {self.command_timeout_ns / 1e6:g} ms); the brake holds "
+            f"the arm until a fresh command (timeouts so far: {self.command_timeouts[robot]})"
+        )
 
 
 def main(args=None) -> int:

@@ -41,6 +41,13 @@ SIM_PARAMETERS = (
             read_only=False,
         ),
         Param(
+            "command_timeout",
+            0.02,
+            "an active controller's newest command older than this (sim s) is not held: its arm gets the brake (cell.yaml brake_kp / brake_kv) until a fresh command, as ros2_control's command timeout",
+            range=(0.002, 1.0),
+            read_only=False,
+        ),
+        Param(
             "real_time_factor", 1.0, "realtime: target sim seconds per wall second", range=(0.01, 10.0), read_only=False
         ),
         Param(
