@@ -2,7 +2,7 @@
 
 import pytest
 
-from volley_common.params import Param, ParameterSpec, ParameterValueError
+from volley_common.params import Param, ParameterSpec, ParameterValueError, less_than
 
 SPEC = ParameterSpec(
     Param("budget", 0.04, "Δt_comp, s", range=(0.001, 1.0)),
@@ -72,6 +72,42 @@ def test_declare_refuses_a_value_outside_the_spec(override):
     try:
         with pytest.raises((ParameterValueError, InvalidParameterValueException), match=override.split(":=")[0]):
             SPEC.declare(node)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_rule_across_parameters_is_checked_and_documented():
+    spec = ParameterSpec(
+        Param("min_lead", 0.3, "s", range=(0.0, 2.0)),
+        Param("max_lead", 1.5, "s", range=(0.05, 5.0)),
+        rules=(less_than("min_lead", "max_lead"),),
+    )
+    spec.check({"min_lead": 0.3, "max_lead": 1.5})
+    spec.check({"min_lead": 2.0})  # a rule needs all its parameters
+    with pytest.raises(
+        ParameterValueError, match=r"min_lead must be less than max_lead, got min_lead=2.0, max_lead=1.0"
+    ):
+        spec.check({"min_lead": 2.0, "max_lead": 1.0})
+    combined = spec + SPEC
+    with pytest.raises(ParameterValueError, match="min_lead must be less than max_lead"):
+        combined.check({"min_lead": 1.0, "max_lead": 1.0, "budget": 0.1})
+    assert spec.params["max_lead"].descriptor().additional_constraints == "min_lead must be less than max_lead"
+
+
+@pytest.mark.parametrize("file_first", [True, False])
+def test_params_file_and_p_follow_rcl_last_assignment_wins(tmp_path, file_first):
+    """rcl parses the command line's parameter assignments in order and the last one wins,
+    file or ``-p`` alike (the nodes add no rule of their own): ``-p`` after ``--params-file``
+    overrides the file, before it is overridden."""
+    import rclpy
+
+    f = tmp_path / "p.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    method: analytic\n")
+    args = ["--params-file", str(f), "-p", "method:=mixed"]
+    node, context = _node(args if file_first else args[2:] + args[:2])
+    try:
+        assert SPEC.declare(node)["method"] == ("mixed" if file_first else "analytic")
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)

@@ -14,13 +14,17 @@ does not have. The spec is plain Python, so the pure libraries import it without
         Param("bound_method", "mixed", "torque bounds (Sec. IV)", choices=("mixed", "analytic")),
     )
     values = SPEC.declare(node)          # name -> value, validated
+
+Rules across parameters (``min_lead < max_lead``) are :class:`Rule` entries of the spec,
+checked with the ranges; their words go into each named parameter's
+``additional_constraints`` (and so into docs/parameters.md).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, replace
+from typing import Any, Callable
 
 
 class ParameterValueError(ValueError):
@@ -79,13 +83,33 @@ class Param:
         return d
 
 
-class ParameterSpec:
-    """The parameters of one node, in declaration order."""
+@dataclass(frozen=True)
+class Rule:
+    """A rule across parameters: ``holds(values)`` is true when ``names`` agree; ``says``
+    is the rule in words (the error message and the parameters' constraints)."""
 
-    def __init__(self, *params: Param):
+    names: tuple[str, ...]
+    holds: Callable[[dict], bool]
+    says: str
+
+
+def less_than(lo: str, hi: str) -> Rule:
+    """The rule ``lo < hi``."""
+    return Rule((lo, hi), lambda v: v[lo] < v[hi], f"{lo} must be less than {hi}")
+
+
+class ParameterSpec:
+    """The parameters of one node, in declaration order, and the rules across them."""
+
+    def __init__(self, *params: Param, rules: tuple[Rule, ...] = ()):
         self.params = {p.name: p for p in params}
         if len(self.params) != len(params):
             raise ValueError("a parameter is declared twice")
+        self.rules = tuple(rules)
+        for rule in self.rules:
+            for name in rule.names:
+                p = self.params[name]  # (scalar ranges stay in the descriptor's own fields)
+                self.params[name] = replace(p, constraints="; ".join(x for x in (p.constraints, rule.says) if x))
 
     def __iter__(self):
         return iter(self.params.values())
@@ -94,7 +118,9 @@ class ParameterSpec:
         return name in self.params
 
     def __add__(self, other: ParameterSpec) -> ParameterSpec:
-        return ParameterSpec(*self, *other)
+        spec = ParameterSpec(*self, *other)
+        spec.rules = self.rules + other.rules  # the constraints' words are in the params already
+        return spec
 
     def default(self, name: str):
         return self.params[name].default
@@ -103,11 +129,16 @@ class ParameterSpec:
         return {p.name: p.default for p in self if p.unset_type is None}
 
     def check(self, values: dict) -> None:
-        """ParameterValueError for an unknown name or a value outside its range or choices."""
+        """ParameterValueError for an unknown name, a value outside its range or choices, or
+        values that break a rule (rules whose parameters are all in ``values``)."""
         for name, value in values.items():
             if name not in self.params:
                 raise ParameterValueError(f"unknown parameter {name!r} (declared: {', '.join(self.params)})")
             self.params[name].check(value)
+        for rule in self.rules:
+            if all(n in values for n in rule.names) and not rule.holds(values):
+                got = ", ".join(f"{n}={values[n]!r}" for n in rule.names)
+                raise ParameterValueError(f"{rule.says}, got {got}")
 
     def declare(self, node) -> dict:
         """Declare every parameter on ``node`` (rclpy); returns name -> value, checked."""

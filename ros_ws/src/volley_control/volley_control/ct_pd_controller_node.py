@@ -38,6 +38,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.arm_model import build_arm_model
+from volley_common.stamps import FutureStamps
 from volley_common.node_runtime import (
     ThrottledWarnings,
     apply_realtime_parameters,
@@ -91,6 +92,7 @@ class CtPdControllerNode(Node):
             "bad_joint_states": 0,
         }
         self._warn = ThrottledWarnings(self.get_logger(), 1.0)
+        self.future = FutureStamps(self, p["max_future"])
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         stream = stream_qos()
@@ -138,6 +140,8 @@ class CtPdControllerNode(Node):
             qd = np.asarray(msg.velocity, float)[order]
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
                 raise TrajectoryError("joint_states", "NaN or inf")
+            if (why := self.future.check(t)) is not None:
+                raise TrajectoryError("joint_states.header.stamp", why)
         except TrajectoryError as err:
             self.counters["bad_joint_states"] += 1
             self._warn("bad_state", f"ignoring joint state: {err}")
@@ -192,6 +196,8 @@ class CtPdControllerNode(Node):
         try:
             if self.reference is None:
                 raise TrajectoryError("joint_states", "no joint state received yet: nothing to splice onto")
+            if (why := self.future.check(stamp_ns(msg.header.stamp))) is not None:
+                raise TrajectoryError("header.stamp", why)
             pts = msg.points
             traj = build_trajectory(
                 self.joint_names,

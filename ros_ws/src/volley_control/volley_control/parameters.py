@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from volley_common.params import Param, ParameterSpec
 from volley_common.realtime import REALTIME_PARAMETERS
+from volley_common.stamps import MAX_FUTURE_PARAMETERS
 
 from .ct_pd import PAPER_KP, PAPER_KV
 
@@ -61,4 +62,5 @@ CONTROLLER_PARAMETERS = (
         Param("cell_file", "", "cell.yaml; empty: volley_description's default"),
     )
     + REALTIME_PARAMETERS
+    + MAX_FUTURE_PARAMETERS
 )

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from volley_common.stamps import MAX_FUTURE_PARAMETERS
 from volley_common.params import Param, ParameterSpec
 from volley_description import ROBOTS
 from volley_description.kinematics import wrap_angle
@@ -75,23 +76,26 @@ _TRACKER = (
 )
 #: The mocap_tracker node's parameters (volley_common.params): its declare_parameter calls,
 #: docs/parameters.md and the defaults of ``MocapConfig``.
-MOCAP_TRACKER_PARAMETERS = ParameterSpec(
-    Param(
-        "puck",
-        "puck",
-        "the puck tracked: subscribes /sim/<puck>/ground_truth, publishes /mocap/<puck>/pose",
-        constraints="a name of the form [a-z][a-z0-9_]*",
-    ),
-    Param("rate", 250.0, "capture rate in Hz of sim time (frames at multiples of 1/rate)", range=(1.0, 1000.0)),
-    Param("latency", 0.004, "capture-to-publish latency, s of sim time", range=(0.0, 1.0)),
-    Param(
-        "marker_positions",
-        [float(v) for m in DEFAULT_MARKERS for v in m],
-        "marker (x, y) pairs in the puck frame, m, flattened; asymmetric",
-    ),
-    *_NOISE,
-    *_FIT,
-    *_TRACKER,
+MOCAP_TRACKER_PARAMETERS = (
+    ParameterSpec(
+        Param(
+            "puck",
+            "puck",
+            "the puck tracked: subscribes /sim/<puck>/ground_truth, publishes /mocap/<puck>/pose",
+            constraints="a name of the form [a-z][a-z0-9_]*",
+        ),
+        Param("rate", 250.0, "capture rate in Hz of sim time (frames at multiples of 1/rate)", range=(1.0, 1000.0)),
+        Param("latency", 0.004, "capture-to-publish latency, s of sim time", range=(0.0, 1.0)),
+        Param(
+            "marker_positions",
+            [float(v) for m in DEFAULT_MARKERS for v in m],
+            "marker (x, y) pairs in the puck frame, m, flattened; asymmetric",
+        ),
+        *_NOISE,
+        *_FIT,
+        *_TRACKER,
+    )
+    + MAX_FUTURE_PARAMETERS
 )
 _P = MOCAP_TRACKER_PARAMETERS
 

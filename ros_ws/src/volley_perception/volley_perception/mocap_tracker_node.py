@@ -44,6 +44,7 @@ from sensor_msgs.msg import JointState
 
 from volley_description import ROBOTS, joint_names, load_cell
 from volley_description.mjcf import PUCK_NAME
+from volley_common.stamps import FutureStamps
 from volley_common.node_runtime import (
     ThrottledWarnings,
     quiet_at_shutdown,
@@ -92,6 +93,7 @@ class MocapTrackerNode(Node):
         self.warn_period = p["warn_throttle"]
         self.diag_period_ns = int(round(p["diagnostics_period"] * 1e9))
         self.resync_after = p["time_reversal_resync"]
+        self.future = FutureStamps(self, p["max_future"])
         self._load_cell(load_cell(p["cell_file"] or None))
         self.paddles: dict[str, Occluder] = {}
         self._poll_node: Node | None = None
@@ -213,7 +215,10 @@ class MocapTrackerNode(Node):
         return p.x, p.y, yaw
 
     def _check_stamp(self, t: int) -> None:
-        """Time reversal: rejected, until ``time_reversal_resync`` in a row (a restarted sim)."""
+        """Far ahead of the clock: rejected (volley_common.stamps). Time reversal: rejected,
+        until ``time_reversal_resync`` in a row (a restarted sim)."""
+        if (why := self.future.check(t)) is not None:
+            raise InputError("header.stamp", why)
         if self.last_gt_ns is not None and t <= self.last_gt_ns:
             self.reversals += 1
             if self.reversals < self.resync_after:

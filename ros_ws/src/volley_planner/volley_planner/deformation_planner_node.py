@@ -61,6 +61,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
 from volley_description import ROBOTS, joint_names, validate_pucks
+from volley_common.stamps import FutureStamps
 from volley_common import float_json
 from volley_common.feasibility import StopKind
 from volley_common.hit_request import HitRequestError, from_msg
@@ -183,6 +184,7 @@ class DeformationPlannerNode(Node):
         self.config = self.online.config
         self.rejected: Counter = Counter()
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
+        self.future = FutureStamps(self, p["max_future"])
         self._create_interfaces(p)
         if not self.get_parameter("use_sim_time").value:
             self.get_logger().warning("use_sim_time is false: hit requests are stamped in sim time")
@@ -296,6 +298,8 @@ class DeformationPlannerNode(Node):
         now_ns = self._latest_sim_ns()
         try:
             req = from_msg(msg, self.robot, puck)
+            if (why := self.future.check(stamp_ns(msg.header.stamp))) is not None:
+                raise HitRequestError("header.stamp", why)
         except HitRequestError as err:
             self.rejected[err.field] += 1
             self._warn(f"bad:{err.field}", f"rejected hit_request: {err}")

@@ -47,6 +47,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from volley_common.stamps import FutureStamps
 from volley_common import hit_request
 from volley_common.node_runtime import ThrottledWarnings, quiet_at_shutdown, run_node, stamp_ns
 from volley_description import ROBOTS
@@ -72,6 +73,7 @@ class HitStrategyNode(Node):
         self.robot, self.puck = self.session.config.robot, self.session.config.puck
         self.pose_topic = self.session.config.pose_topic
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
+        self.future = FutureStamps(self, p["max_future"])
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_request = self.create_publisher(MultiDOFJointTrajectory, "hit_request", reliable)
@@ -108,6 +110,9 @@ class HitStrategyNode(Node):
         if not all(math.isfinite(v) for v in q) or abs(math.sqrt(sum(v * v for v in q)) - 1.0) > 1e-3:
             self._apply(self.session.reject_pose("pose.orientation", f"not a finite unit quaternion: {q}"))
             return
+        if (why := self.future.check(stamp_ns(msg.header.stamp))) is not None:
+            self._apply(self.session.reject_pose("header.stamp", why))
+            return
         yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
         p = msg.pose.position
         self._apply(self.session.on_pose(stamp_ns(msg.header.stamp), p.x, p.y, yaw))
@@ -118,6 +123,10 @@ class HitStrategyNode(Node):
         if msg.header.frame_id != "table":
             key = f"{topic}: header.frame_id"
             self._apply(self.session.reject(key, f"{key} {msg.header.frame_id!r}, expected 'table'"))
+            return
+        if (why := self.future.check(stamp_ns(msg.header.stamp))) is not None:
+            key = f"{topic}: header.stamp"
+            self._apply(self.session.reject(key, f"{key} {why}"))
             return
         t = np.array([_seconds(ps.header.stamp) for ps in msg.poses])
         xy = np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]).reshape(-1, 2)

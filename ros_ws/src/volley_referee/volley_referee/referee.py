@@ -55,6 +55,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from volley_common.params import Param, ParameterSpec
+from volley_common.stamps import MAX_FUTURE_PARAMETERS
 from volley_description import ROBOTS
 
 # the cell's rule for puck names (MJCF names and ROS topic tokens): one source of truth
@@ -200,7 +201,7 @@ NODE_PARAMETERS = ParameterSpec(
     Param("cell_file", "", "cell.yaml; empty: volley_description's default"),
 )
 #: every parameter of the referee node, in declaration order
-REFEREE_PARAMETERS = RULE_PARAMETERS + NODE_PARAMETERS
+REFEREE_PARAMETERS = RULE_PARAMETERS + NODE_PARAMETERS + MAX_FUTURE_PARAMETERS
 _D = REFEREE_PARAMETERS.default
 
 

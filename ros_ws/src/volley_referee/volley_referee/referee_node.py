@@ -50,6 +50,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_description import joint_names, load_cell
+from volley_common.stamps import FutureStamps
 from volley_common.node_runtime import ThrottledWarnings, quiet_at_shutdown, run_node, stamp_ns
 from volley_common.trajectory_status import TrajectoryStatusError, parse_status
 from volley_common.hit_request import HitRequestError, from_msg
@@ -91,6 +92,7 @@ class RefereeNode(Node):
         self.rejected: Counter = Counter()
         self.accepted: Counter = Counter()
         self._warn = ThrottledWarnings(self.get_logger(), p["warn_throttle"])
+        self.future = FutureStamps(self, p["max_future"])
         self._summary = None
         self.summary_path = None
         self.wall_start = time.monotonic()
@@ -146,6 +148,14 @@ class RefereeNode(Node):
         self._warn(f"{topic}:{field}", f"rejected {topic}: {err}")
 
     # --- inputs ------------------------------------------------------------------------------
+    def _stamp(self, stamp) -> int:
+        """``stamp`` in ns; RefereeInputError when it is more than max_future ahead of the
+        referee's clock (volley_common.stamps: it must not become the latest time)."""
+        t = stamp_ns(stamp)
+        if (why := self.future.check(t)) is not None:
+            raise RefereeInputError("header.stamp", why)
+        return t
+
     @property
     def last_gt_ns(self) -> int | None:
         """The stamp of the newest ground truth of the first puck (of any puck before the first
@@ -168,7 +178,7 @@ class RefereeNode(Node):
                 raise RefereeInputError("pose.pose.position", "contains NaN or inf")
             if not all(math.isfinite(a) for a in (v.x, v.y)):
                 raise RefereeInputError("twist.twist.linear", "contains NaN or inf")
-            t = stamp_ns(msg.header.stamp)
+            t = self._stamp(msg.header.stamp)
             last = self.last_gt[puck]
             if last is not None and t <= last:
                 self.reversals[puck] += 1
@@ -209,10 +219,10 @@ class RefereeNode(Node):
                 raise RefereeInputError("position", "contains NaN or inf")
             if not all(math.isfinite(a) for a in qd):
                 raise RefereeInputError("velocity", "contains NaN or inf")
+            t = self._stamp(msg.header.stamp) * 1e-9
         except RefereeInputError as err:
             self._reject(topic, err)
             return
-        t = stamp_ns(msg.header.stamp) * 1e-9
         self.ref.add_paddle(robot, t, q, qd)
         # the torque the sim applied over the step before (optional: effort may be empty)
         if len(msg.effort):
@@ -242,10 +252,10 @@ class RefereeNode(Node):
                 raise RefereeInputError("pose.pose.position", "contains NaN or inf")
             if not all(math.isfinite(a) for a in (v.x, v.y, w.z)):
                 raise RefereeInputError("twist.twist", "contains NaN or inf")
+            t = self._stamp(msg.header.stamp)
         except RefereeInputError as err:
             self._reject(topic, err)
             return
-        t = stamp_ns(msg.header.stamp)
         self.ref.add_set_state(t * 1e-9 if t else math.nan, p.x, p.y, v.x, v.y, w.z, puck=puck)
         self.accepted["set_state"] += 1
 
@@ -253,7 +263,8 @@ class RefereeNode(Node):
     def _on_hit_request(self, robot: str, msg: MultiDOFJointTrajectory, topic: str) -> None:
         try:
             req = from_msg(msg, robot)
-        except HitRequestError as err:
+            self._stamp(msg.header.stamp)
+        except (HitRequestError, RefereeInputError) as err:
             self._reject(topic, err)
             return
         self.ref.add_hit_request(req)
@@ -271,7 +282,7 @@ class RefereeNode(Node):
             tau = [msg.effort[names.index(n)] for n in want]
             if not all(math.isfinite(a) for a in tau):
                 raise RefereeInputError("effort", "contains NaN or inf")
-            self.ref.add_effort(robot, stamp_ns(msg.header.stamp) * 1e-9, tau)
+            self.ref.add_effort(robot, self._stamp(msg.header.stamp) * 1e-9, tau)
         except RefereeInputError as err:
             self._reject(topic, err)
             return

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from volley_common.params import Param, ParameterSpec
 from volley_common.realtime import REALTIME_PARAMETERS
+from volley_common.stamps import MAX_FUTURE_PARAMETERS
 
 from .throws import ThrowRanges
 
@@ -92,100 +93,103 @@ SIM_PARAMETERS = (
     + REALTIME_PARAMETERS
 )
 
-THROWER_PARAMETERS = ParameterSpec(
-    Param("target", "left", "robot to throw at: left, right or alternate", choices=("left", "right", "alternate")),
-    Param("mode", "per_rally", "schedule (every period) or per_rally", choices=("schedule", "per_rally")),
-    Param("period", 2.0, "schedule: sim seconds between throws", range=(0.2, 600.0), read_only=False),
-    Param("first_throw_at", 0.5, "sim time of the first throw (s)", range=(0.0, 600.0), read_only=False),
-    Param(
-        "settle_time",
-        0.3,
-        "per_rally: the puck rests this long (s) before the next throw",
-        range=(0.0, 60.0),
-        read_only=False,
-    ),
-    Param(
-        "rest_speed",
-        0.05,
-        "per_rally: below this speed (m/s) the puck counts as resting (juggling: a puck sliding on the bottom board is lost long before it stops)",
-        range=(0.0, 5.0),
-        read_only=False,
-    ),
-    Param(
-        "lost_below_y",
-        0.0,
-        "per_rally: a puck whose centre comes below this y (m) touched the bottom board and is lost: thrown again settle_time later (juggling); 0: off",
-        range=(0.0, 1.0),
-        read_only=False,
-    ),
-    Param(
-        "rally_timeout",
-        6.0,
-        "per_rally: throw again after this long (s) whatever the puck does",
-        range=(0.5, 600.0),
-        read_only=False,
-    ),
-    Param("max_throws", 0, "stop after this many throws; 0: no limit", range=(0, 1000000), read_only=False),
-    Param("seed", 0, "seed of the throw distribution"),
-    Param(
-        "target_x",
-        list(ThrowRanges.target_x),
-        "[lo, hi] m: where a throw passes, drawn uniformly, in x of a throw at the left robot (mirrored for the right one; in its field: hi < 0)",
-    ),
-    Param("target_y", list(ThrowRanges.target_y), "[lo, hi] m: ... and in y (above the bottom board)"),
-    Param(
-        "puck",
-        "puck",
-        "the puck thrown: publishes /sim/<puck>/set_state, follows /sim/<puck>/ground_truth",
-        constraints="a name of the form [a-z][a-z0-9_]*",
-    ),
-    Param(
-        "avoid_pucks",
-        [""],
-        "other pucks a throw keeps clear of (juggling: follows /sim/<puck>/ground_truth); ['']: none",
-    ),
-    Param(
-        "throw_clearance",
-        0.15,
-        "avoid_pucks: closest approach, m, centre to centre, of a throw's free flight to another puck's",
-        range=(0.0, 2.0),
-        read_only=False,
-    ),
-    Param(
-        "clearance_horizon",
-        0.8,
-        "avoid_pucks: s of flight that closest approach is judged over",
-        range=(0.05, 5.0),
-        read_only=False,
-    ),
-    Param("max_draws", 20, "avoid_pucks: throws drawn before waiting", range=(1, 1000), read_only=False),
-    Param(
-        "retry_after",
-        0.05,
-        "avoid_pucks: s of sim time before drawing again when no throw was clear",
-        range=(0.001, 10.0),
-        read_only=False,
-    ),
-    Param(
-        "turn_band",
-        0.0,
-        "avoid_pucks: a throw after the first waits until every other puck in play is at most this far (m) past the net, moving away from the target robot (juggling: in turn); 0: off",
-        range=(0.0, 1.2),
-        read_only=False,
-    ),
-    Param(
-        "turn_band_start",
-        0.0,
-        "turn_band: where the band starts, m past the net away from the target robot (negative: in the target robot's field, i.e. sooner after its hit)",
-        range=(-1.2, 1.2),
-        read_only=False,
-    ),
-    Param(
-        "turn_max_wait",
-        2.5,
-        "turn_band: throw anyway after waiting this long (s of sim time)",
-        range=(0.0, 60.0),
-        read_only=False,
-    ),
-    Param("cell_file", "", "cell.yaml; empty: volley_description's default"),
+THROWER_PARAMETERS = (
+    ParameterSpec(
+        Param("target", "left", "robot to throw at: left, right or alternate", choices=("left", "right", "alternate")),
+        Param("mode", "per_rally", "schedule (every period) or per_rally", choices=("schedule", "per_rally")),
+        Param("period", 2.0, "schedule: sim seconds between throws", range=(0.2, 600.0), read_only=False),
+        Param("first_throw_at", 0.5, "sim time of the first throw (s)", range=(0.0, 600.0), read_only=False),
+        Param(
+            "settle_time",
+            0.3,
+            "per_rally: the puck rests this long (s) before the next throw",
+            range=(0.0, 60.0),
+            read_only=False,
+        ),
+        Param(
+            "rest_speed",
+            0.05,
+            "per_rally: below this speed (m/s) the puck counts as resting (juggling: a puck sliding on the bottom board is lost long before it stops)",
+            range=(0.0, 5.0),
+            read_only=False,
+        ),
+        Param(
+            "lost_below_y",
+            0.0,
+            "per_rally: a puck whose centre comes below this y (m) touched the bottom board and is lost: thrown again settle_time later (juggling); 0: off",
+            range=(0.0, 1.0),
+            read_only=False,
+        ),
+        Param(
+            "rally_timeout",
+            6.0,
+            "per_rally: throw again after this long (s) whatever the puck does",
+            range=(0.5, 600.0),
+            read_only=False,
+        ),
+        Param("max_throws", 0, "stop after this many throws; 0: no limit", range=(0, 1000000), read_only=False),
+        Param("seed", 0, "seed of the throw distribution"),
+        Param(
+            "target_x",
+            list(ThrowRanges.target_x),
+            "[lo, hi] m: where a throw passes, drawn uniformly, in x of a throw at the left robot (mirrored for the right one; in its field: hi < 0)",
+        ),
+        Param("target_y", list(ThrowRanges.target_y), "[lo, hi] m: ... and in y (above the bottom board)"),
+        Param(
+            "puck",
+            "puck",
+            "the puck thrown: publishes /sim/<puck>/set_state, follows /sim/<puck>/ground_truth",
+            constraints="a name of the form [a-z][a-z0-9_]*",
+        ),
+        Param(
+            "avoid_pucks",
+            [""],
+            "other pucks a throw keeps clear of (juggling: follows /sim/<puck>/ground_truth); ['']: none",
+        ),
+        Param(
+            "throw_clearance",
+            0.15,
+            "avoid_pucks: closest approach, m, centre to centre, of a throw's free flight to another puck's",
+            range=(0.0, 2.0),
+            read_only=False,
+        ),
+        Param(
+            "clearance_horizon",
+            0.8,
+            "avoid_pucks: s of flight that closest approach is judged over",
+            range=(0.05, 5.0),
+            read_only=False,
+        ),
+        Param("max_draws", 20, "avoid_pucks: throws drawn before waiting", range=(1, 1000), read_only=False),
+        Param(
+            "retry_after",
+            0.05,
+            "avoid_pucks: s of sim time before drawing again when no throw was clear",
+            range=(0.001, 10.0),
+            read_only=False,
+        ),
+        Param(
+            "turn_band",
+            0.0,
+            "avoid_pucks: a throw after the first waits until every other puck in play is at most this far (m) past the net, moving away from the target robot (juggling: in turn); 0: off",
+            range=(0.0, 1.2),
+            read_only=False,
+        ),
+        Param(
+            "turn_band_start",
+            0.0,
+            "turn_band: where the band starts, m past the net away from the target robot (negative: in the target robot's field, i.e. sooner after its hit)",
+            range=(-1.2, 1.2),
+            read_only=False,
+        ),
+        Param(
+            "turn_max_wait",
+            2.5,
+            "turn_band: throw anyway after waiting this long (s of sim time)",
+            range=(0.0, 60.0),
+            read_only=False,
+        ),
+        Param("cell_file", "", "cell.yaml; empty: volley_description's default"),
+    )
+    + MAX_FUTURE_PARAMETERS
 )

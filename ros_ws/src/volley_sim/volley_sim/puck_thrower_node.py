@@ -32,7 +32,8 @@ from rclpy.serialization import deserialize_message
 
 from volley_description import load_cell
 from volley_description.mjcf import PUCK_NAME
-from volley_common.node_runtime import fast_subscription, quiet_at_shutdown, run_node, stamp_ns
+from volley_common.stamps import FutureStamps
+from volley_common.node_runtime import ThrottledWarnings, fast_subscription, quiet_at_shutdown, run_node, stamp_ns
 
 from volley_description import validate_pucks
 
@@ -96,6 +97,8 @@ class PuckThrowerNode(Node):
         self.next_throw_ns = int(p["first_throw_at"] * 1e9)
         self.rally = RallyWatch(p["settle_time"], p["rest_speed"], p["lost_below_y"], p["rally_timeout"])
         self.last_stamp_ns = -1
+        self.future = FutureStamps(self, p["max_future"])
+        self._warn = ThrottledWarnings(self.get_logger(), 1.0)
         self.get_logger().info(
             f"throwing {p['puck']} at {p['target']} ({p['mode']}), "
             f"first at t={p['first_throw_at']:.2f} s, seed {p['seed']}, passing x in "
@@ -126,6 +129,9 @@ class PuckThrowerNode(Node):
         t = stamp_ns(msg.header.stamp)
         if t <= self.last_stamp_ns:
             return  # a repeated or reordered ground-truth stamp: nothing new to decide on
+        if (why := self.future.check(t)) is not None:
+            self._warn("future", f"ignoring ground truth: {why} (ignored so far: {self.future.rejected})")
+            return
         self.last_stamp_ns = t
         if self.p["max_throws"] and self.throws >= self.p["max_throws"]:
             return

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from volley_common.params import Param, ParameterSpec
+from volley_common.params import Param, ParameterSpec, less_than
+from volley_common.stamps import MAX_FUTURE_PARAMETERS
 
 #: eq. 40 weight sets (``hit_search.weights_for_mode``)
 MODES = ("cooperative", "competitive", "human")
@@ -124,7 +125,10 @@ _SESSION = (
     Param("cell_file", "", "cell.yaml; empty: volley_description's default"),
 )
 
-STRATEGY_PARAMETERS = ParameterSpec(*_SEARCH, *_JUGGLING, *_FILTER, *_SESSION)
+STRATEGY_PARAMETERS = (
+    ParameterSpec(*_SEARCH, *_JUGGLING, *_FILTER, *_SESSION, rules=(less_than("min_lead", "max_lead"),))
+    + MAX_FUTURE_PARAMETERS
+)
 _P = STRATEGY_PARAMETERS
 
 
