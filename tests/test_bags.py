@@ -12,6 +12,7 @@ bag, the controllers' topics from their first recorded step on without a gap.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -27,7 +28,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from volley_bringup import bags, cells
+from volley_bringup import bag_repair, bags, cells
 from volley_bringup.orchestration import NodeSpec
 
 pytestmark = pytest.mark.timeout(90)
@@ -134,7 +135,7 @@ def test_record_then_replay_gives_back_exactly_the_published_messages(ros_graph,
     ]
     # Independent reader: the MCAP file itself, through mcap's indexed reader.
     via_mcap = {"/test/joint_states": [], "/test/pose": []}
-    for topic, schema, _, data in bags.read_mcap_messages(bag):
+    for topic, schema, _, data in bag_repair.read_mcap_messages(bag):
         via_mcap[topic].append(data)
         assert schema in ("sensor_msgs/msg/JointState", "geometry_msgs/msg/PoseStamped")
     assert via_mcap == recorded
@@ -188,7 +189,7 @@ def test_a_signal_finalises_the_bag(ros_graph, tmp_path, sig):
     js = info.topic("/test/joint_states").count
     assert js > 100  # ~1 kHz for ~1 s
     assert sum(1 for t, _, _ in bags.read_messages(out) if t == "/test/joint_states") == js
-    assert sum(1 for t, _, _, _ in bags.read_mcap_messages(out) if t == "/test/joint_states") == js
+    assert sum(1 for t, _, _, _ in bag_repair.read_mcap_messages(out) if t == "/test/joint_states") == js
     # consecutive: the recorder lost nothing in between
     xs = [
         deserialize_message(raw, JointState).position[0]
@@ -326,3 +327,83 @@ def test_recording_the_lockstep_cell_loses_no_step(ros_graph, tmp_path):
             assert k and k[-1] == steps - 1 and k == list(range(k[0], steps)), topic  # no gap once subscribed
             report[topic] = k[0]  # steps published before the recorder had discovered the controller
     print(f"controller topics: steps missed at start-up (discovery) per topic: {report}")
+
+
+def test_a_sigkilled_recording_is_rebuilt_by_reindex(ros_graph, tmp_path):
+    """SIGKILL leaves no metadata.yaml and no MCAP summary: the indexed readers cannot open the
+    bag. The recorder flushes a chunk every flush_period (1 s), so `volley bag reindex` gets
+    back every message up to the last flush: consecutive, read by rosbags and by mcap alike."""
+    out = tmp_path / "killed"
+    _record(ros_graph, out, "/test/joint_states", "/test/pose")
+    ros_graph.group.start_process("publisher", [sys.executable, "-c", PUBLISHER, "-1"])
+    assert ros_graph.group.wait_for_output("publisher", "PUBLISHING", 30)
+    assert ros_graph.group.wait_for_output("record", "recording /test/joint_states", 10)
+    time.sleep(3.5)
+    assert _stop(ros_graph, "record", signal.SIGKILL) == -signal.SIGKILL
+    assert not (out / "metadata.yaml").exists()
+    (mcap,) = out.glob("*.mcap")
+    scan = bag_repair.scan_mcap(mcap)
+    assert scan.ended_early and scan.messages > 1500, (scan.ended_early, scan.messages)  # >= 2 flushes
+    result = subprocess.run([*VOLLEY, "bag", "reindex", str(out)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
+    js = bags.bag_info(out).topic("/test/joint_states").count
+    assert bags.bag_info(out).message_count == scan.messages  # every message of the flushed chunks
+    xs = [
+        deserialize_message(raw, JointState).position[0]
+        for _, _, raw in bags.read_messages(out, ["/test/joint_states"])
+    ]
+    assert xs == [xs[0] + k for k in range(len(xs))] and len(xs) == js
+    assert sum(1 for t, _, _, _ in bag_repair.read_mcap_messages(out) if t == "/test/joint_states") == js
+    assert (out / (mcap.name + ".orig")).is_file()
+    print(f"SIGKILL after ~3.5 s: {js} joint states back after reindex ({scan.ended_early})")
+
+
+def _chunk_starts(mcap: Path) -> list[int]:
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    starts = []
+    with open(mcap, "rb") as f:
+        records = iter(StreamReader(f, emit_chunks=True).records)
+        while True:
+            pos = f.tell()
+            try:
+                record = next(records)
+            except StopIteration:
+                return starts
+            if isinstance(record, Chunk):
+                starts.append(pos)
+
+
+def test_a_corrupt_chunk_is_one_line_for_every_reader_and_reindex_skips_it(tmp_path):
+    """64 bytes flipped at the start of a chunk's zstd data (DESIGN.md §7): `volley bag info
+    --check` names the chunk and exits 1; report reads up to it and ends with one line, as
+    does render (this bag has no puck ground truth: render refuses it first), no traceback;
+    none of them modifies the bag; reindex keeps every other chunk's messages."""
+    src = Path(__file__).resolve().parents[1] / "bags" / "contacts"  # a recorded rally, 5 chunks
+    bad = tmp_path / "bad"
+    shutil.copytree(src, bad)
+    (mcap,) = bad.glob("*.mcap")
+    starts = _chunk_starts(mcap)
+    assert len(starts) >= 3, starts
+    with open(mcap, "r+b") as f:  # chunk record: opcode, length, 3 u64, crc, "zstd", records length
+        f.seek(starts[1] + 1 + 8 + 24 + 4 + 8 + 8)
+        data = f.read(64)
+        f.seek(-64, os.SEEK_CUR)
+        f.write(bytes(b ^ 0xFF for b in data))
+    before = {p.name: p.read_bytes() for p in bad.iterdir()}
+    check = subprocess.run([*VOLLEY, "bag", "info", "--check", str(bad)], capture_output=True, text=True, timeout=60)
+    assert check.returncode == 1 and "bad chunk 1 (log time" in check.stdout, check.stdout[-2000:]
+    for argv in (
+        ["report", str(bad), "--out", str(tmp_path / "rep")],
+        ["render", str(bad), "--out", str(tmp_path / "v.mp4")],
+    ):
+        r = subprocess.run([*VOLLEY, *argv], capture_output=True, text=True, timeout=120)
+        lines = [x for x in r.stderr.splitlines() if x.startswith("volley ")]
+        assert r.returncode == 1 and "Traceback" not in r.stderr and lines, (argv, r.stderr[-2000:])
+        assert argv[0] == "render" or "damaged after" in lines[-1], lines
+    assert {p.name: p.read_bytes() for p in bad.iterdir()} == before  # readers never modify
+    out = bag_repair.reindex(bad)
+    total = bags.bag_info(src).message_count
+    lost = total - bags.bag_info(bad).message_count
+    assert 0 < lost < total / 2 and out.scans[0].bad_chunks[0].index == 1, (lost, total)

@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from volley_bringup import cells
+from volley_bringup.orchestration import node_command
 from volley_common import hit_request
 from volley_common.node_runtime import command_qos, stamp_ns, stream_qos
 from volley_description import joint_names
@@ -146,3 +147,23 @@ def test_one_message_stamped_far_ahead_disables_no_node(ros_graph, tmp_path):
     assert planner.count("rejected hit_request: header.stamp") == 1, planner[-3000:]
     strategy = "\n".join(out("left/hit_strategy"))
     assert "ahead of this node's clock" in strategy, strategy[-3000:]
+
+
+def test_a_second_sim_on_the_domain_refuses_to_start(ros_graph):
+    """One sim per domain: a second air_table_sim sees the first one's /clock (and its name)
+    and ends with one FATAL line, exit 2, before it publishes anything."""
+    first = cells.sim_node()
+    first.parameters["wait_for_controllers"] = 0.0
+    ros_graph.start([first])
+    ros_graph.wait_for_topics(["/clock"])
+    second = cells.sim_node()
+    second.parameters["another_sim_check"] = 5.0
+    ros_graph.group.start_process("second_sim", node_command(second))
+    deadline = time.monotonic() + 60
+    while ros_graph.group.poll()["second_sim"] is None:
+        assert time.monotonic() < deadline, "the second sim did not stop"
+        time.sleep(0.1)
+    out = "\n".join(ros_graph.group.output("second_sim"))
+    assert ros_graph.group.poll()["second_sim"] == 2, out
+    assert "FATAL" in out and "another simulator is on ROS domain" in out and "Traceback" not in out, out
+    assert ros_graph.group.poll()["air_table_sim"] is None  # the first one runs on

@@ -410,3 +410,47 @@ def test_allocate_domain_id_respects_other_processes(tmp_path):
         holder.wait()
     assert allocate_domain_id(7, 7, tmp_path) == 7  # the kernel dropped the dead holder's lock
     release_domain_id(7)
+
+
+def test_a_domain_another_process_holds_is_refused_by_a_group_and_by_volley_launch():
+    """One cell per domain: ProcessGroup (and so `volley launch --domain-id`) takes the lock the
+    tests take, and refuses a domain another process holds with one clear line."""
+    domain = allocate_domain_id()
+    release_domain_id(domain)
+    holder = subprocess.Popen(
+        py(
+            f"from volley_bringup.orchestration import allocate_domain_id\n"
+            f"print(allocate_domain_id({domain}, {domain}), flush=True)\nimport time; time.sleep(60)"
+        ),
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == str(domain)
+        with pytest.raises(ValueError, match=f"ROS domain {domain} is in use"):
+            ProcessGroup(domain, echo=False)
+        result = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "volley_bringup.cli",
+                "launch",
+                "cell",
+                "--duration",
+                "1",
+                "--domain-id",
+                str(domain),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert result.returncode != 0 and f"ROS domain {domain} is in use" in result.stderr, result.stderr
+        assert "Traceback" not in result.stderr
+    finally:
+        holder.kill()
+        holder.wait()
+    with ProcessGroup(domain, echo=False) as group:  # free again: taken, and given back at stop
+        assert group.domain_id == domain
+    assert allocate_domain_id(domain, domain) == domain
+    release_domain_id(domain)

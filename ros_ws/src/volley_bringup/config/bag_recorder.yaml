@@ -11,6 +11,7 @@
     queue_depth: 10000            # keep-last depth per subscription: 10 s of a 1 kHz topic
     discovery_period: 0.05        # wall s between polls of the graph for new topics (0.1 ms each)
     diagnostics_period: 1.0       # s (node clock) between /diagnostics reports
+    flush_period: 1.0             # s (node clock) between chunk flushes: a killed recording loses about this much
     warn_throttle: 5.0            # wall s between repeated warnings about one topic
     # use_sim_time: false (ROS default, as `ros2 bag record`): log time is the system time
     # at receipt, so replay reproduces the wall-clock pacing of the run. `--use-sim-time`

@@ -9,7 +9,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from volley_bringup import bags
+from volley_bringup import bag_repair, bags
 
 
 def _js(i: int) -> bytes:
@@ -61,7 +61,7 @@ def test_uncompressed_option(tmp_path):
 def test_rosbags_and_mcap_readers_give_back_the_bytes_in_order(tmp_path):
     bag = _write(tmp_path / "b")
     via_rosbags = list(bags.read_messages(bag))
-    via_mcap = list(bags.read_mcap_messages(bag))
+    via_mcap = list(bag_repair.read_mcap_messages(bag))
     assert len(via_rosbags) == len(via_mcap) == 3300
     assert [(t, ts, raw) for t, ts, raw in via_rosbags] == [(t, ts, raw) for t, _, ts, raw in via_mcap]
     js = [raw for t, _, raw in via_rosbags if t == "/js"]
@@ -179,3 +179,30 @@ def test_default_bag_name_is_rosbag2_style():
     import datetime
 
     assert bags.default_bag_name(datetime.datetime(2025, 1, 2, 3, 4, 5)) == "rosbag2_2025_01_02-03_04_05"
+
+
+def test_flush_puts_every_message_so_far_on_disk_and_reindex_rebuilds_the_bag(tmp_path):
+    """What a SIGKILL leaves: the file as it is after ``flush`` (the writer never closed).
+    The stream scan reads every flushed message; reindex writes the complete bag from it."""
+    import shutil
+
+    w = bags.BagWriter(tmp_path / "live").open()
+    js = w.add_topic("/js", "sensor_msgs/msg/JointState", [bags.QosSpec(reliability=2)])
+    for i in range(500):
+        w.write(js, 1_000_000 + i * 1_000_000, _js(i))
+    w.flush()
+    for i in range(500, 600):  # after the last flush: lost with the process
+        w.write(js, 1_000_000 + i * 1_000_000, _js(i))
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    shutil.copy(tmp_path / "live" / "live.mcap", killed / "killed.mcap")  # no metadata.yaml, no summary
+    w.close()
+    scan = bag_repair.scan_mcap(killed / "killed.mcap")
+    assert scan.messages == 500 and scan.ended_early and not scan.bad_chunks
+    with pytest.raises(bags.BagError, match="no metadata.yaml"):
+        bags.bag_info(killed)
+    out = bag_repair.reindex(killed)
+    assert out.messages == 500 and bags.bag_info(killed).topic("/js").offered_qos[0].reliability == 2
+    xs = [deserialize_message(raw, JointState).position[0] for _, _, raw in bags.read_messages(killed)]
+    assert xs == [float(i) for i in range(500)]
+    assert bag_repair.check_bag_chunks(killed)[0].intact

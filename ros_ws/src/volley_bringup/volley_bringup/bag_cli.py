@@ -1,8 +1,10 @@
-"""``volley bag record|play|info``: what ``ros2 bag`` does, for the pip environment (DESIGN.md §2).
+"""``volley bag record|play|info|reindex``: what ``ros2 bag`` does, for the pip environment
+(DESIGN.md §2).
 
     volley bag record -o run1                      # every topic, until Ctrl-C
     volley bag record -o run1 /clock /left/joint_states --use-sim-time
-    volley bag info run1
+    volley bag info run1 [--check]                 # --check: every chunk's CRC
+    volley bag reindex run1                        # a killed recording: metadata.yaml again
     volley bag play run1 --rate 2 --loop --topics /left/joint_states --start-offset 1.5 --clock
 
 ``record`` and ``play`` check their arguments here (a bad bag path or an unknown topic is an
@@ -18,7 +20,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import bags, cells
+from . import bag_repair, bags, cells
 from .orchestration import NodeSpec, node_command, node_environment
 from .subcommand import add_domain_argument
 
@@ -32,7 +34,7 @@ def register(subparsers) -> None:
         "bag",
         help="record, play and inspect rosbag2 MCAP bags, like `ros2 bag`",
         description="rosbag2 bags (metadata.yaml version 9 + MCAP with zstd chunks) that `ros2 bag` "
-        "and Foxglove open. Subcommands: record, play, info.",
+        "and Foxglove open. Subcommands: record, play, info, reindex.",
     )
     sub = bag.add_subparsers(dest="bag_command", metavar="SUBCOMMAND")
     bag.set_defaults(func=lambda args: (bag.print_help(), 2)[1])
@@ -60,7 +62,19 @@ def register(subparsers) -> None:
         description="Print what `ros2 bag info` prints.",
     )
     info.add_argument("bag", metavar="BAG", help="bag directory")
+    info.add_argument(
+        "--check", action="store_true", help="also open every chunk and check its CRC; exit 1 if one is bad"
+    )
     info.set_defaults(func=cmd_info)
+    reindex = sub.add_parser(
+        "reindex",
+        help="rebuild metadata.yaml and the MCAP summary of a killed or damaged recording",
+        description="Like `ros2 bag reindex` / `mcap recover`: read every message that is still readable "
+        "(bad chunks skipped and named, a truncated file read up to its end) and write the bag again, "
+        "complete; the original MCAP file is kept as <name>.mcap.orig.",
+    )
+    reindex.add_argument("bag", metavar="BAG", help="bag directory")
+    reindex.set_defaults(func=cmd_reindex)
 
 
 def _add_record_arguments(rec: argparse.ArgumentParser) -> None:
@@ -119,11 +133,22 @@ def _add_play_arguments(play: argparse.ArgumentParser) -> None:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    if args.check:
+        scans = bag_repair.check_bag_chunks(args.bag)
     text = bags.format_info(bags.bag_info(args.bag))
+    if args.check:
+        text += "\nchunks:\n" + bag_repair.format_check(scans)
     try:
         print(text, flush=True)
     except BrokenPipeError:  # `volley bag info BAG | head`
         sys.stdout = None
+    return 0 if not args.check or all(s.intact for s in scans) else 1
+
+
+def cmd_reindex(args: argparse.Namespace) -> int:
+    out = bag_repair.reindex(args.bag, progress=lambda text: print(f"reindex: {text}", file=sys.stderr, flush=True))
+    print(bag_repair.format_check(out.scans))
+    print(f"reindexed {out.path}: {out.messages} messages on {out.topics} topics (originals kept as *.mcap.orig)")
     return 0
 
 

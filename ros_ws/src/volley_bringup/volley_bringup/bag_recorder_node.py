@@ -67,6 +67,12 @@ SPEC = ParameterSpec(
     ),
     Param("discovery_period", 0.05, "wall seconds between polls of the graph for new topics", range=(0.01, 60.0)),
     Param("diagnostics_period", 1.0, "seconds (node clock) between /diagnostics reports", range=(0.01, 60.0)),
+    Param(
+        "flush_period",
+        1.0,
+        "seconds (node clock) between chunk flushes to disk: a killed recording loses at most about this much (`volley bag reindex` rebuilds it)",
+        range=(0.05, 60.0),
+    ),
     Param("warn_throttle", 5.0, "wall seconds between repeated warnings about the same topic", range=(0.0, 600.0)),
 )
 
@@ -128,6 +134,7 @@ class BagRecorderNode(Node):
         )
         self.create_timer(p["discovery_period"], self._discover)
         self.create_timer(p["diagnostics_period"], self._publish_diagnostics)
+        self.create_timer(p["flush_period"], self.writer.flush)
         self._discover()
         what = (
             ", ".join(self.topics)

@@ -295,6 +295,15 @@ class BagWriter:
     def set_custom_data(self, key: str, value: str) -> None:
         self._writer.set_custom_data(str(key), str(value))
 
+    def flush(self) -> None:
+        """Close the pending chunk and hand it to the OS: a recording killed after this keeps
+        every message written so far (``bag_repair.reindex``). rosbags has no public call for
+        it; its MCAP writer's ``close_chunk`` is used (test_bags_lib checks it)."""
+        storage = getattr(self._writer, "storage", None)
+        if self._open and not self.closed and storage is not None and storage.chunk.bio.tell():
+            storage.close_chunk()
+            storage.bio.flush()
+
     def close(self) -> None:
         if self._open and not self.closed:
             self.closed = True
@@ -514,7 +523,7 @@ class BagReader:
             return  # rosbags reads every connection when given none
         if decode and self._decode is None:
             self._decode = CdrDecoder()
-        for conn, t, raw in self._reader.messages(connections=conns, start=start_ns, stop=stop_ns):
+        for conn, t, raw in self._guarded(self._reader.messages(connections=conns, start=start_ns, stop=stop_ns)):
             msg = err = None
             if decode:
                 try:
@@ -522,6 +531,18 @@ class BagReader:
                 except Exception as e:  # noqa: BLE001 - a corrupt message: the caller counts it
                     err = e
             yield BagMessage(conn.topic, conn.msgtype, int(t), raw, msg, err)
+
+    def _guarded(self, it):
+        """rosbags' messages; an error on damaged data (zstd, CRC, a bad record) as one BagError."""
+        n = 0
+        try:
+            for n, item in enumerate(it, 1):
+                yield item
+        except Exception as err:  # noqa: BLE001 - rosbags raises several kinds for a damaged chunk
+            why = f"{type(err).__name__}: {err}"
+            raise BagError(
+                f"bag {self.path}: damaged after {n} messages ({why}); see `volley bag info --check`"
+            ) from None
 
     def close(self) -> None:
         self._reader.close()
@@ -543,20 +564,6 @@ def read_messages(
     with BagReader(path) as bag:
         for m in bag.messages(topics, start_ns=start_ns, stop_ns=stop_ns, decode=False):
             yield m.topic, m.log_ns, bytes(m.raw)
-
-
-def read_mcap_messages(path: str | os.PathLike) -> Iterator[tuple[str, str, int, bytes]]:
-    """(topic, schema name, log time ns, data) straight from the MCAP file(s) with ``mcap``'s
-    indexed reader: an independent check that the bag is a valid MCAP."""
-    import yaml
-    from mcap.reader import make_reader
-
-    p = check_bag(path)
-    meta = yaml.safe_load((p / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-    for name in meta.get("relative_file_paths", []):
-        with open(p / name, "rb") as f:
-            for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
-                yield channel.topic, schema.name if schema else "", int(message.log_time), bytes(message.data)
 
 
 def topic_playback(summary: BagSummary, depth: int = 1000) -> dict[str, tuple[str, QosSpec]]:

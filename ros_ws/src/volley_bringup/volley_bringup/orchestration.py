@@ -192,6 +192,27 @@ def allocate_domain_id(low: int = 1, high: int = 100, lock_dir: str | os.PathLik
     raise RuntimeError(f"every ROS domain in {low}..{high} is held by another process ({lock_dir})")
 
 
+def claim_domain_id(domain: int, lock_dir: str | os.PathLike = DOMAIN_LOCK_DIR) -> bool:
+    """Hold ``domain``'s lock (the one allocate_domain_id() takes) for this process, so that a
+    second cell or a test on this machine cannot start in it. True if this call took it,
+    False if this process held it already; ValueError when another process holds it."""
+    if domain in _held_domains:
+        return False
+    path = Path(lock_dir) / f"{domain}.lock"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise ValueError(
+            f"ROS domain {domain} is in use by another cell or test on this machine (lock {path}): "
+            "pick another --domain-id, or leave ROS_DOMAIN_ID unset for a free one"
+        ) from None
+    _held_domains[domain] = fd
+    return True
+
+
 def release_domain_id(domain: int) -> None:
     """Give a domain from allocate_domain_id() back (no-op if not held by this process)."""
     fd = _held_domains.pop(domain, None)
@@ -308,6 +329,7 @@ class ProcessGroup:
         env: Mapping[str, str] | None = None,
     ):
         self.domain_id = _resolve_domain_id(domain_id)
+        self._claimed = claim_domain_id(self.domain_id)  # one cell per domain (DESIGN.md §2)
         self._echo = echo
         self._stream = stream  # None: sys.stdout looked up per line (pytest swaps it)
         self._log = open(log_file, "a", encoding="utf-8") if log_file else None
@@ -449,6 +471,9 @@ class ProcessGroup:
         if self._log:
             self._log.close()
             self._log = None
+        if self._claimed:
+            release_domain_id(self.domain_id)
+            self._claimed = False
         self.reports = [_report(c, leftovers[c.name]) for c in self._children]
         return self.reports
 

@@ -84,6 +84,7 @@ class AirTableSimNode(Node):
     def __init__(self, **node_options):
         super().__init__("air_table_sim", **node_options)  # node_options: cli_args etc. (container, volley docs)
         p = self._declare_parameters()
+        self._refuse_a_second_sim(p["another_sim_check"])
         self.sync_mode = p["sync_mode"]
         self.sim = AirTableSim(p["cell_file"] or None, robots=p["robots"], pucks=p["pucks"])
         self.robots = self.sim.robots
@@ -173,6 +174,25 @@ class AirTableSimNode(Node):
         except ValueError as err:
             raise ValueError(f"parameter {err}") from None
         return values
+
+    def _refuse_a_second_sim(self, wait: float) -> None:
+        """One sim per domain (DESIGN.md §7): another /clock publisher or another node of this
+        name on the graph, seen within ``wait`` wall s (DDS discovery takes a few hundred ms),
+        is a ValueError: a FATAL line and exit 2 (node_runtime), before this sim publishes."""
+        deadline = time.monotonic() + wait
+        name, ns = self.get_name(), self.get_namespace()
+        while True:
+            clocks = self.count_publishers("/clock")
+            same = sum(1 for n, s in self.get_node_names_and_namespaces() if (n, s) == (name, ns))
+            if clocks or same > 1:
+                raise ValueError(
+                    f"another simulator is on ROS domain {self.context.get_domain_id()}: {clocks} /clock publisher(s), "
+                    f"{same} node(s) named {self.get_fully_qualified_name()}; one sim per domain: stop it or use "
+                    "another ROS_DOMAIN_ID"
+                )
+            if time.monotonic() >= deadline:
+                return
+            time.sleep(0.05)
 
     # --- inputs --------------------------------------------------------------------------
     @quiet_at_shutdown

@@ -42,6 +42,12 @@ SIM_PARAMETERS = (
             read_only=False,
         ),
         Param(
+            "another_sim_check",
+            0.5,
+            "wall s the sim looks for another simulator on its domain (a /clock publisher, or a node of its own name) before it starts; one found: FATAL, exit 2 (one sim per domain); 0: no check",
+            range=(0.0, 10.0),
+        ),
+        Param(
             "command_timeout",
             0.02,
             "an active controller's newest command older than this (sim s) is not held: its arm gets the brake (cell.yaml brake_kp / brake_kv) until a fresh command, as ros2_control's command timeout",
