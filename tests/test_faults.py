@@ -12,7 +12,9 @@ controller count 1e8 missed joint states.
 from __future__ import annotations
 
 import json
+import os
 import re
+import signal
 import threading
 import time
 
@@ -167,3 +169,70 @@ def test_a_second_sim_on_the_domain_refuses_to_start(ros_graph):
     assert ros_graph.group.poll()["second_sim"] == 2, out
     assert "FATAL" in out and "another simulator is on ROS domain" in out and "Traceback" not in out, out
     assert ros_graph.group.poll()["air_table_sim"] is None  # the first one runs on
+
+
+class ArmWatch:
+    """The largest |q| per joint of /left/joint_states, to check no joint limit is reached."""
+
+    def __init__(self, node):
+        self.lock = threading.Lock()
+        self.q_max = np.zeros(3)
+        node.create_subscription(JointState, "/left/joint_states", self._on, stream_qos())
+
+    def _on(self, msg: JointState) -> None:
+        with self.lock:
+            self.q_max = np.maximum(self.q_max, np.abs(np.asarray(msg.position[:3], float)))
+
+
+def _swing_in_progress(ros_graph, watch: Watch, timeout: float) -> float:
+    """Wait for the left controller to run an accepted trajectory mid-way; returns its middle."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        lines = ros_graph.group.output("left/ct_pd_controller")
+        found = [re.search(r"accepted trajectory: \d+ points from t=([\d.]+) s to ([\d.]+) s", x) for x in lines]
+        found = [m for m in found if m]
+        if found:
+            a, b = (float(v) for v in found[-1].groups())
+            mid = 0.5 * (a + b)
+            if watch.now_ns < mid * 1e9 and b - a > 0.2:
+                watch.wait_sim(mid, timeout=60)
+                return mid
+        time.sleep(0.05)
+    raise AssertionError("no swing of the left robot to interrupt")
+
+
+@pytest.mark.slow
+def test_a_controller_killed_mid_swing_and_restarted(ros_graph, tmp_path):
+    """kill -9 of the left controller in the middle of a swing, then the same command again
+    (a respawn): the sim brakes the arm (no joint limit reached), the restarted controller
+    synchronises and says so on trajectory_status; the planner drops the plan that was
+    running and the referee does not audit the restarted controller against it (0
+    violations); the robot returns throws again."""
+    watch, arm = Watch(ros_graph.node), ArmWatch(ros_graph.node)
+    summary = tmp_path / "referee.json"
+    nodes = cells.cell_nodes(
+        "human", overrides={"air_table_sim": {"max_sim_time": 24.0}, "referee": {"summary_file": str(summary)}}
+    )
+    ctl = next(n for n in nodes if n.label == "left/ct_pd_controller")
+    ros_graph.start(nodes)
+    t_kill = _swing_in_progress(ros_graph, watch, timeout=240)
+    os.kill(ros_graph.group.pid("left/ct_pd_controller"), signal.SIGKILL)
+    ros_graph.group.start_process("left/ct_pd_controller (respawned)", node_command(ctl))
+    assert ros_graph.group.wait_for_output("left/ct_pd_controller (respawned)", "synchronised at", 60)
+    watch.wait_sim(23.9, timeout=300)
+    ros_graph.group.stop()
+    s = json.loads(summary.read_text())
+    torque = s["torque"]["left"]
+    assert torque["violations"] == 0, torque
+    # Whether the swing was still on when the new controller synchronised depends on how long
+    # the sim stepped without it (lockstep drops a dead controller once its liveliness lease
+    # runs out). A plan the planner saw dropped, the referee did not audit on (its certified
+    # hold, 0.5 s past the plan's end, may still have been on when the planner's was not).
+    planner = "\n".join(ros_graph.group.output("left/deformation_planner"))
+    dropped = "is gone; the next request is planned from rest" in planner
+    assert torque["dropped_by_controller"] > 0 or not dropped, (dropped, torque)
+    limits = np.array([1.6, 2.8, 2.8])
+    assert np.all(arm.q_max < limits - 0.05), arm.q_max
+    returned_after = [r for r in s["rallies"] if r["length"] >= 1 and r["t_throw"] > t_kill]
+    print(f"killed at t={t_kill:.2f} s; returns after: {[(r['t_throw'], r['length']) for r in returned_after]}")
+    assert returned_after, s["rallies"]

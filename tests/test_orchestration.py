@@ -454,3 +454,25 @@ def test_a_domain_another_process_holds_is_refused_by_a_group_and_by_volley_laun
         assert group.domain_id == domain
     assert allocate_domain_id(domain, domain) == domain
     release_domain_id(domain)
+
+
+@pytest.mark.timeout(60)
+def test_a_respawning_child_is_started_again_after_it_dies_but_not_after_a_clean_exit():
+    """launch's respawn=True: a child that dies (SIGKILL, exit code != 0) is started again with
+    its command line after RESPAWN_DELAY; one that exits 0 is an end; stop() ends them all."""
+    with ProcessGroup(DOMAIN, echo=False) as group:
+        group.start_process("dies", py("import time; print('up', flush=True); time.sleep(60)"), respawn=True)
+        group.start_process("done", py("print('bye')"), respawn=True)
+        assert group.wait_for_output("dies", "up", 10)
+        first = group.pid("dies")
+        os.kill(first, signal.SIGKILL)
+        deadline = time.monotonic() + 20
+        while group.pid("dies") == first:
+            assert time.monotonic() < deadline, "not respawned"
+            group.wait(0.1)
+        while group.output("dies").count("up") < 2:  # the new process's first line
+            assert time.monotonic() < deadline, group.output("dies")
+            group.wait(0.1)
+        group.wait(1.5)
+        assert group.poll()["done"] == 0 and group.output("done") == ["bye"]  # not started again
+    assert group.poll()["dies"] is not None

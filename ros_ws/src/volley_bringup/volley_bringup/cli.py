@@ -107,6 +107,12 @@ def _add_launch(sub) -> None:
     )
     _add_cell_arguments(launch)
     launch.add_argument("--log-file", default=None, metavar="PATH", help="also append every prefixed log line here")
+    launch.add_argument(
+        "--respawn",
+        action="store_true",
+        help="start a node again, with the same command line, 1 s after it dies (exit code != 0), "
+        "as launch's respawn=True; a clean exit is an end",
+    )
     _add_compose_argument(launch)
     launch.set_defaults(func=cmd_launch)
 
@@ -282,7 +288,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     with ProcessGroup(args.domain_id, log_file=args.log_file) as group:
         _say(f"cell '{args.scenario}' ({args.sync}) in ROS domain {group.domain_id}:")
         _print_nodes(nodes)
-        group.start(nodes)
+        group.start(nodes, respawn=args.respawn)
         reason = group.wait(args.duration)
         _say(_why_stopping(reason, group, args.duration))
     return _finish(group)

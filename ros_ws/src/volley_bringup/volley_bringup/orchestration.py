@@ -20,11 +20,9 @@ import collections
 import contextlib
 import ctypes
 import enum
-import fcntl
 import functools
 import hashlib
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -37,10 +35,16 @@ from typing import IO, Iterable, Mapping, Sequence
 
 import yaml
 
+from .domains import (  # noqa: F401  (public here: tests and benches import them from orchestration)
+    DOMAIN_LOCK_DIR,
+    MAX_DOMAIN_ID,
+    allocate_domain_id,
+    claim_domain_id,
+    release_domain_id,
+)
+
 #: Highest ROS_DOMAIN_ID Fast DDS accepts with the LOCALHOST discovery range.
-MAX_DOMAIN_ID = 232
 #: Where allocate_domain_id() keeps its lock files (shared by parallel pytest sessions).
-DOMAIN_LOCK_DIR = Path("/tmp/volley_domain_locks")
 
 
 class ExecutableNotFound(LookupError):
@@ -162,64 +166,6 @@ def node_environment(domain_id: int, base: Mapping[str, str] | None = None) -> d
     return env
 
 
-# --------------------------------------------------------------------------- domain ids
-
-_held_domains: dict[int, int] = {}  # domain id -> fd holding its flock
-
-
-def allocate_domain_id(low: int = 1, high: int = 100, lock_dir: str | os.PathLike = DOMAIN_LOCK_DIR) -> int:
-    """A domain id no other process using this helper holds right now.
-
-    Random order plus an exclusive ``flock`` on ``lock_dir/<id>.lock`` held until
-    release_domain_id() or process exit (the kernel drops it even after a crash), so
-    parallel pytest sessions on one machine never share a domain.
-    """
-    if not 0 <= low <= high <= MAX_DOMAIN_ID:
-        raise ValueError(f"domain range {low}..{high} outside 0..{MAX_DOMAIN_ID}")
-    lock_dir = Path(lock_dir)
-    lock_dir.mkdir(parents=True, exist_ok=True)
-    candidates = [d for d in range(low, high + 1) if d not in _held_domains]
-    random.shuffle(candidates)
-    for domain in candidates:
-        fd = os.open(lock_dir / f"{domain}.lock", os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            continue
-        _held_domains[domain] = fd
-        return domain
-    raise RuntimeError(f"every ROS domain in {low}..{high} is held by another process ({lock_dir})")
-
-
-def claim_domain_id(domain: int, lock_dir: str | os.PathLike = DOMAIN_LOCK_DIR) -> bool:
-    """Hold ``domain``'s lock (the one allocate_domain_id() takes) for this process, so that a
-    second cell or a test on this machine cannot start in it. True if this call took it,
-    False if this process held it already; ValueError when another process holds it."""
-    if domain in _held_domains:
-        return False
-    path = Path(lock_dir) / f"{domain}.lock"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise ValueError(
-            f"ROS domain {domain} is in use by another cell or test on this machine (lock {path}): "
-            "pick another --domain-id, or leave ROS_DOMAIN_ID unset for a free one"
-        ) from None
-    _held_domains[domain] = fd
-    return True
-
-
-def release_domain_id(domain: int) -> None:
-    """Give a domain from allocate_domain_id() back (no-op if not held by this process)."""
-    fd = _held_domains.pop(domain, None)
-    if fd is not None:
-        os.close(fd)
-
-
 def _resolve_domain_id(domain_id: int | None) -> int:
     if domain_id is None:
         text = os.environ.get("ROS_DOMAIN_ID", "").strip()
@@ -266,10 +212,28 @@ class _Child:
     lines: collections.deque
     reader: threading.Thread | None = None
     last_signal: int | None = None
+    argv: tuple = ()
+    respawn: bool = False  # started again when it dies (exit code != 0), as launch's respawn=True
+    respawns: int = 0
+    died_at: float | None = None  # monotonic time a respawning child was seen dead
 
     @property
     def pid(self) -> int:
         return self.popen.pid
+
+
+#: wall s between a respawning child's death and its new start (launch's respawn_delay)
+RESPAWN_DELAY = 1.0
+
+
+def _ended(c: _Child) -> bool:
+    """Exited, and not to be respawned."""
+    code = c.popen.poll()
+    return code is not None and not (c.respawn and code != 0)
+
+
+def _exit_words(code: int) -> str:
+    return f"signal {_signal_name(-code)}" if code < 0 else f"exit code {code}"
 
 
 #: prctl(2) option: the signal a child gets when the thread that started it dies.
@@ -342,18 +306,26 @@ class ProcessGroup:
 
     # -- starting
 
-    def start(self, specs: Iterable[NodeSpec]) -> None:
-        """Start every node; all executables are resolved first so a typo starts nothing."""
+    def start(self, specs: Iterable[NodeSpec], respawn: bool = False) -> None:
+        """Start every node; all executables are resolved first so a typo starts nothing.
+        ``respawn``: each one is started again when it dies (:meth:`wait`)."""
         specs = list(specs)
         commands = [(spec, node_command(spec)) for spec in specs]
         for spec, argv in commands:
-            self.start_process(spec.label, argv, required=spec.required)
+            self.start_process(spec.label, argv, required=spec.required, respawn=respawn)
 
-    def start_process(self, name: str, argv: Sequence[str], *, required: bool = False) -> int:
+    def start_process(self, name: str, argv: Sequence[str], *, required: bool = False, respawn: bool = False) -> int:
         """Start any command as a child of the group (tests use plain python children)."""
         if any(c.name == name for c in self._children):
             raise ValueError(f"a process named '{name}' is already in this group")
-        popen = subprocess.Popen(
+        child = _Child(name, self._popen(argv), required, collections.deque(maxlen=self._keep_lines))
+        child.argv, child.respawn = tuple(str(a) for a in argv), respawn
+        self._read(child)
+        self._children.append(child)
+        return child.pid
+
+    def _popen(self, argv: Sequence[str]) -> subprocess.Popen:
+        return subprocess.Popen(
             [str(a) for a in argv],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,
@@ -362,11 +334,29 @@ class ProcessGroup:
             start_new_session=True,
             preexec_fn=functools.partial(_child_setup, os.getpid()),
         )
-        child = _Child(name, popen, required, collections.deque(maxlen=self._keep_lines))
-        child.reader = threading.Thread(target=self._pump, args=(child,), name=f"log:{name}", daemon=True)
+
+    def _read(self, child: _Child) -> None:
+        child.reader = threading.Thread(target=self._pump, args=(child,), name=f"log:{child.name}", daemon=True)
         child.reader.start()
-        self._children.append(child)
-        return popen.pid
+
+    def _respawn_dead(self) -> None:
+        """Start again, ``RESPAWN_DELAY`` after it died, every respawning child that died
+        (exit code != 0: a clean exit 0, e.g. the sim at max_sim_time, is an end)."""
+        now = time.monotonic()
+        for c in self._children:
+            code = c.popen.poll()
+            if not c.respawn or code in (None, 0):
+                continue
+            if c.died_at is None:
+                c.died_at = now
+                self._emit(f"[volley] {c.name} died ({_exit_words(code)}): respawning in {RESPAWN_DELAY:g} s")
+            elif now - c.died_at >= RESPAWN_DELAY:
+                if c.reader is not None:
+                    c.reader.join(timeout=1.0)
+                c.popen, c.died_at, c.last_signal = self._popen(c.argv), None, None
+                c.respawns += 1
+                self._read(c)
+                self._emit(f"[volley] {c.name} respawned (pid {c.pid}, respawn {c.respawns})")
 
     def _pump(self, child: _Child) -> None:
         for raw in iter(child.popen.stdout.readline, b""):
@@ -428,11 +418,12 @@ class ProcessGroup:
         deadline = None if duration is None else time.monotonic() + duration
         try:
             while True:
+                self._respawn_dead()
                 for c in self._children:
-                    if c.required and c.popen.poll() is not None:
+                    if c.required and _ended(c):
                         self.required_exited = c.name
                         return WaitReason.REQUIRED_EXIT
-                if self._children and all(c.popen.poll() is not None for c in self._children):
+                if self._children and all(_ended(c) for c in self._children):
                     return WaitReason.ALL_EXITED
                 remaining = None if deadline is None else deadline - time.monotonic()
                 if remaining is not None and remaining <= 0:

@@ -8,6 +8,10 @@ stamp (its start). Its KeyValues (all strings):
   points          how many points it had
   received_at_ns  the controller's newest joint-state stamp when it arrived (-1: none yet)
   field, reason   on a refusal: the offending field and why
+  event           "synchronised" on the status the controller sends when it (re)synchronises
+                  (its first joint state, a restart, time going back): every trajectory before
+                  ``start_ns`` is gone and the arm returns to rest from there (``points`` 0);
+                  absent on the answers to trajectories
 
 The controller builds them (``status_values``); the deformation planner and the referee read
 them (``parse_status``), so the three agree on one contract.
@@ -32,6 +36,7 @@ class TrajectoryAnswer:
     received_at_ns: int | None = None  # None: not given or -1
     field: str = ""
     reason: str = ""
+    synchronised: bool = False  # the controller dropped every plan at start_ns (module docstring)
 
 
 def status_values(
@@ -47,6 +52,15 @@ def status_values(
     if error_field:
         values += [("field", error_field), ("reason", error)]
     return values
+
+
+def synchronised_values(t_ns: int, received_at_ns: int | None) -> list[tuple[str, str]]:
+    """The KeyValues of the status a controller sends when it synchronises at ``t_ns``."""
+    return status_values(t_ns, 0, received_at_ns) + [("event", SYNCHRONISED)]
+
+
+#: the ``event`` of a synchronisation status
+SYNCHRONISED = "synchronised"
 
 
 def _int(values: dict, key: str, required: bool) -> int | None:
@@ -77,4 +91,12 @@ def parse_status(values: dict) -> TrajectoryAnswer:
         received if received is not None and received >= 0 else None,
         values.get("field", ""),
         values.get("reason", ""),
+        _event(values) == SYNCHRONISED,
     )
+
+
+def _event(values: dict) -> str:
+    event = values.get("event", "")
+    if event not in ("", SYNCHRONISED):
+        raise TrajectoryStatusError("event", f"{event!r}, expected {SYNCHRONISED!r} or none")
+    return event

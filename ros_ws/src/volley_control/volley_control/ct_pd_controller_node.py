@@ -48,7 +48,7 @@ from volley_common.node_runtime import (
     stamp_ns,
     stream_qos,
 )
-from volley_common.trajectory_status import status_values
+from volley_common.trajectory_status import status_values, synchronised_values
 
 from .ct_pd import ComputedTorquePD
 from .parameters import CONTROLLER_PARAMETERS
@@ -128,6 +128,8 @@ class CtPdControllerNode(Node):
         self.get_logger().info(
             f"synchronised at t={t_ns / 1e9:.3f} s ({why}): returning to rest in {self.return_time:.2f} s"
         )
+        # every trajectory before is gone: the planner and the referee must not assume it
+        self._publish_status(t_ns, synchronised_values(t_ns, self.last_state_ns), "synchronised: back to rest", True)
 
     @quiet_at_shutdown
     def _on_state(self, msg: JointState) -> None:
@@ -225,22 +227,21 @@ class CtPdControllerNode(Node):
     def _answer(self, msg: JointTrajectoryMsg, err: TrajectoryError | None) -> None:
         """trajectory_status: what became of one joint_trajectory (module docstring)."""
         field, reason = (err.field, str(err)) if err is not None else ("", "")
-        values = [
-            KeyValue(key=k, value=v)
-            for k, v in status_values(stamp_ns(msg.header.stamp), len(msg.points), self.last_state_ns, field, reason)
-        ]
-        out = DiagnosticArray(
-            status=[
-                DiagnosticStatus(
-                    level=DiagnosticStatus.OK if err is None else DiagnosticStatus.WARN,
-                    name=f"{self.robot}/ct_pd_controller/trajectory",
-                    hardware_id=self.robot,
-                    message="accepted" if err is None else f"rejected: {err}; keeping the current motion",
-                    values=values,
-                )
-            ]
+        t = stamp_ns(msg.header.stamp)
+        values = status_values(t, len(msg.points), self.last_state_ns, field, reason)
+        text = "accepted" if err is None else f"rejected: {err}; keeping the current motion"
+        self._publish_status(t, values, text, err is None)
+
+    def _publish_status(self, t_ns: int, values, message: str, ok: bool) -> None:
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN,
+            name=f"{self.robot}/ct_pd_controller/trajectory",
+            hardware_id=self.robot,
+            message=message,
+            values=[KeyValue(key=k, value=v) for k, v in values],
         )
-        out.header.stamp = msg.header.stamp
+        out = DiagnosticArray(status=[st])
+        out.header.stamp.sec, out.header.stamp.nanosec = divmod(int(t_ns), 1_000_000_000)
         self.pub_status.publish(out)
 
     def _watchdog(self) -> None:

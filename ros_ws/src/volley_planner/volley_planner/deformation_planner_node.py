@@ -395,6 +395,14 @@ class DeformationPlannerNode(Node):
                     f"ignored a trajectory_status without start_ns, points and accepted true/false: {err}",
                 )
                 continue
+            if a.synchronised:
+                dropped = self.online.controller_synchronised(a.start_ns)
+                if dropped is not None:
+                    self.get_logger().warning(
+                        f"the controller synchronised at t={a.start_ns / 1e9:.3f} s (restarted?): plan "
+                        f"{dropped.plan_id} is gone; the next request is planned from rest"
+                    )
+                continue
             refused = self.online.controller_answered(a.start_ns, a.points, a.accepted)
             if refused is not None:
                 back = self.online.active

@@ -368,10 +368,11 @@ class Referee:
         self.audit.add_feasibility(rec)
 
     def add_trajectory_status(
-        self, robot: str, t_start: float, accepted: bool, received_at: float | None = None
+        self, robot: str, t_start: float, accepted: bool, received_at: float | None = None, synchronised: bool = False
     ) -> None:
-        """The controller's answer to the trajectory starting at ``t_start`` (torque_audit)."""
-        self.audit.add_trajectory_status(robot, t_start, accepted, received_at)
+        """The controller's answer to the trajectory starting at ``t_start``, or its
+        synchronisation at ``t_start`` (torque_audit)."""
+        self.audit.add_trajectory_status(robot, t_start, accepted, received_at, synchronised)
 
     # --- what the torque audit asks of the games ----------------------------------------------
     def ground_truth_heard(self) -> float | None:

@@ -317,9 +317,8 @@ class RefereeNode(Node):
         for st in msg.status:
             try:
                 a = parse_status({kv.key: kv.value for kv in st.values})
-                self.ref.add_trajectory_status(
-                    robot, a.start_ns * 1e-9, a.accepted, None if a.received_at_ns is None else a.received_at_ns * 1e-9
-                )
+                received = None if a.received_at_ns is None else a.received_at_ns * 1e-9
+                self.ref.add_trajectory_status(robot, a.start_ns * 1e-9, a.accepted, received, a.synchronised)
             except TrajectoryStatusError as err:
                 self._reject(topic, RefereeInputError(f"values[{err.field}]", err.problem))
                 continue

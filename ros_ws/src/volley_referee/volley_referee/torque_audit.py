@@ -25,7 +25,10 @@ before it (``plans_heard_after_check``). A plan the controller
 refused (its ``trajectory_status``, ``add_trajectory_status``) never ran and is dropped; the
 plan before it stays in force (counted as ``plans_refused``). One that reached the controller
 after its t_start is in force from the step after its arrival (the commands before came from
-the plan before it; counted as ``plans_late_at_controller``). Reported per robot and
+the plan before it; counted as ``plans_late_at_controller``). When the controller
+synchronises (a restart: its ``synchronised`` status at t) every plan before t is gone: the
+commands from t on come from its own return to rest and are counted apart
+(``dropped_by_controller``) until a new plan starts. Reported per robot and
 per plan: checked samples, violations, max excess (Nm), the worst sample; samples in force of
 no plan or outside the plan's bound grid are counted apart. With the model the planner
 assumes this must stay at zero violations.
@@ -153,6 +156,7 @@ def _robot_stats() -> dict:
         "max_excess": 0.0,
         "worst": None,
         "unplanned": 0,
+        "dropped_by_controller": 0,
         "outside_bounds_grid": 0,
         "plans_execute": 0,
         "plans_stop": 0,
@@ -184,6 +188,7 @@ class TorqueAudit:
         self.efforts = {r: [] for r in robots}
         # controller answers (t_start, accepted, received_at) whose record has not come yet
         self._answers = {r: [] for r in robots}
+        self._synchronised = {r: [] for r in robots}  # sim times the controller dropped every plan
         self.torque = {r: _robot_stats() for r in robots}
         # torques the sim applied, by step index (add_applied), and the recent held steps
         self.applied: dict = {r: {} for r in robots}
@@ -306,15 +311,18 @@ class TorqueAudit:
         self.plans[rec.robot].append(rec)
 
     def add_trajectory_status(
-        self, robot: str, t_start: float, accepted: bool, received_at: float | None = None
+        self, robot: str, t_start: float, accepted: bool, received_at: float | None = None, synchronised: bool = False
     ) -> None:
         """The controller's answer to a trajectory starting at ``t_start`` (its
         /<robot>/trajectory_status), which reached it at sim time ``received_at``. A refused
         plan never ran: the plan before it stays in force for the torque check. An accepted
         one that arrived after its start is in force from the step after ``received_at``
-        (module docstring)."""
+        (module docstring). ``synchronised``: the controller dropped every plan at ``t_start``."""
         if robot not in self.plans:
             raise RefereeInputError("status.name", f"robot {robot!r} is not refereed ({self.robots})")
+        if synchronised:
+            bisect.insort(self._synchronised[robot], float(t_start))
+            return
         if not accepted and self._checked_past(robot, t_start):
             self.torque[robot]["plans_heard_after_check"] += 1  # checked against the refused plan
         plans = self.plans[robot]
@@ -341,6 +349,13 @@ class TorqueAudit:
     # --- the check ---------------------------------------------------------------------------
     def _plan_at(self, robot, t):
         return feasibility.plan_in_force(self.plans[robot], t, start=lambda rec: rec.in_force)
+
+    def _dropped(self, robot: str, since: float, t: float) -> bool:
+        """Whether the controller synchronised in [``since``, ``t``]: the plan in force from
+        ``since`` was gone by ``t`` (syncs before every sample still to come are forgotten)."""
+        syncs = self._synchronised[robot]
+        i = bisect.bisect_left(syncs, since - TIME_EPS)
+        return i < len(syncs) and syncs[i] <= t + TIME_EPS
 
     def _held_step(self, robot: str, t: float) -> None:
         """Step ``t`` was held: kept sorted, each step once (the torque check finds held steps
@@ -408,6 +423,9 @@ class TorqueAudit:
         plan = self._plan_at(robot, t)
         if plan is None or t > feasibility.certified_until(plan.t_final, plan.edges) + TIME_EPS:
             st["unplanned"] += 1
+            return
+        if self._dropped(robot, plan.in_force, t):
+            st["dropped_by_controller"] += 1
             return
         e = plan.edges
         if t < e[0] - TIME_EPS or t > e[-1] + TIME_EPS:

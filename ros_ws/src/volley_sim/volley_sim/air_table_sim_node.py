@@ -20,9 +20,9 @@ the command that answers it. sync_mode=lockstep: wait for every *active* control
 (a controller is active while its effort_command writer is on the graph, alive, and hears
 our joint states; one that joins is waited for from the next step on); every
 ``lockstep_timeout`` of wall time without it, the sim checks the controller: still there, it
-goes on waiting (no miss: a slow controller never changes the run), and until the controller
-has answered once it sends the state again (DDS matches the two ends one at a time, and a
-sample that reached a reader not yet matched to the writer is dropped); gone, it is dropped (one miss; the brake of
+goes on waiting (no miss: a slow controller never changes the run) and sends the state again
+(DDS matches the two ends one at a time, and a sample that reached a reader not yet matched to
+the writer is dropped: a joining or respawned controller may not have it); gone, it is dropped (one miss; the brake of
 ``AirTableSim.engage_brake`` holds its arm) and waited for again once it is back. sync_mode=realtime: step on the wall clock (scaled by
 ``real_time_factor``); the answer must arrive before the next step's tick, else the newest
 accepted command is held and the step counts as a miss; the summary gives each robot's
@@ -521,8 +521,8 @@ class AirTableSimNode(Node):
 
     def _lockstep_timeout(self, waiting: list[str], waited: float) -> None:
         """No answer within lockstep_timeout: a controller that is gone is dropped (a miss);
-        one still there is slow, and the sim goes on waiting; one that has not answered since
-        it joined gets the state again (module docstring; the controller answers a repeat)."""
+        one still there is slow, and the sim goes on waiting, sending the state again (module
+        docstring; the controller answers a repeat)."""
         t = self.sim.time_ns / 1e9
         for r in waiting:
             unanswered = self.last_cmd_ns[r] < self.joined_ns[r]
@@ -532,9 +532,11 @@ class AirTableSimNode(Node):
                 self._drop_controller(r, f"no answer in {waited:.1f} s since it joined")
                 self.sim.count_miss(r)
             elif self._controller_present(r):
+                # The state again: a live controller answers a repeat with the same command
+                # (applied once); one that replaced a killed one within its liveliness lease
+                # (a respawn) never saw the first send, and synchronises on this one.
                 self.slow_waits[r] += 1
-                if unanswered:
-                    self.pub_js[r].publish(self._js_msgs[r])
+                self.pub_js[r].publish(self._js_msgs[r])
                 self._warn(
                     f"slow:{r}",
                     f"lockstep: waiting {waited:.2f} s for the controller of {r} at t={t:.3f} s "

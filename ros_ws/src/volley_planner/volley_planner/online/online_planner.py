@@ -192,7 +192,9 @@ class OnlinePlanner:
         self.pending: HitRequest | None = None  # the next hit, while the active one is ahead
         self.held: HitRequest | None = None  # waits for the controller's answer to the active plan
         self.plan_counter = 0
-        self.counts = {k: 0 for k in ("requests", EXECUTE, *StopKind, IGNORED, QUEUED, HELD, "refused")}
+        self.counts = {
+            k: 0 for k in ("requests", EXECUTE, *StopKind, IGNORED, QUEUED, HELD, "refused", "dropped_by_controller")
+        }
         # published plans awaiting the controller's answer, in publication order:
         # (start_ns, points, plan, sim time of publication)
         self._unanswered: deque = deque(maxlen=64)
@@ -502,6 +504,17 @@ class OnlinePlanner:
             self._refused.discard(oldest)
         self.last_stopped = None
         return self._finish(d)
+
+    def controller_synchronised(self, t_ns: int) -> ActivePlan | None:
+        """The controller dropped every trajectory at ``t_ns`` (it restarted, or its time went
+        back) and takes the arm to rest: the active plan is gone, and the next request is
+        planned from rest. Returns the plan dropped (None: none was running then)."""
+        a, self.active = self.active, None
+        self._unanswered.clear()
+        if a is None or int(t_ns) > round(a.t_final * 1e9):
+            return None
+        self.counts["dropped_by_controller"] += 1
+        return a
 
     def controller_answered(self, start_ns: int, points: int, accepted: bool) -> ActivePlan | None:
         """The controller's answer to a published trajectory (``start_ns``: its stamp, ``points``:
