@@ -111,6 +111,16 @@ def _inject(ros_graph, watch: Watch) -> int:
     return now
 
 
+def _all_clean(ros_graph, killed: str = "") -> None:
+    """Stop the graph: every process (but the one the test killed) ends cleanly, none with a
+    traceback -- no crash."""
+    reports = ros_graph.group.stop()
+    bad = [r for r in reports if r.name != killed and not r.clean]
+    assert not bad, bad
+    for name in ros_graph.group.names:
+        assert not any("Traceback" in x for x in ros_graph.group.output(name)), name
+
+
 def _last(lines: list[str], pattern: str) -> re.Match:
     found = [m for m in (re.search(pattern, x) for x in lines) if m]
     assert found, f"no line matching {pattern!r} in:\n" + "\n".join(lines[-20:])
@@ -130,7 +140,7 @@ def test_one_message_stamped_far_ahead_disables_no_node(ros_graph, tmp_path):
     watch.wait_sim(INJECT_AT, timeout=180)
     t_inject = _inject(ros_graph, watch)
     watch.wait_sim(SIM_TIME - 0.1, timeout=240)
-    ros_graph.group.stop()
+    _all_clean(ros_graph)
     out = ros_graph.group.output
     with watch.lock:
         throws = [t for t in watch.throws if t > t_inject]
@@ -220,7 +230,7 @@ def test_a_controller_killed_mid_swing_and_restarted(ros_graph, tmp_path):
     ros_graph.group.start_process("left/ct_pd_controller (respawned)", node_command(ctl))
     assert ros_graph.group.wait_for_output("left/ct_pd_controller (respawned)", "synchronised at", 60)
     watch.wait_sim(23.9, timeout=300)
-    ros_graph.group.stop()
+    _all_clean(ros_graph, killed="left/ct_pd_controller")
     s = json.loads(summary.read_text())
     torque = s["torque"]["left"]
     assert torque["violations"] == 0, torque
