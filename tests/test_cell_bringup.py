@@ -13,6 +13,7 @@ import yaml
 from rcl_interfaces.srv import GetParameters, ListParameters
 
 from volley_bringup import cells
+from volley_bringup.orchestration import node_environment
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -105,6 +106,7 @@ def test_volley_demo_runs_the_sim_to_its_max_sim_time(ros_graph, tmp_path):
         capture_output=True,
         text=True,
         timeout=240,
+        env=node_environment(ros_graph.domain_id),  # run under this test's domain lock
     )
     out = result.stdout
     assert result.returncode == 0, out[-3000:] + result.stderr[-3000:]

@@ -3,6 +3,9 @@
 A domain is held by an exclusive ``flock`` on ``DOMAIN_LOCK_DIR/<id>.lock``: the tests take a
 free one (``allocate_domain_id``), ``volley launch``/``demo`` take the one they are given
 (``claim_domain_id``); the kernel drops a lock when its process dies, even after a crash.
+A process that holds a domain passes it on to the processes it starts in it
+(``HELD_ENV`` in their environment, ``orchestration.node_environment``): a test's
+``volley launch --domain-id <its domain>`` runs under the test's lock.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ MAX_DOMAIN_ID = 232
 DOMAIN_LOCK_DIR = Path("/tmp/volley_domain_locks")
 
 _held_domains: dict[int, int] = {}  # domain id -> fd holding its flock
+#: set to the domain id in the environment of the processes a holder starts in that domain
+HELD_ENV = "VOLLEY_DOMAIN_HELD"
 
 
 def allocate_domain_id(low: int = 1, high: int = 100, lock_dir: str | os.PathLike = DOMAIN_LOCK_DIR) -> int:
@@ -46,8 +51,9 @@ def allocate_domain_id(low: int = 1, high: int = 100, lock_dir: str | os.PathLik
 def claim_domain_id(domain: int, lock_dir: str | os.PathLike = DOMAIN_LOCK_DIR) -> bool:
     """Hold ``domain``'s lock (the one allocate_domain_id() takes) for this process, so that a
     second cell or a test on this machine cannot start in it. True if this call took it,
-    False if this process held it already; ValueError when another process holds it."""
-    if domain in _held_domains:
+    False if this process (or the parent that started it in that domain, ``HELD_ENV``) held it
+    already; ValueError when another process holds it."""
+    if domain in _held_domains or os.environ.get(HELD_ENV) == str(domain):
         return False
     path = Path(lock_dir) / f"{domain}.lock"
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -37,6 +37,7 @@ import yaml
 
 from .domains import (  # noqa: F401  (public here: tests and benches import them from orchestration)
     DOMAIN_LOCK_DIR,
+    HELD_ENV,
     MAX_DOMAIN_ID,
     allocate_domain_id,
     claim_domain_id,
@@ -163,6 +164,7 @@ def node_environment(domain_id: int, base: Mapping[str, str] | None = None) -> d
         PYTHONUNBUFFERED="1",
         RCUTILS_COLORIZED_OUTPUT="0",
     )
+    env[HELD_ENV] = str(domain_id)  # a cell it starts in that domain runs under our lock
     return env
 
 
