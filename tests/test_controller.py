@@ -188,7 +188,9 @@ def test_tracks_the_two_phase_motion_below_1mm_and_rejects_bad_trajectories_mean
     # planner and the referee learn from it which motion the arm follows
     with lock:
         got = [
-            (a["accepted"], a.get("field"), level, int(a["start_ns"]) == t, int(a["points"])) for t, level, a in answers
+            (a["accepted"], a.get("field"), level, int(a["start_ns"]) == t, int(a["points"]))
+            for t, level, a in answers
+            if a.get("event") != "synchronised"  # the controller's own (re)synchronisation, not an answer
         ]
     n = len(motion_message(0).points)
     assert got == [

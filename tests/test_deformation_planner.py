@@ -391,7 +391,7 @@ def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redefor
     from rosgraph_msgs.msg import Clock
 
     from volley_control.reference import Reference, build_trajectory, hold
-    from volley_common.trajectory_status import status_values
+    from volley_common.trajectory_status import status_qos, status_values
 
     planner = cells.cell_node(
         "volley_planner",
@@ -403,7 +403,7 @@ def test_a_request_waits_for_the_answer_to_the_active_plan_and_a_refusal_redefor
     )
     probe = Probe(ros_graph.node)
     pub_clock = ros_graph.node.create_publisher(Clock, "/clock", RELIABLE)
-    pub_status = ros_graph.node.create_publisher(DiagnosticArray, f"/{ROBOT}/trajectory_status", RELIABLE)
+    pub_status = ros_graph.node.create_publisher(DiagnosticArray, f"/{ROBOT}/trajectory_status", status_qos())
     ros_graph.start([planner])
 
     def clock(t_ns):

@@ -19,8 +19,8 @@ from volley_common.params import Param, ParameterSpec
 MAX_FUTURE_PARAMETERS = ParameterSpec(
     Param(
         "max_future",
-        1.0,
-        "sim s a stamped input may be ahead of this node's clock; further ahead it is rejected (counted, WARN) and never becomes the node's latest time",
+        5.0,
+        "sim s a stamped input may be ahead of this node's clock; further ahead it is rejected (counted, WARN) and never becomes the node's latest time. A joint_trajectory is stamped with its start, up to the strategy's max_lead (at most 5 s) ahead",
         range=(0.001, 1000.0),
     ),
 )

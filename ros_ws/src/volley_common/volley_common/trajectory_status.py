@@ -10,7 +10,8 @@ stamp (its start). Its KeyValues (all strings):
   field, reason   on a refusal: the offending field and why
   event           "synchronised" on the status the controller sends when it (re)synchronises
                   (its first joint state, a restart, time going back): every trajectory before
-                  ``start_ns`` is gone and the arm returns to rest from there (``points`` 0);
+                  ``start_ns`` is gone and the arm returns to rest from there (``points`` 0),
+                  at rest from ``until_ns`` on;
                   absent on the answers to trajectories
 
 The controller builds them (``status_values``); the deformation planner and the referee read
@@ -37,6 +38,7 @@ class TrajectoryAnswer:
     field: str = ""
     reason: str = ""
     synchronised: bool = False  # the controller dropped every plan at start_ns (module docstring)
+    until_ns: int | None = None  # synchronised: the arm is back at rest from then on
 
 
 def status_values(
@@ -54,9 +56,20 @@ def status_values(
     return values
 
 
-def synchronised_values(t_ns: int, received_at_ns: int | None) -> list[tuple[str, str]]:
-    """The KeyValues of the status a controller sends when it synchronises at ``t_ns``."""
-    return status_values(t_ns, 0, received_at_ns) + [("event", SYNCHRONISED)]
+def status_qos():
+    """QoS of ``trajectory_status`` on both ends: reliable, transient local, 100 deep. A
+    restarted controller sends its ``synchronised`` status at its first joint state, before a
+    volatile reader of the planner or the referee has matched it (DDS drops such a sample for
+    that reader); transient local hands it over at matching."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def synchronised_values(t_ns: int, received_at_ns: int | None, until_ns: int) -> list[tuple[str, str]]:
+    """The KeyValues of the status a controller sends when it synchronises at ``t_ns``; its
+    return to rest ends at ``until_ns``."""
+    return status_values(t_ns, 0, received_at_ns) + [("event", SYNCHRONISED), ("until_ns", str(int(until_ns)))]
 
 
 #: the ``event`` of a synchronisation status
@@ -92,6 +105,7 @@ def parse_status(values: dict) -> TrajectoryAnswer:
         values.get("field", ""),
         values.get("reason", ""),
         _event(values) == SYNCHRONISED,
+        _int(values, "until_ns", required=False),
     )
 
 

@@ -48,7 +48,7 @@ from volley_common.node_runtime import (
     stamp_ns,
     stream_qos,
 )
-from volley_common.trajectory_status import status_values, synchronised_values
+from volley_common.trajectory_status import status_qos, status_values, synchronised_values
 
 from .ct_pd import ComputedTorquePD
 from .parameters import CONTROLLER_PARAMETERS
@@ -100,9 +100,7 @@ class CtPdControllerNode(Node):
         self.pub_ref = self.create_publisher(JointState, "reference", stream)
         self.pub_err = self.create_publisher(JointState, "tracking_error", stream)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-        self.pub_status = self.create_publisher(
-            DiagnosticArray, "trajectory_status", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        )
+        self.pub_status = self.create_publisher(DiagnosticArray, "trajectory_status", status_qos())
         self.create_subscription(JointState, "joint_states", self._on_state, qos)
         self.sub_traj = self.create_subscription(JointTrajectoryMsg, "joint_trajectory", self._on_trajectory, qos)
         self.create_timer(0.1, self._watchdog)  # wall clock: it watches for sim time stopping
@@ -129,7 +127,8 @@ class CtPdControllerNode(Node):
             f"synchronised at t={t_ns / 1e9:.3f} s ({why}): returning to rest in {self.return_time:.2f} s"
         )
         # every trajectory before is gone: the planner and the referee must not assume it
-        self._publish_status(t_ns, synchronised_values(t_ns, self.last_state_ns), "synchronised: back to rest", True)
+        until = t_ns + int(round(self.return_time * 1e9))
+        self._publish_status(t_ns, synchronised_values(t_ns, self.last_state_ns, until), "synchronised: to rest", True)
 
     @quiet_at_shutdown
     def _on_state(self, msg: JointState) -> None:

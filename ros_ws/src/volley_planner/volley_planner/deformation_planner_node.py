@@ -74,7 +74,7 @@ from volley_common.node_runtime import (
     take_newest,
     unspun_helper_node,
 )
-from volley_common.trajectory_status import TrajectoryStatusError, parse_status
+from volley_common.trajectory_status import TrajectoryStatusError, parse_status, status_qos
 
 from volley_planner import trajectory_cdr
 from volley_planner.algorithm1.algorithm1 import EXECUTE
@@ -224,7 +224,7 @@ class DeformationPlannerNode(Node):
             )
         # also read on demand before each plan (_take_waiting_answers)
         self._status_sub = self.create_subscription(
-            DiagnosticArray, "trajectory_status", self._on_trajectory_status, deep
+            DiagnosticArray, "trajectory_status", self._on_trajectory_status, status_qos()
         )
         # The latest /clock, also while a plan is being computed (the executor is busy then):
         # commit() peeks at this keep-last-1 queue (see _latest_sim_ns).
@@ -396,7 +396,7 @@ class DeformationPlannerNode(Node):
                 )
                 continue
             if a.synchronised:
-                dropped = self.online.controller_synchronised(a.start_ns)
+                dropped = self.online.controller_synchronised(a.start_ns, a.until_ns)
                 if dropped is not None:
                     self.get_logger().warning(
                         f"the controller synchronised at t={a.start_ns / 1e9:.3f} s (restarted?): plan "

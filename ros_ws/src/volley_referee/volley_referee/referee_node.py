@@ -52,7 +52,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from volley_description import joint_names, load_cell
 from volley_common.stamps import FutureStamps
 from volley_common.node_runtime import ThrottledWarnings, quiet_at_shutdown, run_node, stamp_ns
-from volley_common.trajectory_status import TrajectoryStatusError, parse_status
+from volley_common.trajectory_status import TrajectoryStatusError, parse_status, status_qos
 from volley_common.hit_request import HitRequestError, from_msg
 
 from .referee import REFEREE_PARAMETERS, Referee, RefereeInputError, parse_feasibility, referee_setup
@@ -138,7 +138,7 @@ class RefereeNode(Node):
                 DiagnosticArray,
                 f"/{r}/trajectory_status",
                 lambda m, r=r: self._on_trajectory_status(r, m),
-                reliable,
+                status_qos(),
             )
 
     # --- warnings ----------------------------------------------------------------------------

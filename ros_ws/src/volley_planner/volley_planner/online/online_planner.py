@@ -188,6 +188,7 @@ class OnlinePlanner:
             )
         self.rest = TaskState(planner.rest)
         self.active: ActivePlan | None = None
+        self.at_rest_from = -math.inf  # the controller's own return to rest ends then
         self.last_stopped: HitRequest | None = None
         self.pending: HitRequest | None = None  # the next hit, while the active one is ahead
         self.held: HitRequest | None = None  # waits for the controller's answer to the active plan
@@ -387,7 +388,7 @@ class OnlinePlanner:
         a = self.active if self.active is not None and now <= self.active.t_final else None
         earliest = now + cfg.compute_budget
         k = math.floor((req.t_hit - earliest) / dt + 1e-9)  # t_start >= earliest
-        at_rest_until, rest_from = math.inf, -math.inf
+        at_rest_until, rest_from = math.inf, self.at_rest_from
         if a is not None and req.t_hit - math.ceil((req.t_hit - a.motion_start_time) / dt - 1e-9) * dt >= earliest:
             # The current swing has not started by the earliest start on the grid: the arm
             # rests until its start, so the new motion may replace it from rest -- starting
@@ -505,10 +506,13 @@ class OnlinePlanner:
         self.last_stopped = None
         return self._finish(d)
 
-    def controller_synchronised(self, t_ns: int) -> ActivePlan | None:
+    def controller_synchronised(self, t_ns: int, until_ns: int | None = None) -> ActivePlan | None:
         """The controller dropped every trajectory at ``t_ns`` (it restarted, or its time went
-        back) and takes the arm to rest: the active plan is gone, and the next request is
-        planned from rest. Returns the plan dropped (None: none was running then)."""
+        back) and takes the arm to rest, there by ``until_ns``: the active plan is gone, and
+        the next motion starts from rest, not before ``until_ns``. Returns the plan dropped
+        (None: none was running then)."""
+        if until_ns is not None:
+            self.at_rest_from = max(self.at_rest_from, until_ns * 1e-9)
         a, self.active = self.active, None
         self._unanswered.clear()
         if a is None or int(t_ns) > round(a.t_final * 1e9):
