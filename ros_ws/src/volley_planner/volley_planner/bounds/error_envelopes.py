@@ -130,15 +130,16 @@ def tracking_error_bounds(times, w_bound, gains, initial_error=None):
     return _up(e), _up(ed)
 
 
-def feedback_bounds(times, w_bound, gains, initial_error=None) -> np.ndarray:
+def feedback_bounds(times, w_bound, gains, initial_error=None, envelopes=None) -> np.ndarray:
     """Sound per-interval bound ``(K, 3)`` of the feedback acceleration ``|K_p e + K_v ed|``
     for ``|w_i| <= w_bound[k, i]`` on interval ``k`` (module docstring), never above
     ``K_p ebar + K_v edbar``'s constant-disturbance form; with ``initial_error``, plus
-    ``K_p`` and ``K_v`` times the free response's envelopes."""
+    ``K_p`` and ``K_v`` times the free response's envelopes. ``envelopes``: the compiled
+    path's ``envelope_kernel`` values of ``times``, if already computed (numpy caches its own)."""
     if kernels.compiled():
         from volley_planner.bounds import torque_kernels
 
-        return torque_kernels.feedback_bounds(times, w_bound, gains, initial_error)
+        return torque_kernels.feedback_bounds(times, w_bound, gains, initial_error, envelopes)
     times = np.asarray(times, float)
     k = times.size - 1
     wb = np.broadcast_to(np.asarray(w_bound, float), (k, 3))

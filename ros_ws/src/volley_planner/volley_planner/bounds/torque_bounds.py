@@ -317,15 +317,17 @@ def _certified_errors(setup: _Setup, w_from_mass, estimate_w):
     return inf, inf, inf, setup.dyn.mass_matrix_interval(setup.q_ref), False
 
 
-def feedback_radius(setup: _Setup, e, ed, w) -> np.ndarray:
+def feedback_radius(setup: _Setup, e, ed, w, envelopes=None) -> np.ndarray:
     """(K, 3) bound of ``|u|`` on the certified errors: the filter bound of
-    :func:`error_envelopes.feedback_bounds` from ``W``, never above ``K_p e + K_v ed``."""
+    :func:`error_envelopes.feedback_bounds` from ``W``, never above ``K_p e + K_v ed``
+    (``envelopes``: the compiled path's, if already computed)."""
     gains = setup.gains
     u = _up(gains.kp * e + gains.kv * ed)
     if not np.any(w):
         return u
     k = setup.times.size - 1
-    return np.minimum(u, feedback_bounds(setup.times, np.broadcast_to(w, (k, 3)), gains, setup.dist.initial_error))
+    fb = feedback_bounds(setup.times, np.broadcast_to(w, (k, 3)), gains, setup.dist.initial_error, envelopes)
+    return np.minimum(u, fb)
 
 
 def _torque_analytic_form(setup: _Setup, m: Interval, e, ed, u_rad) -> Interval:

@@ -503,12 +503,8 @@ def _certified_errors(setup, refs, p, w_from_mass, estimate):
 
 def _torque(setup, refs, p, m, e, ed, w, envelopes):
     """Eq. 32 on the certified errors, with ``torque_bounds.feedback_radius``'s ``u``."""
-    ext, g = setup.tau_ext_c, setup.gains
-    u = _up(g.kp * e + g.kv * ed)
-    if np.any(w):
-        k = setup.times.size - 1
-        fb = feedback_bounds(setup.times, np.broadcast_to(w, (k, 3)), g, setup.dist.initial_error, envelopes)
-        u = np.minimum(u, fb)
+    ext = setup.tau_ext_c
+    u = tb.feedback_radius(setup, e, ed, w, envelopes)
     lo, hi = torque_kernel(refs, m[0], m[1], e, ed, contiguous(u), contiguous(ext.lo), contiguous(ext.hi), p)
     return _new(lo, hi)
 
