@@ -167,13 +167,28 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
     ros_graph.start(parked_nodes(parked_cell, period=PERIOD, throws=THROWS))
     ros_graph.wait_for_topics(["/mocap/puck/pose", "/left/hit_request"], timeout=60)
 
-    # A few implausible poses straight into the strategy: off the table, NaN, time reversal.
+    # A few implausible poses straight into the strategy: off the table, NaN, time reversal,
+    # far in the future. The first two are stamped 1 s ahead of the sim: after every real
+    # frame so far and within max_future (5 s), so only their position is wrong.
     bad = node.create_publisher(PoseStamped, "/mocap/puck/pose", qos_profile_sensor_data)
-    time.sleep(1.0)  # discovery, and real frames before the time-reversed one
+    # discovery, real frames before the time-reversed one, and the strategy's clock running
+    # (before its first /clock no stamp can be judged ahead: FutureStamps lets it pass)
+    deadline = time.monotonic() + 60
+    while True:
+        with lock:
+            latest = max(truth, default=0)
+        if latest >= 500_000_000:
+            break
+        assert time.monotonic() < deadline, f"sim reached only {latest / 1e9:.2f} s"
+        time.sleep(0.1)
+    time.sleep(1.0)
+    with lock:
+        ahead_ns = max(truth) + 1_000_000_000
     for x, y, stamp_ns, field in (
-        (5.0, 0.5, 10**15, "pose.position"),
-        (float("nan"), 0.5, 10**15, "pose.x"),
+        (5.0, 0.5, ahead_ns, "pose.position"),
+        (float("nan"), 0.5, ahead_ns, "pose.x"),
         (0.0, 0.5, 1, "capture_time"),
+        (0.0, 0.5, 10**15, "header.stamp"),
     ):
         m = PoseStamped()
         m.header.frame_id = "table"
@@ -261,7 +276,7 @@ def test_hit_requests_predict_the_puck_at_t_h(ros_graph, parked_cell):
         )
     assert np.mean(counts) <= 10
     out = "\n".join(ros_graph.group.output("left/hit_strategy"))
-    for field in ("pose.position", "pose.x", "capture_time"):
+    for field in ("pose.position", "pose.x", "capture_time", "header.stamp"):
         assert f"rejected /mocap/puck/pose: {field}" in out, out[-2000:]
 
 
