@@ -52,3 +52,29 @@ def test_a_clock_period_off_the_1_ms_grid_or_out_of_range_is_a_usage_error(bad, 
     err = capsys.readouterr().err
     assert "--clock-period" in err and bad in err and "Traceback" not in err
     assert "not a number of seconds" in err or "whole number of 1 ms sim steps" in err, err
+
+
+@pytest.mark.parametrize("argv", [["launch", "cell"], ["demo"]])
+def test_seed_reaches_each_pucks_thrower_and_tracker_only(argv):
+    parser = cli.build_parser()
+    args = parser.parse_args(argv + ["--scenario", "juggle", "--seed", "7"])
+    nodes = cells.cell_nodes("juggle", overrides=cli._cell_overrides(args))
+    want = {"puck_thrower": 7, "mocap_tracker": 7, "puck2/puck_thrower": 8, "puck2/mocap_tracker": 8}
+    assert {n.label: n.parameters["seed"] for n in nodes if "seed" in n.parameters} == want
+    plain = cells.cell_nodes(
+        "juggle", overrides=cli._cell_overrides(parser.parse_args(argv + ["--scenario", "juggle"]))
+    )
+    assert {n.label: n.parameters["seed"] for n in plain if "seed" in n.parameters} == {
+        "puck_thrower": 0,
+        "puck2/puck_thrower": 1,
+    }  # the shipped seeds: the thrower's per puck, the trackers' from mocap_tracker.yaml
+    assert cells.seed_overrides("default", 7) == {}  # no thrower, no tracker
+
+
+@pytest.mark.parametrize("bad", ["-1", "1.5", "x"])
+def test_a_bad_seed_is_a_usage_error(bad, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.build_parser().parse_args(["demo", "--seed", bad])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--seed" in err and bad in err and "Traceback" not in err

@@ -264,6 +264,18 @@ def markers_node(scenario: str = "default") -> NodeSpec:
     )
 
 
+def seed_overrides(scenario: str, seed: int) -> dict[str, dict[str, int]]:
+    """Node label -> ``{"seed": ...}``: the ``i``-th puck's thrower and mocap tracker get
+    ``seed + i``, so one number picks a different but reproducible run (lockstep)."""
+    out: dict[str, dict[str, int]] = {}
+    if PLAYERS[scenario]:
+        for i, puck in enumerate(PUCKS[scenario]):
+            ns = _puck_ns("", puck)
+            for name in ("puck_thrower", "mocap_tracker"):
+                out[f"{ns}/{name}".lstrip("/")] = {"seed": seed + i}
+    return out
+
+
 def _puck_ns(namespace: str, puck: str) -> str:
     """Namespace of a per-puck node: the first puck's nodes keep theirs (``/left/hit_strategy``),
     the others' get the puck's name below it (``/left/puck2/hit_strategy``, ``/puck2/mocap_tracker``),

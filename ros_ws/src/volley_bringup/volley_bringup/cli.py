@@ -148,6 +148,7 @@ def _add_demo(sub) -> None:
         metavar="PATTERN",
         help="fnmatch patterns of topics not to record, e.g. '/*/reference' (keeps a bag small)",
     )
+    _add_seed_argument(demo)
     _add_clock_period_argument(demo)
     _add_realtime_arguments(demo)
     _add_compose_argument(demo)
@@ -171,8 +172,11 @@ def clock_period(text: str) -> float:
 
 def _cell_overrides(args: argparse.Namespace) -> dict:
     """Node label -> parameters the cell options set: ``--clock-period`` on the sim,
-    ``--realtime-priority`` / ``--cpu-affinity`` on the 1 kHz path (the sim, the controllers)."""
+    ``--realtime-priority`` / ``--cpu-affinity`` on the 1 kHz path (the sim, the controllers),
+    ``--seed`` on the seeded nodes (cells.seed_overrides)."""
     out = {"air_table_sim": {} if args.clock_period is None else {"clock_period": args.clock_period}}
+    if args.seed is not None:
+        out.update(cells.seed_overrides(args.scenario, args.seed))
     rt = {}
     if args.realtime_priority:
         rt.update(realtime_priority=args.realtime_priority, lock_memory=True)
@@ -184,15 +188,20 @@ def _cell_overrides(args: argparse.Namespace) -> dict:
     return {k: v for k, v in out.items() if v}
 
 
+def _whole_numbers(text: str, what: str) -> list[int]:
+    """``1`` or ``0,1``: whole numbers >= 0, else an argparse usage error naming ``what``."""
+    try:
+        values = [int(c) for c in text.split(",") if c.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a comma-separated list of {what}: {text!r}") from None
+    if not values or min(values) < 0:
+        raise argparse.ArgumentTypeError(f"not a list of {what} >= 0: {text!r}")
+    return values
+
+
 def cpu_list(text: str) -> list[int]:
     """argparse type of ``--cpu-affinity``: ``1`` or ``0,1``."""
-    try:
-        cpus = [int(c) for c in text.split(",") if c.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a comma-separated list of CPU numbers: {text!r}") from None
-    if not cpus or min(cpus) < 0:
-        raise argparse.ArgumentTypeError(f"not a list of CPU numbers >= 0: {text!r}")
-    return cpus
+    return _whole_numbers(text, "CPU numbers")
 
 
 def _add_realtime_arguments(parser: argparse.ArgumentParser) -> None:
@@ -248,7 +257,27 @@ def _add_compose_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def seed_number(text: str) -> int:
+    """argparse type of ``--seed``: one whole number >= 0 (numpy's generators take no other)."""
+    values = _whole_numbers(text, "whole numbers")
+    if len(values) != 1:
+        raise argparse.ArgumentTypeError(f"one seed, not {text!r}")
+    return values[0]
+
+
+def _add_seed_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--seed",
+        type=seed_number,
+        default=None,
+        metavar="N",
+        help="seed of the run: puck i's thrower and mocap tracker get seed N + i "
+        "(default: the seeds of the parameter files)",
+    )
+
+
 def _add_cell_arguments(parser: argparse.ArgumentParser) -> None:
+    _add_seed_argument(parser)
     parser.add_argument(
         "--sync",
         choices=cells.SYNC_MODES,
