@@ -375,6 +375,17 @@ def _chunk_starts(mcap: Path) -> list[int]:
                 starts.append(pos)
 
 
+def _flip_chunk(mcap: Path, index: int) -> None:
+    """Flip 64 bytes at the start of chunk ``index``'s zstd data (the bag must have more)."""
+    starts = _chunk_starts(mcap)
+    assert len(starts) > index + 1, starts
+    with open(mcap, "r+b") as f:  # chunk record: opcode, length, 3 u64, crc, "zstd", records length
+        f.seek(starts[index] + 1 + 8 + 24 + 4 + 8 + 8)
+        data = f.read(64)
+        f.seek(-64, os.SEEK_CUR)
+        f.write(bytes(b ^ 0xFF for b in data))
+
+
 def test_a_corrupt_chunk_is_one_line_for_every_reader_and_reindex_skips_it(tmp_path):
     """64 bytes flipped at the start of a chunk's zstd data (DESIGN.md §7): `volley bag info
     --check` names the chunk and exits 1; report reads up to it and ends with one line, as
@@ -384,13 +395,7 @@ def test_a_corrupt_chunk_is_one_line_for_every_reader_and_reindex_skips_it(tmp_p
     bad = tmp_path / "bad"
     shutil.copytree(src, bad)
     (mcap,) = bad.glob("*.mcap")
-    starts = _chunk_starts(mcap)
-    assert len(starts) >= 3, starts
-    with open(mcap, "r+b") as f:  # chunk record: opcode, length, 3 u64, crc, "zstd", records length
-        f.seek(starts[1] + 1 + 8 + 24 + 4 + 8 + 8)
-        data = f.read(64)
-        f.seek(-64, os.SEEK_CUR)
-        f.write(bytes(b ^ 0xFF for b in data))
+    _flip_chunk(mcap, 1)
     before = {p.name: p.read_bytes() for p in bad.iterdir()}
     check = subprocess.run([*VOLLEY, "bag", "info", "--check", str(bad)], capture_output=True, text=True, timeout=60)
     assert check.returncode == 1 and "bad chunk 1 (log time" in check.stdout, check.stdout[-2000:]
@@ -407,3 +412,21 @@ def test_a_corrupt_chunk_is_one_line_for_every_reader_and_reindex_skips_it(tmp_p
     total = bags.bag_info(src).message_count
     lost = total - bags.bag_info(bad).message_count
     assert 0 < lost < total / 2 and out.scans[0].bad_chunks[0].index == 1, (lost, total)
+
+
+def test_render_stops_at_a_corrupt_chunk_with_one_line(tmp_path):
+    """Render of a bag that has the puck's ground truth (`bags/human_rally`), 64 bytes flipped
+    in its sixth chunk: it reads up to the chunk and ends with one line naming the bag and how
+    far it got, exit 1, no traceback, no video, the bag unchanged."""
+    src = Path(__file__).resolve().parents[1] / "bags" / "human_rally"
+    bad = tmp_path / "bad"
+    shutil.copytree(src, bad)
+    (mcap,) = bad.glob("*.mcap")
+    _flip_chunk(mcap, 5)
+    before = mcap.read_bytes()
+    video = tmp_path / "v.mp4"
+    r = subprocess.run([*VOLLEY, "render", str(bad), "--out", str(video)], capture_output=True, text=True, timeout=120)
+    lines = [x for x in r.stderr.splitlines() if x.startswith("volley render:")]
+    assert r.returncode == 1 and "Traceback" not in r.stderr and len(lines) == 1, r.stderr[-2000:]
+    assert f"bag {bad}: damaged after" in lines[0] and "volley bag info --check" in lines[0], lines
+    assert not video.exists() and mcap.read_bytes() == before
