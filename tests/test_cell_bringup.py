@@ -55,16 +55,18 @@ def parameter_value(value):
 def test_nodes_declare_every_configured_parameter(ros_graph, sync):
     specs = cells.cell_nodes(sync=sync)
     ros_graph.start(specs)
+    # 30 s per query: the realtime sim serves its services between 1 kHz steps, and on two
+    # loaded cores one clean-clone run got no answer to get_parameters within 10 s
     for spec in specs:
         fqn = spec.fully_qualified_name
         lister = ros_graph.wait_for_service(ListParameters, f"{fqn}/list_parameters", timeout=60)
-        declared = set(ros_graph.call(lister, ListParameters.Request(), resend_every=2.0).result.names)
+        declared = set(ros_graph.call(lister, ListParameters.Request(), timeout=30.0, resend_every=2.0).result.names)
         undeclared = configured_keys(spec) - declared
         assert not undeclared, f"{fqn} does not declare {sorted(undeclared)} (declared: {sorted(declared)})"
 
         getter = ros_graph.wait_for_service(GetParameters, f"{fqn}/get_parameters")
         names = sorted(spec.parameters)
-        values = ros_graph.call(getter, GetParameters.Request(names=names), resend_every=2.0).values
+        values = ros_graph.call(getter, GetParameters.Request(names=names), timeout=30.0, resend_every=2.0).values
         assert dict(zip(names, map(parameter_value, values))) == spec.parameters  # -p beats the files
 
 
